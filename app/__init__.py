@@ -1,0 +1,1 @@
+"""blindgrasp's command line and web app."""

@@ -1,0 +1,200 @@
+"""The blind control law (16), (18), (26), (27): joint angles and velocities in, joint torques out.
+
+Each term is written as the fingertip forces F_j (3,) it asks for; the torque of finger j is
+J_0j^T F_j. The potentials whose negative gradients give the terms are here too: the tests check
+u = -dP/dq by finite differences, and the apps draw the energy from them.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+from numba import njit
+
+from control.gains import Gains, Targets, Terms
+from control.kinematics import FINGER_OF_JOINT, HandKinematics, point_jacobians
+from control.virtual_frame import check_tips, cross, dot, frame_axes, virtual_frame, virtual_position
+
+
+@njit(cache=True)
+def kappa(radii: np.ndarray, f_d: float) -> np.ndarray:
+    """kappa_j = r_j f_d / (3 sum_k r_k) (18); f_d / 9 for equal radii."""
+    return radii * (f_d / (3.0 * radii.sum()))
+
+
+@njit(cache=True)
+def grasp_force(x0: np.ndarray, x_m: np.ndarray, f_d: float, radii: np.ndarray) -> np.ndarray:
+    """F_s,j = -(f_d / sum r) (x_0j - x_M): the squeeze of (16), without its damping -C q_dot."""
+    return (x0 - x_m) * (-f_d / radii.sum())
+
+
+@njit(cache=True)
+def position_force(x_m, x_m_dot, x_d, K_px, K_vx, f_d, radii) -> np.ndarray:
+    """F_x,j = -kappa_j [K_px (x_M - x_d) + K_vx x_M_dot] (18), with the damping sign corrected."""
+    return np.outer(-kappa(radii, f_d), K_px * (x_m - x_d) + K_vx * x_m_dot)
+
+
+@njit(cache=True)
+def attitude_force(r, a, b, norm_a, norm_c, r_d, K_X, K_Y) -> np.ndarray:
+    """F_r,j = -(J_rX,j^T K_X dr~_X + J_rY,j^T K_Y dr~_Y) (26), dr~ = r~ - r~_d.
+
+    The Jacobians of control.virtual_frame.frame_jacobians, multiplied out: with
+    g_X = K_X dr~_X, h_Y = K_Y dr~_Y + r~_Z x g_X, w = P_Z' (r~_Y x g_X), p = P_Y' h_Y:
+      F_r,i = w x a,  F_r,m = b x w - p,  F_r,t = p - (b - a) x w.
+    """
+    r_y = r[:, 1].copy()
+    r_z = r[:, 2].copy()
+    g_x = K_X * (r[:, 0] - r_d[:, 0])
+    h_y = K_Y * (r_y - r_d[:, 1]) + cross(r_z, g_x)
+    h_z = cross(r_y, g_x)
+    w = (h_z - r_z * dot(r_z, h_z)) / norm_c
+    p = (h_y - r_y * dot(r_y, h_y)) / norm_a
+    bw = cross(b, w)
+    f = np.empty((3, 3))
+    f[0] = cross(w, a)
+    f[1] = bw - p
+    f[2] = p - bw + cross(a, w)
+    return f
+
+
+# Layout of the packed gain vector handed to the compiled kernel (one array, not eight: each
+# argument costs numba's dispatcher a type check on every call).
+_P_FD, _P_KPX, _P_KVX, _P_KX, _P_KY, _P_C = 0, slice(1, 4), slice(4, 7), slice(7, 10), slice(10, 13), slice(13, 26)
+
+
+def pack_gains(gains: Gains) -> np.ndarray:
+    """(26,) f_d, K_px, K_vx, K_X, K_Y, C (diagonals) for evaluate()."""
+    return np.concatenate([[gains.f_d], gains.K_px, gains.K_vx, gains.K_X, gains.K_Y, gains.joint_damping])
+
+
+def pack_targets(targets: Targets) -> np.ndarray:
+    """(12,) x_d, then R~_d row by row, for evaluate()."""
+    return np.concatenate([targets.x_d, targets.r_d.ravel()])
+
+
+@njit(cache=True)
+def evaluate(x0, j_world, qd, radii, gains, target, terms):
+    """The whole of (27) in one compiled call.
+
+    x0 (3, 3) tips, j_world (6, 13) Pinocchio WORLD Jacobian, qd (13,), radii (3,), gains (26,) from
+    pack_gains, target (12,) from pack_targets, terms (3,) booleans u_s, u_x, u_r.
+    Returns torques (4, 13) (rows u, u_s, u_x, u_r), forces (3, 3, 3) [term, finger, xyz],
+    x_M, x_M_dot, R~ and ok (False for a degenerate R~).
+    """
+    f_d = gains[0]
+    jac = point_jacobians(j_world, x0, FINGER_OF_JOINT)  # (9, 13)
+    x_m = virtual_position(x0)
+    n = qd.shape[0]
+    x_m_dot = np.zeros(3)  # (1/3) sum_j J_0j q_dot_j
+    for k in range(n):
+        j = FINGER_OF_JOINT[k]
+        for i in range(3):
+            x_m_dot[i] += jac[3 * j + i, k] * qd[k] * (1.0 / 3.0)
+    r, a, b, norm_a, norm_c, ok = frame_axes(x0)
+    x_d = target[0:3]
+    r_d = target[3:12].reshape(3, 3)
+    forces = np.zeros((3, 3, 3))
+    if terms[0]:
+        forces[0] = grasp_force(x0, x_m, f_d, radii)
+    if terms[1]:
+        forces[1] = position_force(x_m, x_m_dot, x_d, gains[1:4], gains[4:7], f_d, radii)
+    if terms[2] and ok:
+        forces[2] = attitude_force(r, a, b, norm_a, norm_c, r_d, gains[7:10], gains[10:13])
+    torques = np.zeros((4, n))
+    for k in range(n):  # u_j = J_0j^T F_j, term by term; J_0j is zero outside finger j's columns
+        j = FINGER_OF_JOINT[k]
+        for term in range(3):
+            f = forces[term, j]
+            torques[1 + term, k] = jac[3 * j, k] * f[0] + jac[3 * j + 1, k] * f[1] + jac[3 * j + 2, k] * f[2]
+        if terms[0]:
+            torques[1, k] -= gains[13 + k] * qd[k]
+        torques[0, k] = torques[1, k] + torques[2, k] + torques[3, k]
+    return torques, forces, x_m, x_m_dot, r, ok
+
+
+def grasp_potential(x0: np.ndarray, f_d: float, radii: np.ndarray) -> float:
+    """P_s = f_d / (2 sum r) sum_j |x_0j - x_M|^2; u_s + C q_dot = -dP_s/dq."""
+    d = x0 - virtual_position(x0)
+    return float(f_d / (2.0 * radii.sum()) * np.sum(d * d))
+
+
+def position_potential(x0: np.ndarray, x_d: np.ndarray, gains: Gains, radii: np.ndarray) -> float:
+    """P_x = (sum_j kappa_j) 1/2 (x_M - x_d)^T K_px (x_M - x_d); u_x = -dP_x/dq for K_vx = 0.
+
+    (18) is exactly a gradient when the fingertip radii are equal, as in Table I.
+    """
+    e = virtual_position(x0) - x_d
+    return float(0.5 * kappa(radii, gains.f_d).sum() * (e @ (gains.K_px * e)))
+
+
+def attitude_potential(x0: np.ndarray, r_d: np.ndarray, gains: Gains) -> float:
+    """P_X + P_Y = 1/2 dr~_X^T K_X dr~_X + 1/2 dr~_Y^T K_Y dr~_Y (22)-(23)."""
+    r = virtual_frame(x0).r
+    dx, dy = r[:, 0] - r_d[:, 0], r[:, 1] - r_d[:, 1]
+    return float(0.5 * (dx @ (gains.K_X * dx)) + 0.5 * (dy @ (gains.K_Y * dy)))
+
+
+def controller_potential(x0: np.ndarray, gains: Gains, targets: Targets, radii: np.ndarray, terms=None) -> float:
+    """P_s + P_x + P_X + P_Y of the terms that are on: the controller's share of the energy."""
+    terms = terms or Terms()
+    total = grasp_potential(x0, gains.f_d, radii) if terms.u_s else 0.0
+    total += position_potential(x0, targets.x_d, gains, radii) if terms.u_x else 0.0
+    total += attitude_potential(x0, targets.r_d, gains) if terms.u_r else 0.0
+    return total
+
+
+class ControlOutput(NamedTuple):
+    """Everything one evaluation of the controller produced (torques in the order of q).
+
+    A NamedTuple, not a dataclass: it is built on every physics step, and a frozen dataclass
+    costs microseconds to construct."""
+
+    u: np.ndarray  # (13,) total torque (27)
+    u_s: np.ndarray  # (13,) (16), including -C q_dot
+    u_x: np.ndarray  # (13,) (18)
+    u_r: np.ndarray  # (13,) (26)
+    x_m: np.ndarray  # (3,) virtual position (17)
+    x_m_dot: np.ndarray  # (3,)
+    r_virtual: np.ndarray  # (3, 3) R~ (19)-(21), columns r~_X, r~_Y, r~_Z
+    x0: np.ndarray  # (3, 3) fingertip centres
+    forces: np.ndarray  # (3, 3, 3) [term s/x/r, finger, xyz]: F_s, F_x, F_r at each fingertip
+
+
+def _pack_terms(terms: Terms) -> np.ndarray:
+    return np.array([terms.u_s, terms.u_x, terms.u_r])
+
+
+class BlindController:
+    """u = u_s + u_x + u_r from q and q_dot only (27).
+
+    The call takes joint angles, joint velocities, gains, targets and the term switches, and
+    nothing else: there is no argument through which the object's pose could reach it.
+    """
+
+    def __init__(self, kinematics: HandKinematics | None = None) -> None:
+        self.kinematics = kinematics or HandKinematics()
+        self.radii = self.kinematics.radii
+        # Gains, Targets and Terms are frozen: pack each once, re-pack when a new one arrives.
+        self._packed: dict[str, tuple[object, np.ndarray]] = {}
+
+    def _pack(self, key: str, value, packer) -> np.ndarray:
+        cached = self._packed.get(key)
+        if cached is None or cached[0] is not value:
+            cached = self._packed[key] = (value, packer(value))
+        return cached[1]
+
+    def __call__(
+        self, q: np.ndarray, qd: np.ndarray, gains: Gains, targets: Targets, terms: Terms = Terms()
+    ) -> ControlOutput:
+        x0, j_world = self.kinematics.world_jacobian(q)
+        torques, forces, x_m, x_m_dot, r, ok = evaluate(
+            x0, j_world, np.asarray(qd, dtype=float), self.radii,
+            self._pack("gains", gains, pack_gains), self._pack("targets", targets, pack_targets),
+            self._pack("terms", terms, _pack_terms),
+        )  # fmt: skip
+        if not ok:
+            check_tips(x0)  # raises DegenerateGraspError with the reason
+        return ControlOutput(
+            torques[0], torques[1], torques[2], torques[3], x_m, x_m_dot, r, x0, forces
+        )  # fmt: skip

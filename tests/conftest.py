@@ -1,0 +1,36 @@
+"""Shared fixtures: the models are loaded once per test session."""
+
+import mujoco
+import numpy as np
+import pytest
+
+from control import BlindController, HandKinematics
+from control.paths import HAND_XML
+
+# Table I initial joint angles (index, middle, thumb).
+Q_PAPER = np.array([0.0, -0.91, -0.83, 0.25, 0.0, 1.09, 0.95, -0.35, 0.0, 0.0, 2.05, -0.95, -0.35])
+
+
+@pytest.fixture(scope="session")
+def mj_model() -> mujoco.MjModel:
+    return mujoco.MjModel.from_xml_path(str(HAND_XML))
+
+
+@pytest.fixture(scope="session")
+def kinematics() -> HandKinematics:
+    return HandKinematics()
+
+
+@pytest.fixture(scope="session")
+def controller(kinematics) -> BlindController:
+    return BlindController(kinematics)
+
+
+@pytest.fixture
+def rng() -> np.random.Generator:
+    return np.random.default_rng(20100503)
+
+
+def random_grasp_q(rng: np.random.Generator, scale: float = 0.3) -> np.ndarray:
+    """A joint configuration near the paper's grasp (tips well apart, frame defined)."""
+    return Q_PAPER + rng.uniform(-scale, scale, size=13)

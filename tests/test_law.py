@@ -1,0 +1,184 @@
+"""The control law against the potentials it descends, by central finite differences in q.
+
+u_s + C q_dot = -dP_s/dq, u_x = -dP_x/dq (K_vx = 0), u_r = -d(P_X + P_Y)/dq: each pins every
+factor of its term (kappa_j, sum r, the signs, the virtual-frame Jacobians).
+"""
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from hypothesis.extra.numpy import arrays
+
+from control import DegenerateGraspError, Gains, Targets, Terms
+from control.gains import rotation_about
+from control.law import (
+    attitude_force,
+    attitude_potential,
+    grasp_potential,
+    position_potential,
+)
+from control.virtual_frame import frame_jacobians, virtual_frame
+from tests.conftest import Q_PAPER, random_grasp_q
+
+
+def numerical_gradient(fun, q, h=1e-6):
+    grad = np.empty_like(q)
+    for k in range(q.size):
+        dq = np.zeros_like(q)
+        dq[k] = h
+        grad[k] = (fun(q + dq) - fun(q - dq)) / (2 * h)
+    return grad
+
+
+def random_targets(rng, x0):
+    vf = virtual_frame(x0)
+    x_d = x0.mean(axis=0) + rng.normal(scale=0.005, size=3)
+    return Targets(x_d, rotation_about(rng.normal(size=3), rng.uniform(-20, 20)) @ vf.r)
+
+
+def random_gains(rng):
+    return Gains(f_d=rng.uniform(0.5, 2.0), K_px=rng.uniform(100, 400, 3), K_X=rng.uniform(1, 4, 3),
+                 K_Y=rng.uniform(1, 4, 3))  # fmt: skip
+
+
+@pytest.fixture
+def cases(kinematics, rng):
+    out = []
+    for _ in range(8):
+        q = random_grasp_q(rng)
+        out.append((q, rng.normal(size=13), random_gains(rng), random_targets(rng, kinematics.tips(q).x0)))
+    return out
+
+
+def test_grasp_term_is_gradient_plus_damping(controller, kinematics, cases):
+    for q, qd, gains, targets in cases:
+        out = controller(q, qd, gains, targets, Terms(u_s=True, u_x=False, u_r=False))
+        grad = numerical_gradient(lambda qq: grasp_potential(kinematics.tips(qq).x0, gains.f_d, kinematics.radii), q)
+        np.testing.assert_allclose(out.u_s + gains.joint_damping * qd, -grad, atol=1e-7)
+        np.testing.assert_allclose(out.u, out.u_s)
+        assert np.all(out.u_x == 0) and np.all(out.u_r == 0)
+
+
+def test_position_term_is_gradient(controller, kinematics, cases):
+    for q, _, gains, targets in cases:
+        out = controller(q, np.zeros(13), gains, targets, Terms(u_s=False, u_x=True, u_r=False))
+        grad = numerical_gradient(
+            lambda qq: position_potential(kinematics.tips(qq).x0, targets.x_d, gains, kinematics.radii), q
+        )
+        np.testing.assert_allclose(out.u_x, -grad, atol=1e-7)
+        # kappa_j = f_d / 9 for equal radii: the tip forces are -f_d/9 K_px (x_M - x_d).
+        expected = -gains.f_d / 9 * gains.K_px * (out.x_m - targets.x_d)
+        np.testing.assert_allclose(out.forces[1], np.tile(expected, (3, 1)), rtol=1e-12)
+
+
+def test_position_damping_removes_energy(controller, cases):
+    """With K_vx > 0, u_x . q_dot gains a -K_vx |x_M_dot|^2 kappa-weighted part (sign of (18))."""
+    for q, qd, gains, targets in cases:
+        damped = gains.replace(K_vx=np.full(3, 5.0))
+        targets = Targets(controller(q, qd, gains, targets).x_m, targets.r_d)  # x_M = x_d: only damping left
+        out = controller(q, qd, damped, targets, Terms(u_s=False, u_x=True, u_r=False))
+        power = out.u_x @ qd
+        assert power == pytest.approx(-3 * damped.f_d / 9 * 5.0 * (out.x_m_dot @ out.x_m_dot), rel=1e-9)
+
+
+def test_attitude_term_is_gradient(controller, kinematics, cases):
+    for q, _, gains, targets in cases:
+        out = controller(q, np.zeros(13), gains, targets, Terms(u_s=False, u_x=False, u_r=True))
+        grad = numerical_gradient(lambda qq: attitude_potential(kinematics.tips(qq).x0, targets.r_d, gains), q)
+        np.testing.assert_allclose(out.u_r, -grad, atol=1e-6 * max(1.0, np.abs(grad).max()))
+
+
+def test_attitude_force_equals_jacobian_form(kinematics, cases):
+    for q, _, gains, targets in cases:
+        vf = virtual_frame(kinematics.tips(q).x0)
+        j_rx, j_ry, _ = frame_jacobians(vf)
+        dx, dy = vf.r[:, 0] - targets.r_d[:, 0], vf.r[:, 1] - targets.r_d[:, 1]
+        expected = [-(j_rx[j].T @ (gains.K_X * dx) + j_ry[j].T @ (gains.K_Y * dy)) for j in range(3)]
+        f = attitude_force(vf.r, vf.a, vf.b, vf.norm_a, vf.norm_c, targets.r_d, gains.K_X, gains.K_Y)
+        np.testing.assert_allclose(f, expected, atol=1e-12 * max(1.0, np.abs(expected).max()))
+        np.testing.assert_allclose(f.sum(axis=0), 0.0, atol=1e-10)  # internal forces: no net push
+
+
+def test_total_is_sum_and_terms_switch(controller, cases):
+    for q, qd, gains, targets in cases:
+        out = controller(q, qd, gains, targets)
+        np.testing.assert_allclose(out.u, out.u_s + out.u_x + out.u_r, atol=1e-15)
+        off = controller(q, qd, gains, targets, Terms(False, False, False))
+        assert np.all(off.u == 0)
+
+
+def test_controller_is_zero_at_rest_on_target_without_squeeze(controller, kinematics):
+    x0 = kinematics.tips(Q_PAPER).x0
+    vf = virtual_frame(x0)
+    out = controller(Q_PAPER, np.zeros(13), Gains(), Targets(x0.mean(0), vf.r), Terms(u_s=False))
+    np.testing.assert_allclose(out.u, 0.0, atol=1e-15)
+
+
+def test_grasp_squeeze_at_paper_posture(controller, kinematics):
+    """At the paper posture the squeeze points each tip at x_M with f_d |x_0j - x_M| / sum r."""
+    x0 = kinematics.tips(Q_PAPER).x0
+    out = controller(Q_PAPER, np.zeros(13), Gains(), Targets(x0.mean(0), virtual_frame(x0).r))
+    f_s = out.forces[0]
+    np.testing.assert_allclose(f_s, -(x0 - x0.mean(0)) / 0.03, rtol=1e-12)
+
+
+class _CollinearHand:
+    """A hand whose tips lie on one line (a stand-in: no real posture of ours is exactly so)."""
+
+    radii = np.full(3, 0.01)
+
+    def world_jacobian(self, q):
+        x0 = np.array([[0.0, 0.0, 0.1], [0.0, 0.02, 0.1], [0.0, 0.01, 0.1]])
+        return x0, np.zeros((6, 13))
+
+
+@pytest.mark.parametrize("terms", [Terms(), Terms(u_r=False)])
+def test_collinear_tips_give_an_error_not_nan(terms):
+    from control import BlindController
+
+    with pytest.raises(DegenerateGraspError, match="collinear"):
+        BlindController(_CollinearHand())(np.zeros(13), np.zeros(13), Gains(), Targets(np.zeros(3), np.eye(3)), terms)
+
+
+@settings(max_examples=200, deadline=None)
+@given(arrays(np.float64, 13, elements=st.floats(-0.4, 0.4)), arrays(np.float64, 13, elements=st.floats(-50, 50)))
+def test_torques_finite_for_any_grasp(controller, dq, qd):
+    out = controller(Q_PAPER + dq, qd, Gains(), Targets(np.zeros(3) + 0.02, np.eye(3)))
+    assert np.all(np.isfinite(out.u))
+
+
+def test_gains_are_validated():
+    from control.errors import ConfigError
+
+    with pytest.raises(ConfigError, match="f_d"):
+        Gains(f_d=0.0)
+    with pytest.raises(ConfigError, match="C_t"):
+        Gains(C_t=np.zeros(5))
+    with pytest.raises(ConfigError, match="K_px"):
+        Gains(K_px=[np.nan, 1, 1])
+    with pytest.raises(ConfigError, match="R~_d"):
+        Targets(np.zeros(3), np.diag([1.0, 1.0, -1.0]))
+    with pytest.raises(ConfigError, match="x_d"):
+        Targets([0, 0, np.inf], np.eye(3))
+
+
+def test_table1_defaults():
+    g = Gains()
+    assert g.f_d == 1.0
+    np.testing.assert_array_equal(g.K_px, [250, 250, 300])
+    np.testing.assert_array_equal(g.K_vx, 0)
+    np.testing.assert_array_equal(g.K_X, 2.5)
+    np.testing.assert_array_equal(g.K_Y, 2.5)
+    np.testing.assert_allclose(g.C_i, [0.015, 0.015, 0.010, 0.008])
+    np.testing.assert_allclose(g.C_m, [0.015, 0.015, 0.010, 0.008])
+    np.testing.assert_allclose(g.C_t, [0.018, 0.015, 0.015, 0.010, 0.008])
+
+
+def test_relative_targets(kinematics):
+    x0 = kinematics.tips(Q_PAPER).x0
+    r0 = virtual_frame(x0).r
+    t = Targets.relative(x0.mean(0), r0, offset=(0, 0.003, 0.003), axis=(0, 0, 1), deg=1.0)
+    np.testing.assert_allclose(t.x_d, x0.mean(0) + [0, 0.003, 0.003])
+    np.testing.assert_allclose(t.r_d, rotation_about((0, 0, 1), 1.0) @ r0)
+    assert np.degrees(np.arccos((np.trace(t.r_d @ r0.T) - 1) / 2)) == pytest.approx(1.0)
