@@ -17,6 +17,68 @@ def _bench(args: argparse.Namespace) -> int:
     return 0
 
 
+class ProgressBar:
+    """A one-line progress bar on stderr (only when stderr is a terminal or forced)."""
+
+    def __init__(self, label: str, enabled: bool) -> None:
+        self.label, self.enabled, self.shown = label, enabled, -1
+
+    def __call__(self, fraction: float) -> None:
+        pct = int(min(max(fraction, 0.0), 1.0) * 100)
+        if self.enabled and pct != self.shown:
+            self.shown = pct
+            bar = "#" * (pct // 4)
+            print(f"\r{self.label} [{bar:<25}] {pct:3d}%", end="", file=sys.stderr, flush=True)
+
+    def close(self) -> None:
+        if self.enabled:
+            print(file=sys.stderr)
+
+
+def make_backend(name: str, dt: float | None, control_every: int):
+    if name == "mujoco":
+        from sim.mujoco_backend import DEFAULT_DT, MujocoBackend
+
+        return MujocoBackend(dt=dt or DEFAULT_DT, control_every=control_every)
+    raise BlindgraspError(f"backend '{name}' is not available yet (choose: mujoco)")
+
+
+def _positive(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+    if not (value > 0 and value < float("inf")):
+        raise argparse.ArgumentTypeError(f"expected a positive finite number, got {text!r}")
+    return value
+
+
+def _run(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from sim.run import run_scenario, write_outputs
+    from sim.scenario import load_scenario
+
+    scenario = load_scenario(args.scenario)
+    backend = make_backend(args.backend, args.dt, args.control_every)
+    bar = ProgressBar(f"{scenario.name} on {args.backend}", sys.stderr.isatty() or args.progress)
+    result = run_scenario(scenario, backend, duration=args.duration, progress=bar)
+    bar.close()
+    written = write_outputs(result, Path(args.out), figures=not args.no_figures)
+    s = result.summary
+    print(f"{scenario.name} on {args.backend}: {s['sim_time_s']:.3f} s simulated in {s['wall_time_s']:.2f} s "
+          f"(real-time factor {s['real_time_factor']:.1f}); wrote {len(written)} files to {args.out}")  # fmt: skip
+    print(f"  |x_M - x_d| = {s['final_position_error_m'] * 1e3:.3f} mm, attitude error {s['final_attitude_error']:.2e}, "
+          f"min grasp force {s['min_grasp_force_N']:.3f} N, |x - x_M| = {s['mismatch_position_m'] * 1e3:.2f} mm, "
+          f"true-vs-virtual angle {s['mismatch_angle_deg']:.2f} deg, max slip {s['max_slip_m'] * 1e3:.3f} mm")  # fmt: skip
+    if s["detached"]:
+        print("  warning: a finger detached (f_j <= 0 after the first 50 ms)", file=sys.stderr)
+    if result.error:
+        print(f"blindgrasp: run diverged: {result.error} (data up to that point written)", file=sys.stderr)
+        return 3
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="blindgrasp", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
@@ -25,6 +87,17 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--json", action="store_true", help="print one JSON object")
     bench.add_argument("--quick", action="store_true", help="fewer repetitions (noisier)")
     bench.set_defaults(func=_bench)
+
+    run = sub.add_parser("run", help="run a scenario headless and write data, summary and figures")
+    run.add_argument("--scenario", default="paper-steps", help="a name in assets/scenarios/ or a .toml path")
+    run.add_argument("--backend", default="mujoco", choices=["mujoco", "paper"])
+    run.add_argument("--out", required=True, help="output folder")
+    run.add_argument("--duration", type=_positive, help="override the scenario's duration [s]")
+    run.add_argument("--dt", type=_positive, help="physics time step [s] (backend default if omitted)")
+    run.add_argument("--control-every", type=int, default=1, help="run the controller every N physics steps")
+    run.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
+    run.add_argument("--progress", action="store_true", help="show the progress bar even without a terminal")
+    run.set_defaults(func=_run)
     return parser
 
 

@@ -1,0 +1,220 @@
+"""MuJoCo backend: the hand and the object in MuJoCo, driven by the blind controller.
+
+The soft fingertip (9). MuJoCo's contact is a mass-normalised spring: with impedance d, the
+direct solref (-K, -B) and A the diagonal of the inverse inertia seen along the contact normal
+(MuJoCo's efc_diagA), a contact at penetration r and approach speed v carries
+    f = (K r + B v) / ((1 - d) A)  at rest, and  f = (K r + B v) / A - d a_0 / A  in motion,
+a_0 being the acceleration the other forces give along the normal (engine_core_constraint.c:
+k = K / d^2, b = B / d, a_ref = -b v - k d r, R = (1 - d) A / d). With a constant impedance
+d = D_IMP and, at every controller tick, for each fingertip pair
+    K = k_f r (1 - D_IMP) A,      B = b_f (1 - D_IMP) A,
+    b_f = 1000 pi (2 r_j r - r^2) / (2 r_j)
+the normal force is f = k_f r^2 + b_f v, eq. (9), wherever the hand is: the calibration follows
+A as the posture changes instead of holding only near the posture it was made at. A small
+D_IMP keeps MuJoCo's response to other forces close to that of a plain spring.
+Tangentially the contact is frictional (condim 3, elliptic cone) with MuJoCo's noslip solver
+enforcing no slip inside the cone; the cone comes from this same normal force.
+The joint damping -C q_dot of (16) is realised as MuJoCo joint damping, which the implicitfast
+integrator treats implicitly (the stiffest mode of the hand); the controller still reports it in u_s.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import mujoco
+import numpy as np
+
+from control.gains import Gains, Terms
+from control.kinematics import FINGERS, NQ, TIP_GEOMS, TIP_SITES
+from control.law import ControlOutput, controller_potential
+from control.paths import HAND_XML
+from sim.backend import Backend, SimulationDiverged, Snapshot, face_geometry
+
+K_F = 3.0e4  # N/m^2, the fingertip stiffness of (9) (Table I)
+B_F_SCALE = 1000.0 * np.pi  # N s/m^3: b_f = 1000 pi (2 r dr - dr^2) / (2 r)
+# Constant contact impedance (solimp dmin = dmax). Small keeps the normal response close to a
+# plain spring's; below ~0.05 the soft friction of MuJoCo's main solve gives the noslip pass
+# more than it can correct and the tips creep (measured: 10 mm/s at 0.02, < 1 um/s at 0.05-0.9).
+D_IMP = 0.1
+DEFAULT_DT = 2.5e-4  # s: the contact damping b_f A ~ 3.3e3 1/s is explicit: dt < 6e-4 s
+
+
+class MujocoBackend(Backend):
+    """The hand + object of assets/hand.xml in MuJoCo.
+
+    dt: physics step [s]. control_every: the controller runs every this many physics steps and
+    its torque is held in between (joint damping is applied at the physics rate, implicitly).
+    """
+
+    name = "mujoco"
+
+    def __init__(
+        self,
+        mjcf: Path | str = HAND_XML,
+        dt: float = DEFAULT_DT,
+        control_every: int = 1,
+        gains: Gains | None = None,
+        terms: Terms | None = None,
+    ) -> None:
+        super().__init__(gains, terms)
+        self.model = mujoco.MjModel.from_xml_path(str(mjcf))
+        self.model.opt.timestep = dt
+        self.data = mujoco.MjData(self.model)
+        self.dt = dt
+        self.control_every = max(1, int(control_every))
+        m = self.model
+        self._tip_geoms = np.array([m.geom(g).id for g in TIP_GEOMS])
+        self._tip_sites = np.array([m.site(s).id for s in TIP_SITES])
+        self._pairs = np.array([m.pair(f"contact_{f}").id for f in FINGERS])
+        self._obj_body = m.body("object").id
+        self._obj_qpos = m.jnt_qposadr[m.body_jntadr[self._obj_body]]
+        self._obj_qvel = m.jnt_dofadr[m.body_jntadr[self._obj_body]]
+        self._half_size = m.geom("object_geom").size.copy()
+        self.radii = self.controller.radii
+        for p in self._pairs:
+            m.pair_solimp[p] = (D_IMP, D_IMP, 0.001, 0.5, 1.0)
+        self.last_output: ControlOutput | None = None
+        self._steps = 0
+        self._slip = np.zeros(3)
+        self._slip_t = 0.0
+        self.reset()
+
+    # -- state -----------------------------------------------------------------------------
+    @property
+    def time(self) -> float:
+        return float(self.data.time)
+
+    @property
+    def steps(self) -> int:
+        return self._steps
+
+    def reset(self, keyframe: str = "paper") -> None:
+        mujoco.mj_resetDataKeyframe(self.model, self.data, self.model.key(keyframe).id)
+        self._apply_damping()
+        mujoco.mj_forward(self.model, self.data)
+        self._init_grasp_frame(self.data.qpos[:NQ].copy())
+        self._steps = 0
+        self._slip[:] = 0.0
+        self._slip_t = 0.0
+        self._update_contact_law()
+        mujoco.mj_forward(self.model, self.data)
+        self._control()
+
+    def set_gains(self, gains: Gains) -> None:
+        super().set_gains(gains)
+        self._apply_damping()
+
+    def set_terms(self, terms: Terms) -> None:
+        super().set_terms(terms)
+        self._apply_damping()
+
+    def set_gravity(self, on: bool) -> None:
+        self.model.opt.gravity[:] = (0.0, 0.0, -9.81) if on else (0.0, 0.0, 0.0)
+
+    def _apply_damping(self) -> None:
+        # -C q_dot is part of u_s: on when u_s is on, integrated implicitly by MuJoCo.
+        self.model.dof_damping[:NQ] = self.gains.joint_damping if self.terms.u_s else 0.0
+
+    # -- stepping ----------------------------------------------------------------------------
+    def _control(self) -> None:
+        d = self.data
+        q, qd = d.qpos[:NQ].copy(), d.qvel[:NQ].copy()
+        out = self.controller(q, qd, self.gains, self.targets, self.terms)
+        self.last_output = out
+        # MuJoCo applies the damping part itself (dof_damping): send the rest.
+        d.ctrl[:] = out.u + self.model.dof_damping[:NQ] * qd
+
+    def _update_contact_law(self) -> None:
+        """Set each pair's direct solref from its penetration and efc_diagA (module docstring)."""
+        m, d = self.model, self.data
+        for i in range(d.ncon):
+            con = d.contact[i]
+            finger = np.flatnonzero(self._tip_geoms == con.geom1)
+            if finger.size == 0 or con.efc_address < 0:
+                continue
+            j = finger[0]
+            r = min(max(-con.dist, 0.0), self.radii[j])
+            scale = (1.0 - D_IMP) * d.efc_diagA[con.efc_address]
+            b_f = B_F_SCALE * (2.0 * self.radii[j] * r - r * r) / (2.0 * self.radii[j])
+            m.pair_solref[self._pairs[j]] = (-K_F * r * scale, -b_f * scale)
+
+    def step(self, n: int = 1) -> None:
+        m, d = self.model, self.data
+        for _ in range(n):
+            mujoco.mj_step(m, d)
+            self._steps += 1
+            if self._steps % self.control_every == 0:
+                self._check()
+                self._update_contact_law()
+                self._control()
+
+    def _check(self) -> None:
+        d = self.data
+        if not (np.all(np.isfinite(d.qpos)) and np.all(np.isfinite(d.qvel))):
+            raise SimulationDiverged(f"t = {d.time:.4f} s: the state is not finite (NaN/Inf)")
+        if d.warning[mujoco.mjtWarning.mjWARN_BADQACC].number > 0:
+            raise SimulationDiverged(f"t = {d.time:.4f} s: MuJoCo reports an unstable acceleration")
+        x = d.qpos[self._obj_qpos : self._obj_qpos + 3]
+        R = d.xmat[self._obj_body].reshape(3, 3)
+        dr, _, _ = face_geometry(d.site_xpos[self._tip_sites], x, R, self.radii, self._half_size)
+        through = np.flatnonzero(dr >= self.radii)
+        if through.size:
+            raise SimulationDiverged(
+                f"t = {d.time:.4f} s: the {FINGERS[through[0]]} fingertip went through the object "
+                f"(Delta r = {dr[through[0]] * 1e3:.1f} mm >= r = {self.radii[through[0]] * 1e3:.0f} mm)"
+            )
+
+    # -- observation ---------------------------------------------------------------------------
+    def _contact_forces(self) -> tuple[np.ndarray, np.ndarray]:
+        """MuJoCo's normal force of each fingertip pair [N] and whether it is in contact."""
+        d = self.data
+        f = np.zeros(3)
+        active = np.zeros(3, dtype=bool)
+        for i in range(d.ncon):
+            con = d.contact[i]
+            finger = np.flatnonzero(self._tip_geoms == con.geom1)
+            if finger.size and con.efc_address >= 0:
+                f[finger[0]] += d.efc_force[con.efc_address]  # elliptic cone: row 0 is the normal
+                active[finger[0]] = True
+        return f, active
+
+    def _accumulate_slip(self) -> None:
+        """Integrate each contact's tangential slip speed (MuJoCo's friction-row velocities)."""
+        d = self.data
+        dt = d.time - self._slip_t
+        for i in range(d.ncon):
+            con = d.contact[i]
+            finger = np.flatnonzero(self._tip_geoms == con.geom1)
+            if finger.size and con.efc_address >= 0:
+                tangential = d.efc_vel[con.efc_address + 1 : con.efc_address + 3]
+                self._slip[finger[0]] += np.sqrt(tangential @ tangential) * dt
+        self._slip_t = d.time
+
+    def snapshot(self) -> Snapshot:
+        m, d = self.model, self.data
+        out = self.last_output
+        x = d.qpos[self._obj_qpos : self._obj_qpos + 3].copy()
+        R = d.xmat[self._obj_body].reshape(3, 3).copy()
+        x0 = d.site_xpos[self._tip_sites].copy()
+        dr, normals, points = face_geometry(x0, x, R, self.radii, self._half_size)
+        f, active = self._contact_forces()
+        self._accumulate_slip()
+        obj_vel = np.zeros(6)
+        mujoco.mj_objectVelocity(m, d, mujoco.mjtObj.mjOBJ_BODY, self._obj_body, obj_vel, 0)
+        kinetic = 0.5 * d.qvel @ self._mass_times(d.qvel)
+        elastic = float(np.sum(K_F * np.clip(dr, 0.0, None) ** 3 / 3.0))
+        potential = controller_potential(out.x0, self.gains, self.targets, self.radii, self.terms)
+        return Snapshot(
+            t=float(d.time), q=d.qpos[:NQ].copy(), qd=d.qvel[:NQ].copy(), u=out.u.copy(),
+            u_terms=np.stack([out.u_s, out.u_x, out.u_r]), tip_forces=out.forces.copy(), x0=x0,
+            x_m=out.x_m.copy(), r_virtual=out.r_virtual.copy(), x_d=self.targets.x_d.copy(),
+            r_d=self.targets.r_d.copy(), x=x, R=R, v=obj_vel[3:].copy(), omega=obj_vel[:3].copy(),
+            f=f, dr=dr, contact_point=points, contact_normal=normals, in_contact=active,
+            slip=self._slip.copy(), energy=float(kinetic + elastic + potential), constraint_residual=None,
+        )  # fmt: skip
+
+    def _mass_times(self, v: np.ndarray) -> np.ndarray:
+        out = np.zeros(self.model.nv)
+        mujoco.mj_mulM(self.model, self.data, out, v)
+        return out

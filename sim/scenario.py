@@ -1,0 +1,190 @@
+"""Scenario files (assets/scenarios/*.toml): loading, validation and the set-point timeline.
+
+    name = "paper-steps"
+    keyframe = "paper"          # initial posture from assets/hand.xml
+    duration = 6.0              # s
+    gravity = false
+    [gains]                     # optional overrides of Table I: f_d, K_px, K_vx, K_X, K_Y, C_i, C_m, C_t
+    [[setpoint]]                # holds from t until the next setpoint; each states its whole target
+    t = 0.0
+    x_offset = [0.0, 0.0, 0.0]  # m, from x_M(0); or x = [..] for an absolute point
+    rotation_axis = [0.0, 0.0, 1.0]   # R~_d = Rot(axis, deg) . R~(0); both optional (identity)
+    rotation_deg = 0.0
+
+Every field is checked; an error names the file, the field and what was expected.
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from control.errors import ConfigError
+from control.gains import GAIN_SIZES, Gains, Targets, rotation_about
+from control.paths import SCENARIOS
+
+TOP_KEYS = {"name", "keyframe", "duration", "gravity", "gains", "setpoint"}
+SETPOINT_KEYS = {"t", "x_offset", "x", "rotation_axis", "rotation_deg"}
+MAX_DURATION = 3600.0  # s
+MAX_OFFSET = 0.05  # m: beyond this no grasp of this hand can follow (the object is 35 mm)
+MAX_ROTATION_DEG = 90.0
+
+
+class ScenarioError(ConfigError):
+    """A scenario file is missing or wrong; the message names the file and the field."""
+
+
+@dataclass(frozen=True)
+class Setpoint:
+    t: float
+    x_offset: np.ndarray | None = None  # relative to x_M(0)
+    x: np.ndarray | None = None  # absolute
+    rotation_axis: np.ndarray = field(default_factory=lambda: np.array([0.0, 0.0, 1.0]))
+    rotation_deg: float = 0.0
+
+    def targets(self, x_m0: np.ndarray, r_virtual0: np.ndarray) -> Targets:
+        """x_d and R~_d = Rot(axis, deg) . R~(0) of this set-point, for the grasp frame given."""
+        x_d = self.x if self.x is not None else x_m0 + (self.x_offset if self.x_offset is not None else 0.0)
+        return Targets(x_d, rotation_about(self.rotation_axis, self.rotation_deg) @ r_virtual0)
+
+
+@dataclass(frozen=True)
+class Scenario:
+    name: str
+    keyframe: str
+    duration: float
+    gravity: bool
+    gains: Gains
+    setpoints: tuple[Setpoint, ...]
+    source: str = "<memory>"
+
+    def setpoint_at(self, t: float) -> Setpoint | None:
+        """The set-point in force at time t (None before the first: hold the grasp frame)."""
+        current = None
+        for sp in self.setpoints:
+            if sp.t <= t + 1e-12:
+                current = sp
+        return current
+
+
+def _fail(src: str, fieldname: str, expected: str, got=None) -> ScenarioError:
+    shown = "" if got is None else f", got {got!r}"
+    return ScenarioError(f"{src}: field '{fieldname}': expected {expected}{shown}")
+
+
+def _number(src, name, value, lo=-math.inf, hi=math.inf, lo_open=False) -> float:
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        raise _fail(src, name, "a number", value)
+    value = float(value)
+    if not math.isfinite(value) or value < lo or value > hi or (lo_open and value == lo):
+        bound = f"({lo:g}, {hi:g}]" if lo_open else f"[{lo:g}, {hi:g}]"
+        raise _fail(src, name, f"a finite number in {bound}", value)
+    return value
+
+
+def _vector(src, name, value, n=3, bound=math.inf) -> np.ndarray:
+    if not isinstance(value, list) or len(value) != n:
+        raise _fail(src, name, f"a list of {n} numbers", value)
+    return np.array([_number(src, f"{name}[{i}]", v, -bound, bound) for i, v in enumerate(value)])
+
+
+def _gains(src: str, table) -> Gains:
+    if not isinstance(table, dict):
+        raise _fail(src, "gains", "a table [gains]", table)
+    changes = {}
+    for key, value in table.items():
+        if key not in GAIN_SIZES:
+            raise _fail(src, f"gains.{key}", f"one of {', '.join(GAIN_SIZES)}", key)
+        n = GAIN_SIZES[key]
+        if n == 1:
+            changes[key] = _number(src, f"gains.{key}", value)
+        elif isinstance(value, list):
+            changes[key] = _vector(src, f"gains.{key}", value, n)
+        else:
+            changes[key] = np.full(n, _number(src, f"gains.{key}", value))
+    try:
+        return Gains(**changes)
+    except ConfigError as exc:
+        raise ScenarioError(f"{src}: {exc}") from None
+
+
+def _setpoint(src: str, k: int, table) -> Setpoint:
+    where = f"setpoint[{k}]"
+    if not isinstance(table, dict):
+        raise _fail(src, where, "a table [[setpoint]]", table)
+    unknown = set(table) - SETPOINT_KEYS
+    if unknown:
+        raise _fail(src, f"{where}.{sorted(unknown)[0]}", f"one of {', '.join(sorted(SETPOINT_KEYS))}")
+    if "t" not in table:
+        raise _fail(src, f"{where}.t", "a time in s (required)")
+    if "x" in table and "x_offset" in table:
+        raise _fail(src, where, "either x_offset or x, not both")
+    axis = np.array([0.0, 0.0, 1.0])
+    if "rotation_axis" in table:
+        axis = _vector(src, f"{where}.rotation_axis", table["rotation_axis"])
+        if np.linalg.norm(axis) < 1e-12:
+            raise _fail(src, f"{where}.rotation_axis", "a non-zero axis", table["rotation_axis"])
+    return Setpoint(
+        t=_number(src, f"{where}.t", table["t"], 0.0, MAX_DURATION),
+        x_offset=_vector(src, f"{where}.x_offset", table["x_offset"], bound=MAX_OFFSET) if "x_offset" in table else None,
+        x=_vector(src, f"{where}.x", table["x"], bound=1.0) if "x" in table else None,
+        rotation_axis=axis,
+        rotation_deg=_number(src, f"{where}.rotation_deg", table.get("rotation_deg", 0.0), -MAX_ROTATION_DEG,
+                             MAX_ROTATION_DEG),
+    )  # fmt: skip
+
+
+def parse_scenario(data: dict, src: str = "<memory>") -> Scenario:
+    unknown = set(data) - TOP_KEYS
+    if unknown:
+        raise _fail(src, sorted(unknown)[0], f"one of {', '.join(sorted(TOP_KEYS))}")
+    name = data.get("name")
+    if not isinstance(name, str) or not name:
+        raise _fail(src, "name", "a non-empty string", name)
+    keyframe = data.get("keyframe", "paper")
+    if not isinstance(keyframe, str):
+        raise _fail(src, "keyframe", "the name of a keyframe in assets/hand.xml", keyframe)
+    if "duration" not in data:
+        raise _fail(src, "duration", "a duration in s (required)")
+    duration = _number(src, "duration", data["duration"], 0.0, MAX_DURATION, lo_open=True)
+    gravity = data.get("gravity", False)
+    if not isinstance(gravity, bool):
+        raise _fail(src, "gravity", "true or false", gravity)
+    gains = _gains(src, data["gains"]) if "gains" in data else Gains()
+    raw = data.get("setpoint", [])
+    if not isinstance(raw, list):
+        raise _fail(src, "setpoint", "an array of tables [[setpoint]]", raw)
+    setpoints = tuple(_setpoint(src, k, sp) for k, sp in enumerate(raw))
+    for k in range(1, len(setpoints)):
+        if setpoints[k].t <= setpoints[k - 1].t:
+            raise _fail(src, f"setpoint[{k}].t", f"a time after setpoint[{k - 1}].t = {setpoints[k - 1].t:g}",
+                        setpoints[k].t)  # fmt: skip
+    return Scenario(name, keyframe, duration, gravity, gains, setpoints, src)
+
+
+def resolve_scenario_path(name_or_path: str | Path) -> Path:
+    """A path as given, else assets/scenarios/NAME.toml."""
+    path = Path(name_or_path)
+    if path.suffix == ".toml" or path.exists() or "/" in str(name_or_path):
+        return path
+    return SCENARIOS / f"{name_or_path}.toml"
+
+
+def available_scenarios() -> list[str]:
+    return sorted(p.stem for p in SCENARIOS.glob("*.toml"))
+
+
+def load_scenario(name_or_path: str | Path) -> Scenario:
+    path = resolve_scenario_path(name_or_path)
+    if not path.is_file():
+        known = ", ".join(available_scenarios())
+        raise ScenarioError(f"{path}: no such scenario file (known scenarios: {known})")
+    try:
+        data = tomllib.loads(path.read_text(encoding="utf-8"))
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+        raise ScenarioError(f"{path}: not valid TOML: {exc}") from None
+    return parse_scenario(data, str(path))
