@@ -68,9 +68,11 @@ def _run(args: argparse.Namespace) -> int:
     s = result.summary
     print(f"{scenario.name} on {args.backend}: {s['sim_time_s']:.3f} s simulated in {s['wall_time_s']:.2f} s "
           f"(real-time factor {s['real_time_factor']:.1f}); wrote {len(written)} files to {args.out}")  # fmt: skip
-    print(f"  |x_M - x_d| = {s['final_position_error_m'] * 1e3:.3f} mm, attitude error {s['final_attitude_error']:.2e}, "
-          f"min grasp force {s['min_grasp_force_N']:.3f} N, |x - x_M| = {s['mismatch_position_m'] * 1e3:.2f} mm, "
-          f"true-vs-virtual angle {s['mismatch_angle_deg']:.2f} deg, max slip {s['max_slip_m'] * 1e3:.3f} mm")  # fmt: skip
+    print(f"  |x_M - x_d| = {s['final_position_error_m'] * 1e3:.3f} mm, "
+          f"attitude error {s['final_attitude_error']:.2e}, min grasp force {s['min_grasp_force_N']:.3f} N, "
+          f"|x - x_M| = {s['mismatch_position_m'] * 1e3:.2f} mm, "
+          f"true-vs-virtual angle {s['mismatch_angle_deg']:.2f} deg, "
+          f"max slip {s['max_slip_m'] * 1e3:.3f} mm")  # fmt: skip
     if s["detached"]:
         print("  warning: a finger detached (f_j <= 0 after the first 50 ms)", file=sys.stderr)
     if result.error:

@@ -24,10 +24,11 @@ from pathlib import Path
 
 import mujoco
 import numpy as np
+from numba import njit
 
 from control.gains import Gains, Terms
 from control.kinematics import FINGERS, NQ, TIP_GEOMS, TIP_SITES
-from control.law import ControlOutput, controller_potential
+from control.law import ControlOutput, output_potential
 from control.paths import HAND_XML
 from sim.backend import Backend, SimulationDiverged, Snapshot, face_geometry
 
@@ -38,6 +39,28 @@ B_F_SCALE = 1000.0 * np.pi  # N s/m^3: b_f = 1000 pi (2 r dr - dr^2) / (2 r)
 # more than it can correct and the tips creep (measured: 10 mm/s at 0.02, < 1 um/s at 0.05-0.9).
 D_IMP = 0.1
 DEFAULT_DT = 2.5e-4  # s: the contact damping b_f A ~ 3.3e3 1/s is explicit: dt < 6e-4 s
+
+
+@njit(cache=True)
+def contact_law_solref(dist, geom1, efc_address, diag_a, finger_of_geom, radii, pair_of_finger, pair_solref):
+    """Write each fingertip pair's direct solref (-K, -B) in place (module docstring):
+    K = k_f r (1 - D_IMP) A, B = b_f(r) (1 - D_IMP) A, r the penetration, A MuJoCo's efc_diagA."""
+    for i in range(dist.shape[0]):
+        j = finger_of_geom[geom1[i]]
+        if j < 0 or efc_address[i] < 0:
+            continue
+        r = min(max(-dist[i], 0.0), radii[j])
+        scale = (1.0 - D_IMP) * diag_a[efc_address[i]]
+        b_f = B_F_SCALE * (2.0 * radii[j] * r - r * r) / (2.0 * radii[j])
+        pair_solref[pair_of_finger[j], 0] = -K_F * r * scale
+        pair_solref[pair_of_finger[j], 1] = -b_f * scale
+
+
+_BAD_STATE_WARNINGS = (
+    (mujoco.mjtWarning.mjWARN_BADQPOS, "position (NaN/Inf)"),
+    (mujoco.mjtWarning.mjWARN_BADQVEL, "velocity (NaN/Inf)"),
+    (mujoco.mjtWarning.mjWARN_BADQACC, "acceleration (unstable)"),
+)
 
 
 class MujocoBackend(Backend):
@@ -72,6 +95,8 @@ class MujocoBackend(Backend):
         self._obj_qvel = m.jnt_dofadr[m.body_jntadr[self._obj_body]]
         self._half_size = m.geom("object_geom").size.copy()
         self.radii = self.controller.radii
+        self._finger_of_geom = np.full(m.ngeom, -1, dtype=np.int64)
+        self._finger_of_geom[self._tip_geoms] = np.arange(3)
         for p in self._pairs:
             m.pair_solimp[p] = (D_IMP, D_IMP, 0.001, 0.5, 1.0)
         self.last_output: ControlOutput | None = None
@@ -119,51 +144,50 @@ class MujocoBackend(Backend):
     # -- stepping ----------------------------------------------------------------------------
     def _control(self) -> None:
         d = self.data
-        q, qd = d.qpos[:NQ].copy(), d.qvel[:NQ].copy()
-        out = self.controller(q, qd, self.gains, self.targets, self.terms)
+        qd = d.qvel[:NQ]
+        out = self.controller(d.qpos[:NQ], qd, self.gains, self.targets, self.terms)
         self.last_output = out
         # MuJoCo applies the damping part itself (dof_damping): send the rest.
         d.ctrl[:] = out.u + self.model.dof_damping[:NQ] * qd
 
     def _update_contact_law(self) -> None:
         """Set each pair's direct solref from its penetration and efc_diagA (module docstring)."""
-        m, d = self.model, self.data
-        for i in range(d.ncon):
-            con = d.contact[i]
-            finger = np.flatnonzero(self._tip_geoms == con.geom1)
-            if finger.size == 0 or con.efc_address < 0:
-                continue
-            j = finger[0]
-            r = min(max(-con.dist, 0.0), self.radii[j])
-            scale = (1.0 - D_IMP) * d.efc_diagA[con.efc_address]
-            b_f = B_F_SCALE * (2.0 * self.radii[j] * r - r * r) / (2.0 * self.radii[j])
-            m.pair_solref[self._pairs[j]] = (-K_F * r * scale, -b_f * scale)
+        d = self.data
+        if d.ncon:
+            con = d.contact
+            contact_law_solref(con.dist, con.geom1, con.efc_address, d.efc_diagA, self._finger_of_geom,
+                               self.radii, self._pairs, self.model.pair_solref)  # fmt: skip
 
     def step(self, n: int = 1) -> None:
+        """n physics steps; the state is checked once at the end (SimulationDiverged)."""
         m, d = self.model, self.data
+        every = self.control_every
         for _ in range(n):
             mujoco.mj_step(m, d)
             self._steps += 1
-            if self._steps % self.control_every == 0:
-                self._check()
+            if self._steps % every == 0:
                 self._update_contact_law()
                 self._control()
+        self._check()
 
     def _check(self) -> None:
         d = self.data
-        if not (np.all(np.isfinite(d.qpos)) and np.all(np.isfinite(d.qvel))):
+        if not (np.isfinite(d.qpos).all() and np.isfinite(d.qvel).all()):
             raise SimulationDiverged(f"t = {d.time:.4f} s: the state is not finite (NaN/Inf)")
-        if d.warning[mujoco.mjtWarning.mjWARN_BADQACC].number > 0:
-            raise SimulationDiverged(f"t = {d.time:.4f} s: MuJoCo reports an unstable acceleration")
-        x = d.qpos[self._obj_qpos : self._obj_qpos + 3]
-        R = d.xmat[self._obj_body].reshape(3, 3)
-        dr, _, _ = face_geometry(d.site_xpos[self._tip_sites], x, R, self.radii, self._half_size)
-        through = np.flatnonzero(dr >= self.radii)
-        if through.size:
-            raise SimulationDiverged(
-                f"t = {d.time:.4f} s: the {FINGERS[through[0]]} fingertip went through the object "
-                f"(Delta r = {dr[through[0]] * 1e3:.1f} mm >= r = {self.radii[through[0]] * 1e3:.0f} mm)"
-            )
+        # MuJoCo resets the state by itself after a bad qpos/qvel/qacc: catch that, never hide it.
+        for warning, what in _BAD_STATE_WARNINGS:
+            if d.warning[warning].number > 0:
+                raise SimulationDiverged(f"t = {d.time:.4f} s: MuJoCo found a bad {what} and reset")
+        if d.ncon:
+            fingers = self._finger_of_geom[d.contact.geom1]
+            depth = -d.contact.dist
+            through = np.flatnonzero((fingers >= 0) & (depth >= self.radii[fingers]))
+            if through.size:
+                j = fingers[through[0]]
+                raise SimulationDiverged(
+                    f"t = {d.time:.4f} s: the {FINGERS[j]} fingertip went through the object "
+                    f"(Delta r = {depth[through[0]] * 1e3:.1f} mm >= r = {self.radii[j] * 1e3:.0f} mm)"
+                )
 
     # -- observation ---------------------------------------------------------------------------
     def _contact_forces(self) -> tuple[np.ndarray, np.ndarray]:
@@ -171,12 +195,12 @@ class MujocoBackend(Backend):
         d = self.data
         f = np.zeros(3)
         active = np.zeros(3, dtype=bool)
-        for i in range(d.ncon):
-            con = d.contact[i]
-            finger = np.flatnonzero(self._tip_geoms == con.geom1)
-            if finger.size and con.efc_address >= 0:
-                f[finger[0]] += d.efc_force[con.efc_address]  # elliptic cone: row 0 is the normal
-                active[finger[0]] = True
+        if d.ncon:
+            fingers = self._finger_of_geom[d.contact.geom1]
+            rows = d.contact.efc_address
+            ok = (fingers >= 0) & (rows >= 0)
+            f[fingers[ok]] = d.efc_force[rows[ok]]  # elliptic cone: the first row is the normal
+            active[fingers[ok]] = True
         return f, active
 
     def _accumulate_slip(self) -> None:
@@ -204,7 +228,7 @@ class MujocoBackend(Backend):
         mujoco.mj_objectVelocity(m, d, mujoco.mjtObj.mjOBJ_BODY, self._obj_body, obj_vel, 0)
         kinetic = 0.5 * d.qvel @ self._mass_times(d.qvel)
         elastic = float(np.sum(K_F * np.clip(dr, 0.0, None) ** 3 / 3.0))
-        potential = controller_potential(out.x0, self.gains, self.targets, self.radii, self.terms)
+        potential = output_potential(out, self.gains, self.targets, self.radii, self.terms)
         return Snapshot(
             t=float(d.time), q=d.qpos[:NQ].copy(), qd=d.qvel[:NQ].copy(), u=out.u.copy(),
             u_terms=np.stack([out.u_s, out.u_x, out.u_r]), tip_forces=out.forces.copy(), x0=x0,

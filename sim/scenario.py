@@ -130,7 +130,8 @@ def _setpoint(src: str, k: int, table) -> Setpoint:
             raise _fail(src, f"{where}.rotation_axis", "a non-zero axis", table["rotation_axis"])
     return Setpoint(
         t=_number(src, f"{where}.t", table["t"], 0.0, MAX_DURATION),
-        x_offset=_vector(src, f"{where}.x_offset", table["x_offset"], bound=MAX_OFFSET) if "x_offset" in table else None,
+        x_offset=(_vector(src, f"{where}.x_offset", table["x_offset"], bound=MAX_OFFSET)
+                  if "x_offset" in table else None),
         x=_vector(src, f"{where}.x", table["x"], bound=1.0) if "x" in table else None,
         rotation_axis=axis,
         rotation_deg=_number(src, f"{where}.rotation_deg", table.get("rotation_deg", 0.0), -MAX_ROTATION_DEG,

@@ -1,0 +1,134 @@
+"""The MuJoCo backend: the soft-fingertip law (squeeze test), the damping realisation, the CLI run."""
+
+import json
+
+import mujoco
+import numpy as np
+import pytest
+
+from app.cli import main
+from control import Gains, Terms
+from sim.backend import SimulationDiverged
+from sim.mujoco_backend import K_F, MujocoBackend
+from sim.run import TRAJECTORY, run_scenario
+from sim.scenario import load_scenario
+from sim.squeeze import plot_squeeze, relative_error, squeeze_curve
+
+SUMMARY_KEYS = {
+    "scenario", "backend", "sim_time_s", "wall_time_s", "real_time_factor", "steps", "final_position_error_m",
+    "final_attitude_error", "min_grasp_force_N", "detached", "final_joint_speed_rad_s", "final_object_speed_m_s",
+    "mismatch_position_m", "mismatch_angle_deg", "max_slip_m", "max_constraint_residual",
+}  # fmt: skip
+
+
+def test_squeeze_follows_eq9_within_25_percent(tmp_path):
+    curve = squeeze_curve()
+    in_range = (curve[:, 3] >= 0.2) & (curve[:, 3] <= 2.0)
+    assert in_range.sum() >= 12  # the sweep covers the range for all three fingers
+    err = relative_error(curve[in_range])
+    assert np.abs(err).max() < 0.25, f"worst deviation from k_f dr^2: {err[np.abs(err).argmax()]:+.1%}"
+    assert plot_squeeze({"paper posture": curve}, tmp_path / "squeeze.png").stat().st_size > 10_000
+
+
+def test_damping_realised_by_mujoco_equals_the_controllers_torque():
+    """MuJoCo applies -C q_dot as joint damping; actuator + damper forces equal the controller's u."""
+    backend = MujocoBackend()
+    backend.step(400)  # moving: q_dot != 0
+    d = backend.data
+    mujoco.mj_forward(backend.model, d)
+    out = backend.last_output
+    assert np.abs(d.qvel[:13]).max() > 1e-3
+    applied = d.qfrc_actuator[:13] + d.qfrc_damper[:13]
+    np.testing.assert_allclose(applied, out.u, atol=1e-12)
+    np.testing.assert_allclose(d.qfrc_damper[:13], -Gains().joint_damping * d.qvel[:13], atol=1e-15)
+    backend.set_terms(Terms(u_s=False))  # the damping belongs to u_s: off with it
+    assert np.all(backend.model.dof_damping[:13] == 0.0)
+
+
+def test_initial_forces_and_truth():
+    backend = MujocoBackend()
+    snap = backend.snapshot()
+    np.testing.assert_allclose(snap.dr, [5.25e-3, 2.82e-3, 0.19e-3], atol=0.05e-3)
+    np.testing.assert_allclose(snap.x, [0.005, 0.025, 0.085])
+    assert snap.f[0] > 0.3 and snap.f[1] > 0.1 and np.all(snap.in_contact)
+    backend.step(round(0.3 / backend.dt))  # held at the grasp frame: quasi-static, eq. (9) holds
+    snap = backend.snapshot()
+    np.testing.assert_allclose(snap.f, K_F * snap.dr**2, rtol=0.15)
+    assert snap.constraint_residual is None
+
+
+def test_nan_state_is_reported():
+    backend = MujocoBackend()
+    backend.data.qvel[3] = np.nan
+    with pytest.raises(SimulationDiverged, match="velocity"):
+        backend.step(1)
+
+
+def test_short_run_writes_every_file(tmp_path):
+    out = tmp_path / "run"
+    assert main(["run", "--scenario", "paper-steps", "--duration", "0.2", "--out", str(out)]) == 0
+    with np.load(out / "trajectory.npz") as npz:
+        assert set(npz.files) == set(TRAJECTORY)
+        n = npz["t"].shape[0]
+        assert n == 201
+        for key, (_, shape) in TRAJECTORY.items():
+            assert npz[key].shape == (n, *shape), key
+    header = (out / "trajectory.csv").read_text().splitlines()[0].split(",")
+    assert header[0] == "t" and "R_22" in header and len(header) == 1 + 13 + 13 + 3 + 9 + 3 + 9 + 3 + 9 + 3 + 3 + 13
+    summary = json.loads((out / "summary.json").read_text())
+    assert set(summary) == SUMMARY_KEYS
+    assert summary["backend"] == "mujoco" and summary["max_constraint_residual"] is None
+    for name in ("fig4_virtual_position", "fig5_virtual_frame", "fig6_joint_velocities", "fig7_object_velocity",
+                 "fig8_grasp_forces", "mismatch"):  # fmt: skip
+        assert (out / f"{name}.png").stat().st_size > 5000
+
+
+def test_divergence_exits_nonzero_and_keeps_data(tmp_path, capsys):
+    """A squeeze far beyond what the fingertip can take pushes a tip through the object."""
+    scenario = tmp_path / "crush.toml"
+    scenario.write_text('name = "crush"\nduration = 1.0\n[gains]\nf_d = 20.0\n[[setpoint]]\nt = 0.0\n')
+    out = tmp_path / "crush"
+    code = main(["run", "--scenario", str(scenario), "--out", str(out), "--no-figures"])
+    assert code != 0
+    assert "diverged" in capsys.readouterr().err
+    with np.load(out / "trajectory.npz") as npz:
+        assert 0 < npz["t"].shape[0] < 1001
+
+
+def test_bad_scenario_is_a_clean_error(tmp_path, capsys):
+    assert main(["run", "--scenario", "no-such-thing", "--out", str(tmp_path)]) == 2
+    assert "no such scenario file" in capsys.readouterr().err
+
+
+@pytest.fixture(scope="module")
+def paper_steps():
+    return run_scenario(load_scenario("paper-steps"), MujocoBackend())
+
+
+def test_paper_steps_behaviour(paper_steps):
+    s, data = paper_steps.summary, paper_steps.data
+    assert paper_steps.error is None
+    assert s["min_grasp_force_N"] > 0.1 and not s["detached"]
+    assert s["final_position_error_m"] < 1e-3
+    assert s["final_attitude_error"] < 0.005
+    # 3 s after the step (t = 4 s) at least 80 % of it is done along its direction.
+    t = data["t"]
+    step = np.array([0.0, 0.003, 0.003])
+    k1, k4 = np.searchsorted(t, 1.0), np.searchsorted(t, 4.0) - 1
+    done = (data["x_m"][k4] - data["x_m"][k1 - 1]) @ step / (step @ step)
+    assert done > 0.8, f"only {done:.0%} of the step done after 3 s"
+
+
+def test_paper_steps_converges_in_dt(paper_steps):
+    """Halving the time step changes no summary figure by more than 5 % (or a tiny absolute amount)."""
+    half = run_scenario(load_scenario("paper-steps"), MujocoBackend(dt=paper_steps_dt() / 2)).summary
+    for key, tol in (("final_position_error_m", 2e-5), ("final_attitude_error", 5e-5), ("min_grasp_force_N", 0),
+                     ("mismatch_position_m", 1e-5), ("mismatch_angle_deg", 0.05), ("max_slip_m", 2e-5)):  # fmt: skip
+        a, b = paper_steps.summary[key], half[key]
+        assert abs(a - b) <= max(0.05 * abs(a), tol), f"{key}: {a} at dt, {b} at dt/2"
+
+
+def paper_steps_dt():
+    from sim.mujoco_backend import DEFAULT_DT
+
+    return DEFAULT_DT
