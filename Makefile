@@ -17,8 +17,9 @@ $(STAMP): pyproject.toml
 
 install: $(STAMP)
 
+# Until the web app lands: the paper's experiment, headless.
 run: install
-	$(PY) -m app bench
+	$(PY) -m app run --scenario paper-steps --backend mujoco --out runs/paper-steps --progress
 
 test: install
 	$(PY) -m pytest -q
