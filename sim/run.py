@@ -26,6 +26,7 @@ TRAJECTORY = {
 }  # fmt: skip
 # Extra arrays kept for the figures and the summary (not part of the npz contract).
 EXTRA = {"v": ("v", (3,)), "omega": ("omega", (3,)), "slip": ("slip", (3,)), "energy": ("energy", ())}
+RECORDED = {**TRAJECTORY, **EXTRA}
 SETTLE_S = 0.05  # the grasp settles within the first 50 ms: forces are judged after it
 
 
@@ -35,14 +36,15 @@ class Recorder:
     def __init__(self, capacity: int) -> None:
         self.capacity = capacity
         self.n = 0
-        self.arrays = {k: np.zeros((capacity, *shape)) for k, (_, shape) in {**TRAJECTORY, **EXTRA}.items()}
+        self.arrays = {k: np.zeros((capacity, *shape)) for k, (_, shape) in RECORDED.items()}
+        self._columns = [(self.arrays[k], attr) for k, (attr, _) in RECORDED.items()]
         self.residual_max: float | None = None
 
     def append(self, snap: Snapshot) -> None:
         if self.n == self.capacity:
             raise OverflowError("recorder full")
-        for key, (attr, _) in {**TRAJECTORY, **EXTRA}.items():
-            self.arrays[key][self.n] = getattr(snap, attr)
+        for array, attr in self._columns:
+            array[self.n] = getattr(snap, attr)
         if snap.constraint_residual is not None:
             self.residual_max = max(self.residual_max or 0.0, snap.constraint_residual)
         self.n += 1
