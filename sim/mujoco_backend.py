@@ -204,16 +204,18 @@ class MujocoBackend(Backend):
         return f, active
 
     def _accumulate_slip(self) -> None:
-        """Integrate each contact's tangential slip speed (MuJoCo's friction-row velocities)."""
+        """Integrate each contact's tangential slip speed (MuJoCo's friction-row velocities),
+        sampled at the snapshot rate."""
         d = self.data
         dt = d.time - self._slip_t
-        for i in range(d.ncon):
-            con = d.contact[i]
-            finger = np.flatnonzero(self._tip_geoms == con.geom1)
-            if finger.size and con.efc_address >= 0:
-                tangential = d.efc_vel[con.efc_address + 1 : con.efc_address + 3]
-                self._slip[finger[0]] += np.sqrt(tangential @ tangential) * dt
         self._slip_t = d.time
+        if d.ncon:
+            fingers = self._finger_of_geom[d.contact.geom1]
+            rows = d.contact.efc_address
+            ok = (fingers >= 0) & (rows >= 0)
+            vel = d.efc_vel
+            speed = np.hypot(vel[rows[ok] + 1], vel[rows[ok] + 2])
+            np.add.at(self._slip, fingers[ok], speed * dt)
 
     def snapshot(self) -> Snapshot:
         m, d = self.model, self.data
