@@ -136,7 +136,9 @@ def attitude_potential(x0: np.ndarray, r_d: np.ndarray, gains: Gains) -> float:
 
 
 def controller_potential(x0: np.ndarray, gains: Gains, targets: Targets, radii: np.ndarray, terms=None) -> float:
-    """P_s + P_x + P_X + P_Y of the terms that are on: the controller's share of the energy."""
+    """P_s + P_x + P_X + P_Y of the terms that are on: the controller's share of the energy.
+
+    Of the fingertip centres alone, like the control law (pass ControlOutput.x0)."""
     terms = terms or Terms()
     total = grasp_potential(x0, gains.f_d, radii) if terms.u_s else 0.0
     total += position_potential(x0, targets.x_d, gains, radii) if terms.u_x else 0.0
@@ -163,21 +165,6 @@ class ControlOutput(NamedTuple):
 
 def _pack_terms(terms: Terms) -> np.ndarray:
     return np.array([terms.u_s, terms.u_x, terms.u_r])
-
-
-def output_potential(out: ControlOutput, gains: Gains, targets: Targets, radii: np.ndarray, terms: Terms) -> float:
-    """controller_potential() from what one evaluation already computed (no second FK)."""
-    total = 0.0
-    if terms.u_s:
-        d = out.x0 - out.x_m
-        total += gains.f_d / (2.0 * radii.sum()) * float(np.sum(d * d))
-    if terms.u_x:
-        e = out.x_m - targets.x_d
-        total += 0.5 * float(kappa(radii, gains.f_d).sum()) * float(e @ (gains.K_px * e))
-    if terms.u_r:
-        dr = out.r_virtual[:, :2] - targets.r_d[:, :2]
-        total += 0.5 * float(dr[:, 0] @ (gains.K_X * dr[:, 0]) + dr[:, 1] @ (gains.K_Y * dr[:, 1]))
-    return total
 
 
 class BlindController:

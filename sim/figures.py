@@ -23,29 +23,32 @@ def _save(fig, path: Path) -> Path:
     return path
 
 
-def fig4(data, title) -> plt.Figure:
-    fig, axes = plt.subplots(3, 1, figsize=(7, 6), sharex=True)
-    for i, ax in enumerate(axes):
-        ax.plot(data["t"], data["x_m"][:, i] * 1e3, color=COLORS[i], label=f"x_M,{AXES[i]}")
-        ax.plot(data["t"], data["x_d"][:, i] * 1e3, "k--", lw=1, label=f"x_d,{AXES[i]}")
-        ax.set_ylabel("mm")
-        ax.legend(loc="best", fontsize=8)
-    axes[0].set_title(f"Fig. 4: virtual position x_M vs x_d - {title}")
+def _tracking(t, panels, title: str, scale: float = 1.0) -> plt.Figure:
+    """One subplot per panel (ylabel, [(label, actual, target), ...]): actual solid, target dashed."""
+    fig, axes = plt.subplots(len(panels), 1, figsize=(7, 2.2 * len(panels)), sharex=True)
+    for ax, (ylabel, curves) in zip(axes, panels, strict=True):
+        for (label, actual, target), color in zip(curves, COLORS, strict=False):
+            ax.plot(t, actual * scale, color=color, label=label)
+            ax.plot(t, target * scale, "--", color=color, lw=0.8)
+        ax.set_ylabel(ylabel)
+        ax.legend(loc="best", fontsize=7, ncol=3)
+    axes[0].set_title(title)
     axes[-1].set_xlabel("t [s]")
     return fig
+
+
+def fig4(data, title) -> plt.Figure:
+    panels = [("mm", [(f"x_M,{AXES[i]}", data["x_m"][:, i], data["x_d"][:, i])]) for i in range(3)]
+    return _tracking(data["t"], panels, f"Fig. 4: virtual position x_M (solid) vs x_d (dashed) - {title}", 1e3)
 
 
 def fig5(data, title) -> plt.Figure:
-    fig, axes = plt.subplots(3, 1, figsize=(7, 7), sharex=True)
-    for col, ax in enumerate(axes):
-        for i in range(3):
-            ax.plot(data["t"], data["r_virtual"][:, i, col], color=COLORS[i], label=f"r~_{'XYZ'[col]},{AXES[i]}")
-            ax.plot(data["t"], data["r_d"][:, i, col], "--", color=COLORS[i], lw=0.8)
-        ax.set_ylabel(f"r~_{'XYZ'[col]}")
-        ax.legend(loc="best", fontsize=7, ncol=3)
-    axes[0].set_title(f"Fig. 5: virtual frame (solid) vs target (dashed) - {title}")
-    axes[-1].set_xlabel("t [s]")
-    return fig
+    panels = [
+        (f"r~_{'XYZ'[col]}", [(f"r~_{'XYZ'[col]},{AXES[i]}", data["r_virtual"][:, i, col], data["r_d"][:, i, col])
+                              for i in range(3)])
+        for col in range(3)
+    ]  # fmt: skip
+    return _tracking(data["t"], panels, f"Fig. 5: virtual frame (solid) vs target (dashed) - {title}")
 
 
 def fig6(data, title) -> plt.Figure:

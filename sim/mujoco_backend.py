@@ -6,7 +6,7 @@ direct solref (-K, -B) and A the diagonal of the inverse inertia seen along the 
     f = (K r + B v) / ((1 - d) A)  at rest, and  f = (K r + B v) / A - d a_0 / A  in motion,
 a_0 being the acceleration the other forces give along the normal (engine_core_constraint.c:
 k = K / d^2, b = B / d, a_ref = -b v - k d r, R = (1 - d) A / d). With a constant impedance
-d = D_IMP and, at every controller tick, for each fingertip pair
+d = D_IMP and, at every physics step, for each fingertip pair
     K = k_f r (1 - D_IMP) A,      B = b_f (1 - D_IMP) A,
     b_f = 1000 pi (2 r_j r - r^2) / (2 r_j)
 the normal force is f = k_f r^2 + b_f v, eq. (9), wherever the hand is: the calibration follows
@@ -26,9 +26,10 @@ import mujoco
 import numpy as np
 from numba import njit
 
+from control.errors import ConfigError
 from control.gains import Gains, Terms
 from control.kinematics import FINGERS, NQ, TIP_GEOMS, TIP_SITES
-from control.law import ControlOutput, output_potential
+from control.law import ControlOutput, controller_potential
 from control.paths import HAND_XML
 from sim.backend import Backend, SimulationDiverged, Snapshot, face_geometry
 
@@ -67,7 +68,7 @@ class MujocoBackend(Backend):
     """The hand + object of assets/hand.xml in MuJoCo.
 
     dt: physics step [s]. control_every: the controller runs every this many physics steps and
-    its torque is held in between (joint damping is applied at the physics rate, implicitly).
+    its torque is held in between (joint damping and the contact law act at the physics rate).
     """
 
     name = "mujoco"
@@ -85,14 +86,17 @@ class MujocoBackend(Backend):
         self.model.opt.timestep = dt
         self.data = mujoco.MjData(self.model)
         self.dt = dt
-        self.control_every = max(1, int(control_every))
+        if int(control_every) < 1:
+            raise ConfigError(f"control_every must be a whole number >= 1, got {control_every!r}")
+        if not (0.0 < dt <= 1e-3):
+            raise ConfigError(f"dt must lie in (0, 1e-3] s, got {dt!r} (the default {DEFAULT_DT:g} s is stable)")
+        self.control_every = int(control_every)
         m = self.model
         self._tip_geoms = np.array([m.geom(g).id for g in TIP_GEOMS])
         self._tip_sites = np.array([m.site(s).id for s in TIP_SITES])
         self._pairs = np.array([m.pair(f"contact_{f}").id for f in FINGERS])
         self._obj_body = m.body("object").id
         self._obj_qpos = m.jnt_qposadr[m.body_jntadr[self._obj_body]]
-        self._obj_qvel = m.jnt_dofadr[m.body_jntadr[self._obj_body]]
         self._half_size = m.geom("object_geom").size.copy()
         self.radii = self.controller.radii
         self._finger_of_geom = np.full(m.ngeom, -1, dtype=np.int64)
@@ -165,8 +169,8 @@ class MujocoBackend(Backend):
         for _ in range(n):
             mujoco.mj_step(m, d)
             self._steps += 1
+            self._update_contact_law()  # physics, not control: every step whatever the control rate
             if self._steps % every == 0:
-                self._update_contact_law()
                 self._control()
         self._check()
 
@@ -230,7 +234,7 @@ class MujocoBackend(Backend):
         mujoco.mj_objectVelocity(m, d, mujoco.mjtObj.mjOBJ_BODY, self._obj_body, obj_vel, 0)
         kinetic = 0.5 * d.qvel @ self._mass_times(d.qvel)
         elastic = float(np.sum(K_F * np.clip(dr, 0.0, None) ** 3 / 3.0))
-        potential = output_potential(out, self.gains, self.targets, self.radii, self.terms)
+        potential = controller_potential(out.x0, self.gains, self.targets, self.radii, self.terms)
         return Snapshot(
             t=float(d.time), q=d.qpos[:NQ].copy(), qd=d.qvel[:NQ].copy(), u=out.u.copy(),
             u_terms=np.stack([out.u_s, out.u_x, out.u_r]), tip_forces=out.forces.copy(), x0=x0,
