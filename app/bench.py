@@ -17,16 +17,20 @@ from control import BlindController, Gains, Targets
 from control.paths import HAND_XML
 
 
-def per_call_us(fun: Callable[[], object], calls: int, rounds: int = 7) -> float:
-    """Median over rounds of the mean wall time of one call, in microseconds."""
-    fun()
-    samples = []
+def per_call_us(funs: dict[str, Callable[[], object]], calls: int, rounds: int = 9) -> dict[str, float]:
+    """Median over rounds of the mean wall time of one call [us], for each function.
+
+    The rounds interleave the functions, so that a slow spell of the machine hits all alike."""
+    samples: dict[str, list[float]] = {name: [] for name in funs}
+    for fun in funs.values():
+        fun()
     for _ in range(rounds):
-        start = time.perf_counter()
-        for _ in range(calls):
-            fun()
-        samples.append((time.perf_counter() - start) / calls * 1e6)
-    return statistics.median(samples)
+        for name, fun in funs.items():
+            start = time.perf_counter()
+            for _ in range(calls):
+                fun()
+            samples[name].append((time.perf_counter() - start) / calls * 1e6)
+    return {name: statistics.median(values) for name, values in samples.items()}
 
 
 def paper_state(model: mujoco.MjModel) -> mujoco.MjData:
@@ -50,14 +54,16 @@ def bench_foundation(calls: int = 20000) -> dict[str, float]:
         restore()
         mujoco.mj_step(model, data)
 
-    restore_us = per_call_us(restore, calls)
-    step_us = per_call_us(step_from_keyframe, calls) - restore_us
-
     controller = BlindController()
     q, qd = qpos0[:13].copy(), np.zeros(13)
     first = controller(q, qd, Gains(), Targets(np.zeros(3), np.eye(3)))
     gains, targets = Gains(), Targets(first.x_m + [0, 0.003, 0.003], first.r_virtual)
-    controller_us = per_call_us(lambda: controller(q, qd, gains, targets), calls)
+    cost = per_call_us(
+        {"restore": restore, "step": step_from_keyframe, "controller": lambda: controller(q, qd, gains, targets)},
+        calls,
+    )
+    step_us = cost["step"] - cost["restore"]
+    controller_us = cost["controller"]
     return {
         "mj_step_us": step_us,
         "controller_us": controller_us,
@@ -66,46 +72,60 @@ def bench_foundation(calls: int = 20000) -> dict[str, float]:
     }
 
 
-def bench_pipeline(sim_seconds: float, control_every: int = 1) -> dict[str, float]:
-    """paper-steps through the full pipeline (physics + controller + logging) against raw
-    mj_step with zero torques on the same model, for the same simulated time, in this run."""
+def bench_pipeline(sim_seconds: float, rounds: int = 3) -> dict:
+    """paper-steps through the full pipeline (physics + controller + logging at 1 kHz) with the
+    controller at 4 kHz (every step) and at 1 kHz, against raw mj_step with zero torques on the
+    same model for the same number of steps; rounds interleaved, medians reported."""
     from sim.mujoco_backend import MujocoBackend
     from sim.run import run_scenario
     from sim.scenario import load_scenario
 
-    backend = MujocoBackend(control_every=control_every)
-    result = run_scenario(load_scenario("paper-steps"), backend, duration=sim_seconds)
-    pipeline_wall = result.summary["wall_time_s"]
-    model, data = backend.model, backend.data
-    mujoco.mj_resetDataKeyframe(model, data, model.key("paper").id)
-    data.ctrl[:] = 0.0
-    steps = result.summary["steps"]
-    start = time.perf_counter()
-    for _ in range(steps):
-        mujoco.mj_step(model, data)
-    raw_wall = time.perf_counter() - start
+    scenario = load_scenario("paper-steps")
+    walls: dict[str, list[float]] = {"every_step": [], "1khz": [], "raw": []}
+    summaries = {}
+    steps = 0
+    for _ in range(rounds):
+        for key, every in (("every_step", 1), ("1khz", 4)):
+            backend = MujocoBackend(control_every=every)
+            result = run_scenario(scenario, backend, duration=sim_seconds)
+            walls[key].append(result.summary["wall_time_s"])
+            summaries[key] = result.summary
+            steps = result.summary["steps"]
+        model, data = backend.model, backend.data
+        mujoco.mj_resetDataKeyframe(model, data, model.key("paper").id)
+        data.ctrl[:] = 0.0
+        start = time.perf_counter()
+        for _ in range(steps):
+            mujoco.mj_step(model, data)
+        walls["raw"].append(time.perf_counter() - start)
+    wall = {k: statistics.median(v) for k, v in walls.items()}
+    sim_time = summaries["every_step"]["sim_time_s"]
+    keys = ("final_position_error_m", "final_attitude_error", "min_grasp_force_N", "mismatch_position_m",
+            "mismatch_angle_deg", "max_slip_m")  # fmt: skip
     return {
-        "mujoco_pipeline_rtf": result.summary["sim_time_s"] / pipeline_wall,
-        "mujoco_pipeline_to_raw_ratio": pipeline_wall / raw_wall,
-        "mujoco_raw_rtf": result.summary["sim_time_s"] / raw_wall,
-        "summary": result.summary,
+        "mujoco_pipeline_rtf": sim_time / wall["every_step"],
+        "mujoco_pipeline_to_raw_ratio": wall["every_step"] / wall["raw"],
+        "mujoco_raw_rtf": sim_time / wall["raw"],
+        "mujoco_pipeline_rtf_control_1khz": sim_time / wall["1khz"],
+        "mujoco_pipeline_to_raw_ratio_control_1khz": wall["1khz"] / wall["raw"],
+        "control_1khz_summary_change": {
+            k: abs(summaries["1khz"][k] - summaries["every_step"][k]) / max(abs(summaries["every_step"][k]), 1e-12)
+            for k in keys
+        },
     }
 
 
-def run_bench(quick: bool = False) -> dict[str, float]:
+def run_bench(quick: bool = False) -> dict:
     calls = 2000 if quick else 20000
-    results: dict[str, float] = {}
+    results: dict = {}
     results.update(bench_foundation(calls))
-    sim_seconds = 1.0 if quick else 6.0
-    full = bench_pipeline(sim_seconds)
-    results.update({k: v for k, v in full.items() if k != "summary"})
-    slow = bench_pipeline(sim_seconds, control_every=4)
-    results["mujoco_pipeline_rtf_control_1khz"] = slow["mujoco_pipeline_rtf"]
-    results["mujoco_pipeline_to_raw_ratio_control_1khz"] = slow["mujoco_pipeline_to_raw_ratio"]
-    keys = ("final_position_error_m", "final_attitude_error", "min_grasp_force_N", "mismatch_angle_deg")
-    results["control_1khz_summary_change"] = {
-        k: abs(slow["summary"][k] - full["summary"][k]) / max(abs(full["summary"][k]), 1e-12) for k in keys
-    }
+    results.update(bench_pipeline(1.0 if quick else 6.0, rounds=1 if quick else 3))
+    # The zero-torque reference loses its contacts within milliseconds; this compares the
+    # pipeline's cost per step with one mj_step of the held grasp (3 contacts + noslip) instead.
+    from sim.mujoco_backend import DEFAULT_DT
+
+    per_step_us = 1e6 * DEFAULT_DT / results["mujoco_pipeline_rtf"]
+    results["mujoco_pipeline_to_contact_step_ratio"] = per_step_us / results["mj_step_us"]
     return results
 
 
@@ -115,8 +135,10 @@ def format_report(results: dict[str, float]) -> str:
         f"  ({results['mj_contacts_at_keyframe']} contacts)",
         f"one controller evaluation (u_s+u_x+u_r): {results['controller_us']:8.2f} us",
         f"controller / mj_step                  : {results['controller_to_step_ratio']:8.2f}  (target <= 1.0)",
-        f"paper-steps pipeline real-time factor : {results['mujoco_pipeline_rtf']:8.2f}  (controller at 4 kHz)",
-        f"pipeline / raw mj_step (zero torques) : {results['mujoco_pipeline_to_raw_ratio']:8.2f}",
+        f"paper-steps pipeline real-time factor : {results['mujoco_pipeline_rtf']:8.2f}"
+        "  (physics and controller at 4 kHz, logging at 1 kHz; target >= 5)",
+        f"pipeline / raw mj_step (zero torques) : {results['mujoco_pipeline_to_raw_ratio']:8.2f}  (target <= 2)",
+        f"pipeline / one held-grasp mj_step     : {results['mujoco_pipeline_to_contact_step_ratio']:8.2f}",
         f"  with the controller at 1 kHz        : rtf {results['mujoco_pipeline_rtf_control_1khz']:.2f}, "
         f"ratio {results['mujoco_pipeline_to_raw_ratio_control_1khz']:.2f}",
         "  summary change at 1 kHz            : "

@@ -80,7 +80,8 @@ def evaluate(x0, j_world, qd, radii, gains, target, terms):
     x0 (3, 3) tips, j_world (6, 13) Pinocchio WORLD Jacobian, qd (13,), radii (3,), gains (26,) from
     pack_gains, target (12,) from pack_targets, terms (3,) booleans u_s, u_x, u_r.
     Returns torques (4, 13) (rows u, u_s, u_x, u_r), forces (3, 3, 3) [term, finger, xyz],
-    x_M, x_M_dot, R~ and ok (False for a degenerate R~).
+    x_M, x_M_dot, R~, the potential P_s + P_x + P_X + P_Y of the terms that are on, and ok
+    (False for a degenerate R~).
     """
     f_d = gains[0]
     jac = point_jacobians(j_world, x0, FINGER_OF_JOINT)  # (9, 13)
@@ -110,7 +111,17 @@ def evaluate(x0, j_world, qd, radii, gains, target, terms):
         if terms[0]:
             torques[1, k] -= gains[13 + k] * qd[k]
         torques[0, k] = torques[1, k] + torques[2, k] + torques[3, k]
-    return torques, forces, x_m, x_m_dot, r, ok
+    potential = 0.0  # the controller's share of the energy (see controller_potential)
+    kappa_sum = f_d / 3.0  # sum_j kappa_j = f_d / 3 whatever the radii (18)
+    for i in range(3):
+        if terms[0]:
+            for j in range(3):
+                potential += 0.5 * f_d / radii.sum() * (x0[j, i] - x_m[i]) ** 2
+        if terms[1]:
+            potential += 0.5 * kappa_sum * gains[1 + i] * (x_m[i] - x_d[i]) ** 2
+        if terms[2] and ok:
+            potential += 0.5 * (gains[7 + i] * (r[i, 0] - r_d[i, 0]) ** 2 + gains[10 + i] * (r[i, 1] - r_d[i, 1]) ** 2)
+    return torques, forces, x_m, x_m_dot, r, potential, ok
 
 
 def grasp_potential(x0: np.ndarray, f_d: float, radii: np.ndarray) -> float:
@@ -161,6 +172,7 @@ class ControlOutput(NamedTuple):
     r_virtual: np.ndarray  # (3, 3) R~ (19)-(21), columns r~_X, r~_Y, r~_Z
     x0: np.ndarray  # (3, 3) fingertip centres
     forces: np.ndarray  # (3, 3, 3) [term s/x/r, finger, xyz]: F_s, F_x, F_r at each fingertip
+    potential: float  # P_s + P_x + P_X + P_Y of the terms that are on [J]
 
 
 def _pack_terms(terms: Terms) -> np.ndarray:
@@ -190,7 +202,7 @@ class BlindController:
         self, q: np.ndarray, qd: np.ndarray, gains: Gains, targets: Targets, terms: Terms = Terms()
     ) -> ControlOutput:
         x0, j_world = self.kinematics.world_jacobian(q)
-        torques, forces, x_m, x_m_dot, r, ok = evaluate(
+        torques, forces, x_m, x_m_dot, r, potential, ok = evaluate(
             x0, j_world, np.asarray(qd, dtype=float), self.radii,
             self._pack("gains", gains, pack_gains), self._pack("targets", targets, pack_targets),
             self._pack("terms", terms, _pack_terms),
@@ -198,5 +210,5 @@ class BlindController:
         if not ok:
             check_tips(x0)  # raises DegenerateGraspError with the reason
         return ControlOutput(
-            torques[0], torques[1], torques[2], torques[3], x_m, x_m_dot, r, x0, forces
+            torques[0], torques[1], torques[2], torques[3], x_m, x_m_dot, r, x0, forces, potential
         )  # fmt: skip

@@ -11,6 +11,7 @@ from abc import ABC, abstractmethod
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
 from control import BlindController, Gains, Targets, Terms, virtual_frame
 from control.errors import BlindgraspError
@@ -50,23 +51,29 @@ class Snapshot:
     constraint_residual: float | None  # rolling-constraint residual (paper backend), else None
 
 
-FACE_AXIS = (0, 1, 1)  # index presses the object's X face, middle and thumb its Y faces (8)
-FACE_SIGN = (1.0, 1.0, -1.0)  # +X, +Y, -Y
+FACE_AXIS = np.array([0, 1, 1])  # index presses the object's X face, middle and thumb its Y faces (8)
+FACE_SIGN = np.array([1.0, 1.0, -1.0])  # +X, +Y, -Y
 
 
+@njit(cache=True)
 def face_geometry(x0: np.ndarray, x: np.ndarray, R: np.ndarray, radii: np.ndarray, half_size: np.ndarray):
     """Delta r_j (8), the outward normals n_j and the contact points p_j, from the true pose.
 
     Delta r_i = (r_i + D_i) + r_X^T (x - x_0i), Delta r_m = (r_m + W_m) + r_Y^T (x - x_0m),
     Delta r_t = (r_t + W_t) - r_Y^T (x - x_0t).
     """
-    normals = np.empty((3, 3))
+    normals = np.empty((3, 3))  # row j is n_j
     dr = np.empty(3)
+    points = np.empty((3, 3))
     for j in range(3):
-        n = R[:, FACE_AXIS[j]] * FACE_SIGN[j]
-        normals[j] = n
-        dr[j] = radii[j] + half_size[FACE_AXIS[j]] - n @ (x0[j] - x)
-    points = x0 - (radii - dr)[:, None] * normals
+        axis = FACE_AXIS[j]
+        gap = 0.0
+        for i in range(3):
+            normals[j, i] = R[i, axis] * FACE_SIGN[j]
+            gap += normals[j, i] * (x0[j, i] - x[i])
+        dr[j] = radii[j] + half_size[axis] - gap
+        for i in range(3):
+            points[j, i] = x0[j, i] - (radii[j] - dr[j]) * normals[j, i]
     return dr, normals, points
 
 

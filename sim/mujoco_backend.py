@@ -29,7 +29,7 @@ from numba import njit
 from control.errors import ConfigError
 from control.gains import Gains, Terms
 from control.kinematics import FINGERS, NQ, TIP_GEOMS, TIP_SITES
-from control.law import ControlOutput, controller_potential
+from control.law import ControlOutput
 from control.paths import HAND_XML
 from sim.backend import Backend, SimulationDiverged, Snapshot, face_geometry
 
@@ -55,6 +55,34 @@ def contact_law_solref(dist, geom1, efc_address, diag_a, finger_of_geom, radii, 
         b_f = B_F_SCALE * (2.0 * radii[j] * r - r * r) / (2.0 * radii[j])
         pair_solref[pair_of_finger[j], 0] = -K_F * r * scale
         pair_solref[pair_of_finger[j], 1] = -b_f * scale
+
+
+@njit(cache=True)
+def read_contacts(geom1, efc_address, efc_force, efc_vel, finger_of_geom, slip, dt):
+    """Normal force and contact flag of each fingertip; adds slip speed * dt to slip in place.
+
+    Elliptic cones: a contact's first constraint row is the normal, the next two the tangents."""
+    f = np.zeros(3)
+    active = np.zeros(3, dtype=np.bool_)
+    for i in range(geom1.shape[0]):
+        j = finger_of_geom[geom1[i]]
+        row = efc_address[i]
+        if j < 0 or row < 0:
+            continue
+        f[j] = efc_force[row]
+        active[j] = True
+        slip[j] += np.sqrt(efc_vel[row + 1] ** 2 + efc_vel[row + 2] ** 2) * dt
+    return f, active
+
+
+@njit(cache=True)
+def deepest_tip(geom1, dist, finger_of_geom, radii):
+    """(finger, depth) of the first fingertip whose penetration reaches its radius, else (-1, 0)."""
+    for i in range(geom1.shape[0]):
+        j = finger_of_geom[geom1[i]]
+        if j >= 0 and -dist[i] >= radii[j]:
+            return j, -dist[i]
+    return -1, 0.0
 
 
 _BAD_STATE_WARNINGS = (
@@ -176,51 +204,21 @@ class MujocoBackend(Backend):
 
     def _check(self) -> None:
         d = self.data
-        if not (np.isfinite(d.qpos).all() and np.isfinite(d.qvel).all()):
-            raise SimulationDiverged(f"t = {d.time:.4f} s: the state is not finite (NaN/Inf)")
-        # MuJoCo resets the state by itself after a bad qpos/qvel/qacc: catch that, never hide it.
+        # MuJoCo checks qpos, qvel and qacc itself and, on a NaN/Inf or a huge value, resets the
+        # state and counts a warning: catch that, never hide it behind the reset.
+        counts = d.warning.number
         for warning, what in _BAD_STATE_WARNINGS:
-            if d.warning[warning].number > 0:
+            if counts[warning]:
                 raise SimulationDiverged(f"t = {d.time:.4f} s: MuJoCo found a bad {what} and reset")
         if d.ncon:
-            fingers = self._finger_of_geom[d.contact.geom1]
-            depth = -d.contact.dist
-            through = np.flatnonzero((fingers >= 0) & (depth >= self.radii[fingers]))
-            if through.size:
-                j = fingers[through[0]]
+            j, depth = deepest_tip(d.contact.geom1, d.contact.dist, self._finger_of_geom, self.radii)
+            if j >= 0:
                 raise SimulationDiverged(
                     f"t = {d.time:.4f} s: the {FINGERS[j]} fingertip went through the object "
-                    f"(Delta r = {depth[through[0]] * 1e3:.1f} mm >= r = {self.radii[j] * 1e3:.0f} mm)"
+                    f"(Delta r = {depth * 1e3:.1f} mm >= r = {self.radii[j] * 1e3:.0f} mm)"
                 )
 
     # -- observation ---------------------------------------------------------------------------
-    def _contact_forces(self) -> tuple[np.ndarray, np.ndarray]:
-        """MuJoCo's normal force of each fingertip pair [N] and whether it is in contact."""
-        d = self.data
-        f = np.zeros(3)
-        active = np.zeros(3, dtype=bool)
-        if d.ncon:
-            fingers = self._finger_of_geom[d.contact.geom1]
-            rows = d.contact.efc_address
-            ok = (fingers >= 0) & (rows >= 0)
-            f[fingers[ok]] = d.efc_force[rows[ok]]  # elliptic cone: the first row is the normal
-            active[fingers[ok]] = True
-        return f, active
-
-    def _accumulate_slip(self) -> None:
-        """Integrate each contact's tangential slip speed (MuJoCo's friction-row velocities),
-        sampled at the snapshot rate."""
-        d = self.data
-        dt = d.time - self._slip_t
-        self._slip_t = d.time
-        if d.ncon:
-            fingers = self._finger_of_geom[d.contact.geom1]
-            rows = d.contact.efc_address
-            ok = (fingers >= 0) & (rows >= 0)
-            vel = d.efc_vel
-            speed = np.hypot(vel[rows[ok] + 1], vel[rows[ok] + 2])
-            np.add.at(self._slip, fingers[ok], speed * dt)
-
     def snapshot(self) -> Snapshot:
         m, d = self.model, self.data
         out = self.last_output
@@ -228,13 +226,16 @@ class MujocoBackend(Backend):
         R = d.xmat[self._obj_body].reshape(3, 3).copy()
         x0 = d.site_xpos[self._tip_sites].copy()
         dr, normals, points = face_geometry(x0, x, R, self.radii, self._half_size)
-        f, active = self._contact_forces()
-        self._accumulate_slip()
+        con = d.contact
+        # Slip: MuJoCo's friction-row velocities, sampled at the snapshot rate.
+        f, active = read_contacts(con.geom1, con.efc_address, d.efc_force, d.efc_vel, self._finger_of_geom,
+                                  self._slip, d.time - self._slip_t)  # fmt: skip
+        self._slip_t = d.time
         obj_vel = np.zeros(6)
         mujoco.mj_objectVelocity(m, d, mujoco.mjtObj.mjOBJ_BODY, self._obj_body, obj_vel, 0)
         kinetic = 0.5 * d.qvel @ self._mass_times(d.qvel)
         elastic = float(np.sum(K_F * np.clip(dr, 0.0, None) ** 3 / 3.0))
-        potential = controller_potential(out.x0, self.gains, self.targets, self.radii, self.terms)
+        potential = out.potential
         return Snapshot(
             t=float(d.time), q=d.qpos[:NQ].copy(), qd=d.qvel[:NQ].copy(), u=out.u.copy(),
             u_terms=np.stack([out.u_s, out.u_x, out.u_r]), tip_forces=out.forces.copy(), x0=x0,

@@ -182,3 +182,13 @@ def test_relative_targets(kinematics):
     np.testing.assert_allclose(t.x_d, x0.mean(0) + [0, 0.003, 0.003])
     np.testing.assert_allclose(t.r_d, rotation_about((0, 0, 1), 1.0) @ r0)
     assert np.degrees(np.arccos((np.trace(t.r_d @ r0.T) - 1) / 2)) == pytest.approx(1.0)
+
+
+def test_reported_potential_equals_the_reference(controller, kinematics, cases):
+    from control.law import controller_potential
+
+    for q, qd, gains, targets in cases:
+        for terms in (Terms(), Terms(u_s=False), Terms(u_x=False), Terms(u_r=False)):
+            out = controller(q, qd, gains, targets, terms)
+            expected = controller_potential(kinematics.tips(q).x0, gains, targets, kinematics.radii, terms)
+            assert out.potential == pytest.approx(expected, rel=1e-12, abs=1e-18)
