@@ -53,6 +53,16 @@ def _positive(text: str) -> float:
     return value
 
 
+def _port(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a port number, got {text!r}") from None
+    if not 0 <= value <= 65535:
+        raise argparse.ArgumentTypeError(f"expected a port in 0-65535, got {value}")
+    return value
+
+
 def _run(args: argparse.Namespace) -> int:
     from pathlib import Path
 
@@ -81,9 +91,27 @@ def _run(args: argparse.Namespace) -> int:
     return 0
 
 
+def _serve(args: argparse.Namespace) -> int:
+    from app.server import serve
+    from sim.scenario import load_scenario
+
+    scenario = load_scenario(args.scenario)
+    backend = make_backend(args.backend, args.dt, args.control_every)
+    return serve(backend, scenario, args.host, args.port if args.port is not None else 8080, args.port is not None)
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="blindgrasp", description=__doc__)
-    sub = parser.add_subparsers(dest="command", required=True)
+    sub = parser.add_subparsers(dest="command")
+
+    serve = sub.add_parser("serve", help="start the web app (the default command)")
+    serve.add_argument("--host", default="127.0.0.1", help="address to listen on (default: this machine only)")
+    serve.add_argument("--port", type=_port, help="port (default 8080 or the next free one; a port given must be free)")
+    serve.add_argument("--backend", default="mujoco", choices=["mujoco", "paper"])
+    serve.add_argument("--scenario", default="paper-steps", help="a name in assets/scenarios/ or a .toml path")
+    serve.add_argument("--dt", type=_positive, help="physics time step [s] (backend default if omitted)")
+    serve.add_argument("--control-every", type=int, default=1, help="run the controller every N physics steps")
+    serve.set_defaults(func=_serve)
 
     bench = sub.add_parser("bench", help="measure the controller and physics costs side by side")
     bench.add_argument("--json", action="store_true", help="print one JSON object")
@@ -104,6 +132,9 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else argv
+    if not argv or argv[0].startswith("-") and argv[0] not in ("-h", "--help"):
+        argv = ["serve", *argv]  # `blindgrasp` and `python -m app` start the web app
     args = build_parser().parse_args(argv)
     try:
         return args.func(args)
