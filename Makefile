@@ -6,7 +6,9 @@ STAMP  := $(VENV)/.installed-stamp
 HOST   ?= 127.0.0.1
 PORT   ?= 8080
 
-.PHONY: install run test lint bench clean
+CHROMIUM := /usr/bin/chromium
+
+.PHONY: install run paper test lint bench clean
 
 # (Re)install when pyproject.toml changes; the venv is created if missing.
 $(STAMP): pyproject.toml
@@ -17,11 +19,21 @@ $(STAMP): pyproject.toml
 
 install: $(STAMP)
 
-# Until the web app lands: the paper's experiment, headless.
+# Debian's chromium for the browser test (the machines have no internet for a browser download).
+$(CHROMIUM):
+	@if [ "$$(id -u)" = 0 ]; then \
+	  apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium; \
+	else echo "the browser test needs Debian's chromium: sudo apt-get install chromium"; exit 1; fi
+
+# The web app on http://$(HOST):$(PORT), MuJoCo backend, the paper's scenario.
 run: install
+	$(PY) -m app serve --host $(HOST) --port $(PORT) --backend mujoco --scenario paper-steps
+
+# The paper's experiment headless: data, summary and figures in runs/paper-steps/.
+paper: install
 	$(PY) -m app run --scenario paper-steps --backend mujoco --out runs/paper-steps --progress
 
-test: install
+test: install $(CHROMIUM)
 	$(PY) -m pytest -q
 
 lint: install

@@ -6,7 +6,9 @@ numbers taken under the same machine load.
 
 from __future__ import annotations
 
+import contextlib
 import statistics
+import sys
 import time
 from collections.abc import Callable
 
@@ -126,6 +128,7 @@ def run_bench(quick: bool = False) -> dict:
 
     per_step_us = 1e6 * DEFAULT_DT / results["mujoco_pipeline_rtf"]
     results["mujoco_pipeline_to_contact_step_ratio"] = per_step_us / results["mj_step_us"]
+    results.update(bench_app(3.0 if quick else 8.0))
     return results
 
 
@@ -143,5 +146,80 @@ def format_report(results: dict[str, float]) -> str:
         f"ratio {results['mujoco_pipeline_to_raw_ratio_control_1khz']:.2f}",
         "  summary change at 1 kHz            : "
         + ", ".join(f"{k} {v:.1%}" for k, v in results["control_1khz_summary_change"].items()),
+        f"web app, 2 clients, 1x: real-time factor {results['app_rtf_two_clients']:.3f} (target 0.95-1.05), "
+        f"publish {results['app_publish_hz']:.1f} Hz (>= 30)",
+        f"  {results['app_bytes_per_s_per_client'] / 1e3:.1f} kB/s per client, gizmo -> x_d latency "
+        f"{results['app_target_latency_ms']:.2f} ms median, {results['app_target_latency_max_ms']:.2f} ms max "
+        f"(< 50; {results['app_targets_applied']} applied), server process CPU {results['app_cpu_cores']:.2f} cores",
     ]
     return "\n".join(lines)
+
+
+def _two_clients(port: int, seconds: float, x_m0: list[float], out) -> None:
+    """Child process: two headless viewers; one drags the target now and then (spawned)."""
+    from app.viser_client import ViserTestClient
+
+    clients = [ViserTestClient(port), ViserTestClient(port)]
+    time.sleep(1.0)  # the initial scene arrives
+    start_bytes = [c.bytes_received for c in clients]
+    start = time.monotonic()
+    sent = []
+    k = 0
+    while time.monotonic() - start < seconds:
+        k += 1
+        goal = [x_m0[0], x_m0[1] + 1e-4 * (k % 20), x_m0[2]]
+        sent.append((time.monotonic(), goal))
+        clients[0].drag_target(goal)
+        time.sleep(0.2)
+    wall = time.monotonic() - start
+    out.put({"bytes_per_s": [(c.bytes_received - b) / wall for c, b in zip(clients, start_bytes, strict=True)],
+             "sent": sent})  # fmt: skip
+    for c in clients:
+        c.close()
+
+
+def bench_app(seconds: float = 8.0) -> dict:
+    """The web app at 1x on the MuJoCo backend with two headless clients connected."""
+    import multiprocessing as mp
+    import resource
+
+    from app.server import build_app
+    from sim.mujoco_backend import MujocoBackend
+    from sim.scenario import load_scenario
+
+    with contextlib.redirect_stdout(sys.stderr):  # viser's banner: keep stdout for the report / JSON
+        app = build_app(MujocoBackend(), load_scenario("hold"), port=0)
+    app.loop.start()
+    ctx = mp.get_context("spawn")
+    out = ctx.Queue()
+    child = ctx.Process(target=_two_clients, args=(app.server.get_port(), seconds,
+                                                   app.loop.backend.grasp_frame[0].tolist(), out))  # fmt: skip
+    child.start()
+    time.sleep(1.5)  # the clients connect and receive the scene
+    loop = app.loop
+    t0, sim0, pubs0 = time.perf_counter(), loop.backend.time, loop.publish_count
+    cpu0 = resource.getrusage(resource.RUSAGE_SELF)
+    result = out.get(timeout=seconds + 60)
+    child.join(30)
+    wall = time.perf_counter() - t0
+    cpu1 = resource.getrusage(resource.RUSAGE_SELF)
+    sim_rtf = (loop.backend.time - sim0) / wall
+    publish_hz = (loop.publish_count - pubs0) / wall
+    applied = list(loop.applied_targets)
+    latencies = []
+    for t_sent, goal in result["sent"]:
+        later = [t for t, x_d in applied if t >= t_sent and np.allclose(x_d, goal, atol=1e-12)]
+        if later:
+            latencies.append((later[0] - t_sent) * 1e3)
+    with contextlib.redirect_stdout(sys.stderr):
+        app.stop()
+    cpu = (cpu1.ru_utime - cpu0.ru_utime + cpu1.ru_stime - cpu0.ru_stime) / wall
+    return {
+        "app_rtf_two_clients": sim_rtf,
+        "app_publish_hz": publish_hz,
+        "app_bytes_per_s_per_client": float(np.mean(result["bytes_per_s"])),
+        "app_target_latency_ms": float(np.median(latencies)) if latencies else None,
+        "app_target_latency_max_ms": float(np.max(latencies)) if latencies else None,
+        "app_targets_applied": f"{len(latencies)}/{len(result['sent'])}",
+        "app_cpu_cores": cpu,
+    }

@@ -8,52 +8,101 @@ the snapshot it just took, so what is drawn is always one consistent instant.
 
 from __future__ import annotations
 
+import collections
 import math
 import queue
 import threading
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
 from control import Targets
 from control.errors import BlindgraspError
 from sim.backend import Backend, SimulationDiverged, Snapshot
+from sim.run import RECORDED
 from sim.scenario import Scenario
 
 SAMPLE_DT = 0.01  # s of simulated time between recorded samples (plots and export)
 MAX_SPEED = 64.0  # "as fast as it can" is a speed, not a special case
 
 
-@dataclass
 class Recording:
-    """Samples of the run: a rolling window for the plots and a capped buffer for the export."""
+    """The run's samples as rows of numbers (the columns of sim.run's npz), in chunks.
 
-    window_s: float = 10.0
-    export_cap: int = 60_000  # samples = 10 min of simulated time at 100 Hz
-    rows: list[Snapshot] = field(default_factory=list)
-    dropped: int = 0
+    A rolling window feeds the plots; the export keeps at most `export_cap` samples and drops
+    the oldest chunk beyond that (and says so).
+    """
 
-    def add(self, snap: Snapshot) -> None:
-        self.rows.append(snap)
-        if len(self.rows) > self.export_cap:
-            drop = len(self.rows) - self.export_cap
-            del self.rows[:drop]
-            self.dropped += drop
+    CHUNK = 1000
+
+    def __init__(self, window_s: float = 10.0, export_cap: int = 60_000) -> None:
+        self.window_s = window_s
+        self.export_cap = export_cap
+        self.layout = {key: (attr, shape) for key, (attr, shape) in RECORDED.items()}
+        self.slices: dict[str, slice] = {}
+        start = 0
+        for key, (_, shape) in self.layout.items():
+            size = int(np.prod(shape)) if shape else 1
+            self.slices[key] = slice(start, start + size)
+            start += size
+        self.width = start
+        self._lock = threading.Lock()  # the export reads from viser's thread while the sim appends
+        self.clear()
 
     def clear(self) -> None:
-        self.rows.clear()
-        self.dropped = 0
+        with self._lock:
+            self._clear()
 
-    def window(self) -> list[Snapshot]:
-        if not self.rows:
-            return []
-        t_end = self.rows[-1].t
-        k = len(self.rows)
-        while k > 0 and self.rows[k - 1].t > t_end - self.window_s:
-            k -= 1
-        return self.rows[k:]
+    def _clear(self) -> None:
+        self._chunks: list[np.ndarray] = []
+        self._fill = self.CHUNK  # rows used in the last chunk
+        self.dropped = 0
+        self.first: Snapshot | None = None
+        self.count = 0
+
+    def add(self, snap: Snapshot) -> None:
+        with self._lock:
+            self._add(snap)
+
+    def _add(self, snap: Snapshot) -> None:
+        if self.first is None:
+            self.first = snap
+        if self._fill == self.CHUNK:
+            self._chunks.append(np.empty((self.CHUNK, self.width)))
+            self._fill = 0
+            if len(self._chunks) * self.CHUNK > self.export_cap + self.CHUNK:
+                self._chunks.pop(0)
+                self.dropped += self.CHUNK
+        row = self._chunks[-1][self._fill]
+        for key, (attr, _) in self.layout.items():
+            row[self.slices[key]] = np.ravel(getattr(snap, attr))
+        self._fill += 1
+        self.count += 1
+
+    def table(self, last: int | None = None) -> np.ndarray:
+        """(n, width) rows (a copy), oldest first; the last `last` only if given."""
+        with self._lock:
+            return self._table(last)
+
+    def _table(self, last: int | None) -> np.ndarray:
+        if not self._chunks:
+            return np.empty((0, self.width))
+        if last is not None:
+            need = -(-last // self.CHUNK) + 1
+            chunks = self._chunks[-need:]
+        else:
+            chunks = self._chunks
+        rows = np.concatenate(chunks[:-1] + [chunks[-1][: self._fill]])
+        return rows if last is None else rows[-last:]
+
+    def columns(self, rows: np.ndarray) -> dict[str, np.ndarray]:
+        """The rows split back into named arrays of their npz shapes."""
+        return {key: rows[:, self.slices[key]].reshape(len(rows), *shape) for key, (_, shape) in self.layout.items()}
+
+    def window(self) -> dict[str, np.ndarray]:
+        return self.columns(self.table(last=int(round(self.window_s / SAMPLE_DT))))
 
     @property
     def full(self) -> bool:
@@ -97,6 +146,8 @@ class SimLoop:
         self.steps_done = 0
         self.errors: list[str] = []
         self._rtf_marks: list[tuple[float, float]] = []
+        # (time.monotonic(), x_d) of the last targets applied: the bench's latency probe.
+        self.applied_targets: collections.deque = collections.deque(maxlen=256)
         self._last_sample_t = -math.inf
         if scenario is not None:
             backend.set_gains(scenario.gains)
@@ -195,7 +246,10 @@ class SimLoop:
             self.status = Status("warning", "export buffer full: the oldest samples are being dropped")
         elif snap.constraint_residual is not None and snap.constraint_residual > 1e-6:
             self.status = Status("warning", f"constraint residual {snap.constraint_residual:.1e}")
-        else:
+        elif self.timeline_t0 is not None and self.scenario is not None:
+            self.status = Status("ok", f"scenario '{self.scenario.name}': {snap.t - self.timeline_t0:.2f} s "
+                                       f"of {self.scenario.duration:g} s")  # fmt: skip
+        elif self.status.level != "ok" or self.status.text in ("running", "paused", "reset"):
             self.status = Status("ok", "running" if self.running else "paused")
 
     def _mark_rtf(self, now: float) -> None:
@@ -226,11 +280,11 @@ class SimLoop:
             self._set_target(setpoint.targets(*self.backend.grasp_frame), "timeline")
         if self.backend.time - self.timeline_t0 >= self.scenario.duration:
             self.timeline_t0 = None
-            self.running = False
-            self.status = Status("ok", f"scenario '{self.scenario.name}' finished; paused")
+            self.status = Status("ok", f"scenario '{self.scenario.name}' finished; holding its last target")
 
     def _set_target(self, targets: Targets, source: str) -> None:
         self.backend.set_targets(targets)
+        self.applied_targets.append((time.monotonic(), targets.x_d))
         self.target_version += 1
         self.target_source = source
 

@@ -23,7 +23,8 @@ from control.kinematics import FINGERS
 from sim.run import TRAJECTORY, csv_columns, rotation_angle_deg
 from sim.scenario import available_scenarios, load_scenario
 
-PLOT_HZ = 10.0
+PLOT_HZ = 4.0
+PLOT_POINTS = 250  # per series
 READOUT_HZ = 5.0
 MAX_TARGET_OFFSET = 0.015  # m from x_M(0): beyond it no grasp of this hand can follow
 MAX_TARGET_TURN_DEG = 30.0
@@ -66,6 +67,18 @@ def _parse_list(text: str, n: int, name: str) -> np.ndarray:
     if len(values) != n:
         raise ConfigError(f"gain {name}: expected {n} numbers, got {len(values)}")
     return np.array(values)
+
+
+def export_bytes(data: dict[str, np.ndarray], kind: str) -> bytes:
+    """The npz arrays of `blindgrasp run` as a CSV or npz file, in memory."""
+    if kind == "csv":
+        names, table = csv_columns(data)
+        buf = io.StringIO()
+        np.savetxt(buf, table, delimiter=",", header=",".join(names), comments="", fmt="%.9g")
+        return buf.getvalue().encode()
+    out = io.BytesIO()
+    np.savez(out, **data)
+    return out.getvalue()
 
 
 class Panel:
@@ -135,7 +148,9 @@ class Panel:
             self.plots = self._make_plots(gui)
 
         with gui.add_folder("Export"):
-            self.export_note = gui.add_markdown(f"Samples every 10 ms; the last {loop.recording.export_cap} are kept.")
+            self.export_note = gui.add_markdown(f"A sample every 10 ms of simulated time; the last "
+                                                f"{loop.recording.export_cap} ({loop.recording.export_cap // 6000} "
+                                                "min) are kept.")  # fmt: skip
             self.csv = gui.add_button("Download CSV", icon=viser.Icon.DOWNLOAD)
             self.npz = gui.add_button("Download npz", icon=viser.Icon.DOWNLOAD)
         self._wire()
@@ -153,7 +168,7 @@ class Panel:
         rgb = ("#d33", "#3a3", "#36d")
         return {
             "fig4": plot(
-                "Fig. 4: x_M vs x_d [mm]",
+                "Fig. 4: x_M vs x_d, from x_M(0) [mm]",
                 [f"x_M,{a}" for a in AXES] + [f"x_d,{a}" for a in AXES],
                 rgb + rgb,
                 dashed=(3, 4, 5),
@@ -185,27 +200,28 @@ class Panel:
         }
 
     def _update_plots(self) -> None:
-        rows = self.loop.recording.window()
-        if len(rows) < 2:
+        w = self.loop.recording.window()
+        n = len(w["t"])
+        if n < 2:
             return
-        t = np.array([s.t for s in rows], dtype=np.float32)
-
-        def col(attr):
-            return np.array([getattr(s, attr) for s in rows])
-
-        x_m, x_d, r, r_d = col("x_m") * 1e3, col("x_d") * 1e3, col("r_virtual"), col("r_d")
-        f = col("f")
-        f_d = np.full(len(rows), self.loop.backend.gains.f_d)
+        keep = slice(None, None, max(1, n // PLOT_POINTS))  # uPlot resends everything: thin it
+        t = w["t"][keep]
+        x_m0 = self.loop.backend.grasp_frame[0]
         data = {
-            "fig4": [*x_m.T, *x_d.T],
-            "fig5": [*r[:, :, 0].T, *r[:, :, 1].T, *r_d[:, :, 0].T, *r_d[:, :, 1].T],
-            "fig6": [*col("qd").T],
-            "fig7": [*(col("v") * 1e3).T, *col("omega").T],
-            "fig8": [*f.T, f_d],
-            "energy": [col("energy") * 1e3],
+            "fig4": [*((w["x_m"][keep] - x_m0) * 1e3).T, *((w["x_d"][keep] - x_m0) * 1e3).T],
+            "fig5": [
+                *w["r_virtual"][keep, :, 0].T,
+                *w["r_virtual"][keep, :, 1].T,
+                *w["r_d"][keep, :, 0].T,
+                *w["r_d"][keep, :, 1].T,
+            ],  # fmt: skip
+            "fig6": [*w["qd"][keep].T],
+            "fig7": [*(w["v"][keep] * 1e3).T, *w["omega"][keep].T],
+            "fig8": [*w["f"][keep].T, np.full(len(t), self.loop.backend.gains.f_d)],
+            "energy": [w["energy"][keep] * 1e3],
         }
         for key, series in data.items():
-            self.plots[key].data = (t, *(np.asarray(s, dtype=np.float32) for s in series))
+            self.plots[key].data = (t.astype(np.float32), *(np.asarray(s, dtype=np.float32) for s in series))
 
     # -- callbacks ---------------------------------------------------------------------------
     def _wire(self) -> None:
@@ -364,20 +380,13 @@ class Panel:
             handle.value = ", ".join(f"{v:g}" for v in getattr(g, name))
 
     def _export(self, event, kind: str) -> None:
-        rows = list(self.loop.recording.rows)  # a copy: the sim thread keeps appending
+        recording = self.loop.recording
+        rows = recording.table()  # a copy: the sim thread keeps appending
         if len(rows) < 2 or event.client is None:
             return
-        data = {key: np.array([getattr(s, attr) for s in rows]) for key, (attr, _) in TRAJECTORY.items()}
-        if kind == "csv":
-            names, table = csv_columns(data)
-            buf = io.StringIO()
-            np.savetxt(buf, table, delimiter=",", header=",".join(names), comments="", fmt="%.9g")
-            content = buf.getvalue().encode()
-        else:
-            out = io.BytesIO()
-            np.savez(out, **data)
-            content = out.getvalue()
-        event.client.send_file_download(f"blindgrasp_trajectory.{kind}", content, save_immediately=True)
+        data = {key: value for key, value in recording.columns(rows).items() if key in TRAJECTORY}
+        event.client.send_file_download(f"blindgrasp_trajectory.{kind}", export_bytes(data, kind),
+                                        save_immediately=True)  # fmt: skip
 
     # -- read-outs (sim thread, at publish time) ------------------------------------------------
     def update(self, now: float) -> None:
@@ -406,8 +415,7 @@ class Panel:
             self._update_plots()
 
     def _mismatch_text(self, snap) -> str:
-        rows = self.loop.recording.rows
-        first = rows[0] if rows else snap
+        first = self.loop.recording.first or snap
         true_turn = snap.R @ first.R.T
         virtual_turn = snap.r_virtual @ first.r_virtual.T
         angle = rotation_angle_deg(true_turn @ virtual_turn.T)

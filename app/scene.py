@@ -52,9 +52,12 @@ class HandScene:
         self.r_virtual0 = grasp_frame[1]
         scene = server.scene
         scene.set_up_direction("+z")
+        server.initial_camera.position = (0.10, -0.085, 0.145)
+        server.initial_camera.look_at = (0.01, 0.022, 0.075)
+        server.initial_camera.up = (0.0, 0.0, 1.0)
         scene.add_grid("/palm", width=0.16, height=0.16, plane="xy", cell_size=0.01, section_size=0.05,
                        position=(0.01, 0.02, 0.0))  # fmt: skip
-        self.links = scene.add_line_segments("/hand/links", np.zeros((9, 2, 3)), (140, 150, 175), thickness=0.009)
+        self.links = scene.add_line_segments("/hand/links", np.zeros((9, 2, 3)), (140, 150, 175), thickness=0.006)
         self.tips = [
             scene.add_icosphere(f"/hand/tip_{j}", radius=0.010, color=tuple(FINGER_COLORS[j]), opacity=0.55)
             for j in range(3)
@@ -73,7 +76,7 @@ class HandScene:
         self.term_forces = scene.add_arrows("/term_forces", np.zeros((9, 2, 3)), np.repeat(TERM_COLORS, 3, axis=0),
                                             shaft_radius=0.0006, head_radius=0.0014, head_length=0.003,
                                             visible=False)  # fmt: skip
-        self.target = scene.add_transform_controls("/target", scale=0.035, line_width=2.0, depth_test=False)
+        self.target = scene.add_transform_controls("/target", scale=0.028, line_width=2.0, depth_test=False)
         self.ghost = scene.add_frame("/target/ghost", axes_length=0.04, axes_radius=0.0004, origin_radius=0.0012,
                                      origin_color=(255, 200, 0), wxyz=quat_from_matrix(self.r_virtual0))  # fmt: skip
         self.traces = scene.add_line_segments("/traces", np.zeros((1, 2, 3)), (120, 120, 120), thickness=0.0005,

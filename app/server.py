@@ -83,11 +83,10 @@ def build_app(backend: Backend, scenario: Scenario | None, host: str = "127.0.0.
 
 
 def _traces(loop: SimLoop) -> np.ndarray:
-    rows = loop.recording.window()[::5]
-    if len(rows) < 2:
+    w = loop.recording.window()
+    if len(w["t"]) < 10:
         return np.zeros((1, 2, 3))
-    x = np.array([s.x for s in rows])
-    x_m = np.array([s.x_m for s in rows])
+    x, x_m = w["x"][::5], w["x_m"][::5]
     return np.concatenate([np.stack([x[:-1], x[1:]], axis=1), np.stack([x_m[:-1], x_m[1:]], axis=1)])
 
 
@@ -96,6 +95,8 @@ def serve(backend: Backend, scenario: Scenario | None, host: str, port: int | No
         print(f"warning: listening on {host}: the page has no authentication, anyone who can reach "
               "this address can steer the simulation", file=sys.stderr)  # fmt: skip
     app = build_app(backend, scenario, host, port, explicit_port)
+    if scenario is not None:
+        app.loop.request("timeline")  # open on the scenario running, from its initial posture
     app.loop.start()
     print(f"blindgrasp: open {app.url} (backend {backend.name}, scenario "
           f"{scenario.name if scenario else '-'}); Ctrl+C stops", flush=True)  # fmt: skip

@@ -4,10 +4,10 @@ import numpy as np
 import pytest
 
 from app.server import PortInUse, build_app, check_port_free
+from app.viser_client import ViserTestClient
 from control import Targets
 from sim.mujoco_backend import MujocoBackend
 from sim.scenario import load_scenario
-from tests.viser_client import ViserTestClient
 
 
 @pytest.fixture

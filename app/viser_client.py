@@ -1,4 +1,4 @@
-"""A minimal Python client of viser's websocket protocol, for headless server tests.
+"""A minimal Python client of viser's websocket protocol, for headless tests and the bench.
 
 Server -> client frames: [8 B msgpack size][8 B zstd size][zstd msgpack][padding][buffers];
 client -> server: one msgpack dict per message, with its class name under "type".
