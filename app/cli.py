@@ -100,6 +100,15 @@ def _serve(args: argparse.Namespace) -> int:
     return serve(backend, scenario, args.host, args.port if args.port is not None else 8080, args.port is not None)
 
 
+def _soak(args: argparse.Namespace) -> int:
+    from app.soak import soak
+
+    report = soak(sim_seconds=args.sim_minutes * 60.0, wall_limit=args.wall_limit)
+    print(json.dumps(report, indent=2))
+    leaks = report["rss_growth_mb"] >= 20.0 or report["threads_end"] > report["threads_start"] + 1
+    return 0 if not report["loop_errors"] and not leaks else 1
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="blindgrasp", description=__doc__)
     sub = parser.add_subparsers(dest="command")
@@ -117,6 +126,11 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--json", action="store_true", help="print one JSON object")
     bench.add_argument("--quick", action="store_true", help="fewer repetitions (noisier)")
     bench.set_defaults(func=_bench)
+
+    soak = sub.add_parser("soak", help="run the app at full speed with clients coming and going; report leaks")
+    soak.add_argument("--sim-minutes", type=_positive, default=10.0, help="simulated minutes (default 10)")
+    soak.add_argument("--wall-limit", type=_positive, default=900.0, help="stop after this many wall seconds")
+    soak.set_defaults(func=_soak)
 
     run = sub.add_parser("run", help="run a scenario headless and write data, summary and figures")
     run.add_argument("--scenario", default="paper-steps", help="a name in assets/scenarios/ or a .toml path")

@@ -31,13 +31,14 @@ MAX_SPEED = 64.0  # "as fast as it can" is a speed, not a special case
 class Recording:
     """The run's samples as rows of numbers (the columns of sim.run's npz), in chunks.
 
-    A rolling window feeds the plots; the export keeps at most `export_cap` samples and drops
-    the oldest chunk beyond that (and says so).
+    A rolling window feeds the plots; the export keeps at most `export_cap` samples (6 min of
+    simulated time at 100 Hz) and drops the oldest chunk beyond that (and says so).
     """
 
     CHUNK = 1000
 
-    def __init__(self, window_s: float = 10.0, export_cap: int = 60_000) -> None:
+    # float32 rows: 1e-8 m resolution at the hand's scale, and the cap fits in about 13 MB.
+    def __init__(self, window_s: float = 10.0, export_cap: int = 36_000) -> None:
         self.window_s = window_s
         self.export_cap = export_cap
         self.layout = {key: (attr, shape) for key, (attr, shape) in RECORDED.items()}
@@ -70,7 +71,7 @@ class Recording:
         if self.first is None:
             self.first = snap
         if self._fill == self.CHUNK:
-            self._chunks.append(np.empty((self.CHUNK, self.width)))
+            self._chunks.append(np.empty((self.CHUNK, self.width), dtype=np.float32))
             self._fill = 0
             if len(self._chunks) * self.CHUNK > self.export_cap + self.CHUNK:
                 self._chunks.pop(0)
@@ -224,10 +225,11 @@ class SimLoop:
     def _take_sample(self, force: bool = False) -> None:
         t = self.backend.time
         if force or t - self._last_sample_t >= SAMPLE_DT - 1e-9:
-            snap = self.backend.snapshot()
-            if not _finite(snap):
+            try:
+                snap = self.backend.checked_snapshot()
+            except SimulationDiverged as exc:
                 self.running = False
-                self.status = Status("error", f"t = {t:.3f} s: a non-finite value in the state. Paused; reset.")
+                self.status = Status("error", f"diverged: {exc}. Paused on the last good state; reset to recover.")
                 return
             self.last_snapshot = snap
             self.recording.add(snap)
@@ -359,7 +361,3 @@ class SimLoop:
         else:
             raise BlindgraspError(f"unknown command {name!r}")
         return False
-
-
-def _finite(snap: Snapshot) -> bool:
-    return bool(np.isfinite(snap.x).all() and np.isfinite(snap.q).all() and np.isfinite(snap.u).all())

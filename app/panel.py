@@ -148,9 +148,10 @@ class Panel:
             self.plots = self._make_plots(gui)
 
         with gui.add_folder("Export"):
-            self.export_note = gui.add_markdown(f"A sample every 10 ms of simulated time; the last "
-                                                f"{loop.recording.export_cap} ({loop.recording.export_cap // 6000} "
-                                                "min) are kept.")  # fmt: skip
+            cap = loop.recording.export_cap
+            self.export_note = gui.add_markdown(
+                f"A sample every 10 ms of simulated time; the last {cap} ({cap // 6000} min) are kept."
+            )
             self.csv = gui.add_button("Download CSV", icon=viser.Icon.DOWNLOAD)
             self.npz = gui.add_button("Download npz", icon=viser.Icon.DOWNLOAD)
         self._wire()

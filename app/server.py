@@ -90,10 +90,18 @@ def _traces(loop: SimLoop) -> np.ndarray:
     return np.concatenate([np.stack([x[:-1], x[1:]], axis=1), np.stack([x_m[:-1], x_m[1:]], axis=1)])
 
 
+def host_warning(host: str) -> str | None:
+    """The warning printed for any address other than this machine's loopback."""
+    if host in LOCAL_HOSTS:
+        return None
+    return (f"warning: listening on {host}: the page has no authentication; anyone who can reach "
+            "this address can steer the simulation and change its gains")  # fmt: skip
+
+
 def serve(backend: Backend, scenario: Scenario | None, host: str, port: int | None, explicit_port: bool) -> int:
-    if host not in LOCAL_HOSTS:
-        print(f"warning: listening on {host}: the page has no authentication, anyone who can reach "
-              "this address can steer the simulation", file=sys.stderr)  # fmt: skip
+    warning = host_warning(host)
+    if warning:
+        print(warning, file=sys.stderr)
     app = build_app(backend, scenario, host, port, explicit_port)
     if scenario is not None:
         app.loop.request("timeline")  # open on the scenario running, from its initial posture

@@ -16,15 +16,17 @@ from websockets.sync.client import connect
 
 
 class ViserTestClient:
-    def __init__(self, port: int) -> None:
+    def __init__(self, port: int, read: bool = True) -> None:
+        """read=False: a stalled viewer that never reads what the server sends."""
         self.ws = connect(f"ws://127.0.0.1:{port}", subprotocols=[f"viser-v{viser.__version__}"], max_size=None,
-                          open_timeout=10)  # fmt: skip
+                          open_timeout=10, max_queue=1 if not read else 16)  # fmt: skip
         self.messages: list[dict] = []
         self.bytes_received = 0
         self._lock = threading.Lock()
         self._closed = False
         self._thread = threading.Thread(target=self._read, daemon=True)
-        self._thread.start()
+        if read:
+            self._thread.start()
         # viser counts a client as connected (GUI callbacks get a client) after its first camera.
         self.send("ViewerCameraMessage", wxyz=[1.0, 0.0, 0.0, 0.0], position=[0.15, 0.15, 0.15], fov=1.0,
                   near=0.01, far=10.0, image_height=480, image_width=640, look_at=[0.0, 0.02, 0.08],

@@ -77,6 +77,37 @@ def face_geometry(x0: np.ndarray, x: np.ndarray, R: np.ndarray, radii: np.ndarra
     return dr, normals, points
 
 
+class Watchdog:
+    """Checks each recorded snapshot: finite, no tip through the object, bounded energy and
+    constraint residual. With constant targets the total energy never rises (the paper's
+    passivity argument); after a change of target or gain it is re-based on the next sample, so
+    only growth far beyond that (x GROWTH + MARGIN J: gravity and transients) counts."""
+
+    GROWTH = 10.0
+    MARGIN = 0.05  # J
+    MAX_RESIDUAL = 1e-5  # rolling-constraint residual (paper backend)
+
+    def __init__(self) -> None:
+        self.reference: float | None = None
+
+    def rebase(self) -> None:
+        self.reference = None
+
+    def check(self, snap: Snapshot) -> None:
+        values = (snap.q, snap.qd, snap.x, snap.R, snap.u, snap.f, np.array([snap.energy]))
+        if not all(np.isfinite(v).all() for v in values):
+            raise SimulationDiverged(f"t = {snap.t:.4f} s: a non-finite value in the state (NaN/Inf)")
+        if self.reference is None:
+            self.reference = snap.energy
+        limit = self.GROWTH * max(self.reference, 0.0) + self.MARGIN
+        if snap.energy > limit:
+            raise SimulationDiverged(f"t = {snap.t:.4f} s: the energy grows without bound "
+                                     f"({snap.energy:.3g} J > {limit:.3g} J)")  # fmt: skip
+        if snap.constraint_residual is not None and snap.constraint_residual > self.MAX_RESIDUAL:
+            raise SimulationDiverged(f"t = {snap.t:.4f} s: constraint residual {snap.constraint_residual:.2e} "
+                                     f"> {self.MAX_RESIDUAL:.0e}")  # fmt: skip
+
+
 class Backend(ABC):
     """What the CLI and the web app need of a simulation."""
 
@@ -89,6 +120,7 @@ class Backend(ABC):
         self.terms = terms or Terms()
         self.targets: Targets | None = None
         self.grasp_frame: tuple[np.ndarray, np.ndarray] | None = None  # (x_M(0), R~(0))
+        self.watchdog = Watchdog()
 
     @property
     @abstractmethod
@@ -108,17 +140,27 @@ class Backend(ABC):
     @abstractmethod
     def set_gravity(self, on: bool) -> None: ...
 
+    def checked_snapshot(self) -> Snapshot:
+        """snapshot(), passed through the watchdog (raises SimulationDiverged)."""
+        snap = self.snapshot()
+        self.watchdog.check(snap)
+        return snap
+
     def set_targets(self, targets: Targets) -> None:
         self.targets = targets
+        self.watchdog.rebase()
 
     def set_gains(self, gains: Gains) -> None:
         self.gains = gains
+        self.watchdog.rebase()
 
     def set_terms(self, terms: Terms) -> None:
         self.terms = terms
+        self.watchdog.rebase()
 
     def _init_grasp_frame(self, q: np.ndarray) -> None:
         x0 = self.controller.kinematics.tips(q).x0
         vf = virtual_frame(x0)
         self.grasp_frame = (x0.mean(axis=0), vf.r)
         self.targets = Targets(*self.grasp_frame)
+        self.watchdog.rebase()

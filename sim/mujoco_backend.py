@@ -168,6 +168,7 @@ class MujocoBackend(Backend):
 
     def set_gravity(self, on: bool) -> None:
         self.model.opt.gravity[:] = (0.0, 0.0, -9.81) if on else (0.0, 0.0, 0.0)
+        self.watchdog.rebase()
 
     def _apply_damping(self) -> None:
         # -C q_dot is part of u_s: on when u_s is on, integrated implicitly by MuJoCo.

@@ -124,7 +124,7 @@ def run_scenario(
             if setpoint is not active and setpoint is not None:
                 backend.set_targets(setpoint.targets(x_m0, r_virtual0))
                 active = setpoint
-            recorder.append(backend.snapshot())
+            recorder.append(backend.checked_snapshot())
             if progress is not None:
                 progress(backend.time / duration)
             if k < n_records:

@@ -1,0 +1,152 @@
+"""Faults: hostile websocket messages, a stalled viewer, bad GUI numbers, the watchdog, the host."""
+
+import dataclasses
+import time
+
+import msgspec
+import numpy as np
+import pytest
+
+from app.server import build_app, host_warning
+from app.viser_client import ViserTestClient
+from sim.backend import SimulationDiverged, Watchdog
+from sim.mujoco_backend import MujocoBackend
+from sim.scenario import load_scenario
+
+
+def wait(pred, timeout=10.0):
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        if pred():
+            return True
+        time.sleep(0.02)
+    return False
+
+
+@pytest.fixture
+def app():
+    application = build_app(MujocoBackend(), load_scenario("hold"), port=0)
+    application.loop.start()
+    yield application
+    application.stop()
+
+
+def test_hostile_messages_stop_neither_the_simulation_nor_other_clients(app):
+    port = app.server.get_port()
+    bystander = ViserTestClient(port)
+    attacker = ViserTestClient(port)
+    x_d_before = app.loop.backend.targets.x_d.copy()
+    rng = np.random.default_rng(1)
+    attacker.send_raw(rng.bytes(64))  # random bytes
+    for payload in (
+        {"type": "NoSuchMessage"},
+        {"type": "TransformControlsUpdateMessage", "name": "/target", "wxyz": "abc", "position": 3, "owner": ""},
+        {"type": "TransformControlsUpdateMessage", "name": "/target", "wxyz": [1, 0, 0, 0],
+         "position": [0.0] * 1_000_000, "owner": ""},
+        {"type": "GuiUpdateMessage", "uuid": app.panel.f_d._impl.uuid, "updates": {"value": "lots"}},
+        {"type": "GuiUpdateMessage", "uuid": "nope", "updates": {"value": 1}},
+    ):  # fmt: skip
+        try:
+            attacker.send_raw(msgspec.msgpack.encode(payload))
+        except Exception:
+            break  # viser may close the attacker's connection: that is allowed
+    fresh = ViserTestClient(port)  # a NaN pose from a well-formed client
+    fresh.drag_target([float("nan"), float("inf"), 0.0], wxyz=(float("nan"), 0.0, 0.0, 0.0))
+    t0 = app.loop.backend.time
+    assert wait(lambda: app.loop.backend.time > t0 + 0.5), "the simulation thread stopped"
+    assert app.loop.status.level != "error"
+    assert np.all(np.isfinite(app.loop.backend.targets.x_d))
+    np.testing.assert_allclose(app.loop.backend.targets.x_d, x_d_before)
+    n = len(bystander.positions("/virtual_frame"))
+    assert wait(lambda: len(bystander.positions("/virtual_frame")) > n + 10), "the other client got no updates"
+    for c in (bystander, attacker, fresh):
+        c.close()
+
+
+def test_a_stalled_client_does_not_slow_the_simulation(app):
+    stalled = ViserTestClient(app.server.get_port(), read=False)  # connects, then never reads
+    other = ViserTestClient(app.server.get_port())
+    time.sleep(0.5)
+    t0, w0 = app.loop.backend.time, time.monotonic()
+    time.sleep(3.0)
+    rate = (app.loop.backend.time - t0) / (time.monotonic() - w0)
+    assert rate == pytest.approx(1.0, abs=0.05)
+    n = len(other.positions("/virtual_frame"))
+    assert wait(lambda: len(other.positions("/virtual_frame")) > n + 20)
+    stalled.close()
+    other.close()
+
+
+def test_bad_gui_numbers_are_refused(app):
+    client = ViserTestClient(app.server.get_port())
+    gains = app.loop.backend.gains
+    client.send("GuiUpdateMessage", uuid=app.panel.f_d._impl.uuid, updates={"value": -1.0})
+    client.send("GuiUpdateMessage", uuid=app.panel.list_gains["C_t"]._impl.uuid, updates={"value": "1, 2"})
+    client.send("GuiUpdateMessage", uuid=app.panel.vec_gains["K_px"]._impl.uuid, updates={"value": [1e9, 0, 0]})
+    assert wait(lambda: app.panel.f_d.value == gains.f_d and app.panel.vec_gains["K_px"].value[0] == 250.0)
+    time.sleep(0.3)
+    assert app.loop.backend.gains is gains  # nothing reached the simulation
+    client.send("GuiUpdateMessage", uuid=app.panel.f_d._impl.uuid, updates={"value": 1.5})
+    assert wait(lambda: app.loop.backend.gains.f_d == 1.5)
+    client.close()
+
+
+def test_watchdog_catches_energy_growth_nan_and_residual():
+    snap = MujocoBackend().snapshot()
+    dog = Watchdog()
+    dog.check(snap)
+    dog.check(dataclasses.replace(snap, energy=snap.energy * 2))  # a transient is fine
+    with pytest.raises(SimulationDiverged, match="energy grows without bound"):
+        dog.check(dataclasses.replace(snap, energy=snap.energy * 50 + 1.0))
+    with pytest.raises(SimulationDiverged, match="non-finite"):
+        Watchdog().check(dataclasses.replace(snap, qd=np.full(13, np.nan)))
+    with pytest.raises(SimulationDiverged, match="constraint residual"):
+        Watchdog().check(dataclasses.replace(snap, constraint_residual=1e-3))
+    dog.rebase()
+    dog.check(dataclasses.replace(snap, energy=snap.energy * 50 + 1.0))  # a new target: a new reference
+
+
+def test_runaway_run_is_reported_by_the_cli(tmp_path, capsys):
+    """A crushing squeeze and a stiff attitude loop turned 60 deg: the run diverges, exit 3, data kept."""
+    from app.cli import main
+
+    path = tmp_path / "wild.toml"
+    path.write_text('name = "wild"\nduration = 2.0\n[gains]\nf_d = 20.0\nK_X = 1000.0\nK_Y = 1000.0\n'
+                    '[[setpoint]]\nt = 0.0\n[[setpoint]]\nt = 0.1\n'
+                    'rotation_axis = [1, 0, 0]\nrotation_deg = 60\n')  # fmt: skip
+    assert main(["run", "--scenario", str(path), "--out", str(tmp_path / "out"), "--no-figures"]) == 3
+    assert "diverged" in capsys.readouterr().err
+    assert (tmp_path / "out" / "trajectory.npz").exists()
+
+
+def test_host_warning():
+    assert host_warning("127.0.0.1") is None and host_warning("localhost") is None
+    warning = host_warning("0.0.0.0")
+    assert warning and "no authentication" in warning
+
+
+def test_without_explicit_port_the_url_is_the_real_one():
+    import socket
+
+    with socket.socket() as sock:
+        sock.bind(("127.0.0.1", 0))
+        sock.listen()
+        taken = sock.getsockname()[1]
+        application = build_app(MujocoBackend(), None, port=taken, explicit_port=False)
+        try:
+            assert application.server.get_port() != taken
+            assert application.url == f"http://127.0.0.1:{application.server.get_port()}"
+        finally:
+            application.stop()
+
+
+def test_soak_short():
+    """The soak in miniature: clients come and go every 0.3 s while the app runs flat out."""
+    from app.soak import soak
+
+    report = soak(sim_seconds=30.0, wall_limit=12.0, churn_period=0.3)
+    assert report["connections"] >= 15
+    assert report["loop_errors"] == []
+    assert report["threads_end"] <= report["threads_start"] + 1
+    assert report["rss_growth_mb"] < 20.0
+    assert report["rtf_second_half"] > 0.5 * report["rtf_first_half"]
