@@ -128,8 +128,21 @@ def run_bench(quick: bool = False) -> dict:
 
     per_step_us = 1e6 * DEFAULT_DT / results["mujoco_pipeline_rtf"]
     results["mujoco_pipeline_to_contact_step_ratio"] = per_step_us / results["mj_step_us"]
+    results.update(bench_paper(1.0 if quick else 6.0))
     results.update(bench_app(3.0 if quick else 8.0))
     return results
+
+
+def bench_paper(sim_seconds: float) -> dict:
+    """The paper backend on paper-steps (physics + controller + logging at 1 kHz), one core."""
+    from sim.paper_backend import PaperBackend
+    from sim.run import run_scenario
+    from sim.scenario import load_scenario
+
+    backend = PaperBackend()
+    result = run_scenario(load_scenario("paper-steps"), backend, duration=sim_seconds)
+    return {"paper_backend_rtf": result.summary["real_time_factor"], "paper_backend_dt": backend.dt,
+            "paper_backend_drift_max": backend.drift_max}  # fmt: skip
 
 
 def format_report(results: dict[str, float]) -> str:
@@ -146,6 +159,9 @@ def format_report(results: dict[str, float]) -> str:
         f"ratio {results['mujoco_pipeline_to_raw_ratio_control_1khz']:.2f}",
         "  summary change at 1 kHz            : "
         + ", ".join(f"{k} {v:.1%}" for k, v in results["control_1khz_summary_change"].items()),
+        f"paper backend on paper-steps          : real-time factor {results['paper_backend_rtf']:.2f} (target >= 1; "
+        f"dt {results['paper_backend_dt']:g} s, largest per-step constraint drift corrected "
+        f"{results['paper_backend_drift_max']:.1e})",
         f"web app, 2 clients, 1x: real-time factor {results['app_rtf_two_clients']:.3f} (target 0.95-1.05), "
         f"publish {results['app_publish_hz']:.1f} Hz (>= 30)",
         f"  {results['app_bytes_per_s_per_client'] / 1e3:.1f} kB/s per client, gizmo -> x_d latency "

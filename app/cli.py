@@ -40,7 +40,12 @@ def make_backend(name: str, dt: float | None, control_every: int):
         from sim.mujoco_backend import DEFAULT_DT, MujocoBackend
 
         return MujocoBackend(dt=dt or DEFAULT_DT, control_every=control_every)
-    raise BlindgraspError(f"backend '{name}' is not available yet (choose: mujoco)")
+    if name == "paper":
+        from sim.paper_backend import DEFAULT_DT as PAPER_DT
+        from sim.paper_backend import PaperBackend
+
+        return PaperBackend(dt=dt or PAPER_DT, control_every=control_every)
+    raise BlindgraspError(f"unknown backend '{name}' (choose: mujoco, paper)")
 
 
 def _positive(text: str) -> float:
@@ -109,6 +114,29 @@ def _soak(args: argparse.Namespace) -> int:
     return 0 if not report["loop_errors"] and not leaks else 1
 
 
+def _compare(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from sim.compare import compare
+    from sim.scenario import load_scenario
+
+    scenario = load_scenario(args.scenario)
+    backends = {"mujoco": make_backend("mujoco", None, 1), "paper": make_backend("paper", None, 1)}
+    bars = {name: ProgressBar(f"{scenario.name} on {name}", sys.stderr.isatty() or args.progress) for name in backends}
+    report, _ = compare(scenario, backends, Path(args.out), duration=args.duration,
+                        progress=lambda name, f: bars[name](f))  # fmt: skip
+    for bar in bars.values():
+        bar.close()
+    print(f"{scenario.name}: mujoco vs paper, written to {args.out}/compare.json and the figures")
+    for d in report["difference"].values():
+        print(f"  {d['what']:38s} rms {d['rms']:.3e}  max {d['max']:.3e}")
+    if report["errors"]:
+        for name, err in report["errors"].items():
+            print(f"blindgrasp: {name} diverged: {err}", file=sys.stderr)
+        return 3
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="blindgrasp", description=__doc__)
     sub = parser.add_subparsers(dest="command")
@@ -126,6 +154,13 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--json", action="store_true", help="print one JSON object")
     bench.add_argument("--quick", action="store_true", help="fewer repetitions (noisier)")
     bench.set_defaults(func=_bench)
+
+    cmp = sub.add_parser("compare", help="run a scenario on both backends and compare them")
+    cmp.add_argument("--scenario", default="paper-steps", help="a name in assets/scenarios/ or a .toml path")
+    cmp.add_argument("--out", required=True, help="output folder")
+    cmp.add_argument("--duration", type=_positive, help="override the scenario's duration [s]")
+    cmp.add_argument("--progress", action="store_true", help="show the progress bars even without a terminal")
+    cmp.set_defaults(func=_compare)
 
     soak = sub.add_parser("soak", help="run the app at full speed with clients coming and going; report leaks")
     soak.add_argument("--sim-minutes", type=_positive, default=10.0, help="simulated minutes (default 10)")

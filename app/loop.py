@@ -109,6 +109,10 @@ class Recording:
     def full(self) -> bool:
         return self.dropped > 0
 
+    @property
+    def nbytes(self) -> int:
+        return sum(chunk.nbytes for chunk in self._chunks)
+
 
 @dataclass(frozen=True)
 class Status:

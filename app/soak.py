@@ -75,6 +75,8 @@ def soak(sim_seconds: float = 600.0, wall_limit: float = 900.0, churn_period: fl
         "threads_max": int(s[:, 3].max()) if len(s) else threads0,
         "rtf_first_half": float(np.median(rtf[:half])) if half > 1 else float("nan"),
         "rtf_second_half": float(np.median(rtf[half:])) if half > 1 else float("nan"),
+        "rss_trace_mb": [round(float(v), 1) for v in s[:: max(1, len(s) // 12), 2]] if len(s) else [],
+        "recording_mb": loop.recording.nbytes / 1e6,
         "loop_errors": list(loop.errors),
         "status": loop.status.text,
     }

@@ -138,6 +138,8 @@ def test_bench_reports_every_figure(capsys):
     assert main(["bench", "--quick", "--json"]) == 0
     results = json.loads(capsys.readouterr().out)
     for key in ("mj_step_us", "controller_us", "controller_to_step_ratio", "mujoco_pipeline_rtf",
-                "mujoco_pipeline_to_raw_ratio", "mujoco_pipeline_to_contact_step_ratio"):  # fmt: skip
+                "mujoco_pipeline_to_raw_ratio", "mujoco_pipeline_to_contact_step_ratio", "paper_backend_rtf",
+                "app_rtf_two_clients", "app_publish_hz", "app_bytes_per_s_per_client",
+                "app_target_latency_ms"):  # fmt: skip
         assert results[key] > 0, key
     assert results["controller_to_step_ratio"] == pytest.approx(results["controller_us"] / results["mj_step_us"])

@@ -1,0 +1,49 @@
+"""`blindgrasp compare`: one scenario on both backends, their differences, the figures overlaid."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+from sim.figures import write_figures
+from sim.run import RunResult, run_scenario
+from sim.scenario import Scenario
+
+COMPARED = {"x_m": "virtual position x_M [m]", "x": "true object position x [m]",
+            "r_virtual": "virtual frame R~, all nine elements", "f": "normal forces f_j [N]"}  # fmt: skip
+
+
+def differences(a: dict, b: dict) -> dict:
+    """RMS and largest difference of each compared quantity, on the samples both runs have."""
+    n = min(len(a["t"]), len(b["t"]))
+    if n and not np.allclose(a["t"][:n], b["t"][:n], atol=1e-9):
+        raise ValueError("the two runs were not recorded at the same times")
+    out = {}
+    for key, what in COMPARED.items():
+        d = (a[key][:n] - b[key][:n]).reshape(n, -1)
+        out[key] = {"what": what, "rms": float(np.sqrt(np.mean(d**2))), "max": float(np.abs(d).max()),
+                    "rms_per_element": np.sqrt(np.mean(d**2, axis=0)).tolist()}  # fmt: skip
+    return out
+
+
+def compare(scenario: Scenario, backends: dict, out: Path, duration: float | None = None,
+            progress=None) -> tuple[dict, dict[str, RunResult]]:  # fmt: skip
+    results = {}
+    for name, backend in backends.items():
+        results[name] = run_scenario(scenario, backend, duration=duration,
+                                     progress=(lambda f, n=name: progress(n, f)) if progress else None)  # fmt: skip
+    (a, ra), (b, rb) = results.items()
+    report = {
+        "scenario": scenario.name,
+        "backends": [a, b],
+        "difference": differences(ra.data, rb.data),
+        "summaries": {name: r.summary for name, r in results.items()},
+        "errors": {name: r.error for name, r in results.items() if r.error},
+    }
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "compare.json").write_text(json.dumps(report, indent=2) + "\n")
+    write_figures({name: r.data for name, r in results.items()}, out, scenario.gains.f_d,
+                  title=f"{scenario.name}: {a} vs {b}")  # fmt: skip
+    return report, results

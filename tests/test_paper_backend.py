@@ -1,0 +1,109 @@
+"""The paper's own dynamics: energy, constraints, rest, the object's equations, the CLI."""
+
+import json
+
+import numpy as np
+import pytest
+
+from app.cli import main
+from control import Terms
+from sim.paper_backend import PaperBackend
+from sim.paper_kernels import NQ, contact_terms
+from sim.run import run_scenario
+from sim.scenario import load_scenario
+
+
+def test_energy_never_rises_with_constant_targets():
+    backend = PaperBackend()
+    energy = [backend.checked_snapshot().energy]
+    for _ in range(500):  # 0.5 s, a sample every 1 ms
+        backend.step(5)
+        energy.append(backend.checked_snapshot().energy)
+    rise = np.diff(energy)
+    assert rise.max() <= 1e-9 * energy[0], f"energy rose by {rise.max():.2e} J"
+    assert energy[-1] < energy[0]
+
+
+def test_rolling_constraints_hold():
+    backend = PaperBackend()
+    worst = 0.0
+    for _ in range(100):
+        backend.step(25)
+        worst = max(worst, backend.snapshot().constraint_residual)
+    assert worst < 1e-8
+    assert backend.drift_max < 1e-5  # what the projection had to correct per step
+
+
+def _touching_state(backend: PaperBackend) -> None:
+    """Move each finger (Gauss-Newton on its own joints) until its tip just touches its face."""
+    from control.kinematics import FINGER_SLICES
+
+    for _ in range(30):
+        x0, (dr, normals, *_rest) = backend.state_terms()
+        _, jl, _ = backend._tips(backend.q)
+        for j, sl in enumerate(FINGER_SLICES):
+            grad = -normals[j] @ jl[3 * j : 3 * j + 3, sl]  # d dr_j / d q_j
+            backend.q[sl] -= dr[j] * grad / (grad @ grad)
+        backend._tips_cache = backend._tips(backend.q)
+    backend._init_grasp_frame(backend.q)
+
+
+def test_nothing_moves_without_torques_at_zero_deformation():
+    backend = PaperBackend(terms=Terms(False, False, False))
+    _touching_state(backend)
+    backend._control()
+    np.testing.assert_allclose(backend.snapshot().dr, 0.0, atol=1e-12)
+    q0, x0, R0 = backend.q.copy(), backend.x.copy(), backend.R.copy()
+    backend.step(500)
+    assert np.abs(backend.v).max() < 1e-12
+    np.testing.assert_allclose(backend.q, q0, atol=1e-12)
+    np.testing.assert_allclose(backend.x, x0, atol=1e-14)
+    np.testing.assert_allclose(backend.R, R0, atol=1e-14)
+
+
+def test_object_equations_by_hand():
+    """A normal force through the mass centre gives pure translation; off centre, the hand-made torque."""
+    backend = PaperBackend()
+    x, R = np.array([0.0, 0.0, 0.1]), np.eye(3)
+    x0 = np.array([[0.0275 - 0.002, 0.0, 0.1], [0.0, 0.05, 0.1], [0.0, -0.05, 0.1]])  # index 2 mm in, on axis
+    jl, ja = np.zeros((9, NQ)), np.zeros((9, NQ))
+    dr, normals, points, G, S, A, f, b_t = contact_terms(x0, jl, ja, x, R, np.zeros(NQ + 6), backend.radii,
+                                                         backend.half_size)  # fmt: skip
+    assert dr[0] == pytest.approx(0.002) and f[0] == pytest.approx(3e4 * 0.002**2)
+    wrench = -G[0, NQ:] * f[0]  # the index's force on the object, (force, body-frame torque)
+    np.testing.assert_allclose(wrench[:3], [-f[0], 0.0, 0.0])
+    np.testing.assert_allclose(wrench[3:], 0.0, atol=1e-18)
+    acceleration = wrench[:3] / backend.mass
+    np.testing.assert_allclose(acceleration, [-f[0] / 0.05, 0.0, 0.0])
+    # 5 mm above the centre the same push turns the object: torque (x_0 - x) x (-f n).
+    x0[0, 2] += 0.005
+    _, _, _, G, _, A, f, _ = contact_terms(x0, jl, ja, x, R, np.zeros(NQ + 6), backend.radii, backend.half_size)
+    torque = -G[0, NQ + 3 :] * f[0]
+    np.testing.assert_allclose(torque, np.cross(x0[0] - x, [-f[0], 0.0, 0.0]), atol=1e-15)
+    # (15) with its typo corrected: lambda_Yi's torque coefficient is (Z_i, 0, -D_i).
+    D_i, Z_i = points[0][0] - x[0], x0[0, 2] - x[2]
+    np.testing.assert_allclose(A[0, NQ + 3 :], [Z_i, 0.0, -D_i], atol=1e-15)
+
+
+def test_paper_steps_on_the_paper_model():
+    result = run_scenario(load_scenario("paper-steps"), PaperBackend())
+    s = result.summary
+    assert result.error is None and not s["detached"]
+    assert s["final_position_error_m"] < 1e-3 and s["final_attitude_error"] < 0.005
+    assert s["max_constraint_residual"] < 1e-8
+    assert 2.0 < s["mismatch_angle_deg"] < 15.0  # the slow creep the controller cannot see
+
+
+def test_cli_run_and_compare(tmp_path):
+    out = tmp_path / "paper"
+    assert main(["run", "--backend", "paper", "--duration", "0.3", "--out", str(out), "--no-figures"]) == 0
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["backend"] == "paper" and summary["max_constraint_residual"] < 1e-8
+    cmp = tmp_path / "cmp"
+    assert main(["compare", "--scenario", "paper-steps", "--duration", "0.3", "--out", str(cmp)]) == 0
+    report = json.loads((cmp / "compare.json").read_text())
+    for key in ("x_m", "x", "r_virtual", "f"):
+        assert report["difference"][key]["rms"] >= 0 and report["difference"][key]["max"] >= report[
+            "difference"][key]["rms"]  # fmt: skip
+    assert set(report["summaries"]) == {"mujoco", "paper"}
+    assert (cmp / "fig8_grasp_forces.png").stat().st_size > 5000
