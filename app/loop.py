@@ -31,14 +31,14 @@ MAX_SPEED = 64.0  # "as fast as it can" is a speed, not a special case
 class Recording:
     """The run's samples as rows of numbers (the columns of sim.run's npz), in chunks.
 
-    A rolling window feeds the plots; the export keeps at most `export_cap` samples (6 min of
+    A rolling window feeds the plots; the export keeps at most `export_cap` samples (3 min of
     simulated time at 100 Hz) and drops the oldest chunk beyond that (and says so).
     """
 
     CHUNK = 1000
 
-    # float32 rows: 1e-8 m resolution at the hand's scale, and the cap fits in about 13 MB.
-    def __init__(self, window_s: float = 10.0, export_cap: int = 36_000) -> None:
+    # float32 rows: 1e-8 m resolution at the hand's scale; the cap (3 min at 100 Hz) is about 7 MB.
+    def __init__(self, window_s: float = 10.0, export_cap: int = 18_000) -> None:
         self.window_s = window_s
         self.export_cap = export_cap
         self.layout = {key: (attr, shape) for key, (attr, shape) in RECORDED.items()}
