@@ -49,6 +49,7 @@ class Snapshot:
     slip: np.ndarray  # (3,) tangential slip distance accumulated at each contact [m]
     energy: float  # kinetic + elastic + the controller's potentials [J]
     constraint_residual: float | None  # rolling-constraint residual (paper backend), else None
+    multipliers: np.ndarray | None = None  # (6,) rolling-constraint forces lambda [N] (paper backend)
 
 
 FACE_AXIS = np.array([0, 1, 1])  # index presses the object's X face, middle and thumb its Y faces (8)

@@ -24,7 +24,8 @@ def differences(a: dict, b: dict) -> dict:
     for key, what in COMPARED.items():
         d = (a[key][:n] - b[key][:n]).reshape(n, -1)
         out[key] = {"what": what, "rms": float(np.sqrt(np.mean(d**2))), "max": float(np.abs(d).max()),
-                    "rms_per_element": np.sqrt(np.mean(d**2, axis=0)).tolist()}  # fmt: skip
+                    "rms_per_element": np.sqrt(np.mean(d**2, axis=0)).tolist(),
+                    "max_per_element": np.abs(d).max(axis=0).tolist()}  # fmt: skip
     return out
 
 

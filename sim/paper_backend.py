@@ -187,5 +187,5 @@ class PaperBackend(Backend):
             r_d=self.targets.r_d.copy(), x=self.x.copy(), R=self.R.copy(), v=self.v[NQ : NQ + 3].copy(),
             omega=self.R @ self.v[NQ + 3 :], f=f, dr=dr, contact_point=points, contact_normal=normals,
             in_contact=f > 0.0, slip=np.zeros(3), energy=self.kinetic_energy() + elastic + out.potential,
-            constraint_residual=residual,
+            constraint_residual=residual, multipliers=self.lam.copy(),
         )  # fmt: skip

@@ -32,6 +32,10 @@ def test_rolling_constraints_hold():
         worst = max(worst, backend.snapshot().constraint_residual)
     assert worst < 1e-8
     assert backend.drift_max < 1e-5  # what the projection had to correct per step
+    snap = backend.snapshot()
+    assert snap.multipliers.shape == (6,) and np.all(np.isfinite(snap.multipliers))
+    # The tangential forces that hold the grasp: not zero, and well below the normal forces.
+    assert 1e-4 < np.abs(snap.multipliers).max() < 2.0
 
 
 def _touching_state(backend: PaperBackend) -> None:
