@@ -68,6 +68,17 @@ def contact_terms(x0, jl, ja, x, R, v, radii, half):
 
 
 @njit(cache=True)
+def mass_matrix(m_q, mass, inertia):
+    """M = diag(H (13, 13), m I_3, I_object): the generalised inertia for v."""
+    M = np.zeros((NV, NV))
+    M[:NQ, :NQ] = m_q
+    for i in range(3):
+        M[NQ + i, NQ + i] = mass
+        M[NQ + 3 + i, NQ + 3 + i] = inertia[i]
+    return M
+
+
+@njit(cache=True)
 def _exp3(w):
     """Rotation matrix exp([w]x) (Rodrigues)."""
     th = np.sqrt(w[0] ** 2 + w[1] ** 2 + w[2] ** 2)
@@ -88,11 +99,7 @@ def paper_step(q, x, R, v, x0, jl, ja, m_q, h_q, u_explicit, damping, radii, hal
     constraint forces), A(s) and the residual |A(s) v| of the state the step started from."""
     dr, normals, points, G, S, A, f, b_t = contact_terms(x0, jl, ja, x, R, v, radii, half)
     residual = np.abs(A @ v).max()
-    M = np.zeros((NV, NV))
-    M[:NQ, :NQ] = m_q
-    for i in range(3):
-        M[NQ + i, NQ + i] = mass
-        M[NQ + 3 + i, NQ + 3 + i] = inertia[i]
+    M = mass_matrix(m_q, mass, inertia)
     w = v[NQ + 3 :].copy()
     bias = np.zeros(NV)
     bias[:NQ] = h_q
@@ -120,11 +127,7 @@ def paper_step(q, x, R, v, x0, jl, ja, m_q, h_q, u_explicit, damping, radii, hal
 def project_velocity(v, A, m_q, mass, inertia):
     """The M-metric projection of v onto A v = 0 (the drift correction); returns (v', |A v| before)."""
     residual = np.abs(A @ v).max()
-    M = np.zeros((NV, NV))
-    M[:NQ, :NQ] = m_q
-    for i in range(3):
-        M[NQ + i, NQ + i] = mass
-        M[NQ + 3 + i, NQ + 3 + i] = inertia[i]
+    M = mass_matrix(m_q, mass, inertia)
     m_inv_at = np.linalg.solve(M, np.ascontiguousarray(A.T))
     mu = -np.linalg.solve(A @ m_inv_at, A @ v)
     return v + m_inv_at @ mu, residual

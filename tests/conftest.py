@@ -1,5 +1,7 @@
 """Shared fixtures: the models are loaded once per test session."""
 
+import time
+
 import mujoco
 import numpy as np
 import pytest
@@ -34,3 +36,26 @@ def rng() -> np.random.Generator:
 def random_grasp_q(rng: np.random.Generator, scale: float = 0.3) -> np.ndarray:
     """A joint configuration near the paper's grasp (tips well apart, frame defined)."""
     return Q_PAPER + rng.uniform(-scale, scale, size=13)
+
+
+def wait_until(predicate, timeout: float = 10.0) -> bool:
+    """Poll predicate() until it holds or timeout seconds pass."""
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        if predicate():
+            return True
+        time.sleep(0.01)
+    return False
+
+
+@pytest.fixture
+def app():
+    """The web app on a free port, MuJoCo backend, the `hold` scenario, its simulation running."""
+    from app.server import build_app
+    from sim.mujoco_backend import MujocoBackend
+    from sim.scenario import load_scenario
+
+    application = build_app(MujocoBackend(), load_scenario("hold"), port=0)
+    application.loop.start()
+    yield application
+    application.stop()

@@ -13,15 +13,7 @@ from control.gains import rotation_about
 from sim.mujoco_backend import MujocoBackend
 from sim.run import TRAJECTORY
 from sim.scenario import load_scenario
-
-
-def wait(pred, timeout=10.0):
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        if pred():
-            return True
-        time.sleep(0.01)
-    return False
+from tests.conftest import wait_until
 
 
 @pytest.fixture
@@ -45,14 +37,14 @@ def test_runs_at_the_chosen_speed(loop):
 
 def test_divergence_pauses_keeps_last_state_and_reset_recovers(loop):
     loop.request("gains", Gains(f_d=20.0))  # crushes the fingertips through the object
-    assert wait(lambda: loop.status.level == "error", timeout=20)
+    assert wait_until(lambda: loop.status.level == "error", timeout=20)
     assert not loop.running and "went through the object" in loop.status.text
     last = loop.last_snapshot
     assert np.all(np.isfinite(last.x)) and np.all(last.dr < 0.010)  # the last good state is kept
     loop.request("gains", Gains())
     loop.request("reset")
     loop.request("play")
-    assert wait(lambda: loop.running and loop.backend.time > 0.2)
+    assert wait_until(lambda: loop.running and loop.backend.time > 0.2)
     assert loop.status.level != "error"
 
 
@@ -60,7 +52,7 @@ def test_timeline_runs_the_scenario(loop):
     loop.request("scenario", load_scenario("x-step"))
     loop.request("speed", 8.0)
     loop.request("timeline")
-    assert wait(lambda: loop.backend.time > 1.0, timeout=20)
+    assert wait_until(lambda: loop.backend.time > 1.0, timeout=20)
     x_m0 = loop.backend.grasp_frame[0]
     np.testing.assert_allclose(loop.backend.targets.x_d, x_m0 + [0.002, 0.0, 0.0])
     assert loop.target_source == "timeline"

@@ -1,32 +1,14 @@
 """The web app without a browser: viser on port 0, Python websocket clients speaking its protocol."""
 
+import time
+
 import numpy as np
 import pytest
 
-from app.server import PortInUse, build_app, check_port_free
+from app.server import PortInUse, check_port_free
 from app.viser_client import ViserTestClient
 from control import Targets
-from sim.mujoco_backend import MujocoBackend
-from sim.scenario import load_scenario
-
-
-@pytest.fixture
-def app():
-    application = build_app(MujocoBackend(), load_scenario("hold"), port=0)
-    application.loop.start()
-    yield application
-    application.stop()
-
-
-def _wait(pred, timeout=10.0):
-    import time
-
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        if pred():
-            return True
-        time.sleep(0.02)
-    return False
+from tests.conftest import wait_until
 
 
 def test_gizmo_drag_moves_target_and_virtual_frame(app):
@@ -36,7 +18,7 @@ def test_gizmo_drag_moves_target_and_virtual_frame(app):
         goal = x_m0 + np.array([0.0, 0.003, 0.0])
         assert client.wait_for(lambda: len(client.positions("/virtual_frame")) > 0)
         client.drag_target(goal)
-        assert _wait(lambda: np.allclose(app.loop.backend.targets.x_d, goal, atol=1e-9)), "x_d not applied"
+        assert wait_until(lambda: np.allclose(app.loop.backend.targets.x_d, goal, atol=1e-9)), "x_d not applied"
         assert app.loop.target_source == "gizmo"
         # The published virtual frame moves toward the target (y rises by more than 1.5 mm).
         assert client.wait_for(lambda: client.positions("/virtual_frame")[-1][1] > x_m0[1] + 0.0015, timeout=15)
@@ -49,18 +31,18 @@ def test_pause_step_reset_go_through_the_queue(app):
     client = ViserTestClient(app.server.get_port())
     try:
         client.click(app.panel.play._impl.uuid)  # the Pause button
-        assert _wait(lambda: not loop.running)
+        assert wait_until(lambda: not loop.running)
         t_paused = loop.backend.time
-        import time
-
         time.sleep(0.3)
         assert loop.backend.time == t_paused  # paused means paused
         client.click(app.panel.step._impl.uuid)
-        assert _wait(lambda: loop.backend.time > t_paused)
-        assert loop.backend.time == pytest.approx(t_paused + 0.01, abs=loop.backend.dt)
+        # One step is 10 ms of simulated time, then the simulation stays paused there.
+        assert wait_until(lambda: abs(loop.backend.time - (t_paused + 0.01)) < loop.backend.dt / 2)
+        time.sleep(0.3)
+        assert loop.backend.time == pytest.approx(t_paused + 0.01, abs=loop.backend.dt / 2)
         assert not loop.running
         client.click(app.panel.reset._impl.uuid)
-        assert _wait(lambda: loop.backend.time == 0.0)
+        assert wait_until(lambda: loop.backend.time == 0.0)
     finally:
         client.close()
 
@@ -73,7 +55,7 @@ def test_two_clients_share_the_target(app):
         a.drag_target(goal)
         # b sees the gizmo move: viser rebroadcasts the pose of a server-scoped gizmo.
         assert b.wait_for(lambda: any(np.allclose(p, goal, atol=1e-6) for p in b.positions("/target")))
-        assert _wait(lambda: np.allclose(app.loop.backend.targets.x_d, goal))
+        assert wait_until(lambda: np.allclose(app.loop.backend.targets.x_d, goal))
     finally:
         a.close()
         b.close()
@@ -83,10 +65,8 @@ def test_disconnect_mid_drag_keeps_the_last_target(app):
     client = ViserTestClient(app.server.get_port())
     goal = app.loop.backend.grasp_frame[0] + np.array([0.0, 0.0, 0.002])
     client.drag_target(goal, end=False)
-    assert _wait(lambda: np.allclose(app.loop.backend.targets.x_d, goal))
+    assert wait_until(lambda: np.allclose(app.loop.backend.targets.x_d, goal))
     client.close()
-    import time
-
     time.sleep(0.5)
     np.testing.assert_allclose(app.loop.backend.targets.x_d, goal)
     assert app.loop.running
@@ -98,7 +78,7 @@ def test_nan_gizmo_pose_is_ignored(app):
         before = app.loop.backend.targets
         client.drag_target([float("nan"), 0.0, 0.0])
         client.drag_target([0.0, 0.0, 1e9])  # far outside the workspace: clamped
-        assert _wait(lambda: app.loop.target_source == "clamped")
+        assert wait_until(lambda: app.loop.target_source == "clamped")
         x_d = app.loop.backend.targets.x_d
         assert np.all(np.isfinite(x_d))
         assert np.linalg.norm(x_d - app.loop.backend.grasp_frame[0]) <= 0.015 + 1e-9
@@ -111,7 +91,7 @@ def test_nan_gizmo_pose_is_ignored(app):
 def test_new_client_gets_the_current_state(app):
     goal = app.loop.backend.grasp_frame[0] + np.array([0.0, 0.002, 0.002])
     app.loop.request_target(Targets(goal, app.loop.backend.grasp_frame[1]), "test")
-    assert _wait(lambda: np.allclose(app.loop.backend.targets.x_d, goal))
+    assert wait_until(lambda: np.allclose(app.loop.backend.targets.x_d, goal))
     late = ViserTestClient(app.server.get_port())
     try:
         assert late.wait_for(lambda: any(np.allclose(p, goal, atol=1e-6) for p in late.positions("/target")))

@@ -10,25 +10,13 @@ import time
 from pathlib import Path
 
 import numpy as np
-import pytest
 from matplotlib.image import imread
 
-from app.server import build_app
 from control import Targets
-from sim.mujoco_backend import MujocoBackend
-from sim.scenario import load_scenario
 
 CHROMIUM = "/usr/bin/chromium"
 FLAGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking",
          "--disable-component-update", "--disable-sync", "--no-first-run", "--disable-quic"]  # fmt: skip
-
-
-@pytest.fixture
-def app():
-    application = build_app(MujocoBackend(), load_scenario("hold"), port=0)
-    application.loop.start()
-    yield application
-    application.stop()
 
 
 def canvas_pixels(page, path: Path) -> np.ndarray:

@@ -11,24 +11,7 @@ from app.server import build_app, host_warning
 from app.viser_client import ViserTestClient
 from sim.backend import SimulationDiverged, Watchdog
 from sim.mujoco_backend import MujocoBackend
-from sim.scenario import load_scenario
-
-
-def wait(pred, timeout=10.0):
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        if pred():
-            return True
-        time.sleep(0.02)
-    return False
-
-
-@pytest.fixture
-def app():
-    application = build_app(MujocoBackend(), load_scenario("hold"), port=0)
-    application.loop.start()
-    yield application
-    application.stop()
+from tests.conftest import wait_until
 
 
 def test_hostile_messages_stop_neither_the_simulation_nor_other_clients(app):
@@ -53,12 +36,12 @@ def test_hostile_messages_stop_neither_the_simulation_nor_other_clients(app):
     fresh = ViserTestClient(port)  # a NaN pose from a well-formed client
     fresh.drag_target([float("nan"), float("inf"), 0.0], wxyz=(float("nan"), 0.0, 0.0, 0.0))
     t0 = app.loop.backend.time
-    assert wait(lambda: app.loop.backend.time > t0 + 0.5), "the simulation thread stopped"
+    assert wait_until(lambda: app.loop.backend.time > t0 + 0.5), "the simulation thread stopped"
     assert app.loop.status.level != "error"
     assert np.all(np.isfinite(app.loop.backend.targets.x_d))
     np.testing.assert_allclose(app.loop.backend.targets.x_d, x_d_before)
     n = len(bystander.positions("/virtual_frame"))
-    assert wait(lambda: len(bystander.positions("/virtual_frame")) > n + 10), "the other client got no updates"
+    assert wait_until(lambda: len(bystander.positions("/virtual_frame")) > n + 10), "the other client got no updates"
     for c in (bystander, attacker, fresh):
         c.close()
 
@@ -72,7 +55,7 @@ def test_a_stalled_client_does_not_slow_the_simulation(app):
     rate = (app.loop.backend.time - t0) / (time.monotonic() - w0)
     assert rate == pytest.approx(1.0, abs=0.05)
     n = len(other.positions("/virtual_frame"))
-    assert wait(lambda: len(other.positions("/virtual_frame")) > n + 20)
+    assert wait_until(lambda: len(other.positions("/virtual_frame")) > n + 20)
     stalled.close()
     other.close()
 
@@ -83,11 +66,11 @@ def test_bad_gui_numbers_are_refused(app):
     client.send("GuiUpdateMessage", uuid=app.panel.f_d._impl.uuid, updates={"value": -1.0})
     client.send("GuiUpdateMessage", uuid=app.panel.list_gains["C_t"]._impl.uuid, updates={"value": "1, 2"})
     client.send("GuiUpdateMessage", uuid=app.panel.vec_gains["K_px"]._impl.uuid, updates={"value": [1e9, 0, 0]})
-    assert wait(lambda: app.panel.f_d.value == gains.f_d and app.panel.vec_gains["K_px"].value[0] == 250.0)
+    assert wait_until(lambda: app.panel.f_d.value == gains.f_d and app.panel.vec_gains["K_px"].value[0] == 250.0)
     time.sleep(0.3)
     assert app.loop.backend.gains is gains  # nothing reached the simulation
     client.send("GuiUpdateMessage", uuid=app.panel.f_d._impl.uuid, updates={"value": 1.5})
-    assert wait(lambda: app.loop.backend.gains.f_d == 1.5)
+    assert wait_until(lambda: app.loop.backend.gains.f_d == 1.5)
     client.close()
 
 
