@@ -172,7 +172,8 @@ class MujocoBackend(Backend):
 
     def _apply_damping(self) -> None:
         # -C q_dot is part of u_s: on when u_s is on, integrated implicitly by MuJoCo.
-        self.model.dof_damping[:NQ] = self.gains.joint_damping if self.terms.u_s else 0.0
+        self._damping = self.gains.joint_damping if self.terms.u_s else np.zeros(NQ)
+        self.model.dof_damping[:NQ] = self._damping
 
     # -- stepping ----------------------------------------------------------------------------
     def _control(self) -> None:
@@ -181,7 +182,7 @@ class MujocoBackend(Backend):
         out = self.controller(d.qpos[:NQ], qd, self.gains, self.targets, self.terms)
         self.last_output = out
         # MuJoCo applies the damping part itself (dof_damping): send the rest.
-        d.ctrl[:] = out.u + self.model.dof_damping[:NQ] * qd
+        d.ctrl[:] = out.u + self._damping * qd
 
     def _update_contact_law(self) -> None:
         """Set each pair's direct solref from its penetration and efc_diagA (module docstring)."""

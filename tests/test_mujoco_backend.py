@@ -143,3 +143,14 @@ def test_bench_reports_every_figure(capsys):
                 "app_target_latency_ms"):  # fmt: skip
         assert results[key] > 0, key
     assert results["controller_to_step_ratio"] == pytest.approx(results["controller_us"] / results["mj_step_us"])
+
+
+def test_energy_never_rises_while_the_target_is_held():
+    """Passivity on the MuJoCo backend too: kinetic + k_f dr^3/3 + the controller's potentials."""
+    backend = MujocoBackend()
+    energy = [backend.checked_snapshot().energy]
+    for _ in range(1000):  # 1 s, a sample every 1 ms
+        backend.step(4)
+        energy.append(backend.checked_snapshot().energy)
+    assert np.diff(energy).max() <= 1e-9 * energy[0]
+    assert energy[-1] < energy[0]
