@@ -38,6 +38,18 @@ def random_grasp_q(rng: np.random.Generator, scale: float = 0.3) -> np.ndarray:
     return Q_PAPER + rng.uniform(-scale, scale, size=13)
 
 
+def assert_energy_never_rises(backend, seconds: float, sample_dt: float = 1e-3) -> None:
+    """Total energy sampled every sample_dt with the targets held: it may fall, never rise."""
+    steps = round(sample_dt / backend.dt)
+    energy = [backend.checked_snapshot().energy]
+    for _ in range(round(seconds / sample_dt)):
+        backend.step(steps)
+        energy.append(backend.checked_snapshot().energy)
+    rise = np.diff(energy)
+    assert rise.max() <= 1e-9 * energy[0], f"energy rose by {rise.max():.2e} J"
+    assert energy[-1] < energy[0]
+
+
 def wait_until(predicate, timeout: float = 10.0) -> bool:
     """Poll predicate() until it holds or timeout seconds pass."""
     end = time.monotonic() + timeout

@@ -13,6 +13,7 @@ from sim.mujoco_backend import K_F, MujocoBackend
 from sim.run import TRAJECTORY, run_scenario
 from sim.scenario import load_scenario
 from sim.squeeze import plot_squeeze, relative_error, squeeze_curve
+from tests.conftest import assert_energy_never_rises
 
 SUMMARY_KEYS = {
     "scenario", "backend", "sim_time_s", "wall_time_s", "real_time_factor", "steps", "final_position_error_m",
@@ -147,10 +148,4 @@ def test_bench_reports_every_figure(capsys):
 
 def test_energy_never_rises_while_the_target_is_held():
     """Passivity on the MuJoCo backend too: kinetic + k_f dr^3/3 + the controller's potentials."""
-    backend = MujocoBackend()
-    energy = [backend.checked_snapshot().energy]
-    for _ in range(1000):  # 1 s, a sample every 1 ms
-        backend.step(4)
-        energy.append(backend.checked_snapshot().energy)
-    assert np.diff(energy).max() <= 1e-9 * energy[0]
-    assert energy[-1] < energy[0]
+    assert_energy_never_rises(MujocoBackend(), seconds=1.0)

@@ -11,17 +11,11 @@ from sim.paper_backend import PaperBackend
 from sim.paper_kernels import NQ, contact_terms
 from sim.run import run_scenario
 from sim.scenario import load_scenario
+from tests.conftest import assert_energy_never_rises
 
 
 def test_energy_never_rises_with_constant_targets():
-    backend = PaperBackend()
-    energy = [backend.checked_snapshot().energy]
-    for _ in range(500):  # 0.5 s, a sample every 1 ms
-        backend.step(5)
-        energy.append(backend.checked_snapshot().energy)
-    rise = np.diff(energy)
-    assert rise.max() <= 1e-9 * energy[0], f"energy rose by {rise.max():.2e} J"
-    assert energy[-1] < energy[0]
+    assert_energy_never_rises(PaperBackend(), seconds=0.5)
 
 
 def test_rolling_constraints_hold():
