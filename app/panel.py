@@ -23,8 +23,8 @@ from control.kinematics import FINGERS
 from sim.run import TRAJECTORY, csv_columns, rotation_angle_deg
 from sim.scenario import available_scenarios, load_scenario
 
-PLOT_HZ = 4.0
-PLOT_POINTS = 250  # per series
+PLOT_HZ = 2.0
+PLOT_POINTS = 150  # per series: uPlot resends whole arrays, to every viewer
 READOUT_HZ = 5.0
 MAX_TARGET_OFFSET = 0.015  # m from x_M(0): beyond it no grasp of this hand can follow
 MAX_TARGET_TURN_DEG = 30.0
@@ -145,6 +145,9 @@ class Panel:
             self.mismatch = gui.add_markdown("-")
 
         with gui.add_folder("Plots (rolling 10 s)", expand_by_default=False):
+            self.live_plots = gui.add_checkbox(
+                "Live plots", True, hint="off saves each viewer about 0.1 MB/s (a lecture hall's Wi-Fi)"
+            )
             self.plots = self._make_plots(gui)
 
         with gui.add_folder("Export"):
@@ -411,7 +414,7 @@ class Panel:
             extra = f"  \n⚠️ {self._clamp_note}" if self._clamp_note else ""
             self.status.content = f"**status**: {level}{loop.status.text}{extra}"
             self.mismatch.content = self._mismatch_text(snap)
-        if now - self._last_plot >= 1.0 / PLOT_HZ:
+        if self.live_plots.value and now - self._last_plot >= 1.0 / PLOT_HZ:
             self._last_plot = now
             self._update_plots()
 
