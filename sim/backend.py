@@ -21,7 +21,7 @@ class SimulationDiverged(BlindgraspError, RuntimeError):
     """The state became non-finite or unphysical; the message says which and when."""
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, slots=True)
 class Snapshot:
     """One instant of a run. Fingers in the order index, middle, thumb; world frame throughout."""
 
@@ -95,8 +95,8 @@ class Watchdog:
         self.reference = None
 
     def check(self, snap: Snapshot) -> None:
-        values = (snap.q, snap.qd, snap.x, snap.R, snap.u, snap.f, np.array([snap.energy]))
-        if not all(np.isfinite(v).all() for v in values):
+        values = np.concatenate((snap.q, snap.qd, snap.x, snap.R.ravel(), snap.u, snap.f, (snap.energy,)))
+        if not np.isfinite(values).all():
             raise SimulationDiverged(f"t = {snap.t:.4f} s: a non-finite value in the state (NaN/Inf)")
         if self.reference is None:
             self.reference = snap.energy

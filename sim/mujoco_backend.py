@@ -238,13 +238,14 @@ class MujocoBackend(Backend):
         kinetic = 0.5 * d.qvel @ self._mass_times(d.qvel)
         elastic = float(np.sum(K_F * np.clip(dr, 0.0, None) ** 3 / 3.0))
         potential = out.potential
+        # The controller's outputs and the targets are fresh or read-only arrays: no copies needed.
         return Snapshot(
-            t=float(d.time), q=d.qpos[:NQ].copy(), qd=d.qvel[:NQ].copy(), u=out.u.copy(),
-            u_terms=np.stack([out.u_s, out.u_x, out.u_r]), tip_forces=out.forces.copy(), x0=x0,
-            x_m=out.x_m.copy(), r_virtual=out.r_virtual.copy(), x_d=self.targets.x_d.copy(),
-            r_d=self.targets.r_d.copy(), x=x, R=R, v=obj_vel[3:].copy(), omega=obj_vel[:3].copy(),
-            f=f, dr=dr, contact_point=points, contact_normal=normals, in_contact=active,
-            slip=self._slip.copy(), energy=float(kinetic + elastic + potential), constraint_residual=None,
+            t=float(d.time), q=d.qpos[:NQ].copy(), qd=d.qvel[:NQ].copy(), u=out.u,
+            u_terms=np.stack([out.u_s, out.u_x, out.u_r]), tip_forces=out.forces, x0=x0,
+            x_m=out.x_m, r_virtual=out.r_virtual, x_d=self.targets.x_d, r_d=self.targets.r_d, x=x, R=R,
+            v=obj_vel[3:], omega=obj_vel[:3], f=f, dr=dr, contact_point=points, contact_normal=normals,
+            in_contact=active, slip=self._slip.copy(), energy=float(kinetic + elastic + potential),
+            constraint_residual=None,
         )  # fmt: skip
 
     def _mass_times(self, v: np.ndarray) -> np.ndarray:
