@@ -149,7 +149,7 @@ class SimLoop:
         self.target_source = "reset"
         self.publish_count = 0
         self.steps_done = 0
-        self.errors: list[str] = []
+        self.errors: collections.deque = collections.deque(maxlen=100)  # publisher failures, newest last
         self._rtf_marks: list[tuple[float, float]] = []
         # (time.monotonic(), x_d) of the last targets applied: the bench's latency probe.
         self.applied_targets: collections.deque = collections.deque(maxlen=256)

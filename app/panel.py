@@ -89,7 +89,7 @@ class Panel:
         self._last_readout = -math.inf
         self._last_plot = -math.inf
         self._target_version = -1
-        self._clamp_note: str | None = None
+        self._notice: str | None = None
         self._gizmo_dragging = 0
         gui = server.gui
         gui.configure_theme(control_width="large")
@@ -365,13 +365,13 @@ class Panel:
 
     def _submit_target(self, event, targets: Targets, source: str) -> None:
         clamped, note = clamp_targets(targets, self.loop.backend.grasp_frame)
-        self._clamp_note = note
+        self._notice = note
         if note:
             self._warn(event, note)
         self.loop.request_target(clamped, source if note is None else "clamped")
 
     def _warn(self, event, text: str) -> None:
-        self._clamp_note = text
+        self._notice = text
         client = getattr(event, "client", None)
         if client is not None:
             client.add_notification("blindgrasp", text, color="yellow", auto_close_seconds=5.0)
@@ -411,7 +411,7 @@ class Panel:
             self.rtf.value = f"{loop.achieved_rtf:.2f}" if loop.running else "0 (paused)"
             self.sim_time.value = f"{snap.t:.3f}"
             level = {"ok": "", "warning": "⚠️ ", "error": "⛔ "}[loop.status.level]
-            extra = f"  \n⚠️ {self._clamp_note}" if self._clamp_note else ""
+            extra = f"  \n⚠️ {self._notice}" if self._notice else ""
             self.status.content = f"**status**: {level}{loop.status.text}{extra}"
             self.mismatch.content = self._mismatch_text(snap)
         if self.live_plots.value and now - self._last_plot >= 1.0 / PLOT_HZ:
