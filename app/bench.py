@@ -124,9 +124,9 @@ def run_bench(quick: bool = False) -> dict:
     results.update(bench_pipeline(1.0 if quick else 6.0, rounds=1 if quick else 3))
     # The zero-torque reference loses its contacts within milliseconds; this compares the
     # pipeline's cost per step with one mj_step of the held grasp (3 contacts + noslip) instead.
-    from sim.mujoco_backend import DEFAULT_DT
+    from sim.mujoco_backend import MujocoBackend
 
-    per_step_us = 1e6 * DEFAULT_DT / results["mujoco_pipeline_rtf"]
+    per_step_us = 1e6 * MujocoBackend.DEFAULT_DT / results["mujoco_pipeline_rtf"]
     results["mujoco_pipeline_to_contact_step_ratio"] = per_step_us / results["mj_step_us"]
     results.update(bench_paper(1.0 if quick else 6.0))
     results.update(bench_app(3.0 if quick else 8.0))

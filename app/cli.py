@@ -35,16 +35,15 @@ class ProgressBar:
             print(file=sys.stderr)
 
 
-def make_backend(name: str, dt: float | None, control_every: int):
+def make_backend(name: str, dt: float | None = None, control_every: int = 1):
     if name == "mujoco":
-        from sim.mujoco_backend import DEFAULT_DT, MujocoBackend
+        from sim.mujoco_backend import MujocoBackend
 
-        return MujocoBackend(dt=dt or DEFAULT_DT, control_every=control_every)
+        return MujocoBackend(dt=dt, control_every=control_every)
     if name == "paper":
-        from sim.paper_backend import DEFAULT_DT as PAPER_DT
         from sim.paper_backend import PaperBackend
 
-        return PaperBackend(dt=dt or PAPER_DT, control_every=control_every)
+        return PaperBackend(dt=dt, control_every=control_every)
     raise BlindgraspError(f"unknown backend '{name}' (choose: mujoco, paper)")
 
 
@@ -71,7 +70,8 @@ def _port(text: str) -> int:
 def _run(args: argparse.Namespace) -> int:
     from pathlib import Path
 
-    from sim.run import run_scenario, write_outputs
+    from sim.outputs import write_outputs
+    from sim.run import run_scenario
     from sim.scenario import load_scenario
 
     scenario = load_scenario(args.scenario)

@@ -20,98 +20,20 @@ import numpy as np
 
 from control import Targets
 from control.errors import BlindgraspError
-from sim.backend import Backend, SimulationDiverged, Snapshot
-from sim.run import RECORDED
+from sim.backend import Backend, SimulationDiverged, Snapshot, Watchdog
+from sim.recording import SNAPSHOT_COLUMNS, Recording, snapshot_columns
+from sim.run import SETTLE_S
 from sim.scenario import Scenario
 
 SAMPLE_DT = 0.01  # s of simulated time between recorded samples (plots and export)
 MAX_SPEED = 64.0  # "as fast as it can" is a speed, not a special case
+EXPORT_CAP = 18_000  # samples kept: 3 minutes of simulated time at 100 Hz
+PLOT_WINDOW_S = 10.0
 
 
-class Recording:
-    """The run's samples as rows of numbers (the columns of sim.run's npz), in chunks.
-
-    A rolling window feeds the plots; the export keeps at most `export_cap` samples (3 min of
-    simulated time at 100 Hz) and drops the oldest chunk beyond that (and says so).
-    """
-
-    CHUNK = 1000
-
-    # float32 rows: 1e-8 m resolution at the hand's scale; the cap (3 min at 100 Hz) is about 7 MB.
-    def __init__(self, window_s: float = 10.0, export_cap: int = 18_000) -> None:
-        self.window_s = window_s
-        self.export_cap = export_cap
-        self.layout = {key: (attr, shape) for key, (attr, shape) in RECORDED.items()}
-        self.slices: dict[str, slice] = {}
-        start = 0
-        for key, (_, shape) in self.layout.items():
-            size = int(np.prod(shape)) if shape else 1
-            self.slices[key] = slice(start, start + size)
-            start += size
-        self.width = start
-        self._lock = threading.Lock()  # the export reads from viser's thread while the sim appends
-        self.clear()
-
-    def clear(self) -> None:
-        with self._lock:
-            self._clear()
-
-    def _clear(self) -> None:
-        self._chunks: list[np.ndarray] = []
-        self._fill = self.CHUNK  # rows used in the last chunk
-        self.dropped = 0
-        self.first: Snapshot | None = None
-        self.count = 0
-
-    def add(self, snap: Snapshot) -> None:
-        with self._lock:
-            self._add(snap)
-
-    def _add(self, snap: Snapshot) -> None:
-        if self.first is None:
-            self.first = snap
-        if self._fill == self.CHUNK:
-            self._chunks.append(np.empty((self.CHUNK, self.width), dtype=np.float32))
-            self._fill = 0
-            if len(self._chunks) * self.CHUNK > self.export_cap + self.CHUNK:
-                self._chunks.pop(0)
-                self.dropped += self.CHUNK
-        row = self._chunks[-1][self._fill]
-        for key, (attr, _) in self.layout.items():
-            row[self.slices[key]] = np.ravel(getattr(snap, attr))
-        self._fill += 1
-        self.count += 1
-
-    def table(self, last: int | None = None) -> np.ndarray:
-        """(n, width) rows (a copy), oldest first; the last `last` only if given."""
-        with self._lock:
-            return self._table(last)
-
-    def _table(self, last: int | None) -> np.ndarray:
-        if not self._chunks:
-            return np.empty((0, self.width))
-        if last is not None:
-            need = -(-last // self.CHUNK) + 1
-            chunks = self._chunks[-need:]
-        else:
-            chunks = self._chunks
-        rows = np.concatenate(chunks[:-1] + [chunks[-1][: self._fill]])
-        return rows if last is None else rows[-last:]
-
-    def columns(self, rows: np.ndarray) -> dict[str, np.ndarray]:
-        """The rows split back into named arrays of their npz shapes."""
-        return {key: rows[:, self.slices[key]].reshape(len(rows), *shape) for key, (_, shape) in self.layout.items()}
-
-    def window(self) -> dict[str, np.ndarray]:
-        return self.columns(self.table(last=int(round(self.window_s / SAMPLE_DT))))
-
-    @property
-    def full(self) -> bool:
-        return self.dropped > 0
-
-    @property
-    def nbytes(self) -> int:
-        return sum(chunk.nbytes for chunk in self._chunks)
+def app_recording() -> Recording:
+    """Every snapshot column in float32 (1e-8 m at the hand's scale), capped at EXPORT_CAP."""
+    return Recording(snapshot_columns(SNAPSHOT_COLUMNS, np.float32), cap=EXPORT_CAP)
 
 
 @dataclass(frozen=True)
@@ -129,7 +51,7 @@ class SimLoop:
         self.backend = backend
         self.scenario = scenario
         self.publish_hz = publish_hz
-        self.recording = Recording()
+        self.recording = app_recording()
         self._commands: queue.SimpleQueue = queue.SimpleQueue()
         self._target_slot: Targets | None = None
         self._target_source_pending = "gui"
@@ -148,16 +70,15 @@ class SimLoop:
         self.target_version = 0  # bumps whenever the target changes (for the gizmo to follow)
         self.target_source = "reset"
         self.publish_count = 0
-        self.steps_done = 0
         self.errors: collections.deque = collections.deque(maxlen=100)  # publisher failures, newest last
         self._rtf_marks: list[tuple[float, float]] = []
         # (time.monotonic(), x_d) of the last targets applied: the bench's latency probe.
         self.applied_targets: collections.deque = collections.deque(maxlen=256)
         self._last_sample_t = -math.inf
         if scenario is not None:
-            backend.set_gains(scenario.gains)
-            backend.set_gravity(scenario.gravity)
-        backend.reset(scenario.keyframe if scenario else "paper")
+            backend.apply_scenario(scenario)
+        else:
+            backend.reset()
         self._take_sample(force=True)
 
     # -- requests (any thread) -------------------------------------------------------------
@@ -219,7 +140,6 @@ class SimLoop:
         try:
             self._apply_timeline()
             backend.step(steps)
-            self.steps_done += steps
         except SimulationDiverged as exc:
             self.running = False
             self.status = Status("error", f"diverged: {exc}. Paused on the last good state; reset to recover.")
@@ -236,7 +156,7 @@ class SimLoop:
                 self.status = Status("error", f"diverged: {exc}. Paused on the last good state; reset to recover.")
                 return
             self.last_snapshot = snap
-            self.recording.add(snap)
+            self.recording.add_snapshot(snap)
             self._last_sample_t = t
             self._update_warnings(snap)
 
@@ -246,11 +166,11 @@ class SimLoop:
         from control.kinematics import FINGERS
 
         detached = [FINGERS[j] for j in range(3) if snap.f[j] <= 0.0]
-        if detached and snap.t > 0.05:
+        if detached and snap.t > SETTLE_S:
             self.status = Status("warning", f"t = {snap.t:.3f} s: {', '.join(detached)} lost contact")
         elif self.recording.full:
             self.status = Status("warning", "export buffer full: the oldest samples are being dropped")
-        elif snap.constraint_residual is not None and snap.constraint_residual > 1e-6:
+        elif snap.constraint_residual is not None and snap.constraint_residual > Watchdog.WARN_RESIDUAL:
             self.status = Status("warning", f"constraint residual {snap.constraint_residual:.1e}")
         elif self.timeline_t0 is not None and self.scenario is not None:
             self.status = Status("ok", f"scenario '{self.scenario.name}': {snap.t - self.timeline_t0:.2f} s "
@@ -359,8 +279,7 @@ class SimLoop:
             return True
         elif name == "scenario":
             self.scenario = value
-            b.set_gains(value.gains)
-            b.set_gravity(value.gravity)
+            b.apply_scenario(value)
             self._execute("reset", None)
         else:
             raise BlindgraspError(f"unknown command {name!r}")

@@ -14,49 +14,21 @@ import numpy as np
 import viser
 import viser.uplot as uplot
 
-from app.loop import SimLoop
+from app.loop import MAX_SPEED, PLOT_WINDOW_S, SAMPLE_DT, SimLoop
 from app.scene import HandScene
 from control import Gains, Targets, Terms
 from control.errors import BlindgraspError, ConfigError
-from control.gains import GAIN_BOUNDS, rotation_about
+from control.gains import GAIN_BOUNDS, clamp_targets
 from control.kinematics import FINGERS
-from sim.run import TRAJECTORY, csv_columns, rotation_angle_deg
+from sim.mismatch import mismatch_angle_deg
+from sim.outputs import csv_bytes
+from sim.run import TRAJECTORY
 from sim.scenario import available_scenarios, load_scenario
 
 PLOT_HZ = 2.0
 PLOT_POINTS = 150  # per series: uPlot resends whole arrays, to every viewer
 READOUT_HZ = 5.0
-MAX_TARGET_OFFSET = 0.015  # m from x_M(0): beyond it no grasp of this hand can follow
-MAX_TARGET_TURN_DEG = 30.0
 AXES = "xyz"
-
-
-def rotation_vector_deg(r: np.ndarray) -> np.ndarray:
-    """The rotation vector (axis * angle, degrees) of a rotation matrix."""
-    import pinocchio as pin
-
-    return np.degrees(pin.log3(r))
-
-
-def clamp_targets(targets: Targets, grasp_frame) -> tuple[Targets, str | None]:
-    """Keep a target inside the reachable workspace around the grasp; say so when clamped."""
-    x_m0, r0 = grasp_frame
-    offset = targets.x_d - x_m0
-    turn = rotation_vector_deg(targets.r_d @ r0.T)
-    notes = []
-    norm = float(np.linalg.norm(offset))
-    if norm > MAX_TARGET_OFFSET:
-        offset = offset * (MAX_TARGET_OFFSET / norm)
-        notes.append(f"x_d clamped to {MAX_TARGET_OFFSET * 1e3:.0f} mm from x_M(0)")
-    angle = float(np.linalg.norm(turn))
-    if angle > MAX_TARGET_TURN_DEG:
-        turn = turn * (MAX_TARGET_TURN_DEG / angle)
-        notes.append(f"R~_d clamped to {MAX_TARGET_TURN_DEG:.0f} deg from R~(0)")
-    if not notes:
-        return targets, None
-    angle = float(np.linalg.norm(turn))
-    rot = rotation_about(turn, angle) if angle > 1e-9 else np.eye(3)
-    return Targets(x_m0 + offset, rot @ r0), "; ".join(notes) + " (the reachable workspace)"
 
 
 def _parse_list(text: str, n: int, name: str) -> np.ndarray:
@@ -72,12 +44,9 @@ def _parse_list(text: str, n: int, name: str) -> np.ndarray:
 def export_bytes(data: dict[str, np.ndarray], kind: str) -> bytes:
     """The npz arrays of `blindgrasp run` as a CSV or npz file, in memory."""
     if kind == "csv":
-        names, table = csv_columns(data)
-        buf = io.StringIO()
-        np.savetxt(buf, table, delimiter=",", header=",".join(names), comments="", fmt="%.9g")
-        return buf.getvalue().encode()
+        return csv_bytes(data, TRAJECTORY)
     out = io.BytesIO()
-    np.savez(out, **data)
+    np.savez(out, **{k: data[k] for k in TRAJECTORY})
     return out.getvalue()
 
 
@@ -151,7 +120,7 @@ class Panel:
             self.plots = self._make_plots(gui)
 
         with gui.add_folder("Export"):
-            cap = loop.recording.export_cap
+            cap = loop.recording.cap
             self.export_note = gui.add_markdown(
                 f"A sample every 10 ms of simulated time; the last {cap} ({cap // 6000} min) are kept."
             )
@@ -204,7 +173,7 @@ class Panel:
         }
 
     def _update_plots(self) -> None:
-        w = self.loop.recording.window()
+        w = self.loop.recording.data(-round(PLOT_WINDOW_S / SAMPLE_DT))
         n = len(w["t"])
         if n < 2:
             return
@@ -253,7 +222,7 @@ class Panel:
 
         @self.fastest.on_update
         async def _(event) -> None:
-            loop.request("speed", 64.0 if self.fastest.value else self.speed.value)
+            loop.request("speed", MAX_SPEED if self.fastest.value else self.speed.value)
 
         @self.apply_target.on_click
         async def _(event) -> None:
@@ -262,10 +231,7 @@ class Panel:
             if not (np.all(np.isfinite(offset)) and np.all(np.isfinite(turn))):
                 self._warn(event, "target ignored: not a finite number")
                 return
-            x_m0, r0 = loop.backend.grasp_frame
-            angle = float(np.linalg.norm(turn))
-            rot = rotation_about(turn, angle) if angle > 1e-9 else np.eye(3)
-            self._submit_target(event, Targets(x_m0 + offset, rot @ r0), "gui")
+            self._submit_target(event, Targets.from_turn(loop.backend.grasp_frame, offset, turn), "gui")
 
         @self.snap.on_click
         async def _(event) -> None:
@@ -384,11 +350,9 @@ class Panel:
             handle.value = ", ".join(f"{v:g}" for v in getattr(g, name))
 
     def _export(self, event, kind: str) -> None:
-        recording = self.loop.recording
-        rows = recording.table()  # a copy: the sim thread keeps appending
-        if len(rows) < 2 or event.client is None:
+        data = self.loop.recording.data(names=TRAJECTORY)  # a copy: the sim thread keeps appending
+        if len(data["t"]) < 2 or event.client is None:
             return
-        data = {key: value for key, value in recording.columns(rows).items() if key in TRAJECTORY}
         event.client.send_file_download(f"blindgrasp_trajectory.{kind}", export_bytes(data, kind),
                                         save_immediately=True)  # fmt: skip
 
@@ -401,9 +365,9 @@ class Panel:
             targets = loop.backend.targets
             if loop.target_source != "gizmo":
                 self.scene.set_target(targets)
-            x_m0, r0 = loop.backend.grasp_frame
-            self.offset.value = tuple(float(v) for v in np.round((targets.x_d - x_m0) * 1e3, 4))
-            self.turn.value = tuple(float(v) for v in np.round(rotation_vector_deg(targets.r_d @ r0.T), 4))
+            offset, turn = targets.as_turn(loop.backend.grasp_frame)
+            self.offset.value = tuple(float(v) for v in np.round(offset * 1e3, 4))
+            self.turn.value = tuple(float(v) for v in np.round(turn, 4))
         if now - self._last_readout >= 1.0 / READOUT_HZ and snap is not None:
             self._last_readout = now
             self.play.label = "Pause" if loop.running else "Play"
@@ -420,9 +384,7 @@ class Panel:
 
     def _mismatch_text(self, snap) -> str:
         first = self.loop.recording.first or snap
-        true_turn = snap.R @ first.R.T
-        virtual_turn = snap.r_virtual @ first.r_virtual.T
-        angle = rotation_angle_deg(true_turn @ virtual_turn.T)
+        angle = mismatch_angle_deg(snap.R, first.R, snap.r_virtual, first.r_virtual)
         lines = [
             f"|x - x_M| = **{np.linalg.norm(snap.x - snap.x_m) * 1e3:.2f} mm**, "
             f"true-vs-virtual angle = **{angle:.2f} deg** (relative to t = {first.t:.2f} s)",

@@ -8,13 +8,12 @@ grasp-time frame, and turning the gizmo about a world axis turns R~_d about that
 
 from __future__ import annotations
 
-import mujoco
 import numpy as np
-import pinocchio as pin
 import viser
 
 from control import Targets
 from control.kinematics import FINGER_SLICES, HandKinematics
+from control.rotations import matrix_to_quat, quat_to_matrix
 from sim.backend import Snapshot
 
 FINGER_COLORS = np.array([[220, 80, 60], [60, 170, 80], [60, 110, 220]], dtype=np.uint8)
@@ -24,31 +23,14 @@ FORCE_SCALE = 0.02  # m of arrow per N
 OBJECT_SIZE = (0.035, 0.020, 0.035)
 
 
-def quat_from_matrix(r: np.ndarray) -> np.ndarray:
-    """wxyz quaternion of a rotation matrix (MuJoCo's convention, like viser's)."""
-    q = np.zeros(4)
-    mujoco.mju_mat2Quat(q, np.ascontiguousarray(r, dtype=float).ravel())
-    return q
-
-
-def matrix_from_quat(wxyz) -> np.ndarray:
-    q = np.asarray(wxyz, dtype=float)
-    q = q / np.linalg.norm(q)
-    r = np.zeros(9)
-    mujoco.mju_quat2Mat(r, q)
-    return r.reshape(3, 3)
-
-
 class HandScene:
     """Creates the scene nodes once; `update` moves them to a snapshot (call inside atomic())."""
 
     def __init__(self, server: viser.ViserServer, kinematics: HandKinematics, grasp_frame) -> None:
         self.server = server
-        self.model = kinematics.model
-        self.data = self.model.createData()  # our own: the controller's data is the sim's
-        self.frame_ids = kinematics.frame_ids
-        # Pinocchio joint ids of the three flexion joints of each finger (the links start there).
-        self.link_joints = [list(range(sl.stop - 2, sl.stop + 1)) for sl in FINGER_SLICES]
+        self.kinematics = kinematics
+        # The three flexion joints of each finger (the links start there).
+        self.link_joints = [list(range(sl.stop - 3, sl.stop)) for sl in FINGER_SLICES]
         self.r_virtual0 = grasp_frame[1]
         scene = server.scene
         scene.set_up_direction("+z")
@@ -78,38 +60,38 @@ class HandScene:
                                             visible=False)  # fmt: skip
         self.target = scene.add_transform_controls("/target", scale=0.028, line_width=2.0, depth_test=False)
         self.ghost = scene.add_frame("/target/ghost", axes_length=0.04, axes_radius=0.0004, origin_radius=0.0012,
-                                     origin_color=(255, 200, 0), wxyz=quat_from_matrix(self.r_virtual0))  # fmt: skip
+                                     origin_color=(255, 200, 0), wxyz=matrix_to_quat(self.r_virtual0))  # fmt: skip
         self.traces = scene.add_line_segments("/traces", np.zeros((1, 2, 3)), (120, 120, 120), thickness=0.0005,
                                               visible=False)  # fmt: skip
 
     def set_grasp_frame(self, grasp_frame) -> None:
         self.r_virtual0 = grasp_frame[1]
-        self.ghost.wxyz = quat_from_matrix(self.r_virtual0)
+        self.ghost.wxyz = matrix_to_quat(self.r_virtual0)
 
     def targets_from_gizmo(self, position, wxyz) -> Targets:
         """x_d and R~_d = Q . R~(0) from a gizmo pose (raises ConfigError if not finite)."""
-        q = matrix_from_quat(wxyz)
+        q = quat_to_matrix(np.asarray(wxyz, dtype=float))
         return Targets(np.asarray(position, dtype=float), q @ self.r_virtual0)
 
     def set_target(self, targets: Targets) -> None:
         self.target.position = targets.x_d
-        self.target.wxyz = quat_from_matrix(targets.r_d @ self.r_virtual0.T)
+        self.target.wxyz = matrix_to_quat(targets.r_d @ self.r_virtual0.T)
 
     def update(self, snap: Snapshot, show_forces: bool, traces: np.ndarray | None = None) -> None:
-        pin.forwardKinematics(self.model, self.data, snap.q)
+        origins = self.kinematics.joint_origins(snap.q)
         segments = np.empty((9, 2, 3))
         for j, joints in enumerate(self.link_joints):
-            points = [self.data.oMi[k].translation for k in joints] + [snap.x0[j]]
+            points = [origins[k] for k in joints] + [snap.x0[j]]
             for s in range(3):
                 segments[3 * j + s] = (points[s], points[s + 1])
         self.links.points = segments
         for j, tip in enumerate(self.tips):
             tip.position = snap.x0[j]
-        wxyz = quat_from_matrix(snap.R)
+        wxyz = matrix_to_quat(snap.R)
         self.object.position, self.object.wxyz = snap.x, wxyz
         self.object_frame.position, self.object_frame.wxyz = snap.x, wxyz
         self.virtual_frame.position = snap.x_m
-        self.virtual_frame.wxyz = quat_from_matrix(snap.r_virtual)
+        self.virtual_frame.wxyz = matrix_to_quat(snap.r_virtual)
         self.triangle.points = np.stack([snap.x0, np.roll(snap.x0, -1, axis=0)], axis=1)
         # The force each fingertip puts on the object: along -n_j, length f_j.
         arrows = np.stack([snap.contact_point, snap.contact_point - snap.contact_normal *

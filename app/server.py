@@ -83,7 +83,7 @@ def build_app(backend: Backend, scenario: Scenario | None, host: str = "127.0.0.
 
 
 def _traces(loop: SimLoop) -> np.ndarray:
-    w = loop.recording.window()
+    w = loop.recording.data(-1000, names=("t", "x", "x_m"))
     if len(w["t"]) < 10:
         return np.zeros((1, 2, 3))
     x, x_m = w["x"][::5], w["x_m"][::5]

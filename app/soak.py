@@ -22,7 +22,8 @@ def rss_mb() -> float:
         return int(f.read().split()[1]) * os.sysconf("SC_PAGE_SIZE") / 1e6
 
 
-def soak(sim_seconds: float = 600.0, wall_limit: float = 900.0, churn_period: float = 1.0) -> dict:
+def soak(sim_seconds: float = 600.0, wall_limit: float = 900.0, churn_period: float = 1.0,
+         max_connections: int | None = None) -> dict:  # fmt: skip
     from app.server import build_app
     from app.viser_client import ViserTestClient
     from sim.mujoco_backend import MujocoBackend
@@ -42,7 +43,8 @@ def soak(sim_seconds: float = 600.0, wall_limit: float = 900.0, churn_period: fl
     samples = []  # (wall, sim, rss, threads)
     connections = 0
     try:
-        while loop.backend.time - start_sim < sim_seconds and time.monotonic() - start_wall < wall_limit:
+        while (loop.backend.time - start_sim < sim_seconds and time.monotonic() - start_wall < wall_limit
+               and (max_connections is None or connections < max_connections)):  # fmt: skip
             client = ViserTestClient(port)
             connections += 1
             goal = x_m0 + rng.uniform(-0.003, 0.003, size=3)

@@ -8,6 +8,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from control.errors import ConfigError
+from control.rotations import check_rotation, rotation_about, rotation_from_vector_deg, rotation_vector
 
 # Bounds a user (GUI, scenario file) may set; wide enough for any experiment, narrow enough that
 # a typo (f_d = 1e6) is caught before it reaches the physics.
@@ -68,6 +69,10 @@ class Gains:
         """diag(C_i, C_m, C_t) as one (13,) vector, fingers in the order index, middle, thumb."""
         return np.concatenate([self.C_i, self.C_m, self.C_t])
 
+    def damping(self, terms: Terms) -> np.ndarray:
+        """The -C q_dot of (16) in force: C when u_s is on, zero when it is off (13,)."""
+        return self.joint_damping if terms.u_s else np.zeros(self.joint_damping.shape)
+
     def replace(self, **changes) -> Gains:
         """A copy with some gains changed (validated like the constructor)."""
         unknown = set(changes) - set(GAIN_SIZES)
@@ -79,25 +84,15 @@ class Gains:
         return {k: (self.f_d if k == "f_d" else getattr(self, k).tolist()) for k in GAIN_SIZES}
 
 
-def rotation_about(axis, deg: float) -> np.ndarray:
-    """Rot(axis, deg): the rotation matrix of ``deg`` degrees about ``axis`` (Rodrigues)."""
-    axis = np.asarray(axis, dtype=float)
-    norm = np.linalg.norm(axis)
-    if not np.isfinite(norm) or norm < 1e-12:
-        raise ConfigError(f"rotation axis must be a finite non-zero vector, got {axis.tolist()}")
-    k = axis / norm
-    th = np.deg2rad(deg)
-    kx = np.array([[0.0, -k[2], k[1]], [k[2], 0.0, -k[0]], [-k[1], k[0], 0.0]])
-    return np.eye(3) + np.sin(th) * kx + (1.0 - np.cos(th)) * (kx @ kx)
-
-
-def _check_rotation(r: np.ndarray, name: str) -> np.ndarray:
-    r = np.asarray(r, dtype=float)
-    if r.shape != (3, 3) or not np.all(np.isfinite(r)):
-        raise ConfigError(f"{name}: expected a finite 3x3 rotation matrix")
-    if np.abs(r.T @ r - np.eye(3)).max() > 1e-6 or np.linalg.det(r) < 0:
-        raise ConfigError(f"{name}: not a proper rotation (R^T R != I or det < 0)")
-    return r
+# How far a target may lie from the grasp-time virtual frame (x_M(0), R~(0)).
+# A scenario file (or a sweep) may state targets up to TARGET_LIMIT: beyond the reachable
+# workspace on purpose, since mapping where the grasp fails is a study of its own; beyond it no
+# posture of this hand is meaningful (the object is 35 mm). Targets a person gives live (gizmo,
+# panel) are clamped to REACHABLE: what this hand follows without losing the object.
+TARGET_LIMIT_OFFSET_M = 0.05
+TARGET_LIMIT_TURN_DEG = 90.0
+REACHABLE_OFFSET_M = 0.015
+REACHABLE_TURN_DEG = 30.0
 
 
 @dataclass(frozen=True)
@@ -112,7 +107,7 @@ class Targets:
         if x_d.shape != (3,) or not np.all(np.isfinite(x_d)):
             raise ConfigError(f"x_d: expected 3 finite numbers, got {np.asarray(self.x_d).tolist()}")
         x_d.flags.writeable = False
-        r_d = _check_rotation(self.r_d, "R~_d").copy()
+        r_d = check_rotation(self.r_d, "R~_d").copy()
         r_d.flags.writeable = False
         object.__setattr__(self, "x_d", x_d)
         object.__setattr__(self, "r_d", r_d)
@@ -123,6 +118,34 @@ class Targets:
     ) -> Targets:
         """x_d = x_M(0) + offset, R~_d = Rot(axis, deg) . R~(0): targets relative to the grasp."""
         return cls(np.asarray(x_m0, float) + np.asarray(offset, float), rotation_about(axis, deg) @ r_virtual0)
+
+    @classmethod
+    def from_turn(cls, grasp_frame, offset, turn_deg) -> Targets:
+        """x_d = x_M(0) + offset, R~_d = Rot(turn) . R~(0), turn a rotation vector in degrees."""
+        x_m0, r0 = grasp_frame
+        return cls(np.asarray(x_m0, float) + np.asarray(offset, float), rotation_from_vector_deg(turn_deg) @ r0)
+
+    def as_turn(self, grasp_frame) -> tuple[np.ndarray, np.ndarray]:
+        """(x_d - x_M(0) [m], the rotation vector of R~_d R~(0)^T [deg]): the inverse of from_turn."""
+        x_m0, r0 = grasp_frame
+        return self.x_d - x_m0, np.degrees(rotation_vector(self.r_d @ r0.T))
+
+
+def clamp_targets(targets: Targets, grasp_frame) -> tuple[Targets, str | None]:
+    """Keep a live target inside the reachable workspace around the grasp; say so when clamped."""
+    offset, turn = targets.as_turn(grasp_frame)
+    notes = []
+    norm = float(np.linalg.norm(offset))
+    if norm > REACHABLE_OFFSET_M:
+        offset = offset * (REACHABLE_OFFSET_M / norm)
+        notes.append(f"x_d clamped to {REACHABLE_OFFSET_M * 1e3:.0f} mm from x_M(0)")
+    angle = float(np.linalg.norm(turn))
+    if angle > REACHABLE_TURN_DEG:
+        turn = turn * (REACHABLE_TURN_DEG / angle)
+        notes.append(f"R~_d clamped to {REACHABLE_TURN_DEG:.0f} deg from R~(0)")
+    if not notes:
+        return targets, None
+    return Targets.from_turn(grasp_frame, offset, turn), "; ".join(notes) + " (the reachable workspace)"
 
 
 @dataclass(frozen=True)

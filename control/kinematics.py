@@ -1,7 +1,12 @@
-"""Fingertip centres x_0j and their Jacobians J_0j, J_Omega_j from the MJCF, via Pinocchio.
+"""Fingertip centres x_0j and their Jacobians J_0j, J_Omega_j: Pinocchio's model, compiled evaluation.
 
 The controller's model of the hand is the hand alone: the first body under <worldbody> of
 assets/hand.xml (Pinocchio's MJCF parser reads that body only). The object is not in it.
+
+Pinocchio builds the model and stays the reference implementation (the tests compare against it
+to 1e-12). The evaluation that runs in every physics step is a compiled pass over the same
+serial chains, read once from Pinocchio's model into a `HandChain` of plain arrays: a Pinocchio
+call per step would cost more than the physics step itself.
 """
 
 from __future__ import annotations
@@ -11,6 +16,7 @@ import tempfile
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 import pinocchio as pin
@@ -27,24 +33,109 @@ FINGER_SLICES = tuple(slice(sum(N_JOINTS[:j]), sum(N_JOINTS[: j + 1])) for j in 
 TIP_SITES = tuple(f"tip_{name}" for name in FINGERS)
 TIP_GEOMS = tuple(f"tip_{name}_geom" for name in FINGERS)
 FINGER_OF_JOINT = np.repeat(np.arange(3), N_JOINTS)  # (13,) finger index of each joint
+_AXIS_OF_JOINT_TYPE = {
+    "JointModelRX": (1.0, 0.0, 0.0),
+    "JointModelRY": (0.0, 1.0, 0.0),
+    "JointModelRZ": (0.0, 0.0, 1.0),
+}
+
+
+class HandChain(NamedTuple):
+    """The hand's serial chains as arrays (joints in the order of q; frames as Pinocchio's).
+
+    Joint i turns about `axis[i]` (its own frame) and sits at `placement` from its parent joint's
+    frame; the tip of finger j is `tip_pos[j]` in the frame of joint `tip_joint[j]`. The inertial
+    part (mass, centre of mass `lever` and `inertia` about it, in the joint's frame) is the
+    body that joint i moves, for the dynamics of the paper backend.
+    """
+
+    parent: np.ndarray  # (13,) int, -1 for a joint on the palm
+    placement_rot: np.ndarray  # (13, 3, 3)
+    placement_pos: np.ndarray  # (13, 3)
+    axis: np.ndarray  # (13, 3) unit
+    tip_joint: np.ndarray  # (3,) int
+    tip_pos: np.ndarray  # (3, 3)
+    mass: np.ndarray  # (13,)
+    lever: np.ndarray  # (13, 3)
+    inertia: np.ndarray  # (13, 3, 3)
 
 
 @njit(cache=True)
-def point_jacobians(j_world: np.ndarray, x0: np.ndarray, finger_of_joint: np.ndarray) -> np.ndarray:
-    """Stacked J_0j (9, 13) from Pinocchio's WORLD joint Jacobian (6, 13) and the tips x0 (3, 3).
+def joint_frames(q, parent, placement_rot, placement_pos, axis):
+    """World rotation (13, 3, 3) and origin (13, 3) of every joint frame at q: oMi = oMparent . placement . Rot(q).
 
-    A WORLD column k is the twist (v, w) of joint k's body at the world origin, so the velocity
-    of tip p is v + w x p; columns of the other fingers stay zero (each finger is its own chain).
+    Written out element by element: numba's @ on 3x3 matrices goes through BLAS and costs more
+    than the whole pass."""
+    n = q.shape[0]
+    rot = np.empty((n, 3, 3))
+    pos = np.empty((n, 3))
+    base = np.empty((3, 3))
+    turn = np.empty((3, 3))
+    for i in range(n):
+        a = axis[i]
+        c, s = np.cos(q[i]), np.sin(q[i])
+        for r in range(3):  # Rodrigues for a unit axis: c I + s [a]x + (1 - c) a a^T
+            for k in range(3):
+                turn[r, k] = (1.0 - c) * a[r] * a[k]
+            turn[r, r] += c
+        turn[0, 1] -= s * a[2]
+        turn[0, 2] += s * a[1]
+        turn[1, 0] += s * a[2]
+        turn[1, 2] -= s * a[0]
+        turn[2, 0] -= s * a[1]
+        turn[2, 1] += s * a[0]
+        p = parent[i]
+        for r in range(3):
+            if p < 0:
+                pos[i, r] = placement_pos[i, r]
+                for k in range(3):
+                    base[r, k] = placement_rot[i, r, k]
+            else:
+                pos[i, r] = pos[p, r]
+                for k in range(3):
+                    pos[i, r] += rot[p, r, k] * placement_pos[i, k]
+                    base[r, k] = 0.0
+                    for m in range(3):
+                        base[r, k] += rot[p, r, m] * placement_rot[i, m, k]
+        for r in range(3):
+            for k in range(3):
+                rot[i, r, k] = base[r, 0] * turn[0, k] + base[r, 1] * turn[1, k] + base[r, 2] * turn[2, k]
+    return rot, pos
+
+
+@njit(cache=True)
+def tip_kinematics(q, parent, placement_rot, placement_pos, axis, tip_joint, tip_pos):
+    """x0 (3, 3) tip centres, jl (9, 13) the stacked J_0j and ja (9, 13) the stacked J_Omega_j.
+
+    Row block 3j..3j+2 belongs to finger j and is zero outside the joints of its chain, so that
+    u = jl.T @ F.reshape(9) for fingertip forces F (3, 3). For a revolute joint k with world axis
+    z_k at origin o_k: J_0j[:, k] = z_k x (x_0j - o_k) and J_Omega_j[:, k] = z_k.
     """
-    jac = np.zeros((9, j_world.shape[1]))
-    for k in range(j_world.shape[1]):
-        j = finger_of_joint[k]
-        p = x0[j]
-        w0, w1, w2 = j_world[3, k], j_world[4, k], j_world[5, k]
-        jac[3 * j, k] = j_world[0, k] + w1 * p[2] - w2 * p[1]
-        jac[3 * j + 1, k] = j_world[1, k] + w2 * p[0] - w0 * p[2]
-        jac[3 * j + 2, k] = j_world[2, k] + w0 * p[1] - w1 * p[0]
-    return jac
+    rot, pos = joint_frames(q, parent, placement_rot, placement_pos, axis)
+    n = q.shape[0]
+    x0 = np.empty((3, 3))
+    jl = np.zeros((9, n))
+    ja = np.zeros((9, n))
+    z = np.empty(3)
+    d = np.empty(3)
+    for j in range(3):
+        t = tip_joint[j]
+        for r in range(3):
+            x0[j, r] = (
+                pos[t, r] + rot[t, r, 0] * tip_pos[j, 0] + rot[t, r, 1] * tip_pos[j, 1] + rot[t, r, 2] * tip_pos[j, 2]
+            )
+        k = t
+        while k >= 0:  # the joints that carry tip j: its chain back to the palm
+            for r in range(3):
+                z[r] = rot[k, r, 0] * axis[k, 0] + rot[k, r, 1] * axis[k, 1] + rot[k, r, 2] * axis[k, 2]
+                d[r] = x0[j, r] - pos[k, r]
+            jl[3 * j, k] = z[1] * d[2] - z[2] * d[1]
+            jl[3 * j + 1, k] = z[2] * d[0] - z[0] * d[2]
+            jl[3 * j + 2, k] = z[0] * d[1] - z[1] * d[0]
+            for r in range(3):
+                ja[3 * j + r, k] = z[r]
+            k = parent[k]
+    return x0, jl, ja
 
 
 def hand_only_mjcf(path: Path) -> ET.Element:
@@ -54,7 +145,7 @@ def hand_only_mjcf(path: Path) -> ET.Element:
         for elem in root.findall(tag):
             root.remove(elem)
     worldbody = root.find("worldbody")
-    bodies = worldbody.findall("body")
+    bodies = worldbody.findall("body") if worldbody is not None else []
     if not bodies or bodies[0].get("name") != "hand":
         raise BlindgraspError(f"{path}: the first body under <worldbody> must be 'hand'")
     for body in bodies[1:]:
@@ -71,6 +162,9 @@ def tip_radii(path: Path) -> np.ndarray:
         if geom.get("name") in TIP_GEOMS:
             size = geom.get("size") or defaults[geom.get("class")].get("size")
             sizes[geom.get("name")] = float(size.split()[0])
+    missing = [g for g in TIP_GEOMS if g not in sizes]
+    if missing:
+        raise BlindgraspError(f"{path}: no fingertip geom named {missing[0]}")
     return np.array([sizes[g] for g in TIP_GEOMS])
 
 
@@ -80,17 +174,20 @@ class TipState:
 
     x0: (3, 3), row j is x_0j. jac: (9, 13), rows 3j:3j+3 are J_0j placed in the columns of
     finger j (zero elsewhere), so that u = jac.T @ F.reshape(9) for fingertip forces F (3, 3).
+    jac_angular: (9, 13), the same for J_Omega_j (world frame).
     """
 
     x0: np.ndarray  # (3, 3)
     jac: np.ndarray  # (9, 13)
+    jac_angular: np.ndarray  # (9, 13)
 
 
 class HandKinematics:
-    """Forward kinematics of the three fingers (Pinocchio model built from the MJCF)."""
+    """Forward kinematics of the three fingers: Pinocchio's model of the MJCF, compiled evaluation."""
 
     def __init__(self, mjcf: Path | str = HAND_XML) -> None:
         mjcf = Path(mjcf)
+        self.mjcf = mjcf
         root = hand_only_mjcf(mjcf)
         with tempfile.TemporaryDirectory() as tmp:
             hand_path = os.path.join(tmp, "hand_only.xml")
@@ -105,42 +202,61 @@ class HandKinematics:
                 raise BlindgraspError(f"{mjcf}: no site named {site}")
         self.radii = tip_radii(mjcf)  # (3,)
         self.joint_names = tuple(self.model.names[1:])
-
-    def world_jacobian(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """x0 (3, 3) and Pinocchio's WORLD joint Jacobian (6, 13) at q: the controller's inputs.
-
-        The Jacobian is a view of Pinocchio's buffer, valid until the next call: copy to keep it.
-        """
-        model, data = self.model, self.data
-        pin.computeJointJacobians(model, data, q)
-        f0, f1, f2 = self.frame_ids
-        x0 = np.array(
-            (
-                pin.updateFramePlacement(model, data, f0).translation,
-                pin.updateFramePlacement(model, data, f1).translation,
-                pin.updateFramePlacement(model, data, f2).translation,
-            )
-        )
-        return x0, data.J
+        self.chain = _chain_from_model(self.model, self.frame_ids)
 
     def tips(self, q: np.ndarray) -> TipState:
-        """x_0j and J_0j (world-aligned, linear part) for all fingers at joint angles q (13,)."""
-        x0, j_world = self.world_jacobian(q)
-        return TipState(x0=x0, jac=point_jacobians(j_world.copy(), x0, FINGER_OF_JOINT))
+        """x_0j, J_0j and J_Omega_j (world-aligned) for all fingers at joint angles q (13,)."""
+        x0, jl, ja = tip_kinematics(self._joints(q), *self.chain[:6])
+        return TipState(x0, jl, ja)
 
-    def tip_jacobians(self, q: np.ndarray) -> tuple[np.ndarray, list[np.ndarray], list[np.ndarray]]:
-        """x0 (3, 3), and per finger J_0j (3, n_j) and J_Omega_j (3, n_j) in the world frame.
+    def joint_origins(self, q: np.ndarray) -> np.ndarray:
+        """(13, 3) world position of every joint (where the drawn links start)."""
+        return joint_frames(self._joints(q), *self.chain[:4])[1]
 
-        J_Omega_j maps q_dot_j to the angular velocity of the fingertip (needed by the rolling
-        constraints (1)-(7)); both are columns of finger j only.
-        """
+    def tips_pinocchio(self, q: np.ndarray) -> TipState:
+        """The same as tips(), by Pinocchio's own algorithms: the reference for the tests."""
         model, data = self.model, self.data
+        q = self._joints(q)
         pin.computeJointJacobians(model, data, q)
         pin.updateFramePlacements(model, data)
         x0 = np.array([data.oMf[fid].translation for fid in self.frame_ids])
-        j_lin, j_ang = [], []
-        for fid, sl in zip(self.frame_ids, FINGER_SLICES, strict=True):
+        jl, ja = np.zeros((9, NQ)), np.zeros((9, NQ))
+        for j, fid in enumerate(self.frame_ids):
             full = pin.getFrameJacobian(model, data, fid, pin.LOCAL_WORLD_ALIGNED)
-            j_lin.append(full[:3, sl].copy())
-            j_ang.append(full[3:, sl].copy())
-        return x0, j_lin, j_ang
+            jl[3 * j : 3 * j + 3] = full[:3]
+            ja[3 * j : 3 * j + 3] = full[3:]
+        return TipState(x0, jl, ja)
+
+    @staticmethod
+    def _joints(q) -> np.ndarray:
+        q = np.ascontiguousarray(q, dtype=float)
+        if q.shape != (NQ,):
+            raise BlindgraspError(f"expected {NQ} joint angles, got shape {q.shape}")
+        return q
+
+
+def _chain_from_model(model: pin.Model, frame_ids) -> HandChain:
+    """The HandChain of a Pinocchio model of the hand (revolute joints only)."""
+    n = model.njoints - 1
+    axis = np.zeros((n, 3))
+    for i in range(n):
+        joint = model.joints[i + 1]
+        name = joint.shortname()
+        if name in _AXIS_OF_JOINT_TYPE:
+            axis[i] = _AXIS_OF_JOINT_TYPE[name]
+        elif name == "JointModelRevoluteUnaligned":
+            axis[i] = np.asarray(joint.extract().axis) / np.linalg.norm(joint.extract().axis)
+        else:
+            raise BlindgraspError(f"joint {model.names[i + 1]}: only revolute joints are supported, got {name}")
+    frames = [model.frames[f] for f in frame_ids]  # placements relative to their parent joint
+    return HandChain(
+        parent=np.array([model.parents[i + 1] - 1 for i in range(n)], dtype=np.int64),
+        placement_rot=np.array([model.jointPlacements[i + 1].rotation for i in range(n)]),
+        placement_pos=np.array([model.jointPlacements[i + 1].translation for i in range(n)]),
+        axis=axis,
+        tip_joint=np.array([f.parentJoint - 1 for f in frames], dtype=np.int64),
+        tip_pos=np.array([f.placement.translation for f in frames]),
+        mass=np.array([model.inertias[i + 1].mass for i in range(n)]),
+        lever=np.array([model.inertias[i + 1].lever for i in range(n)]),
+        inertia=np.array([model.inertias[i + 1].inertia for i in range(n)]),
+    )

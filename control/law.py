@@ -1,8 +1,9 @@
 """The blind control law (16), (18), (26), (27): joint angles and velocities in, joint torques out.
 
 Each term is written as the fingertip forces F_j (3,) it asks for; the torque of finger j is
-J_0j^T F_j. The potentials whose negative gradients give the terms are here too: the tests check
-u = -dP/dq by finite differences, and the apps draw the energy from them.
+J_0j^T F_j. The potentials whose negative gradients give the terms are here too, compiled and
+evaluated with the terms (their sum is the controller's share of the energy that the backends
+report); the tests check u = -dP/dq for each of them by central finite differences.
 """
 
 from __future__ import annotations
@@ -13,8 +14,9 @@ import numpy as np
 from numba import njit
 
 from control.gains import Gains, Targets, Terms
-from control.kinematics import FINGER_OF_JOINT, HandKinematics, point_jacobians
-from control.virtual_frame import check_tips, cross, dot, frame_axes, virtual_frame, virtual_position
+from control.kinematics import FINGER_OF_JOINT, HandKinematics, tip_kinematics
+from control.rotations import cross, dot
+from control.virtual_frame import check_tips, frame_axes, virtual_frame, virtual_position
 
 
 @njit(cache=True)
@@ -60,11 +62,12 @@ def attitude_force(r, a, b, norm_a, norm_c, r_d, K_X, K_Y) -> np.ndarray:
 
 # Layout of the packed gain vector handed to the compiled kernel (one array, not eight: each
 # argument costs numba's dispatcher a type check on every call).
-_P_FD, _P_KPX, _P_KVX, _P_KX, _P_KY, _P_C = 0, slice(1, 4), slice(4, 7), slice(7, 10), slice(10, 13), slice(13, 26)
+P_FD, P_KPX, P_KVX, P_KX, P_KY, P_C = 0, 1, 4, 7, 10, 13
+N_PACKED_GAINS = 26
 
 
 def pack_gains(gains: Gains) -> np.ndarray:
-    """(26,) f_d, K_px, K_vx, K_X, K_Y, C (diagonals) for evaluate()."""
+    """(26,) f_d, K_px, K_vx, K_X, K_Y, C (diagonals) at the offsets P_*, for evaluate()."""
     return np.concatenate([[gains.f_d], gains.K_px, gains.K_vx, gains.K_X, gains.K_Y, gains.joint_damping])
 
 
@@ -73,18 +76,54 @@ def pack_targets(targets: Targets) -> np.ndarray:
     return np.concatenate([targets.x_d, targets.r_d.ravel()])
 
 
+def pack_terms(terms: Terms) -> np.ndarray:
+    """(3,) booleans u_s, u_x, u_r, for evaluate()."""
+    return np.array([terms.u_s, terms.u_x, terms.u_r])
+
+
 @njit(cache=True)
-def evaluate(x0, j_world, qd, radii, gains, target, terms):
+def grasp_potential(x0: np.ndarray, x_m: np.ndarray, f_d: float, radii: np.ndarray) -> float:
+    """P_s = f_d / (2 sum r) sum_j |x_0j - x_M|^2; u_s + C q_dot = -dP_s/dq (16)."""
+    total = 0.0
+    for j in range(3):
+        for i in range(3):
+            total += (x0[j, i] - x_m[i]) ** 2
+    return 0.5 * f_d / radii.sum() * total
+
+
+@njit(cache=True)
+def position_potential(x_m: np.ndarray, x_d: np.ndarray, K_px: np.ndarray, f_d: float) -> float:
+    """P_x = (sum_j kappa_j) 1/2 (x_M - x_d)^T K_px (x_M - x_d), sum_j kappa_j = f_d / 3 (18).
+
+    u_x = -dP_x/dq for K_vx = 0 when the fingertip radii are equal, as in Table I."""
+    total = 0.0
+    for i in range(3):
+        total += K_px[i] * (x_m[i] - x_d[i]) ** 2
+    return 0.5 * (f_d / 3.0) * total
+
+
+@njit(cache=True)
+def attitude_potential(r: np.ndarray, r_d: np.ndarray, K_X: np.ndarray, K_Y: np.ndarray) -> float:
+    """P_X + P_Y = 1/2 dr~_X^T K_X dr~_X + 1/2 dr~_Y^T K_Y dr~_Y (22)-(23)."""
+    total = 0.0
+    for i in range(3):
+        total += K_X[i] * (r[i, 0] - r_d[i, 0]) ** 2 + K_Y[i] * (r[i, 1] - r_d[i, 1]) ** 2
+    return 0.5 * total
+
+
+@njit(cache=True)
+def evaluate(x0, jac, qd, radii, gains, target, terms):
     """The whole of (27) in one compiled call.
 
-    x0 (3, 3) tips, j_world (6, 13) Pinocchio WORLD Jacobian, qd (13,), radii (3,), gains (26,) from
-    pack_gains, target (12,) from pack_targets, terms (3,) booleans u_s, u_x, u_r.
+    x0 (3, 3) tips, jac (9, 13) the stacked J_0j, qd (13,), radii (3,), gains (26,) from
+    pack_gains, target (12,) from pack_targets, terms (3,) from pack_terms.
     Returns torques (4, 13) (rows u, u_s, u_x, u_r), forces (3, 3, 3) [term, finger, xyz],
     x_M, x_M_dot, R~, the potential P_s + P_x + P_X + P_Y of the terms that are on, and ok
     (False for a degenerate R~).
     """
-    f_d = gains[0]
-    jac = point_jacobians(j_world, x0, FINGER_OF_JOINT)  # (9, 13)
+    f_d = gains[P_FD]
+    K_px, K_vx = gains[P_KPX : P_KPX + 3], gains[P_KVX : P_KVX + 3]
+    K_X, K_Y = gains[P_KX : P_KX + 3], gains[P_KY : P_KY + 3]
     x_m = virtual_position(x0)
     n = qd.shape[0]
     x_m_dot = np.zeros(3)  # (1/3) sum_j J_0j q_dot_j
@@ -96,12 +135,16 @@ def evaluate(x0, j_world, qd, radii, gains, target, terms):
     x_d = target[0:3]
     r_d = target[3:12].reshape(3, 3)
     forces = np.zeros((3, 3, 3))
+    potential = 0.0  # the controller's share of the energy
     if terms[0]:
         forces[0] = grasp_force(x0, x_m, f_d, radii)
+        potential += grasp_potential(x0, x_m, f_d, radii)
     if terms[1]:
-        forces[1] = position_force(x_m, x_m_dot, x_d, gains[1:4], gains[4:7], f_d, radii)
+        forces[1] = position_force(x_m, x_m_dot, x_d, K_px, K_vx, f_d, radii)
+        potential += position_potential(x_m, x_d, K_px, f_d)
     if terms[2] and ok:
-        forces[2] = attitude_force(r, a, b, norm_a, norm_c, r_d, gains[7:10], gains[10:13])
+        forces[2] = attitude_force(r, a, b, norm_a, norm_c, r_d, K_X, K_Y)
+        potential += attitude_potential(r, r_d, K_X, K_Y)
     torques = np.zeros((4, n))
     for k in range(n):  # u_j = J_0j^T F_j, term by term; J_0j is zero outside finger j's columns
         j = FINGER_OF_JOINT[k]
@@ -109,52 +152,21 @@ def evaluate(x0, j_world, qd, radii, gains, target, terms):
             f = forces[term, j]
             torques[1 + term, k] = jac[3 * j, k] * f[0] + jac[3 * j + 1, k] * f[1] + jac[3 * j + 2, k] * f[2]
         if terms[0]:
-            torques[1, k] -= gains[13 + k] * qd[k]
+            torques[1, k] -= gains[P_C + k] * qd[k]
         torques[0, k] = torques[1, k] + torques[2, k] + torques[3, k]
-    potential = 0.0  # the controller's share of the energy (see controller_potential)
-    kappa_sum = f_d / 3.0  # sum_j kappa_j = f_d / 3 whatever the radii (18)
-    for i in range(3):
-        if terms[0]:
-            for j in range(3):
-                potential += 0.5 * f_d / radii.sum() * (x0[j, i] - x_m[i]) ** 2
-        if terms[1]:
-            potential += 0.5 * kappa_sum * gains[1 + i] * (x_m[i] - x_d[i]) ** 2
-        if terms[2] and ok:
-            potential += 0.5 * (gains[7 + i] * (r[i, 0] - r_d[i, 0]) ** 2 + gains[10 + i] * (r[i, 1] - r_d[i, 1]) ** 2)
     return torques, forces, x_m, x_m_dot, r, potential, ok
 
 
-def grasp_potential(x0: np.ndarray, f_d: float, radii: np.ndarray) -> float:
-    """P_s = f_d / (2 sum r) sum_j |x_0j - x_M|^2; u_s + C q_dot = -dP_s/dq."""
-    d = x0 - virtual_position(x0)
-    return float(f_d / (2.0 * radii.sum()) * np.sum(d * d))
-
-
-def position_potential(x0: np.ndarray, x_d: np.ndarray, gains: Gains, radii: np.ndarray) -> float:
-    """P_x = (sum_j kappa_j) 1/2 (x_M - x_d)^T K_px (x_M - x_d); u_x = -dP_x/dq for K_vx = 0.
-
-    (18) is exactly a gradient when the fingertip radii are equal, as in Table I.
-    """
-    e = virtual_position(x0) - x_d
-    return float(0.5 * kappa(radii, gains.f_d).sum() * (e @ (gains.K_px * e)))
-
-
-def attitude_potential(x0: np.ndarray, r_d: np.ndarray, gains: Gains) -> float:
-    """P_X + P_Y = 1/2 dr~_X^T K_X dr~_X + 1/2 dr~_Y^T K_Y dr~_Y (22)-(23)."""
-    r = virtual_frame(x0).r
-    dx, dy = r[:, 0] - r_d[:, 0], r[:, 1] - r_d[:, 1]
-    return float(0.5 * (dx @ (gains.K_X * dx)) + 0.5 * (dy @ (gains.K_Y * dy)))
-
-
 def controller_potential(x0: np.ndarray, gains: Gains, targets: Targets, radii: np.ndarray, terms=None) -> float:
-    """P_s + P_x + P_X + P_Y of the terms that are on: the controller's share of the energy.
-
-    Of the fingertip centres alone, like the control law (pass ControlOutput.x0)."""
+    """P_s + P_x + P_X + P_Y of the terms that are on, from the fingertip centres x0 (3, 3) alone."""
     terms = terms or Terms()
-    total = grasp_potential(x0, gains.f_d, radii) if terms.u_s else 0.0
-    total += position_potential(x0, targets.x_d, gains, radii) if terms.u_x else 0.0
-    total += attitude_potential(x0, targets.r_d, gains) if terms.u_r else 0.0
-    return total
+    x0 = np.ascontiguousarray(x0, dtype=float)
+    x_m = virtual_position(x0)
+    total = grasp_potential(x0, x_m, gains.f_d, radii) if terms.u_s else 0.0
+    total += position_potential(x_m, targets.x_d, gains.K_px, gains.f_d) if terms.u_x else 0.0
+    if terms.u_r:
+        total += attitude_potential(virtual_frame(x0).r, targets.r_d, gains.K_X, gains.K_Y)
+    return float(total)
 
 
 class ControlOutput(NamedTuple):
@@ -175,10 +187,6 @@ class ControlOutput(NamedTuple):
     potential: float  # P_s + P_x + P_X + P_Y of the terms that are on [J]
 
 
-def _pack_terms(terms: Terms) -> np.ndarray:
-    return np.array([terms.u_s, terms.u_x, terms.u_r])
-
-
 class BlindController:
     """u = u_s + u_x + u_r from q and q_dot only (27).
 
@@ -189,6 +197,7 @@ class BlindController:
     def __init__(self, kinematics: HandKinematics | None = None) -> None:
         self.kinematics = kinematics or HandKinematics()
         self.radii = self.kinematics.radii
+        self._chain = self.kinematics.chain[:6]
         # Gains, Targets and Terms are frozen: pack each once, re-pack when a new one arrives.
         self._packed: dict[str, tuple[object, np.ndarray]] = {}
 
@@ -201,11 +210,11 @@ class BlindController:
     def __call__(
         self, q: np.ndarray, qd: np.ndarray, gains: Gains, targets: Targets, terms: Terms = Terms()
     ) -> ControlOutput:
-        x0, j_world = self.kinematics.world_jacobian(q)
+        x0, jac, _ = tip_kinematics(np.asarray(q, dtype=float), *self._chain)
         torques, forces, x_m, x_m_dot, r, potential, ok = evaluate(
-            x0, j_world, np.asarray(qd, dtype=float), self.radii,
+            x0, jac, np.asarray(qd, dtype=float), self.radii,
             self._pack("gains", gains, pack_gains), self._pack("targets", targets, pack_targets),
-            self._pack("terms", terms, _pack_terms),
+            self._pack("terms", terms, pack_terms),
         )  # fmt: skip
         if not ok:
             check_tips(x0)  # raises DegenerateGraspError with the reason

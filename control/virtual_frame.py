@@ -7,6 +7,7 @@ With a = x_0m - x_0t, b = x_0i - x_0t, c = a x b:
 
 The small kernels are compiled with numba: the controller runs inside every physics step, and
 numpy's per-call overhead on 3-vectors would cost several steps' worth of time.
+The Jacobians are derived in docs/derivations.md.
 """
 
 from __future__ import annotations
@@ -17,26 +18,11 @@ import numpy as np
 from numba import njit
 
 from control.errors import DegenerateGraspError
+from control.rotations import cross, dot, skew
 
 # |a| or |b| below this, or sin(angle(a, b)) below MIN_SINE, leaves the frame undefined.
 MIN_LENGTH = 1e-9  # m
 MIN_SINE = 1e-6
-
-
-@njit(cache=True)
-def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """a x b for 3-vectors."""
-    out = np.empty(3)
-    out[0] = a[1] * b[2] - a[2] * b[1]
-    out[1] = a[2] * b[0] - a[0] * b[2]
-    out[2] = a[0] * b[1] - a[1] * b[0]
-    return out
-
-
-@njit(cache=True)
-def dot(a: np.ndarray, b: np.ndarray) -> float:
-    """a . b for 3-vectors (numba's @ would need SciPy's BLAS for three products)."""
-    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
 
 
 @njit(cache=True)
@@ -100,13 +86,8 @@ def virtual_frame(x0: np.ndarray) -> VirtualFrame:
     return VirtualFrame(r=r, a=a, b=b, norm_a=float(norm_a), norm_c=float(norm_c))
 
 
-def skew(v: np.ndarray) -> np.ndarray:
-    """[v]x, the matrix with [v]x w = v x w."""
-    return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
-
-
 def frame_jacobians(vf: VirtualFrame) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """J_rX,j, J_rY,j, J_rZ,j = d r~_X / d x_0j etc., each (3, 3, 3) indexed [j] (paper-model.md).
+    """J_rX,j, J_rY,j, J_rZ,j = d r~_X / d x_0j etc., each (3, 3, 3) indexed [j] (docs/derivations.md).
 
     With P_Y' = (I - r~_Y r~_Y^T)/|a| and P_Z' = (I - r~_Z r~_Z^T)/|c|:
       J_rY = (0, P_Y', -P_Y'),  J_rZ = (P_Z'[a]x, -P_Z'[b]x, P_Z'[b - a]x),

@@ -8,17 +8,22 @@ display and logging only.
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
-from numba import njit
 
-from control import BlindController, Gains, Targets, Terms, virtual_frame
-from control.errors import BlindgraspError
+from control import BlindController, Gains, HandKinematics, Targets, Terms, virtual_frame, virtual_position
+from control.errors import BlindgraspError, ConfigError
+from control.paths import HAND_XML
 
 
 class SimulationDiverged(BlindgraspError, RuntimeError):
     """The state became non-finite or unphysical; the message says which and when."""
+
+
+class ModelError(ConfigError):
+    """The MJCF lacks something a backend needs (a keyframe, a body, a site)."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -29,7 +34,6 @@ class Snapshot:
     q: np.ndarray  # (13,)
     qd: np.ndarray  # (13,)
     u: np.ndarray  # (13,) controller torque (27), including its -C q_dot
-    u_terms: np.ndarray  # (3, 13) u_s, u_x, u_r
     tip_forces: np.ndarray  # (3, 3, 3) [term s/x/r, finger, xyz]: what each term asks of each tip
     x0: np.ndarray  # (3, 3) fingertip centres
     x_m: np.ndarray  # (3,) virtual position (17)
@@ -50,32 +54,7 @@ class Snapshot:
     energy: float  # kinetic + elastic + the controller's potentials [J]
     constraint_residual: float | None  # rolling-constraint residual (paper backend), else None
     multipliers: np.ndarray | None = None  # (6,) rolling-constraint forces lambda [N] (paper backend)
-
-
-FACE_AXIS = np.array([0, 1, 1])  # index presses the object's X face, middle and thumb its Y faces (8)
-FACE_SIGN = np.array([1.0, 1.0, -1.0])  # +X, +Y, -Y
-
-
-@njit(cache=True)
-def face_geometry(x0: np.ndarray, x: np.ndarray, R: np.ndarray, radii: np.ndarray, half_size: np.ndarray):
-    """Delta r_j (8), the outward normals n_j and the contact points p_j, from the true pose.
-
-    Delta r_i = (r_i + D_i) + r_X^T (x - x_0i), Delta r_m = (r_m + W_m) + r_Y^T (x - x_0m),
-    Delta r_t = (r_t + W_t) - r_Y^T (x - x_0t).
-    """
-    normals = np.empty((3, 3))  # row j is n_j
-    dr = np.empty(3)
-    points = np.empty((3, 3))
-    for j in range(3):
-        axis = FACE_AXIS[j]
-        gap = 0.0
-        for i in range(3):
-            normals[j, i] = R[i, axis] * FACE_SIGN[j]
-            gap += normals[j, i] * (x0[j, i] - x[i])
-        dr[j] = radii[j] + half_size[axis] - gap
-        for i in range(3):
-            points[j, i] = x0[j, i] - (radii[j] - dr[j]) * normals[j, i]
-    return dr, normals, points
+    push: np.ndarray = field(default_factory=lambda: np.zeros(6))  # (6,) external force [N], torque [N m] on the object
 
 
 class Watchdog:
@@ -86,7 +65,8 @@ class Watchdog:
 
     GROWTH = 10.0
     MARGIN = 0.05  # J
-    MAX_RESIDUAL = 1e-5  # rolling-constraint residual (paper backend)
+    MAX_RESIDUAL = 1e-5  # rolling-constraint residual beyond which a run has diverged (paper backend)
+    WARN_RESIDUAL = MAX_RESIDUAL / 10  # ... and beyond which the app warns while it still runs
 
     def __init__(self) -> None:
         self.reference: float | None = None
@@ -110,22 +90,44 @@ class Watchdog:
 
 
 class Backend(ABC):
-    """What the CLI and the web app need of a simulation."""
+    """What the CLI and the web app need of a simulation.
+
+    mjcf: the hand + object model (the controller's own model of the hand is read from it too);
+    dt: physics step [s]; control_every: the controller runs every this many physics steps and
+    its torque is held in between (the joint damping and the contact law act at the physics rate).
+    """
 
     name: str
-    dt: float
+    DEFAULT_DT: float
+    MAX_DT: float
 
-    def __init__(self, gains: Gains | None = None, terms: Terms | None = None) -> None:
-        self.controller = BlindController()
+    def __init__(self, mjcf: Path | str = HAND_XML, dt: float | None = None, control_every: int = 1,
+                 gains: Gains | None = None, terms: Terms | None = None) -> None:  # fmt: skip
+        self.mjcf = Path(mjcf)
+        self.dt = float(self.DEFAULT_DT if dt is None else dt)
+        if not (0.0 < self.dt <= self.MAX_DT):
+            raise ConfigError(f"dt must lie in (0, {self.MAX_DT:g}] s for the {self.name} backend, got {dt!r} "
+                              f"(the default {self.DEFAULT_DT:g} s is stable)")  # fmt: skip
+        if isinstance(control_every, bool) or int(control_every) != control_every or not 1 <= control_every <= 100:
+            raise ConfigError(f"control_every must be a whole number in [1, 100], got {control_every!r}")
+        self.control_every = int(control_every)
+        self.controller = BlindController(HandKinematics(self.mjcf))
+        self.radii = self.controller.radii
         self.gains = gains or Gains()
         self.terms = terms or Terms()
         self.targets: Targets | None = None
         self.grasp_frame: tuple[np.ndarray, np.ndarray] | None = None  # (x_M(0), R~(0))
         self.watchdog = Watchdog()
+        self._steps = 0
 
     @property
     @abstractmethod
     def time(self) -> float: ...
+
+    @property
+    def steps(self) -> int:
+        """Physics steps since the last reset."""
+        return self._steps
 
     @abstractmethod
     def reset(self, keyframe: str = "paper") -> None:
@@ -159,9 +161,14 @@ class Backend(ABC):
         self.terms = terms
         self.watchdog.rebase()
 
+    def apply_scenario(self, scenario) -> None:
+        """The scenario's gains and gravity, then its initial posture (a sim.scenario.Scenario)."""
+        self.set_gains(scenario.gains)
+        self.set_gravity(scenario.gravity)
+        self.reset(scenario.keyframe)
+
     def _init_grasp_frame(self, q: np.ndarray) -> None:
         x0 = self.controller.kinematics.tips(q).x0
-        vf = virtual_frame(x0)
-        self.grasp_frame = (x0.mean(axis=0), vf.r)
+        self.grasp_frame = (virtual_position(x0), virtual_frame(x0).r)
         self.targets = Targets(*self.grasp_frame)
         self.watchdog.rebase()

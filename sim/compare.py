@@ -2,12 +2,12 @@
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import numpy as np
 
 from sim.figures import write_figures
+from sim.outputs import check_output_dir, write_json
 from sim.run import RunResult, run_scenario
 from sim.scenario import Scenario
 
@@ -31,6 +31,7 @@ def differences(a: dict, b: dict) -> dict:
 
 def compare(scenario: Scenario, backends: dict, out: Path, duration: float | None = None,
             progress=None) -> tuple[dict, dict[str, RunResult]]:  # fmt: skip
+    out = check_output_dir(out)
     results = {}
     for name, backend in backends.items():
         results[name] = run_scenario(scenario, backend, duration=duration,
@@ -43,8 +44,7 @@ def compare(scenario: Scenario, backends: dict, out: Path, duration: float | Non
         "summaries": {name: r.summary for name, r in results.items()},
         "errors": {name: r.error for name, r in results.items() if r.error},
     }
-    out.mkdir(parents=True, exist_ok=True)
-    (out / "compare.json").write_text(json.dumps(report, indent=2) + "\n")
+    write_json(out / "compare.json", report)
     write_figures({name: r.data for name, r in results.items()}, out, scenario.gains.f_d,
                   title=f"{scenario.name}: {a} vs {b}")  # fmt: skip
     return report, results

@@ -15,6 +15,8 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from control.kinematics import FINGER_SLICES, FINGERS  # noqa: E402
+from sim.mismatch import mismatch_angle_deg, mismatch_position  # noqa: E402
+from sim.outputs import atomic_path  # noqa: E402
 
 AXES = ("x", "y", "z")
 COLORS = ("tab:red", "tab:green", "tab:blue")
@@ -24,7 +26,8 @@ TARGET = {"color": "k", "ls": (0, (1, 2)), "lw": 1.0}
 
 def _save(fig, path: Path) -> Path:
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=110, format="png")
     plt.close(fig)
     return path
 
@@ -114,12 +117,8 @@ def fig8(runs, title, f_d) -> plt.Figure:
 
 def mismatch_series(data) -> tuple[np.ndarray, np.ndarray]:
     """|x - x_M| [m] and the true-vs-virtual angle [deg] relative to their grasp-time offset."""
-    dist = np.linalg.norm(data["x"] - data["x_m"], axis=1)
-    true_turn = data["R"] @ data["R"][0].T
-    virtual_turn = data["r_virtual"] @ data["r_virtual"][0].T
-    rel = true_turn @ np.transpose(virtual_turn, (0, 2, 1))
-    cos = np.clip((np.trace(rel, axis1=1, axis2=2) - 1.0) / 2.0, -1.0, 1.0)
-    return dist, np.degrees(np.arccos(cos))
+    return (mismatch_position(data["x"], data["x_m"]),
+            mismatch_angle_deg(data["R"], data["R"][0], data["r_virtual"], data["r_virtual"][0]))  # fmt: skip
 
 
 def mismatch(runs, title) -> plt.Figure:

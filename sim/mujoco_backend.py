@@ -26,20 +26,17 @@ import mujoco
 import numpy as np
 from numba import njit
 
-from control.errors import ConfigError
 from control.gains import Gains, Terms
 from control.kinematics import FINGERS, NQ, TIP_GEOMS, TIP_SITES
 from control.law import ControlOutput
 from control.paths import HAND_XML
-from sim.backend import Backend, SimulationDiverged, Snapshot, face_geometry
+from sim.backend import Backend, ModelError, SimulationDiverged, Snapshot
+from sim.fingertip import K_F, elastic_energy, face_geometry, normal_damping
 
-K_F = 3.0e4  # N/m^2, the fingertip stiffness of (9) (Table I)
-B_F_SCALE = 1000.0 * np.pi  # N s/m^3: b_f = 1000 pi (2 r dr - dr^2) / (2 r)
 # Constant contact impedance (solimp dmin = dmax). Small keeps the normal response close to a
 # plain spring's; below ~0.05 the soft friction of MuJoCo's main solve gives the noslip pass
 # more than it can correct and the tips creep (measured: 10 mm/s at 0.02, < 1 um/s at 0.05-0.9).
 D_IMP = 0.1
-DEFAULT_DT = 2.5e-4  # s: the contact damping b_f A ~ 3.3e3 1/s is explicit: dt < 6e-4 s
 
 
 @njit(cache=True)
@@ -52,9 +49,8 @@ def contact_law_solref(dist, geom1, efc_address, diag_a, finger_of_geom, radii, 
             continue
         r = min(max(-dist[i], 0.0), radii[j])
         scale = (1.0 - D_IMP) * diag_a[efc_address[i]]
-        b_f = B_F_SCALE * (2.0 * radii[j] * r - r * r) / (2.0 * radii[j])
         pair_solref[pair_of_finger[j], 0] = -K_F * r * scale
-        pair_solref[pair_of_finger[j], 1] = -b_f * scale
+        pair_solref[pair_of_finger[j], 1] = -normal_damping(r, radii[j]) * scale
 
 
 @njit(cache=True)
@@ -93,32 +89,21 @@ _BAD_STATE_WARNINGS = (
 
 
 class MujocoBackend(Backend):
-    """The hand + object of assets/hand.xml in MuJoCo.
-
-    dt: physics step [s]. control_every: the controller runs every this many physics steps and
-    its torque is held in between (joint damping and the contact law act at the physics rate).
-    """
+    """The hand + object of an MJCF (assets/hand.xml by default) in MuJoCo."""
 
     name = "mujoco"
+    DEFAULT_DT = 2.5e-4  # s: the contact damping b_f A ~ 3.3e3 1/s is explicit: dt < 6e-4 s
+    MAX_DT = 1e-3
 
-    def __init__(
-        self,
-        mjcf: Path | str = HAND_XML,
-        dt: float = DEFAULT_DT,
-        control_every: int = 1,
-        gains: Gains | None = None,
-        terms: Terms | None = None,
-    ) -> None:
-        super().__init__(gains, terms)
-        self.model = mujoco.MjModel.from_xml_path(str(mjcf))
-        self.model.opt.timestep = dt
+    def __init__(self, mjcf: Path | str = HAND_XML, dt: float | None = None, control_every: int = 1,
+                 gains: Gains | None = None, terms: Terms | None = None) -> None:  # fmt: skip
+        super().__init__(mjcf, dt, control_every, gains, terms)
+        try:
+            self.model = mujoco.MjModel.from_xml_path(str(self.mjcf))
+        except ValueError as exc:
+            raise ModelError(f"{self.mjcf}: MuJoCo cannot load it: {exc}") from None
+        self.model.opt.timestep = self.dt
         self.data = mujoco.MjData(self.model)
-        self.dt = dt
-        if int(control_every) < 1:
-            raise ConfigError(f"control_every must be a whole number >= 1, got {control_every!r}")
-        if not (0.0 < dt <= 1e-3):
-            raise ConfigError(f"dt must lie in (0, 1e-3] s, got {dt!r} (the default {DEFAULT_DT:g} s is stable)")
-        self.control_every = int(control_every)
         m = self.model
         self._tip_geoms = np.array([m.geom(g).id for g in TIP_GEOMS])
         self._tip_sites = np.array([m.site(s).id for s in TIP_SITES])
@@ -126,13 +111,11 @@ class MujocoBackend(Backend):
         self._obj_body = m.body("object").id
         self._obj_qpos = m.jnt_qposadr[m.body_jntadr[self._obj_body]]
         self._half_size = m.geom("object_geom").size.copy()
-        self.radii = self.controller.radii
         self._finger_of_geom = np.full(m.ngeom, -1, dtype=np.int64)
         self._finger_of_geom[self._tip_geoms] = np.arange(3)
         for p in self._pairs:
             m.pair_solimp[p] = (D_IMP, D_IMP, 0.001, 0.5, 1.0)
         self.last_output: ControlOutput | None = None
-        self._steps = 0
         self._slip = np.zeros(3)
         self._slip_t = 0.0
         self.reset()
@@ -142,12 +125,12 @@ class MujocoBackend(Backend):
     def time(self) -> float:
         return float(self.data.time)
 
-    @property
-    def steps(self) -> int:
-        return self._steps
-
     def reset(self, keyframe: str = "paper") -> None:
-        mujoco.mj_resetDataKeyframe(self.model, self.data, self.model.key(keyframe).id)
+        try:
+            key = self.model.key(keyframe).id
+        except KeyError:
+            raise ModelError(f"{self.mjcf}: no keyframe named {keyframe!r}") from None
+        mujoco.mj_resetDataKeyframe(self.model, self.data, key)
         self._apply_damping()
         mujoco.mj_forward(self.model, self.data)
         self._init_grasp_frame(self.data.qpos[:NQ].copy())
@@ -171,8 +154,8 @@ class MujocoBackend(Backend):
         self.watchdog.rebase()
 
     def _apply_damping(self) -> None:
-        # -C q_dot is part of u_s: on when u_s is on, integrated implicitly by MuJoCo.
-        self._damping = self.gains.joint_damping if self.terms.u_s else np.zeros(NQ)
+        # -C q_dot is part of u_s, integrated implicitly by MuJoCo.
+        self._damping = self.gains.damping(self.terms)
         self.model.dof_damping[:NQ] = self._damping
 
     # -- stepping ----------------------------------------------------------------------------
@@ -236,12 +219,12 @@ class MujocoBackend(Backend):
         obj_vel = np.zeros(6)
         mujoco.mj_objectVelocity(m, d, mujoco.mjtObj.mjOBJ_BODY, self._obj_body, obj_vel, 0)
         kinetic = 0.5 * d.qvel @ self._mass_times(d.qvel)
-        elastic = float(np.sum(K_F * np.clip(dr, 0.0, None) ** 3 / 3.0))
+        elastic = elastic_energy(dr, bilateral=False)
         potential = out.potential
         # The controller's outputs and the targets are fresh or read-only arrays: no copies needed.
         return Snapshot(
             t=float(d.time), q=d.qpos[:NQ].copy(), qd=d.qvel[:NQ].copy(), u=out.u,
-            u_terms=np.stack([out.u_s, out.u_x, out.u_r]), tip_forces=out.forces, x0=x0,
+            tip_forces=out.forces, x0=x0,
             x_m=out.x_m, r_virtual=out.r_virtual, x_d=self.targets.x_d, r_d=self.targets.r_d, x=x, R=R,
             v=obj_vel[3:], omega=obj_vel[:3], f=f, dr=dr, contact_point=points, contact_normal=normals,
             in_contact=active, slip=self._slip.copy(), energy=float(kinetic + elastic + potential),

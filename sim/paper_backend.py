@@ -26,13 +26,13 @@ import numpy as np
 import pinocchio as pin
 
 from control.gains import Gains, Terms
-from control.kinematics import FINGER_OF_JOINT, NQ, HandKinematics, point_jacobians
+from control.kinematics import NQ, HandKinematics
 from control.law import ControlOutput
 from control.paths import HAND_XML
-from sim.backend import Backend, SimulationDiverged, Snapshot
-from sim.paper_kernels import K_F, NV, contact_terms, paper_step, project_velocity
-
-DEFAULT_DT = 2.0e-4  # s
+from control.rotations import quat_to_matrix
+from sim.backend import Backend, ModelError, SimulationDiverged, Snapshot
+from sim.fingertip import elastic_energy, face_geometry
+from sim.paper_kernels import NV, contact_terms, paper_step, project_velocity
 
 
 def read_keyframe(path: Path, name: str) -> np.ndarray:
@@ -40,7 +40,7 @@ def read_keyframe(path: Path, name: str) -> np.ndarray:
     for key in ET.parse(path).getroot().iter("key"):
         if key.get("name") == name:
             return np.array([float(v) for v in key.get("qpos").split()])
-    raise SimulationDiverged(f"{path}: no keyframe named {name!r}")
+    raise ModelError(f"{path}: no keyframe named {name!r}")
 
 
 def read_object(path: Path) -> tuple[float, np.ndarray, np.ndarray]:
@@ -50,32 +50,21 @@ def read_object(path: Path) -> tuple[float, np.ndarray, np.ndarray]:
             inertial, geom = body.find("inertial"), body.find("geom")
             return (float(inertial.get("mass")), np.array([float(v) for v in inertial.get("diaginertia").split()]),
                     np.array([float(v) for v in geom.get("size").split()]))  # fmt: skip
-    raise SimulationDiverged(f"{path}: no body named 'object'")
-
-
-def quat_to_matrix(wxyz: np.ndarray) -> np.ndarray:
-    w, x, y, z = wxyz / np.linalg.norm(wxyz)
-    return np.array([
-        [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-        [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-        [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
-    ])  # fmt: skip
+    raise ModelError(f"{path}: no body named 'object'")
 
 
 class PaperBackend(Backend):
     """The constrained rigid-body model of the paper, Pinocchio for the fingers."""
 
     name = "paper"
+    DEFAULT_DT = 2.0e-4  # s
+    MAX_DT = 1e-3
 
-    def __init__(self, mjcf: Path | str = HAND_XML, dt: float = DEFAULT_DT, control_every: int = 1,
+    def __init__(self, mjcf: Path | str = HAND_XML, dt: float | None = None, control_every: int = 1,
                  gains: Gains | None = None, terms: Terms | None = None) -> None:  # fmt: skip
-        super().__init__(gains, terms)
-        self.mjcf = Path(mjcf)
-        self.dt = float(dt)
-        self.control_every = int(control_every)
+        super().__init__(mjcf, dt, control_every, gains, terms)
         self.dyn = HandKinematics(self.mjcf)  # its own Pinocchio model/data: the controller has its own
         self.model, self.data = self.dyn.model, self.dyn.data
-        self.radii = self.dyn.radii
         self.mass, self.inertia, self.half_size = read_object(self.mjcf)
         self.gravity = np.zeros(3)
         self.model.gravity.linear[:] = self.gravity
@@ -86,10 +75,6 @@ class PaperBackend(Backend):
     @property
     def time(self) -> float:
         return self._t
-
-    @property
-    def steps(self) -> int:
-        return self._steps
 
     def reset(self, keyframe: str = "paper") -> None:
         qpos = read_keyframe(self.mjcf, keyframe)
@@ -116,17 +101,12 @@ class PaperBackend(Backend):
     # -- the model ---------------------------------------------------------------------------
     def _tips(self, q: np.ndarray):
         """x0 (3, 3) and the stacked linear and angular tip Jacobians (9, 13) at q."""
-        x0, j_world = self.dyn.world_jacobian(q)
-        jl = point_jacobians(j_world, x0, FINGER_OF_JOINT)
-        ja = np.zeros((9, NQ))
-        for j in range(3):
-            cols = FINGER_OF_JOINT == j
-            ja[3 * j : 3 * j + 3, cols] = j_world[3:, cols]  # WORLD angular part: the same for every point
-        return x0, jl, ja
+        tips = self.dyn.tips(q)
+        return tips.x0, tips.jac, tips.jac_angular
 
     def _control(self) -> None:
         self.last_output = self.controller(self.q, self.v[:NQ], self.gains, self.targets, self.terms)
-        self._damping = self.gains.joint_damping if self.terms.u_s else np.zeros(NQ)
+        self._damping = self.gains.damping(self.terms)
         self._u_explicit = self.last_output.u + self._damping * self.v[:NQ]  # -C q_dot is taken implicitly
 
     def step(self, n: int = 1) -> None:
@@ -136,7 +116,7 @@ class PaperBackend(Backend):
             x0, jl, ja = self._tips_cache
             m_q = pin.crba(model, data, self.q)
             h_q = pin.rnea(model, data, self.q, self.v[:NQ], zero)  # Coriolis, centrifugal (and gravity)
-            self.q, self.x, self.R, self.v, self.lam, self._a_prev, _ = paper_step(
+            self.q, self.x, self.R, self.v, self.lam, self._a_prev = paper_step(
                 self.q, self.x, self.R, self.v, x0, jl, ja, m_q, h_q, self._u_explicit, self._damping,
                 self.radii, self.half_size, self.mass, self.inertia, self.gravity, self.dt, self._a_prev,
                 self._has_prev,
@@ -157,9 +137,7 @@ class PaperBackend(Backend):
     def _check(self) -> None:
         if not (np.isfinite(self.v).all() and np.isfinite(self.q).all() and np.isfinite(self.R).all()):
             raise SimulationDiverged(f"t = {self._t:.4f} s: the state is not finite (NaN/Inf)")
-        x0 = self._tips_cache[0]
-        dr = self.radii + self.half_size[[0, 1, 1]] - np.sum(
-            (self.R[:, [0, 1, 1]] * [1.0, 1.0, -1.0]).T * (x0 - self.x), axis=1)  # fmt: skip
+        dr = face_geometry(self._tips_cache[0], self.x, self.R, self.radii, self.half_size)[0]
         through = np.flatnonzero(dr >= self.radii)
         if through.size:
             raise SimulationDiverged(f"t = {self._t:.4f} s: fingertip {through[0]} went through the object "
@@ -178,11 +156,11 @@ class PaperBackend(Backend):
     def snapshot(self) -> Snapshot:
         out = self.last_output
         x0, (dr, normals, points, _, _, A, f, _) = self.state_terms()
-        elastic = float(np.sum(K_F * dr * dr * np.abs(dr) / 3.0))
+        elastic = elastic_energy(dr, bilateral=True)
         residual = float(np.abs(A @ self.v).max())
         return Snapshot(
             t=self._t, q=self.q.copy(), qd=self.v[:NQ].copy(), u=out.u.copy(),
-            u_terms=np.stack([out.u_s, out.u_x, out.u_r]), tip_forces=out.forces.copy(), x0=x0,
+            tip_forces=out.forces.copy(), x0=x0,
             x_m=out.x_m.copy(), r_virtual=out.r_virtual.copy(), x_d=self.targets.x_d.copy(),
             r_d=self.targets.r_d.copy(), x=self.x.copy(), R=self.R.copy(), v=self.v[NQ : NQ + 3].copy(),
             omega=self.R @ self.v[NQ + 3 :], f=f, dr=dr, contact_point=points, contact_normal=normals,

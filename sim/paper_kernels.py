@@ -9,20 +9,11 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from control.kinematics import FINGER_OF_JOINT
-from sim.backend import face_geometry
+from control.kinematics import FINGER_OF_JOINT, NQ
+from control.rotations import cross, exp3
+from sim.fingertip import TANGENTS, face_geometry, normal_force, torsion_damping
 
-NQ = 13
 NV = NQ + 6
-K_F = 3.0e4  # N/m^2 (9)
-B_F_SCALE = 1000.0 * np.pi  # b_f = 1000 pi (2 r dr - dr^2) / (2 r)   (9)
-B_T_SCALE = 10.0 * np.pi  # b_j = 10 pi (2 r dr - dr^2)               (10)
-TANGENTS = np.array([[1, 2], [0, 2], [0, 2]])  # object-frame tangent axes of each finger's face
-
-
-@njit(cache=True)
-def _cross(a, b):
-    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
 
 
 @njit(cache=True)
@@ -43,12 +34,12 @@ def contact_terms(x0, jl, ja, x, R, v, radii, half):
         S[j, k] = n[0] * jak[0] + n[1] * jak[1] + n[2] * jak[2]
         for c in range(2):
             t = R[:, TANGENTS[j, c]].copy()
-            nt = _cross(n, t)
+            nt = cross(n, t)
             A[2 * j + c, k] = (t[0] * jlk[0] + t[1] * jlk[1] + t[2] * jlk[2]
                                - lever * (nt[0] * jak[0] + nt[1] * jak[1] + nt[2] * jak[2]))  # fmt: skip
     for j in range(3):
         n = normals[j]
-        arm = _cross(n, x - x0[j]) @ R
+        arm = cross(n, x - x0[j]) @ R
         n_body = n @ R
         for i in range(3):
             G[j, NQ + i] = n[i]
@@ -56,15 +47,12 @@ def contact_terms(x0, jl, ja, x, R, v, radii, half):
             S[j, NQ + 3 + i] = -n_body[i]
         for c in range(2):
             t = R[:, TANGENTS[j, c]].copy()
-            moment = _cross(points[j] - x, t) @ R
+            moment = cross(points[j] - x, t) @ R
             for i in range(3):
                 A[2 * j + c, NQ + i] = -t[i]
                 A[2 * j + c, NQ + 3 + i] = -moment[i]
-    dr_dot = G @ v
-    area = np.maximum(2.0 * radii * dr - dr * dr, 0.0)  # / pi: the contact area
-    f = K_F * dr * np.abs(dr) + B_F_SCALE * area / (2.0 * radii) * dr_dot
-    b_t = B_T_SCALE * area
-    return dr, normals, points, G, S, A, f, b_t
+    f = normal_force(dr, G @ v, radii)
+    return dr, normals, points, G, S, A, f, torsion_damping(dr, radii)
 
 
 @njit(cache=True)
@@ -79,16 +67,6 @@ def mass_matrix(m_q, mass, inertia):
 
 
 @njit(cache=True)
-def _exp3(w):
-    """Rotation matrix exp([w]x) (Rodrigues)."""
-    th = np.sqrt(w[0] ** 2 + w[1] ** 2 + w[2] ** 2)
-    K = np.array([[0.0, -w[2], w[1]], [w[2], 0.0, -w[0]], [-w[1], w[0], 0.0]])
-    if th < 1e-12:
-        return np.eye(3) + K
-    return np.eye(3) + np.sin(th) / th * K + (1.0 - np.cos(th)) / (th * th) * (K @ K)
-
-
-@njit(cache=True)
 def paper_step(q, x, R, v, x0, jl, ja, m_q, h_q, u_explicit, damping, radii, half, mass, inertia, gravity,
                dt, a_prev, has_prev):  # fmt: skip
     """One semi-implicit Euler step of (11)-(15) with the rolling constraints held by an impulse.
@@ -96,14 +74,13 @@ def paper_step(q, x, R, v, x0, jl, ja, m_q, h_q, u_explicit, damping, radii, hal
     The joint damping -C q_dot is implicit (M + dt C); the constraint impulse puts the new
     velocity on A_pred v = 0 with A_pred = 2 A(s) - A(previous s), A extrapolated to the end of
     the step, so that the drift |A(s+) v+| stays O(dt^3). Returns q, x, R, v, lambda (the
-    constraint forces), A(s) and the residual |A(s) v| of the state the step started from."""
+    constraint forces) and A(s)."""
     dr, normals, points, G, S, A, f, b_t = contact_terms(x0, jl, ja, x, R, v, radii, half)
-    residual = np.abs(A @ v).max()
     M = mass_matrix(m_q, mass, inertia)
     w = v[NQ + 3 :].copy()
     bias = np.zeros(NV)
     bias[:NQ] = h_q
-    bias[NQ + 3 :] = _cross(w, inertia * w)
+    bias[NQ + 3 :] = cross(w, inertia * w)
     Q = -bias
     Q[:NQ] += u_explicit
     Q[NQ : NQ + 3] += mass * gravity
@@ -119,8 +96,8 @@ def paper_step(q, x, R, v, x0, jl, ja, m_q, h_q, u_explicit, damping, radii, hal
     v_new = v_free + m_inv_at @ mu
     q_new = q + dt * v_new[:NQ]
     x_new = x + dt * v_new[NQ : NQ + 3]
-    R_new = R @ _exp3(dt * v_new[NQ + 3 :])
-    return q_new, x_new, R_new, v_new, mu / dt, A, residual
+    R_new = R @ exp3(dt * v_new[NQ + 3 :])
+    return q_new, x_new, R_new, v_new, mu / dt, A
 
 
 @njit(cache=True)

@@ -24,14 +24,13 @@ from pathlib import Path
 import numpy as np
 
 from control.errors import ConfigError
-from control.gains import GAIN_SIZES, Gains, Targets, rotation_about
+from control.gains import GAIN_SIZES, TARGET_LIMIT_OFFSET_M, TARGET_LIMIT_TURN_DEG, Gains, Targets
 from control.paths import SCENARIOS
+from control.rotations import rotation_about
 
 TOP_KEYS = {"name", "keyframe", "duration", "gravity", "gains", "setpoint"}
 SETPOINT_KEYS = {"t", "x_offset", "x", "rotation_axis", "rotation_deg"}
 MAX_DURATION = 3600.0  # s
-MAX_OFFSET = 0.05  # m: beyond this no grasp of this hand can follow (the object is 35 mm)
-MAX_ROTATION_DEG = 90.0
 
 
 class ScenarioError(ConfigError):
@@ -69,6 +68,50 @@ class Scenario:
             if sp.t <= t + 1e-12:
                 current = sp
         return current
+
+
+def step_of(t: float, dt: float) -> int:
+    """The first physics step at or after time t (steps of dt from 0)."""
+    return max(0, math.ceil(t / dt - 1e-9))
+
+
+class Timeline:
+    """A scenario's set-points as events on the physics-step grid, from the step it starts at.
+
+    The one implementation of "running a scenario" that `blindgrasp run` and the app share: the
+    caller steps the backend at most `steps_to_next_event()` at a time and calls `apply()` at each
+    boundary, so every event lands on the first step at or after its time whatever the chunking.
+    """
+
+    def __init__(self, scenario: Scenario, grasp_frame, dt: float, start_step: int = 0) -> None:
+        self.scenario, self.grasp_frame, self.dt, self.start_step = scenario, grasp_frame, dt, start_step
+        self._events = [(start_step + step_of(sp.t, dt), sp) for sp in scenario.setpoints]
+        self.end_step = start_step + step_of(scenario.duration, dt)
+        self._next = 0  # index of the next event to apply
+        self.active: Setpoint | None = None
+
+    def apply(self, backend) -> Targets | None:
+        """Apply every set-point due at backend.steps; returns the targets set (None if none)."""
+        targets = None
+        while self._next < len(self._events) and self._events[self._next][0] <= backend.steps:
+            self.active = self._events[self._next][1]
+            self._next += 1
+            targets = self.active.targets(*self.grasp_frame)
+        if targets is not None:
+            backend.set_targets(targets)
+        return targets
+
+    def steps_to_next_event(self, step: int) -> int | None:
+        """Physics steps from `step` to the next event (or the end), None once finished."""
+        due = [s for s, _ in self._events[self._next :] if s > step] + ([self.end_step] if self.end_step > step else [])
+        return min(due) - step if due else None
+
+    def elapsed(self, step: int) -> float:
+        """Simulated seconds since the timeline started."""
+        return (step - self.start_step) * self.dt
+
+    def finished(self, step: int) -> bool:
+        return step >= self.end_step
 
 
 def _fail(src: str, fieldname: str, expected: str, got=None) -> ScenarioError:
@@ -130,12 +173,12 @@ def _setpoint(src: str, k: int, table) -> Setpoint:
             raise _fail(src, f"{where}.rotation_axis", "a non-zero axis", table["rotation_axis"])
     return Setpoint(
         t=_number(src, f"{where}.t", table["t"], 0.0, MAX_DURATION),
-        x_offset=(_vector(src, f"{where}.x_offset", table["x_offset"], bound=MAX_OFFSET)
+        x_offset=(_vector(src, f"{where}.x_offset", table["x_offset"], bound=TARGET_LIMIT_OFFSET_M)
                   if "x_offset" in table else None),
         x=_vector(src, f"{where}.x", table["x"], bound=1.0) if "x" in table else None,
         rotation_axis=axis,
-        rotation_deg=_number(src, f"{where}.rotation_deg", table.get("rotation_deg", 0.0), -MAX_ROTATION_DEG,
-                             MAX_ROTATION_DEG),
+        rotation_deg=_number(src, f"{where}.rotation_deg", table.get("rotation_deg", 0.0), -TARGET_LIMIT_TURN_DEG,
+                             TARGET_LIMIT_TURN_DEG),
     )  # fmt: skip
 
 

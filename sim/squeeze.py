@@ -13,15 +13,18 @@ from pathlib import Path
 import numpy as np
 
 from control import Gains, Targets
-from sim.mujoco_backend import K_F, MujocoBackend
+from sim.fingertip import K_F
+from sim.mujoco_backend import MujocoBackend
+from sim.outputs import atomic_path
 
 F_D_SWEEP = (0.3, 0.5, 0.8, 1.2, 1.8, 2.6, 3.4)  # N
+SQUEEZE_RANGE_N = (0.17, 1.8)  # the normal forces over which assets/README.md states the law's accuracy
 
 
 def squeeze_curve(f_d_values=F_D_SWEEP, settle_s: float = 0.4, offset=(0.0, 0.0, 0.0), dt=None) -> np.ndarray:
     """Rows (f_d, finger, dr [m], f [N]) after settle_s of holding at x_M(0) + offset."""
     rows = []
-    backend = MujocoBackend(dt=dt) if dt else MujocoBackend()
+    backend = MujocoBackend(dt=dt)
     for f_d in f_d_values:
         backend.set_gains(Gains(f_d=f_d))
         backend.reset()
@@ -49,18 +52,19 @@ def plot_squeeze(curves: dict[str, np.ndarray], path: Path) -> Path:
     fig, ax = plt.subplots(figsize=(6, 4.5))
     dr = np.linspace(0.0, 0.0095, 100)
     ax.plot(dr * 1e3, K_F * dr**2, "k-", label="eq. (9): k_f dr^2")
-    ax.fill_between(dr * 1e3, 0.75 * K_F * dr**2, 1.25 * K_F * dr**2, color="0.85", label="+-25 %")
+    ax.fill_between(dr * 1e3, 0.89 * K_F * dr**2, 1.11 * K_F * dr**2, color="0.85", label="+-11 %")
     markers = ("o", "s", "^")
     for (label, curve), color in zip(curves.items(), ("tab:blue", "tab:orange", "tab:green"), strict=False):
         for j, name in enumerate(("index", "middle", "thumb")):
             rows = curve[curve[:, 1] == j]
             ax.plot(rows[:, 2] * 1e3, rows[:, 3], markers[j], color=color, ms=5, label=f"{label}: {name}")
-    ax.axhspan(0.2, 2.0, color="tab:green", alpha=0.05)
+    ax.axhspan(*SQUEEZE_RANGE_N, color="tab:green", alpha=0.05)
     ax.set_xlabel("deformation dr [mm]")
     ax.set_ylabel("MuJoCo normal force f [N]")
     ax.set_title("squeeze test: MuJoCo fingertip force vs eq. (9)")
     ax.legend(fontsize=7, ncol=2)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=110, format="png")
     plt.close(fig)
     return path

@@ -6,10 +6,11 @@ import time
 import numpy as np
 import pytest
 
-from app.loop import Recording, SimLoop
-from app.panel import clamp_targets, export_bytes
+from app.loop import SimLoop
+from app.panel import export_bytes
 from control import Gains, Targets
-from control.gains import rotation_about
+from control.gains import clamp_targets
+from control.rotations import rotation_about
 from sim.mujoco_backend import MujocoBackend
 from sim.run import TRAJECTORY
 from sim.scenario import load_scenario
@@ -58,27 +59,16 @@ def test_timeline_runs_the_scenario(loop):
     assert loop.target_source == "timeline"
 
 
-def test_recording_is_bounded_and_says_so():
-    backend = MujocoBackend()
-    recording = Recording(export_cap=2000)
-    snap = backend.snapshot()
-    for _ in range(4500):
-        recording.add(snap)
-    assert recording.full and recording.dropped >= 2000
-    assert 2000 <= len(recording.table()) <= 3000
-    assert len(recording.window()["t"]) == 1000
-
-
 def test_export_while_running_loads_back(loop):
     time.sleep(0.5)
-    rows = loop.recording.table()  # taken while the sim thread appends
-    data = {k: v for k, v in loop.recording.columns(rows).items() if k in TRAJECTORY}
+    data = loop.recording.data(names=TRAJECTORY)  # taken while the sim thread appends
+    n = len(data["t"])
     with np.load(io.BytesIO(export_bytes(data, "npz"))) as npz:
         assert set(npz.files) == set(TRAJECTORY)
-        assert npz["q"].shape == (len(rows), 13) and npz["R"].shape == (len(rows), 3, 3)
+        assert npz["q"].shape == (n, 13) and npz["R"].shape == (n, 3, 3)
         assert np.all(np.diff(npz["t"]) > 0)
     csv = export_bytes(data, "csv").decode().splitlines()
-    assert csv[0].startswith("t,q_0") and len(csv) == len(rows) + 1
+    assert csv[0].startswith("t,q_0") and len(csv) == n + 1
 
 
 def test_targets_outside_the_workspace_are_clamped():
@@ -86,7 +76,10 @@ def test_targets_outside_the_workspace_are_clamped():
     x_m0, r0 = backend.grasp_frame
     far = Targets(x_m0 + [0.0, 0.0, 0.2], rotation_about((1, 0, 0), 80.0) @ r0)
     clamped, note = clamp_targets(far, backend.grasp_frame)
-    assert note and "clamped" in note
+    assert note and "x_d clamped" in note and "R~_d clamped" in note
     assert np.linalg.norm(clamped.x_d - x_m0) == pytest.approx(0.015)
+    np.testing.assert_allclose(clamped.x_d - x_m0, [0.0, 0.0, 0.015], atol=1e-15)  # same direction
+    turn = clamped.r_d @ r0.T  # 30 deg about the same axis
+    np.testing.assert_allclose(turn, rotation_about((1, 0, 0), 30.0), atol=1e-12)
     near = Targets(x_m0 + [0.0, 0.001, 0.0], r0)
     assert clamp_targets(near, backend.grasp_frame) == (near, None)

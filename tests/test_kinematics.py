@@ -1,12 +1,14 @@
-"""Pinocchio's fingertip kinematics against MuJoCo's and against finite differences."""
+"""The compiled fingertip kinematics against MuJoCo's sites, Pinocchio's algorithms and finite differences."""
 
 import mujoco
 import numpy as np
 import pinocchio as pin
 import pytest
 
+from control.errors import BlindgraspError
 from control.kinematics import FINGER_SLICES, TIP_SITES
 from tests.conftest import Q_PAPER, random_grasp_q
+from tests.finite_differences import jacobian
 
 
 def test_tips_equal_mujoco_sites_at_random_configurations(mj_model, kinematics, rng):
@@ -23,16 +25,21 @@ def test_tips_at_paper_posture(kinematics):
     np.testing.assert_allclose(kinematics.tips(Q_PAPER).x0[0], (0.0272, 0.0250, 0.0890), atol=1e-4)
 
 
+def test_compiled_kinematics_equal_pinocchio(kinematics, rng):
+    """The compiled pass the controller and the paper backend use, against Pinocchio's own algorithms."""
+    for _ in range(200):
+        q = rng.uniform(-np.pi, np.pi, size=13)
+        fast, ref = kinematics.tips(q), kinematics.tips_pinocchio(q)
+        np.testing.assert_allclose(fast.x0, ref.x0, atol=1e-12)
+        np.testing.assert_allclose(fast.jac, ref.jac, atol=1e-12)
+        np.testing.assert_allclose(fast.jac_angular, ref.jac_angular, atol=1e-12)
+
+
 def test_tip_jacobian_against_central_differences(kinematics, rng):
-    h = 1e-6
     for _ in range(10):
         q = random_grasp_q(rng, 1.0)
         jac = kinematics.tips(q).jac  # (9, 13)
-        fd = np.empty((9, 13))
-        for k in range(13):
-            dq = np.zeros(13)
-            dq[k] = h
-            fd[:, k] = (kinematics.tips(q + dq).x0 - kinematics.tips(q - dq).x0).ravel() / (2 * h)
+        fd = jacobian(lambda qq: kinematics.tips(qq).x0.ravel(), q)
         np.testing.assert_allclose(jac, fd, atol=1e-8)
         # Block structure: J_0j lives in the columns of finger j only.
         for j, sl in enumerate(FINGER_SLICES):
@@ -40,17 +47,9 @@ def test_tip_jacobian_against_central_differences(kinematics, rng):
             assert np.all(outside == 0.0)
 
 
-def test_fast_and_reference_jacobians_agree(kinematics, rng):
-    q = random_grasp_q(rng)
-    x0, j_lin, _ = kinematics.tip_jacobians(q)
-    tips = kinematics.tips(q)
-    np.testing.assert_allclose(tips.x0, x0, atol=1e-15)
-    for j, sl in enumerate(FINGER_SLICES):
-        np.testing.assert_allclose(tips.jac[3 * j : 3 * j + 3, sl], j_lin[j], atol=1e-14)
-
-
 def test_angular_jacobian_against_central_differences(kinematics, rng):
-    """J_Omega_j q_dot_j is the fingertip's angular velocity: compare with log(R(q+h) R(q-h)^T) / 2h."""
+    """J_Omega_j q_dot_j is the fingertip's angular velocity (the rolling constraints (1)-(7) use it):
+    compare each column with log(R(q + h) R(q - h)^T) / 2h of Pinocchio's tip rotations."""
     model, data = kinematics.model, kinematics.data
     h = 1e-6
 
@@ -60,14 +59,14 @@ def test_angular_jacobian_against_central_differences(kinematics, rng):
 
     for _ in range(10):
         q = random_grasp_q(rng, 1.0)
-        _, _, j_ang = kinematics.tip_jacobians(q)
-        for j, sl in enumerate(FINGER_SLICES):
-            for col, k in enumerate(range(sl.start, sl.stop)):
-                dq = np.zeros(13)
-                dq[k] = h
-                r_plus, r_minus = tip_rotations(q + dq)[j], tip_rotations(q - dq)[j]
-                omega = pin.log3(r_plus @ r_minus.T) / (2 * h)
-                np.testing.assert_allclose(j_ang[j][:, col], omega, atol=1e-8)
+        j_ang = kinematics.tips(q).jac_angular
+        for k in range(13):
+            dq = np.zeros(13)
+            dq[k] = h
+            plus, minus = tip_rotations(q + dq), tip_rotations(q - dq)
+            for j in range(3):
+                omega = pin.log3(plus[j] @ minus[j].T) / (2 * h)
+                np.testing.assert_allclose(j_ang[3 * j : 3 * j + 3, k], omega, atol=1e-8)
 
 
 def test_radii_from_the_model(kinematics):
@@ -77,5 +76,5 @@ def test_radii_from_the_model(kinematics):
 def test_reported_joint_names(kinematics):
     assert kinematics.joint_names[0] == "index_j1" and kinematics.joint_names[-1] == "thumb_j5"
     assert len(kinematics.joint_names) == 13
-    with pytest.raises(Exception):
+    with pytest.raises(BlindgraspError, match="13 joint angles"):
         kinematics.tips(np.zeros(12))

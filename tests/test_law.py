@@ -11,24 +11,12 @@ from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
 from control import DegenerateGraspError, Gains, Targets, Terms
-from control.gains import rotation_about
-from control.law import (
-    attitude_force,
-    attitude_potential,
-    grasp_potential,
-    position_potential,
-)
-from control.virtual_frame import frame_jacobians, virtual_frame
+from control.kinematics import HandChain
+from control.law import attitude_force, attitude_potential, controller_potential, grasp_potential, position_potential
+from control.rotations import rotation_about
+from control.virtual_frame import frame_jacobians, virtual_frame, virtual_position
 from tests.conftest import Q_PAPER, random_grasp_q
-
-
-def numerical_gradient(fun, q, h=1e-6):
-    grad = np.empty_like(q)
-    for k in range(q.size):
-        dq = np.zeros_like(q)
-        dq[k] = h
-        grad[k] = (fun(q + dq) - fun(q - dq)) / (2 * h)
-    return grad
+from tests.finite_differences import gradient
 
 
 def random_targets(rng, x0):
@@ -54,7 +42,12 @@ def cases(kinematics, rng):
 def test_grasp_term_is_gradient_plus_damping(controller, kinematics, cases):
     for q, qd, gains, targets in cases:
         out = controller(q, qd, gains, targets, Terms(u_s=True, u_x=False, u_r=False))
-        grad = numerical_gradient(lambda qq: grasp_potential(kinematics.tips(qq).x0, gains.f_d, kinematics.radii), q)
+
+        def p_s(qq):
+            x0 = kinematics.tips(qq).x0
+            return grasp_potential(x0, virtual_position(x0), gains.f_d, kinematics.radii)
+
+        grad = gradient(p_s, q)
         np.testing.assert_allclose(out.u_s + gains.joint_damping * qd, -grad, atol=1e-7)
         np.testing.assert_allclose(out.u, out.u_s)
         assert np.all(out.u_x == 0) and np.all(out.u_r == 0)
@@ -63,8 +56,9 @@ def test_grasp_term_is_gradient_plus_damping(controller, kinematics, cases):
 def test_position_term_is_gradient(controller, kinematics, cases):
     for q, _, gains, targets in cases:
         out = controller(q, np.zeros(13), gains, targets, Terms(u_s=False, u_x=True, u_r=False))
-        grad = numerical_gradient(
-            lambda qq: position_potential(kinematics.tips(qq).x0, targets.x_d, gains, kinematics.radii), q
+        grad = gradient(
+            lambda qq: position_potential(virtual_position(kinematics.tips(qq).x0), targets.x_d, gains.K_px, gains.f_d),
+            q,
         )
         np.testing.assert_allclose(out.u_x, -grad, atol=1e-7)
         # kappa_j = f_d / 9 for equal radii: the tip forces are -f_d/9 K_px (x_M - x_d).
@@ -85,7 +79,9 @@ def test_position_damping_removes_energy(controller, cases):
 def test_attitude_term_is_gradient(controller, kinematics, cases):
     for q, _, gains, targets in cases:
         out = controller(q, np.zeros(13), gains, targets, Terms(u_s=False, u_x=False, u_r=True))
-        grad = numerical_gradient(lambda qq: attitude_potential(kinematics.tips(qq).x0, targets.r_d, gains), q)
+        grad = gradient(
+            lambda qq: attitude_potential(virtual_frame(kinematics.tips(qq).x0).r, targets.r_d, gains.K_X, gains.K_Y), q
+        )
         np.testing.assert_allclose(out.u_r, -grad, atol=1e-6 * max(1.0, np.abs(grad).max()))
 
 
@@ -100,12 +96,14 @@ def test_attitude_force_equals_jacobian_form(kinematics, cases):
         np.testing.assert_allclose(f.sum(axis=0), 0.0, atol=1e-10)  # internal forces: no net push
 
 
-def test_total_is_sum_and_terms_switch(controller, cases):
+def test_total_torque_descends_the_total_potential(controller, kinematics, cases):
+    """(27) with every term on: u = -d(P_s + P_x + P_X + P_Y)/dq - C q_dot, checked as a whole."""
     for q, qd, gains, targets in cases:
         out = controller(q, qd, gains, targets)
-        np.testing.assert_allclose(out.u, out.u_s + out.u_x + out.u_r, atol=1e-15)
+        grad = gradient(lambda qq: controller_potential(kinematics.tips(qq).x0, gains, targets, kinematics.radii), q)
+        np.testing.assert_allclose(out.u, -grad - gains.joint_damping * qd, atol=1e-6 * max(1.0, np.abs(grad).max()))
         off = controller(q, qd, gains, targets, Terms(False, False, False))
-        assert np.all(off.u == 0)
+        assert np.all(off.u == 0) and off.potential == 0.0
 
 
 def test_controller_is_zero_at_rest_on_target_without_squeeze(controller, kinematics):
@@ -124,13 +122,15 @@ def test_grasp_squeeze_at_paper_posture(controller, kinematics):
 
 
 class _CollinearHand:
-    """A hand whose tips lie on one line (a stand-in: no real posture of ours is exactly so)."""
+    """A hand whose tips lie on one line at q = 0 (a stand-in: no real posture of ours is exactly so)."""
 
     radii = np.full(3, 0.01)
-
-    def world_jacobian(self, q):
-        x0 = np.array([[0.0, 0.0, 0.1], [0.0, 0.02, 0.1], [0.0, 0.01, 0.1]])
-        return x0, np.zeros((6, 13))
+    chain = HandChain(
+        parent=np.full(13, -1), placement_rot=np.tile(np.eye(3), (13, 1, 1)), placement_pos=np.zeros((13, 3)),
+        axis=np.tile([0.0, 0.0, 1.0], (13, 1)), tip_joint=np.array([0, 4, 8]),
+        tip_pos=np.array([[0.0, 0.0, 0.1], [0.0, 0.02, 0.1], [0.0, 0.01, 0.1]]), mass=np.zeros(13),
+        lever=np.zeros((13, 3)), inertia=np.zeros((13, 3, 3)),
+    )  # fmt: skip
 
 
 @pytest.mark.parametrize("terms", [Terms(), Terms(u_r=False)])
@@ -184,11 +184,21 @@ def test_relative_targets(kinematics):
     assert np.degrees(np.arccos((np.trace(t.r_d @ r0.T) - 1) / 2)) == pytest.approx(1.0)
 
 
-def test_reported_potential_equals_the_reference(controller, kinematics, cases):
-    from control.law import controller_potential
-
+def test_reported_potential_is_the_papers(controller, kinematics, cases):
+    """The potential the controller reports (the energy's share the backends add), against the
+    paper's formulas typed out here with numpy: P_s (16), kappa-weighted P_x (18), P_X + P_Y (22)-(23)."""
     for q, qd, gains, targets in cases:
+        x0 = kinematics.tips(q).x0
+        x_m = x0.mean(axis=0)
+        r = virtual_frame(x0).r
+        e = x_m - targets.x_d
+        parts = {
+            "u_s": gains.f_d / (2 * 0.03) * np.sum((x0 - x_m) ** 2),
+            "u_x": 3 * (0.01 * gains.f_d / (3 * 0.03)) * 0.5 * e @ np.diag(gains.K_px) @ e,
+            "u_r": 0.5 * (r[:, 0] - targets.r_d[:, 0]) @ np.diag(gains.K_X) @ (r[:, 0] - targets.r_d[:, 0])
+            + 0.5 * (r[:, 1] - targets.r_d[:, 1]) @ np.diag(gains.K_Y) @ (r[:, 1] - targets.r_d[:, 1]),
+        }
         for terms in (Terms(), Terms(u_s=False), Terms(u_x=False), Terms(u_r=False)):
             out = controller(q, qd, gains, targets, terms)
-            expected = controller_potential(kinematics.tips(q).x0, gains, targets, kinematics.radii, terms)
+            expected = sum(v for k, v in parts.items() if getattr(terms, k))
             assert out.potential == pytest.approx(expected, rel=1e-12, abs=1e-18)

@@ -85,3 +85,38 @@ def test_paper_keyframe_puts_tips_on_their_faces(mj_model):
     tip = {f: data.site(f"tip_{f}").xpos for f in FINGERS}
     dr = [0.0275 - (tip["index"][0] - x[0]), 0.020 - (tip["middle"][1] - x[1]), 0.020 - (x[1] - tip["thumb"][1])]
     np.testing.assert_allclose(dr, [5.2e-3, 2.8e-3, 0.2e-3], atol=0.1e-3)
+
+
+def test_a_non_default_mjcf_is_honoured(tmp_path):
+    """Both backends (and the controller inside them) read the MJCF they are given: here a hand
+    with 12 mm fingertips holding a 0.08 kg object."""
+    from control.paths import HAND_XML
+    from sim.mujoco_backend import MujocoBackend
+    from sim.paper_backend import PaperBackend
+
+    text = HAND_XML.read_text()
+    text = text.replace('<geom type="sphere" size="0.010"', '<geom type="sphere" size="0.012"')
+    text = text.replace('<inertial pos="0 0 0" mass="0.05"', '<inertial pos="0 0 0" mass="0.08"')
+    path = tmp_path / "big_tips.xml"
+    path.write_text(text)
+    for cls in (MujocoBackend, PaperBackend):
+        backend = cls(mjcf=path)
+        np.testing.assert_allclose(backend.controller.radii, 0.012)
+        np.testing.assert_allclose(backend.radii, 0.012)
+        snap = backend.snapshot()
+        assert snap.dr[0] == pytest.approx(5.2e-3 + 2e-3, abs=0.1e-3)  # 2 mm deeper with a 2 mm larger tip
+        backend.step(round(0.05 / backend.dt))
+        assert np.all(backend.snapshot().f > 0)
+    assert PaperBackend(mjcf=path).mass == pytest.approx(0.08)
+    mj = MujocoBackend(mjcf=path)
+    assert mj.model.body_mass[mj.model.body("object").id] == pytest.approx(0.08)
+
+
+def test_missing_keyframe_is_a_model_error():
+    from sim.backend import ModelError
+    from sim.mujoco_backend import MujocoBackend
+    from sim.paper_backend import PaperBackend
+
+    for cls in (MujocoBackend, PaperBackend):
+        with pytest.raises(ModelError, match="no keyframe named 'nope'"):
+            cls().reset("nope")

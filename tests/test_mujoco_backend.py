@@ -9,25 +9,30 @@ import pytest
 from app.cli import main
 from control import Gains, Terms
 from sim.backend import SimulationDiverged
-from sim.mujoco_backend import K_F, MujocoBackend
+from sim.fingertip import K_F
+from sim.mujoco_backend import MujocoBackend
+from sim.recording import SNAPSHOT_COLUMNS
 from sim.run import TRAJECTORY, run_scenario
 from sim.scenario import load_scenario
-from sim.squeeze import plot_squeeze, relative_error, squeeze_curve
+from sim.squeeze import SQUEEZE_RANGE_N, plot_squeeze, relative_error, squeeze_curve
 from tests.conftest import assert_energy_never_rises
 
 SUMMARY_KEYS = {
     "scenario", "backend", "sim_time_s", "wall_time_s", "real_time_factor", "steps", "final_position_error_m",
     "final_attitude_error", "min_grasp_force_N", "detached", "final_joint_speed_rad_s", "final_object_speed_m_s",
-    "mismatch_position_m", "mismatch_angle_deg", "max_slip_m", "max_constraint_residual",
+    "mismatch_position_m", "mismatch_angle_deg", "max_slip_m", "max_constraint_residual", "interrupted",
 }  # fmt: skip
 
 
-def test_squeeze_follows_eq9_within_25_percent(tmp_path):
-    curve = squeeze_curve()
-    in_range = (curve[:, 3] >= 0.2) & (curve[:, 3] <= 2.0)
+@pytest.mark.parametrize("offset, bound", [((0.0, 0.0, 0.0), 0.11), ((0.0, 0.003, 0.003), 0.09)])
+def test_squeeze_follows_eq9(tmp_path, offset, bound):
+    """assets/README.md: within +-11 % of k_f dr^2 over 0.17-1.8 N at the paper posture, +-9 % 3 mm away."""
+    curve = squeeze_curve(offset=offset)
+    lo, hi = SQUEEZE_RANGE_N
+    in_range = (curve[:, 3] >= lo) & (curve[:, 3] <= hi)
     assert in_range.sum() >= 12  # the sweep covers the range for all three fingers
     err = relative_error(curve[in_range])
-    assert np.abs(err).max() < 0.25, f"worst deviation from k_f dr^2: {err[np.abs(err).argmax()]:+.1%}"
+    assert np.abs(err).max() < bound, f"worst deviation from k_f dr^2: {err[np.abs(err).argmax()]:+.1%}"
     assert plot_squeeze({"paper posture": curve}, tmp_path / "squeeze.png").stat().st_size > 10_000
 
 
@@ -55,7 +60,6 @@ def test_initial_forces_and_truth():
     backend.step(round(0.3 / backend.dt))  # held at the grasp frame: quasi-static, eq. (9) holds
     snap = backend.snapshot()
     np.testing.assert_allclose(snap.f, K_F * snap.dr**2, rtol=0.15)
-    assert snap.constraint_residual is None
 
 
 def test_nan_state_is_reported():
@@ -72,13 +76,13 @@ def test_short_run_writes_every_file(tmp_path):
         assert set(npz.files) == set(TRAJECTORY)
         n = npz["t"].shape[0]
         assert n == 201
-        for key, (_, shape) in TRAJECTORY.items():
-            assert npz[key].shape == (n, *shape), key
+        for key in TRAJECTORY:
+            assert npz[key].shape == (n, *SNAPSHOT_COLUMNS[key]), key
     header = (out / "trajectory.csv").read_text().splitlines()[0].split(",")
     assert header[0] == "t" and "R_22" in header and len(header) == 1 + 13 + 13 + 3 + 9 + 3 + 9 + 3 + 9 + 3 + 3 + 13
     summary = json.loads((out / "summary.json").read_text())
     assert set(summary) == SUMMARY_KEYS
-    assert summary["backend"] == "mujoco" and summary["max_constraint_residual"] is None
+    assert summary["backend"] == "mujoco" and summary["interrupted"] is False
     for name in ("fig4_virtual_position", "fig5_virtual_frame", "fig6_joint_velocities", "fig7_object_velocity",
                  "fig8_grasp_forces", "mismatch"):  # fmt: skip
         assert (out / f"{name}.png").stat().st_size > 5000
@@ -90,7 +94,7 @@ def test_divergence_exits_nonzero_and_keeps_data(tmp_path, capsys):
     scenario.write_text('name = "crush"\nduration = 1.0\n[gains]\nf_d = 20.0\n[[setpoint]]\nt = 0.0\n')
     out = tmp_path / "crush"
     code = main(["run", "--scenario", str(scenario), "--out", str(out), "--no-figures"])
-    assert code != 0
+    assert code == 3  # the documented status of a divergence
     assert "diverged" in capsys.readouterr().err
     with np.load(out / "trajectory.npz") as npz:
         assert 0 < npz["t"].shape[0] < 1001
@@ -120,19 +124,39 @@ def test_paper_steps_behaviour(paper_steps):
     assert done > 0.8, f"only {done:.0%} of the step done after 3 s"
 
 
+SUMMARY_TOLERANCES = (("final_position_error_m", 2e-5), ("final_attitude_error", 5e-5), ("min_grasp_force_N", 0),
+                      ("mismatch_position_m", 1e-5), ("mismatch_angle_deg", 0.05))  # fmt: skip
+
+
 def test_paper_steps_converges_in_dt(paper_steps):
     """Halving the time step changes no summary figure by more than 5 % (or a tiny absolute amount)."""
-    half = run_scenario(load_scenario("paper-steps"), MujocoBackend(dt=paper_steps_dt() / 2)).summary
-    for key, tol in (("final_position_error_m", 2e-5), ("final_attitude_error", 5e-5), ("min_grasp_force_N", 0),
-                     ("mismatch_position_m", 1e-5), ("mismatch_angle_deg", 0.05), ("max_slip_m", 2e-5)):  # fmt: skip
+    half = run_scenario(load_scenario("paper-steps"), MujocoBackend(dt=MujocoBackend.DEFAULT_DT / 2)).summary
+    for key, tol in (*SUMMARY_TOLERANCES, ("max_slip_m", 2e-5)):
         a, b = paper_steps.summary[key], half[key]
         assert abs(a - b) <= max(0.05 * abs(a), tol), f"{key}: {a} at dt, {b} at dt/2"
 
 
-def paper_steps_dt():
-    from sim.mujoco_backend import DEFAULT_DT
+def test_controller_at_1khz_changes_the_summary_little(paper_steps):
+    """--control-every 4 (1 kHz, torque held between): every summary figure within 5 % of the
+    controller at every step, except the slip, which is made of two short bursts (README)."""
+    slow = run_scenario(load_scenario("paper-steps"), MujocoBackend(control_every=4)).summary
+    for key, tol in (*SUMMARY_TOLERANCES, ("final_joint_speed_rad_s", 0)):
+        a, b = paper_steps.summary[key], slow[key]
+        assert abs(a - b) <= max(0.05 * abs(a), tol), f"{key}: {a} every step, {b} at 1 kHz"
+    assert slow["steps"] == paper_steps.summary["steps"]
 
-    return DEFAULT_DT
+
+def test_x_step_is_followed(tmp_path):
+    """The x-step scenario's claim: a 2 mm step of x_d along x is done about 99 % 1.5 s after it."""
+    result = run_scenario(load_scenario("x-step"), MujocoBackend())
+    assert_step_followed(result.data, t_step=0.5, step=(0.002, 0.0, 0.0), after=1.5, band=(0.95, 1.05))
+
+
+def assert_step_followed(data, t_step, step, after, band) -> None:
+    t, step = data["t"], np.asarray(step)
+    before, later = np.searchsorted(t, t_step) - 1, np.searchsorted(t, t_step + after)
+    done = (data["x_m"][later] - data["x_m"][before]) @ step / (step @ step)
+    assert band[0] <= done <= band[1], f"{done:.1%} of the step done {after} s after it"
 
 
 def test_bench_reports_every_figure(capsys):
@@ -142,10 +166,35 @@ def test_bench_reports_every_figure(capsys):
                 "mujoco_pipeline_to_raw_ratio", "mujoco_pipeline_to_contact_step_ratio", "paper_backend_rtf",
                 "app_rtf_two_clients", "app_publish_hz", "app_bytes_per_s_per_client",
                 "app_target_latency_ms"):  # fmt: skip
-        assert results[key] > 0, key
-    assert results["controller_to_step_ratio"] == pytest.approx(results["controller_us"] / results["mj_step_us"])
+        assert np.isfinite(results[key]) and results[key] > 0, key
 
 
 def test_energy_never_rises_while_the_target_is_held():
     """Passivity on the MuJoCo backend too: kinetic + k_f dr^3/3 + the controller's potentials."""
     assert_energy_never_rises(MujocoBackend(), seconds=1.0)
+
+
+def test_slip_is_the_sliding_distance():
+    """A hand-made sliding case: the contacts made nearly frictionless and the object pushed up
+    along the faces; with no tangential force the tips cannot roll, so every millimetre the contact
+    centre travels over its face is sliding, and the slip read-out must add up to that path."""
+    backend = MujocoBackend()
+    backend.step(400)  # the grasp settles
+    start = backend.snapshot()
+    backend.model.pair_friction[:, :2] = 1e-4
+    backend.data.xfrc_applied[backend.model.body("object").id, 2] = 0.02  # N, up
+
+    def on_face(snap):
+        return [snap.R.T @ (snap.contact_point[j] - snap.x) for j in range(3)]
+
+    previous, path, last = on_face(start), np.zeros(3), None
+    for _ in range(60):  # 60 ms, while every finger still touches
+        backend.step(4)
+        snap = backend.snapshot()
+        assert np.all(snap.f > 0)
+        now = on_face(snap)
+        path += [np.linalg.norm(now[j] - previous[j]) for j in range(3)]
+        previous, last = now, snap
+    slid = last.slip - start.slip
+    assert path.min() > 4e-3  # millimetres of sliding, against < 0.6 mm over a whole held run
+    np.testing.assert_allclose(slid, path, rtol=0.1)

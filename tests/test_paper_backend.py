@@ -3,12 +3,13 @@
 import json
 
 import numpy as np
+import pinocchio as pin
 import pytest
 
 from app.cli import main
 from control import Terms
 from sim.paper_backend import PaperBackend
-from sim.paper_kernels import NQ, contact_terms
+from sim.paper_kernels import NQ, contact_terms, paper_step
 from sim.run import run_scenario
 from sim.scenario import load_scenario
 from tests.conftest import assert_energy_never_rises
@@ -71,8 +72,6 @@ def test_object_equations_by_hand():
     wrench = -G[0, NQ:] * f[0]  # the index's force on the object, (force, body-frame torque)
     np.testing.assert_allclose(wrench[:3], [-f[0], 0.0, 0.0])
     np.testing.assert_allclose(wrench[3:], 0.0, atol=1e-18)
-    acceleration = wrench[:3] / backend.mass
-    np.testing.assert_allclose(acceleration, [-f[0] / 0.05, 0.0, 0.0])
     # 5 mm above the centre the same push turns the object: torque (x_0 - x) x (-f n).
     x0[0, 2] += 0.005
     _, _, _, G, _, A, f, _ = contact_terms(x0, jl, ja, x, R, np.zeros(NQ + 6), backend.radii, backend.half_size)
@@ -81,6 +80,34 @@ def test_object_equations_by_hand():
     # (15) with its typo corrected: lambda_Yi's torque coefficient is (Z_i, 0, -D_i).
     D_i, Z_i = points[0][0] - x[0], x0[0, 2] - x[2]
     np.testing.assert_allclose(A[0, NQ + 3 :], [Z_i, 0.0, -D_i], atol=1e-15)
+
+
+def test_one_step_obeys_the_object_equations():
+    """One step of the integrator, moving: the object's momentum changes by what (14)-(15) say,
+    m dx_dot/dt = -sum_j f_j n_j + m g + A_x^T lambda, I dw/dt + w x I w = torques + A_w^T lambda,
+    with the normal forces (9), the torsion (10) and the multipliers the step reports."""
+    backend = PaperBackend()
+    backend.set_gravity(True)
+    backend.step(200)  # under way: velocities and multipliers are not zero
+    x0, jl, ja = backend._tips(backend.q)
+    v = backend.v.copy()
+    dr, normals, points, G, S, A, f, b_t = contact_terms(x0, jl, ja, backend.x, backend.R, v, backend.radii,
+                                                         backend.half_size)  # fmt: skip
+    m_q = pin.crba(backend.model, backend.data, backend.q)
+    h_q = pin.rnea(backend.model, backend.data, backend.q, v[:NQ], np.zeros(NQ))
+    dt = backend.dt
+    _, _, _, v_new, lam, _ = paper_step(backend.q, backend.x, backend.R, v, x0, jl, ja, m_q, h_q, backend._u_explicit,
+                                        backend._damping, backend.radii, backend.half_size, backend.mass,
+                                        backend.inertia, backend.gravity, dt, np.zeros_like(A), False)  # fmt: skip
+    assert np.abs(lam).max() > 1e-3 and np.abs(v[NQ:]).max() > 1e-6
+    constraint = A.T @ lam
+    contact = -(G.T @ f) - S.T @ (b_t * (S @ v))
+    w = v[NQ + 3 :]
+    force = contact[NQ : NQ + 3] + backend.mass * backend.gravity + constraint[NQ : NQ + 3]
+    np.testing.assert_allclose(backend.mass * (v_new[NQ : NQ + 3] - v[NQ : NQ + 3]) / dt, force, rtol=1e-9,
+                               atol=1e-12)  # fmt: skip
+    torque = contact[NQ + 3 :] + constraint[NQ + 3 :] - np.cross(w, backend.inertia * w)
+    np.testing.assert_allclose(backend.inertia * (v_new[NQ + 3 :] - w) / dt, torque, rtol=1e-9, atol=1e-14)
 
 
 def test_paper_steps_on_the_paper_model():
@@ -100,8 +127,10 @@ def test_cli_run_and_compare(tmp_path):
     cmp = tmp_path / "cmp"
     assert main(["compare", "--scenario", "paper-steps", "--duration", "0.3", "--out", str(cmp)]) == 0
     report = json.loads((cmp / "compare.json").read_text())
-    for key in ("x_m", "x", "r_virtual", "f"):
-        assert report["difference"][key]["rms"] >= 0 and report["difference"][key]["max"] >= report[
-            "difference"][key]["rms"]  # fmt: skip
+    # The band the two models agree within over the grasp's first 0.3 s (README: the largest
+    # differences are the initial transient of the forces and, later, the rotation step).
+    diff = report["difference"]
+    assert diff["x_m"]["max"] < 3e-4 and diff["x"]["max"] < 4e-4, diff
+    assert diff["r_virtual"]["max"] < 5e-3 and diff["f"]["rms"] < 0.03 and diff["f"]["max"] < 0.4, diff
     assert set(report["summaries"]) == {"mujoco", "paper"}
     assert (cmp / "fig8_grasp_forces.png").stat().st_size > 5000

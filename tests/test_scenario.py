@@ -5,7 +5,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from control.gains import rotation_about
+from control.rotations import rotation_about
 from sim.scenario import ScenarioError, load_scenario, parse_scenario
 
 

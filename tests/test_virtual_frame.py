@@ -9,6 +9,7 @@ from hypothesis.extra.numpy import arrays
 from control import DegenerateGraspError, virtual_frame, virtual_position
 from control.virtual_frame import frame_jacobians
 from tests.conftest import Q_PAPER
+from tests.finite_differences import jacobian
 
 finite_tips = arrays(np.float64, (3, 3), elements=st.floats(-1.0, 1.0, allow_nan=False))
 
@@ -22,18 +23,14 @@ def test_initial_virtual_frame_matches_hand_model(kinematics):
 
 
 def test_frame_jacobians_against_central_differences(rng):
-    h = 1e-7
     for _ in range(20):
         x0 = rng.normal(scale=0.03, size=(3, 3))
         j_rx, j_ry, j_rz = frame_jacobians(virtual_frame(x0))
-        for j in range(3):
-            for i in range(3):
-                dx = np.zeros((3, 3))
-                dx[j, i] = h
-                d_r = (virtual_frame(x0 + dx).r - virtual_frame(x0 - dx).r) / (2 * h)
-                np.testing.assert_allclose(j_rx[j][:, i], d_r[:, 0], atol=1e-6 * np.abs(d_r).max())
-                np.testing.assert_allclose(j_ry[j][:, i], d_r[:, 1], atol=1e-6 * np.abs(d_r).max())
-                np.testing.assert_allclose(j_rz[j][:, i], d_r[:, 2], atol=1e-6 * np.abs(d_r).max())
+        fd = jacobian(lambda xx: virtual_frame(xx).r, x0, h=1e-7)  # (3 row, 3 column, 3 finger, 3 xyz)
+        scale = np.abs(fd).max()
+        for column, family in enumerate((j_rx, j_ry, j_rz)):
+            expected = np.transpose(fd[:, column], (1, 0, 2))  # [finger] d r~_column / d x_0j
+            np.testing.assert_allclose(family, expected, atol=1e-6 * scale)
         # Moving all three tips together does not turn the frame.
         for family in (j_rx, j_ry, j_rz):
             np.testing.assert_allclose(family.sum(axis=0), 0.0, atol=1e-9 * np.abs(family).max())

@@ -1,0 +1,176 @@
+"""The recording: one sample per row, named columns, preallocated chunks, optionally capped.
+
+One class serves the headless run (float64 at 1 kHz, all of it), the web app's plots and export
+(float32 at 100 Hz, the last 3 minutes) and the app's history (the backend's full state in
+float64 in the same rows, so that any recorded instant can be restored). Columns of one dtype
+share a block, so a row is written with a few slice assignments.
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+from collections.abc import Mapping
+
+import numpy as np
+
+from sim.backend import Snapshot
+
+# Every array of a Snapshot: name -> per-sample shape (the Snapshot attribute of the same name).
+SNAPSHOT_COLUMNS: dict[str, tuple[int, ...]] = {
+    "t": (), "q": (13,), "qd": (13,), "u": (13,), "tip_forces": (3, 3, 3), "x0": (3, 3), "x_m": (3,),
+    "r_virtual": (3, 3), "x_d": (3,), "r_d": (3, 3), "x": (3,), "R": (3, 3), "v": (3,), "omega": (3,),
+    "f": (3,), "dr": (3,), "contact_point": (3, 3), "contact_normal": (3, 3), "in_contact": (3,), "slip": (3,),
+    "energy": (), "constraint_residual": (), "multipliers": (6,), "push": (6,),
+}  # fmt: skip
+
+
+class Recording:
+    """Rows of named columns in chunks of `chunk` rows.
+
+    columns: name -> (per-row shape, dtype). cap: keep at most about this many rows: beyond it
+    the oldest chunk is dropped (and `dropped` counts what went). Thread-safe: the app reads
+    (export, plots) from other threads while the simulation thread appends.
+    """
+
+    def __init__(self, columns: Mapping[str, tuple[tuple[int, ...], type]], cap: int | None = None,
+                 chunk: int = 1000) -> None:  # fmt: skip
+        if chunk < 1 or (cap is not None and cap < chunk):
+            raise ValueError(f"a recording needs chunk >= 1 and cap >= chunk, got chunk {chunk}, cap {cap}")
+        self.cap, self.chunk = cap, chunk
+        self.shapes = {name: tuple(shape) for name, (shape, _) in columns.items()}
+        self.blocks: dict[np.dtype, int] = {}  # dtype -> block width
+        self.where: dict[str, tuple[np.dtype, slice]] = {}  # column -> (block, columns in it)
+        for name, (shape, dtype) in columns.items():
+            dtype = np.dtype(dtype)
+            start = self.blocks.get(dtype, 0)
+            size = math.prod(shape)
+            self.where[name] = (dtype, slice(start, start + size))
+            self.blocks[dtype] = start + size
+        self._lock = threading.Lock()
+        self.clear()
+
+    # -- writing (one thread) ------------------------------------------------------------------
+    def clear(self) -> None:
+        with self._lock:
+            self._chunks: list[dict[np.dtype, np.ndarray]] = []
+            self._fill = self.chunk  # rows used in the last chunk
+            self.dropped = 0  # rows dropped at the front (the cap)
+            self.count = 0  # rows ever added since the last clear
+            self.first: Snapshot | None = None
+
+    def add(self, values: Mapping[str, object], snapshot: Snapshot | None = None) -> None:
+        """Append one row; `values` maps every column to its value (missing columns raise)."""
+        with self._lock:
+            if self._fill == self.chunk:
+                self._chunks.append({dt: np.empty((self.chunk, w), dtype=dt) for dt, w in self.blocks.items()})
+                self._fill = 0
+                if self.cap is not None and (len(self._chunks) - 1) * self.chunk > self.cap:
+                    self._chunks.pop(0)
+                    self.dropped += self.chunk
+            last = self._chunks[-1]
+            for name, (dtype, cols) in self.where.items():
+                last[dtype][self._fill, cols] = np.ravel(values[name])
+            self._fill += 1
+            self.count += 1
+            if self.first is None:
+                self.first = snapshot
+
+    def add_snapshot(self, snap: Snapshot, **extra) -> None:
+        """Append a snapshot's columns (those this recording has), plus any `extra` columns."""
+        self.add(_SnapshotValues(snap, extra), snap)
+
+    def truncate(self, rows: int) -> None:
+        """Keep the first `rows` rows held (index as in rows()); later ones are discarded."""
+        with self._lock:
+            held = self._held()
+            if not 0 <= rows <= held:
+                raise IndexError(f"cannot keep {rows} rows of {held}")
+            full, part = divmod(rows, self.chunk)
+            if part == 0 and full > 0:
+                full, part = full - 1, self.chunk
+            del self._chunks[full + 1 :]
+            self._fill = part if self._chunks else self.chunk
+            self.count -= held - rows
+
+    # -- reading (any thread) -------------------------------------------------------------------
+    def __len__(self) -> int:
+        with self._lock:
+            return self._held()
+
+    def _held(self) -> int:
+        return 0 if not self._chunks else (len(self._chunks) - 1) * self.chunk + self._fill
+
+    def rows(self, start: int = 0, stop: int | None = None) -> dict[np.dtype, np.ndarray]:
+        """Rows start..stop (negative counts from the end) as one copied array per block."""
+        with self._lock:
+            held = self._held()
+            begin, end, _ = slice(start, stop).indices(held)
+            out = {}
+            for dtype, width in self.blocks.items():
+                parts = []
+                for k in range(begin // self.chunk, -(-end // self.chunk)):
+                    lo = max(begin - k * self.chunk, 0)
+                    hi = min(end - k * self.chunk, self.chunk)
+                    parts.append(self._chunks[k][dtype][lo:hi])
+                out[dtype] = np.concatenate(parts) if parts else np.empty((0, width), dtype=dtype)
+            return out
+
+    def columns(self, rows: dict[np.dtype, np.ndarray], names=None) -> dict[str, np.ndarray]:
+        """Rows (from rows()) split into named arrays of their per-row shapes."""
+        names = self.where if names is None else names
+        n = len(next(iter(rows.values()))) if rows else 0
+        return {name: rows[self.where[name][0]][:, self.where[name][1]].reshape(n, *self.shapes[name])
+                for name in names}  # fmt: skip
+
+    def data(self, start: int = 0, stop: int | None = None, names=None) -> dict[str, np.ndarray]:
+        """Named columns of rows start..stop."""
+        return self.columns(self.rows(start, stop), names)
+
+    def row(self, index: int) -> dict[str, np.ndarray]:
+        """One row, every column in its per-row shape."""
+        return {name: value[0] for name, value in self.data(index, index + 1 if index != -1 else None).items()}
+
+    def search(self, column: str, value: float) -> int:
+        """The index of the last row whose (ascending) `column` is <= value (0 if none is)."""
+        t = self.data(names=(column,))[column]
+        return max(int(np.searchsorted(t, value, side="right")) - 1, 0)
+
+    @property
+    def full(self) -> bool:
+        return self.dropped > 0
+
+    @property
+    def row_bytes(self) -> int:
+        return sum(np.dtype(dt).itemsize * w for dt, w in self.blocks.items())
+
+    @property
+    def nbytes(self) -> int:
+        with self._lock:
+            return len(self._chunks) * self.chunk * self.row_bytes
+
+
+class _SnapshotValues(Mapping):
+    """A snapshot's attributes, and extra values, as the mapping Recording.add reads."""
+
+    def __init__(self, snap: Snapshot, extra: dict) -> None:
+        self.snap, self.extra = snap, extra
+
+    def __getitem__(self, name: str):
+        if name in self.extra:
+            return self.extra[name]
+        value = getattr(self.snap, name)
+        if value is None:  # residual and multipliers of a backend that has none
+            return np.nan
+        return value
+
+    def __iter__(self):
+        return iter(())
+
+    def __len__(self) -> int:
+        return 0
+
+
+def snapshot_columns(names, dtype) -> dict[str, tuple[tuple[int, ...], type]]:
+    """Column specs for the named Snapshot arrays, in one dtype (t always float64: it is searched)."""
+    return {name: (SNAPSHOT_COLUMNS[name], np.float64 if name == "t" else dtype) for name in names}

@@ -1,0 +1,84 @@
+"""The recording shared by the run, the app's plots and export, and the history."""
+
+import threading
+
+import numpy as np
+import pytest
+
+from sim.mujoco_backend import MujocoBackend
+from sim.recording import SNAPSHOT_COLUMNS, Recording, snapshot_columns
+
+
+def _rows(n, start=0):
+    return [{"t": float(k), "q": np.full(13, k, dtype=float), "s": np.arange(3) + k} for k in range(start, start + n)]
+
+
+def _recording(cap=None, chunk=10):
+    return Recording({"t": ((), np.float64), "q": ((13,), np.float32), "s": ((3,), np.float64)}, cap=cap, chunk=chunk)
+
+
+def test_columns_of_several_dtypes_round_trip():
+    rec = _recording()
+    for row in _rows(25):
+        rec.add(row)
+    assert len(rec) == 25 and rec.count == 25
+    data = rec.data()
+    np.testing.assert_array_equal(data["t"], np.arange(25.0))
+    assert data["q"].dtype == np.float32 and data["q"].shape == (25, 13) and data["s"].dtype == np.float64
+    np.testing.assert_array_equal(data["s"][7], [7, 8, 9])
+    np.testing.assert_array_equal(rec.data(-3)["t"], [22, 23, 24])
+    np.testing.assert_array_equal(rec.data(9, 12)["t"], [9, 10, 11])  # across a chunk boundary
+    assert rec.row(-1)["t"] == 24.0 and rec.search("t", 12.5) == 12 and rec.search("t", -1.0) == 0
+
+
+def test_cap_drops_the_oldest_chunk_and_says_so():
+    rec = _recording(cap=20)
+    for row in _rows(45):
+        rec.add(row)
+    assert rec.full and rec.dropped >= 10 and 20 <= len(rec) <= 30
+    t = rec.data()["t"]
+    assert t[-1] == 44 and np.all(np.diff(t) == 1) and t[0] == rec.dropped
+
+
+@pytest.mark.parametrize("keep", [0, 7, 10, 20, 23])
+def test_truncate_discards_later_rows(keep):
+    rec = _recording()
+    for row in _rows(23):
+        rec.add(row)
+    rec.truncate(keep)
+    assert len(rec) == keep
+    for row in _rows(5, start=100):
+        rec.add(row)
+    np.testing.assert_array_equal(rec.data()["t"], [*range(keep), *range(100, 105)])
+
+
+def test_a_snapshot_round_trips():
+    snap = MujocoBackend().snapshot()
+    rec = Recording(snapshot_columns(SNAPSHOT_COLUMNS, np.float64))
+    rec.add_snapshot(snap)
+    row = rec.row(0)
+    np.testing.assert_array_equal(row["tip_forces"], snap.tip_forces)
+    np.testing.assert_array_equal(row["R"], snap.R)
+    assert np.isnan(row["constraint_residual"])  # MuJoCo has no rolling constraint
+    assert rec.first is snap
+
+
+def test_reads_while_another_thread_writes():
+    rec = _recording(chunk=50)
+    stop = threading.Event()
+
+    def writer():
+        k = 0
+        while not stop.is_set():
+            rec.add({"t": float(k), "q": np.zeros(13), "s": np.zeros(3)})
+            k += 1
+
+    thread = threading.Thread(target=writer)
+    thread.start()
+    try:
+        for _ in range(200):
+            t = rec.data()["t"]
+            assert np.all(np.diff(t) == 1)  # never a torn or half-written row
+    finally:
+        stop.set()
+        thread.join()
