@@ -1,4 +1,6 @@
-"""The `blindgrasp` command: bench (and, as they land, run, compare, serve)."""
+"""blindgrasp: see, teach and study blind dexterous manipulation (Tahara, Arimoto & Yoshida, ICRA 2010).
+
+Commands: serve (the web app, the default), run, compare, bench, soak."""
 
 from __future__ import annotations
 
@@ -70,16 +72,20 @@ def _port(text: str) -> int:
 def _run(args: argparse.Namespace) -> int:
     from pathlib import Path
 
-    from sim.outputs import write_outputs
-    from sim.run import run_scenario
+    from sim.outputs import check_output_dir, write_outputs
+    from sim.run import DRAWN, RECORDED, run_scenario
     from sim.scenario import load_scenario
 
     scenario = load_scenario(args.scenario)
     backend = make_backend(args.backend, args.dt, args.control_every)
+    check_output_dir(Path(args.out))
     bar = ProgressBar(f"{scenario.name} on {args.backend}", sys.stderr.isatty() or args.progress)
-    result = run_scenario(scenario, backend, duration=args.duration, progress=bar)
+    result = run_scenario(scenario, backend, duration=args.duration, progress=bar,
+                          columns=RECORDED + DRAWN if args.html else RECORDED)  # fmt: skip
     bar.close()
     written = write_outputs(result, Path(args.out), figures=not args.no_figures)
+    if args.html:
+        written.append(write_replay(result, backend, Path(args.html)))
     s = result.summary
     print(f"{scenario.name} on {args.backend}: {s['sim_time_s']:.3f} s simulated in {s['wall_time_s']:.2f} s "
           f"(real-time factor {s['real_time_factor']:.1f}); wrote {len(written)} files to {args.out}")  # fmt: skip
@@ -96,13 +102,28 @@ def _run(args: argparse.Namespace) -> int:
     return 0
 
 
+def write_replay(result, backend, path):
+    """The run as a standalone HTML replay at 50 frames per simulated second (written whole)."""
+    from app.replay import frames_every, replay_html
+    from sim.outputs import write_atomic
+    from sim.recording import snapshot_from_row
+    from sim.run import RECORD_DT
+
+    data = result.data
+    frames = [{backend.name: snapshot_from_row({k: v[i] for k, v in data.items()})}
+              for i in frames_every(range(len(data["t"])), RECORD_DT)]  # fmt: skip
+    html = replay_html(frames, backend.controller.kinematics, backend.grasp_frame)
+    return write_atomic(path, lambda tmp: tmp.write_text(html))
+
+
 def _serve(args: argparse.Namespace) -> int:
     from app.server import serve
     from sim.scenario import load_scenario
 
     scenario = load_scenario(args.scenario)
     backend = make_backend(args.backend, args.dt, args.control_every)
-    return serve(backend, scenario, args.host, args.port if args.port is not None else 8080, args.port is not None)
+    return serve(backend, scenario, args.host, args.port if args.port is not None else 8080, args.port is not None,
+                 presenter_key=args.presenter_key, open_access=args.open, max_viewers=args.max_viewers)  # fmt: skip
 
 
 def _soak(args: argparse.Namespace) -> int:
@@ -110,7 +131,7 @@ def _soak(args: argparse.Namespace) -> int:
 
     report = soak(sim_seconds=args.sim_minutes * 60.0, wall_limit=args.wall_limit)
     print(json.dumps(report, indent=2))
-    leaks = report["rss_growth_mb"] >= 20.0 or report["threads_end"] > report["threads_start"] + 1
+    leaks = report["rss_growth_beyond_history_mb"] >= 20.0 or report["threads_end"] > report["threads_start"] + 1
     return 0 if not report["loop_errors"] and not leaks else 1
 
 
@@ -148,6 +169,12 @@ def build_parser() -> argparse.ArgumentParser:
     serve.add_argument("--scenario", default="paper-steps", help="a name in assets/scenarios/ or a .toml path")
     serve.add_argument("--dt", type=_positive, help="physics time step [s] (backend default if omitted)")
     serve.add_argument("--control-every", type=int, default=1, help="run the controller every N physics steps")
+    serve.add_argument(
+        "--presenter-key",
+        help="off loopback: the key that makes a viewer the presenter (default: a new one, printed at start)",
+    )
+    serve.add_argument("--open", action="store_true", help="off loopback: let every viewer steer (no presenter)")
+    serve.add_argument("--max-viewers", type=int, default=32, help="viewers at once (default 32)")
     serve.set_defaults(func=_serve)
 
     bench = sub.add_parser("bench", help="measure the controller and physics costs side by side")
@@ -175,6 +202,11 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--dt", type=_positive, help="physics time step [s] (backend default if omitted)")
     run.add_argument("--control-every", type=int, default=1, help="run the controller every N physics steps")
     run.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
+    run.add_argument(
+        "--html",
+        metavar="FILE",
+        help="also write the run as a standalone HTML replay (50 frames per simulated second; opens offline)",
+    )
     run.add_argument("--progress", action="store_true", help="show the progress bar even without a terminal")
     run.set_defaults(func=_run)
     return parser

@@ -1,14 +1,22 @@
-"""The simulation thread: it owns the backend, steps it at the chosen speed, records, publishes.
+"""The simulation thread: it owns the backends, steps them, records the history, publishes a view.
 
-Nothing outside this thread touches the backend. GUI and gizmo callbacks call the `request_*`
-methods, which put a command on a queue (or, for targets, into a latest-wins slot); the thread
-drains both between steps. Publishing (the scene, the plots) happens on this thread too, from
-the snapshot it just took, so what is drawn is always one consistent instant.
+Nothing outside this thread touches a backend. Callbacks (viser's threads) submit typed commands
+(app/commands.py) to a queue, and targets from a dragged gizmo to a latest-wins slot; `tick()`
+drains both between steps, advances the physics at the chosen speed, records a sample (with the
+full state, for rewinding) every 10 ms of simulated time, and publishes a frozen `LoopView` that
+readers on other threads use instead of the backends.
+
+One or two backends ("models") run in lockstep: the first is the primary (drawn as the hand and
+object), a second one (the paper's model beside MuJoCo) is drawn as a ghost. Both get the same
+commands, targets, gains, switches and timeline. Time advances on a 1 ms grid that both step
+sizes divide, so both models are always at the same simulated instant.
 """
 
 from __future__ import annotations
 
 import collections
+import dataclasses
+import functools
 import math
 import queue
 import threading
@@ -18,22 +26,22 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from control import Targets
+from app import commands as cmd
+from control import Gains, Targets, Terms
 from control.errors import BlindgraspError
+from control.gains import GAIN_SIZES
+from control.law import N_PACKED_GAINS, pack_gains, pack_targets
 from sim.backend import Backend, SimulationDiverged, Snapshot, Watchdog
-from sim.recording import SNAPSHOT_COLUMNS, Recording, snapshot_columns
+from sim.recording import SNAPSHOT_COLUMNS, Recording, snapshot_from_row
 from sim.run import SETTLE_S
-from sim.scenario import Scenario
+from sim.scenario import Scenario, Timeline
 
-SAMPLE_DT = 0.01  # s of simulated time between recorded samples (plots and export)
-MAX_SPEED = 64.0  # "as fast as it can" is a speed, not a special case
-EXPORT_CAP = 18_000  # samples kept: 3 minutes of simulated time at 100 Hz
+SAMPLE_DT = cmd.SAMPLE_DT
+GRID_DT = 1e-3  # s: the loop advances in whole milliseconds (4 MuJoCo steps, 5 paper-model steps)
+UNITS_PER_SAMPLE = round(SAMPLE_DT / GRID_DT)
+EXPORT_CAP = 18_000  # samples kept: 3 minutes of simulated time at 100 Hz (export and history)
 PLOT_WINDOW_S = 10.0
-
-
-def app_recording() -> Recording:
-    """Every snapshot column in float32 (1e-8 m at the hand's scale), capped at EXPORT_CAP."""
-    return Recording(snapshot_columns(SNAPSHOT_COLUMNS, np.float32), cap=EXPORT_CAP)
+GHOST = "paper"  # the model drawn as a ghost when two run side by side
 
 
 @dataclass(frozen=True)
@@ -44,59 +52,146 @@ class Status:
     text: str
 
 
-class SimLoop:
-    """Runs the backend in a background thread at `speed` x real time."""
+@dataclass(frozen=True)
+class Settings:
+    """What the controller and the physics are given: targets, gains, term switches, gravity."""
 
-    def __init__(self, backend: Backend, scenario: Scenario | None = None, publish_hz: float = 50.0) -> None:
-        self.backend = backend
+    targets: Targets
+    gains: Gains
+    terms: Terms
+    gravity: bool
+
+
+@dataclass(frozen=True)
+class LoopView:
+    """The simulation thread's published picture of itself, read by the panel and the scene.
+
+    Everything here is immutable or a copy: readers on other threads never see it change."""
+
+    t: float  # the present: simulated time of the live state [s]
+    shown_t: float  # the instant drawn (the present when live)
+    mode: str  # "live" | "scrub" | "replay"
+    running: bool
+    speed: float
+    rtf: float
+    status: Status
+    snapshots: dict[str, Snapshot]  # the instant drawn, per model name (the primary first)
+    references: dict[str, Snapshot]  # each model's sample at t = 0 (the mismatch's reference)
+    settings: Settings  # in force (or, while rewound, what a branch from here would run with)
+    grasp_frame: tuple  # (x_M(0), R~(0)) of the primary
+    scenario: Scenario | None
+    timeline_elapsed: float | None  # s since the scenario's timeline started, None when it is not running
+    history: tuple[float, float]  # the recorded window [s]
+    branches: tuple[float, ...]  # where branches began [s]
+    target_version: int  # bumps whenever the target shown changes
+    target_source: str
+
+    @property
+    def primary(self) -> str:
+        return next(iter(self.snapshots))
+
+    @property
+    def snapshot(self) -> Snapshot:
+        return self.snapshots[self.primary]
+
+
+def _prefix(model: str, primary: str) -> str:
+    return "" if model == primary else f"{model}:"
+
+
+def history_columns(models: dict[str, Backend]) -> dict:
+    """The recording's columns: every snapshot array of every model (float32, the ghost's under
+    "paper:"), each model's full state (float64), and the settings in force."""
+    primary = next(iter(models))
+    columns = {"t": ((), np.float64)}
+    for name, backend in models.items():
+        p = _prefix(name, primary)
+        columns.update({p + k: (shape, np.float32) for k, shape in SNAPSHOT_COLUMNS.items() if k != "t"})
+        columns[p + "state"] = ((backend.state_size,), np.float64)
+    columns.update({"targets": ((12,), np.float64), "gains": ((N_PACKED_GAINS,), np.float64),
+                    "terms": ((3,), np.float64), "gravity": ((), np.float64),
+                    "timeline_start": ((), np.float64)})  # fmt: skip
+    return columns
+
+
+def _unpack_settings(row: dict) -> Settings:
+    g = row["gains"]
+    gains = Gains(f_d=float(g[0]), K_px=g[1:4], K_vx=g[4:7], K_X=g[7:10], K_Y=g[10:13], C_i=g[13:17], C_m=g[17:21],
+                  C_t=g[21:26])  # fmt: skip
+    tg = row["targets"]
+    return Settings(Targets(tg[:3], tg[3:].reshape(3, 3)), gains, Terms(*(bool(v) for v in row["terms"])),
+                    bool(row["gravity"]))  # fmt: skip
+
+
+class SimLoop:
+    """Runs the models in a background thread at `speed` x real time; see the module docstring."""
+
+    def __init__(self, models: dict[str, Backend] | Backend, scenario: Scenario | None = None,
+                 publish_hz: float = 50.0, running: bool = True) -> None:  # fmt: skip
+        if isinstance(models, Backend):
+            models = {models.name: models}
+        self.models = dict(models)
+        self.primary = next(iter(self.models))
         self.scenario = scenario
         self.publish_hz = publish_hz
-        self.recording = app_recording()
+        self.recording = Recording(history_columns(self.models), cap=EXPORT_CAP)
         self._commands: queue.SimpleQueue = queue.SimpleQueue()
-        self._target_slot: Targets | None = None
-        self._target_source_pending = "gui"
-        self._active_setpoint = None
-        self._target_lock = threading.Lock()
+        self._target_slot: cmd.SetTarget | None = None
+        self._slot_lock = threading.Lock()
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
-        self._publishers: list[Callable[[SimLoop, Snapshot], None]] = []
-        # State owned by the sim thread (read-only for others):
-        self.running = True
-        self.speed = 1.0
-        self.status = Status("ok", "running")
-        self.timeline_t0: float | None = None  # sim time the scenario timeline started at
-        self.achieved_rtf = 0.0
-        self.last_snapshot: Snapshot | None = None
-        self.target_version = 0  # bumps whenever the target changes (for the gizmo to follow)
-        self.target_source = "reset"
-        self.publish_count = 0
+        self._publishers: list[Callable[[LoopView], None]] = []
         self.errors: collections.deque = collections.deque(maxlen=100)  # publisher failures, newest last
-        self._rtf_marks: list[tuple[float, float]] = []
         # (time.monotonic(), x_d) of the last targets applied: the bench's latency probe.
         self.applied_targets: collections.deque = collections.deque(maxlen=256)
-        self._last_sample_t = -math.inf
-        if scenario is not None:
-            backend.apply_scenario(scenario)
-        else:
-            backend.reset()
-        self._take_sample(force=True)
+        self.publish_count = 0
+        # State owned by the simulation thread:
+        self.running = running
+        self.speed = 1.0
+        self.status = Status("ok", "running" if running else "paused")
+        self.mode = "live"
+        self._units = 0  # GRID_DT units since the last reset: the present is _units * GRID_DT
+        self._timelines: dict[str, Timeline] | None = None
+        self._timeline_start: float | None = None
+        self._shown: int | None = None  # recording row drawn while rewound
+        self._replay: tuple[float, float, float] | None = None  # (t from, wall start, speed)
+        self._was_running = False
+        self._edits: dict[str, object] = {}  # settings changed while rewound: they go into a branch
+        self._shown_settings: Settings | None = None
+        self.branches: list[float] = []
+        self.target_version = 0
+        self.target_source = "reset"
+        self._anchor = (time.perf_counter(), 0.0)  # (wall, simulated) time the pacing counts from
+        self._rtf_marks: collections.deque = collections.deque(maxlen=200)
+        self.achieved_rtf = 0.0
+        self._live: dict[str, Snapshot] = {}
+        self._references: dict[str, Snapshot] = {}
+        self._diverged = False
+        for backend in self.models.values():
+            if scenario is not None:
+                backend.apply_scenario(scenario)
+            else:
+                backend.reset()
+        self._after_reset()
+        self.view = self._make_view()
 
-    # -- requests (any thread) -------------------------------------------------------------
-    def request(self, name: str, value=None) -> None:
-        """Queue a command for the sim thread: pause, play, step, reset, speed, gains, terms,
-        gravity, timeline, snap_target, scenario."""
-        self._commands.put((name, value))
+    # -- any thread --------------------------------------------------------------------------
+    def submit(self, command) -> None:
+        """Queue a command for the simulation thread (app/commands.py)."""
+        if isinstance(command, cmd.SetTarget) and command.source == "gizmo":
+            with self._slot_lock:  # a drag floods updates: only the newest matters
+                self._target_slot = command
+            return
+        self._commands.put(command)
 
-    def request_target(self, targets: Targets, source: str = "gui") -> None:
-        """Latest wins: only the newest target is applied at the next step."""
-        with self._target_lock:
-            self._target_slot = targets
-            self._target_source_pending = source
-
-    def add_publisher(self, fun: Callable[[SimLoop, Snapshot], None]) -> None:
+    def add_publisher(self, fun: Callable[[LoopView], None]) -> None:
         self._publishers.append(fun)
 
-    # -- the thread ----------------------------------------------------------------------------
+    @property
+    def backend(self) -> Backend:
+        """The primary model (for the simulation thread and for tests that own the loop)."""
+        return self.models[self.primary]
+
     def start(self) -> None:
         self._thread = threading.Thread(target=self._run, name="blindgrasp-sim", daemon=True)
         self._thread.start()
@@ -106,181 +201,448 @@ class SimLoop:
         if self._thread is not None:
             self._thread.join(timeout)
 
+    # -- the thread ----------------------------------------------------------------------------
     def _run(self) -> None:
         period = 1.0 / self.publish_hz
         next_publish = time.perf_counter()
-        wall_anchor, sim_anchor = time.perf_counter(), self.backend.time
+        self._anchor = (time.perf_counter(), self.t)
         while not self._stop.is_set():
-            anchors_changed = self._drain()
+            self.tick(budget=0.8 * period)
             now = time.perf_counter()
-            if anchors_changed:
-                wall_anchor, sim_anchor = now, self.backend.time
-            if self.running:
-                goal = sim_anchor + (now - wall_anchor) * self.speed
-                budget_end = now + 0.8 * period  # never starve publishing
-                while self.running and self.backend.time < goal - 0.5 * self.backend.dt:
-                    self._advance(min(SAMPLE_DT, goal - self.backend.time))
-                    if time.perf_counter() > budget_end:
-                        break
-                if self.backend.time < goal - 0.1:  # cannot keep up: do not bank the debt
-                    wall_anchor, sim_anchor = time.perf_counter(), self.backend.time
-            now = time.perf_counter()
-            self._mark_rtf(now)
             if now >= next_publish:
-                self._publish()
+                self.publish()
                 next_publish = max(next_publish + period, now + 0.25 * period)
-            sleep = next_publish - time.perf_counter()
-            if not self.running or self.backend.time >= sim_anchor + (time.perf_counter() - wall_anchor) * self.speed:
-                time.sleep(max(0.0, min(sleep, 0.005)))
+            if not self.running or self._caught_up():
+                time.sleep(max(0.0, min(next_publish - time.perf_counter(), 0.005)))
 
-    def _advance(self, seconds: float) -> None:
-        """Step the physics by about `seconds`, then take a sample when one is due."""
-        backend = self.backend
-        steps = max(1, round(seconds / backend.dt))
+    @property
+    def t(self) -> float:
+        return self._units * GRID_DT
+
+    def _caught_up(self) -> bool:
+        wall, sim = self._anchor
+        return self.t >= sim + (time.perf_counter() - wall) * self.speed - 0.5 * GRID_DT
+
+    def tick(self, budget: float = 0.016) -> None:
+        """Apply queued commands, then advance the live models (or the replay) toward real time."""
+        if self._drain():
+            self._anchor = (time.perf_counter(), self.t)
+        if self.mode == "replay":
+            self._advance_replay()
+        elif self.running:
+            wall, sim = self._anchor
+            now = time.perf_counter()
+            goal = sim + (now - wall) * self.speed
+            budget_end = now + budget  # never starve publishing
+            while self.running and self.t < goal - 0.5 * GRID_DT and time.perf_counter() < budget_end:
+                self._advance(max(1, min(round((goal - self.t) / GRID_DT), UNITS_PER_SAMPLE)))
+            if self.t < goal - 0.1:  # cannot keep up: do not bank the debt
+                self._anchor = (time.perf_counter(), self.t)
+        self._mark_rtf()
+
+    def _advance(self, units: int) -> None:
+        """Advance every model by `units` ms (never past a sample), then sample if one is due."""
+        units = min(units, UNITS_PER_SAMPLE - self._units % UNITS_PER_SAMPLE)
+        changed = False
         try:
-            self._apply_timeline()
-            backend.step(steps)
+            for name, backend in self.models.items():
+                timeline = self._timelines[name] if self._timelines else None
+                steps = round(units * GRID_DT / backend.dt)
+                while steps > 0:
+                    n = min(steps, (timeline.steps_to_next_event(backend.steps) if timeline else None) or steps)
+                    backend.step(n)
+                    steps -= n
+                    if timeline is not None:  # set-points land on the step they are due at
+                        changed |= timeline.apply(backend) is not None
+            self._units += units
+            live = {name: b.checked_snapshot() for name, b in self.models.items()}
         except SimulationDiverged as exc:
-            self.running = False
-            self.status = Status("error", f"diverged: {exc}. Paused on the last good state; reset to recover.")
+            self._diverge(exc)
             return
-        self._take_sample()
+        self._live = live
+        if changed:
+            self._targets_changed("timeline")
+        if self._timelines is not None and self._timelines[self.primary].finished(self.backend.steps):
+            self._timelines, self._timeline_start = None, None
+            self.status = Status("ok", f"scenario '{self.scenario.name}' finished; holding its last target")
+        if self._units % UNITS_PER_SAMPLE == 0:
+            self._record()
+        self._update_status()
 
-    def _take_sample(self, force: bool = False) -> None:
-        t = self.backend.time
-        if force or t - self._last_sample_t >= SAMPLE_DT - 1e-9:
-            try:
-                snap = self.backend.checked_snapshot()
-            except SimulationDiverged as exc:
-                self.running = False
-                self.status = Status("error", f"diverged: {exc}. Paused on the last good state; reset to recover.")
-                return
-            self.last_snapshot = snap
-            self.recording.add_snapshot(snap)
-            self._last_sample_t = t
-            self._update_warnings(snap)
+    def _record(self) -> None:
+        extra = {"t": self.t, "timeline_start": np.nan if self._timeline_start is None else self._timeline_start,
+                 "targets": pack_targets(self.settings.targets), "gains": pack_gains(self.settings.gains),
+                 "terms": np.array([self.settings.terms.u_s, self.settings.terms.u_x, self.settings.terms.u_r]),
+                 "gravity": float(self.settings.gravity)}  # fmt: skip
+        values = {}
+        for name, snap in self._live.items():
+            p = _prefix(name, self.primary)
+            values.update({p + k: v for k, v in _snapshot_values(snap).items() if k != "t"})
+            values[p + "state"] = self.models[name].get_state()
+        values.update(extra)
+        self.recording.add(values, self._live[self.primary])
+        if self.recording.count == 1 or not self._references:
+            self._references = dict(self._live)
 
-    def _update_warnings(self, snap: Snapshot) -> None:
-        if self.status.level == "error":
+    def _diverge(self, exc: Exception) -> None:
+        self.running = False
+        self._diverged = True
+        self.status = Status("error", f"diverged: {exc}. Paused on the last good state; Reset recovers.")
+
+    def _mark_rtf(self) -> None:
+        now = time.perf_counter()
+        self._rtf_marks.append((now, self.t))
+        while len(self._rtf_marks) > 2 and now - self._rtf_marks[0][0] > 1.0:
+            self._rtf_marks.popleft()
+        (w0, s0), (w1, s1) = self._rtf_marks[0], self._rtf_marks[-1]
+        if w1 - w0 > 0.2:
+            self.achieved_rtf = (s1 - s0) / (w1 - w0)
+
+    def _update_status(self) -> None:
+        if self.status.level == "error" or self.mode != "live":
             return
+        snap = self._live[self.primary]
         from control.kinematics import FINGERS
 
         detached = [FINGERS[j] for j in range(3) if snap.f[j] <= 0.0]
         if detached and snap.t > SETTLE_S:
             self.status = Status("warning", f"t = {snap.t:.3f} s: {', '.join(detached)} lost contact")
         elif self.recording.full:
-            self.status = Status("warning", "export buffer full: the oldest samples are being dropped")
+            self.status = Status("warning", "history full: the oldest samples (beyond 3 minutes) are being dropped")
         elif snap.constraint_residual is not None and snap.constraint_residual > Watchdog.WARN_RESIDUAL:
             self.status = Status("warning", f"constraint residual {snap.constraint_residual:.1e}")
-        elif self.timeline_t0 is not None and self.scenario is not None:
-            self.status = Status("ok", f"scenario '{self.scenario.name}': {snap.t - self.timeline_t0:.2f} s "
+        elif self._timelines is not None:
+            self.status = Status("ok", f"scenario '{self.scenario.name}': {self.t - self._timeline_start:.2f} s "
                                        f"of {self.scenario.duration:g} s")  # fmt: skip
-        elif self.status.level != "ok" or self.status.text in ("running", "paused", "reset"):
+        elif self.status.level != "ok" or self.status.text.startswith(("running", "paused", "reset")):
             self.status = Status("ok", "running" if self.running else "paused")
 
-    def _mark_rtf(self, now: float) -> None:
-        self._rtf_marks.append((now, self.backend.time))
-        while len(self._rtf_marks) > 2 and now - self._rtf_marks[0][0] > 1.0:
-            self._rtf_marks.pop(0)
-        (w0, s0), (w1, s1) = self._rtf_marks[0], self._rtf_marks[-1]
-        self.achieved_rtf = (s1 - s0) / (w1 - w0) if w1 - w0 > 0.2 else self.achieved_rtf
-
-    def _publish(self) -> None:
-        snap = self.last_snapshot
-        if snap is None:
-            return
+    # -- publishing ------------------------------------------------------------------------------
+    def publish(self) -> None:
+        self.view = view = self._make_view()
         for fun in self._publishers:
             try:
-                fun(self, snap)
+                fun(view)
             except Exception as exc:  # a drawing bug must not kill the simulation
                 self.errors.append(f"publisher: {exc!r}")
         self.publish_count += 1
 
-    # -- commands (sim thread) -----------------------------------------------------------------
-    def _apply_timeline(self) -> None:
-        if self.timeline_t0 is None or self.scenario is None:
-            return
-        setpoint = self.scenario.setpoint_at(self.backend.time - self.timeline_t0)
-        if setpoint is not None and setpoint is not self._active_setpoint:
-            self._active_setpoint = setpoint
-            self._set_target(setpoint.targets(*self.backend.grasp_frame), "timeline")
-        if self.backend.time - self.timeline_t0 >= self.scenario.duration:
-            self.timeline_t0 = None
-            self.status = Status("ok", f"scenario '{self.scenario.name}' finished; holding its last target")
+    def _make_view(self) -> LoopView:
+        if self._shown is not None:
+            row = self.recording.row(self._shown)
+            shown_t = float(row["t"])
+            snapshots = {name: snapshot_from_row(row, _prefix(name, self.primary)) for name in self.models}
+            settings = self._shown_settings
+        else:
+            shown_t, snapshots, settings = self.t, self._live, self.settings
+        held = len(self.recording)
+        first = self.recording.row(0)["t"] if held else 0.0
+        last = self.recording.row(-1)["t"] if held else 0.0
+        return LoopView(
+            t=self.t, shown_t=shown_t, mode=self.mode, running=self.running, speed=self.speed,
+            rtf=self.achieved_rtf if self.running else 0.0, status=self.status, snapshots=dict(snapshots),
+            references=dict(self._references), settings=settings, grasp_frame=self.backend.grasp_frame,
+            scenario=self.scenario, timeline_elapsed=None if self._timeline_start is None
+            else self.t - self._timeline_start, history=(float(first), float(last)), branches=tuple(self.branches),
+            target_version=self.target_version, target_source=self.target_source,
+        )  # fmt: skip
 
-    def _set_target(self, targets: Targets, source: str) -> None:
-        self.backend.set_targets(targets)
-        self.applied_targets.append((time.monotonic(), targets.x_d))
+    # -- settings ---------------------------------------------------------------------------------
+    @property
+    def settings(self) -> Settings:
+        b = self.backend
+        return Settings(b.targets, b.gains, b.terms, b.gravity_on)
+
+    def _each(self, method: str, *args) -> None:
+        for backend in self.models.values():
+            getattr(backend, method)(*args)
+
+    def _targets_changed(self, source: str) -> None:
         self.target_version += 1
         self.target_source = source
 
+    def _set_target(self, targets: Targets, source: str) -> None:
+        self._each("set_targets", targets)
+        self.applied_targets.append((time.monotonic(), targets.x_d))
+        self._targets_changed(source)
+
+    def _after_reset(self) -> None:
+        self._units = 0
+        self._timelines = None
+        self._timeline_start = None
+        self.recording.clear()
+        self._references = {}
+        self.branches = []
+        self._diverged = False
+        self._targets_changed("reset")
+        self._live = {name: b.checked_snapshot() for name, b in self.models.items()}
+        self._record()
+
+    # -- commands (simulation thread) ----------------------------------------------------------------
     def _drain(self) -> bool:
-        """Apply queued commands; True when the real-time anchors must restart."""
+        """Apply queued commands; True when the real-time anchor must restart."""
         restart = False
-        with self._target_lock:
+        with self._slot_lock:
             pending, self._target_slot = self._target_slot, None
-            source = self._target_source_pending
         if pending is not None:
-            self._set_target(pending, source)
+            restart |= self._apply_command(pending)
         while True:
             try:
-                name, value = self._commands.get_nowait()
+                command = self._commands.get_nowait()
             except queue.Empty:
                 return restart
-            try:
-                restart |= self._execute(name, value)
-            except BlindgraspError as exc:
-                self.status = Status("warning", str(exc))
+            restart |= self._apply_command(command)
 
-    def _execute(self, name: str, value) -> bool:
-        b = self.backend
-        if name == "pause":
-            self.running = False
-            self.status = Status("ok", "paused")
-        elif name == "play":
-            if self.status.level == "error":
-                self.status = Status("error", self.status.text)
-                return False
-            self.running = True
-            self.status = Status("ok", "running")
-            return True
-        elif name == "step":
-            self.running = False
-            self._advance(SAMPLE_DT if value is None else float(value))
-        elif name == "reset":
-            self.timeline_t0 = None
-            b.reset(self.scenario.keyframe if self.scenario else "paper")
-            self.recording.clear()
-            self._last_sample_t = -math.inf
-            self._set_target(b.targets, "reset")
-            self.status = Status("ok", "reset")
-            self._take_sample(force=True)
-            return True
-        elif name == "speed":
-            self.speed = float(np.clip(value, 0.01, MAX_SPEED))
-            return True
-        elif name == "gains":
-            b.set_gains(value)
-        elif name == "terms":
-            b.set_terms(value)
-        elif name == "gravity":
-            b.set_gravity(bool(value))
-        elif name == "snap_target":
-            snap = b.snapshot()
-            self._set_target(Targets(snap.x_m, snap.r_virtual), "snap")
-        elif name == "timeline":
-            if self.scenario is None:
-                raise BlindgraspError("no scenario loaded")
-            self._execute("reset", None)
-            self.timeline_t0 = b.time
-            self._active_setpoint = None
-            self.running = True
-            self.status = Status("ok", f"running scenario '{self.scenario.name}'")
-            return True
-        elif name == "scenario":
-            self.scenario = value
-            b.apply_scenario(value)
-            self._execute("reset", None)
-        else:
-            raise BlindgraspError(f"unknown command {name!r}")
+    def _apply_command(self, command) -> bool:
+        try:
+            return bool(self._apply(command))
+        except BlindgraspError as exc:
+            self.status = Status("warning", str(exc))
+            return False
+
+    @functools.singledispatchmethod
+    def _apply(self, command) -> bool:
+        raise BlindgraspError(f"unknown command {command!r}")
+
+    @_apply.register
+    def _(self, command: cmd.Pause) -> bool:
+        if self.mode != "live":
+            self._go_live(play=False)
+        self.running = False
+        self.status = Status("ok", "paused")
         return False
+
+    @_apply.register
+    def _(self, command: cmd.Play) -> bool:
+        if self._diverged:
+            self.status = Status("error", self.status.text)
+            return False
+        if self.mode != "live":
+            self._go_live(play=True)
+        self.running = True
+        self.status = Status("ok", "running")
+        return True
+
+    @_apply.register
+    def _(self, command: cmd.Step) -> bool:
+        if self._diverged:
+            return False
+        if self.mode != "live":
+            self._go_live(play=False)
+        self.running = False
+        units = max(1, round(command.seconds / GRID_DT))
+        while units > 0 and not self._diverged:
+            before = self._units
+            self._advance(units)
+            units -= self._units - before
+        self.publish()
+        return False
+
+    @_apply.register
+    def _(self, command: cmd.Reset) -> bool:
+        restored = ""
+        if self._diverged and self.scenario is not None and self.settings.gains != self.scenario.gains:
+            changed = [k for k in GAIN_SIZES if not np.array_equal(getattr(self.settings.gains, k),
+                                                                   getattr(self.scenario.gains, k))]  # fmt: skip
+            self._each("set_gains", self.scenario.gains)
+            restored = f"; the scenario's gains are back ({', '.join(changed)})"
+        self.mode, self._shown, self._replay, self._edits = "live", None, None, {}
+        self._each("reset", self.scenario.keyframe if self.scenario else "paper")
+        self._after_reset()
+        self.running = command.play
+        self.status = Status("ok", "reset" + restored)
+        return True
+
+    @_apply.register
+    def _(self, command: cmd.SetSpeed) -> bool:
+        self.speed = command.speed
+        return True
+
+    @_apply.register
+    def _(self, command: cmd.SetGain) -> bool:
+        self._change("gains", lambda s: s.gains.replace(**{command.name: command.value}))
+        return False
+
+    @_apply.register
+    def _(self, command: cmd.SetGains) -> bool:
+        self._change("gains", lambda s: command.gains)
+        return False
+
+    @_apply.register
+    def _(self, command: cmd.SetTerm) -> bool:
+        self._change("terms", lambda s: dataclasses.replace(s.terms, **{command.name: command.on}))
+        return False
+
+    @_apply.register
+    def _(self, command: cmd.SetGravity) -> bool:
+        self._change("gravity", lambda s: bool(command.on))
+        return False
+
+    @_apply.register
+    def _(self, command: cmd.SetTarget) -> bool:
+        if command.by_hand and self._timelines is not None and self.mode == "live":
+            self._timelines = None
+            self._timeline_start = None
+            self.status = Status("ok", "timeline stopped: target set by hand")
+        self._change("targets", lambda s: command.targets, source=command.source)
+        return False
+
+    @_apply.register
+    def _(self, command: cmd.SnapTarget) -> bool:
+        snap = self._shown_snapshot()
+        return self._apply(cmd.SetTarget(Targets(snap.x_m, snap.r_virtual), "snap"))
+
+    @_apply.register
+    def _(self, command: cmd.HomeTarget) -> bool:
+        return self._apply(cmd.SetTarget(Targets(*self.backend.grasp_frame), "home"))
+
+    @_apply.register
+    def _(self, command: cmd.RunTimeline) -> bool:
+        if self.scenario is None:
+            raise BlindgraspError("no scenario loaded")
+        self._apply(cmd.Reset())
+        self._start_timeline(0.0)
+        self.running = True
+        self.status = Status("ok", f"running scenario '{self.scenario.name}'")
+        return True
+
+    @_apply.register
+    def _(self, command: cmd.LoadScenario) -> bool:
+        self.scenario = command.scenario
+        for backend in self.models.values():
+            backend.apply_scenario(command.scenario)
+        self._apply(cmd.Reset())
+        return True
+
+    @_apply.register
+    def _(self, command: cmd.Scrub) -> bool:
+        self._show(self.recording.search("t", command.t + 1e-9))
+        return False
+
+    @_apply.register
+    def _(self, command: cmd.Back) -> bool:
+        shown = self._shown_snapshot().t if self._shown is not None else self.t
+        return self._apply(cmd.Scrub(shown - command.seconds))
+
+    @_apply.register
+    def _(self, command: cmd.Replay) -> bool:
+        if not len(self.recording):
+            return False
+        start = max(float(self.recording.row(0)["t"]), self.t - command.seconds)
+        self._show(self.recording.search("t", start + 1e-9))
+        self.mode = "replay"
+        self._replay = (start, time.perf_counter(), command.speed)
+        self.status = Status("ok", f"replaying from t = {start:.2f} s at {command.speed:g}x")
+        return False
+
+    @_apply.register
+    def _(self, command: cmd.Live) -> bool:
+        if self.mode != "live":
+            self._go_live(play=self._was_running)
+        return True
+
+    @_apply.register
+    def _(self, command: cmd.ResumeFromHere) -> bool:
+        if self._shown is None:
+            return self._apply(cmd.Play())
+        index = self._shown
+        row = self.recording.row(index)
+        settings = self._shown_settings
+        for name, backend in self.models.items():
+            backend.set_gains(settings.gains)
+            backend.set_terms(settings.terms)
+            backend.set_gravity(settings.gravity)
+            backend.set_targets(settings.targets)
+            backend.set_state(row[_prefix(name, self.primary) + "state"])
+        t = float(row["t"])
+        self._units = round(t / GRID_DT)
+        start = float(row["timeline_start"])
+        self._timelines, self._timeline_start = None, None
+        if math.isfinite(start) and not self._edits.get("by_hand_target"):
+            self._start_timeline(start, resume=True)
+        self.recording.truncate(index + 1)
+        self.branches = [b for b in self.branches if b < t] + [t]
+        self._live = {name: snapshot_from_row(row, _prefix(name, self.primary)) for name in self.models}
+        self.mode, self._shown, self._replay, self._edits = "live", None, None, {}
+        self._diverged = False
+        self.running = True
+        self._targets_changed("branch")
+        self.status = Status("ok", f"branch from t = {t:.2f} s (the later history is discarded)")
+        return True
+
+    # -- helpers of the commands -------------------------------------------------------------------------
+    def _change(self, what: str, new, source: str = "gui") -> None:
+        """Change one of the settings: in the live models now, and, while rewound, in what a
+        branch from the instant shown will run with."""
+        value = new(self.settings)
+        {"gains": lambda: self._each("set_gains", value), "terms": lambda: self._each("set_terms", value),
+         "gravity": lambda: self._each("set_gravity", value),
+         "targets": lambda: self._set_target(value, source)}[what]()  # fmt: skip
+        if self.mode != "live":
+            shown_value = new(self._shown_settings)
+            self._edits[what] = shown_value
+            if what == "targets" and source in ("gizmo", "gui", "snap", "home", "clamped"):
+                self._edits["by_hand_target"] = True
+            self._shown_settings = dataclasses.replace(self._shown_settings, **{what: shown_value})
+            self._targets_changed(source) if what == "targets" else None
+
+    def _start_timeline(self, start_t: float, resume: bool = False) -> None:
+        """The scenario's timeline from start_t; resume: pick up a run recorded earlier, whose
+        set-points due so far were applied then (and are in the restored settings)."""
+        self._timeline_start = start_t
+        self._timelines = {name: Timeline(self.scenario, b.grasp_frame, b.dt, round(start_t / b.dt))
+                           for name, b in self.models.items()}  # fmt: skip
+        for name, backend in self.models.items():
+            if resume:
+                self._timelines[name].skip_until(backend.steps)
+            elif self._timelines[name].apply(backend) is not None:
+                self._targets_changed("timeline")
+
+    def _show(self, index: int) -> None:
+        """Draw recorded row `index` (pausing the live models)."""
+        if self.mode == "live":
+            self._was_running = self.running
+        self.running = False
+        self.mode = "scrub"
+        self._replay = None
+        self._shown = index
+        recorded = _unpack_settings(self.recording.row(index))
+        self._shown_settings = dataclasses.replace(
+            recorded, **{k: v for k, v in self._edits.items() if k in ("targets", "gains", "terms", "gravity")}
+        )
+        self._targets_changed("history")
+        self.status = Status("ok", f"showing t = {self.recording.row(index)['t']:.2f} s of the history "
+                                   "(Live returns, Resume from here branches)")  # fmt: skip
+
+    def _shown_snapshot(self) -> Snapshot:
+        if self._shown is None:
+            return self._live[self.primary]
+        return snapshot_from_row(self.recording.row(self._shown), "")
+
+    def _go_live(self, play: bool) -> None:
+        self.mode, self._shown, self._replay = "live", None, None
+        self._edits = {}
+        self._targets_changed("live")
+        self.running = play and not self._diverged
+        self.status = Status("ok", "running" if self.running else "paused")
+
+    def _advance_replay(self) -> None:
+        start, wall0, speed = self._replay
+        t = start + (time.perf_counter() - wall0) * speed
+        last = float(self.recording.row(-1)["t"])
+        if t >= last:
+            self._go_live(play=False)
+            self.status = Status("ok", "replay finished: paused at the present")
+            return
+        index = self.recording.search("t", t + 1e-9)
+        if index != self._shown:
+            self._shown = index
+            self._shown_settings = _unpack_settings(self.recording.row(index))
+
+
+def _snapshot_values(snap: Snapshot) -> dict:
+    out = {}
+    for name in SNAPSHOT_COLUMNS:
+        value = getattr(snap, name)
+        out[name] = np.nan if value is None else value
+    return out

@@ -1,9 +1,14 @@
 """The 3-D scene: hand, fingertips, object, the true and the virtual frame, contacts, the target.
 
 Scene node names other tools rely on: /object_frame (the true object frame x, R),
-/virtual_frame (x_M, R~), /target (the transform gizmo for x_d and R~_d).
+/virtual_frame (x_M, R~), /target (the transform gizmo for x_d and R~_d); a second model drawn
+as a ghost has the same nodes under its prefix (/paper/object_frame, /paper/virtual_frame, ...).
 The gizmo's orientation is the rotation Q of R~_d = Q . R~(0): at Q = I the target is the
 grasp-time frame, and turning the gizmo about a world axis turns R~_d about that axis.
+
+Everything is server-scoped (every viewer sees the same scene) except the gizmo: each viewer
+gets its own /target (disabled for a spectator), so that a pose the app refuses never reaches
+the other viewers, and the app alone decides what every gizmo shows.
 """
 
 from __future__ import annotations
@@ -21,63 +26,73 @@ DETACHED_COLOR = (255, 0, 255)
 TERM_COLORS = np.array([[40, 190, 90], [40, 120, 255], [240, 60, 40]], dtype=np.uint8)  # F_s, F_x, F_r
 FORCE_SCALE = 0.02  # m of arrow per N
 OBJECT_SIZE = (0.035, 0.020, 0.035)
+GIZMO_SCALE = 0.028  # m
+
+
+def gizmo_pose(targets: Targets, r_virtual0: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(position, wxyz) of the gizmo that stands for these targets: x_d and Q = R~_d R~(0)^T."""
+    return np.asarray(targets.x_d, dtype=float), matrix_to_quat(targets.r_d @ r_virtual0.T)
+
+
+def targets_from_gizmo(position, wxyz, r_virtual0: np.ndarray) -> Targets:
+    """x_d and R~_d = Q . R~(0) from a gizmo pose (ConfigError if not finite or not a rotation)."""
+    q = quat_to_matrix(np.asarray(wxyz, dtype=float))
+    return Targets(np.asarray(position, dtype=float), q @ r_virtual0)
 
 
 class HandScene:
-    """Creates the scene nodes once; `update` moves them to a snapshot (call inside atomic())."""
+    """Creates the nodes of one model once; `update` moves them to a snapshot (inside atomic()).
 
-    def __init__(self, server: viser.ViserServer, kinematics: HandKinematics, grasp_frame) -> None:
+    prefix: "" for the primary model, "/paper" for a ghost drawn beside it (translucent).
+    target_frame: also draw the target as a plain frame /target (the HTML replay has no gizmo).
+    """
+
+    def __init__(self, server: viser.ViserServer, kinematics: HandKinematics, grasp_frame, prefix: str = "",
+                 ghost: bool = False, target_frame: bool = False) -> None:  # fmt: skip
         self.server = server
         self.kinematics = kinematics
-        # The three flexion joints of each finger (the links start there).
-        self.link_joints = [list(range(sl.stop - 3, sl.stop)) for sl in FINGER_SLICES]
+        self.link_joints = [list(range(sl.stop - 3, sl.stop)) for sl in FINGER_SLICES]  # the three flexion joints
         self.r_virtual0 = grasp_frame[1]
         scene = server.scene
-        scene.set_up_direction("+z")
-        server.initial_camera.position = (0.10, -0.085, 0.145)
-        server.initial_camera.look_at = (0.01, 0.022, 0.075)
-        server.initial_camera.up = (0.0, 0.0, 1.0)
-        scene.add_grid("/palm", width=0.16, height=0.16, plane="xy", cell_size=0.01, section_size=0.05,
-                       position=(0.01, 0.02, 0.0))  # fmt: skip
-        self.links = scene.add_line_segments("/hand/links", np.zeros((9, 2, 3)), (140, 150, 175), thickness=0.006)
+        p = prefix
+        alpha = 0.35 if ghost else 1.0
+        if not prefix:
+            scene.set_up_direction("+z")
+            scene.add_grid("/palm", width=0.16, height=0.16, plane="xy", cell_size=0.01, section_size=0.05,
+                           position=(0.01, 0.02, 0.0))  # fmt: skip
+        link_color = (200, 150, 90) if ghost else (140, 150, 175)
+        self.links = scene.add_line_segments(f"{p}/hand/links", np.zeros((9, 2, 3)), link_color,
+                                             thickness=0.003 if ghost else 0.006)  # fmt: skip
         self.tips = [
-            scene.add_icosphere(f"/hand/tip_{j}", radius=0.010, color=tuple(FINGER_COLORS[j]), opacity=0.55)
+            scene.add_icosphere(f"{p}/hand/tip_{j}", radius=0.010, color=tuple(FINGER_COLORS[j]), opacity=0.55 * alpha)
             for j in range(3)
         ]
-        self.object = scene.add_box("/object", color=(90, 160, 240), dimensions=OBJECT_SIZE, opacity=0.45)
-        self.object_frame = scene.add_frame("/object_frame", axes_length=0.03, axes_radius=0.0014,
+        self.object = scene.add_box(f"{p}/object", color=(240, 170, 80) if ghost else (90, 160, 240),
+                                    dimensions=OBJECT_SIZE, opacity=0.25 if ghost else 0.45)  # fmt: skip
+        self.object_frame = scene.add_frame(f"{p}/object_frame", axes_length=0.03, axes_radius=0.0014,
                                             origin_color=(20, 20, 20))  # fmt: skip
-        scene.add_label("/object_frame/label", "true", position=(0.0, 0.0, 0.034))
-        self.virtual_frame = scene.add_frame("/virtual_frame", axes_length=0.04, axes_radius=0.0006,
+        scene.add_label(f"{p}/object_frame/label", "true (paper)" if ghost else "true", position=(0.0, 0.0, 0.034))
+        self.virtual_frame = scene.add_frame(f"{p}/virtual_frame", axes_length=0.04, axes_radius=0.0006,
                                              origin_radius=0.0025, origin_color=(255, 0, 255))  # fmt: skip
-        scene.add_label("/virtual_frame/label", "virtual", position=(0.0, 0.0, -0.044))
-        self.triangle = scene.add_line_segments("/virtual_frame_triangle", np.zeros((3, 2, 3)), (255, 0, 255),
+        scene.add_label(f"{p}/virtual_frame/label", "virtual (paper)" if ghost else "virtual",
+                        position=(0.0, 0.0, -0.044))  # fmt: skip
+        self.triangle = scene.add_line_segments(f"{p}/virtual_frame_triangle", np.zeros((3, 2, 3)), (255, 0, 255),
                                                 thickness=0.0008)  # fmt: skip
-        self.contacts = scene.add_arrows("/contacts", np.zeros((3, 2, 3)), FINGER_COLORS, shaft_radius=0.0009,
+        self.contacts = scene.add_arrows(f"{p}/contacts", np.zeros((3, 2, 3)), FINGER_COLORS, shaft_radius=0.0009,
                                          head_radius=0.002, head_length=0.004)  # fmt: skip
-        self.term_forces = scene.add_arrows("/term_forces", np.zeros((9, 2, 3)), np.repeat(TERM_COLORS, 3, axis=0),
-                                            shaft_radius=0.0006, head_radius=0.0014, head_length=0.003,
-                                            visible=False)  # fmt: skip
-        self.target = scene.add_transform_controls("/target", scale=0.028, line_width=2.0, depth_test=False)
-        self.ghost = scene.add_frame("/target/ghost", axes_length=0.04, axes_radius=0.0004, origin_radius=0.0012,
-                                     origin_color=(255, 200, 0), wxyz=matrix_to_quat(self.r_virtual0))  # fmt: skip
-        self.traces = scene.add_line_segments("/traces", np.zeros((1, 2, 3)), (120, 120, 120), thickness=0.0005,
+        self.term_forces = scene.add_arrows(f"{p}/term_forces", np.zeros((9, 2, 3)),
+                                            np.repeat(TERM_COLORS, 3, axis=0), shaft_radius=0.0006,
+                                            head_radius=0.0014, head_length=0.003, visible=False)  # fmt: skip
+        self.traces = scene.add_line_segments(f"{p}/traces", np.zeros((1, 2, 3)), (120, 120, 120), thickness=0.0005,
                                               visible=False)  # fmt: skip
+        self.target = None
+        if target_frame:
+            self.target = scene.add_frame(f"{p}/target", axes_length=0.01, axes_radius=0.0005, origin_radius=0.001,
+                                          origin_color=(255, 200, 0))  # fmt: skip
+            scene.add_frame(f"{p}/target/ghost", axes_length=0.04, axes_radius=0.0004, origin_radius=0.0012,
+                            origin_color=(255, 200, 0), wxyz=matrix_to_quat(self.r_virtual0))  # fmt: skip
 
-    def set_grasp_frame(self, grasp_frame) -> None:
-        self.r_virtual0 = grasp_frame[1]
-        self.ghost.wxyz = matrix_to_quat(self.r_virtual0)
-
-    def targets_from_gizmo(self, position, wxyz) -> Targets:
-        """x_d and R~_d = Q . R~(0) from a gizmo pose (raises ConfigError if not finite)."""
-        q = quat_to_matrix(np.asarray(wxyz, dtype=float))
-        return Targets(np.asarray(position, dtype=float), q @ self.r_virtual0)
-
-    def set_target(self, targets: Targets) -> None:
-        self.target.position = targets.x_d
-        self.target.wxyz = matrix_to_quat(targets.r_d @ self.r_virtual0.T)
-
-    def update(self, snap: Snapshot, show_forces: bool, traces: np.ndarray | None = None) -> None:
+    def update(self, snap: Snapshot, show_forces: bool = False, traces: np.ndarray | None = None) -> None:
         origins = self.kinematics.joint_origins(snap.q)
         segments = np.empty((9, 2, 3))
         for j, joints in enumerate(self.link_joints):
@@ -107,4 +122,32 @@ class HandScene:
         self.term_forces.visible = show_forces
         if traces is not None and len(traces) > 1:
             self.traces.points = traces
-            self.traces.visible = True
+        self.traces.visible = traces is not None and len(traces) > 1
+        if self.target is not None:
+            self.target.position, self.target.wxyz = gizmo_pose(Targets(snap.x_d, snap.r_d), self.r_virtual0)
+
+
+def add_target_gizmo(client: viser.ClientHandle, r_virtual0: np.ndarray, targets: Targets,
+                     enabled: bool) -> viser.TransformControlsHandle:  # fmt: skip
+    """One viewer's /target gizmo and its ghost frame /target/ghost (R~_d drawn at x_d)."""
+    position, wxyz = gizmo_pose(targets, r_virtual0)
+    gizmo = client.scene.add_transform_controls(
+        "/target", scale=GIZMO_SCALE, line_width=2.0, depth_test=False, position=position, wxyz=wxyz,
+        disable_axes=not enabled, disable_sliders=not enabled, disable_rotations=not enabled,
+        opacity=1.0 if enabled else 0.35,
+    )  # fmt: skip
+    client.scene.add_frame("/target/ghost", axes_length=0.04, axes_radius=0.0004, origin_radius=0.0012,
+                           origin_color=(255, 200, 0), wxyz=matrix_to_quat(r_virtual0))  # fmt: skip
+    return gizmo
+
+
+def traces_of(recording, until_t: float | None = None) -> np.ndarray | None:
+    """Line segments of x and x_M over the last 10 s of the recording (up to until_t)."""
+    w = recording.data(-1000, names=("t", "x", "x_m"))
+    if until_t is not None:
+        keep = w["t"] <= until_t + 1e-9
+        w = {k: v[keep] for k, v in w.items()}
+    if len(w["t"]) < 10:
+        return None
+    x, x_m = w["x"][::5], w["x_m"][::5]
+    return np.concatenate([np.stack([x[:-1], x[1:]], axis=1), np.stack([x_m[:-1], x_m[1:]], axis=1)])

@@ -1,23 +1,32 @@
-"""`blindgrasp serve`: the viser server, the simulation thread, the scene and the panel."""
+"""`blindgrasp serve`: the viser server, the simulation thread, the scene, one panel per viewer."""
 
 from __future__ import annotations
 
+import asyncio
+import contextlib
 import socket
 import sys
+import threading
 import time
-from dataclasses import dataclass
+from pathlib import Path
 
-import numpy as np
 import viser
 
-from app.loop import SimLoop
-from app.panel import Panel
-from app.scene import HandScene
+from app import commands as cmd
+from app.access import LOCAL_HOSTS, MAX_VIEWERS_DEFAULT, Access
+from app.export import Exporter, export_arrays, export_names, write_csv_file, write_npz
+from app.loop import SAMPLE_DT, LoopView, SimLoop, Status
+from app.panel import Panel, Shared
+from app.panel.plots import PLOT_HZ, plot_data
+from app.panel.readouts import mismatch_markdown, status_markdown
+from app.replay import frames_every, replay_html
+from app.scene import HandScene, traces_of
 from control.errors import BlindgraspError
 from sim.backend import Backend
+from sim.recording import snapshot_from_row
 from sim.scenario import Scenario
 
-LOCAL_HOSTS = {"127.0.0.1", "localhost", "::1"}
+READOUT_HZ = 5.0
 
 
 class PortInUse(BlindgraspError, OSError):
@@ -25,9 +34,13 @@ class PortInUse(BlindgraspError, OSError):
 
 
 def check_port_free(host: str, port: int) -> None:
-    """Raise PortInUse when host:port cannot be bound (viser would silently take the next one)."""
+    """Raise PortInUse when host:port cannot be bound (viser would silently take the next one).
+
+    SO_REUSEADDR, as the server itself binds: a socket of a server stopped a moment ago lingers
+    in TIME-WAIT for about a minute, and without it every restart on the same port would fail."""
     family = socket.AF_INET6 if ":" in host else socket.AF_INET
     with socket.socket(family, socket.SOCK_STREAM) as sock:
+        sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
         try:
             sock.bind((host, port))
         except OSError as exc:
@@ -36,12 +49,29 @@ def check_port_free(host: str, port: int) -> None:
             ) from None
 
 
-@dataclass
 class App:
-    server: viser.ViserServer
-    loop: SimLoop
-    scene: HandScene
-    panel: Panel
+    """The running web app: server, simulation loop, shared scene, viewers' panels."""
+
+    def __init__(self, server: viser.ViserServer, loop: SimLoop, access: Access, start_on_first_viewer: bool) -> None:
+        self.server, self.loop, self.access = server, loop, access
+        self.exporter = Exporter()
+        self.display = {"forces": False, "traces": False}
+        self.panels: dict[int, Panel] = {}
+        self._panels_lock = threading.Lock()
+        self._start_on_first_viewer = start_on_first_viewer
+        self._last_readout = self._last_plot = -1e9
+        primary = loop.primary
+        kinematics = loop.backend.controller.kinematics
+        self.kinematics = kinematics
+        self.scenes = {name: HandScene(server, kinematics, loop.models[name].grasp_frame,
+                                       prefix="" if name == primary else f"/{name}", ghost=name != primary)
+                       for name in loop.models}  # fmt: skip
+        server.initial_camera.position = (0.10, -0.085, 0.145)
+        server.initial_camera.look_at = (0.01, 0.022, 0.075)
+        server.initial_camera.up = (0.0, 0.0, 1.0)
+        server.on_client_connect(self._connect)
+        server.on_client_disconnect(self._disconnect)
+        loop.add_publisher(self._publish)
 
     @property
     def url(self) -> str:
@@ -51,63 +81,152 @@ class App:
 
     def stop(self) -> None:
         self.loop.stop()
-        self.server.stop()
+        with contextlib.redirect_stdout(sys.stderr):
+            self.server.stop()
+
+    # -- viewers ----------------------------------------------------------------------------------
+    def _connect(self, client: viser.ClientHandle) -> None:
+        if not self.access.admit(client.client_id):
+            client.add_notification("blindgrasp", f"the session is full ({self.access.max_viewers} viewers)",
+                                    color="red")  # fmt: skip
+            self.disconnect(client, "full")
+            return
+        panel = Panel(self, client)
+        with self._panels_lock:
+            self.panels[client.client_id] = panel
+            first = len(self.panels) == 1
+        if first and self._start_on_first_viewer:
+            self._start_on_first_viewer = False
+            if self.loop.scenario is not None:
+                self.loop.submit(cmd.RunTimeline())  # the demo plays to someone
+            else:
+                self.loop.submit(cmd.Play())
+
+    def _disconnect(self, client: viser.ClientHandle) -> None:
+        with self._panels_lock:
+            self.panels.pop(client.client_id, None)
+        self.access.forget(client.client_id)
+
+    def disconnect(self, client: viser.ClientHandle, reason: str) -> None:
+        """Close one viewer's connection (a flood, a full session)."""
+        ws = self.server._websock_server
+        connection = ws._live_connections.get(client.client_id)
+        loop = ws._background_event_loop
+        if connection is not None and loop is not None:
+            asyncio.run_coroutine_threadsafe(connection.close(1008, reason), loop)
+
+    # -- publishing (the simulation thread) -----------------------------------------------------------
+    def _publish(self, view: LoopView) -> None:
+        now = time.perf_counter()
+        readout_due = now - self._last_readout >= 1.0 / READOUT_HZ
+        with self._panels_lock:
+            panels = list(self.panels.values())
+        plots_due = now - self._last_plot >= 1.0 / PLOT_HZ and any(p.folders and _wants_plots(p) for p in panels)
+        if readout_due:
+            self._last_readout = now
+        if plots_due:
+            self._last_plot = now
+        shared = Shared(view, status_markdown(view), mismatch_markdown(view) if readout_due else "",
+                        plot_data(view, self.loop.recording) if plots_due else None, readout_due)  # fmt: skip
+        traces = traces_of(self.loop.recording, view.shown_t) if self.display["traces"] else None
+        with self.server.atomic():
+            for name, scene in self.scenes.items():
+                scene.update(view.snapshots[name], self.display["forces"], traces if name == view.primary else None)
+        self.server.flush()
+        for panel in panels:
+            panel.update(shared)
+
+    # -- exports ---------------------------------------------------------------------------------------
+    def start_export(self, client: viser.ClientHandle, kind: str, filename: str) -> str | None:
+        """Start streaming an export to one viewer; the reason when it is refused."""
+        recording = self.loop.recording
+        if len(recording) < 2:
+            return "nothing recorded yet"
+        names = export_names(self.loop.models, self.loop.primary)
+        file_names = [k.replace(":", "_") for k in names]
+        if kind == "html":
+            build = self._build_replay
+        elif kind == "npz":
+
+            def build(path: Path) -> None:
+                write_npz(path, export_arrays(recording, names))
+        else:
+
+            def build(path: Path) -> None:
+                write_csv_file(path, export_arrays(recording, names), file_names)
+
+        def done(error: str | None) -> None:
+            if error:
+                client.add_notification("blindgrasp", f"the export failed: {error}", color="red")
+
+        if not self.exporter.start(client, filename, build, done):
+            return "your previous download is still being sent: one at a time"
+        client.add_notification("blindgrasp", f"preparing {filename} ...", auto_close_seconds=3.0)
+        return None
+
+    def _build_replay(self, path: Path) -> None:
+        recording = self.loop.recording
+        rows = recording.data()
+        n = len(rows["t"])
+        frames = [{name: snapshot_from_row({k: v[i] for k, v in rows.items()},
+                                           "" if name == self.loop.primary else f"{name}:")
+                   for name in self.loop.models} for i in frames_every(range(n), SAMPLE_DT)]  # fmt: skip
+        path.write_text(replay_html(frames, self.kinematics, self.loop.backend.grasp_frame))
 
 
-def build_app(backend: Backend, scenario: Scenario | None, host: str = "127.0.0.1", port: int | None = 8080,
-              explicit_port: bool = False, verbose: bool = False, publish_hz: float = 50.0) -> App:  # fmt: skip
-    """Start the server (not yet the simulation: call app.loop.start())."""
+def _wants_plots(panel: Panel) -> bool:
+    from app.panel.plots import PlotsFolder
+
+    return any(isinstance(f, PlotsFolder) and f.live.value for f in panel.folders)
+
+
+def build_app(models: dict[str, Backend] | Backend, scenario: Scenario | None, host: str = "127.0.0.1",
+              port: int | None = 8080, explicit_port: bool = False, verbose: bool = False, publish_hz: float = 50.0,
+              start_on_first_viewer: bool = False, presenter_key: str | None = None, open_access: bool = False,
+              max_viewers: int = MAX_VIEWERS_DEFAULT) -> App:  # fmt: skip
+    """Start the server (not yet the simulation thread: call app.loop.start()).
+
+    start_on_first_viewer: hold the simulation at its initial posture until someone opens the
+    page, then run the scenario's timeline from its start (later viewers join what runs)."""
     if explicit_port and port:
         check_port_free(host, port)
-    server = viser.ViserServer(host=host, port=port if port is not None else 8080, label="blindgrasp",
-                               verbose=verbose)  # fmt: skip
+    with contextlib.redirect_stdout(sys.stderr):
+        server = viser.ViserServer(host=host, port=port if port is not None else 8080, label="blindgrasp",
+                                   verbose=verbose)  # fmt: skip
     if explicit_port and port and server.get_port() != port:
         server.stop()
         raise PortInUse(f"port {port} on {host} is already in use; try another, e.g. --port {port + 1}")
-    loop = SimLoop(backend, scenario, publish_hz=publish_hz)
-    scene = HandScene(server, backend.controller.kinematics, backend.grasp_frame)
-    panel = Panel(server, loop, scene)
-    scene.set_target(backend.targets)
-
-    def publish(loop: SimLoop, snap) -> None:
-        traces = _traces(loop) if panel.show_traces else None
-        with server.atomic():
-            if loop.target_source == "reset":
-                scene.set_grasp_frame(backend.grasp_frame)
-            scene.update(snap, panel.show_forces, traces)
-            panel.update(time.perf_counter())
-        server.flush()
-
-    loop.add_publisher(publish)
-    return App(server, loop, scene, panel)
+    loop = SimLoop(models, scenario, publish_hz=publish_hz, running=not start_on_first_viewer)
+    if start_on_first_viewer:
+        loop.status = Status("ok", "waiting for the first viewer")
+        loop.view = loop._make_view()
+    access = Access(host, presenter_key=presenter_key, open_access=open_access, max_viewers=max_viewers)
+    return App(server, loop, access, start_on_first_viewer)
 
 
-def _traces(loop: SimLoop) -> np.ndarray:
-    w = loop.recording.data(-1000, names=("t", "x", "x_m"))
-    if len(w["t"]) < 10:
-        return np.zeros((1, 2, 3))
-    x, x_m = w["x"][::5], w["x_m"][::5]
-    return np.concatenate([np.stack([x[:-1], x[1:]], axis=1), np.stack([x_m[:-1], x_m[1:]], axis=1)])
-
-
-def host_warning(host: str) -> str | None:
-    """The warning printed for any address other than this machine's loopback."""
+def host_warning(host: str, access: Access | None = None) -> str | None:
+    """What is printed for an address other than this machine's loopback."""
     if host in LOCAL_HOSTS:
         return None
+    if access is not None and not access.everyone_steers:
+        return (f"listening on {host}: viewers there watch; only a presenter steers. Presenter key: "
+                f"{access.presenter_key}  (enter it in the page's Presenter folder)")  # fmt: skip
     return (f"warning: listening on {host}: the page has no authentication; anyone who can reach "
             "this address can steer the simulation and change its gains")  # fmt: skip
 
 
-def serve(backend: Backend, scenario: Scenario | None, host: str, port: int | None, explicit_port: bool) -> int:
-    warning = host_warning(host)
-    if warning:
-        print(warning, file=sys.stderr)
-    app = build_app(backend, scenario, host, port, explicit_port)
-    if scenario is not None:
-        app.loop.request("timeline")  # open on the scenario running, from its initial posture
+def serve(models, scenario: Scenario | None, host: str, port: int | None, explicit_port: bool,
+          presenter_key: str | None = None, open_access: bool = False,
+          max_viewers: int = MAX_VIEWERS_DEFAULT) -> int:  # fmt: skip
+    app = build_app(models, scenario, host, port, explicit_port, start_on_first_viewer=True,
+                    presenter_key=presenter_key, open_access=open_access, max_viewers=max_viewers)  # fmt: skip
+    message = host_warning(host, app.access)
+    if message:
+        print(message, file=sys.stderr, flush=True)
     app.loop.start()
-    print(f"blindgrasp: open {app.url} (backend {backend.name}, scenario "
-          f"{scenario.name if scenario else '-'}); Ctrl+C stops", flush=True)  # fmt: skip
+    names = ", ".join(app.loop.models)
+    print(f"blindgrasp: open {app.url} (backend {names}, scenario {scenario.name if scenario else '-'}; it starts "
+          "when the first viewer connects); Ctrl+C stops", flush=True)  # fmt: skip
     try:
         while True:
             time.sleep(1.0)

@@ -24,6 +24,7 @@ def rss_mb() -> float:
 
 def soak(sim_seconds: float = 600.0, wall_limit: float = 900.0, churn_period: float = 1.0,
          max_connections: int | None = None) -> dict:  # fmt: skip
+    from app import commands as cmd
     from app.server import build_app
     from app.viser_client import ViserTestClient
     from sim.mujoco_backend import MujocoBackend
@@ -32,18 +33,18 @@ def soak(sim_seconds: float = 600.0, wall_limit: float = 900.0, churn_period: fl
     with contextlib.redirect_stdout(sys.stderr):
         app = build_app(MujocoBackend(), load_scenario("hold"), port=0)
     loop = app.loop
-    loop.request("speed", 64.0)  # as fast as it can
+    loop.submit(cmd.SetSpeed(cmd.MAX_SPEED))  # as fast as it can
     loop.start()
     port = app.server.get_port()
     rng = np.random.default_rng(0)
-    x_m0 = loop.backend.grasp_frame[0]
+    x_m0 = loop.view.grasp_frame[0]
     time.sleep(2.0)  # warm up: first clients, compiled kernels, caches
-    start_wall, start_sim = time.monotonic(), loop.backend.time
-    rss0, threads0 = rss_mb(), threading.active_count()
+    start_wall, start_sim = time.monotonic(), loop.view.t
+    rss0, threads0, recording0 = rss_mb(), threading.active_count(), loop.recording.nbytes / 1e6
     samples = []  # (wall, sim, rss, threads)
     connections = 0
     try:
-        while (loop.backend.time - start_sim < sim_seconds and time.monotonic() - start_wall < wall_limit
+        while (loop.view.t - start_sim < sim_seconds and time.monotonic() - start_wall < wall_limit
                and (max_connections is None or connections < max_connections)):  # fmt: skip
             client = ViserTestClient(port)
             connections += 1
@@ -51,11 +52,10 @@ def soak(sim_seconds: float = 600.0, wall_limit: float = 900.0, churn_period: fl
             client.drag_target(goal, end=bool(connections % 2))  # every other one leaves mid-drag
             time.sleep(churn_period)
             client.close()
-            samples.append((time.monotonic() - start_wall, loop.backend.time - start_sim, rss_mb(),
+            samples.append((time.monotonic() - start_wall, loop.view.t - start_sim, rss_mb(),
                             threading.active_count()))  # fmt: skip
-            if loop.status.level == "error":
-                loop.request("reset")
-                loop.request("play")
+            if loop.view.status.level == "error":
+                loop.submit(cmd.Reset())
     finally:
         time.sleep(1.0)
         threads_end = threading.active_count()
@@ -72,6 +72,8 @@ def soak(sim_seconds: float = 600.0, wall_limit: float = 900.0, churn_period: fl
         "rss_start_mb": rss0,
         "rss_end_mb": rss_end,
         "rss_growth_mb": rss_end - rss0,
+        # The history fills up to its cap (3 minutes of simulated time): growth beyond it is a leak.
+        "rss_growth_beyond_history_mb": rss_end - rss0 - (loop.recording.nbytes / 1e6 - recording0),
         "threads_start": threads0,
         "threads_end": threads_end,
         "threads_max": int(s[:, 3].max()) if len(s) else threads0,
@@ -80,5 +82,5 @@ def soak(sim_seconds: float = 600.0, wall_limit: float = 900.0, churn_period: fl
         "rss_trace_mb": [round(float(v), 1) for v in s[:: max(1, len(s) // 12), 2]] if len(s) else [],
         "recording_mb": loop.recording.nbytes / 1e6,
         "loop_errors": list(loop.errors),
-        "status": loop.status.text,
+        "status": loop.view.status.text,
     }

@@ -15,6 +15,16 @@ import zstandard
 from websockets.sync.client import connect
 
 
+def wait_until(predicate, timeout: float = 10.0, poll: float = 0.01) -> bool:
+    """Poll predicate() until it holds or timeout seconds pass (the tests and the bench share it)."""
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        if predicate():
+            return True
+        time.sleep(poll)
+    return bool(predicate())
+
+
 class ViserTestClient:
     def __init__(self, port: int, read: bool = True) -> None:
         """read=False: a stalled viewer that never reads what the server sends."""
@@ -55,17 +65,29 @@ class ViserTestClient:
     def send_raw(self, payload: bytes) -> None:
         self.ws.send(payload)
 
-    def drag_target(self, position, wxyz=(1.0, 0.0, 0.0, 0.0), name: str = "/target", end: bool = True) -> None:
-        self.send("TransformControlsDragStartMessage", name=name, owner="")
-        self.send(
-            "TransformControlsUpdateMessage",
-            name=name,
-            wxyz=[float(v) for v in wxyz],
-            position=[float(v) for v in position],
-            owner="",
-        )
+    def owner(self, name: str, timeout: float = 10.0) -> str:
+        """The owner of the scene node `name` as this viewer received it ("" server-scoped, the
+        viewer's id for its own nodes): interaction messages echo it, as the browser does."""
+
+        def find():
+            with self._lock:
+                for m in reversed(self.messages):
+                    if m.get("type", "").endswith("Message") and m.get("name") == name and "props" in m:
+                        return m.get("owner", "")
+            return None
+
+        wait_until(lambda: find() is not None, timeout)
+        return find() or ""
+
+    def drag_target(self, position, wxyz=(1.0, 0.0, 0.0, 0.0), name: str = "/target", end: bool = True,
+                    start: bool = True) -> None:  # fmt: skip
+        owner = self.owner(name)
+        if start:
+            self.send("TransformControlsDragStartMessage", name=name, owner=owner)
+        self.send("TransformControlsUpdateMessage", name=name, wxyz=[float(v) for v in wxyz],
+                  position=[float(v) for v in position], owner=owner)  # fmt: skip
         if end:
-            self.send("TransformControlsDragEndMessage", name=name, owner="")
+            self.send("TransformControlsDragEndMessage", name=name, owner=owner)
 
     def click(self, uuid: str) -> None:
         self.send("GuiUpdateMessage", uuid=uuid, updates={"value": True})
@@ -76,12 +98,29 @@ class ViserTestClient:
                     and m.get("name") == name]  # fmt: skip
 
     def wait_for(self, predicate, timeout: float = 10.0) -> bool:
-        end = time.monotonic() + timeout
-        while time.monotonic() < end:
-            if predicate():
-                return True
-            time.sleep(0.02)
-        return False
+        return wait_until(predicate, timeout)
+
+    LAST_ELEMENT = "Download replay (HTML)"  # the panel is built top down: this one comes last
+
+    def gui_uuid(self, label: str) -> str:
+        """The uuid of this viewer's GUI element with this label (its panel is its own), once the
+        whole panel is built and wired."""
+        assert self.wait_for(lambda: self._gui_uuid(self.LAST_ELEMENT) is not None), "the panel never arrived"
+        assert self.wait_for(lambda: self._gui_uuid(label) is not None), f"no GUI element labelled {label!r}"
+        return self._gui_uuid(label)
+
+    def _gui_uuid(self, label: str) -> str | None:
+        with self._lock:
+            for m in self.messages:
+                if m.get("type", "").startswith("Gui") and m.get("props", {}).get("label") == label:
+                    return m["uuid"]
+        return None
+
+    def notifications(self) -> list[str]:
+        with self._lock:
+            return [
+                m.get("props", {}).get("body", "") for m in self.messages if m.get("type") == "NotificationShowMessage"
+            ]
 
     @property
     def closed(self) -> bool:

@@ -40,7 +40,7 @@ def _vec(values, n: int, name: str) -> np.ndarray:
     return arr
 
 
-@dataclass(frozen=True, kw_only=True)
+@dataclass(frozen=True, kw_only=True, eq=False)
 class Gains:
     """Controller gains, Table I defaults. Matrices are diagonal and stored as their diagonals.
 
@@ -72,6 +72,13 @@ class Gains:
     def damping(self, terms: Terms) -> np.ndarray:
         """The -C q_dot of (16) in force: C when u_s is on, zero when it is off (13,)."""
         return self.joint_damping if terms.u_s else np.zeros(self.joint_damping.shape)
+
+    def __eq__(self, other) -> bool:
+        if not isinstance(other, Gains):
+            return NotImplemented
+        return all(np.array_equal(getattr(self, k), getattr(other, k)) for k in GAIN_SIZES)
+
+    __hash__ = None  # mutable-looking arrays inside: compare, do not hash
 
     def replace(self, **changes) -> Gains:
         """A copy with some gains changed (validated like the constructor)."""

@@ -17,6 +17,8 @@ from control import BlindController, Gains, HandKinematics, Targets, Terms, virt
 from control.errors import BlindgraspError, ConfigError
 from control.paths import HAND_XML
 
+GRAVITY = 9.81  # m/s^2, along -z when the gravity switch is on (the paper's model has none)
+
 
 class SimulationDiverged(BlindgraspError, RuntimeError):
     """The state became non-finite or unphysical; the message says which and when."""
@@ -142,6 +144,24 @@ class Backend(ABC):
 
     @abstractmethod
     def set_gravity(self, on: bool) -> None: ...
+
+    @property
+    @abstractmethod
+    def gravity_on(self) -> bool: ...
+
+    @property
+    @abstractmethod
+    def state_size(self) -> int:
+        """Length of get_state()."""
+
+    @abstractmethod
+    def get_state(self) -> np.ndarray:
+        """(state_size,) float64: everything the physics needs to go on from here bit for bit
+        (not the gains, targets, term switches or gravity: the caller keeps those)."""
+
+    @abstractmethod
+    def set_state(self, state: np.ndarray) -> None:
+        """Go back to a get_state() of this backend (set gains, terms and gravity first)."""
 
     def checked_snapshot(self) -> Snapshot:
         """snapshot(), passed through the watchdog (raises SimulationDiverged)."""

@@ -30,7 +30,7 @@ from control.gains import Gains, Terms
 from control.kinematics import FINGERS, NQ, TIP_GEOMS, TIP_SITES
 from control.law import ControlOutput
 from control.paths import HAND_XML
-from sim.backend import Backend, ModelError, SimulationDiverged, Snapshot
+from sim.backend import GRAVITY, Backend, ModelError, SimulationDiverged, Snapshot
 from sim.fingertip import K_F, elastic_energy, face_geometry, normal_damping
 
 # Constant contact impedance (solimp dmin = dmax). Small keeps the normal response close to a
@@ -150,7 +150,44 @@ class MujocoBackend(Backend):
         self._apply_damping()
 
     def set_gravity(self, on: bool) -> None:
-        self.model.opt.gravity[:] = (0.0, 0.0, -9.81) if on else (0.0, 0.0, 0.0)
+        self.model.opt.gravity[:] = (0.0, 0.0, -GRAVITY) if on else (0.0, 0.0, 0.0)
+        self.watchdog.rebase()
+
+    @property
+    def gravity_on(self) -> bool:
+        return bool(self.model.opt.gravity[2] != 0.0)
+
+    # The state: MuJoCo's mjSTATE_INTEGRATION (time, qpos, qvel, act, warm start, ctrl, applied
+    # forces, ...), then what this backend itself rewrites each step or keeps: the contact law's
+    # per-pair solref (3 x 2), the slip read-out (3 + its time) and the step count.
+    _SPEC = mujoco.mjtState.mjSTATE_INTEGRATION
+
+    @property
+    def state_size(self) -> int:
+        return mujoco.mj_stateSize(self.model, self._SPEC) + 6 + 3 + 1 + 1
+
+    def get_state(self) -> np.ndarray:
+        physics = np.empty(mujoco.mj_stateSize(self.model, self._SPEC))
+        mujoco.mj_getState(self.model, self.data, physics, self._SPEC)
+        return np.concatenate([physics, self.model.pair_solref[self._pairs].ravel(), self._slip,
+                               [self._slip_t, self._steps]])  # fmt: skip
+
+    def set_state(self, state: np.ndarray) -> None:
+        state = np.asarray(state, dtype=float)
+        if state.shape != (self.state_size,):
+            raise ValueError(f"a {self.name} state has {self.state_size} numbers, got shape {state.shape}")
+        n = mujoco.mj_stateSize(self.model, self._SPEC)
+        mujoco.mj_setState(self.model, self.data, state[:n], self._SPEC)
+        self.model.pair_solref[self._pairs] = state[n : n + 6].reshape(3, 2)
+        self._slip[:] = state[n + 6 : n + 9]
+        self._slip_t, self._steps = float(state[n + 9]), int(state[n + 10])
+        self._apply_damping()
+        mujoco.mj_forward(self.model, self.data)  # the derived quantities a snapshot reads
+        # The read-outs of the controller at this instant; the torque in force is the restored ctrl
+        # (with control_every > 1 it was computed at an earlier step and is held).
+        ctrl = self.data.ctrl.copy()
+        self._control()
+        self.data.ctrl[:] = ctrl
         self.watchdog.rebase()
 
     def _apply_damping(self) -> None:

@@ -21,6 +21,8 @@ from control.errors import ConfigError
 from sim.recording import SNAPSHOT_COLUMNS
 
 NPZ, CSV, SUMMARY = "trajectory.npz", "trajectory.csv", "summary.json"
+_UMASK = os.umask(0)
+os.umask(_UMASK)  # read once: files get the permissions open() would give them
 
 
 class OutputError(ConfigError):
@@ -49,6 +51,7 @@ def atomic_path(path: Path) -> Iterator[Path]:
     os.close(fd)
     try:
         yield Path(tmp)
+        os.chmod(tmp, 0o666 & ~_UMASK)  # mkstemp makes 0600
         os.replace(tmp, path)
     finally:
         with contextlib.suppress(FileNotFoundError):

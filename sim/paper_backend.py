@@ -30,7 +30,7 @@ from control.kinematics import NQ, HandKinematics
 from control.law import ControlOutput
 from control.paths import HAND_XML
 from control.rotations import quat_to_matrix
-from sim.backend import Backend, ModelError, SimulationDiverged, Snapshot
+from sim.backend import GRAVITY, Backend, ModelError, SimulationDiverged, Snapshot
 from sim.fingertip import elastic_energy, face_geometry
 from sim.paper_kernels import NV, contact_terms, paper_step, project_velocity
 
@@ -94,8 +94,44 @@ class PaperBackend(Backend):
         self._control()
 
     def set_gravity(self, on: bool) -> None:
-        self.gravity = np.array([0.0, 0.0, -9.81]) if on else np.zeros(3)
+        self.gravity = np.array([0.0, 0.0, -GRAVITY]) if on else np.zeros(3)
         self.model.gravity.linear[:] = self.gravity
+        self.watchdog.rebase()
+
+    @property
+    def gravity_on(self) -> bool:
+        return bool(self.gravity[2] != 0.0)
+
+    # The state: q, x, R, v, lambda, the previous constraint matrix (the step extrapolates it),
+    # whether there is one, time, step count, drift (last, largest), the torque held between
+    # controller runs and the joint damping in force.
+    _LAYOUT = (("q", NQ), ("x", 3), ("R", 9), ("v", NV), ("lam", 6), ("_a_prev", 6 * NV), ("_has_prev", 1),
+               ("_t", 1), ("_steps", 1), ("drift", 1), ("drift_max", 1), ("_u_explicit", NQ),
+               ("_damping", NQ))  # fmt: skip
+
+    @property
+    def state_size(self) -> int:
+        return sum(n for _, n in self._LAYOUT)
+
+    def get_state(self) -> np.ndarray:
+        return np.concatenate([np.ravel(np.asarray(getattr(self, name), dtype=float)) for name, _ in self._LAYOUT])
+
+    def set_state(self, state: np.ndarray) -> None:
+        state = np.asarray(state, dtype=float)
+        if state.shape != (self.state_size,):
+            raise ValueError(f"a {self.name} state has {self.state_size} numbers, got shape {state.shape}")
+        shapes = {"R": (3, 3), "_a_prev": (6, NV)}
+        start = 0
+        for name, n in self._LAYOUT:
+            value = state[start : start + n]
+            start += n
+            if n == 1:
+                value = {"_has_prev": bool, "_steps": int}.get(name, float)(value[0])
+            else:
+                value = value.reshape(shapes.get(name, (n,))).copy()
+            setattr(self, name, value)
+        self._tips_cache = self._tips(self.q)
+        self.last_output = self.controller(self.q, self.v[:NQ], self.gains, self.targets, self.terms)
         self.watchdog.rebase()
 
     # -- the model ---------------------------------------------------------------------------

@@ -25,6 +25,9 @@ SNAPSHOT_COLUMNS: dict[str, tuple[int, ...]] = {
 }  # fmt: skip
 
 
+_OPTIONAL = ("constraint_residual", "multipliers")  # None where a backend has none
+
+
 class Recording:
     """Rows of named columns in chunks of `chunk` rows.
 
@@ -169,6 +172,23 @@ class _SnapshotValues(Mapping):
 
     def __len__(self) -> int:
         return 0
+
+
+def snapshot_from_row(row: Mapping[str, np.ndarray], prefix: str = "") -> Snapshot:
+    """The Snapshot a recorded row holds (columns under `prefix`; float64 again, `t` shared).
+    Columns the recording did not keep are zero (residual and multipliers: None)."""
+    values = {}
+    for name, shape in SNAPSHOT_COLUMNS.items():
+        key = "t" if name == "t" else prefix + name
+        value = np.array(row[key] if key in row else np.full(shape, np.nan if name in _OPTIONAL else 0.0),
+                         dtype=np.float64)  # fmt: skip
+        if name in _OPTIONAL and not np.all(np.isfinite(value)):
+            value = None
+        elif value.ndim == 0:
+            value = float(value)
+        values[name] = value
+    values["in_contact"] = values["in_contact"] > 0.5
+    return Snapshot(**values)
 
 
 def snapshot_columns(names, dtype) -> dict[str, tuple[tuple[int, ...], type]]:

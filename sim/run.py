@@ -23,6 +23,7 @@ TRAJECTORY = ("t", "q", "qd", "x", "R", "x_m", "r_virtual", "x_d", "r_d", "f", "
 # Also recorded, for the figures and the summary (not part of the npz contract).
 EXTRA = ("v", "omega", "slip", "energy")
 RECORDED = TRAJECTORY + EXTRA
+DRAWN = ("x0", "contact_point", "contact_normal", "in_contact")  # what a replay draws beyond RECORDED
 SETTLE_S = 0.05  # the grasp settles within the first 50 ms: forces are judged after it
 RECORD_DT = 1e-3  # s of simulated time between the samples of a headless run
 
@@ -72,6 +73,7 @@ def run_scenario(
     duration: float | None = None,
     record_dt: float = RECORD_DT,
     progress: Callable[[float], None] | None = None,
+    columns=RECORDED,
 ) -> RunResult:
     """Run the scenario's timeline from its initial posture, recording every record_dt of
     simulated time. A divergence stops the run and Ctrl+C interrupts it: either way what was
@@ -81,7 +83,7 @@ def run_scenario(
     timeline = Timeline(scenario, backend.grasp_frame, backend.dt, backend.steps)
     per_record = max(1, round(record_dt / backend.dt))
     n_records = int(math.floor(duration / (per_record * backend.dt) + 1e-9))
-    recording = Recording(snapshot_columns(RECORDED, np.float64), chunk=n_records + 1)
+    recording = Recording(snapshot_columns(columns, np.float64), chunk=n_records + 1)
     residual = None
     error, interrupted = None, False
     start = time.perf_counter()

@@ -101,6 +101,12 @@ class Timeline:
             backend.set_targets(targets)
         return targets
 
+    def skip_until(self, step: int) -> None:
+        """Count the set-points due at or before `step` as applied (resuming a run recorded there)."""
+        while self._next < len(self._events) and self._events[self._next][0] <= step:
+            self.active = self._events[self._next][1]
+            self._next += 1
+
     def steps_to_next_event(self, step: int) -> int | None:
         """Physics steps from `step` to the next event (or the end), None once finished."""
         due = [s for s, _ in self._events[self._next :] if s > step] + ([self.end_step] if self.end_step > step else [])

@@ -1,11 +1,10 @@
 """Shared fixtures: the models are loaded once per test session."""
 
-import time
-
 import mujoco
 import numpy as np
 import pytest
 
+from app.viser_client import wait_until  # noqa: F401  (the tests' one polling helper)
 from control import BlindController, HandKinematics
 from control.paths import HAND_XML
 
@@ -48,16 +47,6 @@ def assert_energy_never_rises(backend, seconds: float, sample_dt: float = 1e-3) 
     rise = np.diff(energy)
     assert rise.max() <= 1e-9 * energy[0], f"energy rose by {rise.max():.2e} J"
     assert energy[-1] < energy[0]
-
-
-def wait_until(predicate, timeout: float = 10.0) -> bool:
-    """Poll predicate() until it holds or timeout seconds pass."""
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        if predicate():
-            return True
-        time.sleep(0.01)
-    return False
 
 
 @pytest.fixture

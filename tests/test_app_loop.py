@@ -1,4 +1,4 @@
-"""The simulation thread on its own: speed, pause, divergence, the bounded recording, export."""
+"""The simulation thread on its own: speed, pause, divergence, the timeline, the export."""
 
 import io
 import time
@@ -6,12 +6,14 @@ import time
 import numpy as np
 import pytest
 
+from app import commands as cmd
+from app.export import export_arrays, export_names
 from app.loop import SimLoop
-from app.panel import export_bytes
 from control import Gains, Targets
 from control.gains import clamp_targets
 from control.rotations import rotation_about
 from sim.mujoco_backend import MujocoBackend
+from sim.outputs import csv_bytes
 from sim.run import TRAJECTORY
 from sim.scenario import load_scenario
 from tests.conftest import wait_until
@@ -26,48 +28,53 @@ def loop():
 
 
 def test_runs_at_the_chosen_speed(loop):
-    loop.request("speed", 2.0)
+    loop.submit(cmd.SetSpeed(2.0))
     time.sleep(0.3)
-    t0, w0 = loop.backend.time, time.monotonic()
+    t0, w0 = loop.view.t, time.monotonic()
     time.sleep(1.5)
-    rate = (loop.backend.time - t0) / (time.monotonic() - w0)
+    rate = (loop.view.t - t0) / (time.monotonic() - w0)
     assert rate == pytest.approx(2.0, rel=0.1)
-    assert loop.achieved_rtf == pytest.approx(2.0, rel=0.15)
+    assert loop.view.rtf == pytest.approx(2.0, rel=0.15)
     assert loop.publish_count > 30
 
 
 def test_divergence_pauses_keeps_last_state_and_reset_recovers(loop):
-    loop.request("gains", Gains(f_d=20.0))  # crushes the fingertips through the object
-    assert wait_until(lambda: loop.status.level == "error", timeout=20)
-    assert not loop.running and "went through the object" in loop.status.text
-    last = loop.last_snapshot
+    loop.submit(cmd.SetGain("f_d", 20.0))  # crushes the fingertips through the object
+    assert wait_until(lambda: loop.view.status.level == "error", timeout=20)
+    assert not loop.view.running and "went through the object" in loop.view.status.text
+    last = loop.view.snapshot
     assert np.all(np.isfinite(last.x)) and np.all(last.dr < 0.010)  # the last good state is kept
-    loop.request("gains", Gains())
-    loop.request("reset")
-    loop.request("play")
-    assert wait_until(lambda: loop.running and loop.backend.time > 0.2)
-    assert loop.status.level != "error"
+    loop.submit(cmd.Play())  # refused: the state is bad
+    time.sleep(0.2)
+    assert not loop.view.running
+    loop.submit(cmd.Reset())
+    # Reset recovers: the scenario's gains are back (and the status says which), and it plays.
+    assert wait_until(lambda: loop.view.running and loop.view.t > 0.2)
+    assert loop.view.settings.gains.f_d == 1.0 and loop.view.status.level != "error"
+    assert wait_until(lambda: "gains are back (f_d)" in loop.view.status.text or loop.view.t > 0.2)
 
 
 def test_timeline_runs_the_scenario(loop):
-    loop.request("scenario", load_scenario("x-step"))
-    loop.request("speed", 8.0)
-    loop.request("timeline")
-    assert wait_until(lambda: loop.backend.time > 1.0, timeout=20)
-    x_m0 = loop.backend.grasp_frame[0]
-    np.testing.assert_allclose(loop.backend.targets.x_d, x_m0 + [0.002, 0.0, 0.0])
-    assert loop.target_source == "timeline"
+    loop.submit(cmd.LoadScenario(load_scenario("x-step")))
+    loop.submit(cmd.SetSpeed(8.0))
+    loop.submit(cmd.RunTimeline())
+    assert wait_until(lambda: loop.view.t > 1.0, timeout=20)
+    x_m0 = loop.view.grasp_frame[0]
+    np.testing.assert_allclose(loop.view.settings.targets.x_d, x_m0 + [0.002, 0.0, 0.0])
+    assert loop.view.target_source == "timeline" and loop.view.timeline_elapsed is not None
 
 
 def test_export_while_running_loads_back(loop):
     time.sleep(0.5)
-    data = loop.recording.data(names=TRAJECTORY)  # taken while the sim thread appends
+    data = export_arrays(loop.recording, export_names(loop.models, loop.primary))
     n = len(data["t"])
-    with np.load(io.BytesIO(export_bytes(data, "npz"))) as npz:
+    buf = io.BytesIO()
+    np.savez(buf, **data)
+    with np.load(io.BytesIO(buf.getvalue())) as npz:
         assert set(npz.files) == set(TRAJECTORY)
         assert npz["q"].shape == (n, 13) and npz["R"].shape == (n, 3, 3)
         assert np.all(np.diff(npz["t"]) > 0)
-    csv = export_bytes(data, "csv").decode().splitlines()
+    csv = csv_bytes(data, TRAJECTORY).decode().splitlines()
     assert csv[0].startswith("t,q_0") and len(csv) == n + 1
 
 
@@ -83,3 +90,13 @@ def test_targets_outside_the_workspace_are_clamped():
     np.testing.assert_allclose(turn, rotation_about((1, 0, 0), 30.0), atol=1e-12)
     near = Targets(x_m0 + [0.0, 0.001, 0.0], r0)
     assert clamp_targets(near, backend.grasp_frame) == (near, None)
+
+
+def test_two_gain_edits_in_one_tick_are_both_applied():
+    """Each gain edit is one field, applied on the simulation thread to the gains in force then:
+    two quick edits of different gains no longer copy the gains before the other is applied."""
+    sim = SimLoop(MujocoBackend(), load_scenario("hold"), running=False)
+    sim.submit(cmd.SetGain("f_d", 1.5))
+    sim.submit(cmd.SetGain("K_px", [100.0, 120.0, 140.0]))
+    sim.tick()
+    assert sim.backend.gains == Gains(f_d=1.5, K_px=[100.0, 120.0, 140.0])

@@ -5,6 +5,7 @@ import time
 import numpy as np
 import pytest
 
+from app.commands import SetTarget
 from app.server import PortInUse, check_port_free
 from app.viser_client import ViserTestClient
 from control import Targets
@@ -14,12 +15,12 @@ from tests.conftest import wait_until
 def test_gizmo_drag_moves_target_and_virtual_frame(app):
     client = ViserTestClient(app.server.get_port())
     try:
-        x_m0 = app.loop.backend.grasp_frame[0]
+        x_m0 = app.loop.view.grasp_frame[0]
         goal = x_m0 + np.array([0.0, 0.003, 0.0])
         assert client.wait_for(lambda: len(client.positions("/virtual_frame")) > 0)
         client.drag_target(goal)
-        assert wait_until(lambda: np.allclose(app.loop.backend.targets.x_d, goal, atol=1e-9)), "x_d not applied"
-        assert app.loop.target_source == "gizmo"
+        assert wait_until(lambda: np.allclose(app.loop.view.settings.targets.x_d, goal, atol=1e-9)), "x_d not applied"
+        assert app.loop.view.target_source == "gizmo"
         # The published virtual frame moves toward the target (y rises by more than 1.5 mm).
         assert client.wait_for(lambda: client.positions("/virtual_frame")[-1][1] > x_m0[1] + 0.0015, timeout=15)
     finally:
@@ -30,19 +31,19 @@ def test_pause_step_reset_go_through_the_queue(app):
     loop = app.loop
     client = ViserTestClient(app.server.get_port())
     try:
-        client.click(app.panel.play._impl.uuid)  # the Pause button
-        assert wait_until(lambda: not loop.running)
-        t_paused = loop.backend.time
+        client.click(client.gui_uuid("Pause"))
+        assert wait_until(lambda: not loop.view.running)
+        t_paused = loop.view.t
         time.sleep(0.3)
-        assert loop.backend.time == t_paused  # paused means paused
-        client.click(app.panel.step._impl.uuid)
+        assert loop.view.t == t_paused and loop.backend.time == pytest.approx(t_paused)  # paused means paused
+        client.click(client.gui_uuid("Step 10 ms"))
         # One step is 10 ms of simulated time, then the simulation stays paused there.
-        assert wait_until(lambda: abs(loop.backend.time - (t_paused + 0.01)) < loop.backend.dt / 2)
+        assert wait_until(lambda: abs(loop.view.t - (t_paused + 0.01)) < 1e-9)
         time.sleep(0.3)
         assert loop.backend.time == pytest.approx(t_paused + 0.01, abs=loop.backend.dt / 2)
-        assert not loop.running
-        client.click(app.panel.reset._impl.uuid)
-        assert wait_until(lambda: loop.backend.time == 0.0)
+        assert not loop.view.running
+        client.click(client.gui_uuid("Reset"))
+        assert wait_until(lambda: loop.view.t < 0.2 and loop.view.status.text.startswith(("reset", "running")))
     finally:
         client.close()
 
@@ -50,12 +51,13 @@ def test_pause_step_reset_go_through_the_queue(app):
 def test_two_clients_share_the_target(app):
     a, b = ViserTestClient(app.server.get_port()), ViserTestClient(app.server.get_port())
     try:
-        goal = app.loop.backend.grasp_frame[0] + np.array([0.002, 0.0, 0.0])
+        goal = app.loop.view.grasp_frame[0] + np.array([0.002, 0.0, 0.0])
         assert b.wait_for(lambda: len(b.positions("/virtual_frame")) > 0)
+        b.owner("/target")  # b's own gizmo exists
         a.drag_target(goal)
-        # b sees the gizmo move: viser rebroadcasts the pose of a server-scoped gizmo.
+        # b's gizmo follows: the app moves every other viewer's gizmo to the target in force.
         assert b.wait_for(lambda: any(np.allclose(p, goal, atol=1e-6) for p in b.positions("/target")))
-        assert wait_until(lambda: np.allclose(app.loop.backend.targets.x_d, goal))
+        assert wait_until(lambda: np.allclose(app.loop.view.settings.targets.x_d, goal))
     finally:
         a.close()
         b.close()
@@ -63,35 +65,35 @@ def test_two_clients_share_the_target(app):
 
 def test_disconnect_mid_drag_keeps_the_last_target(app):
     client = ViserTestClient(app.server.get_port())
-    goal = app.loop.backend.grasp_frame[0] + np.array([0.0, 0.0, 0.002])
+    goal = app.loop.view.grasp_frame[0] + np.array([0.0, 0.0, 0.002])
     client.drag_target(goal, end=False)
-    assert wait_until(lambda: np.allclose(app.loop.backend.targets.x_d, goal))
+    assert wait_until(lambda: np.allclose(app.loop.view.settings.targets.x_d, goal))
     client.close()
     time.sleep(0.5)
-    np.testing.assert_allclose(app.loop.backend.targets.x_d, goal)
-    assert app.loop.running
+    np.testing.assert_allclose(app.loop.view.settings.targets.x_d, goal)
+    assert app.loop.view.running
 
 
 def test_nan_gizmo_pose_is_ignored(app):
     client = ViserTestClient(app.server.get_port())
     try:
-        before = app.loop.backend.targets
+        before = app.loop.view.settings.targets
         client.drag_target([float("nan"), 0.0, 0.0])
         client.drag_target([0.0, 0.0, 1e9])  # far outside the workspace: clamped
-        assert wait_until(lambda: app.loop.target_source == "clamped")
-        x_d = app.loop.backend.targets.x_d
+        assert wait_until(lambda: app.loop.view.target_source == "clamped")
+        x_d = app.loop.view.settings.targets.x_d
         assert np.all(np.isfinite(x_d))
-        assert np.linalg.norm(x_d - app.loop.backend.grasp_frame[0]) <= 0.015 + 1e-9
-        assert before is not app.loop.backend.targets
-        assert app.loop.running and app.loop.status.level != "error"
+        assert np.linalg.norm(x_d - app.loop.view.grasp_frame[0]) == pytest.approx(0.015)
+        assert before is not app.loop.view.settings.targets
+        assert app.loop.view.running and app.loop.view.status.level != "error"
     finally:
         client.close()
 
 
 def test_new_client_gets_the_current_state(app):
-    goal = app.loop.backend.grasp_frame[0] + np.array([0.0, 0.002, 0.002])
-    app.loop.request_target(Targets(goal, app.loop.backend.grasp_frame[1]), "test")
-    assert wait_until(lambda: np.allclose(app.loop.backend.targets.x_d, goal))
+    goal = app.loop.view.grasp_frame[0] + np.array([0.0, 0.002, 0.002])
+    app.loop.submit(SetTarget(Targets(goal, app.loop.view.grasp_frame[1]), "test"))
+    assert wait_until(lambda: np.allclose(app.loop.view.settings.targets.x_d, goal))
     late = ViserTestClient(app.server.get_port())
     try:
         assert late.wait_for(lambda: any(np.allclose(p, goal, atol=1e-6) for p in late.positions("/target")))
@@ -108,3 +110,24 @@ def test_explicit_port_in_use_is_an_error():
         port = sock.getsockname()[1]
         with pytest.raises(PortInUse, match=f"--port {port + 1}"):
             check_port_free("127.0.0.1", port)
+
+
+def test_two_gain_edits_inside_one_tick_are_both_kept():
+    """Two quick edits of different gains before the simulation thread drains its queue: each is
+    a one-field change applied to the gains in force then, so neither is lost."""
+    from app.server import build_app
+    from sim.mujoco_backend import MujocoBackend
+    from sim.scenario import load_scenario
+
+    application = build_app(MujocoBackend(), load_scenario("hold"), port=0)  # its thread is not started
+    client = ViserTestClient(application.server.get_port())
+    try:
+        client.send("GuiUpdateMessage", uuid=client.gui_uuid("f_d [N]"), updates={"value": 1.5})
+        client.send("GuiUpdateMessage", uuid=client.gui_uuid("K_px (diag)"), updates={"value": [100.0, 120.0, 140.0]})
+        assert wait_until(lambda: application.loop._commands.qsize() == 2)
+        application.loop.tick()  # one tick drains both
+        gains = application.loop.backend.gains
+        assert gains.f_d == 1.5 and list(gains.K_px) == [100.0, 120.0, 140.0]
+    finally:
+        client.close()
+        application.stop()

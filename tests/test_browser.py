@@ -1,22 +1,38 @@
 """A real browser: Debian's chromium, driven by Playwright, against the app on a free port.
 
-`make test` installs chromium (apt) when it is missing; without it this test fails, loudly.
+`make test` installs chromium (apt) when it is missing; without it these tests fail, loudly.
 Set BLINDGRASP_SCREENSHOT=path to keep the screenshot (the README's one is made this way).
 """
 
 import os
-import shutil
 import time
 from pathlib import Path
 
 import numpy as np
+import pytest
 from matplotlib.image import imread
 
+from app import commands as cmd
 from control import Targets
+from control.rotations import quat_to_matrix
+from tests.conftest import wait_until
 
 CHROMIUM = "/usr/bin/chromium"
 FLAGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking",
          "--disable-component-update", "--disable-sync", "--no-first-run", "--disable-quic"]  # fmt: skip
+
+
+@pytest.fixture
+def browser():
+    from playwright.sync_api import sync_playwright
+
+    assert Path(CHROMIUM).exists(), "Debian's chromium is missing: `make test` installs it (apt-get install chromium)"
+    with sync_playwright() as p:
+        browser = p.chromium.launch(executable_path=CHROMIUM, args=FLAGS)
+        try:
+            yield browser
+        finally:
+            browser.close()
 
 
 def canvas_pixels(page, path: Path) -> np.ndarray:
@@ -24,41 +40,112 @@ def canvas_pixels(page, path: Path) -> np.ndarray:
     return imread(str(path))[..., :3]
 
 
-def test_page_renders_moves_and_pauses(app, tmp_path):
-    from playwright.sync_api import sync_playwright
+def open_app(browser, app):
+    page = browser.new_page(viewport={"width": 1280, "height": 800})
+    page.goto(app.url)
+    page.wait_for_selector("canvas", timeout=30_000)
+    page.get_by_role("button", name="Step 10 ms", exact=True).wait_for(timeout=30_000)
+    return page
 
-    assert Path(CHROMIUM).exists(), "Debian's chromium is missing: `make test` installs it (apt-get install chromium)"
-    with sync_playwright() as p:
-        browser = p.chromium.launch(executable_path=CHROMIUM, args=FLAGS)
-        try:
-            page = browser.new_page(viewport={"width": 1280, "height": 800})
-            page.goto(app.url)
-            page.wait_for_selector("canvas", timeout=30_000)
-            page.get_by_role("button", name="Pause").wait_for(timeout=30_000)
-            time.sleep(2.0)  # the scene arrives and draws
-            first = canvas_pixels(page, tmp_path / "first.png")
-            assert first.std() > 0.02, "the canvas is blank"
-            assert len(np.unique((first * 255).astype(np.uint8).reshape(-1, 3), axis=0)) > 50
-            # While the simulation runs, move the target: the hand and the object move on screen.
-            x_m0, r0 = app.loop.backend.grasp_frame
-            app.loop.request_target(Targets(x_m0 + [0.0, 0.004, 0.003], r0), "test")
-            time.sleep(1.5)
-            second = canvas_pixels(page, tmp_path / "second.png")
-            changed = np.abs(second - first).max(axis=2) > 0.05
-            assert changed.mean() > 0.001, "nothing moved on screen while the simulation ran"
-            # Pause from the page: the real-time read-out stops and simulated time freezes.
-            page.get_by_role("button", name="Pause").click()
-            page.get_by_role("button", name="Play").wait_for(timeout=10_000)
-            assert not app.loop.running
-            t_paused = app.loop.backend.time
-            time.sleep(0.5)
-            assert app.loop.backend.time == t_paused
-            # The read-out is a disabled text field: its value turns to "0 (paused)".
-            page.wait_for_function(
-                "() => [...document.querySelectorAll('input')].some(e => e.value === '0 (paused)')", timeout=10_000
-            )
-            keep = os.environ.get("BLINDGRASP_SCREENSHOT")
-            page.screenshot(path=keep or str(tmp_path / "page.png"))
-        finally:
-            browser.close()
-    assert shutil.which("chromium") is not None
+
+def test_page_renders_moves_and_pauses(app, browser, tmp_path):
+    page = open_app(browser, app)
+    page.get_by_role("button", name="Pause", exact=True).wait_for(timeout=30_000)
+    time.sleep(2.0)  # the scene arrives and draws
+    first = canvas_pixels(page, tmp_path / "first.png")
+    assert first.std() > 0.02, "the canvas is blank"
+    assert len(np.unique((first * 255).astype(np.uint8).reshape(-1, 3), axis=0)) > 50
+    # While the simulation runs, move the target: the hand and the object move on screen.
+    x_m0, r0 = app.loop.view.grasp_frame
+    app.loop.submit(cmd.SetTarget(Targets(x_m0 + [0.0, 0.004, 0.003], r0), "test"))
+    time.sleep(1.5)
+    second = canvas_pixels(page, tmp_path / "second.png")
+    changed = np.abs(second - first).max(axis=2) > 0.05
+    assert changed.mean() > 0.001, "nothing moved on screen while the simulation ran"
+    # Pause from the page: the real-time read-out stops and simulated time freezes.
+    page.get_by_role("button", name="Pause", exact=True).click()
+    page.get_by_role("button", name="Play", exact=True).wait_for(timeout=10_000)
+    assert not app.loop.view.running
+    t_paused = app.loop.view.t
+    time.sleep(0.5)
+    assert app.loop.view.t == t_paused
+    # The read-out is a disabled text field: its value turns to "0 (paused)".
+    page.wait_for_function(
+        "() => [...document.querySelectorAll('input')].some(e => e.value === '0 (paused)')", timeout=10_000
+    )
+    keep = os.environ.get("BLINDGRASP_SCREENSHOT")
+    page.screenshot(path=keep or str(tmp_path / "page.png"))
+
+
+def project(camera, point, box) -> np.ndarray:
+    """Page pixel of a world point, from the camera the browser reported (camera-to-world
+    rotation, x right, y down, z forward; fov vertical) and the canvas' place on the page."""
+    rot = quat_to_matrix(np.asarray(camera.wxyz))
+    p = rot.T @ (np.asarray(point) - np.asarray(camera.position))
+    focal = 0.5 * box["height"] / np.tan(0.5 * camera.fov)
+    return np.array([box["x"] + 0.5 * box["width"] + focal * p[0] / p[2],
+                     box["y"] + 0.5 * box["height"] + focal * p[1] / p[2]])  # fmt: skip
+
+
+def test_a_person_drags_the_gizmo_with_the_mouse(app, browser):
+    """A real drag: the camera put at a known pose from the server, a point on the gizmo's x
+    arrow projected to pixels, mouse pressed there, moved along the arrow, released: x_d moves
+    along x, and only along x."""
+    app.loop.submit(cmd.Pause())
+    page = open_app(browser, app)
+    assert wait_until(lambda: len(app.server.get_clients()) == 1)
+    client = next(iter(app.server.get_clients().values()))
+    x_d0 = app.loop.view.settings.targets.x_d.copy()
+    eye = x_d0 + np.array([0.02, -0.12, 0.06])
+    client.camera.up_direction = (0.0, 0.0, 1.0)
+    client.camera.position = eye
+    client.camera.look_at = x_d0
+    assert wait_until(lambda: np.allclose(client.camera.position, eye, atol=1e-4), timeout=10)
+    time.sleep(0.5)
+    box = page.locator("canvas").first.bounding_box()
+    from app.scene import GIZMO_SCALE
+
+    start = project(client.camera, x_d0 + [0.6 * GIZMO_SCALE, 0.0, 0.0], box)
+    along = project(client.camera, x_d0 + [0.9 * GIZMO_SCALE, 0.0, 0.0], box) - start
+    along /= np.linalg.norm(along)
+    page.mouse.move(*start)
+    time.sleep(0.3)  # hovering the handle
+    page.mouse.down()
+    for k in range(1, 11):
+        page.mouse.move(*(start + along * 3.0 * k), steps=2)
+        time.sleep(0.03)
+    page.mouse.up()
+    assert wait_until(lambda: app.loop.view.settings.targets.x_d[0] > x_d0[0] + 5e-4, timeout=10), (
+        f"x_d did not move: {app.loop.view.settings.targets.x_d - x_d0}"
+    )
+    moved = app.loop.view.settings.targets.x_d - x_d0
+    assert abs(moved[1]) < 0.2 * moved[0] and abs(moved[2]) < 0.2 * moved[0]
+    assert app.loop.view.target_source in ("gizmo", "clamped")
+
+
+def test_the_html_replay_plays_offline(browser, tmp_path):
+    """`blindgrasp run --html`: the page opens from file://, draws, and shows another instant at
+    another position of its own seek control."""
+    from app.cli import main
+
+    page_path = tmp_path / "replay.html"
+    assert main(["run", "--scenario", "paper-steps", "--duration", "6.0", "--out", str(tmp_path / "run"),
+                 "--no-figures", "--html", str(page_path)]) == 0  # fmt: skip
+    assert page_path.stat().st_size < 10e6
+    page = browser.new_page(viewport={"width": 1000, "height": 700})
+    page.goto(page_path.as_uri())
+    page.wait_for_selector("canvas", timeout=30_000)
+    time.sleep(1.5)
+    page.locator("button").first.click()  # pause the player
+    seek = page.locator("input[type=text]").first
+
+    def at(seconds: float, name: str) -> np.ndarray:
+        seek.fill(f"{seconds}")
+        seek.press("Enter")
+        time.sleep(1.0)
+        return canvas_pixels(page, tmp_path / name)
+
+    early, late = at(0.5, "early.png"), at(5.5, "late.png")
+    assert early.std() > 0.02 and late.std() > 0.02, "the replay's canvas is blank"
+    changed = np.abs(late - early).max(axis=2) > 0.05
+    assert changed.mean() > 0.0005, "the replay shows the same picture at 0.5 s and 5.5 s"

@@ -18,7 +18,8 @@ def test_hostile_messages_stop_neither_the_simulation_nor_other_clients(app):
     port = app.server.get_port()
     bystander = ViserTestClient(port)
     attacker = ViserTestClient(port)
-    x_d_before = app.loop.backend.targets.x_d.copy()
+    x_d_before = app.loop.view.settings.targets.x_d.copy()
+    f_d_field = attacker.gui_uuid("f_d [N]")  # its own panel, before it gets itself thrown out
     rng = np.random.default_rng(1)
     attacker.send_raw(rng.bytes(64))  # random bytes
     for payload in (
@@ -26,7 +27,7 @@ def test_hostile_messages_stop_neither_the_simulation_nor_other_clients(app):
         {"type": "TransformControlsUpdateMessage", "name": "/target", "wxyz": "abc", "position": 3, "owner": ""},
         {"type": "TransformControlsUpdateMessage", "name": "/target", "wxyz": [1, 0, 0, 0],
          "position": [0.0] * 1_000_000, "owner": ""},
-        {"type": "GuiUpdateMessage", "uuid": app.panel.f_d._impl.uuid, "updates": {"value": "lots"}},
+        {"type": "GuiUpdateMessage", "uuid": f_d_field, "updates": {"value": "lots"}},
         {"type": "GuiUpdateMessage", "uuid": "nope", "updates": {"value": 1}},
     ):  # fmt: skip
         try:
@@ -35,11 +36,11 @@ def test_hostile_messages_stop_neither_the_simulation_nor_other_clients(app):
             break  # viser may close the attacker's connection: that is allowed
     fresh = ViserTestClient(port)  # a NaN pose from a well-formed client
     fresh.drag_target([float("nan"), float("inf"), 0.0], wxyz=(float("nan"), 0.0, 0.0, 0.0))
-    t0 = app.loop.backend.time
-    assert wait_until(lambda: app.loop.backend.time > t0 + 0.5), "the simulation thread stopped"
-    assert app.loop.status.level != "error"
-    assert np.all(np.isfinite(app.loop.backend.targets.x_d))
-    np.testing.assert_allclose(app.loop.backend.targets.x_d, x_d_before)
+    t0 = app.loop.view.t
+    assert wait_until(lambda: app.loop.view.t > t0 + 0.5), "the simulation thread stopped"
+    assert app.loop.view.status.level != "error"
+    assert np.all(np.isfinite(app.loop.view.settings.targets.x_d))
+    np.testing.assert_allclose(app.loop.view.settings.targets.x_d, x_d_before)
     n = len(bystander.positions("/virtual_frame"))
     assert wait_until(lambda: len(bystander.positions("/virtual_frame")) > n + 10), "the other client got no updates"
     for c in (bystander, attacker, fresh):
@@ -50,9 +51,9 @@ def test_a_stalled_client_does_not_slow_the_simulation(app):
     stalled = ViserTestClient(app.server.get_port(), read=False)  # connects, then never reads
     other = ViserTestClient(app.server.get_port())
     time.sleep(0.5)
-    t0, w0 = app.loop.backend.time, time.monotonic()
+    t0, w0 = app.loop.view.t, time.monotonic()
     time.sleep(3.0)
-    rate = (app.loop.backend.time - t0) / (time.monotonic() - w0)
+    rate = (app.loop.view.t - t0) / (time.monotonic() - w0)
     assert rate == pytest.approx(1.0, abs=0.05)
     n = len(other.positions("/virtual_frame"))
     assert wait_until(lambda: len(other.positions("/virtual_frame")) > n + 20)
@@ -62,15 +63,21 @@ def test_a_stalled_client_does_not_slow_the_simulation(app):
 
 def test_bad_gui_numbers_are_refused(app):
     client = ViserTestClient(app.server.get_port())
-    gains = app.loop.backend.gains
-    client.send("GuiUpdateMessage", uuid=app.panel.f_d._impl.uuid, updates={"value": -1.0})
-    client.send("GuiUpdateMessage", uuid=app.panel.list_gains["C_t"]._impl.uuid, updates={"value": "1, 2"})
-    client.send("GuiUpdateMessage", uuid=app.panel.vec_gains["K_px"]._impl.uuid, updates={"value": [1e9, 0, 0]})
-    assert wait_until(lambda: app.panel.f_d.value == gains.f_d and app.panel.vec_gains["K_px"].value[0] == 250.0)
+    gains = app.loop.view.settings.gains
+    client.send("GuiUpdateMessage", uuid=client.gui_uuid("f_d [N]"), updates={"value": -1.0})
+    client.send("GuiUpdateMessage", uuid=client.gui_uuid("C_t [N m s/rad]"), updates={"value": "1, 2"})
+    client.send("GuiUpdateMessage", uuid=client.gui_uuid("K_px (diag)"), updates={"value": [1e9, 0, 0]})
+    # Each refusal is answered with a notification naming the gain and its range.
+    assert wait_until(lambda: len(client.notifications()) >= 3), client.notifications()
+    said = " ".join(client.notifications())
+    assert "f_d" in said and "C_t: expected 5 numbers" in said and "K_px" in said and "[0, 10000]" in said
+    panel = next(iter(app.panels.values()))
+    fields = next(f for f in panel.folders if hasattr(f, "fields")).fields
+    assert fields["f_d"].value == gains.f_d and fields["K_px"].value[0] == 250.0  # the fields revert
     time.sleep(0.3)
-    assert app.loop.backend.gains is gains  # nothing reached the simulation
-    client.send("GuiUpdateMessage", uuid=app.panel.f_d._impl.uuid, updates={"value": 1.5})
-    assert wait_until(lambda: app.loop.backend.gains.f_d == 1.5)
+    assert app.loop.view.settings.gains == gains  # nothing reached the simulation
+    client.send("GuiUpdateMessage", uuid=client.gui_uuid("f_d [N]"), updates={"value": 1.5})
+    assert wait_until(lambda: app.loop.view.settings.gains.f_d == 1.5)
     client.close()
 
 
@@ -103,9 +110,15 @@ def test_runaway_run_is_reported_by_the_cli(tmp_path, capsys):
 
 
 def test_host_warning():
+    from app.access import Access
+
     assert host_warning("127.0.0.1") is None and host_warning("localhost") is None
-    warning = host_warning("0.0.0.0")
+    warning = host_warning("0.0.0.0", Access("0.0.0.0", open_access=True))
     assert warning and "no authentication" in warning
+    access = Access("0.0.0.0", presenter_key="lecture42")
+    assert "only a presenter steers" in host_warning("0.0.0.0", access) and "lecture42" in host_warning(
+        "0.0.0.0", access
+    )
 
 
 def test_without_explicit_port_the_url_is_the_real_one():
@@ -131,5 +144,5 @@ def test_soak_short():
     assert report["connections"] == 15
     assert report["loop_errors"] == []
     assert report["threads_end"] <= report["threads_start"] + 1
-    assert report["rss_growth_mb"] < 20.0
+    assert report["rss_growth_beyond_history_mb"] < 20.0
     assert report["rtf_second_half"] > 0.5 * report["rtf_first_half"]

@@ -1,0 +1,173 @@
+"""The commands the simulation thread takes: one small frozen dataclass per action.
+
+GUI and gizmo callbacks (viser's threads) build a command and submit it; the simulation thread
+applies it between physics steps (app/loop.py). A command is validated where it is made, so a
+bad value never reaches the queue; the loop's handlers may still refuse one that no longer fits
+(the status line says why).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from control import Gains, Targets
+from control.errors import ConfigError
+from control.gains import GAIN_SIZES
+
+SAMPLE_DT = 0.01  # s of simulated time between recorded samples (plots, export, history)
+MIN_SPEED, MAX_SPEED = 0.01, 64.0  # x real time; "as fast as it can" is MAX_SPEED, not a special case
+REPLAY_SECONDS, REPLAY_SPEED = 5.0, 0.25  # "Replay last 5 s (0.25x)"
+STEP_SECONDS = SAMPLE_DT  # "Step 10 ms"
+TERM_NAMES = ("u_s", "u_x", "u_r")
+
+
+def _finite(value: float, name: str, lo: float, hi: float) -> float:
+    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
+        raise ConfigError(f"{name}: expected a finite number, got {value!r}")
+    if not lo <= value <= hi:
+        raise ConfigError(f"{name}: must lie in [{lo:g}, {hi:g}], got {value:g}")
+    return float(value)
+
+
+@dataclass(frozen=True)
+class Play:
+    """Run at the chosen speed (refused after a divergence until Reset)."""
+
+
+@dataclass(frozen=True)
+class Pause:
+    pass
+
+
+@dataclass(frozen=True)
+class Step:
+    """Pause, then advance by `seconds` of simulated time."""
+
+    seconds: float = STEP_SECONDS
+
+    def __post_init__(self) -> None:
+        _finite(self.seconds, "step", 1e-3, 600.0)  # whole milliseconds of the 1 ms grid
+
+
+@dataclass(frozen=True)
+class Reset:
+    """Back to the scenario's initial posture, its gains and its timeline's start (paused until Play)."""
+
+    play: bool = True
+
+
+@dataclass(frozen=True)
+class SetSpeed:
+    speed: float
+
+    def __post_init__(self) -> None:
+        _finite(self.speed, "speed", MIN_SPEED, MAX_SPEED)
+
+
+@dataclass(frozen=True)
+class SetGain:
+    """One gain changed, applied on the simulation thread to the gains in force then."""
+
+    name: str
+    value: object
+
+    def __post_init__(self) -> None:
+        if self.name not in GAIN_SIZES:
+            raise ConfigError(f"unknown gain {self.name!r}; known: {', '.join(GAIN_SIZES)}")
+        Gains().replace(**{self.name: self.value})  # validates the value alone
+
+
+@dataclass(frozen=True)
+class SetGains:
+    """All gains at once (Table I, or a scenario's)."""
+
+    gains: Gains
+
+
+@dataclass(frozen=True)
+class SetTerm:
+    name: str
+    on: bool
+
+    def __post_init__(self) -> None:
+        if self.name not in TERM_NAMES:
+            raise ConfigError(f"unknown term {self.name!r}; known: {', '.join(TERM_NAMES)}")
+
+
+@dataclass(frozen=True)
+class SetGravity:
+    on: bool
+
+
+@dataclass(frozen=True)
+class SetTarget:
+    """A target given by a person (gizmo, panel) or a program; a person's takes over the timeline."""
+
+    targets: Targets
+    source: str = "gui"  # "gizmo" | "gui" | "snap" | "home" | "clamped" | a program's name
+
+    @property
+    def by_hand(self) -> bool:
+        return self.source in ("gizmo", "gui", "snap", "home", "clamped")
+
+
+@dataclass(frozen=True)
+class SnapTarget:
+    """x_d, R~_d := the current virtual frame."""
+
+
+@dataclass(frozen=True)
+class HomeTarget:
+    """x_d, R~_d := the grasp-time virtual frame."""
+
+
+@dataclass(frozen=True)
+class RunTimeline:
+    """Reset, then play the scenario's set-points from its start."""
+
+
+@dataclass(frozen=True)
+class LoadScenario:
+    scenario: object  # sim.scenario.Scenario
+
+
+@dataclass(frozen=True)
+class Scrub:
+    """Pause and show the recorded instant nearest before t (the Time [s] slider)."""
+
+    t: float
+
+    def __post_init__(self) -> None:
+        _finite(self.t, "time", -1e9, 1e9)
+
+
+@dataclass(frozen=True)
+class Back:
+    """Show the instant `seconds` before the one shown."""
+
+    seconds: float = 1.0
+
+
+@dataclass(frozen=True)
+class Replay:
+    """Play the last `seconds` of the recording at `speed` x real time, then hold at the present."""
+
+    seconds: float = REPLAY_SECONDS
+    speed: float = REPLAY_SPEED
+
+
+@dataclass(frozen=True)
+class ResumeFromHere:
+    """Branch: restore the instant shown, discard the later history, run on with the settings now."""
+
+
+@dataclass(frozen=True)
+class Live:
+    """Back to the present, running as it was."""
+
+
+Command = (
+    Play | Pause | Step | Reset | SetSpeed | SetGain | SetGains | SetTerm | SetGravity | SetTarget | SnapTarget
+    | HomeTarget | RunTimeline | LoadScenario | Scrub | Back | Replay | ResumeFromHere | Live
+)  # fmt: skip

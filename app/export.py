@@ -1,0 +1,138 @@
+"""Downloads that stream: one export per viewer at a time, built once into a temporary file,
+handed to viser a chunk at a time as that viewer's connection takes them.
+
+Building the whole file in memory per click (and viser's own send_file_download, which queues
+every part at once) is what let repeated clicks grow the server by hundreds of MB and stall
+the other viewers. Here memory stays at about one chunk per download in flight, a viewer that
+stops reading only stalls its own download, and the file is deleted when it is done.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import mimetypes
+import os
+import secrets
+import tempfile
+import threading
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+import viser
+from viser import _messages
+
+from sim.outputs import csv_columns, write_csv
+from sim.run import TRAJECTORY
+
+CHUNK_BYTES = 256 * 1024
+IN_FLIGHT = 2  # chunks queued for a viewer and not yet sent
+CSV_ROWS_PER_WRITE = 2000
+
+
+def export_names(models, primary: str) -> list[str]:
+    """The recording's columns an export holds: the npz contract's arrays of the primary model,
+    then those of a second model (its columns "paper:q" ...)."""
+    names = list(TRAJECTORY)
+    for model in models:
+        if model != primary:
+            names += [f"{model}:{k}" for k in TRAJECTORY if k != "t"]
+    return names
+
+
+def export_arrays(recording, names) -> dict[str, np.ndarray]:
+    """Those columns as the file's arrays: the contract's names, then paper_q, paper_x, ..."""
+    return {k.replace(":", "_"): v for k, v in recording.data(names=names).items()}
+
+
+def write_npz(path: Path, data: dict[str, np.ndarray]) -> None:
+    with open(path, "wb") as f:
+        np.savez(f, **data)
+
+
+def write_csv_file(path: Path, data: dict[str, np.ndarray], names) -> None:
+    """The CSV a block of rows at a time (the text of 3 minutes would be 60 MB at once)."""
+    n = len(data["t"])
+    with open(path, "w") as f:
+        for start in range(0, max(n, 1), CSV_ROWS_PER_WRITE):
+            block = {k: v[start : start + CSV_ROWS_PER_WRITE] for k, v in data.items()}
+            if start == 0:
+                write_csv(f, block, names)
+            else:
+                np.savetxt(f, csv_columns(block, names)[1], delimiter=",", fmt="%.9g")
+
+
+class Exporter:
+    """Runs each viewer's export on its own worker thread; a second request while one runs is refused."""
+
+    def __init__(self) -> None:
+        self._busy: set[int] = set()
+        self._lock = threading.Lock()
+        self.completed = 0
+        self.failed: list[str] = []
+
+    def busy(self, client_id: int) -> bool:
+        with self._lock:
+            return client_id in self._busy
+
+    def start(self, client: viser.ClientHandle, filename: str, build: Callable[[Path], None],
+              done: Callable[[str | None], None] | None = None) -> bool:  # fmt: skip
+        """Build the file with build(path) on a worker thread, then stream it to `client`.
+        False (and nothing started) when this viewer already has an export under way."""
+        with self._lock:
+            if client.client_id in self._busy:
+                return False
+            self._busy.add(client.client_id)
+        thread = threading.Thread(target=self._work, args=(client, filename, build, done), daemon=True,
+                                  name=f"blindgrasp-export-{client.client_id}")  # fmt: skip
+        thread.start()
+        return True
+
+    def _work(self, client, filename: str, build, done) -> None:
+        error = None
+        fd, tmp = tempfile.mkstemp(prefix="blindgrasp-export-", suffix=Path(filename).suffix)
+        os.close(fd)
+        path = Path(tmp)
+        try:
+            build(path)
+            stream_file(client, path, filename)
+            self.completed += 1
+        except Exception as exc:  # a failed export is reported to its viewer, never raised into viser
+            error = f"{filename}: {exc}"
+            self.failed.append(error)
+        finally:
+            with contextlib.suppress(FileNotFoundError):
+                path.unlink()
+            with self._lock:
+                self._busy.discard(client.client_id)
+            if done is not None:
+                done(error)
+
+
+def stream_file(client: viser.ClientHandle, path: Path, filename: str, chunk: int = CHUNK_BYTES) -> None:
+    """Send a file to one viewer as viser's download messages, never more than IN_FLIGHT chunks
+    ahead of what its connection has sent (uses viser 1.1's per-client message buffer)."""
+    connection = client._websock_connection
+    buffer = connection.get_message_buffer()
+    size = path.stat().st_size
+    parts = max(1, -(-size // chunk))
+    uuid = secrets.token_hex(16)
+    mime = mimetypes.guess_type(filename, strict=False)[0] or "application/octet-stream"
+    connection.queue_message(_messages.FileTransferStartDownload(save_immediately=True, transfer_uuid=uuid,
+                             filename=filename, mime_type=mime, part_count=parts, size_bytes=size))  # fmt: skip
+
+    def pending() -> int:
+        with buffer.buffer_lock:
+            return sum(1 for m in buffer.message_from_id.values()
+                       if isinstance(m, _messages.FileTransferPart) and m.transfer_uuid == uuid)  # fmt: skip
+
+    with open(path, "rb") as f:
+        for index in range(parts):
+            while pending() >= IN_FLIGHT:
+                if buffer.done:
+                    raise ConnectionError("the viewer left during the download")
+                time.sleep(0.005)
+            connection.queue_message(_messages.FileTransferPart(None, transfer_uuid=uuid, part_index=index,
+                                                                content=f.read(chunk)))  # fmt: skip
+            client.flush()

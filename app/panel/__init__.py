@@ -1,0 +1,149 @@
+"""One viewer's panel: folders of controls and read-outs, built when the viewer connects.
+
+Every viewer gets its own (client-scoped) GUI and its own /target gizmo: a spectator's are
+shown disabled, a refused edit is answered on that viewer's page alone, and the simulation
+thread's published `LoopView` is all the panel ever reads. Each folder is a small module that
+builds its widgets and wires their callbacks next to them; callbacks are `async def` (viser
+runs those in order on its event loop) and only submit commands.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import numpy as np
+import viser
+
+from app.loop import LoopView
+from app.scene import add_target_gizmo, gizmo_pose
+
+if TYPE_CHECKING:
+    from app.server import App
+
+
+@dataclass(frozen=True)
+class Shared:
+    """What every panel shows alike, computed once per publish (not once per viewer)."""
+
+    view: LoopView
+    status: str  # markdown of the status line
+    mismatch: str  # markdown of the mismatch read-out
+    plots: dict | None  # plot name -> uPlot data, when due
+    readout_due: bool
+
+
+class Folder:
+    """A folder of the panel: builds its widgets, wires their callbacks, updates its read-outs."""
+
+    def __init__(self, panel: Panel) -> None:
+        self.panel = panel
+        self.gui = panel.gui
+        self.controls: list = []  # the handles a spectator sees disabled
+
+    def steerable(self, *handles):
+        self.controls.extend(handles)
+        return handles[0] if len(handles) == 1 else handles
+
+    def update(self, view: LoopView, shared: Shared) -> None:
+        """Read-outs from the published view (the simulation thread calls this)."""
+
+    def set_steering(self, on: bool) -> None:
+        for handle in self.controls:
+            handle.disabled = not on
+
+
+class Panel:
+    """The GUI and the target gizmo of one viewer."""
+
+    def __init__(self, app: App, client: viser.ClientHandle) -> None:
+        from app.panel import downloads, gains, history, plots, presenter, readouts, scenario, simulation, target, terms
+
+        self.app, self.client, self.gui = app, client, client.gui
+        self.view = app.loop.view
+        self.steering = app.access.can_steer(client.client_id)
+        self.gui.configure_theme(control_width="large")
+        self.dragging = False
+        self.folders: list[Folder] = [
+            readouts.StatusLine(self),
+            *([presenter.PresenterFolder(self)] if not app.access.everyone_steers else []),
+            simulation.SimulationFolder(self),
+            history.TimeFolder(self),
+            target.TargetFolder(self),
+            gains.GainsFolder(self),
+            terms.TermsFolder(self),
+            scenario.ScenarioFolder(self),
+            readouts.MismatchFolder(self),
+            plots.PlotsFolder(self),
+            downloads.ExportFolder(self),
+        ]
+        self._target_version = self.view.target_version
+        self.gizmo = None
+        self._make_gizmo()
+        self.set_steering(self.steering)
+
+    # -- steering --------------------------------------------------------------------------------
+    def allowed(self, event) -> bool:
+        """Whether this event may act: it is this viewer's, within its message budget, and the
+        viewer steers. A flooding viewer is disconnected."""
+        client_id = getattr(event, "client_id", None)
+        if client_id is None and getattr(event, "client", None) is not None:
+            client_id = event.client.client_id
+        if client_id != self.client.client_id:
+            return False
+        verdict = self.app.access.allow(client_id)
+        if verdict == "flood":
+            self.app.disconnect(self.client, "too many messages")
+            return False
+        return verdict == "ok" and self.app.access.can_steer(client_id)
+
+    def submit(self, event, command) -> bool:
+        """Submit a command on this viewer's behalf; False (and nothing sent) if it may not steer."""
+        if not self.allowed(event):
+            return False
+        self.app.loop.submit(command)
+        return True
+
+    def refuse(self, text: str) -> None:
+        """Tell this viewer alone why its input changed nothing."""
+        self.client.add_notification("blindgrasp", text, color="yellow", auto_close_seconds=5.0)
+
+    def set_steering(self, on: bool) -> None:
+        self.steering = on
+        for folder in self.folders:
+            folder.set_steering(on)
+        self._make_gizmo()
+
+    # -- the gizmo ---------------------------------------------------------------------------------
+    def _make_gizmo(self) -> None:
+        if self.gizmo is not None:
+            self.gizmo.remove()
+        view = self.view
+        self.gizmo = add_target_gizmo(self.client, view.grasp_frame[1], view.settings.targets, self.steering)
+        from app.panel.target import wire_gizmo
+
+        wire_gizmo(self, self.gizmo)
+
+    def show_target(self, view: LoopView) -> None:
+        """Move this viewer's gizmo to the target in force (not while this viewer drags it)."""
+        if self.dragging:
+            return
+        position, wxyz = gizmo_pose(view.settings.targets, view.grasp_frame[1])
+        if not (np.allclose(self.gizmo.position, position, atol=1e-12) and np.allclose(self.gizmo.wxyz, wxyz)):
+            self.gizmo.position, self.gizmo.wxyz = position, wxyz
+
+    # -- read-outs (the simulation thread) ------------------------------------------------------------
+    @property
+    def gone(self) -> bool:
+        """The viewer has left (its connection is closed): nothing more is sent to it."""
+        return self.client._websock_connection.get_message_buffer().done
+
+    def update(self, shared: Shared) -> None:
+        if self.gone:
+            return
+        view = self.view = shared.view
+        if view.target_version != self._target_version:
+            self._target_version = view.target_version
+            self.show_target(view)
+        for folder in self.folders:
+            folder.update(view, shared)

@@ -1,0 +1,42 @@
+"""The Export folder: the recorded window as CSV, npz, or a standalone HTML replay."""
+
+from __future__ import annotations
+
+import viser
+
+from app.loop import EXPORT_CAP, SAMPLE_DT
+from app.panel import Folder
+
+FILES = {"csv": "blindgrasp_trajectory.csv", "npz": "blindgrasp_trajectory.npz", "html": "blindgrasp_replay.html"}
+
+
+class ExportFolder(Folder):
+    def __init__(self, panel) -> None:
+        super().__init__(panel)
+        gui = self.gui
+        with gui.add_folder("Export"):
+            gui.add_markdown(
+                f"A sample every {SAMPLE_DT * 1e3:.0f} ms of simulated time; the last {EXPORT_CAP} "
+                f"({EXPORT_CAP * SAMPLE_DT / 60:.0f} min) are kept. One download at a time."
+            )
+            self.buttons = {
+                "csv": gui.add_button("Download CSV", icon=viser.Icon.DOWNLOAD),
+                "npz": gui.add_button("Download npz", icon=viser.Icon.DOWNLOAD),
+                "html": gui.add_button("Download replay (HTML)", icon=viser.Icon.DOWNLOAD,
+                                       hint="the recorded window as a page that plays offline"),
+            }  # fmt: skip
+        for kind, button in self.buttons.items():
+            button.on_click(self._clicked(kind))
+
+    def _clicked(self, kind: str):
+        async def callback(event) -> None:
+            panel = self.panel
+            if event.client is None or event.client.client_id != panel.client.client_id:
+                return
+            if panel.app.access.allow(event.client.client_id) != "ok":
+                return
+            refusal = panel.app.start_export(panel.client, kind, FILES[kind])
+            if refusal:
+                panel.refuse(refusal)
+
+        return callback

@@ -1,0 +1,63 @@
+"""The Time folder: scrub the recorded history, step back, replay in slow motion, branch, go live."""
+
+from __future__ import annotations
+
+import viser
+
+from app import commands as cmd
+from app.loop import LoopView
+from app.panel import Folder, Shared
+
+
+class TimeFolder(Folder):
+    def __init__(self, panel) -> None:
+        super().__init__(panel)
+        gui = self.gui
+        with gui.add_folder("Time"):
+            self.slider = self.steerable(gui.add_slider("Time [s]", min=0.0, max=0.01, step=cmd.SAMPLE_DT,
+                                                        initial_value=0.0,
+                                                        hint="the last 3 minutes: drag to rewind"))  # fmt: skip
+            self.back = self.steerable(gui.add_button("Back 1 s", icon=viser.Icon.PLAYER_SKIP_BACK))
+            self.replay = self.steerable(gui.add_button("Replay last 5 s (0.25x)", icon=viser.Icon.PLAYER_PLAY))
+            self.resume = self.steerable(gui.add_button("Resume from here", icon=viser.Icon.GIT_BRANCH,
+                                                        hint="branch: run on from the instant shown, with the "
+                                                        "gains, targets and switches set now"))  # fmt: skip
+            self.live = self.steerable(gui.add_button("Live", icon=viser.Icon.PLAYER_TRACK_NEXT))
+            self.branches = gui.add_markdown("")
+        self._branches_shown = ()
+
+        @self.slider.on_update
+        async def _(event) -> None:
+            if not panel.submit(event, cmd.Scrub(float(self.slider.value))):
+                self.slider.value = round(panel.view.shown_t, 2)
+
+        @self.back.on_click
+        async def _(event) -> None:
+            panel.submit(event, cmd.Back(1.0))
+
+        @self.replay.on_click
+        async def _(event) -> None:
+            panel.submit(event, cmd.Replay())
+
+        @self.resume.on_click
+        async def _(event) -> None:
+            panel.submit(event, cmd.ResumeFromHere())
+
+        @self.live.on_click
+        async def _(event) -> None:
+            panel.submit(event, cmd.Live())
+
+    def update(self, view: LoopView, shared: Shared) -> None:
+        if not shared.readout_due:
+            return
+        first, last = view.history
+        last = max(last, first + cmd.SAMPLE_DT)
+        if (self.slider.min, self.slider.max) != (first, last):
+            self.slider.min, self.slider.max = first, last
+        value = round(min(max(view.shown_t, first), last), 2)
+        if abs(self.slider.value - value) > 1e-9:
+            self.slider.value = value
+        if view.branches != self._branches_shown:
+            self._branches_shown = view.branches
+            self.branches.content = ("branches began at t = " + ", ".join(f"{b:.2f}" for b in view.branches) + " s"
+                                     if view.branches else "")  # fmt: skip

@@ -1,0 +1,115 @@
+"""The Plots folder: the paper's Figs. 4-8 and the energy over a rolling 10 s window.
+
+uPlot resends whole arrays on every assignment, to every viewer: the data is computed once per
+publish for all viewers (plot_data), thinned to PLOT_POINTS, at PLOT_HZ. A vertical line marks
+the instant shown while rewound, another where branches began.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import viser.uplot as uplot
+
+from app.loop import PLOT_WINDOW_S, SAMPLE_DT, LoopView
+from app.panel import Folder, Shared
+from control.kinematics import FINGERS
+
+PLOT_HZ = 2.0
+PLOT_POINTS = 150  # per series
+AXES = "xyz"
+RGB = ("#d33", "#3a3", "#36d")
+PLOTS = {  # name -> (title, series labels, colours, dashed series)
+    "fig4": ("Fig. 4: x_M vs x_d, from x_M(0) [mm]", [f"x_M,{a}" for a in AXES] + [f"x_d,{a}" for a in AXES],
+             RGB + RGB, (3, 4, 5)),
+    "fig5": ("Fig. 5: r~_X, r~_Y vs targets",
+             [f"r~_X{a}" for a in AXES] + [f"r~_Y{a}" for a in AXES] + [f"r~_Xd{a}" for a in AXES]
+             + [f"r~_Yd{a}" for a in AXES], RGB + ("#c6c", "#fa0", "#0cc") + RGB + ("#c6c", "#fa0", "#0cc"),
+             tuple(range(6, 12))),
+    "fig6": ("Fig. 6: joint velocities [rad/s]", [f"q_dot_{k}" for k in range(13)],
+             ("#d33",) * 4 + ("#3a3",) * 4 + ("#36d",) * 5, ()),
+    "fig7": ("Fig. 7: object velocity", [f"v_{a} [mm/s]" for a in AXES] + [f"w_{a} [rad/s]" for a in AXES],
+             RGB + RGB, (3, 4, 5)),
+    "fig8": ("Fig. 8: grasp forces [N]", [f"f_{f}" for f in FINGERS] + ["f_d"], RGB + ("#000",), (3,)),
+    "energy": ("Total energy [mJ] (never rises while the target is held)", ["E"], ("#a0a",), ()),
+}  # fmt: skip
+MARKERS = (("shown", "#000"), ("branch", "#f80"))
+
+
+def _series(w: dict, view: LoopView, name: str) -> list[np.ndarray]:
+    x_m0 = view.grasp_frame[0]
+    if name == "fig4":
+        return [*((w["x_m"] - x_m0) * 1e3).T, *((w["x_d"] - x_m0) * 1e3).T]
+    if name == "fig5":
+        r, d = w["r_virtual"], w["r_d"]
+        return [*r[:, :, 0].T, *r[:, :, 1].T, *d[:, :, 0].T, *d[:, :, 1].T]
+    if name == "fig6":
+        return [*w["qd"].T]
+    if name == "fig7":
+        return [*(w["v"] * 1e3).T, *w["omega"].T]
+    if name == "fig8":
+        return [*w["f"].T, np.full(len(w["t"]), view.settings.gains.f_d)]
+    return [w["energy"] * 1e3]
+
+
+def _with_markers(t: np.ndarray, series: list[np.ndarray], marks: dict[str, list[float]]):
+    """Insert two rows at each marker time (NaN in every series) and a series per marker kind
+    that spans the plot's range there: uPlot draws it as a vertical line."""
+    values = np.array(series, dtype=np.float64)
+    finite = values[np.isfinite(values)]
+    lo, hi = (float(finite.min()), float(finite.max())) if finite.size else (0.0, 1.0)
+    cols = [np.full(len(t), np.nan) for _ in MARKERS]
+    for k, (kind, _) in enumerate(MARKERS):
+        for m in marks.get(kind, ()):
+            if not t.size or m < t[0] or m > t[-1]:
+                continue
+            at = int(np.searchsorted(t, m))
+            t = np.insert(t, at, (m, m))
+            values = np.insert(values, at, np.nan, axis=1)
+            values = np.insert(values, at, np.nan, axis=1)
+            cols = [np.insert(c, at, (np.nan, np.nan)) for c in cols]
+            cols[k][at : at + 2] = (lo, hi)
+    return t, [*values, *cols]
+
+
+def plot_data(view: LoopView, recording) -> dict[str, tuple]:
+    """Each plot's uPlot data for the 10 s before the instant shown (one computation for all viewers)."""
+    end = recording.search("t", view.shown_t + 1e-9) + 1 if len(recording) else 0
+    w = recording.data(max(0, end - round(PLOT_WINDOW_S / SAMPLE_DT)), end,
+                       names=("t", "x_m", "x_d", "r_virtual", "r_d", "qd", "v", "omega", "f", "energy"))  # fmt: skip
+    n = len(w["t"])
+    if n < 2:
+        return {}
+    keep = slice(None, None, max(1, n // PLOT_POINTS))
+    w = {k: v[keep] for k, v in w.items()}
+    marks = {"shown": [view.shown_t] if view.mode != "live" else [], "branch": list(view.branches)}
+    out = {}
+    for name in PLOTS:
+        t, series = _with_markers(w["t"].astype(np.float64), _series(w, view, name), marks)
+        out[name] = (t.astype(np.float32), *(np.asarray(s, dtype=np.float32) for s in series))
+    return out
+
+
+class PlotsFolder(Folder):
+    def __init__(self, panel) -> None:
+        super().__init__(panel)
+        gui = self.gui
+        with gui.add_folder("Plots (rolling 10 s)", expand_by_default=False):
+            self.live = gui.add_checkbox(
+                "Live plots", True, hint="off saves this viewer about 0.1 MB/s (a lecture hall's Wi-Fi)"
+            )
+            self.plots = {}
+            for name, (title, labels, colors, dashed) in PLOTS.items():
+                series = [uplot.Series(label="t [s]")]
+                for k, (label, color) in enumerate(zip(labels, colors, strict=True)):
+                    series.append(uplot.Series(label=label, stroke=color, width=1.5,
+                                               dash=[4, 4] if k in dashed else None))  # fmt: skip
+                for label, color in MARKERS:
+                    series.append(uplot.Series(label=label, stroke=color, width=1.0, spanGaps=False))
+                data = tuple(np.zeros(2, dtype=np.float32) for _ in series)
+                self.plots[name] = gui.add_uplot(data, tuple(series), title=title, aspect=1.6,
+                                                 scales={"x": uplot.Scale(time=False, auto=True)})  # fmt: skip
+
+    def update(self, view: LoopView, shared: Shared) -> None:
+        if shared.plots and self.live.value:
+            for name, data in shared.plots.items():
+                self.plots[name].data = data

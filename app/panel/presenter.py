@@ -1,0 +1,32 @@
+"""The Presenter folder (off loopback only): a spectator enters the key to steer."""
+
+from __future__ import annotations
+
+import viser
+
+from app.panel import Folder
+
+
+class PresenterFolder(Folder):
+    def __init__(self, panel) -> None:
+        super().__init__(panel)
+        gui = self.gui
+        with gui.add_folder("Presenter"):
+            self.note = gui.add_markdown("You are watching. Whoever has the presenter key (printed where the server "
+                                         "started) steers.")  # fmt: skip
+            self.key = gui.add_text("Presenter key", "")
+            self.become = gui.add_button("Become presenter", icon=viser.Icon.KEY)
+
+        @self.become.on_click
+        async def _(event) -> None:
+            if event.client is None or event.client.client_id != panel.client.client_id:
+                return
+            if panel.app.access.allow(event.client.client_id) != "ok":
+                return
+            key, self.key.value = self.key.value, ""
+            if panel.app.access.promote(event.client.client_id, key):
+                self.note.content = "You are the presenter: you steer."
+                self.key.visible = self.become.visible = False
+                panel.set_steering(True)
+            else:
+                panel.refuse("that is not the presenter key")

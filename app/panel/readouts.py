@@ -1,0 +1,74 @@
+"""The status line and the mismatch read-out (what the controller believes against the truth)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from app.loop import LoopView
+from app.panel import Folder, Shared
+from control.kinematics import FINGERS
+from sim.mismatch import mismatch_angle_deg, mismatch_position
+
+LEVEL_MARK = {"ok": "", "warning": "⚠️ ", "error": "⛔ "}
+
+
+def status_markdown(view: LoopView) -> str:
+    mode = {"live": "", "scrub": " · ⏪ rewound", "replay": " · ▶ replay"}[view.mode]
+    branch = f" · branch from t = {view.branches[-1]:.2f} s" if view.branches else ""
+    text = view.status.text
+    if branch and text.startswith("branch from"):
+        branch = ""
+    return f"**status**: {LEVEL_MARK[view.status.level]}{text}{mode}{branch}"
+
+
+def mismatch_markdown(view: LoopView) -> str:
+    """|x - x_M|, the true-vs-virtual angle, and f_j, dr_j of each model shown."""
+    lines = []
+    for name, snap in view.snapshots.items():
+        ref = view.references.get(name, snap)
+        angle = mismatch_angle_deg(snap.R, ref.R, snap.r_virtual, ref.r_virtual)
+        label = "" if len(view.snapshots) == 1 else f"**{name}**: "
+        lines.append(f"{label}|x - x_M| = **{mismatch_position(snap.x, snap.x_m) * 1e3:.2f} mm**, "
+                     f"true-vs-virtual angle = **{angle:.2f} deg** (relative to t = {ref.t:.2f} s)")  # fmt: skip
+    names = list(view.snapshots)
+    lines += ["", "| finger | " + " | ".join(f"f_j [N] {n}" if len(names) > 1 else "f_j [N]" for n in names)
+              + " | Δr_j [mm] |", "|---" * (len(names) + 2) + "|"]  # fmt: skip
+    first = view.snapshots[names[0]]
+    for j, finger in enumerate(FINGERS):
+        forces = " | ".join(f"{view.snapshots[n].f[j]:.3f}" + (" (detached)" if view.snapshots[n].f[j] <= 0 else "")
+                            for n in names)  # fmt: skip
+        lines.append(f"| {finger} | {forces} | {first.dr[j] * 1e3:.2f} |")
+    if len(names) > 1:
+        a, b = (view.snapshots[n] for n in names)
+        turn = mismatch_angle_deg(a.R, b.R, np.eye(3), np.eye(3))
+        lines += ["", f"between the models: |x_M| {np.linalg.norm(a.x_m - b.x_m) * 1e3:.3f} mm, "
+                      f"|x| {np.linalg.norm(a.x - b.x) * 1e3:.3f} mm, attitude {turn:.2f} deg"]  # fmt: skip
+    return "\n".join(lines)
+
+
+class StatusLine(Folder):
+    def __init__(self, panel) -> None:
+        super().__init__(panel)
+        self.markdown = self.gui.add_markdown("**status**: starting")
+        self._shown = ""
+
+    def update(self, view: LoopView, shared: Shared) -> None:
+        if not shared.readout_due:
+            return
+        text = shared.status
+        if not self.panel.steering:
+            text += "  \n👁 spectator: the presenter steers"
+        if text != self._shown:
+            self._shown = self.markdown.content = text
+
+
+class MismatchFolder(Folder):
+    def __init__(self, panel) -> None:
+        super().__init__(panel)
+        with self.gui.add_folder("Mismatch: virtual vs true"):
+            self.markdown = self.gui.add_markdown("-")
+        self._shown = ""
+
+    def update(self, view: LoopView, shared: Shared) -> None:
+        if shared.readout_due and shared.mismatch != self._shown:
+            self._shown = self.markdown.content = shared.mismatch

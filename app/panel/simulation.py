@@ -1,0 +1,67 @@
+"""The Simulation folder: play / pause / step / reset, speed, the achieved real-time factor."""
+
+from __future__ import annotations
+
+import viser
+
+from app import commands as cmd
+from app.loop import LoopView
+from app.panel import Folder, Shared
+
+
+class SimulationFolder(Folder):
+    def __init__(self, panel) -> None:
+        super().__init__(panel)
+        gui = self.gui
+        with gui.add_folder("Simulation"):
+            self.play = self.steerable(gui.add_button("Pause", icon=viser.Icon.PLAYER_PAUSE))
+            self.step = self.steerable(gui.add_button("Step 10 ms", icon=viser.Icon.PLAYER_TRACK_NEXT))
+            self.reset = self.steerable(gui.add_button("Reset", icon=viser.Icon.REFRESH))
+            self.speed = self.steerable(gui.add_slider("Speed (x real time)", min=0.05, max=4.0, step=0.05,
+                                                       initial_value=1.0, hint="0.05x to 4x"))  # fmt: skip
+            self.fastest = self.steerable(gui.add_checkbox("As fast as it can", False,
+                                                           hint=f"up to {cmd.MAX_SPEED:g}x real time"))  # fmt: skip
+            self.rtf = gui.add_text("Achieved real-time factor", "-", disabled=True)
+            self.sim_time = gui.add_text("Simulated time [s]", "0.000", disabled=True)
+        self._running = None
+
+        @self.play.on_click
+        async def _(event) -> None:
+            panel.submit(event, cmd.Pause() if panel.view.running or panel.view.mode == "replay" else cmd.Play())
+
+        @self.step.on_click
+        async def _(event) -> None:
+            panel.submit(event, cmd.Step())
+
+        @self.reset.on_click
+        async def _(event) -> None:
+            panel.submit(event, cmd.Reset())
+
+        @self.speed.on_update
+        async def _(event) -> None:
+            if not self.fastest.value:
+                self._speed(event, float(self.speed.value))
+
+        @self.fastest.on_update
+        async def _(event) -> None:
+            self._speed(event, cmd.MAX_SPEED if self.fastest.value else float(self.speed.value))
+
+    def _speed(self, event, speed: float) -> None:
+        if not self.panel.submit(event, cmd.SetSpeed(min(max(speed, cmd.MIN_SPEED), cmd.MAX_SPEED))):
+            self.fastest.value = self.panel.view.speed >= cmd.MAX_SPEED
+            self.speed.value = min(max(self.panel.view.speed, 0.05), 4.0)
+
+    def update(self, view: LoopView, shared: Shared) -> None:
+        if not shared.readout_due:
+            return
+        running = view.running or view.mode == "replay"
+        if running != self._running:
+            self._running = running
+            self.play.label = "Pause" if running else "Play"
+            self.play.icon = viser.Icon.PLAYER_PAUSE if running else viser.Icon.PLAYER_PLAY
+        rtf = f"{view.rtf:.2f}" if view.running else "0 (paused)"
+        if self.rtf.value != rtf:
+            self.rtf.value = rtf
+        shown = f"{view.shown_t:.3f}"
+        if self.sim_time.value != shown:
+            self.sim_time.value = shown

@@ -1,0 +1,91 @@
+"""The Target folder (x_d and R~_d as numbers, snap, home) and the viewer's /target gizmo."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from app import commands as cmd
+from app.loop import LoopView
+from app.panel import Folder, Shared
+from app.scene import targets_from_gizmo
+from control import Targets
+from control.errors import ConfigError
+from control.gains import REACHABLE_OFFSET_M, REACHABLE_TURN_DEG, clamp_targets
+
+
+def submit_target(panel, event, targets: Targets, source: str) -> bool:
+    """Clamp to the reachable workspace (telling this viewer when it does), then submit."""
+    clamped, note = clamp_targets(targets, panel.view.grasp_frame)
+    if not panel.submit(event, cmd.SetTarget(clamped, source if note is None else "clamped")):
+        return False
+    if note:
+        panel.refuse(note)
+    return True
+
+
+def wire_gizmo(panel, gizmo) -> None:
+    """The gizmo's drag: checked, clamped and submitted; a pose that is refused is taken back on
+    this viewer's page (no other viewer ever sees it: the gizmo is this viewer's own)."""
+
+    @gizmo.on_update
+    async def _(event) -> None:
+        if event.phase == "start":
+            panel.dragging = True
+        elif event.phase == "end":
+            panel.dragging = False
+        position, wxyz = np.asarray(gizmo.position, float), np.asarray(gizmo.wxyz, float)
+        ok = position.shape == (3,) and wxyz.shape == (4,) and np.all(np.isfinite(position))
+        ok = ok and np.all(np.isfinite(wxyz)) and 0.5 < np.linalg.norm(wxyz) < 2.0
+        accepted = False
+        if ok:
+            try:
+                targets = targets_from_gizmo(position, wxyz, panel.view.grasp_frame[1])
+                accepted = submit_target(panel, event, targets, "gizmo")
+            except ConfigError:
+                accepted = False
+        if not accepted:
+            if ok is False and panel.steering:
+                panel.refuse("gizmo pose ignored: not a finite pose")
+            panel.dragging = False
+            panel.show_target(panel.view)
+
+
+class TargetFolder(Folder):
+    def __init__(self, panel) -> None:
+        super().__init__(panel)
+        gui = self.gui
+        with gui.add_folder("Target"):
+            gui.add_markdown("Drag the gizmo, or enter x_d and R~_d here: x_d relative to x_M(0), R~_d as a "
+                             f"rotation of R~(0) about world axes (within {REACHABLE_OFFSET_M * 1e3:.0f} mm and "
+                             f"{REACHABLE_TURN_DEG:.0f} deg: the reachable workspace).")  # fmt: skip
+            self.offset = self.steerable(gui.add_vector3("x_d - x_M(0) [mm]", (0.0, 0.0, 0.0), step=0.1))
+            self.turn = self.steerable(gui.add_vector3("turn of R~_d [deg]", (0.0, 0.0, 0.0), step=0.1))
+            self.apply = self.steerable(gui.add_button("Apply target"))
+            self.snap = self.steerable(gui.add_button("Snap target to current virtual frame"))
+            self.home = self.steerable(gui.add_button("Target = grasp frame"))
+        self._version = None
+
+        @self.apply.on_click
+        async def _(event) -> None:
+            offset = np.asarray(self.offset.value, dtype=float) * 1e-3
+            turn = np.asarray(self.turn.value, dtype=float)
+            if not (np.all(np.isfinite(offset)) and np.all(np.isfinite(turn))):
+                panel.refuse("target ignored: not a finite number")
+                return
+            submit_target(panel, event, Targets.from_turn(panel.view.grasp_frame, offset, turn), "gui")
+
+        @self.snap.on_click
+        async def _(event) -> None:
+            panel.submit(event, cmd.SnapTarget())
+
+        @self.home.on_click
+        async def _(event) -> None:
+            panel.submit(event, cmd.HomeTarget())
+
+    def update(self, view: LoopView, shared: Shared) -> None:
+        if view.target_version == self._version:
+            return
+        self._version = view.target_version
+        offset, turn = view.settings.targets.as_turn(view.grasp_frame)
+        self.offset.value = tuple(float(v) for v in np.round(offset * 1e3, 4))
+        self.turn.value = tuple(float(v) for v in np.round(turn, 4))

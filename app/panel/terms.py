@@ -1,0 +1,71 @@
+"""Terms and display: the switches of u_s, u_x, u_r and gravity; what the shared scene draws."""
+
+from __future__ import annotations
+
+from app import commands as cmd
+from app.loop import LoopView
+from app.panel import Folder, Shared
+
+TERM_LABELS = {"u_s": "u_s: stable grasping (16)", "u_x": "u_x: virtual position (18)",
+               "u_r": "u_r: virtual attitude (26)"}  # fmt: skip
+
+
+class TermsFolder(Folder):
+    def __init__(self, panel) -> None:
+        super().__init__(panel)
+        gui = self.gui
+        settings = panel.view.settings
+        with gui.add_folder("Terms and display"):
+            self.terms = {name: self.steerable(gui.add_checkbox(label, getattr(settings.terms, name)))
+                          for name, label in TERM_LABELS.items()}  # fmt: skip
+            self.gravity = self.steerable(gui.add_checkbox("Gravity", settings.gravity,
+                                                           hint="the paper leaves it out; the controller has no term "
+                                                           "for it"))  # fmt: skip
+            display = panel.app.display
+            self.forces = self.steerable(
+                gui.add_checkbox(
+                    "Show F_s / F_x / F_r at the tips",
+                    display["forces"],
+                    hint="green: grasp, blue: position, red: attitude",
+                )
+            )
+            self.traces = self.steerable(gui.add_checkbox("Show traces of x and x_M", display["traces"]))
+        for name, box in self.terms.items():
+            box.on_update(self._term(name))
+
+        @self.gravity.on_update
+        async def _(event) -> None:
+            if not panel.submit(event, cmd.SetGravity(bool(self.gravity.value))):
+                self.gravity.value = panel.view.settings.gravity
+
+        for key, box in (("forces", self.forces), ("traces", self.traces)):
+            box.on_update(self._display(key, box))
+
+    def _term(self, name: str):
+        async def callback(event) -> None:
+            box = self.terms[name]
+            if not self.panel.submit(event, cmd.SetTerm(name, bool(box.value))):
+                box.value = getattr(self.panel.view.settings.terms, name)
+
+        return callback
+
+    def _display(self, key: str, box):
+        async def callback(event) -> None:  # the scene is shared: only those who steer change it
+            if self.panel.allowed(event):
+                self.panel.app.display[key] = bool(box.value)
+            else:
+                box.value = self.panel.app.display[key]
+
+        return callback
+
+    def update(self, view: LoopView, shared: Shared) -> None:
+        if not shared.readout_due:
+            return
+        for name, box in self.terms.items():
+            if box.value != getattr(view.settings.terms, name):
+                box.value = getattr(view.settings.terms, name)
+        if self.gravity.value != view.settings.gravity:
+            self.gravity.value = view.settings.gravity
+        for key, box in (("forces", self.forces), ("traces", self.traces)):
+            if box.value != self.panel.app.display[key]:
+                box.value = self.panel.app.display[key]

@@ -1,0 +1,198 @@
+"""Time in the app: scrub the history, go live, branch (exactly), replay, and the two defects of
+the first version (the demo playing to nobody, the timeline overriding a person's target)."""
+
+import time
+
+import numpy as np
+import pytest
+
+from app import commands as cmd
+from app.cli import make_backend
+from app.loop import SimLoop
+from app.panel.plots import plot_data
+from app.panel.readouts import status_markdown
+from app.server import build_app
+from app.viser_client import ViserTestClient
+from sim.mujoco_backend import MujocoBackend
+from sim.scenario import load_scenario
+from tests.conftest import wait_until
+
+
+def test_scrubbing_shows_the_recorded_instant_and_live_returns(app):
+    loop = app.loop
+    loop.submit(cmd.SetSpeed(4.0))
+    assert wait_until(lambda: loop.view.t > 3.0, timeout=30)
+    client = ViserTestClient(app.server.get_port())
+    try:
+        client.send("GuiUpdateMessage", uuid=client.gui_uuid("Time [s]"), updates={"value": 1.0})
+        assert wait_until(lambda: loop.view.mode == "scrub" and abs(loop.view.shown_t - 1.0) < 1e-9)
+        recorded = loop.recording.row(loop.recording.search("t", 1.0 + 1e-9))
+        assert abs(recorded["t"] - 1.0) < 1e-9
+        # The scene draws the recorded instant: /object_frame at the pose recorded at 1.0 s.
+        assert client.wait_for(lambda: np.allclose(client.positions("/object_frame")[-1], recorded["x"], atol=1e-6))
+        t_present = loop.view.t
+        time.sleep(0.3)
+        assert loop.view.t == t_present and not loop.view.running  # rewinding pauses the present
+        assert "showing t = 1.00 s" in loop.view.status.text
+        client.click(client.gui_uuid("Live"))
+        assert wait_until(lambda: loop.view.mode == "live" and loop.view.running and loop.view.t > t_present + 0.2)
+        live_x = loop.view.snapshot.x
+        assert client.wait_for(lambda: np.allclose(client.positions("/object_frame")[-1], live_x, atol=1e-4))
+    finally:
+        client.close()
+
+
+def _tick(loop: SimLoop) -> None:
+    """What the simulation thread does once: apply the commands, advance, publish the view."""
+    loop.tick()
+    loop.publish()
+
+
+def _stepped_loop(backend_name: str) -> SimLoop:
+    """paper-steps on a loop that only moves when told to (no thread): exact and quick."""
+    loop = SimLoop(make_backend(backend_name), load_scenario("paper-steps"), running=False)
+    loop.submit(cmd.RunTimeline())
+    loop.submit(cmd.Pause())
+    _tick(loop)
+    return loop
+
+
+def _states(loop: SimLoop, t0: float, t1: float) -> np.ndarray:
+    data = loop.recording.data(names=("t", "state"))
+    keep = (data["t"] >= t0 - 1e-9) & (data["t"] <= t1 + 1e-9)
+    return data["t"][keep], data["state"][keep]
+
+
+@pytest.mark.parametrize("backend", ["mujoco", "paper"])
+def test_a_branch_with_nothing_changed_reproduces_the_run(backend):
+    """Restore at t = 0.5 s, run 1 s (across the timeline's 3 mm step at 1 s): every recorded
+    state (x, R, q, q_dot and the rest) equals the original's, to 1e-9 (in fact bit for bit)."""
+    loop = _stepped_loop(backend)
+    loop.submit(cmd.Step(1.6))
+    _tick(loop)
+    t_ref, original = _states(loop, 0.5, 1.5)
+    loop.submit(cmd.Scrub(0.5))
+    loop.submit(cmd.ResumeFromHere())
+    loop.submit(cmd.Pause())
+    loop.submit(cmd.Step(1.0))
+    _tick(loop)
+    t_new, branched = _states(loop, 0.5, 1.5)
+    np.testing.assert_array_equal(t_new, t_ref)
+    assert len(t_new) == 101 and loop.view.t == pytest.approx(1.5)
+    np.testing.assert_allclose(branched, original, rtol=0, atol=1e-9)
+    assert loop.view.branches == (0.5,) and "branch from t = 0.50 s" in status_markdown(loop.view)
+    # The timeline's 1 s set-point was applied again in the branch.
+    np.testing.assert_allclose(loop.view.settings.targets.x_d, loop.view.grasp_frame[0] + [0, 0.003, 0.003])
+
+
+def test_a_branch_with_another_gain_differs():
+    loop = _stepped_loop("mujoco")
+    loop.submit(cmd.Step(1.6))
+    _tick(loop)
+    _, original = _states(loop, 0.5, 1.5)
+    loop.submit(cmd.Scrub(0.5))
+    loop.submit(cmd.SetGain("f_d", 1.5))  # set while rewound: the branch runs with it
+    loop.submit(cmd.ResumeFromHere())
+    loop.submit(cmd.Pause())
+    loop.submit(cmd.Step(1.0))
+    _tick(loop)
+    _, branched = _states(loop, 0.5, 1.5)
+    assert loop.backend.gains.f_d == 1.5
+    np.testing.assert_array_equal(branched[0], original[0])  # it starts from the same instant
+    assert np.abs(branched[-1] - original[-1]).max() > 1e-5  # and goes elsewhere
+
+
+def test_back_and_replay():
+    loop = _stepped_loop("mujoco")
+    loop.submit(cmd.Step(6.0))
+    _tick(loop)
+    loop.submit(cmd.Back(1.0))
+    _tick(loop)
+    assert loop.view.mode == "scrub" and loop.view.shown_t == pytest.approx(5.0)
+    loop.submit(cmd.Back(1.0))
+    _tick(loop)
+    assert loop.view.shown_t == pytest.approx(4.0)
+    loop.submit(cmd.Replay(seconds=0.2, speed=0.25))
+    _tick(loop)
+    assert loop.view.mode == "replay" and loop.view.shown_t == pytest.approx(5.8)
+    time.sleep(0.4)  # 0.4 s of wall time is 0.1 s of the replay
+    _tick(loop)
+    assert 5.85 <= loop.view.shown_t <= 5.95
+    assert wait_until(lambda: (_tick(loop), loop.view.mode == "live")[1], timeout=3)
+    assert "replay finished" in loop.status.text and not loop.view.running
+
+
+def test_the_plots_mark_the_instant_shown_and_the_branch():
+    loop = _stepped_loop("mujoco")
+    loop.submit(cmd.Step(3.0))
+    _tick(loop)
+    loop.submit(cmd.Scrub(2.0))
+    _tick(loop)
+    data = plot_data(loop.view, loop.recording)["fig8"]
+    t, shown = data[0], data[-2]
+    assert t[-1] == pytest.approx(2.0, abs=0.011)  # the window ends at the instant shown
+    marked = t[np.isfinite(shown)]
+    np.testing.assert_allclose(marked, [2.0, 2.0], atol=1e-6)  # one vertical line there
+    loop.submit(cmd.ResumeFromHere())
+    loop.submit(cmd.Pause())
+    loop.submit(cmd.Step(0.5))
+    _tick(loop)
+    data = plot_data(loop.view, loop.recording)["fig8"]
+    branch = data[-1]
+    np.testing.assert_allclose(data[0][np.isfinite(branch)], [2.0, 2.0], atol=1e-6)
+
+
+def test_the_scenario_starts_when_the_first_viewer_connects():
+    """`serve` holds the initial posture until someone opens the page (the first start compiles
+    for seconds: a timeline started with the server played to nobody), later viewers join."""
+    application = build_app(MujocoBackend(), load_scenario("paper-steps"), port=0, start_on_first_viewer=True)
+    application.loop.start()
+    first = second = None
+    try:
+        time.sleep(1.0)
+        assert application.loop.view.t == 0.0 and application.loop.view.timeline_elapsed is None
+        assert application.loop.view.status.text == "waiting for the first viewer"
+        first = ViserTestClient(application.server.get_port())
+        assert wait_until(lambda: application.loop.view.timeline_elapsed is not None and application.loop.view.t > 0.3)
+        assert "scenario 'paper-steps'" in application.loop.view.status.text
+        t_join = application.loop.view.t
+        second = ViserTestClient(application.server.get_port())
+        second.owner("/target")  # its panel is up
+        assert wait_until(lambda: application.loop.view.t > t_join + 0.3)
+        assert application.loop.view.timeline_elapsed > t_join  # it joined what runs: nothing restarted
+    finally:
+        for c in (first, second):
+            if c is not None:
+                c.close()
+        application.stop()
+
+
+def test_a_target_given_by_hand_stops_the_timeline(app):
+    """A drag while the timeline runs takes over: the timeline's next set-point no longer
+    overwrites it, and the status line says so."""
+    loop = app.loop
+    loop.submit(cmd.LoadScenario(load_scenario("paper-steps")))
+    loop.submit(cmd.RunTimeline())
+    assert wait_until(lambda: loop.view.timeline_elapsed is not None and loop.view.t > 0.2)
+    client = ViserTestClient(app.server.get_port())
+    try:
+        goal = loop.view.grasp_frame[0] + np.array([0.002, 0.0, 0.0])
+        client.drag_target(goal)
+        assert wait_until(lambda: loop.view.status.text == "timeline stopped: target set by hand")
+        loop.submit(cmd.SetSpeed(4.0))
+        assert wait_until(lambda: loop.view.t > 1.3, timeout=20)  # past the timeline's 1 s set-point
+        np.testing.assert_allclose(loop.view.settings.targets.x_d, goal)
+        assert loop.view.timeline_elapsed is None
+    finally:
+        client.close()
+
+
+def test_run_writes_a_standalone_replay(tmp_path):
+    from app.cli import main
+
+    page = tmp_path / "replay.html"
+    assert main(["run", "--scenario", "paper-steps", "--duration", "1.0", "--out", str(tmp_path / "run"),
+                 "--no-figures", "--html", str(page)]) == 0  # fmt: skip
+    html = page.read_text()
+    assert html.startswith("<!doctype html>") or html.lower().startswith("<!doctype html>")
+    assert "__VISER_EMBED_DATA__" in html and page.stat().st_size < 10e6
