@@ -117,6 +117,54 @@ def bench_pipeline(sim_seconds: float, rounds: int = 3) -> dict:
     }
 
 
+def bench_time(scrubs: int = 20) -> dict:
+    """The history's size, and how fast a scrub redraws: from a viewer's `Time [s]` slider event
+    to that viewer receiving /object_frame at the recorded pose (median and max over scrubs)."""
+    from app import commands as cmd
+    from app.server import build_app
+    from app.viser_client import ViserTestClient, wait_until
+    from sim.mujoco_backend import MujocoBackend
+    from sim.scenario import load_scenario
+
+    with contextlib.redirect_stdout(sys.stderr):
+        app = build_app(MujocoBackend(), load_scenario("paper-steps"), port=0)
+    loop = app.loop
+    loop.submit(cmd.SetSpeed(8.0))
+    loop.start()
+    client = ViserTestClient(app.server.get_port())
+    try:
+        wait_until(lambda: loop.view.t > 5.0, timeout=60)
+        slider = client.gui_uuid("Time [s]")
+        latencies = []
+        for k in range(scrubs):
+            t = 0.5 + (k * 0.37) % 4.0
+            row = loop.recording.row(loop.recording.search("t", t + 1e-9))
+            goal = np.asarray(row["x"], dtype=float)
+            seen = len(client.positions("/object_frame"))
+            start = time.perf_counter()
+            client.send("GuiUpdateMessage", uuid=slider, updates={"value": round(t, 2)})
+            drawn = wait_until(lambda: any(np.allclose(p, goal, atol=1e-7)
+                                           for p in client.positions("/object_frame")[seen:]), timeout=5, poll=0.001)  # fmt: skip
+            if drawn:
+                latencies.append((time.perf_counter() - start) * 1e3)
+        return {
+            "history_bytes_per_sim_minute": loop.recording.row_bytes * round(60.0 / loop_sample_dt()),
+            "history_bytes_per_sample": loop.recording.row_bytes,
+            "scrub_latency_ms": float(np.median(latencies)) if latencies else None,
+            "scrub_latency_max_ms": float(np.max(latencies)) if latencies else None,
+            "scrubs_drawn": f"{len(latencies)}/{scrubs}",
+        }
+    finally:
+        client.close()
+        app.stop()
+
+
+def loop_sample_dt() -> float:
+    from app.loop import SAMPLE_DT
+
+    return SAMPLE_DT
+
+
 def run_bench(quick: bool = False) -> dict:
     calls = 2000 if quick else 20000
     results: dict = {}
@@ -130,6 +178,7 @@ def run_bench(quick: bool = False) -> dict:
     results["mujoco_pipeline_to_contact_step_ratio"] = per_step_us / results["mj_step_us"]
     results.update(bench_paper(1.0 if quick else 6.0))
     results.update(bench_app(3.0 if quick else 8.0))
+    results.update(bench_time(5 if quick else 20))
     return results
 
 
@@ -167,6 +216,9 @@ def format_report(results: dict[str, float]) -> str:
         f"  {results['app_bytes_per_s_per_client'] / 1e3:.1f} kB/s per client, gizmo -> x_d latency "
         f"{results['app_target_latency_ms']:.2f} ms median, {results['app_target_latency_max_ms']:.2f} ms max "
         f"(< 50; {results['app_targets_applied']} applied), server process CPU {results['app_cpu_cores']:.2f} cores",
+        f"history: {results['history_bytes_per_sim_minute'] / 1e6:.1f} MB per simulated minute "
+        f"({results['history_bytes_per_sample']} B a sample); scrub -> redrawn {results['scrub_latency_ms']:.1f} ms "
+        f"median, {results['scrub_latency_max_ms']:.1f} ms max (< 100; {results['scrubs_drawn']} drawn)",
     ]
     return "\n".join(lines)
 
@@ -209,17 +261,17 @@ def bench_app(seconds: float = 8.0) -> dict:
     ctx = mp.get_context("spawn")
     out = ctx.Queue()
     child = ctx.Process(target=_two_clients, args=(app.server.get_port(), seconds,
-                                                   app.loop.backend.grasp_frame[0].tolist(), out))  # fmt: skip
+                                                   app.loop.view.grasp_frame[0].tolist(), out))  # fmt: skip
     child.start()
     time.sleep(1.5)  # the clients connect and receive the scene
     loop = app.loop
-    t0, sim0, pubs0 = time.perf_counter(), loop.backend.time, loop.publish_count
+    t0, sim0, pubs0 = time.perf_counter(), loop.view.t, loop.publish_count
     cpu0 = resource.getrusage(resource.RUSAGE_SELF)
     result = out.get(timeout=seconds + 60)
     child.join(30)
     wall = time.perf_counter() - t0
     cpu1 = resource.getrusage(resource.RUSAGE_SELF)
-    sim_rtf = (loop.backend.time - sim0) / wall
+    sim_rtf = (loop.view.t - sim0) / wall
     publish_hz = (loop.publish_count - pubs0) / wall
     applied = list(loop.applied_targets)
     latencies = []

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import ClassVar
 
 from control import Gains, Targets
 from control.errors import ConfigError
@@ -20,6 +21,11 @@ MIN_SPEED, MAX_SPEED = 0.01, 64.0  # x real time; "as fast as it can" is MAX_SPE
 REPLAY_SECONDS, REPLAY_SPEED = 5.0, 0.25  # "Replay last 5 s (0.25x)"
 STEP_SECONDS = SAMPLE_DT  # "Step 10 ms"
 TERM_NAMES = ("u_s", "u_x", "u_r")
+
+
+def _known(name: str, known, what: str) -> None:
+    if name not in known:
+        raise ConfigError(f"unknown {what} {name!r}; known: {', '.join(known)}")
 
 
 def _finite(value: float, name: str, lo: float, hi: float) -> float:
@@ -66,16 +72,29 @@ class SetSpeed:
 
 
 @dataclass(frozen=True)
-class SetGain:
-    """One gain changed, applied on the simulation thread to the gains in force then."""
+class _OneField:
+    """A change of one named field of the settings, applied on the simulation thread to the
+    settings in force then (two quick edits of different fields never undo each other)."""
 
+    KNOWN: ClassVar[tuple[str, ...]] = ()
+    WHAT: ClassVar[str] = ""
+
+    def __post_init__(self) -> None:
+        _known(self.name, self.KNOWN, self.WHAT)
+
+
+@dataclass(frozen=True)
+class SetGain(_OneField):
+    """One gain (its value validated alone: a number or a diagonal in its stated range)."""
+
+    KNOWN: ClassVar[tuple[str, ...]] = tuple(GAIN_SIZES)
+    WHAT: ClassVar[str] = "gain"
     name: str
     value: object
 
     def __post_init__(self) -> None:
-        if self.name not in GAIN_SIZES:
-            raise ConfigError(f"unknown gain {self.name!r}; known: {', '.join(GAIN_SIZES)}")
-        Gains().replace(**{self.name: self.value})  # validates the value alone
+        super().__post_init__()
+        Gains().replace(**{self.name: self.value})
 
 
 @dataclass(frozen=True)
@@ -86,18 +105,18 @@ class SetGains:
 
 
 @dataclass(frozen=True)
-class SetTerm:
+class SetTerm(_OneField):
+    """Switch one term of (27) on or off."""
+
+    KNOWN: ClassVar[tuple[str, ...]] = TERM_NAMES
+    WHAT: ClassVar[str] = "term"
     name: str
     on: bool
-
-    def __post_init__(self) -> None:
-        if self.name not in TERM_NAMES:
-            raise ConfigError(f"unknown term {self.name!r}; known: {', '.join(TERM_NAMES)}")
 
 
 @dataclass(frozen=True)
 class SetGravity:
-    on: bool
+    on: bool  # gravity along -z, which the paper leaves out
 
 
 @dataclass(frozen=True)

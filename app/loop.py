@@ -404,24 +404,17 @@ class SimLoop:
     def _apply(self, command) -> bool:
         raise BlindgraspError(f"unknown command {command!r}")
 
-    @_apply.register
-    def _(self, command: cmd.Pause) -> bool:
-        if self.mode != "live":
-            self._go_live(play=False)
-        self.running = False
-        self.status = Status("ok", "paused")
-        return False
-
-    @_apply.register
-    def _(self, command: cmd.Play) -> bool:
-        if self._diverged:
-            self.status = Status("error", self.status.text)
+    @_apply.register(cmd.Pause)
+    @_apply.register(cmd.Play)
+    def _(self, command) -> bool:
+        play = isinstance(command, cmd.Play)
+        if play and self._diverged:  # the state is bad: only Reset helps
             return False
         if self.mode != "live":
-            self._go_live(play=True)
-        self.running = True
-        self.status = Status("ok", "running")
-        return True
+            self._go_live(play=play)
+        self.running = play
+        self.status = Status("ok", "running" if play else "paused")
+        return play
 
     @_apply.register
     def _(self, command: cmd.Step) -> bool:
@@ -458,24 +451,21 @@ class SimLoop:
         self.speed = command.speed
         return True
 
-    @_apply.register
-    def _(self, command: cmd.SetGain) -> bool:
-        self._change("gains", lambda s: s.gains.replace(**{command.name: command.value}))
-        return False
+    # Each setting change: which setting, and its new value from the settings it applies to.
+    _CHANGES = {
+        cmd.SetGain: ("gains", lambda c, s: s.gains.replace(**{c.name: c.value})),
+        cmd.SetGains: ("gains", lambda c, s: c.gains),
+        cmd.SetTerm: ("terms", lambda c, s: dataclasses.replace(s.terms, **{c.name: c.on})),
+        cmd.SetGravity: ("gravity", lambda c, s: bool(c.on)),
+    }
 
-    @_apply.register
-    def _(self, command: cmd.SetGains) -> bool:
-        self._change("gains", lambda s: command.gains)
-        return False
-
-    @_apply.register
-    def _(self, command: cmd.SetTerm) -> bool:
-        self._change("terms", lambda s: dataclasses.replace(s.terms, **{command.name: command.on}))
-        return False
-
-    @_apply.register
-    def _(self, command: cmd.SetGravity) -> bool:
-        self._change("gravity", lambda s: bool(command.on))
+    @_apply.register(cmd.SetGain)
+    @_apply.register(cmd.SetGains)
+    @_apply.register(cmd.SetTerm)
+    @_apply.register(cmd.SetGravity)
+    def _(self, command) -> bool:
+        what, new = self._CHANGES[type(command)]
+        self._change(what, lambda s: new(command, s))
         return False
 
     @_apply.register

@@ -1,17 +1,17 @@
 """MuJoCo backend: the hand and the object in MuJoCo, driven by the blind controller.
 
-The soft fingertip (9). MuJoCo's contact is a mass-normalised spring: with impedance d, the
-direct solref (-K, -B) and A the diagonal of the inverse inertia seen along the contact normal
-(MuJoCo's efc_diagA), a contact at penetration r and approach speed v carries
-    f = (K r + B v) / ((1 - d) A)  at rest, and  f = (K r + B v) / A - d a_0 / A  in motion,
-a_0 being the acceleration the other forces give along the normal (engine_core_constraint.c:
-k = K / d^2, b = B / d, a_ref = -b v - k d r, R = (1 - d) A / d). With a constant impedance
-d = D_IMP and, at every physics step, for each fingertip pair
+The soft fingertip (9) (derivation: docs/derivations.md). MuJoCo's contact is a mass-normalised
+spring: with impedance d, the direct solref (-K, -B) and A the diagonal MuJoCo uses for the
+contact row in its regulariser R = (1 - d) A / d (efc_diagA), a contact at rest carries
+f = aref / R = (K r + B v) / ((1 - d) A) (engine_core_constraint.c: k = K / d^2, b = B / d,
+aref = -b v - k d r). With a constant impedance d = D_IMP and, at every physics step, for each
+fingertip pair
     K = k_f r (1 - D_IMP) A,      B = b_f (1 - D_IMP) A,
     b_f = 1000 pi (2 r_j r - r^2) / (2 r_j)
-the normal force is f = k_f r^2 + b_f v, eq. (9), wherever the hand is: the calibration follows
-A as the posture changes instead of holding only near the posture it was made at. A small
-D_IMP keeps MuJoCo's response to other forces close to that of a plain spring.
+the normal force at rest is f = k_f r^2 + b_f v, eq. (9), whatever the posture: the A in K and B
+is the A in R. (MuJoCo's default diagonal is approximate and constant per pair, from
+body_invweight0; it is read from MuJoCo all the same.) A small D_IMP keeps MuJoCo's response to
+other forces close to that of a plain spring.
 Tangentially the contact is frictional (condim 3, elliptic cone) with MuJoCo's noslip solver
 enforcing no slip inside the cone; the cone comes from this same normal force.
 The joint damping -C q_dot of (16) is realised as MuJoCo joint damping, which the implicitfast

@@ -29,7 +29,7 @@ def test_constants_are_table_1():
 
 
 def test_force_values_by_hand():
-    # hand-model.md: 1 N needs a deformation of 5.8 mm (58 % of r).
+    # docs/derivations.md: 1 N needs a deformation of 5.8 mm (58 % of r).
     assert normal_force(0.0058, 0.0, R_TIP) == pytest.approx(3e4 * 0.0058**2)
     assert 0.99 < normal_force(0.0058, 0.0, R_TIP) < 1.02
     # b_f = 1000 pi (2 r dr - dr^2) / (2 r): at dr = r it is 1000 pi r / 2.

@@ -1,4 +1,4 @@
-"""assets/hand.xml against the paper's Table I and the reference geometry of hand-model.md."""
+"""assets/hand.xml against the paper's Table I and the reference geometry of docs/derivations.md."""
 
 import mujoco
 import numpy as np
@@ -11,7 +11,7 @@ MASSES = (0.050, 0.030, 0.020)  # kg
 # Table I inertias about each link's own axes, third entry about the long axis.
 INERTIAS = ((1.04e-5, 1.04e-5, 0.06e-5), (2.25e-6, 2.25e-6, 0.38e-6), (0.67e-6, 0.67e-6, 0.25e-6))
 LONG_AXIS = {"index": 0, "middle": 1, "thumb": 1}
-# The fingertip centres with the `paper` keyframe (hand-model.md), to 0.1 mm.
+# The fingertip centres with the `paper` keyframe (docs/derivations.md), to 0.1 mm.
 TIPS_PAPER = {"index": (0.0272, 0.0250, 0.0890), "middle": (0.0000, 0.0422, 0.0909), "thumb": (0.0, 0.0052, 0.0847)}
 
 
@@ -62,7 +62,7 @@ def test_tips_object_and_options(mj_model):
     assert mj_model.jnt_type[mj_model.body_jntadr[obj]] == mujoco.mjtJoint.mjJNT_FREE
     np.testing.assert_allclose(mj_model.opt.gravity, 0.0)  # the paper's model has no gravity
     assert mj_model.nu == 13 and mj_model.nq == 13 + 7
-    # Bases and joint axes of hand-model.md (at q = 0).
+    # Bases and joint axes of docs/derivations.md (at q = 0).
     axes = {"index": [(1, 0, 0), (0, 1, 0), (0, 1, 0), (0, 1, 0)], "middle": [(0, 1, 0)] + [(1, 0, 0)] * 3,
             "thumb": [(0, 0, 1), (0, 1, 0)] + [(1, 0, 0)] * 3}  # fmt: skip
     for finger, finger_axes in axes.items():

@@ -144,6 +144,8 @@ def test_controller_at_1khz_changes_the_summary_little(paper_steps):
         a, b = paper_steps.summary[key], slow[key]
         assert abs(a - b) <= max(0.05 * abs(a), tol), f"{key}: {a} every step, {b} at 1 kHz"
     assert slow["steps"] == paper_steps.summary["steps"]
+    # ... and it is a different run: the controller did run at the slower rate.
+    assert abs(slow["mismatch_angle_deg"] - paper_steps.summary["mismatch_angle_deg"]) > 1e-6
 
 
 def test_x_step_is_followed(tmp_path):

@@ -1,4 +1,4 @@
-"""Scenario files: paper-steps as paper-model.md defines it, and every validation error."""
+"""Scenario files: paper-steps as docs/derivations.md defines it, and every validation error."""
 
 import numpy as np
 import pytest

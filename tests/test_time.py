@@ -42,8 +42,10 @@ def test_scrubbing_shows_the_recorded_instant_and_live_returns(app):
         client.close()
 
 
-def _tick(loop: SimLoop) -> None:
-    """What the simulation thread does once: apply the commands, advance, publish the view."""
+def _tick(loop: SimLoop, *commands) -> None:
+    """What the simulation thread does once with these commands: apply them, advance, publish."""
+    for command in commands:
+        loop.submit(command)
     loop.tick()
     loop.publish()
 
@@ -52,9 +54,13 @@ def _stepped_loop(backend_name: str) -> SimLoop:
     """paper-steps on a loop that only moves when told to (no thread): exact and quick."""
     loop = SimLoop(make_backend(backend_name), load_scenario("paper-steps"), running=False)
     loop.submit(cmd.RunTimeline())
-    loop.submit(cmd.Pause())
-    _tick(loop)
+    _tick(loop, cmd.Pause())
     return loop
+
+
+def _branch(loop: SimLoop, at: float, seconds: float, *edits) -> None:
+    """Rewind to `at`, make the edits, resume from there and run `seconds`, paused after."""
+    _tick(loop, cmd.Scrub(at), *edits, cmd.ResumeFromHere(), cmd.Pause(), cmd.Step(seconds))
 
 
 def _states(loop: SimLoop, t0: float, t1: float) -> np.ndarray:
@@ -68,18 +74,14 @@ def test_a_branch_with_nothing_changed_reproduces_the_run(backend):
     """Restore at t = 0.5 s, run 1 s (across the timeline's 3 mm step at 1 s): every recorded
     state (x, R, q, q_dot and the rest) equals the original's, to 1e-9 (in fact bit for bit)."""
     loop = _stepped_loop(backend)
-    loop.submit(cmd.Step(1.6))
-    _tick(loop)
+    _tick(loop, cmd.Step(1.6))
     t_ref, original = _states(loop, 0.5, 1.5)
-    loop.submit(cmd.Scrub(0.5))
-    loop.submit(cmd.ResumeFromHere())
-    loop.submit(cmd.Pause())
-    loop.submit(cmd.Step(1.0))
-    _tick(loop)
+    _branch(loop, 0.5, 1.0)
     t_new, branched = _states(loop, 0.5, 1.5)
     np.testing.assert_array_equal(t_new, t_ref)
     assert len(t_new) == 101 and loop.view.t == pytest.approx(1.5)
-    np.testing.assert_allclose(branched, original, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(branched, original, rtol=0, atol=1e-9)  # the issue's bound ...
+    np.testing.assert_array_equal(branched, original)  # ... and in fact bit for bit
     assert loop.view.branches == (0.5,) and "branch from t = 0.50 s" in status_markdown(loop.view)
     # The timeline's 1 s set-point was applied again in the branch.
     np.testing.assert_allclose(loop.view.settings.targets.x_d, loop.view.grasp_frame[0] + [0, 0.003, 0.003])
@@ -87,15 +89,10 @@ def test_a_branch_with_nothing_changed_reproduces_the_run(backend):
 
 def test_a_branch_with_another_gain_differs():
     loop = _stepped_loop("mujoco")
-    loop.submit(cmd.Step(1.6))
-    _tick(loop)
+    _tick(loop, cmd.Step(1.6))
     _, original = _states(loop, 0.5, 1.5)
-    loop.submit(cmd.Scrub(0.5))
-    loop.submit(cmd.SetGain("f_d", 1.5))  # set while rewound: the branch runs with it
-    loop.submit(cmd.ResumeFromHere())
-    loop.submit(cmd.Pause())
-    loop.submit(cmd.Step(1.0))
-    _tick(loop)
+    # Set while rewound (and kept while the slider moves on): the branch runs with it.
+    _branch(loop, 0.5, 1.0, cmd.Scrub(0.8), cmd.SetGain("f_d", 1.5), cmd.Scrub(0.5))
     _, branched = _states(loop, 0.5, 1.5)
     assert loop.backend.gains.f_d == 1.5
     np.testing.assert_array_equal(branched[0], original[0])  # it starts from the same instant
@@ -104,16 +101,12 @@ def test_a_branch_with_another_gain_differs():
 
 def test_back_and_replay():
     loop = _stepped_loop("mujoco")
-    loop.submit(cmd.Step(6.0))
-    _tick(loop)
-    loop.submit(cmd.Back(1.0))
-    _tick(loop)
+    _tick(loop, cmd.Step(6.0))
+    _tick(loop, cmd.Back(1.0))
     assert loop.view.mode == "scrub" and loop.view.shown_t == pytest.approx(5.0)
-    loop.submit(cmd.Back(1.0))
-    _tick(loop)
+    _tick(loop, cmd.Back(1.0))
     assert loop.view.shown_t == pytest.approx(4.0)
-    loop.submit(cmd.Replay(seconds=0.2, speed=0.25))
-    _tick(loop)
+    _tick(loop, cmd.Replay(seconds=0.2, speed=0.25))
     assert loop.view.mode == "replay" and loop.view.shown_t == pytest.approx(5.8)
     time.sleep(0.4)  # 0.4 s of wall time is 0.1 s of the replay
     _tick(loop)
@@ -124,19 +117,14 @@ def test_back_and_replay():
 
 def test_the_plots_mark_the_instant_shown_and_the_branch():
     loop = _stepped_loop("mujoco")
-    loop.submit(cmd.Step(3.0))
-    _tick(loop)
-    loop.submit(cmd.Scrub(2.0))
-    _tick(loop)
+    _tick(loop, cmd.Step(3.0))
+    _tick(loop, cmd.Scrub(2.0))
     data = plot_data(loop.view, loop.recording)["fig8"]
     t, shown = data[0], data[-2]
     assert t[-1] == pytest.approx(2.0, abs=0.011)  # the window ends at the instant shown
     marked = t[np.isfinite(shown)]
     np.testing.assert_allclose(marked, [2.0, 2.0], atol=1e-6)  # one vertical line there
-    loop.submit(cmd.ResumeFromHere())
-    loop.submit(cmd.Pause())
-    loop.submit(cmd.Step(0.5))
-    _tick(loop)
+    _branch(loop, 2.0, 0.5)
     data = plot_data(loop.view, loop.recording)["fig8"]
     branch = data[-1]
     np.testing.assert_allclose(data[0][np.isfinite(branch)], [2.0, 2.0], atol=1e-6)

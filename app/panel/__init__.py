@@ -41,6 +41,14 @@ class Folder:
         self.gui = panel.gui
         self.controls: list = []  # the handles a spectator sees disabled
 
+    def on_click(self, button, command) -> None:
+        """Clicking `button` submits command() on this viewer's behalf (if it steers)."""
+
+        async def clicked(event) -> None:
+            self.panel.submit(event, command())
+
+        button.on_click(clicked)
+
     def steerable(self, *handles):
         self.controls.extend(handles)
         return handles[0] if len(handles) == 1 else handles

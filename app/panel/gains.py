@@ -56,9 +56,7 @@ class GainsFolder(Folder):
         for name, handle in self.fields.items():
             handle.on_update(self._edited(name))
 
-        @self.table1.on_click
-        async def _(event) -> None:
-            panel.submit(event, cmd.SetGains(Gains()))
+        self.on_click(self.table1, lambda: cmd.SetGains(Gains()))
 
     def _edited(self, name: str):
         async def callback(event) -> None:

@@ -31,21 +31,10 @@ class TimeFolder(Folder):
             if not panel.submit(event, cmd.Scrub(float(self.slider.value))):
                 self.slider.value = round(panel.view.shown_t, 2)
 
-        @self.back.on_click
-        async def _(event) -> None:
-            panel.submit(event, cmd.Back(1.0))
-
-        @self.replay.on_click
-        async def _(event) -> None:
-            panel.submit(event, cmd.Replay())
-
-        @self.resume.on_click
-        async def _(event) -> None:
-            panel.submit(event, cmd.ResumeFromHere())
-
-        @self.live.on_click
-        async def _(event) -> None:
-            panel.submit(event, cmd.Live())
+        self.on_click(self.back, cmd.Back)
+        self.on_click(self.replay, cmd.Replay)
+        self.on_click(self.resume, cmd.ResumeFromHere)
+        self.on_click(self.live, cmd.Live)
 
     def update(self, view: LoopView, shared: Shared) -> None:
         if not shared.readout_due:

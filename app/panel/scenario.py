@@ -34,9 +34,7 @@ class ScenarioFolder(Folder):
                 return
             panel.submit(event, cmd.LoadScenario(scenario))
 
-        @self.run.on_click
-        async def _(event) -> None:
-            panel.submit(event, cmd.RunTimeline())
+        self.on_click(self.run, cmd.RunTimeline)
 
     def update(self, view: LoopView, shared: Shared) -> None:
         if shared.readout_due and view.scenario is not None and self.preset.value != view.scenario.name:

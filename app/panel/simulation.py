@@ -29,13 +29,8 @@ class SimulationFolder(Folder):
         async def _(event) -> None:
             panel.submit(event, cmd.Pause() if panel.view.running or panel.view.mode == "replay" else cmd.Play())
 
-        @self.step.on_click
-        async def _(event) -> None:
-            panel.submit(event, cmd.Step())
-
-        @self.reset.on_click
-        async def _(event) -> None:
-            panel.submit(event, cmd.Reset())
+        self.on_click(self.step, cmd.Step)
+        self.on_click(self.reset, cmd.Reset)
 
         @self.speed.on_update
         async def _(event) -> None:

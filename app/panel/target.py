@@ -74,13 +74,8 @@ class TargetFolder(Folder):
                 return
             submit_target(panel, event, Targets.from_turn(panel.view.grasp_frame, offset, turn), "gui")
 
-        @self.snap.on_click
-        async def _(event) -> None:
-            panel.submit(event, cmd.SnapTarget())
-
-        @self.home.on_click
-        async def _(event) -> None:
-            panel.submit(event, cmd.HomeTarget())
+        self.on_click(self.snap, cmd.SnapTarget)
+        self.on_click(self.home, cmd.HomeTarget)
 
     def update(self, view: LoopView, shared: Shared) -> None:
         if view.target_version == self._version:

@@ -1,0 +1,90 @@
+"""The panel's controls, each clicked or edited through a headless viewer as a person would."""
+
+import numpy as np
+import pytest
+
+from app import commands as cmd
+from app.viser_client import ViserTestClient
+from control import Gains, Targets
+from tests.conftest import wait_until
+
+
+@pytest.fixture
+def viewer(app):
+    client = ViserTestClient(app.server.get_port())
+    client.gui_uuid("Pause")  # the panel is there
+    yield client
+    client.close()
+
+
+def _set(viewer, label, value):
+    viewer.send("GuiUpdateMessage", uuid=viewer.gui_uuid(label), updates={"value": value})
+
+
+def test_apply_home_and_snap_targets(app, viewer):
+    loop = app.loop
+    grasp = loop.view.grasp_frame
+    _set(viewer, "x_d - x_M(0) [mm]", (1.0, 2.0, 0.0))
+    _set(viewer, "turn of R~_d [deg]", (0.0, 0.0, 5.0))
+    viewer.click(viewer.gui_uuid("Apply target"))
+    expected = Targets.from_turn(grasp, [0.001, 0.002, 0.0], [0.0, 0.0, 5.0])
+    assert wait_until(lambda: np.allclose(loop.view.settings.targets.x_d, expected.x_d, atol=1e-12))
+    np.testing.assert_allclose(loop.view.settings.targets.r_d, expected.r_d, atol=1e-12)
+    viewer.click(viewer.gui_uuid("Target = grasp frame"))
+    assert wait_until(lambda: np.allclose(loop.view.settings.targets.x_d, grasp[0], atol=1e-15))
+    np.testing.assert_allclose(loop.view.settings.targets.r_d, grasp[1], atol=1e-15)
+    # Snap: the target becomes the virtual frame the controller sees at that instant.
+    loop.submit(cmd.SetTarget(Targets(grasp[0] + [0.0, 0.004, 0.0], grasp[1]), "test"))
+    assert wait_until(lambda: loop.view.snapshot.x_m[1] > grasp[0][1] + 0.002)
+    viewer.click(viewer.gui_uuid("Pause"))
+    assert wait_until(lambda: not loop.view.running)
+    snap = loop.view.snapshot
+    viewer.click(viewer.gui_uuid("Snap target to current virtual frame"))
+    assert wait_until(lambda: loop.view.target_source == "snap")
+    np.testing.assert_allclose(loop.view.settings.targets.x_d, snap.x_m, atol=1e-12)
+    np.testing.assert_allclose(loop.view.settings.targets.r_d, snap.r_virtual, atol=1e-12)
+
+
+def test_term_switches_and_gravity(app, viewer):
+    loop = app.loop
+    _set(viewer, "u_r: virtual attitude (26)", False)
+    assert wait_until(lambda: not loop.backend.terms.u_r)
+    assert loop.backend.terms.u_s and loop.backend.terms.u_x
+    _set(viewer, "u_s: stable grasping (16)", False)
+    assert wait_until(lambda: not loop.backend.terms.u_s)
+    np.testing.assert_array_equal(loop.backend.model.dof_damping[:13], 0.0)  # -C q_dot belongs to u_s
+    _set(viewer, "u_s: stable grasping (16)", True)
+    assert wait_until(lambda: loop.backend.terms.u_s)
+    np.testing.assert_allclose(loop.backend.model.dof_damping[:13], Gains().joint_damping)
+    _set(viewer, "Gravity", True)
+    assert wait_until(lambda: loop.backend.gravity_on)
+    np.testing.assert_allclose(loop.backend.model.opt.gravity, [0.0, 0.0, -9.81])
+    _set(viewer, "Gravity", False)
+    assert wait_until(lambda: not loop.backend.gravity_on)
+
+
+def test_table_1_reset_speed_and_preset(app, viewer):
+    loop = app.loop
+    _set(viewer, "f_d [N]", 1.7)
+    _set(viewer, "C_t [N m s/rad]", "0.02, 0.02, 0.02, 0.01, 0.01")
+    assert wait_until(lambda: loop.view.settings.gains.f_d == 1.7 and loop.view.settings.gains.C_t[0] == 0.02)
+    viewer.click(viewer.gui_uuid("Reset gains to Table I"))
+    assert wait_until(lambda: loop.view.settings.gains == Gains())
+    _set(viewer, "Speed (x real time)", 2.5)
+    assert wait_until(lambda: loop.view.speed == 2.5)
+    _set(viewer, "As fast as it can", True)
+    assert wait_until(lambda: loop.view.speed == cmd.MAX_SPEED)
+    _set(viewer, "As fast as it can", False)
+    assert wait_until(lambda: loop.view.speed == 2.5)
+    _set(viewer, "Preset", "x-step")
+    assert wait_until(lambda: loop.view.scenario is not None and loop.view.scenario.name == "x-step")
+    viewer.click(viewer.gui_uuid("Run the scenario's timeline"))
+    assert wait_until(lambda: loop.view.timeline_elapsed is not None)
+
+
+def test_display_switches_change_the_shared_scene(app, viewer):
+    _set(viewer, "Show F_s / F_x / F_r at the tips", True)
+    assert wait_until(lambda: app.display["forces"])
+    assert wait_until(lambda: app.scenes[app.loop.primary].term_forces.visible)
+    _set(viewer, "Show traces of x and x_M", True)
+    assert wait_until(lambda: app.scenes[app.loop.primary].traces.visible, timeout=15)
