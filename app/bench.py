@@ -7,6 +7,7 @@ numbers taken under the same machine load.
 from __future__ import annotations
 
 import contextlib
+import functools
 import statistics
 import sys
 import time
@@ -143,9 +144,7 @@ def bench_time(scrubs: int = 20) -> dict:
             seen = len(client.positions("/object_frame"))
             start = time.perf_counter()
             client.send("GuiUpdateMessage", uuid=slider, updates={"value": round(t, 2)})
-            drawn = wait_until(lambda: any(np.allclose(p, goal, atol=1e-7)
-                                           for p in client.positions("/object_frame")[seen:]), timeout=5, poll=0.001)  # fmt: skip
-            if drawn:
+            if wait_until(functools.partial(_drawn, client, goal, seen), timeout=5, poll=0.001):
                 latencies.append((time.perf_counter() - start) * 1e3)
         return {
             "history_bytes_per_sim_minute": loop.recording.row_bytes * round(60.0 / loop_sample_dt()),
@@ -157,6 +156,10 @@ def bench_time(scrubs: int = 20) -> dict:
     finally:
         client.close()
         app.stop()
+
+
+def _drawn(client, goal: np.ndarray, seen: int) -> bool:
+    return any(np.allclose(p, goal, atol=1e-7) for p in client.positions("/object_frame")[seen:])
 
 
 def loop_sample_dt() -> float:
