@@ -13,7 +13,7 @@ LEVEL_MARK = {"ok": "", "warning": "⚠️ ", "error": "⛔ "}
 
 
 def status_markdown(view: LoopView) -> str:
-    mode = {"live": "", "scrub": " · ⏪ rewound", "replay": " · ▶ replay"}[view.mode]
+    mode = {"live": "", "scrub": " (rewound)", "replay": " (replay)"}[view.mode]
     branch = f" · branch from t = {view.branches[-1]:.2f} s" if view.branches else ""
     text = view.status.text
     if branch and text.startswith("branch from"):
@@ -57,7 +57,7 @@ class StatusLine(Folder):
             return
         text = shared.status
         if not self.panel.steering:
-            text += "  \n👁 spectator: the presenter steers"
+            text += "  \nspectator: the presenter steers"
         if text != self._shown:
             self._shown = self.markdown.content = text
 
