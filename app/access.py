@@ -13,7 +13,6 @@ import hmac
 import secrets
 import threading
 import time
-from dataclasses import dataclass, field
 
 LOCAL_HOSTS = {"127.0.0.1", "localhost", "::1"}
 MAX_VIEWERS_DEFAULT = 32
@@ -28,12 +27,63 @@ def new_presenter_key() -> str:
     return "".join(secrets.choice(alphabet) for _ in range(8))
 
 
-@dataclass
-class _Bucket:
-    tokens: float = MESSAGE_BURST
-    stamp: float = field(default_factory=time.monotonic)
-    flooding_since: float | None = None
-    dropped: int = 0
+class Budget:
+    """A token bucket of MESSAGE_RATE messages a second (MESSAGE_BURST at once)."""
+
+    def __init__(self, rate: float = MESSAGE_RATE, burst: float = MESSAGE_BURST) -> None:
+        self.rate, self.burst = rate, burst
+        self.tokens, self.stamp = burst, time.monotonic()
+        self.over_since: float | None = None
+        self.dropped = 0
+
+    def take(self) -> str:
+        """ "ok", "drop" (over budget), or "flood": the bucket has stayed below half full for
+        FLOOD_SECONDS (a sender that calms down refills it; a flood keeps it near empty)."""
+        now = time.monotonic()
+        self.tokens = min(self.burst, self.tokens + (now - self.stamp) * self.rate)
+        self.stamp = now
+        verdict = "ok"
+        if self.tokens >= 1.0:
+            self.tokens -= 1.0
+        else:
+            self.dropped += 1
+            verdict = "drop"
+        if self.tokens > 0.5 * self.burst:
+            self.over_since = None
+        elif self.over_since is None:
+            self.over_since = now
+        elif now - self.over_since >= FLOOD_SECONDS:
+            return "flood"
+        return verdict
+
+
+def install_flood_guard() -> None:
+    """Budget every viewer's incoming messages where viser reads them off the socket.
+
+    viser 1.1.1 (pinned) reads each connection with one module-level function, which
+    deserialises every frame and makes two tasks of it before any callback could refuse it: a
+    flood would starve the event loop every viewer shares. This replaces it with the same loop
+    behind a Budget: frames over budget are dropped unread, and a connection that stays over
+    budget for FLOOD_SECONDS is closed. Idempotent; process-wide (every viser server here)."""
+    from viser.infra import _infra
+
+    if getattr(_infra._message_consumer, "budgeted", False):
+        return
+
+    async def budgeted_consumer(websocket, handle_message, message_class) -> None:
+        budget = Budget()
+        while True:
+            raw = await websocket.recv()
+            verdict = budget.take()
+            if verdict == "flood":
+                await websocket.close(1008, "too many messages")
+                return
+            if verdict == "ok":
+                assert isinstance(raw, bytes)
+                handle_message(message_class.deserialize(raw))
+
+    budgeted_consumer.budgeted = True
+    _infra._message_consumer = budgeted_consumer
 
 
 class Access:
@@ -46,8 +96,8 @@ class Access:
         self.max_viewers = max_viewers
         self._presenters: set[int] = set()
         self._viewers: set[int] = set()
-        self._buckets: dict[int, _Bucket] = {}
         self._lock = threading.Lock()
+        install_flood_guard()
 
     def admit(self, client_id: int) -> bool:
         """A new viewer; False when the hall is full (the caller turns it away)."""
@@ -55,14 +105,12 @@ class Access:
             if len(self._viewers) >= self.max_viewers:
                 return False
             self._viewers.add(client_id)
-            self._buckets[client_id] = _Bucket()
             return True
 
     def forget(self, client_id: int) -> None:
         with self._lock:
             self._viewers.discard(client_id)
             self._presenters.discard(client_id)
-            self._buckets.pop(client_id, None)
 
     @property
     def viewers(self) -> int:
@@ -86,29 +134,3 @@ class Access:
         with self._lock:
             self._presenters.add(client_id)
         return True
-
-    def allow(self, client_id: int | None) -> str:
-        """Spend one message of this viewer's budget: "ok", "drop" (over budget) or "flood"
-        (over budget for FLOOD_SECONDS: disconnect it)."""
-        if client_id is None:
-            return "ok"
-        now = time.monotonic()
-        with self._lock:
-            bucket = self._buckets.get(client_id)
-            if bucket is None:
-                return "drop"
-            bucket.tokens = min(MESSAGE_BURST, bucket.tokens + (now - bucket.stamp) * MESSAGE_RATE)
-            bucket.stamp = now
-            if bucket.tokens >= 1.0:
-                bucket.tokens -= 1.0
-                bucket.flooding_since = None
-                return "ok"
-            bucket.dropped += 1
-            if bucket.flooding_since is None:
-                bucket.flooding_since = now
-            return "flood" if now - bucket.flooding_since >= FLOOD_SECONDS else "drop"
-
-    def dropped(self, client_id: int) -> int:
-        with self._lock:
-            bucket = self._buckets.get(client_id)
-            return bucket.dropped if bucket else 0

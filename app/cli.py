@@ -1,22 +1,50 @@
 """blindgrasp: see, teach and study blind dexterous manipulation (Tahara, Arimoto & Yoshida, ICRA 2010).
 
-Commands: serve (the web app, the default), run, compare, bench, soak."""
+Commands: serve (the web app, the default), run, compare, bench, soak. Every number has a stated
+range (in --help); a value outside it is refused with exit status 2 before anything runs.
+Exit status: 0 done, 2 bad input, 3 a run diverged, 130 interrupted (Ctrl+C; what was computed
+is written).
+"""
 
 from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
+from pathlib import Path
 
 from control.errors import BlindgraspError
 
+EXIT_OK, EXIT_BAD_INPUT, EXIT_DIVERGED, EXIT_INTERRUPTED = 0, 2, 3, 130
+BACKENDS = ("mujoco", "paper")
+SERVE_BACKENDS = ("mujoco", "paper", "both")
+DT_RANGE = (1e-5, 1e-3)  # s: below, a second of simulation takes minutes; above, the contact is unstable
+DURATION_RANGE = (1e-3, 3600.0)  # s
+CONTROL_EVERY_RANGE = (1, 100)
+MAX_VIEWERS_RANGE = (1, 256)
 
-def _bench(args: argparse.Namespace) -> int:
-    from app.bench import format_report, run_bench
 
-    results = run_bench(quick=args.quick)
-    print(json.dumps(results) if args.json else format_report(results))
-    return 0
+def _number(kind, lo, hi, what: str, lo_open: bool = False):
+    """An argparse type: a finite number of `kind` in [lo, hi] ((lo, hi] with lo_open)."""
+
+    def parse(text: str):
+        try:
+            value = kind(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected {what}, got {text!r}") from None
+        if not math.isfinite(value) or value < lo or value > hi or (lo_open and value == lo):
+            bound = f"({lo:g}, {hi:g}]" if lo_open else f"[{lo:g}, {hi:g}]"
+            raise argparse.ArgumentTypeError(f"expected {what} in {bound}, got {text!r}")
+        return value
+
+    return parse
+
+
+def _key(text: str) -> str:
+    if not (4 <= len(text) <= 64 and text.isprintable() and not text.isspace()):
+        raise argparse.ArgumentTypeError("a presenter key is 4 to 64 printable characters")
+    return text
 
 
 class ProgressBar:
@@ -38,6 +66,9 @@ class ProgressBar:
 
 
 def make_backend(name: str, dt: float | None = None, control_every: int = 1):
+    """A backend by name; "both" is MuJoCo with the paper's model beside it ({name: backend})."""
+    if name == "both":
+        return {name: make_backend(name, None, control_every) for name in BACKENDS}
     if name == "mujoco":
         from sim.mujoco_backend import MujocoBackend
 
@@ -46,60 +77,7 @@ def make_backend(name: str, dt: float | None = None, control_every: int = 1):
         from sim.paper_backend import PaperBackend
 
         return PaperBackend(dt=dt, control_every=control_every)
-    raise BlindgraspError(f"unknown backend '{name}' (choose: mujoco, paper)")
-
-
-def _positive(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
-    if not (value > 0 and value < float("inf")):
-        raise argparse.ArgumentTypeError(f"expected a positive finite number, got {text!r}")
-    return value
-
-
-def _port(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a port number, got {text!r}") from None
-    if not 0 <= value <= 65535:
-        raise argparse.ArgumentTypeError(f"expected a port in 0-65535, got {value}")
-    return value
-
-
-def _run(args: argparse.Namespace) -> int:
-    from pathlib import Path
-
-    from sim.outputs import check_output_dir, write_outputs
-    from sim.run import DRAWN, RECORDED, run_scenario
-    from sim.scenario import load_scenario
-
-    scenario = load_scenario(args.scenario)
-    backend = make_backend(args.backend, args.dt, args.control_every)
-    check_output_dir(Path(args.out))
-    bar = ProgressBar(f"{scenario.name} on {args.backend}", sys.stderr.isatty() or args.progress)
-    result = run_scenario(scenario, backend, duration=args.duration, progress=bar,
-                          columns=RECORDED + DRAWN if args.html else RECORDED)  # fmt: skip
-    bar.close()
-    written = write_outputs(result, Path(args.out), figures=not args.no_figures)
-    if args.html:
-        written.append(write_replay(result, backend, Path(args.html)))
-    s = result.summary
-    print(f"{scenario.name} on {args.backend}: {s['sim_time_s']:.3f} s simulated in {s['wall_time_s']:.2f} s "
-          f"(real-time factor {s['real_time_factor']:.1f}); wrote {len(written)} files to {args.out}")  # fmt: skip
-    print(f"  |x_M - x_d| = {s['final_position_error_m'] * 1e3:.3f} mm, "
-          f"attitude error {s['final_attitude_error']:.2e}, min grasp force {s['min_grasp_force_N']:.3f} N, "
-          f"|x - x_M| = {s['mismatch_position_m'] * 1e3:.2f} mm, "
-          f"true-vs-virtual angle {s['mismatch_angle_deg']:.2f} deg, "
-          f"max slip {s['max_slip_m'] * 1e3:.3f} mm")  # fmt: skip
-    if s["detached"]:
-        print("  warning: a finger detached (f_j <= 0 after the first 50 ms)", file=sys.stderr)
-    if result.error:
-        print(f"blindgrasp: run diverged: {result.error} (data up to that point written)", file=sys.stderr)
-        return 3
-    return 0
+    raise BlindgraspError(f"unknown backend '{name}' (choose: {', '.join(SERVE_BACKENDS)})")
 
 
 def write_replay(result, backend, path):
@@ -116,14 +94,84 @@ def write_replay(result, backend, path):
     return write_atomic(path, lambda tmp: tmp.write_text(html))
 
 
+def _run(args: argparse.Namespace) -> int:
+    from sim.outputs import check_output_dir, write_outputs
+    from sim.run import DRAWN, RECORD_DT, RECORDED, run_scenario
+    from sim.scenario import load_scenario
+
+    scenario = load_scenario(args.scenario)
+    out = check_output_dir(Path(args.out))  # before a long simulation, not after it
+    if args.html:
+        check_output_dir(Path(args.html).resolve().parent)
+    duration = scenario.duration if args.duration is None else args.duration
+    check_samples(duration)
+    backend = make_backend(args.backend, args.dt, args.control_every)
+    bar = ProgressBar(f"{scenario.name} on {args.backend}", sys.stderr.isatty() or args.progress)
+    result = run_scenario(scenario, backend, duration=duration, record_dt=RECORD_DT, progress=bar,
+                          columns=RECORDED + DRAWN if args.html else RECORDED)  # fmt: skip
+    bar.close()
+    try:
+        written = write_outputs(result, out, figures=not args.no_figures)
+        if args.html:
+            written.append(write_replay(result, backend, Path(args.html)))
+    except KeyboardInterrupt:
+        print("blindgrasp: interrupted while writing: the files written so far are whole, the others were not "
+              "written (no partial file is left)", file=sys.stderr)  # fmt: skip
+        return EXIT_INTERRUPTED
+    s = result.summary
+    print(f"{scenario.name} on {args.backend}: {s['sim_time_s']:.3f} s simulated in {s['wall_time_s']:.2f} s "
+          f"(real-time factor {s['real_time_factor'] or 0:.1f}); wrote {len(written)} files to {out}")  # fmt: skip
+    print(f"  |x_M - x_d| = {s['final_position_error_m'] * 1e3:.3f} mm, "
+          f"attitude error {s['final_attitude_error']:.2e}, min grasp force {s['min_grasp_force_N']:.3f} N, "
+          f"|x - x_M| = {s['mismatch_position_m'] * 1e3:.2f} mm, "
+          f"true-vs-virtual angle {s['mismatch_angle_deg']:.2f} deg, "
+          f"max slip {s['max_slip_m'] * 1e3:.3f} mm")  # fmt: skip
+    if s["detached"]:
+        print("  warning: a finger detached (f_j <= 0 after the first 50 ms)", file=sys.stderr)
+    if result.dropped:
+        print(f"  the run stopped: {result.dropped} (a physical event, not an error)", file=sys.stderr)
+    if result.interrupted:
+        print(f"blindgrasp: interrupted at t = {s['sim_time_s']:.3f} s: the data so far is written "
+              '(summary.json: "interrupted": true)', file=sys.stderr)  # fmt: skip
+        return EXIT_INTERRUPTED
+    if result.error:
+        print(f"blindgrasp: run diverged: {result.error} (data up to that point written)", file=sys.stderr)
+        return EXIT_DIVERGED
+    return EXIT_OK
+
+
+MAX_RUN_SAMPLES = 600_000  # a headless run's samples in memory (1 kHz for 10 minutes: 460 MB)
+
+
+def check_samples(duration: float) -> None:
+    from control.errors import ConfigError
+    from sim.run import RECORD_DT
+
+    samples = duration / RECORD_DT
+    if samples > MAX_RUN_SAMPLES:
+        raise ConfigError(f"a {duration:g} s run records {samples:.0f} samples (one per {RECORD_DT * 1e3:g} ms); "
+                          f"at most {MAX_RUN_SAMPLES} fit in memory: ask for at most "
+                          f"{MAX_RUN_SAMPLES * RECORD_DT:g} s (--duration)")  # fmt: skip
+
+
 def _serve(args: argparse.Namespace) -> int:
     from app.server import serve
     from sim.scenario import load_scenario
 
     scenario = load_scenario(args.scenario)
-    backend = make_backend(args.backend, args.dt, args.control_every)
-    return serve(backend, scenario, args.host, args.port if args.port is not None else 8080, args.port is not None,
+    if args.backend == "both" and args.dt is not None:
+        raise BlindgraspError("--dt: with --backend both each model keeps its own step (leave --dt out)")
+    models = make_backend(args.backend, args.dt, args.control_every)
+    return serve(models, scenario, args.host, args.port if args.port is not None else 8080, args.port is not None,
                  presenter_key=args.presenter_key, open_access=args.open, max_viewers=args.max_viewers)  # fmt: skip
+
+
+def _bench(args: argparse.Namespace) -> int:
+    from app.bench import format_report, run_bench
+
+    results = run_bench(quick=args.quick)
+    print(json.dumps(results) if args.json else format_report(results))
+    return EXIT_OK
 
 
 def _soak(args: argparse.Namespace) -> int:
@@ -131,84 +179,114 @@ def _soak(args: argparse.Namespace) -> int:
 
     report = soak(sim_seconds=args.sim_minutes * 60.0, wall_limit=args.wall_limit)
     print(json.dumps(report, indent=2))
-    leaks = report["rss_growth_beyond_history_mb"] >= 20.0 or report["threads_end"] > report["threads_start"] + 1
-    return 0 if not report["loop_errors"] and not leaks else 1
+    leaks = (report["rss_growth_second_half_beyond_history_mb"] >= 10.0
+             or report["threads_growth_second_half"] > 0)  # fmt: skip
+    trouble = report["loop_errors"] or report["errors"] or report["download_failures"] or report["export_failures"]
+    return EXIT_OK if not trouble and not leaks else 1
 
 
 def _compare(args: argparse.Namespace) -> int:
-    from pathlib import Path
-
     from sim.compare import compare
+    from sim.outputs import check_output_dir
     from sim.scenario import load_scenario
 
     scenario = load_scenario(args.scenario)
-    backends = {"mujoco": make_backend("mujoco", None, 1), "paper": make_backend("paper", None, 1)}
+    out = check_output_dir(Path(args.out))
+    check_samples(scenario.duration if args.duration is None else args.duration)
+    backends = make_backend("both")
     bars = {name: ProgressBar(f"{scenario.name} on {name}", sys.stderr.isatty() or args.progress) for name in backends}
-    report, _ = compare(scenario, backends, Path(args.out), duration=args.duration,
-                        progress=lambda name, f: bars[name](f))  # fmt: skip
+    report, results = compare(scenario, backends, out, duration=args.duration, progress=lambda name, f: bars[name](f))
     for bar in bars.values():
         bar.close()
-    print(f"{scenario.name}: mujoco vs paper, written to {args.out}/compare.json and the figures")
+    print(f"{scenario.name}: mujoco vs paper, written to {out}/compare.json and the figures")
     for d in report["difference"].values():
         print(f"  {d['what']:38s} rms {d['rms']:.3e}  max {d['max']:.3e}")
+    if any(r.interrupted for r in results.values()):
+        return EXIT_INTERRUPTED
     if report["errors"]:
         for name, err in report["errors"].items():
             print(f"blindgrasp: {name} diverged: {err}", file=sys.stderr)
-        return 3
-    return 0
+        return EXIT_DIVERGED
+    return EXIT_OK
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="blindgrasp", description=__doc__)
+    parser = argparse.ArgumentParser(prog="blindgrasp", description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)  # fmt: skip
     sub = parser.add_subparsers(dest="command")
+    dt = _number(float, *DT_RANGE, "a time step in s")
+    duration = _number(float, *DURATION_RANGE, "a duration in s")
+    every = _number(int, *CONTROL_EVERY_RANGE, "a whole number")
+    scenario_help = "a name in assets/scenarios/ or a .toml path (default paper-steps)"
+
+    def physics(p, backends) -> None:
+        p.add_argument("--backend", default="mujoco", choices=backends, help="default mujoco")
+        p.add_argument("--scenario", default="paper-steps", help=scenario_help)
+        p.add_argument("--dt", type=dt, help=f"physics time step [s], in [{DT_RANGE[0]:g}, {DT_RANGE[1]:g}] "
+                       "(default: the backend's, 2.5e-4 MuJoCo, 2e-4 paper)")  # fmt: skip
+        p.add_argument(
+            "--control-every",
+            type=every,
+            default=1,
+            metavar="N",
+            help=f"run the controller every N physics steps, N in [1, {CONTROL_EVERY_RANGE[1]}] (default 1)",
+        )
 
     serve = sub.add_parser("serve", help="start the web app (the default command)")
-    serve.add_argument("--host", default="127.0.0.1", help="address to listen on (default: this machine only)")
-    serve.add_argument("--port", type=_port, help="port (default 8080 or the next free one; a port given must be free)")
-    serve.add_argument("--backend", default="mujoco", choices=["mujoco", "paper"])
-    serve.add_argument("--scenario", default="paper-steps", help="a name in assets/scenarios/ or a .toml path")
-    serve.add_argument("--dt", type=_positive, help="physics time step [s] (backend default if omitted)")
-    serve.add_argument("--control-every", type=int, default=1, help="run the controller every N physics steps")
-    serve.add_argument(
-        "--presenter-key",
-        help="off loopback: the key that makes a viewer the presenter (default: a new one, printed at start)",
-    )
+    serve.add_argument("--host", default="127.0.0.1", help="address to listen on (default 127.0.0.1: this machine "
+                       "only; any other address: only a presenter steers)")  # fmt: skip
+    serve.add_argument("--port", type=_number(int, 0, 65535, "a port"), help="port in [0, 65535] (default 8080 or "
+                       "the next free one; a port given must be free)")  # fmt: skip
+    physics(serve, SERVE_BACKENDS)
+    serve.add_argument("--presenter-key", type=_key, help="off loopback: the key that makes a viewer the presenter, "
+                       "4 to 64 characters (default: a new one, printed at start)")  # fmt: skip
     serve.add_argument("--open", action="store_true", help="off loopback: let every viewer steer (no presenter)")
-    serve.add_argument("--max-viewers", type=int, default=32, help="viewers at once (default 32)")
+    serve.add_argument(
+        "--max-viewers",
+        type=_number(int, *MAX_VIEWERS_RANGE, "a whole number"),
+        default=32,
+        help=f"viewers at once, in [{MAX_VIEWERS_RANGE[0]}, {MAX_VIEWERS_RANGE[1]}] (default 32)",
+    )
     serve.set_defaults(func=_serve)
 
-    bench = sub.add_parser("bench", help="measure the controller and physics costs side by side")
+    run = sub.add_parser("run", help="run a scenario headless and write data, summary and figures")
+    physics(run, BACKENDS)
+    run.add_argument("--out", required=True, help="output folder (created; checked before the run)")
+    run.add_argument("--duration", type=duration, help=f"override the scenario's duration [s], in (0, "
+                     f"{MAX_RUN_SAMPLES / 1000:g}]")  # fmt: skip
+    run.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
+    run.add_argument("--html", metavar="FILE", help="also write the run as a standalone HTML replay (50 frames per "
+                     "simulated second; opens offline)")  # fmt: skip
+    run.add_argument("--progress", action="store_true", help="show the progress bar even without a terminal")
+    run.set_defaults(func=_run)
+
+    cmp = sub.add_parser("compare", help="run a scenario on both backends and compare them")
+    cmp.add_argument("--scenario", default="paper-steps", help=scenario_help)
+    cmp.add_argument("--out", required=True, help="output folder (created; checked before the runs)")
+    cmp.add_argument("--duration", type=duration, help="override the scenario's duration [s]")
+    cmp.add_argument("--progress", action="store_true", help="show the progress bars even without a terminal")
+    cmp.set_defaults(func=_compare)
+
+    bench = sub.add_parser("bench", help="measure the costs side by side and print them")
     bench.add_argument("--json", action="store_true", help="print one JSON object")
     bench.add_argument("--quick", action="store_true", help="fewer repetitions (noisier)")
     bench.set_defaults(func=_bench)
 
-    cmp = sub.add_parser("compare", help="run a scenario on both backends and compare them")
-    cmp.add_argument("--scenario", default="paper-steps", help="a name in assets/scenarios/ or a .toml path")
-    cmp.add_argument("--out", required=True, help="output folder")
-    cmp.add_argument("--duration", type=_positive, help="override the scenario's duration [s]")
-    cmp.add_argument("--progress", action="store_true", help="show the progress bars even without a terminal")
-    cmp.set_defaults(func=_compare)
-
-    soak = sub.add_parser("soak", help="run the app at full speed with clients coming and going; report leaks")
-    soak.add_argument("--sim-minutes", type=_positive, default=10.0, help="simulated minutes (default 10)")
-    soak.add_argument("--wall-limit", type=_positive, default=900.0, help="stop after this many wall seconds")
-    soak.set_defaults(func=_soak)
-
-    run = sub.add_parser("run", help="run a scenario headless and write data, summary and figures")
-    run.add_argument("--scenario", default="paper-steps", help="a name in assets/scenarios/ or a .toml path")
-    run.add_argument("--backend", default="mujoco", choices=["mujoco", "paper"])
-    run.add_argument("--out", required=True, help="output folder")
-    run.add_argument("--duration", type=_positive, help="override the scenario's duration [s]")
-    run.add_argument("--dt", type=_positive, help="physics time step [s] (backend default if omitted)")
-    run.add_argument("--control-every", type=int, default=1, help="run the controller every N physics steps")
-    run.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
-    run.add_argument(
-        "--html",
-        metavar="FILE",
-        help="also write the run as a standalone HTML replay (50 frames per simulated second; opens offline)",
+    soak = sub.add_parser("soak", help="run the app flat out with viewers coming and going, flooding and "
+                          "downloading; report leaks")  # fmt: skip
+    soak.add_argument(
+        "--sim-minutes",
+        type=_number(float, 0, 600, "minutes", lo_open=True),
+        default=10.0,
+        help="simulated minutes, in (0, 600] (default 10)",
     )
-    run.add_argument("--progress", action="store_true", help="show the progress bar even without a terminal")
-    run.set_defaults(func=_run)
+    soak.add_argument(
+        "--wall-limit",
+        type=_number(float, 0, 86400, "seconds", lo_open=True),
+        default=900.0,
+        help="stop after this many wall seconds, in (0, 86400] (default 900)",
+    )
+    soak.set_defaults(func=_soak)
     return parser
 
 
@@ -216,12 +294,18 @@ def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
     if not argv or argv[0].startswith("-") and argv[0] not in ("-h", "--help"):
         argv = ["serve", *argv]  # `blindgrasp` and `python -m app` start the web app
-    args = build_parser().parse_args(argv)
+    try:
+        args = build_parser().parse_args(argv)
+    except SystemExit as exc:  # argparse's own exit (2 for bad input, 0 for --help)
+        return int(exc.code or 0)
     try:
         return args.func(args)
     except BlindgraspError as exc:
         print(f"blindgrasp: error: {exc}", file=sys.stderr)
-        return 2
+        return EXIT_BAD_INPUT
+    except KeyboardInterrupt:
+        print("blindgrasp: interrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED
 
 
 if __name__ == "__main__":

@@ -11,8 +11,10 @@ from __future__ import annotations
 
 import contextlib
 import mimetypes
+import multiprocessing
 import os
 import secrets
+import shutil
 import tempfile
 import threading
 import time
@@ -29,6 +31,7 @@ from sim.run import TRAJECTORY
 CHUNK_BYTES = 256 * 1024
 IN_FLIGHT = 2  # chunks queued for a viewer and not yet sent
 CSV_ROWS_PER_WRITE = 2000
+BUILD_TIMEOUT_S = 300.0
 
 
 def export_names(models, primary: str) -> list[str]:
@@ -63,8 +66,34 @@ def write_csv_file(path: Path, data: dict[str, np.ndarray], names) -> None:
                 np.savetxt(f, csv_columns(block, names)[1], delimiter=",", fmt="%.9g")
 
 
+def build(kind: str, data_path: str, out_path: str, meta: dict) -> None:
+    """Make the file to send from the recorded columns in data_path (an .npz): a child
+    process's work, so that formatting 18,000 CSV rows or 9,000 replay frames never takes the
+    server's interpreter away from the simulation and the viewers."""
+    with contextlib.suppress(OSError):
+        os.nice(10)  # the simulation comes first
+    with np.load(data_path) as npz:
+        data = {k: npz[k] for k in npz.files}
+    if kind == "csv":
+        write_csv_file(Path(out_path), data, list(data))
+    elif kind == "html":
+        from app.replay import frames_every, replay_html
+        from control.kinematics import HandKinematics
+        from sim.recording import snapshot_from_row
+
+        models, sample_dt = meta["models"], meta["sample_dt"]
+        frames = [{m: snapshot_from_row({k: v[i] for k, v in data.items()}, "" if m == models[0] else f"{m}_")
+                   for m in models} for i in frames_every(range(len(data["t"])), sample_dt)]  # fmt: skip
+        html = replay_html(frames, HandKinematics(meta["mjcf"]), (np.array(meta["x_m0"]), np.array(meta["r_virtual0"])))
+        Path(out_path).write_text(html)
+    else:
+        raise ValueError(f"unknown export {kind!r}")
+
+
 class Exporter:
-    """Runs each viewer's export on its own worker thread; a second request while one runs is refused."""
+    """One export per viewer at a time, each on its own worker thread: the recorded columns are
+    copied to a temporary .npz (that is the npz download as it stands), a child process builds
+    a CSV or an HTML replay from it, and the file is streamed to the viewer, then deleted."""
 
     def __init__(self) -> None:
         self._busy: set[int] = set()
@@ -76,34 +105,51 @@ class Exporter:
         with self._lock:
             return client_id in self._busy
 
-    def start(self, client: viser.ClientHandle, filename: str, build: Callable[[Path], None],
-              done: Callable[[str | None], None] | None = None) -> bool:  # fmt: skip
-        """Build the file with build(path) on a worker thread, then stream it to `client`.
-        False (and nothing started) when this viewer already has an export under way."""
+    def start(self, client: viser.ClientHandle, filename: str, kind: str, arrays: Callable[[], dict],
+              meta: dict | None = None, done: Callable[[str | None], None] | None = None) -> bool:  # fmt: skip
+        """Export `arrays()` (taken now) as `kind` to `client`; False (and nothing started) when
+        this viewer already has an export under way."""
         with self._lock:
             if client.client_id in self._busy:
                 return False
             self._busy.add(client.client_id)
-        thread = threading.Thread(target=self._work, args=(client, filename, build, done), daemon=True,
-                                  name=f"blindgrasp-export-{client.client_id}")  # fmt: skip
+        try:
+            data = arrays()  # a consistent copy, taken on the caller's thread
+        except Exception:
+            with self._lock:
+                self._busy.discard(client.client_id)
+            raise
+        thread = threading.Thread(target=self._work, args=(client, filename, kind, data, meta or {}, done),
+                                  daemon=True, name=f"blindgrasp-export-{client.client_id}")  # fmt: skip
         thread.start()
         return True
 
-    def _work(self, client, filename: str, build, done) -> None:
+    def _work(self, client, filename: str, kind: str, data: dict, meta: dict, done) -> None:
         error = None
-        fd, tmp = tempfile.mkstemp(prefix="blindgrasp-export-", suffix=Path(filename).suffix)
-        os.close(fd)
-        path = Path(tmp)
+        folder = Path(tempfile.mkdtemp(prefix="blindgrasp-export-"))
         try:
-            build(path)
-            stream_file(client, path, filename)
+            data_path = folder / "data.npz"
+            write_npz(data_path, data)
+            del data
+            out = data_path
+            if kind != "npz":
+                out = folder / Path(filename).name
+                child = multiprocessing.get_context("spawn").Process(
+                    target=build, args=(kind, str(data_path), str(out), meta), daemon=True)  # fmt: skip
+                child.start()
+                child.join(BUILD_TIMEOUT_S)
+                if child.is_alive():
+                    child.kill()
+                    raise TimeoutError(f"building it took more than {BUILD_TIMEOUT_S:.0f} s")
+                if child.exitcode != 0 or not out.exists():
+                    raise RuntimeError(f"building it failed (exit status {child.exitcode})")
+            stream_file(client, out, filename)
             self.completed += 1
         except Exception as exc:  # a failed export is reported to its viewer, never raised into viser
             error = f"{filename}: {exc}"
             self.failed.append(error)
         finally:
-            with contextlib.suppress(FileNotFoundError):
-                path.unlink()
+            shutil.rmtree(folder, ignore_errors=True)
             with self._lock:
                 self._busy.discard(client.client_id)
             if done is not None:

@@ -31,7 +31,7 @@ from control import Gains, Targets, Terms
 from control.errors import BlindgraspError
 from control.gains import GAIN_SIZES
 from control.law import N_PACKED_GAINS, pack_gains, pack_targets
-from sim.backend import Backend, SimulationDiverged, Snapshot, Watchdog
+from sim.backend import Backend, DropMonitor, SimulationDiverged, Snapshot, Watchdog
 from sim.recording import SNAPSHOT_COLUMNS, Recording, snapshot_from_row
 from sim.run import SETTLE_S
 from sim.scenario import Scenario, Timeline
@@ -167,6 +167,7 @@ class SimLoop:
         self._live: dict[str, Snapshot] = {}
         self._references: dict[str, Snapshot] = {}
         self._diverged = False
+        self._drops = DropMonitor()
         for backend in self.models.values():
             if scenario is not None:
                 backend.apply_scenario(scenario)
@@ -260,6 +261,10 @@ class SimLoop:
             self._diverge(exc)
             return
         self._live = live
+        dropped = self._drops.update(live[self.primary])
+        if dropped:  # a physical event: pause there and say so (Play goes on, Reset starts again)
+            self.running = False
+            self.status = Status("warning", f"{dropped}. Paused; Reset starts again.")
         if changed:
             self._targets_changed("timeline")
         if self._timelines is not None and self._timelines[self.primary].finished(self.backend.steps):
@@ -299,7 +304,7 @@ class SimLoop:
             self.achieved_rtf = (s1 - s0) / (w1 - w0)
 
     def _update_status(self) -> None:
-        if self.status.level == "error" or self.mode != "live":
+        if self.status.level == "error" or self.mode != "live" or self._drops.dropped_at is not None:
             return
         snap = self._live[self.primary]
         from control.kinematics import FINGERS
@@ -314,6 +319,9 @@ class SimLoop:
         elif self._timelines is not None:
             self.status = Status("ok", f"scenario '{self.scenario.name}': {self.t - self._timeline_start:.2f} s "
                                        f"of {self.scenario.duration:g} s")  # fmt: skip
+        elif self.running and self.achieved_rtf < 0.8 * self.speed and self.t > 1.0:
+            self.status = Status("ok", f"running, slower than asked: {self.achieved_rtf:.2f}x of {self.speed:g}x "
+                                       "(this machine cannot keep up)")  # fmt: skip
         elif self.status.level != "ok" or self.status.text.startswith(("running", "paused", "reset")):
             self.status = Status("ok", "running" if self.running else "paused")
 
@@ -374,6 +382,7 @@ class SimLoop:
         self._references = {}
         self.branches = []
         self._diverged = False
+        self._drops = DropMonitor()
         self._targets_changed("reset")
         self._live = {name: b.checked_snapshot() for name, b in self.models.items()}
         self._record()

@@ -8,22 +8,19 @@ import socket
 import sys
 import threading
 import time
-from pathlib import Path
 
 import viser
 
 from app import commands as cmd
 from app.access import LOCAL_HOSTS, MAX_VIEWERS_DEFAULT, Access
-from app.export import Exporter, export_arrays, export_names, write_csv_file, write_npz
+from app.export import Exporter, export_arrays, export_names
 from app.loop import SAMPLE_DT, LoopView, SimLoop, Status
 from app.panel import Panel, Shared
 from app.panel.plots import PLOT_HZ, plot_data
 from app.panel.readouts import mismatch_markdown, status_markdown
-from app.replay import frames_every, replay_html
 from app.scene import HandScene, traces_of
 from control.errors import BlindgraspError
 from sim.backend import Backend
-from sim.recording import snapshot_from_row
 from sim.scenario import Scenario
 
 READOUT_HZ = 5.0
@@ -89,7 +86,7 @@ class App:
         if not self.access.admit(client.client_id):
             client.add_notification("blindgrasp", f"the session is full ({self.access.max_viewers} viewers)",
                                     color="red")  # fmt: skip
-            self.disconnect(client, "full")
+            self.disconnect(client, "full", delay=0.5)  # time for the notification to go out first
             return
         panel = Panel(self, client)
         with self._panels_lock:
@@ -107,13 +104,18 @@ class App:
             self.panels.pop(client.client_id, None)
         self.access.forget(client.client_id)
 
-    def disconnect(self, client: viser.ClientHandle, reason: str) -> None:
-        """Close one viewer's connection (a flood, a full session)."""
+    def disconnect(self, client: viser.ClientHandle, reason: str, delay: float = 0.0) -> None:
+        """Close one viewer's connection (a flood, a full session), after `delay` seconds."""
         ws = self.server._websock_server
         connection = ws._live_connections.get(client.client_id)
         loop = ws._background_event_loop
-        if connection is not None and loop is not None:
-            asyncio.run_coroutine_threadsafe(connection.close(1008, reason), loop)
+        if connection is None or loop is None:
+            return
+
+        def close() -> None:
+            asyncio.ensure_future(connection.close(1008, reason))
+
+        loop.call_soon_threadsafe(lambda: loop.call_later(delay, close))
 
     # -- publishing (the simulation thread) -----------------------------------------------------------
     def _publish(self, view: LoopView) -> None:
@@ -142,36 +144,32 @@ class App:
         recording = self.loop.recording
         if len(recording) < 2:
             return "nothing recorded yet"
-        names = export_names(self.loop.models, self.loop.primary)
-        file_names = [k.replace(":", "_") for k in names]
-        if kind == "html":
-            build = self._build_replay
-        elif kind == "npz":
-
-            def build(path: Path) -> None:
-                write_npz(path, export_arrays(recording, names))
+        loop = self.loop
+        if kind == "html":  # every column the scene draws, of every model
+            names = None
+            meta = {
+                "models": list(loop.models),
+                "sample_dt": SAMPLE_DT,
+                "mjcf": str(loop.backend.mjcf),
+                "x_m0": loop.backend.grasp_frame[0].tolist(),
+                "r_virtual0": loop.backend.grasp_frame[1].tolist(),
+            }
         else:
+            names, meta = export_names(loop.models, loop.primary), {}
 
-            def build(path: Path) -> None:
-                write_csv_file(path, export_arrays(recording, names), file_names)
+        def arrays() -> dict:
+            if names is None:
+                return {k.replace(":", "_"): v for k, v in recording.data().items() if not k.endswith("state")}
+            return export_arrays(recording, names)
 
         def done(error: str | None) -> None:
             if error:
                 client.add_notification("blindgrasp", f"the export failed: {error}", color="red")
 
-        if not self.exporter.start(client, filename, build, done):
+        if not self.exporter.start(client, filename, kind, arrays, meta, done):
             return "your previous download is still being sent: one at a time"
         client.add_notification("blindgrasp", f"preparing {filename} ...", auto_close_seconds=3.0)
         return None
-
-    def _build_replay(self, path: Path) -> None:
-        recording = self.loop.recording
-        rows = recording.data()
-        n = len(rows["t"])
-        frames = [{name: snapshot_from_row({k: v[i] for k, v in rows.items()},
-                                           "" if name == self.loop.primary else f"{name}:")
-                   for name in self.loop.models} for i in frames_every(range(n), SAMPLE_DT)]  # fmt: skip
-        path.write_text(replay_html(frames, self.kinematics, self.loop.backend.grasp_frame))
 
 
 def _wants_plots(panel: Panel) -> bool:

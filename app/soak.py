@@ -1,13 +1,17 @@
 """`blindgrasp soak`: the app at full speed for a long stretch, with viewers coming and going.
 
-Every second a headless client connects, drags the target somewhere near the grasp and
-leaves (half of them mid-drag); the report gives the simulated time, memory growth, the number
-of threads and the real-time factor over time. Everything stays on 127.0.0.1.
+Every churn period a headless viewer connects and leaves: most drag the target somewhere near
+the grasp (every other one leaves mid-drag), every third downloads the history as npz, every
+fourth floods (5,000 messages a second until the server cuts it off). The viewers run in other
+processes, as they would on other machines, so what is measured is the server alone: the
+simulated time, memory growth (beyond the history's own), threads, the real-time factor over
+time, and the downloads and floods. All on 127.0.0.1.
 """
 
 from __future__ import annotations
 
 import contextlib
+import multiprocessing as mp
 import os
 import sys
 import threading
@@ -22,11 +26,70 @@ def rss_mb() -> float:
         return int(f.read().split()[1]) * os.sysconf("SC_PAGE_SIZE") / 1e6
 
 
+def _download_done(client) -> bool:
+    """The viewer has every part of the download it was sent."""
+    with client._lock:
+        starts = [m for m in client.messages if m.get("type") == "FileTransferStartDownload"]
+        parts = sum(1 for m in client.messages if m.get("type") == "FileTransferPart")
+    return bool(starts) and parts >= starts[-1]["part_count"]
+
+
+def churn(port: int, period: float, connections: int, x_m0: list[float], stop, out) -> None:
+    """The viewer farm (its own process): `connections` viewers one after another, every
+    `period` seconds, until told to stop; puts its counts on `out`."""
+    rng = np.random.default_rng(0)
+    ctx = mp.get_context("spawn")
+    flood_out = ctx.Queue()
+    floods = []
+    counts = {"connections": 0, "downloads": 0, "download_failures": 0, "errors": [], "floods": 0,
+              "flooders_disconnected": 0}  # fmt: skip
+    try:
+        _churn(port, period, connections, x_m0, stop, counts, rng, ctx, flood_out, floods)
+    finally:
+        results = []
+        for _ in floods:
+            with contextlib.suppress(Exception):
+                results.append(flood_out.get(timeout=30))
+        for process in floods:
+            process.join(10)
+        counts["floods"] = len(floods)
+        counts["flooders_disconnected"] = sum(1 for _, closed in results if closed)
+        out.put(counts)
+
+
+def _churn(port, period, connections, x_m0, stop, counts, rng, ctx, flood_out, floods) -> None:
+    from app.viser_client import ViserTestClient, flood, wait_until
+
+    while counts["connections"] < connections and not stop.is_set():
+        counts["connections"] += 1
+        k = counts["connections"]
+        try:
+            if k % 4 == 0:
+                process = ctx.Process(target=flood, args=(port, 5000.0, 3.0, flood_out), daemon=True)
+                process.start()
+                floods.append(process)
+            else:
+                client = ViserTestClient(port)
+                if k % 3 == 0:
+                    client.click(client.gui_uuid("Download npz"))
+                    counts["downloads"] += 1
+                    if not wait_until(lambda c=client: _download_done(c), timeout=60):
+                        counts["download_failures"] += 1
+                else:
+                    goal = np.asarray(x_m0) + rng.uniform(-0.003, 0.003, size=3)
+                    client.gui_uuid("Pause")
+                    client.drag_target(goal, end=bool(k % 2))  # every other one leaves mid-drag
+                time.sleep(period)
+                client.close()
+        except Exception as exc:
+            counts["errors"].append(f"viewer {k}: {exc!r}")
+        time.sleep(period if k % 4 == 0 else 0.0)
+
+
 def soak(sim_seconds: float = 600.0, wall_limit: float = 900.0, churn_period: float = 1.0,
          max_connections: int | None = None) -> dict:  # fmt: skip
     from app import commands as cmd
     from app.server import build_app
-    from app.viser_client import ViserTestClient
     from sim.mujoco_backend import MujocoBackend
     from sim.scenario import load_scenario
 
@@ -35,31 +98,38 @@ def soak(sim_seconds: float = 600.0, wall_limit: float = 900.0, churn_period: fl
     loop = app.loop
     loop.submit(cmd.SetSpeed(cmd.MAX_SPEED))  # as fast as it can
     loop.start()
-    port = app.server.get_port()
-    rng = np.random.default_rng(0)
-    x_m0 = loop.view.grasp_frame[0]
-    time.sleep(2.0)  # warm up: first clients, compiled kernels, caches
+    time.sleep(2.0)  # warm up: compiled kernels, caches
     start_wall, start_sim = time.monotonic(), loop.view.t
-    rss0, threads0, recording0 = rss_mb(), threading.active_count(), loop.recording.nbytes / 1e6
-    samples = []  # (wall, sim, rss, threads)
-    connections = 0
+    rss0, threads0, history0 = rss_mb(), threading.active_count(), loop.recording.nbytes / 1e6
+    ctx = mp.get_context("spawn")
+    stop, out = ctx.Event(), ctx.Queue()
+    farm = ctx.Process(target=churn, args=(app.server.get_port(), churn_period, max_connections or 10**9,
+                                           loop.view.grasp_frame[0].tolist(), stop, out))  # fmt: skip
+    # (not a daemon: it starts the flooders' processes itself)
+    farm.start()
+    samples = []  # (wall, sim, rss, threads, history MB)
+    counts = None
     try:
-        while (loop.view.t - start_sim < sim_seconds and time.monotonic() - start_wall < wall_limit
-               and (max_connections is None or connections < max_connections)):  # fmt: skip
-            client = ViserTestClient(port)
-            connections += 1
-            goal = x_m0 + rng.uniform(-0.003, 0.003, size=3)
-            client.drag_target(goal, end=bool(connections % 2))  # every other one leaves mid-drag
+        while counts is None:
             time.sleep(churn_period)
-            client.close()
             samples.append((time.monotonic() - start_wall, loop.view.t - start_sim, rss_mb(),
-                            threading.active_count()))  # fmt: skip
+                            threading.active_count(), loop.recording.nbytes / 1e6))  # fmt: skip
             if loop.view.status.level == "error":
                 loop.submit(cmd.Reset())
+            if samples[-1][1] >= sim_seconds or samples[-1][0] >= wall_limit:
+                stop.set()
+            with contextlib.suppress(Exception):
+                counts = out.get_nowait()
+            if counts is None and not farm.is_alive():  # it died without a word: say so, do not wait
+                with contextlib.suppress(Exception):
+                    counts = out.get(timeout=5)
+                counts = counts or {"connections": 0, "errors": [f"the viewer farm died (exit {farm.exitcode})"]}
     finally:
+        stop.set()
+        farm.join(60)
         time.sleep(1.0)
-        threads_end = threading.active_count()
-        rss_end = rss_mb()
+        threads_end, rss_end = threading.active_count(), rss_mb()
+        thread_names = sorted(t.name for t in threading.enumerate())
         with contextlib.redirect_stdout(sys.stderr):
             app.stop()
     s = np.array(samples)
@@ -68,19 +138,31 @@ def soak(sim_seconds: float = 600.0, wall_limit: float = 900.0, churn_period: fl
     return {
         "sim_seconds": float(s[-1, 1]) if len(s) else 0.0,
         "wall_seconds": float(s[-1, 0]) if len(s) else 0.0,
-        "connections": connections,
+        **counts,
         "rss_start_mb": rss0,
         "rss_end_mb": rss_end,
         "rss_growth_mb": rss_end - rss0,
         # The history fills up to its cap (3 minutes of simulated time): growth beyond it is a leak.
-        "rss_growth_beyond_history_mb": rss_end - rss0 - (loop.recording.nbytes / 1e6 - recording0),
+        "rss_growth_beyond_history_mb": rss_end - rss0 - (loop.recording.nbytes / 1e6 - history0),
+        # A leak grows steadily; what is paid once (imports, the first download's machinery) comes
+        # early. The second half's growth tells them apart.
+        "rss_growth_second_half_beyond_history_mb": float(
+            rss_end - s[half, 2] - (loop.recording.nbytes / 1e6 - s[half, 4])
+        )
+        if half
+        else 0.0,
         "threads_start": threads0,
         "threads_end": threads_end,
         "threads_max": int(s[:, 3].max()) if len(s) else threads0,
+        "threads_at_end": thread_names,
+        # viser's callback pool starts its threads as it first needs them: a leak keeps growing.
+        "threads_growth_second_half": int(threads_end - s[half, 3]) if half else 0,
         "rtf_first_half": float(np.median(rtf[:half])) if half > 1 else float("nan"),
         "rtf_second_half": float(np.median(rtf[half:])) if half > 1 else float("nan"),
         "rss_trace_mb": [round(float(v), 1) for v in s[:: max(1, len(s) // 12), 2]] if len(s) else [],
-        "recording_mb": loop.recording.nbytes / 1e6,
+        "history_mb": loop.recording.nbytes / 1e6,
+        "exports_completed": app.exporter.completed,
+        "export_failures": list(app.exporter.failed),
         "loop_errors": list(loop.errors),
         "status": loop.view.status.text,
     }

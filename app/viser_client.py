@@ -26,9 +26,9 @@ def wait_until(predicate, timeout: float = 10.0, poll: float = 0.01) -> bool:
 
 
 class ViserTestClient:
-    def __init__(self, port: int, read: bool = True) -> None:
+    def __init__(self, port: int, read: bool = True, host: str = "127.0.0.1") -> None:
         """read=False: a stalled viewer that never reads what the server sends."""
-        self.ws = connect(f"ws://127.0.0.1:{port}", subprotocols=[f"viser-v{viser.__version__}"], max_size=None,
+        self.ws = connect(f"ws://{host}:{port}", subprotocols=[f"viser-v{viser.__version__}"], max_size=None,
                           open_timeout=10, max_queue=1 if not read else 16)  # fmt: skip
         self.messages: list[dict] = []
         self.bytes_received = 0
@@ -116,6 +116,17 @@ class ViserTestClient:
                     return m["uuid"]
         return None
 
+    def props(self, label: str) -> dict:
+        """The latest props of this viewer's GUI element `label` (creation, then its updates)."""
+        uuid = self.gui_uuid(label)
+        props: dict = {}
+        with self._lock:
+            for m in self.messages:
+                if m.get("uuid") == uuid:
+                    props.update(m.get("props", {}))
+                    props.update(m.get("updates", {}))
+        return props
+
     def notifications(self) -> list[str]:
         with self._lock:
             return [
@@ -131,3 +142,47 @@ class ViserTestClient:
             self.ws.close()
         except Exception:
             pass
+
+
+def flood(port: int, rate: float, seconds: float, out=None) -> None:
+    """A hostile viewer (run it in its own process): gizmo updates at `rate` per second for
+    `seconds`, as fast as its connection takes them; puts (sent, closed by the server) on `out`."""
+    client = ViserTestClient(port)
+    name, owner = "/target", client.owner("/target")
+    payload = msgspec.msgpack.encode({"type": "TransformControlsUpdateMessage", "name": name, "owner": owner,
+                                      "wxyz": [1.0, 0.0, 0.0, 0.0], "position": [0.01, 0.02, 0.09]})  # fmt: skip
+    sent, start = 0, time.perf_counter()
+    try:
+        while time.perf_counter() - start < seconds and not client.closed:
+            client.ws.send(payload)
+            sent += 1
+            ahead = sent / rate - (time.perf_counter() - start)
+            if ahead > 0:
+                time.sleep(ahead)
+    except Exception:
+        pass  # the server closed the connection
+    closed = wait_until(lambda: client.closed, timeout=3.0)
+    client.close()
+    if out is not None:
+        out.put((sent, closed))
+
+
+def download(port: int, label: str, clicks: int, out) -> None:
+    """A viewer (run it in its own process) that clicks the download button `label` `clicks`
+    times and waits for the file; puts (bytes received, announced size, newlines, notices)."""
+    client = ViserTestClient(port)
+    button = client.gui_uuid(label)
+    for _ in range(clicks):
+        client.click(button)
+
+    def parts():
+        with client._lock:
+            start = next((m for m in client.messages if m.get("type") == "FileTransferStartDownload"), None)
+            got = [m for m in client.messages if m.get("type") == "FileTransferPart"]
+        return start, got
+
+    wait_until(lambda: parts()[0] is not None and len(parts()[1]) >= parts()[0]["part_count"], timeout=300)
+    start, got = parts()
+    body = b"".join(bytes(m["content"]) for m in sorted(got, key=lambda m: m["part_index"]))
+    out.put((len(body), start["size_bytes"] if start else -1, body.count(b"\n"), client.notifications()))
+    client.close()

@@ -3,6 +3,10 @@
 Nothing here imports ``sim`` or ``app``: the controller cannot see the object.
 """
 
+from control.compiled import use_source_keyed_cache
+
+use_source_keyed_cache()  # before any compiled function is defined
+# ruff: noqa: E402 (the imports below define compiled functions: the cache folder must be set first)
 from control.errors import BlindgraspError, DegenerateGraspError
 from control.gains import Gains, Targets, Terms
 from control.kinematics import FINGERS, HandKinematics, TipState

@@ -91,6 +91,34 @@ class Watchdog:
                                      f"> {self.MAX_RESIDUAL:.0e}")  # fmt: skip
 
 
+class DropMonitor:
+    """Says, once, that the object left the grasp: no finger has touched it for LOST_S.
+
+    A physical event, reported as that and not as a crash: in MuJoCo the contacts are gone; in
+    the paper's model (whose rolling constraints keep every tip on its face) every normal force
+    has been <= 0, so a real hand would have let go."""
+
+    LOST_S = 0.05
+    SETTLE_S = 0.05  # the first 50 ms are the grasp settling (the thumb starts at 0.2 mm)
+
+    def __init__(self) -> None:
+        self.since: float | None = None
+        self.dropped_at: float | None = None
+
+    def update(self, snap: Snapshot) -> str | None:
+        """The event's sentence when the object has just been dropped, else None."""
+        if snap.t < self.SETTLE_S or np.any(snap.in_contact & (snap.f > 0.0)):
+            self.since = None
+            return None
+        if self.since is None:
+            self.since = snap.t
+        if self.dropped_at is None and snap.t - self.since >= self.LOST_S - 1e-9:
+            self.dropped_at = snap.t
+            return (f"t = {snap.t:.3f} s: object dropped (no finger has held it for {self.LOST_S * 1e3:.0f} ms, "
+                    f"since t = {self.since:.3f} s)")  # fmt: skip
+        return None
+
+
 class Backend(ABC):
     """What the CLI and the web app need of a simulation.
 
@@ -169,17 +197,29 @@ class Backend(ABC):
         self.watchdog.check(snap)
         return snap
 
+    # A change of target, gains or switches takes effect at once: the controller is evaluated
+    # again, so the torque of the next step and the potential the next snapshot reports belong
+    # to the new settings (the watchdog re-bases on that snapshot).
     def set_targets(self, targets: Targets) -> None:
         self.targets = targets
-        self.watchdog.rebase()
+        self._settings_changed()
 
     def set_gains(self, gains: Gains) -> None:
         self.gains = gains
-        self.watchdog.rebase()
+        self._settings_changed()
 
     def set_terms(self, terms: Terms) -> None:
         self.terms = terms
+        self._settings_changed()
+
+    def _settings_changed(self) -> None:
+        if self.targets is not None and getattr(self, "last_output", None) is not None:
+            self._control()
         self.watchdog.rebase()
+
+    @abstractmethod
+    def _control(self) -> None:
+        """Evaluate the controller at the present state and apply its torque."""
 
     def apply_scenario(self, scenario) -> None:
         """The scenario's gains and gravity, then its initial posture (a sim.scenario.Scenario)."""

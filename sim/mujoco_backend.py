@@ -141,13 +141,9 @@ class MujocoBackend(Backend):
         mujoco.mj_forward(self.model, self.data)
         self._control()
 
-    def set_gains(self, gains: Gains) -> None:
-        super().set_gains(gains)
+    def _settings_changed(self) -> None:
         self._apply_damping()
-
-    def set_terms(self, terms: Terms) -> None:
-        super().set_terms(terms)
-        self._apply_damping()
+        super()._settings_changed()
 
     def set_gravity(self, on: bool) -> None:
         self.model.opt.gravity[:] = (0.0, 0.0, -GRAVITY) if on else (0.0, 0.0, 0.0)
@@ -257,6 +253,8 @@ class MujocoBackend(Backend):
         mujoco.mj_objectVelocity(m, d, mujoco.mjtObj.mjOBJ_BODY, self._obj_body, obj_vel, 0)
         kinetic = 0.5 * d.qvel @ self._mass_times(d.qvel)
         elastic = elastic_energy(dr, bilateral=False)
+        # Gravity's potential, so that the energy is still never rising with gravity on (zero off).
+        gravity = -float(self.model.body_mass @ (d.xipos @ self.model.opt.gravity))
         potential = out.potential
         # The controller's outputs and the targets are fresh or read-only arrays: no copies needed.
         return Snapshot(
@@ -264,7 +262,7 @@ class MujocoBackend(Backend):
             tip_forces=out.forces, x0=x0,
             x_m=out.x_m, r_virtual=out.r_virtual, x_d=self.targets.x_d, r_d=self.targets.r_d, x=x, R=R,
             v=obj_vel[3:], omega=obj_vel[:3], f=f, dr=dr, contact_point=points, contact_normal=normals,
-            in_contact=active, slip=self._slip.copy(), energy=float(kinetic + elastic + potential),
+            in_contact=active, slip=self._slip.copy(), energy=float(kinetic + elastic + potential + gravity),
             constraint_residual=None,
         )  # fmt: skip
 

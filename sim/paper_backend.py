@@ -193,6 +193,9 @@ class PaperBackend(Backend):
         out = self.last_output
         x0, (dr, normals, points, _, _, A, f, _) = self.state_terms()
         elastic = elastic_energy(dr, bilateral=True)
+        gravity = -float(self.mass * (self.gravity @ self.x)) + float(
+            pin.computePotentialEnergy(self.model, self.data, self.q)
+        )
         residual = float(np.abs(A @ self.v).max())
         return Snapshot(
             t=self._t, q=self.q.copy(), qd=self.v[:NQ].copy(), u=out.u.copy(),
@@ -200,6 +203,6 @@ class PaperBackend(Backend):
             x_m=out.x_m.copy(), r_virtual=out.r_virtual.copy(), x_d=self.targets.x_d.copy(),
             r_d=self.targets.r_d.copy(), x=self.x.copy(), R=self.R.copy(), v=self.v[NQ : NQ + 3].copy(),
             omega=self.R @ self.v[NQ + 3 :], f=f, dr=dr, contact_point=points, contact_normal=normals,
-            in_contact=f > 0.0, slip=np.zeros(3), energy=self.kinetic_energy() + elastic + out.potential,
+            in_contact=f > 0.0, slip=np.zeros(3), energy=self.kinetic_energy() + elastic + out.potential + gravity,
             constraint_residual=residual, multipliers=self.lam.copy(),
         )  # fmt: skip

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from sim.backend import Backend, SimulationDiverged
+from sim.backend import Backend, DropMonitor, SimulationDiverged
 from sim.mismatch import mismatch_angle_deg, mismatch_position
 from sim.recording import Recording, snapshot_columns
 from sim.scenario import Scenario, Timeline
@@ -36,10 +36,11 @@ class RunResult:
     summary: dict
     error: str | None  # why the run stopped early (divergence), or None
     interrupted: bool = False  # stopped by the user (Ctrl+C): the data so far is kept
+    dropped: str | None = None  # the object left the grasp (a physical event: the run stops there)
 
 
 def summarize(scenario: Scenario, backend: str, data: dict, wall: float, steps: int, residual,
-              interrupted: bool = False) -> dict:  # fmt: skip
+              interrupted: bool = False, stop_reason: str | None = None) -> dict:  # fmt: skip
     t = data["t"]
     last = -1
     after = t >= SETTLE_S
@@ -64,6 +65,8 @@ def summarize(scenario: Scenario, backend: str, data: dict, wall: float, steps: 
         "max_slip_m": float(data["slip"][last].max()),
         "max_constraint_residual": residual,
         "interrupted": bool(interrupted),
+        "dropped": bool(stop_reason and "object dropped" in stop_reason),
+        "stop_reason": stop_reason,  # None when the run went its whole duration
     }
 
 
@@ -85,7 +88,8 @@ def run_scenario(
     n_records = int(math.floor(duration / (per_record * backend.dt) + 1e-9))
     recording = Recording(snapshot_columns(columns, np.float64), chunk=n_records + 1)
     residual = None
-    error, interrupted = None, False
+    error, interrupted, dropped = None, False, None
+    drops = DropMonitor()
     start = time.perf_counter()
     steps0 = backend.steps
     try:
@@ -97,6 +101,9 @@ def run_scenario(
                 residual = max(residual or 0.0, snap.constraint_residual)
             if progress is not None:
                 progress(k / max(n_records, 1))
+            dropped = drops.update(snap)
+            if dropped:
+                break
             if k < n_records:
                 _advance(backend, timeline, per_record)
     except SimulationDiverged as exc:
@@ -105,8 +112,9 @@ def run_scenario(
         interrupted = True
     wall = time.perf_counter() - start
     data = recording.data()
-    summary = summarize(scenario, backend.name, data, wall, backend.steps - steps0, residual, interrupted)
-    return RunResult(scenario, backend.name, data, summary, error, interrupted)
+    reason = error and f"diverged: {error}" or ("interrupted (Ctrl+C)" if interrupted else dropped)
+    summary = summarize(scenario, backend.name, data, wall, backend.steps - steps0, residual, interrupted, reason)
+    return RunResult(scenario, backend.name, data, summary, error, interrupted, dropped)
 
 
 def _advance(backend: Backend, timeline: Timeline, steps: int) -> None:

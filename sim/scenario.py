@@ -16,8 +16,10 @@ Every field is checked; an error names the file, the field and what was expected
 
 from __future__ import annotations
 
+import functools
 import math
 import tomllib
+import xml.etree.ElementTree as ET
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -25,7 +27,7 @@ import numpy as np
 
 from control.errors import ConfigError
 from control.gains import GAIN_SIZES, TARGET_LIMIT_OFFSET_M, TARGET_LIMIT_TURN_DEG, Gains, Targets
-from control.paths import SCENARIOS
+from control.paths import HAND_XML, SCENARIOS
 from control.rotations import rotation_about
 
 TOP_KEYS = {"name", "keyframe", "duration", "gravity", "gains", "setpoint"}
@@ -196,8 +198,8 @@ def parse_scenario(data: dict, src: str = "<memory>") -> Scenario:
     if not isinstance(name, str) or not name:
         raise _fail(src, "name", "a non-empty string", name)
     keyframe = data.get("keyframe", "paper")
-    if not isinstance(keyframe, str):
-        raise _fail(src, "keyframe", "the name of a keyframe in assets/hand.xml", keyframe)
+    if not isinstance(keyframe, str) or keyframe not in keyframes():
+        raise _fail(src, "keyframe", f"the name of a keyframe in assets/hand.xml ({', '.join(keyframes())})", keyframe)
     if "duration" not in data:
         raise _fail(src, "duration", "a duration in s (required)")
     duration = _number(src, "duration", data["duration"], 0.0, MAX_DURATION, lo_open=True)
@@ -214,6 +216,12 @@ def parse_scenario(data: dict, src: str = "<memory>") -> Scenario:
             raise _fail(src, f"setpoint[{k}].t", f"a time after setpoint[{k - 1}].t = {setpoints[k - 1].t:g}",
                         setpoints[k].t)  # fmt: skip
     return Scenario(name, keyframe, duration, gravity, gains, setpoints, src)
+
+
+@functools.cache
+def keyframes(mjcf: Path = HAND_XML) -> tuple[str, ...]:
+    """The keyframe names of the MJCF (the postures a scenario may start from)."""
+    return tuple(k.get("name") for k in ET.parse(mjcf).getroot().iter("key") if k.get("name"))
 
 
 def resolve_scenario_path(name_or_path: str | Path) -> Path:

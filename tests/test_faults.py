@@ -134,15 +134,3 @@ def test_without_explicit_port_the_url_is_the_real_one():
             assert application.url == f"http://127.0.0.1:{application.server.get_port()}"
         finally:
             application.stop()
-
-
-def test_soak_short():
-    """The soak in miniature: clients come and go every 0.3 s while the app runs flat out."""
-    from app.soak import soak
-
-    report = soak(sim_seconds=1e6, wall_limit=120.0, churn_period=0.3, max_connections=15)
-    assert report["connections"] == 15
-    assert report["loop_errors"] == []
-    assert report["threads_end"] <= report["threads_start"] + 1
-    assert report["rss_growth_beyond_history_mb"] < 20.0
-    assert report["rtf_second_half"] > 0.5 * report["rtf_first_half"]

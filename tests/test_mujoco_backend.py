@@ -20,7 +20,8 @@ from tests.conftest import assert_energy_never_rises
 SUMMARY_KEYS = {
     "scenario", "backend", "sim_time_s", "wall_time_s", "real_time_factor", "steps", "final_position_error_m",
     "final_attitude_error", "min_grasp_force_N", "detached", "final_joint_speed_rad_s", "final_object_speed_m_s",
-    "mismatch_position_m", "mismatch_angle_deg", "max_slip_m", "max_constraint_residual", "interrupted",
+    "mismatch_position_m", "mismatch_angle_deg", "max_slip_m", "max_constraint_residual", "interrupted", "dropped",
+    "stop_reason",
 }  # fmt: skip
 
 

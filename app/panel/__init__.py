@@ -50,7 +50,11 @@ class Folder:
         button.on_click(clicked)
 
     def steerable(self, *handles):
+        """Register controls that only steering viewers may use (a spectator's are disabled at once)."""
         self.controls.extend(handles)
+        if not self.panel.steering:
+            for handle in handles:
+                handle.disabled = True
         return handles[0] if len(handles) == 1 else handles
 
     def update(self, view: LoopView, shared: Shared) -> None:
@@ -88,22 +92,15 @@ class Panel:
         self._target_version = self.view.target_version
         self.gizmo = None
         self._make_gizmo()
-        self.set_steering(self.steering)
 
     # -- steering --------------------------------------------------------------------------------
     def allowed(self, event) -> bool:
-        """Whether this event may act: it is this viewer's, within its message budget, and the
-        viewer steers. A flooding viewer is disconnected."""
+        """Whether this event may act: it is this viewer's and the viewer steers (its message
+        budget is kept where viser reads its socket: app/access.py)."""
         client_id = getattr(event, "client_id", None)
         if client_id is None and getattr(event, "client", None) is not None:
             client_id = event.client.client_id
-        if client_id != self.client.client_id:
-            return False
-        verdict = self.app.access.allow(client_id)
-        if verdict == "flood":
-            self.app.disconnect(self.client, "too many messages")
-            return False
-        return verdict == "ok" and self.app.access.can_steer(client_id)
+        return client_id == self.client.client_id and self.app.access.can_steer(client_id)
 
     def submit(self, event, command) -> bool:
         """Submit a command on this viewer's behalf; False (and nothing sent) if it may not steer."""
@@ -134,7 +131,7 @@ class Panel:
 
     def show_target(self, view: LoopView) -> None:
         """Move this viewer's gizmo to the target in force (not while this viewer drags it)."""
-        if self.dragging:
+        if self.dragging or self.gone:
             return
         position, wxyz = gizmo_pose(view.settings.targets, view.grasp_frame[1])
         if not (np.allclose(self.gizmo.position, position, atol=1e-12) and np.allclose(self.gizmo.wxyz, wxyz)):

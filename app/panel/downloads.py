@@ -33,8 +33,6 @@ class ExportFolder(Folder):
             panel = self.panel
             if event.client is None or event.client.client_id != panel.client.client_id:
                 return
-            if panel.app.access.allow(event.client.client_id) != "ok":
-                return
             refusal = panel.app.start_export(panel.client, kind, FILES[kind])
             if refusal:
                 panel.refuse(refusal)

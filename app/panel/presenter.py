@@ -21,8 +21,6 @@ class PresenterFolder(Folder):
         async def _(event) -> None:
             if event.client is None or event.client.client_id != panel.client.client_id:
                 return
-            if panel.app.access.allow(event.client.client_id) != "ok":
-                return
             key, self.key.value = self.key.value, ""
             if panel.app.access.promote(event.client.client_id, key):
                 self.note.content = "You are the presenter: you steer."

@@ -24,8 +24,9 @@ class ScenarioFolder(Folder):
 
         @self.preset.on_update
         async def _(event) -> None:
-            if not panel.allowed(event):
-                self.preset.value = panel.view.scenario.name if panel.view.scenario else self.preset.value
+            # Only the presets offered: a hand-made message could otherwise name any file.
+            if not panel.allowed(event) or self.preset.value not in available_scenarios():
+                self.preset.value = panel.view.scenario.name if panel.view.scenario else names[0]
                 return
             try:
                 scenario = load_scenario(self.preset.value)

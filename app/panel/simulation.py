@@ -7,6 +7,7 @@ import viser
 from app import commands as cmd
 from app.loop import LoopView
 from app.panel import Folder, Shared
+from control.errors import ConfigError
 
 
 class SimulationFolder(Folder):
@@ -42,7 +43,13 @@ class SimulationFolder(Folder):
             self._speed(event, cmd.MAX_SPEED if self.fastest.value else float(self.speed.value))
 
     def _speed(self, event, speed: float) -> None:
-        if not self.panel.submit(event, cmd.SetSpeed(min(max(speed, cmd.MIN_SPEED), cmd.MAX_SPEED))):
+        try:
+            command = cmd.SetSpeed(speed)
+        except ConfigError as exc:  # out of its range (only a hand-made message can send one)
+            if self.panel.allowed(event):
+                self.panel.refuse(str(exc))
+            command = None
+        if command is None or not self.panel.submit(event, command):
             self.fastest.value = self.panel.view.speed >= cmd.MAX_SPEED
             self.speed.value = min(max(self.panel.view.speed, 0.05), 4.0)
 
