@@ -127,14 +127,14 @@ class SimLoop:
     """Runs the models in a background thread at `speed` x real time; see the module docstring."""
 
     def __init__(self, models: dict[str, Backend] | Backend, scenario: Scenario | None = None,
-                 publish_hz: float = 50.0, running: bool = True) -> None:  # fmt: skip
+                 publish_hz: float = 50.0, running: bool = True, history_cap: int = EXPORT_CAP) -> None:  # fmt: skip
         if isinstance(models, Backend):
             models = {models.name: models}
         self.models = dict(models)
         self.primary = next(iter(self.models))
         self.scenario = scenario
         self.publish_hz = publish_hz
-        self.recording = Recording(history_columns(self.models), cap=EXPORT_CAP)
+        self.recording = Recording(history_columns(self.models), cap=history_cap)
         self._commands: queue.SimpleQueue = queue.SimpleQueue()
         self._target_slot: cmd.SetTarget | None = None
         self._slot_lock = threading.Lock()
@@ -162,7 +162,7 @@ class SimLoop:
         self.target_version = 0
         self.target_source = "reset"
         self._anchor = (time.perf_counter(), 0.0)  # (wall, simulated) time the pacing counts from
-        self._rtf_marks: collections.deque = collections.deque(maxlen=200)
+        self._rtf_marks: collections.deque = collections.deque()  # (wall, simulated) of the last second
         self.achieved_rtf = 0.0
         self._live: dict[str, Snapshot] = {}
         self._references: dict[str, Snapshot] = {}

@@ -14,7 +14,7 @@ import viser
 from app import commands as cmd
 from app.access import LOCAL_HOSTS, MAX_VIEWERS_DEFAULT, Access
 from app.export import Exporter, export_arrays, export_names
-from app.loop import SAMPLE_DT, LoopView, SimLoop, Status
+from app.loop import EXPORT_CAP, SAMPLE_DT, LoopView, SimLoop, Status
 from app.panel import Panel, Shared
 from app.panel.plots import PLOT_HZ, plot_data
 from app.panel.readouts import mismatch_markdown, status_markdown
@@ -181,7 +181,7 @@ def _wants_plots(panel: Panel) -> bool:
 def build_app(models: dict[str, Backend] | Backend, scenario: Scenario | None, host: str = "127.0.0.1",
               port: int | None = 8080, explicit_port: bool = False, verbose: bool = False, publish_hz: float = 50.0,
               start_on_first_viewer: bool = False, presenter_key: str | None = None, open_access: bool = False,
-              max_viewers: int = MAX_VIEWERS_DEFAULT) -> App:  # fmt: skip
+              max_viewers: int = MAX_VIEWERS_DEFAULT, history_cap: int = EXPORT_CAP) -> App:  # fmt: skip
     """Start the server (not yet the simulation thread: call app.loop.start()).
 
     start_on_first_viewer: hold the simulation at its initial posture until someone opens the
@@ -194,7 +194,8 @@ def build_app(models: dict[str, Backend] | Backend, scenario: Scenario | None, h
     if explicit_port and port and server.get_port() != port:
         server.stop()
         raise PortInUse(f"port {port} on {host} is already in use; try another, e.g. --port {port + 1}")
-    loop = SimLoop(models, scenario, publish_hz=publish_hz, running=not start_on_first_viewer)
+    loop = SimLoop(models, scenario, publish_hz=publish_hz, running=not start_on_first_viewer,
+                   history_cap=history_cap)  # fmt: skip
     if start_on_first_viewer:
         loop.status = Status("ok", "waiting for the first viewer")
         loop.view = loop._make_view()

@@ -86,21 +86,29 @@ def _churn(port, period, connections, x_m0, stop, counts, rng, ctx, flood_out, f
         time.sleep(period if k % 4 == 0 else 0.0)
 
 
+def _history_mb(loop) -> float:
+    """The memory the history's rows hold (its chunks are allocated ahead, touched as they fill)."""
+    return len(loop.recording) * loop.recording.row_bytes / 1e6
+
+
 def soak(sim_seconds: float = 600.0, wall_limit: float = 900.0, churn_period: float = 1.0,
-         max_connections: int | None = None) -> dict:  # fmt: skip
+         max_connections: int | None = None, history_cap: int | None = None) -> dict:  # fmt: skip
+    """history_cap: samples the history keeps (default the app's 3 minutes); a short soak takes a
+    small one, so that the history is full (steady) early and what grows after is a leak."""
     from app import commands as cmd
     from app.server import build_app
     from sim.mujoco_backend import MujocoBackend
     from sim.scenario import load_scenario
 
     with contextlib.redirect_stdout(sys.stderr):
-        app = build_app(MujocoBackend(), load_scenario("hold"), port=0)
+        app = build_app(MujocoBackend(), load_scenario("hold"), port=0,
+                        **({"history_cap": history_cap} if history_cap else {}))  # fmt: skip
     loop = app.loop
     loop.submit(cmd.SetSpeed(cmd.MAX_SPEED))  # as fast as it can
     loop.start()
     time.sleep(2.0)  # warm up: compiled kernels, caches
     start_wall, start_sim = time.monotonic(), loop.view.t
-    rss0, threads0, history0 = rss_mb(), threading.active_count(), loop.recording.nbytes / 1e6
+    rss0, threads0, history0 = rss_mb(), threading.active_count(), _history_mb(loop)
     ctx = mp.get_context("spawn")
     stop, out = ctx.Event(), ctx.Queue()
     farm = ctx.Process(target=churn, args=(app.server.get_port(), churn_period, max_connections or 10**9,
@@ -113,7 +121,7 @@ def soak(sim_seconds: float = 600.0, wall_limit: float = 900.0, churn_period: fl
         while counts is None:
             time.sleep(churn_period)
             samples.append((time.monotonic() - start_wall, loop.view.t - start_sim, rss_mb(),
-                            threading.active_count(), loop.recording.nbytes / 1e6))  # fmt: skip
+                            threading.active_count(), _history_mb(loop)))  # fmt: skip
             if loop.view.status.level == "error":
                 loop.submit(cmd.Reset())
             if samples[-1][1] >= sim_seconds or samples[-1][0] >= wall_limit:
@@ -143,7 +151,7 @@ def soak(sim_seconds: float = 600.0, wall_limit: float = 900.0, churn_period: fl
         "rss_end_mb": rss_end,
         "rss_growth_mb": rss_end - rss0,
         # The history fills up to its cap (3 minutes of simulated time): growth beyond it is a leak.
-        "rss_growth_beyond_history_mb": rss_end - rss0 - (loop.recording.nbytes / 1e6 - history0),
+        "rss_growth_beyond_history_mb": rss_end - rss0 - (_history_mb(loop) - history0),
         # A leak grows steadily; what is paid once (imports, the first download's machinery) comes
         # early. The second half's growth tells them apart.
         "rss_growth_second_half_beyond_history_mb": float(
@@ -160,7 +168,7 @@ def soak(sim_seconds: float = 600.0, wall_limit: float = 900.0, churn_period: fl
         "rtf_first_half": float(np.median(rtf[:half])) if half > 1 else float("nan"),
         "rtf_second_half": float(np.median(rtf[half:])) if half > 1 else float("nan"),
         "rss_trace_mb": [round(float(v), 1) for v in s[:: max(1, len(s) // 12), 2]] if len(s) else [],
-        "history_mb": loop.recording.nbytes / 1e6,
+        "history_mb": _history_mb(loop),
         "exports_completed": app.exporter.completed,
         "export_failures": list(app.exporter.failed),
         "loop_errors": list(loop.errors),

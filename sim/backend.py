@@ -59,6 +59,39 @@ class Snapshot:
     push: np.ndarray = field(default_factory=lambda: np.zeros(6))  # (6,) external force [N], torque [N m] on the object
 
 
+# Every array of a Snapshot: name -> per-sample shape, in the order of a flat sample row (what
+# the compiled sample functions of the backends write, ROW[name] its slice; ROW_WIDTH floats).
+SNAPSHOT_COLUMNS: dict[str, tuple[int, ...]] = {
+    "t": (), "q": (13,), "qd": (13,), "u": (13,), "tip_forces": (3, 3, 3), "x0": (3, 3), "x_m": (3,),
+    "r_virtual": (3, 3), "x_d": (3,), "r_d": (3, 3), "x": (3,), "R": (3, 3), "v": (3,), "omega": (3,),
+    "f": (3,), "dr": (3,), "contact_point": (3, 3), "contact_normal": (3, 3), "in_contact": (3,), "slip": (3,),
+    "energy": (), "constraint_residual": (), "multipliers": (6,), "push": (6,),
+}  # fmt: skip
+ROW: dict[str, slice] = {}
+_at = 0
+for _name, _shape in SNAPSHOT_COLUMNS.items():
+    ROW[_name] = slice(_at, _at + int(np.prod(_shape)) if _shape else _at + 1)
+    _at = ROW[_name].stop
+ROW_WIDTH = _at
+# The offsets as plain ints, for the compiled sample functions.
+(R_T, R_Q, R_QD, R_U, R_TIP_FORCES, R_X0, R_X_M, R_R_VIRTUAL, R_X_D, R_R_D, R_X, R_R, R_V, R_OMEGA, R_F, R_DR,
+ R_CONTACT_POINT, R_CONTACT_NORMAL, R_IN_CONTACT, R_SLIP, R_ENERGY, R_RESIDUAL, R_MULTIPLIERS,
+ R_PUSH) = (ROW[k].start for k in SNAPSHOT_COLUMNS)  # fmt: skip
+
+
+def snapshot_from_flat(row: np.ndarray) -> Snapshot:
+    """The Snapshot of a flat sample row (NaN residual and multipliers: the backend has none)."""
+    values = {}
+    for name, shape in SNAPSHOT_COLUMNS.items():
+        value = row[ROW[name]]
+        values[name] = float(value[0]) if not shape else value.reshape(shape).copy()
+    for name in ("constraint_residual", "multipliers"):
+        if not np.all(np.isfinite(values[name])):
+            values[name] = None
+    values["in_contact"] = values["in_contact"] > 0.5
+    return Snapshot(**values)
+
+
 class Watchdog:
     """Checks each recorded snapshot: finite, no tip through the object, bounded energy and
     constraint residual. With constant targets the total energy never rises (the paper's
@@ -75,6 +108,28 @@ class Watchdog:
 
     def rebase(self) -> None:
         self.reference = None
+
+    _FINITE = np.concatenate([np.arange(ROW[c].start, ROW[c].stop) for c in ("q", "qd", "x", "R", "u", "f", "energy")])
+
+    def check_rows(self, rows: np.ndarray) -> tuple[int, str | None]:
+        """check() for a block of flat sample rows (n, ROW_WIDTH), vectorised: (how many rows are
+        good, and why the next one is not, or None)."""
+        if not len(rows):
+            return 0, None
+        if self.reference is None:
+            self.reference = float(rows[0, R_ENERGY])
+        limit = self.GROWTH * max(self.reference, 0.0) + self.MARGIN
+        residual = rows[:, R_RESIDUAL]
+        bad = ~np.isfinite(rows[:, self._FINITE]).all(axis=1) | (rows[:, R_ENERGY] > limit)
+        bad |= np.isfinite(residual) & (residual > self.MAX_RESIDUAL)
+        if not bad.any():
+            return len(rows), None
+        first = int(np.argmax(bad))
+        try:
+            self.check(snapshot_from_flat(rows[first]))  # the sentence that says what went wrong
+        except SimulationDiverged as exc:
+            return first, str(exc)
+        return len(rows), None
 
     def check(self, snap: Snapshot) -> None:
         values = np.concatenate((snap.q, snap.qd, snap.x, snap.R.ravel(), snap.u, snap.f, (snap.energy,)))
@@ -107,14 +162,26 @@ class DropMonitor:
 
     def update(self, snap: Snapshot) -> str | None:
         """The event's sentence when the object has just been dropped, else None."""
-        if snap.t < self.SETTLE_S or np.any(snap.in_contact & (snap.f > 0.0)):
+        return self._step(snap.t, bool(np.any(snap.in_contact & (snap.f > 0.0))))
+
+    def update_rows(self, rows: np.ndarray) -> tuple[int, str | None]:
+        """update() for a block of flat sample rows: (the row it happened at, or len(rows); the sentence)."""
+        held = ((rows[:, ROW["in_contact"]] > 0.5) & (rows[:, ROW["f"]] > 0.0)).any(axis=1)
+        for k in range(len(rows)):
+            event = self._step(float(rows[k, R_T]), bool(held[k]))
+            if event:
+                return k, event
+        return len(rows), None
+
+    def _step(self, t: float, held: bool) -> str | None:
+        if t < self.SETTLE_S or held:
             self.since = None
             return None
         if self.since is None:
-            self.since = snap.t
-        if self.dropped_at is None and snap.t - self.since >= self.LOST_S - 1e-9:
-            self.dropped_at = snap.t
-            return (f"t = {snap.t:.3f} s: object dropped (no finger has held it for {self.LOST_S * 1e3:.0f} ms, "
+            self.since = t
+        if self.dropped_at is None and t - self.since >= self.LOST_S - 1e-9:
+            self.dropped_at = t
+            return (f"t = {t:.3f} s: object dropped (no finger has held it for {self.LOST_S * 1e3:.0f} ms, "
                     f"since t = {self.since:.3f} s)")  # fmt: skip
         return None
 
@@ -190,6 +257,29 @@ class Backend(ABC):
     @abstractmethod
     def set_state(self, state: np.ndarray) -> None:
         """Go back to a get_state() of this backend (set gains, terms and gravity first)."""
+
+    def sample_row(self) -> np.ndarray:
+        """The present instant as a flat sample row (ROW): what snapshot() says, flattened."""
+        snap = self.snapshot()
+        row = np.empty(ROW_WIDTH)
+        for name, cols in ROW.items():
+            value = getattr(snap, name)
+            row[cols] = np.nan if value is None else np.ravel(value)
+        return row
+
+    def record(self, n_samples: int, per_sample: int) -> np.ndarray:
+        """n_samples flat sample rows, one after every per_sample physics steps (a backend with a
+        compiled loop does this in one call). On a divergence SimulationDiverged is raised with
+        the rows before it in .rows."""
+        rows = np.empty((n_samples, ROW_WIDTH))
+        for k in range(n_samples):
+            try:
+                self.step(per_sample)
+            except SimulationDiverged as exc:
+                exc.rows = rows[:k]
+                raise
+            rows[k] = self.sample_row()
+        return rows
 
     def checked_snapshot(self) -> Snapshot:
         """snapshot(), passed through the watchdog (raises SimulationDiverged)."""

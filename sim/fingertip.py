@@ -70,12 +70,14 @@ def torsion_damping(dr, radius):
     return B_T_SCALE * patch_area_over_pi(dr, radius)
 
 
+@njit(cache=True)
 def elastic_energy(dr: np.ndarray, bilateral: bool) -> float:
     """The energy stored by (9)'s spring, k_f |dr|^3 / 3 per finger.
 
     bilateral: the paper's model, whose rolling constraint keeps the tip on its face, so the law
     also pulls (dr < 0). MuJoCo's contact only pushes: a tip off its face stores nothing."""
-    dr = np.asarray(dr, dtype=float)
-    if not bilateral:
-        dr = np.clip(dr, 0.0, None)
-    return float(np.sum(K_F * np.abs(dr) ** 3 / 3.0))
+    total = 0.0
+    for j in range(dr.shape[0]):
+        d = dr[j] if bilateral or dr[j] > 0.0 else 0.0
+        total += K_F * abs(d) ** 3 / 3.0
+    return total

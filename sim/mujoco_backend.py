@@ -24,72 +24,20 @@ from pathlib import Path
 
 import mujoco
 import numpy as np
-from numba import njit
 
 from control.gains import Gains, Terms
-from control.kinematics import FINGERS, NQ, TIP_GEOMS, TIP_SITES
-from control.law import ControlOutput
+from control.kinematics import FINGERS, NQ, TIP_GEOMS
+from control.law import ControlOutput, pack_gains, pack_targets, pack_terms
 from control.paths import HAND_XML
-from sim.backend import GRAVITY, Backend, ModelError, SimulationDiverged, Snapshot
-from sim.fingertip import K_F, elastic_energy, face_geometry, normal_damping
-
-# Constant contact impedance (solimp dmin = dmax). Small keeps the normal response close to a
-# plain spring's; below ~0.05 the soft friction of MuJoCo's main solve gives the noslip pass
-# more than it can correct and the tips creep (measured: 10 mm/s at 0.02, < 1 um/s at 0.05-0.9).
-D_IMP = 0.1
-
-
-@njit(cache=True)
-def contact_law_solref(dist, geom1, efc_address, diag_a, finger_of_geom, radii, pair_of_finger, pair_solref):
-    """Write each fingertip pair's direct solref (-K, -B) in place (module docstring):
-    K = k_f r (1 - D_IMP) A, B = b_f(r) (1 - D_IMP) A, r the penetration, A MuJoCo's efc_diagA."""
-    for i in range(dist.shape[0]):
-        j = finger_of_geom[geom1[i]]
-        if j < 0 or efc_address[i] < 0:
-            continue
-        r = min(max(-dist[i], 0.0), radii[j])
-        scale = (1.0 - D_IMP) * diag_a[efc_address[i]]
-        pair_solref[pair_of_finger[j], 0] = -K_F * r * scale
-        pair_solref[pair_of_finger[j], 1] = -normal_damping(r, radii[j]) * scale
-
-
-@njit(cache=True)
-def read_contacts(geom1, efc_address, efc_force, efc_vel, finger_of_geom, slip, dt):
-    """Normal force and contact flag of each fingertip; adds slip speed * dt to slip in place.
-
-    Elliptic cones: a contact's first constraint row is the normal, the next two the tangents."""
-    f = np.zeros(3)
-    active = np.zeros(3, dtype=np.bool_)
-    for i in range(geom1.shape[0]):
-        j = finger_of_geom[geom1[i]]
-        row = efc_address[i]
-        if j < 0 or row < 0:
-            continue
-        f[j] = efc_force[row]
-        active[j] = True
-        slip[j] += np.sqrt(efc_vel[row + 1] ** 2 + efc_vel[row + 2] ** 2) * dt
-    return f, active
-
-
-@njit(cache=True)
-def deepest_tip(geom1, dist, finger_of_geom, radii):
-    """(finger, depth) of the first fingertip whose penetration reaches its radius, else (-1, 0)."""
-    for i in range(geom1.shape[0]):
-        j = finger_of_geom[geom1[i]]
-        if j >= 0 and -dist[i] >= radii[j]:
-            return j, -dist[i]
-    return -1, 0.0
-
-
-_BAD_STATE_WARNINGS = (
-    (mujoco.mjtWarning.mjWARN_BADQPOS, "position (NaN/Inf)"),
-    (mujoco.mjtWarning.mjWARN_BADQVEL, "velocity (NaN/Inf)"),
-    (mujoco.mjtWarning.mjWARN_BADQACC, "acceleration (unstable)"),
-)
+from control.virtual_frame import check_tips
+from sim.backend import GRAVITY, ROW_WIDTH, Backend, ModelError, SimulationDiverged, Snapshot, snapshot_from_flat
+from sim.mujoco_kernels import D_IMP, contact_law, control, mj_advance, mj_record, mj_sample
+from sim.mujoco_native import mj_step_address, native_view
 
 
 class MujocoBackend(Backend):
-    """The hand + object of an MJCF (assets/hand.xml by default) in MuJoCo."""
+    """The hand + object of an MJCF (assets/hand.xml by default) in MuJoCo, stepped by the
+    compiled pipeline of sim/mujoco_kernels.py."""
 
     name = "mujoco"
     DEFAULT_DT = 2.5e-4  # s: the contact damping b_f A ~ 3.3e3 1/s is explicit: dt < 6e-4 s
@@ -105,25 +53,41 @@ class MujocoBackend(Backend):
         self.model.opt.timestep = self.dt
         self.data = mujoco.MjData(self.model)
         m = self.model
+        if m.opt.enableflags & mujoco.mjtEnableBit.mjENBL_DIAGEXACT:
+            raise ModelError(f"{self.mjcf}: the fingertip law assumes MuJoCo's approximate efc_diagA (no diagexact)")
         self._tip_geoms = np.array([m.geom(g).id for g in TIP_GEOMS])
-        self._tip_sites = np.array([m.site(s).id for s in TIP_SITES])
         self._pairs = np.array([m.pair(f"contact_{f}").id for f in FINGERS])
         self._obj_body = m.body("object").id
-        self._obj_qpos = m.jnt_qposadr[m.body_jntadr[self._obj_body]]
+        self._obj_qpos = int(m.jnt_qposadr[m.body_jntadr[self._obj_body]])
+        self._obj_dof = int(m.jnt_dofadr[m.body_jntadr[self._obj_body]])
         self._half_size = m.geom("object_geom").size.copy()
+        self._obj_mass = float(m.body_mass[self._obj_body])
+        self._obj_inertia = m.body_inertia[self._obj_body].copy()
         self._finger_of_geom = np.full(m.ngeom, -1, dtype=np.int64)
         self._finger_of_geom[self._tip_geoms] = np.arange(3)
         for p in self._pairs:
             m.pair_solimp[p] = (D_IMP, D_IMP, 0.001, 0.5, 1.0)
-        self.last_output: ControlOutput | None = None
+        self._chain = self.controller.kinematics.chain  # the hand as the controller knows it
+        self._steps_buf = np.zeros(1, dtype=np.int64)
         self._slip = np.zeros(3)
-        self._slip_t = 0.0
+        self._slip_t = np.zeros(1)
+        self._out = (np.zeros((4, NQ)), np.zeros((3, 3, 3)), np.zeros((5, 3)), np.zeros(2))
+        self.push = np.zeros(6)  # external force and torque on the object (world frame), set_push
+        self._native = None
+        self._step_fn = mj_step_address()
         self.reset()
+        # Compile every kernel now (zero steps), not in the middle of the first run or of the app.
+        mj_advance(0, *self._advance_args())
+        self.record(0, 1)
 
     # -- state -----------------------------------------------------------------------------
     @property
     def time(self) -> float:
         return float(self.data.time)
+
+    @property
+    def steps(self) -> int:
+        return int(self._steps_buf[0])
 
     def reset(self, keyframe: str = "paper") -> None:
         try:
@@ -131,13 +95,17 @@ class MujocoBackend(Backend):
         except KeyError:
             raise ModelError(f"{self.mjcf}: no keyframe named {keyframe!r}") from None
         mujoco.mj_resetDataKeyframe(self.model, self.data, key)
+        self.data.xfrc_applied[self._obj_body] = self.push
         self._apply_damping()
         mujoco.mj_forward(self.model, self.data)
+        if self._native is None:  # the layout check wants contacts: the keyframe has them
+            self._native = native_view(self.model, self.data).offsets
         self._init_grasp_frame(self.data.qpos[:NQ].copy())
-        self._steps = 0
+        self._steps_buf[0] = 0
         self._slip[:] = 0.0
-        self._slip_t = 0.0
-        self._update_contact_law()
+        self._slip_t[0] = 0.0
+        contact_law(self.data._address, self._native, self._finger_of_geom, self._pairs, self.radii,
+                    self.model.pair_solref)  # fmt: skip
         mujoco.mj_forward(self.model, self.data)
         self._control()
 
@@ -166,7 +134,7 @@ class MujocoBackend(Backend):
         physics = np.empty(mujoco.mj_stateSize(self.model, self._SPEC))
         mujoco.mj_getState(self.model, self.data, physics, self._SPEC)
         return np.concatenate([physics, self.model.pair_solref[self._pairs].ravel(), self._slip,
-                               [self._slip_t, self._steps]])  # fmt: skip
+                               [self._slip_t[0], self.steps]])  # fmt: skip
 
     def set_state(self, state: np.ndarray) -> None:
         state = np.asarray(state, dtype=float)
@@ -176,7 +144,8 @@ class MujocoBackend(Backend):
         mujoco.mj_setState(self.model, self.data, state[:n], self._SPEC)
         self.model.pair_solref[self._pairs] = state[n : n + 6].reshape(3, 2)
         self._slip[:] = state[n + 6 : n + 9]
-        self._slip_t, self._steps = float(state[n + 9]), int(state[n + 10])
+        self._slip_t[0], self._steps_buf[0] = float(state[n + 9]), int(state[n + 10])
+        self.push[:] = self.data.xfrc_applied[self._obj_body]
         self._apply_damping()
         mujoco.mj_forward(self.model, self.data)  # the derived quantities a snapshot reads
         # The read-outs of the controller at this instant; the torque in force is the restored ctrl
@@ -192,81 +161,81 @@ class MujocoBackend(Backend):
         self.model.dof_damping[:NQ] = self._damping
 
     # -- stepping ----------------------------------------------------------------------------
+    def _controller_args(self) -> tuple:
+        c, ctl = self._chain, self.controller
+        return (c.parent, c.placement_rot, c.placement_pos, c.axis, c.tip_joint, c.tip_pos, self.radii,
+                ctl._pack("gains", self.gains, pack_gains), ctl._pack("targets", self.targets, pack_targets),
+                ctl._pack("terms", self.terms, pack_terms), *self._out)  # fmt: skip
+
     def _control(self) -> None:
         d = self.data
-        qd = d.qvel[:NQ]
-        out = self.controller(d.qpos[:NQ], qd, self.gains, self.targets, self.terms)
-        self.last_output = out
-        # MuJoCo applies the damping part itself (dof_damping): send the rest.
-        d.ctrl[:] = out.u + self._damping * qd
+        control(d.qpos, d.qvel, d.ctrl, *self._controller_args())
+        if self._out[3][1] < 0.5:
+            check_tips(self.controller.kinematics.tips(d.qpos[:NQ]).x0)  # DegenerateGraspError, with the reason
 
-    def _update_contact_law(self) -> None:
-        """Set each pair's direct solref from its penetration and efc_diagA (module docstring)."""
+    def _advance_args(self) -> tuple:
         d = self.data
-        if d.ncon:
-            con = d.contact
-            contact_law_solref(con.dist, con.geom1, con.efc_address, d.efc_diagA, self._finger_of_geom,
-                               self.radii, self._pairs, self.model.pair_solref)  # fmt: skip
+        return (self.control_every, self._step_fn, self.model._address, d._address, self._native, self._steps_buf,
+                d.qpos, d.qvel, d.ctrl, self._finger_of_geom, self._pairs, self.model.pair_solref,
+                *self._controller_args())  # fmt: skip
+
+    def _sample_args(self) -> tuple:
+        c = self._chain
+        return (self._obj_qpos, self._obj_dof, self._slip, self._slip_t, c.mass, c.lever, c.inertia,
+                self._half_size, self._obj_mass, self._obj_inertia, self.model.opt.gravity, self.push)  # fmt: skip
 
     def step(self, n: int = 1) -> None:
-        """n physics steps; the state is checked once at the end (SimulationDiverged)."""
-        m, d = self.model, self.data
-        every = self.control_every
-        for _ in range(n):
-            mujoco.mj_step(m, d)
-            self._steps += 1
-            self._update_contact_law()  # physics, not control: every step whatever the control rate
-            if self._steps % every == 0:
-                self._control()
-        self._check()
+        """n physics steps in one compiled call (sim/mujoco_kernels.py); the state is checked at
+        the end (SimulationDiverged)."""
+        self._raise_for(mj_advance(n, *self._advance_args()))
 
-    def _check(self) -> None:
+    def record(self, n_samples: int, per_sample: int) -> np.ndarray:
+        """n_samples flat sample rows, one after every per_sample steps, in one compiled call."""
+        rows = np.empty((n_samples, ROW_WIDTH))
+        done, status = mj_record(n_samples, per_sample, rows, *self._advance_args(), *self._sample_args())
+        try:
+            self._raise_for(status)
+        except SimulationDiverged as exc:
+            exc.rows = rows[:done]
+            raise
+        return rows
+
+    def sample_row(self) -> np.ndarray:
+        row = np.empty(ROW_WIDTH)
+        d, c = self.data, self._chain
+        obj_qpos, obj_dof, slip, slip_t, mass_q, lever, inertia_q, half, mass, inertia, gravity, push = (
+            self._sample_args())  # fmt: skip
+        ctl = self._controller_args()
+        mj_sample(row, d._address, self._native, d.qpos, d.qvel, obj_qpos, obj_dof, self._finger_of_geom, slip, slip_t,
+                  c.parent, c.placement_rot, c.placement_pos, c.axis, c.tip_joint, c.tip_pos, mass_q, lever,
+                  inertia_q, self.radii, half, mass, inertia, gravity, ctl[8], *self._out, push)  # fmt: skip
+        return row
+
+    def _raise_for(self, status: int) -> None:
+        if status == 0:
+            return
         d = self.data
-        # MuJoCo checks qpos, qvel and qacc itself and, on a NaN/Inf or a huge value, resets the
-        # state and counts a warning: catch that, never hide it behind the reset.
-        counts = d.warning.number
-        for warning, what in _BAD_STATE_WARNINGS:
-            if counts[warning]:
-                raise SimulationDiverged(f"t = {d.time:.4f} s: MuJoCo found a bad {what} and reset")
-        if d.ncon:
-            j, depth = deepest_tip(d.contact.geom1, d.contact.dist, self._finger_of_geom, self.radii)
-            if j >= 0:
-                raise SimulationDiverged(
-                    f"t = {d.time:.4f} s: the {FINGERS[j]} fingertip went through the object "
-                    f"(Delta r = {depth * 1e3:.1f} mm >= r = {self.radii[j] * 1e3:.0f} mm)"
-                )
+        if status < 10:
+            what = {mujoco.mjtWarning.mjWARN_BADQPOS: "position (NaN/Inf)",
+                    mujoco.mjtWarning.mjWARN_BADQVEL: "velocity (NaN/Inf)",
+                    mujoco.mjtWarning.mjWARN_BADQACC: "acceleration (unstable)"}[status - 1]  # fmt: skip
+            # MuJoCo checks qpos, qvel and qacc itself and, on a NaN/Inf or a huge value, resets the
+            # state and counts a warning: caught, never hidden behind the reset.
+            raise SimulationDiverged(f"t = {d.time:.4f} s: MuJoCo found a bad {what} and reset")
+        j = status - 10
+        depth = float(max(-d.contact.dist[d.contact.geom1 == self._tip_geoms[j]], default=0.0))
+        raise SimulationDiverged(f"t = {d.time:.4f} s: the {FINGERS[j]} fingertip went through the object "
+                                 f"(Delta r = {depth * 1e3:.1f} mm >= r = {self.radii[j] * 1e3:.0f} mm)")  # fmt: skip
+
+    @property
+    def last_output(self) -> ControlOutput:
+        """The controller's outputs at its last evaluation (copies)."""
+        torques, forces, frame, scalars = self._out
+        return ControlOutput(torques[0].copy(), torques[1].copy(), torques[2].copy(), torques[3].copy(),
+                             frame[0].copy(), frame[1].copy(), frame[2:5].copy(),
+                             self.controller.kinematics.tips(self.data.qpos[:NQ]).x0, forces.copy(),
+                             float(scalars[0]))  # fmt: skip
 
     # -- observation ---------------------------------------------------------------------------
     def snapshot(self) -> Snapshot:
-        m, d = self.model, self.data
-        out = self.last_output
-        x = d.qpos[self._obj_qpos : self._obj_qpos + 3].copy()
-        R = d.xmat[self._obj_body].reshape(3, 3).copy()
-        x0 = d.site_xpos[self._tip_sites].copy()
-        dr, normals, points = face_geometry(x0, x, R, self.radii, self._half_size)
-        con = d.contact
-        # Slip: MuJoCo's friction-row velocities, sampled at the snapshot rate.
-        f, active = read_contacts(con.geom1, con.efc_address, d.efc_force, d.efc_vel, self._finger_of_geom,
-                                  self._slip, d.time - self._slip_t)  # fmt: skip
-        self._slip_t = d.time
-        obj_vel = np.zeros(6)
-        mujoco.mj_objectVelocity(m, d, mujoco.mjtObj.mjOBJ_BODY, self._obj_body, obj_vel, 0)
-        kinetic = 0.5 * d.qvel @ self._mass_times(d.qvel)
-        elastic = elastic_energy(dr, bilateral=False)
-        # Gravity's potential, so that the energy is still never rising with gravity on (zero off).
-        gravity = -float(self.model.body_mass @ (d.xipos @ self.model.opt.gravity))
-        potential = out.potential
-        # The controller's outputs and the targets are fresh or read-only arrays: no copies needed.
-        return Snapshot(
-            t=float(d.time), q=d.qpos[:NQ].copy(), qd=d.qvel[:NQ].copy(), u=out.u,
-            tip_forces=out.forces, x0=x0,
-            x_m=out.x_m, r_virtual=out.r_virtual, x_d=self.targets.x_d, r_d=self.targets.r_d, x=x, R=R,
-            v=obj_vel[3:], omega=obj_vel[:3], f=f, dr=dr, contact_point=points, contact_normal=normals,
-            in_contact=active, slip=self._slip.copy(), energy=float(kinetic + elastic + potential + gravity),
-            constraint_residual=None,
-        )  # fmt: skip
-
-    def _mass_times(self, v: np.ndarray) -> np.ndarray:
-        out = np.zeros(self.model.nv)
-        mujoco.mj_mulM(self.model, self.data, out, v)
-        return out
+        return snapshot_from_flat(self.sample_row())

@@ -23,16 +23,35 @@ import xml.etree.ElementTree as ET
 from pathlib import Path
 
 import numpy as np
-import pinocchio as pin
 
 from control.gains import Gains, Terms
-from control.kinematics import NQ, HandKinematics
-from control.law import ControlOutput
+from control.kinematics import FINGERS, NQ, HandKinematics
+from control.law import ControlOutput, pack_gains, pack_targets, pack_terms
 from control.paths import HAND_XML
 from control.rotations import quat_to_matrix
-from sim.backend import GRAVITY, Backend, ModelError, SimulationDiverged, Snapshot
-from sim.fingertip import elastic_energy, face_geometry
-from sim.paper_kernels import NV, contact_terms, paper_step, project_velocity
+from control.virtual_frame import check_tips
+from sim.backend import GRAVITY, ROW_WIDTH, Backend, ModelError, SimulationDiverged, Snapshot, snapshot_from_flat
+from sim.fingertip import face_geometry
+from sim.paper_kernels import (
+    A0,
+    A1,
+    DRIFT,
+    DRIFT_MAX,
+    NV,
+    R0,
+    R1,
+    STATE,
+    STATE_SIZE,
+    STEPS,
+    U0,
+    U1,
+    T,
+    contact_terms,
+    control,
+    paper_advance,
+    paper_record,
+    paper_sample,
+)  # fmt: skip  # fmt: skip
 
 
 def read_keyframe(path: Path, name: str) -> np.ndarray:
@@ -63,34 +82,51 @@ class PaperBackend(Backend):
     def __init__(self, mjcf: Path | str = HAND_XML, dt: float | None = None, control_every: int = 1,
                  gains: Gains | None = None, terms: Terms | None = None) -> None:  # fmt: skip
         super().__init__(mjcf, dt, control_every, gains, terms)
-        self.dyn = HandKinematics(self.mjcf)  # its own Pinocchio model/data: the controller has its own
-        self.model, self.data = self.dyn.model, self.dyn.data
+        self.dyn = HandKinematics(self.mjcf)  # the physical hand: the controller has its own model of it
+        self.model, self.data = self.dyn.model, self.dyn.data  # Pinocchio's, for the tests' reference
+        self._chain = self.dyn.chain
         self.mass, self.inertia, self.half_size = read_object(self.mjcf)
         self.gravity = np.zeros(3)
-        self.model.gravity.linear[:] = self.gravity
+        self.state = np.zeros(STATE_SIZE)  # get_state(): the kernel steps it in place
+        for name, (lo, hi) in STATE.items():  # q, x, v, lam, ... are views into it
+            if hi - lo > 1:
+                setattr(self, name, self.state[lo:hi])
+        self.R = self.state[R0:R1].reshape(3, 3)
+        self._a_prev = self.state[A0:A1].reshape(6, NV)
+        # The controller's outputs at its last evaluation (filled by the compiled step).
+        self._out = (np.zeros((4, NQ)), np.zeros((3, 3, 3)), np.zeros((5, 3)), np.zeros(2))
+        self.push = np.zeros(6)  # external force and torque on the object (world frame), set_push
         self.last_output: ControlOutput | None = None
         self.reset()
+        # Compile every kernel now (zero steps), not in the middle of the first run or of the app.
+        paper_advance(0, self.control_every, *self._kernel_args())
+        self.record(0, 1)
+        self.sample_row()
 
     # -- state -----------------------------------------------------------------------------
     @property
     def time(self) -> float:
-        return self._t
+        return float(self.state[T])
+
+    @property
+    def steps(self) -> int:
+        return int(self.state[STEPS])
+
+    @property
+    def drift(self) -> float:
+        return float(self.state[DRIFT])
+
+    @property
+    def drift_max(self) -> float:
+        return float(self.state[DRIFT_MAX])
 
     def reset(self, keyframe: str = "paper") -> None:
         qpos = read_keyframe(self.mjcf, keyframe)
-        self.q = qpos[:NQ].copy()
-        self.x = qpos[NQ : NQ + 3].copy()
-        self.R = quat_to_matrix(qpos[NQ + 3 : NQ + 7])
-        self.v = np.zeros(NV)
-        self._t = 0.0
-        self._steps = 0
-        self.drift = 0.0
-        self.drift_max = 0.0
-        self.lam = np.zeros(6)
-        self._a_prev = np.zeros((6, NV))
-        self._has_prev = False
+        self.state[:] = 0.0
+        self.q[:] = qpos[:NQ]
+        self.x[:] = qpos[NQ : NQ + 3]
+        self.R[:] = quat_to_matrix(qpos[NQ + 3 : NQ + 7])
         self._init_grasp_frame(self.q)
-        self._tips_cache = self._tips(self.q)
         self._control()
 
     def set_gravity(self, on: bool) -> None:
@@ -102,36 +138,22 @@ class PaperBackend(Backend):
     def gravity_on(self) -> bool:
         return bool(self.gravity[2] != 0.0)
 
-    # The state: q, x, R, v, lambda, the previous constraint matrix (the step extrapolates it),
-    # whether there is one, time, step count, drift (last, largest), the torque held between
-    # controller runs and the joint damping in force.
-    _LAYOUT = (("q", NQ), ("x", 3), ("R", 9), ("v", NV), ("lam", 6), ("_a_prev", 6 * NV), ("_has_prev", 1),
-               ("_t", 1), ("_steps", 1), ("drift", 1), ("drift_max", 1), ("_u_explicit", NQ),
-               ("_damping", NQ))  # fmt: skip
-
     @property
     def state_size(self) -> int:
-        return sum(n for _, n in self._LAYOUT)
+        return STATE_SIZE
 
     def get_state(self) -> np.ndarray:
-        return np.concatenate([np.ravel(np.asarray(getattr(self, name), dtype=float)) for name, _ in self._LAYOUT])
+        return self.state.copy()
 
     def set_state(self, state: np.ndarray) -> None:
         state = np.asarray(state, dtype=float)
-        if state.shape != (self.state_size,):
-            raise ValueError(f"a {self.name} state has {self.state_size} numbers, got shape {state.shape}")
-        shapes = {"R": (3, 3), "_a_prev": (6, NV)}
-        start = 0
-        for name, n in self._LAYOUT:
-            value = state[start : start + n]
-            start += n
-            if n == 1:
-                value = {"_has_prev": bool, "_steps": int}.get(name, float)(value[0])
-            else:
-                value = value.reshape(shapes.get(name, (n,))).copy()
-            setattr(self, name, value)
-        self._tips_cache = self._tips(self.q)
-        self.last_output = self.controller(self.q, self.v[:NQ], self.gains, self.targets, self.terms)
+        if state.shape != (STATE_SIZE,):
+            raise ValueError(f"a {self.name} state has {STATE_SIZE} numbers, got shape {state.shape}")
+        self.state[:] = state
+        # The controller's read-outs at this instant; the torque held is the restored one.
+        held = self.state[U0:U1].copy()
+        self._control()
+        self.state[U0:U1] = held
         self.watchdog.rebase()
 
     # -- the model ---------------------------------------------------------------------------
@@ -140,69 +162,69 @@ class PaperBackend(Backend):
         tips = self.dyn.tips(q)
         return tips.x0, tips.jac, tips.jac_angular
 
+    def _kernel_args(self) -> tuple:
+        c, ctl = self._chain, self.controller
+        return (self.state, c.parent, c.placement_rot, c.placement_pos, c.axis, c.tip_joint, c.tip_pos, c.mass,
+                c.lever, c.inertia, self.radii, self.half_size, self.mass, self.inertia, self.gravity, self.dt,
+                ctl._pack("gains", self.gains, pack_gains), ctl._pack("targets", self.targets, pack_targets),
+                ctl._pack("terms", self.terms, pack_terms), *self._out, self.push)  # fmt: skip
+
     def _control(self) -> None:
-        self.last_output = self.controller(self.q, self.v[:NQ], self.gains, self.targets, self.terms)
-        self._damping = self.gains.damping(self.terms)
-        self._u_explicit = self.last_output.u + self._damping * self.v[:NQ]  # -C q_dot is taken implicitly
+        """The controller at the present state (its torque held until its next evaluation)."""
+        x0, jl, _ = self._tips(self.q)
+        args = self._kernel_args()
+        control(self.state, x0, jl, self.controller.radii, *args[16:-1])
+        self._publish_output(x0)
+
+    def _publish_output(self, x0: np.ndarray) -> None:
+        torques, forces, frame, scalars = self._out
+        if scalars[1] < 0.5:
+            check_tips(x0)  # a degenerate virtual frame: DegenerateGraspError with the reason
+        self.last_output = ControlOutput(torques[0].copy(), torques[1].copy(), torques[2].copy(), torques[3].copy(),
+                                         frame[0].copy(), frame[1].copy(), frame[2:5].copy(), x0, forces.copy(),
+                                         float(scalars[0]))  # fmt: skip
 
     def step(self, n: int = 1) -> None:
-        model, data = self.model, self.data
-        zero = np.zeros(NQ)
-        for _ in range(n):
-            x0, jl, ja = self._tips_cache
-            m_q = pin.crba(model, data, self.q)
-            h_q = pin.rnea(model, data, self.q, self.v[:NQ], zero)  # Coriolis, centrifugal (and gravity)
-            self.q, self.x, self.R, self.v, self.lam, self._a_prev = paper_step(
-                self.q, self.x, self.R, self.v, x0, jl, ja, m_q, h_q, self._u_explicit, self._damping,
-                self.radii, self.half_size, self.mass, self.inertia, self.gravity, self.dt, self._a_prev,
-                self._has_prev,
-            )  # fmt: skip
-            self._has_prev = True
-            # Drift correction at the new configuration (its tips serve the next step too).
-            self._tips_cache = x0, jl, ja = self._tips(self.q)
-            A = contact_terms(x0, jl, ja, self.x, self.R, self.v, self.radii, self.half_size)[5]
-            self.v, drift = project_velocity(self.v, A, pin.crba(model, data, self.q), self.mass, self.inertia)
-            self.drift = float(drift)
-            self.drift_max = max(self.drift_max, self.drift)
-            self._t += self.dt
-            self._steps += 1
-            if self._steps % self.control_every == 0:
-                self._control()
-        self._check()
+        """n steps in one compiled call (paper_kernels.paper_advance); SimulationDiverged when the
+        state goes bad."""
+        self._raise_for(paper_advance(n, self.control_every, *self._kernel_args()))
+        self._publish_output(self._tips(self.q)[0])
 
-    def _check(self) -> None:
-        if not (np.isfinite(self.v).all() and np.isfinite(self.q).all() and np.isfinite(self.R).all()):
-            raise SimulationDiverged(f"t = {self._t:.4f} s: the state is not finite (NaN/Inf)")
-        dr = face_geometry(self._tips_cache[0], self.x, self.R, self.radii, self.half_size)[0]
-        through = np.flatnonzero(dr >= self.radii)
-        if through.size:
-            raise SimulationDiverged(f"t = {self._t:.4f} s: fingertip {through[0]} went through the object "
-                                     f"(Delta r = {dr[through[0]] * 1e3:.1f} mm)")  # fmt: skip
+    def record(self, n_samples: int, per_sample: int) -> np.ndarray:
+        """n_samples flat sample rows (sim.backend.ROW), one after every per_sample steps, all in
+        one compiled call; the rows up to a divergence, which is then raised (SimulationDiverged
+        carries the rows in .rows)."""
+        rows = np.empty((n_samples, ROW_WIDTH))
+        done, status = paper_record(n_samples, per_sample, self.control_every, rows, *self._kernel_args())
+        self._publish_output(self._tips(self.q)[0])
+        try:
+            self._raise_for(status)
+        except SimulationDiverged as exc:
+            exc.rows = rows[:done]
+            raise
+        return rows
+
+    def sample_row(self) -> np.ndarray:
+        row = np.empty(ROW_WIDTH)
+        args = self._kernel_args()
+        paper_sample(row, *args[:15], args[17], *args[19:])
+        return row
+
+    def _raise_for(self, status: int) -> None:
+        if status == 1:
+            raise SimulationDiverged(f"t = {self.time:.4f} s: the state is not finite (NaN/Inf)")
+        if status >= 2:
+            dr = face_geometry(self._tips(self.q)[0], self.x, self.R, self.radii, self.half_size)[0]
+            j = status - 2
+            raise SimulationDiverged(
+                f"t = {self.time:.4f} s: the {FINGERS[j]} fingertip went through the object "
+                f"(Delta r = {dr[j] * 1e3:.1f} mm >= r = {self.radii[j] * 1e3:.0f} mm)"
+            )
 
     # -- observation ---------------------------------------------------------------------------
     def state_terms(self):
-        x0, jl, ja = self._tips_cache
+        x0, jl, ja = self._tips(self.q)
         return x0, contact_terms(x0, jl, ja, self.x, self.R, self.v, self.radii, self.half_size)
 
-    def kinetic_energy(self) -> float:
-        m_q = pin.crba(self.model, self.data, self.q)
-        qd, xd, w = self.v[:NQ], self.v[NQ : NQ + 3], self.v[NQ + 3 :]
-        return float(0.5 * (qd @ m_q @ qd + self.mass * xd @ xd + w @ (self.inertia * w)))
-
     def snapshot(self) -> Snapshot:
-        out = self.last_output
-        x0, (dr, normals, points, _, _, A, f, _) = self.state_terms()
-        elastic = elastic_energy(dr, bilateral=True)
-        gravity = -float(self.mass * (self.gravity @ self.x)) + float(
-            pin.computePotentialEnergy(self.model, self.data, self.q)
-        )
-        residual = float(np.abs(A @ self.v).max())
-        return Snapshot(
-            t=self._t, q=self.q.copy(), qd=self.v[:NQ].copy(), u=out.u.copy(),
-            tip_forces=out.forces.copy(), x0=x0,
-            x_m=out.x_m.copy(), r_virtual=out.r_virtual.copy(), x_d=self.targets.x_d.copy(),
-            r_d=self.targets.r_d.copy(), x=self.x.copy(), R=self.R.copy(), v=self.v[NQ : NQ + 3].copy(),
-            omega=self.R @ self.v[NQ + 3 :], f=f, dr=dr, contact_point=points, contact_normal=normals,
-            in_contact=f > 0.0, slip=np.zeros(3), energy=self.kinetic_energy() + elastic + out.potential + gravity,
-            constraint_residual=residual, multipliers=self.lam.copy(),
-        )  # fmt: skip
+        return snapshot_from_flat(self.sample_row())

@@ -9,9 +9,39 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from control.kinematics import FINGER_OF_JOINT, NQ
+from control.kinematics import FINGER_OF_JOINT, NQ, tip_kinematics
+from control.law import P_C, evaluate
 from control.rotations import cross, exp3
-from sim.fingertip import TANGENTS, face_geometry, normal_force, torsion_damping
+from sim.backend import (
+    R_CONTACT_NORMAL,
+    R_CONTACT_POINT,
+    R_DR,
+    R_ENERGY,
+    R_F,
+    R_IN_CONTACT,
+    R_MULTIPLIERS,
+    R_OMEGA,
+    R_PUSH,
+    R_Q,
+    R_QD,
+    R_R,
+    R_R_D,
+    R_R_VIRTUAL,
+    R_RESIDUAL,
+    R_SLIP,
+    R_T,
+    R_TIP_FORCES,
+    R_U,
+    R_V,
+    R_X,
+    R_X0,
+    R_X_D,
+    R_X_M,
+)  # fmt: skip
+from sim.fingertip import TANGENTS, elastic_energy, face_geometry, normal_force, torsion_damping
+from sim.hand_dynamics import bias as bias_q
+from sim.hand_dynamics import gravity_energy
+from sim.hand_dynamics import mass_matrix as mass_matrix_q
 
 NV = NQ + 6
 
@@ -19,40 +49,130 @@ NV = NQ + 6
 @njit(cache=True)
 def contact_terms(x0, jl, ja, x, R, v, radii, half):
     """dr, normals, contact points, the rows G (d dr/dt = G v), S (relative spin about n = S v),
-    the rolling constraints A (6, 19) of (1)-(7), the normal forces f (9), the torsion b_j (10)."""
+    the rolling constraints A (6, 19) of (1)-(7), the normal forces f (9), the torsion b_j (10).
+    (Written out element by element: numba's @ on 3-vectors goes through BLAS.)"""
     dr, normals, points = face_geometry(x0, x, R, radii, half)
     G = np.zeros((3, NV))
     S = np.zeros((3, NV))
     A = np.zeros((6, NV))
+    t = np.empty(3)
     for k in range(NQ):
         j = FINGER_OF_JOINT[k]
         n = normals[j]
         lever = radii[j] - dr[j]
-        jlk = jl[3 * j : 3 * j + 3, k].copy()
-        jak = ja[3 * j : 3 * j + 3, k].copy()
-        G[j, k] = -(n[0] * jlk[0] + n[1] * jlk[1] + n[2] * jlk[2])
-        S[j, k] = n[0] * jak[0] + n[1] * jak[1] + n[2] * jak[2]
+        l0, l1, l2 = jl[3 * j, k], jl[3 * j + 1, k], jl[3 * j + 2, k]
+        a0, a1, a2 = ja[3 * j, k], ja[3 * j + 1, k], ja[3 * j + 2, k]
+        G[j, k] = -(n[0] * l0 + n[1] * l1 + n[2] * l2)
+        S[j, k] = n[0] * a0 + n[1] * a1 + n[2] * a2
         for c in range(2):
-            t = R[:, TANGENTS[j, c]].copy()
+            col = TANGENTS[j, c]
+            t[0], t[1], t[2] = R[0, col], R[1, col], R[2, col]
             nt = cross(n, t)
-            A[2 * j + c, k] = (t[0] * jlk[0] + t[1] * jlk[1] + t[2] * jlk[2]
-                               - lever * (nt[0] * jak[0] + nt[1] * jak[1] + nt[2] * jak[2]))  # fmt: skip
+            A[2 * j + c, k] = t[0] * l0 + t[1] * l1 + t[2] * l2 - lever * (nt[0] * a0 + nt[1] * a1 + nt[2] * a2)
     for j in range(3):
         n = normals[j]
-        arm = cross(n, x - x0[j]) @ R
-        n_body = n @ R
+        arm = cross(n, x - x0[j])
         for i in range(3):
             G[j, NQ + i] = n[i]
-            G[j, NQ + 3 + i] = arm[i]
-            S[j, NQ + 3 + i] = -n_body[i]
+            G[j, NQ + 3 + i] = arm[0] * R[0, i] + arm[1] * R[1, i] + arm[2] * R[2, i]  # (arm^T R)_i
+            S[j, NQ + 3 + i] = -(n[0] * R[0, i] + n[1] * R[1, i] + n[2] * R[2, i])
         for c in range(2):
-            t = R[:, TANGENTS[j, c]].copy()
-            moment = cross(points[j] - x, t) @ R
+            col = TANGENTS[j, c]
+            t[0], t[1], t[2] = R[0, col], R[1, col], R[2, col]
+            moment = cross(points[j] - x, t)
             for i in range(3):
                 A[2 * j + c, NQ + i] = -t[i]
-                A[2 * j + c, NQ + 3 + i] = -moment[i]
-    f = normal_force(dr, G @ v, radii)
+                A[2 * j + c, NQ + 3 + i] = -(moment[0] * R[0, i] + moment[1] * R[1, i] + moment[2] * R[2, i])
+    f = normal_force(dr, _rows_times(G, v), radii)
     return dr, normals, points, G, S, A, f, torsion_damping(dr, radii)
+
+
+@njit(cache=True)
+def _rows_times(M, v):
+    """M @ v for a small dense M."""
+    out = np.zeros(M.shape[0])
+    for i in range(M.shape[0]):
+        total = 0.0
+        for k in range(M.shape[1]):
+            total += M[i, k] * v[k]
+        out[i] = total
+    return out
+
+
+@njit(cache=True)
+def _columns_times(M, v):
+    """M^T @ v for a small dense M."""
+    out = np.zeros(M.shape[1])
+    for i in range(M.shape[0]):
+        for k in range(M.shape[1]):
+            out[k] += M[i, k] * v[i]
+    return out
+
+
+@njit(cache=True)
+def cholesky(A):
+    """The lower-triangular L with A = L L^T of a small symmetric positive definite A."""
+    n = A.shape[0]
+    L = np.zeros((n, n))
+    for j in range(n):
+        d = A[j, j]
+        for k in range(j):
+            d -= L[j, k] * L[j, k]
+        L[j, j] = np.sqrt(d)
+        for i in range(j + 1, n):
+            total = A[i, j]
+            for k in range(j):
+                total -= L[i, k] * L[j, k]
+            L[i, j] = total / L[j, j]
+    return L
+
+
+@njit(cache=True)
+def cholesky_solve(L, b):
+    """x with L L^T x = b (b a vector)."""
+    n = L.shape[0]
+    y = np.empty(n)
+    for i in range(n):
+        total = b[i]
+        for k in range(i):
+            total -= L[i, k] * y[k]
+        y[i] = total / L[i, i]
+    x = np.empty(n)
+    for i in range(n - 1, -1, -1):
+        total = y[i]
+        for k in range(i + 1, n):
+            total -= L[k, i] * x[k]
+        x[i] = total / L[i, i]
+    return x
+
+
+@njit(cache=True)
+def _inverse_inertia_times(L, mass, inertia, r):
+    """M^-1 r for the block-diagonal M = diag(H (13, 13) = L L^T, m I_3, I_object)."""
+    out = np.empty(NV)
+    out[:NQ] = cholesky_solve(L, r[:NQ])
+    for i in range(3):
+        out[NQ + i] = r[NQ + i] / mass
+        out[NQ + 3 + i] = r[NQ + 3 + i] / inertia[i]
+    return out
+
+
+@njit(cache=True)
+def _impulse(v, A, L, mass, inertia):
+    """The M-metric projection of v onto A v = 0: v + X mu, X = M^-1 A^T, (A X) mu = -A v.
+    Returns the new v and mu."""
+    X = np.empty((NV, 6))
+    for c in range(6):
+        X[:, c] = _inverse_inertia_times(L, mass, inertia, A[c])
+    K = np.zeros((6, 6))
+    for i in range(6):
+        for j in range(6):
+            total = 0.0
+            for k in range(NV):
+                total += A[i, k] * X[k, j]
+            K[i, j] = total
+    mu = cholesky_solve(cholesky(K), -_rows_times(A, v))
+    return v + _rows_times(X, mu), mu
 
 
 @njit(cache=True)
@@ -68,43 +188,213 @@ def mass_matrix(m_q, mass, inertia):
 
 @njit(cache=True)
 def paper_step(q, x, R, v, x0, jl, ja, m_q, h_q, u_explicit, damping, radii, half, mass, inertia, gravity,
-               dt, a_prev, has_prev):  # fmt: skip
+               dt, a_prev, has_prev, push):  # fmt: skip
     """One semi-implicit Euler step of (11)-(15) with the rolling constraints held by an impulse.
 
     The joint damping -C q_dot is implicit (M + dt C); the constraint impulse puts the new
     velocity on A_pred v = 0 with A_pred = 2 A(s) - A(previous s), A extrapolated to the end of
     the step, so that the drift |A(s+) v+| stays O(dt^3). Returns q, x, R, v, lambda (the
-    constraint forces) and A(s)."""
+    constraint forces) and A(s). M is block diagonal: its finger block is solved by Cholesky.
+    push (6,): an external force [N] and torque [N m] on the object, world frame, at its centre."""
     dr, normals, points, G, S, A, f, b_t = contact_terms(x0, jl, ja, x, R, v, radii, half)
-    M = mass_matrix(m_q, mass, inertia)
     w = v[NQ + 3 :].copy()
-    bias = np.zeros(NV)
-    bias[:NQ] = h_q
-    bias[NQ + 3 :] = cross(w, inertia * w)
-    Q = -bias
-    Q[:NQ] += u_explicit
-    Q[NQ : NQ + 3] += mass * gravity
-    Q -= G.T @ f  # normal forces (9), along n_j through the tip centres
-    Q -= S.T @ (b_t * (S @ v))  # torsional damping (10)
-    M_eff = M.copy()
+    Q = np.zeros(NV)
+    gyro = cross(w, inertia * w)
+    spin = _rows_times(S, v) * b_t
+    normal = _columns_times(G, f)  # normal forces (9), along n_j through the tip centres
+    torsion = _columns_times(S, spin)  # torsional damping (10)
     for k in range(NQ):
-        M_eff[k, k] += dt * damping[k]
-    v_free = np.linalg.solve(M_eff, M @ v + dt * Q)
+        Q[k] = u_explicit[k] - h_q[k]
+    for i in range(3):
+        Q[NQ + i] = mass * gravity[i] + push[i]
+        # the torque in the object's frame, where omega is: R^T tau
+        Q[NQ + 3 + i] = -gyro[i] + R[0, i] * push[3] + R[1, i] * push[4] + R[2, i] * push[5]
+    for k in range(NV):
+        Q[k] -= normal[k] + torsion[k]
+    rhs = np.empty(NV)  # M v + dt Q
+    hv = _rows_times(m_q, v[:NQ])
+    for k in range(NQ):
+        rhs[k] = hv[k] + dt * Q[k]
+    for i in range(3):
+        rhs[NQ + i] = mass * v[NQ + i] + dt * Q[NQ + i]
+        rhs[NQ + 3 + i] = inertia[i] * v[NQ + 3 + i] + dt * Q[NQ + 3 + i]
+    h_eff = m_q.copy()
+    for k in range(NQ):
+        h_eff[k, k] += dt * damping[k]
+    L = cholesky(h_eff)
+    v_free = _inverse_inertia_times(L, mass, inertia, rhs)
     A_pred = 2.0 * A - a_prev if has_prev else A
-    m_inv_at = np.linalg.solve(M_eff, np.ascontiguousarray(A_pred.T))  # (19, 6)
-    mu = -np.linalg.solve(A_pred @ m_inv_at, A_pred @ v_free)
-    v_new = v_free + m_inv_at @ mu
+    v_new, mu = _impulse(v_free, A_pred, L, mass, inertia)
     q_new = q + dt * v_new[:NQ]
     x_new = x + dt * v_new[NQ : NQ + 3]
-    R_new = R @ exp3(dt * v_new[NQ + 3 :])
+    turn = exp3(dt * v_new[NQ + 3 :])
+    R_new = np.empty((3, 3))
+    for r in range(3):
+        for c in range(3):
+            R_new[r, c] = R[r, 0] * turn[0, c] + R[r, 1] * turn[1, c] + R[r, 2] * turn[2, c]
     return q_new, x_new, R_new, v_new, mu / dt, A
 
 
 @njit(cache=True)
 def project_velocity(v, A, m_q, mass, inertia):
     """The M-metric projection of v onto A v = 0 (the drift correction); returns (v', |A v| before)."""
-    residual = np.abs(A @ v).max()
-    M = mass_matrix(m_q, mass, inertia)
-    m_inv_at = np.linalg.solve(M, np.ascontiguousarray(A.T))
-    mu = -np.linalg.solve(A @ m_inv_at, A @ v)
-    return v + m_inv_at @ mu, residual
+    residual = np.abs(_rows_times(A, v)).max()
+    return _impulse(v, A, cholesky(m_q), mass, inertia)[0], residual
+
+
+# The paper backend's state, one float64 vector (its get_state): (name, length) in order.
+STATE_LAYOUT = (("q", NQ), ("x", 3), ("R", 9), ("v", NV), ("lam", 6), ("a_prev", 6 * NV), ("has_prev", 1),
+                ("t", 1), ("steps", 1), ("drift", 1), ("drift_max", 1), ("u_explicit", NQ),
+                ("damping", NQ))  # fmt: skip
+STATE = {}
+_start = 0
+for _name, _n in STATE_LAYOUT:
+    STATE[_name] = (_start, _start + _n)
+    _start += _n
+STATE_SIZE = _start
+Q0, Q1 = STATE["q"]
+X0, X1 = STATE["x"]
+R0, R1 = STATE["R"]
+V0, V1 = STATE["v"]
+L0, L1 = STATE["lam"]
+A0, A1 = STATE["a_prev"]
+HAS_PREV, T, STEPS, DRIFT, DRIFT_MAX = (STATE[k][0] for k in ("has_prev", "t", "steps", "drift", "drift_max"))
+U0, U1 = STATE["u_explicit"]
+C0, C1 = STATE["damping"]
+
+
+@njit(cache=True)
+def control(state, x0, jl, radii, gains, target, terms, out_torques, out_forces, out_frame, out_scalars):
+    """The blind controller at the state's q, q_dot: its outputs into the out_* buffers, the torque
+    held until the next evaluation into the state (u_explicit; -C q_dot is taken implicitly)."""
+    qd = state[V0 : V0 + NQ].copy()
+    torques, forces, x_m, x_m_dot, r, potential, ok = evaluate(x0, jl, qd, radii, gains, target, terms)
+    out_torques[:, :] = torques
+    out_forces[:, :, :] = forces
+    out_frame[0] = x_m
+    out_frame[1] = x_m_dot
+    out_frame[2:5] = r
+    out_scalars[0] = potential
+    out_scalars[1] = 1.0 if ok else 0.0
+    damping = gains[P_C : P_C + NQ] * (1.0 if terms[0] else 0.0)
+    state[C0:C1] = damping
+    state[U0:U1] = torques[0] + damping * qd
+
+
+@njit(cache=True)
+def paper_advance(n, every, state, parent, placement_rot, placement_pos, axis, tip_joint, tip_pos, mass_q, lever,
+                  inertia_q, radii, half, mass, inertia, gravity, dt, gains, target, terms, out_torques, out_forces,
+                  out_frame, out_scalars, push):  # fmt: skip
+    """n steps of the paper's model (paper_step, the drift projection, the controller every
+    `every` steps) on the state vector in place, all in one compiled call. Returns 0, or 1 when
+    the state is not finite, or 2 + j when fingertip j went through the object."""
+    q = state[Q0:Q1].copy()
+    x0, jl, ja = tip_kinematics(q, parent, placement_rot, placement_pos, axis, tip_joint, tip_pos)
+    m_q = mass_matrix_q(q, parent, placement_rot, placement_pos, axis, mass_q, lever, inertia_q)
+    for _ in range(n):
+        x = state[X0:X1].copy()
+        R = state[R0:R1].copy().reshape(3, 3)
+        v = state[V0:V1].copy()
+        h_q = bias_q(q, v[:NQ], gravity, parent, placement_rot, placement_pos, axis, mass_q, lever, inertia_q)
+        a_prev = state[A0:A1].copy().reshape(6, NV)
+        q, x, R, v, lam, a_now = paper_step(q, x, R, v, x0, jl, ja, m_q, h_q, state[U0:U1].copy(),
+                                            state[C0:C1].copy(), radii, half, mass, inertia, gravity, dt, a_prev,
+                                            state[HAS_PREV] > 0.5, push)  # fmt: skip
+        # Drift correction at the new configuration (its tips and mass matrix serve the next step).
+        x0, jl, ja = tip_kinematics(q, parent, placement_rot, placement_pos, axis, tip_joint, tip_pos)
+        m_q = mass_matrix_q(q, parent, placement_rot, placement_pos, axis, mass_q, lever, inertia_q)
+        A = contact_terms(x0, jl, ja, x, R, v, radii, half)[5]
+        v, drift = project_velocity(v, A, m_q, mass, inertia)
+        state[Q0:Q1] = q
+        state[X0:X1] = x
+        state[R0:R1] = R.ravel()
+        state[V0:V1] = v
+        state[L0:L1] = lam
+        state[A0:A1] = a_now.ravel()
+        state[HAS_PREV] = 1.0
+        state[T] += dt
+        state[STEPS] += 1.0
+        state[DRIFT] = drift
+        state[DRIFT_MAX] = max(state[DRIFT_MAX], drift)
+        if int(state[STEPS]) % every == 0:
+            control(state, x0, jl, radii, gains, target, terms, out_torques, out_forces, out_frame, out_scalars)
+    for i in range(NV):
+        if not np.isfinite(state[V0 + i]):
+            return 1
+    for i in range(NQ):
+        if not np.isfinite(state[Q0 + i]):
+            return 1
+    dr = face_geometry(x0, state[X0:X1].copy(), state[R0:R1].copy().reshape(3, 3), radii, half)[0]
+    for j in range(3):
+        if dr[j] >= radii[j]:
+            return 2 + j
+    return 0
+
+
+@njit(cache=True)
+def paper_sample(row, state, parent, placement_rot, placement_pos, axis, tip_joint, tip_pos, mass_q, lever,
+                 inertia_q, radii, half, mass, inertia, gravity, target, out_torques, out_forces, out_frame,
+                 out_scalars, push):  # fmt: skip
+    """One flat sample row (sim.backend.ROW) of the present state: the truth, the controller's last
+    outputs, the energy (kinetic + k_f|dr|^3/3 + the controller's potentials + gravity's)."""
+    q = state[Q0:Q1].copy()
+    x = state[X0:X1].copy()
+    R = state[R0:R1].copy().reshape(3, 3)
+    v = state[V0:V1].copy()
+    x0, jl, ja = tip_kinematics(q, parent, placement_rot, placement_pos, axis, tip_joint, tip_pos)
+    dr, normals, points, G, S, A, f, b_t = contact_terms(x0, jl, ja, x, R, v, radii, half)
+    H = mass_matrix_q(q, parent, placement_rot, placement_pos, axis, mass_q, lever, inertia_q)
+    qd = v[:NQ]
+    kinetic = 0.0
+    for i in range(NQ):
+        for k in range(NQ):
+            kinetic += 0.5 * qd[i] * H[i, k] * qd[k]
+    for i in range(3):
+        kinetic += 0.5 * (mass * v[NQ + i] ** 2 + inertia[i] * v[NQ + 3 + i] ** 2)
+    potential_g = gravity_energy(q, gravity, parent, placement_rot, placement_pos, axis, mass_q, lever)
+    for i in range(3):
+        potential_g -= mass * gravity[i] * x[i]
+    residual = np.abs(_rows_times(A, v)).max()
+    row[R_T] = state[T]
+    row[R_Q : R_Q + NQ] = q
+    row[R_QD : R_QD + NQ] = qd
+    row[R_U : R_U + NQ] = out_torques[0]
+    row[R_TIP_FORCES : R_TIP_FORCES + 27] = out_forces.ravel()
+    row[R_X0 : R_X0 + 9] = x0.ravel()
+    row[R_X_M : R_X_M + 3] = out_frame[0]
+    row[R_R_VIRTUAL : R_R_VIRTUAL + 9] = out_frame[2:5].ravel()
+    row[R_X_D : R_X_D + 3] = target[0:3]
+    row[R_R_D : R_R_D + 9] = target[3:12]
+    row[R_X : R_X + 3] = x
+    row[R_R : R_R + 9] = R.ravel()
+    row[R_V : R_V + 3] = v[NQ : NQ + 3]
+    for i in range(3):
+        row[R_OMEGA + i] = R[i, 0] * v[NQ + 3] + R[i, 1] * v[NQ + 4] + R[i, 2] * v[NQ + 5]  # world frame
+        row[R_F + i] = f[i]
+        row[R_DR + i] = dr[i]
+        row[R_IN_CONTACT + i] = 1.0 if f[i] > 0.0 else 0.0
+        row[R_SLIP + i] = 0.0  # rolling constraints: nothing slips
+    row[R_CONTACT_POINT : R_CONTACT_POINT + 9] = points.ravel()
+    row[R_CONTACT_NORMAL : R_CONTACT_NORMAL + 9] = normals.ravel()
+    row[R_ENERGY] = kinetic + elastic_energy(dr, True) + out_scalars[0] + potential_g
+    row[R_RESIDUAL] = residual
+    row[R_MULTIPLIERS : R_MULTIPLIERS + 6] = state[L0:L1]
+    row[R_PUSH : R_PUSH + 6] = push
+
+
+@njit(cache=True)
+def paper_record(n_samples, per_sample, every, rows, state, parent, placement_rot, placement_pos, axis, tip_joint,
+                 tip_pos, mass_q, lever, inertia_q, radii, half, mass, inertia, gravity, dt, gains, target, terms,
+                 out_torques, out_forces, out_frame, out_scalars, push):  # fmt: skip
+    """n_samples times: per_sample steps, then a sample row into rows[i]. Returns (the rows
+    written, the status of paper_advance that stopped it: 0 if none did)."""
+    for i in range(n_samples):
+        status = paper_advance(per_sample, every, state, parent, placement_rot, placement_pos, axis, tip_joint,
+                               tip_pos, mass_q, lever, inertia_q, radii, half, mass, inertia, gravity, dt, gains,
+                               target, terms, out_torques, out_forces, out_frame, out_scalars, push)  # fmt: skip
+        if status != 0:
+            return i, status
+        paper_sample(rows[i], state, parent, placement_rot, placement_pos, axis, tip_joint, tip_pos, mass_q, lever,
+                     inertia_q, radii, half, mass, inertia, gravity, target, out_torques, out_forces, out_frame,
+                     out_scalars, push)  # fmt: skip
+    return n_samples, 0

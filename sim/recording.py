@@ -14,16 +14,7 @@ from collections.abc import Mapping
 
 import numpy as np
 
-from sim.backend import Snapshot
-
-# Every array of a Snapshot: name -> per-sample shape (the Snapshot attribute of the same name).
-SNAPSHOT_COLUMNS: dict[str, tuple[int, ...]] = {
-    "t": (), "q": (13,), "qd": (13,), "u": (13,), "tip_forces": (3, 3, 3), "x0": (3, 3), "x_m": (3,),
-    "r_virtual": (3, 3), "x_d": (3,), "r_d": (3, 3), "x": (3,), "R": (3, 3), "v": (3,), "omega": (3,),
-    "f": (3,), "dr": (3,), "contact_point": (3, 3), "contact_normal": (3, 3), "in_contact": (3,), "slip": (3,),
-    "energy": (), "constraint_residual": (), "multipliers": (6,), "push": (6,),
-}  # fmt: skip
-
+from sim.backend import SNAPSHOT_COLUMNS, Snapshot
 
 _OPTIONAL = ("constraint_residual", "multipliers")  # None where a backend has none
 
@@ -78,6 +69,27 @@ class Recording:
             self.count += 1
             if self.first is None:
                 self.first = snapshot
+
+    def add_block(self, values: Mapping[str, np.ndarray]) -> None:
+        """Append len(values["t"]) rows at once; `values` maps every column to an (n, *shape) array."""
+        n = len(values["t"])
+        start = 0
+        while start < n:
+            with self._lock:
+                if self._fill == self.chunk:
+                    self._chunks.append({dt: np.empty((self.chunk, w), dtype=dt) for dt, w in self.blocks.items()})
+                    self._fill = 0
+                    if self.cap is not None and (len(self._chunks) - 1) * self.chunk > self.cap:
+                        self._chunks.pop(0)
+                        self.dropped += self.chunk
+                take = min(n - start, self.chunk - self._fill)
+                last = self._chunks[-1]
+                for name, (dtype, cols) in self.where.items():
+                    last[dtype][self._fill : self._fill + take, cols] = np.reshape(values[name][start : start + take],
+                                                                                 (take, -1))  # fmt: skip
+                self._fill += take
+                self.count += take
+            start += take
 
     def add_snapshot(self, snap: Snapshot, **extra) -> None:
         """Append a snapshot's columns (those this recording has), plus any `extra` columns."""

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from sim.backend import Backend, DropMonitor, SimulationDiverged
+from sim.backend import ROW, ROW_WIDTH, Backend, DropMonitor, SimulationDiverged
 from sim.mismatch import mismatch_angle_deg, mismatch_position
 from sim.recording import Recording, snapshot_columns
 from sim.scenario import Scenario, Timeline
@@ -22,7 +22,7 @@ from sim.scenario import Scenario, Timeline
 TRAJECTORY = ("t", "q", "qd", "x", "R", "x_m", "r_virtual", "x_d", "r_d", "f", "dr", "u")
 # Also recorded, for the figures and the summary (not part of the npz contract).
 EXTRA = ("v", "omega", "slip", "energy")
-RECORDED = TRAJECTORY + EXTRA
+RECORDED = TRAJECTORY + EXTRA + ("constraint_residual",)
 DRAWN = ("x0", "contact_point", "contact_normal", "in_contact")  # what a replay draws beyond RECORDED
 SETTLE_S = 0.05  # the grasp settles within the first 50 ms: forces are judged after it
 RECORD_DT = 1e-3  # s of simulated time between the samples of a headless run
@@ -79,42 +79,68 @@ def run_scenario(
     columns=RECORDED,
 ) -> RunResult:
     """Run the scenario's timeline from its initial posture, recording every record_dt of
-    simulated time. A divergence stops the run and Ctrl+C interrupts it: either way what was
-    recorded up to then is returned, with the reason."""
+    simulated time. A divergence stops the run, and Ctrl+C interrupts it, and the object
+    dropped ends it: each time what was recorded up to then is returned, with the reason.
+
+    The samples are made by the backend's compiled loop (Backend.record) in blocks between the
+    timeline's events, and checked (the watchdog, the drop) a block at a time."""
     duration = scenario.duration if duration is None else duration
     backend.apply_scenario(scenario)
     timeline = Timeline(scenario, backend.grasp_frame, backend.dt, backend.steps)
     per_record = max(1, round(record_dt / backend.dt))
     n_records = int(math.floor(duration / (per_record * backend.dt) + 1e-9))
     recording = Recording(snapshot_columns(columns, np.float64), chunk=n_records + 1)
-    residual = None
     error, interrupted, dropped = None, False, None
     drops = DropMonitor()
     start = time.perf_counter()
     steps0 = backend.steps
+
+    def keep(rows: np.ndarray) -> bool:
+        """Check and record a block of rows; False when the run ends in it (whichever comes first:
+        a divergence, or the object dropped, which ends the run there)."""
+        nonlocal error, dropped
+        good, diverged = backend.watchdog.check_rows(rows)
+        at, dropped = drops.update_rows(rows[:good])
+        if dropped is None:
+            error = diverged
+        recording.add_block({name: rows[: min(good, at + 1), ROW[name]] for name in columns})
+        return error is None and dropped is None
+
     try:
-        for k in range(n_records + 1):
-            timeline.apply(backend)
-            snap = backend.checked_snapshot()
-            recording.add_snapshot(snap)
-            if snap.constraint_residual is not None:
-                residual = max(residual or 0.0, snap.constraint_residual)
-            if progress is not None:
-                progress(k / max(n_records, 1))
-            dropped = drops.update(snap)
-            if dropped:
+        timeline.apply(backend)  # the set-points due at the start
+        going = keep(backend.sample_row()[None])
+        done = 0
+        while going and done < n_records:
+            to_event = timeline.steps_to_next_event(backend.steps)
+            try:
+                if to_event is not None and to_event <= per_record:  # the event is in the next interval:
+                    backend.step(to_event)  # step to it, apply it (a set-point holds from its time on),
+                    timeline.apply(backend)  # then finish the interval and sample
+                    left = per_record - to_event
+                    rows = backend.record(1, left) if left else backend.sample_row()[None]
+                else:  # the samples before the next event's interval, in one compiled call
+                    n = n_records - done if to_event is None else (to_event - 1) // per_record
+                    rows = backend.record(min(n, n_records - done, BLOCK), per_record)
+            except SimulationDiverged as exc:
+                keep(getattr(exc, "rows", np.empty((0, ROW_WIDTH))))
+                error = error or str(exc)
                 break
-            if k < n_records:
-                _advance(backend, timeline, per_record)
-    except SimulationDiverged as exc:
-        error = str(exc)
+            going = keep(rows)
+            done += len(rows)
+            if progress is not None:
+                progress(done / max(n_records, 1))
     except KeyboardInterrupt:
         interrupted = True
     wall = time.perf_counter() - start
     data = recording.data()
+    residual = data.get("constraint_residual")
+    residual = float(np.nanmax(residual)) if residual is not None and np.isfinite(residual).any() else None
     reason = error and f"diverged: {error}" or ("interrupted (Ctrl+C)" if interrupted else dropped)
     summary = summarize(scenario, backend.name, data, wall, backend.steps - steps0, residual, interrupted, reason)
     return RunResult(scenario, backend.name, data, summary, error, interrupted, dropped)
+
+
+BLOCK = 250  # samples per compiled call (a quarter of a simulated second): progress and Ctrl+C in between
 
 
 def _advance(backend: Backend, timeline: Timeline, steps: int) -> None:

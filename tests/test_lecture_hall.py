@@ -10,6 +10,7 @@ import re
 import signal
 import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -330,6 +331,7 @@ def test_a_three_minute_export_streams_while_the_simulation_keeps_time(app):
     ctx = mp.get_context("spawn")
     out = ctx.Queue()
     viewer = ctx.Process(target=download, args=(app.server.get_port(), "Download CSV", 30, out))
+    before = set(Path(tempfile.gettempdir()).glob("blindgrasp-export-*"))
     try:
         rss0 = rss_mb()
         viewer.start()
@@ -344,7 +346,7 @@ def test_a_three_minute_export_streams_while_the_simulation_keeps_time(app):
         assert (len(watcher.positions("/virtual_frame")) - n0) / wall >= 30.0
         time.sleep(1.0)
         assert rss_mb() - rss0 < 60.0  # the file was built on disk, not in the server's memory
-        assert not list(Path("/tmp").glob("blindgrasp-export-*"))  # and it is gone
+        assert set(Path(tempfile.gettempdir()).glob("blindgrasp-export-*")) == before  # and it is gone
     finally:
         viewer.join(30)
         watcher.close()
@@ -353,7 +355,7 @@ def test_a_three_minute_export_streams_while_the_simulation_keeps_time(app):
 def test_the_soak_floods_and_downloads_while_it_churns():
     from app.soak import soak
 
-    report = soak(sim_seconds=1e6, wall_limit=120.0, churn_period=0.3, max_connections=16)
+    report = soak(sim_seconds=1e6, wall_limit=120.0, churn_period=0.3, max_connections=16, history_cap=2000)
     assert report["connections"] == 16 and report["loop_errors"] == [] and report["errors"] == []
     assert report["floods"] == 4 and report["flooders_disconnected"] == 4
     assert report["downloads"] >= 4 and report["download_failures"] == 0 and report["export_failures"] == []

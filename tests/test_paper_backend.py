@@ -96,9 +96,10 @@ def test_one_step_obeys_the_object_equations():
     m_q = pin.crba(backend.model, backend.data, backend.q)
     h_q = pin.rnea(backend.model, backend.data, backend.q, v[:NQ], np.zeros(NQ))
     dt = backend.dt
-    _, _, _, v_new, lam, _ = paper_step(backend.q, backend.x, backend.R, v, x0, jl, ja, m_q, h_q, backend._u_explicit,
-                                        backend._damping, backend.radii, backend.half_size, backend.mass,
-                                        backend.inertia, backend.gravity, dt, np.zeros_like(A), False)  # fmt: skip
+    _, _, _, v_new, lam, _ = paper_step(backend.q, backend.x, backend.R, v, x0, jl, ja, m_q, h_q, backend.u_explicit,
+                                        backend.damping, backend.radii, backend.half_size, backend.mass,
+                                        backend.inertia, backend.gravity, dt, np.zeros_like(A), False,
+                                        np.zeros(6))  # fmt: skip
     assert np.abs(lam).max() > 1e-3 and np.abs(v[NQ:]).max() > 1e-6
     constraint = A.T @ lam
     contact = -(G.T @ f) - S.T @ (b_t * (S @ v))

@@ -1,0 +1,272 @@
+"""The MuJoCo pipeline in compiled code: physics, the eq. (9) contact law, the blind controller,
+the checks and the sample rows, with no Python between steps.
+
+mj_step is MuJoCo's own (called through its C address, sim/mujoco_native.py); everything after
+it is numba: the per-pair solref of the fingertip law from this step's contacts, the
+controller on the new q and q_dot (compiled kinematics and (27)), the torque into ctrl. The loop
+releases the GIL: the app's viser thread runs while the physics steps. mjData's contacts and
+constraint arrays are read through their pointers at offsets checked against the bindings.
+"""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+from llvmlite import ir
+from numba import carray, njit, types
+from numba.core import cgutils
+from numba.extending import intrinsic
+
+from control.kinematics import NQ, tip_kinematics
+from control.law import P_C, evaluate
+from control.rotations import quat_to_matrix
+from sim.backend import (
+    R_CONTACT_NORMAL,
+    R_CONTACT_POINT,
+    R_DR,
+    R_ENERGY,
+    R_F,
+    R_IN_CONTACT,
+    R_MULTIPLIERS,
+    R_OMEGA,
+    R_PUSH,
+    R_Q,
+    R_QD,
+    R_R,
+    R_R_D,
+    R_R_VIRTUAL,
+    R_RESIDUAL,
+    R_SLIP,
+    R_T,
+    R_TIP_FORCES,
+    R_U,
+    R_V,
+    R_X,
+    R_X0,
+    R_X_D,
+    R_X_M,
+)  # fmt: skip
+from sim.fingertip import K_F, elastic_energy, face_geometry, normal_damping
+from sim.hand_dynamics import gravity_energy
+from sim.hand_dynamics import mass_matrix as mass_matrix_q
+from sim.mujoco_native import (
+    CON_DIST,
+    CON_EFC_ADDRESS,
+    CON_GEOM,
+    CON_SIZE,
+    OFF_CONTACT,
+    OFF_EFC_DIAGA,
+    OFF_EFC_FORCE,
+    OFF_EFC_VEL,
+    OFF_NCON,
+    OFF_TIME,
+    OFF_WARNING,
+    WARN_NUMBER,
+    WARN_SIZE,
+)  # fmt: skip
+
+# Constant contact impedance (solimp dmin = dmax). Small keeps the normal response close to a
+# plain spring's; below ~0.05 the soft friction of MuJoCo's main solve gives the noslip pass
+# more than it can correct and the tips creep (measured: 10 mm/s at 0.02, < 1 um/s at 0.05-0.9).
+D_IMP = 0.1
+# MuJoCo's warnings for a bad state (it resets the state when it counts one of them).
+BAD_STATE_WARNINGS = tuple(int(w) for w in (mujoco.mjtWarning.mjWARN_BADQPOS, mujoco.mjtWarning.mjWARN_BADQVEL,
+                                            mujoco.mjtWarning.mjWARN_BADQACC))  # fmt: skip
+
+
+@intrinsic
+def _pointer(typingctx, address):
+    """An int64 address as a void pointer (to view MuJoCo's memory with numba.carray)."""
+
+    def codegen(context, builder, signature, args):
+        return builder.inttoptr(args[0], cgutils.voidptr_t)
+
+    return types.voidptr(types.int64), codegen
+
+
+@intrinsic
+def _call_step(typingctx, function, model, data):
+    """function(model, data) for the C function at address `function` (mj_step's signature)."""
+
+    def codegen(context, builder, signature, args):
+        pointer = ir.PointerType(ir.IntType(8))
+        fnty = ir.FunctionType(ir.VoidType(), [pointer, pointer])
+        fn = builder.inttoptr(args[0], fnty.as_pointer())
+        builder.call(fn, [builder.inttoptr(args[1], pointer), builder.inttoptr(args[2], pointer)])
+        return context.get_dummy_value()
+
+    return types.void(types.int64, types.int64, types.int64), codegen
+
+
+@njit(cache=True)
+def _int32(address):
+    return carray(_pointer(address), 1, np.int32)[0]
+
+
+@njit(cache=True)
+def _address(address):
+    return np.int64(carray(_pointer(address), 1, np.int64)[0])
+
+
+@njit(cache=True)
+def _doubles(address, n):
+    return carray(_pointer(address), n, np.float64)
+
+
+@njit(cache=True)
+def contact_law(d_ptr, offs, finger_of_geom, pair_of_finger, radii, pair_solref):
+    """Each fingertip pair's direct solref (-K, -B) from this step's contacts (mujoco_backend's
+    docstring): K = k_f r (1 - D) A, B = b_f(r) (1 - D) A, r the penetration, A MuJoCo's efc_diagA."""
+    ncon = _int32(d_ptr + offs[OFF_NCON])
+    if ncon == 0:
+        return
+    base = _address(d_ptr + offs[OFF_CONTACT])
+    diag = _address(d_ptr + offs[OFF_EFC_DIAGA])
+    for i in range(ncon):
+        c = base + i * offs[CON_SIZE]
+        j = finger_of_geom[_int32(c + offs[CON_GEOM])]
+        row = _int32(c + offs[CON_EFC_ADDRESS])
+        if j < 0 or row < 0:
+            continue
+        r = min(max(-_doubles(c + offs[CON_DIST], 1)[0], 0.0), radii[j])
+        scale = (1.0 - D_IMP) * _doubles(diag + 8 * row, 1)[0]
+        pair_solref[pair_of_finger[j], 0] = -K_F * r * scale
+        pair_solref[pair_of_finger[j], 1] = -normal_damping(r, radii[j]) * scale
+
+
+@njit(cache=True)
+def control(qpos, qvel, ctrl, parent, placement_rot, placement_pos, axis, tip_joint, tip_pos, radii, gains, target,
+            terms, out_torques, out_forces, out_frame, out_scalars):  # fmt: skip
+    """(27) at the present q, q_dot into ctrl; MuJoCo applies -C q_dot itself (dof_damping)."""
+    q = qpos[:NQ].copy()
+    qd = qvel[:NQ].copy()
+    x0, jl, ja = tip_kinematics(q, parent, placement_rot, placement_pos, axis, tip_joint, tip_pos)
+    torques, forces, x_m, x_m_dot, r, potential, ok = evaluate(x0, jl, qd, radii, gains, target, terms)
+    out_torques[:, :] = torques
+    out_forces[:, :, :] = forces
+    out_frame[0] = x_m
+    out_frame[1] = x_m_dot
+    out_frame[2:5] = r
+    out_scalars[0] = potential
+    out_scalars[1] = 1.0 if ok else 0.0
+    damping = 1.0 if terms[0] else 0.0
+    for k in range(NQ):
+        ctrl[k] = torques[0, k] + damping * gains[P_C + k] * qd[k]
+
+
+@njit(nogil=True, cache=True)
+def mj_advance(n, every, step_fn, m_ptr, d_ptr, offs, steps, qpos, qvel, ctrl, finger_of_geom, pair_of_finger,
+               pair_solref, parent, placement_rot, placement_pos, axis, tip_joint, tip_pos, radii, gains, target,
+               terms, out_torques, out_forces, out_frame, out_scalars):  # fmt: skip
+    """n physics steps: mj_step, the contact law, the controller every `every` steps. Returns 0,
+    1 + w for MuJoCo's bad-state warning w (it resets the state: caught, not hidden), or 10 + j
+    when fingertip j went through the object."""
+    for _ in range(n):
+        _call_step(step_fn, m_ptr, d_ptr)
+        steps[0] += 1
+        contact_law(d_ptr, offs, finger_of_geom, pair_of_finger, radii, pair_solref)  # every step
+        if steps[0] % every == 0:
+            control(qpos, qvel, ctrl, parent, placement_rot, placement_pos, axis, tip_joint, tip_pos, radii, gains,
+                    target, terms, out_torques, out_forces, out_frame, out_scalars)  # fmt: skip
+    for w in BAD_STATE_WARNINGS:
+        if _int32(d_ptr + offs[OFF_WARNING] + w * offs[WARN_SIZE] + offs[WARN_NUMBER]) > 0:
+            return 1 + w
+    ncon = _int32(d_ptr + offs[OFF_NCON])
+    base = _address(d_ptr + offs[OFF_CONTACT])
+    for i in range(ncon):
+        c = base + i * offs[CON_SIZE]
+        j = finger_of_geom[_int32(c + offs[CON_GEOM])]
+        if j >= 0 and -_doubles(c + offs[CON_DIST], 1)[0] >= radii[j]:
+            return 10 + j
+    return 0
+
+
+@njit(cache=True)
+def mj_sample(row, d_ptr, offs, qpos, qvel, obj_qpos, obj_dof, finger_of_geom, slip, slip_t, parent, placement_rot,
+              placement_pos, axis, tip_joint, tip_pos, mass_q, lever, inertia_q, radii, half, mass, inertia, gravity,
+              target, out_torques, out_forces, out_frame, out_scalars, push):  # fmt: skip
+    """One flat sample row (sim.backend.ROW) of the state after the last step: q, q_dot, the
+    object's pose and velocity, the tips and faces at that state; f_j and the slip from the
+    contact solve of the last step; the controller's last outputs; the energy."""
+    t = _doubles(d_ptr + offs[OFF_TIME], 1)[0]
+    q = qpos[:NQ].copy()
+    qd = qvel[:NQ].copy()
+    x = qpos[obj_qpos : obj_qpos + 3].copy()
+    R = quat_to_matrix(qpos[obj_qpos + 3 : obj_qpos + 7].copy())
+    v = qvel[obj_dof : obj_dof + 3].copy()  # world frame
+    w_body = qvel[obj_dof + 3 : obj_dof + 6].copy()  # the free joint's angular velocity: body frame
+    x0, jl, ja = tip_kinematics(q, parent, placement_rot, placement_pos, axis, tip_joint, tip_pos)
+    dr, normals, points = face_geometry(x0, x, R, radii, half)
+    f = np.zeros(3)
+    active = np.zeros(3)
+    ncon = _int32(d_ptr + offs[OFF_NCON])
+    base = _address(d_ptr + offs[OFF_CONTACT])
+    force = _address(d_ptr + offs[OFF_EFC_FORCE])
+    vel = _address(d_ptr + offs[OFF_EFC_VEL])
+    dt = t - slip_t[0]
+    for i in range(ncon):  # elliptic cones: a contact's first row is the normal, the next two the tangents
+        c = base + i * offs[CON_SIZE]
+        j = finger_of_geom[_int32(c + offs[CON_GEOM])]
+        efc = _int32(c + offs[CON_EFC_ADDRESS])
+        if j < 0 or efc < 0:
+            continue
+        f[j] = _doubles(force + 8 * efc, 1)[0]
+        active[j] = 1.0
+        tangential = _doubles(vel + 8 * efc, 3)
+        slip[j] += np.sqrt(tangential[1] ** 2 + tangential[2] ** 2) * dt
+    slip_t[0] = t
+    H = mass_matrix_q(q, parent, placement_rot, placement_pos, axis, mass_q, lever, inertia_q)
+    kinetic = 0.0
+    for i in range(NQ):
+        for k in range(NQ):
+            kinetic += 0.5 * qd[i] * H[i, k] * qd[k]
+    for i in range(3):
+        kinetic += 0.5 * (mass * v[i] ** 2 + inertia[i] * w_body[i] ** 2)
+    potential_g = gravity_energy(q, gravity, parent, placement_rot, placement_pos, axis, mass_q, lever)
+    for i in range(3):
+        potential_g -= mass * gravity[i] * x[i]
+    row[R_T] = t
+    row[R_Q : R_Q + NQ] = q
+    row[R_QD : R_QD + NQ] = qd
+    row[R_U : R_U + NQ] = out_torques[0]
+    row[R_TIP_FORCES : R_TIP_FORCES + 27] = out_forces.ravel()
+    row[R_X0 : R_X0 + 9] = x0.ravel()
+    row[R_X_M : R_X_M + 3] = out_frame[0]
+    row[R_R_VIRTUAL : R_R_VIRTUAL + 9] = out_frame[2:5].ravel()
+    row[R_X_D : R_X_D + 3] = target[0:3]
+    row[R_R_D : R_R_D + 9] = target[3:12]
+    row[R_X : R_X + 3] = x
+    row[R_R : R_R + 9] = R.ravel()
+    row[R_V : R_V + 3] = v
+    for i in range(3):
+        row[R_OMEGA + i] = R[i, 0] * w_body[0] + R[i, 1] * w_body[1] + R[i, 2] * w_body[2]
+        row[R_F + i] = f[i]
+        row[R_DR + i] = dr[i]
+        row[R_IN_CONTACT + i] = active[i]
+        row[R_SLIP + i] = slip[i]
+    row[R_CONTACT_POINT : R_CONTACT_POINT + 9] = points.ravel()
+    row[R_CONTACT_NORMAL : R_CONTACT_NORMAL + 9] = normals.ravel()
+    row[R_ENERGY] = kinetic + elastic_energy(dr, False) + out_scalars[0] + potential_g
+    row[R_RESIDUAL] = np.nan  # no rolling constraint: MuJoCo's friction holds the contacts
+    row[R_MULTIPLIERS : R_MULTIPLIERS + 6] = np.nan
+    row[R_PUSH : R_PUSH + 6] = push
+
+
+@njit(nogil=True, cache=True)
+def mj_record(n_samples, per_sample, rows, every, step_fn, m_ptr, d_ptr, offs, steps, qpos, qvel, ctrl,
+              finger_of_geom, pair_of_finger, pair_solref, parent, placement_rot, placement_pos, axis, tip_joint,
+              tip_pos, radii, gains, target, terms, out_torques, out_forces, out_frame, out_scalars, obj_qpos, obj_dof,
+              slip, slip_t, mass_q, lever, inertia_q, half, mass, inertia, gravity, push):  # fmt: skip
+    """n_samples times: per_sample steps (mj_advance), then a sample row. Returns (rows written,
+    the status that stopped it: 0 if none did)."""
+    for i in range(n_samples):
+        status = mj_advance(per_sample, every, step_fn, m_ptr, d_ptr, offs, steps, qpos, qvel, ctrl, finger_of_geom,
+                            pair_of_finger, pair_solref, parent, placement_rot, placement_pos, axis, tip_joint,
+                            tip_pos, radii, gains, target, terms, out_torques, out_forces, out_frame,
+                            out_scalars)  # fmt: skip
+        if status != 0:
+            return i, status
+        mj_sample(rows[i], d_ptr, offs, qpos, qvel, obj_qpos, obj_dof, finger_of_geom, slip, slip_t, parent,
+                  placement_rot, placement_pos, axis, tip_joint, tip_pos, mass_q, lever, inertia_q, radii, half,
+                  mass, inertia, gravity, target, out_torques, out_forces, out_frame, out_scalars, push)  # fmt: skip
+    return n_samples, 0
