@@ -15,9 +15,11 @@ from collections.abc import Callable
 
 import mujoco
 import numpy as np
+from numba import njit
 
 from control import BlindController, Gains, Targets
 from control.paths import HAND_XML
+from sim.mujoco_kernels import _call_step, contact_law, control, mj_sample
 
 
 def per_call_us(funs: dict[str, Callable[[], object]], calls: int, rounds: int = 9) -> dict[str, float]:
@@ -118,6 +120,91 @@ def bench_pipeline(sim_seconds: float, rounds: int = 3) -> dict:
     }
 
 
+@njit(cache=True)
+def _steps_only(n, step_fn, m_ptr, d_ptr):
+    for _ in range(n):
+        _call_step(step_fn, m_ptr, d_ptr)
+
+
+@njit(cache=True)
+def _contact_law_loop(n, d_ptr, offs, finger_of_geom, pairs, radii, solref):
+    for _ in range(n):
+        contact_law(d_ptr, offs, finger_of_geom, pairs, radii, solref)
+
+
+@njit(cache=True)
+def _control_loop(n, qpos, qvel, ctrl, parent, prot, ppos, axis, tip_joint, tip_pos, radii, gains, target, terms,
+                  t, f, fr, sc):  # fmt: skip
+    for _ in range(n):
+        control(qpos, qvel, ctrl, parent, prot, ppos, axis, tip_joint, tip_pos, radii, gains, target, terms, t, f,
+                fr, sc)  # fmt: skip
+
+
+def held_grasp(seconds: float = 1.0):
+    """A MujocoBackend holding the grasp (paper-steps run for `seconds`) and its state."""
+    from sim.mujoco_backend import MujocoBackend
+    from sim.scenario import load_scenario
+
+    backend = MujocoBackend()
+    backend.apply_scenario(load_scenario("hold"))
+    backend.step(round(seconds / backend.dt))
+    return backend, backend.get_state()
+
+
+def bench_budget(calls: int = 2000, rounds: int = 7) -> dict:
+    """Where a physics step of the pipeline goes, each piece timed in a compiled loop of its own at
+    a held grasp (3 contacts): mj_step, the contact law, the controller, a sample row (one per 4
+    steps at 1 kHz). Medians over interleaved rounds [us]."""
+    backend, state = held_grasp()
+    d = backend.data
+    args = backend._advance_args()
+    ctl = backend._controller_args()
+    sample_args = backend._sample_args()
+    row = np.empty_like(backend.sample_row())
+    c = backend._chain
+    batch = 40  # steps before the state is restored (the held torque keeps the grasp for that long)
+
+    def mj_steps():
+        for _ in range(calls // batch):
+            backend.set_state(state)
+            _steps_only(batch, backend._step_fn, backend.model._address, d._address)
+
+    def restores():
+        for _ in range(calls // batch):
+            backend.set_state(state)
+
+    def contact():
+        _contact_law_loop(calls, d._address, backend._native, backend._finger_of_geom, backend._pairs, backend.radii,
+                          backend.model.pair_solref)  # fmt: skip
+
+    def controller():
+        _control_loop(calls, d.qpos, d.qvel, d.ctrl, *ctl)
+
+    def sample():
+        for _ in range(calls // 10):
+            for _ in range(10):
+                mj_sample(row, d._address, backend._native, d.qpos, d.qvel, sample_args[0], sample_args[1],
+                          backend._finger_of_geom, sample_args[2], sample_args[3], c.parent, c.placement_rot,
+                          c.placement_pos, c.axis, c.tip_joint, c.tip_pos, *sample_args[4:7], backend.radii,
+                          *sample_args[7:11], ctl[8], *backend._out, sample_args[11])  # fmt: skip
+
+    del args
+    times = {"mj_step": [], "restore": [], "contact_law": [], "controller": [], "sample": []}
+    funs = {"mj_step": mj_steps, "restore": restores, "contact_law": contact, "controller": controller,
+            "sample": sample}  # fmt: skip
+    for fun in funs.values():
+        fun()
+    for _ in range(rounds):
+        for name, fun in funs.items():
+            start = time.perf_counter()
+            fun()
+            times[name].append((time.perf_counter() - start) / calls * 1e6)
+    us = {k: statistics.median(v) for k, v in times.items()}
+    us["mj_step"] -= us.pop("restore")
+    backend.set_state(state)
+    return us
+
+
 def bench_time(scrubs: int = 20) -> dict:
     """The history's size, and how fast a scrub redraws: from a viewer's `Time [s]` slider event
     to that viewer receiving /object_frame at the recorded pose (median and max over scrubs)."""
@@ -172,13 +259,23 @@ def run_bench(quick: bool = False) -> dict:
     calls = 2000 if quick else 20000
     results: dict = {}
     results.update(bench_foundation(calls))
+    budget = bench_budget(calls=400 if quick else 2000, rounds=3 if quick else 7)
     results.update(bench_pipeline(1.0 if quick else 6.0, rounds=1 if quick else 3))
-    # The zero-torque reference loses its contacts within milliseconds; this compares the
-    # pipeline's cost per step with one mj_step of the held grasp (3 contacts + noslip) instead.
     from sim.mujoco_backend import MujocoBackend
 
     per_step_us = 1e6 * MujocoBackend.DEFAULT_DT / results["mujoco_pipeline_rtf"]
+    # The pipeline's cost per physics step against one mj_step of the held grasp (3 contacts and
+    # noslip; the zero-torque reference of mujoco_pipeline_to_raw_ratio loses its contacts at once).
+    results["mujoco_held_step_us"] = budget["mj_step"]
+    results["mujoco_pipeline_step_us"] = per_step_us
+    results["mujoco_pipeline_to_step_ratio"] = per_step_us / budget["mj_step"]
     results["mujoco_pipeline_to_contact_step_ratio"] = per_step_us / results["mj_step_us"]
+    results["mujoco_budget_us_per_step"] = {
+        "mj_step": budget["mj_step"], "contact_law": budget["contact_law"], "controller": budget["controller"],
+        "sample_row (1 in 4 steps)": budget["sample"] / 4,
+        "the rest (Python per block, checks)": per_step_us - budget["mj_step"] - budget["contact_law"]
+        - budget["controller"] - budget["sample"] / 4,
+    }  # fmt: skip
     results.update(bench_paper(1.0 if quick else 6.0))
     results.update(bench_app(3.0 if quick else 8.0))
     results.update(bench_time(5 if quick else 20))
@@ -204,14 +301,17 @@ def format_report(results: dict[str, float]) -> str:
         f"one controller evaluation (u_s+u_x+u_r): {results['controller_us']:8.2f} us",
         f"controller / mj_step                  : {results['controller_to_step_ratio']:8.2f}  (target <= 1.0)",
         f"paper-steps pipeline real-time factor : {results['mujoco_pipeline_rtf']:8.2f}"
-        "  (physics and controller at 4 kHz, logging at 1 kHz; target >= 5)",
+        "  (physics and controller at 4 kHz, logging at 1 kHz; target >= 12)",
         f"pipeline / raw mj_step (zero torques) : {results['mujoco_pipeline_to_raw_ratio']:8.2f}  (target <= 2)",
-        f"pipeline / one held-grasp mj_step     : {results['mujoco_pipeline_to_contact_step_ratio']:8.2f}",
+        f"pipeline / one held-grasp mj_step     : {results['mujoco_pipeline_to_step_ratio']:8.2f}  (target <= 1.5; "
+        f"{results['mujoco_pipeline_step_us']:.2f} us vs {results['mujoco_held_step_us']:.2f} us)",
+        "  per step [us]                       : "
+        + ", ".join(f"{k} {v:.2f}" for k, v in results["mujoco_budget_us_per_step"].items()),
         f"  with the controller at 1 kHz        : rtf {results['mujoco_pipeline_rtf_control_1khz']:.2f}, "
         f"ratio {results['mujoco_pipeline_to_raw_ratio_control_1khz']:.2f}",
         "  summary change at 1 kHz            : "
         + ", ".join(f"{k} {v:.1%}" for k, v in results["control_1khz_summary_change"].items()),
-        f"paper backend on paper-steps          : real-time factor {results['paper_backend_rtf']:.2f} (target >= 1; "
+        f"paper backend on paper-steps          : real-time factor {results['paper_backend_rtf']:.2f} (target >= 5; "
         f"dt {results['paper_backend_dt']:g} s, largest per-step constraint drift corrected "
         f"{results['paper_backend_drift_max']:.1e})",
         f"web app, 2 clients, 1x: real-time factor {results['app_rtf_two_clients']:.3f} (target 0.95-1.05), "

@@ -112,7 +112,13 @@ def tip_kinematics(q, parent, placement_rot, placement_pos, axis, tip_joint, tip
     z_k at origin o_k: J_0j[:, k] = z_k x (x_0j - o_k) and J_Omega_j[:, k] = z_k.
     """
     rot, pos = joint_frames(q, parent, placement_rot, placement_pos, axis)
-    n = q.shape[0]
+    return tips_of_frames(rot, pos, parent, axis, tip_joint, tip_pos)
+
+
+@njit(cache=True)
+def tips_of_frames(rot, pos, parent, axis, tip_joint, tip_pos):
+    """tip_kinematics from joint frames already computed (joint_frames)."""
+    n = rot.shape[0]
     x0 = np.empty((3, 3))
     jl = np.zeros((9, n))
     ja = np.zeros((9, n))

@@ -145,3 +145,40 @@ def chain_args(chain) -> tuple:
     """The HandChain arrays these kernels take, in their order."""
     return (chain.parent, chain.placement_rot, chain.placement_pos, chain.axis, chain.mass, chain.lever,
             chain.inertia)  # fmt: skip
+
+
+@njit(cache=True)
+def kinetic_energy(q, qd, parent, placement_rot, placement_pos, axis, mass, lever, inertia):
+    """1/2 q_dot^T H q_dot, by one pass of body velocities (no H): each sample's energy read-out."""
+    rot, pos = joint_frames(q, parent, placement_rot, placement_pos, axis)
+    return energies_of_frames(rot, pos, qd, np.zeros(3), parent, axis, mass, lever, inertia)[0]
+
+
+@njit(cache=True)
+def energies_of_frames(rot, pos, qd, gravity, parent, axis, mass, lever, inertia):
+    """(kinetic energy, gravity's potential energy) of the fingers from joint frames already computed."""
+    z, c, inertia_w = _world_bodies(rot, pos, axis, lever, inertia)
+    n = rot.shape[0]
+    potential = 0.0
+    for b in range(n):
+        potential -= mass[b] * (gravity[0] * c[b, 0] + gravity[1] * c[b, 1] + gravity[2] * c[b, 2])
+    w = np.zeros((n, 3))
+    vo = np.zeros((n, 3))  # velocity of each joint's origin
+    total = 0.0
+    for b in range(n):
+        p = parent[b]
+        for r in range(3):
+            w[b, r] = (w[p, r] if p >= 0 else 0.0) + z[b, r] * qd[b]
+        if p >= 0:
+            d0, d1, d2 = pos[b, 0] - pos[p, 0], pos[b, 1] - pos[p, 1], pos[b, 2] - pos[p, 2]
+            u0, u1, u2 = _cross(w[p, 0], w[p, 1], w[p, 2], d0, d1, d2)
+            vo[b, 0], vo[b, 1], vo[b, 2] = vo[p, 0] + u0, vo[p, 1] + u1, vo[p, 2] + u2
+        r0, r1, r2 = c[b, 0] - pos[b, 0], c[b, 1] - pos[b, 1], c[b, 2] - pos[b, 2]
+        u0, u1, u2 = _cross(w[b, 0], w[b, 1], w[b, 2], r0, r1, r2)
+        vc0, vc1, vc2 = vo[b, 0] + u0, vo[b, 1] + u1, vo[b, 2] + u2
+        spin = 0.0
+        for r in range(3):
+            for s in range(3):
+                spin += w[b, r] * inertia_w[b, r, s] * w[b, s]
+        total += 0.5 * (mass[b] * (vc0 * vc0 + vc1 * vc1 + vc2 * vc2) + spin)
+    return total, potential

@@ -17,7 +17,7 @@ from numba import carray, njit, types
 from numba.core import cgutils
 from numba.extending import intrinsic
 
-from control.kinematics import NQ, tip_kinematics
+from control.kinematics import NQ, joint_frames, tip_kinematics, tips_of_frames
 from control.law import P_C, evaluate
 from control.rotations import quat_to_matrix
 from sim.backend import (
@@ -47,8 +47,7 @@ from sim.backend import (
     R_X_M,
 )  # fmt: skip
 from sim.fingertip import K_F, elastic_energy, face_geometry, normal_damping
-from sim.hand_dynamics import gravity_energy
-from sim.hand_dynamics import mass_matrix as mass_matrix_q
+from sim.hand_dynamics import energies_of_frames
 from sim.mujoco_native import (
     CON_DIST,
     CON_EFC_ADDRESS,
@@ -195,7 +194,9 @@ def mj_sample(row, d_ptr, offs, qpos, qvel, obj_qpos, obj_dof, finger_of_geom, s
     R = quat_to_matrix(qpos[obj_qpos + 3 : obj_qpos + 7].copy())
     v = qvel[obj_dof : obj_dof + 3].copy()  # world frame
     w_body = qvel[obj_dof + 3 : obj_dof + 6].copy()  # the free joint's angular velocity: body frame
-    x0, jl, ja = tip_kinematics(q, parent, placement_rot, placement_pos, axis, tip_joint, tip_pos)
+    rot, pos = joint_frames(q, parent, placement_rot, placement_pos, axis)  # one pass for tips and energies
+    x0 = tips_of_frames(rot, pos, parent, axis, tip_joint, tip_pos)[0]
+    kinetic, potential_g = energies_of_frames(rot, pos, qd, gravity, parent, axis, mass_q, lever, inertia_q)
     dr, normals, points = face_geometry(x0, x, R, radii, half)
     f = np.zeros(3)
     active = np.zeros(3)
@@ -215,14 +216,8 @@ def mj_sample(row, d_ptr, offs, qpos, qvel, obj_qpos, obj_dof, finger_of_geom, s
         tangential = _doubles(vel + 8 * efc, 3)
         slip[j] += np.sqrt(tangential[1] ** 2 + tangential[2] ** 2) * dt
     slip_t[0] = t
-    H = mass_matrix_q(q, parent, placement_rot, placement_pos, axis, mass_q, lever, inertia_q)
-    kinetic = 0.0
-    for i in range(NQ):
-        for k in range(NQ):
-            kinetic += 0.5 * qd[i] * H[i, k] * qd[k]
     for i in range(3):
         kinetic += 0.5 * (mass * v[i] ** 2 + inertia[i] * w_body[i] ** 2)
-    potential_g = gravity_energy(q, gravity, parent, placement_rot, placement_pos, axis, mass_q, lever)
     for i in range(3):
         potential_g -= mass * gravity[i] * x[i]
     row[R_T] = t

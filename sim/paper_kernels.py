@@ -9,7 +9,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from control.kinematics import FINGER_OF_JOINT, NQ, tip_kinematics
+from control.kinematics import FINGER_OF_JOINT, NQ, joint_frames, tip_kinematics, tips_of_frames
 from control.law import P_C, evaluate
 from control.rotations import cross, exp3
 from sim.backend import (
@@ -40,7 +40,7 @@ from sim.backend import (
 )  # fmt: skip
 from sim.fingertip import TANGENTS, elastic_energy, face_geometry, normal_force, torsion_damping
 from sim.hand_dynamics import bias as bias_q
-from sim.hand_dynamics import gravity_energy
+from sim.hand_dynamics import energies_of_frames
 from sim.hand_dynamics import mass_matrix as mass_matrix_q
 
 NV = NQ + 6
@@ -341,17 +341,13 @@ def paper_sample(row, state, parent, placement_rot, placement_pos, axis, tip_joi
     x = state[X0:X1].copy()
     R = state[R0:R1].copy().reshape(3, 3)
     v = state[V0:V1].copy()
-    x0, jl, ja = tip_kinematics(q, parent, placement_rot, placement_pos, axis, tip_joint, tip_pos)
+    rot, pos = joint_frames(q, parent, placement_rot, placement_pos, axis)  # one pass for tips and energies
+    x0, jl, ja = tips_of_frames(rot, pos, parent, axis, tip_joint, tip_pos)
     dr, normals, points, G, S, A, f, b_t = contact_terms(x0, jl, ja, x, R, v, radii, half)
-    H = mass_matrix_q(q, parent, placement_rot, placement_pos, axis, mass_q, lever, inertia_q)
-    qd = v[:NQ]
-    kinetic = 0.0
-    for i in range(NQ):
-        for k in range(NQ):
-            kinetic += 0.5 * qd[i] * H[i, k] * qd[k]
+    qd = v[:NQ].copy()
+    kinetic, potential_g = energies_of_frames(rot, pos, qd, gravity, parent, axis, mass_q, lever, inertia_q)
     for i in range(3):
         kinetic += 0.5 * (mass * v[NQ + i] ** 2 + inertia[i] * v[NQ + 3 + i] ** 2)
-    potential_g = gravity_energy(q, gravity, parent, placement_rot, placement_pos, axis, mass_q, lever)
     for i in range(3):
         potential_g -= mass * gravity[i] * x[i]
     residual = np.abs(_rows_times(A, v)).max()

@@ -4,7 +4,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from sim.hand_dynamics import bias, chain_args, gravity_energy, mass_matrix
+from sim.hand_dynamics import bias, chain_args, gravity_energy, kinetic_energy, mass_matrix
 from tests.finite_differences import gradient
 
 
@@ -20,6 +20,8 @@ def test_mass_matrix_and_bias_equal_pinocchio(kinematics, rng, g):
             np.testing.assert_allclose(mass_matrix(q, *args), pin.crba(model, data, q), atol=1e-12)
             np.testing.assert_allclose(bias(q, qd, gravity, *args), pin.rnea(model, data, q, qd, np.zeros(13)),
                                        atol=1e-12)  # fmt: skip
+            H = mass_matrix(q, *args)
+            assert kinetic_energy(q, qd, *args) == pytest.approx(0.5 * qd @ H @ qd, rel=1e-12)
             energy = gravity_energy(q, gravity, *args[:-1])
             assert energy == pytest.approx(pin.computePotentialEnergy(model, data, q), abs=1e-14)
     finally:
