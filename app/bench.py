@@ -255,6 +255,42 @@ def loop_sample_dt() -> float:
     return SAMPLE_DT
 
 
+def bench_both(seconds: float = 8.0, quick: bool = False) -> dict:
+    """Both models in lockstep in the app: the real-time factor at 1x with two viewers, and the
+    headroom: the largest speed that still holds (achieved within 5 % of the speed asked)."""
+    at_1x = bench_app(seconds, models="both")
+    from app import commands as cmd
+    from app.cli import make_backend
+    from app.server import build_app
+    from app.viser_client import ViserTestClient
+    from sim.scenario import load_scenario
+
+    with contextlib.redirect_stdout(sys.stderr):
+        app = build_app(make_backend("both"), load_scenario("hold"), port=0)
+    app.loop.start()
+    viewers = [ViserTestClient(app.server.get_port()) for _ in range(2)]
+    held = 0.0
+    try:
+        for viewer in viewers:
+            viewer.gui_uuid("Pause")
+        for speed in (1.0, 1.5, 2.0, 3.0, 4.0, 6.0, 8.0, 12.0):
+            app.loop.submit(cmd.SetSpeed(speed))
+            time.sleep(1.0)
+            t0, w0 = app.loop.view.t, time.perf_counter()
+            time.sleep(1.5 if quick else 3.0)
+            achieved = (app.loop.view.t - t0) / (time.perf_counter() - w0)
+            if achieved < 0.95 * speed:
+                break
+            held = speed
+    finally:
+        for viewer in viewers:
+            viewer.close()
+        with contextlib.redirect_stdout(sys.stderr):
+            app.stop()
+    return {"app_rtf_both": at_1x["app_rtf_two_clients"], "app_publish_hz_both": at_1x["app_publish_hz"],
+            "app_cpu_cores_both": at_1x["app_cpu_cores"], "app_max_speed_both": held}  # fmt: skip
+
+
 def run_bench(quick: bool = False) -> dict:
     calls = 2000 if quick else 20000
     results: dict = {}
@@ -279,6 +315,7 @@ def run_bench(quick: bool = False) -> dict:
     results.update(bench_paper(1.0 if quick else 6.0))
     results.update(bench_app(3.0 if quick else 8.0))
     results.update(bench_time(5 if quick else 20))
+    results.update(bench_both(3.0 if quick else 8.0, quick))
     return results
 
 
@@ -319,6 +356,8 @@ def format_report(results: dict[str, float]) -> str:
         f"  {results['app_bytes_per_s_per_client'] / 1e3:.1f} kB/s per client, gizmo -> x_d latency "
         f"{results['app_target_latency_ms']:.2f} ms median, {results['app_target_latency_max_ms']:.2f} ms max "
         f"(< 50; {results['app_targets_applied']} applied), server process CPU {results['app_cpu_cores']:.2f} cores",
+        f"both models side by side, 2 clients: real-time factor {results['app_rtf_both']:.3f} at 1x (target >= 1), "
+        f"holds up to {results['app_max_speed_both']:g}x, server CPU {results['app_cpu_cores_both']:.2f} cores",
         f"history: {results['history_bytes_per_sim_minute'] / 1e6:.1f} MB per simulated minute "
         f"({results['history_bytes_per_sample']} B a sample); scrub -> redrawn {results['scrub_latency_ms']:.1f} ms "
         f"median, {results['scrub_latency_max_ms']:.1f} ms max (< 100; {results['scrubs_drawn']} drawn)",
@@ -349,17 +388,17 @@ def _two_clients(port: int, seconds: float, x_m0: list[float], out) -> None:
         c.close()
 
 
-def bench_app(seconds: float = 8.0) -> dict:
-    """The web app at 1x on the MuJoCo backend with two headless clients connected."""
+def bench_app(seconds: float = 8.0, models: str = "mujoco") -> dict:
+    """The web app at 1x (MuJoCo, or both models side by side) with two headless clients connected."""
     import multiprocessing as mp
     import resource
 
+    from app.cli import make_backend
     from app.server import build_app
-    from sim.mujoco_backend import MujocoBackend
     from sim.scenario import load_scenario
 
     with contextlib.redirect_stdout(sys.stderr):  # viser's banner: keep stdout for the report / JSON
-        app = build_app(MujocoBackend(), load_scenario("hold"), port=0)
+        app = build_app(make_backend(models), load_scenario("hold"), port=0)
     app.loop.start()
     ctx = mp.get_context("spawn")
     out = ctx.Queue()

@@ -146,6 +146,19 @@ class RunTimeline:
     """Reset, then play the scenario's set-points from its start."""
 
 
+MODEL_CHOICES = ("mujoco", "paper", "both")
+
+
+@dataclass(frozen=True)
+class SetModels:
+    """Run MuJoCo, the paper's model, or both side by side (from the scenario's start)."""
+
+    choice: str
+
+    def __post_init__(self) -> None:
+        _known(self.choice, MODEL_CHOICES, "model")
+
+
 @dataclass(frozen=True)
 class LoadScenario:
     scenario: object  # sim.scenario.Scenario
@@ -188,5 +201,5 @@ class Live:
 
 Command = (
     Play | Pause | Step | Reset | SetSpeed | SetGain | SetGains | SetTerm | SetGravity | SetTarget | SnapTarget
-    | HomeTarget | RunTimeline | LoadScenario | Scrub | Back | Replay | ResumeFromHere | Live
+    | HomeTarget | RunTimeline | LoadScenario | SetModels | Scrub | Back | Replay | ResumeFromHere | Live
 )  # fmt: skip

@@ -94,6 +94,11 @@ class LoopView:
     def snapshot(self) -> Snapshot:
         return self.snapshots[self.primary]
 
+    @property
+    def ghost(self) -> str | None:
+        """The model drawn beside the primary, if two run."""
+        return next(iter(list(self.snapshots)[1:]), None)
+
 
 def _prefix(model: str, primary: str) -> str:
     return "" if model == primary else f"{model}:"
@@ -127,11 +132,15 @@ class SimLoop:
     """Runs the models in a background thread at `speed` x real time; see the module docstring."""
 
     def __init__(self, models: dict[str, Backend] | Backend, scenario: Scenario | None = None,
-                 publish_hz: float = 50.0, running: bool = True, history_cap: int = EXPORT_CAP) -> None:  # fmt: skip
+                 publish_hz: float = 50.0, running: bool = True, history_cap: int = EXPORT_CAP,
+                 make_models: Callable[[str], dict[str, Backend] | Backend] | None = None) -> None:  # fmt: skip
+        """make_models(choice) builds the models for a SetModels command ("mujoco", "paper", "both")."""
         if isinstance(models, Backend):
             models = {models.name: models}
         self.models = dict(models)
         self.primary = next(iter(self.models))
+        self._make_models = make_models
+        self._history_cap = history_cap
         self.scenario = scenario
         self.publish_hz = publish_hz
         self.recording = Recording(history_columns(self.models), cap=history_cap)
@@ -503,6 +512,29 @@ class SimLoop:
         self._start_timeline(0.0)
         self.running = True
         self.status = Status("ok", f"running scenario '{self.scenario.name}'")
+        return True
+
+    @_apply.register
+    def _(self, command: cmd.SetModels) -> bool:
+        if self._make_models is None:
+            raise BlindgraspError("this session runs fixed models")
+        models = self._make_models(command.choice)
+        models = {models.name: models} if isinstance(models, Backend) else dict(models)
+        if list(models) == list(self.models):
+            return False
+        settings = self.settings
+        for backend in models.values():
+            if self.scenario is not None:
+                backend.apply_scenario(self.scenario)
+            backend.set_gains(settings.gains)
+            backend.set_terms(settings.terms)
+            backend.set_gravity(settings.gravity)
+        self.models, self.primary = models, next(iter(models))
+        self.recording = Recording(history_columns(self.models), cap=self._history_cap)
+        self._apply(cmd.Reset())
+        self.status = Status(
+            "ok", f"running {' and '.join(self.models)}" + (" side by side" if len(models) > 1 else "")
+        )
         return True
 
     @_apply.register

@@ -15,7 +15,7 @@ from collections.abc import Iterable
 
 import viser
 
-from app.scene import HandScene
+from app.scene import FIRST_VIEW, GRASP_CENTRE, VIEWS, HandScene
 from control.kinematics import HandKinematics
 from sim.backend import Snapshot
 
@@ -38,8 +38,8 @@ def replay_html(frames: Iterable[dict[str, Snapshot]], kinematics: HandKinematic
                                              ghost=k > 0, target_frame=k == 0)  # fmt: skip
                 scenes[name].update(snap)
             if serializer is None:
-                server.initial_camera.position = (0.075, -0.06, 0.125)
-                server.initial_camera.look_at = (0.008, 0.024, 0.086)
+                server.initial_camera.position = tuple(GRASP_CENTRE + VIEWS[FIRST_VIEW])
+                server.initial_camera.look_at = tuple(GRASP_CENTRE)
                 server.initial_camera.up = (0.0, 0.0, 1.0)
                 serializer = server.get_scene_serializer()  # the first frame is its snapshot
             serializer.insert_sleep(1.0 / fps)

@@ -17,7 +17,7 @@ import numpy as np
 import viser
 
 from control import Targets
-from control.kinematics import FINGER_SLICES, HandKinematics
+from control.kinematics import FINGER_SLICES, HandKinematics, tip_poses
 from control.rotations import matrix_to_quat, quat_to_matrix
 from sim.backend import Snapshot
 
@@ -26,7 +26,18 @@ DETACHED_COLOR = (255, 0, 255)
 TERM_COLORS = np.array([[40, 190, 90], [40, 120, 255], [240, 60, 40]], dtype=np.uint8)  # F_s, F_x, F_r
 FORCE_SCALE = 0.02  # m of arrow per N
 OBJECT_SIZE = (0.035, 0.020, 0.035)
-GIZMO_SCALE = 0.028  # m
+GIZMO_SCALE = 0.018  # m: sized for the first view (the object is 35 mm)
+GRASP_CENTRE = np.array([0.006, 0.025, 0.086])  # m: between the fingertips at the paper's posture
+# Camera offsets from what it looks at: the grasp fills the view, and at an 800-pixel-high page
+# a pixel is about 0.15 mm at the object (a 60-pixel drag of the gizmo: about 9 mm).
+VIEWS = {
+    "Front": np.array([0.0, -0.14, 0.03]),  # from -y, the thumb's side
+    "Side": np.array([0.14, 0.0, 0.03]),  # from +x, the index finger's side
+    "Top": np.array([0.0, -0.01, 0.14]),
+    "Three-quarter": np.array([0.08, -0.09, 0.07]),  # the first view
+}
+FIRST_VIEW = "Three-quarter"
+FOV_DEG = 45.0
 
 
 def gizmo_pose(targets: Targets, r_virtual0: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -50,16 +61,18 @@ class HandScene:
     def __init__(self, server: viser.ViserServer, kinematics: HandKinematics, grasp_frame, prefix: str = "",
                  ghost: bool = False, target_frame: bool = False) -> None:  # fmt: skip
         self.server = server
+        self.prefix = prefix
         self.kinematics = kinematics
         self.link_joints = [list(range(sl.stop - 3, sl.stop)) for sl in FINGER_SLICES]  # the three flexion joints
         self.r_virtual0 = grasp_frame[1]
         scene = server.scene
         p = prefix
         alpha = 0.35 if ghost else 1.0
+        self.palm = None
         if not prefix:
             scene.set_up_direction("+z")
-            scene.add_grid("/palm", width=0.16, height=0.16, plane="xy", cell_size=0.01, section_size=0.05,
-                           position=(0.01, 0.02, 0.0))  # fmt: skip
+            self.palm = scene.add_grid("/palm", width=0.16, height=0.16, plane="xy", cell_size=0.01,
+                                       section_size=0.05, position=(0.01, 0.02, 0.0))  # fmt: skip
         link_color = (200, 150, 90) if ghost else (140, 150, 175)
         self.links = scene.add_line_segments(f"{p}/hand/links", np.zeros((9, 2, 3)), link_color,
                                              thickness=0.003 if ghost else 0.006)  # fmt: skip
@@ -85,12 +98,40 @@ class HandScene:
                                             head_radius=0.0014, head_length=0.003, visible=False)  # fmt: skip
         self.traces = scene.add_line_segments(f"{p}/traces", np.zeros((1, 2, 3)), (120, 120, 120), thickness=0.0005,
                                               visible=False)  # fmt: skip
+        # Contact trails: where each finger touched over the last seconds, drawn on the object (in its
+        # frame: the trail rides with it) and on the fingertip (in its link's frame).
+        self.trails_object = [scene.add_line_segments(f"{p}/object/trail_{j}", np.zeros((1, 2, 3)),
+                                                      tuple(FINGER_COLORS[j]), thickness=0.0015, visible=False)
+                              for j in range(3)]  # fmt: skip
+        self.trails_tip = [scene.add_line_segments(f"{p}/hand/tip_{j}/trail", np.zeros((1, 2, 3)), (30, 30, 30),
+                                                   thickness=0.0015, visible=False) for j in range(3)]  # fmt: skip
         self.target = None
         if target_frame:
             self.target = scene.add_frame(f"{p}/target", axes_length=0.01, axes_radius=0.0005, origin_radius=0.001,
                                           origin_color=(255, 200, 0))  # fmt: skip
             scene.add_frame(f"{p}/target/ghost", axes_length=0.04, axes_radius=0.0004, origin_radius=0.0012,
                             origin_color=(255, 200, 0), wxyz=matrix_to_quat(self.r_virtual0))  # fmt: skip
+
+        self._nodes = [
+            self.links,
+            *self.tips,
+            self.object,
+            self.object_frame,
+            self.virtual_frame,
+            self.triangle,
+            self.contacts,
+            self.term_forces,
+            self.traces,
+            *self.trails_object,
+        ]
+        self._nodes += [self.target] if self.target else []
+        self._nodes += [self.palm] if self.palm is not None else []  # (the labels go with their frames)
+
+    def remove(self) -> None:
+        """Take this model's nodes out of the scene (the model is no longer run)."""
+        for handle in self._nodes:
+            if not handle._impl.removed:
+                handle.remove()
 
     def update(self, snap: Snapshot, show_forces: bool = False, traces: np.ndarray | None = None) -> None:
         origins = self.kinematics.joint_origins(snap.q)
@@ -100,8 +141,10 @@ class HandScene:
             for s in range(3):
                 segments[3 * j + s] = (points[s], points[s + 1])
         self.links.points = segments
+        tip_rotations = tip_poses(snap.q[None], *self.kinematics.chain[:6])[0][0]
         for j, tip in enumerate(self.tips):
             tip.position = snap.x0[j]
+            tip.wxyz = matrix_to_quat(tip_rotations[j])  # the trail on it turns with it
         wxyz = matrix_to_quat(snap.R)
         self.object.position, self.object.wxyz = snap.x, wxyz
         self.object_frame.position, self.object_frame.wxyz = snap.x, wxyz
@@ -125,6 +168,26 @@ class HandScene:
         self.traces.visible = traces is not None and len(traces) > 1
         if self.target is not None:
             self.target.position, self.target.wxyz = gizmo_pose(Targets(snap.x_d, snap.r_d), self.r_virtual0)
+
+    def update_trails(self, window: dict[str, np.ndarray] | None) -> None:
+        """The contact trails from the recorded window (q, x, R, contact_point, in_contact of this
+        model); None hides them."""
+        on = window is not None and len(window["q"]) > 1
+        for node in (*self.trails_object, *self.trails_tip):
+            if node.visible != on:
+                node.visible = on
+        if not on:
+            return
+        rots, centres = tip_poses(np.asarray(window["q"], dtype=float), *self.kinematics.chain[:6])
+        p, x, R = np.asarray(window["contact_point"], float), np.asarray(window["x"], float), np.asarray(window["R"])
+        touching = np.asarray(window["in_contact"]) > 0.5
+        for j in range(3):
+            on_object = np.einsum("nki,nk->ni", R, p[:, j] - x)  # R^T (p - x)
+            on_tip = np.einsum("nki,nk->ni", rots[:, j], p[:, j] - centres[:, j])  # R_tip^T (p - x_0j)
+            both = touching[1:, j] & touching[:-1, j]  # a segment where the finger touched at both ends
+            for node, points in ((self.trails_object[j], on_object), (self.trails_tip[j], on_tip)):
+                segments = np.stack([points[:-1], points[1:]], axis=1)[both]
+                node.points = segments if len(segments) else np.zeros((1, 2, 3))
 
 
 def add_target_gizmo(client: viser.ClientHandle, r_virtual0: np.ndarray, targets: Targets,

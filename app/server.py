@@ -9,6 +9,7 @@ import sys
 import threading
 import time
 
+import numpy as np
 import viser
 
 from app import commands as cmd
@@ -18,7 +19,7 @@ from app.loop import EXPORT_CAP, SAMPLE_DT, LoopView, SimLoop, Status
 from app.panel import Panel, Shared
 from app.panel.plots import PLOT_HZ, plot_data
 from app.panel.readouts import mismatch_markdown, status_markdown
-from app.scene import HandScene, traces_of
+from app.scene import FIRST_VIEW, FOV_DEG, GRASP_CENTRE, VIEWS, HandScene, traces_of
 from control.errors import BlindgraspError
 from sim.backend import Backend
 from sim.scenario import Scenario
@@ -52,20 +53,22 @@ class App:
     def __init__(self, server: viser.ViserServer, loop: SimLoop, access: Access, start_on_first_viewer: bool) -> None:
         self.server, self.loop, self.access = server, loop, access
         self.exporter = Exporter()
-        self.display = {"forces": False, "traces": False}
+        # What the shared scene draws beyond the hand (the presenter's switches); the contact trails
+        # are on when two models run side by side.
+        self.display = {"forces": False, "traces": False, "trails": len(loop.models) > 1}
         self.panels: dict[int, Panel] = {}
         self._panels_lock = threading.Lock()
         self._start_on_first_viewer = start_on_first_viewer
         self._last_readout = self._last_plot = -1e9
-        primary = loop.primary
         kinematics = loop.backend.controller.kinematics
         self.kinematics = kinematics
-        self.scenes = {name: HandScene(server, kinematics, loop.models[name].grasp_frame,
-                                       prefix="" if name == primary else f"/{name}", ghost=name != primary)
-                       for name in loop.models}  # fmt: skip
-        server.initial_camera.position = (0.10, -0.085, 0.145)
-        server.initial_camera.look_at = (0.01, 0.022, 0.075)
+        self.scenes: dict[str, HandScene] = {}
+        self._sync_scenes(list(loop.models))
+        # The first view frames the object and the fingertips (a pixel is about 0.1 mm there).
+        server.initial_camera.position = tuple(GRASP_CENTRE + VIEWS[FIRST_VIEW])
+        server.initial_camera.look_at = tuple(GRASP_CENTRE)
         server.initial_camera.up = (0.0, 0.0, 1.0)
+        server.initial_camera.fov = np.radians(FOV_DEG)
         server.on_client_connect(self._connect)
         server.on_client_disconnect(self._disconnect)
         loop.add_publisher(self._publish)
@@ -118,7 +121,20 @@ class App:
         loop.call_soon_threadsafe(lambda: loop.call_later(delay, close))
 
     # -- publishing (the simulation thread) -----------------------------------------------------------
+    def _sync_scenes(self, models: list[str]) -> None:
+        """A scene per model: the primary as the hand, a second one as a ghost under its name."""
+        for name in [n for n in self.scenes if n not in models]:
+            self.scenes.pop(name).remove()
+        for k, name in enumerate(models):
+            if name not in self.scenes or self.scenes[name].prefix != ("" if k == 0 else f"/{name}"):
+                if name in self.scenes:
+                    self.scenes.pop(name).remove()
+                self.scenes[name] = HandScene(self.server, self.kinematics, self.loop.models[name].grasp_frame,
+                                              prefix="" if k == 0 else f"/{name}", ghost=k > 0)  # fmt: skip
+
     def _publish(self, view: LoopView) -> None:
+        if list(view.snapshots) != list(self.scenes):
+            self._sync_scenes(list(view.snapshots))
         now = time.perf_counter()
         readout_due = now - self._last_readout >= 1.0 / READOUT_HZ
         with self._panels_lock:
@@ -134,9 +150,22 @@ class App:
         with self.server.atomic():
             for name, scene in self.scenes.items():
                 scene.update(view.snapshots[name], self.display["forces"], traces if name == view.primary else None)
+                if readout_due:  # the trails change slowly: five times a second is plenty (bandwidth)
+                    scene.update_trails(self._trail_window(view, name) if self.display["trails"] else None)
         self.server.flush()
         for panel in panels:
             panel.update(shared)
+
+    TRAIL_S = 2.0  # seconds of contact trail
+    TRAIL_EVERY = 4  # samples (of 10 ms) per trail point
+
+    def _trail_window(self, view: LoopView, model: str) -> dict:
+        recording = self.loop.recording
+        end = recording.search("t", view.shown_t + 1e-9) + 1
+        p = "" if model == view.primary else f"{model}:"
+        names = ("q", "x", "R", "contact_point", "in_contact")
+        data = recording.data(max(0, end - round(self.TRAIL_S / SAMPLE_DT)), end, names=[p + k for k in names])
+        return {k: data[p + k][:: -self.TRAIL_EVERY][::-1] for k in names}  # thinned from the newest sample
 
     # -- exports ---------------------------------------------------------------------------------------
     def start_export(self, client: viser.ClientHandle, kind: str, filename: str) -> str | None:
@@ -194,8 +223,10 @@ def build_app(models: dict[str, Backend] | Backend, scenario: Scenario | None, h
     if explicit_port and port and server.get_port() != port:
         server.stop()
         raise PortInUse(f"port {port} on {host} is already in use; try another, e.g. --port {port + 1}")
+    from app.cli import make_backend
+
     loop = SimLoop(models, scenario, publish_hz=publish_hz, running=not start_on_first_viewer,
-                   history_cap=history_cap)  # fmt: skip
+                   history_cap=history_cap, make_models=make_backend)  # fmt: skip
     if start_on_first_viewer:
         loop.status = Status("ok", "waiting for the first viewer")
         loop.view = loop._make_view()

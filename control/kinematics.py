@@ -144,6 +144,24 @@ def tips_of_frames(rot, pos, parent, axis, tip_joint, tip_pos):
     return x0, jl, ja
 
 
+@njit(cache=True)
+def tip_poses(qs, parent, placement_rot, placement_pos, axis, tip_joint, tip_pos):
+    """For each q of qs (n, 13): the fingertips' rotations (n, 3, 3, 3) (their link's frame) and
+    centres (n, 3, 3)."""
+    n = qs.shape[0]
+    rots = np.empty((n, 3, 3, 3))
+    centres = np.empty((n, 3, 3))
+    for i in range(n):
+        rot, pos = joint_frames(qs[i].copy(), parent, placement_rot, placement_pos, axis)
+        for j in range(3):
+            t = tip_joint[j]
+            rots[i, j] = rot[t]
+            for r in range(3):
+                centres[i, j, r] = pos[t, r] + rot[t, r, 0] * tip_pos[j, 0] + rot[t, r, 1] * tip_pos[j, 1] + (
+                    rot[t, r, 2] * tip_pos[j, 2])  # fmt: skip
+    return rots, centres
+
+
 def hand_only_mjcf(path: Path) -> ET.Element:
     """The MJCF with only the hand: no keyframe (it also sets the object), no contact pairs."""
     root = ET.parse(path).getroot()

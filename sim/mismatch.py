@@ -19,8 +19,9 @@ def mismatch_position(x: np.ndarray, x_m: np.ndarray) -> np.ndarray | float:
 
 
 def mismatch_angle_deg(R, R0, r_virtual, r_virtual0) -> np.ndarray | float:
-    """The true-vs-virtual angle [deg] of one sample ((3, 3) arrays) or many ((n, 3, 3)),
-    relative to the grasp-time offset between the two frames (R0, r_virtual0 at t = 0)."""
-    true_turn = np.asarray(R) @ np.asarray(R0).T
-    virtual_turn = np.asarray(r_virtual) @ np.asarray(r_virtual0).T
+    """The true-vs-virtual angle [deg] of one sample ((3, 3) arrays) or many ((n, 3, 3), the
+    references one (3, 3) or one per sample), relative to the grasp-time offset between the two
+    frames (R0, r_virtual0 at t = 0)."""
+    true_turn = np.asarray(R) @ np.swapaxes(R0, -1, -2)
+    virtual_turn = np.asarray(r_virtual) @ np.swapaxes(r_virtual0, -1, -2)
     return rotation_angle_deg(true_turn @ np.swapaxes(virtual_turn, -1, -2))

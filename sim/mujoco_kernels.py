@@ -52,6 +52,7 @@ from sim.mujoco_native import (
     CON_DIST,
     CON_EFC_ADDRESS,
     CON_GEOM,
+    CON_POS,
     CON_SIZE,
     OFF_CONTACT,
     OFF_EFC_DIAGA,
@@ -185,8 +186,9 @@ def mj_sample(row, d_ptr, offs, qpos, qvel, obj_qpos, obj_dof, finger_of_geom, s
               placement_pos, axis, tip_joint, tip_pos, mass_q, lever, inertia_q, radii, half, mass, inertia, gravity,
               target, out_torques, out_forces, out_frame, out_scalars, push):  # fmt: skip
     """One flat sample row (sim.backend.ROW) of the state after the last step: q, q_dot, the
-    object's pose and velocity, the tips and faces at that state; f_j and the slip from the
-    contact solve of the last step; the controller's last outputs; the energy."""
+    object's pose and velocity, the tips and faces at that state; f_j, the slip and MuJoCo's
+    contact points from the contact solve of the last step; the controller's last outputs; the
+    energy."""
     t = _doubles(d_ptr + offs[OFF_TIME], 1)[0]
     q = qpos[:NQ].copy()
     qd = qvel[:NQ].copy()
@@ -213,6 +215,14 @@ def mj_sample(row, d_ptr, offs, qpos, qvel, obj_qpos, obj_dof, finger_of_geom, s
             continue
         f[j] = _doubles(force + 8 * efc, 1)[0]
         active[j] = 1.0
+        # MuJoCo's own contact point, along the face (it sits halfway into the penetration: moved
+        # onto the face plane, where p_j of (8) is, so that the force is drawn from the face).
+        pos = _doubles(c + offs[CON_POS], 3)
+        depth = 0.0
+        for i in range(3):
+            depth += (points[j, i] - pos[i]) * normals[j, i]
+        for i in range(3):
+            points[j, i] = pos[i] + depth * normals[j, i]
         tangential = _doubles(vel + 8 * efc, 3)
         slip[j] += np.sqrt(tangential[1] ** 2 + tangential[2] ** 2) * dt
     slip_t[0] = t

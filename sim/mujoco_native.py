@@ -75,7 +75,7 @@ class Native:
 
 # Indexes into Native.offsets.
 (OFF_NCON, OFF_CONTACT, OFF_EFC_FORCE, OFF_EFC_VEL, OFF_EFC_DIAGA, OFF_WARNING, CON_SIZE, CON_DIST, CON_GEOM,
- CON_EFC_ADDRESS, WARN_SIZE, WARN_NUMBER, OFF_TIME, OFF_COUNT) = range(14)  # fmt: skip
+ CON_EFC_ADDRESS, WARN_SIZE, WARN_NUMBER, OFF_TIME, CON_POS, OFF_COUNT) = range(15)  # fmt: skip
 
 
 def native_view(model: mujoco.MjModel, data: mujoco.MjData) -> Native:
@@ -116,4 +116,7 @@ def native_view(model: mujoco.MjModel, data: mujoco.MjData) -> Native:
     offsets[WARN_SIZE] = ctypes.sizeof(warning)
     offsets[WARN_NUMBER] = warning.number.offset
     offsets[OFF_TIME] = data_t.time.offset
+    offsets[CON_POS] = contact_t.pos.offset
+    if con.pos.ctypes.data - raw.contact != contact_t.pos.offset:
+        raise NativeLayoutError("mjContact.pos: the introspected layout and the bindings disagree")
     return Native(offsets)

@@ -149,3 +149,35 @@ def test_the_html_replay_plays_offline(browser, tmp_path):
     assert early.std() > 0.02 and late.std() > 0.02, "the replay's canvas is blank"
     changed = np.abs(late - early).max(axis=2) > 0.05
     assert changed.mean() > 0.0005, "the replay shows the same picture at 0.5 s and 5.5 s"
+
+
+def test_the_side_by_side_view(browser, tmp_path):
+    """MuJoCo and the paper's model in one scene at the rotation step: the page draws both (the
+    ghost's nodes arrive), and the view differs from MuJoCo alone. BLINDGRASP_BOTH_SCREENSHOT=path
+    keeps the screenshot (docs/both_view.png is made this way)."""
+    from app.cli import make_backend
+    from app.server import build_app
+    from sim.scenario import load_scenario
+
+    application = build_app(make_backend("both"), load_scenario("paper-steps"), port=0)
+    application.loop.start()
+    try:
+        page = open_app(browser, application)
+        application.loop.submit(cmd.RunTimeline())
+        application.loop.submit(cmd.SetSpeed(2.0))
+        assert wait_until(lambda: application.loop.view.t > 4.1, timeout=60)
+        application.loop.submit(cmd.Pause())
+        time.sleep(2.0)
+        both = canvas_pixels(page, tmp_path / "both.png")
+        assert both.std() > 0.02, "the canvas is blank"
+        for name in ("/paper/object", "/paper/hand/links", "/paper/object_frame"):
+            node = application.server.scene._handle_from_node_name.get(name)
+            assert node is not None and node.visible, name
+        page.screenshot(path=os.environ.get("BLINDGRASP_BOTH_SCREENSHOT") or str(tmp_path / "page.png"))
+        application.loop.submit(cmd.SetModels("mujoco"))
+        assert wait_until(lambda: list(application.loop.view.snapshots) == ["mujoco"])
+        time.sleep(2.0)
+        alone = canvas_pixels(page, tmp_path / "alone.png")
+        assert (np.abs(alone - both).max(axis=2) > 0.05).mean() > 0.001, "the ghost made no difference on screen"
+    finally:
+        application.stop()

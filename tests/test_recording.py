@@ -82,3 +82,17 @@ def test_reads_while_another_thread_writes():
     finally:
         stop.set()
         thread.join()
+
+
+def test_the_mismatch_angle_of_stacks():
+    """One sample, a stack against one reference, and a stack against a stack of references."""
+    from control.rotations import rotation_about
+    from sim.mismatch import mismatch_angle_deg
+
+    turns = np.array([rotation_about((0, 0, 1), d) for d in (0.0, 10.0, 20.0)])
+    refs = np.array([rotation_about((1, 0, 0), d) for d in (5.0, 5.0, 5.0)])
+    eye = np.eye(3)
+    assert mismatch_angle_deg(turns[1], eye, eye, eye) == pytest.approx(10.0)
+    np.testing.assert_allclose(mismatch_angle_deg(turns, eye, np.tile(eye, (3, 1, 1)), eye), [0.0, 10.0, 20.0])
+    np.testing.assert_allclose(mismatch_angle_deg(turns, turns, refs, refs), 0.0, atol=1e-6)
+    np.testing.assert_allclose(mismatch_angle_deg(refs @ turns, refs, eye, eye), [0.0, 10.0, 20.0], atol=1e-9)

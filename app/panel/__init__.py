@@ -69,7 +69,19 @@ class Panel:
     """The GUI and the target gizmo of one viewer."""
 
     def __init__(self, app: App, client: viser.ClientHandle) -> None:
-        from app.panel import downloads, gains, history, plots, presenter, readouts, scenario, simulation, target, terms
+        from app.panel import (
+            camera,
+            downloads,
+            gains,
+            history,
+            plots,
+            presenter,
+            readouts,
+            scenario,
+            simulation,
+            target,
+            terms,
+        )  # fmt: skip
 
         self.app, self.client, self.gui = app, client, client.gui
         self.view = app.loop.view
@@ -86,6 +98,7 @@ class Panel:
             terms.TermsFolder(self),
             scenario.ScenarioFolder(self),
             readouts.MismatchFolder(self),
+            camera.CameraFolder(self),
             plots.PlotsFolder(self),
             downloads.ExportFolder(self),
         ]

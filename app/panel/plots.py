@@ -13,6 +13,7 @@ import viser.uplot as uplot
 from app.loop import PLOT_WINDOW_S, SAMPLE_DT, LoopView
 from app.panel import Folder, Shared
 from control.kinematics import FINGERS
+from sim.mismatch import mismatch_angle_deg
 
 PLOT_HZ = 2.0
 PLOT_POINTS = 150  # per series
@@ -31,12 +32,22 @@ PLOTS = {  # name -> (title, series labels, colours, dashed series)
              RGB + RGB, (3, 4, 5)),
     "fig8": ("Fig. 8: grasp forces [N]", [f"f_{f}" for f in FINGERS] + ["f_d"], RGB + ("#000",), (3,)),
     "energy": ("Total energy [mJ] (never rises while the target is held)", ["E"], ("#a0a",), ()),
+    "models": ("MuJoCo vs the paper's model", ["|dx_M| [mm]", "|dx| [mm]", "attitude [deg]"]
+               + [f"f_{f} mujoco [N]" for f in FINGERS] + [f"f_{f} paper [N]" for f in FINGERS],
+               ("#a0a", "#08c", "#f80") + RGB + RGB, (6, 7, 8)),
 }  # fmt: skip
+GHOST_COLUMNS = ("x_m", "x", "R", "f")
 MARKERS = (("shown", "#000"), ("branch", "#f80"))
 
 
 def _series(w: dict, view: LoopView, name: str) -> list[np.ndarray]:
     x_m0 = view.grasp_frame[0]
+    if name == "models":
+        if "paper:x_m" not in w:
+            return [np.full(len(w["t"]), np.nan)] * 9
+        turn = mismatch_angle_deg(w["R"], w["paper:R"], np.eye(3), np.eye(3))
+        return [np.linalg.norm(w["x_m"] - w["paper:x_m"], axis=1) * 1e3, np.linalg.norm(w["x"] - w["paper:x"],
+                axis=1) * 1e3, turn, *w["f"].T, *w["paper:f"].T]  # fmt: skip
     if name == "fig4":
         return [*((w["x_m"] - x_m0) * 1e3).T, *((w["x_d"] - x_m0) * 1e3).T]
     if name == "fig5":
@@ -74,8 +85,10 @@ def _with_markers(t: np.ndarray, series: list[np.ndarray], marks: dict[str, list
 def plot_data(view: LoopView, recording) -> dict[str, tuple]:
     """Each plot's uPlot data for the 10 s before the instant shown (one computation for all viewers)."""
     end = recording.search("t", view.shown_t + 1e-9) + 1 if len(recording) else 0
-    w = recording.data(max(0, end - round(PLOT_WINDOW_S / SAMPLE_DT)), end,
-                       names=("t", "x_m", "x_d", "r_virtual", "r_d", "qd", "v", "omega", "f", "energy"))  # fmt: skip
+    names = ["t", "x_m", "x_d", "r_virtual", "r_d", "qd", "v", "omega", "f", "energy"]
+    if len(view.snapshots) > 1:
+        names += ["R", *(f"{view.ghost}:{k}" for k in GHOST_COLUMNS)]
+    w = recording.data(max(0, end - round(PLOT_WINDOW_S / SAMPLE_DT)), end, names=names)
     n = len(w["t"])
     if n < 2:
         return {}
@@ -84,6 +97,8 @@ def plot_data(view: LoopView, recording) -> dict[str, tuple]:
     marks = {"shown": [view.shown_t] if view.mode != "live" else [], "branch": list(view.branches)}
     out = {}
     for name in PLOTS:
+        if name == "models" and len(view.snapshots) < 2:
+            continue
         t, series = _with_markers(w["t"].astype(np.float64), _series(w, view, name), marks)
         out[name] = (t.astype(np.float32), *(np.asarray(s, dtype=np.float32) for s in series))
     return out
@@ -107,9 +122,13 @@ class PlotsFolder(Folder):
                     series.append(uplot.Series(label=label, stroke=color, width=1.0, spanGaps=False))
                 data = tuple(np.zeros(2, dtype=np.float32) for _ in series)
                 self.plots[name] = gui.add_uplot(data, tuple(series), title=title, aspect=1.6,
-                                                 scales={"x": uplot.Scale(time=False, auto=True)})  # fmt: skip
+                                                 scales={"x": uplot.Scale(time=False, auto=True)},
+                                                 visible=name != "models" or len(panel.view.snapshots) > 1)  # fmt: skip
 
     def update(self, view: LoopView, shared: Shared) -> None:
+        both = len(view.snapshots) > 1
+        if self.plots["models"].visible != both:
+            self.plots["models"].visible = both
         if shared.plots and self.live.value:
             for name, data in shared.plots.items():
                 self.plots[name].data = data

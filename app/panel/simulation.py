@@ -22,6 +22,10 @@ class SimulationFolder(Folder):
                                                        initial_value=1.0, hint="0.05x to 4x"))  # fmt: skip
             self.fastest = self.steerable(gui.add_checkbox("As fast as it can", False,
                                                            hint=f"up to {cmd.MAX_SPEED:g}x real time"))  # fmt: skip
+            choice = "both" if len(panel.view.snapshots) > 1 else panel.view.primary
+            self.model = self.steerable(gui.add_dropdown("Model", cmd.MODEL_CHOICES, initial_value=choice,
+                                                         hint="MuJoCo, the paper's own dynamics (1)-(15), or both "
+                                                         "side by side (the paper's as a ghost)"))  # fmt: skip
             self.rtf = gui.add_text("Achieved real-time factor", "-", disabled=True)
             self.sim_time = gui.add_text("Simulated time [s]", "0.000", disabled=True)
         self._running = None
@@ -32,6 +36,15 @@ class SimulationFolder(Folder):
 
         self.on_click(self.step, cmd.Step)
         self.on_click(self.reset, cmd.Reset)
+
+        @self.model.on_update
+        async def _(event) -> None:
+            try:
+                command = cmd.SetModels(str(self.model.value))
+            except ConfigError:
+                command = None
+            if command is None or not panel.submit(event, command):
+                self.model.value = _choice(panel.view)
 
         @self.speed.on_update
         async def _(event) -> None:
@@ -56,6 +69,8 @@ class SimulationFolder(Folder):
     def update(self, view: LoopView, shared: Shared) -> None:
         if not shared.readout_due:
             return
+        if self.model.value != _choice(view):
+            self.model.value = _choice(view)
         running = view.running or view.mode == "replay"
         if running != self._running:
             self._running = running
@@ -67,3 +82,7 @@ class SimulationFolder(Folder):
         shown = f"{view.shown_t:.3f}"
         if self.sim_time.value != shown:
             self.sim_time.value = shown
+
+
+def _choice(view: LoopView) -> str:
+    return "both" if len(view.snapshots) > 1 else view.primary

@@ -30,6 +30,9 @@ class TermsFolder(Folder):
                 )
             )
             self.traces = self.steerable(gui.add_checkbox("Show traces of x and x_M", display["traces"]))
+            self.trails = self.steerable(gui.add_checkbox("Show contact trails", display["trails"],
+                                                          hint="where each finger touched over the last 2 s: on "
+                                                          "the object, and on the fingertip"))  # fmt: skip
         for name, box in self.terms.items():
             box.on_update(self._term(name))
 
@@ -38,7 +41,7 @@ class TermsFolder(Folder):
             if not panel.submit(event, cmd.SetGravity(bool(self.gravity.value))):
                 self.gravity.value = panel.view.settings.gravity
 
-        for key, box in (("forces", self.forces), ("traces", self.traces)):
+        for key, box in (("forces", self.forces), ("traces", self.traces), ("trails", self.trails)):
             box.on_update(self._display(key, box))
 
     def _term(self, name: str):
@@ -66,6 +69,6 @@ class TermsFolder(Folder):
                 box.value = getattr(view.settings.terms, name)
         if self.gravity.value != view.settings.gravity:
             self.gravity.value = view.settings.gravity
-        for key, box in (("forces", self.forces), ("traces", self.traces)):
+        for key, box in (("forces", self.forces), ("traces", self.traces), ("trails", self.trails)):
             if box.value != self.panel.app.display[key]:
                 box.value = self.panel.app.display[key]
