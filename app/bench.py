@@ -157,11 +157,8 @@ def bench_budget(calls: int = 2000, rounds: int = 7) -> dict:
     steps at 1 kHz). Medians over interleaved rounds [us]."""
     backend, state = held_grasp()
     d = backend.data
-    args = backend._advance_args()
     ctl = backend._controller_args()
-    sample_args = backend._sample_args()
-    row = np.empty_like(backend.sample_row())
-    c = backend._chain
+    sample_args = backend.sample_args(np.empty_like(backend.sample_row()))
     batch = 40  # steps before the state is restored (the held torque keeps the grasp for that long)
 
     def mj_steps():
@@ -183,12 +180,8 @@ def bench_budget(calls: int = 2000, rounds: int = 7) -> dict:
     def sample():
         for _ in range(calls // 10):
             for _ in range(10):
-                mj_sample(row, d._address, backend._native, d.qpos, d.qvel, sample_args[0], sample_args[1],
-                          backend._finger_of_geom, sample_args[2], sample_args[3], c.parent, c.placement_rot,
-                          c.placement_pos, c.axis, c.tip_joint, c.tip_pos, *sample_args[4:7], backend.radii,
-                          *sample_args[7:11], ctl[8], *backend._out, sample_args[11])  # fmt: skip
+                mj_sample(*sample_args)
 
-    del args
     times = {"mj_step": [], "restore": [], "contact_law": [], "controller": [], "sample": []}
     funs = {"mj_step": mj_steps, "restore": restores, "contact_law": contact, "controller": controller,
             "sample": sample}  # fmt: skip

@@ -2,8 +2,8 @@
 
 Commands: serve (the web app, the default), run, compare, bench, soak. Every number has a stated
 range (in --help); a value outside it is refused with exit status 2 before anything runs.
-Exit status: 0 done, 2 bad input, 3 a run diverged, 130 interrupted (Ctrl+C; what was computed
-is written).
+Exit status: 0 done, 2 bad input, 3 a run diverged or a fingertip went through the object,
+130 interrupted (Ctrl+C; what was computed is written).
 """
 
 from __future__ import annotations
@@ -128,6 +128,10 @@ def _run(args: argparse.Namespace) -> int:
           f"max slip {s['max_slip_m'] * 1e3:.3f} mm")  # fmt: skip
     if s["detached"]:
         print("  warning: a finger detached (f_j <= 0 after the first 50 ms)", file=sys.stderr)
+    if s["max_push_N"] > 0 or s["recovered"] is not None:
+        verdict = {True: "recovered", False: "did not recover", None: "-"}[s["recovered"]]
+        print(f"  largest push {s['max_push_N']:.3f} N; after the last disturbance the grasp {verdict} "
+              f"(|x_M - x_d| <= 1 mm, every finger in contact)")  # fmt: skip
     if result.dropped:
         print(f"  the run stopped: {result.dropped} (a physical event, not an error)", file=sys.stderr)
     if result.interrupted:
@@ -136,6 +140,10 @@ def _run(args: argparse.Namespace) -> int:
         return EXIT_INTERRUPTED
     if result.error:
         print(f"blindgrasp: run diverged: {result.error} (data up to that point written)", file=sys.stderr)
+        return EXIT_DIVERGED
+    if result.tip_through:  # not a numerical failure, but the model cannot go on from there
+        print(f"blindgrasp: the run stopped: {result.tip_through}: past the soft fingertip's contact law (9), "
+              "the model cannot go on (data up to that point written)", file=sys.stderr)  # fmt: skip
         return EXIT_DIVERGED
     return EXIT_OK
 

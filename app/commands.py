@@ -15,6 +15,8 @@ from typing import ClassVar
 from control import Gains, Targets
 from control.errors import ConfigError
 from control.gains import GAIN_SIZES
+from sim.backend import GRAVITY
+from sim.push import MAX_FORCE_N, MAX_TORQUE_NM, TAP_S
 
 SAMPLE_DT = 0.01  # s of simulated time between recorded samples (plots, export, history)
 MIN_SPEED, MAX_SPEED = 0.01, 64.0  # x real time; "as fast as it can" is MAX_SPEED, not a special case
@@ -114,9 +116,70 @@ class SetTerm(_OneField):
     on: bool
 
 
+# Where gravity points, in the hand's frame: "-z" is the paper's pose (palm up, fingers up);
+# another axis is the hand's mount turned (the controller is told nothing either way).
+GRAVITY_AXES = {"-z": (0.0, 0.0, -1.0), "+z": (0.0, 0.0, 1.0), "-x": (-1.0, 0.0, 0.0), "+x": (1.0, 0.0, 0.0),
+                "-y": (0.0, -1.0, 0.0), "+y": (0.0, 1.0, 0.0)}  # fmt: skip
+
+
 @dataclass(frozen=True)
 class SetGravity:
-    on: bool  # gravity along -z, which the paper leaves out
+    """Gravity (9.81 m/s^2, which the paper leaves out) on or off, along one world axis."""
+
+    on: bool
+    axis: str = "-z"
+
+    def __post_init__(self) -> None:
+        _known(self.axis, GRAVITY_AXES, "gravity direction")
+
+    @property
+    def vector(self) -> tuple[float, float, float]:
+        return tuple(GRAVITY * c for c in GRAVITY_AXES[self.axis]) if self.on else (0.0, 0.0, 0.0)
+
+
+def gravity_axis(vector) -> str:
+    """The GRAVITY_AXES name of a gravity vector ("-z" when it is off or along no single axis)."""
+    for name, axis in GRAVITY_AXES.items():
+        if vector[0] * axis[0] + vector[1] * axis[1] + vector[2] * axis[2] > 0.99 * GRAVITY:
+            return name
+    return "-z"
+
+
+@dataclass(frozen=True)
+class Tap:
+    """A constant push on the object for `seconds`: force [N] and torque [N m], world frame, at its
+    centre of mass (the controller is not told)."""
+
+    force: tuple = (0.0, 0.0, 0.0)
+    torque: tuple = (0.0, 0.0, 0.0)
+    seconds: float = TAP_S
+
+    def __post_init__(self) -> None:
+        for name, value, bound in (("force", self.force, MAX_FORCE_N), ("torque", self.torque, MAX_TORQUE_NM)):
+            if len(value) != 3:
+                raise ConfigError(f"tap {name}: expected 3 numbers, got {value!r}")
+            for v in value:
+                _finite(v, f"tap {name}", -bound, bound)
+        _finite(self.seconds, "tap duration", 1e-3, 10.0)
+
+
+@dataclass(frozen=True)
+class PushDrag:
+    """The push gizmo's pose: the object is pulled toward it by the push spring (sim/push.py)."""
+
+    position: tuple
+    wxyz: tuple
+
+    def __post_init__(self) -> None:
+        if len(self.position) != 3 or len(self.wxyz) != 4:
+            raise ConfigError("push gizmo: expected a position (3) and a quaternion (4)")
+        for v in (*self.position, *self.wxyz):
+            _finite(v, "push gizmo pose", -10.0, 10.0)
+
+
+@dataclass(frozen=True)
+class PushRelease:
+    """Let go of the push gizmo: the spring stops pulling."""
 
 
 @dataclass(frozen=True)
@@ -201,5 +264,6 @@ class Live:
 
 Command = (
     Play | Pause | Step | Reset | SetSpeed | SetGain | SetGains | SetTerm | SetGravity | SetTarget | SnapTarget
-    | HomeTarget | RunTimeline | LoadScenario | SetModels | Scrub | Back | Replay | ResumeFromHere | Live
+    | HomeTarget | RunTimeline | LoadScenario | SetModels | Scrub | Back | Replay | ResumeFromHere | Live | Tap
+    | PushDrag | PushRelease
 )  # fmt: skip

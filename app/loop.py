@@ -31,10 +31,11 @@ from control import Gains, Targets, Terms
 from control.errors import BlindgraspError
 from control.gains import GAIN_SIZES
 from control.law import N_PACKED_GAINS, pack_gains, pack_targets
-from sim.backend import Backend, DropMonitor, SimulationDiverged, Snapshot, Watchdog
+from control.rotations import quat_to_matrix
+from sim.backend import Backend, DropMonitor, SimulationDiverged, Snapshot, TipThrough, Watchdog
 from sim.recording import SNAPSHOT_COLUMNS, Recording, snapshot_from_row
 from sim.run import SETTLE_S
-from sim.scenario import Scenario, Timeline
+from sim.scenario import Pushes, Scenario, Timeline
 
 SAMPLE_DT = cmd.SAMPLE_DT
 GRID_DT = 1e-3  # s: the loop advances in whole milliseconds (4 MuJoCo steps, 5 paper-model steps)
@@ -59,7 +60,11 @@ class Settings:
     targets: Targets
     gains: Gains
     terms: Terms
-    gravity: bool
+    gravity: tuple  # the gravity vector [m/s^2], zero when off
+
+    @property
+    def gravity_on(self) -> bool:
+        return any(g != 0.0 for g in self.gravity)
 
 
 @dataclass(frozen=True)
@@ -114,7 +119,7 @@ def history_columns(models: dict[str, Backend]) -> dict:
         columns.update({p + k: (shape, np.float32) for k, shape in SNAPSHOT_COLUMNS.items() if k != "t"})
         columns[p + "state"] = ((backend.state_size,), np.float64)
     columns.update({"targets": ((12,), np.float64), "gains": ((N_PACKED_GAINS,), np.float64),
-                    "terms": ((3,), np.float64), "gravity": ((), np.float64),
+                    "terms": ((3,), np.float64), "gravity": ((3,), np.float64),
                     "timeline_start": ((), np.float64)})  # fmt: skip
     return columns
 
@@ -125,7 +130,7 @@ def _unpack_settings(row: dict) -> Settings:
                   C_t=g[21:26])  # fmt: skip
     tg = row["targets"]
     return Settings(Targets(tg[:3], tg[3:].reshape(3, 3)), gains, Terms(*(bool(v) for v in row["terms"])),
-                    bool(row["gravity"]))  # fmt: skip
+                    tuple(float(g) for g in row["gravity"]))  # fmt: skip
 
 
 class SimLoop:
@@ -145,7 +150,7 @@ class SimLoop:
         self.publish_hz = publish_hz
         self.recording = Recording(history_columns(self.models), cap=history_cap)
         self._commands: queue.SimpleQueue = queue.SimpleQueue()
-        self._target_slot: cmd.SetTarget | None = None
+        self._slots: dict[type, object] = {}  # the newest of a flood (a gizmo drag): SetTarget, PushDrag
         self._slot_lock = threading.Lock()
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
@@ -162,6 +167,8 @@ class SimLoop:
         self._units = 0  # GRID_DT units since the last reset: the present is _units * GRID_DT
         self._timelines: dict[str, Timeline] | None = None
         self._timeline_start: float | None = None
+        self._taps: dict[str, Pushes] = {name: Pushes() for name in self.models}  # the app's taps, per model
+        self.pushing = False  # a viewer drags the push gizmo
         self._shown: int | None = None  # recording row drawn while rewound
         self._replay: tuple[float, float, float] | None = None  # (t from, wall start, speed)
         self._was_running = False
@@ -188,9 +195,9 @@ class SimLoop:
     # -- any thread --------------------------------------------------------------------------
     def submit(self, command) -> None:
         """Queue a command for the simulation thread (app/commands.py)."""
-        if isinstance(command, cmd.SetTarget) and command.source == "gizmo":
+        if isinstance(command, cmd.PushDrag) or isinstance(command, cmd.SetTarget) and command.source == "gizmo":
             with self._slot_lock:  # a drag floods updates: only the newest matters
-                self._target_slot = command
+                self._slots[type(command)] = command
             return
         self._commands.put(command)
 
@@ -256,14 +263,15 @@ class SimLoop:
         changed = False
         try:
             for name, backend in self.models.items():
-                timeline = self._timelines[name] if self._timelines else None
+                timeline, taps = self._timelines[name] if self._timelines else None, self._taps[name]
                 steps = round(units * GRID_DT / backend.dt)
                 while steps > 0:
-                    n = min(steps, (timeline.steps_to_next_event(backend.steps) if timeline else None) or steps)
+                    due = (timeline.steps_to_next_event(backend.steps, taps) if timeline
+                           else taps.steps_to_next_change(backend.steps))  # fmt: skip
+                    n = min(steps, due or steps)
                     backend.step(n)
                     steps -= n
-                    if timeline is not None:  # set-points land on the step they are due at
-                        changed |= timeline.apply(backend) is not None
+                    changed |= self._apply_due(name)  # set-points and pushes land on the step they are due at
             self._units += units
             live = {name: b.checked_snapshot() for name, b in self.models.items()}
         except SimulationDiverged as exc:
@@ -277,7 +285,7 @@ class SimLoop:
         if changed:
             self._targets_changed("timeline")
         if self._timelines is not None and self._timelines[self.primary].finished(self.backend.steps):
-            self._timelines, self._timeline_start = None, None
+            self._stop_timeline()
             self.status = Status("ok", f"scenario '{self.scenario.name}' finished; holding its last target")
         if self._units % UNITS_PER_SAMPLE == 0:
             self._record()
@@ -287,7 +295,7 @@ class SimLoop:
         extra = {"t": self.t, "timeline_start": np.nan if self._timeline_start is None else self._timeline_start,
                  "targets": pack_targets(self.settings.targets), "gains": pack_gains(self.settings.gains),
                  "terms": np.array([self.settings.terms.u_s, self.settings.terms.u_x, self.settings.terms.u_r]),
-                 "gravity": float(self.settings.gravity)}  # fmt: skip
+                 "gravity": np.asarray(self.settings.gravity)}  # fmt: skip
         values = {}
         for name, snap in self._live.items():
             p = _prefix(name, self.primary)
@@ -301,7 +309,11 @@ class SimLoop:
     def _diverge(self, exc: Exception) -> None:
         self.running = False
         self._diverged = True
-        self.status = Status("error", f"diverged: {exc}. Paused on the last good state; Reset recovers.")
+        if isinstance(exc, TipThrough):  # a physical event at the contact law's limit, not a failure
+            self.status = Status("warning", f"{exc}: past what the soft-fingertip model describes. Paused; "
+                                            "Reset starts again.")  # fmt: skip
+        else:
+            self.status = Status("error", f"diverged: {exc}. Paused on the last good state; Reset recovers.")
 
     def _mark_rtf(self) -> None:
         now = time.perf_counter()
@@ -368,7 +380,7 @@ class SimLoop:
     @property
     def settings(self) -> Settings:
         b = self.backend
-        return Settings(b.targets, b.gains, b.terms, b.gravity_on)
+        return Settings(b.targets, b.gains, b.terms, tuple(float(g) for g in b.gravity_vector))
 
     def _each(self, method: str, *args) -> None:
         for backend in self.models.values():
@@ -383,10 +395,21 @@ class SimLoop:
         self.applied_targets.append((time.monotonic(), targets.x_d))
         self._targets_changed(source)
 
+    def _stop_timeline(self) -> None:
+        """The timeline ends (finished, or a person took over): its disturbances end with it."""
+        self._timelines, self._timeline_start = None, None
+        for name in self.models:
+            self._apply_due(name)
+
     def _after_reset(self) -> None:
         self._units = 0
         self._timelines = None
         self._timeline_start = None
+        self._taps = {name: Pushes() for name in self.models}
+        self.pushing = False
+        for backend in self.models.values():
+            backend.set_push_wrench(np.zeros(6))
+            backend.set_push_spring(None)
         self.recording.clear()
         self._references = {}
         self.branches = []
@@ -401,9 +424,9 @@ class SimLoop:
         """Apply queued commands; True when the real-time anchor must restart."""
         restart = False
         with self._slot_lock:
-            pending, self._target_slot = self._target_slot, None
-        if pending is not None:
-            restart |= self._apply_command(pending)
+            pending, self._slots = list(self._slots.values()), {}
+        for command in pending:
+            restart |= self._apply_command(command)
         while True:
             try:
                 command = self._commands.get_nowait()
@@ -474,7 +497,7 @@ class SimLoop:
         cmd.SetGain: ("gains", lambda c, s: s.gains.replace(**{c.name: c.value})),
         cmd.SetGains: ("gains", lambda c, s: c.gains),
         cmd.SetTerm: ("terms", lambda c, s: dataclasses.replace(s.terms, **{c.name: c.on})),
-        cmd.SetGravity: ("gravity", lambda c, s: bool(c.on)),
+        cmd.SetGravity: ("gravity", lambda c, s: c.vector),
     }
 
     @_apply.register(cmd.SetGain)
@@ -489,8 +512,7 @@ class SimLoop:
     @_apply.register
     def _(self, command: cmd.SetTarget) -> bool:
         if command.by_hand and self._timelines is not None and self.mode == "live":
-            self._timelines = None
-            self._timeline_start = None
+            self._stop_timeline()
             self.status = Status("ok", "timeline stopped: target set by hand")
         self._change("targets", lambda s: command.targets, source=command.source)
         return False
@@ -588,7 +610,11 @@ class SimLoop:
         t = float(row["t"])
         self._units = round(t / GRID_DT)
         start = float(row["timeline_start"])
-        self._timelines, self._timeline_start = None, None
+        for name, backend in self.models.items():  # the taps of the discarded future go with it
+            self._taps[name].forget_after(backend.steps)
+            backend.set_push_spring(None)
+        self.pushing = False
+        self._stop_timeline()
         if math.isfinite(start) and not self._edits.get("by_hand_target"):
             self._start_timeline(start, resume=True)
         self.recording.truncate(index + 1)
@@ -601,7 +627,50 @@ class SimLoop:
         self.status = Status("ok", f"branch from t = {t:.2f} s (the later history is discarded)")
         return True
 
+    @_apply.register
+    def _(self, command: cmd.Tap) -> bool:
+        self._live_only("a tap")
+        wrench = np.concatenate([command.force, command.torque])
+        for name, backend in self.models.items():
+            start = backend.steps
+            self._taps[name].add(start, start + max(1, round(command.seconds / backend.dt)), wrench)
+            self._apply_due(name)
+        size = (f"{np.linalg.norm(command.force):.2g} N" if np.any(command.force)
+                else f"{np.linalg.norm(command.torque):.2g} N m")  # fmt: skip
+        self.status = Status("ok", f"t = {self.t:.3f} s: a tap of {size} for {command.seconds * 1e3:.0f} ms "
+                                   "(the controller is not told)")  # fmt: skip
+        return False
+
+    @_apply.register
+    def _(self, command: cmd.PushDrag) -> bool:
+        self._live_only("the push")
+        rotation = quat_to_matrix(np.asarray(command.wxyz, dtype=float))
+        self._each("set_push_spring", np.asarray(command.position, dtype=float), rotation)
+        self.pushing = True
+        return False
+
+    @_apply.register
+    def _(self, command: cmd.PushRelease) -> bool:
+        self._each("set_push_spring", None)
+        self.pushing = False
+        return False
+
     # -- helpers of the commands -------------------------------------------------------------------------
+    def _live_only(self, what: str) -> None:
+        if self.mode != "live":
+            raise BlindgraspError(f"{what} acts on the live models: press Live first")
+        if self._diverged:
+            raise BlindgraspError(f"{what}: the state is bad, press Reset")
+
+    def _apply_due(self, name: str) -> bool:
+        """What is due for model `name` at its present step: the timeline's set-points and
+        disturbances, and the taps; True when the targets changed."""
+        backend, taps = self.models[name], self._taps[name]
+        if self._timelines:
+            return self._timelines[name].apply(backend, taps) is not None
+        backend.set_push_wrench(taps.wrench_at(backend.steps))
+        return False
+
     def _change(self, what: str, new, source: str = "gui") -> None:
         """Change one of the settings: in the live models now, and, while rewound, in what a
         branch from the instant shown will run with."""
@@ -626,7 +695,8 @@ class SimLoop:
         for name, backend in self.models.items():
             if resume:
                 self._timelines[name].skip_until(backend.steps)
-            elif self._timelines[name].apply(backend) is not None:
+                self._apply_due(name)  # only the disturbances in force
+            elif self._apply_due(name):
                 self._targets_changed("timeline")
 
     def _show(self, index: int) -> None:

@@ -1,8 +1,9 @@
 """The 3-D scene: hand, fingertips, object, the true and the virtual frame, contacts, the target.
 
 Scene node names other tools rely on: /object_frame (the true object frame x, R),
-/virtual_frame (x_M, R~), /target (the transform gizmo for x_d and R~_d); a second model drawn
-as a ghost has the same nodes under its prefix (/paper/object_frame, /paper/virtual_frame, ...).
+/virtual_frame (x_M, R~), /target (the transform gizmo for x_d and R~_d), /push (the gizmo that
+pushes the object), /push_arrow (the push on the object, its label the force in N); a second
+model drawn as a ghost has the same nodes under its prefix (/paper/object_frame, ...).
 The gizmo's orientation is the rotation Q of R~_d = Q . R~(0): at Q = I the target is the
 grasp-time frame, and turning the gizmo about a world axis turns R~_d about that axis.
 
@@ -25,6 +26,8 @@ FINGER_COLORS = np.array([[220, 80, 60], [60, 170, 80], [60, 110, 220]], dtype=n
 DETACHED_COLOR = (255, 0, 255)
 TERM_COLORS = np.array([[40, 190, 90], [40, 120, 255], [240, 60, 40]], dtype=np.uint8)  # F_s, F_x, F_r
 FORCE_SCALE = 0.02  # m of arrow per N
+PUSH_SCALE = 0.05  # m of push arrow per N: a 0.3 N tap draws 15 mm (the object is 35 mm)
+PUSH_COLOR = (250, 120, 0)
 OBJECT_SIZE = (0.035, 0.020, 0.035)
 GIZMO_SCALE = 0.018  # m: sized for the first view (the object is 35 mm)
 GRASP_CENTRE = np.array([0.006, 0.025, 0.086])  # m: between the fingertips at the paper's posture
@@ -105,6 +108,11 @@ class HandScene:
                               for j in range(3)]  # fmt: skip
         self.trails_tip = [scene.add_line_segments(f"{p}/hand/tip_{j}/trail", np.zeros((1, 2, 3)), (30, 30, 30),
                                                    thickness=0.0015, visible=False) for j in range(3)]  # fmt: skip
+        # The push on the object (sim/push.py): an arrow from its centre, the force in N beside it.
+        self.push_arrow = scene.add_arrows(f"{p}/push_arrow", np.zeros((1, 2, 3)), PUSH_COLOR, shaft_radius=0.0012,
+                                           head_radius=0.003, head_length=0.005, visible=False)  # fmt: skip
+        self.push_tip = scene.add_frame(f"{p}/push_arrow/tip", show_axes=False, visible=False)
+        self.push_label = scene.add_label(f"{p}/push_arrow/tip/label", "", font_screen_scale=0.9)
         self.target = None
         if target_frame:
             self.target = scene.add_frame(f"{p}/target", axes_length=0.01, axes_radius=0.0005, origin_radius=0.001,
@@ -123,6 +131,7 @@ class HandScene:
             self.term_forces,
             self.traces,
             *self.trails_object,
+            self.push_arrow,
         ]
         self._nodes += [self.target] if self.target else []
         self._nodes += [self.palm] if self.palm is not None else []  # (the labels go with their frames)
@@ -166,8 +175,25 @@ class HandScene:
         if traces is not None and len(traces) > 1:
             self.traces.points = traces
         self.traces.visible = traces is not None and len(traces) > 1
+        self._update_push(snap)
         if self.target is not None:
             self.target.position, self.target.wxyz = gizmo_pose(Targets(snap.x_d, snap.r_d), self.r_virtual0)
+
+    def _update_push(self, snap: Snapshot) -> None:
+        force, torque = snap.push[:3], snap.push[3:]
+        on = bool(np.any(snap.push != 0.0))
+        if on:
+            tip = snap.x + force * PUSH_SCALE
+            self.push_arrow.points = np.stack([snap.x, tip])[None]
+            self.push_tip.position = tip
+            text = f"{np.linalg.norm(force):.2f} N"
+            if np.any(torque != 0.0):
+                text += f", {np.linalg.norm(torque) * 1e3:.1f} mN m"
+            if self.push_label.text != text:
+                self.push_label.text = text
+        for node in (self.push_arrow, self.push_tip):
+            if node.visible != on:
+                node.visible = on
 
     def update_trails(self, window: dict[str, np.ndarray] | None) -> None:
         """The contact trails from the recorded window (q, x, R, contact_point, in_contact of this
@@ -202,6 +228,14 @@ def add_target_gizmo(client: viser.ClientHandle, r_virtual0: np.ndarray, targets
     client.scene.add_frame("/target/ghost", axes_length=0.04, axes_radius=0.0004, origin_radius=0.0012,
                            origin_color=(255, 200, 0), wxyz=matrix_to_quat(r_virtual0))  # fmt: skip
     return gizmo
+
+
+def add_push_gizmo(client: viser.ClientHandle, snap: Snapshot) -> viser.TransformControlsHandle:
+    """One viewer's /push gizmo, at the true object's pose (dragging it pulls the object)."""
+    return client.scene.add_transform_controls(
+        "/push", scale=GIZMO_SCALE, line_width=2.5, depth_test=False, position=snap.x, wxyz=matrix_to_quat(snap.R),
+        visible=False,
+    )  # fmt: skip
 
 
 def traces_of(recording, until_t: float | None = None) -> np.ndarray | None:

@@ -125,3 +125,25 @@ def check_rotation(r, name: str) -> np.ndarray:
     if np.abs(r.T @ r - np.eye(3)).max() > 1e-6 or np.linalg.det(r) < 0:
         raise ConfigError(f"{name}: not a proper rotation (R^T R != I or det < 0)")
     return r
+
+
+@njit(cache=True)
+def log3(r: np.ndarray) -> np.ndarray:
+    """log(R): the rotation vector (axis * angle [rad]) of a rotation matrix, compiled (accurate
+    near 0; near pi the axis comes from the symmetric part)."""
+    cos = min(max((r[0, 0] + r[1, 1] + r[2, 2] - 1.0) / 2.0, -1.0), 1.0)
+    angle = math.acos(cos)
+    w = np.array([r[2, 1] - r[1, 2], r[0, 2] - r[2, 0], r[1, 0] - r[0, 1]])
+    if angle < 1e-6:
+        return 0.5 * w
+    if math.pi - angle > 1e-4:
+        return w * (angle / (2.0 * math.sin(angle)))
+    k = int(np.argmax(np.array([r[0, 0], r[1, 1], r[2, 2]])))  # near a half turn
+    axis = np.empty(3)
+    axis[k] = math.sqrt(max((r[k, k] + 1.0) / 2.0, 0.0))
+    for i in range(3):
+        if i != k:
+            axis[i] = (r[i, k] + r[k, i]) / (4.0 * axis[k])
+    if axis[k] * w[k] < 0 and abs(w[k]) > 1e-12:  # the sign from the antisymmetric part
+        axis = -axis
+    return axis * angle

@@ -16,12 +16,30 @@ import numpy as np
 from control import BlindController, Gains, HandKinematics, Targets, Terms, virtual_frame, virtual_position
 from control.errors import BlindgraspError, ConfigError
 from control.paths import HAND_XML
+from sim.push import P_ANCHOR_R, P_ANCHOR_X, P_SPRING, P_WRENCH, new_push
 
 GRAVITY = 9.81  # m/s^2, along -z when the gravity switch is on (the paper's model has none)
 
 
+def gravity_of(gravity) -> np.ndarray:
+    """Gravity as a vector [m/s^2] from True (along -z), False, or a vector."""
+    if isinstance(gravity, bool | np.bool_):
+        return np.array([0.0, 0.0, -GRAVITY]) if gravity else np.zeros(3)
+    vector = np.asarray(gravity, dtype=float)
+    if vector.shape != (3,) or not np.all(np.isfinite(vector)):
+        raise ConfigError(f"gravity: expected true, false or 3 finite numbers, got {gravity!r}")
+    return vector
+
+
 class SimulationDiverged(BlindgraspError, RuntimeError):
     """The state became non-finite or unphysical; the message says which and when."""
+
+
+class TipThrough(SimulationDiverged):
+    """A fingertip went through the object (Delta r >= r): past the hemisphere's contact law (9).
+
+    A physical event at the model's limit (a hard push, a gain too high), reported as that and
+    not as a numerical failure; the state from here on is beyond what the model describes."""
 
 
 class ModelError(ConfigError):
@@ -96,7 +114,9 @@ class Watchdog:
     """Checks each recorded snapshot: finite, no tip through the object, bounded energy and
     constraint residual. With constant targets the total energy never rises (the paper's
     passivity argument); after a change of target or gain it is re-based on the next sample, so
-    only growth far beyond that (x GROWTH + MARGIN J: gravity and transients) counts."""
+    only growth far beyond that (x GROWTH + MARGIN J: gravity and transients) counts. A push does
+    work on the object: while one acts (the row's push is not zero) the energy is not checked, and
+    the first sample after it is the new reference."""
 
     GROWTH = 10.0
     MARGIN = 0.05  # J
@@ -116,34 +136,45 @@ class Watchdog:
         good, and why the next one is not, or None)."""
         if not len(rows):
             return 0, None
-        if self.reference is None:
-            self.reference = float(rows[0, R_ENERGY])
-        limit = self.GROWTH * max(self.reference, 0.0) + self.MARGIN
-        residual = rows[:, R_RESIDUAL]
-        bad = ~np.isfinite(rows[:, self._FINITE]).all(axis=1) | (rows[:, R_ENERGY] > limit)
-        bad |= np.isfinite(residual) & (residual > self.MAX_RESIDUAL)
+        energy, residual = rows[:, R_ENERGY], rows[:, R_RESIDUAL]
+        pushed = np.any(rows[:, R_PUSH : R_PUSH + 6] != 0.0, axis=1)
+        reference = np.full(len(rows), np.inf)  # pushed rows: the energy is not judged
+        edges = [0, *(np.flatnonzero(np.diff(pushed)) + 1), len(rows)]
+        for a, b in zip(edges[:-1], edges[1:], strict=True):
+            if pushed[a]:
+                self.reference = None  # the first sample after the push is the new reference
+                continue
+            if self.reference is None:
+                self.reference = float(energy[a])
+            reference[a:b] = self.reference
+        limit = self.GROWTH * np.maximum(reference, 0.0) + self.MARGIN
+        finite = np.isfinite(rows[:, self._FINITE]).all(axis=1)
+        grows = energy > limit
+        bad_residual = np.isfinite(residual) & (residual > self.MAX_RESIDUAL)
+        bad = ~finite | grows | bad_residual
         if not bad.any():
             return len(rows), None
-        first = int(np.argmax(bad))
-        try:
-            self.check(snapshot_from_flat(rows[first]))  # the sentence that says what went wrong
-        except SimulationDiverged as exc:
-            return first, str(exc)
-        return len(rows), None
+        k = int(np.argmax(bad))
+        return k, self._reason(rows[k, R_T], finite[k], energy[k], limit[k], residual[k])
 
     def check(self, snap: Snapshot) -> None:
         values = np.concatenate((snap.q, snap.qd, snap.x, snap.R.ravel(), snap.u, snap.f, (snap.energy,)))
-        if not np.isfinite(values).all():
-            raise SimulationDiverged(f"t = {snap.t:.4f} s: a non-finite value in the state (NaN/Inf)")
-        if self.reference is None:
-            self.reference = snap.energy
-        limit = self.GROWTH * max(self.reference, 0.0) + self.MARGIN
-        if snap.energy > limit:
-            raise SimulationDiverged(f"t = {snap.t:.4f} s: the energy grows without bound "
-                                     f"({snap.energy:.3g} J > {limit:.3g} J)")  # fmt: skip
-        if snap.constraint_residual is not None and snap.constraint_residual > self.MAX_RESIDUAL:
-            raise SimulationDiverged(f"t = {snap.t:.4f} s: constraint residual {snap.constraint_residual:.2e} "
-                                     f"> {self.MAX_RESIDUAL:.0e}")  # fmt: skip
+        if np.any(snap.push != 0.0):
+            self.reference, limit = None, np.inf
+        else:
+            self.reference = snap.energy if self.reference is None else self.reference
+            limit = self.GROWTH * max(self.reference, 0.0) + self.MARGIN
+        residual = np.nan if snap.constraint_residual is None else snap.constraint_residual
+        finite = bool(np.isfinite(values).all())
+        if not finite or snap.energy > limit or residual > self.MAX_RESIDUAL:
+            raise SimulationDiverged(self._reason(snap.t, finite, snap.energy, limit, residual))
+
+    def _reason(self, t: float, finite: bool, energy: float, limit: float, residual: float) -> str:
+        if not finite:
+            return f"t = {t:.4f} s: a non-finite value in the state (NaN/Inf)"
+        if energy > limit:
+            return f"t = {t:.4f} s: the energy grows without bound ({energy:.3g} J > {limit:.3g} J)"
+        return f"t = {t:.4f} s: constraint residual {residual:.2e} > {self.MAX_RESIDUAL:.0e}"
 
 
 class DropMonitor:
@@ -216,6 +247,8 @@ class Backend(ABC):
         self.grasp_frame: tuple[np.ndarray, np.ndarray] | None = None  # (x_M(0), R~(0))
         self.watchdog = Watchdog()
         self._steps = 0
+        self.push_params = new_push()  # read by the compiled step (sim/push.py)
+        self.push = np.zeros(6)  # the wrench of the last step (the samples report it)
 
     @property
     @abstractmethod
@@ -238,11 +271,38 @@ class Backend(ABC):
     def snapshot(self) -> Snapshot: ...
 
     @abstractmethod
-    def set_gravity(self, on: bool) -> None: ...
+    def set_gravity(self, gravity) -> None:
+        """True (along -z), False, or a vector [m/s^2]."""
 
     @property
     @abstractmethod
-    def gravity_on(self) -> bool: ...
+    def gravity_vector(self) -> np.ndarray: ...
+
+    @property
+    def gravity_on(self) -> bool:
+        return bool(np.any(self.gravity_vector != 0.0))
+
+    # -- pushes the controller cannot see (sim/push.py) --------------------------------------------
+    def set_push_wrench(self, wrench) -> None:
+        """The constant part of the push: force [N] and torque [N m], world frame, at the centre of mass."""
+        wrench = np.asarray(wrench, dtype=float)
+        if wrench.shape != (6,) or not np.all(np.isfinite(wrench)):
+            raise ConfigError(f"a push wrench is 6 finite numbers, got {wrench.tolist()}")
+        if np.array_equal(self.push_params[P_WRENCH : P_WRENCH + 6], wrench):
+            return
+        self.push_params[P_WRENCH : P_WRENCH + 6] = wrench
+        self.watchdog.rebase()  # energy goes in: the watchdog starts afresh
+
+    def set_push_spring(self, position=None, rotation=None) -> None:
+        """Pull the object toward a pose with the push spring (None: let go)."""
+        if position is None:
+            self.push_params[P_SPRING] = 0.0
+        else:
+            self.push_params[P_ANCHOR_X : P_ANCHOR_X + 3] = position
+            rotation = np.eye(3) if rotation is None else rotation
+            self.push_params[P_ANCHOR_R : P_ANCHOR_R + 9] = np.ravel(rotation)
+            self.push_params[P_SPRING] = 1.0
+        self.watchdog.rebase()
 
     @property
     @abstractmethod
@@ -314,7 +374,8 @@ class Backend(ABC):
     def apply_scenario(self, scenario) -> None:
         """The scenario's gains and gravity, then its initial posture (a sim.scenario.Scenario)."""
         self.set_gains(scenario.gains)
-        self.set_gravity(scenario.gravity)
+        self.set_gravity(scenario.gravity_vector)
+        self.push_params[:] = new_push()
         self.reset(scenario.keyframe)
 
     def _init_grasp_frame(self, q: np.ndarray) -> None:

@@ -30,7 +30,16 @@ from control.kinematics import FINGERS, NQ, TIP_GEOMS
 from control.law import ControlOutput, pack_gains, pack_targets, pack_terms
 from control.paths import HAND_XML
 from control.virtual_frame import check_tips
-from sim.backend import GRAVITY, ROW_WIDTH, Backend, ModelError, SimulationDiverged, Snapshot, snapshot_from_flat
+from sim.backend import (
+    ROW_WIDTH,
+    Backend,
+    ModelError,
+    SimulationDiverged,
+    Snapshot,
+    TipThrough,
+    gravity_of,
+    snapshot_from_flat,
+)
 from sim.mujoco_kernels import D_IMP, contact_law, control, mj_advance, mj_record, mj_sample
 from sim.mujoco_native import mj_step_address, native_view
 
@@ -72,7 +81,6 @@ class MujocoBackend(Backend):
         self._slip = np.zeros(3)
         self._slip_t = np.zeros(1)
         self._out = (np.zeros((4, NQ)), np.zeros((3, 3, 3)), np.zeros((5, 3)), np.zeros(2))
-        self.push = np.zeros(6)  # external force and torque on the object (world frame), set_push
         self._native = None
         self._step_fn = mj_step_address()
         self.reset()
@@ -95,7 +103,7 @@ class MujocoBackend(Backend):
         except KeyError:
             raise ModelError(f"{self.mjcf}: no keyframe named {keyframe!r}") from None
         mujoco.mj_resetDataKeyframe(self.model, self.data, key)
-        self.data.xfrc_applied[self._obj_body] = self.push
+        self.push[:] = 0.0
         self._apply_damping()
         mujoco.mj_forward(self.model, self.data)
         if self._native is None:  # the layout check wants contacts: the keyframe has them
@@ -113,13 +121,13 @@ class MujocoBackend(Backend):
         self._apply_damping()
         super()._settings_changed()
 
-    def set_gravity(self, on: bool) -> None:
-        self.model.opt.gravity[:] = (0.0, 0.0, -GRAVITY) if on else (0.0, 0.0, 0.0)
+    def set_gravity(self, gravity) -> None:
+        self.model.opt.gravity[:] = gravity_of(gravity)
         self.watchdog.rebase()
 
     @property
-    def gravity_on(self) -> bool:
-        return bool(self.model.opt.gravity[2] != 0.0)
+    def gravity_vector(self) -> np.ndarray:
+        return self.model.opt.gravity.copy()
 
     # The state: MuJoCo's mjSTATE_INTEGRATION (time, qpos, qvel, act, warm start, ctrl, applied
     # forces, ...), then what this backend itself rewrites each step or keeps: the contact law's
@@ -145,7 +153,7 @@ class MujocoBackend(Backend):
         self.model.pair_solref[self._pairs] = state[n : n + 6].reshape(3, 2)
         self._slip[:] = state[n + 6 : n + 9]
         self._slip_t[0], self._steps_buf[0] = float(state[n + 9]), int(state[n + 10])
-        self.push[:] = self.data.xfrc_applied[self._obj_body]
+        self.push[:] = self.data.xfrc_applied[self._obj_body]  # the wrench of the step that led here
         self._apply_damping()
         mujoco.mj_forward(self.model, self.data)  # the derived quantities a snapshot reads
         # The read-outs of the controller at this instant; the torque in force is the restored ctrl
@@ -177,12 +185,13 @@ class MujocoBackend(Backend):
         d = self.data
         return (self.control_every, self._step_fn, self.model._address, d._address, self._native, self._steps_buf,
                 d.qpos, d.qvel, d.ctrl, self._finger_of_geom, self._pairs, self.model.pair_solref,
-                *self._controller_args())  # fmt: skip
+                *self._controller_args(), d.xfrc_applied, self._obj_body, self._obj_qpos, self._obj_dof,
+                self.push_params, self.push)  # fmt: skip
 
     def _sample_args(self) -> tuple:
         c = self._chain
-        return (self._obj_qpos, self._obj_dof, self._slip, self._slip_t, c.mass, c.lever, c.inertia,
-                self._half_size, self._obj_mass, self._obj_inertia, self.model.opt.gravity, self.push)  # fmt: skip
+        return (self._slip, self._slip_t, c.mass, c.lever, c.inertia, self._half_size, self._obj_mass,
+                self._obj_inertia, self.model.opt.gravity)  # fmt: skip
 
     def step(self, n: int = 1) -> None:
         """n physics steps in one compiled call (sim/mujoco_kernels.py); the state is checked at
@@ -200,15 +209,18 @@ class MujocoBackend(Backend):
             raise
         return rows
 
+    def sample_args(self, row: np.ndarray) -> tuple:
+        """mj_sample's arguments for a sample row into `row` (the bench times the same call)."""
+        d, c = self.data, self._chain
+        slip, slip_t, mass_q, lever, inertia_q, half, mass, inertia, gravity = self._sample_args()
+        return (row, d._address, self._native, d.qpos, d.qvel, self._obj_qpos, self._obj_dof, self._finger_of_geom,
+                slip, slip_t, c.parent, c.placement_rot, c.placement_pos, c.axis, c.tip_joint, c.tip_pos, mass_q,
+                lever, inertia_q, self.radii, half, mass, inertia, gravity, self._controller_args()[8], *self._out,
+                self.push)  # fmt: skip
+
     def sample_row(self) -> np.ndarray:
         row = np.empty(ROW_WIDTH)
-        d, c = self.data, self._chain
-        obj_qpos, obj_dof, slip, slip_t, mass_q, lever, inertia_q, half, mass, inertia, gravity, push = (
-            self._sample_args())  # fmt: skip
-        ctl = self._controller_args()
-        mj_sample(row, d._address, self._native, d.qpos, d.qvel, obj_qpos, obj_dof, self._finger_of_geom, slip, slip_t,
-                  c.parent, c.placement_rot, c.placement_pos, c.axis, c.tip_joint, c.tip_pos, mass_q, lever,
-                  inertia_q, self.radii, half, mass, inertia, gravity, ctl[8], *self._out, push)  # fmt: skip
+        mj_sample(*self.sample_args(row))
         return row
 
     def _raise_for(self, status: int) -> None:
@@ -224,7 +236,7 @@ class MujocoBackend(Backend):
             raise SimulationDiverged(f"t = {d.time:.4f} s: MuJoCo found a bad {what} and reset")
         j = status - 10
         depth = float(max(-d.contact.dist[d.contact.geom1 == self._tip_geoms[j]], default=0.0))
-        raise SimulationDiverged(f"t = {d.time:.4f} s: the {FINGERS[j]} fingertip went through the object "
+        raise TipThrough(f"t = {d.time:.4f} s: the {FINGERS[j]} fingertip went through the object "
                                  f"(Delta r = {depth * 1e3:.1f} mm >= r = {self.radii[j] * 1e3:.0f} mm)")  # fmt: skip
 
     @property

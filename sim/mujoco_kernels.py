@@ -64,6 +64,7 @@ from sim.mujoco_native import (
     WARN_NUMBER,
     WARN_SIZE,
 )  # fmt: skip
+from sim.push import P_SPRING, P_WRENCH, push_wrench
 
 # Constant contact impedance (solimp dmin = dmax). Small keeps the normal response close to a
 # plain spring's; below ~0.05 the soft friction of MuJoCo's main solve gives the noslip pass
@@ -154,14 +155,30 @@ def control(qpos, qvel, ctrl, parent, placement_rot, placement_pos, axis, tip_jo
         ctrl[k] = torques[0, k] + damping * gains[P_C + k] * qd[k]
 
 
+@njit(cache=True)
+def apply_push(qpos, qvel, xfrc, obj_body, obj_qpos, obj_dof, push_params, push_out):
+    """The push of sim/push.py at the object's present state into xfrc_applied (and push_out)."""
+    if push_params[P_SPRING] < 0.5:  # a constant wrench (or none): no state needed
+        for i in range(6):
+            push_out[i] = push_params[P_WRENCH + i]
+    else:
+        R = quat_to_matrix(qpos[obj_qpos + 3 : obj_qpos + 7].copy())
+        push_wrench(push_params, qpos[obj_qpos : obj_qpos + 3], R, qvel[obj_dof : obj_dof + 3],
+                    qvel[obj_dof + 3 : obj_dof + 6], push_out)  # fmt: skip
+    for i in range(6):
+        xfrc[obj_body, i] = push_out[i]
+
+
 @njit(nogil=True, cache=True)
 def mj_advance(n, every, step_fn, m_ptr, d_ptr, offs, steps, qpos, qvel, ctrl, finger_of_geom, pair_of_finger,
                pair_solref, parent, placement_rot, placement_pos, axis, tip_joint, tip_pos, radii, gains, target,
-               terms, out_torques, out_forces, out_frame, out_scalars):  # fmt: skip
-    """n physics steps: mj_step, the contact law, the controller every `every` steps. Returns 0,
-    1 + w for MuJoCo's bad-state warning w (it resets the state: caught, not hidden), or 10 + j
-    when fingertip j went through the object."""
+               terms, out_torques, out_forces, out_frame, out_scalars, xfrc, obj_body, obj_qpos, obj_dof, push_params,
+               push_out):  # fmt: skip
+    """n physics steps: the push on the object (sim/push.py), mj_step, the contact law, the
+    controller every `every` steps. Returns 0, 1 + w for MuJoCo's bad-state warning w (it resets
+    the state: caught, not hidden), or 10 + j when fingertip j went through the object."""
     for _ in range(n):
+        apply_push(qpos, qvel, xfrc, obj_body, obj_qpos, obj_dof, push_params, push_out)
         _call_step(step_fn, m_ptr, d_ptr)
         steps[0] += 1
         contact_law(d_ptr, offs, finger_of_geom, pair_of_finger, radii, pair_solref)  # every step
@@ -260,18 +277,20 @@ def mj_sample(row, d_ptr, offs, qpos, qvel, obj_qpos, obj_dof, finger_of_geom, s
 @njit(nogil=True, cache=True)
 def mj_record(n_samples, per_sample, rows, every, step_fn, m_ptr, d_ptr, offs, steps, qpos, qvel, ctrl,
               finger_of_geom, pair_of_finger, pair_solref, parent, placement_rot, placement_pos, axis, tip_joint,
-              tip_pos, radii, gains, target, terms, out_torques, out_forces, out_frame, out_scalars, obj_qpos, obj_dof,
-              slip, slip_t, mass_q, lever, inertia_q, half, mass, inertia, gravity, push):  # fmt: skip
+              tip_pos, radii, gains, target, terms, out_torques, out_forces, out_frame, out_scalars, xfrc, obj_body,
+              obj_qpos, obj_dof, push_params, push_out, slip, slip_t, mass_q, lever, inertia_q, half, mass, inertia,
+              gravity):  # fmt: skip
     """n_samples times: per_sample steps (mj_advance), then a sample row. Returns (rows written,
     the status that stopped it: 0 if none did)."""
     for i in range(n_samples):
         status = mj_advance(per_sample, every, step_fn, m_ptr, d_ptr, offs, steps, qpos, qvel, ctrl, finger_of_geom,
                             pair_of_finger, pair_solref, parent, placement_rot, placement_pos, axis, tip_joint,
-                            tip_pos, radii, gains, target, terms, out_torques, out_forces, out_frame,
-                            out_scalars)  # fmt: skip
+                            tip_pos, radii, gains, target, terms, out_torques, out_forces, out_frame, out_scalars,
+                            xfrc, obj_body, obj_qpos, obj_dof, push_params, push_out)  # fmt: skip
         if status != 0:
             return i, status
         mj_sample(rows[i], d_ptr, offs, qpos, qvel, obj_qpos, obj_dof, finger_of_geom, slip, slip_t, parent,
                   placement_rot, placement_pos, axis, tip_joint, tip_pos, mass_q, lever, inertia_q, radii, half,
-                  mass, inertia, gravity, target, out_torques, out_forces, out_frame, out_scalars, push)  # fmt: skip
+                  mass, inertia, gravity, target, out_torques, out_forces, out_frame, out_scalars,
+                  push_out)  # fmt: skip
     return n_samples, 0

@@ -30,7 +30,16 @@ from control.law import ControlOutput, pack_gains, pack_targets, pack_terms
 from control.paths import HAND_XML
 from control.rotations import quat_to_matrix
 from control.virtual_frame import check_tips
-from sim.backend import GRAVITY, ROW_WIDTH, Backend, ModelError, SimulationDiverged, Snapshot, snapshot_from_flat
+from sim.backend import (
+    ROW_WIDTH,
+    Backend,
+    ModelError,
+    SimulationDiverged,
+    Snapshot,
+    TipThrough,
+    gravity_of,
+    snapshot_from_flat,
+)
 from sim.fingertip import face_geometry
 from sim.paper_kernels import (
     A0,
@@ -95,7 +104,6 @@ class PaperBackend(Backend):
         self._a_prev = self.state[A0:A1].reshape(6, NV)
         # The controller's outputs at its last evaluation (filled by the compiled step).
         self._out = (np.zeros((4, NQ)), np.zeros((3, 3, 3)), np.zeros((5, 3)), np.zeros(2))
-        self.push = np.zeros(6)  # external force and torque on the object (world frame), set_push
         self.last_output: ControlOutput | None = None
         self.reset()
         # Compile every kernel now (zero steps), not in the middle of the first run or of the app.
@@ -123,20 +131,21 @@ class PaperBackend(Backend):
     def reset(self, keyframe: str = "paper") -> None:
         qpos = read_keyframe(self.mjcf, keyframe)
         self.state[:] = 0.0
+        self.push[:] = 0.0
         self.q[:] = qpos[:NQ]
         self.x[:] = qpos[NQ : NQ + 3]
         self.R[:] = quat_to_matrix(qpos[NQ + 3 : NQ + 7])
         self._init_grasp_frame(self.q)
         self._control()
 
-    def set_gravity(self, on: bool) -> None:
-        self.gravity = np.array([0.0, 0.0, -GRAVITY]) if on else np.zeros(3)
+    def set_gravity(self, gravity) -> None:
+        self.gravity = gravity_of(gravity)
         self.model.gravity.linear[:] = self.gravity
         self.watchdog.rebase()
 
     @property
-    def gravity_on(self) -> bool:
-        return bool(self.gravity[2] != 0.0)
+    def gravity_vector(self) -> np.ndarray:
+        return self.gravity.copy()
 
     @property
     def state_size(self) -> int:
@@ -167,13 +176,13 @@ class PaperBackend(Backend):
         return (self.state, c.parent, c.placement_rot, c.placement_pos, c.axis, c.tip_joint, c.tip_pos, c.mass,
                 c.lever, c.inertia, self.radii, self.half_size, self.mass, self.inertia, self.gravity, self.dt,
                 ctl._pack("gains", self.gains, pack_gains), ctl._pack("targets", self.targets, pack_targets),
-                ctl._pack("terms", self.terms, pack_terms), *self._out, self.push)  # fmt: skip
+                ctl._pack("terms", self.terms, pack_terms), *self._out, self.push_params, self.push)  # fmt: skip
 
     def _control(self) -> None:
         """The controller at the present state (its torque held until its next evaluation)."""
         x0, jl, _ = self._tips(self.q)
         args = self._kernel_args()
-        control(self.state, x0, jl, self.controller.radii, *args[16:-1])
+        control(self.state, x0, jl, self.controller.radii, *args[16:-2])
         self._publish_output(x0)
 
     def _publish_output(self, x0: np.ndarray) -> None:
@@ -207,7 +216,7 @@ class PaperBackend(Backend):
     def sample_row(self) -> np.ndarray:
         row = np.empty(ROW_WIDTH)
         args = self._kernel_args()
-        paper_sample(row, *args[:15], args[17], *args[19:])
+        paper_sample(row, *args[:15], args[17], *args[19:23], self.push)
         return row
 
     def _raise_for(self, status: int) -> None:
@@ -216,7 +225,7 @@ class PaperBackend(Backend):
         if status >= 2:
             dr = face_geometry(self._tips(self.q)[0], self.x, self.R, self.radii, self.half_size)[0]
             j = status - 2
-            raise SimulationDiverged(
+            raise TipThrough(
                 f"t = {self.time:.4f} s: the {FINGERS[j]} fingertip went through the object "
                 f"(Delta r = {dr[j] * 1e3:.1f} mm >= r = {self.radii[j] * 1e3:.0f} mm)"
             )

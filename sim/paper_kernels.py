@@ -42,6 +42,7 @@ from sim.fingertip import TANGENTS, elastic_energy, face_geometry, normal_force,
 from sim.hand_dynamics import bias as bias_q
 from sim.hand_dynamics import energies_of_frames
 from sim.hand_dynamics import mass_matrix as mass_matrix_q
+from sim.push import push_wrench
 
 NV = NQ + 6
 
@@ -284,9 +285,10 @@ def control(state, x0, jl, radii, gains, target, terms, out_torques, out_forces,
 @njit(cache=True)
 def paper_advance(n, every, state, parent, placement_rot, placement_pos, axis, tip_joint, tip_pos, mass_q, lever,
                   inertia_q, radii, half, mass, inertia, gravity, dt, gains, target, terms, out_torques, out_forces,
-                  out_frame, out_scalars, push):  # fmt: skip
-    """n steps of the paper's model (paper_step, the drift projection, the controller every
-    `every` steps) on the state vector in place, all in one compiled call. Returns 0, or 1 when
+                  out_frame, out_scalars, push_params, push_out):  # fmt: skip
+    """n steps of the paper's model (the push of sim/push.py at the present state, paper_step, the
+    drift projection, the controller every `every` steps) on the state vector in place, all in one
+    compiled call. Returns 0, or 1 when
     the state is not finite, or 2 + j when fingertip j went through the object."""
     q = state[Q0:Q1].copy()
     x0, jl, ja = tip_kinematics(q, parent, placement_rot, placement_pos, axis, tip_joint, tip_pos)
@@ -297,9 +299,10 @@ def paper_advance(n, every, state, parent, placement_rot, placement_pos, axis, t
         v = state[V0:V1].copy()
         h_q = bias_q(q, v[:NQ], gravity, parent, placement_rot, placement_pos, axis, mass_q, lever, inertia_q)
         a_prev = state[A0:A1].copy().reshape(6, NV)
+        push_wrench(push_params, x, R, v[NQ : NQ + 3], v[NQ + 3 : NV], push_out)
         q, x, R, v, lam, a_now = paper_step(q, x, R, v, x0, jl, ja, m_q, h_q, state[U0:U1].copy(),
                                             state[C0:C1].copy(), radii, half, mass, inertia, gravity, dt, a_prev,
-                                            state[HAS_PREV] > 0.5, push)  # fmt: skip
+                                            state[HAS_PREV] > 0.5, push_out)  # fmt: skip
         # Drift correction at the new configuration (its tips and mass matrix serve the next step).
         x0, jl, ja = tip_kinematics(q, parent, placement_rot, placement_pos, axis, tip_joint, tip_pos)
         m_q = mass_matrix_q(q, parent, placement_rot, placement_pos, axis, mass_q, lever, inertia_q)
@@ -381,16 +384,17 @@ def paper_sample(row, state, parent, placement_rot, placement_pos, axis, tip_joi
 @njit(cache=True)
 def paper_record(n_samples, per_sample, every, rows, state, parent, placement_rot, placement_pos, axis, tip_joint,
                  tip_pos, mass_q, lever, inertia_q, radii, half, mass, inertia, gravity, dt, gains, target, terms,
-                 out_torques, out_forces, out_frame, out_scalars, push):  # fmt: skip
+                 out_torques, out_forces, out_frame, out_scalars, push_params, push_out):  # fmt: skip
     """n_samples times: per_sample steps, then a sample row into rows[i]. Returns (the rows
     written, the status of paper_advance that stopped it: 0 if none did)."""
     for i in range(n_samples):
         status = paper_advance(per_sample, every, state, parent, placement_rot, placement_pos, axis, tip_joint,
                                tip_pos, mass_q, lever, inertia_q, radii, half, mass, inertia, gravity, dt, gains,
-                               target, terms, out_torques, out_forces, out_frame, out_scalars, push)  # fmt: skip
+                               target, terms, out_torques, out_forces, out_frame, out_scalars, push_params,
+                               push_out)  # fmt: skip
         if status != 0:
             return i, status
         paper_sample(rows[i], state, parent, placement_rot, placement_pos, axis, tip_joint, tip_pos, mass_q, lever,
                      inertia_q, radii, half, mass, inertia, gravity, target, out_torques, out_forces, out_frame,
-                     out_scalars, push)  # fmt: skip
+                     out_scalars, push_out)  # fmt: skip
     return n_samples, 0

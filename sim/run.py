@@ -13,18 +13,19 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from sim.backend import ROW, ROW_WIDTH, Backend, DropMonitor, SimulationDiverged
+from sim.backend import ROW, ROW_WIDTH, Backend, DropMonitor, SimulationDiverged, TipThrough
 from sim.mismatch import mismatch_angle_deg, mismatch_position
 from sim.recording import Recording, snapshot_columns
 from sim.scenario import Scenario, Timeline
 
 # The npz arrays `blindgrasp run` writes (the contract), each a Snapshot attribute of that name.
-TRAJECTORY = ("t", "q", "qd", "x", "R", "x_m", "r_virtual", "x_d", "r_d", "f", "dr", "u")
+TRAJECTORY = ("t", "q", "qd", "x", "R", "x_m", "r_virtual", "x_d", "r_d", "f", "dr", "u", "push")
 # Also recorded, for the figures and the summary (not part of the npz contract).
-EXTRA = ("v", "omega", "slip", "energy")
+EXTRA = ("v", "omega", "slip", "energy", "multipliers")
 RECORDED = TRAJECTORY + EXTRA + ("constraint_residual",)
 DRAWN = ("x0", "contact_point", "contact_normal", "in_contact")  # what a replay draws beyond RECORDED
 SETTLE_S = 0.05  # the grasp settles within the first 50 ms: forces are judged after it
+RECOVERED_M = 1e-3  # "recovered": back within 1 mm of x_d after the last disturbance
 RECORD_DT = 1e-3  # s of simulated time between the samples of a headless run
 
 
@@ -37,6 +38,23 @@ class RunResult:
     error: str | None  # why the run stopped early (divergence), or None
     interrupted: bool = False  # stopped by the user (Ctrl+C): the data so far is kept
     dropped: str | None = None  # the object left the grasp (a physical event: the run stops there)
+    tip_through: str | None = None  # a fingertip went through the object (the contact law's limit; stops it too)
+
+
+def recovered(scenario: Scenario, data: dict, stopped: bool) -> bool | None:
+    """After the last disturbance ended, did the virtual position come back within RECOVERED_M of
+    x_d (at the end) with every finger in contact all along? None without disturbances."""
+    if not scenario.disturbances:
+        return None
+    t = data["t"]
+    if stopped or not t.size:
+        return False
+    start = min(d.t for d in scenario.disturbances) + t[0]
+    end = max(d.t + d.duration for d in scenario.disturbances) + t[0]
+    if t[-1] <= end:
+        return False  # the run ended before the push did: nothing to judge
+    held = bool(np.all(data["f"][t >= start] > 0.0))
+    return held and float(np.linalg.norm(data["x_m"][-1] - data["x_d"][-1])) <= RECOVERED_M
 
 
 def summarize(scenario: Scenario, backend: str, data: dict, wall: float, steps: int, residual,
@@ -67,7 +85,25 @@ def summarize(scenario: Scenario, backend: str, data: dict, wall: float, steps: 
         "interrupted": bool(interrupted),
         "dropped": bool(stop_reason and "object dropped" in stop_reason),
         "stop_reason": stop_reason,  # None when the run went its whole duration
+        "max_push_N": float(np.linalg.norm(data["push"][:, :3], axis=1).max()) if "push" in data and t.size else 0.0,
+        "recovered": recovered(scenario, data, stop_reason is not None),
+        "tip_through": bool(stop_reason and "went through the object" in stop_reason),
+        "friction_needed": friction_needed(data),
     }
+
+
+def friction_needed(data: dict) -> float | None:
+    """The paper's model: the largest |lambda_j| / f_j after the settling, the friction coefficient
+    its rolling constraints take for granted (they hold any tangential load; MuJoCo's pairs have
+    mu = 1.5 and slip beyond it). None for MuJoCo (no multipliers) or with no finger pressing."""
+    lam = data.get("multipliers")
+    if lam is None or not np.isfinite(lam).any():
+        return None
+    after = data["t"] >= SETTLE_S
+    tangential = np.linalg.norm(lam[after].reshape(-1, 3, 2), axis=2)
+    f = data["f"][after]
+    pressing = f > 0.0
+    return float((tangential[pressing] / f[pressing]).max()) if pressing.any() else None
 
 
 def run_scenario(
@@ -90,7 +126,7 @@ def run_scenario(
     per_record = max(1, round(record_dt / backend.dt))
     n_records = int(math.floor(duration / (per_record * backend.dt) + 1e-9))
     recording = Recording(snapshot_columns(columns, np.float64), chunk=n_records + 1)
-    error, interrupted, dropped = None, False, None
+    error, interrupted, dropped, tip_through = None, False, None, None
     drops = DropMonitor()
     start = time.perf_counter()
     steps0 = backend.steps
@@ -123,7 +159,10 @@ def run_scenario(
                     rows = backend.record(min(n, n_records - done, BLOCK), per_record)
             except SimulationDiverged as exc:
                 keep(getattr(exc, "rows", np.empty((0, ROW_WIDTH))))
-                error = error or str(exc)
+                if isinstance(exc, TipThrough) and error is None and dropped is None:
+                    tip_through = str(exc)  # a physical event, not a numerical failure
+                else:
+                    error = error or str(exc)
                 break
             going = keep(rows)
             done += len(rows)
@@ -135,9 +174,9 @@ def run_scenario(
     data = recording.data()
     residual = data.get("constraint_residual")
     residual = float(np.nanmax(residual)) if residual is not None and np.isfinite(residual).any() else None
-    reason = error and f"diverged: {error}" or ("interrupted (Ctrl+C)" if interrupted else dropped)
+    reason = error and f"diverged: {error}" or ("interrupted (Ctrl+C)" if interrupted else dropped or tip_through)
     summary = summarize(scenario, backend.name, data, wall, backend.steps - steps0, residual, interrupted, reason)
-    return RunResult(scenario, backend.name, data, summary, error, interrupted, dropped)
+    return RunResult(scenario, backend.name, data, summary, error, interrupted, dropped, tip_through)
 
 
 BLOCK = 250  # samples per compiled call (a quarter of a simulated second): progress and Ctrl+C in between

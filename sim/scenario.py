@@ -10,8 +10,14 @@
     x_offset = [0.0, 0.0, 0.0]  # m, from x_M(0); or x = [..] for an absolute point
     rotation_axis = [0.0, 0.0, 1.0]   # R~_d = Rot(axis, deg) . R~(0); both optional (identity)
     rotation_deg = 0.0
+    [[disturbance]]             # optional: a push the controller cannot see
+    t = 1.0                     # s, start
+    duration = 0.05             # s
+    force = [0.3, 0.0, 0.0]     # N, world frame, at the object's centre of mass
+    torque = [0.0, 0.0, 0.0]    # N m, world frame (optional)
 
-Every field is checked; an error names the file, the field and what was expected.
+gravity may also be a vector [gx, gy, gz] in m/s^2 (true is [0, 0, -9.81]). Every field is
+checked; an error names the file, the field and what was expected.
 """
 
 from __future__ import annotations
@@ -29,10 +35,14 @@ from control.errors import ConfigError
 from control.gains import GAIN_SIZES, TARGET_LIMIT_OFFSET_M, TARGET_LIMIT_TURN_DEG, Gains, Targets
 from control.paths import HAND_XML, SCENARIOS
 from control.rotations import rotation_about
+from sim.backend import gravity_of
+from sim.push import MAX_FORCE_N, MAX_TORQUE_NM
 
-TOP_KEYS = {"name", "keyframe", "duration", "gravity", "gains", "setpoint"}
+TOP_KEYS = {"name", "keyframe", "duration", "gravity", "gains", "setpoint", "disturbance"}
 SETPOINT_KEYS = {"t", "x_offset", "x", "rotation_axis", "rotation_deg"}
+DISTURBANCE_KEYS = {"t", "duration", "force", "torque"}
 MAX_DURATION = 3600.0  # s
+MAX_GRAVITY = 100.0  # m/s^2
 
 
 class ScenarioError(ConfigError):
@@ -54,14 +64,34 @@ class Setpoint:
 
 
 @dataclass(frozen=True)
+class Disturbance:
+    """A constant wrench on the object from t for duration (world frame, at its centre of mass)."""
+
+    t: float
+    duration: float
+    force: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    torque: np.ndarray = field(default_factory=lambda: np.zeros(3))
+
+    @property
+    def wrench(self) -> np.ndarray:
+        return np.concatenate([self.force, self.torque])
+
+
+@dataclass(frozen=True)
 class Scenario:
     name: str
     keyframe: str
     duration: float
-    gravity: bool
+    gravity: bool | tuple  # False, True (-z), or a vector (m/s^2)
     gains: Gains
     setpoints: tuple[Setpoint, ...]
     source: str = "<memory>"
+    disturbances: tuple[Disturbance, ...] = ()
+
+    @property
+    def gravity_vector(self) -> np.ndarray:
+        """Gravity as a vector [m/s^2] (zero when off)."""
+        return gravity_of(self.gravity)
 
     def setpoint_at(self, t: float) -> Setpoint | None:
         """The set-point in force at time t (None before the first: hold the grasp frame)."""
@@ -75,6 +105,32 @@ class Scenario:
 def step_of(t: float, dt: float) -> int:
     """The first physics step at or after time t (steps of dt from 0)."""
     return max(0, math.ceil(t / dt - 1e-9))
+
+
+class Pushes:
+    """Constant wrenches on the object, each from its start step to its end step."""
+
+    def __init__(self, spans=()) -> None:
+        self.spans = list(spans)  # (start step, end step, wrench (6,))
+
+    def wrench_at(self, step: int) -> np.ndarray:
+        """The sum of the wrenches in force over the step that starts at `step`."""
+        total = np.zeros(6)
+        for start, end, wrench in self.spans:
+            if start <= step < end:
+                total += wrench
+        return total
+
+    def steps_to_next_change(self, step: int) -> int | None:
+        changes = [s for start, end, _ in self.spans for s in (start, end) if s > step]
+        return min(changes) - step if changes else None
+
+    def add(self, start: int, end: int, wrench) -> None:
+        self.spans.append((start, end, np.asarray(wrench, dtype=float)))
+
+    def forget_after(self, step: int) -> None:
+        """Drop the pushes that start after `step` (a branch discards that future)."""
+        self.spans = [span for span in self.spans if span[0] <= step]
 
 
 class Timeline:
@@ -91,9 +147,14 @@ class Timeline:
         self.end_step = start_step + step_of(scenario.duration, dt)
         self._next = 0  # index of the next event to apply
         self.active: Setpoint | None = None
+        self.pushes = Pushes([(start_step + step_of(d.t, dt), start_step + step_of(d.t + d.duration, dt), d.wrench)
+                              for d in scenario.disturbances])  # fmt: skip
 
-    def apply(self, backend) -> Targets | None:
-        """Apply every set-point due at backend.steps; returns the targets set (None if none)."""
+    def apply(self, backend, extra: Pushes | None = None) -> Targets | None:
+        """Apply every set-point due at backend.steps, and the disturbances in force from it on
+        (with `extra`'s: the app's taps); returns the targets set (None if none)."""
+        wrench = self.pushes.wrench_at(backend.steps)
+        backend.set_push_wrench(wrench if extra is None else wrench + extra.wrench_at(backend.steps))
         targets = None
         while self._next < len(self._events) and self._events[self._next][0] <= backend.steps:
             self.active = self._events[self._next][1]
@@ -109,9 +170,13 @@ class Timeline:
             self.active = self._events[self._next][1]
             self._next += 1
 
-    def steps_to_next_event(self, step: int) -> int | None:
-        """Physics steps from `step` to the next event (or the end), None once finished."""
+    def steps_to_next_event(self, step: int, extra: Pushes | None = None) -> int | None:
+        """Physics steps from `step` to the next event (a set-point, a disturbance of its own or
+        of `extra` starting or ending, or the end), None once finished."""
         due = [s for s, _ in self._events[self._next :] if s > step] + ([self.end_step] if self.end_step > step else [])
+        for pushes in (self.pushes, extra) if extra is not None else (self.pushes,):
+            push = pushes.steps_to_next_change(step)
+            due += [step + push] if push is not None else []
         return min(due) - step if due else None
 
     def elapsed(self, step: int) -> float:
@@ -190,6 +255,34 @@ def _setpoint(src: str, k: int, table) -> Setpoint:
     )  # fmt: skip
 
 
+def _disturbance(src: str, k: int, table) -> Disturbance:
+    where = f"disturbance[{k}]"
+    if not isinstance(table, dict):
+        raise _fail(src, where, "a table [[disturbance]]", table)
+    unknown = set(table) - DISTURBANCE_KEYS
+    if unknown:
+        raise _fail(src, f"{where}.{sorted(unknown)[0]}", f"one of {', '.join(sorted(DISTURBANCE_KEYS))}")
+    for key in ("t", "duration"):
+        if key not in table:
+            raise _fail(src, f"{where}.{key}", "a time in s (required)")
+    if "force" not in table and "torque" not in table:
+        raise _fail(src, where, "a force or a torque (or both)")
+    return Disturbance(
+        t=_number(src, f"{where}.t", table["t"], 0.0, MAX_DURATION),
+        duration=_number(src, f"{where}.duration", table["duration"], 0.0, MAX_DURATION, lo_open=True),
+        force=_vector(src, f"{where}.force", table.get("force", [0.0, 0.0, 0.0]), bound=MAX_FORCE_N),
+        torque=_vector(src, f"{where}.torque", table.get("torque", [0.0, 0.0, 0.0]), bound=MAX_TORQUE_NM),
+    )
+
+
+def _gravity(src: str, value) -> bool | tuple:
+    if isinstance(value, bool):
+        return value
+    if isinstance(value, list):
+        return tuple(_vector(src, "gravity", value, bound=MAX_GRAVITY))
+    raise _fail(src, "gravity", "true, false, or a vector [gx, gy, gz] in m/s^2", value)
+
+
 def parse_scenario(data: dict, src: str = "<memory>") -> Scenario:
     unknown = set(data) - TOP_KEYS
     if unknown:
@@ -203,9 +296,7 @@ def parse_scenario(data: dict, src: str = "<memory>") -> Scenario:
     if "duration" not in data:
         raise _fail(src, "duration", "a duration in s (required)")
     duration = _number(src, "duration", data["duration"], 0.0, MAX_DURATION, lo_open=True)
-    gravity = data.get("gravity", False)
-    if not isinstance(gravity, bool):
-        raise _fail(src, "gravity", "true or false", gravity)
+    gravity = _gravity(src, data.get("gravity", False))
     gains = _gains(src, data["gains"]) if "gains" in data else Gains()
     raw = data.get("setpoint", [])
     if not isinstance(raw, list):
@@ -215,7 +306,11 @@ def parse_scenario(data: dict, src: str = "<memory>") -> Scenario:
         if setpoints[k].t <= setpoints[k - 1].t:
             raise _fail(src, f"setpoint[{k}].t", f"a time after setpoint[{k - 1}].t = {setpoints[k - 1].t:g}",
                         setpoints[k].t)  # fmt: skip
-    return Scenario(name, keyframe, duration, gravity, gains, setpoints, src)
+    raw = data.get("disturbance", [])
+    if not isinstance(raw, list):
+        raise _fail(src, "disturbance", "an array of tables [[disturbance]]", raw)
+    disturbances = tuple(_disturbance(src, k, d) for k, d in enumerate(raw))
+    return Scenario(name, keyframe, duration, gravity, gains, setpoints, src, disturbances)
 
 
 @functools.cache

@@ -40,8 +40,9 @@ def test_runs_at_the_chosen_speed(loop):
 
 def test_divergence_pauses_keeps_last_state_and_reset_recovers(loop):
     loop.submit(cmd.SetGain("f_d", 20.0))  # crushes the fingertips through the object
-    assert wait_until(lambda: loop.view.status.level == "error", timeout=20)
-    assert not loop.view.running and "went through the object" in loop.view.status.text
+    assert wait_until(lambda: "went through the object" in loop.view.status.text, timeout=20)
+    assert loop.view.status.level == "warning"  # a physical event at the model's limit, not a crash
+    assert not loop.view.running
     last = loop.view.snapshot
     assert np.all(np.isfinite(last.x)) and np.all(last.dr < 0.010)  # the last good state is kept
     loop.submit(cmd.Play())  # refused: the state is bad

@@ -21,7 +21,7 @@ SUMMARY_KEYS = {
     "scenario", "backend", "sim_time_s", "wall_time_s", "real_time_factor", "steps", "final_position_error_m",
     "final_attitude_error", "min_grasp_force_N", "detached", "final_joint_speed_rad_s", "final_object_speed_m_s",
     "mismatch_position_m", "mismatch_angle_deg", "max_slip_m", "max_constraint_residual", "interrupted", "dropped",
-    "stop_reason",
+    "stop_reason", "max_push_N", "recovered", "tip_through", "friction_needed",
 }  # fmt: skip
 
 
@@ -80,7 +80,8 @@ def test_short_run_writes_every_file(tmp_path):
         for key in TRAJECTORY:
             assert npz[key].shape == (n, *SNAPSHOT_COLUMNS[key]), key
     header = (out / "trajectory.csv").read_text().splitlines()[0].split(",")
-    assert header[0] == "t" and "R_22" in header and len(header) == 1 + 13 + 13 + 3 + 9 + 3 + 9 + 3 + 9 + 3 + 3 + 13
+    assert header[0] == "t" and "R_22" in header and len(header) == 1 + 13 + 13 + 3 + 9 + 3 + 9 + 3 + 9 + 3 + 3 + 13 + 6
+    assert header[-6:] == [f"push_{i}" for i in range(6)]  # added after the first version's columns
     summary = json.loads((out / "summary.json").read_text())
     assert set(summary) == SUMMARY_KEYS
     assert summary["backend"] == "mujoco" and summary["interrupted"] is False
@@ -95,8 +96,11 @@ def test_divergence_exits_nonzero_and_keeps_data(tmp_path, capsys):
     scenario.write_text('name = "crush"\nduration = 1.0\n[gains]\nf_d = 20.0\n[[setpoint]]\nt = 0.0\n')
     out = tmp_path / "crush"
     code = main(["run", "--scenario", str(scenario), "--out", str(out), "--no-figures"])
-    assert code == 3  # the documented status of a divergence
-    assert "diverged" in capsys.readouterr().err
+    assert code == 3  # the documented status: the run could not go on
+    err = capsys.readouterr().err
+    assert "fingertip went through the object" in err and "contact law (9)" in err
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["tip_through"] is True and not summary["stop_reason"].startswith("diverged")
     with np.load(out / "trajectory.npz") as npz:
         assert 0 < npz["t"].shape[0] < 1001
 

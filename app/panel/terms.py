@@ -1,4 +1,5 @@
-"""Terms and display: the switches of u_s, u_x, u_r and gravity; what the shared scene draws."""
+"""Terms and display: the switches of u_s, u_x, u_r and gravity (and its direction); what the shared
+scene draws."""
 
 from __future__ import annotations
 
@@ -18,9 +19,12 @@ class TermsFolder(Folder):
         with gui.add_folder("Terms and display"):
             self.terms = {name: self.steerable(gui.add_checkbox(label, getattr(settings.terms, name)))
                           for name, label in TERM_LABELS.items()}  # fmt: skip
-            self.gravity = self.steerable(gui.add_checkbox("Gravity", settings.gravity,
+            self.gravity = self.steerable(gui.add_checkbox("Gravity", settings.gravity_on,
                                                            hint="the paper leaves it out; the controller has no term "
                                                            "for it"))  # fmt: skip
+            self.gravity_axis = self.steerable(gui.add_dropdown(
+                "Gravity along", tuple(cmd.GRAVITY_AXES), initial_value=cmd.gravity_axis(settings.gravity),
+                hint="-z: the paper's pose (palm up); another axis: the hand's mount turned"))  # fmt: skip
             display = panel.app.display
             self.forces = self.steerable(
                 gui.add_checkbox(
@@ -36,10 +40,12 @@ class TermsFolder(Folder):
         for name, box in self.terms.items():
             box.on_update(self._term(name))
 
-        @self.gravity.on_update
-        async def _(event) -> None:
-            if not panel.submit(event, cmd.SetGravity(bool(self.gravity.value))):
-                self.gravity.value = panel.view.settings.gravity
+        async def gravity(event) -> None:
+            if not panel.submit(event, cmd.SetGravity(bool(self.gravity.value), self.gravity_axis.value)):
+                self._show_gravity(panel.view)
+
+        self.gravity.on_update(gravity)
+        self.gravity_axis.on_update(gravity)
 
         for key, box in (("forces", self.forces), ("traces", self.traces), ("trails", self.trails)):
             box.on_update(self._display(key, box))
@@ -67,8 +73,14 @@ class TermsFolder(Folder):
         for name, box in self.terms.items():
             if box.value != getattr(view.settings.terms, name):
                 box.value = getattr(view.settings.terms, name)
-        if self.gravity.value != view.settings.gravity:
-            self.gravity.value = view.settings.gravity
+        self._show_gravity(view)
         for key, box in (("forces", self.forces), ("traces", self.traces), ("trails", self.trails)):
             if box.value != self.panel.app.display[key]:
                 box.value = self.panel.app.display[key]
+
+    def _show_gravity(self, view: LoopView) -> None:
+        if self.gravity.value != view.settings.gravity_on:
+            self.gravity.value = view.settings.gravity_on
+        axis = cmd.gravity_axis(view.settings.gravity)
+        if view.settings.gravity_on and self.gravity_axis.value != axis:
+            self.gravity_axis.value = axis
