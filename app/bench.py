@@ -133,11 +133,9 @@ def _contact_law_loop(n, d_ptr, offs, finger_of_geom, pairs, radii, solref):
 
 
 @njit(cache=True)
-def _control_loop(n, qpos, qvel, ctrl, parent, prot, ppos, axis, tip_joint, tip_pos, radii, gains, target, terms,
-                  t, f, fr, sc):  # fmt: skip
+def _control_loop(n, qpos, qvel, ctrl, *args):
     for _ in range(n):
-        control(qpos, qvel, ctrl, parent, prot, ppos, axis, tip_joint, tip_pos, radii, gains, target, terms, t, f,
-                fr, sc)  # fmt: skip
+        control(qpos, qvel, ctrl, *args)
 
 
 def held_grasp(seconds: float = 1.0):

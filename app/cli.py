@@ -80,6 +80,24 @@ def make_backend(name: str, dt: float | None = None, control_every: int = 1):
     raise BlindgraspError(f"unknown backend '{name}' (choose: {', '.join(SERVE_BACKENDS)})")
 
 
+GRAVITY_CHOICES = ("off", "-z", "+z", "-x", "+x", "-y", "+y")
+
+
+def with_overrides(scenario, gravity: str | None = None, u_g: bool = False):
+    """The scenario with gravity along an axis (or off) and u_g switched on, if asked."""
+    import dataclasses
+
+    from app.commands import SetGravity
+    from control import Terms
+
+    if gravity is not None:
+        vector = SetGravity(gravity != "off", "-z" if gravity == "off" else gravity).vector
+        scenario = dataclasses.replace(scenario, gravity=vector)
+    if u_g:
+        scenario = dataclasses.replace(scenario, terms=dataclasses.replace(scenario.terms or Terms(), u_g=True))
+    return scenario
+
+
 def write_replay(result, backend, path):
     """The run as a standalone HTML replay at 50 frames per simulated second (written whole)."""
     from app.replay import frames_every, replay_html
@@ -99,7 +117,7 @@ def _run(args: argparse.Namespace) -> int:
     from sim.run import DRAWN, RECORD_DT, RECORDED, run_scenario
     from sim.scenario import load_scenario
 
-    scenario = load_scenario(args.scenario)
+    scenario = with_overrides(load_scenario(args.scenario), args.gravity, args.u_g)
     out = check_output_dir(Path(args.out))  # before a long simulation, not after it
     if args.html:
         check_output_dir(Path(args.html).resolve().parent)
@@ -266,6 +284,10 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--html", metavar="FILE", help="also write the run as a standalone HTML replay (50 frames per "
                      "simulated second; opens offline)")  # fmt: skip
     run.add_argument("--progress", action="store_true", help="show the progress bar even without a terminal")
+    run.add_argument("--gravity", choices=GRAVITY_CHOICES, help="override the scenario's gravity: off, or 9.81 m/s^2 "
+                     "along an axis (-z is the paper's pose, palm up; write --gravity=-x)")  # fmt: skip
+    run.add_argument("--u-g", action="store_true", help="switch on u_g, the gravity compensation that is not the "
+                     "paper's (control/gravity.py: it assumes the gravity vector and the object's mass)")  # fmt: skip
     run.set_defaults(func=_run)
 
     cmp = sub.add_parser("compare", help="run a scenario on both backends and compare them")

@@ -22,7 +22,7 @@ SAMPLE_DT = 0.01  # s of simulated time between recorded samples (plots, export,
 MIN_SPEED, MAX_SPEED = 0.01, 64.0  # x real time; "as fast as it can" is MAX_SPEED, not a special case
 REPLAY_SECONDS, REPLAY_SPEED = 5.0, 0.25  # "Replay last 5 s (0.25x)"
 STEP_SECONDS = SAMPLE_DT  # "Step 10 ms"
-TERM_NAMES = ("u_s", "u_x", "u_r")
+TERM_NAMES = ("u_s", "u_x", "u_r", "u_g")
 
 
 def _known(name: str, known, what: str) -> None:

@@ -119,7 +119,7 @@ def history_columns(models: dict[str, Backend]) -> dict:
         columns.update({p + k: (shape, np.float32) for k, shape in SNAPSHOT_COLUMNS.items() if k != "t"})
         columns[p + "state"] = ((backend.state_size,), np.float64)
     columns.update({"targets": ((12,), np.float64), "gains": ((N_PACKED_GAINS,), np.float64),
-                    "terms": ((3,), np.float64), "gravity": ((3,), np.float64),
+                    "terms": ((len(cmd.TERM_NAMES),), np.float64), "gravity": ((3,), np.float64),
                     "timeline_start": ((), np.float64)})  # fmt: skip
     return columns
 
@@ -294,7 +294,7 @@ class SimLoop:
     def _record(self) -> None:
         extra = {"t": self.t, "timeline_start": np.nan if self._timeline_start is None else self._timeline_start,
                  "targets": pack_targets(self.settings.targets), "gains": pack_gains(self.settings.gains),
-                 "terms": np.array([self.settings.terms.u_s, self.settings.terms.u_x, self.settings.terms.u_r]),
+                 "terms": np.array([getattr(self.settings.terms, name) for name in cmd.TERM_NAMES], dtype=float),
                  "gravity": np.asarray(self.settings.gravity)}  # fmt: skip
         values = {}
         for name, snap in self._live.items():

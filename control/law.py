@@ -14,6 +14,7 @@ import numpy as np
 from numba import njit
 
 from control.gains import Gains, Targets, Terms
+from control.gravity import compensation, pack_terms
 from control.kinematics import FINGER_OF_JOINT, HandKinematics, tip_kinematics
 from control.rotations import cross, dot
 from control.virtual_frame import check_tips, frame_axes, virtual_frame, virtual_position
@@ -76,11 +77,6 @@ def pack_targets(targets: Targets) -> np.ndarray:
     return np.concatenate([targets.x_d, targets.r_d.ravel()])
 
 
-def pack_terms(terms: Terms) -> np.ndarray:
-    """(3,) booleans u_s, u_x, u_r, for evaluate()."""
-    return np.array([terms.u_s, terms.u_x, terms.u_r])
-
-
 @njit(cache=True)
 def grasp_potential(x0: np.ndarray, x_m: np.ndarray, f_d: float, radii: np.ndarray) -> float:
     """P_s = f_d / (2 sum r) sum_j |x_0j - x_M|^2; u_s + C q_dot = -dP_s/dq (16)."""
@@ -116,7 +112,8 @@ def evaluate(x0, jac, qd, radii, gains, target, terms):
     """The whole of (27) in one compiled call.
 
     x0 (3, 3) tips, jac (9, 13) the stacked J_0j, qd (13,), radii (3,), gains (26,) from
-    pack_gains, target (12,) from pack_targets, terms (3,) from pack_terms.
+    pack_gains, target (12,) from pack_targets, terms from control.gravity.pack_terms (u_g, which
+    needs q, is added by the callers: control.gravity.compensation).
     Returns torques (4, 13) (rows u, u_s, u_x, u_r), forces (3, 3, 3) [term, finger, xyz],
     x_M, x_M_dot, R~, the potential P_s + P_x + P_X + P_Y of the terms that are on, and ok
     (False for a degenerate R~).
@@ -175,7 +172,7 @@ class ControlOutput(NamedTuple):
     A NamedTuple, not a dataclass: it is built on every physics step, and a frozen dataclass
     costs microseconds to construct."""
 
-    u: np.ndarray  # (13,) total torque (27)
+    u: np.ndarray  # (13,) total torque (27), with u_g when it is on
     u_s: np.ndarray  # (13,) (16), including -C q_dot
     u_x: np.ndarray  # (13,) (18)
     u_r: np.ndarray  # (13,) (26)
@@ -184,20 +181,23 @@ class ControlOutput(NamedTuple):
     r_virtual: np.ndarray  # (3, 3) R~ (19)-(21), columns r~_X, r~_Y, r~_Z
     x0: np.ndarray  # (3, 3) fingertip centres
     forces: np.ndarray  # (3, 3, 3) [term s/x/r, finger, xyz]: F_s, F_x, F_r at each fingertip
-    potential: float  # P_s + P_x + P_X + P_Y of the terms that are on [J]
+    potential: float  # P_s + P_x + P_X + P_Y (+ P_g) of the terms that are on [J]
 
 
 class BlindController:
-    """u = u_s + u_x + u_r from q and q_dot only (27).
+    """u = u_s + u_x + u_r from q and q_dot only (27) (+ u_g when switched on).
 
-    The call takes joint angles, joint velocities, gains, targets and the term switches, and
-    nothing else: there is no argument through which the object's pose could reach it.
+    The call takes joint angles, joint velocities, gains, targets and the term switches (and,
+    for u_g, the gravity and object mass it assumes), and nothing else: there is no argument
+    through which the object's pose could reach it.
     """
 
     def __init__(self, kinematics: HandKinematics | None = None) -> None:
         self.kinematics = kinematics or HandKinematics()
         self.radii = self.kinematics.radii
         self._chain = self.kinematics.chain[:6]
+        chain = self.kinematics.chain
+        self._inertial = (chain.parent, chain.placement_rot, chain.placement_pos, chain.axis, chain.mass, chain.lever)
         # Gains, Targets and Terms are frozen: pack each once, re-pack when a new one arrives.
         self._packed: dict[str, tuple[object, np.ndarray]] = {}
 
@@ -207,15 +207,19 @@ class BlindController:
             cached = self._packed[key] = (value, packer(value))
         return cached[1]
 
-    def __call__(
-        self, q: np.ndarray, qd: np.ndarray, gains: Gains, targets: Targets, terms: Terms = Terms()
-    ) -> ControlOutput:
-        x0, jac, _ = tip_kinematics(np.asarray(q, dtype=float), *self._chain)
+    def __call__(self, q: np.ndarray, qd: np.ndarray, gains: Gains, targets: Targets, terms: Terms = Terms(),
+                 gravity=(0.0, 0.0, 0.0), object_mass: float = 0.0) -> ControlOutput:  # fmt: skip
+        q = np.asarray(q, dtype=float)
+        x0, jac, _ = tip_kinematics(q, *self._chain)
+        packed_terms = pack_terms(terms, gravity, object_mass)
         torques, forces, x_m, x_m_dot, r, potential, ok = evaluate(
             x0, jac, np.asarray(qd, dtype=float), self.radii,
-            self._pack("gains", gains, pack_gains), self._pack("targets", targets, pack_targets),
-            self._pack("terms", terms, pack_terms),
+            self._pack("gains", gains, pack_gains), self._pack("targets", targets, pack_targets), packed_terms,
         )  # fmt: skip
+        if terms.u_g:
+            u_g, p_g = compensation(q, x0, jac, packed_terms, *self._inertial)
+            torques[0] += u_g
+            potential += p_g
         if not ok:
             check_tips(x0)  # raises DegenerateGraspError with the reason
         return ControlOutput(

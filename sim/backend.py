@@ -15,6 +15,7 @@ import numpy as np
 
 from control import BlindController, Gains, HandKinematics, Targets, Terms, virtual_frame, virtual_position
 from control.errors import BlindgraspError, ConfigError
+from control.gravity import pack_terms
 from control.paths import HAND_XML
 from sim.push import P_ANCHOR_R, P_ANCHOR_X, P_SPRING, P_WRENCH, new_push
 
@@ -247,6 +248,7 @@ class Backend(ABC):
         self.grasp_frame: tuple[np.ndarray, np.ndarray] | None = None  # (x_M(0), R~(0))
         self.watchdog = Watchdog()
         self._steps = 0
+        self._terms_packed: tuple[tuple, np.ndarray] | None = None
         self.push_params = new_push()  # read by the compiled step (sim/push.py)
         self.push = np.zeros(6)  # the wrench of the last step (the samples report it)
 
@@ -362,6 +364,21 @@ class Backend(ABC):
         self.terms = terms
         self._settings_changed()
 
+    @property
+    @abstractmethod
+    def object_mass(self) -> float:
+        """The object's mass [kg] (what u_g assumes it is: known before the grasp)."""
+
+    def terms_vector(self) -> np.ndarray:
+        """The packed terms for the compiled controller (control/gravity.py): the switches, and
+        for u_g the gravity and object mass it assumes (the true ones: the mount and the object
+        are known; the object's pose is not)."""
+        gravity = self.gravity_vector
+        key = (self.terms, tuple(gravity))
+        if self._terms_packed is None or self._terms_packed[0] != key:
+            self._terms_packed = (key, pack_terms(self.terms, gravity, self.object_mass))
+        return self._terms_packed[1]
+
     def _settings_changed(self) -> None:
         if self.targets is not None and getattr(self, "last_output", None) is not None:
             self._control()
@@ -372,8 +389,11 @@ class Backend(ABC):
         """Evaluate the controller at the present state and apply its torque."""
 
     def apply_scenario(self, scenario) -> None:
-        """The scenario's gains and gravity, then its initial posture (a sim.scenario.Scenario)."""
+        """The scenario's gains, terms (if it sets them) and gravity, then its initial posture (a
+        sim.scenario.Scenario)."""
         self.set_gains(scenario.gains)
+        if scenario.terms is not None:
+            self.set_terms(scenario.terms)
         self.set_gravity(scenario.gravity_vector)
         self.push_params[:] = new_push()
         self.reset(scenario.keyframe)

@@ -27,7 +27,7 @@ import numpy as np
 
 from control.gains import Gains, Terms
 from control.kinematics import FINGERS, NQ, TIP_GEOMS
-from control.law import ControlOutput, pack_gains, pack_targets, pack_terms
+from control.law import ControlOutput, pack_gains, pack_targets
 from control.paths import HAND_XML
 from control.virtual_frame import check_tips
 from sim.backend import (
@@ -121,9 +121,13 @@ class MujocoBackend(Backend):
         self._apply_damping()
         super()._settings_changed()
 
+    @property
+    def object_mass(self) -> float:
+        return self._obj_mass
+
     def set_gravity(self, gravity) -> None:
         self.model.opt.gravity[:] = gravity_of(gravity)
-        self.watchdog.rebase()
+        self._settings_changed()  # u_g, when on, depends on it
 
     @property
     def gravity_vector(self) -> np.ndarray:
@@ -171,9 +175,9 @@ class MujocoBackend(Backend):
     # -- stepping ----------------------------------------------------------------------------
     def _controller_args(self) -> tuple:
         c, ctl = self._chain, self.controller
-        return (c.parent, c.placement_rot, c.placement_pos, c.axis, c.tip_joint, c.tip_pos, self.radii,
-                ctl._pack("gains", self.gains, pack_gains), ctl._pack("targets", self.targets, pack_targets),
-                ctl._pack("terms", self.terms, pack_terms), *self._out)  # fmt: skip
+        gains, targets = ctl._pack("gains", self.gains, pack_gains), ctl._pack("targets", self.targets, pack_targets)
+        return (c.parent, c.placement_rot, c.placement_pos, c.axis, c.tip_joint, c.tip_pos, c.mass, c.lever,
+                self.radii, gains, targets, self.terms_vector(), *self._out)  # fmt: skip
 
     def _control(self) -> None:
         d = self.data
@@ -190,8 +194,8 @@ class MujocoBackend(Backend):
 
     def _sample_args(self) -> tuple:
         c = self._chain
-        return (self._slip, self._slip_t, c.mass, c.lever, c.inertia, self._half_size, self._obj_mass,
-                self._obj_inertia, self.model.opt.gravity)  # fmt: skip
+        return (self._slip, self._slip_t, c.inertia, self._half_size, self._obj_mass, self._obj_inertia,
+                self.model.opt.gravity)  # fmt: skip
 
     def step(self, n: int = 1) -> None:
         """n physics steps in one compiled call (sim/mujoco_kernels.py); the state is checked at
@@ -212,10 +216,11 @@ class MujocoBackend(Backend):
     def sample_args(self, row: np.ndarray) -> tuple:
         """mj_sample's arguments for a sample row into `row` (the bench times the same call)."""
         d, c = self.data, self._chain
-        slip, slip_t, mass_q, lever, inertia_q, half, mass, inertia, gravity = self._sample_args()
+        slip, slip_t, inertia_q, half, mass, inertia, gravity = self._sample_args()
+        target = self.controller._pack("targets", self.targets, pack_targets)
         return (row, d._address, self._native, d.qpos, d.qvel, self._obj_qpos, self._obj_dof, self._finger_of_geom,
-                slip, slip_t, c.parent, c.placement_rot, c.placement_pos, c.axis, c.tip_joint, c.tip_pos, mass_q,
-                lever, inertia_q, self.radii, half, mass, inertia, gravity, self._controller_args()[8], *self._out,
+                slip, slip_t, c.parent, c.placement_rot, c.placement_pos, c.axis, c.tip_joint, c.tip_pos, c.mass,
+                c.lever, inertia_q, self.radii, half, mass, inertia, gravity, target, *self._out,
                 self.push)  # fmt: skip
 
     def sample_row(self) -> np.ndarray:

@@ -17,6 +17,7 @@ from numba import carray, njit, types
 from numba.core import cgutils
 from numba.extending import intrinsic
 
+from control.gravity import T_UG, compensation
 from control.kinematics import NQ, joint_frames, tip_kinematics, tips_of_frames
 from control.law import P_C, evaluate
 from control.rotations import quat_to_matrix
@@ -136,13 +137,19 @@ def contact_law(d_ptr, offs, finger_of_geom, pair_of_finger, radii, pair_solref)
 
 
 @njit(cache=True)
-def control(qpos, qvel, ctrl, parent, placement_rot, placement_pos, axis, tip_joint, tip_pos, radii, gains, target,
-            terms, out_torques, out_forces, out_frame, out_scalars):  # fmt: skip
-    """(27) at the present q, q_dot into ctrl; MuJoCo applies -C q_dot itself (dof_damping)."""
+def control(qpos, qvel, ctrl, parent, placement_rot, placement_pos, axis, tip_joint, tip_pos, mass_q, lever, radii,
+            gains, target, terms, out_torques, out_forces, out_frame, out_scalars):  # fmt: skip
+    """(27) (and u_g when on) at the present q, q_dot into ctrl; MuJoCo applies -C q_dot itself
+    (dof_damping)."""
     q = qpos[:NQ].copy()
     qd = qvel[:NQ].copy()
     x0, jl, ja = tip_kinematics(q, parent, placement_rot, placement_pos, axis, tip_joint, tip_pos)
     torques, forces, x_m, x_m_dot, r, potential, ok = evaluate(x0, jl, qd, radii, gains, target, terms)
+    if terms[T_UG] > 0.5:
+        u_g, p_g = compensation(q, x0, jl, terms, parent, placement_rot, placement_pos, axis, mass_q, lever)
+        for k in range(NQ):
+            torques[0, k] += u_g[k]
+        potential += p_g
     out_torques[:, :] = torques
     out_forces[:, :, :] = forces
     out_frame[0] = x_m
@@ -171,9 +178,9 @@ def apply_push(qpos, qvel, xfrc, obj_body, obj_qpos, obj_dof, push_params, push_
 
 @njit(nogil=True, cache=True)
 def mj_advance(n, every, step_fn, m_ptr, d_ptr, offs, steps, qpos, qvel, ctrl, finger_of_geom, pair_of_finger,
-               pair_solref, parent, placement_rot, placement_pos, axis, tip_joint, tip_pos, radii, gains, target,
-               terms, out_torques, out_forces, out_frame, out_scalars, xfrc, obj_body, obj_qpos, obj_dof, push_params,
-               push_out):  # fmt: skip
+               pair_solref, parent, placement_rot, placement_pos, axis, tip_joint, tip_pos, mass_q, lever, radii, gains,
+               target, terms, out_torques, out_forces, out_frame, out_scalars, xfrc, obj_body, obj_qpos, obj_dof,
+               push_params, push_out):  # fmt: skip
     """n physics steps: the push on the object (sim/push.py), mj_step, the contact law, the
     controller every `every` steps. Returns 0, 1 + w for MuJoCo's bad-state warning w (it resets
     the state: caught, not hidden), or 10 + j when fingertip j went through the object."""
@@ -183,8 +190,8 @@ def mj_advance(n, every, step_fn, m_ptr, d_ptr, offs, steps, qpos, qvel, ctrl, f
         steps[0] += 1
         contact_law(d_ptr, offs, finger_of_geom, pair_of_finger, radii, pair_solref)  # every step
         if steps[0] % every == 0:
-            control(qpos, qvel, ctrl, parent, placement_rot, placement_pos, axis, tip_joint, tip_pos, radii, gains,
-                    target, terms, out_torques, out_forces, out_frame, out_scalars)  # fmt: skip
+            control(qpos, qvel, ctrl, parent, placement_rot, placement_pos, axis, tip_joint, tip_pos, mass_q, lever,
+                    radii, gains, target, terms, out_torques, out_forces, out_frame, out_scalars)  # fmt: skip
     for w in BAD_STATE_WARNINGS:
         if _int32(d_ptr + offs[OFF_WARNING] + w * offs[WARN_SIZE] + offs[WARN_NUMBER]) > 0:
             return 1 + w
@@ -277,16 +284,16 @@ def mj_sample(row, d_ptr, offs, qpos, qvel, obj_qpos, obj_dof, finger_of_geom, s
 @njit(nogil=True, cache=True)
 def mj_record(n_samples, per_sample, rows, every, step_fn, m_ptr, d_ptr, offs, steps, qpos, qvel, ctrl,
               finger_of_geom, pair_of_finger, pair_solref, parent, placement_rot, placement_pos, axis, tip_joint,
-              tip_pos, radii, gains, target, terms, out_torques, out_forces, out_frame, out_scalars, xfrc, obj_body,
-              obj_qpos, obj_dof, push_params, push_out, slip, slip_t, mass_q, lever, inertia_q, half, mass, inertia,
+              tip_pos, mass_q, lever, radii, gains, target, terms, out_torques, out_forces, out_frame, out_scalars,
+              xfrc, obj_body, obj_qpos, obj_dof, push_params, push_out, slip, slip_t, inertia_q, half, mass, inertia,
               gravity):  # fmt: skip
     """n_samples times: per_sample steps (mj_advance), then a sample row. Returns (rows written,
     the status that stopped it: 0 if none did)."""
     for i in range(n_samples):
         status = mj_advance(per_sample, every, step_fn, m_ptr, d_ptr, offs, steps, qpos, qvel, ctrl, finger_of_geom,
                             pair_of_finger, pair_solref, parent, placement_rot, placement_pos, axis, tip_joint,
-                            tip_pos, radii, gains, target, terms, out_torques, out_forces, out_frame, out_scalars,
-                            xfrc, obj_body, obj_qpos, obj_dof, push_params, push_out)  # fmt: skip
+                            tip_pos, mass_q, lever, radii, gains, target, terms, out_torques, out_forces, out_frame,
+                            out_scalars, xfrc, obj_body, obj_qpos, obj_dof, push_params, push_out)  # fmt: skip
         if status != 0:
             return i, status
         mj_sample(rows[i], d_ptr, offs, qpos, qvel, obj_qpos, obj_dof, finger_of_geom, slip, slip_t, parent,

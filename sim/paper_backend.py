@@ -26,7 +26,7 @@ import numpy as np
 
 from control.gains import Gains, Terms
 from control.kinematics import FINGERS, NQ, HandKinematics
-from control.law import ControlOutput, pack_gains, pack_targets, pack_terms
+from control.law import ControlOutput, pack_gains, pack_targets
 from control.paths import HAND_XML
 from control.rotations import quat_to_matrix
 from control.virtual_frame import check_tips
@@ -138,10 +138,14 @@ class PaperBackend(Backend):
         self._init_grasp_frame(self.q)
         self._control()
 
+    @property
+    def object_mass(self) -> float:
+        return self.mass
+
     def set_gravity(self, gravity) -> None:
         self.gravity = gravity_of(gravity)
         self.model.gravity.linear[:] = self.gravity
-        self.watchdog.rebase()
+        self._settings_changed()  # u_g, when on, depends on it
 
     @property
     def gravity_vector(self) -> np.ndarray:
@@ -176,13 +180,15 @@ class PaperBackend(Backend):
         return (self.state, c.parent, c.placement_rot, c.placement_pos, c.axis, c.tip_joint, c.tip_pos, c.mass,
                 c.lever, c.inertia, self.radii, self.half_size, self.mass, self.inertia, self.gravity, self.dt,
                 ctl._pack("gains", self.gains, pack_gains), ctl._pack("targets", self.targets, pack_targets),
-                ctl._pack("terms", self.terms, pack_terms), *self._out, self.push_params, self.push)  # fmt: skip
+                self.terms_vector(), *self._out, self.push_params, self.push)  # fmt: skip
 
     def _control(self) -> None:
         """The controller at the present state (its torque held until its next evaluation)."""
         x0, jl, _ = self._tips(self.q)
         args = self._kernel_args()
-        control(self.state, x0, jl, self.controller.radii, *args[16:-2])
+        c = self._chain
+        control(self.state, x0, jl, self.controller.radii, *args[16:-2], c.parent, c.placement_rot, c.placement_pos,
+                c.axis, c.mass, c.lever)  # fmt: skip
         self._publish_output(x0)
 
     def _publish_output(self, x0: np.ndarray) -> None:

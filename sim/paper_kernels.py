@@ -9,6 +9,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from control.gravity import T_UG, compensation
 from control.kinematics import FINGER_OF_JOINT, NQ, joint_frames, tip_kinematics, tips_of_frames
 from control.law import P_C, evaluate
 from control.rotations import cross, exp3
@@ -265,11 +266,19 @@ C0, C1 = STATE["damping"]
 
 
 @njit(cache=True)
-def control(state, x0, jl, radii, gains, target, terms, out_torques, out_forces, out_frame, out_scalars):
-    """The blind controller at the state's q, q_dot: its outputs into the out_* buffers, the torque
-    held until the next evaluation into the state (u_explicit; -C q_dot is taken implicitly)."""
+def control(state, x0, jl, radii, gains, target, terms, out_torques, out_forces, out_frame, out_scalars, parent,
+            placement_rot, placement_pos, axis, mass_q, lever):  # fmt: skip
+    """The blind controller (and u_g when on) at the state's q, q_dot: its outputs into the out_*
+    buffers, the torque held until the next evaluation into the state (u_explicit; -C q_dot is
+    taken implicitly)."""
     qd = state[V0 : V0 + NQ].copy()
     torques, forces, x_m, x_m_dot, r, potential, ok = evaluate(x0, jl, qd, radii, gains, target, terms)
+    if terms[T_UG] > 0.5:
+        u_g, p_g = compensation(state[Q0:Q1].copy(), x0, jl, terms, parent, placement_rot, placement_pos, axis,
+                                mass_q, lever)  # fmt: skip
+        for k in range(NQ):
+            torques[0, k] += u_g[k]
+        potential += p_g
     out_torques[:, :] = torques
     out_forces[:, :, :] = forces
     out_frame[0] = x_m
@@ -320,7 +329,8 @@ def paper_advance(n, every, state, parent, placement_rot, placement_pos, axis, t
         state[DRIFT] = drift
         state[DRIFT_MAX] = max(state[DRIFT_MAX], drift)
         if int(state[STEPS]) % every == 0:
-            control(state, x0, jl, radii, gains, target, terms, out_torques, out_forces, out_frame, out_scalars)
+            control(state, x0, jl, radii, gains, target, terms, out_torques, out_forces, out_frame, out_scalars,
+                    parent, placement_rot, placement_pos, axis, mass_q, lever)  # fmt: skip
     for i in range(NV):
         if not np.isfinite(state[V0 + i]):
             return 1

@@ -16,8 +16,10 @@
     force = [0.3, 0.0, 0.0]     # N, world frame, at the object's centre of mass
     torque = [0.0, 0.0, 0.0]    # N m, world frame (optional)
 
-gravity may also be a vector [gx, gy, gz] in m/s^2 (true is [0, 0, -9.81]). Every field is
-checked; an error names the file, the field and what was expected.
+gravity may also be a vector [gx, gy, gz] in m/s^2 (true is [0, 0, -9.81]); an optional
+[terms] table switches the terms of (27) (u_s, u_x, u_r: true; u_g, the gravity compensation
+of control/gravity.py: false) for this scenario. Every field is checked; an error names the
+file, the field and what was expected.
 """
 
 from __future__ import annotations
@@ -32,13 +34,14 @@ from pathlib import Path
 import numpy as np
 
 from control.errors import ConfigError
-from control.gains import GAIN_SIZES, TARGET_LIMIT_OFFSET_M, TARGET_LIMIT_TURN_DEG, Gains, Targets
+from control.gains import GAIN_SIZES, TARGET_LIMIT_OFFSET_M, TARGET_LIMIT_TURN_DEG, Gains, Targets, Terms
 from control.paths import HAND_XML, SCENARIOS
 from control.rotations import rotation_about
 from sim.backend import gravity_of
 from sim.push import MAX_FORCE_N, MAX_TORQUE_NM
 
-TOP_KEYS = {"name", "keyframe", "duration", "gravity", "gains", "setpoint", "disturbance"}
+TOP_KEYS = {"name", "keyframe", "duration", "gravity", "gains", "terms", "setpoint", "disturbance"}
+TERM_KEYS = ("u_s", "u_x", "u_r", "u_g")
 SETPOINT_KEYS = {"t", "x_offset", "x", "rotation_axis", "rotation_deg"}
 DISTURBANCE_KEYS = {"t", "duration", "force", "torque"}
 MAX_DURATION = 3600.0  # s
@@ -87,6 +90,7 @@ class Scenario:
     setpoints: tuple[Setpoint, ...]
     source: str = "<memory>"
     disturbances: tuple[Disturbance, ...] = ()
+    terms: Terms | None = None  # None: the backend keeps the terms it has
 
     @property
     def gravity_vector(self) -> np.ndarray:
@@ -228,6 +232,17 @@ def _gains(src: str, table) -> Gains:
         raise ScenarioError(f"{src}: {exc}") from None
 
 
+def _terms(src: str, table) -> Terms:
+    if not isinstance(table, dict):
+        raise _fail(src, "terms", "a table [terms]", table)
+    for key, value in table.items():
+        if key not in TERM_KEYS:
+            raise _fail(src, f"terms.{key}", f"one of {', '.join(TERM_KEYS)}", key)
+        if not isinstance(value, bool):
+            raise _fail(src, f"terms.{key}", "true or false", value)
+    return Terms(**table)
+
+
 def _setpoint(src: str, k: int, table) -> Setpoint:
     where = f"setpoint[{k}]"
     if not isinstance(table, dict):
@@ -310,7 +325,8 @@ def parse_scenario(data: dict, src: str = "<memory>") -> Scenario:
     if not isinstance(raw, list):
         raise _fail(src, "disturbance", "an array of tables [[disturbance]]", raw)
     disturbances = tuple(_disturbance(src, k, d) for k, d in enumerate(raw))
-    return Scenario(name, keyframe, duration, gravity, gains, setpoints, src, disturbances)
+    terms = _terms(src, data["terms"]) if "terms" in data else None
+    return Scenario(name, keyframe, duration, gravity, gains, setpoints, src, disturbances, terms)
 
 
 @functools.cache

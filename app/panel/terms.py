@@ -1,4 +1,4 @@
-"""Terms and display: the switches of u_s, u_x, u_r and gravity (and its direction); what the shared
+"""Terms and display: the switches of u_s, u_x, u_r, u_g and gravity (and its direction); what the shared
 scene draws."""
 
 from __future__ import annotations
@@ -8,7 +8,11 @@ from app.loop import LoopView
 from app.panel import Folder, Shared
 
 TERM_LABELS = {"u_s": "u_s: stable grasping (16)", "u_x": "u_x: virtual position (18)",
-               "u_r": "u_r: virtual attitude (26)"}  # fmt: skip
+               "u_r": "u_r: virtual attitude (26)", "u_g": "u_g: gravity compensation (not the paper's)"}  # fmt: skip
+TERM_HINTS = {
+    "u_g": "g(q) of the hand's own model + a third of the object's weight per fingertip; it assumes "
+    "the gravity vector (the mount) and the object's mass, and senses nothing of the object"
+}
 
 
 class TermsFolder(Folder):
@@ -17,11 +21,12 @@ class TermsFolder(Folder):
         gui = self.gui
         settings = panel.view.settings
         with gui.add_folder("Terms and display"):
-            self.terms = {name: self.steerable(gui.add_checkbox(label, getattr(settings.terms, name)))
+            self.terms = {name: self.steerable(gui.add_checkbox(label, getattr(settings.terms, name),
+                                                                hint=TERM_HINTS.get(name)))
                           for name, label in TERM_LABELS.items()}  # fmt: skip
             self.gravity = self.steerable(gui.add_checkbox("Gravity", settings.gravity_on,
-                                                           hint="the paper leaves it out; the controller has no term "
-                                                           "for it"))  # fmt: skip
+                                                           hint="the paper leaves it out; u_g (off by default) "
+                                                           "is the only term that knows of it"))  # fmt: skip
             self.gravity_axis = self.steerable(gui.add_dropdown(
                 "Gravity along", tuple(cmd.GRAVITY_AXES), initial_value=cmd.gravity_axis(settings.gravity),
                 hint="-z: the paper's pose (palm up); another axis: the hand's mount turned"))  # fmt: skip
