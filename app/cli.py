@@ -236,6 +236,30 @@ def _compare(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def _limits(args: argparse.Namespace) -> int:
+    from sim.limits import find_limits, write_limits
+    from sim.outputs import check_output_dir
+    from sim.study import Engine
+
+    out = check_output_dir(Path(args.out))
+    bar = ProgressBar(f"limits of {args.scenario} on {args.backend}", sys.stderr.isatty() or args.progress)
+    with Engine(args.workers) as engine:
+        doc = find_limits(args.scenario, args.backend, engine, args.at, args.settle, progress=bar)
+    bar.close()
+    write_limits(doc, out)
+    print(f"{args.scenario} on {args.backend}: the largest 50 ms tap recovered ({doc['runs']} runs; "
+          f"{out}/limits.json, limits.png)")  # fmt: skip
+    for kind, key, unit, scale in (("force", "force_N", "N", 1.0), ("torque", "torque_Nm", "mN m", 1e3)):
+        cells = [f"{d} {doc[key][d] * scale:.3g}{'+' if doc[f'{kind}_fails_at'][d] is None else ''} "
+                 f"({doc[f'{kind}_failure'][d] or 'never failed'})" for d in doc[key]]  # fmt: skip
+        print(f"  {kind} [{unit}]: " + ", ".join(cells))
+        odd = [d for d, ok in doc[f"{kind}_monotonic"].items() if not ok]
+        if odd:
+            print(f"  note: a smaller {kind} tap than the limit did not recover along {', '.join(odd)} (recovery is "
+                  "not monotonic there: the limit is one boundary of several)", file=sys.stderr)  # fmt: skip
+    return EXIT_OK
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="blindgrasp", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)  # fmt: skip
@@ -296,6 +320,28 @@ def build_parser() -> argparse.ArgumentParser:
     cmp.add_argument("--duration", type=duration, help="override the scenario's duration [s]")
     cmp.add_argument("--progress", action="store_true", help="show the progress bars even without a terminal")
     cmp.set_defaults(func=_compare)
+
+    workers = _number(int, 1, 1024, "a whole number")
+    limits = sub.add_parser("limits", help="find the largest 50 ms tap the grasp recovers from, along and about "
+                            "each axis (bisection, runs in parallel)")  # fmt: skip
+    limits.add_argument("--scenario", default="paper-steps", help=scenario_help + "; its grasp at --at is tapped")
+    limits.add_argument("--backend", default="mujoco", choices=BACKENDS, help="default mujoco")
+    limits.add_argument("--out", default=".", help="output folder for limits.json and limits.png (default .)")
+    limits.add_argument("--workers", type=workers, help="processes in [1, 1024] (default: the core count)")
+    limits.add_argument(
+        "--at",
+        type=_number(float, 0, 600, "a time in s"),
+        default=0.5,
+        help="the tap's start [s] in [0, 600]; the set-points after it are left out (default 0.5)",
+    )
+    limits.add_argument(
+        "--settle",
+        type=_number(float, 0.1, 60, "a time in s"),
+        default=1.0,
+        help="the run goes on this long after the tap [s], in [0.1, 60] (default 1)",
+    )
+    limits.add_argument("--progress", action="store_true", help="show the progress bar even without a terminal")
+    limits.set_defaults(func=_limits)
 
     bench = sub.add_parser("bench", help="measure the costs side by side and print them")
     bench.add_argument("--json", action="store_true", help="print one JSON object")

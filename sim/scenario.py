@@ -347,13 +347,25 @@ def available_scenarios() -> list[str]:
     return sorted(p.stem for p in SCENARIOS.glob("*.toml"))
 
 
-def load_scenario(name_or_path: str | Path) -> Scenario:
+def load_scenario_table(name_or_path: str | Path) -> tuple[dict, str]:
+    """A scenario file's TOML table, unchecked, and the path it came from."""
     path = resolve_scenario_path(name_or_path)
     if not path.is_file():
         known = ", ".join(available_scenarios())
         raise ScenarioError(f"{path}: no such scenario file (known scenarios: {known})")
     try:
-        data = tomllib.loads(path.read_text(encoding="utf-8"))
+        return tomllib.loads(path.read_text(encoding="utf-8")), str(path)
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
         raise ScenarioError(f"{path}: not valid TOML: {exc}") from None
-    return parse_scenario(data, str(path))
+
+
+def load_scenario(name_or_path: str | Path) -> Scenario:
+    return parse_scenario(*load_scenario_table(name_or_path))
+
+
+def scenario_toml(table: dict) -> str:
+    """A scenario's TOML table as the text of a scenario file (load_scenario reads it back to the
+    same table). Numbers stay Python floats and ints, so the file reproduces the run exactly."""
+    import tomli_w
+
+    return tomli_w.dumps(table)

@@ -1,0 +1,176 @@
+"""Many headless runs at once: the worker that runs one point and the engines that spread points
+over the machine's cores (a process pool) or a Ray cluster. `blindgrasp sweep` and `blindgrasp
+limits` both run on it.
+
+A point is a scenario given as its TOML table (the dict a scenario file parses to), so that what a
+worker runs is exactly what `DIR/points/<id>/scenario.toml` holds. Every worker keeps one warm
+backend per name (built and compiled once per process, reset by each run), so a point pays for its
+own simulation only. A point that diverges or raises comes back as a row with its status; only
+Ctrl+C ends a study early.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+import signal
+from collections.abc import Iterable, Iterator
+from dataclasses import dataclass
+
+from control.errors import ConfigError
+
+STATUSES = ("ok", "diverged", "error")
+RAY_POINTS_PER_TASK = 4  # Ray's advice: tasks of ~10 ms do not pay for their scheduling; a point is ~0.5 s
+
+
+@dataclass(frozen=True)
+class Task:
+    key: str  # the caller's name for it (the point id and backend)
+    backend: str  # "mujoco" or "paper"
+    data: dict  # the scenario's TOML table
+    src: str  # where it came from, for error messages
+
+
+@dataclass
+class Outcome:
+    key: str
+    status: str  # one of STATUSES
+    summary: dict | None  # the run's summary.json (None when it raised)
+    error: str  # "" when ok; the divergence or the exception otherwise
+
+
+_WARM: dict = {}  # this process's backends, by name
+
+
+def warm_backend(name: str):
+    """This process's backend of that name, built (and its kernels compiled) on first use."""
+    if name not in _WARM:
+        from app.cli import make_backend
+
+        _WARM[name] = make_backend(name)
+    return _WARM[name]
+
+
+def run_task(task: Task) -> Outcome:
+    """One headless run of the task's scenario from its initial posture (sim.run.run_scenario)."""
+    from control import Terms
+    from sim.run import run_scenario
+    from sim.scenario import parse_scenario
+
+    try:
+        scenario = parse_scenario(task.data, task.src)
+        if scenario.terms is None:  # a warm backend must not keep the previous point's terms
+            scenario = dataclasses.replace(scenario, terms=Terms())
+        result = run_scenario(scenario, warm_backend(task.backend))
+    except KeyboardInterrupt:
+        raise
+    except Exception as exc:  # a point that raises is a row of the study, not its end
+        _WARM.pop(task.backend, None)  # its state is unknown: the next point builds a fresh one
+        return Outcome(task.key, "error", None, f"{type(exc).__name__}: {exc}")
+    if result.interrupted:
+        raise KeyboardInterrupt  # Ctrl+C inside the run: the point is in flight, not done
+    if result.error:
+        _WARM.pop(task.backend, None)
+        return Outcome(task.key, "diverged", result.summary, result.error)
+    return Outcome(task.key, "ok", result.summary, "")
+
+
+def run_batch(tasks: list[Task]) -> list[Outcome]:
+    return [run_task(t) for t in tasks]
+
+
+def _ignore_sigint() -> None:
+    """Pool workers leave Ctrl+C to the parent, which stops the study and keeps what finished."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+def default_workers() -> int:
+    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
+
+
+class Engine:
+    """Runs tasks and yields their outcomes as they finish (in any order).
+
+    workers == 1: in this process. workers > 1: a pool of forked processes; the backends the tasks
+    name are built and compiled here first, so every worker starts warm (fork copies them).
+    ray_address: an existing Ray cluster ("auto" or host:port), points batched per task."""
+
+    def __init__(self, workers: int | None = None, ray_address: str | None = None) -> None:
+        workers = default_workers() if workers is None else workers
+        if not 1 <= workers <= 1024:
+            raise ConfigError(f"--workers {workers}: expected 1 to 1024")
+        self.workers, self.ray_address = workers, ray_address
+        # The pool, kept across run() calls (a bisection runs round after round), and what it has warm.
+        self._executor, self._warm = None, set()
+
+    def __enter__(self) -> Engine:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def close(self) -> None:
+        if self._executor is not None:
+            self._executor.shutdown(wait=True, cancel_futures=True)
+            self._executor = None
+
+    @property
+    def description(self) -> str:
+        if self.ray_address:
+            return f"Ray cluster at {self.ray_address}"
+        return "this process" if self.workers == 1 else f"{self.workers} worker processes"
+
+    def run(self, tasks: Iterable[Task]) -> Iterator[Outcome]:
+        tasks = list(tasks)
+        if not tasks:
+            return iter(())
+        if self.ray_address:
+            return self._ray(tasks)
+        if self.workers == 1:
+            return (run_task(t) for t in tasks)
+        return self._pool(tasks)
+
+    def _pool(self, tasks: list[Task]) -> Iterator[Outcome]:
+        import multiprocessing
+        from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+
+        if self._executor is None or not {t.backend for t in tasks} <= self._warm:
+            self.close()
+            self._warm = {t.backend for t in tasks}
+            for name in sorted(self._warm):
+                warm_backend(name)  # compiled once, here; the forked workers inherit it
+            self._executor = ProcessPoolExecutor(self.workers, multiprocessing.get_context("fork"),
+                                                 initializer=_ignore_sigint)  # fmt: skip
+        pending = {self._executor.submit(run_task, t) for t in tasks}
+        try:
+            while pending:
+                done, pending = wait(pending, return_when=FIRST_COMPLETED)
+                for future in done:
+                    yield future.result()
+        finally:  # also on Ctrl+C or when the caller stops early: drop what has not started
+            for future in pending:
+                future.cancel()
+
+    def _ray(self, tasks: list[Task]) -> Iterator[Outcome]:
+        try:
+            import ray
+        except ImportError:
+            raise ConfigError("--ray needs Ray: pip install 'blindgrasp[ray]'") from None
+        if not ray.is_initialized():
+            ray.init(address=self.ray_address, include_dashboard=False, log_to_driver=False,
+                     configure_logging=False)  # fmt: skip
+        remote = ray.remote(num_cpus=1, max_retries=0)(run_batch)
+        size = max(1, min(RAY_POINTS_PER_TASK, len(tasks) // max(1, 2 * _ray_cpus(ray))))
+        batches = [tasks[i : i + size] for i in range(0, len(tasks), size)]
+        pending = [remote.remote(b) for b in batches]
+        try:
+            while pending:
+                done, pending = ray.wait(pending, num_returns=1)
+                yield from ray.get(done[0])
+        finally:
+            for ref in pending:
+                ray.cancel(ref, force=True)
+
+
+def _ray_cpus(ray) -> int:
+    return int(ray.cluster_resources().get("CPU", 1))
