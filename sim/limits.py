@@ -130,29 +130,36 @@ def write_limits(document: dict, out: Path) -> list[Path]:
 
 
 def write_limits_figure(document: dict, path: Path) -> Path:
-    """Two polar plots (force, torque): one spoke per direction, its length the limit; a spoke
-    whose tap never failed is drawn to the search's end, dashed."""
+    """Two polar plots (force, torque): one spoke per direction, its length the limit, its marker's
+    colour what a slightly larger tap did; a limit marked + never failed within the search."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    angles = np.linspace(0.0, 2.0 * np.pi, len(DIRECTIONS), endpoint=False)
-    fig, axes = plt.subplots(1, 2, subplot_kw={"projection": "polar"}, figsize=(9, 4.6))
+    order = ("+x", "+y", "+z", "-x", "-y", "-z")  # opposite directions on opposite spokes
+    angles = np.linspace(0.0, 2.0 * np.pi, len(order), endpoint=False)
+    colors = {"tip_through": "tab:red", "dropped": "tab:purple", "detached": "tab:orange", "strayed": "tab:olive",
+              None: "tab:green"}  # fmt: skip
+    fig, axes = plt.subplots(1, 2, subplot_kw={"projection": "polar"}, figsize=(9, 4.8))
     for ax, (kind, (key, _, _)), unit, scale in zip(axes, KINDS.items(), ("N", "mN m"), (1.0, 1e3), strict=True):
-        values = np.array([document[key][d] for d in DIRECTIONS]) * scale
+        values = np.array([document[key][d] for d in order]) * scale
         closed = np.append(angles, angles[0])
-        ax.plot(closed, np.append(values, values[0]), "-o", color="tab:blue")
+        ax.plot(closed, np.append(values, values[0]), "-", color="tab:blue")
         ax.fill(closed, np.append(values, values[0]), color="tab:blue", alpha=0.15)
-        for a, d, v in zip(angles, DIRECTIONS, values, strict=True):
-            beyond = document[f"{kind}_fails_at"][d] is None
-            ax.annotate(f"{v:.3g}{'+' if beyond else ''}", (a, v), textcoords="offset points", xytext=(4, 4),
+        for a, d, v in zip(angles, order, values, strict=True):
+            failure = document[f"{kind}_failure"][d]
+            ax.plot([a], [v], "o", color=colors.get(failure, "k"))
+            ax.annotate(f"{v:.3g}{'+' if failure is None else ''}", (a, v), textcoords="offset points", xytext=(4, 4),
                         fontsize=8)  # fmt: skip
-        ax.set_xticks(angles, DIRECTIONS)
+        ax.set_xticks(angles, order)
         ax.set_title(f"largest {kind} tap recovered [{unit}]", fontsize=10)
+    handles = [plt.Line2D([], [], marker="o", ls="", color=c, label=f"then: {f or 'never failed'}")
+               for f, c in colors.items()]  # fmt: skip
+    fig.legend(handles=handles, loc="lower center", ncol=5, fontsize=8, frameon=False)
     fig.suptitle(f"{document['scenario']} ({document['backend']}): {document['tap_s'] * 1e3:.0f} ms taps at "
                  f"t = {document['at_s']:g} s", fontsize=11)  # fmt: skip
-    fig.tight_layout()
+    fig.tight_layout(rect=(0, 0.06, 1, 1))
 
     def save(tmp: Path) -> None:
         fig.savefig(tmp, dpi=110, format="png")

@@ -123,6 +123,49 @@ def test_a_person_drags_the_gizmo_with_the_mouse(app, browser):
     assert app.loop.view.target_source in ("gizmo", "clamped")
 
 
+def test_a_person_pushes_the_object_with_the_mouse(app, browser):
+    """The push tool as a person uses it: tick "Push with the mouse" on the page, press the /push
+    gizmo's x arrow (the object's own x axis: the gizmo sits on the object's pose) and hold it
+    pulled out: the spring pushes the true object along that axis (the loop reports the push),
+    and letting go ends it."""
+    page = open_app(browser, app)
+    assert wait_until(lambda: len(app.server.get_clients()) == 1)
+    client = next(iter(app.server.get_clients().values()))
+    x0, axis = app.loop.view.snapshot.x.copy(), app.loop.view.snapshot.R[:, 0].copy()
+    eye = x0 + np.array([0.02, -0.12, 0.06])
+    client.camera.up_direction = (0.0, 0.0, 1.0)
+    client.camera.position = eye
+    client.camera.look_at = x0
+    assert wait_until(lambda: np.allclose(client.camera.position, eye, atol=1e-4), timeout=10)
+    page.get_by_text("Push with the mouse", exact=True).click()
+    (panel,) = app.panels.values()
+    (folder,) = [f for f in panel.folders if type(f).__name__ == "PushFolder"]
+    assert wait_until(lambda: folder.gizmo is not None and folder.gizmo.visible), "the click did not tick the box"
+    time.sleep(0.8)  # the gizmo arrives in the browser and rests on the object
+    box = page.locator("canvas").first.bounding_box()
+    from app.scene import GIZMO_SCALE
+
+    x = app.loop.view.snapshot.x.copy()
+    start = project(client.camera, x + 0.6 * GIZMO_SCALE * axis, box)
+    along = project(client.camera, x + 0.9 * GIZMO_SCALE * axis, box) - start
+    along /= np.linalg.norm(along)
+    page.mouse.move(*start)
+    time.sleep(0.3)  # hovering the handle
+    page.mouse.down()
+    for k in range(1, 11):
+        page.mouse.move(*(start + along * 2.0 * k), steps=2)
+        time.sleep(0.03)
+    pushed = lambda: float(app.loop.view.snapshot.push[:3] @ axis)  # noqa: E731
+    assert wait_until(lambda: app.loop.pushing and pushed() > 0.03, timeout=10), (
+        f"no push along the gizmo's x arrow: {app.loop.view.snapshot.push}"
+    )
+    force = app.loop.view.snapshot.push[:3]
+    assert np.linalg.norm(force - pushed() * axis) < 0.3 * pushed(), f"the push is not along the arrow: {force}"
+    assert wait_until(lambda: (app.loop.view.snapshot.x - x) @ axis > 1e-4, timeout=10), "the object did not move"
+    page.mouse.up()
+    assert wait_until(lambda: not app.loop.pushing and not np.any(app.loop.view.snapshot.push), timeout=10)
+
+
 def test_the_html_replay_plays_offline(browser, tmp_path):
     """`blindgrasp run --html`: the page opens from file://, draws, and shows another instant at
     another position of its own seek control."""
