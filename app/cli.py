@@ -260,6 +260,43 @@ def _limits(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def _sweep(args: argparse.Namespace) -> int:
+    from sim.study import Engine
+    from sim.sweep import eta, load_sweep, run_sweep
+
+    sweep = load_sweep(args.spec)  # every point validated before anything runs
+    engine = Engine(args.workers, args.ray)
+    show = sys.stderr.isatty() or args.progress
+    n = len(sweep.points) * len(sweep.backends)
+    print(f"{args.spec}: {len(sweep.points)} points x {len(sweep.backends)} backends = {n} runs on "
+          f"{engine.description}", file=sys.stderr)  # fmt: skip
+
+    def progress(report, elapsed: float) -> None:
+        if show:
+            finished = report.done + report.skipped
+            left = eta(report, elapsed)
+            bar = "#" * (25 * finished // max(report.total, 1))
+            print(
+                f"\rsweep [{bar:<25}] {finished}/{report.total} done, {report.failed} failed, "
+                f"{'?' if left == float('inf') else f'{left:.0f}'} s left ",
+                end="",
+                file=sys.stderr,
+                flush=True,
+            )
+
+    with engine:
+        report = run_sweep(sweep, Path(args.out), engine, progress=progress, figures=not args.no_figures)
+    if show:
+        print(file=sys.stderr)
+    print(f"{report.done} runs in {report.wall_s:.1f} s ({report.skipped} already done, {report.failed} failed: "
+          f"diverged or raised); {args.out}/results.csv" + ("" if args.no_figures else " and the atlas"))  # fmt: skip
+    if report.interrupted:
+        print(f"blindgrasp: interrupted: the {report.done} runs that finished are kept; the same command resumes",
+              file=sys.stderr)  # fmt: skip
+        return EXIT_INTERRUPTED
+    return EXIT_OK
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="blindgrasp", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)  # fmt: skip
@@ -342,6 +379,17 @@ def build_parser() -> argparse.ArgumentParser:
     )
     limits.add_argument("--progress", action="store_true", help="show the progress bar even without a terminal")
     limits.set_defaults(func=_limits)
+
+    sweep = sub.add_parser("sweep", help="run a scenario over a grid and random draws of its fields, on all cores "
+                           "or a Ray cluster; results.csv and the atlas")  # fmt: skip
+    sweep.add_argument("spec", help="the sweep spec (TOML; the format is at the top of sim/sweep.py)")
+    sweep.add_argument("--out", required=True, help="output folder; run again to resume")
+    sweep.add_argument("--workers", type=workers, help="processes in [1, 1024] (default: the core count)")
+    sweep.add_argument("--ray", metavar="ADDRESS", help="run on an existing Ray cluster: host:port, or auto "
+                       "(needs pip install 'blindgrasp[ray]')")  # fmt: skip
+    sweep.add_argument("--no-figures", action="store_true", help="skip the atlas figures")
+    sweep.add_argument("--progress", action="store_true", help="show the progress bar even without a terminal")
+    sweep.set_defaults(func=_sweep)
 
     bench = sub.add_parser("bench", help="measure the costs side by side and print them")
     bench.add_argument("--json", action="store_true", help="print one JSON object")

@@ -3,13 +3,15 @@
 numba's own cache (`cache=True`, beside each module) is invalidated only when the function's own
 file changes, not when a compiled function it calls changes in another file: after such an
 edit (a `git pull`, say) the old machine code would run. Keying the whole cache to the sources
-makes any change of any module start from a fresh cache. Imported first by every package.
+makes a change of any module the compiled code can depend on start from a fresh cache (an edit
+of the command line or the web app does not). Imported first by every package.
 """
 
 from __future__ import annotations
 
 import hashlib
 import os
+import re
 import shutil
 from pathlib import Path
 
@@ -18,12 +20,33 @@ PACKAGES = ("control", "sim", "app")
 KEEP = 3  # older cache folders kept (switching branches back and forth)
 
 
-def sources_hash() -> str:
+_IMPORT = re.compile(r"^(?:from|import)\s+((?:control|sim|app)\.\w+)", re.MULTILINE)  # module level only
+
+
+def compiled_sources(root: Path = ROOT) -> list[Path]:
+    """The modules that hold compiled functions and every project module they import at module
+    level, directly or not: what the machine code can depend on (globals are frozen into it; a
+    compiled function cannot call into a module imported inside a function)."""
+    files = {p for package in PACKAGES for p in (root / package).glob("*.py")}
+    todo = [p for p in files if re.search(r"^@(?:njit|numba\.)", p.read_text(encoding="utf-8"), re.MULTILINE)]
+    seen = set()
+    while todo:
+        path = todo.pop()
+        if path in seen:
+            continue
+        seen.add(path)
+        for module in _IMPORT.findall(path.read_text(encoding="utf-8")):
+            dep = root / (module.replace(".", "/") + ".py")
+            if dep in files:
+                todo.append(dep)
+    return sorted(seen)
+
+
+def sources_hash(root: Path = ROOT) -> str:
     digest = hashlib.sha256()
-    for package in PACKAGES:
-        for path in sorted((ROOT / package).glob("*.py")):
-            digest.update(path.name.encode())
-            digest.update(path.read_bytes())
+    for path in compiled_sources(root):
+        digest.update(str(path.relative_to(root)).encode())
+        digest.update(path.read_bytes())
     return digest.hexdigest()[:16]
 
 

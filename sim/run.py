@@ -27,6 +27,12 @@ DRAWN = ("x0", "contact_point", "contact_normal", "in_contact")  # what a replay
 SETTLE_S = 0.05  # the grasp settles within the first 50 ms: forces are judged after it
 RECOVERED_M = 1e-3  # "recovered": back within 1 mm of x_d after the last disturbance
 RECORD_DT = 1e-3  # s of simulated time between the samples of a headless run
+# summary.json's keys, in its order (read by other tools, and the columns of a sweep's results.csv).
+SUMMARY_KEYS = ("scenario", "backend", "sim_time_s", "wall_time_s", "real_time_factor", "steps",
+                "final_position_error_m", "final_attitude_error", "min_grasp_force_N", "detached",
+                "final_joint_speed_rad_s", "final_object_speed_m_s", "mismatch_position_m", "mismatch_angle_deg",
+                "max_slip_m", "max_constraint_residual", "interrupted", "dropped", "stop_reason", "max_push_N",
+                "recovered", "tip_through", "friction_needed")  # fmt: skip
 
 
 @dataclass
@@ -65,7 +71,7 @@ def summarize(scenario: Scenario, backend: str, data: dict, wall: float, steps: 
     f_after = data["f"][after] if np.any(after) else data["f"]
     r_v, r_d = data["r_virtual"][last], data["r_d"][last]
     sim_time = float(t[last] - t[0]) if t.size else 0.0
-    return {
+    summary = {
         "scenario": scenario.name,
         "backend": backend,
         "sim_time_s": sim_time,
@@ -90,6 +96,8 @@ def summarize(scenario: Scenario, backend: str, data: dict, wall: float, steps: 
         "tip_through": bool(stop_reason and "went through the object" in stop_reason),
         "friction_needed": friction_needed(data),
     }
+    assert tuple(summary) == SUMMARY_KEYS, "summary.json's keys and SUMMARY_KEYS must agree"
+    return summary
 
 
 def friction_needed(data: dict) -> float | None:

@@ -1,0 +1,330 @@
+"""Sweeps (`blindgrasp sweep SPEC.toml --out DIR`): one scenario, many variants, every backend.
+
+The spec format is fixed (other tools write it):
+
+    scenario = "paper-steps"        # base scenario: a name or a path
+    backends = ["mujoco"]           # any of "mujoco", "paper"
+    duration = 6.0                  # optional override of the scenario's duration
+    [grid]                          # every combination of these values
+    "setpoint.2.rotation_deg" = [0.5, 1.0, 2.0]
+    "gains.f_d" = [0.5, 1.0, 2.0]
+    [random]                        # optional: n points drawn uniformly in [low, high] per field
+    n = 20
+    seed = 0
+    "setpoint.1.x_offset" = [[-0.003, -0.003, -0.003], [0.003, 0.003, 0.003]]
+
+A field path names a scenario field: setpoint.<index>.<field> (indexes from 0, in file order),
+gains.<name>, gravity, duration, disturbance.<index>.<field>. With both tables the points are
+their product (every grid combination with every random draw). Every point's scenario passes the
+scenario validation before anything runs.
+
+Outputs, written as the points finish (each file whole or not at all):
+DIR/points/<id>/scenario.toml (`blindgrasp run --scenario` on it reproduces the point),
+DIR/points/<id>/summary.json (the run's), DIR/results.csv (one row per point and backend: id,
+backend, the swept fields by path, every summary.json key, status, error) and the atlas figures
+(sim/atlas.py). The id is the point's number (0000, 0001, ...), with "-<backend>" after it when the
+spec has several backends, so that each (point, backend) has its own folder. Running the same
+command again skips the points whose summary exists.
+"""
+
+from __future__ import annotations
+
+import copy
+import csv
+import io
+import itertools
+import json
+import math
+import time
+import tomllib
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from control.errors import ConfigError
+from control.gains import GAIN_SIZES
+from sim.outputs import SUMMARY, check_output_dir, write_atomic, write_json
+from sim.run import SUMMARY_KEYS
+from sim.scenario import ScenarioError, load_scenario_table, parse_scenario, scenario_toml
+from sim.study import Engine, Outcome, Task
+
+SPEC_KEYS = {"scenario", "backends", "duration", "grid", "random"}
+BACKENDS = ("mujoco", "paper")
+MAX_POINTS = 100_000
+RESULTS = "results.csv"
+TIMING_KEYS = ("wall_time_s", "real_time_factor")  # what differs between engines and machines
+
+
+class SweepError(ConfigError):
+    """A sweep spec is wrong; the message names the spec file, the field and the point."""
+
+
+@dataclass(frozen=True)
+class Point:
+    index: int
+    values: dict  # field path -> value (as written in the point's scenario.toml)
+    table: dict  # the point's scenario table
+
+
+@dataclass
+class Sweep:
+    spec: Path
+    backends: tuple[str, ...]
+    fields: tuple[str, ...]  # the swept field paths: the grid's, then the random table's
+    grid_fields: tuple[str, ...]
+    points: list[Point] = field(default_factory=list)
+
+    def point_id(self, point: Point, backend: str) -> str:
+        width = max(4, len(str(len(self.points) - 1)))
+        return f"{point.index:0{width}d}" + (f"-{backend}" if len(self.backends) > 1 else "")
+
+    def rows(self):
+        """(id, point, backend) in the results' order: by point, then backend as listed."""
+        for point in self.points:
+            for backend in self.backends:
+                yield self.point_id(point, backend), point, backend
+
+
+def _fail(spec: Path, what: str, expected: str, got=None) -> SweepError:
+    shown = "" if got is None else f", got {got!r}"
+    return SweepError(f"{spec}: field '{what}': expected {expected}{shown}")
+
+
+def set_field(table: dict, path: str, value, spec: Path) -> None:
+    """Set a scenario field by its path in a scenario table (in place); a path that names no field
+    of the base scenario is an error naming the spec file and the path."""
+    parts = path.split(".")
+    if parts in (["gravity"], ["duration"]):
+        table[parts[0]] = value
+        return
+    if len(parts) == 2 and parts[0] == "gains":
+        if parts[1] not in GAIN_SIZES:
+            raise _fail(spec, path, f"gains.<name> with a name in {', '.join(GAIN_SIZES)}")
+        table.setdefault("gains", {})[parts[1]] = value
+        return
+    if len(parts) == 3 and parts[0] in ("setpoint", "disturbance"):
+        entries = table.get(parts[0], [])
+        if not parts[1].isdigit() or int(parts[1]) >= len(entries):
+            raise _fail(spec, path, f"an index of the base scenario's [[{parts[0]}]] tables (0 to "
+                        f"{len(entries) - 1}, in file order)" if entries else f"a [[{parts[0]}]] table in the base "
+                        "scenario (it has none)")  # fmt: skip
+        entries[int(parts[1])][parts[2]] = value
+        return
+    raise _fail(spec, path, "a field path: setpoint.<index>.<field>, gains.<name>, gravity, duration or "
+                "disturbance.<index>.<field>")  # fmt: skip
+
+
+def _plain(value):
+    """TOML's values as Python's (numpy floats are not TOML)."""
+    if isinstance(value, list | tuple | np.ndarray):
+        return [_plain(v) for v in value]
+    if isinstance(value, np.floating):
+        return float(value)
+    return value
+
+
+def _random_values(spec: Path, table: dict) -> tuple[tuple[str, ...], list[dict]]:
+    n, seed = table.get("n"), table.get("seed", 0)
+    if isinstance(n, bool) or not isinstance(n, int) or not 1 <= n <= MAX_POINTS:
+        raise _fail(spec, "random.n", f"a whole number of points in [1, {MAX_POINTS}]", n)
+    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+        raise _fail(spec, "random.seed", "a whole number >= 0", seed)
+    ranges = {}
+    for path, bounds in table.items():
+        if path in ("n", "seed"):
+            continue
+        if not isinstance(bounds, list) or len(bounds) != 2:
+            raise _fail(spec, f"random.{path}", "[low, high] (numbers, or lists of numbers of one length)", bounds)
+        try:
+            low, high = np.asarray(bounds[0], float), np.asarray(bounds[1], float)
+        except (TypeError, ValueError):
+            raise _fail(spec, f"random.{path}", "[low, high] of numbers", bounds) from None
+        if low.shape != high.shape or low.ndim > 1 or not (np.all(np.isfinite(low)) and np.all(np.isfinite(high))):
+            raise _fail(spec, f"random.{path}", "[low, high] of finite numbers of one shape", bounds)
+        if np.any(low > high):
+            raise _fail(spec, f"random.{path}", "low <= high", bounds)
+        ranges[path] = (low, high)
+    if not ranges:
+        raise _fail(spec, "random", "at least one field path with [low, high] besides n and seed")
+    rng = np.random.default_rng(seed)  # drawn in point order, then field order: the same spec, the same points
+    draws = [{path: _plain(rng.uniform(lo, hi)) for path, (lo, hi) in ranges.items()} for _ in range(n)]
+    return tuple(ranges), draws
+
+
+def load_sweep(spec_path: str | Path) -> Sweep:
+    """The spec, read and checked, with every point built and validated as a scenario."""
+    spec = Path(spec_path)
+    try:
+        data = tomllib.loads(spec.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise SweepError(f"{spec}: no such sweep spec") from None
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+        raise SweepError(f"{spec}: not valid TOML: {exc}") from None
+    unknown = set(data) - SPEC_KEYS
+    if unknown:
+        raise _fail(spec, sorted(unknown)[0], f"one of {', '.join(sorted(SPEC_KEYS))}")
+    if not isinstance(data.get("scenario"), str):
+        raise _fail(spec, "scenario", "a scenario name or path (required)", data.get("scenario"))
+    backends = data.get("backends", ["mujoco"])
+    if not isinstance(backends, list) or not backends or any(b not in BACKENDS for b in backends):
+        raise _fail(spec, "backends", f"a list of {' and '.join(repr(b) for b in BACKENDS)}", backends)
+    if len(set(backends)) != len(backends):
+        raise _fail(spec, "backends", "each backend once", backends)
+    scenario = data["scenario"]
+    if not Path(scenario).is_absolute() and ("/" in scenario or scenario.endswith(".toml")):
+        scenario = str(spec.parent / scenario)  # a path in a spec is relative to the spec
+    try:
+        base, _ = load_scenario_table(scenario)
+    except ScenarioError as exc:
+        raise SweepError(f"{spec}: field 'scenario': {exc}") from None
+    if "duration" in data:
+        base["duration"] = data["duration"]
+    grid = data.get("grid", {})
+    if not isinstance(grid, dict):
+        raise _fail(spec, "grid", "a table [grid] of field path = [values]", grid)
+    for path, values in grid.items():
+        if not isinstance(values, list) or not values:
+            raise _fail(spec, f"grid.{path}", "a non-empty list of values", values)
+    if not isinstance(data.get("random", {}), dict):
+        raise _fail(spec, "random", "a table [random]", data["random"])
+    random_fields, draws = _random_values(spec, data["random"]) if "random" in data else ((), [{}])
+    if set(random_fields) & set(grid):
+        raise _fail(spec, f"random.{sorted(set(random_fields) & set(grid))[0]}", "a field not also in [grid]")
+    combos = list(itertools.product(*grid.values()))
+    if len(combos) * len(draws) > MAX_POINTS:
+        raise SweepError(f"{spec}: {len(combos) * len(draws)} points; at most {MAX_POINTS}")
+    sweep = Sweep(spec, tuple(backends), tuple(grid) + random_fields, tuple(grid))
+    name = base.get("name", "scenario")
+    for index, (combo, draw) in enumerate(itertools.product(combos, draws)):
+        values = dict(zip(grid, combo, strict=True)) | draw
+        table = copy.deepcopy(base)
+        for path, value in values.items():
+            set_field(table, path, value, spec)
+        table["name"] = f"{name}-{index:04d}"
+        point = Point(index, values, table)
+        try:
+            parse_scenario(table, f"{spec} point {index:04d} ({_describe(values)})")
+        except ScenarioError as exc:
+            raise SweepError(str(exc)) from None
+        sweep.points.append(point)
+    return sweep
+
+
+def _describe(values: dict) -> str:
+    return ", ".join(f"{k} = {v!r}" for k, v in values.items()) or "the base scenario"
+
+
+def status_of(summary: dict) -> tuple[str, str]:
+    """A finished point's status and error, from its summary.json (a divergence is its stop reason)."""
+    reason = summary.get("stop_reason") or ""
+    return ("diverged", reason.removeprefix("diverged: ")) if reason.startswith("diverged") else ("ok", "")
+
+
+def results_header(sweep: Sweep) -> list[str]:
+    return ["id", "backend", *sweep.fields, *SUMMARY_KEYS, "status", "error"]
+
+
+def _cell(value) -> str:
+    if value is None:
+        return ""
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, float):
+        return repr(value)
+    if isinstance(value, list):
+        return json.dumps(value)
+    return str(value)
+
+
+def results_csv(sweep: Sweep, rows: dict) -> str:
+    """results.csv's text: the rows known so far, in point order (so any engine writes the same)."""
+    buf = io.StringIO()
+    writer = csv.writer(buf, lineterminator="\n")
+    writer.writerow(results_header(sweep))
+    for point_id, point, backend in sweep.rows():
+        if point_id not in rows:
+            continue
+        status, error, summary = rows[point_id]
+        summary = summary or {}
+        writer.writerow([point_id, backend, *(_cell(point.values[f]) for f in sweep.fields),
+                         *(_cell(summary.get(k)) for k in SUMMARY_KEYS), status, error])  # fmt: skip
+    return buf.getvalue()
+
+
+@dataclass
+class SweepReport:
+    total: int
+    done: int = 0  # finished in this call
+    skipped: int = 0  # found finished (resume)
+    failed: int = 0  # diverged or raised
+    interrupted: bool = False
+    wall_s: float = 0.0
+    written: list = field(default_factory=list)
+
+
+def run_sweep(sweep: Sweep, out: Path, engine: Engine, progress: Callable | None = None,
+              figures: bool = True) -> SweepReport:  # fmt: skip
+    """Run every (point, backend) not finished yet, writing each point's files as it finishes,
+    results.csv every second or so and at the end, and the atlas. Ctrl+C keeps what finished."""
+    out = check_output_dir(out)
+    start = time.perf_counter()
+    rows, todo = {}, []
+    for point_id, point, backend in sweep.rows():
+        folder = out / "points" / point_id
+        folder.mkdir(parents=True, exist_ok=True)
+        text = scenario_toml(point.table)
+        toml_path = folder / "scenario.toml"
+        if toml_path.exists() and toml_path.read_text(encoding="utf-8") != text:
+            raise SweepError(f"--out {out}: {toml_path} holds another sweep's point; use a new --out folder")
+        if not toml_path.exists():
+            write_atomic(toml_path, lambda tmp, text=text: tmp.write_text(text, encoding="utf-8"))
+        summary_path = folder / SUMMARY
+        if summary_path.exists():
+            summary = json.loads(summary_path.read_text(encoding="utf-8"))
+            rows[point_id] = (*status_of(summary), summary)
+        else:
+            todo.append(Task(point_id, backend, point.table, str(toml_path)))
+    report = SweepReport(total=len(rows) + len(todo), skipped=len(rows))
+    report.failed = sum(1 for status, _, _ in rows.values() if status != "ok")
+    last_write = 0.0
+
+    def write_results() -> None:
+        write_atomic(out / RESULTS, lambda tmp: tmp.write_text(results_csv(sweep, rows), encoding="utf-8"))
+
+    try:
+        for outcome in engine.run(todo):
+            _keep(out, outcome, rows)
+            report.done += 1
+            report.failed += outcome.status != "ok"
+            if progress is not None:
+                progress(report, time.perf_counter() - start)
+            if time.perf_counter() - last_write > 1.0:
+                write_results()
+                last_write = time.perf_counter()
+    except KeyboardInterrupt:
+        report.interrupted = True
+    write_results()
+    report.written.append(out / RESULTS)
+    if figures and not report.interrupted:
+        from sim.atlas import write_atlas
+
+        report.written += write_atlas(sweep, rows, out)
+    report.wall_s = time.perf_counter() - start
+    return report
+
+
+def _keep(out: Path, outcome: Outcome, rows: dict) -> None:
+    """A finished point: its summary.json (a point that raised has none, and runs again on resume)."""
+    if outcome.summary is None:
+        rows[outcome.key] = (outcome.status, outcome.error, None)
+        return
+    write_json(out / "points" / outcome.key / SUMMARY, outcome.summary)
+    rows[outcome.key] = (*status_of(outcome.summary), outcome.summary)  # as a resumed sweep reads it back
+
+
+def eta(report: SweepReport, elapsed: float) -> float:
+    """Seconds left at the pace of this call so far."""
+    left = report.total - report.skipped - report.done
+    return elapsed / report.done * left if report.done else math.inf

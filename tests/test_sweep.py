@@ -1,0 +1,317 @@
+"""`blindgrasp sweep`: the spec (fields, product, validation), the outputs, resume and Ctrl+C, a
+point that fails as a row, and the same results.csv from one process, two workers and Ray."""
+
+from __future__ import annotations
+
+import csv
+import json
+import os
+import shutil
+import signal
+import socket
+import subprocess
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import sim.study
+from app.cli import main
+from sim.run import SUMMARY_KEYS, RunResult
+from sim.scenario import load_scenario
+from sim.study import Engine, Task, run_task
+from sim.sweep import RESULTS, TIMING_KEYS, SweepError, load_sweep, run_sweep
+
+SMALL = """
+scenario = "paper-steps"
+backends = ["mujoco", "paper"]
+duration = 0.3
+[grid]
+"setpoint.0.x_offset" = [[0.0, 0.0, 0.0], [0.0, 0.002, 0.0]]
+"gains.f_d" = [0.8, 1.2]
+[random]
+n = 2
+seed = 7
+"disturbance.0.force" = [[-0.3, -0.3, 0.0], [0.3, 0.3, 0.0]]
+"""
+PUSHED = """
+name = "pushed-hold"
+duration = 1.0
+[[setpoint]]
+t = 0.0
+x_offset = [0.0, 0.0, 0.0]
+[[setpoint]]
+t = 0.2
+x_offset = [0.0, 0.0, 0.001]
+[[disturbance]]
+t = 0.1
+duration = 0.05
+force = [0.3, 0.0, 0.0]
+"""
+
+
+def write_spec(folder: Path, text: str = SMALL, scenario: str = PUSHED) -> Path:
+    (folder / "pushed-hold.toml").write_text(scenario)
+    spec = folder / "spec.toml"
+    spec.write_text(text.replace('scenario = "paper-steps"', 'scenario = "pushed-hold.toml"'))
+    return spec
+
+
+def table(path: Path, drop=TIMING_KEYS) -> list[dict]:
+    with open(path, newline="") as f:
+        rows = list(csv.DictReader(f))
+    return [{k: v for k, v in r.items() if k not in drop} for r in rows]
+
+
+def test_the_spec_gives_the_product_of_grid_and_random_points(tmp_path):
+    sweep = load_sweep(write_spec(tmp_path))
+    assert len(sweep.points) == 2 * 2 * 2 and sweep.backends == ("mujoco", "paper")
+    assert sweep.fields == ("setpoint.0.x_offset", "gains.f_d", "disturbance.0.force")
+    grid = {(tuple(p.values["setpoint.0.x_offset"]), p.values["gains.f_d"]) for p in sweep.points}
+    assert len(grid) == 4  # every grid combination ...
+    draws = {tuple(p.values["disturbance.0.force"]) for p in sweep.points}
+    assert len(draws) == 2  # ... with each of the 2 random draws
+    for p in sweep.points:
+        force = np.array(p.values["disturbance.0.force"])
+        assert np.all(force[:2] >= -0.3) and np.all(force[:2] <= 0.3) and force[2] == 0.0
+        assert p.table["disturbance"][0]["force"] == p.values["disturbance.0.force"]  # the field really set
+        assert p.table["gains"]["f_d"] == p.values["gains.f_d"] and p.table["duration"] == 0.3
+        assert p.table["setpoint"][0]["x_offset"] == p.values["setpoint.0.x_offset"]
+    again = load_sweep(write_spec(tmp_path))  # the seed fixes the draws
+    assert [p.values for p in again.points] == [p.values for p in sweep.points]
+    other = load_sweep(write_spec(tmp_path, SMALL.replace("seed = 7", "seed = 8")))
+    assert [p.values for p in other.points] != [p.values for p in sweep.points]
+
+
+@pytest.mark.parametrize(
+    ("change", "names"),
+    [
+        (('"gains.f_d" = [0.8, 1.2]', '"gains.f_d" = [0.8, -1.0]'), ["spec.toml", "point 0002", "gains"]),
+        (('"gains.f_d"', '"gains.nope"'), ["spec.toml", "gains.nope"]),
+        (('"gains.f_d"', '"setpoint.3.t"'), ["spec.toml", "setpoint.3.t", "index"]),
+        (('"gains.f_d" = [0.8, 1.2]', '"setpoint.0.rotation_deg" = [10.0, 120.0]'),
+         ["spec.toml", "point 0002", "setpoint[0].rotation_deg"]),
+        (('"gains.f_d"', '"mass"'), ["spec.toml", "'mass'", "field path"]),
+        (('backends = ["mujoco", "paper"]', 'backends = ["bullet"]'), ["spec.toml", "backends"]),
+        (("n = 2", "n = 0"), ["spec.toml", "random.n"]),
+        (("[[-0.3, -0.3, 0.0], [0.3, 0.3, 0.0]]", "[[0.3, 0.3, 0.0], [-0.3, -0.3, 0.0]]"),
+         ["random.disturbance.0.force", "low <= high"]),
+        (("duration = 0.3", "duration = 0.3\nspeed = 2"), ["spec.toml", "'speed'"]),
+    ],
+)  # fmt: skip
+def test_a_bad_spec_is_refused_before_anything_runs(tmp_path, change, names, capsys):
+    spec = write_spec(tmp_path, SMALL.replace(*change))
+    out = tmp_path / "out"
+    assert main(["sweep", str(spec), "--out", str(out), "--workers", "1"]) == 2
+    err = capsys.readouterr().err
+    for name in names:
+        assert name in err, err
+    assert not out.exists()  # nothing ran, nothing written
+
+
+def run_cli(spec: Path, out: Path, *extra) -> None:
+    assert main(["sweep", str(spec), "--out", str(out), *extra]) == 0
+
+
+def test_serial_two_workers_and_a_point_run_again_agree(tmp_path):
+    spec = write_spec(tmp_path)
+    run_cli(spec, tmp_path / "serial", "--workers", "1")
+    run_cli(spec, tmp_path / "two", "--workers", "2", "--no-figures")
+    serial, two = table(tmp_path / "serial" / RESULTS), table(tmp_path / "two" / RESULTS)
+    assert len(serial) == 8 * 2 and serial == two
+    header = next(csv.reader(open(tmp_path / "serial" / RESULTS)))
+    assert header == ["id", "backend", *load_sweep(spec).fields, *SUMMARY_KEYS, "status", "error"]
+    assert {r["status"] for r in serial} == {"ok"}
+    assert len({r["final_position_error_m"] for r in serial}) == 16  # every point is its own run
+    for metric in ("mismatch_angle_deg", "min_grasp_force_N", "final_position_error_m"):
+        assert (tmp_path / "serial" / f"atlas_{metric}.png").read_bytes()[:4] == b"\x89PNG"
+    # `blindgrasp run --scenario DIR/points/<id>/scenario.toml` reproduces the point exactly.
+    point = tmp_path / "serial" / "points" / "0005-paper"
+    assert main(["run", "--scenario", str(point / "scenario.toml"), "--backend", "paper", "--out",
+                 str(tmp_path / "again"), "--no-figures"]) == 0  # fmt: skip
+    again = json.loads((tmp_path / "again" / "summary.json").read_text())
+    kept = json.loads((point / "summary.json").read_text())
+    for key in TIMING_KEYS:
+        again.pop(key), kept.pop(key)
+    assert again == kept
+
+
+def test_resume_runs_only_what_is_missing(tmp_path, monkeypatch):
+    spec = write_spec(tmp_path, SMALL.replace('["mujoco", "paper"]', '["mujoco"]'))
+    out = tmp_path / "out"
+    run_cli(spec, out, "--workers", "1", "--no-figures")
+    first = table(out / RESULTS)
+    assert [r["id"] for r in first] == [f"{i:04d}" for i in range(8)]  # one backend: the id is the point's number
+    (out / "points" / "0003" / "summary.json").unlink()
+    (out / RESULTS).unlink()
+    ran = []
+    real = sim.study.run_task
+    monkeypatch.setattr(sim.study, "run_task", lambda task: ran.append(task.key) or real(task))
+    run_cli(spec, out, "--workers", "1", "--no-figures")
+    assert ran == ["0003"]
+    assert table(out / RESULTS) == first
+    # Another spec into the same folder is refused, not mixed in.
+    other = write_spec(tmp_path, SMALL.replace('["mujoco", "paper"]', '["mujoco"]').replace("seed = 7", "seed = 9"))
+    assert main(["sweep", str(other), "--out", str(out), "--workers", "1"]) == 2
+
+
+class StopsAfter(Engine):
+    """Ctrl+C after `n` points have finished."""
+
+    def __init__(self, n: int) -> None:
+        super().__init__(1)
+        self.n = n
+
+    def run(self, tasks):
+        for k, task in enumerate(tasks):
+            if k == self.n:
+                raise KeyboardInterrupt
+            yield run_task(task)
+
+
+def test_ctrl_c_keeps_what_finished_and_the_same_command_resumes(tmp_path):
+    spec = write_spec(tmp_path, SMALL.replace('["mujoco", "paper"]', '["mujoco"]'))
+    out = tmp_path / "out"
+    report = run_sweep(load_sweep(spec), out, StopsAfter(3), figures=False)
+    assert report.interrupted and report.done == 3
+    assert [r["id"] for r in table(out / RESULTS)] == ["0000", "0001", "0002"]
+    assert sorted(p.parent.name for p in out.glob("points/*/summary.json")) == ["0000", "0001", "0002"]
+    report = run_sweep(load_sweep(spec), out, Engine(1), figures=False)
+    assert not report.interrupted and report.skipped == 3 and report.done == 5
+    assert len(table(out / RESULTS)) == 8
+
+
+def test_a_point_that_diverges_or_raises_is_a_row_not_the_end(tmp_path, monkeypatch):
+    spec = write_spec(tmp_path, SMALL.replace('["mujoco", "paper"]', '["mujoco"]'))
+    real = sim.run.run_scenario
+
+    def flaky(scenario, backend, *args, **kwargs):
+        if scenario.name.endswith("0002"):
+            raise RuntimeError("a bad point")
+        result = real(scenario, backend, *args, **kwargs)
+        if scenario.name.endswith("0005"):  # as a divergence reports itself
+            result.summary["stop_reason"] = "diverged: the object left the reachable space"
+            return RunResult(result.scenario, result.backend, result.data, result.summary,
+                             "the object left the reachable space")  # fmt: skip
+        return result
+
+    monkeypatch.setattr(sim.run, "run_scenario", flaky)
+    out = tmp_path / "out"
+    report = run_sweep(load_sweep(spec), out, Engine(1))
+    rows = {r["id"]: r for r in table(out / RESULTS)}
+    assert len(rows) == 8 and report.failed == 2
+    assert rows["0002"]["status"] == "error" and "RuntimeError: a bad point" in rows["0002"]["error"]
+    assert rows["0002"]["final_position_error_m"] == ""
+    assert rows["0005"]["status"] == "diverged" and rows["0005"]["error"] == "the object left the reachable space"
+    assert {rows[k]["status"] for k in rows if k not in ("0002", "0005")} == {"ok"}
+    assert not (out / "points" / "0002" / "summary.json").exists()  # runs again on resume
+    assert (out / "atlas_mismatch_angle_deg.png").exists()
+
+
+def test_a_warm_backend_does_not_carry_one_point_into_the_next():
+    """A worker reuses its backend: a point after one with other terms, gains and gravity gives
+    what a fresh backend gives."""
+    import tomllib
+
+    base = tomllib.loads(PUSHED)
+    other = base | {"terms": {"u_g": True, "u_r": False}, "gravity": True, "gains": {"f_d": 1.5}}
+    sim.study._WARM.clear()
+    fresh = run_task(Task("a", "mujoco", base, "<test>")).summary
+    run_task(Task("b", "mujoco", other, "<test>"))
+    after = run_task(Task("c", "mujoco", base, "<test>")).summary
+    for key in TIMING_KEYS:
+        fresh.pop(key), after.pop(key)
+    assert after == fresh
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+@pytest.fixture(scope="module")
+def ray_cluster():
+    """A local Ray cluster on loopback only (../shared/design/cluster.md): Ray's local-only mode,
+    its own process group, ended by the group's id."""
+    ray_bin = shutil.which("ray", path=str(Path(os.sys.executable).parent))
+    assert ray_bin, "Ray is missing: `make test` installs the optional extra blindgrasp[ray]"
+    port = free_port()
+    temp = tempfile.mkdtemp(prefix="bg-ray-", dir="/tmp")  # short: Ray's socket paths must fit 107 bytes
+    env = os.environ | {"RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER": "0"}
+    old = os.environ.get("RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER")
+    os.environ["RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER"] = "0"  # the driver too
+    head = subprocess.Popen([ray_bin, "start", "--head", "--node-ip-address", "127.0.0.1", "--port", str(port),
+                             "--num-cpus", "2", "--include-dashboard", "false", "--temp-dir", temp, "--block"],
+                            env=env, start_new_session=True, stdout=subprocess.DEVNULL,
+                            stderr=subprocess.DEVNULL)  # fmt: skip
+    try:
+        deadline = time.monotonic() + 60
+        while time.monotonic() < deadline:
+            with socket.socket() as s:
+                if s.connect_ex(("127.0.0.1", port)) == 0:
+                    break
+            assert head.poll() is None, "ray start exited"
+            time.sleep(0.5)
+        else:
+            raise AssertionError("the Ray cluster did not come up in 60 s")
+        yield f"127.0.0.1:{port}"
+    finally:
+        import ray
+
+        ray.shutdown()
+        for sig, wait in ((signal.SIGTERM, 10.0), (signal.SIGKILL, 5.0)):  # the whole group, never by name
+            try:
+                os.killpg(head.pid, sig)
+            except ProcessLookupError:
+                break
+            deadline = time.monotonic() + wait
+            while time.monotonic() < deadline and _group_alive(head.pid):
+                head.poll()
+                time.sleep(0.2)
+        head.wait(timeout=5)
+        shutil.rmtree(temp, ignore_errors=True)
+        if old is None:
+            os.environ.pop("RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER", None)
+        else:
+            os.environ["RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER"] = old
+
+
+def _group_alive(pgid: int) -> bool:
+    try:
+        os.killpg(pgid, 0)
+        return True
+    except ProcessLookupError:
+        return False
+
+
+def test_a_ray_cluster_gives_the_same_results(tmp_path, ray_cluster):
+    spec = write_spec(tmp_path)
+    run_cli(spec, tmp_path / "serial", "--workers", "1", "--no-figures")
+    run_cli(spec, tmp_path / "ray", "--ray", ray_cluster, "--no-figures")
+    assert table(tmp_path / "ray" / RESULTS) == table(tmp_path / "serial" / RESULTS)
+    import ray
+
+    nodes = ray.nodes()
+    assert [n["NodeManagerAddress"] for n in nodes if n["Alive"]] == ["127.0.0.1"]  # stayed on loopback
+
+
+def test_the_points_are_scenarios_load_scenario_reads(tmp_path):
+    spec = write_spec(tmp_path, SMALL.replace('["mujoco", "paper"]', '["mujoco"]'))
+    sweep = load_sweep(spec)
+    out = tmp_path / "out"
+    run_sweep(sweep, out, StopsAfter(0), figures=False)  # writes every scenario.toml, runs nothing
+    for point in sweep.points:
+        s = load_scenario(out / "points" / f"{point.index:04d}" / "scenario.toml")
+        assert s.gains.f_d == point.values["gains.f_d"]
+        assert list(s.disturbances[0].force) == point.values["disturbance.0.force"]
+
+
+def test_sweep_rejects_a_bad_spec_path(tmp_path, capsys):
+    assert main(["sweep", str(tmp_path / "none.toml"), "--out", str(tmp_path / "o")]) == 2
+    assert "no such sweep spec" in capsys.readouterr().err
+    with pytest.raises(SweepError, match="not valid TOML"):
+        (tmp_path / "bad.toml").write_text("scenario = ")
+        load_sweep(tmp_path / "bad.toml")
