@@ -307,7 +307,68 @@ def run_bench(quick: bool = False) -> dict:
     results.update(bench_app(3.0 if quick else 8.0))
     results.update(bench_time(5 if quick else 20))
     results.update(bench_both(3.0 if quick else 8.0, quick))
+    results.update(bench_sweep(2.0 if quick else 6.0, rounds=1 if quick else 2))
     return results
+
+
+SWEEP_SPEC = """scenario = "paper-steps"
+backends = ["mujoco"]
+duration = {duration}
+[grid]
+"setpoint.2.rotation_deg" = [0.5, 1.0, 2.0, 4.0]
+"gains.f_d" = [0.8, 1.2]
+"""
+
+
+def bench_sweep(duration: float = 6.0, rounds: int = 2) -> dict:
+    """An 8-point sweep of paper-steps on MuJoCo: 1 worker against 2 (throughput), and the sweep's
+    wall time per point (1 worker, every file written) against a plain run of the same points on a
+    warm backend, side by side; and the same points as one `blindgrasp run` command each."""
+    import shutil
+    import subprocess
+    import sys
+    import tempfile
+    from pathlib import Path
+
+    from sim.run import run_scenario
+    from sim.scenario import parse_scenario
+    from sim.study import Engine, warm_backend
+    from sim.sweep import load_sweep, run_sweep
+
+    folder = Path(tempfile.mkdtemp(prefix="blindgrasp-bench-sweep-"))
+    try:
+        spec = folder / "spec.toml"
+        spec.write_text(SWEEP_SPEC.format(duration=duration))
+        sweep = load_sweep(spec)
+        backend = warm_backend("mujoco")
+        walls = {"1": [], "2": [], "plain": []}
+        for r in range(rounds):
+            for workers in ("1", "2"):
+                with Engine(int(workers)) as engine:
+                    report = run_sweep(sweep, folder / f"out-{workers}-{r}", engine, figures=False)
+                walls[workers].append(report.wall_s)
+            start = time.perf_counter()
+            for point in sweep.points:
+                run_scenario(parse_scenario(point.table, str(spec)), backend)
+            walls["plain"].append(time.perf_counter() - start)
+        point = folder / "out-1-0" / "points" / "0000" / "scenario.toml"
+        start = time.perf_counter()
+        subprocess.run([sys.executable, "-m", "app", "run", "--scenario", str(point), "--out", str(folder / "cmd"),
+                        "--no-figures"], check=True, capture_output=True)  # fmt: skip
+        command = time.perf_counter() - start
+    finally:
+        shutil.rmtree(folder, ignore_errors=True)
+    best = {k: min(v) for k, v in walls.items()}
+    n = len(sweep.points)
+    return {
+        "sweep_points": n,
+        "sweep_scaling_2_workers": best["1"] / best["2"],
+        "sweep_overhead": best["1"] / best["plain"],
+        "sweep_s_per_point_1_worker": best["1"] / n,
+        "sweep_s_per_point_2_workers": best["2"] / n,
+        "run_s_per_point_warm": best["plain"] / n,
+        "run_command_s_per_point": command,
+    }
 
 
 def bench_paper(sim_seconds: float) -> dict:
@@ -349,6 +410,11 @@ def format_report(results: dict[str, float]) -> str:
         f"(< 50; {results['app_targets_applied']} applied), server process CPU {results['app_cpu_cores']:.2f} cores",
         f"both models side by side, 2 clients: real-time factor {results['app_rtf_both']:.3f} at 1x (target >= 1), "
         f"holds up to {results['app_max_speed_both']:g}x, server CPU {results['app_cpu_cores_both']:.2f} cores",
+        f"sweep of {results['sweep_points']} points: 2 workers / 1 worker throughput "
+        f"{results['sweep_scaling_2_workers']:.2f} (target >= 1.7), wall per point over a plain run "
+        f"{results['sweep_overhead']:.3f} (target <= 1.10; {results['sweep_s_per_point_1_worker']:.3f} s vs "
+        f"{results['run_s_per_point_warm']:.3f} s; one `blindgrasp run` command "
+        f"{results['run_command_s_per_point']:.2f} s)",
         f"history: {results['history_bytes_per_sim_minute'] / 1e6:.1f} MB per simulated minute "
         f"({results['history_bytes_per_sample']} B a sample); scrub -> redrawn {results['scrub_latency_ms']:.1f} ms "
         f"median, {results['scrub_latency_max_ms']:.1f} ms max (< 100; {results['scrubs_drawn']} drawn)",

@@ -189,7 +189,8 @@ def _serve(args: argparse.Namespace) -> int:
         raise BlindgraspError("--dt: with --backend both each model keeps its own step (leave --dt out)")
     models = make_backend(args.backend, args.dt, args.control_every)
     return serve(models, scenario, args.host, args.port if args.port is not None else 8080, args.port is not None,
-                 presenter_key=args.presenter_key, open_access=args.open, max_viewers=args.max_viewers)  # fmt: skip
+                 presenter_key=args.presenter_key, open_access=args.open, max_viewers=args.max_viewers,
+                 study=args.study)  # fmt: skip
 
 
 def _bench(args: argparse.Namespace) -> int:
@@ -334,6 +335,8 @@ def build_parser() -> argparse.ArgumentParser:
         default=32,
         help=f"viewers at once, in [{MAX_VIEWERS_RANGE[0]}, {MAX_VIEWERS_RANGE[1]}] (default 32)",
     )
+    serve.add_argument("--study", metavar="RESULTS", help="a sweep's results.csv (or its folder) for the page's "
+                       "Study folder to offer")  # fmt: skip
     serve.set_defaults(func=_serve)
 
     run = sub.add_parser("run", help="run a scenario headless and write data, summary and figures")

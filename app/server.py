@@ -52,6 +52,7 @@ class App:
 
     def __init__(self, server: viser.ViserServer, loop: SimLoop, access: Access, start_on_first_viewer: bool) -> None:
         self.server, self.loop, self.access = server, loop, access
+        self.study: str | None = None  # a results.csv the Study folder offers (serve --study)
         self.exporter = Exporter()
         # What the shared scene draws beyond the hand (the presenter's switches); the contact trails
         # are on when two models run side by side.
@@ -247,9 +248,10 @@ def host_warning(host: str, access: Access | None = None) -> str | None:
 
 def serve(models, scenario: Scenario | None, host: str, port: int | None, explicit_port: bool,
           presenter_key: str | None = None, open_access: bool = False,
-          max_viewers: int = MAX_VIEWERS_DEFAULT) -> int:  # fmt: skip
+          max_viewers: int = MAX_VIEWERS_DEFAULT, study: str | None = None) -> int:  # fmt: skip
     app = build_app(models, scenario, host, port, explicit_port, start_on_first_viewer=True,
                     presenter_key=presenter_key, open_access=open_access, max_viewers=max_viewers)  # fmt: skip
+    app.study = study
     message = host_warning(host, app.access)
     if message:
         print(message, file=sys.stderr, flush=True)

@@ -328,3 +328,49 @@ def eta(report: SweepReport, elapsed: float) -> float:
     """Seconds left at the pace of this call so far."""
     left = report.total - report.skipped - report.done
     return elapsed / report.done * left if report.done else math.inf
+
+
+# What a study's worst point is, per atlas metric: the largest mismatch or error, the smallest force.
+WORST = {"mismatch_angle_deg": max, "min_grasp_force_N": min, "final_position_error_m": max}
+
+
+@dataclass
+class Results:
+    """A results.csv read back (the app's Study folder): its rows and swept fields."""
+
+    path: Path
+    rows: list[dict]
+    fields: list[str]
+
+    def row(self, point_id: str) -> dict:
+        for r in self.rows:
+            if r["id"] == point_id:
+                return r
+        raise SweepError(f"{self.path}: no point {point_id!r}")
+
+    def worst(self, metric: str) -> dict | None:
+        """The finished (status ok) row with the worst value of an atlas metric."""
+        rows = [r for r in self.rows if r["status"] == "ok" and r.get(metric, "") != ""]
+        return WORST[metric](rows, key=lambda r: float(r[metric])) if rows else None
+
+    def scenario_path(self, point_id: str) -> Path:
+        return self.path.parent / "points" / point_id / "scenario.toml"
+
+
+def read_results(path: str | Path) -> Results:
+    """A sweep's results.csv (a file of that name, beside its points/ folder)."""
+    path = Path(path).expanduser()
+    if path.is_dir():
+        path = path / RESULTS
+    if path.name != RESULTS or not path.is_file():
+        raise SweepError(f"{path}: not a sweep's {RESULTS} (give the file, or the folder a sweep wrote)")
+    try:
+        with open(path, newline="", encoding="utf-8") as f:
+            reader = csv.DictReader(f)
+            header = reader.fieldnames or []
+            rows = list(reader)
+    except (OSError, UnicodeDecodeError, csv.Error) as exc:
+        raise SweepError(f"{path}: cannot be read ({exc})") from None
+    if header[:2] != ["id", "backend"] or "status" not in header or "scenario" not in header:
+        raise SweepError(f"{path}: not a sweep's {RESULTS} (its columns are not id, backend, ..., status, error)")
+    return Results(path, rows, header[2 : header.index("scenario")])

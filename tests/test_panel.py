@@ -1,5 +1,7 @@
 """The panel's controls, each clicked or edited through a headless viewer as a person would."""
 
+import time
+
 import numpy as np
 import pytest
 
@@ -88,3 +90,30 @@ def test_display_switches_change_the_shared_scene(app, viewer):
     assert wait_until(lambda: app.scenes[app.loop.primary].term_forces.visible)
     _set(viewer, "Show traces of x and x_M", True)
     assert wait_until(lambda: app.scenes[app.loop.primary].traces.visible, timeout=15)
+
+
+def test_the_study_folder_loads_the_worst_point_of_a_sweep(app, viewer, tmp_path):
+    from sim.study import Engine
+    from sim.sweep import load_sweep, run_sweep
+
+    spec = tmp_path / "spec.toml"
+    spec.write_text('scenario = "hold"\nduration = 0.2\n[grid]\n"gains.f_d" = [0.6, 1.4, 1.0]\n')
+    run_sweep(load_sweep(spec), tmp_path / "study", Engine(1), figures=False)
+    (panel,) = app.panels.values()
+    (folder,) = [f for f in panel.folders if type(f).__name__ == "StudyFolder"]
+    _set(viewer, "results.csv", str(tmp_path / "nowhere.csv"))
+    viewer.click(viewer.gui_uuid("Read the results"))
+    time.sleep(0.3)
+    assert folder.results is None  # refused, with a notification
+    _set(viewer, "results.csv", str(tmp_path / "study"))  # the folder will do
+    viewer.click(viewer.gui_uuid("Read the results"))
+    assert wait_until(lambda: folder.results is not None and len(folder.results.rows) == 3)
+    assert folder.results.fields == ["gains.f_d"]
+    _set(viewer, "Worst of", "min_grasp_force_N")
+    assert wait_until(lambda: folder.point.value == "0000")  # the smallest squeeze, f_d = 0.6
+    viewer.click(viewer.gui_uuid("Load this point"))
+    assert wait_until(lambda: app.loop.view.scenario is not None and app.loop.view.scenario.name == "hold-0000")
+    assert wait_until(lambda: app.loop.backend.gains.f_d == 0.6)
+    _set(viewer, "Point", "0001")
+    viewer.click(viewer.gui_uuid("Load this point"))
+    assert wait_until(lambda: app.loop.backend.gains.f_d == 1.4)

@@ -80,6 +80,7 @@ class Panel:
             readouts,
             scenario,
             simulation,
+            study,
             target,
             terms,
         )  # fmt: skip
@@ -99,6 +100,7 @@ class Panel:
             gains.GainsFolder(self),
             terms.TermsFolder(self),
             scenario.ScenarioFolder(self),
+            study.StudyFolder(self),
             readouts.MismatchFolder(self),
             camera.CameraFolder(self),
             plots.PlotsFolder(self),
