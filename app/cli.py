@@ -267,6 +267,7 @@ def _sweep(args: argparse.Namespace) -> int:
 
     sweep = load_sweep(args.spec)  # every point validated before anything runs
     engine = Engine(args.workers, args.ray)
+    engine.connect()  # a cluster that does not answer is an error before anything is written
     show = sys.stderr.isatty() or args.progress
     n = len(sweep.points) * len(sweep.backends)
     print(f"{args.spec}: {len(sweep.points)} points x {len(sweep.backends)} backends = {n} runs on "

@@ -151,14 +151,28 @@ class Engine:
             for future in pending:
                 future.cancel()
 
-    def _ray(self, tasks: list[Task]) -> Iterator[Outcome]:
+    def connect(self) -> None:
+        """Join the Ray cluster now (a study checks this before it writes anything); no-op otherwise."""
+        if not self.ray_address:
+            return
         try:
             import ray
         except ImportError:
             raise ConfigError("--ray needs Ray: pip install 'blindgrasp[ray]'") from None
+        if ray.is_initialized() and self.ray_address not in ("auto", ray.get_runtime_context().gcs_address):
+            ray.shutdown()  # joined to another cluster earlier in this process
         if not ray.is_initialized():
-            ray.init(address=self.ray_address, include_dashboard=False, log_to_driver=False,
-                     configure_logging=False)  # fmt: skip
+            _check_reachable(self.ray_address)
+            try:
+                ray.init(address=self.ray_address, include_dashboard=False, log_to_driver=False,
+                         configure_logging=False)  # fmt: skip
+            except (ConnectionError, RuntimeError, ValueError) as exc:
+                raise ConfigError(f"--ray {self.ray_address}: cannot join the cluster ({exc})") from None
+
+    def _ray(self, tasks: list[Task]) -> Iterator[Outcome]:
+        import ray
+
+        self.connect()
         remote = ray.remote(num_cpus=1, max_retries=0)(run_batch)
         size = max(1, min(RAY_POINTS_PER_TASK, len(tasks) // max(1, 2 * _ray_cpus(ray))))
         batches = [tasks[i : i + size] for i in range(0, len(tasks), size)]
@@ -170,6 +184,22 @@ class Engine:
         finally:
             for ref in pending:
                 ray.cancel(ref, force=True)
+
+
+def _check_reachable(address: str) -> None:
+    """A host:port must answer before ray.init, which otherwise retries for minutes."""
+    import socket
+
+    if address == "auto" or "://" in address:
+        return
+    host, _, port = address.rpartition(":")
+    if not host or not port.isdigit():
+        raise ConfigError(f"--ray {address}: expected host:port (the head's GCS address) or auto")
+    try:
+        socket.create_connection((host, int(port)), timeout=3.0).close()
+    except OSError as exc:
+        raise ConfigError(f"--ray {address}: no Ray cluster answers there ({exc.strerror or exc}); start one "
+                          "with `ray start --head`, or give its address") from None  # fmt: skip
 
 
 def _ray_cpus(ray) -> int:

@@ -298,6 +298,14 @@ def test_a_ray_cluster_gives_the_same_results(tmp_path, ray_cluster):
     assert [n["NodeManagerAddress"] for n in nodes if n["Alive"]] == ["127.0.0.1"]  # stayed on loopback
 
 
+def test_a_ray_address_nobody_answers_is_refused_before_anything_is_written(tmp_path, capsys):
+    spec = write_spec(tmp_path)
+    out = tmp_path / "out"
+    assert main(["sweep", str(spec), "--out", str(out), "--ray", f"127.0.0.1:{free_port()}"]) == 2
+    assert "no Ray cluster answers there" in capsys.readouterr().err
+    assert not out.exists()
+
+
 def test_the_points_are_scenarios_load_scenario_reads(tmp_path):
     spec = write_spec(tmp_path, SMALL.replace('["mujoco", "paper"]', '["mujoco"]'))
     sweep = load_sweep(spec)
