@@ -53,15 +53,19 @@ class Recording:
             self.count = 0  # rows ever added since the last clear
             self.first: Snapshot | None = None
 
+    def _make_room(self) -> None:
+        """A new chunk when the last is full, dropping the oldest beyond the cap (lock held)."""
+        if self._fill == self.chunk:
+            self._chunks.append({dt: np.empty((self.chunk, w), dtype=dt) for dt, w in self.blocks.items()})
+            self._fill = 0
+            if self.cap is not None and (len(self._chunks) - 1) * self.chunk > self.cap:
+                self._chunks.pop(0)
+                self.dropped += self.chunk
+
     def add(self, values: Mapping[str, object], snapshot: Snapshot | None = None) -> None:
         """Append one row; `values` maps every column to its value (missing columns raise)."""
         with self._lock:
-            if self._fill == self.chunk:
-                self._chunks.append({dt: np.empty((self.chunk, w), dtype=dt) for dt, w in self.blocks.items()})
-                self._fill = 0
-                if self.cap is not None and (len(self._chunks) - 1) * self.chunk > self.cap:
-                    self._chunks.pop(0)
-                    self.dropped += self.chunk
+            self._make_room()
             last = self._chunks[-1]
             for name, (dtype, cols) in self.where.items():
                 last[dtype][self._fill, cols] = np.ravel(values[name])
@@ -76,12 +80,7 @@ class Recording:
         start = 0
         while start < n:
             with self._lock:
-                if self._fill == self.chunk:
-                    self._chunks.append({dt: np.empty((self.chunk, w), dtype=dt) for dt, w in self.blocks.items()})
-                    self._fill = 0
-                    if self.cap is not None and (len(self._chunks) - 1) * self.chunk > self.cap:
-                        self._chunks.pop(0)
-                        self.dropped += self.chunk
+                self._make_room()
                 take = min(n - start, self.chunk - self._fill)
                 last = self._chunks[-1]
                 for name, (dtype, cols) in self.where.items():

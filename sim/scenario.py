@@ -243,13 +243,19 @@ def _terms(src: str, table) -> Terms:
     return Terms(**table)
 
 
-def _setpoint(src: str, k: int, table) -> Setpoint:
-    where = f"setpoint[{k}]"
+def _entry(src: str, kind: str, k: int, table, keys) -> str:
+    """Check that the k-th [[kind]] is a table with known keys only; its name in messages."""
+    where = f"{kind}[{k}]"
     if not isinstance(table, dict):
-        raise _fail(src, where, "a table [[setpoint]]", table)
-    unknown = set(table) - SETPOINT_KEYS
+        raise _fail(src, where, f"a table [[{kind}]]", table)
+    unknown = set(table) - keys
     if unknown:
-        raise _fail(src, f"{where}.{sorted(unknown)[0]}", f"one of {', '.join(sorted(SETPOINT_KEYS))}")
+        raise _fail(src, f"{where}.{sorted(unknown)[0]}", f"one of {', '.join(sorted(keys))}")
+    return where
+
+
+def _setpoint(src: str, k: int, table) -> Setpoint:
+    where = _entry(src, "setpoint", k, table, SETPOINT_KEYS)
     if "t" not in table:
         raise _fail(src, f"{where}.t", "a time in s (required)")
     if "x" in table and "x_offset" in table:
@@ -271,12 +277,7 @@ def _setpoint(src: str, k: int, table) -> Setpoint:
 
 
 def _disturbance(src: str, k: int, table) -> Disturbance:
-    where = f"disturbance[{k}]"
-    if not isinstance(table, dict):
-        raise _fail(src, where, "a table [[disturbance]]", table)
-    unknown = set(table) - DISTURBANCE_KEYS
-    if unknown:
-        raise _fail(src, f"{where}.{sorted(unknown)[0]}", f"one of {', '.join(sorted(DISTURBANCE_KEYS))}")
+    where = _entry(src, "disturbance", k, table, DISTURBANCE_KEYS)
     for key in ("t", "duration"):
         if key not in table:
             raise _fail(src, f"{where}.{key}", "a time in s (required)")

@@ -87,6 +87,30 @@ def project(camera, point, box) -> np.ndarray:
                      box["y"] + 0.5 * box["height"] + focal * p[1] / p[2]])  # fmt: skip
 
 
+def look_at(client, point) -> None:
+    """Put this viewer's camera at a known pose near `point` (from the server), and wait for it."""
+    eye = point + np.array([0.02, -0.12, 0.06])
+    client.camera.up_direction = (0.0, 0.0, 1.0)
+    client.camera.position = eye
+    client.camera.look_at = point
+    assert wait_until(lambda: np.allclose(client.camera.position, eye, atol=1e-4), timeout=10)
+
+
+def press_and_drag(page, client, handle, toward, pixels: float) -> None:
+    """Press the mouse on the world point `handle` and move it `pixels` along the screen
+    direction of `toward` (a second world point), in small steps, as a hand would."""
+    box = page.locator("canvas").first.bounding_box()
+    start = project(client.camera, handle, box)
+    along = project(client.camera, toward, box) - start
+    along /= np.linalg.norm(along)
+    page.mouse.move(*start)
+    time.sleep(0.3)  # hovering the handle
+    page.mouse.down()
+    for k in range(1, 11):
+        page.mouse.move(*(start + along * pixels * k / 10), steps=2)
+        time.sleep(0.03)
+
+
 def test_a_person_drags_the_gizmo_with_the_mouse(app, browser):
     """A real drag: the camera put at a known pose from the server, a point on the gizmo's x
     arrow projected to pixels, mouse pressed there, moved along the arrow, released: x_d moves
@@ -96,24 +120,11 @@ def test_a_person_drags_the_gizmo_with_the_mouse(app, browser):
     assert wait_until(lambda: len(app.server.get_clients()) == 1)
     client = next(iter(app.server.get_clients().values()))
     x_d0 = app.loop.view.settings.targets.x_d.copy()
-    eye = x_d0 + np.array([0.02, -0.12, 0.06])
-    client.camera.up_direction = (0.0, 0.0, 1.0)
-    client.camera.position = eye
-    client.camera.look_at = x_d0
-    assert wait_until(lambda: np.allclose(client.camera.position, eye, atol=1e-4), timeout=10)
+    look_at(client, x_d0)
     time.sleep(0.5)
-    box = page.locator("canvas").first.bounding_box()
     from app.scene import GIZMO_SCALE
 
-    start = project(client.camera, x_d0 + [0.6 * GIZMO_SCALE, 0.0, 0.0], box)
-    along = project(client.camera, x_d0 + [0.9 * GIZMO_SCALE, 0.0, 0.0], box) - start
-    along /= np.linalg.norm(along)
-    page.mouse.move(*start)
-    time.sleep(0.3)  # hovering the handle
-    page.mouse.down()
-    for k in range(1, 11):
-        page.mouse.move(*(start + along * 3.0 * k), steps=2)
-        time.sleep(0.03)
+    press_and_drag(page, client, x_d0 + [0.6 * GIZMO_SCALE, 0.0, 0.0], x_d0 + [0.9 * GIZMO_SCALE, 0.0, 0.0], 30.0)
     page.mouse.up()
     assert wait_until(lambda: app.loop.view.settings.targets.x_d[0] > x_d0[0] + 5e-4, timeout=10), (
         f"x_d did not move: {app.loop.view.settings.targets.x_d - x_d0}"
@@ -132,29 +143,16 @@ def test_a_person_pushes_the_object_with_the_mouse(app, browser):
     assert wait_until(lambda: len(app.server.get_clients()) == 1)
     client = next(iter(app.server.get_clients().values()))
     x0, axis = app.loop.view.snapshot.x.copy(), app.loop.view.snapshot.R[:, 0].copy()
-    eye = x0 + np.array([0.02, -0.12, 0.06])
-    client.camera.up_direction = (0.0, 0.0, 1.0)
-    client.camera.position = eye
-    client.camera.look_at = x0
-    assert wait_until(lambda: np.allclose(client.camera.position, eye, atol=1e-4), timeout=10)
+    look_at(client, x0)
     page.get_by_text("Push with the mouse", exact=True).click()
     (panel,) = app.panels.values()
     (folder,) = [f for f in panel.folders if type(f).__name__ == "PushFolder"]
     assert wait_until(lambda: folder.gizmo is not None and folder.gizmo.visible), "the click did not tick the box"
     time.sleep(0.8)  # the gizmo arrives in the browser and rests on the object
-    box = page.locator("canvas").first.bounding_box()
     from app.scene import GIZMO_SCALE
 
     x = app.loop.view.snapshot.x.copy()
-    start = project(client.camera, x + 0.6 * GIZMO_SCALE * axis, box)
-    along = project(client.camera, x + 0.9 * GIZMO_SCALE * axis, box) - start
-    along /= np.linalg.norm(along)
-    page.mouse.move(*start)
-    time.sleep(0.3)  # hovering the handle
-    page.mouse.down()
-    for k in range(1, 11):
-        page.mouse.move(*(start + along * 2.0 * k), steps=2)
-        time.sleep(0.03)
+    press_and_drag(page, client, x + 0.6 * GIZMO_SCALE * axis, x + 0.9 * GIZMO_SCALE * axis, 20.0)  # and hold
     pushed = lambda: float(app.loop.view.snapshot.push[:3] @ axis)  # noqa: E731
     assert wait_until(lambda: app.loop.pushing and pushed() > 0.03, timeout=10), (
         f"no push along the gizmo's x arrow: {app.loop.view.snapshot.push}"
