@@ -251,9 +251,9 @@ def bench_both(seconds: float = 8.0, quick: bool = False) -> dict:
     headroom: the largest speed that still holds (achieved within 5 % of the speed asked)."""
     at_1x = bench_app(seconds, models="both")
     from app import commands as cmd
-    from app.cli import make_backend
     from app.server import build_app
     from app.viser_client import ViserTestClient
+    from sim.backends import make_backend
     from sim.scenario import load_scenario
 
     with contextlib.redirect_stdout(sys.stderr):
@@ -450,8 +450,8 @@ def bench_app(seconds: float = 8.0, models: str = "mujoco") -> dict:
     import multiprocessing as mp
     import resource
 
-    from app.cli import make_backend
     from app.server import build_app
+    from sim.backends import make_backend
     from sim.scenario import load_scenario
 
     with contextlib.redirect_stdout(sys.stderr):  # viser's banner: keep stdout for the report / JSON

@@ -15,10 +15,10 @@ import sys
 from pathlib import Path
 
 from control.errors import BlindgraspError
+from sim.backends import BACKENDS, SERVE_BACKENDS, make_backend  # noqa: F401 (make_backend: tests and tools)
 
 EXIT_OK, EXIT_BAD_INPUT, EXIT_DIVERGED, EXIT_INTERRUPTED = 0, 2, 3, 130
-BACKENDS = ("mujoco", "paper")
-SERVE_BACKENDS = ("mujoco", "paper", "both")
+
 DT_RANGE = (1e-5, 1e-3)  # s: below, a second of simulation takes minutes; above, the contact is unstable
 DURATION_RANGE = (1e-3, 3600.0)  # s
 CONTROL_EVERY_RANGE = (1, 100)
@@ -63,21 +63,6 @@ class ProgressBar:
     def close(self) -> None:
         if self.enabled:
             print(file=sys.stderr)
-
-
-def make_backend(name: str, dt: float | None = None, control_every: int = 1):
-    """A backend by name; "both" is MuJoCo with the paper's model beside it ({name: backend})."""
-    if name == "both":
-        return {name: make_backend(name, None, control_every) for name in BACKENDS}
-    if name == "mujoco":
-        from sim.mujoco_backend import MujocoBackend
-
-        return MujocoBackend(dt=dt, control_every=control_every)
-    if name == "paper":
-        from sim.paper_backend import PaperBackend
-
-        return PaperBackend(dt=dt, control_every=control_every)
-    raise BlindgraspError(f"unknown backend '{name}' (choose: {', '.join(SERVE_BACKENDS)})")
 
 
 GRAVITY_CHOICES = ("off", "-z", "+z", "-x", "+x", "-y", "+y")

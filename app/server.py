@@ -224,7 +224,7 @@ def build_app(models: dict[str, Backend] | Backend, scenario: Scenario | None, h
     if explicit_port and port and server.get_port() != port:
         server.stop()
         raise PortInUse(f"port {port} on {host} is already in use; try another, e.g. --port {port + 1}")
-    from app.cli import make_backend
+    from sim.backends import make_backend
 
     loop = SimLoop(models, scenario, publish_hz=publish_hz, running=not start_on_first_viewer,
                    history_cap=history_cap, make_models=make_backend)  # fmt: skip

@@ -45,7 +45,7 @@ _WARM: dict = {}  # this process's backends, by name
 def warm_backend(name: str):
     """This process's backend of that name, built (and its kernels compiled) on first use."""
     if name not in _WARM:
-        from app.cli import make_backend
+        from sim.backends import make_backend
 
         _WARM[name] = make_backend(name)
     return _WARM[name]

@@ -45,13 +45,13 @@ import numpy as np
 
 from control.errors import ConfigError
 from control.gains import GAIN_SIZES
+from sim.backends import BACKENDS
 from sim.outputs import SUMMARY, check_output_dir, write_atomic, write_json
 from sim.run import SUMMARY_KEYS
 from sim.scenario import ScenarioError, load_scenario_table, parse_scenario, scenario_toml
 from sim.study import Engine, Outcome, Task
 
 SPEC_KEYS = {"scenario", "backends", "duration", "grid", "random"}
-BACKENDS = ("mujoco", "paper")
 MAX_POINTS = 100_000
 RESULTS = "results.csv"
 TIMING_KEYS = ("wall_time_s", "real_time_factor")  # what differs between engines and machines
