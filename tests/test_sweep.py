@@ -323,3 +323,34 @@ def test_sweep_rejects_a_bad_spec_path(tmp_path, capsys):
     with pytest.raises(SweepError, match="not valid TOML"):
         (tmp_path / "bad.toml").write_text("scenario = ")
         load_sweep(tmp_path / "bad.toml")
+
+
+def test_a_real_ctrl_c_stops_the_pool_and_keeps_what_finished(tmp_path):
+    """SIGINT to a running `blindgrasp sweep` and its two workers, as a terminal's Ctrl+C sends it:
+    exit 130 at once, every finished point kept (results.csv and summaries agree), and the same
+    command then runs only the rest."""
+    import glob
+    import sys
+
+    spec = write_spec(tmp_path, SMALL.replace('["mujoco", "paper"]', '["paper"]').replace("duration = 0.3",
+                      "duration = 2.0").replace("n = 2", "n = 4"))  # fmt: skip
+    out = tmp_path / "out"
+    command = [sys.executable, "-m", "app", "sweep", str(spec), "--out", str(out), "--workers", "2", "--no-figures"]
+    # The test runner may have inherited SIGINT ignored (a background job): a terminal's child has it default.
+    # Its own process group, which gets the SIGINT as a terminal's foreground group does.
+    proc = subprocess.Popen(command, preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
+                            start_new_session=True, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True)  # fmt: skip
+    deadline = time.monotonic() + 120
+    while len(glob.glob(str(out / "points" / "*" / "summary.json"))) < 3 and time.monotonic() < deadline:
+        assert proc.poll() is None, proc.communicate()
+        time.sleep(0.05)
+    os.killpg(proc.pid, signal.SIGINT)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130, err
+    assert "the same command resumes" in err
+    kept = sorted(p.parent.name for p in out.glob("points/*/summary.json"))
+    assert 3 <= len(kept) < 16
+    assert [r["id"] for r in table(out / RESULTS)] == kept
+    run_cli(spec, out, "--workers", "2", "--no-figures")
+    assert len(table(out / RESULTS)) == 16
