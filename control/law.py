@@ -14,7 +14,7 @@ import numpy as np
 from numba import njit
 
 from control.gains import Gains, Targets, Terms
-from control.gravity import compensation, pack_terms
+from control.gravity import T_UG, compensation, pack_terms
 from control.kinematics import FINGER_OF_JOINT, HandKinematics, tip_kinematics
 from control.rotations import cross, dot
 from control.virtual_frame import check_tips, frame_axes, virtual_frame, virtual_position
@@ -154,6 +154,38 @@ def evaluate(x0, jac, qd, radii, gains, target, terms):
     return torques, forces, x_m, x_m_dot, r, potential, ok
 
 
+@njit(cache=True)
+def evaluate_with_gravity(q, qd, x0, jac, radii, gains, target, terms, parent, placement_rot, placement_pos, axis,
+                          mass, lever):  # fmt: skip
+    """evaluate's outputs with u_g (control.gravity) added to u and P_g to the potential when it
+    is on: the controller of both backends and of BlindController."""
+    torques, forces, x_m, x_m_dot, r, potential, ok = evaluate(x0, jac, qd, radii, gains, target, terms)
+    if terms[T_UG] > 0.5:
+        u_g, p_g = compensation(q, x0, jac, terms, parent, placement_rot, placement_pos, axis, mass, lever)
+        for k in range(q.shape[0]):
+            torques[0, k] += u_g[k]
+        potential += p_g
+    return torques, forces, x_m, x_m_dot, r, potential, ok
+
+
+@njit(cache=True)
+def control_into(q, qd, x0, jac, radii, gains, target, terms, parent, placement_rot, placement_pos, axis, mass, lever,
+                 out_torques, out_forces, out_frame, out_scalars):  # fmt: skip
+    """evaluate_with_gravity into the compiled backends' output buffers (torques (4, n), forces
+    (3, 3, 3), frame rows x_M / x_M_dot / R~, scalars potential / ok); returns the torques."""
+    torques, forces, x_m, x_m_dot, r, potential, ok = evaluate_with_gravity(
+        q, qd, x0, jac, radii, gains, target, terms, parent, placement_rot, placement_pos, axis, mass, lever
+    )  # fmt: skip
+    out_torques[:, :] = torques
+    out_forces[:, :, :] = forces
+    out_frame[0] = x_m
+    out_frame[1] = x_m_dot
+    out_frame[2:5] = r
+    out_scalars[0] = potential
+    out_scalars[1] = 1.0 if ok else 0.0
+    return torques
+
+
 def controller_potential(x0: np.ndarray, gains: Gains, targets: Targets, radii: np.ndarray, terms=None) -> float:
     """P_s + P_x + P_X + P_Y of the terms that are on, from the fingertip centres x0 (3, 3) alone."""
     terms = terms or Terms()
@@ -211,15 +243,10 @@ class BlindController:
                  gravity=(0.0, 0.0, 0.0), object_mass: float = 0.0) -> ControlOutput:  # fmt: skip
         q = np.asarray(q, dtype=float)
         x0, jac, _ = tip_kinematics(q, *self._chain)
-        packed_terms = pack_terms(terms, gravity, object_mass)
-        torques, forces, x_m, x_m_dot, r, potential, ok = evaluate(
-            x0, jac, np.asarray(qd, dtype=float), self.radii,
-            self._pack("gains", gains, pack_gains), self._pack("targets", targets, pack_targets), packed_terms,
+        torques, forces, x_m, x_m_dot, r, potential, ok = evaluate_with_gravity(
+            q, np.asarray(qd, dtype=float), x0, jac, self.radii, self._pack("gains", gains, pack_gains),
+            self._pack("targets", targets, pack_targets), pack_terms(terms, gravity, object_mass), *self._inertial,
         )  # fmt: skip
-        if terms.u_g:
-            u_g, p_g = compensation(q, x0, jac, packed_terms, *self._inertial)
-            torques[0] += u_g
-            potential += p_g
         if not ok:
             check_tips(x0)  # raises DegenerateGraspError with the reason
         return ControlOutput(

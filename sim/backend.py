@@ -12,6 +12,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+from numba import njit
 
 from control import BlindController, Gains, HandKinematics, Targets, Terms, virtual_frame, virtual_position
 from control.errors import BlindgraspError, ConfigError
@@ -41,6 +42,11 @@ class TipThrough(SimulationDiverged):
 
     A physical event at the model's limit (a hard push, a gain too high), reported as that and
     not as a numerical failure; the state from here on is beyond what the model describes."""
+
+    @classmethod
+    def of(cls, t: float, finger: str, depth: float, radius: float) -> TipThrough:
+        return cls(f"t = {t:.4f} s: the {finger} fingertip went through the object "
+                   f"(Delta r = {depth * 1e3:.1f} mm >= r = {radius * 1e3:.0f} mm)")  # fmt: skip
 
 
 class ModelError(ConfigError):
@@ -96,6 +102,49 @@ ROW_WIDTH = _at
 (R_T, R_Q, R_QD, R_U, R_TIP_FORCES, R_X0, R_X_M, R_R_VIRTUAL, R_X_D, R_R_D, R_X, R_R, R_V, R_OMEGA, R_F, R_DR,
  R_CONTACT_POINT, R_CONTACT_NORMAL, R_IN_CONTACT, R_SLIP, R_ENERGY, R_RESIDUAL, R_MULTIPLIERS,
  R_PUSH) = (ROW[k].start for k in SNAPSHOT_COLUMNS)  # fmt: skip
+
+
+@njit(cache=True)
+def object_energy(kinetic, potential, x, v, w_body, mass, inertia, gravity):
+    """kinetic and potential with the object's added: its kinetic energy (v world frame, w_body
+    its own) and its gravity potential."""
+    for i in range(3):
+        kinetic += 0.5 * (mass * v[i] ** 2 + inertia[i] * w_body[i] ** 2)
+        potential -= mass * gravity[i] * x[i]
+    return kinetic, potential
+
+
+@njit(cache=True)
+def write_row(row, t, q, qd, out_torques, out_forces, x0, out_frame, target, x, R, v, w_body, f, dr, in_contact,
+              slip, points, normals, energy, residual, multipliers, push):  # fmt: skip
+    """One flat sample row in the order of SNAPSHOT_COLUMNS: both backends' compiled samples end
+    here. out_* are the controller's last outputs (torques, forces, x_M / x_M_dot / R~); omega is
+    written in the world frame from the body-frame w_body."""
+    row[R_T] = t
+    row[R_Q : R_Q + q.shape[0]] = q
+    row[R_QD : R_QD + qd.shape[0]] = qd
+    row[R_U : R_U + q.shape[0]] = out_torques[0]
+    row[R_TIP_FORCES : R_TIP_FORCES + 27] = out_forces.ravel()
+    row[R_X0 : R_X0 + 9] = x0.ravel()
+    row[R_X_M : R_X_M + 3] = out_frame[0]
+    row[R_R_VIRTUAL : R_R_VIRTUAL + 9] = out_frame[2:5].ravel()
+    row[R_X_D : R_X_D + 3] = target[0:3]
+    row[R_R_D : R_R_D + 9] = target[3:12]
+    row[R_X : R_X + 3] = x
+    row[R_R : R_R + 9] = R.ravel()
+    row[R_V : R_V + 3] = v
+    for i in range(3):
+        row[R_OMEGA + i] = R[i, 0] * w_body[0] + R[i, 1] * w_body[1] + R[i, 2] * w_body[2]
+        row[R_F + i] = f[i]
+        row[R_DR + i] = dr[i]
+        row[R_IN_CONTACT + i] = in_contact[i]
+        row[R_SLIP + i] = slip[i]
+    row[R_CONTACT_POINT : R_CONTACT_POINT + 9] = points.ravel()
+    row[R_CONTACT_NORMAL : R_CONTACT_NORMAL + 9] = normals.ravel()
+    row[R_ENERGY] = energy
+    row[R_RESIDUAL] = residual
+    row[R_MULTIPLIERS : R_MULTIPLIERS + 6] = multipliers
+    row[R_PUSH : R_PUSH + 6] = push
 
 
 def snapshot_from_flat(row: np.ndarray) -> Snapshot:
@@ -270,7 +319,11 @@ class Backend(ABC):
         """Advance n physics steps; raises SimulationDiverged when the state goes bad."""
 
     @abstractmethod
-    def snapshot(self) -> Snapshot: ...
+    def sample_row(self) -> np.ndarray:
+        """The present instant as a flat sample row (ROW), from the backend's compiled sample."""
+
+    def snapshot(self) -> Snapshot:
+        return snapshot_from_flat(self.sample_row())
 
     @abstractmethod
     def set_gravity(self, gravity) -> None:
@@ -320,27 +373,25 @@ class Backend(ABC):
     def set_state(self, state: np.ndarray) -> None:
         """Go back to a get_state() of this backend (set gains, terms and gravity first)."""
 
-    def sample_row(self) -> np.ndarray:
-        """The present instant as a flat sample row (ROW): what snapshot() says, flattened."""
-        snap = self.snapshot()
-        row = np.empty(ROW_WIDTH)
-        for name, cols in ROW.items():
-            value = getattr(snap, name)
-            row[cols] = np.nan if value is None else np.ravel(value)
-        return row
+    @abstractmethod
+    def _record_into(self, rows: np.ndarray, per_sample: int) -> tuple[int, int]:
+        """Fill rows (n, ROW_WIDTH), one after every per_sample steps, in one compiled call:
+        (the rows done, the kernel's status)."""
+
+    @abstractmethod
+    def _raise_for(self, status: int) -> None:
+        """Raise what a kernel's status says (SimulationDiverged, TipThrough); nothing for 0."""
 
     def record(self, n_samples: int, per_sample: int) -> np.ndarray:
-        """n_samples flat sample rows, one after every per_sample physics steps (a backend with a
-        compiled loop does this in one call). On a divergence SimulationDiverged is raised with
-        the rows before it in .rows."""
+        """n_samples flat sample rows, one after every per_sample physics steps, in one compiled
+        call. On a divergence SimulationDiverged is raised with the rows before it in .rows."""
         rows = np.empty((n_samples, ROW_WIDTH))
-        for k in range(n_samples):
-            try:
-                self.step(per_sample)
-            except SimulationDiverged as exc:
-                exc.rows = rows[:k]
-                raise
-            rows[k] = self.sample_row()
+        done, status = self._record_into(rows, per_sample)
+        try:
+            self._raise_for(status)
+        except SimulationDiverged as exc:
+            exc.rows = rows[:done]
+            raise
         return rows
 
     def checked_snapshot(self) -> Snapshot:

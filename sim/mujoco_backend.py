@@ -30,16 +30,7 @@ from control.kinematics import FINGERS, NQ, TIP_GEOMS
 from control.law import ControlOutput, pack_gains, pack_targets
 from control.paths import HAND_XML
 from control.virtual_frame import check_tips
-from sim.backend import (
-    ROW_WIDTH,
-    Backend,
-    ModelError,
-    SimulationDiverged,
-    Snapshot,
-    TipThrough,
-    gravity_of,
-    snapshot_from_flat,
-)
+from sim.backend import ROW_WIDTH, Backend, ModelError, SimulationDiverged, TipThrough, gravity_of
 from sim.mujoco_kernels import D_IMP, contact_law, control, mj_advance, mj_record, mj_sample
 from sim.mujoco_native import mj_step_address, native_view
 
@@ -202,16 +193,8 @@ class MujocoBackend(Backend):
         the end (SimulationDiverged)."""
         self._raise_for(mj_advance(n, *self._advance_args()))
 
-    def record(self, n_samples: int, per_sample: int) -> np.ndarray:
-        """n_samples flat sample rows, one after every per_sample steps, in one compiled call."""
-        rows = np.empty((n_samples, ROW_WIDTH))
-        done, status = mj_record(n_samples, per_sample, rows, *self._advance_args(), *self._sample_args())
-        try:
-            self._raise_for(status)
-        except SimulationDiverged as exc:
-            exc.rows = rows[:done]
-            raise
-        return rows
+    def _record_into(self, rows: np.ndarray, per_sample: int) -> tuple[int, int]:
+        return mj_record(len(rows), per_sample, rows, *self._advance_args(), *self._sample_args())
 
     def sample_args(self, row: np.ndarray) -> tuple:
         """mj_sample's arguments for a sample row into `row` (the bench times the same call)."""
@@ -241,8 +224,7 @@ class MujocoBackend(Backend):
             raise SimulationDiverged(f"t = {d.time:.4f} s: MuJoCo found a bad {what} and reset")
         j = status - 10
         depth = float(max(-d.contact.dist[d.contact.geom1 == self._tip_geoms[j]], default=0.0))
-        raise TipThrough(f"t = {d.time:.4f} s: the {FINGERS[j]} fingertip went through the object "
-                                 f"(Delta r = {depth * 1e3:.1f} mm >= r = {self.radii[j] * 1e3:.0f} mm)")  # fmt: skip
+        raise TipThrough.of(d.time, FINGERS[j], depth, self.radii[j])
 
     @property
     def last_output(self) -> ControlOutput:
@@ -252,7 +234,3 @@ class MujocoBackend(Backend):
                              frame[0].copy(), frame[1].copy(), frame[2:5].copy(),
                              self.controller.kinematics.tips(self.data.qpos[:NQ]).x0, forces.copy(),
                              float(scalars[0]))  # fmt: skip
-
-    # -- observation ---------------------------------------------------------------------------
-    def snapshot(self) -> Snapshot:
-        return snapshot_from_flat(self.sample_row())

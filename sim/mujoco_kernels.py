@@ -17,36 +17,10 @@ from numba import carray, njit, types
 from numba.core import cgutils
 from numba.extending import intrinsic
 
-from control.gravity import T_UG, compensation
 from control.kinematics import NQ, joint_frames, tip_kinematics, tips_of_frames
-from control.law import P_C, evaluate
+from control.law import P_C, control_into
 from control.rotations import quat_to_matrix
-from sim.backend import (
-    R_CONTACT_NORMAL,
-    R_CONTACT_POINT,
-    R_DR,
-    R_ENERGY,
-    R_F,
-    R_IN_CONTACT,
-    R_MULTIPLIERS,
-    R_OMEGA,
-    R_PUSH,
-    R_Q,
-    R_QD,
-    R_R,
-    R_R_D,
-    R_R_VIRTUAL,
-    R_RESIDUAL,
-    R_SLIP,
-    R_T,
-    R_TIP_FORCES,
-    R_U,
-    R_V,
-    R_X,
-    R_X0,
-    R_X_D,
-    R_X_M,
-)  # fmt: skip
+from sim.backend import object_energy, write_row
 from sim.fingertip import K_F, elastic_energy, face_geometry, normal_damping
 from sim.hand_dynamics import energies_of_frames
 from sim.mujoco_native import (
@@ -144,19 +118,8 @@ def control(qpos, qvel, ctrl, parent, placement_rot, placement_pos, axis, tip_jo
     q = qpos[:NQ].copy()
     qd = qvel[:NQ].copy()
     x0, jl, ja = tip_kinematics(q, parent, placement_rot, placement_pos, axis, tip_joint, tip_pos)
-    torques, forces, x_m, x_m_dot, r, potential, ok = evaluate(x0, jl, qd, radii, gains, target, terms)
-    if terms[T_UG] > 0.5:
-        u_g, p_g = compensation(q, x0, jl, terms, parent, placement_rot, placement_pos, axis, mass_q, lever)
-        for k in range(NQ):
-            torques[0, k] += u_g[k]
-        potential += p_g
-    out_torques[:, :] = torques
-    out_forces[:, :, :] = forces
-    out_frame[0] = x_m
-    out_frame[1] = x_m_dot
-    out_frame[2:5] = r
-    out_scalars[0] = potential
-    out_scalars[1] = 1.0 if ok else 0.0
+    torques = control_into(q, qd, x0, jl, radii, gains, target, terms, parent, placement_rot, placement_pos, axis,
+                           mass_q, lever, out_torques, out_forces, out_frame, out_scalars)  # fmt: skip
     damping = 1.0 if terms[0] else 0.0
     for k in range(NQ):
         ctrl[k] = torques[0, k] + damping * gains[P_C + k] * qd[k]
@@ -250,35 +213,11 @@ def mj_sample(row, d_ptr, offs, qpos, qvel, obj_qpos, obj_dof, finger_of_geom, s
         tangential = _doubles(vel + 8 * efc, 3)
         slip[j] += np.sqrt(tangential[1] ** 2 + tangential[2] ** 2) * dt
     slip_t[0] = t
-    for i in range(3):
-        kinetic += 0.5 * (mass * v[i] ** 2 + inertia[i] * w_body[i] ** 2)
-    for i in range(3):
-        potential_g -= mass * gravity[i] * x[i]
-    row[R_T] = t
-    row[R_Q : R_Q + NQ] = q
-    row[R_QD : R_QD + NQ] = qd
-    row[R_U : R_U + NQ] = out_torques[0]
-    row[R_TIP_FORCES : R_TIP_FORCES + 27] = out_forces.ravel()
-    row[R_X0 : R_X0 + 9] = x0.ravel()
-    row[R_X_M : R_X_M + 3] = out_frame[0]
-    row[R_R_VIRTUAL : R_R_VIRTUAL + 9] = out_frame[2:5].ravel()
-    row[R_X_D : R_X_D + 3] = target[0:3]
-    row[R_R_D : R_R_D + 9] = target[3:12]
-    row[R_X : R_X + 3] = x
-    row[R_R : R_R + 9] = R.ravel()
-    row[R_V : R_V + 3] = v
-    for i in range(3):
-        row[R_OMEGA + i] = R[i, 0] * w_body[0] + R[i, 1] * w_body[1] + R[i, 2] * w_body[2]
-        row[R_F + i] = f[i]
-        row[R_DR + i] = dr[i]
-        row[R_IN_CONTACT + i] = active[i]
-        row[R_SLIP + i] = slip[i]
-    row[R_CONTACT_POINT : R_CONTACT_POINT + 9] = points.ravel()
-    row[R_CONTACT_NORMAL : R_CONTACT_NORMAL + 9] = normals.ravel()
-    row[R_ENERGY] = kinetic + elastic_energy(dr, False) + out_scalars[0] + potential_g
-    row[R_RESIDUAL] = np.nan  # no rolling constraint: MuJoCo's friction holds the contacts
-    row[R_MULTIPLIERS : R_MULTIPLIERS + 6] = np.nan
-    row[R_PUSH : R_PUSH + 6] = push
+    kinetic, potential_g = object_energy(kinetic, potential_g, x, v, w_body, mass, inertia, gravity)
+    energy = kinetic + elastic_energy(dr, False) + out_scalars[0] + potential_g
+    no_constraint = np.full(6, np.nan)  # no rolling constraint: MuJoCo's friction holds the contacts
+    write_row(row, t, q, qd, out_torques, out_forces, x0, out_frame, target, x, R, v, w_body, f, dr, active, slip,
+              points, normals, energy, np.nan, no_constraint, push)  # fmt: skip
 
 
 @njit(nogil=True, cache=True)

@@ -30,16 +30,7 @@ from control.law import ControlOutput, pack_gains, pack_targets
 from control.paths import HAND_XML
 from control.rotations import quat_to_matrix
 from control.virtual_frame import check_tips
-from sim.backend import (
-    ROW_WIDTH,
-    Backend,
-    ModelError,
-    SimulationDiverged,
-    Snapshot,
-    TipThrough,
-    gravity_of,
-    snapshot_from_flat,
-)
+from sim.backend import ROW_WIDTH, Backend, ModelError, SimulationDiverged, TipThrough, gravity_of
 from sim.fingertip import face_geometry
 from sim.paper_kernels import (
     A0,
@@ -205,19 +196,10 @@ class PaperBackend(Backend):
         self._raise_for(paper_advance(n, self.control_every, *self._kernel_args()))
         self._publish_output(self._tips(self.q)[0])
 
-    def record(self, n_samples: int, per_sample: int) -> np.ndarray:
-        """n_samples flat sample rows (sim.backend.ROW), one after every per_sample steps, all in
-        one compiled call; the rows up to a divergence, which is then raised (SimulationDiverged
-        carries the rows in .rows)."""
-        rows = np.empty((n_samples, ROW_WIDTH))
-        done, status = paper_record(n_samples, per_sample, self.control_every, rows, *self._kernel_args())
+    def _record_into(self, rows: np.ndarray, per_sample: int) -> tuple[int, int]:
+        done, status = paper_record(len(rows), per_sample, self.control_every, rows, *self._kernel_args())
         self._publish_output(self._tips(self.q)[0])
-        try:
-            self._raise_for(status)
-        except SimulationDiverged as exc:
-            exc.rows = rows[:done]
-            raise
-        return rows
+        return done, status
 
     def sample_row(self) -> np.ndarray:
         row = np.empty(ROW_WIDTH)
@@ -231,15 +213,9 @@ class PaperBackend(Backend):
         if status >= 2:
             dr = face_geometry(self._tips(self.q)[0], self.x, self.R, self.radii, self.half_size)[0]
             j = status - 2
-            raise TipThrough(
-                f"t = {self.time:.4f} s: the {FINGERS[j]} fingertip went through the object "
-                f"(Delta r = {dr[j] * 1e3:.1f} mm >= r = {self.radii[j] * 1e3:.0f} mm)"
-            )
+            raise TipThrough.of(self.time, FINGERS[j], dr[j], self.radii[j])
 
     # -- observation ---------------------------------------------------------------------------
     def state_terms(self):
         x0, jl, ja = self._tips(self.q)
         return x0, contact_terms(x0, jl, ja, self.x, self.R, self.v, self.radii, self.half_size)
-
-    def snapshot(self) -> Snapshot:
-        return snapshot_from_flat(self.sample_row())

@@ -9,36 +9,10 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from control.gravity import T_UG, compensation
 from control.kinematics import FINGER_OF_JOINT, NQ, joint_frames, tip_kinematics, tips_of_frames
-from control.law import P_C, evaluate
+from control.law import P_C, control_into
 from control.rotations import cross, exp3
-from sim.backend import (
-    R_CONTACT_NORMAL,
-    R_CONTACT_POINT,
-    R_DR,
-    R_ENERGY,
-    R_F,
-    R_IN_CONTACT,
-    R_MULTIPLIERS,
-    R_OMEGA,
-    R_PUSH,
-    R_Q,
-    R_QD,
-    R_R,
-    R_R_D,
-    R_R_VIRTUAL,
-    R_RESIDUAL,
-    R_SLIP,
-    R_T,
-    R_TIP_FORCES,
-    R_U,
-    R_V,
-    R_X,
-    R_X0,
-    R_X_D,
-    R_X_M,
-)  # fmt: skip
+from sim.backend import object_energy, write_row
 from sim.fingertip import TANGENTS, elastic_energy, face_geometry, normal_force, torsion_damping
 from sim.hand_dynamics import bias as bias_q
 from sim.hand_dynamics import energies_of_frames
@@ -272,20 +246,9 @@ def control(state, x0, jl, radii, gains, target, terms, out_torques, out_forces,
     buffers, the torque held until the next evaluation into the state (u_explicit; -C q_dot is
     taken implicitly)."""
     qd = state[V0 : V0 + NQ].copy()
-    torques, forces, x_m, x_m_dot, r, potential, ok = evaluate(x0, jl, qd, radii, gains, target, terms)
-    if terms[T_UG] > 0.5:
-        u_g, p_g = compensation(state[Q0:Q1].copy(), x0, jl, terms, parent, placement_rot, placement_pos, axis,
-                                mass_q, lever)  # fmt: skip
-        for k in range(NQ):
-            torques[0, k] += u_g[k]
-        potential += p_g
-    out_torques[:, :] = torques
-    out_forces[:, :, :] = forces
-    out_frame[0] = x_m
-    out_frame[1] = x_m_dot
-    out_frame[2:5] = r
-    out_scalars[0] = potential
-    out_scalars[1] = 1.0 if ok else 0.0
+    torques = control_into(state[Q0:Q1].copy(), qd, x0, jl, radii, gains, target, terms, parent, placement_rot,
+                           placement_pos, axis, mass_q, lever, out_torques, out_forces, out_frame,
+                           out_scalars)  # fmt: skip
     damping = gains[P_C : P_C + NQ] * (1.0 if terms[0] else 0.0)
     state[C0:C1] = damping
     state[U0:U1] = torques[0] + damping * qd
@@ -359,36 +322,16 @@ def paper_sample(row, state, parent, placement_rot, placement_pos, axis, tip_joi
     dr, normals, points, G, S, A, f, b_t = contact_terms(x0, jl, ja, x, R, v, radii, half)
     qd = v[:NQ].copy()
     kinetic, potential_g = energies_of_frames(rot, pos, qd, gravity, parent, axis, mass_q, lever, inertia_q)
-    for i in range(3):
-        kinetic += 0.5 * (mass * v[NQ + i] ** 2 + inertia[i] * v[NQ + 3 + i] ** 2)
-    for i in range(3):
-        potential_g -= mass * gravity[i] * x[i]
+    w_body = v[NQ + 3 : NQ + 6].copy()
+    kinetic, potential_g = object_energy(kinetic, potential_g, x, v[NQ : NQ + 3].copy(), w_body, mass, inertia,
+                                         gravity)  # fmt: skip
     residual = np.abs(_rows_times(A, v)).max()
-    row[R_T] = state[T]
-    row[R_Q : R_Q + NQ] = q
-    row[R_QD : R_QD + NQ] = qd
-    row[R_U : R_U + NQ] = out_torques[0]
-    row[R_TIP_FORCES : R_TIP_FORCES + 27] = out_forces.ravel()
-    row[R_X0 : R_X0 + 9] = x0.ravel()
-    row[R_X_M : R_X_M + 3] = out_frame[0]
-    row[R_R_VIRTUAL : R_R_VIRTUAL + 9] = out_frame[2:5].ravel()
-    row[R_X_D : R_X_D + 3] = target[0:3]
-    row[R_R_D : R_R_D + 9] = target[3:12]
-    row[R_X : R_X + 3] = x
-    row[R_R : R_R + 9] = R.ravel()
-    row[R_V : R_V + 3] = v[NQ : NQ + 3]
+    in_contact = np.zeros(3)
     for i in range(3):
-        row[R_OMEGA + i] = R[i, 0] * v[NQ + 3] + R[i, 1] * v[NQ + 4] + R[i, 2] * v[NQ + 5]  # world frame
-        row[R_F + i] = f[i]
-        row[R_DR + i] = dr[i]
-        row[R_IN_CONTACT + i] = 1.0 if f[i] > 0.0 else 0.0
-        row[R_SLIP + i] = 0.0  # rolling constraints: nothing slips
-    row[R_CONTACT_POINT : R_CONTACT_POINT + 9] = points.ravel()
-    row[R_CONTACT_NORMAL : R_CONTACT_NORMAL + 9] = normals.ravel()
-    row[R_ENERGY] = kinetic + elastic_energy(dr, True) + out_scalars[0] + potential_g
-    row[R_RESIDUAL] = residual
-    row[R_MULTIPLIERS : R_MULTIPLIERS + 6] = state[L0:L1]
-    row[R_PUSH : R_PUSH + 6] = push
+        in_contact[i] = 1.0 if f[i] > 0.0 else 0.0
+    energy = kinetic + elastic_energy(dr, True) + out_scalars[0] + potential_g
+    write_row(row, state[T], q, qd, out_torques, out_forces, x0, out_frame, target, x, R, v[NQ : NQ + 3].copy(), w_body,
+              f, dr, in_contact, np.zeros(3), points, normals, energy, residual, state[L0:L1].copy(), push)  # fmt: skip
 
 
 @njit(cache=True)
