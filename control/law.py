@@ -154,7 +154,7 @@ def evaluate(x0, jac, qd, radii, gains, target, terms):
     return torques, forces, x_m, x_m_dot, r, potential, ok
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")  # inlined: a call layer costs 0.2 us a step
 def evaluate_with_gravity(q, qd, x0, jac, radii, gains, target, terms, parent, placement_rot, placement_pos, axis,
                           mass, lever):  # fmt: skip
     """evaluate's outputs with u_g (control.gravity) added to u and P_g to the potential when it
@@ -168,7 +168,7 @@ def evaluate_with_gravity(q, qd, x0, jac, radii, gains, target, terms, parent, p
     return torques, forces, x_m, x_m_dot, r, potential, ok
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def control_into(q, qd, x0, jac, radii, gains, target, terms, parent, placement_rot, placement_pos, axis, mass, lever,
                  out_torques, out_forces, out_frame, out_scalars):  # fmt: skip
     """evaluate_with_gravity into the compiled backends' output buffers (torques (4, n), forces

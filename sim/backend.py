@@ -104,7 +104,7 @@ ROW_WIDTH = _at
  R_PUSH) = (ROW[k].start for k in SNAPSHOT_COLUMNS)  # fmt: skip
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")  # inlined into the samples (a call per row costs)
 def object_energy(kinetic, potential, x, v, w_body, mass, inertia, gravity):
     """kinetic and potential with the object's added: its kinetic energy (v world frame, w_body
     its own) and its gravity potential."""
@@ -114,7 +114,7 @@ def object_energy(kinetic, potential, x, v, w_body, mass, inertia, gravity):
     return kinetic, potential
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def write_row(row, t, q, qd, out_torques, out_forces, x0, out_frame, target, x, R, v, w_body, f, dr, in_contact,
               slip, points, normals, energy, residual, multipliers, push):  # fmt: skip
     """One flat sample row in the order of SNAPSHOT_COLUMNS: both backends' compiled samples end
