@@ -16,7 +16,7 @@ from numba import njit
 from control.gains import Gains, Targets, Terms
 from control.gravity import T_UG, compensation, pack_terms
 from control.kinematics import FINGER_OF_JOINT, HandKinematics, tip_kinematics
-from control.rotations import cross, dot
+from control.rotations import cross_into, dot
 from control.virtual_frame import check_tips, frame_axes, virtual_frame, virtual_position
 
 
@@ -29,13 +29,24 @@ def kappa(radii: np.ndarray, f_d: float) -> np.ndarray:
 @njit(cache=True)
 def grasp_force(x0: np.ndarray, x_m: np.ndarray, f_d: float, radii: np.ndarray) -> np.ndarray:
     """F_s,j = -(f_d / sum r) (x_0j - x_M): the squeeze of (16), without its damping -C q_dot."""
-    return (x0 - x_m) * (-f_d / radii.sum())
+    scale = -f_d / radii.sum()
+    out = np.empty((3, 3))
+    for j in range(3):
+        for i in range(3):
+            out[j, i] = (x0[j, i] - x_m[i]) * scale
+    return out
 
 
 @njit(cache=True)
 def position_force(x_m, x_m_dot, x_d, K_px, K_vx, f_d, radii) -> np.ndarray:
     """F_x,j = -kappa_j [K_px (x_M - x_d) + K_vx x_M_dot] (18), with the damping sign corrected."""
-    return np.outer(-kappa(radii, f_d), K_px * (x_m - x_d) + K_vx * x_m_dot)
+    share = f_d / (3.0 * radii.sum())  # kappa_j = r_j share
+    out = np.empty((3, 3))
+    for j in range(3):
+        minus_kappa = -(radii[j] * share)
+        for i in range(3):
+            out[j, i] = minus_kappa * (K_px[i] * (x_m[i] - x_d[i]) + K_vx[i] * x_m_dot[i])
+    return out
 
 
 @njit(cache=True)
@@ -45,19 +56,29 @@ def attitude_force(r, a, b, norm_a, norm_c, r_d, K_X, K_Y) -> np.ndarray:
     The Jacobians of control.virtual_frame.frame_jacobians, multiplied out: with
     g_X = K_X dr~_X, h_Y = K_Y dr~_Y + r~_Z x g_X, w = P_Z' (r~_Y x g_X), p = P_Y' h_Y:
       F_r,i = w x a,  F_r,m = b x w - p,  F_r,t = p - (b - a) x w.
+    Written element by element into two arrays (a 3-vector expression allocates each of its
+    temporaries, and this runs every physics step).
     """
-    r_y = r[:, 1].copy()
-    r_z = r[:, 2].copy()
-    g_x = K_X * (r[:, 0] - r_d[:, 0])
-    h_y = K_Y * (r_y - r_d[:, 1]) + cross(r_z, g_x)
-    h_z = cross(r_y, g_x)
-    w = (h_z - r_z * dot(r_z, h_z)) / norm_c
-    p = (h_y - r_y * dot(r_y, h_y)) / norm_a
-    bw = cross(b, w)
+    r_y, r_z = r[:, 1], r[:, 2]
+    s = np.empty((6, 3))
+    g_x, h_y, h_z, w, p, bw = s[0], s[1], s[2], s[3], s[4], s[5]
+    for i in range(3):
+        g_x[i] = K_X[i] * (r[i, 0] - r_d[i, 0])
+    cross_into(h_y, r_z, g_x)
+    for i in range(3):
+        h_y[i] = K_Y[i] * (r_y[i] - r_d[i, 1]) + h_y[i]
+    cross_into(h_z, r_y, g_x)
+    along_z, along_y = dot(r_z, h_z), dot(r_y, h_y)
+    for i in range(3):
+        w[i] = (h_z[i] - r_z[i] * along_z) / norm_c
+        p[i] = (h_y[i] - r_y[i] * along_y) / norm_a
+    cross_into(bw, b, w)
     f = np.empty((3, 3))
-    f[0] = cross(w, a)
-    f[1] = bw - p
-    f[2] = p - bw + cross(a, w)
+    cross_into(f[0], w, a)
+    cross_into(f[2], a, w)
+    for i in range(3):
+        f[1, i] = bw[i] - p[i]
+        f[2, i] = p[i] - bw[i] + f[2, i]
     return f
 
 

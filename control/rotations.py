@@ -26,6 +26,14 @@ def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return out
 
 
+@njit(cache=True, inline="always")
+def cross_into(out: np.ndarray, a: np.ndarray, b: np.ndarray) -> None:
+    """out = a x b for 3-vectors, without a new array (the controller runs every physics step)."""
+    out[0] = a[1] * b[2] - a[2] * b[1]
+    out[1] = a[2] * b[0] - a[0] * b[2]
+    out[2] = a[0] * b[1] - a[1] * b[0]
+
+
 @njit(cache=True)
 def dot(a: np.ndarray, b: np.ndarray) -> float:
     """a . b for 3-vectors (numba's @ would need SciPy's BLAS for three products)."""

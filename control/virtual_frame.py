@@ -18,7 +18,7 @@ import numpy as np
 from numba import njit
 
 from control.errors import DegenerateGraspError
-from control.rotations import cross, dot, skew
+from control.rotations import cross_into, dot, skew
 
 # |a| or |b| below this, or sin(angle(a, b)) below MIN_SINE, leaves the frame undefined.
 MIN_LENGTH = 1e-9  # m
@@ -37,9 +37,12 @@ def frame_axes(x0: np.ndarray):
 
     ok is False when the tips are coincident, collinear or not finite; R~ is then meaningless.
     """
-    a = x0[1] - x0[2]
-    b = x0[0] - x0[2]
-    c = cross(a, b)
+    abc = np.empty((3, 3))  # rows a, b, c: one array (this runs every physics step)
+    a, b, c = abc[0], abc[1], abc[2]
+    for i in range(3):
+        a[i] = x0[1, i] - x0[2, i]
+        b[i] = x0[0, i] - x0[2, i]
+    cross_into(c, a, b)
     norm_a = np.sqrt(dot(a, a))
     norm_b = np.sqrt(dot(b, b))
     norm_c = np.sqrt(dot(c, c))
@@ -47,11 +50,10 @@ def frame_axes(x0: np.ndarray):
     ok = ok and norm_c > MIN_SINE * norm_a * norm_b
     r = np.zeros((3, 3))
     if ok:
-        r_y = a / norm_a
-        r_z = c / norm_c
-        r[:, 0] = cross(r_y, r_z)
-        r[:, 1] = r_y
-        r[:, 2] = r_z
+        for i in range(3):
+            r[i, 1] = a[i] / norm_a
+            r[i, 2] = c[i] / norm_c
+        cross_into(r[:, 0], r[:, 1], r[:, 2])
     return r, a, b, norm_a, norm_c, ok
 
 
