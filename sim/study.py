@@ -101,7 +101,7 @@ class Engine:
             raise ConfigError(f"--workers {workers}: expected 1 to 1024")
         self.workers, self.ray_address = workers, ray_address
         # The pool, kept across run() calls (a bisection runs round after round), and what it has warm.
-        self._executor, self._warm = None, set()
+        self._executor, self._warm, self._executor_workers = None, set(), 0
 
     def __enter__(self) -> Engine:
         return self
@@ -113,6 +113,7 @@ class Engine:
         if self._executor is not None:
             self._executor.shutdown(wait=True, cancel_futures=True)
             self._executor = None
+            self._warm = set()
 
     @property
     def description(self) -> str:
@@ -131,25 +132,57 @@ class Engine:
         return self._pool(tasks)
 
     def _pool(self, tasks: list[Task]) -> Iterator[Outcome]:
-        import multiprocessing
-        from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+        """The tasks on the pool. A worker that dies (a crash, the out-of-memory killer) breaks
+        the pool and every task in it; those run again in a fresh pool, and if that breaks too,
+        each alone in a pool of its own: the ones that still kill their worker are error rows."""
+        broken = yield from self._on_pool(tasks, self.workers)
+        if broken:
+            broken = yield from self._on_pool(broken, self.workers)
+        for task in broken:
+            again = yield from self._on_pool([task], 1)
+            for t in again:
+                yield Outcome(t.key, "error", None, "its worker process died (a crash or out of memory)")
 
-        if self._executor is None or not {t.backend for t in tasks} <= self._warm:
-            self.close()
-            self._warm = {t.backend for t in tasks}
-            for name in sorted(self._warm):
-                warm_backend(name)  # compiled once, here; the forked workers inherit it
-            self._executor = ProcessPoolExecutor(self.workers, multiprocessing.get_context("fork"),
-                                                 initializer=_ignore_sigint)  # fmt: skip
-        pending = {self._executor.submit(run_task, t) for t in tasks}
+    def _on_pool(self, tasks: list[Task], workers: int):
+        """Yield the outcomes of tasks run on a (re)made pool; return the tasks it lost."""
+        from concurrent.futures import FIRST_COMPLETED, wait
+        from concurrent.futures.process import BrokenProcessPool
+
+        executor = self._executor_for(tasks, workers)
+        by_future = {executor.submit(run_task, t): t for t in tasks}
+        pending, lost = set(by_future), []
         try:
             while pending:
                 done, pending = wait(pending, return_when=FIRST_COMPLETED)
                 for future in done:
-                    yield future.result()
+                    try:
+                        outcome = future.result()
+                    except BrokenProcessPool:
+                        lost.append(by_future[future])
+                        continue
+                    yield outcome
         finally:  # also on Ctrl+C or when the caller stops early: drop what has not started
             for future in pending:
                 future.cancel()
+        if lost:
+            self.close()
+        return sorted(lost, key=tasks.index)
+
+    def _executor_for(self, tasks: list[Task], workers: int):
+        import multiprocessing
+        from concurrent.futures import ProcessPoolExecutor
+
+        names = {t.backend for t in tasks}
+        if self._executor is None or not names <= self._warm or self._executor_workers != workers:
+            names |= self._warm
+            self.close()
+            self._warm = names
+            for name in sorted(self._warm):
+                warm_backend(name)  # compiled once, here; the forked workers inherit it
+            self._executor = ProcessPoolExecutor(workers, multiprocessing.get_context("fork"),
+                                                 initializer=_ignore_sigint)  # fmt: skip
+            self._executor_workers = workers
+        return self._executor
 
     def connect(self) -> None:
         """Join the Ray cluster now (a study checks this before it writes anything); no-op otherwise."""

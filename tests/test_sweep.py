@@ -59,6 +59,16 @@ def write_spec(folder: Path, text: str = SMALL, scenario: str = PUSHED) -> Path:
     return spec
 
 
+REAL_RUN_TASK = sim.study.run_task
+
+
+def crashes_on_point_3(task):
+    """A worker that dies on one point, as a segfault or the out-of-memory killer would end it."""
+    if task.key == "0003":
+        os._exit(3)
+    return REAL_RUN_TASK(task)
+
+
 def table(path: Path, drop=TIMING_KEYS) -> list[dict]:
     with open(path, newline="") as f:
         rows = list(csv.DictReader(f))
@@ -354,3 +364,18 @@ def test_a_real_ctrl_c_stops_the_pool_and_keeps_what_finished(tmp_path):
     assert [r["id"] for r in table(out / RESULTS)] == kept
     run_cli(spec, out, "--workers", "2", "--no-figures")
     assert len(table(out / RESULTS)) == 16
+
+
+def test_a_worker_that_dies_is_a_row_not_the_end(tmp_path, monkeypatch):
+    """A point that kills its worker process breaks the pool: the others run again and finish,
+    that one is an error row (and runs again on resume)."""
+    spec = write_spec(tmp_path, SMALL.replace('["mujoco", "paper"]', '["mujoco"]'))
+    monkeypatch.setattr(sim.study, "run_task", crashes_on_point_3)  # the forked workers inherit it
+    out = tmp_path / "out"
+    with Engine(2) as engine:
+        report = run_sweep(load_sweep(spec), out, engine, figures=False)
+    rows = {r["id"]: r for r in table(out / RESULTS)}
+    assert len(rows) == 8 and report.failed == 1
+    assert rows["0003"]["status"] == "error" and "worker process died" in rows["0003"]["error"]
+    assert {r["status"] for k, r in rows.items() if k != "0003"} == {"ok"}
+    assert not (out / "points" / "0003" / "summary.json").exists()
