@@ -209,11 +209,19 @@ class Engine:
         remote = ray.remote(num_cpus=1, max_retries=0)(run_batch)
         size = max(1, min(RAY_POINTS_PER_TASK, len(tasks) // max(1, 2 * _ray_cpus(ray))))
         batches = [tasks[i : i + size] for i in range(0, len(tasks), size)]
-        pending = [remote.remote(b) for b in batches]
+        batch_of = {}
+        for batch in batches:
+            batch_of[remote.remote(batch)] = batch
+        pending = list(batch_of)
         try:
             while pending:
                 done, pending = ray.wait(pending, num_returns=1)
-                yield from ray.get(done[0])
+                try:
+                    outcomes = ray.get(done[0])
+                except ray.exceptions.RayError as exc:  # the task itself failed (a dead worker, a lost node)
+                    why = f"the Ray task failed: {type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ''}"
+                    outcomes = [Outcome(t.key, "error", None, why) for t in batch_of[done[0]]]
+                yield from outcomes
         finally:
             for ref in pending:
                 ray.cancel(ref, force=True)
