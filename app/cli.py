@@ -229,7 +229,9 @@ def _limits(args: argparse.Namespace) -> int:
 
     out = check_output_dir(Path(args.out))
     bar = ProgressBar(f"limits of {args.scenario} on {args.backend}", sys.stderr.isatty() or args.progress)
-    with Engine(args.workers) as engine:
+    engine = Engine(args.workers, args.ray)
+    engine.connect()  # a cluster that does not answer is an error before anything runs
+    with engine:
         doc = find_limits(args.scenario, args.backend, engine, args.at, args.settle, progress=bar)
     bar.close()
     write_limits(doc, out)
@@ -354,6 +356,7 @@ def build_parser() -> argparse.ArgumentParser:
     limits.add_argument("--backend", default="mujoco", choices=BACKENDS, help="default mujoco")
     limits.add_argument("--out", default=".", help="output folder for limits.json and limits.png (default .)")
     limits.add_argument("--workers", type=workers, help="processes in [1, 1024] (default: the core count)")
+    limits.add_argument("--ray", metavar="ADDRESS", help="run on an existing Ray cluster: host:port, or auto")
     limits.add_argument(
         "--at",
         type=_number(float, 0, 600, "a time in s"),

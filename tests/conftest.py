@@ -1,5 +1,15 @@
 """Shared fixtures: the models are loaded once per test session."""
 
+import os
+import shutil
+import signal
+import socket
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
 import mujoco
 import numpy as np
 import pytest
@@ -60,3 +70,64 @@ def app():
     application.loop.start()
     yield application
     application.stop()
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+@pytest.fixture(scope="session")
+def ray_cluster():
+    """A local Ray cluster on loopback only (../shared/design/cluster.md): Ray's local-only mode,
+    its own process group, ended by the group's id."""
+    ray_bin = shutil.which("ray", path=str(Path(sys.executable).parent))
+    assert ray_bin, "Ray is missing: `make test` installs the optional extra blindgrasp[ray]"
+    port = free_port()
+    temp = tempfile.mkdtemp(prefix="bg-ray-", dir="/tmp")  # short: Ray's socket paths must fit 107 bytes
+    env = os.environ | {"RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER": "0"}
+    old = os.environ.get("RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER")
+    os.environ["RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER"] = "0"  # the driver too
+    head = subprocess.Popen([ray_bin, "start", "--head", "--node-ip-address", "127.0.0.1", "--port", str(port),
+                             "--num-cpus", "2", "--include-dashboard", "false", "--temp-dir", temp, "--block"],
+                            env=env, start_new_session=True, stdout=subprocess.DEVNULL,
+                            stderr=subprocess.DEVNULL)  # fmt: skip
+    try:
+        deadline = time.monotonic() + 60
+        while time.monotonic() < deadline:
+            with socket.socket() as s:
+                if s.connect_ex(("127.0.0.1", port)) == 0:
+                    break
+            assert head.poll() is None, "ray start exited"
+            time.sleep(0.5)
+        else:
+            raise AssertionError("the Ray cluster did not come up in 60 s")
+        yield f"127.0.0.1:{port}"
+    finally:
+        import ray
+
+        ray.shutdown()
+        for sig, wait in ((signal.SIGTERM, 10.0), (signal.SIGKILL, 5.0)):  # the whole group, never by name
+            try:
+                os.killpg(head.pid, sig)
+            except ProcessLookupError:
+                break
+            deadline = time.monotonic() + wait
+            while time.monotonic() < deadline and _group_alive(head.pid):
+                head.poll()
+                time.sleep(0.2)
+        head.wait(timeout=5)
+        shutil.rmtree(temp, ignore_errors=True)
+        if old is None:
+            os.environ.pop("RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER", None)
+        else:
+            os.environ["RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER"] = old
+
+
+def _group_alive(pgid: int) -> bool:
+    try:
+        os.killpg(pgid, 0)
+        return True
+    except ProcessLookupError:
+        return False

@@ -90,3 +90,11 @@ def test_limits_rejects_a_bad_scenario_and_range(tmp_path, capsys):
     assert "no such scenario file" in capsys.readouterr().err
     assert main(["limits", "--settle", "0", "--out", str(tmp_path)]) == 2
     assert not (tmp_path / "limits.json").exists()
+
+
+def test_limits_on_a_ray_cluster_finds_the_same(tmp_path, ray_cluster):
+    args = ["limits", "--scenario", "hold", "--backend", "mujoco", "--at", "0.1", "--settle", "0.4"]
+    assert main([*args, "--workers", "1", "--out", str(tmp_path / "here")]) == 0
+    assert main([*args, "--ray", ray_cluster, "--out", str(tmp_path / "ray")]) == 0
+    here, there = (json.loads((tmp_path / d / "limits.json").read_text()) for d in ("here", "ray"))
+    assert here == there
