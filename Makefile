@@ -3,6 +3,7 @@ PYTHON ?= python3
 VENV   ?= .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed-stamp
+RAY_STAMP := $(VENV)/.ray-stamp
 HOST   ?= 127.0.0.1
 PORT   ?= 8080
 
@@ -14,8 +15,13 @@ CHROMIUM := /usr/bin/chromium
 $(STAMP): pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
-	$(PY) -m pip install --quiet -e '.[dev,ray]'
+	$(PY) -m pip install --quiet -e '.[dev]'
 	touch $(STAMP)
+
+# Ray (the optional extra blindgrasp[ray]: sweeps on a cluster) for the tests; `make run` does not need it.
+$(RAY_STAMP): $(STAMP)
+	$(PY) -m pip install --quiet -e '.[dev,ray]'
+	touch $(RAY_STAMP)
 
 install: $(STAMP)
 
@@ -33,7 +39,7 @@ run: install
 paper: install
 	$(PY) -m app run --scenario paper-steps --backend mujoco --out runs/paper-steps --progress
 
-test: install $(CHROMIUM)
+test: install $(RAY_STAMP) $(CHROMIUM)
 	$(PY) -m pytest -q
 
 lint: install
