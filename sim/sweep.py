@@ -21,7 +21,7 @@ scenario validation before anything runs.
 Outputs, written as the points finish (each file whole or not at all):
 DIR/points/<id>/scenario.toml (`blindgrasp run --scenario` on it reproduces the point),
 DIR/points/<id>/summary.json (the run's), DIR/results.csv (one row per point and backend: id,
-backend, the swept fields by path, every summary.json key, status, error) and the atlas figures
+backend, the swept fields by path, every other summary.json key, status, error) and the atlas figures
 (sim/atlas.py). The id is the point's number (0000, 0001, ...), with "-<backend>" after it when the
 spec has several backends, so that each (point, backend) has its own folder. Running the same
 command again skips the points whose summary exists.
@@ -55,6 +55,9 @@ SPEC_KEYS = {"scenario", "backends", "duration", "grid", "random"}
 MAX_POINTS = 100_000
 RESULTS = "results.csv"
 TIMING_KEYS = ("wall_time_s", "real_time_factor")  # what differs between engines and machines
+# summary.json's keys as results.csv's columns; its "backend" is the second column already (one
+# column a name: a table tool renames a repeated one).
+SUMMARY_COLUMNS = tuple(k for k in SUMMARY_KEYS if k != "backend")
 
 
 class SweepError(ConfigError):
@@ -223,7 +226,7 @@ def status_of(summary: dict) -> tuple[str, str]:
 
 
 def results_header(sweep: Sweep) -> list[str]:
-    return ["id", "backend", *sweep.fields, *SUMMARY_KEYS, "status", "error"]
+    return ["id", "backend", *sweep.fields, *SUMMARY_COLUMNS, "status", "error"]
 
 
 def _cell(value) -> str:
@@ -249,7 +252,7 @@ def results_csv(sweep: Sweep, rows: dict) -> str:
         status, error, summary = rows[point_id]
         summary = summary or {}
         writer.writerow([point_id, backend, *(_cell(point.values[f]) for f in sweep.fields),
-                         *(_cell(summary.get(k)) for k in SUMMARY_KEYS), status, error])  # fmt: skip
+                         *(_cell(summary.get(k)) for k in SUMMARY_COLUMNS), status, error])  # fmt: skip
     return buf.getvalue()
 
 

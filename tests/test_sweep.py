@@ -130,7 +130,9 @@ def test_serial_two_workers_and_a_point_run_again_agree(tmp_path):
     serial, two = table(tmp_path / "serial" / RESULTS), table(tmp_path / "two" / RESULTS)
     assert len(serial) == 8 * 2 and serial == two
     header = next(csv.reader(open(tmp_path / "serial" / RESULTS)))
-    assert header == ["id", "backend", *load_sweep(spec).fields, *SUMMARY_KEYS, "status", "error"]
+    summary_keys = [k for k in SUMMARY_KEYS if k != "backend"]  # the backend is the second column
+    assert header == ["id", "backend", *load_sweep(spec).fields, *summary_keys, "status", "error"]
+    assert len(set(header)) == len(header)
     assert {r["status"] for r in serial} == {"ok"}
     assert len({r["final_position_error_m"] for r in serial}) == 16  # every point is its own run
     for metric in ("mismatch_angle_deg", "min_grasp_force_N", "final_position_error_m"):
