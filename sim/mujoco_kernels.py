@@ -214,7 +214,11 @@ def mj_sample(row, d_ptr, offs, qpos, qvel, obj_qpos, obj_dof, finger_of_geom, s
         slip[j] += np.sqrt(tangential[1] ** 2 + tangential[2] ** 2) * dt
     slip_t[0] = t
     kinetic, potential_g = object_energy(kinetic, potential_g, x, v, w_body, mass, inertia, gravity)
-    energy = kinetic + elastic_energy(dr, False) + out_scalars[0] + potential_g
+    stored = dr.copy()  # (9)'s spring holds energy only where MuJoCo has the tip on the object:
+    for j in range(3):  # off it, dr is the distance to a face plane, not a deformation
+        if active[j] < 0.5:
+            stored[j] = 0.0
+    energy = kinetic + elastic_energy(stored, False) + out_scalars[0] + potential_g
     no_constraint = np.full(6, np.nan)  # no rolling constraint: MuJoCo's friction holds the contacts
     write_row(row, t, q, qd, out_torques, out_forces, x0, out_frame, target, x, R, v, w_body, f, dr, active, slip,
               points, normals, energy, np.nan, no_constraint, push)  # fmt: skip

@@ -135,6 +135,20 @@ def test_no_disturbance_no_verdict():
     assert s["recovered"] is None and s["max_push_N"] == 0.0 and s["tip_through"] is False
 
 
+def test_knocking_it_out_of_a_loose_grasp_is_a_drop_not_a_divergence():
+    """A 2.3 N sideways tap on a grasp squeezed at f_d = 0.5 N flings the object out, turning.
+    The fingertips then sit past the faces' planes without touching anything, and (9)'s spring
+    stores nothing there: the energy must not grow, and the run ends as the drop it is (this
+    sweep point used to end as "diverged: the energy grows")."""
+    from control import Gains
+
+    s = pushed([-1.9338894578858836, 1.2530809568010897, 0.0], t=0.5, seconds=1.5)
+    result = run_scenario(dataclasses.replace(s, gains=Gains(f_d=0.5)), make_backend("mujoco"))
+    assert result.error is None and result.dropped and "object dropped" in result.dropped
+    after = result.data["t"] > 0.55
+    assert np.all(np.diff(result.data["energy"][after]) <= 1e-9)  # no push: passive from here on
+
+
 def test_pulling_it_out_of_the_grasp_is_a_drop(tmp_path, capsys):
     """3 N upward for 0.2 s (60 times its weight): MuJoCo's fingers lose it, reported as the
     physical event it is, exit 0. The paper's rolling constraints cannot let go: it holds, and

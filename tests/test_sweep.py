@@ -318,3 +318,10 @@ def test_a_worker_that_dies_is_a_row_not_the_end(tmp_path, monkeypatch):
     assert rows["0003"]["status"] == "error" and "worker process died" in rows["0003"]["error"]
     assert {r["status"] for k, r in rows.items() if k != "0003"} == {"ok"}
     assert not (out / "points" / "0003" / "summary.json").exists()
+
+
+@pytest.mark.parametrize("spec", sorted((Path(__file__).parents[1] / "assets" / "sweeps").glob("*.toml")),
+                         ids=lambda p: p.stem)  # fmt: skip
+def test_the_example_specs_are_valid(spec):
+    sweep = load_sweep(spec)
+    assert sweep.points and sweep.fields
