@@ -53,12 +53,13 @@ class ProgressBar:
     def __init__(self, label: str, enabled: bool) -> None:
         self.label, self.enabled, self.shown = label, enabled, -1
 
-    def __call__(self, fraction: float) -> None:
+    def __call__(self, fraction: float, note: str = "") -> None:
+        """Show the fraction done (and a note after it, such as counts and the time left)."""
         pct = int(min(max(fraction, 0.0), 1.0) * 100)
-        if self.enabled and pct != self.shown:
-            self.shown = pct
+        if self.enabled and (pct, note) != self.shown:
+            self.shown = (pct, note)
             bar = "#" * (pct // 4)
-            print(f"\r{self.label} [{bar:<25}] {pct:3d}%", end="", file=sys.stderr, flush=True)
+            print(f"\r{self.label} [{bar:<25}] {pct:3d}% {note}", end="", file=sys.stderr, flush=True)
 
     def close(self) -> None:
         if self.enabled:
@@ -255,28 +256,19 @@ def _sweep(args: argparse.Namespace) -> int:
     sweep = load_sweep(args.spec)  # every point validated before anything runs
     engine = Engine(args.workers, args.ray)
     engine.connect()  # a cluster that does not answer is an error before anything is written
-    show = sys.stderr.isatty() or args.progress
+    bar = ProgressBar("sweep", sys.stderr.isatty() or args.progress)
     n = len(sweep.points) * len(sweep.backends)
     print(f"{args.spec}: {len(sweep.points)} points x {len(sweep.backends)} backends = {n} runs on "
           f"{engine.description}", file=sys.stderr)  # fmt: skip
 
     def progress(report, elapsed: float) -> None:
-        if show:
-            finished = report.done + report.skipped
-            left = eta(report, elapsed)
-            bar = "#" * (25 * finished // max(report.total, 1))
-            print(
-                f"\rsweep [{bar:<25}] {finished}/{report.total} done, {report.failed} failed, "
-                f"{'?' if left == float('inf') else f'{left:.0f}'} s left ",
-                end="",
-                file=sys.stderr,
-                flush=True,
-            )
+        finished, left = report.done + report.skipped, eta(report, elapsed)
+        bar(finished / max(report.total, 1), f"{finished}/{report.total} done, {report.failed} failed, "
+            f"{'?' if left == float('inf') else f'{left:.0f}'} s left ")  # fmt: skip
 
     with engine:
         report = run_sweep(sweep, Path(args.out), engine, progress=progress, figures=not args.no_figures)
-    if show:
-        print(file=sys.stderr)
+    bar.close()
     print(f"{report.done} runs in {report.wall_s:.1f} s ({report.skipped} already done, {report.failed} failed: "
           f"diverged or raised); {args.out}/results.csv" + ("" if args.no_figures else " and the atlas"))  # fmt: skip
     if report.interrupted:

@@ -206,10 +206,10 @@ def mj_sample(row, d_ptr, offs, qpos, qvel, obj_qpos, obj_dof, finger_of_geom, s
         # onto the face plane, where p_j of (8) is, so that the force is drawn from the face).
         pos = _doubles(c + offs[CON_POS], 3)
         depth = 0.0
-        for i in range(3):
-            depth += (points[j, i] - pos[i]) * normals[j, i]
-        for i in range(3):
-            points[j, i] = pos[i] + depth * normals[j, i]
+        for k in range(3):
+            depth += (points[j, k] - pos[k]) * normals[j, k]
+        for k in range(3):
+            points[j, k] = pos[k] + depth * normals[j, k]
         tangential = _doubles(vel + 8 * efc, 3)
         slip[j] += np.sqrt(tangential[1] ** 2 + tangential[2] ** 2) * dt
     slip_t[0] = t

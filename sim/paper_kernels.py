@@ -152,17 +152,6 @@ def _impulse(v, A, L, mass, inertia):
 
 
 @njit(cache=True)
-def mass_matrix(m_q, mass, inertia):
-    """M = diag(H (13, 13), m I_3, I_object): the generalised inertia for v."""
-    M = np.zeros((NV, NV))
-    M[:NQ, :NQ] = m_q
-    for i in range(3):
-        M[NQ + i, NQ + i] = mass
-        M[NQ + 3 + i, NQ + 3 + i] = inertia[i]
-    return M
-
-
-@njit(cache=True)
 def paper_step(q, x, R, v, x0, jl, ja, m_q, h_q, u_explicit, damping, radii, half, mass, inertia, gravity,
                dt, a_prev, has_prev, push):  # fmt: skip
     """One semi-implicit Euler step of (11)-(15) with the rolling constraints held by an impulse.
