@@ -114,6 +114,7 @@ def test_the_study_folder_loads_the_worst_point_of_a_sweep(app, viewer, tmp_path
     viewer.click(viewer.gui_uuid("Load this point"))
     assert wait_until(lambda: app.loop.view.scenario is not None and app.loop.view.scenario.name == "hold-0000")
     assert wait_until(lambda: app.loop.backend.gains.f_d == 0.6)
+    assert wait_until(lambda: app.loop.view.timeline_elapsed is not None)  # and it plays
     _set(viewer, "Point", "0001")
     viewer.click(viewer.gui_uuid("Load this point"))
     assert wait_until(lambda: app.loop.backend.gains.f_d == 1.4)

@@ -1,6 +1,5 @@
 """The Study folder: a sweep's results.csv, a point picked by id or as the worst of a metric, and
-that point loaded into the live simulation (its scenario.toml, as `blindgrasp serve --scenario`
-would)."""
+that point loaded into the live simulation and played (its scenario.toml and its timeline)."""
 
 from __future__ import annotations
 
@@ -57,7 +56,8 @@ class StudyFolder(Folder):
             except BlindgraspError as exc:
                 panel.refuse(str(exc))
                 return
-            panel.submit(event, cmd.LoadScenario(scenario))
+            if panel.submit(event, cmd.LoadScenario(scenario)):  # its posture, gains and terms, then
+                panel.submit(event, cmd.RunTimeline())  # its set-points and pushes, which are what was swept
 
     def _read(self) -> None:
         try:
