@@ -17,6 +17,7 @@ from __future__ import annotations
 import collections
 import dataclasses
 import functools
+import logging
 import math
 import queue
 import threading
@@ -43,6 +44,7 @@ UNITS_PER_SAMPLE = round(SAMPLE_DT / GRID_DT)
 EXPORT_CAP = 18_000  # samples kept: 3 minutes of simulated time at 100 Hz (export and history)
 PLOT_WINDOW_S = 10.0
 GHOST = "paper"  # the model drawn as a ghost when two run side by side
+log = logging.getLogger("blindgrasp")
 
 
 @dataclass(frozen=True)
@@ -156,6 +158,7 @@ class SimLoop:
         self._thread: threading.Thread | None = None
         self._publishers: list[Callable[[LoopView], None]] = []
         self.errors: collections.deque = collections.deque(maxlen=100)  # publisher failures, newest last
+        self._reported: set[str] = set()  # drawing errors logged already (each once)
         # (time.monotonic(), x_d) of the last targets applied: the bench's latency probe.
         self.applied_targets: collections.deque = collections.deque(maxlen=256)
         self.publish_count = 0
@@ -352,9 +355,20 @@ class SimLoop:
         for fun in self._publishers:
             try:
                 fun(view)
-            except Exception as exc:  # a drawing bug must not kill the simulation
-                self.errors.append(f"publisher: {exc!r}")
+            except Exception as exc:  # a drawing bug must not kill the simulation, nor hide
+                self.report_drawing_error(exc)
         self.publish_count += 1
+
+    def report_drawing_error(self, exc: Exception) -> None:
+        """Log a drawing error once (with its traceback) and show it on the status line (from
+        the thread that draws: today the simulation thread, in publish())."""
+        text = f"{type(exc).__name__}: {exc}"
+        self.errors.append(f"publisher: {exc!r}")
+        if text not in self._reported:
+            self._reported.add(text)
+            log.error("drawing the page failed: %s", text, exc_info=exc)
+        self.status = Status("error", f"the page could not be drawn ({text}); the server's log has the details")
+        self.view = dataclasses.replace(self.view, status=self.status)
 
     def _make_view(self) -> LoopView:
         if self._shown is not None:

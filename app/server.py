@@ -134,6 +134,9 @@ class App:
                                               prefix="" if k == 0 else f"/{name}", ghost=k > 0)  # fmt: skip
 
     def _publish(self, view: LoopView) -> None:
+        """Draw the view: the scene, then every viewer's panel. A part that fails is reported
+        (logged once, on the status line) and the others are still drawn: the status line, which
+        says what failed, above all."""
         if list(view.snapshots) != list(self.scenes):
             self._sync_scenes(list(view.snapshots))
         now = time.perf_counter()
@@ -145,8 +148,23 @@ class App:
             self._last_readout = now
         if plots_due:
             self._last_plot = now
-        shared = Shared(view, status_markdown(view), mismatch_markdown(view) if readout_due else "",
-                        plot_data(view, self.loop.recording) if plots_due else None, readout_due)  # fmt: skip
+        plots = self._guarded(lambda: plot_data(view, self.loop.recording)) if plots_due else None
+        mismatch = (self._guarded(lambda: mismatch_markdown(view)) or "") if readout_due else ""
+        self._guarded(lambda: self._draw_scene(view, readout_due))
+        # The loop's view is this one, with the status of a failure above if one happened.
+        shared = Shared(view, status_markdown(self.loop.view), mismatch, plots, readout_due)
+        for panel in panels:
+            self._guarded(lambda panel=panel: panel.update(shared))
+
+    def _guarded(self, draw):
+        """draw(), or None when it raises (reported by the loop: logged once, on the status line)."""
+        try:
+            return draw()
+        except Exception as exc:
+            self.loop.report_drawing_error(exc)
+            return None
+
+    def _draw_scene(self, view: LoopView, readout_due: bool) -> None:
         traces = traces_of(self.loop.recording, view.shown_t) if self.display["traces"] else None
         with self.server.atomic():
             for name, scene in self.scenes.items():
@@ -154,8 +172,6 @@ class App:
                 if readout_due:  # the trails change slowly: five times a second is plenty (bandwidth)
                     scene.update_trails(self._trail_window(view, name) if self.display["trails"] else None)
         self.server.flush()
-        for panel in panels:
-            panel.update(shared)
 
     TRAIL_S = 2.0  # seconds of contact trail
     TRAIL_EVERY = 4  # samples (of 10 ms) per trail point

@@ -9,7 +9,7 @@ import pytest
 from app import commands as cmd
 from app.cli import make_backend
 from app.loop import SimLoop
-from app.panel.plots import plot_data
+from app.panel.plots import OFF, plot_data
 from app.panel.readouts import status_markdown
 from app.server import build_app
 from app.viser_client import ViserTestClient
@@ -122,12 +122,30 @@ def test_the_plots_mark_the_instant_shown_and_the_branch():
     data = plot_data(loop.view, loop.recording)["fig8"]
     t, shown = data[0], data[-2]
     assert t[-1] == pytest.approx(2.0, abs=0.011)  # the window ends at the instant shown
-    marked = t[np.isfinite(shown)]
-    np.testing.assert_allclose(marked, [2.0, 2.0], atol=1e-6)  # one vertical line there
+    np.testing.assert_allclose(t[shown > 0], [2.0], atol=1e-6)  # one vertical stroke there, off elsewhere
+    np.testing.assert_array_equal(shown[t != t[shown > 0][0]], OFF)
     _branch(loop, 2.0, 0.5)
     data = plot_data(loop.view, loop.recording)["fig8"]
     branch = data[-1]
-    np.testing.assert_allclose(data[0][np.isfinite(branch)], [2.0, 2.0], atol=1e-6)
+    np.testing.assert_allclose(data[0][branch > 0], [2.0], atol=1e-6)
+
+
+@pytest.mark.parametrize("backend", ["mujoco", "both"])
+def test_no_nan_reaches_uplot(backend):
+    """uPlot's automatic y-range breaks on a NaN (the chart draws blank), and viser sends every
+    series as a float64 array (no null): every value of every plot is finite, markers included."""
+    loop = _stepped_loop(backend)
+    _tick(loop, cmd.Step(2.0))
+    _branch(loop, 1.0, 0.5)
+    _tick(loop, cmd.Step(0.5))
+    _tick(loop, cmd.Scrub(1.2))
+    plots = plot_data(loop.view, loop.recording)
+    assert ("models" in plots) == (backend == "both")
+    for name, data in plots.items():
+        assert len({len(series) for series in data}) == 1, name
+        for k, series in enumerate(data):
+            assert np.isfinite(series).all(), f"{name}[{k}]: a non-finite value"
+        assert (data[-2] > 0).sum() == 1 and (data[-1] > 0).sum() == 1, f"{name}: one shown and one branch mark"
 
 
 def test_the_scenario_starts_when_the_first_viewer_connects():

@@ -62,23 +62,29 @@ def _series(w: dict, view: LoopView, name: str) -> list[np.ndarray]:
     return [w["energy"] * 1e3]
 
 
+MARKER_SCALE = "marker"  # the markers' own y-scale, fixed to [0, 1]: a marker line is 1 at its time, -1 elsewhere
+OFF = -1.0  # below the marker scale's range: clipped, not drawn
+
+
 def _with_markers(t: np.ndarray, series: list[np.ndarray], marks: dict[str, list[float]]):
-    """Insert two rows at each marker time (NaN in every series) and a series per marker kind
-    that spans the plot's range there: uPlot draws it as a vertical line."""
+    """Insert three rows at each marker time and a series per marker kind that is OFF
+    everywhere but for a stroke up and down at its times: uPlot draws a vertical line there.
+
+    Every value stays finite. viser sends uPlot's data as float64 arrays, where a gap can only
+    be a NaN, and a NaN in any series makes uPlot's automatic y-range NaN: the whole chart then
+    draws nothing. The other series take their interpolated value at the inserted rows."""
     values = np.array(series, dtype=np.float64)
-    finite = values[np.isfinite(values)]
-    lo, hi = (float(finite.min()), float(finite.max())) if finite.size else (0.0, 1.0)
-    cols = [np.full(len(t), np.nan) for _ in MARKERS]
+    cols = np.full((len(MARKERS), len(t)), OFF)
     for k, (kind, _) in enumerate(MARKERS):
         for m in marks.get(kind, ()):
             if not t.size or m < t[0] or m > t[-1]:
                 continue
             at = int(np.searchsorted(t, m))
-            t = np.insert(t, at, (m, m))
-            values = np.insert(values, at, np.nan, axis=1)
-            values = np.insert(values, at, np.nan, axis=1)
-            cols = [np.insert(c, at, (np.nan, np.nan)) for c in cols]
-            cols[k][at : at + 2] = (lo, hi)
+            here = np.array([np.interp(m, t, v) for v in values])[:, None]
+            t = np.insert(t, at, (m, m, m))
+            values = np.insert(values, [at] * 3, here, axis=1)
+            cols = np.insert(cols, [at] * 3, OFF, axis=1)
+            cols[k, at + 1] = 1.0
     return t, [*values, *cols]
 
 
@@ -87,7 +93,7 @@ def plot_data(view: LoopView, recording) -> dict[str, tuple]:
     end = recording.search("t", view.shown_t + 1e-9) + 1 if len(recording) else 0
     names = ["t", "x_m", "x_d", "r_virtual", "r_d", "qd", "v", "omega", "f", "energy"]
     if len(view.snapshots) > 1:
-        names += ["R", *(f"{view.ghost}:{k}" for k in GHOST_COLUMNS)]
+        names += ["x", "R", *(f"{view.ghost}:{k}" for k in GHOST_COLUMNS)]
     w = recording.data(max(0, end - round(PLOT_WINDOW_S / SAMPLE_DT)), end, names=names)
     n = len(w["t"])
     if n < 2:
@@ -119,10 +125,11 @@ class PlotsFolder(Folder):
                     series.append(uplot.Series(label=label, stroke=color, width=1.5,
                                                dash=[4, 4] if k in dashed else None))  # fmt: skip
                 for label, color in MARKERS:
-                    series.append(uplot.Series(label=label, stroke=color, width=1.0, spanGaps=False))
+                    series.append(uplot.Series(label=label, stroke=color, width=1.0, scale=MARKER_SCALE))
                 data = tuple(np.zeros(2, dtype=np.float32) for _ in series)
                 self.plots[name] = gui.add_uplot(data, tuple(series), title=title, aspect=1.6,
-                                                 scales={"x": uplot.Scale(time=False, auto=True)},
+                                                 scales={"x": uplot.Scale(time=False, auto=True),
+                                                         MARKER_SCALE: uplot.Scale(auto=False, range=(0.0, 1.0))},
                                                  visible=name != "models" or len(panel.view.snapshots) > 1)  # fmt: skip
 
     def update(self, view: LoopView, shared: Shared) -> None:
