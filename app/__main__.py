@@ -1,5 +1,5 @@
-"""`python -m app`: the same as the `blindgrasp` command."""
+"""`python -m blindgrasp.app` (in a clone also `python -m app`): the same as the `blindgrasp` command."""
 
-from app.cli import main
+from blindgrasp.app.cli import main
 
 raise SystemExit(main())

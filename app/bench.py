@@ -17,9 +17,9 @@ import mujoco
 import numpy as np
 from numba import njit
 
-from control import BlindController, Gains, Targets
-from control.paths import HAND_XML
-from sim.mujoco_kernels import _call_step, contact_law, control, mj_sample
+from blindgrasp.control import BlindController, Gains, Targets
+from blindgrasp.control.paths import HAND_XML
+from blindgrasp.sim.backends.mujoco_kernels import _call_step, contact_law, control, mj_sample
 
 
 def per_call_us(funs: dict[str, Callable[[], object]], calls: int, rounds: int = 9) -> dict[str, float]:
@@ -81,9 +81,9 @@ def bench_pipeline(sim_seconds: float, rounds: int = 3) -> dict:
     """paper-steps through the full pipeline (physics + controller + logging at 1 kHz) with the
     controller at 4 kHz (every step) and at 1 kHz, against raw mj_step with zero torques on the
     same model for the same number of steps; rounds interleaved, medians reported."""
-    from sim.mujoco_backend import MujocoBackend
-    from sim.run import run_scenario
-    from sim.scenario import load_scenario
+    from blindgrasp.sim.backends.mujoco import MujocoBackend
+    from blindgrasp.sim.run import run_scenario
+    from blindgrasp.sim.scenario import load_scenario
 
     scenario = load_scenario("paper-steps")
     walls: dict[str, list[float]] = {"every_step": [], "1khz": [], "raw": []}
@@ -140,8 +140,8 @@ def _control_loop(n, qpos, qvel, ctrl, *args):
 
 def held_grasp(seconds: float = 1.0):
     """A MujocoBackend holding the grasp (paper-steps run for `seconds`) and its state."""
-    from sim.mujoco_backend import MujocoBackend
-    from sim.scenario import load_scenario
+    from blindgrasp.sim.backends.mujoco import MujocoBackend
+    from blindgrasp.sim.scenario import load_scenario
 
     backend = MujocoBackend()
     backend.apply_scenario(load_scenario("hold"))
@@ -199,11 +199,11 @@ def bench_budget(calls: int = 2000, rounds: int = 7) -> dict:
 def bench_time(scrubs: int = 20) -> dict:
     """The history's size, and how fast a scrub redraws: from a viewer's `Time [s]` slider event
     to that viewer receiving /object_frame at the recorded pose (median and max over scrubs)."""
-    from app import commands as cmd
-    from app.server import build_app
-    from app.viser_client import ViserTestClient, wait_until
-    from sim.mujoco_backend import MujocoBackend
-    from sim.scenario import load_scenario
+    from blindgrasp.app import commands as cmd
+    from blindgrasp.app.server import build_app
+    from blindgrasp.app.viser_client import ViserTestClient, wait_until
+    from blindgrasp.sim.backends.mujoco import MujocoBackend
+    from blindgrasp.sim.scenario import load_scenario
 
     with contextlib.redirect_stdout(sys.stderr):
         app = build_app(MujocoBackend(), load_scenario("paper-steps"), port=0)
@@ -241,7 +241,7 @@ def _drawn(client, goal: np.ndarray, seen: int) -> bool:
 
 
 def loop_sample_dt() -> float:
-    from app.loop import SAMPLE_DT
+    from blindgrasp.app.loop import SAMPLE_DT
 
     return SAMPLE_DT
 
@@ -250,11 +250,11 @@ def bench_both(seconds: float = 8.0, quick: bool = False) -> dict:
     """Both models in lockstep in the app: the real-time factor at 1x with two viewers, and the
     headroom: the largest speed that still holds (achieved within 5 % of the speed asked)."""
     at_1x = bench_app(seconds, models="both")
-    from app import commands as cmd
-    from app.server import build_app
-    from app.viser_client import ViserTestClient
-    from sim.backends import make_backend
-    from sim.scenario import load_scenario
+    from blindgrasp.app import commands as cmd
+    from blindgrasp.app.server import build_app
+    from blindgrasp.app.viser_client import ViserTestClient
+    from blindgrasp.sim.backends import make_backend
+    from blindgrasp.sim.scenario import load_scenario
 
     with contextlib.redirect_stdout(sys.stderr):
         app = build_app(make_backend("both"), load_scenario("hold"), port=0)
@@ -288,7 +288,7 @@ def run_bench(quick: bool = False) -> dict:
     results.update(bench_foundation(calls))
     budget = bench_budget(calls=400 if quick else 2000, rounds=3 if quick else 7)
     results.update(bench_pipeline(1.0 if quick else 6.0, rounds=1 if quick else 3))
-    from sim.mujoco_backend import MujocoBackend
+    from blindgrasp.sim.backends.mujoco import MujocoBackend
 
     per_step_us = 1e6 * MujocoBackend.DEFAULT_DT / results["mujoco_pipeline_rtf"]
     # The pipeline's cost per physics step against one mj_step of the held grasp (3 contacts and
@@ -330,10 +330,10 @@ def bench_sweep(duration: float = 6.0, rounds: int = 2) -> dict:
     import tempfile
     from pathlib import Path
 
-    from sim.run import run_scenario
-    from sim.scenario import parse_scenario
-    from sim.study import Engine, warm_backend
-    from sim.sweep import load_sweep, run_sweep
+    from blindgrasp.sim.run import run_scenario
+    from blindgrasp.sim.scenario import parse_scenario
+    from blindgrasp.sim.study.pool import Engine, warm_backend
+    from blindgrasp.sim.study.sweep import load_sweep, run_sweep
 
     folder = Path(tempfile.mkdtemp(prefix="blindgrasp-bench-sweep-"))
     try:
@@ -353,8 +353,8 @@ def bench_sweep(duration: float = 6.0, rounds: int = 2) -> dict:
             walls["plain"].append(time.perf_counter() - start)
         point = folder / "out-1-0" / "points" / "0000" / "scenario.toml"
         start = time.perf_counter()
-        subprocess.run([sys.executable, "-m", "app", "run", "--scenario", str(point), "--out", str(folder / "cmd"),
-                        "--no-figures"], check=True, capture_output=True)  # fmt: skip
+        subprocess.run([sys.executable, "-m", "blindgrasp", "run", "--scenario", str(point), "--out",
+                        str(folder / "cmd"), "--no-figures"], check=True, capture_output=True)  # fmt: skip
         command = time.perf_counter() - start
     finally:
         shutil.rmtree(folder, ignore_errors=True)
@@ -373,9 +373,9 @@ def bench_sweep(duration: float = 6.0, rounds: int = 2) -> dict:
 
 def bench_paper(sim_seconds: float) -> dict:
     """The paper backend on paper-steps (physics + controller + logging at 1 kHz), one core."""
-    from sim.paper_backend import PaperBackend
-    from sim.run import run_scenario
-    from sim.scenario import load_scenario
+    from blindgrasp.sim.backends.paper import PaperBackend
+    from blindgrasp.sim.run import run_scenario
+    from blindgrasp.sim.scenario import load_scenario
 
     backend = PaperBackend()
     result = run_scenario(load_scenario("paper-steps"), backend, duration=sim_seconds)
@@ -424,7 +424,7 @@ def format_report(results: dict[str, float]) -> str:
 
 def _two_clients(port: int, seconds: float, x_m0: list[float], out) -> None:
     """Child process: two headless viewers; one drags the target now and then (spawned)."""
-    from app.viser_client import ViserTestClient
+    from blindgrasp.app.viser_client import ViserTestClient
 
     clients = [ViserTestClient(port), ViserTestClient(port)]
     time.sleep(1.0)  # the initial scene arrives
@@ -450,9 +450,9 @@ def bench_app(seconds: float = 8.0, models: str = "mujoco") -> dict:
     import multiprocessing as mp
     import resource
 
-    from app.server import build_app
-    from sim.backends import make_backend
-    from sim.scenario import load_scenario
+    from blindgrasp.app.server import build_app
+    from blindgrasp.sim.backends import make_backend
+    from blindgrasp.sim.scenario import load_scenario
 
     with contextlib.redirect_stdout(sys.stderr):  # viser's banner: keep stdout for the report / JSON
         app = build_app(make_backend(models), load_scenario("hold"), port=0)

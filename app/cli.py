@@ -14,8 +14,9 @@ import math
 import sys
 from pathlib import Path
 
-from control.errors import BlindgraspError
-from sim.backends import BACKENDS, SERVE_BACKENDS, make_backend  # noqa: F401 (make_backend: tests and tools)
+from blindgrasp.control.errors import BlindgraspError
+from blindgrasp.sim.backends import BACKENDS, SERVE_BACKENDS, make_backend  # noqa: F401 (make_backend: tests and tools)
+from blindgrasp.sim.gravity import GRAVITY_CHOICES
 
 EXIT_OK, EXIT_BAD_INPUT, EXIT_DIVERGED, EXIT_INTERRUPTED = 0, 2, 3, 130
 
@@ -66,18 +67,15 @@ class ProgressBar:
             print(file=sys.stderr)
 
 
-GRAVITY_CHOICES = ("off", "-z", "+z", "-x", "+x", "-y", "+y")
-
-
 def with_overrides(scenario, gravity: str | None = None, u_g: bool = False):
     """The scenario with gravity along an axis (or off) and u_g switched on, if asked."""
     import dataclasses
 
-    from app.commands import SetGravity
-    from control import Terms
+    from blindgrasp.control import Terms
+    from blindgrasp.sim.gravity import gravity_along
 
     if gravity is not None:
-        vector = SetGravity(gravity != "off", "-z" if gravity == "off" else gravity).vector
+        vector = gravity_along(gravity)
         scenario = dataclasses.replace(scenario, gravity=vector)
     if u_g:
         scenario = dataclasses.replace(scenario, terms=dataclasses.replace(scenario.terms or Terms(), u_g=True))
@@ -86,10 +84,10 @@ def with_overrides(scenario, gravity: str | None = None, u_g: bool = False):
 
 def write_replay(result, backend, path):
     """The run as a standalone HTML replay at 50 frames per simulated second (written whole)."""
-    from app.replay import frames_every, replay_html
-    from sim.outputs import write_atomic
-    from sim.recording import snapshot_from_row
-    from sim.run import RECORD_DT
+    from blindgrasp.app.replay import frames_every, replay_html
+    from blindgrasp.sim.output.atomic import write_atomic
+    from blindgrasp.sim.recording import snapshot_from_row
+    from blindgrasp.sim.run import RECORD_DT
 
     data = result.data
     frames = [{backend.name: snapshot_from_row({k: v[i] for k, v in data.items()})}
@@ -99,9 +97,10 @@ def write_replay(result, backend, path):
 
 
 def _run(args: argparse.Namespace) -> int:
-    from sim.outputs import check_output_dir, write_outputs
-    from sim.run import DRAWN, RECORD_DT, RECORDED, run_scenario
-    from sim.scenario import load_scenario
+    from blindgrasp.sim.output.atomic import check_output_dir
+    from blindgrasp.sim.output.files import write_outputs
+    from blindgrasp.sim.run import DRAWN, RECORD_DT, RECORDED, run_scenario
+    from blindgrasp.sim.scenario import load_scenario
 
     scenario = with_overrides(load_scenario(args.scenario), args.gravity, args.u_g)
     out = check_output_dir(Path(args.out))  # before a long simulation, not after it
@@ -156,8 +155,8 @@ MAX_RUN_SAMPLES = 600_000  # a headless run's samples in memory (1 kHz for 10 mi
 
 
 def check_samples(duration: float) -> None:
-    from control.errors import ConfigError
-    from sim.run import RECORD_DT
+    from blindgrasp.control.errors import ConfigError
+    from blindgrasp.sim.run import RECORD_DT
 
     samples = duration / RECORD_DT
     if samples > MAX_RUN_SAMPLES:
@@ -167,8 +166,8 @@ def check_samples(duration: float) -> None:
 
 
 def _serve(args: argparse.Namespace) -> int:
-    from app.server import serve
-    from sim.scenario import load_scenario
+    from blindgrasp.app.server import serve
+    from blindgrasp.sim.scenario import load_scenario
 
     scenario = load_scenario(args.scenario)
     if args.backend == "both" and args.dt is not None:
@@ -180,7 +179,7 @@ def _serve(args: argparse.Namespace) -> int:
 
 
 def _bench(args: argparse.Namespace) -> int:
-    from app.bench import format_report, run_bench
+    from blindgrasp.app.bench import format_report, run_bench
 
     results = run_bench(quick=args.quick)
     print(json.dumps(results) if args.json else format_report(results))
@@ -188,7 +187,7 @@ def _bench(args: argparse.Namespace) -> int:
 
 
 def _soak(args: argparse.Namespace) -> int:
-    from app.soak import soak
+    from blindgrasp.app.soak import soak
 
     report = soak(sim_seconds=args.sim_minutes * 60.0, wall_limit=args.wall_limit)
     print(json.dumps(report, indent=2))
@@ -199,9 +198,9 @@ def _soak(args: argparse.Namespace) -> int:
 
 
 def _compare(args: argparse.Namespace) -> int:
-    from sim.compare import compare
-    from sim.outputs import check_output_dir
-    from sim.scenario import load_scenario
+    from blindgrasp.sim.output.atomic import check_output_dir
+    from blindgrasp.sim.scenario import load_scenario
+    from blindgrasp.sim.study.compare import compare
 
     scenario = load_scenario(args.scenario)
     out = check_output_dir(Path(args.out))
@@ -224,9 +223,9 @@ def _compare(args: argparse.Namespace) -> int:
 
 
 def _limits(args: argparse.Namespace) -> int:
-    from sim.limits import find_limits, write_limits
-    from sim.outputs import check_output_dir
-    from sim.study import Engine
+    from blindgrasp.sim.output.atomic import check_output_dir
+    from blindgrasp.sim.study.limits import find_limits, write_limits
+    from blindgrasp.sim.study.pool import Engine
 
     out = check_output_dir(Path(args.out))
     bar = ProgressBar(f"limits of {args.scenario} on {args.backend}", sys.stderr.isatty() or args.progress)
@@ -250,8 +249,8 @@ def _limits(args: argparse.Namespace) -> int:
 
 
 def _sweep(args: argparse.Namespace) -> int:
-    from sim.study import Engine
-    from sim.sweep import eta, load_sweep, run_sweep
+    from blindgrasp.sim.study.pool import Engine
+    from blindgrasp.sim.study.sweep import eta, load_sweep, run_sweep
 
     sweep = load_sweep(args.spec)  # every point validated before anything runs
     engine = Engine(args.workers, args.ray)
@@ -366,7 +365,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     sweep = sub.add_parser("sweep", help="run a scenario over a grid and random draws of its fields, on all cores "
                            "or a Ray cluster; results.csv and the atlas")  # fmt: skip
-    sweep.add_argument("spec", help="the sweep spec (TOML; the format is at the top of sim/sweep.py)")
+    sweep.add_argument("spec", help="the sweep spec (TOML; the format is at the top of sim/study/sweep.py)")
     sweep.add_argument("--out", required=True, help="output folder; run again to resume")
     sweep.add_argument("--workers", type=workers, help="processes in [1, 1024] (default: the core count)")
     sweep.add_argument("--ray", metavar="ADDRESS", help="run on an existing Ray cluster: host:port, or auto "

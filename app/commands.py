@@ -12,11 +12,11 @@ import math
 from dataclasses import dataclass
 from typing import ClassVar
 
-from control import Gains, Targets
-from control.errors import ConfigError
-from control.gains import GAIN_SIZES
-from sim.backend import GRAVITY
-from sim.push import MAX_FORCE_N, MAX_TORQUE_NM, TAP_S
+from blindgrasp.control import Gains, Targets
+from blindgrasp.control.errors import ConfigError
+from blindgrasp.control.gains import GAIN_SIZES
+from blindgrasp.sim.backends.push import MAX_FORCE_N, MAX_TORQUE_NM, TAP_S
+from blindgrasp.sim.gravity import GRAVITY_AXES, gravity_along
 
 SAMPLE_DT = 0.01  # s of simulated time between recorded samples (plots, export, history)
 MIN_SPEED, MAX_SPEED = 0.01, 64.0  # x real time; "as fast as it can" is MAX_SPEED, not a special case
@@ -116,12 +116,6 @@ class SetTerm(_OneField):
     on: bool
 
 
-# Where gravity points, in the hand's frame: "-z" is the paper's pose (palm up, fingers up);
-# another axis is the hand's mount turned (the controller is told nothing either way).
-GRAVITY_AXES = {"-z": (0.0, 0.0, -1.0), "+z": (0.0, 0.0, 1.0), "-x": (-1.0, 0.0, 0.0), "+x": (1.0, 0.0, 0.0),
-                "-y": (0.0, -1.0, 0.0), "+y": (0.0, 1.0, 0.0)}  # fmt: skip
-
-
 @dataclass(frozen=True)
 class SetGravity:
     """Gravity (9.81 m/s^2, which the paper leaves out) on or off, along one world axis."""
@@ -134,15 +128,7 @@ class SetGravity:
 
     @property
     def vector(self) -> tuple[float, float, float]:
-        return tuple(GRAVITY * c for c in GRAVITY_AXES[self.axis]) if self.on else (0.0, 0.0, 0.0)
-
-
-def gravity_axis(vector) -> str:
-    """The GRAVITY_AXES name of a gravity vector ("-z" when it is off or along no single axis)."""
-    for name, axis in GRAVITY_AXES.items():
-        if vector[0] * axis[0] + vector[1] * axis[1] + vector[2] * axis[2] > 0.99 * GRAVITY:
-            return name
-    return "-z"
+        return gravity_along(self.axis if self.on else None)
 
 
 @dataclass(frozen=True)
@@ -165,7 +151,7 @@ class Tap:
 
 @dataclass(frozen=True)
 class PushDrag:
-    """The push gizmo's pose: the object is pulled toward it by the push spring (sim/push.py)."""
+    """The push gizmo's pose: the object is pulled toward it by the push spring (sim/backends/push.py)."""
 
     position: tuple
     wxyz: tuple

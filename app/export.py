@@ -25,8 +25,8 @@ import numpy as np
 import viser
 from viser import _messages
 
-from sim.outputs import csv_columns, write_csv
-from sim.run import TRAJECTORY
+from blindgrasp.sim.output.files import csv_columns, write_csv
+from blindgrasp.sim.run import TRAJECTORY
 
 CHUNK_BYTES = 256 * 1024
 IN_FLIGHT = 2  # chunks queued for a viewer and not yet sent
@@ -77,9 +77,9 @@ def build(kind: str, data_path: str, out_path: str, meta: dict) -> None:
     if kind == "csv":
         write_csv_file(Path(out_path), data, list(data))
     elif kind == "html":
-        from app.replay import frames_every, replay_html
-        from control.kinematics import HandKinematics
-        from sim.recording import snapshot_from_row
+        from blindgrasp.app.replay import frames_every, replay_html
+        from blindgrasp.control.kinematics import HandKinematics
+        from blindgrasp.sim.recording import snapshot_from_row
 
         models, sample_dt = meta["models"], meta["sample_dt"]
         frames = [{m: snapshot_from_row({k: v[i] for k, v in data.items()}, "" if m == models[0] else f"{m}_")

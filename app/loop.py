@@ -27,16 +27,17 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from app import commands as cmd
-from control import Gains, Targets, Terms
-from control.errors import BlindgraspError
-from control.gains import GAIN_SIZES
-from control.law import N_PACKED_GAINS, pack_gains, pack_targets
-from control.rotations import quat_to_matrix
-from sim.backend import Backend, DropMonitor, SimulationDiverged, Snapshot, TipThrough, Watchdog
-from sim.recording import SNAPSHOT_COLUMNS, Recording, snapshot_from_row
-from sim.run import SETTLE_S
-from sim.scenario import Pushes, Scenario, Timeline
+from blindgrasp.app import commands as cmd
+from blindgrasp.control import Gains, Targets, Terms
+from blindgrasp.control.errors import BlindgraspError
+from blindgrasp.control.gains import GAIN_SIZES
+from blindgrasp.control.law import N_PACKED_GAINS, pack_gains, pack_targets
+from blindgrasp.control.rotations import quat_to_matrix
+from blindgrasp.sim.backends.base import Backend
+from blindgrasp.sim.backends.checks import SETTLE_S, DropMonitor, SimulationDiverged, TipThrough, Watchdog
+from blindgrasp.sim.backends.snapshot import Snapshot
+from blindgrasp.sim.recording import SNAPSHOT_COLUMNS, Recording, snapshot_from_row
+from blindgrasp.sim.scenario import Pushes, Scenario, Timeline
 
 SAMPLE_DT = cmd.SAMPLE_DT
 GRID_DT = 1e-3  # s: the loop advances in whole milliseconds (4 MuJoCo steps, 5 paper-model steps)
@@ -331,7 +332,7 @@ class SimLoop:
         if self.status.level == "error" or self.mode != "live" or self._drops.dropped_at is not None:
             return
         snap = self._live[self.primary]
-        from control.kinematics import FINGERS
+        from blindgrasp.control.kinematics import FINGERS
 
         detached = [FINGERS[j] for j in range(3) if snap.f[j] <= 0.0]
         if detached and snap.t > SETTLE_S:

@@ -15,9 +15,9 @@ from collections.abc import Iterable
 
 import viser
 
-from app.scene import FIRST_VIEW, GRASP_CENTRE, VIEWS, HandScene
-from control.kinematics import HandKinematics
-from sim.backend import Snapshot
+from blindgrasp.app.scene import FIRST_VIEW, GRASP_CENTRE, VIEWS, HandScene
+from blindgrasp.control.kinematics import HandKinematics
+from blindgrasp.sim.backends.snapshot import Snapshot
 
 REPLAY_FPS = 50.0  # frames per simulated second
 

@@ -17,10 +17,10 @@ from __future__ import annotations
 import numpy as np
 import viser
 
-from control import Targets
-from control.kinematics import FINGER_SLICES, HandKinematics, tip_poses
-from control.rotations import matrix_to_quat, quat_to_matrix
-from sim.backend import Snapshot
+from blindgrasp.control import Targets
+from blindgrasp.control.kinematics import FINGER_SLICES, HandKinematics, tip_poses
+from blindgrasp.control.rotations import matrix_to_quat, quat_to_matrix
+from blindgrasp.sim.backends.snapshot import Snapshot
 
 FINGER_COLORS = np.array([[220, 80, 60], [60, 170, 80], [60, 110, 220]], dtype=np.uint8)
 DETACHED_COLOR = (255, 0, 255)
@@ -108,7 +108,7 @@ class HandScene:
                               for j in range(3)]  # fmt: skip
         self.trails_tip = [scene.add_line_segments(f"{p}/hand/tip_{j}/trail", np.zeros((1, 2, 3)), (30, 30, 30),
                                                    thickness=0.0015, visible=False) for j in range(3)]  # fmt: skip
-        # The push on the object (sim/push.py): an arrow from its centre, the force in N beside it.
+        # The push on the object (sim/backends/push.py): an arrow from its centre, the force in N beside it.
         self.push_arrow = scene.add_arrows(f"{p}/push_arrow", np.zeros((1, 2, 3)), PUSH_COLOR, shaft_radius=0.0012,
                                            head_radius=0.003, head_length=0.005, visible=False)  # fmt: skip
         self.push_tip = scene.add_frame(f"{p}/push_arrow/tip", show_axes=False, visible=False)

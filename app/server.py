@@ -12,17 +12,17 @@ import time
 import numpy as np
 import viser
 
-from app import commands as cmd
-from app.access import LOCAL_HOSTS, MAX_VIEWERS_DEFAULT, Access
-from app.export import Exporter, export_arrays, export_names
-from app.loop import EXPORT_CAP, SAMPLE_DT, LoopView, SimLoop, Status
-from app.panel import Panel, Shared
-from app.panel.plots import PLOT_HZ, plot_data
-from app.panel.readouts import mismatch_markdown, status_markdown
-from app.scene import FIRST_VIEW, FOV_DEG, GRASP_CENTRE, VIEWS, HandScene, traces_of
-from control.errors import BlindgraspError
-from sim.backend import Backend
-from sim.scenario import Scenario
+from blindgrasp.app import commands as cmd
+from blindgrasp.app.access import LOCAL_HOSTS, MAX_VIEWERS_DEFAULT, Access
+from blindgrasp.app.export import Exporter, export_arrays, export_names
+from blindgrasp.app.loop import EXPORT_CAP, SAMPLE_DT, LoopView, SimLoop, Status
+from blindgrasp.app.panel import Panel, Shared
+from blindgrasp.app.panel.plots import PLOT_HZ, plot_data
+from blindgrasp.app.panel.readouts import mismatch_markdown, status_markdown
+from blindgrasp.app.scene import FIRST_VIEW, FOV_DEG, GRASP_CENTRE, VIEWS, HandScene, traces_of
+from blindgrasp.control.errors import BlindgraspError
+from blindgrasp.sim.backends.base import Backend
+from blindgrasp.sim.scenario import Scenario
 
 READOUT_HZ = 5.0
 
@@ -219,7 +219,7 @@ class App:
 
 
 def _wants_plots(panel: Panel) -> bool:
-    from app.panel.plots import PlotsFolder
+    from blindgrasp.app.panel.plots import PlotsFolder
 
     return any(isinstance(f, PlotsFolder) and f.live.value for f in panel.folders)
 
@@ -240,7 +240,7 @@ def build_app(models: dict[str, Backend] | Backend, scenario: Scenario | None, h
     if explicit_port and port and server.get_port() != port:
         server.stop()
         raise PortInUse(f"port {port} on {host} is already in use; try another, e.g. --port {port + 1}")
-    from sim.backends import make_backend
+    from blindgrasp.sim.backends import make_backend
 
     loop = SimLoop(models, scenario, publish_hz=publish_hz, running=not start_on_first_viewer,
                    history_cap=history_cap, make_models=make_backend)  # fmt: skip

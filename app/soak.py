@@ -58,7 +58,7 @@ def churn(port: int, period: float, connections: int, x_m0: list[float], stop, o
 
 
 def _churn(port, period, connections, x_m0, stop, counts, rng, ctx, flood_out, floods) -> None:
-    from app.viser_client import ViserTestClient, flood, wait_until
+    from blindgrasp.app.viser_client import ViserTestClient, flood, wait_until
 
     while counts["connections"] < connections and not stop.is_set():
         counts["connections"] += 1
@@ -95,10 +95,10 @@ def soak(sim_seconds: float = 600.0, wall_limit: float = 900.0, churn_period: fl
          max_connections: int | None = None, history_cap: int | None = None) -> dict:  # fmt: skip
     """history_cap: samples the history keeps (default the app's 3 minutes); a short soak takes a
     small one, so that the history is full (steady) early and what grows after is a leak."""
-    from app import commands as cmd
-    from app.server import build_app
-    from sim.mujoco_backend import MujocoBackend
-    from sim.scenario import load_scenario
+    from blindgrasp.app import commands as cmd
+    from blindgrasp.app.server import build_app
+    from blindgrasp.sim.backends.mujoco import MujocoBackend
+    from blindgrasp.sim.scenario import load_scenario
 
     with contextlib.redirect_stdout(sys.stderr):
         app = build_app(MujocoBackend(), load_scenario("hold"), port=0,

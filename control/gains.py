@@ -7,8 +7,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from control.errors import ConfigError
-from control.rotations import check_rotation, rotation_about, rotation_from_vector_deg, rotation_vector
+from blindgrasp.control.errors import ConfigError
+from blindgrasp.control.rotations import check_rotation, rotation_about, rotation_from_vector_deg, rotation_vector
 
 # Bounds a user (GUI, scenario file) may set; wide enough for any experiment, narrow enough that
 # a typo (f_d = 1e6) is caught before it reaches the physics.

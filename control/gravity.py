@@ -16,7 +16,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from control.kinematics import FINGER_OF_JOINT, joint_frames
+from blindgrasp.control.kinematics import FINGER_OF_JOINT, joint_frames
 
 # The packed term vector the compiled controller reads: the switches, then u_g's assumptions.
 T_US, T_UX, T_UR, T_UG, T_GRAVITY, T_MASS, N_TERMS = 0, 1, 2, 3, 4, 7, 8

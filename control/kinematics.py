@@ -22,8 +22,8 @@ import numpy as np
 import pinocchio as pin
 from numba import njit
 
-from control.errors import BlindgraspError
-from control.paths import HAND_XML
+from blindgrasp.control.errors import BlindgraspError
+from blindgrasp.control.paths import HAND_XML
 
 FINGERS = ("index", "middle", "thumb")
 N_JOINTS = (4, 4, 5)

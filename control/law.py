@@ -13,11 +13,11 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 
-from control.gains import Gains, Targets, Terms
-from control.gravity import T_UG, compensation, pack_terms
-from control.kinematics import FINGER_OF_JOINT, HandKinematics, tip_kinematics
-from control.rotations import cross_into, dot
-from control.virtual_frame import check_tips, frame_axes, virtual_frame, virtual_position
+from blindgrasp.control.gains import Gains, Targets, Terms
+from blindgrasp.control.gravity import T_UG, compensation, pack_terms
+from blindgrasp.control.kinematics import FINGER_OF_JOINT, HandKinematics, tip_kinematics
+from blindgrasp.control.rotations import cross_into, dot
+from blindgrasp.control.virtual_frame import check_tips, frame_axes, virtual_frame, virtual_position
 
 
 @njit(cache=True)

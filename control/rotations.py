@@ -13,7 +13,7 @@ import math
 import numpy as np
 from numba import njit
 
-from control.errors import ConfigError
+from blindgrasp.control.errors import ConfigError
 
 
 @njit(cache=True)

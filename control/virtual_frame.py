@@ -17,8 +17,8 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
-from control.errors import DegenerateGraspError
-from control.rotations import cross_into, dot, skew
+from blindgrasp.control.errors import DegenerateGraspError
+from blindgrasp.control.rotations import cross_into, dot, skew
 
 # |a| or |b| below this, or sin(angle(a, b)) below MIN_SINE, leaves the frame undefined.
 MIN_LENGTH = 1e-9  # m

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from control.rotations import rotation_angle_deg
+from blindgrasp.control.rotations import rotation_angle_deg
 
 
 def mismatch_position(x: np.ndarray, x_m: np.ndarray) -> np.ndarray | float:

@@ -14,7 +14,7 @@ from collections.abc import Mapping
 
 import numpy as np
 
-from sim.backend import SNAPSHOT_COLUMNS, Snapshot
+from blindgrasp.sim.backends.snapshot import SNAPSHOT_COLUMNS, Snapshot
 
 _OPTIONAL = ("constraint_residual", "multipliers")  # None where a backend has none
 

@@ -1,7 +1,7 @@
 """Headless runs: a scenario's timeline on a backend, recorded, summarised and written to files.
 
 Files written by `blindgrasp run` (names and keys are read by other tools; keep them):
-trajectory.npz / trajectory.csv, summary.json, and the figures of sim/figures.py.
+trajectory.npz / trajectory.csv, summary.json, and the figures of sim/output/figures.py.
 """
 
 from __future__ import annotations
@@ -13,10 +13,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from sim.backend import ROW, ROW_WIDTH, Backend, DropMonitor, SimulationDiverged, TipThrough
-from sim.mismatch import mismatch_angle_deg, mismatch_position
-from sim.recording import Recording, snapshot_columns
-from sim.scenario import Scenario, Timeline
+from blindgrasp.sim.backends.base import Backend
+from blindgrasp.sim.backends.checks import DropMonitor, SimulationDiverged, TipThrough
+from blindgrasp.sim.backends.snapshot import ROW, ROW_WIDTH
+from blindgrasp.sim.mismatch import mismatch_angle_deg, mismatch_position
+from blindgrasp.sim.recording import Recording, snapshot_columns
+from blindgrasp.sim.scenario import Scenario, Timeline
 
 # The npz arrays `blindgrasp run` writes (the contract), each a Snapshot attribute of that name.
 TRAJECTORY = ("t", "q", "qd", "x", "R", "x_m", "r_virtual", "x_d", "r_d", "f", "dr", "u", "push")

@@ -33,12 +33,12 @@ from pathlib import Path
 
 import numpy as np
 
-from control.errors import ConfigError
-from control.gains import GAIN_SIZES, TARGET_LIMIT_OFFSET_M, TARGET_LIMIT_TURN_DEG, Gains, Targets, Terms
-from control.paths import HAND_XML, SCENARIOS
-from control.rotations import rotation_about
-from sim.backend import gravity_of
-from sim.push import MAX_FORCE_N, MAX_TORQUE_NM
+from blindgrasp.control.errors import ConfigError
+from blindgrasp.control.gains import GAIN_SIZES, TARGET_LIMIT_OFFSET_M, TARGET_LIMIT_TURN_DEG, Gains, Targets, Terms
+from blindgrasp.control.paths import HAND_XML, SCENARIOS
+from blindgrasp.control.rotations import rotation_about
+from blindgrasp.sim.backends.push import MAX_FORCE_N, MAX_TORQUE_NM
+from blindgrasp.sim.gravity import gravity_of
 
 TOP_KEYS = {"name", "keyframe", "duration", "gravity", "gains", "terms", "setpoint", "disturbance"}
 TERM_KEYS = ("u_s", "u_x", "u_r", "u_g")

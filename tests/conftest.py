@@ -14,9 +14,9 @@ import mujoco
 import numpy as np
 import pytest
 
-from app.viser_client import wait_until  # noqa: F401  (the tests' one polling helper)
-from control import BlindController, HandKinematics
-from control.paths import HAND_XML
+from blindgrasp.app.viser_client import wait_until  # noqa: F401  (the tests' one polling helper)
+from blindgrasp.control import BlindController, HandKinematics
+from blindgrasp.control.paths import HAND_XML
 
 # Table I initial joint angles (index, middle, thumb).
 Q_PAPER = np.array([0.0, -0.91, -0.83, 0.25, 0.0, 1.09, 0.95, -0.35, 0.0, 0.0, 2.05, -0.95, -0.35])
@@ -62,9 +62,9 @@ def assert_energy_never_rises(backend, seconds: float, sample_dt: float = 1e-3) 
 @pytest.fixture
 def app():
     """The web app on a free port, MuJoCo backend, the `hold` scenario, its simulation running."""
-    from app.server import build_app
-    from sim.mujoco_backend import MujocoBackend
-    from sim.scenario import load_scenario
+    from blindgrasp.app.server import build_app
+    from blindgrasp.sim.backends.mujoco import MujocoBackend
+    from blindgrasp.sim.scenario import load_scenario
 
     application = build_app(MujocoBackend(), load_scenario("hold"), port=0)
     application.loop.start()

@@ -6,16 +6,16 @@ import time
 import numpy as np
 import pytest
 
-from app import commands as cmd
-from app.export import export_arrays, export_names
-from app.loop import SimLoop
-from control import Gains, Targets
-from control.gains import clamp_targets
-from control.rotations import rotation_about
-from sim.mujoco_backend import MujocoBackend
-from sim.outputs import csv_bytes
-from sim.run import TRAJECTORY
-from sim.scenario import load_scenario
+from blindgrasp.app import commands as cmd
+from blindgrasp.app.export import export_arrays, export_names
+from blindgrasp.app.loop import SimLoop
+from blindgrasp.control import Gains, Targets
+from blindgrasp.control.gains import clamp_targets
+from blindgrasp.control.rotations import rotation_about
+from blindgrasp.sim.backends.mujoco import MujocoBackend
+from blindgrasp.sim.output.files import csv_bytes
+from blindgrasp.sim.run import TRAJECTORY
+from blindgrasp.sim.scenario import load_scenario
 from tests.conftest import wait_until
 
 

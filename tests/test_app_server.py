@@ -5,10 +5,10 @@ import time
 import numpy as np
 import pytest
 
-from app.commands import SetTarget
-from app.server import PortInUse, check_port_free
-from app.viser_client import ViserTestClient
-from control import Targets
+from blindgrasp.app.commands import SetTarget
+from blindgrasp.app.server import PortInUse, check_port_free
+from blindgrasp.app.viser_client import ViserTestClient
+from blindgrasp.control import Targets
 from tests.conftest import wait_until
 
 
@@ -115,9 +115,9 @@ def test_explicit_port_in_use_is_an_error():
 def test_two_gain_edits_inside_one_tick_are_both_kept():
     """Two quick edits of different gains before the simulation thread drains its queue: each is
     a one-field change applied to the gains in force then, so neither is lost."""
-    from app.server import build_app
-    from sim.mujoco_backend import MujocoBackend
-    from sim.scenario import load_scenario
+    from blindgrasp.app.server import build_app
+    from blindgrasp.sim.backends.mujoco import MujocoBackend
+    from blindgrasp.sim.scenario import load_scenario
 
     application = build_app(MujocoBackend(), load_scenario("hold"), port=0)  # its thread is not started
     client = ViserTestClient(application.server.get_port())

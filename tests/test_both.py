@@ -5,12 +5,12 @@ import time
 import numpy as np
 import pytest
 
-from app import commands as cmd
-from app.cli import make_backend
-from app.loop import SimLoop
-from app.server import build_app
-from app.viser_client import ViserTestClient
-from sim.scenario import load_scenario
+from blindgrasp.app import commands as cmd
+from blindgrasp.app.cli import make_backend
+from blindgrasp.app.loop import SimLoop
+from blindgrasp.app.server import build_app
+from blindgrasp.app.viser_client import ViserTestClient
+from blindgrasp.sim.scenario import load_scenario
 from tests.conftest import wait_until
 
 
@@ -87,7 +87,7 @@ def test_the_ghost_is_drawn_and_moves(tmp_path):
 def test_contact_trails_follow_the_contact_points():
     """The trail on the object is the recorded contact point in the object's frame, and the trail
     on the fingertip the same point in the fingertip's frame: back in the world, they are it."""
-    from control.kinematics import tip_poses
+    from blindgrasp.control.kinematics import tip_poses
 
     application = build_app(make_backend("both"), load_scenario("paper-steps"), port=0)
     application.loop.submit(cmd.RunTimeline())

@@ -12,9 +12,9 @@ import numpy as np
 import pytest
 from matplotlib.image import imread
 
-from app import commands as cmd
-from control import Targets
-from control.rotations import quat_to_matrix
+from blindgrasp.app import commands as cmd
+from blindgrasp.control import Targets
+from blindgrasp.control.rotations import quat_to_matrix
 from tests.conftest import wait_until
 
 CHROMIUM = "/usr/bin/chromium"
@@ -122,7 +122,7 @@ def test_a_person_drags_the_gizmo_with_the_mouse(app, browser):
     x_d0 = app.loop.view.settings.targets.x_d.copy()
     look_at(client, x_d0)
     time.sleep(0.5)
-    from app.scene import GIZMO_SCALE
+    from blindgrasp.app.scene import GIZMO_SCALE
 
     press_and_drag(page, client, x_d0 + [0.6 * GIZMO_SCALE, 0.0, 0.0], x_d0 + [0.9 * GIZMO_SCALE, 0.0, 0.0], 30.0)
     page.mouse.up()
@@ -149,7 +149,7 @@ def test_a_person_pushes_the_object_with_the_mouse(app, browser):
     (folder,) = [f for f in panel.folders if type(f).__name__ == "PushFolder"]
     assert wait_until(lambda: folder.gizmo is not None and folder.gizmo.visible), "the click did not tick the box"
     time.sleep(0.8)  # the gizmo arrives in the browser and rests on the object
-    from app.scene import GIZMO_SCALE
+    from blindgrasp.app.scene import GIZMO_SCALE
 
     x = app.loop.view.snapshot.x.copy()
     press_and_drag(page, client, x + 0.6 * GIZMO_SCALE * axis, x + 0.9 * GIZMO_SCALE * axis, 20.0)  # and hold
@@ -167,7 +167,7 @@ def test_a_person_pushes_the_object_with_the_mouse(app, browser):
 def test_the_html_replay_plays_offline(browser, tmp_path):
     """`blindgrasp run --html`: the page opens from file://, draws, and shows another instant at
     another position of its own seek control."""
-    from app.cli import main
+    from blindgrasp.app.cli import main
 
     page_path = tmp_path / "replay.html"
     assert main(["run", "--scenario", "paper-steps", "--duration", "6.0", "--out", str(tmp_path / "run"),
@@ -196,9 +196,9 @@ def test_the_side_by_side_view(browser, tmp_path):
     """MuJoCo and the paper's model in one scene at the rotation step: the page draws both (the
     ghost's nodes arrive), and the view differs from MuJoCo alone. BLINDGRASP_BOTH_SCREENSHOT=path
     keeps the screenshot (docs/both_view.png is made this way)."""
-    from app.cli import make_backend
-    from app.server import build_app
-    from sim.scenario import load_scenario
+    from blindgrasp.app.cli import make_backend
+    from blindgrasp.app.server import build_app
+    from blindgrasp.sim.scenario import load_scenario
 
     application = build_app(make_backend("both"), load_scenario("paper-steps"), port=0)
     application.loop.start()

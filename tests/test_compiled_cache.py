@@ -2,20 +2,23 @@
 
 import shutil
 
-from control.compiled import PACKAGES, ROOT, compiled_sources, sources_hash
+from blindgrasp.compiled import compiled_sources, package_roots, sources_hash
 
 
 def test_the_cache_key_follows_what_compiled_code_depends_on(tmp_path):
-    for package in PACKAGES:
-        shutil.copytree(ROOT / package, tmp_path / package, ignore=shutil.ignore_patterns("__pycache__"))
-    names = {str(p.relative_to(tmp_path)) for p in compiled_sources(tmp_path)}
-    assert {"sim/mujoco_kernels.py", "sim/paper_kernels.py", "control/kinematics.py", "sim/push.py"} <= names
+    roots = {}
+    for package, root in package_roots().items():
+        roots[package] = tmp_path / package
+        shutil.copytree(root, roots[package], ignore=shutil.ignore_patterns("__pycache__"))
+    names = {str(p.relative_to(tmp_path)) for p in compiled_sources(roots)}
+    assert {"sim/backends/mujoco_kernels.py", "sim/backends/paper_kernels.py", "control/kinematics.py",
+            "sim/backends/push.py", "sim/backends/snapshot.py"} <= names  # fmt: skip
     assert "control/gains.py" in names  # imported by a compiled module: its constants can be frozen in
-    assert not {"app/cli.py", "sim/run.py", "sim/sweep.py", "app/server.py"} & names
-    before = sources_hash(tmp_path)
+    assert not {"app/cli.py", "sim/run.py", "sim/study/sweep.py", "app/server.py"} & names
+    before = sources_hash(roots)
     cli = tmp_path / "app" / "cli.py"
     cli.write_text(cli.read_text() + "\n# an edit of the command line\n")
-    assert sources_hash(tmp_path) == before  # no recompilation for it
+    assert sources_hash(roots) == before  # no recompilation for it
     gains = tmp_path / "control" / "gains.py"
     gains.write_text(gains.read_text() + "\n# an edit of a module compiled code imports\n")
-    assert sources_hash(tmp_path) != before
+    assert sources_hash(roots) != before

@@ -7,10 +7,10 @@ import msgspec
 import numpy as np
 import pytest
 
-from app.server import build_app, host_warning
-from app.viser_client import ViserTestClient
-from sim.backend import SimulationDiverged, Watchdog
-from sim.mujoco_backend import MujocoBackend
+from blindgrasp.app.server import build_app, host_warning
+from blindgrasp.app.viser_client import ViserTestClient
+from blindgrasp.sim.backends.checks import SimulationDiverged, Watchdog
+from blindgrasp.sim.backends.mujoco import MujocoBackend
 from tests.conftest import wait_until
 
 
@@ -98,7 +98,7 @@ def test_watchdog_catches_energy_growth_nan_and_residual():
 
 def test_runaway_run_is_reported_by_the_cli(tmp_path, capsys):
     """A crushing squeeze and a stiff attitude loop turned 60 deg: the run diverges, exit 3, data kept."""
-    from app.cli import main
+    from blindgrasp.app.cli import main
 
     path = tmp_path / "wild.toml"
     path.write_text('name = "wild"\nduration = 2.0\n[gains]\nf_d = 20.0\nK_X = 1000.0\nK_Y = 1000.0\n'
@@ -110,7 +110,7 @@ def test_runaway_run_is_reported_by_the_cli(tmp_path, capsys):
 
 
 def test_host_warning():
-    from app.access import Access
+    from blindgrasp.app.access import Access
 
     assert host_warning("127.0.0.1") is None and host_warning("localhost") is None
     warning = host_warning("0.0.0.0", Access("0.0.0.0", open_access=True))

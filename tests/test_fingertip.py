@@ -5,8 +5,8 @@ import math
 import numpy as np
 import pytest
 
-from control.rotations import rotation_about
-from sim.fingertip import (
+from blindgrasp.control.rotations import rotation_about
+from blindgrasp.sim.backends.fingertip import (
     B_F_SCALE,
     B_T_SCALE,
     K_F,

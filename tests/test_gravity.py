@@ -5,9 +5,9 @@ import dataclasses
 import numpy as np
 import pytest
 
-from app.cli import make_backend
-from sim.run import run_scenario
-from sim.scenario import load_scenario
+from blindgrasp.app.cli import make_backend
+from blindgrasp.sim.run import run_scenario
+from blindgrasp.sim.scenario import load_scenario
 
 
 @pytest.fixture(scope="module")
@@ -44,11 +44,11 @@ def _inertial(chain):
 @pytest.mark.parametrize("g", [(0.0, 0.0, -9.81), (3.0, -2.0, 1.0)])
 def test_the_hands_gravity_torque_is_pinocchios_and_the_plants(kinematics, rng, g):
     """g(q) of the controller's model against Pinocchio's computeGeneralizedGravity and against
-    the finite-difference gradient of the plant's own gravity energy (sim/hand_dynamics.py)."""
+    the finite-difference gradient of the plant's own gravity energy (sim/backends/hand_dynamics.py)."""
     import pinocchio as pin
 
-    from control.gravity import hand_gravity
-    from sim.hand_dynamics import chain_args, gravity_energy
+    from blindgrasp.control.gravity import hand_gravity
+    from blindgrasp.sim.backends.hand_dynamics import chain_args, gravity_energy
     from tests.finite_differences import gradient
 
     model, data = kinematics.model, kinematics.data
@@ -69,7 +69,7 @@ def test_the_hands_gravity_torque_is_pinocchios_and_the_plants(kinematics, rng, 
 def test_u_g_is_the_gradient_of_its_potential(controller, kinematics, rng):
     """u_g = -dP_g/dq (finite differences of the potential the controller reports), it pushes the
     object up with a third of its weight per tip, and it is zero when off."""
-    from control import Gains, Targets, Terms
+    from blindgrasp.control import Gains, Targets, Terms
     from tests.conftest import Q_PAPER
     from tests.finite_differences import gradient
 
@@ -95,7 +95,7 @@ def test_u_g_is_the_gradient_of_its_potential(controller, kinematics, rng):
 def test_energy_never_rises_with_u_g_under_gravity(name):
     """Passivity with the compensation on: it is a gradient, so the total energy (with P_g) of a
     held grasp under gravity can only fall."""
-    from control import Targets, Terms
+    from blindgrasp.control import Targets, Terms
     from tests.conftest import assert_energy_never_rises
 
     backend = make_backend(name)
@@ -111,7 +111,7 @@ def test_energy_never_rises_with_u_g_under_gravity(name):
 @pytest.fixture(scope="module")
 def compensated():
     scenario = dataclasses.replace(load_scenario("gravity-hold"), duration=3.0)
-    from app.cli import with_overrides
+    from blindgrasp.app.cli import with_overrides
 
     return {(name, axis): run_scenario(with_overrides(scenario, axis, u_g=True), make_backend(name))
             for name in ("mujoco", "paper") for axis in ("-z", "+x", "-y")}  # fmt: skip

@@ -4,7 +4,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from sim.hand_dynamics import bias, chain_args, gravity_energy, kinetic_energy, mass_matrix
+from blindgrasp.sim.backends.hand_dynamics import bias, chain_args, gravity_energy, kinetic_energy, mass_matrix
 from tests.finite_differences import gradient
 
 

@@ -5,8 +5,8 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from control.errors import BlindgraspError
-from control.kinematics import FINGER_SLICES, TIP_SITES
+from blindgrasp.control.errors import BlindgraspError
+from blindgrasp.control.kinematics import FINGER_SLICES, TIP_SITES
 from tests.conftest import Q_PAPER, random_grasp_q
 from tests.finite_differences import jacobian
 

@@ -10,11 +10,17 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
-from control import DegenerateGraspError, Gains, Targets, Terms
-from control.kinematics import HandChain
-from control.law import attitude_force, attitude_potential, controller_potential, grasp_potential, position_potential
-from control.rotations import rotation_about
-from control.virtual_frame import frame_jacobians, virtual_frame, virtual_position
+from blindgrasp.control import DegenerateGraspError, Gains, Targets, Terms
+from blindgrasp.control.kinematics import HandChain
+from blindgrasp.control.law import (
+    attitude_force,
+    attitude_potential,
+    controller_potential,
+    grasp_potential,
+    position_potential,
+)
+from blindgrasp.control.rotations import rotation_about
+from blindgrasp.control.virtual_frame import frame_jacobians, virtual_frame, virtual_position
 from tests.conftest import Q_PAPER, random_grasp_q
 from tests.finite_differences import gradient
 
@@ -135,7 +141,7 @@ class _CollinearHand:
 
 @pytest.mark.parametrize("terms", [Terms(), Terms(u_r=False)])
 def test_collinear_tips_give_an_error_not_nan(terms):
-    from control import BlindController
+    from blindgrasp.control import BlindController
 
     with pytest.raises(DegenerateGraspError, match="collinear"):
         BlindController(_CollinearHand())(np.zeros(13), np.zeros(13), Gains(), Targets(np.zeros(3), np.eye(3)), terms)
@@ -149,7 +155,7 @@ def test_torques_finite_for_any_grasp(controller, dq, qd):
 
 
 def test_gains_are_validated():
-    from control.errors import ConfigError
+    from blindgrasp.control.errors import ConfigError
 
     with pytest.raises(ConfigError, match="f_d"):
         Gains(f_d=0.0)

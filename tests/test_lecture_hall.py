@@ -17,13 +17,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from app import commands as cmd
-from app.cli import main
-from app.server import build_app
-from app.soak import rss_mb
-from app.viser_client import ViserTestClient
-from sim.mujoco_backend import MujocoBackend
-from sim.scenario import load_scenario
+from blindgrasp.app import commands as cmd
+from blindgrasp.app.cli import main
+from blindgrasp.app.server import build_app
+from blindgrasp.app.soak import rss_mb
+from blindgrasp.app.viser_client import ViserTestClient
+from blindgrasp.sim.backends.mujoco import MujocoBackend
+from blindgrasp.sim.scenario import load_scenario
 from tests.conftest import wait_until
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -73,7 +73,7 @@ def test_an_object_thrown_out_is_reported_as_dropped(tmp_path, capsys):
 
 
 def test_dropping_with_the_squeeze_off_is_not_a_divergence():
-    from app.loop import SimLoop
+    from blindgrasp.app.loop import SimLoop
 
     loop = SimLoop(MujocoBackend(), load_scenario("hold"), running=False)
     for command in (cmd.SetGravity(True), cmd.SetTerm("u_s", False), cmd.Play()):
@@ -89,7 +89,7 @@ def test_dropping_with_the_squeeze_off_is_not_a_divergence():
 
 def test_ctrl_c_keeps_what_was_computed(tmp_path):
     out = tmp_path / "out"
-    proc = subprocess.Popen([sys.executable, "-m", "app", "run", "--duration", "120", "--out", str(out),
+    proc = subprocess.Popen([sys.executable, "-m", "blindgrasp", "run", "--duration", "120", "--out", str(out),
                              "--no-figures", "--progress"], cwd=ROOT, stderr=subprocess.PIPE, text=True)  # fmt: skip
     seen = ""
     while not [p for p in re.findall(r"(\d+)%", seen) if int(p) >= 2]:  # 2 % of the run done
@@ -107,8 +107,8 @@ def test_ctrl_c_keeps_what_was_computed(tmp_path):
 
 
 def test_ctrl_c_while_writing_leaves_no_partial_file(tmp_path, monkeypatch):
-    from sim.outputs import write_outputs
-    from sim.run import run_scenario
+    from blindgrasp.sim.output.files import write_outputs
+    from blindgrasp.sim.run import run_scenario
 
     result = run_scenario(load_scenario("hold"), MujocoBackend(), duration=0.2)
 
@@ -292,7 +292,7 @@ def test_a_flooding_viewer_slows_no_one(app):
     and the flooder is disconnected."""
     import multiprocessing as mp
 
-    from app.viser_client import flood
+    from blindgrasp.app.viser_client import flood
 
     watcher = ViserTestClient(app.server.get_port())
     watcher.gui_uuid("Pause")
@@ -323,8 +323,8 @@ def test_a_three_minute_export_streams_while_the_simulation_keeps_time(app):
     memory comes back."""
     import multiprocessing as mp
 
-    from app.loop import EXPORT_CAP
-    from app.viser_client import download
+    from blindgrasp.app.loop import EXPORT_CAP
+    from blindgrasp.app.viser_client import download
 
     loop = app.loop
     row = loop.recording.row(-1)
@@ -357,7 +357,7 @@ def test_a_three_minute_export_streams_while_the_simulation_keeps_time(app):
 
 
 def test_the_soak_floods_and_downloads_while_it_churns():
-    from app.soak import soak
+    from blindgrasp.app.soak import soak
 
     report = soak(sim_seconds=1e6, wall_limit=120.0, churn_period=0.3, max_connections=16, history_cap=2000)
     assert report["connections"] == 16 and report["loop_errors"] == [] and report["errors"] == []

@@ -8,11 +8,11 @@ import json
 import numpy as np
 import pytest
 
-from app.cli import main, make_backend
-from sim.limits import DIRECTIONS, KINDS, find_limits, tapped_table
-from sim.run import run_scenario
-from sim.scenario import load_scenario_table, parse_scenario
-from sim.study import Outcome
+from blindgrasp.app.cli import main, make_backend
+from blindgrasp.sim.run import run_scenario
+from blindgrasp.sim.scenario import load_scenario_table, parse_scenario
+from blindgrasp.sim.study.limits import DIRECTIONS, KINDS, find_limits, tapped_table
+from blindgrasp.sim.study.pool import Outcome
 
 
 class KnownBoundary:

@@ -4,7 +4,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from control.kinematics import FINGERS, TIP_GEOMS, TIP_SITES
+from blindgrasp.control.kinematics import FINGERS, TIP_GEOMS, TIP_SITES
 
 LENGTHS = (0.050, 0.030, 0.020)  # m, links 1-3 of every finger
 MASSES = (0.050, 0.030, 0.020)  # kg
@@ -90,9 +90,9 @@ def test_paper_keyframe_puts_tips_on_their_faces(mj_model):
 def test_a_non_default_mjcf_is_honoured(tmp_path):
     """Both backends (and the controller inside them) read the MJCF they are given: here a hand
     with 12 mm fingertips holding a 0.08 kg object."""
-    from control.paths import HAND_XML
-    from sim.mujoco_backend import MujocoBackend
-    from sim.paper_backend import PaperBackend
+    from blindgrasp.control.paths import HAND_XML
+    from blindgrasp.sim.backends.mujoco import MujocoBackend
+    from blindgrasp.sim.backends.paper import PaperBackend
 
     text = HAND_XML.read_text()
     text = text.replace('<geom type="sphere" size="0.010"', '<geom type="sphere" size="0.012"')
@@ -113,9 +113,9 @@ def test_a_non_default_mjcf_is_honoured(tmp_path):
 
 
 def test_missing_keyframe_is_a_model_error():
-    from sim.backend import ModelError
-    from sim.mujoco_backend import MujocoBackend
-    from sim.paper_backend import PaperBackend
+    from blindgrasp.sim.backends.checks import ModelError
+    from blindgrasp.sim.backends.mujoco import MujocoBackend
+    from blindgrasp.sim.backends.paper import PaperBackend
 
     for cls in (MujocoBackend, PaperBackend):
         with pytest.raises(ModelError, match="no keyframe named 'nope'"):

@@ -6,15 +6,15 @@ import mujoco
 import numpy as np
 import pytest
 
-from app.cli import main
-from control import Gains, Terms
-from sim.backend import SimulationDiverged
-from sim.fingertip import K_F
-from sim.mujoco_backend import MujocoBackend
-from sim.recording import SNAPSHOT_COLUMNS
-from sim.run import TRAJECTORY, run_scenario
-from sim.scenario import load_scenario
-from sim.squeeze import SQUEEZE_RANGE_N, plot_squeeze, relative_error, squeeze_curve
+from blindgrasp.app.cli import main
+from blindgrasp.control import Gains, Terms
+from blindgrasp.sim.backends.checks import SimulationDiverged
+from blindgrasp.sim.backends.fingertip import K_F
+from blindgrasp.sim.backends.mujoco import MujocoBackend
+from blindgrasp.sim.recording import SNAPSHOT_COLUMNS
+from blindgrasp.sim.run import TRAJECTORY, run_scenario
+from blindgrasp.sim.scenario import load_scenario
+from blindgrasp.sim.study.squeeze import SQUEEZE_RANGE_N, plot_squeeze, relative_error, squeeze_curve
 from tests.conftest import assert_energy_never_rises
 
 SUMMARY_KEYS = {

@@ -5,9 +5,9 @@ import time
 import numpy as np
 import pytest
 
-from app import commands as cmd
-from app.viser_client import ViserTestClient
-from control import Gains, Targets
+from blindgrasp.app import commands as cmd
+from blindgrasp.app.viser_client import ViserTestClient
+from blindgrasp.control import Gains, Targets
 from tests.conftest import wait_until
 
 
@@ -93,8 +93,8 @@ def test_display_switches_change_the_shared_scene(app, viewer):
 
 
 def test_the_study_folder_loads_the_worst_point_of_a_sweep(app, viewer, tmp_path):
-    from sim.study import Engine
-    from sim.sweep import load_sweep, run_sweep
+    from blindgrasp.sim.study.pool import Engine
+    from blindgrasp.sim.study.sweep import load_sweep, run_sweep
 
     spec = tmp_path / "spec.toml"
     spec.write_text('scenario = "hold"\nduration = 0.2\n[grid]\n"gains.f_d" = [0.6, 1.4, 1.0]\n')

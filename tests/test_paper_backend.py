@@ -6,12 +6,12 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from app.cli import main
-from control import Terms
-from sim.paper_backend import PaperBackend
-from sim.paper_kernels import NQ, contact_terms, paper_step
-from sim.run import run_scenario
-from sim.scenario import load_scenario
+from blindgrasp.app.cli import main
+from blindgrasp.control import Terms
+from blindgrasp.sim.backends.paper import PaperBackend
+from blindgrasp.sim.backends.paper_kernels import NQ, contact_terms, paper_step
+from blindgrasp.sim.run import run_scenario
+from blindgrasp.sim.scenario import load_scenario
 from tests.conftest import assert_energy_never_rises
 
 
@@ -35,7 +35,7 @@ def test_rolling_constraints_hold():
 
 def _touching_state(backend: PaperBackend) -> None:
     """Move each finger (Gauss-Newton on its own joints) until its tip just touches its face."""
-    from control.kinematics import FINGER_SLICES
+    from blindgrasp.control.kinematics import FINGER_SLICES
 
     for _ in range(30):
         x0, (dr, normals, *_rest) = backend.state_terms()

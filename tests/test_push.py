@@ -6,14 +6,14 @@ import json
 import numpy as np
 import pytest
 
-from app import commands as cmd
-from app.cli import main, make_backend
-from app.loop import SimLoop
-from control import BlindController, Targets
-from control.rotations import exp3, log3, rotation_vector
-from sim.push import P_SPRING, new_push, push_wrench
-from sim.run import run_scenario
-from sim.scenario import Disturbance, ScenarioError, load_scenario, parse_scenario
+from blindgrasp.app import commands as cmd
+from blindgrasp.app.cli import main, make_backend
+from blindgrasp.app.loop import SimLoop
+from blindgrasp.control import BlindController, Targets
+from blindgrasp.control.rotations import exp3, log3, rotation_vector
+from blindgrasp.sim.backends.push import P_SPRING, new_push, push_wrench
+from blindgrasp.sim.run import run_scenario
+from blindgrasp.sim.scenario import Disturbance, ScenarioError, load_scenario, parse_scenario
 from tests.conftest import wait_until
 
 
@@ -114,7 +114,7 @@ def test_a_tap_recovers(name):
 
 
 def test_recovered_needs_every_finger_in_contact_and_x_m_back():
-    from sim.run import recovered
+    from blindgrasp.sim.run import recovered
 
     scenario = pushed([0.3, 0.0, 0.0], t=0.1, duration=0.05)
     t = np.arange(0.0, 0.5, 0.01)
@@ -140,7 +140,7 @@ def test_knocking_it_out_of_a_loose_grasp_is_a_drop_not_a_divergence():
     The fingertips then sit past the faces' planes without touching anything, and (9)'s spring
     stores nothing there: the energy must not grow, and the run ends as the drop it is (this
     sweep point used to end as "diverged: the energy grows")."""
-    from control import Gains
+    from blindgrasp.control import Gains
 
     s = pushed([-1.9338894578858836, 1.2530809568010897, 0.0], t=0.5, seconds=1.5)
     result = run_scenario(dataclasses.replace(s, gains=Gains(f_d=0.5)), make_backend("mujoco"))
@@ -265,7 +265,7 @@ def test_a_timeline_stopped_by_hand_ends_its_disturbance(loop):
 def test_the_panel_taps_and_the_push_gizmo_pulls(app):
     """Through a viewer, as a person clicks and drags: a tap along +y is recorded; with "Push
     with the mouse" on, dragging /push pulls the object and the arrow shows it; letting go stops."""
-    from app.viser_client import ViserTestClient
+    from blindgrasp.app.viser_client import ViserTestClient
 
     viewer = ViserTestClient(app.server.get_port())
     loop = app.loop

@@ -5,8 +5,8 @@ import threading
 import numpy as np
 import pytest
 
-from sim.mujoco_backend import MujocoBackend
-from sim.recording import SNAPSHOT_COLUMNS, Recording, snapshot_columns
+from blindgrasp.sim.backends.mujoco import MujocoBackend
+from blindgrasp.sim.recording import SNAPSHOT_COLUMNS, Recording, snapshot_columns
 
 
 def _rows(n, start=0):
@@ -86,8 +86,8 @@ def test_reads_while_another_thread_writes():
 
 def test_the_mismatch_angle_of_stacks():
     """One sample, a stack against one reference, and a stack against a stack of references."""
-    from control.rotations import rotation_about
-    from sim.mismatch import mismatch_angle_deg
+    from blindgrasp.control.rotations import rotation_about
+    from blindgrasp.sim.mismatch import mismatch_angle_deg
 
     turns = np.array([rotation_about((0, 0, 1), d) for d in (0.0, 10.0, 20.0)])
     refs = np.array([rotation_about((1, 0, 0), d) for d in (5.0, 5.0, 5.0)])

@@ -5,8 +5,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from control.rotations import rotation_about
-from sim.scenario import ScenarioError, load_scenario, parse_scenario
+from blindgrasp.control.rotations import rotation_about
+from blindgrasp.sim.scenario import ScenarioError, load_scenario, parse_scenario
 
 
 def test_paper_steps_is_as_defined():

@@ -14,12 +14,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-import sim.study
-from app.cli import main
-from sim.run import SUMMARY_KEYS, RunResult
-from sim.scenario import load_scenario
-from sim.study import Engine, Task, run_task
-from sim.sweep import RESULTS, TIMING_KEYS, SweepError, load_sweep, run_sweep
+import blindgrasp.sim.run as run_module
+from blindgrasp.app.cli import main
+from blindgrasp.sim.run import SUMMARY_KEYS, RunResult
+from blindgrasp.sim.scenario import load_scenario
+from blindgrasp.sim.study import pool
+from blindgrasp.sim.study.pool import Engine, Task, run_task
+from blindgrasp.sim.study.sweep import RESULTS, TIMING_KEYS, SweepError, load_sweep, run_sweep
 from tests.conftest import free_port
 
 SMALL = """
@@ -57,7 +58,7 @@ def write_spec(folder: Path, text: str = SMALL, scenario: str = PUSHED) -> Path:
     return spec
 
 
-REAL_RUN_TASK = sim.study.run_task
+REAL_RUN_TASK = pool.run_task
 
 
 def crashes_on_point_3(task):
@@ -157,8 +158,8 @@ def test_resume_runs_only_what_is_missing(tmp_path, monkeypatch):
     (out / "points" / "0003" / "summary.json").unlink()
     (out / RESULTS).unlink()
     ran = []
-    real = sim.study.run_task
-    monkeypatch.setattr(sim.study, "run_task", lambda task: ran.append(task.key) or real(task))
+    real = pool.run_task
+    monkeypatch.setattr(pool, "run_task", lambda task: ran.append(task.key) or real(task))
     run_cli(spec, out, "--workers", "1", "--no-figures")
     assert ran == ["0003"]
     assert table(out / RESULTS) == first
@@ -195,7 +196,7 @@ def test_ctrl_c_keeps_what_finished_and_the_same_command_resumes(tmp_path):
 
 def test_a_point_that_diverges_or_raises_is_a_row_not_the_end(tmp_path, monkeypatch):
     spec = write_spec(tmp_path, SMALL.replace('["mujoco", "paper"]', '["mujoco"]'))
-    real = sim.run.run_scenario
+    real = run_module.run_scenario
 
     def flaky(scenario, backend, *args, **kwargs):
         if scenario.name.endswith("0002"):
@@ -207,7 +208,7 @@ def test_a_point_that_diverges_or_raises_is_a_row_not_the_end(tmp_path, monkeypa
                              "the object left the reachable space")  # fmt: skip
         return result
 
-    monkeypatch.setattr(sim.run, "run_scenario", flaky)
+    monkeypatch.setattr(run_module, "run_scenario", flaky)
     out = tmp_path / "out"
     report = run_sweep(load_sweep(spec), out, Engine(1))
     rows = {r["id"]: r for r in table(out / RESULTS)}
@@ -227,7 +228,7 @@ def test_a_warm_backend_does_not_carry_one_point_into_the_next():
 
     base = tomllib.loads(PUSHED)
     other = base | {"terms": {"u_g": True, "u_r": False}, "gravity": True, "gains": {"f_d": 1.5}}
-    sim.study._WARM.clear()
+    pool._WARM.clear()
     fresh = run_task(Task("a", "mujoco", base, "<test>")).summary
     run_task(Task("b", "mujoco", other, "<test>"))
     after = run_task(Task("c", "mujoco", base, "<test>")).summary
@@ -284,7 +285,18 @@ def test_a_real_ctrl_c_stops_the_pool_and_keeps_what_finished(tmp_path):
     spec = write_spec(tmp_path, SMALL.replace('["mujoco", "paper"]', '["paper"]').replace("duration = 0.3",
                       "duration = 2.0").replace("n = 2", "n = 4"))  # fmt: skip
     out = tmp_path / "out"
-    command = [sys.executable, "-m", "app", "sweep", str(spec), "--out", str(out), "--workers", "2", "--no-figures"]
+    command = [
+        sys.executable,
+        "-m",
+        "blindgrasp",
+        "sweep",
+        str(spec),
+        "--out",
+        str(out),
+        "--workers",
+        "2",
+        "--no-figures",
+    ]
     # The test runner may have inherited SIGINT ignored (a background job): a terminal's child has it default.
     # Its own process group, which gets the SIGINT as a terminal's foreground group does.
     proc = subprocess.Popen(command, preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
@@ -309,7 +321,7 @@ def test_a_worker_that_dies_is_a_row_not_the_end(tmp_path, monkeypatch):
     """A point that kills its worker process breaks the pool: the others run again and finish,
     that one is an error row (and runs again on resume)."""
     spec = write_spec(tmp_path, SMALL.replace('["mujoco", "paper"]', '["mujoco"]'))
-    monkeypatch.setattr(sim.study, "run_task", crashes_on_point_3)  # the forked workers inherit it
+    monkeypatch.setattr(pool, "run_task", crashes_on_point_3)  # the forked workers inherit it
     out = tmp_path / "out"
     with Engine(2) as engine:
         report = run_sweep(load_sweep(spec), out, engine, figures=False)

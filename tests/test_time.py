@@ -6,15 +6,15 @@ import time
 import numpy as np
 import pytest
 
-from app import commands as cmd
-from app.cli import make_backend
-from app.loop import SimLoop
-from app.panel.plots import OFF, plot_data
-from app.panel.readouts import status_markdown
-from app.server import build_app
-from app.viser_client import ViserTestClient
-from sim.mujoco_backend import MujocoBackend
-from sim.scenario import load_scenario
+from blindgrasp.app import commands as cmd
+from blindgrasp.app.cli import make_backend
+from blindgrasp.app.loop import SimLoop
+from blindgrasp.app.panel.plots import OFF, plot_data
+from blindgrasp.app.panel.readouts import status_markdown
+from blindgrasp.app.server import build_app
+from blindgrasp.app.viser_client import ViserTestClient
+from blindgrasp.sim.backends.mujoco import MujocoBackend
+from blindgrasp.sim.scenario import load_scenario
 from tests.conftest import wait_until
 
 
@@ -194,7 +194,7 @@ def test_a_target_given_by_hand_stops_the_timeline(app):
 
 
 def test_run_writes_a_standalone_replay(tmp_path):
-    from app.cli import main
+    from blindgrasp.app.cli import main
 
     page = tmp_path / "replay.html"
     assert main(["run", "--scenario", "paper-steps", "--duration", "1.0", "--out", str(tmp_path / "run"),

@@ -6,8 +6,8 @@ from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
-from control import DegenerateGraspError, virtual_frame, virtual_position
-from control.virtual_frame import frame_jacobians
+from blindgrasp.control import DegenerateGraspError, virtual_frame, virtual_position
+from blindgrasp.control.virtual_frame import frame_jacobians
 from tests.conftest import Q_PAPER
 from tests.finite_differences import jacobian
 

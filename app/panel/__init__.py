@@ -15,11 +15,11 @@ from typing import TYPE_CHECKING
 import numpy as np
 import viser
 
-from app.loop import LoopView
-from app.scene import add_target_gizmo, gizmo_pose
+from blindgrasp.app.loop import LoopView
+from blindgrasp.app.scene import add_target_gizmo, gizmo_pose
 
 if TYPE_CHECKING:
-    from app.server import App
+    from blindgrasp.app.server import App
 
 
 @dataclass(frozen=True)
@@ -69,7 +69,7 @@ class Panel:
     """The GUI and the target gizmo of one viewer."""
 
     def __init__(self, app: App, client: viser.ClientHandle) -> None:
-        from app.panel import (
+        from blindgrasp.app.panel import (
             camera,
             downloads,
             gains,
@@ -142,7 +142,7 @@ class Panel:
             self.gizmo.remove()
         view = self.view
         self.gizmo = add_target_gizmo(self.client, view.grasp_frame[1], view.settings.targets, self.steering)
-        from app.panel.target import wire_gizmo
+        from blindgrasp.app.panel.target import wire_gizmo
 
         wire_gizmo(self, self.gizmo)
 

@@ -8,9 +8,9 @@ from __future__ import annotations
 import numpy as np
 import viser
 
-from app.loop import LoopView
-from app.panel import Folder, Shared
-from app.scene import FIRST_VIEW, GRASP_CENTRE, VIEWS
+from blindgrasp.app.loop import LoopView
+from blindgrasp.app.panel import Folder, Shared
+from blindgrasp.app.scene import FIRST_VIEW, GRASP_CENTRE, VIEWS
 
 
 def set_view(camera, look_at: np.ndarray, offset: np.ndarray) -> None:

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import viser
 
-from app.loop import EXPORT_CAP, SAMPLE_DT
-from app.panel import Folder
+from blindgrasp.app.loop import EXPORT_CAP, SAMPLE_DT
+from blindgrasp.app.panel import Folder
 
 FILES = {"csv": "blindgrasp_trajectory.csv", "npz": "blindgrasp_trajectory.npz", "html": "blindgrasp_replay.html"}
 

@@ -4,12 +4,12 @@ from __future__ import annotations
 
 import numpy as np
 
-from app import commands as cmd
-from app.loop import LoopView
-from app.panel import Folder, Shared
-from control import Gains
-from control.errors import ConfigError
-from control.gains import GAIN_BOUNDS, GAIN_SIZES
+from blindgrasp.app import commands as cmd
+from blindgrasp.app.loop import LoopView
+from blindgrasp.app.panel import Folder, Shared
+from blindgrasp.control import Gains
+from blindgrasp.control.errors import ConfigError
+from blindgrasp.control.gains import GAIN_BOUNDS, GAIN_SIZES
 
 UNITS = {"f_d": "N", "K_px": "N/m", "K_vx": "N s/m", "K_X": "N m", "K_Y": "N m", "C_i": "N m s/rad",
          "C_m": "N m s/rad", "C_t": "N m s/rad"}  # fmt: skip

@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import viser
 
-from app import commands as cmd
-from app.loop import LoopView
-from app.panel import Folder, Shared
+from blindgrasp.app import commands as cmd
+from blindgrasp.app.loop import LoopView
+from blindgrasp.app.panel import Folder, Shared
 
 
 class TimeFolder(Folder):

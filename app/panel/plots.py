@@ -10,10 +10,10 @@ from __future__ import annotations
 import numpy as np
 import viser.uplot as uplot
 
-from app.loop import PLOT_WINDOW_S, SAMPLE_DT, LoopView
-from app.panel import Folder, Shared
-from control.kinematics import FINGERS
-from sim.mismatch import mismatch_angle_deg
+from blindgrasp.app.loop import PLOT_WINDOW_S, SAMPLE_DT, LoopView
+from blindgrasp.app.panel import Folder, Shared
+from blindgrasp.control.kinematics import FINGERS
+from blindgrasp.sim.mismatch import mismatch_angle_deg
 
 PLOT_HZ = 2.0
 PLOT_POINTS = 150  # per series

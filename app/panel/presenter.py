@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import viser
 
-from app.panel import Folder
+from blindgrasp.app.panel import Folder
 
 
 class PresenterFolder(Folder):

@@ -1,7 +1,7 @@
 """The Push folder: taps along the world axes, and the /push gizmo that pulls the object.
 
 Pushes act on the object, never on the controller: it still gets q and q_dot only, which is the
-point of showing them (sim/push.py). While "Push with the mouse" is on, this viewer's /target
+point of showing them (sim/backends/push.py). While "Push with the mouse" is on, this viewer's /target
 gizmo is hidden and its /push gizmo sits on the true object; dragging it pulls the object with
 the push spring, letting go stops the pull and the gizmo returns to the object.
 """
@@ -10,12 +10,12 @@ from __future__ import annotations
 
 import numpy as np
 
-from app import commands as cmd
-from app.loop import LoopView
-from app.panel import Folder, Shared
-from app.scene import add_push_gizmo
-from control.rotations import matrix_to_quat
-from sim.push import MAX_FORCE_N, SPRING, TAP_N, TAP_NM, TAP_S
+from blindgrasp.app import commands as cmd
+from blindgrasp.app.loop import LoopView
+from blindgrasp.app.panel import Folder, Shared
+from blindgrasp.app.scene import add_push_gizmo
+from blindgrasp.control.rotations import matrix_to_quat
+from blindgrasp.sim.backends.push import MAX_FORCE_N, SPRING, TAP_N, TAP_NM, TAP_S
 
 AXES = {"+x": (1.0, 0.0, 0.0), "-x": (-1.0, 0.0, 0.0), "+y": (0.0, 1.0, 0.0), "-y": (0.0, -1.0, 0.0),
         "+z": (0.0, 0.0, 1.0), "-z": (0.0, 0.0, -1.0)}  # fmt: skip

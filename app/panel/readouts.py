@@ -4,10 +4,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from app.loop import LoopView
-from app.panel import Folder, Shared
-from control.kinematics import FINGERS
-from sim.mismatch import mismatch_angle_deg, mismatch_position
+from blindgrasp.app.loop import LoopView
+from blindgrasp.app.panel import Folder, Shared
+from blindgrasp.control.kinematics import FINGERS
+from blindgrasp.sim.mismatch import mismatch_angle_deg, mismatch_position
 
 LEVEL_MARK = {"ok": "", "warning": "⚠️ ", "error": "⛔ "}
 

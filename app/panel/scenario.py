@@ -4,11 +4,11 @@ from __future__ import annotations
 
 import viser
 
-from app import commands as cmd
-from app.loop import LoopView
-from app.panel import Folder, Shared
-from control.errors import BlindgraspError
-from sim.scenario import available_scenarios, load_scenario
+from blindgrasp.app import commands as cmd
+from blindgrasp.app.loop import LoopView
+from blindgrasp.app.panel import Folder, Shared
+from blindgrasp.control.errors import BlindgraspError
+from blindgrasp.sim.scenario import available_scenarios, load_scenario
 
 
 class ScenarioFolder(Folder):

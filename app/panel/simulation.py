@@ -4,10 +4,10 @@ from __future__ import annotations
 
 import viser
 
-from app import commands as cmd
-from app.loop import LoopView
-from app.panel import Folder, Shared
-from control.errors import ConfigError
+from blindgrasp.app import commands as cmd
+from blindgrasp.app.loop import LoopView
+from blindgrasp.app.panel import Folder, Shared
+from blindgrasp.control.errors import ConfigError
 
 
 class SimulationFolder(Folder):

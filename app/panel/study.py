@@ -3,11 +3,11 @@ that point loaded into the live simulation and played (its scenario.toml and its
 
 from __future__ import annotations
 
-from app import commands as cmd
-from app.panel import Folder
-from control.errors import BlindgraspError
-from sim.scenario import load_scenario
-from sim.sweep import WORST, read_results
+from blindgrasp.app import commands as cmd
+from blindgrasp.app.panel import Folder
+from blindgrasp.control.errors import BlindgraspError
+from blindgrasp.sim.scenario import load_scenario
+from blindgrasp.sim.study.sweep import WORST, read_results
 
 NO_POINT = "(load a results.csv)"
 MAX_LISTED = 5000  # points offered by id in the dropdown (the worst-of picks reach every row)

@@ -4,13 +4,13 @@ from __future__ import annotations
 
 import numpy as np
 
-from app import commands as cmd
-from app.loop import LoopView
-from app.panel import Folder, Shared
-from app.scene import targets_from_gizmo
-from control import Targets
-from control.errors import ConfigError
-from control.gains import REACHABLE_OFFSET_M, REACHABLE_TURN_DEG, clamp_targets
+from blindgrasp.app import commands as cmd
+from blindgrasp.app.loop import LoopView
+from blindgrasp.app.panel import Folder, Shared
+from blindgrasp.app.scene import targets_from_gizmo
+from blindgrasp.control import Targets
+from blindgrasp.control.errors import ConfigError
+from blindgrasp.control.gains import REACHABLE_OFFSET_M, REACHABLE_TURN_DEG, clamp_targets
 
 
 def submit_target(panel, event, targets: Targets, source: str) -> bool:

@@ -3,9 +3,10 @@ scene draws."""
 
 from __future__ import annotations
 
-from app import commands as cmd
-from app.loop import LoopView
-from app.panel import Folder, Shared
+from blindgrasp.app import commands as cmd
+from blindgrasp.app.loop import LoopView
+from blindgrasp.app.panel import Folder, Shared
+from blindgrasp.sim.gravity import GRAVITY_AXES, gravity_axis
 
 TERM_LABELS = {"u_s": "u_s: stable grasping (16)", "u_x": "u_x: virtual position (18)",
                "u_r": "u_r: virtual attitude (26)", "u_g": "u_g: gravity compensation (not the paper's)"}  # fmt: skip
@@ -28,7 +29,7 @@ class TermsFolder(Folder):
                                                            hint="the paper leaves it out; u_g (off by default) "
                                                            "is the only term that knows of it"))  # fmt: skip
             self.gravity_axis = self.steerable(gui.add_dropdown(
-                "Gravity along", tuple(cmd.GRAVITY_AXES), initial_value=cmd.gravity_axis(settings.gravity),
+                "Gravity along", tuple(GRAVITY_AXES), initial_value=gravity_axis(settings.gravity),
                 hint="-z: the paper's pose (palm up); another axis: the hand's mount turned"))  # fmt: skip
             display = panel.app.display
             self.forces = self.steerable(
@@ -86,6 +87,6 @@ class TermsFolder(Folder):
     def _show_gravity(self, view: LoopView) -> None:
         if self.gravity.value != view.settings.gravity_on:
             self.gravity.value = view.settings.gravity_on
-        axis = cmd.gravity_axis(view.settings.gravity)
+        axis = gravity_axis(view.settings.gravity)
         if view.settings.gravity_on and self.gravity_axis.value != axis:
             self.gravity_axis.value = axis

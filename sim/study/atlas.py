@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from sim.outputs import write_atomic
+from blindgrasp.sim.output.atomic import write_atomic
 
 ATLAS_METRICS = ("mismatch_angle_deg", "min_grasp_force_N", "final_position_error_m")
 UNITS = {"mismatch_angle_deg": "deg", "min_grasp_force_N": "N", "final_position_error_m": "m"}

@@ -6,10 +6,10 @@ from pathlib import Path
 
 import numpy as np
 
-from sim.figures import write_figures
-from sim.outputs import check_output_dir, write_json
-from sim.run import RunResult, run_scenario
-from sim.scenario import Scenario
+from blindgrasp.sim.output.atomic import check_output_dir, write_json
+from blindgrasp.sim.output.figures import write_figures
+from blindgrasp.sim.run import RunResult, run_scenario
+from blindgrasp.sim.scenario import Scenario
 
 COMPARED = {"x_m": "virtual position x_M [m]", "x": "true object position x [m]",
             "r_virtual": "virtual frame R~, all nine elements", "f": "normal forces f_j [N]"}  # fmt: skip

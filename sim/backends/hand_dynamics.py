@@ -15,7 +15,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from control.kinematics import joint_frames
+from blindgrasp.control.kinematics import joint_frames
 
 
 @njit(cache=True)

@@ -1,7 +1,7 @@
 """The MuJoCo pipeline in compiled code: physics, the eq. (9) contact law, the blind controller,
 the checks and the sample rows, with no Python between steps.
 
-mj_step is MuJoCo's own (called through its C address, sim/mujoco_native.py); everything after
+mj_step is MuJoCo's own (called through its C address, sim/backends/mujoco_native.py); everything after
 it is numba: the per-pair solref of the fingertip law from this step's contacts, the
 controller on the new q and q_dot (compiled kinematics and (27)), the torque into ctrl. The loop
 releases the GIL: the app's viser thread runs while the physics steps. mjData's contacts and
@@ -17,13 +17,12 @@ from numba import carray, njit, types
 from numba.core import cgutils
 from numba.extending import intrinsic
 
-from control.kinematics import NQ, joint_frames, tip_kinematics, tips_of_frames
-from control.law import P_C, control_into
-from control.rotations import quat_to_matrix
-from sim.backend import object_energy, write_row
-from sim.fingertip import K_F, elastic_energy, face_geometry, normal_damping
-from sim.hand_dynamics import energies_of_frames
-from sim.mujoco_native import (
+from blindgrasp.control.kinematics import NQ, joint_frames, tip_kinematics, tips_of_frames
+from blindgrasp.control.law import P_C, control_into
+from blindgrasp.control.rotations import quat_to_matrix
+from blindgrasp.sim.backends.fingertip import K_F, elastic_energy, face_geometry, normal_damping
+from blindgrasp.sim.backends.hand_dynamics import energies_of_frames
+from blindgrasp.sim.backends.mujoco_native import (
     CON_DIST,
     CON_EFC_ADDRESS,
     CON_GEOM,
@@ -39,7 +38,8 @@ from sim.mujoco_native import (
     WARN_NUMBER,
     WARN_SIZE,
 )  # fmt: skip
-from sim.push import P_SPRING, P_WRENCH, push_wrench
+from blindgrasp.sim.backends.push import P_SPRING, P_WRENCH, push_wrench
+from blindgrasp.sim.backends.snapshot import object_energy, write_row
 
 # Constant contact impedance (solimp dmin = dmax). Small keeps the normal response close to a
 # plain spring's; below ~0.05 the soft friction of MuJoCo's main solve gives the noslip pass
@@ -127,7 +127,7 @@ def control(qpos, qvel, ctrl, parent, placement_rot, placement_pos, axis, tip_jo
 
 @njit(cache=True)
 def apply_push(qpos, qvel, xfrc, obj_body, obj_qpos, obj_dof, push_params, push_out):
-    """The push of sim/push.py at the object's present state into xfrc_applied (and push_out)."""
+    """The push of sim/backends/push.py at the object's present state into xfrc_applied (and push_out)."""
     if push_params[P_SPRING] < 0.5:  # a constant wrench (or none): no state needed
         for i in range(6):
             push_out[i] = push_params[P_WRENCH + i]
@@ -144,7 +144,7 @@ def mj_advance(n, every, step_fn, m_ptr, d_ptr, offs, steps, qpos, qvel, ctrl, f
                pair_solref, parent, placement_rot, placement_pos, axis, tip_joint, tip_pos, mass_q, lever, radii, gains,
                target, terms, out_torques, out_forces, out_frame, out_scalars, xfrc, obj_body, obj_qpos, obj_dof,
                push_params, push_out):  # fmt: skip
-    """n physics steps: the push on the object (sim/push.py), mj_step, the contact law, the
+    """n physics steps: the push on the object (sim/backends/push.py), mj_step, the contact law, the
     controller every `every` steps. Returns 0, 1 + w for MuJoCo's bad-state warning w (it resets
     the state: caught, not hidden), or 10 + j when fingertip j went through the object."""
     for _ in range(n):

@@ -12,10 +12,10 @@ from pathlib import Path
 
 import numpy as np
 
-from control import Gains, Targets
-from sim.fingertip import K_F
-from sim.mujoco_backend import MujocoBackend
-from sim.outputs import atomic_path
+from blindgrasp.control import Gains, Targets
+from blindgrasp.sim.backends.fingertip import K_F
+from blindgrasp.sim.backends.mujoco import MujocoBackend
+from blindgrasp.sim.output.atomic import atomic_path
 
 F_D_SWEEP = (0.3, 0.5, 0.8, 1.2, 1.8, 2.6, 3.4)  # N
 SQUEEZE_RANGE_N = (0.17, 1.8)  # the normal forces over which assets/README.md states the law's accuracy

@@ -17,7 +17,7 @@ import signal
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
 
-from control.errors import ConfigError
+from blindgrasp.control.errors import ConfigError
 
 STATUSES = ("ok", "diverged", "error")
 RAY_POINTS_PER_TASK = 4  # Ray's advice: tasks of ~10 ms do not pay for their scheduling; a point is ~0.5 s
@@ -45,7 +45,7 @@ _WARM: dict = {}  # this process's backends, by name
 def warm_backend(name: str):
     """This process's backend of that name, built (and its kernels compiled) on first use."""
     if name not in _WARM:
-        from sim.backends import make_backend
+        from blindgrasp.sim.backends import make_backend
 
         _WARM[name] = make_backend(name)
     return _WARM[name]
@@ -53,9 +53,9 @@ def warm_backend(name: str):
 
 def run_task(task: Task) -> Outcome:
     """One headless run of the task's scenario from its initial posture (sim.run.run_scenario)."""
-    from control import Terms
-    from sim.run import run_scenario
-    from sim.scenario import parse_scenario
+    from blindgrasp.control import Terms
+    from blindgrasp.sim.run import run_scenario
+    from blindgrasp.sim.scenario import parse_scenario
 
     try:
         scenario = parse_scenario(task.data, task.src)

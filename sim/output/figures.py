@@ -14,9 +14,9 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from control.kinematics import FINGER_SLICES, FINGERS  # noqa: E402
-from sim.mismatch import mismatch_angle_deg, mismatch_position  # noqa: E402
-from sim.outputs import atomic_path  # noqa: E402
+from blindgrasp.control.kinematics import FINGER_SLICES, FINGERS  # noqa: E402
+from blindgrasp.sim.mismatch import mismatch_angle_deg, mismatch_position  # noqa: E402
+from blindgrasp.sim.output.atomic import atomic_path  # noqa: E402
 
 AXES = ("x", "y", "z")
 COLORS = ("tab:red", "tab:green", "tab:blue")

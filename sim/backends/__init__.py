@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from control.errors import ConfigError
+from blindgrasp.control.errors import ConfigError
 
 BACKENDS = ("mujoco", "paper")  # the dynamics a run, a sweep or the app can use
 SERVE_BACKENDS = (*BACKENDS, "both")  # the app can also run both side by side
@@ -13,11 +13,11 @@ def make_backend(name: str, dt: float | None = None, control_every: int = 1):
     if name == "both":
         return {name: make_backend(name, None, control_every) for name in BACKENDS}
     if name == "mujoco":
-        from sim.mujoco_backend import MujocoBackend
+        from blindgrasp.sim.backends.mujoco import MujocoBackend
 
         return MujocoBackend(dt=dt, control_every=control_every)
     if name == "paper":
-        from sim.paper_backend import PaperBackend
+        from blindgrasp.sim.backends.paper import PaperBackend
 
         return PaperBackend(dt=dt, control_every=control_every)
     raise ConfigError(f"unknown backend '{name}' (choose: {', '.join(SERVE_BACKENDS)})")

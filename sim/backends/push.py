@@ -13,7 +13,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from control.rotations import log3
+from blindgrasp.control.rotations import log3
 
 # The push parameters (one float64 array the compiled step reads): the constant wrench, the
 # spring's anchor and gains, whether the spring is on.

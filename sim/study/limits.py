@@ -19,10 +19,10 @@ from pathlib import Path
 
 import numpy as np
 
-from control.errors import ConfigError
-from sim.outputs import check_output_dir, write_atomic, write_json
-from sim.scenario import load_scenario_table, parse_scenario
-from sim.study import Engine, Task
+from blindgrasp.control.errors import ConfigError
+from blindgrasp.sim.output.atomic import check_output_dir, write_atomic, write_json
+from blindgrasp.sim.scenario import load_scenario_table, parse_scenario
+from blindgrasp.sim.study.pool import Engine, Task
 
 TAP_S = 0.05  # s, the tap's duration (as the app's "Tap (50 ms)")
 DIRECTIONS = ("+x", "-x", "+y", "-y", "+z", "-z")

@@ -9,15 +9,15 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from control.kinematics import FINGER_OF_JOINT, NQ, joint_frames, tip_kinematics, tips_of_frames
-from control.law import P_C, control_into
-from control.rotations import cross, exp3
-from sim.backend import object_energy, write_row
-from sim.fingertip import TANGENTS, elastic_energy, face_geometry, normal_force, torsion_damping
-from sim.hand_dynamics import bias as bias_q
-from sim.hand_dynamics import energies_of_frames
-from sim.hand_dynamics import mass_matrix as mass_matrix_q
-from sim.push import push_wrench
+from blindgrasp.control.kinematics import FINGER_OF_JOINT, NQ, joint_frames, tip_kinematics, tips_of_frames
+from blindgrasp.control.law import P_C, control_into
+from blindgrasp.control.rotations import cross, exp3
+from blindgrasp.sim.backends.fingertip import TANGENTS, elastic_energy, face_geometry, normal_force, torsion_damping
+from blindgrasp.sim.backends.hand_dynamics import bias as bias_q
+from blindgrasp.sim.backends.hand_dynamics import energies_of_frames
+from blindgrasp.sim.backends.hand_dynamics import mass_matrix as mass_matrix_q
+from blindgrasp.sim.backends.push import push_wrench
+from blindgrasp.sim.backends.snapshot import object_energy, write_row
 
 NV = NQ + 6
 
@@ -247,7 +247,7 @@ def control(state, x0, jl, radii, gains, target, terms, out_torques, out_forces,
 def paper_advance(n, every, state, parent, placement_rot, placement_pos, axis, tip_joint, tip_pos, mass_q, lever,
                   inertia_q, radii, half, mass, inertia, gravity, dt, gains, target, terms, out_torques, out_forces,
                   out_frame, out_scalars, push_params, push_out):  # fmt: skip
-    """n steps of the paper's model (the push of sim/push.py at the present state, paper_step, the
+    """n steps of the paper's model (the push of sim/backends/push.py at the present state, paper_step, the
     drift projection, the controller every `every` steps) on the state vector in place, all in one
     compiled call. Returns 0, or 1 when
     the state is not finite, or 2 + j when fingertip j went through the object."""

@@ -1,6 +1,6 @@
 """MuJoCo from compiled code: its mj_step as a C function, and where mjData keeps what we read.
 
-The pipeline's loop runs in numba (sim/mujoco_kernels.py): it calls MuJoCo's own mj_step
+The pipeline's loop runs in numba (sim/backends/mujoco_kernels.py): it calls MuJoCo's own mj_step
 through ctypes (the library the Python bindings loaded) and reads the contacts and constraint
 forces through pointers. Where those live in mjData comes from MuJoCo's own machine-readable
 description of its structs (mujoco.introspect), laid out with ctypes, and is checked against
@@ -21,7 +21,7 @@ import numpy as np
 from mujoco.introspect import structs as introspect
 from mujoco.introspect.ast_nodes import ArrayType, PointerType
 
-from control.errors import BlindgraspError
+from blindgrasp.control.errors import BlindgraspError
 
 _VALUE = {"int": ctypes.c_int, "mjtNum": ctypes.c_double, "mjtSize": ctypes.c_int64, "size_t": ctypes.c_size_t,
           "uint64_t": ctypes.c_uint64, "uintptr_t": ctypes.c_size_t, "mjtBool": ctypes.c_bool,

@@ -22,7 +22,7 @@ Outputs, written as the points finish (each file whole or not at all):
 DIR/points/<id>/scenario.toml (`blindgrasp run --scenario` on it reproduces the point),
 DIR/points/<id>/summary.json (the run's), DIR/results.csv (one row per point and backend: id,
 backend, the swept fields by path, every other summary.json key, status, error) and the atlas figures
-(sim/atlas.py). The id is the point's number (0000, 0001, ...), with "-<backend>" after it when the
+(sim/study/atlas.py). The id is the point's number (0000, 0001, ...), with "-<backend>" after it when the
 spec has several backends, so that each (point, backend) has its own folder. Running the same
 command again skips the points whose summary exists.
 """
@@ -43,13 +43,14 @@ from pathlib import Path
 
 import numpy as np
 
-from control.errors import ConfigError
-from control.gains import GAIN_SIZES
-from sim.backends import BACKENDS
-from sim.outputs import SUMMARY, check_output_dir, write_atomic, write_json
-from sim.run import SUMMARY_KEYS
-from sim.scenario import ScenarioError, load_scenario_table, parse_scenario, scenario_toml
-from sim.study import Engine, Outcome, Task
+from blindgrasp.control.errors import ConfigError
+from blindgrasp.control.gains import GAIN_SIZES
+from blindgrasp.sim.backends import BACKENDS
+from blindgrasp.sim.output.atomic import check_output_dir, write_atomic, write_json
+from blindgrasp.sim.output.files import SUMMARY
+from blindgrasp.sim.run import SUMMARY_KEYS
+from blindgrasp.sim.scenario import ScenarioError, load_scenario_table, parse_scenario, scenario_toml
+from blindgrasp.sim.study.pool import Engine, Outcome, Task
 
 SPEC_KEYS = {"scenario", "backends", "duration", "grid", "random"}
 MAX_POINTS = 100_000
@@ -311,7 +312,7 @@ def run_sweep(sweep: Sweep, out: Path, engine: Engine, progress: Callable | None
     write_results()
     report.written.append(out / RESULTS)
     if figures and not report.interrupted:
-        from sim.atlas import write_atlas
+        from blindgrasp.sim.study.atlas import write_atlas
 
         report.written += write_atlas(sweep, rows, out)
     report.wall_s = time.perf_counter() - start

@@ -24,15 +24,16 @@ from pathlib import Path
 
 import numpy as np
 
-from control.gains import Gains, Terms
-from control.kinematics import FINGERS, NQ, HandKinematics
-from control.law import ControlOutput, pack_gains, pack_targets
-from control.paths import HAND_XML
-from control.rotations import quat_to_matrix
-from control.virtual_frame import check_tips
-from sim.backend import ROW_WIDTH, Backend, ModelError, SimulationDiverged, TipThrough, gravity_of
-from sim.fingertip import face_geometry
-from sim.paper_kernels import (
+from blindgrasp.control.gains import Gains, Terms
+from blindgrasp.control.kinematics import FINGERS, NQ, HandKinematics
+from blindgrasp.control.law import ControlOutput, pack_gains, pack_targets
+from blindgrasp.control.paths import HAND_XML
+from blindgrasp.control.rotations import quat_to_matrix
+from blindgrasp.control.virtual_frame import check_tips
+from blindgrasp.sim.backends.base import Backend
+from blindgrasp.sim.backends.checks import ModelError, SimulationDiverged, TipThrough
+from blindgrasp.sim.backends.fingertip import face_geometry
+from blindgrasp.sim.backends.paper_kernels import (
     A0,
     A1,
     DRIFT,
@@ -52,6 +53,8 @@ from sim.paper_kernels import (
     paper_record,
     paper_sample,
 )  # fmt: skip  # fmt: skip
+from blindgrasp.sim.backends.snapshot import ROW_WIDTH
+from blindgrasp.sim.gravity import gravity_of
 
 
 def read_keyframe(path: Path, name: str) -> np.ndarray:

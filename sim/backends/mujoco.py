@@ -25,19 +25,22 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-from control.gains import Gains, Terms
-from control.kinematics import FINGERS, NQ, TIP_GEOMS
-from control.law import ControlOutput, pack_gains, pack_targets
-from control.paths import HAND_XML
-from control.virtual_frame import check_tips
-from sim.backend import ROW_WIDTH, Backend, ModelError, SimulationDiverged, TipThrough, gravity_of
-from sim.mujoco_kernels import D_IMP, contact_law, control, mj_advance, mj_record, mj_sample
-from sim.mujoco_native import mj_step_address, native_view
+from blindgrasp.control.gains import Gains, Terms
+from blindgrasp.control.kinematics import FINGERS, NQ, TIP_GEOMS
+from blindgrasp.control.law import ControlOutput, pack_gains, pack_targets
+from blindgrasp.control.paths import HAND_XML
+from blindgrasp.control.virtual_frame import check_tips
+from blindgrasp.sim.backends.base import Backend
+from blindgrasp.sim.backends.checks import ModelError, SimulationDiverged, TipThrough
+from blindgrasp.sim.backends.mujoco_kernels import D_IMP, contact_law, control, mj_advance, mj_record, mj_sample
+from blindgrasp.sim.backends.mujoco_native import mj_step_address, native_view
+from blindgrasp.sim.backends.snapshot import ROW_WIDTH
+from blindgrasp.sim.gravity import gravity_of
 
 
 class MujocoBackend(Backend):
     """The hand + object of an MJCF (assets/hand.xml by default) in MuJoCo, stepped by the
-    compiled pipeline of sim/mujoco_kernels.py."""
+    compiled pipeline of sim/backends/mujoco_kernels.py."""
 
     name = "mujoco"
     DEFAULT_DT = 2.5e-4  # s: the contact damping b_f A ~ 3.3e3 1/s is explicit: dt < 6e-4 s
@@ -189,7 +192,7 @@ class MujocoBackend(Backend):
                 self.model.opt.gravity)  # fmt: skip
 
     def step(self, n: int = 1) -> None:
-        """n physics steps in one compiled call (sim/mujoco_kernels.py); the state is checked at
+        """n physics steps in one compiled call (sim/backends/mujoco_kernels.py); the state is checked at
         the end (SimulationDiverged)."""
         self._raise_for(mj_advance(n, *self._advance_args()))
 

@@ -1,0 +1,210 @@
+"""The interface every simulation backend offers.
+
+A backend owns the physical state and steps it with the blind controller's torques; the
+controller sees only q and q_dot. The *truth* (object pose, contacts) is in its snapshots, for
+display and logging only (sim/backends/snapshot.py).
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from pathlib import Path
+
+import numpy as np
+
+from blindgrasp.control import BlindController, Gains, HandKinematics, Targets, Terms, virtual_frame, virtual_position
+from blindgrasp.control.errors import ConfigError
+from blindgrasp.control.gravity import pack_terms
+from blindgrasp.control.paths import HAND_XML
+from blindgrasp.sim.backends.checks import SimulationDiverged, Watchdog
+from blindgrasp.sim.backends.push import P_ANCHOR_R, P_ANCHOR_X, P_SPRING, P_WRENCH, new_push
+from blindgrasp.sim.backends.snapshot import ROW_WIDTH, Snapshot, snapshot_from_flat
+
+
+class Backend(ABC):
+    """What the CLI and the web app need of a simulation.
+
+    mjcf: the hand + object model (the controller's own model of the hand is read from it too);
+    dt: physics step [s]; control_every: the controller runs every this many physics steps and
+    its torque is held in between (the joint damping and the contact law act at the physics rate).
+    """
+
+    name: str
+    DEFAULT_DT: float
+    MAX_DT: float
+
+    def __init__(self, mjcf: Path | str = HAND_XML, dt: float | None = None, control_every: int = 1,
+                 gains: Gains | None = None, terms: Terms | None = None) -> None:  # fmt: skip
+        self.mjcf = Path(mjcf)
+        self.dt = float(self.DEFAULT_DT if dt is None else dt)
+        if not (0.0 < self.dt <= self.MAX_DT):
+            raise ConfigError(f"dt must lie in (0, {self.MAX_DT:g}] s for the {self.name} backend, got {dt!r} "
+                              f"(the default {self.DEFAULT_DT:g} s is stable)")  # fmt: skip
+        if isinstance(control_every, bool) or int(control_every) != control_every or not 1 <= control_every <= 100:
+            raise ConfigError(f"control_every must be a whole number in [1, 100], got {control_every!r}")
+        self.control_every = int(control_every)
+        self.controller = BlindController(HandKinematics(self.mjcf))
+        self.radii = self.controller.radii
+        self.gains = gains or Gains()
+        self.terms = terms or Terms()
+        self.targets: Targets | None = None
+        self.grasp_frame: tuple[np.ndarray, np.ndarray] | None = None  # (x_M(0), R~(0))
+        self.watchdog = Watchdog()
+        self._steps = 0
+        self._terms_packed: tuple[tuple, np.ndarray] | None = None
+        self.push_params = new_push()  # read by the compiled step (sim/backends/push.py)
+        self.push = np.zeros(6)  # the wrench of the last step (the samples report it)
+
+    @property
+    @abstractmethod
+    def time(self) -> float: ...
+
+    @property
+    def steps(self) -> int:
+        """Physics steps since the last reset."""
+        return self._steps
+
+    @abstractmethod
+    def reset(self, keyframe: str = "paper") -> None:
+        """Back to the keyframe; targets become the grasp-time virtual frame (x_M(0), R~(0))."""
+
+    @abstractmethod
+    def step(self, n: int = 1) -> None:
+        """Advance n physics steps; raises SimulationDiverged when the state goes bad."""
+
+    @abstractmethod
+    def sample_row(self) -> np.ndarray:
+        """The present instant as a flat sample row (ROW), from the backend's compiled sample."""
+
+    def snapshot(self) -> Snapshot:
+        return snapshot_from_flat(self.sample_row())
+
+    @abstractmethod
+    def set_gravity(self, gravity) -> None:
+        """True (along -z), False, or a vector [m/s^2]."""
+
+    @property
+    @abstractmethod
+    def gravity_vector(self) -> np.ndarray: ...
+
+    @property
+    def gravity_on(self) -> bool:
+        return bool(np.any(self.gravity_vector != 0.0))
+
+    # -- pushes the controller cannot see (sim/backends/push.py) --------------------------------------------
+    def set_push_wrench(self, wrench) -> None:
+        """The constant part of the push: force [N] and torque [N m], world frame, at the centre of mass."""
+        wrench = np.asarray(wrench, dtype=float)
+        if wrench.shape != (6,) or not np.all(np.isfinite(wrench)):
+            raise ConfigError(f"a push wrench is 6 finite numbers, got {wrench.tolist()}")
+        if np.array_equal(self.push_params[P_WRENCH : P_WRENCH + 6], wrench):
+            return
+        self.push_params[P_WRENCH : P_WRENCH + 6] = wrench
+        self.watchdog.rebase()  # energy goes in: the watchdog starts afresh
+
+    def set_push_spring(self, position=None, rotation=None) -> None:
+        """Pull the object toward a pose with the push spring (None: let go)."""
+        if position is None:
+            self.push_params[P_SPRING] = 0.0
+        else:
+            self.push_params[P_ANCHOR_X : P_ANCHOR_X + 3] = position
+            rotation = np.eye(3) if rotation is None else rotation
+            self.push_params[P_ANCHOR_R : P_ANCHOR_R + 9] = np.ravel(rotation)
+            self.push_params[P_SPRING] = 1.0
+        self.watchdog.rebase()
+
+    @property
+    @abstractmethod
+    def state_size(self) -> int:
+        """Length of get_state()."""
+
+    @abstractmethod
+    def get_state(self) -> np.ndarray:
+        """(state_size,) float64: everything the physics needs to go on from here bit for bit
+        (not the gains, targets, term switches or gravity: the caller keeps those)."""
+
+    @abstractmethod
+    def set_state(self, state: np.ndarray) -> None:
+        """Go back to a get_state() of this backend (set gains, terms and gravity first)."""
+
+    @abstractmethod
+    def _record_into(self, rows: np.ndarray, per_sample: int) -> tuple[int, int]:
+        """Fill rows (n, ROW_WIDTH), one after every per_sample steps, in one compiled call:
+        (the rows done, the kernel's status)."""
+
+    @abstractmethod
+    def _raise_for(self, status: int) -> None:
+        """Raise what a kernel's status says (SimulationDiverged, TipThrough); nothing for 0."""
+
+    def record(self, n_samples: int, per_sample: int) -> np.ndarray:
+        """n_samples flat sample rows, one after every per_sample physics steps, in one compiled
+        call. On a divergence SimulationDiverged is raised with the rows before it in .rows."""
+        rows = np.empty((n_samples, ROW_WIDTH))
+        done, status = self._record_into(rows, per_sample)
+        try:
+            self._raise_for(status)
+        except SimulationDiverged as exc:
+            exc.rows = rows[:done]
+            raise
+        return rows
+
+    def checked_snapshot(self) -> Snapshot:
+        """snapshot(), passed through the watchdog (raises SimulationDiverged)."""
+        snap = self.snapshot()
+        self.watchdog.check(snap)
+        return snap
+
+    # A change of target, gains or switches takes effect at once: the controller is evaluated
+    # again, so the torque of the next step and the potential the next snapshot reports belong
+    # to the new settings (the watchdog re-bases on that snapshot).
+    def set_targets(self, targets: Targets) -> None:
+        self.targets = targets
+        self._settings_changed()
+
+    def set_gains(self, gains: Gains) -> None:
+        self.gains = gains
+        self._settings_changed()
+
+    def set_terms(self, terms: Terms) -> None:
+        self.terms = terms
+        self._settings_changed()
+
+    @property
+    @abstractmethod
+    def object_mass(self) -> float:
+        """The object's mass [kg] (what u_g assumes it is: known before the grasp)."""
+
+    def terms_vector(self) -> np.ndarray:
+        """The packed terms for the compiled controller (control/gravity.py): the switches, and
+        for u_g the gravity and object mass it assumes (the true ones: the mount and the object
+        are known; the object's pose is not)."""
+        gravity = self.gravity_vector
+        key = (self.terms, tuple(gravity))
+        if self._terms_packed is None or self._terms_packed[0] != key:
+            self._terms_packed = (key, pack_terms(self.terms, gravity, self.object_mass))
+        return self._terms_packed[1]
+
+    def _settings_changed(self) -> None:
+        if self.targets is not None and getattr(self, "last_output", None) is not None:
+            self._control()
+        self.watchdog.rebase()
+
+    @abstractmethod
+    def _control(self) -> None:
+        """Evaluate the controller at the present state and apply its torque."""
+
+    def apply_scenario(self, scenario) -> None:
+        """The scenario's gains, terms (if it sets them) and gravity, then its initial posture (a
+        sim.scenario.Scenario)."""
+        self.set_gains(scenario.gains)
+        if scenario.terms is not None:
+            self.set_terms(scenario.terms)
+        self.set_gravity(scenario.gravity_vector)
+        self.push_params[:] = new_push()
+        self.reset(scenario.keyframe)
+
+    def _init_grasp_frame(self, q: np.ndarray) -> None:
+        x0 = self.controller.kinematics.tips(q).x0
+        self.grasp_frame = (virtual_position(x0), virtual_frame(x0).r)
+        self.targets = Targets(*self.grasp_frame)
+        self.watchdog.rebase()

@@ -1,0 +1,138 @@
+"""What can end a run, checked on every sample: a divergence (non-finite state, energy growing
+without bound, a rolling-constraint residual), a fingertip through the object (the contact
+law's limit), and the object dropped (a physical event, reported as that)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from blindgrasp.control.errors import BlindgraspError, ConfigError
+from blindgrasp.sim.backends.snapshot import R_ENERGY, R_PUSH, R_RESIDUAL, R_T, ROW, Snapshot
+
+SETTLE_S = 0.05  # s: the grasp settles within the first 50 ms (the thumb starts at 0.2 mm); forces are judged after
+
+
+class SimulationDiverged(BlindgraspError, RuntimeError):
+    """The state became non-finite or unphysical; the message says which and when."""
+
+
+class TipThrough(SimulationDiverged):
+    """A fingertip went through the object (Delta r >= r): past the hemisphere's contact law (9).
+
+    A physical event at the model's limit (a hard push, a gain too high), reported as that and
+    not as a numerical failure; the state from here on is beyond what the model describes."""
+
+    @classmethod
+    def of(cls, t: float, finger: str, depth: float, radius: float) -> TipThrough:
+        return cls(f"t = {t:.4f} s: the {finger} fingertip went through the object "
+                   f"(Delta r = {depth * 1e3:.1f} mm >= r = {radius * 1e3:.0f} mm)")  # fmt: skip
+
+
+class ModelError(ConfigError):
+    """The MJCF lacks something a backend needs (a keyframe, a body, a site)."""
+
+
+class Watchdog:
+    """Checks each recorded snapshot: finite, no tip through the object, bounded energy and
+    constraint residual. With constant targets the total energy never rises (the paper's
+    passivity argument); after a change of target or gain it is re-based on the next sample, so
+    only growth far beyond that (x GROWTH + MARGIN J: gravity and transients) counts. A push does
+    work on the object: while one acts (the row's push is not zero) the energy is not checked, and
+    the first sample after it is the new reference."""
+
+    GROWTH = 10.0
+    MARGIN = 0.05  # J
+    MAX_RESIDUAL = 1e-5  # rolling-constraint residual beyond which a run has diverged (paper backend)
+    WARN_RESIDUAL = MAX_RESIDUAL / 10  # ... and beyond which the app warns while it still runs
+
+    def __init__(self) -> None:
+        self.reference: float | None = None
+
+    def rebase(self) -> None:
+        self.reference = None
+
+    _FINITE = np.concatenate([np.arange(ROW[c].start, ROW[c].stop) for c in ("q", "qd", "x", "R", "u", "f", "energy")])
+
+    def check_rows(self, rows: np.ndarray) -> tuple[int, str | None]:
+        """check() for a block of flat sample rows (n, ROW_WIDTH), vectorised: (how many rows are
+        good, and why the next one is not, or None)."""
+        if not len(rows):
+            return 0, None
+        energy, residual = rows[:, R_ENERGY], rows[:, R_RESIDUAL]
+        pushed = np.any(rows[:, R_PUSH : R_PUSH + 6] != 0.0, axis=1)
+        reference = np.full(len(rows), np.inf)  # pushed rows: the energy is not judged
+        edges = [0, *(np.flatnonzero(np.diff(pushed)) + 1), len(rows)]
+        for a, b in zip(edges[:-1], edges[1:], strict=True):
+            if pushed[a]:
+                self.reference = None  # the first sample after the push is the new reference
+                continue
+            if self.reference is None:
+                self.reference = float(energy[a])
+            reference[a:b] = self.reference
+        limit = self.GROWTH * np.maximum(reference, 0.0) + self.MARGIN
+        finite = np.isfinite(rows[:, self._FINITE]).all(axis=1)
+        grows = energy > limit
+        bad_residual = np.isfinite(residual) & (residual > self.MAX_RESIDUAL)
+        bad = ~finite | grows | bad_residual
+        if not bad.any():
+            return len(rows), None
+        k = int(np.argmax(bad))
+        return k, self._reason(rows[k, R_T], finite[k], energy[k], limit[k], residual[k])
+
+    def check(self, snap: Snapshot) -> None:
+        values = np.concatenate((snap.q, snap.qd, snap.x, snap.R.ravel(), snap.u, snap.f, (snap.energy,)))
+        if np.any(snap.push != 0.0):
+            self.reference, limit = None, np.inf
+        else:
+            self.reference = snap.energy if self.reference is None else self.reference
+            limit = self.GROWTH * max(self.reference, 0.0) + self.MARGIN
+        residual = np.nan if snap.constraint_residual is None else snap.constraint_residual
+        finite = bool(np.isfinite(values).all())
+        if not finite or snap.energy > limit or residual > self.MAX_RESIDUAL:
+            raise SimulationDiverged(self._reason(snap.t, finite, snap.energy, limit, residual))
+
+    def _reason(self, t: float, finite: bool, energy: float, limit: float, residual: float) -> str:
+        if not finite:
+            return f"t = {t:.4f} s: a non-finite value in the state (NaN/Inf)"
+        if energy > limit:
+            return f"t = {t:.4f} s: the energy grows without bound ({energy:.3g} J > {limit:.3g} J)"
+        return f"t = {t:.4f} s: constraint residual {residual:.2e} > {self.MAX_RESIDUAL:.0e}"
+
+
+class DropMonitor:
+    """Says, once, that the object left the grasp: no finger has touched it for LOST_S.
+
+    A physical event, reported as that and not as a crash: in MuJoCo the contacts are gone; in
+    the paper's model (whose rolling constraints keep every tip on its face) every normal force
+    has been <= 0, so a real hand would have let go."""
+
+    LOST_S = 0.05
+
+    def __init__(self) -> None:
+        self.since: float | None = None
+        self.dropped_at: float | None = None
+
+    def update(self, snap: Snapshot) -> str | None:
+        """The event's sentence when the object has just been dropped, else None."""
+        return self._step(snap.t, bool(np.any(snap.in_contact & (snap.f > 0.0))))
+
+    def update_rows(self, rows: np.ndarray) -> tuple[int, str | None]:
+        """update() for a block of flat sample rows: (the row it happened at, or len(rows); the sentence)."""
+        held = ((rows[:, ROW["in_contact"]] > 0.5) & (rows[:, ROW["f"]] > 0.0)).any(axis=1)
+        for k in range(len(rows)):
+            event = self._step(float(rows[k, R_T]), bool(held[k]))
+            if event:
+                return k, event
+        return len(rows), None
+
+    def _step(self, t: float, held: bool) -> str | None:
+        if t < SETTLE_S or held:
+            self.since = None
+            return None
+        if self.since is None:
+            self.since = t
+        if self.dropped_at is None and t - self.since >= self.LOST_S - 1e-9:
+            self.dropped_at = t
+            return (f"t = {t:.3f} s: object dropped (no finger has held it for {self.LOST_S * 1e3:.0f} ms, "
+                    f"since t = {self.since:.3f} s)")  # fmt: skip
+        return None

@@ -1,0 +1,121 @@
+"""The state snapshot both backends return, and its flat sample row.
+
+A Snapshot holds what the controller computed (from q and q_dot alone) beside the truth
+(object pose, contacts), which is never fed back to the controller: the truth is for display
+and logging only. Both backends' compiled samples write the same flat row (ROW), so a run, the
+app's history and the export all read one layout.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from numba import njit
+
+
+@dataclass(frozen=True, slots=True)
+class Snapshot:
+    """One instant of a run. Fingers in the order index, middle, thumb; world frame throughout."""
+
+    t: float
+    q: np.ndarray  # (13,)
+    qd: np.ndarray  # (13,)
+    u: np.ndarray  # (13,) controller torque (27), including its -C q_dot
+    tip_forces: np.ndarray  # (3, 3, 3) [term s/x/r, finger, xyz]: what each term asks of each tip
+    x0: np.ndarray  # (3, 3) fingertip centres
+    x_m: np.ndarray  # (3,) virtual position (17)
+    r_virtual: np.ndarray  # (3, 3) virtual frame R~ (19)-(21)
+    x_d: np.ndarray  # (3,) target position
+    r_d: np.ndarray  # (3, 3) target attitude
+    # The truth, never fed to the controller:
+    x: np.ndarray  # (3,) object centre
+    R: np.ndarray  # (3, 3) object attitude
+    v: np.ndarray  # (3,) object linear velocity
+    omega: np.ndarray  # (3,) object angular velocity (world frame)
+    f: np.ndarray  # (3,) normal force of each fingertip [N] (<= 0: detached)
+    dr: np.ndarray  # (3,) deformation Delta r_j (8) [m] (< 0: a gap)
+    contact_point: np.ndarray  # (3, 3) p_j = x_0j - (r_j - Delta r_j) n_j
+    contact_normal: np.ndarray  # (3, 3) the face's outward normal n_j
+    in_contact: np.ndarray  # (3,) bool
+    slip: np.ndarray  # (3,) tangential slip distance accumulated at each contact [m]
+    energy: float  # kinetic + elastic + the controller's potentials [J]
+    constraint_residual: float | None  # rolling-constraint residual (paper backend), else None
+    multipliers: np.ndarray | None = None  # (6,) rolling-constraint forces lambda [N] (paper backend)
+    push: np.ndarray = field(default_factory=lambda: np.zeros(6))  # (6,) external force [N], torque [N m] on the object
+
+
+# Every array of a Snapshot: name -> per-sample shape, in the order of a flat sample row (what
+# the compiled sample functions of the backends write, ROW[name] its slice; ROW_WIDTH floats).
+SNAPSHOT_COLUMNS: dict[str, tuple[int, ...]] = {
+    "t": (), "q": (13,), "qd": (13,), "u": (13,), "tip_forces": (3, 3, 3), "x0": (3, 3), "x_m": (3,),
+    "r_virtual": (3, 3), "x_d": (3,), "r_d": (3, 3), "x": (3,), "R": (3, 3), "v": (3,), "omega": (3,),
+    "f": (3,), "dr": (3,), "contact_point": (3, 3), "contact_normal": (3, 3), "in_contact": (3,), "slip": (3,),
+    "energy": (), "constraint_residual": (), "multipliers": (6,), "push": (6,),
+}  # fmt: skip
+ROW: dict[str, slice] = {}
+_at = 0
+for _name, _shape in SNAPSHOT_COLUMNS.items():
+    ROW[_name] = slice(_at, _at + int(np.prod(_shape)) if _shape else _at + 1)
+    _at = ROW[_name].stop
+ROW_WIDTH = _at
+# The offsets as plain ints, for the compiled sample functions.
+(R_T, R_Q, R_QD, R_U, R_TIP_FORCES, R_X0, R_X_M, R_R_VIRTUAL, R_X_D, R_R_D, R_X, R_R, R_V, R_OMEGA, R_F, R_DR,
+ R_CONTACT_POINT, R_CONTACT_NORMAL, R_IN_CONTACT, R_SLIP, R_ENERGY, R_RESIDUAL, R_MULTIPLIERS,
+ R_PUSH) = (ROW[k].start for k in SNAPSHOT_COLUMNS)  # fmt: skip
+
+
+@njit(cache=True, inline="always")  # inlined into the samples (a call per row costs)
+def object_energy(kinetic, potential, x, v, w_body, mass, inertia, gravity):
+    """kinetic and potential with the object's added: its kinetic energy (v world frame, w_body
+    its own) and its gravity potential."""
+    for i in range(3):
+        kinetic += 0.5 * (mass * v[i] ** 2 + inertia[i] * w_body[i] ** 2)
+        potential -= mass * gravity[i] * x[i]
+    return kinetic, potential
+
+
+@njit(cache=True, inline="always")
+def write_row(row, t, q, qd, out_torques, out_forces, x0, out_frame, target, x, R, v, w_body, f, dr, in_contact,
+              slip, points, normals, energy, residual, multipliers, push):  # fmt: skip
+    """One flat sample row in the order of SNAPSHOT_COLUMNS: both backends' compiled samples end
+    here. out_* are the controller's last outputs (torques, forces, x_M / x_M_dot / R~); omega is
+    written in the world frame from the body-frame w_body."""
+    row[R_T] = t
+    row[R_Q : R_Q + q.shape[0]] = q
+    row[R_QD : R_QD + qd.shape[0]] = qd
+    row[R_U : R_U + q.shape[0]] = out_torques[0]
+    row[R_TIP_FORCES : R_TIP_FORCES + 27] = out_forces.ravel()
+    row[R_X0 : R_X0 + 9] = x0.ravel()
+    row[R_X_M : R_X_M + 3] = out_frame[0]
+    row[R_R_VIRTUAL : R_R_VIRTUAL + 9] = out_frame[2:5].ravel()
+    row[R_X_D : R_X_D + 3] = target[0:3]
+    row[R_R_D : R_R_D + 9] = target[3:12]
+    row[R_X : R_X + 3] = x
+    row[R_R : R_R + 9] = R.ravel()
+    row[R_V : R_V + 3] = v
+    for i in range(3):
+        row[R_OMEGA + i] = R[i, 0] * w_body[0] + R[i, 1] * w_body[1] + R[i, 2] * w_body[2]
+        row[R_F + i] = f[i]
+        row[R_DR + i] = dr[i]
+        row[R_IN_CONTACT + i] = in_contact[i]
+        row[R_SLIP + i] = slip[i]
+    row[R_CONTACT_POINT : R_CONTACT_POINT + 9] = points.ravel()
+    row[R_CONTACT_NORMAL : R_CONTACT_NORMAL + 9] = normals.ravel()
+    row[R_ENERGY] = energy
+    row[R_RESIDUAL] = residual
+    row[R_MULTIPLIERS : R_MULTIPLIERS + 6] = multipliers
+    row[R_PUSH : R_PUSH + 6] = push
+
+
+def snapshot_from_flat(row: np.ndarray) -> Snapshot:
+    """The Snapshot of a flat sample row (NaN residual and multipliers: the backend has none)."""
+    values = {}
+    for name, shape in SNAPSHOT_COLUMNS.items():
+        value = row[ROW[name]]
+        values[name] = float(value[0]) if not shape else value.reshape(shape).copy()
+    for name in ("constraint_residual", "multipliers"):
+        if not np.all(np.isfinite(values[name])):
+            values[name] = None
+    values["in_contact"] = values["in_contact"] > 0.5
+    return Snapshot(**values)
