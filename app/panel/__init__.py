@@ -19,7 +19,7 @@ from blindgrasp.app.loop import LoopView
 from blindgrasp.app.scene import add_target_gizmo, gizmo_pose
 
 if TYPE_CHECKING:
-    from blindgrasp.app.server import App
+    from blindgrasp.app.panel.host import Host
 
 
 @dataclass(frozen=True)
@@ -68,7 +68,7 @@ class Folder:
 class Panel:
     """The GUI and the target gizmo of one viewer."""
 
-    def __init__(self, app: App, client: viser.ClientHandle) -> None:
+    def __init__(self, app: Host, client: viser.ClientHandle) -> None:
         from blindgrasp.app.panel import (
             camera,
             downloads,

@@ -7,7 +7,7 @@ from __future__ import annotations
 import numpy as np
 
 from blindgrasp.control.errors import BlindgraspError, ConfigError
-from blindgrasp.sim.backends.snapshot import R_ENERGY, R_PUSH, R_RESIDUAL, R_T, ROW, Snapshot
+from blindgrasp.sim.backends.snapshot import R_ENERGY, R_PUSH, R_RESIDUAL, R_T, ROW, Snapshot, snapshot_row
 
 SETTLE_S = 0.05  # s: the grasp settles within the first 50 ms (the thumb starts at 0.2 mm); forces are judged after
 
@@ -80,16 +80,11 @@ class Watchdog:
         return k, self._reason(rows[k, R_T], finite[k], energy[k], limit[k], residual[k])
 
     def check(self, snap: Snapshot) -> None:
-        values = np.concatenate((snap.q, snap.qd, snap.x, snap.R.ravel(), snap.u, snap.f, (snap.energy,)))
-        if np.any(snap.push != 0.0):
-            self.reference, limit = None, np.inf
-        else:
-            self.reference = snap.energy if self.reference is None else self.reference
-            limit = self.GROWTH * max(self.reference, 0.0) + self.MARGIN
-        residual = np.nan if snap.constraint_residual is None else snap.constraint_residual
-        finite = bool(np.isfinite(values).all())
-        if not finite or snap.energy > limit or residual > self.MAX_RESIDUAL:
-            raise SimulationDiverged(self._reason(snap.t, finite, snap.energy, limit, residual))
+        """check_rows() for one snapshot (the same rules: they are written once); raises
+        SimulationDiverged with the reason."""
+        _, why = self.check_rows(snapshot_row(snap)[None])
+        if why is not None:
+            raise SimulationDiverged(why)
 
     def _reason(self, t: float, finite: bool, energy: float, limit: float, residual: float) -> str:
         if not finite:

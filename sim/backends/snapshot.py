@@ -119,3 +119,12 @@ def snapshot_from_flat(row: np.ndarray) -> Snapshot:
             values[name] = None
     values["in_contact"] = values["in_contact"] > 0.5
     return Snapshot(**values)
+
+
+def snapshot_row(snap: Snapshot) -> np.ndarray:
+    """The flat sample row of a Snapshot (the inverse of snapshot_from_flat; None is NaN)."""
+    row = np.empty(ROW_WIDTH)
+    for name in SNAPSHOT_COLUMNS:
+        value = getattr(snap, name)
+        row[ROW[name]] = np.nan if value is None else np.ravel(value)
+    return row

@@ -1,0 +1,22 @@
+"""What a panel needs of the app that hosts it: a small Protocol, so that the panels depend on
+these few names and not on the server (app/server.py's App satisfies it)."""
+
+from __future__ import annotations
+
+from typing import Protocol
+
+import viser
+
+from blindgrasp.app.access import Access
+from blindgrasp.app.loop import SimLoop
+
+
+class Host(Protocol):
+    loop: SimLoop  # submit() commands, read the published view
+    access: Access  # who steers
+    display: dict[str, bool]  # the shared scene's switches (forces, traces, trails)
+    study: str | None  # the results.csv the Study folder offers
+
+    def start_export(self, client: viser.ClientHandle, kind: str, filename: str) -> str | None:
+        """Start streaming an export to one viewer; the reason when it is refused."""
+        ...
