@@ -11,6 +11,31 @@ from blindgrasp.sim.backends.snapshot import R_ENERGY, R_PUSH, R_RESIDUAL, R_T, 
 
 SETTLE_S = 0.05  # s: the grasp settles within the first 50 ms (the thumb starts at 0.2 mm); forces are judged after
 
+# What a compiled step of either backend returns: one set of codes for both.
+STATUS_OK = 0
+STATUS_NOT_FINITE = 1  # a joint or object position or velocity is NaN/Inf (the paper model checks it)
+STATUS_BAD_POSITION = 2  # MuJoCo found a bad qpos (it counts mjWARN_BADQPOS and resets the state)
+STATUS_BAD_VELOCITY = 3  # ... a bad qvel (mjWARN_BADQVEL)
+STATUS_BAD_ACCELERATION = 4  # ... a bad qacc (mjWARN_BADQACC: unstable)
+STATUS_TIP_THROUGH = 10  # + j: fingertip j went through the object (Delta r_j >= r_j)
+_STATUS_TEXT = {STATUS_NOT_FINITE: "the state is not finite (NaN/Inf)",
+                STATUS_BAD_POSITION: "MuJoCo found a bad position (NaN/Inf) and reset",
+                STATUS_BAD_VELOCITY: "MuJoCo found a bad velocity (NaN/Inf) and reset",
+                STATUS_BAD_ACCELERATION: "MuJoCo found a bad acceleration (unstable) and reset"}  # fmt: skip
+
+
+def raise_for_status(status: int, t: float, depth_of, radii) -> None:
+    """Raise what a compiled step's status says (nothing for STATUS_OK): SimulationDiverged, or
+    TipThrough for STATUS_TIP_THROUGH + j, with depth_of(j) the tip's Delta r_j [m]."""
+    if status == STATUS_OK:
+        return
+    if status >= STATUS_TIP_THROUGH:
+        j = status - STATUS_TIP_THROUGH
+        from blindgrasp.control.kinematics import FINGERS
+
+        raise TipThrough.of(t, FINGERS[j], depth_of(j), radii[j])
+    raise SimulationDiverged(f"t = {t:.4f} s: {_STATUS_TEXT.get(status, f'status {status}')}")
+
 
 class SimulationDiverged(BlindgraspError, RuntimeError):
     """The state became non-finite or unphysical; the message says which and when."""

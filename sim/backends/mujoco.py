@@ -31,7 +31,7 @@ from blindgrasp.control.law import ControlOutput, pack_gains, pack_targets
 from blindgrasp.control.paths import HAND_XML
 from blindgrasp.control.virtual_frame import check_tips
 from blindgrasp.sim.backends.base import Backend
-from blindgrasp.sim.backends.checks import ModelError, SimulationDiverged, TipThrough
+from blindgrasp.sim.backends.checks import ModelError, raise_for_status
 from blindgrasp.sim.backends.mujoco_kernels import D_IMP, contact_law, control, mj_advance, mj_record, mj_sample
 from blindgrasp.sim.backends.mujoco_native import mj_step_address, native_view
 from blindgrasp.sim.backends.snapshot import ROW_WIDTH
@@ -215,19 +215,12 @@ class MujocoBackend(Backend):
         return row
 
     def _raise_for(self, status: int) -> None:
-        if status == 0:
-            return
         d = self.data
-        if status < 10:
-            what = {mujoco.mjtWarning.mjWARN_BADQPOS: "position (NaN/Inf)",
-                    mujoco.mjtWarning.mjWARN_BADQVEL: "velocity (NaN/Inf)",
-                    mujoco.mjtWarning.mjWARN_BADQACC: "acceleration (unstable)"}[status - 1]  # fmt: skip
-            # MuJoCo checks qpos, qvel and qacc itself and, on a NaN/Inf or a huge value, resets the
-            # state and counts a warning: caught, never hidden behind the reset.
-            raise SimulationDiverged(f"t = {d.time:.4f} s: MuJoCo found a bad {what} and reset")
-        j = status - 10
-        depth = float(max(-d.contact.dist[d.contact.geom1 == self._tip_geoms[j]], default=0.0))
-        raise TipThrough.of(d.time, FINGERS[j], depth, self.radii[j])
+
+        def depth(j: int) -> float:
+            return float(max(-d.contact.dist[d.contact.geom1 == self._tip_geoms[j]], default=0.0))
+
+        raise_for_status(status, d.time, depth, self.radii)
 
     @property
     def last_output(self) -> ControlOutput:

@@ -20,6 +20,13 @@ from numba.extending import intrinsic
 from blindgrasp.control.kinematics import NQ, joint_frames, tip_kinematics, tips_of_frames
 from blindgrasp.control.law import P_C, control_into
 from blindgrasp.control.rotations import quat_to_matrix
+from blindgrasp.sim.backends.checks import (
+    STATUS_BAD_ACCELERATION,
+    STATUS_BAD_POSITION,
+    STATUS_BAD_VELOCITY,
+    STATUS_OK,
+    STATUS_TIP_THROUGH,
+)
 from blindgrasp.sim.backends.fingertip import K_F, elastic_energy, face_geometry, normal_damping
 from blindgrasp.sim.backends.hand_dynamics import energies_of_frames
 from blindgrasp.sim.backends.mujoco_native import (
@@ -45,9 +52,11 @@ from blindgrasp.sim.backends.snapshot import object_energy, write_row
 # plain spring's; below ~0.05 the soft friction of MuJoCo's main solve gives the noslip pass
 # more than it can correct and the tips creep (measured: 10 mm/s at 0.02, < 1 um/s at 0.05-0.9).
 D_IMP = 0.1
-# MuJoCo's warnings for a bad state (it resets the state when it counts one of them).
-BAD_STATE_WARNINGS = tuple(int(w) for w in (mujoco.mjtWarning.mjWARN_BADQPOS, mujoco.mjtWarning.mjWARN_BADQVEL,
-                                            mujoco.mjtWarning.mjWARN_BADQACC))  # fmt: skip
+# MuJoCo's warnings for a bad state (it resets the state when it counts one of them), and the
+# status each gives (sim/backends/checks.py).
+BAD_STATE_WARNINGS = ((int(mujoco.mjtWarning.mjWARN_BADQPOS), STATUS_BAD_POSITION),
+                      (int(mujoco.mjtWarning.mjWARN_BADQVEL), STATUS_BAD_VELOCITY),
+                      (int(mujoco.mjtWarning.mjWARN_BADQACC), STATUS_BAD_ACCELERATION))  # fmt: skip
 
 
 @intrinsic
@@ -145,8 +154,9 @@ def mj_advance(n, every, step_fn, m_ptr, d_ptr, offs, steps, qpos, qvel, ctrl, f
                target, terms, out_torques, out_forces, out_frame, out_scalars, xfrc, obj_body, obj_qpos, obj_dof,
                push_params, push_out):  # fmt: skip
     """n physics steps: the push on the object (sim/backends/push.py), mj_step, the contact law, the
-    controller every `every` steps. Returns 0, 1 + w for MuJoCo's bad-state warning w (it resets
-    the state: caught, not hidden), or 10 + j when fingertip j went through the object."""
+    controller every `every` steps. Returns a status of sim/backends/checks.py: STATUS_OK, one for
+    MuJoCo's bad-state warnings (it resets the state: caught, not hidden), or STATUS_TIP_THROUGH + j
+    when fingertip j went through the object."""
     for _ in range(n):
         apply_push(qpos, qvel, xfrc, obj_body, obj_qpos, obj_dof, push_params, push_out)
         _call_step(step_fn, m_ptr, d_ptr)
@@ -155,17 +165,17 @@ def mj_advance(n, every, step_fn, m_ptr, d_ptr, offs, steps, qpos, qvel, ctrl, f
         if steps[0] % every == 0:
             control(qpos, qvel, ctrl, parent, placement_rot, placement_pos, axis, tip_joint, tip_pos, mass_q, lever,
                     radii, gains, target, terms, out_torques, out_forces, out_frame, out_scalars)  # fmt: skip
-    for w in BAD_STATE_WARNINGS:
+    for w, status in BAD_STATE_WARNINGS:
         if _int32(d_ptr + offs[OFF_WARNING] + w * offs[WARN_SIZE] + offs[WARN_NUMBER]) > 0:
-            return 1 + w
+            return status
     ncon = _int32(d_ptr + offs[OFF_NCON])
     base = _address(d_ptr + offs[OFF_CONTACT])
     for i in range(ncon):
         c = base + i * offs[CON_SIZE]
         j = finger_of_geom[_int32(c + offs[CON_GEOM])]
         if j >= 0 and -_doubles(c + offs[CON_DIST], 1)[0] >= radii[j]:
-            return 10 + j
-    return 0
+            return STATUS_TIP_THROUGH + j
+    return STATUS_OK
 
 
 @njit(cache=True)

@@ -25,13 +25,13 @@ from pathlib import Path
 import numpy as np
 
 from blindgrasp.control.gains import Gains, Terms
-from blindgrasp.control.kinematics import FINGERS, NQ, HandKinematics
+from blindgrasp.control.kinematics import NQ, HandKinematics
 from blindgrasp.control.law import ControlOutput, pack_gains, pack_targets
 from blindgrasp.control.paths import HAND_XML
 from blindgrasp.control.rotations import quat_to_matrix
 from blindgrasp.control.virtual_frame import check_tips
 from blindgrasp.sim.backends.base import Backend
-from blindgrasp.sim.backends.checks import ModelError, SimulationDiverged, TipThrough
+from blindgrasp.sim.backends.checks import ModelError, raise_for_status
 from blindgrasp.sim.backends.fingertip import face_geometry
 from blindgrasp.sim.backends.paper_kernels import (
     A0,
@@ -211,12 +211,10 @@ class PaperBackend(Backend):
         return row
 
     def _raise_for(self, status: int) -> None:
-        if status == 1:
-            raise SimulationDiverged(f"t = {self.time:.4f} s: the state is not finite (NaN/Inf)")
-        if status >= 2:
-            dr = face_geometry(self._tips(self.q)[0], self.x, self.R, self.radii, self.half_size)[0]
-            j = status - 2
-            raise TipThrough.of(self.time, FINGERS[j], dr[j], self.radii[j])
+        def depth(j: int) -> float:
+            return face_geometry(self._tips(self.q)[0], self.x, self.R, self.radii, self.half_size)[0][j]
+
+        raise_for_status(status, self.time, depth, self.radii)
 
     # -- observation ---------------------------------------------------------------------------
     def state_terms(self):

@@ -12,6 +12,7 @@ from numba import njit
 from blindgrasp.control.kinematics import FINGER_OF_JOINT, NQ, joint_frames, tip_kinematics, tips_of_frames
 from blindgrasp.control.law import P_C, control_into
 from blindgrasp.control.rotations import cross, exp3
+from blindgrasp.sim.backends.checks import STATUS_NOT_FINITE, STATUS_OK, STATUS_TIP_THROUGH
 from blindgrasp.sim.backends.fingertip import TANGENTS, elastic_energy, face_geometry, normal_force, torsion_damping
 from blindgrasp.sim.backends.hand_dynamics import bias as bias_q
 from blindgrasp.sim.backends.hand_dynamics import energies_of_frames
@@ -249,8 +250,8 @@ def paper_advance(n, every, state, parent, placement_rot, placement_pos, axis, t
                   out_frame, out_scalars, push_params, push_out):  # fmt: skip
     """n steps of the paper's model (the push of sim/backends/push.py at the present state, paper_step, the
     drift projection, the controller every `every` steps) on the state vector in place, all in one
-    compiled call. Returns 0, or 1 when
-    the state is not finite, or 2 + j when fingertip j went through the object."""
+    compiled call. Returns a status of sim/backends/checks.py: STATUS_OK, STATUS_NOT_FINITE, or
+    STATUS_TIP_THROUGH + j when fingertip j went through the object."""
     q = state[Q0:Q1].copy()
     x0, jl, ja = tip_kinematics(q, parent, placement_rot, placement_pos, axis, tip_joint, tip_pos)
     m_q = mass_matrix_q(q, parent, placement_rot, placement_pos, axis, mass_q, lever, inertia_q)
@@ -285,15 +286,15 @@ def paper_advance(n, every, state, parent, placement_rot, placement_pos, axis, t
                     parent, placement_rot, placement_pos, axis, mass_q, lever)  # fmt: skip
     for i in range(NV):
         if not np.isfinite(state[V0 + i]):
-            return 1
+            return STATUS_NOT_FINITE
     for i in range(NQ):
         if not np.isfinite(state[Q0 + i]):
-            return 1
+            return STATUS_NOT_FINITE
     dr = face_geometry(x0, state[X0:X1].copy(), state[R0:R1].copy().reshape(3, 3), radii, half)[0]
     for j in range(3):
         if dr[j] >= radii[j]:
-            return 2 + j
-    return 0
+            return STATUS_TIP_THROUGH + j
+    return STATUS_OK
 
 
 @njit(cache=True)
