@@ -383,7 +383,31 @@ def bench_paper(sim_seconds: float) -> dict:
             "paper_backend_drift_max": backend.drift_max}  # fmt: skip
 
 
+class _Shown:
+    """A figure for the report: formatted as asked, or "n/a" when the bench could not measure it
+    (None, or missing from a partial or older results file)."""
+
+    def __init__(self, value) -> None:
+        self.value = value
+
+    def __format__(self, spec: str) -> str:
+        return "n/a" if self.value is None else format(self.value, spec)
+
+    def __truediv__(self, other: float) -> _Shown:
+        return _Shown(None if self.value is None else self.value / other)
+
+    def items(self):
+        return self.value.items() if isinstance(self.value, dict) else ()
+
+
+class _Figures(dict):
+    def __missing__(self, key: str) -> _Shown:
+        return _Shown(None)
+
+
 def format_report(results: dict[str, float]) -> str:
+    """The bench's figures in words (a figure that is None or missing reads "n/a")."""
+    results = _Figures({k: _Shown(v) for k, v in results.items()})
     lines = [
         f"one raw mj_step at the paper keyframe : {results['mj_step_us']:8.2f} us"
         f"  ({results['mj_contacts_at_keyframe']} contacts)",
@@ -406,7 +430,8 @@ def format_report(results: dict[str, float]) -> str:
         f"web app, 2 clients, 1x: real-time factor {results['app_rtf_two_clients']:.3f} (target 0.95-1.05), "
         f"publish {results['app_publish_hz']:.1f} Hz (>= 30)",
         f"  {results['app_bytes_per_s_per_client'] / 1e3:.1f} kB/s per client, gizmo -> x_d latency "
-        f"{results['app_target_latency_ms']:.2f} ms median, {results['app_target_latency_max_ms']:.2f} ms max "
+        f"{results['app_target_latency_ms']:.2f} ms median, {results['app_target_latency_p99_ms']:.2f} ms p99, "
+        f"{results['app_target_latency_max_ms']:.2f} ms max "
         f"(< 50; {results['app_targets_applied']} applied), server process CPU {results['app_cpu_cores']:.2f} cores",
         f"both models side by side, 2 clients: real-time factor {results['app_rtf_both']:.3f} at 1x (target >= 1), "
         f"holds up to {results['app_max_speed_both']:g}x, server CPU {results['app_cpu_cores_both']:.2f} cores",
@@ -487,6 +512,7 @@ def bench_app(seconds: float = 8.0, models: str = "mujoco") -> dict:
         "app_bytes_per_s_per_client": float(np.mean(result["bytes_per_s"])),
         "app_target_latency_ms": float(np.median(latencies)) if latencies else None,
         "app_target_latency_max_ms": float(np.max(latencies)) if latencies else None,
+        "app_target_latency_p99_ms": float(np.percentile(latencies, 99)) if latencies else None,
         "app_targets_applied": f"{len(latencies)}/{len(result['sent'])}",
         "app_cpu_cores": cpu,
     }

@@ -28,6 +28,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from blindgrasp.app import commands as cmd
+from blindgrasp.app.pacer import Pacer
 from blindgrasp.control import Gains, Targets, Terms
 from blindgrasp.control.errors import BlindgraspError
 from blindgrasp.control.gains import GAIN_SIZES
@@ -141,7 +142,8 @@ class SimLoop:
 
     def __init__(self, models: dict[str, Backend] | Backend, scenario: Scenario | None = None,
                  publish_hz: float = 50.0, running: bool = True, history_cap: int = EXPORT_CAP,
-                 make_models: Callable[[str], dict[str, Backend] | Backend] | None = None) -> None:  # fmt: skip
+                 make_models: Callable[[str], dict[str, Backend] | Backend] | None = None,
+                 clock: Callable[[], float] = time.perf_counter) -> None:  # fmt: skip
         """make_models(choice) builds the models for a SetModels command ("mujoco", "paper", "both")."""
         if isinstance(models, Backend):
             models = {models.name: models}
@@ -165,7 +167,7 @@ class SimLoop:
         self.publish_count = 0
         # State owned by the simulation thread:
         self.running = running
-        self.speed = 1.0
+        self.pacer = Pacer(clock)
         self.status = Status("ok", "running" if running else "paused")
         self.mode = "live"
         self._units = 0  # GRID_DT units since the last reset: the present is _units * GRID_DT
@@ -181,9 +183,6 @@ class SimLoop:
         self.branches: list[float] = []
         self.target_version = 0
         self.target_source = "reset"
-        self._anchor = (time.perf_counter(), 0.0)  # (wall, simulated) time the pacing counts from
-        self._rtf_marks: collections.deque = collections.deque()  # (wall, simulated) of the last second
-        self.achieved_rtf = 0.0
         self._live: dict[str, Snapshot] = {}
         self._references: dict[str, Snapshot] = {}
         self._diverged = False
@@ -204,6 +203,16 @@ class SimLoop:
                 self._slots[type(command)] = command
             return
         self._commands.put(command)
+
+    def execute(self, command) -> None:
+        """Apply a command now, on the calling thread, and publish: for a loop whose thread is not
+        started (headless tools, lessons, tests). A refusal raises (BlindgraspError), as the
+        handler raised it; submit() is the way in while the thread runs."""
+        if self._thread is not None and self._thread.is_alive():
+            raise RuntimeError("the simulation thread is running: submit() the command instead")
+        if self._apply(command):
+            self.pacer.restart(self.t)
+        self.publish()
 
     def add_publisher(self, fun: Callable[[LoopView], None]) -> None:
         self._publishers.append(fun)
@@ -226,7 +235,7 @@ class SimLoop:
     def _run(self) -> None:
         period = 1.0 / self.publish_hz
         next_publish = time.perf_counter()
-        self._anchor = (time.perf_counter(), self.t)
+        self.pacer.restart(self.t)
         while not self._stop.is_set():
             self.tick(budget=0.8 * period)
             now = time.perf_counter()
@@ -241,25 +250,30 @@ class SimLoop:
         return self._units * GRID_DT
 
     def _caught_up(self) -> bool:
-        wall, sim = self._anchor
-        return self.t >= sim + (time.perf_counter() - wall) * self.speed - 0.5 * GRID_DT
+        return self.t >= self.pacer.goal() - 0.5 * GRID_DT
+
+    @property
+    def speed(self) -> float:
+        return self.pacer.speed
+
+    @property
+    def achieved_rtf(self) -> float:
+        return self.pacer.rtf
 
     def tick(self, budget: float = 0.016) -> None:
         """Apply queued commands, then advance the live models (or the replay) toward real time."""
         if self._drain():
-            self._anchor = (time.perf_counter(), self.t)
+            self.pacer.restart(self.t)
         if self.mode == "replay":
             self._advance_replay()
         elif self.running:
-            wall, sim = self._anchor
-            now = time.perf_counter()
-            goal = sim + (now - wall) * self.speed
-            budget_end = now + budget  # never starve publishing
-            while self.running and self.t < goal - 0.5 * GRID_DT and time.perf_counter() < budget_end:
+            goal = self.pacer.goal()
+            budget_end = self.pacer.clock() + budget  # never starve publishing
+            while self.running and self.t < goal - 0.5 * GRID_DT and self.pacer.clock() < budget_end:
                 self._advance(max(1, min(round((goal - self.t) / GRID_DT), UNITS_PER_SAMPLE)))
             if self.t < goal - 0.1:  # cannot keep up: do not bank the debt
-                self._anchor = (time.perf_counter(), self.t)
-        self._mark_rtf()
+                self.pacer.restart(self.t)
+        self.pacer.mark(self.t)
 
     def _advance(self, units: int) -> None:
         """Advance every model by `units` ms (never past a sample), then sample if one is due."""
@@ -318,15 +332,6 @@ class SimLoop:
                                             "Reset starts again.")  # fmt: skip
         else:
             self.status = Status("error", f"diverged: {exc}. Paused on the last good state; Reset recovers.")
-
-    def _mark_rtf(self) -> None:
-        now = time.perf_counter()
-        self._rtf_marks.append((now, self.t))
-        while len(self._rtf_marks) > 2 and now - self._rtf_marks[0][0] > 1.0:
-            self._rtf_marks.popleft()
-        (w0, s0), (w1, s1) = self._rtf_marks[0], self._rtf_marks[-1]
-        if w1 - w0 > 0.2:
-            self.achieved_rtf = (s1 - s0) / (w1 - w0)
 
     def _update_status(self) -> None:
         if self.status.level == "error" or self.mode != "live" or self._drops.dropped_at is not None:
@@ -504,7 +509,7 @@ class SimLoop:
 
     @_apply.register
     def _(self, command: cmd.SetSpeed) -> bool:
-        self.speed = command.speed
+        self.pacer.speed = command.speed
         return True
 
     # Each setting change: which setting, and its new value from the settings it applies to.
@@ -599,7 +604,7 @@ class SimLoop:
         start = max(float(self.recording.row(0)["t"]), self.t - command.seconds)
         self._show(self.recording.search("t", start + 1e-9))
         self.mode = "replay"
-        self._replay = (start, time.perf_counter(), command.speed)
+        self._replay = (start, self.pacer.clock(), command.speed)
         self.status = Status("ok", f"replaying from t = {start:.2f} s at {command.speed:g}x")
         return False
 
@@ -744,7 +749,7 @@ class SimLoop:
 
     def _advance_replay(self) -> None:
         start, wall0, speed = self._replay
-        t = start + (time.perf_counter() - wall0) * speed
+        t = start + (self.pacer.clock() - wall0) * speed
         last = float(self.recording.row(-1)["t"])
         if t >= last:
             self._go_live(play=False)

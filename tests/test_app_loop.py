@@ -27,15 +27,63 @@ def loop():
     sim.stop()
 
 
-def test_runs_at_the_chosen_speed(loop):
-    loop.submit(cmd.SetSpeed(2.0))
-    time.sleep(0.3)
-    t0, w0 = loop.view.t, time.monotonic()
-    time.sleep(1.5)
-    rate = (loop.view.t - t0) / (time.monotonic() - w0)
-    assert rate == pytest.approx(2.0, rel=0.1)
-    assert loop.view.rtf == pytest.approx(2.0, rel=0.15)
-    assert loop.publish_count > 30
+class HandClock:
+    """A wall clock a test moves by hand: the pacing is checked exactly, whatever the machine's speed."""
+
+    def __init__(self) -> None:
+        self.now = 100.0
+
+    def __call__(self) -> float:
+        return self.now
+
+
+@pytest.mark.parametrize("speed", [0.25, 1.0, 2.0])
+def test_runs_at_the_chosen_speed(speed):
+    """After each 20 ms of wall time the simulation stands at speed x that (on the 1 ms grid), and
+    the real-time factor it reports is the speed; a pause freezes it, and the debt of a machine
+    that cannot keep up is not banked."""
+    clock = HandClock()
+    sim = SimLoop(MujocoBackend(), load_scenario("hold"), clock=clock)
+    sim.submit(cmd.SetSpeed(speed))
+    sim.tick()
+    start = sim.view.t
+    for k in range(1, 61):
+        clock.now += 0.02
+        sim.tick(budget=10.0)
+        assert sim.t == pytest.approx(start + speed * 0.02 * k, abs=0.6e-3), k
+    sim.publish()
+    assert sim.view.rtf == pytest.approx(speed, rel=0.02)
+    sim.submit(cmd.Pause())
+    sim.tick()
+    paused = sim.t
+    clock.now += 5.0
+    sim.tick()
+    sim.publish()
+    assert sim.t == paused and not sim.view.running
+    sim.submit(cmd.Play())
+    sim.tick()
+    clock.now += 0.02
+    sim.tick(budget=10.0)
+    assert sim.t == pytest.approx(paused + speed * 0.02, abs=0.6e-3)  # the pause is not made up for
+
+
+def test_a_loop_that_cannot_keep_up_does_not_bank_the_debt():
+    clock = HandClock()
+    sim = SimLoop(MujocoBackend(), load_scenario("hold"), clock=clock)
+    sim.tick()
+    clock.now += 1.0
+    sim.tick(budget=0.0)  # no time to step: a second behind
+    behind = sim.t
+    assert behind < 0.5
+    clock.now += 0.02
+    sim.tick(budget=10.0)
+    assert sim.t == pytest.approx(behind + 0.02, abs=0.6e-3)  # from where it is, not 1 s of catching up
+
+
+def test_the_thread_runs_and_publishes(loop):
+    """The real thread: the simulated time advances and views are published (no rate is judged)."""
+    t0, n0 = loop.view.t, loop.publish_count
+    assert wait_until(lambda: loop.view.t > t0 + 0.2 and loop.publish_count > n0 + 5, timeout=30)
 
 
 def test_divergence_pauses_keeps_last_state_and_reset_recovers(loop):
@@ -101,3 +149,14 @@ def test_two_gain_edits_in_one_tick_are_both_applied():
     sim.submit(cmd.SetGain("K_px", [100.0, 120.0, 140.0]))
     sim.tick()
     assert sim.backend.gains == Gains(f_d=1.5, K_px=[100.0, 120.0, 140.0])
+
+
+def test_the_bench_report_reads_with_missing_figures():
+    """A latency nobody could measure is None, and an older results file lacks newer keys: the
+    report says n/a for them and prints the rest."""
+    from blindgrasp.app.bench import format_report
+
+    text = format_report({"mj_step_us": 10.5, "app_target_latency_ms": None, "mujoco_budget_us_per_step": {"a": 1.0}})
+    assert "10.50 us" in text and "a 1.00" in text
+    assert "latency n/a ms median" in text
+    assert text.count("n/a") > 20  # every other figure

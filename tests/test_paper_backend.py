@@ -43,7 +43,6 @@ def _touching_state(backend: PaperBackend) -> None:
         for j, sl in enumerate(FINGER_SLICES):
             grad = -normals[j] @ jl[3 * j : 3 * j + 3, sl]  # d dr_j / d q_j
             backend.q[sl] -= dr[j] * grad / (grad @ grad)
-        backend._tips_cache = backend._tips(backend.q)
     backend._init_grasp_frame(backend.q)
 
 

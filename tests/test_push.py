@@ -198,13 +198,13 @@ def loop():
 
 
 def _step(loop, seconds):
-    loop._apply(cmd.Step(seconds))
-    return loop._live[loop.primary]
+    loop.execute(cmd.Step(seconds))
+    return loop.view.snapshot
 
 
 def test_a_tap_in_the_app_lasts_its_50_ms(loop):
     _step(loop, 0.1)
-    loop._apply(cmd.Tap(force=(0.0, 0.3, 0.0)))
+    loop.execute(cmd.Tap(force=(0.0, 0.3, 0.0)))
     assert loop.status.text.endswith("(the controller is not told)")
     snap = _step(loop, 0.049)
     np.testing.assert_array_equal(snap.push, [0.0, 0.3, 0.0, 0.0, 0.0, 0.0])
@@ -218,47 +218,47 @@ def test_a_tap_in_the_app_lasts_its_50_ms(loop):
 
 def test_dragging_the_push_gizmo_pulls_the_object_and_letting_go_stops(loop):
     x0 = _step(loop, 0.1).x.copy()
-    loop._apply(cmd.PushDrag(tuple(x0 + [0.0, 0.0, 0.01]), (1.0, 0.0, 0.0, 0.0)))
+    loop.execute(cmd.PushDrag(tuple(x0 + [0.0, 0.0, 0.01]), (1.0, 0.0, 0.0, 0.0)))
     snap = _step(loop, 0.3)
     assert 0.0 < snap.push[2] < 0.4 and snap.x[2] > x0[2] + 1e-3  # pulled up toward the gizmo
-    loop._apply(cmd.PushRelease())
+    loop.execute(cmd.PushRelease())
     snap = _step(loop, 0.01)
     np.testing.assert_array_equal(snap.push, 0.0)
 
 
 def test_a_branch_forgets_the_taps_of_the_discarded_future_and_reset_clears(loop):
     _step(loop, 0.2)
-    loop._apply(cmd.Tap(force=(0.3, 0.0, 0.0), seconds=1.0))
+    loop.execute(cmd.Tap(force=(0.3, 0.0, 0.0), seconds=1.0))
     _step(loop, 0.3)
-    loop._apply(cmd.Scrub(0.1))  # before the tap: a branch from there runs without it
+    loop.execute(cmd.Scrub(0.1))  # before the tap: a branch from there runs without it
     with pytest.raises(Exception, match="press Live"):
-        loop._apply(cmd.Tap(force=(0.3, 0.0, 0.0)))
-    loop._apply(cmd.ResumeFromHere())
-    loop.running = False
+        loop.execute(cmd.Tap(force=(0.3, 0.0, 0.0)))
+    loop.execute(cmd.ResumeFromHere())
+    loop.execute(cmd.Pause())
     assert np.all(_step(loop, 0.2).push == 0.0)
-    loop._apply(cmd.Tap(force=(0.0, 0.0, 0.3), seconds=1.0))
-    loop._apply(cmd.PushDrag((0.0, 0.0, 0.1), (1.0, 0.0, 0.0, 0.0)))
-    loop._apply(cmd.Reset(play=False))
+    loop.execute(cmd.Tap(force=(0.0, 0.0, 0.3), seconds=1.0))
+    loop.execute(cmd.PushDrag((0.0, 0.0, 0.1), (1.0, 0.0, 0.0, 0.0)))
+    loop.execute(cmd.Reset(play=False))
     assert np.all(_step(loop, 0.05).push == 0.0) and not loop.pushing
 
 
 def test_scenario_disturbances_run_in_the_app_as_headless(loop):
     """The same disturbance lands on the same step in the app's timeline as in `blindgrasp run`."""
     scenario = pushed([0.3, 0.0, 0.0], t=0.2, seconds=0.5)
-    loop._apply(cmd.LoadScenario(scenario))
-    loop._apply(cmd.RunTimeline())
-    loop.running = False
+    loop.execute(cmd.LoadScenario(scenario))
+    loop.execute(cmd.RunTimeline())
+    loop.execute(cmd.Pause())
     app_x = _step(loop, 0.4).x
     headless = run_scenario(scenario, make_backend("mujoco"), duration=0.4)
     np.testing.assert_array_equal(app_x, headless.data["x"][-1])
 
 
 def test_a_timeline_stopped_by_hand_ends_its_disturbance(loop):
-    loop._apply(cmd.LoadScenario(pushed([0.3, 0.0, 0.0], t=0.1, duration=1.0, seconds=2.0)))
-    loop._apply(cmd.RunTimeline())
-    loop.running = False
+    loop.execute(cmd.LoadScenario(pushed([0.3, 0.0, 0.0], t=0.1, duration=1.0, seconds=2.0)))
+    loop.execute(cmd.RunTimeline())
+    loop.execute(cmd.Pause())
     assert _step(loop, 0.2).push[0] == 0.3
-    loop._apply(cmd.SetTarget(Targets(*loop.backend.grasp_frame), "gui"))
+    loop.execute(cmd.SetTarget(Targets(*loop.backend.grasp_frame), "gui"))
     assert np.all(_step(loop, 0.01).push == 0.0)
 
 
