@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from blindgrasp.sim.backends.base import Backend
-from blindgrasp.sim.backends.checks import DropMonitor, SimulationDiverged, TipThrough
+from blindgrasp.sim.backends.checks import SETTLE_S, DropMonitor, SimulationDiverged, StopReason, TipThrough
 from blindgrasp.sim.backends.snapshot import ROW, ROW_WIDTH
 from blindgrasp.sim.mismatch import mismatch_angle_deg, mismatch_position
 from blindgrasp.sim.recording import Recording, snapshot_columns
@@ -26,7 +26,6 @@ TRAJECTORY = ("t", "q", "qd", "x", "R", "x_m", "r_virtual", "x_d", "r_d", "f", "
 EXTRA = ("v", "omega", "slip", "energy", "multipliers")
 RECORDED = TRAJECTORY + EXTRA + ("constraint_residual",)
 DRAWN = ("x0", "contact_point", "contact_normal", "in_contact")  # what a replay draws beyond RECORDED
-SETTLE_S = 0.05  # the grasp settles within the first 50 ms: forces are judged after it
 RECOVERED_M = 1e-3  # "recovered": back within 1 mm of x_d after the last disturbance
 RECORD_DT = 1e-3  # s of simulated time between the samples of a headless run
 # summary.json's keys, in its order (read by other tools, and the columns of a sweep's results.csv).
@@ -34,7 +33,7 @@ SUMMARY_KEYS = ("scenario", "backend", "sim_time_s", "wall_time_s", "real_time_f
                 "final_position_error_m", "final_attitude_error", "min_grasp_force_N", "detached",
                 "final_joint_speed_rad_s", "final_object_speed_m_s", "mismatch_position_m", "mismatch_angle_deg",
                 "max_slip_m", "max_constraint_residual", "interrupted", "dropped", "stop_reason", "max_push_N",
-                "recovered", "tip_through", "friction_needed")  # fmt: skip
+                "recovered", "tip_through", "friction_needed", "stop")  # fmt: skip
 
 
 @dataclass
@@ -47,6 +46,7 @@ class RunResult:
     interrupted: bool = False  # stopped by the user (Ctrl+C): the data so far is kept
     dropped: str | None = None  # the object left the grasp (a physical event: the run stops there)
     tip_through: str | None = None  # a fingertip went through the object (the contact law's limit; stops it too)
+    stop: StopReason = StopReason.FINISHED  # which of these ended it
 
 
 def recovered(scenario: Scenario, data: dict, stopped: bool) -> bool | None:
@@ -66,7 +66,9 @@ def recovered(scenario: Scenario, data: dict, stopped: bool) -> bool | None:
 
 
 def summarize(scenario: Scenario, backend: str, data: dict, wall: float, steps: int, residual,
-              interrupted: bool = False, stop_reason: str | None = None) -> dict:  # fmt: skip
+              stop: StopReason = StopReason.FINISHED, stop_reason: str | None = None) -> dict:  # fmt: skip
+    """summary.json's values (SUMMARY_KEYS): stop is why the run ended, stop_reason its sentence
+    (None when it went its whole course)."""
     t = data["t"]
     last = -1
     after = t >= SETTLE_S
@@ -90,13 +92,14 @@ def summarize(scenario: Scenario, backend: str, data: dict, wall: float, steps: 
         "mismatch_angle_deg": mismatch_angle_deg(data["R"][last], data["R"][0], r_v, data["r_virtual"][0]),
         "max_slip_m": float(data["slip"][last].max()),
         "max_constraint_residual": residual,
-        "interrupted": bool(interrupted),
-        "dropped": bool(stop_reason and "object dropped" in stop_reason),
+        "interrupted": stop is StopReason.INTERRUPTED,
+        "dropped": stop is StopReason.DROPPED,
         "stop_reason": stop_reason,  # None when the run went its whole duration
         "max_push_N": float(np.linalg.norm(data["push"][:, :3], axis=1).max()) if "push" in data and t.size else 0.0,
-        "recovered": recovered(scenario, data, stop_reason is not None),
-        "tip_through": bool(stop_reason and "went through the object" in stop_reason),
+        "recovered": recovered(scenario, data, stop is not StopReason.FINISHED),
+        "tip_through": stop is StopReason.TIP_THROUGH,
         "friction_needed": friction_needed(data),
+        "stop": stop.value,
     }
     assert tuple(summary) == SUMMARY_KEYS, "summary.json's keys and SUMMARY_KEYS must agree"
     return summary
@@ -184,19 +187,18 @@ def run_scenario(
     data = recording.data()
     residual = data.get("constraint_residual")
     residual = float(np.nanmax(residual)) if residual is not None and np.isfinite(residual).any() else None
-    reason = error and f"diverged: {error}" or ("interrupted (Ctrl+C)" if interrupted else dropped or tip_through)
-    summary = summarize(scenario, backend.name, data, wall, backend.steps - steps0, residual, interrupted, reason)
-    return RunResult(scenario, backend.name, data, summary, error, interrupted, dropped, tip_through)
+    if error:
+        stop, reason = StopReason.DIVERGED, f"diverged: {error}"
+    elif interrupted:
+        stop, reason = StopReason.INTERRUPTED, "interrupted (Ctrl+C)"
+    elif dropped:
+        stop, reason = StopReason.DROPPED, dropped
+    elif tip_through:
+        stop, reason = StopReason.TIP_THROUGH, tip_through
+    else:
+        stop, reason = StopReason.FINISHED, None
+    summary = summarize(scenario, backend.name, data, wall, backend.steps - steps0, residual, stop, reason)
+    return RunResult(scenario, backend.name, data, summary, error, interrupted, dropped, tip_through, stop)
 
 
 BLOCK = 250  # samples per compiled call (a quarter of a simulated second): progress and Ctrl+C in between
-
-
-def _advance(backend: Backend, timeline: Timeline, steps: int) -> None:
-    """`steps` physics steps, split where the timeline has an event (applied on its step)."""
-    while steps > 0:
-        n = min(steps, timeline.steps_to_next_event(backend.steps) or steps)
-        backend.step(n)
-        steps -= n
-        if steps:
-            timeline.apply(backend)

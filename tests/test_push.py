@@ -11,6 +11,7 @@ from blindgrasp.app.cli import main, make_backend
 from blindgrasp.app.loop import SimLoop
 from blindgrasp.control import BlindController, Targets
 from blindgrasp.control.rotations import exp3, log3, rotation_vector
+from blindgrasp.sim.backends.checks import StopReason
 from blindgrasp.sim.backends.push import P_SPRING, new_push, push_wrench
 from blindgrasp.sim.run import run_scenario
 from blindgrasp.sim.scenario import Disturbance, ScenarioError, load_scenario, parse_scenario
@@ -161,8 +162,10 @@ def test_pulling_it_out_of_the_grasp_is_a_drop(tmp_path, capsys):
     assert "object dropped" in err and "a physical event" in err and "diverged" not in err
     s = json.loads((out / "summary.json").read_text())
     assert s["dropped"] and s["detached"] and s["recovered"] is False and s["friction_needed"] is None
+    assert s["stop"] == "dropped"  # the outcome as a type (StopReason), not words to search
     paper = run_scenario(parse_scenario(__import__("tomllib").loads(path.read_text())), make_backend("paper"))
     assert paper.dropped is None and paper.error is None
+    assert paper.stop is StopReason.FINISHED and paper.summary["stop"] == "finished" and not paper.summary["dropped"]
     assert paper.summary["friction_needed"] > 1.5
 
 
@@ -171,6 +174,7 @@ def test_a_push_through_the_fingertip_is_reported_as_that(name):
     result = run_scenario(pushed([6.0, 0.0, 0.0], duration=0.2), make_backend(name))
     assert result.error is None and result.dropped is None
     assert "index fingertip went through the object" in result.tip_through
+    assert result.stop is StopReason.TIP_THROUGH and result.summary["stop"] == "tip_through"
     assert result.summary["tip_through"] and result.summary["recovered"] is False
     assert result.data["t"][-1] < 0.5  # stopped there
 

@@ -4,12 +4,26 @@ law's limit), and the object dropped (a physical event, reported as that)."""
 
 from __future__ import annotations
 
+from enum import StrEnum
+
 import numpy as np
 
 from blindgrasp.control.errors import BlindgraspError, ConfigError
 from blindgrasp.sim.backends.snapshot import R_ENERGY, R_PUSH, R_RESIDUAL, R_T, ROW, Snapshot, snapshot_row
 
 SETTLE_S = 0.05  # s: the grasp settles within the first 50 ms (the thumb starts at 0.2 mm); forces are judged after
+
+
+class StopReason(StrEnum):
+    """Why a run ended: its whole course, or one of the events that end it early. The value is
+    what summary.json's "stop" says (its "stop_reason" keeps the sentence)."""
+
+    FINISHED = "finished"
+    DIVERGED = "diverged"  # a numerical failure (non-finite, energy without bound, a residual)
+    TIP_THROUGH = "tip_through"  # a fingertip went through the object: past the contact law (9)
+    DROPPED = "dropped"  # the object left the grasp (a physical event)
+    INTERRUPTED = "interrupted"  # Ctrl+C (or SIGTERM): the data so far is kept
+
 
 # What a compiled step of either backend returns: one set of codes for both.
 STATUS_OK = 0

@@ -46,6 +46,7 @@ import numpy as np
 from blindgrasp.control.errors import ConfigError
 from blindgrasp.control.gains import GAIN_SIZES
 from blindgrasp.sim.backends import BACKENDS
+from blindgrasp.sim.backends.checks import StopReason
 from blindgrasp.sim.output.atomic import check_output_dir, write_atomic, write_json
 from blindgrasp.sim.output.files import SUMMARY
 from blindgrasp.sim.run import SUMMARY_KEYS
@@ -221,9 +222,11 @@ def _describe(values: dict) -> str:
 
 
 def status_of(summary: dict) -> tuple[str, str]:
-    """A finished point's status and error, from its summary.json (a divergence is its stop reason)."""
+    """A finished point's status and error, from its summary.json ("stop"; a summary written
+    before that key existed says it in its stop_reason's words)."""
     reason = summary.get("stop_reason") or ""
-    return ("diverged", reason.removeprefix("diverged: ")) if reason.startswith("diverged") else ("ok", "")
+    diverged = summary.get("stop", "diverged" if reason.startswith("diverged") else "") == StopReason.DIVERGED.value
+    return ("diverged", reason.removeprefix("diverged: ")) if diverged else ("ok", "")
 
 
 def results_header(sweep: Sweep) -> list[str]:
