@@ -162,6 +162,7 @@ class SimLoop:
         self._publishers: list[Callable[[LoopView], None]] = []
         self.errors: collections.deque = collections.deque(maxlen=100)  # publisher failures, newest last
         self._reported: set[str] = set()  # drawing errors logged already (each once)
+        self._drawing_error: Status | None = None  # the last one, on the status line until a reset
         # (time.monotonic(), x_d) of the last targets applied: the bench's latency probe.
         self.applied_targets: collections.deque = collections.deque(maxlen=256)
         self.publish_count = 0
@@ -366,15 +367,14 @@ class SimLoop:
         self.publish_count += 1
 
     def report_drawing_error(self, exc: Exception) -> None:
-        """Log a drawing error once (with its traceback) and show it on the status line (from
-        the thread that draws: today the simulation thread, in publish())."""
+        """Log a drawing error once (with its traceback) and show it on the status line from the
+        next published view on (any thread may call this: the drawing has its own)."""
         text = f"{type(exc).__name__}: {exc}"
         self.errors.append(f"publisher: {exc!r}")
         if text not in self._reported:
             self._reported.add(text)
             log.error("drawing the page failed: %s", text, exc_info=exc)
-        self.status = Status("error", f"the page could not be drawn ({text}); the server's log has the details")
-        self.view = dataclasses.replace(self.view, status=self.status)
+        self._drawing_error = Status("error", f"the page could not be drawn ({text}); the server's log has the details")
 
     def _make_view(self) -> LoopView:
         if self._shown is not None:
@@ -389,7 +389,8 @@ class SimLoop:
         last = self.recording.row(-1)["t"] if held else 0.0
         return LoopView(
             t=self.t, shown_t=shown_t, mode=self.mode, running=self.running, speed=self.speed,
-            rtf=self.achieved_rtf if self.running else 0.0, status=self.status, snapshots=dict(snapshots),
+            rtf=self.achieved_rtf if self.running else 0.0, status=self._drawing_error or self.status,
+            snapshots=dict(snapshots),
             references=dict(self._references), settings=settings, grasp_frame=self.backend.grasp_frame,
             scenario=self.scenario, timeline_elapsed=None if self._timeline_start is None
             else self.t - self._timeline_start, history=(float(first), float(last)), branches=tuple(self.branches),
@@ -505,6 +506,7 @@ class SimLoop:
         self._after_reset()
         self.running = command.play
         self.status = Status("ok", "reset" + restored)
+        self._drawing_error = None  # a Reset is also "try drawing again"
         return True
 
     @_apply.register

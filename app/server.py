@@ -14,6 +14,7 @@ import viser
 
 from blindgrasp.app import commands as cmd
 from blindgrasp.app.access import LOCAL_HOSTS, MAX_VIEWERS_DEFAULT, Access
+from blindgrasp.app.drawing import Drawer
 from blindgrasp.app.export import Exporter, export_arrays, export_names
 from blindgrasp.app.loop import EXPORT_CAP, SAMPLE_DT, LoopView, SimLoop, Status
 from blindgrasp.app.panel import Panel, Shared
@@ -72,7 +73,9 @@ class App:
         server.initial_camera.fov = np.radians(FOV_DEG)
         server.on_client_connect(self._connect)
         server.on_client_disconnect(self._disconnect)
-        loop.add_publisher(self._publish)
+        # Drawing runs on its own thread: the simulation thread only hands it the newest view.
+        self.drawer = Drawer(self._publish, loop.report_drawing_error)
+        loop.add_publisher(self.drawer.offer)
 
     @property
     def url(self) -> str:
@@ -82,6 +85,7 @@ class App:
 
     def stop(self) -> None:
         self.loop.stop()
+        self.drawer.stop()
         with contextlib.redirect_stdout(sys.stderr):
             self.server.stop()
 
@@ -151,8 +155,8 @@ class App:
         plots = self._guarded(lambda: plot_data(view, self.loop.recording)) if plots_due else None
         mismatch = (self._guarded(lambda: mismatch_markdown(view)) or "") if readout_due else ""
         self._guarded(lambda: self._draw_scene(view, readout_due))
-        # The loop's view is this one, with the status of a failure above if one happened.
-        shared = Shared(view, status_markdown(self.loop.view), mismatch, plots, readout_due)
+        # A failure above is on the status line from the next view on (the loop folds it in).
+        shared = Shared(view, status_markdown(view), mismatch, plots, readout_due)
         for panel in panels:
             self._guarded(lambda panel=panel: panel.update(shared))
 

@@ -131,3 +131,33 @@ def test_two_gain_edits_inside_one_tick_are_both_kept():
     finally:
         client.close()
         application.stop()
+
+
+def test_a_drawing_error_reaches_the_status_line_and_the_rest_still_draws(app, monkeypatch, caplog):
+    """An error while drawing (here: in the plot data, injected) is logged once with its
+    traceback and shown on every viewer's status line; the scene goes on being drawn, on the
+    drawing thread (the simulation never waits for it)."""
+    import blindgrasp.app.server as server
+
+    def broken(view, recording):
+        raise ValueError("an injected plot bug")
+
+    monkeypatch.setattr(server, "plot_data", broken)
+    client = ViserTestClient(app.server.get_port())
+    try:
+
+        def status_shown() -> bool:
+            with client._lock:  # markdown travels as the prop "_markdown"
+                texts = [
+                    str({**m.get("props", {}), **m.get("updates", {})}.get("_markdown", "")) for m in client.messages
+                ]
+            return any("could not be drawn" in t and "an injected plot bug" in t for t in texts)
+
+        assert client.wait_for(status_shown, timeout=15), "the error never reached the status line"
+        n = len(client.positions("/virtual_frame"))
+        assert client.wait_for(lambda: len(client.positions("/virtual_frame")) > n + 5), "the scene stopped"
+        logged = [r for r in caplog.records if "drawing the page failed" in r.getMessage()]
+        assert len(logged) == 1 and logged[0].exc_info is not None  # once, with its traceback
+        assert app.drawer.drawn > 0
+    finally:
+        client.close()

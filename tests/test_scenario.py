@@ -85,4 +85,3 @@ def test_loader_never_fails_other_than_cleanly(data):
         parse_scenario(data, "fuzz.toml")
     except ScenarioError as exc:
         assert str(exc).startswith("fuzz.toml")
-

@@ -16,6 +16,7 @@ import pytest
 
 import blindgrasp.sim.run as run_module
 from blindgrasp.app.cli import main
+from blindgrasp.sim.backends.checks import StopReason
 from blindgrasp.sim.run import SUMMARY_KEYS, RunResult
 from blindgrasp.sim.scenario import load_scenario
 from blindgrasp.sim.study import pool
@@ -204,8 +205,9 @@ def test_a_point_that_diverges_or_raises_is_a_row_not_the_end(tmp_path, monkeypa
         result = real(scenario, backend, *args, **kwargs)
         if scenario.name.endswith("0005"):  # as a divergence reports itself
             result.summary["stop_reason"] = "diverged: the object left the reachable space"
+            result.summary["stop"] = StopReason.DIVERGED.value
             return RunResult(result.scenario, result.backend, result.data, result.summary,
-                             "the object left the reachable space")  # fmt: skip
+                             "the object left the reachable space", stop=StopReason.DIVERGED)  # fmt: skip
         return result
 
     monkeypatch.setattr(run_module, "run_scenario", flaky)
