@@ -4,6 +4,7 @@ VENV   ?= .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed-stamp
 RAY_STAMP := $(VENV)/.ray-stamp
+RERUN_STAMP := $(VENV)/.rerun-stamp
 HOST   ?= 127.0.0.1
 PORT   ?= 8080
 
@@ -23,6 +24,11 @@ $(RAY_STAMP): $(STAMP)
 	$(PY) -m pip install --quiet -e '.[dev,ray]'
 	touch $(RAY_STAMP)
 
+# Rerun (the optional extra blindgrasp[rerun]: `run --rrd`, the app's .rrd download) for the tests.
+$(RERUN_STAMP): $(STAMP)
+	$(PY) -m pip install --quiet -e '.[dev,rerun]'
+	touch $(RERUN_STAMP)
+
 install: $(STAMP)
 
 # Debian's chromium for the browser test (the machines have no internet for a browser download).
@@ -39,7 +45,7 @@ run: install
 paper: install
 	$(PY) -m app run --scenario paper-steps --backend mujoco --out runs/paper-steps --progress
 
-test: install $(RAY_STAMP) $(CHROMIUM)
+test: install $(RAY_STAMP) $(RERUN_STAMP) $(CHROMIUM)
 	$(PY) -m pytest -q
 
 lint: install

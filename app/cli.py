@@ -102,21 +102,32 @@ def _run(args: argparse.Namespace) -> int:
     from blindgrasp.sim.run import DRAWN, RECORD_DT, RECORDED, run_scenario
     from blindgrasp.sim.scenario import load_scenario
 
+    if args.rrd:  # the optional extra, before anything is made or written
+        from blindgrasp.sim.output.rerun import require_rerun
+
+        require_rerun()
     scenario = with_overrides(load_scenario(args.scenario), args.gravity, args.u_g)
     out = check_output_dir(Path(args.out))  # before a long simulation, not after it
     if args.html:
         check_output_dir(Path(args.html).resolve().parent)
+    if args.rrd:
+        check_output_dir(Path(args.rrd).resolve().parent)
     duration = scenario.duration if args.duration is None else args.duration
     check_samples(duration)
     backend = make_backend(args.backend, args.dt, args.control_every)
     bar = ProgressBar(f"{scenario.name} on {args.backend}", sys.stderr.isatty() or args.progress)
     result = run_scenario(scenario, backend, duration=duration, record_dt=RECORD_DT, progress=bar,
-                          columns=RECORDED + DRAWN if args.html else RECORDED)  # fmt: skip
+                          columns=RECORDED + DRAWN if args.html or args.rrd else RECORDED)  # fmt: skip
     bar.close()
     try:
         written = write_outputs(result, out, figures=not args.no_figures)
         if args.html:
             written.append(write_replay(result, backend, Path(args.html)))
+        if args.rrd:
+            from blindgrasp.sim.output.rerun import write_rrd
+
+            written.append(write_rrd(Path(args.rrd), result.data, (backend.name,), backend.mjcf,
+                                     f"{scenario.name} on {backend.name}"))  # fmt: skip
     except KeyboardInterrupt:
         print("blindgrasp: interrupted while writing: the files written so far are whole, the others were not "
               "written (no partial file is left)", file=sys.stderr)  # fmt: skip
@@ -326,6 +337,8 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
     run.add_argument("--html", metavar="FILE", help="also write the run as a standalone HTML replay (50 frames per "
                      "simulated second; opens offline)")  # fmt: skip
+    run.add_argument("--rrd", metavar="FILE", help="also write the run as a Rerun recording (.rrd; needs "
+                     "pip install 'blindgrasp[rerun]')")  # fmt: skip
     run.add_argument("--progress", action="store_true", help="show the progress bar even without a terminal")
     run.add_argument("--gravity", choices=GRAVITY_CHOICES, help="override the scenario's gravity: off, or 9.81 m/s^2 "
                      "along an axis (-z is the paper's pose, palm up; write --gravity=-x)")  # fmt: skip

@@ -86,6 +86,10 @@ def build(kind: str, data_path: str, out_path: str, meta: dict) -> None:
                    for m in models} for i in frames_every(range(len(data["t"])), sample_dt)]  # fmt: skip
         html = replay_html(frames, HandKinematics(meta["mjcf"]), (np.array(meta["x_m0"]), np.array(meta["r_virtual0"])))
         Path(out_path).write_text(html)
+    elif kind == "rrd":
+        from blindgrasp.sim.output.rerun import write_rrd
+
+        write_rrd(Path(out_path), data, meta["models"], meta["mjcf"], "blindgrasp app")
     else:
         raise ValueError(f"unknown export {kind!r}")
 

@@ -191,7 +191,7 @@ class App:
         if len(recording) < 2:
             return "nothing recorded yet"
         loop = self.loop
-        if kind == "html":  # every column the scene draws, of every model
+        if kind in ("html", "rrd"):  # every column the scene draws, of every model
             names = None
             meta = {
                 "models": list(loop.models),
