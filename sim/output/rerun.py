@@ -41,7 +41,7 @@ INSTALL = "pip install 'blindgrasp[rerun]'"
 FORCE_SCALE = 0.02  # m of contact arrow per N (as the web scene draws it)
 FINGER_COLORS = np.array([[220, 80, 60, 255], [60, 170, 80, 255], [60, 110, 220, 255]], dtype=np.uint8)
 DETACHED_COLOR = (255, 0, 255, 255)
-EYE_OFFSET = np.array([0.08, -0.09, 0.07])  # m from the object at t = 0: the web app's three-quarter view
+EYE_OFFSET = 1.5 * np.array([0.08, -0.09, 0.07])  # m from the object at t = 0: the web app's three-quarter view
 AXES_M = {"object_frame": 0.03, "virtual_frame": 0.04, "target": 0.02}
 VECTOR_PARTS, PUSH_PARTS = ("x", "y", "z"), ("fx", "fy", "fz", "tx", "ty", "tz")
 # What the 3-D scene draws: the arrays a run must have recorded (sim/run.py RECORDED + DRAWN).
@@ -128,7 +128,7 @@ def log_model(rr, rec, data: dict[str, np.ndarray], key, geometry: Geometry, pre
     w = f"world/{prefix}"
     if not prefix:
         rec.log("world/palm", rr.Boxes3D(centers=[geometry.palm_centre], half_sizes=[geometry.palm_half_size],
-                                         colors=[(80, 84, 92, 255)], fill_mode="solid"), static=True)  # fmt: skip
+                                         colors=[(80, 84, 92, 70)], fill_mode="solid"), static=True)  # fmt: skip
     rec.log(f"{w}object", rr.Boxes3D(half_sizes=[geometry.half_size], colors=[(90, 160, 240, 110)],
                                      fill_mode="solid"), static=True)  # fmt: skip
     poses = {"object": ("x", "R"), "object_frame": ("x", "R"), "virtual_frame": ("x_m", "r_virtual"),
@@ -139,12 +139,15 @@ def log_model(rr, rec, data: dict[str, np.ndarray], key, geometry: Geometry, pre
         quaternion = Rotation.from_matrix(col[rotation]).as_quat()  # (n, 4) x y z w, as Rerun takes it
         rec.send_columns(f"{w}{entity}", times, rr.Transform3D.columns(translation=col[position],
                                                                        quaternion=quaternion))  # fmt: skip
+    tip_colors = FINGER_COLORS.copy()
+    tip_colors[:, 3] = 150  # see-through: the contact arrows and the frames inside show
     rec.log(f"{w}hand/tips", rr.Ellipsoids3D(half_sizes=np.repeat(geometry.tip_radii[:, None], 3, axis=1),
-                                             colors=FINGER_COLORS, fill_mode="solid"), static=True)  # fmt: skip
+                                             colors=tip_colors, fill_mode="solid"), static=True)  # fmt: skip
     rec.send_columns(f"{w}hand/tips", times, rr.Ellipsoids3D.columns(centers=col["x0"].reshape(-1, 3)).partition(
         np.full(n, 3)))  # fmt: skip
-    rec.log(f"{w}hand/links", rr.LineStrips3D([np.zeros((2, 3))] * 9, radii=geometry.link_radii,
-                                              colors=[(140, 150, 175, 255)] * 9), static=True)  # fmt: skip
+    # Static radii and colours only: a static component hides every temporal value of it.
+    rec.log(f"{w}hand/links", rr.LineStrips3D.from_fields(radii=geometry.link_radii,
+                                                          colors=[(140, 150, 175, 255)] * 9), static=True)  # fmt: skip
     segments = geometry.link_segments(col["q"], col["x0"])
     rec.send_columns(f"{w}hand/links", times, rr.LineStrips3D.columns(strips=segments.reshape(-1, 2, 3))
                      .partition(np.full(n, 9)))  # fmt: skip
