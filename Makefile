@@ -39,11 +39,11 @@ $(CHROMIUM):
 
 # The web app on http://$(HOST):$(PORT), MuJoCo backend, the paper's scenario.
 run: install
-	$(PY) -m app serve --host $(HOST) --port $(PORT) --backend mujoco --scenario paper-steps
+	$(PY) -m blindgrasp serve --host $(HOST) --port $(PORT) --backend mujoco --scenario paper-steps
 
 # The paper's experiment headless: data, summary and figures in runs/paper-steps/.
 paper: install
-	$(PY) -m app run --scenario paper-steps --backend mujoco --out runs/paper-steps --progress
+	$(PY) -m blindgrasp run --scenario paper-steps --backend mujoco --out runs/paper-steps --progress
 
 test: install $(RAY_STAMP) $(RERUN_STAMP) $(CHROMIUM)
 	$(PY) -m pytest -q
@@ -53,7 +53,7 @@ lint: install
 	$(PY) -m ruff format --check .
 
 bench: install
-	$(PY) -m app bench
+	$(PY) -m blindgrasp bench
 
 clean:
 	rm -rf $(VENV) .pytest_cache .ruff_cache .hypothesis
