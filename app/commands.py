@@ -14,7 +14,8 @@ from typing import ClassVar
 
 from blindgrasp.control import Gains, Targets
 from blindgrasp.control.errors import ConfigError
-from blindgrasp.control.gains import GAIN_SIZES
+from blindgrasp.control.gains import GAIN_SIZES, TERM_NAMES
+from blindgrasp.sim.backends import SERVE_BACKENDS
 from blindgrasp.sim.backends.push import MAX_FORCE_N, MAX_TORQUE_NM, TAP_S
 from blindgrasp.sim.gravity import GRAVITY_AXES, gravity_along
 
@@ -22,7 +23,6 @@ SAMPLE_DT = 0.01  # s of simulated time between recorded samples (plots, export,
 MIN_SPEED, MAX_SPEED = 0.01, 64.0  # x real time; "as fast as it can" is MAX_SPEED, not a special case
 REPLAY_SECONDS, REPLAY_SPEED = 5.0, 0.25  # "Replay last 5 s (0.25x)"
 STEP_SECONDS = SAMPLE_DT  # "Step 10 ms"
-TERM_NAMES = ("u_s", "u_x", "u_r", "u_g")
 
 
 def _known(name: str, known, what: str) -> None:
@@ -195,7 +195,7 @@ class RunTimeline:
     """Reset, then play the scenario's set-points from its start."""
 
 
-MODEL_CHOICES = ("mujoco", "paper", "both")
+MODEL_CHOICES = SERVE_BACKENDS  # "mujoco", "paper", "both"
 
 
 @dataclass(frozen=True)

@@ -31,8 +31,8 @@ from blindgrasp.app import commands as cmd
 from blindgrasp.app.pacer import Pacer
 from blindgrasp.control import Gains, Targets, Terms
 from blindgrasp.control.errors import BlindgraspError
-from blindgrasp.control.gains import GAIN_SIZES
-from blindgrasp.control.law import N_PACKED_GAINS, pack_gains, pack_targets
+from blindgrasp.control.gains import GAIN_SIZES, TERM_NAMES
+from blindgrasp.control.law import N_PACKED_GAINS, pack_gains, pack_targets, unpack_gains, unpack_targets
 from blindgrasp.control.rotations import quat_to_matrix
 from blindgrasp.sim.backends.base import Backend
 from blindgrasp.sim.backends.checks import SETTLE_S, DropMonitor, SimulationDiverged, TipThrough, Watchdog
@@ -123,17 +123,13 @@ def history_columns(models: dict[str, Backend]) -> dict:
         columns.update({p + k: (shape, np.float32) for k, shape in SNAPSHOT_COLUMNS.items() if k != "t"})
         columns[p + "state"] = ((backend.state_size,), np.float64)
     columns.update({"targets": ((12,), np.float64), "gains": ((N_PACKED_GAINS,), np.float64),
-                    "terms": ((len(cmd.TERM_NAMES),), np.float64), "gravity": ((3,), np.float64),
+                    "terms": ((len(TERM_NAMES),), np.float64), "gravity": ((3,), np.float64),
                     "timeline_start": ((), np.float64)})  # fmt: skip
     return columns
 
 
 def _unpack_settings(row: dict) -> Settings:
-    g = row["gains"]
-    gains = Gains(f_d=float(g[0]), K_px=g[1:4], K_vx=g[4:7], K_X=g[7:10], K_Y=g[10:13], C_i=g[13:17], C_m=g[17:21],
-                  C_t=g[21:26])  # fmt: skip
-    tg = row["targets"]
-    return Settings(Targets(tg[:3], tg[3:].reshape(3, 3)), gains, Terms(*(bool(v) for v in row["terms"])),
+    return Settings(unpack_targets(row["targets"]), unpack_gains(row["gains"]), Terms(*(bool(v) for v in row["terms"])),
                     tuple(float(g) for g in row["gravity"]))  # fmt: skip
 
 
@@ -313,7 +309,7 @@ class SimLoop:
     def _record(self) -> None:
         extra = {"t": self.t, "timeline_start": np.nan if self._timeline_start is None else self._timeline_start,
                  "targets": pack_targets(self.settings.targets), "gains": pack_gains(self.settings.gains),
-                 "terms": np.array([getattr(self.settings.terms, name) for name in cmd.TERM_NAMES], dtype=float),
+                 "terms": np.array([getattr(self.settings.terms, name) for name in TERM_NAMES], dtype=float),
                  "gravity": np.asarray(self.settings.gravity)}  # fmt: skip
         values = {}
         for name, snap in self._live.items():

@@ -87,9 +87,6 @@ class Gains:
             raise ConfigError(f"unknown gain(s) {sorted(unknown)}; known: {list(GAIN_SIZES)}")
         return dataclasses.replace(self, **changes)
 
-    def as_dict(self) -> dict[str, float | list[float]]:
-        return {k: (self.f_d if k == "f_d" else getattr(self, k).tolist()) for k in GAIN_SIZES}
-
 
 # How far a target may lie from the grasp-time virtual frame (x_M(0), R~(0)).
 # A scenario file (or a sweep) may state targets up to TARGET_LIMIT: beyond the reachable
@@ -164,3 +161,6 @@ class Terms:
     u_x: bool = True
     u_r: bool = True
     u_g: bool = False
+
+
+TERM_NAMES = tuple(f.name for f in dataclasses.fields(Terms))  # the switches, in this order everywhere

@@ -93,9 +93,23 @@ def pack_gains(gains: Gains) -> np.ndarray:
     return np.concatenate([[gains.f_d], gains.K_px, gains.K_vx, gains.K_X, gains.K_Y, gains.joint_damping])
 
 
+def unpack_gains(packed: np.ndarray) -> Gains:
+    """The Gains of a pack_gains() vector (the one place that knows its layout besides P_*)."""
+    g = np.asarray(packed, dtype=float)
+    damping = g[P_C:N_PACKED_GAINS]
+    return Gains(f_d=float(g[P_FD]), K_px=g[P_KPX : P_KPX + 3], K_vx=g[P_KVX : P_KVX + 3], K_X=g[P_KX : P_KX + 3],
+                 K_Y=g[P_KY : P_KY + 3], C_i=damping[:4], C_m=damping[4:8], C_t=damping[8:13])  # fmt: skip
+
+
 def pack_targets(targets: Targets) -> np.ndarray:
     """(12,) x_d, then R~_d row by row, for evaluate()."""
     return np.concatenate([targets.x_d, targets.r_d.ravel()])
+
+
+def unpack_targets(packed: np.ndarray) -> Targets:
+    """The Targets of a pack_targets() vector."""
+    packed = np.asarray(packed, dtype=float)
+    return Targets(packed[:3], packed[3:12].reshape(3, 3))
 
 
 @njit(cache=True)

@@ -34,14 +34,22 @@ from pathlib import Path
 import numpy as np
 
 from blindgrasp.control.errors import ConfigError
-from blindgrasp.control.gains import GAIN_SIZES, TARGET_LIMIT_OFFSET_M, TARGET_LIMIT_TURN_DEG, Gains, Targets, Terms
+from blindgrasp.control.gains import (
+    GAIN_SIZES,
+    TARGET_LIMIT_OFFSET_M,
+    TARGET_LIMIT_TURN_DEG,
+    TERM_NAMES,
+    Gains,
+    Targets,
+    Terms,
+)
 from blindgrasp.control.paths import HAND_XML, SCENARIOS
 from blindgrasp.control.rotations import rotation_about
 from blindgrasp.sim.backends.push import MAX_FORCE_N, MAX_TORQUE_NM
 from blindgrasp.sim.gravity import gravity_of
 
 TOP_KEYS = {"name", "keyframe", "duration", "gravity", "gains", "terms", "setpoint", "disturbance"}
-TERM_KEYS = ("u_s", "u_x", "u_r", "u_g")
+TERM_KEYS = TERM_NAMES
 SETPOINT_KEYS = {"t", "x_offset", "x", "rotation_axis", "rotation_deg"}
 DISTURBANCE_KEYS = {"t", "duration", "force", "torque"}
 MAX_DURATION = 3600.0  # s

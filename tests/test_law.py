@@ -208,3 +208,20 @@ def test_reported_potential_is_the_papers(controller, kinematics, cases):
             out = controller(q, qd, gains, targets, terms)
             expected = sum(v for k, v in parts.items() if getattr(terms, k))
             assert out.potential == pytest.approx(expected, rel=1e-12, abs=1e-18)
+
+
+def test_packed_gains_and_targets_round_trip(rng):
+    """The app's history stores gains and targets packed (pack_gains / pack_targets); unpacking
+    gives them back exactly, every field (the layout has one home: control/law.py)."""
+    from blindgrasp.control.law import pack_gains, pack_targets, unpack_gains, unpack_targets
+
+    gains = Gains().replace(f_d=1.3, K_px=[200.0, 210.0, 220.0], K_vx=[0.1, 0.2, 0.3], K_X=[1.0, 2.0, 3.0],
+                            K_Y=[2.0, 2.5, 3.0], C_i=[0.01, 0.02, 0.03, 0.04], C_m=[0.02, 0.02, 0.02, 0.02],
+                            C_t=[0.03, 0.03, 0.03, 0.03, 0.03])  # fmt: skip
+    back = unpack_gains(pack_gains(gains))
+    for name in ("f_d", "K_px", "K_vx", "K_X", "K_Y", "C_i", "C_m", "C_t"):
+        np.testing.assert_array_equal(getattr(back, name), getattr(gains, name), err_msg=name)
+    targets = Targets(rng.normal(size=3), np.linalg.qr(rng.normal(size=(3, 3)))[0])
+    again = unpack_targets(pack_targets(targets))
+    np.testing.assert_array_equal(again.x_d, targets.x_d)
+    np.testing.assert_array_equal(again.r_d, targets.r_d)
