@@ -14,16 +14,22 @@ import math
 import sys
 from pathlib import Path
 
+import blindgrasp
+from blindgrasp.app import api
+from blindgrasp.app.api import (  # noqa: F401 (with_overrides, check_samples: tests and tools)
+    CONTROL_EVERY_RANGE,
+    DT_RANGE,
+    DURATION_RANGE,
+    MAX_RUN_SAMPLES,
+    MAX_VIEWERS_RANGE,
+    check_samples,
+    with_overrides,
+)
 from blindgrasp.control.errors import BlindgraspError
 from blindgrasp.sim.backends import BACKENDS, SERVE_BACKENDS, make_backend  # noqa: F401 (make_backend: tests and tools)
 from blindgrasp.sim.gravity import GRAVITY_CHOICES
 
 EXIT_OK, EXIT_BAD_INPUT, EXIT_DIVERGED, EXIT_INTERRUPTED = 0, 2, 3, 130
-
-DT_RANGE = (1e-5, 1e-3)  # s: below, a second of simulation takes minutes; above, the contact is unstable
-DURATION_RANGE = (1e-3, 3600.0)  # s
-CONTROL_EVERY_RANGE = (1, 100)
-MAX_VIEWERS_RANGE = (1, 256)
 
 
 def _number(kind, lo, hi, what: str, lo_open: bool = False):
@@ -67,21 +73,6 @@ class ProgressBar:
             print(file=sys.stderr)
 
 
-def with_overrides(scenario, gravity: str | None = None, u_g: bool = False):
-    """The scenario with gravity along an axis (or off) and u_g switched on, if asked."""
-    import dataclasses
-
-    from blindgrasp.control import Terms
-    from blindgrasp.sim.gravity import gravity_along
-
-    if gravity is not None:
-        vector = gravity_along(gravity)
-        scenario = dataclasses.replace(scenario, gravity=vector)
-    if u_g:
-        scenario = dataclasses.replace(scenario, terms=dataclasses.replace(scenario.terms or Terms(), u_g=True))
-    return scenario
-
-
 def write_replay(result, backend, path):
     """The run as a standalone HTML replay at 50 frames per simulated second (written whole)."""
     from blindgrasp.app.replay import frames_every, replay_html
@@ -99,19 +90,18 @@ def write_replay(result, backend, path):
 def _run(args: argparse.Namespace) -> int:
     from blindgrasp.sim.output.atomic import check_output_dir
     from blindgrasp.sim.output.files import write_outputs
-    from blindgrasp.sim.run import DRAWN, RECORD_DT, RECORDED, run_scenario
-    from blindgrasp.sim.scenario import load_scenario
+    from blindgrasp.sim.run import DRAWN, RECORDED
 
-    scenario = with_overrides(load_scenario(args.scenario), args.gravity, args.u_g)
+    scenario = api.load(args.scenario, args.gravity, args.u_g)
     out = check_output_dir(Path(args.out))  # before a long simulation, not after it
     if args.html:
         check_output_dir(Path(args.html).resolve().parent)
     duration = scenario.duration if args.duration is None else args.duration
     check_samples(duration)
-    backend = make_backend(args.backend, args.dt, args.control_every)
+    backend = api.backend_of(args.backend, args.dt, args.control_every)
     bar = ProgressBar(f"{scenario.name} on {args.backend}", sys.stderr.isatty() or args.progress)
-    result = run_scenario(scenario, backend, duration=duration, record_dt=RECORD_DT, progress=bar,
-                          columns=RECORDED + DRAWN if args.html else RECORDED)  # fmt: skip
+    result = api.run(scenario, backend, duration=duration, progress=bar,
+                     columns=RECORDED + DRAWN if args.html else RECORDED)  # fmt: skip
     bar.close()
     try:
         written = write_outputs(result, out, figures=not args.no_figures)
@@ -149,20 +139,6 @@ def _run(args: argparse.Namespace) -> int:
               "the model cannot go on (data up to that point written)", file=sys.stderr)  # fmt: skip
         return EXIT_DIVERGED
     return EXIT_OK
-
-
-MAX_RUN_SAMPLES = 600_000  # a headless run's samples in memory (1 kHz for 10 minutes: 460 MB)
-
-
-def check_samples(duration: float) -> None:
-    from blindgrasp.control.errors import ConfigError
-    from blindgrasp.sim.run import RECORD_DT
-
-    samples = duration / RECORD_DT
-    if samples > MAX_RUN_SAMPLES:
-        raise ConfigError(f"a {duration:g} s run records {samples:.0f} samples (one per {RECORD_DT * 1e3:g} ms); "
-                          f"at most {MAX_RUN_SAMPLES} fit in memory: ask for at most "
-                          f"{MAX_RUN_SAMPLES * RECORD_DT:g} s (--duration)")  # fmt: skip
 
 
 def _serve(args: argparse.Namespace) -> int:
@@ -250,7 +226,7 @@ def _limits(args: argparse.Namespace) -> int:
 
 def _sweep(args: argparse.Namespace) -> int:
     from blindgrasp.sim.study.pool import Engine
-    from blindgrasp.sim.study.sweep import eta, load_sweep, run_sweep
+    from blindgrasp.sim.study.sweep import eta, load_sweep
 
     sweep = load_sweep(args.spec)  # every point validated before anything runs
     engine = Engine(args.workers, args.ray)
@@ -265,8 +241,8 @@ def _sweep(args: argparse.Namespace) -> int:
         bar(finished / max(report.total, 1), f"{finished}/{report.total} done, {report.failed} failed, "
             f"{'?' if left == float('inf') else f'{left:.0f}'} s left ")  # fmt: skip
 
-    with engine:
-        report = run_sweep(sweep, Path(args.out), engine, progress=progress, figures=not args.no_figures)
+    report = api.sweep(sweep, Path(args.out), engine=engine, progress=progress, figures=not args.no_figures,
+                       read_rows=False).report  # fmt: skip
     bar.close()
     print(f"{report.done} runs in {report.wall_s:.1f} s ({report.skipped} already done, {report.failed} failed: "
           f"diverged or raised); {args.out}/results.csv" + ("" if args.no_figures else " and the atlas"))  # fmt: skip
@@ -280,6 +256,7 @@ def _sweep(args: argparse.Namespace) -> int:
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="blindgrasp", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)  # fmt: skip
+    parser.add_argument("--version", action="version", version=f"blindgrasp {blindgrasp.__version__}")
     sub = parser.add_subparsers(dest="command")
     dt = _number(float, *DT_RANGE, "a time step in s")
     duration = _number(float, *DURATION_RANGE, "a duration in s")
@@ -365,7 +342,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     sweep = sub.add_parser("sweep", help="run a scenario over a grid and random draws of its fields, on all cores "
                            "or a Ray cluster; results.csv and the atlas")  # fmt: skip
-    sweep.add_argument("spec", help="the sweep spec (TOML; the format is at the top of sim/study/sweep.py)")
+    sweep.add_argument("spec", help="the sweep spec: a name in assets/sweeps/ (rotation-steps, squeeze-and-push) or a "
+                       ".toml path (the format is at the top of sim/study/sweep.py)")  # fmt: skip
     sweep.add_argument("--out", required=True, help="output folder; run again to resume")
     sweep.add_argument("--workers", type=workers, help="processes in [1, 1024] (default: the core count)")
     sweep.add_argument("--ray", metavar="ADDRESS", help="run on an existing Ray cluster: host:port, or auto "
@@ -399,7 +377,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
-    if not argv or argv[0].startswith("-") and argv[0] not in ("-h", "--help"):
+    if not argv or argv[0].startswith("-") and argv[0] not in ("-h", "--help", "--version"):
         argv = ["serve", *argv]  # `blindgrasp` and `python -m app` start the web app
     try:
         args = build_parser().parse_args(argv)

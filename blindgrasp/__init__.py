@@ -23,3 +23,18 @@ try:
     __version__ = version("blindgrasp")
 except PackageNotFoundError:  # a source tree that was never installed
     __version__ = "0+unknown"
+
+# The Python API (app/api.py), imported on first use so that `import blindgrasp` stays light.
+__all__ = ["run", "sweep", "start_app", "serve_for", "load", "__version__"]
+
+
+def __getattr__(name: str):
+    if name in __all__:
+        from blindgrasp.app import api
+
+        return getattr(api, name)
+    raise AttributeError(f"module 'blindgrasp' has no attribute {name!r}")
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(__all__))

@@ -1,4 +1,5 @@
-"""Sweeps (`blindgrasp sweep SPEC.toml --out DIR`): one scenario, many variants, every backend.
+"""Sweeps (`blindgrasp sweep SPEC.toml --out DIR`, or a packaged spec's name such as
+`blindgrasp sweep rotation-steps`): one scenario, many variants, every backend.
 
 The spec format is fixed (other tools write it):
 
@@ -45,6 +46,7 @@ import numpy as np
 
 from blindgrasp.control.errors import ConfigError
 from blindgrasp.control.gains import GAIN_SIZES
+from blindgrasp.control.paths import SWEEPS
 from blindgrasp.sim.backends import BACKENDS
 from blindgrasp.sim.output.atomic import check_output_dir, write_atomic, write_json
 from blindgrasp.sim.output.files import SUMMARY
@@ -157,13 +159,26 @@ def _random_values(spec: Path, table: dict) -> tuple[tuple[str, ...], list[dict]
     return tuple(ranges), draws
 
 
+def resolve_sweep_path(name_or_path: str | Path) -> Path:
+    """A path as given, else the packaged assets/sweeps/NAME.toml (as scenarios resolve by name)."""
+    path = Path(name_or_path)
+    if path.suffix == ".toml" or path.exists() or "/" in str(name_or_path):
+        return path
+    return SWEEPS / f"{name_or_path}.toml"
+
+
+def available_sweeps() -> list[str]:
+    return sorted(p.stem for p in SWEEPS.glob("*.toml"))
+
+
 def load_sweep(spec_path: str | Path) -> Sweep:
-    """The spec, read and checked, with every point built and validated as a scenario."""
-    spec = Path(spec_path)
+    """The spec (a path, or the name of a packaged one), read and checked, with every point built
+    and validated as a scenario."""
+    spec = resolve_sweep_path(spec_path)
     try:
         data = tomllib.loads(spec.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise SweepError(f"{spec}: no such sweep spec") from None
+    except (FileNotFoundError, IsADirectoryError):
+        raise SweepError(f"{spec}: no such sweep spec (packaged sweeps: {', '.join(available_sweeps())})") from None
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
         raise SweepError(f"{spec}: not valid TOML: {exc}") from None
     unknown = set(data) - SPEC_KEYS

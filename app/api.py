@@ -1,0 +1,223 @@
+"""blindgrasp from Python: what `blindgrasp run`, `sweep` and `serve` do, as functions (the CLI calls them).
+
+    import blindgrasp
+    result = blindgrasp.run("paper-steps", "mujoco", duration=2.0)   # nothing is written
+    result.summary["mismatch_angle_deg"], result.data["x"]            # summary.json's keys, the npz arrays
+    rows = blindgrasp.sweep("rotation-steps", "runs/rot").rows       # results.csv's rows, typed
+    app = blindgrasp.start_app("paper-steps", on_view=my_readout)     # the web app; my_readout(view) per frame
+
+The same inputs as the command line (a scenario's name, a .toml path or a Scenario; a backend's
+name; the same overrides, checked against the same ranges) and the same outputs (RunResult.data
+holds the arrays of trajectory.npz and more; RunResult.summary is summary.json's dict).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import tempfile
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+from blindgrasp.control.errors import ConfigError
+
+DT_RANGE = (1e-5, 1e-3)  # s: below, a second of simulation takes minutes; above, the contact is unstable
+DURATION_RANGE = (1e-3, 3600.0)  # s
+CONTROL_EVERY_RANGE = (1, 100)
+MAX_VIEWERS_RANGE = (1, 256)
+MAX_RUN_SAMPLES = 600_000  # a headless run's samples in memory (1 kHz for 10 minutes: 460 MB)
+
+
+def _check(name: str, value, lo, hi, kind=float):
+    """value as `kind`, in [lo, hi], or a ConfigError naming the keyword (None passes through)."""
+    if value is None:
+        return None
+    ok = isinstance(value, int | float) and not isinstance(value, bool) and (kind is float or value == int(value))
+    if not ok or not math.isfinite(value) or not lo <= value <= hi:
+        raise ConfigError(f"{name}={value!r}: expected {'a number' if kind is float else 'a whole number'} "
+                          f"in [{lo:g}, {hi:g}]")  # fmt: skip
+    return kind(value)
+
+
+def check_samples(duration: float) -> None:
+    """A run's samples must fit in memory (MAX_RUN_SAMPLES, one per RECORD_DT)."""
+    from blindgrasp.sim.run import RECORD_DT
+
+    samples = duration / RECORD_DT
+    if samples > MAX_RUN_SAMPLES:
+        raise ConfigError(f"a {duration:g} s run records {samples:.0f} samples (one per {RECORD_DT * 1e3:g} ms); "
+                          f"at most {MAX_RUN_SAMPLES} fit in memory: ask for at most "
+                          f"{MAX_RUN_SAMPLES * RECORD_DT:g} s (--duration)")  # fmt: skip
+
+
+def with_overrides(scenario, gravity: str | None = None, u_g: bool = False):
+    """The scenario with gravity along an axis (or off) and u_g switched on, if asked."""
+    from blindgrasp.control import Terms
+    from blindgrasp.sim.gravity import gravity_along
+
+    if gravity is not None:
+        scenario = dataclasses.replace(scenario, gravity=gravity_along(gravity))
+    if u_g:
+        scenario = dataclasses.replace(scenario, terms=dataclasses.replace(scenario.terms or Terms(), u_g=True))
+    return scenario
+
+
+def load(scenario="paper-steps", gravity: str | None = None, u_g: bool = False):
+    """A Scenario from a name in assets/scenarios/, a .toml path or a Scenario, with the overrides
+    of `blindgrasp run` (gravity: one of sim.gravity.GRAVITY_CHOICES; u_g: switch on u_g)."""
+    from blindgrasp.sim.gravity import GRAVITY_CHOICES
+    from blindgrasp.sim.scenario import Scenario, load_scenario
+
+    if gravity is not None and gravity not in GRAVITY_CHOICES:
+        raise ConfigError(f"gravity={gravity!r}: expected one of {', '.join(GRAVITY_CHOICES)}")
+    if not isinstance(scenario, Scenario):
+        scenario = load_scenario(scenario)
+    return with_overrides(scenario, gravity, u_g)
+
+
+def backend_of(backend="mujoco", dt: float | None = None, control_every: int = 1):
+    """A backend by name ("mujoco", "paper"; serving also "both"), or a Backend as it is."""
+    from blindgrasp.sim.backends import make_backend
+    from blindgrasp.sim.backends.base import Backend
+
+    if isinstance(backend, Backend) or isinstance(backend, dict):
+        if dt is not None or control_every != 1:
+            raise ConfigError("dt and control_every belong to a backend given by name (a Backend keeps its own)")
+        return backend
+    dt = _check("dt", dt, *DT_RANGE)
+    control_every = _check("control_every", control_every, *CONTROL_EVERY_RANGE, kind=int)
+    return make_backend(backend, dt, control_every)
+
+
+def run(scenario="paper-steps", backend="mujoco", *, duration: float | None = None, gravity: str | None = None,
+        u_g: bool = False, dt: float | None = None, control_every: int = 1,
+        progress: Callable[[float], None] | None = None, columns=None):  # fmt: skip
+    """`blindgrasp run` without the files: the scenario on the backend, recorded every ms.
+
+    scenario: a name, a .toml path or a Scenario; backend: "mujoco" or "paper" (or a Backend);
+    duration [s] in [1e-3, 600] (default the scenario's); gravity: "off", "+x" ... "-z";
+    u_g: switch on gravity compensation; dt [s] in [1e-5, 1e-3]; control_every in [1, 100];
+    progress(fraction) is called as it goes; columns: what to record (default sim.run.RECORDED).
+    Returns sim.run.RunResult: .data (arrays by name, t first), .summary (summary.json's dict),
+    .error / .dropped / .tip_through / .interrupted (why it stopped early, else None/False)."""
+    from blindgrasp.sim.run import RECORD_DT, RECORDED, run_scenario
+
+    scenario = load(scenario, gravity, u_g)
+    duration = scenario.duration if duration is None else _check("duration", duration, *DURATION_RANGE)
+    check_samples(duration)
+    model = backend_of(backend, dt, control_every)
+    if isinstance(model, dict):
+        raise ConfigError(f"backend={backend!r}: a run takes one backend, 'mujoco' or 'paper'")
+    return run_scenario(scenario, model, duration=duration, record_dt=RECORD_DT, progress=progress,
+                        columns=RECORDED if columns is None else columns)  # fmt: skip
+
+
+@dataclass
+class SweepResult:
+    """A finished sweep: its spec (sim.study.sweep.Sweep), the engine's report and results.csv's rows."""
+
+    sweep: object
+    report: object
+    rows: list[dict]  # per (point, backend): id, backend, the swept fields, summary.json's keys, status, error
+    out: Path | None  # where its files are (None: they were in a temporary folder, now gone)
+
+
+def sweep(spec, out: str | Path | None = None, *, workers: int | None = None, ray: str | None = None,
+          engine=None, figures: bool | None = None, progress: Callable | None = None,
+          read_rows: bool = True) -> SweepResult:  # fmt: skip
+    """`blindgrasp sweep SPEC --out OUT`: spec is a packaged spec's name (assets/sweeps/), a .toml
+    path or a loaded Sweep. out None: in a temporary folder, removed after (no figures). workers in
+    [1, 1024] (default the core count); ray: a cluster's address; or an Engine of sim/study/pool.py.
+    progress(report, elapsed_s) after each point. Returns the rows with summary.json's values
+    (numbers as numbers); a point that raised has only id, backend, its fields, status and error
+    (read_rows False: no rows, only the report, as the command line needs)."""
+    from blindgrasp.sim.study.pool import Engine
+    from blindgrasp.sim.study.sweep import Sweep, load_sweep, run_sweep
+
+    loaded = spec if isinstance(spec, Sweep) else load_sweep(spec)
+    if engine is None:
+        engine = Engine(workers, ray)
+        engine.connect()
+    with tempfile.TemporaryDirectory(prefix="blindgrasp-sweep-") if out is None else _nothing() as scratch:
+        folder = Path(scratch if out is None else out)
+        with engine:
+            report = run_sweep(loaded, folder, engine, progress=progress,
+                               figures=out is not None if figures is None else figures)  # fmt: skip
+        rows = _rows(loaded, folder) if read_rows or out is None else []
+    return SweepResult(loaded, report, rows, None if out is None else Path(out))
+
+
+def _rows(loaded, folder: Path) -> list[dict]:
+    """results.csv's rows with each point's summary.json values (typed, not text)."""
+    from blindgrasp.sim.study.sweep import read_results
+
+    csv_rows = {(r["id"], r["backend"]): r for r in read_results(folder).rows}
+    rows = []
+    for point_id, point, backend in loaded.rows():
+        row = csv_rows.get((point_id, backend))
+        if row is None:
+            continue  # not run (interrupted)
+        summary_path = folder / "points" / point_id / "summary.json"
+        summary = json.loads(summary_path.read_text(encoding="utf-8")) if summary_path.exists() else {}
+        summary.pop("backend", None)
+        rows.append({"id": point_id, "backend": backend, **point.values, **summary,
+                     "status": row["status"], "error": row["error"]})  # fmt: skip
+    return rows
+
+
+class _nothing:
+    def __enter__(self):
+        return None
+
+    def __exit__(self, *exc) -> None:
+        return None
+
+
+def start_app(scenario="paper-steps", backend="mujoco", *, on_view: Callable | None = None, host: str = "127.0.0.1",
+              port: int | None = None, dt: float | None = None, control_every: int = 1,
+              wait_for_viewer: bool = False, presenter_key: str | None = None, open_access: bool = False,
+              max_viewers: int = 32, study: str | None = None):  # fmt: skip
+    """The web app of `blindgrasp serve`, started from a script; returns app.server.App (app.url,
+    app.server: the viser server for GUI elements of your own, app.loop: the simulation, app.stop()).
+
+    on_view(view) is called on the simulation thread each time a frame is published (50 per
+    second), with app.loop.LoopView: view.t, view.snapshot (the primary model's Snapshot: q, x,
+    R, x_m, f, ...), view.settings, view.status. Keep it short (it runs between physics steps); an
+    exception in it is logged once and shown on the page's status line. port None: 8080 or the
+    next free one; a port given must be free. wait_for_viewer: hold until a page opens (as serve
+    does); else the scenario's timeline starts at once. backend: "mujoco", "paper" or "both"."""
+    from blindgrasp.app import commands as cmd
+    from blindgrasp.app.server import build_app
+
+    scenario = None if scenario is None else load(scenario)
+    if backend == "both" and dt is not None:
+        raise ConfigError("dt: with backend 'both' each model keeps its own step (leave dt out)")
+    port = _check("port", port, 0, 65535, kind=int)
+    max_viewers = _check("max_viewers", max_viewers, *MAX_VIEWERS_RANGE, kind=int)
+    models = backend_of(backend, dt, control_every)
+    app = build_app(models, scenario, host, port if port is not None else 8080, port is not None,
+                    start_on_first_viewer=wait_for_viewer, presenter_key=presenter_key, open_access=open_access,
+                    max_viewers=max_viewers)  # fmt: skip
+    app.study = study
+    if on_view is not None:
+        app.loop.add_publisher(on_view)
+    if not wait_for_viewer and scenario is not None:
+        app.loop.submit(cmd.RunTimeline())
+    app.loop.start()
+    return app
+
+
+def serve_for(app, seconds: float | None = None) -> None:
+    """Keep a started app up for `seconds` (None: until Ctrl+C), then stop it."""
+    _check("seconds", seconds, 0.0, math.inf)
+    end = math.inf if seconds is None else time.monotonic() + seconds
+    try:
+        while time.monotonic() < end:
+            time.sleep(min(0.2, max(0.0, end - time.monotonic())))
+    except KeyboardInterrupt:
+        pass
+    finally:
+        app.stop()
