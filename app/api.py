@@ -108,9 +108,9 @@ def run(scenario="paper-steps", backend="mujoco", *, duration: float | None = No
     scenario = load(scenario, gravity, u_g)
     duration = scenario.duration if duration is None else _check("duration", duration, *DURATION_RANGE)
     check_samples(duration)
-    model = backend_of(backend, dt, control_every)
-    if isinstance(model, dict):
+    if isinstance(backend, dict) or backend == "both":  # refused before two models are built
         raise ConfigError(f"backend={backend!r}: a run takes one backend, 'mujoco' or 'paper'")
+    model = backend_of(backend, dt, control_every)
     return run_scenario(scenario, model, duration=duration, record_dt=RECORD_DT, progress=progress,
                         columns=RECORDED if columns is None else columns)  # fmt: skip
 
