@@ -17,6 +17,7 @@ from pathlib import Path
 from blindgrasp.control.errors import BlindgraspError
 from blindgrasp.sim.backends import BACKENDS, SERVE_BACKENDS, make_backend  # noqa: F401 (make_backend: tests and tools)
 from blindgrasp.sim.gravity import GRAVITY_CHOICES
+from blindgrasp.sim.output.figure_format import DEFAULT_DPI, DPI_RANGE, FIGURE_FORMATS, FigureFormat
 
 EXIT_OK, EXIT_BAD_INPUT, EXIT_DIVERGED, EXIT_INTERRUPTED = 0, 2, 3, 130
 
@@ -114,7 +115,7 @@ def _run(args: argparse.Namespace) -> int:
                           columns=RECORDED + DRAWN if args.html else RECORDED)  # fmt: skip
     bar.close()
     try:
-        written = write_outputs(result, out, figures=not args.no_figures)
+        written = write_outputs(result, out, figures=not args.no_figures, fmt=figure_format(args))
         if args.html:
             written.append(write_replay(result, backend, Path(args.html)))
     except KeyboardInterrupt:
@@ -207,7 +208,8 @@ def _compare(args: argparse.Namespace) -> int:
     check_samples(scenario.duration if args.duration is None else args.duration)
     backends = make_backend("both")
     bars = {name: ProgressBar(f"{scenario.name} on {name}", sys.stderr.isatty() or args.progress) for name in backends}
-    report, results = compare(scenario, backends, out, duration=args.duration, progress=lambda name, f: bars[name](f))
+    report, results = compare(scenario, backends, out, duration=args.duration, progress=lambda name, f: bars[name](f),
+                              fmt=figure_format(args))  # fmt: skip
     for bar in bars.values():
         bar.close()
     print(f"{scenario.name}: mujoco vs paper, written to {out}/compare.json and the figures")
@@ -234,9 +236,9 @@ def _limits(args: argparse.Namespace) -> int:
     with engine:
         doc = find_limits(args.scenario, args.backend, engine, args.at, args.settle, progress=bar)
     bar.close()
-    write_limits(doc, out)
+    written = write_limits(doc, out, figure_format(args))
     print(f"{args.scenario} on {args.backend}: the largest 50 ms tap recovered ({doc['runs']} runs; "
-          f"{out}/limits.json, limits.png)")  # fmt: skip
+          f"{out}/limits.json, {written[-1].name})")  # fmt: skip
     for kind, key, unit, scale in (("force", "force_N", "N", 1.0), ("torque", "torque_Nm", "mN m", 1e3)):
         cells = [f"{d} {doc[key][d] * scale:.3g}{'+' if doc[f'{kind}_fails_at'][d] is None else ''} "
                  f"({doc[f'{kind}_failure'][d] or 'never failed'})" for d in doc[key]]  # fmt: skip
@@ -266,7 +268,8 @@ def _sweep(args: argparse.Namespace) -> int:
             f"{'?' if left == float('inf') else f'{left:.0f}'} s left ")  # fmt: skip
 
     with engine:
-        report = run_sweep(sweep, Path(args.out), engine, progress=progress, figures=not args.no_figures)
+        report = run_sweep(sweep, Path(args.out), engine, progress=progress, figures=not args.no_figures,
+                           fmt=figure_format(args))  # fmt: skip
     bar.close()
     print(f"{report.done} runs in {report.wall_s:.1f} s ({report.skipped} already done, {report.failed} failed: "
           f"diverged or raised); {args.out}/results.csv" + ("" if args.no_figures else " and the atlas"))  # fmt: skip
@@ -275,6 +278,19 @@ def _sweep(args: argparse.Namespace) -> int:
               file=sys.stderr)  # fmt: skip
         return EXIT_INTERRUPTED
     return EXIT_OK
+
+
+def figure_format(args: argparse.Namespace) -> FigureFormat:
+    return FigureFormat(args.figure_format, args.dpi)
+
+
+def figure_flags(p) -> None:
+    """--figure-format and --dpi, for every command that writes figures."""
+    p.add_argument("--figure-format", choices=FIGURE_FORMATS, default="png", help="the figures' file format "
+                   "(default png; pdf and svg are vector, for print)")  # fmt: skip
+    p.add_argument("--dpi", type=_number(float, *DPI_RANGE, "dots per inch"), default=DEFAULT_DPI,
+                   help=f"the figures' resolution in [{DPI_RANGE[0]}, {DPI_RANGE[1]}] dots per inch (default "
+                   f"{DEFAULT_DPI}; a PNG of 7.5 in wide is 7.5 x dpi pixels)")  # fmt: skip
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -323,7 +339,8 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--out", required=True, help="output folder (created; checked before the run)")
     run.add_argument("--duration", type=duration, help=f"override the scenario's duration [s], in (0, "
                      f"{MAX_RUN_SAMPLES / 1000:g}]")  # fmt: skip
-    run.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
+    run.add_argument("--no-figures", action="store_true", help="skip the figures")
+    figure_flags(run)
     run.add_argument("--html", metavar="FILE", help="also write the run as a standalone HTML replay (50 frames per "
                      "simulated second; opens offline)")  # fmt: skip
     run.add_argument("--progress", action="store_true", help="show the progress bar even without a terminal")
@@ -338,6 +355,7 @@ def build_parser() -> argparse.ArgumentParser:
     cmp.add_argument("--out", required=True, help="output folder (created; checked before the runs)")
     cmp.add_argument("--duration", type=duration, help="override the scenario's duration [s]")
     cmp.add_argument("--progress", action="store_true", help="show the progress bars even without a terminal")
+    figure_flags(cmp)
     cmp.set_defaults(func=_compare)
 
     workers = _number(int, 1, 1024, "a whole number")
@@ -345,7 +363,8 @@ def build_parser() -> argparse.ArgumentParser:
                             "each axis (bisection, runs in parallel)")  # fmt: skip
     limits.add_argument("--scenario", default="paper-steps", help=scenario_help + "; its grasp at --at is tapped")
     limits.add_argument("--backend", default="mujoco", choices=BACKENDS, help="default mujoco")
-    limits.add_argument("--out", default=".", help="output folder for limits.json and limits.png (default .)")
+    limits.add_argument("--out", default=".", help="output folder for limits.json and limits.png (or .pdf, .svg; "
+                        "default .)")  # fmt: skip
     limits.add_argument("--workers", type=workers, help="processes in [1, 1024] (default: the core count)")
     limits.add_argument("--ray", metavar="ADDRESS", help="run on an existing Ray cluster: host:port, or auto")
     limits.add_argument(
@@ -361,6 +380,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="the run goes on this long after the tap [s], in [0.1, 60] (default 1)",
     )
     limits.add_argument("--progress", action="store_true", help="show the progress bar even without a terminal")
+    figure_flags(limits)
     limits.set_defaults(func=_limits)
 
     sweep = sub.add_parser("sweep", help="run a scenario over a grid and random draws of its fields, on all cores "
@@ -371,6 +391,7 @@ def build_parser() -> argparse.ArgumentParser:
     sweep.add_argument("--ray", metavar="ADDRESS", help="run on an existing Ray cluster: host:port, or auto "
                        "(needs pip install 'blindgrasp[ray]')")  # fmt: skip
     sweep.add_argument("--no-figures", action="store_true", help="skip the atlas figures")
+    figure_flags(sweep)
     sweep.add_argument("--progress", action="store_true", help="show the progress bar even without a terminal")
     sweep.set_defaults(func=_sweep)
 

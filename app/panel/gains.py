@@ -10,9 +10,7 @@ from blindgrasp.app.panel import Folder, Shared
 from blindgrasp.control import Gains
 from blindgrasp.control.errors import ConfigError
 from blindgrasp.control.gains import GAIN_BOUNDS, GAIN_SIZES
-
-UNITS = {"f_d": "N", "K_px": "N/m", "K_vx": "N s/m", "K_X": "N m", "K_Y": "N m", "C_i": "N m s/rad",
-         "C_m": "N m s/rad", "C_t": "N m s/rad"}  # fmt: skip
+from blindgrasp.control.gains import GAIN_UNITS as UNITS
 
 
 def parse_list(text: str, n: int, name: str) -> np.ndarray:

@@ -58,8 +58,9 @@ def write_trajectory(out: Path, data: dict[str, np.ndarray], names) -> list[Path
     return [write_atomic(out / NPZ, npz), write_atomic(out / CSV, csv)]
 
 
-def write_outputs(result, out: Path, figures: bool = True) -> list[Path]:
-    """Everything `blindgrasp run` writes for a RunResult (sim.run), each file atomically."""
+def write_outputs(result, out: Path, figures: bool = True, fmt=None) -> list[Path]:
+    """Everything `blindgrasp run` writes for a RunResult (sim.run), each file atomically; the
+    figures as fmt (a FigureFormat; default PNG) says."""
     from blindgrasp.sim.run import TRAJECTORY
 
     out = check_output_dir(out)
@@ -69,5 +70,5 @@ def write_outputs(result, out: Path, figures: bool = True) -> list[Path]:
         from blindgrasp.sim.output.figures import write_figures
 
         written += write_figures(result.data, out, result.scenario.gains.f_d,
-                                 title=f"{result.scenario.name} ({result.backend})")  # fmt: skip
+                                 title=f"{result.scenario.name} ({result.backend})", fmt=fmt)  # fmt: skip
     return written

@@ -2,7 +2,9 @@
 two swept fields, one row of panels per backend and one panel per combination of the other grid
 fields (small multiples). Grid values are cells; random draws are dots coloured alike. Points
 where a finger detached or the object dropped are ringed (a cell: outlined), points that diverged or raised are
-crossed (and have no colour: their metric is not a result).
+crossed (and have no colour: their metric is not a result). Axes, ticks and titles name the swept
+fields in words ("turn of set-point 2 [deg]", "about z", "$f_d$ [N]"); a path the words do not
+know is shown as it is.
 """
 
 from __future__ import annotations
@@ -14,10 +16,22 @@ from pathlib import Path
 
 import numpy as np
 
+from blindgrasp.control.gains import GAIN_SIZES, GAIN_UNITS
 from blindgrasp.sim.output.atomic import write_atomic
+from blindgrasp.sim.output.figure_format import FigureFormat
 
 ATLAS_METRICS = ("mismatch_angle_deg", "min_grasp_force_N", "final_position_error_m")
-UNITS = {"mismatch_angle_deg": "deg", "min_grasp_force_N": "N", "final_position_error_m": "m"}
+# metric: (words, unit, scale from summary.json's unit to the one shown)
+METRIC_WORDS = {"mismatch_angle_deg": ("true-vs-virtual angle at the end", "deg", 1.0),
+                "min_grasp_force_N": ("smallest grasp force $f_j$", "N", 1.0),
+                "final_position_error_m": ("final $|x_M - x_d|$", "mm", 1e3)}  # fmt: skip
+# a set-point's or a disturbance's field: (words, unit, scale from the scenario's unit to the one shown)
+SETPOINT_WORDS = {"t": ("time", "s", 1.0), "x_offset": ("$x_d - x_M(0)$", "mm", 1e3), "x": ("$x_d$", "mm", 1e3),
+                  "rotation_axis": ("turn axis", None, 1.0), "rotation_deg": ("turn", "deg", 1.0)}  # fmt: skip
+DISTURBANCE_WORDS = {"t": ("start", "s", 1.0), "duration": ("duration", "s", 1.0), "force": ("force", "N", 1.0),
+                     "torque": ("torque", "N m", 1.0)}  # fmt: skip
+GAIN_TEX = {"f_d": "$f_d$", "K_px": "$K_{px}$", "K_vx": "$K_{vx}$", "K_X": "$K_X$", "K_Y": "$K_Y$", "C_i": "$C_i$",
+            "C_m": "$C_m$", "C_t": "$C_t$"}  # fmt: skip
 MAX_PANELS = 12  # small multiples per backend; beyond, the first 12 combinations are drawn (and the title says)
 
 
@@ -34,26 +48,86 @@ class Axis:
         return self.ticks is not None
 
 
+def field_words(path: str) -> tuple[str, str | None, float]:
+    """A sweep field path in words: (words, unit or None, scale from the scenario's unit to the
+    unit shown); a path these words do not know: (the path, None, 1)."""
+    parts = path.split(".")
+    if parts == ["duration"]:
+        return "run duration", "s", 1.0
+    if parts == ["gravity"]:
+        return "gravity", None, 1.0
+    if len(parts) == 2 and parts[0] == "gains" and parts[1] in GAIN_SIZES:
+        return GAIN_TEX[parts[1]], GAIN_UNITS[parts[1]], 1.0
+    table = {"setpoint": SETPOINT_WORDS, "disturbance": DISTURBANCE_WORDS}.get(parts[0]) if len(parts) == 3 else None
+    if table and parts[1].isdigit() and parts[2] in table:
+        words, unit, scale = table[parts[2]]
+        whose = f"set-point {parts[1]}" if parts[0] == "setpoint" else f"push {parts[1]}"
+        return f"{words} of {whose}", unit, scale
+    return path, None, 1.0
+
+
+def _component(path: str, n: int, k: int) -> str:
+    """Component k of an n-vector field in words: x, y, z for a spatial vector, else its index."""
+    spatial = n == 3 and not path.startswith(("gains.C_",))
+    return "xyz"[k] if spatial else str(k + 1)
+
+
+def axis_label(path: str, component: str | None = None) -> str:
+    """The label of an axis that shows a field (or one component of it)."""
+    words, unit, _ = field_words(path)
+    if words == path:
+        return path if component is None else f"{path}[{component}]"
+    return words + (f", {component}" if component else "") + (f" [{unit}]" if unit else "")
+
+
+def value_words(path: str, value) -> str:
+    """A field's value in words: an axis-aligned turn axis as "about z", gravity as "off" or "along
+    -z", numbers in the unit shown, vectors as (a, b, c)."""
+    words, unit, scale = field_words(path)
+    if isinstance(value, bool):
+        return ("on (along -z)" if value else "off") if path == "gravity" else str(value).lower()
+    arr = np.ravel(np.asarray(value, float)) if not isinstance(value, str) else None
+    if arr is None or not np.all(np.isfinite(arr)):
+        return str(value)
+    if path.endswith(".rotation_axis") or path == "gravity":
+        lead = "about" if path != "gravity" else "along"
+        nonzero = np.flatnonzero(arr)
+        if arr.size == 3 and nonzero.size == 1:
+            return f"{lead} {'-' if arr[nonzero[0]] < 0 else ''}{'xyz'[nonzero[0]]}"
+        return f"{lead} ({', '.join(f'{c:g}' for c in arr)})"
+    shown = arr * scale
+    text = f"{shown[0]:g}" if shown.size == 1 else f"({', '.join(f'{c:.3g}' for c in shown)})"
+    return text if words == path or unit is None else f"{text} {unit}" if shown.size > 1 else text
+
+
 def _axis(sweep, path: str) -> Axis:
     """How a field is drawn: a grid field's values as equal cells in the order given, a random
     field by its value (a random vector by its component that varies most)."""
     values = [p.values[path] for p in sweep.points]
     if path in sweep.grid_fields:
         distinct = list(dict.fromkeys(map(repr, values)))
-        return Axis(path, path, lambda v: float(distinct.index(repr(v))), list(range(len(distinct))), distinct)
+        first = {repr(v): v for v in reversed(values)}
+        labels = [value_words(path, first[r]) for r in distinct]
+        words, unit, _ = field_words(path)
+        label = axis_label(path)
+        if unit and any(label.endswith(f"{unit}") for label in labels):  # vectors carry their unit: not twice
+            label = words
+        return Axis(path, label, lambda v: float(distinct.index(repr(v))), list(range(len(distinct))), labels)
     arr = np.array(values, float).reshape(len(values), -1)
     k = int(np.argmax(np.ptp(arr, axis=0)))
-    return Axis(path, path if arr.shape[1] == 1 else f"{path}[{k}]", lambda v: float(np.ravel(v)[k]))
+    scale = field_words(path)[2]
+    label = axis_label(path) if arr.shape[1] == 1 else axis_label(path, _component(path, arr.shape[1], k))
+    return Axis(path, label, lambda v: float(np.ravel(v)[k]) * scale)
 
 
-def write_atlas(sweep, rows: dict, out: Path) -> list[Path]:
-    """atlas_<metric>.png for each metric (none for a sweep that varies nothing)."""
+def write_atlas(sweep, rows: dict, out: Path, fmt: FigureFormat | None = None) -> list[Path]:
+    """atlas_<metric>.png (or .pdf, .svg: fmt) for each metric (none for a sweep that varies nothing)."""
     if not sweep.fields:
         return []
     import matplotlib
+    from matplotlib.figure import Figure
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    fmt = fmt or FigureFormat()
 
     axes_fields = sweep.fields[:2]
     others = [f for f in sweep.fields[2:] if f in sweep.grid_fields]
@@ -63,37 +137,35 @@ def write_atlas(sweep, rows: dict, out: Path) -> list[Path]:
     written = []
     for metric in ATLAS_METRICS:
         n_rows, n_cols = len(sweep.backends), len(shown)
-        fig, grid = plt.subplots(n_rows, n_cols, figsize=(max(4.2 * n_cols + 1.2, 6.5), 3.6 * n_rows + 0.6),
-                                 squeeze=False, layout="constrained")  # fmt: skip
-        values = [s[2][metric] for s in rows.values() if s[2] and s[0] != "diverged" and s[2].get(metric) is not None]
+        fig = Figure(figsize=(max(4.2 * n_cols + 1.2, 6.5), 3.6 * n_rows + 0.6), layout="constrained")
+        grid = fig.subplots(n_rows, n_cols, squeeze=False)
+        words, unit, scale = METRIC_WORDS[metric]
+        values = [s[2][metric] * scale for s in rows.values()
+                  if s[2] and s[0] != "diverged" and s[2].get(metric) is not None]  # fmt: skip
         lo, hi = (min(values), max(values)) if values else (0.0, 1.0)
         norm = matplotlib.colors.Normalize(lo, hi if hi > lo else lo + 1e-12)
-        cmap = plt.get_cmap("viridis" if metric == "min_grasp_force_N" else "magma_r")
+        cmap = matplotlib.colormaps["viridis" if metric == "min_grasp_force_N" else "magma_r"]
         for r, backend in enumerate(sweep.backends):
             for c, combo in enumerate(shown):
                 ax = grid[r][c]
                 picked = [(sweep.point_id(p, backend), p) for p in sweep.points
                           if tuple(repr(p.values[f]) for f in others) == combo]  # fmt: skip
-                _panel(ax, picked, rows, metric, drawn, cmap, norm)
-                where = ", ".join(f"{f} = {v}" for f, v in zip(others, combo, strict=True))
+                _panel(ax, picked, rows, metric, drawn, cmap, norm, scale)
+                shown_values = [next(p.values[f] for _, p in picked if repr(p.values[f]) == v) if picked else v
+                                for f, v in zip(others, combo, strict=True)]  # fmt: skip
+                where = ", ".join(f"{axis_label(f)}: {value_words(f, v)}"
+                                  for f, v in zip(others, shown_values, strict=True))  # fmt: skip
                 ax.set_title(f"{backend}" + (f": {where}" if where else ""), fontsize=9)
         fig.colorbar(matplotlib.cm.ScalarMappable(norm, cmap), ax=grid.ravel().tolist(),
-                     label=f"{metric} [{UNITS[metric]}]")  # fmt: skip
+                     label=f"{words} [{unit}]")  # fmt: skip
         more = f" (first {MAX_PANELS} of {len(combos)} combinations)" if len(combos) > MAX_PANELS else ""
-        fig.suptitle(f"{sweep.spec.name}: {metric}{more}\nringed: a finger detached, the object dropped or a tip "
-                     "went through; crossed: diverged or failed", fontsize=9)  # fmt: skip
-
-        def save(tmp: Path, fig=fig) -> None:
-            fig.savefig(tmp, dpi=100, format="png")
-
-        try:
-            written.append(write_atomic(out / f"atlas_{metric}.png", save))
-        finally:
-            plt.close(fig)
+        fig.suptitle(f"{sweep.spec.name}: {words} [{unit}] ({metric}){more}\nringed: a finger detached, the object "
+                     "dropped or a tip went through; crossed: diverged or failed", fontsize=9)  # fmt: skip
+        written.append(write_atomic(out / fmt.name(f"atlas_{metric}"), lambda tmp, fig=fig: fmt.save(fig, tmp)))
     return written
 
 
-def _panel(ax, picked, rows, metric, drawn, cmap, norm) -> None:
+def _panel(ax, picked, rows, metric, drawn, cmap, norm, scale: float = 1.0) -> None:
     from matplotlib.patches import Rectangle
 
     ok, rings, crosses = [], [], []  # ok: (x, y, value)
@@ -105,7 +177,7 @@ def _panel(ax, picked, rows, metric, drawn, cmap, norm) -> None:
         if status != "ok" or summary is None:
             crosses.append(xy)
             continue
-        ok.append((*xy, summary[metric]))
+        ok.append((*xy, summary[metric] * scale))
         if summary.get("detached") or summary.get("dropped") or summary.get("tip_through"):
             rings.append(xy)
     if all(a.gridded for a in drawn):  # cells: the mean of the draws that share one (random fields beyond)

@@ -30,7 +30,7 @@ def differences(a: dict, b: dict) -> dict:
 
 
 def compare(scenario: Scenario, backends: dict, out: Path, duration: float | None = None,
-            progress=None) -> tuple[dict, dict[str, RunResult]]:  # fmt: skip
+            progress=None, fmt=None) -> tuple[dict, dict[str, RunResult]]:  # fmt: skip
     out = check_output_dir(out)
     results = {}
     for name, backend in backends.items():
@@ -46,5 +46,5 @@ def compare(scenario: Scenario, backends: dict, out: Path, duration: float | Non
     }
     write_json(out / "compare.json", report)
     write_figures({name: r.data for name, r in results.items()}, out, scenario.gains.f_d,
-                  title=f"{scenario.name}: {a} vs {b}")  # fmt: skip
+                  title=f"{scenario.name}: {a} vs {b}", fmt=fmt)  # fmt: skip
     return report, results

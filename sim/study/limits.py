@@ -21,6 +21,7 @@ import numpy as np
 
 from blindgrasp.control.errors import ConfigError
 from blindgrasp.sim.output.atomic import check_output_dir, write_atomic, write_json
+from blindgrasp.sim.output.figure_format import FigureFormat
 from blindgrasp.sim.scenario import load_scenario_table, parse_scenario
 from blindgrasp.sim.study.pool import Engine, Task
 
@@ -29,7 +30,7 @@ DIRECTIONS = ("+x", "-x", "+y", "-y", "+z", "-z")
 # kind: (limits.json key, the search's upper end, its tolerance); both ends within the scenario ranges
 KINDS = {"force": ("force_N", 10.0, 0.01), "torque": ("torque_Nm", 1.0, 1e-4)}
 CHECK_BELOW = (0.25, 0.5, 0.75)  # fractions of a limit re-run to check that smaller taps recover too
-LIMITS_JSON, LIMITS_PNG = "limits.json", "limits.png"
+LIMITS_JSON, LIMITS_FIGURE = "limits.json", "limits"  # the figure: limits.png (or .pdf, .svg: --figure-format)
 
 
 def direction_vector(direction: str) -> list[float]:
@@ -124,24 +125,24 @@ def find_limits(scenario: str, backend: str, engine: Engine, at: float = 0.5, se
     return document
 
 
-def write_limits(document: dict, out: Path) -> list[Path]:
-    out = check_output_dir(out)
-    return [write_json(out / LIMITS_JSON, document), write_limits_figure(document, out / LIMITS_PNG)]
+def write_limits(document: dict, out: Path, fmt: FigureFormat | None = None) -> list[Path]:
+    out, fmt = check_output_dir(out), fmt or FigureFormat()
+    return [write_json(out / LIMITS_JSON, document),
+            write_limits_figure(document, out / fmt.name(LIMITS_FIGURE), fmt)]  # fmt: skip
 
 
-def write_limits_figure(document: dict, path: Path) -> Path:
+def write_limits_figure(document: dict, path: Path, fmt: FigureFormat | None = None) -> Path:
     """Two polar plots (force, torque): one spoke per direction, its length the limit, its marker's
     colour what a slightly larger tap did; a limit marked + never failed within the search."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from matplotlib.figure import Figure
+    from matplotlib.lines import Line2D
 
     order = ("+x", "+y", "+z", "-x", "-y", "-z")  # opposite directions on opposite spokes
     angles = np.linspace(0.0, 2.0 * np.pi, len(order), endpoint=False)
     colors = {"tip_through": "tab:red", "dropped": "tab:purple", "detached": "tab:orange", "strayed": "tab:olive",
               None: "tab:green"}  # fmt: skip
-    fig, axes = plt.subplots(1, 2, subplot_kw={"projection": "polar"}, figsize=(9, 4.8))
+    fig = Figure(figsize=(9, 4.8))
+    axes = fig.subplots(1, 2, subplot_kw={"projection": "polar"})
     for ax, (kind, (key, _, _)), unit, scale in zip(axes, KINDS.items(), ("N", "mN m"), (1.0, 1e3), strict=True):
         values = np.array([document[key][d] for d in order]) * scale
         closed = np.append(angles, angles[0])
@@ -154,17 +155,11 @@ def write_limits_figure(document: dict, path: Path) -> Path:
                         fontsize=8)  # fmt: skip
         ax.set_xticks(angles, order)
         ax.set_title(f"largest {kind} tap recovered [{unit}]", fontsize=10)
-    handles = [plt.Line2D([], [], marker="o", ls="", color=c, label=f"then: {f or 'never failed'}")
+    handles = [Line2D([], [], marker="o", ls="", color=c, label=f"then: {f or 'never failed'}")
                for f, c in colors.items()]  # fmt: skip
     fig.legend(handles=handles, loc="lower center", ncol=5, fontsize=8, frameon=False)
     fig.suptitle(f"{document['scenario']} ({document['backend']}): {document['tap_s'] * 1e3:.0f} ms taps at "
                  f"t = {document['at_s']:g} s", fontsize=11)  # fmt: skip
     fig.tight_layout(rect=(0, 0.06, 1, 1))
-
-    def save(tmp: Path) -> None:
-        fig.savefig(tmp, dpi=110, format="png")
-
-    try:
-        return write_atomic(path, save)
-    finally:
-        plt.close(fig)
+    fmt = fmt or FigureFormat()
+    return write_atomic(path, lambda tmp: fmt.save(fig, tmp))

@@ -15,7 +15,8 @@ import numpy as np
 from blindgrasp.control import Gains, Targets
 from blindgrasp.sim.backends.fingertip import K_F
 from blindgrasp.sim.backends.mujoco import MujocoBackend
-from blindgrasp.sim.output.atomic import atomic_path
+from blindgrasp.sim.output.atomic import write_atomic
+from blindgrasp.sim.output.figure_format import FigureFormat
 
 F_D_SWEEP = (0.3, 0.5, 0.8, 1.2, 1.8, 2.6, 3.4)  # N
 SQUEEZE_RANGE_N = (0.17, 1.8)  # the normal forces over which assets/README.md states the law's accuracy
@@ -43,28 +44,24 @@ def relative_error(curve: np.ndarray) -> np.ndarray:
     return (curve[:, 3] - law) / law
 
 
-def plot_squeeze(curves: dict[str, np.ndarray], path: Path) -> Path:
-    import matplotlib
+def plot_squeeze(curves: dict[str, np.ndarray], path: Path, fmt: FigureFormat | None = None) -> Path:
+    from matplotlib.figure import Figure
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(figsize=(6, 4.5))
+    fig = Figure(figsize=(6, 4.5))
+    ax = fig.subplots()
     dr = np.linspace(0.0, 0.0095, 100)
-    ax.plot(dr * 1e3, K_F * dr**2, "k-", label="eq. (9): k_f dr^2")
-    ax.fill_between(dr * 1e3, 0.89 * K_F * dr**2, 1.11 * K_F * dr**2, color="0.85", label="+-11 %")
+    ax.plot(dr * 1e3, K_F * dr**2, "k-", label=r"eq. (9): $k_f\,\Delta r^2$")
+    ax.fill_between(dr * 1e3, 0.89 * K_F * dr**2, 1.11 * K_F * dr**2, color="0.85", label=r"$\pm$11 %")
     markers = ("o", "s", "^")
     for (label, curve), color in zip(curves.items(), ("tab:blue", "tab:orange", "tab:green"), strict=False):
         for j, name in enumerate(("index", "middle", "thumb")):
             rows = curve[curve[:, 1] == j]
             ax.plot(rows[:, 2] * 1e3, rows[:, 3], markers[j], color=color, ms=5, label=f"{label}: {name}")
     ax.axhspan(*SQUEEZE_RANGE_N, color="tab:green", alpha=0.05)
-    ax.set_xlabel("deformation dr [mm]")
-    ax.set_ylabel("MuJoCo normal force f [N]")
+    ax.set_xlabel(r"deformation $\Delta r$ [mm]")
+    ax.set_ylabel("MuJoCo normal force $f$ [N]")
     ax.set_title("squeeze test: MuJoCo fingertip force vs eq. (9)")
     ax.legend(fontsize=7, ncol=2)
     fig.tight_layout()
-    with atomic_path(path) as tmp:
-        fig.savefig(tmp, dpi=110, format="png")
-    plt.close(fig)
-    return path
+    fmt = fmt or FigureFormat()
+    return write_atomic(path, lambda tmp: fmt.save(fig, tmp))

@@ -269,7 +269,7 @@ class SweepReport:
 
 
 def run_sweep(sweep: Sweep, out: Path, engine: Engine, progress: Callable | None = None,
-              figures: bool = True) -> SweepReport:  # fmt: skip
+              figures: bool = True, fmt=None) -> SweepReport:  # fmt: skip
     """Run every (point, backend) not finished yet, writing each point's files as it finishes,
     results.csv every second or so and at the end, and the atlas. Ctrl+C keeps what finished."""
     out = check_output_dir(out)
@@ -314,7 +314,7 @@ def run_sweep(sweep: Sweep, out: Path, engine: Engine, progress: Callable | None
     if figures and not report.interrupted:
         from blindgrasp.sim.study.atlas import write_atlas
 
-        report.written += write_atlas(sweep, rows, out)
+        report.written += write_atlas(sweep, rows, out, fmt)
     report.wall_s = time.perf_counter() - start
     return report
 
