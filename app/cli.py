@@ -290,7 +290,7 @@ def figure_flags(p) -> None:
                    "(default png; pdf and svg are vector, for print)")  # fmt: skip
     p.add_argument("--dpi", type=_number(float, *DPI_RANGE, "dots per inch"), default=DEFAULT_DPI,
                    help=f"the figures' resolution in [{DPI_RANGE[0]}, {DPI_RANGE[1]}] dots per inch (default "
-                   f"{DEFAULT_DPI}; a PNG of 7.5 in wide is 7.5 x dpi pixels)")  # fmt: skip
+                   f"{DEFAULT_DPI}; the run figures are 7.5 in wide: 7.5 x dpi pixels)")  # fmt: skip
 
 
 def build_parser() -> argparse.ArgumentParser:
