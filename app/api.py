@@ -127,13 +127,14 @@ class SweepResult:
 
 def sweep(spec, out: str | Path | None = None, *, workers: int | None = None, ray: str | None = None,
           engine=None, figures: bool | None = None, progress: Callable | None = None,
-          read_rows: bool = True) -> SweepResult:  # fmt: skip
+          read_rows: bool = True, fmt=None) -> SweepResult:  # fmt: skip
     """`blindgrasp sweep SPEC --out OUT`: spec is a packaged spec's name (assets/sweeps/), a .toml
     path or a loaded Sweep. out None: in a temporary folder, removed after (no figures). workers in
     [1, 1024] (default the core count); ray: a cluster's address; or an Engine of sim/study/pool.py.
     progress(report, elapsed_s) after each point. Returns the rows with summary.json's values
     (numbers as numbers); a point that raised has only id, backend, its fields, status and error
-    (read_rows False: no rows, only the report, as the command line needs)."""
+    (read_rows False: no rows, only the report, as the command line needs). fmt: the atlas'
+    FigureFormat (sim/output/figure_format.py; default PNG at 110 dpi)."""
     from blindgrasp.sim.study.pool import Engine
     from blindgrasp.sim.study.sweep import Sweep, load_sweep, run_sweep
 
@@ -145,7 +146,7 @@ def sweep(spec, out: str | Path | None = None, *, workers: int | None = None, ra
         folder = Path(scratch if out is None else out)
         with engine:
             report = run_sweep(loaded, folder, engine, progress=progress,
-                               figures=out is not None if figures is None else figures)  # fmt: skip
+                               figures=out is not None if figures is None else figures, fmt=fmt)  # fmt: skip
         rows = _rows(loaded, folder) if read_rows or out is None else []
     return SweepResult(loaded, report, rows, None if out is None else Path(out))
 
