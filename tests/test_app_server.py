@@ -22,7 +22,9 @@ def test_gizmo_drag_moves_target_and_virtual_frame(app):
         assert wait_until(lambda: np.allclose(app.loop.view.settings.targets.x_d, goal, atol=1e-9)), "x_d not applied"
         assert app.loop.view.target_source == "gizmo"
         # The published virtual frame moves toward the target (y rises by more than 1.5 mm).
-        assert client.wait_for(lambda: client.positions("/virtual_frame")[-1][1] > x_m0[1] + 0.0015, timeout=15)
+        assert client.wait_for(
+            lambda: (p := client.positions("/virtual_frame")) and p[-1][1] > x_m0[1] + 0.0015, timeout=15
+        )
     finally:
         client.close()
 

@@ -29,7 +29,9 @@ def test_scrubbing_shows_the_recorded_instant_and_live_returns(app):
         recorded = loop.recording.row(loop.recording.search("t", 1.0 + 1e-9))
         assert abs(recorded["t"] - 1.0) < 1e-9
         # The scene draws the recorded instant: /object_frame at the pose recorded at 1.0 s.
-        assert client.wait_for(lambda: np.allclose(client.positions("/object_frame")[-1], recorded["x"], atol=1e-6))
+        assert client.wait_for(
+            lambda: (p := client.positions("/object_frame")) and np.allclose(p[-1], recorded["x"], atol=1e-6)
+        )
         t_present = loop.view.t
         time.sleep(0.3)
         assert loop.view.t == t_present and not loop.view.running  # rewinding pauses the present
@@ -37,7 +39,9 @@ def test_scrubbing_shows_the_recorded_instant_and_live_returns(app):
         client.click(client.gui_uuid("Live"))
         assert wait_until(lambda: loop.view.mode == "live" and loop.view.running and loop.view.t > t_present + 0.2)
         live_x = loop.view.snapshot.x
-        assert client.wait_for(lambda: np.allclose(client.positions("/object_frame")[-1], live_x, atol=1e-4))
+        assert client.wait_for(
+            lambda: (p := client.positions("/object_frame")) and np.allclose(p[-1], live_x, atol=1e-4)
+        )
     finally:
         client.close()
 
