@@ -97,15 +97,16 @@ def write_replay(result, backend, path):
 
 
 def _run(args: argparse.Namespace) -> int:
-    from blindgrasp.sim.output.atomic import check_output_dir
+    from blindgrasp.app.guard import check_output_file, output_dir, run_files
     from blindgrasp.sim.output.files import write_outputs
     from blindgrasp.sim.run import DRAWN, RECORD_DT, RECORDED, run_scenario
     from blindgrasp.sim.scenario import load_scenario
 
     scenario = with_overrides(load_scenario(args.scenario), args.gravity, args.u_g)
-    out = check_output_dir(Path(args.out))  # before a long simulation, not after it
+    out = output_dir("--out", args.out)  # before a long simulation, not after it
     if args.html:
-        check_output_dir(Path(args.html).resolve().parent)
+        check_output_file("--html", args.html, out, run_files)
+        output_dir("--html", Path(args.html).resolve().parent)
     duration = scenario.duration if args.duration is None else args.duration
     check_samples(duration)
     backend = make_backend(args.backend, args.dt, args.control_every)
@@ -118,9 +119,7 @@ def _run(args: argparse.Namespace) -> int:
         if args.html:
             written.append(write_replay(result, backend, Path(args.html)))
     except KeyboardInterrupt:
-        print("blindgrasp: interrupted while writing: the files written so far are whole, the others were not "
-              "written (no partial file is left)", file=sys.stderr)  # fmt: skip
-        return EXIT_INTERRUPTED
+        return _interrupted_writing(result, out)
     s = result.summary
     print(f"{scenario.name} on {args.backend}: {s['sim_time_s']:.3f} s simulated in {s['wall_time_s']:.2f} s "
           f"(real-time factor {s['real_time_factor'] or 0:.1f}); wrote {len(written)} files to {out}")  # fmt: skip
@@ -151,6 +150,20 @@ def _run(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def _interrupted_writing(result, out: Path) -> int:
+    """Ctrl+C or SIGTERM while the files were written: summary.json still says so (a small file, written
+    whole); the files written before are whole, the others absent (no partial file is left)."""
+    from blindgrasp.sim.output.atomic import write_json
+    from blindgrasp.sim.output.files import SUMMARY
+
+    summary = dict(result.summary, interrupted=True)
+    summary["stop_reason"] = summary["stop_reason"] or "interrupted while writing the files"
+    write_json(out / SUMMARY, summary)
+    print("blindgrasp: interrupted while writing: summary.json says so (\"interrupted\": true); the other files "
+          "written so far are whole, the rest were not written (no partial file is left)", file=sys.stderr)  # fmt: skip
+    return EXIT_INTERRUPTED
+
+
 MAX_RUN_SAMPLES = 600_000  # a headless run's samples in memory (1 kHz for 10 minutes: 460 MB)
 
 
@@ -170,6 +183,10 @@ def _serve(args: argparse.Namespace) -> int:
     from blindgrasp.sim.scenario import load_scenario
 
     scenario = load_scenario(args.scenario)
+    if args.study is not None:  # checked now, not when the page first opens the Study folder
+        from blindgrasp.sim.study.sweep import read_results
+
+        read_results(args.study)
     if args.backend == "both" and args.dt is not None:
         raise BlindgraspError("--dt: with --backend both each model keeps its own step (leave --dt out)")
     models = make_backend(args.backend, args.dt, args.control_every)
@@ -198,12 +215,12 @@ def _soak(args: argparse.Namespace) -> int:
 
 
 def _compare(args: argparse.Namespace) -> int:
-    from blindgrasp.sim.output.atomic import check_output_dir
+    from blindgrasp.app.guard import output_dir
     from blindgrasp.sim.scenario import load_scenario
     from blindgrasp.sim.study.compare import compare
 
     scenario = load_scenario(args.scenario)
-    out = check_output_dir(Path(args.out))
+    out = output_dir("--out", args.out)
     check_samples(scenario.duration if args.duration is None else args.duration)
     backends = make_backend("both")
     bars = {name: ProgressBar(f"{scenario.name} on {name}", sys.stderr.isatty() or args.progress) for name in backends}
@@ -213,7 +230,9 @@ def _compare(args: argparse.Namespace) -> int:
     print(f"{scenario.name}: mujoco vs paper, written to {out}/compare.json and the figures")
     for d in report["difference"].values():
         print(f"  {d['what']:38s} rms {d['rms']:.3e}  max {d['max']:.3e}")
-    if any(r.interrupted for r in results.values()):
+    if report["interrupted"]:
+        print(f"blindgrasp: interrupted: {', '.join(results)} kept in {out}/compare.json "
+              '("interrupted": true)', file=sys.stderr)  # fmt: skip
         return EXIT_INTERRUPTED
     if report["errors"]:
         for name, err in report["errors"].items():
@@ -223,16 +242,24 @@ def _compare(args: argparse.Namespace) -> int:
 
 
 def _limits(args: argparse.Namespace) -> int:
-    from blindgrasp.sim.output.atomic import check_output_dir
-    from blindgrasp.sim.study.limits import find_limits, write_limits
+    from blindgrasp.app.guard import output_dir
+    from blindgrasp.sim.study.limits import LIMITS_RUNS, MOST_AT_ONCE, find_limits, write_limits
     from blindgrasp.sim.study.pool import Engine
 
-    out = check_output_dir(Path(args.out))
+    out = output_dir("--out", args.out)
     bar = ProgressBar(f"limits of {args.scenario} on {args.backend}", sys.stderr.isatty() or args.progress)
     engine = Engine(args.workers, args.ray)
+    _note(engine.cap(MOST_AT_ONCE))
     engine.connect()  # a cluster that does not answer is an error before anything runs
-    with engine:
-        doc = find_limits(args.scenario, args.backend, engine, args.at, args.settle, progress=bar)
+    try:
+        with engine:
+            doc = find_limits(args.scenario, args.backend, engine, args.at, args.settle, progress=bar,
+                              journal=out / LIMITS_RUNS)  # fmt: skip
+    except KeyboardInterrupt:
+        bar.close()
+        print(f"blindgrasp: interrupted: the runs that finished are kept in {out / LIMITS_RUNS}; the same command "
+              "resumes", file=sys.stderr)  # fmt: skip
+        return EXIT_INTERRUPTED
     bar.close()
     write_limits(doc, out)
     print(f"{args.scenario} on {args.backend}: the largest 50 ms tap recovered ({doc['runs']} runs; "
@@ -254,9 +281,10 @@ def _sweep(args: argparse.Namespace) -> int:
 
     sweep = load_sweep(args.spec)  # every point validated before anything runs
     engine = Engine(args.workers, args.ray)
+    n = len(sweep.points) * len(sweep.backends)
+    _note(engine.cap(n))
     engine.connect()  # a cluster that does not answer is an error before anything is written
     bar = ProgressBar("sweep", sys.stderr.isatty() or args.progress)
-    n = len(sweep.points) * len(sweep.backends)
     print(f"{args.spec}: {len(sweep.points)} points x {len(sweep.backends)} backends = {n} runs on "
           f"{engine.description}", file=sys.stderr)  # fmt: skip
 
@@ -277,7 +305,14 @@ def _sweep(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def _note(text: str) -> None:
+    if text:
+        print(f"blindgrasp: note: {text}", file=sys.stderr)
+
+
 def build_parser() -> argparse.ArgumentParser:
+    from blindgrasp.app.guard import file_arg, folder_arg, host_arg
+
     parser = argparse.ArgumentParser(prog="blindgrasp", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)  # fmt: skip
     sub = parser.add_subparsers(dest="command")
@@ -300,8 +335,8 @@ def build_parser() -> argparse.ArgumentParser:
         )
 
     serve = sub.add_parser("serve", help="start the web app (the default command)")
-    serve.add_argument("--host", default="127.0.0.1", help="address to listen on (default 127.0.0.1: this machine "
-                       "only; any other address: only a presenter steers)")  # fmt: skip
+    serve.add_argument("--host", default="127.0.0.1", type=host_arg, help="address to listen on (default "
+                       "127.0.0.1: this machine only; any other address: only a presenter steers)")  # fmt: skip
     serve.add_argument("--port", type=_number(int, 0, 65535, "a port"), help="port in [0, 65535] (default 8080 or "
                        "the next free one; a port given must be free)")  # fmt: skip
     physics(serve, SERVE_BACKENDS)
@@ -320,12 +355,12 @@ def build_parser() -> argparse.ArgumentParser:
 
     run = sub.add_parser("run", help="run a scenario headless and write data, summary and figures")
     physics(run, BACKENDS)
-    run.add_argument("--out", required=True, help="output folder (created; checked before the run)")
+    run.add_argument("--out", required=True, type=folder_arg, help="output folder (created; checked before the run)")
     run.add_argument("--duration", type=duration, help=f"override the scenario's duration [s], in (0, "
                      f"{MAX_RUN_SAMPLES / 1000:g}]")  # fmt: skip
     run.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
-    run.add_argument("--html", metavar="FILE", help="also write the run as a standalone HTML replay (50 frames per "
-                     "simulated second; opens offline)")  # fmt: skip
+    run.add_argument("--html", metavar="FILE", type=file_arg, help="also write the run as a standalone HTML replay "
+                     "(50 frames per simulated second; opens offline; not a file the run writes itself)")  # fmt: skip
     run.add_argument("--progress", action="store_true", help="show the progress bar even without a terminal")
     run.add_argument("--gravity", choices=GRAVITY_CHOICES, help="override the scenario's gravity: off, or 9.81 m/s^2 "
                      "along an axis (-z is the paper's pose, palm up; write --gravity=-x)")  # fmt: skip
@@ -335,7 +370,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     cmp = sub.add_parser("compare", help="run a scenario on both backends and compare them")
     cmp.add_argument("--scenario", default="paper-steps", help=scenario_help)
-    cmp.add_argument("--out", required=True, help="output folder (created; checked before the runs)")
+    cmp.add_argument("--out", required=True, type=folder_arg, help="output folder (created; checked before the runs)")
     cmp.add_argument("--duration", type=duration, help="override the scenario's duration [s]")
     cmp.add_argument("--progress", action="store_true", help="show the progress bars even without a terminal")
     cmp.set_defaults(func=_compare)
@@ -345,7 +380,8 @@ def build_parser() -> argparse.ArgumentParser:
                             "each axis (bisection, runs in parallel)")  # fmt: skip
     limits.add_argument("--scenario", default="paper-steps", help=scenario_help + "; its grasp at --at is tapped")
     limits.add_argument("--backend", default="mujoco", choices=BACKENDS, help="default mujoco")
-    limits.add_argument("--out", default=".", help="output folder for limits.json and limits.png (default .)")
+    limits.add_argument("--out", default=".", type=folder_arg, help="output folder for limits.json, limits.png and "
+                        "limits-runs.jsonl (the finished runs: the same command resumes) (default .)")  # fmt: skip
     limits.add_argument("--workers", type=workers, help="processes in [1, 1024] (default: the core count)")
     limits.add_argument("--ray", metavar="ADDRESS", help="run on an existing Ray cluster: host:port, or auto")
     limits.add_argument(
@@ -366,7 +402,7 @@ def build_parser() -> argparse.ArgumentParser:
     sweep = sub.add_parser("sweep", help="run a scenario over a grid and random draws of its fields, on all cores "
                            "or a Ray cluster; results.csv and the atlas")  # fmt: skip
     sweep.add_argument("spec", help="the sweep spec (TOML; the format is at the top of sim/study/sweep.py)")
-    sweep.add_argument("--out", required=True, help="output folder; run again to resume")
+    sweep.add_argument("--out", required=True, type=folder_arg, help="output folder; run again to resume")
     sweep.add_argument("--workers", type=workers, help="processes in [1, 1024] (default: the core count)")
     sweep.add_argument("--ray", metavar="ADDRESS", help="run on an existing Ray cluster: host:port, or auto "
                        "(needs pip install 'blindgrasp[ray]')")  # fmt: skip
@@ -398,6 +434,17 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
+    from blindgrasp.app.guard import escaped_terminal, sigterm_as_ctrl_c
+
+    with escaped_terminal(), sigterm_as_ctrl_c():  # SIGTERM is Ctrl+C; no control character reaches the terminal
+        try:
+            return _main(argv)
+        except KeyboardInterrupt:  # before a command's own handling (while loading, compiling)
+            print("blindgrasp: interrupted", file=sys.stderr)
+            return EXIT_INTERRUPTED
+
+
+def _main(argv: list[str] | None) -> int:
     argv = sys.argv[1:] if argv is None else argv
     if not argv or argv[0].startswith("-") and argv[0] not in ("-h", "--help"):
         argv = ["serve", *argv]  # `blindgrasp` and `python -m app` start the web app

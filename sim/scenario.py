@@ -191,15 +191,30 @@ class Timeline:
         return step >= self.end_step
 
 
+SHOWN_CHARS = 80  # of a bad value in an error message: a million-element list is not echoed whole
+
+
+def shown(value) -> str:
+    """A value as an error message shows it: its repr, cut to SHOWN_CHARS (with its length when cut)."""
+    text = repr(value)
+    if len(text) <= SHOWN_CHARS:
+        return text
+    size = f", {len(value)} items" if isinstance(value, list | dict | str) else ""
+    return f"{text[:SHOWN_CHARS]}... ({len(text)} characters{size})"
+
+
 def _fail(src: str, fieldname: str, expected: str, got=None) -> ScenarioError:
-    shown = "" if got is None else f", got {got!r}"
-    return ScenarioError(f"{src}: field '{fieldname}': expected {expected}{shown}")
+    got = "" if got is None else f", got {shown(got)}"
+    return ScenarioError(f"{src}: field '{fieldname}': expected {expected}{got}")
 
 
 def _number(src, name, value, lo=-math.inf, hi=math.inf, lo_open=False) -> float:
     if isinstance(value, bool) or not isinstance(value, int | float):
         raise _fail(src, name, "a number", value)
-    value = float(value)
+    try:
+        value = float(value)
+    except OverflowError:  # an integer of hundreds of digits
+        raise _fail(src, name, f"a finite number in [{lo:g}, {hi:g}]", value) from None
     if not math.isfinite(value) or value < lo or value > hi or (lo_open and value == lo):
         bound = f"({lo:g}, {hi:g}]" if lo_open else f"[{lo:g}, {hi:g}]"
         raise _fail(src, name, f"a finite number in {bound}", value)
@@ -304,8 +319,8 @@ def parse_scenario(data: dict, src: str = "<memory>") -> Scenario:
     if unknown:
         raise _fail(src, sorted(unknown)[0], f"one of {', '.join(sorted(TOP_KEYS))}")
     name = data.get("name")
-    if not isinstance(name, str) or not name:
-        raise _fail(src, "name", "a non-empty string", name)
+    if not isinstance(name, str) or not name or not name.isprintable() or len(name) > 200:
+        raise _fail(src, "name", "a non-empty string of at most 200 printable characters", name)
     keyframe = data.get("keyframe", "paper")
     if not isinstance(keyframe, str) or keyframe not in keyframes():
         raise _fail(src, "keyframe", f"the name of a keyframe in assets/hand.xml ({', '.join(keyframes())})", keyframe)
@@ -351,13 +366,33 @@ def available_scenarios() -> list[str]:
 def load_scenario_table(name_or_path: str | Path) -> tuple[dict, str]:
     """A scenario file's TOML table, unchecked, and the path it came from."""
     path = resolve_scenario_path(name_or_path)
-    if not path.is_file():
+    try:
+        found = path.is_file()
+    except OSError as exc:  # such as /proc/1/cwd/...: not even looked at
+        raise ScenarioError(f"{path}: cannot be read ({exc.strerror or exc})") from None
+    if not found:
         known = ", ".join(available_scenarios())
         raise ScenarioError(f"{path}: no such scenario file (known scenarios: {known})")
+    return read_toml(path, ScenarioError), str(path)
+
+
+def read_toml(path: Path, error: type[ConfigError]) -> dict:
+    """A TOML file's table; `error` (one line) for a file that cannot be read or is not TOML. A UTF-8
+    byte-order mark (as some Windows editors write) is allowed."""
     try:
-        return tomllib.loads(path.read_text(encoding="utf-8")), str(path)
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
-        raise ScenarioError(f"{path}: not valid TOML: {exc}") from None
+        text = path.read_text(encoding="utf-8-sig")
+    except IsADirectoryError:
+        raise error(f"{path}: is a folder, not a TOML file") from None
+    except UnicodeDecodeError as exc:
+        raise error(f"{path}: not valid TOML: not UTF-8 text ({exc.reason} at byte {exc.start})") from None
+    except OSError as exc:
+        raise error(f"{path}: cannot be read ({exc.strerror or exc})") from None
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise error(f"{path}: not valid TOML: {exc}") from None
+    except RecursionError:
+        raise error(f"{path}: not valid TOML: nested too deep") from None
 
 
 def load_scenario(name_or_path: str | Path) -> Scenario:

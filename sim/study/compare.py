@@ -31,20 +31,26 @@ def differences(a: dict, b: dict) -> dict:
 
 def compare(scenario: Scenario, backends: dict, out: Path, duration: float | None = None,
             progress=None) -> tuple[dict, dict[str, RunResult]]:  # fmt: skip
+    """Both runs, compare.json and the figures overlaid. Ctrl+C (or SIGTERM) in a run stops there: the
+    other is not started, and what ran is written, marked "interrupted": true."""
     out = check_output_dir(out)
     results = {}
     for name, backend in backends.items():
         results[name] = run_scenario(scenario, backend, duration=duration,
                                      progress=(lambda f, n=name: progress(n, f)) if progress else None)  # fmt: skip
-    (a, ra), (b, rb) = results.items()
+        if results[name].interrupted:
+            break
+    interrupted = any(r.interrupted for r in results.values())
     report = {
         "scenario": scenario.name,
-        "backends": [a, b],
-        "difference": differences(ra.data, rb.data),
+        "backends": list(backends),
+        "difference": differences(*(r.data for r in results.values())) if len(results) == 2 else {},
         "summaries": {name: r.summary for name, r in results.items()},
         "errors": {name: r.error for name, r in results.items() if r.error},
+        "interrupted": interrupted,
     }
     write_json(out / "compare.json", report)
-    write_figures({name: r.data for name, r in results.items()}, out, scenario.gains.f_d,
-                  title=f"{scenario.name}: {a} vs {b}")  # fmt: skip
+    drawn = {name: r.data for name, r in results.items() if r.data["t"].size > 1}
+    if drawn:
+        write_figures(drawn, out, scenario.gains.f_d, title=f"{scenario.name}: {' vs '.join(backends)}")
     return report, results

@@ -13,8 +13,13 @@ three quarters of each limit to say whether that premise held ({kind}_monotonic)
 
 from __future__ import annotations
 
+import contextlib
 import copy
+import dataclasses
+import hashlib
+import json
 import math
+from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
@@ -22,14 +27,15 @@ import numpy as np
 from blindgrasp.control.errors import ConfigError
 from blindgrasp.sim.output.atomic import check_output_dir, write_atomic, write_json
 from blindgrasp.sim.scenario import load_scenario_table, parse_scenario
-from blindgrasp.sim.study.pool import Engine, Task
+from blindgrasp.sim.study.pool import Engine, Outcome, Task
 
 TAP_S = 0.05  # s, the tap's duration (as the app's "Tap (50 ms)")
 DIRECTIONS = ("+x", "-x", "+y", "-y", "+z", "-z")
 # kind: (limits.json key, the search's upper end, its tolerance); both ends within the scenario ranges
 KINDS = {"force": ("force_N", 10.0, 0.01), "torque": ("torque_Nm", 1.0, 1e-4)}
 CHECK_BELOW = (0.25, 0.5, 0.75)  # fractions of a limit re-run to check that smaller taps recover too
-LIMITS_JSON, LIMITS_PNG = "limits.json", "limits.png"
+LIMITS_JSON, LIMITS_PNG, LIMITS_RUNS = "limits.json", "limits.png", "limits-runs.jsonl"
+MOST_AT_ONCE = len(KINDS) * len(DIRECTIONS) * len(CHECK_BELOW)  # the largest round: the premise check
 
 
 def direction_vector(direction: str) -> list[float]:
@@ -58,9 +64,47 @@ def failure_of(summary: dict) -> str:
     return "strayed"  # still held, but not back within 1 mm of x_d
 
 
+class Journal:
+    """The runs a search has finished, one JSON line each in OUT/limits-runs.jsonl, written as they
+    finish: an interrupted search (Ctrl+C, SIGTERM) keeps them, and the same command reads them back
+    instead of running them again. A run is known by its backend and its scenario table."""
+
+    def __init__(self, path: Path | None) -> None:
+        self.path, self.known = path, {}
+        if path is not None and path.is_file():
+            for line in path.read_text(encoding="utf-8", errors="replace").splitlines():
+                with contextlib.suppress(ValueError, KeyError, TypeError):  # a line cut short by a kill
+                    entry = json.loads(line)
+                    self.known[entry["run"]] = Outcome("", entry["status"], entry["summary"], entry["error"])
+
+    @staticmethod
+    def run_id(task: Task) -> str:
+        return task.backend + " " + hashlib.sha256(json.dumps(task.data, sort_keys=True).encode()).hexdigest()
+
+    def run(self, engine: Engine, tasks) -> Iterator[Outcome]:
+        """The tasks' outcomes: the known ones first, then the others as the engine finishes them."""
+        todo = []
+        for task in tasks:
+            known = self.known.get(self.run_id(task))
+            if known is None:
+                todo.append(task)
+            else:
+                yield dataclasses.replace(known, key=task.key)
+        by_key = {t.key: t for t in todo}
+        for outcome in engine.run(todo):
+            run = self.run_id(by_key[outcome.key])
+            if self.path is not None and outcome.status != "error":  # a run that raised runs again
+                with open(self.path, "a", encoding="utf-8") as f:
+                    f.write(json.dumps({"run": run, "status": outcome.status, "summary": outcome.summary,
+                                        "error": outcome.error}) + "\n")  # fmt: skip
+            yield outcome
+
+
 def find_limits(scenario: str, backend: str, engine: Engine, at: float = 0.5, settle: float = 1.0,
-                progress=None) -> dict:  # fmt: skip
-    """Bisect every direction's largest recovered tap; the limits.json document."""
+                progress=None, journal: Path | None = None) -> dict:  # fmt: skip
+    """Bisect every direction's largest recovered tap; the limits.json document. journal: the file
+    of finished runs (Journal), read to resume and written as runs finish."""
+    runs_of = Journal(journal)
     if not 0.0 <= at <= 600.0:
         raise ConfigError(f"--at {at:g}: expected 0 to 600 s")
     if not 0.1 <= settle <= 60.0:
@@ -83,7 +127,7 @@ def find_limits(scenario: str, backend: str, engine: Engine, at: float = 0.5, se
         tasks = [Task(f"{k} {d} {size!r}", backend, tapped_table(base, k, d, size, at, settle), src)
                  for (k, d), size in asks.items()]  # fmt: skip
         by_key = {f"{k} {d} {size!r}": (k, d, size) for (k, d), size in asks.items()}
-        for outcome in engine.run(tasks):
+        for outcome in runs_of.run(engine, tasks):
             k, d, size = by_key[outcome.key]
             runs += 1
             bracket = brackets[(k, d)]
@@ -106,8 +150,8 @@ def find_limits(scenario: str, backend: str, engine: Engine, at: float = 0.5, se
     below = {(k, d, f * brackets[(k, d)][0]): None for k in KINDS for d in DIRECTIONS for f in CHECK_BELOW
              if brackets[(k, d)][0] > 0.0}  # fmt: skip
     tasks = {f"check {k} {d} {size!r}": (k, d, size) for k, d, size in below}
-    for outcome in engine.run(Task(key, backend, tapped_table(base, k, d, size, at, settle), src)
-                              for key, (k, d, size) in tasks.items()):  # fmt: skip
+    for outcome in runs_of.run(engine, (Task(key, backend, tapped_table(base, k, d, size, at, settle), src)
+                              for key, (k, d, size) in tasks.items())):  # fmt: skip
         runs += 1
         below[tasks[outcome.key]] = outcome.status == "ok" and bool(outcome.summary["recovered"])
     document = {"scenario": scenario, "backend": backend, "at_s": at, "tap_s": TAP_S, "settle_s": settle,

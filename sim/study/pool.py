@@ -11,7 +11,9 @@ Ctrl+C ends a study early.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
+import math
 import os
 import signal
 from collections.abc import Iterable, Iterator
@@ -79,9 +81,41 @@ def run_batch(tasks: list[Task]) -> list[Outcome]:
     return [run_task(t) for t in tasks]
 
 
-def _ignore_sigint() -> None:
-    """Pool workers leave Ctrl+C to the parent, which stops the study and keeps what finished."""
+def _worker_init() -> None:
+    """Pool workers leave Ctrl+C and SIGTERM to the parent, which stops the study, keeps what finished
+    and kills them; and they die with it if it is killed outright (no orphan blocked on a pipe)."""
+    from blindgrasp.app.guard import die_with_parent
+
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)
+    die_with_parent()
+
+
+WORKER_MB = 300  # what one worker may need at its peak [MB]: its own pages of the model and a run's recording
+
+
+def available_mb() -> float:
+    """Memory this process may still use [MB]: the machine's MemAvailable, and the cgroup's limit if lower."""
+    limits = []
+    with contextlib.suppress(OSError, ValueError, IndexError):
+        for line in open("/proc/meminfo"):
+            if line.startswith("MemAvailable:"):
+                limits.append(int(line.split()[1]) / 1024)
+    with contextlib.suppress(OSError, ValueError):
+        cap = open("/sys/fs/cgroup/memory.max").read().strip()
+        if cap != "max":
+            limits.append((int(cap) - int(open("/sys/fs/cgroup/memory.current").read())) / 2**20)
+    return min(limits) if limits else math.inf
+
+
+def cap_workers(requested: int, tasks: int) -> tuple[int, str]:
+    """min(requested, tasks, what memory allows at WORKER_MB each), and a note when that is fewer."""
+    by_memory = max(1, int(available_mb() // WORKER_MB))
+    workers = max(1, min(requested, tasks, by_memory))
+    if workers == requested:
+        return workers, ""
+    why = f"{tasks} runs" if workers == tasks else f"{available_mb():.0f} MB free at {WORKER_MB} MB a worker"
+    return workers, f"--workers {requested} capped to {workers} ({why})"
 
 
 def default_workers() -> int:
@@ -114,6 +148,22 @@ class Engine:
             self._executor.shutdown(wait=True, cancel_futures=True)
             self._executor = None
             self._warm = set()
+
+    def cap(self, runs: int) -> str:
+        """No more worker processes than `runs` (the most a study runs at once) and memory allow; a note
+        when that is fewer than asked (a Ray cluster schedules its own)."""
+        if self.ray_address or self.workers == 1:
+            return ""
+        self.workers, note = cap_workers(self.workers, runs)
+        return note
+
+    def kill(self) -> None:
+        """End the pool's workers at once (they ignore SIGTERM and SIGINT, so SIGKILL), then the pool."""
+        if self._executor is not None:
+            for process in list((self._executor._processes or {}).values()):
+                with contextlib.suppress(OSError):
+                    process.kill()
+            self.close()
 
     @property
     def description(self) -> str:
@@ -161,7 +211,10 @@ class Engine:
                         lost.append(by_future[future])
                         continue
                     yield outcome
-        finally:  # also on Ctrl+C or when the caller stops early: drop what has not started
+        except BaseException:  # Ctrl+C, SIGTERM, or the caller stopped early: the points in flight end now
+            self.kill()
+            raise
+        finally:  # drop what has not started
             for future in pending:
                 future.cancel()
         if lost:
@@ -180,7 +233,7 @@ class Engine:
             for name in sorted(self._warm):
                 warm_backend(name)  # compiled once, here; the forked workers inherit it
             self._executor = ProcessPoolExecutor(workers, multiprocessing.get_context("fork"),
-                                                 initializer=_ignore_sigint)  # fmt: skip
+                                                 initializer=_worker_init)  # fmt: skip
             self._executor_workers = workers
         return self._executor
 

@@ -35,8 +35,9 @@ import io
 import itertools
 import json
 import math
+import os
+import re
 import time
-import tomllib
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -49,11 +50,12 @@ from blindgrasp.sim.backends import BACKENDS
 from blindgrasp.sim.output.atomic import check_output_dir, write_atomic, write_json
 from blindgrasp.sim.output.files import SUMMARY
 from blindgrasp.sim.run import SUMMARY_KEYS
-from blindgrasp.sim.scenario import ScenarioError, load_scenario_table, parse_scenario, scenario_toml
+from blindgrasp.sim.scenario import ScenarioError, load_scenario_table, parse_scenario, read_toml, scenario_toml, shown
 from blindgrasp.sim.study.pool import Engine, Outcome, Task
 
 SPEC_KEYS = {"scenario", "backends", "duration", "grid", "random"}
-MAX_POINTS = 100_000
+MAX_POINTS = 100_000  # points of one sweep (grid product x random.n), checked before any is built
+MAX_FIELD_NUMBERS = max(GAIN_SIZES.values())  # a random field's bounds: the longest diagonal gain
 RESULTS = "results.csv"
 TIMING_KEYS = ("wall_time_s", "real_time_factor")  # what differs between engines and machines
 # summary.json's keys as results.csv's columns; its "backend" is the second column already (one
@@ -92,8 +94,19 @@ class Sweep:
 
 
 def _fail(spec: Path, what: str, expected: str, got=None) -> SweepError:
-    shown = "" if got is None else f", got {got!r}"
-    return SweepError(f"{spec}: field '{what}': expected {expected}{shown}")
+    got = "" if got is None else f", got {shown(got)}"
+    return SweepError(f"{spec}: field '{shown(what)[1:-1]}': expected {expected}{got}")
+
+
+_INDEX = re.compile(r"0|[1-9][0-9]*")  # ASCII digits, no leading zero: one spelling per field
+
+
+def check_path(path: str, spec: Path) -> None:
+    """A field path in its one spelling: setpoint.02 and setpoint.2 would be two fields for one value."""
+    parts = path.split(".")
+    if len(parts) == 3 and parts[0] in ("setpoint", "disturbance") and not _INDEX.fullmatch(parts[1]):
+        hint = f" (write {parts[0]}.{int(parts[1])}.{parts[2]})" if parts[1].isascii() and parts[1].isdigit() else ""
+        raise _fail(spec, path, f"an index written 0, 1, 2, ... (no sign, no leading zero){hint}")
 
 
 def set_field(table: dict, path: str, value, spec: Path) -> None:
@@ -110,7 +123,8 @@ def set_field(table: dict, path: str, value, spec: Path) -> None:
         return
     if len(parts) == 3 and parts[0] in ("setpoint", "disturbance"):
         entries = table.get(parts[0], [])
-        if not parts[1].isdigit() or int(parts[1]) >= len(entries):
+        check_path(path, spec)
+        if int(parts[1]) >= len(entries):
             raise _fail(spec, path, f"an index of the base scenario's [[{parts[0]}]] tables (0 to "
                         f"{len(entries) - 1}, in file order)" if entries else f"a [[{parts[0]}]] table in the base "
                         "scenario (it has none)")  # fmt: skip
@@ -139,11 +153,16 @@ def _random_values(spec: Path, table: dict) -> tuple[tuple[str, ...], list[dict]
     for path, bounds in table.items():
         if path in ("n", "seed"):
             continue
+        check_path(path, spec)
         if not isinstance(bounds, list) or len(bounds) != 2:
             raise _fail(spec, f"random.{path}", "[low, high] (numbers, or lists of numbers of one length)", bounds)
+        for end in bounds:
+            if isinstance(end, list) and len(end) > MAX_FIELD_NUMBERS:
+                raise _fail(spec, f"random.{path}", f"[low, high] of at most {MAX_FIELD_NUMBERS} numbers each (the "
+                            f"largest scenario field), got {len(end)}")  # fmt: skip
         try:
             low, high = np.asarray(bounds[0], float), np.asarray(bounds[1], float)
-        except (TypeError, ValueError):
+        except (TypeError, ValueError, OverflowError):
             raise _fail(spec, f"random.{path}", "[low, high] of numbers", bounds) from None
         if low.shape != high.shape or low.ndim > 1 or not (np.all(np.isfinite(low)) and np.all(np.isfinite(high))):
             raise _fail(spec, f"random.{path}", "[low, high] of finite numbers of one shape", bounds)
@@ -157,15 +176,28 @@ def _random_values(spec: Path, table: dict) -> tuple[tuple[str, ...], list[dict]
     return tuple(ranges), draws
 
 
+def check_size(spec: Path, grid: dict, random: dict | None) -> None:
+    """The number of points (the grid's product times random.n), refused over MAX_POINTS before anything
+    is built: a 10-value, 9-field grid is 10^9 points, which would fill the memory before a check after."""
+    n = random.get("n", 1) if isinstance(random, dict) else 1
+    n = n if isinstance(n, int) and not isinstance(n, bool) and n >= 1 else 1  # a bad n: _random_values says why
+    size = math.prod(len(values) for values in grid.values()) * n
+    if size > MAX_POINTS:
+        counts = " x ".join([str(len(v)) for v in grid.values()] + ([f"{n} random"] if n > 1 else []))
+        size = f"{size:,}" if size < 10**15 else f"about 10^{len(str(size)) - 1}"
+        raise SweepError(f"{spec}: {counts} = {size} points; a sweep has at most {MAX_POINTS:,} "
+                         "(split it into several specs)")  # fmt: skip
+
+
 def load_sweep(spec_path: str | Path) -> Sweep:
     """The spec, read and checked, with every point built and validated as a scenario."""
     spec = Path(spec_path)
     try:
-        data = tomllib.loads(spec.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise SweepError(f"{spec}: no such sweep spec") from None
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
-        raise SweepError(f"{spec}: not valid TOML: {exc}") from None
+        data = read_toml(spec, SweepError)
+    except SweepError:
+        if not os.path.lexists(spec):
+            raise SweepError(f"{spec}: no such sweep spec") from None
+        raise
     unknown = set(data) - SPEC_KEYS
     if unknown:
         raise _fail(spec, sorted(unknown)[0], f"one of {', '.join(sorted(SPEC_KEYS))}")
@@ -189,16 +221,16 @@ def load_sweep(spec_path: str | Path) -> Sweep:
     if not isinstance(grid, dict):
         raise _fail(spec, "grid", "a table [grid] of field path = [values]", grid)
     for path, values in grid.items():
+        check_path(path, spec)
         if not isinstance(values, list) or not values:
             raise _fail(spec, f"grid.{path}", "a non-empty list of values", values)
     if not isinstance(data.get("random", {}), dict):
         raise _fail(spec, "random", "a table [random]", data["random"])
+    check_size(spec, grid, data.get("random"))  # from the spec alone, before a point is built
     random_fields, draws = _random_values(spec, data["random"]) if "random" in data else ((), [{}])
     if set(random_fields) & set(grid):
         raise _fail(spec, f"random.{sorted(set(random_fields) & set(grid))[0]}", "a field not also in [grid]")
     combos = list(itertools.product(*grid.values()))
-    if len(combos) * len(draws) > MAX_POINTS:
-        raise SweepError(f"{spec}: {len(combos) * len(draws)} points; at most {MAX_POINTS}")
     sweep = Sweep(spec, tuple(backends), tuple(grid) + random_fields, tuple(grid))
     name = base.get("name", "scenario")
     for index, (combo, draw) in enumerate(itertools.product(combos, draws)):

@@ -1,0 +1,139 @@
+"""What the command line does against careless and hostile use (issue 24): SIGTERM taken as Ctrl+C,
+terminal output with its control characters escaped, output paths checked before a run.
+Installed by app.cli.main only (importing this changes nothing)."""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import ctypes
+import re
+import signal
+import sys
+from collections.abc import Iterator
+from pathlib import Path
+
+from blindgrasp.control.errors import ConfigError
+
+_PR_SET_PDEATHSIG = 1  # linux/prctl.h
+
+
+def die_with_parent(sig: int = signal.SIGKILL) -> None:
+    """In a child process: the kernel sends it `sig` when its parent dies (Linux; no-op elsewhere),
+    so that a killed study leaves no worker blocked on a pipe forever."""
+    with contextlib.suppress(OSError, AttributeError):
+        ctypes.CDLL(None, use_errno=True).prctl(_PR_SET_PDEATHSIG, int(sig), 0, 0, 0)
+
+
+def _terminate(signum, frame) -> None:
+    raise KeyboardInterrupt  # the Ctrl+C paths keep the data, mark it and end the children
+
+
+@contextlib.contextmanager
+def sigterm_as_ctrl_c() -> Iterator[None]:
+    """SIGTERM (systemd, docker stop, Slurm, timeout) handled as Ctrl+C in the main thread. A handler,
+    not the default action, is also what makes PID 1 (in a container) receive it at all."""
+    old = signal.signal(signal.SIGTERM, _terminate)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, old)
+
+
+_CONTROL = re.compile(r"[\x00-\x08\x0b-\x1f\x7f-\x9f]")  # keeps \t, \n and \r (the progress bar's)
+
+
+def escape_control(text: str) -> str:
+    """Control characters (an ANSI escape in a scenario name or a path) shown as \\x1b, not obeyed."""
+    return _CONTROL.sub(lambda m: f"\\x{ord(m.group()):02x}", text)
+
+
+class EscapingStream:
+    """A text stream that writes what it is given with the control characters escaped."""
+
+    def __init__(self, stream) -> None:
+        self._stream = stream
+
+    def write(self, text: str) -> int:
+        return self._stream.write(escape_control(text))
+
+    def __getattr__(self, name):
+        return getattr(self._stream, name)
+
+
+@contextlib.contextmanager
+def escaped_terminal() -> Iterator[None]:
+    old = sys.stdout, sys.stderr
+    sys.stdout, sys.stderr = EscapingStream(sys.stdout), EscapingStream(sys.stderr)
+    try:
+        yield
+    finally:
+        sys.stdout, sys.stderr = old
+
+
+def folder_arg(text: str) -> str:
+    """An argparse type for an output folder: a name, not the empty string (which is the current folder)."""
+    if not text.strip():
+        raise argparse.ArgumentTypeError("expected a folder name, got an empty one (write . for this folder)")
+    return text
+
+
+def file_arg(text: str) -> str:
+    """An argparse type for an output file: a name that does not end in a separator."""
+    if not text.strip() or text.endswith(("/", "\\")):
+        raise argparse.ArgumentTypeError(f"expected a file name, got {text!r}")
+    return text
+
+
+class OutputClash(ConfigError):
+    """An output file names a folder or a file the command writes itself."""
+
+
+def check_output_file(flag: str, path: str | Path, out: Path, own) -> Path:
+    """`path` may be written by the command: not a folder, not a file it writes in `out` (own(name) is true)."""
+    path = Path(path)
+    try:
+        if path.is_dir():
+            raise OutputClash(f"{flag} {path}: is a folder; give a file name (such as {path / 'replay.html'})")
+        clash = path.resolve().parent == Path(out).resolve() and own(path.name)
+    except OSError as exc:
+        raise OutputClash(f"{flag} {path}: cannot be used ({exc.strerror or exc})") from None
+    if clash:
+        raise OutputClash(f"{flag} {path}: the run writes {path.name} there itself; give another name")
+    return path
+
+
+def output_dir(flag: str, path: str | Path) -> Path:
+    """check_output_dir, with a folder that cannot even be looked at (/proc/1/cwd/...) refused as well."""
+    from blindgrasp.sim.output.atomic import OutputError, check_output_dir
+
+    try:
+        return check_output_dir(Path(path))
+    except OSError as exc:
+        raise OutputError(f"{flag} {path}: cannot write there ({exc.strerror or exc})") from None
+
+
+def run_files(name: str) -> bool:
+    """A file name `blindgrasp run` writes in its --out folder: the trajectory, the summary, the figures."""
+    from blindgrasp.sim.output.files import CSV, NPZ, SUMMARY
+
+    return name in (NPZ, CSV, SUMMARY) or name.lower().endswith(".png")
+
+
+def host_arg(text: str) -> str:
+    """An argparse type for --host: an IP address, or a name this machine resolves (checked now, so that a
+    bad address is not reported later as a port in use)."""
+    import ipaddress
+    import socket
+
+    with contextlib.suppress(ValueError):
+        ipaddress.ip_address(text)
+        return text
+    dotted_numbers = re.fullmatch(r"[0-9.]+", text)  # 999.1.1.1: meant as an address, and not one
+    if dotted_numbers or len(text) > 253 or not re.fullmatch(r"[A-Za-z0-9.-]+", text):
+        raise argparse.ArgumentTypeError(f"expected an IP address or a host name, got {text!r}")
+    try:
+        socket.getaddrinfo(text, None)
+    except (OSError, UnicodeError) as exc:
+        raise argparse.ArgumentTypeError(f"{text!r}: not an address this machine resolves ({exc})") from None
+    return text
