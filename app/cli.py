@@ -208,6 +208,9 @@ def _soak(args: argparse.Namespace) -> int:
 
     report = soak(sim_seconds=args.sim_minutes * 60.0, wall_limit=args.wall_limit)
     print(json.dumps(report, indent=2))
+    if report["interrupted"]:
+        print("blindgrasp: interrupted: the report covers the time until then", file=sys.stderr)
+        return EXIT_INTERRUPTED
     leaks = (report["rss_growth_second_half_beyond_history_mb"] >= 10.0
              or report["threads_growth_second_half"] > 0)  # fmt: skip
     trouble = report["loop_errors"] or report["errors"] or report["download_failures"] or report["export_failures"]

@@ -34,9 +34,29 @@ def _download_done(client) -> bool:
     return bool(starts) and parts >= starts[-1]["part_count"]
 
 
+def _child() -> None:
+    """A soak's child process leaves Ctrl+C and SIGTERM to the soak (which stops it and reports), and
+    dies with it if it is killed outright."""
+    import signal
+
+    from blindgrasp.app.guard import die_with_parent
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)
+    die_with_parent()
+
+
+def _flood(*args) -> None:
+    from blindgrasp.app.viser_client import flood
+
+    _child()
+    flood(*args)
+
+
 def churn(port: int, period: float, connections: int, x_m0: list[float], stop, out) -> None:
     """The viewer farm (its own process): `connections` viewers one after another, every
     `period` seconds, until told to stop; puts its counts on `out`."""
+    _child()
     rng = np.random.default_rng(0)
     ctx = mp.get_context("spawn")
     flood_out = ctx.Queue()
@@ -46,10 +66,10 @@ def churn(port: int, period: float, connections: int, x_m0: list[float], stop, o
     try:
         _churn(port, period, connections, x_m0, stop, counts, rng, ctx, flood_out, floods)
     finally:
-        results = []
+        results, deadline = [], time.monotonic() + 30.0  # a flood lasts 3 s: 30 s for them all
         for _ in floods:
             with contextlib.suppress(Exception):
-                results.append(flood_out.get(timeout=30))
+                results.append(flood_out.get(timeout=max(0.1, deadline - time.monotonic())))
         for process in floods:
             process.join(10)
         counts["floods"] = len(floods)
@@ -58,14 +78,14 @@ def churn(port: int, period: float, connections: int, x_m0: list[float], stop, o
 
 
 def _churn(port, period, connections, x_m0, stop, counts, rng, ctx, flood_out, floods) -> None:
-    from blindgrasp.app.viser_client import ViserTestClient, flood, wait_until
+    from blindgrasp.app.viser_client import ViserTestClient, wait_until
 
     while counts["connections"] < connections and not stop.is_set():
         counts["connections"] += 1
         k = counts["connections"]
         try:
             if k % 4 == 0:
-                process = ctx.Process(target=flood, args=(port, 5000.0, 3.0, flood_out), daemon=True)
+                process = ctx.Process(target=_flood, args=(port, 5000.0, 3.0, flood_out), daemon=True)
                 process.start()
                 floods.append(process)
             else:
@@ -105,19 +125,19 @@ def soak(sim_seconds: float = 600.0, wall_limit: float = 900.0, churn_period: fl
                         **({"history_cap": history_cap} if history_cap else {}))  # fmt: skip
     loop = app.loop
     loop.submit(cmd.SetSpeed(cmd.MAX_SPEED))  # as fast as it can
-    loop.start()
-    time.sleep(2.0)  # warm up: compiled kernels, caches
-    start_wall, start_sim = time.monotonic(), loop.view.t
-    rss0, threads0, history0 = rss_mb(), threading.active_count(), _history_mb(loop)
+    samples = []  # (wall, sim, rss, threads, history MB)
+    counts, farm, interrupted = None, None, False
     ctx = mp.get_context("spawn")
     stop, out = ctx.Event(), ctx.Queue()
-    farm = ctx.Process(target=churn, args=(app.server.get_port(), churn_period, max_connections or 10**9,
-                                           loop.view.grasp_frame[0].tolist(), stop, out))  # fmt: skip
-    # (not a daemon: it starts the flooders' processes itself)
-    farm.start()
-    samples = []  # (wall, sim, rss, threads, history MB)
-    counts = None
     try:
+        loop.start()
+        time.sleep(2.0)  # warm up: compiled kernels, caches
+        start_wall, start_sim = time.monotonic(), loop.view.t
+        rss0, threads0, history0 = rss_mb(), threading.active_count(), _history_mb(loop)
+        farm = ctx.Process(target=churn, args=(app.server.get_port(), churn_period, max_connections or 10**9,
+                                               loop.view.grasp_frame[0].tolist(), stop, out))  # fmt: skip
+        # (not a daemon: it starts the flooders' processes itself)
+        farm.start()
         while counts is None:
             time.sleep(churn_period)
             samples.append((time.monotonic() - start_wall, loop.view.t - start_sim, rss_mb(),
@@ -132,18 +152,32 @@ def soak(sim_seconds: float = 600.0, wall_limit: float = 900.0, churn_period: fl
                 with contextlib.suppress(Exception):
                     counts = out.get(timeout=5)
                 counts = counts or {"connections": 0, "errors": [f"the viewer farm died (exit {farm.exitcode})"]}
+    except KeyboardInterrupt:  # Ctrl+C or SIGTERM: stop now, end the farm, report what was measured
+        interrupted = True
     finally:
         stop.set()
-        farm.join(60)
-        time.sleep(1.0)
+        if farm is not None:
+            farm.join(3.0 if interrupted else 60.0)
+            if farm.is_alive():
+                farm.kill()  # its flooders die with it (their parent-death signal)
+                farm.join(5.0)
+        if counts is None:
+            with contextlib.suppress(Exception):
+                counts = out.get(timeout=1.0)
+        time.sleep(0.0 if interrupted else 1.0)
         threads_end, rss_end = threading.active_count(), rss_mb()
         thread_names = sorted(t.name for t in threading.enumerate())
         with contextlib.redirect_stdout(sys.stderr):
             app.stop()
+    if not samples:
+        rss0, threads0, history0 = rss_end, threads_end, _history_mb(loop)
+    counts = {"connections": 0, "downloads": 0, "download_failures": 0, "errors": [], "floods": 0,
+              "flooders_disconnected": 0} | (counts or {})  # fmt: skip
     s = np.array(samples)
     half = len(s) // 2
     rtf = np.diff(s[:, 1]) / np.diff(s[:, 0]) if len(s) > 2 else np.array([np.nan])
     return {
+        "interrupted": interrupted,  # Ctrl+C or SIGTERM: the figures cover the time until then
         "sim_seconds": float(s[-1, 1]) if len(s) else 0.0,
         "wall_seconds": float(s[-1, 0]) if len(s) else 0.0,
         **counts,
