@@ -20,12 +20,26 @@ import pytest
 from blindgrasp.app.cli import main
 from blindgrasp.sim.scenario import load_scenario_table
 from blindgrasp.sim.study import pool
-from blindgrasp.sim.study.limits import DIRECTIONS, KINDS, LIMITS_RUNS, Journal, tapped_table
+from blindgrasp.sim.study.limits import DIRECTIONS, KINDS, tapped_table
 from blindgrasp.sim.study.pool import Engine, Task
 from blindgrasp.sim.study.sweep import RESULTS, SweepError, load_sweep
 
 ROOT = Path(__file__).parents[1]
 HOLD = 'name = "short-hold"\nduration = 5.0\n[[setpoint]]\nt = 0.0\nx_offset = [0.0, 0.0, 0.0]\n'
+
+
+STARTED: list[int] = []  # the process groups the tests started, ended at teardown whatever happened
+
+
+@pytest.fixture(autouse=True)
+def _end_groups():
+    yield
+    while STARTED:
+        pgid = STARTED.pop()
+        try:
+            os.killpg(pgid, signal.SIGKILL)
+        except (ProcessLookupError, PermissionError):
+            pass
 
 
 def start(args: list[str], tmp_path: Path, executable: list[str] | None = None) -> tuple[subprocess.Popen, Path]:
@@ -36,6 +50,7 @@ def start(args: list[str], tmp_path: Path, executable: list[str] | None = None) 
     proc = subprocess.Popen(command, cwd=ROOT, start_new_session=True, stdout=subprocess.PIPE,
                             stderr=open(err, "w"), text=True,
                             preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))  # fmt: skip
+    STARTED.append(proc.pid)
     return proc, err
 
 
@@ -206,7 +221,7 @@ def test_10_an_output_path_that_is_a_folder_or_a_file_the_run_writes_is_refused(
 def test_12_ctrl_c_and_sigterm_on_compare_stop_both_models(tmp_path):
     """compare: a signal during the first model's run stops there (the second is not run); compare.json
     is written and marked."""
-    (tmp_path / "hold.toml").write_text(HOLD.replace("5.0", "20.0"))
+    (tmp_path / "hold.toml").write_text(HOLD.replace("5.0", "10.0"))
     out = tmp_path / "out"
     proc, err = start(["compare", "--scenario", str(tmp_path / "hold.toml"), "--out", str(out), "--progress"],
                       tmp_path)  # fmt: skip
@@ -222,6 +237,8 @@ def test_12_ctrl_c_and_sigterm_on_compare_stop_both_models(tmp_path):
 def test_12_limits_keeps_its_finished_runs_and_resumes(tmp_path):
     """limits: SIGTERM keeps the runs that finished (limits-runs.jsonl) and ends the workers; the same
     command reads them back instead of running them again."""
+    from blindgrasp.sim.study.limits import LIMITS_RUNS, Journal
+
     (tmp_path / "hold.toml").write_text(HOLD)
     out = tmp_path / "out"
     scenario = str(tmp_path / "hold.toml")
