@@ -3,7 +3,7 @@
 Commands: serve (the web app, the default), run, compare, limits, sweep, bench, soak. Every number has a stated
 range (in --help); a value outside it is refused with exit status 2 before anything runs.
 Exit status: 0 done, 2 bad input, 3 a run diverged or a fingertip went through the object,
-130 interrupted (Ctrl+C; what was computed is written; a sweep resumes where it stopped).
+130 interrupted (Ctrl+C or SIGTERM; what was computed is written; a sweep or limits resumes where it stopped).
 """
 
 from __future__ import annotations

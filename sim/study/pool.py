@@ -91,7 +91,7 @@ def _worker_init() -> None:
     die_with_parent()
 
 
-WORKER_MB = 300  # what one worker may need at its peak [MB]: its own pages of the model and a run's recording
+WORKER_MB = 150  # a worker at its peak [MB]: 65 measured (MuJoCo, after a 6 s run; paper 12), +0.77 per simulated s
 
 
 def available_mb() -> float:
