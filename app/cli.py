@@ -9,6 +9,7 @@ Exit status: 0 done, 2 bad input, 3 a run diverged or a fingertip went through t
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import math
 import sys
@@ -437,9 +438,9 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    from blindgrasp.app.guard import escaped_terminal, sigterm_as_ctrl_c
+    from blindgrasp.app.guard import sigterm_as_ctrl_c
 
-    with escaped_terminal(), sigterm_as_ctrl_c():  # SIGTERM is Ctrl+C; no control character reaches the terminal
+    with sigterm_as_ctrl_c():
         try:
             return _main(argv)
         except KeyboardInterrupt:  # before a command's own handling (while loading, compiling)
@@ -455,10 +456,17 @@ def _main(argv: list[str] | None) -> int:
         args = build_parser().parse_args(argv)
     except SystemExit as exc:  # argparse's own exit (2 for bad input, 0 for --help)
         return int(exc.code or 0)
+    from blindgrasp.app.guard import escape_control, escaped_terminal
+
+    # What these commands print names scenarios and paths: a control character in one is shown, not
+    # obeyed. (serve, soak and bench print the web app's own coloured banner: left as it is.)
+    escaping = escaped_terminal() if args.command in ("run", "compare", "limits", "sweep") else contextlib.nullcontext()
     try:
-        return args.func(args)
+        with escaping:
+            return args.func(args)
     except BlindgraspError as exc:
-        print(f"blindgrasp: error: {exc}", file=sys.stderr)
+        text = escape_control(str(exc))
+        print(f"blindgrasp: error: {text if len(text) <= 1000 else text[:1000] + '...'}", file=sys.stderr)
         return EXIT_BAD_INPUT
     except KeyboardInterrupt:
         print("blindgrasp: interrupted", file=sys.stderr)

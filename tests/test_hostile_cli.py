@@ -314,6 +314,12 @@ def test_13_odd_paths_hosts_and_files(tmp_path, capsys):
     err = capsys.readouterr().err
     assert "cannot write there" in err and "--host" in err and "not a sweep's results.csv" in err
     assert "\x1b" not in err and "\\x1b[2J" in err
+    odd = tmp_path / "\x1b[2Jodd"  # a sweep that runs, from a folder whose name clears the screen
+    odd.mkdir()
+    (odd / "spec.toml").write_text('scenario = "hold"\nduration = 0.01\n[grid]\n"gains.f_d" = [1.0]\n')
+    assert main(["sweep", str(odd / "spec.toml"), "--out", str(odd / "o"), "--workers", "1", "--no-figures"]) == 0
+    out, err = capsys.readouterr()
+    assert "\x1b" not in out + err and "\\x1b[2Jodd" in out + err
     bom = tmp_path / "bom.toml"
     bom.write_text('name = "bom"\nduration = 0.01\n', encoding="utf-8-sig")
     assert main(["run", "--scenario", str(bom), "--out", str(tmp_path / "o"), "--no-figures"]) == 0
