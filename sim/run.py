@@ -125,8 +125,9 @@ def run_scenario(
     columns=RECORDED,
 ) -> RunResult:
     """Run the scenario's timeline from its initial posture, recording every record_dt of
-    simulated time. A divergence stops the run, and Ctrl+C interrupts it, and the object
-    dropped ends it: each time what was recorded up to then is returned, with the reason.
+    simulated time. A divergence stops the run, and Ctrl+C (or SIGTERM, which the CLI takes as
+    Ctrl+C) interrupts it, and the object dropped ends it: each time what was recorded up to then
+    is returned, with the reason.
 
     The samples are made by the backend's compiled loop (Backend.record) in blocks between the
     timeline's events, and checked (the watchdog, the drop) a block at a time."""
@@ -184,7 +185,8 @@ def run_scenario(
     data = recording.data()
     residual = data.get("constraint_residual")
     residual = float(np.nanmax(residual)) if residual is not None and np.isfinite(residual).any() else None
-    reason = error and f"diverged: {error}" or ("interrupted (Ctrl+C)" if interrupted else dropped or tip_through)
+    stopped = "interrupted (Ctrl+C or SIGTERM)" if interrupted else dropped or tip_through
+    reason = error and f"diverged: {error}" or stopped
     summary = summarize(scenario, backend.name, data, wall, backend.steps - steps0, residual, interrupted, reason)
     return RunResult(scenario, backend.name, data, summary, error, interrupted, dropped, tip_through)
 
