@@ -3,12 +3,13 @@
 Commands: serve (the web app, the default), run, compare, limits, sweep, bench, soak. Every number has a stated
 range (in --help); a value outside it is refused with exit status 2 before anything runs.
 Exit status: 0 done, 2 bad input, 3 a run diverged or a fingertip went through the object,
-130 interrupted (Ctrl+C; what was computed is written; a sweep resumes where it stopped).
+130 interrupted (Ctrl+C or SIGTERM; what was computed is written; a sweep or limits resumes where it stopped).
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import math
 import sys
@@ -89,7 +90,7 @@ def write_replay(result, backend, path):
 
 
 def _run(args: argparse.Namespace) -> int:
-    from blindgrasp.sim.output.atomic import check_output_dir
+    from blindgrasp.app.guard import check_output_file, output_dir, run_files
     from blindgrasp.sim.output.files import write_outputs
     from blindgrasp.sim.run import DRAWN, RECORDED
 
@@ -98,11 +99,11 @@ def _run(args: argparse.Namespace) -> int:
 
         require_rerun()
     scenario = api.load(args.scenario, args.gravity, args.u_g)
-    out = check_output_dir(Path(args.out))  # before a long simulation, not after it
-    if args.html:
-        check_output_dir(Path(args.html).resolve().parent)
-    if args.rrd:
-        check_output_dir(Path(args.rrd).resolve().parent)
+    out = output_dir("--out", args.out)  # before a long simulation, not after it
+    for flag, path in (("--html", args.html), ("--rrd", args.rrd)):
+        if path:
+            check_output_file(flag, path, out, run_files)
+            output_dir(flag, Path(path).resolve().parent)
     duration = scenario.duration if args.duration is None else args.duration
     check_samples(duration)
     backend = api.backend_of(args.backend, args.dt, args.control_every)
@@ -120,9 +121,7 @@ def _run(args: argparse.Namespace) -> int:
             written.append(write_rrd(Path(args.rrd), result.data, (backend.name,), backend.mjcf,
                                      f"{scenario.name} on {backend.name}"))  # fmt: skip
     except KeyboardInterrupt:
-        print("blindgrasp: interrupted while writing: the files written so far are whole, the others were not "
-              "written (no partial file is left)", file=sys.stderr)  # fmt: skip
-        return EXIT_INTERRUPTED
+        return _interrupted_writing(result, out)
     s = result.summary
     print(f"{scenario.name} on {args.backend}: {s['sim_time_s']:.3f} s simulated in {s['wall_time_s']:.2f} s "
           f"(real-time factor {s['real_time_factor'] or 0:.1f}); wrote {len(written)} files to {out}")  # fmt: skip
@@ -153,11 +152,29 @@ def _run(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def _interrupted_writing(result, out: Path) -> int:
+    """Ctrl+C or SIGTERM while the files were written: summary.json still says so (a small file, written
+    whole); the files written before are whole, the others absent (no partial file is left)."""
+    from blindgrasp.sim.output.atomic import write_json
+    from blindgrasp.sim.output.files import SUMMARY
+
+    summary = dict(result.summary, interrupted=True)
+    summary["stop_reason"] = summary["stop_reason"] or "interrupted while writing the files"
+    write_json(out / SUMMARY, summary)
+    print("blindgrasp: interrupted while writing: summary.json says so (\"interrupted\": true); the other files "
+          "written so far are whole, the rest were not written (no partial file is left)", file=sys.stderr)  # fmt: skip
+    return EXIT_INTERRUPTED
+
+
 def _serve(args: argparse.Namespace) -> int:
     from blindgrasp.app.server import serve
     from blindgrasp.sim.scenario import load_scenario
 
     scenario = load_scenario(args.scenario)
+    if args.study is not None:  # checked now, not when the page first opens the Study folder
+        from blindgrasp.sim.study.sweep import read_results
+
+        read_results(args.study)
     if args.backend == "both" and args.dt is not None:
         raise BlindgraspError("--dt: with --backend both each model keeps its own step (leave --dt out)")
     models = make_backend(args.backend, args.dt, args.control_every)
@@ -179,6 +196,9 @@ def _soak(args: argparse.Namespace) -> int:
 
     report = soak(sim_seconds=args.sim_minutes * 60.0, wall_limit=args.wall_limit)
     print(json.dumps(report, indent=2))
+    if report["interrupted"]:
+        print("blindgrasp: interrupted: the report covers the time until then", file=sys.stderr)
+        return EXIT_INTERRUPTED
     leaks = (report["rss_growth_second_half_beyond_history_mb"] >= 10.0
              or report["threads_growth_second_half"] > 0)  # fmt: skip
     trouble = report["loop_errors"] or report["errors"] or report["download_failures"] or report["export_failures"]
@@ -186,12 +206,12 @@ def _soak(args: argparse.Namespace) -> int:
 
 
 def _compare(args: argparse.Namespace) -> int:
-    from blindgrasp.sim.output.atomic import check_output_dir
+    from blindgrasp.app.guard import output_dir
     from blindgrasp.sim.scenario import load_scenario
     from blindgrasp.sim.study.compare import compare
 
     scenario = load_scenario(args.scenario)
-    out = check_output_dir(Path(args.out))
+    out = output_dir("--out", args.out)
     check_samples(scenario.duration if args.duration is None else args.duration)
     backends = make_backend("both")
     bars = {name: ProgressBar(f"{scenario.name} on {name}", sys.stderr.isatty() or args.progress) for name in backends}
@@ -202,7 +222,9 @@ def _compare(args: argparse.Namespace) -> int:
     print(f"{scenario.name}: mujoco vs paper, written to {out}/compare.json and the figures")
     for d in report["difference"].values():
         print(f"  {d['what']:38s} rms {d['rms']:.3e}  max {d['max']:.3e}")
-    if any(r.interrupted for r in results.values()):
+    if report["interrupted"]:
+        print(f"blindgrasp: interrupted: {', '.join(results)} kept in {out}/compare.json "
+              '("interrupted": true)', file=sys.stderr)  # fmt: skip
         return EXIT_INTERRUPTED
     if report["errors"]:
         for name, err in report["errors"].items():
@@ -212,16 +234,24 @@ def _compare(args: argparse.Namespace) -> int:
 
 
 def _limits(args: argparse.Namespace) -> int:
-    from blindgrasp.sim.output.atomic import check_output_dir
-    from blindgrasp.sim.study.limits import find_limits, write_limits
+    from blindgrasp.app.guard import output_dir
+    from blindgrasp.sim.study.limits import LIMITS_RUNS, MOST_AT_ONCE, find_limits, write_limits
     from blindgrasp.sim.study.pool import Engine
 
-    out = check_output_dir(Path(args.out))
+    out = output_dir("--out", args.out)
     bar = ProgressBar(f"limits of {args.scenario} on {args.backend}", sys.stderr.isatty() or args.progress)
     engine = Engine(args.workers, args.ray)
+    _note(engine.cap(MOST_AT_ONCE))
     engine.connect()  # a cluster that does not answer is an error before anything runs
-    with engine:
-        doc = find_limits(args.scenario, args.backend, engine, args.at, args.settle, progress=bar)
+    try:
+        with engine:
+            doc = find_limits(args.scenario, args.backend, engine, args.at, args.settle, progress=bar,
+                              journal=out / LIMITS_RUNS)  # fmt: skip
+    except KeyboardInterrupt:
+        bar.close()
+        print(f"blindgrasp: interrupted: the runs that finished are kept in {out / LIMITS_RUNS}; the same command "
+              "resumes", file=sys.stderr)  # fmt: skip
+        return EXIT_INTERRUPTED
     bar.close()
     written = write_limits(doc, out, figure_format(args))
     print(f"{args.scenario} on {args.backend}: the largest 50 ms tap recovered ({doc['runs']} runs; "
@@ -243,9 +273,10 @@ def _sweep(args: argparse.Namespace) -> int:
 
     sweep = load_sweep(args.spec)  # every point validated before anything runs
     engine = Engine(args.workers, args.ray)
+    n = len(sweep.points) * len(sweep.backends)
+    _note(engine.cap(n))
     engine.connect()  # a cluster that does not answer is an error before anything is written
     bar = ProgressBar("sweep", sys.stderr.isatty() or args.progress)
-    n = len(sweep.points) * len(sweep.backends)
     print(f"{args.spec}: {len(sweep.points)} points x {len(sweep.backends)} backends = {n} runs on "
           f"{engine.description}", file=sys.stderr)  # fmt: skip
 
@@ -279,7 +310,14 @@ def figure_flags(p) -> None:
                    f"{DEFAULT_DPI}; the run figures are 7.5 in wide: 7.5 x dpi pixels)")  # fmt: skip
 
 
+def _note(text: str) -> None:
+    if text:
+        print(f"blindgrasp: note: {text}", file=sys.stderr)
+
+
 def build_parser() -> argparse.ArgumentParser:
+    from blindgrasp.app.guard import file_arg, folder_arg, host_arg
+
     parser = argparse.ArgumentParser(prog="blindgrasp", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)  # fmt: skip
     parser.add_argument("--version", action="version", version=f"blindgrasp {blindgrasp.__version__}")
@@ -303,8 +341,8 @@ def build_parser() -> argparse.ArgumentParser:
         )
 
     serve = sub.add_parser("serve", help="start the web app (the default command)")
-    serve.add_argument("--host", default="127.0.0.1", help="address to listen on (default 127.0.0.1: this machine "
-                       "only; any other address: only a presenter steers)")  # fmt: skip
+    serve.add_argument("--host", default="127.0.0.1", type=host_arg, help="address to listen on (default "
+                       "127.0.0.1: this machine only; any other address: only a presenter steers)")  # fmt: skip
     serve.add_argument("--port", type=_number(int, 0, 65535, "a port"), help="port in [0, 65535] (default 8080 or "
                        "the next free one; a port given must be free)")  # fmt: skip
     physics(serve, SERVE_BACKENDS)
@@ -323,15 +361,15 @@ def build_parser() -> argparse.ArgumentParser:
 
     run = sub.add_parser("run", help="run a scenario headless and write data, summary and figures")
     physics(run, BACKENDS)
-    run.add_argument("--out", required=True, help="output folder (created; checked before the run)")
+    run.add_argument("--out", required=True, type=folder_arg, help="output folder (created; checked before the run)")
     run.add_argument("--duration", type=duration, help=f"override the scenario's duration [s], in (0, "
                      f"{MAX_RUN_SAMPLES / 1000:g}]")  # fmt: skip
     run.add_argument("--no-figures", action="store_true", help="skip the figures")
     figure_flags(run)
-    run.add_argument("--html", metavar="FILE", help="also write the run as a standalone HTML replay (50 frames per "
-                     "simulated second; opens offline)")  # fmt: skip
-    run.add_argument("--rrd", metavar="FILE", help="also write the run as a Rerun recording (.rrd; needs "
-                     "pip install 'blindgrasp[rerun]')")  # fmt: skip
+    run.add_argument("--html", metavar="FILE", type=file_arg, help="also write the run as a standalone HTML replay "
+                     "(50 frames per simulated second; opens offline; not a file the run writes itself)")  # fmt: skip
+    run.add_argument("--rrd", metavar="FILE", type=file_arg, help="also write the run as a Rerun recording (.rrd; "
+                     "needs pip install 'blindgrasp[rerun]'; not a file the run writes itself)")  # fmt: skip
     run.add_argument("--progress", action="store_true", help="show the progress bar even without a terminal")
     run.add_argument("--gravity", choices=GRAVITY_CHOICES, help="override the scenario's gravity: off, or 9.81 m/s^2 "
                      "along an axis (-z is the paper's pose, palm up; write --gravity=-x)")  # fmt: skip
@@ -341,7 +379,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     cmp = sub.add_parser("compare", help="run a scenario on both backends and compare them")
     cmp.add_argument("--scenario", default="paper-steps", help=scenario_help)
-    cmp.add_argument("--out", required=True, help="output folder (created; checked before the runs)")
+    cmp.add_argument("--out", required=True, type=folder_arg, help="output folder (created; checked before the runs)")
     cmp.add_argument("--duration", type=duration, help="override the scenario's duration [s]")
     cmp.add_argument("--progress", action="store_true", help="show the progress bars even without a terminal")
     figure_flags(cmp)
@@ -352,8 +390,9 @@ def build_parser() -> argparse.ArgumentParser:
                             "each axis (bisection, runs in parallel)")  # fmt: skip
     limits.add_argument("--scenario", default="paper-steps", help=scenario_help + "; its grasp at --at is tapped")
     limits.add_argument("--backend", default="mujoco", choices=BACKENDS, help="default mujoco")
-    limits.add_argument("--out", default=".", help="output folder for limits.json and limits.png (or .pdf, .svg; "
-                        "default .)")  # fmt: skip
+    limits.add_argument("--out", default=".", type=folder_arg, help="output folder for limits.json, limits.png (or "
+                        ".pdf, .svg) and limits-runs.jsonl (the finished runs: the same command resumes) "
+                        "(default .)")  # fmt: skip
     limits.add_argument("--workers", type=workers, help="processes in [1, 1024] (default: the core count)")
     limits.add_argument("--ray", metavar="ADDRESS", help="run on an existing Ray cluster: host:port, or auto")
     limits.add_argument(
@@ -376,7 +415,7 @@ def build_parser() -> argparse.ArgumentParser:
                            "or a Ray cluster; results.csv and the atlas")  # fmt: skip
     sweep.add_argument("spec", help="the sweep spec: a name in assets/sweeps/ (rotation-steps, squeeze-and-push) or a "
                        ".toml path (the format is at the top of sim/study/sweep.py)")  # fmt: skip
-    sweep.add_argument("--out", required=True, help="output folder; run again to resume")
+    sweep.add_argument("--out", required=True, type=folder_arg, help="output folder; run again to resume")
     sweep.add_argument("--workers", type=workers, help="processes in [1, 1024] (default: the core count)")
     sweep.add_argument("--ray", metavar="ADDRESS", help="run on an existing Ray cluster: host:port, or auto "
                        "(needs pip install 'blindgrasp[ray]')")  # fmt: skip
@@ -409,6 +448,17 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
+    from blindgrasp.app.guard import sigterm_as_ctrl_c
+
+    with sigterm_as_ctrl_c():
+        try:
+            return _main(argv)
+        except KeyboardInterrupt:  # before a command's own handling (while loading, compiling)
+            print("blindgrasp: interrupted", file=sys.stderr)
+            return EXIT_INTERRUPTED
+
+
+def _main(argv: list[str] | None) -> int:
     argv = sys.argv[1:] if argv is None else argv
     if not argv or argv[0].startswith("-") and argv[0] not in ("-h", "--help", "--version"):
         argv = ["serve", *argv]  # `blindgrasp` and `python -m app` start the web app
@@ -416,10 +466,17 @@ def main(argv: list[str] | None = None) -> int:
         args = build_parser().parse_args(argv)
     except SystemExit as exc:  # argparse's own exit (2 for bad input, 0 for --help)
         return int(exc.code or 0)
+    from blindgrasp.app.guard import escape_control, escaped_terminal
+
+    # What these commands print names scenarios and paths: a control character in one is shown, not
+    # obeyed. (serve, soak and bench print the web app's own coloured banner: left as it is.)
+    escaping = escaped_terminal() if args.command in ("run", "compare", "limits", "sweep") else contextlib.nullcontext()
     try:
-        return args.func(args)
+        with escaping:
+            return args.func(args)
     except BlindgraspError as exc:
-        print(f"blindgrasp: error: {exc}", file=sys.stderr)
+        text = escape_control(str(exc))
+        print(f"blindgrasp: error: {text if len(text) <= 1000 else text[:1000] + '...'}", file=sys.stderr)
         return EXIT_BAD_INPUT
     except KeyboardInterrupt:
         print("blindgrasp: interrupted", file=sys.stderr)

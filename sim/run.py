@@ -128,8 +128,9 @@ def run_scenario(
     columns=RECORDED,
 ) -> RunResult:
     """Run the scenario's timeline from its initial posture, recording every record_dt of
-    simulated time. A divergence stops the run, and Ctrl+C interrupts it, and the object
-    dropped ends it: each time what was recorded up to then is returned, with the reason.
+    simulated time. A divergence stops the run, and Ctrl+C (or SIGTERM, which the CLI takes as
+    Ctrl+C) interrupts it, and the object dropped ends it: each time what was recorded up to then
+    is returned, with the reason.
 
     The samples are made by the backend's compiled loop (Backend.record) in blocks between the
     timeline's events, and checked (the watchdog, the drop) a block at a time."""
@@ -190,7 +191,7 @@ def run_scenario(
     if error:
         stop, reason = StopReason.DIVERGED, f"diverged: {error}"
     elif interrupted:
-        stop, reason = StopReason.INTERRUPTED, "interrupted (Ctrl+C)"
+        stop, reason = StopReason.INTERRUPTED, "interrupted (Ctrl+C or SIGTERM)"
     elif dropped:
         stop, reason = StopReason.DROPPED, dropped
     elif tip_through:
