@@ -129,6 +129,11 @@ def _run(args: argparse.Namespace) -> int:
           f"|x - x_M| = {s['mismatch_position_m'] * 1e3:.2f} mm, "
           f"true-vs-virtual angle {s['mismatch_angle_deg']:.2f} deg, "
           f"max slip {s['max_slip_m'] * 1e3:.3f} mm")  # fmt: skip
+    if s["observer_angle_error_deg"] is not None:
+        print(f"  the blind observer (q, q_dot only) is {s['observer_angle_error_deg']:.3f} deg off the true object "
+              f"(max {s['observer_angle_error_max_deg'] or 0:.3f}); contacts rolled "
+              + ", ".join(f"{v * 1e3:.2f}" for v in s["roll_m"]) + " mm, slipped "
+              + ", ".join(f"{v * 1e3:.3f}" for v in s["slip_m"]) + " mm (index, middle, thumb)")  # fmt: skip
     if s["detached"]:
         print("  warning: a finger detached (f_j <= 0 after the first 50 ms)", file=sys.stderr)
     if s["max_push_N"] > 0 or s["recovered"] is not None:

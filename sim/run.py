@@ -16,6 +16,7 @@ import numpy as np
 from blindgrasp.sim.backends.base import Backend
 from blindgrasp.sim.backends.checks import DropMonitor, SimulationDiverged, TipThrough
 from blindgrasp.sim.backends.snapshot import ROW, ROW_WIDTH
+from blindgrasp.sim.explain import observer_for, roll, summary_values
 from blindgrasp.sim.mismatch import mismatch_angle_deg, mismatch_position
 from blindgrasp.sim.recording import Recording, snapshot_columns
 from blindgrasp.sim.scenario import Scenario, Timeline
@@ -23,8 +24,12 @@ from blindgrasp.sim.scenario import Scenario, Timeline
 # The npz arrays `blindgrasp run` writes (the contract), each a Snapshot attribute of that name.
 TRAJECTORY = ("t", "q", "qd", "x", "R", "x_m", "r_virtual", "x_d", "r_d", "f", "dr", "u", "push")
 # Also recorded, for the figures and the summary (not part of the npz contract).
-EXTRA = ("v", "omega", "slip", "energy", "multipliers")
+EXTRA = ("v", "omega", "slip", "energy", "multipliers", "x0")
 RECORDED = TRAJECTORY + EXTRA + ("constraint_residual",)
+# The explanation and the observer, also in the npz and the CSV: the observer's pose (from q and
+# q_dot only: control/observer.py), each contact's displacement over its face, the slip (sim/explain.py).
+EXPLAINED = ("x_est", "R_est", "roll", "slip")
+ESTIMATED = {"x_est": (3,), "R_est": (3, 3)}  # recorded beside the snapshot's columns
 DRAWN = ("x0", "contact_point", "contact_normal", "in_contact")  # what a replay draws beyond RECORDED
 SETTLE_S = 0.05  # the grasp settles within the first 50 ms: forces are judged after it
 RECOVERED_M = 1e-3  # "recovered": back within 1 mm of x_d after the last disturbance
@@ -34,7 +39,9 @@ SUMMARY_KEYS = ("scenario", "backend", "sim_time_s", "wall_time_s", "real_time_f
                 "final_position_error_m", "final_attitude_error", "min_grasp_force_N", "detached",
                 "final_joint_speed_rad_s", "final_object_speed_m_s", "mismatch_position_m", "mismatch_angle_deg",
                 "max_slip_m", "max_constraint_residual", "interrupted", "dropped", "stop_reason", "max_push_N",
-                "recovered", "tip_through", "friction_needed")  # fmt: skip
+                "recovered", "tip_through", "friction_needed", "observer_angle_error_deg",
+                "observer_angle_error_max_deg", "observer_position_error_m", "object_angle_error_deg",
+                "object_position_error_m", "slip_angle_share_deg", "roll_m", "slip_m")  # fmt: skip
 
 
 @dataclass
@@ -98,6 +105,9 @@ def summarize(scenario: Scenario, backend: str, data: dict, wall: float, steps: 
         "tip_through": bool(stop_reason and "went through the object" in stop_reason),
         "friction_needed": friction_needed(data),
     }
+    summary.update(dict.fromkeys(SUMMARY_KEYS[len(summary) :]))  # null without samples or the explanation
+    if t.size and EXPLAINED[0] in data and "roll" in data:
+        summary.update(summary_values(data, summary["mismatch_angle_deg"]))
     assert tuple(summary) == SUMMARY_KEYS, "summary.json's keys and SUMMARY_KEYS must agree"
     return summary
 
@@ -135,7 +145,10 @@ def run_scenario(
     timeline = Timeline(scenario, backend.grasp_frame, backend.dt, backend.steps)
     per_record = max(1, round(record_dt / backend.dt))
     n_records = int(math.floor(duration / (per_record * backend.dt) + 1e-9))
-    recording = Recording(snapshot_columns(columns, np.float64), chunk=n_records + 1)
+    columns = tuple(columns) + tuple(c for c in ("q", "qd", "x", "R", "x0") if c not in columns)  # the explanation's
+    specs = snapshot_columns(columns, np.float64) | {k: (shape, np.float64) for k, shape in ESTIMATED.items()}
+    recording = Recording(specs, chunk=n_records + 1)
+    observer = None  # started on the first sample: the grasp (x(0), R(0) its declared knowledge)
     error, interrupted, dropped, tip_through = None, False, None, None
     drops = DropMonitor()
     start = time.perf_counter()
@@ -144,12 +157,23 @@ def run_scenario(
     def keep(rows: np.ndarray) -> bool:
         """Check and record a block of rows; False when the run ends in it (whichever comes first:
         a divergence, or the object dropped, which ends the run there)."""
-        nonlocal error, dropped
+        nonlocal error, dropped, observer
         good, diverged = backend.watchdog.check_rows(rows)
         at, dropped = drops.update_rows(rows[:good])
         if dropped is None:
             error = diverged
-        recording.add_block({name: rows[: min(good, at + 1), ROW[name]] for name in columns})
+        kept = rows[: min(good, at + 1)]
+        block = {name: kept[:, ROW[name]] for name in columns}
+        qs, qds = kept[:, ROW["q"]], kept[:, ROW["qd"]]
+        if observer is None and len(kept):
+            grasp = kept[0, ROW["x"]], kept[0, ROW["R"]].reshape(3, 3)
+            observer = observer_for(backend, *grasp, per_record * backend.dt)
+            x_first, R_first = observer.start(qs[0], qds[0])
+            x_est, R_est = observer.advance(qs[1:], qds[1:])
+            x_est, R_est = np.concatenate([x_first[None], x_est]), np.concatenate([R_first[None], R_est])
+        else:
+            x_est, R_est = observer.advance(qs, qds) if observer is not None else (np.empty((0, 3)),) * 2
+        recording.add_block(block | {"x_est": x_est, "R_est": R_est})
         return error is None and dropped is None
 
     try:
@@ -182,6 +206,8 @@ def run_scenario(
         interrupted = True
     wall = time.perf_counter() - start
     data = recording.data()
+    if data["t"].size:
+        data["roll"] = roll(data)
     residual = data.get("constraint_residual")
     residual = float(np.nanmax(residual)) if residual is not None and np.isfinite(residual).any() else None
     reason = error and f"diverged: {error}" or ("interrupted (Ctrl+C)" if interrupted else dropped or tip_through)

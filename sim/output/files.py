@@ -4,6 +4,7 @@ written whole or not at all (sim/output/atomic.py)."""
 from __future__ import annotations
 
 import io
+import itertools
 from pathlib import Path
 
 import numpy as np
@@ -15,17 +16,16 @@ NPZ, CSV, SUMMARY = "trajectory.npz", "trajectory.csv", "summary.json"
 
 
 def csv_columns(data: dict[str, np.ndarray], names) -> tuple[list[str], np.ndarray]:
-    """Named arrays as flat CSV columns: q_0..q_12, R_00..R_22 (row, column), push_0..push_5."""
+    """Named arrays as flat CSV columns: q_0..q_12, R_00..R_22 (row, column), push_0..push_5,
+    roll_000..roll_221 (finger, tangent). Arrays beyond the snapshot's take their own shape."""
     header, cols = [], []
     n = len(data["t"])
     for key in names:
-        shape = SNAPSHOT_COLUMNS[key]
+        shape = SNAPSHOT_COLUMNS[key] if key in SNAPSHOT_COLUMNS else np.shape(data[key])[1:]
         if not shape:
             header.append(key)
-        elif len(shape) == 1:
-            header += [f"{key}_{i}" for i in range(shape[0])]
         else:
-            header += [f"{key}_{i}{j}" for i in range(shape[0]) for j in range(shape[1])]
+            header += [f"{key}_" + "".join(map(str, i)) for i in itertools.product(*map(range, shape))]
         cols.append(np.asarray(data[key]).reshape(n, -1))
     return header, np.hstack(cols) if cols else np.empty((n, 0))
 
@@ -60,14 +60,19 @@ def write_trajectory(out: Path, data: dict[str, np.ndarray], names) -> list[Path
 
 def write_outputs(result, out: Path, figures: bool = True) -> list[Path]:
     """Everything `blindgrasp run` writes for a RunResult (sim.run), each file atomically."""
-    from blindgrasp.sim.run import TRAJECTORY
+    from blindgrasp.sim.run import EXPLAINED, TRAJECTORY
 
     out = check_output_dir(out)
-    written = write_trajectory(out, result.data, TRAJECTORY)
+    names = TRAJECTORY + tuple(k for k in EXPLAINED if k in result.data and k not in TRAJECTORY)
+    written = write_trajectory(out, result.data, names)
     written.append(write_json(out / SUMMARY, result.summary))
     if figures and result.data["t"].size > 1:
         from blindgrasp.sim.output.figures import write_figures
 
         written += write_figures(result.data, out, result.scenario.gains.f_d,
                                  title=f"{result.scenario.name} ({result.backend})")  # fmt: skip
+        if all(k in result.data for k in EXPLAINED):
+            from blindgrasp.sim.output.explain_figure import write_explained
+
+            written.append(write_explained(result.data, out, title=f"{result.scenario.name} ({result.backend})"))
     return written

@@ -1,0 +1,132 @@
+"""Why the virtual frame leaves the object, from the truth; and the blind observer's knowledge per backend.
+
+In the object's frame the fingertip centres are c_j = R^T (x_0j - x) and, on face j (object axis
+nbar_j, tangents e_1, e_2),
+
+    c_j(t) = c_j(0) + roll_j,1 e_1 + roll_j,2 e_2 - (Delta r_j(t) - Delta r_j(0)) nbar_j
+
+roll_j: the contact point's displacement over its face since the grasp (rolling plus any slip).
+The virtual frame relative to the object is V = R^T R~ = frame(c_1, c_2, c_3) (19)-(21), and the
+mismatch is the turn V V(0)^T (its angle is mismatch_angle_deg of sim/mismatch.py). Finger j's
+share: the frame with only c_j moved, V_j V(0)^T, its rotation vector along the mismatch's axis;
+"together" is what the shares do not add up to (docs/derivations.md, Explaining the mismatch).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from blindgrasp.control.kinematics import HandKinematics
+from blindgrasp.control.observer import BlindObserver, Declared
+from blindgrasp.control.rotations import rotation_angle_deg, rotation_vector
+from blindgrasp.control.virtual_frame import frame_axes
+from blindgrasp.sim.backends.fingertip import FACE_AXIS, FACE_SIGN, TANGENTS
+from blindgrasp.sim.backends.paper import read_object
+
+# Where each backend's no-slip point lies between the tip centre and its deformed surface:
+# rho_j = r_j - CONTACT_DEPTH Delta r_j. The paper's rolling constraints hold at the deformed
+# surface; MuJoCo puts a contact halfway into the penetration (mjContact.pos, "midpoint between
+# geoms") and its friction holds the tangential velocity there.
+CONTACT_DEPTH = {"paper": 1.0, "mujoco": 0.5}
+ERROR_FROM_S = 0.1  # observer_angle_error_max_deg is taken after this much of the run
+
+
+def declared_knowledge(backend: str, radii: np.ndarray, mjcf, x0: np.ndarray, R0: np.ndarray) -> Declared:
+    """What the observer may know on `backend`: the radii, the faces, the object's half-extents
+    (read from the model) and its pose at the grasp x0, R0."""
+    half = read_object(mjcf)[2]
+    faces = FACE_AXIS.astype(np.int64), FACE_SIGN.astype(float), TANGENTS.astype(np.int64)
+    return Declared(np.asarray(radii, dtype=float), half, *faces, CONTACT_DEPTH[backend], np.asarray(x0, dtype=float),
+                    np.asarray(R0, dtype=float))  # fmt: skip
+
+
+def observer_for(backend, x0: np.ndarray, R0: np.ndarray, dt: float) -> BlindObserver:
+    """The observer of a backend's run (its controller's hand model), started from x0, R0 at the grasp."""
+    kinematics: HandKinematics = backend.controller.kinematics
+    return BlindObserver(kinematics, declared_knowledge(backend.name, backend.radii, backend.mjcf, x0, R0), dt)
+
+
+def object_frame_tips(data: dict) -> np.ndarray:
+    """c_j = R^T (x_0j - x): (n, 3, 3) the tip centres in the object's frame."""
+    x0 = data["x0"] if "x0" in data else None
+    if x0 is None:
+        raise KeyError("the explanation needs the recorded tip centres x0")
+    return np.einsum("nki,nji->njk", data["R"], x0 - data["x"][:, None, :])
+
+
+def roll(data: dict) -> np.ndarray:
+    """(n, 3, 2) each contact point's displacement over its face since the grasp, in the face's
+    tangent axes (TANGENTS) [m]: the tip centre's tangential move in the object's frame, which is
+    the contact point's (the contact point is c_j - rho_j nbar_j, nbar_j fixed in the object)."""
+    c = object_frame_tips(data)
+    moved = c - c[0]
+    return np.stack([moved[:, j, TANGENTS[j]] for j in range(3)], axis=1)
+
+
+def _frame(c: np.ndarray) -> np.ndarray:
+    r, *_, ok = frame_axes(np.ascontiguousarray(c))
+    return r if ok else np.full((3, 3), np.nan)
+
+
+def shares(data: dict) -> dict[str, np.ndarray]:
+    """The mismatch and each finger's share of it over time: 'angle' (n,) [deg], 'axis' (n, 3)
+    (object frame, unit), 'share' (n, 3) [deg] (signed, along that axis), 'together' (n,) [deg]."""
+    c = object_frame_tips(data)
+    n = len(c)
+    v0 = _frame(c[0])
+    angle, axis = np.zeros(n), np.zeros((n, 3))
+    share, together = np.zeros((n, 3)), np.zeros(n)
+    for k in range(n):
+        turn = _frame(c[k]) @ v0.T
+        w = rotation_vector(turn)
+        angle[k] = rotation_angle_deg(turn)
+        norm = float(np.linalg.norm(w))
+        axis[k] = w / norm if norm > 1e-12 else (0.0, 0.0, 1.0)
+        for j in range(3):
+            moved = c[0].copy()
+            moved[j] = c[k, j]
+            share[k, j] = np.degrees(rotation_vector(_frame(moved) @ v0.T) @ axis[k])
+        together[k] = angle[k] - share[k].sum()
+    return {"angle": angle, "axis": axis, "share": share, "together": together}
+
+
+def observer_errors(data: dict) -> tuple[np.ndarray, np.ndarray]:
+    """(n,) angle [deg] of R_est against R, (n,) |x_est - x| [m]."""
+    angle = rotation_angle_deg(data["R_est"] @ np.swapaxes(data["R"], -1, -2))
+    return np.atleast_1d(angle), np.linalg.norm(data["x_est"] - data["x"], axis=-1)
+
+
+def predicted_mismatch_deg(data: dict) -> float:
+    """The mismatch angle at the end as the observer sees it: the virtual frame against the
+    estimated object, relative to the grasp (what rolling without slip explains)."""
+    x_est, R_est, x0 = data["x_est"], data["R_est"], data["x0"]
+    c_end = R_est[-1].T @ (x0[-1] - x_est[-1]).T
+    c_start = R_est[0].T @ (x0[0] - x_est[0]).T
+    return float(rotation_angle_deg(_frame(c_end.T) @ _frame(c_start.T).T))
+
+
+def object_targets(data: dict) -> tuple[np.ndarray, np.ndarray]:
+    """x_obj_d, R_obj_d at the end with the paper's steering: the object is asked to make the moves
+    asked of the virtual frame, x(0) + (x_d - x_M(0)) and Q R(0) with Q = R~_d R~(0)^T."""
+    x_obj_d = data["x"][0] + data["x_d"][-1] - data["x_m"][0]
+    Q = data["r_d"][-1] @ data["r_virtual"][0].T
+    return x_obj_d, Q @ data["R"][0]
+
+
+def summary_values(data: dict, mismatch_deg: float) -> dict:
+    """The summary keys of the explanation and the observer (sim/run.py SUMMARY_KEYS)."""
+    t = data["t"]
+    err_deg, err_m = observer_errors(data)
+    late = t - t[0] >= ERROR_FROM_S
+    x_obj_d, R_obj_d = object_targets(data)
+    rolled = np.linalg.norm(data["roll"][-1], axis=1)
+    return {
+        "observer_angle_error_deg": float(err_deg[-1]),
+        "observer_angle_error_max_deg": float(err_deg[late].max()) if late.any() else None,
+        "observer_position_error_m": float(err_m[-1]),
+        "object_angle_error_deg": float(rotation_angle_deg(data["R"][-1] @ R_obj_d.T)),
+        "object_position_error_m": float(np.linalg.norm(data["x"][-1] - x_obj_d)),
+        "slip_angle_share_deg": float(mismatch_deg - predicted_mismatch_deg(data)),
+        "roll_m": [float(v) for v in rolled],
+        "slip_m": [float(v) for v in data["slip"][-1]],
+    }
