@@ -51,7 +51,7 @@ def object_frame_tips(data: dict) -> np.ndarray:
     x0 = data["x0"] if "x0" in data else None
     if x0 is None:
         raise KeyError("the explanation needs the recorded tip centres x0")
-    return np.einsum("nki,nji->njk", data["R"], x0 - data["x"][:, None, :])
+    return np.einsum("nik,nji->njk", data["R"], x0 - data["x"][:, None, :])
 
 
 def roll(data: dict) -> np.ndarray:

@@ -1,0 +1,26 @@
+"""Headless runs shared by the observer's and the explanation's tests (each run once per session)."""
+
+import functools
+import tomllib
+
+from blindgrasp.control.paths import SCENARIOS
+from blindgrasp.sim.backends.mujoco import MujocoBackend
+from blindgrasp.sim.backends.paper import PaperBackend
+from blindgrasp.sim.run import RunResult, run_scenario
+from blindgrasp.sim.scenario import load_scenario, parse_scenario
+
+BACKENDS = {"paper": PaperBackend, "mujoco": MujocoBackend}
+HARD_TAP_N = 1.5  # along +z, tangential to every contact: held (the limit is 2.26 N on MuJoCo), but it slips
+
+
+@functools.cache
+def observed(scenario: str, backend: str) -> RunResult:
+    """`scenario` (a name, or "hard-tap": the tap at HARD_TAP_N along +z) on `backend`."""
+    if scenario == "hard-tap":
+        table = tomllib.loads((SCENARIOS / "tap.toml").read_text())
+        table["disturbance"][0]["force"] = [0.0, 0.0, HARD_TAP_N]
+        table["duration"] = 1.0
+        loaded = parse_scenario(table, "hard-tap")
+    else:
+        loaded = load_scenario(scenario)
+    return run_scenario(loaded, BACKENDS[backend]())
