@@ -308,7 +308,25 @@ def run_bench(quick: bool = False) -> dict:
     results.update(bench_time(5 if quick else 20))
     results.update(bench_both(3.0 if quick else 8.0, quick))
     results.update(bench_sweep(2.0 if quick else 6.0, rounds=1 if quick else 2))
+    results["observer_us"] = bench_observer(200 if quick else 2000, rounds=3 if quick else 7)
     return results
+
+
+def bench_observer(samples: int = 2000, rounds: int = 7) -> float:
+    """The blind observer's cost per sample [us] (control/observer.py: the tips, two least-squares
+    solves of the six rolling rows, Heun's step), over a block of samples near the paper's grasp."""
+    from blindgrasp.sim.backends.mujoco import MujocoBackend
+    from blindgrasp.sim.explain import observer_for
+
+    backend = MujocoBackend()
+    snap = backend.snapshot()
+    rng = np.random.default_rng(0)
+    qs = snap.q + rng.normal(0.0, 1e-3, (samples, snap.q.size))
+    qds = rng.normal(0.0, 0.05, (samples, snap.q.size))
+    observer = observer_for(backend, snap.x, snap.R, 1e-3)
+    observer.start(snap.q, np.zeros_like(snap.q))
+    observer.advance(qs[:2], qds[:2])  # compiled (or loaded from the cache) before the clock starts
+    return per_call_us({"observer": lambda: observer.advance(qs, qds)}, 1, rounds)["observer"] / samples
 
 
 SWEEP_SPEC = """scenario = "paper-steps"
@@ -415,6 +433,7 @@ def format_report(results: dict[str, float]) -> str:
         f"{results['sweep_overhead']:.3f} (target <= 1.10; {results['sweep_s_per_point_1_worker']:.3f} s vs "
         f"{results['run_s_per_point_warm']:.3f} s; one `blindgrasp run` command "
         f"{results['run_command_s_per_point']:.2f} s)",
+        f"blind observer (control/observer.py)  : {results['observer_us']:8.2f} us per sample (1 kHz in a run)",
         f"history: {results['history_bytes_per_sim_minute'] / 1e6:.1f} MB per simulated minute "
         f"({results['history_bytes_per_sample']} B a sample); scrub -> redrawn {results['scrub_latency_ms']:.1f} ms "
         f"median, {results['scrub_latency_max_ms']:.1f} ms max (< 100; {results['scrubs_drawn']} drawn)",
