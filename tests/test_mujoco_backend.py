@@ -12,7 +12,7 @@ from blindgrasp.sim.backends.checks import SimulationDiverged
 from blindgrasp.sim.backends.fingertip import K_F
 from blindgrasp.sim.backends.mujoco import MujocoBackend
 from blindgrasp.sim.recording import SNAPSHOT_COLUMNS
-from blindgrasp.sim.run import TRAJECTORY, run_scenario
+from blindgrasp.sim.run import EXPLAINED, TRAJECTORY, run_scenario
 from blindgrasp.sim.scenario import load_scenario
 from blindgrasp.sim.study.squeeze import SQUEEZE_RANGE_N, plot_squeeze, relative_error, squeeze_curve
 from tests.conftest import assert_energy_never_rises
@@ -21,7 +21,9 @@ SUMMARY_KEYS = {
     "scenario", "backend", "sim_time_s", "wall_time_s", "real_time_factor", "steps", "final_position_error_m",
     "final_attitude_error", "min_grasp_force_N", "detached", "final_joint_speed_rad_s", "final_object_speed_m_s",
     "mismatch_position_m", "mismatch_angle_deg", "max_slip_m", "max_constraint_residual", "interrupted", "dropped",
-    "stop_reason", "max_push_N", "recovered", "tip_through", "friction_needed",
+    "stop_reason", "max_push_N", "recovered", "tip_through", "friction_needed", "observer_angle_error_deg",
+    "observer_angle_error_max_deg", "observer_position_error_m", "object_angle_error_deg", "object_position_error_m",
+    "slip_angle_share_deg", "roll_m", "slip_m",
 }  # fmt: skip
 
 
@@ -74,14 +76,16 @@ def test_short_run_writes_every_file(tmp_path):
     out = tmp_path / "run"
     assert main(["run", "--scenario", "paper-steps", "--duration", "0.2", "--out", str(out)]) == 0
     with np.load(out / "trajectory.npz") as npz:
-        assert set(npz.files) == set(TRAJECTORY)
+        assert set(npz.files) == set(TRAJECTORY + EXPLAINED)
         n = npz["t"].shape[0]
         assert n == 201
         for key in TRAJECTORY:
             assert npz[key].shape == (n, *SNAPSHOT_COLUMNS[key]), key
     header = (out / "trajectory.csv").read_text().splitlines()[0].split(",")
-    assert header[0] == "t" and "R_22" in header and len(header) == 1 + 13 + 13 + 3 + 9 + 3 + 9 + 3 + 9 + 3 + 3 + 13 + 6
-    assert header[-6:] == [f"push_{i}" for i in range(6)]  # added after the first version's columns
+    widths = (1, 13, 13, 3, 9, 3, 9, 3, 9, 3, 3, 13, 6) + (3, 9, 6, 3)  # TRAJECTORY, then EXPLAINED
+    assert header[0] == "t" and "R_22" in header and len(header) == sum(widths)
+    # each addition after the first version's columns: push, then the observer's x_est, R_est, roll, slip
+    assert header[-27:-21] == [f"push_{i}" for i in range(6)] and header[-21] == "x_est_0" and header[-1] == "slip_2"
     summary = json.loads((out / "summary.json").read_text())
     assert set(summary) == SUMMARY_KEYS
     assert summary["backend"] == "mujoco" and summary["interrupted"] is False
