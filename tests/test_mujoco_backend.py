@@ -21,7 +21,7 @@ SUMMARY_KEYS = {
     "scenario", "backend", "sim_time_s", "wall_time_s", "real_time_factor", "steps", "final_position_error_m",
     "final_attitude_error", "min_grasp_force_N", "detached", "final_joint_speed_rad_s", "final_object_speed_m_s",
     "mismatch_position_m", "mismatch_angle_deg", "max_slip_m", "max_constraint_residual", "interrupted", "dropped",
-    "stop_reason", "max_push_N", "recovered", "tip_through", "friction_needed", "observer_angle_error_deg",
+    "stop_reason", "max_push_N", "recovered", "tip_through", "friction_needed", "stop", "observer_angle_error_deg",
     "observer_angle_error_max_deg", "observer_position_error_m", "object_angle_error_deg", "object_position_error_m",
     "slip_angle_share_deg", "roll_m", "slip_m",
 }  # fmt: skip
