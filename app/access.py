@@ -1,24 +1,85 @@
-"""Who may steer, how many may watch, and how fast any one viewer may talk.
+"""Who may steer, how many may watch, how fast any one viewer may talk, and who may connect.
 
 On loopback (the default) everyone steers. On any other address only presenters steer: a viewer
 becomes one by entering the presenter key the server printed at start; everyone else is a
 spectator, who sees everything live but whose drags, clicks and edits change nothing. `--open`
 lets everyone steer there too. Every viewer's messages are rate-limited, and a viewer that keeps
 flooding is disconnected, so that no one viewer can slow the simulation or the others.
+
+Who may connect at all: a browser's websocket carries the Origin of the page that opened it, and
+only pages of this server (and the origins given with --allow-origin) are let in, on loopback
+too (any web page the user has open could otherwise steer and read the local server); new
+connections are rate-limited server-wide; a viewer that stops reading is dropped when what is
+queued for it stays over QUEUE_BOUND_BYTES for QUEUE_SECONDS, which frees its seat. Presenter
+keys are at least KEY_MIN characters, and guessing one is slow: KEY_GAP_S between a viewer's
+attempts, KEY_RATE attempts a second server-wide, and KEY_TRIES failures disconnect.
 """
 
 from __future__ import annotations
 
 import hmac
+import ipaddress
 import secrets
+import socket
 import threading
 import time
+from urllib.parse import urlsplit
+
+from blindgrasp.app import viser_private
+from blindgrasp.control.errors import ConfigError
 
 LOCAL_HOSTS = {"127.0.0.1", "localhost", "::1"}
 MAX_VIEWERS_DEFAULT = 32
 MESSAGE_RATE = 200.0  # messages per second a viewer may send (a drag at 60 Hz, typing, the camera)
 MESSAGE_BURST = 400.0  # ... and in one burst
 FLOOD_SECONDS = 2.0  # over the rate for this long: disconnected
+CONNECT_RATE = 10.0  # new connections a second, server-wide (a hall reconnecting after a blip: the burst)
+CONNECT_BURST = 32.0
+QUEUE_BOUND_BYTES = 2_000_000  # queued for one viewer (kernel send queue + write buffer) ...
+QUEUE_SECONDS = 5.0  # ... for this long without falling below it: the viewer is dropped
+QUEUE_POLL_S = 0.25
+KEY_MIN, KEY_MAX = 8, 64  # presenter key length [characters]
+KEY_GAP_S = 1.0  # between one viewer's attempts
+KEY_RATE, KEY_BURST = 1.0, 5.0  # attempts a second server-wide (and in one burst)
+KEY_TRIES = 3  # failed attempts: disconnected
+
+
+class OriginError(ConfigError):
+    """An --allow-origin that is not scheme://host[:port]."""
+
+
+def check_presenter_key(key: str) -> str:
+    """A presenter key chosen by the user: KEY_MIN to KEY_MAX printable characters, not all blank."""
+    if not (KEY_MIN <= len(key) <= KEY_MAX and key.isprintable() and not key.isspace()):
+        raise ConfigError(f"a presenter key is {KEY_MIN} to {KEY_MAX} printable characters (got {len(key)})")
+    return key
+
+
+def parse_origin(text: str) -> str:
+    """An origin as browsers send it: scheme://host[:port], lower case, no default port."""
+    try:
+        parts = urlsplit(text.strip())
+        port = parts.port
+    except ValueError:
+        parts, port = None, None
+    if (parts is None or parts.scheme not in ("http", "https") or not parts.hostname or parts.path not in ("", "/")
+            or parts.query or parts.fragment or parts.username or len(text) > 255):  # fmt: skip
+        raise OriginError(f"--allow-origin {text[:80]!r}: give an origin as http://host[:port] or https://host[:port]")
+    host = f"[{parts.hostname}]" if ":" in parts.hostname else parts.hostname
+    default = {"http": 80, "https": 443}[parts.scheme]
+    return f"{parts.scheme}://{host}" + (f":{port}" if port not in (None, default) else "")
+
+
+def _names_this_machine(hostname: str) -> bool:
+    """A Host header's name that cannot be someone else's DNS name pointing here (rebinding): an
+    address, localhost, or this machine's own name."""
+    try:
+        ipaddress.ip_address(hostname.strip("[]"))
+        return True
+    except ValueError:
+        pass
+    own = socket.gethostname().lower()
+    return hostname in ("localhost", own, f"{own}.local")
 
 
 def new_presenter_key() -> str:
@@ -60,45 +121,83 @@ class Budget:
 def install_flood_guard() -> None:
     """Budget every viewer's incoming messages where viser reads them off the socket.
 
-    viser 1.1.1 (pinned) reads each connection with one module-level function, which
-    deserialises every frame and makes two tasks of it before any callback could refuse it: a
-    flood would starve the event loop every viewer shares. This replaces it with the same loop
-    behind a Budget: frames over budget are dropped unread, and a connection that stays over
-    budget for FLOOD_SECONDS is closed. Idempotent; process-wide (every viser server here)."""
-    from viser.infra import _infra
+    viser reads each connection with one loop, which deserialises every frame and makes two tasks
+    of it before any callback could refuse it: a flood would starve the event loop every viewer
+    shares. This puts the same loop behind a Budget: frames over budget are dropped unread, and a
+    connection that stays over budget for FLOOD_SECONDS is closed. Idempotent; process-wide."""
 
-    if getattr(_infra._message_consumer, "budgeted", False):
-        return
+    def make(_original):
+        async def budgeted_consumer(websocket, handle_message, message_class) -> None:
+            budget = Budget()
+            while True:
+                raw = await websocket.recv()
+                verdict = budget.take()
+                if verdict == "flood":
+                    await websocket.close(1008, "too many messages")
+                    return
+                if verdict == "ok":
+                    assert isinstance(raw, bytes)
+                    handle_message(message_class.deserialize(raw))
 
-    async def budgeted_consumer(websocket, handle_message, message_class) -> None:
-        budget = Budget()
-        while True:
-            raw = await websocket.recv()
-            verdict = budget.take()
-            if verdict == "flood":
-                await websocket.close(1008, "too many messages")
-                return
-            if verdict == "ok":
-                assert isinstance(raw, bytes)
-                handle_message(message_class.deserialize(raw))
+        return budgeted_consumer
 
-    budgeted_consumer.budgeted = True
-    _infra._message_consumer = budgeted_consumer
+    viser_private.install_message_consumer(make)
 
 
 class Access:
-    """Roles, the viewer cap and the per-viewer message budget (thread-safe)."""
+    """Roles, the viewer cap, the per-viewer message budget, origins, presenter key attempts and the
+    send-queue bound (thread-safe)."""
 
     def __init__(self, host: str, presenter_key: str | None = None, open_access: bool = False,
-                 max_viewers: int = MAX_VIEWERS_DEFAULT) -> None:  # fmt: skip
+                 max_viewers: int = MAX_VIEWERS_DEFAULT, allow_origins: tuple[str, ...] = (),
+                 queue_bound: int = QUEUE_BOUND_BYTES, queue_seconds: float = QUEUE_SECONDS) -> None:  # fmt: skip
         self.everyone_steers = host in LOCAL_HOSTS or open_access
+        if presenter_key is not None:
+            check_presenter_key(presenter_key)
         self.presenter_key = None if self.everyone_steers else (presenter_key or new_presenter_key())
         self.max_viewers = max_viewers
+        self.allow_origins = frozenset(parse_origin(o) for o in allow_origins)
+        self.queue_bound, self.queue_seconds = queue_bound, queue_seconds
+        self.refused_origins = 0
+        self.refused_connections = 0  # over the connection rate
+        self.dropped_stalled = 0
+        self._connects = Budget(CONNECT_RATE, CONNECT_BURST)
+        self._keys = Budget(KEY_RATE, KEY_BURST)
+        self._key_tries: dict[int, tuple[int, float]] = {}  # client id -> (failures, time of the last attempt)
         self._presenters: set[int] = set()
         self._viewers: set[int] = set()
         self._lock = threading.Lock()
         install_flood_guard()
 
+    # -- the handshake (viser's event loop) --------------------------------------------------------
+    def origin_allowed(self, origin: str | None, host_header: str | None) -> bool:
+        """Only pages of this server and the --allow-origin ones. No Origin at all is not a
+        browser (every browser sends it on a websocket): such a client could forge any header."""
+        if origin is None:
+            return True
+        origin = origin.strip().lower()
+        if origin in self.allow_origins:
+            return True
+        host = (host_header or "").strip().lower()
+        try:
+            name = urlsplit(f"//{host}").hostname
+        except ValueError:
+            return False
+        return bool(name) and _names_this_machine(name) and origin in (f"http://{host}", f"https://{host}")
+
+    def check_handshake(self, connection, request) -> tuple[int, str] | None:
+        """None (go on), or the HTTP status and text that refuse a websocket handshake."""
+        if not self.origin_allowed(request.headers.get("Origin"), request.headers.get("Host")):
+            self.refused_origins += 1
+            return 403, "blindgrasp: this page's origin may not connect (see serve --allow-origin)"
+        with self._lock:
+            verdict = self._connects.take()
+        if verdict != "ok":
+            self.refused_connections += 1
+            return 503, "blindgrasp: too many new connections; try again in a moment"
+        return None
+
+    # -- viewers -------------------------------------------------------------------------------------
     def admit(self, client_id: int) -> bool:
         """A new viewer; False when the hall is full (the caller turns it away)."""
         with self._lock:
@@ -111,6 +210,7 @@ class Access:
         with self._lock:
             self._viewers.discard(client_id)
             self._presenters.discard(client_id)
+            self._key_tries.pop(client_id, None)
 
     @property
     def viewers(self) -> int:
@@ -125,12 +225,59 @@ class Access:
         with self._lock:
             return client_id in self._presenters
 
-    def promote(self, client_id: int, key: str) -> bool:
-        """Make a viewer a presenter if `key` is the presenter key (compared in constant time)."""
+    def promote(self, client_id: int, key: str) -> str:
+        """Make a viewer a presenter if `key` is the presenter key (compared in constant time):
+        "ok", "wrong", "wait" (too soon after this viewer's last try), "busy" (too many tries on the
+        server) or "out" (KEY_TRIES failures: the caller disconnects the viewer)."""
         if self.everyone_steers:
-            return True
-        if not hmac.compare_digest(key.strip().encode(), self.presenter_key.encode()):
-            return False
+            return "ok"
+        now = time.monotonic()
         with self._lock:
-            self._presenters.add(client_id)
-        return True
+            failures, last = self._key_tries.get(client_id, (0, -1e9))
+            if now - last < KEY_GAP_S:
+                return "wait"
+            self._key_tries[client_id] = (failures, now)
+            if self._keys.take() != "ok":
+                return "busy"
+            if len(key) <= KEY_MAX and hmac.compare_digest(key.strip().encode(), self.presenter_key.encode()):
+                self._presenters.add(client_id)
+                self._key_tries.pop(client_id, None)
+                return "ok"
+            failures += 1
+            self._key_tries[client_id] = (failures, now)
+            return "out" if failures >= KEY_TRIES else "wrong"
+
+
+class QueueWatch:
+    """Drops a viewer whose send queue stays over the bound for the stated time (its own thread)."""
+
+    def __init__(self, server, servers: list, access: Access) -> None:
+        self.server, self.servers, self.access = server, servers, access
+        self._over: dict[object, float] = {}  # connection -> when its queue went over the bound
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, daemon=True, name="blindgrasp-queue-watch")
+        self._thread.start()
+
+    def _run(self) -> None:
+        while not self._stop.wait(QUEUE_POLL_S):
+            now = time.monotonic()
+            live = set()
+            for ws in self.servers:
+                try:
+                    connections = list(ws.connections)
+                except RuntimeError:  # changed size while read (viser's thread): read it next time
+                    continue
+                for connection in connections:
+                    live.add(connection)
+                    if viser_private.queued_bytes(connection) <= self.access.queue_bound:
+                        self._over.pop(connection, None)
+                    elif now - self._over.setdefault(connection, now) >= self.access.queue_seconds:
+                        self._over.pop(connection, None)
+                        self.access.dropped_stalled += 1
+                        viser_private.abort_connection(self.server, connection)
+            for gone in [c for c in self._over if c not in live]:
+                self._over.pop(gone, None)
+
+    def stop(self) -> None:
+        self._stop.set()
+        self._thread.join(2.0)

@@ -43,9 +43,21 @@ def _number(kind, lo, hi, what: str, lo_open: bool = False):
 
 
 def _key(text: str) -> str:
-    if not (4 <= len(text) <= 64 and text.isprintable() and not text.isspace()):
-        raise argparse.ArgumentTypeError("a presenter key is 4 to 64 printable characters")
-    return text
+    from blindgrasp.app.access import check_presenter_key
+
+    try:
+        return check_presenter_key(text)
+    except BlindgraspError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+
+
+def _origin(text: str) -> str:
+    from blindgrasp.app.access import parse_origin
+
+    try:
+        return parse_origin(text)
+    except BlindgraspError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
 
 
 class ProgressBar:
@@ -175,7 +187,7 @@ def _serve(args: argparse.Namespace) -> int:
     models = make_backend(args.backend, args.dt, args.control_every)
     return serve(models, scenario, args.host, args.port if args.port is not None else 8080, args.port is not None,
                  presenter_key=args.presenter_key, open_access=args.open, max_viewers=args.max_viewers,
-                 study=args.study)  # fmt: skip
+                 study=args.study, allow_origins=tuple(args.allow_origin))  # fmt: skip
 
 
 def _bench(args: argparse.Namespace) -> int:
@@ -306,7 +318,7 @@ def build_parser() -> argparse.ArgumentParser:
                        "the next free one; a port given must be free)")  # fmt: skip
     physics(serve, SERVE_BACKENDS)
     serve.add_argument("--presenter-key", type=_key, help="off loopback: the key that makes a viewer the presenter, "
-                       "4 to 64 characters (default: a new one, printed at start)")  # fmt: skip
+                       "8 to 64 characters (default: a new one, printed at start)")  # fmt: skip
     serve.add_argument("--open", action="store_true", help="off loopback: let every viewer steer (no presenter)")
     serve.add_argument(
         "--max-viewers",
@@ -314,6 +326,9 @@ def build_parser() -> argparse.ArgumentParser:
         default=32,
         help=f"viewers at once, in [{MAX_VIEWERS_RANGE[0]}, {MAX_VIEWERS_RANGE[1]}] (default 32)",
     )
+    serve.add_argument("--allow-origin", type=_origin, action="append", default=[], metavar="ORIGIN",
+                       help="also let pages of this origin (http[s]://host[:port]) open the websocket, e.g. a page "
+                       "that embeds the app; repeatable (default: only the server's own pages)")  # fmt: skip
     serve.add_argument("--study", metavar="RESULTS", help="a sweep's results.csv (or its folder) for the page's "
                        "Study folder to offer")  # fmt: skip
     serve.set_defaults(func=_serve)

@@ -1,5 +1,6 @@
-"""Downloads that stream: one export per viewer at a time, built once into a temporary file,
-handed to viser a chunk at a time as that viewer's connection takes them.
+"""Downloads that stream: one export per viewer at a time, MAX_DOWNLOADS on the server, one build
+at a time, built once into a temporary file, handed to viser a chunk at a time as that viewer's
+connection takes them.
 
 Building the whole file in memory per click (and viser's own send_file_download, which queues
 every part at once) is what let repeated clicks grow the server by hundreds of MB and stall
@@ -23,8 +24,8 @@ from pathlib import Path
 
 import numpy as np
 import viser
-from viser import _messages
 
+from blindgrasp.app import viser_private
 from blindgrasp.sim.output.files import csv_columns, write_csv
 from blindgrasp.sim.run import TRAJECTORY
 
@@ -32,6 +33,7 @@ CHUNK_BYTES = 256 * 1024
 IN_FLIGHT = 2  # chunks queued for a viewer and not yet sent
 CSV_ROWS_PER_WRITE = 2000
 BUILD_TIMEOUT_S = 300.0
+MAX_DOWNLOADS = 3  # under way at once, server-wide (one builds, the others wait their turn or stream)
 
 
 def export_names(models, primary: str) -> list[str]:
@@ -90,15 +92,27 @@ def build(kind: str, data_path: str, out_path: str, meta: dict) -> None:
         raise ValueError(f"unknown export {kind!r}")
 
 
+class ExportCancelled(Exception):
+    """The viewer left, or the server is stopping."""
+
+
 class Exporter:
-    """One export per viewer at a time, each on its own worker thread: the recorded columns are
-    copied to a temporary .npz (that is the npz download as it stands), a child process builds
-    a CSV or an HTML replay from it, and the file is streamed to the viewer, then deleted."""
+    """Exports, limited server-wide: at most MAX_DOWNLOADS under way at once (building, waiting
+    to build, or streaming; a click beyond is told to try again), one per viewer, and one build at
+    a time (the recorded columns copied to a temporary .npz, which is the npz download as it
+    stands, then a child process builds a CSV or an HTML replay from it). Each file is streamed
+    to its viewer and deleted. A viewer that leaves cancels its export (its build child is
+    killed); shutdown() ends every child and removes every temporary folder."""
 
     def __init__(self) -> None:
         self._busy: set[int] = set()
         self._lock = threading.Lock()
+        self._build = threading.Lock()  # one build at a time, server-wide
+        self._children: set = set()
+        self._folders: set[Path] = set()
+        self._stopping = threading.Event()
         self.completed = 0
+        self.cancelled = 0
         self.failed: list[str] = []
 
     def busy(self, client_id: int) -> bool:
@@ -106,79 +120,118 @@ class Exporter:
             return client_id in self._busy
 
     def start(self, client: viser.ClientHandle, filename: str, kind: str, arrays: Callable[[], dict],
-              meta: dict | None = None, done: Callable[[str | None], None] | None = None) -> bool:  # fmt: skip
-        """Export `arrays()` (taken now) as `kind` to `client`; False (and nothing started) when
-        this viewer already has an export under way."""
+              meta: dict | None = None, done: Callable[[str | None], None] | None = None) -> str | None:  # fmt: skip
+        """Export `arrays()` as `kind` to `client`; the refusal (and nothing started) when this
+        viewer already has an export under way or the server has MAX_DOWNLOADS."""
         with self._lock:
+            if self._stopping.is_set():
+                return "the server is stopping"
             if client.client_id in self._busy:
-                return False
+                return "your previous download is still being sent: one at a time"
+            if len(self._busy) >= MAX_DOWNLOADS:
+                return f"the server is busy with {MAX_DOWNLOADS} other downloads: try again in a moment"
             self._busy.add(client.client_id)
-        try:
-            data = arrays()  # a consistent copy, taken on the caller's thread
-        except Exception:
-            with self._lock:
-                self._busy.discard(client.client_id)
-            raise
-        thread = threading.Thread(target=self._work, args=(client, filename, kind, data, meta or {}, done),
+        thread = threading.Thread(target=self._work, args=(client, filename, kind, arrays, meta or {}, done),
                                   daemon=True, name=f"blindgrasp-export-{client.client_id}")  # fmt: skip
         thread.start()
-        return True
+        return None
 
-    def _work(self, client, filename: str, kind: str, data: dict, meta: dict, done) -> None:
+    def _check(self, client) -> None:
+        if self._stopping.is_set():
+            raise ExportCancelled("the server is stopping")
+        if viser_private.client_gone(client):
+            raise ExportCancelled("the viewer left")
+
+    def _work(self, client, filename: str, kind: str, arrays, meta: dict, done) -> None:
         error = None
         folder = Path(tempfile.mkdtemp(prefix="blindgrasp-export-"))
+        with self._lock:
+            self._folders.add(folder)
         try:
-            data_path = folder / "data.npz"
-            write_npz(data_path, data)
-            del data
-            out = data_path
-            if kind != "npz":
-                out = folder / Path(filename).name
-                child = multiprocessing.get_context("spawn").Process(
-                    target=build, args=(kind, str(data_path), str(out), meta), daemon=True)  # fmt: skip
-                child.start()
-                child.join(BUILD_TIMEOUT_S)
-                if child.is_alive():
-                    child.kill()
-                    raise TimeoutError(f"building it took more than {BUILD_TIMEOUT_S:.0f} s")
-                if child.exitcode != 0 or not out.exists():
-                    raise RuntimeError(f"building it failed (exit status {child.exitcode})")
-            stream_file(client, out, filename)
+            while not self._build.acquire(timeout=0.1):  # waiting its turn; cancelled if the viewer leaves
+                self._check(client)
+            try:
+                self._check(client)
+                data_path = folder / "data.npz"
+                write_npz(data_path, arrays())  # the copy lives only while it is written
+                out = data_path if kind == "npz" else self._run_child(client, kind, data_path,
+                                                                      folder / Path(filename).name, meta)  # fmt: skip
+            finally:
+                self._build.release()
+            stream_file(client, out, filename, stop=self._stopping)
             self.completed += 1
+        except ExportCancelled:
+            self.cancelled += 1
         except Exception as exc:  # a failed export is reported to its viewer, never raised into viser
             error = f"{filename}: {exc}"
             self.failed.append(error)
         finally:
             shutil.rmtree(folder, ignore_errors=True)
             with self._lock:
+                self._folders.discard(folder)
                 self._busy.discard(client.client_id)
-            if done is not None:
+            if done is not None and not self._stopping.is_set():
                 done(error)
 
+    def _run_child(self, client, kind: str, data_path: Path, out: Path, meta: dict) -> Path:
+        child = multiprocessing.get_context("spawn").Process(target=build, args=(kind, str(data_path), str(out), meta),
+                                                             daemon=True)  # fmt: skip
+        with self._lock:
+            self._children.add(child)
+        try:
+            child.start()
+            deadline = time.monotonic() + BUILD_TIMEOUT_S
+            while child.is_alive():
+                child.join(0.1)
+                try:
+                    self._check(client)
+                except ExportCancelled:
+                    child.kill()
+                    child.join(5.0)
+                    raise
+                if time.monotonic() > deadline:
+                    child.kill()
+                    child.join(5.0)
+                    raise TimeoutError(f"building it took more than {BUILD_TIMEOUT_S:.0f} s")
+            if child.exitcode != 0 or not out.exists():
+                raise RuntimeError(f"building it failed (exit status {child.exitcode})")
+            return out
+        finally:
+            with self._lock:
+                self._children.discard(child)
 
-def stream_file(client: viser.ClientHandle, path: Path, filename: str, chunk: int = CHUNK_BYTES) -> None:
+    def shutdown(self) -> None:
+        """End every build child and remove every temporary folder (serve's Ctrl+C and SIGTERM)."""
+        self._stopping.set()
+        with self._lock:
+            children, folders = list(self._children), list(self._folders)
+        for child in children:
+            with contextlib.suppress(Exception):
+                child.kill()
+                child.join(5.0)
+        for folder in folders:
+            shutil.rmtree(folder, ignore_errors=True)
+
+
+def stream_file(client: viser.ClientHandle, path: Path, filename: str, chunk: int = CHUNK_BYTES,
+                stop: threading.Event | None = None) -> None:  # fmt: skip
     """Send a file to one viewer as viser's download messages, never more than IN_FLIGHT chunks
-    ahead of what its connection has sent (uses viser 1.1's per-client message buffer)."""
-    connection = client._websock_connection
-    buffer = connection.get_message_buffer()
+    ahead of what its connection has sent."""
     size = path.stat().st_size
     parts = max(1, -(-size // chunk))
     uuid = secrets.token_hex(16)
     mime = mimetypes.guess_type(filename, strict=False)[0] or "application/octet-stream"
-    connection.queue_message(_messages.FileTransferStartDownload(save_immediately=True, transfer_uuid=uuid,
-                             filename=filename, mime_type=mime, part_count=parts, size_bytes=size))  # fmt: skip
-
-    def pending() -> int:
-        with buffer.buffer_lock:
-            return sum(1 for m in buffer.message_from_id.values()
-                       if isinstance(m, _messages.FileTransferPart) and m.transfer_uuid == uuid)  # fmt: skip
-
+    viser_private.queue_message(client, viser_private.FileTransferStartDownload(
+        save_immediately=True, transfer_uuid=uuid, filename=filename, mime_type=mime, part_count=parts,
+        size_bytes=size))  # fmt: skip
     with open(path, "rb") as f:
         for index in range(parts):
-            while pending() >= IN_FLIGHT:
-                if buffer.done:
-                    raise ConnectionError("the viewer left during the download")
+            while viser_private.pending_parts(client, uuid) >= IN_FLIGHT:
+                if viser_private.client_gone(client):
+                    raise ExportCancelled("the viewer left during the download")
+                if stop is not None and stop.is_set():
+                    raise ExportCancelled("the server is stopping")
                 time.sleep(0.005)
-            connection.queue_message(_messages.FileTransferPart(None, transfer_uuid=uuid, part_index=index,
-                                                                content=f.read(chunk)))  # fmt: skip
+            viser_private.queue_message(client, viser_private.FileTransferPart(
+                None, transfer_uuid=uuid, part_index=index, content=f.read(chunk)))  # fmt: skip
             client.flush()

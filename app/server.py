@@ -2,8 +2,8 @@
 
 from __future__ import annotations
 
-import asyncio
 import contextlib
+import signal
 import socket
 import sys
 import threading
@@ -13,7 +13,8 @@ import numpy as np
 import viser
 
 from blindgrasp.app import commands as cmd
-from blindgrasp.app.access import LOCAL_HOSTS, MAX_VIEWERS_DEFAULT, Access
+from blindgrasp.app import viser_private
+from blindgrasp.app.access import LOCAL_HOSTS, MAX_VIEWERS_DEFAULT, Access, QueueWatch
 from blindgrasp.app.export import Exporter, export_arrays, export_names
 from blindgrasp.app.loop import EXPORT_CAP, SAMPLE_DT, LoopView, SimLoop, Status
 from blindgrasp.app.panel import Panel, Shared
@@ -50,8 +51,10 @@ def check_port_free(host: str, port: int) -> None:
 class App:
     """The running web app: server, simulation loop, shared scene, viewers' panels."""
 
-    def __init__(self, server: viser.ViserServer, loop: SimLoop, access: Access, start_on_first_viewer: bool) -> None:
+    def __init__(self, server: viser.ViserServer, loop: SimLoop, access: Access, start_on_first_viewer: bool,
+                 ws_servers: list | None = None) -> None:  # fmt: skip
         self.server, self.loop, self.access = server, loop, access
+        self.queue_watch = QueueWatch(server, ws_servers or [], access)
         self.study: str | None = None  # a results.csv the Study folder offers (serve --study)
         self.exporter = Exporter()
         # What the shared scene draws beyond the hand (the presenter's switches); the contact trails
@@ -81,6 +84,8 @@ class App:
         return f"http://{shown}:{self.server.get_port()}"
 
     def stop(self) -> None:
+        self.queue_watch.stop()
+        self.exporter.shutdown()  # its children ended, its temporary files removed
         self.loop.stop()
         with contextlib.redirect_stdout(sys.stderr):
             self.server.stop()
@@ -110,16 +115,7 @@ class App:
 
     def disconnect(self, client: viser.ClientHandle, reason: str, delay: float = 0.0) -> None:
         """Close one viewer's connection (a flood, a full session), after `delay` seconds."""
-        ws = self.server._websock_server
-        connection = ws._live_connections.get(client.client_id)
-        loop = ws._background_event_loop
-        if connection is None or loop is None:
-            return
-
-        def close() -> None:
-            asyncio.ensure_future(connection.close(1008, reason))
-
-        loop.call_soon_threadsafe(lambda: loop.call_later(delay, close))
+        viser_private.close_client(self.server, client.client_id, reason, delay)
 
     # -- publishing (the simulation thread) -----------------------------------------------------------
     def _sync_scenes(self, models: list[str]) -> None:
@@ -212,8 +208,9 @@ class App:
             if error:
                 client.add_notification("blindgrasp", f"the export failed: {error}", color="red")
 
-        if not self.exporter.start(client, filename, kind, arrays, meta, done):
-            return "your previous download is still being sent: one at a time"
+        refusal = self.exporter.start(client, filename, kind, arrays, meta, done)
+        if refusal:
+            return refusal
         client.add_notification("blindgrasp", f"preparing {filename} ...", auto_close_seconds=3.0)
         return None
 
@@ -227,14 +224,20 @@ def _wants_plots(panel: Panel) -> bool:
 def build_app(models: dict[str, Backend] | Backend, scenario: Scenario | None, host: str = "127.0.0.1",
               port: int | None = 8080, explicit_port: bool = False, verbose: bool = False, publish_hz: float = 50.0,
               start_on_first_viewer: bool = False, presenter_key: str | None = None, open_access: bool = False,
-              max_viewers: int = MAX_VIEWERS_DEFAULT, history_cap: int = EXPORT_CAP) -> App:  # fmt: skip
+              max_viewers: int = MAX_VIEWERS_DEFAULT, history_cap: int = EXPORT_CAP,
+              allow_origins: tuple[str, ...] = (), queue_bound: int | None = None,
+              queue_seconds: float | None = None) -> App:  # fmt: skip
     """Start the server (not yet the simulation thread: call app.loop.start()).
 
     start_on_first_viewer: hold the simulation at its initial posture until someone opens the
     page, then run the scenario's timeline from its start (later viewers join what runs)."""
+    bounds = {k: v for k, v in (("queue_bound", queue_bound), ("queue_seconds", queue_seconds)) if v is not None}
+    access = Access(host, presenter_key=presenter_key, open_access=open_access, max_viewers=max_viewers,
+                    allow_origins=allow_origins, **bounds)  # fmt: skip
     if explicit_port and port:
         check_port_free(host, port)
-    with contextlib.redirect_stdout(sys.stderr):
+    ws_servers: list = []
+    with contextlib.redirect_stdout(sys.stderr), viser_private.checked_handshakes(access.check_handshake, ws_servers):
         server = viser.ViserServer(host=host, port=port if port is not None else 8080, label="blindgrasp",
                                    verbose=verbose)  # fmt: skip
     if explicit_port and port and server.get_port() != port:
@@ -247,8 +250,7 @@ def build_app(models: dict[str, Backend] | Backend, scenario: Scenario | None, h
     if start_on_first_viewer:
         loop.status = Status("ok", "waiting for the first viewer")
         loop.view = loop._make_view()
-    access = Access(host, presenter_key=presenter_key, open_access=open_access, max_viewers=max_viewers)
-    return App(server, loop, access, start_on_first_viewer)
+    return App(server, loop, access, start_on_first_viewer, ws_servers)
 
 
 def host_warning(host: str, access: Access | None = None) -> str | None:
@@ -264,9 +266,11 @@ def host_warning(host: str, access: Access | None = None) -> str | None:
 
 def serve(models, scenario: Scenario | None, host: str, port: int | None, explicit_port: bool,
           presenter_key: str | None = None, open_access: bool = False,
-          max_viewers: int = MAX_VIEWERS_DEFAULT, study: str | None = None) -> int:  # fmt: skip
+          max_viewers: int = MAX_VIEWERS_DEFAULT, study: str | None = None,
+          allow_origins: tuple[str, ...] = ()) -> int:  # fmt: skip
     app = build_app(models, scenario, host, port, explicit_port, start_on_first_viewer=True,
-                    presenter_key=presenter_key, open_access=open_access, max_viewers=max_viewers)  # fmt: skip
+                    presenter_key=presenter_key, open_access=open_access, max_viewers=max_viewers,
+                    allow_origins=allow_origins)  # fmt: skip
     app.study = study
     message = host_warning(host, app.access)
     if message:
@@ -275,11 +279,17 @@ def serve(models, scenario: Scenario | None, host: str, port: int | None, explic
     names = ", ".join(app.loop.models)
     print(f"blindgrasp: open {app.url} (backend {names}, scenario {scenario.name if scenario else '-'}; it starts "
           "when the first viewer connects); Ctrl+C stops", flush=True)  # fmt: skip
+    previous = signal.signal(signal.SIGTERM, _terminated)  # SIGTERM stops like Ctrl+C: exports cleaned up
     try:
         while True:
             time.sleep(1.0)
     except KeyboardInterrupt:
         pass
     finally:
+        signal.signal(signal.SIGTERM, previous)
         app.stop()
     return 0
+
+
+def _terminated(signum, frame) -> None:
+    raise KeyboardInterrupt

@@ -26,10 +26,11 @@ def wait_until(predicate, timeout: float = 10.0, poll: float = 0.01) -> bool:
 
 
 class ViserTestClient:
-    def __init__(self, port: int, read: bool = True, host: str = "127.0.0.1") -> None:
-        """read=False: a stalled viewer that never reads what the server sends."""
+    def __init__(self, port: int, read: bool = True, host: str = "127.0.0.1", origin: str | None = None) -> None:
+        """read=False: a stalled viewer that never reads what the server sends; origin: the Origin
+        header a browser would send (the page's origin; None sends none, as a script may)."""
         self.ws = connect(f"ws://{host}:{port}", subprotocols=[f"viser-v{viser.__version__}"], max_size=None,
-                          open_timeout=10, max_queue=1 if not read else 16)  # fmt: skip
+                          open_timeout=10, max_queue=1 if not read else 16, origin=origin)  # fmt: skip
         self.messages: list[dict] = []
         self.bytes_received = 0
         self._lock = threading.Lock()
@@ -186,3 +187,21 @@ def download(port: int, label: str, clicks: int, out) -> None:
     body = b"".join(bytes(m["content"]) for m in sorted(got, key=lambda m: m["part_index"]))
     out.put((len(body), start["size_bytes"] if start else -1, body.count(b"\n"), client.notifications()))
     client.close()
+
+
+def churn(port: int, connections: int, out) -> None:
+    """Connection churn (run it in its own process): open and close `connections` viewers as fast
+    as the server takes them; puts (opened, refused at the handshake, seconds) on `out`."""
+    from websockets.exceptions import InvalidStatus
+
+    opened = refused = 0
+    start = time.perf_counter()
+    for _ in range(connections):
+        try:
+            client = ViserTestClient(port)
+        except InvalidStatus:
+            refused += 1
+            continue
+        opened += 1
+        client.close()
+    out.put((opened, refused, time.perf_counter() - start))

@@ -245,6 +245,7 @@ def test_spectators_watch_and_the_presenter_steers(hall):
         viewer.send("GuiUpdateMessage", uuid=viewer.gui_uuid("Presenter key"), updates={"value": "guess"})
         viewer.click(viewer.gui_uuid("Become presenter"))
         assert wait_until(lambda: "not the presenter key" in " ".join(viewer.notifications()))
+        time.sleep(1.05)  # one try a second (app/access.py KEY_GAP_S)
         viewer.send("GuiUpdateMessage", uuid=viewer.gui_uuid("Presenter key"), updates={"value": "lecture-42"})
         viewer.click(viewer.gui_uuid("Become presenter"))
         assert wait_until(lambda: viewer.props("Reset")["disabled"] is False)

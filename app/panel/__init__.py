@@ -15,6 +15,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 import viser
 
+from blindgrasp.app import viser_private
 from blindgrasp.app.loop import LoopView
 from blindgrasp.app.scene import add_target_gizmo, gizmo_pose
 
@@ -158,7 +159,7 @@ class Panel:
     @property
     def gone(self) -> bool:
         """The viewer has left (its connection is closed): nothing more is sent to it."""
-        return self.client._websock_connection.get_message_buffer().done
+        return viser_private.client_gone(self.client)
 
     def update(self, shared: Shared) -> None:
         if self.gone:

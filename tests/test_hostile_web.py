@@ -1,0 +1,458 @@
+"""Hostile and careless users of the web app, round two (issue 24's web half, issue 22's private API).
+
+Each test is one defect as it was reproduced: another web page steering the local server, stalled
+viewers holding seats, download floods, a build outliving its viewer or the server, a large
+results.csv, guessing the presenter key, a Study point given as a path, connection churn. All on
+loopback: 127.0.0.2 stands for another address (and, for the browser, another origin).
+"""
+
+import http.server
+import json
+import os
+import re
+import signal
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import msgspec
+import numpy as np
+import pytest
+import viser
+from websockets.exceptions import InvalidStatus
+
+from blindgrasp.app import access as access_module
+from blindgrasp.app.export import MAX_DOWNLOADS
+from blindgrasp.app.server import build_app
+from blindgrasp.app.soak import rss_mb
+from blindgrasp.app.viser_client import ViserTestClient
+from blindgrasp.sim.backends.mujoco import MujocoBackend
+from blindgrasp.sim.scenario import load_scenario
+from tests.conftest import free_port, wait_until
+
+ROOT = Path(__file__).resolve().parents[1]
+CHROMIUM = "/usr/bin/chromium"
+FLAGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking",
+         "--disable-component-update", "--disable-sync", "--no-first-run", "--disable-quic"]  # fmt: skip
+
+
+def _app(**kwargs):
+    application = build_app(MujocoBackend(), load_scenario("hold"), port=0, **kwargs)
+    application.loop.start()
+    return application
+
+
+@pytest.fixture
+def app():
+    application = _app()
+    yield application
+    application.stop()
+
+
+def _build_children(pid: int | None = None) -> list[int]:
+    """The live multiprocessing children (spawned build processes) of a process."""
+    pid = pid or os.getpid()
+    found = []
+    for task in Path(f"/proc/{pid}/task").iterdir():
+        try:
+            kids = (task / "children").read_text().split()
+        except OSError:
+            continue
+        for kid in kids:
+            try:
+                cmdline = Path(f"/proc/{kid}/cmdline").read_bytes()
+                state = Path(f"/proc/{kid}/stat").read_text().split(")")[-1].split()[0]
+            except OSError:
+                continue
+            if b"spawn_main" in cmdline and state != "Z":
+                found.append(int(kid))
+    return found
+
+
+def _rss_mb(pid: int) -> float:
+    try:
+        return int(Path(f"/proc/{pid}/statm").read_text().split()[1]) * os.sysconf("SC_PAGE_SIZE") / 1e6
+    except OSError:
+        return 0.0
+
+
+def _fill_history(app, rows: int) -> None:
+    recording = app.loop.recording
+    row = recording.row(-1)
+    for k in range(rows - len(recording)):  # values of one real sample
+        recording.add({**row, "t": 1000.0 + k * 0.01})
+
+
+# -- 1. another web page ---------------------------------------------------------------------------------
+@pytest.fixture
+def other_origin_page():
+    """A page served from another origin, http://127.0.0.2:<port>, whose script opens a websocket
+    to the app, sends a drag of the target, and records what happened in window.result."""
+    pages: dict[str, bytes] = {}
+
+    class Handler(http.server.BaseHTTPRequestHandler):
+        def do_GET(self):
+            body = pages.get(self.path.split("?")[0], b"")
+            self.send_response(200 if body else 404)
+            self.send_header("Content-Type", "text/html")
+            self.send_header("Content-Length", str(len(body)))
+            self.end_headers()
+            self.wfile.write(body)
+
+        def log_message(self, *args):
+            pass
+
+    httpd = http.server.ThreadingHTTPServer(("127.0.0.2", 0), Handler)
+    thread = threading.Thread(target=httpd.serve_forever, daemon=True)
+    thread.start()
+    yield pages, f"http://127.0.0.2:{httpd.server_address[1]}"
+    httpd.shutdown()
+    httpd.server_close()
+
+
+def _hijack_page(app_port: int, x_d) -> bytes:
+    camera = {"type": "ViewerCameraMessage", "wxyz": [1.0, 0.0, 0.0, 0.0], "position": [0.15, 0.15, 0.15],
+              "fov": 1.0, "near": 0.01, "far": 10.0, "image_height": 480, "image_width": 640,
+              "look_at": [0.0, 0.02, 0.08], "up_direction": [0.0, 0.0, 1.0]}  # fmt: skip
+    moved = [float(v) for v in np.asarray(x_d) + [0.0, 0.004, 0.0]]
+    frames = [camera, *({"type": t, "name": "/target", "owner": owner, **extra}
+                        for owner in ("", "0", "1")
+                        for t, extra in (("TransformControlsDragStartMessage", {}),
+                                         ("TransformControlsUpdateMessage", {"wxyz": [1.0, 0.0, 0.0, 0.0],
+                                                                             "position": moved}),
+                                         ("TransformControlsDragEndMessage", {})))]  # fmt: skip
+    encoded = json.dumps([list(msgspec.msgpack.encode(f)) for f in frames])
+    script = f"""
+      window.result = {{opened: false, messages: 0, closed: false}};
+      const ws = new WebSocket("ws://127.0.0.1:{app_port}", ["viser-v{viser.__version__}"]);
+      ws.binaryType = "arraybuffer";
+      ws.onopen = () => {{ window.result.opened = true;
+                          for (const f of {encoded}) ws.send(new Uint8Array(f)); }};
+      ws.onmessage = () => {{ window.result.messages += 1; }};
+      ws.onclose = () => {{ window.result.closed = true; }};
+    """
+    return f"<!doctype html><html><body><script>{script}</script></body></html>".encode()
+
+
+def test_a_page_of_another_origin_cannot_connect(app, other_origin_page):
+    """Chromium opens a page from http://127.0.0.2:<port>; its script's websocket to the app on
+    127.0.0.1 is refused at the handshake: it never opens, receives nothing, moves nothing."""
+    from playwright.sync_api import sync_playwright
+
+    pages, origin = other_origin_page
+    x_d = app.loop.view.settings.targets.x_d.copy()
+    pages["/"] = _hijack_page(app.server.get_port(), x_d)
+    with sync_playwright() as p:
+        browser = p.chromium.launch(executable_path=CHROMIUM, args=FLAGS)
+        try:
+            page = browser.new_page()
+            page.goto(origin + "/")
+            assert wait_until(lambda: page.evaluate("window.result.closed"), timeout=15)
+            result = page.evaluate("window.result")
+        finally:
+            browser.close()
+    assert result == {"opened": False, "messages": 0, "closed": True}
+    assert app.access.refused_origins >= 1
+    time.sleep(0.3)
+    np.testing.assert_array_equal(app.loop.view.settings.targets.x_d, x_d)
+    assert app.panels == {}
+
+
+def test_only_the_servers_own_origin_and_the_allowed_ones(capsys):
+    """A script sending Origin: http://evil.example is refused (403) before viser sees it; the
+    page's own origin and an --allow-origin one connect; a DNS name rebound to this machine is
+    not its own origin."""
+    application = _app(allow_origins=("https://lecture.example:8443",))
+    port = application.server.get_port()
+    try:
+        with pytest.raises(InvalidStatus, match="403"):
+            ViserTestClient(port, origin="http://evil.example")
+        with pytest.raises(InvalidStatus, match="403"):
+            ViserTestClient(port, origin=f"http://127.0.0.1:{port + 1}")  # another local server's page
+        assert application.loop.view.running and application.panels == {}
+        own = ViserTestClient(port, origin=f"http://127.0.0.1:{port}")
+        embedding = ViserTestClient(port, origin="https://lecture.example:8443")
+        for viewer in (own, embedding):
+            viewer.click(viewer.gui_uuid("Pause"))
+            viewer.close()
+        assert wait_until(lambda: not application.loop.view.running)
+    finally:
+        application.stop()
+    access = application.access
+    assert access.origin_allowed("http://127.0.0.1:8080", "127.0.0.1:8080")
+    assert access.origin_allowed("http://[::1]:8080", "[::1]:8080")
+    assert not access.origin_allowed("http://evil.example:8080", "evil.example:8080")  # DNS rebinding
+    assert not access.origin_allowed("null", "127.0.0.1:8080")
+    from blindgrasp.app.cli import main
+
+    assert main(["serve", "--allow-origin", "evil.example/x", "--port", "0"]) == 2
+    assert "--allow-origin" in capsys.readouterr().err
+
+
+# -- 2. stalled viewers ---------------------------------------------------------------------------------
+def test_viewers_that_stop_reading_are_dropped_and_free_their_seats():
+    """Two raw websockets send their camera and never read; with --max-viewers 2 a third viewer
+    gets in once what is queued for them stays over the bound (here 300 kB for 2 s)."""
+    application = _app(max_viewers=2, queue_bound=300_000, queue_seconds=2.0)
+    port = application.server.get_port()
+    stalled = [ViserTestClient(port, read=False) for _ in range(2)]
+    try:
+        assert wait_until(lambda: len(application.panels) == 2, timeout=10)
+        assert wait_until(lambda: len(application.panels) == 0, timeout=40), "the stalled viewers kept their seats"
+        assert application.access.dropped_stalled == 2
+        viewer = ViserTestClient(port)
+        viewer.click(viewer.gui_uuid("Pause"))
+        assert wait_until(lambda: not application.loop.view.running)
+        assert not any("full" in n for n in viewer.notifications()) and not viewer.closed
+        viewer.close()
+    finally:
+        for s in stalled:
+            s.close()
+        application.stop()
+
+
+# -- 3. downloads ----------------------------------------------------------------------------------------
+def test_a_build_ends_when_its_viewer_leaves(app, tmp_path, monkeypatch):
+    """Connect, click Download replay (HTML), leave, ten times quickly: at most one build runs
+    at any moment, and none outlives its viewer; the temporary folders are gone."""
+    monkeypatch.setenv("TMPDIR", str(tmp_path))
+    import tempfile
+
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))
+    _fill_history(app, 3000)
+    port, most = app.server.get_port(), 0
+    for _ in range(10):
+        viewer = ViserTestClient(port)
+        viewer.click(viewer.gui_uuid("Download replay (HTML)"))
+        wait_until(lambda: len(_build_children()) > 0 or app.exporter.cancelled > 0, timeout=5)
+        most = max(most, len(_build_children()))
+        viewer.close()
+    assert wait_until(lambda: not _build_children() and not app.exporter._busy, timeout=20), _build_children()
+    assert most <= 1 and app.exporter.cancelled >= 8
+    assert not list(tmp_path.glob("blindgrasp-export-*"))
+
+
+def test_a_download_flood_is_limited_server_wide(app):
+    """Twelve viewers click Download replay (HTML) at once: MAX_DOWNLOADS are taken, the rest are
+    told the server is busy; one build at a time; the server and its build children stay under
+    the stated ceiling; every viewer keeps getting updates."""
+    _fill_history(app, 6000)  # a minute
+    port = app.server.get_port()
+    viewers = [ViserTestClient(port) for _ in range(12)]
+    buttons = [v.gui_uuid("Download replay (HTML)") for v in viewers]
+    rss0, peak, most = rss_mb(), 0.0, 0
+    stop = threading.Event()
+
+    def sample() -> None:
+        nonlocal peak, most
+        while not stop.is_set():
+            kids = _build_children()
+            most = max(most, len(kids))
+            peak = max(peak, rss_mb() + sum(_rss_mb(k) for k in kids))
+            time.sleep(0.05)
+
+    sampler = threading.Thread(target=sample, daemon=True)
+    sampler.start()
+    try:
+        for v, b in zip(viewers, buttons, strict=True):
+            v.click(b)
+        told = lambda: sum(any("busy" in n for n in v.notifications()) for v in viewers)  # noqa: E731
+        assert wait_until(lambda: told() >= 12 - MAX_DOWNLOADS, timeout=20)
+        assert wait_until(lambda: app.exporter.completed == MAX_DOWNLOADS and not app.exporter._busy, timeout=240)
+        n0, w0 = len(viewers[-1].positions("/virtual_frame")), time.perf_counter()
+        time.sleep(1.0)
+        assert (len(viewers[-1].positions("/virtual_frame")) - n0) / (time.perf_counter() - w0) >= 30.0
+    finally:
+        stop.set()
+        sampler.join(2)
+        for v in viewers:
+            v.close()
+    print(f"download flood: server {rss0:.0f} MB before, peak with build children {peak:.0f} MB, builds at once {most}")
+    assert most == 1
+    assert peak - rss0 < 700.0, f"{peak - rss0:.0f} MB over the server's own"
+
+
+# -- 5. serve stopped during an export -------------------------------------------------------------------
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])
+def test_serve_stopped_during_an_export_leaves_nothing(tmp_path, sig):
+    port = free_port()
+    env = {**os.environ, "TMPDIR": str(tmp_path), "NUMBA_CACHE_DIR": os.environ.get("NUMBA_CACHE_DIR", "")}
+    server = subprocess.Popen([sys.executable, "-m", "blindgrasp", "serve", "--port", str(port)], cwd=ROOT, env=env,
+                              stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)  # fmt: skip
+    viewer = None
+    try:
+        assert wait_until(lambda: _port_open(port), timeout=120), "serve did not start"
+        viewer = ViserTestClient(port)
+        button = viewer.gui_uuid("Download replay (HTML)")
+        time.sleep(2.0)  # a little history
+        viewer.click(button)
+        assert wait_until(lambda: bool(_build_children(server.pid)), timeout=30), "no build started"
+        children = _build_children(server.pid)
+        assert list(tmp_path.glob("blindgrasp-export-*"))
+        server.send_signal(sig)
+        assert server.wait(timeout=30) == 0, server.stderr.read()
+    finally:
+        if viewer is not None:
+            viewer.close()
+        if server.poll() is None:
+            server.kill()
+            server.wait()
+    assert wait_until(lambda: not any(Path(f"/proc/{c}").exists() and _not_zombie(c) for c in children), timeout=5)
+    assert not list(tmp_path.glob("blindgrasp-export-*"))
+
+
+def _not_zombie(pid: int) -> bool:
+    try:
+        return Path(f"/proc/{pid}/stat").read_text().split(")")[-1].split()[0] != "Z"
+    except OSError:
+        return False
+
+
+def _port_open(port: int) -> bool:
+    import socket
+
+    with socket.socket() as s:
+        return s.connect_ex(("127.0.0.1", port)) == 0
+
+
+# -- 8 and 11. the Study folder --------------------------------------------------------------------------
+def _results(folder: Path, rows: int, pad: int = 0) -> Path:
+    folder.mkdir(parents=True, exist_ok=True)
+    lines = ["id,backend,k_x,scenario,status,error"]
+    lines += [f"p{k:06d},mujoco,{k},{'s' * pad},ok," for k in range(rows)]
+    (folder / "results.csv").write_text("\n".join(lines) + "\n")
+    return folder / "results.csv"
+
+
+def test_a_large_results_csv_is_refused_unread(app, tmp_path):
+    from blindgrasp.app.panel.study import MAX_RESULTS_BYTES
+
+    big = _results(tmp_path / "big", 20_000, pad=MAX_RESULTS_BYTES // 20_000)
+    viewer = ViserTestClient(app.server.get_port())
+    try:
+        viewer.send("GuiUpdateMessage", uuid=viewer.gui_uuid("results.csv"), updates={"value": str(big)})
+        rss0 = rss_mb()
+        viewer.click(viewer.gui_uuid("Read the results"))
+        assert wait_until(lambda: any("at most" in n and "MB" in n for n in viewer.notifications()))
+        assert rss_mb() - rss0 < 20.0
+        panel = next(iter(app.panels.values()))
+        assert next(f for f in panel.folders if type(f).__name__ == "StudyFolder").results is None
+    finally:
+        viewer.close()
+
+
+def test_a_study_point_is_an_id_of_the_study_never_a_path(app, tmp_path):
+    """A hand-made message sets the Point to a path, or the results field to 5,000 characters:
+    both refused with a notice, nothing loaded, no exception."""
+    results = _results(tmp_path / "study", 3)
+    secret = tmp_path / "elsewhere" / "points" / "x"
+    secret.mkdir(parents=True)
+    (secret / "scenario.toml").write_text('name = "stolen"\nduration = 1.0\n')
+    viewer = ViserTestClient(app.server.get_port())
+    try:
+        field = viewer.gui_uuid("results.csv")
+        viewer.send("GuiUpdateMessage", uuid=field, updates={"value": "a" * 5000})
+        viewer.click(viewer.gui_uuid("Read the results"))
+        assert wait_until(lambda: any("at most 1024 characters" in n for n in viewer.notifications()))
+        viewer.send("GuiUpdateMessage", uuid=field, updates={"value": str(results)})
+        viewer.click(viewer.gui_uuid("Read the results"))
+        assert wait_until(lambda: "p000000" in str(viewer.props("Point").get("options")))
+        point = viewer.gui_uuid("Point")
+        for value in ("../../elsewhere/points/x", "../../../" * 3 + str(secret)[1:], "q" * 5000):
+            viewer.send("GuiUpdateMessage", uuid=point, updates={"value": value})
+            viewer.click(viewer.gui_uuid("Load this point"))
+        assert wait_until(lambda: sum("choose a point of the study" in n for n in viewer.notifications()) == 3)
+        time.sleep(0.3)
+        assert app.loop.view.scenario.name == "hold"
+        assert app.loop.view.running
+    finally:
+        viewer.close()
+
+
+# -- 9. the presenter key --------------------------------------------------------------------------------
+def test_the_presenter_key_cannot_be_guessed(capsys):
+    from blindgrasp.app.cli import main
+    from blindgrasp.control.errors import ConfigError
+
+    assert main(["serve", "--host", "127.0.0.2", "--presenter-key", "4821", "--port", "0"]) == 2
+    assert "8 to 64" in capsys.readouterr().err
+    with pytest.raises(ConfigError):
+        build_app(MujocoBackend(), None, host="127.0.0.2", port=0, presenter_key="4821")
+    application = build_app(MujocoBackend(), load_scenario("hold"), host="127.0.0.2", port=0,
+                            presenter_key="lecture-42")  # fmt: skip
+    application.loop.start()
+    port = application.server.get_port()
+    try:
+        viewer = ViserTestClient(port, host="127.0.0.2")
+        key, become = viewer.gui_uuid("Presenter key"), viewer.gui_uuid("Become presenter")
+        for guess in ("0000", "0001"):  # as fast as a script can: the second is too soon
+            viewer.send("GuiUpdateMessage", uuid=key, updates={"value": guess})
+            viewer.click(become)
+        assert wait_until(lambda: any("wait a moment" in n for n in viewer.notifications()))
+        for guess in ("0002", "0003"):  # three wrong ones in all, a second apart: disconnected
+            time.sleep(access_module.KEY_GAP_S + 0.05)
+            viewer.send("GuiUpdateMessage", uuid=key, updates={"value": guess})
+            viewer.click(become)
+        assert wait_until(lambda: viewer.closed, timeout=10), "three wrong keys and still connected"
+        assert not application.access._presenters
+        # Server-wide: many viewers guessing at once get "too many tries" past the burst.
+        guessers = [ViserTestClient(port, host="127.0.0.2") for _ in range(int(access_module.KEY_BURST) + 3)]
+        uuids = [(g.gui_uuid("Presenter key"), g.gui_uuid("Become presenter")) for g in guessers]
+        for g, (k, b) in zip(guessers, uuids, strict=True):
+            g.send("GuiUpdateMessage", uuid=k, updates={"value": "zzzzzzzz"})
+            g.click(b)
+        notices = lambda: [n for g in guessers for n in g.notifications()]  # noqa: E731
+        assert wait_until(lambda: any("too many tries on this server" in n for n in notices()))
+        for g in guessers:
+            g.close()
+    finally:
+        application.stop()
+
+
+# -- 14. connection churn --------------------------------------------------------------------------------
+def test_connection_churn_is_rate_limited(app):
+    """Connections opened and closed as fast as another process can (about 45 a second): past
+    the burst they are refused (503) at the handshake, before any panel is built, and a watching
+    viewer keeps its updates."""
+    import multiprocessing as mp
+
+    from blindgrasp.app.viser_client import churn
+
+    port = app.server.get_port()
+    watcher = ViserTestClient(port)
+    watcher.gui_uuid("Pause")
+    ctx = mp.get_context("spawn")
+    out = ctx.Queue()
+    churner = ctx.Process(target=churn, args=(port, 200, out))
+    churner.start()
+    try:
+        assert wait_until(lambda: app.access.viewers > 1, timeout=30)
+        n0, w0 = len(watcher.positions("/virtual_frame")), time.perf_counter()
+        opened, refused, seconds = out.get(timeout=120)
+        wall = time.perf_counter() - w0
+        rate = (len(watcher.positions("/virtual_frame")) - n0) / wall
+    finally:
+        churner.join(10)
+        watcher.close()
+    print(f"churn: {200 / seconds:.0f} connections/s tried, {refused} refused, the watcher got {rate:.0f} updates/s")
+    assert refused > 0 and app.access.refused_connections == refused
+    assert opened <= access_module.CONNECT_BURST + access_module.CONNECT_RATE * seconds + 2
+    assert rate >= 40.0, f"the watcher got {rate:.0f} updates a second"
+    assert not watcher.closed
+
+
+# -- viser's private API ---------------------------------------------------------------------------------
+PRIVATE = re.compile(r"_websock_\w+|\b_infra\b|\b_messages\b|_live_connections|_background_event_loop|"
+                     r"_client_state_from_id|_broadcast_buffer")  # fmt: skip
+
+
+def test_viser_private_api_is_used_in_one_module():
+    users = {str(p.relative_to(ROOT)) for folder in ("app", "sim", "control") for p in (ROOT / folder).rglob("*.py")
+             if PRIVATE.search(p.read_text())}  # fmt: skip
+    assert users == {"app/viser_private.py"}
+    code = ("import viser; viser.__version__ = '9.9.9'\n"
+            "try:\n    import blindgrasp.app.viser_private\nexcept ImportError as e:\n    print(e)")  # fmt: skip
+    out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, timeout=60).stdout
+    assert "viser 9.9.9 is installed" in out and "viser==1.1.1" in out
