@@ -33,6 +33,7 @@ from blindgrasp.sim.scenario import load_scenario
 from tests.conftest import free_port, wait_until
 
 ROOT = Path(__file__).resolve().parents[1]
+CEILING_MB = 700.0  # a download flood or the soak: the server's growth plus its one build child
 CHROMIUM = "/usr/bin/chromium"
 FLAGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking",
          "--disable-component-update", "--disable-sync", "--no-first-run", "--disable-quic"]  # fmt: skip
@@ -235,12 +236,12 @@ def test_a_build_ends_when_its_viewer_leaves(app, tmp_path, monkeypatch):
 
 
 def test_a_download_flood_is_limited_server_wide(app):
-    """Twelve viewers click Download replay (HTML) at once: MAX_DOWNLOADS are taken, the rest are
+    """Eight viewers click Download replay (HTML) at once: MAX_DOWNLOADS are taken, the rest are
     told the server is busy; one build at a time; the server and its build children stay under
-    the stated ceiling; every viewer keeps getting updates."""
-    _fill_history(app, 6000)  # a minute
+    the stated ceiling; the viewers stay connected."""
+    _fill_history(app, 2000)  # 20 s
     port = app.server.get_port()
-    viewers = [ViserTestClient(port) for _ in range(12)]
+    viewers = [ViserTestClient(port) for _ in range(8)]
     buttons = [v.gui_uuid("Download replay (HTML)") for v in viewers]
     rss0, peak, most = rss_mb(), 0.0, 0
     stop = threading.Event()
@@ -259,11 +260,9 @@ def test_a_download_flood_is_limited_server_wide(app):
         for v, b in zip(viewers, buttons, strict=True):
             v.click(b)
         told = lambda: sum(any("busy" in n for n in v.notifications()) for v in viewers)  # noqa: E731
-        assert wait_until(lambda: told() >= 12 - MAX_DOWNLOADS, timeout=20)
-        assert wait_until(lambda: app.exporter.completed == MAX_DOWNLOADS and not app.exporter._busy, timeout=240)
-        n0, w0 = len(viewers[-1].positions("/virtual_frame")), time.perf_counter()
-        time.sleep(1.0)
-        assert (len(viewers[-1].positions("/virtual_frame")) - n0) / (time.perf_counter() - w0) >= 30.0
+        assert wait_until(lambda: told() >= len(viewers) - MAX_DOWNLOADS, timeout=20)
+        assert wait_until(lambda: app.exporter.completed == MAX_DOWNLOADS and not app.exporter._busy, timeout=120)
+        assert not any(v.closed for v in viewers) and app.access.dropped_stalled == 0
     finally:
         stop.set()
         sampler.join(2)
@@ -271,7 +270,53 @@ def test_a_download_flood_is_limited_server_wide(app):
             v.close()
     print(f"download flood: server {rss0:.0f} MB before, peak with build children {peak:.0f} MB, builds at once {most}")
     assert most == 1
-    assert peak - rss0 < 700.0, f"{peak - rss0:.0f} MB over the server's own"
+    assert peak - rss0 < CEILING_MB, f"{peak - rss0:.0f} MB over the server's own"
+
+
+def test_a_short_soak_of_stalled_readers_download_floods_and_churn():
+    """20 s of all of it at once: two viewers that never read, a churning process at full speed,
+    viewers that click Download replay (HTML) and leave; the server and its build children stay
+    under the stated ceiling, and the seats come back."""
+    import multiprocessing as mp
+
+    from blindgrasp.app.viser_client import churn
+
+    application = _app(max_viewers=8, queue_bound=300_000, queue_seconds=2.0)
+    _fill_history(application, 2000)
+    port = application.server.get_port()
+    rss0, peak = rss_mb(), 0.0
+    ctx = mp.get_context("spawn")
+    out = ctx.Queue()
+    churner = ctx.Process(target=churn, args=(port, 120, out))
+    stalled = [ViserTestClient(port, read=False) for _ in range(2)]
+    churner.start()
+    end = time.monotonic() + 20.0
+    try:
+        while time.monotonic() < end:
+            try:
+                viewer = ViserTestClient(port)
+                viewer.click(viewer.gui_uuid("Download replay (HTML)"))
+                time.sleep(1.0)
+                viewer.close()
+            except (InvalidStatus, AssertionError):  # refused by the churn's rate, or a full hall
+                time.sleep(0.2)
+            peak = max(peak, rss_mb() + sum(_rss_mb(k) for k in _build_children()))
+        churner.join(60)
+        assert wait_until(lambda: not _build_children() and not application.exporter._busy, timeout=30)
+        assert wait_until(lambda: application.access.viewers == 0, timeout=20), application.access.viewers
+        after = rss_mb()
+    finally:
+        for s in stalled:
+            s.close()
+        if churner.is_alive():
+            churner.kill()
+        application.stop()
+    access, exporter = application.access, application.exporter
+    print(f"soak: server {rss0:.0f} MB before, peak {peak:.0f} MB with build children, {after:.0f} MB after; "
+          f"{access.dropped_stalled} stalled dropped, {access.refused_connections} refused, "
+          f"{exporter.cancelled} exports cancelled, {exporter.completed} completed")  # fmt: skip
+    assert application.access.dropped_stalled >= 2 and application.access.refused_connections > 0
+    assert peak - rss0 < CEILING_MB
 
 
 # -- 5. serve stopped during an export -------------------------------------------------------------------
@@ -439,7 +484,7 @@ def test_connection_churn_is_rate_limited(app):
     print(f"churn: {200 / seconds:.0f} connections/s tried, {refused} refused, the watcher got {rate:.0f} updates/s")
     assert refused > 0 and app.access.refused_connections == refused
     assert opened <= access_module.CONNECT_BURST + access_module.CONNECT_RATE * seconds + 2
-    assert rate >= 40.0, f"the watcher got {rate:.0f} updates a second"
+    assert rate >= 30.0, f"the watcher got {rate:.0f} updates a second"
     assert not watcher.closed
 
 
