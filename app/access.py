@@ -33,8 +33,8 @@ MAX_VIEWERS_DEFAULT = 32
 MESSAGE_RATE = 200.0  # messages per second a viewer may send (a drag at 60 Hz, typing, the camera)
 MESSAGE_BURST = 400.0  # ... and in one burst
 FLOOD_SECONDS = 2.0  # over the rate for this long: disconnected
-CONNECT_RATE = 10.0  # new connections a second, server-wide (a hall reconnecting after a blip: the burst)
-CONNECT_BURST = 32.0
+CONNECT_RATE = 5.0  # new connections a second, server-wide (a hall reconnecting after a blip: the burst)
+CONNECT_BURST = 16.0
 QUEUE_BOUND_BYTES = 2_000_000  # queued for one viewer (kernel send queue + write buffer) ...
 QUEUE_SECONDS = 5.0  # ... for this long without falling below it: the viewer is dropped
 QUEUE_POLL_S = 0.25
@@ -96,6 +96,16 @@ class Budget:
         self.tokens, self.stamp = burst, time.monotonic()
         self.over_since: float | None = None
         self.dropped = 0
+
+    def allow(self) -> bool:
+        """A plain token bucket: whether one more (a connection, a key attempt) fits now."""
+        now = time.monotonic()
+        self.tokens = min(self.burst, self.tokens + (now - self.stamp) * self.rate)
+        self.stamp = now
+        if self.tokens < 1.0:
+            return False
+        self.tokens -= 1.0
+        return True
 
     def take(self) -> str:
         """ "ok", "drop" (over budget), or "flood": the bucket has stayed below half full for
@@ -191,8 +201,8 @@ class Access:
             self.refused_origins += 1
             return 403, "blindgrasp: this page's origin may not connect (see serve --allow-origin)"
         with self._lock:
-            verdict = self._connects.take()
-        if verdict != "ok":
+            allowed = self._connects.allow()
+        if not allowed:
             self.refused_connections += 1
             return 503, "blindgrasp: too many new connections; try again in a moment"
         return None
@@ -237,7 +247,7 @@ class Access:
             if now - last < KEY_GAP_S:
                 return "wait"
             self._key_tries[client_id] = (failures, now)
-            if self._keys.take() != "ok":
+            if not self._keys.allow():
                 return "busy"
             if len(key) <= KEY_MAX and hmac.compare_digest(key.strip().encode(), self.presenter_key.encode()):
                 self._presenters.add(client_id)
