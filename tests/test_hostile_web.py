@@ -216,23 +216,25 @@ def test_viewers_that_stop_reading_are_dropped_and_free_their_seats():
 
 # -- 3. downloads ----------------------------------------------------------------------------------------
 def test_a_build_ends_when_its_viewer_leaves(app, tmp_path, monkeypatch):
-    """Connect, click Download replay (HTML), leave, ten times quickly: at most one build runs
-    at any moment, and none outlives its viewer; the temporary folders are gone."""
-    monkeypatch.setenv("TMPDIR", str(tmp_path))
+    """Connect, click Download replay (HTML) of the full 3-minute history, leave as soon as its
+    build has started, three times: each build process ends when its viewer leaves (long before
+    it could have finished), and the temporary folders are gone."""
     import tempfile
 
+    from blindgrasp.app.loop import EXPORT_CAP
+
     monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))
-    _fill_history(app, 3000)
-    port, most = app.server.get_port(), 0
-    for _ in range(10):
+    _fill_history(app, EXPORT_CAP)
+    port = app.server.get_port()
+    for k in range(3):
         viewer = ViserTestClient(port)
         viewer.click(viewer.gui_uuid("Download replay (HTML)"))
-        wait_until(lambda: len(_build_children()) > 0 or app.exporter.cancelled > 0, timeout=5)
-        most = max(most, len(_build_children()))
+        assert wait_until(lambda: len(_build_children()) == 1, timeout=30), "no build started"
         viewer.close()
-    assert wait_until(lambda: not _build_children() and not app.exporter._busy, timeout=20), _build_children()
-    assert most <= 1 and app.exporter.cancelled >= 8
+        assert wait_until(lambda: not _build_children(), timeout=5), "the build outlived its viewer"
+        assert wait_until(lambda: app.exporter.cancelled == k + 1 and not app.exporter._busy, timeout=5)
     assert not list(tmp_path.glob("blindgrasp-export-*"))
+    assert app.exporter.completed == 0
 
 
 def test_a_download_flood_is_limited_server_wide(app):
