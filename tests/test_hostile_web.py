@@ -480,13 +480,14 @@ def test_connection_churn_is_rate_limited(app):
         opened, refused, seconds = out.get(timeout=120)
         wall = time.perf_counter() - w0
         rate = (len(watcher.positions("/virtual_frame")) - n0) / wall
+        still_connected = not watcher.closed
     finally:
         churner.join(10)
         watcher.close()
     print(f"churn: {200 / seconds:.0f} connections/s tried, {refused} refused, the watcher got {rate:.0f} updates/s")
     assert refused > 0 and app.access.refused_connections == refused
     assert opened <= access_module.CONNECT_BURST + access_module.CONNECT_RATE * seconds + 2
-    assert not watcher.closed
+    assert still_connected
 
 
 # -- viser's private API ---------------------------------------------------------------------------------
