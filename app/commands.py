@@ -21,6 +21,7 @@ from blindgrasp.sim.gravity import GRAVITY_AXES, gravity_along
 SAMPLE_DT = 0.01  # s of simulated time between recorded samples (plots, export, history)
 MIN_SPEED, MAX_SPEED = 0.01, 64.0  # x real time; "as fast as it can" is MAX_SPEED, not a special case
 REPLAY_SECONDS, REPLAY_SPEED = 5.0, 0.25  # "Replay last 5 s (0.25x)"
+STEP_LEAD_S, STEP_REPLAY_S = 0.5, 2.0  # "Show the step again": from 0.5 s before the change, 2 s of it
 STEP_SECONDS = SAMPLE_DT  # "Step 10 ms"
 TERM_NAMES = ("u_s", "u_x", "u_r", "u_g")
 
@@ -239,6 +240,15 @@ class Replay:
 
 
 @dataclass(frozen=True)
+class ShowStep:
+    """Replay the scenario's last set-point change: from `before` s ahead of it, `seconds` long, at `speed`."""
+
+    before: float = STEP_LEAD_S
+    seconds: float = STEP_REPLAY_S
+    speed: float = REPLAY_SPEED
+
+
+@dataclass(frozen=True)
 class ResumeFromHere:
     """Branch: restore the instant shown, discard the later history, run on with the settings now."""
 
@@ -250,6 +260,6 @@ class Live:
 
 Command = (
     Play | Pause | Step | Reset | SetSpeed | SetGain | SetGains | SetTerm | SetGravity | SetTarget | SnapTarget
-    | HomeTarget | RunTimeline | LoadScenario | SetModels | Scrub | Back | Replay | ResumeFromHere | Live | Tap
-    | PushDrag | PushRelease
+    | HomeTarget | RunTimeline | LoadScenario | SetModels | Scrub | Back | Replay | ShowStep | ResumeFromHere | Live
+    | Tap | PushDrag | PushRelease
 )  # fmt: skip

@@ -52,7 +52,7 @@ log = logging.getLogger("blindgrasp")
 class Status:
     """What the status line shows: a level and a sentence."""
 
-    level: str  # "ok" | "warning" | "error"
+    level: str  # "ok" | "note" | "warning" | "error"
     text: str
 
 
@@ -174,8 +174,9 @@ class SimLoop:
         self._taps: dict[str, Pushes] = {name: Pushes() for name in self.models}  # the app's taps, per model
         self.pushing = False  # a viewer drags the push gizmo
         self._shown: int | None = None  # recording row drawn while rewound
-        self._replay: tuple[float, float, float] | None = None  # (t from, wall start, speed)
-        self._was_running = False
+        self._replay: tuple[float, float, float, float] | None = None  # (t from, wall start, speed, t until)
+        self._was_running = False  # running before the rewind: Live runs on if it was
+        self._timeline_ran = False  # the scenario's timeline was started (and not taken over by hand): Reset reruns it
         self._edits: dict[str, object] = {}  # settings changed while rewound: they go into a branch
         self._shown_settings: Settings | None = None
         self.branches: list[float] = []
@@ -337,8 +338,6 @@ class SimLoop:
         detached = [FINGERS[j] for j in range(3) if snap.f[j] <= 0.0]
         if detached and snap.t > SETTLE_S:
             self.status = Status("warning", f"t = {snap.t:.3f} s: {', '.join(detached)} lost contact")
-        elif self.recording.full:
-            self.status = Status("warning", "history full: the oldest samples (beyond 3 minutes) are being dropped")
         elif snap.constraint_residual is not None and snap.constraint_residual > Watchdog.WARN_RESIDUAL:
             self.status = Status("warning", f"constraint residual {snap.constraint_residual:.1e}")
         elif self._timelines is not None:
@@ -347,8 +346,12 @@ class SimLoop:
         elif self.running and self.achieved_rtf < 0.8 * self.speed and self.t > 1.0:
             self.status = Status("ok", f"running, slower than asked: {self.achieved_rtf:.2f}x of {self.speed:g}x "
                                        "(this machine cannot keep up)")  # fmt: skip
-        elif self.status.level != "ok" or self.status.text.startswith(("running", "paused", "reset")):
-            self.status = Status("ok", "running" if self.running else "paused")
+        elif self.status.level not in ("ok", "note") or self.status.text.startswith(("running", "paused", "reset")):
+            state = "running" if self.running else "paused"
+            if self.recording.full:  # the normal course of a long session: a note, not a warning
+                self.status = Status("note", f"{state}; the history keeps the last 3 minutes")
+            else:
+                self.status = Status("ok", state)
 
     # -- publishing ------------------------------------------------------------------------------
     def publish(self) -> None:
@@ -500,6 +503,9 @@ class SimLoop:
         self._after_reset()
         self.running = command.play
         self.status = Status("ok", "reset" + restored)
+        if self._timeline_ran and self.scenario is not None:  # what was playing plays again from its start
+            self._start_timeline(0.0)
+            self.status = Status("ok", f"reset: scenario '{self.scenario.name}' from its start" + restored)
         return True
 
     @_apply.register
@@ -528,6 +534,7 @@ class SimLoop:
     def _(self, command: cmd.SetTarget) -> bool:
         if command.by_hand and self._timelines is not None and self.mode == "live":
             self._stop_timeline()
+            self._timeline_ran = False
             self.status = Status("ok", "timeline stopped: target set by hand")
         self._change("targets", lambda s: command.targets, source=command.source)
         return False
@@ -545,8 +552,8 @@ class SimLoop:
     def _(self, command: cmd.RunTimeline) -> bool:
         if self.scenario is None:
             raise BlindgraspError("no scenario loaded")
+        self._timeline_ran = True
         self._apply(cmd.Reset())
-        self._start_timeline(0.0)
         self.running = True
         self.status = Status("ok", f"running scenario '{self.scenario.name}'")
         return True
@@ -577,6 +584,7 @@ class SimLoop:
     @_apply.register
     def _(self, command: cmd.LoadScenario) -> bool:
         self.scenario = command.scenario
+        self._timeline_ran = False
         for backend in self.models.values():
             backend.apply_scenario(command.scenario)
         self._apply(cmd.Reset())
@@ -596,11 +604,17 @@ class SimLoop:
     def _(self, command: cmd.Replay) -> bool:
         if not len(self.recording):
             return False
-        start = max(float(self.recording.row(0)["t"]), self.t - command.seconds)
-        self._show(self.recording.search("t", start + 1e-9))
-        self.mode = "replay"
-        self._replay = (start, time.perf_counter(), command.speed)
-        self.status = Status("ok", f"replaying from t = {start:.2f} s at {command.speed:g}x")
+        self._start_replay(self.t - command.seconds, self.t, command.speed)
+        return False
+
+    @_apply.register
+    def _(self, command: cmd.ShowStep) -> bool:
+        changes = self._setpoint_changes()
+        if not changes:
+            raise BlindgraspError("no set-point change of the scenario in the history yet")
+        at = changes[-1]
+        self._start_replay(at - command.before, at - command.before + command.seconds, command.speed)
+        self.status = Status("ok", f"the set-point change at t = {at:.2f} s again, at {command.speed:g}x")
         return False
 
     @_apply.register
@@ -638,6 +652,7 @@ class SimLoop:
         self.mode, self._shown, self._replay, self._edits = "live", None, None, {}
         self._diverged = False
         self.running = True
+        self._timeline_ran = self._timelines is not None
         self._targets_changed("branch")
         self.status = Status("ok", f"branch from t = {t:.2f} s (the later history is discarded)")
         return True
@@ -735,6 +750,27 @@ class SimLoop:
             return self._live[self.primary]
         return snapshot_from_row(self.recording.row(self._shown), "")
 
+    def _setpoint_changes(self) -> list[float]:
+        """When the scenario's set-points changed the target (after its start), within the history [s]."""
+        if not len(self.recording) or self.scenario is None:
+            return []
+        starts = self.recording.data(names=("t", "timeline_start"))
+        first, last = float(starts["t"][0]), float(starts["t"][-1])
+        out = []
+        for start in np.unique(starts["timeline_start"][np.isfinite(starts["timeline_start"])]):
+            out += [float(start) + sp.t for sp in self.scenario.setpoints if sp.t > 0.0
+                    and first <= float(start) + sp.t <= last]  # fmt: skip
+        return sorted(out)
+
+    def _start_replay(self, start: float, until: float, speed: float) -> None:
+        """Play the recorded [start, until] at `speed` x real time, then hold at `until`."""
+        first, last = float(self.recording.row(0)["t"]), float(self.recording.row(-1)["t"])
+        start = min(max(first, start), last)
+        self._show(self.recording.search("t", start + 1e-9))
+        self.mode = "replay"
+        self._replay = (start, time.perf_counter(), speed, min(max(until, start), last))
+        self.status = Status("ok", f"replaying from t = {start:.2f} s at {speed:g}x")
+
     def _go_live(self, play: bool) -> None:
         self.mode, self._shown, self._replay = "live", None, None
         self._edits = {}
@@ -743,12 +779,12 @@ class SimLoop:
         self.status = Status("ok", "running" if self.running else "paused")
 
     def _advance_replay(self) -> None:
-        start, wall0, speed = self._replay
+        start, wall0, speed, until = self._replay
         t = start + (time.perf_counter() - wall0) * speed
-        last = float(self.recording.row(-1)["t"])
-        if t >= last:
-            self._go_live(play=False)
-            self.status = Status("ok", "replay finished: paused at the present")
+        if t >= until:  # hold there, rewound: Live returns to the present as it was before the replay
+            self._show(self.recording.search("t", until + 1e-9))
+            self.status = Status("ok", f"replay finished at t = {until:.2f} s (Live: back to the present, "
+                                       + ("running)" if self._was_running else "paused)"))  # fmt: skip
             return
         index = self.recording.search("t", t + 1e-9)
         if index != self._shown:

@@ -19,9 +19,21 @@ import viser
 
 from blindgrasp.control import Targets
 from blindgrasp.control.kinematics import FINGER_SLICES, HandKinematics, tip_poses
-from blindgrasp.control.rotations import matrix_to_quat, quat_to_matrix
+from blindgrasp.control.rotations import exp3, log3, matrix_to_quat, quat_to_matrix
 from blindgrasp.sim.backends.snapshot import Snapshot
 
+# One colour per frame, the same in the scene (origin, axes or label's neighbour), the legend, the
+# read-outs and the plots. The true frame keeps red-green-blue axes (x, y, z) with a black origin.
+FRAME_COLORS = {"true": (20, 20, 20), "virtual": (214, 0, 214), "target": (240, 150, 0), "estimated": (0, 160, 160)}
+# Sizes for the 35 mm object: the true axes reach just past its faces (17.5 mm), the virtual ones
+# further and thinner, so that neither hides the other; the target's ghost shortest.
+TRUE_AXES = (0.024, 0.0009)  # (length, radius) [m]
+VIRTUAL_AXES = (0.032, 0.0005)  # (length, line thickness) [m]
+TARGET_AXES = (0.014, 0.0005)
+MAGNIFY = 10.0  # "Magnify mismatch x10": the virtual frame drawn turned by ten times its turn from the true one
+# Labels at their frame's origin, each on its own side (screen anchors): in both mode the four never overlap.
+LABEL_ANCHORS = {"true": "bottom-right", "virtual": "top-left", "true (paper)": "bottom-left",
+                 "virtual (paper)": "top-right"}  # fmt: skip
 FINGER_COLORS = np.array([[220, 80, 60], [60, 170, 80], [60, 110, 220]], dtype=np.uint8)
 DETACHED_COLOR = (255, 0, 255)
 TERM_COLORS = np.array([[40, 190, 90], [40, 120, 255], [240, 60, 40]], dtype=np.uint8)  # F_s, F_x, F_r
@@ -29,7 +41,7 @@ FORCE_SCALE = 0.02  # m of arrow per N
 PUSH_SCALE = 0.05  # m of push arrow per N: a 0.3 N tap draws 15 mm (the object is 35 mm)
 PUSH_COLOR = (250, 120, 0)
 OBJECT_SIZE = (0.035, 0.020, 0.035)
-GIZMO_SCALE = 0.018  # m: sized for the first view (the object is 35 mm)
+GIZMO_SCALE = 0.03  # m: the handles' arrows reach past the 35 mm object's faces, so they stand clear of it
 GRASP_CENTRE = np.array([0.006, 0.025, 0.086])  # m: between the fingertips at the paper's posture
 # Camera offsets from what it looks at: the grasp fills the view, and at an 800-pixel-high page
 # a pixel is about 0.15 mm at the object (a 60-pixel drag of the gizmo: about 9 mm).
@@ -41,6 +53,28 @@ VIEWS = {
 }
 FIRST_VIEW = "Three-quarter"
 FOV_DEG = 45.0
+
+
+def axis_segments(length: float) -> np.ndarray:
+    """(3, 2, 3) line segments of a frame's x, y, z axes from its origin."""
+    return np.stack([np.zeros((3, 3)), np.eye(3) * length], axis=1)
+
+
+def add_mono_frame(scene, name: str, color, axes: tuple[float, float], **kwargs):
+    """A frame drawn in one colour: an origin sphere and its axes as lines (name/axes)."""
+    frame = scene.add_frame(name, show_axes=False, **kwargs)
+    scene.add_frame(f"{name}/origin", axes_length=1e-6, axes_radius=1e-7, origin_radius=2.2 * axes[1] + 0.0008,
+                    origin_color=color)  # fmt: skip
+    scene.add_line_segments(f"{name}/axes", axis_segments(axes[0]), color, thickness=axes[1])
+    return frame
+
+
+def magnified(R, R0, r_virtual, r_virtual0, factor: float = MAGNIFY) -> np.ndarray:
+    """The virtual frame turned away from the true one by `factor` times their relative turn
+    Delta = (R~ R~(0)^T)(R R(0)^T)^T (the turn the mismatch angle measures): Delta^factor R R(0)^T R~(0)."""
+    true_turn = R @ R0.T
+    delta = (r_virtual @ r_virtual0.T) @ true_turn.T
+    return exp3(factor * log3(delta)) @ true_turn @ r_virtual0
 
 
 def gizmo_pose(targets: Targets, r_virtual0: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -70,7 +104,6 @@ class HandScene:
         self.r_virtual0 = grasp_frame[1]
         scene = server.scene
         p = prefix
-        alpha = 0.35 if ghost else 1.0
         self.palm = None
         if not prefix:
             scene.set_up_direction("+z")
@@ -79,21 +112,30 @@ class HandScene:
         link_color = (200, 150, 90) if ghost else (140, 150, 175)
         self.links = scene.add_line_segments(f"{p}/hand/links", np.zeros((9, 2, 3)), link_color,
                                              thickness=0.003 if ghost else 0.006)  # fmt: skip
+        # The ghost's tips as wireframes: two translucent spheres over a translucent box render
+        # with patchy artefacts (the draw order of transparent surfaces in WebGL).
         self.tips = [
-            scene.add_icosphere(f"{p}/hand/tip_{j}", radius=0.010, color=tuple(FINGER_COLORS[j]), opacity=0.55 * alpha)
+            scene.add_icosphere(f"{p}/hand/tip_{j}", radius=0.010, color=tuple(FINGER_COLORS[j]), subdivisions=2,
+                                wireframe=True) if ghost else
+            scene.add_icosphere(f"{p}/hand/tip_{j}", radius=0.010, color=tuple(FINGER_COLORS[j]), opacity=0.55)
             for j in range(3)
-        ]
+        ]  # fmt: skip
         self.object = scene.add_box(f"{p}/object", color=(240, 170, 80) if ghost else (90, 160, 240),
                                     dimensions=OBJECT_SIZE, opacity=0.25 if ghost else 0.45)  # fmt: skip
-        self.object_frame = scene.add_frame(f"{p}/object_frame", axes_length=0.03, axes_radius=0.0014,
-                                            origin_color=(20, 20, 20))  # fmt: skip
-        scene.add_label(f"{p}/object_frame/label", "true (paper)" if ghost else "true", position=(0.0, 0.0, 0.034))
-        self.virtual_frame = scene.add_frame(f"{p}/virtual_frame", axes_length=0.04, axes_radius=0.0006,
-                                             origin_radius=0.0025, origin_color=(255, 0, 255))  # fmt: skip
-        scene.add_label(f"{p}/virtual_frame/label", "virtual (paper)" if ghost else "virtual",
-                        position=(0.0, 0.0, -0.044))  # fmt: skip
-        self.triangle = scene.add_line_segments(f"{p}/virtual_frame_triangle", np.zeros((3, 2, 3)), (255, 0, 255),
-                                                thickness=0.0008)  # fmt: skip
+        length, radius = TRUE_AXES
+        self.object_frame = scene.add_frame(f"{p}/object_frame", axes_length=length * (0.8 if ghost else 1.0),
+                                            axes_radius=radius * (0.6 if ghost else 1.0), origin_radius=2 * radius,
+                                            origin_color=FRAME_COLORS["true"])  # fmt: skip
+        self.virtual_frame = add_mono_frame(scene, f"{p}/virtual_frame", FRAME_COLORS["virtual"], VIRTUAL_AXES)
+        self.labels = {}
+        for node, text in (("object_frame", "true"), ("virtual_frame", "virtual")):
+            text += " (paper)" if ghost else ""
+            self.labels[text] = scene.add_label(f"{p}/{node}/label", text, anchor=LABEL_ANCHORS[text],
+                                                font_screen_scale=0.9)  # fmt: skip
+        # The fingertip triangle the virtual frame is built from: pale, thin, behind the frame's own lines.
+        self.triangle = scene.add_line_segments(f"{p}/virtual_frame_triangle", np.zeros((3, 2, 3)), (235, 170, 235),
+                                                thickness=0.0004)  # fmt: skip
+        self.magnify = False
         self.contacts = scene.add_arrows(f"{p}/contacts", np.zeros((3, 2, 3)), FINGER_COLORS, shaft_radius=0.0009,
                                          head_radius=0.002, head_length=0.004)  # fmt: skip
         self.term_forces = scene.add_arrows(f"{p}/term_forces", np.zeros((9, 2, 3)),
@@ -115,10 +157,9 @@ class HandScene:
         self.push_label = scene.add_label(f"{p}/push_arrow/tip/label", "", font_screen_scale=0.9)
         self.target = None
         if target_frame:
-            self.target = scene.add_frame(f"{p}/target", axes_length=0.01, axes_radius=0.0005, origin_radius=0.001,
-                                          origin_color=(255, 200, 0))  # fmt: skip
-            scene.add_frame(f"{p}/target/ghost", axes_length=0.04, axes_radius=0.0004, origin_radius=0.0012,
-                            origin_color=(255, 200, 0), wxyz=matrix_to_quat(self.r_virtual0))  # fmt: skip
+            self.target = scene.add_frame(f"{p}/target", show_axes=False)
+            add_mono_frame(scene, f"{p}/target/ghost", FRAME_COLORS["target"], TARGET_AXES,
+                           wxyz=matrix_to_quat(self.r_virtual0))  # fmt: skip
 
         self._nodes = [
             self.links,
@@ -142,7 +183,10 @@ class HandScene:
             if not handle._impl.removed:
                 handle.remove()
 
-    def update(self, snap: Snapshot, show_forces: bool = False, traces: np.ndarray | None = None) -> None:
+    def update(self, snap: Snapshot, show_forces: bool = False, traces: np.ndarray | None = None,
+               reference: Snapshot | None = None) -> None:  # fmt: skip
+        """reference: the sample the mismatch is measured from (t = 0); with `magnify` on, the
+        virtual frame is drawn turned by MAGNIFY times its turn away from the true frame."""
         origins = self.kinematics.joint_origins(snap.q)
         segments = np.empty((9, 2, 3))
         for j, joints in enumerate(self.link_joints):
@@ -158,7 +202,10 @@ class HandScene:
         self.object.position, self.object.wxyz = snap.x, wxyz
         self.object_frame.position, self.object_frame.wxyz = snap.x, wxyz
         self.virtual_frame.position = snap.x_m
-        self.virtual_frame.wxyz = matrix_to_quat(snap.r_virtual)
+        r_virtual = snap.r_virtual
+        if self.magnify and reference is not None:
+            r_virtual = magnified(snap.R, reference.R, snap.r_virtual, reference.r_virtual)
+        self.virtual_frame.wxyz = matrix_to_quat(r_virtual)
         self.triangle.points = np.stack([snap.x0, np.roll(snap.x0, -1, axis=0)], axis=1)
         # The force each fingertip puts on the object: along -n_j, length f_j.
         arrows = np.stack([snap.contact_point, snap.contact_point - snap.contact_normal *
@@ -225,8 +272,7 @@ def add_target_gizmo(client: viser.ClientHandle, r_virtual0: np.ndarray, targets
         disable_axes=not enabled, disable_sliders=not enabled, disable_rotations=not enabled,
         opacity=1.0 if enabled else 0.35,
     )  # fmt: skip
-    client.scene.add_frame("/target/ghost", axes_length=0.04, axes_radius=0.0004, origin_radius=0.0012,
-                           origin_color=(255, 200, 0), wxyz=matrix_to_quat(r_virtual0))  # fmt: skip
+    add_mono_frame(client.scene, "/target/ghost", FRAME_COLORS["target"], TARGET_AXES, wxyz=matrix_to_quat(r_virtual0))
     return gizmo
 
 

@@ -56,7 +56,7 @@ class App:
         self.exporter = Exporter()
         # What the shared scene draws beyond the hand (the presenter's switches); the contact trails
         # are on when two models run side by side.
-        self.display = {"forces": False, "traces": False, "trails": len(loop.models) > 1}
+        self.display = {"forces": False, "traces": False, "trails": len(loop.models) > 1, "magnify": False}
         self.panels: dict[int, Panel] = {}
         self._panels_lock = threading.Lock()
         self._start_on_first_viewer = start_on_first_viewer
@@ -98,10 +98,30 @@ class App:
             first = len(self.panels) == 1
         if first and self._start_on_first_viewer:
             self._start_on_first_viewer = False
-            if self.loop.scenario is not None:
-                self.loop.submit(cmd.RunTimeline())  # the demo plays to someone
-            else:
-                self.loop.submit(cmd.Play())
+            threading.Thread(target=self._start_when_drawn, args=(client,), name="blindgrasp-first-view",
+                             daemon=True).start()  # fmt: skip
+
+    FIRST_DRAW_TIMEOUT_S = 20.0  # a viewer that never draws (a headless client) does not hold the demo longer
+
+    def _start_when_drawn(self, client: viser.ClientHandle) -> None:
+        """Start the scenario once the first viewer's page has drawn its scene: a render request
+        is answered after every scene message sent before it is drawn (a software-rendered page
+        takes seconds, and a newcomer would miss the step at 1 s)."""
+        end = time.monotonic() + self.FIRST_DRAW_TIMEOUT_S
+        try:
+            while time.monotonic() < end:  # a render request needs the viewer's camera
+                try:
+                    client.camera.update_timestamp  # noqa: B018 (raises until the first camera message)
+                    break
+                except AssertionError:
+                    time.sleep(0.05)
+            client.get_render(8, 8, timeout=max(0.1, end - time.monotonic()))
+        except Exception:  # gone, or it never drew: start anyway
+            pass
+        if self.loop.scenario is not None:
+            self.loop.submit(cmd.RunTimeline())  # the demo plays to someone
+        else:
+            self.loop.submit(cmd.Play())
 
     def _disconnect(self, client: viser.ClientHandle) -> None:
         with self._panels_lock:
@@ -168,7 +188,9 @@ class App:
         traces = traces_of(self.loop.recording, view.shown_t) if self.display["traces"] else None
         with self.server.atomic():
             for name, scene in self.scenes.items():
-                scene.update(view.snapshots[name], self.display["forces"], traces if name == view.primary else None)
+                scene.magnify = self.display["magnify"]
+                scene.update(view.snapshots[name], self.display["forces"], traces if name == view.primary else None,
+                             view.references.get(name))  # fmt: skip
                 if readout_due:  # the trails change slowly: five times a second is plenty (bandwidth)
                     scene.update_trails(self._trail_window(view, name) if self.display["trails"] else None)
         self.server.flush()
@@ -274,7 +296,7 @@ def serve(models, scenario: Scenario | None, host: str, port: int | None, explic
     app.loop.start()
     names = ", ".join(app.loop.models)
     print(f"blindgrasp: open {app.url} (backend {names}, scenario {scenario.name if scenario else '-'}; it starts "
-          "when the first viewer connects); Ctrl+C stops", flush=True)  # fmt: skip
+          "when the first viewer's page has drawn); Ctrl+C stops", flush=True)  # fmt: skip
     try:
         while True:
             time.sleep(1.0)

@@ -25,6 +25,13 @@ def wait_until(predicate, timeout: float = 10.0, poll: float = 0.01) -> bool:
     return bool(predicate())
 
 
+def _blank_jpeg() -> bytes:
+    import imageio.v3 as iio
+    import numpy as np
+
+    return iio.imwrite("<bytes>", np.zeros((8, 8, 3), dtype=np.uint8), extension=".jpeg")
+
+
 class ViserTestClient:
     def __init__(self, port: int, read: bool = True, host: str = "127.0.0.1") -> None:
         """read=False: a stalled viewer that never reads what the server sends."""
@@ -54,6 +61,9 @@ class ViserTestClient:
                 with self._lock:
                     self.bytes_received += len(frame)
                     self.messages.extend(inner["messages"])
+                for m in inner["messages"]:  # answered as a page does once it has drawn (the server waits for one)
+                    if m.get("type") == "GetRenderRequestMessage":
+                        self.send("GetRenderResponseMessage", payload=_blank_jpeg(), render_uuid=m["render_uuid"])
         except Exception:
             pass
         finally:

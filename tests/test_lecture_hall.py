@@ -345,7 +345,7 @@ def test_a_three_minute_export_streams_while_the_simulation_keeps_time(app):
         wall = time.perf_counter() - w0
         assert received == announced > 10e6 and lines - 1 >= EXPORT_CAP  # the whole file: 3 minutes of rows
         assert app.exporter.completed == 1
-        assert len([n for n in notices if "one at a time" in n]) >= 20
+        assert len([n for n in notices if "one at a time" in n]) >= 1  # repeats merge while shown (app/panel)
         assert (loop.view.t - t0) / wall == pytest.approx(1.0, abs=0.15), "the simulation fell behind real time"
         assert (len(watcher.positions("/virtual_frame")) - n0) / wall >= 30.0
         time.sleep(1.0)

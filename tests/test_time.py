@@ -111,8 +111,11 @@ def test_back_and_replay():
     time.sleep(0.4)  # 0.4 s of wall time is 0.1 s of the replay
     _tick(loop)
     assert 5.85 <= loop.view.shown_t <= 5.95
-    assert wait_until(lambda: (_tick(loop), loop.view.mode == "live")[1], timeout=3)
-    assert "replay finished" in loop.status.text and not loop.view.running
+    # The replay ends held at the present, rewound; Live runs on as before the rewind (here: paused).
+    assert wait_until(lambda: (_tick(loop), "replay finished" in loop.status.text)[1], timeout=3)
+    assert loop.view.mode == "scrub" and loop.view.shown_t == pytest.approx(6.0) and not loop.view.running
+    _tick(loop, cmd.Live())
+    assert loop.view.mode == "live" and not loop.view.running
 
 
 def test_the_plots_mark_the_instant_shown_and_the_branch():

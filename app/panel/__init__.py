@@ -9,6 +9,7 @@ runs those in order on its event loop) and only submit commands.
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
@@ -90,22 +91,24 @@ class Panel:
         self.steering = app.access.can_steer(client.client_id)
         self.gui.configure_theme(control_width="large")
         self.dragging = False
-        self.folders: list[Folder] = [
-            readouts.StatusLine(self),
-            *([presenter.PresenterFolder(self)] if not app.access.everyone_steers else []),
-            simulation.SimulationFolder(self),
-            history.TimeFolder(self),
-            target.TargetFolder(self),
-            push.PushFolder(self),
-            gains.GainsFolder(self),
-            terms.TermsFolder(self),
-            scenario.ScenarioFolder(self),
-            study.StudyFolder(self),
-            readouts.MismatchFolder(self),
-            camera.CameraFolder(self),
-            plots.PlotsFolder(self),
-            downloads.ExportFolder(self),
-        ]
+        self._notes: dict[str, tuple[float, object]] = {}  # text -> (when, notification): repeats merge
+        self.folders: list[Folder] = [readouts.StatusLine(self), readouts.Legend(self)]
+        if not app.access.everyone_steers:
+            self.folders.append(presenter.PresenterFolder(self))
+        # Tabs, each a short page (viser's tab group): the order is the panel's build order, and the
+        # Export folder's last button stays the last element built (app/viser_client.py waits for it).
+        tabs = self.gui.add_tab_group()
+        pages = (
+            ("Steer", viser.Icon.STEERING_WHEEL, (simulation.SimulationFolder, target.TargetFolder, push.PushFolder)),
+            ("Time", viser.Icon.CLOCK, (history.TimeFolder,)),
+            ("Explain", viser.Icon.CHART_LINE, (readouts.MismatchFolder, plots.PlotsFolder)),
+            ("Study", viser.Icon.TABLE, (study.StudyFolder,)),
+            ("Setup", viser.Icon.SETTINGS, (gains.GainsFolder, terms.TermsFolder, scenario.ScenarioFolder,
+                                           camera.CameraFolder, downloads.ExportFolder)),
+        )  # fmt: skip
+        for title, icon, folders in pages:
+            with tabs.add_tab(title, icon):
+                self.folders += [make(self) for make in folders]
         self._target_version = self.view.target_version
         self.gizmo = None
         self._make_gizmo()
@@ -126,9 +129,21 @@ class Panel:
         self.app.loop.submit(command)
         return True
 
+    NOTE_S = 5.0  # s a notification stays; the same text again within it is not shown twice
+
     def refuse(self, text: str) -> None:
         """Tell this viewer alone why its input changed nothing."""
-        self.client.add_notification("blindgrasp", text, color="yellow", auto_close_seconds=5.0)
+        self.notify(text, color="yellow")
+
+    def notify(self, text: str, color: str | None = None) -> None:
+        """A notification to this viewer; a repeat of one still shown merges into it (a drag past
+        the clamp sends the same refusal many times a second)."""
+        now = time.monotonic()
+        self._notes = {t: (w, n) for t, (w, n) in self._notes.items() if now - w < self.NOTE_S}
+        if text in self._notes:  # still on the page: at most one per NOTE_S
+            return
+        note = self.client.add_notification("blindgrasp", text, color=color, auto_close_seconds=self.NOTE_S)
+        self._notes[text] = (now, note)
 
     def set_steering(self, on: bool) -> None:
         self.steering = on

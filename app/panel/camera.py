@@ -14,9 +14,12 @@ from blindgrasp.app.scene import FIRST_VIEW, GRASP_CENTRE, VIEWS
 
 
 def set_view(camera, look_at: np.ndarray, offset: np.ndarray) -> None:
+    """Look at `look_at` from `look_at + offset`, z up. The position first: viser's position
+    setter carries the look-at point along with it (set second, it undid the look-at: the first
+    click of a view used to show the wrong place, the second the right one)."""
     camera.up_direction = (0.0, 0.0, 1.0)
-    camera.look_at = tuple(look_at)
     camera.position = tuple(look_at + offset)
+    camera.look_at = tuple(look_at)
 
 
 class CameraFolder(Folder):
@@ -48,5 +51,5 @@ class CameraFolder(Folder):
                 offset = self._offset
             target = view.snapshot.x
             if np.linalg.norm(np.asarray(camera.look_at) - target) > 2e-4:
-                camera.look_at = tuple(target)
                 camera.position = tuple(target + offset)
+                camera.look_at = tuple(target)

@@ -1,4 +1,8 @@
-"""The Time folder: scrub the recorded history, step back, replay in slow motion, branch, go live."""
+"""The Time folder: scrub the recorded history, step back, replay in slow motion, branch, go live.
+
+While the simulation runs live the `Time [s]` slider's value is left alone (its range still
+grows): a value pushed five times a second would overwrite what a person types into its box.
+Rewound, replaying or paused, it shows the instant drawn."""
 
 from __future__ import annotations
 
@@ -19,6 +23,9 @@ class TimeFolder(Folder):
                                                         hint="the last 3 minutes: drag to rewind"))  # fmt: skip
             self.back = self.steerable(gui.add_button("Back 1 s", icon=viser.Icon.PLAYER_SKIP_BACK))
             self.replay = self.steerable(gui.add_button("Replay last 5 s (0.25x)", icon=viser.Icon.PLAYER_PLAY))
+            self.show_step = self.steerable(gui.add_button("Show the step again", icon=viser.Icon.REPEAT,
+                                                           hint="the scenario's last set-point change: from 0.5 s "
+                                                           "before it, 2 s at 0.25x"))  # fmt: skip
             self.resume = self.steerable(gui.add_button("Resume from here", icon=viser.Icon.GIT_BRANCH,
                                                         hint="branch: run on from the instant shown, with the "
                                                         "gains, targets and switches set now"))  # fmt: skip
@@ -33,6 +40,7 @@ class TimeFolder(Folder):
 
         self.on_click(self.back, cmd.Back)
         self.on_click(self.replay, cmd.Replay)
+        self.on_click(self.show_step, cmd.ShowStep)
         self.on_click(self.resume, cmd.ResumeFromHere)
         self.on_click(self.live, cmd.Live)
 
@@ -44,7 +52,9 @@ class TimeFolder(Folder):
         if (self.slider.min, self.slider.max) != (first, last):
             self.slider.min, self.slider.max = first, last
         value = round(min(max(view.shown_t, first), last), 2)
-        if abs(self.slider.value - value) > 1e-9:
+        if view.mode == "live" and view.running:
+            pass  # the box stays the viewer's to type into (module docstring)
+        elif abs(self.slider.value - value) > 1e-9:
             self.slider.value = value
         if view.branches != self._branches_shown:
             self._branches_shown = view.branches

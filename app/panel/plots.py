@@ -1,4 +1,4 @@
-"""The Plots folder: the paper's Figs. 4-8 and the energy over a rolling 10 s window.
+"""The Plots folder: the mismatch, the paper's Figs. 4-8 and the energy over a rolling 10 s window.
 
 uPlot resends whole arrays on every assignment, to every viewer: the data is computed once per
 publish for all viewers (plot_data), thinned to PLOT_POINTS, at PLOT_HZ. A vertical line marks
@@ -12,6 +12,7 @@ import viser.uplot as uplot
 
 from blindgrasp.app.loop import PLOT_WINDOW_S, SAMPLE_DT, LoopView
 from blindgrasp.app.panel import Folder, Shared
+from blindgrasp.app.scene import FRAME_COLORS
 from blindgrasp.control.kinematics import FINGERS
 from blindgrasp.sim.mismatch import mismatch_angle_deg
 
@@ -19,7 +20,10 @@ PLOT_HZ = 2.0
 PLOT_POINTS = 150  # per series
 AXES = "xyz"
 RGB = ("#d33", "#3a3", "#36d")
+HEX = {k: "#" + "".join(f"{v:02x}" for v in c) for k, c in FRAME_COLORS.items()}
 PLOTS = {  # name -> (title, series labels, colours, dashed series)
+    "mismatch": ("Mismatch: true vs virtual (angle from the grasp-time offset)", ["angle [deg]", "|x - x_M| [mm]",
+                 "|x_M - x_d| [mm]"], (HEX["virtual"], HEX["true"], HEX["target"]), (1,)),
     "fig4": ("Fig. 4: x_M vs x_d, from x_M(0) [mm]", [f"x_M,{a}" for a in AXES] + [f"x_d,{a}" for a in AXES],
              RGB + RGB, (3, 4, 5)),
     "fig5": ("Fig. 5: r~_X, r~_Y vs targets",
@@ -42,6 +46,11 @@ MARKERS = (("shown", "#000"), ("branch", "#f80"))
 
 def _series(w: dict, view: LoopView, name: str) -> list[np.ndarray]:
     x_m0 = view.grasp_frame[0]
+    if name == "mismatch":
+        ref = view.references.get(view.primary, view.snapshot)
+        angle = mismatch_angle_deg(w["R"], ref.R, w["r_virtual"], ref.r_virtual)
+        return [angle, np.linalg.norm(w["x"] - w["x_m"], axis=1) * 1e3,
+                np.linalg.norm(w["x_m"] - w["x_d"], axis=1) * 1e3]  # fmt: skip
     if name == "models":
         if "paper:x_m" not in w:
             return [np.full(len(w["t"]), np.nan)] * 9
@@ -91,9 +100,9 @@ def _with_markers(t: np.ndarray, series: list[np.ndarray], marks: dict[str, list
 def plot_data(view: LoopView, recording) -> dict[str, tuple]:
     """Each plot's uPlot data for the 10 s before the instant shown (one computation for all viewers)."""
     end = recording.search("t", view.shown_t + 1e-9) + 1 if len(recording) else 0
-    names = ["t", "x_m", "x_d", "r_virtual", "r_d", "qd", "v", "omega", "f", "energy"]
+    names = ["t", "x", "R", "x_m", "x_d", "r_virtual", "r_d", "qd", "v", "omega", "f", "energy"]
     if len(view.snapshots) > 1:
-        names += ["x", "R", *(f"{view.ghost}:{k}" for k in GHOST_COLUMNS)]
+        names += [f"{view.ghost}:{k}" for k in GHOST_COLUMNS]
     w = recording.data(max(0, end - round(PLOT_WINDOW_S / SAMPLE_DT)), end, names=names)
     n = len(w["t"])
     if n < 2:
@@ -114,7 +123,7 @@ class PlotsFolder(Folder):
     def __init__(self, panel) -> None:
         super().__init__(panel)
         gui = self.gui
-        with gui.add_folder("Plots (rolling 10 s)", expand_by_default=False):
+        with gui.add_folder("Plots (rolling 10 s)"):
             self.live = gui.add_checkbox(
                 "Live plots", True, hint="off saves this viewer about 0.1 MB/s (a lecture hall's Wi-Fi)"
             )

@@ -6,10 +6,11 @@ import numpy as np
 
 from blindgrasp.app.loop import LoopView
 from blindgrasp.app.panel import Folder, Shared
+from blindgrasp.app.scene import FRAME_COLORS
 from blindgrasp.control.kinematics import FINGERS
 from blindgrasp.sim.mismatch import mismatch_angle_deg, mismatch_position
 
-LEVEL_MARK = {"ok": "", "warning": "⚠️ ", "error": "⛔ "}
+LEVEL_MARK = {"ok": "", "note": "ℹ️ ", "warning": "⚠️ ", "error": "⛔ "}
 
 
 def status_markdown(view: LoopView) -> str:
@@ -72,3 +73,24 @@ class MismatchFolder(Folder):
     def update(self, view: LoopView, shared: Shared) -> None:
         if shared.readout_due and shared.mismatch != self._shown:
             self._shown = self.markdown.content = shared.mismatch
+
+
+def legend_html() -> str:
+    """The scene's colours, as the scene, the read-outs and the plots use them."""
+    items = (
+        ("true", "true object frame x, R (axes: x red, y green, z blue)"),
+        ("virtual", "virtual frame x_M, R~ (what the controller believes)"),
+        ("target", "target x_d, R~_d"),
+    )
+    spans = "".join(f'<span style="white-space:nowrap;margin-right:10px"><span style="display:inline-block;'
+                    f'width:10px;height:10px;border-radius:5px;background:rgb{FRAME_COLORS[key]};margin-right:4px">'
+                    f'</span>{text}</span> ' for key, text in items)  # fmt: skip
+    return f'<div style="font-size:12px;line-height:1.5;padding:0 2px">{spans}</div>'
+
+
+class Legend(Folder):
+    """A line of colour keys under the status line."""
+
+    def __init__(self, panel) -> None:
+        super().__init__(panel)
+        self.html = self.gui.add_html(legend_html())

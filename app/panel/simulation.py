@@ -43,6 +43,9 @@ class SimulationFolder(Folder):
                 command = cmd.SetModels(str(self.model.value))
             except ConfigError:
                 command = None
+            if command is not None and panel.allowed(event) and command.choice != _choice(panel.view):
+                panel.notify(f"Model: {command.choice}: the simulation starts again from the scenario's start; "
+                             "the history is cleared (it holds the states of the models that ran)")  # fmt: skip
             if command is None or not panel.submit(event, command):
                 self.model.value = _choice(panel.view)
 

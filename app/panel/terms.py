@@ -43,6 +43,10 @@ class TermsFolder(Folder):
             self.trails = self.steerable(gui.add_checkbox("Show contact trails", display["trails"],
                                                           hint="where each finger touched over the last 2 s: on "
                                                           "the object, and on the fingertip"))  # fmt: skip
+            self.magnify = self.steerable(gui.add_checkbox("Magnify mismatch x10", display["magnify"],
+                                                           hint="the virtual frame drawn turned away from the true "
+                                                           "frame by ten times their relative turn: a 1 deg creep "
+                                                           "shows as 10 deg"))  # fmt: skip
         for name, box in self.terms.items():
             box.on_update(self._term(name))
 
@@ -53,7 +57,12 @@ class TermsFolder(Folder):
         self.gravity.on_update(gravity)
         self.gravity_axis.on_update(gravity)
 
-        for key, box in (("forces", self.forces), ("traces", self.traces), ("trails", self.trails)):
+        for key, box in (
+            ("forces", self.forces),
+            ("traces", self.traces),
+            ("trails", self.trails),
+            ("magnify", self.magnify),
+        ):
             box.on_update(self._display(key, box))
 
     def _term(self, name: str):
@@ -80,7 +89,12 @@ class TermsFolder(Folder):
             if box.value != getattr(view.settings.terms, name):
                 box.value = getattr(view.settings.terms, name)
         self._show_gravity(view)
-        for key, box in (("forces", self.forces), ("traces", self.traces), ("trails", self.trails)):
+        for key, box in (
+            ("forces", self.forces),
+            ("traces", self.traces),
+            ("trails", self.trails),
+            ("magnify", self.magnify),
+        ):
             if box.value != self.panel.app.display[key]:
                 box.value = self.panel.app.display[key]
 

@@ -1,0 +1,199 @@
+"""The page as a class sees it, in Debian's Chromium at 1400x900 (issue 20): plots that draw in
+every mode, camera presets that work on the first click, Live after a replay, labels at their frames.
+
+One browser for the module, one app and page per mode (opened once: software WebGL takes seconds).
+"""
+
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+from matplotlib.image import imread
+
+from blindgrasp.app import commands as cmd
+from blindgrasp.app.scene import GRASP_CENTRE, VIEWS
+from tests.conftest import wait_until
+from tests.test_browser import CHROMIUM, FLAGS, look_at, project
+
+VIEWPORT = {"width": 1400, "height": 900}
+
+
+class Sessions:
+    """An app and its page per mode, made when first asked for; asking for another mode stops the
+    one before (the tests are ordered by mode)."""
+
+    def __init__(self, browser) -> None:
+        self.browser, self.open = browser, {}
+
+    def get(self, mode: str):
+        from blindgrasp.app.server import build_app
+        from blindgrasp.sim.backends import make_backend
+        from blindgrasp.sim.scenario import load_scenario
+
+        if mode not in self.open:
+            self.close()
+            app = build_app(make_backend(mode), load_scenario("paper-steps"), port=0)
+            app.loop.start()
+            page = self.browser.new_page(viewport=VIEWPORT)
+            page.set_default_timeout(90_000)  # a loaded 2-core machine renders software WebGL slowly
+            page.goto(app.url)
+            page.wait_for_selector("canvas", timeout=60_000)
+            page.get_by_role("button", name="Step 10 ms", exact=True).wait_for(timeout=60_000)
+            assert wait_until(lambda: len(app.server.get_clients()) == 1 and len(app.panels) == 1, timeout=20)
+            client = next(iter(app.server.get_clients().values()))
+            assert wait_until(lambda: _has_camera(client), timeout=20)
+            self.open[mode] = (app, page, client)
+        return self.open[mode]
+
+    def close(self) -> None:
+        for app, page, _ in self.open.values():
+            page.close()
+            app.stop()
+        self.open = {}
+
+
+def _has_camera(client) -> bool:
+    try:
+        return client.camera.update_timestamp > 0
+    except AssertionError:
+        return False
+
+
+@pytest.fixture(scope="module")
+def sessions():
+    from playwright.sync_api import sync_playwright
+
+    assert Path(CHROMIUM).exists(), "Debian's chromium is missing: `make test` installs it (apt-get install chromium)"
+    with sync_playwright() as p:
+        browser = p.chromium.launch(executable_path=CHROMIUM, args=FLAGS)
+        made = Sessions(browser)
+        try:
+            yield made
+        finally:
+            made.close()
+            browser.close()
+
+
+def canvas(page, path: Path) -> np.ndarray:
+    page.locator("canvas").first.screenshot(path=str(path))
+    return imread(str(path))[..., :3]
+
+
+def tab(page, name: str) -> None:
+    page.get_by_role("tab", name=name).click()
+
+
+def test_each_camera_preset_moves_the_camera_on_its_first_click(sessions, tmp_path):
+    app, page, client = sessions.get("mujoco")
+    app.loop.submit(cmd.Pause())
+    tab(page, "Setup")
+    page.get_by_text("Camera", exact=True).click()  # the folder opens
+    for k, name in enumerate(["Front", "Side", "Top", "Three-quarter"]):  # the first view is three-quarter
+        time.sleep(0.5)
+        before = canvas(page, tmp_path / f"before{k}.png")
+        page.get_by_role("button", name=name, exact=True).click()
+        eye = GRASP_CENTRE + VIEWS[name]
+        time.sleep(1.0)  # the browser moves its camera and reports it back
+        assert np.allclose(client.camera.look_at, GRASP_CENTRE, atol=1e-3), f"{name}: looks at {client.camera.look_at}"
+        assert np.allclose(client.camera.position, eye, atol=1e-3), f"{name}: camera at {client.camera.position}"
+        after = canvas(page, tmp_path / f"after{k}.png")
+        assert (np.abs(after - before).max(axis=2) > 0.05).mean() > 0.01, f"{name}: the view did not change"
+
+
+def test_live_after_a_replay_runs_on(sessions):
+    app, page, _ = sessions.get("mujoco")
+    app.loop.submit(cmd.Play())
+    assert wait_until(lambda: app.loop.view.running and app.loop.view.t > 1.0, timeout=20)
+    tab(page, "Time")
+    page.get_by_role("button", name="Replay last 5 s (0.25x)", exact=True).click()
+    assert wait_until(lambda: app.loop.view.mode == "replay", timeout=5)
+    time.sleep(0.5)
+    page.get_by_role("button", name="Live", exact=True).click()
+    assert wait_until(lambda: app.loop.view.mode == "live", timeout=5)
+    t_live = app.loop.view.t
+    assert wait_until(lambda: app.loop.view.t > t_live + 0.01, timeout=1.0), "Live left the simulation paused"
+
+
+def label_boxes(app, page, tmp_path, names) -> dict[str, tuple[float, float, float, float]]:
+    """Each label's box on the page (x0, y0, x1, y1), found as the pixels that change when it
+    alone is shown (viser draws labels on the canvas, not in the DOM)."""
+    labels = {text: handle for scene in app.scenes.values() for text, handle in scene.labels.items()}
+    for handle in labels.values():
+        handle.visible = False
+    time.sleep(0.8)
+    base = canvas(page, tmp_path / "base.png")
+    box = page.locator("canvas").first.bounding_box()
+    out = {}
+    for name in names:
+        labels[name].visible = True
+        time.sleep(0.8)
+        shown = canvas(page, tmp_path / f"{name}.png")
+        labels[name].visible = False
+        ys, xs = np.nonzero(np.abs(shown - base).max(axis=2) > 0.15)
+        assert len(xs) > 10, f"the label {name!r} draws nothing"
+        out[name] = (box["x"] + xs.min(), box["y"] + ys.min(), box["x"] + xs.max(), box["y"] + ys.max())
+    for handle in labels.values():
+        handle.visible = True
+    return out
+
+
+def _distance(box, point) -> float:
+    x0, y0, x1, y1 = box
+    return float(np.hypot(max(x0 - point[0], 0, point[0] - x1), max(y0 - point[1], 0, point[1] - y1)))
+
+
+def test_the_labels_sit_at_their_frames(sessions, tmp_path):
+    app, page, client = sessions.get("mujoco")
+    app.loop.submit(cmd.Pause())
+    assert wait_until(lambda: not app.loop.view.running)
+    snap = app.loop.view.snapshot
+    look_at(client, snap.x)
+    boxes = label_boxes(app, page, tmp_path, ["true", "virtual"])
+    box = page.locator("canvas").first.bounding_box()
+    for name, origin in (("true", snap.x), ("virtual", snap.x_m)):
+        at = project(client.camera, origin, box)
+        assert _distance(boxes[name], at) < 60, f"{name!r} at {boxes[name]}, its frame at {at}"
+
+
+@pytest.mark.parametrize("mode", ["mujoco", "paper", "both"])
+def test_each_plot_draws(sessions, mode, tmp_path):
+    """After 3 s of the Explain tab every plot has a finite y-range (uPlot's own scale, read in
+    the page) and pixels drawn in the series' colours in its canvas."""
+    app, page, _ = sessions.get(mode)
+    app.loop.submit(cmd.Play())
+    tab(page, "Explain")
+    time.sleep(3.0)
+    (panel,) = app.panels.values()
+    (folder,) = [f for f in panel.folders if type(f).__name__ == "PlotsFolder"]
+    shown = {name: h for name, h in folder.plots.items() if h.visible}
+    assert ("models" in shown) == (mode == "both") and len(shown) >= 7
+    for name, handle in shown.items():
+        uuid = handle._impl.uuid
+        scale = page.evaluate(
+            """uuid => { const c = window.__viserTestpoints.uplots[uuid].chart;
+                         return [c.scales.y.min, c.scales.y.max, c.data[0].length]; }""",
+            uuid,
+        )
+        assert all(np.isfinite(scale[:2])) and scale[0] < scale[1], f"{mode} {name}: y-range {scale[:2]}"
+        assert scale[2] > 10, f"{mode} {name}: {scale[2]} samples"
+        element = page.evaluate_handle("uuid => window.__viserTestpoints.uplots[uuid].chart.ctx.canvas", uuid)
+        element.as_element().screenshot(path=str(tmp_path / f"{name}.png"))
+        rgb = imread(str(tmp_path / f"{name}.png"))[..., :3]
+        coloured = (rgb.max(axis=2) - rgb.min(axis=2)) > 0.25  # the series; axes and grid are grey
+        assert coloured.sum() > 100, f"{mode} {name}: {coloured.sum()} coloured pixels"
+
+
+def test_no_two_labels_overlap_in_both_mode(sessions, tmp_path):
+    app, page, client = sessions.get("both")
+    assert wait_until(lambda: app.loop.view.t > 4.2, timeout=30)  # past the rotation step
+    app.loop.submit(cmd.Pause())
+    assert wait_until(lambda: not app.loop.view.running)
+    look_at(client, app.loop.view.snapshot.x)
+    names = ["true", "virtual", "true (paper)", "virtual (paper)"]
+    boxes = label_boxes(app, page, tmp_path, names)
+    for i, a in enumerate(names):
+        for b in names[i + 1 :]:
+            (ax0, ay0, ax1, ay1), (bx0, by0, bx1, by1) = boxes[a], boxes[b]
+            overlap = ax0 <= bx1 and bx0 <= ax1 and ay0 <= by1 and by0 <= ay1
+            assert not overlap, f"{a!r} {boxes[a]} overlaps {b!r} {boxes[b]}"
