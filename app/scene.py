@@ -31,9 +31,11 @@ TRUE_AXES = (0.024, 0.0009)  # (length, radius) [m]
 VIRTUAL_AXES = (0.032, 0.0005)  # (length, line thickness) [m]
 TARGET_AXES = (0.014, 0.0005)
 MAGNIFY = 10.0  # "Magnify mismatch x10": the virtual frame drawn turned by ten times its turn from the true one
-# Labels at their frame's origin, each on its own side (screen anchors): in both mode the four never overlap.
-LABEL_ANCHORS = {"true": "bottom-right", "virtual": "top-left", "true (paper)": "bottom-left",
-                 "virtual (paper)": "top-right"}  # fmt: skip
+# Labels a little above (true) or below (virtual) their frame's origin, along world z (up on the
+# screen in every view but Top): the ghost's a further step out, so in both mode no two overlap.
+LABEL_OFFSETS = {"true": 0.003, "virtual": -0.003, "true (paper)": 0.007, "virtual (paper)": -0.007}  # m
+LABEL_ANCHORS = {"true": "bottom-left", "virtual": "top-left", "true (paper)": "bottom-left",
+                 "virtual (paper)": "top-left"}  # fmt: skip
 FINGER_COLORS = np.array([[220, 80, 60], [60, 170, 80], [60, 110, 220]], dtype=np.uint8)
 DETACHED_COLOR = (255, 0, 255)
 TERM_COLORS = np.array([[40, 190, 90], [40, 120, 255], [240, 60, 40]], dtype=np.uint8)  # F_s, F_x, F_r
@@ -206,6 +208,8 @@ class HandScene:
         if self.magnify and reference is not None:
             r_virtual = magnified(snap.R, reference.R, snap.r_virtual, reference.r_virtual)
         self.virtual_frame.wxyz = matrix_to_quat(r_virtual)
+        for (text, label), rotation in zip(self.labels.items(), (snap.R, r_virtual), strict=True):
+            label.position = rotation[2] * LABEL_OFFSETS[text]  # R^T (0, 0, offset): world z in the frame
         self.triangle.points = np.stack([snap.x0, np.roll(snap.x0, -1, axis=0)], axis=1)
         # The force each fingertip puts on the object: along -n_j, length f_j.
         arrows = np.stack([snap.contact_point, snap.contact_point - snap.contact_normal *

@@ -50,6 +50,7 @@ def serve(repo: Path, backend: str) -> tuple[subprocess.Popen, str]:
 
 def open_page(browser, url: str):
     page = browser.new_page(viewport=VIEWPORT)
+    page.set_default_timeout(180_000)  # software WebGL on a busy machine is slow
     page.add_init_script(HIDE_WEBGL_NOTICE)
     page.goto(url)
     page.wait_for_selector("canvas", timeout=60_000)
@@ -85,7 +86,10 @@ def shoot_both(browser, repo: Path, out: Path) -> None:
     proc, url = serve(repo, "both")
     try:
         page = open_page(browser, url)
-        time.sleep(9.0)  # past the rotation step at t = 4 s (both models hold real time)
+        # Just past the rotation step at t = 4 s, read from the page's "Simulated time [s]" (3 decimals).
+        page.wait_for_function("""() => [...document.querySelectorAll('input')].some(e => e.disabled
+            && /^[0-9]+[.][0-9]{3}$/.test(e.value) && parseFloat(e.value) >= 4.3)""")  # fmt: skip
+        time.sleep(1.0)
         page.screenshot(path=str(out / "both_view.png"))
     finally:
         proc.terminate()

@@ -12,11 +12,19 @@ import pytest
 from matplotlib.image import imread
 
 from blindgrasp.app import commands as cmd
+from blindgrasp.app.panel.plots import PLOTS
 from blindgrasp.app.scene import GRASP_CENTRE, VIEWS
 from tests.conftest import wait_until
 from tests.test_browser import CHROMIUM, FLAGS, look_at, project
 
 VIEWPORT = {"width": 1400, "height": 900}
+
+
+def _rgb(color: str) -> np.ndarray:
+    """#rgb or #rrggbb as floats in [0, 1]."""
+    h = color.lstrip("#")
+    h = "".join(c * 2 for c in h) if len(h) == 3 else h
+    return np.array([int(h[k : k + 2], 16) for k in (0, 2, 4)]) / 255.0
 
 
 class Sessions:
@@ -89,9 +97,9 @@ def test_each_camera_preset_moves_the_camera_on_its_first_click(sessions, tmp_pa
     app.loop.submit(cmd.Pause())
     tab(page, "Setup")
     page.get_by_text("Camera", exact=True).click()  # the folder opens
+    time.sleep(0.5)
+    before = canvas(page, tmp_path / "first.png")
     for k, name in enumerate(["Front", "Side", "Top", "Three-quarter"]):  # the first view is three-quarter
-        time.sleep(0.5)
-        before = canvas(page, tmp_path / f"before{k}.png")
         page.get_by_role("button", name=name, exact=True).click()
         eye = GRASP_CENTRE + VIEWS[name]
         time.sleep(1.0)  # the browser moves its camera and reports it back
@@ -99,6 +107,7 @@ def test_each_camera_preset_moves_the_camera_on_its_first_click(sessions, tmp_pa
         assert np.allclose(client.camera.position, eye, atol=1e-3), f"{name}: camera at {client.camera.position}"
         after = canvas(page, tmp_path / f"after{k}.png")
         assert (np.abs(after - before).max(axis=2) > 0.05).mean() > 0.01, f"{name}: the view did not change"
+        before = after
 
 
 def test_live_after_a_replay_runs_on(sessions):
@@ -180,8 +189,8 @@ def test_each_plot_draws(sessions, mode, tmp_path):
         element = page.evaluate_handle("uuid => window.__viserTestpoints.uplots[uuid].chart.ctx.canvas", uuid)
         element.as_element().screenshot(path=str(tmp_path / f"{name}.png"))
         rgb = imread(str(tmp_path / f"{name}.png"))[..., :3]
-        coloured = (rgb.max(axis=2) - rgb.min(axis=2)) > 0.25  # the series; axes and grid are grey
-        assert coloured.sum() > 100, f"{mode} {name}: {coloured.sum()} coloured pixels"
+        drawn = sum(int((np.abs(rgb - _rgb(color)).max(axis=2) < 0.12).sum()) for color in set(PLOTS[name][2]))
+        assert drawn > 100, f"{mode} {name}: {drawn} pixels in the series' colours"
 
 
 def test_no_two_labels_overlap_in_both_mode(sessions, tmp_path):

@@ -55,9 +55,8 @@ class TargetFolder(Folder):
         super().__init__(panel)
         gui = self.gui
         with gui.add_folder("Target"):
-            gui.add_markdown("Drag the gizmo, or enter x_d and R~_d here: x_d relative to x_M(0), R~_d as a "
-                             f"rotation of R~(0) about world axes (within {REACHABLE_OFFSET_M * 1e3:.0f} mm and "
-                             f"{REACHABLE_TURN_DEG:.0f} deg: the reachable workspace).")  # fmt: skip
+            gui.add_markdown(f"Drag the gizmo, or type x_d (from x_M(0)) and a turn of R~(0): at most "
+                             f"{REACHABLE_OFFSET_M * 1e3:.0f} mm and {REACHABLE_TURN_DEG:.0f} deg.")  # fmt: skip
             self.offset = self.steerable(gui.add_vector3("x_d - x_M(0) [mm]", (0.0, 0.0, 0.0), step=0.1))
             self.turn = self.steerable(gui.add_vector3("turn of R~_d [deg]", (0.0, 0.0, 0.0), step=0.1))
             self.apply = self.steerable(gui.add_button("Apply target"))
