@@ -179,11 +179,14 @@ def test_each_plot_draws(sessions, mode, tmp_path):
         assert all(np.isfinite(scale[:2])) and scale[0] < scale[1], f"{mode} {name}: y-range {scale[:2]}"
         assert scale[2] > 10, f"{mode} {name}: {scale[2]} samples"
         element = page.evaluate_handle("uuid => window.__viserTestpoints.uplots[uuid].chart.ctx.canvas", uuid)
-        element.as_element().screenshot(path=str(tmp_path / f"{name}.png"))
-        rgb = imread(str(tmp_path / f"{name}.png"))[..., :3]
-        drawn = int(((rgb.max(axis=2) - rgb.min(axis=2)) > 0.1).sum())  # coloured strokes; axes, grid, text are grey
-        # A chart that draws nothing (a NaN in its data) has none; a drawn one 50 to 1,500 (48 once,
-        # with every series flat, under a heavy machine load).
+        for _ in range(5):  # a chart the tab has just shown may not have drawn yet: look again
+            element.as_element().screenshot(path=str(tmp_path / f"{name}.png"))
+            rgb = imread(str(tmp_path / f"{name}.png"))[..., :3]
+            drawn = int(((rgb.max(axis=2) - rgb.min(axis=2)) > 0.1).sum())  # coloured strokes; axes, text are grey
+            if drawn > 20:
+                break
+            time.sleep(1.0)
+        # A chart that draws nothing (a NaN in its data) has none; a drawn one hundreds.
         assert drawn > 20, f"{mode} {name}: {drawn} coloured pixels"
 
 
