@@ -101,6 +101,9 @@ def test_sweep_gives_the_cli_rows(tmp_path):
         for key, value in row.items():
             if key in TIMING_KEYS or value is None or isinstance(value, bool | str):
                 continue
+            if isinstance(value, list):  # per finger (roll_m, slip_m): a JSON list in results.csv
+                np.testing.assert_allclose(value, json.loads(text[key]), rtol=1e-12, atol=1e-12, err_msg=key)
+                continue
             assert math.isclose(value, float(text[key]), rel_tol=1e-12, abs_tol=1e-12), key
     again = blindgrasp.sweep(spec, tmp_path / "cli", workers=1)  # the CLI's folder: resumed, nothing ran
     assert again.report.skipped == 2 and again.report.done == 0 and len(again.rows) == 2
