@@ -138,6 +138,13 @@ class ViserTestClient:
                     props.update(m.get("updates", {}))
         return props
 
+    def download_parts(self) -> tuple[dict | None, list[dict]]:
+        """The first file download's start message (None before it) and the parts received so far."""
+        with self._lock:
+            start = next((m for m in self.messages if m.get("type") == "FileTransferStartDownload"), None)
+            got = [m for m in self.messages if m.get("type") == "FileTransferPart"]
+        return start, got
+
     def notifications(self) -> list[str]:
         with self._lock:
             return [
@@ -186,12 +193,7 @@ def download(port: int, label: str, clicks: int, out) -> None:
     for _ in range(clicks):
         client.click(button)
 
-    def parts():
-        with client._lock:
-            start = next((m for m in client.messages if m.get("type") == "FileTransferStartDownload"), None)
-            got = [m for m in client.messages if m.get("type") == "FileTransferPart"]
-        return start, got
-
+    parts = client.download_parts
     wait_until(lambda: parts()[0] is not None and len(parts()[1]) >= parts()[0]["part_count"], timeout=300)
     start, got = parts()
     body = b"".join(bytes(m["content"]) for m in sorted(got, key=lambda m: m["part_index"]))

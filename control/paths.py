@@ -9,3 +9,16 @@ HAND_XML = ASSETS / "hand.xml"
 SCENARIOS = ASSETS / "scenarios"
 SWEEPS = ASSETS / "sweeps"
 LESSONS = ASSETS / "lessons"
+
+
+def packaged(folder: Path, name_or_path) -> Path:
+    """A path as given, else folder/NAME.toml: a scenario, sweep or lesson named by its packaged file."""
+    path = Path(name_or_path)
+    if path.suffix == ".toml" or path.exists() or "/" in str(name_or_path):
+        return path
+    return folder / f"{name_or_path}.toml"
+
+
+def packaged_names(folder: Path) -> list[str]:
+    """The names of the packaged .toml files in folder."""
+    return sorted(p.stem for p in folder.glob("*.toml"))

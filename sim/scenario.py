@@ -43,7 +43,7 @@ from blindgrasp.control.gains import (
     Targets,
     Terms,
 )
-from blindgrasp.control.paths import HAND_XML, SCENARIOS
+from blindgrasp.control.paths import HAND_XML, SCENARIOS, packaged, packaged_names
 from blindgrasp.control.rotations import rotation_about
 from blindgrasp.sim.backends.push import MAX_FORCE_N, MAX_TORQUE_NM
 from blindgrasp.sim.gravity import gravity_of
@@ -361,14 +361,11 @@ def keyframes(mjcf: Path = HAND_XML) -> tuple[str, ...]:
 
 def resolve_scenario_path(name_or_path: str | Path) -> Path:
     """A path as given, else assets/scenarios/NAME.toml."""
-    path = Path(name_or_path)
-    if path.suffix == ".toml" or path.exists() or "/" in str(name_or_path):
-        return path
-    return SCENARIOS / f"{name_or_path}.toml"
+    return packaged(SCENARIOS, name_or_path)
 
 
 def available_scenarios() -> list[str]:
-    return sorted(p.stem for p in SCENARIOS.glob("*.toml"))
+    return packaged_names(SCENARIOS)
 
 
 def load_scenario_table(name_or_path: str | Path) -> tuple[dict, str]:

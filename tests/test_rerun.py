@@ -136,12 +136,7 @@ def test_the_app_downloads_an_rrd_and_says_how_to_get_the_extra(app, tmp_path, m
         monkeypatch.undo()
         client.click(button)
 
-        def parts():
-            with client._lock:
-                start = next((m for m in client.messages if m.get("type") == "FileTransferStartDownload"), None)
-                got = [m for m in client.messages if m.get("type") == "FileTransferPart"]
-            return start, got
-
+        parts = client.download_parts
         assert wait_until(lambda: parts()[0] is not None and len(parts()[1]) >= parts()[0]["part_count"], timeout=120)
         start, got = parts()
         assert start["filename"] == "blindgrasp_recording.rrd"

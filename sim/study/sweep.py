@@ -47,7 +47,7 @@ import numpy as np
 
 from blindgrasp.control.errors import ConfigError
 from blindgrasp.control.gains import GAIN_SIZES
-from blindgrasp.control.paths import SWEEPS
+from blindgrasp.control.paths import SWEEPS, packaged, packaged_names
 from blindgrasp.sim.backends import BACKENDS
 from blindgrasp.sim.backends.checks import StopReason
 from blindgrasp.sim.output.atomic import check_output_dir, write_atomic, write_json
@@ -181,14 +181,11 @@ def _random_values(spec: Path, table: dict) -> tuple[tuple[str, ...], list[dict]
 
 def resolve_sweep_path(name_or_path: str | Path) -> Path:
     """A path as given, else the packaged assets/sweeps/NAME.toml (as scenarios resolve by name)."""
-    path = Path(name_or_path)
-    if path.suffix == ".toml" or path.exists() or "/" in str(name_or_path):
-        return path
-    return SWEEPS / f"{name_or_path}.toml"
+    return packaged(SWEEPS, name_or_path)
 
 
 def available_sweeps() -> list[str]:
-    return sorted(p.stem for p in SWEEPS.glob("*.toml"))
+    return packaged_names(SWEEPS)
 
 
 def check_size(spec: Path, grid: dict, random: dict | None) -> None:
