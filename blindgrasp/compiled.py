@@ -79,8 +79,12 @@ def cache_folder() -> Path:
 
 
 @functools.cache
+def _named_roots() -> dict[str, Path]:
+    return package_roots()
+
+
 def _roots() -> tuple[Path, ...]:
-    return tuple(package_roots().values())
+    return tuple(_named_roots().values())
 
 
 @functools.cache
@@ -101,11 +105,17 @@ def _prepared_folder() -> str | None:
 
 
 class SourceKeyedLocator(UserProvidedCacheLocator):
-    """numba's user-provided-folder locator, for this project's files only, in cache_folder()."""
+    """numba's user-provided-folder locator, for this project's files only, in cache_folder(), under
+    each file's place in its package (sim/backends, ...) rather than its absolute path: a clone and
+    an installed copy of the same sources share one cache (the folder is keyed to their content)."""
 
     def __init__(self, py_func, py_file) -> None:
         super().__init__(py_func, py_file)
-        self._cache_path = os.path.join(_prepared_folder(), self.get_suitable_cache_subpath(py_file))
+        folder = Path(py_file).resolve().parent
+        roots = _named_roots()
+        package = next(name for name, root in roots.items() if folder.is_relative_to(root))
+        place = Path(package, folder.relative_to(roots[package]))
+        self._cache_path = os.path.join(_prepared_folder(), *place.parts)
 
     @classmethod
     def from_function(cls, py_func, py_file):
