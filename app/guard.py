@@ -6,7 +6,6 @@ from __future__ import annotations
 
 import argparse
 import contextlib
-import ctypes
 import re
 import signal
 import sys
@@ -14,15 +13,7 @@ from collections.abc import Iterator
 from pathlib import Path
 
 from blindgrasp.control.errors import ConfigError
-
-_PR_SET_PDEATHSIG = 1  # linux/prctl.h
-
-
-def die_with_parent(sig: int = signal.SIGKILL) -> None:
-    """In a child process: the kernel sends it `sig` when its parent dies (Linux; no-op elsewhere),
-    so that a killed study leaves no worker blocked on a pipe forever."""
-    with contextlib.suppress(OSError, AttributeError):
-        ctypes.CDLL(None, use_errno=True).prctl(_PR_SET_PDEATHSIG, int(sig), 0, 0, 0)
+from blindgrasp.sim.study.pool import die_with_parent  # noqa: F401 (the command line's children too)
 
 
 def _terminate(signum, frame) -> None:

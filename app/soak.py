@@ -39,7 +39,7 @@ def _child() -> None:
     dies with it if it is killed outright."""
     import signal
 
-    from blindgrasp.app.guard import die_with_parent
+    from blindgrasp.sim.study.pool import die_with_parent
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, signal.SIG_IGN)

@@ -58,8 +58,12 @@ def venv(wheel, tmp_path_factory) -> Path:
 
 @pytest.fixture(scope="module")
 def numba_cache(tmp_path_factory) -> Path:
-    """The install's compiled kernels, in the test's folder (built once for the module's tests)."""
-    return tmp_path_factory.mktemp("numba")
+    """Where the install's compiled kernels are: the user's cache, which the clone's own runs have
+    filled (the cache is keyed to the sources' content and each file's place in its package, so an
+    install of the same sources loads them instead of compiling for minutes)."""
+    from blindgrasp.compiled import cache_folder
+
+    return cache_folder().parent
 
 
 def installed_env(numba_cache: Path, pythonpath: str | None = None) -> dict:

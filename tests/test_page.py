@@ -122,11 +122,11 @@ def label_boxes(app, page, tmp_path, names) -> dict[str, tuple[float, float, flo
     labels = {text: handle for scene in app.scenes.values() for text, handle in scene.labels.items()}
     for handle in labels.values():
         handle.visible = False
-    time.sleep(0.8)
-    base = canvas(page, tmp_path / "base.png")
     box = page.locator("canvas").first.bounding_box()
     out = {}
-    for name in names:
+    for name in names:  # a fresh base for each label: nothing else may have changed between the two
+        time.sleep(0.8)
+        base = canvas(page, tmp_path / f"base-{name}.png")
         labels[name].visible = True
         time.sleep(0.8)
         shown = canvas(page, tmp_path / f"{name}.png")

@@ -12,6 +12,7 @@ Ctrl+C ends a study early.
 from __future__ import annotations
 
 import contextlib
+import ctypes
 import dataclasses
 import math
 import os
@@ -23,6 +24,16 @@ from blindgrasp.control.errors import ConfigError
 
 STATUSES = ("ok", "diverged", "error")
 RAY_POINTS_PER_TASK = 4  # Ray's advice: tasks of ~10 ms do not pay for their scheduling; a point is ~0.5 s
+
+
+_PR_SET_PDEATHSIG = 1  # linux/prctl.h
+
+
+def die_with_parent(sig: int = signal.SIGKILL) -> None:
+    """In a child process: the kernel sends it `sig` when its parent dies (Linux; no-op elsewhere),
+    so that a killed study leaves no worker blocked on a pipe forever."""
+    with contextlib.suppress(OSError, AttributeError):
+        ctypes.CDLL(None, use_errno=True).prctl(_PR_SET_PDEATHSIG, int(sig), 0, 0, 0)
 
 
 @dataclass(frozen=True)
@@ -84,7 +95,6 @@ def run_batch(tasks: list[Task]) -> list[Outcome]:
 def _worker_init() -> None:
     """Pool workers leave Ctrl+C and SIGTERM to the parent, which stops the study, keeps what finished
     and kills them; and they die with it if it is killed outright (no orphan blocked on a pipe)."""
-    from blindgrasp.app.guard import die_with_parent
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, signal.SIG_IGN)
