@@ -124,14 +124,26 @@ def label_boxes(app, page, tmp_path, names) -> dict[str, tuple[float, float, flo
         handle.visible = False
     box = page.locator("canvas").first.bounding_box()
     out = {}
-    for name in names:  # a fresh base for each label: nothing else may have changed between the two
-        time.sleep(0.8)
+    for name in names:  # a fresh base for each label, once the scene stands still (the camera settled)
         base = canvas(page, tmp_path / f"base-{name}.png")
+        for _ in range(20):
+            time.sleep(0.4)
+            again = canvas(page, tmp_path / f"base-{name}.png")
+            still = (np.abs(again - base).max(axis=2) > 0.15).sum() < 20
+            base = again
+            if still:
+                break
         labels[name].visible = True
         time.sleep(0.8)
         shown = canvas(page, tmp_path / f"{name}.png")
         labels[name].visible = False
-        ys, xs = np.nonzero(np.abs(shown - base).max(axis=2) > 0.15)
+        time.sleep(0.8)
+        after = canvas(page, tmp_path / f"after-{name}.png")
+        # The label's own pixels: pale, and unlike the frame before it was shown and the frame after
+        # it was hidden again (whatever else changed on the way, the camera settling, the translucent
+        # ghost re-sorting, is in one of those two as well).
+        changed = (np.abs(shown - base).max(axis=2) > 0.15) & (np.abs(shown - after).max(axis=2) > 0.15)
+        ys, xs = np.nonzero(changed & (shown.min(axis=2) > 0.75))
         assert len(xs) > 10, f"the label {name!r} draws nothing"
         out[name] = (box["x"] + xs.min(), box["y"] + ys.min(), box["x"] + xs.max(), box["y"] + ys.max())
     for handle in labels.values():
