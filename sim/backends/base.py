@@ -149,10 +149,13 @@ class Backend(ABC):
         return rows
 
     def checked_snapshot(self) -> Snapshot:
-        """snapshot(), passed through the watchdog (raises SimulationDiverged)."""
-        snap = self.snapshot()
-        self.watchdog.check(snap)
-        return snap
+        """snapshot(), passed through the watchdog (raises SimulationDiverged). The row is checked as
+        it comes from the compiled sample (the app does this every millisecond of simulated time)."""
+        row = self.sample_row()
+        _, why = self.watchdog.check_rows(row[None])
+        if why is not None:
+            raise SimulationDiverged(why)
+        return snapshot_from_flat(row)
 
     # A change of target, gains or switches takes effect at once: the controller is evaluated
     # again, so the torque of the next step and the potential the next snapshot reports belong
