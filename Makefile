@@ -5,6 +5,7 @@ PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed-stamp
 RAY_STAMP := $(VENV)/.ray-stamp
 RERUN_STAMP := $(VENV)/.rerun-stamp
+VIDEO_STAMP := $(VENV)/.video-stamp
 HOST   ?= 127.0.0.1
 PORT   ?= 8080
 
@@ -29,6 +30,11 @@ $(RERUN_STAMP): $(STAMP)
 	$(PY) -m pip install --quiet -e '.[dev,rerun]'
 	touch $(RERUN_STAMP)
 
+# The video (the optional extra blindgrasp[video]: `run --video`, the app's video download) for the tests.
+$(VIDEO_STAMP): $(STAMP)
+	$(PY) -m pip install --quiet -e '.[dev,video]'
+	touch $(VIDEO_STAMP)
+
 install: $(STAMP)
 
 # Debian's chromium for the browser test (the machines have no internet for a browser download).
@@ -36,6 +42,17 @@ $(CHROMIUM):
 	@if [ "$$(id -u)" = 0 ]; then \
 	  apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium; \
 	else echo "the browser test needs Debian's chromium: sudo apt-get install chromium"; exit 1; fi
+
+# An offscreen OpenGL for the video test: EGL (libegl1 pulls in Mesa's libegl-mesa0), the GL library
+# PyOpenGL's EGL platform loads (libopengl0) and Mesa's software renderer swrast (libgl1-mesa-dri).
+GL_PACKAGES := libegl1 libopengl0 libgl1-mesa-dri
+.PHONY: offscreen-gl
+offscreen-gl:
+	@if ! dpkg -s $(GL_PACKAGES) >/dev/null 2>&1; then \
+	  if [ "$$(id -u)" = 0 ]; then \
+	    apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq $(GL_PACKAGES); \
+	  else echo "the video test needs an offscreen OpenGL: sudo apt-get install $(GL_PACKAGES)"; exit 1; fi; \
+	fi
 
 # The web app on http://$(HOST):$(PORT), MuJoCo backend, the paper's scenario.
 run: install
@@ -45,7 +62,7 @@ run: install
 paper: install
 	$(PY) -m blindgrasp run --scenario paper-steps --backend mujoco --out runs/paper-steps --progress
 
-test: install $(RAY_STAMP) $(RERUN_STAMP) $(CHROMIUM)
+test: install $(RAY_STAMP) $(RERUN_STAMP) $(VIDEO_STAMP) $(CHROMIUM) offscreen-gl
 	$(PY) -m pytest -q
 
 lint: install

@@ -112,12 +112,13 @@ def _run(args: argparse.Namespace) -> int:
         require_rerun()
     scenario = api.load(args.scenario, args.gravity, args.u_g)
     out = output_dir("--out", args.out)  # before a long simulation, not after it
-    for flag, path in (("--html", args.html), ("--rrd", args.rrd)):
+    for flag, path in (("--html", args.html), ("--rrd", args.rrd), ("--video", args.video)):
         if path:
             check_output_file(flag, path, out, run_files)
             output_dir(flag, Path(path).resolve().parent)
     duration = scenario.duration if args.duration is None else args.duration
     check_samples(duration)
+    video = _video_options(args, duration) if args.video else None  # and the offscreen GL, before the run
     backend = api.backend_of(args.backend, args.dt, args.control_every)
     bar = ProgressBar(f"{scenario.name} on {args.backend}", sys.stderr.isatty() or args.progress)
     result = api.run(scenario, backend, duration=duration, progress=bar,
@@ -132,6 +133,8 @@ def _run(args: argparse.Namespace) -> int:
 
             written.append(write_rrd(Path(args.rrd), result.data, (backend.name,), backend.mjcf,
                                      f"{scenario.name} on {backend.name}"))  # fmt: skip
+        if video is not None:
+            written.append(_write_video(result, backend, Path(args.video), video, args.progress))
     except KeyboardInterrupt:
         return _interrupted_writing(result, out)
     s = result.summary
@@ -167,6 +170,38 @@ def _run(args: argparse.Namespace) -> int:
               "the model cannot go on (data up to that point written)", file=sys.stderr)  # fmt: skip
         return EXIT_DIVERGED
     return EXIT_OK
+
+
+def _video_options(args: argparse.Namespace, duration: float):
+    """--video's options checked against the run to come, and an offscreen GL found (else exit 2, nothing run)."""
+    from blindgrasp.sim.output.video import VideoOptions, check_video_path, require_video
+
+    check_video_path(args.video)
+    options = VideoOptions(args.video_view, args.video_speed, args.video_window).checked()
+    t0, t1 = options.window or (0.0, duration)
+    if t0 >= duration:
+        raise BlindgraspError(f"--video-window {t0:g}:{t1:g}: starts after the run's {duration:g} s (--duration)")
+    options.frames_for(t0, min(t1, duration))
+    require_video()
+    return options
+
+
+def _write_video(result, backend, path: Path, options, forced: bool) -> Path:
+    from blindgrasp.sim.output.video import render_video
+
+    if not len(result.data["t"]):
+        raise BlindgraspError(f"--video {path}: the run recorded no sample")
+    bar = ProgressBar(f"video {path.name}", sys.stderr.isatty() or forced)
+    window = options.window and (options.window[0], min(options.window[1], float(result.data["t"][-1])))
+    if window and window[0] >= window[1]:
+        raise BlindgraspError(f"--video-window: the run stopped at {result.data['t'][-1]:g} s, before the window")
+    info = render_video(result.data, path, view=options.view, speed=options.speed, window=window, mjcf=backend.mjcf,
+                        progress=bar)  # fmt: skip
+    bar.close()
+    print(f"  video {path}: {info['frames']} frames, {info['duration_s']:.2f} s at {options.speed:g}x from "
+          f"{options.view}, {info['bytes'] / 1e6:.2f} MB, rendered in {info['render_s']:.1f} s "
+          f"({info['gl']})")  # fmt: skip
+    return path
 
 
 def _interrupted_writing(result, out: Path) -> int:
@@ -327,6 +362,42 @@ def figure_flags(p) -> None:
                    f"{DEFAULT_DPI}; the run figures are 7.5 in wide: 7.5 x dpi pixels)")  # fmt: skip
 
 
+def _window(text: str):
+    from blindgrasp.sim.output.video import parse_window
+
+    try:
+        return parse_window(text)
+    except BlindgraspError as exc:
+        raise argparse.ArgumentTypeError(str(exc).removeprefix(f"--video-window {text!r}: ")) from None
+
+
+def _view(text: str) -> str:
+    from blindgrasp.sim.views import VIEWS, view_named
+
+    try:
+        return view_named(text)
+    except KeyError:
+        raise argparse.ArgumentTypeError(f"expected one of {', '.join(VIEWS)} (any case), got {text!r}") from None
+
+
+def video_flags(p) -> None:
+    """--video and its options (sim/output/video.py says what they mean)."""
+    from blindgrasp.app.guard import file_arg
+    from blindgrasp.sim.output.video import FPS, SPEED_RANGE
+    from blindgrasp.sim.views import FIRST_VIEW, VIEWS
+
+    p.add_argument("--video", metavar="FILE", type=file_arg, help="also render the run as a video for slides: .mp4 "
+                   f"(1280x720, {FPS} frames/s) or .gif (640x360, 15 frames/s), by MuJoCo's offscreen renderer "
+                   "(EGL or OSMesa; needs pip install 'blindgrasp[video]')")  # fmt: skip
+    p.add_argument("--video-speed", type=_number(float, *SPEED_RANGE, "simulated seconds per video second"),
+                   default=1.0, metavar="S", help=f"simulated seconds per second of video, in [{SPEED_RANGE[0]:g}, "
+                   f"{SPEED_RANGE[1]:g}] (default 1: real time; 0.25: four times slower), burnt in")  # fmt: skip
+    p.add_argument("--video-window", type=_window, metavar="T0:T1", help="the simulated seconds shown (default the "
+                   "whole run; '1.5:' from 1.5 s on): the video lasts (T1 - T0) / S seconds")  # fmt: skip
+    p.add_argument("--video-view", type=_view, default=FIRST_VIEW, metavar="VIEW", help="the camera preset, one of "
+                   f"{', '.join(VIEWS)} (the page's Camera folder; default {FIRST_VIEW})")  # fmt: skip
+
+
 def _note(text: str) -> None:
     if text:
         print(f"blindgrasp: note: {text}", file=sys.stderr)
@@ -390,6 +461,7 @@ def build_parser() -> argparse.ArgumentParser:
                      "(50 frames per simulated second; opens offline; not a file the run writes itself)")  # fmt: skip
     run.add_argument("--rrd", metavar="FILE", type=file_arg, help="also write the run as a Rerun recording (.rrd; "
                      "needs pip install 'blindgrasp[rerun]'; not a file the run writes itself)")  # fmt: skip
+    video_flags(run)
     run.add_argument("--progress", action="store_true", help="show the progress bar even without a terminal")
     run.add_argument("--gravity", choices=GRAVITY_CHOICES, help="override the scenario's gravity: off, or 9.81 m/s^2 "
                      "along an axis (-z is the paper's pose, palm up; write --gravity=-x)")  # fmt: skip

@@ -21,10 +21,8 @@ from blindgrasp.control import Targets
 from blindgrasp.control.kinematics import FINGER_SLICES, HandKinematics, tip_poses
 from blindgrasp.control.rotations import exp3, log3, matrix_to_quat, quat_to_matrix
 from blindgrasp.sim.backends.snapshot import Snapshot
+from blindgrasp.sim.views import FIRST_VIEW, FOV_DEG, FRAME_COLORS, GRASP_CENTRE, VIEWS  # noqa: F401 (their home)
 
-# One colour per frame, the same in the scene (origin, axes or label's neighbour), the legend, the
-# read-outs and the plots. The true frame keeps red-green-blue axes (x, y, z) with a black origin.
-FRAME_COLORS = {"true": (20, 20, 20), "virtual": (214, 0, 214), "target": (240, 150, 0), "estimated": (0, 160, 160)}
 # Sizes for the 35 mm object: the true axes reach just past its faces (17.5 mm), the virtual ones
 # further and thinner, so that neither hides the other; the target's ghost shortest.
 TRUE_AXES = (0.024, 0.0009)  # (length, radius) [m]
@@ -44,17 +42,6 @@ PUSH_SCALE = 0.05  # m of push arrow per N: a 0.3 N tap draws 15 mm (the object 
 PUSH_COLOR = (250, 120, 0)
 OBJECT_SIZE = (0.035, 0.020, 0.035)
 GIZMO_SCALE = 0.03  # m: the handles' arrows reach past the 35 mm object's faces, so they stand clear of it
-GRASP_CENTRE = np.array([0.006, 0.025, 0.086])  # m: between the fingertips at the paper's posture
-# Camera offsets from what it looks at: the grasp fills the view, and at an 800-pixel-high page
-# a pixel is about 0.15 mm at the object (a 60-pixel drag of the gizmo: about 9 mm).
-VIEWS = {
-    "Front": np.array([0.0, -0.14, 0.03]),  # from -y, the thumb's side
-    "Side": np.array([0.14, 0.0, 0.03]),  # from +x, the index finger's side
-    "Top": np.array([0.0, -0.01, 0.14]),
-    "Three-quarter": np.array([0.08, -0.09, 0.07]),  # the first view
-}
-FIRST_VIEW = "Three-quarter"
-FOV_DEG = 45.0
 
 
 def axis_segments(length: float) -> np.ndarray:

@@ -1,0 +1,228 @@
+"""The video's child process: `python -m blindgrasp.sim.output.video_render JOB.json` (sim/output/video.py
+starts it with MUJOCO_GL and PYOPENGL_PLATFORM set, which MuJoCo and PyOpenGL read once, on import).
+
+JOB.json: {"probe": true, "mjcf"} renders one small frame and exits (0: this GL works); else {"mjcf",
+"frames" (an .npz of sim/output/video.py VIDEO_COLUMNS per frame), "out", "format" ("mp4" or "gif"),
+"view", "speed"}. Prints "frame k n" per frame on stdout; exits EXIT_NO_GL when no OpenGL context
+can be made (the reason on stderr), 1 on any other failure.
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from blindgrasp.sim.output.video import EXIT_NO_GL, FPS, GIF_FPS, GIF_SIZE, SIZE
+from blindgrasp.sim.views import FOV_DEG, FRAME_COLORS, GRASP_CENTRE, VIEWS
+
+# What is drawn over the model (sizes as the web scene's, a little thicker: a slide is seen from afar).
+TRUE_AXES = (0.024, 0.0009)  # (length, radius) [m]
+VIRTUAL_AXES = (0.032, 0.0007)
+TARGET_AXES = (0.016, 0.0006)
+AXIS_RGB = ((0.85, 0.1, 0.1), (0.1, 0.7, 0.1), (0.1, 0.25, 0.9))  # the true frame's x, y, z
+TRIANGLE_RGBA = (0.92, 0.67, 0.92, 1.0)
+SKY = ((0.93, 0.94, 0.96), (0.72, 0.76, 0.82))  # the background's gradient, top and bottom
+FONT_PX = 34
+# More see-through than the model's own colours, so that the frames inside the object show.
+ALPHA = {"object_geom": 0.3, "tip_index_geom": 0.55, "tip_middle_geom": 0.55, "tip_thumb_geom": 0.55}
+
+
+def _rgba(rgb255, alpha: float = 1.0) -> np.ndarray:
+    return np.array([*(c / 255.0 for c in rgb255), alpha], dtype=np.float32)
+
+
+def load_model(mjcf: str, width: int, height: int):
+    """The hand and object of `mjcf` with a light background, an offscreen buffer of the video's size
+    and the page's field of view."""
+    import mujoco
+
+    spec = mujoco.MjSpec.from_file(mjcf)
+    spec.add_texture(name="blindgrasp_sky", type=mujoco.mjtTexture.mjTEXTURE_SKYBOX,
+                     builtin=mujoco.mjtBuiltin.mjBUILTIN_GRADIENT, rgb1=SKY[0], rgb2=SKY[1], width=256,
+                     height=256)  # fmt: skip
+    model = spec.compile()
+    model.vis.global_.offwidth, model.vis.global_.offheight = width, height
+    model.vis.global_.fovy = FOV_DEG
+    for name, alpha in ALPHA.items():
+        model.geom_rgba[model.geom(name).id, 3] = alpha
+    model.vis.headlight.ambient[:] = (0.45, 0.45, 0.45)
+    model.vis.headlight.diffuse[:] = (0.6, 0.6, 0.6)
+    return model
+
+
+def camera_for(view: str):
+    """A free camera looking at GRASP_CENTRE from GRASP_CENTRE + VIEWS[view], z up (the page's preset)."""
+    import mujoco
+
+    offset = VIEWS[view]
+    forward = -offset / np.linalg.norm(offset)
+    cam = mujoco.MjvCamera()
+    cam.type = mujoco.mjtCamera.mjCAMERA_FREE
+    cam.lookat[:] = GRASP_CENTRE
+    cam.distance = float(np.linalg.norm(offset))
+    cam.azimuth = float(np.degrees(np.arctan2(forward[1], forward[0])))
+    cam.elevation = float(np.degrees(np.arcsin(forward[2])))
+    return cam
+
+
+class Overlay:
+    """Extra geoms in the renderer's scene (mjv_initGeom / mjv_connector), added after update_scene."""
+
+    def __init__(self, scene) -> None:
+        import mujoco
+
+        self.mj, self.scene = mujoco, scene
+
+    def _next(self):
+        if self.scene.ngeom >= self.scene.maxgeom:
+            return None
+        geom = self.scene.geoms[self.scene.ngeom]
+        self.scene.ngeom += 1
+        return geom
+
+    def segment(self, p0, p1, radius: float, rgba) -> None:
+        mj, geom = self.mj, self._next()
+        if geom is not None:
+            mj.mjv_initGeom(geom, mj.mjtGeom.mjGEOM_CAPSULE, np.zeros(3), np.zeros(3), np.eye(3).ravel(),
+                            np.asarray(rgba, dtype=np.float32))  # fmt: skip
+            mj.mjv_connector(geom, mj.mjtGeom.mjGEOM_CAPSULE, radius, np.asarray(p0, float), np.asarray(p1, float))
+
+    def sphere(self, p, radius: float, rgba) -> None:
+        mj, geom = self.mj, self._next()
+        if geom is not None:
+            mj.mjv_initGeom(geom, mj.mjtGeom.mjGEOM_SPHERE, np.array([radius, 0, 0]), np.asarray(p, float),
+                            np.eye(3).ravel(), np.asarray(rgba, dtype=np.float32))  # fmt: skip
+
+    def frame(self, origin, rotation, axes: tuple[float, float], colors, origin_rgba) -> None:
+        """A frame's x, y, z axes (the rotation's columns) from its origin."""
+        length, radius = axes
+        for k in range(3):
+            self.segment(origin, origin + rotation[:, k] * length, radius, colors[k])
+        self.sphere(origin, 2.2 * radius + 0.0006, origin_rgba)
+
+
+def draw_overlay(scene, f: dict, k: int) -> None:
+    """The true frame (x, R), the virtual frame (x_M, R~), the target (x_d, R~_d), the fingertip triangle."""
+    overlay = Overlay(scene)
+    x0 = f["x0"][k]
+    for j in range(3):
+        overlay.segment(x0[j], x0[(j + 1) % 3], 0.00035, TRIANGLE_RGBA)
+    overlay.frame(f["x"][k], f["R"][k], TRUE_AXES, [(*c, 1.0) for c in AXIS_RGB], _rgba(FRAME_COLORS["true"]))
+    virtual = _rgba(FRAME_COLORS["virtual"])
+    overlay.frame(f["x_m"][k], f["r_virtual"][k], VIRTUAL_AXES, [virtual] * 3, virtual)
+    target = _rgba(FRAME_COLORS["target"])
+    overlay.frame(f["x_d"][k], f["r_d"][k], TARGET_AXES, [target] * 3, target)
+
+
+class Caption:
+    """The burnt-in text: "t = 1.23 s   0.25x" at the top left and the legend at the bottom left."""
+
+    def __init__(self, width: int, height: int, speed: float) -> None:
+        from PIL import ImageFont
+
+        self.font = ImageFont.load_default(size=FONT_PX * height // 720)
+        self.small = ImageFont.load_default(size=FONT_PX * 2 // 3 * height // 720)
+        self.width, self.height, self.speed = width, height, speed
+
+    def draw(self, pixels: np.ndarray, t: float) -> np.ndarray:
+        from PIL import Image, ImageDraw
+
+        image = Image.fromarray(pixels)
+        pen = ImageDraw.Draw(image)
+        pad = self.height // 40
+        pen.text((pad, pad), f"t = {t:.2f} s   {self.speed:g}x", fill=(20, 20, 20), font=self.font)
+        x, y = pad, self.height - pad - self.small.size
+        for text, color in (("true frame (x, R)", (20, 20, 20)), ("virtual frame (x_M, R~)", FRAME_COLORS["virtual"]),
+                            ("target (x_d, R~_d)", FRAME_COLORS["target"])):  # fmt: skip
+            pen.text((x, y), text, fill=tuple(color), font=self.small)
+            x += int(pen.textlength(text, font=self.small)) + 2 * pad
+        return np.asarray(image)
+
+
+def encoder(out: str, fmt: str, width: int, height: int) -> subprocess.Popen:
+    """The ffmpeg that imageio-ffmpeg ships, reading raw RGB frames on its stdin."""
+    import imageio_ffmpeg
+
+    source = ["-f", "rawvideo", "-pix_fmt", "rgb24", "-s", f"{width}x{height}", "-r", str(FPS), "-i", "-"]
+    if fmt == "mp4":
+        target = ["-c:v", "libx264", "-preset", "medium", "-crf", "23", "-pix_fmt", "yuv420p",
+                  "-movflags", "+faststart", "-f", "mp4"]  # fmt: skip
+    else:  # one palette for the whole clip, then the frames mapped onto it
+        w, h = GIF_SIZE
+        target = ["-filter_complex", f"fps={GIF_FPS},scale={w}:{h}:flags=lanczos,split[a][b];"
+                  "[a]palettegen=max_colors=128:stats_mode=full[p];[b][p]paletteuse=dither=none",
+                  "-loop", "0", "-f", "gif"]  # fmt: skip
+    cmd = [imageio_ffmpeg.get_ffmpeg_exe(), "-y", "-loglevel", "error", *source, "-an", *target, out]
+    return subprocess.Popen(cmd, stdin=subprocess.PIPE)
+
+
+def renderer_for(model, width: int, height: int):
+    """mujoco.Renderer, or exit EXIT_NO_GL with the reason (no EGL/OSMesa library, no PyOpenGL, a bad MUJOCO_GL)."""
+    try:
+        import mujoco
+
+        return mujoco.Renderer(model, height, width)
+    except Exception as exc:  # ImportError, RuntimeError, AttributeError from PyOpenGL's missing library ...
+        print(f"cannot make an offscreen OpenGL context: {type(exc).__name__}: {exc}".replace("\n", " "),
+              file=sys.stderr)  # fmt: skip
+        raise SystemExit(EXIT_NO_GL) from None
+
+
+def render(job: dict) -> None:
+    import mujoco
+
+    width, height = SIZE
+    model = load_model(job["mjcf"], width, height)
+    data = mujoco.MjData(model)
+    if job.get("probe"):
+        model.vis.global_.offwidth, model.vis.global_.offheight = 64, 64
+        r = renderer_for(model, 64, 64)
+        mujoco.mj_forward(model, data)
+        r.update_scene(data)
+        r.render()
+        return
+    renderer = renderer_for(model, width, height)
+    with np.load(job["frames"]) as npz:
+        f = {k: npz[k].astype(np.float64) for k in npz.files}
+    obj = int(model.jnt_qposadr[model.joint("object_free").id])
+    nq = f["q"].shape[1]
+    cam, opt = camera_for(job["view"]), mujoco.MjvOption()
+    caption = Caption(width, height, job["speed"])
+    ffmpeg = encoder(job["out"], job["format"], width, height)
+    quat = np.empty(4)
+    n = len(f["t"])
+    try:
+        for k in range(n):
+            data.qpos[:nq] = f["q"][k]
+            data.qpos[obj : obj + 3] = f["x"][k]
+            mujoco.mju_mat2Quat(quat, f["R"][k].ravel())
+            data.qpos[obj + 3 : obj + 7] = quat
+            mujoco.mj_kinematics(model, data)
+            mujoco.mj_camlight(model, data)
+            renderer.update_scene(data, cam, opt)
+            draw_overlay(renderer.scene, f, k)
+            ffmpeg.stdin.write(caption.draw(renderer.render(), float(f["t"][k])).tobytes())
+            print(f"frame {k + 1} {n}", flush=True)
+        ffmpeg.stdin.close()
+        if ffmpeg.wait() != 0:
+            raise RuntimeError(f"ffmpeg failed (exit status {ffmpeg.returncode})")
+    finally:
+        if ffmpeg.poll() is None:
+            ffmpeg.kill()
+            ffmpeg.wait()
+        renderer.close()
+    if not Path(job["out"]).stat().st_size:
+        raise RuntimeError("ffmpeg wrote an empty file")
+
+
+def main(argv: list[str]) -> int:
+    render(json.loads(Path(argv[0]).read_text()))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main(sys.argv[1:]))
