@@ -5,6 +5,7 @@
     result.summary["mismatch_angle_deg"], result.data["x"]            # summary.json's keys, the npz arrays
     rows = blindgrasp.sweep("rotation-steps", "runs/rot").rows       # results.csv's rows, typed
     app = blindgrasp.start_app("paper-steps", on_view=my_readout)     # the web app; my_readout(view) per frame
+    blindgrasp.render_video(result, "step.mp4", speed=0.25, window=(0.75, 2.25))  # a video for the slides
 
 The same inputs as the command line (a scenario's name, a .toml path or a Scenario; a backend's
 name; the same overrides, checked against the same ranges) and the same outputs (RunResult.data
@@ -113,6 +114,22 @@ def run(scenario="paper-steps", backend="mujoco", *, duration: float | None = No
     model = backend_of(backend, dt, control_every)
     return run_scenario(scenario, model, duration=duration, record_dt=RECORD_DT, progress=progress,
                         columns=RECORDED if columns is None else columns)  # fmt: skip
+
+
+def render_video(samples, path: str | Path, *, view: str = "Three-quarter", speed: float = 1.0,
+                 window: tuple[float, float] | None = None,
+                 progress: Callable[[float], None] | None = None) -> dict:  # fmt: skip
+    """`blindgrasp run --video`: a video for slides (.mp4 1280x720 at 30 frames/s, or .gif), written whole
+    or not at all. samples: a RunResult, its .data, trajectory.npz's arrays, or any mapping with the
+    columns of sim/output/video.py VIDEO_COLUMNS (t, q, x, R, x_m, r_virtual, x_d, r_d, x0), such as
+    a lesson chapter's recording. view: a camera preset (sim/views.py VIEWS: "Front", "Side", "Top",
+    "Three-quarter"); speed: simulated seconds per video second in [0.01, 10] (0.25: four times slower);
+    window: (t0, t1) simulated seconds (default all). Returns {"path", "frames", "duration_s", "bytes",
+    "render_s", "gl"}; VideoUnavailable (a ConfigError) where no offscreen OpenGL exists."""
+    from blindgrasp.sim.output.video import render_video as render
+
+    data = samples.data if hasattr(samples, "data") else samples  # a RunResult, or its arrays
+    return render(data, path, view=view, speed=speed, window=window, progress=progress)
 
 
 @dataclass

@@ -27,13 +27,31 @@ import viser
 
 from blindgrasp.app import viser_private
 from blindgrasp.sim.output.files import csv_columns, write_csv
+from blindgrasp.sim.output.video import SPEED_RANGE, VIDEO_COLUMNS  # noqa: F401 (VIDEO_COLUMNS: the server's)
 from blindgrasp.sim.run import TRAJECTORY
+from blindgrasp.sim.views import FIRST_VIEW
 
 CHUNK_BYTES = 256 * 1024
 IN_FLIGHT = 2  # chunks queued for a viewer and not yet sent
 CSV_ROWS_PER_WRITE = 2000
 BUILD_TIMEOUT_S = 300.0
 MAX_DOWNLOADS = 3  # under way at once, server-wide (one builds, the others wait their turn or stream)
+VIDEO_S = 20.0  # the app's video: at most this many seconds of video, the newest of the recorded window
+VIDEO_TIMEOUT_S = 1200.0  # 600 frames at up to 2 s each on a loaded CPU (0.05 to 0.3 s is usual)
+
+
+def video_meta(loop, view: str | None) -> dict:
+    """What the app's video is made with: the model, the viewer's camera preset and the page's speed
+    (within the video's SPEED_RANGE)."""
+    speed = min(max(float(loop.speed), SPEED_RANGE[0]), SPEED_RANGE[1])
+    return {"mjcf": str(loop.backend.mjcf), "view": view or FIRST_VIEW, "speed": speed, "video_s": VIDEO_S,
+            "timeout_s": VIDEO_TIMEOUT_S}  # fmt: skip
+
+
+def video_window(t: np.ndarray, speed: float, seconds: float = VIDEO_S) -> tuple[float, float]:
+    """The newest `seconds` of video of the recorded times t: [t_end - seconds * speed, t_end]."""
+    first, last = float(t[0]), float(t[-1])
+    return max(first, last - seconds * speed), last
 
 
 def export_names(models, primary: str) -> list[str]:
@@ -156,10 +174,13 @@ class Exporter:
                 self._check(client)
             try:
                 self._check(client)
-                data_path = folder / "data.npz"
-                write_npz(data_path, arrays())  # the copy lives only while it is written
-                out = data_path if kind == "npz" else self._run_child(client, kind, data_path,
-                                                                      folder / Path(filename).name, meta)  # fmt: skip
+                out = folder / Path(filename).name
+                if kind == "mp4":  # its own light renderer child, not a build child
+                    self._render_video(client, arrays(), out, meta)
+                else:
+                    data_path = folder / "data.npz"
+                    write_npz(data_path, arrays())  # the copy lives only while it is written
+                    out = data_path if kind == "npz" else self._run_child(client, kind, data_path, out, meta)
             finally:
                 self._build.release()
             stream_file(client, out, filename, stop=self._stopping)
@@ -176,6 +197,21 @@ class Exporter:
                 self._busy.discard(client.client_id)
             if done is not None and not self._stopping.is_set():
                 done(error)
+
+    def _render_video(self, client, data: dict, out: Path, meta: dict) -> None:
+        """The video by its own light renderer child (sim/output/video.py), niced, checked between
+        frames: a viewer who leaves, the server stopping or the time running out ends it (and it)."""
+        from blindgrasp.sim.output.video import render_video
+
+        deadline = time.monotonic() + meta["timeout_s"]
+
+        def going(fraction: float) -> None:
+            self._check(client)
+            if time.monotonic() > deadline:
+                raise TimeoutError(f"rendering it took more than {meta['timeout_s']:.0f} s")
+
+        render_video(data, out, view=meta["view"], speed=meta["speed"], mjcf=meta["mjcf"], nice=10,
+                     window=video_window(data["t"], meta["speed"], meta["video_s"]), progress=going)  # fmt: skip
 
     def _run_child(self, client, kind: str, data_path: Path, out: Path, meta: dict) -> Path:
         child = multiprocessing.get_context("spawn").Process(target=build, args=(kind, str(data_path), str(out), meta),

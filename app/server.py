@@ -16,7 +16,7 @@ from blindgrasp.app import commands as cmd
 from blindgrasp.app import viser_private
 from blindgrasp.app.access import LOCAL_HOSTS, MAX_VIEWERS_DEFAULT, Access, QueueWatch
 from blindgrasp.app.drawing import Drawer
-from blindgrasp.app.export import Exporter, export_arrays, export_names
+from blindgrasp.app.export import VIDEO_COLUMNS, Exporter, export_arrays, export_names, video_meta
 from blindgrasp.app.loop import EXPORT_CAP, SAMPLE_DT, LoopView, SimLoop, Status
 from blindgrasp.app.panel import Panel, Shared
 from blindgrasp.app.panel.plots import PLOT_HZ, plot_data
@@ -207,13 +207,17 @@ class App:
         return {k: data[p + k][:: -self.TRAIL_EVERY][::-1] for k in names}  # thinned from the newest sample
 
     # -- exports ---------------------------------------------------------------------------------------
-    def start_export(self, client: viser.ClientHandle, kind: str, filename: str) -> str | None:
-        """Start streaming an export to one viewer; the reason when it is refused."""
+    def start_export(self, client: viser.ClientHandle, kind: str, filename: str, view: str | None = None,
+                     finished=None) -> str | None:  # fmt: skip
+        """Start streaming an export to one viewer; the reason when it is refused. view: the video's
+        camera preset; finished(error or None) once it is sent or failed (not when refused)."""
         recording = self.loop.recording
         if len(recording) < 2:
             return "nothing recorded yet"
         loop = self.loop
-        if kind in ("html", "rrd"):  # every column the scene draws, of every model
+        if kind == "mp4":  # the primary model's drawn columns of the last VIDEO_S seconds of video
+            names, meta = list(VIDEO_COLUMNS), video_meta(loop, view)
+        elif kind in ("html", "rrd"):  # every column the scene draws, of every model
             names = None
             meta = {
                 "models": list(loop.models),
@@ -233,6 +237,8 @@ class App:
         def done(error: str | None) -> None:
             if error:
                 client.add_notification("blindgrasp", f"the export failed: {error}", color="red")
+            if finished is not None:
+                finished(error)
 
         refusal = self.exporter.start(client, filename, kind, arrays, meta, done)
         if refusal:

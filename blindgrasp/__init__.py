@@ -25,7 +25,7 @@ except PackageNotFoundError:  # a source tree that was never installed
     __version__ = "0+unknown"
 
 # The Python API (app/api.py), imported on first use so that `import blindgrasp` stays light.
-__all__ = ["run", "sweep", "start_app", "serve_for", "load", "__version__"]
+__all__ = ["run", "sweep", "start_app", "serve_for", "load", "render_video", "__version__"]
 
 
 def __getattr__(name: str):

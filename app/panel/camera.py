@@ -32,11 +32,12 @@ class CameraFolder(Folder):
         for name, button in row.items():
             button.on_click(self._view(name))
         self._offset = VIEWS[FIRST_VIEW]
+        self.preset = FIRST_VIEW  # the last preset chosen (the video download's camera)
 
     def _view(self, name: str):
         async def callback(event) -> None:
             if event.client is not None and event.client.client_id == self.panel.client.client_id:
-                self._offset = VIEWS[name]
+                self._offset, self.preset = VIEWS[name], name
                 centre = self.panel.view.snapshot.x if self.follow.value else GRASP_CENTRE
                 set_view(self.panel.client.camera, centre, VIEWS[name])
 

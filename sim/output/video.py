@@ -19,7 +19,7 @@ magenta), the target (x_d, R~_d, orange) and the triangle of the fingertip centr
 .mp4: H.264 (yuv420p, crf 23) at 1280x720, 30 frames per second; .gif: 640x360 at 15 frames per second
 with one palette made for the whole clip (ffmpeg's palettegen: small and without dithering noise).
 
-The rendering runs in a child process (sim/output/video_render.py) whose MUJOCO_GL is chosen before
+The rendering runs in a light child process (sim/output/video_render.py) whose MUJOCO_GL is chosen before
 MuJoCo is imported there: EGL first, then OSMesa, or only the one MUJOCO_GL names. Where neither works,
 VideoUnavailable says what to install; the file is written whole or not at all (sim/output/atomic.py).
 """
@@ -40,11 +40,11 @@ from pathlib import Path
 
 import numpy as np
 
-import blindgrasp
 from blindgrasp.control.errors import ConfigError
 from blindgrasp.control.paths import HAND_XML
 from blindgrasp.sim.output.atomic import atomic_path
-from blindgrasp.sim.views import FIRST_VIEW, VIEWS, view_named
+from blindgrasp.sim.output.video_render import EXIT_NO_GL  # the child's exit status without an OpenGL context
+from blindgrasp.sim.views import FIRST_VIEW, FOV_DEG, FRAME_COLORS, GRASP_CENTRE, VIEWS, view_named
 
 FPS = 30
 SIZE = (1280, 720)  # width, height [pixels]
@@ -59,7 +59,7 @@ INSTALL = (
     f"install an offscreen OpenGL: on Debian/Ubuntu `apt-get install {DEBIAN_PACKAGES}` (EGL) or "
     "`apt-get install libosmesa6` (OSMesa), and `pip install 'blindgrasp[video]'` (PyOpenGL, imageio-ffmpeg)"
 )
-EXIT_NO_GL = 4  # the child's exit status when it cannot make an OpenGL context
+RENDERER = Path(__file__).with_name("video_render.py")
 
 
 class VideoUnavailable(ConfigError):
@@ -171,16 +171,13 @@ def frames_of(samples: dict, times: np.ndarray) -> dict[str, np.ndarray]:
 
 
 def _child_env(gl: str) -> dict[str, str]:
-    env = dict(os.environ, MUJOCO_GL=gl, PYOPENGL_PLATFORM=gl)
-    # The child imports this very copy of blindgrasp (a clone's folders or an install).
-    root = str(Path(blindgrasp.__file__).resolve().parent.parent)
-    env["PYTHONPATH"] = os.pathsep.join([root, *filter(None, [os.environ.get("PYTHONPATH")])])
-    return env
+    return dict(os.environ, MUJOCO_GL=gl, PYOPENGL_PLATFORM=gl)
 
 
 def _child(gl: str, job: Path, progress: Callable[[float], None] | None = None) -> tuple[int, str]:
-    """Run the renderer on a job file with this GL; (exit status, its last words on stderr)."""
-    cmd = [sys.executable, "-m", "blindgrasp.sim.output.video_render", str(job)]
+    """Run the renderer on a job file with this GL; (exit status, its last words on stderr).
+    An exception from progress (Ctrl+C, a cancelled export) kills the child and goes on up."""
+    cmd = [sys.executable, "-I", str(RENDERER), str(job)]  # -I: its folder's modules do not shadow packages
     with tempfile.TemporaryFile() as err:
         proc = subprocess.Popen(cmd, env=_child_env(gl), stdout=subprocess.PIPE, stderr=err, text=True)
         try:
@@ -211,7 +208,7 @@ def _probe(choices: tuple[str, ...]) -> str:
     reasons = []
     with tempfile.TemporaryDirectory(prefix="blindgrasp-glprobe-") as folder:
         job = Path(folder) / "probe.json"
-        job.write_text(json.dumps({"probe": True, "mjcf": str(HAND_XML)}))
+        job.write_text(json.dumps({"probe": True, "mjcf": str(HAND_XML), "parent": os.getpid()}))
         for gl in choices:
             status, said = _child(gl, job)
             if status == 0:
@@ -228,13 +225,15 @@ def require_video() -> str:
 
 def render_video(samples: dict, path: Path | str, *, view: str = FIRST_VIEW, speed: float = 1.0,
                  window: tuple[float, float] | None = None, mjcf: Path | str = HAND_XML,
-                 progress: Callable[[float], None] | None = None) -> dict:  # fmt: skip
+                 progress: Callable[[float], None] | None = None, nice: int = 0) -> dict:  # fmt: skip
     """Render `samples` (VIDEO_COLUMNS by name) to `path` (.mp4 or .gif), written whole or not at all.
 
     view: a preset of sim/views.py VIEWS (any case); speed: simulated s per video s in SPEED_RANGE;
     window: (t0, t1) simulated seconds (None: all; t1 past the last sample: to the end);
-    progress(fraction) as the frames are made. Returns {"path", "frames", "duration_s", "bytes",
-    "render_s", "gl"}. ConfigError for bad options or samples, VideoUnavailable without offscreen GL."""
+    progress(fraction) as the frames are made (an exception from it stops the rendering: nothing
+    is written); nice: the renderer's niceness increment (the app's: the simulation comes first).
+    Returns {"path", "frames", "duration_s", "bytes", "render_s", "gl"}. ConfigError for bad options
+    or samples, VideoUnavailable without offscreen GL."""
     started = time.perf_counter()
     fmt = check_video_path(path)
     options = VideoOptions(view, speed, window).checked()
@@ -252,8 +251,11 @@ def render_video(samples: dict, path: Path | str, *, view: str = FIRST_VIEW, spe
                             for k, v in frames_of(samples, times).items()})  # fmt: skip
         with atomic_path(path) as tmp:
             job = Path(folder) / "job.json"
-            job.write_text(json.dumps({"mjcf": str(mjcf), "frames": str(frames), "out": str(tmp), "format": fmt,
-                                       "view": options.view, "speed": options.speed}))  # fmt: skip
+            job.write_text(json.dumps({
+                "mjcf": str(mjcf), "frames": str(frames), "out": str(tmp), "format": fmt, "speed": options.speed,
+                "size": SIZE, "fps": FPS, "gif_fps": GIF_FPS, "gif_size": GIF_SIZE, "fov_deg": FOV_DEG,
+                "look_at": GRASP_CENTRE.tolist(), "offset": VIEWS[options.view].tolist(), "colors": FRAME_COLORS,
+                "nice": nice, "parent": os.getpid()}))  # fmt: skip
             status, said = _child(gl, job, progress)
             if status == EXIT_NO_GL:
                 raise VideoUnavailable(f"{path}: no offscreen OpenGL ({said.splitlines()[-1]}): {INSTALL}")

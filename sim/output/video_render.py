@@ -1,24 +1,25 @@
-"""The video's child process: `python -m blindgrasp.sim.output.video_render JOB.json` (sim/output/video.py
-starts it with MUJOCO_GL and PYOPENGL_PLATFORM set, which MuJoCo and PyOpenGL read once, on import).
+"""The video's child process: `python -I video_render.py JOB.json` (sim/output/video.py starts it with
+MUJOCO_GL and PYOPENGL_PLATFORM set, which MuJoCo and PyOpenGL read once, on import). It imports no
+blindgrasp module (numpy, MuJoCo, Pillow, imageio-ffmpeg only: a light process): the job carries the numbers.
 
 JOB.json: {"probe": true, "mjcf"} renders one small frame and exits (0: this GL works); else {"mjcf",
 "frames" (an .npz of sim/output/video.py VIDEO_COLUMNS per frame), "out", "format" ("mp4" or "gif"),
-"view", "speed"}. Prints "frame k n" per frame on stdout; exits EXIT_NO_GL when no OpenGL context
+"speed", "size", "fps", "gif_fps", "gif_size", "look_at", "offset", "fov_deg", "colors" (the frames'
+RGB by name), "nice"}. Prints "frame k n" per frame on stdout; exits EXIT_NO_GL when no OpenGL context
 can be made (the reason on stderr), 1 on any other failure.
 """
 
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 import sys
 from pathlib import Path
 
 import numpy as np
 
-from blindgrasp.sim.output.video import EXIT_NO_GL, FPS, GIF_FPS, GIF_SIZE, SIZE
-from blindgrasp.sim.views import FOV_DEG, FRAME_COLORS, GRASP_CENTRE, VIEWS
-
+EXIT_NO_GL = 4  # sim/output/video.py reads it: no OpenGL context could be made
 # What is drawn over the model (sizes as the web scene's, a little thicker: a slide is seen from afar).
 TRUE_AXES = (0.024, 0.0009)  # (length, radius) [m]
 VIRTUAL_AXES = (0.032, 0.0007)
@@ -35,7 +36,7 @@ def _rgba(rgb255, alpha: float = 1.0) -> np.ndarray:
     return np.array([*(c / 255.0 for c in rgb255), alpha], dtype=np.float32)
 
 
-def load_model(mjcf: str, width: int, height: int):
+def load_model(mjcf: str, width: int, height: int, fov_deg: float = 45.0):
     """The hand and object of `mjcf` with a light background, an offscreen buffer of the video's size
     and the page's field of view."""
     import mujoco
@@ -46,7 +47,7 @@ def load_model(mjcf: str, width: int, height: int):
                      height=256)  # fmt: skip
     model = spec.compile()
     model.vis.global_.offwidth, model.vis.global_.offheight = width, height
-    model.vis.global_.fovy = FOV_DEG
+    model.vis.global_.fovy = fov_deg
     for name, alpha in ALPHA.items():
         model.geom_rgba[model.geom(name).id, 3] = alpha
     model.vis.headlight.ambient[:] = (0.45, 0.45, 0.45)
@@ -54,15 +55,15 @@ def load_model(mjcf: str, width: int, height: int):
     return model
 
 
-def camera_for(view: str):
-    """A free camera looking at GRASP_CENTRE from GRASP_CENTRE + VIEWS[view], z up (the page's preset)."""
+def camera_for(look_at, offset):
+    """A free camera looking at `look_at` from `look_at + offset`, z up (a page's preset: sim/views.py)."""
     import mujoco
 
-    offset = VIEWS[view]
+    offset = np.asarray(offset, dtype=float)
     forward = -offset / np.linalg.norm(offset)
     cam = mujoco.MjvCamera()
     cam.type = mujoco.mjtCamera.mjCAMERA_FREE
-    cam.lookat[:] = GRASP_CENTRE
+    cam.lookat[:] = look_at
     cam.distance = float(np.linalg.norm(offset))
     cam.azimuth = float(np.degrees(np.arctan2(forward[1], forward[0])))
     cam.elevation = float(np.degrees(np.arcsin(forward[2])))
@@ -105,28 +106,28 @@ class Overlay:
         self.sphere(origin, 2.2 * radius + 0.0006, origin_rgba)
 
 
-def draw_overlay(scene, f: dict, k: int) -> None:
+def draw_overlay(scene, f: dict, k: int, colors: dict) -> None:
     """The true frame (x, R), the virtual frame (x_M, R~), the target (x_d, R~_d), the fingertip triangle."""
     overlay = Overlay(scene)
     x0 = f["x0"][k]
     for j in range(3):
         overlay.segment(x0[j], x0[(j + 1) % 3], 0.00035, TRIANGLE_RGBA)
-    overlay.frame(f["x"][k], f["R"][k], TRUE_AXES, [(*c, 1.0) for c in AXIS_RGB], _rgba(FRAME_COLORS["true"]))
-    virtual = _rgba(FRAME_COLORS["virtual"])
+    overlay.frame(f["x"][k], f["R"][k], TRUE_AXES, [(*c, 1.0) for c in AXIS_RGB], _rgba(colors["true"]))
+    virtual = _rgba(colors["virtual"])
     overlay.frame(f["x_m"][k], f["r_virtual"][k], VIRTUAL_AXES, [virtual] * 3, virtual)
-    target = _rgba(FRAME_COLORS["target"])
+    target = _rgba(colors["target"])
     overlay.frame(f["x_d"][k], f["r_d"][k], TARGET_AXES, [target] * 3, target)
 
 
 class Caption:
     """The burnt-in text: "t = 1.23 s   0.25x" at the top left and the legend at the bottom left."""
 
-    def __init__(self, width: int, height: int, speed: float) -> None:
+    def __init__(self, width: int, height: int, speed: float, colors: dict) -> None:
         from PIL import ImageFont
 
         self.font = ImageFont.load_default(size=FONT_PX * height // 720)
         self.small = ImageFont.load_default(size=FONT_PX * 2 // 3 * height // 720)
-        self.width, self.height, self.speed = width, height, speed
+        self.width, self.height, self.speed, self.colors = width, height, speed, colors
 
     def draw(self, pixels: np.ndarray, t: float) -> np.ndarray:
         from PIL import Image, ImageDraw
@@ -136,28 +137,29 @@ class Caption:
         pad = self.height // 40
         pen.text((pad, pad), f"t = {t:.2f} s   {self.speed:g}x", fill=(20, 20, 20), font=self.font)
         x, y = pad, self.height - pad - self.small.size
-        for text, color in (("true frame (x, R)", (20, 20, 20)), ("virtual frame (x_M, R~)", FRAME_COLORS["virtual"]),
-                            ("target (x_d, R~_d)", FRAME_COLORS["target"])):  # fmt: skip
+        for text, color in (("true frame (x, R)", self.colors["true"]), ("virtual frame (x_M, R~)",
+                            self.colors["virtual"]), ("target (x_d, R~_d)", self.colors["target"])):  # fmt: skip
             pen.text((x, y), text, fill=tuple(color), font=self.small)
             x += int(pen.textlength(text, font=self.small)) + 2 * pad
         return np.asarray(image)
 
 
-def encoder(out: str, fmt: str, width: int, height: int) -> subprocess.Popen:
+def encoder(job: dict) -> subprocess.Popen:
     """The ffmpeg that imageio-ffmpeg ships, reading raw RGB frames on its stdin."""
     import imageio_ffmpeg
 
-    source = ["-f", "rawvideo", "-pix_fmt", "rgb24", "-s", f"{width}x{height}", "-r", str(FPS), "-i", "-"]
-    if fmt == "mp4":
+    width, height = job["size"]
+    source = ["-f", "rawvideo", "-pix_fmt", "rgb24", "-s", f"{width}x{height}", "-r", str(job["fps"]), "-i", "-"]
+    if job["format"] == "mp4":
         target = ["-c:v", "libx264", "-preset", "medium", "-crf", "23", "-pix_fmt", "yuv420p",
                   "-movflags", "+faststart", "-f", "mp4"]  # fmt: skip
     else:  # one palette for the whole clip, then the frames mapped onto it
-        w, h = GIF_SIZE
-        target = ["-filter_complex", f"fps={GIF_FPS},scale={w}:{h}:flags=lanczos,split[a][b];"
+        w, h = job["gif_size"]
+        target = ["-filter_complex", f"fps={job['gif_fps']},scale={w}:{h}:flags=lanczos,split[a][b];"
                   "[a]palettegen=max_colors=128:stats_mode=full[p];[b][p]paletteuse=dither=none",
                   "-loop", "0", "-f", "gif"]  # fmt: skip
-    cmd = [imageio_ffmpeg.get_ffmpeg_exe(), "-y", "-loglevel", "error", *source, "-an", *target, out]
-    return subprocess.Popen(cmd, stdin=subprocess.PIPE)
+    cmd = [imageio_ffmpeg.get_ffmpeg_exe(), "-y", "-loglevel", "error", *source, "-an", *target, job["out"]]
+    return subprocess.Popen(cmd, stdin=subprocess.PIPE, preexec_fn=die_with_parent)  # this process has one thread
 
 
 def renderer_for(model, width: int, height: int):
@@ -175,24 +177,28 @@ def renderer_for(model, width: int, height: int):
 def render(job: dict) -> None:
     import mujoco
 
-    width, height = SIZE
-    model = load_model(job["mjcf"], width, height)
-    data = mujoco.MjData(model)
     if job.get("probe"):
-        model.vis.global_.offwidth, model.vis.global_.offheight = 64, 64
+        model = load_model(job["mjcf"], 64, 64)
+        data = mujoco.MjData(model)
         r = renderer_for(model, 64, 64)
         mujoco.mj_forward(model, data)
         r.update_scene(data)
         r.render()
         return
+    if job.get("nice"):
+        os.nice(job["nice"])  # the simulation comes first
+    width, height = job["size"]
+    model = load_model(job["mjcf"], width, height, job["fov_deg"])
+    data = mujoco.MjData(model)
     renderer = renderer_for(model, width, height)
     with np.load(job["frames"]) as npz:
         f = {k: npz[k].astype(np.float64) for k in npz.files}
     obj = int(model.jnt_qposadr[model.joint("object_free").id])
     nq = f["q"].shape[1]
-    cam, opt = camera_for(job["view"]), mujoco.MjvOption()
-    caption = Caption(width, height, job["speed"])
-    ffmpeg = encoder(job["out"], job["format"], width, height)
+    cam, opt = camera_for(job["look_at"], job["offset"]), mujoco.MjvOption()
+    colors = job["colors"]
+    caption = Caption(width, height, job["speed"], colors)
+    ffmpeg = encoder(job)
     quat = np.empty(4)
     n = len(f["t"])
     try:
@@ -204,7 +210,7 @@ def render(job: dict) -> None:
             mujoco.mj_kinematics(model, data)
             mujoco.mj_camlight(model, data)
             renderer.update_scene(data, cam, opt)
-            draw_overlay(renderer.scene, f, k)
+            draw_overlay(renderer.scene, f, k, colors)
             ffmpeg.stdin.write(caption.draw(renderer.render(), float(f["t"][k])).tobytes())
             print(f"frame {k + 1} {n}", flush=True)
         ffmpeg.stdin.close()
@@ -219,8 +225,24 @@ def render(job: dict) -> None:
         raise RuntimeError("ffmpeg wrote an empty file")
 
 
+def die_with_parent() -> None:
+    """Linux: be killed when the process that started this one ends (a cancelled export kills its
+    build child with SIGKILL, which runs no clean-up): no renderer or ffmpeg is left behind."""
+    import ctypes
+    import signal
+
+    try:
+        ctypes.CDLL(None, use_errno=True).prctl(1, int(signal.SIGKILL))  # PR_SET_PDEATHSIG
+    except (OSError, AttributeError):  # not Linux
+        pass
+
+
 def main(argv: list[str]) -> int:
-    render(json.loads(Path(argv[0]).read_text()))
+    die_with_parent()
+    job = json.loads(Path(argv[0]).read_text())
+    if job.get("parent") is not None and os.getppid() != job["parent"]:  # the parent went before the line above
+        return 1
+    render(job)
     return 0
 
 
