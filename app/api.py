@@ -125,7 +125,7 @@ def render_video(samples, path: str | Path, *, view: str = "Three-quarter", spee
     a lesson chapter's recording. view: a camera preset (sim/views.py VIEWS: "Front", "Side", "Top",
     "Three-quarter"); speed: simulated seconds per video second in [0.01, 10] (0.25: four times slower);
     window: (t0, t1) simulated seconds (default all). Returns {"path", "frames", "duration_s", "bytes",
-    "render_s", "gl"}; VideoUnavailable (a ConfigError) where no offscreen OpenGL exists."""
+    "render_s", "cpu_s", "gl"}; VideoUnavailable (a ConfigError) where no offscreen OpenGL exists."""
     from blindgrasp.sim.output.video import render_video as render
 
     data = samples.data if hasattr(samples, "data") else samples  # a RunResult, or its arrays

@@ -200,7 +200,7 @@ def _write_video(result, backend, path: Path, options, forced: bool) -> Path:
     bar.close()
     print(f"  video {path}: {info['frames']} frames, {info['duration_s']:.2f} s at {options.speed:g}x from "
           f"{options.view}, {info['bytes'] / 1e6:.2f} MB, rendered in {info['render_s']:.1f} s "
-          f"({info['gl']})")  # fmt: skip
+          f"({info['cpu_s']:.1f} s of CPU, {info['gl']})")  # fmt: skip
     return path
 
 

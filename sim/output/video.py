@@ -30,6 +30,7 @@ import functools
 import importlib.util
 import json
 import os
+import resource
 import subprocess
 import sys
 import tempfile
@@ -232,9 +233,9 @@ def render_video(samples: dict, path: Path | str, *, view: str = FIRST_VIEW, spe
     window: (t0, t1) simulated seconds (None: all; t1 past the last sample: to the end);
     progress(fraction) as the frames are made (an exception from it stops the rendering: nothing
     is written); nice: the renderer's niceness increment (the app's: the simulation comes first).
-    Returns {"path", "frames", "duration_s", "bytes", "render_s", "gl"}. ConfigError for bad options
+    Returns {"path", "frames", "duration_s", "bytes", "render_s", "cpu_s", "gl"}. ConfigError for bad options
     or samples, VideoUnavailable without offscreen GL."""
-    started = time.perf_counter()
+    started, cpu0 = time.perf_counter(), _children_cpu()
     fmt = check_video_path(path)
     options = VideoOptions(view, speed, window).checked()
     missing = [k for k in VIDEO_COLUMNS if k not in samples]
@@ -262,4 +263,11 @@ def render_video(samples: dict, path: Path | str, *, view: str = FIRST_VIEW, spe
             if status != 0:
                 raise RuntimeError(f"{path}: the renderer failed (exit status {status}): {said[-2000:]}")
     return {"path": str(path), "frames": len(times), "duration_s": len(times) / FPS, "bytes": path.stat().st_size,
-            "render_s": time.perf_counter() - started, "gl": gl}  # fmt: skip
+            "render_s": time.perf_counter() - started, "cpu_s": _children_cpu() - cpu0, "gl": gl}  # fmt: skip
+
+
+def _children_cpu() -> float:
+    """CPU seconds of this process's finished children (the renderer and its ffmpeg): a cost that
+    does not depend on how loaded the machine is, as the wall time does."""
+    usage = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return usage.ru_utime + usage.ru_stime
