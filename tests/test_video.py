@@ -63,7 +63,7 @@ def test_run_video_is_an_mp4_of_the_right_size_duration_and_frames_that_show_the
     assert min(object_pixels(f) for f in frames) > 2000
     # The scene moves over the step (below the caption, so the burnt-in time does not count) ...
     scene = [f[H // 8 :].astype(int) for f in frames]
-    assert np.abs(scene[-1] - scene[0]).mean() > 0.2
+    assert np.abs(scene[-1] - scene[0]).mean() > 0.5  # 2.4 measured; 0.03 with the pose frozen (the codec's noise)
     # ... and the caption's time changes with it.
     caption = [f[: H // 12, : W // 3].astype(int) for f in frames]
     assert np.abs(caption[-1] - caption[0]).sum() > 0
@@ -124,19 +124,35 @@ def test_without_offscreen_gl_it_says_what_to_install_and_writes_nothing(tmp_pat
     assert sorted(p.name for p in tmp_path.rglob("*")) == ["run"]  # the checked --out folder, empty
 
 
+def still_samples(n: int = 11) -> dict:
+    """n samples over 0.1 s of the object held still at its start (enough to render)."""
+    eye = np.repeat(np.eye(3)[None], n, axis=0)
+    return {"t": np.linspace(0.0, 0.1, n), "q": np.zeros((n, 13)), "x": np.tile([0.005, 0.025, 0.085], (n, 1)),
+            "R": eye, "x_m": np.zeros((n, 3)), "r_virtual": eye, "x_d": np.zeros((n, 3)), "r_d": eye,
+            "x0": np.zeros((n, 3, 3))}  # fmt: skip
+
+
 def test_a_render_that_loses_its_gl_leaves_no_partial_file(gl, tmp_path, monkeypatch):
     """The probe passed, but the renderer cannot make its context: VideoUnavailable, nothing under the name."""
-    t = np.linspace(0.0, 0.1, 11)
-    n = len(t)
-    samples = {"t": t, "q": np.zeros((n, 13)), "x": np.tile([0.005, 0.025, 0.085], (n, 1)),
-               "R": np.repeat(np.eye(3)[None], n, axis=0), "x_m": np.zeros((n, 3)),
-               "r_virtual": np.repeat(np.eye(3)[None], n, axis=0), "x_d": np.zeros((n, 3)),
-               "r_d": np.repeat(np.eye(3)[None], n, axis=0), "x0": np.zeros((n, 3, 3))}  # fmt: skip
     env = video._child_env
     monkeypatch.setattr(video, "_child_env", lambda g: env(g) | {"MUJOCO_GL": "invalid"})
     with pytest.raises(video.VideoUnavailable, match="apt-get install"):
-        video.render_video(samples, tmp_path / "v.mp4")
+        video.render_video(still_samples(), tmp_path / "v.mp4")
     assert list(tmp_path.iterdir()) == []
+
+
+def test_a_render_interrupted_midway_leaves_no_partial_file(gl, tmp_path):
+    """Ctrl+C (or a cancelled export) after frames were encoded: the child is stopped, nothing is left."""
+    seen = []
+
+    def progress(fraction: float) -> None:
+        seen.append(fraction)
+        if len(seen) == 5:
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        video.render_video(still_samples(), tmp_path / "v.mp4", speed=0.01, progress=progress)  # 301 frames
+    assert len(seen) == 5 and list(tmp_path.iterdir()) == []
 
 
 def test_the_app_downloads_a_video_of_the_recorded_window(gl, app, tmp_path, monkeypatch):

@@ -169,13 +169,19 @@ def renderer_for(model, width: int, height: int):
 
         return mujoco.Renderer(model, height, width)
     except Exception as exc:  # ImportError, RuntimeError, AttributeError from PyOpenGL's missing library ...
-        print(f"cannot make an offscreen OpenGL context: {type(exc).__name__}: {exc}".replace("\n", " "),
-              file=sys.stderr)  # fmt: skip
-        raise SystemExit(EXIT_NO_GL) from None
+        raise no_gl(exc) from None
+
+
+def no_gl(exc: Exception) -> SystemExit:
+    print(f"cannot make an offscreen OpenGL context: {type(exc).__name__}: {exc}".replace("\n", " "), file=sys.stderr)
+    return SystemExit(EXIT_NO_GL)
 
 
 def render(job: dict) -> None:
-    import mujoco
+    try:  # MuJoCo reads MUJOCO_GL on import (a name it does not know raises there)
+        import mujoco
+    except (ImportError, RuntimeError) as exc:
+        raise no_gl(exc) from None
 
     if job.get("probe"):
         model = load_model(job["mjcf"], 64, 64)
