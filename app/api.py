@@ -153,7 +153,7 @@ def sweep(spec, out: str | Path | None = None, *, workers: int | None = None, ra
 
 def _rows(loaded, folder: Path) -> list[dict]:
     """results.csv's rows with each point's summary.json values (typed, not text)."""
-    from blindgrasp.sim.study.sweep import read_results
+    from blindgrasp.sim.study.sweep import finger_values, read_results
 
     csv_rows = {(r["id"], r["backend"]): r for r in read_results(folder).rows}
     rows = []
@@ -164,7 +164,8 @@ def _rows(loaded, folder: Path) -> list[dict]:
         summary_path = folder / "points" / point_id / "summary.json"
         summary = json.loads(summary_path.read_text(encoding="utf-8")) if summary_path.exists() else {}
         summary.pop("backend", None)
-        rows.append({"id": point_id, "backend": backend, **point.values, **summary,
+        fingers = finger_values(summary) if summary else {}  # results.csv's roll_m_index, ..., slip_m_thumb
+        rows.append({"id": point_id, "backend": backend, **point.values, **summary, **fingers,
                      "status": row["status"], "error": row["error"]})  # fmt: skip
     return rows
 

@@ -11,17 +11,28 @@ import subprocess
 import time
 from pathlib import Path
 
+import matplotlib
 import numpy as np
 import pytest
 
 import blindgrasp.sim.run as run_module
 from blindgrasp.app.cli import main
+from blindgrasp.control.kinematics import FINGERS
 from blindgrasp.sim.backends.checks import StopReason
 from blindgrasp.sim.run import SUMMARY_KEYS, RunResult
 from blindgrasp.sim.scenario import load_scenario
 from blindgrasp.sim.study import pool
+from blindgrasp.sim.study.atlas import METRICS, atlas_figure
 from blindgrasp.sim.study.pool import Engine, Task, run_task
-from blindgrasp.sim.study.sweep import RESULTS, TIMING_KEYS, SweepError, load_sweep, run_sweep
+from blindgrasp.sim.study.sweep import (
+    FINGER_COLUMNS,
+    RESULTS,
+    TIMING_KEYS,
+    SweepError,
+    load_sweep,
+    read_results,
+    run_sweep,
+)
 from tests.conftest import free_port
 
 SMALL = """
@@ -109,6 +120,9 @@ def test_the_spec_gives_the_product_of_grid_and_random_points(tmp_path):
         (("[[-0.3, -0.3, 0.0], [0.3, 0.3, 0.0]]", "[[0.3, 0.3, 0.0], [-0.3, -0.3, 0.0]]"),
          ["random.disturbance.0.force", "low <= high"]),
         (("duration = 0.3", "duration = 0.3\nspeed = 2"), ["spec.toml", "'speed'"]),
+        (("duration = 0.3", 'duration = 0.3\natlas = ["roll_m_pinky"]'), ["spec.toml", "'atlas'", "roll_m_thumb"]),
+        (('"gains.f_d" = [0.8, 1.2]', '"terms.u_q" = [true]'), ["spec.toml", "terms.u_q", "u_g"]),
+        (('"gains.f_d" = [0.8, 1.2]', '"terms.u_g" = [1.5]'), ["spec.toml", "point 0000", "terms.u_g"]),
     ],
 )  # fmt: skip
 def test_a_bad_spec_is_refused_before_anything_runs(tmp_path, change, names, capsys):
@@ -133,7 +147,7 @@ def test_serial_two_workers_and_a_point_run_again_agree(tmp_path):
     assert len(serial) == 8 * 2 and serial == two
     header = next(csv.reader(open(tmp_path / "serial" / RESULTS)))
     summary_keys = [k for k in SUMMARY_KEYS if k != "backend"]  # the backend is the second column
-    assert header == ["id", "backend", *load_sweep(spec).fields, *summary_keys, "status", "error"]
+    assert header == ["id", "backend", *load_sweep(spec).fields, *summary_keys, *FINGER_COLUMNS, "status", "error"]
     assert len(set(header)) == len(header)
     assert {r["status"] for r in serial} == {"ok"}
     assert len({r["final_position_error_m"] for r in serial}) == 16  # every point is its own run
@@ -339,3 +353,52 @@ def test_a_worker_that_dies_is_a_row_not_the_end(tmp_path, monkeypatch):
 def test_the_example_specs_are_valid(spec):
     sweep = load_sweep(spec)
     assert sweep.points and sweep.fields
+
+
+OBSERVED = """
+scenario = "paper-steps"
+backends = ["mujoco"]
+duration = 0.15
+atlas = ["observer_angle_error_deg", "roll_m_thumb"]
+[grid]
+"gains.f_d" = [0.6, 1.4]
+"terms.u_g" = [false]
+"""
+OBSERVER_KEYS = ("observer_angle_error_deg", "observer_angle_error_max_deg", "observer_position_error_m",
+                 "object_angle_error_deg", "object_position_error_m", "slip_angle_share_deg")  # fmt: skip
+
+
+def test_the_observers_keys_are_columns_and_atlas_metrics(tmp_path):
+    """Issue 19: results.csv carries the observer's summary keys, and each finger's roll and slip in a
+    column of its own, equal to the runs' summaries; the spec's atlas colours by them."""
+    (tmp_path / "observed.toml").write_text(OBSERVED)
+    sweep = load_sweep(tmp_path / "observed.toml")
+    assert sweep.fields == ("gains.f_d", "terms.u_g") and sweep.points[1].table["terms"] == {"u_g": False}
+    out = tmp_path / "out"
+    report = run_sweep(sweep, out, Engine(1))
+    assert report.done == 2 and report.failed == 0
+    rows, kept = table(out / RESULTS, drop=()), {}
+    assert [r["id"] for r in rows] == ["0000", "0001"]
+    for row in rows:
+        summary = json.loads((out / "points" / row["id"] / "summary.json").read_text())
+        kept[row["id"]] = ("ok", "", summary)
+        for key in OBSERVER_KEYS:
+            assert isinstance(summary[key], float) and float(row[key]) == summary[key], key
+        for key in ("roll_m", "slip_m"):
+            assert json.loads(row[key]) == summary[key]  # the list, as summary.json has it
+            assert [float(row[f"{key}_{finger}"]) for finger in FINGERS] == summary[key]
+    assert rows[0]["roll_m_thumb"] != rows[1]["roll_m_thumb"]  # two runs, not one row twice
+    assert read_results(out).fields == ["gains.f_d", "terms.u_g"]  # found from the schema, not a column's name
+    assert sorted(p.name for p in out.glob("atlas_*")) == ["atlas_observer_angle_error_deg.png",
+                                                           "atlas_roll_m_thumb.png"]  # fmt: skip
+    # The atlas of one finger's roll: each cell is its point's value, in mm, coloured by it.
+    fig = atlas_figure(sweep, kept, "roll_m_thumb")
+    ax, bar = fig.axes[0], fig.axes[-1]
+    words, unit, scale, larger_is_better = METRICS["roll_m_thumb"]
+    assert bar.get_ylabel() == f"{words} [{unit}]" == "thumb's contact rolled over its face [mm]"
+    values = [kept[r["id"]][2]["roll_m"][2] * scale for r in rows]
+    assert [t.get_text() for t in ax.texts] == [f"{v:.3g}" for v in values]
+    cmap = matplotlib.colormaps["viridis" if larger_is_better else "magma_r"]  # more roll: darker
+    colours = [p.get_facecolor() for p in ax.patches[:2]]
+    low, high = np.argmin(values), np.argmax(values)
+    assert np.allclose(colours[low], cmap(0.0)) and np.allclose(colours[high], cmap(1.0))

@@ -1,4 +1,5 @@
-"""The mismatch atlas of a sweep: DIR/atlas_<metric>.png, a heat map of the metric over the first
+"""The mismatch atlas of a sweep: DIR/atlas_<metric>.png, a heat map of a metric (METRICS: a
+summary.json key, or a per-finger column of results.csv) over the first
 two swept fields, one row of panels per backend and one panel per combination of the other grid
 fields (small multiples). Grid values are cells; random draws are dots coloured alike. Points
 where a finger detached or the object dropped are ringed (a cell: outlined), points that diverged or raised are
@@ -17,14 +18,43 @@ from pathlib import Path
 import numpy as np
 
 from blindgrasp.control.gains import GAIN_SIZES, GAIN_UNITS
+from blindgrasp.control.kinematics import FINGERS
 from blindgrasp.sim.output.atomic import write_atomic
 from blindgrasp.sim.output.figure_format import FigureFormat
 
-ATLAS_METRICS = ("mismatch_angle_deg", "min_grasp_force_N", "final_position_error_m")
-# metric: (words, unit, scale from summary.json's unit to the one shown)
-METRIC_WORDS = {"mismatch_angle_deg": ("true-vs-virtual angle at the end", "deg", 1.0),
-                "min_grasp_force_N": ("smallest grasp force $f_j$", "N", 1.0),
-                "final_position_error_m": ("final $|x_M - x_d|$", "mm", 1e3)}  # fmt: skip
+# metric: (words, unit, scale from summary.json's unit to the one shown, whether a larger value is
+# better); each stated once here, for the colour bar, the title and the Study folder alike.
+METRICS = {"mismatch_angle_deg": ("true-vs-virtual angle at the end", "deg", 1.0, False),
+           "min_grasp_force_N": ("smallest grasp force $f_j$", "N", 1.0, True),
+           "final_position_error_m": ("final $|x_M - x_d|$", "mm", 1e3, False),
+           "observer_angle_error_deg": ("observer's angle error at the end", "deg", 1.0, False),
+           "observer_angle_error_max_deg": ("observer's largest angle error after 0.1 s", "deg", 1.0, False),
+           "observer_position_error_m": ("observer's position error at the end", "mm", 1e3, False),
+           "object_angle_error_deg": ("object's angle from $R_{obj,d}$ at the end", "deg", 1.0, False),
+           "object_position_error_m": ("object's $|x - x_{obj,d}|$ at the end", "mm", 1e3, False),
+           "slip_angle_share_deg": ("slip's share of the true-vs-virtual angle", "deg", 1.0, False)}  # fmt: skip
+for _finger in FINGERS:  # results.csv's per-finger columns (sim/study/sweep.py FINGER_COLUMNS)
+    METRICS[f"roll_m_{_finger}"] = (f"{_finger}'s contact rolled over its face", "mm", 1e3, False)
+for _finger in FINGERS:
+    METRICS[f"slip_m_{_finger}"] = (f"{_finger}'s slip", "mm", 1e3, False)
+# What a sweep draws unless its spec's `atlas` says otherwise (each figure costs about a second):
+# the mismatch, the grasp, the virtual frame's error; how well the observer knew the object, and
+# how far the object ended from its own set-point.
+ATLAS_METRICS = ("mismatch_angle_deg", "min_grasp_force_N", "final_position_error_m", "observer_angle_error_deg",
+                 "object_angle_error_deg")  # fmt: skip
+
+
+def metric_value(summary: dict | None, metric: str) -> float | None:
+    """A metric's value in summary.json's unit (a per-finger one from its list), None without one."""
+    if not summary:
+        return None
+    key, _, finger = metric.rpartition("_") if metric.startswith(("roll_m_", "slip_m_")) else (metric, "", "")
+    value = summary.get(key)
+    if finger and isinstance(value, list):
+        value = value[FINGERS.index(finger)]
+    return float(value) if isinstance(value, int | float) and not isinstance(value, bool) else None
+
+
 # a set-point's or a disturbance's field: (words, unit, scale from the scenario's unit to the one shown)
 SETPOINT_WORDS = {"t": ("time", "s", 1.0), "x_offset": ("$x_d - x_M(0)$", "mm", 1e3), "x": ("$x_d$", "mm", 1e3),
                   "rotation_axis": ("turn axis", None, 1.0), "rotation_deg": ("turn", "deg", 1.0)}  # fmt: skip
@@ -56,6 +86,8 @@ def field_words(path: str) -> tuple[str, str | None, float]:
         return "run duration", "s", 1.0
     if parts == ["gravity"]:
         return "gravity", None, 1.0
+    if len(parts) == 2 and parts[0] == "terms":
+        return ("steering" if parts[1] == "steer" else f"term ${parts[1]}$"), None, 1.0
     if len(parts) == 2 and parts[0] == "gains" and parts[1] in GAIN_SIZES:
         return GAIN_TEX[parts[1]], GAIN_UNITS[parts[1]], 1.0
     table = {"setpoint": SETPOINT_WORDS, "disturbance": DISTURBANCE_WORDS}.get(parts[0]) if len(parts) == 3 else None
@@ -85,7 +117,9 @@ def value_words(path: str, value) -> str:
     -z", numbers in the unit shown, vectors as (a, b, c)."""
     words, unit, scale = field_words(path)
     if isinstance(value, bool):
-        return ("on (along -z)" if value else "off") if path == "gravity" else str(value).lower()
+        if path == "gravity":
+            return "on (along -z)" if value else "off"
+        return ("on" if value else "off") if path.startswith("terms.") else str(value).lower()
     arr = np.ravel(np.asarray(value, float)) if not isinstance(value, str) else None
     if arr is None or not np.all(np.isfinite(arr)):
         return str(value)
@@ -120,49 +154,56 @@ def _axis(sweep, path: str) -> Axis:
     return Axis(path, label, lambda v: float(np.ravel(v)[k]) * scale)
 
 
-def write_atlas(sweep, rows: dict, out: Path, fmt: FigureFormat | None = None) -> list[Path]:
-    """atlas_<metric>.png (or .pdf, .svg: fmt) for each metric (none for a sweep that varies nothing)."""
+def write_atlas(sweep, rows: dict, out: Path, fmt: FigureFormat | None = None, metrics=None) -> list[Path]:
+    """atlas_<metric>.png (or .pdf, .svg: fmt) for each metric (default ATLAS_METRICS; none for a
+    sweep that varies nothing)."""
     if not sweep.fields:
         return []
+    fmt = fmt or FigureFormat()
+    written = []
+    for metric in ATLAS_METRICS if metrics is None else metrics:
+        fig = atlas_figure(sweep, rows, metric)
+        written.append(write_atomic(out / fmt.name(f"atlas_{metric}"), lambda tmp, fig=fig: fmt.save(fig, tmp)))
+    return written
+
+
+def atlas_figure(sweep, rows: dict, metric: str):
+    """The atlas of one metric (a matplotlib Figure): rows as run_sweep keeps them, id -> (status,
+    error, summary)."""
     import matplotlib
     from matplotlib.figure import Figure
-
-    fmt = fmt or FigureFormat()
 
     axes_fields = sweep.fields[:2]
     others = [f for f in sweep.fields[2:] if f in sweep.grid_fields]
     combos = list(itertools.product(*(list(dict.fromkeys(repr(p.values[f]) for p in sweep.points)) for f in others)))
     shown = combos[:MAX_PANELS]
     drawn = [_axis(sweep, f) for f in axes_fields]
-    written = []
-    for metric in ATLAS_METRICS:
-        n_rows, n_cols = len(sweep.backends), len(shown)
-        fig = Figure(figsize=(max(4.2 * n_cols + 1.2, 6.5), 3.6 * n_rows + 0.6), layout="constrained")
-        grid = fig.subplots(n_rows, n_cols, squeeze=False)
-        words, unit, scale = METRIC_WORDS[metric]
-        values = [s[2][metric] * scale for s in rows.values()
-                  if s[2] and s[0] != "diverged" and s[2].get(metric) is not None]  # fmt: skip
-        lo, hi = (min(values), max(values)) if values else (0.0, 1.0)
-        norm = matplotlib.colors.Normalize(lo, hi if hi > lo else lo + 1e-12)
-        cmap = matplotlib.colormaps["viridis" if metric == "min_grasp_force_N" else "magma_r"]
-        for r, backend in enumerate(sweep.backends):
-            for c, combo in enumerate(shown):
-                ax = grid[r][c]
-                picked = [(sweep.point_id(p, backend), p) for p in sweep.points
-                          if tuple(repr(p.values[f]) for f in others) == combo]  # fmt: skip
-                _panel(ax, picked, rows, metric, drawn, cmap, norm, scale)
-                shown_values = [next(p.values[f] for _, p in picked if repr(p.values[f]) == v) if picked else v
-                                for f, v in zip(others, combo, strict=True)]  # fmt: skip
-                where = ", ".join(f"{axis_label(f)}: {value_words(f, v)}"
-                                  for f, v in zip(others, shown_values, strict=True))  # fmt: skip
-                ax.set_title(f"{backend}" + (f": {where}" if where else ""), fontsize=9)
-        fig.colorbar(matplotlib.cm.ScalarMappable(norm, cmap), ax=grid.ravel().tolist(),
-                     label=f"{words} [{unit}]")  # fmt: skip
-        more = f" (first {MAX_PANELS} of {len(combos)} combinations)" if len(combos) > MAX_PANELS else ""
-        fig.suptitle(f"{sweep.spec.name}: {words} [{unit}] ({metric}){more}\nringed: a finger detached, the object "
-                     "dropped or a tip went through; crossed: diverged or failed", fontsize=9)  # fmt: skip
-        written.append(write_atomic(out / fmt.name(f"atlas_{metric}"), lambda tmp, fig=fig: fmt.save(fig, tmp)))
-    return written
+    n_rows, n_cols = len(sweep.backends), len(shown)
+    fig = Figure(figsize=(max(4.2 * n_cols + 1.2, 6.5), 3.6 * n_rows + 0.6), layout="constrained")
+    grid = fig.subplots(n_rows, n_cols, squeeze=False)
+    words, unit, scale, larger_is_better = METRICS[metric]
+    values = [metric_value(s[2], metric) for s in rows.values() if s[0] != "diverged"]
+    values = [v * scale for v in values if v is not None]
+    lo, hi = (min(values), max(values)) if values else (0.0, 1.0)
+    norm = matplotlib.colors.Normalize(lo, hi if hi > lo else lo + 1e-12)
+    cmap = matplotlib.colormaps["viridis" if larger_is_better else "magma_r"]
+    for r, backend in enumerate(sweep.backends):
+        for c, combo in enumerate(shown):
+            ax = grid[r][c]
+            picked = [(sweep.point_id(p, backend), p) for p in sweep.points
+                      if tuple(repr(p.values[f]) for f in others) == combo]  # fmt: skip
+            _panel(ax, picked, rows, metric, drawn, cmap, norm, scale)
+            shown_values = [next(p.values[f] for _, p in picked if repr(p.values[f]) == v) if picked else v
+                            for f, v in zip(others, combo, strict=True)]  # fmt: skip
+            where = ", ".join(f"{axis_label(f)}: {value_words(f, v)}"
+                              for f, v in zip(others, shown_values, strict=True))  # fmt: skip
+            ax.set_title(f"{backend}" + (f": {where}" if where else ""), fontsize=9)
+    fig.colorbar(matplotlib.cm.ScalarMappable(norm, cmap), ax=grid.ravel().tolist(),
+                 label=f"{words} [{unit}]")  # fmt: skip
+    more = f" (first {MAX_PANELS} of {len(combos)} combinations)" if len(combos) > MAX_PANELS else ""
+    fig.suptitle(f"{sweep.spec.name}: {words} [{unit}] ({metric}){more}\nringed: a finger detached, the object "
+                 "dropped or a tip went through; crossed: diverged or failed", fontsize=9)  # fmt: skip
+    return fig
 
 
 def _panel(ax, picked, rows, metric, drawn, cmap, norm, scale: float = 1.0) -> None:
@@ -177,7 +218,10 @@ def _panel(ax, picked, rows, metric, drawn, cmap, norm, scale: float = 1.0) -> N
         if status != "ok" or summary is None:
             crosses.append(xy)
             continue
-        ok.append((*xy, summary[metric] * scale))
+        value = metric_value(summary, metric)
+        if value is None:  # a summary without it (a run too short for it): no colour, not a failure
+            continue
+        ok.append((*xy, value * scale))
         if summary.get("detached") or summary.get("dropped") or summary.get("tip_through"):
             rings.append(xy)
     if all(a.gridded for a in drawn):  # cells: the mean of the draws that share one (random fields beyond)

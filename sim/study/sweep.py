@@ -6,6 +6,8 @@ The spec format is fixed (other tools write it):
     scenario = "paper-steps"        # base scenario: a name or a path
     backends = ["mujoco"]           # any of "mujoco", "paper"
     duration = 6.0                  # optional override of the scenario's duration
+    atlas = ["mismatch_angle_deg", "roll_m_thumb"]  # optional: the atlas metrics drawn
+                                    # (sim/study/atlas.py METRICS; default ATLAS_METRICS)
     [grid]                          # every combination of these values
     "setpoint.2.rotation_deg" = [0.5, 1.0, 2.0]
     "gains.f_d" = [0.5, 1.0, 2.0]
@@ -15,17 +17,19 @@ The spec format is fixed (other tools write it):
     "setpoint.1.x_offset" = [[-0.003, -0.003, -0.003], [0.003, 0.003, 0.003]]
 
 A field path names a scenario field: setpoint.<index>.<field> (indexes from 0, in file order),
-gains.<name>, gravity, duration, disturbance.<index>.<field>. With both tables the points are
-their product (every grid combination with every random draw). Every point's scenario passes the
-scenario validation before anything runs.
+gains.<name>, gravity, duration, disturbance.<index>.<field>, terms.<name> (a key of [terms]).
+With both tables the points are their product (every grid combination with every random draw).
+Every point's scenario passes the scenario validation before anything runs.
 
 Outputs, written as the points finish (each file whole or not at all):
 DIR/points/<id>/scenario.toml (`blindgrasp run --scenario` on it reproduces the point),
 DIR/points/<id>/summary.json (the run's), DIR/results.csv (one row per point and backend: id,
-backend, the swept fields by path, every other summary.json key, status, error) and the atlas figures
+backend, the swept fields by path, every other summary.json key, the per-finger keys once more
+as one column per finger (roll_m_index, ..., slip_m_thumb), status, error) and the atlas figures
 (sim/study/atlas.py). The id is the point's number (0000, 0001, ...), with "-<backend>" after it when the
 spec has several backends, so that each (point, backend) has its own folder. Running the same
-command again skips the points whose summary exists.
+command again skips the points whose summary exists (one an older blindgrasp wrote, without every
+summary key, runs again: its outcome is not typed and its new columns would be empty).
 """
 
 from __future__ import annotations
@@ -47,16 +51,25 @@ import numpy as np
 
 from blindgrasp.control.errors import ConfigError
 from blindgrasp.control.gains import GAIN_SIZES
+from blindgrasp.control.kinematics import FINGERS
 from blindgrasp.control.paths import SWEEPS, packaged, packaged_names
 from blindgrasp.sim.backends import BACKENDS
 from blindgrasp.sim.backends.checks import StopReason
 from blindgrasp.sim.output.atomic import check_output_dir, write_atomic, write_json
 from blindgrasp.sim.output.files import SUMMARY
 from blindgrasp.sim.run import SUMMARY_KEYS
-from blindgrasp.sim.scenario import ScenarioError, load_scenario_table, parse_scenario, read_toml, scenario_toml, shown
+from blindgrasp.sim.scenario import (
+    TERM_KEYS,
+    ScenarioError,
+    load_scenario_table,
+    parse_scenario,
+    read_toml,
+    scenario_toml,
+    shown,
+)
 from blindgrasp.sim.study.pool import Engine, Outcome, Task
 
-SPEC_KEYS = {"scenario", "backends", "duration", "grid", "random"}
+SPEC_KEYS = {"scenario", "backends", "duration", "atlas", "grid", "random"}
 MAX_POINTS = 100_000  # points of one sweep (grid product x random.n), checked before any is built
 MAX_FIELD_NUMBERS = max(GAIN_SIZES.values())  # a random field's bounds: the longest diagonal gain
 RESULTS = "results.csv"
@@ -64,6 +77,10 @@ TIMING_KEYS = ("wall_time_s", "real_time_factor")  # what differs between engine
 # summary.json's keys as results.csv's columns; its "backend" is the second column already (one
 # column a name: a table tool renames a repeated one).
 SUMMARY_COLUMNS = tuple(k for k in SUMMARY_KEYS if k != "backend")
+# summary.json's per-finger keys (a list in FINGERS' order; in its column as JSON), again as one
+# number a column, for the tools that want a column a number: roll_m_index, ..., slip_m_thumb.
+PER_FINGER = ("roll_m", "slip_m")
+FINGER_COLUMNS = tuple(f"{key}_{finger}" for key in PER_FINGER for finger in FINGERS)
 
 
 class SweepError(ConfigError):
@@ -84,6 +101,7 @@ class Sweep:
     fields: tuple[str, ...]  # the swept field paths: the grid's, then the random table's
     grid_fields: tuple[str, ...]
     points: list[Point] = field(default_factory=list)
+    atlas: tuple[str, ...] | None = None  # the atlas metrics to draw (None: atlas.ATLAS_METRICS)
 
     def point_id(self, point: Point, backend: str) -> str:
         width = max(4, len(str(len(self.points) - 1)))
@@ -119,6 +137,11 @@ def set_field(table: dict, path: str, value, spec: Path) -> None:
     if parts in (["gravity"], ["duration"]):
         table[parts[0]] = value
         return
+    if len(parts) == 2 and parts[0] == "terms":  # its value is checked with the scenario
+        if parts[1] not in TERM_KEYS:
+            raise _fail(spec, path, f"terms.<name> with a name in {', '.join(TERM_KEYS)}")
+        table.setdefault("terms", {})[parts[1]] = value
+        return
     if len(parts) == 2 and parts[0] == "gains":
         if parts[1] not in GAIN_SIZES:
             raise _fail(spec, path, f"gains.<name> with a name in {', '.join(GAIN_SIZES)}")
@@ -133,8 +156,8 @@ def set_field(table: dict, path: str, value, spec: Path) -> None:
                         "scenario (it has none)")  # fmt: skip
         entries[int(parts[1])][parts[2]] = value
         return
-    raise _fail(spec, path, "a field path: setpoint.<index>.<field>, gains.<name>, gravity, duration or "
-                "disturbance.<index>.<field>")  # fmt: skip
+    raise _fail(spec, path, "a field path: setpoint.<index>.<field>, gains.<name>, gravity, duration, "
+                "disturbance.<index>.<field> or terms.<name>")  # fmt: skip
 
 
 def _plain(value):
@@ -230,6 +253,7 @@ def load_sweep(spec_path: str | Path) -> Sweep:
         raise SweepError(f"{spec}: field 'scenario': {exc}") from None
     if "duration" in data:
         base["duration"] = data["duration"]
+    atlas = _atlas_metrics(spec, data["atlas"]) if "atlas" in data else None
     grid = data.get("grid", {})
     if not isinstance(grid, dict):
         raise _fail(spec, "grid", "a table [grid] of field path = [values]", grid)
@@ -244,7 +268,7 @@ def load_sweep(spec_path: str | Path) -> Sweep:
     if set(random_fields) & set(grid):
         raise _fail(spec, f"random.{sorted(set(random_fields) & set(grid))[0]}", "a field not also in [grid]")
     combos = list(itertools.product(*grid.values()))
-    sweep = Sweep(spec, tuple(backends), tuple(grid) + random_fields, tuple(grid))
+    sweep = Sweep(spec, tuple(backends), tuple(grid) + random_fields, tuple(grid), atlas=atlas)
     name = base.get("name", "scenario")
     for index, (combo, draw) in enumerate(itertools.product(combos, draws)):
         values = dict(zip(grid, combo, strict=True)) | draw
@@ -261,20 +285,53 @@ def load_sweep(spec_path: str | Path) -> Sweep:
     return sweep
 
 
+def _atlas_metrics(spec: Path, metrics) -> tuple[str, ...]:
+    from blindgrasp.sim.study.atlas import METRICS
+
+    if not isinstance(metrics, list) or not all(isinstance(m, str) and m in METRICS for m in metrics):
+        raise _fail(spec, "atlas", f"a list of metrics from {', '.join(METRICS)}", metrics)
+    return tuple(dict.fromkeys(metrics))
+
+
 def _describe(values: dict) -> str:
     return ", ".join(f"{k} = {v!r}" for k, v in values.items()) or "the base scenario"
 
 
 def status_of(summary: dict) -> tuple[str, str]:
-    """A finished point's status and error, from its summary.json ("stop"; a summary written
-    before that key existed says it in its stop_reason's words)."""
-    reason = summary.get("stop_reason") or ""
-    diverged = summary.get("stop", "diverged" if reason.startswith("diverged") else "") == StopReason.DIVERGED.value
-    return ("diverged", reason.removeprefix("diverged: ")) if diverged else ("ok", "")
+    """A finished point's status and error, from its summary.json's "stop" (StopReason); the error
+    is the divergence's sentence, without the "diverged: " stop_reason starts it with."""
+    if StopReason(summary["stop"]) is StopReason.DIVERGED:
+        return "diverged", (summary.get("stop_reason") or "").removeprefix("diverged: ")
+    return "ok", ""
+
+
+def finished_summary(path: Path) -> dict | None:
+    """A point's summary.json if this blindgrasp would write it so (every SUMMARY_KEYS key, "stop"
+    a StopReason), else None: the point runs again (a file from an older blindgrasp, or unreadable)."""
+    try:
+        summary = json.loads(path.read_text(encoding="utf-8"))
+        StopReason(summary["stop"])
+    except (OSError, UnicodeDecodeError, ValueError, KeyError, TypeError):
+        return None
+    return summary if set(SUMMARY_KEYS) <= set(summary) else None
+
+
+def finger_values(summary: dict) -> dict:
+    """FINGER_COLUMNS' values from a summary's per-finger lists (None where it has none)."""
+    values = {}
+    for key in PER_FINGER:
+        per_finger = summary.get(key)
+        for j, finger in enumerate(FINGERS):
+            values[f"{key}_{finger}"] = per_finger[j] if isinstance(per_finger, list) else None
+    return values
 
 
 def results_header(sweep: Sweep) -> list[str]:
-    return ["id", "backend", *sweep.fields, *SUMMARY_COLUMNS, "status", "error"]
+    return ["id", "backend", *sweep.fields, *SUMMARY_COLUMNS, *FINGER_COLUMNS, "status", "error"]
+
+
+# results.csv's columns that are not swept fields (a results.csv an older blindgrasp wrote has fewer)
+RESULT_COLUMNS = frozenset(("id", "backend", *SUMMARY_KEYS, *FINGER_COLUMNS, "status", "error"))
 
 
 def _cell(value) -> str:
@@ -299,8 +356,10 @@ def results_csv(sweep: Sweep, rows: dict) -> str:
             continue
         status, error, summary = rows[point_id]
         summary = summary or {}
+        fingers = finger_values(summary)
         writer.writerow([point_id, backend, *(_cell(point.values[f]) for f in sweep.fields),
-                         *(_cell(summary.get(k)) for k in SUMMARY_COLUMNS), status, error])  # fmt: skip
+                         *(_cell(summary.get(k)) for k in SUMMARY_COLUMNS),
+                         *(_cell(fingers[k]) for k in FINGER_COLUMNS), status, error])  # fmt: skip
     return buf.getvalue()
 
 
@@ -331,9 +390,8 @@ def run_sweep(sweep: Sweep, out: Path, engine: Engine, progress: Callable | None
             raise SweepError(f"--out {out}: {toml_path} holds another sweep's point; use a new --out folder")
         if not toml_path.exists():
             write_atomic(toml_path, lambda tmp, text=text: tmp.write_text(text, encoding="utf-8"))
-        summary_path = folder / SUMMARY
-        if summary_path.exists():
-            summary = json.loads(summary_path.read_text(encoding="utf-8"))
+        summary = finished_summary(folder / SUMMARY)
+        if summary is not None:
             rows[point_id] = (*status_of(summary), summary)
         else:
             todo.append(Task(point_id, backend, point.table, str(toml_path)))
@@ -361,7 +419,7 @@ def run_sweep(sweep: Sweep, out: Path, engine: Engine, progress: Callable | None
     if figures and not report.interrupted:
         from blindgrasp.sim.study.atlas import write_atlas
 
-        report.written += write_atlas(sweep, rows, out, fmt)
+        report.written += write_atlas(sweep, rows, out, fmt, metrics=sweep.atlas)
     report.wall_s = time.perf_counter() - start
     return report
 
@@ -422,6 +480,6 @@ def read_results(path: str | Path) -> Results:
             rows = list(reader)
     except (OSError, UnicodeDecodeError, csv.Error) as exc:
         raise SweepError(f"{path}: cannot be read ({exc})") from None
-    if header[:2] != ["id", "backend"] or "status" not in header or "scenario" not in header:
+    if header[:2] != ["id", "backend"] or "status" not in header or "error" not in header:
         raise SweepError(f"{path}: not a sweep's {RESULTS} (its columns are not id, backend, ..., status, error)")
-    return Results(path, rows, header[2 : header.index("scenario")])
+    return Results(path, rows, [c for c in header if c not in RESULT_COLUMNS])  # the swept fields, in order
