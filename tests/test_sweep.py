@@ -29,9 +29,11 @@ from blindgrasp.sim.study.sweep import (
     RESULTS,
     TIMING_KEYS,
     SweepError,
+    finished_summary,
     load_sweep,
     read_results,
     run_sweep,
+    status_of,
 )
 from tests.conftest import free_port
 
@@ -402,3 +404,25 @@ def test_the_observers_keys_are_columns_and_atlas_metrics(tmp_path):
     colours = [p.get_facecolor() for p in ax.patches[:2]]
     low, high = np.argmin(values), np.argmax(values)
     assert np.allclose(colours[low], cmap(0.0)) and np.allclose(colours[high], cmap(1.0))
+
+
+def test_outcomes_are_read_from_the_stop_not_from_sentences(tmp_path):
+    """Issue 22: the status is summary.json's "stop" (a StopReason), never its stop_reason's words; a
+    summary without every key (an older blindgrasp's, or cut short) is not a finished point; the
+    swept fields of a results.csv are its columns that are not results, wherever they stand."""
+    assert status_of({"stop": "finished", "stop_reason": "diverged: only words"}) == ("ok", "")
+    assert status_of({"stop": "dropped", "stop_reason": "the object dropped"}) == ("ok", "")
+    assert status_of({"stop": "diverged", "stop_reason": "diverged: not finite"}) == ("diverged", "not finite")
+    path = tmp_path / "summary.json"
+    full = dict.fromkeys(SUMMARY_KEYS) | {"stop": "finished"}
+    path.write_text(json.dumps(full))
+    assert finished_summary(path) == full
+    for broken in ({k: v for k, v in full.items() if k != "stop"} | {"stop_reason": "diverged: x"},
+                   {k: v for k, v in full.items() if k != "roll_m"}, full | {"stop": "exploded"}):  # fmt: skip
+        path.write_text(json.dumps(broken))
+        assert finished_summary(path) is None, broken
+    path.write_text('{"stop": "fini')
+    assert finished_summary(path) is None
+    (tmp_path / RESULTS).write_text("id,backend,gains.f_d,mismatch_angle_deg,terms.u_g,roll_m_thumb,status,error\n"
+                                    "0000,mujoco,0.5,8.1,true,0.001,ok,\n")  # fmt: skip
+    assert read_results(tmp_path).fields == ["gains.f_d", "terms.u_g"]

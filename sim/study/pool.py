@@ -67,6 +67,7 @@ def warm_backend(name: str):
 def run_task(task: Task) -> Outcome:
     """One headless run of the task's scenario from its initial posture (sim.run.run_scenario)."""
     from blindgrasp.control import Terms
+    from blindgrasp.sim.backends.checks import StopReason
     from blindgrasp.sim.run import run_scenario
     from blindgrasp.sim.scenario import parse_scenario
 
@@ -82,7 +83,7 @@ def run_task(task: Task) -> Outcome:
         return Outcome(task.key, "error", None, f"{type(exc).__name__}: {exc}")
     if result.interrupted:
         raise KeyboardInterrupt  # Ctrl+C inside the run: the point is in flight, not done
-    if result.error:
+    if result.stop is StopReason.DIVERGED:
         _WARM.pop(task.backend, None)
         return Outcome(task.key, "diverged", result.summary, result.error)
     return Outcome(task.key, "ok", result.summary, "")
