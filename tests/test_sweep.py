@@ -350,11 +350,48 @@ def test_a_worker_that_dies_is_a_row_not_the_end(tmp_path, monkeypatch):
     assert not (out / "points" / "0003" / "summary.json").exists()
 
 
+def _parsed_field(scenario, path: str):
+    """A swept field read back from the parsed scenario (not from the table it was set in)."""
+    parts = path.split(".")
+    if parts[0] == "gains":
+        return getattr(scenario.gains, parts[1])
+    if parts[0] in ("setpoint", "disturbance"):
+        entries = scenario.setpoints if parts[0] == "setpoint" else scenario.disturbances
+        return getattr(entries[int(parts[1])], parts[2])
+    return getattr(scenario, parts[0])
+
+
+RUNS_IN_THE_README = {"rotation-steps": 48, "squeeze-and-push": 80}  # README: A study
+
+
 @pytest.mark.parametrize("spec", sorted((Path(__file__).parents[1] / "assets" / "sweeps").glob("*.toml")),
                          ids=lambda p: p.stem)  # fmt: skip
 def test_the_example_specs_are_valid(spec):
+    """Each packaged spec gives the README's number of runs: every grid combination once with each
+    random draw (inside its bounds), each point's scenario holding its values where they belong."""
+    import itertools
+    import tomllib
+
+    from blindgrasp.sim.scenario import parse_scenario
+
+    data = tomllib.loads(spec.read_text())
+    grid, random = data.get("grid", {}), dict(data.get("random", {}))
+    n, _ = random.pop("n", 1), random.pop("seed", 0)
     sweep = load_sweep(spec)
-    assert sweep.points and sweep.fields
+    assert sweep.fields == (*grid, *random) and sweep.backends == tuple(data["backends"])
+    assert len(sweep.points) * len(sweep.backends) == RUNS_IN_THE_README[spec.stem]
+    assert len({point_id for point_id, _, _ in sweep.rows()}) == len(sweep.points) * len(sweep.backends)
+    combos = [tuple(repr(p.values[f]) for f in grid) for p in sweep.points]
+    assert sorted(combos) == sorted(tuple(map(repr, c)) for c in itertools.product(*grid.values()) for _ in range(n))
+    for point in sweep.points:
+        scenario = parse_scenario(point.table, str(spec))
+        assert scenario.duration == data.get("duration", scenario.duration)
+        for path, value in point.values.items():
+            np.testing.assert_allclose(_parsed_field(scenario, path), value, err_msg=path)
+            if path in random:
+                low, high = (np.asarray(b, float) for b in random[path])
+                assert np.all(low <= value) and np.all(np.asarray(value) <= high), (path, value)
+    assert [p.values for p in load_sweep(spec).points] == [p.values for p in sweep.points]  # the seed fixes them
 
 
 OBSERVED = """
