@@ -27,8 +27,9 @@ class Recording:
     (export, plots) from other threads while the simulation thread appends.
     """
 
-    def __init__(self, columns: Mapping[str, tuple[tuple[int, ...], type]], cap: int | None = None,
-                 chunk: int = 1000) -> None:  # fmt: skip
+    def __init__(
+        self, columns: Mapping[str, tuple[tuple[int, ...], type]], cap: int | None = None, chunk: int = 1000
+    ) -> None:
         if chunk < 1 or (cap is not None and cap < chunk):
             raise ValueError(f"a recording needs chunk >= 1 and cap >= chunk, got chunk {chunk}, cap {cap}")
         self.cap, self.chunk = cap, chunk
@@ -84,8 +85,9 @@ class Recording:
                 take = min(n - start, self.chunk - self._fill)
                 last = self._chunks[-1]
                 for name, (dtype, cols) in self.where.items():
-                    last[dtype][self._fill : self._fill + take, cols] = np.reshape(values[name][start : start + take],
-                                                                                 (take, -1))  # fmt: skip
+                    last[dtype][self._fill : self._fill + take, cols] = np.reshape(
+                        values[name][start : start + take], (take, -1)
+                    )
                 self._fill += take
                 self.count += take
             start += take
@@ -134,8 +136,9 @@ class Recording:
         """Rows (from rows()) split into named arrays of their per-row shapes."""
         names = self.where if names is None else names
         n = len(next(iter(rows.values()))) if rows else 0
-        return {name: rows[self.where[name][0]][:, self.where[name][1]].reshape(n, *self.shapes[name])
-                for name in names}  # fmt: skip
+        return {
+            name: rows[self.where[name][0]][:, self.where[name][1]].reshape(n, *self.shapes[name]) for name in names
+        }
 
     def data(self, start: int = 0, stop: int | None = None, names=None) -> dict[str, np.ndarray]:
         """Named columns of rows start..stop."""
@@ -191,8 +194,9 @@ def snapshot_from_row(row: Mapping[str, np.ndarray], prefix: str = "") -> Snapsh
     values = {}
     for name, shape in SNAPSHOT_COLUMNS.items():
         key = "t" if name == "t" else prefix + name
-        value = np.array(row[key] if key in row else np.full(shape, np.nan if name in _OPTIONAL else 0.0),
-                         dtype=np.float64)  # fmt: skip
+        value = np.array(
+            row[key] if key in row else np.full(shape, np.nan if name in _OPTIONAL else 0.0), dtype=np.float64
+        )
         if name in _OPTIONAL and not np.all(np.isfinite(value)):
             value = None
         elif value.ndim == 0:

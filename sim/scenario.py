@@ -159,8 +159,12 @@ class Timeline:
         self.end_step = start_step + step_of(scenario.duration, dt)
         self._next = 0  # index of the next event to apply
         self.active: Setpoint | None = None
-        self.pushes = Pushes([(start_step + step_of(d.t, dt), start_step + step_of(d.t + d.duration, dt), d.wrench)
-                              for d in scenario.disturbances])  # fmt: skip
+        self.pushes = Pushes(
+            [
+                (start_step + step_of(d.t, dt), start_step + step_of(d.t + d.duration, dt), d.wrench)
+                for d in scenario.disturbances
+            ]
+        )
 
     def apply(self, backend, extra: Pushes | None = None) -> Targets | None:
         """Apply every set-point due at backend.steps, and the disturbances in force from it on
@@ -290,13 +294,17 @@ def _setpoint(src: str, k: int, table) -> Setpoint:
             raise _fail(src, f"{where}.rotation_axis", "a non-zero axis", table["rotation_axis"])
     return Setpoint(
         t=_number(src, f"{where}.t", table["t"], 0.0, MAX_DURATION),
-        x_offset=(_vector(src, f"{where}.x_offset", table["x_offset"], bound=TARGET_LIMIT_OFFSET_M)
-                  if "x_offset" in table else None),
+        x_offset=(
+            _vector(src, f"{where}.x_offset", table["x_offset"], bound=TARGET_LIMIT_OFFSET_M)
+            if "x_offset" in table
+            else None
+        ),
         x=_vector(src, f"{where}.x", table["x"], bound=1.0) if "x" in table else None,
         rotation_axis=axis,
-        rotation_deg=_number(src, f"{where}.rotation_deg", table.get("rotation_deg", 0.0), -TARGET_LIMIT_TURN_DEG,
-                             TARGET_LIMIT_TURN_DEG),
-    )  # fmt: skip
+        rotation_deg=_number(
+            src, f"{where}.rotation_deg", table.get("rotation_deg", 0.0), -TARGET_LIMIT_TURN_DEG, TARGET_LIMIT_TURN_DEG
+        ),
+    )
 
 
 def _disturbance(src: str, k: int, table) -> Disturbance:
@@ -343,8 +351,9 @@ def parse_scenario(data: dict, src: str = "<memory>") -> Scenario:
     setpoints = tuple(_setpoint(src, k, sp) for k, sp in enumerate(raw))
     for k in range(1, len(setpoints)):
         if setpoints[k].t <= setpoints[k - 1].t:
-            raise _fail(src, f"setpoint[{k}].t", f"a time after setpoint[{k - 1}].t = {setpoints[k - 1].t:g}",
-                        setpoints[k].t)  # fmt: skip
+            raise _fail(
+                src, f"setpoint[{k}].t", f"a time after setpoint[{k - 1}].t = {setpoints[k - 1].t:g}", setpoints[k].t
+            )
     raw = data.get("disturbance", [])
     if not isinstance(raw, list):
         raise _fail(src, "disturbance", "an array of tables [[disturbance]]", raw)

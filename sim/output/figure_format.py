@@ -24,8 +24,9 @@ class FigureFormat:
     def __post_init__(self) -> None:
         if self.format not in FIGURE_FORMATS:
             raise ConfigError(f"figure format {self.format!r}: expected one of {', '.join(FIGURE_FORMATS)}")
-        if isinstance(self.dpi, bool) or not (isinstance(self.dpi, int | float) and math.isfinite(self.dpi)
-                and DPI_RANGE[0] <= self.dpi <= DPI_RANGE[1]):  # fmt: skip
+        if isinstance(self.dpi, bool) or not (
+            isinstance(self.dpi, int | float) and math.isfinite(self.dpi) and DPI_RANGE[0] <= self.dpi <= DPI_RANGE[1]
+        ):
             raise ConfigError(f"dpi {self.dpi!r}: expected a number in [{DPI_RANGE[0]}, {DPI_RANGE[1]}]")
 
     def name(self, stem: str) -> str:

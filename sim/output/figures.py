@@ -27,8 +27,11 @@ STYLES = ("-", "--", ":")
 TARGET = {"color": "k", "ls": (0, (1, 2)), "lw": 1.0}
 SETPOINT = {"color": "0.65", "lw": 0.6, "zorder": 0, "gid": "setpoint"}  # gid: how a test finds the markers
 # the direction cosines r~_X, r~_Y, r~_Z: one colour family per axis, one shade per component
-COSINE_COLORS = (("#7f0000", "#d62728", "#ff9896"), ("#00441b", "#2ca02c", "#98df8a"),
-                 ("#08306b", "#1f77b4", "#9ecae1"))  # fmt: skip
+COSINE_COLORS = (
+    ("#7f0000", "#d62728", "#ff9896"),
+    ("#00441b", "#2ca02c", "#98df8a"),
+    ("#08306b", "#1f77b4", "#9ecae1"),
+)
 
 
 def _save(fig: Figure, path: Path, fmt: FigureFormat) -> Path:
@@ -55,8 +58,12 @@ def setpoint_times(data) -> np.ndarray:
     n = len(t)
     if n < 2:
         return np.empty(0)
-    step = np.hstack([np.diff(np.asarray(data["x_d"]).reshape(n, -1), axis=0),
-                      np.diff(np.asarray(data["r_d"]).reshape(n, -1), axis=0)])  # fmt: skip
+    step = np.hstack(
+        [
+            np.diff(np.asarray(data["x_d"]).reshape(n, -1), axis=0),
+            np.diff(np.asarray(data["r_d"]).reshape(n, -1), axis=0),
+        ]
+    )
     changed = np.any(np.abs(step) > 1e-12, axis=1)
     starts = changed & ~np.concatenate([[False], changed[:-1]])
     return t[1:][starts]
@@ -95,19 +102,36 @@ def attitude_error_deg(data) -> np.ndarray:
 def fig5(runs, title) -> Figure:
     """Top: the attitude error angle (R~ against R~_d) in degrees, with the set-point's own turn from
     R~(0) for scale; below: the paper's direction cosines, the nine elements of R~ and R~_d."""
-    fig, axes = _figure(runs, 2, f"Fig. 5: virtual frame $\\tilde R$ vs its set-point $\\tilde R_d$ - {_plain(title)}",
-                        3.3, height_ratios=(1.0, 1.4))  # fmt: skip
+    fig, axes = _figure(
+        runs,
+        2,
+        f"Fig. 5: virtual frame $\\tilde R$ vs its set-point $\\tilde R_d$ - {_plain(title)}",
+        3.3,
+        height_ratios=(1.0, 1.4),
+    )
     top, cosines = axes
     for k, (run, d) in enumerate(runs.items()):
-        top.plot(d["t"], attitude_error_deg(d), STYLES[k], color="tab:purple", gid="attitude_error",
-                 label=_label(r"$\angle(\tilde R,\ \tilde R_d)$", run))  # fmt: skip
+        top.plot(
+            d["t"],
+            attitude_error_deg(d),
+            STYLES[k],
+            color="tab:purple",
+            gid="attitude_error",
+            label=_label(r"$\angle(\tilde R,\ \tilde R_d)$", run),
+        )
         if k == 0:
             turn = rotation_angle_deg(d["r_d"] @ np.swapaxes(d["r_d"][0], -1, -2))
             top.plot(d["t"], turn, **TARGET, label=r"$\angle(\tilde R_d,\ \tilde R_d(0))$: the set-point's turn")
         for col in range(3):
             for i in range(3):
-                cosines.plot(d["t"], d["r_virtual"][:, i, col], STYLES[k], lw=1.0, color=COSINE_COLORS[col][i],
-                             label=f"$\\tilde r_{{{'XYZ'[col]},{AXES[i]}}}$" if k == 0 else None)  # fmt: skip
+                cosines.plot(
+                    d["t"],
+                    d["r_virtual"][:, i, col],
+                    STYLES[k],
+                    lw=1.0,
+                    color=COSINE_COLORS[col][i],
+                    label=f"$\\tilde r_{{{'XYZ'[col]},{AXES[i]}}}$" if k == 0 else None,
+                )
                 if k == 0:
                     cosines.plot(d["t"], d["r_d"][:, i, col], **TARGET)
     top.set_ylabel("attitude error [deg]")
@@ -116,10 +140,18 @@ def fig5(runs, title) -> Figure:
     cosines.set_ylabel(r"direction cosines of $\tilde R$")
     cosines.set_ylim(-1.1, 1.1)
     styles = "".join(f"\n{run}: {'solid dashed dotted'.split()[k]}" for k, run in enumerate(runs) if run)
-    cosines.legend(loc="center left", bbox_to_anchor=(1.01, 0.5), fontsize=7, title=r"$\tilde R_d$: dotted" + styles,
-                   title_fontsize=7)  # fmt: skip
-    cosines.set_title(r"the paper's view: the columns $\tilde r_X, \tilde r_Y, \tilde r_Z$ of $\tilde R$ (a 1 degree "
-                      "turn moves them by at most 0.017)", fontsize=8)  # fmt: skip
+    cosines.legend(
+        loc="center left",
+        bbox_to_anchor=(1.01, 0.5),
+        fontsize=7,
+        title=r"$\tilde R_d$: dotted" + styles,
+        title_fontsize=7,
+    )
+    cosines.set_title(
+        r"the paper's view: the columns $\tilde r_X, \tilde r_Y, \tilde r_Z$ of $\tilde R$ (a 1 degree "
+        "turn moves them by at most 0.017)",
+        fontsize=8,
+    )
     return fig
 
 
@@ -128,8 +160,9 @@ def fig6(runs, title) -> Figure:
     for k, (run, d) in enumerate(runs.items()):
         for ax, finger, sl in zip(axes, FINGERS, FINGER_SLICES, strict=True):
             for n, col in enumerate(range(sl.start, sl.stop)):
-                ax.plot(d["t"], d["qd"][:, col], STYLES[k], lw=1, color=f"C{n}",
-                        label=_label(f"$\\dot q_{n + 1}$", run))  # fmt: skip
+                ax.plot(
+                    d["t"], d["qd"][:, col], STYLES[k], lw=1, color=f"C{n}", label=_label(f"$\\dot q_{n + 1}$", run)
+                )
             ax.set_ylabel(f"{finger} $\\dot q$ [rad/s]")
     for ax in axes:
         ax.legend(loc="best", fontsize=6, ncol=5)
@@ -141,8 +174,9 @@ def fig7(runs, title) -> Figure:
     for k, (run, d) in enumerate(runs.items()):
         for i in range(3):
             axes[0].plot(d["t"], d["v"][:, i] * 1e3, STYLES[k], color=COLORS[i], label=_label(f"$v_{AXES[i]}$", run))
-            axes[1].plot(d["t"], d["omega"][:, i], STYLES[k], color=COLORS[i],
-                         label=_label(f"$\\omega_{AXES[i]}$", run))  # fmt: skip
+            axes[1].plot(
+                d["t"], d["omega"][:, i], STYLES[k], color=COLORS[i], label=_label(f"$\\omega_{AXES[i]}$", run)
+            )
     axes[0].set_ylabel("$v$ [mm/s]")
     axes[1].set_ylabel(r"$\omega$ [rad/s]")
     for ax in axes:
@@ -173,37 +207,58 @@ def fig8(runs, title, f_d) -> Figure:
     for k, (run, d) in enumerate(runs.items()):
         dist, asked, pressing, sum_r = squeeze_asked(d, f_d)
         for j, finger in enumerate(FINGERS):
-            ax.plot(d["t"], d["f"][:, j], STYLES[k], color=COLORS[j],
-                    label=_label(f"$f_{{\\mathrm{{{finger}}}}}$", run))  # fmt: skip
+            ax.plot(
+                d["t"], d["f"][:, j], STYLES[k], color=COLORS[j], label=_label(f"$f_{{\\mathrm{{{finger}}}}}$", run)
+            )
             if k == 0:
-                ax.plot(d["t"], pressing[:, j], color=COLORS[j], lw=0.8, ls=(0, (4, 3)), alpha=0.7, gid="squeeze",
-                        label="(16) along the normal" if j == 0 else None)  # fmt: skip
+                ax.plot(
+                    d["t"],
+                    pressing[:, j],
+                    color=COLORS[j],
+                    lw=0.8,
+                    ls=(0, (4, 3)),
+                    alpha=0.7,
+                    gid="squeeze",
+                    label="(16) along the normal" if j == 0 else None,
+                )
         if k == 0:
             after = d["t"] >= SETTLE_S
             if not after.any():
                 after = np.ones_like(d["t"], bool)
             d_med, a_med = np.median(dist[after], axis=0) * 1e3, np.median(asked[after], axis=0)
-            note = (f"$f_d$ = {f_d:g} N is the squeeze's gain, not a force: (16) asks tip $j$ for "
-                    f"$f_d\\,|x_{{0j}} - x_M|\\,/\\,\\Sigma_k r_k$ toward $x_M$.\nThe tips sit "
-                    f"{d_med.min():.1f}-{d_med.max():.1f} mm from $x_M$, not $\\Sigma_k r_k$ = {sum_r * 1e3:.0f} mm: "
-                    f"{a_med.min():.2f}-{a_med.max():.2f} N{'' if not run else f' ({run})'}. Dashed: its part along "
-                    "each face's normal, which $f_j$ follows;\nthe rest lies along the face (friction in MuJoCo, "
-                    "the rolling constraint in the paper's model).")  # fmt: skip
+            note = (
+                f"$f_d$ = {f_d:g} N is the squeeze's gain, not a force: (16) asks tip $j$ for "
+                f"$f_d\\,|x_{{0j}} - x_M|\\,/\\,\\Sigma_k r_k$ toward $x_M$.\nThe tips sit "
+                f"{d_med.min():.1f}-{d_med.max():.1f} mm from $x_M$, not $\\Sigma_k r_k$ = {sum_r * 1e3:.0f} mm: "
+                f"{a_med.min():.2f}-{a_med.max():.2f} N{'' if not run else f' ({run})'}. Dashed: its part along "
+                "each face's normal, which $f_j$ follows;\nthe rest lies along the face (friction in MuJoCo, "
+                "the rolling constraint in the paper's model)."
+            )
     ax.axhline(f_d, **TARGET, label="$f_d$")
     ax.axhline(0.0, color="0.5", lw=0.8)
     ax.set_ylabel("normal force $f_j$ [N]")
     ax.set_ylim(bottom=min(0.0, ax.get_ylim()[0]), top=max(f_d * 1.45, ax.get_ylim()[1]))  # room for the note
     ax.legend(loc="lower right", fontsize=7, ncol=3)
     if note:
-        ax.text(0.01, 0.985, note, transform=ax.transAxes, va="top", ha="left", fontsize=7,
-                bbox={"facecolor": "white", "edgecolor": "0.8", "alpha": 0.9})  # fmt: skip
+        ax.text(
+            0.01,
+            0.985,
+            note,
+            transform=ax.transAxes,
+            va="top",
+            ha="left",
+            fontsize=7,
+            bbox={"facecolor": "white", "edgecolor": "0.8", "alpha": 0.9},
+        )
     return fig
 
 
 def mismatch_series(data) -> tuple[np.ndarray, np.ndarray]:
     """|x - x_M| [m] and the true-vs-virtual angle [deg] relative to their grasp-time offset."""
-    return (mismatch_position(data["x"], data["x_m"]),
-            mismatch_angle_deg(data["R"], data["R"][0], data["r_virtual"], data["r_virtual"][0]))  # fmt: skip
+    return (
+        mismatch_position(data["x"], data["x_m"]),
+        mismatch_angle_deg(data["R"], data["R"][0], data["r_virtual"], data["r_virtual"][0]),
+    )
 
 
 def mismatch(runs, title) -> Figure:
@@ -211,25 +266,43 @@ def mismatch(runs, title) -> Figure:
     for k, (run, d) in enumerate(runs.items()):
         dist, angle = mismatch_series(d)
         axes[0].plot(d["t"], dist * 1e3, STYLES[k], color="tab:purple", label=_label("$|x - x_M|$", run))
-        axes[1].plot(d["t"], angle, STYLES[k], color="tab:orange",
-                     label=_label(r"$\angle(R\,R(0)^T,\ \tilde R\,\tilde R(0)^T)$", run))  # fmt: skip
+        axes[1].plot(
+            d["t"],
+            angle,
+            STYLES[k],
+            color="tab:orange",
+            label=_label(r"$\angle(R\,R(0)^T,\ \tilde R\,\tilde R(0)^T)$", run),
+        )
     axes[0].set_ylabel("$|x - x_M|$ [mm]")
     axes[1].set_ylabel("angle [deg]")
-    axes[1].set_title("the object's turn since the grasp against the virtual frame's (their offset at $t$ = 0 "
-                      "removed)", fontsize=8)  # fmt: skip
+    axes[1].set_title(
+        "the object's turn since the grasp against the virtual frame's (their offset at $t$ = 0 removed)", fontsize=8
+    )
     for ax in axes:
         ax.legend(loc="best", fontsize=7)
     return fig
 
 
-FIGURES = ("fig4_virtual_position", "fig5_virtual_frame", "fig6_joint_velocities", "fig7_object_velocity",
-           "fig8_grasp_forces", "mismatch")  # fmt: skip
+FIGURES = (
+    "fig4_virtual_position",
+    "fig5_virtual_frame",
+    "fig6_joint_velocities",
+    "fig7_object_velocity",
+    "fig8_grasp_forces",
+    "mismatch",
+)
 
 
 def write_figures(runs, out: Path, f_d: float, title: str = "", fmt: FigureFormat | None = None) -> list[Path]:
     """The six figures of `blindgrasp run` (one run) or `blindgrasp compare` (several), each
     written whole, as fmt says (default PNG at 110 dpi)."""
     runs, fmt = _runs(runs), fmt or FigureFormat()
-    figures = (fig4(runs, title), fig5(runs, title), fig6(runs, title), fig7(runs, title), fig8(runs, title, f_d),
-               mismatch(runs, title))  # fmt: skip
+    figures = (
+        fig4(runs, title),
+        fig5(runs, title),
+        fig6(runs, title),
+        fig7(runs, title),
+        fig8(runs, title, f_d),
+        mismatch(runs, title),
+    )
     return [_save(fig, out / fmt.name(stem), fmt) for fig, stem in zip(figures, FIGURES, strict=True)]

@@ -70,11 +70,13 @@ def write_outputs(result, out: Path, figures: bool = True, fmt=None) -> list[Pat
     if figures and result.data["t"].size > 1:
         from blindgrasp.sim.output.figures import write_figures
 
-        written += write_figures(result.data, out, result.scenario.gains.f_d,
-                                 title=f"{result.scenario.name} ({result.backend})", fmt=fmt)  # fmt: skip
+        written += write_figures(
+            result.data, out, result.scenario.gains.f_d, title=f"{result.scenario.name} ({result.backend})", fmt=fmt
+        )
         if all(k in result.data for k in EXPLAINED):
             from blindgrasp.sim.output.explain_figure import write_explained
 
-            written.append(write_explained(result.data, out, title=f"{result.scenario.name} ({result.backend})",
-                                           fmt=fmt))  # fmt: skip
+            written.append(
+                write_explained(result.data, out, title=f"{result.scenario.name} ({result.backend})", fmt=fmt)
+            )
     return written

@@ -127,59 +127,93 @@ def log_model(rr, rec, data: dict[str, np.ndarray], key, geometry: Geometry, pre
     col = {name: np.asarray(data[key(name)], dtype=np.float64) for name in SCENE_COLUMNS if name != "t"}
     w = f"world/{prefix}"
     if not prefix:
-        rec.log("world/palm", rr.Boxes3D(centers=[geometry.palm_centre], half_sizes=[geometry.palm_half_size],
-                                         colors=[(80, 84, 92, 70)], fill_mode="solid"), static=True)  # fmt: skip
-    rec.log(f"{w}object", rr.Boxes3D(half_sizes=[geometry.half_size], colors=[(90, 160, 240, 110)],
-                                     fill_mode="solid"), static=True)  # fmt: skip
-    poses = {"object": ("x", "R"), "object_frame": ("x", "R"), "virtual_frame": ("x_m", "r_virtual"),
-             "target": ("x_d", "r_d")}  # fmt: skip
+        rec.log(
+            "world/palm",
+            rr.Boxes3D(
+                centers=[geometry.palm_centre],
+                half_sizes=[geometry.palm_half_size],
+                colors=[(80, 84, 92, 70)],
+                fill_mode="solid",
+            ),
+            static=True,
+        )
+    rec.log(
+        f"{w}object",
+        rr.Boxes3D(half_sizes=[geometry.half_size], colors=[(90, 160, 240, 110)], fill_mode="solid"),
+        static=True,
+    )
+    poses = {
+        "object": ("x", "R"),
+        "object_frame": ("x", "R"),
+        "virtual_frame": ("x_m", "r_virtual"),
+        "target": ("x_d", "r_d"),
+    }
     for entity, (position, rotation) in poses.items():
         if entity in AXES_M:
             rec.log(f"{w}{entity}", rr.TransformAxes3D(axis_length=AXES_M[entity]), static=True)
         quaternion = Rotation.from_matrix(col[rotation]).as_quat()  # (n, 4) x y z w, as Rerun takes it
-        rec.send_columns(f"{w}{entity}", times, rr.Transform3D.columns(translation=col[position],
-                                                                       quaternion=quaternion))  # fmt: skip
+        rec.send_columns(
+            f"{w}{entity}", times, rr.Transform3D.columns(translation=col[position], quaternion=quaternion)
+        )
     tip_colors = FINGER_COLORS.copy()
     tip_colors[:, 3] = 150  # see-through: the contact arrows and the frames inside show
-    rec.log(f"{w}hand/tips", rr.Ellipsoids3D(half_sizes=np.repeat(geometry.tip_radii[:, None], 3, axis=1),
-                                             colors=tip_colors, fill_mode="solid"), static=True)  # fmt: skip
-    rec.send_columns(f"{w}hand/tips", times, rr.Ellipsoids3D.columns(centers=col["x0"].reshape(-1, 3)).partition(
-        np.full(n, 3)))  # fmt: skip
+    rec.log(
+        f"{w}hand/tips",
+        rr.Ellipsoids3D(
+            half_sizes=np.repeat(geometry.tip_radii[:, None], 3, axis=1), colors=tip_colors, fill_mode="solid"
+        ),
+        static=True,
+    )
+    rec.send_columns(
+        f"{w}hand/tips", times, rr.Ellipsoids3D.columns(centers=col["x0"].reshape(-1, 3)).partition(np.full(n, 3))
+    )
     # Static radii and colours only: a static component hides every temporal value of it.
-    rec.log(f"{w}hand/links", rr.LineStrips3D.from_fields(radii=geometry.link_radii,
-                                                          colors=[(140, 150, 175, 255)] * 9), static=True)  # fmt: skip
+    rec.log(
+        f"{w}hand/links",
+        rr.LineStrips3D.from_fields(radii=geometry.link_radii, colors=[(140, 150, 175, 255)] * 9),
+        static=True,
+    )
     segments = geometry.link_segments(col["q"], col["x0"])
-    rec.send_columns(f"{w}hand/links", times, rr.LineStrips3D.columns(strips=segments.reshape(-1, 2, 3))
-                     .partition(np.full(n, 9)))  # fmt: skip
+    rec.send_columns(
+        f"{w}hand/links", times, rr.LineStrips3D.columns(strips=segments.reshape(-1, 2, 3)).partition(np.full(n, 9))
+    )
     # The force each fingertip puts on the object: along -n_j, f_j long (as app/scene.py draws it).
     vectors = -col["contact_normal"] * (np.maximum(col["f"], 0.0) * FORCE_SCALE + 1e-5)[..., None]
     colors = np.broadcast_to(FINGER_COLORS, (n, 3, 4)).copy()
     colors[col["f"] <= 0.0] = DETACHED_COLOR
-    arrows = rr.Arrows3D.columns(origins=col["contact_point"].reshape(-1, 3), vectors=vectors.reshape(-1, 3),
-                                 colors=colors.reshape(-1, 4))  # fmt: skip
+    arrows = rr.Arrows3D.columns(
+        origins=col["contact_point"].reshape(-1, 3), vectors=vectors.reshape(-1, 3), colors=colors.reshape(-1, 4)
+    )
     rec.send_columns(f"{w}contacts", times, arrows.partition(np.full(n, 3)))
     for name in names:
         values = np.asarray(data[key(name)], dtype=np.float64)
         for part, index in series_parts(name, values.shape[1:], geometry.kinematics.joint_names):
-            rec.send_columns(f"plots/{prefix}{name}/{part}", times,
-                             rr.Scalars.columns(scalars=values[(slice(None), *index)]))  # fmt: skip
+            rec.send_columns(
+                f"plots/{prefix}{name}/{part}", times, rr.Scalars.columns(scalars=values[(slice(None), *index)])
+            )
 
 
 def blueprint(rrb, look_at: np.ndarray, names):
     """The 3-D scene beside the paper's plots: x_M and x_d, f_j, then one tab per other array."""
     eye = rrb.EyeControls3D(position=look_at + EYE_OFFSET, look_target=look_at, eye_up=(0.0, 0.0, 1.0))
-    first = [rrb.TimeSeriesView(name="x_M and x_d [m]", origin="plots", contents=["plots/x_m/**", "plots/x_d/**"]),
-             rrb.TimeSeriesView(name="f_j [N]", origin="plots/f")]  # fmt: skip
+    first = [
+        rrb.TimeSeriesView(name="x_M and x_d [m]", origin="plots", contents=["plots/x_m/**", "plots/x_d/**"]),
+        rrb.TimeSeriesView(name="f_j [N]", origin="plots/f"),
+    ]
     rest = [rrb.TimeSeriesView(name=name, origin=f"plots/{name}") for name in names if name not in ("x_m", "x_d", "f")]
     return rrb.Blueprint(
-        rrb.Horizontal(rrb.Spatial3DView(name="hand and object", origin="world", eye_controls=eye),
-                       rrb.Vertical(*first, rrb.Tabs(*rest), row_shares=[1, 1, 1]), column_shares=[3, 2]),
+        rrb.Horizontal(
+            rrb.Spatial3DView(name="hand and object", origin="world", eye_controls=eye),
+            rrb.Vertical(*first, rrb.Tabs(*rest), row_shares=[1, 1, 1]),
+            column_shares=[3, 2],
+        ),
         collapse_panels=True,
-    )  # fmt: skip
+    )
 
 
-def write_rrd(path: Path, data: dict[str, np.ndarray], models=("mujoco",), mjcf: Path | str = HAND_XML,
-              name: str = "blindgrasp") -> Path:  # fmt: skip
+def write_rrd(
+    path: Path, data: dict[str, np.ndarray], models=("mujoco",), mjcf: Path | str = HAND_XML, name: str = "blindgrasp"
+) -> Path:
     """The recorded samples in `data` (the primary model's columns by name, a second model's as
     "<model>_<name>") as a .rrd at `path`, written whole or not at all."""
     from blindgrasp.sim.run import TRAJECTORY
@@ -203,8 +237,15 @@ def write_rrd(path: Path, data: dict[str, np.ndarray], models=("mujoco",), mjcf:
         rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
         for k, model in enumerate(models):
             prefix = "" if k == 0 else f"{model}_"
-            log_model(rr, rec, data, lambda n, p=prefix: p + n if n != "t" else "t", geometry,
-                      "" if k == 0 else f"{model}/", names)  # fmt: skip
+            log_model(
+                rr,
+                rec,
+                data,
+                lambda n, p=prefix: p + n if n != "t" else "t",
+                geometry,
+                "" if k == 0 else f"{model}/",
+                names,
+            )
         rec.flush()
         rec.disconnect()  # closes the file: its footer is written
 

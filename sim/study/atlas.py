@@ -24,15 +24,17 @@ from blindgrasp.sim.output.figure_format import FigureFormat
 
 # metric: (words, unit, scale from summary.json's unit to the one shown, whether a larger value is
 # better); each stated once here, for the colour bar, the title and the Study folder alike.
-METRICS = {"mismatch_angle_deg": ("true-vs-virtual angle at the end", "deg", 1.0, False),
-           "min_grasp_force_N": ("smallest grasp force $f_j$", "N", 1.0, True),
-           "final_position_error_m": ("final $|x_M - x_d|$", "mm", 1e3, False),
-           "observer_angle_error_deg": ("observer's angle error at the end", "deg", 1.0, False),
-           "observer_angle_error_max_deg": ("observer's largest angle error after 0.1 s", "deg", 1.0, False),
-           "observer_position_error_m": ("observer's position error at the end", "mm", 1e3, False),
-           "object_angle_error_deg": ("object's angle from $R_{obj,d}$ at the end", "deg", 1.0, False),
-           "object_position_error_m": ("object's $|x - x_{obj,d}|$ at the end", "mm", 1e3, False),
-           "slip_angle_share_deg": ("slip's share of the true-vs-virtual angle", "deg", 1.0, False)}  # fmt: skip
+METRICS = {
+    "mismatch_angle_deg": ("true-vs-virtual angle at the end", "deg", 1.0, False),
+    "min_grasp_force_N": ("smallest grasp force $f_j$", "N", 1.0, True),
+    "final_position_error_m": ("final $|x_M - x_d|$", "mm", 1e3, False),
+    "observer_angle_error_deg": ("observer's angle error at the end", "deg", 1.0, False),
+    "observer_angle_error_max_deg": ("observer's largest angle error after 0.1 s", "deg", 1.0, False),
+    "observer_position_error_m": ("observer's position error at the end", "mm", 1e3, False),
+    "object_angle_error_deg": ("object's angle from $R_{obj,d}$ at the end", "deg", 1.0, False),
+    "object_position_error_m": ("object's $|x - x_{obj,d}|$ at the end", "mm", 1e3, False),
+    "slip_angle_share_deg": ("slip's share of the true-vs-virtual angle", "deg", 1.0, False),
+}
 for _finger in FINGERS:  # results.csv's per-finger columns (sim/study/sweep.py FINGER_COLUMNS)
     METRICS[f"roll_m_{_finger}"] = (f"{_finger}'s contact rolled over its face", "mm", 1e3, False)
 for _finger in FINGERS:
@@ -40,8 +42,13 @@ for _finger in FINGERS:
 # What a sweep draws unless its spec's `atlas` says otherwise (each figure costs about a second):
 # the mismatch, the grasp, the virtual frame's error; how well the observer knew the object, and
 # how far the object ended from its own set-point.
-ATLAS_METRICS = ("mismatch_angle_deg", "min_grasp_force_N", "final_position_error_m", "observer_angle_error_deg",
-                 "object_angle_error_deg")  # fmt: skip
+ATLAS_METRICS = (
+    "mismatch_angle_deg",
+    "min_grasp_force_N",
+    "final_position_error_m",
+    "observer_angle_error_deg",
+    "object_angle_error_deg",
+)
 
 
 def metric_value(summary: dict | None, metric: str) -> float | None:
@@ -56,12 +63,29 @@ def metric_value(summary: dict | None, metric: str) -> float | None:
 
 
 # a set-point's or a disturbance's field: (words, unit, scale from the scenario's unit to the one shown)
-SETPOINT_WORDS = {"t": ("time", "s", 1.0), "x_offset": ("$x_d - x_M(0)$", "mm", 1e3), "x": ("$x_d$", "mm", 1e3),
-                  "rotation_axis": ("turn axis", None, 1.0), "rotation_deg": ("turn", "deg", 1.0)}  # fmt: skip
-DISTURBANCE_WORDS = {"t": ("start", "s", 1.0), "duration": ("duration", "s", 1.0), "force": ("force", "N", 1.0),
-                     "torque": ("torque", "N m", 1.0)}  # fmt: skip
-GAIN_TEX = {"f_d": "$f_d$", "K_px": "$K_{px}$", "K_vx": "$K_{vx}$", "K_X": "$K_X$", "K_Y": "$K_Y$", "C_i": "$C_i$",
-            "C_m": "$C_m$", "C_t": "$C_t$"}  # fmt: skip
+SETPOINT_WORDS = {
+    "t": ("time", "s", 1.0),
+    "x_offset": ("$x_d - x_M(0)$", "mm", 1e3),
+    "x": ("$x_d$", "mm", 1e3),
+    "rotation_axis": ("turn axis", None, 1.0),
+    "rotation_deg": ("turn", "deg", 1.0),
+}
+DISTURBANCE_WORDS = {
+    "t": ("start", "s", 1.0),
+    "duration": ("duration", "s", 1.0),
+    "force": ("force", "N", 1.0),
+    "torque": ("torque", "N m", 1.0),
+}
+GAIN_TEX = {
+    "f_d": "$f_d$",
+    "K_px": "$K_{px}$",
+    "K_vx": "$K_{vx}$",
+    "K_X": "$K_X$",
+    "K_Y": "$K_Y$",
+    "C_i": "$C_i$",
+    "C_m": "$C_m$",
+    "C_t": "$C_t$",
+}
 MAX_PANELS = 12  # small multiples per backend; beyond, the first 12 combinations are drawn (and the title says)
 
 
@@ -190,19 +214,27 @@ def atlas_figure(sweep, rows: dict, metric: str):
     for r, backend in enumerate(sweep.backends):
         for c, combo in enumerate(shown):
             ax = grid[r][c]
-            picked = [(sweep.point_id(p, backend), p) for p in sweep.points
-                      if tuple(repr(p.values[f]) for f in others) == combo]  # fmt: skip
+            picked = [
+                (sweep.point_id(p, backend), p)
+                for p in sweep.points
+                if tuple(repr(p.values[f]) for f in others) == combo
+            ]
             _panel(ax, picked, rows, metric, drawn, cmap, norm, scale)
-            shown_values = [next(p.values[f] for _, p in picked if repr(p.values[f]) == v) if picked else v
-                            for f, v in zip(others, combo, strict=True)]  # fmt: skip
-            where = ", ".join(f"{axis_label(f)}: {value_words(f, v)}"
-                              for f, v in zip(others, shown_values, strict=True))  # fmt: skip
+            shown_values = [
+                next(p.values[f] for _, p in picked if repr(p.values[f]) == v) if picked else v
+                for f, v in zip(others, combo, strict=True)
+            ]
+            where = ", ".join(
+                f"{axis_label(f)}: {value_words(f, v)}" for f, v in zip(others, shown_values, strict=True)
+            )
             ax.set_title(f"{backend}" + (f": {where}" if where else ""), fontsize=9)
-    fig.colorbar(matplotlib.cm.ScalarMappable(norm, cmap), ax=grid.ravel().tolist(),
-                 label=f"{words} [{unit}]")  # fmt: skip
+    fig.colorbar(matplotlib.cm.ScalarMappable(norm, cmap), ax=grid.ravel().tolist(), label=f"{words} [{unit}]")
     more = f" (first {MAX_PANELS} of {len(combos)} combinations)" if len(combos) > MAX_PANELS else ""
-    fig.suptitle(f"{sweep.spec.name}: {words} [{unit}] ({metric}){more}\nringed: a finger detached, the object "
-                 "dropped or a tip went through; crossed: diverged or failed", fontsize=9)  # fmt: skip
+    fig.suptitle(
+        f"{sweep.spec.name}: {words} [{unit}] ({metric}){more}\nringed: a finger detached, the object "
+        "dropped or a tip went through; crossed: diverged or failed",
+        fontsize=9,
+    )
     return fig
 
 
@@ -232,8 +264,14 @@ def _panel(ax, picked, rows, metric, drawn, cmap, norm, scale: float = 1.0) -> N
             mean = float(np.mean(vs))
             ax.add_patch(Rectangle((x - 0.5, y - 0.5), 1.0, 1.0, color=cmap(norm(mean))))
             r, g, b, _ = cmap(norm(mean))
-            ax.annotate(f"{mean:.3g}", (x, y), ha="center", va="center", fontsize=7,
-                        color="k" if 0.299 * r + 0.587 * g + 0.114 * b > 0.5 else "w")  # fmt: skip
+            ax.annotate(
+                f"{mean:.3g}",
+                (x, y),
+                ha="center",
+                va="center",
+                fontsize=7,
+                color="k" if 0.299 * r + 0.587 * g + 0.114 * b > 0.5 else "w",
+            )
         for a, set_lim in zip(drawn, (ax.set_xlim, ax.set_ylim), strict=False):
             set_lim(-0.5, len(a.ticks) - 0.5)
     elif ok:
@@ -245,8 +283,9 @@ def _panel(ax, picked, rows, metric, drawn, cmap, norm, scale: float = 1.0) -> N
         ax.scatter(*zip(*rings, strict=True), s=160, facecolors="none", edgecolors="tab:cyan", linewidths=1.5)
     if crosses:
         ax.scatter(*zip(*crosses, strict=True), s=80, marker="x", color="k")
-    for a, set_label, set_ticks in zip(drawn, (ax.set_xlabel, ax.set_ylabel), (ax.set_xticks, ax.set_yticks),
-                                       strict=False):  # fmt: skip
+    for a, set_label, set_ticks in zip(
+        drawn, (ax.set_xlabel, ax.set_ylabel), (ax.set_xticks, ax.set_yticks), strict=False
+    ):
         set_label(a.label, fontsize=8)
         if a.gridded:
             set_ticks(a.ticks, a.tick_labels, fontsize=7)

@@ -11,8 +11,12 @@ from blindgrasp.sim.output.figures import write_figures
 from blindgrasp.sim.run import RunResult, run_scenario
 from blindgrasp.sim.scenario import Scenario
 
-COMPARED = {"x_m": "virtual position x_M [m]", "x": "true object position x [m]",
-            "r_virtual": "virtual frame R~, all nine elements", "f": "normal forces f_j [N]"}  # fmt: skip
+COMPARED = {
+    "x_m": "virtual position x_M [m]",
+    "x": "true object position x [m]",
+    "r_virtual": "virtual frame R~, all nine elements",
+    "f": "normal forces f_j [N]",
+}
 
 
 def differences(a: dict, b: dict) -> dict:
@@ -23,21 +27,27 @@ def differences(a: dict, b: dict) -> dict:
     out = {}
     for key, what in COMPARED.items():
         d = (a[key][:n] - b[key][:n]).reshape(n, -1)
-        out[key] = {"what": what, "rms": float(np.sqrt(np.mean(d**2))), "max": float(np.abs(d).max()),
-                    "rms_per_element": np.sqrt(np.mean(d**2, axis=0)).tolist(),
-                    "max_per_element": np.abs(d).max(axis=0).tolist()}  # fmt: skip
+        out[key] = {
+            "what": what,
+            "rms": float(np.sqrt(np.mean(d**2))),
+            "max": float(np.abs(d).max()),
+            "rms_per_element": np.sqrt(np.mean(d**2, axis=0)).tolist(),
+            "max_per_element": np.abs(d).max(axis=0).tolist(),
+        }
     return out
 
 
-def compare(scenario: Scenario, backends: dict, out: Path, duration: float | None = None,
-            progress=None, fmt=None) -> tuple[dict, dict[str, RunResult]]:  # fmt: skip
+def compare(
+    scenario: Scenario, backends: dict, out: Path, duration: float | None = None, progress=None, fmt=None
+) -> tuple[dict, dict[str, RunResult]]:
     """Both runs, compare.json and the figures overlaid. Ctrl+C (or SIGTERM) in a run stops there: the
     other is not started, and what ran is written, marked "interrupted": true."""
     out = check_output_dir(out)
     results = {}
     for name, backend in backends.items():
-        results[name] = run_scenario(scenario, backend, duration=duration,
-                                     progress=(lambda f, n=name: progress(n, f)) if progress else None)  # fmt: skip
+        results[name] = run_scenario(
+            scenario, backend, duration=duration, progress=(lambda f, n=name: progress(n, f)) if progress else None
+        )
         if results[name].interrupted:
             break
     interrupted = any(r.interrupted for r in results.values())

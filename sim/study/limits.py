@@ -97,13 +97,24 @@ class Journal:
             run = self.run_id(by_key[outcome.key])
             if self.path is not None and outcome.status != "error":  # a run that raised runs again
                 with open(self.path, "a", encoding="utf-8") as f:
-                    f.write(json.dumps({"run": run, "status": outcome.status, "summary": outcome.summary,
-                                        "error": outcome.error}) + "\n")  # fmt: skip
+                    f.write(
+                        json.dumps(
+                            {"run": run, "status": outcome.status, "summary": outcome.summary, "error": outcome.error}
+                        )
+                        + "\n"
+                    )
             yield outcome
 
 
-def find_limits(scenario: str, backend: str, engine: Engine, at: float = 0.5, settle: float = 1.0,
-                progress=None, journal: Path | None = None) -> dict:  # fmt: skip
+def find_limits(
+    scenario: str,
+    backend: str,
+    engine: Engine,
+    at: float = 0.5,
+    settle: float = 1.0,
+    progress=None,
+    journal: Path | None = None,
+) -> dict:
     """Bisect every direction's largest recovered tap; the limits.json document. journal: the file
     of finished runs (Journal), read to resume and written as runs finish."""
     runs_of = Journal(journal)
@@ -126,8 +137,10 @@ def find_limits(scenario: str, backend: str, engine: Engine, at: float = 0.5, se
                 asks[(k, d)] = 0.5 * (lo + hi)
         if not asks:
             break
-        tasks = [Task(f"{k} {d} {size!r}", backend, tapped_table(base, k, d, size, at, settle), src)
-                 for (k, d), size in asks.items()]  # fmt: skip
+        tasks = [
+            Task(f"{k} {d} {size!r}", backend, tapped_table(base, k, d, size, at, settle), src)
+            for (k, d), size in asks.items()
+        ]
         by_key = {f"{k} {d} {size!r}": (k, d, size) for (k, d), size in asks.items()}
         for outcome in runs_of.run(engine, tasks):
             k, d, size = by_key[outcome.key]
@@ -149,22 +162,38 @@ def find_limits(scenario: str, backend: str, engine: Engine, at: float = 0.5, se
         if progress is not None:
             progress(min(1.0, rounds / total_rounds))
     # The bisection's premise, checked: taps of a quarter, half and three quarters of each limit.
-    below = {(k, d, f * brackets[(k, d)][0]): None for k in KINDS for d in DIRECTIONS for f in CHECK_BELOW
-             if brackets[(k, d)][0] > 0.0}  # fmt: skip
+    below = {
+        (k, d, f * brackets[(k, d)][0]): None
+        for k in KINDS
+        for d in DIRECTIONS
+        for f in CHECK_BELOW
+        if brackets[(k, d)][0] > 0.0
+    }
     tasks = {f"check {k} {d} {size!r}": (k, d, size) for k, d, size in below}
-    for outcome in runs_of.run(engine, (Task(key, backend, tapped_table(base, k, d, size, at, settle), src)
-                              for key, (k, d, size) in tasks.items())):  # fmt: skip
+    for outcome in runs_of.run(
+        engine,
+        (Task(key, backend, tapped_table(base, k, d, size, at, settle), src) for key, (k, d, size) in tasks.items()),
+    ):
         runs += 1
         below[tasks[outcome.key]] = outcome.status == "ok" and bool(outcome.summary["recovered"])
-    document = {"scenario": scenario, "backend": backend, "at_s": at, "tap_s": TAP_S, "settle_s": settle,
-                "recovered_within_m": 1e-3, "runs": runs}  # fmt: skip
+    document = {
+        "scenario": scenario,
+        "backend": backend,
+        "at_s": at,
+        "tap_s": TAP_S,
+        "settle_s": settle,
+        "recovered_within_m": 1e-3,
+        "runs": runs,
+    }
     for k, (key, hi, tol) in KINDS.items():
         document[key] = {d: brackets[(k, d)][0] for d in DIRECTIONS}  # the largest tap that recovered
-        document[f"{k}_fails_at"] = {d: (None if brackets[(k, d)][1] == math.inf else brackets[(k, d)][1])
-                                     for d in DIRECTIONS}  # fmt: skip
+        document[f"{k}_fails_at"] = {
+            d: (None if brackets[(k, d)][1] == math.inf else brackets[(k, d)][1]) for d in DIRECTIONS
+        }
         document[f"{k}_failure"] = {d: brackets[(k, d)][2] for d in DIRECTIONS}
-        document[f"{k}_monotonic"] = {d: all(ok for (kk, dd, _), ok in below.items() if (kk, dd) == (k, d))
-                                      for d in DIRECTIONS}  # fmt: skip
+        document[f"{k}_monotonic"] = {
+            d: all(ok for (kk, dd, _), ok in below.items() if (kk, dd) == (k, d)) for d in DIRECTIONS
+        }
         document[f"{k}_search_max"] = hi
         document[f"{k}_tolerance"] = tol
     return document
@@ -172,8 +201,7 @@ def find_limits(scenario: str, backend: str, engine: Engine, at: float = 0.5, se
 
 def write_limits(document: dict, out: Path, fmt: FigureFormat | None = None) -> list[Path]:
     out, fmt = check_output_dir(out), fmt or FigureFormat()
-    return [write_json(out / LIMITS_JSON, document),
-            write_limits_figure(document, out / fmt.name(LIMITS_FIGURE), fmt)]  # fmt: skip
+    return [write_json(out / LIMITS_JSON, document), write_limits_figure(document, out / fmt.name(LIMITS_FIGURE), fmt)]
 
 
 def write_limits_figure(document: dict, path: Path, fmt: FigureFormat | None = None) -> Path:
@@ -184,8 +212,13 @@ def write_limits_figure(document: dict, path: Path, fmt: FigureFormat | None = N
 
     order = ("+x", "+y", "+z", "-x", "-y", "-z")  # opposite directions on opposite spokes
     angles = np.linspace(0.0, 2.0 * np.pi, len(order), endpoint=False)
-    colors = {"tip_through": "tab:red", "dropped": "tab:purple", "detached": "tab:orange", "strayed": "tab:olive",
-              None: "tab:green"}  # fmt: skip
+    colors = {
+        "tip_through": "tab:red",
+        "dropped": "tab:purple",
+        "detached": "tab:orange",
+        "strayed": "tab:olive",
+        None: "tab:green",
+    }
     fig = Figure(figsize=(9, 4.8))
     axes = fig.subplots(1, 2, subplot_kw={"projection": "polar"})
     for ax, (kind, (key, _, _)), unit, scale in zip(axes, KINDS.items(), ("N", "mN m"), (1.0, 1e3), strict=True):
@@ -196,15 +229,24 @@ def write_limits_figure(document: dict, path: Path, fmt: FigureFormat | None = N
         for a, d, v in zip(angles, order, values, strict=True):
             failure = document[f"{kind}_failure"][d]
             ax.plot([a], [v], "o", color=colors.get(failure, "k"))
-            ax.annotate(f"{v:.3g}{'+' if failure is None else ''}", (a, v), textcoords="offset points", xytext=(4, 4),
-                        fontsize=8)  # fmt: skip
+            ax.annotate(
+                f"{v:.3g}{'+' if failure is None else ''}",
+                (a, v),
+                textcoords="offset points",
+                xytext=(4, 4),
+                fontsize=8,
+            )
         ax.set_xticks(angles, order)
         ax.set_title(f"largest {kind} tap recovered [{unit}]", fontsize=10)
-    handles = [Line2D([], [], marker="o", ls="", color=c, label=f"then: {f or 'never failed'}")
-               for f, c in colors.items()]  # fmt: skip
+    handles = [
+        Line2D([], [], marker="o", ls="", color=c, label=f"then: {f or 'never failed'}") for f, c in colors.items()
+    ]
     fig.legend(handles=handles, loc="lower center", ncol=5, fontsize=8, frameon=False)
-    fig.suptitle(f"{document['scenario']} ({document['backend']}): {document['tap_s'] * 1e3:.0f} ms taps at "
-                 f"t = {document['at_s']:g} s", fontsize=11)  # fmt: skip
+    fig.suptitle(
+        f"{document['scenario']} ({document['backend']}): {document['tap_s'] * 1e3:.0f} ms taps at "
+        f"t = {document['at_s']:g} s",
+        fontsize=11,
+    )
     fig.tight_layout(rect=(0, 0.06, 1, 1))
     fmt = fmt or FigureFormat()
     return write_atomic(path, lambda tmp: fmt.save(fig, tmp))

@@ -243,8 +243,7 @@ class Engine:
             self._warm = names
             for name in sorted(self._warm):
                 warm_backend(name)  # compiled once, here; the forked workers inherit it
-            self._executor = ProcessPoolExecutor(workers, multiprocessing.get_context("fork"),
-                                                 initializer=_worker_init)  # fmt: skip
+            self._executor = ProcessPoolExecutor(workers, multiprocessing.get_context("fork"), initializer=_worker_init)
             self._executor_workers = workers
         return self._executor
 
@@ -261,8 +260,9 @@ class Engine:
         if not ray.is_initialized():
             _check_reachable(self.ray_address)
             try:
-                ray.init(address=self.ray_address, include_dashboard=False, log_to_driver=False,
-                         configure_logging=False)  # fmt: skip
+                ray.init(
+                    address=self.ray_address, include_dashboard=False, log_to_driver=False, configure_logging=False
+                )
             except (ConnectionError, RuntimeError, ValueError) as exc:
                 raise ConfigError(f"--ray {self.ray_address}: cannot join the cluster ({exc})") from None
 
@@ -303,8 +303,10 @@ def _check_reachable(address: str) -> None:
     try:
         socket.create_connection((host, int(port)), timeout=3.0).close()
     except OSError as exc:
-        raise ConfigError(f"--ray {address}: no Ray cluster answers there ({exc.strerror or exc}); start one "
-                          "with `ray start --head`, or give its address") from None  # fmt: skip
+        raise ConfigError(
+            f"--ray {address}: no Ray cluster answers there ({exc.strerror or exc}); start one "
+            "with `ray start --head`, or give its address"
+        ) from None
 
 
 def _ray_cpus(ray) -> int:

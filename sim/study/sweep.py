@@ -151,13 +151,21 @@ def set_field(table: dict, path: str, value, spec: Path) -> None:
         entries = table.get(parts[0], [])
         check_path(path, spec)
         if int(parts[1]) >= len(entries):
-            raise _fail(spec, path, f"an index of the base scenario's [[{parts[0]}]] tables (0 to "
-                        f"{len(entries) - 1}, in file order)" if entries else f"a [[{parts[0]}]] table in the base "
-                        "scenario (it has none)")  # fmt: skip
+            raise _fail(
+                spec,
+                path,
+                f"an index of the base scenario's [[{parts[0]}]] tables (0 to {len(entries) - 1}, in file order)"
+                if entries
+                else f"a [[{parts[0]}]] table in the base scenario (it has none)",
+            )
         entries[int(parts[1])][parts[2]] = value
         return
-    raise _fail(spec, path, "a field path: setpoint.<index>.<field>, gains.<name>, gravity, duration, "
-                "disturbance.<index>.<field> or terms.<name>")  # fmt: skip
+    raise _fail(
+        spec,
+        path,
+        "a field path: setpoint.<index>.<field>, gains.<name>, gravity, duration, "
+        "disturbance.<index>.<field> or terms.<name>",
+    )
 
 
 def _plain(value):
@@ -184,8 +192,12 @@ def _random_values(spec: Path, table: dict) -> tuple[tuple[str, ...], list[dict]
             raise _fail(spec, f"random.{path}", "[low, high] (numbers, or lists of numbers of one length)", bounds)
         for end in bounds:
             if isinstance(end, list) and len(end) > MAX_FIELD_NUMBERS:
-                raise _fail(spec, f"random.{path}", f"[low, high] of at most {MAX_FIELD_NUMBERS} numbers each (the "
-                            f"largest scenario field), got {len(end)}")  # fmt: skip
+                raise _fail(
+                    spec,
+                    f"random.{path}",
+                    f"[low, high] of at most {MAX_FIELD_NUMBERS} numbers each (the "
+                    f"largest scenario field), got {len(end)}",
+                )
         try:
             low, high = np.asarray(bounds[0], float), np.asarray(bounds[1], float)
         except (TypeError, ValueError, OverflowError):
@@ -220,8 +232,9 @@ def check_size(spec: Path, grid: dict, random: dict | None) -> None:
     if size > MAX_POINTS:
         counts = " x ".join([str(len(v)) for v in grid.values()] + ([f"{n} random"] if n > 1 else []))
         size = f"{size:,}" if size < 10**15 else f"about 10^{len(str(size)) - 1}"
-        raise SweepError(f"{spec}: {counts} = {size} points; a sweep has at most {MAX_POINTS:,} "
-                         "(split it into several specs)")  # fmt: skip
+        raise SweepError(
+            f"{spec}: {counts} = {size} points; a sweep has at most {MAX_POINTS:,} (split it into several specs)"
+        )
 
 
 def load_sweep(spec_path: str | Path) -> Sweep:
@@ -357,9 +370,17 @@ def results_csv(sweep: Sweep, rows: dict) -> str:
         status, error, summary = rows[point_id]
         summary = summary or {}
         fingers = finger_values(summary)
-        writer.writerow([point_id, backend, *(_cell(point.values[f]) for f in sweep.fields),
-                         *(_cell(summary.get(k)) for k in SUMMARY_COLUMNS),
-                         *(_cell(fingers[k]) for k in FINGER_COLUMNS), status, error])  # fmt: skip
+        writer.writerow(
+            [
+                point_id,
+                backend,
+                *(_cell(point.values[f]) for f in sweep.fields),
+                *(_cell(summary.get(k)) for k in SUMMARY_COLUMNS),
+                *(_cell(fingers[k]) for k in FINGER_COLUMNS),
+                status,
+                error,
+            ]
+        )
     return buf.getvalue()
 
 
@@ -374,8 +395,9 @@ class SweepReport:
     written: list = field(default_factory=list)
 
 
-def run_sweep(sweep: Sweep, out: Path, engine: Engine, progress: Callable | None = None,
-              figures: bool = True, fmt=None) -> SweepReport:  # fmt: skip
+def run_sweep(
+    sweep: Sweep, out: Path, engine: Engine, progress: Callable | None = None, figures: bool = True, fmt=None
+) -> SweepReport:
     """Run every (point, backend) not finished yet, writing each point's files as it finishes,
     results.csv every second or so and at the end, and the atlas. Ctrl+C keeps what finished."""
     out = check_output_dir(out)
