@@ -171,13 +171,60 @@ def assert_step_followed(data, t_step, step, after, band) -> None:
 
 
 def test_bench_reports_every_figure(capsys):
+    """Each figure is what its definition says, whatever the machine's speed: the ratios are made of
+    the figures beside them, the counts are the bench's own, the paced app cannot run faster than
+    asked nor publish above its 50 Hz, the physics-only figures are the model's, and the report shows them."""
+    from blindgrasp.app.bench import format_report
+    from blindgrasp.app.loop import SAMPLE_DT
+    from blindgrasp.sim.backends.paper import PaperBackend
+
     assert main(["bench", "--quick", "--json"]) == 0
-    results = json.loads(capsys.readouterr().out)
-    for key in ("mj_step_us", "controller_us", "controller_to_step_ratio", "mujoco_pipeline_rtf",
-                "mujoco_pipeline_to_raw_ratio", "mujoco_pipeline_to_contact_step_ratio", "paper_backend_rtf",
-                "app_rtf_two_clients", "app_publish_hz", "app_bytes_per_s_per_client",
-                "app_target_latency_ms"):  # fmt: skip
-        assert np.isfinite(results[key]) and results[key] > 0, key
+    r = json.loads(capsys.readouterr().out)
+    for key in ("mj_step_us", "controller_us", "mujoco_pipeline_rtf", "mujoco_raw_rtf", "paper_backend_rtf",
+                "app_rtf_two_clients", "app_publish_hz", "app_bytes_per_s_per_client", "observer_us",
+                "sweep_s_per_point_1_worker", "run_s_per_point_warm"):  # fmt: skip
+        assert np.isfinite(r[key]) and r[key] > 0, key
+    rel = {"rel": 1e-9}
+    assert r["controller_to_step_ratio"] == pytest.approx(r["controller_us"] / r["mj_step_us"], **rel)
+    dt_us = 1e6 * MujocoBackend.DEFAULT_DT
+    assert r["mujoco_pipeline_step_us"] == pytest.approx(dt_us / r["mujoco_pipeline_rtf"], **rel)
+    assert r["mujoco_pipeline_to_contact_step_ratio"] == pytest.approx(r["mujoco_pipeline_step_us"] / r["mj_step_us"])
+    assert r["mujoco_pipeline_to_step_ratio"] == pytest.approx(r["mujoco_pipeline_step_us"] / r["mujoco_held_step_us"])
+    assert r["mujoco_pipeline_to_raw_ratio"] == pytest.approx(r["mujoco_raw_rtf"] / r["mujoco_pipeline_rtf"], **rel)
+    budget = r["mujoco_budget_us_per_step"]
+    assert budget["mj_step"] == r["mujoco_held_step_us"]
+    assert sum(budget.values()) == pytest.approx(r["mujoco_pipeline_step_us"], **rel)  # the parts make the whole
+    assert r["sweep_points"] == 8  # bench.SWEEP_SPEC: 4 turns x 2 forces
+    assert r["sweep_scaling_2_workers"] == pytest.approx(r["sweep_s_per_point_1_worker"]
+                                                         / r["sweep_s_per_point_2_workers"], **rel)  # fmt: skip
+    assert r["sweep_overhead"] == pytest.approx(r["sweep_s_per_point_1_worker"] / r["run_s_per_point_warm"], **rel)
+    # What does not depend on the machine: the keyframe's contacts, the models' own figures.
+    assert r["mj_contacts_at_keyframe"] == 3
+    assert r["paper_backend_dt"] == PaperBackend().dt and 0.0 < r["paper_backend_drift_max"] < 1e-5
+    change = r["control_1khz_summary_change"]
+    assert set(change) == {"final_position_error_m", "final_attitude_error", "min_grasp_force_N",
+                           "mismatch_position_m", "mismatch_angle_deg", "max_slip_m"}  # fmt: skip
+    assert 0.0 < change["mismatch_angle_deg"] < 0.05  # another run (the 1 kHz controller), close to it
+    assert r["history_bytes_per_sim_minute"] == r["history_bytes_per_sample"] * round(60.0 / SAMPLE_DT)
+    # The paced app at 1x: never faster than asked, never above its publish rate (a slow machine: slower).
+    assert r["app_rtf_two_clients"] <= 1.1 and r["app_rtf_both"] <= 1.1 and r["app_publish_hz"] <= 55.0
+    assert r["app_max_speed_both"] in (0.0, 1.0, 1.5, 2.0, 3.0, 4.0, 6.0, 8.0, 12.0)
+    # The latencies: of what arrived (on a loaded machine maybe nothing in the bench's few seconds:
+    # then no figure, and the report says n/a, rather than a number made up).
+    for count, asked, figures in (("app_targets_applied", None, ("app_target_latency_ms", "app_target_latency_p99_ms",
+                                                               "app_target_latency_max_ms")),
+                                  ("scrubs_drawn", 5, ("scrub_latency_ms", "scrub_latency_max_ms"))):  # fmt: skip
+        got, of = map(int, r[count].split("/"))
+        assert 0 <= got <= of and of >= 1 and (asked is None or of == asked), (count, r[count])
+        values = [r[key] for key in figures]
+        if got:
+            assert all(np.isfinite(v) and v > 0 for v in values) and values == sorted(values), (figures, values)
+        else:
+            assert values == [None] * len(values), (figures, values)
+    report = format_report(r)
+    assert report.count("n/a") == sum(v is None for v in r.values())
+    for key in ("mj_step_us", "controller_us", "mujoco_pipeline_rtf", "observer_us"):
+        assert f"{r[key]:8.2f}" in report, key
 
 
 def test_energy_never_rises_while_the_target_is_held():

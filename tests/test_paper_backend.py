@@ -34,29 +34,38 @@ def test_rolling_constraints_hold():
 
 
 def _touching_state(backend: PaperBackend) -> None:
-    """Move each finger (Gauss-Newton on its own joints) until its tip just touches its face."""
+    """Move each finger (Gauss-Newton on its own joints) until its tip just touches its face; then
+    set that state, as a restore does (the controller's read-outs at the new posture)."""
     from blindgrasp.control.kinematics import FINGER_SLICES
 
     for _ in range(30):
-        x0, (dr, normals, *_rest) = backend.state_terms()
-        _, jl, _ = backend._tips(backend.q)
+        _, (dr, normals, *_rest) = backend.state_terms()
+        jl = backend.dyn.tips(backend.q).jac  # the physical hand's tip Jacobians
         for j, sl in enumerate(FINGER_SLICES):
             grad = -normals[j] @ jl[3 * j : 3 * j + 3, sl]  # d dr_j / d q_j
             backend.q[sl] -= dr[j] * grad / (grad @ grad)
-    backend._init_grasp_frame(backend.q)
+    backend.set_state(backend.get_state())
 
 
 def test_nothing_moves_without_torques_at_zero_deformation():
+    """No torque, no deformation, no gravity: no force on anything, so 500 steps move nothing;
+    the same state under gravity does move (the steps are taken, and integrate)."""
     backend = PaperBackend(terms=Terms(False, False, False))
     _touching_state(backend)
-    backend._control()
     np.testing.assert_allclose(backend.snapshot().dr, 0.0, atol=1e-12)
+    np.testing.assert_allclose(backend.last_output.u, 0.0, atol=1e-15)  # every term off: no torque
+    state, t0 = backend.get_state(), backend.time
     q0, x0, R0 = backend.q.copy(), backend.x.copy(), backend.R.copy()
     backend.step(500)
+    assert backend.time == pytest.approx(t0 + 500 * backend.dt)
     assert np.abs(backend.v).max() < 1e-12
     np.testing.assert_allclose(backend.q, q0, atol=1e-12)
     np.testing.assert_allclose(backend.x, x0, atol=1e-14)
     np.testing.assert_allclose(backend.R, R0, atol=1e-14)
+    backend.set_state(state)
+    backend.set_gravity(True)
+    backend.step(500)  # the same posture under its weight: it falls (and the fingers with it)
+    assert backend.v[NQ + 2] < -1e-3 and backend.x[2] < x0[2] - 1e-5
 
 
 def test_object_equations_by_hand():
