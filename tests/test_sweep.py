@@ -11,17 +11,30 @@ import subprocess
 import time
 from pathlib import Path
 
+import matplotlib
 import numpy as np
 import pytest
 
 import blindgrasp.sim.run as run_module
 from blindgrasp.app.cli import main
+from blindgrasp.control.kinematics import FINGERS
 from blindgrasp.sim.backends.checks import StopReason
 from blindgrasp.sim.run import SUMMARY_KEYS, RunResult
 from blindgrasp.sim.scenario import load_scenario
 from blindgrasp.sim.study import pool
+from blindgrasp.sim.study.atlas import METRICS, atlas_figure
 from blindgrasp.sim.study.pool import Engine, Task, run_task
-from blindgrasp.sim.study.sweep import RESULTS, TIMING_KEYS, SweepError, load_sweep, run_sweep
+from blindgrasp.sim.study.sweep import (
+    FINGER_COLUMNS,
+    RESULTS,
+    TIMING_KEYS,
+    SweepError,
+    finished_summary,
+    load_sweep,
+    read_results,
+    run_sweep,
+    status_of,
+)
 from tests.conftest import free_port
 
 SMALL = """
@@ -109,6 +122,9 @@ def test_the_spec_gives_the_product_of_grid_and_random_points(tmp_path):
         (("[[-0.3, -0.3, 0.0], [0.3, 0.3, 0.0]]", "[[0.3, 0.3, 0.0], [-0.3, -0.3, 0.0]]"),
          ["random.disturbance.0.force", "low <= high"]),
         (("duration = 0.3", "duration = 0.3\nspeed = 2"), ["spec.toml", "'speed'"]),
+        (("duration = 0.3", 'duration = 0.3\natlas = ["roll_m_pinky"]'), ["spec.toml", "'atlas'", "roll_m_thumb"]),
+        (('"gains.f_d" = [0.8, 1.2]', '"terms.u_q" = [true]'), ["spec.toml", "terms.u_q", "u_g"]),
+        (('"gains.f_d" = [0.8, 1.2]', '"terms.u_g" = [1.5]'), ["spec.toml", "point 0000", "terms.u_g"]),
     ],
 )  # fmt: skip
 def test_a_bad_spec_is_refused_before_anything_runs(tmp_path, change, names, capsys):
@@ -133,7 +149,7 @@ def test_serial_two_workers_and_a_point_run_again_agree(tmp_path):
     assert len(serial) == 8 * 2 and serial == two
     header = next(csv.reader(open(tmp_path / "serial" / RESULTS)))
     summary_keys = [k for k in SUMMARY_KEYS if k != "backend"]  # the backend is the second column
-    assert header == ["id", "backend", *load_sweep(spec).fields, *summary_keys, "status", "error"]
+    assert header == ["id", "backend", *load_sweep(spec).fields, *summary_keys, *FINGER_COLUMNS, "status", "error"]
     assert len(set(header)) == len(header)
     assert {r["status"] for r in serial} == {"ok"}
     assert len({r["final_position_error_m"] for r in serial}) == 16  # every point is its own run
@@ -334,8 +350,116 @@ def test_a_worker_that_dies_is_a_row_not_the_end(tmp_path, monkeypatch):
     assert not (out / "points" / "0003" / "summary.json").exists()
 
 
+def _parsed_field(scenario, path: str):
+    """A swept field read back from the parsed scenario (not from the table it was set in)."""
+    parts = path.split(".")
+    if parts[0] == "gains":
+        return getattr(scenario.gains, parts[1])
+    if parts[0] in ("setpoint", "disturbance"):
+        entries = scenario.setpoints if parts[0] == "setpoint" else scenario.disturbances
+        return getattr(entries[int(parts[1])], parts[2])
+    return getattr(scenario, parts[0])
+
+
+RUNS_IN_THE_README = {"rotation-steps": 48, "squeeze-and-push": 80}  # README: A study
+
+
 @pytest.mark.parametrize("spec", sorted((Path(__file__).parents[1] / "assets" / "sweeps").glob("*.toml")),
                          ids=lambda p: p.stem)  # fmt: skip
 def test_the_example_specs_are_valid(spec):
+    """Each packaged spec gives the README's number of runs: every grid combination once with each
+    random draw (inside its bounds), each point's scenario holding its values where they belong."""
+    import itertools
+    import tomllib
+
+    from blindgrasp.sim.scenario import parse_scenario
+
+    data = tomllib.loads(spec.read_text())
+    grid, random = data.get("grid", {}), dict(data.get("random", {}))
+    n, _ = random.pop("n", 1), random.pop("seed", 0)
     sweep = load_sweep(spec)
-    assert sweep.points and sweep.fields
+    assert sweep.fields == (*grid, *random) and sweep.backends == tuple(data["backends"])
+    assert len(sweep.points) * len(sweep.backends) == RUNS_IN_THE_README[spec.stem]
+    assert len({point_id for point_id, _, _ in sweep.rows()}) == len(sweep.points) * len(sweep.backends)
+    combos = [tuple(repr(p.values[f]) for f in grid) for p in sweep.points]
+    assert sorted(combos) == sorted(tuple(map(repr, c)) for c in itertools.product(*grid.values()) for _ in range(n))
+    for point in sweep.points:
+        scenario = parse_scenario(point.table, str(spec))
+        assert scenario.duration == data.get("duration", scenario.duration)
+        for path, value in point.values.items():
+            np.testing.assert_allclose(_parsed_field(scenario, path), value, err_msg=path)
+            if path in random:
+                low, high = (np.asarray(b, float) for b in random[path])
+                assert np.all(low <= value) and np.all(np.asarray(value) <= high), (path, value)
+    assert [p.values for p in load_sweep(spec).points] == [p.values for p in sweep.points]  # the seed fixes them
+
+
+OBSERVED = """
+scenario = "paper-steps"
+backends = ["mujoco"]
+duration = 0.15
+atlas = ["observer_angle_error_deg", "roll_m_thumb"]
+[grid]
+"gains.f_d" = [0.6, 1.4]
+"terms.u_g" = [false]
+"""
+OBSERVER_KEYS = ("observer_angle_error_deg", "observer_angle_error_max_deg", "observer_position_error_m",
+                 "object_angle_error_deg", "object_position_error_m", "slip_angle_share_deg")  # fmt: skip
+
+
+def test_the_observers_keys_are_columns_and_atlas_metrics(tmp_path):
+    """Issue 19: results.csv carries the observer's summary keys, and each finger's roll and slip in a
+    column of its own, equal to the runs' summaries; the spec's atlas colours by them."""
+    (tmp_path / "observed.toml").write_text(OBSERVED)
+    sweep = load_sweep(tmp_path / "observed.toml")
+    assert sweep.fields == ("gains.f_d", "terms.u_g") and sweep.points[1].table["terms"] == {"u_g": False}
+    out = tmp_path / "out"
+    report = run_sweep(sweep, out, Engine(1))
+    assert report.done == 2 and report.failed == 0
+    rows, kept = table(out / RESULTS, drop=()), {}
+    assert [r["id"] for r in rows] == ["0000", "0001"]
+    for row in rows:
+        summary = json.loads((out / "points" / row["id"] / "summary.json").read_text())
+        kept[row["id"]] = ("ok", "", summary)
+        for key in OBSERVER_KEYS:
+            assert isinstance(summary[key], float) and float(row[key]) == summary[key], key
+        for key in ("roll_m", "slip_m"):
+            assert json.loads(row[key]) == summary[key]  # the list, as summary.json has it
+            assert [float(row[f"{key}_{finger}"]) for finger in FINGERS] == summary[key]
+    assert rows[0]["roll_m_thumb"] != rows[1]["roll_m_thumb"]  # two runs, not one row twice
+    assert read_results(out).fields == ["gains.f_d", "terms.u_g"]  # found from the schema, not a column's name
+    assert sorted(p.name for p in out.glob("atlas_*")) == ["atlas_observer_angle_error_deg.png",
+                                                           "atlas_roll_m_thumb.png"]  # fmt: skip
+    # The atlas of one finger's roll: each cell is its point's value, in mm, coloured by it.
+    fig = atlas_figure(sweep, kept, "roll_m_thumb")
+    ax, bar = fig.axes[0], fig.axes[-1]
+    words, unit, scale, larger_is_better = METRICS["roll_m_thumb"]
+    assert bar.get_ylabel() == f"{words} [{unit}]" == "thumb's contact rolled over its face [mm]"
+    values = [kept[r["id"]][2]["roll_m"][2] * scale for r in rows]
+    assert [t.get_text() for t in ax.texts] == [f"{v:.3g}" for v in values]
+    cmap = matplotlib.colormaps["viridis" if larger_is_better else "magma_r"]  # more roll: darker
+    colours = [p.get_facecolor() for p in ax.patches[:2]]
+    low, high = np.argmin(values), np.argmax(values)
+    assert np.allclose(colours[low], cmap(0.0)) and np.allclose(colours[high], cmap(1.0))
+
+
+def test_outcomes_are_read_from_the_stop_not_from_sentences(tmp_path):
+    """Issue 22: the status is summary.json's "stop" (a StopReason), never its stop_reason's words; a
+    summary without every key (an older blindgrasp's, or cut short) is not a finished point; the
+    swept fields of a results.csv are its columns that are not results, wherever they stand."""
+    assert status_of({"stop": "finished", "stop_reason": "diverged: only words"}) == ("ok", "")
+    assert status_of({"stop": "dropped", "stop_reason": "the object dropped"}) == ("ok", "")
+    assert status_of({"stop": "diverged", "stop_reason": "diverged: not finite"}) == ("diverged", "not finite")
+    path = tmp_path / "summary.json"
+    full = dict.fromkeys(SUMMARY_KEYS) | {"stop": "finished"}
+    path.write_text(json.dumps(full))
+    assert finished_summary(path) == full
+    for broken in ({k: v for k, v in full.items() if k != "stop"} | {"stop_reason": "diverged: x"},
+                   {k: v for k, v in full.items() if k != "roll_m"}, full | {"stop": "exploded"}):  # fmt: skip
+        path.write_text(json.dumps(broken))
+        assert finished_summary(path) is None, broken
+    path.write_text('{"stop": "fini')
+    assert finished_summary(path) is None
+    (tmp_path / RESULTS).write_text("id,backend,gains.f_d,mismatch_angle_deg,terms.u_g,roll_m_thumb,status,error\n"
+                                    "0000,mujoco,0.5,8.1,true,0.001,ok,\n")  # fmt: skip
+    assert read_results(tmp_path).fields == ["gains.f_d", "terms.u_g"]

@@ -67,6 +67,7 @@ def warm_backend(name: str):
 def run_task(task: Task) -> Outcome:
     """One headless run of the task's scenario from its initial posture (sim.run.run_scenario)."""
     from blindgrasp.control import Terms
+    from blindgrasp.sim.backends.checks import StopReason
     from blindgrasp.sim.run import run_scenario
     from blindgrasp.sim.scenario import parse_scenario
 
@@ -82,7 +83,7 @@ def run_task(task: Task) -> Outcome:
         return Outcome(task.key, "error", None, f"{type(exc).__name__}: {exc}")
     if result.interrupted:
         raise KeyboardInterrupt  # Ctrl+C inside the run: the point is in flight, not done
-    if result.error:
+    if result.stop is StopReason.DIVERGED:
         _WARM.pop(task.backend, None)
         return Outcome(task.key, "diverged", result.summary, result.error)
     return Outcome(task.key, "ok", result.summary, "")
@@ -242,8 +243,7 @@ class Engine:
             self._warm = names
             for name in sorted(self._warm):
                 warm_backend(name)  # compiled once, here; the forked workers inherit it
-            self._executor = ProcessPoolExecutor(workers, multiprocessing.get_context("fork"),
-                                                 initializer=_worker_init)  # fmt: skip
+            self._executor = ProcessPoolExecutor(workers, multiprocessing.get_context("fork"), initializer=_worker_init)
             self._executor_workers = workers
         return self._executor
 
@@ -260,8 +260,9 @@ class Engine:
         if not ray.is_initialized():
             _check_reachable(self.ray_address)
             try:
-                ray.init(address=self.ray_address, include_dashboard=False, log_to_driver=False,
-                         configure_logging=False)  # fmt: skip
+                ray.init(
+                    address=self.ray_address, include_dashboard=False, log_to_driver=False, configure_logging=False
+                )
             except (ConnectionError, RuntimeError, ValueError) as exc:
                 raise ConfigError(f"--ray {self.ray_address}: cannot join the cluster ({exc})") from None
 
@@ -302,8 +303,10 @@ def _check_reachable(address: str) -> None:
     try:
         socket.create_connection((host, int(port)), timeout=3.0).close()
     except OSError as exc:
-        raise ConfigError(f"--ray {address}: no Ray cluster answers there ({exc.strerror or exc}); start one "
-                          "with `ray start --head`, or give its address") from None  # fmt: skip
+        raise ConfigError(
+            f"--ray {address}: no Ray cluster answers there ({exc.strerror or exc}); start one "
+            "with `ray start --head`, or give its address"
+        ) from None
 
 
 def _ray_cpus(ray) -> int:
