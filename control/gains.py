@@ -23,8 +23,16 @@ GAIN_BOUNDS: dict[str, tuple[float, float]] = {
     "C_t": (1e-5, 10.0),
 }
 GAIN_SIZES = {"f_d": 1, "K_px": 3, "K_vx": 3, "K_X": 3, "K_Y": 3, "C_i": 4, "C_m": 4, "C_t": 5}
-GAIN_UNITS = {"f_d": "N", "K_px": "N/m", "K_vx": "N s/m", "K_X": "N m", "K_Y": "N m", "C_i": "N m s/rad",
-              "C_m": "N m s/rad", "C_t": "N m s/rad"}  # fmt: skip
+GAIN_UNITS = {
+    "f_d": "N",
+    "K_px": "N/m",
+    "K_vx": "N s/m",
+    "K_X": "N m",
+    "K_Y": "N m",
+    "C_i": "N m s/rad",
+    "C_m": "N m s/rad",
+    "C_t": "N m s/rad",
+}
 
 
 def _vec(values, n: int, name: str) -> np.ndarray:

@@ -157,8 +157,12 @@ def tip_poses(qs, parent, placement_rot, placement_pos, axis, tip_joint, tip_pos
             t = tip_joint[j]
             rots[i, j] = rot[t]
             for r in range(3):
-                centres[i, j, r] = pos[t, r] + rot[t, r, 0] * tip_pos[j, 0] + rot[t, r, 1] * tip_pos[j, 1] + (
-                    rot[t, r, 2] * tip_pos[j, 2])  # fmt: skip
+                centres[i, j, r] = (
+                    pos[t, r]
+                    + rot[t, r, 0] * tip_pos[j, 0]
+                    + rot[t, r, 1] * tip_pos[j, 1]
+                    + rot[t, r, 2] * tip_pos[j, 2]
+                )
     return rots, centres
 
 
