@@ -188,6 +188,11 @@ def _serve(args: argparse.Namespace) -> int:
     from blindgrasp.sim.scenario import load_scenario
 
     scenario = load_scenario(args.scenario)
+    lesson = None
+    if args.lesson is not None:  # checked before the server starts
+        from blindgrasp.app.lesson import load_lesson
+
+        lesson = load_lesson(args.lesson)
     if args.study is not None:  # checked now, not when the page first opens the Study folder
         from blindgrasp.sim.study.sweep import read_results
 
@@ -197,7 +202,7 @@ def _serve(args: argparse.Namespace) -> int:
     models = make_backend(args.backend, args.dt, args.control_every)
     return serve(models, scenario, args.host, args.port if args.port is not None else 8080, args.port is not None,
                  presenter_key=args.presenter_key, open_access=args.open, max_viewers=args.max_viewers,
-                 study=args.study, allow_origins=tuple(args.allow_origin))  # fmt: skip
+                 study=args.study, allow_origins=tuple(args.allow_origin), lesson=lesson)  # fmt: skip
 
 
 def _bench(args: argparse.Namespace) -> int:
@@ -377,6 +382,8 @@ def build_parser() -> argparse.ArgumentParser:
                        "that embeds the app; repeatable (default: only the server's own pages)")  # fmt: skip
     serve.add_argument("--study", metavar="RESULTS", help="a sweep's results.csv (or its folder) for the page's "
                        "Study folder to offer")  # fmt: skip
+    serve.add_argument("--lesson", metavar="NAME", help="open the page on this lesson's first chapter: a name in "
+                       "assets/lessons/ (squeeze, position, attitude, mismatch, blind) or a lesson file")  # fmt: skip
     serve.set_defaults(func=_serve)
 
     run = sub.add_parser("run", help="run a scenario headless and write data, summary and figures")

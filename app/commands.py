@@ -249,6 +249,38 @@ class ShowStep:
 
 
 @dataclass(frozen=True)
+class ReplaySpan:
+    """Replay the recorded [t0, t1] at `speed` x real time, then hold at t1 (a lesson's replay)."""
+
+    t0: float
+    t1: float
+    speed: float = REPLAY_SPEED
+
+    def __post_init__(self) -> None:
+        _finite(self.t0, "replay from", 0.0, 1e9)
+        _finite(self.t1, "replay until", self.t0, 1e9)
+        _finite(self.speed, "replay speed", MIN_SPEED, MAX_SPEED)
+
+
+@dataclass(frozen=True)
+class PauseAt:
+    """Pause at the first recorded sample at or after simulated time t (a reset forgets it)."""
+
+    t: float
+
+    def __post_init__(self) -> None:
+        _finite(self.t, "pause at", 0.0, 1e9)
+
+
+@dataclass(frozen=True)
+class Batch:
+    """Commands applied one after the other in one go: nothing steps between them (a lesson's
+    chapter start, always the same)."""
+
+    commands: tuple
+
+
+@dataclass(frozen=True)
 class ResumeFromHere:
     """Branch: restore the instant shown, discard the later history, run on with the settings now."""
 
@@ -261,5 +293,5 @@ class Live:
 Command = (
     Play | Pause | Step | Reset | SetSpeed | SetGain | SetGains | SetTerm | SetGravity | SetTarget | SnapTarget
     | HomeTarget | RunTimeline | LoadScenario | SetModels | Scrub | Back | Replay | ShowStep | ResumeFromHere | Live
-    | Tap | PushDrag | PushRelease
+    | Tap | PushDrag | PushRelease | ReplaySpan | PauseAt | Batch
 )  # fmt: skip

@@ -175,6 +175,7 @@ class SimLoop:
         self._shown: int | None = None  # recording row drawn while rewound
         self._replay: tuple[float, float, float, float] | None = None  # (t from, wall start, speed, t until)
         self._was_running = False  # running before the rewind: Live runs on if it was
+        self._pause_at: float | None = None  # PauseAt: the simulated time to pause at
         self._timeline_ran = False  # the scenario's timeline was started (and not taken over by hand): Reset reruns it
         self._edits: dict[str, object] = {}  # settings changed while rewound: they go into a branch
         self._shown_settings: Settings | None = None
@@ -306,6 +307,9 @@ class SimLoop:
         if self._units % UNITS_PER_SAMPLE == 0:
             self._record()
         self._update_status()
+        if self._pause_at is not None and self._units % UNITS_PER_SAMPLE == 0 and self.t >= self._pause_at - 1e-9:
+            self._pause_at, self.running = None, False
+            self.status = Status("ok", f"paused at t = {self.t:.2f} s")
 
     def _record(self) -> None:
         extra = {"t": self.t, "timeline_start": np.nan if self._timeline_start is None else self._timeline_start,
@@ -423,6 +427,7 @@ class SimLoop:
 
     def _after_reset(self) -> None:
         self._units = 0
+        self._pause_at = None
         self._timelines = None
         self._timeline_start = None
         self._taps = {name: Pushes() for name in self.models}
@@ -609,6 +614,21 @@ class SimLoop:
             return False
         self._start_replay(self.t - command.seconds, self.t, command.speed)
         return False
+
+    @_apply.register
+    def _(self, command: cmd.ReplaySpan) -> bool:
+        if len(self.recording):
+            self._start_replay(command.t0, command.t1, command.speed)
+        return False
+
+    @_apply.register
+    def _(self, command: cmd.PauseAt) -> bool:
+        self._pause_at = command.t
+        return False
+
+    @_apply.register
+    def _(self, command: cmd.Batch) -> bool:
+        return any([self._apply(c) for c in command.commands])  # a list: every one applied
 
     @_apply.register
     def _(self, command: cmd.ShowStep) -> bool:

@@ -17,6 +17,7 @@ from blindgrasp.app import viser_private
 from blindgrasp.app.access import LOCAL_HOSTS, MAX_VIEWERS_DEFAULT, Access, QueueWatch
 from blindgrasp.app.drawing import Drawer
 from blindgrasp.app.export import Exporter, export_arrays, export_names
+from blindgrasp.app.lesson import Lesson, LessonPlayer
 from blindgrasp.app.loop import EXPORT_CAP, SAMPLE_DT, LoopView, SimLoop, Status
 from blindgrasp.app.panel import Panel, Shared
 from blindgrasp.app.panel.plots import PLOT_HZ, plot_data
@@ -61,6 +62,7 @@ class App:
         # What the shared scene draws beyond the hand (the presenter's switches); the contact trails
         # are on when two models run side by side.
         self.display = {"forces": False, "traces": False, "trails": len(loop.models) > 1, "magnify": False}
+        self.lesson = LessonPlayer(loop, self.display)  # which lesson and chapter: one for every viewer
         self.panels: dict[int, Panel] = {}
         self._panels_lock = threading.Lock()
         self._start_on_first_viewer = start_on_first_viewer
@@ -127,7 +129,9 @@ class App:
             client.get_render(8, 8, timeout=max(0.1, end - time.monotonic()))
         except Exception:  # gone, or it never drew: start anyway
             pass
-        if self.loop.scenario is not None:
+        if self.lesson.lesson is not None:
+            self.lesson.restart()  # the first chapter from its start, to someone
+        elif self.loop.scenario is not None:
             self.loop.submit(cmd.RunTimeline())  # the demo plays to someone
         else:
             self.loop.submit(cmd.Play())
@@ -293,17 +297,20 @@ def host_warning(host: str, access: Access | None = None) -> str | None:
 def serve(models, scenario: Scenario | None, host: str, port: int | None, explicit_port: bool,
           presenter_key: str | None = None, open_access: bool = False,
           max_viewers: int = MAX_VIEWERS_DEFAULT, study: str | None = None,
-          allow_origins: tuple[str, ...] = ()) -> int:  # fmt: skip
+          allow_origins: tuple[str, ...] = (), lesson: Lesson | None = None) -> int:  # fmt: skip
     app = build_app(models, scenario, host, port, explicit_port, start_on_first_viewer=True,
                     presenter_key=presenter_key, open_access=open_access, max_viewers=max_viewers,
                     allow_origins=allow_origins)  # fmt: skip
     app.study = study
+    if lesson is not None:  # its first chapter, held until the first viewer's page has drawn
+        app.lesson.open(lesson)
     message = host_warning(host, app.access)
     if message:
         print(message, file=sys.stderr, flush=True)
     app.loop.start()
     names = ", ".join(app.loop.models)
-    print(f"blindgrasp: open {app.url} (backend {names}, scenario {scenario.name if scenario else '-'}; it starts "
+    what = f"lesson {lesson.name}" if lesson is not None else f"scenario {scenario.name if scenario else '-'}"
+    print(f"blindgrasp: open {app.url} (backend {names}, {what}; it starts "
           "when the first viewer's page has drawn); Ctrl+C stops", flush=True)  # fmt: skip
     previous = signal.signal(signal.SIGTERM, _terminated)  # SIGTERM stops like Ctrl+C: exports cleaned up
     try:

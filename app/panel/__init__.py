@@ -76,6 +76,7 @@ class Panel:
             downloads,
             gains,
             history,
+            lesson,
             plots,
             presenter,
             push,
@@ -107,6 +108,9 @@ class Panel:
             ("Setup", viser.Icon.SETTINGS, (gains.GainsFolder, terms.TermsFolder, scenario.ScenarioFolder,
                                            camera.CameraFolder, downloads.ExportFolder)),
         )  # fmt: skip
+        # The Lesson tab: the first (the page opens on it) while a lesson is open, else after Steer.
+        teach = ("Lesson", viser.Icon.SCHOOL, (lesson.LessonFolder,))
+        pages = (teach, *pages) if app.lesson.lesson is not None else (pages[0], teach, *pages[1:])
         for title, icon, folders in pages:
             with tabs.add_tab(title, icon):
                 self.folders += [make(self) for make in folders]

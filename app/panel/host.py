@@ -8,6 +8,7 @@ from typing import Protocol
 import viser
 
 from blindgrasp.app.access import Access
+from blindgrasp.app.lesson import LessonPlayer
 from blindgrasp.app.loop import SimLoop
 
 
@@ -16,6 +17,7 @@ class Host(Protocol):
     access: Access  # who steers
     display: dict[str, bool]  # the shared scene's switches (forces, traces, trails)
     study: str | None  # the results.csv the Study folder offers
+    lesson: LessonPlayer  # the lesson and chapter in force (the app's, not a viewer's)
 
     def start_export(self, client: viser.ClientHandle, kind: str, filename: str) -> str | None:
         """Start streaming an export to one viewer; the reason when it is refused."""

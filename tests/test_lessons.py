@@ -1,0 +1,206 @@
+"""Lessons (issue 21): every built-in lesson plays every chapter through the app's loop, a chapter
+always gives the same motion, spectators follow the presenter, and bad lesson files are refused
+with the file and the field named."""
+
+import time
+
+import numpy as np
+import pytest
+
+from blindgrasp.app.cli import main
+from blindgrasp.app.lesson import LessonError, available_lessons, lesson_minutes, load_lesson
+from blindgrasp.app.server import build_app
+from blindgrasp.app.viser_client import ViserTestClient
+from blindgrasp.sim.backends.mujoco import MujocoBackend
+from blindgrasp.sim.scenario import load_scenario
+from tests.conftest import wait_until
+from tests.lesson_driver import headless, play
+
+BUILT_IN = ("attitude", "blind", "mismatch", "position", "squeeze")
+
+
+def test_the_five_lessons_are_packaged():
+    assert tuple(available_lessons()) == BUILT_IN
+    for name in BUILT_IN:
+        assert 2.0 < lesson_minutes(load_lesson(name)) < 15.0
+
+
+@pytest.mark.parametrize("name", BUILT_IN)
+def test_every_chapter_runs_end_to_end(name):
+    lesson = load_lesson(name)
+    loop, player, clock = headless(MujocoBackend())
+    player.lesson = lesson
+    for k, chapter in enumerate(lesson.chapters):
+        play(loop, player, clock, k)
+        view = loop.view
+        assert view.scenario.name == f"{name}, chapter {k + 1}"
+        assert view.status.level in ("ok", "note"), f"chapter {k + 1}: {view.status.text}"
+        assert min(view.snapshot.f) > 0.0, f"chapter {k + 1}: a finger let go"
+        # Everything the chapter names is in force (the branch's gains once it branched).
+        settings, scenario = view.settings, chapter.scenario
+        assert settings.terms == scenario.terms and settings.gravity_on == bool(np.any(scenario.gravity_vector))
+        branch = [a for a in chapter.actions if a.kind == "branch"]
+        gains = scenario.gains.replace(**dict(branch[-1].gains)) if branch else scenario.gains
+        assert settings.gains == gains
+        assert loop.speed == chapter.speed
+        magnify = [a.on for a in chapter.actions if a.kind == "magnify"]
+        assert player.display == {**chapter.display, **({"magnify": magnify[-1]} if magnify else {})}
+        pauses = [a.t for a in chapter.actions if a.kind == "pause"]
+        if pauses:
+            assert view.t == pytest.approx(pauses[-1], abs=0.0105)
+        replays = [a for a in chapter.actions if a.kind == "replay"]
+        if replays:  # it ends held at the end of the replay
+            assert view.mode == "scrub" and view.shown_t == pytest.approx(replays[-1].until, abs=0.0105)
+        if branch:
+            assert view.branches == (pytest.approx(branch[-1].t),)
+        if chapter.runs:
+            assert view.timeline_elapsed is not None or view.t >= scenario.duration - 1e-9
+
+
+def _states(loop) -> dict:
+    """The recorded motion: MuJoCo's whole physical state (float64) and the object's pose. (Not
+    the backend's slip monitor at the state's end: it sums per call of step(n), so it depends on
+    how the steps were chunked, ~4e-6, while the physics does not.)"""
+    import mujoco
+
+    backend = loop.backend
+    data = loop.recording.data(names=("t", "state", "x", "R"))
+    data["state"] = data["state"][:, : mujoco.mj_stateSize(backend.model, backend._SPEC)]
+    return {k: np.asarray(v, dtype=float) for k, v in data.items()}
+
+
+def test_a_chapter_started_twice_gives_the_same_motion():
+    """The tap chapter (a push on the timeline) and the branch chapter, each started twice with
+    another chapter and another pace of the wall clock in between: the same states to 1e-9."""
+    loop, player, clock = headless(MujocoBackend())
+    for name, k in (("blind", 0), ("squeeze", 2)):
+        player.lesson = load_lesson(name)
+        play(loop, player, clock, k)
+        first = _states(loop)
+        play(loop, player, clock, 1)  # another chapter between
+        play(loop, player, clock, k, wall_step=0.017)  # the wall clock at another pace
+        again = _states(loop)
+        assert first["t"].shape == again["t"].shape and len(first["t"]) > 100
+        for key in first:
+            np.testing.assert_allclose(again[key], first[key], rtol=0, atol=1e-9, err_msg=f"{name} {k + 1}: {key}")
+
+
+@pytest.fixture
+def hall():
+    """Off loopback (127.0.0.2): a presenter steers, spectators watch; the blind lesson open."""
+    application = build_app(MujocoBackend(), load_scenario("hold"), host="127.0.0.2", port=0,
+                            presenter_key="lecture-42")  # fmt: skip
+    application.lesson.open(load_lesson("blind"))
+    application.loop.start()
+    yield application
+    application.stop()
+
+
+def _lesson_folder(app, client_id):
+    from blindgrasp.app.panel.lesson import LessonFolder
+
+    return next(f for f in app.panels[client_id].folders if isinstance(f, LessonFolder))
+
+
+@pytest.fixture
+def browser():
+    from playwright.sync_api import sync_playwright
+
+    from tests.test_browser import CHROMIUM, FLAGS
+
+    with sync_playwright() as p:
+        chromium = p.chromium.launch(executable_path=CHROMIUM, args=FLAGS)
+        try:
+            yield chromium
+        finally:
+            chromium.close()
+
+
+def test_spectators_follow_the_presenters_next(hall, browser):
+    port = hall.server.get_port()
+    presenter, spectator = ViserTestClient(port, host="127.0.0.2"), ViserTestClient(port, host="127.0.0.2")
+    lesson = hall.lesson.lesson
+    try:
+        assert spectator.props("Next")["disabled"] is True  # shown disabled
+        presenter.send("GuiUpdateMessage", uuid=presenter.gui_uuid("Presenter key"), updates={"value": "lecture-42"})
+        presenter.click(presenter.gui_uuid("Become presenter"))
+        assert wait_until(lambda: presenter.props("Next")["disabled"] is False)
+        ids = {c.client_id for c in hall.server.get_clients().values()}
+        assert wait_until(lambda: set(hall.panels) == ids and len(ids) == 2)
+        # Which panel is the spectator's: the one that does not steer.
+        spectator_id = next(i for i in ids if not hall.access.can_steer(i))
+        folder = _lesson_folder(hall, spectator_id)
+        assert lesson.chapters[0].title in folder.text.content
+        # A spectator's Next changes nothing.
+        spectator.click(spectator.gui_uuid("Next"))
+        time.sleep(1.0)
+        assert hall.lesson.index == 0 and hall.loop.view.scenario.name == "blind, chapter 1"
+        # The presenter's Next: the chapter starts for everyone (the scene is shared) and the
+        # spectator's page shows its text; the camera turns to its preset on that page too.
+        presenter.click(presenter.gui_uuid("Next"))
+        chapter = lesson.chapters[1]
+        assert wait_until(lambda: hall.loop.view.scenario.name == "blind, chapter 2", timeout=30)
+        assert wait_until(lambda: hall.loop.view.settings.gravity_on, timeout=30)  # chapter 2 has gravity
+        assert wait_until(lambda: chapter.title in folder.text.content, timeout=30)
+        assert "chapter 2 of 3" in folder.where.content and chapter.question in folder.question.content
+        # And a spectator's real page (Chromium) shows it: it opens on the Lesson tab, with the
+        # chapter in force, and follows the presenter's next Next.
+        page = browser.new_page(viewport={"width": 1280, "height": 800})
+        page.set_default_timeout(120_000)
+        page.goto(f"http://127.0.0.2:{port}")
+        page.get_by_text(chapter.title, exact=True).wait_for()
+        presenter.click(presenter.gui_uuid("Next"))
+        page.get_by_text(lesson.chapters[2].title, exact=True).wait_for()
+        assert page.get_by_text("chapter 3 of 3").count() == 1
+        assert hall.lesson.index == 2 and hall.loop.view.settings.terms.u_g
+        assert hall.display["traces"] is True
+    finally:
+        presenter.close()
+        spectator.close()
+
+
+BAD = [
+    ('name = "x"\ntitle = "t"\ncolour = 1\n[[chapter]]\ntitle = "a"\ntext = "b"\n', "field 'colour'"),
+    ('name = "x"\ntitle = "t"\n', "field 'chapter'"),
+    ('name = "x"\ntitle = "t"\n[[chapter]]\ntitle = "a"\n', "field 'chapter[0].text'"),
+    ('name = "x"\ntitle = "t"\n[[chapter]]\ntitle = "a"\ntext = "b"\nduration = 1.0\nsped = 2\n', "chapter[0].sped"),
+    ('name = "x"\ntitle = "t"\n[[chapter]]\ntitle = "a"\ntext = "b"\n', "field 'chapter[0].duration'"),
+    ('name = "x"\ntitle = "t"\n[[chapter]]\ntitle = "a"\ntext = "b"\nscenario = "nope"\n', "chapter[0].scenario"),
+    ('name = "x"\ntitle = "t"\n[[chapter]]\ntitle = "a"\ntext = "b"\nscenario = "hold"\ncamera = "Back"\n',
+     "chapter[0].camera"),
+    ('name = "x"\ntitle = "t"\n[[chapter]]\ntitle = "a"\ntext = "b"\nscenario = "hold"\ndisplay = { glow = true }\n',
+     "chapter[0].display.glow"),
+    ('name = "x"\ntitle = "t"\n[[chapter]]\ntitle = "a"\ntext = "b"\nscenario = "hold"\ngains = { f_d = -1.0 }\n',
+     "chapter[0]: field 'gains.f_d'"),
+    ('name = "x"\ntitle = "t"\n[[chapter]]\ntitle = "a"\ntext = "b"\nscenario = "hold"\n'
+     'action = [{ pause = 1.0 }, { run = true }]\n', "a run action before the pause"),
+    ('name = "x"\ntitle = "t"\n[[chapter]]\ntitle = "a"\ntext = "b"\nscenario = "hold"\n'
+     'action = [{ run = true, pause = 1.0 }]\n', "chapter[0].action[0]"),
+    ('name = "x"\ntitle = "t"\n[[chapter]]\ntitle = "a"\ntext = "b"\nscenario = "hold"\n'
+     'action = [{ run = true }, { branch = 1.0, gains = { K_px = 1e9 } }]\n', "chapter[0].action[1].gains.K_px"),
+    ('name = "x"\ntitle = "t"\n[[chapter]]\ntitle = "a"\ntext = "b"\nscenario = "hold"\n'
+     'action = [{ run = true }, { replay = [0.0, 1.0], speed = 4.0 }, { replay = [0.0, 0.01] }]\n',
+     "chapter[0].action[2].replay"),
+    ('name = "x"\ntitle = "t"\n[[chapter]]\ntitle = "a"\ntext = "b"\nscenario = "hold"\n'
+     'action = [{ tap = [99.0, 0.0, 0.0], t = 0.5 }]\n', "disturbance[0].force[0]"),
+    ('name = "x"\ntitle = "t"\n[[chapter]]\ntitle = "a"\ntext = "b"\nscenario = "hold"\n'
+     'action = [{ tap = [1.0, 0.0, 0.0] }]\n', "chapter[0].action[0].t"),
+    ('name = "x"\ntitle = "t"\n[[chapter]]\ntitle = "a"\ntext = "b"\nscenario = "hold"\ntitle = "again"\n',
+     "not valid TOML"),
+]  # fmt: skip
+
+
+@pytest.mark.parametrize("text, field", BAD)
+def test_a_bad_lesson_file_names_the_file_and_the_field(tmp_path, text, field):
+    path = tmp_path / "bad.toml"
+    path.write_text(text)
+    with pytest.raises(LessonError) as caught:
+        load_lesson(path)
+    message = str(caught.value)
+    assert message.startswith(str(path)) and field in message, message
+
+
+def test_serve_refuses_an_unknown_lesson_before_starting(capsys):
+    assert main(["serve", "--lesson", "nope", "--port", "0"]) == 2
+    err = capsys.readouterr().err
+    assert "nope" in err and "known lessons: attitude, blind, mismatch, position, squeeze" in err
