@@ -31,8 +31,8 @@ class LessonFolder(Folder):
             self.where = gui.add_markdown("")
             self.back = self.steerable(gui.add_button("Back", icon=viser.Icon.ARROW_LEFT))
             self.next = self.steerable(gui.add_button("Next", icon=viser.Icon.ARROW_RIGHT))
-            self.restart = self.steerable(gui.add_button(
-                "Restart chapter", icon=viser.Icon.REFRESH, hint="the chapter from its start: the same motion again"))  # fmt: skip
+            again = "the chapter from its start: the same motion again"
+            self.restart = self.steerable(gui.add_button("Restart chapter", icon=viser.Icon.REFRESH, hint=again))
             self.text = gui.add_markdown("")
             self.question = gui.add_markdown("")
         self._version = None
