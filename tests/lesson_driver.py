@@ -6,6 +6,7 @@ from __future__ import annotations
 from blindgrasp.app.lesson import LessonPlayer
 from blindgrasp.app.loop import SimLoop
 
+LATE_S = 2.0  # s of simulated time past the chapter's motion: it is stuck
 DISPLAY = {"forces": False, "traces": False, "trails": False, "magnify": False}
 
 
@@ -38,4 +39,6 @@ def play(loop: SimLoop, player: LessonPlayer, clock: Clock, index: int, wall_ste
         view = loop.view
         if player.done and (not chapter.runs or not view.running or view.t >= chapter.motion_s - 1e-9):
             return
+        if view.t > chapter.motion_s + LATE_S:
+            break
     raise AssertionError(f"chapter {index + 1} did not finish: waiting for {player._plan[0].what}")

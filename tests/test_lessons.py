@@ -171,7 +171,7 @@ BAD = [
     ('name = "x"\ntitle = "t"\n[[chapter]]\ntitle = "a"\ntext = "b"\nscenario = "hold"\ndisplay = { glow = true }\n',
      "chapter[0].display.glow"),
     ('name = "x"\ntitle = "t"\n[[chapter]]\ntitle = "a"\ntext = "b"\nscenario = "hold"\ngains = { f_d = -1.0 }\n',
-     "chapter[0]: field 'gains.f_d'"),
+     "chapter[0]: gain f_d"),
     ('name = "x"\ntitle = "t"\n[[chapter]]\ntitle = "a"\ntext = "b"\nscenario = "hold"\n'
      'action = [{ pause = 1.0 }, { run = true }]\n', "a run action before the pause"),
     ('name = "x"\ntitle = "t"\n[[chapter]]\ntitle = "a"\ntext = "b"\nscenario = "hold"\n'
