@@ -69,7 +69,7 @@ def shoot(browser, name: str, out: Path, phone: bool = False) -> Path:
         except TimeoutError:
             view = app.loop.view
             plan = [step.what for step in app.lesson._plan]
-            raise TimeoutError(f"{name}: t = {view.t}, shown {view.shown_t}, {view.mode}, {view.status}, {plan}") from None
+            raise TimeoutError(f"{name}: t = {view.t}, {view.mode}, {view.status}, waiting: {plan}") from None
         if name == "blind":
             from blindgrasp.app import commands as cmd
 
