@@ -80,7 +80,12 @@ def test_the_wheel_holds_only_blindgrasp(wheel):
     assert tops == {"blindgrasp", wheel.name.split("-py3")[0] + ".dist-info"}  # no app/, sim/, control/, tests/
     dist = next(t for t in tops if t.endswith(".dist-info"))
     assert zipfile.ZipFile(wheel).read(f"{dist}/top_level.txt").decode().split() == ["blindgrasp"]
-    for asset in ("assets/hand.xml", "assets/scenarios/paper-steps.toml", "assets/sweeps/rotation-steps.toml"):
+    for asset in (
+        "assets/hand.xml",
+        "assets/scenarios/paper-steps.toml",
+        "assets/sweeps/rotation-steps.toml",
+        "assets/lessons/squeeze.toml",
+    ):
         assert f"blindgrasp/{asset}" in names
     for package in ("app", "app/panel", "sim", "sim/backends", "control"):
         assert f"blindgrasp/{package}/__init__.py" in names
