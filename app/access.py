@@ -13,6 +13,12 @@ connections are rate-limited server-wide; a viewer that stops reading is dropped
 queued for it stays over QUEUE_BOUND_BYTES for QUEUE_SECONDS, which frees its seat. Presenter
 keys are at least KEY_MIN characters, and guessing one is slow: KEY_GAP_S between a viewer's
 attempts, KEY_RATE attempts a second server-wide, and KEY_TRIES failures disconnect.
+
+A presenter can hand the controls to one student (`let_steer`, as MuJoCo Studio hands over
+control) and take them back (`take_back`) at once: from then on that viewer's next message is
+refused like any spectator's. The student steers as a presenter does, but cannot hand control
+on; one who disconnects loses it. Each viewer has a short name (NAME_MAX characters, printable;
+"viewer N" until they set one) by which the presenter picks them.
 """
 
 from __future__ import annotations
@@ -42,6 +48,7 @@ KEY_MIN, KEY_MAX = 8, 64  # presenter key length [characters]
 KEY_GAP_S = 1.0  # between one viewer's attempts
 KEY_RATE, KEY_BURST = 1.0, 5.0  # attempts a second server-wide (and in one burst)
 KEY_TRIES = 3  # failed attempts: disconnected
+NAME_MAX = 24  # characters of a viewer's name (a list entry on a phone's panel)
 
 
 class OriginError(ConfigError):
@@ -53,6 +60,19 @@ def check_presenter_key(key: str) -> str:
     if not (KEY_MIN <= len(key) <= KEY_MAX and key.isprintable() and not key.isspace()):
         raise ConfigError(f"a presenter key is {KEY_MIN} to {KEY_MAX} printable characters (got {len(key)})")
     return key
+
+
+def check_viewer_name(text: str) -> str:
+    """A viewer's name, stripped: 1 to NAME_MAX printable characters (ValueError says why not).
+    It is shown escaped (app/panel/presenter.py): printable is not harmless."""
+    name = text.strip()
+    if not name:
+        raise ValueError("a name needs at least one character")
+    if len(name) > NAME_MAX:
+        raise ValueError(f"a name is at most {NAME_MAX} characters (got {len(name)})")
+    if not name.isprintable():
+        raise ValueError("a name is printable characters only")
+    return name
 
 
 def parse_origin(text: str) -> str:
@@ -176,6 +196,10 @@ class Access:
         self._key_tries: dict[int, tuple[int, float]] = {}  # client id -> (failures, time of the last attempt)
         self._presenters: set[int] = set()
         self._viewers: set[int] = set()
+        self._names: dict[int, str] = {}
+        self._joined = 0  # viewers admitted so far: the default names' numbers
+        self._student: int | None = None  # the viewer a presenter let steer
+        self.roster_version = 0  # changes whenever a viewer comes, goes, is renamed or steers
         self._lock = threading.Lock()
         install_flood_guard()
 
@@ -214,6 +238,9 @@ class Access:
             if len(self._viewers) >= self.max_viewers:
                 return False
             self._viewers.add(client_id)
+            self._joined += 1
+            self._names[client_id] = f"viewer {self._joined}"
+            self.roster_version += 1
             return True
 
     def forget(self, client_id: int) -> None:
@@ -221,6 +248,10 @@ class Access:
             self._viewers.discard(client_id)
             self._presenters.discard(client_id)
             self._key_tries.pop(client_id, None)
+            self._names.pop(client_id, None)
+            if self._student == client_id:  # a student who leaves loses the controls
+                self._student = None
+            self.roster_version += 1
 
     @property
     def viewers(self) -> int:
@@ -233,7 +264,65 @@ class Access:
         if self.everyone_steers:
             return True
         with self._lock:
-            return client_id in self._presenters
+            return client_id in self._presenters or client_id == self._student
+
+    def is_presenter(self, client_id: int | None) -> bool:
+        """Steers and may hand the controls on (a student let steer may not)."""
+        if client_id is None:
+            return False
+        with self._lock:
+            return self.everyone_steers or client_id in self._presenters
+
+    # -- names and handing over -----------------------------------------------------------------------
+    def name(self, client_id: int) -> str:
+        with self._lock:
+            return self._names.get(client_id, "")
+
+    def rename(self, client_id: int, text: str) -> str:
+        """Set a viewer's own name (check_viewer_name's ValueError when it is not one); the name."""
+        name = check_viewer_name(text)
+        with self._lock:
+            if client_id in self._viewers and self._names.get(client_id) != name:
+                self._names[client_id] = name
+                self.roster_version += 1
+        return name
+
+    @property
+    def student(self) -> int | None:
+        """The viewer a presenter let steer, if any."""
+        with self._lock:
+            return self._student
+
+    def roster(self) -> list[tuple[int, str, str]]:
+        """(client id, name, role) of every viewer in the order they came; role "presenter",
+        "steers" (the student) or "watches"."""
+        with self._lock:
+
+            def role(c: int) -> str:
+                return "presenter" if c in self._presenters else "steers" if c == self._student else "watches"
+
+            return [(c, self._names[c], role(c)) for c in sorted(self._viewers) if c in self._names]
+
+    def let_steer(self, by: int, client_id: int) -> int | None:
+        """A presenter lets one viewer steer (ValueError when `by` is no presenter or `client_id`
+        no spectator); the viewer who had the controls before (they lose them), if any."""
+        with self._lock:
+            if by not in self._presenters:
+                raise ValueError("only a presenter hands over the controls")
+            if client_id not in self._viewers or client_id in self._presenters:
+                raise ValueError("that viewer is not a spectator here")
+            before, self._student = self._student, client_id
+            self.roster_version += 1
+            return before if before != client_id else None
+
+    def take_back(self, by: int) -> int | None:
+        """A presenter takes the controls back at once; the viewer who had them, if any."""
+        with self._lock:
+            if by not in self._presenters:
+                raise ValueError("only a presenter takes the controls back")
+            before, self._student = self._student, None
+            self.roster_version += 1
+            return before
 
     def promote(self, client_id: int, key: str) -> str:
         """Make a viewer a presenter if `key` is the presenter key (compared in constant time):
@@ -252,6 +341,9 @@ class Access:
             if len(key) <= KEY_MAX and hmac.compare_digest(key.strip().encode(), self.presenter_key.encode()):
                 self._presenters.add(client_id)
                 self._key_tries.pop(client_id, None)
+                if self._student == client_id:  # a presenter now: no one's to take back
+                    self._student = None
+                self.roster_version += 1
                 return "ok"
             failures += 1
             self._key_tries[client_id] = (failures, now)

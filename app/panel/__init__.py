@@ -76,6 +76,7 @@ class Panel:
             downloads,
             gains,
             history,
+            phone,
             plots,
             presenter,
             push,
@@ -93,6 +94,7 @@ class Panel:
         self.gui.configure_theme(control_width="large")
         self.dragging = False
         self._notes: dict[str, tuple[float, object]] = {}  # text -> (when, notification): repeats merge
+        phone.add_phone_style(self.gui)
         self.folders: list[Folder] = [readouts.StatusLine(self), readouts.Legend(self)]
         if not app.access.everyone_steers:
             self.folders.append(presenter.PresenterFolder(self))
@@ -147,7 +149,10 @@ class Panel:
         self._notes[text] = (now, note)
 
     def set_steering(self, on: bool) -> None:
+        """Steer or watch from now on; the gizmo is made again (enabled or not) at the target in
+        force, so a drag under way when the controls are taken back ends there."""
         self.steering = on
+        self.dragging = False
         for folder in self.folders:
             folder.set_steering(on)
         self._make_gizmo()

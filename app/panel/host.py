@@ -16,6 +16,7 @@ class Host(Protocol):
     access: Access  # who steers
     display: dict[str, bool]  # the shared scene's switches (forces, traces, trails)
     study: str | None  # the results.csv the Study folder offers
+    panels: dict  # client id -> that viewer's Panel (the Presenter folder hands over the controls)
 
     def start_export(self, client: viser.ClientHandle, kind: str, filename: str) -> str | None:
         """Start streaming an export to one viewer; the reason when it is refused."""
