@@ -1,0 +1,251 @@
+"""A student at the controls (issue 21, parts 4-5): names, `Let steer` / `Take back`, phones.
+
+The hall listens on 127.0.0.2 (not one of loopback's trusted names: presenter rules apply). The
+presenter is a headless viewer that enters the key; the student is another headless viewer, or
+a real Chromium page (its mouse, or its touch in mobile emulation).
+"""
+
+import os
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from blindgrasp.app.scene import GIZMO_SCALE, gizmo_pose
+from blindgrasp.app.server import build_app
+from blindgrasp.app.viser_client import ViserTestClient
+from blindgrasp.sim.backends.mujoco import MujocoBackend
+from blindgrasp.sim.scenario import load_scenario
+from tests.conftest import wait_until
+from tests.test_browser import browser, look_at, project  # noqa: F401  (a fixture)
+
+KEY = "lecture-42"
+HOST = "127.0.0.2"
+MARKUP = "<b>Ann</b> *x* [a](b)"  # a name a page must show as it is typed
+
+
+@pytest.fixture
+def hall():
+    application = build_app(MujocoBackend(), load_scenario("hold"), host=HOST, port=0, presenter_key=KEY)
+    application.loop.start()
+    yield application
+    application.stop()
+
+
+def presenter(hall) -> ViserTestClient:
+    viewer = ViserTestClient(hall.server.get_port(), host=HOST)
+    viewer.send("GuiUpdateMessage", uuid=viewer.gui_uuid("Presenter key"), updates={"value": KEY})
+    viewer.click(viewer.gui_uuid("Become presenter"))
+    assert wait_until(lambda: viewer.props("Let steer")["visible"] is True)
+    return viewer
+
+
+def markdown(viewer: ViserTestClient) -> list[str]:
+    """Every markdown text this viewer's page was sent (made or updated)."""
+    with viewer._lock:
+        texts = [m.get("props", {}).get("_markdown") or m.get("updates", {}).get("_markdown") for m in viewer.messages]
+    return [t for t in texts if isinstance(t, str)]
+
+
+def let_steer(boss: ViserTestClient, name: str) -> None:
+    assert wait_until(lambda: name in boss.props("Viewer")["options"]), boss.props("Viewer")["options"]
+    boss.send("GuiUpdateMessage", uuid=boss.gui_uuid("Viewer"), updates={"value": name})
+    time.sleep(0.2)
+    boss.click(boss.gui_uuid("Let steer"))
+
+
+def test_let_steer_and_take_back_mid_drag(hall):
+    """Handed over, a student's drag moves x_d; taken back mid-drag, their next gizmo message is
+    refused and their gizmo is put back at the target; they cannot hand control on; leaving loses it."""
+    boss = presenter(hall)
+    student = ViserTestClient(hall.server.get_port(), host=HOST)
+    try:
+        student.send("GuiUpdateMessage", uuid=student.gui_uuid("Your name"), updates={"value": "Bo"})
+        assert wait_until(lambda: any("- Bo: watches" in t for t in markdown(boss)))  # the presenter's list, live
+        x_d0 = hall.loop.view.settings.targets.x_d.copy()
+        student.drag_target(x_d0 + [0.0, 0.002, 0.0])  # a spectator's drag
+        time.sleep(0.3)
+        np.testing.assert_array_equal(hall.loop.view.settings.targets.x_d, x_d0)
+
+        let_steer(boss, "Bo")
+        assert wait_until(lambda: student.props("Reset")["disabled"] is False)
+        assert any("let you steer" in n for n in student.notifications())
+        assert student.props("Let steer")["visible"] is False and student.props("Take back")["visible"] is False
+        student.send("GuiUpdateMessage", uuid=student.gui_uuid("Viewer"), updates={"value": "Bo"})
+        student.click(student.gui_uuid("Let steer"))  # a hand-made click: a student cannot hand control on
+        first = x_d0 + [0.0, 0.002, 0.0]
+        student.drag_target(first, end=False)  # mid-drag ...
+        assert wait_until(lambda: np.allclose(hall.loop.view.settings.targets.x_d, first, atol=1e-9))
+        sid = hall.access.student
+        assert sid is not None and hall.access.name(sid) == "Bo"
+
+        boss.click(boss.gui_uuid("Take back"))  # ... the controls are taken back
+        assert wait_until(lambda: hall.access.student is None)
+        student.drag_target(first + [0.0, 0.002, 0.0], start=False)  # the same drag's next message
+        assert wait_until(lambda: any("took the controls back" in n for n in student.notifications()))
+        time.sleep(0.3)
+        np.testing.assert_allclose(hall.loop.view.settings.targets.x_d, first, atol=1e-9)
+        (panel,) = [p for p in hall.panels.values() if p.client.client_id == sid]
+        assert not panel.steering and not panel.dragging
+        at, _ = gizmo_pose(hall.loop.view.settings.targets, hall.loop.view.grasp_frame[1])
+        np.testing.assert_allclose(panel.gizmo.position, at, atol=1e-9)  # snapped back
+        assert wait_until(lambda: np.allclose(student.positions("/target")[-1], at, atol=1e-9))  # on the page too
+        assert wait_until(lambda: student.props("Reset")["disabled"] is True)
+
+        let_steer(boss, "Bo")
+        assert wait_until(lambda: hall.access.student == sid)
+        student.close()  # a student who leaves loses the controls
+        assert wait_until(lambda: hall.access.student is None)
+        assert wait_until(lambda: not any("- Bo" in t for t in markdown(boss)[-1:]))
+    finally:
+        student.close()
+        boss.close()
+
+
+def test_a_name_is_checked_and_shown_escaped(hall):
+    boss = presenter(hall)
+    student = ViserTestClient(hall.server.get_port(), host=HOST)
+    try:
+        box = student.gui_uuid("Your name")
+        student.send("GuiUpdateMessage", uuid=box, updates={"value": "x" * 40})
+        assert wait_until(lambda: any("at most 24 characters" in n for n in student.notifications()))
+        student.send("GuiUpdateMessage", uuid=box, updates={"value": "a\x1bb"})
+        assert wait_until(lambda: any("printable" in n for n in student.notifications()))
+        assert wait_until(lambda: any("viewer 2: watches" in t for t in markdown(boss)))  # the default name kept
+        student.send("GuiUpdateMessage", uuid=box, updates={"value": MARKUP})
+        escaped = r"&lt;b&gt;Ann&lt;\/b&gt; \*x\* \[a\]\(b\)"
+        assert wait_until(lambda: any(f"- {escaped}: watches" in t for t in markdown(boss)))
+        assert not any("<b>" in t for t in markdown(boss) + markdown(student))
+    finally:
+        student.close()
+        boss.close()
+
+
+def open_page(context, app, step: str = "Step 10 ms"):
+    page = context.new_page()
+    page.set_default_timeout(90_000)  # a loaded 2-core machine renders software WebGL slowly
+    page.goto(app.url)
+    page.wait_for_selector("canvas", timeout=60_000)
+    page.get_by_role("button", name=step, exact=True).wait_for(timeout=60_000)
+    return page
+
+
+def client_of(app, others=()):
+    """The server's handle of the one viewer not in `others` (its camera, once it sent one)."""
+    assert wait_until(lambda: len([c for c in app.server.get_clients() if c not in others]) == 1, timeout=20)
+    (client,) = [c for i, c in app.server.get_clients().items() if i not in others]
+    return client
+
+
+def mouse_drag(page, client, handle, toward, pixels: float, moves: int = 5) -> np.ndarray:
+    """Press the mouse on the world point `handle` and move it `pixels` towards `toward` in a few
+    moves (each input event waits for the software-rendered page); the point it ends at."""
+    box = page.locator("canvas").first.bounding_box()
+    start = project(client.camera, handle, box)
+    along = project(client.camera, toward, box) - start
+    along /= np.linalg.norm(along)
+    page.mouse.move(*start)
+    time.sleep(0.3)  # hovering the handle
+    page.mouse.down()
+    for k in range(1, moves + 1):
+        page.mouse.move(*(start + along * pixels * k / moves))
+    return start + along * pixels
+
+
+def test_a_student_steers_with_the_mouse_only_while_let(hall, browser):  # noqa: F811
+    """A real Chromium page as the student: its name with markup shown as typed; its drag of the
+    gizmo's x arrow moves x_d only between `Let steer` and `Take back` (taken back mid-drag)."""
+    boss = presenter(hall)
+    boss_id = next(iter(hall.panels))
+    page = open_page(browser.new_context(viewport={"width": 1280, "height": 800}), hall)
+    try:
+        client = client_of(hall, others=(boss_id,))
+        (folder,) = [f for f in hall.panels[client.client_id].folders if hasattr(f, "roster")]
+        label = page.locator(f'label[for="{folder.name._impl.uuid}"]')  # viser's label is not tied to its input
+        label.locator("xpath=ancestor::*[.//input][1]//input").fill(MARKUP)
+        assert wait_until(lambda: hall.access.name(client.client_id) == MARKUP)
+        note = page.get_by_text("You are watching as", exact=False)
+        assert wait_until(lambda: MARKUP in note.inner_text(), timeout=30), note.inner_text()  # as typed
+        assert note.locator("b, a, em").count() == 0  # not bold, no link
+        x_d0 = hall.loop.view.settings.targets.x_d.copy()
+        look_at(client, x_d0)
+        time.sleep(0.5)
+        handle, toward = x_d0 + [0.6 * GIZMO_SCALE, 0.0, 0.0], x_d0 + [0.9 * GIZMO_SCALE, 0.0, 0.0]
+        x_d = lambda: hall.loop.view.settings.targets.x_d.copy()  # noqa: E731
+        mouse_drag(page, client, handle, toward, 30.0)  # watching: nothing moves
+        page.mouse.up()
+        time.sleep(1.0)
+        np.testing.assert_array_equal(x_d(), x_d0)
+
+        let_steer(boss, MARKUP)
+        page.get_by_text("You steer", exact=False).wait_for(timeout=30_000)
+        time.sleep(1.0)  # the enabled gizmo arrives in the page
+        end = mouse_drag(page, client, handle, toward, 30.0)  # let steer: the drag moves x_d along x ...
+        assert wait_until(lambda: x_d()[0] > x_d0[0] + 5e-4, timeout=10), f"x_d did not move: {x_d() - x_d0}"
+        boss.click(boss.gui_uuid("Take back"))  # ... until taken back, mid-drag
+        assert wait_until(lambda: hall.access.student is None)
+        time.sleep(0.5)
+        held = x_d()
+        for k in range(1, 4):  # the same drag goes on
+            page.mouse.move(end[0] + 10 * k, end[1])
+        page.mouse.up()
+        page.get_by_text("You are watching as", exact=False).wait_for(timeout=30_000)  # the page says so
+        time.sleep(0.5)
+        np.testing.assert_allclose(x_d(), held, atol=1e-12)
+    finally:
+        page.close()
+        boss.close()
+
+
+PHONE = {"viewport": {"width": 390, "height": 844}, "device_scale_factor": 1, "is_mobile": True, "has_touch": True}
+
+
+def touch_drag(page, client, handle, toward, pixels: float) -> None:
+    """A finger on the world point `handle`, moved `pixels` towards `toward` and lifted (CDP touch events)."""
+    box = page.locator("canvas").first.bounding_box()
+    start = project(client.camera, handle, box)
+    along = project(client.camera, toward, box) - start
+    along /= np.linalg.norm(along)
+    cdp = page.context.new_cdp_session(page)
+
+    def touch(kind: str, at) -> None:
+        points = [] if kind == "touchEnd" else [{"x": float(at[0]), "y": float(at[1]), "id": 1}]
+        cdp.send("Input.dispatchTouchEvent", {"type": kind, "touchPoints": points})
+
+    touch("touchStart", start)
+    time.sleep(0.2)
+    for k in range(1, 9):
+        touch("touchMove", start + along * pixels * k / 8)
+        time.sleep(0.03)
+    touch("touchEnd", None)
+
+
+def test_a_finger_drags_the_gizmo_on_a_phone(app, browser, tmp_path):  # noqa: F811
+    """Mobile emulation at 390x844 with touch: the panel is the phone's width and collapses to its
+    top bar; a finger on the gizmo's x arrow moves x_d along x."""
+    from blindgrasp.app import commands as cmd
+
+    app.loop.submit(cmd.Pause())
+    page = open_page(browser.new_context(**PHONE), app)
+    try:
+        client = client_of(app)
+        sheet = page.locator('div.mantine-Paper-root[style*="max-height: 60%"]')  # the bottom sheet
+        assert sheet.bounding_box()["width"] == pytest.approx(390, abs=1)  # the phone's width (app/panel/phone.py)
+        keep = os.environ.get("BLINDGRASP_PHONE_SCREENSHOTS")
+        shots = Path(keep) if keep else tmp_path
+        page.screenshot(path=str(shots / "phone-steer-open.png"))
+        page.get_by_text("blindgrasp", exact=True).first.tap()  # a tap on the sheet's top bar collapses it
+        page.get_by_role("button", name="Step 10 ms", exact=True).wait_for(state="hidden", timeout=10_000)
+        assert sheet.bounding_box()["height"] < 80
+        x_d0 = app.loop.view.settings.targets.x_d.copy()
+        look_at(client, x_d0)
+        time.sleep(1.0)
+        page.screenshot(path=str(shots / "phone-steer-closed.png"))
+        touch_drag(page, client, x_d0 + [0.6 * GIZMO_SCALE, 0.0, 0.0], x_d0 + [0.9 * GIZMO_SCALE, 0.0, 0.0], 40.0)
+        x_d = lambda: app.loop.view.settings.targets.x_d  # noqa: E731
+        assert wait_until(lambda: x_d()[0] > x_d0[0] + 5e-4, timeout=10), f"x_d did not move: {x_d() - x_d0}"
+        moved = x_d() - x_d0
+        assert abs(moved[1]) < 0.2 * moved[0] and abs(moved[2]) < 0.2 * moved[0]
+    finally:
+        page.close()
