@@ -65,6 +65,8 @@ def check_presenter_key(key: str) -> str:
 def check_viewer_name(text: str) -> str:
     """A viewer's name, stripped: 1 to NAME_MAX printable characters (ValueError says why not).
     It is shown escaped (app/panel/presenter.py): printable is not harmless."""
+    if not isinstance(text, str):
+        raise ValueError("a name is text")
     name = text.strip()
     if not name:
         raise ValueError("a name needs at least one character")
