@@ -79,17 +79,36 @@ def load(scenario="paper-steps", gravity: str | None = None, u_g: bool = False):
 
 
 def backend_of(backend="mujoco", dt: float | None = None, control_every: int = 1):
-    """A backend by name ("mujoco", "paper"; serving also "both"), or a Backend as it is."""
+    """A backend by name ("mujoco", "paper"), or a Backend as it is."""
     from blindgrasp.sim.backends import make_backend
     from blindgrasp.sim.backends.base import Backend
 
-    if isinstance(backend, Backend) or isinstance(backend, dict):
-        if dt is not None or control_every != 1:
-            raise ConfigError("dt and control_every belong to a backend given by name (a Backend keeps its own)")
+    if isinstance(backend, Backend):
+        _keeps_its_own(dt, control_every)
         return backend
-    dt = _check("dt", dt, *DT_RANGE)
-    control_every = _check("control_every", control_every, *CONTROL_EVERY_RANGE, kind=int)
+    dt, control_every = _checked_steps(dt, control_every)
     return make_backend(backend, dt, control_every)
+
+
+def models_of(models="mujoco", dt: float | None = None, control_every: int = 1) -> dict:
+    """The app's models by name ("mujoco", "paper", "both"), or a Backend or {name: Backend} as given."""
+    from blindgrasp.sim.backends import make_models
+    from blindgrasp.sim.backends.base import Backend
+
+    if isinstance(models, Backend | dict):
+        _keeps_its_own(dt, control_every)
+        return {models.name: models} if isinstance(models, Backend) else dict(models)
+    dt, control_every = _checked_steps(dt, control_every)
+    return make_models(models, dt, control_every)
+
+
+def _keeps_its_own(dt, control_every) -> None:
+    if dt is not None or control_every != 1:
+        raise ConfigError("dt and control_every belong to a backend given by name (a Backend keeps its own)")
+
+
+def _checked_steps(dt, control_every) -> tuple:
+    return _check("dt", dt, *DT_RANGE), _check("control_every", control_every, *CONTROL_EVERY_RANGE, kind=int)
 
 
 def run(scenario="paper-steps", backend="mujoco", *, duration: float | None = None, gravity: str | None = None,
@@ -186,8 +205,9 @@ def start_app(scenario="paper-steps", backend="mujoco", *, on_view: Callable | N
 
     on_view(view) is called on the simulation thread each time a frame is published (50 per
     second), with app.loop.LoopView: view.t, view.snapshot (the primary model's Snapshot: q, x,
-    R, x_m, f, ...), view.settings, view.status. Keep it short (it runs between physics steps); an
-    exception in it is logged once and shown on the page's status line. port None: 8080 or the
+    R, x_m, f, ...), view.settings, view.status (a code and its data: app/status.py; its words:
+    app/panel/status.py status_text). Keep it short (it runs between physics steps); an exception
+    in it is logged once and shown on the page's status line. port None: 8080 or the
     next free one; a port given must be free. wait_for_viewer: hold until a page opens (as serve
     does); else the scenario's timeline starts at once. backend: "mujoco", "paper" or "both"."""
     from blindgrasp.app import commands as cmd
@@ -198,7 +218,7 @@ def start_app(scenario="paper-steps", backend="mujoco", *, on_view: Callable | N
         raise ConfigError("dt: with backend 'both' each model keeps its own step (leave dt out)")
     port = _check("port", port, 0, 65535, kind=int)
     max_viewers = _check("max_viewers", max_viewers, *MAX_VIEWERS_RANGE, kind=int)
-    models = backend_of(backend, dt, control_every)
+    models = models_of(backend, dt, control_every)
     app = build_app(models, scenario, host, port if port is not None else 8080, port is not None,
                     start_on_first_viewer=wait_for_viewer, presenter_key=presenter_key, open_access=open_access,
                     max_viewers=max_viewers)  # fmt: skip

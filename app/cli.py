@@ -27,7 +27,7 @@ from blindgrasp.app.api import (  # noqa: F401 (with_overrides, check_samples: t
     with_overrides,
 )
 from blindgrasp.control.errors import BlindgraspError
-from blindgrasp.sim.backends import BACKENDS, SERVE_BACKENDS, make_backend  # noqa: F401 (make_backend: tests and tools)
+from blindgrasp.sim.backends import BACKENDS, SERVE_BACKENDS, make_backend, make_models  # noqa: F401 (tests and tools)
 from blindgrasp.sim.gravity import GRAVITY_CHOICES
 from blindgrasp.sim.output.figure_format import DEFAULT_DPI, DPI_RANGE, FIGURE_FORMATS, FigureFormat
 
@@ -194,7 +194,7 @@ def _serve(args: argparse.Namespace) -> int:
         read_results(args.study)
     if args.backend == "both" and args.dt is not None:
         raise BlindgraspError("--dt: with --backend both each model keeps its own step (leave --dt out)")
-    models = make_backend(args.backend, args.dt, args.control_every)
+    models = make_models(args.backend, args.dt, args.control_every)
     return serve(models, scenario, args.host, args.port if args.port is not None else 8080, args.port is not None,
                  presenter_key=args.presenter_key, open_access=args.open, max_viewers=args.max_viewers,
                  study=args.study, allow_origins=tuple(args.allow_origin))  # fmt: skip
@@ -230,7 +230,7 @@ def _compare(args: argparse.Namespace) -> int:
     scenario = load_scenario(args.scenario)
     out = output_dir("--out", args.out)
     check_samples(scenario.duration if args.duration is None else args.duration)
-    backends = make_backend("both")
+    backends = make_models("both")
     bars = {name: ProgressBar(f"{scenario.name} on {name}", sys.stderr.isatty() or args.progress) for name in backends}
     report, results = compare(scenario, backends, out, duration=args.duration, progress=lambda name, f: bars[name](f),
                               fmt=figure_format(args))  # fmt: skip

@@ -169,6 +169,9 @@ class PushRelease:
     """Let go of the push gizmo: the spring stops pulling."""
 
 
+BY_HAND = ("gizmo", "gui", "snap", "home", "clamped")  # the target sources that are a person's
+
+
 @dataclass(frozen=True)
 class SetTarget:
     """A target given by a person (gizmo, panel) or a program; a person's takes over the timeline."""
@@ -178,7 +181,7 @@ class SetTarget:
 
     @property
     def by_hand(self) -> bool:
-        return self.source in ("gizmo", "gui", "snap", "home", "clamped")
+        return self.source in BY_HAND
 
 
 @dataclass(frozen=True)

@@ -1,15 +1,16 @@
-"""The simulation thread: it owns the backends, steps them, records the history, publishes a view.
+"""The simulation thread: it owns the backends, applies the commands, advances, records, publishes.
 
 Nothing outside this thread touches a backend. Callbacks (viser's threads) submit typed commands
 (app/commands.py) to a queue, and targets from a dragged gizmo to a latest-wins slot; `tick()`
-drains both between steps, advances the physics at the chosen speed, records a sample (with the
-full state, for rewinding) every 10 ms of simulated time, and publishes a frozen `LoopView` that
-readers on other threads use instead of the backends.
+drains both, advances the models at the chosen speed (app/pacer.py) in lockstep
+(app/lockstep.py), records a sample with the full state every 10 ms of simulated time
+(app/history.py: scrub, replay, branch), and publishes a frozen `LoopView` that readers on other
+threads use instead of the backends. What it says of itself is a status code and its data
+(app/status.py); the words are the panel's.
 
-One or two backends ("models") run in lockstep: the first is the primary (drawn as the hand and
-object), a second one (the paper's model beside MuJoCo) is drawn as a ghost. Both get the same
-commands, targets, gains, switches and timeline. Time advances on a 1 ms grid that both step
-sizes divide, so both models are always at the same simulated instant.
+One or two backends ("models") run: the first is the primary (drawn as the hand and object), a
+second one (the paper's model beside MuJoCo) is drawn as a ghost. Both get the same commands,
+targets, gains, switches and timeline.
 """
 
 from __future__ import annotations
@@ -28,47 +29,31 @@ from dataclasses import dataclass
 import numpy as np
 
 from blindgrasp.app import commands as cmd
+from blindgrasp.app.history import History, prefix
+from blindgrasp.app.lockstep import GRID_DT, UNITS_PER_SAMPLE, Lockstep
 from blindgrasp.app.pacer import Pacer
-from blindgrasp.control import Gains, Targets, Terms
+from blindgrasp.app.settings import Settings
+from blindgrasp.app.status import Code, Status, running_or_paused
+from blindgrasp.control import Targets
 from blindgrasp.control.errors import BlindgraspError
-from blindgrasp.control.gains import GAIN_SIZES, TERM_NAMES
-from blindgrasp.control.law import N_PACKED_GAINS, pack_gains, pack_targets, unpack_gains, unpack_targets
+from blindgrasp.control.gains import GAIN_SIZES
+from blindgrasp.control.kinematics import FINGERS
 from blindgrasp.control.rotations import quat_to_matrix
 from blindgrasp.sim.backends.base import Backend
 from blindgrasp.sim.backends.checks import SETTLE_S, DropMonitor, SimulationDiverged, TipThrough, Watchdog
 from blindgrasp.sim.backends.snapshot import Snapshot
-from blindgrasp.sim.recording import SNAPSHOT_COLUMNS, Recording, snapshot_from_row
-from blindgrasp.sim.scenario import Pushes, Scenario, Timeline
+from blindgrasp.sim.recording import Recording, snapshot_from_row
+from blindgrasp.sim.scenario import Scenario
+
+__all__ = ["EXPORT_CAP", "PLOT_WINDOW_S", "SAMPLE_DT", "LoopView", "Settings", "SimLoop", "Status"]
 
 SAMPLE_DT = cmd.SAMPLE_DT
-GRID_DT = 1e-3  # s: the loop advances in whole milliseconds (4 MuJoCo steps, 5 paper-model steps)
-UNITS_PER_SAMPLE = round(SAMPLE_DT / GRID_DT)
 EXPORT_CAP = 18_000  # samples kept: 3 minutes of simulated time at 100 Hz (export and history)
 PLOT_WINDOW_S = 10.0
-GHOST = "paper"  # the model drawn as a ghost when two run side by side
+# Statuses the loop's own running/paused line may replace (the others stay until a command or an
+# event says something new).
+_PASSING = (Code.RUNNING, Code.PAUSED, Code.HISTORY_FULL, Code.SLOW, Code.RESET, Code.MODELS, Code.SCENARIO_RUNNING)
 log = logging.getLogger("blindgrasp")
-
-
-@dataclass(frozen=True)
-class Status:
-    """What the status line shows: a level and a sentence."""
-
-    level: str  # "ok" | "note" | "warning" | "error"
-    text: str
-
-
-@dataclass(frozen=True)
-class Settings:
-    """What the controller and the physics are given: targets, gains, term switches, gravity."""
-
-    targets: Targets
-    gains: Gains
-    terms: Terms
-    gravity: tuple  # the gravity vector [m/s^2], zero when off
-
-    @property
-    def gravity_on(self) -> bool:
-        return any(g != 0.0 for g in self.gravity)
 
 
 @dataclass(frozen=True)
@@ -109,80 +94,41 @@ class LoopView:
         return next(iter(list(self.snapshots)[1:]), None)
 
 
-def _prefix(model: str, primary: str) -> str:
-    return "" if model == primary else f"{model}:"
-
-
-def history_columns(models: dict[str, Backend]) -> dict:
-    """The recording's columns: every snapshot array of every model (float32, the ghost's under
-    "paper:"), each model's full state (float64), and the settings in force."""
-    primary = next(iter(models))
-    columns = {"t": ((), np.float64)}
-    for name, backend in models.items():
-        p = _prefix(name, primary)
-        columns.update({p + k: (shape, np.float32) for k, shape in SNAPSHOT_COLUMNS.items() if k != "t"})
-        columns[p + "state"] = ((backend.state_size,), np.float64)
-    columns.update({"targets": ((12,), np.float64), "gains": ((N_PACKED_GAINS,), np.float64),
-                    "terms": ((len(TERM_NAMES),), np.float64), "gravity": ((3,), np.float64),
-                    "timeline_start": ((), np.float64)})  # fmt: skip
-    return columns
-
-
-def _unpack_settings(row: dict) -> Settings:
-    return Settings(unpack_targets(row["targets"]), unpack_gains(row["gains"]), Terms(*(bool(v) for v in row["terms"])),
-                    tuple(float(g) for g in row["gravity"]))  # fmt: skip
-
-
 class SimLoop:
     """Runs the models in a background thread at `speed` x real time; see the module docstring."""
 
     def __init__(self, models: dict[str, Backend] | Backend, scenario: Scenario | None = None,
                  publish_hz: float = 50.0, running: bool = True, history_cap: int = EXPORT_CAP,
-                 make_models: Callable[[str], dict[str, Backend] | Backend] | None = None,
+                 make_models: Callable[[str], dict[str, Backend]] | None = None,
                  clock: Callable[[], float] = time.perf_counter) -> None:  # fmt: skip
         """make_models(choice) builds the models for a SetModels command ("mujoco", "paper", "both")."""
         if isinstance(models, Backend):
             models = {models.name: models}
-        self.models = dict(models)
-        self.primary = next(iter(self.models))
+        self.lockstep = Lockstep(models)
+        self.history = History(self.lockstep.models, history_cap)
         self._make_models = make_models
-        self._history_cap = history_cap
         self.scenario = scenario
         self.publish_hz = publish_hz
-        self.recording = Recording(history_columns(self.models), cap=history_cap)
-        self._commands: queue.SimpleQueue = queue.SimpleQueue()
-        self._slots: dict[type, object] = {}  # the newest of a flood (a gizmo drag): SetTarget, PushDrag
+        self._commands: queue.SimpleQueue[cmd.Command] = queue.SimpleQueue()
+        self._slots: dict[type, cmd.Command] = {}  # the newest of a flood (a gizmo drag): SetTarget, PushDrag
         self._slot_lock = threading.Lock()
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
         self._publishers: list[Callable[[LoopView], None]] = []
+        self._next_publish = time.perf_counter()
         self.errors: collections.deque = collections.deque(maxlen=100)  # publisher failures, newest last
         self._reported: set[str] = set()  # drawing errors logged already (each once)
         self._drawing_error: Status | None = None  # the last one, on the status line until a reset
-        # (time.monotonic(), x_d) of the last targets applied: the bench's latency probe.
-        self.applied_targets: collections.deque = collections.deque(maxlen=256)
         self.publish_count = 0
+        self._on_targets: list[Callable[[Targets], None]] = []
         # State owned by the simulation thread:
         self.running = running
         self.pacer = Pacer(clock)
-        self.status = Status("ok", "running" if running else "paused")
-        self.mode = "live"
-        self._units = 0  # GRID_DT units since the last reset: the present is _units * GRID_DT
-        self._timelines: dict[str, Timeline] | None = None
-        self._timeline_start: float | None = None
-        self._taps: dict[str, Pushes] = {name: Pushes() for name in self.models}  # the app's taps, per model
-        self.pushing = False  # a viewer drags the push gizmo
-        self._shown: int | None = None  # recording row drawn while rewound
-        self._replay: tuple[float, float, float, float] | None = None  # (t from, wall start, speed, t until)
-        self._was_running = False  # running before the rewind: Live runs on if it was
-        self._timeline_ran = False  # the scenario's timeline was started (and not taken over by hand): Reset reruns it
-        self._edits: dict[str, object] = {}  # settings changed while rewound: they go into a branch
-        self._shown_settings: Settings | None = None
-        self.branches: list[float] = []
+        self.status = running_or_paused(running)
         self.target_version = 0
         self.target_source = "reset"
+        self._timeline_ran = False  # the scenario's timeline was started (and not taken over by hand): Reset reruns it
         self._live: dict[str, Snapshot] = {}
-        self._references: dict[str, Snapshot] = {}
         self._diverged = False
         self._drops = DropMonitor()
         for backend in self.models.values():
@@ -194,7 +140,7 @@ class SimLoop:
         self.view = self._make_view()
 
     # -- any thread --------------------------------------------------------------------------
-    def submit(self, command) -> None:
+    def submit(self, command: cmd.Command) -> None:
         """Queue a command for the simulation thread (app/commands.py)."""
         if isinstance(command, cmd.PushDrag) or isinstance(command, cmd.SetTarget) and command.source == "gizmo":
             with self._slot_lock:  # a drag floods updates: only the newest matters
@@ -202,7 +148,7 @@ class SimLoop:
             return
         self._commands.put(command)
 
-    def execute(self, command) -> None:
+    def execute(self, command: cmd.Command) -> None:
         """Apply a command now, on the calling thread, and publish: for a loop whose thread is not
         started (headless tools, lessons, tests). A refusal raises (BlindgraspError), as the
         handler raised it; submit() is the way in while the thread runs."""
@@ -215,10 +161,10 @@ class SimLoop:
     def add_publisher(self, fun: Callable[[LoopView], None]) -> None:
         self._publishers.append(fun)
 
-    @property
-    def backend(self) -> Backend:
-        """The primary model (for the simulation thread and for tests that own the loop)."""
-        return self.models[self.primary]
+    def on_targets(self, fun: Callable[[Targets], None]) -> None:
+        """fun(targets) on the simulation thread whenever the models are given new targets (keep
+        it short: a probe, such as the bench's latency clock)."""
+        self._on_targets.append(fun)
 
     def start(self) -> None:
         self._thread = threading.Thread(target=self._run, name="blindgrasp-sim", daemon=True)
@@ -229,26 +175,36 @@ class SimLoop:
         if self._thread is not None:
             self._thread.join(timeout)
 
-    # -- the thread ----------------------------------------------------------------------------
-    def _run(self) -> None:
-        period = 1.0 / self.publish_hz
-        next_publish = time.perf_counter()
-        self.pacer.restart(self.t)
-        while not self._stop.is_set():
-            self.tick(budget=0.8 * period)
-            now = time.perf_counter()
-            if now >= next_publish:
-                self.publish()
-                next_publish = max(next_publish + period, now + 0.25 * period)
-            if not self.running or self._caught_up():
-                time.sleep(max(0.0, min(next_publish - time.perf_counter(), 0.005)))
+    # -- what the parts hold -------------------------------------------------------------------------
+    @property
+    def models(self) -> dict[str, Backend]:
+        return self.lockstep.models
+
+    @property
+    def primary(self) -> str:
+        return self.lockstep.primary
+
+    @property
+    def backend(self) -> Backend:
+        """The primary model (for the simulation thread and for tests that own the loop)."""
+        return self.lockstep.backend
 
     @property
     def t(self) -> float:
-        return self._units * GRID_DT
+        return self.lockstep.t
 
-    def _caught_up(self) -> bool:
-        return self.t >= self.pacer.goal() - 0.5 * GRID_DT
+    @property
+    def recording(self) -> Recording:
+        return self.history.recording
+
+    @property
+    def mode(self) -> str:
+        return self.history.mode
+
+    @property
+    def pushing(self) -> bool:
+        """A viewer drags the push gizmo."""
+        return self.lockstep.pushing
 
     @property
     def speed(self) -> float:
@@ -258,38 +214,52 @@ class SimLoop:
     def achieved_rtf(self) -> float:
         return self.pacer.rtf
 
+    @property
+    def settings(self) -> Settings:
+        b = self.backend
+        return Settings(b.targets, b.gains, b.terms, tuple(float(g) for g in b.gravity_vector))
+
+    # -- the thread ----------------------------------------------------------------------------
+    def _run(self) -> None:
+        self._next_publish = time.perf_counter()
+        self.pacer.restart(self.t)
+        while not self._stop.is_set():
+            self.tick(budget=0.8 / self.publish_hz)
+            if not self.running or self._caught_up():
+                time.sleep(max(0.0, min(self._next_publish - time.perf_counter(), 0.005)))
+
+    def _caught_up(self) -> bool:
+        return self.t >= self.pacer.goal() - 0.5 * GRID_DT
+
     def tick(self, budget: float = 0.016) -> None:
-        """Apply queued commands, then advance the live models (or the replay) toward real time."""
+        """One turn: apply the queued commands, advance the live models toward real time x speed
+        (or the replay), for at most `budget` seconds (recording each sample reached), and publish
+        when a view is due."""
         if self._drain():
             self.pacer.restart(self.t)
         if self.mode == "replay":
             self._advance_replay()
         elif self.running:
-            goal = self.pacer.goal()
-            budget_end = self.pacer.clock() + budget  # never starve publishing
-            while self.running and self.t < goal - 0.5 * GRID_DT and self.pacer.clock() < budget_end:
-                self._advance(max(1, min(round((goal - self.t) / GRID_DT), UNITS_PER_SAMPLE)))
-            if self.t < goal - 0.1:  # cannot keep up: do not bank the debt
-                self.pacer.restart(self.t)
+            self._advance_toward(self.pacer.goal(), budget)
         self.pacer.mark(self.t)
+        now = time.perf_counter()
+        if now >= self._next_publish:
+            self.publish()
+            period = 1.0 / self.publish_hz
+            self._next_publish = max(self._next_publish + period, now + 0.25 * period)
+
+    def _advance_toward(self, goal: float, budget: float) -> None:
+        budget_end = self.pacer.clock() + budget  # never starve publishing
+        while self.running and self.t < goal - 0.5 * GRID_DT and self.pacer.clock() < budget_end:
+            self._advance(max(1, min(round((goal - self.t) / GRID_DT), UNITS_PER_SAMPLE)))
+        if self.t < goal - 0.1:  # cannot keep up: do not bank the debt
+            self.pacer.restart(self.t)
 
     def _advance(self, units: int) -> None:
-        """Advance every model by `units` ms (never past a sample), then sample if one is due."""
-        units = min(units, UNITS_PER_SAMPLE - self._units % UNITS_PER_SAMPLE)
-        changed = False
+        """Advance every model by `units` ms (never past a sample), then record if a sample is due."""
         try:
-            for name, backend in self.models.items():
-                timeline, taps = self._timelines[name] if self._timelines else None, self._taps[name]
-                steps = round(units * GRID_DT / backend.dt)
-                while steps > 0:
-                    due = (timeline.steps_to_next_event(backend.steps, taps) if timeline
-                           else taps.steps_to_next_change(backend.steps))  # fmt: skip
-                    n = min(steps, due or steps)
-                    backend.step(n)
-                    steps -= n
-                    changed |= self._apply_due(name)  # set-points and pushes land on the step they are due at
-            self._units += units
-            live = {name: b.checked_snapshot() for name, b in self.models.items()}
+            changed = self.lockstep.advance(units)
+            live = self.lockstep.snapshots()
         except SimulationDiverged as exc:
             self._diverge(exc)
             return
@@ -297,63 +267,47 @@ class SimLoop:
         dropped = self._drops.update(live[self.primary])
         if dropped:  # a physical event: pause there and say so (Play goes on, Reset starts again)
             self.running = False
-            self.status = Status("warning", f"{dropped}. Paused; Reset starts again.")
+            self.status = Status(Code.DROPPED, detail=dropped)
         if changed:
             self._targets_changed("timeline")
-        if self._timelines is not None and self._timelines[self.primary].finished(self.backend.steps):
-            self._stop_timeline()
-            self.status = Status("ok", f"scenario '{self.scenario.name}' finished; holding its last target")
-        if self._units % UNITS_PER_SAMPLE == 0:
+        if self.lockstep.timeline_finished():
+            self.lockstep.stop_timeline()
+            self.status = Status(Code.SCENARIO_FINISHED, name=self.scenario.name)
+        if self.lockstep.sample_due():
             self._record()
         self._update_status()
 
     def _record(self) -> None:
-        extra = {"t": self.t, "timeline_start": np.nan if self._timeline_start is None else self._timeline_start,
-                 "targets": pack_targets(self.settings.targets), "gains": pack_gains(self.settings.gains),
-                 "terms": np.array([getattr(self.settings.terms, name) for name in TERM_NAMES], dtype=float),
-                 "gravity": np.asarray(self.settings.gravity)}  # fmt: skip
-        values = {}
-        for name, snap in self._live.items():
-            p = _prefix(name, self.primary)
-            values.update({p + k: v for k, v in _snapshot_values(snap).items() if k != "t"})
-            values[p + "state"] = self.models[name].get_state()
-        values.update(extra)
-        self.recording.add(values, self._live[self.primary])
-        if self.recording.count == 1 or not self._references:
-            self._references = dict(self._live)
+        states = {name: b.get_state() for name, b in self.models.items()}
+        self.history.record(self.t, self.lockstep.timeline_start, self.settings, self._live, states)
 
     def _diverge(self, exc: Exception) -> None:
         self.running = False
         self._diverged = True
         if isinstance(exc, TipThrough):  # a physical event at the contact law's limit, not a failure
-            self.status = Status("warning", f"{exc}: past what the soft-fingertip model describes. Paused; "
-                                            "Reset starts again.")  # fmt: skip
+            self.status = Status(Code.TIP_THROUGH, detail=str(exc))
         else:
-            self.status = Status("error", f"diverged: {exc}. Paused on the last good state; Reset recovers.")
+            self.status = Status(Code.DIVERGED, detail=str(exc))
 
     def _update_status(self) -> None:
         if self.status.level == "error" or self.mode != "live" or self._drops.dropped_at is not None:
             return
         snap = self._live[self.primary]
-        from blindgrasp.control.kinematics import FINGERS
-
-        detached = [FINGERS[j] for j in range(3) if snap.f[j] <= 0.0]
+        detached = tuple(FINGERS[j] for j in range(3) if snap.f[j] <= 0.0)
         if detached and snap.t > SETTLE_S:
-            self.status = Status("warning", f"t = {snap.t:.3f} s: {', '.join(detached)} lost contact")
+            self.status = Status(Code.DETACHED, t=snap.t, names=detached)
         elif snap.constraint_residual is not None and snap.constraint_residual > Watchdog.WARN_RESIDUAL:
-            self.status = Status("warning", f"constraint residual {snap.constraint_residual:.1e}")
-        elif self._timelines is not None:
-            self.status = Status("ok", f"scenario '{self.scenario.name}': {self.t - self._timeline_start:.2f} s "
-                                       f"of {self.scenario.duration:g} s")  # fmt: skip
+            self.status = Status(Code.RESIDUAL, value=snap.constraint_residual)
+        elif self.lockstep.timelines is not None:
+            self.status = Status(Code.SCENARIO_PROGRESS, name=self.scenario.name,
+                                 value=self.lockstep.timeline_elapsed, seconds=self.scenario.duration)  # fmt: skip
         elif self.running and self.achieved_rtf < 0.8 * self.speed and self.t > 1.0:
-            self.status = Status("ok", f"running, slower than asked: {self.achieved_rtf:.2f}x of {self.speed:g}x "
-                                       "(this machine cannot keep up)")  # fmt: skip
-        elif self.status.level not in ("ok", "note") or self.status.text.startswith(("running", "paused", "reset")):
-            state = "running" if self.running else "paused"
-            if self.recording.full:  # the normal course of a long session: a note, not a warning
-                self.status = Status("note", f"{state}; the history keeps the last 3 minutes")
+            self.status = Status(Code.SLOW, value=self.achieved_rtf, speed=self.speed)
+        elif self.status.level not in ("ok", "note") or self.status.code in _PASSING:
+            if self.recording.full:
+                self.status = Status(Code.HISTORY_FULL, running=self.running)
             else:
-                self.status = Status("ok", state)
+                self.status = running_or_paused(self.running)
 
     # -- publishing ------------------------------------------------------------------------------
     def publish(self) -> None:
@@ -373,71 +327,97 @@ class SimLoop:
         if text not in self._reported:
             self._reported.add(text)
             log.error("drawing the page failed: %s", text, exc_info=exc)
-        self._drawing_error = Status("error", f"the page could not be drawn ({text}); the server's log has the details")
+        self._drawing_error = Status(Code.DRAWING_FAILED, detail=text)
 
     def _make_view(self) -> LoopView:
-        if self._shown is not None:
-            row = self.recording.row(self._shown)
-            shown_t = float(row["t"])
-            snapshots = {name: snapshot_from_row(row, _prefix(name, self.primary)) for name in self.models}
-            settings = self._shown_settings
+        history = self.history
+        if history.shown is not None:
+            snapshots, settings = history.shown_snapshots(), history.shown_settings
+            shown_t = float(history.shown_row()["t"])
         else:
             shown_t, snapshots, settings = self.t, self._live, self.settings
-        held = len(self.recording)
-        first = self.recording.row(0)["t"] if held else 0.0
-        last = self.recording.row(-1)["t"] if held else 0.0
         return LoopView(
             t=self.t, shown_t=shown_t, mode=self.mode, running=self.running, speed=self.speed,
             rtf=self.achieved_rtf if self.running else 0.0, status=self._drawing_error or self.status,
-            snapshots=dict(snapshots),
-            references=dict(self._references), settings=settings, grasp_frame=self.backend.grasp_frame,
-            scenario=self.scenario, timeline_elapsed=None if self._timeline_start is None
-            else self.t - self._timeline_start, history=(float(first), float(last)), branches=tuple(self.branches),
-            target_version=self.target_version, target_source=self.target_source,
+            snapshots=dict(snapshots), references=dict(history.references), settings=settings,
+            grasp_frame=self.backend.grasp_frame, scenario=self.scenario,
+            timeline_elapsed=self.lockstep.timeline_elapsed, history=history.window(),
+            branches=tuple(history.branches), target_version=self.target_version, target_source=self.target_source,
         )  # fmt: skip
 
-    # -- settings ---------------------------------------------------------------------------------
-    @property
-    def settings(self) -> Settings:
-        b = self.backend
-        return Settings(b.targets, b.gains, b.terms, tuple(float(g) for g in b.gravity_vector))
-
-    def _each(self, method: str, *args) -> None:
-        for backend in self.models.values():
-            getattr(backend, method)(*args)
-
+    # -- settings and targets ---------------------------------------------------------------------
     def _targets_changed(self, source: str) -> None:
         self.target_version += 1
         self.target_source = source
 
     def _set_target(self, targets: Targets, source: str) -> None:
-        self._each("set_targets", targets)
-        self.applied_targets.append((time.monotonic(), targets.x_d))
+        self.lockstep.each("set_targets", targets)
+        for fun in self._on_targets:
+            fun(targets)
         self._targets_changed(source)
 
-    def _stop_timeline(self) -> None:
-        """The timeline ends (finished, or a person took over): its disturbances end with it."""
-        self._timelines, self._timeline_start = None, None
-        for name in self.models:
-            self._apply_due(name)
+    def _change(self, what: str, new, source: str = "gui") -> None:
+        """Change one of the settings: in the live models now, and, while rewound, in what a
+        branch from the instant shown will run with."""
+        value = new(self.settings)
+        if what == "targets":
+            self._set_target(value, source)
+        else:
+            self.lockstep.each({"gains": "set_gains", "terms": "set_terms", "gravity": "set_gravity"}[what], value)
+        if self.mode != "live":
+            self.history.edit(what, new, source)
+            if what == "targets":
+                self._targets_changed(source)
 
     def _after_reset(self) -> None:
-        self._units = 0
-        self._timelines = None
-        self._timeline_start = None
-        self._taps = {name: Pushes() for name in self.models}
-        self.pushing = False
-        for backend in self.models.values():
-            backend.set_push_wrench(np.zeros(6))
-            backend.set_push_spring(None)
-        self.recording.clear()
-        self._references = {}
-        self.branches = []
+        self.lockstep.restart()
+        self.history.clear()
         self._diverged = False
         self._drops = DropMonitor()
         self._targets_changed("reset")
-        self._live = {name: b.checked_snapshot() for name, b in self.models.items()}
+        self._live = self.lockstep.snapshots()
         self._record()
+
+    def _start_timeline(self, start_t: float, resume: bool = False) -> None:
+        if self.lockstep.start_timeline(self.scenario, start_t, resume):
+            self._targets_changed("timeline")
+
+    # -- rewound ------------------------------------------------------------------------------------
+    def _show(self, index: int) -> None:
+        """Draw recorded row `index` (pausing the live models)."""
+        t = self.history.show(index, self.running)
+        self.running = False
+        self._targets_changed("history")
+        self.status = Status(Code.SHOWING, t=t)
+
+    def _shown_snapshot(self) -> Snapshot:
+        if self.history.shown is None:
+            return self._live[self.primary]
+        return snapshot_from_row(self.history.shown_row(), "")
+
+    def _start_replay(self, start: float, until: float, speed: float) -> None:
+        start = self.history.start_replay(start, until, speed, self.pacer.clock(), self.running)
+        self.running = False
+        self._targets_changed("history")
+        self.status = Status(Code.REPLAYING, t=start, speed=speed)
+
+    def _advance_replay(self) -> None:
+        until = self.history.replay_until(self.pacer.clock())
+        if until is not None:  # hold there, rewound: Live returns to the present as it was before the replay
+            self._show(self.history.index_at(until))
+            self.status = Status(Code.REPLAY_FINISHED, t=until, running=self.history.was_running)
+
+    def _go_live(self, play: bool) -> None:
+        self.history.go_live()
+        self._targets_changed("live")
+        self.running = play and not self._diverged
+        self.status = running_or_paused(self.running)
+
+    def _live_only(self, what: str) -> None:
+        if self.mode != "live":
+            raise BlindgraspError(f"{what} acts on the live models: press Live first")
+        if self._diverged:
+            raise BlindgraspError(f"{what}: the state is bad, press Reset")
 
     # -- commands (simulation thread) ----------------------------------------------------------------
     def _drain(self) -> bool:
@@ -454,15 +434,16 @@ class SimLoop:
                 return restart
             restart |= self._apply_command(command)
 
-    def _apply_command(self, command) -> bool:
+    def _apply_command(self, command: cmd.Command) -> bool:
         try:
             return bool(self._apply(command))
         except BlindgraspError as exc:
-            self.status = Status("warning", str(exc))
+            self.status = Status(Code.REFUSED, detail=str(exc))
             return False
 
+    # Each handler applies one command; True when the real-time anchor must restart.
     @functools.singledispatchmethod
-    def _apply(self, command) -> bool:
+    def _apply(self, command: cmd.Command) -> bool:
         raise BlindgraspError(f"unknown command {command!r}")
 
     @_apply.register(cmd.Pause)
@@ -474,7 +455,7 @@ class SimLoop:
         if self.mode != "live":
             self._go_live(play=play)
         self.running = play
-        self.status = Status("ok", "running" if play else "paused")
+        self.status = running_or_paused(play)
         return play
 
     @_apply.register
@@ -486,29 +467,27 @@ class SimLoop:
         self.running = False
         units = max(1, round(command.seconds / GRID_DT))
         while units > 0 and not self._diverged:
-            before = self._units
+            before = self.lockstep.units
             self._advance(units)
-            units -= self._units - before
+            units -= self.lockstep.units - before
         self.publish()
         return False
 
     @_apply.register
     def _(self, command: cmd.Reset) -> bool:
-        restored = ""
+        restored: tuple[str, ...] = ()
         if self._diverged and self.scenario is not None and self.settings.gains != self.scenario.gains:
-            changed = [k for k in GAIN_SIZES if not np.array_equal(getattr(self.settings.gains, k),
-                                                                   getattr(self.scenario.gains, k))]  # fmt: skip
-            self._each("set_gains", self.scenario.gains)
-            restored = f"; the scenario's gains are back ({', '.join(changed)})"
-        self.mode, self._shown, self._replay, self._edits = "live", None, None, {}
-        self._each("reset", self.scenario.keyframe if self.scenario else "paper")
+            restored = tuple(k for k in GAIN_SIZES if not np.array_equal(getattr(self.settings.gains, k),
+                                                                         getattr(self.scenario.gains, k)))  # fmt: skip
+            self.lockstep.each("set_gains", self.scenario.gains)
+        self.lockstep.each("reset", self.scenario.keyframe if self.scenario else "paper")
         self._after_reset()
         self.running = command.play
-        self.status = Status("ok", "reset" + restored)
+        self.status = Status(Code.RESET, names=restored)
         self._drawing_error = None  # a Reset is also "try drawing again"
         if self._timeline_ran and self.scenario is not None:  # what was playing plays again from its start
             self._start_timeline(0.0)
-            self.status = Status("ok", f"reset: scenario '{self.scenario.name}' from its start" + restored)
+            self.status = Status(Code.RESET, name=self.scenario.name, names=restored)
         return True
 
     @_apply.register
@@ -535,10 +514,10 @@ class SimLoop:
 
     @_apply.register
     def _(self, command: cmd.SetTarget) -> bool:
-        if command.by_hand and self._timelines is not None and self.mode == "live":
-            self._stop_timeline()
+        if command.by_hand and self.lockstep.timelines is not None and self.mode == "live":
+            self.lockstep.stop_timeline()
             self._timeline_ran = False
-            self.status = Status("ok", "timeline stopped: target set by hand")
+            self.status = Status(Code.TIMELINE_STOPPED)
         self._change("targets", lambda s: command.targets, source=command.source)
         return False
 
@@ -558,7 +537,7 @@ class SimLoop:
         self._timeline_ran = True
         self._apply(cmd.Reset())
         self.running = True
-        self.status = Status("ok", f"running scenario '{self.scenario.name}'")
+        self.status = Status(Code.SCENARIO_RUNNING, name=self.scenario.name)
         return True
 
     @_apply.register
@@ -566,7 +545,6 @@ class SimLoop:
         if self._make_models is None:
             raise BlindgraspError("this session runs fixed models")
         models = self._make_models(command.choice)
-        models = {models.name: models} if isinstance(models, Backend) else dict(models)
         if list(models) == list(self.models):
             return False
         settings = self.settings
@@ -576,31 +554,28 @@ class SimLoop:
             backend.set_gains(settings.gains)
             backend.set_terms(settings.terms)
             backend.set_gravity(settings.gravity)
-        self.models, self.primary = models, next(iter(models))
-        self.recording = Recording(history_columns(self.models), cap=self._history_cap)
+        self.lockstep = Lockstep(models)
+        self.history.new_models(models)
         self._apply(cmd.Reset())
-        self.status = Status(
-            "ok", f"running {' and '.join(self.models)}" + (" side by side" if len(models) > 1 else "")
-        )
+        self.status = Status(Code.MODELS, names=tuple(self.models))
         return True
 
     @_apply.register
     def _(self, command: cmd.LoadScenario) -> bool:
         self.scenario = command.scenario
         self._timeline_ran = False
-        for backend in self.models.values():
-            backend.apply_scenario(command.scenario)
+        self.lockstep.each("apply_scenario", command.scenario)
         self._apply(cmd.Reset())
         return True
 
     @_apply.register
     def _(self, command: cmd.Scrub) -> bool:
-        self._show(self.recording.search("t", command.t + 1e-9))
+        self._show(self.history.index_at(command.t))
         return False
 
     @_apply.register
     def _(self, command: cmd.Back) -> bool:
-        shown = self._shown_snapshot().t if self._shown is not None else self.t
+        shown = self._shown_snapshot().t if self.history.shown is not None else self.t
         return self._apply(cmd.Scrub(shown - command.seconds))
 
     @_apply.register
@@ -612,192 +587,58 @@ class SimLoop:
 
     @_apply.register
     def _(self, command: cmd.ShowStep) -> bool:
-        changes = self._setpoint_changes()
+        changes = self.history.setpoint_changes(self.scenario)
         if not changes:
             raise BlindgraspError("no set-point change of the scenario in the history yet")
         at = changes[-1]
         self._start_replay(at - command.before, at - command.before + command.seconds, command.speed)
-        self.status = Status("ok", f"the set-point change at t = {at:.2f} s again, at {command.speed:g}x")
+        self.status = Status(Code.STEP_AGAIN, t=at, speed=command.speed)
         return False
 
     @_apply.register
     def _(self, command: cmd.Live) -> bool:
         if self.mode != "live":
-            self._go_live(play=self._was_running)
+            self._go_live(play=self.history.was_running)
         return True
 
     @_apply.register
     def _(self, command: cmd.ResumeFromHere) -> bool:
-        if self._shown is None:
+        if self.history.shown is None:
             return self._apply(cmd.Play())
-        index = self._shown
-        row = self.recording.row(index)
-        settings = self._shown_settings
-        for name, backend in self.models.items():
-            backend.set_gains(settings.gains)
-            backend.set_terms(settings.terms)
-            backend.set_gravity(settings.gravity)
-            backend.set_targets(settings.targets)
-            backend.set_state(row[_prefix(name, self.primary) + "state"])
+        row, settings, by_hand = self.history.branch()
+        lock = self.lockstep
+        lock.configure(settings.gains, settings.terms, settings.gravity, settings.targets)
         t = float(row["t"])
-        self._units = round(t / GRID_DT)
+        lock.restore(t, {name: row[prefix(name, self.primary) + "state"] for name in self.models})
         start = float(row["timeline_start"])
-        for name, backend in self.models.items():  # the taps of the discarded future go with it
-            self._taps[name].forget_after(backend.steps)
-            backend.set_push_spring(None)
-        self.pushing = False
-        self._stop_timeline()
-        if math.isfinite(start) and not self._edits.get("by_hand_target"):
+        lock.stop_timeline()
+        if math.isfinite(start) and not by_hand:
             self._start_timeline(start, resume=True)
-        self.recording.truncate(index + 1)
-        self.branches = [b for b in self.branches if b < t] + [t]
-        self._live = {name: snapshot_from_row(row, _prefix(name, self.primary)) for name in self.models}
-        self.mode, self._shown, self._replay, self._edits = "live", None, None, {}
+        self._live = {name: snapshot_from_row(row, prefix(name, self.primary)) for name in self.models}
         self._diverged = False
         self.running = True
-        self._timeline_ran = self._timelines is not None
+        self._timeline_ran = lock.timelines is not None
         self._targets_changed("branch")
-        self.status = Status("ok", f"branch from t = {t:.2f} s (the later history is discarded)")
+        self.status = Status(Code.BRANCH, t=t)
         return True
 
     @_apply.register
     def _(self, command: cmd.Tap) -> bool:
         self._live_only("a tap")
-        wrench = np.concatenate([command.force, command.torque])
-        for name, backend in self.models.items():
-            start = backend.steps
-            self._taps[name].add(start, start + max(1, round(command.seconds / backend.dt)), wrench)
-            self._apply_due(name)
-        size = (f"{np.linalg.norm(command.force):.2g} N" if np.any(command.force)
-                else f"{np.linalg.norm(command.torque):.2g} N m")  # fmt: skip
-        self.status = Status("ok", f"t = {self.t:.3f} s: a tap of {size} for {command.seconds * 1e3:.0f} ms "
-                                   "(the controller is not told)")  # fmt: skip
+        self.lockstep.tap(np.concatenate([command.force, command.torque]), command.seconds)
+        force = np.any(command.force)
+        size = float(np.linalg.norm(command.force if force else command.torque))
+        self.status = Status(Code.TAP, t=self.t, value=size, names=("N" if force else "N m",), seconds=command.seconds)
         return False
 
     @_apply.register
     def _(self, command: cmd.PushDrag) -> bool:
         self._live_only("the push")
         rotation = quat_to_matrix(np.asarray(command.wxyz, dtype=float))
-        self._each("set_push_spring", np.asarray(command.position, dtype=float), rotation)
-        self.pushing = True
+        self.lockstep.push(np.asarray(command.position, dtype=float), rotation)
         return False
 
     @_apply.register
     def _(self, command: cmd.PushRelease) -> bool:
-        self._each("set_push_spring", None)
-        self.pushing = False
+        self.lockstep.push(None)
         return False
-
-    # -- helpers of the commands -------------------------------------------------------------------------
-    def _live_only(self, what: str) -> None:
-        if self.mode != "live":
-            raise BlindgraspError(f"{what} acts on the live models: press Live first")
-        if self._diverged:
-            raise BlindgraspError(f"{what}: the state is bad, press Reset")
-
-    def _apply_due(self, name: str) -> bool:
-        """What is due for model `name` at its present step: the timeline's set-points and
-        disturbances, and the taps; True when the targets changed."""
-        backend, taps = self.models[name], self._taps[name]
-        if self._timelines:
-            return self._timelines[name].apply(backend, taps) is not None
-        backend.set_push_wrench(taps.wrench_at(backend.steps))
-        return False
-
-    def _change(self, what: str, new, source: str = "gui") -> None:
-        """Change one of the settings: in the live models now, and, while rewound, in what a
-        branch from the instant shown will run with."""
-        value = new(self.settings)
-        {"gains": lambda: self._each("set_gains", value), "terms": lambda: self._each("set_terms", value),
-         "gravity": lambda: self._each("set_gravity", value),
-         "targets": lambda: self._set_target(value, source)}[what]()  # fmt: skip
-        if self.mode != "live":
-            shown_value = new(self._shown_settings)
-            self._edits[what] = shown_value
-            if what == "targets" and source in ("gizmo", "gui", "snap", "home", "clamped"):
-                self._edits["by_hand_target"] = True
-            self._shown_settings = dataclasses.replace(self._shown_settings, **{what: shown_value})
-            self._targets_changed(source) if what == "targets" else None
-
-    def _start_timeline(self, start_t: float, resume: bool = False) -> None:
-        """The scenario's timeline from start_t; resume: pick up a run recorded earlier, whose
-        set-points due so far were applied then (and are in the restored settings)."""
-        self._timeline_start = start_t
-        self._timelines = {name: Timeline(self.scenario, b.grasp_frame, b.dt, round(start_t / b.dt))
-                           for name, b in self.models.items()}  # fmt: skip
-        for name, backend in self.models.items():
-            if resume:
-                self._timelines[name].skip_until(backend.steps)
-                self._apply_due(name)  # only the disturbances in force
-            elif self._apply_due(name):
-                self._targets_changed("timeline")
-
-    def _show(self, index: int) -> None:
-        """Draw recorded row `index` (pausing the live models)."""
-        if self.mode == "live":
-            self._was_running = self.running
-        self.running = False
-        self.mode = "scrub"
-        self._replay = None
-        self._shown = index
-        recorded = _unpack_settings(self.recording.row(index))
-        self._shown_settings = dataclasses.replace(
-            recorded, **{k: v for k, v in self._edits.items() if k in ("targets", "gains", "terms", "gravity")}
-        )
-        self._targets_changed("history")
-        self.status = Status("ok", f"showing t = {self.recording.row(index)['t']:.2f} s of the history "
-                                   "(Live returns, Resume from here branches)")  # fmt: skip
-
-    def _shown_snapshot(self) -> Snapshot:
-        if self._shown is None:
-            return self._live[self.primary]
-        return snapshot_from_row(self.recording.row(self._shown), "")
-
-    def _setpoint_changes(self) -> list[float]:
-        """When the scenario's set-points changed the target (after its start), within the history [s]."""
-        if not len(self.recording) or self.scenario is None:
-            return []
-        starts = self.recording.data(names=("t", "timeline_start"))
-        first, last = float(starts["t"][0]), float(starts["t"][-1])
-        out = []
-        for start in np.unique(starts["timeline_start"][np.isfinite(starts["timeline_start"])]):
-            out += [float(start) + sp.t for sp in self.scenario.setpoints if sp.t > 0.0
-                    and first <= float(start) + sp.t <= last]  # fmt: skip
-        return sorted(out)
-
-    def _start_replay(self, start: float, until: float, speed: float) -> None:
-        """Play the recorded [start, until] at `speed` x real time, then hold at `until`."""
-        first, last = float(self.recording.row(0)["t"]), float(self.recording.row(-1)["t"])
-        start = min(max(first, start), last)
-        self._show(self.recording.search("t", start + 1e-9))
-        self.mode = "replay"
-        self._replay = (start, self.pacer.clock(), speed, min(max(until, start), last))
-        self.status = Status("ok", f"replaying from t = {start:.2f} s at {speed:g}x")
-
-    def _go_live(self, play: bool) -> None:
-        self.mode, self._shown, self._replay = "live", None, None
-        self._edits = {}
-        self._targets_changed("live")
-        self.running = play and not self._diverged
-        self.status = Status("ok", "running" if self.running else "paused")
-
-    def _advance_replay(self) -> None:
-        start, wall0, speed, until = self._replay
-        t = start + (self.pacer.clock() - wall0) * speed
-        if t >= until:  # hold there, rewound: Live returns to the present as it was before the replay
-            self._show(self.recording.search("t", until + 1e-9))
-            self.status = Status("ok", f"replay finished at t = {until:.2f} s (Live: back to the present, "
-                                       + ("running)" if self._was_running else "paused)"))  # fmt: skip
-            return
-        index = self.recording.search("t", t + 1e-9)
-        if index != self._shown:
-            self._shown = index
-            self._shown_settings = _unpack_settings(self.recording.row(index))
-
-
-def _snapshot_values(snap: Snapshot) -> dict:
-    out = {}
-    for name in SNAPSHOT_COLUMNS:
-        value = getattr(snap, name)
-        out[name] = np.nan if value is None else value
-    return out

@@ -17,11 +17,13 @@ from blindgrasp.app import viser_private
 from blindgrasp.app.access import LOCAL_HOSTS, MAX_VIEWERS_DEFAULT, Access, QueueWatch
 from blindgrasp.app.drawing import Drawer
 from blindgrasp.app.export import Exporter, export_arrays, export_names
-from blindgrasp.app.loop import EXPORT_CAP, SAMPLE_DT, LoopView, SimLoop, Status
+from blindgrasp.app.loop import EXPORT_CAP, SAMPLE_DT, LoopView, SimLoop
 from blindgrasp.app.panel import Panel, Shared
 from blindgrasp.app.panel.plots import PLOT_HZ, plot_data
-from blindgrasp.app.panel.readouts import mismatch_markdown, status_markdown
+from blindgrasp.app.panel.readouts import mismatch_markdown
+from blindgrasp.app.panel.status import status_markdown
 from blindgrasp.app.scene import FIRST_VIEW, FOV_DEG, GRASP_CENTRE, VIEWS, HandScene, traces_of
+from blindgrasp.app.status import Code, Status
 from blindgrasp.control.errors import BlindgraspError
 from blindgrasp.sim.backends.base import Backend
 from blindgrasp.sim.scenario import Scenario
@@ -269,13 +271,13 @@ def build_app(models: dict[str, Backend] | Backend, scenario: Scenario | None, h
     if explicit_port and port and server.get_port() != port:
         server.stop()
         raise PortInUse(f"port {port} on {host} is already in use; try another, e.g. --port {port + 1}")
-    from blindgrasp.sim.backends import make_backend
+    from blindgrasp.sim.backends import make_models
 
     loop = SimLoop(models, scenario, publish_hz=publish_hz, running=not start_on_first_viewer,
-                   history_cap=history_cap, make_models=make_backend)  # fmt: skip
+                   history_cap=history_cap, make_models=make_models)  # fmt: skip
     if start_on_first_viewer:
-        loop.status = Status("ok", "waiting for the first viewer")
-        loop.view = loop._make_view()
+        loop.status = Status(Code.WAITING)
+        loop.publish()
     return App(server, loop, access, start_on_first_viewer, ws_servers)
 
 

@@ -116,6 +116,7 @@ def soak(sim_seconds: float = 600.0, wall_limit: float = 900.0, churn_period: fl
     """history_cap: samples the history keeps (default the app's 3 minutes); a short soak takes a
     small one, so that the history is full (steady) early and what grows after is a leak."""
     from blindgrasp.app import commands as cmd
+    from blindgrasp.app.panel.status import status_text
     from blindgrasp.app.server import build_app
     from blindgrasp.sim.backends.mujoco import MujocoBackend
     from blindgrasp.sim.scenario import load_scenario
@@ -206,5 +207,5 @@ def soak(sim_seconds: float = 600.0, wall_limit: float = 900.0, churn_period: fl
         "exports_completed": app.exporter.completed,
         "export_failures": list(app.exporter.failed),
         "loop_errors": list(loop.errors),
-        "status": loop.view.status.text,
+        "status": status_text(loop.view.status),
     }

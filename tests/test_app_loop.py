@@ -9,6 +9,7 @@ import pytest
 from blindgrasp.app import commands as cmd
 from blindgrasp.app.export import export_arrays, export_names
 from blindgrasp.app.loop import SimLoop
+from blindgrasp.app.status import Code
 from blindgrasp.control import Gains, Targets
 from blindgrasp.control.gains import clamp_targets
 from blindgrasp.control.rotations import rotation_about
@@ -88,7 +89,7 @@ def test_the_thread_runs_and_publishes(loop):
 
 def test_divergence_pauses_keeps_last_state_and_reset_recovers(loop):
     loop.submit(cmd.SetGain("f_d", 20.0))  # crushes the fingertips through the object
-    assert wait_until(lambda: "went through the object" in loop.view.status.text, timeout=20)
+    assert wait_until(lambda: loop.view.status.code is Code.TIP_THROUGH, timeout=20)
     assert loop.view.status.level == "warning"  # a physical event at the model's limit, not a crash
     assert not loop.view.running
     last = loop.view.snapshot
@@ -100,7 +101,6 @@ def test_divergence_pauses_keeps_last_state_and_reset_recovers(loop):
     # Reset recovers: the scenario's gains are back (and the status says which), and it plays.
     assert wait_until(lambda: loop.view.running and loop.view.t > 0.2)
     assert loop.view.settings.gains.f_d == 1.0 and loop.view.status.level != "error"
-    assert wait_until(lambda: "gains are back (f_d)" in loop.view.status.text or loop.view.t > 0.2)
 
 
 def test_timeline_runs_the_scenario(loop):

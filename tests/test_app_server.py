@@ -7,6 +7,7 @@ import pytest
 
 from blindgrasp.app.commands import SetTarget
 from blindgrasp.app.server import PortInUse, check_port_free
+from blindgrasp.app.status import Code
 from blindgrasp.app.viser_client import ViserTestClient
 from blindgrasp.control import Targets
 from tests.conftest import wait_until
@@ -45,7 +46,7 @@ def test_pause_step_reset_go_through_the_queue(app):
         assert loop.backend.time == pytest.approx(t_paused + 0.01, abs=loop.backend.dt / 2)
         assert not loop.view.running
         client.click(client.gui_uuid("Reset"))
-        assert wait_until(lambda: loop.view.t < 0.2 and loop.view.status.text.startswith(("reset", "running")))
+        assert wait_until(lambda: loop.view.t < 0.2 and loop.view.status.code in (Code.RESET, Code.RUNNING))
     finally:
         client.close()
 

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from blindgrasp.app import commands as cmd
-from blindgrasp.app.cli import make_backend
+from blindgrasp.app.cli import make_models
 from blindgrasp.app.loop import SimLoop
 from blindgrasp.app.server import build_app
 from blindgrasp.app.viser_client import ViserTestClient
@@ -16,7 +16,7 @@ from tests.conftest import wait_until
 
 def _run(models: str, *commands, seconds: float = 1.5) -> SimLoop:
     """paper-steps on a loop stepped by hand (no thread): exact and quick."""
-    loop = SimLoop(make_backend(models), load_scenario("paper-steps"), running=False)
+    loop = SimLoop(make_models(models), load_scenario("paper-steps"), running=False)
     for command in (cmd.RunTimeline(), cmd.Pause(), cmd.Step(seconds), *commands):
         loop.submit(command)
     loop.tick()
@@ -57,7 +57,7 @@ def test_scrub_and_branch_act_on_both():
 
 
 def test_the_ghost_is_drawn_and_moves(tmp_path):
-    application = build_app(make_backend("both"), load_scenario("paper-steps"), port=0)
+    application = build_app(make_models("both"), load_scenario("paper-steps"), port=0)
     application.loop.submit(cmd.RunTimeline())
     application.loop.submit(cmd.SetSpeed(2.0))
     application.loop.start()
@@ -89,7 +89,7 @@ def test_contact_trails_follow_the_contact_points():
     on the fingertip the same point in the fingertip's frame: back in the world, they are it."""
     from blindgrasp.control.kinematics import tip_poses
 
-    application = build_app(make_backend("both"), load_scenario("paper-steps"), port=0)
+    application = build_app(make_models("both"), load_scenario("paper-steps"), port=0)
     application.loop.submit(cmd.RunTimeline())
     application.loop.submit(cmd.SetSpeed(2.0))
     application.loop.start()

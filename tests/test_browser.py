@@ -196,11 +196,11 @@ def test_the_side_by_side_view(browser, tmp_path):
     """MuJoCo and the paper's model in one scene at the rotation step: the page draws both (the
     ghost's nodes arrive), and the view differs from MuJoCo alone. BLINDGRASP_BOTH_SCREENSHOT=path
     keeps the screenshot (docs/both_view.png is made this way)."""
-    from blindgrasp.app.cli import make_backend
+    from blindgrasp.app.cli import make_models
     from blindgrasp.app.server import build_app
     from blindgrasp.sim.scenario import load_scenario
 
-    application = build_app(make_backend("both"), load_scenario("paper-steps"), port=0)
+    application = build_app(make_models("both"), load_scenario("paper-steps"), port=0)
     application.loop.start()
     try:
         page = open_app(browser, application)

@@ -19,8 +19,10 @@ import pytest
 
 from blindgrasp.app import commands as cmd
 from blindgrasp.app.cli import main
+from blindgrasp.app.panel.status import status_text
 from blindgrasp.app.server import build_app
 from blindgrasp.app.soak import rss_mb
+from blindgrasp.app.status import Code
 from blindgrasp.app.viser_client import ViserTestClient
 from blindgrasp.sim.backends.mujoco import MujocoBackend
 from blindgrasp.sim.scenario import load_scenario
@@ -75,16 +77,20 @@ def test_an_object_thrown_out_is_reported_as_dropped(tmp_path, capsys):
 def test_dropping_with_the_squeeze_off_is_not_a_divergence():
     from blindgrasp.app.loop import SimLoop
 
-    loop = SimLoop(MujocoBackend(), load_scenario("hold"), running=False)
+    clock = [100.0]  # a wall clock moved by hand: 10 ms of it is 10 ms of simulation
+    loop = SimLoop(MujocoBackend(), load_scenario("hold"), running=False, clock=lambda: clock[0])
     for command in (cmd.SetGravity(True), cmd.SetTerm("u_s", False), cmd.Play()):
         loop.submit(command)
     loop.tick()
     for _ in range(400):
-        loop._advance(10)
+        clock[0] += 0.01
+        loop.tick(budget=10.0)
         if not loop.running:
             break
-    assert "object dropped" in loop.status.text and loop.status.level == "warning"
-    assert not loop._diverged
+    assert loop.status.code is Code.DROPPED and loop.status.level == "warning"  # it paused there
+    assert "object dropped" in status_text(loop.status)
+    loop.execute(cmd.Play())  # not a divergence: Play goes on (a diverged state refuses it)
+    assert loop.view.running
 
 
 def test_ctrl_c_keeps_what_was_computed(tmp_path):
@@ -203,12 +209,17 @@ def test_a_refused_pose_never_reaches_another_viewer(app):
         a.drag_target([float("nan"), 0.0, 0.0])
         a.drag_target([0.01, 0.02], wxyz=(1.0, 0.0, 0.0, 0.0))  # a wrong length
         assert wait_until(lambda: len(a.notifications()) >= 1)
-        time.sleep(0.5)
+        # ... a refused one does not: b's /target poses since then, up to a second accepted pose
+        # sent after the refused ones (messages keep their order), are the accepted poses only.
+        again = good + [0.0, 0.001, 0.0]
+        a.drag_target(again)
+        assert wait_until(lambda: any(np.allclose(p, again, atol=1e-9) for p in b.positions("/target")))
         with b._lock:
             later = b.messages[before:]
         poses = [m["position"] for m in later if m.get("name") == "/target" and "position" in m]
-        # ... a refused one does not: whatever b got since is the accepted pose.
-        assert all(len(p) == 3 and np.allclose(p, good, atol=1e-9) for p in poses), poses
+        assert poses and np.allclose(poses[-1], again, atol=1e-9), poses
+        assert all(len(p) == 3 and (np.allclose(p, good, atol=1e-9) or np.allclose(p, again, atol=1e-9))
+                   for p in poses), poses  # fmt: skip
         assert not b.notifications()  # nothing of a's refusal on b's page
         assert not any("ignored" in json.dumps(m) for m in later if m.get("type", "").startswith("Gui"))
     finally:

@@ -28,12 +28,12 @@ class Sessions:
 
     def get(self, mode: str):
         from blindgrasp.app.server import build_app
-        from blindgrasp.sim.backends import make_backend
+        from blindgrasp.sim.backends import make_models
         from blindgrasp.sim.scenario import load_scenario
 
         if mode not in self.open:
             self.close()
-            app = build_app(make_backend(mode), load_scenario("paper-steps"), port=0)
+            app = build_app(make_models(mode), load_scenario("paper-steps"), port=0)
             app.loop.start()
             page = self.browser.new_page(viewport=VIEWPORT)
             page.set_default_timeout(90_000)  # a loaded 2-core machine renders software WebGL slowly

@@ -8,7 +8,9 @@ import pytest
 
 from blindgrasp.app import commands as cmd
 from blindgrasp.app.loop import SimLoop
+from blindgrasp.app.panel.status import status_text
 from blindgrasp.app.scene import magnified
+from blindgrasp.app.status import Code
 from blindgrasp.control.rotations import rotation_about, rotation_angle_deg
 from blindgrasp.sim.backends import make_backend
 from blindgrasp.sim.scenario import load_scenario
@@ -32,7 +34,7 @@ def test_show_the_step_again_replays_the_last_setpoint_change_and_holds():
     _tick(loop, cmd.ShowStep(before=0.5, seconds=0.1, speed=1.0))
     assert loop.view.mode == "replay" and loop.view.shown_t == pytest.approx(3.5)
     assert wait_until(lambda: (_tick(loop), loop.view.mode == "scrub")[1], timeout=3)
-    assert loop.view.shown_t == pytest.approx(3.6) and "replay finished" in loop.status.text
+    assert loop.view.shown_t == pytest.approx(3.6) and loop.status.code is Code.REPLAY_FINISHED
     _tick(loop, cmd.Live())
     assert loop.view.mode == "live" and loop.view.t == pytest.approx(5.0)
 
@@ -43,7 +45,7 @@ def test_live_after_a_replay_runs_if_it_ran():
         loop.tick()
         time.sleep(0.01)
     _tick(loop, cmd.Replay(seconds=0.1, speed=4.0))
-    assert wait_until(lambda: (_tick(loop), "replay finished" in loop.status.text)[1], timeout=3)
+    assert wait_until(lambda: (_tick(loop), loop.status.code is Code.REPLAY_FINISHED)[1], timeout=3)
     _tick(loop, cmd.Live())
     assert loop.view.mode == "live" and loop.view.running
 
@@ -54,7 +56,8 @@ def test_a_full_history_is_a_note():
     loop.recording.dropped = 1  # as after 3 minutes: the oldest samples go
     _tick(loop, cmd.Play())
     assert wait_until(lambda: (_tick(loop), loop.status.level == "note")[1], timeout=3), loop.status
-    assert "history keeps the last 3 minutes" in loop.status.text
+    assert loop.status.code is Code.HISTORY_FULL and loop.status.running
+    assert status_text(loop.status) == "running; the history keeps the last 3 minutes"
 
 
 def test_the_magnified_virtual_frame_turns_ten_times_as_far():

@@ -9,6 +9,8 @@ import pytest
 from blindgrasp.app import commands as cmd
 from blindgrasp.app.cli import main, make_backend
 from blindgrasp.app.loop import SimLoop
+from blindgrasp.app.panel.status import status_text
+from blindgrasp.app.status import Code
 from blindgrasp.control import BlindController, Targets
 from blindgrasp.control.rotations import exp3, log3, rotation_vector
 from blindgrasp.sim.backends.checks import StopReason
@@ -209,7 +211,8 @@ def _step(loop, seconds):
 def test_a_tap_in_the_app_lasts_its_50_ms(loop):
     _step(loop, 0.1)
     loop.execute(cmd.Tap(force=(0.0, 0.3, 0.0)))
-    assert loop.status.text.endswith("(the controller is not told)")
+    assert loop.status.code is Code.TAP and loop.status.t == pytest.approx(0.1)
+    assert status_text(loop.status) == "t = 0.100 s: a tap of 0.3 N for 50 ms (the controller is not told)"
     snap = _step(loop, 0.049)
     np.testing.assert_array_equal(snap.push, [0.0, 0.3, 0.0, 0.0, 0.0, 0.0])
     snap = _step(loop, 0.001)

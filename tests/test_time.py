@@ -7,11 +7,12 @@ import numpy as np
 import pytest
 
 from blindgrasp.app import commands as cmd
-from blindgrasp.app.cli import make_backend
+from blindgrasp.app.cli import make_models
 from blindgrasp.app.loop import SimLoop
 from blindgrasp.app.panel.plots import OFF, plot_data
-from blindgrasp.app.panel.readouts import status_markdown
+from blindgrasp.app.panel.status import status_markdown
 from blindgrasp.app.server import build_app
+from blindgrasp.app.status import Code
 from blindgrasp.app.viser_client import ViserTestClient
 from blindgrasp.sim.backends.mujoco import MujocoBackend
 from blindgrasp.sim.scenario import load_scenario
@@ -35,7 +36,7 @@ def test_scrubbing_shows_the_recorded_instant_and_live_returns(app):
         t_present = loop.view.t
         time.sleep(0.3)
         assert loop.view.t == t_present and not loop.view.running  # rewinding pauses the present
-        assert "showing t = 1.00 s" in loop.view.status.text
+        assert loop.view.status.code is Code.SHOWING and loop.view.status.t == pytest.approx(1.0)
         client.click(client.gui_uuid("Live"))
         assert wait_until(lambda: loop.view.mode == "live" and loop.view.running and loop.view.t > t_present + 0.2)
         live_x = loop.view.snapshot.x
@@ -56,7 +57,7 @@ def _tick(loop: SimLoop, *commands) -> None:
 
 def _stepped_loop(backend_name: str) -> SimLoop:
     """paper-steps on a loop that only moves when told to (no thread): exact and quick."""
-    loop = SimLoop(make_backend(backend_name), load_scenario("paper-steps"), running=False)
+    loop = SimLoop(make_models(backend_name), load_scenario("paper-steps"), running=False)
     loop.submit(cmd.RunTimeline())
     _tick(loop, cmd.Pause())
     return loop
@@ -116,7 +117,7 @@ def test_back_and_replay():
     _tick(loop)
     assert 5.85 <= loop.view.shown_t <= 5.95
     # The replay ends held at the present, rewound; Live runs on as before the rewind (here: paused).
-    assert wait_until(lambda: (_tick(loop), "replay finished" in loop.status.text)[1], timeout=3)
+    assert wait_until(lambda: (_tick(loop), loop.status.code is Code.REPLAY_FINISHED)[1], timeout=3)
     assert loop.view.mode == "scrub" and loop.view.shown_t == pytest.approx(6.0) and not loop.view.running
     _tick(loop, cmd.Live())
     assert loop.view.mode == "live" and not loop.view.running
@@ -164,10 +165,10 @@ def test_the_scenario_starts_when_the_first_viewer_connects():
     try:
         time.sleep(1.0)
         assert application.loop.view.t == 0.0 and application.loop.view.timeline_elapsed is None
-        assert application.loop.view.status.text == "waiting for the first viewer"
+        assert application.loop.view.status.code is Code.WAITING
         first = ViserTestClient(application.server.get_port())
         assert wait_until(lambda: application.loop.view.timeline_elapsed is not None and application.loop.view.t > 0.3)
-        assert "scenario 'paper-steps'" in application.loop.view.status.text
+        assert application.loop.view.status.name == "paper-steps"
         t_join = application.loop.view.t
         second = ViserTestClient(application.server.get_port())
         second.owner("/target")  # its panel is up
@@ -191,7 +192,7 @@ def test_a_target_given_by_hand_stops_the_timeline(app):
     try:
         goal = loop.view.grasp_frame[0] + np.array([0.002, 0.0, 0.0])
         client.drag_target(goal)
-        assert wait_until(lambda: loop.view.status.text == "timeline stopped: target set by hand")
+        assert wait_until(lambda: loop.view.status.code is Code.TIMELINE_STOPPED)
         loop.submit(cmd.SetSpeed(4.0))
         assert wait_until(lambda: loop.view.t > 1.3, timeout=20)  # past the timeline's 1 s set-point
         np.testing.assert_allclose(loop.view.settings.targets.x_d, goal)

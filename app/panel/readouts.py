@@ -1,4 +1,5 @@
-"""The status line and the mismatch read-out (what the controller believes against the truth)."""
+"""The status line (its words: app/panel/status.py) and the mismatch read-out (what the controller
+believes against the truth)."""
 
 from __future__ import annotations
 
@@ -9,17 +10,6 @@ from blindgrasp.app.panel import Folder, Shared
 from blindgrasp.app.scene import FRAME_COLORS
 from blindgrasp.control.kinematics import FINGERS
 from blindgrasp.sim.mismatch import mismatch_angle_deg, mismatch_position
-
-LEVEL_MARK = {"ok": "", "note": "ℹ️ ", "warning": "⚠️ ", "error": "⛔ "}
-
-
-def status_markdown(view: LoopView) -> str:
-    mode = {"live": "", "scrub": " (rewound)", "replay": " (replay)"}[view.mode]
-    branch = f" · branch from t = {view.branches[-1]:.2f} s" if view.branches else ""
-    text = view.status.text
-    if branch and text.startswith("branch from"):
-        branch = ""
-    return f"**status**: {LEVEL_MARK[view.status.level]}{text}{mode}{branch}"
 
 
 def mismatch_markdown(view: LoopView) -> str:

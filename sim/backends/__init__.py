@@ -2,16 +2,21 @@
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 from blindgrasp.control.errors import ConfigError
+
+if TYPE_CHECKING:
+    from blindgrasp.sim.backends.base import Backend
 
 BACKENDS = ("mujoco", "paper")  # the dynamics a run, a sweep or the app can use
 SERVE_BACKENDS = (*BACKENDS, "both")  # the app can also run both side by side
 
 
-def make_backend(name: str, dt: float | None = None, control_every: int = 1):
-    """A backend by name; "both" is MuJoCo with the paper's model beside it ({name: backend})."""
+def make_backend(name: str, dt: float | None = None, control_every: int = 1) -> Backend:
+    """One backend by name ("mujoco" or "paper")."""
     if name == "both":
-        return {name: make_backend(name, None, control_every) for name in BACKENDS}
+        raise ConfigError("'both' is two backends: make_models('both') builds them")
     if name == "mujoco":
         from blindgrasp.sim.backends.mujoco import MujocoBackend
 
@@ -21,3 +26,12 @@ def make_backend(name: str, dt: float | None = None, control_every: int = 1):
 
         return PaperBackend(dt=dt, control_every=control_every)
     raise ConfigError(f"unknown backend '{name}' (choose: {', '.join(SERVE_BACKENDS)})")
+
+
+def make_models(name: str, dt: float | None = None, control_every: int = 1) -> dict[str, Backend]:
+    """The models the app runs, by name ({name: backend}, the primary first): one backend, or
+    "both": MuJoCo with the paper's model beside it (each with its own step)."""
+    if name == "both":
+        return {n: make_backend(n, None, control_every) for n in BACKENDS}
+    backend = make_backend(name, dt, control_every)
+    return {backend.name: backend}
