@@ -249,15 +249,15 @@ def loop_sample_dt() -> float:
 def bench_both(seconds: float = 8.0, quick: bool = False) -> dict:
     """Both models in lockstep in the app: the real-time factor at 1x with two viewers, and the
     headroom: the largest speed that still holds (achieved within 5 % of the speed asked)."""
-    at_1x = bench_app(seconds, models="both")
+    at_1x = bench_app(seconds, models="both", fastest=False)
     from blindgrasp.app import commands as cmd
     from blindgrasp.app.server import build_app
     from blindgrasp.app.viser_client import ViserTestClient
-    from blindgrasp.sim.backends import make_backend
+    from blindgrasp.sim.backends import make_models
     from blindgrasp.sim.scenario import load_scenario
 
     with contextlib.redirect_stdout(sys.stderr):
-        app = build_app(make_backend("both"), load_scenario("hold"), port=0)
+        app = build_app(make_models("both"), load_scenario("hold"), port=0)
     app.loop.start()
     viewers = [ViserTestClient(app.server.get_port()) for _ in range(2)]
     held = 0.0
@@ -447,6 +447,8 @@ def format_report(results: dict[str, float]) -> str:
         f"{results['paper_backend_drift_max']:.1e})",
         f"web app, 2 clients, 1x: real-time factor {results['app_rtf_two_clients']:.3f} (target 0.95-1.05), "
         f"publish {results['app_publish_hz']:.1f} Hz (>= 30)",
+        f"  as fast as it can: real-time factor {results['app_max_rtf_two_clients']:.2f} (target >= 8), publish "
+        f"{results['app_publish_hz_fastest']:.1f} Hz, server CPU {results['app_cpu_cores_fastest']:.2f} cores",
         f"  {results['app_bytes_per_s_per_client'] / 1e3:.1f} kB/s per client, gizmo -> x_d latency "
         f"{results['app_target_latency_ms']:.2f} ms median, {results['app_target_latency_p99_ms']:.2f} ms p99, "
         f"{results['app_target_latency_max_ms']:.2f} ms max "
@@ -466,21 +468,27 @@ def format_report(results: dict[str, float]) -> str:
     return "\n".join(lines)
 
 
-def _two_clients(port: int, seconds: float, x_m0: list[float], out) -> None:
-    """Child process: two headless viewers; one drags the target now and then (spawned)."""
+def _two_clients(port: int, seconds: float, x_m0: list[float] | None, out) -> None:
+    """Child process: two headless viewers, their panels built ("ready" is put on `out`), for
+    `seconds`; if x_m0 is given, one drags the target every 0.2 s, each time to a new place (a drag
+    that is lost is then missing, not matched to a later drag to the same place)."""
     from blindgrasp.app.viser_client import ViserTestClient
 
     clients = [ViserTestClient(port), ViserTestClient(port)]
-    time.sleep(1.0)  # the initial scene arrives
+    for c in clients:
+        c.gui_uuid("Pause")  # the whole panel has arrived
+        c.owner("/target")  # and the viewer's gizmo (a drag waits for it)
+    out.put("ready")
     start_bytes = [c.bytes_received for c in clients]
     start = time.monotonic()
     sent = []
     k = 0
     while time.monotonic() - start < seconds:
-        k += 1
-        goal = [x_m0[0], x_m0[1] + 1e-4 * (k % 20), x_m0[2]]
-        sent.append((time.monotonic(), goal))
-        clients[0].drag_target(goal)
+        if x_m0 is not None:
+            k += 1
+            goal = [x_m0[0], x_m0[1] + 1e-5 * k, x_m0[2]]  # 10 um apart: within the clamp for 150 drags
+            sent.append((time.monotonic(), goal))
+            clients[0].drag_target(goal)
         time.sleep(0.2)
     wall = time.monotonic() - start
     out.put({"bytes_per_s": [(c.bytes_received - b) / wall for c, b in zip(clients, start_bytes, strict=True)],
@@ -489,49 +497,67 @@ def _two_clients(port: int, seconds: float, x_m0: list[float], out) -> None:
         c.close()
 
 
-def bench_app(seconds: float = 8.0, models: str = "mujoco") -> dict:
-    """The web app at 1x (MuJoCo, or both models side by side) with two headless clients connected."""
+def _with_two_viewers(app, seconds: float, drag: bool) -> dict:
+    """Two viewers (another process) on the app for `seconds` once their panels are built: the
+    real-time factor, the publish rate, the server's CPU, and what the viewers report."""
     import multiprocessing as mp
     import resource
 
-    from blindgrasp.app.server import build_app
-    from blindgrasp.sim.backends import make_backend
-    from blindgrasp.sim.scenario import load_scenario
-
-    with contextlib.redirect_stdout(sys.stderr):  # viser's banner: keep stdout for the report / JSON
-        app = build_app(make_backend(models), load_scenario("hold"), port=0)
-    app.loop.start()
+    loop = app.loop
     ctx = mp.get_context("spawn")
     out = ctx.Queue()
-    child = ctx.Process(target=_two_clients, args=(app.server.get_port(), seconds,
-                                                   app.loop.view.grasp_frame[0].tolist(), out))  # fmt: skip
+    x_m0 = loop.view.grasp_frame[0].tolist() if drag else None
+    child = ctx.Process(target=_two_clients, args=(app.server.get_port(), seconds, x_m0, out))
     child.start()
-    time.sleep(1.5)  # the clients connect and receive the scene
-    loop = app.loop
+    assert out.get(timeout=120) == "ready"
     t0, sim0, pubs0 = time.perf_counter(), loop.view.t, loop.publish_count
     cpu0 = resource.getrusage(resource.RUSAGE_SELF)
     result = out.get(timeout=seconds + 60)
-    child.join(30)
     wall = time.perf_counter() - t0
     cpu1 = resource.getrusage(resource.RUSAGE_SELF)
-    sim_rtf = (loop.view.t - sim0) / wall
-    publish_hz = (loop.publish_count - pubs0) / wall
-    applied = list(loop.applied_targets)
+    sim1, pubs1 = loop.view.t, loop.publish_count
+    child.join(30)
+    cpu = (cpu1.ru_utime - cpu0.ru_utime + cpu1.ru_stime - cpu0.ru_stime) / wall
+    return {**result, "rtf": (sim1 - sim0) / wall, "publish_hz": (pubs1 - pubs0) / wall, "cpu": cpu}
+
+
+def bench_app(seconds: float = 8.0, models: str = "mujoco", fastest: bool = True) -> dict:
+    """The web app (MuJoCo, or both models side by side) with two headless viewers connected: at
+    1x while one drags the target (the latency from a drag sent to the target applied), then at
+    "As fast as it can"."""
+    from blindgrasp.app import commands as cmd
+    from blindgrasp.app.server import build_app
+    from blindgrasp.sim.backends import make_models
+    from blindgrasp.sim.scenario import load_scenario
+
+    with contextlib.redirect_stdout(sys.stderr):  # viser's banner: keep stdout for the report / JSON
+        app = build_app(make_models(models), load_scenario("hold"), port=0)
+    applied: list[tuple[float, np.ndarray]] = []  # (time.monotonic(), x_d): the same clock as the viewers'
+    app.loop.on_targets(lambda targets: applied.append((time.monotonic(), targets.x_d.copy())))
+    app.loop.start()
+    try:
+        at_1x = _with_two_viewers(app, seconds, drag=True)
+        if fastest:
+            app.loop.submit(cmd.SetSpeed(cmd.MAX_SPEED))
+        fastest = _with_two_viewers(app, seconds, drag=False) if fastest else {}
+    finally:
+        with contextlib.redirect_stdout(sys.stderr):
+            app.stop()
     latencies = []
-    for t_sent, goal in result["sent"]:
+    for t_sent, goal in at_1x["sent"]:
         later = [t for t, x_d in applied if t >= t_sent and np.allclose(x_d, goal, atol=1e-12)]
         if later:
             latencies.append((later[0] - t_sent) * 1e3)
-    with contextlib.redirect_stdout(sys.stderr):
-        app.stop()
-    cpu = (cpu1.ru_utime - cpu0.ru_utime + cpu1.ru_stime - cpu0.ru_stime) / wall
     return {
-        "app_rtf_two_clients": sim_rtf,
-        "app_publish_hz": publish_hz,
-        "app_bytes_per_s_per_client": float(np.mean(result["bytes_per_s"])),
+        "app_rtf_two_clients": at_1x["rtf"],
+        "app_max_rtf_two_clients": fastest.get("rtf"),
+        "app_publish_hz": at_1x["publish_hz"],
+        "app_publish_hz_fastest": fastest.get("publish_hz"),
+        "app_bytes_per_s_per_client": float(np.mean(at_1x["bytes_per_s"])),
         "app_target_latency_ms": float(np.median(latencies)) if latencies else None,
         "app_target_latency_max_ms": float(np.max(latencies)) if latencies else None,
         "app_target_latency_p99_ms": float(np.percentile(latencies, 99)) if latencies else None,
-        "app_targets_applied": f"{len(latencies)}/{len(result['sent'])}",
-        "app_cpu_cores": cpu,
+        "app_targets_applied": f"{len(latencies)}/{len(at_1x['sent'])}",
+        "app_cpu_cores": at_1x["cpu"],
+        "app_cpu_cores_fastest": fastest.get("cpu"),
     }
