@@ -105,8 +105,14 @@ def bench_pipeline(sim_seconds: float, rounds: int = 3) -> dict:
         walls["raw"].append(time.perf_counter() - start)
     wall = {k: statistics.median(v) for k, v in walls.items()}
     sim_time = summaries["every_step"]["sim_time_s"]
-    keys = ("final_position_error_m", "final_attitude_error", "min_grasp_force_N", "mismatch_position_m",
-            "mismatch_angle_deg", "max_slip_m")  # fmt: skip
+    keys = (
+        "final_position_error_m",
+        "final_attitude_error",
+        "min_grasp_force_N",
+        "mismatch_position_m",
+        "mismatch_angle_deg",
+        "max_slip_m",
+    )
     return {
         "mujoco_pipeline_rtf": sim_time / wall["every_step"],
         "mujoco_pipeline_to_raw_ratio": wall["every_step"] / wall["raw"],
@@ -169,8 +175,15 @@ def bench_budget(calls: int = 2000, rounds: int = 7) -> dict:
             backend.set_state(state)
 
     def contact():
-        _contact_law_loop(calls, d._address, backend._native, backend._finger_of_geom, backend._pairs, backend.radii,
-                          backend.model.pair_solref)  # fmt: skip
+        _contact_law_loop(
+            calls,
+            d._address,
+            backend._native,
+            backend._finger_of_geom,
+            backend._pairs,
+            backend.radii,
+            backend.model.pair_solref,
+        )
 
     def controller():
         _control_loop(calls, d.qpos, d.qvel, d.ctrl, *ctl)
@@ -181,8 +194,13 @@ def bench_budget(calls: int = 2000, rounds: int = 7) -> dict:
                 mj_sample(*sample_args)
 
     times = {"mj_step": [], "restore": [], "contact_law": [], "controller": [], "sample": []}
-    funs = {"mj_step": mj_steps, "restore": restores, "contact_law": contact, "controller": controller,
-            "sample": sample}  # fmt: skip
+    funs = {
+        "mj_step": mj_steps,
+        "restore": restores,
+        "contact_law": contact,
+        "controller": controller,
+        "sample": sample,
+    }
     for fun in funs.values():
         fun()
     for _ in range(rounds):
@@ -278,8 +296,12 @@ def bench_both(seconds: float = 8.0, quick: bool = False) -> dict:
             viewer.close()
         with contextlib.redirect_stdout(sys.stderr):
             app.stop()
-    return {"app_rtf_both": at_1x["app_rtf_two_clients"], "app_publish_hz_both": at_1x["app_publish_hz"],
-            "app_cpu_cores_both": at_1x["app_cpu_cores"], "app_max_speed_both": held}  # fmt: skip
+    return {
+        "app_rtf_both": at_1x["app_rtf_two_clients"],
+        "app_publish_hz_both": at_1x["app_publish_hz"],
+        "app_cpu_cores_both": at_1x["app_cpu_cores"],
+        "app_max_speed_both": held,
+    }
 
 
 def run_bench(quick: bool = False) -> dict:
@@ -298,11 +320,16 @@ def run_bench(quick: bool = False) -> dict:
     results["mujoco_pipeline_to_step_ratio"] = per_step_us / budget["mj_step"]
     results["mujoco_pipeline_to_contact_step_ratio"] = per_step_us / results["mj_step_us"]
     results["mujoco_budget_us_per_step"] = {
-        "mj_step": budget["mj_step"], "contact_law": budget["contact_law"], "controller": budget["controller"],
+        "mj_step": budget["mj_step"],
+        "contact_law": budget["contact_law"],
+        "controller": budget["controller"],
         "sample_row (1 in 4 steps)": budget["sample"] / 4,
-        "the rest (Python per block, checks)": per_step_us - budget["mj_step"] - budget["contact_law"]
-        - budget["controller"] - budget["sample"] / 4,
-    }  # fmt: skip
+        "the rest (Python per block, checks)": per_step_us
+        - budget["mj_step"]
+        - budget["contact_law"]
+        - budget["controller"]
+        - budget["sample"] / 4,
+    }
     results.update(bench_paper(1.0 if quick else 6.0))
     results.update(bench_app(3.0 if quick else 8.0))
     results.update(bench_time(5 if quick else 20))
@@ -371,8 +398,21 @@ def bench_sweep(duration: float = 6.0, rounds: int = 2) -> dict:
             walls["plain"].append(time.perf_counter() - start)
         point = folder / "out-1-0" / "points" / "0000" / "scenario.toml"
         start = time.perf_counter()
-        subprocess.run([sys.executable, "-m", "blindgrasp", "run", "--scenario", str(point), "--out",
-                        str(folder / "cmd"), "--no-figures"], check=True, capture_output=True)  # fmt: skip
+        subprocess.run(
+            [
+                sys.executable,
+                "-m",
+                "blindgrasp",
+                "run",
+                "--scenario",
+                str(point),
+                "--out",
+                str(folder / "cmd"),
+                "--no-figures",
+            ],
+            check=True,
+            capture_output=True,
+        )
         command = time.perf_counter() - start
     finally:
         shutil.rmtree(folder, ignore_errors=True)
@@ -397,8 +437,11 @@ def bench_paper(sim_seconds: float) -> dict:
 
     backend = PaperBackend()
     result = run_scenario(load_scenario("paper-steps"), backend, duration=sim_seconds)
-    return {"paper_backend_rtf": result.summary["real_time_factor"], "paper_backend_dt": backend.dt,
-            "paper_backend_drift_max": backend.drift_max}  # fmt: skip
+    return {
+        "paper_backend_rtf": result.summary["real_time_factor"],
+        "paper_backend_dt": backend.dt,
+        "paper_backend_drift_max": backend.drift_max,
+    }
 
 
 class _Shown:
@@ -491,8 +534,12 @@ def _two_clients(port: int, seconds: float, x_m0: list[float] | None, out) -> No
             clients[0].drag_target(goal)
         time.sleep(0.2)
     wall = time.monotonic() - start
-    out.put({"bytes_per_s": [(c.bytes_received - b) / wall for c, b in zip(clients, start_bytes, strict=True)],
-             "sent": sent})  # fmt: skip
+    out.put(
+        {
+            "bytes_per_s": [(c.bytes_received - b) / wall for c, b in zip(clients, start_bytes, strict=True)],
+            "sent": sent,
+        }
+    )
     for c in clients:
         c.close()
 

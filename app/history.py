@@ -78,8 +78,14 @@ class History:
         self.references = {}
         self.branches = []
 
-    def record(self, t: float, timeline_start: float | None, settings: Settings, live: dict[str, Snapshot],
-               states: dict[str, np.ndarray]) -> None:  # fmt: skip
+    def record(
+        self,
+        t: float,
+        timeline_start: float | None,
+        settings: Settings,
+        live: dict[str, Snapshot],
+        states: dict[str, np.ndarray],
+    ) -> None:
         """One sample: each model's snapshot and full state, and the settings in force."""
         values = {}
         for name, snap in live.items():

@@ -96,8 +96,9 @@ class Lockstep:
         set-points due so far were applied then (and are in the restored settings). True when it
         changed the targets now."""
         self.timeline_start = start_t
-        self.timelines = {name: Timeline(scenario, b.grasp_frame, b.dt, round(start_t / b.dt))
-                          for name, b in self.models.items()}  # fmt: skip
+        self.timelines = {
+            name: Timeline(scenario, b.grasp_frame, b.dt, round(start_t / b.dt)) for name, b in self.models.items()
+        }
         changed = False
         for name, backend in self.models.items():
             if resume:

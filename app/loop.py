@@ -97,10 +97,16 @@ class LoopView:
 class SimLoop:
     """Runs the models in a background thread at `speed` x real time; see the module docstring."""
 
-    def __init__(self, models: dict[str, Backend] | Backend, scenario: Scenario | None = None,
-                 publish_hz: float = 50.0, running: bool = True, history_cap: int = EXPORT_CAP,
-                 make_models: Callable[[str], dict[str, Backend]] | None = None,
-                 clock: Callable[[], float] = time.perf_counter) -> None:  # fmt: skip
+    def __init__(
+        self,
+        models: dict[str, Backend] | Backend,
+        scenario: Scenario | None = None,
+        publish_hz: float = 50.0,
+        running: bool = True,
+        history_cap: int = EXPORT_CAP,
+        make_models: Callable[[str], dict[str, Backend]] | None = None,
+        clock: Callable[[], float] = time.perf_counter,
+    ) -> None:
         """make_models(choice) builds the models for a SetModels command ("mujoco", "paper", "both")."""
         if isinstance(models, Backend):
             models = {models.name: models}
@@ -299,8 +305,12 @@ class SimLoop:
         elif snap.constraint_residual is not None and snap.constraint_residual > Watchdog.WARN_RESIDUAL:
             self.status = Status(Code.RESIDUAL, value=snap.constraint_residual)
         elif self.lockstep.timelines is not None:
-            self.status = Status(Code.SCENARIO_PROGRESS, name=self.scenario.name,
-                                 value=self.lockstep.timeline_elapsed, seconds=self.scenario.duration)  # fmt: skip
+            self.status = Status(
+                Code.SCENARIO_PROGRESS,
+                name=self.scenario.name,
+                value=self.lockstep.timeline_elapsed,
+                seconds=self.scenario.duration,
+            )
         elif self.running and self.achieved_rtf < 0.8 * self.speed and self.t > 1.0:
             self.status = Status(Code.SLOW, value=self.achieved_rtf, speed=self.speed)
         elif self.status.level not in ("ok", "note") or self.status.code in _PASSING:
@@ -337,13 +347,24 @@ class SimLoop:
         else:
             shown_t, snapshots, settings = self.t, self._live, self.settings
         return LoopView(
-            t=self.t, shown_t=shown_t, mode=self.mode, running=self.running, speed=self.speed,
-            rtf=self.achieved_rtf if self.running else 0.0, status=self._drawing_error or self.status,
-            snapshots=dict(snapshots), references=dict(history.references), settings=settings,
-            grasp_frame=self.backend.grasp_frame, scenario=self.scenario,
-            timeline_elapsed=self.lockstep.timeline_elapsed, history=history.window(),
-            branches=tuple(history.branches), target_version=self.target_version, target_source=self.target_source,
-        )  # fmt: skip
+            t=self.t,
+            shown_t=shown_t,
+            mode=self.mode,
+            running=self.running,
+            speed=self.speed,
+            rtf=self.achieved_rtf if self.running else 0.0,
+            status=self._drawing_error or self.status,
+            snapshots=dict(snapshots),
+            references=dict(history.references),
+            settings=settings,
+            grasp_frame=self.backend.grasp_frame,
+            scenario=self.scenario,
+            timeline_elapsed=self.lockstep.timeline_elapsed,
+            history=history.window(),
+            branches=tuple(history.branches),
+            target_version=self.target_version,
+            target_source=self.target_source,
+        )
 
     # -- settings and targets ---------------------------------------------------------------------
     def _targets_changed(self, source: str) -> None:
@@ -477,8 +498,8 @@ class SimLoop:
     def _(self, command: cmd.Reset) -> bool:
         restored: tuple[str, ...] = ()
         if self._diverged and self.scenario is not None and self.settings.gains != self.scenario.gains:
-            restored = tuple(k for k in GAIN_SIZES if not np.array_equal(getattr(self.settings.gains, k),
-                                                                         getattr(self.scenario.gains, k)))  # fmt: skip
+            now, first = self.settings.gains, self.scenario.gains
+            restored = tuple(k for k in GAIN_SIZES if not np.array_equal(getattr(now, k), getattr(first, k)))
             self.lockstep.each("set_gains", self.scenario.gains)
         self.lockstep.each("reset", self.scenario.keyframe if self.scenario else "paper")
         self._after_reset()

@@ -54,8 +54,14 @@ def check_port_free(host: str, port: int) -> None:
 class App:
     """The running web app: server, simulation loop, shared scene, viewers' panels."""
 
-    def __init__(self, server: viser.ViserServer, loop: SimLoop, access: Access, start_on_first_viewer: bool,
-                 ws_servers: list | None = None) -> None:  # fmt: skip
+    def __init__(
+        self,
+        server: viser.ViserServer,
+        loop: SimLoop,
+        access: Access,
+        start_on_first_viewer: bool,
+        ws_servers: list | None = None,
+    ) -> None:
         self.server, self.loop, self.access = server, loop, access
         self.queue_watch = QueueWatch(server, ws_servers or [], access)
         self.study: str | None = None  # a results.csv the Study folder offers (serve --study)
@@ -99,8 +105,9 @@ class App:
     # -- viewers ----------------------------------------------------------------------------------
     def _connect(self, client: viser.ClientHandle) -> None:
         if not self.access.admit(client.client_id):
-            client.add_notification("blindgrasp", f"the session is full ({self.access.max_viewers} viewers)",
-                                    color="red")  # fmt: skip
+            client.add_notification(
+                "blindgrasp", f"the session is full ({self.access.max_viewers} viewers)", color="red"
+            )
             self.disconnect(client, "full", delay=0.5)  # time for the notification to go out first
             return
         panel = Panel(self, client)
@@ -109,8 +116,9 @@ class App:
             first = len(self.panels) == 1
         if first and self._start_on_first_viewer:
             self._start_on_first_viewer = False
-            threading.Thread(target=self._start_when_drawn, args=(client,), name="blindgrasp-first-view",
-                             daemon=True).start()  # fmt: skip
+            threading.Thread(
+                target=self._start_when_drawn, args=(client,), name="blindgrasp-first-view", daemon=True
+            ).start()
 
     FIRST_DRAW_TIMEOUT_S = 20.0  # a viewer that never draws (a headless client) does not hold the demo longer
 
@@ -152,8 +160,13 @@ class App:
             if name not in self.scenes or self.scenes[name].prefix != ("" if k == 0 else f"/{name}"):
                 if name in self.scenes:
                     self.scenes.pop(name).remove()
-                self.scenes[name] = HandScene(self.server, self.kinematics, self.loop.models[name].grasp_frame,
-                                              prefix="" if k == 0 else f"/{name}", ghost=k > 0)  # fmt: skip
+                self.scenes[name] = HandScene(
+                    self.server,
+                    self.kinematics,
+                    self.loop.models[name].grasp_frame,
+                    prefix="" if k == 0 else f"/{name}",
+                    ghost=k > 0,
+                )
 
     def _publish(self, view: LoopView) -> None:
         """Draw the view: the scene, then every viewer's panel. A part that fails is reported
@@ -191,8 +204,12 @@ class App:
         with self.server.atomic():
             for name, scene in self.scenes.items():
                 scene.magnify = self.display["magnify"]
-                scene.update(view.snapshots[name], self.display["forces"], traces if name == view.primary else None,
-                             view.references.get(name))  # fmt: skip
+                scene.update(
+                    view.snapshots[name],
+                    self.display["forces"],
+                    traces if name == view.primary else None,
+                    view.references.get(name),
+                )
                 if readout_due:  # the trails change slowly: five times a second is plenty (bandwidth)
                     scene.update_trails(self._trail_window(view, name) if self.display["trails"] else None)
         self.server.flush()
@@ -249,32 +266,56 @@ def _wants_plots(panel: Panel) -> bool:
     return any(isinstance(f, PlotsFolder) and f.live.value for f in panel.folders)
 
 
-def build_app(models: dict[str, Backend] | Backend, scenario: Scenario | None, host: str = "127.0.0.1",
-              port: int | None = 8080, explicit_port: bool = False, verbose: bool = False, publish_hz: float = 50.0,
-              start_on_first_viewer: bool = False, presenter_key: str | None = None, open_access: bool = False,
-              max_viewers: int = MAX_VIEWERS_DEFAULT, history_cap: int = EXPORT_CAP,
-              allow_origins: tuple[str, ...] = (), queue_bound: int | None = None,
-              queue_seconds: float | None = None) -> App:  # fmt: skip
+def build_app(
+    models: dict[str, Backend] | Backend,
+    scenario: Scenario | None,
+    host: str = "127.0.0.1",
+    port: int | None = 8080,
+    explicit_port: bool = False,
+    verbose: bool = False,
+    publish_hz: float = 50.0,
+    start_on_first_viewer: bool = False,
+    presenter_key: str | None = None,
+    open_access: bool = False,
+    max_viewers: int = MAX_VIEWERS_DEFAULT,
+    history_cap: int = EXPORT_CAP,
+    allow_origins: tuple[str, ...] = (),
+    queue_bound: int | None = None,
+    queue_seconds: float | None = None,
+) -> App:
     """Start the server (not yet the simulation thread: call app.loop.start()).
 
     start_on_first_viewer: hold the simulation at its initial posture until someone opens the
     page, then run the scenario's timeline from its start (later viewers join what runs)."""
     bounds = {k: v for k, v in (("queue_bound", queue_bound), ("queue_seconds", queue_seconds)) if v is not None}
-    access = Access(host, presenter_key=presenter_key, open_access=open_access, max_viewers=max_viewers,
-                    allow_origins=allow_origins, **bounds)  # fmt: skip
+    access = Access(
+        host,
+        presenter_key=presenter_key,
+        open_access=open_access,
+        max_viewers=max_viewers,
+        allow_origins=allow_origins,
+        **bounds,
+    )
     if explicit_port and port:
         check_port_free(host, port)
     ws_servers: list = []
     with contextlib.redirect_stdout(sys.stderr), viser_private.checked_handshakes(access.check_handshake, ws_servers):
-        server = viser.ViserServer(host=host, port=port if port is not None else 8080, label="blindgrasp",
-                                   verbose=verbose)  # fmt: skip
+        server = viser.ViserServer(
+            host=host, port=port if port is not None else 8080, label="blindgrasp", verbose=verbose
+        )
     if explicit_port and port and server.get_port() != port:
         server.stop()
         raise PortInUse(f"port {port} on {host} is already in use; try another, e.g. --port {port + 1}")
     from blindgrasp.sim.backends import make_models
 
-    loop = SimLoop(models, scenario, publish_hz=publish_hz, running=not start_on_first_viewer,
-                   history_cap=history_cap, make_models=make_models)  # fmt: skip
+    loop = SimLoop(
+        models,
+        scenario,
+        publish_hz=publish_hz,
+        running=not start_on_first_viewer,
+        history_cap=history_cap,
+        make_models=make_models,
+    )
     if start_on_first_viewer:
         loop.status = Status(Code.WAITING)
         loop.publish()
@@ -286,27 +327,51 @@ def host_warning(host: str, access: Access | None = None) -> str | None:
     if host in LOCAL_HOSTS:
         return None
     if access is not None and not access.everyone_steers:
-        return (f"listening on {host}: viewers there watch; only a presenter steers. Presenter key: "
-                f"{access.presenter_key}  (enter it in the page's Presenter folder)")  # fmt: skip
-    return (f"warning: listening on {host}: the page has no authentication; anyone who can reach "
-            "this address can steer the simulation and change its gains")  # fmt: skip
+        return (
+            f"listening on {host}: viewers there watch; only a presenter steers. Presenter key: "
+            f"{access.presenter_key}  (enter it in the page's Presenter folder)"
+        )
+    return (
+        f"warning: listening on {host}: the page has no authentication; anyone who can reach "
+        "this address can steer the simulation and change its gains"
+    )
 
 
-def serve(models, scenario: Scenario | None, host: str, port: int | None, explicit_port: bool,
-          presenter_key: str | None = None, open_access: bool = False,
-          max_viewers: int = MAX_VIEWERS_DEFAULT, study: str | None = None,
-          allow_origins: tuple[str, ...] = ()) -> int:  # fmt: skip
-    app = build_app(models, scenario, host, port, explicit_port, start_on_first_viewer=True,
-                    presenter_key=presenter_key, open_access=open_access, max_viewers=max_viewers,
-                    allow_origins=allow_origins)  # fmt: skip
+def serve(
+    models,
+    scenario: Scenario | None,
+    host: str,
+    port: int | None,
+    explicit_port: bool,
+    presenter_key: str | None = None,
+    open_access: bool = False,
+    max_viewers: int = MAX_VIEWERS_DEFAULT,
+    study: str | None = None,
+    allow_origins: tuple[str, ...] = (),
+) -> int:
+    app = build_app(
+        models,
+        scenario,
+        host,
+        port,
+        explicit_port,
+        start_on_first_viewer=True,
+        presenter_key=presenter_key,
+        open_access=open_access,
+        max_viewers=max_viewers,
+        allow_origins=allow_origins,
+    )
     app.study = study
     message = host_warning(host, app.access)
     if message:
         print(message, file=sys.stderr, flush=True)
     app.loop.start()
     names = ", ".join(app.loop.models)
-    print(f"blindgrasp: open {app.url} (backend {names}, scenario {scenario.name if scenario else '-'}; it starts "
-          "when the first viewer's page has drawn); Ctrl+C stops", flush=True)  # fmt: skip
+    print(
+        f"blindgrasp: open {app.url} (backend {names}, scenario {scenario.name if scenario else '-'}; it starts "
+        "when the first viewer's page has drawn); Ctrl+C stops",
+        flush=True,
+    )
     previous = signal.signal(signal.SIGTERM, _terminated)  # SIGTERM stops like Ctrl+C: exports cleaned up
     try:
         while True:
