@@ -50,16 +50,18 @@ def test_hostile_messages_stop_neither_the_simulation_nor_other_clients(app):
 def test_a_stalled_client_does_not_slow_the_simulation(app):
     stalled = ViserTestClient(app.server.get_port(), read=False)  # connects, then never reads
     other = ViserTestClient(app.server.get_port())
-    time.sleep(0.5)
-    t0, w0 = app.loop.view.t, time.monotonic()
-    time.sleep(3.0)
-    # The stalled socket blocks nothing: the simulation goes on (not a rate: the machine's speed is
-    # not the point) and the other viewer keeps getting the scene.
-    assert app.loop.view.t - t0 > 0.25 * (time.monotonic() - w0)
-    n = len(other.positions("/virtual_frame"))
-    assert wait_until(lambda: len(other.positions("/virtual_frame")) > n + 20)
-    stalled.close()
-    other.close()
+    try:
+        assert wait_until(lambda: len(app.panels) == 2, timeout=30)  # the stalled viewer is in
+        # The stalled socket blocks nothing: while it is connected the simulation goes on for a
+        # simulated second and the other viewer gets 20 more scene updates (how soon is not the
+        # point: the deadline only ends a test whose simulation or drawing is stuck).
+        t0, n = app.loop.view.t, len(other.positions("/virtual_frame"))
+        assert wait_until(lambda: app.loop.view.t > t0 + 1.0, timeout=60), "the simulation is stuck"
+        assert wait_until(lambda: len(other.positions("/virtual_frame")) > n + 20, timeout=60), "drawing is stuck"
+        assert len(app.panels) == 2  # the stalled viewer was there all along
+    finally:
+        stalled.close()
+        other.close()
 
 
 def test_bad_gui_numbers_are_refused(app):

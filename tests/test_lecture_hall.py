@@ -31,6 +31,15 @@ from tests.conftest import wait_until
 ROOT = Path(__file__).resolve().parents[1]
 
 
+def _sim_rate(loop, seconds: float = 2.0) -> float:
+    """Simulated seconds per wall second over the next `seconds`: this machine's pace now, the
+    yardstick for the same loop under a flood (a rate judged against it, not against real time,
+    does not depend on the machine's speed)."""
+    t0, w0 = loop.view.t, time.perf_counter()
+    time.sleep(seconds)
+    return (loop.view.t - t0) / (time.perf_counter() - w0)
+
+
 def _scenario(tmp_path, name, setpoints) -> Path:
     lines = [f'name = "{name}"', "duration = 2.0"]
     for sp in setpoints:
@@ -313,6 +322,7 @@ def test_a_flooding_viewer_slows_no_one(app):
 
     watcher = ViserTestClient(app.server.get_port())
     watcher.gui_uuid("Pause")
+    pace = _sim_rate(app.loop)  # with the watcher connected, no flood yet
     ctx = mp.get_context("spawn")
     out = ctx.Queue()
     flooder = ctx.Process(target=flood, args=(app.server.get_port(), 5000.0, 6.0, out))
@@ -325,9 +335,11 @@ def test_a_flooding_viewer_slows_no_one(app):
         rate = (len(watcher.positions("/virtual_frame")) - n0) / wall
         assert sent > 5000, sent  # it did flood
         assert closed, "the flooder was not disconnected"
-        # Not rates (this machine's speed is not the point): the simulation went on and the other
-        # viewer kept getting the scene while the flood lasted, and stayed connected.
-        assert app.loop.view.t - t0 > 0.25 * wall, "the simulation stalled during the flood"
+        # The simulation kept at least a quarter of the pace it had on this machine just before
+        # (not real time: this machine's speed is not the point), and the other viewer kept
+        # getting the scene while the flood lasted, and stayed connected.
+        during = (app.loop.view.t - t0) / wall
+        assert during > 0.25 * pace, f"the flood slowed the simulation from {pace:.2f}x to {during:.2f}x"
         assert len(watcher.positions("/virtual_frame")) - n0 > 10, f"the other viewer got {rate:.0f} updates a second"
         assert not watcher.closed
     finally:
@@ -351,6 +363,7 @@ def test_a_three_minute_export_streams_while_the_simulation_keeps_time(app):
         loop.recording.add({**row, "t": 1000.0 + k * 0.01})
     watcher = ViserTestClient(app.server.get_port())
     watcher.gui_uuid("Pause")
+    pace = _sim_rate(loop)  # with the watcher connected, no export yet
     ctx = mp.get_context("spawn")
     out = ctx.Queue()
     viewer = ctx.Process(target=download, args=(app.server.get_port(), "Download CSV", 30, out))
@@ -365,7 +378,8 @@ def test_a_three_minute_export_streams_while_the_simulation_keeps_time(app):
         assert received == announced > 10e6 and lines - 1 >= EXPORT_CAP  # the whole file: 3 minutes of rows
         assert app.exporter.completed == 1
         assert len([n for n in notices if "one at a time" in n]) >= 1  # repeats merge while shown (app/panel)
-        assert loop.view.t - t0 > 0.25 * wall, "the simulation stalled while the export was built and sent"
+        during = (loop.view.t - t0) / wall  # against this machine's pace just before (not real time)
+        assert during > 0.25 * pace, f"the export slowed the simulation from {pace:.2f}x to {during:.2f}x"
         assert len(watcher.positions("/virtual_frame")) - n0 > 10, "the other viewer stopped getting the scene"
         time.sleep(1.0)
         assert rss_mb() - rss0 < 60.0  # the file was built on disk, not in the server's memory
