@@ -167,9 +167,7 @@ class Panel:
         if self.dragging or self.gone:
             return
         position, wxyz = gizmo_pose(view.settings.targets, view.grasp_frame[1])
-        shown = np.asarray(self.gizmo.position, float), np.asarray(self.gizmo.wxyz, float)
-        same = shown[0].shape == (3,) and shown[1].shape == (4,)  # (a hand-made message may leave another)
-        if not (same and np.allclose(shown[0], position, atol=1e-12) and np.allclose(shown[1], wxyz)):
+        if not (np.allclose(self.gizmo.position, position, atol=1e-12) and np.allclose(self.gizmo.wxyz, wxyz)):
             self.gizmo.position, self.gizmo.wxyz = position, wxyz
 
     # -- read-outs (the simulation thread) ------------------------------------------------------------
