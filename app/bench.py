@@ -105,8 +105,14 @@ def bench_pipeline(sim_seconds: float, rounds: int = 3) -> dict:
         walls["raw"].append(time.perf_counter() - start)
     wall = {k: statistics.median(v) for k, v in walls.items()}
     sim_time = summaries["every_step"]["sim_time_s"]
-    keys = ("final_position_error_m", "final_attitude_error", "min_grasp_force_N", "mismatch_position_m",
-            "mismatch_angle_deg", "max_slip_m")  # fmt: skip
+    keys = (
+        "final_position_error_m",
+        "final_attitude_error",
+        "min_grasp_force_N",
+        "mismatch_position_m",
+        "mismatch_angle_deg",
+        "max_slip_m",
+    )
     return {
         "mujoco_pipeline_rtf": sim_time / wall["every_step"],
         "mujoco_pipeline_to_raw_ratio": wall["every_step"] / wall["raw"],
@@ -169,8 +175,15 @@ def bench_budget(calls: int = 2000, rounds: int = 7) -> dict:
             backend.set_state(state)
 
     def contact():
-        _contact_law_loop(calls, d._address, backend._native, backend._finger_of_geom, backend._pairs, backend.radii,
-                          backend.model.pair_solref)  # fmt: skip
+        _contact_law_loop(
+            calls,
+            d._address,
+            backend._native,
+            backend._finger_of_geom,
+            backend._pairs,
+            backend.radii,
+            backend.model.pair_solref,
+        )
 
     def controller():
         _control_loop(calls, d.qpos, d.qvel, d.ctrl, *ctl)
@@ -181,8 +194,13 @@ def bench_budget(calls: int = 2000, rounds: int = 7) -> dict:
                 mj_sample(*sample_args)
 
     times = {"mj_step": [], "restore": [], "contact_law": [], "controller": [], "sample": []}
-    funs = {"mj_step": mj_steps, "restore": restores, "contact_law": contact, "controller": controller,
-            "sample": sample}  # fmt: skip
+    funs = {
+        "mj_step": mj_steps,
+        "restore": restores,
+        "contact_law": contact,
+        "controller": controller,
+        "sample": sample,
+    }
     for fun in funs.values():
         fun()
     for _ in range(rounds):
@@ -249,15 +267,15 @@ def loop_sample_dt() -> float:
 def bench_both(seconds: float = 8.0, quick: bool = False) -> dict:
     """Both models in lockstep in the app: the real-time factor at 1x with two viewers, and the
     headroom: the largest speed that still holds (achieved within 5 % of the speed asked)."""
-    at_1x = bench_app(seconds, models="both")
+    at_1x = bench_app(seconds, models="both", fastest=False)
     from blindgrasp.app import commands as cmd
     from blindgrasp.app.server import build_app
     from blindgrasp.app.viser_client import ViserTestClient
-    from blindgrasp.sim.backends import make_backend
+    from blindgrasp.sim.backends import make_models
     from blindgrasp.sim.scenario import load_scenario
 
     with contextlib.redirect_stdout(sys.stderr):
-        app = build_app(make_backend("both"), load_scenario("hold"), port=0)
+        app = build_app(make_models("both"), load_scenario("hold"), port=0)
     app.loop.start()
     viewers = [ViserTestClient(app.server.get_port()) for _ in range(2)]
     held = 0.0
@@ -278,8 +296,12 @@ def bench_both(seconds: float = 8.0, quick: bool = False) -> dict:
             viewer.close()
         with contextlib.redirect_stdout(sys.stderr):
             app.stop()
-    return {"app_rtf_both": at_1x["app_rtf_two_clients"], "app_publish_hz_both": at_1x["app_publish_hz"],
-            "app_cpu_cores_both": at_1x["app_cpu_cores"], "app_max_speed_both": held}  # fmt: skip
+    return {
+        "app_rtf_both": at_1x["app_rtf_two_clients"],
+        "app_publish_hz_both": at_1x["app_publish_hz"],
+        "app_cpu_cores_both": at_1x["app_cpu_cores"],
+        "app_max_speed_both": held,
+    }
 
 
 def run_bench(quick: bool = False) -> dict:
@@ -298,11 +320,16 @@ def run_bench(quick: bool = False) -> dict:
     results["mujoco_pipeline_to_step_ratio"] = per_step_us / budget["mj_step"]
     results["mujoco_pipeline_to_contact_step_ratio"] = per_step_us / results["mj_step_us"]
     results["mujoco_budget_us_per_step"] = {
-        "mj_step": budget["mj_step"], "contact_law": budget["contact_law"], "controller": budget["controller"],
+        "mj_step": budget["mj_step"],
+        "contact_law": budget["contact_law"],
+        "controller": budget["controller"],
         "sample_row (1 in 4 steps)": budget["sample"] / 4,
-        "the rest (Python per block, checks)": per_step_us - budget["mj_step"] - budget["contact_law"]
-        - budget["controller"] - budget["sample"] / 4,
-    }  # fmt: skip
+        "the rest (Python per block, checks)": per_step_us
+        - budget["mj_step"]
+        - budget["contact_law"]
+        - budget["controller"]
+        - budget["sample"] / 4,
+    }
     results.update(bench_paper(1.0 if quick else 6.0))
     results.update(bench_app(3.0 if quick else 8.0))
     results.update(bench_time(5 if quick else 20))
@@ -371,8 +398,21 @@ def bench_sweep(duration: float = 6.0, rounds: int = 2) -> dict:
             walls["plain"].append(time.perf_counter() - start)
         point = folder / "out-1-0" / "points" / "0000" / "scenario.toml"
         start = time.perf_counter()
-        subprocess.run([sys.executable, "-m", "blindgrasp", "run", "--scenario", str(point), "--out",
-                        str(folder / "cmd"), "--no-figures"], check=True, capture_output=True)  # fmt: skip
+        subprocess.run(
+            [
+                sys.executable,
+                "-m",
+                "blindgrasp",
+                "run",
+                "--scenario",
+                str(point),
+                "--out",
+                str(folder / "cmd"),
+                "--no-figures",
+            ],
+            check=True,
+            capture_output=True,
+        )
         command = time.perf_counter() - start
     finally:
         shutil.rmtree(folder, ignore_errors=True)
@@ -397,8 +437,11 @@ def bench_paper(sim_seconds: float) -> dict:
 
     backend = PaperBackend()
     result = run_scenario(load_scenario("paper-steps"), backend, duration=sim_seconds)
-    return {"paper_backend_rtf": result.summary["real_time_factor"], "paper_backend_dt": backend.dt,
-            "paper_backend_drift_max": backend.drift_max}  # fmt: skip
+    return {
+        "paper_backend_rtf": result.summary["real_time_factor"],
+        "paper_backend_dt": backend.dt,
+        "paper_backend_drift_max": backend.drift_max,
+    }
 
 
 class _Shown:
@@ -447,6 +490,8 @@ def format_report(results: dict[str, float]) -> str:
         f"{results['paper_backend_drift_max']:.1e})",
         f"web app, 2 clients, 1x: real-time factor {results['app_rtf_two_clients']:.3f} (target 0.95-1.05), "
         f"publish {results['app_publish_hz']:.1f} Hz (>= 30)",
+        f"  as fast as it can: real-time factor {results['app_max_rtf_two_clients']:.2f} (target >= 8), publish "
+        f"{results['app_publish_hz_fastest']:.1f} Hz, server CPU {results['app_cpu_cores_fastest']:.2f} cores",
         f"  {results['app_bytes_per_s_per_client'] / 1e3:.1f} kB/s per client, gizmo -> x_d latency "
         f"{results['app_target_latency_ms']:.2f} ms median, {results['app_target_latency_p99_ms']:.2f} ms p99, "
         f"{results['app_target_latency_max_ms']:.2f} ms max "
@@ -466,72 +511,100 @@ def format_report(results: dict[str, float]) -> str:
     return "\n".join(lines)
 
 
-def _two_clients(port: int, seconds: float, x_m0: list[float], out) -> None:
-    """Child process: two headless viewers; one drags the target now and then (spawned)."""
+def _two_clients(port: int, seconds: float, x_m0: list[float] | None, out) -> None:
+    """Child process: two headless viewers, their panels built ("ready" is put on `out`), for
+    `seconds`; if x_m0 is given, one drags the target every 0.2 s, each time to a new place (a drag
+    that is lost is then missing, not matched to a later drag to the same place)."""
     from blindgrasp.app.viser_client import ViserTestClient
 
     clients = [ViserTestClient(port), ViserTestClient(port)]
-    time.sleep(1.0)  # the initial scene arrives
+    for c in clients:
+        c.gui_uuid("Pause")  # the whole panel has arrived
+        c.owner("/target")  # and the viewer's gizmo (a drag waits for it)
+    out.put("ready")
     start_bytes = [c.bytes_received for c in clients]
     start = time.monotonic()
     sent = []
     k = 0
     while time.monotonic() - start < seconds:
-        k += 1
-        goal = [x_m0[0], x_m0[1] + 1e-4 * (k % 20), x_m0[2]]
-        sent.append((time.monotonic(), goal))
-        clients[0].drag_target(goal)
+        if x_m0 is not None:
+            k += 1
+            goal = [x_m0[0], x_m0[1] + 1e-5 * k, x_m0[2]]  # 10 um apart: within the clamp for 150 drags
+            sent.append((time.monotonic(), goal))
+            clients[0].drag_target(goal)
         time.sleep(0.2)
     wall = time.monotonic() - start
-    out.put({"bytes_per_s": [(c.bytes_received - b) / wall for c, b in zip(clients, start_bytes, strict=True)],
-             "sent": sent})  # fmt: skip
+    out.put(
+        {
+            "bytes_per_s": [(c.bytes_received - b) / wall for c, b in zip(clients, start_bytes, strict=True)],
+            "sent": sent,
+        }
+    )
     for c in clients:
         c.close()
 
 
-def bench_app(seconds: float = 8.0, models: str = "mujoco") -> dict:
-    """The web app at 1x (MuJoCo, or both models side by side) with two headless clients connected."""
+def _with_two_viewers(app, seconds: float, drag: bool) -> dict:
+    """Two viewers (another process) on the app for `seconds` once their panels are built: the
+    real-time factor, the publish rate, the server's CPU, and what the viewers report."""
     import multiprocessing as mp
     import resource
 
-    from blindgrasp.app.server import build_app
-    from blindgrasp.sim.backends import make_backend
-    from blindgrasp.sim.scenario import load_scenario
-
-    with contextlib.redirect_stdout(sys.stderr):  # viser's banner: keep stdout for the report / JSON
-        app = build_app(make_backend(models), load_scenario("hold"), port=0)
-    app.loop.start()
+    loop = app.loop
     ctx = mp.get_context("spawn")
     out = ctx.Queue()
-    child = ctx.Process(target=_two_clients, args=(app.server.get_port(), seconds,
-                                                   app.loop.view.grasp_frame[0].tolist(), out))  # fmt: skip
+    x_m0 = loop.view.grasp_frame[0].tolist() if drag else None
+    child = ctx.Process(target=_two_clients, args=(app.server.get_port(), seconds, x_m0, out))
     child.start()
-    time.sleep(1.5)  # the clients connect and receive the scene
-    loop = app.loop
+    assert out.get(timeout=120) == "ready"
     t0, sim0, pubs0 = time.perf_counter(), loop.view.t, loop.publish_count
     cpu0 = resource.getrusage(resource.RUSAGE_SELF)
     result = out.get(timeout=seconds + 60)
-    child.join(30)
     wall = time.perf_counter() - t0
     cpu1 = resource.getrusage(resource.RUSAGE_SELF)
-    sim_rtf = (loop.view.t - sim0) / wall
-    publish_hz = (loop.publish_count - pubs0) / wall
-    applied = list(loop.applied_targets)
+    sim1, pubs1 = loop.view.t, loop.publish_count
+    child.join(30)
+    cpu = (cpu1.ru_utime - cpu0.ru_utime + cpu1.ru_stime - cpu0.ru_stime) / wall
+    return {**result, "rtf": (sim1 - sim0) / wall, "publish_hz": (pubs1 - pubs0) / wall, "cpu": cpu}
+
+
+def bench_app(seconds: float = 8.0, models: str = "mujoco", fastest: bool = True) -> dict:
+    """The web app (MuJoCo, or both models side by side) with two headless viewers connected: at
+    1x while one drags the target (the latency from a drag sent to the target applied), then at
+    "As fast as it can"."""
+    from blindgrasp.app import commands as cmd
+    from blindgrasp.app.server import build_app
+    from blindgrasp.sim.backends import make_models
+    from blindgrasp.sim.scenario import load_scenario
+
+    with contextlib.redirect_stdout(sys.stderr):  # viser's banner: keep stdout for the report / JSON
+        app = build_app(make_models(models), load_scenario("hold"), port=0)
+    applied: list[tuple[float, np.ndarray]] = []  # (time.monotonic(), x_d): the same clock as the viewers'
+    app.loop.on_targets(lambda targets: applied.append((time.monotonic(), targets.x_d.copy())))
+    app.loop.start()
+    try:
+        at_1x = _with_two_viewers(app, seconds, drag=True)
+        if fastest:
+            app.loop.submit(cmd.SetSpeed(cmd.MAX_SPEED))
+        fastest = _with_two_viewers(app, seconds, drag=False) if fastest else {}
+    finally:
+        with contextlib.redirect_stdout(sys.stderr):
+            app.stop()
     latencies = []
-    for t_sent, goal in result["sent"]:
+    for t_sent, goal in at_1x["sent"]:
         later = [t for t, x_d in applied if t >= t_sent and np.allclose(x_d, goal, atol=1e-12)]
         if later:
             latencies.append((later[0] - t_sent) * 1e3)
-    with contextlib.redirect_stdout(sys.stderr):
-        app.stop()
-    cpu = (cpu1.ru_utime - cpu0.ru_utime + cpu1.ru_stime - cpu0.ru_stime) / wall
     return {
-        "app_rtf_two_clients": sim_rtf,
-        "app_publish_hz": publish_hz,
-        "app_bytes_per_s_per_client": float(np.mean(result["bytes_per_s"])),
+        "app_rtf_two_clients": at_1x["rtf"],
+        "app_max_rtf_two_clients": fastest.get("rtf"),
+        "app_publish_hz": at_1x["publish_hz"],
+        "app_publish_hz_fastest": fastest.get("publish_hz"),
+        "app_bytes_per_s_per_client": float(np.mean(at_1x["bytes_per_s"])),
         "app_target_latency_ms": float(np.median(latencies)) if latencies else None,
         "app_target_latency_max_ms": float(np.max(latencies)) if latencies else None,
         "app_target_latency_p99_ms": float(np.percentile(latencies, 99)) if latencies else None,
-        "app_targets_applied": f"{len(latencies)}/{len(result['sent'])}",
-        "app_cpu_cores": cpu,
+        "app_targets_applied": f"{len(latencies)}/{len(at_1x['sent'])}",
+        "app_cpu_cores": at_1x["cpu"],
+        "app_cpu_cores_fastest": fastest.get("cpu"),
     }

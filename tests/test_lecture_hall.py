@@ -19,14 +19,25 @@ import pytest
 
 from blindgrasp.app import commands as cmd
 from blindgrasp.app.cli import main
+from blindgrasp.app.panel.status import status_text
 from blindgrasp.app.server import build_app
 from blindgrasp.app.soak import rss_mb
+from blindgrasp.app.status import Code
 from blindgrasp.app.viser_client import ViserTestClient
 from blindgrasp.sim.backends.mujoco import MujocoBackend
 from blindgrasp.sim.scenario import load_scenario
 from tests.conftest import wait_until
 
 ROOT = Path(__file__).resolve().parents[1]
+
+
+def _sim_rate(loop, seconds: float = 2.0) -> float:
+    """Simulated seconds per wall second over the next `seconds`: this machine's pace now, the
+    yardstick for the same loop under a flood (a rate judged against it, not against real time,
+    does not depend on the machine's speed)."""
+    t0, w0 = loop.view.t, time.perf_counter()
+    time.sleep(seconds)
+    return (loop.view.t - t0) / (time.perf_counter() - w0)
 
 
 def _scenario(tmp_path, name, setpoints) -> Path:
@@ -75,16 +86,20 @@ def test_an_object_thrown_out_is_reported_as_dropped(tmp_path, capsys):
 def test_dropping_with_the_squeeze_off_is_not_a_divergence():
     from blindgrasp.app.loop import SimLoop
 
-    loop = SimLoop(MujocoBackend(), load_scenario("hold"), running=False)
+    clock = [100.0]  # a wall clock moved by hand: 10 ms of it is 10 ms of simulation
+    loop = SimLoop(MujocoBackend(), load_scenario("hold"), running=False, clock=lambda: clock[0])
     for command in (cmd.SetGravity(True), cmd.SetTerm("u_s", False), cmd.Play()):
         loop.submit(command)
     loop.tick()
     for _ in range(400):
-        loop._advance(10)
+        clock[0] += 0.01
+        loop.tick(budget=10.0)
         if not loop.running:
             break
-    assert "object dropped" in loop.status.text and loop.status.level == "warning"
-    assert not loop._diverged
+    assert loop.status.code is Code.DROPPED and loop.status.level == "warning"  # it paused there
+    assert "object dropped" in status_text(loop.status)
+    loop.execute(cmd.Play())  # not a divergence: Play goes on (a diverged state refuses it)
+    assert loop.view.running
 
 
 def test_ctrl_c_keeps_what_was_computed(tmp_path):
@@ -203,12 +218,17 @@ def test_a_refused_pose_never_reaches_another_viewer(app):
         a.drag_target([float("nan"), 0.0, 0.0])
         a.drag_target([0.01, 0.02], wxyz=(1.0, 0.0, 0.0, 0.0))  # a wrong length
         assert wait_until(lambda: len(a.notifications()) >= 1)
-        time.sleep(0.5)
+        # ... a refused one does not: b's /target poses since then, up to a second accepted pose
+        # sent after the refused ones (messages keep their order), are the accepted poses only.
+        again = good + [0.0, 0.001, 0.0]
+        a.drag_target(again)
+        assert wait_until(lambda: any(np.allclose(p, again, atol=1e-9) for p in b.positions("/target")))
         with b._lock:
             later = b.messages[before:]
         poses = [m["position"] for m in later if m.get("name") == "/target" and "position" in m]
-        # ... a refused one does not: whatever b got since is the accepted pose.
-        assert all(len(p) == 3 and np.allclose(p, good, atol=1e-9) for p in poses), poses
+        assert poses and np.allclose(poses[-1], again, atol=1e-9), poses
+        assert all(len(p) == 3 and (np.allclose(p, good, atol=1e-9) or np.allclose(p, again, atol=1e-9))
+                   for p in poses), poses  # fmt: skip
         assert not b.notifications()  # nothing of a's refusal on b's page
         assert not any("ignored" in json.dumps(m) for m in later if m.get("type", "").startswith("Gui"))
     finally:
@@ -302,6 +322,7 @@ def test_a_flooding_viewer_slows_no_one(app):
 
     watcher = ViserTestClient(app.server.get_port())
     watcher.gui_uuid("Pause")
+    pace = _sim_rate(app.loop)  # with the watcher connected, no flood yet
     ctx = mp.get_context("spawn")
     out = ctx.Queue()
     flooder = ctx.Process(target=flood, args=(app.server.get_port(), 5000.0, 6.0, out))
@@ -314,9 +335,11 @@ def test_a_flooding_viewer_slows_no_one(app):
         rate = (len(watcher.positions("/virtual_frame")) - n0) / wall
         assert sent > 5000, sent  # it did flood
         assert closed, "the flooder was not disconnected"
-        # Not rates (this machine's speed is not the point): the simulation went on and the other
-        # viewer kept getting the scene while the flood lasted, and stayed connected.
-        assert app.loop.view.t - t0 > 0.25 * wall, "the simulation stalled during the flood"
+        # The simulation kept at least a quarter of the pace it had on this machine just before
+        # (not real time: this machine's speed is not the point), and the other viewer kept
+        # getting the scene while the flood lasted, and stayed connected.
+        during = (app.loop.view.t - t0) / wall
+        assert during > 0.25 * pace, f"the flood slowed the simulation from {pace:.2f}x to {during:.2f}x"
         assert len(watcher.positions("/virtual_frame")) - n0 > 10, f"the other viewer got {rate:.0f} updates a second"
         assert not watcher.closed
     finally:
@@ -340,6 +363,7 @@ def test_a_three_minute_export_streams_while_the_simulation_keeps_time(app):
         loop.recording.add({**row, "t": 1000.0 + k * 0.01})
     watcher = ViserTestClient(app.server.get_port())
     watcher.gui_uuid("Pause")
+    pace = _sim_rate(loop)  # with the watcher connected, no export yet
     ctx = mp.get_context("spawn")
     out = ctx.Queue()
     viewer = ctx.Process(target=download, args=(app.server.get_port(), "Download CSV", 30, out))
@@ -354,7 +378,8 @@ def test_a_three_minute_export_streams_while_the_simulation_keeps_time(app):
         assert received == announced > 10e6 and lines - 1 >= EXPORT_CAP  # the whole file: 3 minutes of rows
         assert app.exporter.completed == 1
         assert len([n for n in notices if "one at a time" in n]) >= 1  # repeats merge while shown (app/panel)
-        assert loop.view.t - t0 > 0.25 * wall, "the simulation stalled while the export was built and sent"
+        during = (loop.view.t - t0) / wall  # against this machine's pace just before (not real time)
+        assert during > 0.25 * pace, f"the export slowed the simulation from {pace:.2f}x to {during:.2f}x"
         assert len(watcher.positions("/virtual_frame")) - n0 > 10, "the other viewer stopped getting the scene"
         time.sleep(1.0)
         assert rss_mb() - rss0 < 60.0  # the file was built on disk, not in the server's memory

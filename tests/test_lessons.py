@@ -10,6 +10,7 @@ import pytest
 from blindgrasp.app.cli import main
 from blindgrasp.app.lesson import LessonError, available_lessons, lesson_minutes, load_lesson
 from blindgrasp.app.server import build_app
+from blindgrasp.app.panel.status import status_text
 from blindgrasp.app.viser_client import ViserTestClient
 from blindgrasp.sim.backends.mujoco import MujocoBackend
 from blindgrasp.sim.scenario import load_scenario
@@ -34,7 +35,7 @@ def test_every_chapter_runs_end_to_end(name):
         play(loop, player, clock, k)
         view = loop.view
         assert view.scenario.name == f"{name}, chapter {k + 1}"
-        assert view.status.level in ("ok", "note"), f"chapter {k + 1}: {view.status.text}"
+        assert view.status.level in ("ok", "note"), f"chapter {k + 1}: {status_text(view.status)}"
         assert min(view.snapshot.f) > 0.0, f"chapter {k + 1}: a finger let go"
         # Everything the chapter names is in force (the branch's gains once it branched).
         settings, scenario = view.settings, chapter.scenario
