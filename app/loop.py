@@ -52,7 +52,16 @@ EXPORT_CAP = 18_000  # samples kept: 3 minutes of simulated time at 100 Hz (expo
 PLOT_WINDOW_S = 10.0
 # Statuses the loop's own running/paused line may replace (the others stay until a command or an
 # event says something new).
-_PASSING = (Code.RUNNING, Code.PAUSED, Code.PAUSED_AT, Code.HISTORY_FULL, Code.SLOW, Code.RESET, Code.MODELS, Code.SCENARIO_RUNNING)
+_PASSING = (
+    Code.RUNNING,
+    Code.PAUSED,
+    Code.PAUSED_AT,
+    Code.HISTORY_FULL,
+    Code.SLOW,
+    Code.RESET,
+    Code.MODELS,
+    Code.SCENARIO_RUNNING,
+)
 log = logging.getLogger("blindgrasp")
 
 

@@ -9,8 +9,8 @@ import pytest
 
 from blindgrasp.app.cli import main
 from blindgrasp.app.lesson import LessonError, available_lessons, lesson_minutes, load_lesson
-from blindgrasp.app.server import build_app
 from blindgrasp.app.panel.status import status_text
+from blindgrasp.app.server import build_app
 from blindgrasp.app.viser_client import ViserTestClient
 from blindgrasp.sim.backends.mujoco import MujocoBackend
 from blindgrasp.sim.scenario import load_scenario
