@@ -11,14 +11,17 @@ With v, w the object's linear and angular velocity (world frame), for each tange
     n_j = R nbar_j,  Delta r_j = r_j + h_j - n_j . (x_0j - x)                              (8)
     rho_j = r_j - contact_depth Delta r_j,  p_j = x_0j - rho_j n_j
 
-six rows in (v, w), solved by least squares (cut-off RCOND: the rows lose rank when the faces
-turn edge-on), integrated with Heun's rule: x += v dt, R <- exp([w] dt) R. contact_depth is 1 on
+six rows in (v, w), solved by least squares (solve_rows: the normal equations when they are well
+conditioned, as at every grasp; LAPACK's with the cut-off RCOND when the rows lose rank, the
+faces edge-on), integrated with Heun's rule: x += v dt, R <- exp([w] dt) R. contact_depth is 1 on
 the paper's model (no slip at the deformed surface) and 1/2 on MuJoCo's, whose contact point lies
 halfway into the penetration (docs/derivations.md, The observer). The torsion about n_j (10)
 does not move the contact point and does not enter.
 
-It runs over a block of samples at a fixed dt (the run's sample rate), carrying its state
-between blocks; running it inside the physics kernels at the control rate is a later step.
+observer_step is one step of it on a state vector (STATE_SIZE): both backends' compiled kernels
+call it every control step, from the q, q_dot the controller sees (its state is part of the
+backend's, so a restored state goes on bit for bit), and `BlindObserver` runs the same step over
+recorded samples at a fixed dt.
 """
 
 from __future__ import annotations
@@ -30,11 +33,28 @@ from numba import njit
 
 from blindgrasp.control.errors import ConfigError
 from blindgrasp.control.kinematics import NQ, HandKinematics, tip_kinematics
-from blindgrasp.control.rotations import cross, dot, exp3
+from blindgrasp.control.rotations import turned
 
 RCOND = 1e-6  # singular values below this fraction of the largest are dropped (least squares)
-# The observer's state vector: x (3), R (9, row-major), the twist (v, w) at the last sample (6).
-S_X, S_R, S_TWIST, STATE_SIZE = 0, 3, 12, 18
+# solve_rows takes the normal equations (columns scaled to unit length: eigenvalues <= 6) when
+# their determinant is at least this: then the smallest eigenvalue is >= WELL_CONDITIONED / 6^5
+# = 1e-6 and the rows' condition number <= 2.4e3 (their error <= 6e6 machine epsilons).
+WELL_CONDITIONED = 6.0**5 * 1e-6
+# The observer's state vector: x (3), R (9, row-major), the twist (v, w) at the last sample (6),
+# and 1.0 once started at the grasp (0.0 before: the estimate is NaN).
+S_X, S_R, S_TWIST, S_STARTED, STATE_SIZE = 0, 3, 12, 18, 19
+
+
+class Known(NamedTuple):
+    """The declared knowledge each step needs (Declared without the grasp pose): one argument of
+    the compiled kernels."""
+
+    radii: np.ndarray  # (3,) r_j [m]
+    half: np.ndarray  # (3,) the object's half-extents [m]
+    face_axis: np.ndarray  # (3,) int64
+    face_sign: np.ndarray  # (3,) float +-1
+    tangents: np.ndarray  # (3, 2) int64
+    depth: float  # contact_depth
 
 
 class Declared(NamedTuple):
@@ -49,80 +69,185 @@ class Declared(NamedTuple):
     x0: np.ndarray  # (3,) the object's centre at the grasp [m]
     R0: np.ndarray  # (3, 3) its attitude at the grasp
 
+    def known(self) -> Known:
+        """The fields a step needs, as the compiled kernels take them."""
+        return Known(np.asarray(self.radii, dtype=float), np.asarray(self.half_size, dtype=float),
+                     np.asarray(self.face_axis, dtype=np.int64), np.asarray(self.face_sign, dtype=float),
+                     np.asarray(self.tangents, dtype=np.int64), float(self.contact_depth))  # fmt: skip
+
 
 @njit(cache=True)
 def rolling_rows(x0, jl, ja, qd, x, R, radii, half, face_axis, face_sign, tangents, depth):
     """A (6, 6) and b (6,) with A (v, w) = b: the rolling constraints (1)-(7) of the three contacts
-    at the pose (x, R), rows 2j, 2j + 1 finger j's two tangents; v, w world frame."""
+    at the pose (x, R), rows 2j, 2j + 1 finger j's two tangents; v, w world frame. (Written out
+    element by element: this runs twice every control step inside the physics kernels.)"""
     A = np.empty((6, 6))
     b = np.empty(6)
-    n = np.empty(3)
-    t = np.empty(3)
-    tip_v = np.empty(3)
-    tip_w = np.empty(3)
-    arm = np.empty(3)
     for j in range(3):
         axis = face_axis[j]
-        gap = 0.0
-        for i in range(3):
-            n[i] = R[i, axis] * face_sign[j]
-            gap += n[i] * (x0[j, i] - x[i])
+        s = face_sign[j]
+        n0, n1, n2 = R[0, axis] * s, R[1, axis] * s, R[2, axis] * s
+        gap = n0 * (x0[j, 0] - x[0]) + n1 * (x0[j, 1] - x[1]) + n2 * (x0[j, 2] - x[2])
         rho = radii[j] - depth * (radii[j] + half[axis] - gap)  # r_j - depth Delta r_j (8)
-        for i in range(3):
-            arm[i] = x0[j, i] - rho * n[i] - x[i]  # p_j - x
-            tip_v[i] = 0.0
-            tip_w[i] = 0.0
-            for k in range(qd.shape[0]):
-                tip_v[i] += jl[3 * j + i, k] * qd[k]
-                tip_w[i] += ja[3 * j + i, k] * qd[k]
+        a0 = x0[j, 0] - rho * n0 - x[0]  # p_j - x
+        a1 = x0[j, 1] - rho * n1 - x[1]
+        a2 = x0[j, 2] - rho * n2 - x[2]
+        v0 = v1 = v2 = w0 = w1 = w2 = 0.0  # the tip's linear and angular velocity
+        for k in range(qd.shape[0]):
+            v0 += jl[3 * j, k] * qd[k]
+            v1 += jl[3 * j + 1, k] * qd[k]
+            v2 += jl[3 * j + 2, k] * qd[k]
+            w0 += ja[3 * j, k] * qd[k]
+            w1 += ja[3 * j + 1, k] * qd[k]
+            w2 += ja[3 * j + 2, k] * qd[k]
         for c in range(2):
             col = tangents[j, c]
-            for i in range(3):
-                t[i] = R[i, col]
-            moment = cross(arm, t)
+            t0, t1, t2 = R[0, col], R[1, col], R[2, col]
             row = 2 * j + c
-            for i in range(3):
-                A[row, i] = t[i]
-                A[row, 3 + i] = moment[i]
-            b[row] = dot(t, tip_v) - rho * dot(cross(n, t), tip_w)
+            A[row, 0], A[row, 1], A[row, 2] = t0, t1, t2
+            A[row, 3] = a1 * t2 - a2 * t1  # (p_j - x) x t
+            A[row, 4] = a2 * t0 - a0 * t2
+            A[row, 5] = a0 * t1 - a1 * t0
+            nt0, nt1, nt2 = n1 * t2 - n2 * t1, n2 * t0 - n0 * t2, n0 * t1 - n1 * t0  # n_j x t
+            b[row] = t0 * v0 + t1 * v1 + t2 * v2 - rho * (nt0 * w0 + nt1 * w1 + nt2 * w2)
     return A, b
+
+
+@njit(cache=True)
+def solve_rows(A, b):
+    """The least-squares (v, w) of A (v, w) = b (6 x 6). Well conditioned (always, at a grasp: the
+    equilibrated normal matrix has det ~0.27, smallest eigenvalue ~0.18 on paper-steps) it is
+    the normal equations with A's columns scaled to unit length, by Cholesky; below
+    WELL_CONDITIONED it is LAPACK's least squares with the cut-off RCOND (ten times the cost)."""
+    n = A.shape[1]
+    scale = np.empty(n)
+    for c in range(n):
+        total = 0.0
+        for r in range(A.shape[0]):
+            total += A[r, c] * A[r, c]
+        if total <= 0.0:
+            return np.linalg.lstsq(A, b, RCOND)[0]
+        scale[c] = 1.0 / np.sqrt(total)
+    L = np.empty((n, n))
+    g = np.empty(n)
+    for i in range(n):
+        total = 0.0
+        for r in range(A.shape[0]):
+            total += A[r, i] * b[r]
+        g[i] = total * scale[i]
+        for k in range(i + 1):
+            total = 0.0
+            for r in range(A.shape[0]):
+                total += A[r, i] * A[r, k]
+            L[i, k] = total * scale[i] * scale[k]
+    det = 1.0
+    for j in range(n):  # Cholesky in place (lower triangle); det = the product of the pivots
+        d = L[j, j]
+        for k in range(j):
+            d -= L[j, k] * L[j, k]
+        if d <= 0.0:
+            return np.linalg.lstsq(A, b, RCOND)[0]
+        det *= d
+        L[j, j] = np.sqrt(d)
+        for i in range(j + 1, n):
+            total = L[i, j]
+            for k in range(j):
+                total -= L[i, k] * L[j, k]
+            L[i, j] = total / L[j, j]
+    if det < WELL_CONDITIONED:
+        return np.linalg.lstsq(A, b, RCOND)[0]
+    for i in range(n):  # L y = g, then L^T z = y; (v, w) = scale z
+        total = g[i]
+        for k in range(i):
+            total -= L[i, k] * g[k]
+        g[i] = total / L[i, i]
+    for i in range(n - 1, -1, -1):
+        total = g[i]
+        for k in range(i + 1, n):
+            total -= L[k, i] * g[k]
+        g[i] = total / L[i, i]
+    return g * scale
 
 
 @njit(cache=True)
 def object_twist(x0, jl, ja, qd, x, R, radii, half, face_axis, face_sign, tangents, depth):
     """(v, w) (6,) that satisfy the six rolling rows at the pose (x, R), least squares."""
     A, b = rolling_rows(x0, jl, ja, qd, x, R, radii, half, face_axis, face_sign, tangents, depth)
-    return np.linalg.lstsq(A, b, RCOND)[0]
+    return solve_rows(A, b)
 
 
 @njit(cache=True)
-def _advanced(x, R, twist, dt):
+def _twist_at(x0, jl, ja, qd, x, R, known):
+    return object_twist(x0, jl, ja, qd, x, R, known.radii, known.half, known.face_axis, known.face_sign,
+                        known.tangents, known.depth)  # fmt: skip
+
+
+@njit(cache=True)
+def _moved(x, R, twist, dt):
     """The pose (x, R) moved by the twist (v, w) for dt: x + v dt, exp([w] dt) R."""
-    return x + twist[:3] * dt, exp3(twist[3:] * dt) @ R
+    x_new = np.empty(3)
+    for i in range(3):
+        x_new[i] = x[i] + twist[i] * dt
+    return x_new, turned(twist[3] * dt, twist[4] * dt, twist[5] * dt, R)
+
+
+@njit(cache=True)
+def observer_start(state, x0, jl, ja, qd, x_grasp, R_grasp, known):
+    """The grasp: the estimate is the declared x(0), R(0) (state in place, STATE_SIZE)."""
+    for i in range(3):
+        state[S_X + i] = x_grasp[i]
+        for k in range(3):
+            state[S_R + 3 * i + k] = R_grasp[i, k]
+    twist = _twist_at(x0, jl, ja, qd, x_grasp, R_grasp, known)
+    for i in range(6):
+        state[S_TWIST + i] = twist[i]
+    state[S_STARTED] = 1.0
+
+
+@njit(cache=True)
+def observer_step(state, x0, jl, ja, qd, dt, known):
+    """One step of dt to the joint sample q, q_dot (x0, jl, ja the tips at q): Heun's rule, the
+    twist at the last sample predicts the pose, the twist there corrects it, and the twist at the
+    corrected pose is kept for the next step (two solves of the rows). Nothing before the start."""
+    if state[S_STARTED] < 0.5:
+        return
+    x = state[S_X : S_X + 3].copy()
+    R = state[S_R : S_R + 9].copy().reshape(3, 3)
+    twist = state[S_TWIST : S_TWIST + 6].copy()
+    x_p, R_p = _moved(x, R, twist, dt)
+    ahead = _twist_at(x0, jl, ja, qd, x_p, R_p, known)
+    x, R = _moved(x, R, 0.5 * (twist + ahead), dt)
+    twist = _twist_at(x0, jl, ja, qd, x, R, known)
+    for i in range(3):
+        state[S_X + i] = x[i]
+        for k in range(3):
+            state[S_R + 3 * i + k] = R[i, k]
+    for i in range(6):
+        state[S_TWIST + i] = twist[i]
+
+
+@njit(cache=True, inline="always")
+def estimate_into(row, at, state):
+    """The estimate x (3), R (9, row-major) into row[at : at + 12]; NaN before the start."""
+    started = state[S_STARTED] > 0.5
+    for i in range(12):
+        row[at + i] = state[S_X + i] if started else np.nan
 
 
 @njit(cache=True)
 def observe_block(qs, qds, dt, state, x_out, R_out, parent, placement_rot, placement_pos, axis, tip_joint, tip_pos,
-                  radii, half, face_axis, face_sign, tangents, depth):  # fmt: skip
+                  known):  # fmt: skip
     """Advance the observer's state over samples qs, qds (n, 13), dt apart, the first of them dt after
-    the state's sample; the estimates into x_out (n, 3), R_out (n, 3, 3). Heun's rule: the twist at
-    the last sample predicts the pose, the twist there corrects it (both rolling_rows solves)."""
-    x = state[S_X : S_X + 3].copy()
-    R = state[S_R : S_R + 9].copy().reshape(3, 3)
-    twist = state[S_TWIST : S_TWIST + 6].copy()
+    the state's sample (observer_step each); the estimates into x_out (n, 3), R_out (n, 3, 3)."""
     for k in range(qs.shape[0]):
         q = qs[k].copy()
         qd = qds[k].copy()
         x0, jl, ja = tip_kinematics(q, parent, placement_rot, placement_pos, axis, tip_joint, tip_pos)
-        x_p, R_p = _advanced(x, R, twist, dt)
-        ahead = object_twist(x0, jl, ja, qd, x_p, R_p, radii, half, face_axis, face_sign, tangents, depth)
-        x, R = _advanced(x, R, 0.5 * (twist + ahead), dt)
-        twist = object_twist(x0, jl, ja, qd, x, R, radii, half, face_axis, face_sign, tangents, depth)
-        x_out[k] = x
-        R_out[k] = R
-    state[S_X : S_X + 3] = x
-    state[S_R : S_R + 9] = R.ravel()
-    state[S_TWIST : S_TWIST + 6] = twist
+        observer_step(state, x0, jl, ja, qd, dt, known)
+        for i in range(3):
+            x_out[k, i] = state[S_X + i]
+            for c in range(3):
+                R_out[k, i, c] = state[S_R + 3 * i + c]
 
 
 class BlindObserver:
@@ -140,20 +265,18 @@ class BlindObserver:
         self.chain = kinematics.chain[:6]
         self.declared = declared
         self.dt = float(dt)
-        self._known = (np.asarray(declared.radii, dtype=float), np.asarray(declared.half_size, dtype=float),
-                       np.asarray(declared.face_axis, dtype=np.int64), np.asarray(declared.face_sign, dtype=float),
-                       np.asarray(declared.tangents, dtype=np.int64), float(declared.contact_depth))  # fmt: skip
+        self.known = declared.known()
         self.state = np.zeros(STATE_SIZE)
-        self.started = False
+
+    @property
+    def started(self) -> bool:
+        return bool(self.state[S_STARTED] > 0.5)
 
     def start(self, q: np.ndarray, qd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The grasp's sample: the estimate is the declared x(0), R(0); returns it."""
         x0, R0 = np.asarray(self.declared.x0, dtype=float), np.asarray(self.declared.R0, dtype=float)
-        self.state[S_X : S_X + 3] = x0
-        self.state[S_R : S_R + 9] = R0.ravel()
         tips, jl, ja = tip_kinematics(_joints(q), *self.chain)
-        self.state[S_TWIST : S_TWIST + 6] = object_twist(tips, jl, ja, _joints(qd), x0, R0, *self._known)
-        self.started = True
+        observer_start(self.state, tips, jl, ja, _joints(qd), x0, R0, self.known)
         return x0.copy(), R0.copy()
 
     def advance(self, qs: np.ndarray, qds: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -165,7 +288,7 @@ class BlindObserver:
             raise ConfigError(f"expected q and q_dot of shape (n, {NQ}), got {qs.shape} and {qds.shape}")
         x_out, R_out = np.empty((len(qs), 3)), np.empty((len(qs), 3, 3))
         if len(qs):
-            observe_block(qs, qds, self.dt, self.state, x_out, R_out, *self.chain, *self._known)
+            observe_block(qs, qds, self.dt, self.state, x_out, R_out, *self.chain, self.known)
         return x_out, R_out
 
     def run(self, qs: np.ndarray, qds: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -20,14 +20,9 @@ from blindgrasp.control.kinematics import HandKinematics
 from blindgrasp.control.observer import BlindObserver, Declared
 from blindgrasp.control.rotations import rotation_angle_deg, rotation_vector
 from blindgrasp.control.virtual_frame import frame_axes
-from blindgrasp.sim.backends.fingertip import FACE_AXIS, FACE_SIGN, TANGENTS
+from blindgrasp.sim.backends.fingertip import CONTACT_DEPTH, FACE_AXIS, FACE_SIGN, TANGENTS
 from blindgrasp.sim.backends.paper import read_object
 
-# Where each backend's no-slip point lies between the tip centre and its deformed surface:
-# rho_j = r_j - CONTACT_DEPTH Delta r_j. The paper's rolling constraints hold at the deformed
-# surface; MuJoCo puts a contact halfway into the penetration (mjContact.pos, "midpoint between
-# geoms") and its friction holds the tangential velocity there.
-CONTACT_DEPTH = {"paper": 1.0, "mujoco": 0.5}
 ERROR_FROM_S = 0.1  # observer_angle_error_max_deg is taken after this much of the run
 
 

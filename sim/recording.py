@@ -17,6 +17,7 @@ import numpy as np
 from blindgrasp.sim.backends.snapshot import SNAPSHOT_COLUMNS, Snapshot
 
 _OPTIONAL = ("constraint_residual", "multipliers")  # None where a backend has none
+_UNKNOWN = ("x_est", "R_est")  # NaN where not recorded (the observer's "not started")
 
 
 class Recording:
@@ -187,11 +188,11 @@ class _SnapshotValues(Mapping):
 
 def snapshot_from_row(row: Mapping[str, np.ndarray], prefix: str = "") -> Snapshot:
     """The Snapshot a recorded row holds (columns under `prefix`; float64 again, `t` shared).
-    Columns the recording did not keep are zero (residual and multipliers: None)."""
+    Columns the recording did not keep are zero (residual and multipliers: None; x_est, R_est: NaN)."""
     values = {}
     for name, shape in SNAPSHOT_COLUMNS.items():
         key = "t" if name == "t" else prefix + name
-        value = np.array(row[key] if key in row else np.full(shape, np.nan if name in _OPTIONAL else 0.0),
+        value = np.array(row[key] if key in row else np.full(shape, np.nan if name in _OPTIONAL + _UNKNOWN else 0.0),
                          dtype=np.float64)  # fmt: skip
         if name in _OPTIONAL and not np.all(np.isfinite(value)):
             value = None

@@ -16,7 +16,7 @@ import numpy as np
 from blindgrasp.sim.backends.base import Backend
 from blindgrasp.sim.backends.checks import SETTLE_S, DropMonitor, SimulationDiverged, StopReason, TipThrough
 from blindgrasp.sim.backends.snapshot import ROW, ROW_WIDTH
-from blindgrasp.sim.explain import observer_for, roll, summary_values
+from blindgrasp.sim.explain import roll, summary_values
 from blindgrasp.sim.mismatch import mismatch_angle_deg, mismatch_position
 from blindgrasp.sim.recording import Recording, snapshot_columns
 from blindgrasp.sim.scenario import Scenario, Timeline
@@ -27,9 +27,9 @@ TRAJECTORY = ("t", "q", "qd", "x", "R", "x_m", "r_virtual", "x_d", "r_d", "f", "
 EXTRA = ("v", "omega", "slip", "energy", "multipliers", "x0")
 RECORDED = TRAJECTORY + EXTRA + ("constraint_residual",)
 # The explanation and the observer, also in the npz and the CSV: the observer's pose (from q and
-# q_dot only: control/observer.py), each contact's displacement over its face, the slip (sim/explain.py).
+# q_dot only: control/observer.py, stepped by the backend each control step, in its samples),
+# each contact's displacement over its face, the slip (sim/explain.py).
 EXPLAINED = ("x_est", "R_est", "roll", "slip")
-ESTIMATED = {"x_est": (3,), "R_est": (3, 3)}  # recorded beside the snapshot's columns
 DRAWN = ("x0", "contact_point", "contact_normal", "in_contact")  # what a replay draws beyond RECORDED
 RECOVERED_M = 1e-3  # "recovered": back within 1 mm of x_d after the last disturbance
 RECORD_DT = 1e-3  # s of simulated time between the samples of a headless run
@@ -149,10 +149,9 @@ def run_scenario(
     timeline = Timeline(scenario, backend.grasp_frame, backend.dt, backend.steps)
     per_record = max(1, round(record_dt / backend.dt))
     n_records = int(math.floor(duration / (per_record * backend.dt) + 1e-9))
-    columns = tuple(columns) + tuple(c for c in ("q", "qd", "x", "R", "x0") if c not in columns)  # the explanation's
-    specs = snapshot_columns(columns, np.float64) | {k: (shape, np.float64) for k, shape in ESTIMATED.items()}
-    recording = Recording(specs, chunk=n_records + 1)
-    observer = None  # started on the first sample: the grasp (x(0), R(0) its declared knowledge)
+    explained = ("q", "qd", "x", "R", "x0", "x_est", "R_est")  # what the explanation reads
+    columns = tuple(columns) + tuple(c for c in explained if c not in columns)
+    recording = Recording(snapshot_columns(columns, np.float64), chunk=n_records + 1)
     error, interrupted, dropped, tip_through = None, False, None, None
     drops = DropMonitor()
     start = time.perf_counter()
@@ -161,23 +160,13 @@ def run_scenario(
     def keep(rows: np.ndarray) -> bool:
         """Check and record a block of rows; False when the run ends in it (whichever comes first:
         a divergence, or the object dropped, which ends the run there)."""
-        nonlocal error, dropped, observer
+        nonlocal error, dropped
         good, diverged = backend.watchdog.check_rows(rows)
         at, dropped = drops.update_rows(rows[:good])
         if dropped is None:
             error = diverged
         kept = rows[: min(good, at + 1)]
-        block = {name: kept[:, ROW[name]] for name in columns}
-        qs, qds = kept[:, ROW["q"]], kept[:, ROW["qd"]]
-        if observer is None and len(kept):
-            grasp = kept[0, ROW["x"]], kept[0, ROW["R"]].reshape(3, 3)
-            observer = observer_for(backend, *grasp, per_record * backend.dt)
-            x_first, R_first = observer.start(qs[0], qds[0])
-            x_est, R_est = observer.advance(qs[1:], qds[1:])
-            x_est, R_est = np.concatenate([x_first[None], x_est]), np.concatenate([R_first[None], R_est])
-        else:
-            x_est, R_est = observer.advance(qs, qds) if observer is not None else (np.empty((0, 3)),) * 2
-        recording.add_block(block | {"x_est": x_est, "R_est": R_est})
+        recording.add_block({name: kept[:, ROW[name]] for name in columns})
         return error is None and dropped is None
 
     try:

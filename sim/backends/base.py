@@ -15,8 +15,12 @@ import numpy as np
 from blindgrasp.control import BlindController, Gains, HandKinematics, Targets, Terms, virtual_frame, virtual_position
 from blindgrasp.control.errors import ConfigError
 from blindgrasp.control.gravity import pack_terms
+from blindgrasp.control.kinematics import NQ, tip_kinematics
+from blindgrasp.control.observer import STATE_SIZE as OBSERVER_SIZE
+from blindgrasp.control.observer import Known, observer_start
 from blindgrasp.control.paths import HAND_XML
 from blindgrasp.sim.backends.checks import SimulationDiverged, Watchdog
+from blindgrasp.sim.backends.fingertip import CONTACT_DEPTH, FACE_AXIS, FACE_SIGN, TANGENTS
 from blindgrasp.sim.backends.push import P_ANCHOR_R, P_ANCHOR_X, P_SPRING, P_WRENCH, new_push
 from blindgrasp.sim.backends.snapshot import ROW_WIDTH, Snapshot, snapshot_from_flat
 
@@ -54,6 +58,7 @@ class Backend(ABC):
         self._terms_packed: tuple[tuple, np.ndarray] | None = None
         self.push_params = new_push()  # read by the compiled step (sim/backends/push.py)
         self.push = np.zeros(6)  # the wrench of the last step (the samples report it)
+        self._observer = np.zeros(OBSERVER_SIZE)  # the blind observer's state (a subclass may make it a view)
 
     @property
     @abstractmethod
@@ -205,6 +210,22 @@ class Backend(ABC):
         self.set_gravity(scenario.gravity_vector)
         self.push_params[:] = new_push()
         self.reset(scenario.keyframe)
+
+    # -- the blind observer (control/observer.py), stepped inside the kernels each control step ------------
+    def _init_observer(self, half_size: np.ndarray) -> None:
+        """What the observer is told about the object on this backend (no pose yet: that is the
+        grasp's, given at each reset)."""
+        faces = FACE_AXIS.astype(np.int64), FACE_SIGN.astype(float), TANGENTS.astype(np.int64)
+        self._known = Known(np.asarray(self.radii, dtype=float), np.asarray(half_size, dtype=float).copy(), *faces,
+                            float(CONTACT_DEPTH[self.name]))  # fmt: skip
+
+    def _start_observer(self, q, qd, x, R) -> None:
+        """Start the observer at the grasp (the reset's instant): its estimate is the declared
+        x(0), R(0), the object's pose there, and q, q_dot give its first twist."""
+        q, qd = np.array(q[:NQ], dtype=float), np.array(qd[:NQ], dtype=float)
+        x0, jl, ja = tip_kinematics(q, *self.controller.kinematics.chain[:6])
+        observer_start(self._observer, x0, jl, ja, qd, np.array(x, dtype=float), np.array(R, dtype=float),
+                       self._known)  # fmt: skip
 
     def _init_grasp_frame(self, q: np.ndarray) -> None:
         x0 = self.controller.kinematics.tips(q).x0

@@ -25,6 +25,12 @@ B_T_SCALE = 10.0 * np.pi  # N s/m: b_j = B_T_SCALE (2 r dr - dr^2)              
 FACE_AXIS = np.array([0, 1, 1])  # the object axis normal to each finger's face: X, Y, Y (8)
 FACE_SIGN = np.array([1.0, 1.0, -1.0])  # +X, +Y, -Y
 TANGENTS = np.array([[1, 2], [0, 2], [0, 2]])  # the object axes spanning each finger's face
+# Where each backend's no-slip point lies between the tip centre and its deformed surface, for the
+# blind observer (control/observer.py): rho_j = r_j - CONTACT_DEPTH Delta r_j. The paper's rolling
+# constraints hold at the deformed surface; MuJoCo puts a contact halfway into the penetration
+# (mjContact.pos, "midpoint between geoms") and its friction holds the tangential velocity there
+# (docs/derivations.md, The observer).
+CONTACT_DEPTH = {"paper": 1.0, "mujoco": 0.5}
 
 
 @njit(cache=True)

@@ -28,7 +28,9 @@ import numpy as np
 from blindgrasp.control.gains import Gains, Terms
 from blindgrasp.control.kinematics import FINGERS, NQ, TIP_GEOMS
 from blindgrasp.control.law import ControlOutput, pack_gains, pack_targets
+from blindgrasp.control.observer import STATE_SIZE as OBSERVER_SIZE
 from blindgrasp.control.paths import HAND_XML
+from blindgrasp.control.rotations import quat_to_matrix
 from blindgrasp.control.virtual_frame import check_tips
 from blindgrasp.sim.backends.base import Backend
 from blindgrasp.sim.backends.checks import ModelError, raise_for_status
@@ -75,6 +77,7 @@ class MujocoBackend(Backend):
         self._slip = np.zeros(3)
         self._slip_t = np.zeros(1)
         self._out = (np.zeros((4, NQ)), np.zeros((3, 3, 3)), np.zeros((5, 3)), np.zeros(2))
+        self._init_observer(self._half_size)
         self._native = None
         self._step_fn = mj_step_address()
         self.reset()
@@ -110,6 +113,8 @@ class MujocoBackend(Backend):
                     self.model.pair_solref)  # fmt: skip
         mujoco.mj_forward(self.model, self.data)
         self._control()
+        d, at = self.data, self._obj_qpos
+        self._start_observer(d.qpos[:NQ], d.qvel[:NQ], d.qpos[at : at + 3], quat_to_matrix(d.qpos[at + 3 : at + 7]))
 
     def _settings_changed(self) -> None:
         self._apply_damping()
@@ -129,18 +134,19 @@ class MujocoBackend(Backend):
 
     # The state: MuJoCo's mjSTATE_INTEGRATION (time, qpos, qvel, act, warm start, ctrl, applied
     # forces, ...), then what this backend itself rewrites each step or keeps: the contact law's
-    # per-pair solref (3 x 2), the slip read-out (3 + its time) and the step count.
+    # per-pair solref (3 x 2), the slip read-out (3 + its time), the step count and the blind
+    # observer's state (control/observer.py).
     _SPEC = mujoco.mjtState.mjSTATE_INTEGRATION
 
     @property
     def state_size(self) -> int:
-        return mujoco.mj_stateSize(self.model, self._SPEC) + 6 + 3 + 1 + 1
+        return mujoco.mj_stateSize(self.model, self._SPEC) + 6 + 3 + 1 + 1 + OBSERVER_SIZE
 
     def get_state(self) -> np.ndarray:
         physics = np.empty(mujoco.mj_stateSize(self.model, self._SPEC))
         mujoco.mj_getState(self.model, self.data, physics, self._SPEC)
         return np.concatenate([physics, self.model.pair_solref[self._pairs].ravel(), self._slip,
-                               [self._slip_t[0], self.steps]])  # fmt: skip
+                               [self._slip_t[0], self.steps], self._observer])  # fmt: skip
 
     def set_state(self, state: np.ndarray) -> None:
         state = np.asarray(state, dtype=float)
@@ -151,6 +157,7 @@ class MujocoBackend(Backend):
         self.model.pair_solref[self._pairs] = state[n : n + 6].reshape(3, 2)
         self._slip[:] = state[n + 6 : n + 9]
         self._slip_t[0], self._steps_buf[0] = float(state[n + 9]), int(state[n + 10])
+        self._observer[:] = state[n + 11 :]
         self.push[:] = self.data.xfrc_applied[self._obj_body]  # the wrench of the step that led here
         self._apply_damping()
         mujoco.mj_forward(self.model, self.data)  # the derived quantities a snapshot reads
@@ -184,7 +191,7 @@ class MujocoBackend(Backend):
         return (self.control_every, self._step_fn, self.model._address, d._address, self._native, self._steps_buf,
                 d.qpos, d.qvel, d.ctrl, self._finger_of_geom, self._pairs, self.model.pair_solref,
                 *self._controller_args(), d.xfrc_applied, self._obj_body, self._obj_qpos, self._obj_dof,
-                self.push_params, self.push)  # fmt: skip
+                self.push_params, self.push, self._observer, self._known, self.control_every * self.dt)  # fmt: skip
 
     def _sample_args(self) -> tuple:
         c = self._chain
@@ -207,7 +214,7 @@ class MujocoBackend(Backend):
         return (row, d._address, self._native, d.qpos, d.qvel, self._obj_qpos, self._obj_dof, self._finger_of_geom,
                 slip, slip_t, c.parent, c.placement_rot, c.placement_pos, c.axis, c.tip_joint, c.tip_pos, c.mass,
                 c.lever, inertia_q, self.radii, half, mass, inertia, gravity, target, *self._out,
-                self.push)  # fmt: skip
+                self.push, self._observer)  # fmt: skip
 
     def sample_row(self) -> np.ndarray:
         row = np.empty(ROW_WIDTH)

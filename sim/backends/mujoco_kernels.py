@@ -19,6 +19,7 @@ from numba.extending import intrinsic
 
 from blindgrasp.control.kinematics import NQ, joint_frames, tip_kinematics, tips_of_frames
 from blindgrasp.control.law import P_C, control_into
+from blindgrasp.control.observer import observer_step
 from blindgrasp.control.rotations import quat_to_matrix
 from blindgrasp.sim.backends.checks import (
     STATUS_BAD_ACCELERATION,
@@ -127,6 +128,15 @@ def control(qpos, qvel, ctrl, parent, placement_rot, placement_pos, axis, tip_jo
     q = qpos[:NQ].copy()
     qd = qvel[:NQ].copy()
     x0, jl, ja = tip_kinematics(q, parent, placement_rot, placement_pos, axis, tip_joint, tip_pos)
+    control_at(q, qd, x0, jl, ctrl, parent, placement_rot, placement_pos, axis, mass_q, lever, radii, gains, target,
+               terms, out_torques, out_forces, out_frame, out_scalars)  # fmt: skip
+
+
+@njit(cache=True, inline="always")
+def control_at(q, qd, x0, jl, ctrl, parent, placement_rot, placement_pos, axis, mass_q, lever, radii, gains, target,
+               terms, out_torques, out_forces, out_frame, out_scalars):  # fmt: skip
+    """control() with the tips at q already computed (the step computes them once for the
+    controller and the observer)."""
     torques = control_into(q, qd, x0, jl, radii, gains, target, terms, parent, placement_rot, placement_pos, axis,
                            mass_q, lever, out_torques, out_forces, out_frame, out_scalars)  # fmt: skip
     damping = 1.0 if terms[0] else 0.0
@@ -152,9 +162,10 @@ def apply_push(qpos, qvel, xfrc, obj_body, obj_qpos, obj_dof, push_params, push_
 def mj_advance(n, every, step_fn, m_ptr, d_ptr, offs, steps, qpos, qvel, ctrl, finger_of_geom, pair_of_finger,
                pair_solref, parent, placement_rot, placement_pos, axis, tip_joint, tip_pos, mass_q, lever, radii, gains,
                target, terms, out_torques, out_forces, out_frame, out_scalars, xfrc, obj_body, obj_qpos, obj_dof,
-               push_params, push_out):  # fmt: skip
+               push_params, push_out, observer, known, observer_dt):  # fmt: skip
     """n physics steps: the push on the object (sim/backends/push.py), mj_step, the contact law, the
-    controller every `every` steps. Returns a status of sim/backends/checks.py: STATUS_OK, one for
+    controller and the blind observer (control/observer.py: a step of observer_dt) every `every`
+    steps, both from the same q, q_dot. Returns a status of sim/backends/checks.py: STATUS_OK, one for
     MuJoCo's bad-state warnings (it resets the state: caught, not hidden), or STATUS_TIP_THROUGH + j
     when fingertip j went through the object."""
     for _ in range(n):
@@ -163,8 +174,12 @@ def mj_advance(n, every, step_fn, m_ptr, d_ptr, offs, steps, qpos, qvel, ctrl, f
         steps[0] += 1
         contact_law(d_ptr, offs, finger_of_geom, pair_of_finger, radii, pair_solref)  # every step
         if steps[0] % every == 0:
-            control(qpos, qvel, ctrl, parent, placement_rot, placement_pos, axis, tip_joint, tip_pos, mass_q, lever,
-                    radii, gains, target, terms, out_torques, out_forces, out_frame, out_scalars)  # fmt: skip
+            q = qpos[:NQ].copy()
+            qd = qvel[:NQ].copy()
+            x0, jl, ja = tip_kinematics(q, parent, placement_rot, placement_pos, axis, tip_joint, tip_pos)
+            control_at(q, qd, x0, jl, ctrl, parent, placement_rot, placement_pos, axis, mass_q, lever, radii, gains,
+                       target, terms, out_torques, out_forces, out_frame, out_scalars)  # fmt: skip
+            observer_step(observer, x0, jl, ja, qd, observer_dt, known)
     for w, status in BAD_STATE_WARNINGS:
         if _int32(d_ptr + offs[OFF_WARNING] + w * offs[WARN_SIZE] + offs[WARN_NUMBER]) > 0:
             return status
@@ -181,7 +196,7 @@ def mj_advance(n, every, step_fn, m_ptr, d_ptr, offs, steps, qpos, qvel, ctrl, f
 @njit(cache=True)
 def mj_sample(row, d_ptr, offs, qpos, qvel, obj_qpos, obj_dof, finger_of_geom, slip, slip_t, parent, placement_rot,
               placement_pos, axis, tip_joint, tip_pos, mass_q, lever, inertia_q, radii, half, mass, inertia, gravity,
-              target, out_torques, out_forces, out_frame, out_scalars, push):  # fmt: skip
+              target, out_torques, out_forces, out_frame, out_scalars, push, observer):  # fmt: skip
     """One flat sample row (sim.backend.ROW) of the state after the last step: q, q_dot, the
     object's pose and velocity, the tips and faces at that state; f_j, the slip and MuJoCo's
     contact points from the contact solve of the last step; the controller's last outputs; the
@@ -231,26 +246,27 @@ def mj_sample(row, d_ptr, offs, qpos, qvel, obj_qpos, obj_dof, finger_of_geom, s
     energy = kinetic + elastic_energy(stored, False) + out_scalars[0] + potential_g
     no_constraint = np.full(6, np.nan)  # no rolling constraint: MuJoCo's friction holds the contacts
     write_row(row, t, q, qd, out_torques, out_forces, x0, out_frame, target, x, R, v, w_body, f, dr, active, slip,
-              points, normals, energy, np.nan, no_constraint, push)  # fmt: skip
+              points, normals, energy, np.nan, no_constraint, push, observer)  # fmt: skip
 
 
 @njit(nogil=True, cache=True)
 def mj_record(n_samples, per_sample, rows, every, step_fn, m_ptr, d_ptr, offs, steps, qpos, qvel, ctrl,
               finger_of_geom, pair_of_finger, pair_solref, parent, placement_rot, placement_pos, axis, tip_joint,
               tip_pos, mass_q, lever, radii, gains, target, terms, out_torques, out_forces, out_frame, out_scalars,
-              xfrc, obj_body, obj_qpos, obj_dof, push_params, push_out, slip, slip_t, inertia_q, half, mass, inertia,
-              gravity):  # fmt: skip
+              xfrc, obj_body, obj_qpos, obj_dof, push_params, push_out, observer, known, observer_dt, slip, slip_t,
+              inertia_q, half, mass, inertia, gravity):  # fmt: skip
     """n_samples times: per_sample steps (mj_advance), then a sample row. Returns (rows written,
     the status that stopped it: 0 if none did)."""
     for i in range(n_samples):
         status = mj_advance(per_sample, every, step_fn, m_ptr, d_ptr, offs, steps, qpos, qvel, ctrl, finger_of_geom,
                             pair_of_finger, pair_solref, parent, placement_rot, placement_pos, axis, tip_joint,
                             tip_pos, mass_q, lever, radii, gains, target, terms, out_torques, out_forces, out_frame,
-                            out_scalars, xfrc, obj_body, obj_qpos, obj_dof, push_params, push_out)  # fmt: skip
+                            out_scalars, xfrc, obj_body, obj_qpos, obj_dof, push_params, push_out, observer, known,
+                            observer_dt)  # fmt: skip
         if status != 0:
             return i, status
         mj_sample(rows[i], d_ptr, offs, qpos, qvel, obj_qpos, obj_dof, finger_of_geom, slip, slip_t, parent,
                   placement_rot, placement_pos, axis, tip_joint, tip_pos, mass_q, lever, inertia_q, radii, half,
                   mass, inertia, gravity, target, out_torques, out_forces, out_frame, out_scalars,
-                  push_out)  # fmt: skip
+                  push_out, observer)  # fmt: skip
     return n_samples, 0

@@ -39,6 +39,8 @@ from blindgrasp.sim.backends.paper_kernels import (
     DRIFT,
     DRIFT_MAX,
     NV,
+    O0,
+    O1,
     R0,
     R1,
     STATE,
@@ -96,6 +98,8 @@ class PaperBackend(Backend):
                 setattr(self, name, self.state[lo:hi])
         self.R = self.state[R0:R1].reshape(3, 3)
         self._a_prev = self.state[A0:A1].reshape(6, NV)
+        self._observer = self.state[O0:O1]  # the blind observer's state is part of the model's
+        self._init_observer(self.half_size)
         # The controller's outputs at its last evaluation (filled by the compiled step).
         self._out = (np.zeros((4, NQ)), np.zeros((3, 3, 3)), np.zeros((5, 3)), np.zeros(2))
         self.last_output: ControlOutput | None = None
@@ -131,6 +135,7 @@ class PaperBackend(Backend):
         self.R[:] = quat_to_matrix(qpos[NQ + 3 : NQ + 7])
         self._init_grasp_frame(self.q)
         self._control()
+        self._start_observer(self.q, self.v[:NQ], self.x, self.R)
 
     @property
     def object_mass(self) -> float:
@@ -174,15 +179,18 @@ class PaperBackend(Backend):
         return (self.state, c.parent, c.placement_rot, c.placement_pos, c.axis, c.tip_joint, c.tip_pos, c.mass,
                 c.lever, c.inertia, self.radii, self.half_size, self.mass, self.inertia, self.gravity, self.dt,
                 ctl._pack("gains", self.gains, pack_gains), ctl._pack("targets", self.targets, pack_targets),
-                self.terms_vector(), *self._out, self.push_params, self.push)  # fmt: skip
+                self.terms_vector(), *self._out, self.push_params, self.push, self._known)  # fmt: skip
+
+    def _packed_targets(self) -> np.ndarray:
+        return self.controller._pack("targets", self.targets, pack_targets)
 
     def _control(self) -> None:
         """The controller at the present state (its torque held until its next evaluation)."""
         x0, jl, _ = self._tips(self.q)
-        args = self._kernel_args()
-        c = self._chain
-        control(self.state, x0, jl, self.controller.radii, *args[16:-2], c.parent, c.placement_rot, c.placement_pos,
-                c.axis, c.mass, c.lever)  # fmt: skip
+        c, ctl = self._chain, self.controller
+        control(self.state, x0, jl, ctl.radii, ctl._pack("gains", self.gains, pack_gains), self._packed_targets(),
+                self.terms_vector(), *self._out, c.parent, c.placement_rot, c.placement_pos, c.axis, c.mass,
+                c.lever)  # fmt: skip
         self._publish_output(x0)
 
     def _publish_output(self, x0: np.ndarray) -> None:
@@ -206,8 +214,10 @@ class PaperBackend(Backend):
 
     def sample_row(self) -> np.ndarray:
         row = np.empty(ROW_WIDTH)
-        args = self._kernel_args()
-        paper_sample(row, *args[:15], args[17], *args[19:23], self.push)
+        c = self._chain
+        paper_sample(row, self.state, c.parent, c.placement_rot, c.placement_pos, c.axis, c.tip_joint, c.tip_pos,
+                     c.mass, c.lever, c.inertia, self.radii, self.half_size, self.mass, self.inertia, self.gravity,
+                     self._packed_targets(), *self._out, self.push)  # fmt: skip
         return row
 
     def _raise_for(self, status: int) -> None:

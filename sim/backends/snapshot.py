@@ -13,6 +13,8 @@ from dataclasses import dataclass, field
 import numpy as np
 from numba import njit
 
+from blindgrasp.control.observer import estimate_into
+
 
 @dataclass(frozen=True, slots=True)
 class Snapshot:
@@ -43,6 +45,10 @@ class Snapshot:
     constraint_residual: float | None  # rolling-constraint residual (paper backend), else None
     multipliers: np.ndarray | None = None  # (6,) rolling-constraint forces lambda [N] (paper backend)
     push: np.ndarray = field(default_factory=lambda: np.zeros(6))  # (6,) external force [N], torque [N m] on the object
+    # The blind observer's estimate of the object's pose (control/observer.py, from q and q_dot
+    # only, stepped each control step inside the backend's kernel); NaN before it starts.
+    x_est: np.ndarray = field(default_factory=lambda: np.full(3, np.nan))  # (3,)
+    R_est: np.ndarray = field(default_factory=lambda: np.full((3, 3), np.nan))  # (3, 3)
 
 
 # Every array of a Snapshot: name -> per-sample shape, in the order of a flat sample row (what
@@ -51,7 +57,7 @@ SNAPSHOT_COLUMNS: dict[str, tuple[int, ...]] = {
     "t": (), "q": (13,), "qd": (13,), "u": (13,), "tip_forces": (3, 3, 3), "x0": (3, 3), "x_m": (3,),
     "r_virtual": (3, 3), "x_d": (3,), "r_d": (3, 3), "x": (3,), "R": (3, 3), "v": (3,), "omega": (3,),
     "f": (3,), "dr": (3,), "contact_point": (3, 3), "contact_normal": (3, 3), "in_contact": (3,), "slip": (3,),
-    "energy": (), "constraint_residual": (), "multipliers": (6,), "push": (6,),
+    "energy": (), "constraint_residual": (), "multipliers": (6,), "push": (6,), "x_est": (3,), "R_est": (3, 3),
 }  # fmt: skip
 ROW: dict[str, slice] = {}
 _at = 0
@@ -62,7 +68,8 @@ ROW_WIDTH = _at
 # The offsets as plain ints, for the compiled sample functions.
 (R_T, R_Q, R_QD, R_U, R_TIP_FORCES, R_X0, R_X_M, R_R_VIRTUAL, R_X_D, R_R_D, R_X, R_R, R_V, R_OMEGA, R_F, R_DR,
  R_CONTACT_POINT, R_CONTACT_NORMAL, R_IN_CONTACT, R_SLIP, R_ENERGY, R_RESIDUAL, R_MULTIPLIERS,
- R_PUSH) = (ROW[k].start for k in SNAPSHOT_COLUMNS)  # fmt: skip
+ R_PUSH, R_X_EST, R_R_EST) = (ROW[k].start for k in SNAPSHOT_COLUMNS)  # fmt: skip
+assert R_R_EST == R_X_EST + 3, "estimate_into writes x_est and R_est as one run of 12"
 
 
 @njit(cache=True, inline="always")  # inlined into the samples (a call per row costs)
@@ -77,10 +84,11 @@ def object_energy(kinetic, potential, x, v, w_body, mass, inertia, gravity):
 
 @njit(cache=True, inline="always")
 def write_row(row, t, q, qd, out_torques, out_forces, x0, out_frame, target, x, R, v, w_body, f, dr, in_contact,
-              slip, points, normals, energy, residual, multipliers, push):  # fmt: skip
+              slip, points, normals, energy, residual, multipliers, push, observer):  # fmt: skip
     """One flat sample row in the order of SNAPSHOT_COLUMNS: both backends' compiled samples end
     here. out_* are the controller's last outputs (torques, forces, x_M / x_M_dot / R~); omega is
-    written in the world frame from the body-frame w_body."""
+    written in the world frame from the body-frame w_body; observer is the blind observer's state
+    (control/observer.py), whose x and R follow each other in the row as in the state."""
     row[R_T] = t
     row[R_Q : R_Q + q.shape[0]] = q
     row[R_QD : R_QD + qd.shape[0]] = qd
@@ -106,6 +114,7 @@ def write_row(row, t, q, qd, out_torques, out_forces, x0, out_frame, target, x, 
     row[R_RESIDUAL] = residual
     row[R_MULTIPLIERS : R_MULTIPLIERS + 6] = multipliers
     row[R_PUSH : R_PUSH + 6] = push
+    estimate_into(row, R_X_EST, observer)
 
 
 def snapshot_from_flat(row: np.ndarray) -> Snapshot:
