@@ -53,10 +53,17 @@ def check_samples(duration: float) -> None:
                           f"{MAX_RUN_SAMPLES * RECORD_DT:g} s (--duration)")  # fmt: skip
 
 
-def with_overrides(scenario, gravity: str | None = None, u_g: bool = False):
-    """The scenario with gravity along an axis (or off) and u_g switched on, if asked."""
+def with_overrides(scenario, gravity: str | None = None, u_g: bool = False, steer: str | None = None):
+    """The scenario with gravity along an axis (or off), u_g switched on and the steering
+    ("virtual" or "object", control/steer.py) set, if asked."""
     from blindgrasp.control import Terms
+    from blindgrasp.control.gains import STEER_MODES
     from blindgrasp.sim.gravity import gravity_along
+
+    if steer is not None:
+        if steer not in STEER_MODES:
+            raise ConfigError(f"steer={steer!r}: expected one of {', '.join(STEER_MODES)}")
+        scenario = dataclasses.replace(scenario, steer=steer)
 
     if gravity is not None:
         scenario = dataclasses.replace(scenario, gravity=gravity_along(gravity))
@@ -65,9 +72,10 @@ def with_overrides(scenario, gravity: str | None = None, u_g: bool = False):
     return scenario
 
 
-def load(scenario="paper-steps", gravity: str | None = None, u_g: bool = False):
+def load(scenario="paper-steps", gravity: str | None = None, u_g: bool = False, steer: str | None = None):
     """A Scenario from a name in assets/scenarios/, a .toml path or a Scenario, with the overrides
-    of `blindgrasp run` (gravity: one of sim.gravity.GRAVITY_CHOICES; u_g: switch on u_g)."""
+    of `blindgrasp run` (gravity: one of sim.gravity.GRAVITY_CHOICES; u_g: switch on u_g; steer:
+    "virtual" or "object", None for the scenario's)."""
     from blindgrasp.sim.gravity import GRAVITY_CHOICES
     from blindgrasp.sim.scenario import Scenario, load_scenario
 
@@ -75,7 +83,7 @@ def load(scenario="paper-steps", gravity: str | None = None, u_g: bool = False):
         raise ConfigError(f"gravity={gravity!r}: expected one of {', '.join(GRAVITY_CHOICES)}")
     if not isinstance(scenario, Scenario):
         scenario = load_scenario(scenario)
-    return with_overrides(scenario, gravity, u_g)
+    return with_overrides(scenario, gravity, u_g, steer)
 
 
 def backend_of(backend="mujoco", dt: float | None = None, control_every: int = 1):
@@ -94,18 +102,19 @@ def backend_of(backend="mujoco", dt: float | None = None, control_every: int = 1
 
 def run(scenario="paper-steps", backend="mujoco", *, duration: float | None = None, gravity: str | None = None,
         u_g: bool = False, dt: float | None = None, control_every: int = 1,
-        progress: Callable[[float], None] | None = None, columns=None):  # fmt: skip
+        progress: Callable[[float], None] | None = None, columns=None, steer: str | None = None):  # fmt: skip
     """`blindgrasp run` without the files: the scenario on the backend, recorded every ms.
 
     scenario: a name, a .toml path or a Scenario; backend: "mujoco" or "paper" (or a Backend);
     duration [s] in [1e-3, 600] (default the scenario's); gravity: "off", "+x" ... "-z";
     u_g: switch on gravity compensation; dt [s] in [1e-5, 1e-3]; control_every in [1, 100];
-    progress(fraction) is called as it goes; columns: what to record (default sim.run.RECORDED).
+    progress(fraction) is called as it goes; columns: what to record (default sim.run.RECORDED);
+    steer: "virtual" (the paper's) or "object" (control/steer.py), None for the scenario's.
     Returns sim.run.RunResult: .data (arrays by name, t first), .summary (summary.json's dict),
     .error / .dropped / .tip_through / .interrupted (why it stopped early, else None/False)."""
     from blindgrasp.sim.run import RECORD_DT, RECORDED, run_scenario
 
-    scenario = load(scenario, gravity, u_g)
+    scenario = load(scenario, gravity, u_g, steer)
     duration = scenario.duration if duration is None else _check("duration", duration, *DURATION_RANGE)
     check_samples(duration)
     if isinstance(backend, dict) or backend == "both":  # refused before two models are built

@@ -27,6 +27,7 @@ from blindgrasp.app.api import (  # noqa: F401 (with_overrides, check_samples: t
     with_overrides,
 )
 from blindgrasp.control.errors import BlindgraspError
+from blindgrasp.control.gains import STEER_MODES
 from blindgrasp.sim.backends import BACKENDS, SERVE_BACKENDS, make_backend  # noqa: F401 (make_backend: tests and tools)
 from blindgrasp.sim.gravity import GRAVITY_CHOICES
 from blindgrasp.sim.output.figure_format import DEFAULT_DPI, DPI_RANGE, FIGURE_FORMATS, FigureFormat
@@ -110,7 +111,7 @@ def _run(args: argparse.Namespace) -> int:
         from blindgrasp.sim.output.rerun import require_rerun
 
         require_rerun()
-    scenario = api.load(args.scenario, args.gravity, args.u_g)
+    scenario = api.load(args.scenario, args.gravity, args.u_g, args.steer)
     out = output_dir("--out", args.out)  # before a long simulation, not after it
     for flag, path in (("--html", args.html), ("--rrd", args.rrd)):
         if path:
@@ -147,6 +148,8 @@ def _run(args: argparse.Namespace) -> int:
               f"(max {s['observer_angle_error_max_deg'] or 0:.3f}); contacts rolled "
               + ", ".join(f"{v * 1e3:.2f}" for v in s["roll_m"]) + " mm, slipped "
               + ", ".join(f"{v * 1e3:.3f}" for v in s["slip_m"]) + " mm (index, middle, thumb)")  # fmt: skip
+        print(f"  steering the {s['steer']} frame, the object ends {s['object_angle_error_deg']:.3f} deg and "
+              f"{s['object_position_error_m'] * 1e3:.3f} mm from its set-point (x(0) + offset, Q R(0))")  # fmt: skip
     if s["detached"]:
         print("  warning: a finger detached (f_j <= 0 after the first 50 ms)", file=sys.stderr)
     if s["max_push_N"] > 0 or s["recovered"] is not None:
@@ -395,6 +398,10 @@ def build_parser() -> argparse.ArgumentParser:
                      "along an axis (-z is the paper's pose, palm up; write --gravity=-x)")  # fmt: skip
     run.add_argument("--u-g", action="store_true", help="switch on u_g, the gravity compensation that is not the "
                      "paper's (control/gravity.py: it assumes the gravity vector and the object's mass)")  # fmt: skip
+    run.add_argument("--steer", choices=STEER_MODES, help="what the set-points steer: virtual, the virtual frame "
+                     "(the paper's, the default), or object, the object itself through targets corrected from "
+                     "the blind observer (control/steer.py; not the paper's); default: the scenario's [terms] "
+                     "steer")  # fmt: skip
     run.set_defaults(func=_run)
 
     cmp = sub.add_parser("compare", help="run a scenario on both backends and compare them")

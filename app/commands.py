@@ -14,7 +14,7 @@ from typing import ClassVar
 
 from blindgrasp.control import Gains, Targets
 from blindgrasp.control.errors import ConfigError
-from blindgrasp.control.gains import GAIN_SIZES, TERM_NAMES
+from blindgrasp.control.gains import GAIN_SIZES, STEER_MODES, TERM_NAMES
 from blindgrasp.sim.backends import SERVE_BACKENDS
 from blindgrasp.sim.backends.push import MAX_FORCE_N, MAX_TORQUE_NM, TAP_S
 from blindgrasp.sim.gravity import GRAVITY_AXES, gravity_along
@@ -115,6 +115,17 @@ class SetTerm(_OneField):
     WHAT: ClassVar[str] = "term"
     name: str
     on: bool
+
+
+@dataclass(frozen=True)
+class SetSteer:
+    """What the set-points steer: "virtual", the virtual frame (the paper's), or "object", the
+    object itself through targets corrected from the blind observer (control/steer.py)."""
+
+    mode: str
+
+    def __post_init__(self) -> None:
+        _known(self.mode, STEER_MODES, "steering")
 
 
 @dataclass(frozen=True)
@@ -261,5 +272,5 @@ class Live:
 Command = (
     Play | Pause | Step | Reset | SetSpeed | SetGain | SetGains | SetTerm | SetGravity | SetTarget | SnapTarget
     | HomeTarget | RunTimeline | LoadScenario | SetModels | Scrub | Back | Replay | ShowStep | ResumeFromHere | Live
-    | Tap | PushDrag | PushRelease
+    | Tap | PushDrag | PushRelease | SetSteer
 )  # fmt: skip

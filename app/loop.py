@@ -31,7 +31,7 @@ from blindgrasp.app import commands as cmd
 from blindgrasp.app.pacer import Pacer
 from blindgrasp.control import Gains, Targets, Terms
 from blindgrasp.control.errors import BlindgraspError
-from blindgrasp.control.gains import GAIN_SIZES, TERM_NAMES
+from blindgrasp.control.gains import GAIN_SIZES, STEER_MODES, TERM_NAMES
 from blindgrasp.control.law import N_PACKED_GAINS, pack_gains, pack_targets, unpack_gains, unpack_targets
 from blindgrasp.control.rotations import quat_to_matrix
 from blindgrasp.sim.backends.base import Backend
@@ -65,6 +65,7 @@ class Settings:
     gains: Gains
     terms: Terms
     gravity: tuple  # the gravity vector [m/s^2], zero when off
+    steer: str = "virtual"  # what the set-points steer (control/steer.py): "virtual" (the paper's) or "object"
 
     @property
     def gravity_on(self) -> bool:
@@ -124,13 +125,13 @@ def history_columns(models: dict[str, Backend]) -> dict:
         columns[p + "state"] = ((backend.state_size,), np.float64)
     columns.update({"targets": ((12,), np.float64), "gains": ((N_PACKED_GAINS,), np.float64),
                     "terms": ((len(TERM_NAMES),), np.float64), "gravity": ((3,), np.float64),
-                    "timeline_start": ((), np.float64)})  # fmt: skip
+                    "timeline_start": ((), np.float64), "steer": ((), np.float64)})  # fmt: skip
     return columns
 
 
 def _unpack_settings(row: dict) -> Settings:
     return Settings(unpack_targets(row["targets"]), unpack_gains(row["gains"]), Terms(*(bool(v) for v in row["terms"])),
-                    tuple(float(g) for g in row["gravity"]))  # fmt: skip
+                    tuple(float(g) for g in row["gravity"]), STEER_MODES[int(row["steer"])])  # fmt: skip
 
 
 class SimLoop:
@@ -311,7 +312,8 @@ class SimLoop:
         extra = {"t": self.t, "timeline_start": np.nan if self._timeline_start is None else self._timeline_start,
                  "targets": pack_targets(self.settings.targets), "gains": pack_gains(self.settings.gains),
                  "terms": np.array([getattr(self.settings.terms, name) for name in TERM_NAMES], dtype=float),
-                 "gravity": np.asarray(self.settings.gravity)}  # fmt: skip
+                 "gravity": np.asarray(self.settings.gravity),
+                 "steer": float(STEER_MODES.index(self.settings.steer))}  # fmt: skip
         values = {}
         for name, snap in self._live.items():
             p = _prefix(name, self.primary)
@@ -400,7 +402,7 @@ class SimLoop:
     @property
     def settings(self) -> Settings:
         b = self.backend
-        return Settings(b.targets, b.gains, b.terms, tuple(float(g) for g in b.gravity_vector))
+        return Settings(b.targets, b.gains, b.terms, tuple(float(g) for g in b.gravity_vector), b.steer)
 
     def _each(self, method: str, *args) -> None:
         for backend in self.models.values():
@@ -522,12 +524,14 @@ class SimLoop:
         cmd.SetGains: ("gains", lambda c, s: c.gains),
         cmd.SetTerm: ("terms", lambda c, s: dataclasses.replace(s.terms, **{c.name: c.on})),
         cmd.SetGravity: ("gravity", lambda c, s: c.vector),
+        cmd.SetSteer: ("steer", lambda c, s: c.mode),
     }
 
     @_apply.register(cmd.SetGain)
     @_apply.register(cmd.SetGains)
     @_apply.register(cmd.SetTerm)
     @_apply.register(cmd.SetGravity)
+    @_apply.register(cmd.SetSteer)
     def _(self, command) -> bool:
         what, new = self._CHANGES[type(command)]
         self._change(what, lambda s: new(command, s))
@@ -576,6 +580,7 @@ class SimLoop:
             backend.set_gains(settings.gains)
             backend.set_terms(settings.terms)
             backend.set_gravity(settings.gravity)
+            backend.set_steer(settings.steer)
         self.models, self.primary = models, next(iter(models))
         self.recording = Recording(history_columns(self.models), cap=self._history_cap)
         self._apply(cmd.Reset())
@@ -638,6 +643,7 @@ class SimLoop:
             backend.set_terms(settings.terms)
             backend.set_gravity(settings.gravity)
             backend.set_targets(settings.targets)
+            backend.set_steer(settings.steer)
             backend.set_state(row[_prefix(name, self.primary) + "state"])
         t = float(row["t"])
         self._units = round(t / GRID_DT)
@@ -709,7 +715,7 @@ class SimLoop:
         branch from the instant shown will run with."""
         value = new(self.settings)
         {"gains": lambda: self._each("set_gains", value), "terms": lambda: self._each("set_terms", value),
-         "gravity": lambda: self._each("set_gravity", value),
+         "gravity": lambda: self._each("set_gravity", value), "steer": lambda: self._each("set_steer", value),
          "targets": lambda: self._set_target(value, source)}[what]()  # fmt: skip
         if self.mode != "live":
             shown_value = new(self._shown_settings)

@@ -166,3 +166,6 @@ class Terms:
 
 
 TERM_NAMES = tuple(f.name for f in dataclasses.fields(Terms))  # the switches, in this order everywhere
+# What the set-points steer: "virtual", the virtual frame (the paper's), or "object", the object
+# itself through targets corrected from the blind observer (control/steer.py).
+STEER_MODES = ("virtual", "object")

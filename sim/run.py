@@ -40,7 +40,7 @@ SUMMARY_KEYS = ("scenario", "backend", "sim_time_s", "wall_time_s", "real_time_f
                 "max_slip_m", "max_constraint_residual", "interrupted", "dropped", "stop_reason", "max_push_N",
                 "recovered", "tip_through", "friction_needed", "stop", "observer_angle_error_deg",
                 "observer_angle_error_max_deg", "observer_position_error_m", "object_angle_error_deg",
-                "object_position_error_m", "slip_angle_share_deg", "roll_m", "slip_m")  # fmt: skip
+                "object_position_error_m", "slip_angle_share_deg", "roll_m", "slip_m", "steer")  # fmt: skip
 
 
 @dataclass
@@ -73,9 +73,10 @@ def recovered(scenario: Scenario, data: dict, stopped: bool) -> bool | None:
 
 
 def summarize(scenario: Scenario, backend: str, data: dict, wall: float, steps: int, residual,
-              stop: StopReason = StopReason.FINISHED, stop_reason: str | None = None) -> dict:  # fmt: skip
+              stop: StopReason = StopReason.FINISHED, stop_reason: str | None = None,
+              steer: str = "virtual") -> dict:  # fmt: skip
     """summary.json's values (SUMMARY_KEYS): stop is why the run ended, stop_reason its sentence
-    (None when it went its whole course)."""
+    (None when it went its whole course), steer what the set-points steered (control/steer.py)."""
     t = data["t"]
     last = -1
     after = t >= SETTLE_S
@@ -111,6 +112,7 @@ def summarize(scenario: Scenario, backend: str, data: dict, wall: float, steps: 
     summary.update(dict.fromkeys(SUMMARY_KEYS[len(summary) :]))  # null without samples or the explanation
     if t.size and EXPLAINED[0] in data and "roll" in data:
         summary.update(summary_values(data, summary["mismatch_angle_deg"]))
+    summary["steer"] = steer
     assert tuple(summary) == SUMMARY_KEYS, "summary.json's keys and SUMMARY_KEYS must agree"
     return summary
 
@@ -213,7 +215,8 @@ def run_scenario(
         stop, reason = StopReason.TIP_THROUGH, tip_through
     else:
         stop, reason = StopReason.FINISHED, None
-    summary = summarize(scenario, backend.name, data, wall, backend.steps - steps0, residual, stop, reason)
+    summary = summarize(scenario, backend.name, data, wall, backend.steps - steps0, residual, stop, reason,
+                        backend.steer)  # fmt: skip
     return RunResult(scenario, backend.name, data, summary, error, interrupted, dropped, tip_through, stop)
 
 

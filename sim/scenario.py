@@ -18,8 +18,9 @@
 
 gravity may also be a vector [gx, gy, gz] in m/s^2 (true is [0, 0, -9.81]); an optional
 [terms] table switches the terms of (27) (u_s, u_x, u_r: true; u_g, the gravity compensation
-of control/gravity.py: false) for this scenario. Every field is checked; an error names the
-file, the field and what was expected.
+of control/gravity.py: false) for this scenario, and its steer = "object" steers the object
+instead of the virtual frame (control/steer.py; "virtual", the paper's, by default). Every field
+is checked; an error names the file, the field and what was expected.
 """
 
 from __future__ import annotations
@@ -36,6 +37,7 @@ import numpy as np
 from blindgrasp.control.errors import ConfigError
 from blindgrasp.control.gains import (
     GAIN_SIZES,
+    STEER_MODES,
     TARGET_LIMIT_OFFSET_M,
     TARGET_LIMIT_TURN_DEG,
     TERM_NAMES,
@@ -99,6 +101,7 @@ class Scenario:
     source: str = "<memory>"
     disturbances: tuple[Disturbance, ...] = ()
     terms: Terms | None = None  # None: the backend keeps the terms it has
+    steer: str | None = None  # [terms] steer: "virtual" (the paper's) or "object" (control/steer.py); None: kept
 
     @property
     def gravity_vector(self) -> np.ndarray:
@@ -255,15 +258,20 @@ def _gains(src: str, table) -> Gains:
         raise ScenarioError(f"{src}: {exc}") from None
 
 
-def _terms(src: str, table) -> Terms:
+def _terms(src: str, table) -> tuple[Terms | None, str | None]:
+    """The [terms] table: its switches (None if it sets none) and its steer (None if not set)."""
     if not isinstance(table, dict):
         raise _fail(src, "terms", "a table [terms]", table)
-    for key, value in table.items():
+    switches = {k: v for k, v in table.items() if k != "steer"}
+    steer = table.get("steer")
+    if steer is not None and steer not in STEER_MODES:
+        raise _fail(src, "terms.steer", f"one of {', '.join(repr(m) for m in STEER_MODES)}", steer)
+    for key, value in switches.items():
         if key not in TERM_KEYS:
-            raise _fail(src, f"terms.{key}", f"one of {', '.join(TERM_KEYS)}", key)
+            raise _fail(src, f"terms.{key}", f"one of {', '.join(TERM_KEYS + ('steer',))}", key)
         if not isinstance(value, bool):
             raise _fail(src, f"terms.{key}", "true or false", value)
-    return Terms(**table)
+    return (Terms(**switches) if switches else None), steer
 
 
 def _entry(src: str, kind: str, k: int, table, keys) -> str:
@@ -349,8 +357,8 @@ def parse_scenario(data: dict, src: str = "<memory>") -> Scenario:
     if not isinstance(raw, list):
         raise _fail(src, "disturbance", "an array of tables [[disturbance]]", raw)
     disturbances = tuple(_disturbance(src, k, d) for k, d in enumerate(raw))
-    terms = _terms(src, data["terms"]) if "terms" in data else None
-    return Scenario(name, keyframe, duration, gravity, gains, setpoints, src, disturbances, terms)
+    terms, steer = _terms(src, data["terms"]) if "terms" in data else (None, None)
+    return Scenario(name, keyframe, duration, gravity, gains, setpoints, src, disturbances, terms, steer)
 
 
 @functools.cache

@@ -1,5 +1,6 @@
 """Headless runs shared by the observer's and the explanation's tests (each run once per session)."""
 
+import dataclasses
 import functools
 import tomllib
 
@@ -14,8 +15,9 @@ HARD_TAP_N = 1.5  # along +z, tangential to every contact: held (the limit is 2.
 
 
 @functools.cache
-def observed(scenario: str, backend: str) -> RunResult:
-    """`scenario` (a name, or "hard-tap": the tap at HARD_TAP_N along +z) on `backend`."""
+def observed(scenario: str, backend: str, steer: str | None = None) -> RunResult:
+    """`scenario` (a name, or "hard-tap": the tap at HARD_TAP_N along +z) on `backend`, steering
+    the scenario's way or `steer` ("virtual", "object")."""
     if scenario == "hard-tap":
         table = tomllib.loads((SCENARIOS / "tap.toml").read_text())
         table["disturbance"][0]["force"] = [0.0, 0.0, HARD_TAP_N]
@@ -23,4 +25,6 @@ def observed(scenario: str, backend: str) -> RunResult:
         loaded = parse_scenario(table, "hard-tap")
     else:
         loaded = load_scenario(scenario)
+    if steer is not None:
+        loaded = dataclasses.replace(loaded, steer=steer)
     return run_scenario(loaded, BACKENDS[backend]())

@@ -16,9 +16,11 @@ from blindgrasp.control import BlindController, Gains, HandKinematics, Targets, 
 from blindgrasp.control.errors import ConfigError
 from blindgrasp.control.gravity import pack_terms
 from blindgrasp.control.kinematics import NQ, tip_kinematics
+from blindgrasp.control.law import pack_targets
 from blindgrasp.control.observer import STATE_SIZE as OBSERVER_SIZE
 from blindgrasp.control.observer import Known, observer_start
 from blindgrasp.control.paths import HAND_XML
+from blindgrasp.control.steer import COMMAND_SIZE, GOAL_SIZE, check_steer, object_goal, pack_goal
 from blindgrasp.sim.backends.checks import SimulationDiverged, Watchdog
 from blindgrasp.sim.backends.fingertip import CONTACT_DEPTH, FACE_AXIS, FACE_SIGN, TANGENTS
 from blindgrasp.sim.backends.push import P_ANCHOR_R, P_ANCHOR_X, P_SPRING, P_WRENCH, new_push
@@ -59,6 +61,12 @@ class Backend(ABC):
         self.push_params = new_push()  # read by the compiled step (sim/backends/push.py)
         self.push = np.zeros(6)  # the wrench of the last step (the samples report it)
         self._observer = np.zeros(OBSERVER_SIZE)  # the blind observer's state (a subclass may make it a view)
+        # Steering the object (control/steer.py): the mode, the targets the law is given then (state,
+        # like the observer's; a subclass may make it a view), the goal the kernels read.
+        self.steer = "virtual"
+        self._command = np.zeros(COMMAND_SIZE)
+        self._goal = np.zeros(GOAL_SIZE)
+        self._grasp_pose: tuple[np.ndarray, np.ndarray] | None = None  # x(0), R(0): the observer's start
 
     @property
     @abstractmethod
@@ -167,7 +175,33 @@ class Backend(ABC):
     # to the new settings (the watchdog re-bases on that snapshot).
     def set_targets(self, targets: Targets) -> None:
         self.targets = targets
+        self._update_goal()
         self._settings_changed()
+
+    def set_steer(self, mode: str) -> None:
+        """Steer "virtual" (the paper's: the targets are the virtual frame's) or "object" (they are the
+        object's, reached through targets corrected from the blind observer: control/steer.py).
+        Switched to "object", the law starts from the targets as given."""
+        check_steer(mode)
+        if mode == self.steer:
+            return
+        self.steer = mode
+        if mode == "object" and self.targets is not None:
+            self._command[:] = pack_targets(self.targets)
+        self._update_goal()
+        self._settings_changed()
+
+    def _update_goal(self) -> None:
+        if self.targets is None or self._grasp_pose is None or self.grasp_frame is None:
+            return
+        x_obj_d, R_obj_d = object_goal(self.targets.x_d, self.targets.r_d, self.grasp_frame, *self._grasp_pose)
+        self._goal[:] = pack_goal(self.steer, x_obj_d, R_obj_d, self.control_every * self.dt)
+
+    def _law_targets(self) -> np.ndarray:
+        """The targets the law is given now: the corrected ones when it steers the object."""
+        if self.steer == "object":
+            return self._command
+        return self.controller._pack("targets", self.targets, pack_targets)
 
     def set_gains(self, gains: Gains) -> None:
         self.gains = gains
@@ -202,11 +236,13 @@ class Backend(ABC):
         """Evaluate the controller at the present state and apply its torque."""
 
     def apply_scenario(self, scenario) -> None:
-        """The scenario's gains, terms (if it sets them) and gravity, then its initial posture (a
-        sim.scenario.Scenario)."""
+        """The scenario's gains, terms and steering (if it sets them) and gravity, then its initial
+        posture (a sim.scenario.Scenario)."""
         self.set_gains(scenario.gains)
         if scenario.terms is not None:
             self.set_terms(scenario.terms)
+        if scenario.steer is not None:
+            self.set_steer(scenario.steer)
         self.set_gravity(scenario.gravity_vector)
         self.push_params[:] = new_push()
         self.reset(scenario.keyframe)
@@ -220,12 +256,16 @@ class Backend(ABC):
                             float(CONTACT_DEPTH[self.name]))  # fmt: skip
 
     def _start_observer(self, q, qd, x, R) -> None:
-        """Start the observer at the grasp (the reset's instant): its estimate is the declared
-        x(0), R(0), the object's pose there, and q, q_dot give its first twist."""
+        """Start the observer at the grasp (the reset's instant, after _init_grasp_frame): its
+        estimate is the declared x(0), R(0), the object's pose there, and q, q_dot give its first
+        twist. The object's set-points are relative to that pose, and the law starts from the
+        targets as given."""
         q, qd = np.array(q[:NQ], dtype=float), np.array(qd[:NQ], dtype=float)
         x0, jl, ja = tip_kinematics(q, *self.controller.kinematics.chain[:6])
-        observer_start(self._observer, x0, jl, ja, qd, np.array(x, dtype=float), np.array(R, dtype=float),
-                       self._known)  # fmt: skip
+        self._grasp_pose = (np.array(x, dtype=float), np.array(R, dtype=float))
+        observer_start(self._observer, x0, jl, ja, qd, *self._grasp_pose, self._known)
+        self._command[:] = pack_targets(self.targets)
+        self._update_goal()
 
     def _init_grasp_frame(self, q: np.ndarray) -> None:
         x0 = self.controller.kinematics.tips(q).x0

@@ -31,6 +31,7 @@ from blindgrasp.control.law import ControlOutput, pack_gains, pack_targets
 from blindgrasp.control.observer import STATE_SIZE as OBSERVER_SIZE
 from blindgrasp.control.paths import HAND_XML
 from blindgrasp.control.rotations import quat_to_matrix
+from blindgrasp.control.steer import COMMAND_SIZE
 from blindgrasp.control.virtual_frame import check_tips
 from blindgrasp.sim.backends.base import Backend
 from blindgrasp.sim.backends.checks import ModelError, raise_for_status
@@ -112,9 +113,9 @@ class MujocoBackend(Backend):
         contact_law(self.data._address, self._native, self._finger_of_geom, self._pairs, self.radii,
                     self.model.pair_solref)  # fmt: skip
         mujoco.mj_forward(self.model, self.data)
-        self._control()
         d, at = self.data, self._obj_qpos
         self._start_observer(d.qpos[:NQ], d.qvel[:NQ], d.qpos[at : at + 3], quat_to_matrix(d.qpos[at + 3 : at + 7]))
+        self._control()
 
     def _settings_changed(self) -> None:
         self._apply_damping()
@@ -134,19 +135,20 @@ class MujocoBackend(Backend):
 
     # The state: MuJoCo's mjSTATE_INTEGRATION (time, qpos, qvel, act, warm start, ctrl, applied
     # forces, ...), then what this backend itself rewrites each step or keeps: the contact law's
-    # per-pair solref (3 x 2), the slip read-out (3 + its time), the step count and the blind
-    # observer's state (control/observer.py).
+    # per-pair solref (3 x 2), the slip read-out (3 + its time), the step count, the blind
+    # observer's state (control/observer.py) and the targets the law is given when it steers the
+    # object (control/steer.py).
     _SPEC = mujoco.mjtState.mjSTATE_INTEGRATION
 
     @property
     def state_size(self) -> int:
-        return mujoco.mj_stateSize(self.model, self._SPEC) + 6 + 3 + 1 + 1 + OBSERVER_SIZE
+        return mujoco.mj_stateSize(self.model, self._SPEC) + 6 + 3 + 1 + 1 + OBSERVER_SIZE + COMMAND_SIZE
 
     def get_state(self) -> np.ndarray:
         physics = np.empty(mujoco.mj_stateSize(self.model, self._SPEC))
         mujoco.mj_getState(self.model, self.data, physics, self._SPEC)
         return np.concatenate([physics, self.model.pair_solref[self._pairs].ravel(), self._slip,
-                               [self._slip_t[0], self.steps], self._observer])  # fmt: skip
+                               [self._slip_t[0], self.steps], self._observer, self._command])  # fmt: skip
 
     def set_state(self, state: np.ndarray) -> None:
         state = np.asarray(state, dtype=float)
@@ -157,7 +159,8 @@ class MujocoBackend(Backend):
         self.model.pair_solref[self._pairs] = state[n : n + 6].reshape(3, 2)
         self._slip[:] = state[n + 6 : n + 9]
         self._slip_t[0], self._steps_buf[0] = float(state[n + 9]), int(state[n + 10])
-        self._observer[:] = state[n + 11 :]
+        self._observer[:] = state[n + 11 : n + 11 + OBSERVER_SIZE]
+        self._command[:] = state[n + 11 + OBSERVER_SIZE :]
         self.push[:] = self.data.xfrc_applied[self._obj_body]  # the wrench of the step that led here
         self._apply_damping()
         mujoco.mj_forward(self.model, self.data)  # the derived quantities a snapshot reads
@@ -174,15 +177,17 @@ class MujocoBackend(Backend):
         self.model.dof_damping[:NQ] = self._damping
 
     # -- stepping ----------------------------------------------------------------------------
-    def _controller_args(self) -> tuple:
+    def _controller_args(self, targets: np.ndarray | None = None) -> tuple:
+        """control()'s arguments after qpos, qvel, ctrl; targets: the set-point's unless given."""
         c, ctl = self._chain, self.controller
-        gains, targets = ctl._pack("gains", self.gains, pack_gains), ctl._pack("targets", self.targets, pack_targets)
+        gains = ctl._pack("gains", self.gains, pack_gains)
+        targets = ctl._pack("targets", self.targets, pack_targets) if targets is None else targets
         return (c.parent, c.placement_rot, c.placement_pos, c.axis, c.tip_joint, c.tip_pos, c.mass, c.lever,
                 self.radii, gains, targets, self.terms_vector(), *self._out)  # fmt: skip
 
     def _control(self) -> None:
         d = self.data
-        control(d.qpos, d.qvel, d.ctrl, *self._controller_args())
+        control(d.qpos, d.qvel, d.ctrl, *self._controller_args(self._law_targets()))
         if self._out[3][1] < 0.5:
             check_tips(self.controller.kinematics.tips(d.qpos[:NQ]).x0)  # DegenerateGraspError, with the reason
 
@@ -191,7 +196,8 @@ class MujocoBackend(Backend):
         return (self.control_every, self._step_fn, self.model._address, d._address, self._native, self._steps_buf,
                 d.qpos, d.qvel, d.ctrl, self._finger_of_geom, self._pairs, self.model.pair_solref,
                 *self._controller_args(), d.xfrc_applied, self._obj_body, self._obj_qpos, self._obj_dof,
-                self.push_params, self.push, self._observer, self._known, self.control_every * self.dt)  # fmt: skip
+                self.push_params, self.push, self._observer, self._known, self.control_every * self.dt, self._command,
+                self._goal)  # fmt: skip
 
     def _sample_args(self) -> tuple:
         c = self._chain

@@ -21,6 +21,7 @@ from blindgrasp.control.kinematics import NQ, joint_frames, tip_kinematics, tips
 from blindgrasp.control.law import P_C, control_into
 from blindgrasp.control.observer import observer_step
 from blindgrasp.control.rotations import quat_to_matrix
+from blindgrasp.control.steer import G_MODE, steer_into
 from blindgrasp.sim.backends.checks import (
     STATUS_BAD_ACCELERATION,
     STATUS_BAD_POSITION,
@@ -162,10 +163,12 @@ def apply_push(qpos, qvel, xfrc, obj_body, obj_qpos, obj_dof, push_params, push_
 def mj_advance(n, every, step_fn, m_ptr, d_ptr, offs, steps, qpos, qvel, ctrl, finger_of_geom, pair_of_finger,
                pair_solref, parent, placement_rot, placement_pos, axis, tip_joint, tip_pos, mass_q, lever, radii, gains,
                target, terms, out_torques, out_forces, out_frame, out_scalars, xfrc, obj_body, obj_qpos, obj_dof,
-               push_params, push_out, observer, known, observer_dt):  # fmt: skip
+               push_params, push_out, observer, known, observer_dt, command, goal):  # fmt: skip
     """n physics steps: the push on the object (sim/backends/push.py), mj_step, the contact law, the
-    controller and the blind observer (control/observer.py: a step of observer_dt) every `every`
-    steps, both from the same q, q_dot. Returns a status of sim/backends/checks.py: STATUS_OK, one for
+    blind observer (control/observer.py: a step of observer_dt) and the controller every `every`
+    steps, both from the same q, q_dot; with goal's mode "object" the law gets the targets in
+    `command`, corrected from the estimate (control/steer.py), else `target`. Returns a status of
+    sim/backends/checks.py: STATUS_OK, one for
     MuJoCo's bad-state warnings (it resets the state: caught, not hidden), or STATUS_TIP_THROUGH + j
     when fingertip j went through the object."""
     for _ in range(n):
@@ -177,9 +180,13 @@ def mj_advance(n, every, step_fn, m_ptr, d_ptr, offs, steps, qpos, qvel, ctrl, f
             q = qpos[:NQ].copy()
             qd = qvel[:NQ].copy()
             x0, jl, ja = tip_kinematics(q, parent, placement_rot, placement_pos, axis, tip_joint, tip_pos)
-            control_at(q, qd, x0, jl, ctrl, parent, placement_rot, placement_pos, axis, mass_q, lever, radii, gains,
-                       target, terms, out_torques, out_forces, out_frame, out_scalars)  # fmt: skip
             observer_step(observer, x0, jl, ja, qd, observer_dt, known)
+            given = target
+            if goal[G_MODE] > 0.5:
+                steer_into(command, goal, observer, x0)
+                given = command
+            control_at(q, qd, x0, jl, ctrl, parent, placement_rot, placement_pos, axis, mass_q, lever, radii, gains,
+                       given, terms, out_torques, out_forces, out_frame, out_scalars)  # fmt: skip
     for w, status in BAD_STATE_WARNINGS:
         if _int32(d_ptr + offs[OFF_WARNING] + w * offs[WARN_SIZE] + offs[WARN_NUMBER]) > 0:
             return status
@@ -253,8 +260,8 @@ def mj_sample(row, d_ptr, offs, qpos, qvel, obj_qpos, obj_dof, finger_of_geom, s
 def mj_record(n_samples, per_sample, rows, every, step_fn, m_ptr, d_ptr, offs, steps, qpos, qvel, ctrl,
               finger_of_geom, pair_of_finger, pair_solref, parent, placement_rot, placement_pos, axis, tip_joint,
               tip_pos, mass_q, lever, radii, gains, target, terms, out_torques, out_forces, out_frame, out_scalars,
-              xfrc, obj_body, obj_qpos, obj_dof, push_params, push_out, observer, known, observer_dt, slip, slip_t,
-              inertia_q, half, mass, inertia, gravity):  # fmt: skip
+              xfrc, obj_body, obj_qpos, obj_dof, push_params, push_out, observer, known, observer_dt, command, goal,
+              slip, slip_t, inertia_q, half, mass, inertia, gravity):  # fmt: skip
     """n_samples times: per_sample steps (mj_advance), then a sample row. Returns (rows written,
     the status that stopped it: 0 if none did)."""
     for i in range(n_samples):
@@ -262,7 +269,7 @@ def mj_record(n_samples, per_sample, rows, every, step_fn, m_ptr, d_ptr, offs, s
                             pair_of_finger, pair_solref, parent, placement_rot, placement_pos, axis, tip_joint,
                             tip_pos, mass_q, lever, radii, gains, target, terms, out_torques, out_forces, out_frame,
                             out_scalars, xfrc, obj_body, obj_qpos, obj_dof, push_params, push_out, observer, known,
-                            observer_dt)  # fmt: skip
+                            observer_dt, command, goal)  # fmt: skip
         if status != 0:
             return i, status
         mj_sample(rows[i], d_ptr, offs, qpos, qvel, obj_qpos, obj_dof, finger_of_geom, slip, slip_t, parent,

@@ -38,6 +38,8 @@ from blindgrasp.sim.backends.paper_kernels import (
     A1,
     DRIFT,
     DRIFT_MAX,
+    K0,
+    K1,
     NV,
     O0,
     O1,
@@ -98,7 +100,8 @@ class PaperBackend(Backend):
                 setattr(self, name, self.state[lo:hi])
         self.R = self.state[R0:R1].reshape(3, 3)
         self._a_prev = self.state[A0:A1].reshape(6, NV)
-        self._observer = self.state[O0:O1]  # the blind observer's state is part of the model's
+        self._observer = self.state[O0:O1]  # the blind observer's state is part of the model's,
+        self._command = self.state[K0:K1]  # and so are the targets the law is given steering the object
         self._init_observer(self.half_size)
         # The controller's outputs at its last evaluation (filled by the compiled step).
         self._out = (np.zeros((4, NQ)), np.zeros((3, 3, 3)), np.zeros((5, 3)), np.zeros(2))
@@ -134,8 +137,8 @@ class PaperBackend(Backend):
         self.x[:] = qpos[NQ : NQ + 3]
         self.R[:] = quat_to_matrix(qpos[NQ + 3 : NQ + 7])
         self._init_grasp_frame(self.q)
-        self._control()
         self._start_observer(self.q, self.v[:NQ], self.x, self.R)
+        self._control()
 
     @property
     def object_mass(self) -> float:
@@ -179,7 +182,7 @@ class PaperBackend(Backend):
         return (self.state, c.parent, c.placement_rot, c.placement_pos, c.axis, c.tip_joint, c.tip_pos, c.mass,
                 c.lever, c.inertia, self.radii, self.half_size, self.mass, self.inertia, self.gravity, self.dt,
                 ctl._pack("gains", self.gains, pack_gains), ctl._pack("targets", self.targets, pack_targets),
-                self.terms_vector(), *self._out, self.push_params, self.push, self._known)  # fmt: skip
+                self.terms_vector(), *self._out, self.push_params, self.push, self._known, self._goal)  # fmt: skip
 
     def _packed_targets(self) -> np.ndarray:
         return self.controller._pack("targets", self.targets, pack_targets)
@@ -188,7 +191,7 @@ class PaperBackend(Backend):
         """The controller at the present state (its torque held until its next evaluation)."""
         x0, jl, _ = self._tips(self.q)
         c, ctl = self._chain, self.controller
-        control(self.state, x0, jl, ctl.radii, ctl._pack("gains", self.gains, pack_gains), self._packed_targets(),
+        control(self.state, x0, jl, ctl.radii, ctl._pack("gains", self.gains, pack_gains), self._law_targets(),
                 self.terms_vector(), *self._out, c.parent, c.placement_rot, c.placement_pos, c.axis, c.mass,
                 c.lever)  # fmt: skip
         self._publish_output(x0)

@@ -14,6 +14,7 @@ from blindgrasp.control.law import P_C, control_into
 from blindgrasp.control.observer import STATE_SIZE as OBSERVER_SIZE
 from blindgrasp.control.observer import observer_step
 from blindgrasp.control.rotations import cross, exp3
+from blindgrasp.control.steer import COMMAND_SIZE, G_MODE, steer_into
 from blindgrasp.sim.backends.checks import STATUS_NOT_FINITE, STATUS_OK, STATUS_TIP_THROUGH
 from blindgrasp.sim.backends.fingertip import TANGENTS, elastic_energy, face_geometry, normal_force, torsion_damping
 from blindgrasp.sim.backends.hand_dynamics import bias as bias_q
@@ -213,7 +214,7 @@ def project_velocity(v, A, m_q, mass, inertia):
 # The paper backend's state, one float64 vector (its get_state): (name, length) in order.
 STATE_LAYOUT = (("q", NQ), ("x", 3), ("R", 9), ("v", NV), ("lam", 6), ("a_prev", 6 * NV), ("has_prev", 1),
                 ("t", 1), ("steps", 1), ("drift", 1), ("drift_max", 1), ("u_explicit", NQ),
-                ("damping", NQ), ("observer", OBSERVER_SIZE))  # fmt: skip
+                ("damping", NQ), ("observer", OBSERVER_SIZE), ("command", COMMAND_SIZE))  # fmt: skip
 STATE = {}
 _start = 0
 for _name, _n in STATE_LAYOUT:
@@ -230,6 +231,7 @@ HAS_PREV, T, STEPS, DRIFT, DRIFT_MAX = (STATE[k][0] for k in ("has_prev", "t", "
 U0, U1 = STATE["u_explicit"]
 C0, C1 = STATE["damping"]
 O0, O1 = STATE["observer"]  # the blind observer's state (control/observer.py)
+K0, K1 = STATE["command"]  # the targets the law is given when it steers the object (control/steer.py)
 
 
 @njit(cache=True)
@@ -250,11 +252,13 @@ def control(state, x0, jl, radii, gains, target, terms, out_torques, out_forces,
 @njit(cache=True)
 def paper_advance(n, every, state, parent, placement_rot, placement_pos, axis, tip_joint, tip_pos, mass_q, lever,
                   inertia_q, radii, half, mass, inertia, gravity, dt, gains, target, terms, out_torques, out_forces,
-                  out_frame, out_scalars, push_params, push_out, known):  # fmt: skip
+                  out_frame, out_scalars, push_params, push_out, known, goal):  # fmt: skip
     """n steps of the paper's model (the push of sim/backends/push.py at the present state, paper_step, the
     drift projection, the controller and the blind observer (control/observer.py, a step of
-    every * dt) every `every` steps, both from the same q, q_dot) on the state vector in place, all
-    in one compiled call. Returns a status of sim/backends/checks.py: STATUS_OK, STATUS_NOT_FINITE, or
+    every * dt) every `every` steps, both from the same q, q_dot; with goal's mode "object" the law
+    gets the targets of the state's command, corrected from the estimate: control/steer.py) on the
+    state vector in place, all in one compiled call. Returns a status of sim/backends/checks.py:
+    STATUS_OK, STATUS_NOT_FINITE, or
     STATUS_TIP_THROUGH + j when fingertip j went through the object."""
     q = state[Q0:Q1].copy()
     x0, jl, ja = tip_kinematics(q, parent, placement_rot, placement_pos, axis, tip_joint, tip_pos)
@@ -286,9 +290,13 @@ def paper_advance(n, every, state, parent, placement_rot, placement_pos, axis, t
         state[DRIFT] = drift
         state[DRIFT_MAX] = max(state[DRIFT_MAX], drift)
         if int(state[STEPS]) % every == 0:
-            control(state, x0, jl, radii, gains, target, terms, out_torques, out_forces, out_frame, out_scalars,
-                    parent, placement_rot, placement_pos, axis, mass_q, lever)  # fmt: skip
             observer_step(state[O0:O1], x0, jl, ja, state[V0 : V0 + NQ].copy(), every * dt, known)
+            given = target
+            if goal[G_MODE] > 0.5:
+                steer_into(state[K0:K1], goal, state[O0:O1], x0)
+                given = state[K0:K1]
+            control(state, x0, jl, radii, gains, given, terms, out_torques, out_forces, out_frame, out_scalars,
+                    parent, placement_rot, placement_pos, axis, mass_q, lever)  # fmt: skip
     for i in range(NV):
         if not np.isfinite(state[V0 + i]):
             return STATUS_NOT_FINITE
@@ -333,14 +341,14 @@ def paper_sample(row, state, parent, placement_rot, placement_pos, axis, tip_joi
 @njit(cache=True)
 def paper_record(n_samples, per_sample, every, rows, state, parent, placement_rot, placement_pos, axis, tip_joint,
                  tip_pos, mass_q, lever, inertia_q, radii, half, mass, inertia, gravity, dt, gains, target, terms,
-                 out_torques, out_forces, out_frame, out_scalars, push_params, push_out, known):  # fmt: skip
+                 out_torques, out_forces, out_frame, out_scalars, push_params, push_out, known, goal):  # fmt: skip
     """n_samples times: per_sample steps, then a sample row into rows[i]. Returns (the rows
     written, the status of paper_advance that stopped it: 0 if none did)."""
     for i in range(n_samples):
         status = paper_advance(per_sample, every, state, parent, placement_rot, placement_pos, axis, tip_joint,
                                tip_pos, mass_q, lever, inertia_q, radii, half, mass, inertia, gravity, dt, gains,
                                target, terms, out_torques, out_forces, out_frame, out_scalars, push_params,
-                               push_out, known)  # fmt: skip
+                               push_out, known, goal)  # fmt: skip
         if status != 0:
             return i, status
         paper_sample(rows[i], state, parent, placement_rot, placement_pos, axis, tip_joint, tip_pos, mass_q, lever,
