@@ -19,7 +19,7 @@ from numba import njit
 
 from blindgrasp.control import BlindController, Gains, Targets
 from blindgrasp.control.paths import HAND_XML
-from blindgrasp.sim.backends.mujoco_kernels import _call_step, contact_law, control, mj_sample
+from blindgrasp.sim.backends.mujoco_kernels import contact_law, control, mj_sample
 
 
 def per_call_us(funs: dict[str, Callable[[], object]], calls: int, rounds: int = 9) -> dict[str, float]:
@@ -121,12 +121,6 @@ def bench_pipeline(sim_seconds: float, rounds: int = 3) -> dict:
 
 
 @njit(cache=True)
-def _steps_only(n, step_fn, m_ptr, d_ptr):
-    for _ in range(n):
-        _call_step(step_fn, m_ptr, d_ptr)
-
-
-@njit(cache=True)
 def _contact_law_loop(n, d_ptr, offs, finger_of_geom, pairs, radii, solref):
     for _ in range(n):
         contact_law(d_ptr, offs, finger_of_geom, pairs, radii, solref)
@@ -155,22 +149,21 @@ def bench_budget(calls: int = 2000, rounds: int = 7) -> dict:
     steps at 1 kHz). Medians over interleaved rounds [us]."""
     backend, state = held_grasp()
     d = backend.data
-    ctl = backend._controller_args()
+    ctl = backend.controller_args()
     sample_args = backend.sample_args(np.empty_like(backend.sample_row()))
     batch = 40  # steps before the state is restored (the held torque keeps the grasp for that long)
 
     def mj_steps():
         for _ in range(calls // batch):
             backend.set_state(state)
-            _steps_only(batch, backend._step_fn, backend.model._address, d._address)
+            backend.raw_steps(batch)
 
     def restores():
         for _ in range(calls // batch):
             backend.set_state(state)
 
     def contact():
-        _contact_law_loop(calls, d._address, backend._native, backend._finger_of_geom, backend._pairs, backend.radii,
-                          backend.model.pair_solref)  # fmt: skip
+        _contact_law_loop(calls, *backend.contact_law_args())
 
     def controller():
         _control_loop(calls, d.qpos, d.qvel, d.ctrl, *ctl)
@@ -313,8 +306,9 @@ def run_bench(quick: bool = False) -> dict:
 
 
 def bench_observer(samples: int = 2000, rounds: int = 7) -> float:
-    """The blind observer's cost per sample [us] (control/observer.py: the tips, two least-squares
-    solves of the six rolling rows, Heun's step), over a block of samples near the paper's grasp."""
+    """The blind observer's cost per control step [us] (control/observer.py: observer_step, what the
+    kernels run each control step: two solves of the six rolling rows and Heun's step; here with
+    the tips too, which the kernels share with the controller), over samples near the paper's grasp."""
     from blindgrasp.sim.backends.mujoco import MujocoBackend
     from blindgrasp.sim.explain import observer_for
 
@@ -323,7 +317,7 @@ def bench_observer(samples: int = 2000, rounds: int = 7) -> float:
     rng = np.random.default_rng(0)
     qs = snap.q + rng.normal(0.0, 1e-3, (samples, snap.q.size))
     qds = rng.normal(0.0, 0.05, (samples, snap.q.size))
-    observer = observer_for(backend, snap.x, snap.R, 1e-3)
+    observer = observer_for(backend, snap.x, snap.R, backend.dt)
     observer.start(snap.q, np.zeros_like(snap.q))
     observer.advance(qs[:2], qds[:2])  # compiled (or loaded from the cache) before the clock starts
     return per_call_us({"observer": lambda: observer.advance(qs, qds)}, 1, rounds)["observer"] / samples
@@ -458,7 +452,7 @@ def format_report(results: dict[str, float]) -> str:
         f"{results['sweep_overhead']:.3f} (target <= 1.10; {results['sweep_s_per_point_1_worker']:.3f} s vs "
         f"{results['run_s_per_point_warm']:.3f} s; one `blindgrasp run` command "
         f"{results['run_command_s_per_point']:.2f} s)",
-        f"blind observer (control/observer.py)  : {results['observer_us']:8.2f} us per sample (1 kHz in a run)",
+        f"blind observer (control/observer.py)  : {results['observer_us']:8.2f} us per control step (4 kHz)",
         f"history: {results['history_bytes_per_sim_minute'] / 1e6:.1f} MB per simulated minute "
         f"({results['history_bytes_per_sample']} B a sample); scrub -> redrawn {results['scrub_latency_ms']:.1f} ms "
         f"median, {results['scrub_latency_max_ms']:.1f} ms max (< 100; {results['scrubs_drawn']} drawn)",

@@ -35,7 +35,15 @@ from blindgrasp.control.steer import COMMAND_SIZE
 from blindgrasp.control.virtual_frame import check_tips
 from blindgrasp.sim.backends.base import Backend
 from blindgrasp.sim.backends.checks import ModelError, raise_for_status
-from blindgrasp.sim.backends.mujoco_kernels import D_IMP, contact_law, control, mj_advance, mj_record, mj_sample
+from blindgrasp.sim.backends.mujoco_kernels import (
+    D_IMP,
+    contact_law,
+    control,
+    mj_advance,
+    mj_record,
+    mj_sample,
+    raw_steps,
+)
 from blindgrasp.sim.backends.mujoco_native import mj_step_address, native_view
 from blindgrasp.sim.backends.snapshot import ROW_WIDTH
 from blindgrasp.sim.gravity import gravity_of
@@ -110,8 +118,7 @@ class MujocoBackend(Backend):
         self._steps_buf[0] = 0
         self._slip[:] = 0.0
         self._slip_t[0] = 0.0
-        contact_law(self.data._address, self._native, self._finger_of_geom, self._pairs, self.radii,
-                    self.model.pair_solref)  # fmt: skip
+        contact_law(*self.contact_law_args())
         mujoco.mj_forward(self.model, self.data)
         d, at = self.data, self._obj_qpos
         self._start_observer(d.qpos[:NQ], d.qvel[:NQ], d.qpos[at : at + 3], quat_to_matrix(d.qpos[at + 3 : at + 7]))
@@ -177,8 +184,9 @@ class MujocoBackend(Backend):
         self.model.dof_damping[:NQ] = self._damping
 
     # -- stepping ----------------------------------------------------------------------------
-    def _controller_args(self, targets: np.ndarray | None = None) -> tuple:
-        """control()'s arguments after qpos, qvel, ctrl; targets: the set-point's unless given."""
+    def controller_args(self, targets: np.ndarray | None = None) -> tuple:
+        """control()'s arguments after qpos, qvel, ctrl (mujoco_kernels; the bench times the same
+        call); targets: the set-point's unless given."""
         c, ctl = self._chain, self.controller
         gains = ctl._pack("gains", self.gains, pack_gains)
         targets = ctl._pack("targets", self.targets, pack_targets) if targets is None else targets
@@ -187,15 +195,26 @@ class MujocoBackend(Backend):
 
     def _control(self) -> None:
         d = self.data
-        control(d.qpos, d.qvel, d.ctrl, *self._controller_args(self._law_targets()))
+        control(d.qpos, d.qvel, d.ctrl, *self.controller_args(self._law_targets()))
         if self._out[3][1] < 0.5:
             check_tips(self.controller.kinematics.tips(d.qpos[:NQ]).x0)  # DegenerateGraspError, with the reason
+
+    def contact_law_args(self) -> tuple:
+        """contact_law()'s arguments at the present state (mujoco_kernels; the bench times it)."""
+        return (self.data._address, self._native, self._finger_of_geom, self._pairs, self.radii,
+                self.model.pair_solref)  # fmt: skip
+
+    def raw_steps(self, n: int) -> None:
+        """n bare mj_steps in one compiled call: no contact law, no controller, no checks (the
+        bench's measure of MuJoCo's own share of a step)."""
+        raw_steps(n, self._step_fn, self.model._address, self.data._address)
+        self._steps_buf[0] += n
 
     def _advance_args(self) -> tuple:
         d = self.data
         return (self.control_every, self._step_fn, self.model._address, d._address, self._native, self._steps_buf,
                 d.qpos, d.qvel, d.ctrl, self._finger_of_geom, self._pairs, self.model.pair_solref,
-                *self._controller_args(), d.xfrc_applied, self._obj_body, self._obj_qpos, self._obj_dof,
+                *self.controller_args(), d.xfrc_applied, self._obj_body, self._obj_qpos, self._obj_dof,
                 self.push_params, self.push, self._observer, self._known, self.control_every * self.dt, self._command,
                 self._goal)  # fmt: skip
 

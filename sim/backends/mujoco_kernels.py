@@ -85,6 +85,13 @@ def _call_step(typingctx, function, model, data):
     return types.void(types.int64, types.int64, types.int64), codegen
 
 
+@njit(nogil=True, cache=True)
+def raw_steps(n, step_fn, m_ptr, d_ptr):
+    """n bare mj_steps (no contact law, no controller, no checks): the bench's measure of MuJoCo's own step."""
+    for _ in range(n):
+        _call_step(step_fn, m_ptr, d_ptr)
+
+
 @njit(cache=True)
 def _int32(address):
     return carray(_pointer(address), 1, np.int32)[0]
