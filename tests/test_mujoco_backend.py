@@ -23,7 +23,7 @@ SUMMARY_KEYS = {
     "mismatch_position_m", "mismatch_angle_deg", "max_slip_m", "max_constraint_residual", "interrupted", "dropped",
     "stop_reason", "max_push_N", "recovered", "tip_through", "friction_needed", "stop", "observer_angle_error_deg",
     "observer_angle_error_max_deg", "observer_position_error_m", "object_angle_error_deg", "object_position_error_m",
-    "slip_angle_share_deg", "roll_m", "slip_m",
+    "slip_angle_share_deg", "roll_m", "slip_m", "steer",
 }  # fmt: skip
 
 
