@@ -12,7 +12,7 @@ from blindgrasp.sim.scenario import ScenarioError, load_scenario, parse_scenario
 from tests.observed_runs import observed
 
 # At most this share of the paper controller's object error (the bounds); measured on
-# paper-steps: 0.112 / 8.14 deg on the paper's model, 0.xx / 13.0 deg on MuJoCo.
+# paper-steps: 0.11 / 8.14 deg on the paper's model, 0.44 / 13.0 deg on MuJoCo.
 SHARE = {"paper": 1 / 3, "mujoco": 1 / 2}
 
 
