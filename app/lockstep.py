@@ -45,11 +45,13 @@ class Lockstep:
         for backend in self.models.values():
             getattr(backend, method)(*args)
 
-    def configure(self, gains, terms, gravity, targets: Targets | None = None) -> None:
+    def configure(self, gains, terms, gravity, targets: Targets | None = None, steer: str | None = None) -> None:
         """Give every model the same settings."""
         self.each("set_gains", gains)
         self.each("set_terms", terms)
         self.each("set_gravity", gravity)
+        if steer is not None:
+            self.each("set_steer", steer)
         if targets is not None:
             self.each("set_targets", targets)
 

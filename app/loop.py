@@ -233,7 +233,7 @@ class SimLoop:
     @property
     def settings(self) -> Settings:
         b = self.backend
-        return Settings(b.targets, b.gains, b.terms, tuple(float(g) for g in b.gravity_vector))
+        return Settings(b.targets, b.gains, b.terms, tuple(float(g) for g in b.gravity_vector), b.steer)
 
     # -- the thread ----------------------------------------------------------------------------
     def _run(self) -> None:
@@ -397,7 +397,10 @@ class SimLoop:
         if what == "targets":
             self._set_target(value, source)
         else:
-            self.lockstep.each({"gains": "set_gains", "terms": "set_terms", "gravity": "set_gravity"}[what], value)
+            self.lockstep.each(
+                {"gains": "set_gains", "terms": "set_terms", "gravity": "set_gravity", "steer": "set_steer"}[what],
+                value,
+            )
         if self.mode != "live":
             self.history.edit(what, new, source)
             if what == "targets":
@@ -536,12 +539,14 @@ class SimLoop:
         cmd.SetGains: ("gains", lambda c, s: c.gains),
         cmd.SetTerm: ("terms", lambda c, s: dataclasses.replace(s.terms, **{c.name: c.on})),
         cmd.SetGravity: ("gravity", lambda c, s: c.vector),
+        cmd.SetSteer: ("steer", lambda c, s: c.mode),
     }
 
     @_apply.register(cmd.SetGain)
     @_apply.register(cmd.SetGains)
     @_apply.register(cmd.SetTerm)
     @_apply.register(cmd.SetGravity)
+    @_apply.register(cmd.SetSteer)
     def _(self, command) -> bool:
         what, new = self._CHANGES[type(command)]
         self._change(what, lambda s: new(command, s))
@@ -589,6 +594,7 @@ class SimLoop:
             backend.set_gains(settings.gains)
             backend.set_terms(settings.terms)
             backend.set_gravity(settings.gravity)
+            backend.set_steer(settings.steer)
         self.lockstep = Lockstep(models)
         self.history.new_models(models)
         self._apply(cmd.Reset())
@@ -657,7 +663,7 @@ class SimLoop:
             return self._apply(cmd.Play())
         row, settings, by_hand = self.history.branch()
         lock = self.lockstep
-        lock.configure(settings.gains, settings.terms, settings.gravity, settings.targets)
+        lock.configure(settings.gains, settings.terms, settings.gravity, settings.targets, settings.steer)
         t = float(row["t"])
         lock.restore(t, {name: row[prefix(name, self.primary) + "state"] for name in self.models})
         start = float(row["timeline_start"])
