@@ -87,20 +87,38 @@ def test_the_thread_runs_and_publishes(loop):
     assert wait_until(lambda: loop.view.t > t0 + 0.2 and loop.publish_count > n0 + 5, timeout=30)
 
 
-def test_divergence_pauses_keeps_last_state_and_reset_recovers(loop):
-    loop.submit(cmd.SetGain("f_d", 20.0))  # crushes the fingertips through the object
-    assert wait_until(lambda: loop.view.status.code is Code.TIP_THROUGH, timeout=20)
-    assert loop.view.status.level == "warning"  # a physical event at the model's limit, not a crash
-    assert not loop.view.running
-    last = loop.view.snapshot
-    assert np.all(np.isfinite(last.x)) and np.all(last.dr < 0.010)  # the last good state is kept
-    loop.submit(cmd.Play())  # refused: the state is bad
-    time.sleep(0.2)
-    assert not loop.view.running
-    loop.submit(cmd.Reset())
+def test_divergence_pauses_keeps_last_state_and_reset_recovers():
+    """On a hand-moved clock (the blocks stepped are the same on any machine: the last good state
+    is a checked one, not wherever a loaded machine's pacing ended a block)."""
+    clock = HandClock()
+    sim = SimLoop(MujocoBackend(), load_scenario("hold"), clock=clock)
+    sim.tick()
+    sim.execute(cmd.SetGain("f_d", 20.0))  # crushes the fingertips through the object
+    for _ in range(100):
+        clock.now += 0.01
+        sim.tick(budget=10.0)
+        if sim.status.code is Code.TIP_THROUGH:
+            break
+    sim.publish()
+    assert sim.view.status.code is Code.TIP_THROUGH
+    assert sim.view.status.level == "warning"  # a physical event at the model's limit, not a crash
+    assert not sim.view.running
+    last = sim.view.snapshot
+    failed_at = float(sim.view.status.detail.split("t = ")[1].split(" s")[0])
+    assert last.t < failed_at  # the state before the block that went through is kept ...
+    assert np.all(np.isfinite(last.x)) and np.all(last.dr < 0.010)  # ... and it is a good one
+    sim.execute(cmd.Play())  # refused: the state is bad
+    clock.now += 0.05
+    sim.tick(budget=10.0)
+    assert not sim.running and sim.t == last.t
+    sim.execute(cmd.Reset())
     # Reset recovers: the scenario's gains are back (and the status says which), and it plays.
-    assert wait_until(lambda: loop.view.running and loop.view.t > 0.2)
-    assert loop.view.settings.gains.f_d == 1.0 and loop.view.status.level != "error"
+    for _ in range(30):
+        clock.now += 0.01
+        sim.tick(budget=10.0)
+    sim.publish()
+    assert sim.view.running and sim.view.t > 0.2
+    assert sim.view.settings.gains.f_d == 1.0 and sim.view.status.level != "error"
 
 
 def test_timeline_runs_the_scenario(loop):
