@@ -84,8 +84,16 @@ def parse_origin(text: str) -> str:
         port = parts.port
     except ValueError:
         parts, port = None, None
-    if (parts is None or parts.scheme not in ("http", "https") or not parts.hostname or parts.path not in ("", "/")
-            or parts.query or parts.fragment or parts.username or len(text) > 255):  # fmt: skip
+    if (
+        parts is None
+        or parts.scheme not in ("http", "https")
+        or not parts.hostname
+        or parts.path not in ("", "/")
+        or parts.query
+        or parts.fragment
+        or parts.username
+        or len(text) > 255
+    ):
         raise OriginError(f"--allow-origin {text[:80]!r}: give an origin as http://host[:port] or https://host[:port]")
     host = f"[{parts.hostname}]" if ":" in parts.hostname else parts.hostname
     default = {"http": 80, "https": 443}[parts.scheme]
@@ -180,9 +188,16 @@ class Access:
     """Roles, the viewer cap, the per-viewer message budget, origins, presenter key attempts and the
     send-queue bound (thread-safe)."""
 
-    def __init__(self, host: str, presenter_key: str | None = None, open_access: bool = False,
-                 max_viewers: int = MAX_VIEWERS_DEFAULT, allow_origins: tuple[str, ...] = (),
-                 queue_bound: int = QUEUE_BOUND_BYTES, queue_seconds: float = QUEUE_SECONDS) -> None:  # fmt: skip
+    def __init__(
+        self,
+        host: str,
+        presenter_key: str | None = None,
+        open_access: bool = False,
+        max_viewers: int = MAX_VIEWERS_DEFAULT,
+        allow_origins: tuple[str, ...] = (),
+        queue_bound: int = QUEUE_BOUND_BYTES,
+        queue_seconds: float = QUEUE_SECONDS,
+    ) -> None:
         self.everyone_steers = host in LOCAL_HOSTS or open_access
         if presenter_key is not None:
             check_presenter_key(presenter_key)

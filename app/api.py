@@ -38,8 +38,9 @@ def _check(name: str, value, lo, hi, kind=float):
         return None
     ok = isinstance(value, int | float) and not isinstance(value, bool) and (kind is float or value == int(value))
     if not ok or not math.isfinite(value) or not lo <= value <= hi:
-        raise ConfigError(f"{name}={value!r}: expected {'a number' if kind is float else 'a whole number'} "
-                          f"in [{lo:g}, {hi:g}]")  # fmt: skip
+        raise ConfigError(
+            f"{name}={value!r}: expected {'a number' if kind is float else 'a whole number'} in [{lo:g}, {hi:g}]"
+        )
     return kind(value)
 
 
@@ -49,9 +50,11 @@ def check_samples(duration: float) -> None:
 
     samples = duration / RECORD_DT
     if samples > MAX_RUN_SAMPLES:
-        raise ConfigError(f"a {duration:g} s run records {samples:.0f} samples (one per {RECORD_DT * 1e3:g} ms); "
-                          f"at most {MAX_RUN_SAMPLES} fit in memory: ask for at most "
-                          f"{MAX_RUN_SAMPLES * RECORD_DT:g} s (--duration)")  # fmt: skip
+        raise ConfigError(
+            f"a {duration:g} s run records {samples:.0f} samples (one per {RECORD_DT * 1e3:g} ms); "
+            f"at most {MAX_RUN_SAMPLES} fit in memory: ask for at most "
+            f"{MAX_RUN_SAMPLES * RECORD_DT:g} s (--duration)"
+        )
 
 
 def with_overrides(scenario, gravity: str | None = None, u_g: bool = False, steer: str | None = None):
@@ -120,9 +123,19 @@ def _checked_steps(dt, control_every) -> tuple:
     return _check("dt", dt, *DT_RANGE), _check("control_every", control_every, *CONTROL_EVERY_RANGE, kind=int)
 
 
-def run(scenario="paper-steps", backend="mujoco", *, duration: float | None = None, gravity: str | None = None,
-        u_g: bool = False, dt: float | None = None, control_every: int = 1,
-        progress: Callable[[float], None] | None = None, columns=None, steer: str | None = None):  # fmt: skip
+def run(
+    scenario="paper-steps",
+    backend="mujoco",
+    *,
+    duration: float | None = None,
+    gravity: str | None = None,
+    u_g: bool = False,
+    dt: float | None = None,
+    control_every: int = 1,
+    progress: Callable[[float], None] | None = None,
+    columns=None,
+    steer: str | None = None,
+):
     """`blindgrasp run` without the files: the scenario on the backend, recorded every ms.
 
     scenario: a name, a .toml path or a Scenario; backend: "mujoco" or "paper" (or a Backend);
@@ -140,13 +153,25 @@ def run(scenario="paper-steps", backend="mujoco", *, duration: float | None = No
     if isinstance(backend, dict) or backend == "both":  # refused before two models are built
         raise ConfigError(f"backend={backend!r}: a run takes one backend, 'mujoco' or 'paper'")
     model = backend_of(backend, dt, control_every)
-    return run_scenario(scenario, model, duration=duration, record_dt=RECORD_DT, progress=progress,
-                        columns=RECORDED if columns is None else columns)  # fmt: skip
+    return run_scenario(
+        scenario,
+        model,
+        duration=duration,
+        record_dt=RECORD_DT,
+        progress=progress,
+        columns=RECORDED if columns is None else columns,
+    )
 
 
-def render_video(samples, path: str | Path, *, view: str = "Three-quarter", speed: float = 1.0,
-                 window: tuple[float, float] | None = None,
-                 progress: Callable[[float], None] | None = None) -> dict:  # fmt: skip
+def render_video(
+    samples,
+    path: str | Path,
+    *,
+    view: str = "Three-quarter",
+    speed: float = 1.0,
+    window: tuple[float, float] | None = None,
+    progress: Callable[[float], None] | None = None,
+) -> dict:
     """`blindgrasp run --video`: a video for slides (.mp4 1280x720 at 30 frames/s, or .gif), written whole
     or not at all. samples: a RunResult, its .data, trajectory.npz's arrays, or any mapping with the
     columns of sim/output/video.py VIDEO_COLUMNS (t, q, x, R, x_m, r_virtual, x_d, r_d, x0), such as
@@ -170,9 +195,18 @@ class SweepResult:
     out: Path | None  # where its files are (None: they were in a temporary folder, now gone)
 
 
-def sweep(spec, out: str | Path | None = None, *, workers: int | None = None, ray: str | None = None,
-          engine=None, figures: bool | None = None, progress: Callable | None = None,
-          read_rows: bool = True, fmt=None) -> SweepResult:  # fmt: skip
+def sweep(
+    spec,
+    out: str | Path | None = None,
+    *,
+    workers: int | None = None,
+    ray: str | None = None,
+    engine=None,
+    figures: bool | None = None,
+    progress: Callable | None = None,
+    read_rows: bool = True,
+    fmt=None,
+) -> SweepResult:
     """`blindgrasp sweep SPEC --out OUT`: spec is a packaged spec's name (assets/sweeps/), a .toml
     path or a loaded Sweep. out None: in a temporary folder, removed after (no figures). workers in
     [1, 1024] (default the core count); ray: a cluster's address; or an Engine of sim/study/pool.py.
@@ -190,8 +224,14 @@ def sweep(spec, out: str | Path | None = None, *, workers: int | None = None, ra
     with tempfile.TemporaryDirectory(prefix="blindgrasp-sweep-") if out is None else _nothing() as scratch:
         folder = Path(scratch if out is None else out)
         with engine:
-            report = run_sweep(loaded, folder, engine, progress=progress,
-                               figures=out is not None if figures is None else figures, fmt=fmt)  # fmt: skip
+            report = run_sweep(
+                loaded,
+                folder,
+                engine,
+                progress=progress,
+                figures=out is not None if figures is None else figures,
+                fmt=fmt,
+            )
         rows = _rows(loaded, folder) if read_rows or out is None else []
     return SweepResult(loaded, report, rows, None if out is None else Path(out))
 
@@ -210,8 +250,17 @@ def _rows(loaded, folder: Path) -> list[dict]:
         summary = json.loads(summary_path.read_text(encoding="utf-8")) if summary_path.exists() else {}
         summary.pop("backend", None)
         fingers = finger_values(summary) if summary else {}  # results.csv's roll_m_index, ..., slip_m_thumb
-        rows.append({"id": point_id, "backend": backend, **point.values, **summary, **fingers,
-                     "status": row["status"], "error": row["error"]})  # fmt: skip
+        rows.append(
+            {
+                "id": point_id,
+                "backend": backend,
+                **point.values,
+                **summary,
+                **fingers,
+                "status": row["status"],
+                "error": row["error"],
+            }
+        )
     return rows
 
 
@@ -223,10 +272,21 @@ class _nothing:
         return None
 
 
-def start_app(scenario="paper-steps", backend="mujoco", *, on_view: Callable | None = None, host: str = "127.0.0.1",
-              port: int | None = None, dt: float | None = None, control_every: int = 1,
-              wait_for_viewer: bool = False, presenter_key: str | None = None, open_access: bool = False,
-              max_viewers: int = 32, study: str | None = None):  # fmt: skip
+def start_app(
+    scenario="paper-steps",
+    backend="mujoco",
+    *,
+    on_view: Callable | None = None,
+    host: str = "127.0.0.1",
+    port: int | None = None,
+    dt: float | None = None,
+    control_every: int = 1,
+    wait_for_viewer: bool = False,
+    presenter_key: str | None = None,
+    open_access: bool = False,
+    max_viewers: int = 32,
+    study: str | None = None,
+):
     """The web app of `blindgrasp serve`, started from a script; returns app.server.App (app.url,
     app.server: the viser server for GUI elements of your own, app.loop: the simulation, app.stop()).
 
@@ -246,9 +306,17 @@ def start_app(scenario="paper-steps", backend="mujoco", *, on_view: Callable | N
     port = _check("port", port, 0, 65535, kind=int)
     max_viewers = _check("max_viewers", max_viewers, *MAX_VIEWERS_RANGE, kind=int)
     models = models_of(backend, dt, control_every)
-    app = build_app(models, scenario, host, port if port is not None else 8080, port is not None,
-                    start_on_first_viewer=wait_for_viewer, presenter_key=presenter_key, open_access=open_access,
-                    max_viewers=max_viewers)  # fmt: skip
+    app = build_app(
+        models,
+        scenario,
+        host,
+        port if port is not None else 8080,
+        port is not None,
+        start_on_first_viewer=wait_for_viewer,
+        presenter_key=presenter_key,
+        open_access=open_access,
+        max_viewers=max_viewers,
+    )
     app.study = study
     if on_view is not None:
         app.loop.add_publisher(on_view)

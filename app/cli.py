@@ -96,8 +96,10 @@ def write_replay(result, backend, path):
     from blindgrasp.sim.run import RECORD_DT
 
     data = result.data
-    frames = [{backend.name: snapshot_from_row({k: v[i] for k, v in data.items()})}
-              for i in frames_every(range(len(data["t"])), RECORD_DT)]  # fmt: skip
+    frames = [
+        {backend.name: snapshot_from_row({k: v[i] for k, v in data.items()})}
+        for i in frames_every(range(len(data["t"])), RECORD_DT)
+    ]
     html = replay_html(frames, backend.controller.kinematics, backend.grasp_frame)
     return write_atomic(path, lambda tmp: tmp.write_text(html))
 
@@ -122,8 +124,13 @@ def _run(args: argparse.Namespace) -> int:
     video = _video_options(args, duration) if args.video else None  # and the offscreen GL, before the run
     backend = api.backend_of(args.backend, args.dt, args.control_every)
     bar = ProgressBar(f"{scenario.name} on {args.backend}", sys.stderr.isatty() or args.progress)
-    result = api.run(scenario, backend, duration=duration, progress=bar,
-                     columns=RECORDED + DRAWN if args.html or args.rrd else RECORDED)  # fmt: skip
+    result = api.run(
+        scenario,
+        backend,
+        duration=duration,
+        progress=bar,
+        columns=RECORDED + DRAWN if args.html or args.rrd else RECORDED,
+    )
     bar.close()
     try:
         written = write_outputs(result, out, figures=not args.no_figures, fmt=figure_format(args))
@@ -132,45 +139,66 @@ def _run(args: argparse.Namespace) -> int:
         if args.rrd:
             from blindgrasp.sim.output.rerun import write_rrd
 
-            written.append(write_rrd(Path(args.rrd), result.data, (backend.name,), backend.mjcf,
-                                     f"{scenario.name} on {backend.name}"))  # fmt: skip
+            written.append(
+                write_rrd(
+                    Path(args.rrd), result.data, (backend.name,), backend.mjcf, f"{scenario.name} on {backend.name}"
+                )
+            )
         if video is not None:
             written.append(_write_video(result, backend, Path(args.video), video, args.progress))
     except KeyboardInterrupt:
         return _interrupted_writing(result, out)
     s = result.summary
-    print(f"{scenario.name} on {args.backend}: {s['sim_time_s']:.3f} s simulated in {s['wall_time_s']:.2f} s "
-          f"(real-time factor {s['real_time_factor'] or 0:.1f}); wrote {len(written)} files to {out}")  # fmt: skip
-    print(f"  |x_M - x_d| = {s['final_position_error_m'] * 1e3:.3f} mm, "
-          f"attitude error {s['final_attitude_error']:.2e}, min grasp force {s['min_grasp_force_N']:.3f} N, "
-          f"|x - x_M| = {s['mismatch_position_m'] * 1e3:.2f} mm, "
-          f"true-vs-virtual angle {s['mismatch_angle_deg']:.2f} deg, "
-          f"max slip {s['max_slip_m'] * 1e3:.3f} mm")  # fmt: skip
+    print(
+        f"{scenario.name} on {args.backend}: {s['sim_time_s']:.3f} s simulated in {s['wall_time_s']:.2f} s "
+        f"(real-time factor {s['real_time_factor'] or 0:.1f}); wrote {len(written)} files to {out}"
+    )
+    print(
+        f"  |x_M - x_d| = {s['final_position_error_m'] * 1e3:.3f} mm, "
+        f"attitude error {s['final_attitude_error']:.2e}, min grasp force {s['min_grasp_force_N']:.3f} N, "
+        f"|x - x_M| = {s['mismatch_position_m'] * 1e3:.2f} mm, "
+        f"true-vs-virtual angle {s['mismatch_angle_deg']:.2f} deg, "
+        f"max slip {s['max_slip_m'] * 1e3:.3f} mm"
+    )
     if s["observer_angle_error_deg"] is not None:
-        print(f"  the blind observer (q, q_dot only) is {s['observer_angle_error_deg']:.3f} deg off the true object "
-              f"(max {s['observer_angle_error_max_deg'] or 0:.3f}); contacts rolled "
-              + ", ".join(f"{v * 1e3:.2f}" for v in s["roll_m"]) + " mm, slipped "
-              + ", ".join(f"{v * 1e3:.3f}" for v in s["slip_m"]) + " mm (index, middle, thumb)")  # fmt: skip
-        print(f"  steering the {s['steer']} frame, the object ends {s['object_angle_error_deg']:.3f} deg and "
-              f"{s['object_position_error_m'] * 1e3:.3f} mm from its set-point (x(0) + offset, Q R(0))")  # fmt: skip
+        print(
+            f"  the blind observer (q, q_dot only) is {s['observer_angle_error_deg']:.3f} deg off the true object "
+            f"(max {s['observer_angle_error_max_deg'] or 0:.3f}); contacts rolled "
+            + ", ".join(f"{v * 1e3:.2f}" for v in s["roll_m"])
+            + " mm, slipped "
+            + ", ".join(f"{v * 1e3:.3f}" for v in s["slip_m"])
+            + " mm (index, middle, thumb)"
+        )
+        print(
+            f"  steering the {s['steer']} frame, the object ends {s['object_angle_error_deg']:.3f} deg and "
+            f"{s['object_position_error_m'] * 1e3:.3f} mm from its set-point (x(0) + offset, Q R(0))"
+        )
     if s["detached"]:
         print("  warning: a finger detached (f_j <= 0 after the first 50 ms)", file=sys.stderr)
     if s["max_push_N"] > 0 or s["recovered"] is not None:
         verdict = {True: "recovered", False: "did not recover", None: "-"}[s["recovered"]]
-        print(f"  largest push {s['max_push_N']:.3f} N; after the last disturbance the grasp {verdict} "
-              f"(|x_M - x_d| <= 1 mm, every finger in contact)")  # fmt: skip
+        print(
+            f"  largest push {s['max_push_N']:.3f} N; after the last disturbance the grasp {verdict} "
+            f"(|x_M - x_d| <= 1 mm, every finger in contact)"
+        )
     if result.dropped:
         print(f"  the run stopped: {result.dropped} (a physical event, not an error)", file=sys.stderr)
     if result.interrupted:
-        print(f"blindgrasp: interrupted at t = {s['sim_time_s']:.3f} s: the data so far is written "
-              '(summary.json: "interrupted": true)', file=sys.stderr)  # fmt: skip
+        print(
+            f"blindgrasp: interrupted at t = {s['sim_time_s']:.3f} s: the data so far is written "
+            '(summary.json: "interrupted": true)',
+            file=sys.stderr,
+        )
         return EXIT_INTERRUPTED
     if result.error:
         print(f"blindgrasp: run diverged: {result.error} (data up to that point written)", file=sys.stderr)
         return EXIT_DIVERGED
     if result.tip_through:  # not a numerical failure, but the model cannot go on from there
-        print(f"blindgrasp: the run stopped: {result.tip_through}: past the soft fingertip's contact law (9), "
-              "the model cannot go on (data up to that point written)", file=sys.stderr)  # fmt: skip
+        print(
+            f"blindgrasp: the run stopped: {result.tip_through}: past the soft fingertip's contact law (9), "
+            "the model cannot go on (data up to that point written)",
+            file=sys.stderr,
+        )
         return EXIT_DIVERGED
     return EXIT_OK
 
@@ -198,12 +226,15 @@ def _write_video(result, backend, path: Path, options, forced: bool) -> Path:
     window = options.window and (options.window[0], min(options.window[1], float(result.data["t"][-1])))
     if window and window[0] >= window[1]:
         raise BlindgraspError(f"--video-window: the run stopped at {result.data['t'][-1]:g} s, before the window")
-    info = render_video(result.data, path, view=options.view, speed=options.speed, window=window, mjcf=backend.mjcf,
-                        progress=bar)  # fmt: skip
+    info = render_video(
+        result.data, path, view=options.view, speed=options.speed, window=window, mjcf=backend.mjcf, progress=bar
+    )
     bar.close()
-    print(f"  video {path}: {info['frames']} frames, {info['duration_s']:.2f} s at {options.speed:g}x from "
-          f"{options.view}, {info['bytes'] / 1e6:.2f} MB, rendered in {info['render_s']:.1f} s "
-          f"({info['cpu_s']:.1f} s of CPU, {info['gl']})")  # fmt: skip
+    print(
+        f"  video {path}: {info['frames']} frames, {info['duration_s']:.2f} s at {options.speed:g}x from "
+        f"{options.view}, {info['bytes'] / 1e6:.2f} MB, rendered in {info['render_s']:.1f} s "
+        f"({info['cpu_s']:.1f} s of CPU, {info['gl']})"
+    )
     return path
 
 
@@ -216,8 +247,11 @@ def _interrupted_writing(result, out: Path) -> int:
     summary = dict(result.summary, interrupted=True)
     summary["stop_reason"] = summary["stop_reason"] or "interrupted while writing the files"
     write_json(out / SUMMARY, summary)
-    print("blindgrasp: interrupted while writing: summary.json says so (\"interrupted\": true); the other files "
-          "written so far are whole, the rest were not written (no partial file is left)", file=sys.stderr)  # fmt: skip
+    print(
+        'blindgrasp: interrupted while writing: summary.json says so ("interrupted": true); the other files '
+        "written so far are whole, the rest were not written (no partial file is left)",
+        file=sys.stderr,
+    )
     return EXIT_INTERRUPTED
 
 
@@ -238,9 +272,19 @@ def _serve(args: argparse.Namespace) -> int:
     if args.backend == "both" and args.dt is not None:
         raise BlindgraspError("--dt: with --backend both each model keeps its own step (leave --dt out)")
     models = make_models(args.backend, args.dt, args.control_every)
-    return serve(models, scenario, args.host, args.port if args.port is not None else 8080, args.port is not None,
-                 presenter_key=args.presenter_key, open_access=args.open, max_viewers=args.max_viewers,
-                 study=args.study, allow_origins=tuple(args.allow_origin), lesson=lesson)  # fmt: skip
+    return serve(
+        models,
+        scenario,
+        args.host,
+        args.port if args.port is not None else 8080,
+        args.port is not None,
+        presenter_key=args.presenter_key,
+        open_access=args.open,
+        max_viewers=args.max_viewers,
+        study=args.study,
+        allow_origins=tuple(args.allow_origin),
+        lesson=lesson,
+    )
 
 
 def _bench(args: argparse.Namespace) -> int:
@@ -259,8 +303,7 @@ def _soak(args: argparse.Namespace) -> int:
     if report["interrupted"]:
         print("blindgrasp: interrupted: the report covers the time until then", file=sys.stderr)
         return EXIT_INTERRUPTED
-    leaks = (report["rss_growth_second_half_beyond_history_mb"] >= 10.0
-             or report["threads_growth_second_half"] > 0)  # fmt: skip
+    leaks = report["rss_growth_second_half_beyond_history_mb"] >= 10.0 or report["threads_growth_second_half"] > 0
     trouble = report["loop_errors"] or report["errors"] or report["download_failures"] or report["export_failures"]
     return EXIT_OK if not trouble and not leaks else 1
 
@@ -275,16 +318,19 @@ def _compare(args: argparse.Namespace) -> int:
     check_samples(scenario.duration if args.duration is None else args.duration)
     backends = make_models("both")
     bars = {name: ProgressBar(f"{scenario.name} on {name}", sys.stderr.isatty() or args.progress) for name in backends}
-    report, results = compare(scenario, backends, out, duration=args.duration, progress=lambda name, f: bars[name](f),
-                              fmt=figure_format(args))  # fmt: skip
+    report, results = compare(
+        scenario, backends, out, duration=args.duration, progress=lambda name, f: bars[name](f), fmt=figure_format(args)
+    )
     for bar in bars.values():
         bar.close()
     print(f"{scenario.name}: mujoco vs paper, written to {out}/compare.json and the figures")
     for d in report["difference"].values():
         print(f"  {d['what']:38s} rms {d['rms']:.3e}  max {d['max']:.3e}")
     if report["interrupted"]:
-        print(f"blindgrasp: interrupted: {', '.join(results)} kept in {out}/compare.json "
-              '("interrupted": true)', file=sys.stderr)  # fmt: skip
+        print(
+            f'blindgrasp: interrupted: {", ".join(results)} kept in {out}/compare.json ("interrupted": true)',
+            file=sys.stderr,
+        )
         return EXIT_INTERRUPTED
     if report["errors"]:
         for name, err in report["errors"].items():
@@ -305,25 +351,37 @@ def _limits(args: argparse.Namespace) -> int:
     engine.connect()  # a cluster that does not answer is an error before anything runs
     try:
         with engine:
-            doc = find_limits(args.scenario, args.backend, engine, args.at, args.settle, progress=bar,
-                              journal=out / LIMITS_RUNS)  # fmt: skip
+            doc = find_limits(
+                args.scenario, args.backend, engine, args.at, args.settle, progress=bar, journal=out / LIMITS_RUNS
+            )
     except KeyboardInterrupt:
         bar.close()
-        print(f"blindgrasp: interrupted: the runs that finished are kept in {out / LIMITS_RUNS}; the same command "
-              "resumes", file=sys.stderr)  # fmt: skip
+        print(
+            f"blindgrasp: interrupted: the runs that finished are kept in {out / LIMITS_RUNS}; the same command "
+            "resumes",
+            file=sys.stderr,
+        )
         return EXIT_INTERRUPTED
     bar.close()
     written = write_limits(doc, out, figure_format(args))
-    print(f"{args.scenario} on {args.backend}: the largest 50 ms tap recovered ({doc['runs']} runs; "
-          f"{out}/limits.json, {written[-1].name})")  # fmt: skip
+    print(
+        f"{args.scenario} on {args.backend}: the largest 50 ms tap recovered ({doc['runs']} runs; "
+        f"{out}/limits.json, {written[-1].name})"
+    )
     for kind, key, unit, scale in (("force", "force_N", "N", 1.0), ("torque", "torque_Nm", "mN m", 1e3)):
-        cells = [f"{d} {doc[key][d] * scale:.3g}{'+' if doc[f'{kind}_fails_at'][d] is None else ''} "
-                 f"({doc[f'{kind}_failure'][d] or 'never failed'})" for d in doc[key]]  # fmt: skip
+        cells = [
+            f"{d} {doc[key][d] * scale:.3g}{'+' if doc[f'{kind}_fails_at'][d] is None else ''} "
+            f"({doc[f'{kind}_failure'][d] or 'never failed'})"
+            for d in doc[key]
+        ]
         print(f"  {kind} [{unit}]: " + ", ".join(cells))
         odd = [d for d, ok in doc[f"{kind}_monotonic"].items() if not ok]
         if odd:
-            print(f"  note: a smaller {kind} tap than the limit did not recover along {', '.join(odd)} (recovery is "
-                  "not monotonic there: the limit is one boundary of several)", file=sys.stderr)  # fmt: skip
+            print(
+                f"  note: a smaller {kind} tap than the limit did not recover along {', '.join(odd)} (recovery is "
+                "not monotonic there: the limit is one boundary of several)",
+                file=sys.stderr,
+            )
     return EXIT_OK
 
 
@@ -337,22 +395,38 @@ def _sweep(args: argparse.Namespace) -> int:
     _note(engine.cap(n))
     engine.connect()  # a cluster that does not answer is an error before anything is written
     bar = ProgressBar("sweep", sys.stderr.isatty() or args.progress)
-    print(f"{args.spec}: {len(sweep.points)} points x {len(sweep.backends)} backends = {n} runs on "
-          f"{engine.description}", file=sys.stderr)  # fmt: skip
+    print(
+        f"{args.spec}: {len(sweep.points)} points x {len(sweep.backends)} backends = {n} runs on {engine.description}",
+        file=sys.stderr,
+    )
 
     def progress(report, elapsed: float) -> None:
         finished, left = report.done + report.skipped, eta(report, elapsed)
-        bar(finished / max(report.total, 1), f"{finished}/{report.total} done, {report.failed} failed, "
-            f"{'?' if left == float('inf') else f'{left:.0f}'} s left ")  # fmt: skip
+        bar(
+            finished / max(report.total, 1),
+            f"{finished}/{report.total} done, {report.failed} failed, "
+            f"{'?' if left == float('inf') else f'{left:.0f}'} s left ",
+        )
 
-    report = api.sweep(sweep, Path(args.out), engine=engine, progress=progress, figures=not args.no_figures,
-                       read_rows=False, fmt=figure_format(args)).report  # fmt: skip
+    report = api.sweep(
+        sweep,
+        Path(args.out),
+        engine=engine,
+        progress=progress,
+        figures=not args.no_figures,
+        read_rows=False,
+        fmt=figure_format(args),
+    ).report
     bar.close()
-    print(f"{report.done} runs in {report.wall_s:.1f} s ({report.skipped} already done, {report.failed} failed: "
-          f"diverged or raised); {args.out}/results.csv" + ("" if args.no_figures else " and the atlas"))  # fmt: skip
+    print(
+        f"{report.done} runs in {report.wall_s:.1f} s ({report.skipped} already done, {report.failed} failed: "
+        f"diverged or raised); {args.out}/results.csv" + ("" if args.no_figures else " and the atlas")
+    )
     if report.interrupted:
-        print(f"blindgrasp: interrupted: the {report.done} runs that finished are kept; the same command resumes",
-              file=sys.stderr)  # fmt: skip
+        print(
+            f"blindgrasp: interrupted: the {report.done} runs that finished are kept; the same command resumes",
+            file=sys.stderr,
+        )
         return EXIT_INTERRUPTED
     return EXIT_OK
 
@@ -363,11 +437,19 @@ def figure_format(args: argparse.Namespace) -> FigureFormat:
 
 def figure_flags(p) -> None:
     """--figure-format and --dpi, for every command that writes figures."""
-    p.add_argument("--figure-format", choices=FIGURE_FORMATS, default="png", help="the figures' file format "
-                   "(default png; pdf and svg are vector, for print)")  # fmt: skip
-    p.add_argument("--dpi", type=_number(float, *DPI_RANGE, "dots per inch"), default=DEFAULT_DPI,
-                   help=f"the figures' resolution in [{DPI_RANGE[0]}, {DPI_RANGE[1]}] dots per inch (default "
-                   f"{DEFAULT_DPI}; the run figures are 7.5 in wide: 7.5 x dpi pixels)")  # fmt: skip
+    p.add_argument(
+        "--figure-format",
+        choices=FIGURE_FORMATS,
+        default="png",
+        help="the figures' file format (default png; pdf and svg are vector, for print)",
+    )
+    p.add_argument(
+        "--dpi",
+        type=_number(float, *DPI_RANGE, "dots per inch"),
+        default=DEFAULT_DPI,
+        help=f"the figures' resolution in [{DPI_RANGE[0]}, {DPI_RANGE[1]}] dots per inch (default "
+        f"{DEFAULT_DPI}; the run figures are 7.5 in wide: 7.5 x dpi pixels)",
+    )
 
 
 def _window(text: str):
@@ -394,16 +476,36 @@ def video_flags(p) -> None:
     from blindgrasp.sim.output.video import FPS, SPEED_RANGE
     from blindgrasp.sim.views import FIRST_VIEW, VIEWS
 
-    p.add_argument("--video", metavar="FILE", type=file_arg, help="also render the run as a video for slides: .mp4 "
-                   f"(1280x720, {FPS} frames/s) or .gif (640x360, 15 frames/s), by MuJoCo's offscreen renderer "
-                   "(EGL or OSMesa; needs pip install 'blindgrasp[video]')")  # fmt: skip
-    p.add_argument("--video-speed", type=_number(float, *SPEED_RANGE, "simulated seconds per video second"),
-                   default=1.0, metavar="S", help=f"simulated seconds per second of video, in [{SPEED_RANGE[0]:g}, "
-                   f"{SPEED_RANGE[1]:g}] (default 1: real time; 0.25: four times slower), burnt in")  # fmt: skip
-    p.add_argument("--video-window", type=_window, metavar="T0:T1", help="the simulated seconds shown (default the "
-                   "whole run; '1.5:' from 1.5 s on): the video lasts (T1 - T0) / S seconds")  # fmt: skip
-    p.add_argument("--video-view", type=_view, default=FIRST_VIEW, metavar="VIEW", help="the camera preset, one of "
-                   f"{', '.join(VIEWS)} (the page's Camera folder; default {FIRST_VIEW})")  # fmt: skip
+    p.add_argument(
+        "--video",
+        metavar="FILE",
+        type=file_arg,
+        help="also render the run as a video for slides: .mp4 "
+        f"(1280x720, {FPS} frames/s) or .gif (640x360, 15 frames/s), by MuJoCo's offscreen renderer "
+        "(EGL or OSMesa; needs pip install 'blindgrasp[video]')",
+    )
+    p.add_argument(
+        "--video-speed",
+        type=_number(float, *SPEED_RANGE, "simulated seconds per video second"),
+        default=1.0,
+        metavar="S",
+        help=f"simulated seconds per second of video, in [{SPEED_RANGE[0]:g}, "
+        f"{SPEED_RANGE[1]:g}] (default 1: real time; 0.25: four times slower), burnt in",
+    )
+    p.add_argument(
+        "--video-window",
+        type=_window,
+        metavar="T0:T1",
+        help="the simulated seconds shown (default the "
+        "whole run; '1.5:' from 1.5 s on): the video lasts (T1 - T0) / S seconds",
+    )
+    p.add_argument(
+        "--video-view",
+        type=_view,
+        default=FIRST_VIEW,
+        metavar="VIEW",
+        help=f"the camera preset, one of {', '.join(VIEWS)} (the page's Camera folder; default {FIRST_VIEW})",
+    )
 
 
 def _note(text: str) -> None:
@@ -414,8 +516,9 @@ def _note(text: str) -> None:
 def build_parser() -> argparse.ArgumentParser:
     from blindgrasp.app.guard import file_arg, folder_arg, host_arg
 
-    parser = argparse.ArgumentParser(prog="blindgrasp", description=__doc__,
-                                     formatter_class=argparse.RawDescriptionHelpFormatter)  # fmt: skip
+    parser = argparse.ArgumentParser(
+        prog="blindgrasp", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     parser.add_argument("--version", action="version", version=f"blindgrasp {blindgrasp.__version__}")
     sub = parser.add_subparsers(dest="command")
     dt = _number(float, *DT_RANGE, "a time step in s")
@@ -426,8 +529,12 @@ def build_parser() -> argparse.ArgumentParser:
     def physics(p, backends) -> None:
         p.add_argument("--backend", default="mujoco", choices=backends, help="default mujoco")
         p.add_argument("--scenario", default="paper-steps", help=scenario_help)
-        p.add_argument("--dt", type=dt, help=f"physics time step [s], in [{DT_RANGE[0]:g}, {DT_RANGE[1]:g}] "
-                       "(default: the backend's, 2.5e-4 MuJoCo, 2e-4 paper)")  # fmt: skip
+        p.add_argument(
+            "--dt",
+            type=dt,
+            help=f"physics time step [s], in [{DT_RANGE[0]:g}, {DT_RANGE[1]:g}] "
+            "(default: the backend's, 2.5e-4 MuJoCo, 2e-4 paper)",
+        )
         p.add_argument(
             "--control-every",
             type=every,
@@ -437,13 +544,24 @@ def build_parser() -> argparse.ArgumentParser:
         )
 
     serve = sub.add_parser("serve", help="start the web app (the default command)")
-    serve.add_argument("--host", default="127.0.0.1", type=host_arg, help="address to listen on (default "
-                       "127.0.0.1: this machine only; any other address: only a presenter steers)")  # fmt: skip
-    serve.add_argument("--port", type=_number(int, 0, 65535, "a port"), help="port in [0, 65535] (default 8080 or "
-                       "the next free one; a port given must be free)")  # fmt: skip
+    serve.add_argument(
+        "--host",
+        default="127.0.0.1",
+        type=host_arg,
+        help="address to listen on (default 127.0.0.1: this machine only; any other address: only a presenter steers)",
+    )
+    serve.add_argument(
+        "--port",
+        type=_number(int, 0, 65535, "a port"),
+        help="port in [0, 65535] (default 8080 or the next free one; a port given must be free)",
+    )
     physics(serve, SERVE_BACKENDS)
-    serve.add_argument("--presenter-key", type=_key, help="off loopback: the key that makes a viewer the presenter, "
-                       "8 to 64 characters (default: a new one, printed at start)")  # fmt: skip
+    serve.add_argument(
+        "--presenter-key",
+        type=_key,
+        help="off loopback: the key that makes a viewer the presenter, "
+        "8 to 64 characters (default: a new one, printed at start)",
+    )
     serve.add_argument("--open", action="store_true", help="off loopback: let every viewer steer (no presenter)")
     serve.add_argument(
         "--max-viewers",
@@ -451,36 +569,70 @@ def build_parser() -> argparse.ArgumentParser:
         default=32,
         help=f"viewers at once, in [{MAX_VIEWERS_RANGE[0]}, {MAX_VIEWERS_RANGE[1]}] (default 32)",
     )
-    serve.add_argument("--allow-origin", type=_origin, action="append", default=[], metavar="ORIGIN",
-                       help="also let pages of this origin (http[s]://host[:port]) open the websocket, e.g. a page "
-                       "that embeds the app; repeatable (default: only the server's own pages)")  # fmt: skip
-    serve.add_argument("--study", metavar="RESULTS", help="a sweep's results.csv (or its folder) for the page's "
-                       "Study folder to offer")  # fmt: skip
-    serve.add_argument("--lesson", metavar="NAME", help="open the page on this lesson's first chapter: a name in "
-                       "assets/lessons/ (squeeze, position, attitude, mismatch, blind) or a lesson file")  # fmt: skip
+    serve.add_argument(
+        "--allow-origin",
+        type=_origin,
+        action="append",
+        default=[],
+        metavar="ORIGIN",
+        help="also let pages of this origin (http[s]://host[:port]) open the websocket, e.g. a page "
+        "that embeds the app; repeatable (default: only the server's own pages)",
+    )
+    serve.add_argument(
+        "--study", metavar="RESULTS", help="a sweep's results.csv (or its folder) for the page's Study folder to offer"
+    )
+    serve.add_argument(
+        "--lesson",
+        metavar="NAME",
+        help="open the page on this lesson's first chapter: a name in "
+        "assets/lessons/ (squeeze, position, attitude, mismatch, blind) or a lesson file",
+    )
     serve.set_defaults(func=_serve)
 
     run = sub.add_parser("run", help="run a scenario headless and write data, summary and figures")
     physics(run, BACKENDS)
     run.add_argument("--out", required=True, type=folder_arg, help="output folder (created; checked before the run)")
-    run.add_argument("--duration", type=duration, help=f"override the scenario's duration [s], in (0, "
-                     f"{MAX_RUN_SAMPLES / 1000:g}]")  # fmt: skip
+    run.add_argument(
+        "--duration", type=duration, help=f"override the scenario's duration [s], in (0, {MAX_RUN_SAMPLES / 1000:g}]"
+    )
     run.add_argument("--no-figures", action="store_true", help="skip the figures")
     figure_flags(run)
-    run.add_argument("--html", metavar="FILE", type=file_arg, help="also write the run as a standalone HTML replay "
-                     "(50 frames per simulated second; opens offline; not a file the run writes itself)")  # fmt: skip
-    run.add_argument("--rrd", metavar="FILE", type=file_arg, help="also write the run as a Rerun recording (.rrd; "
-                     "needs pip install 'blindgrasp[rerun]'; not a file the run writes itself)")  # fmt: skip
+    run.add_argument(
+        "--html",
+        metavar="FILE",
+        type=file_arg,
+        help="also write the run as a standalone HTML replay "
+        "(50 frames per simulated second; opens offline; not a file the run writes itself)",
+    )
+    run.add_argument(
+        "--rrd",
+        metavar="FILE",
+        type=file_arg,
+        help="also write the run as a Rerun recording (.rrd; "
+        "needs pip install 'blindgrasp[rerun]'; not a file the run writes itself)",
+    )
     video_flags(run)
     run.add_argument("--progress", action="store_true", help="show the progress bar even without a terminal")
-    run.add_argument("--gravity", choices=GRAVITY_CHOICES, help="override the scenario's gravity: off, or 9.81 m/s^2 "
-                     "along an axis (-z is the paper's pose, palm up; write --gravity=-x)")  # fmt: skip
-    run.add_argument("--u-g", action="store_true", help="switch on u_g, the gravity compensation that is not the "
-                     "paper's (control/gravity.py: it assumes the gravity vector and the object's mass)")  # fmt: skip
-    run.add_argument("--steer", choices=STEER_MODES, help="what the set-points steer: virtual, the virtual frame "
-                     "(the paper's, the default), or object, the object itself through targets corrected from "
-                     "the blind observer (control/steer.py; not the paper's); default: the scenario's [terms] "
-                     "steer")  # fmt: skip
+    run.add_argument(
+        "--gravity",
+        choices=GRAVITY_CHOICES,
+        help="override the scenario's gravity: off, or 9.81 m/s^2 "
+        "along an axis (-z is the paper's pose, palm up; write --gravity=-x)",
+    )
+    run.add_argument(
+        "--u-g",
+        action="store_true",
+        help="switch on u_g, the gravity compensation that is not the "
+        "paper's (control/gravity.py: it assumes the gravity vector and the object's mass)",
+    )
+    run.add_argument(
+        "--steer",
+        choices=STEER_MODES,
+        help="what the set-points steer: virtual, the virtual frame "
+        "(the paper's, the default), or object, the object itself through targets corrected from "
+        "the blind observer (control/steer.py; not the paper's); default: the scenario's [terms] "
+        "steer",
+    )
     run.set_defaults(func=_run)
 
     cmp = sub.add_parser("compare", help="run a scenario on both backends and compare them")
@@ -492,13 +644,21 @@ def build_parser() -> argparse.ArgumentParser:
     cmp.set_defaults(func=_compare)
 
     workers = _number(int, 1, 1024, "a whole number")
-    limits = sub.add_parser("limits", help="find the largest 50 ms tap the grasp recovers from, along and about "
-                            "each axis (bisection, runs in parallel)")  # fmt: skip
+    limits = sub.add_parser(
+        "limits",
+        help="find the largest 50 ms tap the grasp recovers from, along and about "
+        "each axis (bisection, runs in parallel)",
+    )
     limits.add_argument("--scenario", default="paper-steps", help=scenario_help + "; its grasp at --at is tapped")
     limits.add_argument("--backend", default="mujoco", choices=BACKENDS, help="default mujoco")
-    limits.add_argument("--out", default=".", type=folder_arg, help="output folder for limits.json, limits.png (or "
-                        ".pdf, .svg) and limits-runs.jsonl (the finished runs: the same command resumes) "
-                        "(default .)")  # fmt: skip
+    limits.add_argument(
+        "--out",
+        default=".",
+        type=folder_arg,
+        help="output folder for limits.json, limits.png (or "
+        ".pdf, .svg) and limits-runs.jsonl (the finished runs: the same command resumes) "
+        "(default .)",
+    )
     limits.add_argument("--workers", type=workers, help="processes in [1, 1024] (default: the core count)")
     limits.add_argument("--ray", metavar="ADDRESS", help="run on an existing Ray cluster: host:port, or auto")
     limits.add_argument(
@@ -517,14 +677,23 @@ def build_parser() -> argparse.ArgumentParser:
     figure_flags(limits)
     limits.set_defaults(func=_limits)
 
-    sweep = sub.add_parser("sweep", help="run a scenario over a grid and random draws of its fields, on all cores "
-                           "or a Ray cluster; results.csv and the atlas")  # fmt: skip
-    sweep.add_argument("spec", help="the sweep spec: a name in assets/sweeps/ (rotation-steps, squeeze-and-push) or a "
-                       ".toml path (the format is at the top of sim/study/sweep.py)")  # fmt: skip
+    sweep = sub.add_parser(
+        "sweep",
+        help="run a scenario over a grid and random draws of its fields, on all cores "
+        "or a Ray cluster; results.csv and the atlas",
+    )
+    sweep.add_argument(
+        "spec",
+        help="the sweep spec: a name in assets/sweeps/ (rotation-steps, squeeze-and-push) or a "
+        ".toml path (the format is at the top of sim/study/sweep.py)",
+    )
     sweep.add_argument("--out", required=True, type=folder_arg, help="output folder; run again to resume")
     sweep.add_argument("--workers", type=workers, help="processes in [1, 1024] (default: the core count)")
-    sweep.add_argument("--ray", metavar="ADDRESS", help="run on an existing Ray cluster: host:port, or auto "
-                       "(needs pip install 'blindgrasp[ray]')")  # fmt: skip
+    sweep.add_argument(
+        "--ray",
+        metavar="ADDRESS",
+        help="run on an existing Ray cluster: host:port, or auto (needs pip install 'blindgrasp[ray]')",
+    )
     sweep.add_argument("--no-figures", action="store_true", help="skip the atlas figures")
     figure_flags(sweep)
     sweep.add_argument("--progress", action="store_true", help="show the progress bar even without a terminal")
@@ -535,8 +704,9 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--quick", action="store_true", help="fewer repetitions (noisier)")
     bench.set_defaults(func=_bench)
 
-    soak = sub.add_parser("soak", help="run the app flat out with viewers coming and going, flooding and "
-                          "downloading; report leaks")  # fmt: skip
+    soak = sub.add_parser(
+        "soak", help="run the app flat out with viewers coming and going, flooding and downloading; report leaks"
+    )
     soak.add_argument(
         "--sim-minutes",
         type=_number(float, 0, 600, "minutes", lo_open=True),

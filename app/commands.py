@@ -305,7 +305,32 @@ class Live:
 
 
 Command = (
-    Play | Pause | Step | Reset | SetSpeed | SetGain | SetGains | SetTerm | SetGravity | SetTarget | SnapTarget
-    | HomeTarget | RunTimeline | LoadScenario | SetModels | Scrub | Back | Replay | ShowStep | ResumeFromHere | Live
-    | Tap | PushDrag | PushRelease | ReplaySpan | PauseAt | Batch | SetSteer
-)  # fmt: skip
+    Play
+    | Pause
+    | Step
+    | Reset
+    | SetSpeed
+    | SetGain
+    | SetGains
+    | SetTerm
+    | SetGravity
+    | SetTarget
+    | SnapTarget
+    | HomeTarget
+    | RunTimeline
+    | LoadScenario
+    | SetModels
+    | Scrub
+    | Back
+    | Replay
+    | ShowStep
+    | ResumeFromHere
+    | Live
+    | Tap
+    | PushDrag
+    | PushRelease
+    | ReplaySpan
+    | PauseAt
+    | Batch
+    | SetSteer
+)

@@ -44,8 +44,13 @@ def video_meta(loop, view: str | None) -> dict:
     """What the app's video is made with: the model, the viewer's camera preset and the page's speed
     (within the video's SPEED_RANGE)."""
     speed = min(max(float(loop.speed), SPEED_RANGE[0]), SPEED_RANGE[1])
-    return {"mjcf": str(loop.backend.mjcf), "view": view or FIRST_VIEW, "speed": speed, "video_s": VIDEO_S,
-            "timeout_s": VIDEO_TIMEOUT_S}  # fmt: skip
+    return {
+        "mjcf": str(loop.backend.mjcf),
+        "view": view or FIRST_VIEW,
+        "speed": speed,
+        "video_s": VIDEO_S,
+        "timeout_s": VIDEO_TIMEOUT_S,
+    }
 
 
 def video_window(t: np.ndarray, speed: float, seconds: float = VIDEO_S) -> tuple[float, float]:
@@ -102,8 +107,13 @@ def build(kind: str, data_path: str, out_path: str, meta: dict) -> None:
         from blindgrasp.sim.recording import snapshot_from_row
 
         models, sample_dt = meta["models"], meta["sample_dt"]
-        frames = [{m: snapshot_from_row({k: v[i] for k, v in data.items()}, "" if m == models[0] else f"{m}_")
-                   for m in models} for i in frames_every(range(len(data["t"])), sample_dt)]  # fmt: skip
+        frames = [
+            {
+                m: snapshot_from_row({k: v[i] for k, v in data.items()}, "" if m == models[0] else f"{m}_")
+                for m in models
+            }
+            for i in frames_every(range(len(data["t"])), sample_dt)
+        ]
         html = replay_html(frames, HandKinematics(meta["mjcf"]), (np.array(meta["x_m0"]), np.array(meta["r_virtual0"])))
         Path(out_path).write_text(html)
     elif kind == "rrd":
@@ -141,8 +151,15 @@ class Exporter:
         with self._lock:
             return client_id in self._busy
 
-    def start(self, client: viser.ClientHandle, filename: str, kind: str, arrays: Callable[[], dict],
-              meta: dict | None = None, done: Callable[[str | None], None] | None = None) -> str | None:  # fmt: skip
+    def start(
+        self,
+        client: viser.ClientHandle,
+        filename: str,
+        kind: str,
+        arrays: Callable[[], dict],
+        meta: dict | None = None,
+        done: Callable[[str | None], None] | None = None,
+    ) -> str | None:
         """Export `arrays()` as `kind` to `client`; the refusal (and nothing started) when this
         viewer already has an export under way or the server has MAX_DOWNLOADS."""
         with self._lock:
@@ -153,8 +170,12 @@ class Exporter:
             if len(self._busy) >= MAX_DOWNLOADS:
                 return f"the server is busy with {MAX_DOWNLOADS} other downloads: try again in a moment"
             self._busy.add(client.client_id)
-        thread = threading.Thread(target=self._work, args=(client, filename, kind, arrays, meta or {}, done),
-                                  daemon=True, name=f"blindgrasp-export-{client.client_id}")  # fmt: skip
+        thread = threading.Thread(
+            target=self._work,
+            args=(client, filename, kind, arrays, meta or {}, done),
+            daemon=True,
+            name=f"blindgrasp-export-{client.client_id}",
+        )
         thread.start()
         return None
 
@@ -210,12 +231,21 @@ class Exporter:
             if time.monotonic() > deadline:
                 raise TimeoutError(f"rendering it took more than {meta['timeout_s']:.0f} s")
 
-        render_video(data, out, view=meta["view"], speed=meta["speed"], mjcf=meta["mjcf"], nice=10,
-                     window=video_window(data["t"], meta["speed"], meta["video_s"]), progress=going)  # fmt: skip
+        render_video(
+            data,
+            out,
+            view=meta["view"],
+            speed=meta["speed"],
+            mjcf=meta["mjcf"],
+            nice=10,
+            window=video_window(data["t"], meta["speed"], meta["video_s"]),
+            progress=going,
+        )
 
     def _run_child(self, client, kind: str, data_path: Path, out: Path, meta: dict) -> Path:
-        child = multiprocessing.get_context("spawn").Process(target=build, args=(kind, str(data_path), str(out), meta),
-                                                             daemon=True)  # fmt: skip
+        child = multiprocessing.get_context("spawn").Process(
+            target=build, args=(kind, str(data_path), str(out), meta), daemon=True
+        )
         with self._lock:
             self._children.add(child)
         try:
@@ -253,17 +283,26 @@ class Exporter:
             shutil.rmtree(folder, ignore_errors=True)
 
 
-def stream_file(client: viser.ClientHandle, path: Path, filename: str, chunk: int = CHUNK_BYTES,
-                stop: threading.Event | None = None) -> None:  # fmt: skip
+def stream_file(
+    client: viser.ClientHandle, path: Path, filename: str, chunk: int = CHUNK_BYTES, stop: threading.Event | None = None
+) -> None:
     """Send a file to one viewer as viser's download messages, never more than IN_FLIGHT chunks
     ahead of what its connection has sent."""
     size = path.stat().st_size
     parts = max(1, -(-size // chunk))
     uuid = secrets.token_hex(16)
     mime = mimetypes.guess_type(filename, strict=False)[0] or "application/octet-stream"
-    viser_private.queue_message(client, viser_private.FileTransferStartDownload(
-        save_immediately=True, transfer_uuid=uuid, filename=filename, mime_type=mime, part_count=parts,
-        size_bytes=size))  # fmt: skip
+    viser_private.queue_message(
+        client,
+        viser_private.FileTransferStartDownload(
+            save_immediately=True,
+            transfer_uuid=uuid,
+            filename=filename,
+            mime_type=mime,
+            part_count=parts,
+            size_bytes=size,
+        ),
+    )
     with open(path, "rb") as f:
         for index in range(parts):
             while viser_private.pending_parts(client, uuid) >= IN_FLIGHT:
@@ -272,6 +311,8 @@ def stream_file(client: viser.ClientHandle, path: Path, filename: str, chunk: in
                 if stop is not None and stop.is_set():
                     raise ExportCancelled("the server is stopping")
                 time.sleep(0.005)
-            viser_private.queue_message(client, viser_private.FileTransferPart(
-                None, transfer_uuid=uuid, part_index=index, content=f.read(chunk)))  # fmt: skip
+            viser_private.queue_message(
+                client,
+                viser_private.FileTransferPart(None, transfer_uuid=uuid, part_index=index, content=f.read(chunk)),
+            )
             client.flush()

@@ -69,8 +69,14 @@ TOP_KEYS = {"name", "title", "chapter"}
 SCENARIO_KEYS = {"keyframe", "duration", "gravity", "gains", "terms", "setpoint", "disturbance"}
 CHAPTER_KEYS = {"title", "text", "question", "scenario", "speed", "camera", "display", "action"} | SCENARIO_KEYS
 DISPLAY_KEYS = ("forces", "traces", "trails", "magnify")  # the shared scene's switches (app/server.py)
-ACTION_KEYS = {"run": set(), "pause": set(), "replay": {"speed"}, "tap": {"t", "seconds", "torque"},
-               "magnify": set(), "branch": {"gains"}}  # fmt: skip
+ACTION_KEYS = {
+    "run": set(),
+    "pause": set(),
+    "replay": {"speed"},
+    "tap": {"t", "seconds", "torque"},
+    "magnify": set(),
+    "branch": {"gains"},
+}
 MAX_TITLE, MAX_TEXT = 120, 3000  # characters
 MIN_REPLAY_WALL_S = 0.2  # a replay shorter than this on the wall clock would not be seen
 
@@ -168,8 +174,12 @@ def _action(src: str, where: str, table) -> Action:
         t0, t1 = _vector(src, field, value, n=2, bound=MAX_DURATION)
         speed = _number(src, f"{where}.speed", table.get("speed", cmd.REPLAY_SPEED), cmd.MIN_SPEED, 4.0)
         if t0 < 0.0 or (t1 - t0) / speed < MIN_REPLAY_WALL_S:
-            raise _fail(src, field, f"[t0, t1] with 0 <= t0 and at least {MIN_REPLAY_WALL_S:g} s of wall time at "
-                                    f"{speed:g}x", value)  # fmt: skip
+            raise _fail(
+                src,
+                field,
+                f"[t0, t1] with 0 <= t0 and at least {MIN_REPLAY_WALL_S:g} s of wall time at {speed:g}x",
+                value,
+            )
         return Action("replay", t=t0, until=t1, speed=speed)
     if kind == "tap":  # checked as the [[disturbance]] it becomes
         if "t" not in table:
@@ -389,13 +399,23 @@ class LessonPlayer:
                 started = True
             elif action.kind == "pause":
                 emit([cmd.PauseAt(action.t)])
-                steps.append(_Step(lambda v, t=action.t: ours(v) and v.mode == "live" and not v.running
-                                   and v.t >= t - 1e-9, lambda: [], f"paused at {action.t:g} s"))  # fmt: skip
+                steps.append(
+                    _Step(
+                        lambda v, t=action.t: ours(v) and v.mode == "live" and not v.running and v.t >= t - 1e-9,
+                        lambda: [],
+                        f"paused at {action.t:g} s",
+                    )
+                )
             elif action.kind == "magnify":
                 steps.append(_Step(None, lambda on=action.on: self._magnify(on), "magnify"))
             elif action.kind == "replay":
-                steps.append(_Step(lambda v, t=action.until: ours(v) and v.t >= t - 1e-9,
-                                   lambda a=action: [cmd.ReplaySpan(a.t, a.until, a.speed)], "replay"))  # fmt: skip
+                steps.append(
+                    _Step(
+                        lambda v, t=action.until: ours(v) and v.t >= t - 1e-9,
+                        lambda a=action: [cmd.ReplaySpan(a.t, a.until, a.speed)],
+                        "replay",
+                    )
+                )
                 steps += _replay_done(ours)
             elif action.kind == "branch":
 
@@ -414,8 +434,10 @@ class LessonPlayer:
 
 def _replay_done(ours) -> list[_Step]:
     """Wait until a replay has been seen to run and then to end."""
-    return [_Step(lambda v: ours(v) and v.mode == "replay", lambda: [], "replaying"),
-            _Step(lambda v: ours(v) and v.mode != "replay", lambda: [], "replayed")]  # fmt: skip
+    return [
+        _Step(lambda v: ours(v) and v.mode == "replay", lambda: [], "replaying"),
+        _Step(lambda v: ours(v) and v.mode != "replay", lambda: [], "replayed"),
+    ]
 
 
 def lesson_minutes(lesson: Lesson, words_per_minute: float = 100.0, question_s: float = 60.0) -> float:

@@ -230,8 +230,9 @@ class App:
         return {k: data[p + k][:: -self.TRAIL_EVERY][::-1] for k in names}  # thinned from the newest sample
 
     # -- exports ---------------------------------------------------------------------------------------
-    def start_export(self, client: viser.ClientHandle, kind: str, filename: str, view: str | None = None,
-                     finished=None) -> str | None:  # fmt: skip
+    def start_export(
+        self, client: viser.ClientHandle, kind: str, filename: str, view: str | None = None, finished=None
+    ) -> str | None:
         """Start streaming an export to one viewer; the reason when it is refused. view: the video's
         camera preset; finished(error or None) once it is sent or failed (not when refused)."""
         recording = self.loop.recording
@@ -347,13 +348,31 @@ def host_warning(host: str, access: Access | None = None) -> str | None:
     )
 
 
-def serve(models, scenario: Scenario | None, host: str, port: int | None, explicit_port: bool,
-          presenter_key: str | None = None, open_access: bool = False,
-          max_viewers: int = MAX_VIEWERS_DEFAULT, study: str | None = None,
-          allow_origins: tuple[str, ...] = (), lesson: Lesson | None = None) -> int:  # fmt: skip
-    app = build_app(models, scenario, host, port, explicit_port, start_on_first_viewer=True,
-                    presenter_key=presenter_key, open_access=open_access, max_viewers=max_viewers,
-                    allow_origins=allow_origins)  # fmt: skip
+def serve(
+    models,
+    scenario: Scenario | None,
+    host: str,
+    port: int | None,
+    explicit_port: bool,
+    presenter_key: str | None = None,
+    open_access: bool = False,
+    max_viewers: int = MAX_VIEWERS_DEFAULT,
+    study: str | None = None,
+    allow_origins: tuple[str, ...] = (),
+    lesson: Lesson | None = None,
+) -> int:
+    app = build_app(
+        models,
+        scenario,
+        host,
+        port,
+        explicit_port,
+        start_on_first_viewer=True,
+        presenter_key=presenter_key,
+        open_access=open_access,
+        max_viewers=max_viewers,
+        allow_origins=allow_origins,
+    )
     app.study = study
     if lesson is not None:  # its first chapter, held until the first viewer's page has drawn
         app.lesson.open(lesson)
@@ -363,8 +382,11 @@ def serve(models, scenario: Scenario | None, host: str, port: int | None, explic
     app.loop.start()
     names = ", ".join(app.loop.models)
     what = f"lesson {lesson.name}" if lesson is not None else f"scenario {scenario.name if scenario else '-'}"
-    print(f"blindgrasp: open {app.url} (backend {names}, {what}; it starts "
-          "when the first viewer's page has drawn); Ctrl+C stops", flush=True)  # fmt: skip
+    print(
+        f"blindgrasp: open {app.url} (backend {names}, {what}; it starts "
+        "when the first viewer's page has drawn); Ctrl+C stops",
+        flush=True,
+    )
     previous = signal.signal(signal.SIGTERM, _terminated)  # SIGTERM stops like Ctrl+C: exports cleaned up
     try:
         while True:

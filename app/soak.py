@@ -61,8 +61,14 @@ def churn(port: int, period: float, connections: int, x_m0: list[float], stop, o
     ctx = mp.get_context("spawn")
     flood_out = ctx.Queue()
     floods = []
-    counts = {"connections": 0, "downloads": 0, "download_failures": 0, "errors": [], "floods": 0,
-              "flooders_disconnected": 0}  # fmt: skip
+    counts = {
+        "connections": 0,
+        "downloads": 0,
+        "download_failures": 0,
+        "errors": [],
+        "floods": 0,
+        "flooders_disconnected": 0,
+    }
     try:
         _churn(port, period, connections, x_m0, stop, counts, rng, ctx, flood_out, floods)
     finally:
@@ -111,8 +117,13 @@ def _history_mb(loop) -> float:
     return len(loop.recording) * loop.recording.row_bytes / 1e6
 
 
-def soak(sim_seconds: float = 600.0, wall_limit: float = 900.0, churn_period: float = 1.0,
-         max_connections: int | None = None, history_cap: int | None = None) -> dict:  # fmt: skip
+def soak(
+    sim_seconds: float = 600.0,
+    wall_limit: float = 900.0,
+    churn_period: float = 1.0,
+    max_connections: int | None = None,
+    history_cap: int | None = None,
+) -> dict:
     """history_cap: samples the history keeps (default the app's 3 minutes); a short soak takes a
     small one, so that the history is full (steady) early and what grows after is a leak."""
     from blindgrasp.app import commands as cmd
@@ -122,8 +133,9 @@ def soak(sim_seconds: float = 600.0, wall_limit: float = 900.0, churn_period: fl
     from blindgrasp.sim.scenario import load_scenario
 
     with contextlib.redirect_stdout(sys.stderr):
-        app = build_app(MujocoBackend(), load_scenario("hold"), port=0,
-                        **({"history_cap": history_cap} if history_cap else {}))  # fmt: skip
+        app = build_app(
+            MujocoBackend(), load_scenario("hold"), port=0, **({"history_cap": history_cap} if history_cap else {})
+        )
     loop = app.loop
     loop.submit(cmd.SetSpeed(cmd.MAX_SPEED))  # as fast as it can
     samples = []  # (wall, sim, rss, threads, history MB)
@@ -135,14 +147,30 @@ def soak(sim_seconds: float = 600.0, wall_limit: float = 900.0, churn_period: fl
         time.sleep(2.0)  # warm up: compiled kernels, caches
         start_wall, start_sim = time.monotonic(), loop.view.t
         rss0, threads0, history0 = rss_mb(), threading.active_count(), _history_mb(loop)
-        farm = ctx.Process(target=churn, args=(app.server.get_port(), churn_period, max_connections or 10**9,
-                                               loop.view.grasp_frame[0].tolist(), stop, out))  # fmt: skip
+        farm = ctx.Process(
+            target=churn,
+            args=(
+                app.server.get_port(),
+                churn_period,
+                max_connections or 10**9,
+                loop.view.grasp_frame[0].tolist(),
+                stop,
+                out,
+            ),
+        )
         # (not a daemon: it starts the flooders' processes itself)
         farm.start()
         while counts is None:
             time.sleep(churn_period)
-            samples.append((time.monotonic() - start_wall, loop.view.t - start_sim, rss_mb(),
-                            threading.active_count(), _history_mb(loop)))  # fmt: skip
+            samples.append(
+                (
+                    time.monotonic() - start_wall,
+                    loop.view.t - start_sim,
+                    rss_mb(),
+                    threading.active_count(),
+                    _history_mb(loop),
+                )
+            )
             if loop.view.status.level == "error":
                 loop.submit(cmd.Reset())
             if samples[-1][1] >= sim_seconds or samples[-1][0] >= wall_limit:
@@ -172,8 +200,14 @@ def soak(sim_seconds: float = 600.0, wall_limit: float = 900.0, churn_period: fl
             app.stop()
     if not samples:
         rss0, threads0, history0 = rss_end, threads_end, _history_mb(loop)
-    counts = {"connections": 0, "downloads": 0, "download_failures": 0, "errors": [], "floods": 0,
-              "flooders_disconnected": 0} | (counts or {})  # fmt: skip
+    counts = {
+        "connections": 0,
+        "downloads": 0,
+        "download_failures": 0,
+        "errors": [],
+        "floods": 0,
+        "flooders_disconnected": 0,
+    } | (counts or {})
     s = np.array(samples)
     half = len(s) // 2
     rtf = np.diff(s[:, 1]) / np.diff(s[:, 0]) if len(s) > 2 else np.array([np.nan])

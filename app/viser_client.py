@@ -36,8 +36,14 @@ class ViserTestClient:
     def __init__(self, port: int, read: bool = True, host: str = "127.0.0.1", origin: str | None = None) -> None:
         """read=False: a stalled viewer that never reads what the server sends; origin: the Origin
         header a browser would send (the page's origin; None sends none, as a script may)."""
-        self.ws = connect(f"ws://{host}:{port}", subprotocols=[f"viser-v{viser.__version__}"], max_size=None,
-                          open_timeout=10, max_queue=1 if not read else 16, origin=origin)  # fmt: skip
+        self.ws = connect(
+            f"ws://{host}:{port}",
+            subprotocols=[f"viser-v{viser.__version__}"],
+            max_size=None,
+            open_timeout=10,
+            max_queue=1 if not read else 16,
+            origin=origin,
+        )
         self.messages: list[dict] = []
         self.bytes_received = 0
         self._lock = threading.Lock()
@@ -46,9 +52,18 @@ class ViserTestClient:
         if read:
             self._thread.start()
         # viser counts a client as connected (GUI callbacks get a client) after its first camera.
-        self.send("ViewerCameraMessage", wxyz=[1.0, 0.0, 0.0, 0.0], position=[0.15, 0.15, 0.15], fov=1.0,
-                  near=0.01, far=10.0, image_height=480, image_width=640, look_at=[0.0, 0.02, 0.08],
-                  up_direction=[0.0, 0.0, 1.0])  # fmt: skip
+        self.send(
+            "ViewerCameraMessage",
+            wxyz=[1.0, 0.0, 0.0, 0.0],
+            position=[0.15, 0.15, 0.15],
+            fov=1.0,
+            near=0.01,
+            far=10.0,
+            image_height=480,
+            image_width=640,
+            look_at=[0.0, 0.02, 0.08],
+            up_direction=[0.0, 0.0, 1.0],
+        )
 
     def _read(self) -> None:
         zstd = zstandard.ZstdDecompressor()
@@ -90,13 +105,19 @@ class ViserTestClient:
         wait_until(lambda: find() is not None, timeout)
         return find() or ""
 
-    def drag_target(self, position, wxyz=(1.0, 0.0, 0.0, 0.0), name: str = "/target", end: bool = True,
-                    start: bool = True) -> None:  # fmt: skip
+    def drag_target(
+        self, position, wxyz=(1.0, 0.0, 0.0, 0.0), name: str = "/target", end: bool = True, start: bool = True
+    ) -> None:
         owner = self.owner(name)
         if start:
             self.send("TransformControlsDragStartMessage", name=name, owner=owner)
-        self.send("TransformControlsUpdateMessage", name=name, wxyz=[float(v) for v in wxyz],
-                  position=[float(v) for v in position], owner=owner)  # fmt: skip
+        self.send(
+            "TransformControlsUpdateMessage",
+            name=name,
+            wxyz=[float(v) for v in wxyz],
+            position=[float(v) for v in position],
+            owner=owner,
+        )
         if end:
             self.send("TransformControlsDragEndMessage", name=name, owner=owner)
 
@@ -105,8 +126,11 @@ class ViserTestClient:
 
     def positions(self, name: str) -> list[tuple[float, float, float]]:
         with self._lock:
-            return [tuple(m["position"]) for m in self.messages if m.get("type") == "SetPositionMessage"
-                    and m.get("name") == name]  # fmt: skip
+            return [
+                tuple(m["position"])
+                for m in self.messages
+                if m.get("type") == "SetPositionMessage" and m.get("name") == name
+            ]
 
     def wait_for(self, predicate, timeout: float = 10.0) -> bool:
         return wait_until(predicate, timeout)
@@ -167,8 +191,15 @@ def flood(port: int, rate: float, seconds: float, out=None) -> None:
     `seconds`, as fast as its connection takes them; puts (sent, closed by the server) on `out`."""
     client = ViserTestClient(port)
     name, owner = "/target", client.owner("/target")
-    payload = msgspec.msgpack.encode({"type": "TransformControlsUpdateMessage", "name": name, "owner": owner,
-                                      "wxyz": [1.0, 0.0, 0.0, 0.0], "position": [0.01, 0.02, 0.09]})  # fmt: skip
+    payload = msgspec.msgpack.encode(
+        {
+            "type": "TransformControlsUpdateMessage",
+            "name": name,
+            "owner": owner,
+            "wxyz": [1.0, 0.0, 0.0, 0.0],
+            "position": [0.01, 0.02, 0.09],
+        }
+    )
     sent, start = 0, time.perf_counter()
     try:
         while time.perf_counter() - start < seconds and not client.closed:

@@ -151,5 +151,8 @@ def pending_parts(client: viser.ClientHandle, transfer_uuid: str) -> int:
     """Download parts of this transfer queued for the viewer and not yet sent."""
     buffer = client._websock_connection.get_message_buffer()
     with buffer.buffer_lock:
-        return sum(1 for m in buffer.message_from_id.values()
-                   if isinstance(m, FileTransferPart) and m.transfer_uuid == transfer_uuid)  # fmt: skip
+        return sum(
+            1
+            for m in buffer.message_from_id.values()
+            if isinstance(m, FileTransferPart) and m.transfer_uuid == transfer_uuid
+        )

@@ -25,8 +25,10 @@ PACKAGES = ("control", "sim", "app")  # blindgrasp.control, blindgrasp.sim, blin
 def package_roots() -> dict[str, Path]:
     """Each package's folder: control/, sim/, app/ of a clone, or site-packages/blindgrasp/... of
     an install (found without importing them: this runs while blindgrasp itself is imported)."""
-    return {name: Path(importlib.util.find_spec(f"blindgrasp.{name}").submodule_search_locations[0]).resolve()
-            for name in PACKAGES}  # fmt: skip
+    return {
+        name: Path(importlib.util.find_spec(f"blindgrasp.{name}").submodule_search_locations[0]).resolve()
+        for name in PACKAGES
+    }
 
 
 KEEP = 3  # older cache folders kept (switching branches back and forth)

@@ -97,8 +97,16 @@ def unpack_gains(packed: np.ndarray) -> Gains:
     """The Gains of a pack_gains() vector (the one place that knows its layout besides P_*)."""
     g = np.asarray(packed, dtype=float)
     damping = g[P_C:N_PACKED_GAINS]
-    return Gains(f_d=float(g[P_FD]), K_px=g[P_KPX : P_KPX + 3], K_vx=g[P_KVX : P_KVX + 3], K_X=g[P_KX : P_KX + 3],
-                 K_Y=g[P_KY : P_KY + 3], C_i=damping[:4], C_m=damping[4:8], C_t=damping[8:13])  # fmt: skip
+    return Gains(
+        f_d=float(g[P_FD]),
+        K_px=g[P_KPX : P_KPX + 3],
+        K_vx=g[P_KVX : P_KVX + 3],
+        K_X=g[P_KX : P_KX + 3],
+        K_Y=g[P_KY : P_KY + 3],
+        C_i=damping[:4],
+        C_m=damping[4:8],
+        C_t=damping[8:13],
+    )
 
 
 def pack_targets(targets: Targets) -> np.ndarray:
@@ -190,8 +198,9 @@ def evaluate(x0, jac, qd, radii, gains, target, terms):
 
 
 @njit(cache=True, inline="always")  # inlined: a call layer costs 0.2 us a step
-def evaluate_with_gravity(q, qd, x0, jac, radii, gains, target, terms, parent, placement_rot, placement_pos, axis,
-                          mass, lever):  # fmt: skip
+def evaluate_with_gravity(
+    q, qd, x0, jac, radii, gains, target, terms, parent, placement_rot, placement_pos, axis, mass, lever
+):
     """evaluate's outputs with u_g (control.gravity) added to u and P_g to the potential when it
     is on: the controller of both backends and of BlindController."""
     torques, forces, x_m, x_m_dot, r, potential, ok = evaluate(x0, jac, qd, radii, gains, target, terms)
@@ -204,13 +213,31 @@ def evaluate_with_gravity(q, qd, x0, jac, radii, gains, target, terms, parent, p
 
 
 @njit(cache=True, inline="always")
-def control_into(q, qd, x0, jac, radii, gains, target, terms, parent, placement_rot, placement_pos, axis, mass, lever,
-                 out_torques, out_forces, out_frame, out_scalars):  # fmt: skip
+def control_into(
+    q,
+    qd,
+    x0,
+    jac,
+    radii,
+    gains,
+    target,
+    terms,
+    parent,
+    placement_rot,
+    placement_pos,
+    axis,
+    mass,
+    lever,
+    out_torques,
+    out_forces,
+    out_frame,
+    out_scalars,
+):
     """evaluate_with_gravity into the compiled backends' output buffers (torques (4, n), forces
     (3, 3, 3), frame rows x_M / x_M_dot / R~, scalars potential / ok); returns the torques."""
     torques, forces, x_m, x_m_dot, r, potential, ok = evaluate_with_gravity(
         q, qd, x0, jac, radii, gains, target, terms, parent, placement_rot, placement_pos, axis, mass, lever
-    )  # fmt: skip
+    )
     out_torques[:, :] = torques
     out_forces[:, :, :] = forces
     out_frame[0] = x_m
@@ -274,16 +301,29 @@ class BlindController:
             cached = self._packed[key] = (value, packer(value))
         return cached[1]
 
-    def __call__(self, q: np.ndarray, qd: np.ndarray, gains: Gains, targets: Targets, terms: Terms = Terms(),
-                 gravity=(0.0, 0.0, 0.0), object_mass: float = 0.0) -> ControlOutput:  # fmt: skip
+    def __call__(
+        self,
+        q: np.ndarray,
+        qd: np.ndarray,
+        gains: Gains,
+        targets: Targets,
+        terms: Terms = Terms(),
+        gravity=(0.0, 0.0, 0.0),
+        object_mass: float = 0.0,
+    ) -> ControlOutput:
         q = np.asarray(q, dtype=float)
         x0, jac, _ = tip_kinematics(q, *self._chain)
         torques, forces, x_m, x_m_dot, r, potential, ok = evaluate_with_gravity(
-            q, np.asarray(qd, dtype=float), x0, jac, self.radii, self._pack("gains", gains, pack_gains),
-            self._pack("targets", targets, pack_targets), pack_terms(terms, gravity, object_mass), *self._inertial,
-        )  # fmt: skip
+            q,
+            np.asarray(qd, dtype=float),
+            x0,
+            jac,
+            self.radii,
+            self._pack("gains", gains, pack_gains),
+            self._pack("targets", targets, pack_targets),
+            pack_terms(terms, gravity, object_mass),
+            *self._inertial,
+        )
         if not ok:
             check_tips(x0)  # raises DegenerateGraspError with the reason
-        return ControlOutput(
-            torques[0], torques[1], torques[2], torques[3], x_m, x_m_dot, r, x0, forces, potential
-        )  # fmt: skip
+        return ControlOutput(torques[0], torques[1], torques[2], torques[3], x_m, x_m_dot, r, x0, forces, potential)

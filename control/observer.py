@@ -71,9 +71,14 @@ class Declared(NamedTuple):
 
     def known(self) -> Known:
         """The fields a step needs, as the compiled kernels take them."""
-        return Known(np.asarray(self.radii, dtype=float), np.asarray(self.half_size, dtype=float),
-                     np.asarray(self.face_axis, dtype=np.int64), np.asarray(self.face_sign, dtype=float),
-                     np.asarray(self.tangents, dtype=np.int64), float(self.contact_depth))  # fmt: skip
+        return Known(
+            np.asarray(self.radii, dtype=float),
+            np.asarray(self.half_size, dtype=float),
+            np.asarray(self.face_axis, dtype=np.int64),
+            np.asarray(self.face_sign, dtype=float),
+            np.asarray(self.tangents, dtype=np.int64),
+            float(self.contact_depth),
+        )
 
 
 @njit(cache=True)
@@ -178,8 +183,9 @@ def object_twist(x0, jl, ja, qd, x, R, radii, half, face_axis, face_sign, tangen
 
 @njit(cache=True)
 def _twist_at(x0, jl, ja, qd, x, R, known):
-    return object_twist(x0, jl, ja, qd, x, R, known.radii, known.half, known.face_axis, known.face_sign,
-                        known.tangents, known.depth)  # fmt: skip
+    return object_twist(
+        x0, jl, ja, qd, x, R, known.radii, known.half, known.face_axis, known.face_sign, known.tangents, known.depth
+    )
 
 
 @njit(cache=True)
@@ -235,8 +241,9 @@ def estimate_into(row, at, state):
 
 
 @njit(cache=True)
-def observe_block(qs, qds, dt, state, x_out, R_out, parent, placement_rot, placement_pos, axis, tip_joint, tip_pos,
-                  known):  # fmt: skip
+def observe_block(
+    qs, qds, dt, state, x_out, R_out, parent, placement_rot, placement_pos, axis, tip_joint, tip_pos, known
+):
     """Advance the observer's state over samples qs, qds (n, 13), dt apart, the first of them dt after
     the state's sample (observer_step each); the estimates into x_out (n, 3), R_out (n, 3, 3)."""
     for k in range(qs.shape[0]):

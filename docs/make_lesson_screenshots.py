@@ -53,8 +53,9 @@ def shoot(browser, name: str, out: Path, phone: bool = False) -> Path:
     app.loop.start()
     try:
         if phone:
-            page = browser.new_page(viewport={"width": 390, "height": 844}, is_mobile=True, has_touch=True,
-                                    device_scale_factor=2)  # fmt: skip
+            page = browser.new_page(
+                viewport={"width": 390, "height": 844}, is_mobile=True, has_touch=True, device_scale_factor=2
+            )
         else:
             page = browser.new_page(viewport=VIEWPORT)
         page.set_default_timeout(180_000)

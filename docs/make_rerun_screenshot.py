@@ -23,9 +23,18 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 CHROMIUM = "/usr/bin/chromium"
 # Software WebGL: the machines have no GPU (tests/test_browser.py's flags, without --disable-gpu).
-FLAGS = ["--headless", "--no-sandbox", "--use-angle=swiftshader", "--enable-unsafe-swiftshader",
-         "--ignore-gpu-blocklist", "--disable-background-networking", "--disable-component-update", "--disable-sync",
-         "--no-first-run", "--disable-quic"]  # fmt: skip
+FLAGS = [
+    "--headless",
+    "--no-sandbox",
+    "--use-angle=swiftshader",
+    "--enable-unsafe-swiftshader",
+    "--ignore-gpu-blocklist",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+    "--no-first-run",
+    "--disable-quic",
+]
 VIEWPORT = {"width": 1600, "height": 900}
 
 
@@ -38,8 +47,23 @@ def free_port() -> int:
 def record(folder: Path) -> Path:
     """paper-steps on MuJoCo, with its .rrd."""
     rrd = folder / "paper-steps.rrd"
-    subprocess.run([sys.executable, "-m", "blindgrasp", "run", "--scenario", "paper-steps", "--out", str(folder),
-                    "--no-figures", "--rrd", str(rrd)], cwd=ROOT, check=True)  # fmt: skip
+    subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "blindgrasp",
+            "run",
+            "--scenario",
+            "paper-steps",
+            "--out",
+            str(folder),
+            "--no-figures",
+            "--rrd",
+            str(rrd),
+        ],
+        cwd=ROOT,
+        check=True,
+    )
     return rrd
 
 
@@ -52,10 +76,21 @@ def screenshot(rrd: Path, out: Path, settle_s: float) -> None:
         env = {**os.environ, "XDG_CONFIG_HOME": home, "XDG_DATA_HOME": home, "XDG_CACHE_HOME": home, "BROWSER": "true"}
         rerun = str(Path(sys.executable).with_name("rerun"))
         subprocess.run([rerun, "analytics", "disable"], env=env, check=True, capture_output=True)
-        argv = [rerun, "--bind", "127.0.0.1", "--web-viewer", "--web-viewer-port", str(web), "--port", str(grpc),
-                "--hide-welcome-screen", str(rrd)]  # fmt: skip
-        server = subprocess.Popen(argv, env=env, start_new_session=True, stdout=subprocess.DEVNULL,
-                                  stderr=subprocess.DEVNULL)  # fmt: skip
+        argv = [
+            rerun,
+            "--bind",
+            "127.0.0.1",
+            "--web-viewer",
+            "--web-viewer-port",
+            str(web),
+            "--port",
+            str(grpc),
+            "--hide-welcome-screen",
+            str(rrd),
+        ]
+        server = subprocess.Popen(
+            argv, env=env, start_new_session=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL
+        )
         try:
             url = f"http://127.0.0.1:{web}/?url=rerun%2Bhttp%3A%2F%2F127.0.0.1%3A{grpc}%2Fproxy&renderer=webgl"
             with sync_playwright() as p:
@@ -82,8 +117,9 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--out", type=Path, default=ROOT / "docs" / "rerun.png")
     parser.add_argument("--rrd", type=Path, help="an existing recording (default: record paper-steps now)")
-    parser.add_argument("--settle", type=float, default=60.0,
-                        help="seconds to let the viewer draw (default 60: software WebGL is slow)")  # fmt: skip
+    parser.add_argument(
+        "--settle", type=float, default=60.0, help="seconds to let the viewer draw (default 60: software WebGL is slow)"
+    )
     args = parser.parse_args()
     with tempfile.TemporaryDirectory() as tmp:
         rrd = args.rrd or record(Path(tmp))

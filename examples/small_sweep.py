@@ -19,8 +19,9 @@ args = parser.parse_args()
 out = Path(args.out)
 out.mkdir(parents=True, exist_ok=True)
 spec = out / "f_d.toml"  # the format is at the top of sim/study/sweep.py
-spec.write_text(f'scenario = "paper-steps"\nbackends = ["mujoco"]\nduration = {args.duration!r}\n'
-                '[grid]\n"gains.f_d" = [0.5, 1.0]\n')  # fmt: skip
+spec.write_text(
+    f'scenario = "paper-steps"\nbackends = ["mujoco"]\nduration = {args.duration!r}\n[grid]\n"gains.f_d" = [0.5, 1.0]\n'
+)
 blindgrasp.sweep(spec, out, workers=args.workers, figures=False, read_rows=False)
 
 with open(out / "results.csv", newline="") as f:  # what any other tool reads

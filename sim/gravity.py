@@ -23,8 +23,14 @@ def gravity_of(gravity) -> np.ndarray:
 
 # Where gravity points, in the hand's frame: "-z" is the paper's pose (palm up, fingers up);
 # another axis is the hand's mount turned (the controller is told nothing either way).
-GRAVITY_AXES = {"-z": (0.0, 0.0, -1.0), "+z": (0.0, 0.0, 1.0), "-x": (-1.0, 0.0, 0.0), "+x": (1.0, 0.0, 0.0),
-                "-y": (0.0, -1.0, 0.0), "+y": (0.0, 1.0, 0.0)}  # fmt: skip
+GRAVITY_AXES = {
+    "-z": (0.0, 0.0, -1.0),
+    "+z": (0.0, 0.0, 1.0),
+    "-x": (-1.0, 0.0, 0.0),
+    "+x": (1.0, 0.0, 0.0),
+    "-y": (0.0, -1.0, 0.0),
+    "+y": (0.0, 1.0, 0.0),
+}
 GRAVITY_CHOICES = ("off", *GRAVITY_AXES)  # `blindgrasp run --gravity`
 
 

@@ -34,13 +34,41 @@ DRAWN = ("x0", "contact_point", "contact_normal", "in_contact")  # what a replay
 RECOVERED_M = 1e-3  # "recovered": back within 1 mm of x_d after the last disturbance
 RECORD_DT = 1e-3  # s of simulated time between the samples of a headless run
 # summary.json's keys, in its order (read by other tools, and the columns of a sweep's results.csv).
-SUMMARY_KEYS = ("scenario", "backend", "sim_time_s", "wall_time_s", "real_time_factor", "steps",
-                "final_position_error_m", "final_attitude_error", "min_grasp_force_N", "detached",
-                "final_joint_speed_rad_s", "final_object_speed_m_s", "mismatch_position_m", "mismatch_angle_deg",
-                "max_slip_m", "max_constraint_residual", "interrupted", "dropped", "stop_reason", "max_push_N",
-                "recovered", "tip_through", "friction_needed", "stop", "observer_angle_error_deg",
-                "observer_angle_error_max_deg", "observer_position_error_m", "object_angle_error_deg",
-                "object_position_error_m", "slip_angle_share_deg", "roll_m", "slip_m", "steer")  # fmt: skip
+SUMMARY_KEYS = (
+    "scenario",
+    "backend",
+    "sim_time_s",
+    "wall_time_s",
+    "real_time_factor",
+    "steps",
+    "final_position_error_m",
+    "final_attitude_error",
+    "min_grasp_force_N",
+    "detached",
+    "final_joint_speed_rad_s",
+    "final_object_speed_m_s",
+    "mismatch_position_m",
+    "mismatch_angle_deg",
+    "max_slip_m",
+    "max_constraint_residual",
+    "interrupted",
+    "dropped",
+    "stop_reason",
+    "max_push_N",
+    "recovered",
+    "tip_through",
+    "friction_needed",
+    "stop",
+    "observer_angle_error_deg",
+    "observer_angle_error_max_deg",
+    "observer_position_error_m",
+    "object_angle_error_deg",
+    "object_position_error_m",
+    "slip_angle_share_deg",
+    "roll_m",
+    "slip_m",
+    "steer",
+)
 
 
 @dataclass
@@ -72,9 +100,17 @@ def recovered(scenario: Scenario, data: dict, stopped: bool) -> bool | None:
     return held and float(np.linalg.norm(data["x_m"][-1] - data["x_d"][-1])) <= RECOVERED_M
 
 
-def summarize(scenario: Scenario, backend: str, data: dict, wall: float, steps: int, residual,
-              stop: StopReason = StopReason.FINISHED, stop_reason: str | None = None,
-              steer: str = "virtual") -> dict:  # fmt: skip
+def summarize(
+    scenario: Scenario,
+    backend: str,
+    data: dict,
+    wall: float,
+    steps: int,
+    residual,
+    stop: StopReason = StopReason.FINISHED,
+    stop_reason: str | None = None,
+    steer: str = "virtual",
+) -> dict:
     """summary.json's values (SUMMARY_KEYS): stop is why the run ended, stop_reason its sentence
     (None when it went its whole course), steer what the set-points steered (control/steer.py)."""
     t = data["t"]
@@ -215,8 +251,9 @@ def run_scenario(
         stop, reason = StopReason.TIP_THROUGH, tip_through
     else:
         stop, reason = StopReason.FINISHED, None
-    summary = summarize(scenario, backend.name, data, wall, backend.steps - steps0, residual, stop, reason,
-                        backend.steer)  # fmt: skip
+    summary = summarize(
+        scenario, backend.name, data, wall, backend.steps - steps0, residual, stop, reason, backend.steer
+    )
     return RunResult(scenario, backend.name, data, summary, error, interrupted, dropped, tip_through, stop)
 
 

@@ -26,8 +26,9 @@ def headless(backend) -> tuple[SimLoop, LessonPlayer, Clock]:
     return loop, LessonPlayer(loop, dict(DISPLAY)), clock
 
 
-def play(loop: SimLoop, player: LessonPlayer, clock: Clock, index: int, wall_step: float = 0.05,
-         max_steps: int = 20_000) -> None:  # fmt: skip
+def play(
+    loop: SimLoop, player: LessonPlayer, clock: Clock, index: int, wall_step: float = 0.05, max_steps: int = 20_000
+) -> None:
     """Start chapter `index` and drive the loop until its actions are all done and, if it runs,
     the loop is paused or its motion is over."""
     player.go(index)

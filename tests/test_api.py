@@ -63,9 +63,14 @@ def test_run_takes_the_cli_overrides(tmp_path):
 
 @pytest.mark.parametrize(
     ("kwargs", "named"),
-    [({"dt": 1.0}, "dt="), ({"duration": 0.0}, "duration="), ({"control_every": 0}, "control_every="),
-     ({"gravity": "up"}, "gravity="), ({"backend": "both"}, "backend=")],
-)  # fmt: skip
+    [
+        ({"dt": 1.0}, "dt="),
+        ({"duration": 0.0}, "duration="),
+        ({"control_every": 0}, "control_every="),
+        ({"gravity": "up"}, "gravity="),
+        ({"backend": "both"}, "backend="),
+    ],
+)
 def test_run_refuses_what_the_cli_refuses(kwargs, named):
     with pytest.raises(ConfigError, match=named):
         api.run("hold", **kwargs)
@@ -83,8 +88,11 @@ def test_a_packaged_sweep_resolves_by_name(tmp_path):
 
 def tiny_spec(folder: Path) -> Path:
     spec = folder / "tiny.toml"
-    spec.write_text(tomli_w.dumps({"scenario": "paper-steps", "backends": ["mujoco"], "duration": 0.1,
-                                   "grid": {"gains.f_d": [0.5, 1.0]}}))  # fmt: skip
+    spec.write_text(
+        tomli_w.dumps(
+            {"scenario": "paper-steps", "backends": ["mujoco"], "duration": 0.1, "grid": {"gains.f_d": [0.5, 1.0]}}
+        )
+    )
     return spec
 
 
@@ -129,9 +137,11 @@ def test_start_app_calls_the_hook_on_each_view():
 
 def test_version_and_a_light_import():
     assert main(["--version"]) == 0
-    code = ("import sys, blindgrasp; print(blindgrasp.__version__, 'blindgrasp.app.api' in sys.modules, "
-            "'mujoco' in sys.modules, 'viser' in sys.modules); blindgrasp.run; "
-            "print('blindgrasp.app.api' in sys.modules)")  # fmt: skip
+    code = (
+        "import sys, blindgrasp; print(blindgrasp.__version__, 'blindgrasp.app.api' in sys.modules, "
+        "'mujoco' in sys.modules, 'viser' in sys.modules); blindgrasp.run; "
+        "print('blindgrasp.app.api' in sys.modules)"
+    )
     out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, check=True).stdout
     assert out.split() == [blindgrasp.__version__, "False", "False", "False", "True"]
     with pytest.raises(AttributeError, match="no attribute 'nope'"):
@@ -140,8 +150,9 @@ def test_version_and_a_light_import():
 
 def example(name: str, *args: str, cwd: Path) -> str:
     env = os.environ | {"PYTHONPATH": str(ROOT)}  # this clone's blindgrasp, whatever is installed
-    done = subprocess.run([sys.executable, str(EXAMPLES / name), *args], cwd=cwd, env=env, capture_output=True,
-                          text=True, timeout=600)  # fmt: skip
+    done = subprocess.run(
+        [sys.executable, str(EXAMPLES / name), *args], cwd=cwd, env=env, capture_output=True, text=True, timeout=600
+    )
     assert done.returncode == 0, done.stderr[-2000:]
     return done.stdout
 

@@ -37,8 +37,9 @@ def test_lockstep_reproduces_each_model_run_alone():
     np.testing.assert_array_equal(pair["paper:state"], alone_p["state"])
     # Both got the timeline's 3 mm step at 1 s.
     for loop in (both, paper):
-        np.testing.assert_allclose(loop.models["paper"].targets.x_d, loop.view.grasp_frame[0] + [0, 0.003, 0.003],
-                                   atol=1e-6)  # fmt: skip
+        np.testing.assert_allclose(
+            loop.models["paper"].targets.x_d, loop.view.grasp_frame[0] + [0, 0.003, 0.003], atol=1e-6
+        )
 
 
 def test_scrub_and_branch_act_on_both():
@@ -77,8 +78,12 @@ def test_the_ghost_is_drawn_and_moves(tmp_path):
         # Switching to MuJoCo alone takes the ghost away.
         client.send("GuiUpdateMessage", uuid=client.gui_uuid("Model"), updates={"value": "mujoco"})
         assert wait_until(lambda: list(application.loop.view.snapshots) == ["mujoco"])
-        assert wait_until(lambda: any(m.get("type") == "RemoveSceneNodeMessage" and m.get("name") == "/paper/object"
-                                      for m in list(client.messages)))  # fmt: skip
+        assert wait_until(
+            lambda: any(
+                m.get("type") == "RemoveSceneNodeMessage" and m.get("name") == "/paper/object"
+                for m in list(client.messages)
+            )
+        )
     finally:
         client.close()
         application.stop()

@@ -18,8 +18,16 @@ from blindgrasp.control.rotations import quat_to_matrix
 from tests.conftest import wait_until
 
 CHROMIUM = "/usr/bin/chromium"
-FLAGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking",
-         "--disable-component-update", "--disable-sync", "--no-first-run", "--disable-quic"]  # fmt: skip
+FLAGS = [
+    "--headless",
+    "--no-sandbox",
+    "--disable-gpu",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+    "--no-first-run",
+    "--disable-quic",
+]
 
 
 @pytest.fixture
@@ -83,8 +91,9 @@ def project(camera, point, box) -> np.ndarray:
     rot = quat_to_matrix(np.asarray(camera.wxyz))
     p = rot.T @ (np.asarray(point) - np.asarray(camera.position))
     focal = 0.5 * box["height"] / np.tan(0.5 * camera.fov)
-    return np.array([box["x"] + 0.5 * box["width"] + focal * p[0] / p[2],
-                     box["y"] + 0.5 * box["height"] + focal * p[1] / p[2]])  # fmt: skip
+    return np.array(
+        [box["x"] + 0.5 * box["width"] + focal * p[0] / p[2], box["y"] + 0.5 * box["height"] + focal * p[1] / p[2]]
+    )
 
 
 def look_at(client, point) -> None:
@@ -170,8 +179,23 @@ def test_the_html_replay_plays_offline(browser, tmp_path):
     from blindgrasp.app.cli import main
 
     page_path = tmp_path / "replay.html"
-    assert main(["run", "--scenario", "paper-steps", "--duration", "6.0", "--out", str(tmp_path / "run"),
-                 "--no-figures", "--html", str(page_path)]) == 0  # fmt: skip
+    assert (
+        main(
+            [
+                "run",
+                "--scenario",
+                "paper-steps",
+                "--duration",
+                "6.0",
+                "--out",
+                str(tmp_path / "run"),
+                "--no-figures",
+                "--html",
+                str(page_path),
+            ]
+        )
+        == 0
+    )
     assert page_path.stat().st_size < 10e6
     page = browser.new_page(viewport={"width": 1000, "height": 700})
     page.goto(page_path.as_uri())

@@ -11,8 +11,13 @@ def test_the_cache_key_follows_what_compiled_code_depends_on(tmp_path):
         roots[package] = tmp_path / package
         shutil.copytree(root, roots[package], ignore=shutil.ignore_patterns("__pycache__"))
     names = {str(p.relative_to(tmp_path)) for p in compiled_sources(roots)}
-    assert {"sim/backends/mujoco_kernels.py", "sim/backends/paper_kernels.py", "control/kinematics.py",
-            "sim/backends/push.py", "sim/backends/snapshot.py"} <= names  # fmt: skip
+    assert {
+        "sim/backends/mujoco_kernels.py",
+        "sim/backends/paper_kernels.py",
+        "control/kinematics.py",
+        "sim/backends/push.py",
+        "sim/backends/snapshot.py",
+    } <= names
     assert "control/gains.py" in names  # imported by a compiled module: its constants can be frozen in
     assert not {"app/cli.py", "sim/run.py", "sim/study/sweep.py", "app/server.py"} & names
     before = sources_hash(roots)

@@ -25,11 +25,16 @@ def test_hostile_messages_stop_neither_the_simulation_nor_other_clients(app):
     for payload in (
         {"type": "NoSuchMessage"},
         {"type": "TransformControlsUpdateMessage", "name": "/target", "wxyz": "abc", "position": 3, "owner": ""},
-        {"type": "TransformControlsUpdateMessage", "name": "/target", "wxyz": [1, 0, 0, 0],
-         "position": [0.0] * 1_000_000, "owner": ""},
+        {
+            "type": "TransformControlsUpdateMessage",
+            "name": "/target",
+            "wxyz": [1, 0, 0, 0],
+            "position": [0.0] * 1_000_000,
+            "owner": "",
+        },
         {"type": "GuiUpdateMessage", "uuid": f_d_field, "updates": {"value": "lots"}},
         {"type": "GuiUpdateMessage", "uuid": "nope", "updates": {"value": 1}},
-    ):  # fmt: skip
+    ):
         try:
             attacker.send_raw(msgspec.msgpack.encode(payload))
         except Exception:
@@ -104,9 +109,11 @@ def test_runaway_run_is_reported_by_the_cli(tmp_path, capsys):
     from blindgrasp.app.cli import main
 
     path = tmp_path / "wild.toml"
-    path.write_text('name = "wild"\nduration = 2.0\n[gains]\nf_d = 20.0\nK_X = 1000.0\nK_Y = 1000.0\n'
-                    '[[setpoint]]\nt = 0.0\n[[setpoint]]\nt = 0.1\n'
-                    'rotation_axis = [1, 0, 0]\nrotation_deg = 60\n')  # fmt: skip
+    path.write_text(
+        'name = "wild"\nduration = 2.0\n[gains]\nf_d = 20.0\nK_X = 1000.0\nK_Y = 1000.0\n'
+        "[[setpoint]]\nt = 0.0\n[[setpoint]]\nt = 0.1\n"
+        "rotation_axis = [1, 0, 0]\nrotation_deg = 60\n"
+    )
     assert main(["run", "--scenario", str(path), "--out", str(tmp_path / "out"), "--no-figures"]) == 3
     assert "diverged" in capsys.readouterr().err
     assert (tmp_path / "out" / "trajectory.npz").exists()

@@ -113,15 +113,23 @@ def test_setpoint_changes_are_marked_on_every_panel(run):
 
 
 def test_labels_use_mathtext(run):
-    drawn = {"fig4": figures.fig4({"": run}, "t"), "fig5": figures.fig5({"": run}, "t"),
-             "fig6": figures.fig6({"": run}, "t"), "fig7": figures.fig7({"": run}, "t"),
-             "fig8": figures.fig8({"": run}, "t", 1.0), "mismatch": figures.mismatch({"": run}, "t")}  # fmt: skip
+    drawn = {
+        "fig4": figures.fig4({"": run}, "t"),
+        "fig5": figures.fig5({"": run}, "t"),
+        "fig6": figures.fig6({"": run}, "t"),
+        "fig7": figures.fig7({"": run}, "t"),
+        "fig8": figures.fig8({"": run}, "t", 1.0),
+        "mismatch": figures.mismatch({"": run}, "t"),
+    }
     texts = {}
     for name, fig in drawn.items():
         for ax in fig.axes:
             legend = ax.get_legend()
-            texts[name] = texts.get(name, []) + [ax.get_ylabel(), ax.get_xlabel(), ax.get_title()] + (
-                [t.get_text() for t in legend.get_texts()] if legend else [])  # fmt: skip
+            texts[name] = (
+                texts.get(name, [])
+                + [ax.get_ylabel(), ax.get_xlabel(), ax.get_title()]
+                + ([t.get_text() for t in legend.get_texts()] if legend else [])
+            )
     plain = re.compile(r"r~|q_dot|x_M|x_d|f_d|w_[xyz]")  # the old plain-text names
     for name, found in texts.items():
         outside = [re.sub(r"\$[^$]*\$", "", t) for t in found]
@@ -159,8 +167,10 @@ def test_atlas_axes_in_words(tmp_path):
     assert value_words("gravity", False) == "off"
 
     fields = ("setpoint.2.rotation_deg", "setpoint.2.rotation_axis")
-    points = [Point(i, {fields[0]: deg, fields[1]: axis}, {}) for i, (deg, axis) in
-              enumerate((d, a) for a in ([1.0, 0.0, 0.0], [0.0, 0.0, 1.0]) for d in (-1.0, 1.0))]  # fmt: skip
+    points = [
+        Point(i, {fields[0]: deg, fields[1]: axis}, {})
+        for i, (deg, axis) in enumerate((d, a) for a in ([1.0, 0.0, 0.0], [0.0, 0.0, 1.0]) for d in (-1.0, 1.0))
+    ]
     sweep = Sweep(tmp_path / "spec.toml", ("mujoco",), fields, fields, points)
     summary = {"mismatch_angle_deg": 3.0, "min_grasp_force_N": 0.4, "final_position_error_m": 2e-4}
     rows = {sweep.point_id(p, "mujoco"): ("ok", None, summary) for p in points}

@@ -113,8 +113,11 @@ def compensated():
     scenario = dataclasses.replace(load_scenario("gravity-hold"), duration=3.0)
     from blindgrasp.app.cli import with_overrides
 
-    return {(name, axis): run_scenario(with_overrides(scenario, axis, u_g=True), make_backend(name))
-            for name in ("mujoco", "paper") for axis in ("-z", "+x", "-y")}  # fmt: skip
+    return {
+        (name, axis): run_scenario(with_overrides(scenario, axis, u_g=True), make_backend(name))
+        for name in ("mujoco", "paper")
+        for axis in ("-z", "+x", "-y")
+    }
 
 
 def test_u_g_takes_the_sag_away_along_every_axis(compensated):

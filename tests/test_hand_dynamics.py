@@ -18,8 +18,9 @@ def test_mass_matrix_and_bias_equal_pinocchio(kinematics, rng, g):
         for _ in range(50):
             q, qd = rng.uniform(-np.pi, np.pi, 13), rng.normal(scale=3.0, size=13)
             np.testing.assert_allclose(mass_matrix(q, *args), pin.crba(model, data, q), atol=1e-12)
-            np.testing.assert_allclose(bias(q, qd, gravity, *args), pin.rnea(model, data, q, qd, np.zeros(13)),
-                                       atol=1e-12)  # fmt: skip
+            np.testing.assert_allclose(
+                bias(q, qd, gravity, *args), pin.rnea(model, data, q, qd, np.zeros(13)), atol=1e-12
+            )
             H = mass_matrix(q, *args)
             assert kinetic_energy(q, qd, *args) == pytest.approx(0.5 * qd @ H @ qd, rel=1e-12)
             energy = gravity_energy(q, gravity, *args[:-1])

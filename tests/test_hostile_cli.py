@@ -47,9 +47,15 @@ def start(args: list[str], tmp_path: Path, executable: list[str] | None = None) 
     err = tmp_path / "stderr.txt"
     command = [*(executable or []), sys.executable, "-m", "blindgrasp", *args]
     # SIGINT as a terminal's child has it (the test runner may have inherited it ignored, as a background job)
-    proc = subprocess.Popen(command, cwd=ROOT, start_new_session=True, stdout=subprocess.PIPE,
-                            stderr=open(err, "w"), text=True,
-                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))  # fmt: skip
+    proc = subprocess.Popen(
+        command,
+        cwd=ROOT,
+        start_new_session=True,
+        stdout=subprocess.PIPE,
+        stderr=open(err, "w"),
+        text=True,
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
+    )
     STARTED.append(proc.pid)
     return proc, err
 
@@ -107,8 +113,9 @@ def test_5_sigterm_on_run_keeps_the_data_and_marks_it(tmp_path):
     summary.json "interrupted": true, no .part file, nothing left of the process group."""
     (tmp_path / "hold.toml").write_text(HOLD)
     out = tmp_path / "out"
-    proc, err = start(["run", "--scenario", str(tmp_path / "hold.toml"), "--out", str(out), "--progress",
-                       "--no-figures"], tmp_path)  # fmt: skip
+    proc, err = start(
+        ["run", "--scenario", str(tmp_path / "hold.toml"), "--out", str(out), "--progress", "--no-figures"], tmp_path
+    )
     wait_for(proc, lambda: "%" in err.read_text(), "progress")
     os.kill(proc.pid, signal.SIGTERM)
     finish(proc)
@@ -162,8 +169,11 @@ def test_5_sigterm_as_pid_1(tmp_path):
         pytest.skip("unshare --pid needs root (or user namespaces), which this machine does not allow")
     (tmp_path / "hold.toml").write_text(HOLD)
     out = tmp_path / "out"
-    proc, err = start(["run", "--scenario", str(tmp_path / "hold.toml"), "--out", str(out), "--progress",
-                       "--no-figures"], tmp_path, ["unshare", "--pid", "--fork", "--mount-proc"])  # fmt: skip
+    proc, err = start(
+        ["run", "--scenario", str(tmp_path / "hold.toml"), "--out", str(out), "--progress", "--no-figures"],
+        tmp_path,
+        ["unshare", "--pid", "--fork", "--mount-proc"],
+    )
     wait_for(proc, lambda: "%" in err.read_text(), "progress")
     children = Path(f"/proc/{proc.pid}/task/{proc.pid}/children").read_text().split()
     assert len(children) == 1  # the python process, PID 1 in its namespace
@@ -178,8 +188,12 @@ def test_6_a_field_path_has_one_spelling(tmp_path):
     """setpoint.2, setpoint.02 and setpoint.002 would be three fields for one value: only the first is
     accepted, also where the grid-vs-random clash check looks."""
     spec = tmp_path / "spec.toml"
-    cases = ((["setpoint.02.rotation_deg"], []), (["setpoint.2.rotation_deg"], ["setpoint.002.rotation_deg"]),
-             (["disturbance.+0.t"], []), (["setpoint.\u0662.t"], []))  # fmt: skip
+    cases = (
+        (["setpoint.02.rotation_deg"], []),
+        (["setpoint.2.rotation_deg"], ["setpoint.002.rotation_deg"]),
+        (["disturbance.+0.t"], []),
+        (["setpoint.\u0662.t"], []),
+    )
     for grid, random in cases:
         text = 'scenario = "paper-steps"\nduration = 0.01\n[grid]\n' + "".join(f'"{p}" = [1.0]\n' for p in grid)
         text += "[random]\nn = 2\n" + "".join(f'"{p}" = [0.0, 1.0]\n' for p in random) if random else ""
@@ -223,8 +237,7 @@ def test_12_ctrl_c_and_sigterm_on_compare_stop_both_models(tmp_path):
     is written and marked."""
     (tmp_path / "hold.toml").write_text(HOLD.replace("5.0", "10.0"))
     out = tmp_path / "out"
-    proc, err = start(["compare", "--scenario", str(tmp_path / "hold.toml"), "--out", str(out), "--progress"],
-                      tmp_path)  # fmt: skip
+    proc, err = start(["compare", "--scenario", str(tmp_path / "hold.toml"), "--out", str(out), "--progress"], tmp_path)
     wait_for(proc, lambda: "%" in err.read_text(), "progress")
     os.kill(proc.pid, signal.SIGINT)
     finish(proc)
@@ -242,8 +255,10 @@ def test_12_limits_keeps_its_finished_runs_and_resumes(tmp_path):
     (tmp_path / "hold.toml").write_text(HOLD)
     out = tmp_path / "out"
     scenario = str(tmp_path / "hold.toml")
-    proc, err = start(["limits", "--scenario", scenario, "--out", str(out), "--at", "0", "--settle", "0.1",
-                       "--workers", "2"], tmp_path)  # fmt: skip
+    proc, err = start(
+        ["limits", "--scenario", scenario, "--out", str(out), "--at", "0", "--settle", "0.1", "--workers", "2"],
+        tmp_path,
+    )
     journal = out / LIMITS_RUNS
     wait_for(proc, lambda: journal.is_file() and len(journal.read_text().splitlines()) >= 12, "12 finished runs")
     os.kill(proc.pid, signal.SIGTERM)
@@ -252,8 +267,11 @@ def test_12_limits_keeps_its_finished_runs_and_resumes(tmp_path):
     assert "the same command resumes" in err.read_text()
     assert group_gone(proc.pid)
     base, src = load_scenario_table(scenario)
-    first_round = [Task(f"{k} {d}", "mujoco", tapped_table(base, k, d, hi, 0.0, 0.1), src)
-                   for k, (_, hi, _) in KINDS.items() for d in DIRECTIONS]  # fmt: skip
+    first_round = [
+        Task(f"{k} {d}", "mujoco", tapped_table(base, k, d, hi, 0.0, 0.1), src)
+        for k, (_, hi, _) in KINDS.items()
+        for d in DIRECTIONS
+    ]
 
     class Refuses:
         def run(self, tasks):
@@ -284,7 +302,7 @@ ODD = {
         "run",
         'name = "a"\nduration = 1.0\n[[setpoint]]\nt = 0.0\nx_offset = [' + ", ".join(["0.0"] * 100_000) + "]\n",
         "x_offset",
-    ),  # fmt: skip
+    ),
     "an ANSI escape in the name": ("run", 'name = "\\u001b[31mred"\nduration = 0.01\n', "printable"),
     "a spec that is a folder": ("sweep", None, "is a folder"),
 }

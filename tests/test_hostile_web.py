@@ -35,8 +35,16 @@ from tests.conftest import free_port, wait_until
 ROOT = Path(__file__).resolve().parents[1]
 CEILING_MB = 700.0  # a download flood or the soak: the server's growth plus its one build child
 CHROMIUM = "/usr/bin/chromium"
-FLAGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking",
-         "--disable-component-update", "--disable-sync", "--no-first-run", "--disable-quic"]  # fmt: skip
+FLAGS = [
+    "--headless",
+    "--no-sandbox",
+    "--disable-gpu",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+    "--no-first-run",
+    "--disable-quic",
+]
 
 
 def _app(**kwargs):
@@ -114,16 +122,31 @@ def other_origin_page():
 
 
 def _hijack_page(app_port: int, x_d) -> bytes:
-    camera = {"type": "ViewerCameraMessage", "wxyz": [1.0, 0.0, 0.0, 0.0], "position": [0.15, 0.15, 0.15],
-              "fov": 1.0, "near": 0.01, "far": 10.0, "image_height": 480, "image_width": 640,
-              "look_at": [0.0, 0.02, 0.08], "up_direction": [0.0, 0.0, 1.0]}  # fmt: skip
+    camera = {
+        "type": "ViewerCameraMessage",
+        "wxyz": [1.0, 0.0, 0.0, 0.0],
+        "position": [0.15, 0.15, 0.15],
+        "fov": 1.0,
+        "near": 0.01,
+        "far": 10.0,
+        "image_height": 480,
+        "image_width": 640,
+        "look_at": [0.0, 0.02, 0.08],
+        "up_direction": [0.0, 0.0, 1.0],
+    }
     moved = [float(v) for v in np.asarray(x_d) + [0.0, 0.004, 0.0]]
-    frames = [camera, *({"type": t, "name": "/target", "owner": owner, **extra}
-                        for owner in ("", "0", "1")
-                        for t, extra in (("TransformControlsDragStartMessage", {}),
-                                         ("TransformControlsUpdateMessage", {"wxyz": [1.0, 0.0, 0.0, 0.0],
-                                                                             "position": moved}),
-                                         ("TransformControlsDragEndMessage", {})))]  # fmt: skip
+    frames = [
+        camera,
+        *(
+            {"type": t, "name": "/target", "owner": owner, **extra}
+            for owner in ("", "0", "1")
+            for t, extra in (
+                ("TransformControlsDragStartMessage", {}),
+                ("TransformControlsUpdateMessage", {"wxyz": [1.0, 0.0, 0.0, 0.0], "position": moved}),
+                ("TransformControlsDragEndMessage", {}),
+            )
+        ),
+    ]
     encoded = json.dumps([list(msgspec.msgpack.encode(f)) for f in frames])
     script = f"""
       window.result = {{opened: false, messages: 0, closed: false}};
@@ -314,9 +337,11 @@ def test_a_short_soak_of_stalled_readers_download_floods_and_churn():
             churner.kill()
         application.stop()
     access, exporter = application.access, application.exporter
-    print(f"soak: server {rss0:.0f} MB before, peak {peak:.0f} MB with build children, {after:.0f} MB after; "
-          f"{access.dropped_stalled} stalled dropped, {access.refused_connections} refused, "
-          f"{exporter.cancelled} exports cancelled, {exporter.completed} completed")  # fmt: skip
+    print(
+        f"soak: server {rss0:.0f} MB before, peak {peak:.0f} MB with build children, {after:.0f} MB after; "
+        f"{access.dropped_stalled} stalled dropped, {access.refused_connections} refused, "
+        f"{exporter.cancelled} exports cancelled, {exporter.completed} completed"
+    )
     assert application.access.dropped_stalled >= 2 and application.access.refused_connections > 0
     assert peak - rss0 < CEILING_MB
 
@@ -326,8 +351,14 @@ def test_a_short_soak_of_stalled_readers_download_floods_and_churn():
 def test_serve_stopped_during_an_export_leaves_nothing(tmp_path, sig):
     port = free_port()
     env = {**os.environ, "TMPDIR": str(tmp_path), "NUMBA_CACHE_DIR": os.environ.get("NUMBA_CACHE_DIR", "")}
-    server = subprocess.Popen([sys.executable, "-m", "blindgrasp", "serve", "--port", str(port)], cwd=ROOT, env=env,
-                              stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)  # fmt: skip
+    server = subprocess.Popen(
+        [sys.executable, "-m", "blindgrasp", "serve", "--port", str(port)],
+        cwd=ROOT,
+        env=env,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     viewer = None
     try:
         assert wait_until(lambda: _port_open(port), timeout=120), "serve did not start"
@@ -428,8 +459,9 @@ def test_the_presenter_key_cannot_be_guessed(capsys):
     assert "8 to 64" in capsys.readouterr().err
     with pytest.raises(ConfigError):
         build_app(MujocoBackend(), None, host="127.0.0.2", port=0, presenter_key="4821")
-    application = build_app(MujocoBackend(), load_scenario("hold"), host="127.0.0.2", port=0,
-                            presenter_key="lecture-42")  # fmt: skip
+    application = build_app(
+        MujocoBackend(), load_scenario("hold"), host="127.0.0.2", port=0, presenter_key="lecture-42"
+    )
     application.loop.start()
     port = application.server.get_port()
     try:
@@ -492,13 +524,19 @@ def test_connection_churn_is_rate_limited(app):
 
 
 # -- viser's private API ---------------------------------------------------------------------------------
-PRIVATE = re.compile(r"_websock_\w+|\b_infra\b|\b_messages\b|_live_connections|_background_event_loop|"
-                     r"_client_state_from_id|_broadcast_buffer")  # fmt: skip
+PRIVATE = re.compile(
+    r"_websock_\w+|\b_infra\b|\b_messages\b|_live_connections|_background_event_loop|"
+    r"_client_state_from_id|_broadcast_buffer"
+)
 
 
 def test_viser_private_api_is_used_in_one_module():
-    users = {str(p.relative_to(ROOT)) for folder in ("app", "sim", "control") for p in (ROOT / folder).rglob("*.py")
-             if PRIVATE.search(p.read_text())}  # fmt: skip
+    users = {
+        str(p.relative_to(ROOT))
+        for folder in ("app", "sim", "control")
+        for p in (ROOT / folder).rglob("*.py")
+        if PRIVATE.search(p.read_text())
+    }
     assert users == {"app/viser_private.py"}
     code = ("import viser; viser.__version__ = '9.9.9'\n"
             "try:\n    import blindgrasp.app.viser_private\nexcept ImportError as e:\n    print(e)")  # fmt: skip

@@ -32,8 +32,9 @@ def random_targets(rng, x0):
 
 
 def random_gains(rng):
-    return Gains(f_d=rng.uniform(0.5, 2.0), K_px=rng.uniform(100, 400, 3), K_X=rng.uniform(1, 4, 3),
-                 K_Y=rng.uniform(1, 4, 3))  # fmt: skip
+    return Gains(
+        f_d=rng.uniform(0.5, 2.0), K_px=rng.uniform(100, 400, 3), K_X=rng.uniform(1, 4, 3), K_Y=rng.uniform(1, 4, 3)
+    )
 
 
 @pytest.fixture
@@ -132,11 +133,16 @@ class _CollinearHand:
 
     radii = np.full(3, 0.01)
     chain = HandChain(
-        parent=np.full(13, -1), placement_rot=np.tile(np.eye(3), (13, 1, 1)), placement_pos=np.zeros((13, 3)),
-        axis=np.tile([0.0, 0.0, 1.0], (13, 1)), tip_joint=np.array([0, 4, 8]),
-        tip_pos=np.array([[0.0, 0.0, 0.1], [0.0, 0.02, 0.1], [0.0, 0.01, 0.1]]), mass=np.zeros(13),
-        lever=np.zeros((13, 3)), inertia=np.zeros((13, 3, 3)),
-    )  # fmt: skip
+        parent=np.full(13, -1),
+        placement_rot=np.tile(np.eye(3), (13, 1, 1)),
+        placement_pos=np.zeros((13, 3)),
+        axis=np.tile([0.0, 0.0, 1.0], (13, 1)),
+        tip_joint=np.array([0, 4, 8]),
+        tip_pos=np.array([[0.0, 0.0, 0.1], [0.0, 0.02, 0.1], [0.0, 0.01, 0.1]]),
+        mass=np.zeros(13),
+        lever=np.zeros((13, 3)),
+        inertia=np.zeros((13, 3, 3)),
+    )
 
 
 @pytest.mark.parametrize("terms", [Terms(), Terms(u_r=False)])
@@ -215,9 +221,16 @@ def test_packed_gains_and_targets_round_trip(rng):
     gives them back exactly, every field (the layout has one home: control/law.py)."""
     from blindgrasp.control.law import pack_gains, pack_targets, unpack_gains, unpack_targets
 
-    gains = Gains().replace(f_d=1.3, K_px=[200.0, 210.0, 220.0], K_vx=[0.1, 0.2, 0.3], K_X=[1.0, 2.0, 3.0],
-                            K_Y=[2.0, 2.5, 3.0], C_i=[0.01, 0.02, 0.03, 0.04], C_m=[0.02, 0.02, 0.02, 0.02],
-                            C_t=[0.03, 0.03, 0.03, 0.03, 0.03])  # fmt: skip
+    gains = Gains().replace(
+        f_d=1.3,
+        K_px=[200.0, 210.0, 220.0],
+        K_vx=[0.1, 0.2, 0.3],
+        K_X=[1.0, 2.0, 3.0],
+        K_Y=[2.0, 2.5, 3.0],
+        C_i=[0.01, 0.02, 0.03, 0.04],
+        C_m=[0.02, 0.02, 0.02, 0.02],
+        C_t=[0.03, 0.03, 0.03, 0.03, 0.03],
+    )
     back = unpack_gains(pack_gains(gains))
     for name in ("f_d", "K_px", "K_vx", "K_X", "K_Y", "C_i", "C_m", "C_t"):
         np.testing.assert_array_equal(getattr(back, name), getattr(gains, name), err_msg=name)

@@ -89,8 +89,9 @@ def test_a_chapter_started_twice_gives_the_same_motion():
 @pytest.fixture
 def hall():
     """Off loopback (127.0.0.2): a presenter steers, spectators watch; the blind lesson open."""
-    application = build_app(MujocoBackend(), load_scenario("hold"), host="127.0.0.2", port=0,
-                            presenter_key="lecture-42")  # fmt: skip
+    application = build_app(
+        MujocoBackend(), load_scenario("hold"), host="127.0.0.2", port=0, presenter_key="lecture-42"
+    )
     application.lesson.open(load_lesson("blind"))
     application.loop.start()
     yield application
@@ -167,28 +168,53 @@ BAD = [
     ('name = "x"\ntitle = "t"\n[[chapter]]\ntitle = "a"\ntext = "b"\nduration = 1.0\nsped = 2\n', "chapter[0].sped"),
     ('name = "x"\ntitle = "t"\n[[chapter]]\ntitle = "a"\ntext = "b"\n', "field 'chapter[0].duration'"),
     ('name = "x"\ntitle = "t"\n[[chapter]]\ntitle = "a"\ntext = "b"\nscenario = "nope"\n', "chapter[0].scenario"),
-    ('name = "x"\ntitle = "t"\n[[chapter]]\ntitle = "a"\ntext = "b"\nscenario = "hold"\ncamera = "Back"\n',
-     "chapter[0].camera"),
-    ('name = "x"\ntitle = "t"\n[[chapter]]\ntitle = "a"\ntext = "b"\nscenario = "hold"\ndisplay = { glow = true }\n',
-     "chapter[0].display.glow"),
-    ('name = "x"\ntitle = "t"\n[[chapter]]\ntitle = "a"\ntext = "b"\nscenario = "hold"\ngains = { f_d = -1.0 }\n',
-     "chapter[0]: gain f_d"),
-    ('name = "x"\ntitle = "t"\n[[chapter]]\ntitle = "a"\ntext = "b"\nscenario = "hold"\n'
-     'action = [{ pause = 1.0 }, { run = true }]\n', "a run action before the pause"),
-    ('name = "x"\ntitle = "t"\n[[chapter]]\ntitle = "a"\ntext = "b"\nscenario = "hold"\n'
-     'action = [{ run = true, pause = 1.0 }]\n', "chapter[0].action[0]"),
-    ('name = "x"\ntitle = "t"\n[[chapter]]\ntitle = "a"\ntext = "b"\nscenario = "hold"\n'
-     'action = [{ run = true }, { branch = 1.0, gains = { K_px = 1e9 } }]\n', "chapter[0].action[1].gains.K_px"),
-    ('name = "x"\ntitle = "t"\n[[chapter]]\ntitle = "a"\ntext = "b"\nscenario = "hold"\n'
-     'action = [{ run = true }, { replay = [0.0, 1.0], speed = 4.0 }, { replay = [0.0, 0.01] }]\n',
-     "chapter[0].action[2].replay"),
-    ('name = "x"\ntitle = "t"\n[[chapter]]\ntitle = "a"\ntext = "b"\nscenario = "hold"\n'
-     'action = [{ tap = [99.0, 0.0, 0.0], t = 0.5 }]\n', "disturbance[0].force[0]"),
-    ('name = "x"\ntitle = "t"\n[[chapter]]\ntitle = "a"\ntext = "b"\nscenario = "hold"\n'
-     'action = [{ tap = [1.0, 0.0, 0.0] }]\n', "chapter[0].action[0].t"),
-    ('name = "x"\ntitle = "t"\n[[chapter]]\ntitle = "a"\ntext = "b"\nscenario = "hold"\ntitle = "again"\n',
-     "not valid TOML"),
-]  # fmt: skip
+    (
+        'name = "x"\ntitle = "t"\n[[chapter]]\ntitle = "a"\ntext = "b"\nscenario = "hold"\ncamera = "Back"\n',
+        "chapter[0].camera",
+    ),
+    (
+        'name = "x"\ntitle = "t"\n[[chapter]]\ntitle = "a"\ntext = "b"\nscenario = "hold"\ndisplay = { glow = true }\n',
+        "chapter[0].display.glow",
+    ),
+    (
+        'name = "x"\ntitle = "t"\n[[chapter]]\ntitle = "a"\ntext = "b"\nscenario = "hold"\ngains = { f_d = -1.0 }\n',
+        "chapter[0]: gain f_d",
+    ),
+    (
+        'name = "x"\ntitle = "t"\n[[chapter]]\ntitle = "a"\ntext = "b"\nscenario = "hold"\n'
+        "action = [{ pause = 1.0 }, { run = true }]\n",
+        "a run action before the pause",
+    ),
+    (
+        'name = "x"\ntitle = "t"\n[[chapter]]\ntitle = "a"\ntext = "b"\nscenario = "hold"\n'
+        "action = [{ run = true, pause = 1.0 }]\n",
+        "chapter[0].action[0]",
+    ),
+    (
+        'name = "x"\ntitle = "t"\n[[chapter]]\ntitle = "a"\ntext = "b"\nscenario = "hold"\n'
+        "action = [{ run = true }, { branch = 1.0, gains = { K_px = 1e9 } }]\n",
+        "chapter[0].action[1].gains.K_px",
+    ),
+    (
+        'name = "x"\ntitle = "t"\n[[chapter]]\ntitle = "a"\ntext = "b"\nscenario = "hold"\n'
+        "action = [{ run = true }, { replay = [0.0, 1.0], speed = 4.0 }, { replay = [0.0, 0.01] }]\n",
+        "chapter[0].action[2].replay",
+    ),
+    (
+        'name = "x"\ntitle = "t"\n[[chapter]]\ntitle = "a"\ntext = "b"\nscenario = "hold"\n'
+        "action = [{ tap = [99.0, 0.0, 0.0], t = 0.5 }]\n",
+        "disturbance[0].force[0]",
+    ),
+    (
+        'name = "x"\ntitle = "t"\n[[chapter]]\ntitle = "a"\ntext = "b"\nscenario = "hold"\n'
+        "action = [{ tap = [1.0, 0.0, 0.0] }]\n",
+        "chapter[0].action[0].t",
+    ),
+    (
+        'name = "x"\ntitle = "t"\n[[chapter]]\ntitle = "a"\ntext = "b"\nscenario = "hold"\ntitle = "again"\n',
+        "not valid TOML",
+    ),
+]
 
 
 @pytest.mark.parametrize("text, field", BAD)

@@ -30,15 +30,18 @@ class KnownBoundary:
             vector = np.array(d[kind])
             size = float(np.abs(vector).max())
             direction = ("+" if vector.sum() >= 0 else "-") + "xyz"[int(np.abs(vector).argmax())]
-            ok = size <= self.limit(kind, direction) and not (kind == "force" and direction == "-z" and
-                                                              1.2 < size < 1.3)  # fmt: skip
+            ok = size <= self.limit(kind, direction) and not (
+                kind == "force" and direction == "-z" and 1.2 < size < 1.3
+            )
             summary = {"recovered": ok, "tip_through": False, "dropped": False, "detached": not ok}
             yield Outcome(t.key, "ok", summary, "")
 
 
 def test_the_bisection_finds_a_known_boundary_within_its_tolerance():
-    limit = {"force": dict(zip(DIRECTIONS, (1.0, 2.0, 3.0, 4.0, 12.0, 5.0), strict=True)),
-             "torque": dict(zip(DIRECTIONS, (0.01, 0.02, 0.03, 0.04, 0.05, 0.06), strict=True))}  # fmt: skip
+    limit = {
+        "force": dict(zip(DIRECTIONS, (1.0, 2.0, 3.0, 4.0, 12.0, 5.0), strict=True)),
+        "torque": dict(zip(DIRECTIONS, (0.01, 0.02, 0.03, 0.04, 0.05, 0.06), strict=True)),
+    }
     engine = KnownBoundary(lambda kind, d: limit[kind][d])
     doc = find_limits("hold", "mujoco", engine, at=0.1, settle=0.4)
     for kind, (key, hi, tol) in KINDS.items():
@@ -64,8 +67,26 @@ def test_the_tapped_scenario_keeps_the_grasp_up_to_the_tap():
 
 
 def test_limits_on_a_short_scenario(tmp_path):
-    assert main(["limits", "--scenario", "hold", "--backend", "mujoco", "--at", "0.1", "--settle", "0.4",
-                 "--workers", "2", "--out", str(tmp_path)]) == 0  # fmt: skip
+    assert (
+        main(
+            [
+                "limits",
+                "--scenario",
+                "hold",
+                "--backend",
+                "mujoco",
+                "--at",
+                "0.1",
+                "--settle",
+                "0.4",
+                "--workers",
+                "2",
+                "--out",
+                str(tmp_path),
+            ]
+        )
+        == 0
+    )
     doc = json.loads((tmp_path / "limits.json").read_text())
     assert (tmp_path / "limits.png").read_bytes()[:4] == b"\x89PNG"
     assert doc["scenario"] == "hold" and doc["backend"] == "mujoco" and doc["tap_s"] == 0.05
@@ -79,9 +100,12 @@ def test_limits_on_a_short_scenario(tmp_path):
     base, src = load_scenario_table("hold")
     for kind, d in (("force", "+y"), ("torque", "-z")):
         key = KINDS[kind][0]
-        sides = {size: run_scenario(parse_scenario(tapped_table(base, kind, d, size, 0.1, 0.4), src),
-                                    make_backend("mujoco")).summary["recovered"]
-                 for size in (doc[key][d], doc[f"{kind}_fails_at"][d])}  # fmt: skip
+        sides = {
+            size: run_scenario(
+                parse_scenario(tapped_table(base, kind, d, size, 0.1, 0.4), src), make_backend("mujoco")
+            ).summary["recovered"]
+            for size in (doc[key][d], doc[f"{kind}_fails_at"][d])
+        }
         assert list(sides.values()) == [True, False], (kind, d, sides)
 
 

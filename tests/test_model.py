@@ -63,8 +63,11 @@ def test_tips_object_and_options(mj_model):
     np.testing.assert_allclose(mj_model.opt.gravity, 0.0)  # the paper's model has no gravity
     assert mj_model.nu == 13 and mj_model.nq == 13 + 7
     # Bases and joint axes of docs/derivations.md (at q = 0).
-    axes = {"index": [(1, 0, 0), (0, 1, 0), (0, 1, 0), (0, 1, 0)], "middle": [(0, 1, 0)] + [(1, 0, 0)] * 3,
-            "thumb": [(0, 0, 1), (0, 1, 0)] + [(1, 0, 0)] * 3}  # fmt: skip
+    axes = {
+        "index": [(1, 0, 0), (0, 1, 0), (0, 1, 0), (0, 1, 0)],
+        "middle": [(0, 1, 0)] + [(1, 0, 0)] * 3,
+        "thumb": [(0, 0, 1), (0, 1, 0)] + [(1, 0, 0)] * 3,
+    }
     for finger, finger_axes in axes.items():
         for k, axis in enumerate(finger_axes):
             np.testing.assert_allclose(mj_model.joint(f"{finger}_j{k + 1}").axis, axis)

@@ -18,13 +18,40 @@ from blindgrasp.sim.study.squeeze import SQUEEZE_RANGE_N, plot_squeeze, relative
 from tests.conftest import assert_energy_never_rises
 
 SUMMARY_KEYS = {
-    "scenario", "backend", "sim_time_s", "wall_time_s", "real_time_factor", "steps", "final_position_error_m",
-    "final_attitude_error", "min_grasp_force_N", "detached", "final_joint_speed_rad_s", "final_object_speed_m_s",
-    "mismatch_position_m", "mismatch_angle_deg", "max_slip_m", "max_constraint_residual", "interrupted", "dropped",
-    "stop_reason", "max_push_N", "recovered", "tip_through", "friction_needed", "stop", "observer_angle_error_deg",
-    "observer_angle_error_max_deg", "observer_position_error_m", "object_angle_error_deg", "object_position_error_m",
-    "slip_angle_share_deg", "roll_m", "slip_m", "steer",
-}  # fmt: skip
+    "scenario",
+    "backend",
+    "sim_time_s",
+    "wall_time_s",
+    "real_time_factor",
+    "steps",
+    "final_position_error_m",
+    "final_attitude_error",
+    "min_grasp_force_N",
+    "detached",
+    "final_joint_speed_rad_s",
+    "final_object_speed_m_s",
+    "mismatch_position_m",
+    "mismatch_angle_deg",
+    "max_slip_m",
+    "max_constraint_residual",
+    "interrupted",
+    "dropped",
+    "stop_reason",
+    "max_push_N",
+    "recovered",
+    "tip_through",
+    "friction_needed",
+    "stop",
+    "observer_angle_error_deg",
+    "observer_angle_error_max_deg",
+    "observer_position_error_m",
+    "object_angle_error_deg",
+    "object_position_error_m",
+    "slip_angle_share_deg",
+    "roll_m",
+    "slip_m",
+    "steer",
+}
 
 
 @pytest.mark.parametrize("offset, bound", [((0.0, 0.0, 0.0), 0.11), ((0.0, 0.003, 0.003), 0.09)])
@@ -89,8 +116,14 @@ def test_short_run_writes_every_file(tmp_path):
     summary = json.loads((out / "summary.json").read_text())
     assert set(summary) == SUMMARY_KEYS
     assert summary["backend"] == "mujoco" and summary["interrupted"] is False
-    for name in ("fig4_virtual_position", "fig5_virtual_frame", "fig6_joint_velocities", "fig7_object_velocity",
-                 "fig8_grasp_forces", "mismatch"):  # fmt: skip
+    for name in (
+        "fig4_virtual_position",
+        "fig5_virtual_frame",
+        "fig6_joint_velocities",
+        "fig7_object_velocity",
+        "fig8_grasp_forces",
+        "mismatch",
+    ):
         assert (out / f"{name}.png").stat().st_size > 5000
 
 
@@ -133,8 +166,13 @@ def test_paper_steps_behaviour(paper_steps):
     assert done > 0.8, f"only {done:.0%} of the step done after 3 s"
 
 
-SUMMARY_TOLERANCES = (("final_position_error_m", 2e-5), ("final_attitude_error", 5e-5), ("min_grasp_force_N", 0),
-                      ("mismatch_position_m", 1e-5), ("mismatch_angle_deg", 0.05))  # fmt: skip
+SUMMARY_TOLERANCES = (
+    ("final_position_error_m", 2e-5),
+    ("final_attitude_error", 5e-5),
+    ("min_grasp_force_N", 0),
+    ("mismatch_position_m", 1e-5),
+    ("mismatch_angle_deg", 0.05),
+)
 
 
 def test_paper_steps_converges_in_dt(paper_steps):
@@ -180,9 +218,19 @@ def test_bench_reports_every_figure(capsys):
 
     assert main(["bench", "--quick", "--json"]) == 0
     r = json.loads(capsys.readouterr().out)
-    for key in ("mj_step_us", "controller_us", "mujoco_pipeline_rtf", "mujoco_raw_rtf", "paper_backend_rtf",
-                "app_rtf_two_clients", "app_publish_hz", "app_bytes_per_s_per_client", "observer_us",
-                "sweep_s_per_point_1_worker", "run_s_per_point_warm"):  # fmt: skip
+    for key in (
+        "mj_step_us",
+        "controller_us",
+        "mujoco_pipeline_rtf",
+        "mujoco_raw_rtf",
+        "paper_backend_rtf",
+        "app_rtf_two_clients",
+        "app_publish_hz",
+        "app_bytes_per_s_per_client",
+        "observer_us",
+        "sweep_s_per_point_1_worker",
+        "run_s_per_point_warm",
+    ):
         assert np.isfinite(r[key]) and r[key] > 0, key
     rel = {"rel": 1e-9}
     assert r["controller_to_step_ratio"] == pytest.approx(r["controller_us"] / r["mj_step_us"], **rel)
@@ -195,15 +243,22 @@ def test_bench_reports_every_figure(capsys):
     assert budget["mj_step"] == r["mujoco_held_step_us"]
     assert sum(budget.values()) == pytest.approx(r["mujoco_pipeline_step_us"], **rel)  # the parts make the whole
     assert r["sweep_points"] == 8  # bench.SWEEP_SPEC: 4 turns x 2 forces
-    assert r["sweep_scaling_2_workers"] == pytest.approx(r["sweep_s_per_point_1_worker"]
-                                                         / r["sweep_s_per_point_2_workers"], **rel)  # fmt: skip
+    assert r["sweep_scaling_2_workers"] == pytest.approx(
+        r["sweep_s_per_point_1_worker"] / r["sweep_s_per_point_2_workers"], **rel
+    )
     assert r["sweep_overhead"] == pytest.approx(r["sweep_s_per_point_1_worker"] / r["run_s_per_point_warm"], **rel)
     # What does not depend on the machine: the keyframe's contacts, the models' own figures.
     assert r["mj_contacts_at_keyframe"] == 3
     assert r["paper_backend_dt"] == PaperBackend().dt and 0.0 < r["paper_backend_drift_max"] < 1e-5
     change = r["control_1khz_summary_change"]
-    assert set(change) == {"final_position_error_m", "final_attitude_error", "min_grasp_force_N",
-                           "mismatch_position_m", "mismatch_angle_deg", "max_slip_m"}  # fmt: skip
+    assert set(change) == {
+        "final_position_error_m",
+        "final_attitude_error",
+        "min_grasp_force_N",
+        "mismatch_position_m",
+        "mismatch_angle_deg",
+        "max_slip_m",
+    }
     assert 0.0 < change["mismatch_angle_deg"] < 0.05  # another run (the 1 kHz controller), close to it
     assert r["history_bytes_per_sim_minute"] == r["history_bytes_per_sample"] * round(60.0 / SAMPLE_DT)
     # The paced app at 1x: never faster than asked, never above its publish rate (a slow machine: slower).
@@ -211,9 +266,14 @@ def test_bench_reports_every_figure(capsys):
     assert r["app_max_speed_both"] in (0.0, 1.0, 1.5, 2.0, 3.0, 4.0, 6.0, 8.0, 12.0)
     # The latencies: of what arrived (on a loaded machine maybe nothing in the bench's few seconds:
     # then no figure, and the report says n/a, rather than a number made up).
-    for count, asked, figures in (("app_targets_applied", None, ("app_target_latency_ms", "app_target_latency_p99_ms",
-                                                               "app_target_latency_max_ms")),
-                                  ("scrubs_drawn", 5, ("scrub_latency_ms", "scrub_latency_max_ms"))):  # fmt: skip
+    for count, asked, figures in (
+        (
+            "app_targets_applied",
+            None,
+            ("app_target_latency_ms", "app_target_latency_p99_ms", "app_target_latency_max_ms"),
+        ),
+        ("scrubs_drawn", 5, ("scrub_latency_ms", "scrub_latency_max_ms")),
+    ):
         got, of = map(int, r[count].split("/"))
         assert 0 <= got <= of and of >= 1 and (asked is None or of == asked), (count, r[count])
         values = [r[key] for key in figures]

@@ -63,8 +63,9 @@ def test_the_kernels_observer_steps_each_control_step(backend_name, every, withi
     x_row, R_row = rows[:, ROW["x_est"]], rows[:, ROW["R_est"]].reshape(-1, 3, 3)
     np.testing.assert_array_equal(first[ROW["x_est"]], first[ROW["x"]])  # the declared x(0), R(0) at the grasp
     np.testing.assert_array_equal(first[ROW["R_est"]], first[ROW["R"]])
-    declared = declared_knowledge(backend_name, backend.radii, backend.mjcf, first[ROW["x"]],
-                                  first[ROW["R"]].reshape(3, 3))  # fmt: skip
+    declared = declared_knowledge(
+        backend_name, backend.radii, backend.mjcf, first[ROW["x"]], first[ROW["R"]].reshape(3, 3)
+    )
     observer = BlindObserver(backend.controller.kinematics, declared, dt=every * backend.dt)
     observer.start(first[ROW["q"]], first[ROW["qd"]])
     control = rows[every - 1 :: every]  # the rows of the steps the controller (and the observer) ran at

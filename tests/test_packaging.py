@@ -39,8 +39,11 @@ def source_copy(dest: Path) -> Path:
 def wheel(tmp_path_factory) -> Path:
     base = tmp_path_factory.mktemp("wheel")
     src = source_copy(base / "src")
-    subprocess.run([sys.executable, "-m", "pip", "wheel", str(src), "--no-deps", "-q", "-w", str(base / "dist")],
-                   check=True, capture_output=True)  # fmt: skip
+    subprocess.run(
+        [sys.executable, "-m", "pip", "wheel", str(src), "--no-deps", "-q", "-w", str(base / "dist")],
+        check=True,
+        capture_output=True,
+    )
     (found,) = (base / "dist").glob("blindgrasp-*.whl")
     return found
 
@@ -51,8 +54,22 @@ def venv(wheel, tmp_path_factory) -> Path:
     interpreter's pip (--python: the venv needs no pip of its own)."""
     folder = tmp_path_factory.mktemp("venv") / "v"
     subprocess.run([sys.executable, "-m", "venv", "--without-pip", str(folder)], check=True)
-    subprocess.run([sys.executable, "-m", "pip", "--python", str(folder / "bin" / "python"), "install", "-q",
-                    "--no-compile", str(wheel)], check=True, capture_output=True, timeout=1200)  # fmt: skip
+    subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "pip",
+            "--python",
+            str(folder / "bin" / "python"),
+            "install",
+            "-q",
+            "--no-compile",
+            str(wheel),
+        ],
+        check=True,
+        capture_output=True,
+        timeout=1200,
+    )
     return folder
 
 
@@ -100,19 +117,28 @@ def test_installed_commands_work_from_any_folder(venv, numba_cache, tmp_path):
     work.mkdir()
 
     def blindgrasp(*args: str) -> subprocess.CompletedProcess:
-        return subprocess.run([str(bin_ / "blindgrasp"), *args], cwd=work, env=env, capture_output=True, text=True,
-                              timeout=900)  # fmt: skip
+        return subprocess.run(
+            [str(bin_ / "blindgrasp"), *args], cwd=work, env=env, capture_output=True, text=True, timeout=900
+        )
 
     version = blindgrasp("--version")
     assert version.returncode == 0 and version.stdout.split()[0] == "blindgrasp"
-    where = subprocess.run([str(bin_ / "python"), "-c", "import blindgrasp.control.paths as p; print(p.HAND_XML)"],
-                           cwd=work, env=env, capture_output=True, text=True, check=True).stdout.strip()  # fmt: skip
+    where = subprocess.run(
+        [str(bin_ / "python"), "-c", "import blindgrasp.control.paths as p; print(p.HAND_XML)"],
+        cwd=work,
+        env=env,
+        capture_output=True,
+        text=True,
+        check=True,
+    ).stdout.strip()
     assert Path(where).is_relative_to(venv) and Path(where).is_file()  # the installed copy, not the clone
 
     done = blindgrasp("run", "--scenario", "paper-steps", "--duration", "1", "--out", "r1", "--no-figures")
     assert done.returncode == 0, done.stderr[-2000:]
-    assert main(["run", "--scenario", "paper-steps", "--duration", "1", "--out", str(tmp_path / "clone"),
-                 "--no-figures"]) == 0  # fmt: skip
+    assert (
+        main(["run", "--scenario", "paper-steps", "--duration", "1", "--out", str(tmp_path / "clone"), "--no-figures"])
+        == 0
+    )
     installed = json.loads((work / "r1" / "summary.json").read_text())
     clone = json.loads((tmp_path / "clone" / "summary.json").read_text())
     for key in TIMING_KEYS:
@@ -157,8 +183,14 @@ print(result.summary["steps"], again.__file__, blindgrasp.control.__file__)
 def test_a_foreign_control_package_does_not_clash_in_a_clone(tmp_path):
     fake = foreign_control(tmp_path / "fake")
     env = os.environ | {"PYTHONPATH": f"{fake}{os.pathsep}{ROOT}"}  # the foreign one first, then this clone
-    out = subprocess.run([sys.executable, "-c", "import sys" + CHECK_NO_CLASH], cwd=tmp_path, env=env,
-                         capture_output=True, text=True, timeout=600)  # fmt: skip
+    out = subprocess.run(
+        [sys.executable, "-c", "import sys" + CHECK_NO_CLASH],
+        cwd=tmp_path,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
     assert out.returncode == 0, out.stderr[-2000:]
     steps, theirs, ours = out.stdout.split()
     assert int(steps) == 200 and Path(theirs).is_relative_to(fake) and Path(ours).is_relative_to(ROOT)
@@ -167,8 +199,14 @@ def test_a_foreign_control_package_does_not_clash_in_a_clone(tmp_path):
 def test_a_foreign_control_package_does_not_clash_when_installed(venv, numba_cache, tmp_path):
     fake = foreign_control(tmp_path / "fake")
     env = installed_env(numba_cache, pythonpath=str(fake))
-    out = subprocess.run([str(venv / "bin" / "python"), "-c", "import sys" + CHECK_NO_CLASH], cwd=tmp_path, env=env,
-                         capture_output=True, text=True, timeout=900)  # fmt: skip
+    out = subprocess.run(
+        [str(venv / "bin" / "python"), "-c", "import sys" + CHECK_NO_CLASH],
+        cwd=tmp_path,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=900,
+    )
     assert out.returncode == 0, out.stderr[-2000:]
     steps, theirs, ours = out.stdout.split()
     assert int(steps) == 200 and Path(theirs).is_relative_to(fake) and Path(ours).is_relative_to(venv)

@@ -74,8 +74,9 @@ def test_object_equations_by_hand():
     x, R = np.array([0.0, 0.0, 0.1]), np.eye(3)
     x0 = np.array([[0.0275 - 0.002, 0.0, 0.1], [0.0, 0.05, 0.1], [0.0, -0.05, 0.1]])  # index 2 mm in, on axis
     jl, ja = np.zeros((9, NQ)), np.zeros((9, NQ))
-    dr, normals, points, G, S, A, f, b_t = contact_terms(x0, jl, ja, x, R, np.zeros(NQ + 6), backend.radii,
-                                                         backend.half_size)  # fmt: skip
+    dr, normals, points, G, S, A, f, b_t = contact_terms(
+        x0, jl, ja, x, R, np.zeros(NQ + 6), backend.radii, backend.half_size
+    )
     assert dr[0] == pytest.approx(0.002) and f[0] == pytest.approx(3e4 * 0.002**2)
     wrench = -G[0, NQ:] * f[0]  # the index's force on the object, (force, body-frame torque)
     np.testing.assert_allclose(wrench[:3], [-f[0], 0.0, 0.0])
@@ -99,22 +100,40 @@ def test_one_step_obeys_the_object_equations():
     backend.step(200)  # under way: velocities and multipliers are not zero
     x0, jl, ja = backend._tips(backend.q)
     v = backend.v.copy()
-    dr, normals, points, G, S, A, f, b_t = contact_terms(x0, jl, ja, backend.x, backend.R, v, backend.radii,
-                                                         backend.half_size)  # fmt: skip
+    dr, normals, points, G, S, A, f, b_t = contact_terms(
+        x0, jl, ja, backend.x, backend.R, v, backend.radii, backend.half_size
+    )
     m_q = pin.crba(backend.model, backend.data, backend.q)
     h_q = pin.rnea(backend.model, backend.data, backend.q, v[:NQ], np.zeros(NQ))
     dt = backend.dt
-    _, _, _, v_new, lam, _ = paper_step(backend.q, backend.x, backend.R, v, x0, jl, ja, m_q, h_q, backend.u_explicit,
-                                        backend.damping, backend.radii, backend.half_size, backend.mass,
-                                        backend.inertia, backend.gravity, dt, np.zeros_like(A), False,
-                                        np.zeros(6))  # fmt: skip
+    _, _, _, v_new, lam, _ = paper_step(
+        backend.q,
+        backend.x,
+        backend.R,
+        v,
+        x0,
+        jl,
+        ja,
+        m_q,
+        h_q,
+        backend.u_explicit,
+        backend.damping,
+        backend.radii,
+        backend.half_size,
+        backend.mass,
+        backend.inertia,
+        backend.gravity,
+        dt,
+        np.zeros_like(A),
+        False,
+        np.zeros(6),
+    )
     assert np.abs(lam).max() > 1e-3 and np.abs(v[NQ:]).max() > 1e-6
     constraint = A.T @ lam
     contact = -(G.T @ f) - S.T @ (b_t * (S @ v))
     w = v[NQ + 3 :]
     force = contact[NQ : NQ + 3] + backend.mass * backend.gravity + constraint[NQ : NQ + 3]
-    np.testing.assert_allclose(backend.mass * (v_new[NQ : NQ + 3] - v[NQ : NQ + 3]) / dt, force, rtol=1e-9,
-                               atol=1e-12)  # fmt: skip
+    np.testing.assert_allclose(backend.mass * (v_new[NQ : NQ + 3] - v[NQ : NQ + 3]) / dt, force, rtol=1e-9, atol=1e-12)
     torque = contact[NQ + 3 :] + constraint[NQ + 3 :] - np.cross(w, backend.inertia * w)
     np.testing.assert_allclose(backend.inertia * (v_new[NQ + 3 :] - w) / dt, torque, rtol=1e-9, atol=1e-14)
 

@@ -28,8 +28,12 @@ def pushed(force, t=0.3, duration=0.05, seconds=1.0, torque=(0.0, 0.0, 0.0)):
 
 # -- the wrench -------------------------------------------------------------------------------------
 def test_log3_inverts_exp3(rng):
-    for w in [*rng.normal(size=(20, 3)) * 0.7, np.array([1e-9, 0, 0]), np.array([0, 0, np.pi - 1e-6]),
-              np.array([0.0, 3.14159, 0.0]) / np.sqrt(1.0)]:  # fmt: skip
+    for w in [
+        *rng.normal(size=(20, 3)) * 0.7,
+        np.array([1e-9, 0, 0]),
+        np.array([0, 0, np.pi - 1e-6]),
+        np.array([0.0, 3.14159, 0.0]) / np.sqrt(1.0),
+    ]:
         r = exp3(np.asarray(w, float))
         np.testing.assert_allclose(exp3(log3(r)), r, atol=1e-9)
         np.testing.assert_allclose(log3(r), rotation_vector(r), atol=1e-6)
@@ -88,9 +92,16 @@ def test_bad_disturbances_are_named(change, field):
 
 
 def test_disturbances_and_gravity_vectors_load():
-    s = parse_scenario({**BASE, "gravity": [9.81, 0.0, 0.0],
-                        "disturbance": [{"t": 0.5, "duration": 0.05, "force": [0.3, 0, 0]},
-                                        {"t": 0.7, "duration": 0.1, "torque": [0, 0, 0.003]}]})  # fmt: skip
+    s = parse_scenario(
+        {
+            **BASE,
+            "gravity": [9.81, 0.0, 0.0],
+            "disturbance": [
+                {"t": 0.5, "duration": 0.05, "force": [0.3, 0, 0]},
+                {"t": 0.7, "duration": 0.1, "torque": [0, 0, 0.003]},
+            ],
+        }
+    )
     assert [d.t for d in s.disturbances] == [0.5, 0.7]
     np.testing.assert_array_equal(s.disturbances[1].wrench, [0, 0, 0, 0, 0, 0.003])
     np.testing.assert_array_equal(s.gravity_vector, [9.81, 0.0, 0.0])
@@ -285,8 +296,12 @@ def test_the_panel_taps_and_the_push_gizmo_pulls(app):
         viewer.drag_target(x + [0.0, 0.0, 0.01], name="/push", end=False)
         assert wait_until(lambda: loop.pushing and loop.view.snapshot.push[2] > 0.05)
         assert wait_until(lambda: loop.view.snapshot.x[2] > x[2] + 1e-3)
-        assert wait_until(lambda: any(m.get("name") == "/push_arrow/tip/label" and " N" in str(m.get("updates", m))
-                                      for m in list(viewer.messages)))  # fmt: skip
+        assert wait_until(
+            lambda: any(
+                m.get("name") == "/push_arrow/tip/label" and " N" in str(m.get("updates", m))
+                for m in list(viewer.messages)
+            )
+        )
         viewer.drag_target(x + [0.0, 0.0, 0.01], name="/push", start=False)
         assert wait_until(lambda: not loop.pushing and not np.any(loop.view.snapshot.push))
     finally:

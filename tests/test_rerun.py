@@ -17,8 +17,15 @@ pytest.importorskip("rerun", reason="the optional extra blindgrasp[rerun] (make 
 from rerun.chunk import RrdReader  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
-SCENE = ("world/object", "world/object_frame", "world/virtual_frame", "world/target", "world/hand/tips",
-         "world/hand/links", "world/contacts")  # fmt: skip
+SCENE = (
+    "world/object",
+    "world/object_frame",
+    "world/virtual_frame",
+    "world/target",
+    "world/hand/tips",
+    "world/hand/links",
+    "world/contacts",
+)
 
 
 def read_rrd(path: Path) -> dict[str, dict]:
@@ -56,8 +63,23 @@ def test_run_rrd_loads_back_with_the_scene_and_every_series(tmp_path):
     from blindgrasp.sim.output.rerun import FORCE_SCALE
 
     out, rrd = tmp_path / "run", tmp_path / "run.rrd"
-    assert main(["run", "--scenario", "paper-steps", "--duration", "0.3", "--out", str(out), "--no-figures",
-                 "--rrd", str(rrd)]) == 0  # fmt: skip
+    assert (
+        main(
+            [
+                "run",
+                "--scenario",
+                "paper-steps",
+                "--duration",
+                "0.3",
+                "--out",
+                str(out),
+                "--no-figures",
+                "--rrd",
+                str(rrd),
+            ]
+        )
+        == 0
+    )
     npz = np.load(out / "trajectory.npz")
     t_ns = np.round(npz["t"] * 1e9).astype(np.int64)
     entities = read_rrd(rrd)
@@ -67,14 +89,19 @@ def test_run_rrd_loads_back_with_the_scene_and_every_series(tmp_path):
     assert len(plotted) == sum(int(np.prod(npz[k].shape[1:])) for k in TRAJECTORY if k != "t")
     for name in TRAJECTORY[1:]:
         assert any(p.startswith(f"plots/{name}/") for p in plotted), name
-    for path, expected in {"plots/x_m/x": npz["x_m"][:, 0], "plots/R/01": npz["R"][:, 0, 1],
-                           "plots/q/thumb_j3": npz["q"][:, 10], "plots/f/middle": npz["f"][:, 1],
-                           "plots/push/fz": npz["push"][:, 2]}.items():  # fmt: skip
+    for path, expected in {
+        "plots/x_m/x": npz["x_m"][:, 0],
+        "plots/R/01": npz["R"][:, 0, 1],
+        "plots/q/thumb_j3": npz["q"][:, 10],
+        "plots/f/middle": npz["f"][:, 1],
+        "plots/push/fz": npz["push"][:, 2],
+    }.items():
         np.testing.assert_array_equal(entities[path]["sim_time"], t_ns, err_msg=path)
         np.testing.assert_allclose(np.ravel(entities[path]["Scalars:scalars"]), expected, err_msg=path)
     last = -1
-    np.testing.assert_allclose(entities["world/virtual_frame"]["Transform3D:translation"][last][0], npz["x_m"][last],
-                               atol=1e-7)  # fmt: skip
+    np.testing.assert_allclose(
+        entities["world/virtual_frame"]["Transform3D:translation"][last][0], npz["x_m"][last], atol=1e-7
+    )
     forces = np.linalg.norm(entities["world/contacts"]["Arrows3D:vectors"][last], axis=1)
     np.testing.assert_allclose(forces, np.maximum(npz["f"][last], 0) * FORCE_SCALE + 1e-5, rtol=1e-5)
     m = mujoco.MjModel.from_xml_path(str(HAND_XML))
@@ -92,8 +119,14 @@ def test_rrd_without_the_extra_exits_2_and_writes_nothing(tmp_path):
     argv = ["run", "--duration", "0.05", "--out", str(out), "--rrd", str(rrd)]
     block = "import sys; sys.modules['rerun'] = None"  # `import rerun` now raises ImportError
     code = f"{block}; from blindgrasp.app.cli import main; raise SystemExit(main({argv!r}))"
-    proc = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, timeout=120,
-                          env={**os.environ, "PYTHONPATH": str(ROOT)})  # fmt: skip
+    proc = subprocess.run(
+        [sys.executable, "-c", code],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=120,
+        env={**os.environ, "PYTHONPATH": str(ROOT)},
+    )
     assert proc.returncode == 2, proc.stderr
     assert "pip install 'blindgrasp[rerun]'" in proc.stderr
     assert len(proc.stderr.strip().splitlines()) == 1, proc.stderr  # one clear line

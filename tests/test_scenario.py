@@ -65,21 +65,34 @@ def test_missing_file_and_bad_toml(tmp_path):
 
 def test_file_round_trip(tmp_path):
     path = tmp_path / "mine.toml"
-    path.write_text('name = "mine"\nduration = 2.0\n[gains]\nf_d = 1.5\nK_X = [3.0, 3.0, 3.0]\n'
-                    '[[setpoint]]\nt = 0.0\nx = [0.01, 0.02, 0.09]\n')  # fmt: skip
+    path.write_text(
+        'name = "mine"\nduration = 2.0\n[gains]\nf_d = 1.5\nK_X = [3.0, 3.0, 3.0]\n'
+        "[[setpoint]]\nt = 0.0\nx = [0.01, 0.02, 0.09]\n"
+    )
     s = load_scenario(str(path))
     assert s.gains.f_d == 1.5 and list(s.gains.K_X) == [3.0, 3.0, 3.0]
     np.testing.assert_allclose(s.setpoints[0].targets(np.zeros(3), np.eye(3)).x_d, [0.01, 0.02, 0.09])
 
 
-values = st.one_of(st.none(), st.booleans(), st.integers(-5, 5), st.floats(allow_nan=True), st.text(max_size=3),
-                   st.lists(st.floats(-1, 1), max_size=4))  # fmt: skip
+values = st.one_of(
+    st.none(),
+    st.booleans(),
+    st.integers(-5, 5),
+    st.floats(allow_nan=True),
+    st.text(max_size=3),
+    st.lists(st.floats(-1, 1), max_size=4),
+)
 keys = st.sampled_from(["name", "duration", "gravity", "keyframe", "gains", "setpoint", "t", "x_offset", "f_d", "bad"])
 
 
 @settings(max_examples=300, deadline=None)
-@given(st.dictionaries(keys, st.one_of(values, st.lists(st.dictionaries(keys, values), max_size=3),
-                                       st.dictionaries(keys, values)), max_size=6))  # fmt: skip
+@given(
+    st.dictionaries(
+        keys,
+        st.one_of(values, st.lists(st.dictionaries(keys, values), max_size=3), st.dictionaries(keys, values)),
+        max_size=6,
+    )
+)
 def test_loader_never_fails_other_than_cleanly(data):
     try:
         parse_scenario(data, "fuzz.toml")

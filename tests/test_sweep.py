@@ -114,19 +114,23 @@ def test_the_spec_gives_the_product_of_grid_and_random_points(tmp_path):
         (('"gains.f_d" = [0.8, 1.2]', '"gains.f_d" = [0.8, -1.0]'), ["spec.toml", "point 0002", "gains"]),
         (('"gains.f_d"', '"gains.nope"'), ["spec.toml", "gains.nope"]),
         (('"gains.f_d"', '"setpoint.3.t"'), ["spec.toml", "setpoint.3.t", "index"]),
-        (('"gains.f_d" = [0.8, 1.2]', '"setpoint.0.rotation_deg" = [10.0, 120.0]'),
-         ["spec.toml", "point 0002", "setpoint[0].rotation_deg"]),
+        (
+            ('"gains.f_d" = [0.8, 1.2]', '"setpoint.0.rotation_deg" = [10.0, 120.0]'),
+            ["spec.toml", "point 0002", "setpoint[0].rotation_deg"],
+        ),
         (('"gains.f_d"', '"mass"'), ["spec.toml", "'mass'", "field path"]),
         (('backends = ["mujoco", "paper"]', 'backends = ["bullet"]'), ["spec.toml", "backends"]),
         (("n = 2", "n = 0"), ["spec.toml", "random.n"]),
-        (("[[-0.3, -0.3, 0.0], [0.3, 0.3, 0.0]]", "[[0.3, 0.3, 0.0], [-0.3, -0.3, 0.0]]"),
-         ["random.disturbance.0.force", "low <= high"]),
+        (
+            ("[[-0.3, -0.3, 0.0], [0.3, 0.3, 0.0]]", "[[0.3, 0.3, 0.0], [-0.3, -0.3, 0.0]]"),
+            ["random.disturbance.0.force", "low <= high"],
+        ),
         (("duration = 0.3", "duration = 0.3\nspeed = 2"), ["spec.toml", "'speed'"]),
         (("duration = 0.3", 'duration = 0.3\natlas = ["roll_m_pinky"]'), ["spec.toml", "'atlas'", "roll_m_thumb"]),
         (('"gains.f_d" = [0.8, 1.2]', '"terms.u_q" = [true]'), ["spec.toml", "terms.u_q", "u_g"]),
         (('"gains.f_d" = [0.8, 1.2]', '"terms.u_g" = [1.5]'), ["spec.toml", "point 0000", "terms.u_g"]),
     ],
-)  # fmt: skip
+)
 def test_a_bad_spec_is_refused_before_anything_runs(tmp_path, change, names, capsys):
     spec = write_spec(tmp_path, SMALL.replace(*change))
     out = tmp_path / "out"
@@ -157,8 +161,21 @@ def test_serial_two_workers_and_a_point_run_again_agree(tmp_path):
         assert (tmp_path / "serial" / f"atlas_{metric}.png").read_bytes()[:4] == b"\x89PNG"
     # `blindgrasp run --scenario DIR/points/<id>/scenario.toml` reproduces the point exactly.
     point = tmp_path / "serial" / "points" / "0005-paper"
-    assert main(["run", "--scenario", str(point / "scenario.toml"), "--backend", "paper", "--out",
-                 str(tmp_path / "again"), "--no-figures"]) == 0  # fmt: skip
+    assert (
+        main(
+            [
+                "run",
+                "--scenario",
+                str(point / "scenario.toml"),
+                "--backend",
+                "paper",
+                "--out",
+                str(tmp_path / "again"),
+                "--no-figures",
+            ]
+        )
+        == 0
+    )
     again = json.loads((tmp_path / "again" / "summary.json").read_text())
     kept = json.loads((point / "summary.json").read_text())
     for key in TIMING_KEYS:
@@ -222,8 +239,14 @@ def test_a_point_that_diverges_or_raises_is_a_row_not_the_end(tmp_path, monkeypa
         if scenario.name.endswith("0005"):  # as a divergence reports itself
             result.summary["stop_reason"] = "diverged: the object left the reachable space"
             result.summary["stop"] = StopReason.DIVERGED.value
-            return RunResult(result.scenario, result.backend, result.data, result.summary,
-                             "the object left the reachable space", stop=StopReason.DIVERGED)  # fmt: skip
+            return RunResult(
+                result.scenario,
+                result.backend,
+                result.data,
+                result.summary,
+                "the object left the reachable space",
+                stop=StopReason.DIVERGED,
+            )
         return result
 
     monkeypatch.setattr(run_module, "run_scenario", flaky)
@@ -300,8 +323,12 @@ def test_a_real_ctrl_c_stops_the_pool_and_keeps_what_finished(tmp_path):
     import glob
     import sys
 
-    spec = write_spec(tmp_path, SMALL.replace('["mujoco", "paper"]', '["paper"]').replace("duration = 0.3",
-                      "duration = 2.0").replace("n = 2", "n = 4"))  # fmt: skip
+    spec = write_spec(
+        tmp_path,
+        SMALL.replace('["mujoco", "paper"]', '["paper"]')
+        .replace("duration = 0.3", "duration = 2.0")
+        .replace("n = 2", "n = 4"),
+    )
     out = tmp_path / "out"
     command = [
         sys.executable,
@@ -317,9 +344,14 @@ def test_a_real_ctrl_c_stops_the_pool_and_keeps_what_finished(tmp_path):
     ]
     # The test runner may have inherited SIGINT ignored (a background job): a terminal's child has it default.
     # Its own process group, which gets the SIGINT as a terminal's foreground group does.
-    proc = subprocess.Popen(command, preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
-                            start_new_session=True, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                            text=True)  # fmt: skip
+    proc = subprocess.Popen(
+        command,
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
+        start_new_session=True,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     deadline = time.monotonic() + 120
     while len(glob.glob(str(out / "points" / "*" / "summary.json"))) < 3 and time.monotonic() < deadline:
         assert proc.poll() is None, proc.communicate()
@@ -364,8 +396,9 @@ def _parsed_field(scenario, path: str):
 RUNS_IN_THE_README = {"rotation-steps": 48, "squeeze-and-push": 80}  # README: A study
 
 
-@pytest.mark.parametrize("spec", sorted((Path(__file__).parents[1] / "assets" / "sweeps").glob("*.toml")),
-                         ids=lambda p: p.stem)  # fmt: skip
+@pytest.mark.parametrize(
+    "spec", sorted((Path(__file__).parents[1] / "assets" / "sweeps").glob("*.toml")), ids=lambda p: p.stem
+)
 def test_the_example_specs_are_valid(spec):
     """Each packaged spec gives the README's number of runs: every grid combination once with each
     random draw (inside its bounds), each point's scenario holding its values where they belong."""
@@ -403,8 +436,14 @@ atlas = ["observer_angle_error_deg", "roll_m_thumb"]
 "gains.f_d" = [0.6, 1.4]
 "terms.u_g" = [false]
 """
-OBSERVER_KEYS = ("observer_angle_error_deg", "observer_angle_error_max_deg", "observer_position_error_m",
-                 "object_angle_error_deg", "object_position_error_m", "slip_angle_share_deg")  # fmt: skip
+OBSERVER_KEYS = (
+    "observer_angle_error_deg",
+    "observer_angle_error_max_deg",
+    "observer_position_error_m",
+    "object_angle_error_deg",
+    "object_position_error_m",
+    "slip_angle_share_deg",
+)
 
 
 def test_the_observers_keys_are_columns_and_atlas_metrics(tmp_path):
@@ -428,8 +467,10 @@ def test_the_observers_keys_are_columns_and_atlas_metrics(tmp_path):
             assert [float(row[f"{key}_{finger}"]) for finger in FINGERS] == summary[key]
     assert rows[0]["roll_m_thumb"] != rows[1]["roll_m_thumb"]  # two runs, not one row twice
     assert read_results(out).fields == ["gains.f_d", "terms.u_g"]  # found from the schema, not a column's name
-    assert sorted(p.name for p in out.glob("atlas_*")) == ["atlas_observer_angle_error_deg.png",
-                                                           "atlas_roll_m_thumb.png"]  # fmt: skip
+    assert sorted(p.name for p in out.glob("atlas_*")) == [
+        "atlas_observer_angle_error_deg.png",
+        "atlas_roll_m_thumb.png",
+    ]
     # The atlas of one finger's roll: each cell is its point's value, in mm, coloured by it.
     fig = atlas_figure(sweep, kept, "roll_m_thumb")
     ax, bar = fig.axes[0], fig.axes[-1]
@@ -454,12 +495,17 @@ def test_outcomes_are_read_from_the_stop_not_from_sentences(tmp_path):
     full = dict.fromkeys(SUMMARY_KEYS) | {"stop": "finished"}
     path.write_text(json.dumps(full))
     assert finished_summary(path) == full
-    for broken in ({k: v for k, v in full.items() if k != "stop"} | {"stop_reason": "diverged: x"},
-                   {k: v for k, v in full.items() if k != "roll_m"}, full | {"stop": "exploded"}):  # fmt: skip
+    for broken in (
+        {k: v for k, v in full.items() if k != "stop"} | {"stop_reason": "diverged: x"},
+        {k: v for k, v in full.items() if k != "roll_m"},
+        full | {"stop": "exploded"},
+    ):
         path.write_text(json.dumps(broken))
         assert finished_summary(path) is None, broken
     path.write_text('{"stop": "fini')
     assert finished_summary(path) is None
-    (tmp_path / RESULTS).write_text("id,backend,gains.f_d,mismatch_angle_deg,terms.u_g,roll_m_thumb,status,error\n"
-                                    "0000,mujoco,0.5,8.1,true,0.001,ok,\n")  # fmt: skip
+    (tmp_path / RESULTS).write_text(
+        "id,backend,gains.f_d,mismatch_angle_deg,terms.u_g,roll_m_thumb,status,error\n"
+        "0000,mujoco,0.5,8.1,true,0.001,ok,\n"
+    )
     assert read_results(tmp_path).fields == ["gains.f_d", "terms.u_g"]

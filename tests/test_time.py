@@ -205,8 +205,23 @@ def test_run_writes_a_standalone_replay(tmp_path):
     from blindgrasp.app.cli import main
 
     page = tmp_path / "replay.html"
-    assert main(["run", "--scenario", "paper-steps", "--duration", "1.0", "--out", str(tmp_path / "run"),
-                 "--no-figures", "--html", str(page)]) == 0  # fmt: skip
+    assert (
+        main(
+            [
+                "run",
+                "--scenario",
+                "paper-steps",
+                "--duration",
+                "1.0",
+                "--out",
+                str(tmp_path / "run"),
+                "--no-figures",
+                "--html",
+                str(page),
+            ]
+        )
+        == 0
+    )
     html = page.read_text()
     assert html.startswith("<!doctype html>") or html.lower().startswith("<!doctype html>")
     assert "__VISER_EMBED_DATA__" in html and page.stat().st_size < 10e6

@@ -45,9 +45,24 @@ def cli_video(gl, tmp_path_factory):
 
     folder = tmp_path_factory.mktemp("video")
     path = folder / "step.mp4"
-    argv = ["run", "--scenario", "paper-steps", "--duration", "1.3", "--no-figures", "--out", str(folder / "run"),
-            "--video", str(path), "--video-speed", "0.5", "--video-window", "1.0:1.3",
-            "--video-view", "front"]  # fmt: skip
+    argv = [
+        "run",
+        "--scenario",
+        "paper-steps",
+        "--duration",
+        "1.3",
+        "--no-figures",
+        "--out",
+        str(folder / "run"),
+        "--video",
+        str(path),
+        "--video-speed",
+        "0.5",
+        "--video-window",
+        "1.0:1.3",
+        "--video-view",
+        "front",
+    ]
     assert main(argv) == 0
     return path
 
@@ -76,10 +91,17 @@ def test_run_video_is_an_mp4_of_the_right_size_duration_and_frames_that_show_the
 def test_frames_are_interpolated_between_samples():
     """Frames fall every speed / FPS simulated seconds; between two samples the pose is in between."""
     t = np.array([0.0, 0.01, 0.02])
-    samples = {"t": t, "q": np.arange(3.0)[:, None] * np.ones((3, 13)), "x": np.zeros((3, 3)),
-               "R": np.repeat(np.eye(3)[None], 3, axis=0), "x_m": np.zeros((3, 3)),
-               "r_virtual": np.repeat(np.eye(3)[None], 3, axis=0), "x_d": np.zeros((3, 3)),
-               "r_d": np.repeat(np.eye(3)[None], 3, axis=0), "x0": np.zeros((3, 3, 3))}  # fmt: skip
+    samples = {
+        "t": t,
+        "q": np.arange(3.0)[:, None] * np.ones((3, 13)),
+        "x": np.zeros((3, 3)),
+        "R": np.repeat(np.eye(3)[None], 3, axis=0),
+        "x_m": np.zeros((3, 3)),
+        "r_virtual": np.repeat(np.eye(3)[None], 3, axis=0),
+        "x_d": np.zeros((3, 3)),
+        "r_d": np.repeat(np.eye(3)[None], 3, axis=0),
+        "x0": np.zeros((3, 3, 3)),
+    }
     options = video.VideoOptions(speed=0.15).checked()  # 5 ms of simulation per frame
     times = video.frame_times(options, t)
     assert np.allclose(times, [0.0, 0.005, 0.01, 0.015, 0.02])
@@ -100,8 +122,17 @@ def test_frames_are_interpolated_between_samples():
 def test_bad_video_options_are_refused_before_the_run(flags, said, tmp_path, capsys):
     from blindgrasp.app.cli import main
 
-    argv = ["run", "--duration", "0.2", "--no-figures", "--out", str(tmp_path / "run"), "--video",
-            str(tmp_path / "v.mp4"), *flags]  # fmt: skip
+    argv = [
+        "run",
+        "--duration",
+        "0.2",
+        "--no-figures",
+        "--out",
+        str(tmp_path / "run"),
+        "--video",
+        str(tmp_path / "v.mp4"),
+        *flags,
+    ]
     assert main(argv) == 2
     assert said in capsys.readouterr().err
     assert not (tmp_path / "v.mp4").exists() and not (tmp_path / "run" / "trajectory.npz").exists()
@@ -114,8 +145,16 @@ def test_without_offscreen_gl_it_says_what_to_install_and_writes_nothing(tmp_pat
     monkeypatch.setenv("MUJOCO_GL", "invalid")
     video._probe.cache_clear()
     try:
-        argv = ["run", "--duration", "0.2", "--no-figures", "--out", str(tmp_path / "run"), "--video",
-                str(tmp_path / "v.mp4")]  # fmt: skip
+        argv = [
+            "run",
+            "--duration",
+            "0.2",
+            "--no-figures",
+            "--out",
+            str(tmp_path / "run"),
+            "--video",
+            str(tmp_path / "v.mp4"),
+        ]
         assert main(argv) == 2
     finally:
         video._probe.cache_clear()
@@ -127,9 +166,17 @@ def test_without_offscreen_gl_it_says_what_to_install_and_writes_nothing(tmp_pat
 def still_samples(n: int = 11) -> dict:
     """n samples over 0.1 s of the object held still at its start (enough to render)."""
     eye = np.repeat(np.eye(3)[None], n, axis=0)
-    return {"t": np.linspace(0.0, 0.1, n), "q": np.zeros((n, 13)), "x": np.tile([0.005, 0.025, 0.085], (n, 1)),
-            "R": eye, "x_m": np.zeros((n, 3)), "r_virtual": eye, "x_d": np.zeros((n, 3)), "r_d": eye,
-            "x0": np.zeros((n, 3, 3))}  # fmt: skip
+    return {
+        "t": np.linspace(0.0, 0.1, n),
+        "q": np.zeros((n, 13)),
+        "x": np.tile([0.005, 0.025, 0.085], (n, 1)),
+        "R": eye,
+        "x_m": np.zeros((n, 3)),
+        "r_virtual": eye,
+        "x_d": np.zeros((n, 3)),
+        "r_d": eye,
+        "x0": np.zeros((n, 3, 3)),
+    }
 
 
 def test_a_render_that_loses_its_gl_leaves_no_partial_file(gl, tmp_path, monkeypatch):

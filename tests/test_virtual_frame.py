@@ -51,8 +51,12 @@ def test_frame_is_orthonormal_and_right_handed(x0):
 
 
 @settings(max_examples=100, deadline=None)
-@given(st.floats(-1, 1), st.floats(-1, 1), arrays(np.float64, 3, elements=st.floats(-1, 1)),
-       arrays(np.float64, 3, elements=st.floats(-1, 1)))  # fmt: skip
+@given(
+    st.floats(-1, 1),
+    st.floats(-1, 1),
+    arrays(np.float64, 3, elements=st.floats(-1, 1)),
+    arrays(np.float64, 3, elements=st.floats(-1, 1)),
+)
 def test_collinear_tips_raise(s, t, base, direction):
     assume(np.linalg.norm(direction) > 1e-3)
     x0 = np.array([base + s * direction, base + t * direction, base])

@@ -87,7 +87,7 @@ class Panel:
             study,
             target,
             terms,
-        )  # fmt: skip
+        )
 
         self.app, self.client, self.gui = app, client, client.gui
         self.view = app.loop.view
@@ -107,9 +107,18 @@ class Panel:
             ("Time", viser.Icon.CLOCK, (history.TimeFolder,)),
             ("Explain", viser.Icon.CHART_LINE, (readouts.MismatchFolder, plots.PlotsFolder)),
             ("Study", viser.Icon.TABLE, (study.StudyFolder,)),
-            ("Setup", viser.Icon.SETTINGS, (gains.GainsFolder, terms.TermsFolder, scenario.ScenarioFolder,
-                                           camera.CameraFolder, downloads.ExportFolder)),
-        )  # fmt: skip
+            (
+                "Setup",
+                viser.Icon.SETTINGS,
+                (
+                    gains.GainsFolder,
+                    terms.TermsFolder,
+                    scenario.ScenarioFolder,
+                    camera.CameraFolder,
+                    downloads.ExportFolder,
+                ),
+            ),
+        )
         # The Lesson tab: the first (the page opens on it) while a lesson is open, else after Steer.
         teach = ("Lesson", viser.Icon.SCHOOL, (lesson.LessonFolder,))
         pages = (teach, *pages) if app.lesson.lesson is not None else (pages[0], teach, *pages[1:])

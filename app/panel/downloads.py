@@ -11,8 +11,13 @@ from blindgrasp.app.panel import Folder
 from blindgrasp.sim.output.rerun import INSTALL as RERUN_INSTALL
 from blindgrasp.sim.output.rerun import available as rerun_available
 
-FILES = {"csv": "blindgrasp_trajectory.csv", "npz": "blindgrasp_trajectory.npz", "html": "blindgrasp_replay.html",
-         "rrd": "blindgrasp_recording.rrd", "mp4": "blindgrasp_video.mp4"}  # fmt: skip
+FILES = {
+    "csv": "blindgrasp_trajectory.csv",
+    "npz": "blindgrasp_trajectory.npz",
+    "html": "blindgrasp_replay.html",
+    "rrd": "blindgrasp_recording.rrd",
+    "mp4": "blindgrasp_video.mp4",
+}
 VIDEO_LABEL, VIDEO_BUSY = "Download video", "Rendering video ..."
 
 
@@ -28,17 +33,25 @@ class ExportFolder(Folder):
             self.buttons = {
                 "csv": gui.add_button("Download CSV", icon=viser.Icon.DOWNLOAD),
                 "npz": gui.add_button("Download npz", icon=viser.Icon.DOWNLOAD),
-                "html": gui.add_button("Download replay (HTML)", icon=viser.Icon.DOWNLOAD,
-                                       hint="the recorded window as a page that plays offline"),
-                "rrd": gui.add_button("Download Rerun recording (.rrd)", icon=viser.Icon.DOWNLOAD,
-                                      hint="the recorded window for Rerun's viewer (needs the extra "
-                                           "blindgrasp[rerun] on the server)"),
-                "mp4": gui.add_button(VIDEO_LABEL, icon=viser.Icon.DOWNLOAD,
-                                      hint=f"the newest {VIDEO_S:.0f} s of video of the recorded window, 1280x720 "
-                                           "at 30 frames/s, from the last Camera preset, at the simulation's speed "
-                                           "(needs the extra blindgrasp[video] and an offscreen OpenGL on the "
-                                           "server)"),
-            }  # fmt: skip
+                "html": gui.add_button(
+                    "Download replay (HTML)",
+                    icon=viser.Icon.DOWNLOAD,
+                    hint="the recorded window as a page that plays offline",
+                ),
+                "rrd": gui.add_button(
+                    "Download Rerun recording (.rrd)",
+                    icon=viser.Icon.DOWNLOAD,
+                    hint="the recorded window for Rerun's viewer (needs the extra blindgrasp[rerun] on the server)",
+                ),
+                "mp4": gui.add_button(
+                    VIDEO_LABEL,
+                    icon=viser.Icon.DOWNLOAD,
+                    hint=f"the newest {VIDEO_S:.0f} s of video of the recorded window, 1280x720 "
+                    "at 30 frames/s, from the last Camera preset, at the simulation's speed "
+                    "(needs the extra blindgrasp[video] and an offscreen OpenGL on the "
+                    "server)",
+                ),
+            }
         for kind, button in self.buttons.items():
             button.on_click(self._clicked(kind))
 
@@ -70,8 +83,9 @@ class ExportFolder(Folder):
             button.label, button.disabled = VIDEO_LABEL, False
 
         button.label, button.disabled = VIDEO_BUSY, True  # before: a quick failure calls finished at once
-        refusal = panel.app.start_export(panel.client, "mp4", FILES["mp4"], view=camera and camera.preset,
-                                         finished=finished)  # fmt: skip
+        refusal = panel.app.start_export(
+            panel.client, "mp4", FILES["mp4"], view=camera and camera.preset, finished=finished
+        )
         if refusal:
             finished(refusal)
             panel.refuse(refusal)

@@ -36,11 +36,13 @@ class GainsFolder(Folder):
         g = panel.view.settings.gains
         with gui.add_folder("Gains (Table I)", expand_by_default=False):
             lo, hi = GAIN_BOUNDS["f_d"]
-            self.fields = {"f_d": self.steerable(gui.add_number("f_d [N]", g.f_d, min=lo, max=hi, step=0.05,
-                                                                hint=_range("f_d")))}  # fmt: skip
+            self.fields = {
+                "f_d": self.steerable(gui.add_number("f_d [N]", g.f_d, min=lo, max=hi, step=0.05, hint=_range("f_d")))
+            }
             for name in ("K_px", "K_vx", "K_X", "K_Y"):
-                self.fields[name] = self.steerable(gui.add_vector3(f"{name} (diag)", tuple(getattr(g, name)),
-                                                                   step=0.1, hint=_range(name)))  # fmt: skip
+                self.fields[name] = self.steerable(
+                    gui.add_vector3(f"{name} (diag)", tuple(getattr(g, name)), step=0.1, hint=_range(name))
+                )
             for name in ("C_i", "C_m", "C_t"):
                 self.fields[name] = self.steerable(
                     gui.add_text(

@@ -18,17 +18,32 @@ class TimeFolder(Folder):
         super().__init__(panel)
         gui = self.gui
         with gui.add_folder("Time"):
-            self.slider = self.steerable(gui.add_slider("Time [s]", min=0.0, max=0.01, step=cmd.SAMPLE_DT,
-                                                        initial_value=0.0,
-                                                        hint="the last 3 minutes: drag to rewind"))  # fmt: skip
+            self.slider = self.steerable(
+                gui.add_slider(
+                    "Time [s]",
+                    min=0.0,
+                    max=0.01,
+                    step=cmd.SAMPLE_DT,
+                    initial_value=0.0,
+                    hint="the last 3 minutes: drag to rewind",
+                )
+            )
             self.back = self.steerable(gui.add_button("Back 1 s", icon=viser.Icon.PLAYER_SKIP_BACK))
             self.replay = self.steerable(gui.add_button("Replay last 5 s (0.25x)", icon=viser.Icon.PLAYER_PLAY))
-            self.show_step = self.steerable(gui.add_button("Show the step again", icon=viser.Icon.REPEAT,
-                                                           hint="the scenario's last set-point change: from 0.5 s "
-                                                           "before it, 2 s at 0.25x"))  # fmt: skip
-            self.resume = self.steerable(gui.add_button("Resume from here", icon=viser.Icon.GIT_BRANCH,
-                                                        hint="branch: run on from the instant shown, with the "
-                                                        "gains, targets and switches set now"))  # fmt: skip
+            self.show_step = self.steerable(
+                gui.add_button(
+                    "Show the step again",
+                    icon=viser.Icon.REPEAT,
+                    hint="the scenario's last set-point change: from 0.5 s before it, 2 s at 0.25x",
+                )
+            )
+            self.resume = self.steerable(
+                gui.add_button(
+                    "Resume from here",
+                    icon=viser.Icon.GIT_BRANCH,
+                    hint="branch: run on from the instant shown, with the gains, targets and switches set now",
+                )
+            )
             self.live = self.steerable(gui.add_button("Live", icon=viser.Icon.PLAYER_TRACK_NEXT))
             self.branches = gui.add_markdown("")
         self._branches_shown = ()
@@ -58,5 +73,6 @@ class TimeFolder(Folder):
             self.slider.value = value
         if view.branches != self._branches_shown:
             self._branches_shown = view.branches
-            self.branches.content = ("branches began at t = " + ", ".join(f"{b:.2f}" for b in view.branches) + " s"
-                                     if view.branches else "")  # fmt: skip
+            self.branches.content = (
+                "branches began at t = " + ", ".join(f"{b:.2f}" for b in view.branches) + " s" if view.branches else ""
+            )

@@ -26,8 +26,11 @@ class LessonFolder(Folder):
         options = (NONE, *available_lessons())
         current = player.lesson.name if player.lesson else NONE
         with gui.add_folder("Lesson"):
-            self.choice = self.steerable(gui.add_dropdown("Lesson", options if current in options
-                                                          else (*options, current), initial_value=current))  # fmt: skip
+            self.choice = self.steerable(
+                gui.add_dropdown(
+                    "Lesson", options if current in options else (*options, current), initial_value=current
+                )
+            )
             self.where = gui.add_markdown("")
             self.back = self.steerable(gui.add_button("Back", icon=viser.Icon.ARROW_LEFT))
             self.next = self.steerable(gui.add_button("Next", icon=viser.Icon.ARROW_RIGHT))

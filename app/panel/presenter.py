@@ -113,8 +113,10 @@ class PresenterFolder(Folder):
         for folder in other.folders:
             if isinstance(folder, PresenterFolder):
                 folder.show_role()
-        other.notify("the presenter let you steer" if steers else "the presenter took the controls back",
-                     color="green" if steers else "yellow")  # fmt: skip
+        other.notify(
+            "the presenter let you steer" if steers else "the presenter took the controls back",
+            color="green" if steers else "yellow",
+        )
 
     def show_role(self) -> None:
         """The note (who this viewer is and what it may do) and the presenter's own widgets."""
@@ -124,11 +126,14 @@ class PresenterFolder(Folder):
         if presenter:
             self.note.content = f"You are the presenter ({name}): you steer, and can let a viewer steer."
         elif access.can_steer(self.me):
-            self.note.content = (f"You steer ({name}): the presenter let you, and can take the controls back at "
-                                 "any time.")  # fmt: skip
+            self.note.content = (
+                f"You steer ({name}): the presenter let you, and can take the controls back at any time."
+            )
         else:
-            self.note.content = (f"You are watching as {name}. Whoever has the presenter key (printed where the "
-                                 "server started) steers, or lets you steer.")  # fmt: skip
+            self.note.content = (
+                f"You are watching as {name}. Whoever has the presenter key (printed where the "
+                "server started) steers, or lets you steer."
+            )
         self.key.visible = self.become.visible = not presenter
         for handle in (self.roster, self.pick, self.let, self.back):
             handle.visible = presenter

@@ -17,8 +17,14 @@ from blindgrasp.app.scene import add_push_gizmo
 from blindgrasp.control.rotations import matrix_to_quat
 from blindgrasp.sim.backends.push import MAX_FORCE_N, SPRING, TAP_N, TAP_NM, TAP_S
 
-AXES = {"+x": (1.0, 0.0, 0.0), "-x": (-1.0, 0.0, 0.0), "+y": (0.0, 1.0, 0.0), "-y": (0.0, -1.0, 0.0),
-        "+z": (0.0, 0.0, 1.0), "-z": (0.0, 0.0, -1.0)}  # fmt: skip
+AXES = {
+    "+x": (1.0, 0.0, 0.0),
+    "-x": (-1.0, 0.0, 0.0),
+    "+y": (0.0, 1.0, 0.0),
+    "-y": (0.0, -1.0, 0.0),
+    "+z": (0.0, 0.0, 1.0),
+    "-z": (0.0, 0.0, -1.0),
+}
 MAX_TAP_SLIDER_N = 5.0  # the slider's top (a scenario may push up to MAX_FORCE_N)
 assert MAX_TAP_SLIDER_N <= MAX_FORCE_N
 
@@ -28,12 +34,18 @@ class PushFolder(Folder):
         super().__init__(panel)
         gui = self.gui
         with gui.add_folder("Push"):
-            gui.add_markdown("Push the object: the controller is not told (it sees q and q_dot only). "
-                             f"A tap is a constant force for {TAP_S * 1e3:.0f} ms at the object's centre.")  # fmt: skip
-            self.mode = self.steerable(gui.add_checkbox(
-                "Push with the mouse", False,
-                hint=f"drag the gizmo on the object: a spring pulls it toward the gizmo ({SPRING['k']:g} N/m: "
-                     f"1 cm is {SPRING['k'] * 0.01:g} N; turning it twists); let go to stop"))  # fmt: skip
+            gui.add_markdown(
+                "Push the object: the controller is not told (it sees q and q_dot only). "
+                f"A tap is a constant force for {TAP_S * 1e3:.0f} ms at the object's centre."
+            )
+            self.mode = self.steerable(
+                gui.add_checkbox(
+                    "Push with the mouse",
+                    False,
+                    hint=f"drag the gizmo on the object: a spring pulls it toward the gizmo ({SPRING['k']:g} N/m: "
+                    f"1 cm is {SPRING['k'] * 0.01:g} N; turning it twists); let go to stop",
+                )
+            )
             self.size = self.steerable(gui.add_slider("Tap force [N]", 0.05, MAX_TAP_SLIDER_N, 0.05, TAP_N))
             # (viser's button groups cannot be disabled: a spectator does not see them at all)
             self.taps = gui.add_button_group(f"Tap ({TAP_S * 1e3:.0f} ms)", tuple(AXES), visible=panel.steering)

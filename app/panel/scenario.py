@@ -18,8 +18,9 @@ class ScenarioFolder(Folder):
         names = available_scenarios()
         current = panel.view.scenario.name if panel.view.scenario else names[0]
         with gui.add_folder("Scenario"):
-            self.preset = self.steerable(gui.add_dropdown("Preset", names if current in names else [current, *names],
-                                                          initial_value=current))  # fmt: skip
+            self.preset = self.steerable(
+                gui.add_dropdown("Preset", names if current in names else [current, *names], initial_value=current)
+            )
             self.run = self.steerable(gui.add_button("Run the scenario's timeline", icon=viser.Icon.PLAYER_PLAY))
 
         @self.preset.on_update

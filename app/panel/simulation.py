@@ -18,14 +18,23 @@ class SimulationFolder(Folder):
             self.play = self.steerable(gui.add_button("Pause", icon=viser.Icon.PLAYER_PAUSE))
             self.step = self.steerable(gui.add_button("Step 10 ms", icon=viser.Icon.PLAYER_TRACK_NEXT))
             self.reset = self.steerable(gui.add_button("Reset", icon=viser.Icon.REFRESH))
-            self.speed = self.steerable(gui.add_slider("Speed (x real time)", min=0.05, max=4.0, step=0.05,
-                                                       initial_value=1.0, hint="0.05x to 4x"))  # fmt: skip
-            self.fastest = self.steerable(gui.add_checkbox("As fast as it can", False,
-                                                           hint=f"up to {cmd.MAX_SPEED:g}x real time"))  # fmt: skip
+            self.speed = self.steerable(
+                gui.add_slider(
+                    "Speed (x real time)", min=0.05, max=4.0, step=0.05, initial_value=1.0, hint="0.05x to 4x"
+                )
+            )
+            self.fastest = self.steerable(
+                gui.add_checkbox("As fast as it can", False, hint=f"up to {cmd.MAX_SPEED:g}x real time")
+            )
             choice = "both" if len(panel.view.snapshots) > 1 else panel.view.primary
-            self.model = self.steerable(gui.add_dropdown("Model", cmd.MODEL_CHOICES, initial_value=choice,
-                                                         hint="MuJoCo, the paper's own dynamics (1)-(15), or both "
-                                                         "side by side (the paper's as a ghost)"))  # fmt: skip
+            self.model = self.steerable(
+                gui.add_dropdown(
+                    "Model",
+                    cmd.MODEL_CHOICES,
+                    initial_value=choice,
+                    hint="MuJoCo, the paper's own dynamics (1)-(15), or both side by side (the paper's as a ghost)",
+                )
+            )
             self.rtf = gui.add_text("Achieved real-time factor", "-", disabled=True)
             self.sim_time = gui.add_text("Simulated time [s]", "0.000", disabled=True)
         self._running = None
@@ -44,8 +53,10 @@ class SimulationFolder(Folder):
             except ConfigError:
                 command = None
             if command is not None and panel.allowed(event) and command.choice != _choice(panel.view):
-                panel.notify(f"Model: {command.choice}: the simulation starts again from the scenario's start; "
-                             "the history is cleared (it holds the states of the models that ran)")  # fmt: skip
+                panel.notify(
+                    f"Model: {command.choice}: the simulation starts again from the scenario's start; "
+                    "the history is cleared (it holds the states of the models that ran)"
+                )
             if command is None or not panel.submit(event, command):
                 self.model.value = _choice(panel.view)
 

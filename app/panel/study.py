@@ -38,8 +38,10 @@ def read_shared(text: str) -> Results:
     except (OSError, ValueError, RuntimeError) as exc:
         raise SweepError(f"{text[:200]}: cannot be read ({type(exc).__name__})") from None
     if stat is not None and stat.st_size > MAX_RESULTS_BYTES:
-        raise SweepError(f"{path}: {stat.st_size / 1e6:.0f} MB; the page reads a results.csv of at most "
-                         f"{MAX_RESULTS_BYTES / 1e6:.0f} MB")  # fmt: skip
+        raise SweepError(
+            f"{path}: {stat.st_size / 1e6:.0f} MB; the page reads a results.csv of at most "
+            f"{MAX_RESULTS_BYTES / 1e6:.0f} MB"
+        )
     key = (str(path.resolve()), stat.st_size, stat.st_mtime_ns) if stat is not None else None
     if key in _shared:
         return _shared[key]
@@ -57,8 +59,9 @@ class StudyFolder(Folder):
         self.results = None
         self._ids: frozenset[str] = frozenset()
         with gui.add_folder("Study", expand_by_default=False):
-            self.path = self.steerable(gui.add_text("results.csv", panel.app.study or "",
-                                                    hint="a sweep's results.csv, or the folder it is in"))  # fmt: skip
+            self.path = self.steerable(
+                gui.add_text("results.csv", panel.app.study or "", hint="a sweep's results.csv, or the folder it is in")
+            )
             self.read = self.steerable(gui.add_button("Read the results"))
             self.point = self.steerable(gui.add_dropdown("Point", (NO_POINT,), initial_value=NO_POINT))
             self.worst = self.steerable(gui.add_dropdown("Worst of", ("-", *WORST), initial_value="-"))

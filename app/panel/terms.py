@@ -8,8 +8,12 @@ from blindgrasp.app.loop import LoopView
 from blindgrasp.app.panel import Folder, Shared
 from blindgrasp.sim.gravity import GRAVITY_AXES, gravity_axis
 
-TERM_LABELS = {"u_s": "u_s: stable grasping (16)", "u_x": "u_x: virtual position (18)",
-               "u_r": "u_r: virtual attitude (26)", "u_g": "u_g: gravity compensation (not the paper's)"}  # fmt: skip
+TERM_LABELS = {
+    "u_s": "u_s: stable grasping (16)",
+    "u_x": "u_x: virtual position (18)",
+    "u_r": "u_r: virtual attitude (26)",
+    "u_g": "u_g: gravity compensation (not the paper's)",
+}
 TERM_HINTS = {
     "u_g": "g(q) of the hand's own model + a third of the object's weight per fingertip; it assumes "
     "the gravity vector (the mount) and the object's mass, and senses nothing of the object"
@@ -22,15 +26,25 @@ class TermsFolder(Folder):
         gui = self.gui
         settings = panel.view.settings
         with gui.add_folder("Terms and display"):
-            self.terms = {name: self.steerable(gui.add_checkbox(label, getattr(settings.terms, name),
-                                                                hint=TERM_HINTS.get(name)))
-                          for name, label in TERM_LABELS.items()}  # fmt: skip
-            self.gravity = self.steerable(gui.add_checkbox("Gravity", settings.gravity_on,
-                                                           hint="the paper leaves it out; u_g (off by default) "
-                                                           "is the only term that knows of it"))  # fmt: skip
-            self.gravity_axis = self.steerable(gui.add_dropdown(
-                "Gravity along", tuple(GRAVITY_AXES), initial_value=gravity_axis(settings.gravity),
-                hint="-z: the paper's pose (palm up); another axis: the hand's mount turned"))  # fmt: skip
+            self.terms = {
+                name: self.steerable(gui.add_checkbox(label, getattr(settings.terms, name), hint=TERM_HINTS.get(name)))
+                for name, label in TERM_LABELS.items()
+            }
+            self.gravity = self.steerable(
+                gui.add_checkbox(
+                    "Gravity",
+                    settings.gravity_on,
+                    hint="the paper leaves it out; u_g (off by default) is the only term that knows of it",
+                )
+            )
+            self.gravity_axis = self.steerable(
+                gui.add_dropdown(
+                    "Gravity along",
+                    tuple(GRAVITY_AXES),
+                    initial_value=gravity_axis(settings.gravity),
+                    hint="-z: the paper's pose (palm up); another axis: the hand's mount turned",
+                )
+            )
             display = panel.app.display
             self.forces = self.steerable(
                 gui.add_checkbox(
@@ -40,13 +54,22 @@ class TermsFolder(Folder):
                 )
             )
             self.traces = self.steerable(gui.add_checkbox("Show traces of x and x_M", display["traces"]))
-            self.trails = self.steerable(gui.add_checkbox("Show contact trails", display["trails"],
-                                                          hint="where each finger touched over the last 2 s: on "
-                                                          "the object, and on the fingertip"))  # fmt: skip
-            self.magnify = self.steerable(gui.add_checkbox("Magnify mismatch x10", display["magnify"],
-                                                           hint="the virtual frame drawn turned away from the true "
-                                                           "frame by ten times their relative turn: a 1 deg creep "
-                                                           "shows as 10 deg"))  # fmt: skip
+            self.trails = self.steerable(
+                gui.add_checkbox(
+                    "Show contact trails",
+                    display["trails"],
+                    hint="where each finger touched over the last 2 s: on the object, and on the fingertip",
+                )
+            )
+            self.magnify = self.steerable(
+                gui.add_checkbox(
+                    "Magnify mismatch x10",
+                    display["magnify"],
+                    hint="the virtual frame drawn turned away from the true "
+                    "frame by ten times their relative turn: a 1 deg creep "
+                    "shows as 10 deg",
+                )
+            )
         for name, box in self.terms.items():
             box.on_update(self._term(name))
 

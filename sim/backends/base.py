@@ -39,13 +39,21 @@ class Backend(ABC):
     DEFAULT_DT: float
     MAX_DT: float
 
-    def __init__(self, mjcf: Path | str = HAND_XML, dt: float | None = None, control_every: int = 1,
-                 gains: Gains | None = None, terms: Terms | None = None) -> None:  # fmt: skip
+    def __init__(
+        self,
+        mjcf: Path | str = HAND_XML,
+        dt: float | None = None,
+        control_every: int = 1,
+        gains: Gains | None = None,
+        terms: Terms | None = None,
+    ) -> None:
         self.mjcf = Path(mjcf)
         self.dt = float(self.DEFAULT_DT if dt is None else dt)
         if not (0.0 < self.dt <= self.MAX_DT):
-            raise ConfigError(f"dt must lie in (0, {self.MAX_DT:g}] s for the {self.name} backend, got {dt!r} "
-                              f"(the default {self.DEFAULT_DT:g} s is stable)")  # fmt: skip
+            raise ConfigError(
+                f"dt must lie in (0, {self.MAX_DT:g}] s for the {self.name} backend, got {dt!r} "
+                f"(the default {self.DEFAULT_DT:g} s is stable)"
+            )
         if isinstance(control_every, bool) or int(control_every) != control_every or not 1 <= control_every <= 100:
             raise ConfigError(f"control_every must be a whole number in [1, 100], got {control_every!r}")
         self.control_every = int(control_every)
@@ -252,8 +260,12 @@ class Backend(ABC):
         """What the observer is told about the object on this backend (no pose yet: that is the
         grasp's, given at each reset)."""
         faces = FACE_AXIS.astype(np.int64), FACE_SIGN.astype(float), TANGENTS.astype(np.int64)
-        self._known = Known(np.asarray(self.radii, dtype=float), np.asarray(half_size, dtype=float).copy(), *faces,
-                            float(CONTACT_DEPTH[self.name]))  # fmt: skip
+        self._known = Known(
+            np.asarray(self.radii, dtype=float),
+            np.asarray(half_size, dtype=float).copy(),
+            *faces,
+            float(CONTACT_DEPTH[self.name]),
+        )
 
     def _start_observer(self, q, qd, x, R) -> None:
         """Start the observer at the grasp (the reset's instant, after _init_grasp_frame): its

@@ -32,10 +32,12 @@ STATUS_BAD_POSITION = 2  # MuJoCo found a bad qpos (it counts mjWARN_BADQPOS and
 STATUS_BAD_VELOCITY = 3  # ... a bad qvel (mjWARN_BADQVEL)
 STATUS_BAD_ACCELERATION = 4  # ... a bad qacc (mjWARN_BADQACC: unstable)
 STATUS_TIP_THROUGH = 10  # + j: fingertip j went through the object (Delta r_j >= r_j)
-_STATUS_TEXT = {STATUS_NOT_FINITE: "the state is not finite (NaN/Inf)",
-                STATUS_BAD_POSITION: "MuJoCo found a bad position (NaN/Inf) and reset",
-                STATUS_BAD_VELOCITY: "MuJoCo found a bad velocity (NaN/Inf) and reset",
-                STATUS_BAD_ACCELERATION: "MuJoCo found a bad acceleration (unstable) and reset"}  # fmt: skip
+_STATUS_TEXT = {
+    STATUS_NOT_FINITE: "the state is not finite (NaN/Inf)",
+    STATUS_BAD_POSITION: "MuJoCo found a bad position (NaN/Inf) and reset",
+    STATUS_BAD_VELOCITY: "MuJoCo found a bad velocity (NaN/Inf) and reset",
+    STATUS_BAD_ACCELERATION: "MuJoCo found a bad acceleration (unstable) and reset",
+}
 
 
 def raise_for_status(status: int, t: float, depth_of, radii) -> None:
@@ -63,8 +65,10 @@ class TipThrough(SimulationDiverged):
 
     @classmethod
     def of(cls, t: float, finger: str, depth: float, radius: float) -> TipThrough:
-        return cls(f"t = {t:.4f} s: the {finger} fingertip went through the object "
-                   f"(Delta r = {depth * 1e3:.1f} mm >= r = {radius * 1e3:.0f} mm)")  # fmt: skip
+        return cls(
+            f"t = {t:.4f} s: the {finger} fingertip went through the object "
+            f"(Delta r = {depth * 1e3:.1f} mm >= r = {radius * 1e3:.0f} mm)"
+        )
 
 
 class ModelError(ConfigError):
@@ -167,6 +171,8 @@ class DropMonitor:
             self.since = t
         if self.dropped_at is None and t - self.since >= self.LOST_S - 1e-9:
             self.dropped_at = t
-            return (f"t = {t:.3f} s: object dropped (no finger has held it for {self.LOST_S * 1e3:.0f} ms, "
-                    f"since t = {self.since:.3f} s)")  # fmt: skip
+            return (
+                f"t = {t:.3f} s: object dropped (no finger has held it for {self.LOST_S * 1e3:.0f} ms, "
+                f"since t = {self.since:.3f} s)"
+            )
         return None

@@ -62,8 +62,9 @@ def mass_matrix(q, parent, placement_rot, placement_pos, axis, mass, lever, iner
             k = parent[k]
         for i in range(depth):
             k = chain[i]
-            jv[k, 0], jv[k, 1], jv[k, 2] = _cross(z[k, 0], z[k, 1], z[k, 2], c[b, 0] - pos[k, 0],
-                                                  c[b, 1] - pos[k, 1], c[b, 2] - pos[k, 2])  # fmt: skip
+            jv[k, 0], jv[k, 1], jv[k, 2] = _cross(
+                z[k, 0], z[k, 1], z[k, 2], c[b, 0] - pos[k, 0], c[b, 1] - pos[k, 1], c[b, 2] - pos[k, 2]
+            )
         for i in range(depth):
             k = chain[i]
             for j in range(depth):
@@ -143,8 +144,7 @@ def gravity_energy(q, gravity, parent, placement_rot, placement_pos, axis, mass,
 
 def chain_args(chain) -> tuple:
     """The HandChain arrays these kernels take, in their order."""
-    return (chain.parent, chain.placement_rot, chain.placement_pos, chain.axis, chain.mass, chain.lever,
-            chain.inertia)  # fmt: skip
+    return (chain.parent, chain.placement_rot, chain.placement_pos, chain.axis, chain.mass, chain.lever, chain.inertia)
 
 
 @njit(cache=True)

@@ -57,8 +57,14 @@ class MujocoBackend(Backend):
     DEFAULT_DT = 2.5e-4  # s: the contact damping b_f A ~ 3.3e3 1/s is explicit: dt < 6e-4 s
     MAX_DT = 1e-3
 
-    def __init__(self, mjcf: Path | str = HAND_XML, dt: float | None = None, control_every: int = 1,
-                 gains: Gains | None = None, terms: Terms | None = None) -> None:  # fmt: skip
+    def __init__(
+        self,
+        mjcf: Path | str = HAND_XML,
+        dt: float | None = None,
+        control_every: int = 1,
+        gains: Gains | None = None,
+        terms: Terms | None = None,
+    ) -> None:
         super().__init__(mjcf, dt, control_every, gains, terms)
         try:
             self.model = mujoco.MjModel.from_xml_path(str(self.mjcf))
@@ -154,8 +160,16 @@ class MujocoBackend(Backend):
     def get_state(self) -> np.ndarray:
         physics = np.empty(mujoco.mj_stateSize(self.model, self._SPEC))
         mujoco.mj_getState(self.model, self.data, physics, self._SPEC)
-        return np.concatenate([physics, self.model.pair_solref[self._pairs].ravel(), self._slip,
-                               [self._slip_t[0], self.steps], self._observer, self._command])  # fmt: skip
+        return np.concatenate(
+            [
+                physics,
+                self.model.pair_solref[self._pairs].ravel(),
+                self._slip,
+                [self._slip_t[0], self.steps],
+                self._observer,
+                self._command,
+            ]
+        )
 
     def set_state(self, state: np.ndarray) -> None:
         state = np.asarray(state, dtype=float)
@@ -190,8 +204,21 @@ class MujocoBackend(Backend):
         c, ctl = self._chain, self.controller
         gains = ctl._pack("gains", self.gains, pack_gains)
         targets = ctl._pack("targets", self.targets, pack_targets) if targets is None else targets
-        return (c.parent, c.placement_rot, c.placement_pos, c.axis, c.tip_joint, c.tip_pos, c.mass, c.lever,
-                self.radii, gains, targets, self.terms_vector(), *self._out)  # fmt: skip
+        return (
+            c.parent,
+            c.placement_rot,
+            c.placement_pos,
+            c.axis,
+            c.tip_joint,
+            c.tip_pos,
+            c.mass,
+            c.lever,
+            self.radii,
+            gains,
+            targets,
+            self.terms_vector(),
+            *self._out,
+        )
 
     def _control(self) -> None:
         d = self.data
@@ -201,8 +228,7 @@ class MujocoBackend(Backend):
 
     def contact_law_args(self) -> tuple:
         """contact_law()'s arguments at the present state (mujoco_kernels; the bench times it)."""
-        return (self.data._address, self._native, self._finger_of_geom, self._pairs, self.radii,
-                self.model.pair_solref)  # fmt: skip
+        return (self.data._address, self._native, self._finger_of_geom, self._pairs, self.radii, self.model.pair_solref)
 
     def raw_steps(self, n: int) -> None:
         """n bare mj_steps in one compiled call: no contact law, no controller, no checks (the
@@ -212,16 +238,44 @@ class MujocoBackend(Backend):
 
     def _advance_args(self) -> tuple:
         d = self.data
-        return (self.control_every, self._step_fn, self.model._address, d._address, self._native, self._steps_buf,
-                d.qpos, d.qvel, d.ctrl, self._finger_of_geom, self._pairs, self.model.pair_solref,
-                *self.controller_args(), d.xfrc_applied, self._obj_body, self._obj_qpos, self._obj_dof,
-                self.push_params, self.push, self._observer, self._known, self.control_every * self.dt, self._command,
-                self._goal)  # fmt: skip
+        return (
+            self.control_every,
+            self._step_fn,
+            self.model._address,
+            d._address,
+            self._native,
+            self._steps_buf,
+            d.qpos,
+            d.qvel,
+            d.ctrl,
+            self._finger_of_geom,
+            self._pairs,
+            self.model.pair_solref,
+            *self.controller_args(),
+            d.xfrc_applied,
+            self._obj_body,
+            self._obj_qpos,
+            self._obj_dof,
+            self.push_params,
+            self.push,
+            self._observer,
+            self._known,
+            self.control_every * self.dt,
+            self._command,
+            self._goal,
+        )
 
     def _sample_args(self) -> tuple:
         c = self._chain
-        return (self._slip, self._slip_t, c.inertia, self._half_size, self._obj_mass, self._obj_inertia,
-                self.model.opt.gravity)  # fmt: skip
+        return (
+            self._slip,
+            self._slip_t,
+            c.inertia,
+            self._half_size,
+            self._obj_mass,
+            self._obj_inertia,
+            self.model.opt.gravity,
+        )
 
     def step(self, n: int = 1) -> None:
         """n physics steps in one compiled call (sim/backends/mujoco_kernels.py); the state is checked at
@@ -236,10 +290,36 @@ class MujocoBackend(Backend):
         d, c = self.data, self._chain
         slip, slip_t, inertia_q, half, mass, inertia, gravity = self._sample_args()
         target = self.controller._pack("targets", self.targets, pack_targets)
-        return (row, d._address, self._native, d.qpos, d.qvel, self._obj_qpos, self._obj_dof, self._finger_of_geom,
-                slip, slip_t, c.parent, c.placement_rot, c.placement_pos, c.axis, c.tip_joint, c.tip_pos, c.mass,
-                c.lever, inertia_q, self.radii, half, mass, inertia, gravity, target, *self._out,
-                self.push, self._observer)  # fmt: skip
+        return (
+            row,
+            d._address,
+            self._native,
+            d.qpos,
+            d.qvel,
+            self._obj_qpos,
+            self._obj_dof,
+            self._finger_of_geom,
+            slip,
+            slip_t,
+            c.parent,
+            c.placement_rot,
+            c.placement_pos,
+            c.axis,
+            c.tip_joint,
+            c.tip_pos,
+            c.mass,
+            c.lever,
+            inertia_q,
+            self.radii,
+            half,
+            mass,
+            inertia,
+            gravity,
+            target,
+            *self._out,
+            self.push,
+            self._observer,
+        )
 
     def sample_row(self) -> np.ndarray:
         row = np.empty(ROW_WIDTH)
@@ -258,7 +338,15 @@ class MujocoBackend(Backend):
     def last_output(self) -> ControlOutput:
         """The controller's outputs at its last evaluation (copies)."""
         torques, forces, frame, scalars = self._out
-        return ControlOutput(torques[0].copy(), torques[1].copy(), torques[2].copy(), torques[3].copy(),
-                             frame[0].copy(), frame[1].copy(), frame[2:5].copy(),
-                             self.controller.kinematics.tips(self.data.qpos[:NQ]).x0, forces.copy(),
-                             float(scalars[0]))  # fmt: skip
+        return ControlOutput(
+            torques[0].copy(),
+            torques[1].copy(),
+            torques[2].copy(),
+            torques[3].copy(),
+            frame[0].copy(),
+            frame[1].copy(),
+            frame[2:5].copy(),
+            self.controller.kinematics.tips(self.data.qpos[:NQ]).x0,
+            forces.copy(),
+            float(scalars[0]),
+        )

@@ -46,7 +46,7 @@ from blindgrasp.sim.backends.mujoco_native import (
     OFF_WARNING,
     WARN_NUMBER,
     WARN_SIZE,
-)  # fmt: skip
+)
 from blindgrasp.sim.backends.push import P_SPRING, P_WRENCH, push_wrench
 from blindgrasp.sim.backends.snapshot import object_energy, write_row
 
@@ -56,9 +56,11 @@ from blindgrasp.sim.backends.snapshot import object_energy, write_row
 D_IMP = 0.1
 # MuJoCo's warnings for a bad state (it resets the state when it counts one of them), and the
 # status each gives (sim/backends/checks.py).
-BAD_STATE_WARNINGS = ((int(mujoco.mjtWarning.mjWARN_BADQPOS), STATUS_BAD_POSITION),
-                      (int(mujoco.mjtWarning.mjWARN_BADQVEL), STATUS_BAD_VELOCITY),
-                      (int(mujoco.mjtWarning.mjWARN_BADQACC), STATUS_BAD_ACCELERATION))  # fmt: skip
+BAD_STATE_WARNINGS = (
+    (int(mujoco.mjtWarning.mjWARN_BADQPOS), STATUS_BAD_POSITION),
+    (int(mujoco.mjtWarning.mjWARN_BADQVEL), STATUS_BAD_VELOCITY),
+    (int(mujoco.mjtWarning.mjWARN_BADQACC), STATUS_BAD_ACCELERATION),
+)
 
 
 @intrinsic
@@ -129,24 +131,99 @@ def contact_law(d_ptr, offs, finger_of_geom, pair_of_finger, radii, pair_solref)
 
 
 @njit(cache=True)
-def control(qpos, qvel, ctrl, parent, placement_rot, placement_pos, axis, tip_joint, tip_pos, mass_q, lever, radii,
-            gains, target, terms, out_torques, out_forces, out_frame, out_scalars):  # fmt: skip
+def control(
+    qpos,
+    qvel,
+    ctrl,
+    parent,
+    placement_rot,
+    placement_pos,
+    axis,
+    tip_joint,
+    tip_pos,
+    mass_q,
+    lever,
+    radii,
+    gains,
+    target,
+    terms,
+    out_torques,
+    out_forces,
+    out_frame,
+    out_scalars,
+):
     """(27) (and u_g when on) at the present q, q_dot into ctrl; MuJoCo applies -C q_dot itself
     (dof_damping)."""
     q = qpos[:NQ].copy()
     qd = qvel[:NQ].copy()
     x0, jl, ja = tip_kinematics(q, parent, placement_rot, placement_pos, axis, tip_joint, tip_pos)
-    control_at(q, qd, x0, jl, ctrl, parent, placement_rot, placement_pos, axis, mass_q, lever, radii, gains, target,
-               terms, out_torques, out_forces, out_frame, out_scalars)  # fmt: skip
+    control_at(
+        q,
+        qd,
+        x0,
+        jl,
+        ctrl,
+        parent,
+        placement_rot,
+        placement_pos,
+        axis,
+        mass_q,
+        lever,
+        radii,
+        gains,
+        target,
+        terms,
+        out_torques,
+        out_forces,
+        out_frame,
+        out_scalars,
+    )
 
 
 @njit(cache=True, inline="always")
-def control_at(q, qd, x0, jl, ctrl, parent, placement_rot, placement_pos, axis, mass_q, lever, radii, gains, target,
-               terms, out_torques, out_forces, out_frame, out_scalars):  # fmt: skip
+def control_at(
+    q,
+    qd,
+    x0,
+    jl,
+    ctrl,
+    parent,
+    placement_rot,
+    placement_pos,
+    axis,
+    mass_q,
+    lever,
+    radii,
+    gains,
+    target,
+    terms,
+    out_torques,
+    out_forces,
+    out_frame,
+    out_scalars,
+):
     """control() with the tips at q already computed (the step computes them once for the
     controller and the observer)."""
-    torques = control_into(q, qd, x0, jl, radii, gains, target, terms, parent, placement_rot, placement_pos, axis,
-                           mass_q, lever, out_torques, out_forces, out_frame, out_scalars)  # fmt: skip
+    torques = control_into(
+        q,
+        qd,
+        x0,
+        jl,
+        radii,
+        gains,
+        target,
+        terms,
+        parent,
+        placement_rot,
+        placement_pos,
+        axis,
+        mass_q,
+        lever,
+        out_torques,
+        out_forces,
+        out_frame,
+        out_scalars,
+    )
     damping = 1.0 if terms[0] else 0.0
     for k in range(NQ):
         ctrl[k] = torques[0, k] + damping * gains[P_C + k] * qd[k]
@@ -160,17 +237,61 @@ def apply_push(qpos, qvel, xfrc, obj_body, obj_qpos, obj_dof, push_params, push_
             push_out[i] = push_params[P_WRENCH + i]
     else:
         R = quat_to_matrix(qpos[obj_qpos + 3 : obj_qpos + 7].copy())
-        push_wrench(push_params, qpos[obj_qpos : obj_qpos + 3], R, qvel[obj_dof : obj_dof + 3],
-                    qvel[obj_dof + 3 : obj_dof + 6], push_out)  # fmt: skip
+        push_wrench(
+            push_params,
+            qpos[obj_qpos : obj_qpos + 3],
+            R,
+            qvel[obj_dof : obj_dof + 3],
+            qvel[obj_dof + 3 : obj_dof + 6],
+            push_out,
+        )
     for i in range(6):
         xfrc[obj_body, i] = push_out[i]
 
 
 @njit(nogil=True, cache=True)
-def mj_advance(n, every, step_fn, m_ptr, d_ptr, offs, steps, qpos, qvel, ctrl, finger_of_geom, pair_of_finger,
-               pair_solref, parent, placement_rot, placement_pos, axis, tip_joint, tip_pos, mass_q, lever, radii, gains,
-               target, terms, out_torques, out_forces, out_frame, out_scalars, xfrc, obj_body, obj_qpos, obj_dof,
-               push_params, push_out, observer, known, observer_dt, command, goal):  # fmt: skip
+def mj_advance(
+    n,
+    every,
+    step_fn,
+    m_ptr,
+    d_ptr,
+    offs,
+    steps,
+    qpos,
+    qvel,
+    ctrl,
+    finger_of_geom,
+    pair_of_finger,
+    pair_solref,
+    parent,
+    placement_rot,
+    placement_pos,
+    axis,
+    tip_joint,
+    tip_pos,
+    mass_q,
+    lever,
+    radii,
+    gains,
+    target,
+    terms,
+    out_torques,
+    out_forces,
+    out_frame,
+    out_scalars,
+    xfrc,
+    obj_body,
+    obj_qpos,
+    obj_dof,
+    push_params,
+    push_out,
+    observer,
+    known,
+    observer_dt,
+    command,
+    goal,
+):
     """n physics steps: the push on the object (sim/backends/push.py), mj_step, the contact law, the
     blind observer (control/observer.py: a step of observer_dt) and the controller every `every`
     steps, both from the same q, q_dot; with goal's mode "object" the law gets the targets in
@@ -192,8 +313,27 @@ def mj_advance(n, every, step_fn, m_ptr, d_ptr, offs, steps, qpos, qvel, ctrl, f
             if goal[G_MODE] > 0.5:
                 steer_into(command, goal, observer, x0)
                 given = command
-            control_at(q, qd, x0, jl, ctrl, parent, placement_rot, placement_pos, axis, mass_q, lever, radii, gains,
-                       given, terms, out_torques, out_forces, out_frame, out_scalars)  # fmt: skip
+            control_at(
+                q,
+                qd,
+                x0,
+                jl,
+                ctrl,
+                parent,
+                placement_rot,
+                placement_pos,
+                axis,
+                mass_q,
+                lever,
+                radii,
+                gains,
+                given,
+                terms,
+                out_torques,
+                out_forces,
+                out_frame,
+                out_scalars,
+            )
     for w, status in BAD_STATE_WARNINGS:
         if _int32(d_ptr + offs[OFF_WARNING] + w * offs[WARN_SIZE] + offs[WARN_NUMBER]) > 0:
             return status
@@ -208,9 +348,39 @@ def mj_advance(n, every, step_fn, m_ptr, d_ptr, offs, steps, qpos, qvel, ctrl, f
 
 
 @njit(cache=True)
-def mj_sample(row, d_ptr, offs, qpos, qvel, obj_qpos, obj_dof, finger_of_geom, slip, slip_t, parent, placement_rot,
-              placement_pos, axis, tip_joint, tip_pos, mass_q, lever, inertia_q, radii, half, mass, inertia, gravity,
-              target, out_torques, out_forces, out_frame, out_scalars, push, observer):  # fmt: skip
+def mj_sample(
+    row,
+    d_ptr,
+    offs,
+    qpos,
+    qvel,
+    obj_qpos,
+    obj_dof,
+    finger_of_geom,
+    slip,
+    slip_t,
+    parent,
+    placement_rot,
+    placement_pos,
+    axis,
+    tip_joint,
+    tip_pos,
+    mass_q,
+    lever,
+    inertia_q,
+    radii,
+    half,
+    mass,
+    inertia,
+    gravity,
+    target,
+    out_torques,
+    out_forces,
+    out_frame,
+    out_scalars,
+    push,
+    observer,
+):
     """One flat sample row (sim.backend.ROW) of the state after the last step: q, q_dot, the
     object's pose and velocity, the tips and faces at that state; f_j, the slip and MuJoCo's
     contact points from the contact solve of the last step; the controller's last outputs; the
@@ -259,28 +429,164 @@ def mj_sample(row, d_ptr, offs, qpos, qvel, obj_qpos, obj_dof, finger_of_geom, s
             stored[j] = 0.0
     energy = kinetic + elastic_energy(stored, False) + out_scalars[0] + potential_g
     no_constraint = np.full(6, np.nan)  # no rolling constraint: MuJoCo's friction holds the contacts
-    write_row(row, t, q, qd, out_torques, out_forces, x0, out_frame, target, x, R, v, w_body, f, dr, active, slip,
-              points, normals, energy, np.nan, no_constraint, push, observer)  # fmt: skip
+    write_row(
+        row,
+        t,
+        q,
+        qd,
+        out_torques,
+        out_forces,
+        x0,
+        out_frame,
+        target,
+        x,
+        R,
+        v,
+        w_body,
+        f,
+        dr,
+        active,
+        slip,
+        points,
+        normals,
+        energy,
+        np.nan,
+        no_constraint,
+        push,
+        observer,
+    )
 
 
 @njit(nogil=True, cache=True)
-def mj_record(n_samples, per_sample, rows, every, step_fn, m_ptr, d_ptr, offs, steps, qpos, qvel, ctrl,
-              finger_of_geom, pair_of_finger, pair_solref, parent, placement_rot, placement_pos, axis, tip_joint,
-              tip_pos, mass_q, lever, radii, gains, target, terms, out_torques, out_forces, out_frame, out_scalars,
-              xfrc, obj_body, obj_qpos, obj_dof, push_params, push_out, observer, known, observer_dt, command, goal,
-              slip, slip_t, inertia_q, half, mass, inertia, gravity):  # fmt: skip
+def mj_record(
+    n_samples,
+    per_sample,
+    rows,
+    every,
+    step_fn,
+    m_ptr,
+    d_ptr,
+    offs,
+    steps,
+    qpos,
+    qvel,
+    ctrl,
+    finger_of_geom,
+    pair_of_finger,
+    pair_solref,
+    parent,
+    placement_rot,
+    placement_pos,
+    axis,
+    tip_joint,
+    tip_pos,
+    mass_q,
+    lever,
+    radii,
+    gains,
+    target,
+    terms,
+    out_torques,
+    out_forces,
+    out_frame,
+    out_scalars,
+    xfrc,
+    obj_body,
+    obj_qpos,
+    obj_dof,
+    push_params,
+    push_out,
+    observer,
+    known,
+    observer_dt,
+    command,
+    goal,
+    slip,
+    slip_t,
+    inertia_q,
+    half,
+    mass,
+    inertia,
+    gravity,
+):
     """n_samples times: per_sample steps (mj_advance), then a sample row. Returns (rows written,
     the status that stopped it: 0 if none did)."""
     for i in range(n_samples):
-        status = mj_advance(per_sample, every, step_fn, m_ptr, d_ptr, offs, steps, qpos, qvel, ctrl, finger_of_geom,
-                            pair_of_finger, pair_solref, parent, placement_rot, placement_pos, axis, tip_joint,
-                            tip_pos, mass_q, lever, radii, gains, target, terms, out_torques, out_forces, out_frame,
-                            out_scalars, xfrc, obj_body, obj_qpos, obj_dof, push_params, push_out, observer, known,
-                            observer_dt, command, goal)  # fmt: skip
+        status = mj_advance(
+            per_sample,
+            every,
+            step_fn,
+            m_ptr,
+            d_ptr,
+            offs,
+            steps,
+            qpos,
+            qvel,
+            ctrl,
+            finger_of_geom,
+            pair_of_finger,
+            pair_solref,
+            parent,
+            placement_rot,
+            placement_pos,
+            axis,
+            tip_joint,
+            tip_pos,
+            mass_q,
+            lever,
+            radii,
+            gains,
+            target,
+            terms,
+            out_torques,
+            out_forces,
+            out_frame,
+            out_scalars,
+            xfrc,
+            obj_body,
+            obj_qpos,
+            obj_dof,
+            push_params,
+            push_out,
+            observer,
+            known,
+            observer_dt,
+            command,
+            goal,
+        )
         if status != 0:
             return i, status
-        mj_sample(rows[i], d_ptr, offs, qpos, qvel, obj_qpos, obj_dof, finger_of_geom, slip, slip_t, parent,
-                  placement_rot, placement_pos, axis, tip_joint, tip_pos, mass_q, lever, inertia_q, radii, half,
-                  mass, inertia, gravity, target, out_torques, out_forces, out_frame, out_scalars,
-                  push_out, observer)  # fmt: skip
+        mj_sample(
+            rows[i],
+            d_ptr,
+            offs,
+            qpos,
+            qvel,
+            obj_qpos,
+            obj_dof,
+            finger_of_geom,
+            slip,
+            slip_t,
+            parent,
+            placement_rot,
+            placement_pos,
+            axis,
+            tip_joint,
+            tip_pos,
+            mass_q,
+            lever,
+            inertia_q,
+            radii,
+            half,
+            mass,
+            inertia,
+            gravity,
+            target,
+            out_torques,
+            out_forces,
+            out_frame,
+            out_scalars,
+            push_out,
+            observer,
+        )
     return n_samples, 0

@@ -23,9 +23,16 @@ from mujoco.introspect.ast_nodes import ArrayType, PointerType
 
 from blindgrasp.control.errors import BlindgraspError
 
-_VALUE = {"int": ctypes.c_int, "mjtNum": ctypes.c_double, "mjtSize": ctypes.c_int64, "size_t": ctypes.c_size_t,
-          "uint64_t": ctypes.c_uint64, "uintptr_t": ctypes.c_size_t, "mjtBool": ctypes.c_bool,
-          "mjtByte": ctypes.c_ubyte}  # fmt: skip
+_VALUE = {
+    "int": ctypes.c_int,
+    "mjtNum": ctypes.c_double,
+    "mjtSize": ctypes.c_int64,
+    "size_t": ctypes.c_size_t,
+    "uint64_t": ctypes.c_uint64,
+    "uintptr_t": ctypes.c_size_t,
+    "mjtBool": ctypes.c_bool,
+    "mjtByte": ctypes.c_ubyte,
+}
 
 
 class NativeLayoutError(BlindgraspError, RuntimeError):
@@ -74,8 +81,23 @@ class Native:
 
 
 # Indexes into Native.offsets.
-(OFF_NCON, OFF_CONTACT, OFF_EFC_FORCE, OFF_EFC_VEL, OFF_EFC_DIAGA, OFF_WARNING, CON_SIZE, CON_DIST, CON_GEOM,
- CON_EFC_ADDRESS, WARN_SIZE, WARN_NUMBER, OFF_TIME, CON_POS, OFF_COUNT) = range(15)  # fmt: skip
+(
+    OFF_NCON,
+    OFF_CONTACT,
+    OFF_EFC_FORCE,
+    OFF_EFC_VEL,
+    OFF_EFC_DIAGA,
+    OFF_WARNING,
+    CON_SIZE,
+    CON_DIST,
+    CON_GEOM,
+    CON_EFC_ADDRESS,
+    WARN_SIZE,
+    WARN_NUMBER,
+    OFF_TIME,
+    CON_POS,
+    OFF_COUNT,
+) = range(15)
 
 
 def native_view(model: mujoco.MjModel, data: mujoco.MjData) -> Native:

@@ -56,7 +56,7 @@ from blindgrasp.sim.backends.paper_kernels import (
     paper_advance,
     paper_record,
     paper_sample,
-)  # fmt: skip  # fmt: skip
+)  # fmt: skip
 from blindgrasp.sim.backends.snapshot import ROW_WIDTH
 from blindgrasp.sim.gravity import gravity_of
 
@@ -74,8 +74,11 @@ def read_object(path: Path) -> tuple[float, np.ndarray, np.ndarray]:
     for body in ET.parse(path).getroot().iter("body"):
         if body.get("name") == "object":
             inertial, geom = body.find("inertial"), body.find("geom")
-            return (float(inertial.get("mass")), np.array([float(v) for v in inertial.get("diaginertia").split()]),
-                    np.array([float(v) for v in geom.get("size").split()]))  # fmt: skip
+            return (
+                float(inertial.get("mass")),
+                np.array([float(v) for v in inertial.get("diaginertia").split()]),
+                np.array([float(v) for v in geom.get("size").split()]),
+            )
     raise ModelError(f"{path}: no body named 'object'")
 
 
@@ -86,8 +89,14 @@ class PaperBackend(Backend):
     DEFAULT_DT = 2.0e-4  # s
     MAX_DT = 1e-3
 
-    def __init__(self, mjcf: Path | str = HAND_XML, dt: float | None = None, control_every: int = 1,
-                 gains: Gains | None = None, terms: Terms | None = None) -> None:  # fmt: skip
+    def __init__(
+        self,
+        mjcf: Path | str = HAND_XML,
+        dt: float | None = None,
+        control_every: int = 1,
+        gains: Gains | None = None,
+        terms: Terms | None = None,
+    ) -> None:
         super().__init__(mjcf, dt, control_every, gains, terms)
         self.dyn = HandKinematics(self.mjcf)  # the physical hand: the controller has its own model of it
         self.model, self.data = self.dyn.model, self.dyn.data  # Pinocchio's, for the tests' reference
@@ -179,10 +188,32 @@ class PaperBackend(Backend):
 
     def _kernel_args(self) -> tuple:
         c, ctl = self._chain, self.controller
-        return (self.state, c.parent, c.placement_rot, c.placement_pos, c.axis, c.tip_joint, c.tip_pos, c.mass,
-                c.lever, c.inertia, self.radii, self.half_size, self.mass, self.inertia, self.gravity, self.dt,
-                ctl._pack("gains", self.gains, pack_gains), ctl._pack("targets", self.targets, pack_targets),
-                self.terms_vector(), *self._out, self.push_params, self.push, self._known, self._goal)  # fmt: skip
+        return (
+            self.state,
+            c.parent,
+            c.placement_rot,
+            c.placement_pos,
+            c.axis,
+            c.tip_joint,
+            c.tip_pos,
+            c.mass,
+            c.lever,
+            c.inertia,
+            self.radii,
+            self.half_size,
+            self.mass,
+            self.inertia,
+            self.gravity,
+            self.dt,
+            ctl._pack("gains", self.gains, pack_gains),
+            ctl._pack("targets", self.targets, pack_targets),
+            self.terms_vector(),
+            *self._out,
+            self.push_params,
+            self.push,
+            self._known,
+            self._goal,
+        )
 
     def _packed_targets(self) -> np.ndarray:
         return self.controller._pack("targets", self.targets, pack_targets)
@@ -191,18 +222,40 @@ class PaperBackend(Backend):
         """The controller at the present state (its torque held until its next evaluation)."""
         x0, jl, _ = self._tips(self.q)
         c, ctl = self._chain, self.controller
-        control(self.state, x0, jl, ctl.radii, ctl._pack("gains", self.gains, pack_gains), self._law_targets(),
-                self.terms_vector(), *self._out, c.parent, c.placement_rot, c.placement_pos, c.axis, c.mass,
-                c.lever)  # fmt: skip
+        control(
+            self.state,
+            x0,
+            jl,
+            ctl.radii,
+            ctl._pack("gains", self.gains, pack_gains),
+            self._law_targets(),
+            self.terms_vector(),
+            *self._out,
+            c.parent,
+            c.placement_rot,
+            c.placement_pos,
+            c.axis,
+            c.mass,
+            c.lever,
+        )
         self._publish_output(x0)
 
     def _publish_output(self, x0: np.ndarray) -> None:
         torques, forces, frame, scalars = self._out
         if scalars[1] < 0.5:
             check_tips(x0)  # a degenerate virtual frame: DegenerateGraspError with the reason
-        self.last_output = ControlOutput(torques[0].copy(), torques[1].copy(), torques[2].copy(), torques[3].copy(),
-                                         frame[0].copy(), frame[1].copy(), frame[2:5].copy(), x0, forces.copy(),
-                                         float(scalars[0]))  # fmt: skip
+        self.last_output = ControlOutput(
+            torques[0].copy(),
+            torques[1].copy(),
+            torques[2].copy(),
+            torques[3].copy(),
+            frame[0].copy(),
+            frame[1].copy(),
+            frame[2:5].copy(),
+            x0,
+            forces.copy(),
+            float(scalars[0]),
+        )
 
     def step(self, n: int = 1) -> None:
         """n steps in one compiled call (paper_kernels.paper_advance); SimulationDiverged when the
@@ -218,9 +271,27 @@ class PaperBackend(Backend):
     def sample_row(self) -> np.ndarray:
         row = np.empty(ROW_WIDTH)
         c = self._chain
-        paper_sample(row, self.state, c.parent, c.placement_rot, c.placement_pos, c.axis, c.tip_joint, c.tip_pos,
-                     c.mass, c.lever, c.inertia, self.radii, self.half_size, self.mass, self.inertia, self.gravity,
-                     self._packed_targets(), *self._out, self.push)  # fmt: skip
+        paper_sample(
+            row,
+            self.state,
+            c.parent,
+            c.placement_rot,
+            c.placement_pos,
+            c.axis,
+            c.tip_joint,
+            c.tip_pos,
+            c.mass,
+            c.lever,
+            c.inertia,
+            self.radii,
+            self.half_size,
+            self.mass,
+            self.inertia,
+            self.gravity,
+            self._packed_targets(),
+            *self._out,
+            self.push,
+        )
         return row
 
     def _raise_for(self, status: int) -> None:

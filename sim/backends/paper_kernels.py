@@ -156,8 +156,28 @@ def _impulse(v, A, L, mass, inertia):
 
 
 @njit(cache=True)
-def paper_step(q, x, R, v, x0, jl, ja, m_q, h_q, u_explicit, damping, radii, half, mass, inertia, gravity,
-               dt, a_prev, has_prev, push):  # fmt: skip
+def paper_step(
+    q,
+    x,
+    R,
+    v,
+    x0,
+    jl,
+    ja,
+    m_q,
+    h_q,
+    u_explicit,
+    damping,
+    radii,
+    half,
+    mass,
+    inertia,
+    gravity,
+    dt,
+    a_prev,
+    has_prev,
+    push,
+):
     """One semi-implicit Euler step of (11)-(15) with the rolling constraints held by an impulse.
 
     The joint damping -C q_dot is implicit (M + dt C); the constraint impulse puts the new
@@ -212,9 +232,23 @@ def project_velocity(v, A, m_q, mass, inertia):
 
 
 # The paper backend's state, one float64 vector (its get_state): (name, length) in order.
-STATE_LAYOUT = (("q", NQ), ("x", 3), ("R", 9), ("v", NV), ("lam", 6), ("a_prev", 6 * NV), ("has_prev", 1),
-                ("t", 1), ("steps", 1), ("drift", 1), ("drift_max", 1), ("u_explicit", NQ),
-                ("damping", NQ), ("observer", OBSERVER_SIZE), ("command", COMMAND_SIZE))  # fmt: skip
+STATE_LAYOUT = (
+    ("q", NQ),
+    ("x", 3),
+    ("R", 9),
+    ("v", NV),
+    ("lam", 6),
+    ("a_prev", 6 * NV),
+    ("has_prev", 1),
+    ("t", 1),
+    ("steps", 1),
+    ("drift", 1),
+    ("drift_max", 1),
+    ("u_explicit", NQ),
+    ("damping", NQ),
+    ("observer", OBSERVER_SIZE),
+    ("command", COMMAND_SIZE),
+)
 STATE = {}
 _start = 0
 for _name, _n in STATE_LAYOUT:
@@ -235,24 +269,86 @@ K0, K1 = STATE["command"]  # the targets the law is given when it steers the obj
 
 
 @njit(cache=True)
-def control(state, x0, jl, radii, gains, target, terms, out_torques, out_forces, out_frame, out_scalars, parent,
-            placement_rot, placement_pos, axis, mass_q, lever):  # fmt: skip
+def control(
+    state,
+    x0,
+    jl,
+    radii,
+    gains,
+    target,
+    terms,
+    out_torques,
+    out_forces,
+    out_frame,
+    out_scalars,
+    parent,
+    placement_rot,
+    placement_pos,
+    axis,
+    mass_q,
+    lever,
+):
     """The blind controller (and u_g when on) at the state's q, q_dot: its outputs into the out_*
     buffers, the torque held until the next evaluation into the state (u_explicit; -C q_dot is
     taken implicitly)."""
     qd = state[V0 : V0 + NQ].copy()
-    torques = control_into(state[Q0:Q1].copy(), qd, x0, jl, radii, gains, target, terms, parent, placement_rot,
-                           placement_pos, axis, mass_q, lever, out_torques, out_forces, out_frame,
-                           out_scalars)  # fmt: skip
+    torques = control_into(
+        state[Q0:Q1].copy(),
+        qd,
+        x0,
+        jl,
+        radii,
+        gains,
+        target,
+        terms,
+        parent,
+        placement_rot,
+        placement_pos,
+        axis,
+        mass_q,
+        lever,
+        out_torques,
+        out_forces,
+        out_frame,
+        out_scalars,
+    )
     damping = gains[P_C : P_C + NQ] * (1.0 if terms[0] else 0.0)
     state[C0:C1] = damping
     state[U0:U1] = torques[0] + damping * qd
 
 
 @njit(cache=True)
-def paper_advance(n, every, state, parent, placement_rot, placement_pos, axis, tip_joint, tip_pos, mass_q, lever,
-                  inertia_q, radii, half, mass, inertia, gravity, dt, gains, target, terms, out_torques, out_forces,
-                  out_frame, out_scalars, push_params, push_out, known, goal):  # fmt: skip
+def paper_advance(
+    n,
+    every,
+    state,
+    parent,
+    placement_rot,
+    placement_pos,
+    axis,
+    tip_joint,
+    tip_pos,
+    mass_q,
+    lever,
+    inertia_q,
+    radii,
+    half,
+    mass,
+    inertia,
+    gravity,
+    dt,
+    gains,
+    target,
+    terms,
+    out_torques,
+    out_forces,
+    out_frame,
+    out_scalars,
+    push_params,
+    push_out,
+    known,
+    goal,
+):
     """n steps of the paper's model (the push of sim/backends/push.py at the present state, paper_step, the
     drift projection, the controller and the blind observer (control/observer.py, a step of
     every * dt) every `every` steps, both from the same q, q_dot; with goal's mode "object" the law
@@ -270,9 +366,28 @@ def paper_advance(n, every, state, parent, placement_rot, placement_pos, axis, t
         h_q = bias_q(q, v[:NQ], gravity, parent, placement_rot, placement_pos, axis, mass_q, lever, inertia_q)
         a_prev = state[A0:A1].copy().reshape(6, NV)
         push_wrench(push_params, x, R, v[NQ : NQ + 3], v[NQ + 3 : NV], push_out)
-        q, x, R, v, lam, a_now = paper_step(q, x, R, v, x0, jl, ja, m_q, h_q, state[U0:U1].copy(),
-                                            state[C0:C1].copy(), radii, half, mass, inertia, gravity, dt, a_prev,
-                                            state[HAS_PREV] > 0.5, push_out)  # fmt: skip
+        q, x, R, v, lam, a_now = paper_step(
+            q,
+            x,
+            R,
+            v,
+            x0,
+            jl,
+            ja,
+            m_q,
+            h_q,
+            state[U0:U1].copy(),
+            state[C0:C1].copy(),
+            radii,
+            half,
+            mass,
+            inertia,
+            gravity,
+            dt,
+            a_prev,
+            state[HAS_PREV] > 0.5,
+            push_out,
+        )
         # Drift correction at the new configuration (its tips and mass matrix serve the next step).
         x0, jl, ja = tip_kinematics(q, parent, placement_rot, placement_pos, axis, tip_joint, tip_pos)
         m_q = mass_matrix_q(q, parent, placement_rot, placement_pos, axis, mass_q, lever, inertia_q)
@@ -295,8 +410,25 @@ def paper_advance(n, every, state, parent, placement_rot, placement_pos, axis, t
             if goal[G_MODE] > 0.5:
                 steer_into(state[K0:K1], goal, state[O0:O1], x0)
                 given = state[K0:K1]
-            control(state, x0, jl, radii, gains, given, terms, out_torques, out_forces, out_frame, out_scalars,
-                    parent, placement_rot, placement_pos, axis, mass_q, lever)  # fmt: skip
+            control(
+                state,
+                x0,
+                jl,
+                radii,
+                gains,
+                given,
+                terms,
+                out_torques,
+                out_forces,
+                out_frame,
+                out_scalars,
+                parent,
+                placement_rot,
+                placement_pos,
+                axis,
+                mass_q,
+                lever,
+            )
     for i in range(NV):
         if not np.isfinite(state[V0 + i]):
             return STATUS_NOT_FINITE
@@ -311,9 +443,30 @@ def paper_advance(n, every, state, parent, placement_rot, placement_pos, axis, t
 
 
 @njit(cache=True)
-def paper_sample(row, state, parent, placement_rot, placement_pos, axis, tip_joint, tip_pos, mass_q, lever,
-                 inertia_q, radii, half, mass, inertia, gravity, target, out_torques, out_forces, out_frame,
-                 out_scalars, push):  # fmt: skip
+def paper_sample(
+    row,
+    state,
+    parent,
+    placement_rot,
+    placement_pos,
+    axis,
+    tip_joint,
+    tip_pos,
+    mass_q,
+    lever,
+    inertia_q,
+    radii,
+    half,
+    mass,
+    inertia,
+    gravity,
+    target,
+    out_torques,
+    out_forces,
+    out_frame,
+    out_scalars,
+    push,
+):
     """One flat sample row (sim.backend.ROW) of the present state: the truth, the controller's last
     outputs, the energy (kinetic + k_f|dr|^3/3 + the controller's potentials + gravity's)."""
     q = state[Q0:Q1].copy()
@@ -326,32 +479,132 @@ def paper_sample(row, state, parent, placement_rot, placement_pos, axis, tip_joi
     qd = v[:NQ].copy()
     kinetic, potential_g = energies_of_frames(rot, pos, qd, gravity, parent, axis, mass_q, lever, inertia_q)
     w_body = v[NQ + 3 : NQ + 6].copy()
-    kinetic, potential_g = object_energy(kinetic, potential_g, x, v[NQ : NQ + 3].copy(), w_body, mass, inertia,
-                                         gravity)  # fmt: skip
+    kinetic, potential_g = object_energy(kinetic, potential_g, x, v[NQ : NQ + 3].copy(), w_body, mass, inertia, gravity)
     residual = np.abs(_rows_times(A, v)).max()
     in_contact = np.zeros(3)
     for i in range(3):
         in_contact[i] = 1.0 if f[i] > 0.0 else 0.0
     energy = kinetic + elastic_energy(dr, True) + out_scalars[0] + potential_g
-    write_row(row, state[T], q, qd, out_torques, out_forces, x0, out_frame, target, x, R, v[NQ : NQ + 3].copy(), w_body,
-              f, dr, in_contact, np.zeros(3), points, normals, energy, residual, state[L0:L1].copy(), push,
-              state[O0:O1])  # fmt: skip
+    write_row(
+        row,
+        state[T],
+        q,
+        qd,
+        out_torques,
+        out_forces,
+        x0,
+        out_frame,
+        target,
+        x,
+        R,
+        v[NQ : NQ + 3].copy(),
+        w_body,
+        f,
+        dr,
+        in_contact,
+        np.zeros(3),
+        points,
+        normals,
+        energy,
+        residual,
+        state[L0:L1].copy(),
+        push,
+        state[O0:O1],
+    )
 
 
 @njit(cache=True)
-def paper_record(n_samples, per_sample, every, rows, state, parent, placement_rot, placement_pos, axis, tip_joint,
-                 tip_pos, mass_q, lever, inertia_q, radii, half, mass, inertia, gravity, dt, gains, target, terms,
-                 out_torques, out_forces, out_frame, out_scalars, push_params, push_out, known, goal):  # fmt: skip
+def paper_record(
+    n_samples,
+    per_sample,
+    every,
+    rows,
+    state,
+    parent,
+    placement_rot,
+    placement_pos,
+    axis,
+    tip_joint,
+    tip_pos,
+    mass_q,
+    lever,
+    inertia_q,
+    radii,
+    half,
+    mass,
+    inertia,
+    gravity,
+    dt,
+    gains,
+    target,
+    terms,
+    out_torques,
+    out_forces,
+    out_frame,
+    out_scalars,
+    push_params,
+    push_out,
+    known,
+    goal,
+):
     """n_samples times: per_sample steps, then a sample row into rows[i]. Returns (the rows
     written, the status of paper_advance that stopped it: 0 if none did)."""
     for i in range(n_samples):
-        status = paper_advance(per_sample, every, state, parent, placement_rot, placement_pos, axis, tip_joint,
-                               tip_pos, mass_q, lever, inertia_q, radii, half, mass, inertia, gravity, dt, gains,
-                               target, terms, out_torques, out_forces, out_frame, out_scalars, push_params,
-                               push_out, known, goal)  # fmt: skip
+        status = paper_advance(
+            per_sample,
+            every,
+            state,
+            parent,
+            placement_rot,
+            placement_pos,
+            axis,
+            tip_joint,
+            tip_pos,
+            mass_q,
+            lever,
+            inertia_q,
+            radii,
+            half,
+            mass,
+            inertia,
+            gravity,
+            dt,
+            gains,
+            target,
+            terms,
+            out_torques,
+            out_forces,
+            out_frame,
+            out_scalars,
+            push_params,
+            push_out,
+            known,
+            goal,
+        )
         if status != 0:
             return i, status
-        paper_sample(rows[i], state, parent, placement_rot, placement_pos, axis, tip_joint, tip_pos, mass_q, lever,
-                     inertia_q, radii, half, mass, inertia, gravity, target, out_torques, out_forces, out_frame,
-                     out_scalars, push_out)  # fmt: skip
+        paper_sample(
+            rows[i],
+            state,
+            parent,
+            placement_rot,
+            placement_pos,
+            axis,
+            tip_joint,
+            tip_pos,
+            mass_q,
+            lever,
+            inertia_q,
+            radii,
+            half,
+            mass,
+            inertia,
+            gravity,
+            target,
+            out_torques,
+            out_forces,
+            out_frame,
+            out_scalars,
+            push_out,
+        )
     return n_samples, 0

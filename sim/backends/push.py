@@ -46,8 +46,11 @@ def push_wrench(params, x, R, v, omega, out):
     turn = np.empty((3, 3))
     for r in range(3):
         for c in range(3):
-            turn[r, c] = (params[P_ANCHOR_R + 3 * r] * R[c, 0] + params[P_ANCHOR_R + 3 * r + 1] * R[c, 1]
-                           + params[P_ANCHOR_R + 3 * r + 2] * R[c, 2])  # R_anchor R^T  # fmt: skip
+            turn[r, c] = (
+                params[P_ANCHOR_R + 3 * r] * R[c, 0]
+                + params[P_ANCHOR_R + 3 * r + 1] * R[c, 1]
+                + params[P_ANCHOR_R + 3 * r + 2] * R[c, 2]
+            )  # R_anchor R^T
     angle = log3(turn)
     for i in range(3):
         w_world = R[i, 0] * omega[0] + R[i, 1] * omega[1] + R[i, 2] * omega[2]

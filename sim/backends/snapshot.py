@@ -54,11 +54,33 @@ class Snapshot:
 # Every array of a Snapshot: name -> per-sample shape, in the order of a flat sample row (what
 # the compiled sample functions of the backends write, ROW[name] its slice; ROW_WIDTH floats).
 SNAPSHOT_COLUMNS: dict[str, tuple[int, ...]] = {
-    "t": (), "q": (13,), "qd": (13,), "u": (13,), "tip_forces": (3, 3, 3), "x0": (3, 3), "x_m": (3,),
-    "r_virtual": (3, 3), "x_d": (3,), "r_d": (3, 3), "x": (3,), "R": (3, 3), "v": (3,), "omega": (3,),
-    "f": (3,), "dr": (3,), "contact_point": (3, 3), "contact_normal": (3, 3), "in_contact": (3,), "slip": (3,),
-    "energy": (), "constraint_residual": (), "multipliers": (6,), "push": (6,), "x_est": (3,), "R_est": (3, 3),
-}  # fmt: skip
+    "t": (),
+    "q": (13,),
+    "qd": (13,),
+    "u": (13,),
+    "tip_forces": (3, 3, 3),
+    "x0": (3, 3),
+    "x_m": (3,),
+    "r_virtual": (3, 3),
+    "x_d": (3,),
+    "r_d": (3, 3),
+    "x": (3,),
+    "R": (3, 3),
+    "v": (3,),
+    "omega": (3,),
+    "f": (3,),
+    "dr": (3,),
+    "contact_point": (3, 3),
+    "contact_normal": (3, 3),
+    "in_contact": (3,),
+    "slip": (3,),
+    "energy": (),
+    "constraint_residual": (),
+    "multipliers": (6,),
+    "push": (6,),
+    "x_est": (3,),
+    "R_est": (3, 3),
+}
 ROW: dict[str, slice] = {}
 _at = 0
 for _name, _shape in SNAPSHOT_COLUMNS.items():
@@ -66,9 +88,34 @@ for _name, _shape in SNAPSHOT_COLUMNS.items():
     _at = ROW[_name].stop
 ROW_WIDTH = _at
 # The offsets as plain ints, for the compiled sample functions.
-(R_T, R_Q, R_QD, R_U, R_TIP_FORCES, R_X0, R_X_M, R_R_VIRTUAL, R_X_D, R_R_D, R_X, R_R, R_V, R_OMEGA, R_F, R_DR,
- R_CONTACT_POINT, R_CONTACT_NORMAL, R_IN_CONTACT, R_SLIP, R_ENERGY, R_RESIDUAL, R_MULTIPLIERS,
- R_PUSH, R_X_EST, R_R_EST) = (ROW[k].start for k in SNAPSHOT_COLUMNS)  # fmt: skip
+(
+    R_T,
+    R_Q,
+    R_QD,
+    R_U,
+    R_TIP_FORCES,
+    R_X0,
+    R_X_M,
+    R_R_VIRTUAL,
+    R_X_D,
+    R_R_D,
+    R_X,
+    R_R,
+    R_V,
+    R_OMEGA,
+    R_F,
+    R_DR,
+    R_CONTACT_POINT,
+    R_CONTACT_NORMAL,
+    R_IN_CONTACT,
+    R_SLIP,
+    R_ENERGY,
+    R_RESIDUAL,
+    R_MULTIPLIERS,
+    R_PUSH,
+    R_X_EST,
+    R_R_EST,
+) = (ROW[k].start for k in SNAPSHOT_COLUMNS)
 assert R_R_EST == R_X_EST + 3, "estimate_into writes x_est and R_est as one run of 12"
 
 
@@ -83,8 +130,32 @@ def object_energy(kinetic, potential, x, v, w_body, mass, inertia, gravity):
 
 
 @njit(cache=True, inline="always")
-def write_row(row, t, q, qd, out_torques, out_forces, x0, out_frame, target, x, R, v, w_body, f, dr, in_contact,
-              slip, points, normals, energy, residual, multipliers, push, observer):  # fmt: skip
+def write_row(
+    row,
+    t,
+    q,
+    qd,
+    out_torques,
+    out_forces,
+    x0,
+    out_frame,
+    target,
+    x,
+    R,
+    v,
+    w_body,
+    f,
+    dr,
+    in_contact,
+    slip,
+    points,
+    normals,
+    energy,
+    residual,
+    multipliers,
+    push,
+    observer,
+):
     """One flat sample row in the order of SNAPSHOT_COLUMNS: both backends' compiled samples end
     here. out_* are the controller's last outputs (torques, forces, x_M / x_M_dot / R~); omega is
     written in the world frame from the body-frame w_body; observer is the blind observer's state

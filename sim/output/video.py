@@ -83,10 +83,16 @@ class VideoOptions:
         except KeyError:
             raise ConfigError(f"view={self.view!r}: expected one of {', '.join(VIEWS)}") from None
         speed = self.speed
-        if isinstance(speed, bool) or not isinstance(speed, int | float) or not np.isfinite(speed) or \
-                not SPEED_RANGE[0] <= speed <= SPEED_RANGE[1]:  # fmt: skip
-            raise ConfigError(f"speed={speed!r}: expected simulated seconds per video second in "
-                              f"[{SPEED_RANGE[0]:g}, {SPEED_RANGE[1]:g}] (0.25: four times slower)")  # fmt: skip
+        if (
+            isinstance(speed, bool)
+            or not isinstance(speed, int | float)
+            or not np.isfinite(speed)
+            or not SPEED_RANGE[0] <= speed <= SPEED_RANGE[1]
+        ):
+            raise ConfigError(
+                f"speed={speed!r}: expected simulated seconds per video second in "
+                f"[{SPEED_RANGE[0]:g}, {SPEED_RANGE[1]:g}] (0.25: four times slower)"
+            )
         window = self.window
         if window is not None:
             t0, t1 = (float(v) for v in window)
@@ -99,9 +105,11 @@ class VideoOptions:
         """Frames of a clip of [t0, t1] (ConfigError past MAX_FRAMES)."""
         n = int(np.floor((t1 - t0) / self.speed * FPS + 1e-9)) + 1
         if n > MAX_FRAMES:
-            raise ConfigError(f"a video of {t1 - t0:g} s of simulation at {self.speed:g}x lasts "
-                              f"{(t1 - t0) / self.speed:.0f} s: at most {MAX_FRAMES / FPS:.0f} s of video "
-                              f"({MAX_FRAMES} frames); choose a shorter window or a higher speed")  # fmt: skip
+            raise ConfigError(
+                f"a video of {t1 - t0:g} s of simulation at {self.speed:g}x lasts "
+                f"{(t1 - t0) / self.speed:.0f} s: at most {MAX_FRAMES / FPS:.0f} s of video "
+                f"({MAX_FRAMES} frames); choose a shorter window or a higher speed"
+            )
         return n
 
 
@@ -224,9 +232,17 @@ def require_video() -> str:
     return _probe(_gl_choices())
 
 
-def render_video(samples: dict, path: Path | str, *, view: str = FIRST_VIEW, speed: float = 1.0,
-                 window: tuple[float, float] | None = None, mjcf: Path | str = HAND_XML,
-                 progress: Callable[[float], None] | None = None, nice: int = 0) -> dict:  # fmt: skip
+def render_video(
+    samples: dict,
+    path: Path | str,
+    *,
+    view: str = FIRST_VIEW,
+    speed: float = 1.0,
+    window: tuple[float, float] | None = None,
+    mjcf: Path | str = HAND_XML,
+    progress: Callable[[float], None] | None = None,
+    nice: int = 0,
+) -> dict:
     """Render `samples` (VIDEO_COLUMNS by name) to `path` (.mp4 or .gif), written whole or not at all.
 
     view: a preset of sim/views.py VIEWS (any case); speed: simulated s per video s in SPEED_RANGE;
@@ -248,22 +264,47 @@ def render_video(samples: dict, path: Path | str, *, view: str = FIRST_VIEW, spe
     path = Path(path)
     with tempfile.TemporaryDirectory(prefix="blindgrasp-video-") as folder:
         frames = Path(folder) / "frames.npz"
-        np.savez(frames, **{k: v.astype(np.float32 if k != "t" else np.float64)
-                            for k, v in frames_of(samples, times).items()})  # fmt: skip
+        np.savez(
+            frames,
+            **{k: v.astype(np.float32 if k != "t" else np.float64) for k, v in frames_of(samples, times).items()},
+        )
         with atomic_path(path) as tmp:
             job = Path(folder) / "job.json"
-            job.write_text(json.dumps({
-                "mjcf": str(mjcf), "frames": str(frames), "out": str(tmp), "format": fmt, "speed": options.speed,
-                "size": SIZE, "fps": FPS, "gif_fps": GIF_FPS, "gif_size": GIF_SIZE, "fov_deg": FOV_DEG,
-                "look_at": GRASP_CENTRE.tolist(), "offset": VIEWS[options.view].tolist(), "colors": FRAME_COLORS,
-                "nice": nice, "parent": os.getpid()}))  # fmt: skip
+            job.write_text(
+                json.dumps(
+                    {
+                        "mjcf": str(mjcf),
+                        "frames": str(frames),
+                        "out": str(tmp),
+                        "format": fmt,
+                        "speed": options.speed,
+                        "size": SIZE,
+                        "fps": FPS,
+                        "gif_fps": GIF_FPS,
+                        "gif_size": GIF_SIZE,
+                        "fov_deg": FOV_DEG,
+                        "look_at": GRASP_CENTRE.tolist(),
+                        "offset": VIEWS[options.view].tolist(),
+                        "colors": FRAME_COLORS,
+                        "nice": nice,
+                        "parent": os.getpid(),
+                    }
+                )
+            )
             status, said = _child(gl, job, progress)
             if status == EXIT_NO_GL:
                 raise VideoUnavailable(f"{path}: no offscreen OpenGL ({said.splitlines()[-1]}): {INSTALL}")
             if status != 0:
                 raise RuntimeError(f"{path}: the renderer failed (exit status {status}): {said[-2000:]}")
-    return {"path": str(path), "frames": len(times), "duration_s": len(times) / FPS, "bytes": path.stat().st_size,
-            "render_s": time.perf_counter() - started, "cpu_s": _children_cpu() - cpu0, "gl": gl}  # fmt: skip
+    return {
+        "path": str(path),
+        "frames": len(times),
+        "duration_s": len(times) / FPS,
+        "bytes": path.stat().st_size,
+        "render_s": time.perf_counter() - started,
+        "cpu_s": _children_cpu() - cpu0,
+        "gl": gl,
+    }
 
 
 def _children_cpu() -> float:

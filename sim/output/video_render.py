@@ -42,9 +42,15 @@ def load_model(mjcf: str, width: int, height: int, fov_deg: float = 45.0):
     import mujoco
 
     spec = mujoco.MjSpec.from_file(mjcf)
-    spec.add_texture(name="blindgrasp_sky", type=mujoco.mjtTexture.mjTEXTURE_SKYBOX,
-                     builtin=mujoco.mjtBuiltin.mjBUILTIN_GRADIENT, rgb1=SKY[0], rgb2=SKY[1], width=256,
-                     height=256)  # fmt: skip
+    spec.add_texture(
+        name="blindgrasp_sky",
+        type=mujoco.mjtTexture.mjTEXTURE_SKYBOX,
+        builtin=mujoco.mjtBuiltin.mjBUILTIN_GRADIENT,
+        rgb1=SKY[0],
+        rgb2=SKY[1],
+        width=256,
+        height=256,
+    )
     model = spec.compile()
     model.vis.global_.offwidth, model.vis.global_.offheight = width, height
     model.vis.global_.fovy = fov_deg
@@ -88,15 +94,27 @@ class Overlay:
     def segment(self, p0, p1, radius: float, rgba) -> None:
         mj, geom = self.mj, self._next()
         if geom is not None:
-            mj.mjv_initGeom(geom, mj.mjtGeom.mjGEOM_CAPSULE, np.zeros(3), np.zeros(3), np.eye(3).ravel(),
-                            np.asarray(rgba, dtype=np.float32))  # fmt: skip
+            mj.mjv_initGeom(
+                geom,
+                mj.mjtGeom.mjGEOM_CAPSULE,
+                np.zeros(3),
+                np.zeros(3),
+                np.eye(3).ravel(),
+                np.asarray(rgba, dtype=np.float32),
+            )
             mj.mjv_connector(geom, mj.mjtGeom.mjGEOM_CAPSULE, radius, np.asarray(p0, float), np.asarray(p1, float))
 
     def sphere(self, p, radius: float, rgba) -> None:
         mj, geom = self.mj, self._next()
         if geom is not None:
-            mj.mjv_initGeom(geom, mj.mjtGeom.mjGEOM_SPHERE, np.array([radius, 0, 0]), np.asarray(p, float),
-                            np.eye(3).ravel(), np.asarray(rgba, dtype=np.float32))  # fmt: skip
+            mj.mjv_initGeom(
+                geom,
+                mj.mjtGeom.mjGEOM_SPHERE,
+                np.array([radius, 0, 0]),
+                np.asarray(p, float),
+                np.eye(3).ravel(),
+                np.asarray(rgba, dtype=np.float32),
+            )
 
     def frame(self, origin, rotation, axes: tuple[float, float], colors, origin_rgba) -> None:
         """A frame's x, y, z axes (the rotation's columns) from its origin."""
@@ -137,8 +155,11 @@ class Caption:
         pad = self.height // 40
         pen.text((pad, pad), f"t = {t:.2f} s   {self.speed:g}x", fill=(20, 20, 20), font=self.font)
         x, y = pad, self.height - pad - self.small.size
-        for text, color in (("true frame (x, R)", self.colors["true"]), ("virtual frame (x_M, R~)",
-                            self.colors["virtual"]), ("target (x_d, R~_d)", self.colors["target"])):  # fmt: skip
+        for text, color in (
+            ("true frame (x, R)", self.colors["true"]),
+            ("virtual frame (x_M, R~)", self.colors["virtual"]),
+            ("target (x_d, R~_d)", self.colors["target"]),
+        ):
             pen.text((x, y), text, fill=tuple(color), font=self.small)
             x += int(pen.textlength(text, font=self.small)) + 2 * pad
         return np.asarray(image)
@@ -151,13 +172,31 @@ def encoder(job: dict) -> subprocess.Popen:
     width, height = job["size"]
     source = ["-f", "rawvideo", "-pix_fmt", "rgb24", "-s", f"{width}x{height}", "-r", str(job["fps"]), "-i", "-"]
     if job["format"] == "mp4":
-        target = ["-c:v", "libx264", "-preset", "medium", "-crf", "23", "-pix_fmt", "yuv420p",
-                  "-movflags", "+faststart", "-f", "mp4"]  # fmt: skip
+        target = [
+            "-c:v",
+            "libx264",
+            "-preset",
+            "medium",
+            "-crf",
+            "23",
+            "-pix_fmt",
+            "yuv420p",
+            "-movflags",
+            "+faststart",
+            "-f",
+            "mp4",
+        ]
     else:  # one palette for the whole clip, then the frames mapped onto it
         w, h = job["gif_size"]
-        target = ["-filter_complex", f"fps={job['gif_fps']},scale={w}:{h}:flags=lanczos,split[a][b];"
-                  "[a]palettegen=max_colors=128:stats_mode=full[p];[b][p]paletteuse=dither=none",
-                  "-loop", "0", "-f", "gif"]  # fmt: skip
+        target = [
+            "-filter_complex",
+            f"fps={job['gif_fps']},scale={w}:{h}:flags=lanczos,split[a][b];"
+            "[a]palettegen=max_colors=128:stats_mode=full[p];[b][p]paletteuse=dither=none",
+            "-loop",
+            "0",
+            "-f",
+            "gif",
+        ]
     cmd = [imageio_ffmpeg.get_ffmpeg_exe(), "-y", "-loglevel", "error", *source, "-an", *target, job["out"]]
     return subprocess.Popen(cmd, stdin=subprocess.PIPE, preexec_fn=die_with_parent)  # this process has one thread
 
