@@ -25,18 +25,21 @@ REPLAY_FPS = 50.0  # frames per simulated second
 def replay_html(frames: Iterable[dict[str, Snapshot]], kinematics: HandKinematics, grasp_frame,
                 fps: float = REPLAY_FPS) -> str:  # fmt: skip
     """The HTML page replaying `frames` (each {model name: Snapshot}, the primary first) at
-    `fps` frames per simulated second: the hand, the object, both frames, contacts, the target."""
+    `fps` frames per simulated second: the hand, the object, the true, virtual and estimated
+    frames, contacts, the target, and the face arrows of each contact point's roll since the
+    first frame (the grasp, when the replay starts at t = 0)."""
     with contextlib.redirect_stdout(sys.stderr):  # viser's banner: stdout is for reports
         server = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
     try:
         scenes: dict[str, HandScene] = {}
+        first: dict[str, Snapshot] = {}  # each model's first frame: the roll's reference
         serializer = None
         for frame in frames:
             for k, (name, snap) in enumerate(frame.items()):
                 if name not in scenes:
                     scenes[name] = HandScene(server, kinematics, grasp_frame, prefix="" if k == 0 else f"/{name}",
                                              ghost=k > 0, target_frame=k == 0)  # fmt: skip
-                scenes[name].update(snap)
+                scenes[name].update(snap, reference=first.setdefault(name, snap))
             if serializer is None:
                 server.initial_camera.position = tuple(GRASP_CENTRE + VIEWS[FIRST_VIEW])
                 server.initial_camera.look_at = tuple(GRASP_CENTRE)

@@ -1,9 +1,11 @@
 """The 3-D scene: hand, fingertips, object, the true and the virtual frame, contacts, the target.
 
 Scene node names other tools rely on: /object_frame (the true object frame x, R),
-/virtual_frame (x_M, R~), /target (the transform gizmo for x_d and R~_d), /push (the gizmo that
-pushes the object), /push_arrow (the push on the object, its label the force in N); a second
-model drawn as a ghost has the same nodes under its prefix (/paper/object_frame, ...).
+/virtual_frame (x_M, R~), /estimated_frame (the blind observer's x_est, R_est; hidden while it has
+none), /object/roll (each contact point's move over its face since the grasp), /target (the
+transform gizmo for x_d and R~_d), /push (the gizmo that pushes the object), /push_arrow (the
+push on the object, its label the force in N); a second model drawn as a ghost has the same
+nodes under its prefix (/paper/object_frame, ...).
 The gizmo's orientation is the rotation Q of R~_d = Q . R~(0): at Q = I the target is the
 grasp-time frame, and turning the gizmo about a world axis turns R~_d about that axis.
 
@@ -20,7 +22,9 @@ import viser
 from blindgrasp.control import Targets
 from blindgrasp.control.kinematics import FINGER_SLICES, HandKinematics, tip_poses
 from blindgrasp.control.rotations import exp3, log3, matrix_to_quat, quat_to_matrix
+from blindgrasp.sim.backends.fingertip import FACE_AXIS, FACE_SIGN
 from blindgrasp.sim.backends.snapshot import Snapshot
+from blindgrasp.sim.explain import roll_since, roll_vectors, tips_in_object
 
 # One colour per frame, the same in the scene (origin, axes or label's neighbour), the legend, the
 # read-outs and the plots. The true frame keeps red-green-blue axes (x, y, z) with a black origin.
@@ -30,12 +34,18 @@ FRAME_COLORS = {"true": (20, 20, 20), "virtual": (214, 0, 214), "target": (240, 
 TRUE_AXES = (0.024, 0.0009)  # (length, radius) [m]
 VIRTUAL_AXES = (0.032, 0.0005)  # (length, line thickness) [m]
 TARGET_AXES = (0.014, 0.0005)
+ESTIMATED_AXES = (0.028, 0.0007)  # between the true and the virtual axes: it lies on the true frame when right
+ROLL_SCALE = 3.0  # the face arrows are drawn three times the contact point's move (a few mm on a 35 mm object)
+ROLL_LIFT = 0.0006  # m: the arrows stand this far off the face, so the box's surface does not hide them
 MAGNIFY = 10.0  # "Magnify mismatch x10": the virtual frame drawn turned by ten times its turn from the true one
 # Labels a little above (true) or below (virtual) their frame's origin, along world z (up on the
 # screen in every view but Top): the ghost's a further step out, so in both mode no two overlap.
-LABEL_OFFSETS = {"true": 0.003, "virtual": -0.003, "true (paper)": 0.007, "virtual (paper)": -0.007}  # m
+# The estimate's above and to the left of its origin: it sits on the true frame when it is right.
+LABEL_OFFSETS = {"true": 0.003, "virtual": -0.003, "true (paper)": 0.007, "virtual (paper)": -0.007,
+                 "estimated": 0.003, "estimated (paper)": 0.007}  # m  # fmt: skip
 LABEL_ANCHORS = {"true": "bottom-left", "virtual": "top-left", "true (paper)": "bottom-left",
-                 "virtual (paper)": "top-left"}  # fmt: skip
+                 "virtual (paper)": "top-left", "estimated": "bottom-right",
+                 "estimated (paper)": "bottom-right"}  # fmt: skip
 FINGER_COLORS = np.array([[220, 80, 60], [60, 170, 80], [60, 110, 220]], dtype=np.uint8)
 DETACHED_COLOR = (255, 0, 255)
 TERM_COLORS = np.array([[40, 190, 90], [40, 120, 255], [240, 60, 40]], dtype=np.uint8)  # F_s, F_x, F_r
@@ -129,8 +139,10 @@ class HandScene:
                                             axes_radius=radius * (0.6 if ghost else 1.0), origin_radius=2 * radius,
                                             origin_color=FRAME_COLORS["true"])  # fmt: skip
         self.virtual_frame = add_mono_frame(scene, f"{p}/virtual_frame", FRAME_COLORS["virtual"], VIRTUAL_AXES)
+        self.estimated_frame = add_mono_frame(scene, f"{p}/estimated_frame", FRAME_COLORS["estimated"], ESTIMATED_AXES,
+                                              visible=False)  # fmt: skip
         self.labels = {}
-        for node, text in (("object_frame", "true"), ("virtual_frame", "virtual")):
+        for node, text in (("object_frame", "true"), ("virtual_frame", "virtual"), ("estimated_frame", "estimated")):
             text += " (paper)" if ghost else ""
             self.labels[text] = scene.add_label(f"{p}/{node}/label", text, anchor=LABEL_ANCHORS[text],
                                                 font_screen_scale=0.9)  # fmt: skip
@@ -138,6 +150,9 @@ class HandScene:
         self.triangle = scene.add_line_segments(f"{p}/virtual_frame_triangle", np.zeros((3, 2, 3)), (235, 170, 235),
                                                 thickness=0.0004)  # fmt: skip
         self.magnify = False
+        # Each contact point's move over its face since the grasp (x ROLL_SCALE), in the object's frame.
+        self.roll = scene.add_arrows(f"{p}/object/roll", np.zeros((3, 2, 3)), FINGER_COLORS, shaft_radius=0.0007,
+                                     head_radius=0.0018, head_length=0.003, visible=False)  # fmt: skip
         self.contacts = scene.add_arrows(f"{p}/contacts", np.zeros((3, 2, 3)), FINGER_COLORS, shaft_radius=0.0009,
                                          head_radius=0.002, head_length=0.004)  # fmt: skip
         self.term_forces = scene.add_arrows(f"{p}/term_forces", np.zeros((9, 2, 3)),
@@ -169,6 +184,8 @@ class HandScene:
             self.object,
             self.object_frame,
             self.virtual_frame,
+            self.estimated_frame,
+            self.roll,
             self.triangle,
             self.contacts,
             self.term_forces,
@@ -208,8 +225,15 @@ class HandScene:
         if self.magnify and reference is not None:
             r_virtual = magnified(snap.R, reference.R, snap.r_virtual, reference.r_virtual)
         self.virtual_frame.wxyz = matrix_to_quat(r_virtual)
-        for (text, label), rotation in zip(self.labels.items(), (snap.R, r_virtual), strict=True):
+        estimate = estimate_of(snap)
+        if estimate is not None:
+            self.estimated_frame.position, self.estimated_frame.wxyz = estimate[0], matrix_to_quat(estimate[1])
+        if self.estimated_frame.visible != (estimate is not None):  # no estimate: hidden, never drawn wrong
+            self.estimated_frame.visible = estimate is not None
+        rotations = (snap.R, r_virtual, snap.R if estimate is None else estimate[1])
+        for (text, label), rotation in zip(self.labels.items(), rotations, strict=True):
             label.position = rotation[2] * LABEL_OFFSETS[text]  # R^T (0, 0, offset): world z in the frame
+        self._update_roll(snap, reference)
         self.triangle.points = np.stack([snap.x0, np.roll(snap.x0, -1, axis=0)], axis=1)
         # The force each fingertip puts on the object: along -n_j, length f_j.
         arrows = np.stack([snap.contact_point, snap.contact_point - snap.contact_normal *
@@ -229,6 +253,21 @@ class HandScene:
         self._update_push(snap)
         if self.target is not None:
             self.target.position, self.target.wxyz = gizmo_pose(Targets(snap.x_d, snap.r_d), self.r_virtual0)
+
+    def _update_roll(self, snap: Snapshot, grasp: Snapshot | None) -> None:
+        """The arrows from each grasp-time contact point, on its face, to where it is now (the
+        roll of sim/explain.py, scaled by ROLL_SCALE), in the object's frame; hidden without a
+        reference, magenta where a finger does not touch now."""
+        on = grasp is not None
+        if on:
+            rolled = roll_since(tips_in_object(snap.x0, snap.x, snap.R), tips_in_object(grasp.x0, grasp.x, grasp.R))
+            start = (grasp.contact_point - grasp.x) @ grasp.R + ROLL_LIFT * FACE_SIGN[:, None] * np.eye(3)[FACE_AXIS]
+            self.roll.points = np.stack([start, start + ROLL_SCALE * roll_vectors(rolled) + 1e-6], axis=1)
+            colors = FINGER_COLORS.copy()
+            colors[~np.asarray(snap.in_contact, dtype=bool)] = DETACHED_COLOR
+            self.roll.colors = colors
+        if self.roll.visible != on:
+            self.roll.visible = on
 
     def _update_push(self, snap: Snapshot) -> None:
         force, torque = snap.push[:3], snap.push[3:]
@@ -265,6 +304,14 @@ class HandScene:
             for node, points in ((self.trails_object[j], on_object), (self.trails_tip[j], on_tip)):
                 segments = np.stack([points[:-1], points[1:]], axis=1)[both]
                 node.points = segments if len(segments) else np.zeros((1, 2, 3))
+
+
+def estimate_of(snap: Snapshot) -> tuple[np.ndarray, np.ndarray] | None:
+    """(x_est, R_est) of a snapshot, None while the observer has none (NaN, or not recorded)."""
+    x_est, R_est = getattr(snap, "x_est", None), getattr(snap, "R_est", None)
+    if x_est is None or R_est is None or not (np.all(np.isfinite(x_est)) and np.all(np.isfinite(R_est))):
+        return None
+    return np.asarray(x_est, dtype=float), np.asarray(R_est, dtype=float)
 
 
 def add_target_gizmo(client: viser.ClientHandle, r_virtual0: np.ndarray, targets: Targets,

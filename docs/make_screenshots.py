@@ -5,6 +5,8 @@ it in Debian's Chromium (Playwright, 1400x900, software WebGL) and writes:
   screenshot.png   the default view, 3 s into the scenario
   plots.png        the plots (the Explain tab; the Plots folder of older pages)
   both_view.png    MuJoCo and the paper's model side by side, just after the rotation step (t = 4 s)
+  mismatch_view.png  the true, virtual and estimated frames close up, the face arrows and the
+                   per-finger Mismatch read-out (the Explain tab), at t = 5.5 s of paper-steps
 viser's "Software WebGL rendering detected" notice is hidden by a script injected into the page:
 it says something about this machine, not about the app.
 """
@@ -82,13 +84,46 @@ def shoot_mujoco(browser, repo: Path, out: Path) -> None:
         proc.wait(10)
 
 
+def wait_sim_time(page, seconds: float) -> None:
+    """Until the page's "Simulated time [s]" (3 decimals, a disabled field) reads `seconds` or more."""
+    page.wait_for_function("""s => [...document.querySelectorAll('input')].some(e => e.disabled
+        && /^[0-9]+[.][0-9]{3}$/.test(e.value) && parseFloat(e.value) >= s)""", arg=seconds)  # fmt: skip
+
+
+def shoot_mismatch(browser, repo: Path, out: Path) -> None:
+    proc, url = serve(repo, "mujoco")
+    try:
+        page = open_page(browser, url)
+        wait_sim_time(page, 6.0)
+        # Rewind to 5.5 s (the history shows the estimate, the arrows and the read-out of then): type it
+        # into the box of the Time tab's slider.
+        page.get_by_role("tab", name="Time").click()
+        box = page.evaluate_handle("""() => { const label = [...document.querySelectorAll('*')].find(e =>
+            e.childElementCount === 0 && e.textContent.trim() === 'Time [s]');
+            let row = label; while (row && !row.querySelector('input')) row = row.parentElement;
+            return [...row.querySelectorAll('input')].pop(); }""")  # fmt: skip
+        box.as_element().fill("5.5")
+        box.as_element().press("Enter")
+        time.sleep(1.0)
+        canvas = page.locator("canvas").first.bounding_box()
+        page.mouse.move(canvas["x"] + 0.5 * canvas["width"], canvas["y"] + 0.5 * canvas["height"])
+        for _ in range(3):  # closer: the frames are millimetres apart
+            page.mouse.wheel(0, -100)
+            time.sleep(0.2)
+        page.get_by_role("tab", name="Explain").click()
+        time.sleep(3.0)
+        page.screenshot(path=str(out / "mismatch_view.png"))
+    finally:
+        proc.terminate()
+        proc.wait(10)
+
+
 def shoot_both(browser, repo: Path, out: Path) -> None:
     proc, url = serve(repo, "both")
     try:
         page = open_page(browser, url)
         # Just past the rotation step at t = 4 s, read from the page's "Simulated time [s]" (3 decimals).
-        page.wait_for_function("""() => [...document.querySelectorAll('input')].some(e => e.disabled
-            && /^[0-9]+[.][0-9]{3}$/.test(e.value) && parseFloat(e.value) >= 4.3)""")  # fmt: skip
+        wait_sim_time(page, 4.3)
         time.sleep(1.0)
         page.screenshot(path=str(out / "both_view.png"))
     finally:
@@ -96,7 +131,10 @@ def shoot_both(browser, repo: Path, out: Path) -> None:
         proc.wait(10)
 
 
-def shoot(repo: Path, out: Path, only: tuple[str, ...] = ("mujoco", "both")) -> None:
+PAGES = {"mujoco": shoot_mujoco, "both": shoot_both, "mismatch": shoot_mismatch}
+
+
+def shoot(repo: Path, out: Path, only: tuple[str, ...] = tuple(PAGES)) -> None:
     from playwright.sync_api import sync_playwright
 
     out.mkdir(parents=True, exist_ok=True)
@@ -104,7 +142,7 @@ def shoot(repo: Path, out: Path, only: tuple[str, ...] = ("mujoco", "both")) -> 
         browser = p.chromium.launch(executable_path=CHROMIUM, args=FLAGS)
         try:
             for name in only:
-                {"mujoco": shoot_mujoco, "both": shoot_both}[name](browser, repo, out)
+                PAGES[name](browser, repo, out)
         finally:
             browser.close()
 
@@ -114,9 +152,9 @@ def main() -> None:
     here = Path(__file__).resolve().parent
     parser.add_argument("--out", type=Path, default=here, help="folder for the PNGs (default docs/)")
     parser.add_argument("--repo", type=Path, default=here.parent, help="the checkout whose page is shot")
-    parser.add_argument("--only", choices=("mujoco", "both"), help="one page only (default both pages)")
+    parser.add_argument("--only", choices=tuple(PAGES), help="one page only (default every page)")
     args = parser.parse_args()
-    shoot(args.repo.resolve(), args.out.resolve(), (args.only,) if args.only else ("mujoco", "both"))
+    shoot(args.repo.resolve(), args.out.resolve(), (args.only,) if args.only else tuple(PAGES))
     print(f"screenshots in {args.out}")
 
 

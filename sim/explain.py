@@ -51,7 +51,13 @@ def object_frame_tips(data: dict) -> np.ndarray:
     x0 = data["x0"] if "x0" in data else None
     if x0 is None:
         raise KeyError("the explanation needs the recorded tip centres x0")
-    return np.einsum("nik,nji->njk", data["R"], x0 - data["x"][:, None, :])
+    return tips_in_object(x0, data["x"], data["R"])
+
+
+def tips_in_object(x0: np.ndarray, x: np.ndarray, R: np.ndarray) -> np.ndarray:
+    """c_j = R^T (x_0j - x) of one sample (x0 (3, 3), x (3,), R (3, 3)) or many (a leading n)."""
+    x0, x, R = np.asarray(x0, dtype=float), np.asarray(x, dtype=float), np.asarray(R, dtype=float)
+    return np.einsum("...ik,...ji->...jk", R, x0 - x[..., None, :])
 
 
 def roll(data: dict) -> np.ndarray:
@@ -59,8 +65,14 @@ def roll(data: dict) -> np.ndarray:
     tangent axes (TANGENTS) [m]: the tip centre's tangential move in the object's frame, which is
     the contact point's (the contact point is c_j - rho_j nbar_j, nbar_j fixed in the object)."""
     c = object_frame_tips(data)
-    moved = c - c[0]
-    return np.stack([moved[:, j, TANGENTS[j]] for j in range(3)], axis=1)
+    return roll_since(c, c[0])
+
+
+def roll_since(c: np.ndarray, c_grasp: np.ndarray) -> np.ndarray:
+    """(..., 3, 2) the tangential move of the tip centres c (one sample (3, 3) or many) since
+    c_grasp, in each face's tangent axes [m]: roll_j."""
+    moved = np.asarray(c, dtype=float) - c_grasp
+    return np.stack([moved[..., j, TANGENTS[j]] for j in range(3)], axis=-2)
 
 
 def _frame(c: np.ndarray) -> np.ndarray:
@@ -72,22 +84,26 @@ def shares(data: dict) -> dict[str, np.ndarray]:
     """The mismatch and each finger's share of it over time: 'angle' (n,) [deg], 'axis' (n, 3)
     (object frame, unit), 'share' (n, 3) [deg] (signed, along that axis), 'together' (n,) [deg]."""
     c = object_frame_tips(data)
-    n = len(c)
-    v0 = _frame(c[0])
-    angle, axis = np.zeros(n), np.zeros((n, 3))
-    share, together = np.zeros((n, 3)), np.zeros(n)
-    for k in range(n):
-        turn = _frame(c[k]) @ v0.T
-        w = rotation_vector(turn)
-        angle[k] = rotation_angle_deg(turn)
-        norm = float(np.linalg.norm(w))
-        axis[k] = w / norm if norm > 1e-12 else (0.0, 0.0, 1.0)
-        for j in range(3):
-            moved = c[0].copy()
-            moved[j] = c[k, j]
-            share[k, j] = np.degrees(rotation_vector(_frame(moved) @ v0.T) @ axis[k])
-        together[k] = angle[k] - share[k].sum()
-    return {"angle": angle, "axis": axis, "share": share, "together": together}
+    each = [shares_since(c[k], c[0]) for k in range(len(c))]
+    return {key: np.array([e[key] for e in each]) for key in ("angle", "axis", "share", "together")}
+
+
+def shares_since(c: np.ndarray, c_grasp: np.ndarray) -> dict:
+    """One sample's mismatch and shares (the module docstring): 'angle' [deg], 'axis' (3,),
+    'share' (3,) [deg], 'together' [deg], from its tip centres c and those at the grasp (3, 3)."""
+    c, c_grasp = np.asarray(c, dtype=float), np.asarray(c_grasp, dtype=float)
+    v0 = _frame(c_grasp)
+    turn = _frame(c) @ v0.T
+    w = rotation_vector(turn)
+    angle = rotation_angle_deg(turn)
+    norm = float(np.linalg.norm(w))
+    axis = w / norm if norm > 1e-12 else np.array([0.0, 0.0, 1.0])
+    share = np.zeros(3)
+    for j in range(3):
+        moved = c_grasp.copy()
+        moved[j] = c[j]
+        share[j] = np.degrees(rotation_vector(_frame(moved) @ v0.T) @ axis)
+    return {"angle": angle, "axis": axis, "share": share, "together": angle - share.sum()}
 
 
 def observer_errors(data: dict) -> tuple[np.ndarray, np.ndarray]:
@@ -130,3 +146,21 @@ def summary_values(data: dict, mismatch_deg: float) -> dict:
         "roll_m": [float(v) for v in rolled],
         "slip_m": [float(v) for v in data["slip"][-1]],
     }
+
+
+def explain_snapshot(snap, grasp) -> dict:
+    """The explanation of one instant against the sample at the grasp (both Snapshots): 'roll'
+    (3, 2) [m] and 'rolled' (3,) |roll_j| [m], 'slip' (3,) [m] (Snapshot.slip, since the run's
+    start), and 'angle', 'axis', 'share' (3,), 'together' [deg] of shares_since."""
+    c, c_grasp = tips_in_object(snap.x0, snap.x, snap.R), tips_in_object(grasp.x0, grasp.x, grasp.R)
+    rolled = roll_since(c, c_grasp)
+    return {"roll": rolled, "rolled": np.linalg.norm(rolled, axis=-1), "slip": np.asarray(snap.slip, dtype=float),
+            **shares_since(c, c_grasp)}  # fmt: skip
+
+
+def roll_vectors(roll_m: np.ndarray) -> np.ndarray:
+    """(3, 3) each finger's roll (3, 2) as a vector in the object's frame (along its face's tangents)."""
+    out = np.zeros((3, 3))
+    for j in range(3):
+        out[j, TANGENTS[j]] = roll_m[j]
+    return out

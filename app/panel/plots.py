@@ -14,6 +14,7 @@ from blindgrasp.app.loop import PLOT_WINDOW_S, SAMPLE_DT, LoopView
 from blindgrasp.app.panel import Folder, Shared
 from blindgrasp.app.scene import FRAME_COLORS
 from blindgrasp.control.kinematics import FINGERS
+from blindgrasp.control.rotations import rotation_angle_deg
 from blindgrasp.sim.mismatch import mismatch_angle_deg
 
 PLOT_HZ = 2.0
@@ -24,6 +25,8 @@ HEX = {k: "#" + "".join(f"{v:02x}" for v in c) for k, c in FRAME_COLORS.items()}
 PLOTS = {  # name -> (title, series labels, colours, dashed series)
     "mismatch": ("Mismatch: true vs virtual (angle from the grasp-time offset)", ["angle [deg]", "|x - x_M| [mm]",
                  "|x_M - x_d| [mm]"], (HEX["virtual"], HEX["true"], HEX["target"]), (1,)),
+    "observer": ("Estimated vs true, virtual vs true (blind: from q, q_dot alone) [deg]",
+                 ["estimated vs true [deg]", "virtual vs true [deg]"], (HEX["estimated"], HEX["virtual"]), ()),
     "fig4": ("Fig. 4: x_M vs x_d, from x_M(0) [mm]", [f"x_M,{a}" for a in AXES] + [f"x_d,{a}" for a in AXES],
              RGB + RGB, (3, 4, 5)),
     "fig5": ("Fig. 5: r~_X, r~_Y vs targets",
@@ -41,6 +44,11 @@ PLOTS = {  # name -> (title, series labels, colours, dashed series)
                ("#a0a", "#08c", "#f80") + RGB + RGB, (6, 7, 8)),
 }  # fmt: skip
 GHOST_COLUMNS = ("x_m", "x", "R", "f")
+ESTIMATE_COLUMNS = ("R_est",)  # plotted where the recording has them (the observer's estimate)
+# Angles are never negative: the y-axis stops at 0, so a sample without an estimate, drawn at OFF,
+# falls below it (clipped, as the markers are) and every value stays finite (see _with_markers).
+Y_SCALES = {"observer": {"y": uplot.Scale(range={"min": {"pad": 0.1, "soft": 0.0, "mode": 3, "hard": 0.0},
+                                                 "max": {"pad": 0.1, "soft": 0.0, "mode": 3}})}}  # fmt: skip
 MARKERS = (("shown", "#000"), ("branch", "#f80"))
 
 
@@ -51,6 +59,13 @@ def _series(w: dict, view: LoopView, name: str) -> list[np.ndarray]:
         angle = mismatch_angle_deg(w["R"], ref.R, w["r_virtual"], ref.r_virtual)
         return [angle, np.linalg.norm(w["x"] - w["x_m"], axis=1) * 1e3,
                 np.linalg.norm(w["x_m"] - w["x_d"], axis=1) * 1e3]  # fmt: skip
+    if name == "observer":
+        ref = view.references.get(view.primary, view.snapshot)
+        virtual = mismatch_angle_deg(w["R"], ref.R, w["r_virtual"], ref.r_virtual)
+        if "R_est" not in w:
+            return [np.full(len(w["t"]), OFF), virtual]
+        estimated = rotation_angle_deg(w["R_est"] @ np.swapaxes(w["R"], -1, -2))
+        return [np.where(np.isfinite(estimated), estimated, OFF), virtual]
     if name == "models":
         if "paper:x_m" not in w:
             return [np.full(len(w["t"]), np.nan)] * 9
@@ -103,6 +118,7 @@ def plot_data(view: LoopView, recording) -> dict[str, tuple]:
     names = ["t", "x", "R", "x_m", "x_d", "r_virtual", "r_d", "qd", "v", "omega", "f", "energy"]
     if len(view.snapshots) > 1:
         names += [f"{view.ghost}:{k}" for k in GHOST_COLUMNS]
+    names += [k for k in ESTIMATE_COLUMNS if k in recording.shapes]
     w = recording.data(max(0, end - round(PLOT_WINDOW_S / SAMPLE_DT)), end, names=names)
     n = len(w["t"])
     if n < 2:
@@ -138,7 +154,8 @@ class PlotsFolder(Folder):
                 data = tuple(np.zeros(2, dtype=np.float32) for _ in series)
                 self.plots[name] = gui.add_uplot(data, tuple(series), title=title, aspect=1.6,
                                                  scales={"x": uplot.Scale(time=False, auto=True),
-                                                         MARKER_SCALE: uplot.Scale(auto=False, range=(0.0, 1.0))},
+                                                         MARKER_SCALE: uplot.Scale(auto=False, range=(0.0, 1.0)),
+                                                         **Y_SCALES.get(name, {})},
                                                  visible=name != "models" or len(panel.view.snapshots) > 1)  # fmt: skip
 
     def update(self, view: LoopView, shared: Shared) -> None:

@@ -6,8 +6,10 @@ import numpy as np
 
 from blindgrasp.app.loop import LoopView
 from blindgrasp.app.panel import Folder, Shared
-from blindgrasp.app.scene import FRAME_COLORS
+from blindgrasp.app.scene import FRAME_COLORS, ROLL_SCALE, estimate_of
 from blindgrasp.control.kinematics import FINGERS
+from blindgrasp.control.rotations import rotation_angle_deg
+from blindgrasp.sim.explain import explain_snapshot
 from blindgrasp.sim.mismatch import mismatch_angle_deg, mismatch_position
 
 LEVEL_MARK = {"ok": "", "note": "ℹ️ ", "warning": "⚠️ ", "error": "⛔ "}
@@ -44,7 +46,40 @@ def mismatch_markdown(view: LoopView) -> str:
         turn = mismatch_angle_deg(a.R, b.R, np.eye(3), np.eye(3))
         lines += ["", f"between the models: |x_M| {np.linalg.norm(a.x_m - b.x_m) * 1e3:.3f} mm, "
                       f"|x| {np.linalg.norm(a.x - b.x) * 1e3:.3f} mm, attitude {turn:.2f} deg"]  # fmt: skip
+    for name in names:
+        lines += explanation_lines(view, name)
     return "\n".join(lines)
+
+
+def explanation(view: LoopView, name: str) -> dict | None:
+    """sim/explain.py's explanation of the instant shown of model `name` against its grasp-time
+    sample, and the observer's error 'estimate_deg' (None while it has no estimate); None
+    before there is a reference."""
+    snap, grasp = view.snapshots[name], view.references.get(name)
+    if grasp is None:
+        return None
+    out = explain_snapshot(snap, grasp)
+    estimate = estimate_of(snap)
+    out["estimate_deg"] = None if estimate is None else rotation_angle_deg(estimate[1] @ snap.R.T)
+    return out
+
+
+def explanation_lines(view: LoopView, name: str) -> list[str]:
+    """Why the frames part, per finger: how far its contact point rolled over its face since the
+    grasp, how far it slipped, and its share of the true-vs-virtual angle (sim/explain.py)."""
+    why = explanation(view, name)
+    if why is None:
+        return []
+    model = f" ({name})" if len(view.snapshots) > 1 else ""
+    seen = "no estimate" if why["estimate_deg"] is None else f"**{why['estimate_deg']:.2f} deg**"
+    lines = ["", f"**Why they part{model}**: the angle {why['angle']:.2f} deg is each finger's rolling "
+                 f"(arrows on the faces, x{ROLL_SCALE:g}); estimated vs true (from q, q_dot alone): {seen}", "",
+             "| finger | rolled [mm] | slipped [mm] | share [deg] |", "|---|---|---|---|"]  # fmt: skip
+    for j, finger in enumerate(FINGERS):
+        rolled, slipped = why["rolled"][j] * 1e3, why["slip"][j] * 1e3
+        lines.append(f"| {finger} | {rolled:.2f} | {slipped:.2f} | {why['share'][j]:.2f} |")
+    lines.append(f"| together | | | {why['together']:.2f} |")
+    return lines
 
 
 class StatusLine(Folder):
@@ -80,11 +115,16 @@ def legend_html() -> str:
     items = (
         ("true", "true object frame x, R (axes: x red, y green, z blue)"),
         ("virtual", "virtual frame x_M, R~ (what the controller believes)"),
+        ("estimated", "estimated object frame x_est, R_est (from q, q_dot alone)"),
         ("target", "target x_d, R~_d"),
     )
     spans = "".join(f'<span style="white-space:nowrap;margin-right:10px"><span style="display:inline-block;'
                     f'width:10px;height:10px;border-radius:5px;background:rgb{FRAME_COLORS[key]};margin-right:4px">'
                     f'</span>{text}</span> ' for key, text in items)  # fmt: skip
+    spans += (
+        f"<br><span>arrows on the faces: each contact point's roll since the grasp "
+        f"(x{ROLL_SCALE:g}, in its finger's colour)</span>"
+    )
     return f'<div style="font-size:12px;line-height:1.5;padding:0 2px">{spans}</div>'
 
 

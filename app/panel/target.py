@@ -12,6 +12,15 @@ from blindgrasp.control import Targets
 from blindgrasp.control.errors import ConfigError
 from blindgrasp.control.gains import REACHABLE_OFFSET_M, REACHABLE_TURN_DEG, clamp_targets
 
+# The page switch of `--steer`: what the targets mean (the set-points of the virtual frame, the
+# paper's, or of the object as the blind observer estimates it; not the paper's).
+STEER_CHOICES = {"virtual frame (the paper's)": "virtual", "object (estimated)": "object"}
+
+
+def steer_of(view: LoopView) -> str:
+    """The steering in force ("virtual" until the loop says otherwise)."""
+    return getattr(view.settings, "steer", "virtual")
+
 
 def submit_target(panel, event, targets: Targets, source: str) -> bool:
     """Clamp to the reachable workspace (telling this viewer when it does), then submit."""
@@ -55,6 +64,11 @@ class TargetFolder(Folder):
         super().__init__(panel)
         gui = self.gui
         with gui.add_folder("Target"):
+            steer = {mode: label for label, mode in STEER_CHOICES.items()}[steer_of(panel.view)]
+            self.steer = self.steerable(gui.add_dropdown(
+                "Steer", tuple(STEER_CHOICES), initial_value=steer,
+                hint="what the target moves: the virtual frame of the fingertips (the paper's), or the object "
+                     "itself as estimated from q and q_dot alone (the blind observer; not the paper's)"))  # fmt: skip
             gui.add_markdown(f"Drag the gizmo, or type x_d (from x_M(0)) and a turn of R~(0): at most "
                              f"{REACHABLE_OFFSET_M * 1e3:.0f} mm and {REACHABLE_TURN_DEG:.0f} deg.")  # fmt: skip
             self.offset = self.steerable(gui.add_vector3("x_d - x_M(0) [mm]", (0.0, 0.0, 0.0), step=0.1))
@@ -76,7 +90,20 @@ class TargetFolder(Folder):
         self.on_click(self.snap, cmd.SnapTarget)
         self.on_click(self.home, cmd.HomeTarget)
 
+        @self.steer.on_update
+        async def _(event) -> None:
+            mode = STEER_CHOICES.get(str(self.steer.value))
+            if mode is None or mode == steer_of(panel.view) or not panel.submit(event, cmd.SetSteer(mode)):
+                self._show_steer(panel.view)  # refused (a spectator, a hand-made value): back to what is in force
+
+    def _show_steer(self, view: LoopView) -> None:
+        shown = {mode: label for label, mode in STEER_CHOICES.items()}.get(steer_of(view))
+        if shown is not None and self.steer.value != shown:
+            self.steer.value = shown
+
     def update(self, view: LoopView, shared: Shared) -> None:
+        if shared.readout_due:
+            self._show_steer(view)
         if view.target_version == self._version:
             return
         self._version = view.target_version
