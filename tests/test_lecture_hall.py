@@ -232,6 +232,7 @@ def test_spectators_watch_and_the_presenter_steers(hall):
     try:
         assert viewer.props("Reset")["disabled"] is True  # shown disabled
         assert viewer.props("f_d [N]")["disabled"] is True
+        assert viewer.props("Steer")["disabled"] is True
         viewer.owner("/target")  # the gizmo is there
         gizmo = next(m for m in viewer.messages if m.get("type") == "TransformControlsMessage")
         assert gizmo["props"]["disable_axes"] and gizmo["props"]["disable_rotations"]
@@ -239,11 +240,13 @@ def test_spectators_watch_and_the_presenter_steers(hall):
         viewer.drag_target(x_d + [0.0, 0.003, 0.0])
         viewer.click(viewer.gui_uuid("Pause"))
         viewer.send("GuiUpdateMessage", uuid=viewer.gui_uuid("f_d [N]"), updates={"value": 1.5})
+        viewer.send("GuiUpdateMessage", uuid=viewer.gui_uuid("Steer"), updates={"value": "object (estimated)"})
         assert viewer.props("Push with the mouse")["disabled"] is True
         assert viewer.props("Tap (50 ms)")["visible"] is False  # (viser cannot disable a button group)
         viewer.send("GuiUpdateMessage", uuid=viewer.gui_uuid("Tap (50 ms)"), updates={"value": "+z"})
         time.sleep(0.5)
         assert hall.loop.view.running and hall.loop.view.settings.gains == gains
+        assert hall.loop.view.settings.steer == "virtual"
         assert not np.any(hall.loop.recording.data(names=["push"])["push"])  # nobody pushed
         np.testing.assert_array_equal(hall.loop.view.settings.targets.x_d, x_d)
         # The wrong key changes nothing; the right one makes this viewer the presenter.

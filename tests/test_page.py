@@ -12,7 +12,7 @@ import pytest
 from matplotlib.image import imread
 
 from blindgrasp.app import commands as cmd
-from blindgrasp.app.scene import GRASP_CENTRE, VIEWS
+from blindgrasp.app.scene import FRAME_COLORS, GRASP_CENTRE, VIEWS, estimate_of
 from tests.conftest import wait_until
 from tests.test_browser import CHROMIUM, FLAGS, look_at, project
 
@@ -167,6 +167,27 @@ def test_the_labels_sit_at_their_frames(sessions, tmp_path):
     for name, origin in (("true", snap.x), ("virtual", snap.x_m)):
         at = project(client.camera, origin, box)
         assert _distance(boxes[name], at) < 60, f"{name!r} at {boxes[name]}, its frame at {at}"
+
+
+def test_the_estimated_frame_is_drawn_at_the_estimate(sessions, tmp_path):
+    """/estimated_frame: its label by its origin's projection, its axes' colour around it."""
+    app, page, client = sessions.get("mujoco")
+    app.loop.submit(cmd.Play())
+    assert wait_until(lambda: app.loop.view.t > 1.0, timeout=30)
+    app.loop.submit(cmd.Pause())
+    assert wait_until(lambda: not app.loop.view.running)
+    snap = app.loop.view.snapshot
+    assert estimate_of(snap) is not None, "no estimate after 1 s"
+    look_at(client, snap.x)
+    boxes = label_boxes(app, page, tmp_path, ["estimated"])
+    box = page.locator("canvas").first.bounding_box()
+    at = project(client.camera, snap.x_est, box)
+    assert _distance(boxes["estimated"], at) < 60, f"'estimated' at {boxes['estimated']}, its frame at {at}"
+    rgb = canvas(page, tmp_path / "estimated.png")
+    teal = np.abs(rgb - np.array(FRAME_COLORS["estimated"]) / 255.0).max(axis=2) < 0.1
+    ys, xs = np.nonzero(teal)
+    near = np.hypot(box["x"] + xs - at[0], box["y"] + ys - at[1]) < 200  # its 28 mm axes, ~0.1 mm a pixel
+    assert near.sum() > 30, f"{near.sum()} pixels of the estimate's colour near its origin"
 
 
 @pytest.mark.parametrize("mode", ["mujoco", "paper", "both"])

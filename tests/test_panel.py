@@ -47,6 +47,19 @@ def test_apply_home_and_snap_targets(app, viewer):
     np.testing.assert_allclose(loop.view.settings.targets.r_d, snap.r_virtual, atol=1e-12)
 
 
+def test_the_steer_switch_submits_what_the_targets_steer(app, viewer):
+    """Steer: the paper's virtual frame (the default) or the object as the observer estimates it."""
+    assert viewer.props("Steer")["value"] == "virtual frame (the paper's)"
+    assert app.loop.view.settings.steer == "virtual"
+    _set(viewer, "Steer", "object (estimated)")
+    assert wait_until(lambda: app.loop.view.settings.steer == "object")
+    _set(viewer, "Steer", "virtual frame (the paper's)")
+    assert wait_until(lambda: app.loop.view.settings.steer == "virtual")
+    _set(viewer, "Steer", "a made-up choice")  # only a hand-made message sends one: nothing changes
+    time.sleep(0.3)
+    assert app.loop.view.settings.steer == "virtual"
+
+
 def test_term_switches_and_gravity(app, viewer):
     loop = app.loop
     _set(viewer, "u_r: virtual attitude (26)", False)
