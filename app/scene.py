@@ -260,8 +260,9 @@ class HandScene:
         reference, magenta where a finger does not touch now."""
         on = grasp is not None
         if on:
-            rolled = roll_since(tips_in_object(snap.x0, snap.x, snap.R), tips_in_object(grasp.x0, grasp.x, grasp.R))
-            start = (grasp.contact_point - grasp.x) @ grasp.R + ROLL_LIFT * FACE_SIGN[:, None] * np.eye(3)[FACE_AXIS]
+            c_grasp = tips_in_object(grasp.x0, grasp.x, grasp.R)
+            rolled = roll_since(tips_in_object(snap.x0, snap.x, snap.R), c_grasp)
+            start = face_points(c_grasp) + ROLL_LIFT * FACE_SIGN[:, None] * np.eye(3)[FACE_AXIS]
             self.roll.points = np.stack([start, start + ROLL_SCALE * roll_vectors(rolled) + 1e-6], axis=1)
             colors = FINGER_COLORS.copy()
             colors[~np.asarray(snap.in_contact, dtype=bool)] = DETACHED_COLOR
@@ -304,6 +305,15 @@ class HandScene:
             for node, points in ((self.trails_object[j], on_object), (self.trails_tip[j], on_tip)):
                 segments = np.stack([points[:-1], points[1:]], axis=1)[both]
                 node.points = segments if len(segments) else np.zeros((1, 2, 3))
+
+
+def face_points(c: np.ndarray) -> np.ndarray:
+    """(3, 3) the point of each finger's face under its tip centre c_j (object frame): where a
+    sphere touches a plane, the contact point's place on the face."""
+    out = np.array(c, dtype=float)
+    for j in range(3):
+        out[j, FACE_AXIS[j]] = FACE_SIGN[j] * 0.5 * OBJECT_SIZE[FACE_AXIS[j]]
+    return out
 
 
 def estimate_of(snap: Snapshot) -> tuple[np.ndarray, np.ndarray] | None:

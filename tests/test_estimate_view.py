@@ -16,7 +16,7 @@ import zstandard
 
 from blindgrasp.app.panel.readouts import explanation, explanation_lines
 from blindgrasp.app.replay import replay_html
-from blindgrasp.app.scene import FRAME_COLORS, ROLL_LIFT, ROLL_SCALE, HandScene
+from blindgrasp.app.scene import FRAME_COLORS, OBJECT_SIZE, ROLL_LIFT, ROLL_SCALE, HandScene
 from blindgrasp.control.kinematics import FINGERS
 from blindgrasp.control.rotations import matrix_to_quat, rotation_from_vector_deg
 from blindgrasp.sim.backends.fingertip import FACE_AXIS, FACE_SIGN
@@ -81,9 +81,9 @@ def _with_estimate(snap, x_est, R_est):
     return dataclasses.replace(snap, x_est=np.asarray(x_est, float), R_est=np.asarray(R_est, float))
 
 
-def test_the_estimated_frame_and_the_face_arrows(run, server):
+def test_the_estimated_frame_and_the_face_arrows(run, server, kinematics):
     data = run.data
-    scene = HandScene(server, run.backend.controller.kinematics, run.backend.grasp_frame)
+    scene = HandScene(server, kinematics, (data["x_m"][0], data["r_virtual"][0]))
     nodes = server.scene._handle_from_node_name
     frame, label = nodes["/estimated_frame"], nodes["/estimated_frame/label"]
     assert label.text == "estimated"
@@ -110,9 +110,17 @@ def test_the_estimated_frame_and_the_face_arrows(run, server):
     assert arrows.visible
     start, end = arrows.points[:, 0], arrows.points[:, 1]
     np.testing.assert_allclose(end - start, ROLL_SCALE * roll_vectors(data["roll"][-1]), atol=2e-6)
-    on_face = (data["contact_point"][0] - data["x"][0]) @ data["R"][0]  # R(0)^T (p_j(0) - x(0))
+    c = np.einsum("ik,ji->jk", data["R"][0], data["x0"][0] - data["x"][0])  # R(0)^T (x_0j(0) - x(0))
     outward = FACE_SIGN[:, None] * np.eye(3)[FACE_AXIS]  # nbar_j
-    np.testing.assert_allclose(start, on_face + ROLL_LIFT * outward, atol=1e-12)  # just off its face
+    half = 0.5 * np.asarray(OBJECT_SIZE)[FACE_AXIS]
+    for j in range(3):  # on its face (just off it), under the tip centre at the grasp
+        np.testing.assert_allclose(start[j] @ outward[j], half[j] + ROLL_LIFT, atol=1e-12)
+        tangent = np.eye(3) - np.outer(outward[j], outward[j])
+        np.testing.assert_allclose(tangent @ start[j], tangent @ c[j], atol=1e-12)
+    # where the run's contact point was then (within the tip's deformation of the face)
+    if "contact_point" in data:
+        on_face = (data["contact_point"][0] - data["x"][0]) @ data["R"][0]
+        assert np.all(np.linalg.norm(start - on_face, axis=1) < 2e-3)
 
 
 def _replay_messages(html: str) -> list[dict]:
@@ -123,13 +131,14 @@ def _replay_messages(html: str) -> list[dict]:
     return [m for _, m in msgspec.msgpack.decode(inner[8 : 8 + size])["messages"]]
 
 
-def test_the_html_replay_has_the_estimate_and_the_arrows(run):
+def test_the_html_replay_has_the_estimate_and_the_arrows(run, kinematics):
     data = run.data
     frames = [{"mujoco": _snapshot(data, i)} for i in (0, 3000, 5999)]
-    messages = _replay_messages(replay_html(frames, run.backend.controller.kinematics, run.backend.grasp_frame))
+    messages = _replay_messages(replay_html(frames, kinematics, (data["x_m"][0], data["r_virtual"][0])))
     named = lambda name: [m for m in messages if m.get("name") == name]  # noqa: E731
     poses = [m for m in named("/estimated_frame") if m.get("type") == "SetPositionMessage"]
     assert len(poses) >= 2, "the estimated frame does not move in the replay"
     np.testing.assert_allclose(poses[-1]["position"], data["x_est"][5999], atol=1e-9)
     assert any(m.get("type") == "SetSceneNodeVisibilityMessage" and m["visible"] for m in named("/estimated_frame"))
-    assert named("/object/roll"), "no face arrows in the replay"
+    shown = [m["visible"] for m in named("/object/roll") if m.get("type") == "SetSceneNodeVisibilityMessage"]
+    assert shown and shown[-1], "no face arrows in the replay"
