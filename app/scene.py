@@ -38,14 +38,14 @@ ESTIMATED_AXES = (0.028, 0.0007)  # between the true and the virtual axes: it li
 ROLL_SCALE = 3.0  # the face arrows are drawn three times the contact point's move (a few mm on a 35 mm object)
 ROLL_LIFT = 0.0006  # m: the arrows stand this far off the face, so the box's surface does not hide them
 MAGNIFY = 10.0  # "Magnify mismatch x10": the virtual frame drawn turned by ten times its turn from the true one
-# Labels a little above (true) or below (virtual) their frame's origin, along world z (up on the
-# screen in every view but Top): the ghost's a further step out, so in both mode no two overlap.
-# The estimate's above and to the left of its origin: it sits on the true frame when it is right.
-LABEL_OFFSETS = {"true": 0.003, "virtual": -0.003, "true (paper)": 0.007, "virtual (paper)": -0.007,
-                 "estimated": 0.003, "estimated (paper)": 0.007}  # m  # fmt: skip
+# Labels a little above (true, then the estimate, which sits on it when it is right) or below
+# (virtual) their frame's origin, along world z (up on the screen in every view but Top): the
+# ghost's a further step out, so in both mode no two overlap.
+LABEL_OFFSETS = {"true": 0.003, "estimated": 0.006, "true (paper)": 0.009, "estimated (paper)": 0.012,
+                 "virtual": -0.003, "virtual (paper)": -0.007}  # m  # fmt: skip
 LABEL_ANCHORS = {"true": "bottom-left", "virtual": "top-left", "true (paper)": "bottom-left",
-                 "virtual (paper)": "top-left", "estimated": "bottom-right",
-                 "estimated (paper)": "bottom-right"}  # fmt: skip
+                 "virtual (paper)": "top-left", "estimated": "bottom-left",
+                 "estimated (paper)": "bottom-left"}  # fmt: skip
 FINGER_COLORS = np.array([[220, 80, 60], [60, 170, 80], [60, 110, 220]], dtype=np.uint8)
 DETACHED_COLOR = (255, 0, 255)
 TERM_COLORS = np.array([[40, 190, 90], [40, 120, 255], [240, 60, 40]], dtype=np.uint8)  # F_s, F_x, F_r

@@ -229,7 +229,7 @@ def test_no_two_labels_overlap_in_both_mode(sessions, tmp_path):
     app.loop.submit(cmd.Pause())
     assert wait_until(lambda: not app.loop.view.running)
     look_at(client, app.loop.view.snapshot.x)
-    names = ["true", "virtual", "true (paper)", "virtual (paper)"]
+    names = ["true", "virtual", "true (paper)", "virtual (paper)", "estimated"]
     boxes = label_boxes(app, page, tmp_path, names)
     for i, a in enumerate(names):
         for b in names[i + 1 :]:
