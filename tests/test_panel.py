@@ -49,7 +49,7 @@ def test_apply_home_and_snap_targets(app, viewer):
 
 def test_the_steer_switch_submits_what_the_targets_steer(app, viewer):
     """Steer: the paper's virtual frame (the default) or the object as the observer estimates it."""
-    assert viewer.props("Steer")["value"] == "virtual frame (the paper's)"
+    assert viewer.props("Steer")["options"] == ["virtual frame (the paper's)", "object (estimated)"]
     assert app.loop.view.settings.steer == "virtual"
     _set(viewer, "Steer", "object (estimated)")
     assert wait_until(lambda: app.loop.view.settings.steer == "object")

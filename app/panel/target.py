@@ -93,7 +93,7 @@ class TargetFolder(Folder):
         @self.steer.on_update
         async def _(event) -> None:
             mode = STEER_CHOICES.get(str(self.steer.value))
-            if mode is None or mode == steer_of(panel.view) or not panel.submit(event, cmd.SetSteer(mode)):
+            if mode is None or not panel.submit(event, cmd.SetSteer(mode)):  # (the loop ignores a repeat)
                 self._show_steer(panel.view)  # refused (a spectator, a hand-made value): back to what is in force
 
     def _show_steer(self, view: LoopView) -> None:
