@@ -22,8 +22,9 @@ from blindgrasp.sim.backends.snapshot import Snapshot
 REPLAY_FPS = 50.0  # frames per simulated second
 
 
-def replay_html(frames: Iterable[dict[str, Snapshot]], kinematics: HandKinematics, grasp_frame,
-                fps: float = REPLAY_FPS) -> str:  # fmt: skip
+def replay_html(
+    frames: Iterable[dict[str, Snapshot]], kinematics: HandKinematics, grasp_frame, fps: float = REPLAY_FPS
+) -> str:
     """The HTML page replaying `frames` (each {model name: Snapshot}, the primary first) at
     `fps` frames per simulated second: the hand, the object, the true, virtual and estimated
     frames, contacts, the target, and the face arrows of each contact point's roll since the
@@ -37,8 +38,14 @@ def replay_html(frames: Iterable[dict[str, Snapshot]], kinematics: HandKinematic
         for frame in frames:
             for k, (name, snap) in enumerate(frame.items()):
                 if name not in scenes:
-                    scenes[name] = HandScene(server, kinematics, grasp_frame, prefix="" if k == 0 else f"/{name}",
-                                             ghost=k > 0, target_frame=k == 0)  # fmt: skip
+                    scenes[name] = HandScene(
+                        server,
+                        kinematics,
+                        grasp_frame,
+                        prefix="" if k == 0 else f"/{name}",
+                        ghost=k > 0,
+                        target_frame=k == 0,
+                    )
                 scenes[name].update(snap, reference=first.setdefault(name, snap))
             if serializer is None:
                 server.initial_camera.position = tuple(GRASP_CENTRE + VIEWS[FIRST_VIEW])

@@ -39,11 +39,22 @@ MAGNIFY = 10.0  # "Magnify mismatch x10": the virtual frame drawn turned by ten 
 # Labels a little above (true, then the estimate, which sits on it when it is right) or below
 # (virtual) their frame's origin, along world z (up on the screen in every view but Top): the
 # ghost's a further step out, so in both mode no two overlap.
-LABEL_OFFSETS = {"true": 0.003, "estimated": 0.006, "true (paper)": 0.009, "estimated (paper)": 0.012,
-                 "virtual": -0.003, "virtual (paper)": -0.007}  # m  # fmt: skip
-LABEL_ANCHORS = {"true": "bottom-left", "virtual": "top-left", "true (paper)": "bottom-left",
-                 "virtual (paper)": "top-left", "estimated": "bottom-left",
-                 "estimated (paper)": "bottom-left"}  # fmt: skip
+LABEL_OFFSETS = {
+    "true": 0.003,
+    "estimated": 0.006,
+    "true (paper)": 0.009,
+    "estimated (paper)": 0.012,
+    "virtual": -0.003,
+    "virtual (paper)": -0.007,
+}  # m
+LABEL_ANCHORS = {
+    "true": "bottom-left",
+    "virtual": "top-left",
+    "true (paper)": "bottom-left",
+    "virtual (paper)": "top-left",
+    "estimated": "bottom-left",
+    "estimated (paper)": "bottom-left",
+}
 FINGER_COLORS = np.array([[220, 80, 60], [60, 170, 80], [60, 110, 220]], dtype=np.uint8)
 DETACHED_COLOR = (255, 0, 255)
 TERM_COLORS = np.array([[40, 190, 90], [40, 120, 255], [240, 60, 40]], dtype=np.uint8)  # F_s, F_x, F_r
@@ -62,8 +73,9 @@ def axis_segments(length: float) -> np.ndarray:
 def add_mono_frame(scene, name: str, color, axes: tuple[float, float], **kwargs):
     """A frame drawn in one colour: an origin sphere and its axes as lines (name/axes)."""
     frame = scene.add_frame(name, show_axes=False, **kwargs)
-    scene.add_frame(f"{name}/origin", axes_length=1e-6, axes_radius=1e-7, origin_radius=2.2 * axes[1] + 0.0008,
-                    origin_color=color)  # fmt: skip
+    scene.add_frame(
+        f"{name}/origin", axes_length=1e-6, axes_radius=1e-7, origin_radius=2.2 * axes[1] + 0.0008, origin_color=color
+    )
     scene.add_line_segments(f"{name}/axes", axis_segments(axes[0]), color, thickness=axes[1])
     return frame
 
@@ -94,8 +106,15 @@ class HandScene:
     target_frame: also draw the target as a plain frame /target (the HTML replay has no gizmo).
     """
 
-    def __init__(self, server: viser.ViserServer, kinematics: HandKinematics, grasp_frame, prefix: str = "",
-                 ghost: bool = False, target_frame: bool = False) -> None:  # fmt: skip
+    def __init__(
+        self,
+        server: viser.ViserServer,
+        kinematics: HandKinematics,
+        grasp_frame,
+        prefix: str = "",
+        ghost: bool = False,
+        target_frame: bool = False,
+    ) -> None:
         self.server = server
         self.prefix = prefix
         self.kinematics = kinematics
@@ -106,64 +125,120 @@ class HandScene:
         self.palm = None
         if not prefix:
             scene.set_up_direction("+z")
-            self.palm = scene.add_grid("/palm", width=0.16, height=0.16, plane="xy", cell_size=0.01,
-                                       section_size=0.05, position=(0.01, 0.02, 0.0))  # fmt: skip
+            self.palm = scene.add_grid(
+                "/palm",
+                width=0.16,
+                height=0.16,
+                plane="xy",
+                cell_size=0.01,
+                section_size=0.05,
+                position=(0.01, 0.02, 0.0),
+            )
         link_color = (200, 150, 90) if ghost else (140, 150, 175)
-        self.links = scene.add_line_segments(f"{p}/hand/links", np.zeros((9, 2, 3)), link_color,
-                                             thickness=0.003 if ghost else 0.006)  # fmt: skip
+        self.links = scene.add_line_segments(
+            f"{p}/hand/links", np.zeros((9, 2, 3)), link_color, thickness=0.003 if ghost else 0.006
+        )
         # The ghost's tips as wireframes: two translucent spheres over a translucent box render
         # with patchy artefacts (the draw order of transparent surfaces in WebGL).
         self.tips = [
-            scene.add_icosphere(f"{p}/hand/tip_{j}", radius=0.010, color=tuple(FINGER_COLORS[j]), subdivisions=2,
-                                wireframe=True) if ghost else
-            scene.add_icosphere(f"{p}/hand/tip_{j}", radius=0.010, color=tuple(FINGER_COLORS[j]), opacity=0.55)
+            scene.add_icosphere(
+                f"{p}/hand/tip_{j}", radius=0.010, color=tuple(FINGER_COLORS[j]), subdivisions=2, wireframe=True
+            )
+            if ghost
+            else scene.add_icosphere(f"{p}/hand/tip_{j}", radius=0.010, color=tuple(FINGER_COLORS[j]), opacity=0.55)
             for j in range(3)
-        ]  # fmt: skip
-        self.object = scene.add_box(f"{p}/object", color=(240, 170, 80) if ghost else (90, 160, 240),
-                                    dimensions=OBJECT_SIZE, opacity=0.25 if ghost else 0.45)  # fmt: skip
+        ]
+        self.object = scene.add_box(
+            f"{p}/object",
+            color=(240, 170, 80) if ghost else (90, 160, 240),
+            dimensions=OBJECT_SIZE,
+            opacity=0.25 if ghost else 0.45,
+        )
         length, radius = TRUE_AXES
-        self.object_frame = scene.add_frame(f"{p}/object_frame", axes_length=length * (0.8 if ghost else 1.0),
-                                            axes_radius=radius * (0.6 if ghost else 1.0), origin_radius=2 * radius,
-                                            origin_color=FRAME_COLORS["true"])  # fmt: skip
+        self.object_frame = scene.add_frame(
+            f"{p}/object_frame",
+            axes_length=length * (0.8 if ghost else 1.0),
+            axes_radius=radius * (0.6 if ghost else 1.0),
+            origin_radius=2 * radius,
+            origin_color=FRAME_COLORS["true"],
+        )
         self.virtual_frame = add_mono_frame(scene, f"{p}/virtual_frame", FRAME_COLORS["virtual"], VIRTUAL_AXES)
-        self.estimated_frame = add_mono_frame(scene, f"{p}/estimated_frame", FRAME_COLORS["estimated"], ESTIMATED_AXES,
-                                              visible=False)  # fmt: skip
+        self.estimated_frame = add_mono_frame(
+            scene, f"{p}/estimated_frame", FRAME_COLORS["estimated"], ESTIMATED_AXES, visible=False
+        )
         self.labels = {}
         for node, text in (("object_frame", "true"), ("virtual_frame", "virtual"), ("estimated_frame", "estimated")):
             text += " (paper)" if ghost else ""
-            self.labels[text] = scene.add_label(f"{p}/{node}/label", text, anchor=LABEL_ANCHORS[text],
-                                                font_screen_scale=0.9)  # fmt: skip
+            self.labels[text] = scene.add_label(
+                f"{p}/{node}/label", text, anchor=LABEL_ANCHORS[text], font_screen_scale=0.9
+            )
         # The fingertip triangle the virtual frame is built from: pale, thin, behind the frame's own lines.
-        self.triangle = scene.add_line_segments(f"{p}/virtual_frame_triangle", np.zeros((3, 2, 3)), (235, 170, 235),
-                                                thickness=0.0004)  # fmt: skip
+        self.triangle = scene.add_line_segments(
+            f"{p}/virtual_frame_triangle", np.zeros((3, 2, 3)), (235, 170, 235), thickness=0.0004
+        )
         self.magnify = False
         # Each contact point's move over its face since the grasp (x ROLL_SCALE), in the object's frame.
-        self.roll = scene.add_arrows(f"{p}/object/roll", np.zeros((3, 2, 3)), FINGER_COLORS, shaft_radius=0.0007,
-                                     head_radius=0.0018, head_length=0.003, visible=False)  # fmt: skip
-        self.contacts = scene.add_arrows(f"{p}/contacts", np.zeros((3, 2, 3)), FINGER_COLORS, shaft_radius=0.0009,
-                                         head_radius=0.002, head_length=0.004)  # fmt: skip
-        self.term_forces = scene.add_arrows(f"{p}/term_forces", np.zeros((9, 2, 3)),
-                                            np.repeat(TERM_COLORS, 3, axis=0), shaft_radius=0.0006,
-                                            head_radius=0.0014, head_length=0.003, visible=False)  # fmt: skip
-        self.traces = scene.add_line_segments(f"{p}/traces", np.zeros((1, 2, 3)), (120, 120, 120), thickness=0.0005,
-                                              visible=False)  # fmt: skip
+        self.roll = scene.add_arrows(
+            f"{p}/object/roll",
+            np.zeros((3, 2, 3)),
+            FINGER_COLORS,
+            shaft_radius=0.0007,
+            head_radius=0.0018,
+            head_length=0.003,
+            visible=False,
+        )
+        self.contacts = scene.add_arrows(
+            f"{p}/contacts",
+            np.zeros((3, 2, 3)),
+            FINGER_COLORS,
+            shaft_radius=0.0009,
+            head_radius=0.002,
+            head_length=0.004,
+        )
+        self.term_forces = scene.add_arrows(
+            f"{p}/term_forces",
+            np.zeros((9, 2, 3)),
+            np.repeat(TERM_COLORS, 3, axis=0),
+            shaft_radius=0.0006,
+            head_radius=0.0014,
+            head_length=0.003,
+            visible=False,
+        )
+        self.traces = scene.add_line_segments(
+            f"{p}/traces", np.zeros((1, 2, 3)), (120, 120, 120), thickness=0.0005, visible=False
+        )
         # Contact trails: where each finger touched over the last seconds, drawn on the object (in its
         # frame: the trail rides with it) and on the fingertip (in its link's frame).
-        self.trails_object = [scene.add_line_segments(f"{p}/object/trail_{j}", np.zeros((1, 2, 3)),
-                                                      tuple(FINGER_COLORS[j]), thickness=0.0015, visible=False)
-                              for j in range(3)]  # fmt: skip
-        self.trails_tip = [scene.add_line_segments(f"{p}/hand/tip_{j}/trail", np.zeros((1, 2, 3)), (30, 30, 30),
-                                                   thickness=0.0015, visible=False) for j in range(3)]  # fmt: skip
+        self.trails_object = [
+            scene.add_line_segments(
+                f"{p}/object/trail_{j}", np.zeros((1, 2, 3)), tuple(FINGER_COLORS[j]), thickness=0.0015, visible=False
+            )
+            for j in range(3)
+        ]
+        self.trails_tip = [
+            scene.add_line_segments(
+                f"{p}/hand/tip_{j}/trail", np.zeros((1, 2, 3)), (30, 30, 30), thickness=0.0015, visible=False
+            )
+            for j in range(3)
+        ]
         # The push on the object (sim/backends/push.py): an arrow from its centre, the force in N beside it.
-        self.push_arrow = scene.add_arrows(f"{p}/push_arrow", np.zeros((1, 2, 3)), PUSH_COLOR, shaft_radius=0.0012,
-                                           head_radius=0.003, head_length=0.005, visible=False)  # fmt: skip
+        self.push_arrow = scene.add_arrows(
+            f"{p}/push_arrow",
+            np.zeros((1, 2, 3)),
+            PUSH_COLOR,
+            shaft_radius=0.0012,
+            head_radius=0.003,
+            head_length=0.005,
+            visible=False,
+        )
         self.push_tip = scene.add_frame(f"{p}/push_arrow/tip", show_axes=False, visible=False)
         self.push_label = scene.add_label(f"{p}/push_arrow/tip/label", "", font_screen_scale=0.9)
         self.target = None
         if target_frame:
             self.target = scene.add_frame(f"{p}/target", show_axes=False)
-            add_mono_frame(scene, f"{p}/target/ghost", FRAME_COLORS["target"], TARGET_AXES,
-                           wxyz=matrix_to_quat(self.r_virtual0))  # fmt: skip
+            add_mono_frame(
+                scene, f"{p}/target/ghost", FRAME_COLORS["target"], TARGET_AXES, wxyz=matrix_to_quat(self.r_virtual0)
+            )
 
         self._nodes = [
             self.links,
@@ -189,8 +264,13 @@ class HandScene:
             if not handle._impl.removed:
                 handle.remove()
 
-    def update(self, snap: Snapshot, show_forces: bool = False, traces: np.ndarray | None = None,
-               reference: Snapshot | None = None) -> None:  # fmt: skip
+    def update(
+        self,
+        snap: Snapshot,
+        show_forces: bool = False,
+        traces: np.ndarray | None = None,
+        reference: Snapshot | None = None,
+    ) -> None:
         """reference: the sample the mismatch is measured from (t = 0); with `magnify` on, the
         virtual frame is drawn turned by MAGNIFY times its turn away from the true frame."""
         origins = self.kinematics.joint_origins(snap.q)
@@ -223,8 +303,13 @@ class HandScene:
         self._update_roll(snap, reference)
         self.triangle.points = np.stack([snap.x0, np.roll(snap.x0, -1, axis=0)], axis=1)
         # The force each fingertip puts on the object: along -n_j, length f_j.
-        arrows = np.stack([snap.contact_point, snap.contact_point - snap.contact_normal *
-                           (np.maximum(snap.f, 0.0) * FORCE_SCALE + 1e-5)[:, None]], axis=1)  # fmt: skip
+        arrows = np.stack(
+            [
+                snap.contact_point,
+                snap.contact_point - snap.contact_normal * (np.maximum(snap.f, 0.0) * FORCE_SCALE + 1e-5)[:, None],
+            ],
+            axis=1,
+        )
         self.contacts.points = arrows
         colors = FINGER_COLORS.copy()
         colors[snap.f <= 0.0] = DETACHED_COLOR
@@ -311,15 +396,23 @@ def estimate_of(snap: Snapshot) -> tuple[np.ndarray, np.ndarray] | None:
     return np.asarray(x_est, dtype=float), np.asarray(R_est, dtype=float)
 
 
-def add_target_gizmo(client: viser.ClientHandle, r_virtual0: np.ndarray, targets: Targets,
-                     enabled: bool) -> viser.TransformControlsHandle:  # fmt: skip
+def add_target_gizmo(
+    client: viser.ClientHandle, r_virtual0: np.ndarray, targets: Targets, enabled: bool
+) -> viser.TransformControlsHandle:
     """One viewer's /target gizmo and its ghost frame /target/ghost (R~_d drawn at x_d)."""
     position, wxyz = gizmo_pose(targets, r_virtual0)
     gizmo = client.scene.add_transform_controls(
-        "/target", scale=GIZMO_SCALE, line_width=2.0, depth_test=False, position=position, wxyz=wxyz,
-        disable_axes=not enabled, disable_sliders=not enabled, disable_rotations=not enabled,
+        "/target",
+        scale=GIZMO_SCALE,
+        line_width=2.0,
+        depth_test=False,
+        position=position,
+        wxyz=wxyz,
+        disable_axes=not enabled,
+        disable_sliders=not enabled,
+        disable_rotations=not enabled,
         opacity=1.0 if enabled else 0.35,
-    )  # fmt: skip
+    )
     add_mono_frame(client.scene, "/target/ghost", FRAME_COLORS["target"], TARGET_AXES, wxyz=matrix_to_quat(r_virtual0))
     return gizmo
 
@@ -327,9 +420,14 @@ def add_target_gizmo(client: viser.ClientHandle, r_virtual0: np.ndarray, targets
 def add_push_gizmo(client: viser.ClientHandle, snap: Snapshot) -> viser.TransformControlsHandle:
     """One viewer's /push gizmo, at the true object's pose (dragging it pulls the object)."""
     return client.scene.add_transform_controls(
-        "/push", scale=GIZMO_SCALE, line_width=2.5, depth_test=False, position=snap.x, wxyz=matrix_to_quat(snap.R),
+        "/push",
+        scale=GIZMO_SCALE,
+        line_width=2.5,
+        depth_test=False,
+        position=snap.x,
+        wxyz=matrix_to_quat(snap.R),
         visible=False,
-    )  # fmt: skip
+    )
 
 
 def traces_of(recording, until_t: float | None = None) -> np.ndarray | None:

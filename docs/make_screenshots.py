@@ -21,8 +21,15 @@ import time
 from pathlib import Path
 
 CHROMIUM = "/usr/bin/chromium"
-FLAGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking",
-         "--disable-component-update", "--disable-sync", "--no-first-run"]  # fmt: skip
+FLAGS = [
+    "--headless",
+    "--no-sandbox",
+    "--disable-gpu",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+    "--no-first-run",
+]
 VIEWPORT = {"width": 1400, "height": 900}
 # Hides any notification that reports software WebGL, whenever it appears.
 HIDE_WEBGL_NOTICE = """
@@ -41,9 +48,24 @@ def free_port() -> int:
 
 def serve(repo: Path, backend: str) -> tuple[subprocess.Popen, str]:
     port = free_port()
-    proc = subprocess.Popen([sys.executable, "-m", "blindgrasp", "serve", "--port", str(port), "--backend", backend,
-                             "--scenario", "paper-steps"], cwd=repo, stdout=subprocess.PIPE,
-                            stderr=subprocess.DEVNULL, text=True)  # fmt: skip
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "blindgrasp",
+            "serve",
+            "--port",
+            str(port),
+            "--backend",
+            backend,
+            "--scenario",
+            "paper-steps",
+        ],
+        cwd=repo,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.DEVNULL,
+        text=True,
+    )
     for line in proc.stdout:  # "blindgrasp: open http://127.0.0.1:PORT ..." once it listens
         if "open http" in line:
             return proc, f"http://127.0.0.1:{port}"
@@ -75,8 +97,11 @@ def shoot_mujoco(browser, repo: Path, out: Path) -> None:
         page = open_page(browser, url)
         time.sleep(6.0)  # the scene draws, the scenario runs a few seconds
         page.screenshot(path=str(out / "screenshot.png"))
-        click_first(page, lambda pg: pg.get_by_role("tab", name="Explain"),
-                    lambda pg: pg.get_by_text("Plots (rolling 10 s)", exact=True))  # fmt: skip
+        click_first(
+            page,
+            lambda pg: pg.get_by_role("tab", name="Explain"),
+            lambda pg: pg.get_by_text("Plots (rolling 10 s)", exact=True),
+        )
         time.sleep(3.0)  # two plot updates (2 Hz)
         page.screenshot(path=str(out / "plots.png"))
     finally:
@@ -86,8 +111,11 @@ def shoot_mujoco(browser, repo: Path, out: Path) -> None:
 
 def wait_sim_time(page, seconds: float) -> None:
     """Until the page's "Simulated time [s]" (3 decimals, a disabled field) reads `seconds` or more."""
-    page.wait_for_function("""s => [...document.querySelectorAll('input')].some(e => e.disabled
-        && /^[0-9]+[.][0-9]{3}$/.test(e.value) && parseFloat(e.value) >= s)""", arg=seconds)  # fmt: skip
+    page.wait_for_function(
+        """s => [...document.querySelectorAll('input')].some(e => e.disabled
+        && /^[0-9]+[.][0-9]{3}$/.test(e.value) && parseFloat(e.value) >= s)""",
+        arg=seconds,
+    )
 
 
 def shoot_mismatch(browser, repo: Path, out: Path) -> None:
@@ -101,7 +129,7 @@ def shoot_mismatch(browser, repo: Path, out: Path) -> None:
         box = page.evaluate_handle("""() => { const label = [...document.querySelectorAll('*')].find(e =>
             e.childElementCount === 0 && e.textContent.trim() === 'Time [s]');
             let row = label; while (row && !row.querySelector('input')) row = row.parentElement;
-            return [...row.querySelectorAll('input')].pop(); }""")  # fmt: skip
+            return [...row.querySelectorAll('input')].pop(); }""")
         box.as_element().fill("5.5")
         box.as_element().press("Enter")
         time.sleep(1.0)

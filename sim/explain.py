@@ -31,8 +31,14 @@ def declared_knowledge(backend: str, radii: np.ndarray, mjcf, x0: np.ndarray, R0
     (read from the model) and its pose at the grasp x0, R0."""
     half = read_object(mjcf)[2]
     faces = FACE_AXIS.astype(np.int64), FACE_SIGN.astype(float), TANGENTS.astype(np.int64)
-    return Declared(np.asarray(radii, dtype=float), half, *faces, CONTACT_DEPTH[backend], np.asarray(x0, dtype=float),
-                    np.asarray(R0, dtype=float))  # fmt: skip
+    return Declared(
+        np.asarray(radii, dtype=float),
+        half,
+        *faces,
+        CONTACT_DEPTH[backend],
+        np.asarray(x0, dtype=float),
+        np.asarray(R0, dtype=float),
+    )
 
 
 def observer_for(backend, x0: np.ndarray, R0: np.ndarray, dt: float) -> BlindObserver:
@@ -149,8 +155,12 @@ def explain_snapshot(snap, grasp) -> dict:
     start), and 'angle', 'axis', 'share' (3,), 'together' [deg] of shares_since."""
     c, c_grasp = tips_in_object(snap.x0, snap.x, snap.R), tips_in_object(grasp.x0, grasp.x, grasp.R)
     rolled = roll_since(c, c_grasp)
-    return {"roll": rolled, "rolled": np.linalg.norm(rolled, axis=-1), "slip": np.asarray(snap.slip, dtype=float),
-            **shares_since(c, c_grasp)}  # fmt: skip
+    return {
+        "roll": rolled,
+        "rolled": np.linalg.norm(rolled, axis=-1),
+        "slip": np.asarray(snap.slip, dtype=float),
+        **shares_since(c, c_grasp),
+    }
 
 
 def roll_vectors(roll_m: np.ndarray) -> np.ndarray:

@@ -61,14 +61,17 @@ def test_the_readout_is_the_explanation_of_the_recorded_run(run):
         np.testing.assert_allclose(why["rolled"], np.linalg.norm(data["roll"][i], axis=1), rtol=0, atol=1e-9)
         np.testing.assert_allclose(why["slip"], data["slip"][i], rtol=0, atol=1e-9)
         np.testing.assert_allclose(why["share"], split["share"][k], rtol=0, atol=1e-9)
-        np.testing.assert_allclose([why["angle"], why["together"]], [split["angle"][k], split["together"][k]],
-                                   rtol=0, atol=1e-9)  # fmt: skip
+        np.testing.assert_allclose(
+            [why["angle"], why["together"]], [split["angle"][k], split["together"][k]], rtol=0, atol=1e-9
+        )
         if why["estimate_deg"] is not None:
             assert why["estimate_deg"] == pytest.approx(estimate_deg[i], abs=1e-9)
         table = "\n".join(explanation_lines(view, "mujoco"))
         for j, finger in enumerate(FINGERS):
-            row = (f"| {finger} | {np.linalg.norm(rolled[i, j]) * 1e3:.2f} | {data['slip'][i, j] * 1e3:.2f} | "
-                   f"{split['share'][k, j]:.2f} |")  # fmt: skip
+            row = (
+                f"| {finger} | {np.linalg.norm(rolled[i, j]) * 1e3:.2f} | {data['slip'][i, j] * 1e3:.2f} | "
+                f"{split['share'][k, j]:.2f} |"
+            )
             assert row in table, f"{row!r} not in\n{table}"
         assert f"| together | | | {split['together'][k]:.2f} |" in table
     # The last row is the end of the run: the summary's roll_m and slip_m.

@@ -50,18 +50,33 @@ def _scenario(tmp_path, name, setpoints) -> Path:
 
 
 @pytest.mark.parametrize("backend", ["mujoco", "paper"])
-@pytest.mark.parametrize("jump", [
-    {"t": 0.0, "rotation_axis": "[0, 0, 1]", "rotation_deg": 30.0},
-    {"t": 0.5, "rotation_axis": "[1, 0, 0]", "rotation_deg": 30.0},
-    {"t": 0.0, "x_offset": "[0.0, 0.05, 0.0]"},
-    {"t": 0.5, "x_offset": "[0.05, 0.0, 0.0]"},
-])  # fmt: skip
+@pytest.mark.parametrize(
+    "jump",
+    [
+        {"t": 0.0, "rotation_axis": "[0, 0, 1]", "rotation_deg": 30.0},
+        {"t": 0.5, "rotation_axis": "[1, 0, 0]", "rotation_deg": 30.0},
+        {"t": 0.0, "x_offset": "[0.0, 0.05, 0.0]"},
+        {"t": 0.5, "x_offset": "[0.05, 0.0, 0.0]"},
+    ],
+)
 def test_a_far_set_point_is_not_a_divergence(tmp_path, backend, jump, capsys):
     """The watchdog re-bases on a snapshot whose controller potential belongs to the new target:
     a valid run is never cut off as "energy grows without bound" after a set-point jump."""
     path = _scenario(tmp_path, "jump", [{"t": 0.0}, jump] if jump["t"] > 0 else [jump])
-    code = main(["run", "--scenario", str(path), "--backend", backend, "--out", str(tmp_path / "out"),
-                 "--no-figures", "--duration", "1.5"])  # fmt: skip
+    code = main(
+        [
+            "run",
+            "--scenario",
+            str(path),
+            "--backend",
+            backend,
+            "--out",
+            str(tmp_path / "out"),
+            "--no-figures",
+            "--duration",
+            "1.5",
+        ]
+    )
     err = capsys.readouterr().err
     assert code == 0, err
     assert "energy grows" not in err
@@ -104,8 +119,23 @@ def test_dropping_with_the_squeeze_off_is_not_a_divergence():
 
 def test_ctrl_c_keeps_what_was_computed(tmp_path):
     out = tmp_path / "out"
-    proc = subprocess.Popen([sys.executable, "-m", "blindgrasp", "run", "--duration", "120", "--out", str(out),
-                             "--no-figures", "--progress"], cwd=ROOT, stderr=subprocess.PIPE, text=True)  # fmt: skip
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "blindgrasp",
+            "run",
+            "--duration",
+            "120",
+            "--out",
+            str(out),
+            "--no-figures",
+            "--progress",
+        ],
+        cwd=ROOT,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     seen = ""
     while not [p for p in re.findall(r"(\d+)%", seen) if int(p) >= 2]:  # 2 % of the run done
         seen += proc.stderr.read(1)
@@ -139,15 +169,26 @@ def test_ctrl_c_while_writing_leaves_no_partial_file(tmp_path, monkeypatch):
         assert npz["t"].shape == (201,)
 
 
-@pytest.mark.parametrize("args, option", [
-    (["run", "--dt", "0"], "--dt"), (["run", "--dt", "1e-9"], "--dt"), (["run", "--dt", "nan"], "--dt"),
-    (["run", "--control-every", "0"], "--control-every"), (["run", "--control-every", "1e6"], "--control-every"),
-    (["run", "--duration", "-1"], "--duration"), (["run", "--duration", "inf"], "--duration"),
-    (["run", "--duration", "3000"], "--duration"), (["run", "--scenario", "nope"], "nope"),
-    (["serve", "--port", "70000"], "--port"), (["serve", "--max-viewers", "0"], "--max-viewers"),
-    (["serve", "--presenter-key", "x"], "--presenter-key"), (["serve", "--backend", "other"], "--backend"),
-    (["soak", "--sim-minutes", "0"], "--sim-minutes"), (["compare", "--duration", "0", "--out", "x"], "--duration"),
-])  # fmt: skip
+@pytest.mark.parametrize(
+    "args, option",
+    [
+        (["run", "--dt", "0"], "--dt"),
+        (["run", "--dt", "1e-9"], "--dt"),
+        (["run", "--dt", "nan"], "--dt"),
+        (["run", "--control-every", "0"], "--control-every"),
+        (["run", "--control-every", "1e6"], "--control-every"),
+        (["run", "--duration", "-1"], "--duration"),
+        (["run", "--duration", "inf"], "--duration"),
+        (["run", "--duration", "3000"], "--duration"),
+        (["run", "--scenario", "nope"], "nope"),
+        (["serve", "--port", "70000"], "--port"),
+        (["serve", "--max-viewers", "0"], "--max-viewers"),
+        (["serve", "--presenter-key", "x"], "--presenter-key"),
+        (["serve", "--backend", "other"], "--backend"),
+        (["soak", "--sim-minutes", "0"], "--sim-minutes"),
+        (["compare", "--duration", "0", "--out", "x"], "--duration"),
+    ],
+)
 def test_every_number_out_of_range_is_refused(tmp_path, args, option, capsys):
     if args[0] == "run":
         args = [*args, "--out", str(tmp_path / "out")]
@@ -227,8 +268,9 @@ def test_a_refused_pose_never_reaches_another_viewer(app):
             later = b.messages[before:]
         poses = [m["position"] for m in later if m.get("name") == "/target" and "position" in m]
         assert poses and np.allclose(poses[-1], again, atol=1e-9), poses
-        assert all(len(p) == 3 and (np.allclose(p, good, atol=1e-9) or np.allclose(p, again, atol=1e-9))
-                   for p in poses), poses  # fmt: skip
+        assert all(
+            len(p) == 3 and (np.allclose(p, good, atol=1e-9) or np.allclose(p, again, atol=1e-9)) for p in poses
+        ), poses
         assert not b.notifications()  # nothing of a's refusal on b's page
         assert not any("ignored" in json.dumps(m) for m in later if m.get("type", "").startswith("Gui"))
     finally:
@@ -239,8 +281,9 @@ def test_a_refused_pose_never_reaches_another_viewer(app):
 @pytest.fixture
 def hall():
     """The app on another address than loopback's names: a presenter steers, the rest watch."""
-    application = build_app(MujocoBackend(), load_scenario("hold"), host="127.0.0.2", port=0,
-                            presenter_key="lecture-42")  # fmt: skip
+    application = build_app(
+        MujocoBackend(), load_scenario("hold"), host="127.0.0.2", port=0, presenter_key="lecture-42"
+    )
     application.loop.start()
     yield application
     application.stop()

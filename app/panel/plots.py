@@ -23,32 +23,70 @@ AXES = "xyz"
 RGB = ("#d33", "#3a3", "#36d")
 HEX = {k: "#" + "".join(f"{v:02x}" for v in c) for k, c in FRAME_COLORS.items()}
 PLOTS = {  # name -> (title, series labels, colours, dashed series)
-    "mismatch": ("Mismatch: true vs virtual (angle from the grasp-time offset)", ["angle [deg]", "|x - x_M| [mm]",
-                 "|x_M - x_d| [mm]"], (HEX["virtual"], HEX["true"], HEX["target"]), (1,)),
-    "observer": ("Estimated vs true, virtual vs true (blind: from q, q_dot alone) [deg]",
-                 ["estimated vs true [deg]", "virtual vs true [deg]"], (HEX["estimated"], HEX["virtual"]), ()),
-    "fig4": ("Fig. 4: x_M vs x_d, from x_M(0) [mm]", [f"x_M,{a}" for a in AXES] + [f"x_d,{a}" for a in AXES],
-             RGB + RGB, (3, 4, 5)),
-    "fig5": ("Fig. 5: r~_X, r~_Y vs targets",
-             [f"r~_X{a}" for a in AXES] + [f"r~_Y{a}" for a in AXES] + [f"r~_Xd{a}" for a in AXES]
-             + [f"r~_Yd{a}" for a in AXES], RGB + ("#c6c", "#fa0", "#0cc") + RGB + ("#c6c", "#fa0", "#0cc"),
-             tuple(range(6, 12))),
-    "fig6": ("Fig. 6: joint velocities [rad/s]", [f"q_dot_{k}" for k in range(13)],
-             ("#d33",) * 4 + ("#3a3",) * 4 + ("#36d",) * 5, ()),
-    "fig7": ("Fig. 7: object velocity", [f"v_{a} [mm/s]" for a in AXES] + [f"w_{a} [rad/s]" for a in AXES],
-             RGB + RGB, (3, 4, 5)),
+    "mismatch": (
+        "Mismatch: true vs virtual (angle from the grasp-time offset)",
+        ["angle [deg]", "|x - x_M| [mm]", "|x_M - x_d| [mm]"],
+        (HEX["virtual"], HEX["true"], HEX["target"]),
+        (1,),
+    ),
+    "observer": (
+        "Estimated vs true, virtual vs true (blind: from q, q_dot alone) [deg]",
+        ["estimated vs true [deg]", "virtual vs true [deg]"],
+        (HEX["estimated"], HEX["virtual"]),
+        (),
+    ),
+    "fig4": (
+        "Fig. 4: x_M vs x_d, from x_M(0) [mm]",
+        [f"x_M,{a}" for a in AXES] + [f"x_d,{a}" for a in AXES],
+        RGB + RGB,
+        (3, 4, 5),
+    ),
+    "fig5": (
+        "Fig. 5: r~_X, r~_Y vs targets",
+        [f"r~_X{a}" for a in AXES]
+        + [f"r~_Y{a}" for a in AXES]
+        + [f"r~_Xd{a}" for a in AXES]
+        + [f"r~_Yd{a}" for a in AXES],
+        RGB + ("#c6c", "#fa0", "#0cc") + RGB + ("#c6c", "#fa0", "#0cc"),
+        tuple(range(6, 12)),
+    ),
+    "fig6": (
+        "Fig. 6: joint velocities [rad/s]",
+        [f"q_dot_{k}" for k in range(13)],
+        ("#d33",) * 4 + ("#3a3",) * 4 + ("#36d",) * 5,
+        (),
+    ),
+    "fig7": (
+        "Fig. 7: object velocity",
+        [f"v_{a} [mm/s]" for a in AXES] + [f"w_{a} [rad/s]" for a in AXES],
+        RGB + RGB,
+        (3, 4, 5),
+    ),
     "fig8": ("Fig. 8: grasp forces [N]", [f"f_{f}" for f in FINGERS] + ["f_d"], RGB + ("#000",), (3,)),
     "energy": ("Total energy [mJ] (never rises while the target is held)", ["E"], ("#a0a",), ()),
-    "models": ("MuJoCo vs the paper's model", ["|dx_M| [mm]", "|dx| [mm]", "attitude [deg]"]
-               + [f"f_{f} mujoco [N]" for f in FINGERS] + [f"f_{f} paper [N]" for f in FINGERS],
-               ("#a0a", "#08c", "#f80") + RGB + RGB, (6, 7, 8)),
-}  # fmt: skip
+    "models": (
+        "MuJoCo vs the paper's model",
+        ["|dx_M| [mm]", "|dx| [mm]", "attitude [deg]"]
+        + [f"f_{f} mujoco [N]" for f in FINGERS]
+        + [f"f_{f} paper [N]" for f in FINGERS],
+        ("#a0a", "#08c", "#f80") + RGB + RGB,
+        (6, 7, 8),
+    ),
+}
 GHOST_COLUMNS = ("x_m", "x", "R", "f")
 ESTIMATE_COLUMNS = ("R_est",)  # plotted where the recording has them (the observer's estimate)
 # Angles are never negative: the y-axis stops at 0, so a sample without an estimate, drawn at OFF,
 # falls below it (clipped, as the markers are) and every value stays finite (see _with_markers).
-Y_SCALES = {"observer": {"y": uplot.Scale(range={"min": {"pad": 0.1, "soft": 0.0, "mode": 3, "hard": 0.0},
-                                                 "max": {"pad": 0.1, "soft": 0.0, "mode": 3}})}}  # fmt: skip
+Y_SCALES = {
+    "observer": {
+        "y": uplot.Scale(
+            range={
+                "min": {"pad": 0.1, "soft": 0.0, "mode": 3, "hard": 0.0},
+                "max": {"pad": 0.1, "soft": 0.0, "mode": 3},
+            }
+        )
+    }
+}
 MARKERS = (("shown", "#000"), ("branch", "#f80"))
 
 
@@ -57,8 +95,11 @@ def _series(w: dict, view: LoopView, name: str) -> list[np.ndarray]:
     if name == "mismatch":
         ref = view.references.get(view.primary, view.snapshot)
         angle = mismatch_angle_deg(w["R"], ref.R, w["r_virtual"], ref.r_virtual)
-        return [angle, np.linalg.norm(w["x"] - w["x_m"], axis=1) * 1e3,
-                np.linalg.norm(w["x_m"] - w["x_d"], axis=1) * 1e3]  # fmt: skip
+        return [
+            angle,
+            np.linalg.norm(w["x"] - w["x_m"], axis=1) * 1e3,
+            np.linalg.norm(w["x_m"] - w["x_d"], axis=1) * 1e3,
+        ]
     if name == "observer":
         ref = view.references.get(view.primary, view.snapshot)
         virtual = mismatch_angle_deg(w["R"], ref.R, w["r_virtual"], ref.r_virtual)
@@ -70,8 +111,13 @@ def _series(w: dict, view: LoopView, name: str) -> list[np.ndarray]:
         if "paper:x_m" not in w:
             return [np.full(len(w["t"]), np.nan)] * 9
         turn = mismatch_angle_deg(w["R"], w["paper:R"], np.eye(3), np.eye(3))
-        return [np.linalg.norm(w["x_m"] - w["paper:x_m"], axis=1) * 1e3, np.linalg.norm(w["x"] - w["paper:x"],
-                axis=1) * 1e3, turn, *w["f"].T, *w["paper:f"].T]  # fmt: skip
+        return [
+            np.linalg.norm(w["x_m"] - w["paper:x_m"], axis=1) * 1e3,
+            np.linalg.norm(w["x"] - w["paper:x"], axis=1) * 1e3,
+            turn,
+            *w["f"].T,
+            *w["paper:f"].T,
+        ]
     if name == "fig4":
         return [*((w["x_m"] - x_m0) * 1e3).T, *((w["x_d"] - x_m0) * 1e3).T]
     if name == "fig5":
@@ -147,16 +193,24 @@ class PlotsFolder(Folder):
             for name, (title, labels, colors, dashed) in PLOTS.items():
                 series = [uplot.Series(label="t [s]")]
                 for k, (label, color) in enumerate(zip(labels, colors, strict=True)):
-                    series.append(uplot.Series(label=label, stroke=color, width=1.5,
-                                               dash=[4, 4] if k in dashed else None))  # fmt: skip
+                    series.append(
+                        uplot.Series(label=label, stroke=color, width=1.5, dash=[4, 4] if k in dashed else None)
+                    )
                 for label, color in MARKERS:
                     series.append(uplot.Series(label=label, stroke=color, width=1.0, scale=MARKER_SCALE))
                 data = tuple(np.zeros(2, dtype=np.float32) for _ in series)
-                self.plots[name] = gui.add_uplot(data, tuple(series), title=title, aspect=1.6,
-                                                 scales={"x": uplot.Scale(time=False, auto=True),
-                                                         MARKER_SCALE: uplot.Scale(auto=False, range=(0.0, 1.0)),
-                                                         **Y_SCALES.get(name, {})},
-                                                 visible=name != "models" or len(panel.view.snapshots) > 1)  # fmt: skip
+                self.plots[name] = gui.add_uplot(
+                    data,
+                    tuple(series),
+                    title=title,
+                    aspect=1.6,
+                    scales={
+                        "x": uplot.Scale(time=False, auto=True),
+                        MARKER_SCALE: uplot.Scale(auto=False, range=(0.0, 1.0)),
+                        **Y_SCALES.get(name, {}),
+                    },
+                    visible=name != "models" or len(panel.view.snapshots) > 1,
+                )
 
     def update(self, view: LoopView, shared: Shared) -> None:
         both = len(view.snapshots) > 1

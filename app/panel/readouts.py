@@ -21,21 +21,30 @@ def mismatch_markdown(view: LoopView) -> str:
         ref = view.references.get(name, snap)
         angle = mismatch_angle_deg(snap.R, ref.R, snap.r_virtual, ref.r_virtual)
         label = "" if len(view.snapshots) == 1 else f"**{name}**: "
-        lines.append(f"{label}|x - x_M| = **{mismatch_position(snap.x, snap.x_m) * 1e3:.2f} mm**, "
-                     f"true-vs-virtual angle = **{angle:.2f} deg** (relative to t = {ref.t:.2f} s)")  # fmt: skip
+        lines.append(
+            f"{label}|x - x_M| = **{mismatch_position(snap.x, snap.x_m) * 1e3:.2f} mm**, "
+            f"true-vs-virtual angle = **{angle:.2f} deg** (relative to t = {ref.t:.2f} s)"
+        )
     names = list(view.snapshots)
-    lines += ["", "| finger | " + " | ".join(f"f_j [N] {n}" if len(names) > 1 else "f_j [N]" for n in names)
-              + " | Δr_j [mm] |", "|---" * (len(names) + 2) + "|"]  # fmt: skip
+    lines += [
+        "",
+        "| finger | " + " | ".join(f"f_j [N] {n}" if len(names) > 1 else "f_j [N]" for n in names) + " | Δr_j [mm] |",
+        "|---" * (len(names) + 2) + "|",
+    ]
     first = view.snapshots[names[0]]
     for j, finger in enumerate(FINGERS):
-        forces = " | ".join(f"{view.snapshots[n].f[j]:.3f}" + (" (detached)" if view.snapshots[n].f[j] <= 0 else "")
-                            for n in names)  # fmt: skip
+        forces = " | ".join(
+            f"{view.snapshots[n].f[j]:.3f}" + (" (detached)" if view.snapshots[n].f[j] <= 0 else "") for n in names
+        )
         lines.append(f"| {finger} | {forces} | {first.dr[j] * 1e3:.2f} |")
     if len(names) > 1:
         a, b = (view.snapshots[n] for n in names)
         turn = mismatch_angle_deg(a.R, b.R, np.eye(3), np.eye(3))
-        lines += ["", f"between the models: |x_M| {np.linalg.norm(a.x_m - b.x_m) * 1e3:.3f} mm, "
-                      f"|x| {np.linalg.norm(a.x - b.x) * 1e3:.3f} mm, attitude {turn:.2f} deg"]  # fmt: skip
+        lines += [
+            "",
+            f"between the models: |x_M| {np.linalg.norm(a.x_m - b.x_m) * 1e3:.3f} mm, "
+            f"|x| {np.linalg.norm(a.x - b.x) * 1e3:.3f} mm, attitude {turn:.2f} deg",
+        ]
     for name in names:
         lines += explanation_lines(view, name)
     return "\n".join(lines)
@@ -62,9 +71,14 @@ def explanation_lines(view: LoopView, name: str) -> list[str]:
         return []
     model = f" ({name})" if len(view.snapshots) > 1 else ""
     seen = "no estimate" if why["estimate_deg"] is None else f"**{why['estimate_deg']:.2f} deg**"
-    lines = ["", f"**Why they part{model}**: the angle {why['angle']:.2f} deg is each finger's rolling "
-                 f"(arrows on the faces, x{ROLL_SCALE:g}); estimated vs true (from q, q_dot alone): {seen}", "",
-             "| finger | rolled [mm] | slipped [mm] | share [deg] |", "|---|---|---|---|"]  # fmt: skip
+    lines = [
+        "",
+        f"**Why they part{model}**: the angle {why['angle']:.2f} deg is each finger's rolling "
+        f"(arrows on the faces, x{ROLL_SCALE:g}); estimated vs true (from q, q_dot alone): {seen}",
+        "",
+        "| finger | rolled [mm] | slipped [mm] | share [deg] |",
+        "|---|---|---|---|",
+    ]
     for j, finger in enumerate(FINGERS):
         rolled, slipped = why["rolled"][j] * 1e3, why["slip"][j] * 1e3
         lines.append(f"| {finger} | {rolled:.2f} | {slipped:.2f} | {why['share'][j]:.2f} |")
@@ -108,9 +122,12 @@ def legend_html() -> str:
         ("estimated", "estimated object frame x_est, R_est (from q, q_dot alone)"),
         ("target", "target x_d, R~_d"),
     )
-    spans = "".join(f'<span style="white-space:nowrap;margin-right:10px"><span style="display:inline-block;'
-                    f'width:10px;height:10px;border-radius:5px;background:rgb{FRAME_COLORS[key]};margin-right:4px">'
-                    f'</span>{text}</span> ' for key, text in items)  # fmt: skip
+    spans = "".join(
+        f'<span style="white-space:nowrap;margin-right:10px"><span style="display:inline-block;'
+        f'width:10px;height:10px;border-radius:5px;background:rgb{FRAME_COLORS[key]};margin-right:4px">'
+        f"</span>{text}</span> "
+        for key, text in items
+    )
     spans += (
         f"<br><span>arrows on the faces: each contact point's roll since the grasp "
         f"(x{ROLL_SCALE:g}, in its finger's colour)</span>"

@@ -65,12 +65,19 @@ class TargetFolder(Folder):
         gui = self.gui
         with gui.add_folder("Target"):
             steer = {mode: label for label, mode in STEER_CHOICES.items()}[steer_of(panel.view)]
-            self.steer = self.steerable(gui.add_dropdown(
-                "Steer", tuple(STEER_CHOICES), initial_value=steer,
-                hint="what the target moves: the virtual frame of the fingertips (the paper's), or the object "
-                     "itself as estimated from q and q_dot alone (the blind observer; not the paper's)"))  # fmt: skip
-            gui.add_markdown(f"Drag the gizmo, or type x_d (from x_M(0)) and a turn of R~(0): at most "
-                             f"{REACHABLE_OFFSET_M * 1e3:.0f} mm and {REACHABLE_TURN_DEG:.0f} deg.")  # fmt: skip
+            self.steer = self.steerable(
+                gui.add_dropdown(
+                    "Steer",
+                    tuple(STEER_CHOICES),
+                    initial_value=steer,
+                    hint="what the target moves: the virtual frame of the fingertips (the paper's), or the object "
+                    "itself as estimated from q and q_dot alone (the blind observer; not the paper's)",
+                )
+            )
+            gui.add_markdown(
+                f"Drag the gizmo, or type x_d (from x_M(0)) and a turn of R~(0): at most "
+                f"{REACHABLE_OFFSET_M * 1e3:.0f} mm and {REACHABLE_TURN_DEG:.0f} deg."
+            )
             self.offset = self.steerable(gui.add_vector3("x_d - x_M(0) [mm]", (0.0, 0.0, 0.0), step=0.1))
             self.turn = self.steerable(gui.add_vector3("turn of R~_d [deg]", (0.0, 0.0, 0.0), step=0.1))
             self.apply = self.steerable(gui.add_button("Apply target"))

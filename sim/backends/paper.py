@@ -56,7 +56,7 @@ from blindgrasp.sim.backends.paper_kernels import (
     paper_advance,
     paper_record,
     paper_sample,
-)  # fmt: skip
+)
 from blindgrasp.sim.backends.snapshot import ROW_WIDTH
 from blindgrasp.sim.gravity import gravity_of
 
