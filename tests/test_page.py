@@ -190,6 +190,9 @@ def test_the_estimated_frame_is_drawn_at_the_estimate(sessions, tmp_path):
     assert near.sum() > 30, f"{near.sum()} pixels of the estimate's colour near its origin"
 
 
+# Once more on failure: in CI (a software-rendered page on 2 loaded cores) the first chart once
+# showed no stroke for the 5 s this test looks; a chart that draws nothing fails twice.
+@pytest.mark.flaky(reruns=1)
 @pytest.mark.parametrize("mode", ["mujoco", "paper", "both"])
 def test_each_plot_draws(sessions, mode, tmp_path):
     """After 3 s of the Explain tab every plot has a finite y-range (uPlot's own scale, read in

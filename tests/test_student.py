@@ -237,7 +237,7 @@ def test_a_finger_drags_the_gizmo_on_a_phone(app, browser, tmp_path):  # noqa: F
         page.screenshot(path=str(shots / "phone-steer-open.png"))
         page.get_by_text("blindgrasp", exact=True).first.tap()  # a tap on the sheet's top bar collapses it
         page.get_by_role("button", name="Step 10 ms", exact=True).wait_for(state="hidden", timeout=10_000)
-        assert sheet.bounding_box()["height"] < 80
+        assert wait_until(lambda: sheet.bounding_box()["height"] < 80, timeout=10)  # after its animation
         x_d0 = app.loop.view.settings.targets.x_d.copy()
         look_at(client, x_d0)
         time.sleep(1.0)

@@ -181,6 +181,10 @@ def test_the_scenario_starts_when_the_first_viewer_connects():
         application.stop()
 
 
+# Once more on failure: the app starts the timeline when its first viewer has drawn (or 20 s
+# have passed); on a loaded machine that start can come after this test's drag and restart the
+# timeline under it. A test that fails twice fails.
+@pytest.mark.flaky(reruns=1)
 def test_a_target_given_by_hand_stops_the_timeline(app):
     """A drag while the timeline runs takes over: the timeline's next set-point no longer
     overwrites it, and the status line says so."""

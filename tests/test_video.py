@@ -212,7 +212,8 @@ def test_the_app_downloads_a_video_of_the_recorded_window(gl, app, tmp_path, mon
     monkeypatch.setattr(export, "VIDEO_S", 0.5)  # the newest half second of video (16 frames at 1x): a short test
 
     loop = app.loop
-    assert wait_until(lambda: len(loop.recording) > 30, timeout=30)
+    # more than the half second the video shows (on a fast machine the test reaches here sooner)
+    assert wait_until(lambda: len(loop.recording) > 80, timeout=60)
     client = ViserTestClient(app.server.get_port())
     try:
         button = client.gui_uuid(VIDEO_LABEL)

@@ -64,7 +64,8 @@ class TargetFolder(Folder):
         super().__init__(panel)
         gui = self.gui
         with gui.add_folder("Target"):
-            steer = {mode: label for label, mode in STEER_CHOICES.items()}[steer_of(panel.view)]
+            self._followed = steer_of(panel.view)  # the steering update() last showed
+            steer = {mode: label for label, mode in STEER_CHOICES.items()}[self._followed]
             self.steer = self.steerable(
                 gui.add_dropdown(
                     "Steer",
@@ -109,7 +110,8 @@ class TargetFolder(Folder):
             self.steer.value = shown
 
     def update(self, view: LoopView, shared: Shared) -> None:
-        if shared.readout_due:
+        if shared.readout_due and steer_of(view) != self._followed:  # what the loop changed only (see TermsFolder)
+            self._followed = steer_of(view)
             self._show_steer(view)
         if view.target_version == self._version:
             return

@@ -70,6 +70,7 @@ class TermsFolder(Folder):
                     "shows as 10 deg",
                 )
             )
+        self._followed: dict[str, object] = {}  # what update() last showed of the loop's settings
         for name, box in self.terms.items():
             box.on_update(self._term(name))
 
@@ -108,10 +109,15 @@ class TermsFolder(Folder):
     def update(self, view: LoopView, shared: Shared) -> None:
         if not shared.readout_due:
             return
-        for name, box in self.terms.items():
-            if box.value != getattr(view.settings.terms, name):
-                box.value = getattr(view.settings.terms, name)
-        self._show_gravity(view)
+        # Only what the loop changed is shown (a reset, another viewer, a lesson): a view that still
+        # lags this viewer's own click must not put the old value back (the click after it, to
+        # that old value, would then be no change to viser and never sent).
+        if self._followed.get("settings") != (view.settings.terms, view.settings.gravity):
+            self._followed["settings"] = (view.settings.terms, view.settings.gravity)
+            for name, box in self.terms.items():
+                if box.value != getattr(view.settings.terms, name):
+                    box.value = getattr(view.settings.terms, name)
+            self._show_gravity(view)
         for key, box in (
             ("forces", self.forces),
             ("traces", self.traces),
