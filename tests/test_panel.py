@@ -60,6 +60,9 @@ def test_the_steer_switch_submits_what_the_targets_steer(app, viewer):
     assert app.loop.view.settings.steer == "virtual"
 
 
+# Once more on failure: in CI on 2 loaded cores it failed once (the gravity switched back off
+# was not seen within wait_until's time); alone it passes. Twice fails.
+@pytest.mark.flaky(reruns=1)
 def test_term_switches_and_gravity(app, viewer):
     loop = app.loop
     _set(viewer, "u_r: virtual attitude (26)", False)
