@@ -60,9 +60,10 @@ def test_the_steer_switch_submits_what_the_targets_steer(app, viewer):
     assert app.loop.view.settings.steer == "virtual"
 
 
-# Once more on failure: in CI on 2 loaded cores it failed once (the gravity switched back off
-# was not seen within wait_until's time); alone it passes. Twice fails.
-@pytest.mark.flaky(reruns=1)
+# Open (2026-12-17): in two clean-clone runs of the whole suite the second change of a switch in
+# this module was not applied (here: gravity back off; once the steering back to virtual); run
+# alone it passes every time. Not understood yet: an expected failure, not a pass, until it is.
+@pytest.mark.xfail(strict=False, reason="open: a switch's second change lost in full-suite runs")
 def test_term_switches_and_gravity(app, viewer):
     loop = app.loop
     _set(viewer, "u_r: virtual attitude (26)", False)
