@@ -89,6 +89,8 @@ def bench_pipeline(sim_seconds: float, rounds: int = 3) -> dict:
     walls: dict[str, list[float]] = {"every_step": [], "1khz": [], "raw": []}
     summaries = {}
     steps = 0
+    for every in (1, 4):  # the first call of a process loads the compiled kernels: not timed
+        run_scenario(scenario, MujocoBackend(control_every=every), duration=0.05)
     for _ in range(rounds):
         for key, every in (("every_step", 1), ("1khz", 4)):
             backend = MujocoBackend(control_every=every)
@@ -422,6 +424,7 @@ def bench_paper(sim_seconds: float) -> dict:
     from blindgrasp.sim.run import run_scenario
     from blindgrasp.sim.scenario import load_scenario
 
+    run_scenario(load_scenario("paper-steps"), PaperBackend(), duration=0.05)  # loads the kernels: not timed
     backend = PaperBackend()
     result = run_scenario(load_scenario("paper-steps"), backend, duration=sim_seconds)
     return {

@@ -19,8 +19,12 @@ def test_gizmo_drag_moves_target_and_virtual_frame(app):
         x_m0 = app.loop.view.grasp_frame[0]
         goal = x_m0 + np.array([0.0, 0.003, 0.0])
         assert client.wait_for(lambda: len(client.positions("/virtual_frame")) > 0)
+        client.gui_uuid("Pause")  # the viewer's whole panel is built (its gizmo is made last) and wired
+        t0 = app.loop.view.t
         client.drag_target(goal)
-        assert wait_until(lambda: np.allclose(app.loop.view.settings.targets.x_d, goal, atol=1e-9)), "x_d not applied"
+        applied = wait_until(lambda: np.allclose(app.loop.view.settings.targets.x_d, goal, atol=1e-9), timeout=30)
+        view = app.loop.view
+        assert applied, f"x_d not applied: {view.settings.targets.x_d} (t {t0} -> {view.t}, {view.status.code})"
         assert app.loop.view.target_source == "gizmo"
         # The published virtual frame moves toward the target (y rises by more than 1.5 mm).
         assert client.wait_for(

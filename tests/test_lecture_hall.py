@@ -246,10 +246,6 @@ def test_speed_and_presets_from_a_hand_made_message_are_refused(app):
         client.close()
 
 
-# Open (2026-12-17): in a full-suite run on a clean clone the first accepted pose did not reach the
-# other viewer in time; alone it passes (and 1 run in 3 failed under load). Not understood yet:
-# an expected failure, not a pass, until it is.
-@pytest.mark.xfail(strict=False, reason="open: a relayed pose late in full-suite runs")
 def test_a_refused_pose_never_reaches_another_viewer(app):
     port = app.server.get_port()
     a, b = ViserTestClient(port), ViserTestClient(port)
@@ -260,8 +256,14 @@ def test_a_refused_pose_never_reaches_another_viewer(app):
         a.drag_target(good)
         assert wait_until(lambda: any(np.allclose(p, good, atol=1e-9) for p in b.positions("/target")))
         before = len(b.messages)
+
+        def made_again() -> int:  # a's own gizmo put (made again) at the accepted pose
+            return sum(len(p) == 3 and np.allclose(p, good, atol=1e-9) for p in a.positions("/target"))
+
         a.drag_target([float("nan"), 0.0, 0.0])
+        n = made_again()
         a.drag_target([0.01, 0.02], wxyz=(1.0, 0.0, 0.0, 0.0))  # a wrong length
+        assert wait_until(lambda: made_again() > n), "a's gizmo was not put back after a pose of the wrong length"
         assert wait_until(lambda: len(a.notifications()) >= 1)
         # ... a refused one does not: b's /target poses since then, up to a second accepted pose
         # sent after the refused ones (messages keep their order), are the accepted poses only.
@@ -277,6 +279,9 @@ def test_a_refused_pose_never_reaches_another_viewer(app):
         ), poses
         assert not b.notifications()  # nothing of a's refusal on b's page
         assert not any("ignored" in json.dumps(m) for m in later if m.get("type", "").startswith("Gui"))
+        # The pose of the wrong length stayed in a's handle until the next one: the page was drawn
+        # throughout (it once failed every frame in between, and b's pose came late).
+        assert not app.loop.errors, app.loop.errors
     finally:
         a.close()
         b.close()

@@ -185,7 +185,12 @@ class Panel:
         if self.dragging or self.gone:
             return
         position, wxyz = gizmo_pose(view.settings.targets, view.grasp_frame[1])
-        if not (np.allclose(self.gizmo.position, position, atol=1e-12) and np.allclose(self.gizmo.wxyz, wxyz)):
+        # The handle holds what the viewer last sent. A refused pose of the wrong length cannot be
+        # assigned over (viser compares the new pose with it): the gizmo is made again instead.
+        now_p, now_q = np.shape(self.gizmo.position), np.shape(self.gizmo.wxyz)
+        if now_p != position.shape or now_q != wxyz.shape:
+            self._make_gizmo()
+        elif not (np.allclose(self.gizmo.position, position, atol=1e-12) and np.allclose(self.gizmo.wxyz, wxyz)):
             self.gizmo.position, self.gizmo.wxyz = position, wxyz
 
     # -- read-outs (the simulation thread) ------------------------------------------------------------

@@ -78,6 +78,16 @@ ESTIMATE_COLUMNS = ("R_est",)  # plotted where the recording has them (the obser
 # Angles are never negative: the y-axis stops at 0, so a sample without an estimate, drawn at OFF,
 # falls below it (clipped, as the markers are) and every value stays finite (see _with_markers).
 Y_SCALES = {
+    # The angle and |x_M - x_d| are 0 at the grasp and while a target is held: padded below 0 (no
+    # soft limit there), so that a zero line is drawn inside the chart, not on its bottom border.
+    "mismatch": {
+        "y": uplot.Scale(
+            range={
+                "min": {"pad": 0.1, "soft": 0.0, "mode": 0},
+                "max": {"pad": 0.1, "soft": 0.0, "mode": 3},
+            }
+        )
+    },
     "observer": {
         "y": uplot.Scale(
             range={
