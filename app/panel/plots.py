@@ -95,7 +95,7 @@ Y_SCALES = {
                 "max": {"pad": 0.1, "soft": 0.0, "mode": 3},
             }
         )
-    }
+    },
 }
 MARKERS = (("shown", "#000"), ("branch", "#f80"))
 
