@@ -62,8 +62,11 @@ run: install
 paper: install
 	$(PY) -m blindgrasp run --scenario paper-steps --backend mujoco --out runs/paper-steps --progress
 
+# Two test workers (pytest-xdist; a file's tests stay on one worker, which its fixtures share), the
+# kernels compiled first (both backends side by side) so that the workers do not compile them twice.
 test: install $(RAY_STAMP) $(RERUN_STAMP) $(VIDEO_STAMP) $(CHROMIUM) offscreen-gl
-	$(PY) -m pytest -q
+	$(PY) -c "from blindgrasp.sim.backends import compile_kernels; compile_kernels()"
+	$(PY) -m pytest -q -n 2 --dist loadfile
 
 lint: install
 	$(PY) -m ruff check .

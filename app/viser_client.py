@@ -15,7 +15,7 @@ import zstandard
 from websockets.sync.client import connect
 
 
-def wait_until(predicate, timeout: float = 10.0, poll: float = 0.01) -> bool:
+def wait_until(predicate, timeout: float = 10.0, poll: float = 0.05) -> bool:
     """Poll predicate() until it holds or timeout seconds pass (the tests and the bench share it)."""
     end = time.monotonic() + timeout
     while time.monotonic() < end:
@@ -169,6 +169,17 @@ class ViserTestClient:
             got = [m for m in self.messages if m.get("type") == "FileTransferPart"]
         return start, got
 
+    def wait_for_download(self, timeout: float) -> tuple[dict | None, list[dict]]:
+        """download_parts() once every part of the first download has arrived (or timeout passed):
+        each look scans every message received, so a few times a second, not a hundred."""
+
+        def complete() -> bool:
+            start, got = self.download_parts()
+            return start is not None and len(got) >= start["part_count"]
+
+        wait_until(complete, timeout=timeout, poll=0.25)
+        return self.download_parts()
+
     def notifications(self) -> list[str]:
         with self._lock:
             return [
@@ -224,9 +235,7 @@ def download(port: int, label: str, clicks: int, out) -> None:
     for _ in range(clicks):
         client.click(button)
 
-    parts = client.download_parts
-    wait_until(lambda: parts()[0] is not None and len(parts()[1]) >= parts()[0]["part_count"], timeout=300)
-    start, got = parts()
+    start, got = client.wait_for_download(timeout=300)
     body = b"".join(bytes(m["content"]) for m in sorted(got, key=lambda m: m["part_index"]))
     out.put((len(body), start["size_bytes"] if start else -1, body.count(b"\n"), client.notifications()))
     client.close()

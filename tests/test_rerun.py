@@ -169,9 +169,8 @@ def test_the_app_downloads_an_rrd_and_says_how_to_get_the_extra(app, tmp_path, m
         monkeypatch.undo()
         client.click(button)
 
-        parts = client.download_parts
-        assert wait_until(lambda: parts()[0] is not None and len(parts()[1]) >= parts()[0]["part_count"], timeout=120)
-        start, got = parts()
+        start, got = client.wait_for_download(timeout=120)
+        assert start is not None and len(got) >= start["part_count"], "the download never completed"
         assert start["filename"] == "blindgrasp_recording.rrd"
         path = tmp_path / start["filename"]
         path.write_bytes(b"".join(bytes(m["content"]) for m in sorted(got, key=lambda m: m["part_index"])))

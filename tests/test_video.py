@@ -220,9 +220,8 @@ def test_the_app_downloads_a_video_of_the_recorded_window(gl, app, tmp_path, mon
         client.click(button)
         assert client.wait_for(lambda: client.props(VIDEO_LABEL).get("label") == VIDEO_BUSY, timeout=10)
         t_clicked = loop.t
-        parts = client.download_parts
-        assert wait_until(lambda: parts()[0] is not None and len(parts()[1]) >= parts()[0]["part_count"], timeout=300)
-        start, got = parts()
+        start, got = client.wait_for_download(timeout=300)
+        assert start is not None and len(got) >= start["part_count"], "the download never completed"
         assert client.wait_for(lambda: client.props(VIDEO_LABEL).get("label") == VIDEO_LABEL, timeout=10)
         assert loop.t > t_clicked  # the physics ran while the video was made
         assert start["filename"] == FILES["mp4"]

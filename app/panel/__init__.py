@@ -94,6 +94,7 @@ class Panel:
         self.steering = app.access.can_steer(client.client_id)
         self.gui.configure_theme(control_width="large")
         self.dragging = False
+        self._released = None  # (targets, when) of a drag just ended, until a view holds them
         self._notes: dict[str, tuple[float, object]] = {}  # text -> (when, notification): repeats merge
         phone.add_phone_style(self.gui)
         self.folders: list[Folder] = [readouts.StatusLine(self), readouts.Legend(self)]
@@ -180,10 +181,25 @@ class Panel:
 
         wire_gizmo(self, self.gizmo)
 
+    RELEASE_S = 1.0  # s after a drag's end that the gizmo waits for a view holding its last pose
+
+    def release(self, targets) -> None:
+        """The drag ended on `targets` (submitted): the gizmo follows the published target again
+        from the first view that holds them (the views before are older than the drag's end)."""
+        self._released = (targets, time.monotonic())
+        self.dragging = False
+
     def show_target(self, view: LoopView) -> None:
         """Move this viewer's gizmo to the target in force (not while this viewer drags it)."""
         if self.dragging or self.gone:
             return
+        if self._released is not None:
+            targets, when = self._released
+            now = view.settings.targets
+            taken = np.allclose(now.x_d, targets.x_d, atol=1e-12) and np.allclose(now.r_d, targets.r_d, atol=1e-12)
+            if not taken and time.monotonic() - when < self.RELEASE_S:
+                return
+            self._released = None
         position, wxyz = gizmo_pose(view.settings.targets, view.grasp_frame[1])
         # The handle holds what the viewer last sent. A refused pose of the wrong length cannot be
         # assigned over (viser compares the new pose with it): the gizmo is made again instead.

@@ -22,14 +22,15 @@ def steer_of(view: LoopView) -> str:
     return getattr(view.settings, "steer", "virtual")
 
 
-def submit_target(panel, event, targets: Targets, source: str) -> bool:
-    """Clamp to the reachable workspace (telling this viewer when it does), then submit."""
+def submit_target(panel, event, targets: Targets, source: str) -> Targets | None:
+    """Clamp to the reachable workspace (telling this viewer when it does), then submit; the
+    targets submitted, None if this viewer may not steer."""
     clamped, note = clamp_targets(targets, panel.view.grasp_frame)
     if not panel.submit(event, cmd.SetTarget(clamped, source if note is None else "clamped")):
-        return False
+        return None
     if note:
         panel.refuse(note)
-    return True
+    return clamped
 
 
 def wire_gizmo(panel, gizmo) -> None:
@@ -38,25 +39,28 @@ def wire_gizmo(panel, gizmo) -> None:
 
     @gizmo.on_update
     async def _(event) -> None:
+        # The pose first, and `dragging` cleared only once it is submitted: the drawing thread puts
+        # the handle back at the target in force whenever no drag is under way (a drag's last pose
+        # read after that was the old target, and the drag was lost).
+        position, wxyz = np.asarray(gizmo.position, float), np.asarray(gizmo.wxyz, float)
         if event.phase == "start":
             panel.dragging = True
-        elif event.phase == "end":
-            panel.dragging = False
-        position, wxyz = np.asarray(gizmo.position, float), np.asarray(gizmo.wxyz, float)
         ok = position.shape == (3,) and wxyz.shape == (4,) and np.all(np.isfinite(position))
         ok = ok and np.all(np.isfinite(wxyz)) and 0.5 < np.linalg.norm(wxyz) < 2.0
-        accepted = False
+        submitted = None
         if ok:
             try:
                 targets = targets_from_gizmo(position, wxyz, panel.view.grasp_frame[1])
-                accepted = submit_target(panel, event, targets, "gizmo")
+                submitted = submit_target(panel, event, targets, "gizmo")
             except ConfigError:
-                accepted = False
-        if not accepted:
+                submitted = None
+        if submitted is None:
             if ok is False and panel.steering:
                 panel.refuse("gizmo pose ignored: not a finite pose")
             panel.dragging = False
             panel.show_target(panel.view)
+        elif event.phase == "end":
+            panel.release(submitted)
 
 
 class TargetFolder(Folder):

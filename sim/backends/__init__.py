@@ -35,3 +35,23 @@ def make_models(name: str, dt: float | None = None, control_every: int = 1) -> d
         return {n: make_backend(n, None, control_every) for n in BACKENDS}
     backend = make_backend(name, dt, control_every)
     return {backend.name: backend}
+
+
+def _compile(name: str) -> str:
+    from blindgrasp.sim.run import run_scenario
+    from blindgrasp.sim.scenario import load_scenario
+
+    run_scenario(load_scenario("hold"), make_backend(name), duration=0.05)
+    return name
+
+
+def compile_kernels() -> None:
+    """Compile (or load from the cache) each backend's kernels, one process a backend, side by side:
+    `make test` runs this before the test workers start, so that they do not each compile the same
+    kernels at once (several minutes on a clean clone)."""
+    import multiprocessing as mp
+    from concurrent.futures import ProcessPoolExecutor
+
+    with ProcessPoolExecutor(len(BACKENDS), mp_context=mp.get_context("spawn")) as pool:
+        for name in pool.map(_compile, BACKENDS):
+            print(f"the {name} kernels are compiled")
