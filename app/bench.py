@@ -127,15 +127,21 @@ def bench_pipeline(sim_seconds: float, rounds: int = 3) -> dict:
 
 
 @njit(cache=True)
-def _contact_law_loop(n, d_ptr, offs, finger_of_geom, pairs, radii, solref):
+def _contact_law_loop(n, mj, contacts, physics):
     for _ in range(n):
-        contact_law(d_ptr, offs, finger_of_geom, pairs, radii, solref)
+        contact_law(mj, contacts, physics)
 
 
 @njit(cache=True)
-def _control_loop(n, qpos, qvel, ctrl, *args):
+def _control_loop(n, mj, hand, law, out):
     for _ in range(n):
-        control(qpos, qvel, ctrl, *args)
+        control(mj, hand, law, law.target, out)
+
+
+@njit(cache=True)
+def _sample_loop(n, row, mj, contacts, hand, law, out, physics, push, observer):
+    for _ in range(n):
+        mj_sample(row, mj, contacts, hand, law, out, physics, push, observer)
 
 
 def held_grasp(seconds: float = 1.0):
@@ -154,9 +160,8 @@ def bench_budget(calls: int = 2000, rounds: int = 7) -> dict:
     a held grasp (3 contacts): mj_step, the contact law, the controller, a sample row (one per 4
     steps at 1 kHz). Medians over interleaved rounds [us]."""
     backend, state = held_grasp()
-    d = backend.data
-    ctl = backend.controller_args()
-    sample_args = backend.sample_args(np.empty_like(backend.sample_row()))
+    g = backend.kernel_groups()
+    row = np.empty_like(backend.sample_row())
     batch = 40  # steps before the state is restored (the held torque keeps the grasp for that long)
 
     def mj_steps():
@@ -169,15 +174,13 @@ def bench_budget(calls: int = 2000, rounds: int = 7) -> dict:
             backend.set_state(state)
 
     def contact():
-        _contact_law_loop(calls, *backend.contact_law_args())
+        _contact_law_loop(calls, g.mj, g.contacts, g.physics)
 
     def controller():
-        _control_loop(calls, d.qpos, d.qvel, d.ctrl, *ctl)
+        _control_loop(calls, g.mj, g.hand, g.law, g.out)
 
-    def sample():
-        for _ in range(calls // 10):
-            for _ in range(10):
-                mj_sample(*sample_args)
+    def sample():  # in a compiled loop, as the pipeline takes its samples (mj_record)
+        _sample_loop(calls, row, g.mj, g.contacts, g.hand, g.law, g.out, g.physics, g.push, g.observer)
 
     times = {"mj_step": [], "restore": [], "contact_law": [], "controller": [], "sample": []}
     funs = {

@@ -16,13 +16,14 @@ from blindgrasp.control import BlindController, Gains, HandKinematics, Targets, 
 from blindgrasp.control.errors import ConfigError
 from blindgrasp.control.gravity import pack_terms
 from blindgrasp.control.kinematics import NQ, tip_kinematics
-from blindgrasp.control.law import pack_targets
+from blindgrasp.control.law import pack_gains, pack_targets
 from blindgrasp.control.observer import STATE_SIZE as OBSERVER_SIZE
 from blindgrasp.control.observer import Known, observer_start
 from blindgrasp.control.paths import HAND_XML
 from blindgrasp.control.steer import COMMAND_SIZE, GOAL_SIZE, check_steer, object_goal, pack_goal
 from blindgrasp.sim.backends.checks import SimulationDiverged, Watchdog
 from blindgrasp.sim.backends.fingertip import CONTACT_DEPTH, FACE_AXIS, FACE_SIGN, TANGENTS
+from blindgrasp.sim.backends.kernel_args import Law, Observer, Push, new_law_out
 from blindgrasp.sim.backends.push import P_ANCHOR_R, P_ANCHOR_X, P_SPRING, P_WRENCH, new_push
 from blindgrasp.sim.backends.snapshot import ROW_WIDTH, Snapshot, snapshot_from_flat
 
@@ -68,6 +69,8 @@ class Backend(ABC):
         self._terms_packed: tuple[tuple, np.ndarray] | None = None
         self.push_params = new_push()  # read by the compiled step (sim/backends/push.py)
         self.push = np.zeros(6)  # the wrench of the last step (the samples report it)
+        self._push = Push(self.push_params, self.push)  # the kernels' arguments (sim/backends/kernel_args.py)
+        self._out = new_law_out(NQ)  # the controller's outputs at its last evaluation (the kernels write them)
         self._observer = np.zeros(OBSERVER_SIZE)  # the blind observer's state (a subclass may make it a view)
         # Steering the object (control/steer.py): the mode, the targets the law is given then (state,
         # like the observer's; a subclass may make it a view), the goal the kernels read.
@@ -205,6 +208,12 @@ class Backend(ABC):
         x_obj_d, R_obj_d = object_goal(self.targets.x_d, self.targets.r_d, self.grasp_frame, *self._grasp_pose)
         self._goal[:] = pack_goal(self.steer, x_obj_d, R_obj_d, self.control_every * self.dt)
 
+    def _law(self) -> Law:
+        """The controller's inputs to the kernels at the present settings (each packed once per change of it)."""
+        ctl = self.controller
+        gains = ctl._pack("gains", self.gains, pack_gains)
+        return Law(self.radii, gains, ctl._pack("targets", self.targets, pack_targets), self.terms_vector())
+
     def _law_targets(self) -> np.ndarray:
         """The targets the law is given now: the corrected ones when it steers the object."""
         if self.steer == "object":
@@ -266,6 +275,7 @@ class Backend(ABC):
             *faces,
             float(CONTACT_DEPTH[self.name]),
         )
+        self._observing = Observer(self._observer, self._known, self.control_every * self.dt, self._command, self._goal)
 
     def _start_observer(self, q, qd, x, R) -> None:
         """Start the observer at the grasp (the reset's instant, after _init_grasp_frame): its

@@ -27,7 +27,7 @@ import numpy as np
 
 from blindgrasp.control.gains import Gains, Terms
 from blindgrasp.control.kinematics import FINGERS, NQ, TIP_GEOMS
-from blindgrasp.control.law import ControlOutput, pack_gains, pack_targets
+from blindgrasp.control.law import ControlOutput
 from blindgrasp.control.observer import STATE_SIZE as OBSERVER_SIZE
 from blindgrasp.control.paths import HAND_XML
 from blindgrasp.control.rotations import quat_to_matrix
@@ -35,6 +35,12 @@ from blindgrasp.control.steer import COMMAND_SIZE
 from blindgrasp.control.virtual_frame import check_tips
 from blindgrasp.sim.backends.base import Backend
 from blindgrasp.sim.backends.checks import ModelError, raise_for_status
+from blindgrasp.sim.backends.kernel_args import (
+    Contacts,
+    Mujoco,
+    MujocoGroups,
+    Physics,
+)
 from blindgrasp.sim.backends.mujoco_kernels import (
     D_IMP,
     contact_law,
@@ -91,13 +97,28 @@ class MujocoBackend(Backend):
         self._steps_buf = np.zeros(1, dtype=np.int64)
         self._slip = np.zeros(3)
         self._slip_t = np.zeros(1)
-        self._out = (np.zeros((4, NQ)), np.zeros((3, 3, 3)), np.zeros((5, 3)), np.zeros(2))
         self._init_observer(self._half_size)
+        # The kernels' arguments (sim/backends/kernel_args.py; the backend's own: MuJoCo's pointers
+        # and offsets are made at the first reset).
+        self._contacts = Contacts(self._finger_of_geom, self._pairs, m.pair_solref, self._slip, self._slip_t)
+        self._physics = Physics(self.radii, self._half_size, self._obj_mass, self._obj_inertia, m.opt.gravity)
         self._native = None
+        self._mj: Mujoco | None = None
         self._step_fn = mj_step_address()
         self.reset()
         # Compile every kernel now (zero steps), not in the middle of the first run or of the app.
-        mj_advance(0, *self._advance_args())
+        mj_advance(
+            0,
+            self.control_every,
+            self._mj,
+            self._contacts,
+            self._chain,
+            self._law(),
+            self._out,
+            self._physics,
+            self._push,
+            self._observing,
+        )
         self.record(0, 1)
 
     # -- state -----------------------------------------------------------------------------
@@ -120,11 +141,26 @@ class MujocoBackend(Backend):
         mujoco.mj_forward(self.model, self.data)
         if self._native is None:  # the layout check wants contacts: the keyframe has them
             self._native = native_view(self.model, self.data).offsets
+            d = self.data
+            self._mj = Mujoco(
+                self._step_fn,
+                self.model._address,
+                d._address,
+                self._native,
+                d.qpos,
+                d.qvel,
+                d.ctrl,
+                d.xfrc_applied,
+                self._obj_body,
+                self._obj_qpos,
+                self._obj_dof,
+                self._steps_buf,
+            )
         self._init_grasp_frame(self.data.qpos[:NQ].copy())
         self._steps_buf[0] = 0
         self._slip[:] = 0.0
         self._slip_t[0] = 0.0
-        contact_law(*self.contact_law_args())
+        contact_law(self._mj, self._contacts, self._physics)
         mujoco.mj_forward(self.model, self.data)
         d, at = self.data, self._obj_qpos
         self._start_observer(d.qpos[:NQ], d.qvel[:NQ], d.qpos[at : at + 3], quat_to_matrix(d.qpos[at + 3 : at + 7]))
@@ -198,37 +234,17 @@ class MujocoBackend(Backend):
         self.model.dof_damping[:NQ] = self._damping
 
     # -- stepping ----------------------------------------------------------------------------
-    def controller_args(self, targets: np.ndarray | None = None) -> tuple:
-        """control()'s arguments after qpos, qvel, ctrl (mujoco_kernels; the bench times the same
-        call); targets: the set-point's unless given."""
-        c, ctl = self._chain, self.controller
-        gains = ctl._pack("gains", self.gains, pack_gains)
-        targets = ctl._pack("targets", self.targets, pack_targets) if targets is None else targets
-        return (
-            c.parent,
-            c.placement_rot,
-            c.placement_pos,
-            c.axis,
-            c.tip_joint,
-            c.tip_pos,
-            c.mass,
-            c.lever,
-            self.radii,
-            gains,
-            targets,
-            self.terms_vector(),
-            *self._out,
-        )
-
     def _control(self) -> None:
         d = self.data
-        control(d.qpos, d.qvel, d.ctrl, *self.controller_args(self._law_targets()))
-        if self._out[3][1] < 0.5:
+        control(self._mj, self._chain, self._law(), self._law_targets(), self._out)
+        if self._out.scalars[1] < 0.5:
             check_tips(self.controller.kinematics.tips(d.qpos[:NQ]).x0)  # DegenerateGraspError, with the reason
 
-    def contact_law_args(self) -> tuple:
-        """contact_law()'s arguments at the present state (mujoco_kernels; the bench times it)."""
-        return (self.data._address, self._native, self._finger_of_geom, self._pairs, self.radii, self.model.pair_solref)
+    def kernel_groups(self) -> MujocoGroups:
+        """The kernels' arguments at the present settings, by name (the bench times the kernels with them)."""
+        return MujocoGroups(
+            self._mj, self._contacts, self._chain, self._law(), self._out, self._physics, self._push, self._observing
+        )
 
     def raw_steps(self, n: int) -> None:
         """n bare mj_steps in one compiled call: no contact law, no controller, no checks (the
@@ -236,94 +252,51 @@ class MujocoBackend(Backend):
         raw_steps(n, self._step_fn, self.model._address, self.data._address)
         self._steps_buf[0] += n
 
-    def _advance_args(self) -> tuple:
-        d = self.data
-        return (
-            self.control_every,
-            self._step_fn,
-            self.model._address,
-            d._address,
-            self._native,
-            self._steps_buf,
-            d.qpos,
-            d.qvel,
-            d.ctrl,
-            self._finger_of_geom,
-            self._pairs,
-            self.model.pair_solref,
-            *self.controller_args(),
-            d.xfrc_applied,
-            self._obj_body,
-            self._obj_qpos,
-            self._obj_dof,
-            self.push_params,
-            self.push,
-            self._observer,
-            self._known,
-            self.control_every * self.dt,
-            self._command,
-            self._goal,
-        )
-
-    def _sample_args(self) -> tuple:
-        c = self._chain
-        return (
-            self._slip,
-            self._slip_t,
-            c.inertia,
-            self._half_size,
-            self._obj_mass,
-            self._obj_inertia,
-            self.model.opt.gravity,
-        )
-
     def step(self, n: int = 1) -> None:
         """n physics steps in one compiled call (sim/backends/mujoco_kernels.py); the state is checked at
         the end (SimulationDiverged)."""
-        self._raise_for(mj_advance(n, *self._advance_args()))
+        status = mj_advance(
+            n,
+            self.control_every,
+            self._mj,
+            self._contacts,
+            self._chain,
+            self._law(),
+            self._out,
+            self._physics,
+            self._push,
+            self._observing,
+        )
+        self._raise_for(status)
 
     def _record_into(self, rows: np.ndarray, per_sample: int) -> tuple[int, int]:
-        return mj_record(len(rows), per_sample, rows, *self._advance_args(), *self._sample_args())
-
-    def sample_args(self, row: np.ndarray) -> tuple:
-        """mj_sample's arguments for a sample row into `row` (the bench times the same call)."""
-        d, c = self.data, self._chain
-        slip, slip_t, inertia_q, half, mass, inertia, gravity = self._sample_args()
-        target = self.controller._pack("targets", self.targets, pack_targets)
-        return (
-            row,
-            d._address,
-            self._native,
-            d.qpos,
-            d.qvel,
-            self._obj_qpos,
-            self._obj_dof,
-            self._finger_of_geom,
-            slip,
-            slip_t,
-            c.parent,
-            c.placement_rot,
-            c.placement_pos,
-            c.axis,
-            c.tip_joint,
-            c.tip_pos,
-            c.mass,
-            c.lever,
-            inertia_q,
-            self.radii,
-            half,
-            mass,
-            inertia,
-            gravity,
-            target,
-            *self._out,
-            self.push,
-            self._observer,
+        return mj_record(
+            per_sample,
+            self.control_every,
+            rows,
+            self._mj,
+            self._contacts,
+            self._chain,
+            self._law(),
+            self._out,
+            self._physics,
+            self._push,
+            self._observing,
         )
 
     def sample_row(self) -> np.ndarray:
         row = np.empty(ROW_WIDTH)
-        mj_sample(*self.sample_args(row))
+        mj_sample(
+            row,
+            self._mj,
+            self._contacts,
+            self._chain,
+            self._law(),
+            self._out,
+            self._physics,
+            self._push,
+            self._observing,
+        )
         return row
 
     def _raise_for(self, status: int) -> None:

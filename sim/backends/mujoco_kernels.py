@@ -110,9 +110,11 @@ def _doubles(address, n):
 
 
 @njit(cache=True)
-def contact_law(d_ptr, offs, finger_of_geom, pair_of_finger, radii, pair_solref):
+def contact_law(mj, contacts, physics):
     """Each fingertip pair's direct solref (-K, -B) from this step's contacts (mujoco_backend's
     docstring): K = k_f r (1 - D) A, B = b_f(r) (1 - D) A, r the penetration, A MuJoCo's efc_diagA."""
+    d_ptr, offs, radii = mj.d_ptr, mj.offs, physics.radii
+    finger_of_geom, pair_of_finger, pair_solref = contacts.finger_of_geom, contacts.pair_of_finger, contacts.pair_solref
     ncon = _int32(d_ptr + offs[OFF_NCON])
     if ncon == 0:
         return
@@ -131,98 +133,41 @@ def contact_law(d_ptr, offs, finger_of_geom, pair_of_finger, radii, pair_solref)
 
 
 @njit(cache=True)
-def control(
-    qpos,
-    qvel,
-    ctrl,
-    parent,
-    placement_rot,
-    placement_pos,
-    axis,
-    tip_joint,
-    tip_pos,
-    mass_q,
-    lever,
-    radii,
-    gains,
-    target,
-    terms,
-    out_torques,
-    out_forces,
-    out_frame,
-    out_scalars,
-):
-    """(27) (and u_g when on) at the present q, q_dot into ctrl; MuJoCo applies -C q_dot itself
-    (dof_damping)."""
-    q = qpos[:NQ].copy()
-    qd = qvel[:NQ].copy()
-    x0, jl, ja = tip_kinematics(q, parent, placement_rot, placement_pos, axis, tip_joint, tip_pos)
-    control_at(
-        q,
-        qd,
-        x0,
-        jl,
-        ctrl,
-        parent,
-        placement_rot,
-        placement_pos,
-        axis,
-        mass_q,
-        lever,
-        radii,
-        gains,
-        target,
-        terms,
-        out_torques,
-        out_forces,
-        out_frame,
-        out_scalars,
+def control(mj, hand, law, target, out):
+    """(27) (and u_g when on) at the present q, q_dot into ctrl, given `target` (law.target or the
+    steered targets); MuJoCo applies -C q_dot itself (dof_damping)."""
+    q = mj.qpos[:NQ].copy()
+    qd = mj.qvel[:NQ].copy()
+    x0, jl, ja = tip_kinematics(
+        q, hand.parent, hand.placement_rot, hand.placement_pos, hand.axis, hand.tip_joint, hand.tip_pos
     )
+    control_at(q, qd, x0, jl, mj.ctrl, hand, law, target, out)
 
 
 @njit(cache=True, inline="always")
-def control_at(
-    q,
-    qd,
-    x0,
-    jl,
-    ctrl,
-    parent,
-    placement_rot,
-    placement_pos,
-    axis,
-    mass_q,
-    lever,
-    radii,
-    gains,
-    target,
-    terms,
-    out_torques,
-    out_forces,
-    out_frame,
-    out_scalars,
-):
+def control_at(q, qd, x0, jl, ctrl, hand, law, target, out):
     """control() with the tips at q already computed (the step computes them once for the
     controller and the observer)."""
+    gains, terms = law.gains, law.terms
     torques = control_into(
         q,
         qd,
         x0,
         jl,
-        radii,
+        law.radii,
         gains,
         target,
         terms,
-        parent,
-        placement_rot,
-        placement_pos,
-        axis,
-        mass_q,
-        lever,
-        out_torques,
-        out_forces,
-        out_frame,
-        out_scalars,
+        hand.parent,
+        hand.placement_rot,
+        hand.placement_pos,
+        hand.axis,
+        hand.mass,
+        hand.lever,
+        out.torques,
+        out.forces,
+        out.frame,
+        out.scalars,
     )
     damping = 1.0 if terms[0] else 0.0
     for k in range(NQ):
@@ -230,8 +175,10 @@ def control_at(
 
 
 @njit(cache=True)
-def apply_push(qpos, qvel, xfrc, obj_body, obj_qpos, obj_dof, push_params, push_out):
-    """The push of sim/backends/push.py at the object's present state into xfrc_applied (and push_out)."""
+def apply_push(mj, push):
+    """The push of sim/backends/push.py at the object's present state into xfrc_applied (and push.wrench)."""
+    qpos, qvel, obj_qpos, obj_dof = mj.qpos, mj.qvel, mj.obj_qpos, mj.obj_dof
+    push_params, push_out = push.params, push.wrench
     if push_params[P_SPRING] < 0.5:  # a constant wrench (or none): no state needed
         for i in range(6):
             push_out[i] = push_params[P_WRENCH + i]
@@ -246,94 +193,37 @@ def apply_push(qpos, qvel, xfrc, obj_body, obj_qpos, obj_dof, push_params, push_
             push_out,
         )
     for i in range(6):
-        xfrc[obj_body, i] = push_out[i]
+        mj.xfrc[mj.obj_body, i] = push_out[i]
 
 
 @njit(nogil=True, cache=True)
-def mj_advance(
-    n,
-    every,
-    step_fn,
-    m_ptr,
-    d_ptr,
-    offs,
-    steps,
-    qpos,
-    qvel,
-    ctrl,
-    finger_of_geom,
-    pair_of_finger,
-    pair_solref,
-    parent,
-    placement_rot,
-    placement_pos,
-    axis,
-    tip_joint,
-    tip_pos,
-    mass_q,
-    lever,
-    radii,
-    gains,
-    target,
-    terms,
-    out_torques,
-    out_forces,
-    out_frame,
-    out_scalars,
-    xfrc,
-    obj_body,
-    obj_qpos,
-    obj_dof,
-    push_params,
-    push_out,
-    observer,
-    known,
-    observer_dt,
-    command,
-    goal,
-):
+def mj_advance(n, every, mj, contacts, hand, law, out, physics, push, observer):
     """n physics steps: the push on the object (sim/backends/push.py), mj_step, the contact law, the
-    blind observer (control/observer.py: a step of observer_dt) and the controller every `every`
-    steps, both from the same q, q_dot; with goal's mode "object" the law gets the targets in
-    `command`, corrected from the estimate (control/steer.py), else `target`. Returns a status of
-    sim/backends/checks.py: STATUS_OK, one for
+    blind observer (control/observer.py: a step of observer.dt) and the controller every `every`
+    steps, both from the same q, q_dot; with the goal's mode "object" the law gets the targets in
+    observer.command, corrected from the estimate (control/steer.py), else law.target. Returns a
+    status of sim/backends/checks.py: STATUS_OK, one for
     MuJoCo's bad-state warnings (it resets the state: caught, not hidden), or STATUS_TIP_THROUGH + j
     when fingertip j went through the object."""
+    d_ptr, offs, steps = mj.d_ptr, mj.offs, mj.steps
+    finger_of_geom, radii = contacts.finger_of_geom, physics.radii
     for _ in range(n):
-        apply_push(qpos, qvel, xfrc, obj_body, obj_qpos, obj_dof, push_params, push_out)
-        _call_step(step_fn, m_ptr, d_ptr)
+        apply_push(mj, push)
+        _call_step(mj.step_fn, mj.m_ptr, d_ptr)
         steps[0] += 1
-        contact_law(d_ptr, offs, finger_of_geom, pair_of_finger, radii, pair_solref)  # every step
+        contact_law(mj, contacts, physics)  # every step
         if steps[0] % every == 0:
-            q = qpos[:NQ].copy()
-            qd = qvel[:NQ].copy()
-            x0, jl, ja = tip_kinematics(q, parent, placement_rot, placement_pos, axis, tip_joint, tip_pos)
-            observer_step(observer, x0, jl, ja, qd, observer_dt, known)
-            given = target
-            if goal[G_MODE] > 0.5:
-                steer_into(command, goal, observer, x0)
-                given = command
-            control_at(
-                q,
-                qd,
-                x0,
-                jl,
-                ctrl,
-                parent,
-                placement_rot,
-                placement_pos,
-                axis,
-                mass_q,
-                lever,
-                radii,
-                gains,
-                given,
-                terms,
-                out_torques,
-                out_forces,
-                out_frame,
-                out_scalars,
+            q = mj.qpos[:NQ].copy()
+            qd = mj.qvel[:NQ].copy()
+            x0, jl, ja = tip_kinematics(
+                q, hand.parent, hand.placement_rot, hand.placement_pos, hand.axis, hand.tip_joint, hand.tip_pos
             )
+            observer_step(observer.state, x0, jl, ja, qd, observer.dt, observer.known)
+            given = law.target
+            if observer.goal[G_MODE] > 0.5:
+                steer_into(observer.command, observer.goal, observer.state, x0)
+                given = observer.command
+            control_at(q, qd, x0, jl, mj.ctrl, hand, law, given, out)
     for w, status in BAD_STATE_WARNINGS:
         if _int32(d_ptr + offs[OFF_WARNING] + w * offs[WARN_SIZE] + offs[WARN_NUMBER]) > 0:
             return status
@@ -348,43 +238,15 @@ def mj_advance(
 
 
 @njit(cache=True)
-def mj_sample(
-    row,
-    d_ptr,
-    offs,
-    qpos,
-    qvel,
-    obj_qpos,
-    obj_dof,
-    finger_of_geom,
-    slip,
-    slip_t,
-    parent,
-    placement_rot,
-    placement_pos,
-    axis,
-    tip_joint,
-    tip_pos,
-    mass_q,
-    lever,
-    inertia_q,
-    radii,
-    half,
-    mass,
-    inertia,
-    gravity,
-    target,
-    out_torques,
-    out_forces,
-    out_frame,
-    out_scalars,
-    push,
-    observer,
-):
+def mj_sample(row, mj, contacts, hand, law, out, physics, push, observer):
     """One flat sample row (sim.backend.ROW) of the state after the last step: q, q_dot, the
     object's pose and velocity, the tips and faces at that state; f_j, the slip and MuJoCo's
-    contact points from the contact solve of the last step; the controller's last outputs; the
-    energy."""
+    contact points from the contact solve of the last step; the controller's last outputs
+    (with law.target, the set-point's); the energy."""
+    d_ptr, offs, qpos, qvel, obj_qpos, obj_dof = mj.d_ptr, mj.offs, mj.qpos, mj.qvel, mj.obj_qpos, mj.obj_dof
+    finger_of_geom, slip, slip_t = contacts.finger_of_geom, contacts.slip, contacts.slip_t
+    parent, axis = hand.parent, hand.axis
+    gravity = physics.gravity
     t = _doubles(d_ptr + offs[OFF_TIME], 1)[0]
     q = qpos[:NQ].copy()
     qd = qvel[:NQ].copy()
@@ -392,10 +254,10 @@ def mj_sample(
     R = quat_to_matrix(qpos[obj_qpos + 3 : obj_qpos + 7].copy())
     v = qvel[obj_dof : obj_dof + 3].copy()  # world frame
     w_body = qvel[obj_dof + 3 : obj_dof + 6].copy()  # the free joint's angular velocity: body frame
-    rot, pos = joint_frames(q, parent, placement_rot, placement_pos, axis)  # one pass for tips and energies
-    x0 = tips_of_frames(rot, pos, parent, axis, tip_joint, tip_pos)[0]
-    kinetic, potential_g = energies_of_frames(rot, pos, qd, gravity, parent, axis, mass_q, lever, inertia_q)
-    dr, normals, points = face_geometry(x0, x, R, radii, half)
+    rot, pos = joint_frames(q, parent, hand.placement_rot, hand.placement_pos, axis)  # one pass for tips and energies
+    x0 = tips_of_frames(rot, pos, parent, axis, hand.tip_joint, hand.tip_pos)[0]
+    kinetic, potential_g = energies_of_frames(rot, pos, qd, gravity, parent, axis, hand.mass, hand.lever, hand.inertia)
+    dr, normals, points = face_geometry(x0, x, R, physics.radii, physics.half)
     f = np.zeros(3)
     active = np.zeros(3)
     ncon = _int32(d_ptr + offs[OFF_NCON])
@@ -422,23 +284,23 @@ def mj_sample(
         tangential = _doubles(vel + 8 * efc, 3)
         slip[j] += np.sqrt(tangential[1] ** 2 + tangential[2] ** 2) * dt
     slip_t[0] = t
-    kinetic, potential_g = object_energy(kinetic, potential_g, x, v, w_body, mass, inertia, gravity)
+    kinetic, potential_g = object_energy(kinetic, potential_g, x, v, w_body, physics.mass, physics.inertia, gravity)
     stored = dr.copy()  # (9)'s spring holds energy only where MuJoCo has the tip on the object:
     for j in range(3):  # off it, dr is the distance to a face plane, not a deformation
         if active[j] < 0.5:
             stored[j] = 0.0
-    energy = kinetic + elastic_energy(stored, False) + out_scalars[0] + potential_g
+    energy = kinetic + elastic_energy(stored, False) + out.scalars[0] + potential_g
     no_constraint = np.full(6, np.nan)  # no rolling constraint: MuJoCo's friction holds the contacts
     write_row(
         row,
         t,
         q,
         qd,
-        out_torques,
-        out_forces,
+        out.torques,
+        out.forces,
         x0,
-        out_frame,
-        target,
+        out.frame,
+        law.target,
         x,
         R,
         v,
@@ -452,141 +314,19 @@ def mj_sample(
         energy,
         np.nan,
         no_constraint,
-        push,
-        observer,
+        push.wrench,
+        observer.state,
     )
 
 
 @njit(nogil=True, cache=True)
-def mj_record(
-    n_samples,
-    per_sample,
-    rows,
-    every,
-    step_fn,
-    m_ptr,
-    d_ptr,
-    offs,
-    steps,
-    qpos,
-    qvel,
-    ctrl,
-    finger_of_geom,
-    pair_of_finger,
-    pair_solref,
-    parent,
-    placement_rot,
-    placement_pos,
-    axis,
-    tip_joint,
-    tip_pos,
-    mass_q,
-    lever,
-    radii,
-    gains,
-    target,
-    terms,
-    out_torques,
-    out_forces,
-    out_frame,
-    out_scalars,
-    xfrc,
-    obj_body,
-    obj_qpos,
-    obj_dof,
-    push_params,
-    push_out,
-    observer,
-    known,
-    observer_dt,
-    command,
-    goal,
-    slip,
-    slip_t,
-    inertia_q,
-    half,
-    mass,
-    inertia,
-    gravity,
-):
-    """n_samples times: per_sample steps (mj_advance), then a sample row. Returns (rows written,
+def mj_record(per_sample, every, rows, mj, contacts, hand, law, out, physics, push, observer):
+    """A sample row into each of rows after per_sample steps (mj_advance). Returns (rows written,
     the status that stopped it: 0 if none did)."""
+    n_samples = rows.shape[0]
     for i in range(n_samples):
-        status = mj_advance(
-            per_sample,
-            every,
-            step_fn,
-            m_ptr,
-            d_ptr,
-            offs,
-            steps,
-            qpos,
-            qvel,
-            ctrl,
-            finger_of_geom,
-            pair_of_finger,
-            pair_solref,
-            parent,
-            placement_rot,
-            placement_pos,
-            axis,
-            tip_joint,
-            tip_pos,
-            mass_q,
-            lever,
-            radii,
-            gains,
-            target,
-            terms,
-            out_torques,
-            out_forces,
-            out_frame,
-            out_scalars,
-            xfrc,
-            obj_body,
-            obj_qpos,
-            obj_dof,
-            push_params,
-            push_out,
-            observer,
-            known,
-            observer_dt,
-            command,
-            goal,
-        )
+        status = mj_advance(per_sample, every, mj, contacts, hand, law, out, physics, push, observer)
         if status != 0:
             return i, status
-        mj_sample(
-            rows[i],
-            d_ptr,
-            offs,
-            qpos,
-            qvel,
-            obj_qpos,
-            obj_dof,
-            finger_of_geom,
-            slip,
-            slip_t,
-            parent,
-            placement_rot,
-            placement_pos,
-            axis,
-            tip_joint,
-            tip_pos,
-            mass_q,
-            lever,
-            inertia_q,
-            radii,
-            half,
-            mass,
-            inertia,
-            gravity,
-            target,
-            out_torques,
-            out_forces,
-            out_frame,
-            out_scalars,
-            push_out,
-            observer,
-        )
+        mj_sample(rows[i], mj, contacts, hand, law, out, physics, push, observer)
     return n_samples, 0

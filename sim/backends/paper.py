@@ -26,13 +26,14 @@ import numpy as np
 
 from blindgrasp.control.gains import Gains, Terms
 from blindgrasp.control.kinematics import NQ, HandKinematics
-from blindgrasp.control.law import ControlOutput, pack_gains, pack_targets
+from blindgrasp.control.law import ControlOutput
 from blindgrasp.control.paths import HAND_XML
 from blindgrasp.control.rotations import quat_to_matrix
 from blindgrasp.control.virtual_frame import check_tips
 from blindgrasp.sim.backends.base import Backend
 from blindgrasp.sim.backends.checks import ModelError, raise_for_status
 from blindgrasp.sim.backends.fingertip import face_geometry
+from blindgrasp.sim.backends.kernel_args import Physics
 from blindgrasp.sim.backends.paper_kernels import (
     A0,
     A1,
@@ -112,12 +113,23 @@ class PaperBackend(Backend):
         self._observer = self.state[O0:O1]  # the blind observer's state is part of the model's,
         self._command = self.state[K0:K1]  # and so are the targets the law is given steering the object
         self._init_observer(self.half_size)
-        # The controller's outputs at its last evaluation (filled by the compiled step).
-        self._out = (np.zeros((4, NQ)), np.zeros((3, 3, 3)), np.zeros((5, 3)), np.zeros(2))
+        # The kernels' arguments of this backend's own (sim/backends/kernel_args.py).
+        self._physics = Physics(self.radii, self.half_size, self.mass, self.inertia, self.gravity)
         self.last_output: ControlOutput | None = None
         self.reset()
         # Compile every kernel now (zero steps), not in the middle of the first run or of the app.
-        paper_advance(0, self.control_every, *self._kernel_args())
+        paper_advance(
+            0,
+            self.control_every,
+            self.dt,
+            self.state,
+            self._chain,
+            self._law(),
+            self._out,
+            self._physics,
+            self._push,
+            self._observing,
+        )
         self.record(0, 1)
         self.sample_row()
 
@@ -154,7 +166,7 @@ class PaperBackend(Backend):
         return self.mass
 
     def set_gravity(self, gravity) -> None:
-        self.gravity = gravity_of(gravity)
+        self.gravity[:] = gravity_of(gravity)  # in place: the kernels' Physics holds this array
         self.model.gravity.linear[:] = self.gravity
         self._settings_changed()  # u_g, when on, depends on it
 
@@ -186,58 +198,10 @@ class PaperBackend(Backend):
         tips = self.dyn.tips(q)
         return tips.x0, tips.jac, tips.jac_angular
 
-    def _kernel_args(self) -> tuple:
-        c, ctl = self._chain, self.controller
-        return (
-            self.state,
-            c.parent,
-            c.placement_rot,
-            c.placement_pos,
-            c.axis,
-            c.tip_joint,
-            c.tip_pos,
-            c.mass,
-            c.lever,
-            c.inertia,
-            self.radii,
-            self.half_size,
-            self.mass,
-            self.inertia,
-            self.gravity,
-            self.dt,
-            ctl._pack("gains", self.gains, pack_gains),
-            ctl._pack("targets", self.targets, pack_targets),
-            self.terms_vector(),
-            *self._out,
-            self.push_params,
-            self.push,
-            self._known,
-            self._goal,
-        )
-
-    def _packed_targets(self) -> np.ndarray:
-        return self.controller._pack("targets", self.targets, pack_targets)
-
     def _control(self) -> None:
         """The controller at the present state (its torque held until its next evaluation)."""
         x0, jl, _ = self._tips(self.q)
-        c, ctl = self._chain, self.controller
-        control(
-            self.state,
-            x0,
-            jl,
-            ctl.radii,
-            ctl._pack("gains", self.gains, pack_gains),
-            self._law_targets(),
-            self.terms_vector(),
-            *self._out,
-            c.parent,
-            c.placement_rot,
-            c.placement_pos,
-            c.axis,
-            c.mass,
-            c.lever,
-        )
+        control(self.state, x0, jl, self._chain, self._law(), self._law_targets(), self._out)
         self._publish_output(x0)
 
     def _publish_output(self, x0: np.ndarray) -> None:
@@ -260,38 +224,41 @@ class PaperBackend(Backend):
     def step(self, n: int = 1) -> None:
         """n steps in one compiled call (paper_kernels.paper_advance); SimulationDiverged when the
         state goes bad."""
-        self._raise_for(paper_advance(n, self.control_every, *self._kernel_args()))
+        status = paper_advance(
+            n,
+            self.control_every,
+            self.dt,
+            self.state,
+            self._chain,
+            self._law(),
+            self._out,
+            self._physics,
+            self._push,
+            self._observing,
+        )
+        self._raise_for(status)
         self._publish_output(self._tips(self.q)[0])
 
     def _record_into(self, rows: np.ndarray, per_sample: int) -> tuple[int, int]:
-        done, status = paper_record(len(rows), per_sample, self.control_every, rows, *self._kernel_args())
+        done, status = paper_record(
+            per_sample,
+            self.control_every,
+            self.dt,
+            rows,
+            self.state,
+            self._chain,
+            self._law(),
+            self._out,
+            self._physics,
+            self._push,
+            self._observing,
+        )
         self._publish_output(self._tips(self.q)[0])
         return done, status
 
     def sample_row(self) -> np.ndarray:
         row = np.empty(ROW_WIDTH)
-        c = self._chain
-        paper_sample(
-            row,
-            self.state,
-            c.parent,
-            c.placement_rot,
-            c.placement_pos,
-            c.axis,
-            c.tip_joint,
-            c.tip_pos,
-            c.mass,
-            c.lever,
-            c.inertia,
-            self.radii,
-            self.half_size,
-            self.mass,
-            self.inertia,
-            self.gravity,
-            self._packed_targets(),
-            *self._out,
-            self.push,
-        )
+        paper_sample(row, self.state, self._chain, self._law(), self._out, self._physics, self._push)
         return row
 
     def _raise_for(self, status: int) -> None:

@@ -269,48 +269,31 @@ K0, K1 = STATE["command"]  # the targets the law is given when it steers the obj
 
 
 @njit(cache=True)
-def control(
-    state,
-    x0,
-    jl,
-    radii,
-    gains,
-    target,
-    terms,
-    out_torques,
-    out_forces,
-    out_frame,
-    out_scalars,
-    parent,
-    placement_rot,
-    placement_pos,
-    axis,
-    mass_q,
-    lever,
-):
-    """The blind controller (and u_g when on) at the state's q, q_dot: its outputs into the out_*
-    buffers, the torque held until the next evaluation into the state (u_explicit; -C q_dot is
-    taken implicitly)."""
+def control(state, x0, jl, hand, law, target, out):
+    """The blind controller (and u_g when on) at the state's q, q_dot, given `target` (law.target or
+    the steered targets): its outputs into `out`, the torque held until the next evaluation into the
+    state (u_explicit; -C q_dot is taken implicitly)."""
+    gains, terms = law.gains, law.terms
     qd = state[V0 : V0 + NQ].copy()
     torques = control_into(
         state[Q0:Q1].copy(),
         qd,
         x0,
         jl,
-        radii,
+        law.radii,
         gains,
         target,
         terms,
-        parent,
-        placement_rot,
-        placement_pos,
-        axis,
-        mass_q,
-        lever,
-        out_torques,
-        out_forces,
-        out_frame,
-        out_scalars,
+        hand.parent,
+        hand.placement_rot,
+        hand.placement_pos,
+        hand.axis,
+        hand.mass,
+        hand.lever,
+        out.torques,
+        out.forces,
+        out.frame,
+        out.scalars,
     )
     damping = gains[P_C : P_C + NQ] * (1.0 if terms[0] else 0.0)
     state[C0:C1] = damping
@@ -318,44 +301,18 @@ def control(
 
 
 @njit(cache=True)
-def paper_advance(
-    n,
-    every,
-    state,
-    parent,
-    placement_rot,
-    placement_pos,
-    axis,
-    tip_joint,
-    tip_pos,
-    mass_q,
-    lever,
-    inertia_q,
-    radii,
-    half,
-    mass,
-    inertia,
-    gravity,
-    dt,
-    gains,
-    target,
-    terms,
-    out_torques,
-    out_forces,
-    out_frame,
-    out_scalars,
-    push_params,
-    push_out,
-    known,
-    goal,
-):
+def paper_advance(n, every, dt, state, hand, law, out, physics, push, observer):
     """n steps of the paper's model (the push of sim/backends/push.py at the present state, paper_step, the
     drift projection, the controller and the blind observer (control/observer.py, a step of
-    every * dt) every `every` steps, both from the same q, q_dot; with goal's mode "object" the law
-    gets the targets of the state's command, corrected from the estimate: control/steer.py) on the
-    state vector in place, all in one compiled call. Returns a status of sim/backends/checks.py:
-    STATUS_OK, STATUS_NOT_FINITE, or
+    observer.dt = every * dt) every `every` steps, both from the same q, q_dot; with the goal's mode
+    "object" the law gets the targets in observer.command, corrected from the estimate: control/steer.py)
+    on the state vector in place (observer.state and .command are views into it), all in one compiled
+    call. Returns a status of sim/backends/checks.py: STATUS_OK, STATUS_NOT_FINITE, or
     STATUS_TIP_THROUGH + j when fingertip j went through the object."""
+    parent, placement_rot, placement_pos, axis = hand.parent, hand.placement_rot, hand.placement_pos, hand.axis
+    tip_joint, tip_pos, mass_q, lever, inertia_q = hand.tip_joint, hand.tip_pos, hand.mass, hand.lever, hand.inertia
+    radii, half, mass, inertia, gravity = physics.radii, physics.half, physics.mass, physics.inertia, physics.gravity
+    push_params, push_out = push.params, push.wrench
     q = state[Q0:Q1].copy()
     x0, jl, ja = tip_kinematics(q, parent, placement_rot, placement_pos, axis, tip_joint, tip_pos)
     m_q = mass_matrix_q(q, parent, placement_rot, placement_pos, axis, mass_q, lever, inertia_q)
@@ -405,30 +362,12 @@ def paper_advance(
         state[DRIFT] = drift
         state[DRIFT_MAX] = max(state[DRIFT_MAX], drift)
         if int(state[STEPS]) % every == 0:
-            observer_step(state[O0:O1], x0, jl, ja, state[V0 : V0 + NQ].copy(), every * dt, known)
-            given = target
-            if goal[G_MODE] > 0.5:
-                steer_into(state[K0:K1], goal, state[O0:O1], x0)
-                given = state[K0:K1]
-            control(
-                state,
-                x0,
-                jl,
-                radii,
-                gains,
-                given,
-                terms,
-                out_torques,
-                out_forces,
-                out_frame,
-                out_scalars,
-                parent,
-                placement_rot,
-                placement_pos,
-                axis,
-                mass_q,
-                lever,
-            )
+            observer_step(observer.state, x0, jl, ja, state[V0 : V0 + NQ].copy(), observer.dt, observer.known)
+            given = law.target
+            if observer.goal[G_MODE] > 0.5:
+                steer_into(observer.command, observer.goal, observer.state, x0)
+                given = observer.command
+            control(state, x0, jl, hand, law, given, out)
     for i in range(NV):
         if not np.isfinite(state[V0 + i]):
             return STATUS_NOT_FINITE
@@ -443,58 +382,40 @@ def paper_advance(
 
 
 @njit(cache=True)
-def paper_sample(
-    row,
-    state,
-    parent,
-    placement_rot,
-    placement_pos,
-    axis,
-    tip_joint,
-    tip_pos,
-    mass_q,
-    lever,
-    inertia_q,
-    radii,
-    half,
-    mass,
-    inertia,
-    gravity,
-    target,
-    out_torques,
-    out_forces,
-    out_frame,
-    out_scalars,
-    push,
-):
+def paper_sample(row, state, hand, law, out, physics, push):
     """One flat sample row (sim.backend.ROW) of the present state: the truth, the controller's last
-    outputs, the energy (kinetic + k_f|dr|^3/3 + the controller's potentials + gravity's)."""
+    outputs (with law.target, the set-point's), the energy (kinetic + k_f|dr|^3/3 + the controller's
+    potentials + gravity's)."""
+    parent, axis, mass_q, lever, inertia_q = hand.parent, hand.axis, hand.mass, hand.lever, hand.inertia
+    radii, half, gravity = physics.radii, physics.half, physics.gravity
     q = state[Q0:Q1].copy()
     x = state[X0:X1].copy()
     R = state[R0:R1].copy().reshape(3, 3)
     v = state[V0:V1].copy()
-    rot, pos = joint_frames(q, parent, placement_rot, placement_pos, axis)  # one pass for tips and energies
-    x0, jl, ja = tips_of_frames(rot, pos, parent, axis, tip_joint, tip_pos)
+    rot, pos = joint_frames(q, parent, hand.placement_rot, hand.placement_pos, axis)  # one pass for tips and energies
+    x0, jl, ja = tips_of_frames(rot, pos, parent, axis, hand.tip_joint, hand.tip_pos)
     dr, normals, points, G, S, A, f, b_t = contact_terms(x0, jl, ja, x, R, v, radii, half)
     qd = v[:NQ].copy()
     kinetic, potential_g = energies_of_frames(rot, pos, qd, gravity, parent, axis, mass_q, lever, inertia_q)
     w_body = v[NQ + 3 : NQ + 6].copy()
-    kinetic, potential_g = object_energy(kinetic, potential_g, x, v[NQ : NQ + 3].copy(), w_body, mass, inertia, gravity)
+    kinetic, potential_g = object_energy(
+        kinetic, potential_g, x, v[NQ : NQ + 3].copy(), w_body, physics.mass, physics.inertia, gravity
+    )
     residual = np.abs(_rows_times(A, v)).max()
     in_contact = np.zeros(3)
     for i in range(3):
         in_contact[i] = 1.0 if f[i] > 0.0 else 0.0
-    energy = kinetic + elastic_energy(dr, True) + out_scalars[0] + potential_g
+    energy = kinetic + elastic_energy(dr, True) + out.scalars[0] + potential_g
     write_row(
         row,
         state[T],
         q,
         qd,
-        out_torques,
-        out_forces,
+        out.torques,
+        out.forces,
         x0,
-        out_frame,
-        target,
+        out.frame,
+        law.target,
         x,
         R,
         v[NQ : NQ + 3].copy(),
@@ -508,103 +429,19 @@ def paper_sample(
         energy,
         residual,
         state[L0:L1].copy(),
-        push,
+        push.wrench,
         state[O0:O1],
     )
 
 
 @njit(cache=True)
-def paper_record(
-    n_samples,
-    per_sample,
-    every,
-    rows,
-    state,
-    parent,
-    placement_rot,
-    placement_pos,
-    axis,
-    tip_joint,
-    tip_pos,
-    mass_q,
-    lever,
-    inertia_q,
-    radii,
-    half,
-    mass,
-    inertia,
-    gravity,
-    dt,
-    gains,
-    target,
-    terms,
-    out_torques,
-    out_forces,
-    out_frame,
-    out_scalars,
-    push_params,
-    push_out,
-    known,
-    goal,
-):
-    """n_samples times: per_sample steps, then a sample row into rows[i]. Returns (the rows
+def paper_record(per_sample, every, dt, rows, state, hand, law, out, physics, push, observer):
+    """A sample row into each of rows after per_sample steps (paper_advance). Returns (the rows
     written, the status of paper_advance that stopped it: 0 if none did)."""
+    n_samples = rows.shape[0]
     for i in range(n_samples):
-        status = paper_advance(
-            per_sample,
-            every,
-            state,
-            parent,
-            placement_rot,
-            placement_pos,
-            axis,
-            tip_joint,
-            tip_pos,
-            mass_q,
-            lever,
-            inertia_q,
-            radii,
-            half,
-            mass,
-            inertia,
-            gravity,
-            dt,
-            gains,
-            target,
-            terms,
-            out_torques,
-            out_forces,
-            out_frame,
-            out_scalars,
-            push_params,
-            push_out,
-            known,
-            goal,
-        )
+        status = paper_advance(per_sample, every, dt, state, hand, law, out, physics, push, observer)
         if status != 0:
             return i, status
-        paper_sample(
-            rows[i],
-            state,
-            parent,
-            placement_rot,
-            placement_pos,
-            axis,
-            tip_joint,
-            tip_pos,
-            mass_q,
-            lever,
-            inertia_q,
-            radii,
-            half,
-            mass,
-            inertia,
-            gravity,
-            target,
-            out_torques,
-            out_forces,
-            out_frame,
-            out_scalars,
-            push_out,
-        )
+        paper_sample(rows[i], state, hand, law, out, physics, push)
     return n_samples, 0

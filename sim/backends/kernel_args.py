@@ -1,0 +1,105 @@
+"""The compiled kernels' arguments, grouped by meaning (sim/backends/mujoco_kernels.py, paper_kernels.py).
+
+Each group is a NamedTuple of arrays and scalars, which numba takes as one argument: a kernel
+reads `law.gains`, not its 23rd positional array, and two groups passed in the wrong order
+do not type. The hand model is control.kinematics.HandChain. A backend builds its groups once,
+with the arrays they name (the kernels write into those in place); `Law` alone is rebuilt
+from the present settings, whose packed arrays change when the settings do.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+
+from blindgrasp.control.observer import Known
+
+
+class Law(NamedTuple):
+    """The controller's inputs besides q, q_dot and the hand (control/law.py: control_into)."""
+
+    radii: np.ndarray  # (3,) the fingertip radii r_j the controller assumes [m]
+    gains: np.ndarray  # pack_gains
+    target: np.ndarray  # pack_targets: the set-point's (a kernel steering the object gives the law others)
+    terms: np.ndarray  # pack_terms: the switches, and the gravity and mass u_g assumes
+
+
+class LawOut(NamedTuple):
+    """The controller's outputs at its last evaluation, written by the kernels."""
+
+    torques: np.ndarray  # (4, NQ)
+    forces: np.ndarray  # (3, 3, 3)
+    frame: np.ndarray  # (5, 3): x_M, x_M_dot, R~
+    scalars: np.ndarray  # (2,): the potential, ok
+
+
+def new_law_out(nq: int) -> LawOut:
+    return LawOut(np.zeros((4, nq)), np.zeros((3, 3, 3)), np.zeros((5, 3)), np.zeros(2))
+
+
+class Physics(NamedTuple):
+    """The physical fingertips, object and gravity, as the physics and the sample rows see them."""
+
+    radii: np.ndarray  # (3,) r_j [m]
+    half: np.ndarray  # (3,) the object's half-extents [m]
+    mass: float  # the object's mass [kg]
+    inertia: np.ndarray  # (3,) its body-frame inertia diagonal [kg m^2]
+    gravity: np.ndarray  # (3,) [m/s^2], changed in place
+
+
+class Push(NamedTuple):
+    """The push on the object (sim/backends/push.py)."""
+
+    params: np.ndarray  # new_push(): a constant wrench or a spring to an anchor
+    wrench: np.ndarray  # (6,) the wrench of the last step, written by the kernels
+
+
+class Observer(NamedTuple):
+    """The blind observer (control/observer.py) and the object steering on its estimate (control/steer.py)."""
+
+    state: np.ndarray  # (observer.STATE_SIZE,)
+    known: Known
+    dt: float  # the observer's step: control_every * dt
+    command: np.ndarray  # (steer.COMMAND_SIZE,) the targets the law is given steering the object
+    goal: np.ndarray  # (steer.GOAL_SIZE,) pack_goal
+
+
+class Mujoco(NamedTuple):
+    """MuJoCo's model and data as the kernels reach them: addresses, offsets and array views."""
+
+    step_fn: int  # mj_step's C address
+    m_ptr: int  # the mjModel's address
+    d_ptr: int  # the mjData's
+    offs: np.ndarray  # mjData's and mjContact's field offsets (sim/backends/mujoco_native.py)
+    qpos: np.ndarray
+    qvel: np.ndarray
+    ctrl: np.ndarray
+    xfrc: np.ndarray  # xfrc_applied
+    obj_body: int  # the object's body, and its free joint's qpos and dof addresses
+    obj_qpos: int
+    obj_dof: int
+    steps: np.ndarray  # (1,) int64: the step count
+
+
+class Contacts(NamedTuple):
+    """The fingertip contacts in MuJoCo: which geom is whose tip, the law's per-pair solref, the slip."""
+
+    finger_of_geom: np.ndarray  # (ngeom,) int64: finger j of a tip geom, -1 for another
+    pair_of_finger: np.ndarray  # (3,) int: finger j's contact pair
+    pair_solref: np.ndarray  # (npair, 2) the model's, written each step by the contact law
+    slip: np.ndarray  # (3,) the slip integrated from the contact solve [m]
+    slip_t: np.ndarray  # (1,) the time of its last update [s]
+
+
+class MujocoGroups(NamedTuple):
+    """A MujocoBackend's kernel arguments, by name (its kernel_groups(): the bench times the kernels with them)."""
+
+    mj: Mujoco
+    contacts: Contacts
+    hand: object  # control.kinematics.HandChain
+    law: Law
+    out: LawOut
+    physics: Physics
+    push: Push
+    observer: Observer
