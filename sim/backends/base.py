@@ -23,7 +23,7 @@ from blindgrasp.control.paths import HAND_XML
 from blindgrasp.control.steer import COMMAND_SIZE, GOAL_SIZE, check_steer, object_goal, pack_goal
 from blindgrasp.sim.backends.checks import SimulationDiverged, Watchdog
 from blindgrasp.sim.backends.fingertip import CONTACT_DEPTH, FACE_AXIS, FACE_SIGN, TANGENTS
-from blindgrasp.sim.backends.kernel_args import Law, Observer, Push, new_law_out
+from blindgrasp.sim.backends.kernel_args import Law, Observer, Push, entry_point, new_law_out
 from blindgrasp.sim.backends.push import P_ANCHOR_R, P_ANCHOR_X, P_SPRING, P_WRENCH, new_push
 from blindgrasp.sim.backends.snapshot import ROW_WIDTH, Snapshot, snapshot_from_flat
 
@@ -71,6 +71,8 @@ class Backend(ABC):
         self.push = np.zeros(6)  # the wrench of the last step (the samples report it)
         self._push = Push(self.push_params, self.push)  # the kernels' arguments (sim/backends/kernel_args.py)
         self._out = new_law_out(NQ)  # the controller's outputs at its last evaluation (the kernels write them)
+        self._law_group: Law | None = None
+        self._entries: dict = {}  # kernel -> its compiled entry for the present groups (_call)
         self._observer = np.zeros(OBSERVER_SIZE)  # the blind observer's state (a subclass may make it a view)
         # Steering the object (control/steer.py): the mode, the targets the law is given then (state,
         # like the observer's; a subclass may make it a view), the goal the kernels read.
@@ -209,10 +211,22 @@ class Backend(ABC):
         self._goal[:] = pack_goal(self.steer, x_obj_d, R_obj_d, self.control_every * self.dt)
 
     def _law(self) -> Law:
-        """The controller's inputs to the kernels at the present settings (each packed once per change of it)."""
+        """The controller's inputs to the kernels at the present settings (made again when they change)."""
         ctl = self.controller
-        gains = ctl._pack("gains", self.gains, pack_gains)
-        return Law(self.radii, gains, ctl._pack("targets", self.targets, pack_targets), self.terms_vector())
+        gains, target = ctl._pack("gains", self.gains, pack_gains), ctl._pack("targets", self.targets, pack_targets)
+        terms, law = self.terms_vector(), self._law_group
+        if law is None or law.gains is not gains or law.target is not target or law.terms is not terms:
+            law = self._law_group = Law(self.radii, gains, target, terms)
+            self._entries.clear()  # new arrays: the kernels' entries are looked up again for them
+        return law
+
+    def _call(self, kernel, *args):
+        """kernel(*args) for a kernel the backend calls often from Python (a step, a sample row):
+        through its entry for these arguments' types, looked up once per Law (kernel_args.entry_point)."""
+        entry = self._entries.get(kernel)
+        if entry is None:
+            entry = self._entries[kernel] = entry_point(kernel, args)
+        return entry(*args)
 
     def _law_targets(self) -> np.ndarray:
         """The targets the law is given now: the corrected ones when it steers the object."""

@@ -4,7 +4,7 @@ Each group is a NamedTuple of arrays and scalars, which numba takes as one argum
 reads `law.gains`, not its 23rd positional array, and two groups passed in the wrong order
 do not type. The hand model is control.kinematics.HandChain. A backend builds its groups once,
 with the arrays they name (the kernels write into those in place); `Law` alone is rebuilt
-from the present settings, whose packed arrays change when the settings do.
+when the settings change (their packed arrays are new then).
 """
 
 from __future__ import annotations
@@ -14,6 +14,15 @@ from typing import NamedTuple
 import numpy as np
 
 from blindgrasp.control.observer import Known
+
+
+def entry_point(kernel, args: tuple):
+    """The compiled entry of numba's `kernel` for the types of `args` (loaded from the cache or
+    compiled if need be). numba types a NamedTuple argument in Python at every call (about 1 us
+    each: 10 us a call of a backend's kernel, where the flat lists took 3); the entry skips that,
+    and is only for arguments of exactly these types: the same groups (their arrays keep dtype,
+    rank and layout), ints, and float64 rows."""
+    return kernel.compile(tuple(kernel.typeof_pyval(a) for a in args))
 
 
 class Law(NamedTuple):

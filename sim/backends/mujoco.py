@@ -255,7 +255,8 @@ class MujocoBackend(Backend):
     def step(self, n: int = 1) -> None:
         """n physics steps in one compiled call (sim/backends/mujoco_kernels.py); the state is checked at
         the end (SimulationDiverged)."""
-        status = mj_advance(
+        status = self._call(
+            mj_advance,
             n,
             self.control_every,
             self._mj,
@@ -270,7 +271,8 @@ class MujocoBackend(Backend):
         self._raise_for(status)
 
     def _record_into(self, rows: np.ndarray, per_sample: int) -> tuple[int, int]:
-        return mj_record(
+        return self._call(
+            mj_record,
             per_sample,
             self.control_every,
             rows,
@@ -286,7 +288,8 @@ class MujocoBackend(Backend):
 
     def sample_row(self) -> np.ndarray:
         row = np.empty(ROW_WIDTH)
-        mj_sample(
+        self._call(
+            mj_sample,
             row,
             self._mj,
             self._contacts,

@@ -224,7 +224,8 @@ class PaperBackend(Backend):
     def step(self, n: int = 1) -> None:
         """n steps in one compiled call (paper_kernels.paper_advance); SimulationDiverged when the
         state goes bad."""
-        status = paper_advance(
+        status = self._call(
+            paper_advance,
             n,
             self.control_every,
             self.dt,
@@ -240,7 +241,8 @@ class PaperBackend(Backend):
         self._publish_output(self._tips(self.q)[0])
 
     def _record_into(self, rows: np.ndarray, per_sample: int) -> tuple[int, int]:
-        done, status = paper_record(
+        done, status = self._call(
+            paper_record,
             per_sample,
             self.control_every,
             self.dt,
@@ -258,7 +260,7 @@ class PaperBackend(Backend):
 
     def sample_row(self) -> np.ndarray:
         row = np.empty(ROW_WIDTH)
-        paper_sample(row, self.state, self._chain, self._law(), self._out, self._physics, self._push)
+        self._call(paper_sample, row, self.state, self._chain, self._law(), self._out, self._physics, self._push)
         return row
 
     def _raise_for(self, status: int) -> None:
