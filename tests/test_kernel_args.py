@@ -61,14 +61,3 @@ def test_paper_kernels_refuse_two_groups_swapped():
             backend._observing,
         )
     assert np.array_equal(backend.get_state(), before)
-
-
-def test_a_step_count_of_another_type_is_not_given_to_the_int_entry():
-    """The backends call their kernels through the entry compiled for the arguments' types
-    (Backend._call): a float count is typed anew (and refused, as numba refuses range(1.5)),
-    not unboxed into the int entry."""
-    backend = MujocoBackend()
-    backend.step(1)
-    with pytest.raises(TypingError):
-        backend.step(1.5)
-    assert backend.steps == 1

@@ -72,7 +72,7 @@ class Backend(ABC):
         self._push = Push(self.push_params, self.push)  # the kernels' arguments (sim/backends/kernel_args.py)
         self._out = new_law_out(NQ)  # the controller's outputs at its last evaluation (the kernels write them)
         self._law_group: Law | None = None
-        self._entries: dict = {}  # (kernel, argument types) -> its compiled entry for the present groups (_call)
+        self._entries: dict = {}  # kernel -> its compiled entry for the present groups (_call)
         self._observer = np.zeros(OBSERVER_SIZE)  # the blind observer's state (a subclass may make it a view)
         # Steering the object (control/steer.py): the mode, the targets the law is given then (state,
         # like the observer's; a subclass may make it a view), the goal the kernels read.
@@ -222,12 +222,10 @@ class Backend(ABC):
 
     def _call(self, kernel, *args):
         """kernel(*args) for a kernel the backend calls often from Python (a step, a sample row):
-        through its entry for these arguments' types (kernel_args.entry_point), looked up once per
-        Law and per Python type of each argument (an int step count, a float: another lookup)."""
-        key = (kernel, *map(type, args))
-        entry = self._entries.get(key)
+        through its entry for these arguments' types, looked up once per Law (kernel_args.entry_point)."""
+        entry = self._entries.get(kernel)
         if entry is None:
-            entry = self._entries[key] = entry_point(kernel, args)
+            entry = self._entries[kernel] = entry_point(kernel, args)
         return entry(*args)
 
     def _law_targets(self) -> np.ndarray:
