@@ -235,8 +235,14 @@ def test_each_plot_draws(sessions, mode, tmp_path):
                 break
             time.sleep(1.0)
         # A chart that draws nothing (a NaN in its data) has none; a drawn one hundreds.
-        if drawn <= 20:
-            blank.append(f"{mode} {name}: {drawn} coloured pixels")
+        if drawn <= 20:  # what the chart holds, to say why
+            ranges = page.evaluate(
+                """uuid => { const c = window.__viserTestpoints.uplots[uuid].chart;
+                             return [c.width, c.height, c.scales.y.min, c.scales.y.max,
+                                     c.data.slice(1).map(s => [Math.min(...s), Math.max(...s)])]; }""",
+                uuid,
+            )
+            blank.append(f"{mode} {name}: {drawn} coloured pixels, chart {ranges}, t {app.loop.view.t:.2f}")
     # Open (2026-12-17): in CI, and once here, the first chart ("mismatch") of the mujoco and both
     # sessions showed no stroke while its y-range and data were finite; it draws on the page
     # (docs/mismatch_view.png) and in later runs. Reported as an expected failure of that chart

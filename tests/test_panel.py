@@ -60,10 +60,12 @@ def test_the_steer_switch_submits_what_the_targets_steer(app, viewer):
     assert app.loop.view.settings.steer == "virtual"
 
 
-# Open (2026-12-17): in two clean-clone runs of the whole suite the second change of a switch in
-# this module was not applied (here: gravity back off; once the steering back to virtual); run
-# alone it passes every time. Not understood yet: an expected failure, not a pass, until it is.
-@pytest.mark.xfail(strict=False, reason="open: a switch's second change lost in full-suite runs")
+# Open (2026-12-17): under load the second change of a switch is sometimes lost. The likely cause
+# (the one the gizmo had, app/panel/target.py): the drawing thread writes the switch's value from a
+# view older than the first change after viser has set the second and before the callback reads
+# it. viser's event gives no value of its own; the fix is to make every panel write on viser's event
+# loop. An expected failure, not a pass, until then.
+@pytest.mark.xfail(strict=False, reason="open: a switch's second change lost under load")
 def test_term_switches_and_gravity(app, viewer):
     loop = app.loop
     _set(viewer, "u_r: virtual attitude (26)", False)
