@@ -190,20 +190,6 @@ def test_the_estimated_frame_is_drawn_at_the_estimate(sessions, tmp_path):
     assert near.sum() > 30, f"{near.sum()} pixels of the estimate's colour near its origin"
 
 
-# The pixels of a chart's canvas (read from it: no screenshot of the software-rendered page)
-# that are drawn and coloured: strokes; the axes and their text are grey.
-COLOURED_PIXELS = """uuid => {
-    const ctx = window.__viserTestpoints.uplots[uuid].chart.ctx;
-    const d = ctx.getImageData(0, 0, ctx.canvas.width, ctx.canvas.height).data;
-    let n = 0;
-    for (let i = 0; i < d.length; i += 4) {
-        const hi = Math.max(d[i], d[i + 1], d[i + 2]), lo = Math.min(d[i], d[i + 1], d[i + 2]);
-        if (d[i + 3] > 25 && hi - lo > 25) n++;
-    }
-    return n;
-}"""
-
-
 # Once more on failure: in CI (a software-rendered page on 2 loaded cores) the first chart once
 # showed no stroke for the 5 s this test looks; a chart that draws nothing fails twice.
 @pytest.mark.flaky(reruns=1)
@@ -229,8 +215,11 @@ def test_each_plot_draws(sessions, mode, tmp_path):
         )
         assert all(np.isfinite(scale[:2])) and scale[0] < scale[1], f"{mode} {name}: y-range {scale[:2]}"
         assert scale[2] > 10, f"{mode} {name}: {scale[2]} samples"
+        element = page.evaluate_handle("uuid => window.__viserTestpoints.uplots[uuid].chart.ctx.canvas", uuid)
         for _ in range(10):  # a chart the tab has just shown may not have drawn yet: look again
-            drawn = page.evaluate(COLOURED_PIXELS, uuid)
+            element.as_element().screenshot(path=str(tmp_path / f"{name}.png"))
+            rgb = imread(str(tmp_path / f"{name}.png"))[..., :3]
+            drawn = int(((rgb.max(axis=2) - rgb.min(axis=2)) > 0.1).sum())  # coloured strokes; axes, text are grey
             if drawn > 20:
                 break
             time.sleep(1.0)
