@@ -12,6 +12,7 @@ import pytest
 from matplotlib.image import imread
 
 from blindgrasp.app import commands as cmd
+from blindgrasp.app.loop import PLOT_WINDOW_S
 from blindgrasp.app.scene import FRAME_COLORS, GRASP_CENTRE, VIEWS, estimate_of
 from tests.conftest import wait_until
 from tests.test_browser import CHROMIUM, FLAGS, look_at, project
@@ -195,8 +196,9 @@ def test_the_estimated_frame_is_drawn_at_the_estimate(sessions, tmp_path):
 @pytest.mark.flaky(reruns=1)
 @pytest.mark.parametrize("mode", ["mujoco", "paper", "both"])
 def test_each_plot_draws(sessions, mode, tmp_path):
-    """After 3 s of the Explain tab every plot has a finite y-range (uPlot's own scale, read in
-    the page) and pixels drawn in the series' colours in its canvas."""
+    """After 3 s of the Explain tab every plot shows the last 10 s up to the instant shown (its
+    x-range read in the page), has a finite y-range, ticks on both axes, and pixels drawn in the
+    series' colours in its canvas; data updates do not rebuild the chart (a user's zoom stays)."""
     app, page, _ = sessions.get(mode)
     app.loop.submit(cmd.Play())
     tab(page, "Explain")
@@ -204,17 +206,23 @@ def test_each_plot_draws(sessions, mode, tmp_path):
     (panel,) = app.panels.values()
     (folder,) = [f for f in panel.folders if type(f).__name__ == "PlotsFolder"]
     shown = {name: h for name, h in folder.plots.items() if h.visible}
-    blank = []
     assert ("models" in shown) == (mode == "both") and len(shown) >= 7
+    read = """uuid => { const t = window.__viserTestpoints.uplots[uuid], c = t.chart, x = c.data[0];
+                       return [c.scales.x.min, c.scales.x.max, x[0], x[x.length - 1], x.length,
+                               c.scales.y.min, c.scales.y.max, c.axes.map(a => (a._splits || []).length),
+                               t.createCount]; }"""
+    before = {name: page.evaluate(read, h._impl.uuid) for name, h in shown.items()}
+    time.sleep(1.5)  # three data updates
     for name, handle in shown.items():
         uuid = handle._impl.uuid
-        scale = page.evaluate(
-            """uuid => { const c = window.__viserTestpoints.uplots[uuid].chart;
-                         return [c.scales.y.min, c.scales.y.max, c.data[0].length]; }""",
-            uuid,
-        )
-        assert all(np.isfinite(scale[:2])) and scale[0] < scale[1], f"{mode} {name}: y-range {scale[:2]}"
-        assert scale[2] > 10, f"{mode} {name}: {scale[2]} samples"
+        x0, x1, t0, t1, n, y0, y1, ticks, created = page.evaluate(read, uuid)
+        where = f"{mode} {name}"
+        assert -PLOT_WINDOW_S - 0.05 <= t0 < t1 and t1 >= -0.1, f"{where}: data from {t0} to {t1}"
+        assert abs(x0 - t0) < 0.05 and abs(x1 - t1) < 0.05, f"{where}: x-range {x0, x1}, data {t0, t1}"
+        assert n > 10, f"{where}: {n} samples"
+        assert np.isfinite([y0, y1]).all() and y0 < y1, f"{where}: y-range {y0, y1}"
+        assert min(ticks) > 0, f"{where}: ticks per axis {ticks}"  # axes computed before the chart had a size: none
+        assert created == before[name][-1], f"{where}: the chart was made again by a data update"
         element = page.evaluate_handle("uuid => window.__viserTestpoints.uplots[uuid].chart.ctx.canvas", uuid)
         for _ in range(10):  # a chart the tab has just shown may not have drawn yet: look again
             element.as_element().screenshot(path=str(tmp_path / f"{name}.png"))
@@ -223,22 +231,8 @@ def test_each_plot_draws(sessions, mode, tmp_path):
             if drawn > 20:
                 break
             time.sleep(1.0)
-        # A chart that draws nothing (a NaN in its data) has none; a drawn one hundreds.
-        if drawn <= 20:  # what the chart holds, to say why
-            ranges = page.evaluate(
-                """uuid => { const c = window.__viserTestpoints.uplots[uuid].chart;
-                             return [c.width, c.height, c.scales.y.min, c.scales.y.max,
-                                     c.data.slice(1).map(s => [Math.min(...s), Math.max(...s)])]; }""",
-                uuid,
-            )
-            blank.append(f"{mode} {name}: {drawn} coloured pixels, chart {ranges}, t {app.loop.view.t:.2f}")
-    # Open (2026-12-17): in CI, and once here, the first chart ("mismatch") of the mujoco and both
-    # sessions showed no stroke while its y-range and data were finite; it draws on the page
-    # (docs/mismatch_view.png) and in later runs. Reported as an expected failure of that chart
-    # alone until it is understood; any other chart that draws nothing fails.
-    assert all(b.split(":")[0].endswith(" mismatch") for b in blank), blank
-    if blank:
-        pytest.xfail(f"open: {blank}")
+        # A chart that draws nothing (a NaN in its data, an x-range away from it) has none; a drawn one hundreds.
+        assert drawn > 20, f"{where}: {drawn} coloured pixels"
 
 
 def test_no_two_labels_overlap_in_both_mode(sessions, tmp_path):

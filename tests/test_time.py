@@ -128,14 +128,15 @@ def test_the_plots_mark_the_instant_shown_and_the_branch():
     _tick(loop, cmd.Step(3.0))
     _tick(loop, cmd.Scrub(2.0))
     data = plot_data(loop.view, loop.recording)["fig8"]
-    t, shown = data[0], data[-2]
-    assert t[-1] == pytest.approx(2.0, abs=0.011)  # the window ends at the instant shown
-    np.testing.assert_allclose(t[shown > 0], [2.0], atol=1e-6)  # one vertical stroke there, off elsewhere
+    t, shown = data[0], data[-2]  # times relative to the instant shown
+    assert loop.view.shown_t == pytest.approx(2.0, abs=0.011)
+    assert t[-1] == pytest.approx(0.0, abs=1e-6) and t[0] == pytest.approx(-2.0, abs=0.011)  # the window ends there
+    np.testing.assert_allclose(t[shown > 0], [0.0], atol=1e-6)  # one vertical stroke there, off elsewhere
     np.testing.assert_array_equal(shown[t != t[shown > 0][0]], OFF)
     _branch(loop, 2.0, 0.5)
     data = plot_data(loop.view, loop.recording)["fig8"]
     branch = data[-1]
-    np.testing.assert_allclose(data[0][branch > 0], [2.0], atol=1e-6)
+    np.testing.assert_allclose(data[0][branch > 0], [2.0 - loop.view.shown_t], atol=1e-5)
 
 
 @pytest.mark.parametrize("backend", ["mujoco", "both"])

@@ -3,6 +3,12 @@
 uPlot resends whole arrays on every assignment, to every viewer: the data is computed once per
 publish for all viewers (plot_data), thinned to PLOT_POINTS, at PLOT_HZ. A vertical line marks
 the instant shown while rewound, another where branches began.
+
+The x-axis is time relative to the instant shown, in [-10 s, 0]. viser's chart keeps its x-range
+relative to the data's span from one update to the next: with absolute times that range drifted
+away from the data (a 1 s wide window seconds behind it, every chart drawn empty). A fixed x-range
+does not drift, but then a chart made when its tab is shown could keep the axes it computed before
+it had a size (no ticks at all): the automatic range, moving a little with each update, recomputes them.
 """
 
 from __future__ import annotations
@@ -98,6 +104,7 @@ Y_SCALES = {
     },
 }
 MARKERS = (("shown", "#000"), ("branch", "#f80"))
+T_LABEL = "t - t shown [s]"  # the x-axis: seconds before the instant shown (the present when live)
 
 
 def _series(w: dict, view: LoopView, name: str) -> list[np.ndarray]:
@@ -169,7 +176,8 @@ def _with_markers(t: np.ndarray, series: list[np.ndarray], marks: dict[str, list
 
 
 def plot_data(view: LoopView, recording) -> dict[str, tuple]:
-    """Each plot's uPlot data for the 10 s before the instant shown (one computation for all viewers)."""
+    """Each plot's uPlot data for the 10 s before the instant shown (one computation for all
+    viewers); its times are relative to that instant (T_LABEL)."""
     end = recording.search("t", view.shown_t + 1e-9) + 1 if len(recording) else 0
     names = ["t", "x", "R", "x_m", "x_d", "r_virtual", "r_d", "qd", "v", "omega", "f", "energy"]
     if len(view.snapshots) > 1:
@@ -179,7 +187,8 @@ def plot_data(view: LoopView, recording) -> dict[str, tuple]:
     n = len(w["t"])
     if n < 2:
         return {}
-    keep = slice(None, None, max(1, n // PLOT_POINTS))
+    step = max(1, n // PLOT_POINTS)
+    keep = slice((n - 1) % step, None, step)  # thinned from the end: the lines reach the instant shown
     w = {k: v[keep] for k, v in w.items()}
     marks = {"shown": [view.shown_t] if view.mode != "live" else [], "branch": list(view.branches)}
     out = {}
@@ -187,7 +196,7 @@ def plot_data(view: LoopView, recording) -> dict[str, tuple]:
         if name == "models" and len(view.snapshots) < 2:
             continue
         t, series = _with_markers(w["t"].astype(np.float64), _series(w, view, name), marks)
-        out[name] = (t.astype(np.float32), *(np.asarray(s, dtype=np.float32) for s in series))
+        out[name] = ((t - view.shown_t).astype(np.float32), *(np.asarray(s, dtype=np.float32) for s in series))
     return out
 
 
@@ -201,19 +210,23 @@ class PlotsFolder(Folder):
             )
             self.plots = {}
             for name, (title, labels, colors, dashed) in PLOTS.items():
-                series = [uplot.Series(label="t [s]")]
+                series = [uplot.Series(label=T_LABEL)]
                 for k, (label, color) in enumerate(zip(labels, colors, strict=True)):
                     series.append(
                         uplot.Series(label=label, stroke=color, width=1.5, dash=[4, 4] if k in dashed else None)
                     )
                 for label, color in MARKERS:
                     series.append(uplot.Series(label=label, stroke=color, width=1.0, scale=MARKER_SCALE))
-                data = tuple(np.zeros(2, dtype=np.float32) for _ in series)
+                times = np.array([-PLOT_WINDOW_S, 0.0], dtype=np.float32)
+                data = (times, *(np.zeros(2, dtype=np.float32) for _ in series[1:]))
                 self.plots[name] = gui.add_uplot(
                     data,
                     tuple(series),
                     title=title,
                     aspect=1.6,
+                    # y: wide enough for "-0.0025" and "18.7215" (the default 50 px cut their first digits)
+                    axes=(uplot.Axis(label=T_LABEL, labelSize=16, labelGap=0), uplot.Axis(size=64)),
+                    padding=(10, 24, 0, 0),  # top: room for the highest tick's label
                     scales={
                         "x": uplot.Scale(time=False, auto=True),
                         MARKER_SCALE: uplot.Scale(auto=False, range=(0.0, 1.0)),
