@@ -332,7 +332,7 @@ def run_bench(quick: bool = False) -> dict:
 
 def bench_observer(samples: int = 2000, rounds: int = 7) -> float:
     """The blind observer's cost per control step [us] (control/observer.py: observer_step, what the
-    kernels run each control step: two solves of the six rolling rows and Heun's step; here with
+    kernels run each control step: one solve of the six rolling rows and Heun's step; here with
     the tips too, which the kernels share with the controller), over samples near the paper's grasp."""
     from blindgrasp.sim.backends.mujoco import MujocoBackend
     from blindgrasp.sim.explain import observer_for

@@ -213,17 +213,19 @@ def observer_start(state, x0, jl, ja, qd, x_grasp, R_grasp, known):
 @njit(cache=True)
 def observer_step(state, x0, jl, ja, qd, dt, known):
     """One step of dt to the joint sample q, q_dot (x0, jl, ja the tips at q): Heun's rule, the
-    twist at the last sample predicts the pose, the twist there corrects it, and the twist at the
-    corrected pose is kept for the next step (two solves of the rows). Nothing before the start."""
+    twist at the last sample predicts the pose, the twist there corrects it, and is kept for the
+    next step (predict-evaluate-correct: one solve of the rows a step; evaluating again at the
+    corrected pose, a second solve, moves the estimate by O(dt^2) a step and doubled the cost).
+    Nothing before the start."""
     if state[S_STARTED] < 0.5:
         return
     x = state[S_X : S_X + 3].copy()
     R = state[S_R : S_R + 9].copy().reshape(3, 3)
     twist = state[S_TWIST : S_TWIST + 6].copy()
     x_p, R_p = _moved(x, R, twist, dt)
-    ahead = _twist_at(x0, jl, ja, qd, x_p, R_p, known)
-    x, R = _moved(x, R, 0.5 * (twist + ahead), dt)
-    twist = _twist_at(x0, jl, ja, qd, x, R, known)
+    twist_p = _twist_at(x0, jl, ja, qd, x_p, R_p, known)
+    x, R = _moved(x, R, 0.5 * (twist + twist_p), dt)
+    twist = twist_p  # (PEC: the twist at the predicted pose is kept, one solve a step)
     for i in range(3):
         state[S_X + i] = x[i]
         for k in range(3):
