@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from blindgrasp.app import commands as cmd
+from blindgrasp.app.panel.gains import _as_text
 from blindgrasp.app.viser_client import ViserTestClient
 from blindgrasp.control import Gains, Targets
 from tests.conftest import wait_until
@@ -60,12 +61,6 @@ def test_the_steer_switch_submits_what_the_targets_steer(app, viewer):
     assert app.loop.view.settings.steer == "virtual"
 
 
-# Open (2026-12-17): under load the second change of a switch is sometimes lost. The likely cause
-# (the one the gizmo had, app/panel/target.py): the drawing thread writes the switch's value from a
-# view older than the first change after viser has set the second and before the callback reads
-# it. viser's event gives no value of its own; the fix is to make every panel write on viser's event
-# loop. An expected failure, not a pass, until then.
-@pytest.mark.xfail(strict=False, reason="open: a switch's second change lost under load")
 def test_term_switches_and_gravity(app, viewer):
     loop = app.loop
     _set(viewer, "u_r: virtual attitude (26)", False)
@@ -84,8 +79,6 @@ def test_term_switches_and_gravity(app, viewer):
     assert wait_until(lambda: not loop.backend.gravity_on)
 
 
-# Open (2026-12-17), as the switch test above: a gain's change lost once under load (two workers).
-@pytest.mark.xfail(strict=False, reason="open: a panel value's change lost under load (the drawing thread's write)")
 def test_table_1_reset_speed_and_preset(app, viewer):
     loop = app.loop
     _set(viewer, "f_d [N]", 1.7)
@@ -93,6 +86,9 @@ def test_table_1_reset_speed_and_preset(app, viewer):
     assert wait_until(lambda: loop.view.settings.gains.f_d == 1.7 and loop.view.settings.gains.C_t[0] == 0.02)
     viewer.click(viewer.gui_uuid("Reset gains to Table I"))
     assert wait_until(lambda: loop.view.settings.gains == Gains())
+    # and the fields show it (written on viser's event loop: Panel.show)
+    assert wait_until(lambda: viewer.props("f_d [N]").get("value") == Gains().f_d)
+    assert wait_until(lambda: viewer.props("C_t [N m s/rad]").get("value") == _as_text(Gains().C_t))
     _set(viewer, "Speed (x real time)", 2.5)
     assert wait_until(lambda: loop.view.speed == 2.5)
     _set(viewer, "As fast as it can", True)

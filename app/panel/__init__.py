@@ -9,6 +9,7 @@ runs those in order on its event loop) and only submit commands.
 
 from __future__ import annotations
 
+import contextlib
 import time
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
@@ -90,6 +91,7 @@ class Panel:
         )
 
         self.app, self.client, self.gui = app, client, client.gui
+        self._event_loop = app.server.get_event_loop()
         self.view = app.loop.view
         self.steering = app.access.can_steer(client.client_id)
         self.gui.configure_theme(control_width="large")
@@ -131,6 +133,19 @@ class Panel:
         self._make_gizmo()
 
     # -- steering --------------------------------------------------------------------------------
+    def show(self, handle, value) -> None:
+        """Put `value` in a control the viewer can edit, as the published view has it, on viser's
+        event loop. viser sets a viewer's change and then runs the (async) callback that reads it
+        in one step of that loop; a write from the drawing thread could fall in between, and the
+        callback then read the old value back and submit no change (a switch's second click lost)."""
+
+        def put() -> None:
+            if handle.value != value:
+                handle.value = value
+
+        with contextlib.suppress(RuntimeError):  # the loop is closed: the server is stopping
+            self._event_loop.call_soon_threadsafe(put)
+
     def allowed(self, event) -> bool:
         """Whether this event may act: it is this viewer's and the viewer steers (its message
         budget is kept where viser reads its socket: app/access.py)."""

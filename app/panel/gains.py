@@ -86,11 +86,11 @@ class GainsFolder(Folder):
         value = getattr(gains, name)
         handle = self.fields[name]
         if name == "f_d":
-            handle.value = float(value)
+            self.panel.show(handle, float(value))
         elif name in ("C_i", "C_m", "C_t"):
-            handle.value = _as_text(value)
+            self.panel.show(handle, _as_text(value))
         else:
-            handle.value = tuple(float(v) for v in value)
+            self.panel.show(handle, tuple(float(v) for v in value))
 
     def update(self, view: LoopView, shared: Shared) -> None:
         gains = view.settings.gains

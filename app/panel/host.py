@@ -14,6 +14,7 @@ from blindgrasp.app.loop import SimLoop
 
 class Host(Protocol):
     loop: SimLoop  # submit() commands, read the published view
+    server: viser.ViserServer  # its event loop: where the panels write their controls' values
     access: Access  # who steers
     display: dict[str, bool]  # the shared scene's switches (forces, traces, trails)
     study: str | None  # the results.csv the Study folder offers

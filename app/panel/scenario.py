@@ -41,4 +41,4 @@ class ScenarioFolder(Folder):
     def update(self, view: LoopView, shared: Shared) -> None:
         if shared.readout_due and view.scenario is not None and self.preset.value != view.scenario.name:
             if view.scenario.name in self.preset.options:
-                self.preset.value = view.scenario.name
+                self.panel.show(self.preset, view.scenario.name)

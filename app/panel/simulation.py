@@ -84,7 +84,7 @@ class SimulationFolder(Folder):
         if not shared.readout_due:
             return
         if self.model.value != _choice(view):
-            self.model.value = _choice(view)
+            self.panel.show(self.model, _choice(view))
         running = view.running or view.mode == "replay"
         if running != self._running:
             self._running = running

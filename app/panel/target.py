@@ -111,7 +111,7 @@ class TargetFolder(Folder):
     def _show_steer(self, view: LoopView) -> None:
         shown = {mode: label for label, mode in STEER_CHOICES.items()}.get(steer_of(view))
         if shown is not None and self.steer.value != shown:
-            self.steer.value = shown
+            self.panel.show(self.steer, shown)
 
     def update(self, view: LoopView, shared: Shared) -> None:
         if shared.readout_due and steer_of(view) != self._followed:  # what the loop changed only (see TermsFolder)
@@ -121,5 +121,5 @@ class TargetFolder(Folder):
             return
         self._version = view.target_version
         offset, turn = view.settings.targets.as_turn(view.grasp_frame)
-        self.offset.value = tuple(float(v) for v in np.round(offset * 1e3, 4))
-        self.turn.value = tuple(float(v) for v in np.round(turn, 4))
+        self.panel.show(self.offset, tuple(float(v) for v in np.round(offset * 1e3, 4)))
+        self.panel.show(self.turn, tuple(float(v) for v in np.round(turn, 4)))

@@ -115,8 +115,7 @@ class TermsFolder(Folder):
         if self._followed.get("settings") != (view.settings.terms, view.settings.gravity):
             self._followed["settings"] = (view.settings.terms, view.settings.gravity)
             for name, box in self.terms.items():
-                if box.value != getattr(view.settings.terms, name):
-                    box.value = getattr(view.settings.terms, name)
+                self.panel.show(box, getattr(view.settings.terms, name))
             self._show_gravity(view)
         for key, box in (
             ("forces", self.forces),
@@ -125,11 +124,9 @@ class TermsFolder(Folder):
             ("magnify", self.magnify),
         ):
             if box.value != self.panel.app.display[key]:
-                box.value = self.panel.app.display[key]
+                self.panel.show(box, self.panel.app.display[key])
 
     def _show_gravity(self, view: LoopView) -> None:
-        if self.gravity.value != view.settings.gravity_on:
-            self.gravity.value = view.settings.gravity_on
-        axis = gravity_axis(view.settings.gravity)
-        if view.settings.gravity_on and self.gravity_axis.value != axis:
-            self.gravity_axis.value = axis
+        self.panel.show(self.gravity, view.settings.gravity_on)
+        if view.settings.gravity_on:
+            self.panel.show(self.gravity_axis, gravity_axis(view.settings.gravity))
