@@ -39,6 +39,9 @@ MAX_VIEWERS_DEFAULT = 32
 MESSAGE_RATE = 200.0  # messages per second a viewer may send (a drag at 60 Hz, typing, the camera)
 MESSAGE_BURST = 400.0  # ... and in one burst
 FLOOD_SECONDS = 2.0  # over the rate for this long: disconnected
+# ... or this many messages dropped unread while over it: a backlog the server reads late (a
+# loaded machine) arrives in a burst that can be over in less than FLOOD_SECONDS of its time.
+FLOOD_DROPS = 400
 CONNECT_RATE = 5.0  # new connections a second, server-wide (a hall reconnecting after a blip: the burst)
 CONNECT_BURST = 16.0
 QUEUE_BOUND_BYTES = 2_000_000  # queued for one viewer (kernel send queue + write buffer) ...
@@ -126,6 +129,7 @@ class Budget:
         self.tokens, self.stamp = burst, time.monotonic()
         self.over_since: float | None = None
         self.dropped = 0
+        self._dropped_over = 0  # since over_since
 
     def allow(self) -> bool:
         """A plain token bucket: whether one more (a connection, a key attempt) fits now."""
@@ -139,7 +143,8 @@ class Budget:
 
     def take(self) -> str:
         """ "ok", "drop" (over budget), or "flood": the bucket has stayed below half full for
-        FLOOD_SECONDS (a sender that calms down refills it; a flood keeps it near empty)."""
+        FLOOD_SECONDS, or FLOOD_DROPS messages were dropped meanwhile (a sender that calms down
+        refills it; a flood keeps it near empty)."""
         now = time.monotonic()
         self.tokens = min(self.burst, self.tokens + (now - self.stamp) * self.rate)
         self.stamp = now
@@ -150,11 +155,13 @@ class Budget:
             self.dropped += 1
             verdict = "drop"
         if self.tokens > 0.5 * self.burst:
-            self.over_since = None
+            self.over_since, self._dropped_over = None, 0
         elif self.over_since is None:
-            self.over_since = now
-        elif now - self.over_since >= FLOOD_SECONDS:
-            return "flood"
+            self.over_since, self._dropped_over = now, 0
+        else:
+            self._dropped_over += verdict == "drop"
+            if now - self.over_since >= FLOOD_SECONDS or self._dropped_over >= FLOOD_DROPS:
+                return "flood"
         return verdict
 
 

@@ -542,3 +542,26 @@ def test_viser_private_api_is_used_in_one_module():
             "try:\n    import blindgrasp.app.viser_private\nexcept ImportError as e:\n    print(e)")  # fmt: skip
     out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, timeout=60).stdout
     assert "viser 9.9.9 is installed" in out and "viser==1.1.1" in out
+
+
+def _sent(monkeypatch, rate: float, seconds: float) -> list[str]:
+    """A viewer's budget's verdicts on messages sent at `rate` a second for `seconds` of a hand-moved clock."""
+    clock = [1000.0]
+    monkeypatch.setattr(access_module.time, "monotonic", lambda: clock[0])
+    budget = access_module.Budget()
+    verdicts = []
+    for _ in range(round(rate * seconds)):
+        clock[0] += 1.0 / rate
+        verdicts.append(budget.take())
+    return verdicts
+
+
+def test_a_flood_is_cut_off_and_a_person_is_not(monkeypatch):
+    person = _sent(monkeypatch, 60.0, 20.0)  # a drag at 60 Hz for 20 s
+    assert set(person) == {"ok"}
+    flood = _sent(monkeypatch, 5000.0, 3.0)
+    assert "flood" in flood and flood.index("flood") < 5000 * 2.0  # within 2 s
+    # A backlog read late (a loaded server) comes in one burst, in much less than FLOOD_SECONDS:
+    # counted by the messages dropped, it is still a flood.
+    burst = _sent(monkeypatch, 1e6, 0.002)
+    assert burst.count("drop") >= access_module.FLOOD_DROPS - 1 and burst[-1] == "flood"
