@@ -7,6 +7,7 @@ from __future__ import annotations
 from enum import StrEnum
 
 import numpy as np
+from numba import njit
 
 from blindgrasp.control.errors import BlindgraspError, ConfigError
 from blindgrasp.sim.backends.snapshot import R_ENERGY, R_PUSH, R_RESIDUAL, R_T, ROW, Snapshot, snapshot_row
@@ -97,30 +98,21 @@ class Watchdog:
     _FINITE = np.concatenate([np.arange(ROW[c].start, ROW[c].stop) for c in ("q", "qd", "x", "R", "u", "f", "energy")])
 
     def check_rows(self, rows: np.ndarray) -> tuple[int, str | None]:
-        """check() for a block of flat sample rows (n, ROW_WIDTH), vectorised: (how many rows are
-        good, and why the next one is not, or None)."""
+        """check() for a block of flat sample rows (n, ROW_WIDTH), compiled (_scan_rows: the app
+        checks one row every 10 ms of simulated time): (how many rows are good, and why the next
+        one is not, or None)."""
         if not len(rows):
             return 0, None
-        energy, residual = rows[:, R_ENERGY], rows[:, R_RESIDUAL]
-        pushed = np.any(rows[:, R_PUSH : R_PUSH + 6] != 0.0, axis=1)
-        reference = np.full(len(rows), np.inf)  # pushed rows: the energy is not judged
-        edges = [0, *(np.flatnonzero(np.diff(pushed)) + 1), len(rows)]
-        for a, b in zip(edges[:-1], edges[1:], strict=True):
-            if pushed[a]:
-                self.reference = None  # the first sample after the push is the new reference
-                continue
-            if self.reference is None:
-                self.reference = float(energy[a])
-            reference[a:b] = self.reference
-        limit = self.GROWTH * np.maximum(reference, 0.0) + self.MARGIN
-        finite = np.isfinite(rows[:, self._FINITE]).all(axis=1)
-        grows = energy > limit
-        bad_residual = np.isfinite(residual) & (residual > self.MAX_RESIDUAL)
-        bad = ~finite | grows | bad_residual
-        if not bad.any():
-            return len(rows), None
-        k = int(np.argmax(bad))
-        return k, self._reason(rows[k, R_T], finite[k], energy[k], limit[k], residual[k])
+        reference = np.nan if self.reference is None else self.reference
+        k, reference, limit = _scan_rows(
+            np.ascontiguousarray(rows, dtype=np.float64), self._FINITE, reference, self.GROWTH, self.MARGIN, self.MAX_RESIDUAL
+        )
+        self.reference = None if np.isnan(reference) else float(reference)
+        if k == len(rows):
+            return k, None
+        row = rows[k]
+        finite = bool(np.isfinite(row[self._FINITE]).all())
+        return k, self._reason(row[R_T], finite, row[R_ENERGY], limit, row[R_RESIDUAL])
 
     def check(self, snap: Snapshot) -> None:
         """check_rows() for one snapshot (the same rules: they are written once); raises
@@ -135,6 +127,38 @@ class Watchdog:
         if energy > limit:
             return f"t = {t:.4f} s: the energy grows without bound ({energy:.3g} J > {limit:.3g} J)"
         return f"t = {t:.4f} s: constraint residual {residual:.2e} > {self.MAX_RESIDUAL:.0e}"
+
+
+@njit(cache=True)
+def _scan_rows(rows, finite_columns, reference, growth, margin, max_residual):
+    """Watchdog.check_rows' rules over the rows in order: (the first bad row's index, or len(rows);
+    the energy reference after all of them, NaN for none; the energy limit at the bad row).
+    A pushed row is not judged on energy and clears the reference; the first unpushed row after
+    it sets it."""
+    first_bad, limit_at_bad = rows.shape[0], np.inf
+    for i in range(rows.shape[0]):
+        pushed = False
+        for c in range(R_PUSH, R_PUSH + 6):
+            if rows[i, c] != 0.0:
+                pushed = True
+        energy = rows[i, R_ENERGY]
+        limit = np.inf
+        if pushed:
+            reference = np.nan
+        else:
+            if np.isnan(reference):
+                reference = energy
+            limit = growth * max(reference, 0.0) + margin
+        if first_bad < rows.shape[0]:
+            continue  # past the first bad row only the reference goes on
+        finite = True
+        for c in finite_columns:
+            if not np.isfinite(rows[i, c]):
+                finite = False
+        residual = rows[i, R_RESIDUAL]
+        if not finite or energy > limit or (np.isfinite(residual) and residual > max_residual):
+            first_bad, limit_at_bad = i, limit
+    return first_bad, reference, limit_at_bad
 
 
 class DropMonitor:

@@ -20,6 +20,8 @@ integrator treats implicitly (the stiffest mode of the hand); the controller sti
 
 from __future__ import annotations
 
+import functools
+
 from pathlib import Path
 
 import mujoco
@@ -189,29 +191,31 @@ class MujocoBackend(Backend):
     # object (control/steer.py).
     _SPEC = mujoco.mjtState.mjSTATE_INTEGRATION
 
+    @functools.cached_property
+    def _physics_size(self) -> int:  # (asked of MuJoCo once: the app saves a state every 10 ms)
+        return mujoco.mj_stateSize(self.model, self._SPEC)
+
     @property
     def state_size(self) -> int:
-        return mujoco.mj_stateSize(self.model, self._SPEC) + 6 + 3 + 1 + 1 + OBSERVER_SIZE + COMMAND_SIZE
+        return self._physics_size + 6 + 3 + 1 + 1 + OBSERVER_SIZE + COMMAND_SIZE
 
     def get_state(self) -> np.ndarray:
-        physics = np.empty(mujoco.mj_stateSize(self.model, self._SPEC))
+        n = self._physics_size
+        state = np.empty(self.state_size)
+        physics = state[:n]
         mujoco.mj_getState(self.model, self.data, physics, self._SPEC)
-        return np.concatenate(
-            [
-                physics,
-                self.model.pair_solref[self._pairs].ravel(),
-                self._slip,
-                [self._slip_t[0], self.steps],
-                self._observer,
-                self._command,
-            ]
-        )
+        state[n : n + 6] = self.model.pair_solref[self._pairs].ravel()
+        state[n + 6 : n + 9] = self._slip
+        state[n + 9], state[n + 10] = self._slip_t[0], self.steps
+        state[n + 11 : n + 11 + OBSERVER_SIZE] = self._observer
+        state[n + 11 + OBSERVER_SIZE :] = self._command
+        return state
 
     def set_state(self, state: np.ndarray) -> None:
         state = np.asarray(state, dtype=float)
         if state.shape != (self.state_size,):
             raise ValueError(f"a {self.name} state has {self.state_size} numbers, got shape {state.shape}")
-        n = mujoco.mj_stateSize(self.model, self._SPEC)
+        n = self._physics_size
         mujoco.mj_setState(self.model, self.data, state[:n], self._SPEC)
         self.model.pair_solref[self._pairs] = state[n : n + 6].reshape(3, 2)
         self._slip[:] = state[n + 6 : n + 9]
