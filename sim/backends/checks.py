@@ -104,9 +104,8 @@ class Watchdog:
         if not len(rows):
             return 0, None
         reference = np.nan if self.reference is None else self.reference
-        k, reference, limit = _scan_rows(
-            np.ascontiguousarray(rows, dtype=np.float64), self._FINITE, reference, self.GROWTH, self.MARGIN, self.MAX_RESIDUAL
-        )
+        rows = np.ascontiguousarray(rows, dtype=np.float64)
+        k, reference, limit = _scan_rows(rows, self._FINITE, reference, self.GROWTH, self.MARGIN, self.MAX_RESIDUAL)
         self.reference = None if np.isnan(reference) else float(reference)
         if k == len(rows):
             return k, None

@@ -21,7 +21,6 @@ integrator treats implicitly (the stiffest mode of the hand); the controller sti
 from __future__ import annotations
 
 import functools
-
 from pathlib import Path
 
 import mujoco
