@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from blindgrasp.app import access
 from blindgrasp.app import commands as cmd
 from blindgrasp.app.cli import main
 from blindgrasp.app.panel.status import status_text
@@ -388,7 +389,8 @@ def test_a_flooding_viewer_slows_no_one(app):
         sent, closed = out.get(timeout=60)
         wall = time.perf_counter() - w0
         rate = (len(watcher.positions("/virtual_frame")) - n0) / wall
-        assert sent > 5000, sent  # it did flood
+        # it did flood: more than the budget lets through before a flood is cut (app/access.py)
+        assert sent > access.MESSAGE_BURST + access.FLOOD_DROPS, sent
         assert closed, "the flooder was not disconnected"
         # The simulation kept at least a quarter of the pace it had on this machine just before
         # (not real time: this machine's speed is not the point), and the other viewer kept
