@@ -191,36 +191,48 @@ class MujocoBackend(Backend):
     _SPEC = mujoco.mjtState.mjSTATE_INTEGRATION
 
     @functools.cached_property
-    def _physics_size(self) -> int:  # (asked of MuJoCo once: the app saves a state every 10 ms)
-        return mujoco.mj_stateSize(self.model, self._SPEC)
+    def _layout(self) -> dict[str, slice]:
+        """The parts of the state vector, in order (MuJoCo's size is asked once: the app saves a
+        state every 10 ms of simulated time)."""
+        sizes = {
+            "physics": mujoco.mj_stateSize(self.model, self._SPEC),
+            "solref": 6,
+            "slip": 3,
+            "slip_t": 1,
+            "steps": 1,
+            "observer": OBSERVER_SIZE,
+            "command": COMMAND_SIZE,
+        }
+        ends = np.cumsum(list(sizes.values()))
+        return {name: slice(int(end - size), int(end)) for (name, size), end in zip(sizes.items(), ends, strict=True)}
 
     @property
     def state_size(self) -> int:
-        return self._physics_size + 6 + 3 + 1 + 1 + OBSERVER_SIZE + COMMAND_SIZE
+        return self._layout["command"].stop
 
     def get_state(self) -> np.ndarray:
-        n = self._physics_size
+        part = self._layout
         state = np.empty(self.state_size)
-        physics = state[:n]
-        mujoco.mj_getState(self.model, self.data, physics, self._SPEC)
-        state[n : n + 6] = self.model.pair_solref[self._pairs].ravel()
-        state[n + 6 : n + 9] = self._slip
-        state[n + 9], state[n + 10] = self._slip_t[0], self.steps
-        state[n + 11 : n + 11 + OBSERVER_SIZE] = self._observer
-        state[n + 11 + OBSERVER_SIZE :] = self._command
+        mujoco.mj_getState(self.model, self.data, state[part["physics"]], self._SPEC)
+        state[part["solref"]] = self.model.pair_solref[self._pairs].ravel()
+        state[part["slip"]] = self._slip
+        state[part["slip_t"]] = self._slip_t[0]
+        state[part["steps"]] = self.steps
+        state[part["observer"]] = self._observer
+        state[part["command"]] = self._command
         return state
 
     def set_state(self, state: np.ndarray) -> None:
         state = np.asarray(state, dtype=float)
         if state.shape != (self.state_size,):
             raise ValueError(f"a {self.name} state has {self.state_size} numbers, got shape {state.shape}")
-        n = self._physics_size
-        mujoco.mj_setState(self.model, self.data, state[:n], self._SPEC)
-        self.model.pair_solref[self._pairs] = state[n : n + 6].reshape(3, 2)
-        self._slip[:] = state[n + 6 : n + 9]
-        self._slip_t[0], self._steps_buf[0] = float(state[n + 9]), int(state[n + 10])
-        self._observer[:] = state[n + 11 : n + 11 + OBSERVER_SIZE]
-        self._command[:] = state[n + 11 + OBSERVER_SIZE :]
+        part = self._layout
+        mujoco.mj_setState(self.model, self.data, state[part["physics"]], self._SPEC)
+        self.model.pair_solref[self._pairs] = state[part["solref"]].reshape(3, 2)
+        self._slip[:] = state[part["slip"]]
+        self._slip_t[0], self._steps_buf[0] = float(state[part["slip_t"]][0]), int(state[part["steps"]][0])
+        self._observer[:] = state[part["observer"]]
+        self._command[:] = state[part["command"]]
         self.push[:] = self.data.xfrc_applied[self._obj_body]  # the wrench of the step that led here
         self._apply_damping()
         mujoco.mj_forward(self.model, self.data)  # the derived quantities a snapshot reads
