@@ -268,8 +268,8 @@ class SimLoop:
         budget_end = self.pacer.clock() + budget  # never starve publishing
         while self.running and self.t < goal - 0.5 * GRID_DT and self.pacer.clock() < budget_end:
             self._advance(max(1, min(round((goal - self.t) / GRID_DT), UNITS_PER_SAMPLE)))
-        if self.t < goal - 0.1:  # cannot keep up: do not bank the debt, but aim a sample ahead, so
-            self.pacer.restart(self.t + SAMPLE_DT)  # the next tick's first step is a whole sample
+        if self.t < goal - 0.1:  # cannot keep up: do not bank the debt (and sleep a little: a loop
+            self.pacer.restart(self.t)  # that is always behind would otherwise never yield the CPU)
 
     def _advance(self, units: int) -> None:
         """Advance every model by `units` ms (never past a sample), then record if a sample is due."""

@@ -8,7 +8,7 @@ import pytest
 
 from blindgrasp.app import commands as cmd
 from blindgrasp.app.export import export_arrays, export_names
-from blindgrasp.app.loop import SAMPLE_DT, SimLoop
+from blindgrasp.app.loop import SimLoop
 from blindgrasp.app.status import Code
 from blindgrasp.control import Gains, Targets
 from blindgrasp.control.gains import clamp_targets
@@ -78,8 +78,7 @@ def test_a_loop_that_cannot_keep_up_does_not_bank_the_debt():
     assert behind < 0.5
     clock.now += 0.02
     sim.tick(budget=10.0)
-    # from where it is (and a sample ahead, whole samples a step), not 1 s of catching up
-    assert sim.t == pytest.approx(behind + SAMPLE_DT + 0.02, abs=0.6e-3)
+    assert sim.t == pytest.approx(behind + 0.02, abs=0.6e-3)  # from where it is, not 1 s of catching up
 
 
 def test_the_thread_runs_and_publishes(loop):
