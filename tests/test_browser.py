@@ -48,11 +48,30 @@ def canvas_pixels(page, path: Path) -> np.ndarray:
     return imread(str(path))[..., :3]
 
 
+def new_page(browser, width: int = 1280, height: int = 800):
+    """A page whose waits allow for software WebGL on a loaded machine (see `settle`)."""
+    page = browser.new_page(viewport={"width": width, "height": height})
+    page.set_default_timeout(90_000)
+    return page
+
+
+def settle(page) -> None:
+    """Wait until the scene has its environment map and has drawn a frame with it. The map
+    arrives a few seconds after the page opens, and three.js then recompiles every material's
+    shader: with SwiftShader that one frame takes about 10 s on an idle 2-core machine and over
+    25 s in CI. A picture taken before it is lit differently from one taken after, so a
+    comparison of the two would see a change the simulation did not make."""
+    lit = "() => { const s = window.__viserMutable && window.__viserMutable.scene; return !!(s && s.environment) }"
+    page.wait_for_function(lit)
+    page.evaluate("() => new Promise(done => requestAnimationFrame(() => requestAnimationFrame(done)))")
+
+
 def open_app(browser, app):
-    page = browser.new_page(viewport={"width": 1280, "height": 800})
+    page = new_page(browser)
     page.goto(app.url)
     page.wait_for_selector("canvas", timeout=30_000)
     page.get_by_role("button", name="Step 10 ms", exact=True).wait_for(timeout=30_000)
+    settle(page)
     return page
 
 
@@ -197,10 +216,10 @@ def test_the_html_replay_plays_offline(browser, tmp_path):
         == 0
     )
     assert page_path.stat().st_size < 10e6
-    page = browser.new_page(viewport={"width": 1000, "height": 700})
+    page = new_page(browser, 1000, 700)
     page.goto(page_path.as_uri())
     page.wait_for_selector("canvas", timeout=30_000)
-    time.sleep(1.5)
+    settle(page)
     page.locator("button").first.click()  # pause the player
     seek = page.locator("input[type=text]").first
 
