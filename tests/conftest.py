@@ -149,3 +149,14 @@ def _group_alive(pgid: int) -> bool:
         return True
     except ProcessLookupError:
         return False
+
+
+def settle(page) -> None:
+    """Wait until the scene has its environment map and has drawn a frame with it. The map
+    arrives a few seconds after the page opens, and three.js then recompiles every material's
+    shader: with SwiftShader that one frame takes about 10 s on an idle 2-core machine and over
+    25 s in CI. A picture taken before it is lit differently from one taken after, so a
+    comparison of the two would see a change the simulation did not make."""
+    lit = "() => { const s = window.__viserMutable && window.__viserMutable.scene; return !!(s && s.environment) }"
+    page.wait_for_function(lit)
+    page.evaluate("() => new Promise(done => requestAnimationFrame(() => requestAnimationFrame(done)))")

@@ -15,7 +15,7 @@ from matplotlib.image import imread
 from blindgrasp.app import commands as cmd
 from blindgrasp.control import Targets
 from blindgrasp.control.rotations import quat_to_matrix
-from tests.conftest import wait_until
+from tests.conftest import settle, wait_until
 
 CHROMIUM = "/usr/bin/chromium"
 FLAGS = [
@@ -53,17 +53,6 @@ def new_page(browser, width: int = 1280, height: int = 800):
     page = browser.new_page(viewport={"width": width, "height": height})
     page.set_default_timeout(90_000)
     return page
-
-
-def settle(page) -> None:
-    """Wait until the scene has its environment map and has drawn a frame with it. The map
-    arrives a few seconds after the page opens, and three.js then recompiles every material's
-    shader: with SwiftShader that one frame takes about 10 s on an idle 2-core machine and over
-    25 s in CI. A picture taken before it is lit differently from one taken after, so a
-    comparison of the two would see a change the simulation did not make."""
-    lit = "() => { const s = window.__viserMutable && window.__viserMutable.scene; return !!(s && s.environment) }"
-    page.wait_for_function(lit)
-    page.evaluate("() => new Promise(done => requestAnimationFrame(() => requestAnimationFrame(done)))")
 
 
 def open_app(browser, app):

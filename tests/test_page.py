@@ -14,7 +14,7 @@ from matplotlib.image import imread
 from blindgrasp.app import commands as cmd
 from blindgrasp.app.loop import PLOT_WINDOW_S
 from blindgrasp.app.scene import FRAME_COLORS, GRASP_CENTRE, VIEWS, estimate_of
-from tests.conftest import wait_until
+from tests.conftest import settle, wait_until
 from tests.test_browser import CHROMIUM, FLAGS, look_at, project
 
 VIEWPORT = {"width": 1400, "height": 900}
@@ -41,6 +41,7 @@ class Sessions:
             page.goto(app.url)
             page.wait_for_selector("canvas", timeout=60_000)
             page.get_by_role("button", name="Step 10 ms", exact=True).wait_for(timeout=60_000)
+            settle(page)
             assert wait_until(lambda: len(app.server.get_clients()) == 1 and len(app.panels) == 1, timeout=20)
             client = next(iter(app.server.get_clients().values()))
             assert wait_until(lambda: _has_camera(client), timeout=20)
