@@ -12,7 +12,7 @@ from blindgrasp.app.panel.status import status_text
 from blindgrasp.app.scene import magnified
 from blindgrasp.app.status import Code
 from blindgrasp.control.rotations import rotation_about, rotation_angle_deg
-from blindgrasp.sim.backends import make_backend
+from blindgrasp.sim.backends import make_backend, make_models
 from blindgrasp.sim.scenario import load_scenario
 from tests.conftest import wait_until
 from tests.test_time import _stepped_loop, _tick
@@ -29,12 +29,20 @@ def test_reset_reruns_the_timeline_that_was_playing():
 
 
 def test_show_the_step_again_replays_the_last_setpoint_change_and_holds():
-    loop = _stepped_loop("mujoco")
+    clock = [0.0]  # moved by hand: the replay's progress is the clock's, not this machine's speed
+    loop = SimLoop(make_models("mujoco"), load_scenario("paper-steps"), running=False, clock=lambda: clock[0])
+    loop.submit(cmd.RunTimeline())
+    _tick(loop, cmd.Pause())
     _tick(loop, cmd.Step(5.0))  # paper-steps: set-points at 1 s and 4 s
     _tick(loop, cmd.ShowStep(before=0.5, seconds=0.1, speed=1.0))
     assert loop.view.mode == "replay" and loop.view.shown_t == pytest.approx(3.5)
-    assert wait_until(lambda: (_tick(loop), loop.view.mode == "scrub")[1], timeout=3)
-    assert loop.view.shown_t == pytest.approx(3.6) and loop.status.code is Code.REPLAY_FINISHED
+    clock[0] += 0.05
+    _tick(loop)
+    assert loop.view.mode == "replay" and loop.view.shown_t == pytest.approx(3.55)
+    clock[0] += 0.06
+    _tick(loop)
+    assert loop.view.mode == "scrub" and loop.view.shown_t == pytest.approx(3.6)
+    assert loop.status.code is Code.REPLAY_FINISHED
     _tick(loop, cmd.Live())
     assert loop.view.mode == "live" and loop.view.t == pytest.approx(5.0)
 
