@@ -3,7 +3,9 @@
      reconstruction (assets/README.md says which is which). Units: m, kg, s, rad. -->
 <mujoco model="blindgrasp_hand">
   <compiler angle="radian" autolimits="true"/>
-  <option timestep="0.001" gravity="0 0 0" integrator="implicitfast" cone="elliptic"
+  <!-- Euler takes the joint damping implicitly (eulerdamp), as implicitfast would, for less;
+       PGS solves the three contacts as Newton does, for less (docs/derivations.md) -->
+  <option timestep="0.001" gravity="0 0 0" integrator="Euler" solver="PGS" cone="elliptic"
           noslip_iterations="10"/>
 
   <default>

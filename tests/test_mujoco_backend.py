@@ -81,6 +81,31 @@ def test_damping_realised_by_mujoco_equals_the_controllers_torque():
     assert np.all(backend.model.dof_damping[:13] == 0.0)
 
 
+def test_the_joint_damping_is_integrated_implicitly():
+    """The stiffest mode of the hand (C v = lambda M v, lambda about 1.05e4 1/s) is beyond what an
+    explicit step of dt could take (dt lambda > 2: it would ring and grow). MuJoCo's step damps it
+    instead (Euler's implicit joint damping, docs/derivations.md): kicked along that mode, the hand
+    slows each step and never reverses."""
+    backend = MujocoBackend()
+    m = backend.model
+    d = mujoco.MjData(m)
+    mujoco.mj_resetDataKeyframe(m, d, m.key("paper").id)
+    mujoco.mj_forward(m, d)
+    M = np.zeros((m.nv, m.nv))
+    mujoco.mj_fullM(m, d, M)
+    M = M[:13, :13]
+    rates, modes = np.linalg.eig(np.linalg.solve(M, np.diag(m.dof_damping[:13])))
+    k = int(np.argmax(rates.real))
+    mode = modes[:, k].real
+    assert m.opt.timestep * rates[k].real > 2.0  # an explicit step would ring
+    d.qvel[:13] = mode
+    speeds = []
+    for _ in range(5):
+        mujoco.mj_step(m, d)
+        speeds.append(mode @ M @ d.qvel[:13] / (mode @ M @ mode))
+    assert all(0.0 < b < a for a, b in zip([1.0, *speeds[:-1]], speeds, strict=True)), speeds
+
+
 def test_initial_forces_and_truth():
     backend = MujocoBackend()
     snap = backend.snapshot()

@@ -14,8 +14,8 @@ body_invweight0; it is read from MuJoCo all the same.) A small D_IMP keeps MuJoC
 other forces close to that of a plain spring.
 Tangentially the contact is frictional (condim 3, elliptic cone) with MuJoCo's noslip solver
 enforcing no slip inside the cone; the cone comes from this same normal force.
-The joint damping -C q_dot of (16) is realised as MuJoCo joint damping, which the implicitfast
-integrator treats implicitly (the stiffest mode of the hand); the controller still reports it in u_s.
+The joint damping -C q_dot of (16) is realised as MuJoCo joint damping, which the Euler integrator
+treats implicitly (the stiffest mode of the hand); the controller still reports it in u_s.
 """
 
 from __future__ import annotations
