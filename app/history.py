@@ -15,7 +15,7 @@ import numpy as np
 from blindgrasp.app.commands import BY_HAND
 from blindgrasp.app.settings import SETTINGS_COLUMNS, Settings, settings_of, settings_row
 from blindgrasp.sim.backends.base import Backend
-from blindgrasp.sim.backends.snapshot import Snapshot
+from blindgrasp.sim.backends.snapshot import ROW, Snapshot
 from blindgrasp.sim.recording import SNAPSHOT_COLUMNS, Recording, snapshot_from_row
 from blindgrasp.sim.scenario import Scenario
 
@@ -35,6 +35,19 @@ def history_columns(models: dict[str, Backend]) -> dict:
         columns.update({p + k: (shape, np.float32) for k, shape in SNAPSHOT_COLUMNS.items() if k != "t"})
         columns[p + "state"] = ((backend.state_size,), np.float64)
     return {**columns, **SETTINGS_COLUMNS, "timeline_start": ((), np.float64)}
+
+
+def recorded_row(row: np.ndarray) -> np.ndarray:
+    """A flat sample row as the recording keeps its snapshot: the residual and the multipliers NaN
+    where the snapshot has None (snapshot_from_flat)."""
+    residual, multipliers = row[ROW["constraint_residual"]], row[ROW["multipliers"]]
+    if np.isfinite(residual).all() and np.isfinite(multipliers).all():
+        return row
+    row = row.copy()
+    for part in ("constraint_residual", "multipliers"):
+        if not np.isfinite(row[ROW[part]]).all():
+            row[ROW[part]] = np.nan
+    return row
 
 
 def _snapshot_values(snap: Snapshot) -> dict:
@@ -64,6 +77,13 @@ class History:
         self.models = list(models)
         self.primary = self.models[0]
         self.recording = Recording(history_columns(models), cap=self.cap)
+        # Each model's snapshot columns follow one another as in a flat sample row (without t):
+        # a row is recorded in one assignment.
+        first, last = list(SNAPSHOT_COLUMNS)[1], list(SNAPSHOT_COLUMNS)[-1]
+        self._spans = {
+            name: self.recording.span(prefix(name, self.primary) + first, prefix(name, self.primary) + last)
+            for name in self.models
+        }
 
     @property
     def mode(self) -> str:
@@ -85,15 +105,20 @@ class History:
         settings: Settings,
         live: dict[str, Snapshot],
         states: dict[str, np.ndarray],
+        rows: dict[str, np.ndarray] | None = None,
     ) -> None:
-        """One sample: each model's snapshot and full state, and the settings in force."""
-        values = {}
+        """One sample: each model's snapshot and full state, and the settings in force. rows: each
+        model's flat sample row of that snapshot (sim/backends/snapshot.py), recorded as one slice."""
+        values, spans = {}, []
         for name, snap in live.items():
             p = prefix(name, self.primary)
-            values.update({p + k: v for k, v in _snapshot_values(snap).items() if k != "t"})
+            if rows is None:
+                values.update({p + k: v for k, v in _snapshot_values(snap).items() if k != "t"})
+            else:
+                spans.append((self._spans[name], recorded_row(rows[name])[1:]))
             values[p + "state"] = states[name]
         values.update(settings_row(settings), t=t, timeline_start=np.nan if timeline_start is None else timeline_start)
-        self.recording.add(values, live[self.primary])
+        self.recording.add(values, live[self.primary], tuple(spans))
         if self.recording.count == 1 or not self.references:
             self.references = dict(live)
 

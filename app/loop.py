@@ -41,7 +41,7 @@ from blindgrasp.control.kinematics import FINGERS
 from blindgrasp.control.rotations import quat_to_matrix
 from blindgrasp.sim.backends.base import Backend
 from blindgrasp.sim.backends.checks import SETTLE_S, DropMonitor, SimulationDiverged, TipThrough, Watchdog
-from blindgrasp.sim.backends.snapshot import Snapshot
+from blindgrasp.sim.backends.snapshot import Snapshot, snapshot_from_flat
 from blindgrasp.sim.recording import Recording, snapshot_from_row
 from blindgrasp.sim.scenario import Scenario
 
@@ -145,6 +145,7 @@ class SimLoop:
         self.target_source = "reset"
         self._timeline_ran = False  # the scenario's timeline was started (and not taken over by hand): Reset reruns it
         self._live: dict[str, Snapshot] = {}
+        self._live_rows: dict[str, np.ndarray] | None = None  # the flat sample rows _live was made from
         self._diverged = False
         self._drops = DropMonitor()
         for backend in self.models.values():
@@ -275,11 +276,11 @@ class SimLoop:
         """Advance every model by `units` ms (never past a sample), then record if a sample is due."""
         try:
             changed = self.lockstep.advance(units)
-            live = self.lockstep.snapshots()
+            rows = self.lockstep.rows()
         except SimulationDiverged as exc:
             self._diverge(exc)
             return
-        self._live = live
+        live = self._take_live(rows)
         dropped = self._drops.update(live[self.primary])
         if dropped:  # a physical event: pause there and say so (Play goes on, Reset starts again)
             self.running = False
@@ -296,9 +297,15 @@ class SimLoop:
             self._pause_at, self.running = None, False
             self.status = Status(Code.PAUSED_AT, t=self.t)
 
+    def _take_live(self, rows: dict[str, np.ndarray]) -> dict[str, Snapshot]:
+        """The live snapshots, and the flat rows they were made from (the history records those)."""
+        self._live_rows = rows
+        self._live = {name: snapshot_from_flat(row) for name, row in rows.items()}
+        return self._live
+
     def _record(self) -> None:
         states = {name: b.get_state() for name, b in self.models.items()}
-        self.history.record(self.t, self.lockstep.timeline_start, self.settings, self._live, states)
+        self.history.record(self.t, self.lockstep.timeline_start, self.settings, self._live, states, self._live_rows)
 
     def _diverge(self, exc: Exception) -> None:
         self.running = False
@@ -413,7 +420,7 @@ class SimLoop:
         self._diverged = False
         self._drops = DropMonitor()
         self._targets_changed("reset")
-        self._live = self.lockstep.snapshots()
+        self._take_live(self.lockstep.rows())
         self._record()
 
     def _start_timeline(self, start_t: float, resume: bool = False) -> None:
@@ -671,6 +678,7 @@ class SimLoop:
         if math.isfinite(start) and not by_hand:
             self._start_timeline(start, resume=True)
         self._live = {name: snapshot_from_row(row, prefix(name, self.primary)) for name in self.models}
+        self._live_rows = None  # (recorded again only after the next step, from its rows)
         self._diverged = False
         self.running = True
         self._timeline_ran = lock.timelines is not None

@@ -11,6 +11,7 @@ from __future__ import annotations
 import math
 import threading
 from collections.abc import Mapping
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -18,6 +19,15 @@ from blindgrasp.sim.backends.snapshot import SNAPSHOT_COLUMNS, Snapshot
 
 _OPTIONAL = ("constraint_residual", "multipliers")  # None where a backend has none
 _UNKNOWN = ("x_est", "R_est")  # NaN where not recorded (the observer's "not started")
+
+
+@dataclass(frozen=True)
+class Span:
+    """Consecutive columns of one block (Recording.span): written as one slice."""
+
+    names: frozenset
+    dtype: np.dtype
+    cols: slice
 
 
 class Recording:
@@ -43,6 +53,7 @@ class Recording:
             size = math.prod(shape)
             self.where[name] = (dtype, slice(start, start + size))
             self.blocks[dtype] = start + size
+        self._others: dict[tuple, list] = {}  # add()'s columns not covered by its spans, by their names
         self._lock = threading.Lock()
         self.clear()
 
@@ -64,12 +75,30 @@ class Recording:
                 self._chunks.pop(0)
                 self.dropped += self.chunk
 
-    def add(self, values: Mapping[str, object], snapshot: Snapshot | None = None) -> None:
-        """Append one row; `values` maps every column to its value (missing columns raise)."""
+    def span(self, first: str, last: str) -> Span:
+        """The columns first..last, in the order they were given, as one slice of one block (they
+        must share a dtype): what add() writes in one assignment."""
+        names = list(self.where)[list(self.where).index(first) : list(self.where).index(last) + 1]
+        dtype, cols = self.where[first]
+        width = sum(math.prod(self.shapes[name]) for name in names)
+        if any(self.where[name][0] != dtype for name in names) or self.where[last][1].stop - cols.start != width:
+            raise ValueError(f"columns {first}..{last} are not one slice of one block")
+        return Span(frozenset(names), dtype, slice(cols.start, cols.start + width))
+
+    def add(self, values: Mapping[str, object], snapshot: Snapshot | None = None, spans: tuple = ()) -> None:
+        """Append one row; `values` maps every column to its value (missing columns raise), but for
+        those of `spans`: pairs (Span, flat values) each written in one slice assignment."""
+        key = tuple(span.names for span, _ in spans)
+        columns = self._others.get(key)
+        if columns is None:
+            covered = frozenset().union(*key)
+            columns = self._others[key] = [(n, *where) for n, where in self.where.items() if n not in covered]
         with self._lock:
             self._make_room()
             last = self._chunks[-1]
-            for name, (dtype, cols) in self.where.items():
+            for span, flat in spans:
+                last[span.dtype][self._fill, span.cols] = flat
+            for name, dtype, cols in columns:
                 last[dtype][self._fill, cols] = np.ravel(values[name])
             self._fill += 1
             self.count += 1

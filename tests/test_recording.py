@@ -96,3 +96,36 @@ def test_the_mismatch_angle_of_stacks():
     np.testing.assert_allclose(mismatch_angle_deg(turns, eye, np.tile(eye, (3, 1, 1)), eye), [0.0, 10.0, 20.0])
     np.testing.assert_allclose(mismatch_angle_deg(turns, turns, refs, refs), 0.0, atol=1e-6)
     np.testing.assert_allclose(mismatch_angle_deg(refs @ turns, refs, eye, eye), [0.0, 10.0, 20.0], atol=1e-9)
+
+
+def test_the_history_records_a_sample_row_as_its_snapshot():
+    """The history writes each model's snapshot columns from its flat sample row in one slice
+    (app/history.py): the recorded row is the one the snapshot's arrays give, column for column,
+    None as NaN, on both models (the paper model has a residual and multipliers, MuJoCo none),
+    and a multiplier that is not finite makes them all NaN, as the snapshot's None does."""
+    from blindgrasp.app.history import History
+    from blindgrasp.app.lockstep import Lockstep
+    from blindgrasp.app.loop import SimLoop
+    from blindgrasp.sim.backends import make_models
+    from blindgrasp.sim.backends.snapshot import ROW, snapshot_from_flat
+    from blindgrasp.sim.scenario import load_scenario
+
+    models = make_models("both")
+    loop = SimLoop(models, load_scenario("paper-steps"), running=False)
+    lock = Lockstep(models)
+    lock.advance(10)
+    rows = lock.rows()
+    bad = dict(rows, paper=rows["paper"].copy())
+    bad["paper"][ROW["multipliers"].start] = np.inf
+    for given in (rows, bad):
+        live = {name: snapshot_from_flat(row) for name, row in given.items()}
+        states = {name: b.get_state() for name, b in models.items()}
+        fast, slow = History(models, cap=1000), History(models, cap=1000)
+        fast.record(0.01, None, loop.settings, live, states, given)
+        slow.record(0.01, None, loop.settings, live, states)
+        a, b = fast.recording.row(0), slow.recording.row(0)
+        assert a.keys() == b.keys()
+        for name in a:
+            np.testing.assert_array_equal(a[name], b[name], err_msg=name)
+    assert live["paper"].multipliers is None and np.isnan(fast.recording.row(0)["paper:multipliers"]).all()
+    assert np.isfinite(rows["paper"][ROW["multipliers"]]).all()  # the first pass had finite ones

@@ -121,10 +121,11 @@ class Backend(ABC):
     def set_push_wrench(self, wrench) -> None:
         """The constant part of the push: force [N] and torque [N m], world frame, at the centre of mass."""
         wrench = np.asarray(wrench, dtype=float)
+        present = self.push_params[P_WRENCH : P_WRENCH + 6]
+        if wrench.shape == (6,) and (present == wrench).all():  # the common case (the loop asks each step)
+            return
         if wrench.shape != (6,) or not np.all(np.isfinite(wrench)):
             raise ConfigError(f"a push wrench is 6 finite numbers, got {wrench.tolist()}")
-        if np.array_equal(self.push_params[P_WRENCH : P_WRENCH + 6], wrench):
-            return
         self.push_params[P_WRENCH : P_WRENCH + 6] = wrench
         self.watchdog.rebase()  # energy goes in: the watchdog starts afresh
 
@@ -175,13 +176,17 @@ class Backend(ABC):
         return rows
 
     def checked_snapshot(self) -> Snapshot:
-        """snapshot(), passed through the watchdog (raises SimulationDiverged). The row is checked as
-        it comes from the compiled sample (the app does this every millisecond of simulated time)."""
+        """snapshot(), passed through the watchdog (raises SimulationDiverged)."""
+        return snapshot_from_flat(self.checked_row())
+
+    def checked_row(self) -> np.ndarray:
+        """sample_row(), passed through the watchdog (raises SimulationDiverged). The row is checked
+        as it comes from the compiled sample (the app does this every 10 ms of simulated time)."""
         row = self.sample_row()
         _, why = self.watchdog.check_rows(row[None])
         if why is not None:
             raise SimulationDiverged(why)
-        return snapshot_from_flat(row)
+        return row
 
     # A change of target, gains or switches takes effect at once: the controller is evaluated
     # again, so the torque of the next step and the potential the next snapshot reports belong

@@ -189,11 +189,14 @@ def write_row(
 
 
 def snapshot_from_flat(row: np.ndarray) -> Snapshot:
-    """The Snapshot of a flat sample row (NaN residual and multipliers: the backend has none)."""
+    """The Snapshot of a flat sample row (NaN residual and multipliers: the backend has none). Its
+    arrays are views of one copy of the row (one copy, not one per array: the app makes a
+    snapshot every 10 ms of simulated time)."""
+    row = np.array(row, dtype=float)
     values = {}
     for name, shape in SNAPSHOT_COLUMNS.items():
         value = row[ROW[name]]
-        values[name] = float(value[0]) if not shape else value.reshape(shape).copy()
+        values[name] = float(value[0]) if not shape else value.reshape(shape)
     for name in ("constraint_residual", "multipliers"):
         if not np.all(np.isfinite(values[name])):
             values[name] = None
