@@ -212,6 +212,19 @@ def evaluate_with_gravity(
     return torques, forces, x_m, x_m_dot, r, potential, ok
 
 
+@njit(cache=True)
+def evaluate_at(
+    q, qd, radii, gains, target, terms, parent, placement_rot, placement_pos, axis, tip_joint, tip_pos, mass, lever
+):
+    """tip_kinematics at q, then evaluate_with_gravity, in one compiled call (BlindController's:
+    one dispatch from Python instead of two). Its outputs, then x0."""
+    x0, jac, _ = tip_kinematics(q, parent, placement_rot, placement_pos, axis, tip_joint, tip_pos)
+    torques, forces, x_m, x_m_dot, r, potential, ok = evaluate_with_gravity(
+        q, qd, x0, jac, radii, gains, target, terms, parent, placement_rot, placement_pos, axis, mass, lever
+    )
+    return torques, forces, x_m, x_m_dot, r, potential, ok, x0
+
+
 @njit(cache=True, inline="always")
 def control_into(
     q,
@@ -294,6 +307,7 @@ class BlindController:
         self._inertial = (chain.parent, chain.placement_rot, chain.placement_pos, chain.axis, chain.mass, chain.lever)
         # Gains, Targets and Terms are frozen: pack each once, re-pack when a new one arrives.
         self._packed: dict[str, tuple[object, np.ndarray]] = {}
+        self._terms: tuple[tuple, np.ndarray] | None = None  # ((terms, gravity, mass), packed)
 
     def _pack(self, key: str, value, packer) -> np.ndarray:
         cached = self._packed.get(key)
@@ -311,18 +325,18 @@ class BlindController:
         gravity=(0.0, 0.0, 0.0),
         object_mass: float = 0.0,
     ) -> ControlOutput:
-        q = np.asarray(q, dtype=float)
-        x0, jac, _ = tip_kinematics(q, *self._chain)
-        torques, forces, x_m, x_m_dot, r, potential, ok = evaluate_with_gravity(
-            q,
+        key = (terms, tuple(gravity), object_mass)
+        if self._terms is None or self._terms[0] != key:  # equal, not the same: gravity is often a new array
+            self._terms = (key, pack_terms(terms, gravity, object_mass))
+        torques, forces, x_m, x_m_dot, r, potential, ok, x0 = evaluate_at(
+            np.asarray(q, dtype=float),
             np.asarray(qd, dtype=float),
-            x0,
-            jac,
             self.radii,
             self._pack("gains", gains, pack_gains),
             self._pack("targets", targets, pack_targets),
-            pack_terms(terms, gravity, object_mass),
-            *self._inertial,
+            self._terms[1],
+            *self._chain,
+            *self._inertial[4:],
         )
         if not ok:
             check_tips(x0)  # raises DegenerateGraspError with the reason
