@@ -135,3 +135,30 @@ def test_the_study_folder_loads_the_worst_point_of_a_sweep(app, viewer, tmp_path
     _set(viewer, "Point", "0001")
     viewer.click(viewer.gui_uuid("Load this point"))
     assert wait_until(lambda: app.loop.backend.gains.f_d == 1.4)
+
+
+def test_a_lagging_view_puts_no_old_value_back_on_another_switch(app, viewer):
+    """A viewer switched u_s off; a view from before the loop applied it arrives with u_r changed
+    (another click, a lesson). Showing that view must leave u_s as the viewer set it: put back on,
+    the viewer's next click (on again) would be no change to viser, never sent (CI saw this)."""
+    import dataclasses
+
+    from blindgrasp.app.panel import Shared
+    from blindgrasp.app.panel.terms import TermsFolder
+
+    app.drawer.stop()  # only the views given here are drawn
+    panel = next(iter(app.panels.values()))
+    folder = next(f for f in panel.folders if isinstance(f, TermsFolder))
+    before = app.loop.view  # u_s and u_r on
+    assert before.settings.terms.u_s and before.settings.terms.u_r
+    panel.view = before
+    folder.update(before, Shared(before, "", "", None, True))
+    _set(viewer, "u_s: stable grasping (16)", False)
+    assert wait_until(lambda: not app.loop.backend.terms.u_s and not folder.terms["u_s"].value)
+    terms = dataclasses.replace(before.settings.terms, u_r=False)
+    lagging = dataclasses.replace(before, settings=dataclasses.replace(before.settings, terms=terms))
+    panel.view = lagging
+    folder.update(lagging, Shared(lagging, "", "", None, True))
+    assert wait_until(lambda: not folder.terms["u_r"].value, timeout=5)  # the view's own change is shown
+    time.sleep(0.3)
+    assert folder.terms["u_s"].value is False

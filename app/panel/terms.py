@@ -109,13 +109,17 @@ class TermsFolder(Folder):
     def update(self, view: LoopView, shared: Shared) -> None:
         if not shared.readout_due:
             return
-        # Only what the loop changed is shown (a reset, another viewer, a lesson): a view that still
-        # lags this viewer's own click must not put the old value back (the click after it, to
-        # that old value, would then be no change to viser and never sent).
-        if self._followed.get("settings") != (view.settings.terms, view.settings.gravity):
-            self._followed["settings"] = (view.settings.terms, view.settings.gravity)
-            for name, box in self.terms.items():
-                self.panel.show(box, getattr(view.settings.terms, name))
+        # Only what the loop changed is shown (a reset, another viewer, a lesson), switch by switch:
+        # a view that still lags this viewer's own click must not put the old value back (the
+        # click after it, to that old value, would then be no change to viser and never sent).
+        # So a change of u_r shows u_r alone, not u_s as a view from before the u_s click had it.
+        for name, box in self.terms.items():
+            value = getattr(view.settings.terms, name)
+            if self._followed.get(name) != value:
+                self._followed[name] = value
+                self.panel.show(box, value)
+        if self._followed.get("gravity") != view.settings.gravity:
+            self._followed["gravity"] = view.settings.gravity
             self._show_gravity(view)
         for key, box in (
             ("forces", self.forces),
