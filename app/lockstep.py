@@ -13,7 +13,6 @@ import numpy as np
 from blindgrasp.app.commands import SAMPLE_DT
 from blindgrasp.control import Targets
 from blindgrasp.sim.backends.base import Backend
-from blindgrasp.sim.backends.snapshot import Snapshot, snapshot_from_flat
 from blindgrasp.sim.scenario import Pushes, Scenario, Timeline
 
 GRID_DT = 1e-3  # s: the loop advances in whole milliseconds
@@ -78,10 +77,6 @@ class Lockstep:
 
     def sample_due(self) -> bool:
         return self.units % UNITS_PER_SAMPLE == 0
-
-    def snapshots(self) -> dict[str, Snapshot]:
-        """Each model's checked snapshot (SimulationDiverged when one is bad)."""
-        return {name: snapshot_from_flat(row) for name, row in self.rows().items()}
 
     def rows(self) -> dict[str, np.ndarray]:
         """Each model's checked flat sample row (sim/backends/snapshot.py; SimulationDiverged when one is bad)."""
