@@ -84,6 +84,9 @@ class History:
             name: self.recording.span(prefix(name, self.primary) + first, prefix(name, self.primary) + last)
             for name in self.models
         }
+        # And the settings with the timeline's start, which change seldom: packed once per change.
+        self._settings_span = self.recording.span(next(iter(SETTINGS_COLUMNS)), "timeline_start")
+        self._settings_packed: tuple | None = None  # (the settings and start packed, their values)
 
     @property
     def mode(self) -> str:
@@ -110,17 +113,30 @@ class History:
         """One sample: each model's snapshot and full state, and the settings in force. rows: each
         model's flat sample row of that snapshot (sim/backends/snapshot.py), recorded as one slice."""
         values, spans = {}, []
-        for name, snap in live.items():
+        for name in live if rows is None else rows:
             p = prefix(name, self.primary)
             if rows is None:
-                values.update({p + k: v for k, v in _snapshot_values(snap).items() if k != "t"})
+                values.update({p + k: v for k, v in _snapshot_values(live[name]).items() if k != "t"})
             else:
                 spans.append((self._spans[name], recorded_row(rows[name])[1:]))
             values[p + "state"] = states[name]
-        values.update(settings_row(settings), t=t, timeline_start=np.nan if timeline_start is None else timeline_start)
-        self.recording.add(values, live[self.primary], tuple(spans))
+        spans.append((self._settings_span, self._packed_settings(settings, timeline_start)))
+        values["t"] = t
+        self.recording.add(values, live[self.primary] if self.recording.first is None else None, tuple(spans))
         if self.recording.count == 1 or not self.references:
             self.references = dict(live)
+
+    def _packed_settings(self, settings: Settings, timeline_start: float | None) -> np.ndarray:
+        """The settings and the timeline's start as the values of their span (packed again only
+        when one changed: targets, gains and terms are immutable, compared by identity)."""
+        key = (settings.targets, settings.gains, settings.terms, settings.gravity, settings.steer, timeline_start)
+        packed = self._settings_packed
+        same = packed is not None and all(a is b for a, b in zip(packed[0][:3], key[:3], strict=True))
+        if not same or packed[0][3:] != key[3:]:
+            start = np.nan if timeline_start is None else timeline_start
+            values = [np.ravel(v) for v in settings_row(settings).values()] + [np.array([start])]
+            packed = self._settings_packed = (key, np.concatenate(values))
+        return packed[1]
 
     def window(self) -> tuple[float, float]:
         """The recorded [first, last] instants [s]."""

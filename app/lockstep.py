@@ -57,8 +57,19 @@ class Lockstep:
     def advance(self, units: int) -> bool:
         """Advance every model by `units` ms, never past a sample (call again for the rest);
         True when the timeline changed the targets. SimulationDiverged passes through."""
+        return self._advance(units, sample=False)[0]
+
+    def advance_sampled(self, units: int) -> tuple[bool, dict[str, np.ndarray]]:
+        """advance(), and then each model's checked flat sample row, as rows() gives it. When no
+        event lands on a model's last step, its last steps and its row are one compiled call
+        (Backend.step_sampled): half the calls from Python, which cost about as much as the
+        steps themselves at the app's fastest."""
+        return self._advance(units, sample=True)
+
+    def _advance(self, units: int, sample: bool) -> tuple[bool, dict[str, np.ndarray]]:
         units = min(units, UNITS_PER_SAMPLE - self.units % UNITS_PER_SAMPLE)
         changed = False
+        rows = {}
         for name, backend in self.models.items():
             timeline, taps = self.timelines[name] if self.timelines else None, self.taps[name]
             steps = round(units * GRID_DT / backend.dt)
@@ -68,12 +79,17 @@ class Lockstep:
                     if timeline
                     else taps.steps_to_next_change(backend.steps)
                 )
+                if sample and (due is None or due > steps):  # nothing is due at the last step:
+                    rows[name] = backend.step_sampled(steps)  # its row is the state after it
+                    break
                 n = min(steps, due or steps)
                 backend.step(n)
                 steps -= n
                 changed |= self.apply_due(name)  # set-points and pushes land on the step they are due at
+            if sample and name not in rows:
+                rows[name] = backend.checked_row()
         self.units += units
-        return changed
+        return changed, rows
 
     def sample_due(self) -> bool:
         return self.units % UNITS_PER_SAMPLE == 0

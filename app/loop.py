@@ -41,7 +41,7 @@ from blindgrasp.control.kinematics import FINGERS
 from blindgrasp.control.rotations import quat_to_matrix
 from blindgrasp.sim.backends.base import Backend
 from blindgrasp.sim.backends.checks import SETTLE_S, DropMonitor, SimulationDiverged, TipThrough, Watchdog
-from blindgrasp.sim.backends.snapshot import Snapshot, snapshot_from_flat
+from blindgrasp.sim.backends.snapshot import FlatSnapshots, Snapshot, snapshot_row
 from blindgrasp.sim.recording import Recording, snapshot_from_row
 from blindgrasp.sim.scenario import Scenario
 
@@ -144,8 +144,7 @@ class SimLoop:
         self.target_version = 0
         self.target_source = "reset"
         self._timeline_ran = False  # the scenario's timeline was started (and not taken over by hand): Reset reruns it
-        self._live: dict[str, Snapshot] = {}
-        self._live_rows: dict[str, np.ndarray] | None = None  # the flat sample rows _live was made from
+        self._live = FlatSnapshots({})  # the live instant: each model's flat sample row, and its snapshot when read
         self._diverged = False
         self._drops = DropMonitor()
         for backend in self.models.values():
@@ -275,13 +274,12 @@ class SimLoop:
     def _advance(self, units: int) -> None:
         """Advance every model by `units` ms (never past a sample), then record if a sample is due."""
         try:
-            changed = self.lockstep.advance(units)
-            rows = self.lockstep.rows()
+            changed, rows = self.lockstep.advance_sampled(units)
         except SimulationDiverged as exc:
             self._diverge(exc)
             return
-        live = self._take_live(rows)
-        dropped = self._drops.update(live[self.primary])
+        self._take_live(rows)
+        dropped = self._drops.update_rows(rows[self.primary][None])[1]
         if dropped:  # a physical event: pause there and say so (Play goes on, Reset starts again)
             self.running = False
             self.status = Status(Code.DROPPED, detail=dropped)
@@ -297,15 +295,13 @@ class SimLoop:
             self._pause_at, self.running = None, False
             self.status = Status(Code.PAUSED_AT, t=self.t)
 
-    def _take_live(self, rows: dict[str, np.ndarray]) -> dict[str, Snapshot]:
-        """The live snapshots, and the flat rows they were made from (the history records those)."""
-        self._live_rows = rows
-        self._live = {name: snapshot_from_flat(row) for name, row in rows.items()}
-        return self._live
+    def _take_live(self, rows: dict[str, np.ndarray]) -> None:
+        """The live instant: each model's flat sample row (the history records those)."""
+        self._live = FlatSnapshots(rows)
 
     def _record(self) -> None:
         states = {name: b.get_state() for name, b in self.models.items()}
-        self.history.record(self.t, self.lockstep.timeline_start, self.settings, self._live, states, self._live_rows)
+        self.history.record(self.t, self.lockstep.timeline_start, self.settings, self._live, states, self._live.rows)
 
     def _diverge(self, exc: Exception) -> None:
         self.running = False
@@ -318,12 +314,13 @@ class SimLoop:
     def _update_status(self) -> None:
         if self.status.level == "error" or self.mode != "live" or self._drops.dropped_at is not None:
             return
-        snap = self._live[self.primary]
-        detached = tuple(FINGERS[j] for j in range(3) if snap.f[j] <= 0.0)
-        if detached and snap.t > SETTLE_S:
-            self.status = Status(Code.DETACHED, t=snap.t, names=detached)
-        elif snap.constraint_residual is not None and snap.constraint_residual > Watchdog.WARN_RESIDUAL:
-            self.status = Status(Code.RESIDUAL, value=snap.constraint_residual)
+        live, primary = self._live, self.primary
+        f, t, residual = (live.value(primary, name) for name in ("f", "t", "constraint_residual"))
+        detached = tuple(FINGERS[j] for j in range(3) if f[j] <= 0.0)
+        if detached and t > SETTLE_S:
+            self.status = Status(Code.DETACHED, t=t, names=detached)
+        elif residual is not None and residual > Watchdog.WARN_RESIDUAL:
+            self.status = Status(Code.RESIDUAL, value=residual)
         elif self.lockstep.timelines is not None:
             self.status = Status(
                 Code.SCENARIO_PROGRESS,
@@ -677,8 +674,9 @@ class SimLoop:
         lock.stop_timeline()
         if math.isfinite(start) and not by_hand:
             self._start_timeline(start, resume=True)
-        self._live = {name: snapshot_from_row(row, prefix(name, self.primary)) for name in self.models}
-        self._live_rows = None  # (recorded again only after the next step, from its rows)
+        self._live = FlatSnapshots(
+            {name: snapshot_row(snapshot_from_row(row, prefix(name, self.primary))) for name in self.models}
+        )
         self._diverged = False
         self.running = True
         self._timeline_ran = lock.timelines is not None

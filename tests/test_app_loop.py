@@ -178,3 +178,40 @@ def test_the_bench_report_reads_with_missing_figures():
     assert "10.50 us" in text and "a 1.00" in text
     assert "latency n/a ms median" in text
     assert text.count("n/a") > 20  # every other figure
+
+
+def test_a_sampled_advance_gives_the_rows_of_an_advance_and_a_sample():
+    """Lockstep.advance_sampled (the loop's: the last steps and the row in one compiled call)
+    against advance() then rows(), on both models, bit for bit: over paper-steps' timeline, whose
+    set-point at 1 s lands on the last step of a sample, and a tap that starts and ends inside
+    samples, advanced in uneven pieces."""
+    from blindgrasp.app.lockstep import Lockstep
+    from blindgrasp.sim.backends import make_models
+
+    scenario = load_scenario("paper-steps")
+    locks = []
+    for _ in range(2):
+        models = make_models("both")
+        for backend in models.values():
+            backend.apply_scenario(scenario)
+        lock = Lockstep(models)
+        lock.start_timeline(scenario, 0.0)
+        locks.append(lock)
+    plain, sampled = locks
+    pieces = [3, 7, 10, 4, 6, 10, 10, 1, 9]
+    checked = events = 0
+    for k in range(220):
+        units = pieces[k % len(pieces)]
+        if k == 40:
+            for lock in locks:
+                lock.tap(np.array([0.0, 0.2, 0.0, 0.0, 0.0, 0.0]), 0.0155)
+        a = plain.advance(units)
+        rows_a = plain.rows()
+        b, rows_b = sampled.advance_sampled(units)
+        assert a == b and plain.t == sampled.t
+        events += a
+        for name in rows_a:
+            np.testing.assert_array_equal(rows_a[name], rows_b[name], err_msg=f"{name} at t = {plain.t}")
+            checked += 1
+    assert plain.t > 1.0 and events >= 1, "the set-point at 1 s was reached"
+    assert checked == 440

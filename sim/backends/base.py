@@ -175,6 +175,10 @@ class Backend(ABC):
             raise
         return rows
 
+    def step_sampled(self, n: int) -> np.ndarray:
+        """step(n), then checked_row(), in one compiled call (the same numbers: record(1, n))."""
+        return self._checked(self.record(1, n)[0])
+
     def checked_snapshot(self) -> Snapshot:
         """snapshot(), passed through the watchdog (raises SimulationDiverged)."""
         return snapshot_from_flat(self.checked_row())
@@ -182,7 +186,9 @@ class Backend(ABC):
     def checked_row(self) -> np.ndarray:
         """sample_row(), passed through the watchdog (raises SimulationDiverged). The row is checked
         as it comes from the compiled sample (the app does this every 10 ms of simulated time)."""
-        row = self.sample_row()
+        return self._checked(self.sample_row())
+
+    def _checked(self, row: np.ndarray) -> np.ndarray:
         _, why = self.watchdog.check_rows(row[None])
         if why is not None:
             raise SimulationDiverged(why)

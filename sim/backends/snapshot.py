@@ -8,6 +8,7 @@ app's history and the export all read one layout.
 
 from __future__ import annotations
 
+from collections.abc import Iterator, Mapping
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -193,15 +194,47 @@ def snapshot_from_flat(row: np.ndarray) -> Snapshot:
     arrays are views of one copy of the row (one copy, not one per array: the app makes a
     snapshot every 10 ms of simulated time)."""
     row = np.array(row, dtype=float)
-    values = {}
-    for name, shape in SNAPSHOT_COLUMNS.items():
-        value = row[ROW[name]]
-        values[name] = float(value[0]) if not shape else value.reshape(shape)
-    for name in ("constraint_residual", "multipliers"):
-        if not np.all(np.isfinite(values[name])):
-            values[name] = None
-    values["in_contact"] = values["in_contact"] > 0.5
-    return Snapshot(**values)
+    return Snapshot(**{name: _column(row, name) for name in SNAPSHOT_COLUMNS})
+
+
+def _column(row: np.ndarray, name: str):
+    """A Snapshot's field `name` from a flat row: a float, or a view of the row in its shape;
+    None for a residual or multipliers not all finite; in_contact as booleans."""
+    value = row[ROW[name]]
+    if name in ("constraint_residual", "multipliers") and not np.all(np.isfinite(value)):
+        return None
+    if name == "in_contact":
+        return value > 0.5
+    shape = SNAPSHOT_COLUMNS[name]
+    return float(value[0]) if not shape else value.reshape(shape)
+
+
+class FlatSnapshots(Mapping):
+    """Each model's Snapshot of its flat sample row, made when it is first read. The app takes a
+    row about a thousand times a wall second at its fastest and draws some 50 of them: most rows
+    are only checked and recorded, as rows. `value` reads one number or array of a row without
+    making the snapshot."""
+
+    def __init__(self, rows: dict[str, np.ndarray]) -> None:
+        self.rows = rows
+        self._made: dict[str, Snapshot] = {}
+
+    def __getitem__(self, name: str) -> Snapshot:
+        snap = self._made.get(name)
+        if snap is None:
+            snap = self._made[name] = snapshot_from_flat(self.rows[name])
+        return snap
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self.rows)
+
+    def __len__(self) -> int:
+        return len(self.rows)
+
+    def value(self, name: str, column: str):
+        """Field `column` of model `name`'s snapshot, read from its row (a view, not a copy)."""
+        snap = self._made.get(name)
+        return _column(self.rows[name], column) if snap is None else getattr(snap, column)
 
 
 def snapshot_row(snap: Snapshot) -> np.ndarray:
