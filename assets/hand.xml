@@ -4,9 +4,12 @@
 <mujoco model="blindgrasp_hand">
   <compiler angle="radian" autolimits="true"/>
   <!-- Euler takes the joint damping implicitly (eulerdamp), as implicitfast would, for less;
-       PGS solves the three contacts as Newton does, for less (docs/derivations.md) -->
+       PGS solves the three contacts as Newton does, for less; no island discovery: the grasp
+       is one island, and PGS does not use them (the same numbers, bit for bit; docs/derivations.md) -->
   <option timestep="0.001" gravity="0 0 0" integrator="Euler" solver="PGS" cone="elliptic"
-          noslip_iterations="10"/>
+          noslip_iterations="10">
+    <flag island="disable"/>
+  </option>
 
   <default>
     <joint type="hinge" damping="0" armature="0" limited="false"/>

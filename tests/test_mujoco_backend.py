@@ -106,6 +106,25 @@ def test_the_joint_damping_is_integrated_implicitly():
     assert all(0.0 < b < a for a, b in zip([1.0, *speeds[:-1]], speeds, strict=True)), speeds
 
 
+def test_island_discovery_is_off_and_changes_nothing():
+    """hand.xml turns MuJoCo's island discovery off (docs/derivations.md: the grasp is one island
+    and PGS does not solve by island): a second of paper-steps with it on again gives the same
+    arrays, bit for bit."""
+    from blindgrasp.sim.run import run_scenario
+    from blindgrasp.sim.scenario import load_scenario
+
+    scenario = load_scenario("paper-steps")
+    runs = []
+    for island in (False, True):
+        backend = MujocoBackend()
+        assert backend.model.opt.disableflags & mujoco.mjtDisableBit.mjDSBL_ISLAND
+        if island:
+            backend.model.opt.disableflags &= ~int(mujoco.mjtDisableBit.mjDSBL_ISLAND)
+        runs.append(run_scenario(scenario, backend, duration=1.2).data)
+    for name in ("q", "qd", "x", "R", "f", "slip", "x_est"):
+        np.testing.assert_array_equal(runs[0][name], runs[1][name], err_msg=name)
+
+
 def test_initial_forces_and_truth():
     backend = MujocoBackend()
     snap = backend.snapshot()
