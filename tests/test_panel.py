@@ -48,6 +48,76 @@ def test_apply_home_and_snap_targets(app, viewer):
     np.testing.assert_allclose(loop.view.settings.targets.r_d, snap.r_virtual, atol=1e-12)
 
 
+def test_a_target_typed_before_the_first_frame_is_kept(app):
+    """A viewer types x_d - x_M(0) before the drawing thread has drawn its panel once: that first
+    frame, with the target unchanged since the panel was made, leaves the typed value in the box,
+    and Apply applies it (the first frame put the target in force back over it: a CI failure)."""
+    from blindgrasp.app.panel import Shared
+    from blindgrasp.app.panel.target import TargetFolder
+
+    app.drawer.stop()  # only the views given here are drawn
+    client = ViserTestClient(app.server.get_port())
+    try:
+        client.gui_uuid("Pause")  # the panel is there, never drawn
+        panel = next(iter(app.panels.values()))
+        folder = next(f for f in panel.folders if isinstance(f, TargetFolder))
+        _set(client, "x_d - x_M(0) [mm]", (1.0, 2.0, 0.0))
+        assert wait_until(lambda: folder.offset.value == (1.0, 2.0, 0.0))
+        view = app.loop.view
+        panel.view = view
+        folder.update(view, Shared(view, "", "", None, True))
+        time.sleep(0.3)  # what the frame puts is put on viser's event loop
+        assert folder.offset.value == (1.0, 2.0, 0.0)
+        client.click(client.gui_uuid("Apply target"))
+        expected = Targets.from_turn(view.grasp_frame, [0.001, 0.002, 0.0], [0.0, 0.0, 0.0])
+        assert wait_until(lambda: np.allclose(app.loop.view.settings.targets.x_d, expected.x_d, atol=1e-12))
+    finally:
+        client.close()
+
+
+def test_a_switch_clicked_before_the_first_frame_stays_as_clicked(app):
+    """A viewer switches u_s off before its panel is first drawn, and that first frame shows a view
+    from before the click: the box keeps the viewer's value, so the click on again is a change
+    viser sends (the first frame showed every switch and put u_s back on: CI lost that click)."""
+    from blindgrasp.app.panel import Shared
+    from blindgrasp.app.panel.terms import TermsFolder
+
+    app.drawer.stop()  # only the views given here are drawn
+    client = ViserTestClient(app.server.get_port())
+    try:
+        client.gui_uuid("Pause")  # the panel is there, never drawn
+        before = app.loop.view  # u_s on
+        panel = next(iter(app.panels.values()))
+        folder = next(f for f in panel.folders if isinstance(f, TermsFolder))
+        _set(client, "u_s: stable grasping (16)", False)
+        assert wait_until(lambda: not app.loop.backend.terms.u_s and not folder.terms["u_s"].value)
+        panel.view = before
+        folder.update(before, Shared(before, "", "", None, True))
+        time.sleep(0.3)  # what the frame puts is put on viser's event loop
+        assert folder.terms["u_s"].value is False
+        _set(client, "u_s: stable grasping (16)", True)
+        assert wait_until(lambda: app.loop.backend.terms.u_s)
+    finally:
+        client.close()
+
+
+def test_the_servers_own_write_to_a_control_is_not_taken_as_input(app, viewer):
+    """viser runs on_update for the server's own writes too, with no client. The panel's callbacks
+    ignore those (Folder.on_change): such a write is neither submitted nor answered by putting the
+    panel's view back, which could be older than it (the write stays, the loop is untouched)."""
+    from blindgrasp.app.panel.terms import TermsFolder
+
+    app.drawer.stop()  # only the writes made here
+    panel = next(iter(app.panels.values()))
+    folder = next(f for f in panel.folders if isinstance(f, TermsFolder))
+    box = folder.terms["u_r"]
+    assert box.value is True and panel.view.settings.terms.u_r
+    panel.show(box, False)
+    assert wait_until(lambda: box.value is False)
+    time.sleep(0.3)  # the callback viser ran for it has run
+    assert box.value is False and app.loop.backend.terms.u_r
+
+
 def test_the_steer_switch_submits_what_the_targets_steer(app, viewer):
     """Steer: the paper's virtual frame (the default) or the object as the observer estimates it."""
     assert viewer.props("Steer")["options"] == ["virtual frame (the paper's)", "object (estimated)"]
@@ -61,11 +131,6 @@ def test_the_steer_switch_submits_what_the_targets_steer(app, viewer):
     assert app.loop.view.settings.steer == "virtual"
 
 
-@pytest.mark.xfail(
-    strict=False,
-    reason="an open race: in 2 of 4 clean-clone CI runs on 2026-12-18 the viewer's second u_s click "
-    "(on again) was not applied; the lagging-view cause is fixed (next test), another remains",
-)
 def test_term_switches_and_gravity(app, viewer):
     loop = app.loop
     _set(viewer, "u_r: virtual attitude (26)", False)

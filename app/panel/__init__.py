@@ -52,6 +52,23 @@ class Folder:
 
         button.on_click(clicked)
 
+    def on_change(self, handle):
+        """Decorator: `handle.on_update(callback)` for a viewer's edits only. viser runs on_update
+        for the server's own writes too (panel.show, a value put back), with no client; answered
+        as input, such a write was refused and a value put back from a view that could be older
+        than the viewer's click, which the click after it then no longer changed (a lost click)."""
+
+        def register(callback):
+            async def edited(event) -> None:
+                if event.client is None and event.client_id is None:  # our own write, not input
+                    return
+                await callback(event)
+
+            handle.on_update(edited)
+            return callback
+
+        return register
+
     def steerable(self, *handles):
         """Register controls that only steering viewers may use (a spectator's are disabled at once)."""
         self.controls.extend(handles)

@@ -52,9 +52,9 @@ class GainsFolder(Folder):
                     )
                 )
             self.table1 = self.steerable(gui.add_button("Reset gains to Table I"))
-        self._shown: Gains | None = None
+        self._shown: Gains = g  # the boxes were made showing it: update() writes only what changes after
         for name, handle in self.fields.items():
-            handle.on_update(self._edited(name))
+            self.on_change(handle)(self._edited(name))
 
         self.on_click(self.table1, lambda: cmd.SetGains(Gains()))
 
@@ -98,7 +98,7 @@ class GainsFolder(Folder):
             return
         previous, self._shown = self._shown, gains
         for name in GAIN_SIZES:
-            if previous is None or not np.array_equal(getattr(previous, name), getattr(gains, name)):
+            if not np.array_equal(getattr(previous, name), getattr(gains, name)):
                 self._show(name, gains)
 
 

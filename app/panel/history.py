@@ -48,7 +48,7 @@ class TimeFolder(Folder):
             self.branches = gui.add_markdown("")
         self._branches_shown = ()
 
-        @self.slider.on_update
+        @self.on_change(self.slider)
         async def _(event) -> None:
             if not panel.submit(event, cmd.Scrub(float(self.slider.value))):
                 self.slider.value = round(panel.view.shown_t, 2)

@@ -43,7 +43,7 @@ class LessonFolder(Folder):
         for button, move in ((self.back, player.back), (self.next, player.next), (self.restart, player.restart)):
             button.on_click(self._move(move))
 
-        @self.choice.on_update
+        @self.on_change(self.choice)
         async def _(event) -> None:
             shown = player.lesson.name if player.lesson else NONE
             name = self.choice.value

@@ -62,7 +62,7 @@ class PushFolder(Folder):
         async def _(event) -> None:
             panel.submit(event, cmd.Tap(torque=tuple(TAP_NM * c for c in AXES[self.twists.value])))
 
-        @self.mode.on_update
+        @self.on_change(self.mode)
         async def _(event) -> None:
             if not panel.allowed(event):
                 self.mode.value = False

@@ -23,7 +23,7 @@ class ScenarioFolder(Folder):
             )
             self.run = self.steerable(gui.add_button("Run the scenario's timeline", icon=viser.Icon.PLAYER_PLAY))
 
-        @self.preset.on_update
+        @self.on_change(self.preset)
         async def _(event) -> None:
             # Only the presets offered: a hand-made message could otherwise name any file.
             if not panel.allowed(event) or self.preset.value not in available_scenarios():

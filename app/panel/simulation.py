@@ -46,7 +46,7 @@ class SimulationFolder(Folder):
         self.on_click(self.step, cmd.Step)
         self.on_click(self.reset, cmd.Reset)
 
-        @self.model.on_update
+        @self.on_change(self.model)
         async def _(event) -> None:
             try:
                 command = cmd.SetModels(str(self.model.value))
@@ -60,12 +60,12 @@ class SimulationFolder(Folder):
             if command is None or not panel.submit(event, command):
                 self.model.value = _choice(panel.view)
 
-        @self.speed.on_update
+        @self.on_change(self.speed)
         async def _(event) -> None:
             if not self.fastest.value:
                 self._speed(event, float(self.speed.value))
 
-        @self.fastest.on_update
+        @self.on_change(self.fastest)
         async def _(event) -> None:
             self._speed(event, cmd.MAX_SPEED if self.fastest.value else float(self.speed.value))
 

@@ -83,12 +83,15 @@ class TargetFolder(Folder):
                 f"Drag the gizmo, or type x_d (from x_M(0)) and a turn of R~(0): at most "
                 f"{REACHABLE_OFFSET_M * 1e3:.0f} mm and {REACHABLE_TURN_DEG:.0f} deg."
             )
-            self.offset = self.steerable(gui.add_vector3("x_d - x_M(0) [mm]", (0.0, 0.0, 0.0), step=0.1))
-            self.turn = self.steerable(gui.add_vector3("turn of R~_d [deg]", (0.0, 0.0, 0.0), step=0.1))
+            # Made showing the target in force, which update() writes again only when it changes: a
+            # value a viewer types before the first drawn frame is not overwritten by it.
+            offset, turn = self._shown(panel.view)
+            self.offset = self.steerable(gui.add_vector3("x_d - x_M(0) [mm]", offset, step=0.1))
+            self.turn = self.steerable(gui.add_vector3("turn of R~_d [deg]", turn, step=0.1))
             self.apply = self.steerable(gui.add_button("Apply target"))
             self.snap = self.steerable(gui.add_button("Snap target to current virtual frame"))
             self.home = self.steerable(gui.add_button("Target = grasp frame"))
-        self._version = None
+        self._version = panel.view.target_version
 
         @self.apply.on_click
         async def _(event) -> None:
@@ -102,7 +105,7 @@ class TargetFolder(Folder):
         self.on_click(self.snap, cmd.SnapTarget)
         self.on_click(self.home, cmd.HomeTarget)
 
-        @self.steer.on_update
+        @self.on_change(self.steer)
         async def _(event) -> None:
             mode = STEER_CHOICES.get(str(self.steer.value))
             if mode is None or not panel.submit(event, cmd.SetSteer(mode)):  # (the loop ignores a repeat)
@@ -120,6 +123,12 @@ class TargetFolder(Folder):
         if view.target_version == self._version:
             return
         self._version = view.target_version
+        offset, turn = self._shown(view)
+        self.panel.show(self.offset, offset)
+        self.panel.show(self.turn, turn)
+
+    @staticmethod
+    def _shown(view: LoopView) -> tuple[tuple, tuple]:
+        """The boxes' values for the target in force: x_d - x_M(0) [mm] and the turn [deg]."""
         offset, turn = view.settings.targets.as_turn(view.grasp_frame)
-        self.panel.show(self.offset, tuple(float(v) for v in np.round(offset * 1e3, 4)))
-        self.panel.show(self.turn, tuple(float(v) for v in np.round(turn, 4)))
+        return tuple(float(v) for v in np.round(offset * 1e3, 4)), tuple(float(v) for v in np.round(turn, 4))

@@ -70,16 +70,19 @@ class TermsFolder(Folder):
                     "shows as 10 deg",
                 )
             )
-        self._followed: dict[str, object] = {}  # what update() last showed of the loop's settings
+        # What update() last showed of the loop's settings: what the boxes were made with, so that
+        # the first frame does not put it back over a click made before it.
+        self._followed: dict[str, object] = {name: getattr(settings.terms, name) for name in TERM_LABELS}
+        self._followed["gravity"] = settings.gravity
         for name, box in self.terms.items():
-            box.on_update(self._term(name))
+            self.on_change(box)(self._term(name))
 
         async def gravity(event) -> None:
             if not panel.submit(event, cmd.SetGravity(bool(self.gravity.value), self.gravity_axis.value)):
                 self._show_gravity(panel.view)
 
-        self.gravity.on_update(gravity)
-        self.gravity_axis.on_update(gravity)
+        self.on_change(self.gravity)(gravity)
+        self.on_change(self.gravity_axis)(gravity)
 
         for key, box in (
             ("forces", self.forces),
@@ -87,7 +90,7 @@ class TermsFolder(Folder):
             ("trails", self.trails),
             ("magnify", self.magnify),
         ):
-            box.on_update(self._display(key, box))
+            self.on_change(box)(self._display(key, box))
 
     def _term(self, name: str):
         async def callback(event) -> None:
