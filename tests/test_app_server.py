@@ -1,5 +1,6 @@
 """The web app without a browser: viser on port 0, Python websocket clients speaking its protocol."""
 
+import dataclasses
 import time
 
 import numpy as np
@@ -93,6 +94,42 @@ def test_nan_gizmo_pose_is_ignored(app):
         assert np.linalg.norm(x_d - app.loop.view.grasp_frame[0]) == pytest.approx(0.015)
         assert before is not app.loop.view.settings.targets
         assert app.loop.view.running and app.loop.view.status.level != "error"
+    finally:
+        client.close()
+
+
+def test_the_gizmo_is_moved_back_on_viser_s_event_loop(app):
+    """The drawing thread puts a viewer's gizmo at the target in force through viser's event loop,
+    not from its own thread: there viser writes a drag's pose and runs its callback in one step,
+    and a put-back from another thread fell in between and lost the drag (seen under load). With
+    the event loop held, the gizmo has not moved; once it runs, it has."""
+    import threading
+
+    from blindgrasp.app.scene import gizmo_pose
+
+    client = ViserTestClient(app.server.get_port())
+    try:
+        client.owner("/target")  # the panel and its gizmo are there
+        app.drawer.stop()  # only the moves made here
+        panel = next(iter(app.panels.values()))
+        grasp = app.loop.view.grasp_frame
+        goal = Targets(grasp[0] + np.array([0.0, 0.003, 0.0]), grasp[1])
+        view = dataclasses.replace(app.loop.view, settings=dataclasses.replace(app.loop.view.settings, targets=goal))
+        held, release = threading.Event(), threading.Event()
+
+        def hold() -> None:
+            held.set()
+            release.wait(5.0)
+
+        app.server.get_event_loop().call_soon_threadsafe(hold)
+        assert held.wait(5.0)
+        before = np.array(panel.gizmo.position)
+        panel.show_target(view)
+        time.sleep(0.2)
+        np.testing.assert_array_equal(panel.gizmo.position, before)  # not moved from this thread
+        release.set()
+        expected = gizmo_pose(goal, grasp[1])[0]
+        assert wait_until(lambda: np.allclose(panel.gizmo.position, expected, atol=1e-12))
     finally:
         client.close()
 

@@ -222,24 +222,34 @@ class Panel:
         self.dragging = False
 
     def show_target(self, view: LoopView) -> None:
-        """Move this viewer's gizmo to the target in force (not while this viewer drags it)."""
-        if self.dragging or self.gone:
+        """Move this viewer's gizmo to the target in force (not while this viewer drags it), on
+        viser's event loop. There viser writes a viewer's move into the handle and runs its
+        callback in one step; from the drawing thread the put-back fell in between, before the
+        drag's start had set `dragging`, and the drag read and submitted the old target."""
+        if self.gone:
             return
-        if self._released is not None:
-            targets, when = self._released
-            now = view.settings.targets
-            taken = np.allclose(now.x_d, targets.x_d, atol=1e-12) and np.allclose(now.r_d, targets.r_d, atol=1e-12)
-            if not taken and time.monotonic() - when < self.RELEASE_S:
+
+        def put() -> None:
+            if self.dragging:
                 return
-            self._released = None
-        position, wxyz = gizmo_pose(view.settings.targets, view.grasp_frame[1])
-        # The handle holds what the viewer last sent. A refused pose of the wrong length cannot be
-        # assigned over (viser compares the new pose with it): the gizmo is made again instead.
-        now_p, now_q = np.shape(self.gizmo.position), np.shape(self.gizmo.wxyz)
-        if now_p != position.shape or now_q != wxyz.shape:
-            self._make_gizmo()
-        elif not (np.allclose(self.gizmo.position, position, atol=1e-12) and np.allclose(self.gizmo.wxyz, wxyz)):
-            self.gizmo.position, self.gizmo.wxyz = position, wxyz
+            if self._released is not None:
+                targets, when = self._released
+                now = view.settings.targets
+                taken = np.allclose(now.x_d, targets.x_d, atol=1e-12) and np.allclose(now.r_d, targets.r_d, atol=1e-12)
+                if not taken and time.monotonic() - when < self.RELEASE_S:
+                    return
+                self._released = None
+            position, wxyz = gizmo_pose(view.settings.targets, view.grasp_frame[1])
+            # The handle holds what the viewer last sent. A refused pose of the wrong length cannot be
+            # assigned over (viser compares the new pose with it): the gizmo is made again instead.
+            now_p, now_q = np.shape(self.gizmo.position), np.shape(self.gizmo.wxyz)
+            if now_p != position.shape or now_q != wxyz.shape:
+                self._make_gizmo()
+            elif not (np.allclose(self.gizmo.position, position, atol=1e-12) and np.allclose(self.gizmo.wxyz, wxyz)):
+                self.gizmo.position, self.gizmo.wxyz = position, wxyz
+
+        with contextlib.suppress(RuntimeError):  # the loop is closed: the server is stopping
+            self._event_loop.call_soon_threadsafe(put)
 
     # -- read-outs (the simulation thread) ------------------------------------------------------------
     @property
