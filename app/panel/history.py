@@ -70,7 +70,7 @@ class TimeFolder(Folder):
         if view.mode == "live" and view.running:
             pass  # the box stays the viewer's to type into (module docstring)
         elif abs(self.slider.value - value) > 1e-9:
-            self.slider.value = value
+            self.panel.show(self.slider, value)
         if view.branches != self._branches_shown:
             self._branches_shown = view.branches
             self.branches.content = (

@@ -73,7 +73,7 @@ class LessonFolder(Folder):
         lesson, chapter = player.lesson, player.chapter
         name = lesson.name if lesson else NONE
         if self.choice.value != name and name in self.choice.options:
-            self.choice.value = name
+            self.panel.show(self.choice, name)
         if chapter is None:
             self.where.content = "No lesson is open: choose one above (or start with `blindgrasp serve --lesson NAME`)."
             self.text.content = self.question.content = ""
