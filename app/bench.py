@@ -18,6 +18,8 @@ import numpy as np
 from numba import njit
 
 from blindgrasp.control import BlindController, Gains, Targets
+from blindgrasp.control.kinematics import NQ, tip_kinematics
+from blindgrasp.control.observer import observer_step
 from blindgrasp.control.paths import HAND_XML
 from blindgrasp.sim.backends.mujoco_kernels import contact_law, control, mj_sample
 
@@ -141,6 +143,21 @@ def _control_loop(n, mj, hand, law, out):
 
 
 @njit(cache=True)
+def _observer_loop(n, mj, hand, observer):
+    """n observer steps at the present q, q_dot (the tips once: the kernels share them with the
+    controller), each from the same observer state."""
+    q, qd = mj.qpos[:NQ].copy(), mj.qvel[:NQ].copy()
+    x0, jl, ja = tip_kinematics(
+        q, hand.parent, hand.placement_rot, hand.placement_pos, hand.axis, hand.tip_joint, hand.tip_pos
+    )
+    start = observer.state.copy()
+    for _ in range(n):
+        observer.state[:] = start
+        observer_step(observer.state, x0, jl, ja, qd, observer.dt, observer.known)
+    observer.state[:] = start
+
+
+@njit(cache=True)
 def _sample_loop(n, row, mj, contacts, hand, law, out, physics, push, observer):
     for _ in range(n):
         mj_sample(row, mj, contacts, hand, law, out, physics, push, observer)
@@ -159,8 +176,8 @@ def held_grasp(seconds: float = 1.0):
 
 def bench_budget(calls: int = 2000, rounds: int = 7) -> dict:
     """Where a physics step of the pipeline goes, each piece timed in a compiled loop of its own at
-    a held grasp (3 contacts): mj_step, the contact law, the controller, a sample row (one per 4
-    steps at 1 kHz). Medians over interleaved rounds [us]."""
+    a held grasp (3 contacts): mj_step, the contact law, the controller, the observer's step, a
+    sample row (one per 4 steps at 1 kHz). Medians over interleaved rounds [us]."""
     backend, state = held_grasp()
     g = backend.kernel_groups()
     row = np.empty_like(backend.sample_row())
@@ -181,17 +198,21 @@ def bench_budget(calls: int = 2000, rounds: int = 7) -> dict:
     def controller():
         _control_loop(calls, g.mj, g.hand, g.law, g.out)
 
+    def observer():  # its step alone: the tips are the controller's
+        _observer_loop(calls, g.mj, g.hand, g.observer)
+
     def sample():  # in a compiled loop, as the pipeline takes its samples (mj_record)
         _sample_loop(calls, row, g.mj, g.contacts, g.hand, g.law, g.out, g.physics, g.push, g.observer)
 
-    times = {"mj_step": [], "restore": [], "contact_law": [], "controller": [], "sample": []}
     funs = {
         "mj_step": mj_steps,
         "restore": restores,
         "contact_law": contact,
         "controller": controller,
+        "observer": observer,
         "sample": sample,
     }
+    times = {name: [] for name in funs}
     for fun in funs.values():
         fun()
     for _ in range(rounds):
@@ -314,11 +335,13 @@ def run_bench(quick: bool = False) -> dict:
         "mj_step": budget["mj_step"],
         "contact_law": budget["contact_law"],
         "controller": budget["controller"],
+        "observer (without the tips)": budget["observer"],
         "sample_row (1 in 4 steps)": budget["sample"] / 4,
         "the rest (Python per block, checks)": per_step_us
         - budget["mj_step"]
         - budget["contact_law"]
         - budget["controller"]
+        - budget["observer"]
         - budget["sample"] / 4,
     }
     results.update(bench_paper(1.0 if quick else 6.0))
