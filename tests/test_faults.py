@@ -144,3 +144,47 @@ def test_without_explicit_port_the_url_is_the_real_one():
             assert application.url == f"http://127.0.0.1:{application.server.get_port()}"
         finally:
             application.stop()
+
+
+def test_the_drop_monitor_reads_a_block_of_rows_as_row_by_row():
+    """DropMonitor.update_rows (a block, with its shortcut when every row is held) says the same as
+    update() on each row's snapshot: where the drop is, its sentence, and what it remembers across
+    blocks (a loose spell that starts in one block and ends the next)."""
+    from blindgrasp.sim.backends.checks import SETTLE_S, DropMonitor
+    from blindgrasp.sim.backends.snapshot import ROW, ROW_WIDTH, snapshot_from_flat
+
+    rng = np.random.default_rng(3)
+    drops = 0
+    for trial in range(40):
+        n = 400
+        rows = np.zeros((n, ROW_WIDTH))
+        rows[:, ROW["t"].start] = SETTLE_S - 0.05 + 1e-3 * np.arange(n)
+        loose = np.zeros(n, dtype=bool)
+        for _ in range(rng.integers(0, 4)):  # a few loose spells, some longer than LOST_S
+            start = rng.integers(0, n)
+            loose[start : start + rng.integers(1, 90)] = True
+        rows[:, ROW["in_contact"]] = np.where(loose[:, None], 0.0, 1.0)
+        rows[:, ROW["f"]] = np.where(loose[:, None], 0.0, 0.4)
+        one, block = DropMonitor(), DropMonitor()
+        expected = next(((k, e) for k in range(n) if (e := one.update(snapshot_from_flat(rows[k])))), (n, None))
+        got, start = (n, None), 0
+        while start < n:
+            size = int(rng.integers(1, 60))
+            at, event = block.update_rows(rows[start : start + size])
+            if event:
+                got = (start + at, event)
+                break
+            start += size
+        assert got == expected, trial
+        drops += expected[1] is not None
+    assert 5 < drops < 35  # both kinds of trial were drawn
+    # A loose spell that ends a block, a block held throughout, then another short spell: two
+    # spells of 30 ms, no drop (the held block ends the first, as row by row it would).
+    t = SETTLE_S + 1e-3 * np.arange(120)
+    rows = np.zeros((120, ROW_WIDTH))
+    rows[:, ROW["t"].start] = t
+    loose = ((t >= t[10]) & (t < t[40])) | (t >= t[90])
+    rows[:, ROW["in_contact"]] = np.where(loose[:, None], 0.0, 1.0)
+    rows[:, ROW["f"]] = np.where(loose[:, None], 0.0, 0.4)
+    monitor = DropMonitor()
+    assert [monitor.update_rows(rows[a:b])[1] for a, b in ((0, 40), (40, 90), (90, 120))] == [None] * 3

@@ -180,6 +180,9 @@ class DropMonitor:
     def update_rows(self, rows: np.ndarray) -> tuple[int, str | None]:
         """update() for a block of flat sample rows: (the row it happened at, or len(rows); the sentence)."""
         held = ((rows[:, ROW["in_contact"]] > 0.5) & (rows[:, ROW["f"]] > 0.0)).any(axis=1)
+        if len(rows) and (held | (rows[:, R_T] < SETTLE_S)).all():  # held throughout (almost always):
+            self.since = None  # what _step does row by row
+            return len(rows), None
         for k in range(len(rows)):
             event = self._step(float(rows[k, R_T]), bool(held[k]))
             if event:
