@@ -72,6 +72,13 @@ def app():
     application.stop()
 
 
+def only_panel(app):
+    """The app's one viewer panel, once the app has registered it: a viewer sees the panel's
+    controls while it is still being made, and app.panels gets it only after."""
+    assert wait_until(lambda: len(app.panels) == 1), f"{len(app.panels)} panels"
+    return next(iter(app.panels.values()))
+
+
 def free_port() -> int:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))

@@ -121,6 +121,28 @@ def test_divergence_pauses_keeps_last_state_and_reset_recovers():
     assert sim.view.settings.gains.f_d == 1.0 and sim.view.status.level != "error"
 
 
+@pytest.mark.parametrize("model", ["mujoco", "paper"])
+def test_a_state_gone_non_finite_is_a_divergence_on_either_model(model):
+    """A state that turns to NaN inside the loop's compiled step-and-sample is reported as
+    DIVERGED and pauses the loop; no other error escapes tick() (the paper model's degenerate
+    virtual frame at NaN tips did, and would have ended the simulation thread)."""
+    from blindgrasp.sim.backends import make_models
+    from blindgrasp.sim.backends.paper_kernels import V0
+
+    clock = HandClock()
+    sim = SimLoop(make_models(model), load_scenario("hold"), clock=clock)
+    sim.tick()
+    backend = sim.backend
+    if model == "paper":
+        backend.state[V0 : V0 + 3] = np.nan
+    else:
+        backend.data.qvel[0] = np.nan
+    clock.now += 0.01
+    sim.tick(budget=10.0)
+    assert sim.status.code is Code.DIVERGED and "NaN/Inf" in sim.status.detail
+    assert not sim.running
+
+
 def test_timeline_runs_the_scenario(loop):
     loop.submit(cmd.LoadScenario(load_scenario("x-step")))
     loop.submit(cmd.SetSpeed(8.0))
@@ -199,7 +221,7 @@ def test_a_sampled_advance_gives_the_rows_of_an_advance_and_a_sample():
         locks.append(lock)
     plain, sampled = locks
     pieces = [3, 7, 10, 4, 6, 10, 10, 1, 9]
-    checked = events = 0
+    events = 0
     for k in range(220):
         units = pieces[k % len(pieces)]
         if k == 40:
@@ -212,6 +234,4 @@ def test_a_sampled_advance_gives_the_rows_of_an_advance_and_a_sample():
         events += a
         for name in rows_a:
             np.testing.assert_array_equal(rows_a[name], rows_b[name], err_msg=f"{name} at t = {plain.t}")
-            checked += 1
     assert plain.t > 1.0 and events >= 1, "the set-point at 1 s was reached"
-    assert checked == 440

@@ -11,7 +11,7 @@ from blindgrasp.app.server import PortInUse, check_port_free
 from blindgrasp.app.status import Code
 from blindgrasp.app.viser_client import ViserTestClient
 from blindgrasp.control import Targets
-from tests.conftest import wait_until
+from tests.conftest import only_panel, wait_until
 
 
 def test_gizmo_drag_moves_target_and_virtual_frame(app):
@@ -111,7 +111,7 @@ def test_the_gizmo_is_moved_back_on_viser_s_event_loop(app):
     try:
         client.owner("/target")  # the panel and its gizmo are there
         app.drawer.stop()  # only the moves made here
-        panel = next(iter(app.panels.values()))
+        panel = only_panel(app)
         grasp = app.loop.view.grasp_frame
         goal = Targets(grasp[0] + np.array([0.0, 0.003, 0.0]), grasp[1])
         view = dataclasses.replace(app.loop.view, settings=dataclasses.replace(app.loop.view.settings, targets=goal))

@@ -9,7 +9,7 @@ from blindgrasp.app import commands as cmd
 from blindgrasp.app.panel.gains import _as_text
 from blindgrasp.app.viser_client import ViserTestClient
 from blindgrasp.control import Gains, Targets
-from tests.conftest import wait_until
+from tests.conftest import only_panel, wait_until
 
 
 @pytest.fixture
@@ -59,7 +59,7 @@ def test_a_target_typed_before_the_first_frame_is_kept(app):
     client = ViserTestClient(app.server.get_port())
     try:
         client.gui_uuid("Pause")  # the panel is there, never drawn
-        panel = next(iter(app.panels.values()))
+        panel = only_panel(app)
         folder = next(f for f in panel.folders if isinstance(f, TargetFolder))
         _set(client, "x_d - x_M(0) [mm]", (1.0, 2.0, 0.0))
         assert wait_until(lambda: folder.offset.value == (1.0, 2.0, 0.0))
@@ -87,7 +87,7 @@ def test_a_switch_clicked_before_the_first_frame_stays_as_clicked(app):
     try:
         client.gui_uuid("Pause")  # the panel is there, never drawn
         before = app.loop.view  # u_s on
-        panel = next(iter(app.panels.values()))
+        panel = only_panel(app)
         folder = next(f for f in panel.folders if isinstance(f, TermsFolder))
         _set(client, "u_s: stable grasping (16)", False)
         assert wait_until(lambda: not app.loop.backend.terms.u_s and not folder.terms["u_s"].value)
@@ -108,7 +108,7 @@ def test_the_servers_own_write_to_a_control_is_not_taken_as_input(app, viewer):
     from blindgrasp.app.panel.terms import TermsFolder
 
     app.drawer.stop()  # only the writes made here
-    panel = next(iter(app.panels.values()))
+    panel = only_panel(app)
     folder = next(f for f in panel.folders if isinstance(f, TermsFolder))
     box = folder.terms["u_r"]
     assert box.value is True and panel.view.settings.terms.u_r

@@ -255,7 +255,8 @@ class PaperBackend(Backend):
             self._push,
             self._observing,
         )
-        self._publish_output(self._tips(self.q)[0])
+        if status == 0:  # as step(): a bad state is the caller's SimulationDiverged, not a degenerate frame
+            self._publish_output(self._tips(self.q)[0])
         return done, status
 
     def sample_row(self) -> np.ndarray:

@@ -231,6 +231,9 @@ class FlatSnapshots(Mapping):
     def __len__(self) -> int:
         return len(self.rows)
 
+    def __contains__(self, name: object) -> bool:  # (Mapping's would make the snapshot)
+        return name in self.rows
+
     def value(self, name: str, column: str):
         """Field `column` of model `name`'s snapshot, read from its row (a view, not a copy)."""
         snap = self._made.get(name)
