@@ -15,7 +15,7 @@ import numpy as np
 from blindgrasp.app.commands import BY_HAND
 from blindgrasp.app.settings import SETTINGS_COLUMNS, Settings, settings_of, settings_row
 from blindgrasp.sim.backends.base import Backend
-from blindgrasp.sim.backends.snapshot import ROW, Snapshot
+from blindgrasp.sim.backends.snapshot import OPTIONAL_COLUMNS, ROW, Snapshot
 from blindgrasp.sim.recording import SNAPSHOT_COLUMNS, Recording, snapshot_from_row
 from blindgrasp.sim.scenario import Scenario
 
@@ -40,13 +40,12 @@ def history_columns(models: dict[str, Backend]) -> dict:
 def recorded_row(row: np.ndarray) -> np.ndarray:
     """A flat sample row as the recording keeps its snapshot: the residual and the multipliers NaN
     where the snapshot has None (snapshot_from_flat)."""
-    residual, multipliers = row[ROW["constraint_residual"]], row[ROW["multipliers"]]
-    if np.isfinite(residual).all() and np.isfinite(multipliers).all():
+    bad = [part for part in OPTIONAL_COLUMNS if not np.isfinite(row[ROW[part]]).all()]
+    if not bad:
         return row
     row = row.copy()
-    for part in ("constraint_residual", "multipliers"):
-        if not np.isfinite(row[ROW[part]]).all():
-            row[ROW[part]] = np.nan
+    for part in bad:
+        row[ROW[part]] = np.nan
     return row
 
 

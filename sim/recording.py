@@ -15,9 +15,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from blindgrasp.sim.backends.snapshot import SNAPSHOT_COLUMNS, Snapshot
+from blindgrasp.sim.backends.snapshot import OPTIONAL_COLUMNS, SNAPSHOT_COLUMNS, Snapshot
 
-_OPTIONAL = ("constraint_residual", "multipliers")  # None where a backend has none
 _UNKNOWN = ("x_est", "R_est")  # NaN where not recorded (the observer's "not started")
 
 
@@ -225,10 +224,10 @@ def snapshot_from_row(row: Mapping[str, np.ndarray], prefix: str = "") -> Snapsh
     for name, shape in SNAPSHOT_COLUMNS.items():
         key = "t" if name == "t" else prefix + name
         value = np.array(
-            row[key] if key in row else np.full(shape, np.nan if name in _OPTIONAL + _UNKNOWN else 0.0),
+            row[key] if key in row else np.full(shape, np.nan if name in OPTIONAL_COLUMNS + _UNKNOWN else 0.0),
             dtype=np.float64,
         )
-        if name in _OPTIONAL and not np.all(np.isfinite(value)):
+        if name in OPTIONAL_COLUMNS and not np.all(np.isfinite(value)):
             value = None
         elif value.ndim == 0:
             value = float(value)

@@ -197,11 +197,15 @@ def snapshot_from_flat(row: np.ndarray) -> Snapshot:
     return Snapshot(**{name: _column(row, name) for name in SNAPSHOT_COLUMNS})
 
 
+# The fields a backend without them gives as NaN, which a Snapshot has as None (and a recording as NaN).
+OPTIONAL_COLUMNS = ("constraint_residual", "multipliers")
+
+
 def _column(row: np.ndarray, name: str):
     """A Snapshot's field `name` from a flat row: a float, or a view of the row in its shape;
     None for a residual or multipliers not all finite; in_contact as booleans."""
     value = row[ROW[name]]
-    if name in ("constraint_residual", "multipliers") and not np.all(np.isfinite(value)):
+    if name in OPTIONAL_COLUMNS and not np.all(np.isfinite(value)):
         return None
     if name == "in_contact":
         return value > 0.5
