@@ -292,13 +292,13 @@ def start_app(
 
     on_view(view) is called on the simulation thread each time a frame is published (50 per
     second), with app.loop.LoopView: view.t, view.snapshot (the primary model's Snapshot: q, x,
-    R, x_m, f, ...), view.settings, view.status (a code and its data: app/status.py; its words:
-    app/panel/status.py status_text). Keep it short (it runs between physics steps); an exception
+    R, x_m, f, ...), view.settings, view.status (a code and its data: app/loop/status.py; its words:
+    app/web/panel/status.py status_text). Keep it short (it runs between physics steps); an exception
     in it is logged once and shown on the page's status line. port None: 8080 or the
     next free one; a port given must be free. wait_for_viewer: hold until a page opens (as serve
     does); else the scenario's timeline starts at once. backend: "mujoco", "paper" or "both"."""
-    from blindgrasp.app import commands as cmd
-    from blindgrasp.app.server import build_app
+    from blindgrasp.app.loop import commands as cmd
+    from blindgrasp.app.web.server import build_app
 
     scenario = None if scenario is None else load(scenario)
     if backend == "both" and dt is not None:

@@ -42,8 +42,8 @@ def wait(predicate, timeout: float = 120.0) -> None:
 
 
 def shoot(browser, name: str, out: Path, phone: bool = False) -> Path:
-    from blindgrasp.app.lesson import load_lesson
-    from blindgrasp.app.server import build_app
+    from blindgrasp.app.lesson.format import load_lesson
+    from blindgrasp.app.web.server import build_app
     from blindgrasp.sim.backends.mujoco import MujocoBackend
 
     lesson = load_lesson(name)
@@ -72,7 +72,7 @@ def shoot(browser, name: str, out: Path, phone: bool = False) -> Path:
             plan = [step.what for step in app.lesson._plan]
             raise TimeoutError(f"{name}: t = {view.t}, {view.mode}, {view.status}, waiting: {plan}") from None
         if name == "blind":
-            from blindgrasp.app import commands as cmd
+            from blindgrasp.app.loop import commands as cmd
 
             app.loop.submit(cmd.Scrub(TAP_SHOWN_S))
             wait(lambda: app.loop.view.mode == "scrub" and abs(app.loop.view.shown_t - TAP_SHOWN_S) < 0.006)

@@ -1,5 +1,5 @@
 """How the scene is looked at and coloured: the camera presets and the frames' colours, read by the
-web page (app/scene.py, app/panel/camera.py) and the offscreen video (sim/output/video.py) alike.
+web page (app/web/scene.py, app/web/panel/camera.py) and the offscreen video (sim/output/video.py) alike.
 
 A view is an offset from what the camera looks at (GRASP_CENTRE, or the object when following),
 z up, with a vertical field of view of FOV_DEG.

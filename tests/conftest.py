@@ -14,7 +14,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from blindgrasp.app.viser_client import wait_until  # noqa: F401  (the tests' one polling helper)
+from blindgrasp.app.tools.viser_client import wait_until  # noqa: F401  (the tests' one polling helper)
 from blindgrasp.control import BlindController, HandKinematics
 from blindgrasp.control.paths import HAND_XML
 
@@ -62,7 +62,7 @@ def assert_energy_never_rises(backend, seconds: float, sample_dt: float = 1e-3) 
 @pytest.fixture
 def app():
     """The web app on a free port, MuJoCo backend, the `hold` scenario, its simulation running."""
-    from blindgrasp.app.server import build_app
+    from blindgrasp.app.web.server import build_app
     from blindgrasp.sim.backends.mujoco import MujocoBackend
     from blindgrasp.sim.scenario import load_scenario
 

@@ -6,10 +6,10 @@ import time
 import numpy as np
 import pytest
 
-from blindgrasp.app import commands as cmd
-from blindgrasp.app.export import export_arrays, export_names
-from blindgrasp.app.loop import SimLoop
-from blindgrasp.app.status import Code
+from blindgrasp.app.loop import commands as cmd
+from blindgrasp.app.loop.simloop import SimLoop
+from blindgrasp.app.loop.status import Code
+from blindgrasp.app.web.export import export_arrays, export_names
 from blindgrasp.control import Gains, Targets
 from blindgrasp.control.gains import clamp_targets
 from blindgrasp.control.rotations import rotation_about
@@ -194,7 +194,7 @@ def test_two_gain_edits_in_one_tick_are_both_applied():
 def test_the_bench_report_reads_with_missing_figures():
     """A latency nobody could measure is None, and an older results file lacks newer keys: the
     report says n/a for them and prints the rest."""
-    from blindgrasp.app.bench import format_report
+    from blindgrasp.app.tools.bench import format_report
 
     text = format_report({"mj_step_us": 10.5, "app_target_latency_ms": None, "mujoco_budget_us_per_step": {"a": 1.0}})
     assert "10.50 us" in text and "a 1.00" in text
@@ -207,7 +207,7 @@ def test_a_sampled_advance_gives_the_rows_of_an_advance_and_a_sample():
     against advance() then rows(), on both models, bit for bit: over paper-steps' timeline, whose
     set-point at 1 s lands on the last step of a sample, and a tap that starts and ends inside
     samples, advanced in uneven pieces."""
-    from blindgrasp.app.lockstep import Lockstep
+    from blindgrasp.app.loop.lockstep import Lockstep
     from blindgrasp.sim.backends import make_models
 
     scenario = load_scenario("paper-steps")

@@ -6,10 +6,10 @@ import time
 import numpy as np
 import pytest
 
-from blindgrasp.app.commands import SetTarget
-from blindgrasp.app.server import PortInUse, check_port_free
-from blindgrasp.app.status import Code
-from blindgrasp.app.viser_client import ViserTestClient
+from blindgrasp.app.loop.commands import SetTarget
+from blindgrasp.app.loop.status import Code
+from blindgrasp.app.tools.viser_client import ViserTestClient
+from blindgrasp.app.web.server import PortInUse, check_port_free
 from blindgrasp.control import Targets
 from tests.conftest import only_panel, wait_until
 
@@ -105,7 +105,7 @@ def test_the_gizmo_is_moved_back_on_viser_s_event_loop(app):
     the event loop held, the gizmo has not moved; once it runs, it has."""
     import threading
 
-    from blindgrasp.app.scene import gizmo_pose
+    from blindgrasp.app.web.scene import gizmo_pose
 
     client = ViserTestClient(app.server.get_port())
     try:
@@ -159,7 +159,7 @@ def test_explicit_port_in_use_is_an_error():
 def test_two_gain_edits_inside_one_tick_are_both_kept():
     """Two quick edits of different gains before the simulation thread drains its queue: each is
     a one-field change applied to the gains in force then, so neither is lost."""
-    from blindgrasp.app.server import build_app
+    from blindgrasp.app.web.server import build_app
     from blindgrasp.sim.backends.mujoco import MujocoBackend
     from blindgrasp.sim.scenario import load_scenario
 
@@ -181,7 +181,7 @@ def test_a_drawing_error_reaches_the_status_line_and_the_rest_still_draws(app, m
     """An error while drawing (here: in the plot data, injected) is logged once with its
     traceback and shown on every viewer's status line; the scene goes on being drawn, on the
     drawing thread (the simulation never waits for it)."""
-    import blindgrasp.app.server as server
+    import blindgrasp.app.web.server as server
 
     def broken(view, recording):
         raise ValueError("an injected plot bug")

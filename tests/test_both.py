@@ -5,11 +5,11 @@ import time
 import numpy as np
 import pytest
 
-from blindgrasp.app import commands as cmd
-from blindgrasp.app.cli import make_models
-from blindgrasp.app.loop import SimLoop
-from blindgrasp.app.server import build_app
-from blindgrasp.app.viser_client import ViserTestClient
+from blindgrasp.app.loop import commands as cmd
+from blindgrasp.app.loop.simloop import SimLoop
+from blindgrasp.app.tools.viser_client import ViserTestClient
+from blindgrasp.app.web.server import build_app
+from blindgrasp.sim.backends import make_models
 from blindgrasp.sim.scenario import load_scenario
 from tests.conftest import wait_until
 

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 from matplotlib.image import imread
 
-from blindgrasp.app import commands as cmd
+from blindgrasp.app.loop import commands as cmd
 from blindgrasp.control import Targets
 from blindgrasp.control.rotations import quat_to_matrix
 from tests.conftest import settle, wait_until
@@ -139,7 +139,7 @@ def test_a_person_drags_the_gizmo_with_the_mouse(app, browser):
     x_d0 = app.loop.view.settings.targets.x_d.copy()
     look_at(client, x_d0)
     time.sleep(0.5)
-    from blindgrasp.app.scene import GIZMO_SCALE
+    from blindgrasp.app.web.scene import GIZMO_SCALE
 
     press_and_drag(page, client, x_d0 + [0.6 * GIZMO_SCALE, 0.0, 0.0], x_d0 + [0.9 * GIZMO_SCALE, 0.0, 0.0], 30.0)
     page.mouse.up()
@@ -166,7 +166,7 @@ def test_a_person_pushes_the_object_with_the_mouse(app, browser):
     (folder,) = [f for f in panel.folders if type(f).__name__ == "PushFolder"]
     assert wait_until(lambda: folder.gizmo is not None and folder.gizmo.visible), "the click did not tick the box"
     time.sleep(0.8)  # the gizmo arrives in the browser and rests on the object
-    from blindgrasp.app.scene import GIZMO_SCALE
+    from blindgrasp.app.web.scene import GIZMO_SCALE
 
     x = app.loop.view.snapshot.x.copy()
     press_and_drag(page, client, x + 0.6 * GIZMO_SCALE * axis, x + 0.9 * GIZMO_SCALE * axis, 20.0)  # and hold
@@ -228,8 +228,8 @@ def test_the_side_by_side_view(browser, tmp_path):
     """MuJoCo and the paper's model in one scene at the rotation step: the page draws both (the
     ghost's nodes arrive), and the view differs from MuJoCo alone. BLINDGRASP_BOTH_SCREENSHOT=path
     keeps the screenshot (docs/both_view.png is made this way)."""
-    from blindgrasp.app.cli import make_models
-    from blindgrasp.app.server import build_app
+    from blindgrasp.app.web.server import build_app
+    from blindgrasp.sim.backends import make_models
     from blindgrasp.sim.scenario import load_scenario
 
     application = build_app(make_models("both"), load_scenario("paper-steps"), port=0)

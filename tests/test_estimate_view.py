@@ -14,9 +14,9 @@ import pytest
 import viser
 import zstandard
 
-from blindgrasp.app.panel.readouts import explanation, explanation_lines
-from blindgrasp.app.replay import replay_html
-from blindgrasp.app.scene import FRAME_COLORS, OBJECT_SIZE, ROLL_LIFT, ROLL_SCALE, HandScene
+from blindgrasp.app.web.panel.readouts import explanation, explanation_lines
+from blindgrasp.app.web.replay import replay_html
+from blindgrasp.app.web.scene import FRAME_COLORS, OBJECT_SIZE, ROLL_LIFT, ROLL_SCALE, HandScene
 from blindgrasp.control.kinematics import FINGERS
 from blindgrasp.control.rotations import matrix_to_quat, rotation_from_vector_deg
 from blindgrasp.sim.backends.fingertip import FACE_AXIS, FACE_SIGN

@@ -7,8 +7,8 @@ import msgspec
 import numpy as np
 import pytest
 
-from blindgrasp.app.server import build_app, host_warning
-from blindgrasp.app.viser_client import ViserTestClient
+from blindgrasp.app.tools.viser_client import ViserTestClient
+from blindgrasp.app.web.server import build_app, host_warning
 from blindgrasp.sim.backends.checks import SimulationDiverged, Watchdog
 from blindgrasp.sim.backends.mujoco import MujocoBackend
 from tests.conftest import wait_until
@@ -120,7 +120,7 @@ def test_runaway_run_is_reported_by_the_cli(tmp_path, capsys):
 
 
 def test_host_warning():
-    from blindgrasp.app.access import Access
+    from blindgrasp.app.web.access import Access
 
     assert host_warning("127.0.0.1") is None and host_warning("localhost") is None
     warning = host_warning("0.0.0.0", Access("0.0.0.0", open_access=True))

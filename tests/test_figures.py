@@ -13,7 +13,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from blindgrasp.app.cli import main, make_backend
+from blindgrasp.app.cli import main
+from blindgrasp.sim.backends import make_backend
 from blindgrasp.sim.output import figures
 from blindgrasp.sim.output.figure_format import FigureFormat
 from blindgrasp.sim.run import SETTLE_S, run_scenario

@@ -5,7 +5,7 @@ import dataclasses
 import numpy as np
 import pytest
 
-from blindgrasp.app.cli import make_backend
+from blindgrasp.sim.backends import make_backend
 from blindgrasp.sim.run import run_scenario
 from blindgrasp.sim.scenario import load_scenario
 
@@ -111,7 +111,7 @@ def test_energy_never_rises_with_u_g_under_gravity(name):
 @pytest.fixture(scope="module")
 def compensated():
     scenario = dataclasses.replace(load_scenario("gravity-hold"), duration=3.0)
-    from blindgrasp.app.cli import with_overrides
+    from blindgrasp.app.api import with_overrides
 
     return {
         (name, axis): run_scenario(with_overrides(scenario, axis, u_g=True), make_backend(name))

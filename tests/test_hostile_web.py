@@ -23,11 +23,11 @@ import pytest
 import viser
 from websockets.exceptions import InvalidStatus
 
-from blindgrasp.app import access as access_module
-from blindgrasp.app.export import MAX_DOWNLOADS
-from blindgrasp.app.server import build_app
-from blindgrasp.app.soak import rss_mb
-from blindgrasp.app.viser_client import ViserTestClient
+from blindgrasp.app.tools.soak import rss_mb
+from blindgrasp.app.tools.viser_client import ViserTestClient
+from blindgrasp.app.web import access as access_module
+from blindgrasp.app.web.export import MAX_DOWNLOADS
+from blindgrasp.app.web.server import build_app
 from blindgrasp.sim.backends.mujoco import MujocoBackend
 from blindgrasp.sim.scenario import load_scenario
 from tests.conftest import free_port, wait_until
@@ -244,7 +244,7 @@ def test_a_build_ends_when_its_viewer_leaves(app, tmp_path, monkeypatch):
     it could have finished), and the temporary folders are gone."""
     import tempfile
 
-    from blindgrasp.app.loop import EXPORT_CAP
+    from blindgrasp.app.loop.simloop import EXPORT_CAP
 
     monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))
     _fill_history(app, EXPORT_CAP)
@@ -304,7 +304,7 @@ def test_a_short_soak_of_stalled_readers_download_floods_and_churn():
     under the stated ceiling, and the seats come back."""
     import multiprocessing as mp
 
-    from blindgrasp.app.viser_client import churn
+    from blindgrasp.app.tools.viser_client import churn
 
     application = _app(max_viewers=8, queue_bound=300_000, queue_seconds=2.0)
     _fill_history(application, 2000)
@@ -405,7 +405,7 @@ def _results(folder: Path, rows: int, pad: int = 0) -> Path:
 
 
 def test_a_large_results_csv_is_refused_unread(app, tmp_path):
-    from blindgrasp.app.panel.study import MAX_RESULTS_BYTES
+    from blindgrasp.app.web.panel.study import MAX_RESULTS_BYTES
 
     big = _results(tmp_path / "big", 20_000, pad=MAX_RESULTS_BYTES // 20_000)
     viewer = ViserTestClient(app.server.get_port())
@@ -441,7 +441,7 @@ def test_a_study_point_is_an_id_of_the_study_never_a_path(app, tmp_path):
         for value in ("../../elsewhere/points/x", "../../../" * 3 + str(secret)[1:], "q" * 5000):
             viewer.send("GuiUpdateMessage", uuid=point, updates={"value": value})
             viewer.click(viewer.gui_uuid("Load this point"))
-        # Refused each time (repeats of a notice still on screen merge into it: app/panel).
+        # Refused each time (repeats of a notice still on screen merge into it: app/web/panel).
         assert wait_until(lambda: any("choose a point of the study" in n for n in viewer.notifications()))
         time.sleep(0.3)
         assert app.loop.view.scenario.name == "hold"
@@ -498,7 +498,7 @@ def test_connection_churn_is_rate_limited(app):
     viewer stays connected (its update rate is printed, not asserted: it is the machine's speed)."""
     import multiprocessing as mp
 
-    from blindgrasp.app.viser_client import churn
+    from blindgrasp.app.tools.viser_client import churn
 
     port = app.server.get_port()
     watcher = ViserTestClient(port)
@@ -537,9 +537,9 @@ def test_viser_private_api_is_used_in_one_module():
         for p in (ROOT / folder).rglob("*.py")
         if PRIVATE.search(p.read_text())
     }
-    assert users == {"app/viser_private.py"}
+    assert users == {"app/web/viser_private.py"}
     code = ("import viser; viser.__version__ = '9.9.9'\n"
-            "try:\n    import blindgrasp.app.viser_private\nexcept ImportError as e:\n    print(e)")  # fmt: skip
+            "try:\n    import blindgrasp.app.web.viser_private\nexcept ImportError as e:\n    print(e)")  # fmt: skip
     out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, timeout=60).stdout
     assert "viser 9.9.9 is installed" in out and "viser==1.1.1" in out
 

@@ -84,5 +84,5 @@ def test_the_reader_finds_imports():
     """The checks above would pass on a reader that finds nothing: it finds the known edges."""
     graph = _graph()
     assert "blindgrasp.control.kinematics" in graph["blindgrasp.sim.backends.mujoco_kernels"]
-    assert "blindgrasp.app.loop" in graph["blindgrasp.app.server"]
-    assert "blindgrasp.app.panel.host" in graph["blindgrasp.app.panel"]
+    assert "blindgrasp.app.loop.simloop" in graph["blindgrasp.app.web.server"]
+    assert "blindgrasp.app.web.panel.host" in graph["blindgrasp.app.web.panel"]

@@ -17,14 +17,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from blindgrasp.app import access
-from blindgrasp.app import commands as cmd
 from blindgrasp.app.cli import main
-from blindgrasp.app.panel.status import status_text
-from blindgrasp.app.server import build_app
-from blindgrasp.app.soak import rss_mb
-from blindgrasp.app.status import Code
-from blindgrasp.app.viser_client import ViserTestClient
+from blindgrasp.app.loop import commands as cmd
+from blindgrasp.app.loop.status import Code
+from blindgrasp.app.tools.soak import rss_mb
+from blindgrasp.app.tools.viser_client import ViserTestClient
+from blindgrasp.app.web import access
+from blindgrasp.app.web.panel.status import status_text
+from blindgrasp.app.web.server import build_app
 from blindgrasp.sim.backends.mujoco import MujocoBackend
 from blindgrasp.sim.scenario import load_scenario
 from tests.conftest import wait_until
@@ -100,7 +100,7 @@ def test_an_object_thrown_out_is_reported_as_dropped(tmp_path, capsys):
 
 
 def test_dropping_with_the_squeeze_off_is_not_a_divergence():
-    from blindgrasp.app.loop import SimLoop
+    from blindgrasp.app.loop.simloop import SimLoop
 
     clock = [100.0]  # a wall clock moved by hand: 10 ms of it is 10 ms of simulation
     loop = SimLoop(MujocoBackend(), load_scenario("hold"), running=False, clock=lambda: clock[0])
@@ -326,7 +326,7 @@ def test_spectators_watch_and_the_presenter_steers(hall):
         viewer.send("GuiUpdateMessage", uuid=viewer.gui_uuid("Presenter key"), updates={"value": "guess"})
         viewer.click(viewer.gui_uuid("Become presenter"))
         assert wait_until(lambda: "not the presenter key" in " ".join(viewer.notifications()))
-        time.sleep(1.05)  # one try a second (app/access.py KEY_GAP_S)
+        time.sleep(1.05)  # one try a second (app/web/access.py KEY_GAP_S)
         viewer.send("GuiUpdateMessage", uuid=viewer.gui_uuid("Presenter key"), updates={"value": "lecture-42"})
         viewer.click(viewer.gui_uuid("Become presenter"))
         assert wait_until(lambda: viewer.props("Reset")["disabled"] is False)
@@ -374,7 +374,7 @@ def test_a_flooding_viewer_slows_no_one(app):
     and the flooder is disconnected."""
     import multiprocessing as mp
 
-    from blindgrasp.app.viser_client import flood
+    from blindgrasp.app.tools.viser_client import flood
 
     watcher = ViserTestClient(app.server.get_port())
     watcher.gui_uuid("Pause")
@@ -389,7 +389,7 @@ def test_a_flooding_viewer_slows_no_one(app):
         sent, closed = out.get(timeout=60)
         wall = time.perf_counter() - w0
         rate = (len(watcher.positions("/virtual_frame")) - n0) / wall
-        # it did flood: more than the budget lets through before a flood is cut (app/access.py)
+        # it did flood: more than the budget lets through before a flood is cut (app/web/access.py)
         assert sent > access.MESSAGE_BURST + access.FLOOD_DROPS, sent
         assert closed, "the flooder was not disconnected"
         # The simulation kept at least a quarter of the pace it had on this machine just before
@@ -411,8 +411,8 @@ def test_a_three_minute_export_streams_while_the_simulation_keeps_time(app):
     memory comes back."""
     import multiprocessing as mp
 
-    from blindgrasp.app.loop import EXPORT_CAP
-    from blindgrasp.app.viser_client import download
+    from blindgrasp.app.loop.simloop import EXPORT_CAP
+    from blindgrasp.app.tools.viser_client import download
 
     loop = app.loop
     row = loop.recording.row(-1)
@@ -434,7 +434,7 @@ def test_a_three_minute_export_streams_while_the_simulation_keeps_time(app):
         wall = time.perf_counter() - w0
         assert received == announced > 10e6 and lines - 1 >= EXPORT_CAP  # the whole file: 3 minutes of rows
         assert app.exporter.completed == 1
-        assert len([n for n in notices if "one at a time" in n]) >= 1  # repeats merge while shown (app/panel)
+        assert len([n for n in notices if "one at a time" in n]) >= 1  # repeats merge while shown (app/web/panel)
         during = (loop.view.t - t0) / wall  # against this machine's pace just before (not real time)
         assert during > 0.25 * pace, f"the export slowed the simulation from {pace:.2f}x to {during:.2f}x"
         assert len(watcher.positions("/virtual_frame")) - n0 > 10, "the other viewer stopped getting the scene"
@@ -447,7 +447,7 @@ def test_a_three_minute_export_streams_while_the_simulation_keeps_time(app):
 
 
 def test_the_soak_floods_and_downloads_while_it_churns():
-    from blindgrasp.app.soak import soak
+    from blindgrasp.app.tools.soak import soak
 
     report = soak(sim_seconds=1e6, wall_limit=120.0, churn_period=0.3, max_connections=16, history_cap=2000)
     assert report["connections"] == 16 and report["loop_errors"] == [] and report["errors"] == []

@@ -8,10 +8,10 @@ import numpy as np
 import pytest
 
 from blindgrasp.app.cli import main
-from blindgrasp.app.lesson import LessonError, available_lessons, lesson_minutes, load_lesson
-from blindgrasp.app.panel.status import status_text
-from blindgrasp.app.server import build_app
-from blindgrasp.app.viser_client import ViserTestClient
+from blindgrasp.app.lesson.format import LessonError, available_lessons, lesson_minutes, load_lesson
+from blindgrasp.app.tools.viser_client import ViserTestClient
+from blindgrasp.app.web.panel.status import status_text
+from blindgrasp.app.web.server import build_app
 from blindgrasp.sim.backends.mujoco import MujocoBackend
 from blindgrasp.sim.scenario import load_scenario
 from tests.conftest import wait_until
@@ -99,7 +99,7 @@ def hall():
 
 
 def _lesson_folder(app, client_id):
-    from blindgrasp.app.panel.lesson import LessonFolder
+    from blindgrasp.app.web.panel.lesson import LessonFolder
 
     return next(f for f in app.panels[client_id].folders if isinstance(f, LessonFolder))
 

@@ -8,7 +8,8 @@ import json
 import numpy as np
 import pytest
 
-from blindgrasp.app.cli import main, make_backend
+from blindgrasp.app.cli import main
+from blindgrasp.sim.backends import make_backend
 from blindgrasp.sim.run import run_scenario
 from blindgrasp.sim.scenario import load_scenario_table, parse_scenario
 from blindgrasp.sim.study.limits import DIRECTIONS, KINDS, find_limits, tapped_table

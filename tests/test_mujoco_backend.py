@@ -256,8 +256,8 @@ def test_bench_reports_every_figure(capsys):
     """Each figure is what its definition says, whatever the machine's speed: the ratios are made of
     the figures beside them, the counts are the bench's own, the paced app cannot run faster than
     asked nor publish above its 50 Hz, the physics-only figures are the model's, and the report shows them."""
-    from blindgrasp.app.bench import format_report
-    from blindgrasp.app.loop import SAMPLE_DT
+    from blindgrasp.app.loop.simloop import SAMPLE_DT
+    from blindgrasp.app.tools.bench import format_report
     from blindgrasp.sim.backends.paper import PaperBackend
 
     assert main(["bench", "--quick", "--json"]) == 0

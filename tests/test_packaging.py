@@ -104,7 +104,7 @@ def test_the_wheel_holds_only_blindgrasp(wheel):
         "assets/lessons/squeeze.toml",
     ):
         assert f"blindgrasp/{asset}" in names
-    for package in ("app", "app/panel", "sim", "sim/backends", "control"):
+    for package in ("app", "app/web/panel", "sim", "sim/backends", "control"):
         assert f"blindgrasp/{package}/__init__.py" in names
     assert "blindgrasp/sim/study/sweep.py" in names and "blindgrasp/sim/output/atomic.py" in names
 

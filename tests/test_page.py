@@ -11,9 +11,9 @@ import numpy as np
 import pytest
 from matplotlib.image import imread
 
-from blindgrasp.app import commands as cmd
-from blindgrasp.app.loop import PLOT_WINDOW_S
-from blindgrasp.app.scene import FRAME_COLORS, GRASP_CENTRE, VIEWS, estimate_of
+from blindgrasp.app.loop import commands as cmd
+from blindgrasp.app.loop.simloop import PLOT_WINDOW_S
+from blindgrasp.app.web.scene import FRAME_COLORS, GRASP_CENTRE, VIEWS, estimate_of
 from tests.conftest import settle, wait_until
 from tests.test_browser import CHROMIUM, FLAGS, look_at, project
 
@@ -28,7 +28,7 @@ class Sessions:
         self.browser, self.open = browser, {}
 
     def get(self, mode: str):
-        from blindgrasp.app.server import build_app
+        from blindgrasp.app.web.server import build_app
         from blindgrasp.sim.backends import make_models
         from blindgrasp.sim.scenario import load_scenario
 

@@ -6,11 +6,11 @@ import time
 import numpy as np
 import pytest
 
-from blindgrasp.app import commands as cmd
-from blindgrasp.app.loop import SimLoop
-from blindgrasp.app.panel.status import status_text
-from blindgrasp.app.scene import magnified
-from blindgrasp.app.status import Code
+from blindgrasp.app.loop import commands as cmd
+from blindgrasp.app.loop.simloop import SimLoop
+from blindgrasp.app.loop.status import Code
+from blindgrasp.app.web.panel.status import status_text
+from blindgrasp.app.web.scene import magnified
 from blindgrasp.control.rotations import rotation_about, rotation_angle_deg
 from blindgrasp.sim.backends import make_backend, make_models
 from blindgrasp.sim.scenario import load_scenario
@@ -85,7 +85,7 @@ class _Client:
 
 
 def test_repeated_notifications_merge():
-    from blindgrasp.app.panel import Panel
+    from blindgrasp.app.web.panel import Panel
 
     panel = Panel.__new__(Panel)  # only its notifications
     panel.client, panel._notes = _Client(), {}

@@ -5,9 +5,9 @@ import time
 import numpy as np
 import pytest
 
-from blindgrasp.app import commands as cmd
-from blindgrasp.app.panel.gains import _as_text
-from blindgrasp.app.viser_client import ViserTestClient
+from blindgrasp.app.loop import commands as cmd
+from blindgrasp.app.tools.viser_client import ViserTestClient
+from blindgrasp.app.web.panel.gains import _as_text
 from blindgrasp.control import Gains, Targets
 from tests.conftest import only_panel, wait_until
 
@@ -52,8 +52,8 @@ def test_a_target_typed_before_the_first_frame_is_kept(app):
     """A viewer types x_d - x_M(0) before the drawing thread has drawn its panel once: that first
     frame, with the target unchanged since the panel was made, leaves the typed value in the box,
     and Apply applies it (the first frame put the target in force back over it: a CI failure)."""
-    from blindgrasp.app.panel import Shared
-    from blindgrasp.app.panel.target import TargetFolder
+    from blindgrasp.app.web.panel import Shared
+    from blindgrasp.app.web.panel.target import TargetFolder
 
     app.drawer.stop()  # only the views given here are drawn
     client = ViserTestClient(app.server.get_port())
@@ -79,8 +79,8 @@ def test_a_switch_clicked_before_the_first_frame_stays_as_clicked(app):
     """A viewer switches u_s off before its panel is first drawn, and that first frame shows a view
     from before the click: the box keeps the viewer's value, so the click on again is a change
     viser sends (the first frame showed every switch and put u_s back on: CI lost that click)."""
-    from blindgrasp.app.panel import Shared
-    from blindgrasp.app.panel.terms import TermsFolder
+    from blindgrasp.app.web.panel import Shared
+    from blindgrasp.app.web.panel.terms import TermsFolder
 
     app.drawer.stop()  # only the views given here are drawn
     client = ViserTestClient(app.server.get_port())
@@ -105,7 +105,7 @@ def test_the_servers_own_write_to_a_control_is_not_taken_as_input(app, viewer):
     """viser runs on_update for the server's own writes too, with no client. The panel's callbacks
     ignore those (Folder.on_change): such a write is neither submitted nor answered by putting the
     panel's view back, which could be older than it (the write stays, the loop is untouched)."""
-    from blindgrasp.app.panel.terms import TermsFolder
+    from blindgrasp.app.web.panel.terms import TermsFolder
 
     app.drawer.stop()  # only the writes made here
     panel = only_panel(app)
@@ -213,8 +213,8 @@ def test_a_lagging_view_puts_no_old_value_back_on_another_switch(app, viewer):
     the viewer's next click (on again) would be no change to viser, never sent (CI saw this)."""
     import dataclasses
 
-    from blindgrasp.app.panel import Shared
-    from blindgrasp.app.panel.terms import TermsFolder
+    from blindgrasp.app.web.panel import Shared
+    from blindgrasp.app.web.panel.terms import TermsFolder
 
     app.drawer.stop()  # only the views given here are drawn
     panel = next(iter(app.panels.values()))

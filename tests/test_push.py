@@ -6,13 +6,14 @@ import json
 import numpy as np
 import pytest
 
-from blindgrasp.app import commands as cmd
-from blindgrasp.app.cli import main, make_backend
-from blindgrasp.app.loop import SimLoop
-from blindgrasp.app.panel.status import status_text
-from blindgrasp.app.status import Code
+from blindgrasp.app.cli import main
+from blindgrasp.app.loop import commands as cmd
+from blindgrasp.app.loop.simloop import SimLoop
+from blindgrasp.app.loop.status import Code
+from blindgrasp.app.web.panel.status import status_text
 from blindgrasp.control import BlindController, Targets
 from blindgrasp.control.rotations import exp3, log3, rotation_vector
+from blindgrasp.sim.backends import make_backend
 from blindgrasp.sim.backends.checks import StopReason
 from blindgrasp.sim.backends.push import P_SPRING, new_push, push_wrench
 from blindgrasp.sim.run import run_scenario
@@ -283,7 +284,7 @@ def test_a_timeline_stopped_by_hand_ends_its_disturbance(loop):
 def test_the_panel_taps_and_the_push_gizmo_pulls(app):
     """Through a viewer, as a person clicks and drags: a tap along +y is recorded; with "Push
     with the mouse" on, dragging /push pulls the object and the arrow shows it; letting go stops."""
-    from blindgrasp.app.viser_client import ViserTestClient
+    from blindgrasp.app.tools.viser_client import ViserTestClient
 
     viewer = ViserTestClient(app.server.get_port())
     loop = app.loop

@@ -100,12 +100,12 @@ def test_the_mismatch_angle_of_stacks():
 
 def test_the_history_records_a_sample_row_as_its_snapshot():
     """The history writes each model's snapshot columns from its flat sample row in one slice
-    (app/history.py): the recorded row is the one the snapshot's arrays give, column for column,
+    (app/loop/history.py): the recorded row is the one the snapshot's arrays give, column for column,
     None as NaN, on both models (the paper model has a residual and multipliers, MuJoCo none),
     and a multiplier that is not finite makes them all NaN, as the snapshot's None does."""
-    from blindgrasp.app.history import History
-    from blindgrasp.app.lockstep import Lockstep
-    from blindgrasp.app.loop import SimLoop
+    from blindgrasp.app.loop.history import History
+    from blindgrasp.app.loop.lockstep import Lockstep
+    from blindgrasp.app.loop.simloop import SimLoop
     from blindgrasp.sim.backends import make_models
     from blindgrasp.sim.backends.snapshot import ROW, snapshot_from_flat
     from blindgrasp.sim.scenario import load_scenario

@@ -10,7 +10,7 @@ import numpy as np
 import pyarrow as pa
 import pytest
 
-from blindgrasp.app.viser_client import ViserTestClient, wait_until
+from blindgrasp.app.tools.viser_client import ViserTestClient, wait_until
 from blindgrasp.sim.run import TRAJECTORY
 
 pytest.importorskip("rerun", reason="the optional extra blindgrasp[rerun] (make test installs it)")
@@ -155,7 +155,7 @@ def test_an_rrd_that_fails_midway_leaves_no_file(tmp_path, monkeypatch):
 def test_the_app_downloads_an_rrd_and_says_how_to_get_the_extra(app, tmp_path, monkeypatch):
     """Download Rerun recording (.rrd): the recorded window, every sample on sim_time; with the
     extra missing on the server, the viewer is told how to install it and nothing is built."""
-    from blindgrasp.app.panel import downloads
+    from blindgrasp.app.web.panel import downloads
 
     loop = app.loop
     assert wait_until(lambda: len(loop.recording) > 20, timeout=30)

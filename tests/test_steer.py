@@ -4,8 +4,8 @@ reached through targets corrected from the blind observer's estimate."""
 import numpy as np
 import pytest
 
-from blindgrasp.app import commands as cmd
-from blindgrasp.app.loop import SimLoop
+from blindgrasp.app.loop import commands as cmd
+from blindgrasp.app.loop.simloop import SimLoop
 from blindgrasp.control.errors import ConfigError
 from blindgrasp.sim.backends.paper import PaperBackend
 from blindgrasp.sim.scenario import ScenarioError, load_scenario, parse_scenario

@@ -12,9 +12,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from blindgrasp.app.scene import GIZMO_SCALE, gizmo_pose
-from blindgrasp.app.server import build_app
-from blindgrasp.app.viser_client import ViserTestClient
+from blindgrasp.app.tools.viser_client import ViserTestClient
+from blindgrasp.app.web.scene import GIZMO_SCALE, gizmo_pose
+from blindgrasp.app.web.server import build_app
 from blindgrasp.sim.backends.mujoco import MujocoBackend
 from blindgrasp.sim.scenario import load_scenario
 from tests.conftest import wait_until
@@ -224,14 +224,14 @@ def touch_drag(page, client, handle, toward, pixels: float) -> None:
 def test_a_finger_drags_the_gizmo_on_a_phone(app, browser, tmp_path):  # noqa: F811
     """Mobile emulation at 390x844 with touch: the panel is the phone's width and collapses to its
     top bar; a finger on the gizmo's x arrow moves x_d along x."""
-    from blindgrasp.app import commands as cmd
+    from blindgrasp.app.loop import commands as cmd
 
     app.loop.submit(cmd.Pause())
     page = open_page(browser.new_context(**PHONE), app)
     try:
         client = client_of(app)
         sheet = page.locator('div.mantine-Paper-root[style*="max-height: 60%"]')  # the bottom sheet
-        assert sheet.bounding_box()["width"] == pytest.approx(390, abs=1)  # the phone's width (app/panel/phone.py)
+        assert sheet.bounding_box()["width"] == pytest.approx(390, abs=1)  # the phone's width (app/web/panel/phone.py)
         keep = os.environ.get("BLINDGRASP_PHONE_SCREENSHOTS")
         shots = Path(keep) if keep else tmp_path
         page.screenshot(path=str(shots / "phone-steer-open.png"))

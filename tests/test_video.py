@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from blindgrasp.app.viser_client import wait_until
+from blindgrasp.app.tools.viser_client import wait_until
 from blindgrasp.sim.output import video
 
 W, H = video.SIZE
@@ -205,9 +205,9 @@ def test_a_render_interrupted_midway_leaves_no_partial_file(gl, tmp_path):
 def test_the_app_downloads_a_video_of_the_recorded_window(gl, app, tmp_path, monkeypatch):
     """Download video: the button says it renders, the file arrives (1280x720, the object in it) and the
     button is back; the simulation went on meanwhile (rendered in a build child, not the physics thread)."""
-    from blindgrasp.app import export
-    from blindgrasp.app.panel.downloads import FILES, VIDEO_BUSY, VIDEO_LABEL
-    from blindgrasp.app.viser_client import ViserTestClient
+    from blindgrasp.app.tools.viser_client import ViserTestClient
+    from blindgrasp.app.web import export
+    from blindgrasp.app.web.panel.downloads import FILES, VIDEO_BUSY, VIDEO_LABEL
 
     monkeypatch.setattr(export, "VIDEO_S", 0.5)  # the newest half second of video (16 frames at 1x): a short test
 

@@ -178,7 +178,7 @@ def log_model(rr, rec, data: dict[str, np.ndarray], key, geometry: Geometry, pre
     rec.send_columns(
         f"{w}hand/links", times, rr.LineStrips3D.columns(strips=segments.reshape(-1, 2, 3)).partition(np.full(n, 9))
     )
-    # The force each fingertip puts on the object: along -n_j, f_j long (as app/scene.py draws it).
+    # The force each fingertip puts on the object: along -n_j, f_j long (as app/web/scene.py draws it).
     vectors = -col["contact_normal"] * (np.maximum(col["f"], 0.0) * FORCE_SCALE + 1e-5)[..., None]
     colors = np.broadcast_to(FINGER_COLORS, (n, 3, 4)).copy()
     colors[col["f"] <= 0.0] = DETACHED_COLOR

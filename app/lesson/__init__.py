@@ -1,0 +1,1 @@
+"""Lessons: the file format (format.py) and the player that runs a chapter on the loop (player.py)."""

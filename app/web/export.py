@@ -1,0 +1,318 @@
+"""Downloads that stream: one export per viewer at a time, MAX_DOWNLOADS on the server, one build
+at a time, built once into a temporary file, handed to viser a chunk at a time as that viewer's
+connection takes them.
+
+Building the whole file in memory per click (and viser's own send_file_download, which queues
+every part at once) is what let repeated clicks grow the server by hundreds of MB and stall
+the other viewers. Here memory stays at about one chunk per download in flight, a viewer that
+stops reading only stalls its own download, and the file is deleted when it is done.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import mimetypes
+import multiprocessing
+import os
+import secrets
+import shutil
+import tempfile
+import threading
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+import viser
+
+from blindgrasp.app.web import viser_private
+from blindgrasp.sim.output.files import csv_columns, write_csv
+from blindgrasp.sim.output.video import SPEED_RANGE, VIDEO_COLUMNS  # noqa: F401 (VIDEO_COLUMNS: the server's)
+from blindgrasp.sim.run import TRAJECTORY
+from blindgrasp.sim.views import FIRST_VIEW
+
+CHUNK_BYTES = 256 * 1024
+IN_FLIGHT = 2  # chunks queued for a viewer and not yet sent
+CSV_ROWS_PER_WRITE = 2000
+BUILD_TIMEOUT_S = 300.0
+MAX_DOWNLOADS = 3  # under way at once, server-wide (one builds, the others wait their turn or stream)
+VIDEO_S = 20.0  # the app's video: at most this many seconds of video, the newest of the recorded window
+VIDEO_TIMEOUT_S = 1200.0  # 600 frames at up to 2 s each on a loaded CPU (0.05 to 0.3 s is usual)
+
+
+def video_meta(loop, view: str | None) -> dict:
+    """What the app's video is made with: the model, the viewer's camera preset and the page's speed
+    (within the video's SPEED_RANGE)."""
+    speed = min(max(float(loop.speed), SPEED_RANGE[0]), SPEED_RANGE[1])
+    return {
+        "mjcf": str(loop.backend.mjcf),
+        "view": view or FIRST_VIEW,
+        "speed": speed,
+        "video_s": VIDEO_S,
+        "timeout_s": VIDEO_TIMEOUT_S,
+    }
+
+
+def video_window(t: np.ndarray, speed: float, seconds: float = VIDEO_S) -> tuple[float, float]:
+    """The newest `seconds` of video of the recorded times t: [t_end - seconds * speed, t_end]."""
+    first, last = float(t[0]), float(t[-1])
+    return max(first, last - seconds * speed), last
+
+
+def export_names(models, primary: str) -> list[str]:
+    """The recording's columns an export holds: the npz contract's arrays of the primary model,
+    then those of a second model (its columns "paper:q" ...)."""
+    names = list(TRAJECTORY)
+    for model in models:
+        if model != primary:
+            names += [f"{model}:{k}" for k in TRAJECTORY if k != "t"]
+    return names
+
+
+def export_arrays(recording, names) -> dict[str, np.ndarray]:
+    """Those columns as the file's arrays: the contract's names, then paper_q, paper_x, ..."""
+    return {k.replace(":", "_"): v for k, v in recording.data(names=names).items()}
+
+
+def write_npz(path: Path, data: dict[str, np.ndarray]) -> None:
+    with open(path, "wb") as f:
+        np.savez(f, **data)
+
+
+def write_csv_file(path: Path, data: dict[str, np.ndarray], names) -> None:
+    """The CSV a block of rows at a time (the text of 3 minutes would be 60 MB at once)."""
+    n = len(data["t"])
+    with open(path, "w") as f:
+        for start in range(0, max(n, 1), CSV_ROWS_PER_WRITE):
+            block = {k: v[start : start + CSV_ROWS_PER_WRITE] for k, v in data.items()}
+            if start == 0:
+                write_csv(f, block, names)
+            else:
+                np.savetxt(f, csv_columns(block, names)[1], delimiter=",", fmt="%.9g")
+
+
+def build(kind: str, data_path: str, out_path: str, meta: dict) -> None:
+    """Make the file to send from the recorded columns in data_path (an .npz): a child
+    process's work, so that formatting 18,000 CSV rows or 9,000 replay frames never takes the
+    server's interpreter away from the simulation and the viewers."""
+    with contextlib.suppress(OSError):
+        os.nice(10)  # the simulation comes first
+    with np.load(data_path) as npz:
+        data = {k: npz[k] for k in npz.files}
+    if kind == "csv":
+        write_csv_file(Path(out_path), data, list(data))
+    elif kind == "html":
+        from blindgrasp.app.web.replay import frames_every, replay_html
+        from blindgrasp.control.kinematics import HandKinematics
+        from blindgrasp.sim.recording import snapshot_from_row
+
+        models, sample_dt = meta["models"], meta["sample_dt"]
+        frames = [
+            {
+                m: snapshot_from_row({k: v[i] for k, v in data.items()}, "" if m == models[0] else f"{m}_")
+                for m in models
+            }
+            for i in frames_every(range(len(data["t"])), sample_dt)
+        ]
+        html = replay_html(frames, HandKinematics(meta["mjcf"]), (np.array(meta["x_m0"]), np.array(meta["r_virtual0"])))
+        Path(out_path).write_text(html)
+    elif kind == "rrd":
+        from blindgrasp.sim.output.rerun import write_rrd
+
+        write_rrd(Path(out_path), data, meta["models"], meta["mjcf"], "blindgrasp app")
+    else:
+        raise ValueError(f"unknown export {kind!r}")
+
+
+class ExportCancelled(Exception):
+    """The viewer left, or the server is stopping."""
+
+
+class Exporter:
+    """Exports, limited server-wide: at most MAX_DOWNLOADS under way at once (building, waiting
+    to build, or streaming; a click beyond is told to try again), one per viewer, and one build at
+    a time (the recorded columns copied to a temporary .npz, which is the npz download as it
+    stands, then a child process builds a CSV or an HTML replay from it). Each file is streamed
+    to its viewer and deleted. A viewer that leaves cancels its export (its build child is
+    killed); shutdown() ends every child and removes every temporary folder."""
+
+    def __init__(self) -> None:
+        self._busy: set[int] = set()
+        self._lock = threading.Lock()
+        self._build = threading.Lock()  # one build at a time, server-wide
+        self._children: set = set()
+        self._folders: set[Path] = set()
+        self._stopping = threading.Event()
+        self.completed = 0
+        self.cancelled = 0
+        self.failed: list[str] = []
+
+    def busy(self, client_id: int) -> bool:
+        with self._lock:
+            return client_id in self._busy
+
+    def start(
+        self,
+        client: viser.ClientHandle,
+        filename: str,
+        kind: str,
+        arrays: Callable[[], dict],
+        meta: dict | None = None,
+        done: Callable[[str | None], None] | None = None,
+    ) -> str | None:
+        """Export `arrays()` as `kind` to `client`; the refusal (and nothing started) when this
+        viewer already has an export under way or the server has MAX_DOWNLOADS."""
+        with self._lock:
+            if self._stopping.is_set():
+                return "the server is stopping"
+            if client.client_id in self._busy:
+                return "your previous download is still being sent: one at a time"
+            if len(self._busy) >= MAX_DOWNLOADS:
+                return f"the server is busy with {MAX_DOWNLOADS} other downloads: try again in a moment"
+            self._busy.add(client.client_id)
+        thread = threading.Thread(
+            target=self._work,
+            args=(client, filename, kind, arrays, meta or {}, done),
+            daemon=True,
+            name=f"blindgrasp-export-{client.client_id}",
+        )
+        thread.start()
+        return None
+
+    def _check(self, client) -> None:
+        if self._stopping.is_set():
+            raise ExportCancelled("the server is stopping")
+        if viser_private.client_gone(client):
+            raise ExportCancelled("the viewer left")
+
+    def _work(self, client, filename: str, kind: str, arrays, meta: dict, done) -> None:
+        error = None
+        folder = Path(tempfile.mkdtemp(prefix="blindgrasp-export-"))
+        with self._lock:
+            self._folders.add(folder)
+        try:
+            while not self._build.acquire(timeout=0.1):  # waiting its turn; cancelled if the viewer leaves
+                self._check(client)
+            try:
+                self._check(client)
+                out = folder / Path(filename).name
+                if kind == "mp4":  # its own light renderer child, not a build child
+                    self._render_video(client, arrays(), out, meta)
+                else:
+                    data_path = folder / "data.npz"
+                    write_npz(data_path, arrays())  # the copy lives only while it is written
+                    out = data_path if kind == "npz" else self._run_child(client, kind, data_path, out, meta)
+            finally:
+                self._build.release()
+            stream_file(client, out, filename, stop=self._stopping)
+            self.completed += 1
+        except ExportCancelled:
+            self.cancelled += 1
+        except Exception as exc:  # a failed export is reported to its viewer, never raised into viser
+            error = f"{filename}: {exc}"
+            self.failed.append(error)
+        finally:
+            shutil.rmtree(folder, ignore_errors=True)
+            with self._lock:
+                self._folders.discard(folder)
+                self._busy.discard(client.client_id)
+            if done is not None and not self._stopping.is_set():
+                done(error)
+
+    def _render_video(self, client, data: dict, out: Path, meta: dict) -> None:
+        """The video by its own light renderer child (sim/output/video.py), niced, checked between
+        frames: a viewer who leaves, the server stopping or the time running out ends it (and it)."""
+        from blindgrasp.sim.output.video import render_video
+
+        deadline = time.monotonic() + meta["timeout_s"]
+
+        def going(fraction: float) -> None:
+            self._check(client)
+            if time.monotonic() > deadline:
+                raise TimeoutError(f"rendering it took more than {meta['timeout_s']:.0f} s")
+
+        render_video(
+            data,
+            out,
+            view=meta["view"],
+            speed=meta["speed"],
+            mjcf=meta["mjcf"],
+            nice=10,
+            window=video_window(data["t"], meta["speed"], meta["video_s"]),
+            progress=going,
+        )
+
+    def _run_child(self, client, kind: str, data_path: Path, out: Path, meta: dict) -> Path:
+        child = multiprocessing.get_context("spawn").Process(
+            target=build, args=(kind, str(data_path), str(out), meta), daemon=True
+        )
+        with self._lock:
+            self._children.add(child)
+        try:
+            child.start()
+            deadline = time.monotonic() + BUILD_TIMEOUT_S
+            while child.is_alive():
+                child.join(0.1)
+                try:
+                    self._check(client)
+                except ExportCancelled:
+                    child.kill()
+                    child.join(5.0)
+                    raise
+                if time.monotonic() > deadline:
+                    child.kill()
+                    child.join(5.0)
+                    raise TimeoutError(f"building it took more than {BUILD_TIMEOUT_S:.0f} s")
+            if child.exitcode != 0 or not out.exists():
+                raise RuntimeError(f"building it failed (exit status {child.exitcode})")
+            return out
+        finally:
+            with self._lock:
+                self._children.discard(child)
+
+    def shutdown(self) -> None:
+        """End every build child and remove every temporary folder (serve's Ctrl+C and SIGTERM)."""
+        self._stopping.set()
+        with self._lock:
+            children, folders = list(self._children), list(self._folders)
+        for child in children:
+            with contextlib.suppress(Exception):
+                child.kill()
+                child.join(5.0)
+        for folder in folders:
+            shutil.rmtree(folder, ignore_errors=True)
+
+
+def stream_file(
+    client: viser.ClientHandle, path: Path, filename: str, chunk: int = CHUNK_BYTES, stop: threading.Event | None = None
+) -> None:
+    """Send a file to one viewer as viser's download messages, never more than IN_FLIGHT chunks
+    ahead of what its connection has sent."""
+    size = path.stat().st_size
+    parts = max(1, -(-size // chunk))
+    uuid = secrets.token_hex(16)
+    mime = mimetypes.guess_type(filename, strict=False)[0] or "application/octet-stream"
+    viser_private.queue_message(
+        client,
+        viser_private.FileTransferStartDownload(
+            save_immediately=True,
+            transfer_uuid=uuid,
+            filename=filename,
+            mime_type=mime,
+            part_count=parts,
+            size_bytes=size,
+        ),
+    )
+    with open(path, "rb") as f:
+        for index in range(parts):
+            while viser_private.pending_parts(client, uuid) >= IN_FLIGHT:
+                if viser_private.client_gone(client):
+                    raise ExportCancelled("the viewer left during the download")
+                if stop is not None and stop.is_set():
+                    raise ExportCancelled("the server is stopping")
+                time.sleep(0.005)
+            viser_private.queue_message(
+                client,
+                viser_private.FileTransferPart(None, transfer_uuid=uuid, part_index=index, content=f.read(chunk)),
+            )
+            client.flush()

@@ -1,0 +1,56 @@
+"""The Camera folder: views that frame the grasp (front, top, side) and one that follows the object.
+
+Each viewer's own camera: choosing a view changes nobody else's (spectators may too).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import viser
+
+from blindgrasp.app.loop.simloop import LoopView
+from blindgrasp.app.web.panel import Folder, Shared
+from blindgrasp.app.web.scene import FIRST_VIEW, GRASP_CENTRE, VIEWS
+
+
+def set_view(camera, look_at: np.ndarray, offset: np.ndarray) -> None:
+    """Look at `look_at` from `look_at + offset`, z up. The position first: viser's position
+    setter carries the look-at point along with it (set second, it undid the look-at: the first
+    click of a view used to show the wrong place, the second the right one)."""
+    camera.up_direction = (0.0, 0.0, 1.0)
+    camera.position = tuple(look_at + offset)
+    camera.look_at = tuple(look_at)
+
+
+class CameraFolder(Folder):
+    def __init__(self, panel) -> None:
+        super().__init__(panel)
+        gui = self.gui
+        with gui.add_folder("Camera", expand_by_default=False):
+            row = {name: gui.add_button(name, icon=viser.Icon.CAMERA) for name in VIEWS}
+            self.follow = gui.add_checkbox("Follow the object", False, hint="keep the true object in the middle")
+        for name, button in row.items():
+            button.on_click(self._view(name))
+        self._offset = VIEWS[FIRST_VIEW]
+        self.preset = FIRST_VIEW  # the last preset chosen (the video download's camera)
+
+    def _view(self, name: str):
+        async def callback(event) -> None:
+            if event.client is not None and event.client.client_id == self.panel.client.client_id:
+                self._offset, self.preset = VIEWS[name], name
+                centre = self.panel.view.snapshot.x if self.follow.value else GRASP_CENTRE
+                set_view(self.panel.client.camera, centre, VIEWS[name])
+
+        return callback
+
+    def update(self, view: LoopView, shared: Shared) -> None:
+        if self.follow.value:
+            camera = self.panel.client.camera
+            try:  # keep the viewer's own angle and distance, move what it looks at
+                offset = np.asarray(camera.position) - np.asarray(camera.look_at)
+            except AssertionError:  # the browser has not reported its camera yet
+                offset = self._offset
+            target = view.snapshot.x
+            if np.linalg.norm(np.asarray(camera.look_at) - target) > 2e-4:
+                camera.position = tuple(target + offset)
+                camera.look_at = tuple(target)

@@ -1,0 +1,143 @@
+"""The status line (its words: app/web/panel/status.py) and the mismatch read-out (what the controller
+believes against the truth)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from blindgrasp.app.loop.simloop import LoopView
+from blindgrasp.app.web.panel import Folder, Shared
+from blindgrasp.app.web.scene import FRAME_COLORS, ROLL_SCALE, estimate_of
+from blindgrasp.control.kinematics import FINGERS
+from blindgrasp.control.rotations import rotation_angle_deg
+from blindgrasp.sim.explain import explain_snapshot
+from blindgrasp.sim.mismatch import mismatch_angle_deg, mismatch_position
+
+
+def mismatch_markdown(view: LoopView) -> str:
+    """|x - x_M|, the true-vs-virtual angle, and f_j, dr_j of each model shown."""
+    lines = []
+    for name, snap in view.snapshots.items():
+        ref = view.references.get(name, snap)
+        angle = mismatch_angle_deg(snap.R, ref.R, snap.r_virtual, ref.r_virtual)
+        label = "" if len(view.snapshots) == 1 else f"**{name}**: "
+        lines.append(
+            f"{label}|x - x_M| = **{mismatch_position(snap.x, snap.x_m) * 1e3:.2f} mm**, "
+            f"true-vs-virtual angle = **{angle:.2f} deg** (relative to t = {ref.t:.2f} s)"
+        )
+    names = list(view.snapshots)
+    lines += [
+        "",
+        "| finger | " + " | ".join(f"f_j [N] {n}" if len(names) > 1 else "f_j [N]" for n in names) + " | Δr_j [mm] |",
+        "|---" * (len(names) + 2) + "|",
+    ]
+    first = view.snapshots[names[0]]
+    for j, finger in enumerate(FINGERS):
+        forces = " | ".join(
+            f"{view.snapshots[n].f[j]:.3f}" + (" (detached)" if view.snapshots[n].f[j] <= 0 else "") for n in names
+        )
+        lines.append(f"| {finger} | {forces} | {first.dr[j] * 1e3:.2f} |")
+    if len(names) > 1:
+        a, b = (view.snapshots[n] for n in names)
+        turn = mismatch_angle_deg(a.R, b.R, np.eye(3), np.eye(3))
+        lines += [
+            "",
+            f"between the models: |x_M| {np.linalg.norm(a.x_m - b.x_m) * 1e3:.3f} mm, "
+            f"|x| {np.linalg.norm(a.x - b.x) * 1e3:.3f} mm, attitude {turn:.2f} deg",
+        ]
+    for name in names:
+        lines += explanation_lines(view, name)
+    return "\n".join(lines)
+
+
+def explanation(view: LoopView, name: str) -> dict | None:
+    """sim/explain.py's explanation of the instant shown of model `name` against its grasp-time
+    sample, and the observer's error 'estimate_deg' (None while it has no estimate); None
+    before there is a reference."""
+    snap, grasp = view.snapshots[name], view.references.get(name)
+    if grasp is None:
+        return None
+    out = explain_snapshot(snap, grasp)
+    estimate = estimate_of(snap)
+    out["estimate_deg"] = None if estimate is None else rotation_angle_deg(estimate[1] @ snap.R.T)
+    return out
+
+
+def explanation_lines(view: LoopView, name: str) -> list[str]:
+    """Why the frames part, per finger: how far its contact point rolled over its face since the
+    grasp, how far it slipped, and its share of the true-vs-virtual angle (sim/explain.py)."""
+    why = explanation(view, name)
+    if why is None:
+        return []
+    model = f" ({name})" if len(view.snapshots) > 1 else ""
+    seen = "no estimate" if why["estimate_deg"] is None else f"**{why['estimate_deg']:.2f} deg**"
+    lines = [
+        "",
+        f"**Why they part{model}**: the angle {why['angle']:.2f} deg is each finger's rolling "
+        f"(arrows on the faces, x{ROLL_SCALE:g}); estimated vs true (from q, q_dot alone): {seen}",
+        "",
+        "| finger | rolled [mm] | slipped [mm] | share [deg] |",
+        "|---|---|---|---|",
+    ]
+    for j, finger in enumerate(FINGERS):
+        rolled, slipped = why["rolled"][j] * 1e3, why["slip"][j] * 1e3
+        lines.append(f"| {finger} | {rolled:.2f} | {slipped:.2f} | {why['share'][j]:.2f} |")
+    lines.append(f"| together | | | {why['together']:.2f} |")
+    return lines
+
+
+class StatusLine(Folder):
+    def __init__(self, panel) -> None:
+        super().__init__(panel)
+        self.markdown = self.gui.add_markdown("**status**: starting")
+        self._shown = ""
+
+    def update(self, view: LoopView, shared: Shared) -> None:
+        if not shared.readout_due:
+            return
+        text = shared.status
+        if not self.panel.steering:
+            text += "  \nspectator: the presenter steers"
+        if text != self._shown:
+            self._shown = self.markdown.content = text
+
+
+class MismatchFolder(Folder):
+    def __init__(self, panel) -> None:
+        super().__init__(panel)
+        with self.gui.add_folder("Mismatch: virtual vs true"):
+            self.markdown = self.gui.add_markdown("-")
+        self._shown = ""
+
+    def update(self, view: LoopView, shared: Shared) -> None:
+        if shared.readout_due and shared.mismatch != self._shown:
+            self._shown = self.markdown.content = shared.mismatch
+
+
+def legend_html() -> str:
+    """The scene's colours, as the scene, the read-outs and the plots use them."""
+    items = (
+        ("true", "true object frame x, R (axes: x red, y green, z blue)"),
+        ("virtual", "virtual frame x_M, R~ (what the controller believes)"),
+        ("estimated", "estimated object frame x_est, R_est (from q, q_dot alone)"),
+        ("target", "target x_d, R~_d"),
+    )
+    spans = "".join(
+        f'<span style="white-space:nowrap;margin-right:10px"><span style="display:inline-block;'
+        f'width:10px;height:10px;border-radius:5px;background:rgb{FRAME_COLORS[key]};margin-right:4px">'
+        f"</span>{text}</span> "
+        for key, text in items
+    )
+    spans += (
+        f"<br><span>arrows on the faces: each contact point's roll since the grasp "
+        f"(x{ROLL_SCALE:g}, in its finger's colour)</span>"
+    )
+    return f'<div style="font-size:12px;line-height:1.5;padding:0 2px">{spans}</div>'
+
+
+class Legend(Folder):
+    """A line of colour keys under the status line."""
+
+    def __init__(self, panel) -> None:
+        super().__init__(panel)
+        self.html = self.gui.add_html(legend_html())
