@@ -3,7 +3,7 @@ on a clock the caller moves: the same simulated motion whatever the machine's sp
 
 from __future__ import annotations
 
-from blindgrasp.app.lesson.format import LessonPlayer
+from blindgrasp.app.lesson.player import LessonPlayer
 from blindgrasp.app.loop.simloop import SimLoop
 
 LATE_S = 2.0  # s of simulated time past the chapter's motion: it is stuck

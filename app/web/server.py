@@ -12,7 +12,8 @@ import time
 import numpy as np
 import viser
 
-from blindgrasp.app.lesson.format import Lesson, LessonPlayer
+from blindgrasp.app.lesson.format import Lesson
+from blindgrasp.app.lesson.player import LessonPlayer
 from blindgrasp.app.loop import commands as cmd
 from blindgrasp.app.loop.simloop import EXPORT_CAP, SAMPLE_DT, LoopView, SimLoop
 from blindgrasp.app.loop.status import Code, Status

@@ -30,9 +30,9 @@ import viser
 VISER_PINNED = "1.1.1"
 if viser.__version__ != VISER_PINNED:
     raise ImportError(
-        f"blindgrasp uses viser {VISER_PINNED}'s private API (app/web/viser_private.py) but viser {viser.__version__} is "
-        f"installed: install viser=={VISER_PINNED}, or check every helper in app/web/viser_private.py against the new "
-        "viser/infra/_infra.py and then change VISER_PINNED"
+        f"blindgrasp uses viser {VISER_PINNED}'s private API (app/web/viser_private.py) but viser "
+        f"{viser.__version__} is installed: install viser=={VISER_PINNED}, or check every helper in "
+        "app/web/viser_private.py against the new viser/infra/_infra.py and then change VISER_PINNED"
     )
 
 import websockets.asyncio.server as ws_server  # noqa: E402  (after the version check, on purpose)

@@ -7,7 +7,7 @@ from typing import Protocol
 
 import viser
 
-from blindgrasp.app.lesson.format import LessonPlayer
+from blindgrasp.app.lesson.player import LessonPlayer
 from blindgrasp.app.loop.simloop import SimLoop
 from blindgrasp.app.web.access import Access
 
