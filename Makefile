@@ -6,8 +6,9 @@ STAMP  := $(VENV)/.installed-stamp
 RAY_STAMP := $(VENV)/.ray-stamp
 RERUN_STAMP := $(VENV)/.rerun-stamp
 VIDEO_STAMP := $(VENV)/.video-stamp
-HOST   ?= 127.0.0.1
-PORT   ?= 8080
+# HOST and PORT: unset, the server's own defaults (app/web/defaults.py: 127.0.0.1, 8080 or the next free port).
+HOST   ?=
+PORT   ?=
 
 CHROMIUM := /usr/bin/chromium
 
@@ -54,9 +55,9 @@ offscreen-gl:
 	  else echo "the video test needs an offscreen OpenGL: sudo apt-get install $(GL_PACKAGES)"; exit 1; fi; \
 	fi
 
-# The web app on http://$(HOST):$(PORT), MuJoCo backend, the paper's scenario.
+# The web app (http://127.0.0.1:8080 unless HOST or PORT say otherwise), MuJoCo backend, the paper's scenario.
 run: install
-	$(PY) -m blindgrasp serve --host $(HOST) --port $(PORT) --backend mujoco --scenario paper-steps
+	$(PY) -m blindgrasp serve $(if $(HOST),--host $(HOST)) $(if $(PORT),--port $(PORT)) --backend mujoco --scenario paper-steps
 
 # The paper's experiment headless: data, summary and figures in runs/paper-steps/.
 paper: install

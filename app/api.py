@@ -23,12 +23,12 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
+from blindgrasp.app.web.defaults import DEFAULT_HOST, DEFAULT_PORT, MAX_VIEWERS_DEFAULT, MAX_VIEWERS_RANGE
 from blindgrasp.control.errors import ConfigError
 
 DT_RANGE = (1e-5, 1e-3)  # s: below, a second of simulation takes minutes; above, the contact is unstable
 DURATION_RANGE = (1e-3, 3600.0)  # s
 CONTROL_EVERY_RANGE = (1, 100)
-MAX_VIEWERS_RANGE = (1, 256)
 MAX_RUN_SAMPLES = 600_000  # a headless run's samples in memory (1 kHz for 10 minutes: 460 MB)
 
 
@@ -277,14 +277,14 @@ def start_app(
     backend="mujoco",
     *,
     on_view: Callable | None = None,
-    host: str = "127.0.0.1",
+    host: str = DEFAULT_HOST,
     port: int | None = None,
     dt: float | None = None,
     control_every: int = 1,
     wait_for_viewer: bool = False,
     presenter_key: str | None = None,
     open_access: bool = False,
-    max_viewers: int = 32,
+    max_viewers: int = MAX_VIEWERS_DEFAULT,
     study: str | None = None,
 ):
     """The web app of `blindgrasp serve`, started from a script; returns app.server.App (app.url,
@@ -294,7 +294,7 @@ def start_app(
     second), with app.loop.LoopView: view.t, view.snapshot (the primary model's Snapshot: q, x,
     R, x_m, f, ...), view.settings, view.status (a code and its data: app/loop/status.py; its words:
     app/web/panel/status.py status_text). Keep it short (it runs between physics steps); an exception
-    in it is logged once and shown on the page's status line. port None: 8080 or the
+    in it is logged once and shown on the page's status line. port None: DEFAULT_PORT (8080) or the
     next free one; a port given must be free. wait_for_viewer: hold until a page opens (as serve
     does); else the scenario's timeline starts at once. backend: "mujoco", "paper" or "both"."""
     from blindgrasp.app.loop import commands as cmd
@@ -310,7 +310,7 @@ def start_app(
         models,
         scenario,
         host,
-        port if port is not None else 8080,
+        port if port is not None else DEFAULT_PORT,
         port is not None,
         start_on_first_viewer=wait_for_viewer,
         presenter_key=presenter_key,

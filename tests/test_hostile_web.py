@@ -26,6 +26,7 @@ from websockets.exceptions import InvalidStatus
 from blindgrasp.app.tools.soak import rss_mb
 from blindgrasp.app.tools.viser_client import ViserTestClient
 from blindgrasp.app.web import access as access_module
+from blindgrasp.app.web import traffic
 from blindgrasp.app.web.export import MAX_DOWNLOADS
 from blindgrasp.app.web.server import build_app
 from blindgrasp.sim.backends.mujoco import MujocoBackend
@@ -225,7 +226,7 @@ def test_viewers_that_stop_reading_are_dropped_and_free_their_seats():
     try:
         assert wait_until(lambda: len(application.panels) == 2, timeout=10)
         assert wait_until(lambda: len(application.panels) == 0, timeout=40), "the stalled viewers kept their seats"
-        assert application.access.dropped_stalled == 2
+        assert application.queue_watch.dropped == 2
         viewer = ViserTestClient(port)
         viewer.click(viewer.gui_uuid("Pause"))
         assert wait_until(lambda: not application.loop.view.running)
@@ -287,7 +288,7 @@ def test_a_download_flood_is_limited_server_wide(app):
         told = lambda: sum(any("busy" in n for n in v.notifications()) for v in viewers)  # noqa: E731
         assert wait_until(lambda: told() >= len(viewers) - MAX_DOWNLOADS, timeout=20)
         assert wait_until(lambda: app.exporter.completed == MAX_DOWNLOADS and not app.exporter._busy, timeout=120)
-        assert not any(v.closed for v in viewers) and app.access.dropped_stalled == 0
+        assert not any(v.closed for v in viewers) and app.queue_watch.dropped == 0
     finally:
         stop.set()
         sampler.join(2)
@@ -339,10 +340,10 @@ def test_a_short_soak_of_stalled_readers_download_floods_and_churn():
     access, exporter = application.access, application.exporter
     print(
         f"soak: server {rss0:.0f} MB before, peak {peak:.0f} MB with build children, {after:.0f} MB after; "
-        f"{access.dropped_stalled} stalled dropped, {access.refused_connections} refused, "
+        f"{application.queue_watch.dropped} stalled dropped, {access.refused_connections} refused, "
         f"{exporter.cancelled} exports cancelled, {exporter.completed} completed"
     )
-    assert application.access.dropped_stalled >= 2 and application.access.refused_connections > 0
+    assert application.queue_watch.dropped >= 2 and application.access.refused_connections > 0
     assert peak - rss0 < CEILING_MB
 
 
@@ -519,7 +520,7 @@ def test_connection_churn_is_rate_limited(app):
         watcher.close()
     print(f"churn: {200 / seconds:.0f} connections/s tried, {refused} refused, the watcher got {rate:.0f} updates/s")
     assert refused > 0 and app.access.refused_connections == refused
-    assert opened <= access_module.CONNECT_BURST + access_module.CONNECT_RATE * seconds + 2
+    assert opened <= traffic.CONNECT_BURST + traffic.CONNECT_RATE * seconds + 2
     assert still_connected
 
 
@@ -547,8 +548,8 @@ def test_viser_private_api_is_used_in_one_module():
 def _sent(monkeypatch, rate: float, seconds: float) -> list[str]:
     """A viewer's budget's verdicts on messages sent at `rate` a second for `seconds` of a hand-moved clock."""
     clock = [1000.0]
-    monkeypatch.setattr(access_module.time, "monotonic", lambda: clock[0])
-    budget = access_module.Budget()
+    monkeypatch.setattr(traffic.time, "monotonic", lambda: clock[0])
+    budget = traffic.Budget()
     verdicts = []
     for _ in range(round(rate * seconds)):
         clock[0] += 1.0 / rate
@@ -564,4 +565,4 @@ def test_a_flood_is_cut_off_and_a_person_is_not(monkeypatch):
     # A backlog read late (a loaded server) comes in one burst, in much less than FLOOD_SECONDS:
     # counted by the messages dropped, it is still a flood.
     burst = _sent(monkeypatch, 1e6, 0.002)
-    assert burst.count("drop") >= access_module.FLOOD_DROPS - 1 and burst[-1] == "flood"
+    assert burst.count("drop") >= traffic.FLOOD_DROPS - 1 and burst[-1] == "flood"

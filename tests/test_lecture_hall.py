@@ -22,7 +22,7 @@ from blindgrasp.app.loop import commands as cmd
 from blindgrasp.app.loop.status import Code
 from blindgrasp.app.tools.soak import rss_mb
 from blindgrasp.app.tools.viser_client import ViserTestClient
-from blindgrasp.app.web import access
+from blindgrasp.app.web import traffic
 from blindgrasp.app.web.panel.status import status_text
 from blindgrasp.app.web.server import build_app
 from blindgrasp.sim.backends.mujoco import MujocoBackend
@@ -390,7 +390,7 @@ def test_a_flooding_viewer_slows_no_one(app):
         wall = time.perf_counter() - w0
         rate = (len(watcher.positions("/virtual_frame")) - n0) / wall
         # it did flood: more than the budget lets through before a flood is cut (app/web/access.py)
-        assert sent > access.MESSAGE_BURST + access.FLOOD_DROPS, sent
+        assert sent > traffic.MESSAGE_BURST + traffic.FLOOD_DROPS, sent
         assert closed, "the flooder was not disconnected"
         # The simulation kept at least a quarter of the pace it had on this machine just before
         # (not real time: this machine's speed is not the point), and the other viewer kept

@@ -4,15 +4,15 @@ from __future__ import annotations
 
 import argparse
 
-from blindgrasp.app.api import MAX_VIEWERS_RANGE
 from blindgrasp.app.cli.common import number, physics_flags
 from blindgrasp.app.cli.guard import host_arg
+from blindgrasp.app.web.defaults import DEFAULT_HOST, DEFAULT_PORT, MAX_VIEWERS_DEFAULT, MAX_VIEWERS_RANGE
 from blindgrasp.control.errors import BlindgraspError
 from blindgrasp.sim.backends import SERVE_BACKENDS, make_models
 
 
 def _key(text: str) -> str:
-    from blindgrasp.app.web.access import check_presenter_key
+    from blindgrasp.app.web.checks import check_presenter_key
 
     try:
         return check_presenter_key(text)
@@ -21,7 +21,7 @@ def _key(text: str) -> str:
 
 
 def _origin(text: str) -> str:
-    from blindgrasp.app.web.access import parse_origin
+    from blindgrasp.app.web.checks import parse_origin
 
     try:
         return parse_origin(text)
@@ -50,7 +50,7 @@ def command(args: argparse.Namespace) -> int:
         models,
         scenario,
         args.host,
-        args.port if args.port is not None else 8080,
+        args.port if args.port is not None else DEFAULT_PORT,
         args.port is not None,
         presenter_key=args.presenter_key,
         open_access=args.open,
@@ -65,14 +65,14 @@ def add(sub) -> None:
     serve = sub.add_parser("serve", help="start the web app (the default command)")
     serve.add_argument(
         "--host",
-        default="127.0.0.1",
+        default=DEFAULT_HOST,
         type=host_arg,
         help="address to listen on (default 127.0.0.1: this machine only; any other address: only a presenter steers)",
     )
     serve.add_argument(
         "--port",
         type=number(int, 0, 65535, "a port"),
-        help="port in [0, 65535] (default 8080 or the next free one; a port given must be free)",
+        help=f"port in [0, 65535] (default {DEFAULT_PORT} or the next free one; a port given must be free)",
     )
     physics_flags(serve, SERVE_BACKENDS)
     serve.add_argument(
@@ -85,8 +85,8 @@ def add(sub) -> None:
     serve.add_argument(
         "--max-viewers",
         type=number(int, *MAX_VIEWERS_RANGE, "a whole number"),
-        default=32,
-        help=f"viewers at once, in [{MAX_VIEWERS_RANGE[0]}, {MAX_VIEWERS_RANGE[1]}] (default 32)",
+        default=MAX_VIEWERS_DEFAULT,
+        help=f"viewers at once, in [{MAX_VIEWERS_RANGE[0]}, {MAX_VIEWERS_RANGE[1]}] (default {MAX_VIEWERS_DEFAULT})",
     )
     serve.add_argument(
         "--allow-origin",

@@ -24,176 +24,34 @@ on; one who disconnects loses it. Each viewer has a short name (NAME_MAX charact
 from __future__ import annotations
 
 import hmac
-import ipaddress
-import secrets
-import socket
 import threading
 import time
 from urllib.parse import urlsplit
 
-from blindgrasp.app.web import viser_private
-from blindgrasp.control.errors import ConfigError
+from blindgrasp.app.web.checks import (
+    KEY_MAX,
+    check_presenter_key,
+    check_viewer_name,
+    names_this_machine,
+    new_presenter_key,
+    parse_origin,
+)
+from blindgrasp.app.web.defaults import LOCAL_HOSTS, MAX_VIEWERS_DEFAULT
+from blindgrasp.app.web.traffic import (
+    CONNECT_BURST,
+    CONNECT_RATE,
+    Budget,
+    install_flood_guard,
+)
 
-LOCAL_HOSTS = {"127.0.0.1", "localhost", "::1"}
-MAX_VIEWERS_DEFAULT = 32
-MESSAGE_RATE = 200.0  # messages per second a viewer may send (a drag at 60 Hz, typing, the camera)
-MESSAGE_BURST = 400.0  # ... and in one burst
-FLOOD_SECONDS = 2.0  # over the rate for this long: disconnected
-# ... or this many messages dropped unread while over it: a backlog the server reads late (a
-# loaded machine) arrives in a burst that can be over in less than FLOOD_SECONDS of its time.
-FLOOD_DROPS = 400
-CONNECT_RATE = 5.0  # new connections a second, server-wide (a hall reconnecting after a blip: the burst)
-CONNECT_BURST = 16.0
-QUEUE_BOUND_BYTES = 2_000_000  # queued for one viewer (kernel send queue + write buffer) ...
-QUEUE_SECONDS = 5.0  # ... for this long without falling below it: the viewer is dropped
-QUEUE_POLL_S = 0.25
-KEY_MIN, KEY_MAX = 8, 64  # presenter key length [characters]
 KEY_GAP_S = 1.0  # between one viewer's attempts
 KEY_RATE, KEY_BURST = 1.0, 5.0  # attempts a second server-wide (and in one burst)
 KEY_TRIES = 3  # failed attempts: disconnected
-NAME_MAX = 24  # characters of a viewer's name (a list entry on a phone's panel)
-
-
-class OriginError(ConfigError):
-    """An --allow-origin that is not scheme://host[:port]."""
-
-
-def check_presenter_key(key: str) -> str:
-    """A presenter key chosen by the user: KEY_MIN to KEY_MAX printable characters, not all blank."""
-    if not (KEY_MIN <= len(key) <= KEY_MAX and key.isprintable() and not key.isspace()):
-        raise ConfigError(f"a presenter key is {KEY_MIN} to {KEY_MAX} printable characters (got {len(key)})")
-    return key
-
-
-def check_viewer_name(text: str) -> str:
-    """A viewer's name, stripped: 1 to NAME_MAX printable characters (ValueError says why not).
-    It is shown escaped (app/web/panel/presenter.py): printable is not harmless."""
-    if not isinstance(text, str):
-        raise ValueError("a name is text")
-    name = text.strip()
-    if not name:
-        raise ValueError("a name needs at least one character")
-    if len(name) > NAME_MAX:
-        raise ValueError(f"a name is at most {NAME_MAX} characters (got {len(name)})")
-    if not name.isprintable():
-        raise ValueError("a name is printable characters only")
-    return name
-
-
-def parse_origin(text: str) -> str:
-    """An origin as browsers send it: scheme://host[:port], lower case, no default port."""
-    try:
-        parts = urlsplit(text.strip())
-        port = parts.port
-    except ValueError:
-        parts, port = None, None
-    if (
-        parts is None
-        or parts.scheme not in ("http", "https")
-        or not parts.hostname
-        or parts.path not in ("", "/")
-        or parts.query
-        or parts.fragment
-        or parts.username
-        or len(text) > 255
-    ):
-        raise OriginError(f"--allow-origin {text[:80]!r}: give an origin as http://host[:port] or https://host[:port]")
-    host = f"[{parts.hostname}]" if ":" in parts.hostname else parts.hostname
-    default = {"http": 80, "https": 443}[parts.scheme]
-    return f"{parts.scheme}://{host}" + (f":{port}" if port not in (None, default) else "")
-
-
-def _names_this_machine(hostname: str) -> bool:
-    """A Host header's name that cannot be someone else's DNS name pointing here (rebinding): an
-    address, localhost, or this machine's own name."""
-    try:
-        ipaddress.ip_address(hostname.strip("[]"))
-        return True
-    except ValueError:
-        pass
-    own = socket.gethostname().lower()
-    return hostname in ("localhost", own, f"{own}.local")
-
-
-def new_presenter_key() -> str:
-    """A key to read out in the lecture hall: 8 characters from an unambiguous alphabet."""
-    alphabet = "abcdefghjkmnpqrstuvwxyz23456789"
-    return "".join(secrets.choice(alphabet) for _ in range(8))
-
-
-class Budget:
-    """A token bucket of MESSAGE_RATE messages a second (MESSAGE_BURST at once)."""
-
-    def __init__(self, rate: float = MESSAGE_RATE, burst: float = MESSAGE_BURST) -> None:
-        self.rate, self.burst = rate, burst
-        self.tokens, self.stamp = burst, time.monotonic()
-        self.over_since: float | None = None
-        self.dropped = 0
-        self._dropped_over = 0  # since over_since
-
-    def allow(self) -> bool:
-        """A plain token bucket: whether one more (a connection, a key attempt) fits now."""
-        now = time.monotonic()
-        self.tokens = min(self.burst, self.tokens + (now - self.stamp) * self.rate)
-        self.stamp = now
-        if self.tokens < 1.0:
-            return False
-        self.tokens -= 1.0
-        return True
-
-    def take(self) -> str:
-        """ "ok", "drop" (over budget), or "flood": the bucket has stayed below half full for
-        FLOOD_SECONDS, or FLOOD_DROPS messages were dropped meanwhile (a sender that calms down
-        refills it; a flood keeps it near empty)."""
-        now = time.monotonic()
-        self.tokens = min(self.burst, self.tokens + (now - self.stamp) * self.rate)
-        self.stamp = now
-        verdict = "ok"
-        if self.tokens >= 1.0:
-            self.tokens -= 1.0
-        else:
-            self.dropped += 1
-            verdict = "drop"
-        if self.tokens > 0.5 * self.burst:
-            self.over_since, self._dropped_over = None, 0
-        elif self.over_since is None:
-            self.over_since, self._dropped_over = now, 0
-        else:
-            self._dropped_over += verdict == "drop"
-            if now - self.over_since >= FLOOD_SECONDS or self._dropped_over >= FLOOD_DROPS:
-                return "flood"
-        return verdict
-
-
-def install_flood_guard() -> None:
-    """Budget every viewer's incoming messages where viser reads them off the socket.
-
-    viser reads each connection with one loop, which deserialises every frame and makes two tasks
-    of it before any callback could refuse it: a flood would starve the event loop every viewer
-    shares. This puts the same loop behind a Budget: frames over budget are dropped unread, and a
-    connection that stays over budget for FLOOD_SECONDS is closed. Idempotent; process-wide."""
-
-    def make(_original):
-        async def budgeted_consumer(websocket, handle_message, message_class) -> None:
-            budget = Budget()
-            while True:
-                raw = await websocket.recv()
-                verdict = budget.take()
-                if verdict == "flood":
-                    await websocket.close(1008, "too many messages")
-                    return
-                if verdict == "ok":
-                    assert isinstance(raw, bytes)
-                    handle_message(message_class.deserialize(raw))
-
-        return budgeted_consumer
-
-    viser_private.install_message_consumer(make)
 
 
 class Access:
-    """Roles, the viewer cap, the per-viewer message budget, origins, presenter key attempts and the
-    send-queue bound (thread-safe)."""
+    """Roles, the viewer cap, origins, new connections and presenter key attempts (thread-safe: the
+    event loop, the panels' callbacks and the drawing read it; `_lock` guards the roster)."""
 
     def __init__(
         self,
@@ -202,8 +60,6 @@ class Access:
         open_access: bool = False,
         max_viewers: int = MAX_VIEWERS_DEFAULT,
         allow_origins: tuple[str, ...] = (),
-        queue_bound: int = QUEUE_BOUND_BYTES,
-        queue_seconds: float = QUEUE_SECONDS,
     ) -> None:
         self.everyone_steers = host in LOCAL_HOSTS or open_access
         if presenter_key is not None:
@@ -211,10 +67,9 @@ class Access:
         self.presenter_key = None if self.everyone_steers else (presenter_key or new_presenter_key())
         self.max_viewers = max_viewers
         self.allow_origins = frozenset(parse_origin(o) for o in allow_origins)
-        self.queue_bound, self.queue_seconds = queue_bound, queue_seconds
+        # Written on viser's event loop alone (the handshake), read anywhere: one writer, no lock.
         self.refused_origins = 0
         self.refused_connections = 0  # over the connection rate
-        self.dropped_stalled = 0
         self._connects = Budget(CONNECT_RATE, CONNECT_BURST)
         self._keys = Budget(KEY_RATE, KEY_BURST)
         self._key_tries: dict[int, tuple[int, float]] = {}  # client id -> (failures, time of the last attempt)
@@ -241,7 +96,7 @@ class Access:
             name = urlsplit(f"//{host}").hostname
         except ValueError:
             return False
-        return bool(name) and _names_this_machine(name) and origin in (f"http://{host}", f"https://{host}")
+        return bool(name) and names_this_machine(name) and origin in (f"http://{host}", f"https://{host}")
 
     def check_handshake(self, connection, request) -> tuple[int, str] | None:
         """None (go on), or the HTTP status and text that refuse a websocket handshake."""
@@ -372,38 +227,3 @@ class Access:
             failures += 1
             self._key_tries[client_id] = (failures, now)
             return "out" if failures >= KEY_TRIES else "wrong"
-
-
-class QueueWatch:
-    """Drops a viewer whose send queue stays over the bound for the stated time (its own thread)."""
-
-    def __init__(self, server, servers: list, access: Access) -> None:
-        self.server, self.servers, self.access = server, servers, access
-        self._over: dict[object, float] = {}  # connection -> when its queue went over the bound
-        self._stop = threading.Event()
-        self._thread = threading.Thread(target=self._run, daemon=True, name="blindgrasp-queue-watch")
-        self._thread.start()
-
-    def _run(self) -> None:
-        while not self._stop.wait(QUEUE_POLL_S):
-            now = time.monotonic()
-            live = set()
-            for ws in self.servers:
-                try:
-                    connections = list(ws.connections)
-                except RuntimeError:  # changed size while read (viser's thread): read it next time
-                    continue
-                for connection in connections:
-                    live.add(connection)
-                    if viser_private.queued_bytes(connection) <= self.access.queue_bound:
-                        self._over.pop(connection, None)
-                    elif now - self._over.setdefault(connection, now) >= self.access.queue_seconds:
-                        self._over.pop(connection, None)
-                        self.access.dropped_stalled += 1
-                        viser_private.abort_connection(self.server, connection)
-            for gone in [c for c in self._over if c not in live]:
-                self._over.pop(gone, None)
-
-    def stop(self) -> None:
-        self._stop.set()
-        self._thread.join(2.0)

@@ -18,7 +18,8 @@ from blindgrasp.app.loop import commands as cmd
 from blindgrasp.app.loop.simloop import EXPORT_CAP, SAMPLE_DT, LoopView, SimLoop
 from blindgrasp.app.loop.status import Code, Status
 from blindgrasp.app.web import viser_private
-from blindgrasp.app.web.access import LOCAL_HOSTS, MAX_VIEWERS_DEFAULT, Access, QueueWatch
+from blindgrasp.app.web.access import Access
+from blindgrasp.app.web.defaults import DEFAULT_HOST, DEFAULT_PORT, LOCAL_HOSTS, MAX_VIEWERS_DEFAULT
 from blindgrasp.app.web.drawing import Drawer
 from blindgrasp.app.web.export import VIDEO_COLUMNS, Exporter, export_arrays, export_names, video_meta
 from blindgrasp.app.web.panel import Panel, Shared
@@ -26,6 +27,7 @@ from blindgrasp.app.web.panel.plots import PLOT_HZ, plot_data
 from blindgrasp.app.web.panel.readouts import mismatch_markdown
 from blindgrasp.app.web.panel.status import status_markdown
 from blindgrasp.app.web.scene import FIRST_VIEW, FOV_DEG, GRASP_CENTRE, VIEWS, HandScene, traces_of
+from blindgrasp.app.web.traffic import QueueWatch
 from blindgrasp.control.errors import BlindgraspError
 from blindgrasp.sim.backends.base import Backend
 from blindgrasp.sim.scenario import Scenario
@@ -63,9 +65,10 @@ class App:
         access: Access,
         start_on_first_viewer: bool,
         ws_servers: list | None = None,
+        queue_bounds: dict | None = None,
     ) -> None:
         self.server, self.loop, self.access = server, loop, access
-        self.queue_watch = QueueWatch(server, ws_servers or [], access)
+        self.queue_watch = QueueWatch(server, ws_servers or [], **(queue_bounds or {}))
         self.study: str | None = None  # a results.csv the Study folder offers (serve --study)
         self.exporter = Exporter()
         # What the shared scene draws beyond the hand (the presenter's switches); the contact trails
@@ -281,8 +284,8 @@ def _wants_plots(panel: Panel) -> bool:
 def build_app(
     models: dict[str, Backend] | Backend,
     scenario: Scenario | None,
-    host: str = "127.0.0.1",
-    port: int | None = 8080,
+    host: str = DEFAULT_HOST,
+    port: int | None = DEFAULT_PORT,
     explicit_port: bool = False,
     verbose: bool = False,
     publish_hz: float = 50.0,
@@ -299,21 +302,16 @@ def build_app(
 
     start_on_first_viewer: hold the simulation at its initial posture until someone opens the
     page, then run the scenario's timeline from its start (later viewers join what runs)."""
-    bounds = {k: v for k, v in (("queue_bound", queue_bound), ("queue_seconds", queue_seconds)) if v is not None}
+    bounds = {k: v for k, v in (("bound", queue_bound), ("seconds", queue_seconds)) if v is not None}
     access = Access(
-        host,
-        presenter_key=presenter_key,
-        open_access=open_access,
-        max_viewers=max_viewers,
-        allow_origins=allow_origins,
-        **bounds,
+        host, presenter_key=presenter_key, open_access=open_access, max_viewers=max_viewers, allow_origins=allow_origins
     )
     if explicit_port and port:
         check_port_free(host, port)
     ws_servers: list = []
     with contextlib.redirect_stdout(sys.stderr), viser_private.checked_handshakes(access.check_handshake, ws_servers):
         server = viser.ViserServer(
-            host=host, port=port if port is not None else 8080, label="blindgrasp", verbose=verbose
+            host=host, port=port if port is not None else DEFAULT_PORT, label="blindgrasp", verbose=verbose
         )
     if explicit_port and port and server.get_port() != port:
         server.stop()
@@ -331,7 +329,7 @@ def build_app(
     if start_on_first_viewer:
         loop.status = Status(Code.WAITING)
         loop.publish()
-    return App(server, loop, access, start_on_first_viewer, ws_servers)
+    return App(server, loop, access, start_on_first_viewer, ws_servers, bounds)
 
 
 def host_warning(host: str, access: Access | None = None) -> str | None:

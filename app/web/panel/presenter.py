@@ -9,7 +9,8 @@ from __future__ import annotations
 
 import viser
 
-from blindgrasp.app.web.access import KEY_GAP_S, KEY_TRIES, NAME_MAX
+from blindgrasp.app.web.access import KEY_GAP_S, KEY_TRIES
+from blindgrasp.app.web.checks import NAME_MAX
 from blindgrasp.app.web.panel import Folder
 
 REFUSALS = {
