@@ -165,12 +165,15 @@ def clamp_targets(targets: Targets, grasp_frame) -> tuple[Targets, str | None]:
 @dataclass(frozen=True)
 class Terms:
     """Which terms of (27) are on: u_s (16), u_x (18), u_r (26); and u_g, the gravity
-    compensation that is not the paper's (control/gravity.py), off unless asked for."""
+    compensation that is not the paper's (control/gravity.py), off unless asked for; and reflex,
+    which raises the squeeze of (16) when a finger nears its friction cone (control/force_observer.py;
+    not the paper's either, off unless asked for)."""
 
     u_s: bool = True
     u_x: bool = True
     u_r: bool = True
     u_g: bool = False
+    reflex: bool = False
 
 
 TERM_NAMES = tuple(f.name for f in dataclasses.fields(Terms))  # the switches, in this order everywhere

@@ -18,8 +18,9 @@ from numba import njit
 
 from blindgrasp.control.kinematics import FINGER_OF_JOINT, joint_frames
 
-# The packed term vector the compiled controller reads: the switches, then u_g's assumptions.
-T_US, T_UX, T_UR, T_UG, T_GRAVITY, T_MASS, N_TERMS = 0, 1, 2, 3, 4, 7, 8
+# The packed term vector the compiled controller reads: the switches, then u_g's assumptions (the
+# gravity is also what the forces observer takes the hand's weight to be), then the reflex's switch.
+T_US, T_UX, T_UR, T_UG, T_GRAVITY, T_MASS, T_REFLEX, N_TERMS = 0, 1, 2, 3, 4, 7, 8, 9
 
 
 @njit(cache=True)
@@ -72,9 +73,10 @@ def compensation(q, x0, jac, terms, parent, placement_rot, placement_pos, axis, 
 
 def pack_terms(terms, gravity=(0.0, 0.0, 0.0), object_mass: float = 0.0) -> np.ndarray:
     """(N_TERMS,) the switches u_s, u_x, u_r, u_g, then the gravity [m/s^2] and object mass [kg]
-    that u_g assumes (the compiled controller's layout, T_*)."""
+    that u_g assumes, then the reflex's switch (the compiled controller's layout, T_*)."""
     packed = np.zeros(N_TERMS)
     packed[[T_US, T_UX, T_UR, T_UG]] = terms.u_s, terms.u_x, terms.u_r, terms.u_g
     packed[T_GRAVITY : T_GRAVITY + 3] = gravity
     packed[T_MASS] = object_mass
+    packed[T_REFLEX] = terms.reflex
     return packed

@@ -151,12 +151,13 @@ def attitude_potential(r: np.ndarray, r_d: np.ndarray, K_X: np.ndarray, K_Y: np.
 
 
 @njit(cache=True)
-def evaluate(x0, jac, qd, radii, gains, target, terms):
+def evaluate(x0, jac, qd, radii, gains, target, terms, squeeze):
     """The whole of (27) in one compiled call.
 
     x0 (3, 3) tips, jac (9, 13) the stacked J_0j, qd (13,), radii (3,), gains (26,) from
     pack_gains, target (12,) from pack_targets, terms from control.gravity.pack_terms (u_g, which
-    needs q, is added by the callers: control.gravity.compensation).
+    needs q, is added by the callers: control.gravity.compensation); squeeze: the factor on f_d in
+    the squeeze (16) alone (1.0 but while the reflex of control/force_observer.py raises it).
     Returns torques (4, 13) (rows u, u_s, u_x, u_r), forces (3, 3, 3) [term, finger, xyz],
     x_M, x_M_dot, R~, the potential P_s + P_x + P_X + P_Y of the terms that are on, and ok
     (False for a degenerate R~).
@@ -177,8 +178,8 @@ def evaluate(x0, jac, qd, radii, gains, target, terms):
     forces = np.zeros((3, 3, 3))
     potential = 0.0  # the controller's share of the energy
     if terms[0]:
-        forces[0] = grasp_force(x0, x_m, f_d, radii)
-        potential += grasp_potential(x0, x_m, f_d, radii)
+        forces[0] = grasp_force(x0, x_m, f_d * squeeze, radii)
+        potential += grasp_potential(x0, x_m, f_d * squeeze, radii)
     if terms[1]:
         forces[1] = position_force(x_m, x_m_dot, x_d, K_px, K_vx, f_d, radii)
         potential += position_potential(x_m, x_d, K_px, f_d)
@@ -199,11 +200,11 @@ def evaluate(x0, jac, qd, radii, gains, target, terms):
 
 @njit(cache=True, inline="always")  # inlined: a call layer costs 0.2 us a step
 def evaluate_with_gravity(
-    q, qd, x0, jac, radii, gains, target, terms, parent, placement_rot, placement_pos, axis, mass, lever
+    q, qd, x0, jac, radii, gains, target, terms, parent, placement_rot, placement_pos, axis, mass, lever, squeeze
 ):
     """evaluate's outputs with u_g (control.gravity) added to u and P_g to the potential when it
     is on: the controller of both backends and of BlindController."""
-    torques, forces, x_m, x_m_dot, r, potential, ok = evaluate(x0, jac, qd, radii, gains, target, terms)
+    torques, forces, x_m, x_m_dot, r, potential, ok = evaluate(x0, jac, qd, radii, gains, target, terms, squeeze)
     if terms[T_UG] > 0.5:
         u_g, p_g = compensation(q, x0, jac, terms, parent, placement_rot, placement_pos, axis, mass, lever)
         for k in range(q.shape[0]):
@@ -220,7 +221,7 @@ def evaluate_at(
     one dispatch from Python instead of two). Its outputs, then x0."""
     x0, jac, _ = tip_kinematics(q, parent, placement_rot, placement_pos, axis, tip_joint, tip_pos)
     torques, forces, x_m, x_m_dot, r, potential, ok = evaluate_with_gravity(
-        q, qd, x0, jac, radii, gains, target, terms, parent, placement_rot, placement_pos, axis, mass, lever
+        q, qd, x0, jac, radii, gains, target, terms, parent, placement_rot, placement_pos, axis, mass, lever, 1.0
     )
     return torques, forces, x_m, x_m_dot, r, potential, ok, x0
 
@@ -245,11 +246,13 @@ def control_into(
     out_forces,
     out_frame,
     out_scalars,
+    squeeze,
 ):
     """evaluate_with_gravity into the compiled backends' output buffers (torques (4, n), forces
-    (3, 3, 3), frame rows x_M / x_M_dot / R~, scalars potential / ok); returns the torques."""
+    (3, 3, 3), frame rows x_M / x_M_dot / R~, scalars potential / ok); returns the torques. squeeze:
+    the reflex's factor on the squeeze's f_d (1.0 without it)."""
     torques, forces, x_m, x_m_dot, r, potential, ok = evaluate_with_gravity(
-        q, qd, x0, jac, radii, gains, target, terms, parent, placement_rot, placement_pos, axis, mass, lever
+        q, qd, x0, jac, radii, gains, target, terms, parent, placement_rot, placement_pos, axis, mass, lever, squeeze
     )
     out_torques[:, :] = torques
     out_forces[:, :, :] = forces

@@ -18,6 +18,11 @@ the paper's model (no slip at the deformed surface) and 1/2 on MuJoCo's, whose c
 halfway into the penetration (docs/derivations.md, The observer). The torsion about n_j (10)
 does not move the contact point and does not enter.
 
+Slip breaks the rows. While the forces observer (control/force_observer.py) says a finger slips
+or has lost its contact, slip_twist keeps only the rows that still hold and fills the rest from
+the object's Euler equation with the estimated contact forces (the object's inertia is declared
+too): docs/derivations.md, The forces observer.
+
 observer_step is one step of it on a state vector (STATE_SIZE): both backends' compiled kernels
 call it every control step, from the q, q_dot the controller sees (its state is part of the
 backend's, so a restored state goes on bit for bit), and `BlindObserver` runs the same step over
@@ -36,6 +41,7 @@ from blindgrasp.control.kinematics import NQ, HandKinematics, tip_kinematics
 from blindgrasp.control.rotations import turned
 
 RCOND = 1e-6  # singular values below this fraction of the largest are dropped (least squares)
+NE_WEIGHT = 1e-3  # slip_twist: the weight of Euler's rows against the rolling rows' (unit columns)
 # solve_rows takes the normal equations (columns scaled to unit length: eigenvalues <= 6) when
 # their determinant is at least this: then the smallest eigenvalue is >= WELL_CONDITIONED / 6^5
 # = 1e-6 and the rows' condition number <= 2.4e3 (their error <= 6e6 machine epsilons).
@@ -43,6 +49,8 @@ WELL_CONDITIONED = 6.0**5 * 1e-6
 # The observer's state vector: x (3), R (9, row-major), the twist (v, w) at the last sample (6),
 # and 1.0 once started at the grasp (0.0 before: the estimate is NaN).
 S_X, S_R, S_TWIST, S_STARTED, STATE_SIZE = 0, 3, 12, 18, 19
+NONE_SLIP = np.zeros(3)  # observer_step's codes when no contact is known to slip (every one holds)
+NO_FORCES = np.zeros((3, 3))  # ... and its forces then (not read)
 
 
 class Known(NamedTuple):
@@ -55,6 +63,7 @@ class Known(NamedTuple):
     face_sign: np.ndarray  # (3,) float +-1
     tangents: np.ndarray  # (3, 2) int64
     depth: float  # contact_depth
+    inertia: np.ndarray  # (3,) the object's inertia diagonal in its own frame [kg m^2] (slip_twist)
 
 
 class Declared(NamedTuple):
@@ -68,6 +77,7 @@ class Declared(NamedTuple):
     contact_depth: float  # no-slip point at r_j - contact_depth Delta r_j from the centre, [0, 1]
     x0: np.ndarray  # (3,) the object's centre at the grasp [m]
     R0: np.ndarray  # (3, 3) its attitude at the grasp
+    inertia: np.ndarray  # (3,) its inertia diagonal in its own frame [kg m^2] (only while a finger slips)
 
     def known(self) -> Known:
         """The fields a step needs, as the compiled kernels take them."""
@@ -78,7 +88,20 @@ class Declared(NamedTuple):
             np.asarray(self.face_sign, dtype=float),
             np.asarray(self.tangents, dtype=np.int64),
             float(self.contact_depth),
+            np.asarray(self.inertia, dtype=float),
         )
+
+
+@njit(cache=True, inline="always")
+def contact_radius(x0, j, x, R, radii, half, face_axis, face_sign, depth):
+    """Finger j's face normal n_j = R nbar_j (three floats) and rho_j = r_j - depth Delta r_j (8)
+    at the pose (x, R): the contact point p_j = x_0j - rho_j n_j of the rows (and of the forces
+    observer, control/force_observer.py)."""
+    axis = face_axis[j]
+    s = face_sign[j]
+    n0, n1, n2 = R[0, axis] * s, R[1, axis] * s, R[2, axis] * s
+    gap = n0 * (x0[j, 0] - x[0]) + n1 * (x0[j, 1] - x[1]) + n2 * (x0[j, 2] - x[2])
+    return n0, n1, n2, radii[j] - depth * (radii[j] + half[axis] - gap)
 
 
 @njit(cache=True)
@@ -89,11 +112,7 @@ def rolling_rows(x0, jl, ja, qd, x, R, radii, half, face_axis, face_sign, tangen
     A = np.empty((6, 6))
     b = np.empty(6)
     for j in range(3):
-        axis = face_axis[j]
-        s = face_sign[j]
-        n0, n1, n2 = R[0, axis] * s, R[1, axis] * s, R[2, axis] * s
-        gap = n0 * (x0[j, 0] - x[0]) + n1 * (x0[j, 1] - x[1]) + n2 * (x0[j, 2] - x[2])
-        rho = radii[j] - depth * (radii[j] + half[axis] - gap)  # r_j - depth Delta r_j (8)
+        n0, n1, n2, rho = contact_radius(x0, j, x, R, radii, half, face_axis, face_sign, depth)
         a0 = x0[j, 0] - rho * n0 - x[0]  # p_j - x
         a1 = x0[j, 1] - rho * n1 - x[1]
         a2 = x0[j, 2] - rho * n2 - x[2]
@@ -182,10 +201,90 @@ def object_twist(x0, jl, ja, qd, x, R, radii, half, face_axis, face_sign, tangen
 
 
 @njit(cache=True)
-def _twist_at(x0, jl, ja, qd, x, R, known):
-    return object_twist(
+def slip_twist(x0, jl, ja, qd, x, R, known, codes, forces, twist, dt):
+    """(v, w) (6,) while some finger's contact is not trusted (codes: 0 holds, 1 slips, 2 lost,
+    from control/force_observer.py; forces (3, 3) its estimated contact forces on the tips, world frame).
+
+    A sliding tip slides along its friction force, so of a slipping finger's two rows the one across
+    its estimated tangential force still holds (the tip's velocity there is the object's) and the
+    one along it is dropped; a lost finger's rows are dropped. What the rows left do not fix comes
+    from Euler's equation of the object with the estimated forces at the contact points,
+
+        w_pred = w + dt I_w^-1 (sum_j (p_j - x) x (-F_j) - w x I_w w),    I_w = R diag(inertia) R^T
+
+    as three rows w = w_pred of weight NE_WEIGHT (the columns scaled to unit length): they fill the
+    rows' null space and barely move the rest. Its one assumption: nothing else turns the object
+    about its centre of mass (gravity does not; a push through the centre does not). The object's
+    Newton equation is not used: a push the controller cannot see would be in it."""
+    A, b = rolling_rows(
         x0, jl, ja, qd, x, R, known.radii, known.half, known.face_axis, known.face_sign, known.tangents, known.depth
     )
+    M = np.zeros((9, 6))
+    y = np.zeros(9)
+    m = 0
+    t0 = t1 = t2 = 0.0  # the estimated contact forces' torque on the object about x
+    for j in range(3):
+        n0, n1, n2, rho = contact_radius(
+            x0, j, x, R, known.radii, known.half, known.face_axis, known.face_sign, known.depth
+        )
+        a0, a1, a2 = x0[j, 0] - rho * n0 - x[0], x0[j, 1] - rho * n1 - x[1], x0[j, 2] - rho * n2 - x[2]
+        F0, F1, F2 = -forces[j, 0], -forces[j, 1], -forces[j, 2]
+        if np.isfinite(F0) and np.isfinite(F1) and np.isfinite(F2):
+            t0 += a1 * F2 - a2 * F1
+            t1 += a2 * F0 - a0 * F2
+            t2 += a0 * F1 - a1 * F0
+        code = codes[j]
+        if code == 0.0:
+            for c in range(2):
+                M[m] = A[2 * j + c]
+                y[m] = b[2 * j + c]
+                m += 1
+        elif code == 1.0:
+            u, w_ = known.tangents[j, 0], known.tangents[j, 1]
+            f1 = R[0, u] * forces[j, 0] + R[1, u] * forces[j, 1] + R[2, u] * forces[j, 2]
+            f2 = R[0, w_] * forces[j, 0] + R[1, w_] * forces[j, 1] + R[2, w_] * forces[j, 2]
+            norm = np.sqrt(f1 * f1 + f2 * f2)
+            if norm > 0.0:  # the row across (f1, f2) in the face's tangents
+                M[m] = (-f2 * A[2 * j] + f1 * A[2 * j + 1]) / norm
+                y[m] = (-f2 * b[2 * j] + f1 * b[2 * j + 1]) / norm
+                m += 1
+    scale = np.ones(6)
+    for c in range(6):
+        total = 0.0
+        for r in range(m):
+            total += M[r, c] * M[r, c]
+        if total > 0.0:
+            scale[c] = 1.0 / np.sqrt(total)
+    for r in range(m):
+        for c in range(6):
+            M[r, c] *= scale[c]
+    w = twist[3:6]
+    wb = np.empty(3)  # in the object's frame: w_b, then its predicted rate
+    tb = np.empty(3)
+    for i in range(3):
+        wb[i] = R[0, i] * w[0] + R[1, i] * w[1] + R[2, i] * w[2]
+        tb[i] = R[0, i] * t0 + R[1, i] * t1 + R[2, i] * t2
+    inertia = known.inertia
+    lb0, lb1, lb2 = inertia[0] * wb[0], inertia[1] * wb[1], inertia[2] * wb[2]
+    d0 = (tb[0] - (wb[1] * lb2 - wb[2] * lb1)) / inertia[0]
+    d1 = (tb[1] - (wb[2] * lb0 - wb[0] * lb2)) / inertia[1]
+    d2 = (tb[2] - (wb[0] * lb1 - wb[1] * lb0)) / inertia[2]
+    for i in range(3):
+        w_pred = w[i] + dt * (R[i, 0] * d0 + R[i, 1] * d1 + R[i, 2] * d2)
+        M[m, 3 + i] = NE_WEIGHT
+        y[m] = NE_WEIGHT * w_pred / scale[3 + i]
+        m += 1
+    return np.linalg.lstsq(M[:m], y[:m], RCOND)[0] * scale
+
+
+@njit(cache=True)
+def _twist_at(x0, jl, ja, qd, x, R, known, codes, forces, twist, dt):
+    """The twist at the pose (x, R): the six rows when every contact holds, else slip_twist."""
+    if codes[0] == 0.0 and codes[1] == 0.0 and codes[2] == 0.0:
+        return object_twist(
+            x0, jl, ja, qd, x, R, known.radii, known.half, known.face_axis, known.face_sign, known.tangents, known.depth
+        )
+    return slip_twist(x0, jl, ja, qd, x, R, known, codes, forces, twist, dt)
 
 
 @njit(cache=True)
@@ -204,26 +303,28 @@ def observer_start(state, x0, jl, ja, qd, x_grasp, R_grasp, known):
         state[S_X + i] = x_grasp[i]
         for k in range(3):
             state[S_R + 3 * i + k] = R_grasp[i, k]
-    twist = _twist_at(x0, jl, ja, qd, x_grasp, R_grasp, known)
+    twist = _twist_at(x0, jl, ja, qd, x_grasp, R_grasp, known, NONE_SLIP, NO_FORCES, np.zeros(6), 0.0)
     for i in range(6):
         state[S_TWIST + i] = twist[i]
     state[S_STARTED] = 1.0
 
 
 @njit(cache=True)
-def observer_step(state, x0, jl, ja, qd, dt, known):
+def observer_step(state, x0, jl, ja, qd, dt, known, codes, forces):
     """One step of dt to the joint sample q, q_dot (x0, jl, ja the tips at q): Heun's rule, the
     twist at the last sample predicts the pose, the twist there corrects it, and is kept for the
     next step (predict-evaluate-correct: one solve of the rows a step; evaluating again at the
     corrected pose, a second solve, moves the estimate by O(dt^2) a step and doubled the cost).
-    Nothing before the start."""
+    codes (3,) and forces (3, 3): each contact's code and estimated force (control/force_observer.py;
+    NONE_SLIP and NO_FORCES without it): the twist is slip_twist's while a code is not 0. Nothing
+    before the start."""
     if state[S_STARTED] < 0.5:
         return
     x = state[S_X : S_X + 3].copy()
     R = state[S_R : S_R + 9].copy().reshape(3, 3)
     twist = state[S_TWIST : S_TWIST + 6].copy()
     x_p, R_p = _moved(x, R, twist, dt)
-    twist_p = _twist_at(x0, jl, ja, qd, x_p, R_p, known)
+    twist_p = _twist_at(x0, jl, ja, qd, x_p, R_p, known, codes, forces, twist, dt)
     x, R = _moved(x, R, 0.5 * (twist + twist_p), dt)
     twist = twist_p  # (PEC: the twist at the predicted pose is kept, one solve a step)
     for i in range(3):
@@ -252,7 +353,7 @@ def observe_block(
         q = qs[k].copy()
         qd = qds[k].copy()
         x0, jl, ja = tip_kinematics(q, parent, placement_rot, placement_pos, axis, tip_joint, tip_pos)
-        observer_step(state, x0, jl, ja, qd, dt, known)
+        observer_step(state, x0, jl, ja, qd, dt, known, NONE_SLIP, NO_FORCES)
         for i in range(3):
             x_out[k, i] = state[S_X + i]
             for c in range(3):

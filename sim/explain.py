@@ -28,8 +28,8 @@ ERROR_FROM_S = 0.1  # observer_angle_error_max_deg is taken after this much of t
 
 def declared_knowledge(backend: str, radii: np.ndarray, mjcf, x0: np.ndarray, R0: np.ndarray) -> Declared:
     """What the observer may know on `backend`: the radii, the faces, the object's half-extents
-    (read from the model) and its pose at the grasp x0, R0."""
-    half = read_object(mjcf)[2]
+    and inertia (read from the model) and its pose at the grasp x0, R0."""
+    _, inertia, half = read_object(mjcf)
     faces = FACE_AXIS.astype(np.int64), FACE_SIGN.astype(float), TANGENTS.astype(np.int64)
     return Declared(
         np.asarray(radii, dtype=float),
@@ -38,6 +38,7 @@ def declared_knowledge(backend: str, radii: np.ndarray, mjcf, x0: np.ndarray, R0
         CONTACT_DEPTH[backend],
         np.asarray(x0, dtype=float),
         np.asarray(R0, dtype=float),
+        inertia,
     )
 
 

@@ -17,7 +17,8 @@ import numpy as np
 
 from blindgrasp.sim.backends.snapshot import OPTIONAL_COLUMNS, SNAPSHOT_COLUMNS, Snapshot
 
-_UNKNOWN = ("x_est", "R_est")  # NaN where not recorded (the observer's "not started")
+_UNKNOWN = ("x_est", "R_est", "f_est", "cone_use")  # NaN where not recorded (the observers' "not started")
+_NEUTRAL = {"squeeze": 1.0}  # ... and what these are where not recorded (no reflex)
 
 
 @dataclass(frozen=True)
@@ -219,12 +220,15 @@ class _SnapshotValues(Mapping):
 
 def snapshot_from_row(row: Mapping[str, np.ndarray], prefix: str = "") -> Snapshot:
     """The Snapshot a recorded row holds (columns under `prefix`; float64 again, `t` shared).
-    Columns the recording did not keep are zero (residual and multipliers: None; x_est, R_est: NaN)."""
+    Columns the recording did not keep are zero (residual and multipliers: None; x_est, R_est, f_est,
+    cone_use: NaN; squeeze: 1)."""
     values = {}
     for name, shape in SNAPSHOT_COLUMNS.items():
         key = "t" if name == "t" else prefix + name
         value = np.array(
-            row[key] if key in row else np.full(shape, np.nan if name in OPTIONAL_COLUMNS + _UNKNOWN else 0.0),
+            row[key]
+            if key in row
+            else np.full(shape, np.nan if name in OPTIONAL_COLUMNS + _UNKNOWN else _NEUTRAL.get(name, 0.0)),
             dtype=np.float64,
         )
         if name in OPTIONAL_COLUMNS and not np.all(np.isfinite(value)):

@@ -17,6 +17,7 @@ from blindgrasp.sim.backends.base import Backend
 from blindgrasp.sim.backends.checks import SETTLE_S, DropMonitor, SimulationDiverged, StopReason, TipThrough
 from blindgrasp.sim.backends.snapshot import ROW, ROW_WIDTH
 from blindgrasp.sim.explain import roll, summary_values
+from blindgrasp.sim.forces import FORCE_KEYS, force_summary
 from blindgrasp.sim.mismatch import mismatch_angle_deg, mismatch_position
 from blindgrasp.sim.recording import Recording, snapshot_columns
 from blindgrasp.sim.scenario import Scenario, Timeline
@@ -25,7 +26,11 @@ from blindgrasp.sim.scenario import Scenario, Timeline
 TRAJECTORY = ("t", "q", "qd", "x", "R", "x_m", "r_virtual", "x_d", "r_d", "f", "dr", "u", "push")
 # Also recorded, for the figures and the summary (not part of the npz contract).
 EXTRA = ("v", "omega", "slip", "energy", "multipliers", "x0")
-RECORDED = TRAJECTORY + EXTRA + ("constraint_residual",)
+# The forces observer (control/force_observer.py, stepped by the backend with the blind observer):
+# each tip's estimated contact force in the face's axes beside the true one, the cone use, the slip
+# flags and the reflex's squeeze factor; in the npz and the CSV too (sim/forces.py judges them).
+FELT = ("f_est", "f_true", "cone_use", "slip_flag", "squeeze")
+RECORDED = TRAJECTORY + EXTRA + ("constraint_residual",) + FELT
 # The explanation and the observer, also in the npz and the CSV: the observer's pose (from q and
 # q_dot only: control/observer.py, stepped by the backend each control step, in its samples),
 # each contact's displacement over its face, the slip (sim/explain.py).
@@ -68,6 +73,7 @@ SUMMARY_KEYS = (
     "roll_m",
     "slip_m",
     "steer",
+    *FORCE_KEYS,
 )
 
 
@@ -149,6 +155,8 @@ def summarize(
     if t.size and EXPLAINED[0] in data and "roll" in data:
         summary.update(summary_values(data, summary["mismatch_angle_deg"]))
     summary["steer"] = steer
+    if t.size and FELT[0] in data:
+        summary.update(force_summary(data))
     assert tuple(summary) == SUMMARY_KEYS, "summary.json's keys and SUMMARY_KEYS must agree"
     return summary
 

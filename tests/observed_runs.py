@@ -4,6 +4,7 @@ import dataclasses
 import functools
 import tomllib
 
+from blindgrasp.control import Terms
 from blindgrasp.control.paths import SCENARIOS
 from blindgrasp.sim.backends.mujoco import MujocoBackend
 from blindgrasp.sim.backends.paper import PaperBackend
@@ -15,9 +16,12 @@ HARD_TAP_N = 1.5  # along +z, tangential to every contact: held (the limit is 2.
 
 
 @functools.cache
-def observed(scenario: str, backend: str, steer: str | None = None) -> RunResult:
+def observed(
+    scenario: str, backend: str, steer: str | None = None, slip_aware: bool = True, reflex: bool = False
+) -> RunResult:
     """`scenario` (a name, or "hard-tap": the tap at HARD_TAP_N along +z) on `backend`, steering
-    the scenario's way or `steer` ("virtual", "object")."""
+    the scenario's way or `steer` ("virtual", "object"); the blind observer told of the forces
+    observer's slip flags (slip_aware) or not; the reflex switched on or not."""
     if scenario == "hard-tap":
         table = tomllib.loads((SCENARIOS / "tap.toml").read_text())
         table["disturbance"][0]["force"] = [0.0, 0.0, HARD_TAP_N]
@@ -27,4 +31,8 @@ def observed(scenario: str, backend: str, steer: str | None = None) -> RunResult
         loaded = load_scenario(scenario)
     if steer is not None:
         loaded = dataclasses.replace(loaded, steer=steer)
-    return run_scenario(loaded, BACKENDS[backend]())
+    if reflex:
+        loaded = dataclasses.replace(loaded, terms=dataclasses.replace(loaded.terms or Terms(), reflex=True))
+    model = BACKENDS[backend]()
+    model.set_force_observer(slip_aware=slip_aware)
+    return run_scenario(loaded, model)

@@ -39,13 +39,15 @@ def test_the_tips_move_by_their_roll_along_the_face_and_their_squeeze_along_the_
     assert min(s["roll_m"]) > 1e-3  # every contact point has moved millimetres over its face
 
 
-def test_a_push_shows_the_slip_the_observer_cannot_see():
-    mujoco, paper = observed("hard-tap", "mujoco"), observed("hard-tap", "paper")
+def test_a_push_shows_the_slip_the_rolling_rows_cannot_see():
+    """The rows alone (not told of the forces observer's slip flags: tests/test_force_observer.py
+    has the observer that is) take the slide for rolling."""
+    mujoco, paper = observed("hard-tap", "mujoco", slip_aware=False), observed("hard-tap", "paper")
     t, slip = mujoco.data["t"], mujoco.data["slip"]
     before = slip[np.searchsorted(t, 0.5)]  # the tap starts at 0.5 s
     assert mujoco.summary["slip_m"] == slip[-1].tolist()
     assert max(mujoco.summary["slip_m"]) - before.max() > 1e-3  # a millimetre slides during the tap
-    assert mujoco.summary["observer_angle_error_deg"] > 5.0  # which no blind estimate sees
+    assert mujoco.summary["observer_angle_error_deg"] > 5.0  # which the rows cannot see
     assert paper.summary["slip_m"] == [0.0, 0.0, 0.0]  # the paper's model cannot slip
     assert paper.summary["observer_angle_error_deg"] < 0.1
 

@@ -12,7 +12,7 @@ from blindgrasp.sim.backends.checks import SimulationDiverged
 from blindgrasp.sim.backends.fingertip import K_F
 from blindgrasp.sim.backends.mujoco import MujocoBackend
 from blindgrasp.sim.recording import SNAPSHOT_COLUMNS
-from blindgrasp.sim.run import EXPLAINED, TRAJECTORY, run_scenario
+from blindgrasp.sim.run import EXPLAINED, FELT, TRAJECTORY, run_scenario
 from blindgrasp.sim.scenario import load_scenario
 from blindgrasp.sim.study.squeeze import SQUEEZE_RANGE_N, plot_squeeze, relative_error, squeeze_curve
 from tests.conftest import assert_energy_never_rises
@@ -51,6 +51,14 @@ SUMMARY_KEYS = {
     "roll_m",
     "slip_m",
     "steer",
+    # the forces observer's (issue 31: these names are a contract)
+    "force_error_normal_rel",
+    "force_error_normal_rms_N",
+    "force_error_tangential_rms_N",
+    "slip_events",
+    "slip_detected",
+    "slip_detection_delay_s",
+    "false_slip_alarms",
 }
 
 
@@ -147,16 +155,19 @@ def test_short_run_writes_every_file(tmp_path):
     out = tmp_path / "run"
     assert main(["run", "--scenario", "paper-steps", "--duration", "0.2", "--out", str(out)]) == 0
     with np.load(out / "trajectory.npz") as npz:
-        assert set(npz.files) == set(TRAJECTORY + EXPLAINED)
+        assert set(npz.files) == set(TRAJECTORY + EXPLAINED + FELT)
         n = npz["t"].shape[0]
         assert n == 201
         for key in TRAJECTORY:
             assert npz[key].shape == (n, *SNAPSHOT_COLUMNS[key]), key
     header = (out / "trajectory.csv").read_text().splitlines()[0].split(",")
-    widths = (1, 13, 13, 3, 9, 3, 9, 3, 9, 3, 3, 13, 6) + (3, 9, 6, 3)  # TRAJECTORY, then EXPLAINED
+    widths = (1, 13, 13, 3, 9, 3, 9, 3, 9, 3, 3, 13, 6) + (3, 9, 6, 3) + (9, 9, 3, 3, 1)  # TRAJECTORY, EXPLAINED, FELT
     assert header[0] == "t" and "R_22" in header and len(header) == sum(widths)
-    # each addition after the first version's columns: push, then the observer's x_est, R_est, roll, slip
-    assert header[-27:-21] == [f"push_{i}" for i in range(6)] and header[-21] == "x_est_0" and header[-1] == "slip_2"
+    # each addition after the first version's columns: push, then the observer's x_est, R_est, roll, slip,
+    # then the forces observer's f_est, f_true, cone_use, slip_flag, squeeze
+    assert header[-52:-46] == [f"push_{i}" for i in range(6)] and header[-46] == "x_est_0" and header[-26] == "slip_2"
+    assert header[-25] == "f_est_00" and header[-7] == "cone_use_0" and header[-2] == "slip_flag_2"
+    assert header[-1] == "squeeze"
     summary = json.loads((out / "summary.json").read_text())
     assert set(summary) == SUMMARY_KEYS
     assert summary["backend"] == "mujoco" and summary["interrupted"] is False

@@ -53,8 +53,11 @@ def test_the_kernels_observer_steps_each_control_step(backend_name, every, withi
     """The backend's compiled kernel steps the observer every control step from the q, q_dot the
     controller sees, started at the reset (the grasp): fed those samples (every physics step's
     row, taken at the control steps), BlindObserver gives the same estimate to rounding (1e-12:
-    it is the same compiled step, observer_step), and the rows between control steps hold it."""
+    it is the same compiled step, observer_step), and the rows between control steps hold it. (Told
+    nothing of slip: BlindObserver has q and q_dot only; tests/test_force_observer.py checks the
+    slip-aware step.)"""
     backend = BACKENDS[backend_name](control_every=every)
+    backend.set_force_observer(slip_aware=False)
     scenario = load_scenario("paper-steps")
     backend.apply_scenario(scenario)
     first = backend.sample_row()

@@ -19,7 +19,7 @@ from numba import njit
 
 from blindgrasp.control import BlindController, Gains, Targets
 from blindgrasp.control.kinematics import NQ, tip_kinematics
-from blindgrasp.control.observer import observer_step
+from blindgrasp.control.observer import NO_FORCES, NONE_SLIP, observer_step
 from blindgrasp.control.paths import HAND_XML
 from blindgrasp.sim.backends.mujoco_kernels import contact_law, control, mj_sample
 
@@ -139,7 +139,7 @@ def _contact_law_loop(n, mj, contacts, physics):
 @njit(cache=True)
 def _control_loop(n, mj, hand, law, out):
     for _ in range(n):
-        control(mj, hand, law, law.target, out)
+        control(mj, hand, law, law.target, out, 1.0)
 
 
 @njit(cache=True)
@@ -153,7 +153,7 @@ def _observer_loop(n, mj, hand, observer):
     start = observer.state.copy()
     for _ in range(n):
         observer.state[:] = start
-        observer_step(observer.state, x0, jl, ja, qd, observer.dt, observer.known)
+        observer_step(observer.state, x0, jl, ja, qd, observer.dt, observer.known, NONE_SLIP, NO_FORCES)
     observer.state[:] = start
 
 

@@ -14,16 +14,19 @@ import numpy as np
 
 from blindgrasp.control import BlindController, Gains, HandKinematics, Targets, Terms, virtual_frame, virtual_position
 from blindgrasp.control.errors import ConfigError
+from blindgrasp.control.force_observer import K_O, W_ON, W_SLIP_AWARE, Feel, check_feel, force_start, new_switches
+from blindgrasp.control.force_observer import STATE_SIZE as FELT_SIZE
 from blindgrasp.control.gravity import pack_terms
-from blindgrasp.control.kinematics import NQ, tip_kinematics
+from blindgrasp.control.kinematics import NQ, joint_frames, tip_kinematics
 from blindgrasp.control.law import pack_gains, pack_targets
 from blindgrasp.control.observer import STATE_SIZE as OBSERVER_SIZE
 from blindgrasp.control.observer import Known, observer_start
 from blindgrasp.control.paths import HAND_XML
 from blindgrasp.control.steer import COMMAND_SIZE, GOAL_SIZE, check_steer, object_goal, pack_goal
 from blindgrasp.sim.backends.checks import SimulationDiverged, Watchdog
-from blindgrasp.sim.backends.fingertip import CONTACT_DEPTH, FACE_AXIS, FACE_SIGN, TANGENTS
-from blindgrasp.sim.backends.kernel_args import Law, Observer, Push, entry_point, new_law_out
+from blindgrasp.sim.backends.fingertip import CAN_SLIP, CONTACT_DEPTH, FACE_AXIS, FACE_SIGN, TANGENTS, pair_friction
+from blindgrasp.sim.backends.kernel_args import Felt, Law, Observer, Push, entry_point, new_law_out
+from blindgrasp.sim.backends.observing import squeeze_of
 from blindgrasp.sim.backends.push import P_ANCHOR_R, P_ANCHOR_X, P_SPRING, P_WRENCH, new_push
 from blindgrasp.sim.backends.snapshot import ROW_WIDTH, Snapshot, snapshot_from_flat
 
@@ -74,6 +77,8 @@ class Backend(ABC):
         self._law_group: Law | None = None
         self._entries: dict = {}  # kernel -> its compiled entry for the present groups (_call)
         self._observer = np.zeros(OBSERVER_SIZE)  # the blind observer's state (a subclass may make it a view)
+        self._felt = np.zeros(FELT_SIZE)  # the forces observer's (likewise)
+        self._felt_switches = new_switches()  # on, slip-aware (set_force_observer)
         # Steering the object (control/steer.py): the mode, the targets the law is given then (state,
         # like the observer's; a subclass may make it a view), the goal the kernels read.
         self.steer = "virtual"
@@ -289,18 +294,51 @@ class Backend(ABC):
         self.push_params[:] = new_push()
         self.reset(scenario.keyframe)
 
-    # -- the blind observer (control/observer.py), stepped inside the kernels each control step ------------
-    def _init_observer(self, half_size: np.ndarray) -> None:
-        """What the observer is told about the object on this backend (no pose yet: that is the
-        grasp's, given at each reset)."""
+    # -- the observers (control/observer.py, control/force_observer.py), stepped in the kernels ---------------
+    def _init_observer(self, half_size: np.ndarray, inertia: np.ndarray) -> None:
+        """What the observers are told about the object and the contacts on this backend (no pose
+        yet: that is the grasp's, given at each reset): the faces, the object's size and inertia,
+        where the no-slip point is, the pairs' friction and whether the contacts can slip."""
         faces = FACE_AXIS.astype(np.int64), FACE_SIGN.astype(float), TANGENTS.astype(np.int64)
         self._known = Known(
             np.asarray(self.radii, dtype=float),
             np.asarray(half_size, dtype=float).copy(),
             *faces,
             float(CONTACT_DEPTH[self.name]),
+            np.asarray(inertia, dtype=float).copy(),
         )
-        self._observing = Observer(self._observer, self._known, self.control_every * self.dt, self._command, self._goal)
+        step = self.control_every * self.dt
+        feel = check_feel(Feel(pair_friction(self.mjcf), 1.0 if CAN_SLIP[self.name] else 0.0, K_O))
+        felt = Felt(self._felt, feel, self._felt_switches)
+        self._observing = Observer(self._observer, self._known, step, self._command, self._goal, felt)
+
+    def set_force_observer(self, on: bool = True, slip_aware: bool = True) -> None:
+        """The forces observer on or off, and whether the blind observer is told its contact codes
+        (slip-aware). Off, every array a run records but the forces observer's own is what it was
+        without it; switched on again, it starts afresh at the present state."""
+        was_on = self._felt_switches[W_ON] > 0.5
+        self._felt_switches[W_ON], self._felt_switches[W_SLIP_AWARE] = float(on), float(slip_aware)
+        if on and not was_on:
+            self._start_felt(*self._joint_state())
+        self._settings_changed()  # the squeeze factor the law is given may change with it
+
+    @property
+    def force_observer(self) -> tuple[bool, bool]:
+        """(on, slip-aware): set_force_observer's switches."""
+        return bool(self._felt_switches[W_ON] > 0.5), bool(self._felt_switches[W_SLIP_AWARE] > 0.5)
+
+    def _squeeze(self) -> float:
+        """The reflex's factor on the squeeze's f_d now (the forces observer's; 1.0 without it)."""
+        return float(squeeze_of(self._observing.felt))
+
+    @abstractmethod
+    def _joint_state(self) -> tuple[np.ndarray, np.ndarray]:
+        """The present q, q_dot (13 each)."""
+
+    def _start_felt(self, q, qd) -> None:
+        q, qd = np.array(q[:NQ], dtype=float), np.array(qd[:NQ], dtype=float)
+        rot, pos = joint_frames(q, *self.controller.kinematics.chain[:4])
+        force_start(self._felt, rot, pos, qd, self.gravity_vector, self.controller.kinematics.chain)
 
     def _start_observer(self, q, qd, x, R) -> None:
         """Start the observer at the grasp (the reset's instant, after _init_grasp_frame): its
@@ -311,6 +349,7 @@ class Backend(ABC):
         x0, jl, ja = tip_kinematics(q, *self.controller.kinematics.chain[:6])
         self._grasp_pose = (np.array(x, dtype=float), np.array(R, dtype=float))
         observer_start(self._observer, x0, jl, ja, qd, *self._grasp_pose, self._known)
+        self._start_felt(q, qd)
         self._command[:] = pack_targets(self.targets)
         self._update_goal()
 

@@ -16,8 +16,13 @@ k_f Delta r^2) makes a detachment show as a negative force, which a run reports.
 
 from __future__ import annotations
 
+import xml.etree.ElementTree as ET
+
 import numpy as np
 from numba import njit
+
+from blindgrasp.control.kinematics import FINGERS
+from blindgrasp.sim.backends.checks import ModelError
 
 K_F = 3.0e4  # N/m^2, the fingertip stiffness of (9) (Table I)
 B_F_SCALE = 1000.0 * np.pi  # N s/m^3: b_f = B_F_SCALE (2 r dr - dr^2) / (2 r)   (9)
@@ -31,6 +36,22 @@ TANGENTS = np.array([[1, 2], [0, 2], [0, 2]])  # the object axes spanning each f
 # (mjContact.pos, "midpoint between geoms") and its friction holds the tangential velocity there
 # (docs/derivations.md, The observer).
 CONTACT_DEPTH = {"paper": 1.0, "mujoco": 0.5}
+# Whether a backend's contacts can slip, for the forces observer (control/force_observer.py): MuJoCo's
+# friction holds a tip only inside its cone; the paper's rolling constraints hold any tangential load.
+CAN_SLIP = {"paper": False, "mujoco": True}
+
+
+def pair_friction(mjcf) -> np.ndarray:
+    """(3,) the sliding friction mu of each fingertip's contact pair (contact_index, _middle, _thumb):
+    the one home of mu, model knowledge the forces observer declares (and MuJoCo's cone)."""
+    pairs = {p.get("name"): p for p in ET.parse(mjcf).getroot().iter("pair")}
+    mu = []
+    for finger in FINGERS:
+        pair = pairs.get(f"contact_{finger}")
+        if pair is None or pair.get("friction") is None:
+            raise ModelError(f"{mjcf}: no contact pair contact_{finger} with a friction")
+        mu.append(float(pair.get("friction").split()[0]))
+    return np.array(mu)
 
 
 @njit(cache=True)

@@ -13,6 +13,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from blindgrasp.control.force_observer import Feel
 from blindgrasp.control.observer import Known
 
 
@@ -64,14 +65,24 @@ class Push(NamedTuple):
     wrench: np.ndarray  # (6,) the wrench of the last step, written by the kernels
 
 
+class Felt(NamedTuple):
+    """The forces observer (control/force_observer.py)."""
+
+    state: np.ndarray  # (force_observer.STATE_SIZE,)
+    feel: Feel
+    switches: np.ndarray  # force_observer.new_switches(): on, slip-aware (changed in place)
+
+
 class Observer(NamedTuple):
-    """The blind observer (control/observer.py) and the object steering on its estimate (control/steer.py)."""
+    """The blind observer (control/observer.py), the object steering on its estimate (control/steer.py)
+    and the forces observer."""
 
     state: np.ndarray  # (observer.STATE_SIZE,)
     known: Known
     dt: float  # the observer's step: control_every * dt
     command: np.ndarray  # (steer.COMMAND_SIZE,) the targets the law is given steering the object
     goal: np.ndarray  # (steer.GOAL_SIZE,) pack_goal
+    felt: Felt
 
 
 class Mujoco(NamedTuple):

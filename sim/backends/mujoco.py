@@ -26,6 +26,7 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
+from blindgrasp.control.force_observer import STATE_SIZE as FELT_SIZE
 from blindgrasp.control.gains import Gains, Terms
 from blindgrasp.control.kinematics import FINGERS, NQ, TIP_GEOMS
 from blindgrasp.control.law import ControlOutput
@@ -98,7 +99,7 @@ class MujocoBackend(Backend):
         self._steps_buf = np.zeros(1, dtype=np.int64)
         self._slip = np.zeros(3)
         self._slip_t = np.zeros(1)
-        self._init_observer(self._half_size)
+        self._init_observer(self._half_size, self._obj_inertia)
         # The kernels' arguments (sim/backends/kernel_args.py; the backend's own: MuJoCo's pointers
         # and offsets are made at the first reset).
         self._contacts = Contacts(self._finger_of_geom, self._pairs, m.pair_solref, self._slip, self._slip_t)
@@ -175,6 +176,9 @@ class MujocoBackend(Backend):
     def object_mass(self) -> float:
         return self._obj_mass
 
+    def _joint_state(self) -> tuple[np.ndarray, np.ndarray]:
+        return self.data.qpos[:NQ].copy(), self.data.qvel[:NQ].copy()
+
     def set_gravity(self, gravity) -> None:
         self.model.opt.gravity[:] = gravity_of(gravity)
         self._settings_changed()  # u_g, when on, depends on it
@@ -186,8 +190,8 @@ class MujocoBackend(Backend):
     # The state: MuJoCo's mjSTATE_INTEGRATION (time, qpos, qvel, act, warm start, ctrl, applied
     # forces, ...), then what this backend itself rewrites each step or keeps: the contact law's
     # per-pair solref (3 x 2), the slip read-out (3 + its time), the step count, the blind
-    # observer's state (control/observer.py) and the targets the law is given when it steers the
-    # object (control/steer.py).
+    # observer's state (control/observer.py), the targets the law is given when it steers the
+    # object (control/steer.py) and the forces observer's state (control/force_observer.py).
     _SPEC = mujoco.mjtState.mjSTATE_INTEGRATION
 
     @functools.cached_property
@@ -202,13 +206,14 @@ class MujocoBackend(Backend):
             "steps": 1,
             "observer": OBSERVER_SIZE,
             "command": COMMAND_SIZE,
+            "felt": FELT_SIZE,
         }
         ends = np.cumsum(list(sizes.values()))
         return {name: slice(int(end - size), int(end)) for (name, size), end in zip(sizes.items(), ends, strict=True)}
 
     @property
     def state_size(self) -> int:
-        return self._layout["command"].stop
+        return self._layout["felt"].stop
 
     def get_state(self) -> np.ndarray:
         part = self._layout
@@ -220,6 +225,7 @@ class MujocoBackend(Backend):
         state[part["steps"]] = self.steps
         state[part["observer"]] = self._observer
         state[part["command"]] = self._command
+        state[part["felt"]] = self._felt
         return state
 
     def set_state(self, state: np.ndarray) -> None:
@@ -233,6 +239,7 @@ class MujocoBackend(Backend):
         self._slip_t[0], self._steps_buf[0] = float(state[part["slip_t"]][0]), int(state[part["steps"]][0])
         self._observer[:] = state[part["observer"]]
         self._command[:] = state[part["command"]]
+        self._felt[:] = state[part["felt"]]
         self.push[:] = self.data.xfrc_applied[self._obj_body]  # the wrench of the step that led here
         self._apply_damping()
         mujoco.mj_forward(self.model, self.data)  # the derived quantities a snapshot reads
@@ -251,7 +258,7 @@ class MujocoBackend(Backend):
     # -- stepping ----------------------------------------------------------------------------
     def _control(self) -> None:
         d = self.data
-        control(self._mj, self._chain, self._law(), self._law_targets(), self._out)
+        control(self._mj, self._chain, self._law(), self._law_targets(), self._out, self._squeeze())
         if self._out.scalars[1] < 0.5:
             check_tips(self.controller.kinematics.tips(d.qpos[:NQ]).x0)  # DegenerateGraspError, with the reason
 

@@ -19,9 +19,7 @@ from numba.extending import intrinsic
 
 from blindgrasp.control.kinematics import NQ, joint_frames, tip_kinematics, tips_of_frames
 from blindgrasp.control.law import P_C, control_into
-from blindgrasp.control.observer import observer_step
 from blindgrasp.control.rotations import quat_to_matrix
-from blindgrasp.control.steer import G_MODE, steer_into
 from blindgrasp.sim.backends.checks import (
     STATUS_BAD_ACCELERATION,
     STATUS_BAD_POSITION,
@@ -29,11 +27,12 @@ from blindgrasp.sim.backends.checks import (
     STATUS_OK,
     STATUS_TIP_THROUGH,
 )
-from blindgrasp.sim.backends.fingertip import K_F, elastic_energy, face_geometry, normal_damping
+from blindgrasp.sim.backends.fingertip import K_F, TANGENTS, elastic_energy, face_geometry, normal_damping
 from blindgrasp.sim.backends.hand_dynamics import energies_of_frames
 from blindgrasp.sim.backends.mujoco_native import (
     CON_DIST,
     CON_EFC_ADDRESS,
+    CON_FRAME,
     CON_GEOM,
     CON_POS,
     CON_SIZE,
@@ -47,6 +46,7 @@ from blindgrasp.sim.backends.mujoco_native import (
     WARN_NUMBER,
     WARN_SIZE,
 )
+from blindgrasp.sim.backends.observing import observe
 from blindgrasp.sim.backends.push import P_SPRING, P_WRENCH, push_wrench
 from blindgrasp.sim.backends.snapshot import object_energy, write_row
 
@@ -133,21 +133,21 @@ def contact_law(mj, contacts, physics):
 
 
 @njit(cache=True)
-def control(mj, hand, law, target, out):
+def control(mj, hand, law, target, out, squeeze):
     """(27) (and u_g when on) at the present q, q_dot into ctrl, given `target` (law.target or the
-    steered targets); MuJoCo applies -C q_dot itself (dof_damping)."""
+    steered targets) and the reflex's squeeze factor; MuJoCo applies -C q_dot itself (dof_damping)."""
     q = mj.qpos[:NQ].copy()
     qd = mj.qvel[:NQ].copy()
     x0, jl, ja = tip_kinematics(
         q, hand.parent, hand.placement_rot, hand.placement_pos, hand.axis, hand.tip_joint, hand.tip_pos
     )
-    control_at(q, qd, x0, jl, mj.ctrl, hand, law, target, out)
+    control_at(q, qd, x0, jl, mj.ctrl, hand, law, target, out, squeeze)
 
 
 @njit(cache=True, inline="always")
-def control_at(q, qd, x0, jl, ctrl, hand, law, target, out):
+def control_at(q, qd, x0, jl, ctrl, hand, law, target, out, squeeze):
     """control() with the tips at q already computed (the step computes them once for the
-    controller and the observer)."""
+    controller and the observers)."""
     gains, terms = law.gains, law.terms
     torques = control_into(
         q,
@@ -168,6 +168,7 @@ def control_at(q, qd, x0, jl, ctrl, hand, law, target, out):
         out.forces,
         out.frame,
         out.scalars,
+        squeeze,
     )
     damping = 1.0 if terms[0] else 0.0
     for k in range(NQ):
@@ -199,9 +200,10 @@ def apply_push(mj, push):
 @njit(nogil=True, cache=True)
 def mj_advance(n, every, mj, contacts, hand, law, out, physics, push, observer):
     """n physics steps: the push on the object (sim/backends/push.py), mj_step, the contact law, the
-    blind observer (control/observer.py: a step of observer.dt) and the controller every `every`
-    steps, both from the same q, q_dot; with the goal's mode "object" the law gets the targets in
-    observer.command, corrected from the estimate (control/steer.py), else law.target. Returns a
+    observers (sim/backends/observing.py: the forces observer and the blind observer, a step of
+    observer.dt) and the controller every `every` steps, all from the same q, q_dot; with the goal's
+    mode "object" the law gets the targets in observer.command, corrected from the estimate
+    (control/steer.py), else law.target. Returns a
     status of sim/backends/checks.py: STATUS_OK, one for
     MuJoCo's bad-state warnings (it resets the state: caught, not hidden), or STATUS_TIP_THROUGH + j
     when fingertip j went through the object."""
@@ -215,15 +217,10 @@ def mj_advance(n, every, mj, contacts, hand, law, out, physics, push, observer):
         if steps[0] % every == 0:
             q = mj.qpos[:NQ].copy()
             qd = mj.qvel[:NQ].copy()
-            x0, jl, ja = tip_kinematics(
-                q, hand.parent, hand.placement_rot, hand.placement_pos, hand.axis, hand.tip_joint, hand.tip_pos
-            )
-            observer_step(observer.state, x0, jl, ja, qd, observer.dt, observer.known)
-            given = law.target
-            if observer.goal[G_MODE] > 0.5:
-                steer_into(observer.command, observer.goal, observer.state, x0)
-                given = observer.command
-            control_at(q, qd, x0, jl, mj.ctrl, hand, law, given, out)
+            rot, pos = joint_frames(q, hand.parent, hand.placement_rot, hand.placement_pos, hand.axis)
+            x0, jl, ja = tips_of_frames(rot, pos, hand.parent, hand.axis, hand.tip_joint, hand.tip_pos)
+            given, squeeze = observe(rot, pos, x0, jl, ja, qd, mj.ctrl, hand, law, observer)  # ctrl: the torque held
+            control_at(q, qd, x0, jl, mj.ctrl, hand, law, given, out, squeeze)
     for w, status in BAD_STATE_WARNINGS:
         if _int32(d_ptr + offs[OFF_WARNING] + w * offs[WARN_SIZE] + offs[WARN_NUMBER]) > 0:
             return status
@@ -240,9 +237,9 @@ def mj_advance(n, every, mj, contacts, hand, law, out, physics, push, observer):
 @njit(cache=True)
 def mj_sample(row, mj, contacts, hand, law, out, physics, push, observer):
     """One flat sample row (sim.backend.ROW) of the state after the last step: q, q_dot, the
-    object's pose and velocity, the tips and faces at that state; f_j, the slip and MuJoCo's
-    contact points from the contact solve of the last step; the controller's last outputs
-    (with law.target, the set-point's); the energy."""
+    object's pose and velocity, the tips and faces at that state; f_j, the contact forces in the
+    faces' axes, the slip and MuJoCo's contact points from the contact solve of the last step; the
+    controller's last outputs (with law.target, the set-point's); the energy; the observers'."""
     d_ptr, offs, qpos, qvel, obj_qpos, obj_dof = mj.d_ptr, mj.offs, mj.qpos, mj.qvel, mj.obj_qpos, mj.obj_dof
     finger_of_geom, slip, slip_t = contacts.finger_of_geom, contacts.slip, contacts.slip_t
     parent, axis = hand.parent, hand.axis
@@ -259,6 +256,7 @@ def mj_sample(row, mj, contacts, hand, law, out, physics, push, observer):
     kinetic, potential_g = energies_of_frames(rot, pos, qd, gravity, parent, axis, hand.mass, hand.lever, hand.inertia)
     dr, normals, points = face_geometry(x0, x, R, physics.radii, physics.half)
     f = np.zeros(3)
+    f_true = np.zeros((3, 3))
     active = np.zeros(3)
     ncon = _int32(d_ptr + offs[OFF_NCON])
     base = _address(d_ptr + offs[OFF_CONTACT])
@@ -273,6 +271,17 @@ def mj_sample(row, mj, contacts, hand, law, out, physics, push, observer):
             continue
         f[j] = _doubles(force + 8 * efc, 1)[0]
         active[j] = 1.0
+        # the force on the tip: minus the contact's on geom2 (the object), the frame's rows (normal,
+        # tangent, tangent) weighted by the normal row and the two friction rows of the solve
+        frame = _doubles(c + offs[CON_FRAME], 9)
+        solved = _doubles(force + 8 * efc, 3)
+        on_tip = np.empty(3)
+        for k in range(3):
+            on_tip[k] = -(solved[0] * frame[k] + solved[1] * frame[3 + k] + solved[2] * frame[6 + k])
+        for k in range(3):
+            f_true[j, 0] += on_tip[k] * normals[j, k]
+            f_true[j, 1] += on_tip[k] * R[k, TANGENTS[j, 0]]
+            f_true[j, 2] += on_tip[k] * R[k, TANGENTS[j, 1]]
         # MuJoCo's own contact point, along the face (it sits halfway into the penetration: moved
         # onto the face plane, where p_j of (8) is, so that the force is drawn from the face).
         pos = _doubles(c + offs[CON_POS], 3)
@@ -316,6 +325,8 @@ def mj_sample(row, mj, contacts, hand, law, out, physics, push, observer):
         no_constraint,
         push.wrench,
         observer.state,
+        f_true,
+        observer.felt.state,
     )
 
 

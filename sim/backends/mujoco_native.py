@@ -96,8 +96,9 @@ class Native:
     WARN_NUMBER,
     OFF_TIME,
     CON_POS,
+    CON_FRAME,
     OFF_COUNT,
-) = range(15)
+) = range(16)
 
 
 def native_view(model: mujoco.MjModel, data: mujoco.MjData) -> Native:
@@ -141,4 +142,7 @@ def native_view(model: mujoco.MjModel, data: mujoco.MjData) -> Native:
     offsets[CON_POS] = contact_t.pos.offset
     if con.pos.ctypes.data - raw.contact != contact_t.pos.offset:
         raise NativeLayoutError("mjContact.pos: the introspected layout and the bindings disagree")
+    offsets[CON_FRAME] = contact_t.frame.offset
+    if con.frame.ctypes.data - raw.contact != contact_t.frame.offset:
+        raise NativeLayoutError("mjContact.frame: the introspected layout and the bindings disagree")
     return Native(offsets)

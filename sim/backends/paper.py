@@ -39,6 +39,8 @@ from blindgrasp.sim.backends.paper_kernels import (
     A1,
     DRIFT,
     DRIFT_MAX,
+    F0,
+    F1,
     K0,
     K1,
     NV,
@@ -112,7 +114,8 @@ class PaperBackend(Backend):
         self._a_prev = self.state[A0:A1].reshape(6, NV)
         self._observer = self.state[O0:O1]  # the blind observer's state is part of the model's,
         self._command = self.state[K0:K1]  # and so are the targets the law is given steering the object
-        self._init_observer(self.half_size)
+        self._felt = self.state[F0:F1]  # and the forces observer's
+        self._init_observer(self.half_size, self.inertia)
         # The kernels' arguments of this backend's own (sim/backends/kernel_args.py).
         self._physics = Physics(self.radii, self.half_size, self.mass, self.inertia, self.gravity)
         self.last_output: ControlOutput | None = None
@@ -165,6 +168,9 @@ class PaperBackend(Backend):
     def object_mass(self) -> float:
         return self.mass
 
+    def _joint_state(self) -> tuple[np.ndarray, np.ndarray]:
+        return self.q.copy(), self.v[:NQ].copy()
+
     def set_gravity(self, gravity) -> None:
         self.gravity[:] = gravity_of(gravity)  # in place: the kernels' Physics holds this array
         self.model.gravity.linear[:] = self.gravity
@@ -201,7 +207,7 @@ class PaperBackend(Backend):
     def _control(self) -> None:
         """The controller at the present state (its torque held until its next evaluation)."""
         x0, jl, _ = self._tips(self.q)
-        control(self.state, x0, jl, self._chain, self._law(), self._law_targets(), self._out)
+        control(self.state, x0, jl, self._chain, self._law(), self._law_targets(), self._out, self._squeeze())
         self._publish_output(x0)
 
     def _publish_output(self, x0: np.ndarray) -> None:

@@ -9,17 +9,18 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from blindgrasp.control.force_observer import STATE_SIZE as FELT_SIZE
 from blindgrasp.control.kinematics import FINGER_OF_JOINT, NQ, joint_frames, tip_kinematics, tips_of_frames
 from blindgrasp.control.law import P_C, control_into
 from blindgrasp.control.observer import STATE_SIZE as OBSERVER_SIZE
-from blindgrasp.control.observer import observer_step
 from blindgrasp.control.rotations import cross, exp3
-from blindgrasp.control.steer import COMMAND_SIZE, G_MODE, steer_into
+from blindgrasp.control.steer import COMMAND_SIZE
 from blindgrasp.sim.backends.checks import STATUS_NOT_FINITE, STATUS_OK, STATUS_TIP_THROUGH
 from blindgrasp.sim.backends.fingertip import TANGENTS, elastic_energy, face_geometry, normal_force, torsion_damping
 from blindgrasp.sim.backends.hand_dynamics import bias as bias_q
 from blindgrasp.sim.backends.hand_dynamics import energies_of_frames
 from blindgrasp.sim.backends.hand_dynamics import mass_matrix as mass_matrix_q
+from blindgrasp.sim.backends.observing import observe
 from blindgrasp.sim.backends.push import push_wrench
 from blindgrasp.sim.backends.snapshot import object_energy, write_row
 
@@ -248,6 +249,7 @@ STATE_LAYOUT = (
     ("damping", NQ),
     ("observer", OBSERVER_SIZE),
     ("command", COMMAND_SIZE),
+    ("felt", FELT_SIZE),
 )
 STATE = {}
 _start = 0
@@ -266,13 +268,14 @@ U0, U1 = STATE["u_explicit"]
 C0, C1 = STATE["damping"]
 O0, O1 = STATE["observer"]  # the blind observer's state (control/observer.py)
 K0, K1 = STATE["command"]  # the targets the law is given when it steers the object (control/steer.py)
+F0, F1 = STATE["felt"]  # the forces observer's state (control/force_observer.py)
 
 
 @njit(cache=True)
-def control(state, x0, jl, hand, law, target, out):
+def control(state, x0, jl, hand, law, target, out, squeeze):
     """The blind controller (and u_g when on) at the state's q, q_dot, given `target` (law.target or
-    the steered targets): its outputs into `out`, the torque held until the next evaluation into the
-    state (u_explicit; -C q_dot is taken implicitly)."""
+    the steered targets) and the reflex's squeeze factor: its outputs into `out`, the torque held
+    until the next evaluation into the state (u_explicit; -C q_dot is taken implicitly)."""
     gains, terms = law.gains, law.terms
     qd = state[V0 : V0 + NQ].copy()
     torques = control_into(
@@ -294,6 +297,7 @@ def control(state, x0, jl, hand, law, target, out):
         out.forces,
         out.frame,
         out.scalars,
+        squeeze,
     )
     damping = gains[P_C : P_C + NQ] * (1.0 if terms[0] else 0.0)
     state[C0:C1] = damping
@@ -303,9 +307,10 @@ def control(state, x0, jl, hand, law, target, out):
 @njit(cache=True)
 def paper_advance(n, every, dt, state, hand, law, out, physics, push, observer):
     """n steps of the paper's model (the push of sim/backends/push.py at the present state, paper_step, the
-    drift projection, the controller and the blind observer (control/observer.py, a step of
-    observer.dt = every * dt) every `every` steps, both from the same q, q_dot; with the goal's mode
-    "object" the law gets the targets in observer.command, corrected from the estimate: control/steer.py)
+    drift projection, the controller and the observers (sim/backends/observing.py: the forces observer
+    and the blind observer, a step of observer.dt = every * dt) every `every` steps, all from the same
+    q, q_dot; with the goal's mode "object" the law gets the targets in observer.command, corrected
+    from the estimate: control/steer.py)
     on the state vector in place (observer.state and .command are views into it), all in one compiled
     call. Returns a status of sim/backends/checks.py: STATUS_OK, STATUS_NOT_FINITE, or
     STATUS_TIP_THROUGH + j when fingertip j went through the object."""
@@ -346,7 +351,8 @@ def paper_advance(n, every, dt, state, hand, law, out, physics, push, observer):
             push_out,
         )
         # Drift correction at the new configuration (its tips and mass matrix serve the next step).
-        x0, jl, ja = tip_kinematics(q, parent, placement_rot, placement_pos, axis, tip_joint, tip_pos)
+        rot, pos = joint_frames(q, parent, placement_rot, placement_pos, axis)
+        x0, jl, ja = tips_of_frames(rot, pos, parent, axis, tip_joint, tip_pos)
         m_q = mass_matrix_q(q, parent, placement_rot, placement_pos, axis, mass_q, lever, inertia_q)
         A = contact_terms(x0, jl, ja, x, R, v, radii, half)[5]
         v, drift = project_velocity(v, A, m_q, mass, inertia)
@@ -361,13 +367,10 @@ def paper_advance(n, every, dt, state, hand, law, out, physics, push, observer):
         state[STEPS] += 1.0
         state[DRIFT] = drift
         state[DRIFT_MAX] = max(state[DRIFT_MAX], drift)
-        if int(state[STEPS]) % every == 0:
-            observer_step(observer.state, x0, jl, ja, state[V0 : V0 + NQ].copy(), observer.dt, observer.known)
-            given = law.target
-            if observer.goal[G_MODE] > 0.5:
-                steer_into(observer.command, observer.goal, observer.state, x0)
-                given = observer.command
-            control(state, x0, jl, hand, law, given, out)
+        if int(state[STEPS]) % every == 0:  # u_explicit: the torque held (the law replaces it after)
+            qd = state[V0 : V0 + NQ].copy()
+            given, squeeze = observe(rot, pos, x0, jl, ja, qd, state[U0:U1], hand, law, observer)
+            control(state, x0, jl, hand, law, given, out, squeeze)
     for i in range(NV):
         if not np.isfinite(state[V0 + i]):
             return STATUS_NOT_FINITE
@@ -403,8 +406,11 @@ def paper_sample(row, state, hand, law, out, physics, push):
     )
     residual = np.abs(_rows_times(A, v)).max()
     in_contact = np.zeros(3)
+    f_true = np.empty((3, 3))  # on the tip, in the face's axes: f_j along n_j, the multipliers along the tangents
     for i in range(3):
         in_contact[i] = 1.0 if f[i] > 0.0 else 0.0
+        f_true[i, 0] = f[i]
+        f_true[i, 1], f_true[i, 2] = state[L0 + 2 * i], state[L0 + 2 * i + 1]
     energy = kinetic + elastic_energy(dr, True) + out.scalars[0] + potential_g
     write_row(
         row,
@@ -431,6 +437,8 @@ def paper_sample(row, state, hand, law, out, physics, push):
         state[L0:L1].copy(),
         push.wrench,
         state[O0:O1],
+        f_true,
+        state[F0:F1],
     )
 
 

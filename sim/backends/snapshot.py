@@ -14,6 +14,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numba import njit
 
+from blindgrasp.control.force_observer import felt_into
 from blindgrasp.control.observer import estimate_into
 
 
@@ -50,6 +51,16 @@ class Snapshot:
     # only, stepped each control step inside the backend's kernel); NaN before it starts.
     x_est: np.ndarray = field(default_factory=lambda: np.full(3, np.nan))  # (3,)
     R_est: np.ndarray = field(default_factory=lambda: np.full((3, 3), np.nan))  # (3, 3)
+    # The forces observer (control/force_observer.py, from q, q_dot and u only, stepped with the
+    # blind observer): each tip's contact force in its face's axes (normal, tangent 1, tangent 2 of
+    # TANGENTS) [N], estimated (in the estimated face's axes; NaN while it is off) and true (MuJoCo's
+    # contact force, the paper's f_j and multipliers); the cone use |f_t| / (mu f_n) and the slip
+    # flags of the estimate; the reflex's factor on the squeeze's f_d (1 when it is off).
+    f_est: np.ndarray = field(default_factory=lambda: np.full((3, 3), np.nan))  # (3, 3) [finger, n/t1/t2]
+    f_true: np.ndarray = field(default_factory=lambda: np.zeros((3, 3)))  # (3, 3)
+    cone_use: np.ndarray = field(default_factory=lambda: np.full(3, np.nan))  # (3,)
+    slip_flag: np.ndarray = field(default_factory=lambda: np.zeros(3))  # (3,) 1.0 while flagged
+    squeeze: float = 1.0
 
 
 # Every array of a Snapshot: name -> per-sample shape, in the order of a flat sample row (what
@@ -81,6 +92,11 @@ SNAPSHOT_COLUMNS: dict[str, tuple[int, ...]] = {
     "push": (6,),
     "x_est": (3,),
     "R_est": (3, 3),
+    "f_est": (3, 3),
+    "f_true": (3, 3),
+    "cone_use": (3,),
+    "slip_flag": (3,),
+    "squeeze": (),
 }
 ROW: dict[str, slice] = {}
 _at = 0
@@ -116,6 +132,11 @@ ROW_WIDTH = _at
     R_PUSH,
     R_X_EST,
     R_R_EST,
+    R_F_EST,
+    R_F_TRUE,
+    R_CONE_USE,
+    R_SLIP_FLAG,
+    R_SQUEEZE,
 ) = (ROW[k].start for k in SNAPSHOT_COLUMNS)
 assert R_R_EST == R_X_EST + 3, "estimate_into writes x_est and R_est as one run of 12"
 
@@ -156,11 +177,15 @@ def write_row(
     multipliers,
     push,
     observer,
+    f_true,
+    felt,
 ):
     """One flat sample row in the order of SNAPSHOT_COLUMNS: both backends' compiled samples end
     here. out_* are the controller's last outputs (torques, forces, x_M / x_M_dot / R~); omega is
     written in the world frame from the body-frame w_body; observer is the blind observer's state
-    (control/observer.py), whose x and R follow each other in the row as in the state."""
+    (control/observer.py), whose x and R follow each other in the row as in the state; f_true (3, 3)
+    the true contact forces in the faces' axes, felt the forces observer's state
+    (control/force_observer.py)."""
     row[R_T] = t
     row[R_Q : R_Q + q.shape[0]] = q
     row[R_QD : R_QD + qd.shape[0]] = qd
@@ -187,6 +212,8 @@ def write_row(
     row[R_MULTIPLIERS : R_MULTIPLIERS + 6] = multipliers
     row[R_PUSH : R_PUSH + 6] = push
     estimate_into(row, R_X_EST, observer)
+    row[R_F_TRUE : R_F_TRUE + 9] = f_true.ravel()
+    felt_into(row, R_F_EST, R_CONE_USE, R_SLIP_FLAG, R_SQUEEZE, felt)
 
 
 def snapshot_from_flat(row: np.ndarray) -> Snapshot:
