@@ -18,7 +18,8 @@
 
 gravity may also be a vector [gx, gy, gz] in m/s^2 (true is [0, 0, -9.81]); an optional
 [terms] table switches the terms of (27) (u_s, u_x, u_r: true; u_g, the gravity compensation
-of control/gravity.py: false) for this scenario, and its steer = "object" steers the object
+of control/gravity.py: false; reflex, the squeeze reflex of control/force_observer.py: false)
+for this scenario, and its steer = "object" steers the object
 instead of the virtual frame (control/steer.py; "virtual", the paper's, by default). Every field
 is checked; an error names the file, the field and what was expected.
 """

@@ -283,6 +283,7 @@ def test_bench_reports_every_figure(capsys):
         "app_publish_hz",
         "app_bytes_per_s_per_client",
         "observer_us",
+        "force_observer_us",
         "sweep_s_per_point_1_worker",
         "run_s_per_point_warm",
     ):
@@ -297,6 +298,7 @@ def test_bench_reports_every_figure(capsys):
     budget = r["mujoco_budget_us_per_step"]
     assert budget["mj_step"] == r["mujoco_held_step_us"]
     assert sum(budget.values()) == pytest.approx(r["mujoco_pipeline_step_us"], **rel)  # the parts make the whole
+    assert r["force_observer_us"] == budget["force observer (without the tips)"]
     assert r["sweep_points"] == 8  # bench.SWEEP_SPEC: 4 turns x 2 forces
     assert r["sweep_scaling_2_workers"] == pytest.approx(
         r["sweep_s_per_point_1_worker"] / r["sweep_s_per_point_2_workers"], **rel
@@ -338,7 +340,7 @@ def test_bench_reports_every_figure(capsys):
             assert values == [None] * len(values), (figures, values)
     report = format_report(r)
     assert report.count("n/a") == sum(v is None for v in r.values())
-    for key in ("mj_step_us", "controller_us", "mujoco_pipeline_rtf", "observer_us"):
+    for key in ("mj_step_us", "controller_us", "mujoco_pipeline_rtf", "observer_us", "force_observer_us"):
         assert f"{r[key]:8.2f}" in report, key
 
 

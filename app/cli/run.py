@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import sys
 from pathlib import Path
 
@@ -21,7 +22,7 @@ from blindgrasp.app.cli.common import (
 )
 from blindgrasp.app.cli.guard import file_arg, folder_arg
 from blindgrasp.control.errors import BlindgraspError
-from blindgrasp.control.gains import STEER_MODES
+from blindgrasp.control.gains import STEER_MODES, Terms
 from blindgrasp.sim.backends import BACKENDS
 from blindgrasp.sim.gravity import GRAVITY_CHOICES
 
@@ -52,6 +53,8 @@ def command(args: argparse.Namespace) -> int:
 
         require_rerun()
     scenario = api.load(args.scenario, args.gravity, args.u_g, args.steer)
+    if args.reflex:  # [terms] reflex = true, as the scenario file would say it
+        scenario = dataclasses.replace(scenario, terms=dataclasses.replace(scenario.terms or Terms(), reflex=True))
     out = output_dir("--out", args.out)  # before a long simulation, not after it
     for flag, path in (("--html", args.html), ("--rrd", args.rrd), ("--video", args.video)):
         if path:
@@ -110,6 +113,15 @@ def command(args: argparse.Namespace) -> int:
         print(
             f"  steering the {s['steer']} frame, the object ends {s['object_angle_error_deg']:.3f} deg and "
             f"{s['object_position_error_m'] * 1e3:.3f} mm from its set-point (x(0) + offset, Q R(0))"
+        )
+    if s["force_error_normal_rel"] is not None:
+        delay = s["slip_detection_delay_s"]
+        print(
+            f"  the forces observer (q, q_dot, u only): normal force {100 * s['force_error_normal_rel']:.2f} % RMS off "
+            f"(worst finger), tangential {s['force_error_tangential_rms_N'] * 1e3:.1f} mN; {s['slip_events']} slip "
+            f"event(s), flagged: {s['slip_detected']}"
+            + (f" (worst delay {delay * 1e3:.0f} ms)" if delay is not None else "")
+            + f"; {s['false_slip_alarms']} false alarm(s)"
         )
     if s["detached"]:
         print("  warning: a finger detached (f_j <= 0 after the first 50 ms)", file=sys.stderr)
@@ -231,6 +243,13 @@ def add(sub) -> None:
         action="store_true",
         help="switch on u_g, the gravity compensation that is not the "
         "paper's (control/gravity.py: it assumes the gravity vector and the object's mass)",
+    )
+    run.add_argument(
+        "--reflex",
+        action="store_true",
+        help="switch on the squeeze reflex (not the paper's: control/force_observer.py): the squeeze f_d "
+        "is raised when a finger's estimated friction-cone use crosses a threshold; default: the "
+        "scenario's [terms] reflex",
     )
     run.add_argument(
         "--steer",

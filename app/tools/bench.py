@@ -18,7 +18,10 @@ import numpy as np
 from numba import njit
 
 from blindgrasp.control import BlindController, Gains, Targets
-from blindgrasp.control.kinematics import NQ, tip_kinematics
+from blindgrasp.control.force_observer import force_step
+from blindgrasp.control.gravity import T_GRAVITY
+from blindgrasp.control.kinematics import NQ, joint_frames, tip_kinematics, tips_of_frames
+from blindgrasp.control.law import P_C
 from blindgrasp.control.observer import NO_FORCES, NONE_SLIP, observer_step
 from blindgrasp.control.paths import HAND_XML
 from blindgrasp.sim.backends.mujoco_kernels import contact_law, control, mj_sample
@@ -158,6 +161,42 @@ def _observer_loop(n, mj, hand, observer):
 
 
 @njit(cache=True)
+def _force_loop(n, mj, hand, law, observer):
+    """n control steps of the forces observer at the present q, q_dot and torque (the joint frames and
+    tips once: the kernels share them with the controller and the blind observer), one after the
+    other (it runs its pass every Feel.every of them: the mean over them is its cost per control step)."""
+    q, qd = mj.qpos[:NQ].copy(), mj.qvel[:NQ].copy()
+    rot, pos = joint_frames(q, hand.parent, hand.placement_rot, hand.placement_pos, hand.axis)
+    x0, jl, ja = tips_of_frames(rot, pos, hand.parent, hand.axis, hand.tip_joint, hand.tip_pos)
+    felt = observer.felt
+    start = felt.state.copy()
+    damping, gravity = law.gains[P_C : P_C + NQ], law.terms[T_GRAVITY : T_GRAVITY + 3]
+    for _ in range(n):
+        force_step(
+            felt.state,
+            felt.terms,
+            felt.work,
+            rot,
+            pos,
+            x0,
+            jl,
+            ja,
+            qd,
+            mj.ctrl,
+            damping,
+            1.0,
+            gravity,
+            observer.dt,
+            hand,
+            observer.state,
+            observer.known,
+            felt.feel,
+            False,
+        )
+    felt.state[:] = start
+
+
+@njit(cache=True)
 def _sample_loop(n, row, mj, contacts, hand, law, out, physics, push, observer):
     for _ in range(n):
         mj_sample(row, mj, contacts, hand, law, out, physics, push, observer)
@@ -176,7 +215,7 @@ def held_grasp(seconds: float = 1.0):
 
 def bench_budget(calls: int = 2000, rounds: int = 7) -> dict:
     """Where a physics step of the pipeline goes, each piece timed in a compiled loop of its own at
-    a held grasp (3 contacts): mj_step, the contact law, the controller, the observer's step, a
+    a held grasp (3 contacts): mj_step, the contact law, the controller, the observers' steps, a
     sample row (one per 4 steps at 1 kHz). Medians over interleaved rounds [us]."""
     backend, state = held_grasp()
     g = backend.kernel_groups()
@@ -201,6 +240,9 @@ def bench_budget(calls: int = 2000, rounds: int = 7) -> dict:
     def observer():  # its step alone: the tips are the controller's
         _observer_loop(calls, g.mj, g.hand, g.observer)
 
+    def force_observer():  # its step alone: the joint frames and tips are the controller's
+        _force_loop(calls, g.mj, g.hand, g.law, g.observer)
+
     def sample():  # in a compiled loop, as the pipeline takes its samples (mj_record)
         _sample_loop(calls, row, g.mj, g.contacts, g.hand, g.law, g.out, g.physics, g.push, g.observer)
 
@@ -210,6 +252,7 @@ def bench_budget(calls: int = 2000, rounds: int = 7) -> dict:
         "contact_law": contact,
         "controller": controller,
         "observer": observer,
+        "force_observer": force_observer,
         "sample": sample,
     }
     times = {name: [] for name in funs}
@@ -336,14 +379,19 @@ def run_bench(quick: bool = False) -> dict:
         "contact_law": budget["contact_law"],
         "controller": budget["controller"],
         "observer (without the tips)": budget["observer"],
+        "force observer (without the tips)": budget["force_observer"],
         "sample_row (1 in 4 steps)": budget["sample"] / 4,
         "the rest (Python per block, checks)": per_step_us
         - budget["mj_step"]
         - budget["contact_law"]
         - budget["controller"]
         - budget["observer"]
+        - budget["force_observer"]
         - budget["sample"] / 4,
     }
+    # The forces observer's step at a held grasp (control/force_observer.py: the momentum pass and
+    # the three contact solves; the joint frames and tips are the controller's).
+    results["force_observer_us"] = budget["force_observer"]
     results.update(bench_paper(1.0 if quick else 6.0))
     results.update(bench_app(3.0 if quick else 8.0))
     results.update(bench_time(5 if quick else 20))
@@ -520,6 +568,7 @@ def format_report(results: dict[str, float]) -> str:
         f"{results['run_s_per_point_warm']:.3f} s; one `blindgrasp run` command "
         f"{results['run_command_s_per_point']:.2f} s)",
         f"blind observer (control/observer.py)  : {results['observer_us']:8.2f} us per control step (4 kHz)",
+        f"forces observer (force_observer.py)   : {results['force_observer_us']:8.2f} us per control step (4 kHz)",
         f"history: {results['history_bytes_per_sim_minute'] / 1e6:.1f} MB per simulated minute "
         f"({results['history_bytes_per_sample']} B a sample); scrub -> redrawn {results['scrub_latency_ms']:.1f} ms "
         f"median, {results['scrub_latency_max_ms']:.1f} ms max (< 100; {results['scrubs_drawn']} drawn)",

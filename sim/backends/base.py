@@ -14,7 +14,17 @@ import numpy as np
 
 from blindgrasp.control import BlindController, Gains, HandKinematics, Targets, Terms, virtual_frame, virtual_position
 from blindgrasp.control.errors import ConfigError
-from blindgrasp.control.force_observer import K_O, W_ON, W_SLIP_AWARE, Feel, check_feel, force_start, new_switches
+from blindgrasp.control.force_observer import (
+    K_O,
+    W_ON,
+    W_SLIP_AWARE,
+    WORK_COLUMNS,
+    Feel,
+    check_feel,
+    force_start,
+    new_switches,
+    steps_for,
+)
 from blindgrasp.control.force_observer import STATE_SIZE as FELT_SIZE
 from blindgrasp.control.gravity import pack_terms
 from blindgrasp.control.kinematics import NQ, joint_frames, tip_kinematics
@@ -308,8 +318,8 @@ class Backend(ABC):
             np.asarray(inertia, dtype=float).copy(),
         )
         step = self.control_every * self.dt
-        feel = check_feel(Feel(pair_friction(self.mjcf), 1.0 if CAN_SLIP[self.name] else 0.0, K_O))
-        felt = Felt(self._felt, feel, self._felt_switches)
+        feel = check_feel(Feel(pair_friction(self.mjcf), 1.0 if CAN_SLIP[self.name] else 0.0, K_O, steps_for(step)))
+        felt = Felt(self._felt, feel, self._felt_switches, np.empty((3, NQ)), np.empty((NQ, WORK_COLUMNS)))
         self._observing = Observer(self._observer, self._known, step, self._command, self._goal, felt)
 
     def set_force_observer(self, on: bool = True, slip_aware: bool = True) -> None:

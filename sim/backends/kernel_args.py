@@ -71,6 +71,8 @@ class Felt(NamedTuple):
     state: np.ndarray  # (force_observer.STATE_SIZE,)
     feel: Feel
     switches: np.ndarray  # force_observer.new_switches(): on, slip-aware (changed in place)
+    terms: np.ndarray  # (3, NQ) scratch: p, C^T q_dot, g (force_observer.momentum_terms_into)
+    work: np.ndarray  # (NQ, force_observer.WORK_COLUMNS) its scratch
 
 
 class Observer(NamedTuple):

@@ -34,6 +34,8 @@ def observe(rot, pos, x0, jl, ja, qd, motor, hand, law, observer):
         terms = law.terms
         force_step(
             felt.state,
+            felt.terms,
+            felt.work,
             rot,
             pos,
             x0,
