@@ -274,6 +274,8 @@ def slip_twist(x0, jl, ja, qd, x, R, known, codes, forces, twist, dt):
         M[m, 3 + i] = NE_WEIGHT
         y[m] = NE_WEIGHT * w_pred / scale[3 + i]
         m += 1
+    if not (np.isfinite(M[:m]).all() and np.isfinite(y[:m]).all()):  # a state gone bad: the run's checks say so
+        return np.full(6, np.nan)
     return np.linalg.lstsq(M[:m], y[:m], RCOND)[0] * scale
 
 

@@ -177,9 +177,9 @@ def test_the_forces_need_only_q_qdot_and_u_of_a_recorded_run():
     face, cone, codes = observer.run(data["q"], data["qd"], data["u"], np.hstack([x_est, R_est.reshape(-1, 9)]))
     late = data["t"] >= 0.1
     rel, normal, tangential = force_errors(face[late], data["f_true"][late])
-    assert rel <= 0.05 and tangential <= 0.05  # N: the kernels' is 3 mN, the 1 ms hold's costs more
+    assert rel <= 0.02 and tangential <= 0.03  # 0.74 %, 13 mN measured (the kernels': 0.40 %, 3 mN)
     apart = np.abs(face[late, :, 0] - data["f_est"][late, :, 0]).max()
-    assert 0.0 < apart <= 0.1  # not the same numbers (1 kHz against 4 kHz), the same forces
+    assert 0.0 < apart <= 0.1  # not the same numbers (1 kHz against 4 kHz), the same forces (0.045 N)
 
 
 # -- the slip-aware step ---------------------------------------------------------------------------------
@@ -194,8 +194,8 @@ def test_a_slipping_finger_keeps_the_row_across_its_force_and_euler_fills_the_re
     args = (tips.x0, tips.jac, tips.jac_angular, snap.qd, snap.x, snap.R)
     twist = np.concatenate([snap.v, snap.omega])
     forces = np.array([[0.6, 0.0, 0.0], [0.0, 0.5, 0.2], [0.0, -0.5, 0.1]])
-    held = slip_twist(*args, known, np.zeros(3), forces, twist, 2e-4)
-    np.testing.assert_allclose(held, object_twist(*args, *known[:6]), rtol=0, atol=1e-9)  # all hold: the rows
+    held = slip_twist(*args, known, np.zeros(3), forces, twist, 2e-4)  # all hold: Euler's rows barely count
+    np.testing.assert_allclose(held, object_twist(*args, *known[:6]), rtol=0, atol=1e-5 * np.abs(twist).max())
     A, b = rolling_rows(*args, *known[:6])
     slipped = slip_twist(*args, known, np.array([0.0, 1.0, 0.0]), forces, twist, 2e-4)
     keep = [0, 1, 4, 5]  # index and thumb hold

@@ -10,6 +10,7 @@ from __future__ import annotations
 from abc import ABC, abstractmethod
 from pathlib import Path
 
+import numba
 import numpy as np
 
 from blindgrasp.control import BlindController, Gains, HandKinematics, Targets, Terms, virtual_frame, virtual_position
@@ -85,7 +86,8 @@ class Backend(ABC):
         self._push = Push(self.push_params, self.push)  # the kernels' arguments (sim/backends/kernel_args.py)
         self._out = new_law_out(NQ)  # the controller's outputs at its last evaluation (the kernels write them)
         self._law_group: Law | None = None
-        self._entries: dict = {}  # kernel -> its compiled entry for the present groups (_call)
+        self._entries: dict = {}  # (kernel, the Law's numba type) -> its compiled entry (_call)
+        self._law_type = None  # numba's type of the present Law (its arrays' dtypes, ranks, layouts)
         self._observer = np.zeros(OBSERVER_SIZE)  # the blind observer's state (a subclass may make it a view)
         self._felt = np.zeros(FELT_SIZE)  # the forces observer's (likewise)
         self._felt_switches = new_switches()  # on, slip-aware (set_force_observer)
@@ -243,15 +245,19 @@ class Backend(ABC):
         terms, law = self.terms_vector(), self._law_group
         if law is None or law.gains is not gains or law.target is not target or law.terms is not terms:
             law = self._law_group = Law(self.radii, gains, target, terms)
-            self._entries.clear()  # new arrays: the kernels' entries are looked up again for them
+            # New arrays, most likely of the same types: the entries found for those serve them (a
+            # lookup types every group, 0.7 ms; the Law alone, 0.04 ms: every set-point makes a Law)
+            self._law_type = numba.typeof(law)
         return law
 
     def _call(self, kernel, *args):
         """kernel(*args) for a kernel the backend calls often from Python (a step, a sample row):
-        through its entry for these arguments' types, looked up once per Law (kernel_args.entry_point)."""
-        entry = self._entries.get(kernel)
+        through its entry for these arguments' types (kernel_args.entry_point), looked up once per
+        type of Law (the other groups are the backend's for its life, made once)."""
+        key = (kernel, self._law_type)
+        entry = self._entries.get(key)
         if entry is None:
-            entry = self._entries[kernel] = entry_point(kernel, args)
+            entry = self._entries[key] = entry_point(kernel, args)
         return entry(*args)
 
     def _law_targets(self) -> np.ndarray:
