@@ -8,6 +8,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
+from blindgrasp.control import Terms
 from blindgrasp.control.errors import ConfigError
 from blindgrasp.control.force_observer import (
     K_O,
@@ -244,6 +245,7 @@ def test_the_reflex_holds_the_z_tap():
 
 
 def test_the_reflex_is_a_term_off_by_default():
+    assert Terms().reflex is False
     table = {"name": "r", "duration": 0.1, "terms": {"reflex": True}}
     assert parse_scenario(table).terms.reflex is True
     assert load_scenario("z-tap").terms is None  # the packaged scenarios leave it to the run
