@@ -8,6 +8,7 @@ share a block, so a row is written with a few slice assignments.
 
 from __future__ import annotations
 
+import bisect
 import math
 import threading
 from collections.abc import Mapping
@@ -126,7 +127,9 @@ class Recording:
         self.add(_SnapshotValues(snap, extra), snap)
 
     def truncate(self, rows: int) -> None:
-        """Keep the first `rows` rows held (index as in rows()); later ones are discarded."""
+        """Keep the first `rows` rows held (index as in rows()); later ones are discarded. The chunk
+        that is cut is copied first: the rows after the cut are written anew, and a frozen view
+        taken before must still read the rows it held (copy on write)."""
         with self._lock:
             held = self._held()
             if not 0 <= rows <= held:
@@ -135,10 +138,19 @@ class Recording:
             if part == 0 and full > 0:
                 full, part = full - 1, self.chunk
             del self._chunks[full + 1 :]
+            if self._chunks:
+                self._chunks[-1] = {dt: block.copy() for dt, block in self._chunks[-1].items()}
             self._fill = part if self._chunks else self.chunk
             self.count -= held - rows
 
     # -- reading (any thread) -------------------------------------------------------------------
+    def frozen(self) -> RecordingView:
+        """The rows held now, as a view that never changes: later rows, a cap's drop, a branch's
+        cut or a reset do not reach it (rows once written are never written again: chunks are
+        only appended, and the chunk a branch cuts is copied). Cheap: no row is copied."""
+        with self._lock:
+            return RecordingView(self, tuple(self._chunks), self._fill, self.dropped, self.count)
+
     def __len__(self) -> int:
         with self._lock:
             return self._held()
@@ -148,39 +160,23 @@ class Recording:
 
     def rows(self, start: int = 0, stop: int | None = None) -> dict[np.dtype, np.ndarray]:
         """Rows start..stop (negative counts from the end) as one copied array per block."""
-        with self._lock:
-            held = self._held()
-            begin, end, _ = slice(start, stop).indices(held)
-            out = {}
-            for dtype, width in self.blocks.items():
-                parts = []
-                for k in range(begin // self.chunk, -(-end // self.chunk)):
-                    lo = max(begin - k * self.chunk, 0)
-                    hi = min(end - k * self.chunk, self.chunk)
-                    parts.append(self._chunks[k][dtype][lo:hi])
-                out[dtype] = np.concatenate(parts) if parts else np.empty((0, width), dtype=dtype)
-            return out
+        return self.frozen().rows(start, stop)
 
     def columns(self, rows: dict[np.dtype, np.ndarray], names=None) -> dict[str, np.ndarray]:
         """Rows (from rows()) split into named arrays of their per-row shapes."""
-        names = self.where if names is None else names
-        n = len(next(iter(rows.values()))) if rows else 0
-        return {
-            name: rows[self.where[name][0]][:, self.where[name][1]].reshape(n, *self.shapes[name]) for name in names
-        }
+        return _columns(self, rows, names)
 
     def data(self, start: int = 0, stop: int | None = None, names=None) -> dict[str, np.ndarray]:
         """Named columns of rows start..stop."""
-        return self.columns(self.rows(start, stop), names)
+        return self.frozen().data(start, stop, names)
 
     def row(self, index: int) -> dict[str, np.ndarray]:
         """One row, every column in its per-row shape."""
-        return {name: value[0] for name, value in self.data(index, index + 1 if index != -1 else None).items()}
+        return self.frozen().row(index)
 
     def search(self, column: str, value: float) -> int:
         """The index of the last row whose (ascending) `column` is <= value (0 if none is)."""
-        t = self.data(names=(column,))[column]
-        return max(int(np.searchsorted(t, value, side="right")) - 1, 0)
+        return self.frozen().search(column, value)
 
     @property
     def full(self) -> bool:
@@ -194,6 +190,81 @@ class Recording:
     def nbytes(self) -> int:
         with self._lock:
             return len(self._chunks) * self.chunk * self.row_bytes
+
+
+def _columns(layout, rows: dict[np.dtype, np.ndarray], names=None) -> dict[str, np.ndarray]:
+    names = layout.where if names is None else names
+    n = len(next(iter(rows.values()))) if rows else 0
+    return {
+        name: rows[layout.where[name][0]][:, layout.where[name][1]].reshape(n, *layout.shapes[name]) for name in names
+    }
+
+
+class RecordingView:
+    """The rows a Recording held at one instant (Recording.frozen): the same reading methods, on
+    any thread, without a lock, and never a row more or less. The app's loop publishes one with
+    every view; drawing, plots and exports read it while the simulation thread records on."""
+
+    def __init__(self, recording: Recording, chunks: tuple, fill: int, dropped: int, count: int) -> None:
+        self.chunk, self.shapes, self.blocks, self.where = (
+            recording.chunk,
+            recording.shapes,
+            recording.blocks,
+            recording.where,
+        )
+        self._chunks, self._fill = chunks, fill
+        self.dropped, self.count = dropped, count
+        self._held = 0 if not chunks else (len(chunks) - 1) * self.chunk + fill
+
+    def __len__(self) -> int:
+        return self._held
+
+    @property
+    def full(self) -> bool:
+        return self.dropped > 0
+
+    @property
+    def row_bytes(self) -> int:
+        return sum(np.dtype(dt).itemsize * w for dt, w in self.blocks.items())
+
+    def rows(self, start: int = 0, stop: int | None = None) -> dict[np.dtype, np.ndarray]:
+        """Rows start..stop (negative counts from the end) as one copied array per block."""
+        begin, end, _ = slice(start, stop).indices(self._held)
+        out = {}
+        for dtype, width in self.blocks.items():
+            parts = []
+            for k in range(begin // self.chunk, -(-end // self.chunk)):
+                lo = max(begin - k * self.chunk, 0)
+                hi = min(end - k * self.chunk, self.chunk)
+                parts.append(self._chunks[k][dtype][lo:hi])
+            out[dtype] = np.concatenate(parts) if parts else np.empty((0, width), dtype=dtype)
+        return out
+
+    def columns(self, rows: dict[np.dtype, np.ndarray], names=None) -> dict[str, np.ndarray]:
+        return _columns(self, rows, names)
+
+    def data(self, start: int = 0, stop: int | None = None, names=None) -> dict[str, np.ndarray]:
+        """Named columns of rows start..stop."""
+        return self.columns(self.rows(start, stop), names)
+
+    def row(self, index: int) -> dict[str, np.ndarray]:
+        """One row, every column in its per-row shape."""
+        return {name: value[0] for name, value in self.data(index, index + 1 if index != -1 else None).items()}
+
+    def search(self, column: str, value: float) -> int:
+        """The index of the last row whose (ascending) scalar `column` is <= value (0 if none is):
+        a binary search over the chunks' first values, then within one chunk's column. Nothing
+        is copied but that chunk's column (it was every column of every row: 17 ms a call with a
+        full history, on every replay tick, scrub, trail and plot)."""
+        if not self._held:
+            return 0
+        dtype, cols = self.where[column]
+        col = cols.start
+        firsts = [float(c[dtype][0, col]) for c in self._chunks]
+        k = max(bisect.bisect_right(firsts, value) - 1, 0)
+        n = self.chunk if k < len(self._chunks) - 1 else self._fill
+        inside = int(np.searchsorted(self._chunks[k][dtype][:n, col], value, side="right"))
+        return max(k * self.chunk + inside - 1, 0)
 
 
 class _SnapshotValues(Mapping):

@@ -1,6 +1,8 @@
 """Shared fixtures: the models are loaded once per test session."""
 
 import os
+
+os.environ["BLINDGRASP_CHECK_THREADS"] = "1"  # every app of the tests checks that viser is written on its loop alone
 import shutil
 import signal
 import socket
@@ -70,6 +72,74 @@ def app():
     application.loop.start()
     yield application
     application.stop()
+    assert_viser_written_on_its_loop()
+
+
+def assert_viser_written_on_its_loop() -> None:
+    """No message reached viser from a thread other than its event loop's (app/web/events.py)."""
+    from blindgrasp.app.web import viser_private
+
+    found = viser_private.write_violations()
+    assert not found, f"{len(found)} viser writes off its event loop; the first:\n{found[0]}"
+
+
+@pytest.fixture
+def viewer(app):
+    """A headless viewer of `app` whose whole panel has arrived (app/tools/viser_client.py)."""
+    from blindgrasp.app.tools.viser_client import ViserTestClient
+
+    client = ViserTestClient(app.server.get_port())
+    client.gui_uuid("Pause")  # the panel is there
+    only_panel(app)
+    yield client
+    client.close()
+
+
+def set_value(viewer, label: str, value) -> None:
+    """The viewer edits its control `label` (a GUI update message, as the page sends one)."""
+    viewer.send("GuiUpdateMessage", uuid=viewer.gui_uuid(label), updates={"value": value})
+
+
+_marks = iter(range(1, 1 << 30))
+
+
+def roundtrip(app, viewer, timeout: float = 30.0):
+    """Every message the viewer sent before this call has been handled by the server, its commands
+    applied, and a view holding them drawn; that view. viser handles one viewer's messages in
+    order: a camera message sent now, once the server has it, comes after all of them."""
+    mark = float(next(_marks))
+    viewer.send(
+        "ViewerCameraMessage",
+        wxyz=[1.0, 0.0, 0.0, 0.0],
+        position=[0.15, 0.15, 0.15 + mark * 1e-6],
+        fov=1.0,
+        near=0.01,
+        far=10.0,
+        image_height=480,
+        image_width=640,
+        look_at=[0.0, 0.02, 0.08],
+        up_direction=[0.0, 0.0, 1.0],
+    )
+    z = 0.15 + mark * 1e-6
+
+    def arrived() -> bool:
+        return any(_camera_z(c) == pytest.approx(z, abs=1e-10) for c in app.server.get_clients().values())
+
+    assert wait_until(arrived, timeout=timeout), "the viewer's messages never arrived"
+    app.events.barrier(timeout)  # the callbacks the earlier messages started have run
+    return app.flush(timeout)
+
+
+def later(clock, seconds: float):
+    """`clock` moved on by `seconds` (a hand-moved clock for code that waits on its own clock)."""
+    return lambda: clock() + seconds
+
+
+def _camera_z(client) -> float:
+    try:
+        return float(client.camera.position[2])
+    except AssertionError:  # no camera message yet
+        return float("nan")
 
 
 def only_panel(app):

@@ -7,7 +7,6 @@ from blindgrasp.app.lesson.player import LessonPlayer
 from blindgrasp.app.loop.simloop import SimLoop
 
 LATE_S = 2.0  # s of simulated time past the chapter's motion: it is stuck
-DISPLAY = {"forces": False, "traces": False, "trails": False, "magnify": False}
 
 
 class Clock:
@@ -23,7 +22,7 @@ class Clock:
 def headless(backend) -> tuple[SimLoop, LessonPlayer, Clock]:
     clock = Clock()
     loop = SimLoop(backend, None, running=False, clock=clock)
-    return loop, LessonPlayer(loop, dict(DISPLAY)), clock
+    return loop, LessonPlayer(loop), clock
 
 
 def play(

@@ -1,7 +1,6 @@
 """The simulation thread on its own: speed, pause, divergence, the timeline, the export."""
 
 import io
-import time
 
 import numpy as np
 import pytest
@@ -154,8 +153,12 @@ def test_timeline_runs_the_scenario(loop):
 
 
 def test_export_while_running_loads_back(loop):
-    time.sleep(0.5)
-    data = export_arrays(loop.recording, export_names(loop.models, loop.primary))
+    """The view's recording is frozen: read while the thread records on, it keeps its rows."""
+    assert wait_until(lambda: loop.view.t > 0.5, timeout=30)
+    view = loop.view
+    data = export_arrays(view.recording, export_names(view.snapshots, view.primary))
+    assert len(view.recording) == len(data["t"]) and wait_until(lambda: len(loop.view.recording) > len(data["t"]))
+    assert len(view.recording.data(names=("t",))["t"]) == len(data["t"])  # the thread went on; the view did not
     n = len(data["t"])
     buf = io.BytesIO()
     np.savez(buf, **data)
@@ -235,3 +238,80 @@ def test_a_sampled_advance_gives_the_rows_of_an_advance_and_a_sample():
         for name in rows_a:
             np.testing.assert_array_equal(rows_a[name], rows_b[name], err_msg=f"{name} at t = {plain.t}")
     assert plain.t > 1.0 and events >= 1, "the set-point at 1 s was reached"
+
+
+def test_the_last_pose_of_a_drag_wins_clamped_or_not():
+    """One ordered queue (issue 35 item 4): a drag's clamped pose and then its unclamped last pose,
+    drained in one tick, leave the target at the last one (a latest-wins slot applied before the
+    queue once put the older, clamped pose last: let go at -2 mm y, the target ended at +15 mm x).
+    Poses of a drag in a row are merged into the newest; what comes between them keeps its place."""
+    sim = SimLoop(MujocoBackend(), load_scenario("hold"), running=False)
+    x_m0, r0 = sim.view.grasp_frame
+    applied = []
+    sim.on_targets(applied.append)
+    far = Targets(x_m0 + [0.015, 0.0, 0.0], r0)
+    last = Targets(x_m0 + [0.0, -0.002, 0.0], r0)
+    sim.submit(cmd.SetTarget(far, "clamped", drag=True))
+    sim.submit(cmd.SetTarget(last, "gizmo", drag=True))
+    np.testing.assert_allclose(sim.flush().settings.targets.x_d, last.x_d)
+    assert len(applied) == 1  # the two poses in a row were one
+    # A command between two drag poses: each pose before it is applied, in order.
+    sim.submit(cmd.SetTarget(far, "gizmo", drag=True))
+    sim.submit(cmd.SetGain("f_d", 1.2))
+    sim.submit(cmd.SetTarget(last, "gizmo", drag=True))
+    view = sim.flush()
+    assert [t.x_d[0] - x_m0[0] for t in applied[1:]] == pytest.approx([0.015, 0.0])
+    assert view.settings.gains.f_d == 1.2
+
+
+def test_a_batch_applies_every_command_and_reports_the_refused():
+    """A Batch applies every command in order; one that is refused is skipped, the rest still
+    apply, and the status line says which was refused (it once stopped at its first refusal:
+    the speed stayed 2.0 when 0.5 was asked after a refused tap)."""
+    sim = SimLoop(MujocoBackend(), load_scenario("hold"), running=False)
+    sim.execute(cmd.Step())
+    sim.execute(cmd.Scrub(0.0))  # rewound: a tap is refused there
+    sim.submit(cmd.Batch((cmd.SetSpeed(2.0), cmd.Tap(force=(0.3, 0.0, 0.0)), cmd.SetSpeed(0.5))))
+    view = sim.flush()
+    assert view.speed == 0.5
+    assert view.status.code is Code.REFUSED and "a tap" in view.status.detail
+
+
+def test_a_view_drawn_after_a_model_change_is_drawn_from_its_own_recording():
+    """The drawing thread draws a view the simulation thread published before it switched models
+    (both -> MuJoCo alone): the view carries its own frozen recording and grasp frames, so the
+    paper model's trail is still there to draw (reading the loop's new recording raised KeyError
+    'paper:q' and left 'the page could not be drawn' on the status line until Reset)."""
+    from blindgrasp.app.web.server import trail_window
+    from blindgrasp.sim.backends import make_models
+
+    sim = SimLoop(make_models("both"), load_scenario("hold"), running=False, make_models=make_models)
+    for _ in range(30):
+        sim.execute(cmd.Step())
+    both = sim.view
+    sim.execute(cmd.SetModels("mujoco"))
+    assert list(sim.view.snapshots) == ["mujoco"] and "paper:q" not in sim.view.recording.shapes
+    trail = trail_window(both, "paper")  # the old view, after the switch
+    assert len(trail["q"]) > 3 and np.all(np.isfinite(trail["q"]))
+    assert len(both.recording) == 31 and both.grasp_frames.keys() == {"mujoco", "paper"}
+
+
+def test_the_state_is_the_simulation_thread_s_while_it_runs(loop):
+    """Ownership, checked: while the thread runs, reading the loop's state from another thread
+    raises; the published view, flush() and inspect() are the ways in."""
+    from blindgrasp.app.loop.simloop import OwnerError
+
+    with pytest.raises(OwnerError, match="loop.view"):
+        _ = loop.recording
+    with pytest.raises(OwnerError):
+        loop.status = None
+    loop.submit(cmd.SetGain("f_d", 1.1))
+    assert loop.flush().settings.gains.f_d == 1.1  # a view holding the command, once flush returns
+    assert loop.inspect(lambda state: state.backend.gains.f_d) == 1.1
+    assert threading_name_of(loop) == "blindgrasp-sim"
+
+
+def threading_name_of(loop) -> str:
+    import threading
+
+    return loop.inspect(lambda state: threading.current_thread().name)

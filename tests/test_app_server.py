@@ -1,8 +1,5 @@
 """The web app without a browser: viser on port 0, Python websocket clients speaking its protocol."""
 
-import dataclasses
-import time
-
 import numpy as np
 import pytest
 
@@ -41,14 +38,15 @@ def test_pause_step_reset_go_through_the_queue(app):
     try:
         client.click(client.gui_uuid("Pause"))
         assert wait_until(lambda: not loop.view.running)
-        t_paused = loop.view.t
-        time.sleep(0.3)
-        assert loop.view.t == t_paused and loop.backend.time == pytest.approx(t_paused)  # paused means paused
+        t_paused = loop.flush().t
+        for _ in range(3):  # paused means paused: ticks go by, the time stands
+            assert loop.flush().t == t_paused and loop.inspect(lambda s: s.backend.time) == pytest.approx(t_paused)
         client.click(client.gui_uuid("Step 10 ms"))
         # One step is 10 ms of simulated time, then the simulation stays paused there.
         assert wait_until(lambda: abs(loop.view.t - (t_paused + 0.01)) < 1e-9)
-        time.sleep(0.3)
-        assert loop.backend.time == pytest.approx(t_paused + 0.01, abs=loop.backend.dt / 2)
+        loop.flush()
+        time_now, dt = loop.inspect(lambda s: (s.backend.time, s.backend.dt))
+        assert time_now == pytest.approx(t_paused + 0.01, abs=dt / 2)
         assert not loop.view.running
         client.click(client.gui_uuid("Reset"))
         assert wait_until(lambda: loop.view.t < 0.2 and loop.view.status.code in (Code.RESET, Code.RUNNING))
@@ -77,9 +75,10 @@ def test_disconnect_mid_drag_keeps_the_last_target(app):
     client.drag_target(goal, end=False)
     assert wait_until(lambda: np.allclose(app.loop.view.settings.targets.x_d, goal))
     client.close()
-    time.sleep(0.5)
-    np.testing.assert_allclose(app.loop.view.settings.targets.x_d, goal)
-    assert app.loop.view.running
+    assert wait_until(lambda: not app.panels), "the viewer's leaving was never seen"
+    view = app.flush()
+    np.testing.assert_allclose(view.settings.targets.x_d, goal)
+    assert view.running
 
 
 def test_nan_gizmo_pose_is_ignored(app):
@@ -98,11 +97,11 @@ def test_nan_gizmo_pose_is_ignored(app):
         client.close()
 
 
-def test_the_gizmo_is_moved_back_on_viser_s_event_loop(app):
-    """The drawing thread puts a viewer's gizmo at the target in force through viser's event loop,
-    not from its own thread: there viser writes a drag's pose and runs its callback in one step,
-    and a put-back from another thread fell in between and lost the drag (seen under load). With
-    the event loop held, the gizmo has not moved; once it runs, it has."""
+def test_the_gizmo_is_moved_on_viser_s_event_loop(app):
+    """The drawing thread hands its writes to viser's event loop: there viser writes a drag's pose
+    and runs its callback in one step, and a put-back from another thread fell in between and lost
+    the drag (seen under load). With the event loop held, a new target is applied and published
+    but no gizmo moves; once it runs, the gizmo is there."""
     import threading
 
     from blindgrasp.app.web.scene import gizmo_pose
@@ -110,28 +109,41 @@ def test_the_gizmo_is_moved_back_on_viser_s_event_loop(app):
     client = ViserTestClient(app.server.get_port())
     try:
         client.owner("/target")  # the panel and its gizmo are there
-        app.drawer.stop()  # only the moves made here
         panel = only_panel(app)
         grasp = app.loop.view.grasp_frame
         goal = Targets(grasp[0] + np.array([0.0, 0.003, 0.0]), grasp[1])
-        view = dataclasses.replace(app.loop.view, settings=dataclasses.replace(app.loop.view.settings, targets=goal))
         held, release = threading.Event(), threading.Event()
 
         def hold() -> None:
             held.set()
-            release.wait(5.0)
+            release.wait(30.0)
 
-        app.server.get_event_loop().call_soon_threadsafe(hold)
-        assert held.wait(5.0)
+        app.events.call(hold)
+        assert held.wait(30.0)
         before = np.array(panel.gizmo.position)
-        panel.show_target(view)
-        time.sleep(0.2)
-        np.testing.assert_array_equal(panel.gizmo.position, before)  # not moved from this thread
+        app.loop.submit(SetTarget(goal, "test"))
+        view = app.loop.flush()  # applied and published (the drawing thread now waits on the loop)
+        assert np.allclose(view.settings.targets.x_d, goal.x_d)
+        np.testing.assert_array_equal(panel.gizmo.position, before)  # nothing written off the event loop
         release.set()
-        expected = gizmo_pose(goal, grasp[1])[0]
-        assert wait_until(lambda: np.allclose(panel.gizmo.position, expected, atol=1e-12))
+        app.flush()
+        np.testing.assert_allclose(panel.gizmo.position, gizmo_pose(goal, grasp[1])[0], atol=1e-12)
     finally:
+        release.set()
         client.close()
+
+
+def test_the_write_check_catches_a_write_off_the_event_loop(app):
+    """The check every app of the tests runs under (tests/conftest.py): a write to viser from the
+    test's own thread is noted, with where it came from."""
+    from blindgrasp.app.web import viser_private
+
+    scene = app.scenes[app.loop.view.primary]
+    scene.object.position = (0.0, 0.0, 0.1)  # from this thread, on purpose
+    found = viser_private.write_violations()
+    assert found and "written from thread 'MainThread'" in found[0] and "test_app_server.py" in found[0]
+    app.events.run(lambda: setattr(scene.object, "position", (0.0, 0.0, 0.1)))  # on the loop: fine
+    assert viser_private.write_violations() == []
 
 
 def test_new_client_gets_the_current_state(app):
@@ -169,7 +181,7 @@ def test_two_gain_edits_inside_one_tick_are_both_kept():
         client.send("GuiUpdateMessage", uuid=client.gui_uuid("f_d [N]"), updates={"value": 1.5})
         client.send("GuiUpdateMessage", uuid=client.gui_uuid("K_px (diag)"), updates={"value": [100.0, 120.0, 140.0]})
         assert wait_until(lambda: application.loop._commands.qsize() == 2)
-        application.loop.tick()  # one tick drains both
+        application.loop.tick()  # one tick drains both (the thread never started: the test is its owner)
         gains = application.loop.backend.gains
         assert gains.f_d == 1.5 and list(gains.K_px) == [100.0, 120.0, 140.0]
     finally:

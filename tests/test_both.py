@@ -1,7 +1,5 @@
 """Both dynamics in one scene: MuJoCo and the paper's model in lockstep, the ghost, the trails."""
 
-import time
-
 import numpy as np
 import pytest
 
@@ -99,14 +97,14 @@ def test_contact_trails_follow_the_contact_points():
     application.loop.submit(cmd.SetSpeed(2.0))
     application.loop.start()
     try:
-        assert application.display["trails"]  # on in the side-by-side view
+        assert application.loop.view.display.trails  # on in the side-by-side view
         assert wait_until(lambda: application.loop.view.t > 2.0, timeout=30)
         application.loop.submit(cmd.Pause())
-        assert wait_until(lambda: not application.loop.view.running)
-        time.sleep(0.5)  # a read-out (5 Hz) redraws the trails at the instant paused at
+        view = application.flush(whole=True)  # the trails drawn at the instant paused at
+        assert not view.running
         for name, scene in application.scenes.items():
-            p = "" if name == application.loop.primary else f"{name}:"
-            last = application.loop.recording.row(-1)
+            p = "" if name == view.primary else f"{name}:"
+            last = view.recording.row(-1)
             x, R, point, q = (last[p + k].astype(float) for k in ("x", "R", "contact_point", "q"))
             rots, centres = tip_poses(q[None], *application.kinematics.chain[:6])
             for j in range(3):

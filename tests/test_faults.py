@@ -1,7 +1,6 @@
 """Faults: hostile websocket messages, a stalled viewer, bad GUI numbers, the watchdog, the host."""
 
 import dataclasses
-import time
 
 import msgspec
 import numpy as np
@@ -11,7 +10,7 @@ from blindgrasp.app.tools.viser_client import ViserTestClient
 from blindgrasp.app.web.server import build_app, host_warning
 from blindgrasp.sim.backends.checks import SimulationDiverged, Watchdog
 from blindgrasp.sim.backends.mujoco import MujocoBackend
-from tests.conftest import wait_until
+from tests.conftest import roundtrip, wait_until
 
 
 def test_hostile_messages_stop_neither_the_simulation_nor_other_clients(app):
@@ -82,8 +81,7 @@ def test_bad_gui_numbers_are_refused(app):
     panel = next(iter(app.panels.values()))
     fields = next(f for f in panel.folders if hasattr(f, "fields")).fields
     assert fields["f_d"].value == gains.f_d and fields["K_px"].value[0] == 250.0  # the fields revert
-    time.sleep(0.3)
-    assert app.loop.view.settings.gains == gains  # nothing reached the simulation
+    assert roundtrip(app, client).settings.gains == gains  # nothing reached the simulation
     client.send("GuiUpdateMessage", uuid=client.gui_uuid("f_d [N]"), updates={"value": 1.5})
     assert wait_until(lambda: app.loop.view.settings.gains.f_d == 1.5)
     client.close()

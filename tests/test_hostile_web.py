@@ -89,10 +89,15 @@ def _rss_mb(pid: int) -> float:
 
 
 def _fill_history(app, rows: int) -> None:
-    recording = app.loop.recording
-    row = recording.row(-1)
-    for k in range(rows - len(recording)):  # values of one real sample
-        recording.add({**row, "t": 1000.0 + k * 0.01})
+    """The history filled to `rows` with copies of its last sample (on the simulation thread, its owner)."""
+
+    def fill(state) -> None:
+        recording = state.recording
+        row = recording.row(-1)
+        for k in range(rows - len(recording)):  # values of one real sample
+            recording.add({**row, "t": 1000.0 + k * 0.01})
+
+    app.loop.inspect(fill)
 
 
 # -- 1. another web page ---------------------------------------------------------------------------------

@@ -23,11 +23,12 @@ from blindgrasp.app.loop.status import Code
 from blindgrasp.app.tools.soak import rss_mb
 from blindgrasp.app.tools.viser_client import ViserTestClient
 from blindgrasp.app.web import traffic
+from blindgrasp.app.web.access import KEY_GAP_S
 from blindgrasp.app.web.panel.status import status_text
 from blindgrasp.app.web.server import build_app
 from blindgrasp.sim.backends.mujoco import MujocoBackend
 from blindgrasp.sim.scenario import load_scenario
-from tests.conftest import wait_until
+from tests.conftest import later, roundtrip, wait_until
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -317,16 +318,15 @@ def test_spectators_watch_and_the_presenter_steers(hall):
         assert viewer.props("Push with the mouse")["disabled"] is True
         assert viewer.props("Tap (50 ms)")["visible"] is False  # (viser cannot disable a button group)
         viewer.send("GuiUpdateMessage", uuid=viewer.gui_uuid("Tap (50 ms)"), updates={"value": "+z"})
-        time.sleep(0.5)
-        assert hall.loop.view.running and hall.loop.view.settings.gains == gains
-        assert hall.loop.view.settings.steer == "virtual"
-        assert not np.any(hall.loop.recording.data(names=["push"])["push"])  # nobody pushed
-        np.testing.assert_array_equal(hall.loop.view.settings.targets.x_d, x_d)
+        view = roundtrip(hall, viewer)
+        assert view.running and view.settings.gains == gains and view.settings.steer == "virtual"
+        assert not np.any(view.recording.data(names=["push"])["push"])  # nobody pushed
+        np.testing.assert_array_equal(view.settings.targets.x_d, x_d)
         # The wrong key changes nothing; the right one makes this viewer the presenter.
         viewer.send("GuiUpdateMessage", uuid=viewer.gui_uuid("Presenter key"), updates={"value": "guess"})
         viewer.click(viewer.gui_uuid("Become presenter"))
         assert wait_until(lambda: "not the presenter key" in " ".join(viewer.notifications()))
-        time.sleep(1.05)  # one try a second (app/web/access.py KEY_GAP_S)
+        hall.access.clock = later(hall.access.clock, KEY_GAP_S)  # one try a second: a second later
         viewer.send("GuiUpdateMessage", uuid=viewer.gui_uuid("Presenter key"), updates={"value": "lecture-42"})
         viewer.click(viewer.gui_uuid("Become presenter"))
         assert wait_until(lambda: viewer.props("Reset")["disabled"] is False)
@@ -415,9 +415,13 @@ def test_a_three_minute_export_streams_while_the_simulation_keeps_time(app):
     from blindgrasp.app.tools.viser_client import download
 
     loop = app.loop
-    row = loop.recording.row(-1)
-    for k in range(EXPORT_CAP - len(loop.recording)):  # fill the history (values of one real sample)
-        loop.recording.add({**row, "t": 1000.0 + k * 0.01})
+
+    def fill(state) -> None:  # the history filled (values of one real sample), on its owner's thread
+        row = state.recording.row(-1)
+        for k in range(EXPORT_CAP - len(state.recording)):
+            state.recording.add({**row, "t": 1000.0 + k * 0.01})
+
+    loop.inspect(fill)
     watcher = ViserTestClient(app.server.get_port())
     watcher.gui_uuid("Pause")
     pace = _sim_rate(loop)  # with the watcher connected, no export yet

@@ -2,7 +2,7 @@
 always gives the same motion, spectators follow the presenter, and bad lesson files are refused
 with the file and the field named."""
 
-import time
+import dataclasses
 
 import numpy as np
 import pytest
@@ -14,7 +14,7 @@ from blindgrasp.app.web.panel.status import status_text
 from blindgrasp.app.web.server import build_app
 from blindgrasp.sim.backends.mujoco import MujocoBackend
 from blindgrasp.sim.scenario import load_scenario
-from tests.conftest import wait_until
+from tests.conftest import roundtrip, wait_until
 from tests.lesson_driver import headless, play
 
 BUILT_IN = ("attitude", "blind", "mismatch", "position", "squeeze")
@@ -45,7 +45,7 @@ def test_every_chapter_runs_end_to_end(name):
         assert settings.gains == gains
         assert loop.speed == chapter.speed
         magnify = [a.on for a in chapter.actions if a.kind == "magnify"]
-        assert player.display == {**chapter.display, **({"magnify": magnify[-1]} if magnify else {})}
+        assert dataclasses.asdict(view.display) == {**chapter.display, **({"magnify": magnify[-1]} if magnify else {})}
         pauses = [a.t for a in chapter.actions if a.kind == "pause"]
         if pauses:
             assert view.t == pytest.approx(pauses[-1], abs=0.0105)
@@ -135,8 +135,7 @@ def test_spectators_follow_the_presenters_next(hall, browser):
         assert lesson.chapters[0].title in folder.text.content
         # A spectator's Next changes nothing.
         spectator.click(spectator.gui_uuid("Next"))
-        time.sleep(1.0)
-        assert hall.lesson.index == 0 and hall.loop.view.scenario.name == "blind, chapter 1"
+        assert roundtrip(hall, spectator).scenario.name == "blind, chapter 1" and hall.lesson.index == 0
         # The presenter's Next: the chapter starts for everyone (the scene is shared) and the
         # spectator's page shows its text; the camera turns to its preset on that page too.
         presenter.click(presenter.gui_uuid("Next"))
@@ -155,7 +154,7 @@ def test_spectators_follow_the_presenters_next(hall, browser):
         page.get_by_text(lesson.chapters[2].title, exact=True).wait_for()
         assert page.get_by_text("chapter 3 of 3").count() == 1
         assert hall.lesson.index == 2 and hall.loop.view.settings.terms.u_g
-        assert hall.display["traces"] is True
+        assert hall.loop.view.display.traces is True
     finally:
         presenter.close()
         spectator.close()

@@ -1,27 +1,13 @@
 """The panel's controls, each clicked or edited through a headless viewer as a person would."""
 
-import time
-
 import numpy as np
-import pytest
 
 from blindgrasp.app.loop import commands as cmd
 from blindgrasp.app.tools.viser_client import ViserTestClient
 from blindgrasp.app.web.panel.gains import _as_text
 from blindgrasp.control import Gains, Targets
-from tests.conftest import only_panel, wait_until
-
-
-@pytest.fixture
-def viewer(app):
-    client = ViserTestClient(app.server.get_port())
-    client.gui_uuid("Pause")  # the panel is there
-    yield client
-    client.close()
-
-
-def _set(viewer, label, value):
-    viewer.send("GuiUpdateMessage", uuid=viewer.gui_uuid(label), updates={"value": value})
+from tests.conftest import only_panel, roundtrip, wait_until
+from tests.conftest import set_value as _set
 
 
 def test_apply_home_and_snap_targets(app, viewer):
@@ -40,10 +26,10 @@ def test_apply_home_and_snap_targets(app, viewer):
     loop.submit(cmd.SetTarget(Targets(grasp[0] + [0.0, 0.004, 0.0], grasp[1]), "test"))
     assert wait_until(lambda: loop.view.snapshot.x_m[1] > grasp[0][1] + 0.002)
     viewer.click(viewer.gui_uuid("Pause"))
-    assert wait_until(lambda: not loop.view.running)
-    snap = loop.view.snapshot
+    snap = roundtrip(app, viewer).snapshot
+    assert not loop.view.running
     viewer.click(viewer.gui_uuid("Snap target to current virtual frame"))
-    assert wait_until(lambda: loop.view.target_source == "snap")
+    assert roundtrip(app, viewer).target_source == "snap"
     np.testing.assert_allclose(loop.view.settings.targets.x_d, snap.x_m, atol=1e-12)
     np.testing.assert_allclose(loop.view.settings.targets.r_d, snap.r_virtual, atol=1e-12)
 
@@ -64,9 +50,7 @@ def test_a_target_typed_before_the_first_frame_is_kept(app):
         _set(client, "x_d - x_M(0) [mm]", (1.0, 2.0, 0.0))
         assert wait_until(lambda: folder.offset.value == (1.0, 2.0, 0.0))
         view = app.loop.view
-        panel.view = view
-        folder.update(view, Shared(view, "", "", None, True))
-        time.sleep(0.3)  # what the frame puts is put on viser's event loop
+        app.events.run(lambda: setattr(panel, "view", view) or folder.update(view, Shared(view, "", "", None, True)))
         assert folder.offset.value == (1.0, 2.0, 0.0)
         client.click(client.gui_uuid("Apply target"))
         expected = Targets.from_turn(view.grasp_frame, [0.001, 0.002, 0.0], [0.0, 0.0, 0.0])
@@ -90,13 +74,13 @@ def test_a_switch_clicked_before_the_first_frame_stays_as_clicked(app):
         panel = only_panel(app)
         folder = next(f for f in panel.folders if isinstance(f, TermsFolder))
         _set(client, "u_s: stable grasping (16)", False)
-        assert wait_until(lambda: not app.loop.backend.terms.u_s and not folder.terms["u_s"].value)
-        panel.view = before
-        folder.update(before, Shared(before, "", "", None, True))
-        time.sleep(0.3)  # what the frame puts is put on viser's event loop
+        assert not roundtrip(app, client).settings.terms.u_s and not folder.terms["u_s"].value
+        app.events.run(
+            lambda: setattr(panel, "view", before) or folder.update(before, Shared(before, "", "", None, True))
+        )
         assert folder.terms["u_s"].value is False
         _set(client, "u_s: stable grasping (16)", True)
-        assert wait_until(lambda: app.loop.backend.terms.u_s)
+        assert roundtrip(app, client).settings.terms.u_s
     finally:
         client.close()
 
@@ -112,10 +96,9 @@ def test_the_servers_own_write_to_a_control_is_not_taken_as_input(app, viewer):
     folder = next(f for f in panel.folders if isinstance(f, TermsFolder))
     box = folder.terms["u_r"]
     assert box.value is True and panel.view.settings.terms.u_r
-    panel.show(box, False)
-    assert wait_until(lambda: box.value is False)
-    time.sleep(0.3)  # the callback viser ran for it has run
-    assert box.value is False and app.loop.backend.terms.u_r
+    app.events.run(panel.show, box, False)
+    app.events.barrier()  # the callback viser ran for it has run
+    assert box.value is False and app.loop.flush().settings.terms.u_r
 
 
 def test_the_steer_switch_submits_what_the_targets_steer(app, viewer):
@@ -127,26 +110,29 @@ def test_the_steer_switch_submits_what_the_targets_steer(app, viewer):
     _set(viewer, "Steer", "virtual frame (the paper's)")
     assert wait_until(lambda: app.loop.view.settings.steer == "virtual")
     _set(viewer, "Steer", "a made-up choice")  # only a hand-made message sends one: nothing changes
-    time.sleep(0.3)
-    assert app.loop.view.settings.steer == "virtual"
+    assert roundtrip(app, viewer).settings.steer == "virtual"
 
 
 def test_term_switches_and_gravity(app, viewer):
     loop = app.loop
+
+    def damping():
+        return loop.inspect(lambda s: s.backend.model.dof_damping[:13].copy())
+
     _set(viewer, "u_r: virtual attitude (26)", False)
-    assert wait_until(lambda: not loop.backend.terms.u_r)
-    assert loop.backend.terms.u_s and loop.backend.terms.u_x
+    terms = roundtrip(app, viewer).settings.terms
+    assert not terms.u_r and terms.u_s and terms.u_x
     _set(viewer, "u_s: stable grasping (16)", False)
-    assert wait_until(lambda: not loop.backend.terms.u_s)
-    np.testing.assert_array_equal(loop.backend.model.dof_damping[:13], 0.0)  # -C q_dot belongs to u_s
+    assert not roundtrip(app, viewer).settings.terms.u_s
+    np.testing.assert_array_equal(damping(), 0.0)  # -C q_dot belongs to u_s
     _set(viewer, "u_s: stable grasping (16)", True)
-    assert wait_until(lambda: loop.backend.terms.u_s)
-    np.testing.assert_allclose(loop.backend.model.dof_damping[:13], Gains().joint_damping)
+    assert roundtrip(app, viewer).settings.terms.u_s
+    np.testing.assert_allclose(damping(), Gains().joint_damping)
     _set(viewer, "Gravity", True)
-    assert wait_until(lambda: loop.backend.gravity_on)
-    np.testing.assert_allclose(loop.backend.model.opt.gravity, [0.0, 0.0, -9.81])
+    assert roundtrip(app, viewer).settings.gravity_on
+    np.testing.assert_allclose(loop.inspect(lambda s: s.backend.model.opt.gravity.copy()), [0.0, 0.0, -9.81])
     _set(viewer, "Gravity", False)
-    assert wait_until(lambda: not loop.backend.gravity_on)
+    assert not roundtrip(app, viewer).settings.gravity_on
 
 
 def test_table_1_reset_speed_and_preset(app, viewer):
@@ -172,11 +158,12 @@ def test_table_1_reset_speed_and_preset(app, viewer):
 
 
 def test_display_switches_change_the_shared_scene(app, viewer):
+    scene = app.scenes[app.loop.view.primary]
     _set(viewer, "Show F_s / F_x / F_r at the tips", True)
-    assert wait_until(lambda: app.display["forces"])
-    assert wait_until(lambda: app.scenes[app.loop.primary].term_forces.visible)
+    assert roundtrip(app, viewer).display.forces and scene.term_forces.visible
     _set(viewer, "Show traces of x and x_M", True)
-    assert wait_until(lambda: app.scenes[app.loop.primary].traces.visible, timeout=15)
+    assert wait_until(lambda: app.loop.view.t > 0.2)  # traces need ten samples
+    assert roundtrip(app, viewer).display.traces and scene.traces.visible
 
 
 def test_the_study_folder_loads_the_worst_point_of_a_sweep(app, viewer, tmp_path):
@@ -190,7 +177,7 @@ def test_the_study_folder_loads_the_worst_point_of_a_sweep(app, viewer, tmp_path
     (folder,) = [f for f in panel.folders if type(f).__name__ == "StudyFolder"]
     _set(viewer, "results.csv", str(tmp_path / "nowhere.csv"))
     viewer.click(viewer.gui_uuid("Read the results"))
-    time.sleep(0.3)
+    roundtrip(app, viewer)
     assert folder.results is None  # refused, with a notification
     _set(viewer, "results.csv", str(tmp_path / "study"))  # the folder will do
     viewer.click(viewer.gui_uuid("Read the results"))
@@ -200,11 +187,11 @@ def test_the_study_folder_loads_the_worst_point_of_a_sweep(app, viewer, tmp_path
     assert wait_until(lambda: folder.point.value == "0000")  # the smallest squeeze, f_d = 0.6
     viewer.click(viewer.gui_uuid("Load this point"))
     assert wait_until(lambda: app.loop.view.scenario is not None and app.loop.view.scenario.name == "hold-0000")
-    assert wait_until(lambda: app.loop.backend.gains.f_d == 0.6)
-    assert wait_until(lambda: app.loop.view.timeline_elapsed is not None)  # and it plays
+    view = roundtrip(app, viewer)
+    assert view.settings.gains.f_d == 0.6 and view.timeline_elapsed is not None  # and it plays
     _set(viewer, "Point", "0001")
     viewer.click(viewer.gui_uuid("Load this point"))
-    assert wait_until(lambda: app.loop.backend.gains.f_d == 1.4)
+    assert roundtrip(app, viewer).settings.gains.f_d == 1.4
 
 
 def test_a_lagging_view_puts_no_old_value_back_on_another_switch(app, viewer):
@@ -221,14 +208,17 @@ def test_a_lagging_view_puts_no_old_value_back_on_another_switch(app, viewer):
     folder = next(f for f in panel.folders if isinstance(f, TermsFolder))
     before = app.loop.view  # u_s and u_r on
     assert before.settings.terms.u_s and before.settings.terms.u_r
-    panel.view = before
-    folder.update(before, Shared(before, "", "", None, True))
+
+    def draw(view) -> None:  # what the drawing does, on the event loop
+        panel.view = view
+        folder.update(view, Shared(view, "", "", None, True))
+
+    app.events.run(draw, before)
     _set(viewer, "u_s: stable grasping (16)", False)
-    assert wait_until(lambda: not app.loop.backend.terms.u_s and not folder.terms["u_s"].value)
+    roundtrip(app, viewer)
+    assert not app.loop.view.settings.terms.u_s and not folder.terms["u_s"].value
     terms = dataclasses.replace(before.settings.terms, u_r=False)
     lagging = dataclasses.replace(before, settings=dataclasses.replace(before.settings, terms=terms))
-    panel.view = lagging
-    folder.update(lagging, Shared(lagging, "", "", None, True))
-    assert wait_until(lambda: not folder.terms["u_r"].value, timeout=5)  # the view's own change is shown
-    time.sleep(0.3)
+    app.events.run(draw, lagging)
+    assert not folder.terms["u_r"].value  # the view's own change is shown
     assert folder.terms["u_s"].value is False

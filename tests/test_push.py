@@ -290,12 +290,13 @@ def test_the_panel_taps_and_the_push_gizmo_pulls(app):
     loop = app.loop
     try:
         viewer.send("GuiUpdateMessage", uuid=viewer.gui_uuid("Tap (50 ms)"), updates={"value": "+y"})
-        assert wait_until(lambda: np.any(loop.recording.data(-20, names=["push"])["push"][:, 1] == 0.3))
+        assert wait_until(lambda: np.any(loop.view.recording.data(-20, names=["push"])["push"][:, 1] == 0.3))
         viewer.send("GuiUpdateMessage", uuid=viewer.gui_uuid("Push with the mouse"), updates={"value": True})
         assert viewer.owner("/push") != ""  # this viewer's own gizmo
         x = loop.view.snapshot.x.copy()
         viewer.drag_target(x + [0.0, 0.0, 0.01], name="/push", end=False)
-        assert wait_until(lambda: loop.pushing and loop.view.snapshot.push[2] > 0.05)
+        assert wait_until(lambda: loop.view.snapshot.push[2] > 0.05)
+        assert loop.inspect(lambda state: state.pushing)
         assert wait_until(lambda: loop.view.snapshot.x[2] > x[2] + 1e-3)
         assert wait_until(
             lambda: any(
@@ -304,6 +305,7 @@ def test_the_panel_taps_and_the_push_gizmo_pulls(app):
             )
         )
         viewer.drag_target(x + [0.0, 0.0, 0.01], name="/push", start=False)
-        assert wait_until(lambda: not loop.pushing and not np.any(loop.view.snapshot.push))
+        assert wait_until(lambda: not np.any(loop.view.snapshot.push))
+        assert not loop.inspect(lambda state: state.pushing)
     finally:
         viewer.close()

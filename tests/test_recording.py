@@ -129,3 +129,36 @@ def test_the_history_records_a_sample_row_as_its_snapshot():
             np.testing.assert_array_equal(a[name], b[name], err_msg=name)
     assert live["paper"].multipliers is None and np.isnan(fast.recording.row(0)["paper:multipliers"]).all()
     assert np.isfinite(rows["paper"][ROW["multipliers"]]).all()  # the first pass had finite ones
+
+
+def test_a_frozen_view_keeps_its_rows_whatever_the_recording_does():
+    """Recording.frozen(): the rows held then, and exactly those, after more rows, a cap's drop,
+    a branch's cut and rows written anew after it, and a reset (the app's views carry one: the
+    drawing thread reads it while the simulation thread records on)."""
+    rec = Recording({"t": ((), np.float64), "x": ((3,), np.float32)}, cap=20, chunk=10)
+    for k in range(15):
+        rec.add({"t": float(k), "x": np.full(3, k)})
+    view = rec.frozen()
+    expected = view.data()
+    rec.truncate(12)  # a branch cuts inside the view's last chunk, and rows are written anew after the cut
+    for _ in range(5):
+        rec.add({"t": -1.0, "x": np.full(3, -1)})
+    for k in range(20, 60):  # more rows: the cap drops the oldest chunks
+        rec.add({"t": float(k), "x": np.full(3, k)})
+    rec.clear()
+    got = view.data()
+    assert len(view) == 15 and view.count == 15 and not view.full
+    for name in expected:
+        np.testing.assert_array_equal(got[name], expected[name])
+    assert view.search("t", 7.5) == 7 and view.row(-1)["t"] == 14.0
+
+
+def test_search_finds_the_row_across_chunks_without_copying_every_column():
+    """Recording.search is a binary search on one column: the same answers as np.searchsorted on
+    the whole column, at chunk boundaries, before the first row and past the last."""
+    rec = Recording({"t": ((), np.float64), "big": ((500,), np.float32)}, cap=40, chunk=10)
+    for k in range(57):
+        rec.add({"t": 0.01 * k, "big": np.zeros(500)})
+    t = rec.data(names=("t",))["t"]
+    for value in [-1.0, 0.0, 0.005, *t, *(t + 1e-9), *(t - 1e-9), 0.56, 99.0]:
+        assert rec.search("t", value) == max(int(np.searchsorted(t, value, side="right")) - 1, 0), value

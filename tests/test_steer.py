@@ -49,5 +49,5 @@ def test_the_app_switches_the_steering_and_records_it():
     loop.submit(cmd.SetSteer("object"))
     loop.submit(cmd.Step(0.02))
     loop.tick(budget=10.0)
-    assert loop.backend.steer == "object" and loop.settings.steer == "object"
+    assert loop.backend.steer == "object" and loop.settings.steer == "object"  # (the test owns a loop without a thread)
     assert np.all(loop.recording.data(names=("steer",))["steer"][-1:] == 1.0)  # in the history, for a branch

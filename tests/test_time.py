@@ -1,8 +1,6 @@
 """Time in the app: scrub the history, go live, branch (exactly), replay, and the two defects of
 the first version (the demo playing to nobody, the timeline overriding a person's target)."""
 
-import time
-
 import numpy as np
 import pytest
 
@@ -16,7 +14,7 @@ from blindgrasp.app.web.server import build_app
 from blindgrasp.sim.backends import make_models
 from blindgrasp.sim.backends.mujoco import MujocoBackend
 from blindgrasp.sim.scenario import load_scenario
-from tests.conftest import wait_until
+from tests.conftest import roundtrip, wait_until
 
 
 def test_scrubbing_shows_the_recorded_instant_and_live_returns(app):
@@ -26,16 +24,17 @@ def test_scrubbing_shows_the_recorded_instant_and_live_returns(app):
     client = ViserTestClient(app.server.get_port())
     try:
         client.send("GuiUpdateMessage", uuid=client.gui_uuid("Time [s]"), updates={"value": 1.0})
-        assert wait_until(lambda: loop.view.mode == "scrub" and abs(loop.view.shown_t - 1.0) < 1e-9)
-        recorded = loop.recording.row(loop.recording.search("t", 1.0 + 1e-9))
+        view = roundtrip(app, client)
+        assert view.mode == "scrub" and abs(view.shown_t - 1.0) < 1e-9
+        recorded = view.recording.row(view.recording.search("t", 1.0 + 1e-9))
         assert abs(recorded["t"] - 1.0) < 1e-9
         # The scene draws the recorded instant: /object_frame at the pose recorded at 1.0 s.
         assert client.wait_for(
             lambda: (p := client.positions("/object_frame")) and np.allclose(p[-1], recorded["x"], atol=1e-6)
         )
         t_present = loop.view.t
-        time.sleep(0.3)
-        assert loop.view.t == t_present and not loop.view.running  # rewinding pauses the present
+        for _ in range(3):  # ticks go by
+            assert loop.flush().t == t_present and not loop.view.running  # rewinding pauses the present
         assert loop.view.status.code is Code.SHOWING and loop.view.status.t == pytest.approx(1.0)
         client.click(client.gui_uuid("Live"))
         assert wait_until(lambda: loop.view.mode == "live" and loop.view.running and loop.view.t > t_present + 0.2)
@@ -55,9 +54,19 @@ def _tick(loop: SimLoop, *commands) -> None:
     loop.publish()
 
 
-def _stepped_loop(backend_name: str) -> SimLoop:
+class HandClock:
+    """A wall clock a test moves by hand."""
+
+    def __init__(self) -> None:
+        self.now = 100.0
+
+    def __call__(self) -> float:
+        return self.now
+
+
+def _stepped_loop(backend_name: str, clock=None) -> SimLoop:
     """paper-steps on a loop that only moves when told to (no thread): exact and quick."""
-    loop = SimLoop(make_models(backend_name), load_scenario("paper-steps"), running=False)
+    loop = SimLoop(make_models(backend_name), load_scenario("paper-steps"), running=False, clock=clock or HandClock())
     loop.submit(cmd.RunTimeline())
     _tick(loop, cmd.Pause())
     return loop
@@ -69,7 +78,7 @@ def _branch(loop: SimLoop, at: float, seconds: float, *edits) -> None:
 
 
 def _states(loop: SimLoop, t0: float, t1: float) -> np.ndarray:
-    data = loop.recording.data(names=("t", "state"))
+    data = loop.view.recording.data(names=("t", "state"))
     keep = (data["t"] >= t0 - 1e-9) & (data["t"] <= t1 + 1e-9)
     return data["t"][keep], data["state"][keep]
 
@@ -105,7 +114,8 @@ def test_a_branch_with_another_gain_differs():
 
 
 def test_back_and_replay():
-    loop = _stepped_loop("mujoco")
+    clock = HandClock()
+    loop = _stepped_loop("mujoco", clock)
     _tick(loop, cmd.Step(6.0))
     _tick(loop, cmd.Back(1.0))
     assert loop.view.mode == "scrub" and loop.view.shown_t == pytest.approx(5.0)
@@ -113,11 +123,16 @@ def test_back_and_replay():
     assert loop.view.shown_t == pytest.approx(4.0)
     _tick(loop, cmd.Replay(seconds=0.2, speed=0.25))
     assert loop.view.mode == "replay" and loop.view.shown_t == pytest.approx(5.8)
-    time.sleep(0.4)  # 0.4 s of wall time is 0.1 s of the replay
+    clock.now += 0.4  # 0.4 s of wall time is 0.1 s of the replay
     _tick(loop)
-    assert 5.85 <= loop.view.shown_t <= 5.95
+    assert loop.view.shown_t == pytest.approx(5.9)
+    clock.now += 0.39
+    _tick(loop)
+    assert loop.status.code is Code.REPLAYING
     # The replay ends held at the present, rewound; Live runs on as before the rewind (here: paused).
-    assert wait_until(lambda: (_tick(loop), loop.status.code is Code.REPLAY_FINISHED)[1], timeout=3)
+    clock.now += 0.02
+    _tick(loop)
+    assert loop.status.code is Code.REPLAY_FINISHED
     assert loop.view.mode == "scrub" and loop.view.shown_t == pytest.approx(6.0) and not loop.view.running
     _tick(loop, cmd.Live())
     assert loop.view.mode == "live" and not loop.view.running
@@ -164,9 +179,9 @@ def test_the_scenario_starts_when_the_first_viewer_connects():
     application.loop.start()
     first = second = None
     try:
-        time.sleep(1.0)
-        assert application.loop.view.t == 0.0 and application.loop.view.timeline_elapsed is None
-        assert application.loop.view.status.code is Code.WAITING
+        for _ in range(5):  # ticks go by: it holds
+            view = application.flush()
+            assert view.t == 0.0 and view.timeline_elapsed is None and view.status.code is Code.WAITING
         first = ViserTestClient(application.server.get_port())
         assert wait_until(lambda: application.loop.view.timeline_elapsed is not None and application.loop.view.t > 0.3)
         assert application.loop.view.status.name == "paper-steps"
@@ -182,10 +197,6 @@ def test_the_scenario_starts_when_the_first_viewer_connects():
         application.stop()
 
 
-# Once more on failure: the app starts the timeline when its first viewer has drawn (or 20 s
-# have passed); on a loaded machine that start can come after this test's drag and restart the
-# timeline under it. A test that fails twice fails.
-@pytest.mark.flaky(reruns=1)
 def test_a_target_given_by_hand_stops_the_timeline(app):
     """A drag while the timeline runs takes over: the timeline's next set-point no longer
     overwrites it, and the status line says so."""
@@ -197,7 +208,7 @@ def test_a_target_given_by_hand_stops_the_timeline(app):
     try:
         goal = loop.view.grasp_frame[0] + np.array([0.002, 0.0, 0.0])
         client.drag_target(goal)
-        assert wait_until(lambda: loop.view.status.code is Code.TIMELINE_STOPPED)
+        assert roundtrip(app, client).status.code is Code.TIMELINE_STOPPED
         loop.submit(cmd.SetSpeed(4.0))
         assert wait_until(lambda: loop.view.t > 1.3, timeout=20)  # past the timeline's 1 s set-point
         np.testing.assert_allclose(loop.view.settings.targets.x_d, goal)

@@ -213,17 +213,17 @@ def test_the_app_downloads_a_video_of_the_recorded_window(gl, app, tmp_path, mon
 
     loop = app.loop
     # more than the half second the video shows (on a fast machine the test reaches here sooner)
-    assert wait_until(lambda: len(loop.recording) > 80, timeout=60)
+    assert wait_until(lambda: len(loop.view.recording) > 80, timeout=60)
     client = ViserTestClient(app.server.get_port())
     try:
         button = client.gui_uuid(VIDEO_LABEL)
         client.click(button)
         assert client.wait_for(lambda: client.props(VIDEO_LABEL).get("label") == VIDEO_BUSY, timeout=10)
-        t_clicked = loop.t
+        t_clicked = loop.view.t
         start, got = client.wait_for_download(timeout=300)
         assert start is not None and len(got) >= start["part_count"], "the download never completed"
         assert client.wait_for(lambda: client.props(VIDEO_LABEL).get("label") == VIDEO_LABEL, timeout=10)
-        assert loop.t > t_clicked  # the physics ran while the video was made
+        assert loop.view.t > t_clicked  # the physics ran while the video was made
         assert start["filename"] == FILES["mp4"]
         path = tmp_path / start["filename"]
         path.write_bytes(b"".join(bytes(m["content"]) for m in sorted(got, key=lambda m: m["part_index"])))

@@ -45,6 +45,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from blindgrasp.app.loop import commands as cmd
+from blindgrasp.app.loop.view import DISPLAY_KEYS
 from blindgrasp.control.errors import ConfigError
 from blindgrasp.control.gains import GAIN_SIZES, TERM_NAMES, Terms
 from blindgrasp.control.paths import LESSONS, packaged, packaged_names
@@ -65,7 +66,7 @@ from blindgrasp.sim.views import VIEWS
 TOP_KEYS = {"name", "title", "chapter"}
 SCENARIO_KEYS = {"keyframe", "duration", "gravity", "gains", "terms", "setpoint", "disturbance"}
 CHAPTER_KEYS = {"title", "text", "question", "scenario", "speed", "camera", "display", "action"} | SCENARIO_KEYS
-DISPLAY_KEYS = ("forces", "traces", "trails", "magnify")  # the shared scene's switches (app/web/server.py)
+
 ACTION_KEYS = {
     "run": set(),
     "pause": set(),

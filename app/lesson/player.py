@@ -21,14 +21,16 @@ class _Step:
 
 
 class LessonPlayer:
-    """Which lesson and which chapter: one for the whole app, not one per viewer.
+    """Which lesson and which chapter: one for the whole app, not one per viewer. Its state is
+    shared by viser's event loop (a steering viewer's go / next / back) and the simulation thread
+    (on_view): `_lock` guards it.
 
     Only a steering viewer's panel calls go() / next() / back(); every panel shows `version`'s
     chapter. The actions wait on published views (the simulation thread calls on_view): they are
     submitted when the simulated time they wait for has come, whatever the wall clock did."""
 
-    def __init__(self, loop, display: dict) -> None:
-        self.loop, self.display = loop, display
+    def __init__(self, loop) -> None:
+        self.loop = loop
         self.lesson: Lesson | None = None
         self.index = 0
         self.version = 0  # bumps on every chapter start: the panels redraw the text, set the camera
@@ -76,7 +78,6 @@ class LessonPlayer:
             self.index = index
             chapter = self.lesson.chapters[index]
             scenario = dataclasses.replace(chapter.scenario)  # a new object: the views that show it are this start's
-            self.display.update(chapter.display)
             self._plan = self._plan_of(chapter, scenario)
             self.version += 1
             self._advance(None)
@@ -97,7 +98,11 @@ class LessonPlayer:
 
     def _plan_of(self, chapter: Chapter, scenario: Scenario) -> list[_Step]:
         """The chapter's start (one batch) and its actions as steps."""
-        first = [cmd.LoadScenario(scenario), cmd.SetSpeed(chapter.speed)]
+        first = [
+            cmd.LoadScenario(scenario),
+            cmd.SetSpeed(chapter.speed),
+            cmd.SetDisplay(tuple(chapter.display.items())),
+        ]
         steps: list[_Step] = []
         started = False
 
@@ -146,8 +151,7 @@ class LessonPlayer:
         return [_Step(None, lambda: [cmd.Batch(tuple(first))], "start"), *steps]
 
     def _magnify(self, on: bool) -> list:
-        self.display["magnify"] = on
-        return []
+        return [cmd.SetDisplay((("magnify", on),))]
 
 
 def _replay_done(ours) -> list[_Step]:

@@ -12,6 +12,7 @@ import math
 from dataclasses import dataclass
 from typing import ClassVar
 
+from blindgrasp.app.loop.view import DISPLAY_KEYS
 from blindgrasp.control import Gains, Targets
 from blindgrasp.control.errors import ConfigError
 from blindgrasp.control.gains import GAIN_SIZES, STEER_MODES, TERM_NAMES
@@ -185,10 +186,13 @@ BY_HAND = ("gizmo", "gui", "snap", "home", "clamped")  # the target sources that
 
 @dataclass(frozen=True)
 class SetTarget:
-    """A target given by a person (gizmo, panel) or a program; a person's takes over the timeline."""
+    """A target given by a person (gizmo, panel) or a program; a person's takes over the timeline.
+    drag: one pose of a drag (a flood of them): consecutive drag poses in the queue are merged
+    into the newest when the loop drains it, in their place among the other commands."""
 
     targets: Targets
     source: str = "gui"  # "gizmo" | "gui" | "snap" | "home" | "clamped" | a program's name
+    drag: bool = False
 
     @property
     def by_hand(self) -> bool:
@@ -295,6 +299,27 @@ class Batch:
 
 
 @dataclass(frozen=True)
+class SetDisplay:
+    """Switch what the shared scene draws beyond the hand (app/loop/view.py Display), for every
+    viewer: pairs (name, on) of DISPLAY_KEYS."""
+
+    switches: tuple
+
+    def __post_init__(self) -> None:
+        for name, on in self.switches:
+            _known(name, DISPLAY_KEYS, "display switch")
+            if not isinstance(on, bool):
+                raise ConfigError(f"display switch {name}: expected true or false, got {on!r}")
+
+
+@dataclass(frozen=True)
+class DrawingFailed:
+    """The page could not be drawn (the drawing thread reports it): on the status line until a Reset."""
+
+    detail: str
+
+
+@dataclass(frozen=True)
 class ResumeFromHere:
     """Branch: restore the instant shown, discard the later history, run on with the settings now."""
 
@@ -333,4 +358,14 @@ Command = (
     | PauseAt
     | Batch
     | SetSteer
+    | SetDisplay
+    | DrawingFailed
 )
+
+
+def merges(first, second) -> bool:
+    """Whether `second`, queued right after `first`, supersedes it: consecutive poses of a drag
+    (the target gizmo's, the push gizmo's). The order of everything else is kept."""
+    if isinstance(first, SetTarget) and isinstance(second, SetTarget):
+        return first.drag and second.drag
+    return isinstance(first, PushDrag) and isinstance(second, PushDrag)

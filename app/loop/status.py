@@ -10,6 +10,8 @@ import enum
 import math
 from dataclasses import dataclass
 
+from blindgrasp.sim.backends.checks import SETTLE_S, Watchdog
+
 
 class Code(enum.Enum):
     WAITING = "waiting"  # for the first viewer to draw the page
@@ -66,3 +68,55 @@ class Status:
 
 def running_or_paused(running: bool) -> Status:
     return Status(Code.RUNNING if running else Code.PAUSED)
+
+
+# The statuses the loop's own running/paused line may replace; the others stay until a command or
+# an event says something new.
+PASSING = (
+    Code.RUNNING,
+    Code.PAUSED,
+    Code.PAUSED_AT,
+    Code.HISTORY_FULL,
+    Code.SLOW,
+    Code.RESET,
+    Code.MODELS,
+    Code.SCENARIO_RUNNING,
+)
+SLOW_BELOW = 0.8  # the real-time factor achieved, as a fraction of the speed asked, below which it is "slow"
+SLOW_AFTER_S = 1.0  # ... once this much has been simulated (the first second warms up)
+
+
+@dataclass(frozen=True)
+class Situation:
+    """What the status policy reads of the live models after a step (app/loop/state.py makes it)."""
+
+    t: float
+    live: bool  # not rewound
+    running: bool
+    dropped: bool  # the drop monitor saw the object go
+    detached: tuple[str, ...]  # fingers with f_j <= 0 now
+    residual: float | None  # the constraint residual (None: a backend without one)
+    timeline: tuple[str, float, float] | None  # (scenario, s since it started, its duration) while it runs
+    rtf: float  # achieved
+    speed: float  # asked
+    history_full: bool
+
+
+def next_status(current: Status, s: Situation) -> Status:
+    """The status after a step: a warning for what the models do now, else the scenario's progress,
+    else a note that the loop cannot keep up, else running or paused. An error, a rewound view and
+    a drop keep what they said; so does an event's status (a tap, a refusal) until it is passed."""
+    if current.level == "error" or not s.live or s.dropped:
+        return current
+    if s.detached and s.t > SETTLE_S:
+        return Status(Code.DETACHED, t=s.t, names=s.detached)
+    if s.residual is not None and s.residual > Watchdog.WARN_RESIDUAL:
+        return Status(Code.RESIDUAL, value=s.residual)
+    if s.timeline is not None:
+        name, elapsed, duration = s.timeline
+        return Status(Code.SCENARIO_PROGRESS, name=name, value=elapsed, seconds=duration)
+    if s.running and s.rtf < SLOW_BELOW * s.speed and s.t > SLOW_AFTER_S:
+        return Status(Code.SLOW, value=s.rtf, speed=s.speed)
+    if current.level not in ("ok", "note") or current.code in PASSING:
+        return Status(Code.HISTORY_FULL, running=s.running) if s.history_full else running_or_paused(s.running)
+    return current

@@ -247,16 +247,18 @@ def bench_time(scrubs: int = 20) -> dict:
         latencies = []
         for k in range(scrubs):
             t = 0.5 + (k * 0.37) % 4.0
-            row = loop.recording.row(loop.recording.search("t", t + 1e-9))
+            recording = loop.view.recording
+            row = recording.row(recording.search("t", t + 1e-9))
             goal = np.asarray(row["x"], dtype=float)
             seen = len(client.positions("/object_frame"))
             start = time.perf_counter()
             client.send("GuiUpdateMessage", uuid=slider, updates={"value": round(t, 2)})
             if wait_until(functools.partial(_drawn, client, goal, seen), timeout=5, poll=0.001):
                 latencies.append((time.perf_counter() - start) * 1e3)
+        row_bytes = loop.inspect(lambda state: state.recording.row_bytes)
         return {
-            "history_bytes_per_sim_minute": loop.recording.row_bytes * round(60.0 / loop_sample_dt()),
-            "history_bytes_per_sample": loop.recording.row_bytes,
+            "history_bytes_per_sim_minute": row_bytes * round(60.0 / loop_sample_dt()),
+            "history_bytes_per_sample": row_bytes,
             "scrub_latency_ms": float(np.median(latencies)) if latencies else None,
             "scrub_latency_max_ms": float(np.max(latencies)) if latencies else None,
             "scrubs_drawn": f"{len(latencies)}/{scrubs}",

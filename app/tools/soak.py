@@ -114,7 +114,8 @@ def _churn(port, period, connections, x_m0, stop, counts, rng, ctx, flood_out, f
 
 def _history_mb(loop) -> float:
     """The memory the history's rows hold (its chunks are allocated ahead, touched as they fill)."""
-    return len(loop.recording) * loop.recording.row_bytes / 1e6
+    recording = loop.view.recording
+    return len(recording) * recording.row_bytes / 1e6
 
 
 def soak(
@@ -224,7 +225,7 @@ def soak(
         # A leak grows steadily; what is paid once (imports, the first download's machinery) comes
         # early. The second half's growth tells them apart.
         "rss_growth_second_half_beyond_history_mb": float(
-            rss_end - s[half, 2] - (loop.recording.nbytes / 1e6 - s[half, 4])
+            rss_end - s[half, 2] - (loop.inspect(lambda state: state.recording.nbytes) / 1e6 - s[half, 4])
         )
         if half
         else 0.0,

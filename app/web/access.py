@@ -80,6 +80,7 @@ class Access:
         self._student: int | None = None  # the viewer a presenter let steer
         self.roster_version = 0  # changes whenever a viewer comes, goes, is renamed or steers
         self._lock = threading.Lock()
+        self.clock = time.monotonic  # the key attempts' clock (a test moves its own)
         install_flood_guard()
 
     # -- the handshake (viser's event loop) --------------------------------------------------------
@@ -209,7 +210,7 @@ class Access:
         server) or "out" (KEY_TRIES failures: the caller disconnects the viewer)."""
         if self.everyone_steers:
             return "ok"
-        now = time.monotonic()
+        now = self.clock()
         with self._lock:
             failures, last = self._key_tries.get(client_id, (0, -1e9))
             if now - last < KEY_GAP_S:

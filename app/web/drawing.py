@@ -17,6 +17,7 @@ class Drawer:
         self._ready = threading.Condition()
         self._view = None
         self._stopped = False
+        self._drawn_seq = -1  # the newest view drawn (its seq)
         self.drawn = 0  # views drawn
         self.superseded = 0  # views replaced by a newer one before they were drawn
         self._thread = threading.Thread(target=self._run, name="blindgrasp-draw", daemon=True)
@@ -28,7 +29,7 @@ class Drawer:
             if self._view is not None:
                 self.superseded += 1
             self._view = view
-            self._ready.notify()
+            self._ready.notify_all()
 
     def _run(self) -> None:
         while True:
@@ -42,10 +43,19 @@ class Drawer:
                 self._draw(view)
             except Exception as exc:  # a drawing bug is reported, and the next view is drawn
                 self._on_error(exc)
-            self.drawn += 1
+            with self._ready:
+                self.drawn += 1
+                self._drawn_seq = max(self._drawn_seq, getattr(view, "seq", self._drawn_seq))
+                self._ready.notify_all()
+
+    def wait_drawn(self, seq: int, timeout: float = 30.0) -> None:
+        """Wait until the view numbered `seq`, or a newer one, has been drawn."""
+        with self._ready:
+            if not self._ready.wait_for(lambda: self._drawn_seq >= seq or self._stopped, timeout):
+                raise TimeoutError(f"view {seq} was not drawn in {timeout:g} s (drawn: {self._drawn_seq})")
 
     def stop(self, timeout: float = 5.0) -> None:
         with self._ready:
             self._stopped = True
-            self._ready.notify()
+            self._ready.notify_all()
         self._thread.join(timeout)

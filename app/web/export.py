@@ -16,6 +16,7 @@ import multiprocessing
 import os
 import secrets
 import shutil
+import signal
 import tempfile
 import threading
 import time
@@ -29,23 +30,34 @@ from blindgrasp.app.web import viser_private
 from blindgrasp.sim.output.files import csv_columns, write_csv
 from blindgrasp.sim.output.video import SPEED_RANGE, VIDEO_COLUMNS  # noqa: F401 (VIDEO_COLUMNS: the server's)
 from blindgrasp.sim.run import TRAJECTORY
+from blindgrasp.sim.study.pool import die_with_parent
 from blindgrasp.sim.views import FIRST_VIEW
 
 CHUNK_BYTES = 256 * 1024
 IN_FLIGHT = 2  # chunks queued for a viewer and not yet sent
 CSV_ROWS_PER_WRITE = 2000
-BUILD_TIMEOUT_S = 300.0
+# A build's time limit grows with the rows it formats (an HTML replay of a full 3-minute history is
+# the slowest: measured in the note of issue 35); the base covers a child's start and imports.
+BUILD_TIMEOUT_BASE_S = 120.0
+BUILD_TIMEOUT_PER_ROW_S = 0.02
+BUILD_NICE = 5  # the build child's niceness increment: the simulation comes first, the build is not starved
 MAX_DOWNLOADS = 3  # under way at once, server-wide (one builds, the others wait their turn or stream)
 VIDEO_S = 20.0  # the app's video: at most this many seconds of video, the newest of the recorded window
 VIDEO_TIMEOUT_S = 1200.0  # 600 frames at up to 2 s each on a loaded CPU (0.05 to 0.3 s is usual)
+FOLDER_PREFIX = "blindgrasp-export-"  # + the server's pid + "-": a folder whose server is gone is swept
 
 
-def video_meta(loop, view: str | None) -> dict:
+def build_timeout(rows: int) -> float:
+    """How long a build of `rows` recorded rows may take [s]."""
+    return BUILD_TIMEOUT_BASE_S + BUILD_TIMEOUT_PER_ROW_S * rows
+
+
+def video_meta(shown, view: str | None) -> dict:
     """What the app's video is made with: the model, the viewer's camera preset and the page's speed
-    (within the video's SPEED_RANGE)."""
-    speed = min(max(float(loop.speed), SPEED_RANGE[0]), SPEED_RANGE[1])
+    (within the video's SPEED_RANGE), as the published view `shown` has them."""
+    speed = min(max(float(shown.speed), SPEED_RANGE[0]), SPEED_RANGE[1])
     return {
-        "mjcf": str(loop.backend.mjcf),
+        "mjcf": shown.mjcf,
         "view": view or FIRST_VIEW,
         "speed": speed,
         "video_s": VIDEO_S,
@@ -94,9 +106,20 @@ def write_csv_file(path: Path, data: dict[str, np.ndarray], names) -> None:
 def build(kind: str, data_path: str, out_path: str, meta: dict) -> None:
     """Make the file to send from the recorded columns in data_path (an .npz): a child
     process's work, so that formatting 18,000 CSV rows or 9,000 replay frames never takes the
-    server's interpreter away from the simulation and the viewers."""
+    server's interpreter away from the simulation and the viewers. The child dies with the
+    server (SIGTERM, which removes its folder), and runs at BUILD_NICE."""
+    folder = Path(data_path).parent
+
+    def ended(signum, frame) -> None:
+        shutil.rmtree(folder, ignore_errors=True)
+        os._exit(1)
+
+    signal.signal(signal.SIGTERM, ended)
+    die_with_parent(signal.SIGTERM)
+    if os.getppid() != meta.get("parent", os.getppid()):  # the server died before the line above
+        ended(signal.SIGTERM, None)
     with contextlib.suppress(OSError):
-        os.nice(10)  # the simulation comes first
+        os.nice(BUILD_NICE)  # the simulation comes first
     with np.load(data_path) as npz:
         data = {k: npz[k] for k in npz.files}
     if kind == "csv":
@@ -130,22 +153,45 @@ class ExportCancelled(Exception):
 
 class Exporter:
     """Exports, limited server-wide: at most MAX_DOWNLOADS under way at once (building, waiting
-    to build, or streaming; a click beyond is told to try again), one per viewer, and one build at
-    a time (the recorded columns copied to a temporary .npz, which is the npz download as it
-    stands, then a child process builds a CSV or an HTML replay from it). Each file is streamed
-    to its viewer and deleted. A viewer that leaves cancels its export (its build child is
-    killed); shutdown() ends every child and removes every temporary folder."""
+    to build, or streaming; a click beyond is told to try again), one per viewer. CSV, npz, HTML
+    and .rrd are built one at a time (the frozen recording copied to a temporary .npz, which is
+    the npz download as it stands, then a child process builds the file from it); a video renders
+    in its own child, one at a time, apart from them (it takes minutes: another viewer's CSV does
+    not wait for it). Each file is streamed to its viewer and deleted. A viewer that leaves
+    cancels its export (its child is killed); shutdown() ends every child and removes every
+    temporary folder. What reaches viser (notifications, file parts) goes through its event loop.
 
-    def __init__(self) -> None:
+    Shared by the export threads and viser's event loop: `_busy`, `_children`, `_folders` and the
+    counts, under `_lock`."""
+
+    def __init__(self, events) -> None:
+        self.events = events
         self._busy: set[int] = set()
         self._lock = threading.Lock()
-        self._build = threading.Lock()  # one build at a time, server-wide
+        self._build = threading.Lock()  # one CSV / npz / HTML / .rrd build at a time, server-wide
+        self._video = threading.Lock()  # one video render at a time, server-wide
         self._children: set = set()
         self._folders: set[Path] = set()
         self._stopping = threading.Event()
-        self.completed = 0
-        self.cancelled = 0
-        self.failed: list[str] = []
+        self._completed = 0
+        self._cancelled = 0
+        self._failed: list[str] = []
+        sweep_folders()
+
+    @property
+    def completed(self) -> int:
+        with self._lock:
+            return self._completed
+
+    @property
+    def cancelled(self) -> int:
+        with self._lock:
+            return self._cancelled
+
+    @property
+    def failed(self) -> list[str]:
+        with self._lock:
+            return list(self._failed)
 
     def busy(self, client_id: int) -> bool:
         with self._lock:
@@ -159,9 +205,11 @@ class Exporter:
         arrays: Callable[[], dict],
         meta: dict | None = None,
         done: Callable[[str | None], None] | None = None,
+        rows: int = 0,
     ) -> str | None:
-        """Export `arrays()` as `kind` to `client`; the refusal (and nothing started) when this
-        viewer already has an export under way or the server has MAX_DOWNLOADS."""
+        """Export `arrays()` (of `rows` recorded rows) as `kind` to `client`; the refusal (and
+        nothing started) when this viewer already has an export under way or the server has
+        MAX_DOWNLOADS. done(error or None) is called on the event loop when it has ended."""
         with self._lock:
             if self._stopping.is_set():
                 return "the server is stopping"
@@ -172,7 +220,7 @@ class Exporter:
             self._busy.add(client.client_id)
         thread = threading.Thread(
             target=self._work,
-            args=(client, filename, kind, arrays, meta or {}, done),
+            args=(client, filename, kind, arrays, {"rows": rows, **(meta or {})}, done),
             daemon=True,
             name=f"blindgrasp-export-{client.client_id}",
         )
@@ -187,11 +235,12 @@ class Exporter:
 
     def _work(self, client, filename: str, kind: str, arrays, meta: dict, done) -> None:
         error = None
-        folder = Path(tempfile.mkdtemp(prefix="blindgrasp-export-"))
+        folder = Path(tempfile.mkdtemp(prefix=f"{FOLDER_PREFIX}{os.getpid()}-"))
         with self._lock:
             self._folders.add(folder)
         try:
-            while not self._build.acquire(timeout=0.1):  # waiting its turn; cancelled if the viewer leaves
+            turn = self._video if kind == "mp4" else self._build
+            while not turn.acquire(timeout=0.1):  # waiting its turn; cancelled if the viewer leaves
                 self._check(client)
             try:
                 self._check(client)
@@ -203,21 +252,24 @@ class Exporter:
                     write_npz(data_path, arrays())  # the copy lives only while it is written
                     out = data_path if kind == "npz" else self._run_child(client, kind, data_path, out, meta)
             finally:
-                self._build.release()
-            stream_file(client, out, filename, stop=self._stopping)
-            self.completed += 1
+                turn.release()
+            stream_file(client, out, filename, self.events, stop=self._stopping)
+            with self._lock:
+                self._completed += 1
         except ExportCancelled:
-            self.cancelled += 1
+            with self._lock:
+                self._cancelled += 1
         except Exception as exc:  # a failed export is reported to its viewer, never raised into viser
             error = f"{filename}: {exc}"
-            self.failed.append(error)
+            with self._lock:
+                self._failed.append(error)
         finally:
             shutil.rmtree(folder, ignore_errors=True)
             with self._lock:
                 self._folders.discard(folder)
                 self._busy.discard(client.client_id)
             if done is not None and not self._stopping.is_set():
-                done(error)
+                self.events.call(done, error)
 
     def _render_video(self, client, data: dict, out: Path, meta: dict) -> None:
         """The video by its own light renderer child (sim/output/video.py), niced, checked between
@@ -237,20 +289,21 @@ class Exporter:
             view=meta["view"],
             speed=meta["speed"],
             mjcf=meta["mjcf"],
-            nice=10,
+            nice=BUILD_NICE,
             window=video_window(data["t"], meta["speed"], meta["video_s"]),
             progress=going,
         )
 
     def _run_child(self, client, kind: str, data_path: Path, out: Path, meta: dict) -> Path:
         child = multiprocessing.get_context("spawn").Process(
-            target=build, args=(kind, str(data_path), str(out), meta), daemon=True
+            target=build, args=(kind, str(data_path), str(out), {**meta, "parent": os.getpid()}), daemon=True
         )
         with self._lock:
             self._children.add(child)
+        timeout = build_timeout(meta.get("rows", 0))
         try:
             child.start()
-            deadline = time.monotonic() + BUILD_TIMEOUT_S
+            deadline = time.monotonic() + timeout
             while child.is_alive():
                 child.join(0.1)
                 try:
@@ -262,7 +315,7 @@ class Exporter:
                 if time.monotonic() > deadline:
                     child.kill()
                     child.join(5.0)
-                    raise TimeoutError(f"building it took more than {BUILD_TIMEOUT_S:.0f} s")
+                    raise TimeoutError(f"building it took more than {timeout:.0f} s")
             if child.exitcode != 0 or not out.exists():
                 raise RuntimeError(f"building it failed (exit status {child.exitcode})")
             return out
@@ -276,23 +329,51 @@ class Exporter:
         with self._lock:
             children, folders = list(self._children), list(self._folders)
         for child in children:
-            with contextlib.suppress(Exception):
+            with contextlib.suppress(OSError, ValueError, AssertionError):  # gone already, or never started
                 child.kill()
                 child.join(5.0)
         for folder in folders:
             shutil.rmtree(folder, ignore_errors=True)
 
 
+def sweep_folders(root: Path | None = None) -> list[Path]:
+    """Remove the export folders of servers that are gone (killed: no shutdown() ran); the removed."""
+    root = Path(tempfile.gettempdir()) if root is None else root
+    removed = []
+    for folder in root.glob(f"{FOLDER_PREFIX}*-*"):
+        pid = folder.name[len(FOLDER_PREFIX) :].split("-", 1)[0]
+        if pid.isdigit() and not _alive(int(pid)):
+            shutil.rmtree(folder, ignore_errors=True)
+            removed.append(folder)
+    return removed
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # someone else's
+        return True
+    return True
+
+
 def stream_file(
-    client: viser.ClientHandle, path: Path, filename: str, chunk: int = CHUNK_BYTES, stop: threading.Event | None = None
+    client: viser.ClientHandle,
+    path: Path,
+    filename: str,
+    events,
+    chunk: int = CHUNK_BYTES,
+    stop: threading.Event | None = None,
 ) -> None:
-    """Send a file to one viewer as viser's download messages, never more than IN_FLIGHT chunks
-    ahead of what its connection has sent."""
+    """Send a file to one viewer as viser's download messages (queued on its event loop), never
+    more than IN_FLIGHT chunks ahead of what its connection has sent."""
     size = path.stat().st_size
     parts = max(1, -(-size // chunk))
     uuid = secrets.token_hex(16)
     mime = mimetypes.guess_type(filename, strict=False)[0] or "application/octet-stream"
-    viser_private.queue_message(
+    events.run(
+        viser_private.queue_message,
         client,
         viser_private.FileTransferStartDownload(
             save_immediately=True,
@@ -311,8 +392,10 @@ def stream_file(
                 if stop is not None and stop.is_set():
                     raise ExportCancelled("the server is stopping")
                 time.sleep(0.005)
-            viser_private.queue_message(
-                client,
-                viser_private.FileTransferPart(None, transfer_uuid=uuid, part_index=index, content=f.read(chunk)),
-            )
-            client.flush()
+            part = viser_private.FileTransferPart(None, transfer_uuid=uuid, part_index=index, content=f.read(chunk))
+            events.run(_send, client, part)
+
+
+def _send(client: viser.ClientHandle, message) -> None:
+    viser_private.queue_message(client, message)
+    client.flush()

@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import contextlib
+import math
+import os
 import signal
 import socket
 import sys
@@ -21,6 +23,7 @@ from blindgrasp.app.web import viser_private
 from blindgrasp.app.web.access import Access
 from blindgrasp.app.web.defaults import DEFAULT_HOST, DEFAULT_PORT, LOCAL_HOSTS, MAX_VIEWERS_DEFAULT
 from blindgrasp.app.web.drawing import Drawer
+from blindgrasp.app.web.events import EventLoop
 from blindgrasp.app.web.export import VIDEO_COLUMNS, Exporter, export_arrays, export_names, video_meta
 from blindgrasp.app.web.panel import Panel, Shared
 from blindgrasp.app.web.panel.plots import PLOT_HZ, plot_data
@@ -33,6 +36,7 @@ from blindgrasp.sim.backends.base import Backend
 from blindgrasp.sim.scenario import Scenario
 
 READOUT_HZ = 5.0
+CHECK_THREADS_ENV = "BLINDGRASP_CHECK_THREADS"  # set (the tests do): each viser write is checked to be on its loop
 
 
 class PortInUse(BlindgraspError, OSError):
@@ -56,7 +60,13 @@ def check_port_free(host: str, port: int) -> None:
 
 
 class App:
-    """The running web app: server, simulation loop, shared scene, viewers' panels."""
+    """The running web app: server, simulation loop, shared scene, viewers' panels.
+
+    Threads and what they own: the simulation thread owns the loop's state (app/loop); viser's
+    event loop owns every viser handle (the scene, the panels, the gizmos: app/web/events.py); the
+    drawing thread computes a frame from the newest published view and hands its writes to the
+    event loop. `panels` is the one thing two threads share here: the event loop adds and removes
+    viewers, the drawing thread asks who wants plots (`_panels_lock`)."""
 
     def __init__(
         self,
@@ -68,31 +78,36 @@ class App:
         queue_bounds: dict | None = None,
     ) -> None:
         self.server, self.loop, self.access = server, loop, access
+        self.events = EventLoop(server)
         self.queue_watch = QueueWatch(server, ws_servers or [], **(queue_bounds or {}))
         self.study: str | None = None  # a results.csv the Study folder offers (serve --study)
-        self.exporter = Exporter()
-        # What the shared scene draws beyond the hand (the presenter's switches); the contact trails
-        # are on when two models run side by side.
-        self.display = {"forces": False, "traces": False, "trails": len(loop.models) > 1, "magnify": False}
-        self.lesson = LessonPlayer(loop, self.display)  # which lesson and chapter: one for every viewer
+        self.exporter = Exporter(self.events)
+        self.lesson = LessonPlayer(loop)  # which lesson and chapter: one for every viewer
         self.panels: dict[int, Panel] = {}
         self._panels_lock = threading.Lock()
         self._start_on_first_viewer = start_on_first_viewer
         self._last_readout = self._last_plot = -1e9
-        kinematics = loop.backend.controller.kinematics
-        self.kinematics = kinematics
+        self._whole_from = math.inf  # the seq from which a view is drawn whole at once (flush(whole=True))
+        self.kinematics = loop.state.backend.controller.kinematics  # (the thread has not started: the loop's to read)
         self.scenes: dict[str, HandScene] = {}
-        self._sync_scenes(list(loop.models))
-        # The first view frames the object and the fingertips (a pixel is about 0.1 mm there).
-        server.initial_camera.position = tuple(GRASP_CENTRE + VIEWS[FIRST_VIEW])
-        server.initial_camera.look_at = tuple(GRASP_CENTRE)
-        server.initial_camera.up = (0.0, 0.0, 1.0)
-        server.initial_camera.fov = np.radians(FOV_DEG)
+        self.events.run(self._set_up, loop.view)
         server.on_client_connect(self._connect)
         server.on_client_disconnect(self._disconnect)
+        if os.environ.get(CHECK_THREADS_ENV):  # the tests: every viser write on the event loop
+            viser_private.check_writes(server, self.events.thread_id)
         # Drawing runs on its own thread: the simulation thread only hands it the newest view.
-        self.drawer = Drawer(self._publish, loop.report_drawing_error)
+        self.drawer = Drawer(self._draw, loop.report_drawing_error)
         loop.add_publisher(self.drawer.offer)
+
+    def _set_up(self, view: LoopView) -> None:
+        """The shared scene and the first camera (on the event loop)."""
+        self._sync_scenes(view)
+        # The first view frames the object and the fingertips (a pixel is about 0.1 mm there).
+        camera = self.server.initial_camera
+        camera.position = tuple(GRASP_CENTRE + VIEWS[FIRST_VIEW])
+        camera.look_at = tuple(GRASP_CENTRE)
+        camera.up = (0.0, 0.0, 1.0)
+        camera.fov = np.radians(FOV_DEG)
 
     @property
     def url(self) -> str:
@@ -100,7 +115,21 @@ class App:
         shown = "127.0.0.1" if host in ("0.0.0.0", "") else host
         return f"http://{shown}:{self.server.get_port()}"
 
+    def flush(self, timeout: float = 30.0, whole: bool = False) -> LoopView:
+        """Wait until every command submitted before is applied, a view holding it drawn, and the
+        drawing's writes done on viser's event loop (they are then on their way to every viewer);
+        that view. whole: that frame draws the read-outs, trails and plots too (they are drawn
+        a few times a second). The tests' barrier: no sleep needed after a command."""
+        view = self.loop.flush(timeout)
+        if whole:
+            self._whole_from = view.seq + 1  # the next view drawn is drawn whole ...
+            view = self.loop.flush(timeout)  # ... and this one is newer
+        self.drawer.wait_drawn(view.seq, timeout)
+        self.events.barrier(timeout)
+        return view
+
     def stop(self) -> None:
+        viser_private.uncheck_writes(self.server)
         self.queue_watch.stop()
         self.exporter.shutdown()  # its children ended, its temporary files removed
         self.loop.stop()
@@ -108,8 +137,8 @@ class App:
         with contextlib.redirect_stdout(sys.stderr):
             self.server.stop()
 
-    # -- viewers ----------------------------------------------------------------------------------
-    def _connect(self, client: viser.ClientHandle) -> None:
+    # -- viewers (viser's event loop) -------------------------------------------------------------
+    async def _connect(self, client: viser.ClientHandle) -> None:
         if not self.access.admit(client.client_id):
             client.add_notification(
                 "blindgrasp", f"the session is full ({self.access.max_viewers} viewers)", color="red"
@@ -122,35 +151,22 @@ class App:
             first = len(self.panels) == 1
         if first and self._start_on_first_viewer:
             self._start_on_first_viewer = False
-            threading.Thread(
-                target=self._start_when_drawn, args=(client,), name="blindgrasp-first-view", daemon=True
-            ).start()
+            viser_private.when_drawn(client, lambda drawn: self._start_demo(), self.FIRST_DRAW_TIMEOUT_S)
 
     FIRST_DRAW_TIMEOUT_S = 20.0  # a viewer that never draws (a headless client) does not hold the demo longer
 
-    def _start_when_drawn(self, client: viser.ClientHandle) -> None:
-        """Start the scenario once the first viewer's page has drawn its scene: a render request
-        is answered after every scene message sent before it is drawn (a software-rendered page
-        takes seconds, and a newcomer would miss the step at 1 s)."""
-        end = time.monotonic() + self.FIRST_DRAW_TIMEOUT_S
-        try:
-            while time.monotonic() < end:  # a render request needs the viewer's camera
-                try:
-                    client.camera.update_timestamp  # noqa: B018 (raises until the first camera message)
-                    break
-                except AssertionError:
-                    time.sleep(0.05)
-            client.get_render(8, 8, timeout=max(0.1, end - time.monotonic()))
-        except Exception:  # gone, or it never drew: start anyway
-            pass
+    def _start_demo(self) -> None:
+        """Start the scenario once the first viewer's page has drawn its scene (a render it answers
+        comes after every scene message sent before: a software-rendered page takes seconds, and a
+        newcomer would miss the step at 1 s), or once it has not in FIRST_DRAW_TIMEOUT_S."""
         if self.lesson.lesson is not None:
             self.lesson.restart()  # the first chapter from its start, to someone
-        elif self.loop.scenario is not None:
+        elif self.loop.view.scenario is not None:
             self.loop.submit(cmd.RunTimeline())  # the demo plays to someone
         else:
             self.loop.submit(cmd.Play())
 
-    def _disconnect(self, client: viser.ClientHandle) -> None:
+    async def _disconnect(self, client: viser.ClientHandle) -> None:
         with self._panels_lock:
             self.panels.pop(client.client_id, None)
         self.access.forget(client.client_id)
@@ -159,9 +175,10 @@ class App:
         """Close one viewer's connection (a flood, a full session), after `delay` seconds."""
         viser_private.close_client(self.server, client.client_id, reason, delay)
 
-    # -- publishing (the simulation thread) -----------------------------------------------------------
-    def _sync_scenes(self, models: list[str]) -> None:
+    # -- drawing: computed on the drawing thread, written on the event loop ------------------------------
+    def _sync_scenes(self, view: LoopView) -> None:
         """A scene per model: the primary as the hand, a second one as a ghost under its name."""
+        models = list(view.snapshots)
         for name in [n for n in self.scenes if n not in models]:
             self.scenes.pop(name).remove()
         for k, name in enumerate(models):
@@ -171,33 +188,64 @@ class App:
                 self.scenes[name] = HandScene(
                     self.server,
                     self.kinematics,
-                    self.loop.models[name].grasp_frame,
+                    view.grasp_frames[name],
                     prefix="" if k == 0 else f"/{name}",
                     ghost=k > 0,
                 )
 
-    def _publish(self, view: LoopView) -> None:
-        """Draw the view: the scene, then every viewer's panel. A part that fails is reported
-        (logged once, on the status line) and the others are still drawn: the status line, which
-        says what failed, above all."""
-        if list(view.snapshots) != list(self.scenes):
-            self._sync_scenes(list(view.snapshots))
+    def _draw(self, view: LoopView) -> None:
+        """One frame of the view: what it shows is computed here (the plots, the read-outs, the
+        traces and trails, all from the view and its frozen recording), then written to the scene
+        and every viewer's panel on the event loop. A part that fails is reported (logged once,
+        on the status line) and the others are still drawn: the status line, above all."""
         now = time.perf_counter()
-        readout_due = now - self._last_readout >= 1.0 / READOUT_HZ
+        whole = view.seq >= self._whole_from
+        if whole:
+            self._whole_from = math.inf
+        readout_due = whole or now - self._last_readout >= 1.0 / READOUT_HZ
         with self._panels_lock:
             panels = list(self.panels.values())
-        plots_due = now - self._last_plot >= 1.0 / PLOT_HZ and any(p.folders and _wants_plots(p) for p in panels)
+        plots_due = (whole or now - self._last_plot >= 1.0 / PLOT_HZ) and any(p.wants_plots for p in panels)
         if readout_due:
             self._last_readout = now
         if plots_due:
             self._last_plot = now
-        plots = self._guarded(lambda: plot_data(view, self.loop.recording)) if plots_due else None
+        display = view.display
+        plots = self._guarded(lambda: plot_data(view, view.recording)) if plots_due else None
         mismatch = (self._guarded(lambda: mismatch_markdown(view)) or "") if readout_due else ""
-        self._guarded(lambda: self._draw_scene(view, readout_due))
-        # A failure above is on the status line from the next view on (the loop folds it in).
-        shared = Shared(view, status_markdown(view), mismatch, plots, readout_due)
+        traces = self._guarded(lambda: traces_of(view.recording, view.shown_t)) if display.traces else None
+        trails = None
+        if readout_due:  # the trails change slowly: five times a second is plenty (bandwidth)
+            trails = {
+                name: self._guarded(lambda n=name: trail_window(view, n)) if display.trails else None
+                for name in view.snapshots
+            }
+        shared = Shared(view, self._guarded(lambda: status_markdown(view)) or "", mismatch, plots, readout_due)
+        self.events.run(self._write, view, shared, traces, trails)
+
+    def _write(self, view: LoopView, shared: Shared, traces, trails) -> None:
+        """The frame's writes (on the event loop): the scene in one atomic batch, then the panels."""
+        self._guarded(lambda: self._write_scene(view, traces, trails))
+        with self._panels_lock:
+            panels = list(self.panels.values())
         for panel in panels:
             self._guarded(lambda panel=panel: panel.update(shared))
+
+    def _write_scene(self, view: LoopView, traces, trails) -> None:
+        if list(view.snapshots) != list(self.scenes):
+            self._sync_scenes(view)
+        with self.server.atomic():
+            for name, scene in self.scenes.items():
+                scene.magnify = view.display.magnify
+                scene.update(
+                    view.snapshots[name],
+                    view.display.forces,
+                    traces if name == view.primary else None,
+                    view.references.get(name),
+                )
+                if trails is not None:
+                    scene.update_trails(trails[name])
+        self.server.flush()
 
     def _guarded(self, draw):
         """draw(), or None when it raises (reported by the loop: logged once, on the status line)."""
@@ -207,78 +255,65 @@ class App:
             self.loop.report_drawing_error(exc)
             return None
 
-    def _draw_scene(self, view: LoopView, readout_due: bool) -> None:
-        traces = traces_of(self.loop.recording, view.shown_t) if self.display["traces"] else None
-        with self.server.atomic():
-            for name, scene in self.scenes.items():
-                scene.magnify = self.display["magnify"]
-                scene.update(
-                    view.snapshots[name],
-                    self.display["forces"],
-                    traces if name == view.primary else None,
-                    view.references.get(name),
-                )
-                if readout_due:  # the trails change slowly: five times a second is plenty (bandwidth)
-                    scene.update_trails(self._trail_window(view, name) if self.display["trails"] else None)
-        self.server.flush()
-
-    TRAIL_S = 2.0  # seconds of contact trail
-    TRAIL_EVERY = 4  # samples (of 10 ms) per trail point
-
-    def _trail_window(self, view: LoopView, model: str) -> dict:
-        recording = self.loop.recording
-        end = recording.search("t", view.shown_t + 1e-9) + 1
-        p = "" if model == view.primary else f"{model}:"
-        names = ("q", "x", "R", "contact_point", "in_contact")
-        data = recording.data(max(0, end - round(self.TRAIL_S / SAMPLE_DT)), end, names=[p + k for k in names])
-        return {k: data[p + k][:: -self.TRAIL_EVERY][::-1] for k in names}  # thinned from the newest sample
-
     # -- exports ---------------------------------------------------------------------------------------
     def start_export(
         self, client: viser.ClientHandle, kind: str, filename: str, view: str | None = None, finished=None
     ) -> str | None:
-        """Start streaming an export to one viewer; the reason when it is refused. view: the video's
-        camera preset; finished(error or None) once it is sent or failed (not when refused)."""
-        recording = self.loop.recording
+        """Start streaming an export to one viewer, of the history as it stands at the click (the
+        view the viewer's panel last drew, whose recording is frozen); the reason when it is
+        refused. view: the video's camera preset; finished(error or None) once it is sent or
+        failed (not when refused)."""
+        panel = self.panels.get(client.client_id)
+        shown = panel.view if panel is not None else self.loop.view
+        recording = shown.recording
         if len(recording) < 2:
             return "nothing recorded yet"
-        loop = self.loop
+        models, primary = list(shown.snapshots), shown.primary
         if kind == "mp4":  # the primary model's drawn columns of the last VIDEO_S seconds of video
-            names, meta = list(VIDEO_COLUMNS), video_meta(loop, view)
+            names, meta = list(VIDEO_COLUMNS), video_meta(shown, view)
         elif kind in ("html", "rrd"):  # every column the scene draws, of every model
             names = None
+            x_m0, r_virtual0 = shown.grasp_frame
             meta = {
-                "models": list(loop.models),
+                "models": models,
                 "sample_dt": SAMPLE_DT,
-                "mjcf": str(loop.backend.mjcf),
-                "x_m0": loop.backend.grasp_frame[0].tolist(),
-                "r_virtual0": loop.backend.grasp_frame[1].tolist(),
+                "mjcf": shown.mjcf,
+                "x_m0": x_m0.tolist(),
+                "r_virtual0": r_virtual0.tolist(),
             }
         else:
-            names, meta = export_names(loop.models, loop.primary), {}
+            names, meta = export_names(models, primary), {}
 
         def arrays() -> dict:
             if names is None:
                 return {k.replace(":", "_"): v for k, v in recording.data().items() if not k.endswith("state")}
             return export_arrays(recording, names)
 
-        def done(error: str | None) -> None:
+        def done(error: str | None) -> None:  # (the exporter calls this on the event loop)
             if error:
                 client.add_notification("blindgrasp", f"the export failed: {error}", color="red")
             if finished is not None:
                 finished(error)
 
-        refusal = self.exporter.start(client, filename, kind, arrays, meta, done)
+        refusal = self.exporter.start(client, filename, kind, arrays, meta, done, rows=len(recording))
         if refusal:
             return refusal
         client.add_notification("blindgrasp", f"preparing {filename} ...", auto_close_seconds=3.0)
         return None
 
 
-def _wants_plots(panel: Panel) -> bool:
-    from blindgrasp.app.web.panel.plots import PlotsFolder
+TRAIL_S = 2.0  # seconds of contact trail
+TRAIL_EVERY = 4  # samples (of 10 ms) per trail point
 
-    return any(isinstance(f, PlotsFolder) and f.live.value for f in panel.folders)
+
+def trail_window(view: LoopView, model: str) -> dict:
+    """The contact trail's samples of one model: the last TRAIL_S s up to the instant shown."""
+    recording = view.recording
+    end = recording.search("t", view.shown_t + 1e-9) + 1
+    p = "" if model == view.primary else f"{model}:"
+    names = ("q", "x", "R", "contact_point", "in_contact")
+    data = recording.data(max(0, end - round(TRAIL_S / SAMPLE_DT)), end, names=[p + k for k in names])
+    return {k: data[p + k][::-TRAIL_EVERY][::-1] for k in names}  # thinned from the newest sample
 
 
 def build_app(
@@ -327,7 +362,7 @@ def build_app(
         make_models=make_models,
     )
     if start_on_first_viewer:
-        loop.status = Status(Code.WAITING)
+        loop.state.status = Status(Code.WAITING)
         loop.publish()
     return App(server, loop, access, start_on_first_viewer, ws_servers, bounds)
 
@@ -379,7 +414,7 @@ def serve(
     if message:
         print(message, file=sys.stderr, flush=True)
     app.loop.start()
-    names = ", ".join(app.loop.models)
+    names = ", ".join(app.loop.view.snapshots)
     what = f"lesson {lesson.name}" if lesson is not None else f"scenario {scenario.name if scenario else '-'}"
     print(
         f"blindgrasp: open {app.url} (backend {names}, {what}; it starts "

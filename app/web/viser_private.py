@@ -21,8 +21,10 @@ import asyncio
 import contextlib
 import fcntl
 import http
+import secrets
 import struct
 import threading
+import traceback
 from collections.abc import Callable
 
 import viser
@@ -156,3 +158,90 @@ def pending_parts(client: viser.ClientHandle, transfer_uuid: str) -> int:
             for m in buffer.message_from_id.values()
             if isinstance(m, FileTransferPart) and m.transfer_uuid == transfer_uuid
         )
+
+
+# -- a viewer's render: its page has drawn what was sent before -------------------------------------------
+def when_drawn(client: viser.ClientHandle, done: Callable[[bool], None], timeout: float) -> None:
+    """Ask one viewer for a tiny render, on the event loop (call it there): done(True) once it
+    answers (a page answers after drawing every scene message sent before the request), done(False)
+    after `timeout` s. viser's own get_render blocks a thread and queues its request from there."""
+    loop = asyncio.get_running_loop()
+    connection = client._websock_connection
+    uuid = secrets.token_hex(16)
+    finished = False
+
+    def finish(ok: bool) -> None:
+        nonlocal finished
+        if finished:
+            return
+        finished = True
+        with contextlib.suppress(ValueError):  # removed already
+            connection.unregister_handler(_messages.GetRenderResponseMessage, answered)
+        done(ok)
+
+    def answered(client_id: int, message) -> None:
+        if message.render_uuid == uuid:
+            finish(True)
+
+    connection.register_handler(_messages.GetRenderResponseMessage, answered)
+    camera = client.camera
+    connection.queue_message(
+        _messages.GetRenderRequestMessage(
+            "image/jpeg",
+            height=8,
+            width=8,
+            quality=80,
+            position=tuple(float(v) for v in camera.position),
+            wxyz=tuple(float(v) for v in camera.wxyz),
+            fov=float(camera.fov),
+            render_uuid=uuid,
+        )
+    )
+    client.flush()
+    loop.call_later(timeout, finish, False)
+
+
+# -- the check that every write is on the event loop ------------------------------------------------------
+_checked: dict[int, int] = {}  # id of a checked server's event loop -> the ident of its thread
+_violations: list[str] = []  # what was written from another thread, with where (newest last)
+_check_lock = threading.Lock()  # _checked and _violations: any thread writes to viser
+
+
+def check_writes(server: viser.ViserServer, thread_id: int) -> None:
+    """From now on, note every message one of this server's buffers takes from a thread other than
+    its event loop's (the tests turn this on for every app; `write_violations()` reads them)."""
+    from viser.infra import _async_message_buffer
+
+    buffer_class = _async_message_buffer.AsyncMessageBuffer
+    with _check_lock:
+        _checked[id(server.get_event_loop())] = thread_id
+        if getattr(buffer_class.push, "blindgrasp", False):
+            return
+        original = buffer_class.push
+
+        def push(self, message) -> None:
+            owner = _checked.get(id(self.event_loop))
+            if owner is not None and threading.get_ident() != owner:
+                where = "".join(traceback.format_stack(limit=12)[:-1])
+                with _check_lock:
+                    _violations.append(
+                        f"{type(message).__name__} written from thread {threading.current_thread().name!r}:\n{where}"
+                    )
+            original(self, message)
+
+        push.blindgrasp = True
+        buffer_class.push = push
+
+
+def uncheck_writes(server: viser.ViserServer) -> None:
+    """Stop checking this server (before it stops: its teardown writes from the caller's thread)."""
+    with _check_lock:
+        _checked.pop(id(server.get_event_loop()), None)
+
+
+def write_violations(clear: bool = True) -> list[str]:
+    with _check_lock:
+        out = list(_violations)
+        if clear:
+            _violations.clear()
+    return out

@@ -9,7 +9,6 @@ runs those in order on its event loop) and only submit commands.
 
 from __future__ import annotations
 
-import contextlib
 import time
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
@@ -78,7 +77,7 @@ class Folder:
         return handles[0] if len(handles) == 1 else handles
 
     def update(self, view: LoopView, shared: Shared) -> None:
-        """Read-outs from the published view (the simulation thread calls this)."""
+        """Read-outs from the published view (on the event loop, with each frame drawn)."""
 
     def set_steering(self, on: bool) -> None:
         for handle in self.controls:
@@ -108,8 +107,7 @@ class Panel:
         )
 
         self.app, self.client, self.gui = app, client, client.gui
-        self._event_loop = app.server.get_event_loop()
-        self.view = app.loop.view
+        self.view = app.loop.view  # the newest view drawn for this viewer (written and read on the event loop)
         self.steering = app.access.can_steer(client.client_id)
         self.gui.configure_theme(control_width="large")
         self.dragging = False
@@ -151,17 +149,11 @@ class Panel:
 
     # -- steering --------------------------------------------------------------------------------
     def show(self, handle, value) -> None:
-        """Put `value` in a control the viewer can edit, as the published view has it, on viser's
-        event loop. viser sets a viewer's change and then runs the (async) callback that reads it
-        in one step of that loop; a write from the drawing thread could fall in between, and the
-        callback then read the old value back and submit no change (a switch's second click lost)."""
-
-        def put() -> None:
-            if handle.value != value:
-                handle.value = value
-
-        with contextlib.suppress(RuntimeError):  # the loop is closed: the server is stopping
-            self._event_loop.call_soon_threadsafe(put)
+        """Put `value` in a control the viewer can edit, as the published view has it. Called on
+        viser's event loop (the panel's update and its callbacks run there), where viser's "store a
+        viewer's change, then run its callback" is one step that no write of ours falls into."""
+        if handle.value != value:
+            handle.value = value
 
     def allowed(self, event) -> bool:
         """Whether this event may act: it is this viewer's and the viewer steers (its message
@@ -222,40 +214,37 @@ class Panel:
         self.dragging = False
 
     def show_target(self, view: LoopView) -> None:
-        """Move this viewer's gizmo to the target in force (not while this viewer drags it), on
-        viser's event loop. There viser writes a viewer's move into the handle and runs its
-        callback in one step; from the drawing thread the put-back fell in between, before the
-        drag's start had set `dragging`, and the drag read and submitted the old target."""
-        if self.gone:
+        """Move this viewer's gizmo to the target in force (not while this viewer drags it). On
+        viser's event loop, as every write: there viser writes a viewer's move into the handle and
+        runs its callback in one step, and no put-back falls in between."""
+        if self.gone or self.dragging:
             return
-
-        def put() -> None:
-            if self.dragging:
+        if self._released is not None:
+            targets, when = self._released
+            now = view.settings.targets
+            taken = np.allclose(now.x_d, targets.x_d, atol=1e-12) and np.allclose(now.r_d, targets.r_d, atol=1e-12)
+            if not taken and time.monotonic() - when < self.RELEASE_S:
                 return
-            if self._released is not None:
-                targets, when = self._released
-                now = view.settings.targets
-                taken = np.allclose(now.x_d, targets.x_d, atol=1e-12) and np.allclose(now.r_d, targets.r_d, atol=1e-12)
-                if not taken and time.monotonic() - when < self.RELEASE_S:
-                    return
-                self._released = None
-            position, wxyz = gizmo_pose(view.settings.targets, view.grasp_frame[1])
-            # The handle holds what the viewer last sent. A refused pose of the wrong length cannot be
-            # assigned over (viser compares the new pose with it): the gizmo is made again instead.
-            now_p, now_q = np.shape(self.gizmo.position), np.shape(self.gizmo.wxyz)
-            if now_p != position.shape or now_q != wxyz.shape:
-                self._make_gizmo()
-            elif not (np.allclose(self.gizmo.position, position, atol=1e-12) and np.allclose(self.gizmo.wxyz, wxyz)):
-                self.gizmo.position, self.gizmo.wxyz = position, wxyz
+            self._released = None
+        position, wxyz = gizmo_pose(view.settings.targets, view.grasp_frame[1])
+        # The handle holds what the viewer last sent. A refused pose of the wrong length cannot be
+        # assigned over (viser compares the new pose with it): the gizmo is made again instead.
+        now_p, now_q = np.shape(self.gizmo.position), np.shape(self.gizmo.wxyz)
+        if now_p != position.shape or now_q != wxyz.shape:
+            self._make_gizmo()
+        elif not (np.allclose(self.gizmo.position, position, atol=1e-12) and np.allclose(self.gizmo.wxyz, wxyz)):
+            self.gizmo.position, self.gizmo.wxyz = position, wxyz
 
-        with contextlib.suppress(RuntimeError):  # the loop is closed: the server is stopping
-            self._event_loop.call_soon_threadsafe(put)
-
-    # -- read-outs (the simulation thread) ------------------------------------------------------------
+    # -- read-outs (the event loop, with each frame) ---------------------------------------------------
     @property
     def gone(self) -> bool:
         """The viewer has left (its connection is closed): nothing more is sent to it."""
         return viser_private.client_gone(self.client)
+
+    @property
+    def wants_plots(self) -> bool:
+        """This viewer's Plots folder is live (the drawing thread asks: plots cost bandwidth)."""
+        return any(getattr(f, "wants_plots", False) for f in self.folders)
 
     def update(self, shared: Shared) -> None:
         if self.gone:

@@ -10,13 +10,14 @@ import viser
 from blindgrasp.app.lesson.player import LessonPlayer
 from blindgrasp.app.loop.simloop import SimLoop
 from blindgrasp.app.web.access import Access
+from blindgrasp.app.web.events import EventLoop
 
 
 class Host(Protocol):
     loop: SimLoop  # submit() commands, read the published view
-    server: viser.ViserServer  # its event loop: where the panels write their controls' values
+    server: viser.ViserServer
     access: Access  # who steers
-    display: dict[str, bool]  # the shared scene's switches (forces, traces, trails)
+    events: EventLoop  # viser's event loop: where every viser write runs
     study: str | None  # the results.csv the Study folder offers
     lesson: LessonPlayer  # the lesson and chapter in force (the app's, not a viewer's)
     panels: dict  # client id -> that viewer's Panel (the Presenter folder hands over the controls)

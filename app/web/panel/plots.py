@@ -235,6 +235,10 @@ class PlotsFolder(Folder):
                     visible=name != "models" or len(panel.view.snapshots) > 1,
                 )
 
+    @property
+    def wants_plots(self) -> bool:
+        return bool(self.live.value)
+
     def update(self, view: LoopView, shared: Shared) -> None:
         both = len(view.snapshots) > 1
         if self.plots["models"].visible != both:

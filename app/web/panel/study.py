@@ -140,7 +140,7 @@ class StudyFolder(Folder):
 
     def _describe(self, point_id: str) -> None:
         row = self.results.row(point_id)
-        models = tuple(self.panel.app.loop.models)
+        models = tuple(self.panel.view.snapshots)
         here = "" if row["backend"] in models else f" (swept on {row['backend']}; it runs here on {', '.join(models)})"
         values = ", ".join(f"`{f}` = {row[f]}" for f in self.results.fields)
         metrics = ", ".join(f"{m} {float(row[m]):.4g}" for m in WORST if row.get(m, "") != "")

@@ -3,6 +3,8 @@ scene draws."""
 
 from __future__ import annotations
 
+import dataclasses
+
 from blindgrasp.app.loop import commands as cmd
 from blindgrasp.app.loop.simloop import LoopView
 from blindgrasp.app.web.panel import Folder, Shared
@@ -45,7 +47,7 @@ class TermsFolder(Folder):
                     hint="-z: the paper's pose (palm up); another axis: the hand's mount turned",
                 )
             )
-            display = panel.app.display
+            display = dataclasses.asdict(panel.view.display)
             self.forces = self.steerable(
                 gui.add_checkbox(
                     "Show F_s / F_x / F_r at the tips",
@@ -74,6 +76,7 @@ class TermsFolder(Folder):
         # the first frame does not put it back over a click made before it.
         self._followed: dict[str, object] = {name: getattr(settings.terms, name) for name in TERM_LABELS}
         self._followed["gravity"] = settings.gravity
+        self._followed.update({f"display.{k}": v for k, v in display.items()})
         for name, box in self.terms.items():
             self.on_change(box)(self._term(name))
 
@@ -102,10 +105,8 @@ class TermsFolder(Folder):
 
     def _display(self, key: str, box):
         async def callback(event) -> None:  # the scene is shared: only those who steer change it
-            if self.panel.allowed(event):
-                self.panel.app.display[key] = bool(box.value)
-            else:
-                box.value = self.panel.app.display[key]
+            if not self.panel.submit(event, cmd.SetDisplay(((key, bool(box.value)),))):
+                box.value = getattr(self.panel.view.display, key)
 
         return callback
 
@@ -129,9 +130,11 @@ class TermsFolder(Folder):
             ("traces", self.traces),
             ("trails", self.trails),
             ("magnify", self.magnify),
-        ):
-            if box.value != self.panel.app.display[key]:
-                self.panel.show(box, self.panel.app.display[key])
+        ):  # (as the terms: what the loop changed, switch by switch)
+            value = getattr(view.display, key)
+            if self._followed.get(f"display.{key}") != value:
+                self._followed[f"display.{key}"] = value
+                self.panel.show(box, value)
 
     def _show_gravity(self, view: LoopView) -> None:
         self.panel.show(self.gravity, view.settings.gravity_on)
