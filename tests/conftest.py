@@ -1,5 +1,6 @@
 """Shared fixtures: the models are loaded once per test session."""
 
+import math
 import os
 
 os.environ["BLINDGRASP_CHECK_THREADS"] = "1"  # every app of the tests checks that viser is written on its loop alone
@@ -236,4 +237,196 @@ def settle(page) -> None:
     comparison of the two would see a change the simulation did not make."""
     lit = "() => { const s = window.__viserMutable && window.__viserMutable.scene; return !!(s && s.environment) }"
     page.wait_for_function(lit)
-    page.evaluate("() => new Promise(done => requestAnimationFrame(() => requestAnimationFrame(done)))")
+    page.evaluate(FRAMES)
+
+
+# -- the browser: one Chromium for the session (per test worker), one page on one app for most tests --
+BROWSER_GROUP = pytest.mark.xdist_group("browser")  # every test with a page: one worker, one Chromium
+STAGE_VIEWPORT = {"width": 1400, "height": 900}  # the docs' screenshots' size: what a laptop shows
+RESTING_VIEWPORT = {"width": 64, "height": 64}
+
+
+@pytest.fixture(scope="session")
+def browser():
+    from playwright.sync_api import sync_playwright
+
+    from blindgrasp.app.tools.browser import launch
+
+    with sync_playwright() as p:
+        chromium = launch(p)
+        try:
+            yield chromium
+        finally:
+            chromium.close()
+
+
+def open_page(opener, url: str, ready: str = "Step 10 ms", **page_options):
+    """A page of the app at `url` (opener: the browser, or a browser context) once its panel is
+    there and its scene lit (see `settle`); its waits allow for software WebGL on a loaded machine."""
+    page = opener.new_page(**page_options)
+    page.set_default_timeout(120_000)
+    page.goto(url)
+    page.wait_for_selector("canvas")
+    page.get_by_role("button", name=ready, exact=True).wait_for()
+    settle(page)
+    return page
+
+
+class Stage:
+    """One app on every model (a switch of models is a command: the page's own model choice) and
+    one Chromium page on it, opened once: a page costs 10-50 s of software WebGL to open, so the
+    browser tests share it, each from `reset()`."""
+
+    def __init__(self, browser) -> None:
+        from blindgrasp.app.web.server import build_app
+        from blindgrasp.sim.backends import make_models
+        from blindgrasp.sim.scenario import load_scenario
+
+        self.app = build_app(make_models("mujoco"), load_scenario("paper-steps"), port=0)
+        self.app.loop.start()
+        self.page = open_page(browser, self.app.url, viewport=STAGE_VIEWPORT)
+        assert wait_until(lambda: len(self.app.server.get_clients()) == 1 and len(self.app.panels) == 1, timeout=60)
+        self.client = next(iter(self.app.server.get_clients().values()))  # the server's handle: its camera
+        assert wait_until(lambda: not math.isnan(_camera_z(self.client)), timeout=30)  # its camera came
+
+    def reset(self, models: str = "mujoco", scenario: str = "paper-steps", run: bool = False):
+        """The app as a page first shows it: `models`, `scenario` at its start (its timeline
+        running if `run`, else paused there), speed 1, no display switch on, the first camera,
+        the Steer tab; the view drawn after it."""
+        from blindgrasp.app.loop import commands as cmd
+        from blindgrasp.app.loop.view import DISPLAY_KEYS
+        from blindgrasp.app.web.scene import FIRST_VIEW, GRASP_CENTRE, VIEWS
+        from blindgrasp.sim.scenario import load_scenario
+
+        app = self.app
+        app.loop.submit(
+            cmd.Batch(
+                (
+                    cmd.Live(),
+                    cmd.SetModels(models),
+                    cmd.LoadScenario(load_scenario(scenario)),
+                    cmd.SetSpeed(1.0),
+                    cmd.SetDisplay(tuple((k, models == "both" and k == "trails") for k in DISPLAY_KEYS)),
+                    cmd.RunTimeline() if run else cmd.Reset(play=False),
+                )
+            )
+        )
+        view = app.flush()
+
+        def first_camera() -> None:
+            self.client.camera.up_direction = (0.0, 0.0, 1.0)
+            self.client.camera.position = tuple(GRASP_CENTRE + VIEWS[FIRST_VIEW])
+            self.client.camera.look_at = tuple(GRASP_CENTRE)
+
+        app.events.run(first_camera)
+        if self.page.viewport_size != STAGE_VIEWPORT:
+            self.page.set_viewport_size(STAGE_VIEWPORT)
+        self.page.keyboard.press("Escape")
+        self.page.get_by_role("tab", name="Steer").click()
+        return view
+
+    def rest(self) -> None:
+        """Between tests: the page shrunk to a few pixels (software WebGL draws a full page all the
+        time: some 0.6 of a core, taken from the other tests), the simulation paused."""
+        from blindgrasp.app.loop import commands as cmd
+
+        self.app.loop.submit(cmd.Pause())
+        self.page.set_viewport_size(RESTING_VIEWPORT)
+
+    def close(self) -> None:
+        self.page.close()
+        self.app.stop()
+
+
+@pytest.fixture(scope="session")
+def _stage(browser):
+    made = Stage(browser)
+    yield made
+    made.close()
+
+
+@pytest.fixture
+def stage(_stage):
+    """The shared app and page (Stage), reset to MuJoCo on paper-steps, paused at its start."""
+    _stage.reset()
+    yield _stage
+    _stage.rest()
+    assert_viser_written_on_its_loop()
+
+
+def page_drawn(app, client, timeout: float = 60.0) -> None:
+    """The page of viewer `client` (the server's handle) has drawn every scene message sent to it
+    before this call: it answers a render request only after (viser_private.when_drawn)."""
+    import concurrent.futures
+
+    from blindgrasp.app.web import viser_private
+
+    app.flush(timeout)
+    answered: concurrent.futures.Future = concurrent.futures.Future()
+    app.events.run(viser_private.when_drawn, client, answered.set_result, timeout)
+    assert answered.result(timeout + 5.0), "the page did not draw in time"
+
+
+def canvas_pixels(page, path) -> np.ndarray:
+    """The 3-D canvas as the page shows it (RGB in [0, 1])."""
+    from matplotlib.image import imread
+
+    page.locator("canvas").first.screenshot(path=str(path))
+    return imread(str(path))[..., :3]
+
+
+def project(camera, point, box) -> np.ndarray:
+    """Page pixel of a world point, from the camera the browser reported (camera-to-world
+    rotation, x right, y down, z forward; fov vertical) and the canvas' place on the page."""
+    from blindgrasp.control.rotations import quat_to_matrix
+
+    rot = quat_to_matrix(np.asarray(camera.wxyz))
+    p = rot.T @ (np.asarray(point) - np.asarray(camera.position))
+    focal = 0.5 * box["height"] / np.tan(0.5 * camera.fov)
+    return np.array(
+        [box["x"] + 0.5 * box["width"] + focal * p[0] / p[2], box["y"] + 0.5 * box["height"] + focal * p[1] / p[2]]
+    )
+
+
+def look_at(app, client, point, offset=(0.02, -0.12, 0.06)) -> None:
+    """Put this viewer's camera at a known pose near `point` (from the server, on its event loop)
+    and wait until the page has taken it and reported it back."""
+    eye = np.asarray(point) + np.asarray(offset)
+
+    def put() -> None:
+        client.camera.up_direction = (0.0, 0.0, 1.0)
+        client.camera.position = eye
+        client.camera.look_at = point
+
+    from blindgrasp.control.rotations import quat_to_matrix
+
+    def taken() -> bool:  # the page reports the camera there, and turned to the point (z forward)
+        camera = client.camera
+        forward = quat_to_matrix(np.asarray(camera.wxyz))[:, 2]
+        to_point = (np.asarray(point) - camera.position) / np.linalg.norm(np.asarray(point) - camera.position)
+        return np.allclose(camera.position, eye, atol=1e-4) and forward @ to_point > 1.0 - 1e-6
+
+    app.events.run(put)
+    assert wait_until(taken, timeout=30), f"the camera is at {client.camera.position}, not turned to {point}"
+    page_drawn(app, client)
+
+
+def mouse_drag(page, client, handle, toward, pixels: float, moves: int = 5, hold: bool = False) -> np.ndarray:
+    """Press the mouse on the world point `handle` and move it `pixels` towards `toward` in a few
+    moves (each input event waits for the software-rendered page), then let go unless `hold`;
+    the point it ends at. The hover first: the handle lights up under the mouse before the press."""
+    box = page.locator("canvas").first.bounding_box()
+    start = project(client.camera, handle, box)
+    along = project(client.camera, toward, box) - start
+    along /= np.linalg.norm(along)
+    page.mouse.move(*start)
+    page.evaluate(FRAMES)  # the hover is drawn (the handle is picked on the next frame)
+    page.mouse.down()
+    for k in range(1, moves + 1):
+        page.mouse.move(*(start + along * pixels * k / moves))
+    if not hold:
+        page.mouse.up()
+    return start + along * pixels
+
+
+FRAMES = "() => new Promise(done => requestAnimationFrame(() => requestAnimationFrame(done)))"  # two frames drawn

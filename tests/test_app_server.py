@@ -8,7 +8,7 @@ from blindgrasp.app.loop.status import Code
 from blindgrasp.app.tools.viser_client import ViserTestClient
 from blindgrasp.app.web.server import PortInUse, check_port_free
 from blindgrasp.control import Targets
-from tests.conftest import only_panel, wait_until
+from tests.conftest import only_panel, roundtrip, wait_until
 
 
 def test_gizmo_drag_moves_target_and_virtual_frame(app):
@@ -217,3 +217,27 @@ def test_a_drawing_error_reaches_the_status_line_and_the_rest_still_draws(app, m
         assert app.drawer.drawn > 0
     finally:
         client.close()
+
+
+def test_a_drag_let_go_inside_the_workspace_after_a_clamped_pose_ends_there(app, viewer):
+    """A drag passes beyond the clamp (+30 mm x: clamped to +15 mm) and is let go at -2 mm y: the
+    target is the last pose, and the dragger's gizmo shows it (issue 35 item 4: the clamped pose
+    went to the queue, the last one to a slot applied before it, and the target ended at +15 mm x)."""
+    from blindgrasp.app.web.scene import gizmo_pose
+
+    x_m0, r0 = app.loop.view.grasp_frame
+    owner = viewer.owner("/target")
+    viewer.send("TransformControlsDragStartMessage", name="/target", owner=owner)
+    for position in (x_m0 + [0.030, 0.0, 0.0], x_m0 + [0.0, -0.002, 0.0]):
+        viewer.send(
+            "TransformControlsUpdateMessage",
+            name="/target",
+            wxyz=[1.0, 0.0, 0.0, 0.0],
+            position=[float(v) for v in position],
+            owner=owner,
+        )
+    viewer.send("TransformControlsDragEndMessage", name="/target", owner=owner)
+    view = roundtrip(app, viewer)
+    np.testing.assert_allclose(view.settings.targets.x_d, x_m0 + [0.0, -0.002, 0.0], atol=1e-12)
+    panel = only_panel(app)
+    np.testing.assert_allclose(panel.gizmo.position, gizmo_pose(view.settings.targets, r0)[0], atol=1e-12)

@@ -22,11 +22,12 @@ def steer_of(view: LoopView) -> str:
     return getattr(view.settings, "steer", "virtual")
 
 
-def submit_target(panel, event, targets: Targets, source: str) -> Targets | None:
+def submit_target(panel, event, targets: Targets, source: str, drag: bool = False) -> Targets | None:
     """Clamp to the reachable workspace (telling this viewer when it does), then submit; the
-    targets submitted, None if this viewer may not steer."""
+    targets submitted, None if this viewer may not steer. drag: a pose of a gizmo drag (clamped
+    or not, it goes into the loop's one queue in order: the last pose let go of is the target)."""
     clamped, note = clamp_targets(targets, panel.view.grasp_frame)
-    if not panel.submit(event, cmd.SetTarget(clamped, source if note is None else "clamped")):
+    if not panel.submit(event, cmd.SetTarget(clamped, source if note is None else "clamped", drag=drag)):
         return None
     if note:
         panel.refuse(note)
@@ -51,7 +52,7 @@ def wire_gizmo(panel, gizmo) -> None:
         if ok:
             try:
                 targets = targets_from_gizmo(position, wxyz, panel.view.grasp_frame[1])
-                submitted = submit_target(panel, event, targets, "gizmo")
+                submitted = submit_target(panel, event, targets, "gizmo", drag=True)
             except ConfigError:
                 submitted = None
         if submitted is None:
