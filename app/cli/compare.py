@@ -21,12 +21,13 @@ from blindgrasp.sim.backends import make_models
 
 
 def command(args: argparse.Namespace) -> int:
-    from blindgrasp.app.cli.guard import output_dir
+    from blindgrasp.app.cli.guard import check_out_files, figure_file, output_dir
     from blindgrasp.sim.scenario import load_scenario
     from blindgrasp.sim.study.compare import compare
 
     scenario = load_scenario(args.scenario)
     out = output_dir("--out", args.out)
+    check_out_files("--out", out, lambda name: name == "compare.json" or figure_file(name))
     check_samples(scenario.duration if args.duration is None else args.duration)
     backends = make_models("both")
     bars = {name: ProgressBar(f"{scenario.name} on {name}", sys.stderr.isatty() or args.progress) for name in backends}

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import os
 import re
 import signal
 import sys
@@ -77,15 +78,34 @@ def file_arg(text: str) -> str:
 
 
 class OutputClash(ConfigError):
-    """An output file names a folder or a file the command writes itself."""
+    """An output file names a folder, a file the command writes itself, another output, or what is
+    not a regular file (a device, a FIFO, a symlink, or a path through one)."""
+
+
+def _through_symlink(flag: str, path: Path, error: type[ConfigError]) -> None:
+    """`error` when a part of `path` as written is a symlink: an output is never written through one."""
+    from blindgrasp.sim.output.atomic import symlink_on
+
+    link = symlink_on(path)
+    if link is not None:
+        to = os.readlink(link)
+        what = f"is a symlink (to {to})" if link == path else f"goes through a symlink ({link} -> {to})"
+        raise error(f"{flag} {path}: {what}; outputs are not written through symlinks (give the real path)")
 
 
 def check_output_file(flag: str, path: str | Path, out: Path, own) -> Path:
-    """`path` may be written by the command: not a folder, not a file it writes in `out` (own(name) is true)."""
+    """`path` may be written by the command: a regular file or none yet, not through a symlink, not a
+    folder, not a file it writes in `out` (own(name) is true)."""
+    from blindgrasp.sim.output.atomic import not_regular
+
     path = Path(path)
     try:
+        _through_symlink(flag, path, OutputClash)
         if path.is_dir():
             raise OutputClash(f"{flag} {path}: is a folder; give a file name (such as {path / 'replay.html'})")
+        kind = not_regular(path)
+        if kind is not None:
+            raise OutputClash(f"{flag} {path}: is {kind}; an output is written only as a regular file")
         clash = path.resolve().parent == Path(out).resolve() and own(path.name)
     except OSError as exc:
         raise OutputClash(f"{flag} {path}: cannot be used ({exc.strerror or exc})") from None
@@ -94,22 +114,74 @@ def check_output_file(flag: str, path: str | Path, out: Path, own) -> Path:
     return path
 
 
+def check_distinct(outputs) -> None:
+    """OutputClash when two of the (flag, path) outputs given name one file (one would overwrite the other)."""
+    seen: dict[str, str] = {}
+    for flag, path in outputs:
+        if not path:
+            continue
+        try:
+            key = os.path.normcase(str(Path(path).resolve()))
+        except (OSError, RuntimeError) as exc:
+            raise OutputClash(f"{flag} {path}: cannot be used ({exc})") from None
+        if key in seen:
+            raise OutputClash(f"{flag} {path}: {seen[key]} names the same file; give each output its own name")
+        seen[key] = flag
+
+
+def check_out_files(flag: str, out: Path, own) -> None:
+    """The files already in the folder `out` that the command writes (own(name) is true) are regular
+    files: none of them is a device, a FIFO or a symlink (which a write would replace)."""
+    from blindgrasp.sim.output.atomic import OutputError, not_regular
+
+    try:
+        names = sorted(e.name for e in os.scandir(out) if own(e.name))
+        for name in names:
+            kind = not_regular(Path(out) / name)
+            if kind is not None:
+                raise OutputError(f"{flag} {out}: {name} there is {kind}; an output is written only as a regular file")
+    except OSError as exc:
+        raise OutputError(f"{flag} {out}: cannot be looked at ({exc.strerror or exc})") from None
+
+
+def check_out_folder(flag: str, path: str | Path, own) -> None:
+    """What output_dir and check_out_files refuse, without making the folder (a sweep makes its own)."""
+    from blindgrasp.sim.output.atomic import OutputError
+
+    path = Path(path)
+    try:
+        _through_symlink(flag, path, OutputError)
+        folder = path.is_dir()
+    except OSError as exc:
+        raise OutputError(f"{flag} {path}: cannot write there ({exc.strerror or exc})") from None
+    if folder:
+        check_out_files(flag, path, own)
+
+
 def output_dir(flag: str, path: str | Path) -> Path:
-    """check_output_dir, with a folder that cannot even be looked at (/proc/1/cwd/...) refused as well."""
+    """check_output_dir, with a folder that cannot even be looked at (/proc/1/cwd/...) refused as
+    well, and one given through a symlink (its files would be written through it)."""
     from blindgrasp.sim.output.atomic import OutputError, check_output_dir
 
     try:
+        _through_symlink(flag, Path(path), OutputError)
         return check_output_dir(Path(path))
     except OSError as exc:
         raise OutputError(f"{flag} {path}: cannot write there ({exc.strerror or exc})") from None
 
 
+def figure_file(name: str) -> bool:
+    """A file name a figure of the headless commands may have (.png, .pdf, .svg)."""
+    from blindgrasp.sim.output.figure_format import FIGURE_FORMATS
+
+    return name.lower().endswith(tuple(f".{f}" for f in FIGURE_FORMATS))
+
+
 def run_files(name: str) -> bool:
     """A file name `blindgrasp run` writes in its --out folder: the trajectory, the summary, the figures."""
-    from blindgrasp.sim.output.figure_format import FIGURE_FORMATS
     from blindgrasp.sim.output.files import CSV, NPZ, SUMMARY
 
-    return name in (NPZ, CSV, SUMMARY) or name.lower().endswith(tuple(f".{f}" for f in FIGURE_FORMATS))
+    return name in (NPZ, CSV, SUMMARY) or figure_file(name)
 
 
 def host_arg(text: str) -> str:

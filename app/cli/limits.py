@@ -21,11 +21,12 @@ from blindgrasp.sim.backends import BACKENDS
 
 
 def command(args: argparse.Namespace) -> int:
-    from blindgrasp.app.cli.guard import output_dir
-    from blindgrasp.sim.study.limits import LIMITS_RUNS, MOST_AT_ONCE, find_limits, write_limits
+    from blindgrasp.app.cli.guard import check_out_files, figure_file, output_dir
+    from blindgrasp.sim.study.limits import LIMITS_JSON, LIMITS_RUNS, MOST_AT_ONCE, find_limits, write_limits
     from blindgrasp.sim.study.pool import Engine
 
     out = output_dir("--out", args.out)
+    check_out_files("--out", out, lambda name: name in (LIMITS_JSON, LIMITS_RUNS) or figure_file(name))
     bar = ProgressBar(f"limits of {args.scenario} on {args.backend}", sys.stderr.isatty() or args.progress)
     engine = Engine(args.workers, args.ray)
     note(engine.cap(MOST_AT_ONCE))

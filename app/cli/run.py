@@ -43,7 +43,7 @@ def write_replay(result, backend, path):
 
 
 def command(args: argparse.Namespace) -> int:
-    from blindgrasp.app.cli.guard import check_output_file, output_dir, run_files
+    from blindgrasp.app.cli.guard import check_distinct, check_out_files, check_output_file, output_dir, run_files
     from blindgrasp.sim.output.files import write_outputs
     from blindgrasp.sim.run import DRAWN, RECORDED
 
@@ -53,9 +53,14 @@ def command(args: argparse.Namespace) -> int:
         require_rerun()
     scenario = api.load(args.scenario, args.gravity, args.u_g, args.steer)
     out = output_dir("--out", args.out)  # before a long simulation, not after it
-    for flag, path in (("--html", args.html), ("--rrd", args.rrd), ("--video", args.video)):
+    check_out_files("--out", out, run_files)  # no device, FIFO or symlink where the run writes
+    outputs = (("--html", args.html), ("--rrd", args.rrd), ("--video", args.video))
+    for flag, path in outputs:
         if path:
             check_output_file(flag, path, out, run_files)
+    check_distinct(outputs)
+    for flag, path in outputs:
+        if path:
             output_dir(flag, Path(path).resolve().parent)
     duration = scenario.duration if args.duration is None else args.duration
     check_samples(duration)

@@ -20,10 +20,12 @@ from blindgrasp.app.cli.guard import folder_arg
 
 
 def command(args: argparse.Namespace) -> int:
+    from blindgrasp.app.cli.guard import check_out_folder, figure_file
     from blindgrasp.sim.study.pool import Engine
-    from blindgrasp.sim.study.sweep import eta, load_sweep
+    from blindgrasp.sim.study.sweep import RESULTS, eta, load_sweep
 
     sweep = load_sweep(args.spec)  # every point validated before anything runs
+    check_out_folder("--out", args.out, lambda name: name == RESULTS or figure_file(name))
     engine = Engine(args.workers, args.ray)
     n = len(sweep.points) * len(sweep.backends)
     note(engine.cap(n))

@@ -8,6 +8,7 @@ import contextlib
 import functools
 import json
 import os
+import stat
 import tempfile
 from collections.abc import Callable, Iterator
 from pathlib import Path
@@ -34,6 +35,52 @@ class OutputError(ConfigError):
     """The output folder cannot be used (a file, not writable, ...)."""
 
 
+KINDS = (
+    (stat.S_ISLNK, "a symlink"),
+    (stat.S_ISDIR, "a folder"),
+    (stat.S_ISCHR, "a device"),
+    (stat.S_ISBLK, "a device"),
+    (stat.S_ISFIFO, "a FIFO (named pipe)"),
+    (stat.S_ISSOCK, "a socket"),
+)
+
+
+def not_regular(path: Path) -> str | None:
+    """What `path` itself is (a symlink is not followed) when it exists and is not a regular file:
+    "a symlink", "a folder", "a device", ...; None when it is a regular file or does not exist.
+    An OSError other than a missing file (a name too long, no permission) is raised."""
+    try:
+        mode = os.lstat(path).st_mode
+    except FileNotFoundError:
+        return None
+    if stat.S_ISREG(mode):
+        return None
+    return next((kind for test, kind in KINDS if test(mode)), "not a regular file")
+
+
+def symlink_on(path: Path) -> Path | None:
+    """The first part of `path` as written (a folder on the way, or the file itself) that is a
+    symlink, if any: an output is never written through one."""
+    path = Path(path)
+    parts = path.parts
+    for k in range(1, len(parts) + 1):
+        prefix = Path(*parts[:k])
+        if os.path.islink(prefix):
+            return prefix
+    return None
+
+
+def refuse_special(path: Path) -> None:
+    """OutputError when `path` exists and is not a regular file: an output never replaces a
+    device, a FIFO, a socket or a symlink (nor writes through the symlink to its target)."""
+    try:
+        kind = not_regular(path)
+    except OSError as exc:
+        raise OutputError(f"{path}: cannot be written ({exc.strerror or exc})") from None
+    if kind is not None:
+        raise OutputError(f"{path}: is {kind}; an output is written only as a regular file (it was left as it is)")
+
+
 def check_output_dir(out: Path) -> Path:
     """Create `out` if needed and prove it writable now, before a long simulation."""
     out = Path(out)
@@ -50,13 +97,17 @@ def check_output_dir(out: Path) -> Path:
 
 @contextlib.contextmanager
 def atomic_path(path: Path) -> Iterator[Path]:
-    """A temporary path beside `path`; renamed to `path` when the block completes, removed if not."""
+    """A temporary path beside `path`; renamed to `path` when the block completes, removed if not.
+    `path` may be a regular file (replaced) or absent; anything else is an OutputError, checked
+    before the write and again just before the rename (something made there meanwhile is kept)."""
     path = Path(path)
+    refuse_special(path)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}-", suffix=path.suffix + ".part")
     os.close(fd)
     try:
         yield Path(tmp)
         os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes 0600
+        refuse_special(path)
         os.replace(tmp, path)
     finally:
         with contextlib.suppress(FileNotFoundError):

@@ -1,0 +1,118 @@
+"""Hostile and careless users, round three (issue 35): what the command line writes and reads.
+
+One test per defect, named by its number in the issue: 1 outputs written onto devices, FIFOs and
+symlinks, 11 the progress bar's carriage return, 12 names too long for the file system, 14 two
+outputs naming one file, 15 an absolute set-point a metre away, 16 a lesson of 10^5 chapters.
+Refusals are exit status 2 and one line, before anything runs, with nothing written.
+"""
+
+from __future__ import annotations
+
+import os
+import stat
+
+import pytest
+
+from blindgrasp.app.cli import main
+
+HOLD = 'name = "short-hold"\nduration = 0.05\n[[setpoint]]\nt = 0.0\nx_offset = [0.0, 0.0, 0.0]\n'
+RUN = ["run", "--scenario", "hold", "--duration", "0.01", "--no-figures"]
+
+
+def one_line_error(capsys) -> str:
+    err = capsys.readouterr().err
+    assert err.startswith("blindgrasp: error: ") and err.count("\n") == 1 and "Traceback" not in err, err
+    return err
+
+
+# -- 1. outputs are regular files ----------------------------------------------------------------------------
+def test_35_1_an_output_is_never_a_device_a_fifo_or_a_symlink(tmp_path, capsys):
+    """--rrd, --html, --video and --out's own files onto a FIFO, a device, a symlink or a path through a
+    symlink: refused (exit 2) before the run, and each is left as it was (the issue: a device node
+    became a 937 kB file, a symlink a file)."""
+    target = tmp_path / "target.html"
+    target.write_text("keep")
+    fifo, link, real = tmp_path / "fifo.rrd", tmp_path / "link.html", tmp_path / "real"
+    os.mkfifo(fifo)
+    link.symlink_to(target)
+    real.mkdir()
+    (tmp_path / "through").symlink_to(real)
+    own = tmp_path / "own"  # an --out whose summary.json is a symlink
+    own.mkdir()
+    (own / "summary.json").symlink_to(target)
+    out = tmp_path / "out"
+    cases = [
+        (["--rrd", str(fifo)], "is a FIFO"),
+        (["--html", str(link)], "is a symlink"),
+        (["--rrd", str(tmp_path / "through" / "x.rrd")], "goes through a symlink"),
+        (["--video", str(tmp_path / "through" / "x.mp4")], "goes through a symlink"),
+    ]
+    try:
+        os.mknod(tmp_path / "device", 0o644 | stat.S_IFCHR, os.makedev(1, 3))  # as /dev/null is
+        cases.append((["--rrd", str(tmp_path / "device")], "is a device"))
+    except PermissionError:  # mknod needs CAP_MKNOD (root): the FIFO and the symlinks still run
+        pass
+    for flags, words in cases:
+        assert main([*RUN, "--out", str(out), *flags]) == 2, flags
+        assert words in one_line_error(capsys), flags
+    for folder, words in ((tmp_path / "through", "is a symlink"), (own, "summary.json there is a symlink")):
+        assert main([*RUN, "--out", str(folder)]) == 2
+        assert words in one_line_error(capsys)
+    assert stat.S_ISFIFO(os.lstat(fifo).st_mode) and link.is_symlink() and (own / "summary.json").is_symlink()
+    assert target.read_text() == "keep" and not list(real.iterdir())
+    assert not list(out.iterdir()), "something was written"
+    if (tmp_path / "device").exists():
+        assert stat.S_ISCHR(os.lstat(tmp_path / "device").st_mode)
+
+
+def test_35_1_a_symlink_made_after_the_check_is_not_replaced(tmp_path, monkeypatch, capsys):
+    """The write checks again: a symlink made where an output goes after the command's check (here,
+    while the run ran) is refused at the write and left as it is, and so is one made while the
+    file itself was being written (the check just before the rename)."""
+    from blindgrasp.app import api
+    from blindgrasp.sim.output.atomic import OutputError, write_atomic
+
+    target = tmp_path / "target.json"
+    target.write_text("keep")
+    out = tmp_path / "out"
+    real_run = api.run
+
+    def run_then_link(*args, **kwargs):
+        result = real_run(*args, **kwargs)
+        (out / "summary.json").symlink_to(target)
+        return result
+
+    monkeypatch.setattr(api, "run", run_then_link)
+    assert main([*RUN, "--out", str(out)]) == 2
+    assert "summary.json: is a symlink" in one_line_error(capsys)
+    assert (out / "summary.json").is_symlink() and target.read_text() == "keep"
+
+    path = tmp_path / "late.txt"
+
+    def write(tmp):
+        tmp.write_text("new")
+        path.symlink_to(target)  # made during the write
+
+    with pytest.raises(OutputError, match="is a symlink"):
+        write_atomic(path, write)
+    assert path.is_symlink() and target.read_text() == "keep" and not list(tmp_path.glob(".*part"))
+
+
+# -- 14. two outputs, one file -----------------------------------------------------------------------------
+def test_35_14_outputs_that_name_one_file_are_refused(tmp_path, capsys):
+    """--rrd X --html X (and the same file spelt otherwise), --rrd X.mp4 --video X.mp4, or a file the
+    run writes in --out: exit 2 before the run, nothing written."""
+    out = tmp_path / "out"
+    x = tmp_path / "x.rrd"
+    cases = [
+        ["--rrd", str(x), "--html", str(x)],
+        ["--html", str(tmp_path / "x.html"), "--rrd", str(tmp_path / "sub" / ".." / "x.html")],
+        ["--rrd", str(tmp_path / "x.mp4"), "--video", str(tmp_path / "." / "x.mp4")],
+        ["--rrd", str(out / "trajectory.npz")],
+        ["--video", str(out / "summary.json")],
+    ]
+    for flags in cases:
+        assert main([*RUN, "--out", str(out), *flags]) == 2, flags
+        err = one_line_error(capsys)
+        assert "names the same file" in err or "the run writes" in err, err
+    assert not list(tmp_path.glob("x.*")) and not list(out.iterdir())
