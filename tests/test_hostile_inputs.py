@@ -8,6 +8,7 @@ Refusals are exit status 2 and one line, before anything runs, with nothing writ
 
 from __future__ import annotations
 
+import io
 import os
 import stat
 
@@ -116,3 +117,21 @@ def test_35_14_outputs_that_name_one_file_are_refused(tmp_path, capsys):
         err = one_line_error(capsys)
         assert "names the same file" in err or "the run writes" in err, err
     assert not list(tmp_path.glob("x.*")) and not list(out.iterdir())
+
+
+# -- 11. the progress bar --------------------------------------------------------------------------------------
+def test_35_11_the_progress_bar_keeps_its_carriage_return(tmp_path, capsys):
+    """On a terminal the bar redraws itself with \\r: kept, while every other control character, and a
+    \\r inside a text (a path's), is still shown escaped."""
+    from blindgrasp.app.cli.guard import EscapingStream
+
+    (tmp_path / "hold.toml").write_text(HOLD)
+    args = ["run", "--scenario", str(tmp_path / "hold.toml"), "--out", str(tmp_path / "out"), "--no-figures"]
+    assert main([*args, "--progress"]) == 0
+    err = capsys.readouterr().err
+    assert "\rshort-hold on mujoco [" in err and "\\x0d" not in err
+    stream = io.StringIO()
+    EscapingStream(stream).write("\rbar \x1b[2J a\rb\x07")
+    assert stream.getvalue() == "\rbar \\x1b[2J a\\x0db\\x07"
+    assert main(["run", "--scenario", str(tmp_path / "a\rb.toml"), "--out", str(tmp_path / "out")]) == 2
+    assert "a\\x0db.toml" in one_line_error(capsys)

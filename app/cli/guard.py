@@ -32,21 +32,26 @@ def sigterm_as_ctrl_c() -> Iterator[None]:
         signal.signal(signal.SIGTERM, old)
 
 
-_CONTROL = re.compile(r"[\x00-\x08\x0b-\x1f\x7f-\x9f]")  # keeps \t, \n and \r (the progress bar's)
+_CONTROL = re.compile(r"[\x00-\x08\x0b-\x1f\x7f-\x9f]")  # keeps \t and \n
 
 
 def escape_control(text: str) -> str:
-    """Control characters (an ANSI escape in a scenario name or a path) shown as \\x1b, not obeyed."""
+    """Control characters (an ANSI escape in a scenario name or a path, a carriage return that would
+    write over the line) shown as \\x1b, not obeyed."""
     return _CONTROL.sub(lambda m: f"\\x{ord(m.group()):02x}", text)
 
 
 class EscapingStream:
-    """A text stream that writes what it is given with the control characters escaped."""
+    """A text stream that writes what it is given with the control characters escaped, but for the
+    carriage return that starts a write: a progress bar's redraw (common.ProgressBar writes each
+    state in one write, "\\r" first); a \\r inside a text (a path's) is escaped like the rest."""
 
     def __init__(self, stream) -> None:
         self._stream = stream
 
     def write(self, text: str) -> int:
+        if text.startswith("\r"):
+            return self._stream.write("\r" + escape_control(text[1:]))
         return self._stream.write(escape_control(text))
 
     def __getattr__(self, name):
