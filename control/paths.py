@@ -12,9 +12,15 @@ LESSONS = ASSETS / "lessons"
 
 
 def packaged(folder: Path, name_or_path) -> Path:
-    """A path as given, else folder/NAME.toml: a scenario, sweep or lesson named by its packaged file."""
+    """A path as given, else folder/NAME.toml: a scenario, sweep or lesson named by its packaged file.
+    Never raises: a name no file can have comes back as folder/NAME.toml, which its loader reports
+    as a ConfigError (one line, exit 2) when it cannot open it."""
     path = Path(name_or_path)
-    if path.suffix == ".toml" or path.exists() or "/" in str(name_or_path):
+    try:
+        exists = path.exists()
+    except OSError:  # a name longer than the file system allows (ENAMETOOLONG): no file of it here
+        exists = False
+    if path.suffix == ".toml" or exists or "/" in str(name_or_path):
         return path
     return folder / f"{name_or_path}.toml"
 

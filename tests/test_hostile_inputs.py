@@ -135,3 +135,30 @@ def test_35_11_the_progress_bar_keeps_its_carriage_return(tmp_path, capsys):
     assert stream.getvalue() == "\rbar \\x1b[2J a\\x0db\\x07"
     assert main(["run", "--scenario", str(tmp_path / "a\rb.toml"), "--out", str(tmp_path / "out")]) == 2
     assert "a\\x0db.toml" in one_line_error(capsys)
+
+
+# -- 12. names too long for the file system ----------------------------------------------------------------
+def test_35_12_a_name_of_256_characters_is_one_line_and_exit_2(tmp_path, capsys):
+    """ENAMETOOLONG from the name's lookup (control/paths.py) was a traceback and exit 1 in every command
+    that takes a name, and a raw OSError from blindgrasp.load."""
+    import blindgrasp
+    from blindgrasp.app.lesson.format import LessonError, load_lesson
+    from blindgrasp.control.errors import ConfigError
+
+    name, out = "a" * 256, str(tmp_path / "out")
+    for args in (
+        ["run", "--scenario", name, "--out", out],
+        ["compare", "--scenario", name, "--out", out],
+        ["limits", "--scenario", name, "--out", out, "--workers", "1"],
+        ["sweep", name, "--out", out],
+        ["serve", "--lesson", name, "--port", "0"],
+        ["serve", "--scenario", name, "--port", "0"],
+    ):
+        assert main(args) == 2, args[0]
+        one_line_error(capsys)
+    with pytest.raises(ConfigError):
+        blindgrasp.load(name)
+    lesson = tmp_path / "lesson.toml"
+    lesson.write_text(f'name = "l"\ntitle = "t"\n[[chapter]]\ntitle = "c"\ntext = "x"\nscenario = "{name}"\n')
+    with pytest.raises(LessonError, match=r"field 'chapter\[0\]\.scenario'"):
+        load_lesson(lesson)
