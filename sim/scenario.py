@@ -7,7 +7,7 @@
     [gains]                     # optional overrides of Table I: f_d, K_px, K_vx, K_X, K_Y, C_i, C_m, C_t
     [[setpoint]]                # holds from t until the next setpoint; each states its whole target
     t = 0.0
-    x_offset = [0.0, 0.0, 0.0]  # m, from x_M(0); or x = [..] for an absolute point
+    x_offset = [0.0, 0.0, 0.0]  # m, from x_M(0); or x = [..] for an absolute point (both within 50 mm)
     rotation_axis = [0.0, 0.0, 1.0]   # R~_d = Rot(axis, deg) . R~(0); both optional (identity)
     rotation_deg = 0.0
     [[disturbance]]             # optional: a push the controller cannot see
@@ -289,7 +289,38 @@ def _entry(src: str, kind: str, k: int, table, keys) -> str:
     return where
 
 
-def _setpoint(src: str, k: int, table) -> Setpoint:
+@functools.cache
+def grasp_centre(keyframe: str, mjcf: Path = HAND_XML) -> np.ndarray:
+    """x_M(0) at a keyframe: the centre of the three fingertip centres, which a set-point's x_offset
+    is relative to and an absolute x is kept near (Pinocchio's kinematics, on the first absolute x)."""
+    from blindgrasp.control.kinematics import NQ, HandKinematics
+
+    key = next(k for k in ET.parse(mjcf).getroot().iter("key") if k.get("name") == keyframe)
+    q = np.array(key.get("qpos").split(), dtype=float)[:NQ]
+    centre = HandKinematics(mjcf).tips_pinocchio(q).x0.mean(axis=0)
+    centre.flags.writeable = False
+    return centre
+
+
+def _absolute_x(src: str, where: str, value, keyframe: str) -> np.ndarray:
+    """An absolute set-point x [m]: within TARGET_LIMIT_OFFSET_M of x_M(0) along each axis, as an
+    x_offset is (a point a metre away is no target of this hand; it was run, and dropped)."""
+    x = _vector(src, f"{where}.x", value, bound=1.0)
+    centre = grasp_centre(keyframe)
+    for i, (v, c) in enumerate(zip(x, centre, strict=True)):
+        lo, hi = c - TARGET_LIMIT_OFFSET_M, c + TARGET_LIMIT_OFFSET_M
+        if not lo <= v <= hi:
+            raise _fail(
+                src,
+                f"{where}.x[{i}]",
+                f"a point within {TARGET_LIMIT_OFFSET_M * 1e3:g} mm of the grasp's x_M(0) along each axis, as "
+                f"x_offset is: a number in [{lo:.4f}, {hi:.4f}] m",
+                value[i],
+            )
+    return x
+
+
+def _setpoint(src: str, k: int, table, keyframe: str = "paper") -> Setpoint:
     where = _entry(src, "setpoint", k, table, SETPOINT_KEYS)
     if "t" not in table:
         raise _fail(src, f"{where}.t", "a time in s (required)")
@@ -307,7 +338,7 @@ def _setpoint(src: str, k: int, table) -> Setpoint:
             if "x_offset" in table
             else None
         ),
-        x=_vector(src, f"{where}.x", table["x"], bound=1.0) if "x" in table else None,
+        x=_absolute_x(src, where, table["x"], keyframe) if "x" in table else None,
         rotation_axis=axis,
         rotation_deg=_number(
             src, f"{where}.rotation_deg", table.get("rotation_deg", 0.0), -TARGET_LIMIT_TURN_DEG, TARGET_LIMIT_TURN_DEG
@@ -356,7 +387,7 @@ def parse_scenario(data: dict, src: str = "<memory>") -> Scenario:
     raw = data.get("setpoint", [])
     if not isinstance(raw, list):
         raise _fail(src, "setpoint", "an array of tables [[setpoint]]", raw)
-    setpoints = tuple(_setpoint(src, k, sp) for k, sp in enumerate(raw))
+    setpoints = tuple(_setpoint(src, k, sp, keyframe) for k, sp in enumerate(raw))
     for k in range(1, len(setpoints)):
         if setpoints[k].t <= setpoints[k - 1].t:
             raise _fail(

@@ -12,6 +12,7 @@ import io
 import os
 import stat
 
+import numpy as np
 import pytest
 
 from blindgrasp.app.cli import main
@@ -162,3 +163,26 @@ def test_35_12_a_name_of_256_characters_is_one_line_and_exit_2(tmp_path, capsys)
     lesson.write_text(f'name = "l"\ntitle = "t"\n[[chapter]]\ntitle = "c"\ntext = "x"\nscenario = "{name}"\n')
     with pytest.raises(LessonError, match=r"field 'chapter\[0\]\.scenario'"):
         load_lesson(lesson)
+
+
+# -- 15. an absolute set-point ---------------------------------------------------------------------------
+def test_35_15_an_absolute_set_point_is_kept_within_the_offsets_50_mm(tmp_path, kinematics, capsys):
+    """x = [..] was accepted up to 1 m away (and then ran into a drop or a divergence), while x_offset
+    is limited to 50 mm from x_M(0): x is now limited the same, with the file and the field named."""
+    from blindgrasp.sim.scenario import ScenarioError, load_scenario
+    from tests.conftest import Q_PAPER
+
+    centre = kinematics.tips(Q_PAPER).x0.mean(axis=0)  # x_M(0) at the paper's keyframe
+    path = tmp_path / "far.toml"
+
+    def scenario(x) -> str:
+        path.write_text(f'name = "far"\nduration = 0.05\n[[setpoint]]\nt = 0.0\nx = {[float(v) for v in x]}\n')
+        return str(path)
+
+    near = centre + [0.04, -0.04, 0.0]
+    np.testing.assert_allclose(load_scenario(scenario(near)).setpoints[0].x, near)
+    for far in (centre + [0.0, 0.06, 0.0], [0.5, centre[1], centre[2]]):
+        with pytest.raises(ScenarioError, match=r"far\.toml: field 'setpoint\[0\]\.x\[[01]\]'.*50 mm"):
+            load_scenario(scenario(far))
+        assert main(["run", "--scenario", scenario(far), "--out", str(tmp_path / "out")]) == 2
+        one_line_error(capsys)
