@@ -186,3 +186,30 @@ def test_35_15_an_absolute_set_point_is_kept_within_the_offsets_50_mm(tmp_path, 
             load_scenario(scenario(far))
         assert main(["run", "--scenario", scenario(far), "--out", str(tmp_path / "out")]) == 2
         one_line_error(capsys)
+
+
+# -- 16. a lesson's size -----------------------------------------------------------------------------------
+def test_35_16_a_lesson_has_at_most_200_chapters_and_64_kb_of_text(tmp_path, monkeypatch, capsys):
+    """10^5 chapters took 48.5 s to parse: at most 200 chapters and 64 kB of text in them, and a lesson
+    file of at most 64 kB, each refused before any chapter (or the file's TOML) is parsed."""
+    from blindgrasp.app.lesson import format as lesson_format
+
+    def chapters(n: int, text: str = "x") -> list[dict]:
+        return [{"title": f"c{k}", "text": text, "duration": 1.0} for k in range(n)]
+
+    assert len(lesson_format.parse_lesson({"name": "l", "title": "t", "chapter": chapters(200)}).chapters) == 200
+
+    def never(*args):
+        raise AssertionError("parsed before the size was checked")
+
+    monkeypatch.setattr(lesson_format, "_chapter", never)
+    monkeypatch.setattr(lesson_format, "read_toml", never)
+    with pytest.raises(lesson_format.LessonError, match=r"big\.toml: field 'chapter': expected at most 200 chapters"):
+        lesson_format.parse_lesson({"name": "l", "title": "t", "chapter": chapters(100_000)}, "big.toml")
+    with pytest.raises(lesson_format.LessonError, match=r"field 'chapter': expected at most 65,536 characters"):
+        lesson_format.parse_lesson({"name": "l", "title": "t", "chapter": chapters(30, "y" * 3000)}, "big.toml")
+    big = tmp_path / "big.toml"
+    big.write_text('name = "l"\ntitle = "t"\n' + "[[chapter]]\ntitle = 'c'\ntext = 'x'\nduration = 1.0\n" * 2000)
+    for args in (["serve", "--lesson", str(big), "--port", "0"],):
+        assert main(args) == 2
+        assert "a lesson file is at most 64 kB" in one_line_error(capsys)

@@ -36,7 +36,9 @@ Starting a chapter always does the same: one batch of commands on the simulation
 scenario loaded with every term switch stated, the speed, the timeline from its start or a
 reset), the display switches, then the actions in order, each waiting on the simulated time
 (never on the wall clock): the same chapter always gives the same motion. Every field is
-checked; an error names the file, the field and what was expected; unknown keys are refused.
+checked; an error names the file, the field and what was expected; unknown keys are refused. A
+lesson has at most MAX_CHAPTERS (200) chapters and 64 kB of text in them, and its file is at most
+64 kB: checked before the file's TOML or any chapter is parsed.
 """
 
 from __future__ import annotations
@@ -75,6 +77,8 @@ ACTION_KEYS = {
     "branch": {"gains"},
 }
 MAX_TITLE, MAX_TEXT = 120, 3000  # characters
+MAX_CHAPTERS = 200  # in one lesson
+MAX_LESSON_BYTES = 64 * 1024  # a lesson file; and the text of its chapters (titles, texts, questions)
 MIN_REPLAY_WALL_S = 0.2  # a replay shorter than this on the wall clock would not be seen
 
 
@@ -269,10 +273,33 @@ def parse_lesson(data: dict, src: str = "<memory>") -> Lesson:
         raw = data.get("chapter")
         if not isinstance(raw, list) or not raw:
             raise _fail(src, "chapter", "an array of at least one table [[chapter]]", raw)
+        _check_size(src, raw)  # before any chapter is parsed (each loads a scenario)
         chapters = tuple(_chapter(src, k, c) for k, c in enumerate(raw))
     except ScenarioError as exc:  # the scenario module's helpers name file and field already
         raise LessonError(str(exc)) from None
     return Lesson(name, title, chapters, src)
+
+
+def _check_size(src: str, raw: list) -> None:
+    """At most MAX_CHAPTERS chapters and MAX_LESSON_BYTES of text in them (characters of their titles,
+    texts and questions), counted on the raw tables."""
+    if len(raw) > MAX_CHAPTERS:
+        raise _fail(src, "chapter", f"at most {MAX_CHAPTERS} chapters in a lesson (split it into several)", len(raw))
+    text = sum(
+        len(c.get(key))
+        for c in raw
+        if isinstance(c, dict)
+        for key in ("title", "text", "question")
+        if isinstance(c.get(key), str)
+    )
+    if text > MAX_LESSON_BYTES:
+        raise _fail(
+            src,
+            "chapter",
+            f"at most {MAX_LESSON_BYTES:,} characters ({MAX_LESSON_BYTES // 1024} kB) of text in a lesson's "
+            "chapters (titles, texts, questions; split it into several lessons)",
+            text,
+        )
 
 
 def available_lessons() -> list[str]:
@@ -288,6 +315,15 @@ def load_lesson(name_or_path: str | Path) -> Lesson:
         raise LessonError(f"{path}: cannot be read ({exc.strerror or exc})") from None
     if not found:
         raise LessonError(f"{path}: no such lesson file (known lessons: {', '.join(available_lessons())})")
+    try:
+        size = path.stat().st_size
+    except OSError as exc:
+        raise LessonError(f"{path}: cannot be read ({exc.strerror or exc})") from None
+    if size > MAX_LESSON_BYTES:  # before it is parsed at all
+        raise LessonError(
+            f"{path}: {size:,} bytes; a lesson file is at most {MAX_LESSON_BYTES // 1024} kB "
+            f"({MAX_LESSON_BYTES:,} bytes): split it into several lessons"
+        )
     return parse_lesson(read_toml(path, LessonError), str(path))
 
 
