@@ -32,6 +32,7 @@ from blindgrasp.app.web.server import build_app
 from blindgrasp.sim.backends.mujoco import MujocoBackend
 from blindgrasp.sim.scenario import load_scenario
 from tests.conftest import free_port, wait_until
+from tests.test_browser import browser  # noqa: F401  (a fixture)
 
 ROOT = Path(__file__).resolve().parents[1]
 CEILING_MB = 700.0  # a download flood or the soak: the server's growth plus its one build child
@@ -566,3 +567,104 @@ def test_a_flood_is_cut_off_and_a_person_is_not(monkeypatch):
     # counted by the messages dropped, it is still a flood.
     burst = _sent(monkeypatch, 1e6, 0.002)
     assert burst.count("drop") >= traffic.FLOOD_DROPS - 1 and burst[-1] == "flood"
+
+
+# -- issue 35 (round three), 2: text from files reaches the page as text --------------------------------------
+# Each payload, if it ran, would leave a trace the page keeps: a title, window.__pwned, a red page.
+IFRAME = "<iframe srcdoc=\"<script>parent.document.title='PWNED-{}'</script>\"></iframe>"
+STYLE = "<style>body{{background:rgb(255,0,0) !important}} .pwned-{}{{}}</style>"
+IMG = '<img src="x" onerror="window.__pwned=\'{}\'">'
+LINK = "[click-pwned-{}](javascript:window.__pwned=1)"
+WATCH = """
+window.__seen = [];
+new MutationObserver(records => {
+  for (const r of records) for (const n of r.addedNodes) {
+    const tags = n.querySelectorAll ? [n, ...n.querySelectorAll("iframe, style, img, a, script")] : [];
+    for (const e of tags)
+      if (["IFRAME", "STYLE", "IMG", "A", "SCRIPT"].includes(e.tagName) && /pwned/i.test(e.outerHTML))
+        window.__seen.push(e.outerHTML.slice(0, 120));
+  }
+  if (/pwned/i.test(document.title)) window.__seen.push("title " + document.title);
+}).observe(document, {childList: true, subtree: true, characterData: true});
+// The 3D view, drawn by software WebGL, is not what this test looks at: kept 1 pixel, it leaves the
+// page's one thread to the panel (half the time on a loaded 2-core machine).
+document.addEventListener("DOMContentLoaded", () => {
+  const small = document.createElement("style");
+  small.textContent = "canvas { visibility: hidden; width: 1px !important; height: 1px !important }";
+  document.head.appendChild(small);
+});
+"""
+
+
+def _payload_files(tmp_path):
+    """A scenario (its name on the status line), a lesson (title, chapter title, text, question) and a
+    sweep's results.csv (field, point id, backend, value, error) carrying the issue's payloads."""
+    import tomli_w
+
+    name = IFRAME.format("status") + IMG.format("status")
+    assert len(name) <= 200 and name.isprintable()
+    scenario = tmp_path / "payload.toml"
+    scenario.write_text(tomli_w.dumps({"name": name, "duration": 600.0}))
+    text = "\n\n".join((IFRAME.format("text"), STYLE.format("text"), IMG.format("text"), LINK.format("text")))
+    text += '\n\n<a href="javascript:window.__pwned=1">anchor-pwned</a> and *emphasis* stays'
+    lesson = tmp_path / "payload-lesson.toml"
+    chapter = {"title": IMG.format("chapter"), "text": text, "question": IFRAME.format("question"), "scenario": "hold"}
+    lesson.write_text(tomli_w.dumps({"name": "payload", "title": STYLE.format("lesson"), "chapter": [chapter]}))
+    study = tmp_path / "study"
+    study.mkdir()
+    field = "gains.f_d`" + IMG.format("field") + "`"
+    header = ["id", "backend", field, "status", "error", "mismatch_angle_deg"]
+    row = [IFRAME.format("study"), IMG.format("backend"), STYLE.format("value"), "ok", IFRAME.format("error"), "1.5"]
+    import csv
+
+    with open(study / "results.csv", "w", newline="", encoding="utf-8") as f:
+        csv.writer(f).writerows([header, row])
+    return scenario, lesson, study / "results.csv"
+
+
+def test_35_2_text_from_files_reaches_the_page_as_text(browser, tmp_path):  # noqa: F811
+    """A scenario's name (status line), a lesson's title, chapter title, text and question (Lesson
+    tab) and a results.csv's fields (Study tab), each carrying an <iframe srcdoc="<script>...">, a
+    <style>, an <img onerror> and a javascript: link, in a real page: no script runs (the title is
+    unchanged, window.__pwned unset), no iframe, style, image or link of theirs is ever made, the
+    page is not red; the payloads are shown as the text they are, and a lesson's *emphasis* stays."""
+    from blindgrasp.app.lesson.format import load_lesson
+    from blindgrasp.app.loop import commands as cmd
+
+    scenario, lesson, results = _payload_files(tmp_path)
+    application = build_app(MujocoBackend(), load_scenario("hold"), port=0)
+    application.study = str(results)
+    application.lesson.open(load_lesson(lesson))
+    application.loop.start()
+    try:
+        page = browser.new_page(viewport={"width": 1280, "height": 900})
+        page.set_default_timeout(90_000)  # software WebGL on a loaded 2-core machine
+        page.add_init_script(WATCH)
+        page.goto(application.url)
+        text = "() => document.body.textContent"
+        page.wait_for_function(f"() => ({text})().includes('Question to the class')")  # the Lesson tab
+        application.loop.submit(cmd.LoadScenario(load_scenario(scenario)))
+        application.loop.submit(cmd.RunTimeline())  # the status line: "scenario 'NAME': t s of 600 s"
+        page.wait_for_function(f"() => ({text})().includes(' s of 600 s')")
+        page.get_by_role("tab", name="Study").click()
+        page.get_by_text("Study", exact=True).last.click()  # the Study folder (closed at first), in the tab
+        page.get_by_role("button", name="Read the results").click()
+        page.wait_for_function(f"() => ({text})().includes('mismatch_angle_deg 1.5')")  # the point's line
+        shown = page.evaluate(text)
+        seen = page.evaluate(
+            """() => ({seen: window.__seen, title: document.title, pwned: window.__pwned === undefined ? null
+                : String(window.__pwned), iframes: document.querySelectorAll("iframe").length,
+                background: getComputedStyle(document.body).backgroundColor,
+                emphasis: [...document.querySelectorAll("em")].some(e => e.textContent === "emphasis")})"""
+        )
+        page.close()
+    finally:
+        application.stop()
+    assert seen["seen"] == [] and "PWNED" not in seen["title"], seen
+    assert seen["pwned"] is None and seen["iframes"] == 0 and seen["background"] != "rgb(255, 0, 0)", seen
+    for where in ("status", "text", "question", "study", "error"):  # shown, as text
+        assert IFRAME.format(where) in shown, where
+    for where in ("chapter", "backend", "field", "text"):
+        assert IMG.format(where) in shown, where
+    assert STYLE.format("lesson") in shown and STYLE.format("value") in shown and LINK.format("text") in shown
+    assert seen["emphasis"], "a lesson's markdown is still markdown"

@@ -4,8 +4,8 @@
     title = "The squeeze u_s alone"
     [[chapter]]
     title = "Only the squeeze"
-    text = "... markdown ..."           # a short text for the class
-    question = "..."                    # optional: a question to the class, shown with the chapter
+    text = "... markdown ..."           # a short text for the class (app/web/markdown.py: no HTML,
+    question = "..."                    #   links or images); optional: a question to the class
     scenario = "hold"                   # optional: the packaged scenario (or a path) it starts from
     duration = 3.0                      # s; optional over a scenario: keyframe, gravity, [gains],
     [chapter.gains]                     #   [terms], [[setpoint]], [[disturbance]] as in a scenario

@@ -11,6 +11,7 @@ import viser
 
 from blindgrasp.app.lesson.format import available_lessons, load_lesson
 from blindgrasp.app.loop.simloop import LoopView
+from blindgrasp.app.web.markdown import lesson_markdown, literal
 from blindgrasp.app.web.panel import Folder, Shared
 from blindgrasp.app.web.panel.camera import set_view
 from blindgrasp.app.web.scene import GRASP_CENTRE, VIEWS
@@ -78,9 +79,13 @@ class LessonFolder(Folder):
             self.where.content = "No lesson is open: choose one above (or start with `blindgrasp serve --lesson NAME`)."
             self.text.content = self.question.content = ""
             return
-        self.where.content = f"**{lesson.title}** · chapter {player.index + 1} of {len(lesson.chapters)}"
-        self.text.content = f"#### {chapter.title}\n\n{chapter.text}"
-        self.question.content = f"**Question to the class:** {chapter.question}" if chapter.question else ""
+        # From the lesson file: titles shown as written, the text and question as the markdown a lesson
+        # means (never raw HTML, links or images: app/web/markdown.py).
+        self.where.content = f"**{literal(lesson.title)}** · chapter {player.index + 1} of {len(lesson.chapters)}"
+        self.text.content = f"#### {literal(chapter.title)}\n\n{lesson_markdown(chapter.text)}"
+        self.question.content = (
+            f"**Question to the class:** {lesson_markdown(chapter.question)}" if chapter.question else ""
+        )
         if chapter.camera is not None:
             try:
                 set_view(self.panel.client.camera, GRASP_CENTRE, VIEWS[chapter.camera])

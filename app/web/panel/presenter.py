@@ -11,6 +11,7 @@ import viser
 
 from blindgrasp.app.web.access import KEY_GAP_S, KEY_TRIES
 from blindgrasp.app.web.checks import NAME_MAX
+from blindgrasp.app.web.markdown import literal
 from blindgrasp.app.web.panel import Folder
 
 REFUSALS = {
@@ -20,14 +21,6 @@ REFUSALS = {
 }
 NO_ONE = "(no spectator)"
 ROLE_WORDS = {"presenter": "presenter", "steers": "steers", "watches": "watches"}
-
-
-def markdown_text(text: str) -> str:
-    """`text` as markdown that shows it literally: viser renders raw HTML in markdown unsanitised,
-    so a viewer's name is HTML-escaped and its markdown punctuation backslash-escaped."""
-    entities = {"<": "&lt;", ">": "&gt;", "&": "&amp;", '"': "&quot;", "'": "&#39;"}
-    punctuation = "!#$%()*+,-./:;=?@[\\]^_`{|}~"
-    return "".join(entities.get(c) or ("\\" + c if c in punctuation else c) for c in text)
 
 
 class PresenterFolder(Folder):
@@ -122,7 +115,7 @@ class PresenterFolder(Folder):
     def show_role(self) -> None:
         """The note (who this viewer is and what it may do) and the presenter's own widgets."""
         access = self.panel.app.access
-        name = f"**{markdown_text(access.name(self.me))}**"
+        name = f"**{literal(access.name(self.me))}**"
         presenter = access.is_presenter(self.me)
         if presenter:
             self.note.content = f"You are the presenter ({name}): you steer, and can let a viewer steer."
@@ -149,7 +142,7 @@ class PresenterFolder(Folder):
         lines = [f"**Viewers** ({len(roster)})", ""]
         for client_id, name, role in roster:
             you = " (you)" if client_id == self.me else ""
-            lines.append(f"- {markdown_text(name)}{you}: {ROLE_WORDS[role]}")
+            lines.append(f"- {literal(name)}{you}: {ROLE_WORDS[role]}")
         self.roster.content = "\n".join(lines)
         ids: dict[str, int] = {}
         for client_id, name, role in roster:

@@ -2,8 +2,11 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 from blindgrasp.app.loop.simloop import LoopView
 from blindgrasp.app.loop.status import Code, Status
+from blindgrasp.app.web.markdown import literal
 
 LEVEL_MARK = {"ok": "", "note": "ℹ️ ", "warning": "⚠️ ", "error": "⛔ "}
 
@@ -59,8 +62,14 @@ def status_text(status: Status) -> str:
 
 
 def status_markdown(view: LoopView) -> str:
+    """The status line as markdown: its words, with every text that came from elsewhere (a scenario's
+    name from its file, an exception's message, a refusal's reason) shown literally, never as HTML."""
+    status = view.status
+    status = dataclasses.replace(
+        status, name=literal(status.name), names=tuple(literal(n) for n in status.names), detail=literal(status.detail)
+    )
     mode = {"live": "", "scrub": " (rewound)", "replay": " (replay)"}[view.mode]
     branch = ""
     if view.branches and view.status.code is not Code.BRANCH:  # (a branch's own status says where)
         branch = f" · branch from t = {view.branches[-1]:.2f} s"
-    return f"**status**: {LEVEL_MARK[view.status.level]}{status_text(view.status)}{mode}{branch}"
+    return f"**status**: {LEVEL_MARK[status.level]}{status_text(status)}{mode}{branch}"

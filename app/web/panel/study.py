@@ -13,6 +13,7 @@ import threading
 from pathlib import Path
 
 from blindgrasp.app.loop import commands as cmd
+from blindgrasp.app.web.markdown import code, literal
 from blindgrasp.app.web.panel import Folder
 from blindgrasp.control.errors import BlindgraspError
 from blindgrasp.sim.scenario import load_scenario
@@ -128,7 +129,7 @@ class StudyFolder(Folder):
         if ids:
             self._offer(ids[0])
         failed = sum(r["status"] != "ok" for r in self.results.rows)
-        fields = ", ".join(f"`{f}`" for f in self.results.fields) or "none"
+        fields = ", ".join(code(f) for f in self.results.fields) or "none"
         head = f"{len(self.results.rows)} rows ({failed} diverged or failed), fields: {fields}"
         self.about.content = f"{head}\n\n{self.about.content}"
 
@@ -139,11 +140,26 @@ class StudyFolder(Folder):
         self._describe(point_id)
 
     def _describe(self, point_id: str) -> None:
+        """The point's line: every text of it is the results.csv's (anyone's file), shown literally."""
         row = self.results.row(point_id)
         models = tuple(self.panel.app.loop.models)
-        here = "" if row["backend"] in models else f" (swept on {row['backend']}; it runs here on {', '.join(models)})"
-        values = ", ".join(f"`{f}` = {row[f]}" for f in self.results.fields)
-        metrics = ", ".join(f"{m} {float(row[m]):.4g}" for m in WORST if row.get(m, "") != "")
-        error = f" ({row['error']})" if row["error"] else ""
+        here = (
+            ""
+            if row["backend"] in models
+            else f" (swept on {literal(row['backend'])}; it runs here on {', '.join(models)})"
+        )
+        values = ", ".join(f"{code(f)} = {literal(row[f])}" for f in self.results.fields)
+        metrics = ", ".join(f"{m} {_number(row[m])}" for m in WORST if row.get(m, "") != "")
+        error = f" ({literal(row['error'])})" if row["error"] else ""
         metrics = f"; {metrics}" if metrics else ""
-        self.about.content = f"**{point_id}**{here}: {values or 'the base scenario'}; {row['status']}{error}{metrics}"
+        self.about.content = (
+            f"**{literal(point_id)}**{here}: {values or 'the base scenario'}; {literal(row['status'])}{error}{metrics}"
+        )
+
+
+def _number(text: str) -> str:
+    """A metric of the results.csv: a number as the page shows it, else the text as it is."""
+    try:
+        return f"{float(text):.4g}"
+    except (TypeError, ValueError):
+        return literal(text)
