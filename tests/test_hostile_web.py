@@ -569,6 +569,83 @@ def test_a_flood_is_cut_off_and_a_person_is_not(monkeypatch):
     assert burst.count("drop") >= traffic.FLOOD_DROPS - 1 and burst[-1] == "flood"
 
 
+# -- issue 35 (round three), 3: the hand-off ------------------------------------------------------------------
+def _presenter_folder(application):
+    """The presenter's PresenterFolder (the one viewer who entered the key)."""
+    from blindgrasp.app.web.panel.presenter import PresenterFolder
+
+    panels = [p for i, p in application.panels.items() if application.access.is_presenter(i)]
+    return next(f for f in panels[0].folders if isinstance(f, PresenterFolder)) if panels else None
+
+
+def test_35_3_the_hand_off_picks_the_viewer_by_id_never_by_name():
+    """The issue's impostor: a spectator who joined before bob renames itself "bob" once the presenter
+    has picked bob; "Let steer" still gives the controls to bob. Names are unique on the roster (the
+    impostor's rename is refused); once bob is called otherwise the impostor may be "bob", and the
+    presenter's pick, which follows bob's id through his rename, is still bob."""
+    key, host = "lecture-42", "127.0.0.2"
+    application = build_app(MujocoBackend(), load_scenario("hold"), host=host, port=0, presenter_key=key)
+    application.loop.start()
+    port, access = application.server.get_port(), application.access
+    viewers = []
+    try:
+        impostor = ViserTestClient(port, host=host)  # joins first: "viewer 1"
+        viewers.append(impostor)
+        assert wait_until(lambda: len(access.roster()) == 1)
+        ((impostor_id, _, _),) = access.roster()
+        bob = ViserTestClient(port, host=host)
+        viewers.append(bob)
+        bob.send("GuiUpdateMessage", uuid=bob.gui_uuid("Your name"), updates={"value": "bob"})
+        assert wait_until(lambda: "bob" in [name for _, name, _ in access.roster()])
+        bob_id = next(c for c, name, _ in access.roster() if name == "bob")
+        boss = ViserTestClient(port, host=host)
+        viewers.append(boss)
+        boss.send("GuiUpdateMessage", uuid=boss.gui_uuid("Presenter key"), updates={"value": key})
+        boss.click(boss.gui_uuid("Become presenter"))
+        assert wait_until(lambda: boss.props("Let steer")["visible"] is True)
+
+        def option(name):  # the presenter's option for a viewer of this name, as the page offers it
+            return next((o for o in boss.props("Viewer")["options"] if o.rsplit(" (#", 1)[0] == name), None)
+
+        def roster_shown():  # the presenter's dropdown made from the roster as it is now
+            folder = _presenter_folder(application)
+            return folder is not None and folder._roster_seen == access.roster_version
+
+        assert wait_until(lambda: option("bob") is not None)
+        picked = option("bob")
+        boss.send("GuiUpdateMessage", uuid=boss.gui_uuid("Viewer"), updates={"value": picked})
+        assert wait_until(lambda: _presenter_folder(application).pick.value == picked)
+
+        impostor.send("GuiUpdateMessage", uuid=impostor.gui_uuid("Your name"), updates={"value": "bob"})
+        assert wait_until(lambda: impostor.notifications() or access.name(impostor_id) == "bob")
+        assert wait_until(roster_shown)
+        boss.click(boss.gui_uuid("Let steer"))
+        assert wait_until(lambda: access.student is not None)
+        assert access.student == bob_id, "the impostor got the controls"
+        assert access.name(impostor_id) != "bob"
+        assert any("another viewer is called 'bob'" in n for n in impostor.notifications())
+        box = impostor.gui_uuid("Your name")
+        impostor.send("GuiUpdateMessage", uuid=box, updates={"value": "BOB"})  # any case: the same name
+        assert wait_until(lambda: any("'BOB'" in n for n in impostor.notifications()))
+
+        # bob renames himself; the impostor takes "bob"; the pick followed bob's id, not the name.
+        boss.click(boss.gui_uuid("Take back"))
+        assert wait_until(lambda: access.student is None)
+        bob.send("GuiUpdateMessage", uuid=bob.gui_uuid("Your name"), updates={"value": "bobby"})
+        assert wait_until(lambda: access.name(bob_id) == "bobby")
+        impostor.send("GuiUpdateMessage", uuid=box, updates={"value": "bob"})
+        assert wait_until(lambda: access.name(impostor_id) == "bob")
+        assert wait_until(roster_shown)
+        assert _presenter_folder(application).pick.value == option("bobby")
+        boss.click(boss.gui_uuid("Let steer"))
+        assert wait_until(lambda: access.student is not None)
+        assert access.student == bob_id
+    finally:
+        for viewer in viewers:
+            viewer.close()
+        application.stop()
+
+
 # -- issue 35 (round three), 2: text from files reaches the page as text --------------------------------------
 # Each payload, if it ran, would leave a trace the page keeps: a title, window.__pwned, a red page.
 IFRAME = "<iframe srcdoc=\"<script>parent.document.title='PWNED-{}'</script>\"></iframe>"

@@ -48,9 +48,14 @@ def markdown(viewer: ViserTestClient) -> list[str]:
     return [t for t in texts if isinstance(t, str)]
 
 
+def option_of(boss: ViserTestClient, name: str) -> str | None:
+    """The presenter's Viewer option of the viewer called `name` ("NAME (#id)": picked by its id)."""
+    return next((o for o in boss.props("Viewer")["options"] if o.rsplit(" (#", 1)[0] == name), None)
+
+
 def let_steer(boss: ViserTestClient, name: str) -> None:
-    assert wait_until(lambda: name in boss.props("Viewer")["options"]), boss.props("Viewer")["options"]
-    boss.send("GuiUpdateMessage", uuid=boss.gui_uuid("Viewer"), updates={"value": name})
+    assert wait_until(lambda: option_of(boss, name) is not None), boss.props("Viewer")["options"]
+    boss.send("GuiUpdateMessage", uuid=boss.gui_uuid("Viewer"), updates={"value": option_of(boss, name)})
     time.sleep(0.2)
     boss.click(boss.gui_uuid("Let steer"))
 

@@ -18,7 +18,8 @@ A presenter can hand the controls to one student (`let_steer`, as MuJoCo Studio 
 control) and take them back (`take_back`) at once: from then on that viewer's next message is
 refused like any spectator's. The student steers as a presenter does, but cannot hand control
 on; one who disconnects loses it. Each viewer has a short name (NAME_MAX characters, printable;
-"viewer N" until they set one) by which the presenter picks them.
+"viewer N" until they set one; no two alike) by which the presenter finds them, and picks them by
+their id (a viewer who renames itself after another is not the one picked).
 """
 
 from __future__ import annotations
@@ -26,6 +27,7 @@ from __future__ import annotations
 import hmac
 import threading
 import time
+import unicodedata
 from urllib.parse import urlsplit
 
 from blindgrasp.app.web.checks import (
@@ -47,6 +49,11 @@ from blindgrasp.app.web.traffic import (
 KEY_GAP_S = 1.0  # between one viewer's attempts
 KEY_RATE, KEY_BURST = 1.0, 5.0  # attempts a second server-wide (and in one burst)
 KEY_TRIES = 3  # failed attempts: disconnected
+
+
+def _name_key(name: str) -> str:
+    """A name as two names that read alike compare: NFKC (full-width and compatibility forms), any case."""
+    return unicodedata.normalize("NFKC", name).casefold()
 
 
 class Access:
@@ -118,6 +125,8 @@ class Access:
                 return False
             self._viewers.add(client_id)
             self._joined += 1
+            while self._taken(f"viewer {self._joined}", client_id):  # a name someone gave themselves
+                self._joined += 1
             self._names[client_id] = f"viewer {self._joined}"
             self.roster_version += 1
             return True
@@ -158,13 +167,23 @@ class Access:
             return self._names.get(client_id, "")
 
     def rename(self, client_id: int, text: str) -> str:
-        """Set a viewer's own name (check_viewer_name's ValueError when it is not one); the name."""
+        """Set a viewer's own name; the name. ValueError when it is not one (check_viewer_name) or when
+        another viewer has it (in any case or Unicode spelling): names are unique on the roster, though
+        the hand-off picks a viewer by its id, never by its name."""
         name = check_viewer_name(text)
         with self._lock:
             if client_id in self._viewers and self._names.get(client_id) != name:
+                if self._taken(name, client_id):
+                    raise ValueError(f"another viewer is called {name!r}; choose another name")
                 self._names[client_id] = name
                 self.roster_version += 1
         return name
+
+    def _taken(self, name: str, client_id: int) -> bool:
+        """Another viewer's name is `name`, compared as a person reads them (case, Unicode forms);
+        called with _lock held."""
+        key = _name_key(name)
+        return any(_name_key(n) == key for c, n in self._names.items() if c != client_id)
 
     @property
     def student(self) -> int | None:

@@ -23,6 +23,11 @@ NO_ONE = "(no spectator)"
 ROLE_WORDS = {"presenter": "presenter", "steers": "steers", "watches": "watches"}
 
 
+def viewer_option(name: str, client_id: int) -> str:
+    """A viewer in the presenter's Viewer dropdown: the name, and the id it is picked by."""
+    return f"{name} (#{client_id})"
+
+
 class PresenterFolder(Folder):
     def __init__(self, panel) -> None:
         super().__init__(panel)
@@ -38,7 +43,7 @@ class PresenterFolder(Folder):
             self.pick = gui.add_dropdown("Viewer", (NO_ONE,), visible=False)
             self.let = gui.add_button("Let steer", icon=viser.Icon.STEERING_WHEEL, visible=False)
             self.back = gui.add_button("Take back", icon=viser.Icon.HAND_STOP, visible=False, color="red")
-        self._ids: dict[str, int] = {}  # dropdown option -> client id
+        self._ids: dict[str, int] = {}  # dropdown option (with the id in it) -> client id
         self._roster_seen = -1
         self.show_role()
 
@@ -144,21 +149,18 @@ class PresenterFolder(Folder):
             you = " (you)" if client_id == self.me else ""
             lines.append(f"- {literal(name)}{you}: {ROLE_WORDS[role]}")
         self.roster.content = "\n".join(lines)
-        ids: dict[str, int] = {}
-        for client_id, name, role in roster:
-            if role != "presenter":
-                option, n = name, 1
-                while option in ids:  # two viewers of one name: told apart by a number
-                    n += 1
-                    option = f"{name} ({n})"
-                ids[option] = client_id
-        chosen = self.pick.value
+        # Each option carries its viewer's id, so a pick names one viewer for good: a viewer who takes
+        # the name of the one picked (after they changed theirs) is not them; a rename of the one
+        # picked keeps them picked.
+        chosen = self._ids.get(self.pick.value)
+        ids = {viewer_option(name, client_id): client_id for client_id, name, role in roster if role != "presenter"}
         self._ids = ids
         options = tuple(ids) or (NO_ONE,)
         if tuple(self.pick.options) != options:
             self.pick.options = options
-        if chosen in ids and self.pick.value != chosen:
-            self.pick.value = chosen
+        picked = next((option for option, client_id in ids.items() if client_id == chosen), None)
+        if picked is not None and self.pick.value != picked:
+            self.pick.value = picked
 
     def update(self, view, shared) -> None:
         if self.pick.visible and self.panel.app.access.roster_version != self._roster_seen:
