@@ -154,6 +154,7 @@ def test_35_12_a_name_of_256_characters_is_one_line_and_exit_2(tmp_path, capsys)
         ["sweep", name, "--out", out],
         ["serve", "--lesson", name, "--port", "0"],
         ["serve", "--scenario", name, "--port", "0"],
+        ["serve", "--study", name, "--port", "0"],
     ):
         assert main(args) == 2, args[0]
         one_line_error(capsys)

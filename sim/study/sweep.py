@@ -491,9 +491,13 @@ class Results:
 def read_results(path: str | Path) -> Results:
     """A sweep's results.csv (a file of that name, beside its points/ folder)."""
     path = Path(path).expanduser()
-    if path.is_dir():
-        path = path / RESULTS
-    if path.name != RESULTS or not path.is_file():
+    try:
+        if path.is_dir():
+            path = path / RESULTS
+        found = path.name == RESULTS and path.is_file()
+    except OSError as exc:  # a name too long for the file system
+        raise SweepError(f"{path}: cannot be read ({exc.strerror or exc})") from None
+    if not found:
         raise SweepError(f"{path}: not a sweep's {RESULTS} (give the file, or the folder a sweep wrote)")
     try:
         with open(path, newline="", encoding="utf-8") as f:
