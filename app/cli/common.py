@@ -99,10 +99,10 @@ def figure_flags(p) -> None:
 
 
 def window_arg(text: str):
-    from blindgrasp.sim.output.video import parsewindow_arg
+    from blindgrasp.sim.output.video import parse_window
 
     try:
-        return parsewindow_arg(text)
+        return parse_window(text)
     except BlindgraspError as exc:
         raise argparse.ArgumentTypeError(str(exc).removeprefix(f"--video-window {text!r}: ")) from None
 
