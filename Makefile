@@ -6,13 +6,16 @@ STAMP  := $(VENV)/.installed-stamp
 RAY_STAMP := $(VENV)/.ray-stamp
 RERUN_STAMP := $(VENV)/.rerun-stamp
 VIDEO_STAMP := $(VENV)/.video-stamp
+DOCS_STAMP := $(VENV)/.docs-stamp
+# KaTeX renders the site's math while it is built (node); docs/package-lock.json pins it.
+KATEX  := docs/node_modules/katex/dist/katex.min.js
 # HOST and PORT: unset, the server's own defaults (app/web/defaults.py: 127.0.0.1, 8080 or the next free port).
 HOST   ?=
 PORT   ?=
 
 CHROMIUM := /usr/bin/chromium
 
-.PHONY: install run paper test lint bench clean
+.PHONY: install run paper test lint bench docs clean
 
 # (Re)install when pyproject.toml changes; the venv is created if missing.
 $(STAMP): pyproject.toml
@@ -36,6 +39,11 @@ $(VIDEO_STAMP): $(STAMP)
 	$(PY) -m pip install --quiet -e '.[dev,video]'
 	touch $(VIDEO_STAMP)
 
+# The docs site's tools (the optional extra blindgrasp[docs]) for `make docs` and the tests.
+$(DOCS_STAMP): $(STAMP)
+	$(PY) -m pip install --quiet -e '.[dev,docs]'
+	touch $(DOCS_STAMP)
+
 install: $(STAMP)
 
 # Debian's chromium for the browser test (the machines have no internet for a browser download).
@@ -55,6 +63,23 @@ offscreen-gl:
 	  else echo "the video test needs an offscreen OpenGL: sudo apt-get install $(GL_PACKAGES)"; exit 1; fi; \
 	fi
 
+# node and npm for KaTeX (Debian's, where the machine has none: the machines reach no other download).
+.PHONY: node
+node:
+	@if ! command -v node >/dev/null 2>&1 || ! command -v npm >/dev/null 2>&1; then \
+	  if [ "$$(id -u)" = 0 ]; then \
+	    apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq nodejs npm; \
+	  else echo "the docs need node and npm: sudo apt-get install nodejs npm"; exit 1; fi; \
+	fi
+
+$(KATEX): docs/package.json docs/package-lock.json | node
+	cd docs && npm ci --no-audit --no-fund --ignore-scripts --loglevel=error
+	touch $(KATEX)
+
+# The docs site into docs/_build/html (open docs/_build/html/index.html); warnings are errors.
+docs: $(DOCS_STAMP) $(KATEX)
+	$(VENV)/bin/sphinx-build -W --keep-going -q -b html docs docs/_build/html
+
 # The web app (http://127.0.0.1:8080 unless HOST or PORT say otherwise), MuJoCo backend, the paper's scenario.
 run: install
 	$(PY) -m blindgrasp serve $(if $(HOST),--host $(HOST)) $(if $(PORT),--port $(PORT)) --backend mujoco --scenario paper-steps
@@ -65,7 +90,8 @@ paper: install
 
 # Two test workers (pytest-xdist; a file's tests stay on one worker, which its fixtures share), the
 # kernels compiled first (both backends side by side) so that the workers do not compile them twice.
-test: install $(RAY_STAMP) $(RERUN_STAMP) $(VIDEO_STAMP) $(CHROMIUM) offscreen-gl
+# tests/test_docs.py builds the docs site afresh (warnings as errors) and opens it in chromium.
+test: install $(RAY_STAMP) $(RERUN_STAMP) $(VIDEO_STAMP) $(DOCS_STAMP) $(KATEX) $(CHROMIUM) offscreen-gl
 	$(PY) -c "from blindgrasp.sim.backends import compile_kernels; compile_kernels()"
 	$(PY) -m pytest -q -n 2 --dist loadfile
 
@@ -77,4 +103,4 @@ bench: install
 	$(PY) -m blindgrasp bench
 
 clean:
-	rm -rf $(VENV) .pytest_cache .ruff_cache .hypothesis
+	rm -rf $(VENV) .pytest_cache .ruff_cache .hypothesis docs/_build docs/node_modules

@@ -1,15 +1,17 @@
 """blindgrasp from Python: what `blindgrasp run`, `sweep` and `serve` do, as functions (the CLI calls them).
 
+The same inputs as the command line (a scenario's name, a .toml path or a Scenario; a backend's
+name; the same overrides, checked against the same ranges) and the same outputs (RunResult.data
+holds the arrays of trajectory.npz and more; RunResult.summary is summary.json's dict). The
+docstrings are in Google style, the types in the signatures (the docs site's Python API page is
+generated from both)::
+
     import blindgrasp
     result = blindgrasp.run("paper-steps", "mujoco", duration=2.0)   # nothing is written
     result.summary["mismatch_angle_deg"], result.data["x"]            # summary.json's keys, the npz arrays
     rows = blindgrasp.sweep("rotation-steps", "runs/rot").rows       # results.csv's rows, typed
     app = blindgrasp.start_app("paper-steps", on_view=my_readout)     # the web app; my_readout(view) per frame
     blindgrasp.render_video(result, "step.mp4", speed=0.25, window=(0.75, 2.25))  # a video for the slides
-
-The same inputs as the command line (a scenario's name, a .toml path or a Scenario; a backend's
-name; the same overrides, checked against the same ranges) and the same outputs (RunResult.data
-holds the arrays of trajectory.npz and more; RunResult.summary is summary.json's dict).
 """
 
 from __future__ import annotations
@@ -19,12 +21,25 @@ import json
 import math
 import tempfile
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from blindgrasp.app.web.defaults import DEFAULT_HOST, DEFAULT_PORT, MAX_VIEWERS_DEFAULT, MAX_VIEWERS_RANGE
 from blindgrasp.control.errors import ConfigError
+
+if TYPE_CHECKING:  # for the signatures only: `import blindgrasp.app.api` stays light
+    import numpy as np
+
+    from blindgrasp.app.loop.simloop import LoopView
+    from blindgrasp.app.web.server import App
+    from blindgrasp.sim.backends.base import Backend
+    from blindgrasp.sim.output.figure_format import FigureFormat
+    from blindgrasp.sim.run import RunResult
+    from blindgrasp.sim.scenario import Scenario
+    from blindgrasp.sim.study.pool import Engine
+    from blindgrasp.sim.study.sweep import Sweep, SweepReport
 
 DT_RANGE = (1e-5, 1e-3)  # s: below, a second of simulation takes minutes; above, the contact is unstable
 DURATION_RANGE = (1e-3, 3600.0)  # s
@@ -76,10 +91,31 @@ def with_overrides(scenario, gravity: str | None = None, u_g: bool = False, stee
     return scenario
 
 
-def load(scenario="paper-steps", gravity: str | None = None, u_g: bool = False, steer: str | None = None):
-    """A Scenario from a name in assets/scenarios/, a .toml path or a Scenario, with the overrides
-    of `blindgrasp run` (gravity: one of sim.gravity.GRAVITY_CHOICES; u_g: switch on u_g; steer:
-    "virtual" or "object", None for the scenario's)."""
+def load(
+    scenario: str | Path | Scenario = "paper-steps",
+    gravity: str | None = None,
+    u_g: bool = False,
+    steer: str | None = None,
+) -> Scenario:
+    """Load a scenario, with the overrides of `blindgrasp run`.
+
+    Args:
+        scenario: A packaged scenario's name (`assets/scenarios/`: `paper-steps`, `hold`,
+            `x-step`, `gravity-hold`, `tap`), a `.toml` path, or a Scenario (returned with the
+            overrides applied).
+        gravity: `"off"` or an axis, `"+x"` ... `"-z"` (`sim.gravity.GRAVITY_CHOICES`);
+            None keeps the scenario's.
+        u_g: Switch on the gravity compensation u_g (`control/gravity.py`; not the paper's).
+        steer: `"virtual"` (the paper's) or `"object"` (`control/steer.py`); None keeps the
+            scenario's.
+
+    Returns:
+        The scenario, validated (frozen: the overrides make a new one).
+
+    Raises:
+        ConfigError: A file or field that is not valid (the error names the file and the field),
+            or an override out of its choices (the error names the keyword).
+    """
     from blindgrasp.sim.gravity import GRAVITY_CHOICES
     from blindgrasp.sim.scenario import Scenario, load_scenario
 
@@ -124,8 +160,8 @@ def _checked_steps(dt, control_every) -> tuple:
 
 
 def run(
-    scenario="paper-steps",
-    backend="mujoco",
+    scenario: str | Path | Scenario = "paper-steps",
+    backend: str | Backend = "mujoco",
     *,
     duration: float | None = None,
     gravity: str | None = None,
@@ -133,18 +169,39 @@ def run(
     dt: float | None = None,
     control_every: int = 1,
     progress: Callable[[float], None] | None = None,
-    columns=None,
+    columns: Sequence[str] | None = None,
     steer: str | None = None,
-):
-    """`blindgrasp run` without the files: the scenario on the backend, recorded every ms.
+) -> RunResult:
+    """Run a scenario headless, as `blindgrasp run` does, without writing any file.
 
-    scenario: a name, a .toml path or a Scenario; backend: "mujoco" or "paper" (or a Backend);
-    duration [s] in [1e-3, 600] (default the scenario's); gravity: "off", "+x" ... "-z";
-    u_g: switch on gravity compensation; dt [s] in [1e-5, 1e-3]; control_every in [1, 100];
-    progress(fraction) is called as it goes; columns: what to record (default sim.run.RECORDED);
-    steer: "virtual" (the paper's) or "object" (control/steer.py), None for the scenario's.
-    Returns sim.run.RunResult: .data (arrays by name, t first), .summary (summary.json's dict),
-    .error / .dropped / .tip_through / .interrupted (why it stopped early, else None/False)."""
+    The run is recorded every millisecond of simulated time (`sim.run.RECORD_DT`).
+
+    Args:
+        scenario: A packaged scenario's name, a `.toml` path or a Scenario (as :func:`load`
+            takes).
+        backend: `"mujoco"` or `"paper"`, or a Backend (which keeps its own `dt` and
+            `control_every`).
+        duration: Simulated seconds, in [0.001, 3600] and at most 600 (what a run's samples may
+            take in memory); None: the scenario's.
+        gravity: `"off"` or an axis, `"+x"` ... `"-z"`; None keeps the scenario's.
+        u_g: Switch on the gravity compensation u_g (not the paper's).
+        dt: The physics step [s], in [1e-5, 1e-3]; None: the backend's (2.5e-4 MuJoCo, 2e-4 paper).
+        control_every: Run the controller every this many physics steps, in [1, 100].
+        progress: Called with the fraction done, in [0, 1], as the run goes.
+        columns: The arrays to record (default `sim.run.RECORDED`, the columns of
+            `trajectory.npz`).
+        steer: `"virtual"` (the paper's) or `"object"` (`control/steer.py`); None keeps the
+            scenario's.
+
+    Returns:
+        The run: `.data` (the arrays by name, `t` first: `q`, `x`, `R`, `x_m`, `r_virtual`, `f`,
+        ...), `.summary` (`summary.json`'s dict), and why it stopped early if it did
+        (`.error`, `.dropped`, `.tip_through`, `.interrupted`; else None or False).
+
+    Raises:
+        ConfigError: A value out of its range or choices (the error names the keyword), or
+            `backend="both"` (a run takes one backend).
+    """
     from blindgrasp.sim.run import RECORD_DT, RECORDED, run_scenario
 
     scenario = load(scenario, gravity, u_g, steer)
@@ -164,7 +221,7 @@ def run(
 
 
 def render_video(
-    samples,
+    samples: RunResult | Mapping[str, np.ndarray],
     path: str | Path,
     *,
     view: str = "Three-quarter",
@@ -172,13 +229,31 @@ def render_video(
     window: tuple[float, float] | None = None,
     progress: Callable[[float], None] | None = None,
 ) -> dict:
-    """`blindgrasp run --video`: a video for slides (.mp4 1280x720 at 30 frames/s, or .gif), written whole
-    or not at all. samples: a RunResult, its .data, trajectory.npz's arrays, or any mapping with the
-    columns of sim/output/video.py VIDEO_COLUMNS (t, q, x, R, x_m, r_virtual, x_d, r_d, x0), such as
-    a lesson chapter's recording. view: a camera preset (sim/views.py VIEWS: "Front", "Side", "Top",
-    "Three-quarter"); speed: simulated seconds per video second in [0.01, 10] (0.25: four times slower);
-    window: (t0, t1) simulated seconds (default all). Returns {"path", "frames", "duration_s", "bytes",
-    "render_s", "cpu_s", "gl"}; VideoUnavailable (a ConfigError) where no offscreen OpenGL exists."""
+    """Render a run as a video for slides, as `blindgrasp run --video` does.
+
+    An `.mp4` (H.264, 1280x720 at 30 frames a second) or a `.gif` (640x360 at 15), by MuJoCo's
+    offscreen renderer, with the simulated time and the speed burnt in; written whole or not at
+    all. It needs the optional extra `blindgrasp[video]` and an offscreen OpenGL (EGL or OSMesa).
+
+    Args:
+        samples: A RunResult, its `.data`, `trajectory.npz`'s arrays, or any mapping with the
+            columns of `sim.output.video.VIDEO_COLUMNS` (`t`, `q`, `x`, `R`, `x_m`, `r_virtual`,
+            `x_d`, `r_d`, `x0`), such as a lesson chapter's recording.
+        path: The file to write; its suffix, `.mp4` or `.gif`, chooses the format.
+        view: A camera preset of the page (`sim.views.VIEWS`: `"Front"`, `"Side"`, `"Top"`,
+            `"Three-quarter"`).
+        speed: Simulated seconds per second of video, in [0.01, 10] (0.25: four times slower).
+        window: The simulated seconds shown, `(t0, t1)`; None: all of them.
+        progress: Called with the fraction done, in [0, 1], as the frames are rendered.
+
+    Returns:
+        What was written: `{"path", "frames", "duration_s", "bytes", "render_s", "cpu_s", "gl"}`.
+
+    Raises:
+        VideoUnavailable: No offscreen OpenGL or no encoder here (a ConfigError); nothing was
+            written.
+        ConfigError: A value out of its range, or a window outside the samples' times.
+    """
     from blindgrasp.sim.output.video import render_video as render
 
     data = samples.data if hasattr(samples, "data") else samples  # a RunResult, or its arrays
@@ -187,33 +262,62 @@ def render_video(
 
 @dataclass
 class SweepResult:
-    """A finished sweep: its spec (sim.study.sweep.Sweep), the engine's report and results.csv's rows."""
+    """A finished sweep, as :func:`sweep` returns it.
 
-    sweep: object
-    report: object
-    rows: list[dict]  # per (point, backend): id, backend, the swept fields, summary.json's keys, status, error
-    out: Path | None  # where its files are (None: they were in a temporary folder, now gone)
+    Attributes:
+        sweep: The spec, loaded and validated.
+        report: The engine's report: points done, skipped (found finished: a resume), failed,
+            whether it was interrupted, the wall time and the files written.
+        rows: One per (point, backend): `id`, `backend`, the swept fields by path,
+            `summary.json`'s keys (numbers as numbers), `status` and `error`.
+        out: Where its files are; None: they were in a temporary folder, now removed.
+    """
+
+    sweep: Sweep
+    report: SweepReport
+    rows: list[dict]
+    out: Path | None
 
 
 def sweep(
-    spec,
+    spec: str | Path | Sweep,
     out: str | Path | None = None,
     *,
     workers: int | None = None,
     ray: str | None = None,
-    engine=None,
+    engine: Engine | None = None,
     figures: bool | None = None,
-    progress: Callable | None = None,
+    progress: Callable[[SweepReport, float], None] | None = None,
     read_rows: bool = True,
-    fmt=None,
+    fmt: FigureFormat | None = None,
 ) -> SweepResult:
-    """`blindgrasp sweep SPEC --out OUT`: spec is a packaged spec's name (assets/sweeps/), a .toml
-    path or a loaded Sweep. out None: in a temporary folder, removed after (no figures). workers in
-    [1, 1024] (default the core count); ray: a cluster's address; or an Engine of sim/study/pool.py.
-    progress(report, elapsed_s) after each point. Returns the rows with summary.json's values
-    (numbers as numbers); a point that raised has only id, backend, its fields, status and error
-    (read_rows False: no rows, only the report, as the command line needs). fmt: the atlas'
-    FigureFormat (sim/output/figure_format.py; default PNG at 110 dpi)."""
+    """Run a study, as `blindgrasp sweep SPEC --out OUT` does: every point on every backend.
+
+    Running it again on the same `out` resumes: the points whose `summary.json` exists are
+    skipped.
+
+    Args:
+        spec: A packaged spec's name (`assets/sweeps/`: `rotation-steps`, `squeeze-and-push`), a
+            `.toml` path, or a loaded Sweep.
+        out: The folder for `points/`, `results.csv` and the atlas; None: a temporary folder,
+            removed after (and no figures).
+        workers: Worker processes, in [1, 1024]; None: the core count (capped by the runs and
+            by the memory available).
+        ray: A Ray cluster's address (`"auto"` or `host:port`; needs `blindgrasp[ray]`).
+        engine: An Engine (`sim/study/pool.py`) to run on instead of `workers` and `ray`.
+        figures: Draw the atlas; None: when `out` is given.
+        progress: Called after each point with the report so far and the seconds elapsed.
+        read_rows: Read the rows back; False: only the report (as the command line needs).
+        fmt: The atlas' figure format (`sim/output/figure_format.py`; default PNG at 110 dpi).
+
+    Returns:
+        The spec, the report, and the rows with `summary.json`'s values (numbers as numbers); a
+        point that raised has only `id`, `backend`, its fields, `status` and `error`.
+
+    Raises:
+        ConfigError: A spec that is not valid (the error names the file and the field), too many
+            points, or an engine setting out of its range; refused before any point runs.
+    """
     from blindgrasp.sim.study.pool import Engine
     from blindgrasp.sim.study.sweep import Sweep, load_sweep, run_sweep
 
@@ -273,10 +377,10 @@ class _nothing:
 
 
 def start_app(
-    scenario="paper-steps",
-    backend="mujoco",
+    scenario: str | Path | Scenario | None = "paper-steps",
+    backend: str | Backend | dict[str, Backend] = "mujoco",
     *,
-    on_view: Callable | None = None,
+    on_view: Callable[[LoopView], None] | None = None,
     host: str = DEFAULT_HOST,
     port: int | None = None,
     dt: float | None = None,
@@ -286,17 +390,43 @@ def start_app(
     open_access: bool = False,
     max_viewers: int = MAX_VIEWERS_DEFAULT,
     study: str | None = None,
-):
-    """The web app of `blindgrasp serve`, started from a script; returns app.server.App (app.url,
-    app.server: the viser server for GUI elements of your own, app.loop: the simulation, app.stop()).
+) -> App:
+    """Start the web app of `blindgrasp serve` from a script, and return at once.
 
-    on_view(view) is called on the simulation thread each time a frame is published (50 per
-    second), with app.loop.LoopView: view.t, view.snapshot (the primary model's Snapshot: q, x,
-    R, x_m, f, ...), view.settings, view.status (a code and its data: app/loop/status.py; its words:
-    app/web/panel/status.py status_text). Keep it short (it runs between physics steps); an exception
-    in it is logged once and shown on the page's status line. port None: DEFAULT_PORT (8080) or the
-    next free one; a port given must be free. wait_for_viewer: hold until a page opens (as serve
-    does); else the scenario's timeline starts at once. backend: "mujoco", "paper" or "both"."""
+    Keep it up with :func:`serve_for` (or your own loop), and stop it with `app.stop()`.
+
+    Args:
+        scenario: A packaged scenario's name, a `.toml` path or a Scenario (as :func:`load`
+            takes); None: no scenario (the hand at its initial posture).
+        backend: `"mujoco"`, `"paper"` or `"both"` (side by side), a Backend, or a dict of
+            them by name.
+        on_view: Called on the simulation thread each time a frame is published (50 a second)
+            with the LoopView: `view.t`, `view.snapshot` (the primary model's Snapshot: `q`,
+            `x`, `R`, `x_m`, `f`, ...), `view.settings`, `view.status` (a code and its data:
+            `app/loop/status.py`). Keep it short: it runs between physics steps. An exception in
+            it is logged once and shown on the page's status line.
+        host: The address to listen on (default 127.0.0.1: this machine only; any other: only a
+            presenter steers).
+        port: In [0, 65535]; None: 8080 or the next free one. A port given must be free.
+        dt: The physics step [s], in [1e-5, 1e-3]; None: the backend's (leave it out with
+            `"both"`: each model keeps its own).
+        control_every: Run the controller every this many physics steps, in [1, 100].
+        wait_for_viewer: Hold the scenario until a page has opened (as `serve` does); False: its
+            timeline starts at once.
+        presenter_key: Off loopback, the key that makes a viewer the presenter (8 to 64
+            characters); None: a new one.
+        open_access: Off loopback, let every viewer steer (no presenter).
+        max_viewers: Viewers at once, in [1, 256].
+        study: A sweep's `results.csv` (or its folder) for the page's Study folder to offer.
+
+    Returns:
+        The running app: `app.url`, `app.server` (the viser server, for GUI elements of your
+        own), `app.loop` (the simulation), `app.stop()`.
+
+    Raises:
+        ConfigError: A value out of its range (the error names the keyword).
+        PortInUse: The port asked for is taken (a BlindgraspError; the error names the next one).
+    """
     from blindgrasp.app.loop import commands as cmd
     from blindgrasp.app.web.server import build_app
 
@@ -326,8 +456,16 @@ def start_app(
     return app
 
 
-def serve_for(app, seconds: float | None = None) -> None:
-    """Keep a started app up for `seconds` (None: until Ctrl+C), then stop it."""
+def serve_for(app: App, seconds: float | None = None) -> None:
+    """Keep a started app up, then stop it.
+
+    Args:
+        app: The app :func:`start_app` returned.
+        seconds: How long, at least 0; None: until Ctrl+C.
+
+    Raises:
+        ConfigError: `seconds` negative or not a number (the app keeps running).
+    """
     _check("seconds", seconds, 0.0, math.inf)
     end = math.inf if seconds is None else time.monotonic() + seconds
     try:
