@@ -75,3 +75,4 @@ html_show_sourcelink = False
 html_copy_source = False
 html_last_updated_fmt = None
 pygments_style = "default"
+smartquotes = False  # the text as the code and the parser give it (tests/test_docs.py compares the flags' help)
