@@ -110,7 +110,7 @@ def load(
             scenario's.
 
     Returns:
-        The scenario, validated (frozen: the overrides make a new one).
+        The scenario, validated; frozen, so the overrides make a new one.
 
     Raises:
         ConfigError: A file or field that is not valid (the error names the file and the field),
@@ -194,9 +194,9 @@ def run(
             scenario's.
 
     Returns:
-        The run: `.data` (the arrays by name, `t` first: `q`, `x`, `R`, `x_m`, `r_virtual`, `f`,
-        ...), `.summary` (`summary.json`'s dict), and why it stopped early if it did
-        (`.error`, `.dropped`, `.tip_through`, `.interrupted`; else None or False).
+        The run, with `.data` (the arrays by name, `t` first, then `q`, `x`, `R`, `x_m`,
+        `r_virtual`, `f`, ...), `.summary` (`summary.json`'s dict), and why it stopped early if it
+        did (`.error`, `.dropped`, `.tip_through`, `.interrupted`; else None or False).
 
     Raises:
         ConfigError: A value out of its range or choices (the error names the keyword), or
@@ -247,7 +247,7 @@ def render_video(
         progress: Called with the fraction done, in [0, 1], as the frames are rendered.
 
     Returns:
-        What was written: `{"path", "frames", "duration_s", "bytes", "render_s", "cpu_s", "gl"}`.
+        What was written, as `{"path", "frames", "duration_s", "bytes", "render_s", "cpu_s", "gl"}`.
 
     Raises:
         VideoUnavailable: No offscreen OpenGL or no encoder here (a ConfigError); nothing was
@@ -420,8 +420,8 @@ def start_app(
         study: A sweep's `results.csv` (or its folder) for the page's Study folder to offer.
 
     Returns:
-        The running app: `app.url`, `app.server` (the viser server, for GUI elements of your
-        own), `app.loop` (the simulation), `app.stop()`.
+        The running app, with `app.url`, `app.server` (the viser server, for GUI elements of your
+        own), `app.loop` (the simulation) and `app.stop()`.
 
     Raises:
         ConfigError: A value out of its range (the error names the keyword).

@@ -75,4 +75,5 @@ html_show_sourcelink = False
 html_copy_source = False
 html_last_updated_fmt = None
 pygments_style = "default"
+highlight_language = "text"  # a block without a language (argparse's usage) is not lexed as Python
 smartquotes = False  # the text as the code and the parser give it (tests/test_docs.py compares the flags' help)
