@@ -29,6 +29,8 @@ __all__ = ["run", "sweep", "start_app", "serve_for", "load", "render_video", "__
 
 
 def __getattr__(name: str):
+    """`blindgrasp.run`, `.sweep`, `.start_app`, `.serve_for`, `.load`, `.render_video`: the Python API
+    (app/api.py; the docs' Python API page), imported on first use."""
     if name in __all__:
         from blindgrasp.app import api
 
