@@ -15,7 +15,7 @@ PORT   ?=
 
 CHROMIUM := /usr/bin/chromium
 
-.PHONY: install run paper test lint bench docs clean
+.PHONY: install run paper test test-fast test-stress lint bench docs clean
 
 # (Re)install when pyproject.toml changes; the venv is created if missing.
 $(STAMP): pyproject.toml
@@ -88,12 +88,25 @@ run: install
 paper: install
 	$(PY) -m blindgrasp run --scenario paper-steps --backend mujoco --out runs/paper-steps --progress
 
-# Two test workers (pytest-xdist; a file's tests stay on one worker, which its fixtures share), the
-# kernels compiled first (both backends side by side) so that the workers do not compile them twice.
+# Two test workers (pytest-xdist; a file's tests stay on one worker, which its fixtures share, and
+# every test with a browser page on one worker: tests/conftest.py), the kernels compiled first (both
+# backends side by side) so that the workers do not compile them twice.
 # tests/test_docs.py builds the docs site afresh (warnings as errors) and opens it in chromium.
 test: install $(RAY_STAMP) $(RERUN_STAMP) $(VIDEO_STAMP) $(DOCS_STAMP) $(KATEX) $(CHROMIUM) offscreen-gl
 	$(PY) -c "from blindgrasp.sim.backends import compile_kernels; compile_kernels()"
-	$(PY) -m pytest -q -n 2 --dist loadfile
+	$(PY) -m pytest -q -n 2 --dist loadgroup
+
+# The edit loop's tier: everything but the browser tests (the page) and the soaks; `make test` runs all.
+test-fast: install $(RAY_STAMP) $(RERUN_STAMP) $(VIDEO_STAMP) $(DOCS_STAMP) $(KATEX) offscreen-gl
+	$(PY) -c "from blindgrasp.sim.backends import compile_kernels; compile_kernels()"
+	$(PY) -m pytest -q -n 2 --dist loadgroup -m "not browser and not soak"
+
+# The suite RUNS times in a row with HOGS CPU-bound processes beside it (tests/stress.py starts and
+# stops them): a test that fails only under load is a bug.
+RUNS ?= 3
+HOGS ?= 2
+test-stress: install $(RAY_STAMP) $(RERUN_STAMP) $(VIDEO_STAMP) $(DOCS_STAMP) $(KATEX) $(CHROMIUM) offscreen-gl
+	$(PY) tests/stress.py --runs $(RUNS) --hogs $(HOGS)
 
 lint: install
 	$(PY) -m ruff check .

@@ -20,7 +20,9 @@ from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
 sys.path[:0] = [str(HERE.parent), str(HERE)]  # this checkout first, then make_screenshots
-from make_screenshots import CHROMIUM, FLAGS, HIDE_WEBGL_NOTICE, VIEWPORT  # noqa: E402
+from make_screenshots import HIDE_WEBGL_NOTICE, VIEWPORT  # noqa: E402
+
+from blindgrasp.app.tools.browser import launch  # noqa: E402
 
 TAP_SHOWN_S = 0.53  # s: the blind lesson's still, 30 ms into its tap (held: the replay itself is too quick to shoot)
 # lesson -> (chapter index, when to shoot: a test of the published view)
@@ -96,7 +98,7 @@ def main() -> None:
     args.out.mkdir(parents=True, exist_ok=True)
     names = [args.only] if args.only else [*SHOTS, "phone"]
     with sync_playwright() as p:
-        browser = p.chromium.launch(executable_path=CHROMIUM, args=FLAGS)
+        browser = launch(p)
         try:
             for name in names:
                 print(shoot(browser, "squeeze" if name == "phone" else name, args.out, phone=name == "phone"))

@@ -20,21 +20,9 @@ import tempfile
 import time
 from pathlib import Path
 
+from blindgrasp.app.tools.browser import launch
+
 ROOT = Path(__file__).resolve().parents[1]
-CHROMIUM = "/usr/bin/chromium"
-# Software WebGL: the machines have no GPU (tests/test_browser.py's flags, without --disable-gpu).
-FLAGS = [
-    "--headless",
-    "--no-sandbox",
-    "--use-angle=swiftshader",
-    "--enable-unsafe-swiftshader",
-    "--ignore-gpu-blocklist",
-    "--disable-background-networking",
-    "--disable-component-update",
-    "--disable-sync",
-    "--no-first-run",
-    "--disable-quic",
-]
 VIEWPORT = {"width": 1600, "height": 900}
 
 
@@ -94,7 +82,7 @@ def screenshot(rrd: Path, out: Path, settle_s: float) -> None:
         try:
             url = f"http://127.0.0.1:{web}/?url=rerun%2Bhttp%3A%2F%2F127.0.0.1%3A{grpc}%2Fproxy&renderer=webgl"
             with sync_playwright() as p:
-                browser = p.chromium.launch(executable_path=CHROMIUM, args=FLAGS)
+                browser = launch(p)
                 try:
                     page = browser.new_page(viewport=VIEWPORT)
                     for _ in range(60):  # the server takes a moment to listen

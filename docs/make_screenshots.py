@@ -20,16 +20,8 @@ import sys
 import time
 from pathlib import Path
 
-CHROMIUM = "/usr/bin/chromium"
-FLAGS = [
-    "--headless",
-    "--no-sandbox",
-    "--disable-gpu",
-    "--disable-background-networking",
-    "--disable-component-update",
-    "--disable-sync",
-    "--no-first-run",
-]
+from blindgrasp.app.tools.browser import launch
+
 VIEWPORT = {"width": 1400, "height": 900}
 # Hides any notification that reports software WebGL, whenever it appears.
 HIDE_WEBGL_NOTICE = """
@@ -167,7 +159,7 @@ def shoot(repo: Path, out: Path, only: tuple[str, ...] = tuple(PAGES)) -> None:
 
     out.mkdir(parents=True, exist_ok=True)
     with sync_playwright() as p:
-        browser = p.chromium.launch(executable_path=CHROMIUM, args=FLAGS)
+        browser = launch(p)
         try:
             for name in only:
                 PAGES[name](browser, repo, out)

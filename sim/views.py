@@ -1,5 +1,7 @@
-"""How the scene is looked at and coloured: the camera presets and the frames' colours, read by the
-web page (app/web/scene.py, app/web/panel/camera.py) and the offscreen video (sim/output/video.py) alike.
+"""How the scene is looked at, coloured and sized: the camera presets, the frames' colours and axes,
+the fingers' colours and the force arrows' scale, read by the web page (app/web/scene.py,
+app/web/panel/camera.py), the offscreen video (sim/output/video_render.py) and the Rerun recording
+(sim/output/rerun.py) alike.
 
 A view is an offset from what the camera looks at (GRASP_CENTRE, or the object when following),
 z up, with a vertical field of view of FOV_DEG.
@@ -23,6 +25,16 @@ FOV_DEG = 45.0
 # One colour per frame, the same in the scene (origin, axes or label's neighbour), the legend, the
 # read-outs, the plots and the video. The true frame keeps red-green-blue axes (x, y, z) with a black origin.
 FRAME_COLORS = {"true": (20, 20, 20), "virtual": (214, 0, 214), "target": (240, 150, 0), "estimated": (0, 160, 160)}
+# Axes for the 35 mm object, (length, radius) [m]: the true axes reach just past its faces (17.5 mm),
+# the virtual ones further and thinner, so that neither hides the other; the target's shortest; the
+# estimate's between the true and the virtual (it lies on the true frame when it is right).
+TRUE_AXES = (0.024, 0.0009)
+VIRTUAL_AXES = (0.032, 0.0005)
+TARGET_AXES = (0.014, 0.0005)
+ESTIMATED_AXES = (0.028, 0.0007)
+FINGER_COLORS = ((220, 80, 60), (60, 170, 80), (60, 110, 220))  # index, middle, thumb (RGB)
+DETACHED_COLOR = (255, 0, 255)  # a finger that has let go (f_j <= 0)
+FORCE_SCALE = 0.02  # m of contact arrow per N of f_j
 
 
 def view_named(name: str) -> str:

@@ -10,7 +10,6 @@ import socket
 import subprocess
 import sys
 import tempfile
-import time
 from pathlib import Path
 
 import mujoco
@@ -190,15 +189,13 @@ def ray_cluster():
         stderr=subprocess.DEVNULL,
     )
     try:
-        deadline = time.monotonic() + 60
-        while time.monotonic() < deadline:
-            with socket.socket() as s:
-                if s.connect_ex(("127.0.0.1", port)) == 0:
-                    break
+
+        def up() -> bool:
             assert head.poll() is None, "ray start exited"
-            time.sleep(0.5)
-        else:
-            raise AssertionError("the Ray cluster did not come up in 60 s")
+            with socket.socket() as s:
+                return s.connect_ex(("127.0.0.1", port)) == 0
+
+        assert wait_until(up, timeout=60, poll=0.5), "the Ray cluster did not come up in 60 s"
         yield f"127.0.0.1:{port}"
     finally:
         import ray
@@ -209,10 +206,7 @@ def ray_cluster():
                 os.killpg(head.pid, sig)
             except ProcessLookupError:
                 break
-            deadline = time.monotonic() + wait
-            while time.monotonic() < deadline and _group_alive(head.pid):
-                head.poll()
-                time.sleep(0.2)
+            wait_until(lambda: head.poll() is not None and not _group_alive(head.pid), timeout=wait, poll=0.2)
         head.wait(timeout=5)
         shutil.rmtree(temp, ignore_errors=True)
         if old is None:
@@ -430,3 +424,14 @@ def mouse_drag(page, client, handle, toward, pixels: float, moves: int = 5, hold
 
 
 FRAMES = "() => new Promise(done => requestAnimationFrame(() => requestAnimationFrame(done)))"  # two frames drawn
+
+
+def pytest_collection_modifyitems(config, items) -> None:
+    """Each test runs on the worker of its file (its module fixtures are made once), but for those
+    marked BROWSER_GROUP, which all share one worker: its one Chromium and its Stage."""
+    for item in items:
+        groups = [m.args[0] if m.args else m.kwargs.get("name") for m in item.iter_markers("xdist_group")]
+        if not groups:
+            item.add_marker(pytest.mark.xdist_group(item.path.stem))
+        elif "browser" in groups:
+            item.add_marker(pytest.mark.browser)

@@ -315,3 +315,61 @@ def threading_name_of(loop) -> str:
     import threading
 
     return loop.inspect(lambda state: threading.current_thread().name)
+
+
+def _situation(**changes):
+    from blindgrasp.app.loop.status import Situation
+
+    base = dict(
+        t=2.0,
+        live=True,
+        running=True,
+        dropped=False,
+        detached=(),
+        residual=None,
+        timeline=None,
+        rtf=1.0,
+        speed=1.0,
+        history_full=False,
+    )
+    return Situation(**{**base, **changes})
+
+
+@pytest.mark.parametrize(
+    "current, changes, expected",
+    [
+        # (the status before, what the models do now, the status after: its code)
+        (Code.RUNNING, {}, Code.RUNNING),
+        (Code.RUNNING, {"running": False}, Code.PAUSED),
+        (Code.RUNNING, {"history_full": True}, Code.HISTORY_FULL),
+        (Code.RUNNING, {"detached": ("thumb",)}, Code.DETACHED),
+        (Code.RUNNING, {"detached": ("thumb",), "t": 0.01}, Code.RUNNING),  # the grasp still closing
+        (Code.RUNNING, {"residual": 0.5}, Code.RESIDUAL),
+        (Code.RUNNING, {"residual": 1e-9}, Code.RUNNING),
+        (Code.RUNNING, {"timeline": ("paper-steps", 1.0, 6.0)}, Code.SCENARIO_PROGRESS),
+        (Code.RUNNING, {"rtf": 0.5}, Code.SLOW),
+        (Code.RUNNING, {"rtf": 0.5, "t": 0.5}, Code.RUNNING),  # the first second warms up
+        (Code.RUNNING, {"rtf": 0.5, "running": False}, Code.PAUSED),  # paused is not slow
+        (Code.DIVERGED, {}, Code.DIVERGED),  # an error stays until a command says otherwise
+        (Code.DROPPED, {"dropped": True}, Code.DROPPED),
+        (Code.SHOWING, {"live": False}, Code.SHOWING),  # rewound: the models do not speak
+        (Code.TAP, {}, Code.TAP),  # an event's line stays ...
+        (Code.REFUSED, {}, Code.RUNNING),  # ... a warning passes once the models run on well
+        (Code.TIMELINE_STOPPED, {}, Code.TIMELINE_STOPPED),
+        (Code.RESET, {}, Code.RUNNING),
+        (Code.DETACHED, {}, Code.RUNNING),  # the finger is back
+        (Code.DETACHED, {"detached": ("index", "thumb")}, Code.DETACHED),
+        (Code.SCENARIO_PROGRESS, {"timeline": ("x-step", 2.0, 3.0), "residual": 0.5}, Code.RESIDUAL),  # a warning first
+    ],
+)
+def test_next_status_is_a_table(current, changes, expected):
+    """The status policy (app/loop/status.py next_status), a pure function: what it says after a
+    step, for the status before and what the models do now."""
+    from blindgrasp.app.loop.status import Status, next_status
+
+    after = next_status(Status(current), _situation(**changes))
+    assert after.code is expected
+    if expected is Code.DETACHED:
+        assert after.names == changes["detached"]
+    if expected is Code.SCENARIO_PROGRESS:
+        assert (after.name, after.value, after.seconds) == changes["timeline"]

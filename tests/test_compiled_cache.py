@@ -21,7 +21,7 @@ def test_the_cache_key_follows_what_compiled_code_depends_on(tmp_path):
     assert "control/gains.py" in names  # imported by a compiled module: its constants can be frozen in
     assert not {"app/cli/main.py", "sim/run.py", "sim/study/sweep.py", "app/web/server.py"} & names
     before = sources_hash(roots)
-    cli = tmp_path / "app" / "cli.py"
+    cli = tmp_path / "app" / "cli" / "main.py"
     cli.write_text(cli.read_text() + "\n# an edit of the command line\n")
     assert sources_hash(roots) == before  # no recompilation for it
     gains = tmp_path / "control" / "gains.py"

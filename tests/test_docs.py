@@ -17,8 +17,9 @@ from pathlib import Path
 
 import pytest
 
-from tests.test_browser import CHROMIUM, FLAGS
+from tests.conftest import BROWSER_GROUP
 
+pytestmark = BROWSER_GROUP  # (its site is built once, on the worker of the browser)
 ROOT = Path(__file__).resolve().parent.parent
 DOCS = ROOT / "docs"
 COMMANDS = ("run", "serve", "sweep", "compare", "limits", "bench", "soak")
@@ -85,53 +86,50 @@ def test_the_math_is_rendered_at_build_time(site):
     assert not page.select('script[src*="mathjax"], script[src*="katex"]')  # no script renders it in the page
 
 
-def test_every_page_loads_offline_with_its_images_and_no_console_error(site):
-    """One browser for all pages: each opened from file://, with no request leaving the machine, no
-    console error, every image loaded, KaTeX's fonts loaded, and no formula left as $...$."""
-    from playwright.sync_api import sync_playwright
-
-    assert Path(CHROMIUM).exists(), "Debian's chromium is missing: `make test` installs it (apt-get install chromium)"
+def test_every_page_loads_offline_with_its_images_and_no_console_error(site, browser):
+    """One tab of the session's browser for all pages: each opened from file://, with no request
+    leaving the machine, no console error, every image loaded, KaTeX's fonts loaded, and no formula
+    left as $...$."""
     pages = sorted(site.glob("*.html"))
     assert len(pages) >= len(PAGES)
     problems: list[str] = []
-    with sync_playwright() as p:
-        browser = p.chromium.launch(executable_path=CHROMIUM, args=FLAGS)
-        try:
-            page = browser.new_page(viewport={"width": 1280, "height": 900})  # one tab, page after page
-            shown = {"name": ""}
-            page.on("console", lambda m: m.type == "error" and problems.append(f"{shown['name']}: console: {m.text}"))
-            page.on("pageerror", lambda e: problems.append(f"{shown['name']}: page error: {e}"))
-            page.on("requestfailed", lambda r: problems.append(f"{shown['name']}: failed: {r.url}"))
+    # One tab, page after page.
+    try:
+        page = browser.new_page(viewport={"width": 1280, "height": 900})
+        shown = {"name": ""}
+        page.on("console", lambda m: m.type == "error" and problems.append(f"{shown['name']}: console: {m.text}"))
+        page.on("pageerror", lambda e: problems.append(f"{shown['name']}: page error: {e}"))
+        page.on("requestfailed", lambda r: problems.append(f"{shown['name']}: failed: {r.url}"))
 
-            def outside(route):
-                problems.append(f"{shown['name']}: a request leaves the machine: {route.request.url}")
-                route.abort()
+        def outside(route):
+            problems.append(f"{shown['name']}: a request leaves the machine: {route.request.url}")
+            route.abort()
 
-            page.route(re.compile(r"^(?!(file|data|about):)"), outside)  # matched in the driver: cheap
-            for path in pages:
-                name = shown["name"] = path.name
-                page.goto(path.as_uri(), wait_until="load")
-                page.evaluate("document.fonts.ready")
-                broken = page.evaluate(
-                    "[...document.images].filter(i => !i.complete || i.naturalWidth === 0).map(i => i.src)"
-                )
-                problems += [f"{name}: image not loaded: {src}" for src in broken]
-                fonts = page.evaluate(
-                    "[...document.fonts].filter(f => f.family.includes('KaTeX')).map(f => [f.family, f.status])"
-                )
-                problems += [f"{name}: font {family} {status}" for family, status in fonts if status == "error"]
-                if page.locator(".katex").count():
-                    assert any(status == "loaded" for _, status in fonts), f"{name}: KaTeX's fonts did not load"
-                text = page.evaluate(
-                    """[...document.querySelectorAll(`article :is(p, li, td, dd, h1, h2, h3, figcaption)`)]
-                       .map(e => { const c = e.cloneNode(true);
-                                   c.querySelectorAll('code, pre, .katex').forEach(x => x.remove());
-                                   return c.textContent; })
-                       .filter(t => t.includes('$'))"""
-                )
-                problems += [f"{name}: math left unrendered: {t.strip()[:120]}" for t in text]
-        finally:
-            browser.close()
+        page.route(re.compile(r"^(?!(file|data|about):)"), outside)  # matched in the driver: cheap
+        for path in pages:
+            name = shown["name"] = path.name
+            page.goto(path.as_uri(), wait_until="load")
+            page.evaluate("document.fonts.ready")
+            broken = page.evaluate(
+                "[...document.images].filter(i => !i.complete || i.naturalWidth === 0).map(i => i.src)"
+            )
+            problems += [f"{name}: image not loaded: {src}" for src in broken]
+            fonts = page.evaluate(
+                "[...document.fonts].filter(f => f.family.includes('KaTeX')).map(f => [f.family, f.status])"
+            )
+            problems += [f"{name}: font {family} {status}" for family, status in fonts if status == "error"]
+            if page.locator(".katex").count():
+                assert any(status == "loaded" for _, status in fonts), f"{name}: KaTeX's fonts did not load"
+            text = page.evaluate(
+                """[...document.querySelectorAll(`article :is(p, li, td, dd, h1, h2, h3, figcaption)`)]
+                   .map(e => { const c = e.cloneNode(true);
+                               c.querySelectorAll('code, pre, .katex').forEach(x => x.remove());
+                               return c.textContent; })
+                   .filter(t => t.includes('$'))"""
+            )
+            problems += [f"{name}: math left unrendered: {t.strip()[:120]}" for t in text]
+    finally:
+        page.close()
     assert not problems, "\n".join(problems)
 
 

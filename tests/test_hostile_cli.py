@@ -23,6 +23,7 @@ from blindgrasp.sim.study import pool
 from blindgrasp.sim.study.limits import DIRECTIONS, KINDS, tapped_table
 from blindgrasp.sim.study.pool import Engine, Task
 from blindgrasp.sim.study.sweep import RESULTS, SweepError, load_sweep
+from tests.conftest import wait_until
 
 ROOT = Path(__file__).parents[1]
 HOLD = 'name = "short-hold"\nduration = 5.0\n[[setpoint]]\nt = 0.0\nx_offset = [0.0, 0.0, 0.0]\n'
@@ -61,23 +62,24 @@ def start(args: list[str], tmp_path: Path, executable: list[str] | None = None) 
 
 
 def wait_for(proc: subprocess.Popen, ready, what: str, timeout: float = 180.0) -> None:
-    deadline = time.monotonic() + timeout
-    while not ready():
+    def check() -> bool:
         assert proc.poll() is None, f"exited {proc.returncode} before {what}"
-        assert time.monotonic() < deadline, f"no {what} within {timeout} s"
-        time.sleep(0.05)
+        return ready()
+
+    assert wait_until(check, timeout=timeout), f"no {what} within {timeout} s"
 
 
 def group_gone(pgid: int, timeout: float = 15.0) -> bool:
     """No process of the group is left (zombies included) within `timeout`."""
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
+
+    def gone() -> bool:
         try:
             os.killpg(pgid, 0)
         except ProcessLookupError:
             return True
-        time.sleep(0.05)
-    return False
+        return False
+
+    return wait_until(gone, timeout=timeout)
 
 
 def group_size(pgid: int) -> int:
@@ -153,7 +155,7 @@ def test_5_sigterm_on_sweep_ends_its_workers(tmp_path):
     out = tmp_path / "out"
     proc, err = start(["sweep", str(spec), "--out", str(out), "--workers", "2", "--no-figures"], tmp_path)
     wait_for(proc, lambda: group_size(proc.pid) >= 3, "the pool's workers")
-    time.sleep(0.5)
+    time.sleep(0.5)  # the workers take their first points: the signal comes while they run (nothing to wait on)
     os.kill(proc.pid, signal.SIGTERM)
     finish(proc)
     assert proc.returncode == 130, err.read_text()
@@ -286,7 +288,7 @@ def test_12_sigterm_on_soak_reports_and_ends_its_children(tmp_path):
     """soak: a signal ends it at once with its report ("interrupted": true), and its viewer farm ends."""
     proc, err = start(["soak", "--sim-minutes", "10", "--wall-limit", "120"], tmp_path)
     wait_for(proc, lambda: group_size(proc.pid) >= 2, "the viewer farm")
-    time.sleep(1.0)
+    time.sleep(1.0)  # the farm's viewers connect and the soak runs: the signal comes in its course
     os.kill(proc.pid, signal.SIGTERM)
     out = finish(proc)
     assert proc.returncode == 130, err.read_text()

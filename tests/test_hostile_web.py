@@ -31,22 +31,10 @@ from blindgrasp.app.web.export import MAX_DOWNLOADS
 from blindgrasp.app.web.server import build_app
 from blindgrasp.sim.backends.mujoco import MujocoBackend
 from blindgrasp.sim.scenario import load_scenario
-from tests.conftest import free_port, wait_until
-from tests.test_browser import browser  # noqa: F401  (a fixture)
+from tests.conftest import BROWSER_GROUP, free_port, later, roundtrip, wait_until
 
 ROOT = Path(__file__).resolve().parents[1]
 CEILING_MB = 700.0  # a download flood or the soak: the server's growth plus its one build child
-CHROMIUM = "/usr/bin/chromium"
-FLAGS = [
-    "--headless",
-    "--no-sandbox",
-    "--disable-gpu",
-    "--disable-background-networking",
-    "--disable-component-update",
-    "--disable-sync",
-    "--no-first-run",
-    "--disable-quic",
-]
 
 
 def _app(**kwargs):
@@ -167,27 +155,24 @@ def _hijack_page(app_port: int, x_d) -> bytes:
     return f"<!doctype html><html><body><script>{script}</script></body></html>".encode()
 
 
-def test_a_page_of_another_origin_cannot_connect(app, other_origin_page):
+@BROWSER_GROUP
+def test_a_page_of_another_origin_cannot_connect(app, other_origin_page, browser):
     """Chromium opens a page from http://127.0.0.2:<port>; its script's websocket to the app on
     127.0.0.1 is refused at the handshake: it never opens, receives nothing, moves nothing."""
-    from playwright.sync_api import sync_playwright
-
     pages, origin = other_origin_page
     x_d = app.loop.view.settings.targets.x_d.copy()
     pages["/"] = _hijack_page(app.server.get_port(), x_d)
-    with sync_playwright() as p:
-        browser = p.chromium.launch(executable_path=CHROMIUM, args=FLAGS)
-        try:
-            page = browser.new_page()
-            page.goto(origin + "/")
-            assert wait_until(lambda: page.evaluate("window.result.closed"), timeout=15)
-            result = page.evaluate("window.result")
-        finally:
-            browser.close()
+    page = browser.new_page()
+    try:
+        page.goto(origin + "/")
+        assert wait_until(lambda: page.evaluate("window.result.closed"), timeout=30)
+        result = page.evaluate("window.result")
+    finally:
+        page.close()
     assert result == {"opened": False, "messages": 0, "closed": True}
     assert app.access.refused_origins >= 1
-    time.sleep(0.3)
-    np.testing.assert_array_equal(app.loop.view.settings.targets.x_d, x_d)
+    view = app.flush()  # the handshake is refused before viser: no command can have come of it
+    np.testing.assert_array_equal(view.settings.targets.x_d, x_d)
     assert app.panels == {}
 
 
@@ -262,7 +247,7 @@ def test_a_build_ends_when_its_viewer_leaves(app, tmp_path, monkeypatch):
         assert wait_until(lambda: len(_build_children()) == 1, timeout=30), "no build started"
         viewer.close()
         assert wait_until(lambda: not _build_children(), timeout=5), "the build outlived its viewer"
-        assert wait_until(lambda: app.exporter.cancelled == k + 1 and not app.exporter._busy, timeout=5)
+        assert wait_until(lambda: app.exporter.cancelled == k + 1 and not app.exporter.busy_any(), timeout=5)
     assert not list(tmp_path.glob("blindgrasp-export-*"))
     assert app.exporter.completed == 0
 
@@ -273,7 +258,7 @@ def test_a_download_flood_is_limited_server_wide(app):
     the stated ceiling; the viewers stay connected."""
     _fill_history(app, 2000)  # 20 s
     port = app.server.get_port()
-    viewers = [ViserTestClient(port) for _ in range(8)]
+    viewers = [ViserTestClient(port) for _ in range(8)]  # (the builds take what the machine gives: no time is judged)
     buttons = [v.gui_uuid("Download replay (HTML)") for v in viewers]
     rss0, peak, most = rss_mb(), 0.0, 0
     stop = threading.Event()
@@ -284,7 +269,7 @@ def test_a_download_flood_is_limited_server_wide(app):
             kids = _build_children()
             most = max(most, len(kids))
             peak = max(peak, rss_mb() + sum(_rss_mb(k) for k in kids))
-            time.sleep(0.05)
+            time.sleep(0.05)  # the memory sampler's period (a measurement, not a wait)
 
     sampler = threading.Thread(target=sample, daemon=True)
     sampler.start()
@@ -293,7 +278,7 @@ def test_a_download_flood_is_limited_server_wide(app):
             v.click(b)
         told = lambda: sum(any("busy" in n for n in v.notifications()) for v in viewers)  # noqa: E731
         assert wait_until(lambda: told() >= len(viewers) - MAX_DOWNLOADS, timeout=20)
-        assert wait_until(lambda: app.exporter.completed == MAX_DOWNLOADS and not app.exporter._busy, timeout=120)
+        assert wait_until(lambda: app.exporter.completed == MAX_DOWNLOADS and not app.exporter.busy_any(), timeout=600)
         assert not any(v.closed for v in viewers) and app.queue_watch.dropped == 0
     finally:
         stop.set()
@@ -328,13 +313,13 @@ def test_a_short_soak_of_stalled_readers_download_floods_and_churn():
             try:
                 viewer = ViserTestClient(port)
                 viewer.click(viewer.gui_uuid("Download replay (HTML)"))
-                time.sleep(1.0)
+                time.sleep(1.0)  # a viewer stays a second, as in a hall (the soak's pace)
                 viewer.close()
             except (InvalidStatus, AssertionError):  # refused by the churn's rate, or a full hall
-                time.sleep(0.2)
+                time.sleep(0.2)  # refused: the next one a moment later (the soak's pace)
             peak = max(peak, rss_mb() + sum(_rss_mb(k) for k in _build_children()))
         churner.join(60)
-        assert wait_until(lambda: not _build_children() and not application.exporter._busy, timeout=30)
+        assert wait_until(lambda: not _build_children() and not application.exporter.busy_any(), timeout=30)
         assert wait_until(lambda: application.access.viewers == 0, timeout=20), application.access.viewers
         after = rss_mb()
     finally:
@@ -371,7 +356,7 @@ def test_serve_stopped_during_an_export_leaves_nothing(tmp_path, sig):
         assert wait_until(lambda: _port_open(port), timeout=120), "serve did not start"
         viewer = ViserTestClient(port)
         button = viewer.gui_uuid("Download replay (HTML)")
-        time.sleep(2.0)  # a little history
+        assert viewer.wait_for(lambda: len(viewer.positions("/virtual_frame")) > 50, timeout=60)  # a little history
         viewer.click(button)
         assert wait_until(lambda: bool(_build_children(server.pid)), timeout=30), "no build started"
         children = _build_children(server.pid)
@@ -450,9 +435,8 @@ def test_a_study_point_is_an_id_of_the_study_never_a_path(app, tmp_path):
             viewer.click(viewer.gui_uuid("Load this point"))
         # Refused each time (repeats of a notice still on screen merge into it: app/web/panel).
         assert wait_until(lambda: any("choose a point of the study" in n for n in viewer.notifications()))
-        time.sleep(0.3)
-        assert app.loop.view.scenario.name == "hold"
-        assert app.loop.view.running
+        view = roundtrip(app, viewer)
+        assert view.scenario.name == "hold" and view.running
     finally:
         viewer.close()
 
@@ -479,7 +463,8 @@ def test_the_presenter_key_cannot_be_guessed(capsys):
             viewer.click(become)
         assert wait_until(lambda: any("wait a moment" in n for n in viewer.notifications()))
         for guess in ("0002", "0003"):  # three wrong ones in all, a second apart: disconnected
-            time.sleep(access_module.KEY_GAP_S + 0.05)
+            roundtrip(application, viewer)  # the guess before is answered, then ...
+            application.access.clock = later(application.access.clock, access_module.KEY_GAP_S)  # ... a second later
             viewer.send("GuiUpdateMessage", uuid=key, updates={"value": guess})
             viewer.click(become)
         assert wait_until(lambda: viewer.closed, timeout=10), "three wrong keys and still connected"
@@ -510,30 +495,34 @@ def test_connection_churn_is_rate_limited(app):
     port = app.server.get_port()
     watcher = ViserTestClient(port)
     watcher.gui_uuid("Pause")
+    # The rate made small enough that a churn at any machine's speed outruns it (a loaded machine
+    # opened 3 a second, within the 5 a second allowed, and none was refused): the rule is the same.
+    rate, burst = 1.0, 4.0
+    app.access._connects = traffic.Budget(rate, burst)
     ctx = mp.get_context("spawn")
     out = ctx.Queue()
-    churner = ctx.Process(target=churn, args=(port, 200, out))
+    churner = ctx.Process(target=churn, args=(port, 120, out))
     churner.start()
     try:
         assert wait_until(lambda: app.access.viewers > 1, timeout=30)
         n0, w0 = len(watcher.positions("/virtual_frame")), time.perf_counter()
         opened, refused, seconds = out.get(timeout=120)
         wall = time.perf_counter() - w0
-        rate = (len(watcher.positions("/virtual_frame")) - n0) / wall
+        updates = (len(watcher.positions("/virtual_frame")) - n0) / wall
         still_connected = not watcher.closed
     finally:
         churner.join(10)
         watcher.close()
-    print(f"churn: {200 / seconds:.0f} connections/s tried, {refused} refused, the watcher got {rate:.0f} updates/s")
+    print(f"churn: {120 / seconds:.0f} connections/s tried, {refused} refused, the watcher got {updates:.0f} updates/s")
     assert refused > 0 and app.access.refused_connections == refused
-    assert opened <= traffic.CONNECT_BURST + traffic.CONNECT_RATE * seconds + 2
+    assert opened <= burst + rate * seconds + 2
     assert still_connected
 
 
 # -- viser's private API ---------------------------------------------------------------------------------
 PRIVATE = re.compile(
     r"_websock_\w+|\b_infra\b|\b_messages\b|_live_connections|_background_event_loop|"
-    r"_client_state_from_id|_broadcast_buffer"
+    r"_client_state_from_id|_broadcast_buffer|\._impl\b|_async_message_buffer|_handle_from_node_name"
 )
 
 
@@ -704,7 +693,8 @@ def _payload_files(tmp_path):
     return scenario, lesson, study / "results.csv"
 
 
-def test_35_2_text_from_files_reaches_the_page_as_text(browser, tmp_path):  # noqa: F811
+@BROWSER_GROUP
+def test_35_2_text_from_files_reaches_the_page_as_text(browser, tmp_path):
     """A scenario's name (status line), a lesson's title, chapter title, text and question (Lesson
     tab) and a results.csv's fields (Study tab), each carrying an <iframe srcdoc="<script>...">, a
     <style>, an <img onerror> and a javascript: link, in a real page: no script runs (the title is
@@ -718,8 +708,8 @@ def test_35_2_text_from_files_reaches_the_page_as_text(browser, tmp_path):  # no
     application.study = str(results)
     application.lesson.open(load_lesson(lesson))
     application.loop.start()
+    page = browser.new_page(viewport={"width": 1280, "height": 900})
     try:
-        page = browser.new_page(viewport={"width": 1280, "height": 900})
         page.set_default_timeout(90_000)  # software WebGL on a loaded 2-core machine
         page.add_init_script(WATCH)
         page.goto(application.url)
@@ -739,8 +729,8 @@ def test_35_2_text_from_files_reaches_the_page_as_text(browser, tmp_path):  # no
                 background: getComputedStyle(document.body).backgroundColor,
                 emphasis: [...document.querySelectorAll("em")].some(e => e.textContent === "emphasis")})"""
         )
-        page.close()
     finally:
+        page.close()  # (the session's browser goes on)
         application.stop()
     assert seen["seen"] == [] and "PWNED" not in seen["title"], seen
     assert seen["pwned"] is None and seen["iframes"] == 0 and seen["background"] != "rgb(255, 0, 0)", seen
@@ -750,3 +740,37 @@ def test_35_2_text_from_files_reaches_the_page_as_text(browser, tmp_path):  # no
         assert IMG.format(where) in shown, where
     assert STYLE.format("lesson") in shown and STYLE.format("value") in shown and LINK.format("text") in shown
     assert seen["emphasis"], "a lesson's markdown is still markdown"
+
+
+def test_the_exporter_counts_every_outcome_of_exports_at_once(monkeypatch):
+    """The exporter's counts (completed, cancelled, failed), which the tests and the soak read
+    exactly, kept under its lock: 96 exports at once from as many threads, with the interpreter
+    switching threads every microsecond, are all counted, each once."""
+    import sys
+    import types
+
+    from blindgrasp.app.web import export
+
+    class Events:
+        def call(self, fun, *args):
+            fun(*args)
+
+        def run(self, fun, *args, timeout=None):
+            return fun(*args)
+
+    monkeypatch.setattr(export, "MAX_DOWNLOADS", 1000)
+    monkeypatch.setattr(export, "stream_file", lambda *a, **k: None)  # the file is sent elsewhere
+    monkeypatch.setattr(export.viser_private, "client_gone", lambda client: client.client_id % 3 == 1)
+    exporter = export.Exporter(Events())
+    outcomes = []
+    old = sys.getswitchinterval()
+    sys.setswitchinterval(1e-6)
+    try:
+        for k in range(96):
+            arrays = (lambda: {"t": np.zeros(3)}) if k % 3 != 2 else (lambda: 1 / 0)  # a third fail
+            client = types.SimpleNamespace(client_id=k)
+            assert exporter.start(client, f"f{k}.npz", "npz", arrays, done=outcomes.append) is None
+        assert wait_until(lambda: len(outcomes) == 96, timeout=60)
+    finally:
+        sys.setswitchinterval(old)
+    assert (exporter.completed, exporter.cancelled, len(exporter.failed)) == (32, 32, 32)

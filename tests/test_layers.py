@@ -8,6 +8,9 @@ from pathlib import Path
 from blindgrasp.compiled import package_roots
 
 LAYER = {"control": 0, "sim": 1, "app": 2}
+# Inside app/: the simulation loop at the bottom, the lesson player on it, the web page on both,
+# the tools (bench, soak, the headless client) on the page, the Python API, the command line on it.
+APP_LAYER = {"loop": 0, "lesson": 1, "web": 2, "tools": 3, "api": 4, "cli": 5, "__main__": 6}
 
 
 def _modules() -> dict[str, Path]:
@@ -52,6 +55,31 @@ def test_no_layer_imports_one_above_it():
     assert not upward, "imports that run up the layers (control <- sim <- app): " + ", ".join(sorted(upward))
 
 
+def _app_part(module: str) -> str | None:
+    parts = module.split(".")
+    return parts[2] if len(parts) > 2 and parts[1] == "app" else None
+
+
+def test_app_s_parts_import_only_the_parts_below():
+    """app/loop knows nothing of the page; the page nothing of the tools or the command line."""
+    upward, unplaced = [], set()
+    for module, deps in _graph().items():
+        part = _app_part(module)
+        if part is None:
+            continue
+        if part not in APP_LAYER:
+            unplaced.add(module)
+            continue
+        for dep in deps:
+            other = _app_part(dep)
+            if other in APP_LAYER and other != part and APP_LAYER[other] >= APP_LAYER[part]:
+                upward.append(f"{module} -> {dep}")
+    assert not unplaced, f"modules of app/ in no part (APP_LAYER): {sorted(unplaced)}"
+    assert not upward, "imports that run up app/'s parts (loop <- lesson <- web <- tools <- api <- cli): " + ", ".join(
+        sorted(upward)
+    )
+
+
 def _is_package_init(module: str, dep: str) -> bool:
     """A package's __init__ and its own submodules: Python runs the __init__ first, so a submodule
     importing a name its package re-exports is not a circle of modules."""
@@ -86,3 +114,22 @@ def test_the_reader_finds_imports():
     assert "blindgrasp.control.kinematics" in graph["blindgrasp.sim.backends.mujoco_kernels"]
     assert "blindgrasp.app.loop.simloop" in graph["blindgrasp.app.web.server"]
     assert "blindgrasp.app.web.panel.host" in graph["blindgrasp.app.web.panel"]
+
+
+def test_no_exception_is_swallowed_without_its_reason():
+    """A handler of Exception (or bare except) whose body is only `pass` hides bugs: each must say
+    why on its line (a comment), or report what it caught."""
+    silent = []
+    for path in _modules().values():
+        lines = path.read_text(encoding="utf-8").splitlines()
+        for node in ast.walk(ast.parse("\n".join(lines))):
+            if not isinstance(node, ast.ExceptHandler):
+                continue
+            broad = node.type is None or (
+                isinstance(node.type, ast.Name) and node.type.id in ("Exception", "BaseException")
+            )
+            quiet = all(isinstance(s, ast.Pass) for s in node.body)
+            said = "#" in lines[node.lineno - 1] or any("#" in lines[s.lineno - 1] for s in node.body)
+            if broad and quiet and not said:
+                silent.append(f"{path.name}:{node.lineno}")
+    assert not silent, f"exceptions swallowed without a word: {silent}"

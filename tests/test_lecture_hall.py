@@ -38,7 +38,7 @@ def _sim_rate(loop, seconds: float = 2.0) -> float:
     yardstick for the same loop under a flood (a rate judged against it, not against real time,
     does not depend on the machine's speed)."""
     t0, w0 = loop.view.t, time.perf_counter()
-    time.sleep(seconds)
+    time.sleep(seconds)  # the yardstick: the pace measured over this time
     return (loop.view.t - t0) / (time.perf_counter() - w0)
 
 
@@ -242,8 +242,7 @@ def test_speed_and_presets_from_a_hand_made_message_are_refused(app):
         assert wait_until(lambda: any("speed: must lie in" in n for n in client.notifications()))
         assert app.loop.view.speed == 1.0  # refused, not clamped
         client.send("GuiUpdateMessage", uuid=client.gui_uuid("Preset"), updates={"value": "/etc/passwd"})
-        time.sleep(0.3)
-        assert app.loop.view.scenario.name == "hold"
+        assert roundtrip(app, client).scenario.name == "hold"
     finally:
         client.close()
 
@@ -442,8 +441,7 @@ def test_a_three_minute_export_streams_while_the_simulation_keeps_time(app):
         during = (loop.view.t - t0) / wall  # against this machine's pace just before (not real time)
         assert during > 0.25 * pace, f"the export slowed the simulation from {pace:.2f}x to {during:.2f}x"
         assert len(watcher.positions("/virtual_frame")) - n0 > 10, "the other viewer stopped getting the scene"
-        time.sleep(1.0)
-        assert rss_mb() - rss0 < 60.0  # the file was built on disk, not in the server's memory
+        assert wait_until(lambda: rss_mb() - rss0 < 60.0), f"{rss_mb() - rss0:.0f} MB"  # built on disk, not in memory
         assert set(Path(tempfile.gettempdir()).glob("blindgrasp-export-*")) == before  # and it is gone
     finally:
         viewer.join(30)

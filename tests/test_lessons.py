@@ -14,7 +14,7 @@ from blindgrasp.app.web.panel.status import status_text
 from blindgrasp.app.web.server import build_app
 from blindgrasp.sim.backends.mujoco import MujocoBackend
 from blindgrasp.sim.scenario import load_scenario
-from tests.conftest import roundtrip, wait_until
+from tests.conftest import BROWSER_GROUP, roundtrip, wait_until
 from tests.lesson_driver import headless, play
 
 BUILT_IN = ("attitude", "blind", "mismatch", "position", "squeeze")
@@ -104,20 +104,7 @@ def _lesson_folder(app, client_id):
     return next(f for f in app.panels[client_id].folders if isinstance(f, LessonFolder))
 
 
-@pytest.fixture
-def browser():
-    from playwright.sync_api import sync_playwright
-
-    from tests.test_browser import CHROMIUM, FLAGS
-
-    with sync_playwright() as p:
-        chromium = p.chromium.launch(executable_path=CHROMIUM, args=FLAGS)
-        try:
-            yield chromium
-        finally:
-            chromium.close()
-
-
+@BROWSER_GROUP
 def test_spectators_follow_the_presenters_next(hall, browser):
     port = hall.server.get_port()
     presenter, spectator = ViserTestClient(port, host="127.0.0.2"), ViserTestClient(port, host="127.0.0.2")
@@ -147,12 +134,15 @@ def test_spectators_follow_the_presenters_next(hall, browser):
         # And a spectator's real page (Chromium) shows it: it opens on the Lesson tab, with the
         # chapter in force, and follows the presenter's next Next.
         page = browser.new_page(viewport={"width": 1280, "height": 800})
-        page.set_default_timeout(120_000)
-        page.goto(f"http://127.0.0.2:{port}")
-        page.get_by_text(chapter.title, exact=True).wait_for()
-        presenter.click(presenter.gui_uuid("Next"))
-        page.get_by_text(lesson.chapters[2].title, exact=True).wait_for()
-        assert page.get_by_text("chapter 3 of 3").count() == 1
+        try:
+            page.set_default_timeout(120_000)
+            page.goto(f"http://127.0.0.2:{port}")
+            page.get_by_text(chapter.title, exact=True).wait_for()  # (no `settle`: no pixel is looked at)
+            presenter.click(presenter.gui_uuid("Next"))
+            page.get_by_text(lesson.chapters[2].title, exact=True).wait_for()
+            assert page.get_by_text("chapter 3 of 3").count() == 1
+        finally:
+            page.close()  # (the session's browser goes on)
         assert hall.lesson.index == 2 and hall.loop.view.settings.terms.u_g
         assert hall.loop.view.display.traces is True
     finally:

@@ -252,16 +252,17 @@ def assert_step_followed(data, t_step, step, after, band) -> None:
     assert band[0] <= done <= band[1], f"{done:.1%} of the step done {after} s after it"
 
 
-def test_bench_reports_every_figure(capsys):
+def test_bench_reports_every_figure():
     """Each figure is what its definition says, whatever the machine's speed: the ratios are made of
     the figures beside them, the counts are the bench's own, the paced app cannot run faster than
-    asked nor publish above its 50 Hz, the physics-only figures are the model's, and the report shows them."""
+    asked nor publish above its 50 Hz, the physics-only figures are the model's, and the report
+    shows them. The bench at its smoke size (a fraction of --quick's): what is checked is how the
+    figures are made, not how fast (timings are the bench's, not a test's)."""
     from blindgrasp.app.loop.simloop import SAMPLE_DT
-    from blindgrasp.app.tools.bench import format_report
+    from blindgrasp.app.tools.bench import SMOKE, format_report, run_bench
     from blindgrasp.sim.backends.paper import PaperBackend
 
-    assert main(["bench", "--quick", "--json"]) == 0
-    r = json.loads(capsys.readouterr().out)
+    r = json.loads(json.dumps(run_bench(sizes=SMOKE)))  # as `bench --json` prints it
     for key in (
         "mj_step_us",
         "controller_us",
@@ -307,7 +308,7 @@ def test_bench_reports_every_figure(capsys):
     assert r["history_bytes_per_sim_minute"] == r["history_bytes_per_sample"] * round(60.0 / SAMPLE_DT)
     # The paced app at 1x: never faster than asked, never above its publish rate (a slow machine: slower).
     assert r["app_rtf_two_clients"] <= 1.1 and r["app_rtf_both"] <= 1.1 and r["app_publish_hz"] <= 55.0
-    assert r["app_max_speed_both"] in (0.0, 1.0, 1.5, 2.0, 3.0, 4.0, 6.0, 8.0, 12.0)
+    assert r["app_max_speed_both"] in (0.0, *SMOKE.speeds)
     # The latencies: of what arrived (on a loaded machine maybe nothing in the bench's few seconds:
     # then no figure, and the report says n/a, rather than a number made up).
     for count, asked, figures in (
@@ -316,7 +317,7 @@ def test_bench_reports_every_figure(capsys):
             None,
             ("app_target_latency_ms", "app_target_latency_p99_ms", "app_target_latency_max_ms"),
         ),
-        ("scrubs_drawn", 5, ("scrub_latency_ms", "scrub_latency_max_ms")),
+        ("scrubs_drawn", SMOKE.scrubs, ("scrub_latency_ms", "scrub_latency_max_ms")),
     ):
         got, of = map(int, r[count].split("/"))
         assert 0 <= got <= of and of >= 1 and (asked is None or of == asked), (count, r[count])

@@ -164,7 +164,8 @@ def test_each_plot_draws(stage, mode):
     shown = {name: h for name, h in folder.plots.items() if h.visible}
     assert ("models" in shown) == (mode == "both") and len(shown) >= 7
     uuids = {name: h._impl.uuid for name, h in shown.items()}
-    arrived = "uuids => uuids.every(u => { const c = window.__viserTestpoints.uplots[u]; return c && c.chart.data[0].length > 10 })"
+    arrived = """uuids => uuids.every(u => {
+        const c = window.__viserTestpoints.uplots[u]; return c && c.chart.data[0].length > 10 })"""
     page.wait_for_function(arrived, arg=list(uuids.values()))
     before = {name: page.evaluate(READ_CHART, uuid) for name, uuid in uuids.items()}
     app.loop.submit(cmd.Step(0.5))

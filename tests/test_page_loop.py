@@ -1,8 +1,6 @@
 """The page's buttons on the simulation thread, without a browser (issue 20): Reset reruns the
 timeline, `Show the step again`, Live after a replay, "history full" as a note, merged notifications."""
 
-import time
-
 import numpy as np
 import pytest
 
@@ -15,7 +13,7 @@ from blindgrasp.control.rotations import rotation_about, rotation_angle_deg
 from blindgrasp.sim.backends import make_backend, make_models
 from blindgrasp.sim.scenario import load_scenario
 from tests.conftest import wait_until
-from tests.test_time import _stepped_loop, _tick
+from tests.test_time import HandClock, _stepped_loop, _tick
 
 
 def test_reset_reruns_the_timeline_that_was_playing():
@@ -48,12 +46,15 @@ def test_show_the_step_again_replays_the_last_setpoint_change_and_holds():
 
 
 def test_live_after_a_replay_runs_if_it_ran():
-    loop = SimLoop(make_backend("mujoco"), load_scenario("hold"), running=True)
+    clock = HandClock()
+    loop = SimLoop(make_backend("mujoco"), load_scenario("hold"), running=True, clock=clock)
     for _ in range(40):
-        loop.tick()
-        time.sleep(0.01)
+        clock.now += 0.01
+        loop.tick(budget=10.0)
     _tick(loop, cmd.Replay(seconds=0.1, speed=4.0))
-    assert wait_until(lambda: (_tick(loop), loop.status.code is Code.REPLAY_FINISHED)[1], timeout=3)
+    clock.now += 0.1 / 4.0 + 0.01  # the replay's wall time, and a little more
+    _tick(loop)
+    assert loop.status.code is Code.REPLAY_FINISHED
     _tick(loop, cmd.Live())
     assert loop.view.mode == "live" and loop.view.running
 

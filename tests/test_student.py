@@ -6,7 +6,6 @@ a real Chromium page (its mouse, or its touch in mobile emulation).
 """
 
 import os
-import time
 from pathlib import Path
 
 import numpy as np
@@ -17,8 +16,17 @@ from blindgrasp.app.web.scene import GIZMO_SCALE, gizmo_pose
 from blindgrasp.app.web.server import build_app
 from blindgrasp.sim.backends.mujoco import MujocoBackend
 from blindgrasp.sim.scenario import load_scenario
-from tests.conftest import wait_until
-from tests.test_browser import browser, look_at, project  # noqa: F401  (a fixture)
+from tests.conftest import (
+    BROWSER_GROUP,
+    FRAMES,
+    look_at,
+    mouse_drag,
+    open_page,
+    page_drawn,
+    project,
+    roundtrip,
+    wait_until,
+)
 
 KEY = "lecture-42"
 HOST = "127.0.0.2"
@@ -56,8 +64,7 @@ def option_of(boss: ViserTestClient, name: str) -> str | None:
 def let_steer(boss: ViserTestClient, name: str) -> None:
     assert wait_until(lambda: option_of(boss, name) is not None), boss.props("Viewer")["options"]
     boss.send("GuiUpdateMessage", uuid=boss.gui_uuid("Viewer"), updates={"value": option_of(boss, name)})
-    time.sleep(0.2)
-    boss.click(boss.gui_uuid("Let steer"))
+    boss.click(boss.gui_uuid("Let steer"))  # (after the pick: one viewer's messages are handled in order)
 
 
 def test_let_steer_and_take_back_mid_drag(hall):
@@ -70,8 +77,7 @@ def test_let_steer_and_take_back_mid_drag(hall):
         assert wait_until(lambda: any("- Bo: watches" in t for t in markdown(boss)))  # the presenter's list, live
         x_d0 = hall.loop.view.settings.targets.x_d.copy()
         student.drag_target(x_d0 + [0.0, 0.002, 0.0])  # a spectator's drag
-        time.sleep(0.3)
-        np.testing.assert_array_equal(hall.loop.view.settings.targets.x_d, x_d0)
+        np.testing.assert_array_equal(roundtrip(hall, student).settings.targets.x_d, x_d0)
 
         let_steer(boss, "Bo")
         assert wait_until(lambda: student.props("Reset")["disabled"] is False)
@@ -89,8 +95,7 @@ def test_let_steer_and_take_back_mid_drag(hall):
         assert wait_until(lambda: hall.access.student is None)
         student.drag_target(first + [0.0, 0.002, 0.0], start=False)  # the same drag's next message
         assert wait_until(lambda: any("took the controls back" in n for n in student.notifications()))
-        time.sleep(0.3)
-        np.testing.assert_allclose(hall.loop.view.settings.targets.x_d, first, atol=1e-9)
+        np.testing.assert_allclose(roundtrip(hall, student).settings.targets.x_d, first, atol=1e-9)
         (panel,) = [p for p in hall.panels.values() if p.client.client_id == sid]
         assert not panel.steering and not panel.dragging
         at, _ = gizmo_pose(hall.loop.view.settings.targets, hall.loop.view.grasp_frame[1])
@@ -127,79 +132,58 @@ def test_a_name_is_checked_and_shown_escaped(hall):
         boss.close()
 
 
-def open_page(context, app, step: str = "Step 10 ms"):
-    page = context.new_page()
-    page.set_default_timeout(90_000)  # a loaded 2-core machine renders software WebGL slowly
-    page.goto(app.url)
-    page.wait_for_selector("canvas", timeout=60_000)
-    page.get_by_role("button", name=step, exact=True).wait_for(timeout=60_000)
-    return page
-
-
 def client_of(app, others=()):
     """The server's handle of the one viewer not in `others` (its camera, once it sent one)."""
-    assert wait_until(lambda: len([c for c in app.server.get_clients() if c not in others]) == 1, timeout=20)
+    assert wait_until(lambda: len([c for c in app.server.get_clients() if c not in others]) == 1, timeout=60)
     (client,) = [c for i, c in app.server.get_clients().items() if i not in others]
     return client
 
 
-def mouse_drag(page, client, handle, toward, pixels: float, moves: int = 5) -> np.ndarray:
-    """Press the mouse on the world point `handle` and move it `pixels` towards `toward` in a few
-    moves (each input event waits for the software-rendered page); the point it ends at."""
-    box = page.locator("canvas").first.bounding_box()
-    start = project(client.camera, handle, box)
-    along = project(client.camera, toward, box) - start
-    along /= np.linalg.norm(along)
-    page.mouse.move(*start)
-    time.sleep(0.3)  # hovering the handle
-    page.mouse.down()
-    for k in range(1, moves + 1):
-        page.mouse.move(*(start + along * pixels * k / moves))
-    return start + along * pixels
-
-
-def test_a_student_steers_with_the_mouse_only_while_let(hall, browser):  # noqa: F811
+@BROWSER_GROUP
+def test_a_student_steers_with_the_mouse_only_while_let(hall, browser):
     """A real Chromium page as the student: its name with markup shown as typed; its drag of the
-    gizmo's x arrow moves x_d only between `Let steer` and `Take back` (taken back mid-drag)."""
+    gizmo's x arrow moves x_d only between `Let steer` and `Take back` (taken back mid-drag), and
+    along x only (the one real mouse drag of the target gizmo in the tests)."""
     boss = presenter(hall)
     boss_id = next(iter(hall.panels))
-    page = open_page(browser.new_context(viewport={"width": 1280, "height": 800}), hall)
+    context = browser.new_context(viewport={"width": 1280, "height": 800})
+    page = open_page(context, hall.url)
     try:
         client = client_of(hall, others=(boss_id,))
         (folder,) = [f for f in hall.panels[client.client_id].folders if hasattr(f, "roster")]
         label = page.locator(f'label[for="{folder.name._impl.uuid}"]')  # viser's label is not tied to its input
         label.locator("xpath=ancestor::*[.//input][1]//input").fill(MARKUP)
-        assert wait_until(lambda: hall.access.name(client.client_id) == MARKUP)
+        assert wait_until(lambda: hall.access.name(client.client_id) == MARKUP, timeout=30)
         note = page.get_by_text("You are watching as", exact=False)
         assert wait_until(lambda: MARKUP in note.inner_text(), timeout=30), note.inner_text()  # as typed
         assert note.locator("b, a, em").count() == 0  # not bold, no link
         x_d0 = hall.loop.view.settings.targets.x_d.copy()
-        look_at(client, x_d0)
-        time.sleep(0.5)
-        handle, toward = x_d0 + [0.6 * GIZMO_SCALE, 0.0, 0.0], x_d0 + [0.9 * GIZMO_SCALE, 0.0, 0.0]
+        look_at(hall, client, x_d0)
+        # On the x arrow beyond the rotation rings (they cross the shaft at about 0.6 of the gizmo's scale).
+        handle, toward = x_d0 + [0.8 * GIZMO_SCALE, 0.0, 0.0], x_d0 + [1.0 * GIZMO_SCALE, 0.0, 0.0]
         x_d = lambda: hall.loop.view.settings.targets.x_d.copy()  # noqa: E731
         mouse_drag(page, client, handle, toward, 30.0)  # watching: nothing moves
-        page.mouse.up()
-        time.sleep(1.0)
-        np.testing.assert_array_equal(x_d(), x_d0)
+        page.evaluate(FRAMES)
+        np.testing.assert_array_equal(hall.flush().settings.targets.x_d, x_d0)
 
         let_steer(boss, MARKUP)
-        page.get_by_text("You steer", exact=False).wait_for(timeout=30_000)
-        time.sleep(1.0)  # the enabled gizmo arrives in the page
-        end = mouse_drag(page, client, handle, toward, 30.0)  # let steer: the drag moves x_d along x ...
-        assert wait_until(lambda: x_d()[0] > x_d0[0] + 5e-4, timeout=10), f"x_d did not move: {x_d() - x_d0}"
+        page.get_by_text("You steer", exact=False).wait_for()
+        page_drawn(hall, client)  # the enabled gizmo is on the page
+        end = mouse_drag(page, client, handle, toward, 30.0, hold=True)  # let steer: the drag moves x_d along x ...
+        assert wait_until(lambda: x_d()[0] > x_d0[0] + 5e-4, timeout=30), f"x_d did not move: {x_d() - x_d0}"
+        moved = x_d() - x_d0
+        assert abs(moved[1]) < 0.2 * moved[0] and abs(moved[2]) < 0.2 * moved[0], f"not along x: {moved}"
         boss.click(boss.gui_uuid("Take back"))  # ... until taken back, mid-drag
         assert wait_until(lambda: hall.access.student is None)
-        time.sleep(0.5)
-        held = x_d()
+        held = roundtrip(hall, boss).settings.targets.x_d.copy()
         for k in range(1, 4):  # the same drag goes on
             page.mouse.move(end[0] + 10 * k, end[1])
         page.mouse.up()
-        page.get_by_text("You are watching as", exact=False).wait_for(timeout=30_000)  # the page says so
-        time.sleep(0.5)
-        np.testing.assert_allclose(x_d(), held, atol=1e-12)
+        page.get_by_text("You are watching as", exact=False).wait_for()  # the page says so
+        page.evaluate(FRAMES)  # the page's last moves are sent
+        np.testing.assert_allclose(hall.flush().settings.targets.x_d, held, atol=1e-12)
     finally:
-        page.close()
+        context.close()
         boss.close()
 
 
@@ -219,20 +203,21 @@ def touch_drag(page, client, handle, toward, pixels: float) -> None:
         cdp.send("Input.dispatchTouchEvent", {"type": kind, "touchPoints": points})
 
     touch("touchStart", start)
-    time.sleep(0.2)
+    page.evaluate(FRAMES)  # the touch is drawn: the handle under it is picked on the next frame
     for k in range(1, 9):
         touch("touchMove", start + along * pixels * k / 8)
-        time.sleep(0.03)
     touch("touchEnd", None)
 
 
-def test_a_finger_drags_the_gizmo_on_a_phone(app, browser, tmp_path):  # noqa: F811
+@BROWSER_GROUP
+def test_a_finger_drags_the_gizmo_on_a_phone(app, browser, tmp_path):
     """Mobile emulation at 390x844 with touch: the panel is the phone's width and collapses to its
     top bar; a finger on the gizmo's x arrow moves x_d along x."""
     from blindgrasp.app.loop import commands as cmd
 
     app.loop.submit(cmd.Pause())
-    page = open_page(browser.new_context(**PHONE), app)
+    context = browser.new_context(**PHONE)
+    page = open_page(context, app.url)
     try:
         client = client_of(app)
         sheet = page.locator('div.mantine-Paper-root[style*="max-height: 60%"]')  # the bottom sheet
@@ -244,13 +229,12 @@ def test_a_finger_drags_the_gizmo_on_a_phone(app, browser, tmp_path):  # noqa: F
         page.get_by_role("button", name="Step 10 ms", exact=True).wait_for(state="hidden", timeout=10_000)
         assert wait_until(lambda: sheet.bounding_box()["height"] < 80, timeout=10)  # after its animation
         x_d0 = app.loop.view.settings.targets.x_d.copy()
-        look_at(client, x_d0)
-        time.sleep(1.0)
+        look_at(app, client, x_d0)
         page.screenshot(path=str(shots / "phone-steer-closed.png"))
-        touch_drag(page, client, x_d0 + [0.6 * GIZMO_SCALE, 0.0, 0.0], x_d0 + [0.9 * GIZMO_SCALE, 0.0, 0.0], 40.0)
+        touch_drag(page, client, x_d0 + [0.8 * GIZMO_SCALE, 0.0, 0.0], x_d0 + [1.0 * GIZMO_SCALE, 0.0, 0.0], 40.0)
         x_d = lambda: app.loop.view.settings.targets.x_d  # noqa: E731
         assert wait_until(lambda: x_d()[0] > x_d0[0] + 5e-4, timeout=10), f"x_d did not move: {x_d() - x_d0}"
         moved = x_d() - x_d0
         assert abs(moved[1]) < 0.2 * moved[0] and abs(moved[2]) < 0.2 * moved[0]
     finally:
-        page.close()
+        context.close()

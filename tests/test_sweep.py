@@ -8,7 +8,6 @@ import json
 import os
 import signal
 import subprocess
-import time
 from pathlib import Path
 
 import matplotlib
@@ -35,7 +34,7 @@ from blindgrasp.sim.study.sweep import (
     run_sweep,
     status_of,
 )
-from tests.conftest import free_port
+from tests.conftest import free_port, wait_until
 
 SMALL = """
 scenario = "paper-steps"
@@ -352,10 +351,12 @@ def test_a_real_ctrl_c_stops_the_pool_and_keeps_what_finished(tmp_path):
         stderr=subprocess.PIPE,
         text=True,
     )
-    deadline = time.monotonic() + 120
-    while len(glob.glob(str(out / "points" / "*" / "summary.json"))) < 3 and time.monotonic() < deadline:
+
+    def three_done() -> bool:
         assert proc.poll() is None, proc.communicate()
-        time.sleep(0.05)
+        return len(glob.glob(str(out / "points" / "*" / "summary.json"))) >= 3
+
+    assert wait_until(three_done, timeout=120)
     os.killpg(proc.pid, signal.SIGINT)
     _, err = proc.communicate(timeout=60)
     assert proc.returncode == 130, err
@@ -509,3 +510,27 @@ def test_outcomes_are_read_from_the_stop_not_from_sentences(tmp_path):
         "0000,mujoco,0.5,8.1,true,0.001,ok,\n"
     )
     assert read_results(tmp_path).fields == ["gains.f_d", "terms.u_g"]
+
+
+def test_the_pool_forks_only_from_a_process_of_one_thread(tmp_path):
+    """A sweep inside a process that runs other threads (a web app's) starts its workers by a fork
+    server, not by fork (a fork copies the other threads' locks as they are); the results are the
+    same. Under pytest-xdist and this test's thread, more than one thread runs here."""
+    import threading
+
+    from blindgrasp.sim.study.pool import Engine, start_method
+    from blindgrasp.sim.study.sweep import load_sweep, run_sweep
+
+    stop = threading.Event()
+    other = threading.Thread(target=stop.wait, daemon=True)
+    other.start()
+    try:
+        assert start_method() == "forkserver"
+        spec = tmp_path / "spec.toml"
+        spec.write_text('scenario = "hold"\nduration = 0.05\n[grid]\n"gains.f_d" = [0.8, 1.2]\n')
+        with Engine(2) as engine:
+            report = run_sweep(load_sweep(spec), tmp_path / "out", engine, figures=False)
+            assert engine.start_method == "forkserver"
+        assert report.done == 2 and report.failed == 0
+    finally:
+        stop.set()

@@ -12,6 +12,7 @@ import statistics
 import sys
 import time
 from collections.abc import Callable
+from dataclasses import dataclass
 
 import mujoco
 import numpy as np
@@ -278,9 +279,12 @@ def loop_sample_dt() -> float:
     return SAMPLE_DT
 
 
-def bench_both(seconds: float = 8.0, quick: bool = False) -> dict:
+SPEEDS = (1.0, 1.5, 2.0, 3.0, 4.0, 6.0, 8.0, 12.0)  # bench_both's ladder
+
+
+def bench_both(seconds: float = 8.0, quick: bool = False, speeds: tuple[float, ...] = SPEEDS) -> dict:
     """Both models in lockstep in the app: the real-time factor at 1x with two viewers, and the
-    headroom: the largest speed that still holds (achieved within 5 % of the speed asked)."""
+    headroom: the largest speed of `speeds` that still holds (achieved within 5 % of the speed asked)."""
     at_1x = bench_app(seconds, models="both", fastest=False)
     from blindgrasp.app.loop import commands as cmd
     from blindgrasp.app.tools.viser_client import ViserTestClient
@@ -296,11 +300,11 @@ def bench_both(seconds: float = 8.0, quick: bool = False) -> dict:
     try:
         for viewer in viewers:
             viewer.gui_uuid("Pause")
-        for speed in (1.0, 1.5, 2.0, 3.0, 4.0, 6.0, 8.0, 12.0):
+        for speed in speeds:
             app.loop.submit(cmd.SetSpeed(speed))
-            time.sleep(1.0)
+            time.sleep(min(1.0, seconds / 3))  # the speed taken (a benchmark's own wait)
             t0, w0 = app.loop.view.t, time.perf_counter()
-            time.sleep(1.5 if quick else 3.0)
+            time.sleep(min(1.5 if quick else 3.0, seconds / 2))
             achieved = (app.loop.view.t - t0) / (time.perf_counter() - w0)
             if achieved < 0.95 * speed:
                 break
@@ -318,12 +322,38 @@ def bench_both(seconds: float = 8.0, quick: bool = False) -> dict:
     }
 
 
-def run_bench(quick: bool = False) -> dict:
-    calls = 2000 if quick else 20000
+@dataclass(frozen=True)
+class Sizes:
+    """How long each part of the bench measures: the full bench, --quick (noisier), and the smoke
+    size a test runs to check the report's figures are what their definitions say (no timing)."""
+
+    calls: int = 20000
+    budget_calls: int = 2000
+    rounds: int = 7
+    pipeline_s: float = 6.0
+    pipeline_rounds: int = 3
+    paper_s: float = 6.0
+    app_s: float = 8.0
+    scrubs: int = 20
+    both_s: float = 8.0
+    speeds: tuple[float, ...] = SPEEDS
+    sweep_s: float = 6.0
+    sweep_rounds: int = 2
+    observer_samples: int = 2000
+    observer_rounds: int = 7
+
+
+QUICK = Sizes(2000, 400, 3, 1.0, 1, 1.0, 3.0, 5, 3.0, SPEEDS, 2.0, 1, 200, 3)
+SMOKE = Sizes(200, 100, 1, 0.2, 1, 0.2, 1.0, 2, 1.0, (1.0,), 0.05, 1, 50, 1)
+
+
+def run_bench(quick: bool = False, sizes: Sizes | None = None) -> dict:
+    """Every figure of the bench (README, Performance); sizes: Sizes() (the default), QUICK, SMOKE."""
+    z = sizes or (QUICK if quick else Sizes())
     results: dict = {}
-    results.update(bench_foundation(calls))
-    budget = bench_budget(calls=400 if quick else 2000, rounds=3 if quick else 7)
-    results.update(bench_pipeline(1.0 if quick else 6.0, rounds=1 if quick else 3))
+    results.update(bench_foundation(z.calls))
+    budget = bench_budget(calls=z.budget_calls, rounds=z.rounds)
+    results.update(bench_pipeline(z.pipeline_s, rounds=z.pipeline_rounds))
     from blindgrasp.sim.backends.mujoco import MujocoBackend
 
     per_step_us = 1e6 * MujocoBackend.DEFAULT_DT / results["mujoco_pipeline_rtf"]
@@ -346,12 +376,12 @@ def run_bench(quick: bool = False) -> dict:
         - budget["observer"]
         - budget["sample"] / 4,
     }
-    results.update(bench_paper(1.0 if quick else 6.0))
-    results.update(bench_app(3.0 if quick else 8.0))
-    results.update(bench_time(5 if quick else 20))
-    results.update(bench_both(3.0 if quick else 8.0, quick))
-    results.update(bench_sweep(2.0 if quick else 6.0, rounds=1 if quick else 2))
-    results["observer_us"] = bench_observer(200 if quick else 2000, rounds=3 if quick else 7)
+    results.update(bench_paper(z.paper_s))
+    results.update(bench_app(z.app_s))
+    results.update(bench_time(z.scrubs))
+    results.update(bench_both(z.both_s, z is QUICK, z.speeds))
+    results.update(bench_sweep(z.sweep_s, rounds=z.sweep_rounds))
+    results["observer_us"] = bench_observer(z.observer_samples, rounds=z.observer_rounds)
     return results
 
 

@@ -6,12 +6,14 @@ client -> server: one msgpack dict per message, with its class name under "type"
 
 from __future__ import annotations
 
+import contextlib
 import threading
 import time
 
 import msgspec
 import viser
 import zstandard
+from websockets.exceptions import ConnectionClosed
 from websockets.sync.client import connect
 
 
@@ -45,6 +47,7 @@ class ViserTestClient:
             origin=origin,
         )
         self.messages: list[dict] = []
+        self.error: Exception | None = None  # why reading stopped, if not a closed connection
         self.bytes_received = 0
         self._lock = threading.Lock()
         self._closed = False
@@ -80,8 +83,10 @@ class ViserTestClient:
                 for m in inner["messages"]:  # answered as a page does once it has drawn (the server waits for one)
                     if m.get("type") == "GetRenderRequestMessage":
                         self.send("GetRenderResponseMessage", payload=_blank_jpeg(), render_uuid=m["render_uuid"])
-        except Exception:
+        except ConnectionClosed:  # the server closed it, or this client did: the end of its reading
             pass
+        except Exception as exc:  # a frame this client cannot read: kept for the test to see
+            self.error = exc
         finally:
             self._closed = True
 
@@ -191,10 +196,8 @@ class ViserTestClient:
         return self._closed
 
     def close(self) -> None:
-        try:
+        with contextlib.suppress(ConnectionClosed, OSError):  # closed already, by either side
             self.ws.close()
-        except Exception:
-            pass
 
 
 def flood(port: int, rate: float, seconds: float, out=None) -> None:
@@ -219,8 +222,8 @@ def flood(port: int, rate: float, seconds: float, out=None) -> None:
             ahead = sent / rate - (time.perf_counter() - start)
             if ahead > 0:
                 time.sleep(ahead)
-    except Exception:
-        pass  # the server closed the connection
+    except (ConnectionClosed, OSError):  # the server closed the connection: what a flood is for
+        pass
     closed = wait_until(lambda: client.closed, timeout=3.0)
     client.close()
     if out is not None:

@@ -197,6 +197,11 @@ class Exporter:
         with self._lock:
             return client_id in self._busy
 
+    def busy_any(self) -> bool:
+        """Some export is under way (building, waiting, or streaming)."""
+        with self._lock:
+            return bool(self._busy)
+
     def start(
         self,
         client: viser.ClientHandle,

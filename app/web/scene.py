@@ -19,20 +19,28 @@ from __future__ import annotations
 import numpy as np
 import viser
 
+from blindgrasp.app.web import viser_private
 from blindgrasp.control import Targets
 from blindgrasp.control.kinematics import FINGER_SLICES, HandKinematics, tip_poses
 from blindgrasp.control.rotations import exp3, log3, matrix_to_quat, quat_to_matrix
 from blindgrasp.sim.backends.fingertip import FACE_AXIS, FACE_SIGN
 from blindgrasp.sim.backends.snapshot import Snapshot
 from blindgrasp.sim.explain import roll_since, roll_vectors, tips_in_object
-from blindgrasp.sim.views import FIRST_VIEW, FOV_DEG, FRAME_COLORS, GRASP_CENTRE, VIEWS  # noqa: F401 (their home)
+from blindgrasp.sim.views import (  # noqa: F401 (their home)
+    DETACHED_COLOR,
+    ESTIMATED_AXES,
+    FIRST_VIEW,
+    FORCE_SCALE,
+    FOV_DEG,
+    FRAME_COLORS,
+    GRASP_CENTRE,
+    TARGET_AXES,
+    TRUE_AXES,
+    VIEWS,
+    VIRTUAL_AXES,
+)
+from blindgrasp.sim.views import FINGER_COLORS as FINGER_RGB
 
-# Sizes for the 35 mm object: the true axes reach just past its faces (17.5 mm), the virtual ones
-# further and thinner, so that neither hides the other; the target's ghost shortest.
-TRUE_AXES = (0.024, 0.0009)  # (length, radius) [m]
-VIRTUAL_AXES = (0.032, 0.0005)  # (length, line thickness) [m]
-TARGET_AXES = (0.014, 0.0005)
-ESTIMATED_AXES = (0.028, 0.0007)  # between the true and the virtual axes: it lies on the true frame when right
 ROLL_SCALE = 3.0  # the face arrows are drawn three times the contact point's move (a few mm on a 35 mm object)
 ROLL_LIFT = 0.0006  # m: the arrows stand this far off the face, so the box's surface does not hide them
 MAGNIFY = 10.0  # "Magnify mismatch x10": the virtual frame drawn turned by ten times its turn from the true one
@@ -55,10 +63,8 @@ LABEL_ANCHORS = {
     "estimated": "bottom-left",
     "estimated (paper)": "bottom-left",
 }
-FINGER_COLORS = np.array([[220, 80, 60], [60, 170, 80], [60, 110, 220]], dtype=np.uint8)
-DETACHED_COLOR = (255, 0, 255)
+FINGER_COLORS = np.array(FINGER_RGB, dtype=np.uint8)
 TERM_COLORS = np.array([[40, 190, 90], [40, 120, 255], [240, 60, 40]], dtype=np.uint8)  # F_s, F_x, F_r
-FORCE_SCALE = 0.02  # m of arrow per N
 PUSH_SCALE = 0.05  # m of push arrow per N: a 0.3 N tap draws 15 mm (the object is 35 mm)
 PUSH_COLOR = (250, 120, 0)
 OBJECT_SIZE = (0.035, 0.020, 0.035)
@@ -261,7 +267,7 @@ class HandScene:
     def remove(self) -> None:
         """Take this model's nodes out of the scene (the model is no longer run)."""
         for handle in self._nodes:
-            if not handle._impl.removed:
+            if not viser_private.removed(handle):
                 handle.remove()
 
     def update(

@@ -140,6 +140,11 @@ def queued_bytes(connection) -> int:
     return total
 
 
+def removed(handle) -> bool:
+    """A scene node's handle was removed already (a second remove() would warn)."""
+    return handle._impl.removed
+
+
 def client_gone(client: viser.ClientHandle) -> bool:
     """The viewer has left (its connection is closed): nothing more is sent to it."""
     return client._websock_connection.get_message_buffer().done

@@ -35,15 +35,16 @@ from blindgrasp.control.errors import ConfigError
 from blindgrasp.control.kinematics import FINGER_SLICES, FINGERS, TIP_GEOMS, HandKinematics
 from blindgrasp.control.paths import HAND_XML
 from blindgrasp.sim.output.atomic import write_atomic
-from blindgrasp.sim.views import FIRST_VIEW, VIEWS
+from blindgrasp.sim.views import DETACHED_COLOR as DETACHED_RGB
+from blindgrasp.sim.views import FINGER_COLORS as FINGER_RGB
+from blindgrasp.sim.views import FIRST_VIEW, FORCE_SCALE, TARGET_AXES, TRUE_AXES, VIEWS, VIRTUAL_AXES
 
 TIMELINE = "sim_time"
 INSTALL = "pip install 'blindgrasp[rerun]'"
-FORCE_SCALE = 0.02  # m of contact arrow per N (as the web scene draws it)
-FINGER_COLORS = np.array([[220, 80, 60, 255], [60, 170, 80, 255], [60, 110, 220, 255]], dtype=np.uint8)
-DETACHED_COLOR = (255, 0, 255, 255)
+FINGER_COLORS = np.array([(*c, 255) for c in FINGER_RGB], dtype=np.uint8)  # RGBA
+DETACHED_COLOR = (*DETACHED_RGB, 255)
 EYE_OFFSET = 1.5 * VIEWS[FIRST_VIEW]  # m from the object at t = 0: the web app's first (three-quarter) view
-AXES_M = {"object_frame": 0.03, "virtual_frame": 0.04, "target": 0.02}
+AXES_M = {"object_frame": TRUE_AXES[0], "virtual_frame": VIRTUAL_AXES[0], "target": TARGET_AXES[0]}
 VECTOR_PARTS, PUSH_PARTS = ("x", "y", "z"), ("fx", "fy", "fz", "tx", "ty", "tz")
 # What the 3-D scene draws: the arrays a run must have recorded (sim/run.py RECORDED + DRAWN).
 SCENE_COLUMNS = ("t", "q", "x0", "x", "R", "x_m", "r_virtual", "x_d", "r_d", "f", "contact_point", "contact_normal")

@@ -45,7 +45,17 @@ from blindgrasp.control.errors import ConfigError
 from blindgrasp.control.paths import HAND_XML
 from blindgrasp.sim.output.atomic import atomic_path
 from blindgrasp.sim.output.video_render import EXIT_NO_GL  # the child's exit status without an OpenGL context
-from blindgrasp.sim.views import FIRST_VIEW, FOV_DEG, FRAME_COLORS, GRASP_CENTRE, VIEWS, view_named
+from blindgrasp.sim.views import (
+    FIRST_VIEW,
+    FOV_DEG,
+    FRAME_COLORS,
+    GRASP_CENTRE,
+    TARGET_AXES,
+    TRUE_AXES,
+    VIEWS,
+    VIRTUAL_AXES,
+    view_named,
+)
 
 FPS = 30
 SIZE = (1280, 720)  # width, height [pixels]
@@ -60,6 +70,13 @@ INSTALL = (
     f"install an offscreen OpenGL: on Debian/Ubuntu `apt-get install {DEBIAN_PACKAGES}` (EGL) or "
     "`apt-get install libosmesa6` (OSMesa), and `pip install 'blindgrasp[video]'` (PyOpenGL, imageio-ffmpeg)"
 )
+# The frames' axes as the web scene draws them (sim/views.py), the thin ones thicker: a slide is seen from afar.
+THICKER = 1.4
+VIDEO_AXES = {
+    "true": TRUE_AXES,
+    "virtual": (VIRTUAL_AXES[0], THICKER * VIRTUAL_AXES[1]),
+    "target": (TARGET_AXES[0], THICKER * TARGET_AXES[1]),
+}
 RENDERER = Path(__file__).with_name("video_render.py")
 
 
@@ -286,6 +303,7 @@ def render_video(
                         "look_at": GRASP_CENTRE.tolist(),
                         "offset": VIEWS[options.view].tolist(),
                         "colors": FRAME_COLORS,
+                        "axes": VIDEO_AXES,
                         "nice": nice,
                         "parent": os.getpid(),
                     }

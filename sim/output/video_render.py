@@ -5,8 +5,9 @@ blindgrasp module (numpy, MuJoCo, Pillow, imageio-ffmpeg only: a light process):
 JOB.json: {"probe": true, "mjcf"} renders one small frame and exits (0: this GL works); else {"mjcf",
 "frames" (an .npz of sim/output/video.py VIDEO_COLUMNS per frame), "out", "format" ("mp4" or "gif"),
 "speed", "size", "fps", "gif_fps", "gif_size", "look_at", "offset", "fov_deg", "colors" (the frames'
-RGB by name), "nice"}. Prints "frame k n" per frame on stdout; exits EXIT_NO_GL when no OpenGL context
-can be made (the reason on stderr), 1 on any other failure.
+RGB by name), "axes" (their (length, radius) by name), "nice"}. Prints "frame k n" per frame on
+stdout; exits EXIT_NO_GL when no OpenGL context can be made (the reason on stderr), 1 on any other
+failure.
 """
 
 from __future__ import annotations
@@ -20,10 +21,6 @@ from pathlib import Path
 import numpy as np
 
 EXIT_NO_GL = 4  # sim/output/video.py reads it: no OpenGL context could be made
-# What is drawn over the model (sizes as the web scene's, a little thicker: a slide is seen from afar).
-TRUE_AXES = (0.024, 0.0009)  # (length, radius) [m]
-VIRTUAL_AXES = (0.032, 0.0007)
-TARGET_AXES = (0.016, 0.0006)
 AXIS_RGB = ((0.85, 0.1, 0.1), (0.1, 0.7, 0.1), (0.1, 0.25, 0.9))  # the true frame's x, y, z
 TRIANGLE_RGBA = (0.92, 0.67, 0.92, 1.0)
 SKY = ((0.93, 0.94, 0.96), (0.72, 0.76, 0.82))  # the background's gradient, top and bottom
@@ -124,17 +121,18 @@ class Overlay:
         self.sphere(origin, 2.2 * radius + 0.0006, origin_rgba)
 
 
-def draw_overlay(scene, f: dict, k: int, colors: dict) -> None:
-    """The true frame (x, R), the virtual frame (x_M, R~), the target (x_d, R~_d), the fingertip triangle."""
+def draw_overlay(scene, f: dict, k: int, colors: dict, axes: dict) -> None:
+    """The true frame (x, R), the virtual frame (x_M, R~), the target (x_d, R~_d), the fingertip triangle;
+    axes: each frame's (length, radius) [m] by name."""
     overlay = Overlay(scene)
     x0 = f["x0"][k]
     for j in range(3):
         overlay.segment(x0[j], x0[(j + 1) % 3], 0.00035, TRIANGLE_RGBA)
-    overlay.frame(f["x"][k], f["R"][k], TRUE_AXES, [(*c, 1.0) for c in AXIS_RGB], _rgba(colors["true"]))
+    overlay.frame(f["x"][k], f["R"][k], axes["true"], [(*c, 1.0) for c in AXIS_RGB], _rgba(colors["true"]))
     virtual = _rgba(colors["virtual"])
-    overlay.frame(f["x_m"][k], f["r_virtual"][k], VIRTUAL_AXES, [virtual] * 3, virtual)
+    overlay.frame(f["x_m"][k], f["r_virtual"][k], axes["virtual"], [virtual] * 3, virtual)
     target = _rgba(colors["target"])
-    overlay.frame(f["x_d"][k], f["r_d"][k], TARGET_AXES, [target] * 3, target)
+    overlay.frame(f["x_d"][k], f["r_d"][k], axes["target"], [target] * 3, target)
 
 
 class Caption:
@@ -255,7 +253,7 @@ def render(job: dict) -> None:
             mujoco.mj_kinematics(model, data)
             mujoco.mj_camlight(model, data)
             renderer.update_scene(data, cam, opt)
-            draw_overlay(renderer.scene, f, k, colors)
+            draw_overlay(renderer.scene, f, k, colors, job["axes"])
             ffmpeg.stdin.write(caption.draw(renderer.render(), float(f["t"][k])).tobytes())
             print(f"frame {k + 1} {n}", flush=True)
         ffmpeg.stdin.close()

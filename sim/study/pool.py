@@ -17,6 +17,7 @@ import dataclasses
 import math
 import os
 import signal
+import threading
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
 
@@ -93,13 +94,24 @@ def run_batch(tasks: list[Task]) -> list[Outcome]:
     return [run_task(t) for t in tasks]
 
 
-def _worker_init() -> None:
+def _worker_init(warm: tuple[str, ...] = ()) -> None:
     """Pool workers leave Ctrl+C and SIGTERM to the parent, which stops the study, keeps what finished
-    and kills them; and they die with it if it is killed outright (no orphan blocked on a pipe)."""
+    and kills them; and they die with it if it is killed outright (no orphan blocked on a pipe). A
+    worker not forked from a warm parent builds its backends here, once (from numba's cache)."""
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, signal.SIG_IGN)
     die_with_parent()
+    for name in warm:
+        warm_backend(name)
+
+
+def start_method() -> str:
+    """How the pool starts its workers: "fork" while this process runs one thread (the command line:
+    a forked worker starts warm, its backends compiled here), else "forkserver" (a fork of a process
+    with other threads, such as a web app's simulation, drawing and viser threads, copies their
+    locks in whatever state they are: a worker could hang on one that was held)."""
+    return "fork" if threading.active_count() == 1 else "forkserver"
 
 
 WORKER_MB = 150  # a worker at its peak [MB]: 65 measured (MuJoCo, after a 6 s run; paper 12), +0.77 per simulated s
@@ -136,8 +148,10 @@ def default_workers() -> int:
 class Engine:
     """Runs tasks and yields their outcomes as they finish (in any order).
 
-    workers == 1: in this process. workers > 1: a pool of forked processes; the backends the tasks
-    name are built and compiled here first, so every worker starts warm (fork copies them).
+    workers == 1: in this process. workers > 1: a pool of processes; from a process of one thread
+    they are forked, the backends the tasks name built and compiled here first, so every worker
+    starts warm (fork copies them); from one with other threads (start_method) they are started by
+    a fork server, and each builds its backends once.
     ray_address: an existing Ray cluster ("auto" or host:port), points batched per task."""
 
     def __init__(self, workers: int | None = None, ray_address: str | None = None) -> None:
@@ -147,6 +161,7 @@ class Engine:
         self.workers, self.ray_address = workers, ray_address
         # The pool, kept across run() calls (a bisection runs round after round), and what it has warm.
         self._executor, self._warm, self._executor_workers = None, set(), 0
+        self.start_method: str | None = None  # how the pool's workers were started, once it has some
 
     def __enter__(self) -> Engine:
         return self
@@ -241,9 +256,14 @@ class Engine:
             names |= self._warm
             self.close()
             self._warm = names
-            for name in sorted(self._warm):
-                warm_backend(name)  # compiled once, here; the forked workers inherit it
-            self._executor = ProcessPoolExecutor(workers, multiprocessing.get_context("fork"), initializer=_worker_init)
+            method = start_method()
+            if method == "fork":
+                for name in sorted(self._warm):
+                    warm_backend(name)  # compiled once, here; the forked workers inherit it
+            context = multiprocessing.get_context(method)
+            warm = () if method == "fork" else tuple(sorted(self._warm))
+            self._executor = ProcessPoolExecutor(workers, context, initializer=_worker_init, initargs=(warm,))
+            self.start_method = method
             self._executor_workers = workers
         return self._executor
 
