@@ -281,7 +281,7 @@ class Stage:
         self.page = open_page(browser, self.app.url, viewport=STAGE_VIEWPORT)
         assert wait_until(lambda: len(self.app.server.get_clients()) == 1 and len(self.app.panels) == 1, timeout=60)
         self.client = next(iter(self.app.server.get_clients().values()))  # the server's handle: its camera
-        assert wait_until(lambda: not math.isnan(_camera_z(self.client)), timeout=30)  # its camera came
+        assert wait_until(lambda: not math.isnan(_camera_z(self.client)))  # its camera came
 
     def reset(self, models: str = "mujoco", scenario: str = "paper-steps", run: bool = False):
         """The app as a page first shows it: `models`, `scenario` at its start (its timeline
@@ -401,7 +401,7 @@ def look_at(app, client, point, offset=(0.02, -0.12, 0.06)) -> None:
         return np.allclose(camera.position, eye, atol=1e-4) and forward @ to_point > 1.0 - 1e-6
 
     app.events.run(put)
-    assert wait_until(taken, timeout=30), f"the camera is at {client.camera.position}, not turned to {point}"
+    assert wait_until(taken), f"the camera is at {client.camera.position}, not turned to {point}"
     page_drawn(app, client)
 
 

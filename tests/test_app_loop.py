@@ -83,7 +83,7 @@ def test_a_loop_that_cannot_keep_up_does_not_bank_the_debt():
 def test_the_thread_runs_and_publishes(loop):
     """The real thread: the simulated time advances and views are published (no rate is judged)."""
     t0, n0 = loop.view.t, loop.publish_count
-    assert wait_until(lambda: loop.view.t > t0 + 0.2 and loop.publish_count > n0 + 5, timeout=30)
+    assert wait_until(lambda: loop.view.t > t0 + 0.2 and loop.publish_count > n0 + 5)
 
 
 def test_divergence_pauses_keeps_last_state_and_reset_recovers():
@@ -146,7 +146,7 @@ def test_timeline_runs_the_scenario(loop):
     loop.submit(cmd.LoadScenario(load_scenario("x-step")))
     loop.submit(cmd.SetSpeed(8.0))
     loop.submit(cmd.RunTimeline())
-    assert wait_until(lambda: loop.view.t > 1.0, timeout=20)
+    assert wait_until(lambda: loop.view.t > 1.0)
     x_m0 = loop.view.grasp_frame[0]
     np.testing.assert_allclose(loop.view.settings.targets.x_d, x_m0 + [0.002, 0.0, 0.0])
     assert loop.view.target_source == "timeline" and loop.view.timeline_elapsed is not None
@@ -154,7 +154,7 @@ def test_timeline_runs_the_scenario(loop):
 
 def test_export_while_running_loads_back(loop):
     """The view's recording is frozen: read while the thread records on, it keeps its rows."""
-    assert wait_until(lambda: loop.view.t > 0.5, timeout=30)
+    assert wait_until(lambda: loop.view.t > 0.5)
     view = loop.view
     data = export_arrays(view.recording, export_names(view.snapshots, view.primary))
     assert len(view.recording) == len(data["t"]) and wait_until(lambda: len(loop.view.recording) > len(data["t"]))

@@ -20,7 +20,7 @@ def test_gizmo_drag_moves_target_and_virtual_frame(app):
         client.gui_uuid("Pause")  # the viewer's whole panel is built (its gizmo is made last) and wired
         t0 = app.loop.view.t
         client.drag_target(goal)
-        applied = wait_until(lambda: np.allclose(app.loop.view.settings.targets.x_d, goal, atol=1e-9), timeout=30)
+        applied = wait_until(lambda: np.allclose(app.loop.view.settings.targets.x_d, goal, atol=1e-9))
         view = app.loop.view
         assert applied, f"x_d not applied: {view.settings.targets.x_d} (t {t0} -> {view.t}, {view.status.code})"
         assert app.loop.view.target_source == "gizmo"
@@ -209,7 +209,7 @@ def test_a_drawing_error_reaches_the_status_line_and_the_rest_still_draws(app, m
                 ]
             return any("could not be drawn" in t and "an injected plot bug" in t for t in texts)
 
-        assert client.wait_for(status_shown, timeout=15), "the error never reached the status line"
+        assert client.wait_for(status_shown), "the error never reached the status line"
         n = len(client.positions("/virtual_frame"))
         assert client.wait_for(lambda: len(client.positions("/virtual_frame")) > n + 5), "the scene stopped"
         logged = [r for r in caplog.records if "drawing the page failed" in r.getMessage()]

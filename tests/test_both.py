@@ -62,7 +62,7 @@ def test_the_ghost_is_drawn_and_moves(tmp_path):
     application.loop.start()
     client = ViserTestClient(application.server.get_port())
     try:
-        assert wait_until(lambda: application.loop.view.t > 2.5, timeout=30)
+        assert wait_until(lambda: application.loop.view.t > 2.5)
         for node in ("/paper/object_frame", "/paper/virtual_frame", "/object_frame", "/virtual_frame"):
             poses = client.positions(node)
             assert len(poses) > 20, node
@@ -98,7 +98,7 @@ def test_contact_trails_follow_the_contact_points():
     application.loop.start()
     try:
         assert application.loop.view.display.trails  # on in the side-by-side view
-        assert wait_until(lambda: application.loop.view.t > 2.0, timeout=30)
+        assert wait_until(lambda: application.loop.view.t > 2.0)
         application.loop.submit(cmd.Pause())
         view = application.flush(whole=True)  # the trails drawn at the instant paused at
         assert not view.running

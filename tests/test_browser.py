@@ -67,13 +67,13 @@ def test_a_person_pushes_the_object_with_the_mouse(stage):
     # On the x arrow beyond the rotation rings (they cross the shaft at about 0.6 of the gizmo's scale).
     mouse_drag(page, client, x + 0.8 * GIZMO_SCALE * axis, x + 1.0 * GIZMO_SCALE * axis, 20.0, hold=True)
     pushed = lambda: float(app.loop.view.snapshot.push[:3] @ axis)  # noqa: E731
-    assert wait_until(lambda: pushed() > 0.03, timeout=30), f"no push along the gizmo's x arrow: {app.loop.view}"
+    assert wait_until(lambda: pushed() > 0.03), f"no push along the gizmo's x arrow: {app.loop.view}"
     assert app.loop.inspect(lambda state: state.pushing)
     force = app.loop.view.snapshot.push[:3]
     assert np.linalg.norm(force - pushed() * axis) < 0.3 * pushed(), f"the push is not along the arrow: {force}"
-    assert wait_until(lambda: (app.loop.view.snapshot.x - x) @ axis > 1e-4, timeout=30), "the object did not move"
+    assert wait_until(lambda: (app.loop.view.snapshot.x - x) @ axis > 1e-4), "the object did not move"
     page.mouse.up()
-    assert wait_until(lambda: not np.any(app.loop.view.snapshot.push), timeout=30)
+    assert wait_until(lambda: not np.any(app.loop.view.snapshot.push))
     assert not app.loop.inspect(lambda state: state.pushing)
     page.get_by_text("Push with the mouse", exact=True).click()  # off again: the stage is shared
     assert wait_until(lambda: not folder.gizmo.visible)

@@ -55,7 +55,7 @@ def test_a_stalled_client_does_not_slow_the_simulation(app):
     stalled = ViserTestClient(app.server.get_port(), read=False)  # connects, then never reads
     other = ViserTestClient(app.server.get_port())
     try:
-        assert wait_until(lambda: len(app.panels) == 2, timeout=30)  # the stalled viewer is in
+        assert wait_until(lambda: len(app.panels) == 2)  # the stalled viewer is in
         # The stalled socket blocks nothing: while it is connected the simulation goes on for a
         # simulated second and the other viewer gets 20 more scene updates (how soon is not the
         # point: the deadline only ends a test whose simulation or drawing is stuck).

@@ -165,7 +165,7 @@ def test_a_page_of_another_origin_cannot_connect(app, other_origin_page, browser
     page = browser.new_page()
     try:
         page.goto(origin + "/")
-        assert wait_until(lambda: page.evaluate("window.result.closed"), timeout=30)
+        assert wait_until(lambda: page.evaluate("window.result.closed"))
         result = page.evaluate("window.result")
     finally:
         page.close()
@@ -215,7 +215,7 @@ def test_viewers_that_stop_reading_are_dropped_and_free_their_seats():
     port = application.server.get_port()
     stalled = [ViserTestClient(port, read=False) for _ in range(2)]
     try:
-        assert wait_until(lambda: len(application.panels) == 2, timeout=10)
+        assert wait_until(lambda: len(application.panels) == 2)
         assert wait_until(lambda: len(application.panels) == 0, timeout=40), "the stalled viewers kept their seats"
         assert application.queue_watch.dropped == 2
         viewer = ViserTestClient(port)
@@ -244,10 +244,10 @@ def test_a_build_ends_when_its_viewer_leaves(app, tmp_path, monkeypatch):
     for k in range(3):
         viewer = ViserTestClient(port)
         viewer.click(viewer.gui_uuid("Download replay (HTML)"))
-        assert wait_until(lambda: len(_build_children()) == 1, timeout=30), "no build started"
+        assert wait_until(lambda: len(_build_children()) == 1), "no build started"
         viewer.close()
-        assert wait_until(lambda: not _build_children(), timeout=5), "the build outlived its viewer"
-        assert wait_until(lambda: app.exporter.cancelled == k + 1 and not app.exporter.busy_any(), timeout=5)
+        assert wait_until(lambda: not _build_children()), "the build outlived its viewer"
+        assert wait_until(lambda: app.exporter.cancelled == k + 1 and not app.exporter.busy_any())
     assert not list(tmp_path.glob("blindgrasp-export-*"))
     assert app.exporter.completed == 0
 
@@ -277,7 +277,7 @@ def test_a_download_flood_is_limited_server_wide(app):
         for v, b in zip(viewers, buttons, strict=True):
             v.click(b)
         told = lambda: sum(any("busy" in n for n in v.notifications()) for v in viewers)  # noqa: E731
-        assert wait_until(lambda: told() >= len(viewers) - MAX_DOWNLOADS, timeout=20)
+        assert wait_until(lambda: told() >= len(viewers) - MAX_DOWNLOADS)
         assert wait_until(lambda: app.exporter.completed == MAX_DOWNLOADS and not app.exporter.busy_any(), timeout=600)
         assert not any(v.closed for v in viewers) and app.queue_watch.dropped == 0
     finally:
@@ -299,6 +299,7 @@ def test_a_short_soak_of_stalled_readers_download_floods_and_churn():
     from blindgrasp.app.tools.viser_client import churn
 
     application = _app(max_viewers=8, queue_bound=300_000, queue_seconds=2.0)
+    application.access._connects = traffic.Budget(1.0, 4.0)  # outrun by a churn at any machine's speed
     _fill_history(application, 2000)
     port = application.server.get_port()
     rss0, peak = rss_mb(), 0.0
@@ -319,8 +320,8 @@ def test_a_short_soak_of_stalled_readers_download_floods_and_churn():
                 time.sleep(0.2)  # refused: the next one a moment later (the soak's pace)
             peak = max(peak, rss_mb() + sum(_rss_mb(k) for k in _build_children()))
         churner.join(60)
-        assert wait_until(lambda: not _build_children() and not application.exporter.busy_any(), timeout=30)
-        assert wait_until(lambda: application.access.viewers == 0, timeout=20), application.access.viewers
+        assert wait_until(lambda: not _build_children() and not application.exporter.busy_any())
+        assert wait_until(lambda: application.access.viewers == 0), application.access.viewers
         after = rss_mb()
     finally:
         for s in stalled:
@@ -339,8 +340,11 @@ def test_a_short_soak_of_stalled_readers_download_floods_and_churn():
 
 
 # -- 5. serve stopped during an export -------------------------------------------------------------------
-@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT, signal.SIGKILL])
 def test_serve_stopped_during_an_export_leaves_nothing(tmp_path, sig):
+    """serve stopped while a build child makes an HTML replay: Ctrl+C and SIGTERM end the child and
+    remove its folder; SIGKILL gives serve no say, and the child dies with it all the same (it asked
+    the kernel for a signal when its parent dies: issue 35 item 10) and removes its own folder."""
     port = free_port()
     env = {**os.environ, "TMPDIR": str(tmp_path), "NUMBA_CACHE_DIR": os.environ.get("NUMBA_CACHE_DIR", "")}
     server = subprocess.Popen(
@@ -358,19 +362,19 @@ def test_serve_stopped_during_an_export_leaves_nothing(tmp_path, sig):
         button = viewer.gui_uuid("Download replay (HTML)")
         assert viewer.wait_for(lambda: len(viewer.positions("/virtual_frame")) > 50, timeout=60)  # a little history
         viewer.click(button)
-        assert wait_until(lambda: bool(_build_children(server.pid)), timeout=30), "no build started"
+        assert wait_until(lambda: bool(_build_children(server.pid))), "no build started"
         children = _build_children(server.pid)
         assert list(tmp_path.glob("blindgrasp-export-*"))
         server.send_signal(sig)
-        assert server.wait(timeout=30) == 0, server.stderr.read()
+        assert server.wait(timeout=30) == (-signal.SIGKILL if sig == signal.SIGKILL else 0), server.stderr.read()
     finally:
         if viewer is not None:
             viewer.close()
         if server.poll() is None:
             server.kill()
             server.wait()
-    assert wait_until(lambda: not any(Path(f"/proc/{c}").exists() and _not_zombie(c) for c in children), timeout=5)
-    assert not list(tmp_path.glob("blindgrasp-export-*"))
+    assert wait_until(lambda: not any(Path(f"/proc/{c}").exists() and _not_zombie(c) for c in children))
+    assert wait_until(lambda: not list(tmp_path.glob("blindgrasp-export-*")))
 
 
 def _not_zombie(pid: int) -> bool:
@@ -467,7 +471,7 @@ def test_the_presenter_key_cannot_be_guessed(capsys):
             application.access.clock = later(application.access.clock, access_module.KEY_GAP_S)  # ... a second later
             viewer.send("GuiUpdateMessage", uuid=key, updates={"value": guess})
             viewer.click(become)
-        assert wait_until(lambda: viewer.closed, timeout=10), "three wrong keys and still connected"
+        assert wait_until(lambda: viewer.closed), "three wrong keys and still connected"
         assert not application.access._presenters
         # Server-wide: many viewers guessing at once get "too many tries" past the burst.
         guessers = [ViserTestClient(port, host="127.0.0.2") for _ in range(int(access_module.KEY_BURST) + 3)]
@@ -504,7 +508,7 @@ def test_connection_churn_is_rate_limited(app):
     churner = ctx.Process(target=churn, args=(port, 120, out))
     churner.start()
     try:
-        assert wait_until(lambda: app.access.viewers > 1, timeout=30)
+        assert wait_until(lambda: app.access.viewers > 1)
         n0, w0 = len(watcher.positions("/virtual_frame")), time.perf_counter()
         opened, refused, seconds = out.get(timeout=120)
         wall = time.perf_counter() - w0
@@ -774,3 +778,55 @@ def test_the_exporter_counts_every_outcome_of_exports_at_once(monkeypatch):
     finally:
         sys.setswitchinterval(old)
     assert (exporter.completed, exporter.cancelled, len(exporter.failed)) == (32, 32, 32)
+
+
+def test_a_video_in_the_making_holds_no_other_download_back(monkeypatch):
+    """A video renders for minutes; another viewer's CSV is built and sent meanwhile (it took 83.6 s
+    instead of 1.7 s while the video held the one build lock: issue 35 item 7). A second video
+    waits for the first: one render at a time."""
+    import threading
+    import types
+
+    from blindgrasp.app.web import export
+
+    class Events:
+        def call(self, fun, *args):
+            fun(*args)
+
+        def run(self, fun, *args, timeout=None):
+            return fun(*args)
+
+    rendering, release = threading.Event(), threading.Event()
+    renders = []
+
+    def slow_render(self, client, data, out, meta) -> None:  # the video child, held until released
+        renders.append(client.client_id)
+        rendering.set()
+        assert release.wait(60)
+        out.write_bytes(b"mp4")
+
+    monkeypatch.setattr(export.Exporter, "_render_video", slow_render)
+    monkeypatch.setattr(export, "stream_file", lambda *a, **k: None)
+    monkeypatch.setattr(export.viser_private, "client_gone", lambda client: False)
+    exporter = export.Exporter(Events())
+    done = {}
+    arrays = {"t": np.arange(3.0), "x": np.zeros((3, 3))}
+    try:
+        assert (
+            exporter.start(types.SimpleNamespace(client_id=1), "v.mp4", "mp4", lambda: arrays, done=done.setdefault)
+            is None
+        )
+        assert rendering.wait(30)
+        assert (
+            exporter.start(types.SimpleNamespace(client_id=2), "v.mp4", "mp4", lambda: arrays, done=done.setdefault)
+            is None
+        )
+        assert (
+            exporter.start(types.SimpleNamespace(client_id=3), "t.csv", "csv", lambda: arrays, done=done.setdefault)
+            is None
+        )
+        assert wait_until(lambda: exporter.completed == 1, timeout=120), "the CSV waited for the video"
+        assert renders == [1]  # the second video waits its turn
+    finally:
+        release.set()
+    assert wait_until(lambda: exporter.completed == 3, timeout=60) and renders == [1, 2]

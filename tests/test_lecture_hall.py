@@ -358,7 +358,7 @@ def test_the_viewer_cap():
             v.gui_uuid("Pause")
         third = ViserTestClient(port)
         viewers.append(third)
-        assert wait_until(lambda: third.closed, timeout=10)
+        assert wait_until(lambda: third.closed)
         assert any("full" in n for n in third.notifications())
         assert not viewers[0].closed and len(application.panels) == 2
     finally:
@@ -383,7 +383,7 @@ def test_a_flooding_viewer_slows_no_one(app):
     flooder = ctx.Process(target=flood, args=(app.server.get_port(), 5000.0, 6.0, out))
     flooder.start()
     try:
-        assert wait_until(lambda: len(app.panels) == 2, timeout=30)  # the flooder is in
+        assert wait_until(lambda: len(app.panels) == 2)  # the flooder is in
         n0, t0, w0 = len(watcher.positions("/virtual_frame")), app.loop.view.t, time.perf_counter()
         sent, closed = out.get(timeout=60)
         wall = time.perf_counter() - w0
@@ -431,7 +431,7 @@ def test_a_three_minute_export_streams_while_the_simulation_keeps_time(app):
     try:
         rss0 = rss_mb()
         viewer.start()
-        assert wait_until(lambda: len(app.panels) == 2, timeout=30)
+        assert wait_until(lambda: len(app.panels) == 2)
         n0, t0, w0 = len(watcher.positions("/virtual_frame")), loop.view.t, time.perf_counter()
         received, announced, lines, notices = out.get(timeout=300)
         wall = time.perf_counter() - w0

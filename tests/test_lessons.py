@@ -127,9 +127,9 @@ def test_spectators_follow_the_presenters_next(hall, browser):
         # spectator's page shows its text; the camera turns to its preset on that page too.
         presenter.click(presenter.gui_uuid("Next"))
         chapter = lesson.chapters[1]
-        assert wait_until(lambda: hall.loop.view.scenario.name == "blind, chapter 2", timeout=30)
-        assert wait_until(lambda: hall.loop.view.settings.gravity_on, timeout=30)  # chapter 2 has gravity
-        assert wait_until(lambda: chapter.title in folder.text.content, timeout=30)
+        assert wait_until(lambda: hall.loop.view.scenario.name == "blind, chapter 2")
+        assert wait_until(lambda: hall.loop.view.settings.gravity_on)  # chapter 2 has gravity
+        assert wait_until(lambda: chapter.title in folder.text.content)
         assert "chapter 2 of 3" in folder.where.content and chapter.question in folder.question.content
         # And a spectator's real page (Chromium) shows it: it opens on the Lesson tab, with the
         # chapter in force, and follows the presenter's next Next.

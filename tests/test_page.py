@@ -10,7 +10,7 @@ import pytest
 
 from blindgrasp.app.loop import commands as cmd
 from blindgrasp.app.loop.simloop import PLOT_WINDOW_S
-from blindgrasp.app.web.scene import FRAME_COLORS, GRASP_CENTRE, VIEWS, estimate_of
+from blindgrasp.app.web.scene import FRAME_COLORS, GRASP_CENTRE, LABEL_OFFSETS, VIEWS, estimate_of
 from tests.conftest import BROWSER_GROUP, canvas_pixels, look_at, page_drawn, project, wait_until
 
 pytestmark = BROWSER_GROUP
@@ -51,7 +51,7 @@ def test_each_camera_preset_moves_the_camera_on_its_first_click(stage, tmp_path)
                 client.camera.position, eye, atol=1e-3
             )
 
-        assert wait_until(there, timeout=30), f"{name}: camera at {client.camera.position}, at {client.camera.look_at}"
+        assert wait_until(there), f"{name}: camera at {client.camera.position}, at {client.camera.look_at}"
         page_drawn(app, client)
         after = canvas(page, tmp_path / f"after{k}.png")
         assert (np.abs(after - before).max(axis=2) > 0.05).mean() > 0.01, f"{name}: the view did not change"
@@ -64,43 +64,63 @@ def test_live_after_a_replay_runs_on(stage):
     app.loop.submit(cmd.Play())
     tab(page, "Time")
     page.get_by_role("button", name="Replay last 5 s (0.25x)", exact=True).click()
-    assert wait_until(lambda: app.loop.view.mode == "replay", timeout=30)
+    assert wait_until(lambda: app.loop.view.mode == "replay")
     page.get_by_role("button", name="Live", exact=True).click()
-    assert wait_until(lambda: app.loop.view.mode == "live", timeout=30)
+    assert wait_until(lambda: app.loop.view.mode == "live")
     t_live = app.loop.view.t
-    assert wait_until(lambda: app.loop.view.t > t_live + 0.01, timeout=30), "Live left the simulation paused"
+    assert wait_until(lambda: app.loop.view.t > t_live + 0.01), "Live left the simulation paused"
 
 
 def label_boxes(app, client, page, tmp_path, names) -> dict[str, tuple[float, float, float, float]]:
-    """Each label's box on the page (x0, y0, x1, y1), found as the pixels that change when it
-    alone is shown (viser draws labels on the canvas, not in the DOM). The scene is paused."""
-    labels = {text: handle for scene in app.scenes.values() for text, handle in scene.labels.items()}
+    """Each label's box on the page (x0, y0, x1, y1). viser draws labels on the canvas, not in the
+    DOM: the labels' pixels are those that change when every label is shown (pale boxes), found
+    against a frame with none; each connected patch is the label whose frame's origin (projected)
+    is nearest. Two labels that overlap make one patch: the second finds none of its own, or the
+    patch they share, and their boxes intersect. Two frames drawn in all (software WebGL takes
+    seconds a frame with two hands: one frame per label was minutes)."""
+    from scipy import ndimage
 
-    def show(which) -> None:  # (on viser's event loop, as every write)
+    labels = {text: handle for scene in app.scenes.values() for text, handle in scene.labels.items()}
+    origins = {}  # each label's anchor in the world: its frame's origin, LABEL_OFFSETS up along z
+    for name in names:
+        scene = next(sc for sc in app.scenes.values() if name in sc.labels)
+        origins[name] = _node_position(scene, name) + [0.0, 0.0, LABEL_OFFSETS[name]]
+
+    def show(on: bool) -> None:  # (on viser's event loop, as every write)
         for text, handle in labels.items():
-            handle.visible = text in which
+            handle.visible = on and text in names
 
     box = page.locator("canvas").first.bounding_box()
-    out = {}
-    app.events.run(show, ())
+    app.events.run(show, False)
     page_drawn(app, client)
-    base = canvas(page, tmp_path / "base.png")
+    base = canvas(page, tmp_path / "none.png")
+    app.events.run(show, True)
+    page_drawn(app, client)
+    shown = canvas(page, tmp_path / "all.png")
+    app.events.run(lambda: [setattr(h, "visible", True) for h in labels.values()])
+    patches, count = ndimage.label((np.abs(shown - base).max(axis=2) > 0.15) & (shown.min(axis=2) > 0.75))
+    sizes = ndimage.sum(np.ones_like(patches), patches, index=range(1, count + 1))
+    out = {}
     for name in names:
-        app.events.run(show, (name,))
-        page_drawn(app, client)
-        shown = canvas(page, tmp_path / f"{name}.png")
-        app.events.run(show, ())
-        page_drawn(app, client)
-        after = canvas(page, tmp_path / f"after-{name}.png")
-        # The label's own pixels: pale, and unlike the frame before it was shown and the frame after
-        # it was hidden again.
-        changed = (np.abs(shown - base).max(axis=2) > 0.15) & (np.abs(shown - after).max(axis=2) > 0.15)
-        ys, xs = np.nonzero(changed & (shown.min(axis=2) > 0.75))
-        assert len(xs) > 10, f"the label {name!r} draws nothing"
-        out[name] = (box["x"] + xs.min(), box["y"] + ys.min(), box["x"] + xs.max(), box["y"] + ys.max())
-        base = after
-    app.events.run(show, tuple(labels))
+        at = project(client.camera, origins[name], box) - np.array([box["x"], box["y"]])
+        best, where = None, np.inf
+        for k in range(1, count + 1):
+            if sizes[k - 1] <= 10:
+                continue  # a few pixels of something else that moved
+            ys, xs = np.nonzero(patches == k)
+            d = _distance((xs.min(), ys.min(), xs.max(), ys.max()), at)
+            if d < where:
+                best, where = (xs.min(), ys.min(), xs.max(), ys.max()), d
+        assert best is not None, f"the label {name!r} draws nothing"
+        x0, y0, x1, y1 = best
+        out[name] = (box["x"] + x0, box["y"] + y0, box["x"] + x1, box["y"] + y1)
     return out
+
+
+def _node_position(scene, label: str) -> np.ndarray:
+    """Where a label's frame is in the world (the label hangs off its frame's node)."""
+    frame = {"true": scene.object_frame, "virtual": scene.virtual_frame, "estimated": scene.estimated_frame}
+    return np.asarray(frame[label.split(" (")[0]].position, dtype=float)
 
 
 def _distance(box, point) -> float:

@@ -64,7 +64,7 @@ def test_a_full_history_is_a_note():
     _tick(loop, cmd.Step(0.3))
     loop.recording.dropped = 1  # as after 3 minutes: the oldest samples go
     _tick(loop, cmd.Play())
-    assert wait_until(lambda: (_tick(loop), loop.status.level == "note")[1], timeout=3), loop.status
+    assert wait_until(lambda: (_tick(loop), loop.status.level == "note")[1]), loop.status
     assert loop.status.code is Code.HISTORY_FULL and loop.status.running
     assert status_text(loop.status) == "running; the history keeps the last 3 minutes"
 

@@ -158,7 +158,7 @@ def test_the_app_downloads_an_rrd_and_says_how_to_get_the_extra(app, tmp_path, m
     from blindgrasp.app.web.panel import downloads
 
     loop = app.loop
-    assert wait_until(lambda: len(loop.view.recording) > 20, timeout=30)
+    assert wait_until(lambda: len(loop.view.recording) > 20)
     client = ViserTestClient(app.server.get_port())
     try:
         button = client.gui_uuid("Download Rerun recording (.rrd)")

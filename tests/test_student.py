@@ -153,9 +153,9 @@ def test_a_student_steers_with_the_mouse_only_while_let(hall, browser):
         (folder,) = [f for f in hall.panels[client.client_id].folders if hasattr(f, "roster")]
         label = page.locator(f'label[for="{folder.name._impl.uuid}"]')  # viser's label is not tied to its input
         label.locator("xpath=ancestor::*[.//input][1]//input").fill(MARKUP)
-        assert wait_until(lambda: hall.access.name(client.client_id) == MARKUP, timeout=30)
+        assert wait_until(lambda: hall.access.name(client.client_id) == MARKUP)
         note = page.get_by_text("You are watching as", exact=False)
-        assert wait_until(lambda: MARKUP in note.inner_text(), timeout=30), note.inner_text()  # as typed
+        assert wait_until(lambda: MARKUP in note.inner_text()), note.inner_text()  # as typed
         assert note.locator("b, a, em").count() == 0  # not bold, no link
         x_d0 = hall.loop.view.settings.targets.x_d.copy()
         look_at(hall, client, x_d0)
@@ -170,7 +170,7 @@ def test_a_student_steers_with_the_mouse_only_while_let(hall, browser):
         page.get_by_text("You steer", exact=False).wait_for()
         page_drawn(hall, client)  # the enabled gizmo is on the page
         end = mouse_drag(page, client, handle, toward, 30.0, hold=True)  # let steer: the drag moves x_d along x ...
-        assert wait_until(lambda: x_d()[0] > x_d0[0] + 5e-4, timeout=30), f"x_d did not move: {x_d() - x_d0}"
+        assert wait_until(lambda: x_d()[0] > x_d0[0] + 5e-4), f"x_d did not move: {x_d() - x_d0}"
         moved = x_d() - x_d0
         assert abs(moved[1]) < 0.2 * moved[0] and abs(moved[2]) < 0.2 * moved[0], f"not along x: {moved}"
         boss.click(boss.gui_uuid("Take back"))  # ... until taken back, mid-drag
@@ -227,13 +227,13 @@ def test_a_finger_drags_the_gizmo_on_a_phone(app, browser, tmp_path):
         page.screenshot(path=str(shots / "phone-steer-open.png"))
         page.get_by_text("blindgrasp", exact=True).first.tap()  # a tap on the sheet's top bar collapses it
         page.get_by_role("button", name="Step 10 ms", exact=True).wait_for(state="hidden", timeout=10_000)
-        assert wait_until(lambda: sheet.bounding_box()["height"] < 80, timeout=10)  # after its animation
+        assert wait_until(lambda: sheet.bounding_box()["height"] < 80)  # after its animation
         x_d0 = app.loop.view.settings.targets.x_d.copy()
         look_at(app, client, x_d0)
         page.screenshot(path=str(shots / "phone-steer-closed.png"))
         touch_drag(page, client, x_d0 + [0.8 * GIZMO_SCALE, 0.0, 0.0], x_d0 + [1.0 * GIZMO_SCALE, 0.0, 0.0], 40.0)
         x_d = lambda: app.loop.view.settings.targets.x_d  # noqa: E731
-        assert wait_until(lambda: x_d()[0] > x_d0[0] + 5e-4, timeout=10), f"x_d did not move: {x_d() - x_d0}"
+        assert wait_until(lambda: x_d()[0] > x_d0[0] + 5e-4), f"x_d did not move: {x_d() - x_d0}"
         moved = x_d() - x_d0
         assert abs(moved[1]) < 0.2 * moved[0] and abs(moved[2]) < 0.2 * moved[0]
     finally:

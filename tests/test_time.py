@@ -20,7 +20,7 @@ from tests.conftest import roundtrip, wait_until
 def test_scrubbing_shows_the_recorded_instant_and_live_returns(app):
     loop = app.loop
     loop.submit(cmd.SetSpeed(4.0))
-    assert wait_until(lambda: loop.view.t > 3.0, timeout=30)
+    assert wait_until(lambda: loop.view.t > 3.0)
     client = ViserTestClient(app.server.get_port())
     try:
         client.send("GuiUpdateMessage", uuid=client.gui_uuid("Time [s]"), updates={"value": 1.0})
@@ -210,7 +210,7 @@ def test_a_target_given_by_hand_stops_the_timeline(app):
         client.drag_target(goal)
         assert roundtrip(app, client).status.code is Code.TIMELINE_STOPPED
         loop.submit(cmd.SetSpeed(4.0))
-        assert wait_until(lambda: loop.view.t > 1.3, timeout=20)  # past the timeline's 1 s set-point
+        assert wait_until(lambda: loop.view.t > 1.3)  # past the timeline's 1 s set-point
         np.testing.assert_allclose(loop.view.settings.targets.x_d, goal)
         assert loop.view.timeline_elapsed is None
     finally:

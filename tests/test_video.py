@@ -218,11 +218,11 @@ def test_the_app_downloads_a_video_of_the_recorded_window(gl, app, tmp_path, mon
     try:
         button = client.gui_uuid(VIDEO_LABEL)
         client.click(button)
-        assert client.wait_for(lambda: client.props(VIDEO_LABEL).get("label") == VIDEO_BUSY, timeout=10)
+        assert client.wait_for(lambda: client.props(VIDEO_LABEL).get("label") == VIDEO_BUSY)
         t_clicked = loop.view.t
         start, got = client.wait_for_download(timeout=300)
         assert start is not None and len(got) >= start["part_count"], "the download never completed"
-        assert client.wait_for(lambda: client.props(VIDEO_LABEL).get("label") == VIDEO_LABEL, timeout=10)
+        assert client.wait_for(lambda: client.props(VIDEO_LABEL).get("label") == VIDEO_LABEL)
         assert loop.view.t > t_clicked  # the physics ran while the video was made
         assert start["filename"] == FILES["mp4"]
         path = tmp_path / start["filename"]

@@ -17,7 +17,11 @@ from websockets.exceptions import ConnectionClosed
 from websockets.sync.client import connect
 
 
-def wait_until(predicate, timeout: float = 10.0, poll: float = 0.05) -> bool:
+WAIT_S = 60.0  # a condition's default time to come true: long enough for a loaded 2-core machine (it
+# returns as soon as the condition holds: a passing wait costs what it takes, a failing one this long)
+
+
+def wait_until(predicate, timeout: float = WAIT_S, poll: float = 0.05) -> bool:
     """Poll predicate() until it holds or timeout seconds pass (the tests and the bench share it)."""
     end = time.monotonic() + timeout
     while time.monotonic() < end:
@@ -42,7 +46,7 @@ class ViserTestClient:
             f"ws://{host}:{port}",
             subprotocols=[f"viser-v{viser.__version__}"],
             max_size=None,
-            open_timeout=10,
+            open_timeout=WAIT_S,
             max_queue=1 if not read else 16,
             origin=origin,
         )
@@ -96,7 +100,7 @@ class ViserTestClient:
     def send_raw(self, payload: bytes) -> None:
         self.ws.send(payload)
 
-    def owner(self, name: str, timeout: float = 10.0) -> str:
+    def owner(self, name: str, timeout: float = WAIT_S) -> str:
         """The owner of the scene node `name` as this viewer received it ("" server-scoped, the
         viewer's id for its own nodes): interaction messages echo it, as the browser does."""
 
@@ -137,7 +141,7 @@ class ViserTestClient:
                 if m.get("type") == "SetPositionMessage" and m.get("name") == name
             ]
 
-    def wait_for(self, predicate, timeout: float = 10.0) -> bool:
+    def wait_for(self, predicate, timeout: float = WAIT_S) -> bool:
         return wait_until(predicate, timeout)
 
     LAST_ELEMENT = "Download replay (HTML)"  # the panel is built top down: this one comes last
