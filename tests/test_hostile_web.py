@@ -31,21 +31,10 @@ from blindgrasp.app.web.export import MAX_DOWNLOADS
 from blindgrasp.app.web.server import build_app
 from blindgrasp.sim.backends.mujoco import MujocoBackend
 from blindgrasp.sim.scenario import load_scenario
-from tests.conftest import free_port, wait_until
+from tests.conftest import BROWSER_GROUP, free_port, later, roundtrip, wait_until
 
 ROOT = Path(__file__).resolve().parents[1]
 CEILING_MB = 700.0  # a download flood or the soak: the server's growth plus its one build child
-CHROMIUM = "/usr/bin/chromium"
-FLAGS = [
-    "--headless",
-    "--no-sandbox",
-    "--disable-gpu",
-    "--disable-background-networking",
-    "--disable-component-update",
-    "--disable-sync",
-    "--no-first-run",
-    "--disable-quic",
-]
 
 
 def _app(**kwargs):
@@ -89,10 +78,15 @@ def _rss_mb(pid: int) -> float:
 
 
 def _fill_history(app, rows: int) -> None:
-    recording = app.loop.recording
-    row = recording.row(-1)
-    for k in range(rows - len(recording)):  # values of one real sample
-        recording.add({**row, "t": 1000.0 + k * 0.01})
+    """The history filled to `rows` with copies of its last sample (on the simulation thread, its owner)."""
+
+    def fill(state) -> None:
+        recording = state.recording
+        row = recording.row(-1)
+        for k in range(rows - len(recording)):  # values of one real sample
+            recording.add({**row, "t": 1000.0 + k * 0.01})
+
+    app.loop.inspect(fill)
 
 
 # -- 1. another web page ---------------------------------------------------------------------------------
@@ -161,27 +155,24 @@ def _hijack_page(app_port: int, x_d) -> bytes:
     return f"<!doctype html><html><body><script>{script}</script></body></html>".encode()
 
 
-def test_a_page_of_another_origin_cannot_connect(app, other_origin_page):
+@BROWSER_GROUP
+def test_a_page_of_another_origin_cannot_connect(app, other_origin_page, browser):
     """Chromium opens a page from http://127.0.0.2:<port>; its script's websocket to the app on
     127.0.0.1 is refused at the handshake: it never opens, receives nothing, moves nothing."""
-    from playwright.sync_api import sync_playwright
-
     pages, origin = other_origin_page
     x_d = app.loop.view.settings.targets.x_d.copy()
     pages["/"] = _hijack_page(app.server.get_port(), x_d)
-    with sync_playwright() as p:
-        browser = p.chromium.launch(executable_path=CHROMIUM, args=FLAGS)
-        try:
-            page = browser.new_page()
-            page.goto(origin + "/")
-            assert wait_until(lambda: page.evaluate("window.result.closed"), timeout=15)
-            result = page.evaluate("window.result")
-        finally:
-            browser.close()
+    page = browser.new_page()
+    try:
+        page.goto(origin + "/")
+        assert wait_until(lambda: page.evaluate("window.result.closed"))
+        result = page.evaluate("window.result")
+    finally:
+        page.close()
     assert result == {"opened": False, "messages": 0, "closed": True}
     assert app.access.refused_origins >= 1
-    time.sleep(0.3)
-    np.testing.assert_array_equal(app.loop.view.settings.targets.x_d, x_d)
+    view = app.flush()  # the handshake is refused before viser: no command can have come of it
+    np.testing.assert_array_equal(view.settings.targets.x_d, x_d)
     assert app.panels == {}
 
 
@@ -224,7 +215,7 @@ def test_viewers_that_stop_reading_are_dropped_and_free_their_seats():
     port = application.server.get_port()
     stalled = [ViserTestClient(port, read=False) for _ in range(2)]
     try:
-        assert wait_until(lambda: len(application.panels) == 2, timeout=10)
+        assert wait_until(lambda: len(application.panels) == 2)
         assert wait_until(lambda: len(application.panels) == 0, timeout=40), "the stalled viewers kept their seats"
         assert application.queue_watch.dropped == 2
         viewer = ViserTestClient(port)
@@ -253,10 +244,10 @@ def test_a_build_ends_when_its_viewer_leaves(app, tmp_path, monkeypatch):
     for k in range(3):
         viewer = ViserTestClient(port)
         viewer.click(viewer.gui_uuid("Download replay (HTML)"))
-        assert wait_until(lambda: len(_build_children()) == 1, timeout=30), "no build started"
+        assert wait_until(lambda: len(_build_children()) == 1), "no build started"
         viewer.close()
-        assert wait_until(lambda: not _build_children(), timeout=5), "the build outlived its viewer"
-        assert wait_until(lambda: app.exporter.cancelled == k + 1 and not app.exporter._busy, timeout=5)
+        assert wait_until(lambda: not _build_children()), "the build outlived its viewer"
+        assert wait_until(lambda: app.exporter.cancelled == k + 1 and not app.exporter.busy_any())
     assert not list(tmp_path.glob("blindgrasp-export-*"))
     assert app.exporter.completed == 0
 
@@ -267,7 +258,7 @@ def test_a_download_flood_is_limited_server_wide(app):
     the stated ceiling; the viewers stay connected."""
     _fill_history(app, 2000)  # 20 s
     port = app.server.get_port()
-    viewers = [ViserTestClient(port) for _ in range(8)]
+    viewers = [ViserTestClient(port) for _ in range(8)]  # (the builds take what the machine gives: no time is judged)
     buttons = [v.gui_uuid("Download replay (HTML)") for v in viewers]
     rss0, peak, most = rss_mb(), 0.0, 0
     stop = threading.Event()
@@ -278,7 +269,7 @@ def test_a_download_flood_is_limited_server_wide(app):
             kids = _build_children()
             most = max(most, len(kids))
             peak = max(peak, rss_mb() + sum(_rss_mb(k) for k in kids))
-            time.sleep(0.05)
+            time.sleep(0.05)  # the memory sampler's period (a measurement, not a wait)
 
     sampler = threading.Thread(target=sample, daemon=True)
     sampler.start()
@@ -286,8 +277,8 @@ def test_a_download_flood_is_limited_server_wide(app):
         for v, b in zip(viewers, buttons, strict=True):
             v.click(b)
         told = lambda: sum(any("busy" in n for n in v.notifications()) for v in viewers)  # noqa: E731
-        assert wait_until(lambda: told() >= len(viewers) - MAX_DOWNLOADS, timeout=20)
-        assert wait_until(lambda: app.exporter.completed == MAX_DOWNLOADS and not app.exporter._busy, timeout=120)
+        assert wait_until(lambda: told() >= len(viewers) - MAX_DOWNLOADS)
+        assert wait_until(lambda: app.exporter.completed == MAX_DOWNLOADS and not app.exporter.busy_any(), timeout=600)
         assert not any(v.closed for v in viewers) and app.queue_watch.dropped == 0
     finally:
         stop.set()
@@ -308,6 +299,7 @@ def test_a_short_soak_of_stalled_readers_download_floods_and_churn():
     from blindgrasp.app.tools.viser_client import churn
 
     application = _app(max_viewers=8, queue_bound=300_000, queue_seconds=2.0)
+    application.access._connects = traffic.Budget(1.0, 4.0)  # outrun by a churn at any machine's speed
     _fill_history(application, 2000)
     port = application.server.get_port()
     rss0, peak = rss_mb(), 0.0
@@ -322,14 +314,14 @@ def test_a_short_soak_of_stalled_readers_download_floods_and_churn():
             try:
                 viewer = ViserTestClient(port)
                 viewer.click(viewer.gui_uuid("Download replay (HTML)"))
-                time.sleep(1.0)
+                time.sleep(1.0)  # a viewer stays a second, as in a hall (the soak's pace)
                 viewer.close()
             except (InvalidStatus, AssertionError):  # refused by the churn's rate, or a full hall
-                time.sleep(0.2)
+                time.sleep(0.2)  # refused: the next one a moment later (the soak's pace)
             peak = max(peak, rss_mb() + sum(_rss_mb(k) for k in _build_children()))
         churner.join(60)
-        assert wait_until(lambda: not _build_children() and not application.exporter._busy, timeout=30)
-        assert wait_until(lambda: application.access.viewers == 0, timeout=20), application.access.viewers
+        assert wait_until(lambda: not _build_children() and not application.exporter.busy_any())
+        assert wait_until(lambda: application.access.viewers == 0), application.access.viewers
         after = rss_mb()
     finally:
         for s in stalled:
@@ -348,8 +340,11 @@ def test_a_short_soak_of_stalled_readers_download_floods_and_churn():
 
 
 # -- 5. serve stopped during an export -------------------------------------------------------------------
-@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT, signal.SIGKILL])
 def test_serve_stopped_during_an_export_leaves_nothing(tmp_path, sig):
+    """serve stopped while a build child makes an HTML replay: Ctrl+C and SIGTERM end the child and
+    remove its folder; SIGKILL gives serve no say, and the child dies with it all the same (it asked
+    the kernel for a signal when its parent dies: issue 35 item 10) and removes its own folder."""
     port = free_port()
     env = {**os.environ, "TMPDIR": str(tmp_path), "NUMBA_CACHE_DIR": os.environ.get("NUMBA_CACHE_DIR", "")}
     server = subprocess.Popen(
@@ -365,21 +360,21 @@ def test_serve_stopped_during_an_export_leaves_nothing(tmp_path, sig):
         assert wait_until(lambda: _port_open(port), timeout=120), "serve did not start"
         viewer = ViserTestClient(port)
         button = viewer.gui_uuid("Download replay (HTML)")
-        time.sleep(2.0)  # a little history
+        assert viewer.wait_for(lambda: len(viewer.positions("/virtual_frame")) > 50, timeout=60)  # a little history
         viewer.click(button)
-        assert wait_until(lambda: bool(_build_children(server.pid)), timeout=30), "no build started"
+        assert wait_until(lambda: bool(_build_children(server.pid))), "no build started"
         children = _build_children(server.pid)
         assert list(tmp_path.glob("blindgrasp-export-*"))
         server.send_signal(sig)
-        assert server.wait(timeout=30) == 0, server.stderr.read()
+        assert server.wait(timeout=30) == (-signal.SIGKILL if sig == signal.SIGKILL else 0), server.stderr.read()
     finally:
         if viewer is not None:
             viewer.close()
         if server.poll() is None:
             server.kill()
             server.wait()
-    assert wait_until(lambda: not any(Path(f"/proc/{c}").exists() and _not_zombie(c) for c in children), timeout=5)
-    assert not list(tmp_path.glob("blindgrasp-export-*"))
+    assert wait_until(lambda: not any(Path(f"/proc/{c}").exists() and _not_zombie(c) for c in children))
+    assert wait_until(lambda: not list(tmp_path.glob("blindgrasp-export-*")))
 
 
 def _not_zombie(pid: int) -> bool:
@@ -444,9 +439,8 @@ def test_a_study_point_is_an_id_of_the_study_never_a_path(app, tmp_path):
             viewer.click(viewer.gui_uuid("Load this point"))
         # Refused each time (repeats of a notice still on screen merge into it: app/web/panel).
         assert wait_until(lambda: any("choose a point of the study" in n for n in viewer.notifications()))
-        time.sleep(0.3)
-        assert app.loop.view.scenario.name == "hold"
-        assert app.loop.view.running
+        view = roundtrip(app, viewer)
+        assert view.scenario.name == "hold" and view.running
     finally:
         viewer.close()
 
@@ -473,10 +467,11 @@ def test_the_presenter_key_cannot_be_guessed(capsys):
             viewer.click(become)
         assert wait_until(lambda: any("wait a moment" in n for n in viewer.notifications()))
         for guess in ("0002", "0003"):  # three wrong ones in all, a second apart: disconnected
-            time.sleep(access_module.KEY_GAP_S + 0.05)
+            roundtrip(application, viewer)  # the guess before is answered, then ...
+            application.access.clock = later(application.access.clock, access_module.KEY_GAP_S)  # ... a second later
             viewer.send("GuiUpdateMessage", uuid=key, updates={"value": guess})
             viewer.click(become)
-        assert wait_until(lambda: viewer.closed, timeout=10), "three wrong keys and still connected"
+        assert wait_until(lambda: viewer.closed), "three wrong keys and still connected"
         assert not application.access._presenters
         # Server-wide: many viewers guessing at once get "too many tries" past the burst.
         guessers = [ViserTestClient(port, host="127.0.0.2") for _ in range(int(access_module.KEY_BURST) + 3)]
@@ -504,30 +499,34 @@ def test_connection_churn_is_rate_limited(app):
     port = app.server.get_port()
     watcher = ViserTestClient(port)
     watcher.gui_uuid("Pause")
+    # The rate made small enough that a churn at any machine's speed outruns it (a loaded machine
+    # opened 3 a second, within the 5 a second allowed, and none was refused): the rule is the same.
+    rate, burst = 1.0, 4.0
+    app.access._connects = traffic.Budget(rate, burst)
     ctx = mp.get_context("spawn")
     out = ctx.Queue()
-    churner = ctx.Process(target=churn, args=(port, 200, out))
+    churner = ctx.Process(target=churn, args=(port, 120, out))
     churner.start()
     try:
-        assert wait_until(lambda: app.access.viewers > 1, timeout=30)
+        assert wait_until(lambda: app.access.viewers > 1)
         n0, w0 = len(watcher.positions("/virtual_frame")), time.perf_counter()
         opened, refused, seconds = out.get(timeout=120)
         wall = time.perf_counter() - w0
-        rate = (len(watcher.positions("/virtual_frame")) - n0) / wall
+        updates = (len(watcher.positions("/virtual_frame")) - n0) / wall
         still_connected = not watcher.closed
     finally:
         churner.join(10)
         watcher.close()
-    print(f"churn: {200 / seconds:.0f} connections/s tried, {refused} refused, the watcher got {rate:.0f} updates/s")
+    print(f"churn: {120 / seconds:.0f} connections/s tried, {refused} refused, the watcher got {updates:.0f} updates/s")
     assert refused > 0 and app.access.refused_connections == refused
-    assert opened <= traffic.CONNECT_BURST + traffic.CONNECT_RATE * seconds + 2
+    assert opened <= burst + rate * seconds + 2
     assert still_connected
 
 
 # -- viser's private API ---------------------------------------------------------------------------------
 PRIVATE = re.compile(
     r"_websock_\w+|\b_infra\b|\b_messages\b|_live_connections|_background_event_loop|"
-    r"_client_state_from_id|_broadcast_buffer"
+    r"_client_state_from_id|_broadcast_buffer|\._impl\b|_async_message_buffer|_handle_from_node_name"
 )
 
 
@@ -566,3 +565,268 @@ def test_a_flood_is_cut_off_and_a_person_is_not(monkeypatch):
     # counted by the messages dropped, it is still a flood.
     burst = _sent(monkeypatch, 1e6, 0.002)
     assert burst.count("drop") >= traffic.FLOOD_DROPS - 1 and burst[-1] == "flood"
+
+
+# -- issue 35 (round three), 3: the hand-off ------------------------------------------------------------------
+def _presenter_folder(application):
+    """The presenter's PresenterFolder (the one viewer who entered the key)."""
+    from blindgrasp.app.web.panel.presenter import PresenterFolder
+
+    panels = [p for i, p in application.panels.items() if application.access.is_presenter(i)]
+    return next(f for f in panels[0].folders if isinstance(f, PresenterFolder)) if panels else None
+
+
+def test_35_3_the_hand_off_picks_the_viewer_by_id_never_by_name():
+    """The issue's impostor: a spectator who joined before bob renames itself "bob" once the presenter
+    has picked bob; "Let steer" still gives the controls to bob. Names are unique on the roster (the
+    impostor's rename is refused); once bob is called otherwise the impostor may be "bob", and the
+    presenter's pick, which follows bob's id through his rename, is still bob."""
+    key, host = "lecture-42", "127.0.0.2"
+    application = build_app(MujocoBackend(), load_scenario("hold"), host=host, port=0, presenter_key=key)
+    application.loop.start()
+    port, access = application.server.get_port(), application.access
+    viewers = []
+    try:
+        impostor = ViserTestClient(port, host=host)  # joins first: "viewer 1"
+        viewers.append(impostor)
+        assert wait_until(lambda: len(access.roster()) == 1)
+        ((impostor_id, _, _),) = access.roster()
+        bob = ViserTestClient(port, host=host)
+        viewers.append(bob)
+        bob.send("GuiUpdateMessage", uuid=bob.gui_uuid("Your name"), updates={"value": "bob"})
+        assert wait_until(lambda: "bob" in [name for _, name, _ in access.roster()])
+        bob_id = next(c for c, name, _ in access.roster() if name == "bob")
+        boss = ViserTestClient(port, host=host)
+        viewers.append(boss)
+        boss.send("GuiUpdateMessage", uuid=boss.gui_uuid("Presenter key"), updates={"value": key})
+        boss.click(boss.gui_uuid("Become presenter"))
+        assert wait_until(lambda: boss.props("Let steer")["visible"] is True)
+
+        def option(name):  # the presenter's option for a viewer of this name, as the page offers it
+            return next((o for o in boss.props("Viewer")["options"] if o.rsplit(" (#", 1)[0] == name), None)
+
+        def roster_shown():  # the presenter's dropdown made from the roster as it is now
+            folder = _presenter_folder(application)
+            return folder is not None and folder._roster_seen == access.roster_version
+
+        assert wait_until(lambda: option("bob") is not None)
+        picked = option("bob")
+        boss.send("GuiUpdateMessage", uuid=boss.gui_uuid("Viewer"), updates={"value": picked})
+        assert wait_until(lambda: _presenter_folder(application).pick.value == picked)
+
+        impostor.send("GuiUpdateMessage", uuid=impostor.gui_uuid("Your name"), updates={"value": "bob"})
+        assert wait_until(lambda: impostor.notifications() or access.name(impostor_id) == "bob")
+        assert wait_until(roster_shown)
+        boss.click(boss.gui_uuid("Let steer"))
+        assert wait_until(lambda: access.student is not None)
+        assert access.student == bob_id, "the impostor got the controls"
+        assert access.name(impostor_id) != "bob"
+        assert any("another viewer is called 'bob'" in n for n in impostor.notifications())
+        box = impostor.gui_uuid("Your name")
+        impostor.send("GuiUpdateMessage", uuid=box, updates={"value": "BOB"})  # any case: the same name
+        assert wait_until(lambda: any("'BOB'" in n for n in impostor.notifications()))
+
+        # bob renames himself; the impostor takes "bob"; the pick followed bob's id, not the name.
+        boss.click(boss.gui_uuid("Take back"))
+        assert wait_until(lambda: access.student is None)
+        bob.send("GuiUpdateMessage", uuid=bob.gui_uuid("Your name"), updates={"value": "bobby"})
+        assert wait_until(lambda: access.name(bob_id) == "bobby")
+        impostor.send("GuiUpdateMessage", uuid=box, updates={"value": "bob"})
+        assert wait_until(lambda: access.name(impostor_id) == "bob")
+        assert wait_until(roster_shown)
+        assert _presenter_folder(application).pick.value == option("bobby")
+        boss.click(boss.gui_uuid("Let steer"))
+        assert wait_until(lambda: access.student is not None)
+        assert access.student == bob_id
+    finally:
+        for viewer in viewers:
+            viewer.close()
+        application.stop()
+
+
+# -- issue 35 (round three), 2: text from files reaches the page as text --------------------------------------
+# Each payload, if it ran, would leave a trace the page keeps: a title, window.__pwned, a red page.
+IFRAME = "<iframe srcdoc=\"<script>parent.document.title='PWNED-{}'</script>\"></iframe>"
+STYLE = "<style>body{{background:rgb(255,0,0) !important}} .pwned-{}{{}}</style>"
+IMG = '<img src="x" onerror="window.__pwned=\'{}\'">'
+LINK = "[click-pwned-{}](javascript:window.__pwned=1)"
+WATCH = """
+window.__seen = [];
+new MutationObserver(records => {
+  for (const r of records) for (const n of r.addedNodes) {
+    const tags = n.querySelectorAll ? [n, ...n.querySelectorAll("iframe, style, img, a, script")] : [];
+    for (const e of tags)
+      if (["IFRAME", "STYLE", "IMG", "A", "SCRIPT"].includes(e.tagName) && /pwned/i.test(e.outerHTML))
+        window.__seen.push(e.outerHTML.slice(0, 120));
+  }
+  if (/pwned/i.test(document.title)) window.__seen.push("title " + document.title);
+}).observe(document, {childList: true, subtree: true, characterData: true});
+// The 3D view, drawn by software WebGL, is not what this test looks at: kept 1 pixel, it leaves the
+// page's one thread to the panel (half the time on a loaded 2-core machine).
+document.addEventListener("DOMContentLoaded", () => {
+  const small = document.createElement("style");
+  small.textContent = "canvas { visibility: hidden; width: 1px !important; height: 1px !important }";
+  document.head.appendChild(small);
+});
+"""
+
+
+def _payload_files(tmp_path):
+    """A scenario (its name on the status line), a lesson (title, chapter title, text, question) and a
+    sweep's results.csv (field, point id, backend, value, error) carrying the issue's payloads."""
+    import tomli_w
+
+    name = IFRAME.format("status") + IMG.format("status")
+    assert len(name) <= 200 and name.isprintable()
+    scenario = tmp_path / "payload.toml"
+    scenario.write_text(tomli_w.dumps({"name": name, "duration": 600.0}))
+    text = "\n\n".join((IFRAME.format("text"), STYLE.format("text"), IMG.format("text"), LINK.format("text")))
+    text += '\n\n<a href="javascript:window.__pwned=1">anchor-pwned</a> and *emphasis* stays'
+    lesson = tmp_path / "payload-lesson.toml"
+    chapter = {"title": IMG.format("chapter"), "text": text, "question": IFRAME.format("question"), "scenario": "hold"}
+    lesson.write_text(tomli_w.dumps({"name": "payload", "title": STYLE.format("lesson"), "chapter": [chapter]}))
+    study = tmp_path / "study"
+    study.mkdir()
+    field = "gains.f_d`" + IMG.format("field") + "`"
+    header = ["id", "backend", field, "status", "error", "mismatch_angle_deg"]
+    row = [IFRAME.format("study"), IMG.format("backend"), STYLE.format("value"), "ok", IFRAME.format("error"), "1.5"]
+    import csv
+
+    with open(study / "results.csv", "w", newline="", encoding="utf-8") as f:
+        csv.writer(f).writerows([header, row])
+    return scenario, lesson, study / "results.csv"
+
+
+@BROWSER_GROUP
+def test_35_2_text_from_files_reaches_the_page_as_text(browser, tmp_path):
+    """A scenario's name (status line), a lesson's title, chapter title, text and question (Lesson
+    tab) and a results.csv's fields (Study tab), each carrying an <iframe srcdoc="<script>...">, a
+    <style>, an <img onerror> and a javascript: link, in a real page: no script runs (the title is
+    unchanged, window.__pwned unset), no iframe, style, image or link of theirs is ever made, the
+    page is not red; the payloads are shown as the text they are, and a lesson's *emphasis* stays."""
+    from blindgrasp.app.lesson.format import load_lesson
+    from blindgrasp.app.loop import commands as cmd
+
+    scenario, lesson, results = _payload_files(tmp_path)
+    application = build_app(MujocoBackend(), load_scenario("hold"), port=0)
+    application.study = str(results)
+    application.lesson.open(load_lesson(lesson))
+    application.loop.start()
+    page = browser.new_page(viewport={"width": 1280, "height": 900})
+    try:
+        page.set_default_timeout(90_000)  # software WebGL on a loaded 2-core machine
+        page.add_init_script(WATCH)
+        page.goto(application.url)
+        text = "() => document.body.textContent"
+        page.wait_for_function(f"() => ({text})().includes('Question to the class')")  # the Lesson tab
+        application.loop.submit(cmd.LoadScenario(load_scenario(scenario)))
+        application.loop.submit(cmd.RunTimeline())  # the status line: "scenario 'NAME': t s of 600 s"
+        page.wait_for_function(f"() => ({text})().includes(' s of 600 s')")
+        page.get_by_role("tab", name="Study").click()
+        page.get_by_text("Study", exact=True).last.click()  # the Study folder (closed at first), in the tab
+        page.get_by_role("button", name="Read the results").click()
+        page.wait_for_function(f"() => ({text})().includes('mismatch_angle_deg 1.5')")  # the point's line
+        shown = page.evaluate(text)
+        seen = page.evaluate(
+            """() => ({seen: window.__seen, title: document.title, pwned: window.__pwned === undefined ? null
+                : String(window.__pwned), iframes: document.querySelectorAll("iframe").length,
+                background: getComputedStyle(document.body).backgroundColor,
+                emphasis: [...document.querySelectorAll("em")].some(e => e.textContent === "emphasis")})"""
+        )
+    finally:
+        page.close()  # (the session's browser goes on)
+        application.stop()
+    assert seen["seen"] == [] and "PWNED" not in seen["title"], seen
+    assert seen["pwned"] is None and seen["iframes"] == 0 and seen["background"] != "rgb(255, 0, 0)", seen
+    for where in ("status", "text", "question", "study", "error"):  # shown, as text
+        assert IFRAME.format(where) in shown, where
+    for where in ("chapter", "backend", "field", "text"):
+        assert IMG.format(where) in shown, where
+    assert STYLE.format("lesson") in shown and STYLE.format("value") in shown and LINK.format("text") in shown
+    assert seen["emphasis"], "a lesson's markdown is still markdown"
+
+
+def test_the_exporter_counts_every_outcome_of_exports_at_once(monkeypatch):
+    """The exporter's counts (completed, cancelled, failed), which the tests and the soak read
+    exactly, kept under its lock: 96 exports at once from as many threads, with the interpreter
+    switching threads every microsecond, are all counted, each once."""
+    import sys
+    import types
+
+    from blindgrasp.app.web import export
+
+    class Events:
+        def call(self, fun, *args):
+            fun(*args)
+
+        def run(self, fun, *args, timeout=None):
+            return fun(*args)
+
+    monkeypatch.setattr(export, "MAX_DOWNLOADS", 1000)
+    monkeypatch.setattr(export, "stream_file", lambda *a, **k: None)  # the file is sent elsewhere
+    monkeypatch.setattr(export.viser_private, "client_gone", lambda client: client.client_id % 3 == 1)
+    exporter = export.Exporter(Events())
+    outcomes = []
+    old = sys.getswitchinterval()
+    sys.setswitchinterval(1e-6)
+    try:
+        for k in range(96):
+            arrays = (lambda: {"t": np.zeros(3)}) if k % 3 != 2 else (lambda: 1 / 0)  # a third fail
+            client = types.SimpleNamespace(client_id=k)
+            assert exporter.start(client, f"f{k}.npz", "npz", arrays, done=outcomes.append) is None
+        assert wait_until(lambda: len(outcomes) == 96, timeout=60)
+    finally:
+        sys.setswitchinterval(old)
+    assert (exporter.completed, exporter.cancelled, len(exporter.failed)) == (32, 32, 32)
+
+
+def test_a_video_in_the_making_holds_no_other_download_back(monkeypatch):
+    """A video renders for minutes; another viewer's CSV is built and sent meanwhile (it took 83.6 s
+    instead of 1.7 s while the video held the one build lock: issue 35 item 7). A second video
+    waits for the first: one render at a time."""
+    import threading
+    import types
+
+    from blindgrasp.app.web import export
+
+    class Events:
+        def call(self, fun, *args):
+            fun(*args)
+
+        def run(self, fun, *args, timeout=None):
+            return fun(*args)
+
+    rendering, release = threading.Event(), threading.Event()
+    renders = []
+
+    def slow_render(self, client, data, out, meta) -> None:  # the video child, held until released
+        renders.append(client.client_id)
+        rendering.set()
+        assert release.wait(60)
+        out.write_bytes(b"mp4")
+
+    monkeypatch.setattr(export.Exporter, "_render_video", slow_render)
+    monkeypatch.setattr(export, "stream_file", lambda *a, **k: None)
+    monkeypatch.setattr(export.viser_private, "client_gone", lambda client: False)
+    exporter = export.Exporter(Events())
+    done = {}
+    arrays = {"t": np.arange(3.0), "x": np.zeros((3, 3))}
+    try:
+        assert (
+            exporter.start(types.SimpleNamespace(client_id=1), "v.mp4", "mp4", lambda: arrays, done=done.setdefault)
+            is None
+        )
+        assert rendering.wait(30)
+        assert (
+            exporter.start(types.SimpleNamespace(client_id=2), "v.mp4", "mp4", lambda: arrays, done=done.setdefault)
+            is None
+        )
+        assert (
+            exporter.start(types.SimpleNamespace(client_id=3), "t.csv", "csv", lambda: arrays, done=done.setdefault)
+            is None
+        )
+        assert wait_until(lambda: exporter.completed == 1, timeout=120), "the CSV waited for the video"
+        assert renders == [1]  # the second video waits its turn
+    finally:
+        release.set()
+    assert wait_until(lambda: exporter.completed == 3, timeout=60) and renders == [1, 2]

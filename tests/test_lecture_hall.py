@@ -23,11 +23,12 @@ from blindgrasp.app.loop.status import Code
 from blindgrasp.app.tools.soak import rss_mb
 from blindgrasp.app.tools.viser_client import ViserTestClient
 from blindgrasp.app.web import traffic
+from blindgrasp.app.web.access import KEY_GAP_S
 from blindgrasp.app.web.panel.status import status_text
 from blindgrasp.app.web.server import build_app
 from blindgrasp.sim.backends.mujoco import MujocoBackend
 from blindgrasp.sim.scenario import load_scenario
-from tests.conftest import wait_until
+from tests.conftest import later, roundtrip, wait_until
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -37,7 +38,7 @@ def _sim_rate(loop, seconds: float = 2.0) -> float:
     yardstick for the same loop under a flood (a rate judged against it, not against real time,
     does not depend on the machine's speed)."""
     t0, w0 = loop.view.t, time.perf_counter()
-    time.sleep(seconds)
+    time.sleep(seconds)  # the yardstick: the pace measured over this time
     return (loop.view.t - t0) / (time.perf_counter() - w0)
 
 
@@ -241,8 +242,7 @@ def test_speed_and_presets_from_a_hand_made_message_are_refused(app):
         assert wait_until(lambda: any("speed: must lie in" in n for n in client.notifications()))
         assert app.loop.view.speed == 1.0  # refused, not clamped
         client.send("GuiUpdateMessage", uuid=client.gui_uuid("Preset"), updates={"value": "/etc/passwd"})
-        time.sleep(0.3)
-        assert app.loop.view.scenario.name == "hold"
+        assert roundtrip(app, client).scenario.name == "hold"
     finally:
         client.close()
 
@@ -317,16 +317,15 @@ def test_spectators_watch_and_the_presenter_steers(hall):
         assert viewer.props("Push with the mouse")["disabled"] is True
         assert viewer.props("Tap (50 ms)")["visible"] is False  # (viser cannot disable a button group)
         viewer.send("GuiUpdateMessage", uuid=viewer.gui_uuid("Tap (50 ms)"), updates={"value": "+z"})
-        time.sleep(0.5)
-        assert hall.loop.view.running and hall.loop.view.settings.gains == gains
-        assert hall.loop.view.settings.steer == "virtual"
-        assert not np.any(hall.loop.recording.data(names=["push"])["push"])  # nobody pushed
-        np.testing.assert_array_equal(hall.loop.view.settings.targets.x_d, x_d)
+        view = roundtrip(hall, viewer)
+        assert view.running and view.settings.gains == gains and view.settings.steer == "virtual"
+        assert not np.any(view.recording.data(names=["push"])["push"])  # nobody pushed
+        np.testing.assert_array_equal(view.settings.targets.x_d, x_d)
         # The wrong key changes nothing; the right one makes this viewer the presenter.
         viewer.send("GuiUpdateMessage", uuid=viewer.gui_uuid("Presenter key"), updates={"value": "guess"})
         viewer.click(viewer.gui_uuid("Become presenter"))
         assert wait_until(lambda: "not the presenter key" in " ".join(viewer.notifications()))
-        time.sleep(1.05)  # one try a second (app/web/access.py KEY_GAP_S)
+        hall.access.clock = later(hall.access.clock, KEY_GAP_S)  # one try a second: a second later
         viewer.send("GuiUpdateMessage", uuid=viewer.gui_uuid("Presenter key"), updates={"value": "lecture-42"})
         viewer.click(viewer.gui_uuid("Become presenter"))
         assert wait_until(lambda: viewer.props("Reset")["disabled"] is False)
@@ -359,7 +358,7 @@ def test_the_viewer_cap():
             v.gui_uuid("Pause")
         third = ViserTestClient(port)
         viewers.append(third)
-        assert wait_until(lambda: third.closed, timeout=10)
+        assert wait_until(lambda: third.closed)
         assert any("full" in n for n in third.notifications())
         assert not viewers[0].closed and len(application.panels) == 2
     finally:
@@ -384,7 +383,7 @@ def test_a_flooding_viewer_slows_no_one(app):
     flooder = ctx.Process(target=flood, args=(app.server.get_port(), 5000.0, 6.0, out))
     flooder.start()
     try:
-        assert wait_until(lambda: len(app.panels) == 2, timeout=30)  # the flooder is in
+        assert wait_until(lambda: len(app.panels) == 2)  # the flooder is in
         n0, t0, w0 = len(watcher.positions("/virtual_frame")), app.loop.view.t, time.perf_counter()
         sent, closed = out.get(timeout=60)
         wall = time.perf_counter() - w0
@@ -415,9 +414,13 @@ def test_a_three_minute_export_streams_while_the_simulation_keeps_time(app):
     from blindgrasp.app.tools.viser_client import download
 
     loop = app.loop
-    row = loop.recording.row(-1)
-    for k in range(EXPORT_CAP - len(loop.recording)):  # fill the history (values of one real sample)
-        loop.recording.add({**row, "t": 1000.0 + k * 0.01})
+
+    def fill(state) -> None:  # the history filled (values of one real sample), on its owner's thread
+        row = state.recording.row(-1)
+        for k in range(EXPORT_CAP - len(state.recording)):
+            state.recording.add({**row, "t": 1000.0 + k * 0.01})
+
+    loop.inspect(fill)
     watcher = ViserTestClient(app.server.get_port())
     watcher.gui_uuid("Pause")
     pace = _sim_rate(loop)  # with the watcher connected, no export yet
@@ -428,7 +431,7 @@ def test_a_three_minute_export_streams_while_the_simulation_keeps_time(app):
     try:
         rss0 = rss_mb()
         viewer.start()
-        assert wait_until(lambda: len(app.panels) == 2, timeout=30)
+        assert wait_until(lambda: len(app.panels) == 2)
         n0, t0, w0 = len(watcher.positions("/virtual_frame")), loop.view.t, time.perf_counter()
         received, announced, lines, notices = out.get(timeout=300)
         wall = time.perf_counter() - w0
@@ -438,8 +441,7 @@ def test_a_three_minute_export_streams_while_the_simulation_keeps_time(app):
         during = (loop.view.t - t0) / wall  # against this machine's pace just before (not real time)
         assert during > 0.25 * pace, f"the export slowed the simulation from {pace:.2f}x to {during:.2f}x"
         assert len(watcher.positions("/virtual_frame")) - n0 > 10, "the other viewer stopped getting the scene"
-        time.sleep(1.0)
-        assert rss_mb() - rss0 < 60.0  # the file was built on disk, not in the server's memory
+        assert wait_until(lambda: rss_mb() - rss0 < 60.0), f"{rss_mb() - rss0:.0f} MB"  # built on disk, not in memory
         assert set(Path(tempfile.gettempdir()).glob("blindgrasp-export-*")) == before  # and it is gone
     finally:
         viewer.join(30)

@@ -2,7 +2,7 @@
 always gives the same motion, spectators follow the presenter, and bad lesson files are refused
 with the file and the field named."""
 
-import time
+import dataclasses
 
 import numpy as np
 import pytest
@@ -14,7 +14,7 @@ from blindgrasp.app.web.panel.status import status_text
 from blindgrasp.app.web.server import build_app
 from blindgrasp.sim.backends.mujoco import MujocoBackend
 from blindgrasp.sim.scenario import load_scenario
-from tests.conftest import wait_until
+from tests.conftest import BROWSER_GROUP, roundtrip, wait_until
 from tests.lesson_driver import headless, play
 
 BUILT_IN = ("attitude", "blind", "mismatch", "position", "squeeze")
@@ -45,7 +45,7 @@ def test_every_chapter_runs_end_to_end(name):
         assert settings.gains == gains
         assert loop.speed == chapter.speed
         magnify = [a.on for a in chapter.actions if a.kind == "magnify"]
-        assert player.display == {**chapter.display, **({"magnify": magnify[-1]} if magnify else {})}
+        assert dataclasses.asdict(view.display) == {**chapter.display, **({"magnify": magnify[-1]} if magnify else {})}
         pauses = [a.t for a in chapter.actions if a.kind == "pause"]
         if pauses:
             assert view.t == pytest.approx(pauses[-1], abs=0.0105)
@@ -104,20 +104,7 @@ def _lesson_folder(app, client_id):
     return next(f for f in app.panels[client_id].folders if isinstance(f, LessonFolder))
 
 
-@pytest.fixture
-def browser():
-    from playwright.sync_api import sync_playwright
-
-    from tests.test_browser import CHROMIUM, FLAGS
-
-    with sync_playwright() as p:
-        chromium = p.chromium.launch(executable_path=CHROMIUM, args=FLAGS)
-        try:
-            yield chromium
-        finally:
-            chromium.close()
-
-
+@BROWSER_GROUP
 def test_spectators_follow_the_presenters_next(hall, browser):
     port = hall.server.get_port()
     presenter, spectator = ViserTestClient(port, host="127.0.0.2"), ViserTestClient(port, host="127.0.0.2")
@@ -135,27 +122,29 @@ def test_spectators_follow_the_presenters_next(hall, browser):
         assert lesson.chapters[0].title in folder.text.content
         # A spectator's Next changes nothing.
         spectator.click(spectator.gui_uuid("Next"))
-        time.sleep(1.0)
-        assert hall.lesson.index == 0 and hall.loop.view.scenario.name == "blind, chapter 1"
+        assert roundtrip(hall, spectator).scenario.name == "blind, chapter 1" and hall.lesson.index == 0
         # The presenter's Next: the chapter starts for everyone (the scene is shared) and the
         # spectator's page shows its text; the camera turns to its preset on that page too.
         presenter.click(presenter.gui_uuid("Next"))
         chapter = lesson.chapters[1]
-        assert wait_until(lambda: hall.loop.view.scenario.name == "blind, chapter 2", timeout=30)
-        assert wait_until(lambda: hall.loop.view.settings.gravity_on, timeout=30)  # chapter 2 has gravity
-        assert wait_until(lambda: chapter.title in folder.text.content, timeout=30)
+        assert wait_until(lambda: hall.loop.view.scenario.name == "blind, chapter 2")
+        assert wait_until(lambda: hall.loop.view.settings.gravity_on)  # chapter 2 has gravity
+        assert wait_until(lambda: chapter.title in folder.text.content)
         assert "chapter 2 of 3" in folder.where.content and chapter.question in folder.question.content
         # And a spectator's real page (Chromium) shows it: it opens on the Lesson tab, with the
         # chapter in force, and follows the presenter's next Next.
         page = browser.new_page(viewport={"width": 1280, "height": 800})
-        page.set_default_timeout(120_000)
-        page.goto(f"http://127.0.0.2:{port}")
-        page.get_by_text(chapter.title, exact=True).wait_for()
-        presenter.click(presenter.gui_uuid("Next"))
-        page.get_by_text(lesson.chapters[2].title, exact=True).wait_for()
-        assert page.get_by_text("chapter 3 of 3").count() == 1
+        try:
+            page.set_default_timeout(120_000)
+            page.goto(f"http://127.0.0.2:{port}")
+            page.get_by_text(chapter.title, exact=True).wait_for()  # (no `settle`: no pixel is looked at)
+            presenter.click(presenter.gui_uuid("Next"))
+            page.get_by_text(lesson.chapters[2].title, exact=True).wait_for()
+            assert page.get_by_text("chapter 3 of 3").count() == 1
+        finally:
+            page.close()  # (the session's browser goes on)
         assert hall.lesson.index == 2 and hall.loop.view.settings.terms.u_g
-        assert hall.display["traces"] is True
+        assert hall.loop.view.display.traces is True
     finally:
         presenter.close()
         spectator.close()

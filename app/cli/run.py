@@ -44,7 +44,7 @@ def write_replay(result, backend, path):
 
 
 def command(args: argparse.Namespace) -> int:
-    from blindgrasp.app.cli.guard import check_output_file, output_dir, run_files
+    from blindgrasp.app.cli.guard import check_distinct, check_out_files, check_output_file, output_dir, run_files
     from blindgrasp.sim.output.files import write_outputs
     from blindgrasp.sim.run import DRAWN, RECORDED
 
@@ -56,9 +56,14 @@ def command(args: argparse.Namespace) -> int:
     if args.reflex:  # [terms] reflex = true, as the scenario file would say it
         scenario = dataclasses.replace(scenario, terms=dataclasses.replace(scenario.terms or Terms(), reflex=True))
     out = output_dir("--out", args.out)  # before a long simulation, not after it
-    for flag, path in (("--html", args.html), ("--rrd", args.rrd), ("--video", args.video)):
+    check_out_files("--out", out, run_files)  # no device, FIFO or symlink where the run writes
+    outputs = (("--html", args.html), ("--rrd", args.rrd), ("--video", args.video))
+    for flag, path in outputs:
         if path:
             check_output_file(flag, path, out, run_files)
+    check_distinct(outputs)
+    for flag, path in outputs:
+        if path:
             output_dir(flag, Path(path).resolve().parent)
     duration = scenario.duration if args.duration is None else args.duration
     check_samples(duration)

@@ -6,16 +6,22 @@ client -> server: one msgpack dict per message, with its class name under "type"
 
 from __future__ import annotations
 
+import contextlib
 import threading
 import time
 
 import msgspec
 import viser
 import zstandard
+from websockets.exceptions import ConnectionClosed
 from websockets.sync.client import connect
 
 
-def wait_until(predicate, timeout: float = 10.0, poll: float = 0.05) -> bool:
+WAIT_S = 60.0  # a condition's default time to come true: long enough for a loaded 2-core machine (it
+# returns as soon as the condition holds: a passing wait costs what it takes, a failing one this long)
+
+
+def wait_until(predicate, timeout: float = WAIT_S, poll: float = 0.05) -> bool:
     """Poll predicate() until it holds or timeout seconds pass (the tests and the bench share it)."""
     end = time.monotonic() + timeout
     while time.monotonic() < end:
@@ -40,11 +46,12 @@ class ViserTestClient:
             f"ws://{host}:{port}",
             subprotocols=[f"viser-v{viser.__version__}"],
             max_size=None,
-            open_timeout=10,
+            open_timeout=WAIT_S,
             max_queue=1 if not read else 16,
             origin=origin,
         )
         self.messages: list[dict] = []
+        self.error: Exception | None = None  # why reading stopped, if not a closed connection
         self.bytes_received = 0
         self._lock = threading.Lock()
         self._closed = False
@@ -80,8 +87,10 @@ class ViserTestClient:
                 for m in inner["messages"]:  # answered as a page does once it has drawn (the server waits for one)
                     if m.get("type") == "GetRenderRequestMessage":
                         self.send("GetRenderResponseMessage", payload=_blank_jpeg(), render_uuid=m["render_uuid"])
-        except Exception:
+        except ConnectionClosed:  # the server closed it, or this client did: the end of its reading
             pass
+        except Exception as exc:  # a frame this client cannot read: kept for the test to see
+            self.error = exc
         finally:
             self._closed = True
 
@@ -91,7 +100,7 @@ class ViserTestClient:
     def send_raw(self, payload: bytes) -> None:
         self.ws.send(payload)
 
-    def owner(self, name: str, timeout: float = 10.0) -> str:
+    def owner(self, name: str, timeout: float = WAIT_S) -> str:
         """The owner of the scene node `name` as this viewer received it ("" server-scoped, the
         viewer's id for its own nodes): interaction messages echo it, as the browser does."""
 
@@ -132,7 +141,7 @@ class ViserTestClient:
                 if m.get("type") == "SetPositionMessage" and m.get("name") == name
             ]
 
-    def wait_for(self, predicate, timeout: float = 10.0) -> bool:
+    def wait_for(self, predicate, timeout: float = WAIT_S) -> bool:
         return wait_until(predicate, timeout)
 
     LAST_ELEMENT = "Download replay (HTML)"  # the panel is built top down: this one comes last
@@ -191,10 +200,8 @@ class ViserTestClient:
         return self._closed
 
     def close(self) -> None:
-        try:
+        with contextlib.suppress(ConnectionClosed, OSError):  # closed already, by either side
             self.ws.close()
-        except Exception:
-            pass
 
 
 def flood(port: int, rate: float, seconds: float, out=None) -> None:
@@ -219,8 +226,8 @@ def flood(port: int, rate: float, seconds: float, out=None) -> None:
             ahead = sent / rate - (time.perf_counter() - start)
             if ahead > 0:
                 time.sleep(ahead)
-    except Exception:
-        pass  # the server closed the connection
+    except (ConnectionClosed, OSError):  # the server closed the connection: what a flood is for
+        pass
     closed = wait_until(lambda: client.closed, timeout=3.0)
     client.close()
     if out is not None:

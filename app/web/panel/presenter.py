@@ -11,6 +11,7 @@ import viser
 
 from blindgrasp.app.web.access import KEY_GAP_S, KEY_TRIES
 from blindgrasp.app.web.checks import NAME_MAX
+from blindgrasp.app.web.markdown import literal
 from blindgrasp.app.web.panel import Folder
 
 REFUSALS = {
@@ -22,12 +23,9 @@ NO_ONE = "(no spectator)"
 ROLE_WORDS = {"presenter": "presenter", "steers": "steers", "watches": "watches"}
 
 
-def markdown_text(text: str) -> str:
-    """`text` as markdown that shows it literally: viser renders raw HTML in markdown unsanitised,
-    so a viewer's name is HTML-escaped and its markdown punctuation backslash-escaped."""
-    entities = {"<": "&lt;", ">": "&gt;", "&": "&amp;", '"': "&quot;", "'": "&#39;"}
-    punctuation = "!#$%()*+,-./:;=?@[\\]^_`{|}~"
-    return "".join(entities.get(c) or ("\\" + c if c in punctuation else c) for c in text)
+def viewer_option(name: str, client_id: int) -> str:
+    """A viewer in the presenter's Viewer dropdown: the name, and the id it is picked by."""
+    return f"{name} (#{client_id})"
 
 
 class PresenterFolder(Folder):
@@ -45,7 +43,7 @@ class PresenterFolder(Folder):
             self.pick = gui.add_dropdown("Viewer", (NO_ONE,), visible=False)
             self.let = gui.add_button("Let steer", icon=viser.Icon.STEERING_WHEEL, visible=False)
             self.back = gui.add_button("Take back", icon=viser.Icon.HAND_STOP, visible=False, color="red")
-        self._ids: dict[str, int] = {}  # dropdown option -> client id
+        self._ids: dict[str, int] = {}  # dropdown option (with the id in it) -> client id
         self._roster_seen = -1
         self.show_role()
 
@@ -122,7 +120,7 @@ class PresenterFolder(Folder):
     def show_role(self) -> None:
         """The note (who this viewer is and what it may do) and the presenter's own widgets."""
         access = self.panel.app.access
-        name = f"**{markdown_text(access.name(self.me))}**"
+        name = f"**{literal(access.name(self.me))}**"
         presenter = access.is_presenter(self.me)
         if presenter:
             self.note.content = f"You are the presenter ({name}): you steer, and can let a viewer steer."
@@ -149,23 +147,20 @@ class PresenterFolder(Folder):
         lines = [f"**Viewers** ({len(roster)})", ""]
         for client_id, name, role in roster:
             you = " (you)" if client_id == self.me else ""
-            lines.append(f"- {markdown_text(name)}{you}: {ROLE_WORDS[role]}")
+            lines.append(f"- {literal(name)}{you}: {ROLE_WORDS[role]}")
         self.roster.content = "\n".join(lines)
-        ids: dict[str, int] = {}
-        for client_id, name, role in roster:
-            if role != "presenter":
-                option, n = name, 1
-                while option in ids:  # two viewers of one name: told apart by a number
-                    n += 1
-                    option = f"{name} ({n})"
-                ids[option] = client_id
-        chosen = self.pick.value
+        # Each option carries its viewer's id, so a pick names one viewer for good: a viewer who takes
+        # the name of the one picked (after they changed theirs) is not them; a rename of the one
+        # picked keeps them picked.
+        chosen = self._ids.get(self.pick.value)
+        ids = {viewer_option(name, client_id): client_id for client_id, name, role in roster if role != "presenter"}
         self._ids = ids
         options = tuple(ids) or (NO_ONE,)
         if tuple(self.pick.options) != options:
             self.pick.options = options
-        if chosen in ids and self.pick.value != chosen:
-            self.pick.value = chosen
+        picked = next((option for option, client_id in ids.items() if client_id == chosen), None)
+        if picked is not None and self.pick.value != picked:
+            self.pick.value = picked
 
     def update(self, view, shared) -> None:
         if self.pick.visible and self.panel.app.access.roster_version != self._roster_seen:
