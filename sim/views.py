@@ -1,7 +1,7 @@
 """How the scene is looked at, coloured and sized: the camera presets, the frames' colours and axes,
-the fingers' colours and the force arrows' scale, read by the web page (app/web/scene.py,
-app/web/panel/camera.py), the offscreen video (sim/output/video_render.py) and the Rerun recording
-(sim/output/rerun.py) alike.
+the fingers' colours and the force arrows' scale and colours (true and estimated), read by the web
+page (app/web/scene.py, app/web/panel/camera.py), the offscreen video (sim/output/video_render.py)
+and the Rerun recording (sim/output/rerun.py) alike.
 
 A view is an offset from what the camera looks at (GRASP_CENTRE, or the object when following),
 z up, with a vertical field of view of FOV_DEG.
@@ -35,6 +35,14 @@ ESTIMATED_AXES = (0.028, 0.0007)
 FINGER_COLORS = ((220, 80, 60), (60, 170, 80), (60, 110, 220))  # index, middle, thumb (RGB)
 DETACHED_COLOR = (255, 0, 255)  # a finger that has let go (f_j <= 0)
 FORCE_SCALE = 0.02  # m of contact arrow per N of f_j
+# The forces observer's estimate (control/force_observer.py) drawn beside the truth: each finger's
+# colour this far toward white, the arrow this far beside the true one along the face (so that
+# neither hides the other when they agree), at the same FORCE_SCALE.
+ESTIMATE_PALENESS = 0.55
+ESTIMATED_FORCE_COLORS = tuple(
+    tuple(round(c + ESTIMATE_PALENESS * (255 - c)) for c in rgb) for rgb in FINGER_COLORS
+)  # index, middle, thumb (RGB)
+ESTIMATED_FORCE_BESIDE = 0.0025  # m
 
 
 def view_named(name: str) -> str:

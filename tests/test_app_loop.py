@@ -14,7 +14,7 @@ from blindgrasp.control.gains import clamp_targets
 from blindgrasp.control.rotations import rotation_about
 from blindgrasp.sim.backends.mujoco import MujocoBackend
 from blindgrasp.sim.output.files import csv_bytes
-from blindgrasp.sim.run import TRAJECTORY
+from blindgrasp.sim.run import FELT, TRAJECTORY
 from blindgrasp.sim.scenario import load_scenario
 from tests.conftest import wait_until
 
@@ -163,11 +163,13 @@ def test_export_while_running_loads_back(loop):
     buf = io.BytesIO()
     np.savez(buf, **data)
     with np.load(io.BytesIO(buf.getvalue())) as npz:
-        assert set(npz.files) == set(TRAJECTORY)
+        assert set(npz.files) == set(TRAJECTORY) | set(FELT)  # the forces observer's too, as `blindgrasp run`'s
         assert npz["q"].shape == (n, 13) and npz["R"].shape == (n, 3, 3)
+        assert npz["f_est"].shape == (n, 3, 3) and npz["cone_use"].shape == npz["slip_flag"].shape == (n, 3)
+        assert np.isfinite(npz["f_est"][npz["t"] > 0.1]).all()
         assert np.all(np.diff(npz["t"]) > 0)
-    csv = csv_bytes(data, TRAJECTORY).decode().splitlines()
-    assert csv[0].startswith("t,q_0") and len(csv) == n + 1
+    csv = csv_bytes(data, list(data)).decode().splitlines()
+    assert csv[0].startswith("t,q_0") and len(csv) == n + 1 and "f_est_00" in csv[0] and "slip_flag_2" in csv[0]
 
 
 def test_targets_outside_the_workspace_are_clamped():

@@ -29,7 +29,7 @@ import viser
 from blindgrasp.app.web import viser_private
 from blindgrasp.sim.output.files import csv_columns, write_csv
 from blindgrasp.sim.output.video import SPEED_RANGE, VIDEO_COLUMNS  # noqa: F401 (VIDEO_COLUMNS: the server's)
-from blindgrasp.sim.run import TRAJECTORY
+from blindgrasp.sim.run import FELT, TRAJECTORY
 from blindgrasp.sim.study.pool import die_with_parent
 from blindgrasp.sim.views import FIRST_VIEW
 
@@ -72,12 +72,14 @@ def video_window(t: np.ndarray, speed: float, seconds: float = VIDEO_S) -> tuple
 
 
 def export_names(models, primary: str) -> list[str]:
-    """The recording's columns an export holds: the npz contract's arrays of the primary model,
-    then those of a second model (its columns "paper:q" ...)."""
-    names = list(TRAJECTORY)
+    """The recording's columns an export holds: the npz contract's arrays and the forces observer's
+    (f_est, f_true, cone_use, slip_flag, squeeze) of the primary model, then those of a second
+    model (its columns "paper:q" ...)."""
+    columns = [*TRAJECTORY, *FELT]  # FELT: the forces observer's, as `blindgrasp run` writes them
+    names = list(columns)
     for model in models:
         if model != primary:
-            names += [f"{model}:{k}" for k in TRAJECTORY if k != "t"]
+            names += [f"{model}:{k}" for k in columns if k != "t"]
     return names
 
 

@@ -2,7 +2,9 @@
 
 Scene node names other tools rely on: /object_frame (the true object frame x, R),
 /virtual_frame (x_M, R~), /estimated_frame (the blind observer's x_est, R_est; hidden while it has
-none), /object/roll (each contact point's move over its face since the grasp), /target (the
+none), /object/roll (each contact point's move over its face since the grasp), /contacts (each
+fingertip's true normal force on the object), /contacts_estimated (the forces observer's estimate
+of each fingertip's whole contact force, paler, beside it; hidden while it has none), /target (the
 transform gizmo for x_d and R~_d), /push (the gizmo that pushes the object), /push_arrow (the
 push on the object, its label the force in N); a second model drawn as a ghost has the same
 nodes under its prefix (/paper/object_frame, ...).
@@ -23,12 +25,14 @@ from blindgrasp.app.web import viser_private
 from blindgrasp.control import Targets
 from blindgrasp.control.kinematics import FINGER_SLICES, HandKinematics, tip_poses
 from blindgrasp.control.rotations import exp3, log3, matrix_to_quat, quat_to_matrix
-from blindgrasp.sim.backends.fingertip import FACE_AXIS, FACE_SIGN
+from blindgrasp.sim.backends.fingertip import FACE_AXIS, FACE_SIGN, TANGENTS
 from blindgrasp.sim.backends.snapshot import Snapshot
 from blindgrasp.sim.explain import roll_since, roll_vectors, tips_in_object
 from blindgrasp.sim.views import (  # noqa: F401 (their home)
     DETACHED_COLOR,
     ESTIMATED_AXES,
+    ESTIMATED_FORCE_BESIDE,
+    ESTIMATED_FORCE_COLORS,
     FIRST_VIEW,
     FORCE_SCALE,
     FOV_DEG,
@@ -201,6 +205,15 @@ class HandScene:
             head_radius=0.002,
             head_length=0.004,
         )
+        self.felt = scene.add_arrows(
+            f"{p}/contacts_estimated",
+            np.zeros((3, 2, 3)),
+            np.array(ESTIMATED_FORCE_COLORS, dtype=np.uint8),
+            shaft_radius=0.0007,
+            head_radius=0.0016,
+            head_length=0.0035,
+            visible=False,
+        )
         self.term_forces = scene.add_arrows(
             f"{p}/term_forces",
             np.zeros((9, 2, 3)),
@@ -256,6 +269,7 @@ class HandScene:
             self.roll,
             self.triangle,
             self.contacts,
+            self.felt,
             self.term_forces,
             self.traces,
             *self.trails_object,
@@ -320,6 +334,7 @@ class HandScene:
         colors = FINGER_COLORS.copy()
         colors[snap.f <= 0.0] = DETACHED_COLOR
         self.contacts.colors = colors
+        self._update_felt(snap)
         if show_forces:
             tips = np.repeat(snap.x0[None], 3, axis=0).reshape(9, 3)
             ends = tips + snap.tip_forces.reshape(9, 3) * FORCE_SCALE
@@ -347,6 +362,14 @@ class HandScene:
             self.roll.colors = colors
         if self.roll.visible != on:
             self.roll.visible = on
+
+    def _update_felt(self, snap: Snapshot) -> None:
+        """The estimated contact forces beside the true ones (hidden while there is no estimate)."""
+        arrows = estimated_force_arrows(snap)
+        if arrows is not None:
+            self.felt.points = arrows
+        if self.felt.visible != (arrows is not None):
+            self.felt.visible = arrows is not None
 
     def _update_push(self, snap: Snapshot) -> None:
         force, torque = snap.push[:3], snap.push[3:]
@@ -400,6 +423,32 @@ def estimate_of(snap: Snapshot) -> tuple[np.ndarray, np.ndarray] | None:
     if x_est is None or R_est is None or not (np.all(np.isfinite(x_est)) and np.all(np.isfinite(R_est))):
         return None
     return np.asarray(x_est, dtype=float), np.asarray(R_est, dtype=float)
+
+
+def face_axes_world(R: np.ndarray) -> np.ndarray:
+    """(3, 3, 3) each finger's face axes in the world, [finger, (n, t1, t2), xyz], for an object at
+    attitude R: its outward normal n_j = FACE_SIGN_j R[:, FACE_AXIS_j] and the tangents of TANGENTS."""
+    out = np.empty((3, 3, 3))
+    for j in range(3):
+        out[j, 0] = FACE_SIGN[j] * R[:, FACE_AXIS[j]]
+        out[j, 1], out[j, 2] = R[:, TANGENTS[j, 0]], R[:, TANGENTS[j, 1]]
+    return out
+
+
+def estimated_force_arrows(snap: Snapshot) -> np.ndarray | None:
+    """(3, 2, 3) the arrows of the forces observer's estimate (control/force_observer.py, (F2)-(F3)):
+    each tip's whole estimated contact force on the object, -F_j, back in the world from the
+    estimated face's axes it is given in (R_est), FORCE_SCALE long, from the true contact point
+    moved ESTIMATED_FORCE_BESIDE along the face, so that it stands beside the true arrow (the normal
+    force f_j alone). None while there is no estimate (NaN, or not recorded)."""
+    f_est = getattr(snap, "f_est", None)
+    estimate = estimate_of(snap)
+    if f_est is None or estimate is None or not np.all(np.isfinite(f_est)):
+        return None
+    axes = face_axes_world(estimate[1])  # the estimated faces
+    on_tip = np.einsum("jc,jcx->jx", np.asarray(f_est, dtype=float), axes)  # F_j, world (F3 inverted)
+    start = snap.contact_point + ESTIMATED_FORCE_BESIDE * face_axes_world(snap.R)[:, 1]
+    return np.stack([start, start - on_tip * FORCE_SCALE - 1e-5 * axes[:, 0]], axis=1)
 
 
 def add_target_gizmo(

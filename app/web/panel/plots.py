@@ -22,12 +22,15 @@ from blindgrasp.app.web.scene import FRAME_COLORS
 from blindgrasp.control.kinematics import FINGERS
 from blindgrasp.control.rotations import rotation_angle_deg
 from blindgrasp.sim.mismatch import mismatch_angle_deg
+from blindgrasp.sim.views import ESTIMATED_FORCE_COLORS, FINGER_COLORS
 
 PLOT_HZ = 2.0
 PLOT_POINTS = 150  # per series
 AXES = "xyz"
 RGB = ("#d33", "#3a3", "#36d")
 HEX = {k: "#" + "".join(f"{v:02x}" for v in c) for k, c in FRAME_COLORS.items()}
+FINGER_HEX = tuple("#" + "".join(f"{v:02x}" for v in c) for c in FINGER_COLORS)
+ESTIMATED_HEX = tuple("#" + "".join(f"{v:02x}" for v in c) for c in ESTIMATED_FORCE_COLORS)
 PLOTS = {  # name -> (title, series labels, colours, dashed series)
     "mismatch": (
         "Mismatch: true vs virtual (angle from the grasp-time offset)",
@@ -40,6 +43,17 @@ PLOTS = {  # name -> (title, series labels, colours, dashed series)
         ["estimated vs true [deg]", "virtual vs true [deg]"],
         (HEX["estimated"], HEX["virtual"]),
         (),
+    ),
+    # The forces observer (control/force_observer.py): each finger's normal and tangential force,
+    # estimated (dashed, paler: as its arrow) against the truth, in the face's axes (force_series).
+    "forces": (
+        "Contact force: estimated vs true",
+        [f"f_n,{f} true [N]" for f in FINGERS]
+        + [f"f_n,{f} est. [N]" for f in FINGERS]
+        + [f"|f_t|,{f} true [N]" for f in FINGERS]
+        + [f"|f_t|,{f} est. [N]" for f in FINGERS],
+        FINGER_HEX + ESTIMATED_HEX + FINGER_HEX + ESTIMATED_HEX,
+        (3, 4, 5, 9, 10, 11),
     ),
     "fig4": (
         "Fig. 4: x_M vs x_d, from x_M(0) [mm]",
@@ -80,7 +94,7 @@ PLOTS = {  # name -> (title, series labels, colours, dashed series)
     ),
 }
 GHOST_COLUMNS = ("x_m", "x", "R", "f")
-ESTIMATE_COLUMNS = ("R_est",)  # plotted where the recording has them (the observer's estimate)
+ESTIMATE_COLUMNS = ("R_est", "f_est", "f_true")  # plotted where the recording has them (the observers' estimates)
 # Angles are never negative: the y-axis stops at 0, so a sample without an estimate, drawn at OFF,
 # falls below it (clipped, as the markers are) and every value stays finite (see _with_markers).
 Y_SCALES = {
@@ -135,6 +149,8 @@ def _series(w: dict, view: LoopView, name: str) -> list[np.ndarray]:
             *w["f"].T,
             *w["paper:f"].T,
         ]
+    if name == "forces":
+        return force_series(w)
     if name == "fig4":
         return [*((w["x_m"] - x_m0) * 1e3).T, *((w["x_d"] - x_m0) * 1e3).T]
     if name == "fig5":
@@ -147,6 +163,18 @@ def _series(w: dict, view: LoopView, name: str) -> list[np.ndarray]:
     if name == "fig8":
         return [*w["f"].T, np.full(len(w["t"]), view.settings.gains.f_d)]
     return [w["energy"] * 1e3]
+
+
+def force_series(w: dict) -> list[np.ndarray]:
+    """The "forces" plot's 12 series: f_n true, f_n estimated, |f_t| true, |f_t| estimated, each per
+    finger, from the recorded f_true and f_est (N, 3, 3: finger, n / t1 / t2); 0 where there is no
+    estimate (before the grasp, or a recording without it: a NaN would blank the whole chart)."""
+    n = len(w["t"])
+    if "f_est" not in w or "f_true" not in w:
+        return [np.zeros(n)] * 12
+    true, est = np.asarray(w["f_true"], dtype=float), np.nan_to_num(np.asarray(w["f_est"], dtype=float), nan=0.0)
+    t_true, t_est = np.linalg.norm(true[:, :, 1:], axis=2), np.linalg.norm(est[:, :, 1:], axis=2)
+    return [*true[:, :, 0].T, *est[:, :, 0].T, *t_true.T, *t_est.T]
 
 
 MARKER_SCALE = "marker"  # the markers' own y-scale, fixed to [0, 1]: a marker line is 1 at its time, -1 elsewhere

@@ -47,6 +47,7 @@ def mismatch_markdown(view: LoopView) -> str:
         ]
     for name in names:
         lines += explanation_lines(view, name)
+        lines += felt_lines(view, name)
     return "\n".join(lines)
 
 
@@ -83,6 +84,33 @@ def explanation_lines(view: LoopView, name: str) -> list[str]:
         rolled, slipped = why["rolled"][j] * 1e3, why["slip"][j] * 1e3
         lines.append(f"| {finger} | {rolled:.2f} | {slipped:.2f} | {why['share'][j]:.2f} |")
     lines.append(f"| together | | | {why['together']:.2f} |")
+    return lines
+
+
+def felt_lines(view: LoopView, name: str) -> list[str]:
+    """What the forces observer feels of model `name` (control/force_observer.py, from q, q_dot and
+    u alone) against the truth, per finger: the normal and the tangential force, the friction cone's
+    use |f_t| / (mu f_n) and the slip flag; nothing while it has no estimate."""
+    snap = view.snapshots[name]
+    f_est, f_true = getattr(snap, "f_est", None), getattr(snap, "f_true", None)
+    if f_est is None or f_true is None or not np.all(np.isfinite(f_est)):
+        return []
+    model = f" ({name})" if len(view.snapshots) > 1 else ""
+    lines = [
+        "",
+        f"**Felt{model}** (from q, q_dot, u alone; paler arrows): estimated / true [N]"
+        + (f", squeeze x{snap.squeeze:.2f} (reflex)" if snap.squeeze != 1.0 else ""),
+        "",
+        "| finger | f_n | abs(f_t) | cone use | |",
+        "|---|---|---|---|---|",
+    ]
+    for j, finger in enumerate(FINGERS):
+        t_est, t_true = np.linalg.norm(f_est[j, 1:]), np.linalg.norm(f_true[j, 1:])
+        flag = "**slips**" if snap.slip_flag[j] > 0.5 else ""
+        lines.append(
+            f"| {finger} | {f_est[j, 0]:.3f} / {f_true[j, 0]:.3f} | {t_est:.3f} / {t_true:.3f} "
+            f"| {snap.cone_use[j]:.2f} | {flag} |"
+        )
     return lines
 
 
@@ -132,6 +160,7 @@ def legend_html() -> str:
         f"<br><span>arrows on the faces: each contact point's roll since the grasp "
         f"(x{ROLL_SCALE:g}, in its finger's colour)</span>"
     )
+    spans += "<br><span>force arrows: true normal force, and beside it, paler, the force felt from q, q_dot, u</span>"
     return f'<div style="font-size:12px;line-height:1.5;padding:0 2px">{spans}</div>'
 
 

@@ -15,10 +15,13 @@ TERM_LABELS = {
     "u_x": "u_x: virtual position (18)",
     "u_r": "u_r: virtual attitude (26)",
     "u_g": "u_g: gravity compensation (not the paper's)",
+    "reflex": "reflex: squeeze harder near the cone (not the paper's)",
 }
 TERM_HINTS = {
     "u_g": "g(q) of the hand's own model + a third of the object's weight per fingertip; it assumes "
-    "the gravity vector (the mount) and the object's mass, and senses nothing of the object"
+    "the gravity vector (the mount) and the object's mass, and senses nothing of the object",
+    "reflex": "raises the squeeze f_d toward 2 f_d while a finger's felt cone use is above 0.7 "
+    "(control/force_observer.py); blind: from q, q_dot and u",
 }
 
 
