@@ -219,3 +219,59 @@ def test_no_two_labels_overlap_in_both_mode(stage, tmp_path):
             (ax0, ay0, ax1, ay1), (bx0, by0, bx1, by1) = boxes[a], boxes[b]
             overlap = ax0 <= bx1 and bx0 <= ax1 and ay0 <= by1 and by0 <= ay1
             assert not overlap, f"{a!r} {boxes[a]} overlaps {b!r} {boxes[b]}"
+
+
+def test_the_felt_forces_beside_the_true_ones_and_the_reflex_switch(stage, tmp_path):
+    """Mid z-tap (the middle tip slides, flagged): /contacts_estimated is drawn on the page where
+    estimated_force_arrows puts it (the pixels that change when its colour is changed on the page
+    lie around each finger's projected arrow, and nowhere else); the Mismatch read-out says the cone
+    use; the page's reflex switch reaches the loop. BLINDGRASP_FORCES_SCREENSHOT=path keeps the page
+    (docs/forces.png is made this way)."""
+    import os
+
+    from blindgrasp.app.web.scene import estimated_force_arrows
+    from blindgrasp.sim.views import ESTIMATED_FORCE_COLORS
+
+    app, page, client = stage.app, stage.page, stage.client
+    stage.reset(scenario="z-tap")
+    tab(page, "Explain")
+    snap = run_to(app, 0.515).snapshot
+    arrows = estimated_force_arrows(snap)
+    assert arrows is not None and snap.slip_flag.any(), f"no estimate or no flag at {snap.t}"
+    keep = os.environ.get("BLINDGRASP_FORCES_SCREENSHOT")
+    if not keep:  # a smaller page draws faster (software WebGL); the kept picture is the docs' size
+        page.set_viewport_size({"width": 900, "height": 600})
+    # From above (the arrows lie in the xy-plane), the object left of the panel.
+    look_at(app, client, snap.x + [0.012, 0.0, 0.0], offset=(0.0, -0.025, 0.095))
+    page.get_by_text("cone use", exact=True).wait_for(state="visible")
+    felt = app.scenes["mujoco"].felt
+
+    def painted(rgb) -> np.ndarray:  # the canvas with the estimated arrows in these colours
+        app.events.run(lambda: setattr(felt, "colors", np.array(rgb, dtype=np.uint8)))
+        page_drawn(app, client)
+        return canvas(page, tmp_path / f"forces-{rgb[0][0]}.png")
+
+    black = painted([(0, 0, 0)] * 3)
+    shown = painted(ESTIMATED_FORCE_COLORS)
+    box = page.locator("canvas").first.bounding_box()
+    ys, xs = np.nonzero(np.abs(shown - black).max(axis=2) > 0.15)
+    scene_part = xs < box["width"] - 420  # left of the panel
+    ys, xs = ys[scene_part], xs[scene_part]
+    pixels = np.stack([xs, ys], axis=1).astype(float)
+    near = np.empty((len(pixels), 3), dtype=bool)  # (pixels, fingers): within 30 px of its projected arrow
+    for j in range(3):
+        a, b = (project(client.camera, point, box) - (box["x"], box["y"]) for point in arrows[j])
+        along = np.clip((pixels - a) @ (b - a) / max((b - a) @ (b - a), 1e-9), 0.0, 1.0)
+        near[:, j] = np.linalg.norm(pixels - (a + along[:, None] * (b - a)), axis=1) < 30
+    assert (near.sum(axis=0) > 15).all(), f"changed pixels by each finger's arrow: {near.sum(axis=0)}"
+    assert near.any(axis=1).mean() > 0.9, f"{(~near.any(axis=1)).sum()} of {len(xs)} changed pixels elsewhere"
+    if keep:
+        page.screenshot(path=keep)
+        page.get_by_text("Contact force: estimated vs true", exact=True).scroll_into_view_if_needed()
+        page.screenshot(path=keep.replace(".png", "-plot.png"))
+    tab(page, "Setup")
+    label = page.get_by_text("reflex: squeeze harder near the cone (not the paper's)", exact=True)
+    if not label.is_visible():
+        page.get_by_text("Terms and display", exact=True).click()
+    label.click()
+    assert wait_until(lambda: app.loop.view.settings.terms.reflex), "the click did not switch the reflex on"
