@@ -235,6 +235,7 @@ def settle(page) -> None:
 
 
 # -- the browser: one Chromium for the session (per test worker), one page on one app for most tests --
+RAY_GROUP = pytest.mark.xdist_group("ray")  # the tests on a Ray cluster: one worker, one cluster (15 s to start)
 BROWSER_GROUP = pytest.mark.xdist_group("browser")  # every test with a page: one worker, one Chromium
 STAGE_VIEWPORT = {"width": 1400, "height": 900}  # the docs' screenshots' size: what a laptop shows
 RESTING_VIEWPORT = {"width": 64, "height": 64}

@@ -284,6 +284,7 @@ def test_12_limits_keeps_its_finished_runs_and_resumes(tmp_path):
     assert sorted(o.key for o in kept) == sorted(t.key for t in first_round)
 
 
+@pytest.mark.soak
 def test_12_sigterm_on_soak_reports_and_ends_its_children(tmp_path):
     """soak: a signal ends it at once with its report ("interrupted": true), and its viewer farm ends."""
     proc, err = start(["soak", "--sim-minutes", "10", "--wall-limit", "120"], tmp_path)

@@ -27,7 +27,7 @@ from blindgrasp.app.tools.soak import rss_mb
 from blindgrasp.app.tools.viser_client import ViserTestClient
 from blindgrasp.app.web import access as access_module
 from blindgrasp.app.web import traffic
-from blindgrasp.app.web.export import MAX_DOWNLOADS
+from blindgrasp.app.web.export import BUILD_NICE, MAX_DOWNLOADS
 from blindgrasp.app.web.server import build_app
 from blindgrasp.sim.backends.mujoco import MujocoBackend
 from blindgrasp.sim.scenario import load_scenario
@@ -48,6 +48,17 @@ def app():
     application = _app()
     yield application
     application.stop()
+
+
+def _niceness(pids: list[int]) -> list[int | None]:
+    """Each process's niceness (None for one that has ended)."""
+    found = []
+    for pid in pids:
+        try:
+            found.append(os.getpriority(os.PRIO_PROCESS, pid))
+        except OSError:
+            found.append(None)
+    return found
 
 
 def _build_children(pid: int | None = None) -> list[int]:
@@ -245,6 +256,8 @@ def test_a_build_ends_when_its_viewer_leaves(app, tmp_path, monkeypatch):
         viewer = ViserTestClient(port)
         viewer.click(viewer.gui_uuid("Download replay (HTML)"))
         assert wait_until(lambda: len(_build_children()) == 1), "no build started"
+        if k == 0:  # it yields to the simulation: niced by BUILD_NICE (once it has started up)
+            assert wait_until(lambda: _niceness(_build_children()) == [os.getpriority(os.PRIO_PROCESS, 0) + BUILD_NICE])
         viewer.close()
         assert wait_until(lambda: not _build_children()), "the build outlived its viewer"
         assert wait_until(lambda: app.exporter.cancelled == k + 1 and not app.exporter.busy_any())
@@ -257,8 +270,14 @@ def test_a_download_flood_is_limited_server_wide(app):
     told the server is busy; one build at a time; the server and its build children stay under
     the stated ceiling; the viewers stay connected."""
     _fill_history(app, 2000)  # 20 s
+    # The builds at the niceness of everything else on the machine. This test once failed on a quiet
+    # machine: its builds, niced to yield to every other process (then at 10: a tenth of a core
+    # against one busy process), yielded to the other test worker's Chromium, and three took over
+    # its 120 s. The limits are what is checked here, not priorities: no time is judged (the wait
+    # below is a guard against a hang), and the builds take the machine's share the tests take.
+    app.exporter.nice = 0
     port = app.server.get_port()
-    viewers = [ViserTestClient(port) for _ in range(8)]  # (the builds take what the machine gives: no time is judged)
+    viewers = [ViserTestClient(port) for _ in range(8)]
     buttons = [v.gui_uuid("Download replay (HTML)") for v in viewers]
     rss0, peak, most = rss_mb(), 0.0, 0
     stop = threading.Event()
@@ -290,6 +309,7 @@ def test_a_download_flood_is_limited_server_wide(app):
     assert peak - rss0 < CEILING_MB, f"{peak - rss0:.0f} MB over the server's own"
 
 
+@pytest.mark.soak
 def test_a_short_soak_of_stalled_readers_download_floods_and_churn():
     """20 s of all of it at once: two viewers that never read, a churning process at full speed,
     viewers that click Download replay (HTML) and leave; the server and its build children stay

@@ -10,6 +10,7 @@ import pytest
 from blindgrasp.app.cli import main
 from blindgrasp.app.lesson.format import LessonError, available_lessons, lesson_minutes, load_lesson
 from blindgrasp.app.tools.viser_client import ViserTestClient
+from blindgrasp.app.web.markdown import literal
 from blindgrasp.app.web.panel.status import status_text
 from blindgrasp.app.web.server import build_app
 from blindgrasp.sim.backends.mujoco import MujocoBackend
@@ -119,7 +120,7 @@ def test_spectators_follow_the_presenters_next(hall, browser):
         # Which panel is the spectator's: the one that does not steer.
         spectator_id = next(i for i in ids if not hall.access.can_steer(i))
         folder = _lesson_folder(hall, spectator_id)
-        assert lesson.chapters[0].title in folder.text.content
+        assert literal(lesson.chapters[0].title) in folder.text.content  # (as markdown: shown as written)
         # A spectator's Next changes nothing.
         spectator.click(spectator.gui_uuid("Next"))
         assert roundtrip(hall, spectator).scenario.name == "blind, chapter 1" and hall.lesson.index == 0
@@ -129,7 +130,7 @@ def test_spectators_follow_the_presenters_next(hall, browser):
         chapter = lesson.chapters[1]
         assert wait_until(lambda: hall.loop.view.scenario.name == "blind, chapter 2")
         assert wait_until(lambda: hall.loop.view.settings.gravity_on)  # chapter 2 has gravity
-        assert wait_until(lambda: chapter.title in folder.text.content)
+        assert wait_until(lambda: literal(chapter.title) in folder.text.content)
         assert "chapter 2 of 3" in folder.where.content and chapter.question in folder.question.content
         # And a spectator's real page (Chromium) shows it: it opens on the Lesson tab, with the
         # chapter in force, and follows the presenter's next Next.

@@ -14,6 +14,7 @@ from blindgrasp.sim.run import run_scenario
 from blindgrasp.sim.scenario import load_scenario_table, parse_scenario
 from blindgrasp.sim.study.limits import DIRECTIONS, KINDS, find_limits, tapped_table
 from blindgrasp.sim.study.pool import Outcome
+from tests.conftest import RAY_GROUP
 
 
 class KnownBoundary:
@@ -117,6 +118,7 @@ def test_limits_rejects_a_bad_scenario_and_range(tmp_path, capsys):
     assert not (tmp_path / "limits.json").exists()
 
 
+@RAY_GROUP
 def test_limits_on_a_ray_cluster_finds_the_same(tmp_path, ray_cluster):
     args = ["limits", "--scenario", "hold", "--backend", "mujoco", "--at", "0.1", "--settle", "0.4"]
     assert main([*args, "--workers", "1", "--out", str(tmp_path / "here")]) == 0

@@ -34,7 +34,7 @@ from blindgrasp.sim.study.sweep import (
     run_sweep,
     status_of,
 )
-from tests.conftest import free_port, wait_until
+from tests.conftest import RAY_GROUP, free_port, wait_until
 
 SMALL = """
 scenario = "paper-steps"
@@ -277,6 +277,7 @@ def test_a_warm_backend_does_not_carry_one_point_into_the_next():
     assert after == fresh
 
 
+@RAY_GROUP
 def test_a_ray_cluster_gives_the_same_results(tmp_path, ray_cluster):
     spec = write_spec(tmp_path)
     run_cli(spec, tmp_path / "serial", "--workers", "1", "--no-figures")

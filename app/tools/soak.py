@@ -72,12 +72,14 @@ def churn(port: int, period: float, connections: int, x_m0: list[float], stop, o
     try:
         _churn(port, period, connections, x_m0, stop, counts, rng, ctx, flood_out, floods)
     finally:
-        results, deadline = [], time.monotonic() + 30.0  # a flood lasts 3 s: 30 s for them all
-        for _ in floods:
-            with contextlib.suppress(Exception):
-                results.append(flood_out.get(timeout=max(0.1, deadline - time.monotonic())))
+        # Each flooder ends by itself: 3 s of flood, then the server's close (waited for as long as
+        # a loaded machine takes): their results are read once they have ended, not by a deadline.
         for process in floods:
-            process.join(10)
+            process.join(300.0)  # (bounded: its connection, 3 s of flood, the close it waits for)
+        results = []
+        with contextlib.suppress(Exception):  # (queue.Empty: a flooder that died without a word)
+            while len(results) < len(floods):
+                results.append(flood_out.get(timeout=5.0))
         counts["floods"] = len(floods)
         counts["flooders_disconnected"] = sum(1 for _, closed in results if closed)
         out.put(counts)
@@ -116,6 +118,21 @@ def _history_mb(loop) -> float:
     """The memory the history's rows hold (its chunks are allocated ahead, touched as they fill)."""
     recording = loop.view.recording
     return len(recording) * recording.row_bytes / 1e6
+
+
+def _viewers_left(app) -> dict:
+    """What stays of the viewers once all have left: their panels, viser's client handles, and the
+    Panel objects still alive (gc: a panel a closure or a list kept holds its GUI handles)."""
+    import gc
+
+    from blindgrasp.app.web.panel import Panel
+
+    gc.collect()
+    return {
+        "panels_left": len(app.panels),
+        "clients_left": len(app.server.get_clients()),
+        "panels_alive": sum(isinstance(o, Panel) for o in gc.get_objects()),
+    }
 
 
 def soak(
@@ -194,8 +211,13 @@ def soak(
         if counts is None:
             with contextlib.suppress(Exception):
                 counts = out.get(timeout=1.0)
-        time.sleep(0.0 if interrupted else 1.0)
+        if not interrupted:  # the server has seen every viewer go (their disconnects run on its loop), exports ended
+            from blindgrasp.app.tools.viser_client import wait_until
+
+            gone = lambda: not app.server.get_clients() and not app.panels and not app.exporter.busy_any()  # noqa: E731
+            wait_until(gone, timeout=30.0)
         threads_end, rss_end = threading.active_count(), rss_mb()
+        viewers_left = _viewers_left(app)
         thread_names = sorted(t.name for t in threading.enumerate())
         with contextlib.redirect_stdout(sys.stderr):
             app.stop()
@@ -229,6 +251,8 @@ def soak(
         )
         if half
         else 0.0,
+        # Every viewer has left: nothing of theirs may stay (a leak per viewer, counted exactly).
+        **viewers_left,
         "threads_start": threads0,
         "threads_end": threads_end,
         "threads_max": int(s[:, 3].max()) if len(s) else threads0,

@@ -16,7 +16,6 @@ import zstandard
 from websockets.exceptions import ConnectionClosed
 from websockets.sync.client import connect
 
-
 WAIT_S = 60.0  # a condition's default time to come true: long enough for a loaded 2-core machine (it
 # returns as soon as the condition holds: a passing wait costs what it takes, a failing one this long)
 
@@ -49,6 +48,9 @@ class ViserTestClient:
             open_timeout=WAIT_S,
             max_queue=1 if not read else 16,
             origin=origin,
+            # No keepalive pings (a browser's viser client sends none): on a loaded machine an
+            # unanswered ping would close the connection from this side, which is not what is tested.
+            ping_interval=None,
         )
         self.messages: list[dict] = []
         self.error: Exception | None = None  # why reading stopped, if not a closed connection
@@ -228,7 +230,7 @@ def flood(port: int, rate: float, seconds: float, out=None) -> None:
                 time.sleep(ahead)
     except (ConnectionClosed, OSError):  # the server closed the connection: what a flood is for
         pass
-    closed = wait_until(lambda: client.closed, timeout=3.0)
+    closed = wait_until(lambda: client.closed)  # the server's close (at once, or late on a loaded machine)
     client.close()
     if out is not None:
         out.put((sent, closed))

@@ -119,7 +119,7 @@ def build(kind: str, data_path: str, out_path: str, meta: dict) -> None:
     if os.getppid() != meta.get("parent", os.getppid()):  # the server died before the line above
         ended(signal.SIGTERM, None)
     with contextlib.suppress(OSError):
-        os.nice(BUILD_NICE)  # the simulation comes first
+        os.nice(meta.get("nice", BUILD_NICE))  # the simulation comes first
     with np.load(data_path) as npz:
         data = {k: npz[k] for k in npz.files}
     if kind == "csv":
@@ -164,8 +164,9 @@ class Exporter:
     Shared by the export threads and viser's event loop: `_busy`, `_children`, `_folders` and the
     counts, under `_lock`."""
 
-    def __init__(self, events) -> None:
+    def __init__(self, events, nice: int = BUILD_NICE) -> None:
         self.events = events
+        self.nice = nice  # the build and render children's niceness increment, in [0, 19]
         self._busy: set[int] = set()
         self._lock = threading.Lock()
         self._build = threading.Lock()  # one CSV / npz / HTML / .rrd build at a time, server-wide
@@ -294,14 +295,15 @@ class Exporter:
             view=meta["view"],
             speed=meta["speed"],
             mjcf=meta["mjcf"],
-            nice=BUILD_NICE,
+            nice=self.nice,
             window=video_window(data["t"], meta["speed"], meta["video_s"]),
             progress=going,
         )
 
     def _run_child(self, client, kind: str, data_path: Path, out: Path, meta: dict) -> Path:
+        meta = {**meta, "parent": os.getpid(), "nice": self.nice}
         child = multiprocessing.get_context("spawn").Process(
-            target=build, args=(kind, str(data_path), str(out), {**meta, "parent": os.getpid()}), daemon=True
+            target=build, args=(kind, str(data_path), str(out), meta), daemon=True
         )
         with self._lock:
             self._children.add(child)
