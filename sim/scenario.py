@@ -16,6 +16,13 @@
     force = [0.3, 0.0, 0.0]     # N, world frame, at the object's centre of mass
     torque = [0.0, 0.0, 0.0]    # N m, world frame (optional)
 
+    [[change]]                  # optional: settings switched at t (a steering saved by the app)
+    t = 2.0                     # s
+    gains = { K_px = 2.0 }      # any of [gains]' keys: these change, the others stay
+    terms = { u_r = false, steer = "virtual" }   # any of [terms]' keys
+    gravity = false             # as the top-level gravity
+    speed = 0.5                 # x real time: the app's speed then (a headless run ignores it)
+
 gravity may also be a vector [gx, gy, gz] in m/s^2 (true is [0, 0, -9.81]); an optional
 [terms] table switches the terms of (27) (u_s, u_x, u_r: true; u_g, the gravity compensation
 of control/gravity.py: false) for this scenario, and its steer = "object" steers the object
@@ -25,6 +32,7 @@ is checked; an error names the file, the field and what was expected.
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import math
 import tomllib
@@ -50,10 +58,12 @@ from blindgrasp.control.rotations import rotation_about
 from blindgrasp.sim.backends.push import MAX_FORCE_N, MAX_TORQUE_NM
 from blindgrasp.sim.gravity import gravity_of
 
-TOP_KEYS = {"name", "keyframe", "duration", "gravity", "gains", "terms", "setpoint", "disturbance"}
+TOP_KEYS = {"name", "keyframe", "duration", "gravity", "gains", "terms", "setpoint", "disturbance", "change"}
 TERM_KEYS = TERM_NAMES
 SETPOINT_KEYS = {"t", "x_offset", "x", "rotation_axis", "rotation_deg"}
 DISTURBANCE_KEYS = {"t", "duration", "force", "torque"}
+CHANGE_KEYS = {"t", "gains", "terms", "gravity", "speed"}
+SPEED_RANGE = (0.01, 64.0)  # x real time: the app's speeds (app/loop/commands.py MIN_SPEED, MAX_SPEED)
 MAX_DURATION = 3600.0  # s
 MAX_GRAVITY = 100.0  # m/s^2
 
@@ -91,6 +101,29 @@ class Disturbance:
 
 
 @dataclass(frozen=True)
+class Change:
+    """Settings switched at t: some gains (the others stay), some terms, the steering, gravity, and
+    the app's speed (which a headless run ignores). None: not changed."""
+
+    t: float
+    gains: dict | None = None  # gain name -> value (a number or an array)
+    terms: dict | None = None  # term name -> on
+    steer: str | None = None
+    gravity: tuple | None = None  # the vector [m/s^2]
+    speed: float | None = None
+
+    def apply(self, backend) -> None:
+        if self.gains:
+            backend.set_gains(backend.gains.replace(**self.gains))
+        if self.terms:
+            backend.set_terms(dataclasses.replace(backend.terms, **self.terms))
+        if self.steer is not None:
+            backend.set_steer(self.steer)
+        if self.gravity is not None:
+            backend.set_gravity(np.asarray(self.gravity, dtype=float))
+
+
+@dataclass(frozen=True)
 class Scenario:
     name: str
     keyframe: str
@@ -102,6 +135,7 @@ class Scenario:
     disturbances: tuple[Disturbance, ...] = ()
     terms: Terms | None = None  # None: the backend keeps the terms it has
     steer: str | None = None  # [terms] steer: "virtual" (the paper's) or "object" (control/steer.py); None: kept
+    changes: tuple[Change, ...] = ()  # [[change]]: settings switched along the way
 
     @property
     def gravity_vector(self) -> np.ndarray:
@@ -161,6 +195,9 @@ class Timeline:
         self._events = [(start_step + step_of(sp.t, dt), sp) for sp in scenario.setpoints]
         self.end_step = start_step + step_of(scenario.duration, dt)
         self._next = 0  # index of the next event to apply
+        self._changes = [(start_step + step_of(c.t, dt), c) for c in scenario.changes]
+        self._next_change = 0
+        self.applied_changes: list[Change] = []  # the changes the last apply() made
         self.active: Setpoint | None = None
         self.pushes = Pushes(
             [
@@ -174,6 +211,12 @@ class Timeline:
         (with `extra`'s: the app's taps); returns the targets set (None if none)."""
         wrench = self.pushes.wrench_at(backend.steps)
         backend.set_push_wrench(wrench if extra is None else wrench + extra.wrench_at(backend.steps))
+        self.applied_changes = []
+        while self._next_change < len(self._changes) and self._changes[self._next_change][0] <= backend.steps:
+            change = self._changes[self._next_change][1]
+            self._next_change += 1
+            change.apply(backend)
+            self.applied_changes.append(change)
         targets = None
         while self._next < len(self._events) and self._events[self._next][0] <= backend.steps:
             self.active = self._events[self._next][1]
@@ -188,11 +231,14 @@ class Timeline:
         while self._next < len(self._events) and self._events[self._next][0] <= step:
             self.active = self._events[self._next][1]
             self._next += 1
+        while self._next_change < len(self._changes) and self._changes[self._next_change][0] <= step:
+            self._next_change += 1
 
     def steps_to_next_event(self, step: int, extra: Pushes | None = None) -> int | None:
         """Physics steps from `step` to the next event (a set-point, a disturbance of its own or
         of `extra` starting or ending, or the end), None once finished."""
         due = [s for s, _ in self._events[self._next :] if s > step] + ([self.end_step] if self.end_step > step else [])
+        due += [s for s, _ in self._changes[self._next_change :] if s > step]
         for pushes in (self.pushes, extra) if extra is not None else (self.pushes,):
             push = pushes.steps_to_next_change(step)
             due += [step + push] if push is not None else []
@@ -361,6 +407,25 @@ def _disturbance(src: str, k: int, table) -> Disturbance:
     )
 
 
+def _change(src: str, k: int, table) -> Change:
+    where = _entry(src, "change", k, table, CHANGE_KEYS)
+    if "t" not in table:
+        raise _fail(src, f"{where}.t", "a time in s (required)")
+    gains = None
+    if "gains" in table:
+        parsed = _gains(f"{src}: {where}", table["gains"])
+        gains = {key: getattr(parsed, key) for key in table["gains"]}
+    terms, steer = _terms(f"{src}: {where}", table["terms"]) if "terms" in table else (None, None)
+    switched = None if terms is None else {key: getattr(terms, key) for key in table["terms"] if key != "steer"}
+    gravity = None
+    if "gravity" in table:
+        gravity = tuple(float(g) for g in gravity_of(_gravity(src, table["gravity"])))
+    speed = None
+    if "speed" in table:
+        speed = _number(src, f"{where}.speed", table["speed"], *SPEED_RANGE)
+    return Change(_number(src, f"{where}.t", table["t"], 0.0, MAX_DURATION), gains, switched, steer, gravity, speed)
+
+
 def _gravity(src: str, value) -> bool | tuple:
     if isinstance(value, bool):
         return value
@@ -398,7 +463,14 @@ def parse_scenario(data: dict, src: str = "<memory>") -> Scenario:
         raise _fail(src, "disturbance", "an array of tables [[disturbance]]", raw)
     disturbances = tuple(_disturbance(src, k, d) for k, d in enumerate(raw))
     terms, steer = _terms(src, data["terms"]) if "terms" in data else (None, None)
-    return Scenario(name, keyframe, duration, gravity, gains, setpoints, src, disturbances, terms, steer)
+    raw = data.get("change", [])
+    if not isinstance(raw, list):
+        raise _fail(src, "change", "an array of tables [[change]]", raw)
+    changes = tuple(_change(src, k, c) for k, c in enumerate(raw))
+    for k in range(1, len(changes)):
+        if changes[k].t <= changes[k - 1].t:
+            raise _fail(src, f"change[{k}].t", f"a time after change[{k - 1}].t = {changes[k - 1].t:g}", changes[k].t)
+    return Scenario(name, keyframe, duration, gravity, gains, setpoints, src, disturbances, terms, steer, changes)
 
 
 @functools.cache

@@ -181,7 +181,8 @@ class PushRelease:
     """Let go of the push gizmo: the spring stops pulling."""
 
 
-BY_HAND = ("gizmo", "gui", "snap", "home", "clamped")  # the target sources that are a person's
+BY_HAND = ("gizmo", "gui", "snap", "home", "clamped", "keys", "api")  # the target sources that are a person's
+NUDGE_MAX_M, NUDGE_MAX_DEG = 0.05, 90.0  # one nudge at most (a key's step is millimetres and degrees)
 
 
 @dataclass(frozen=True)
@@ -197,6 +198,27 @@ class SetTarget:
     @property
     def by_hand(self) -> bool:
         return self.source in BY_HAND
+
+
+@dataclass(frozen=True)
+class Nudge:
+    """Move the target in force by `offset` [m] along the world axes and turn it by the rotation
+    vector `turn` [deg] about them (R~_d := Rot(turn) R~_d), clamped to the reachable workspace as
+    the gizmo is: a key, a button, a script's or a gamepad's jog (app/web/teleop.py). Applied to the
+    target in force when the loop takes it, so quick presses add up and none is lost."""
+
+    offset: tuple = (0.0, 0.0, 0.0)
+    turn: tuple = (0.0, 0.0, 0.0)
+    source: str = "keys"
+
+    def __post_init__(self) -> None:
+        for name, value, bound in (("nudge offset", self.offset, NUDGE_MAX_M), ("nudge turn", self.turn, NUDGE_MAX_DEG)):
+            if len(value) != 3:
+                raise ConfigError(f"{name}: expected 3 numbers, got {value!r}")
+            for v in value:
+                _finite(v, name, -bound, bound)
+        object.__setattr__(self, "offset", tuple(float(v) for v in self.offset))
+        object.__setattr__(self, "turn", tuple(float(v) for v in self.turn))
 
 
 @dataclass(frozen=True)
@@ -340,6 +362,7 @@ Command = (
     | SetTerm
     | SetGravity
     | SetTarget
+    | Nudge
     | SnapTarget
     | HomeTarget
     | RunTimeline

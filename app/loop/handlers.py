@@ -19,8 +19,8 @@ from blindgrasp.app.loop.state import LoopState
 from blindgrasp.app.loop.status import Code, Status, running_or_paused
 from blindgrasp.control import Targets
 from blindgrasp.control.errors import BlindgraspError
-from blindgrasp.control.gains import GAIN_SIZES
-from blindgrasp.control.rotations import quat_to_matrix
+from blindgrasp.control.gains import GAIN_SIZES, clamp_targets
+from blindgrasp.control.rotations import quat_to_matrix, rotation_from_vector_deg
 from blindgrasp.sim.backends.snapshot import FlatSnapshots, snapshot_row
 from blindgrasp.sim.recording import snapshot_from_row
 
@@ -108,6 +108,7 @@ def reset(command: cmd.Reset, s: LoopState) -> Changed:
 @handles(cmd.SetSpeed)
 def set_speed(command: cmd.SetSpeed, s: LoopState) -> Changed:
     s.pacer.speed = command.speed
+    s.steering.add(s.sim_t, "speed", command.speed)
     return Changed.CLOCK
 
 
@@ -142,6 +143,25 @@ def set_target(command: cmd.SetTarget, s: LoopState) -> Changed:
         s.timeline_ran = False
         s.status = Status(Code.TIMELINE_STOPPED)
     s.change("targets", lambda settings: command.targets, source=command.source)
+    return Changed.NOTHING
+
+
+@handles(cmd.Nudge)
+def nudge(command: cmd.Nudge, s: LoopState) -> Changed:
+    """The target in force (the one shown, while rewound) moved and turned, then clamped."""
+    grasp = s.backend.grasp_frame
+    offset, turn = np.asarray(command.offset), np.asarray(command.turn)
+
+    def moved(settings) -> Targets:
+        now = settings.targets
+        turned = rotation_from_vector_deg(turn) @ now.r_d if np.any(turn) else now.r_d
+        return clamp_targets(Targets(now.x_d + offset, turned), grasp)[0]
+
+    if s.lockstep.timelines is not None and s.mode == "live":  # a person's: it takes over the timeline
+        s.lockstep.stop_timeline()
+        s.timeline_ran = False
+        s.status = Status(Code.TIMELINE_STOPPED)
+    s.change("targets", moved, source=command.source)
     return Changed.NOTHING
 
 
@@ -269,6 +289,8 @@ def resume_from_here(command, s: LoopState) -> Changed:
     lock.stop_timeline()
     if math.isfinite(start) and not by_hand:
         s.start_timeline(start, resume=True)
+    s.steering.truncate(t)  # the steering kept: up to the branch, then what the branch runs with
+    s.steering.settings(t, s.settings, s.speed, lock.taps[s.primary].wrench_at(lock.backend.steps))
     s.live = FlatSnapshots({name: snapshot_row(snapshot_from_row(row, prefix(name, s.primary))) for name in s.models})
     s.diverged = False
     s.running = True
@@ -292,6 +314,7 @@ def tap(command: cmd.Tap, s: LoopState) -> Changed:
 @handles(cmd.PushDrag)
 def push_drag(command: cmd.PushDrag, s: LoopState) -> Changed:
     s.live_only("the push")
+    s.steering.inexact.add("the push gizmo's spring")
     rotation = quat_to_matrix(np.asarray(command.wxyz, dtype=float))
     s.lockstep.push(np.asarray(command.position, dtype=float), rotation)
     return Changed.NOTHING

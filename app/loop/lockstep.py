@@ -30,6 +30,7 @@ class Lockstep:
         self.timeline_start: float | None = None  # s, when the running timeline started
         self.taps: dict[str, Pushes] = {name: Pushes() for name in self.models}
         self.pushing = False  # a viewer drags the push gizmo
+        self.on_event = None  # fun(t, kind, value): what the primary model is given (app/loop/steering.py)
 
     @property
     def t(self) -> float:
@@ -103,9 +104,31 @@ class Lockstep:
         disturbances, and the taps; True when the targets changed."""
         backend, taps = self.models[name], self.taps[name]
         if self.timelines:
-            return self.timelines[name].apply(backend, taps) is not None
+            timeline = self.timelines[name]
+            targets = timeline.apply(backend, taps)
+            if self.on_event is not None and name == self.primary:
+                t = backend.steps * backend.dt
+                for change in timeline.applied_changes:
+                    self._log_settings(t, backend)
+                    if change.speed is not None:
+                        self.on_event(t, "speed", change.speed)
+                if targets is not None:
+                    self.on_event(t, "targets", targets)
+                self.on_event(t, "wrench", timeline.pushes.wrench_at(backend.steps) + taps.wrench_at(backend.steps))
+            return targets is not None
         backend.set_push_wrench(taps.wrench_at(backend.steps))
+        if self.on_event is not None and name == self.primary:
+            self.on_event(backend.steps * backend.dt, "wrench", taps.wrench_at(backend.steps))
         return False
+
+    def _log_settings(self, t: float, backend: Backend) -> None:
+        for kind, value in (
+            ("gains", backend.gains),
+            ("terms", backend.terms),
+            ("gravity", backend.gravity_vector),
+            ("steer", backend.steer),
+        ):
+            self.on_event(t, kind, value)
 
     # -- the timeline ------------------------------------------------------------------------------
     def start_timeline(self, scenario: Scenario, start_t: float, resume: bool = False) -> bool:

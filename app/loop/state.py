@@ -13,6 +13,7 @@ from blindgrasp.app.loop.history import History
 from blindgrasp.app.loop.lockstep import GRID_DT, UNITS_PER_SAMPLE, Lockstep
 from blindgrasp.app.loop.pacer import Pacer
 from blindgrasp.app.loop.settings import Settings
+from blindgrasp.app.loop.steering import SteeringLog
 from blindgrasp.app.loop.status import Code, Situation, Status, next_status, running_or_paused
 from blindgrasp.app.loop.view import Display, LoopView
 from blindgrasp.control import Targets
@@ -57,6 +58,7 @@ class LoopState:
         self.diverged = False
         self.drops = DropMonitor()
         self.on_targets: list[Callable[[Targets], None]] = []  # probes told of every new target
+        self.steering = SteeringLog()  # what the live models were given since the reset (a scenario)
         for backend in self.models.values():
             if scenario is not None:
                 backend.apply_scenario(scenario)
@@ -190,12 +192,20 @@ class LoopState:
             self.set_target(value, source)
         else:
             self.lockstep.each(SETTERS[what], value)
+        self.steering.add(self.sim_t, what, value)
         if self.mode != "live":
             self.history.edit(what, new, source)
             if what == "targets":
                 self.targets_changed(source)
 
+    @property
+    def sim_t(self) -> float:
+        """The primary model's simulated time, steps x dt: where a scenario's event lands again."""
+        return self.backend.steps * self.backend.dt
+
     def after_reset(self) -> None:
+        self.lockstep.on_event = self.steering.add
+        self.steering.restart(self.scenario.keyframe if self.scenario else "paper", self.settings, self.speed)
         self.lockstep.restart()
         self.history.clear()
         self.pause_at = None

@@ -137,6 +137,20 @@ class App:
         with contextlib.redirect_stdout(sys.stderr):
             self.server.stop()
 
+    # -- steering from a script or a device (app/web/teleop.py) ----------------------------------------
+    def steer(self, x_offset=None, turn=None, *, viewer: int | None = None):
+        """Set the target as the Target folder's boxes do (x_offset [m] from x_M(0), turn [deg], a
+        rotation vector of R~(0)); through the loop's queue, clamped; (targets, clamp note)."""
+        from blindgrasp.app.web import teleop
+
+        return teleop.steer(self, x_offset, turn, viewer=viewer)
+
+    def jog(self, v=(0.0, 0.0, 0.0), w=(0.0, 0.0, 0.0), dt: float = 0.02, *, viewer: int | None = None) -> None:
+        """Move the target at v [m/s] and turn it at w [deg/s] for dt [s] (app/web/teleop.py)."""
+        from blindgrasp.app.web import teleop
+
+        teleop.jog(self, v, w, dt, viewer=viewer)
+
     # -- viewers (viser's event loop) -------------------------------------------------------------
     async def _connect(self, client: viser.ClientHandle) -> None:
         if not self.access.admit(client.client_id):

@@ -7,6 +7,7 @@ import numpy as np
 from blindgrasp.app.loop import commands as cmd
 from blindgrasp.app.loop.simloop import LoopView
 from blindgrasp.app.web.panel import Folder, Shared
+from blindgrasp.app.web.panel.keys import Nudges
 from blindgrasp.app.web.scene import targets_from_gizmo
 from blindgrasp.control import Targets
 from blindgrasp.control.errors import ConfigError
@@ -87,15 +88,22 @@ class TargetFolder(Folder):
             # Made showing the target in force, which update() writes again only when it changes: a
             # value a viewer types before the first drawn frame is not overwritten by it.
             offset, turn = self._shown(panel.view)
-            self.offset = self.steerable(gui.add_vector3("x_d - x_M(0) [mm]", offset, step=0.1))
-            self.turn = self.steerable(gui.add_vector3("turn of R~_d [deg]", turn, step=0.1))
-            self.apply = self.steerable(gui.add_button("Apply target"))
+            with gui.add_form(None) as self.form:  # Enter in a box applies it (the form's submit)
+                self.offset = self.steerable(gui.add_vector3("x_d - x_M(0) [mm]", offset, step=0.1))
+                self.turn = self.steerable(gui.add_vector3("turn of R~_d [deg]", turn, step=0.1))
+                self.apply = self.steerable(gui.add_button("Apply target"))
+            self.nudges = Nudges(self)  # the keys' nudges as buttons, and the step sizes
             self.snap = self.steerable(gui.add_button("Snap target to current virtual frame"))
             self.home = self.steerable(gui.add_button("Target = grasp frame"))
         self._version = panel.view.target_version
 
-        @self.apply.on_click
+        @self.form.on_submit
         async def _(event) -> None:
+            if event.client is not None:  # a viewer's Enter (a server's submit has no viewer)
+                await applied(event)
+
+        @self.apply.on_click
+        async def applied(event) -> None:
             offset = np.asarray(self.offset.value, dtype=float) * 1e-3
             turn = np.asarray(self.turn.value, dtype=float)
             if not (np.all(np.isfinite(offset)) and np.all(np.isfinite(turn))):
@@ -111,6 +119,10 @@ class TargetFolder(Folder):
             mode = STEER_CHOICES.get(str(self.steer.value))
             if mode is None or not panel.submit(event, cmd.SetSteer(mode)):  # (the loop ignores a repeat)
                 self._show_steer(panel.view)  # refused (a spectator, a hand-made value): back to what is in force
+
+    def set_steering(self, on: bool) -> None:
+        super().set_steering(on)
+        self.nudges.set_steering(on)
 
     def _show_steer(self, view: LoopView) -> None:
         shown = {mode: label for label, mode in STEER_CHOICES.items()}.get(steer_of(view))
