@@ -32,6 +32,7 @@ from blindgrasp.control.errors import ConfigError
 if TYPE_CHECKING:  # for the signatures only: `import blindgrasp.app.api` stays light
     import numpy as np
 
+    from blindgrasp.app.loop.session import Session
     from blindgrasp.app.loop.simloop import LoopView
     from blindgrasp.app.web.server import App
     from blindgrasp.sim.backends.base import Backend
@@ -96,13 +97,14 @@ def load(
     gravity: str | None = None,
     u_g: bool = False,
     steer: str | None = None,
-) -> Scenario:
-    """Load a scenario, with the overrides of `blindgrasp run`.
+) -> Scenario | Session:
+    """Load a scenario, with the overrides of `blindgrasp run`; or open a saved session.
 
     Args:
         scenario: A packaged scenario's name (`assets/scenarios/`: `paper-steps`, `hold`,
             `x-step`, `gravity-hold`, `tap`), a `.toml` path, or a Scenario (returned with the
-            overrides applied).
+            overrides applied); or a session file (`.bgsession`, the page's Save session), returned
+            as a Session (`app/loop/session.py`) that :func:`start_app` opens.
         gravity: `"off"` or an axis, `"+x"` ... `"-z"` (`sim.gravity.GRAVITY_CHOICES`);
             None keeps the scenario's.
         u_g: Switch on the gravity compensation u_g (`control/gravity.py`; not the paper's).
@@ -110,14 +112,21 @@ def load(
             scenario's.
 
     Returns:
-        The scenario, validated; frozen, so the overrides make a new one.
+        The scenario, validated; frozen, so the overrides make a new one. Or the Session.
 
     Raises:
         ConfigError: A file or field that is not valid (the error names the file and the field),
-            or an override out of its choices (the error names the keyword).
+            or an override out of its choices (the error names the keyword); SessionError (a
+            ConfigError) for a session file that is not one, is damaged or of another version.
     """
+    from blindgrasp.app.loop.session import is_session_path, read_session
     from blindgrasp.sim.gravity import GRAVITY_CHOICES
     from blindgrasp.sim.scenario import Scenario, load_scenario
+
+    if not isinstance(scenario, Scenario) and is_session_path(scenario):
+        if gravity is not None or u_g or steer is not None:
+            raise ConfigError("a session is opened as it was saved: no gravity, u_g or steer override")
+        return read_session(scenario)
 
     if gravity is not None and gravity not in GRAVITY_CHOICES:
         raise ConfigError(f"gravity={gravity!r}: expected one of {', '.join(GRAVITY_CHOICES)}")

@@ -33,7 +33,12 @@ def command(args: argparse.Namespace) -> int:
     from blindgrasp.app.web.server import serve
     from blindgrasp.sim.scenario import load_scenario
 
-    scenario = load_scenario(args.scenario)
+    session = None
+    if isinstance(args.open, str):  # --open FILE: a saved session (checked before anything starts)
+        from blindgrasp.app.loop.session import read_session, session_models
+
+        session = read_session(args.open)
+    scenario = load_scenario(args.scenario) if session is None else session.scenario()
     lesson = None
     if args.lesson is not None:  # checked before the server starts
         from blindgrasp.app.lesson.format import load_lesson
@@ -45,7 +50,7 @@ def command(args: argparse.Namespace) -> int:
         read_results(args.study)
     if args.backend == "both" and args.dt is not None:
         raise BlindgraspError("--dt: with --backend both each model keeps its own step (leave --dt out)")
-    models = make_models(args.backend, args.dt, args.control_every)
+    models = make_models(args.backend, args.dt, args.control_every) if session is None else session_models(session)
     return serve(
         models,
         scenario,
@@ -53,11 +58,12 @@ def command(args: argparse.Namespace) -> int:
         args.port if args.port is not None else DEFAULT_PORT,
         args.port is not None,
         presenter_key=args.presenter_key,
-        open_access=args.open,
+        open_access=args.open is True,
         max_viewers=args.max_viewers,
         study=args.study,
         allow_origins=tuple(args.allow_origin),
         lesson=lesson,
+        session=session,
     )
 
 
@@ -81,7 +87,15 @@ def add(sub) -> None:
         help="off loopback: the key that makes a viewer the presenter, "
         "8 to 64 characters (default: a new one, printed at start)",
     )
-    serve.add_argument("--open", action="store_true", help="off loopback: let every viewer steer (no presenter)")
+    serve.add_argument(
+        "--open",
+        nargs="?",
+        const=True,
+        default=False,
+        metavar="FILE",
+        help="off loopback: let every viewer steer (no presenter); --open FILE: open a saved session "
+        "(the page's Save session): its history, shown paused at its last instant",
+    )
     serve.add_argument(
         "--max-viewers",
         type=number(int, *MAX_VIEWERS_RANGE, "a whole number"),

@@ -255,6 +255,13 @@ class LoadScenario:
 
 
 @dataclass(frozen=True)
+class OpenSession:
+    """Put a saved session back (app/loop/session.py): its history, paused at its last instant."""
+
+    session: object  # app.loop.session.Session
+
+
+@dataclass(frozen=True)
 class Scrub:
     """Pause and show the recorded instant nearest before t (the Time [s] slider)."""
 
@@ -367,6 +374,7 @@ Command = (
     | HomeTarget
     | RunTimeline
     | LoadScenario
+    | OpenSession
     | SetModels
     | Scrub
     | Back

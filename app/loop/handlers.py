@@ -231,6 +231,14 @@ def load_scenario(command: cmd.LoadScenario, s: LoopState) -> Changed:
     return Changed.CLOCK
 
 
+@handles(cmd.OpenSession)
+def open_session(command: cmd.OpenSession, s: LoopState) -> Changed:
+    from blindgrasp.app.loop.session import restore_session
+
+    restore_session(s, command.session)
+    return Changed.CLOCK | Changed.VIEW
+
+
 # -- time travel ----------------------------------------------------------------------------------------
 @handles(cmd.Scrub)
 def scrub(command: cmd.Scrub, s: LoopState) -> Changed:

@@ -32,6 +32,21 @@ class SessionError(ConfigError):
     """A file that is not a session of this version, or is damaged (one line: what and why)."""
 
 
+def is_session_path(path) -> bool:
+    """Whether `path` names a session file: its suffix, or a zip's first bytes where a scenario's
+    TOML text would be."""
+    if not isinstance(path, str | Path):
+        return False
+    path = Path(path)
+    if path.suffix == SESSION_SUFFIX:
+        return True
+    try:
+        with path.open("rb") as f:
+            return path.suffix != ".toml" and f.read(4) == b"PK\x03\x04"
+    except OSError:
+        return False
+
+
 def steering_toml(state, name: str = "my steering") -> tuple[str, list[str]]:
     """The steering since the last reset as a scenario's TOML text (checked to load back), and
     what it could not keep (the push gizmo's spring). On the simulation thread (it reads the state)."""
@@ -79,6 +94,7 @@ def session_bytes(state) -> bytes:
         "blindgrasp": blindgrasp.__version__,
         "models": list(state.models),
         "dt": {name: float(b.dt) for name, b in state.models.items()},
+        "control_every": {name: int(getattr(b, "control_every", 1)) for name, b in state.models.items()},
         "scenario_toml": None if state.scenario is None else scenario_toml(scenario_table(state.scenario)),
         "source": getattr(state.scenario, "source", "<memory>"),
         "steering_toml": steering,
@@ -155,6 +171,14 @@ def _check_meta(path: Path, meta) -> None:
     columns = meta.get("columns")
     if not isinstance(models, list) or not models or not all(m in ("mujoco", "paper") for m in models):
         raise SessionError(f"{path}: damaged: models {models!r}")
+    dt, every = meta.get("dt"), meta.get("control_every", {})
+    for name in models:
+        step = dt.get(name) if isinstance(dt, dict) else None
+        if isinstance(step, bool) or not isinstance(step, float) or not 1e-5 <= step <= 1e-3:
+            raise SessionError(f"{path}: damaged: the step of {name!r} is {step!r}")
+        n = every.get(name, 1) if isinstance(every, dict) else None
+        if isinstance(n, bool) or not isinstance(n, int) or not 1 <= n <= 100:
+            raise SessionError(f"{path}: damaged: control_every of {name!r} is {n!r}")
     if not isinstance(columns, dict) or "t" not in columns:
         raise SessionError(f"{path}: damaged: no columns")
     for name, spec in columns.items():
@@ -217,3 +241,54 @@ def _change_table(change) -> dict:
     if change.speed is not None:
         entry["speed"] = change.speed
     return entry
+
+
+def restore_session(state, session: Session) -> float:
+    """Put a session back into the loop's state (on the simulation thread, or before it starts):
+    its history, its branches, the live models at its last saved instant, paused there. The
+    state's models must be the session's (make them with `session_models`). Its last instant [s]."""
+    from blindgrasp.app.loop.handlers import resume_from_here
+    from blindgrasp.app.loop import commands as cmd
+    from blindgrasp.app.loop.history import history_columns
+    from blindgrasp.app.loop.status import Code, Status
+    from blindgrasp.sim.recording import snapshot_from_row
+
+    if list(state.models) != session.models:
+        raise SessionError(f"the session ran {', '.join(session.models)}, this app {', '.join(state.models)}")
+    expected = history_columns(state.models)
+    for name, (shape, dtype) in expected.items():
+        column = session.columns.get(name)
+        if column is None or column.shape[1:] != tuple(shape) or column.dtype != np.dtype(dtype):
+            raise SessionError(f"the session's column {name!r} does not fit this version's models")
+    n = len(session.columns["t"])
+    if n < 1 or any(len(c) != n for c in session.columns.values()):
+        raise SessionError("the session's columns are of different lengths")
+    if not np.all(np.isfinite(session.columns["t"])) or np.any(np.diff(session.columns["t"]) <= 0):
+        raise SessionError("the session's times are not increasing")
+    state.scenario = session.scenario()
+    state.timeline_ran = False
+    history = state.history
+    history.clear()
+    history.recording.add_block({name: session.columns[name] for name in expected})
+    history.recording.first = snapshot_from_row(history.recording.row(0), "")
+    history.references = {
+        name: snapshot_from_row(history.recording.row(0), "" if name == state.primary else f"{name}:")
+        for name in state.models
+    }
+    state.pacer.speed = float(session.meta.get("speed", 1.0))
+    state.show(n - 1)
+    resume_from_here(cmd.ResumeFromHere(), state)  # the live models at the last instant ...
+    state.running = False  # ... paused there
+    history.branches = [float(b) for b in session.meta.get("branches", [])]
+    t = float(session.columns["t"][-1])
+    state.status = Status(Code.SHOWING, t=t)
+    state.steering.inexact.add("the steering before the session was opened (the session file keeps it)")
+    return t
+
+
+def session_models(session: Session) -> dict:
+    """The models a session ran, with its steps."""
+    from blindgrasp.sim.backends import make_backend
+
+    every = session.meta.get("control_every", {})
+    return {name: make_backend(name, session.meta["dt"][name], every.get(name, 1)) for name in session.models}

@@ -408,6 +408,7 @@ def serve(
     study: str | None = None,
     allow_origins: tuple[str, ...] = (),
     lesson: Lesson | None = None,
+    session=None,
 ) -> int:
     app = build_app(
         models,
@@ -415,7 +416,7 @@ def serve(
         host,
         port,
         explicit_port,
-        start_on_first_viewer=True,
+        start_on_first_viewer=session is None,
         presenter_key=presenter_key,
         open_access=open_access,
         max_viewers=max_viewers,
@@ -424,6 +425,8 @@ def serve(
     app.study = study
     if lesson is not None:  # its first chapter, held until the first viewer's page has drawn
         app.lesson.open(lesson)
+    if session is not None:  # a saved session: its history, paused at its last instant
+        app.loop.execute(cmd.OpenSession(session))
     message = host_warning(host, app.access)
     if message:
         print(message, file=sys.stderr, flush=True)
