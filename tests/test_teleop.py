@@ -13,6 +13,7 @@ import pytest
 from blindgrasp.app.loop import commands as cmd
 from blindgrasp.app.loop.simloop import SimLoop
 from blindgrasp.control import Targets
+from blindgrasp.control.rotations import rotation_vector
 from blindgrasp.sim.backends.mujoco import MujocoBackend
 from blindgrasp.sim.scenario import load_scenario, parse_scenario
 
@@ -182,3 +183,102 @@ def _npz(**arrays) -> bytes:
 
 def _json(meta: dict) -> np.ndarray:
     return np.frombuffer(json.dumps(meta).encode(), dtype=np.uint8)
+
+
+# -- the page's keys, buttons and downloads; the steering API (one app, a headless viewer) ----------------
+def _command_uuid(viewer, label: str) -> str:
+    assert viewer.wait_for(
+        lambda: any(m.get("type") == "RegisterCommandMessage" and m["props"]["label"] == label for m in viewer.messages)
+    ), f"no command {label!r}"
+    return next(
+        m["uuid"] for m in viewer.messages if m.get("type") == "RegisterCommandMessage" and m["props"]["label"] == label
+    )
+
+
+def test_keys_buttons_api_and_the_saved_steering_on_a_running_app(app, viewer) -> None:
+    from blindgrasp.app.web.panel.keys import KEYS
+
+    from tests.conftest import roundtrip, set_value
+
+    labels = [m["props"]["label"] for m in viewer.messages if m.get("type") == "RegisterCommandMessage"]
+    assert [label for label, _, _ in KEYS] == [
+        *(f"Target {s}{a}" for a in "xyz" for s in "+-"),
+        *(f"Turn {s}{a}" for a in "xyz" for s in "+-"),
+        "Play / pause",
+        "Target = grasp frame",
+        "Faster",
+        "Slower",
+    ]
+    assert set(labels) >= {label for label, _, _ in KEYS}
+    app.loop.submit(cmd.Pause())
+    start = offset_mm(app.flush())
+    viewer.send("CommandTriggerMessage", uuid=_command_uuid(viewer, "Target +y"))
+    view = roundtrip(app, viewer)
+    np.testing.assert_allclose(offset_mm(view) - start, [0.0, 1.0, 0.0], atol=1e-9)
+    set_value(viewer, "Key turn [deg]", "5")
+    viewer.send("CommandTriggerMessage", uuid=_command_uuid(viewer, "Turn +z"))
+    before = view.settings.targets.r_d
+    view = roundtrip(app, viewer)
+    turn = np.degrees(rotation_vector(view.settings.targets.r_d @ before.T))
+    np.testing.assert_allclose(turn, [0.0, 0.0, 5.0], atol=1e-9)  # 5 deg about the world's z
+    viewer.send("GuiUpdateMessage", uuid=viewer.gui_uuid("Move x_d"), updates={"value": "-z"})  # a button (touch)
+    view = roundtrip(app, viewer)
+    np.testing.assert_allclose(offset_mm(view) - start, [0.0, 1.0, -1.0], atol=1e-9)
+    # The steering API: through the same queue and clamp.
+    targets, note = app.steer(x_offset=(0.004, 0.0, 0.0), turn=(0.0, 0.0, 0.0))
+    assert note is None and offset_mm(app.flush()) == pytest.approx([4.0, 0.0, 0.0], abs=1e-9)
+    app.jog(v=(0.0, 0.05, 0.0), dt=0.1)  # 5 mm along +y
+    assert offset_mm(app.flush()) == pytest.approx([4.0, 5.0, 0.0], abs=1e-9)
+    assert app.steer(x_offset=(0.02, 0.0, 0.0))[1].startswith("x_d clamped to 15 mm")
+    with pytest.raises(Exception, match="finite"):
+        app.jog(v=(float("inf"), 0.0, 0.0))
+    # "Save my steering as a scenario": a download of a scenario file that holds those set-points.
+    viewer.click(viewer.gui_uuid("Save my steering as a scenario"))
+    start, got = viewer.wait_for_download(timeout=60)
+    assert start is not None and start["filename"] == "my_steering.toml"
+    table = tomllib.loads(b"".join(bytes(m["content"]) for m in sorted(got, key=lambda m: m["part_index"])).decode())
+    last = parse_scenario(table).setpoints[-1]  # (paused: every input at one instant, the last one holds)
+    assert last.t == pytest.approx(app.flush().t) and last.x_offset == pytest.approx([0.015, 0.0, 0.0], abs=1e-12)
+
+
+def test_the_api_keeps_the_lecture_halls_rule() -> None:
+    from types import SimpleNamespace
+
+    from blindgrasp.app.web import teleop
+    from blindgrasp.app.web.access import Access
+
+    access = Access("10.0.0.1", presenter_key="a-key-of-ours")
+    sent = []
+    hall = SimpleNamespace(access=access, loop=SimpleNamespace(submit=sent.append))
+    access.admit(7)
+    with pytest.raises(teleop.NotSteering):
+        teleop.jog(hall, v=(0.01, 0.0, 0.0), viewer=7)  # a spectator
+    assert access.promote(7, "a-key-of-ours") == "ok"
+    teleop.jog(hall, v=(0.01, 0.0, 0.0), viewer=7)  # now the presenter
+    assert sent == [cmd.Nudge(offset=(0.01 * 0.02, 0.0, 0.0), source="api")]
+
+
+# Axis values recorded from an Xbox-layout pad under pygame (SDL2): at rest (the sticks a little
+# off centre, the triggers released at -1), left stick full right, left stick half up with the
+# right trigger full, right stick full up with the left shoulder.
+RECORDED_AXES = {
+    "rest": ([0.0312, -0.0469, -1.0, 0.0078, 0.0391, -1.0], [0] * 11),
+    "left right": ([1.0, 0.0156, -1.0, 0.0078, 0.0391, -1.0], [0] * 11),
+    "half up, right trigger": ([0.0312, -0.56, -1.0, 0.0078, 0.0391, 1.0], [0] * 11),
+    "right up, shoulder": ([0.0312, -0.0469, -1.0, 0.0, -1.0, -1.0], [0, 0, 0, 0, 1, 0, 0, 0, 0, 0, 0]),
+}
+
+
+def test_the_gamepads_axes_map_to_a_jog() -> None:
+    sys.path.insert(0, str(EXAMPLES))
+    try:
+        import gamepad_jog as pad
+    finally:
+        sys.path.remove(str(EXAMPLES))
+    jogs = {name: pad.jog_of(axes, buttons) for name, (axes, buttons) in RECORDED_AXES.items()}
+    assert jogs["rest"] == ((0.0, 0.0, 0.0), (0.0, 0.0, 0.0))  # the dead zone
+    assert jogs["left right"] == ((pytest.approx(pad.SPEED_M_S), 0.0, 0.0), (0.0, 0.0, 0.0))
+    v, w = jogs["half up, right trigger"]
+    assert v[0] == 0.0 and v[1] == pytest.approx(pad.SPEED_M_S * (0.56 - 0.12) / 0.88) and v[2] == pad.SPEED_M_S
+    v, w = jogs["right up, shoulder"]
+    assert v == (0.0, 0.0, 0.0) and w == (pytest.approx(pad.RATE_DEG_S), 0.0, pad.RATE_DEG_S)

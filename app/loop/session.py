@@ -80,6 +80,12 @@ class Session:
 
 def session_bytes(state) -> bytes:
     """The session of the loop's state as a file's bytes (on the simulation thread)."""
+    return pack_session(session_parts(state))
+
+
+def session_parts(state) -> tuple[dict, dict]:
+    """What a session file holds, copied from the loop's state (on the simulation thread): its
+    meta and the history's columns."""
     import blindgrasp
     from blindgrasp.sim.scenario import scenario_toml
 
@@ -104,6 +110,12 @@ def session_bytes(state) -> bytes:
         "t": float(state.t),
         "columns": {k: [list(v.shape), str(v.dtype)] for k, v in columns.items()},
     }
+    return meta, columns
+
+
+def pack_session(parts: tuple[dict, dict]) -> bytes:
+    """A session's meta and columns as the file's bytes (any thread)."""
+    meta, columns = parts
     buffer = io.BytesIO()
     arrays = {_entry(k): np.ascontiguousarray(v) for k, v in columns.items()}
     meta_bytes = np.frombuffer(json.dumps(meta).encode("utf-8"), dtype=np.uint8)

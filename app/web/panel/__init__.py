@@ -93,6 +93,7 @@ class Panel:
             downloads,
             gains,
             history,
+            keep,
             keys,
             lesson,
             phone,
@@ -122,7 +123,7 @@ class Panel:
         # Export folder's last button stays the last element built (app/tools/viser_client.py waits for it).
         tabs = self.gui.add_tab_group()
         pages = (
-            ("Steer", viser.Icon.STEERING_WHEEL, (simulation.SimulationFolder, target.TargetFolder, push.PushFolder, keys.KeysHelp)),
+            ("Steer", viser.Icon.STEERING_WHEEL, (simulation.SimulationFolder, target.TargetFolder, push.PushFolder, keys.KeysHelp, keep.KeepFolder)),
             ("Time", viser.Icon.CLOCK, (history.TimeFolder,)),
             ("Explain", viser.Icon.CHART_LINE, (readouts.MismatchFolder, plots.PlotsFolder)),
             ("Study", viser.Icon.TABLE, (study.StudyFolder,)),

@@ -13,7 +13,7 @@ camera, whatever modifier is held: client/src/CameraControls.tsx): the target mo
 I/J/K/L cluster with U/O for up and down, Shift with the same keys turns it. A key held down
 repeats at the browser's (the system's) key-repeat rate, one nudge per repeat: viser's hotkeys
 take every keydown, `repeat` or not (measured: docs/teleoperation.md); the loop applies at most
-MAX_NUDGES_S of one viewer's a second (the rest are dropped), so a held key moves the target at
+MAX_NUDGES_S of one viewer's nudges of one key a second (the repeats between are dropped), so a held key moves the target at
 a rate known in advance whatever the system's repeat is set to.
 """
 
@@ -100,7 +100,7 @@ class Nudges:
         self.turn_buttons = folder.steerable(
             gui.add_button_group("Turn R~_d", DIRECTIONS, hint="one step about a world axis (Shift + the same keys)")
         )
-        self._last = -1e9  # when this viewer's last nudge went out (MAX_NUDGES_S)
+        self._last: dict[tuple[str, bool], float] = {}  # when each nudge of this viewer last went out
 
         @self.move_buttons.on_click
         async def _(event) -> None:
@@ -142,9 +142,9 @@ class Nudges:
         if which not in MOVE_KEYS or not self.panel.allowed(event):
             return
         now = time.monotonic()
-        if now - self._last < 1.0 / MAX_NUDGES_S:  # a held key repeating faster than the rate
+        if now - self._last.get((which, turn), -1e9) < 1.0 / MAX_NUDGES_S:  # a held key repeating faster
             return
-        self._last = now
+        self._last[(which, turn)] = now
         unit = direction(which)
         if turn:
             command = cmd.Nudge(turn=tuple(unit * float(self.turn_step.value)), source="keys")
