@@ -16,6 +16,7 @@ from blindgrasp.control import Targets
 from blindgrasp.control.rotations import rotation_vector
 from blindgrasp.sim.backends.mujoco import MujocoBackend
 from blindgrasp.sim.scenario import load_scenario, parse_scenario
+from tests.conftest import BROWSER_GROUP, only_panel, page_drawn, project, wait_until
 
 EXAMPLES = Path(__file__).resolve().parent.parent / "examples"
 
@@ -197,7 +198,6 @@ def _command_uuid(viewer, label: str) -> str:
 
 def test_keys_buttons_api_and_the_saved_steering_on_a_running_app(app, viewer) -> None:
     from blindgrasp.app.web.panel.keys import KEYS
-
     from tests.conftest import roundtrip, set_value
 
     labels = [m["props"]["label"] for m in viewer.messages if m.get("type") == "RegisterCommandMessage"]
@@ -282,3 +282,66 @@ def test_the_gamepads_axes_map_to_a_jog() -> None:
     assert v[0] == 0.0 and v[1] == pytest.approx(pad.SPEED_M_S * (0.56 - 0.12) / 0.88) and v[2] == pad.SPEED_M_S
     v, w = jogs["right up, shoulder"]
     assert v == (0.0, 0.0, 0.0) and w == (pytest.approx(pad.RATE_DEG_S), 0.0, pad.RATE_DEG_S)
+
+
+# -- in Chromium: real key presses, a spectator's keys, the camera, the phone (the session's one page) -----
+@BROWSER_GROUP
+def test_keys_steer_in_chromium_and_the_phone_shows_the_whole_object(stage, tmp_path) -> None:
+    """Real key presses on the focused page: L three times moves x_d 3 mm along +x and nothing
+    else, Shift+L turns R~_d 1 deg about +x, the camera stays put; a spectator's keys move
+    nothing; at 390x844 with touch the first view shows the object's eight corners above the
+    panel, and a finger on the gizmo moves x_d."""
+    from blindgrasp.app.web.panel.phone import SHEET_MAX
+    from blindgrasp.app.web.scene import GIZMO_SCALE
+    from tests.test_student import touch_drag
+
+    app, page, client = stage.app, stage.page, stage.client
+    box = page.locator("canvas").first.bounding_box()
+    page.mouse.click(box["x"] + 60, box["y"] + 60)  # the page focused, as after a click on the scene (empty: top left)
+    view = app.flush()
+    start, r0, eye = offset_mm(view), view.settings.targets.r_d, client.camera.position.copy()
+    for k in range(1, 4):  # one press at a time: presses closer than 50 ms are one step (a held key's rate)
+        page.keyboard.press("l")
+        assert wait_until(lambda k=k: offset_mm(app.loop.view)[0] - start[0] > k - 0.5), f"press {k} did nothing"
+    np.testing.assert_allclose(offset_mm(app.flush()) - start, [3.0, 0.0, 0.0], atol=1e-9)
+    page.keyboard.press("Shift+L")
+    assert wait_until(lambda: not np.array_equal(app.loop.view.settings.targets.r_d, r0))
+    turn = np.degrees(rotation_vector(app.flush().settings.targets.r_d @ r0.T))
+    np.testing.assert_allclose(turn, [1.0, 0.0, 0.0], atol=1e-9)
+    page_drawn(app, client)
+    np.testing.assert_allclose(client.camera.position, eye, atol=1e-9)  # the keys never moved the camera
+    # A spectator (the hall's rule): its commands are disabled, and its keys send nothing.
+    panel = only_panel(app)
+    app.access.everyone_steers = False
+    try:
+        app.events.run(panel.set_steering, False)
+        page_drawn(app, client)  # the disabled commands have arrived
+        before = offset_mm(app.flush())
+        page.keyboard.press("l")
+        page.keyboard.press("o")
+        # The phone: the page made 390x844; its camera message (the new size) comes after anything the
+        # key presses sent, so once the server has it, they were handled.
+        page.set_viewport_size({"width": 390, "height": 844})
+        assert wait_until(lambda: client.camera.image_width == 390)
+        np.testing.assert_array_equal(offset_mm(app.flush()), before)
+    finally:
+        app.access.everyone_steers = True
+        app.events.run(panel.set_steering, True)
+    cdp = page.context.new_cdp_session(page)
+    cdp.send("Emulation.setTouchEmulationEnabled", {"enabled": True, "maxTouchPoints": 1})
+    assert wait_until(lambda: client.camera.position[2] > eye[2] + 0.02)  # the phone's first view (farther back)
+    page_drawn(app, client)
+    shot = tmp_path / "phone.png"
+    page.screenshot(path=str(shot))
+    sheet = page.locator('div.mantine-Paper-root[style*="max-height: 60%"]').bounding_box()
+    assert sheet["height"] <= float(SHEET_MAX.rstrip("%")) / 100 * 844 + 1  # the scene keeps the rest
+    snap = app.loop.view.snapshot
+    half = np.array([0.0175, 0.010, 0.0175])  # the object's half sizes (assets/hand.xml, object_geom)
+    corners = [snap.x + snap.R @ (half * np.array(s)) for s in np.ndindex(2, 2, 2) for s in [np.array(s) * 2 - 1]]
+    for corner in corners:
+        u, v = project(client.camera, corner, {"x": 0, "y": 0, "width": 390, "height": 844})
+        assert 0 <= u <= 390 and 0 <= v <= sheet["y"], f"a corner of the object at ({u:.0f}, {v:.0f}): not in view"
+    x_d0 = app.flush().settings.targets.x_d.copy()
+    touch_drag(page, client, x_d0 + [0.8 * GIZMO_SCALE, 0.0, 0.0], x_d0 + [1.0 * GIZMO_SCALE, 0.0, 0.0], 30.0)
+    assert wait_until(lambda: app.loop.view.settings.targets.x_d[0] > x_d0[0] + 5e-4), "the finger moved nothing"
+    cdp.send("Emulation.setTouchEmulationEnabled", {"enabled": False})

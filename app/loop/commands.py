@@ -212,7 +212,10 @@ class Nudge:
     source: str = "keys"
 
     def __post_init__(self) -> None:
-        for name, value, bound in (("nudge offset", self.offset, NUDGE_MAX_M), ("nudge turn", self.turn, NUDGE_MAX_DEG)):
+        for name, value, bound in (
+            ("nudge offset", self.offset, NUDGE_MAX_M),
+            ("nudge turn", self.turn, NUDGE_MAX_DEG),
+        ):
             if len(value) != 3:
                 raise ConfigError(f"{name}: expected 3 numbers, got {value!r}")
             for v in value:

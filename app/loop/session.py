@@ -156,7 +156,9 @@ def read_session(path: str | Path) -> Session:
     except SessionError:
         raise
     except (OSError, ValueError, EOFError, KeyError, TypeError, zipfile.BadZipFile, UnicodeDecodeError) as exc:
-        raise SessionError(f"{path}: not a blindgrasp session, or damaged ({type(exc).__name__}: {_short(exc)})") from None
+        raise SessionError(
+            f"{path}: not a blindgrasp session, or damaged ({type(exc).__name__}: {_short(exc)})"
+        ) from None
     except Exception as exc:  # zlib errors, a struct error in a damaged zip: any other is damage too
         raise SessionError(f"{path}: damaged ({type(exc).__name__}: {_short(exc)})") from None
     session = Session(meta, columns)
@@ -259,8 +261,8 @@ def restore_session(state, session: Session) -> float:
     """Put a session back into the loop's state (on the simulation thread, or before it starts):
     its history, its branches, the live models at its last saved instant, paused there. The
     state's models must be the session's (make them with `session_models`). Its last instant [s]."""
-    from blindgrasp.app.loop.handlers import resume_from_here
     from blindgrasp.app.loop import commands as cmd
+    from blindgrasp.app.loop.handlers import resume_from_here
     from blindgrasp.app.loop.history import history_columns
     from blindgrasp.app.loop.status import Code, Status
     from blindgrasp.sim.recording import snapshot_from_row

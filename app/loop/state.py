@@ -13,8 +13,8 @@ from blindgrasp.app.loop.history import History
 from blindgrasp.app.loop.lockstep import GRID_DT, UNITS_PER_SAMPLE, Lockstep
 from blindgrasp.app.loop.pacer import Pacer
 from blindgrasp.app.loop.settings import Settings
-from blindgrasp.app.loop.steering import SteeringLog
 from blindgrasp.app.loop.status import Code, Situation, Status, next_status, running_or_paused
+from blindgrasp.app.loop.steering import SteeringLog
 from blindgrasp.app.loop.view import Display, LoopView
 from blindgrasp.control import Targets
 from blindgrasp.control.errors import BlindgraspError

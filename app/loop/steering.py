@@ -151,4 +151,3 @@ def setpoint_table(t: float, targets: Targets, grasp_frame) -> dict:
         entry["rotation_axis"] = _floats(vector / angle)
         entry["rotation_deg"] = float(np.degrees(angle))
     return entry
-

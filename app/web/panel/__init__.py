@@ -116,6 +116,7 @@ class Panel:
         self._released = None  # (targets, when) of a drag just ended, until a view holds them
         self._notes: dict[str, tuple[float, object]] = {}  # text -> (when, notification): repeats merge
         phone.add_phone_style(self.gui)
+        phone.frame_for_phone(client)
         self.folders: list[Folder] = [readouts.StatusLine(self), readouts.Legend(self)]
         if not app.access.everyone_steers:
             self.folders.append(presenter.PresenterFolder(self))
@@ -123,7 +124,11 @@ class Panel:
         # Export folder's last button stays the last element built (app/tools/viser_client.py waits for it).
         tabs = self.gui.add_tab_group()
         pages = (
-            ("Steer", viser.Icon.STEERING_WHEEL, (simulation.SimulationFolder, target.TargetFolder, push.PushFolder, keys.KeysHelp, keep.KeepFolder)),
+            (
+                "Steer",
+                viser.Icon.STEERING_WHEEL,
+                (simulation.SimulationFolder, target.TargetFolder, push.PushFolder, keys.KeysHelp, keep.KeepFolder),
+            ),
             ("Time", viser.Icon.CLOCK, (history.TimeFolder,)),
             ("Explain", viser.Icon.CHART_LINE, (readouts.MismatchFolder, plots.PlotsFolder)),
             ("Study", viser.Icon.TABLE, (study.StudyFolder,)),

@@ -12,9 +12,9 @@ The key map keeps clear of viser's own keyboard camera (WASD, Q/E and the arrow 
 camera, whatever modifier is held: client/src/CameraControls.tsx): the target moves on the
 I/J/K/L cluster with U/O for up and down, Shift with the same keys turns it. A key held down
 repeats at the browser's (the system's) key-repeat rate, one nudge per repeat: viser's hotkeys
-take every keydown, `repeat` or not (measured: docs/teleoperation.md); the loop applies at most
-MAX_NUDGES_S of one viewer's nudges of one key a second (the repeats between are dropped), so a held key moves the target at
-a rate known in advance whatever the system's repeat is set to.
+take every keydown, `repeat` or not (measured: docs/teleoperation.md). A panel sends at most
+MAX_NUDGES_S nudges of one key a second (the repeats between are dropped), so a held key moves
+the target at a rate known in advance whatever the system's repeat is set to.
 """
 
 from __future__ import annotations
@@ -68,7 +68,7 @@ def keys_markdown() -> str:
 
 
 def direction(text: str) -> np.ndarray:
-    """"+x" -> (1, 0, 0), "-z" -> (0, 0, -1)."""
+    """ "+x" -> (1, 0, 0), "-z" -> (0, 0, -1)."""
     unit = np.zeros(3)
     unit[AXES[text[1]]] = 1.0 if text[0] == "+" else -1.0
     return unit
@@ -92,14 +92,18 @@ class Nudges:
             gui.add_dropdown("Key step [mm]", STEPS_MM, initial_value=DEFAULT_STEP_MM, hint="one key press or button")
         )
         self.turn_step = folder.steerable(
-            gui.add_dropdown("Key turn [deg]", TURNS_DEG, initial_value=DEFAULT_TURN_DEG, hint="one key press or button")
+            gui.add_dropdown(
+                "Key turn [deg]", TURNS_DEG, initial_value=DEFAULT_TURN_DEG, hint="one key press or button"
+            )
         )
-        self.move_buttons = folder.steerable(
-            gui.add_button_group("Move x_d", DIRECTIONS, hint="one step along a world axis (keys J L, K I, U O)")
+        # (viser's button groups cannot be disabled: a spectator's are hidden, and refused if clicked)
+        self.move_buttons = gui.add_button_group(
+            "Move x_d", DIRECTIONS, hint="one step along a world axis (keys J L, K I, U O)"
         )
-        self.turn_buttons = folder.steerable(
-            gui.add_button_group("Turn R~_d", DIRECTIONS, hint="one step about a world axis (Shift + the same keys)")
+        self.turn_buttons = gui.add_button_group(
+            "Turn R~_d", DIRECTIONS, hint="one step about a world axis (Shift + the same keys)"
         )
+        self.move_buttons.visible = self.turn_buttons.visible = self.panel.steering
         self._last: dict[tuple[str, bool], float] = {}  # when each nudge of this viewer last went out
 
         @self.move_buttons.on_click
@@ -114,7 +118,7 @@ class Nudges:
         for label, hotkey, modifier in KEYS:
             command = self.panel.client.gui.add_command(
                 label,
-                description=COMMAND_HINTS.get(label.split(" ")[0], ""),
+                description=command_hint(label),
                 hotkey=hotkey,
                 modifier=modifier,
                 disabled=not self.panel.steering,
@@ -158,15 +162,21 @@ class Nudges:
     def set_steering(self, on: bool) -> None:
         for command in self.commands:
             command.disabled = not on
+        self.move_buttons.visible = self.turn_buttons.visible = on
 
 
-COMMAND_HINTS = {
-    "Target": "move x_d one key step along a world axis",
-    "Turn": "turn R~_d one key step about a world axis",
-    "Play": "run or pause the simulation",
-    "Faster": "the next speed up",
-    "Slower": "the next speed down",
-}
+def command_hint(label: str) -> str:
+    """The palette's line under a command's label."""
+    if label.startswith("Target ") and label[7:] in MOVE_KEYS:
+        return "move x_d one key step along a world axis"
+    if label.startswith("Turn "):
+        return "turn R~_d one key step about a world axis"
+    return {
+        "Play / pause": "run or pause the simulation",
+        "Target = grasp frame": "x_d, R~_d back to the grasp-time virtual frame",
+        "Faster": f"the next speed up ({', '.join(f'{s:g}' for s in SPEEDS)} x real time)",
+        "Slower": "the next speed down",
+    }[label]
 
 
 def clamp_note(view: LoopView, command: cmd.Nudge) -> str | None:
@@ -184,4 +194,3 @@ class KeysHelp(Folder):
         super().__init__(panel)
         with self.gui.add_folder("Keys", expand_by_default=False):
             self.help = self.gui.add_markdown(keys_markdown())
-
