@@ -406,7 +406,9 @@ def start_app(
 
     Args:
         scenario: A packaged scenario's name, a `.toml` path or a Scenario (as :func:`load`
-            takes); None: no scenario (the hand at its initial posture).
+            takes); None: no scenario (the hand at its initial posture). Or a saved session (a
+            Session from :func:`load`, or its file): its models (`backend` is then not used) and
+            its history, shown paused at its last instant.
         backend: `"mujoco"`, `"paper"` or `"both"` (side by side), a Backend, or a dict of
             them by name.
         on_view: Called on the simulation thread each time a frame is published (50 a second)
@@ -430,28 +432,35 @@ def start_app(
 
     Returns:
         The running app, with `app.url`, `app.server` (the viser server, for GUI elements of your
-        own), `app.loop` (the simulation) and `app.stop()`.
+        own), `app.loop` (the simulation), `app.steer(x_offset, turn)` and `app.jog(v, w, dt)`
+        (steering from a script or a device: docs/teleoperation.md) and `app.stop()`.
 
     Raises:
         ConfigError: A value out of its range (the error names the keyword).
         PortInUse: The port asked for is taken (a BlindgraspError; the error names the next one).
     """
     from blindgrasp.app.loop import commands as cmd
+    from blindgrasp.app.loop.session import Session, session_models
     from blindgrasp.app.web.server import build_app
 
+    session = None
+    if isinstance(scenario, Session):  # a saved session (blindgrasp.load): its models, its history
+        session, scenario = scenario, scenario.scenario()
     scenario = None if scenario is None else load(scenario)
+    if isinstance(scenario, Session):  # a session file's path
+        session, scenario = scenario, scenario.scenario()
     if backend == "both" and dt is not None:
         raise ConfigError("dt: with backend 'both' each model keeps its own step (leave dt out)")
     port = _check("port", port, 0, 65535, kind=int)
     max_viewers = _check("max_viewers", max_viewers, *MAX_VIEWERS_RANGE, kind=int)
-    models = models_of(backend, dt, control_every)
+    models = models_of(backend, dt, control_every) if session is None else session_models(session)
     app = build_app(
         models,
         scenario,
         host,
         port if port is not None else DEFAULT_PORT,
         port is not None,
-        start_on_first_viewer=wait_for_viewer,
+        start_on_first_viewer=wait_for_viewer and session is None,
         presenter_key=presenter_key,
         open_access=open_access,
         max_viewers=max_viewers,
@@ -459,7 +468,9 @@ def start_app(
     app.study = study
     if on_view is not None:
         app.loop.add_publisher(on_view)
-    if not wait_for_viewer and scenario is not None:
+    if session is not None:  # shown paused at its last instant: scrub, replay, resume from any
+        app.loop.execute(cmd.OpenSession(session))
+    elif not wait_for_viewer and scenario is not None:
         app.loop.submit(cmd.RunTimeline())
     app.loop.start()
     return app

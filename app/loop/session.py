@@ -257,49 +257,6 @@ def _change_table(change) -> dict:
     return entry
 
 
-def restore_session(state, session: Session) -> float:
-    """Put a session back into the loop's state (on the simulation thread, or before it starts):
-    its history, its branches, the live models at its last saved instant, paused there. The
-    state's models must be the session's (make them with `session_models`). Its last instant [s]."""
-    from blindgrasp.app.loop import commands as cmd
-    from blindgrasp.app.loop.handlers import resume_from_here
-    from blindgrasp.app.loop.history import history_columns
-    from blindgrasp.app.loop.status import Code, Status
-    from blindgrasp.sim.recording import snapshot_from_row
-
-    if list(state.models) != session.models:
-        raise SessionError(f"the session ran {', '.join(session.models)}, this app {', '.join(state.models)}")
-    expected = history_columns(state.models)
-    for name, (shape, dtype) in expected.items():
-        column = session.columns.get(name)
-        if column is None or column.shape[1:] != tuple(shape) or column.dtype != np.dtype(dtype):
-            raise SessionError(f"the session's column {name!r} does not fit this version's models")
-    n = len(session.columns["t"])
-    if n < 1 or any(len(c) != n for c in session.columns.values()):
-        raise SessionError("the session's columns are of different lengths")
-    if not np.all(np.isfinite(session.columns["t"])) or np.any(np.diff(session.columns["t"]) <= 0):
-        raise SessionError("the session's times are not increasing")
-    state.scenario = session.scenario()
-    state.timeline_ran = False
-    history = state.history
-    history.clear()
-    history.recording.add_block({name: session.columns[name] for name in expected})
-    history.recording.first = snapshot_from_row(history.recording.row(0), "")
-    history.references = {
-        name: snapshot_from_row(history.recording.row(0), "" if name == state.primary else f"{name}:")
-        for name in state.models
-    }
-    state.pacer.speed = float(session.meta.get("speed", 1.0))
-    state.show(n - 1)
-    resume_from_here(cmd.ResumeFromHere(), state)  # the live models at the last instant ...
-    state.running = False  # ... paused there
-    history.branches = [float(b) for b in session.meta.get("branches", [])]
-    t = float(session.columns["t"][-1])
-    state.status = Status(Code.SHOWING, t=t)
-    state.steering.inexact.add("the steering before the session was opened (the session file keeps it)")
-    return t
-
-
 def session_models(session: Session) -> dict:
     """The models a session ran, with its steps."""
     from blindgrasp.sim.backends import make_backend

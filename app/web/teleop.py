@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -18,9 +17,6 @@ from blindgrasp.app.loop import commands as cmd
 from blindgrasp.control import Targets
 from blindgrasp.control.errors import BlindgraspError, ConfigError
 from blindgrasp.control.gains import clamp_targets
-
-if TYPE_CHECKING:
-    from blindgrasp.app.web.server import App
 
 JOG_MAX_DT = 0.5  # s: one jog integrates the rates over at most this long (a stalled script is not a leap)
 JOG_MAX_SPEED = 0.1  # m/s
@@ -43,13 +39,13 @@ def _vector(name: str, value, bound: float) -> np.ndarray:
     return v
 
 
-def _may_steer(app: App, viewer: int | None) -> None:
+def _may_steer(app, viewer: int | None) -> None:
     if viewer is not None and not app.access.can_steer(viewer):
         raise NotSteering(f"viewer {viewer} may not steer (a spectator): the presenter gives the controls")
 
 
 def steer(
-    app: App,
+    app,
     x_offset: Sequence[float] | None = None,
     turn: Sequence[float] | None = None,
     *,
@@ -70,7 +66,7 @@ def steer(
 
 
 def jog(
-    app: App,
+    app,
     v: Sequence[float] = (0.0, 0.0, 0.0),
     w: Sequence[float] = (0.0, 0.0, 0.0),
     dt: float = 0.02,
