@@ -33,6 +33,7 @@ PAGES = (
     "studies",
     "models",
     "time-travel",
+    "teleoperation",
     "cli",
     "api",
     "formats",
