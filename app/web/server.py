@@ -433,11 +433,10 @@ def serve(
     app.loop.start()
     names = ", ".join(app.loop.view.snapshots)
     what = f"lesson {lesson.name}" if lesson is not None else f"scenario {scenario.name if scenario else '-'}"
-    print(
-        f"blindgrasp: open {app.url} (backend {names}, {what}; it starts "
-        "when the first viewer's page has drawn); Ctrl+C stops",
-        flush=True,
-    )
+    when = "it starts when the first viewer's page has drawn"
+    if session is not None:
+        when = f"a saved session, paused at t = {app.loop.view.t:.3f} s"
+    print(f"blindgrasp: open {app.url} (backend {names}, {what}; {when}); Ctrl+C stops", flush=True)
     previous = signal.signal(signal.SIGTERM, _terminated)  # SIGTERM stops like Ctrl+C: exports cleaned up
     try:
         while True:
