@@ -13,14 +13,15 @@ from collections.abc import Callable
 import numpy as np
 
 from blindgrasp.app.loop import commands as cmd
-from blindgrasp.app.loop.history import prefix
+from blindgrasp.app.loop.history import history_columns, prefix
 from blindgrasp.app.loop.lockstep import GRID_DT, Lockstep
+from blindgrasp.app.loop.session import Session, SessionError
 from blindgrasp.app.loop.state import LoopState
 from blindgrasp.app.loop.status import Code, Status, running_or_paused
 from blindgrasp.control import Targets
 from blindgrasp.control.errors import BlindgraspError
-from blindgrasp.control.gains import GAIN_SIZES
-from blindgrasp.control.rotations import quat_to_matrix
+from blindgrasp.control.gains import GAIN_SIZES, clamp_targets
+from blindgrasp.control.rotations import quat_to_matrix, rotation_from_vector_deg
 from blindgrasp.sim.backends.snapshot import FlatSnapshots, snapshot_row
 from blindgrasp.sim.recording import snapshot_from_row
 
@@ -108,6 +109,7 @@ def reset(command: cmd.Reset, s: LoopState) -> Changed:
 @handles(cmd.SetSpeed)
 def set_speed(command: cmd.SetSpeed, s: LoopState) -> Changed:
     s.pacer.speed = command.speed
+    s.steering.add(s.sim_t, "speed", command.speed)
     return Changed.CLOCK
 
 
@@ -142,6 +144,25 @@ def set_target(command: cmd.SetTarget, s: LoopState) -> Changed:
         s.timeline_ran = False
         s.status = Status(Code.TIMELINE_STOPPED)
     s.change("targets", lambda settings: command.targets, source=command.source)
+    return Changed.NOTHING
+
+
+@handles(cmd.Nudge)
+def nudge(command: cmd.Nudge, s: LoopState) -> Changed:
+    """The target in force (the one shown, while rewound) moved and turned, then clamped."""
+    grasp = s.backend.grasp_frame
+    offset, turn = np.asarray(command.offset), np.asarray(command.turn)
+
+    def moved(settings) -> Targets:
+        now = settings.targets
+        turned = rotation_from_vector_deg(turn) @ now.r_d if np.any(turn) else now.r_d
+        return clamp_targets(Targets(now.x_d + offset, turned), grasp)[0]
+
+    if s.lockstep.timelines is not None and s.mode == "live":  # a person's: it takes over the timeline
+        s.lockstep.stop_timeline()
+        s.timeline_ran = False
+        s.status = Status(Code.TIMELINE_STOPPED)
+    s.change("targets", moved, source=command.source)
     return Changed.NOTHING
 
 
@@ -211,6 +232,49 @@ def load_scenario(command: cmd.LoadScenario, s: LoopState) -> Changed:
     return Changed.CLOCK
 
 
+@handles(cmd.OpenSession)
+def open_session(command: cmd.OpenSession, s: LoopState) -> Changed:
+    restore_session(s, command.session)
+    return Changed.CLOCK | Changed.VIEW
+
+
+def restore_session(state, session: Session) -> float:
+    """Put a session back into the loop's state (on the simulation thread, or before it starts):
+    its history, its branches, the live models at its last saved instant, paused there. The
+    state's models must be the session's (make them with `session_models`). Its last instant [s]."""
+    if list(state.models) != session.models:
+        raise SessionError(f"the session ran {', '.join(session.models)}, this app {', '.join(state.models)}")
+    expected = history_columns(state.models)
+    for name, (shape, dtype) in expected.items():
+        column = session.columns.get(name)
+        if column is None or column.shape[1:] != tuple(shape) or column.dtype != np.dtype(dtype):
+            raise SessionError(f"the session's column {name!r} does not fit this version's models")
+    n = len(session.columns["t"])
+    if n < 1 or any(len(c) != n for c in session.columns.values()):
+        raise SessionError("the session's columns are of different lengths")
+    if not np.all(np.isfinite(session.columns["t"])) or np.any(np.diff(session.columns["t"]) <= 0):
+        raise SessionError("the session's times are not increasing")
+    state.scenario = session.scenario()
+    state.timeline_ran = False
+    history = state.history
+    history.clear()
+    history.recording.add_block({name: session.columns[name] for name in expected})
+    history.recording.first = snapshot_from_row(history.recording.row(0), "")
+    history.references = {
+        name: snapshot_from_row(history.recording.row(0), "" if name == state.primary else f"{name}:")
+        for name in state.models
+    }
+    state.pacer.speed = float(session.meta.get("speed", 1.0))
+    state.show(n - 1)
+    resume_from_here(cmd.ResumeFromHere(), state)  # the live models at the last instant ...
+    state.running = False  # ... paused there
+    history.branches = [float(b) for b in session.meta.get("branches", [])]
+    t = float(session.columns["t"][-1])
+    state.status = Status(Code.SHOWING, t=t)
+    state.steering.inexact.add("the steering before the session was opened (the session file keeps it)")
+    return t
+
+
 # -- time travel ----------------------------------------------------------------------------------------
 @handles(cmd.Scrub)
 def scrub(command: cmd.Scrub, s: LoopState) -> Changed:
@@ -269,6 +333,8 @@ def resume_from_here(command, s: LoopState) -> Changed:
     lock.stop_timeline()
     if math.isfinite(start) and not by_hand:
         s.start_timeline(start, resume=True)
+    s.steering.truncate(t)  # the steering kept: up to the branch, then what the branch runs with
+    s.steering.settings(t, s.settings, s.speed, lock.taps[s.primary].wrench_at(lock.backend.steps))
     s.live = FlatSnapshots({name: snapshot_row(snapshot_from_row(row, prefix(name, s.primary))) for name in s.models})
     s.diverged = False
     s.running = True
@@ -292,6 +358,7 @@ def tap(command: cmd.Tap, s: LoopState) -> Changed:
 @handles(cmd.PushDrag)
 def push_drag(command: cmd.PushDrag, s: LoopState) -> Changed:
     s.live_only("the push")
+    s.steering.inexact.add("the push gizmo's spring")
     rotation = quat_to_matrix(np.asarray(command.wxyz, dtype=float))
     s.lockstep.push(np.asarray(command.position, dtype=float), rotation)
     return Changed.NOTHING

@@ -137,6 +137,20 @@ class App:
         with contextlib.redirect_stdout(sys.stderr):
             self.server.stop()
 
+    # -- steering from a script or a device (app/web/teleop.py) ----------------------------------------
+    def steer(self, x_offset=None, turn=None, *, viewer: int | None = None):
+        """Set the target as the Target folder's boxes do (x_offset [m] from x_M(0), turn [deg], a
+        rotation vector of R~(0)); through the loop's queue, clamped; (targets, clamp note)."""
+        from blindgrasp.app.web import teleop
+
+        return teleop.steer(self, x_offset, turn, viewer=viewer)
+
+    def jog(self, v=(0.0, 0.0, 0.0), w=(0.0, 0.0, 0.0), dt: float = 0.02, *, viewer: int | None = None) -> None:
+        """Move the target at v [m/s] and turn it at w [deg/s] for dt [s] (app/web/teleop.py)."""
+        from blindgrasp.app.web import teleop
+
+        teleop.jog(self, v, w, dt, viewer=viewer)
+
     # -- viewers (viser's event loop) -------------------------------------------------------------
     async def _connect(self, client: viser.ClientHandle) -> None:
         if not self.access.admit(client.client_id):
@@ -394,6 +408,7 @@ def serve(
     study: str | None = None,
     allow_origins: tuple[str, ...] = (),
     lesson: Lesson | None = None,
+    session=None,
 ) -> int:
     app = build_app(
         models,
@@ -401,7 +416,7 @@ def serve(
         host,
         port,
         explicit_port,
-        start_on_first_viewer=True,
+        start_on_first_viewer=session is None,
         presenter_key=presenter_key,
         open_access=open_access,
         max_viewers=max_viewers,
@@ -410,17 +425,18 @@ def serve(
     app.study = study
     if lesson is not None:  # its first chapter, held until the first viewer's page has drawn
         app.lesson.open(lesson)
+    if session is not None:  # a saved session: its history, paused at its last instant
+        app.loop.execute(cmd.OpenSession(session))
     message = host_warning(host, app.access)
     if message:
         print(message, file=sys.stderr, flush=True)
     app.loop.start()
     names = ", ".join(app.loop.view.snapshots)
     what = f"lesson {lesson.name}" if lesson is not None else f"scenario {scenario.name if scenario else '-'}"
-    print(
-        f"blindgrasp: open {app.url} (backend {names}, {what}; it starts "
-        "when the first viewer's page has drawn); Ctrl+C stops",
-        flush=True,
-    )
+    when = "it starts when the first viewer's page has drawn"
+    if session is not None:
+        when = f"a saved session, paused at t = {app.loop.view.t:.3f} s"
+    print(f"blindgrasp: open {app.url} (backend {names}, {what}; {when}); Ctrl+C stops", flush=True)
     previous = signal.signal(signal.SIGTERM, _terminated)  # SIGTERM stops like Ctrl+C: exports cleaned up
     try:
         while True:
