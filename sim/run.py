@@ -31,6 +31,15 @@ RECORDED = TRAJECTORY + EXTRA + ("constraint_residual",)
 # each contact's displacement over its face, the slip (sim/explain.py).
 EXPLAINED = ("x_est", "R_est", "roll", "slip")
 DRAWN = ("x0", "contact_point", "contact_normal", "in_contact")  # what a replay draws beyond RECORDED
+
+
+def trajectory_names(available) -> tuple[str, ...]:
+    """The arrays (and, flattened, the CSV's columns) a trajectory file holds: TRAJECTORY, then
+    those of EXPLAINED that `available` (names, or a dict of arrays) has. `blindgrasp run` and the
+    page's CSV / npz downloads both write exactly these."""
+    return TRAJECTORY + tuple(k for k in EXPLAINED if k in available and k not in TRAJECTORY)
+
+
 RECOVERED_M = 1e-3  # "recovered": back within 1 mm of x_d after the last disturbance
 RECORD_DT = 1e-3  # s of simulated time between the samples of a headless run
 # summary.json's keys, in its order (read by other tools, and the columns of a sweep's results.csv).

@@ -163,7 +163,7 @@ def test_export_while_running_loads_back(loop):
     buf = io.BytesIO()
     np.savez(buf, **data)
     with np.load(io.BytesIO(buf.getvalue())) as npz:
-        assert set(npz.files) == set(TRAJECTORY)
+        assert set(npz.files) == set(export_names(view.snapshots, view.primary))
         assert npz["q"].shape == (n, 13) and npz["R"].shape == (n, 3, 3)
         assert np.all(np.diff(npz["t"]) > 0)
     csv = csv_bytes(data, TRAJECTORY).decode().splitlines()

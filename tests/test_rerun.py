@@ -102,6 +102,12 @@ def test_run_rrd_loads_back_with_the_scene_and_every_series(tmp_path):
     np.testing.assert_allclose(
         entities["world/virtual_frame"]["Transform3D:translation"][last][0], npz["x_m"][last], atol=1e-7
     )
+    known = np.isfinite(npz["x_est"]).all(axis=1)  # the estimated frame where the observer ran
+    assert known.sum() > 10
+    np.testing.assert_array_equal(entities["world/estimated_frame"]["sim_time"], t_ns[known])
+    np.testing.assert_allclose(
+        entities["world/estimated_frame"]["Transform3D:translation"][last][0], npz["x_est"][last], atol=1e-7
+    )
     forces = np.linalg.norm(entities["world/contacts"]["Arrows3D:vectors"][last], axis=1)
     np.testing.assert_allclose(forces, np.maximum(npz["f"][last], 0) * FORCE_SCALE + 1e-5, rtol=1e-5)
     m = mujoco.MjModel.from_xml_path(str(HAND_XML))
@@ -181,3 +187,4 @@ def test_the_app_downloads_an_rrd_and_says_how_to_get_the_extra(app, tmp_path, m
     assert rows > 20
     for name in SCENE:
         assert len(entities[name]["sim_time"]) == rows, name
+    assert len(entities["world/estimated_frame"]["sim_time"]) > 10  # the page's download draws the estimate too

@@ -29,7 +29,9 @@ import viser
 from blindgrasp.app.web import viser_private
 from blindgrasp.sim.output.files import csv_columns, write_csv
 from blindgrasp.sim.output.video import SPEED_RANGE, VIDEO_COLUMNS  # noqa: F401 (VIDEO_COLUMNS: the server's)
-from blindgrasp.sim.run import TRAJECTORY
+from blindgrasp.sim.backends.snapshot import SNAPSHOT_COLUMNS
+from blindgrasp.sim.explain import roll_since, tips_in_object
+from blindgrasp.sim.run import TRAJECTORY, trajectory_names  # noqa: F401 (TRAJECTORY: the tests')
 from blindgrasp.sim.study.pool import die_with_parent
 from blindgrasp.sim.views import FIRST_VIEW
 
@@ -72,18 +74,47 @@ def video_window(t: np.ndarray, speed: float, seconds: float = VIDEO_S) -> tuple
 
 
 def export_names(models, primary: str) -> list[str]:
-    """The recording's columns an export holds: the npz contract's arrays of the primary model,
-    then those of a second model (its columns "paper:q" ...)."""
-    names = list(TRAJECTORY)
+    """The arrays an export holds: exactly those `blindgrasp run` writes (sim.run.trajectory_names)
+    of the primary model, then those of a second model (its columns "paper:q" ...)."""
+    own = trajectory_names(set(SNAPSHOT_COLUMNS) | set(DERIVED))
+    names = list(own)
     for model in models:
         if model != primary:
-            names += [f"{model}:{k}" for k in TRAJECTORY if k != "t"]
+            names += [f"{model}:{k}" for k in own if k != "t"]
     return names
 
 
-def export_arrays(recording, names) -> dict[str, np.ndarray]:
-    """Those columns as the file's arrays: the contract's names, then paper_q, paper_x, ..."""
-    return {k.replace(":", "_"): v for k, v in recording.data(names=names).items()}
+# Arrays of the run's files that the page's recording does not keep but computes from what it
+# keeps: name -> the columns it is computed from (in export_arrays).
+DERIVED = {"roll": ("x0", "x", "R")}
+
+
+def export_arrays(recording, names, references=None) -> dict[str, np.ndarray]:
+    """Those arrays as the file's: the contract's names, then paper_q, paper_x, ... `roll` (each
+    contact's move over its face since the grasp) is computed from the tip centres, against each
+    model's sample at t = 0 in `references` (column prefix -> Snapshot: "" the primary's, "paper:"
+    a second model's; without one, against the first row kept)."""
+    wanted = [k for k in names if k.rsplit(":", 1)[-1] not in DERIVED]
+    needed = list(wanted)
+    for k in names:
+        base = k.rsplit(":", 1)[-1]
+        if base in DERIVED:
+            prefix = k[: len(k) - len(base)]
+            needed += [prefix + c for c in DERIVED[base] if prefix + c not in needed]
+    data = recording.data(names=needed)
+    out = {}
+    for k in names:
+        base = k.rsplit(":", 1)[-1]
+        if base == "roll":
+            prefix = k[: len(k) - len(base)]
+            c = tips_in_object(data[prefix + "x0"], data[prefix + "x"], data[prefix + "R"])
+            ref = (references or {}).get(prefix)
+            grasp = tips_in_object(ref.x0, ref.x, ref.R) if ref is not None else c[0]
+            value = roll_since(c, grasp).astype(np.float32) if len(c) else np.zeros((0, 3, 2), np.float32)
+        else:
+            value = data[k]
+        out[k.replace(":", "_")] = value
+    return out
 
 
 def write_npz(path: Path, data: dict[str, np.ndarray]) -> None:

@@ -269,6 +269,7 @@ class App:
         if len(recording) < 2:
             return "nothing recorded yet"
         models, primary = list(shown.snapshots), shown.primary
+        references = {("" if m == primary else f"{m}:"): snap for m, snap in shown.references.items()}
         if kind == "mp4":  # the primary model's drawn columns of the last VIDEO_S seconds of video
             names, meta = list(VIDEO_COLUMNS), video_meta(shown, view)
         elif kind in ("html", "rrd"):  # every column the scene draws, of every model
@@ -287,7 +288,7 @@ class App:
         def arrays() -> dict:
             if names is None:
                 return {k.replace(":", "_"): v for k, v in recording.data().items() if not k.endswith("state")}
-            return export_arrays(recording, names)
+            return export_arrays(recording, names, references)
 
         def done(error: str | None) -> None:  # (the exporter calls this on the event loop)
             if error:

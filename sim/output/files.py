@@ -61,10 +61,10 @@ def write_trajectory(out: Path, data: dict[str, np.ndarray], names) -> list[Path
 def write_outputs(result, out: Path, figures: bool = True, fmt=None) -> list[Path]:
     """Everything `blindgrasp run` writes for a RunResult (sim.run), each file atomically; the
     figures as fmt (a FigureFormat; default PNG) says."""
-    from blindgrasp.sim.run import EXPLAINED, TRAJECTORY
+    from blindgrasp.sim.run import EXPLAINED, trajectory_names
 
     out = check_output_dir(out)
-    names = TRAJECTORY + tuple(k for k in EXPLAINED if k in result.data and k not in TRAJECTORY)
+    names = trajectory_names(result.data)
     written = write_trajectory(out, result.data, names)
     written.append(write_json(out / SUMMARY, result.summary))
     if figures and result.data["t"].size > 1:

@@ -8,6 +8,8 @@ world/paper/object, plots/paper/f/index, ...):
 - world/object_frame    the true frame (x, R), axes 30 mm
 - world/virtual_frame   the virtual frame (x_M, R~) the controller builds (17), (19)-(21), axes 40 mm
 - world/target          the target (x_d, R~_d), axes 20 mm
+- world/estimated_frame the blind observer's estimate (x_est, R_est: control/observer.py), axes
+                        28 mm, where the run recorded it (from the observer's start on)
 - world/hand/tips       the fingertip spheres (Ellipsoids3D, radii r_j of the model) at x_0j
 - world/hand/links      the links of the three flexion joints (9 segments, the model's capsule radii)
 - world/contacts        the normal force of each fingertip on the object, an arrow from p_j along
@@ -37,14 +39,20 @@ from blindgrasp.control.paths import HAND_XML
 from blindgrasp.sim.output.atomic import write_atomic
 from blindgrasp.sim.views import DETACHED_COLOR as DETACHED_RGB
 from blindgrasp.sim.views import FINGER_COLORS as FINGER_RGB
-from blindgrasp.sim.views import FIRST_VIEW, FORCE_SCALE, TARGET_AXES, TRUE_AXES, VIEWS, VIRTUAL_AXES
+from blindgrasp.sim.views import ESTIMATED_AXES, FIRST_VIEW, FORCE_SCALE, TARGET_AXES, TRUE_AXES, VIEWS, VIRTUAL_AXES
 
 TIMELINE = "sim_time"
 INSTALL = "pip install 'blindgrasp[rerun]'"
 FINGER_COLORS = np.array([(*c, 255) for c in FINGER_RGB], dtype=np.uint8)  # RGBA
 DETACHED_COLOR = (*DETACHED_RGB, 255)
 EYE_OFFSET = 1.5 * VIEWS[FIRST_VIEW]  # m from the object at t = 0: the web app's first (three-quarter) view
-AXES_M = {"object_frame": TRUE_AXES[0], "virtual_frame": VIRTUAL_AXES[0], "target": TARGET_AXES[0]}
+AXES_M = {
+    "object_frame": TRUE_AXES[0],
+    "virtual_frame": VIRTUAL_AXES[0],
+    "target": TARGET_AXES[0],
+    "estimated_frame": ESTIMATED_AXES[0],
+}
+ESTIMATE_COLUMNS = ("x_est", "R_est")  # drawn when recorded (the observer's pose; NaN before it starts)
 VECTOR_PARTS, PUSH_PARTS = ("x", "y", "z"), ("fx", "fy", "fz", "tx", "ty", "tz")
 # What the 3-D scene draws: the arrays a run must have recorded (sim/run.py RECORDED + DRAWN).
 SCENE_COLUMNS = ("t", "q", "x0", "x", "R", "x_m", "r_virtual", "x_d", "r_d", "f", "contact_point", "contact_normal")
@@ -157,6 +165,17 @@ def log_model(rr, rec, data: dict[str, np.ndarray], key, geometry: Geometry, pre
         rec.send_columns(
             f"{w}{entity}", times, rr.Transform3D.columns(translation=col[position], quaternion=quaternion)
         )
+    if all(key(name) in data for name in ESTIMATE_COLUMNS):  # the estimate, at the samples that have one
+        x_est = np.asarray(data[key("x_est")], dtype=np.float64)
+        R_est = np.asarray(data[key("R_est")], dtype=np.float64)
+        known = np.isfinite(x_est).all(axis=1) & np.isfinite(R_est).reshape(n, -1).all(axis=1)
+        if known.any():
+            rec.log(f"{w}estimated_frame", rr.TransformAxes3D(axis_length=AXES_M["estimated_frame"]), static=True)
+            at = [rr.TimeColumn(TIMELINE, duration=np.round(t[known] * 1e9).astype("timedelta64[ns]"))]
+            quaternion = Rotation.from_matrix(R_est[known]).as_quat()
+            rec.send_columns(
+                f"{w}estimated_frame", at, rr.Transform3D.columns(translation=x_est[known], quaternion=quaternion)
+            )
     tip_colors = FINGER_COLORS.copy()
     tip_colors[:, 3] = 150  # see-through: the contact arrows and the frames inside show
     rec.log(
