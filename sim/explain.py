@@ -130,6 +130,24 @@ def object_targets(data: dict) -> tuple[np.ndarray, np.ndarray]:
     return x_obj_d, Q @ data["R"][0]
 
 
+def object_goal_of(x_d, r_d, grasp) -> tuple[np.ndarray, np.ndarray]:
+    """x_obj_d, R_obj_d of the set-points x_d, R~_d (one (3,), (3, 3) or many, a leading n) against
+    the grasp-time sample `grasp` (a Snapshot: x, R, x_m, r_virtual): the object asked for the moves
+    asked of the virtual frame (control/steer.py), x(0) + (x_d - x_M(0)) and R~_d R~(0)^T R(0)."""
+    x_d, r_d = np.asarray(x_d, dtype=float), np.asarray(r_d, dtype=float)
+    return grasp.x + (x_d - grasp.x_m), r_d @ (grasp.r_virtual.T @ grasp.R)
+
+
+def object_error(x, R, x_d, r_d, grasp) -> tuple[np.ndarray | float, np.ndarray | float]:
+    """The object against its set-point (object_goal_of): the angle [deg] and the distance [m], of
+    one sample or many (a leading n); at a run's end they are the summary's object_angle_error_deg
+    and object_position_error_m."""
+    x_obj_d, R_obj_d = object_goal_of(x_d, r_d, grasp)
+    angle = rotation_angle_deg(np.asarray(R, dtype=float) @ np.swapaxes(R_obj_d, -1, -2))
+    distance = np.linalg.norm(np.asarray(x, dtype=float) - x_obj_d, axis=-1)
+    return angle, (float(distance) if np.ndim(distance) == 0 else distance)
+
+
 def summary_values(data: dict, mismatch_deg: float) -> dict:
     """The summary keys of the explanation and the observer (sim/run.py SUMMARY_KEYS)."""
     t = data["t"]

@@ -27,7 +27,7 @@ def test_the_page_exports_have_the_runs_names(app, tmp_path):
     assert wait_until(lambda: len(loop.view.recording) > 20)
     clients = [ViserTestClient(app.server.get_port()) for _ in range(2)]
     try:
-        for client, label in zip(clients, ("Download npz", "Download CSV")):
+        for client, label in zip(clients, ("Download npz", "Download CSV"), strict=True):
             client.click(client.gui_uuid(label))
         (npz_name, npz_bytes), (csv_name, csv_bytes) = (downloaded(c) for c in clients)
     finally:

@@ -27,10 +27,10 @@ import numpy as np
 import viser
 
 from blindgrasp.app.web import viser_private
-from blindgrasp.sim.output.files import csv_columns, write_csv
-from blindgrasp.sim.output.video import SPEED_RANGE, VIDEO_COLUMNS  # noqa: F401 (VIDEO_COLUMNS: the server's)
 from blindgrasp.sim.backends.snapshot import SNAPSHOT_COLUMNS
 from blindgrasp.sim.explain import roll_since, tips_in_object
+from blindgrasp.sim.output.files import csv_columns, write_csv
+from blindgrasp.sim.output.video import SPEED_RANGE, VIDEO_COLUMNS  # noqa: F401 (VIDEO_COLUMNS: the server's)
 from blindgrasp.sim.run import TRAJECTORY, trajectory_names  # noqa: F401 (TRAJECTORY: the tests')
 from blindgrasp.sim.study.pool import die_with_parent
 from blindgrasp.sim.views import FIRST_VIEW

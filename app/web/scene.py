@@ -25,7 +25,7 @@ from blindgrasp.control.kinematics import FINGER_SLICES, HandKinematics, tip_pos
 from blindgrasp.control.rotations import exp3, log3, matrix_to_quat, quat_to_matrix
 from blindgrasp.sim.backends.fingertip import FACE_AXIS, FACE_SIGN
 from blindgrasp.sim.backends.snapshot import Snapshot
-from blindgrasp.sim.explain import roll_since, roll_vectors, tips_in_object
+from blindgrasp.sim.explain import object_goal_of, roll_since, roll_vectors, tips_in_object
 from blindgrasp.sim.views import (  # noqa: F401 (their home)
     DETACHED_COLOR,
     ESTIMATED_AXES,
@@ -68,6 +68,7 @@ TERM_COLORS = np.array([[40, 190, 90], [40, 120, 255], [240, 60, 40]], dtype=np.
 PUSH_SCALE = 0.05  # m of push arrow per N: a 0.3 N tap draws 15 mm (the object is 35 mm)
 PUSH_COLOR = (250, 120, 0)
 OBJECT_SIZE = (0.035, 0.020, 0.035)
+GOAL_AXES = (1.3 * TRUE_AXES[0], 0.0006)  # the object's set-point frame (steering the object) [m]
 GIZMO_SCALE = 0.03  # m: the handles' arrows reach past the 35 mm object's faces, so they stand clear of it
 
 
@@ -183,6 +184,12 @@ class HandScene:
             f"{p}/virtual_frame_triangle", np.zeros((3, 2, 3)), (235, 170, 235), thickness=0.0004
         )
         self.magnify = False
+        # While the set-points steer the object: where the object is asked to be (x_obj_d, R_obj_d of
+        # sim/explain.py), in the target's colour with the true frame's axes, so that the object's
+        # arrival shows as its frame meeting this one (server-scoped: clear of each viewer's gizmo);
+        # its axes thinner than the true ones and longer, so that their amber ends show past them.
+        self.steer_object = False
+        self.object_goal = add_mono_frame(scene, f"{p}/object_goal", FRAME_COLORS["target"], GOAL_AXES, visible=False)
         # Each contact point's move over its face since the grasp (x ROLL_SCALE), in the object's frame.
         self.roll = scene.add_arrows(
             f"{p}/object/roll",
@@ -253,6 +260,7 @@ class HandScene:
             self.object_frame,
             self.virtual_frame,
             self.estimated_frame,
+            self.object_goal,
             self.roll,
             self.triangle,
             self.contacts,
@@ -329,6 +337,12 @@ class HandScene:
             self.traces.points = traces
         self.traces.visible = traces is not None and len(traces) > 1
         self._update_push(snap)
+        goal = self.steer_object and reference is not None
+        if goal:
+            x_obj_d, R_obj_d = object_goal_of(snap.x_d, snap.r_d, reference)
+            self.object_goal.position, self.object_goal.wxyz = x_obj_d, matrix_to_quat(R_obj_d)
+        if self.object_goal.visible != goal:
+            self.object_goal.visible = goal
         if self.target is not None:
             self.target.position, self.target.wxyz = gizmo_pose(Targets(snap.x_d, snap.r_d), self.r_virtual0)
 
@@ -402,22 +416,37 @@ def estimate_of(snap: Snapshot) -> tuple[np.ndarray, np.ndarray] | None:
     return np.asarray(x_est, dtype=float), np.asarray(R_est, dtype=float)
 
 
+def gizmo_look(enabled: bool, size: float = 1.0, hidden: bool = False) -> dict:
+    """The /target gizmo's props for a viewer who steers (enabled) or watches, at `size` times
+    GIZMO_SCALE; hidden: no handles drawn at all (the target frame under it stays)."""
+    handles = enabled and not hidden
+    return {
+        "scale": GIZMO_SCALE * size,
+        "disable_axes": not handles,
+        "disable_sliders": not handles,
+        "disable_rotations": not handles,
+        "opacity": 1.0 if handles else 0.35,
+    }
+
+
 def add_target_gizmo(
-    client: viser.ClientHandle, r_virtual0: np.ndarray, targets: Targets, enabled: bool
+    client: viser.ClientHandle,
+    r_virtual0: np.ndarray,
+    targets: Targets,
+    enabled: bool,
+    size: float = 1.0,
+    hidden: bool = False,
 ) -> viser.TransformControlsHandle:
-    """One viewer's /target gizmo and its ghost frame /target/ghost (R~_d drawn at x_d)."""
+    """One viewer's /target gizmo and its ghost frame /target/ghost (R~_d drawn at x_d), at `size`
+    times GIZMO_SCALE, its handles not drawn when `hidden` (gizmo_look)."""
     position, wxyz = gizmo_pose(targets, r_virtual0)
     gizmo = client.scene.add_transform_controls(
         "/target",
-        scale=GIZMO_SCALE,
         line_width=2.0,
         depth_test=False,
         position=position,
         wxyz=wxyz,
-        disable_axes=not enabled,
-        disable_sliders=not enabled,
-        disable_rotations=not enabled,
-        opacity=1.0 if enabled else 0.35,
+        **gizmo_look(enabled, size, hidden),
     )
     add_mono_frame(client.scene, "/target/ghost", FRAME_COLORS["target"], TARGET_AXES, wxyz=matrix_to_quat(r_virtual0))
     return gizmo

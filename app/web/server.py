@@ -27,7 +27,7 @@ from blindgrasp.app.web.events import EventLoop
 from blindgrasp.app.web.export import VIDEO_COLUMNS, Exporter, export_arrays, export_names, video_meta
 from blindgrasp.app.web.panel import Panel, Shared
 from blindgrasp.app.web.panel.plots import PLOT_HZ, plot_data
-from blindgrasp.app.web.panel.readouts import mismatch_markdown
+from blindgrasp.app.web.panel.readouts import mismatch_markdown, object_markdown
 from blindgrasp.app.web.panel.status import status_markdown
 from blindgrasp.app.web.scene import FIRST_VIEW, FOV_DEG, GRASP_CENTRE, VIEWS, HandScene, traces_of
 from blindgrasp.app.web.traffic import QueueWatch
@@ -220,7 +220,10 @@ class App:
                 name: self._guarded(lambda n=name: trail_window(view, n)) if display.trails else None
                 for name in view.snapshots
             }
-        shared = Shared(view, self._guarded(lambda: status_markdown(view)) or "", mismatch, plots, readout_due)
+        headline = (self._guarded(lambda: object_markdown(view)) or "") if readout_due else ""
+        shared = Shared(
+            view, self._guarded(lambda: status_markdown(view)) or "", mismatch, plots, readout_due, headline
+        )
         self.events.run(self._write, view, shared, traces, trails)
 
     def _write(self, view: LoopView, shared: Shared, traces, trails) -> None:
@@ -237,6 +240,7 @@ class App:
         with self.server.atomic():
             for name, scene in self.scenes.items():
                 scene.magnify = view.display.magnify
+                scene.steer_object = getattr(view.settings, "steer", "virtual") == "object"
                 scene.update(
                     view.snapshots[name],
                     view.display.forces,

@@ -38,8 +38,8 @@ from blindgrasp.control.kinematics import FINGER_SLICES, FINGERS, TIP_GEOMS, Han
 from blindgrasp.control.paths import HAND_XML
 from blindgrasp.sim.output.atomic import write_atomic
 from blindgrasp.sim.views import DETACHED_COLOR as DETACHED_RGB
-from blindgrasp.sim.views import FINGER_COLORS as FINGER_RGB
 from blindgrasp.sim.views import ESTIMATED_AXES, FIRST_VIEW, FORCE_SCALE, TARGET_AXES, TRUE_AXES, VIEWS, VIRTUAL_AXES
+from blindgrasp.sim.views import FINGER_COLORS as FINGER_RGB
 
 TIMELINE = "sim_time"
 INSTALL = "pip install 'blindgrasp[rerun]'"

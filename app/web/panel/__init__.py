@@ -18,7 +18,7 @@ import viser
 
 from blindgrasp.app.loop.simloop import LoopView
 from blindgrasp.app.web import viser_private
-from blindgrasp.app.web.scene import add_target_gizmo, gizmo_pose
+from blindgrasp.app.web.scene import add_target_gizmo, gizmo_look, gizmo_pose
 
 if TYPE_CHECKING:
     from blindgrasp.app.web.panel.host import Host
@@ -33,6 +33,7 @@ class Shared:
     mismatch: str  # markdown of the mismatch read-out
     plots: dict | None  # plot name -> uPlot data, when due
     readout_due: bool
+    headline: str = ""  # markdown of the object's error while the set-points steer the object
 
 
 class Folder:
@@ -147,6 +148,17 @@ class Panel:
         self.gizmo = None
         self._make_gizmo()
 
+    gizmo_shape = (1.0, False)  # this viewer's gizmo: its size (times GIZMO_SCALE), its handles hidden
+
+    def shape_gizmo(self, size: float, hidden: bool) -> None:
+        """This viewer's gizmo at `size` times GIZMO_SCALE, its handles hidden or not (the Camera
+        folder's "Gizmo size" and "Hide gizmo"); the target frame under it stays."""
+        self.gizmo_shape = (float(size), bool(hidden))
+        if self.gizmo is not None:
+            for key, value in gizmo_look(self.steering, *self.gizmo_shape).items():
+                if getattr(self.gizmo, key) != value:
+                    setattr(self.gizmo, key, value)
+
     # -- steering --------------------------------------------------------------------------------
     def show(self, handle, value) -> None:
         """Put `value` in a control the viewer can edit, as the published view has it. Called on
@@ -200,7 +212,9 @@ class Panel:
         if self.gizmo is not None:
             self.gizmo.remove()
         view = self.view
-        self.gizmo = add_target_gizmo(self.client, view.grasp_frame[1], view.settings.targets, self.steering)
+        self.gizmo = add_target_gizmo(
+            self.client, view.grasp_frame[1], view.settings.targets, self.steering, *self.gizmo_shape
+        )
         from blindgrasp.app.web.panel.target import wire_gizmo
 
         wire_gizmo(self, self.gizmo)

@@ -29,6 +29,19 @@ class CameraFolder(Folder):
         with gui.add_folder("Camera", expand_by_default=False):
             row = {name: gui.add_button(name, icon=viser.Icon.CAMERA) for name in VIEWS}
             self.follow = gui.add_checkbox("Follow the object", False, hint="keep the true object in the middle")
+            self.gizmo_size = gui.add_slider(
+                "Gizmo size", min=0.3, max=1.5, step=0.1, initial_value=1.0, hint="the target gizmo's size (yours)"
+            )
+            self.hide_gizmo = gui.add_checkbox(
+                "Hide gizmo", False, hint="draw the target frame without the gizmo's handles (yours alone)"
+            )
+
+        async def shaped(event) -> None:
+            if event.client is not None and event.client.client_id == self.panel.client.client_id:
+                self.panel.shape_gizmo(self.gizmo_size.value, self.hide_gizmo.value)
+
+        self.gizmo_size.on_update(shaped)
+        self.hide_gizmo.on_update(shaped)
         for name, button in row.items():
             button.on_click(self._view(name))
         self._offset = VIEWS[FIRST_VIEW]

@@ -18,9 +18,11 @@ import viser.uplot as uplot
 
 from blindgrasp.app.loop.simloop import PLOT_WINDOW_S, SAMPLE_DT, LoopView
 from blindgrasp.app.web.panel import Folder, Shared
+from blindgrasp.app.web.panel.readouts import steers_object
 from blindgrasp.app.web.scene import FRAME_COLORS
 from blindgrasp.control.kinematics import FINGERS
 from blindgrasp.control.rotations import rotation_angle_deg
+from blindgrasp.sim.explain import object_error
 from blindgrasp.sim.mismatch import mismatch_angle_deg
 
 PLOT_HZ = 2.0
@@ -29,6 +31,12 @@ AXES = "xyz"
 RGB = ("#d33", "#3a3", "#36d")
 HEX = {k: "#" + "".join(f"{v:02x}" for v in c) for k, c in FRAME_COLORS.items()}
 PLOTS = {  # name -> (title, series labels, colours, dashed series)
+    "object": (  # shown while the set-points steer the object
+        "Object vs its set-point (steering the object)",
+        ["angle [deg]", "distance [mm]", "estimated vs true [deg]"],
+        (HEX["target"], HEX["true"], HEX["estimated"]),
+        (1,),
+    ),
     "mismatch": (
         "Mismatch: true vs virtual (angle from the grasp-time offset)",
         ["angle [deg]", "|x - x_M| [mm]", "|x_M - x_d| [mm]"],
@@ -94,6 +102,14 @@ Y_SCALES = {
             }
         )
     },
+    "object": {
+        "y": uplot.Scale(
+            range={
+                "min": {"pad": 0.1, "soft": 0.0, "mode": 3, "hard": 0.0},
+                "max": {"pad": 0.1, "soft": 0.0, "mode": 3},
+            }
+        )
+    },
     "observer": {
         "y": uplot.Scale(
             range={
@@ -124,6 +140,14 @@ def _series(w: dict, view: LoopView, name: str) -> list[np.ndarray]:
             return [np.full(len(w["t"]), OFF), virtual]
         estimated = rotation_angle_deg(w["R_est"] @ np.swapaxes(w["R"], -1, -2))
         return [np.where(np.isfinite(estimated), estimated, OFF), virtual]
+    if name == "object":
+        ref = view.references.get(view.primary, view.snapshot)
+        angle, distance = object_error(w["x"], w["R"], w["x_d"], w["r_d"], ref)
+        estimated = np.full(len(w["t"]), OFF)
+        if "R_est" in w:
+            turn = rotation_angle_deg(w["R_est"] @ np.swapaxes(w["R"], -1, -2))
+            estimated = np.where(np.isfinite(turn), turn, OFF)
+        return [angle, distance * 1e3, estimated]
     if name == "models":
         if "paper:x_m" not in w:
             return [np.full(len(w["t"]), np.nan)] * 9
@@ -193,7 +217,7 @@ def plot_data(view: LoopView, recording) -> dict[str, tuple]:
     marks = {"shown": [view.shown_t] if view.mode != "live" else [], "branch": list(view.branches)}
     out = {}
     for name in PLOTS:
-        if name == "models" and len(view.snapshots) < 2:
+        if (name == "models" and len(view.snapshots) < 2) or (name == "object" and not steers_object(view)):
             continue
         t, series = _with_markers(w["t"].astype(np.float64), _series(w, view, name), marks)
         out[name] = ((t - view.shown_t).astype(np.float32), *(np.asarray(s, dtype=np.float32) for s in series))
@@ -232,17 +256,27 @@ class PlotsFolder(Folder):
                         MARKER_SCALE: uplot.Scale(auto=False, range=(0.0, 1.0)),
                         **Y_SCALES.get(name, {}),
                     },
-                    visible=name != "models" or len(panel.view.snapshots) > 1,
+                    visible=self._wanted(name, panel.view),
                 )
 
     @property
     def wants_plots(self) -> bool:
         return bool(self.live.value)
 
+    @staticmethod
+    def _wanted(name: str, view: LoopView) -> bool:
+        """Whether a plot is shown: the models' with two models, the object's while it is steered."""
+        if name == "models":
+            return len(view.snapshots) > 1
+        if name == "object":
+            return steers_object(view)
+        return True
+
     def update(self, view: LoopView, shared: Shared) -> None:
-        both = len(view.snapshots) > 1
-        if self.plots["models"].visible != both:
-            self.plots["models"].visible = both
+        for name in ("models", "object"):
+            wanted = self._wanted(name, view)
+            if self.plots[name].visible != wanted:
+                self.plots[name].visible = wanted
         if shared.plots and self.live.value:
             for name, data in shared.plots.items():
                 self.plots[name].data = data

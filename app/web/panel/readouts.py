@@ -10,13 +10,56 @@ from blindgrasp.app.web.panel import Folder, Shared
 from blindgrasp.app.web.scene import FRAME_COLORS, ROLL_SCALE, estimate_of
 from blindgrasp.control.kinematics import FINGERS
 from blindgrasp.control.rotations import rotation_angle_deg
-from blindgrasp.sim.explain import explain_snapshot
+from blindgrasp.sim.explain import explain_snapshot, object_error
 from blindgrasp.sim.mismatch import mismatch_angle_deg, mismatch_position
 
 
+def steers_object(view: LoopView) -> bool:
+    """The set-points steer the object (Steer: object (estimated)), not the virtual frame."""
+    return getattr(view.settings, "steer", "virtual") == "object"
+
+
+def object_readout(view: LoopView) -> dict | None:
+    """The primary's object against its set-point and the observer's error beside it, at the
+    instant shown: 'angle_deg', 'position_mm', 'estimate_deg', 'estimate_mm' (None while the
+    observer has no estimate); None before there is a reference."""
+    snap, grasp = view.snapshot, view.references.get(view.primary)
+    if grasp is None:
+        return None
+    angle, distance = object_error(snap.x, snap.R, snap.x_d, snap.r_d, grasp)
+    estimate = estimate_of(snap)
+    return {
+        "angle_deg": float(angle),
+        "position_mm": float(distance) * 1e3,
+        "estimate_deg": None if estimate is None else float(rotation_angle_deg(estimate[1] @ snap.R.T)),
+        "estimate_mm": None if estimate is None else float(np.linalg.norm(estimate[0] - snap.x)) * 1e3,
+    }
+
+
+def object_markdown(view: LoopView) -> str:
+    """The headline while the set-points steer the object: the object against its set-point, in
+    deg and mm, with the observer's error (what the steering corrects from) beside it; "" otherwise."""
+    if not steers_object(view):
+        return ""
+    got = object_readout(view)
+    if got is None:
+        return ""
+    seen = (
+        "no estimate yet"
+        if got["estimate_deg"] is None
+        else f"estimated vs true {got['estimate_deg']:.2f} deg, {got['estimate_mm']:.2f} mm"
+    )
+    return (
+        f"**object vs its set-point: {got['angle_deg']:.2f} deg, {got['position_mm']:.2f} mm** "
+        f"(the observer it steers by: {seen})"
+    )
+
+
 def mismatch_markdown(view: LoopView) -> str:
-    """|x - x_M|, the true-vs-virtual angle, and f_j, dr_j of each model shown."""
-    lines = []
+    """|x - x_M|, the true-vs-virtual angle, and f_j, dr_j of each model shown (while steering the
+    object, its error against its set-point first)."""
+    headline = object_markdown(view)
+    lines = [headline, ""] if headline else []
     for name, snap in view.snapshots.items():
         ref = view.references.get(name, snap)
         angle = mismatch_angle_deg(snap.R, ref.R, snap.r_virtual, ref.r_virtual)
@@ -98,6 +141,8 @@ class StatusLine(Folder):
         text = shared.status
         if not self.panel.steering:
             text += "  \nspectator: the presenter steers"
+        if shared.headline:  # steering the object: its error, on every tab
+            text += "  \n" + shared.headline
         if text != self._shown:
             self._shown = self.markdown.content = text
 

@@ -1,0 +1,70 @@
+"""What a class and a lab see (issue 33), in Debian's Chromium on the session's shared page
+(tests/conftest.py Stage): the object's own error while it is steered, its set-point frame with
+the gizmo hidden, the labels apart in every camera preset, a 1-degree turn of a ring, the Time
+slider at the present.
+"""
+
+import re
+
+import numpy as np
+
+from blindgrasp.app.loop import commands as cmd
+from blindgrasp.app.web.panel.readouts import object_readout
+from blindgrasp.app.web.scene import FRAME_COLORS, GOAL_AXES
+from blindgrasp.sim.explain import object_goal_of
+from tests.conftest import BROWSER_GROUP, canvas_pixels, look_at, page_drawn, project, wait_until
+from tests.test_page import READ_CHART, open_folder, run_to, tab
+
+pytestmark = BROWSER_GROUP
+HEADLINE = re.compile(r"object vs its set-point: ([\d.]+) deg, ([\d.]+) mm")
+
+
+def panel_text(page) -> str:
+    return page.locator(".mantine-Paper-root").first.inner_text()
+
+
+def test_steering_the_object_headlines_its_error_plots_it_and_shows_its_set_point(stage, tmp_path):
+    """Steer: object (estimated): the status line (every tab) gives the object against its
+    set-point in deg and mm, as sim/explain.py computes it at the instant shown, with the
+    observer's error; the Explain tab plots it; with "Hide gizmo" the amber set-point frame of the
+    object is drawn where the object is asked to be."""
+    app, page, client = stage.app, stage.page, stage.client
+    app.loop.submit(cmd.SetSteer("object"))
+    view = run_to(app, 2.5)
+    look_at(app, client, view.snapshot.x)
+    got = object_readout(view)
+    words = f"object vs its set-point: {got['angle_deg']:.2f} deg, {got['position_mm']:.2f} mm"
+    assert wait_until(lambda: words in panel_text(page)), panel_text(page)[:400]
+    assert f"estimated vs true {got['estimate_deg']:.2f} deg" in panel_text(page)
+    page.screenshot(path=str(tmp_path / "object_steer.png"))
+
+    tab(page, "Explain")
+    (panel,) = app.panels.values()
+    (plots,) = [f for f in panel.folders if type(f).__name__ == "PlotsFolder"]
+    assert plots.plots["object"].visible
+    uuid = plots.plots["object"]._impl.uuid
+    page.wait_for_function(
+        "u => { const c = window.__viserTestpoints.uplots[u]; return c && c.chart.data[0].length > 10 }", arg=uuid
+    )
+    *_, drawn = page.evaluate(READ_CHART, uuid)
+    assert drawn > 20, f"the object's plot draws {drawn} coloured pixels"
+    page.get_by_text("Object vs its set-point (steering the object)").scroll_into_view_if_needed()
+    page.screenshot(path=str(tmp_path / "object_plot.png"))
+
+    tab(page, "Setup")
+    open_folder(page, "Camera", "Front")
+    page.get_by_text("Hide gizmo", exact=True).click()
+    assert wait_until(lambda: panel.gizmo_shape == (1.0, True) and panel.gizmo.disable_rotations)
+    page_drawn(app, client)
+    rgb = canvas_pixels(page, tmp_path / "object_hidden.png")
+    box = page.locator("canvas").first.bounding_box()
+    x_goal, R_goal = object_goal_of(view.snapshot.x_d, view.snapshot.r_d, view.references[view.primary])
+    amber = np.abs(rgb - np.array(FRAME_COLORS["target"]) / 255.0).max(axis=2) < 0.2  # (as lit: 230, 170, 38)
+    ys, xs = np.nonzero(amber)
+    ends = 0
+    for k in range(3):  # the amber end of each axis, past the true frame's (GOAL_AXES: longer)
+        at = project(client.camera, x_goal + R_goal[:, k] * GOAL_AXES[0] * 0.92, box)
+        ends += int((np.hypot(box["x"] + xs - at[0], box["y"] + ys - at[1]) < 6).sum() >= 2)
+    assert ends >= 2, f"the object's set-point frame shows {ends} of its 3 axes' ends"
+    page.get_by_text("Hide gizmo", exact=True).click()
+    assert wait_until(lambda: panel.gizmo_shape == (1.0, False) and not panel.gizmo.disable_rotations)
