@@ -348,6 +348,35 @@ def test_open_access_lets_everyone_steer():
         application.stop()
 
 
+def test_a_rehearsal_on_loopback_makes_a_second_viewer_a_spectator(capsys):
+    """`serve --rehearse`: on 127.0.0.1 the presenter steers (the key printed) and a second window
+    of this machine watches: its drag moves nothing."""
+    from blindgrasp.app.web.server import host_warning
+
+    application = build_app(MujocoBackend(), load_scenario("hold"), port=0, presenter_key="rehearsal-1", rehearse=True)
+    application.loop.start()
+    teacher = ViserTestClient(application.server.get_port())
+    student = ViserTestClient(application.server.get_port())
+    try:
+        assert "rehearsal on 127.0.0.1" in host_warning("127.0.0.1", application.access)
+        assert "rehearsal-1" in host_warning("127.0.0.1", application.access)
+        assert teacher.props("Reset")["disabled"] is True and student.props("Reset")["disabled"] is True
+        teacher.send("GuiUpdateMessage", uuid=teacher.gui_uuid("Presenter key"), updates={"value": "rehearsal-1"})
+        teacher.click(teacher.gui_uuid("Become presenter"))
+        assert wait_until(lambda: teacher.props("Reset")["disabled"] is False)
+        x_d = application.loop.view.settings.targets.x_d.copy()
+        student.drag_target(x_d + [0.0, 0.003, 0.0])
+        view = roundtrip(application, student)
+        np.testing.assert_array_equal(view.settings.targets.x_d, x_d)  # the spectator's drag: nothing
+        teacher.drag_target(x_d + [0.0, 0.003, 0.0])
+        view = roundtrip(application, teacher)
+        np.testing.assert_allclose(view.settings.targets.x_d, x_d + [0.0, 0.003, 0.0], atol=1e-9)
+    finally:
+        teacher.close()
+        student.close()
+        application.stop()
+
+
 def test_the_viewer_cap():
     application = build_app(MujocoBackend(), load_scenario("hold"), port=0, max_viewers=2)
     application.loop.start()

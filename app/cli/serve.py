@@ -58,6 +58,7 @@ def command(args: argparse.Namespace) -> int:
         study=args.study,
         allow_origins=tuple(args.allow_origin),
         lesson=lesson,
+        rehearse=args.rehearse,
     )
 
 
@@ -82,6 +83,12 @@ def add(sub) -> None:
         "8 to 64 characters (default: a new one, printed at start)",
     )
     serve.add_argument("--open", action="store_true", help="off loopback: let every viewer steer (no presenter)")
+    serve.add_argument(
+        "--rehearse",
+        action="store_true",
+        help="the lecture hall's rules on loopback too: only a presenter steers (the key is printed), "
+        "every other window of this machine watches, to try the spectators' view before a lecture",
+    )
     serve.add_argument(
         "--max-viewers",
         type=number(int, *MAX_VIEWERS_RANGE, "a whole number"),

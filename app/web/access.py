@@ -3,7 +3,8 @@
 On loopback (the default) everyone steers. On any other address only presenters steer: a viewer
 becomes one by entering the presenter key the server printed at start; everyone else is a
 spectator, who sees everything live but whose drags, clicks and edits change nothing. `--open`
-lets everyone steer there too. Every viewer's messages are rate-limited, and a viewer that keeps
+lets everyone steer there too. `--rehearse` applies the lecture hall's rules on loopback as well
+(a teacher tries the spectators' view with a second browser window on this machine). Every viewer's messages are rate-limited, and a viewer that keeps
 flooding is disconnected, so that no one viewer can slow the simulation or the others.
 
 Who may connect at all: a browser's websocket carries the Origin of the page that opened it, and
@@ -67,8 +68,10 @@ class Access:
         open_access: bool = False,
         max_viewers: int = MAX_VIEWERS_DEFAULT,
         allow_origins: tuple[str, ...] = (),
+        rehearse: bool = False,
     ) -> None:
-        self.everyone_steers = host in LOCAL_HOSTS or open_access
+        self.rehearsing = rehearse and not open_access
+        self.everyone_steers = (host in LOCAL_HOSTS and not self.rehearsing) or open_access
         if presenter_key is not None:
             check_presenter_key(presenter_key)
         self.presenter_key = None if self.everyone_steers else (presenter_key or new_presenter_key())

@@ -337,14 +337,21 @@ def build_app(
     allow_origins: tuple[str, ...] = (),
     queue_bound: int | None = None,
     queue_seconds: float | None = None,
+    rehearse: bool = False,
 ) -> App:
     """Start the server (not yet the simulation thread: call app.loop.start()).
 
     start_on_first_viewer: hold the simulation at its initial posture until someone opens the
-    page, then run the scenario's timeline from its start (later viewers join what runs)."""
+    page, then run the scenario's timeline from its start (later viewers join what runs).
+    rehearse: the lecture hall's rules (only a presenter steers) on loopback too."""
     bounds = {k: v for k, v in (("bound", queue_bound), ("seconds", queue_seconds)) if v is not None}
     access = Access(
-        host, presenter_key=presenter_key, open_access=open_access, max_viewers=max_viewers, allow_origins=allow_origins
+        host,
+        presenter_key=presenter_key,
+        open_access=open_access,
+        max_viewers=max_viewers,
+        allow_origins=allow_origins,
+        rehearse=rehearse,
     )
     if explicit_port and port:
         check_port_free(host, port)
@@ -373,7 +380,12 @@ def build_app(
 
 
 def host_warning(host: str, access: Access | None = None) -> str | None:
-    """What is printed for an address other than this machine's loopback."""
+    """What is printed for an address other than this machine's loopback (or for a rehearsal)."""
+    if access is not None and access.rehearsing and host in LOCAL_HOSTS:
+        return (
+            f"rehearsal on {host}: viewers watch as in a lecture hall; only a presenter steers. Presenter key: "
+            f"{access.presenter_key}  (enter it in the page's Presenter folder; open a second window to watch)"
+        )
     if host in LOCAL_HOSTS:
         return None
     if access is not None and not access.everyone_steers:
@@ -399,6 +411,7 @@ def serve(
     study: str | None = None,
     allow_origins: tuple[str, ...] = (),
     lesson: Lesson | None = None,
+    rehearse: bool = False,
 ) -> int:
     app = build_app(
         models,
@@ -411,6 +424,7 @@ def serve(
         open_access=open_access,
         max_viewers=max_viewers,
         allow_origins=allow_origins,
+        rehearse=rehearse,
     )
     app.study = study
     if lesson is not None:  # its first chapter, held until the first viewer's page has drawn

@@ -165,7 +165,7 @@ def legend_html() -> str:
         ("true", "true object frame x, R (axes: x red, y green, z blue)"),
         ("virtual", "virtual frame x_M, R~ (what the controller believes)"),
         ("estimated", "estimated object frame x_est, R_est (from q, q_dot alone)"),
-        ("target", "target x_d, R~_d"),
+        ("target", "target x_d, R~_d (steering the object: where the object is asked to be)"),
     )
     spans = "".join(
         f'<span style="white-space:nowrap;margin-right:10px"><span style="display:inline-block;'
