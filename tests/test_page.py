@@ -81,10 +81,10 @@ def label_boxes(app, client, page, tmp_path, names) -> dict[str, tuple[float, fl
     from scipy import ndimage
 
     labels = {text: handle for scene in app.scenes.values() for text, handle in scene.labels.items()}
-    origins = {}  # each label's anchor in the world: its frame's origin, LABEL_OFFSETS up along z
+    origins = {}  # each label's anchor in the world: its frame's origin and its LABEL_OFFSETS
     for name in names:
         scene = next(sc for sc in app.scenes.values() if name in sc.labels)
-        origins[name] = _node_position(scene, name) + [0.0, 0.0, LABEL_OFFSETS[name]]
+        origins[name] = _node_position(scene, name) + LABEL_OFFSETS[name]
 
     def show(on: bool) -> None:  # (on viser's event loop, as every write)
         for text, handle in labels.items():

@@ -241,3 +241,55 @@ def test_run_writes_a_standalone_replay(tmp_path):
     html = page.read_text()
     assert html.startswith("<!doctype html>") or html.lower().startswith("<!doctype html>")
     assert "__VISER_EMBED_DATA__" in html and page.stat().st_size < 10e6
+
+
+def test_the_slider_follows_the_present_typing_stops_it_live_resumes_and_steps_are_fine(app):
+    """While live the Time slider's value is the present; a typed time shows that instant and
+    stops the following; Live follows again; the Step buttons move the instant shown 10 / 100 ms."""
+    loop = app.loop
+    client = ViserTestClient(app.server.get_port())
+    try:
+        slider = client.gui_uuid("Time [s]")
+
+        def follows() -> bool:
+            value = client.props("Time [s]").get("value")
+            return value is not None and value > 0.6 and abs(value - loop.view.t) < 0.5
+
+        assert client.wait_for(follows), f"the slider reads {client.props('Time [s]').get('value')}"
+        client.send("GuiUpdateMessage", uuid=slider, updates={"value": 0.4})
+        view = roundtrip(app, client)
+        assert view.mode == "scrub" and view.shown_t == pytest.approx(0.4) and not view.running
+        for label, shown in (("+10 ms", 0.41), ("+100 ms", 0.51), ("-10 ms", 0.50), ("-100 ms", 0.40)):
+            client.send("GuiUpdateMessage", uuid=client.gui_uuid("Step"), updates={"value": label})
+            view = roundtrip(app, client)
+            assert view.mode == "scrub" and view.shown_t == pytest.approx(shown, abs=1e-6), label
+        client.click(client.gui_uuid("Live"))
+        assert wait_until(lambda: loop.view.mode == "live" and loop.view.running)
+        t_live = loop.view.t
+        assert client.wait_for(lambda: client.props("Time [s]").get("value", 0.0) > t_live + 0.1), "no longer follows"
+    finally:
+        client.close()
+
+
+@pytest.mark.parametrize("run_on", [False, True])
+def test_a_scenario_that_ends_pauses_at_its_end_unless_run_on(run_on):
+    """A scenario's timeline that ends pauses the simulation there, its instants in the history
+    ("Run on after a scenario" off, the default); on, the simulation runs on."""
+    clock = HandClock()
+    loop = SimLoop(make_models("mujoco"), load_scenario("tap"), running=False, clock=clock)
+    duration = loop.view.scenario.duration
+    _tick(loop, cmd.SetRunOn(run_on), cmd.SetSpeed(4.0), cmd.RunTimeline())
+    for _ in range(4):
+        clock.now += 0.25  # 1 s of simulated time a tick
+        _tick(loop)
+    view = loop.view
+    if run_on:
+        assert view.running and view.t > duration + 1.0 and view.run_on
+        return
+    assert not view.running and view.t == pytest.approx(duration, abs=0.011)
+    assert view.status.code is Code.SCENARIO_FINISHED and "paused at its end" in status_markdown(view)
+    assert view.history[0] == 0.0 and view.history[1] == pytest.approx(duration, abs=0.011)
+    _tick(loop, cmd.Play())  # Play runs on from its end
+    clock.now += 0.25
+    _tick(loop)
+    assert loop.view.running and loop.view.t > duration + 0.5

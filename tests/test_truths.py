@@ -68,3 +68,27 @@ def test_steering_the_object_headlines_its_error_plots_it_and_shows_its_set_poin
     assert ends >= 2, f"the object's set-point frame shows {ends} of its 3 axes' ends"
     page.get_by_text("Hide gizmo", exact=True).click()
     assert wait_until(lambda: panel.gizmo_shape == (1.0, False) and not panel.gizmo.disable_rotations)
+
+
+def test_no_two_labels_overlap_in_any_camera_preset(stage, tmp_path):
+    """The true, virtual and estimated frames' labels (LABEL_OFFSETS: up on the screen in every
+    preset), their boxes read from the page in each of the Camera folder's views."""
+    from blindgrasp.app.web.scene import GRASP_CENTRE, VIEWS
+    from tests.test_page import label_boxes
+
+    app, page, client = stage.app, stage.page, stage.client
+    run_to(app, 4.2)  # past the rotation step: the frames apart, the estimate drawn
+    tab(page, "Setup")
+    open_folder(page, "Camera", "Front")
+    names = ["true", "virtual", "estimated"]
+    for preset in VIEWS:
+        page.get_by_role("button", name=preset, exact=True).click()
+        eye = GRASP_CENTRE + VIEWS[preset]
+        assert wait_until(lambda eye=eye: np.allclose(client.camera.position, eye, atol=1e-3)), preset
+        boxes = label_boxes(app, client, page, tmp_path, names)
+        page.screenshot(path=str(tmp_path / f"labels_{preset}.png"))
+        for i, a in enumerate(names):
+            for b in names[i + 1 :]:
+                (ax0, ay0, ax1, ay1), (bx0, by0, bx1, by1) = boxes[a], boxes[b]
+                overlap = ax0 <= bx1 and bx0 <= ax1 and ay0 <= by1 and by0 <= ay1
+                assert not overlap, f"{preset}: {a!r} {boxes[a]} overlaps {b!r} {boxes[b]}"

@@ -329,6 +329,14 @@ class Live:
     """Back to the present, running as it was."""
 
 
+@dataclass(frozen=True)
+class SetRunOn:
+    """Whether the simulation runs on after a scenario's timeline ends (on), or pauses at its end
+    (off, the default: its instants stay in the history)."""
+
+    on: bool
+
+
 Command = (
     Play
     | Pause
@@ -351,6 +359,7 @@ Command = (
     | ShowStep
     | ResumeFromHere
     | Live
+    | SetRunOn
     | Tap
     | PushDrag
     | PushRelease

@@ -256,6 +256,12 @@ def live(command, s: LoopState) -> Changed:
     return Changed.CLOCK
 
 
+@handles(cmd.SetRunOn)
+def set_run_on(command: cmd.SetRunOn, s: LoopState) -> Changed:
+    s.run_on = bool(command.on)
+    return Changed.NOTHING
+
+
 @handles(cmd.ResumeFromHere)
 def resume_from_here(command, s: LoopState) -> Changed:
     if s.history.shown is None:

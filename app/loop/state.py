@@ -52,6 +52,7 @@ class LoopState:
         self.pause_at: float | None = None  # PauseAt: the simulated time to pause at
         self.target_version = 0
         self.target_source = "reset"
+        self.run_on = False  # after a scenario's timeline ends: run on (True) or pause at its end
         self.timeline_ran = False  # the scenario's timeline was started (and not taken over by hand): Reset reruns it
         self.live = FlatSnapshots({})  # the live instant: each model's flat sample row, and its snapshot when read
         self.diverged = False
@@ -132,7 +133,9 @@ class LoopState:
             self.targets_changed("timeline")
         if self.lockstep.timeline_finished():
             self.lockstep.stop_timeline()
-            self.status = Status(Code.SCENARIO_FINISHED, name=self.scenario.name)
+            if not self.run_on:  # paused at its end: its instants stay in the history
+                self.running = False
+            self.status = Status(Code.SCENARIO_FINISHED, name=self.scenario.name, running=self.running)
         if self.lockstep.sample_due():
             self.record()
         self.status = next_status(self.status, self.situation())
@@ -277,4 +280,5 @@ class LoopState:
             mjcf=str(self.backend.mjcf),
             seq=seq,
             applied=applied,
+            run_on=self.run_on,
         )

@@ -63,6 +63,7 @@ class LoopView:
     mjcf: str  # the primary model's MJCF (the replay, the video and the .rrd draw from it)
     seq: int  # this view's number: views are published in order
     applied: int  # commands applied before this view was made (a flush waits for its marker's)
+    run_on: bool = False  # after a scenario's timeline ends: run on, or pause at its end
 
     @property
     def primary(self) -> str:

@@ -4,8 +4,9 @@ On loopback (the default) everyone steers. On any other address only presenters 
 becomes one by entering the presenter key the server printed at start; everyone else is a
 spectator, who sees everything live but whose drags, clicks and edits change nothing. `--open`
 lets everyone steer there too. `--rehearse` applies the lecture hall's rules on loopback as well
-(a teacher tries the spectators' view with a second browser window on this machine). Every viewer's messages are rate-limited, and a viewer that keeps
-flooding is disconnected, so that no one viewer can slow the simulation or the others.
+(a teacher tries the spectators' view with a second browser window on this machine). Every
+viewer's messages are rate-limited, and a viewer that keeps flooding is disconnected, so that no
+one viewer can slow the simulation or the others.
 
 Who may connect at all: a browser's websocket carries the Origin of the page that opened it, and
 only pages of this server (and the origins given with --allow-origin) are let in, on loopback

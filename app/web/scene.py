@@ -45,16 +45,19 @@ ROLL_SCALE = 3.0  # the face arrows are drawn three times the contact point's mo
 ROLL_LIFT = 0.0006  # m: the arrows stand this far off the face, so the box's surface does not hide them
 MAGNIFY = 10.0  # "Magnify mismatch x10": the virtual frame drawn turned by ten times its turn from the true one
 # Labels a little above (true, then the estimate, which sits on it when it is right) or below
-# (virtual) their frame's origin, along world z (up on the screen in every view but Top): the
-# ghost's a further step out, so in both mode no two overlap.
-LABEL_OFFSETS = {
+# (virtual) their frame's origin, the ghost's a further step out, so that no two overlap. "Above"
+# is along LABEL_UP, world (0, 1, 1) / sqrt(2) scaled to the step: up on the screen in every camera
+# preset (z is up in the front, side and three-quarter views; y in the top view, which looks down z).
+LABEL_UP = np.array([0.0, 1.0, 1.0]) / np.sqrt(2.0)
+LABEL_STEPS = {
     "true": 0.003,
     "estimated": 0.006,
     "true (paper)": 0.009,
     "estimated (paper)": 0.012,
     "virtual": -0.003,
     "virtual (paper)": -0.007,
-}  # m
+}  # m along LABEL_UP (the up component: the step's z in a side view, its y seen from the top)
+LABEL_OFFSETS = {text: LABEL_UP * np.sqrt(2.0) * step for text, step in LABEL_STEPS.items()}  # m, world
 LABEL_ANCHORS = {
     "true": "bottom-left",
     "virtual": "top-left",
@@ -313,7 +316,7 @@ class HandScene:
             self.estimated_frame.visible = estimate is not None
         rotations = (snap.R, r_virtual, snap.R if estimate is None else estimate[1])
         for (text, label), rotation in zip(self.labels.items(), rotations, strict=True):
-            label.position = rotation[2] * LABEL_OFFSETS[text]  # R^T (0, 0, offset): world z in the frame
+            label.position = rotation.T @ LABEL_OFFSETS[text]  # the world offset, in the frame
         self._update_roll(snap, reference)
         self.triangle.points = np.stack([snap.x0, np.roll(snap.x0, -1, axis=0)], axis=1)
         # The force each fingertip puts on the object: along -n_j, length f_j.

@@ -31,7 +31,10 @@ WORDS = {
     Code.MODELS: lambda s: f"running {' and '.join(s.names)}" + (" side by side" if len(s.names) > 1 else ""),
     Code.SCENARIO_RUNNING: lambda s: f"running scenario '{s.name}'",
     Code.SCENARIO_PROGRESS: lambda s: f"scenario '{s.name}': {s.value:.2f} s of {s.seconds:g} s",
-    Code.SCENARIO_FINISHED: lambda s: f"scenario '{s.name}' finished; holding its last target",
+    Code.SCENARIO_FINISHED: lambda s: (
+        f"scenario '{s.name}' finished; holding its last target"
+        + ("" if s.running else ", paused at its end (Play runs on)")
+    ),
     Code.TIMELINE_STOPPED: lambda s: "timeline stopped: target set by hand",
     Code.SHOWING: lambda s: f"showing t = {s.t:.2f} s of the history (Live returns, Resume from here branches)",
     Code.REPLAYING: lambda s: f"replaying from t = {s.t:.2f} s at {s.speed:g}x",
