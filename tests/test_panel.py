@@ -222,3 +222,16 @@ def test_a_lagging_view_puts_no_old_value_back_on_another_switch(app, viewer):
     app.events.run(draw, lagging)
     assert not folder.terms["u_r"].value  # the view's own change is shown
     assert folder.terms["u_s"].value is False
+
+
+def test_a_ring_turn_is_scaled_and_snapped():
+    """scene.scaled_turn: the turn from the drag's start scaled about its own axis, its angle
+    rounded to the snap (Camera: "Ring sensitivity", "Ring snap")."""
+    from blindgrasp.app.web.scene import scaled_turn
+    from blindgrasp.control.rotations import rotation_about, rotation_vector
+
+    start = rotation_about((1.0, 0.0, 0.0), 5.0)
+    shown = rotation_about((0.0, 0.0, 1.0), 4.4) @ start
+    for sensitivity, snap, expected in ((0.25, 0.0, 1.1), (0.25, 1.0, 1.0), (1.0, 5.0, 5.0), (1.0, 0.0, 4.4)):
+        turn = np.degrees(rotation_vector(scaled_turn(shown, start, sensitivity, snap) @ start.T))
+        np.testing.assert_allclose(turn, [0.0, 0.0, expected], atol=1e-9)

@@ -12,7 +12,7 @@ from blindgrasp.app.loop import commands as cmd
 from blindgrasp.app.web.panel.readouts import object_readout
 from blindgrasp.app.web.scene import FRAME_COLORS, GOAL_AXES
 from blindgrasp.sim.explain import object_goal_of
-from tests.conftest import BROWSER_GROUP, canvas_pixels, look_at, page_drawn, project, wait_until
+from tests.conftest import BROWSER_GROUP, canvas_pixels, look_at, mouse_drag, page_drawn, project, wait_until
 from tests.test_page import READ_CHART, open_folder, run_to, tab
 
 pytestmark = BROWSER_GROUP
@@ -92,3 +92,29 @@ def test_no_two_labels_overlap_in_any_camera_preset(stage, tmp_path):
                 (ax0, ay0, ax1, ay1), (bx0, by0, bx1, by1) = boxes[a], boxes[b]
                 overlap = ax0 <= bx1 and bx0 <= ax1 and ay0 <= by1 and by0 <= ay1
                 assert not overlap, f"{preset}: {a!r} {boxes[a]} overlaps {b!r} {boxes[b]}"
+
+
+def test_a_one_degree_turn_is_dragged_on_a_ring(stage, tmp_path):
+    """A real mouse drag along the gizmo's ring about z (a quarter circle from its x axis to its y
+    axis, 0.65 of its scale: drei's PivotControls) at the default "Ring sensitivity": 10 px turn
+    R~_d by about one degree about z, where at sensitivity 1 they were about 4 deg (the issue's
+    110 px took 30)."""
+    from blindgrasp.app.web.scene import GIZMO_SCALE, RING_SENSITIVITY
+    from blindgrasp.control.rotations import rotation_vector
+
+    app, page, client = stage.app, stage.page, stage.client
+    (panel,) = app.panels.values()
+    view = app.flush()
+    x_d, r0 = view.settings.targets.x_d.copy(), view.grasp_frame[1]
+    look_at(app, client, x_d, offset=(0.03, -0.08, 0.10))  # above the ring's plane: a wide ellipse
+    assert panel.ring == (RING_SENSITIVITY, 0.0)
+    radius = 0.65 * GIZMO_SCALE
+    on_ring = x_d + radius * np.array([np.cos(np.pi / 4), np.sin(np.pi / 4), 0.0])  # its middle
+    along = x_d + radius * np.array([np.cos(np.pi / 4 + 0.1), np.sin(np.pi / 4 + 0.1), 0.0])  # toward y
+    mouse_drag(page, client, on_ring, along, 10.0)
+    assert wait_until(lambda: not np.allclose(app.loop.view.settings.targets.r_d, r0)), "the ring drag turned nothing"
+    roundtrip_view = app.flush()
+    turn = np.degrees(rotation_vector(roundtrip_view.settings.targets.r_d @ r0.T))
+    page.screenshot(path=str(tmp_path / "ring.png"))
+    assert 0.5 < abs(turn[2]) < 2.0 and np.abs(turn[:2]).max() < 0.2, f"the turn is {turn} deg"
+    np.testing.assert_allclose(roundtrip_view.settings.targets.x_d, x_d, atol=1e-9)  # no move

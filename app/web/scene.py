@@ -103,6 +103,22 @@ def gizmo_pose(targets: Targets, r_virtual0: np.ndarray) -> tuple[np.ndarray, np
     return np.asarray(targets.x_d, dtype=float), matrix_to_quat(targets.r_d @ r_virtual0.T)
 
 
+RING_SENSITIVITY = 0.25  # a ring drag turns R~_d by this fraction of the turn the gizmo shows (a viewer's own)
+RING_SNAPS = {"off": 0.0, "1 deg": 1.0, "5 deg": 5.0}  # a ring drag's turn rounded to this step
+
+
+def scaled_turn(q: np.ndarray, q_start: np.ndarray, sensitivity: float, snap_deg: float = 0.0) -> np.ndarray:
+    """The gizmo's orientation Q of a ring drag that began at Q_start, as the target takes it: the
+    turn Q Q_start^T scaled by `sensitivity` (about the same axis), its angle rounded to `snap_deg`
+    (0: not), then applied to Q_start. With the gizmo's rings a 1-degree turn is a few pixels
+    (a ring's radius is 0.65 of the gizmo's scale, some 130 px at the first view); at 0.25 it is ~9."""
+    w = log3(np.asarray(q, dtype=float) @ np.asarray(q_start, dtype=float).T) * float(sensitivity)
+    angle = float(np.degrees(np.linalg.norm(w)))
+    if snap_deg > 0.0 and angle > 0.0:
+        w = w * (round(angle / snap_deg) * snap_deg / angle)
+    return exp3(w) @ q_start
+
+
 def targets_from_gizmo(position, wxyz, r_virtual0: np.ndarray) -> Targets:
     """x_d and R~_d = Q . R~(0) from a gizmo pose (ConfigError if not finite or not a rotation)."""
     q = quat_to_matrix(np.asarray(wxyz, dtype=float))

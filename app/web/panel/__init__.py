@@ -18,7 +18,7 @@ import viser
 
 from blindgrasp.app.loop.simloop import LoopView
 from blindgrasp.app.web import viser_private
-from blindgrasp.app.web.scene import add_target_gizmo, gizmo_look, gizmo_pose
+from blindgrasp.app.web.scene import RING_SENSITIVITY, add_target_gizmo, gizmo_look, gizmo_pose
 
 if TYPE_CHECKING:
     from blindgrasp.app.web.panel.host import Host
@@ -149,6 +149,8 @@ class Panel:
         self._make_gizmo()
 
     gizmo_shape = (1.0, False)  # this viewer's gizmo: its size (times GIZMO_SCALE), its handles hidden
+    ring = (RING_SENSITIVITY, 0.0)  # this viewer's ring drags: their sensitivity, their snap [deg] (0: none)
+    ring_start = None  # the gizmo's turn Q when this viewer's drag began (the ring's turn is scaled from it)
 
     def shape_gizmo(self, size: float, hidden: bool) -> None:
         """This viewer's gizmo at `size` times GIZMO_SCALE, its handles hidden or not (the Camera

@@ -10,7 +10,7 @@ import viser
 
 from blindgrasp.app.loop.simloop import LoopView
 from blindgrasp.app.web.panel import Folder, Shared
-from blindgrasp.app.web.scene import FIRST_VIEW, GRASP_CENTRE, VIEWS
+from blindgrasp.app.web.scene import FIRST_VIEW, GRASP_CENTRE, RING_SENSITIVITY, RING_SNAPS, VIEWS
 
 
 def set_view(camera, look_at: np.ndarray, offset: np.ndarray) -> None:
@@ -35,6 +35,17 @@ class CameraFolder(Folder):
             self.hide_gizmo = gui.add_checkbox(
                 "Hide gizmo", False, hint="draw the target frame without the gizmo's handles (yours alone)"
             )
+            self.ring_sensitivity = gui.add_slider(
+                "Ring sensitivity",
+                min=0.05,
+                max=1.0,
+                step=0.05,
+                initial_value=RING_SENSITIVITY,
+                hint="a ring drag turns the target by this fraction of the turn the gizmo shows (1: as drawn)",
+            )
+            self.ring_snap = gui.add_dropdown(
+                "Ring snap", tuple(RING_SNAPS), initial_value="off", hint="round a ring drag's turn to 1 or 5 deg"
+            )
 
         async def shaped(event) -> None:
             if event.client is not None and event.client.client_id == self.panel.client.client_id:
@@ -42,6 +53,15 @@ class CameraFolder(Folder):
 
         self.gizmo_size.on_update(shaped)
         self.hide_gizmo.on_update(shaped)
+
+        async def ringed(event) -> None:
+            if event.client is not None and event.client.client_id == self.panel.client.client_id:
+                value = float(self.ring_sensitivity.value)
+                sensitivity = min(max(value, 0.05), 1.0) if np.isfinite(value) else RING_SENSITIVITY
+                self.panel.ring = (sensitivity, RING_SNAPS.get(str(self.ring_snap.value), 0.0))
+
+        self.ring_sensitivity.on_update(ringed)
+        self.ring_snap.on_update(ringed)
         for name, button in row.items():
             button.on_click(self._view(name))
         self._offset = VIEWS[FIRST_VIEW]

@@ -7,7 +7,7 @@ import numpy as np
 from blindgrasp.app.loop import commands as cmd
 from blindgrasp.app.loop.simloop import LoopView
 from blindgrasp.app.web.panel import Folder, Shared
-from blindgrasp.app.web.scene import targets_from_gizmo
+from blindgrasp.app.web.scene import scaled_turn, targets_from_gizmo
 from blindgrasp.control import Targets
 from blindgrasp.control.errors import ConfigError
 from blindgrasp.control.gains import REACHABLE_OFFSET_M, REACHABLE_TURN_DEG, clamp_targets
@@ -44,6 +44,9 @@ def wire_gizmo(panel, gizmo) -> None:
         # the handle back at the target in force whenever no drag is under way (a drag's last pose
         # read after that was the old target, and the drag was lost).
         position, wxyz = np.asarray(gizmo.position, float), np.asarray(gizmo.wxyz, float)
+        r0 = panel.view.grasp_frame[1]
+        if event.phase == "start" or panel.ring_start is None:  # the turn in force when the drag began
+            panel.ring_start = panel.view.settings.targets.r_d @ r0.T
         if event.phase == "start":
             panel.dragging = True
         ok = position.shape == (3,) and wxyz.shape == (4,) and np.all(np.isfinite(position))
@@ -51,10 +54,16 @@ def wire_gizmo(panel, gizmo) -> None:
         submitted = None
         if ok:
             try:
-                targets = targets_from_gizmo(position, wxyz, panel.view.grasp_frame[1])
+                targets = targets_from_gizmo(position, wxyz, r0)
+                sensitivity, snap = panel.ring
+                if sensitivity != 1.0 or snap > 0.0:  # the ring's turn as this viewer asks (scene.scaled_turn)
+                    q = scaled_turn(targets.r_d @ r0.T, panel.ring_start, sensitivity, snap)
+                    targets = Targets(targets.x_d, q @ r0)
                 submitted = submit_target(panel, event, targets, "gizmo", drag=True)
             except ConfigError:
                 submitted = None
+        if event.phase == "end":
+            panel.ring_start = None
         if submitted is None:
             if ok is False and panel.steering:
                 panel.refuse("gizmo pose ignored: not a finite pose")
