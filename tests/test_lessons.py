@@ -26,6 +26,78 @@ def test_the_five_lessons_are_packaged():
         assert 2.0 < lesson_minutes(load_lesson(name)) < 15.0
 
 
+# Every number a chapter's text or question names, with the page's read-out that shows it when the
+# chapter has settled (app/web/panel/readouts.py motion_readout: the Explain tab's mismatch read-out)
+# and the tolerance it is held to: (the words in the chapter, the read-out, the value, the tolerance).
+NAMED = {
+    ("squeeze", 1): [("about 0.5-0.6 N", "f", 0.55, 0.08)],
+    ("squeeze", 2): [
+        ("about 1.1, 1.0, 1.0 N", "f0", 1.1, 0.08),
+        ("about 1.1, 1.0, 1.0 N", "f1", 1.0, 0.08),
+        ("about 1.1, 1.0, 1.0 N", "f2", 1.0, 0.08),
+        ("by a few millimetres", "moved_mm", 3.0, 2.0),
+        ("some 24 degrees", "turned_deg", 24.0, 2.0),
+    ],
+    ("squeeze", 3): [("about 0.2 N", "f", 0.2, 0.05)],
+    ("position", 1): [("a few millimetres apart", "apart_mm", 5.0, 2.0)],
+    ("position", 2): [("about 3.2 mm in y", "y_m_moved_mm", 3.2, 0.15), ("1.6 mm in z", "z_m_moved_mm", 1.6, 0.15)],
+    ("position", 3): [("several millimetres away", "position_error_mm", 7.0, 3.0)],
+    ("attitude", 2): [("R~ vs R~_d is about 0.1 degree", "attitude_error_deg", 0.1, 0.03)],
+    ("attitude", 3): [("about 10 degrees from R~_d", "attitude_error_deg", 10.0, 1.0)],
+    ("mismatch", 1): [
+        ("within about 0.1 degree", "attitude_error_deg", 0.06, 0.04),
+        ("about 0.06 degree", "attitude_error_deg", 0.06, 0.015),
+        ("turned about 9 degrees in 3 s", "turned_deg", 9.0, 1.0),
+    ],
+    ("mismatch", 3): [
+        ("about 0.014 degree", "attitude_error_deg", 0.014, 0.004),
+        ("the same 9 degrees", "turned_deg", 9.0, 1.0),
+    ],
+    ("blind", 1): [("within about 0.4 mm of x_d", "position_error_mm", 0.4, 0.1)],
+    ("blind", 2): [
+        ("about 21 mm below x_d", "position_error_mm", 21.0, 1.5),
+        ("the object about 24 mm lower", "moved_mm", 24.0, 1.5),
+        ("falls to about 0.3 N", "min_f", 0.3, 0.05),
+    ],
+    ("blind", 3): [("about 1 mm (x_M)", "z_m_sag_mm", 1.0, 0.3), ("2 mm (object)", "moved_mm", 2.0, 0.5)],
+}
+
+
+def named_readout(view) -> dict:
+    """The read-outs NAMED refers to, from the page's (motion_readout), with each finger's f_j."""
+    from blindgrasp.app.web.panel.readouts import motion_readout
+
+    got = motion_readout(view)
+    f = got.pop("f")
+    moved = got.pop("x_m_moved_mm")
+    return {
+        **got,
+        **{f"f{j}": f[j] for j in range(3)},
+        "min_f": min(f),
+        "y_m_moved_mm": moved[1],
+        "z_m_moved_mm": moved[2],
+        "z_m_sag_mm": -moved[2],
+    }
+
+
+def check_named(name: str, k: int, chapter, view) -> None:
+    """Each number the chapter names is in its words and within its tolerance of the page's read-out."""
+    from blindgrasp.app.web.panel.readouts import mismatch_markdown
+
+    words = " ".join((chapter.text + " " + chapter.question).split())
+    shown = named_readout(view)
+    assert "since t = 0" in mismatch_markdown(view)  # (the read-out the page shows them in)
+    for phrase, key, value, tolerance in NAMED.get((name, k + 1), ()):
+        assert " ".join(phrase.split()) in words, f"{name} {k + 1}: no {phrase!r} in its text"
+        values = shown[key] if key != "f" else None
+        if key == "f":
+            assert all(abs(v - value) <= tolerance for v in (shown["f0"], shown["f1"], shown["f2"])), (name, k, shown)
+        else:
+            assert abs(values - value) <= tolerance, (
+                f"{name} ch. {k + 1}: {phrase!r}: the page shows {key} = {values:.4g}"
+            )
+
+
 @pytest.mark.parametrize("name", BUILT_IN)
 def test_every_chapter_runs_end_to_end(name):
     lesson = load_lesson(name)
@@ -56,6 +128,7 @@ def test_every_chapter_runs_end_to_end(name):
             assert view.branches == (pytest.approx(branch[-1].t),)
         if chapter.runs:
             assert view.timeline_elapsed is not None or view.t >= scenario.duration - 1e-9
+        check_named(name, k, chapter, view)  # every number it names, against the page's read-out
 
 
 def _states(loop) -> dict:

@@ -55,6 +55,42 @@ def object_markdown(view: LoopView) -> str:
     )
 
 
+def motion_readout(view: LoopView) -> dict | None:
+    """Since t = 0, of the primary at the instant shown: 'x_m_moved_mm' (3,) x_M - x_M(0), 'moved_mm'
+    |x - x(0)|, 'turned_deg' the object's turn R R(0)^T; the controller's own error against its
+    targets: 'position_error_mm' |x_M - x_d|, 'attitude_error_deg' R~ against R~_d; the
+    true-vs-virtual angle 'mismatch_deg' and |x - x_M| 'apart_mm'; None before a reference."""
+    snap, ref = view.snapshot, view.references.get(view.primary)
+    if ref is None:
+        return None
+    return {
+        "x_m_moved_mm": (snap.x_m - ref.x_m) * 1e3,
+        "moved_mm": float(np.linalg.norm(snap.x - ref.x)) * 1e3,
+        "turned_deg": float(rotation_angle_deg(snap.R @ ref.R.T)),
+        "position_error_mm": float(np.linalg.norm(snap.x_m - snap.x_d)) * 1e3,
+        "attitude_error_deg": float(rotation_angle_deg(snap.r_virtual @ snap.r_d.T)),
+        "mismatch_deg": float(mismatch_angle_deg(snap.R, ref.R, snap.r_virtual, ref.r_virtual)),
+        "apart_mm": mismatch_position(snap.x, snap.x_m) * 1e3,
+        "f": [float(v) for v in snap.f],
+    }
+
+
+def motion_lines(view: LoopView) -> list[str]:
+    """What moved since t = 0 and the controller's own error (motion_readout), in words."""
+    got = motion_readout(view)
+    if got is None:
+        return []
+    dx = ", ".join(f"{v:.2f}" for v in got["x_m_moved_mm"])
+    return [
+        "",
+        f"since t = 0: x_M - x_M(0) = **({dx}) mm**; the object moved **{got['moved_mm']:.2f} mm** and "
+        f"turned **{got['turned_deg']:.2f} deg**",
+        "",
+        f"the controller's own error: |x_M - x_d| = **{got['position_error_mm']:.2f} mm**, "
+        f"R~ vs R~_d = **{got['attitude_error_deg']:.3f} deg**",
+    ]
+
+
 def mismatch_markdown(view: LoopView) -> str:
     """|x - x_M|, the true-vs-virtual angle, and f_j, dr_j of each model shown (while steering the
     object, its error against its set-point first)."""
@@ -68,6 +104,7 @@ def mismatch_markdown(view: LoopView) -> str:
             f"{label}|x - x_M| = **{mismatch_position(snap.x, snap.x_m) * 1e3:.2f} mm**, "
             f"true-vs-virtual angle = **{angle:.2f} deg** (relative to t = {ref.t:.2f} s)"
         )
+    lines += motion_lines(view)
     names = list(view.snapshots)
     lines += [
         "",
