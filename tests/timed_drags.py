@@ -53,6 +53,9 @@ def main(argv: list[str] | None = None) -> int:
         grasp = app.loop.view.grasp_frame
         x_m0, r0 = grasp
         owner = viewer.owner("/target")
+        # The rings as drawn (sensitivity 1): the target is the pose let go of (app/web/scene.py scaled_turn).
+        viewer.send("GuiUpdateMessage", uuid=viewer.gui_uuid("Ring sensitivity"), updates={"value": 1.0})
+        roundtrip(app, viewer)
         for _ in range(args.drags):
             viewer.send("TransformControlsDragStartMessage", name="/target", owner=owner)
             for k in range(POSES):
