@@ -47,6 +47,16 @@ def observer_for(backend, x0: np.ndarray, R0: np.ndarray, dt: float) -> BlindObs
     return BlindObserver(kinematics, declared_knowledge(backend.name, backend.radii, backend.mjcf, x0, R0), dt)
 
 
+def object_frame_tips_start(data: dict) -> np.ndarray:
+    """(3, 3) the tip centres in the object's frame at the first sample."""
+    return tips_in_object(data["x0"][0], data["x"][0], data["R"][0])
+
+
+def object_frame_tips_end(data: dict) -> np.ndarray:
+    """(3, 3) the tip centres in the object's frame at the last sample."""
+    return tips_in_object(data["x0"][-1], data["x"][-1], data["R"][-1])
+
+
 def object_frame_tips(data: dict) -> np.ndarray:
     """c_j = R^T (x_0j - x): (n, 3, 3) the tip centres in the object's frame."""
     x0 = data["x0"] if "x0" in data else None
@@ -164,6 +174,10 @@ def summary_values(data: dict, mismatch_deg: float) -> dict:
         "slip_angle_share_deg": float(mismatch_deg - predicted_mismatch_deg(data)),
         "roll_m": [float(v) for v in rolled],
         "slip_m": [float(v) for v in data["slip"][-1]],
+        # Each finger's share of the true-vs-virtual angle at the end [deg] (signed, along its axis).
+        "share_deg": [
+            float(v) for v in shares_since(object_frame_tips_end(data), object_frame_tips_start(data))["share"]
+        ],
     }
 
 

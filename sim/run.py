@@ -76,6 +76,7 @@ SUMMARY_KEYS = (
     "slip_angle_share_deg",
     "roll_m",
     "slip_m",
+    "share_deg",
     "steer",
 )
 

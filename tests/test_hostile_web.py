@@ -743,8 +743,10 @@ def test_35_2_text_from_files_reaches_the_page_as_text(browser, tmp_path):
         application.loop.submit(cmd.RunTimeline())  # the status line: "scenario 'NAME': t s of 600 s"
         page.wait_for_function(f"() => ({text})().includes(' s of 600 s')")
         page.get_by_role("tab", name="Study").click()
-        page.get_by_text("Study", exact=True).last.click()  # the Study folder (closed at first), in the tab
-        page.get_by_role("button", name="Read the results").click()
+        read = page.get_by_role("button", name="Read the results")
+        if not read.is_visible():  # the Study folder (open with --study), in the tab
+            page.get_by_text("Study", exact=True).last.click()
+        read.click()
         page.wait_for_function(f"() => ({text})().includes('mismatch_angle_deg 1.5')")  # the point's line
         shown = page.evaluate(text)
         seen = page.evaluate(

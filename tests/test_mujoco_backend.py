@@ -48,6 +48,7 @@ SUMMARY_KEYS = {
     "object_angle_error_deg",
     "object_position_error_m",
     "slip_angle_share_deg",
+    "share_deg",
     "roll_m",
     "slip_m",
     "steer",

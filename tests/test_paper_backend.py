@@ -160,5 +160,6 @@ def test_cli_run_and_compare(tmp_path):
     diff = report["difference"]
     assert diff["x_m"]["max"] < 3e-4 and diff["x"]["max"] < 4e-4, diff
     assert diff["r_virtual"]["max"] < 5e-3 and diff["f"]["rms"] < 0.03 and diff["f"]["max"] < 0.4, diff
+    assert 0.0 < diff["R_angle_deg"]["max"] < 2.0 and diff["R_angle_deg"]["final"] <= diff["R_angle_deg"]["max"], diff
     assert set(report["summaries"]) == {"mujoco", "paper"}
     assert (cmp / "fig8_grasp_forces.png").stat().st_size > 5000

@@ -6,6 +6,7 @@ from pathlib import Path
 
 import numpy as np
 
+from blindgrasp.control.rotations import rotation_angle_deg
 from blindgrasp.sim.output.atomic import check_output_dir, write_json
 from blindgrasp.sim.output.figures import write_figures
 from blindgrasp.sim.run import RunResult, run_scenario
@@ -34,6 +35,15 @@ def differences(a: dict, b: dict) -> dict:
             "rms_per_element": np.sqrt(np.mean(d**2, axis=0)).tolist(),
             "max_per_element": np.abs(d).max(axis=0).tolist(),
         }
+    # The object's attitude: the angle between the two models' true R at each sample [deg].
+    angle = rotation_angle_deg(a["R"][:n] @ np.swapaxes(b["R"][:n], -1, -2)) if n else np.zeros(0)
+    angle = np.atleast_1d(angle)
+    out["R_angle_deg"] = {
+        "what": "true object attitude R: the angle between the two [deg]",
+        "rms": float(np.sqrt(np.mean(angle**2))) if n else 0.0,
+        "max": float(angle.max()) if n else 0.0,
+        "final": float(angle[-1]) if n else 0.0,
+    }
     return out
 
 

@@ -462,7 +462,16 @@ def eta(report: SweepReport, elapsed: float) -> float:
 
 
 # What a study's worst point is, per atlas metric: the largest mismatch or error, the smallest force.
-WORST = {"mismatch_angle_deg": max, "min_grasp_force_N": min, "final_position_error_m": max}
+WORST = {
+    "mismatch_angle_deg": max,
+    "min_grasp_force_N": min,
+    "final_position_error_m": max,
+    "final_attitude_error": max,
+    "max_slip_m": max,
+    "observer_angle_error_deg": max,
+    "object_angle_error_deg": max,
+    "object_position_error_m": max,
+}
 
 
 @dataclass

@@ -26,7 +26,7 @@ class CameraFolder(Folder):
     def __init__(self, panel) -> None:
         super().__init__(panel)
         gui = self.gui
-        with gui.add_folder("Camera", expand_by_default=False):
+        with gui.add_folder("Camera"):
             row = {name: gui.add_button(name, icon=viser.Icon.CAMERA) for name in VIEWS}
             self.follow = gui.add_checkbox("Follow the object", False, hint="keep the true object in the middle")
             self.gizmo_size = gui.add_slider(

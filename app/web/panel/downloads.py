@@ -19,13 +19,15 @@ FILES = {
     "mp4": "blindgrasp_video.mp4",
 }
 VIDEO_LABEL, VIDEO_BUSY = "Download video", "Rendering video ..."
+EXPORT_ORDER = -1.0  # viser's display order within the Setup tab: before the folders built earlier
 
 
 class ExportFolder(Folder):
     def __init__(self, panel) -> None:
         super().__init__(panel)
         gui = self.gui
-        with gui.add_folder("Export"):
+        # Built last (its last button is the panel's last element), shown first in its tab: above the fold.
+        with gui.add_folder("Export", order=EXPORT_ORDER):
             gui.add_markdown(
                 f"A sample every {SAMPLE_DT * 1e3:.0f} ms of simulated time; the last {EXPORT_CAP} "
                 f"({EXPORT_CAP * SAMPLE_DT / 60:.0f} min) are kept. One download at a time."

@@ -34,7 +34,7 @@ class GainsFolder(Folder):
         super().__init__(panel)
         gui = self.gui
         g = panel.view.settings.gains
-        with gui.add_folder("Gains (Table I)", expand_by_default=False):
+        with gui.add_folder("Gains (Table I)"):
             lo, hi = GAIN_BOUNDS["f_d"]
             self.fields = {
                 "f_d": self.steerable(gui.add_number("f_d [N]", g.f_d, min=lo, max=hi, step=0.05, hint=_range("f_d")))

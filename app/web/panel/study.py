@@ -59,7 +59,7 @@ class StudyFolder(Folder):
         gui = self.gui
         self.results = None
         self._ids: frozenset[str] = frozenset()
-        with gui.add_folder("Study", expand_by_default=False):
+        with gui.add_folder("Study", expand_by_default=panel.app.study is not None):  # open with --study
             self.path = self.steerable(
                 gui.add_text("results.csv", panel.app.study or "", hint="a sweep's results.csv, or the folder it is in")
             )
