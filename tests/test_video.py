@@ -76,6 +76,13 @@ def test_run_video_is_an_mp4_of_the_right_size_duration_and_frames_that_show_the
     assert all(f.shape == (H, W, 3) for f in frames)
     # The object is in the middle of every frame (the Front view looks at the grasp).
     assert min(object_pixels(f) for f in frames) > 2000
+    # The page's colours: the index finger's red tip (sim/views.py FINGER_COLORS: 220, 80, 60; the
+    # model's own is orange), and the teal estimated frame (issue 33).
+    last = frames[-1].astype(int)
+    r, g, b = last[..., 0], last[..., 1], last[..., 2]
+    red = int(np.count_nonzero((r > 170) & (g < 130) & (b < 120) & (r - g > 90)))
+    teal = int(np.count_nonzero((r < 70) & (g > 110) & (b > 110) & (np.abs(g - b) < 40)))
+    assert red > 5000 and teal > 100, f"{red} pixels of the index finger's red, {teal} of the estimate's teal"
     # The scene moves over the step (below the caption, so the burnt-in time does not count) ...
     scene = [f[H // 8 :].astype(int) for f in frames]
     assert np.abs(scene[-1] - scene[0]).mean() > 0.5  # 2.4 measured; 0.03 with the pose frozen (the codec's noise)

@@ -30,11 +30,13 @@ from blindgrasp.app.web import viser_private
 from blindgrasp.sim.backends.snapshot import SNAPSHOT_COLUMNS
 from blindgrasp.sim.explain import roll_since, tips_in_object
 from blindgrasp.sim.output.files import csv_columns, write_csv
-from blindgrasp.sim.output.video import SPEED_RANGE, VIDEO_COLUMNS  # noqa: F401 (VIDEO_COLUMNS: the server's)
+from blindgrasp.sim.output.video import ESTIMATE_COLUMNS, SPEED_RANGE
+from blindgrasp.sim.output.video import VIDEO_COLUMNS as DRAWN_COLUMNS
 from blindgrasp.sim.run import TRAJECTORY, trajectory_names  # noqa: F401 (TRAJECTORY: the tests')
 from blindgrasp.sim.study.pool import die_with_parent
 from blindgrasp.sim.views import FIRST_VIEW
 
+VIDEO_COLUMNS = DRAWN_COLUMNS + ESTIMATE_COLUMNS  # the server's video export: what the video draws, the estimate too
 CHUNK_BYTES = 256 * 1024
 IN_FLIGHT = 2  # chunks queued for a viewer and not yet sent
 CSV_ROWS_PER_WRITE = 2000

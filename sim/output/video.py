@@ -46,6 +46,8 @@ from blindgrasp.control.paths import HAND_XML
 from blindgrasp.sim.output.atomic import atomic_path
 from blindgrasp.sim.output.video_render import EXIT_NO_GL  # the child's exit status without an OpenGL context
 from blindgrasp.sim.views import (
+    ESTIMATED_AXES,
+    FINGER_COLORS,
     FIRST_VIEW,
     FOV_DEG,
     FRAME_COLORS,
@@ -64,6 +66,10 @@ SPEED_RANGE = (0.01, 10.0)  # simulated seconds per video second
 MAX_FRAMES = 9000  # 5 minutes of video (about 10 minutes of rendering on a laptop's CPU)
 FORMATS = (".mp4", ".gif")
 VIDEO_COLUMNS = ("t", "q", "x", "R", "x_m", "r_virtual", "x_d", "r_d", "x0")
+ESTIMATE_COLUMNS = ("x_est", "R_est")  # drawn too where the samples have them (NaN before the observer starts)
+# The camera: the page's preset's offset times this, from the grasp's centre: the hand and the object
+# fill the frame (at the page's own distance the hand was a third of a 16:9 frame).
+VIDEO_ZOOM = 0.7
 GL_CHOICES = ("egl", "osmesa")  # tried in this order unless MUJOCO_GL names one
 DEBIAN_PACKAGES = "libegl1 libopengl0 libgl1-mesa-dri"  # EGL with Mesa's software renderer (or libosmesa6)
 INSTALL = (
@@ -72,8 +78,11 @@ INSTALL = (
 )
 # The frames' axes as the web scene draws them (sim/views.py), the thin ones thicker: a slide is seen from afar.
 THICKER = 1.4
+# The true axes longer than the page's, so that their red and green ends stand out of the object in
+# every preset (its faces are 17.5 and 10 mm from its centre; the translucent tips cover the rest).
 VIDEO_AXES = {
-    "true": TRUE_AXES,
+    "true": (1.5 * TRUE_AXES[0], TRUE_AXES[1]),
+    "estimated": (ESTIMATED_AXES[0], THICKER * ESTIMATED_AXES[1]),
     "virtual": (VIRTUAL_AXES[0], THICKER * VIRTUAL_AXES[1]),
     "target": (TARGET_AXES[0], THICKER * TARGET_AXES[1]),
 }
@@ -187,11 +196,11 @@ def frames_of(samples: dict, times: np.ndarray) -> dict[str, np.ndarray]:
     span = np.where(t[j] > t[i], t[j] - t[i], 1.0)
     w = np.clip((times - t[i]) / span, 0.0, 1.0)
     out = {"t": times}
-    for name in VIDEO_COLUMNS[1:]:
+    for name in VIDEO_COLUMNS[1:] + tuple(k for k in ESTIMATE_COLUMNS if k in samples):
         v = np.asarray(samples[name], dtype=np.float64)
         ww = w.reshape(-1, *([1] * (v.ndim - 1)))
         out[name] = (1.0 - ww) * v[i] + ww * v[j]
-        if name in ("R", "r_virtual", "r_d"):
+        if name in ("R", "r_virtual", "r_d", "R_est"):
             out[name] = _orthonormal(out[name])
     return out
 
@@ -301,8 +310,9 @@ def render_video(
                         "gif_size": GIF_SIZE,
                         "fov_deg": FOV_DEG,
                         "look_at": GRASP_CENTRE.tolist(),
-                        "offset": VIEWS[options.view].tolist(),
+                        "offset": (VIDEO_ZOOM * VIEWS[options.view]).tolist(),
                         "colors": FRAME_COLORS,
+                        "finger_colors": [list(c) for c in FINGER_COLORS],
                         "axes": VIDEO_AXES,
                         "nice": nice,
                         "parent": os.getpid(),

@@ -33,9 +33,12 @@ def _rgba(rgb255, alpha: float = 1.0) -> np.ndarray:
     return np.array([*(c / 255.0 for c in rgb255), alpha], dtype=np.float32)
 
 
-def load_model(mjcf: str, width: int, height: int, fov_deg: float = 45.0):
+TIPS = ("tip_index_geom", "tip_middle_geom", "tip_thumb_geom")  # in the order of the page's finger colours
+
+
+def load_model(mjcf: str, width: int, height: int, fov_deg: float = 45.0, finger_colors=None):
     """The hand and object of `mjcf` with a light background, an offscreen buffer of the video's size
-    and the page's field of view."""
+    and the page's field of view; the fingertips in the page's finger colours (RGB 0-255), if given."""
     import mujoco
 
     spec = mujoco.MjSpec.from_file(mjcf)
@@ -53,6 +56,8 @@ def load_model(mjcf: str, width: int, height: int, fov_deg: float = 45.0):
     model.vis.global_.fovy = fov_deg
     for name, alpha in ALPHA.items():
         model.geom_rgba[model.geom(name).id, 3] = alpha
+    for name, rgb in zip(TIPS, finger_colors or (), strict=False):
+        model.geom_rgba[model.geom(name).id, :3] = [c / 255.0 for c in rgb]
     model.vis.headlight.ambient[:] = (0.45, 0.45, 0.45)
     model.vis.headlight.diffuse[:] = (0.6, 0.6, 0.6)
     return model
@@ -122,7 +127,8 @@ class Overlay:
 
 
 def draw_overlay(scene, f: dict, k: int, colors: dict, axes: dict) -> None:
-    """The true frame (x, R), the virtual frame (x_M, R~), the target (x_d, R~_d), the fingertip triangle;
+    """The true frame (x, R), the virtual frame (x_M, R~), the target (x_d, R~_d), the estimate (x_est,
+    R_est) where the samples have one, the fingertip triangle;
     axes: each frame's (length, radius) [m] by name."""
     overlay = Overlay(scene)
     x0 = f["x0"][k]
@@ -133,6 +139,9 @@ def draw_overlay(scene, f: dict, k: int, colors: dict, axes: dict) -> None:
     overlay.frame(f["x_m"][k], f["r_virtual"][k], axes["virtual"], [virtual] * 3, virtual)
     target = _rgba(colors["target"])
     overlay.frame(f["x_d"][k], f["r_d"][k], axes["target"], [target] * 3, target)
+    if "x_est" in f and "R_est" in f and np.all(np.isfinite(f["x_est"][k])) and np.all(np.isfinite(f["R_est"][k])):
+        estimated = _rgba(colors["estimated"])
+        overlay.frame(f["x_est"][k], f["R_est"][k], axes["estimated"], [estimated] * 3, estimated)
 
 
 class Caption:
@@ -157,6 +166,7 @@ class Caption:
             ("true frame (x, R)", self.colors["true"]),
             ("virtual frame (x_M, R~)", self.colors["virtual"]),
             ("target (x_d, R~_d)", self.colors["target"]),
+            ("estimated (x_est, R_est)", self.colors["estimated"]),
         ):
             pen.text((x, y), text, fill=tuple(color), font=self.small)
             x += int(pen.textlength(text, font=self.small)) + 2 * pad
@@ -231,7 +241,7 @@ def render(job: dict) -> None:
     if job.get("nice"):
         os.nice(job["nice"])  # the simulation comes first
     width, height = job["size"]
-    model = load_model(job["mjcf"], width, height, job["fov_deg"])
+    model = load_model(job["mjcf"], width, height, job["fov_deg"], job.get("finger_colors"))
     data = mujoco.MjData(model)
     renderer = renderer_for(model, width, height)
     with np.load(job["frames"]) as npz:
