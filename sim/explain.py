@@ -48,6 +48,16 @@ def observer_for(backend, x0: np.ndarray, R0: np.ndarray, dt: float) -> BlindObs
     return BlindObserver(kinematics, declared_knowledge(backend.name, backend.radii, backend.mjcf, x0, R0), dt)
 
 
+def object_frame_tips_start(data: dict) -> np.ndarray:
+    """(3, 3) the tip centres in the object's frame at the first sample."""
+    return tips_in_object(data["x0"][0], data["x"][0], data["R"][0])
+
+
+def object_frame_tips_end(data: dict) -> np.ndarray:
+    """(3, 3) the tip centres in the object's frame at the last sample."""
+    return tips_in_object(data["x0"][-1], data["x"][-1], data["R"][-1])
+
+
 def object_frame_tips(data: dict) -> np.ndarray:
     """c_j = R^T (x_0j - x): (n, 3, 3) the tip centres in the object's frame."""
     x0 = data["x0"] if "x0" in data else None
@@ -131,6 +141,24 @@ def object_targets(data: dict) -> tuple[np.ndarray, np.ndarray]:
     return x_obj_d, Q @ data["R"][0]
 
 
+def object_goal_of(x_d, r_d, grasp) -> tuple[np.ndarray, np.ndarray]:
+    """x_obj_d, R_obj_d of the set-points x_d, R~_d (one (3,), (3, 3) or many, a leading n) against
+    the grasp-time sample `grasp` (a Snapshot: x, R, x_m, r_virtual): the object asked for the moves
+    asked of the virtual frame (control/steer.py), x(0) + (x_d - x_M(0)) and R~_d R~(0)^T R(0)."""
+    x_d, r_d = np.asarray(x_d, dtype=float), np.asarray(r_d, dtype=float)
+    return grasp.x + (x_d - grasp.x_m), r_d @ (grasp.r_virtual.T @ grasp.R)
+
+
+def object_error(x, R, x_d, r_d, grasp) -> tuple[np.ndarray | float, np.ndarray | float]:
+    """The object against its set-point (object_goal_of): the angle [deg] and the distance [m], of
+    one sample or many (a leading n); at a run's end they are the summary's object_angle_error_deg
+    and object_position_error_m."""
+    x_obj_d, R_obj_d = object_goal_of(x_d, r_d, grasp)
+    angle = rotation_angle_deg(np.asarray(R, dtype=float) @ np.swapaxes(R_obj_d, -1, -2))
+    distance = np.linalg.norm(np.asarray(x, dtype=float) - x_obj_d, axis=-1)
+    return angle, (float(distance) if np.ndim(distance) == 0 else distance)
+
+
 def summary_values(data: dict, mismatch_deg: float) -> dict:
     """The summary keys of the explanation and the observer (sim/run.py SUMMARY_KEYS)."""
     t = data["t"]
@@ -147,6 +175,10 @@ def summary_values(data: dict, mismatch_deg: float) -> dict:
         "slip_angle_share_deg": float(mismatch_deg - predicted_mismatch_deg(data)),
         "roll_m": [float(v) for v in rolled],
         "slip_m": [float(v) for v in data["slip"][-1]],
+        # Each finger's share of the true-vs-virtual angle at the end [deg] (signed, along its axis).
+        "share_deg": [
+            float(v) for v in shares_since(object_frame_tips_end(data), object_frame_tips_start(data))["share"]
+        ],
     }
 
 

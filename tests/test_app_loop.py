@@ -14,7 +14,6 @@ from blindgrasp.control.gains import clamp_targets
 from blindgrasp.control.rotations import rotation_about
 from blindgrasp.sim.backends.mujoco import MujocoBackend
 from blindgrasp.sim.output.files import csv_bytes
-from blindgrasp.sim.run import FELT, TRAJECTORY
 from blindgrasp.sim.scenario import load_scenario
 from tests.conftest import wait_until
 
@@ -163,7 +162,7 @@ def test_export_while_running_loads_back(loop):
     buf = io.BytesIO()
     np.savez(buf, **data)
     with np.load(io.BytesIO(buf.getvalue())) as npz:
-        assert set(npz.files) == set(TRAJECTORY) | set(FELT)  # the forces observer's too, as `blindgrasp run`'s
+        assert set(npz.files) == set(export_names(view.snapshots, view.primary))
         assert npz["q"].shape == (n, 13) and npz["R"].shape == (n, 3, 3)
         assert npz["f_est"].shape == (n, 3, 3) and npz["cone_use"].shape == npz["slip_flag"].shape == (n, 3)
         assert np.isfinite(npz["f_est"][npz["t"] > 0.1]).all()

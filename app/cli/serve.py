@@ -64,6 +64,7 @@ def command(args: argparse.Namespace) -> int:
         allow_origins=tuple(args.allow_origin),
         lesson=lesson,
         session=session,
+        rehearse=args.rehearse,
     )
 
 
@@ -95,6 +96,12 @@ def add(sub) -> None:
         metavar="FILE",
         help="off loopback: let every viewer steer (no presenter); --open FILE: open a saved session "
         "(the page's Save session): its history, shown paused at its last instant",
+    )
+    serve.add_argument(
+        "--rehearse",
+        action="store_true",
+        help="the lecture hall's rules on loopback too: only a presenter steers (the key is printed), "
+        "every other window of this machine watches, to try the spectators' view before a lecture",
     )
     serve.add_argument(
         "--max-viewers",

@@ -27,7 +27,7 @@ from blindgrasp.control.kinematics import FINGER_SLICES, HandKinematics, tip_pos
 from blindgrasp.control.rotations import exp3, log3, matrix_to_quat, quat_to_matrix
 from blindgrasp.sim.backends.fingertip import FACE_AXIS, FACE_SIGN, TANGENTS
 from blindgrasp.sim.backends.snapshot import Snapshot
-from blindgrasp.sim.explain import roll_since, roll_vectors, tips_in_object
+from blindgrasp.sim.explain import object_goal_of, roll_since, roll_vectors, tips_in_object
 from blindgrasp.sim.views import (  # noqa: F401 (their home)
     DETACHED_COLOR,
     ESTIMATED_AXES,
@@ -49,16 +49,19 @@ ROLL_SCALE = 3.0  # the face arrows are drawn three times the contact point's mo
 ROLL_LIFT = 0.0006  # m: the arrows stand this far off the face, so the box's surface does not hide them
 MAGNIFY = 10.0  # "Magnify mismatch x10": the virtual frame drawn turned by ten times its turn from the true one
 # Labels a little above (true, then the estimate, which sits on it when it is right) or below
-# (virtual) their frame's origin, along world z (up on the screen in every view but Top): the
-# ghost's a further step out, so in both mode no two overlap.
-LABEL_OFFSETS = {
+# (virtual) their frame's origin, the ghost's a further step out, so that no two overlap. "Above"
+# is along LABEL_UP, world (0, 1, 1) / sqrt(2) scaled to the step: up on the screen in every camera
+# preset (z is up in the front, side and three-quarter views; y in the top view, which looks down z).
+LABEL_UP = np.array([0.0, 1.0, 1.0]) / np.sqrt(2.0)
+LABEL_STEPS = {
     "true": 0.003,
     "estimated": 0.006,
     "true (paper)": 0.009,
     "estimated (paper)": 0.012,
     "virtual": -0.003,
     "virtual (paper)": -0.007,
-}  # m
+}  # m along LABEL_UP (the up component: the step's z in a side view, its y seen from the top)
+LABEL_OFFSETS = {text: LABEL_UP * np.sqrt(2.0) * step for text, step in LABEL_STEPS.items()}  # m, world
 LABEL_ANCHORS = {
     "true": "bottom-left",
     "virtual": "top-left",
@@ -72,6 +75,7 @@ TERM_COLORS = np.array([[40, 190, 90], [40, 120, 255], [240, 60, 40]], dtype=np.
 PUSH_SCALE = 0.05  # m of push arrow per N: a 0.3 N tap draws 15 mm (the object is 35 mm)
 PUSH_COLOR = (250, 120, 0)
 OBJECT_SIZE = (0.035, 0.020, 0.035)
+GOAL_AXES = (1.3 * TRUE_AXES[0], 0.0006)  # the object's set-point frame (steering the object) [m]
 GIZMO_SCALE = 0.03  # m: the handles' arrows reach past the 35 mm object's faces, so they stand clear of it
 
 
@@ -101,6 +105,22 @@ def magnified(R, R0, r_virtual, r_virtual0, factor: float = MAGNIFY) -> np.ndarr
 def gizmo_pose(targets: Targets, r_virtual0: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(position, wxyz) of the gizmo that stands for these targets: x_d and Q = R~_d R~(0)^T."""
     return np.asarray(targets.x_d, dtype=float), matrix_to_quat(targets.r_d @ r_virtual0.T)
+
+
+RING_SENSITIVITY = 0.25  # a ring drag turns R~_d by this fraction of the turn the gizmo shows (a viewer's own)
+RING_SNAPS = {"off": 0.0, "1 deg": 1.0, "5 deg": 5.0}  # a ring drag's turn rounded to this step
+
+
+def scaled_turn(q: np.ndarray, q_start: np.ndarray, sensitivity: float, snap_deg: float = 0.0) -> np.ndarray:
+    """The gizmo's orientation Q of a ring drag that began at Q_start, as the target takes it: the
+    turn Q Q_start^T scaled by `sensitivity` (about the same axis), its angle rounded to `snap_deg`
+    (0: not), then applied to Q_start. With the gizmo's rings a 1-degree turn is a few pixels
+    (a ring's radius is 0.65 of the gizmo's scale, some 130 px at the first view); at 0.25 it is ~9."""
+    w = log3(np.asarray(q, dtype=float) @ np.asarray(q_start, dtype=float).T) * float(sensitivity)
+    angle = float(np.degrees(np.linalg.norm(w)))
+    if snap_deg > 0.0 and angle > 0.0:
+        w = w * (round(angle / snap_deg) * snap_deg / angle)
+    return exp3(w) @ q_start
 
 
 def targets_from_gizmo(position, wxyz, r_virtual0: np.ndarray) -> Targets:
@@ -187,6 +207,12 @@ class HandScene:
             f"{p}/virtual_frame_triangle", np.zeros((3, 2, 3)), (235, 170, 235), thickness=0.0004
         )
         self.magnify = False
+        # While the set-points steer the object: where the object is asked to be (x_obj_d, R_obj_d of
+        # sim/explain.py), in the target's colour with the true frame's axes, so that the object's
+        # arrival shows as its frame meeting this one (server-scoped: clear of each viewer's gizmo);
+        # its axes thinner than the true ones and longer, so that their amber ends show past them.
+        self.steer_object = False
+        self.object_goal = add_mono_frame(scene, f"{p}/object_goal", FRAME_COLORS["target"], GOAL_AXES, visible=False)
         # Each contact point's move over its face since the grasp (x ROLL_SCALE), in the object's frame.
         self.roll = scene.add_arrows(
             f"{p}/object/roll",
@@ -266,6 +292,7 @@ class HandScene:
             self.object_frame,
             self.virtual_frame,
             self.estimated_frame,
+            self.object_goal,
             self.roll,
             self.triangle,
             self.contacts,
@@ -319,7 +346,7 @@ class HandScene:
             self.estimated_frame.visible = estimate is not None
         rotations = (snap.R, r_virtual, snap.R if estimate is None else estimate[1])
         for (text, label), rotation in zip(self.labels.items(), rotations, strict=True):
-            label.position = rotation[2] * LABEL_OFFSETS[text]  # R^T (0, 0, offset): world z in the frame
+            label.position = rotation.T @ LABEL_OFFSETS[text]  # the world offset, in the frame
         self._update_roll(snap, reference)
         self.triangle.points = np.stack([snap.x0, np.roll(snap.x0, -1, axis=0)], axis=1)
         # The force each fingertip puts on the object: along -n_j, length f_j.
@@ -344,6 +371,12 @@ class HandScene:
             self.traces.points = traces
         self.traces.visible = traces is not None and len(traces) > 1
         self._update_push(snap)
+        goal = self.steer_object and reference is not None
+        if goal:
+            x_obj_d, R_obj_d = object_goal_of(snap.x_d, snap.r_d, reference)
+            self.object_goal.position, self.object_goal.wxyz = x_obj_d, matrix_to_quat(R_obj_d)
+        if self.object_goal.visible != goal:
+            self.object_goal.visible = goal
         if self.target is not None:
             self.target.position, self.target.wxyz = gizmo_pose(Targets(snap.x_d, snap.r_d), self.r_virtual0)
 
@@ -451,22 +484,37 @@ def estimated_force_arrows(snap: Snapshot) -> np.ndarray | None:
     return np.stack([start, start - on_tip * FORCE_SCALE - 1e-5 * axes[:, 0]], axis=1)
 
 
+def gizmo_look(enabled: bool, size: float = 1.0, hidden: bool = False) -> dict:
+    """The /target gizmo's props for a viewer who steers (enabled) or watches, at `size` times
+    GIZMO_SCALE; hidden: no handles drawn at all (the target frame under it stays)."""
+    handles = enabled and not hidden
+    return {
+        "scale": GIZMO_SCALE * size,
+        "disable_axes": not handles,
+        "disable_sliders": not handles,
+        "disable_rotations": not handles,
+        "opacity": 1.0 if handles else 0.35,
+    }
+
+
 def add_target_gizmo(
-    client: viser.ClientHandle, r_virtual0: np.ndarray, targets: Targets, enabled: bool
+    client: viser.ClientHandle,
+    r_virtual0: np.ndarray,
+    targets: Targets,
+    enabled: bool,
+    size: float = 1.0,
+    hidden: bool = False,
 ) -> viser.TransformControlsHandle:
-    """One viewer's /target gizmo and its ghost frame /target/ghost (R~_d drawn at x_d)."""
+    """One viewer's /target gizmo and its ghost frame /target/ghost (R~_d drawn at x_d), at `size`
+    times GIZMO_SCALE, its handles not drawn when `hidden` (gizmo_look)."""
     position, wxyz = gizmo_pose(targets, r_virtual0)
     gizmo = client.scene.add_transform_controls(
         "/target",
-        scale=GIZMO_SCALE,
         line_width=2.0,
         depth_test=False,
         position=position,
         wxyz=wxyz,
-        disable_axes=not enabled,
-        disable_sliders=not enabled,
-        disable_rotations=not enabled,
-        opacity=1.0 if enabled else 0.35,
+        **gizmo_look(enabled, size, hidden),
     )
     add_mono_frame(client.scene, "/target/ghost", FRAME_COLORS["target"], TARGET_AXES, wxyz=matrix_to_quat(r_virtual0))
     return gizmo

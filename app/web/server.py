@@ -27,7 +27,7 @@ from blindgrasp.app.web.events import EventLoop
 from blindgrasp.app.web.export import VIDEO_COLUMNS, Exporter, export_arrays, export_names, video_meta
 from blindgrasp.app.web.panel import Panel, Shared
 from blindgrasp.app.web.panel.plots import PLOT_HZ, plot_data
-from blindgrasp.app.web.panel.readouts import mismatch_markdown
+from blindgrasp.app.web.panel.readouts import mismatch_markdown, object_markdown
 from blindgrasp.app.web.panel.status import status_markdown
 from blindgrasp.app.web.scene import FIRST_VIEW, FOV_DEG, GRASP_CENTRE, VIEWS, HandScene, traces_of
 from blindgrasp.app.web.traffic import QueueWatch
@@ -234,7 +234,10 @@ class App:
                 name: self._guarded(lambda n=name: trail_window(view, n)) if display.trails else None
                 for name in view.snapshots
             }
-        shared = Shared(view, self._guarded(lambda: status_markdown(view)) or "", mismatch, plots, readout_due)
+        headline = (self._guarded(lambda: object_markdown(view)) or "") if readout_due else ""
+        shared = Shared(
+            view, self._guarded(lambda: status_markdown(view)) or "", mismatch, plots, readout_due, headline
+        )
         self.events.run(self._write, view, shared, traces, trails)
 
     def _write(self, view: LoopView, shared: Shared, traces, trails) -> None:
@@ -251,6 +254,7 @@ class App:
         with self.server.atomic():
             for name, scene in self.scenes.items():
                 scene.magnify = view.display.magnify
+                scene.steer_object = getattr(view.settings, "steer", "virtual") == "object"
                 scene.update(
                     view.snapshots[name],
                     view.display.forces,
@@ -283,6 +287,7 @@ class App:
         if len(recording) < 2:
             return "nothing recorded yet"
         models, primary = list(shown.snapshots), shown.primary
+        references = {("" if m == primary else f"{m}:"): snap for m, snap in shown.references.items()}
         if kind == "mp4":  # the primary model's drawn columns of the last VIDEO_S seconds of video
             names, meta = list(VIDEO_COLUMNS), video_meta(shown, view)
         elif kind in ("html", "rrd"):  # every column the scene draws, of every model
@@ -301,7 +306,7 @@ class App:
         def arrays() -> dict:
             if names is None:
                 return {k.replace(":", "_"): v for k, v in recording.data().items() if not k.endswith("state")}
-            return export_arrays(recording, names)
+            return export_arrays(recording, names, references)
 
         def done(error: str | None) -> None:  # (the exporter calls this on the event loop)
             if error:
@@ -346,14 +351,21 @@ def build_app(
     allow_origins: tuple[str, ...] = (),
     queue_bound: int | None = None,
     queue_seconds: float | None = None,
+    rehearse: bool = False,
 ) -> App:
     """Start the server (not yet the simulation thread: call app.loop.start()).
 
     start_on_first_viewer: hold the simulation at its initial posture until someone opens the
-    page, then run the scenario's timeline from its start (later viewers join what runs)."""
+    page, then run the scenario's timeline from its start (later viewers join what runs).
+    rehearse: the lecture hall's rules (only a presenter steers) on loopback too."""
     bounds = {k: v for k, v in (("bound", queue_bound), ("seconds", queue_seconds)) if v is not None}
     access = Access(
-        host, presenter_key=presenter_key, open_access=open_access, max_viewers=max_viewers, allow_origins=allow_origins
+        host,
+        presenter_key=presenter_key,
+        open_access=open_access,
+        max_viewers=max_viewers,
+        allow_origins=allow_origins,
+        rehearse=rehearse,
     )
     if explicit_port and port:
         check_port_free(host, port)
@@ -382,7 +394,12 @@ def build_app(
 
 
 def host_warning(host: str, access: Access | None = None) -> str | None:
-    """What is printed for an address other than this machine's loopback."""
+    """What is printed for an address other than this machine's loopback (or for a rehearsal)."""
+    if access is not None and access.rehearsing and host in LOCAL_HOSTS:
+        return (
+            f"rehearsal on {host}: viewers watch as in a lecture hall; only a presenter steers. Presenter key: "
+            f"{access.presenter_key}  (enter it in the page's Presenter folder; open a second window to watch)"
+        )
     if host in LOCAL_HOSTS:
         return None
     if access is not None and not access.everyone_steers:
@@ -409,6 +426,7 @@ def serve(
     allow_origins: tuple[str, ...] = (),
     lesson: Lesson | None = None,
     session=None,
+    rehearse: bool = False,
 ) -> int:
     app = build_app(
         models,
@@ -421,6 +439,7 @@ def serve(
         open_access=open_access,
         max_viewers=max_viewers,
         allow_origins=allow_origins,
+        rehearse=rehearse,
     )
     app.study = study
     if lesson is not None:  # its first chapter, held until the first viewer's page has drawn

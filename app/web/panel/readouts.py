@@ -10,13 +10,92 @@ from blindgrasp.app.web.panel import Folder, Shared
 from blindgrasp.app.web.scene import FRAME_COLORS, ROLL_SCALE, estimate_of
 from blindgrasp.control.kinematics import FINGERS
 from blindgrasp.control.rotations import rotation_angle_deg
-from blindgrasp.sim.explain import explain_snapshot
+from blindgrasp.sim.explain import explain_snapshot, object_error
 from blindgrasp.sim.mismatch import mismatch_angle_deg, mismatch_position
 
 
+def steers_object(view: LoopView) -> bool:
+    """The set-points steer the object (Steer: object (estimated)), not the virtual frame."""
+    return getattr(view.settings, "steer", "virtual") == "object"
+
+
+def object_readout(view: LoopView) -> dict | None:
+    """The primary's object against its set-point and the observer's error beside it, at the
+    instant shown: 'angle_deg', 'position_mm', 'estimate_deg', 'estimate_mm' (None while the
+    observer has no estimate); None before there is a reference."""
+    snap, grasp = view.snapshot, view.references.get(view.primary)
+    if grasp is None:
+        return None
+    angle, distance = object_error(snap.x, snap.R, snap.x_d, snap.r_d, grasp)
+    estimate = estimate_of(snap)
+    return {
+        "angle_deg": float(angle),
+        "position_mm": float(distance) * 1e3,
+        "estimate_deg": None if estimate is None else float(rotation_angle_deg(estimate[1] @ snap.R.T)),
+        "estimate_mm": None if estimate is None else float(np.linalg.norm(estimate[0] - snap.x)) * 1e3,
+    }
+
+
+def object_markdown(view: LoopView) -> str:
+    """The headline while the set-points steer the object: the object against its set-point, in
+    deg and mm, with the observer's error (what the steering corrects from) beside it; "" otherwise."""
+    if not steers_object(view):
+        return ""
+    got = object_readout(view)
+    if got is None:
+        return ""
+    seen = (
+        "no estimate yet"
+        if got["estimate_deg"] is None
+        else f"estimated vs true {got['estimate_deg']:.2f} deg, {got['estimate_mm']:.2f} mm"
+    )
+    return (
+        f"**object vs its set-point: {got['angle_deg']:.2f} deg, {got['position_mm']:.2f} mm** "
+        f"(the observer it steers by: {seen})"
+    )
+
+
+def motion_readout(view: LoopView) -> dict | None:
+    """Since t = 0, of the primary at the instant shown: 'x_m_moved_mm' (3,) x_M - x_M(0), 'moved_mm'
+    |x - x(0)|, 'turned_deg' the object's turn R R(0)^T; the controller's own error against its
+    targets: 'position_error_mm' |x_M - x_d|, 'attitude_error_deg' R~ against R~_d; the
+    true-vs-virtual angle 'mismatch_deg' and |x - x_M| 'apart_mm'; None before a reference."""
+    snap, ref = view.snapshot, view.references.get(view.primary)
+    if ref is None:
+        return None
+    return {
+        "x_m_moved_mm": (snap.x_m - ref.x_m) * 1e3,
+        "moved_mm": float(np.linalg.norm(snap.x - ref.x)) * 1e3,
+        "turned_deg": float(rotation_angle_deg(snap.R @ ref.R.T)),
+        "position_error_mm": float(np.linalg.norm(snap.x_m - snap.x_d)) * 1e3,
+        "attitude_error_deg": float(rotation_angle_deg(snap.r_virtual @ snap.r_d.T)),
+        "mismatch_deg": float(mismatch_angle_deg(snap.R, ref.R, snap.r_virtual, ref.r_virtual)),
+        "apart_mm": mismatch_position(snap.x, snap.x_m) * 1e3,
+        "f": [float(v) for v in snap.f],
+    }
+
+
+def motion_lines(view: LoopView) -> list[str]:
+    """What moved since t = 0 and the controller's own error (motion_readout), in words."""
+    got = motion_readout(view)
+    if got is None:
+        return []
+    dx = ", ".join(f"{v:.2f}" for v in got["x_m_moved_mm"])
+    return [
+        "",
+        f"since t = 0: x_M - x_M(0) = **({dx}) mm**; the object moved **{got['moved_mm']:.2f} mm** and "
+        f"turned **{got['turned_deg']:.2f} deg**",
+        "",
+        f"the controller's own error: |x_M - x_d| = **{got['position_error_mm']:.2f} mm**, "
+        f"R~ vs R~_d = **{got['attitude_error_deg']:.3f} deg**",
+    ]
+
+
 def mismatch_markdown(view: LoopView) -> str:
-    """|x - x_M|, the true-vs-virtual angle, and f_j, dr_j of each model shown."""
-    lines = []
+    """|x - x_M|, the true-vs-virtual angle, and f_j, dr_j of each model shown (while steering the
+    object, its error against its set-point first)."""
+    headline = object_markdown(view)
+    lines = [headline, ""] if headline else []
     for name, snap in view.snapshots.items():
         ref = view.references.get(name, snap)
         angle = mismatch_angle_deg(snap.R, ref.R, snap.r_virtual, ref.r_virtual)
@@ -25,6 +104,7 @@ def mismatch_markdown(view: LoopView) -> str:
             f"{label}|x - x_M| = **{mismatch_position(snap.x, snap.x_m) * 1e3:.2f} mm**, "
             f"true-vs-virtual angle = **{angle:.2f} deg** (relative to t = {ref.t:.2f} s)"
         )
+    lines += motion_lines(view)
     names = list(view.snapshots)
     lines += [
         "",
@@ -126,6 +206,8 @@ class StatusLine(Folder):
         text = shared.status
         if not self.panel.steering:
             text += "  \nspectator: the presenter steers"
+        if shared.headline:  # steering the object: its error, on every tab
+            text += "  \n" + shared.headline
         if text != self._shown:
             self._shown = self.markdown.content = text
 
@@ -148,7 +230,7 @@ def legend_html() -> str:
         ("true", "true object frame x, R (axes: x red, y green, z blue)"),
         ("virtual", "virtual frame x_M, R~ (what the controller believes)"),
         ("estimated", "estimated object frame x_est, R_est (from q, q_dot alone)"),
-        ("target", "target x_d, R~_d"),
+        ("target", "target x_d, R~_d (steering the object: where the object is asked to be)"),
     )
     spans = "".join(
         f'<span style="white-space:nowrap;margin-right:10px"><span style="display:inline-block;'

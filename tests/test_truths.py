@@ -1,0 +1,120 @@
+"""What a class and a lab see (issue 33), in Debian's Chromium on the session's shared page
+(tests/conftest.py Stage): the object's own error while it is steered, its set-point frame with
+the gizmo hidden, the labels apart in every camera preset, a 1-degree turn of a ring, the Time
+slider at the present.
+"""
+
+import re
+
+import numpy as np
+
+from blindgrasp.app.loop import commands as cmd
+from blindgrasp.app.web.panel.readouts import object_readout
+from blindgrasp.app.web.scene import FRAME_COLORS, GOAL_AXES
+from blindgrasp.sim.explain import object_goal_of
+from tests.conftest import BROWSER_GROUP, canvas_pixels, look_at, mouse_drag, page_drawn, project, wait_until
+from tests.test_page import READ_CHART, open_folder, run_to, tab
+
+pytestmark = BROWSER_GROUP
+HEADLINE = re.compile(r"object vs its set-point: ([\d.]+) deg, ([\d.]+) mm")
+
+
+def panel_text(page) -> str:
+    return page.locator(".mantine-Paper-root").first.inner_text()
+
+
+def test_steering_the_object_headlines_its_error_plots_it_and_shows_its_set_point(stage, tmp_path):
+    """Steer: object (estimated): the status line (every tab) gives the object against its
+    set-point in deg and mm, as sim/explain.py computes it at the instant shown, with the
+    observer's error; the Explain tab plots it; with "Hide gizmo" the amber set-point frame of the
+    object is drawn where the object is asked to be."""
+    app, page, client = stage.app, stage.page, stage.client
+    app.loop.submit(cmd.SetSteer("object"))
+    view = run_to(app, 2.5)
+    look_at(app, client, view.snapshot.x)
+    got = object_readout(view)
+    words = f"object vs its set-point: {got['angle_deg']:.2f} deg, {got['position_mm']:.2f} mm"
+    assert wait_until(lambda: words in panel_text(page)), panel_text(page)[:400]
+    assert f"estimated vs true {got['estimate_deg']:.2f} deg" in panel_text(page)
+    page.screenshot(path=str(tmp_path / "object_steer.png"))
+
+    tab(page, "Explain")
+    (panel,) = app.panels.values()
+    (plots,) = [f for f in panel.folders if type(f).__name__ == "PlotsFolder"]
+    assert plots.plots["object"].visible
+    uuid = plots.plots["object"]._impl.uuid
+    page.wait_for_function(
+        "u => { const c = window.__viserTestpoints.uplots[u]; return c && c.chart.data[0].length > 10 }", arg=uuid
+    )
+    *_, drawn = page.evaluate(READ_CHART, uuid)
+    assert drawn > 20, f"the object's plot draws {drawn} coloured pixels"
+    page.get_by_text("Object vs its set-point (steering the object)").scroll_into_view_if_needed()
+    page.screenshot(path=str(tmp_path / "object_plot.png"))
+
+    tab(page, "Setup")
+    open_folder(page, "Camera", "Front")
+    page.get_by_text("Hide gizmo", exact=True).click()
+    assert wait_until(lambda: panel.gizmo_shape == (1.0, True) and panel.gizmo.disable_rotations)
+    page_drawn(app, client)
+    rgb = canvas_pixels(page, tmp_path / "object_hidden.png")
+    box = page.locator("canvas").first.bounding_box()
+    x_goal, R_goal = object_goal_of(view.snapshot.x_d, view.snapshot.r_d, view.references[view.primary])
+    amber = np.abs(rgb - np.array(FRAME_COLORS["target"]) / 255.0).max(axis=2) < 0.2  # (as lit: 230, 170, 38)
+    ys, xs = np.nonzero(amber)
+    ends = 0
+    for k in range(3):  # the amber end of each axis, past the true frame's (GOAL_AXES: longer)
+        at = project(client.camera, x_goal + R_goal[:, k] * GOAL_AXES[0] * 0.92, box)
+        ends += int((np.hypot(box["x"] + xs - at[0], box["y"] + ys - at[1]) < 6).sum() >= 2)
+    assert ends >= 2, f"the object's set-point frame shows {ends} of its 3 axes' ends"
+    page.get_by_text("Hide gizmo", exact=True).click()
+    assert wait_until(lambda: panel.gizmo_shape == (1.0, False) and not panel.gizmo.disable_rotations)
+
+
+def test_no_two_labels_overlap_in_any_camera_preset(stage, tmp_path):
+    """The true, virtual and estimated frames' labels (LABEL_OFFSETS: up on the screen in every
+    preset), their boxes read from the page in each of the Camera folder's views."""
+    from blindgrasp.app.web.scene import GRASP_CENTRE, VIEWS
+    from tests.test_page import label_boxes
+
+    app, page, client = stage.app, stage.page, stage.client
+    run_to(app, 4.2)  # past the rotation step: the frames apart, the estimate drawn
+    tab(page, "Setup")
+    open_folder(page, "Camera", "Front")
+    names = ["true", "virtual", "estimated"]
+    for preset in VIEWS:
+        page.get_by_role("button", name=preset, exact=True).click()
+        eye = GRASP_CENTRE + VIEWS[preset]
+        assert wait_until(lambda eye=eye: np.allclose(client.camera.position, eye, atol=1e-3)), preset
+        boxes = label_boxes(app, client, page, tmp_path, names)
+        page.screenshot(path=str(tmp_path / f"labels_{preset}.png"))
+        for i, a in enumerate(names):
+            for b in names[i + 1 :]:
+                (ax0, ay0, ax1, ay1), (bx0, by0, bx1, by1) = boxes[a], boxes[b]
+                overlap = ax0 <= bx1 and bx0 <= ax1 and ay0 <= by1 and by0 <= ay1
+                assert not overlap, f"{preset}: {a!r} {boxes[a]} overlaps {b!r} {boxes[b]}"
+
+
+def test_a_one_degree_turn_is_dragged_on_a_ring(stage, tmp_path):
+    """A real mouse drag along the gizmo's ring about z (a quarter circle from its x axis to its y
+    axis, 0.65 of its scale: drei's PivotControls) at the default "Ring sensitivity": 10 px turn
+    R~_d by about one degree about z, where at sensitivity 1 they were about 4 deg (the issue's
+    110 px took 30)."""
+    from blindgrasp.app.web.scene import GIZMO_SCALE, RING_SENSITIVITY
+    from blindgrasp.control.rotations import rotation_vector
+
+    app, page, client = stage.app, stage.page, stage.client
+    (panel,) = app.panels.values()
+    view = app.flush()
+    x_d, r0 = view.settings.targets.x_d.copy(), view.grasp_frame[1]
+    look_at(app, client, x_d, offset=(0.03, -0.08, 0.10))  # above the ring's plane: a wide ellipse
+    assert panel.ring == (RING_SENSITIVITY, 0.0)
+    radius = 0.65 * GIZMO_SCALE
+    on_ring = x_d + radius * np.array([np.cos(np.pi / 4), np.sin(np.pi / 4), 0.0])  # its middle
+    along = x_d + radius * np.array([np.cos(np.pi / 4 + 0.1), np.sin(np.pi / 4 + 0.1), 0.0])  # toward y
+    mouse_drag(page, client, on_ring, along, 10.0)
+    assert wait_until(lambda: not np.allclose(app.loop.view.settings.targets.r_d, r0)), "the ring drag turned nothing"
+    roundtrip_view = app.flush()
+    turn = np.degrees(rotation_vector(roundtrip_view.settings.targets.r_d @ r0.T))
+    page.screenshot(path=str(tmp_path / "ring.png"))
+    assert 0.5 < abs(turn[2]) < 2.0 and np.abs(turn[:2]).max() < 0.2, f"the turn is {turn} deg"
+    np.testing.assert_allclose(roundtrip_view.settings.targets.x_d, x_d, atol=1e-9)  # no move
