@@ -287,7 +287,7 @@ class Stage:
     def reset(self, models: str = "mujoco", scenario: str = "paper-steps", run: bool = False):
         """The app as a page first shows it: `models`, `scenario` at its start (its timeline
         running if `run`, else paused there), speed 1, steering the virtual frame, no display switch
-        on, the first camera, the Steer tab; the view drawn after it."""
+        on, pausing where a scenario ends (Run on off), the first camera, the Steer tab; the view drawn after it."""
         from blindgrasp.app.loop import commands as cmd
         from blindgrasp.app.loop.view import DISPLAY_KEYS
         from blindgrasp.app.web.scene import FIRST_VIEW, GRASP_CENTRE, VIEWS
@@ -302,6 +302,7 @@ class Stage:
                     cmd.LoadScenario(load_scenario(scenario)),
                     cmd.SetSpeed(1.0),
                     cmd.SetSteer("virtual"),
+                    cmd.SetRunOn(False),
                     cmd.SetDisplay(tuple((k, models == "both" and k == "trails") for k in DISPLAY_KEYS)),
                     cmd.RunTimeline() if run else cmd.Reset(play=False),
                 )

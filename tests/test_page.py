@@ -61,7 +61,9 @@ def test_each_camera_preset_moves_the_camera_on_its_first_click(stage, tmp_path)
 def test_live_after_a_replay_runs_on(stage):
     app, page = stage.app, stage.page
     run_to(app, 1.5)
-    app.loop.submit(cmd.Play())
+    # Run on: paper-steps ends at 6 s and pauses there, and the clicks below take seconds of 1x
+    # simulation on a loaded machine (once 4.4 s: Live came at 5.9 s, and the scenario's end paused it).
+    app.loop.submit(cmd.Batch((cmd.SetRunOn(True), cmd.Play())))
     tab(page, "Time")
     page.get_by_role("button", name="Replay last 5 s (0.25x)", exact=True).click()
     assert wait_until(lambda: app.loop.view.mode == "replay")
@@ -135,20 +137,23 @@ def test_the_labels_sit_at_their_frames(stage, tmp_path):
     boxes = label_boxes(app, client, page, tmp_path, ["true", "virtual"])
     box = page.locator("canvas").first.bounding_box()
     for name, origin in (("true", snap.x), ("virtual", snap.x_m)):
-        at = project(client.camera, origin, box)
+        at = project(client.camera, origin + LABEL_OFFSETS[name], box)  # its anchor: a few mm off its frame
         assert _distance(boxes[name], at) < 60, f"{name!r} at {boxes[name]}, its frame at {at}"
 
 
 def test_the_estimated_frame_is_drawn_at_the_estimate(stage, tmp_path):
-    """/estimated_frame: its label by its origin's projection, its axes' colour around it."""
+    """/estimated_frame: its label by its anchor's projection (LABEL_OFFSETS off its origin), its
+    axes' colour around its origin."""
     app, page, client = stage.app, stage.page, stage.client
     snap = run_to(app, 1.0).snapshot
     assert estimate_of(snap) is not None, "no estimate after 1 s"
     look_at(app, client, snap.x)
     boxes = label_boxes(app, client, page, tmp_path, ["estimated"])
     box = page.locator("canvas").first.bounding_box()
+    anchor = project(client.camera, snap.x_est + LABEL_OFFSETS["estimated"], box)
+    assert _distance(boxes["estimated"], anchor) < 60, f"'estimated' at {boxes['estimated']}, its anchor at {anchor}"
     at = project(client.camera, snap.x_est, box)
-    assert _distance(boxes["estimated"], at) < 60, f"'estimated' at {boxes['estimated']}, its frame at {at}"
+    assert _distance(boxes["estimated"], at) < 120, f"'estimated' at {boxes['estimated']}, its frame at {at}"
     rgb = canvas(page, tmp_path / "estimated.png")
     teal = np.abs(rgb - np.array(FRAME_COLORS["estimated"]) / 255.0).max(axis=2) < 0.1
     ys, xs = np.nonzero(teal)
