@@ -14,6 +14,7 @@ HOST   ?=
 PORT   ?=
 
 CHROMIUM := /usr/bin/chromium
+WORKERS ?= 3
 
 .PHONY: install run paper test test-fast test-stress lint bench docs clean
 
@@ -88,25 +89,27 @@ run: install
 paper: install
 	$(PY) -m blindgrasp run --scenario paper-steps --backend mujoco --out runs/paper-steps --progress
 
-# Two test workers (pytest-xdist; a file's tests stay on one worker, which its fixtures share, and
-# every test with a browser page on one worker: tests/conftest.py), the kernels compiled first (both
-# backends side by side) so that the workers do not compile them twice.
+# WORKERS test workers (pytest-xdist; a file's tests stay on one worker, which its fixtures share,
+# and the tests with a browser page on two: tests/conftest.py), the kernels compiled first (both
+# backends side by side) so that the workers do not compile them twice. Three on two cores: the
+# suite waits more than it computes (paced simulations, page loads), a core and a half is busy.
+# --durations: the slowest tests in every log, where a suite that grows slow is seen first.
 # tests/test_docs.py builds the docs site afresh (warnings as errors) and opens it in chromium.
 test: install $(RAY_STAMP) $(RERUN_STAMP) $(VIDEO_STAMP) $(DOCS_STAMP) $(KATEX) $(CHROMIUM) offscreen-gl
 	$(PY) -c "from blindgrasp.sim.backends import compile_kernels; compile_kernels()"
-	$(PY) -m pytest -q -n 2 --dist loadgroup
+	$(PY) -m pytest -q -n $(WORKERS) --dist loadgroup --durations=15
 
 # The edit loop's tier: everything but the browser tests (the page) and the soaks; `make test` runs all.
 test-fast: install $(RAY_STAMP) $(RERUN_STAMP) $(VIDEO_STAMP) $(DOCS_STAMP) $(KATEX) offscreen-gl
 	$(PY) -c "from blindgrasp.sim.backends import compile_kernels; compile_kernels()"
-	$(PY) -m pytest -q -n 2 --dist loadgroup -m "not browser and not soak"
+	$(PY) -m pytest -q -n $(WORKERS) --dist loadgroup -m "not browser and not soak"
 
 # The suite RUNS times in a row with HOGS CPU-bound processes beside it (tests/stress.py starts and
 # stops them): a test that fails only under load is a bug.
 RUNS ?= 3
 HOGS ?= 2
 test-stress: install $(RAY_STAMP) $(RERUN_STAMP) $(VIDEO_STAMP) $(DOCS_STAMP) $(KATEX) $(CHROMIUM) offscreen-gl
-	$(PY) tests/stress.py --runs $(RUNS) --hogs $(HOGS)
+	$(PY) tests/stress.py --runs $(RUNS) --hogs $(HOGS) --workers $(WORKERS)
 
 lint: install
 	$(PY) -m ruff check .

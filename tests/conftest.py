@@ -4,6 +4,11 @@ import math
 import os
 
 os.environ["BLINDGRASP_CHECK_THREADS"] = "1"  # every app of the tests checks that viser is written on its loop alone
+# Ray's local-only mode (../shared/design/cluster.md: every socket on 127.0.0.1), for every test's
+# process before any imports Ray: Ray reads it once, when imported (ray_constants). Set only by
+# the Ray fixture, a worker that had imported Ray before (a test of a refused --ray address) joined
+# the cluster from the machine's interface address and hung in ray.init.
+os.environ["RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER"] = "0"
 import shutil
 import signal
 import socket
@@ -163,9 +168,10 @@ def ray_cluster():
     assert ray_bin, "Ray is missing: `make test` installs the optional extra blindgrasp[ray]"
     port = free_port()
     temp = tempfile.mkdtemp(prefix="bg-ray-", dir="/tmp")  # short: Ray's socket paths must fit 107 bytes
+    from ray._private import ray_constants
+
+    assert not ray_constants.ENABLE_RAY_CLUSTER, "Ray's local-only mode is off in this process (see the top)"
     env = os.environ | {"RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER": "0"}
-    old = os.environ.get("RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER")
-    os.environ["RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER"] = "0"  # the driver too
     head = subprocess.Popen(
         [
             ray_bin,
@@ -209,10 +215,6 @@ def ray_cluster():
             wait_until(lambda: head.poll() is not None and not _group_alive(head.pid), timeout=wait, poll=0.2)
         head.wait(timeout=5)
         shutil.rmtree(temp, ignore_errors=True)
-        if old is None:
-            os.environ.pop("RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER", None)
-        else:
-            os.environ["RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER"] = old
 
 
 def _group_alive(pgid: int) -> bool:
@@ -236,7 +238,10 @@ def settle(page) -> None:
 
 # -- the browser: one Chromium for the session (per test worker), one page on one app for most tests --
 RAY_GROUP = pytest.mark.xdist_group("ray")  # the tests on a Ray cluster: one worker, one cluster (15 s to start)
-BROWSER_GROUP = pytest.mark.xdist_group("browser")  # every test with a page: one worker, one Chromium
+# The tests with a page, in two groups, each on one worker with its own Chromium: those on the
+# Stage (one app, one page, opened once) and those that open pages of their own apps.
+BROWSER_GROUP = pytest.mark.xdist_group("browser")  # the Stage's (and its file's)
+PAGES_GROUP = pytest.mark.xdist_group("pages")  # pages of their own
 STAGE_VIEWPORT = {"width": 1400, "height": 900}  # the docs' screenshots' size: what a laptop shows
 RESTING_VIEWPORT = {"width": 64, "height": 64}
 
@@ -431,10 +436,11 @@ FRAMES = "() => new Promise(done => requestAnimationFrame(() => requestAnimation
 
 def pytest_collection_modifyitems(config, items) -> None:
     """Each test runs on the worker of its file (its module fixtures are made once), but for those
-    marked BROWSER_GROUP, which all share one worker: its one Chromium and its Stage."""
+    marked BROWSER_GROUP, which all share one worker (its Chromium and its Stage), and those marked
+    PAGES_GROUP, which share another (its Chromium). Both are marked `browser`."""
     for item in items:
         groups = [m.args[0] if m.args else m.kwargs.get("name") for m in item.iter_markers("xdist_group")]
         if not groups:
             item.add_marker(pytest.mark.xdist_group(item.path.stem))
-        elif "browser" in groups:
+        elif "browser" in groups or "pages" in groups:
             item.add_marker(pytest.mark.browser)

@@ -20,7 +20,7 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-PYTEST = ["-m", "pytest", "-q", "-n", "2", "--dist", "loadgroup", "-p", "no:cacheprovider"]
+PYTEST = ["-m", "pytest", "-q", "--dist", "loadgroup", "-p", "no:cacheprovider"]
 
 
 def _spin(stop) -> None:
@@ -35,10 +35,11 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--runs", type=int, default=3, help="how many times the suite runs (default 3)")
     parser.add_argument("--hogs", type=int, default=2, help="CPU-bound processes beside it (default 2)")
+    parser.add_argument("--workers", type=int, default=3, help="pytest-xdist workers (default 3, as make test)")
     parser.add_argument("pytest_args", nargs="*", help="more arguments for pytest (after --)")
     args = parser.parse_args(argv)
-    if not 1 <= args.runs <= 100 or not 0 <= args.hogs <= 64:
-        parser.error("--runs in [1, 100], --hogs in [0, 64]")
+    if not 1 <= args.runs <= 100 or not 0 <= args.hogs <= 64 or not 1 <= args.workers <= 16:
+        parser.error("--runs in [1, 100], --hogs in [0, 64], --workers in [1, 16]")
     subprocess.run(
         [sys.executable, "-c", "from blindgrasp.sim.backends import compile_kernels; compile_kernels()"],
         cwd=ROOT,
@@ -53,7 +54,10 @@ def main(argv: list[str] | None = None) -> int:
         for run in range(1, args.runs + 1):
             start = time.monotonic()
             done = subprocess.run(
-                [sys.executable, *PYTEST, *args.pytest_args], cwd=ROOT, capture_output=True, text=True
+                [sys.executable, *PYTEST, "-n", str(args.workers), *args.pytest_args],
+                cwd=ROOT,
+                capture_output=True,
+                text=True,
             )
             seconds = time.monotonic() - start
             tail = done.stdout.strip().splitlines()[-1:] or [""]

@@ -17,9 +17,9 @@ from pathlib import Path
 
 import pytest
 
-from tests.conftest import BROWSER_GROUP
+from tests.conftest import PAGES_GROUP
 
-pytestmark = BROWSER_GROUP  # (its site is built once, on the worker of the browser)
+pytestmark = PAGES_GROUP  # (its site is built once, on that worker)
 ROOT = Path(__file__).resolve().parent.parent
 DOCS = ROOT / "docs"
 COMMANDS = ("run", "serve", "sweep", "compare", "limits", "bench", "soak")

@@ -31,7 +31,7 @@ from blindgrasp.app.web.export import BUILD_NICE, MAX_DOWNLOADS
 from blindgrasp.app.web.server import build_app
 from blindgrasp.sim.backends.mujoco import MujocoBackend
 from blindgrasp.sim.scenario import load_scenario
-from tests.conftest import BROWSER_GROUP, free_port, later, roundtrip, wait_until
+from tests.conftest import PAGES_GROUP, free_port, later, roundtrip, wait_until
 
 ROOT = Path(__file__).resolve().parents[1]
 CEILING_MB = 700.0  # a download flood or the soak: the server's growth plus its one build child
@@ -166,7 +166,7 @@ def _hijack_page(app_port: int, x_d) -> bytes:
     return f"<!doctype html><html><body><script>{script}</script></body></html>".encode()
 
 
-@BROWSER_GROUP
+@PAGES_GROUP
 def test_a_page_of_another_origin_cannot_connect(app, other_origin_page, browser):
     """Chromium opens a page from http://127.0.0.2:<port>; its script's websocket to the app on
     127.0.0.1 is refused at the handshake: it never opens, receives nothing, moves nothing."""
@@ -717,7 +717,7 @@ def _payload_files(tmp_path):
     return scenario, lesson, study / "results.csv"
 
 
-@BROWSER_GROUP
+@PAGES_GROUP
 def test_35_2_text_from_files_reaches_the_page_as_text(browser, tmp_path):
     """A scenario's name (status line), a lesson's title, chapter title, text and question (Lesson
     tab) and a results.csv's fields (Study tab), each carrying an <iframe srcdoc="<script>...">, a

@@ -15,7 +15,7 @@ from blindgrasp.app.web.panel.status import status_text
 from blindgrasp.app.web.server import build_app
 from blindgrasp.sim.backends.mujoco import MujocoBackend
 from blindgrasp.sim.scenario import load_scenario
-from tests.conftest import BROWSER_GROUP, roundtrip, wait_until
+from tests.conftest import PAGES_GROUP, roundtrip, wait_until
 from tests.lesson_driver import headless, play
 
 BUILT_IN = ("attitude", "blind", "mismatch", "position", "squeeze")
@@ -178,7 +178,7 @@ def _lesson_folder(app, client_id):
     return next(f for f in app.panels[client_id].folders if isinstance(f, LessonFolder))
 
 
-@BROWSER_GROUP
+@PAGES_GROUP
 def test_spectators_follow_the_presenters_next(hall, browser):
     port = hall.server.get_port()
     presenter, spectator = ViserTestClient(port, host="127.0.0.2"), ViserTestClient(port, host="127.0.0.2")

@@ -17,8 +17,8 @@ from blindgrasp.app.web.server import build_app
 from blindgrasp.sim.backends.mujoco import MujocoBackend
 from blindgrasp.sim.scenario import load_scenario
 from tests.conftest import (
-    BROWSER_GROUP,
     FRAMES,
+    PAGES_GROUP,
     look_at,
     mouse_drag,
     open_page,
@@ -139,7 +139,7 @@ def client_of(app, others=()):
     return client
 
 
-@BROWSER_GROUP
+@PAGES_GROUP
 def test_a_student_steers_with_the_mouse_only_while_let(hall, browser):
     """A real Chromium page as the student: its name with markup shown as typed; its drag of the
     gizmo's x arrow moves x_d only between `Let steer` and `Take back` (taken back mid-drag), and
@@ -209,7 +209,7 @@ def touch_drag(page, client, handle, toward, pixels: float) -> None:
     touch("touchEnd", None)
 
 
-@BROWSER_GROUP
+@PAGES_GROUP
 def test_a_finger_drags_the_gizmo_on_a_phone(app, browser, tmp_path):
     """Mobile emulation at 390x844 with touch: the panel is the phone's width and collapses to its
     top bar; a finger on the gizmo's x arrow moves x_d along x."""
