@@ -201,10 +201,15 @@ def test_only_the_servers_own_origin_and_the_allowed_ones(capsys):
         assert application.loop.view.running and application.panels == {}
         own = ViserTestClient(port, origin=f"http://127.0.0.1:{port}")
         embedding = ViserTestClient(port, origin="https://lecture.example:8443")
-        for viewer in (own, embedding):
-            viewer.click(viewer.gui_uuid("Pause"))
+        # Each steers: the Play / pause button toggles, so one click at a time, its effect seen
+        # before the next (two at once: the second, handled after the first's pause was
+        # published, played again).
+        toggles = [(v, v.gui_uuid("Pause")) for v in (own, embedding)]
+        for (viewer, button), running in zip(toggles, (False, True), strict=True):
+            viewer.click(button)
+            assert wait_until(lambda running=running: application.loop.view.running == running)
+        for viewer, _ in toggles:
             viewer.close()
-        assert wait_until(lambda: not application.loop.view.running)
     finally:
         application.stop()
     access = application.access
