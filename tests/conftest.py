@@ -45,6 +45,20 @@ def controller(kinematics) -> BlindController:
 
 
 @pytest.fixture
+def server():
+    """A bare viser server on loopback (no app): for the scene's and the replay's own tests."""
+    import contextlib
+
+    import viser
+
+    with contextlib.redirect_stdout(sys.stderr):  # its banner
+        made = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
+    yield made
+    with contextlib.redirect_stdout(sys.stderr):
+        made.stop()
+
+
+@pytest.fixture
 def rng() -> np.random.Generator:
     return np.random.default_rng(20100503)
 

@@ -2,16 +2,13 @@
 face arrows in the scene, the per-finger Mismatch read-out, and both in the HTML replay."""
 
 import base64
-import contextlib
 import dataclasses
 import re
-import sys
 from types import SimpleNamespace
 
 import msgspec
 import numpy as np
 import pytest
-import viser
 import zstandard
 
 from blindgrasp.app.web.panel.readouts import explanation, explanation_lines
@@ -34,15 +31,6 @@ def _snapshot(data: dict, i: int):
 @pytest.fixture(scope="module")
 def run():
     return observed("paper-steps", "mujoco")
-
-
-@pytest.fixture
-def server():
-    with contextlib.redirect_stdout(sys.stderr):
-        made = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
-    yield made
-    with contextlib.redirect_stdout(sys.stderr):
-        made.stop()
 
 
 def test_the_readout_is_the_explanation_of_the_recorded_run(run):

@@ -3,14 +3,11 @@ ones, each finger's felt force and cone use in the Mismatch read-out, the plot "
 estimated vs true", the reflex's switch, and all of them in the history, the HTML replay and the
 page's exports. The page itself, in Chromium: tests/test_page.py."""
 
-import contextlib
 import dataclasses
-import sys
 from types import SimpleNamespace
 
 import numpy as np
 import pytest
-import viser
 
 from blindgrasp.app.loop.history import history_columns
 from blindgrasp.app.web.export import export_names
@@ -43,15 +40,6 @@ def _flagged(data) -> int:
     (rows,) = np.nonzero(data["slip_flag"][:, 1] > 0.5)
     assert rows.size, "no flag in the z-tap"
     return int(rows[0])
-
-
-@pytest.fixture
-def server():
-    with contextlib.redirect_stdout(sys.stderr):
-        made = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
-    yield made
-    with contextlib.redirect_stdout(sys.stderr):
-        made.stop()
 
 
 def test_the_estimated_arrows_stand_beside_the_true_ones(run, server, kinematics):
