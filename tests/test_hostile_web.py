@@ -389,6 +389,12 @@ def test_serve_stopped_during_an_export_leaves_nothing(tmp_path, sig):
         viewer.click(button)
         assert wait_until(lambda: bool(_build_children(server.pid))), "no build started"
         children = _build_children(server.pid)
+        # Signalled once the child has said how it ends (export.build: its SIGTERM handler and its
+        # death signal, then its niceness). Before that, in the child's first instants while its
+        # interpreter starts (a loaded machine: seconds), a SIGKILLed server leaves the folder to
+        # the next serve's sweep (export.py: a folder whose server is gone); that once failed here.
+        niced = os.getpriority(os.PRIO_PROCESS, server.pid) + BUILD_NICE
+        assert wait_until(lambda: _niceness(children) == [niced]), "the build child never started its work"
         assert list(tmp_path.glob("blindgrasp-export-*"))
         server.send_signal(sig)
         assert server.wait(timeout=30) == (-signal.SIGKILL if sig == signal.SIGKILL else 0), server.stderr.read()

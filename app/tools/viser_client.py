@@ -252,7 +252,7 @@ def download(port: int, label: str, clicks: int, out) -> None:
 
 def churn(port: int, connections: int, out) -> None:
     """Connection churn (run it in its own process): open and close `connections` viewers as fast
-    as the server takes them; puts (opened, refused at the handshake, seconds) on `out`."""
+    as the server takes them; puts (opened, refused at the handshake or the socket, seconds) on `out`."""
     from websockets.exceptions import InvalidStatus
 
     opened = refused = 0
@@ -260,8 +260,8 @@ def churn(port: int, connections: int, out) -> None:
     for _ in range(connections):
         try:
             client = ViserTestClient(port)
-        except InvalidStatus:
-            refused += 1
+        except (InvalidStatus, ConnectionRefusedError):  # 503 at the handshake; or the socket, whose
+            refused += 1  # backlog a loaded machine's server had not drained (seen under 2 busy processes)
             continue
         opened += 1
         client.close()
