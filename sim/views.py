@@ -35,6 +35,17 @@ ESTIMATED_AXES = (0.028, 0.0007)
 FINGER_COLORS = ((220, 80, 60), (60, 170, 80), (60, 110, 220))  # index, middle, thumb (RGB)
 DETACHED_COLOR = (255, 0, 255)  # a finger that has let go (f_j <= 0)
 FORCE_SCALE = 0.02  # m of contact arrow per N of f_j
+# A force's arrow is FORCE_SCALE long per N, but never shorter than these (its direction kept): at
+# 0.02 m/N a 0.1 N force is 2 mm, under the arrow's own 3-4 mm head, and a term's F_s of some 0.4 N
+# is 8 mm from the tip's centre, inside its 10 mm sphere: arrows nobody finds. The contact arrows
+# start on the fingertip's surface: at least FORCE_MIN_LENGTH, their head and some shaft. The term
+# arrows (F_s, F_x, F_r) start at the tip's centre: at least TERM_MIN_LENGTH, out of the sphere by
+# that much again. So a short arrow is longer than its force (docs/page.md says so); a force under
+# FORCE_ZERO_N is drawn as it is (a finger that has let go still draws nothing).
+TIP_RADIUS = 0.010  # m: the fingertips' spheres as the page draws them
+FORCE_MIN_LENGTH = 0.006  # m
+TERM_MIN_LENGTH = TIP_RADIUS + FORCE_MIN_LENGTH  # m
+FORCE_ZERO_N = 1e-3  # N
 # The forces observer's estimate (control/force_observer.py) drawn beside the truth: each finger's
 # colour this far toward white, the arrow this far beside the true one along the face (so that
 # neither hides the other when they agree), at the same FORCE_SCALE.
@@ -43,6 +54,17 @@ ESTIMATED_FORCE_COLORS = tuple(
     tuple(round(c + ESTIMATE_PALENESS * (255 - c)) for c in rgb) for rgb in FINGER_COLORS
 )  # index, middle, thumb (RGB)
 ESTIMATED_FORCE_BESIDE = 0.0025  # m
+
+
+def force_arrow_ends(starts, forces, minimum: float = FORCE_MIN_LENGTH, scale: float = FORCE_SCALE) -> np.ndarray:
+    """(..., 3) the ends of the arrows from `starts` (..., 3) [m] that draw `forces` (..., 3) [N,
+    world]: `scale` m per N, but at least `minimum` long (the direction kept) for a force of
+    FORCE_ZERO_N or more; a smaller force as it is."""
+    starts, forces = np.asarray(starts, dtype=float), np.asarray(forces, dtype=float)
+    vectors = forces * scale
+    length = np.linalg.norm(vectors, axis=-1, keepdims=True)
+    short = (np.linalg.norm(forces, axis=-1, keepdims=True) >= FORCE_ZERO_N) & (length < minimum)
+    return starts + np.where(short, vectors * (minimum / np.maximum(length, 1e-300)), vectors)
 
 
 def view_named(name: str) -> str:

@@ -34,14 +34,18 @@ from blindgrasp.sim.views import (  # noqa: F401 (their home)
     ESTIMATED_FORCE_BESIDE,
     ESTIMATED_FORCE_COLORS,
     FIRST_VIEW,
+    FORCE_MIN_LENGTH,
     FORCE_SCALE,
     FOV_DEG,
     FRAME_COLORS,
     GRASP_CENTRE,
     TARGET_AXES,
+    TERM_MIN_LENGTH,
+    TIP_RADIUS,
     TRUE_AXES,
     VIEWS,
     VIRTUAL_AXES,
+    force_arrow_ends,
 )
 from blindgrasp.sim.views import FINGER_COLORS as FINGER_RGB
 
@@ -172,10 +176,12 @@ class HandScene:
         # with patchy artefacts (the draw order of transparent surfaces in WebGL).
         self.tips = [
             scene.add_icosphere(
-                f"{p}/hand/tip_{j}", radius=0.010, color=tuple(FINGER_COLORS[j]), subdivisions=2, wireframe=True
+                f"{p}/hand/tip_{j}", radius=TIP_RADIUS, color=tuple(FINGER_COLORS[j]), subdivisions=2, wireframe=True
             )
             if ghost
-            else scene.add_icosphere(f"{p}/hand/tip_{j}", radius=0.010, color=tuple(FINGER_COLORS[j]), opacity=0.55)
+            else scene.add_icosphere(
+                f"{p}/hand/tip_{j}", radius=TIP_RADIUS, color=tuple(FINGER_COLORS[j]), opacity=0.55
+            )
             for j in range(3)
         ]
         self.object = scene.add_box(
@@ -349,23 +355,13 @@ class HandScene:
             label.position = rotation.T @ LABEL_OFFSETS[text]  # the world offset, in the frame
         self._update_roll(snap, reference)
         self.triangle.points = np.stack([snap.x0, np.roll(snap.x0, -1, axis=0)], axis=1)
-        # The force each fingertip puts on the object: along -n_j, length f_j.
-        arrows = np.stack(
-            [
-                snap.contact_point,
-                snap.contact_point - snap.contact_normal * (np.maximum(snap.f, 0.0) * FORCE_SCALE + 1e-5)[:, None],
-            ],
-            axis=1,
-        )
-        self.contacts.points = arrows
+        self.contacts.points = contact_arrows(snap)
         colors = FINGER_COLORS.copy()
         colors[snap.f <= 0.0] = DETACHED_COLOR
         self.contacts.colors = colors
         self._update_felt(snap)
         if show_forces:
-            tips = np.repeat(snap.x0[None], 3, axis=0).reshape(9, 3)
-            ends = tips + snap.tip_forces.reshape(9, 3) * FORCE_SCALE
-            self.term_forces.points = np.stack([tips, ends], axis=1)
+            self.term_forces.points = term_arrows(snap)
         self.term_forces.visible = show_forces
         if traces is not None and len(traces) > 1:
             self.traces.points = traces
@@ -471,9 +467,10 @@ def face_axes_world(R: np.ndarray) -> np.ndarray:
 def estimated_force_arrows(snap: Snapshot) -> np.ndarray | None:
     """(3, 2, 3) the arrows of the forces observer's estimate (control/force_observer.py, (F2)-(F3)):
     each tip's whole estimated contact force on the object, -F_j, back in the world from the
-    estimated face's axes it is given in (R_est), FORCE_SCALE long, from the true contact point
-    moved ESTIMATED_FORCE_BESIDE along the face, so that it stands beside the true arrow (the normal
-    force f_j alone). None while there is no estimate (NaN, or not recorded)."""
+    estimated face's axes it is given in (R_est), FORCE_SCALE long (at least FORCE_MIN_LENGTH:
+    force_arrow_ends), from the true contact point moved ESTIMATED_FORCE_BESIDE along the face, so
+    that it stands beside the true arrow (the normal force f_j alone). None while there is no
+    estimate (NaN, or not recorded)."""
     f_est = getattr(snap, "f_est", None)
     estimate = estimate_of(snap)
     if f_est is None or estimate is None or not np.all(np.isfinite(f_est)):
@@ -481,7 +478,24 @@ def estimated_force_arrows(snap: Snapshot) -> np.ndarray | None:
     axes = face_axes_world(estimate[1])  # the estimated faces
     on_tip = np.einsum("jc,jcx->jx", np.asarray(f_est, dtype=float), axes)  # F_j, world (F3 inverted)
     start = snap.contact_point + ESTIMATED_FORCE_BESIDE * face_axes_world(snap.R)[:, 1]
-    return np.stack([start, start - on_tip * FORCE_SCALE - 1e-5 * axes[:, 0]], axis=1)
+    return np.stack([start, force_arrow_ends(start, -on_tip) - 1e-5 * axes[:, 0]], axis=1)
+
+
+def contact_arrows(snap: Snapshot) -> np.ndarray:
+    """(3, 2, 3) the force each fingertip puts on the object: from its contact point along -n_j,
+    f_j FORCE_SCALE long but at least FORCE_MIN_LENGTH (force_arrow_ends); a finger that has let
+    go (f_j <= 0) a dot (drawn in DETACHED_COLOR)."""
+    normal = np.asarray(snap.contact_normal, dtype=float)
+    ends = force_arrow_ends(snap.contact_point, -normal * np.maximum(snap.f, 0.0)[:, None], FORCE_MIN_LENGTH)
+    return np.stack([snap.contact_point, ends - 1e-5 * normal], axis=1)
+
+
+def term_arrows(snap: Snapshot) -> np.ndarray:
+    """(9, 2, 3) the forces F_s, F_x, F_r (term-major, then finger) each control term asks of each
+    tip, from the tip's centre, FORCE_SCALE long but at least TERM_MIN_LENGTH (out of the tip's
+    sphere: force_arrow_ends)."""
+    tips = np.repeat(np.asarray(snap.x0, dtype=float)[None], 3, axis=0).reshape(9, 3)
+    return np.stack([tips, force_arrow_ends(tips, np.reshape(snap.tip_forces, (9, 3)), TERM_MIN_LENGTH)], axis=1)
 
 
 def gizmo_look(enabled: bool, size: float = 1.0, hidden: bool = False) -> dict:
