@@ -25,19 +25,24 @@ FOV_DEG = 45.0
 # One colour per frame, the same in the scene (origin, axes or label's neighbour), the legend, the
 # read-outs, the plots and the video. The true frame keeps red-green-blue axes (x, y, z) with a black origin.
 FRAME_COLORS = {"true": (20, 20, 20), "virtual": (214, 0, 214), "target": (240, 150, 0), "estimated": (0, 160, 160)}
-# Axes for the 35 mm object, (length, radius) [m]: the true axes reach just past its faces (17.5 mm),
-# the virtual ones further and thinner, so that neither hides the other; the target's shortest; the
-# estimate's between the true and the virtual (it lies on the true frame when it is right).
-TRUE_AXES = (0.024, 0.0009)
+# Axes for the 35 mm object, (length, radius) [m]. The true axes reach out of the object and out of
+# the fingertips pressing on its faces: its faces are 17.5 mm (x, z) and 10 mm (y) from its centre,
+# and the index tip, red as the x axis, covers that axis to some 32 mm (the middle tip, green as y,
+# covers y to some 25 mm), so at 38 mm their ends stand some 6 mm clear (and, in the side and top
+# presets, still left of the page's panel). The estimate's, thinner, reach past them (it lies on the
+# true frame when it is right: its teal ends show); the virtual ones are thinner still (R~ is turned
+# from R by the grasp's offset, some 170 degrees about y); the target's shortest.
+TRUE_AXES = (0.038, 0.0009)
 VIRTUAL_AXES = (0.032, 0.0005)
 TARGET_AXES = (0.014, 0.0005)
-ESTIMATED_AXES = (0.028, 0.0007)
+ESTIMATED_AXES = (0.044, 0.0007)
 FINGER_COLORS = ((220, 80, 60), (60, 170, 80), (60, 110, 220))  # index, middle, thumb (RGB)
 DETACHED_COLOR = (255, 0, 255)  # a finger that has let go (f_j <= 0)
 FORCE_SCALE = 0.02  # m of contact arrow per N of f_j
 # A force's arrow is FORCE_SCALE long per N, but never shorter than these (its direction kept): at
-# 0.02 m/N a 0.1 N force is 2 mm, under the arrow's own 3-4 mm head, and a term's F_s of some 0.4 N
-# is 8 mm from the tip's centre, inside its 10 mm sphere: arrows nobody finds. The contact arrows
+# 0.02 m/N a 0.1 N force is 2 mm, under the arrow's own 3-4 mm head, and the squeeze's F_s (some
+# 0.6 N at the grasp) is 12 mm from the tip's centre, its head half inside the 10 mm sphere, while F_x
+# and F_r are a few mm, wholly inside it: arrows nobody finds. The contact arrows
 # start on the fingertip's surface: at least FORCE_MIN_LENGTH, their head and some shaft. The term
 # arrows (F_s, F_x, F_r) start at the tip's centre: at least TERM_MIN_LENGTH, out of the sphere by
 # that much again. So a short arrow is longer than its force (docs/page.md says so); a force under

@@ -145,3 +145,34 @@ def test_the_html_replay_has_the_estimate_and_the_arrows(run, kinematics):
     assert any(m.get("type") == "SetSceneNodeVisibilityMessage" and m["visible"] for m in named("/estimated_frame"))
     shown = [m["visible"] for m in named("/object/roll") if m.get("type") == "SetSceneNodeVisibilityMessage"]
     assert shown and shown[-1], "no face arrows in the replay"
+
+
+def free_ends_mm(x, R, x0, length: float, tip_radius: float) -> np.ndarray:
+    """(N, 3) how much of each of the frames' x, y, z axes (`length` long from x, along R's columns),
+    counted back from its end, lies outside the object's box and every fingertip sphere (centres x0,
+    `tip_radius`) [mm]: 0 where the end itself is hidden."""
+    steps = np.linspace(length, 0.0, 201)  # from the end back
+    half = np.asarray(OBJECT_SIZE) / 2
+    out = np.zeros((len(x), 3))
+    for k in range(3):
+        points = x[:, None] + steps[None, :, None] * R[:, None, :, k]  # (N, steps, 3)
+        local = np.einsum("nsi,nik->nsk", points - x[:, None], R)
+        inside = (np.abs(local) <= half).all(axis=2)
+        inside |= (np.linalg.norm(points[:, :, None] - x0[:, None], axis=3) < tip_radius).any(axis=2)
+        free = np.where(inside.any(axis=1), inside.argmax(axis=1), len(steps) - 1)  # steps until hidden
+        out[:, k] = free * (steps[0] - steps[1]) * 1e3
+    return out
+
+
+@pytest.mark.parametrize("backend", ["mujoco", "paper"])
+def test_the_true_axes_stand_out_of_the_object_and_the_tips(backend):
+    """The true frame's red, green and blue axes (TRUE_AXES) end at least 5 mm clear of the object
+    and of every fingertip drawn on the page (TIP_RADIUS, the red index tip on the face x points
+    at, the green middle tip on y's) all through paper-steps; the estimate's axes reach past them."""
+    from blindgrasp.sim.views import ESTIMATED_AXES, TIP_RADIUS, TRUE_AXES
+
+    data = observed("paper-steps", backend).data
+    rows = slice(0, None, 50)
+    free = free_ends_mm(data["x"][rows], data["R"][rows], data["x0"][rows], TRUE_AXES[0], TIP_RADIUS)
+    assert free.min() >= 5.0, f"{backend}: the least of the x, y, z axes' ends in the clear: {free.min(axis=0)} mm"
+    assert ESTIMATED_AXES[0] > TRUE_AXES[0] and ESTIMATED_AXES[1] < TRUE_AXES[1]

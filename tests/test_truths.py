@@ -118,3 +118,45 @@ def test_a_one_degree_turn_is_dragged_on_a_ring(stage, tmp_path):
     page.screenshot(path=str(tmp_path / "ring.png"))
     assert 0.5 < abs(turn[2]) < 2.0 and np.abs(turn[:2]).max() < 0.2, f"the turn is {turn} deg"
     np.testing.assert_allclose(roundtrip_view.settings.targets.x_d, x_d, atol=1e-9)  # no move
+
+
+def test_the_true_axes_ends_are_drawn_in_every_camera_preset(stage, tmp_path):
+    """At 4.2 s of paper-steps, in each of the Camera folder's views: the pixels by each true axis's
+    end (its last 3 mm, projected) change when the true frame's axes are hidden, so that each end is
+    drawn and not under anything (their ends lie out of the object and the tips:
+    tests/test_estimate_view.py). An axis seen end-on (it points at the camera), or whose end falls
+    under the side panel, is not looked at; two of three are, in every view."""
+    from blindgrasp.app.web.scene import GRASP_CENTRE, TRUE_AXES, VIEWS
+
+    app, page, client = stage.app, stage.page, stage.client
+    view = run_to(app, 4.2)
+    snap = view.snapshot
+    frame = app.scenes["mujoco"].object_frame
+    tab(page, "Setup")
+    open_folder(page, "Camera", "Front")
+    for preset in VIEWS:
+        page.get_by_role("button", name=preset, exact=True).click()
+        eye = GRASP_CENTRE + VIEWS[preset]
+        assert wait_until(lambda eye=eye: np.allclose(client.camera.position, eye, atol=1e-3)), preset
+        app.events.run(setattr, frame, "show_axes", False)
+        page_drawn(app, client)
+        hidden = canvas_pixels(page, tmp_path / f"axes_hidden_{preset}.png")
+        app.events.run(setattr, frame, "show_axes", True)
+        page_drawn(app, client)
+        shown = canvas_pixels(page, tmp_path / f"axes_{preset}.png")
+        box = page.locator("canvas").first.bounding_box()
+        left_of_panel = page.locator(".mantine-Paper-root").first.bounding_box()["x"] - box["x"] - 4
+        ys, xs = np.nonzero(np.abs(shown - hidden).max(axis=2) > 0.2)
+        looked = 0
+        for k, name in enumerate("xyz"):
+            a, b = (
+                project(client.camera, snap.x + snap.R[:, k] * length, box) - (box["x"], box["y"])
+                for length in (TRUE_AXES[0] - 0.003, TRUE_AXES[0])
+            )
+            if max(a[0], b[0]) > left_of_panel or np.hypot(*(b - a)) < 3:  # under the panel, or seen end-on
+                continue
+            looked += 1
+            along = np.clip(((np.stack([xs, ys], axis=1) - a) @ (b - a)) / max((b - a) @ (b - a), 1e-9), 0.0, 1.0)
+            near = np.hypot(*(np.stack([xs, ys], axis=1) - (a + along[:, None] * (b - a))).T) < 3
+            assert near.sum() >= 4, f"{preset}: the true {name} axis's end draws {near.sum()} pixels"
+        assert looked >= 2, f"{preset}: {3 - looked} of the true axes' ends under the panel"

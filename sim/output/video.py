@@ -78,10 +78,10 @@ INSTALL = (
 )
 # The frames' axes as the web scene draws them (sim/views.py), the thin ones thicker: a slide is seen from afar.
 THICKER = 1.4
-# The true axes longer than the page's, so that their red and green ends stand out of the object in
-# every preset (its faces are 17.5 and 10 mm from its centre; the translucent tips cover the rest).
+# The true axes as the page's: their red and green ends stand out of the object and the fingertips
+# (sim/views.py), and the estimate's teal ends past them.
 VIDEO_AXES = {
-    "true": (1.5 * TRUE_AXES[0], TRUE_AXES[1]),
+    "true": TRUE_AXES,
     "estimated": (ESTIMATED_AXES[0], THICKER * ESTIMATED_AXES[1]),
     "virtual": (VIRTUAL_AXES[0], THICKER * VIRTUAL_AXES[1]),
     "target": (TARGET_AXES[0], THICKER * TARGET_AXES[1]),
