@@ -31,7 +31,9 @@ def test_steering_the_object_headlines_its_error_plots_it_and_shows_its_set_poin
     app, page, client = stage.app, stage.page, stage.client
     app.loop.submit(cmd.SetSteer("object"))
     view = run_to(app, 2.5)
-    look_at(app, client, view.snapshot.x)
+    # Back and to the right of the object: its set-point's axes (GOAL_AXES, longer than the true ones)
+    # left of the panel.
+    look_at(app, client, view.snapshot.x + [0.015, 0.0, 0.0], offset=(0.025, -0.15, 0.075))
     got = object_readout(view)
     words = f"object vs its set-point: {got['angle_deg']:.2f} deg, {got['position_mm']:.2f} mm"
     assert wait_until(lambda: words in panel_text(page)), panel_text(page)[:400]
