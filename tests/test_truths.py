@@ -162,3 +162,53 @@ def test_the_true_axes_ends_are_drawn_in_every_camera_preset(stage, tmp_path):
             near = np.hypot(*(np.stack([xs, ys], axis=1) - (a + along[:, None] * (b - a))).T) < 3
             assert near.sum() >= 4, f"{preset}: the true {name} axis's end draws {near.sum()} pixels"
         assert looked >= 2, f"{preset}: {3 - looked} of the true axes' ends under the panel"
+
+
+# A chart's title on the page (uPlot's .u-title) as drawn with the mouse on the chart: its text, and
+# whether any line of it is cut (under the chart's "Expand plot" button that the hover shows, outside
+# the chart's box, or outside an ancestor that clips).
+TITLE_CUT = """box => {
+    const el = box.querySelector('.u-title'), button = box.querySelector('button');
+    const range = document.createRange();
+    range.selectNodeContents(el);
+    const lines = [...range.getClientRects()], chart = box.getBoundingClientRect();
+    const over = (r, b) => r.left < b.right && b.left < r.right && r.top < b.bottom && b.top < r.bottom;
+    const outside = (r, b) => r.left < b.left - 1 || r.right > b.right + 1;
+    let cut = el.scrollWidth > el.clientWidth + 1 || lines.some(r => outside(r, chart));
+    if (button) cut = cut || lines.some(r => over(r, button.getBoundingClientRect()));
+    for (let a = el.parentElement; a; a = a.parentElement) {
+        if (!/(auto|scroll|hidden|clip)/.test(getComputedStyle(a).overflowX)) continue;
+        cut = cut || lines.some(r => outside(r, a.getBoundingClientRect()));
+    }
+    return [el.textContent, cut, !!button, lines.length]; }"""
+
+
+def test_every_plot_title_is_whole_with_the_mouse_on_its_chart(stage, tmp_path):
+    """Both models and the object steered (every plot shown), at the page's 1400x900 and the
+    panel's default width, the mouse on each chart in turn (viser then shows its "Expand plot"
+    button in the chart's top right corner): no line of its title is under that button or cut."""
+    from blindgrasp.app.web.panel.plots import PLOTS
+
+    app, page = stage.app, stage.page
+    stage.reset(models="both")
+    app.loop.submit(cmd.SetSteer("object"))
+    run_to(app, 1.0)
+    tab(page, "Explain")
+    (panel,) = app.panels.values()
+    (plots,) = [f for f in panel.folders if type(f).__name__ == "PlotsFolder"]
+    assert wait_until(lambda: all(h.visible for h in plots.plots.values()))
+    charts = page.locator(".uplot-container")
+    page.wait_for_function("n => document.querySelectorAll('.uplot .u-title').length >= n", arg=len(PLOTS))
+    got = []
+    for k in range(charts.count()):
+        chart = charts.nth(k)
+        chart.scroll_into_view_if_needed()
+        chart.hover()
+        chart.locator("button").wait_for()
+        got.append(chart.evaluate(TITLE_CUT))
+        if k == 1:
+            page.screenshot(path=str(tmp_path / "title_hovered.png"))
+    assert {text for text, *_ in got} == {title for title, *_ in PLOTS.values()}
+    assert all(button for _, _, button, _ in got)
+    cut = [(text, lines) for text, clipped, _, lines in got if clipped]
+    assert not cut, f"titles cut (and their lines): {cut}"

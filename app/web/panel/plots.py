@@ -252,11 +252,18 @@ def plot_data(view: LoopView, recording) -> dict[str, tuple]:
     return out
 
 
+# viser shows a chart's "Expand plot" button in its top right corner while the mouse is on it, over
+# the end of a title that fills the line (the titles looked cut off): each title keeps clear of it
+# on both sides (centred), a long one wrapping onto a second line.
+TITLE_CSS = "<style>.uplot-container .uplot .u-title { padding-left: 34px; padding-right: 34px; }</style>"
+
+
 class PlotsFolder(Folder):
     def __init__(self, panel) -> None:
         super().__init__(panel)
         gui = self.gui
         with gui.add_folder("Plots (rolling 10 s)"):
+            gui.add_html(TITLE_CSS)
             self.live = gui.add_checkbox(
                 "Live plots", True, hint="off saves this viewer about 0.1 MB/s (a lecture hall's Wi-Fi)"
             )
