@@ -12,7 +12,16 @@ from blindgrasp.app.loop import commands as cmd
 from blindgrasp.app.web.panel.readouts import object_readout
 from blindgrasp.app.web.scene import FRAME_COLORS, GOAL_AXES
 from blindgrasp.sim.explain import object_goal_of
-from tests.conftest import BROWSER_GROUP, canvas_pixels, look_at, mouse_drag, page_drawn, project, wait_until
+from tests.conftest import (
+    BROWSER_GROUP,
+    FRAMES,
+    canvas_pixels,
+    look_at,
+    mouse_drag,
+    page_drawn,
+    project,
+    wait_until,
+)
 from tests.test_page import READ_CHART, open_folder, run_to, tab
 
 pytestmark = BROWSER_GROUP
@@ -162,6 +171,54 @@ def test_the_true_axes_ends_are_drawn_in_every_camera_preset(stage, tmp_path):
             near = np.hypot(*(np.stack([xs, ys], axis=1) - (a + along[:, None] * (b - a))).T) < 3
             assert near.sum() >= 4, f"{preset}: the true {name} axis's end draws {near.sum()} pixels"
         assert looked >= 2, f"{preset}: {3 - looked} of the true axes' ends under the panel"
+
+
+def test_notifications_on_a_phone_leave_the_object_in_view(stage, tmp_path):
+    """At 390x844 (viser's bottom sheet, the phone's first view) the notifications stand between
+    the object and the open sheet (app/web/panel/phone.py): none meets the object's box as
+    projected (its eight corners), each is on the screen and above the sheet."""
+    from blindgrasp.app.web.panel.phone import SHEET_MAX
+
+    app, page, client = stage.app, stage.page, stage.client
+    eye = client.camera.position.copy()
+    page.set_viewport_size({"width": 390, "height": 844})
+    assert wait_until(lambda: client.camera.image_width == 390)
+    assert wait_until(lambda: client.camera.position[2] > eye[2] + 0.02)  # the phone's first view (farther back)
+    texts = ("the target was clamped to 15 mm from the grasp", "timeline stopped: target set by hand")
+    notes = []
+    app.events.run(lambda: notes.extend(client.add_notification("blindgrasp", t, auto_close_seconds=60) for t in texts))
+    try:
+        for text in texts:
+            page.get_by_text(text, exact=True).wait_for()
+        shown = page.locator(".mantine-Notification-root")
+
+        def boxes() -> list[dict]:
+            return [shown.nth(k).bounding_box() for k in range(shown.count())]
+
+        def still() -> bool:  # their slide-in has ended: the same boxes two frames apart
+            before = boxes()
+            page.evaluate(FRAMES)
+            return boxes() == before
+
+        assert wait_until(still)
+        page_drawn(app, client)
+        page.screenshot(path=str(tmp_path / "phone_notes.png"))
+        sheet = page.locator('div.mantine-Paper-root[style*="max-height: 60%"]').bounding_box()
+        assert sheet["height"] <= float(SHEET_MAX.rstrip("%")) / 100 * 844 + 1
+        snap = app.loop.view.snapshot
+        half = np.array([0.0175, 0.010, 0.0175])  # the object's half sizes (assets/hand.xml, object_geom)
+        screen = {"x": 0, "y": 0, "width": 390, "height": 844}
+        signs = [np.array(s) * 2 - 1 for s in np.ndindex(2, 2, 2)]
+        corners = np.array([project(client.camera, snap.x + snap.R @ (half * s), screen) for s in signs])
+        u0, v0 = corners.min(axis=0)
+        u1, v1 = corners.max(axis=0)
+        assert 0 <= u0 and u1 <= 390 and 0 <= v0 and v1 <= sheet["y"], f"the object at {corners}: not in view"
+        for box in boxes():
+            x0, y0, x1, y1 = box["x"], box["y"], box["x"] + box["width"], box["y"] + box["height"]
+            assert not (x0 <= u1 and u0 <= x1 and y0 <= v1 and v0 <= y1), f"a note {box} covers the object"
+            assert 0 <= x0 and x1 <= 390 and 0 <= y0 and y1 <= sheet["y"] + 1, f"a note {box} off the scene"
+    finally:
+        app.events.run(lambda: [note.remove() for note in notes])
 
 
 # A chart's title on the page (uPlot's .u-title) as drawn with the mouse on the chart: its text, and

@@ -8,6 +8,13 @@ every panel, makes the sheet the screen's width, at most SHEET_MAX of its height
 the rest; a tap on the sheet's top bar collapses it to that bar), and lets the legend wrap. It selects the sheet by
 its inline style (`max-height: 60%`, `width: 20em`): check those in BottomPanel.tsx when viser
 is updated (app/web/viser_private.py names the pinned version).
+
+viser puts its notifications at the top left, 20em wide (client/src/App.tsx, NotificationsPanel):
+on a phone they covered the top of the scene, where the phone's first view puts the object. Here
+they stand at the bottom of the scene instead, just above the open sheet, the screen's width (the
+hand's links and the palm are what they cover there), compact (their title, always "blindgrasp"
+for the app's own, not shown); and the first view raises the object a little more (RAISE_DEG), so
+that a few of them fit between it and the sheet.
 """
 
 from __future__ import annotations
@@ -19,7 +26,7 @@ from blindgrasp.sim.views import FIRST_VIEW, FOV_DEG, GRASP_CENTRE, VIEWS
 PHONE_WIDTH = "36em"  # Mantine's xs breakpoint: viser's mobile layout below it
 SHEET_MAX = "45%"  # of the screen's height the open sheet takes at most (viser's: 60%), the scene above it
 PORTRAIT = 0.8  # width / height below which the first view is framed for a phone
-RAISE_DEG = 12.0  # the grasp is shown this far above the screen's centre (above the open sheet)
+RAISE_DEG = 14.0  # the grasp is shown this far above the screen's centre (above the open sheet and its notes)
 
 PHONE_CSS = f"""<style>
 @media (max-width: {PHONE_WIDTH}) {{
@@ -29,6 +36,13 @@ PHONE_CSS = f"""<style>
   div.mantine-Paper-root[style*="max-height: 60%"] span[style*="white-space:nowrap"] {{
     white-space: normal !important;
   }}
+  div.mantine-Notifications-root {{
+    top: auto !important; bottom: calc({SHEET_MAX} + 0.5em) !important;
+    left: 0.5em !important; right: 0.5em !important; width: auto !important; max-width: none !important;
+  }}
+  div.mantine-Notifications-root .mantine-Notification-root {{ padding-top: 0.3em; padding-bottom: 0.3em; }}
+  div.mantine-Notifications-root .mantine-Notification-title {{ display: none; }}
+  div.mantine-Notifications-root .mantine-Notification-description {{ font-size: 0.8em; line-height: 1.3; }}
 }}
 </style>"""
 
