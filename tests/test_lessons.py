@@ -224,6 +224,41 @@ def test_spectators_follow_the_presenters_next(hall, browser):
         spectator.close()
 
 
+# Whether an element is in view: inside the page's height and every scrolling ancestor's box.
+IN_VIEW = """el => { const r = el.getBoundingClientRect();
+    for (let a = el.parentElement; a; a = a.parentElement) {
+        if (!/(auto|scroll|hidden)/.test(getComputedStyle(a).overflowY)) continue;
+        const b = a.getBoundingClientRect();
+        if (r.top < b.top - 1 || r.bottom > b.bottom + 1) return false;
+    }
+    return r.top >= 0 && r.bottom <= innerHeight && r.height > 0; }"""
+
+
+@BROWSER_GROUP
+def test_the_question_is_in_view_with_the_presenter_folder(hall, browser, tmp_path):
+    """`serve --lesson blind --presenter-key K` off loopback: a spectator's 1280x900 page opens on
+    the Lesson tab and shows each chapter's question without a scroll, the Presenter folder (its
+    name and key) under the lesson."""
+    lesson = hall.lesson.lesson
+    page = browser.new_page(viewport={"width": 1280, "height": 900})
+    try:
+        page.set_default_timeout(120_000)
+        page.goto(f"http://127.0.0.2:{hall.server.get_port()}")
+        for k, chapter in enumerate(lesson.chapters):
+            if k:
+                hall.lesson.go(k)
+            page.get_by_text(chapter.title, exact=True).wait_for()
+            question = page.locator("p", has_text="Question to the class:")
+            question.wait_for()
+            assert chapter.question.split()[-1].strip("?") in question.inner_text()
+            page.screenshot(path=str(tmp_path / f"question-{k + 1}.png"))
+            assert question.evaluate(IN_VIEW), f"chapter {k + 1}: the question at {question.bounding_box()}"
+        assert page.get_by_text("Presenter key", exact=True).count() == 1
+        assert page.get_by_text("You are watching as", exact=False).count() == 1
+    finally:
+        page.close()
+
+
 BAD = [
     ('name = "x"\ntitle = "t"\ncolour = 1\n[[chapter]]\ntitle = "a"\ntext = "b"\n', "field 'colour'"),
     ('name = "x"\ntitle = "t"\n', "field 'chapter'"),

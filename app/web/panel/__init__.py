@@ -119,8 +119,11 @@ class Panel:
         phone.add_phone_style(self.gui)
         phone.frame_for_phone(client)
         self.folders: list[Folder] = [readouts.StatusLine(self), readouts.Legend(self)]
-        if not app.access.everyone_steers:
-            self.folders.append(presenter.PresenterFolder(self))
+        # The Presenter folder above the tabs; with a lesson open, in the Lesson tab under the lesson
+        # instead: above the tabs it pushed the chapter's question below the fold (at 900 px).
+        hall = () if app.access.everyone_steers else (presenter.PresenterFolder,)
+        if app.lesson.lesson is None:
+            self.folders += [make(self) for make in hall]
         # Tabs, each a short page (viser's tab group): the order is the panel's build order, and the
         # Export folder's last button stays the last element built (app/tools/viser_client.py waits for it).
         tabs = self.gui.add_tab_group()
@@ -145,9 +148,11 @@ class Panel:
                 ),
             ),
         )
-        # The Lesson tab: the first (the page opens on it) while a lesson is open, else after Steer.
-        teach = ("Lesson", viser.Icon.SCHOOL, (lesson.LessonFolder,))
-        pages = (teach, *pages) if app.lesson.lesson is not None else (pages[0], teach, *pages[1:])
+        # The Lesson tab: the first (the page opens on it) while a lesson is open, the Presenter
+        # folder under the lesson, else after Steer.
+        teaching = app.lesson.lesson is not None
+        teach = ("Lesson", viser.Icon.SCHOOL, (lesson.LessonFolder, *(hall if teaching else ())))
+        pages = (teach, *pages) if teaching else (pages[0], teach, *pages[1:])
         for title, icon, folders in pages:
             with tabs.add_tab(title, icon):
                 self.folders += [make(self) for make in folders]
