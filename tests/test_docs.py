@@ -15,6 +15,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from tests.conftest import BROWSER_GROUP
@@ -199,3 +200,21 @@ def test_the_readme_is_short_and_points_into_the_site():
     for target in re.findall(r"\]\(([^)#]+)(?:#[^)]*)?\)", readme) + re.findall(r'src="([^"]+)"', readme):
         if "://" not in target:
             assert (ROOT / target).exists(), f"README links to {target}, which is not there"
+
+
+def test_the_lesson_stills_show_the_estimated_frame():
+    """docs/lesson-*.png, remade by docs/make_lesson_screenshots.py since the blind observer's
+    frame came to the page: each shows the estimated frame's teal (the legend's dot and the axes)."""
+    from matplotlib.image import imread
+
+    from blindgrasp.sim.views import FRAME_COLORS
+
+    teal = np.array(FRAME_COLORS["estimated"]) / 255.0
+    stills = sorted(DOCS.glob("lesson-*.png"))
+    assert {p.stem for p in stills} == {
+        f"lesson-{n}" for n in ("attitude", "blind", "mismatch", "position", "squeeze", "phone")
+    }
+    for path in stills:
+        rgb = imread(str(path))[..., :3]
+        shown = int((np.abs(rgb - teal).max(axis=2) < 0.06).sum())
+        assert shown > 60, f"{path.name}: {shown} pixels of the estimated frame's colour (made before it was drawn?)"
