@@ -10,7 +10,7 @@ import pytest
 
 from blindgrasp.app.loop import commands as cmd
 from blindgrasp.app.loop.simloop import PLOT_WINDOW_S
-from blindgrasp.app.web.scene import FRAME_COLORS, GRASP_CENTRE, LABEL_OFFSETS, VIEWS, estimate_of
+from blindgrasp.app.web.scene import ESTIMATED_AXES, FRAME_COLORS, GRASP_CENTRE, LABEL_OFFSETS, VIEWS, estimate_of
 from tests.conftest import BROWSER_GROUP, canvas_pixels, look_at, page_drawn, project, wait_until
 
 pytestmark = BROWSER_GROUP
@@ -140,7 +140,8 @@ def test_the_labels_sit_at_their_frames(stage, tmp_path):
 
 
 def test_the_estimated_frame_is_drawn_at_the_estimate(stage, tmp_path):
-    """/estimated_frame: its label by its origin's projection, its axes' colour around it."""
+    """/estimated_frame: its label by its origin's projection (within the step it is raised by,
+    LABEL_OFFSETS, above the true frame's label), its axes' colour around it."""
     app, page, client = stage.app, stage.page, stage.client
     snap = run_to(app, 1.0).snapshot
     assert estimate_of(snap) is not None, "no estimate after 1 s"
@@ -148,11 +149,14 @@ def test_the_estimated_frame_is_drawn_at_the_estimate(stage, tmp_path):
     boxes = label_boxes(app, client, page, tmp_path, ["estimated"])
     box = page.locator("canvas").first.bounding_box()
     at = project(client.camera, snap.x_est, box)
-    assert _distance(boxes["estimated"], at) < 60, f"'estimated' at {boxes['estimated']}, its frame at {at}"
+    anchor = project(client.camera, snap.x_est + LABEL_OFFSETS["estimated"], box)
+    assert _distance(boxes["estimated"], anchor) < 20, f"'estimated' at {boxes['estimated']}, its anchor at {anchor}"
+    assert _distance(boxes["estimated"], at) < 90, f"'estimated' at {boxes['estimated']}, its frame at {at}"
     rgb = canvas(page, tmp_path / "estimated.png")
     teal = np.abs(rgb - np.array(FRAME_COLORS["estimated"]) / 255.0).max(axis=2) < 0.1
     ys, xs = np.nonzero(teal)
-    near = np.hypot(box["x"] + xs - at[0], box["y"] + ys - at[1]) < 200  # its 28 mm axes, ~0.1 mm a pixel
+    # Its axes (ESTIMATED_AXES, ~0.12 mm a pixel here) show past the true ones they lie on, at their ends.
+    near = np.hypot(box["x"] + xs - at[0], box["y"] + ys - at[1]) < 1.1 * ESTIMATED_AXES[0] / 1e-4
     assert near.sum() > 30, f"{near.sum()} pixels of the estimate's colour near its origin"
 
 
