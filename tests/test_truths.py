@@ -176,7 +176,8 @@ def test_the_true_axes_ends_are_drawn_in_every_camera_preset(stage, tmp_path):
 def test_notifications_on_a_phone_leave_the_object_in_view(stage, tmp_path):
     """At 390x844 (viser's bottom sheet, the phone's first view) the notifications stand between
     the object and the open sheet (app/web/panel/phone.py): none meets the object's box as
-    projected (its eight corners), each is on the screen and above the sheet."""
+    projected (its eight corners), each is on the screen and above the sheet, and a touch on one
+    reaches the scene under it (its close button alone takes it)."""
     from blindgrasp.app.web.panel.phone import SHEET_MAX
 
     app, page, client = stage.app, stage.page, stage.client
@@ -217,6 +218,8 @@ def test_notifications_on_a_phone_leave_the_object_in_view(stage, tmp_path):
             x0, y0, x1, y1 = box["x"], box["y"], box["x"] + box["width"], box["y"] + box["height"]
             assert not (x0 <= u1 and u0 <= x1 and y0 <= v1 and v0 <= y1), f"a note {box} covers the object"
             assert 0 <= x0 and x1 <= 390 and 0 <= y0 and y1 <= sheet["y"] + 1, f"a note {box} off the scene"
+            at = (x0 + 0.5 * (x1 - x0), y0 + 0.5 * (y1 - y0))  # the note's middle: the canvas is what a finger meets
+            assert page.evaluate("([x, y]) => document.elementFromPoint(x, y).tagName", at) == "CANVAS", box
     finally:
         app.events.run(lambda: [note.remove() for note in notes])
 

@@ -13,8 +13,9 @@ viser puts its notifications at the top left, 20em wide (client/src/App.tsx, Not
 on a phone they covered the top of the scene, where the phone's first view puts the object. Here
 they stand at the bottom of the scene instead, just above the open sheet, the screen's width (the
 hand's links and the palm are what they cover there), compact (their title, always "blindgrasp"
-for the app's own, not shown); and the first view raises the object a little more (RAISE_DEG), so
-that a few of them fit between it and the sheet.
+for the app's own, not shown), and a finger on one reaches the scene under it (its close button
+alone takes touches: with the sheet collapsed they stand mid-screen, where the gizmo often is); and
+the first view raises the object a little more (RAISE_DEG), so that a few fit between it and the sheet.
 """
 
 from __future__ import annotations
@@ -40,7 +41,10 @@ PHONE_CSS = f"""<style>
     top: auto !important; bottom: calc({SHEET_MAX} + 0.5em) !important;
     left: 0.5em !important; right: 0.5em !important; width: auto !important; max-width: none !important;
   }}
-  div.mantine-Notifications-root .mantine-Notification-root {{ padding-top: 0.3em; padding-bottom: 0.3em; }}
+  div.mantine-Notifications-root .mantine-Notification-root {{
+    padding-top: 0.3em; padding-bottom: 0.3em; pointer-events: none !important;
+  }}
+  div.mantine-Notifications-root .mantine-Notification-closeButton {{ pointer-events: auto !important; }}
   div.mantine-Notifications-root .mantine-Notification-title {{ display: none; }}
   div.mantine-Notifications-root .mantine-Notification-description {{ font-size: 0.8em; line-height: 1.3; }}
 }}
