@@ -31,7 +31,7 @@ from blindgrasp.app.web.export import BUILD_NICE, MAX_DOWNLOADS
 from blindgrasp.app.web.server import build_app
 from blindgrasp.sim.backends.mujoco import MujocoBackend
 from blindgrasp.sim.scenario import load_scenario
-from tests.conftest import BROWSER_GROUP, free_port, later, roundtrip, wait_until
+from tests.conftest import PAGES_GROUP, free_port, later, roundtrip, wait_until
 
 ROOT = Path(__file__).resolve().parents[1]
 CEILING_MB = 700.0  # a download flood or the soak: the server's growth plus its one build child
@@ -166,7 +166,7 @@ def _hijack_page(app_port: int, x_d) -> bytes:
     return f"<!doctype html><html><body><script>{script}</script></body></html>".encode()
 
 
-@BROWSER_GROUP
+@PAGES_GROUP
 def test_a_page_of_another_origin_cannot_connect(app, other_origin_page, browser):
     """Chromium opens a page from http://127.0.0.2:<port>; its script's websocket to the app on
     127.0.0.1 is refused at the handshake: it never opens, receives nothing, moves nothing."""
@@ -201,10 +201,15 @@ def test_only_the_servers_own_origin_and_the_allowed_ones(capsys):
         assert application.loop.view.running and application.panels == {}
         own = ViserTestClient(port, origin=f"http://127.0.0.1:{port}")
         embedding = ViserTestClient(port, origin="https://lecture.example:8443")
-        for viewer in (own, embedding):
-            viewer.click(viewer.gui_uuid("Pause"))
+        # Each steers: the Play / pause button toggles, so one click at a time, its effect seen
+        # before the next (two at once: the second, handled after the first's pause was
+        # published, played again).
+        toggles = [(v, v.gui_uuid("Pause")) for v in (own, embedding)]
+        for (viewer, button), running in zip(toggles, (False, True), strict=True):
+            viewer.click(button)
+            assert wait_until(lambda running=running: application.loop.view.running == running)
+        for viewer, _ in toggles:
             viewer.close()
-        assert wait_until(lambda: not application.loop.view.running)
     finally:
         application.stop()
     access = application.access
@@ -717,7 +722,7 @@ def _payload_files(tmp_path):
     return scenario, lesson, study / "results.csv"
 
 
-@BROWSER_GROUP
+@PAGES_GROUP
 def test_35_2_text_from_files_reaches_the_page_as_text(browser, tmp_path):
     """A scenario's name (status line), a lesson's title, chapter title, text and question (Lesson
     tab) and a results.csv's fields (Study tab), each carrying an <iframe srcdoc="<script>...">, a
