@@ -12,7 +12,16 @@ from blindgrasp.app.loop import commands as cmd
 from blindgrasp.app.web.panel.readouts import object_readout
 from blindgrasp.app.web.scene import FRAME_COLORS, GOAL_AXES
 from blindgrasp.sim.explain import object_goal_of
-from tests.conftest import BROWSER_GROUP, canvas_pixels, look_at, mouse_drag, page_drawn, project, wait_until
+from tests.conftest import (
+    BROWSER_GROUP,
+    FRAMES,
+    canvas_pixels,
+    look_at,
+    mouse_drag,
+    page_drawn,
+    project,
+    wait_until,
+)
 from tests.test_page import READ_CHART, open_folder, run_to, tab
 
 pytestmark = BROWSER_GROUP
@@ -31,7 +40,9 @@ def test_steering_the_object_headlines_its_error_plots_it_and_shows_its_set_poin
     app, page, client = stage.app, stage.page, stage.client
     app.loop.submit(cmd.SetSteer("object"))
     view = run_to(app, 2.5)
-    look_at(app, client, view.snapshot.x)
+    # Back and to the right of the object: its set-point's axes (GOAL_AXES, longer than the true ones)
+    # left of the panel.
+    look_at(app, client, view.snapshot.x + [0.015, 0.0, 0.0], offset=(0.025, -0.15, 0.075))
     got = object_readout(view)
     words = f"object vs its set-point: {got['angle_deg']:.2f} deg, {got['position_mm']:.2f} mm"
     assert wait_until(lambda: words in panel_text(page)), panel_text(page)[:400]
@@ -118,3 +129,146 @@ def test_a_one_degree_turn_is_dragged_on_a_ring(stage, tmp_path):
     page.screenshot(path=str(tmp_path / "ring.png"))
     assert 0.5 < abs(turn[2]) < 2.0 and np.abs(turn[:2]).max() < 0.2, f"the turn is {turn} deg"
     np.testing.assert_allclose(roundtrip_view.settings.targets.x_d, x_d, atol=1e-9)  # no move
+
+
+def test_the_true_axes_ends_are_drawn_in_every_camera_preset(stage, tmp_path):
+    """At 4.2 s of paper-steps, in each of the Camera folder's views: the pixels by each true axis's
+    end (its last 3 mm, projected) change when the true frame's axes are hidden, so that each end is
+    drawn and not under anything (their ends lie out of the object and the tips:
+    tests/test_estimate_view.py). An axis seen end-on (it points at the camera), or whose end falls
+    under the side panel, is not looked at; two of three are, in every view."""
+    from blindgrasp.app.web.scene import GRASP_CENTRE, TRUE_AXES, VIEWS
+
+    app, page, client = stage.app, stage.page, stage.client
+    view = run_to(app, 4.2)
+    snap = view.snapshot
+    frame = app.scenes["mujoco"].object_frame
+    tab(page, "Setup")
+    open_folder(page, "Camera", "Front")
+    for preset in VIEWS:
+        page.get_by_role("button", name=preset, exact=True).click()
+        eye = GRASP_CENTRE + VIEWS[preset]
+        assert wait_until(lambda eye=eye: np.allclose(client.camera.position, eye, atol=1e-3)), preset
+        app.events.run(setattr, frame, "show_axes", False)
+        page_drawn(app, client)
+        hidden = canvas_pixels(page, tmp_path / f"axes_hidden_{preset}.png")
+        app.events.run(setattr, frame, "show_axes", True)
+        page_drawn(app, client)
+        shown = canvas_pixels(page, tmp_path / f"axes_{preset}.png")
+        box = page.locator("canvas").first.bounding_box()
+        left_of_panel = page.locator(".mantine-Paper-root").first.bounding_box()["x"] - box["x"] - 4
+        ys, xs = np.nonzero(np.abs(shown - hidden).max(axis=2) > 0.2)
+        looked = 0
+        for k, name in enumerate("xyz"):
+            a, b = (
+                project(client.camera, snap.x + snap.R[:, k] * length, box) - (box["x"], box["y"])
+                for length in (TRUE_AXES[0] - 0.003, TRUE_AXES[0])
+            )
+            if max(a[0], b[0]) > left_of_panel or np.hypot(*(b - a)) < 3:  # under the panel, or seen end-on
+                continue
+            looked += 1
+            along = np.clip(((np.stack([xs, ys], axis=1) - a) @ (b - a)) / max((b - a) @ (b - a), 1e-9), 0.0, 1.0)
+            near = np.hypot(*(np.stack([xs, ys], axis=1) - (a + along[:, None] * (b - a))).T) < 3
+            assert near.sum() >= 4, f"{preset}: the true {name} axis's end draws {near.sum()} pixels"
+        assert looked >= 2, f"{preset}: {3 - looked} of the true axes' ends under the panel"
+
+
+def test_notifications_on_a_phone_leave_the_object_in_view(stage, tmp_path):
+    """At 390x844 (viser's bottom sheet, the phone's first view) the notifications stand between
+    the object and the open sheet (app/web/panel/phone.py): none meets the object's box as
+    projected (its eight corners), each is on the screen and above the sheet, and a touch on one
+    reaches the scene under it (its close button alone takes it)."""
+    from blindgrasp.app.web.panel.phone import SHEET_MAX
+
+    app, page, client = stage.app, stage.page, stage.client
+    eye = client.camera.position.copy()
+    page.set_viewport_size({"width": 390, "height": 844})
+    assert wait_until(lambda: client.camera.image_width == 390)
+    assert wait_until(lambda: client.camera.position[2] > eye[2] + 0.02)  # the phone's first view (farther back)
+    texts = ("the target was clamped to 15 mm from the grasp", "timeline stopped: target set by hand")
+    notes = []
+    app.events.run(lambda: notes.extend(client.add_notification("blindgrasp", t, auto_close_seconds=60) for t in texts))
+    try:
+        for text in texts:
+            page.get_by_text(text, exact=True).wait_for()
+        shown = page.locator(".mantine-Notification-root")
+
+        def boxes() -> list[dict]:
+            return [shown.nth(k).bounding_box() for k in range(shown.count())]
+
+        def still() -> bool:  # their slide-in has ended: the same boxes two frames apart
+            before = boxes()
+            page.evaluate(FRAMES)
+            return boxes() == before
+
+        assert wait_until(still)
+        page_drawn(app, client)
+        page.screenshot(path=str(tmp_path / "phone_notes.png"))
+        sheet = page.locator('div.mantine-Paper-root[style*="max-height: 60%"]').bounding_box()
+        assert sheet["height"] <= float(SHEET_MAX.rstrip("%")) / 100 * 844 + 1
+        snap = app.loop.view.snapshot
+        half = np.array([0.0175, 0.010, 0.0175])  # the object's half sizes (assets/hand.xml, object_geom)
+        screen = {"x": 0, "y": 0, "width": 390, "height": 844}
+        signs = [np.array(s) * 2 - 1 for s in np.ndindex(2, 2, 2)]
+        corners = np.array([project(client.camera, snap.x + snap.R @ (half * s), screen) for s in signs])
+        u0, v0 = corners.min(axis=0)
+        u1, v1 = corners.max(axis=0)
+        assert 0 <= u0 and u1 <= 390 and 0 <= v0 and v1 <= sheet["y"], f"the object at {corners}: not in view"
+        for box in boxes():
+            x0, y0, x1, y1 = box["x"], box["y"], box["x"] + box["width"], box["y"] + box["height"]
+            assert not (x0 <= u1 and u0 <= x1 and y0 <= v1 and v0 <= y1), f"a note {box} covers the object"
+            assert 0 <= x0 and x1 <= 390 and 0 <= y0 and y1 <= sheet["y"] + 1, f"a note {box} off the scene"
+            at = (x0 + 0.5 * (x1 - x0), y0 + 0.5 * (y1 - y0))  # the note's middle: the canvas is what a finger meets
+            assert page.evaluate("([x, y]) => document.elementFromPoint(x, y).tagName", at) == "CANVAS", box
+    finally:
+        app.events.run(lambda: [note.remove() for note in notes])
+
+
+# A chart's title on the page (uPlot's .u-title) as drawn with the mouse on the chart: its text, and
+# whether any line of it is cut (under the chart's "Expand plot" button that the hover shows, outside
+# the chart's box, or outside an ancestor that clips).
+TITLE_CUT = """box => {
+    const el = box.querySelector('.u-title'), button = box.querySelector('button');
+    const range = document.createRange();
+    range.selectNodeContents(el);
+    const lines = [...range.getClientRects()], chart = box.getBoundingClientRect();
+    const over = (r, b) => r.left < b.right && b.left < r.right && r.top < b.bottom && b.top < r.bottom;
+    const outside = (r, b) => r.left < b.left - 1 || r.right > b.right + 1;
+    let cut = el.scrollWidth > el.clientWidth + 1 || lines.some(r => outside(r, chart));
+    if (button) cut = cut || lines.some(r => over(r, button.getBoundingClientRect()));
+    for (let a = el.parentElement; a; a = a.parentElement) {
+        if (!/(auto|scroll|hidden|clip)/.test(getComputedStyle(a).overflowX)) continue;
+        cut = cut || lines.some(r => outside(r, a.getBoundingClientRect()));
+    }
+    return [el.textContent, cut, !!button, lines.length]; }"""
+
+
+def test_every_plot_title_is_whole_with_the_mouse_on_its_chart(stage, tmp_path):
+    """Both models and the object steered (every plot shown), at the page's 1400x900 and the
+    panel's default width, the mouse on each chart in turn (viser then shows its "Expand plot"
+    button in the chart's top right corner): no line of its title is under that button or cut."""
+    from blindgrasp.app.web.panel.plots import PLOTS
+
+    app, page = stage.app, stage.page
+    stage.reset(models="both")
+    app.loop.submit(cmd.SetSteer("object"))
+    run_to(app, 1.0)
+    tab(page, "Explain")
+    (panel,) = app.panels.values()
+    (plots,) = [f for f in panel.folders if type(f).__name__ == "PlotsFolder"]
+    assert wait_until(lambda: all(h.visible for h in plots.plots.values()))
+    charts = page.locator(".uplot-container")
+    page.wait_for_function("n => document.querySelectorAll('.uplot .u-title').length >= n", arg=len(PLOTS))
+    got = []
+    for k in range(charts.count()):
+        chart = charts.nth(k)
+        chart.scroll_into_view_if_needed()
+        chart.hover()
+        chart.locator("button").wait_for()
+        got.append(chart.evaluate(TITLE_CUT))
+        if k == 1:
+            page.screenshot(path=str(tmp_path / "title_hovered.png"))
+    assert {text for text, *_ in got} == {title for title, *_ in PLOTS.values()}
+    assert all(button for _, _, button, _ in got)
+    cut = [(text, lines) for text, clipped, _, lines in got if clipped]
+    assert not cut, f"titles cut (and their lines): {cut}"
