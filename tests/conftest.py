@@ -306,10 +306,12 @@ class Stage:
     def reset(self, models: str = "mujoco", scenario: str = "paper-steps", run: bool = False):
         """The app as a page first shows it: `models`, `scenario` at its start (its timeline
         running if `run`, else paused there), speed 1, steering the virtual frame, no display switch
-        on, pausing where a scenario ends (Run on off), the first camera, the Steer tab; the view drawn after it."""
+        on, the terms as Terms() has them unless the scenario sets its own, pausing where a
+        scenario ends (Run on off), the first camera, the Steer tab; the view drawn after it."""
         from blindgrasp.app.loop import commands as cmd
         from blindgrasp.app.loop.view import DISPLAY_KEYS
         from blindgrasp.app.web.scene import FIRST_VIEW, GRASP_CENTRE, VIEWS
+        from blindgrasp.control.gains import TERM_NAMES, Terms
         from blindgrasp.sim.scenario import load_scenario
 
         app = self.app
@@ -318,6 +320,9 @@ class Stage:
                 (
                     cmd.Live(),
                     cmd.SetModels(models),
+                    # the terms as a Terms() has them, then the scenario's own: one without [terms]
+                    # keeps the app's (a test's reflex switched on changed the next tests' squeeze)
+                    *(cmd.SetTerm(name, getattr(Terms(), name)) for name in TERM_NAMES),
                     cmd.LoadScenario(load_scenario(scenario)),
                     cmd.SetSpeed(1.0),
                     cmd.SetSteer("virtual"),

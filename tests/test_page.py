@@ -11,7 +11,7 @@ import pytest
 from blindgrasp.app.loop import commands as cmd
 from blindgrasp.app.loop.simloop import PLOT_WINDOW_S
 from blindgrasp.app.web.scene import ESTIMATED_AXES, FRAME_COLORS, GRASP_CENTRE, LABEL_OFFSETS, VIEWS, estimate_of
-from tests.conftest import BROWSER_GROUP, canvas_pixels, look_at, page_drawn, project, wait_until
+from tests.conftest import BROWSER_GROUP, FRAMES, canvas_pixels, look_at, page_drawn, project, wait_until
 
 pytestmark = BROWSER_GROUP
 canvas = canvas_pixels
@@ -252,15 +252,27 @@ def test_the_felt_forces_beside_the_true_ones_and_the_reflex_switch(stage, tmp_p
     page.get_by_text("cone use", exact=True).wait_for(state="visible")
     felt = app.scenes["mujoco"].felt
 
-    def painted(rgb) -> np.ndarray:  # the canvas with the estimated arrows in these colours
+    def painted(rgb) -> np.ndarray:  # the canvas with the estimated arrows in these colours, once still
         app.events.run(lambda: setattr(felt, "colors", np.array(rgb, dtype=np.uint8)))
         page_drawn(app, client)
-        return canvas(page, tmp_path / f"forces-{rgb[0][0]}.png")
+        # The same picture twice in a row: the camera just moved (look_at, the smaller viewport) and
+        # the page may still be easing into it (once the first picture was of another view).
+        pictures = [canvas(page, tmp_path / f"forces-{rgb[0][0]}.png")]
+        while len(pictures) < 2 or np.abs(pictures[-1] - pictures[-2]).max() > 0.15:
+            assert len(pictures) < 30, "the page never stood still"
+            page.evaluate(FRAMES)
+            pictures.append(canvas(page, tmp_path / f"forces-{rgb[0][0]}.png"))
+        return pictures[-1]
 
     black = painted([(0, 0, 0)] * 3)
     shown = painted(ESTIMATED_FORCE_COLORS)
+    again = painted([(0, 0, 0)] * 3)
     box = page.locator("canvas").first.bounding_box()
-    ys, xs = np.nonzero(np.abs(shown - black).max(axis=2) > 0.15)
+    # Changed by the colour, both ways; not a pixel that also moved between the two black pictures
+    # (software WebGL's edges once shifted by a pixel between pictures of the same paused view).
+    moved = np.abs(again - black).max(axis=2) > 0.15
+    recoloured = (np.abs(shown - black).max(axis=2) > 0.15) & (np.abs(shown - again).max(axis=2) > 0.15)
+    ys, xs = np.nonzero(recoloured & ~moved)
     scene_part = xs < box["width"] - 420  # left of the panel
     ys, xs = ys[scene_part], xs[scene_part]
     pixels = np.stack([xs, ys], axis=1).astype(float)
