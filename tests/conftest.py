@@ -9,8 +9,15 @@ os.environ["BLINDGRASP_CHECK_THREADS"] = "1"  # every app of the tests checks th
 # the Ray fixture, a worker that had imported Ray before (a test of a refused --ray address) joined
 # the cluster from the machine's interface address and hung in ray.init.
 os.environ["RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER"] = "0"
+import signal  # noqa: E402
+
+# The tests' children get Ctrl+C as a terminal sends it (the tests of SIGINT): a suite started in
+# the background of a shell without job control, `( make test & )`, inherits SIGINT ignored, and
+# so would every child (once, under tests/stress.py, a `blindgrasp run` ran to its end through its
+# Ctrl+C and a serve outlived its SIGINT; that this was the cause is not confirmed).
+if signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
+    signal.signal(signal.SIGINT, signal.default_int_handler)
 import shutil
-import signal
 import socket
 import subprocess
 import sys
