@@ -145,7 +145,7 @@ def test_bad_session_files_exit_2_with_one_line(session_file, tmp_path, capsys) 
     import io
     import zipfile
 
-    from blindgrasp.app.loop.session import SESSION_VERSION, read_session
+    from blindgrasp.app.loop.session import SESSION_VERSION, SessionError, read_session
 
     good = session_file[0].read_bytes()
     rng = np.random.default_rng(32)
@@ -164,9 +164,8 @@ def test_bad_session_files_exit_2_with_one_line(session_file, tmp_path, capsys) 
     for name, data in cases.items():
         path = tmp_path / f"{name}.bgsession"
         path.write_bytes(data)
-        with pytest.raises(Exception) as caught:
+        with pytest.raises(SessionError):  # each bad file, one error of its own kind
             read_session(path)
-        assert type(caught.value).__name__ == "SessionError", (name, caught.value)
     for name in ("text", "cut-0", "other-version", "pickled-column"):
         code, err = _cli(["serve", "--open", str(tmp_path / f"{name}.bgsession"), "--port", "0"], capsys)
         assert code == 2, (name, err)
