@@ -79,6 +79,55 @@ def test_a_loop_that_cannot_keep_up_does_not_bank_the_debt():
     assert sim.t == pytest.approx(behind + 0.02, abs=0.6e-3)  # from where it is, not 1 s of catching up
 
 
+def test_a_still_loop_publishes_at_the_idle_rate_and_a_command_at_once():
+    """On a hand-moved clock, ticks every 5 ms: running, a view every 1/publish_hz; paused with no
+    command, IDLE_PUBLISH_HZ views a second (the read-outs' rate: nothing shown is later); a command
+    while paused is published within one 1/publish_hz, then the idle rate again."""
+    from blindgrasp.app.loop.simloop import IDLE_PUBLISH_HZ
+
+    clock = HandClock()
+    sim = SimLoop(MujocoBackend(), load_scenario("hold"), clock=clock)
+
+    def views_in(seconds: float) -> int:
+        n0 = sim.publish_count
+        for _ in range(round(seconds / 0.005)):
+            clock.now += 0.005
+            sim.tick(budget=10.0)
+        return sim.publish_count - n0
+
+    sim.tick()
+    assert views_in(1.0) == pytest.approx(sim.publish_hz, abs=1)  # running
+    sim.submit(cmd.Pause())
+    views_in(0.5)
+    assert views_in(2.0) == pytest.approx(2.0 * IDLE_PUBLISH_HZ, abs=1)  # paused, still
+    seq = sim.publish_count
+    sim.submit(cmd.SetSpeed(2.0))  # a command while paused: its view within one period
+    assert views_in(1.0 / sim.publish_hz + 0.005) >= 1 and sim.view.applied > 0
+    assert sim.view.seq > seq and sim.view.speed == 2.0
+    assert views_in(2.0) == pytest.approx(2.0 * IDLE_PUBLISH_HZ, abs=1)  # and still again
+
+
+def test_pause_at_stops_at_its_sample_while_running_paced():
+    """PauseAt(t) on a running, paced timeline (a hand-moved clock): the loop pauses at the first
+    recorded sample at or after t, says where, and the wall time after it moves nothing."""
+    from blindgrasp.app.loop.status import Code
+
+    clock = HandClock()
+    sim = SimLoop(MujocoBackend(), load_scenario("paper-steps"), clock=clock)
+    sim.submit(cmd.Batch((cmd.RunTimeline(), cmd.PauseAt(0.4))))
+    sim.tick()
+    while sim.inspect(lambda state: state.running):
+        assert sim.t < 0.45, "it ran past its PauseAt"
+        clock.now += 0.007
+        sim.tick(budget=10.0)
+    sim.publish()
+    assert 0.4 - 1e-9 <= sim.t < 0.4 + 0.011 and sim.view.status.code is Code.PAUSED_AT
+    stopped = sim.t
+    clock.now += 1.0
+    sim.tick(budget=10.0)
+    assert sim.t == stopped
+
+
 def test_the_thread_runs_and_publishes(loop):
     """The real thread: the simulated time advances and views are published (no rate is judged)."""
     t0, n0 = loop.view.t, loop.publish_count

@@ -241,3 +241,40 @@ def test_a_drag_let_go_inside_the_workspace_after_a_clamped_pose_ends_there(app,
     np.testing.assert_allclose(view.settings.targets.x_d, x_m0 + [0.0, -0.002, 0.0], atol=1e-12)
     panel = only_panel(app)
     np.testing.assert_allclose(panel.gizmo.position, gizmo_pose(view.settings.targets, r0)[0], atol=1e-12)
+
+
+def test_a_paused_app_sends_its_plots_only_when_they_change(app, viewer):
+    """Paused, each plot is sent once: frames drawn whole (the plots due) send nothing new until the
+    data changes (a step), and then each plot again (uPlot is sent whole arrays: ~0.1 MB/s a viewer,
+    and a redraw of every chart on the page, for a still picture)."""
+    from blindgrasp.app.loop import commands as cmd
+
+    panel = only_panel(app)
+    (folder,) = [f for f in panel.folders if type(f).__name__ == "PlotsFolder"]
+    sent: list[str] = []
+
+    class Counted:  # a plot handle that counts what is sent through it
+        def __init__(self, name, handle) -> None:
+            object.__setattr__(self, "_seen", (name, handle))
+
+        def __getattr__(self, key):
+            return getattr(self._seen[1], key)
+
+        def __setattr__(self, key, value) -> None:
+            if key == "data":
+                sent.append(self._seen[0])
+            setattr(self._seen[1], key, value)
+
+    app.loop.submit(cmd.Pause())
+    app.flush(whole=True)
+    app.events.run(lambda: folder.plots.update({n: Counted(n, h) for n, h in folder.plots.items()}))
+    app.loop.submit(cmd.Step(0.05))
+    app.flush(whole=True)
+    changed = sorted(sent)
+    assert len(changed) >= 7, changed  # every plot shown, after the step
+    for _ in range(3):
+        app.flush(whole=True)
+    assert sorted(sent) == changed, "a plot whose data did not change was sent again"
+    app.loop.submit(cmd.Step(0.05))
+    app.flush(whole=True)
+    assert sorted(sent) == sorted(changed * 2)

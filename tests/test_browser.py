@@ -14,6 +14,7 @@ from blindgrasp.app.loop import commands as cmd
 from blindgrasp.control import Targets
 from blindgrasp.control.rotations import quat_to_matrix
 from tests.conftest import BROWSER_GROUP, FRAMES, canvas_pixels, look_at, mouse_drag, page_drawn, wait_until
+from tests.test_page import run_to
 
 pytestmark = BROWSER_GROUP
 
@@ -117,8 +118,7 @@ def test_the_side_by_side_view(stage, tmp_path):
     keeps the screenshot (docs/both_view.png is made this way)."""
     app, page, client = stage.app, stage.page, stage.client
     stage.reset(models="both")
-    app.loop.submit(cmd.Batch((cmd.RunTimeline(), cmd.PauseAt(4.1))))  # just after the rotation step
-    assert wait_until(lambda: app.loop.view.t >= 4.1 and not app.loop.view.running, timeout=120)
+    run_to(app, 4.1)  # just after the rotation step (stepped: a page on two running hands redraws at 50 Hz)
     page_drawn(app, client)
     both = canvas_pixels(page, tmp_path / "both.png")
     assert both.std() > 0.02, "the canvas is blank"

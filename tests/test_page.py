@@ -1,5 +1,6 @@
 """The page as a class sees it, in Debian's Chromium at 1400x900 (issue 20): plots that draw in
-every mode, camera presets that work on the first click, Live after a replay, labels at their frames.
+every mode, Live after a replay, labels at their frames (the camera presets' first click:
+tests/test_truths.py).
 
 On the session's shared page (tests/conftest.py Stage): one app, whose models switch as the page's
 own Model choice switches them.
@@ -10,7 +11,7 @@ import pytest
 
 from blindgrasp.app.loop import commands as cmd
 from blindgrasp.app.loop.simloop import PLOT_WINDOW_S
-from blindgrasp.app.web.scene import ESTIMATED_AXES, FRAME_COLORS, GRASP_CENTRE, LABEL_OFFSETS, VIEWS, estimate_of
+from blindgrasp.app.web.scene import ESTIMATED_AXES, FRAME_COLORS, LABEL_OFFSETS, estimate_of
 from tests.conftest import BROWSER_GROUP, FRAMES, canvas_pixels, look_at, page_drawn, project, wait_until
 
 pytestmark = BROWSER_GROUP
@@ -34,28 +35,6 @@ def run_to(app, t: float, models: str | None = None) -> object:
     """paper-steps' timeline run to simulated time t at once (stepped, not paced), then paused there."""
     app.loop.submit(cmd.Batch((cmd.RunTimeline(), cmd.Pause(), cmd.Step(t))))
     return app.flush(whole=True)
-
-
-def test_each_camera_preset_moves_the_camera_on_its_first_click(stage, tmp_path):
-    app, page, client = stage.app, stage.page, stage.client
-    tab(page, "Setup")
-    open_folder(page, "Camera", "Front")
-    page_drawn(app, client)
-    before = canvas(page, tmp_path / "first.png")
-    for k, name in enumerate(["Front", "Side", "Top", "Three-quarter"]):  # the first view is three-quarter
-        page.get_by_role("button", name=name, exact=True).click()
-        eye = GRASP_CENTRE + VIEWS[name]
-
-        def there() -> bool:  # the browser moved its camera and reported it back
-            return np.allclose(client.camera.look_at, GRASP_CENTRE, atol=1e-3) and np.allclose(
-                client.camera.position, eye, atol=1e-3
-            )
-
-        assert wait_until(there), f"{name}: camera at {client.camera.position}, at {client.camera.look_at}"
-        page_drawn(app, client)
-        after = canvas(page, tmp_path / f"after{k}.png")
-        assert (np.abs(after - before).max(axis=2) > 0.05).mean() > 0.01, f"{name}: the view did not change"
-        before = after
 
 
 def test_live_after_a_replay_runs_on(stage):
@@ -130,26 +109,20 @@ def _distance(box, point) -> float:
     return float(np.hypot(max(x0 - point[0], 0, point[0] - x1), max(y0 - point[1], 0, point[1] - y1)))
 
 
-def test_the_labels_sit_at_their_frames(stage, tmp_path):
-    app, page, client = stage.app, stage.page, stage.client
-    snap = run_to(app, 1.0).snapshot
-    look_at(app, client, snap.x)
-    boxes = label_boxes(app, client, page, tmp_path, ["true", "virtual"])
-    box = page.locator("canvas").first.bounding_box()
-    for name, origin in (("true", snap.x), ("virtual", snap.x_m)):
-        at = project(client.camera, origin + LABEL_OFFSETS[name], box)  # its anchor: a few mm off its frame
-        assert _distance(boxes[name], at) < 60, f"{name!r} at {boxes[name]}, its frame at {at}"
-
-
-def test_the_estimated_frame_is_drawn_at_the_estimate(stage, tmp_path):
-    """/estimated_frame: its label by its anchor's projection (its origin raised by LABEL_OFFSETS,
-    above the true frame's label), its axes' colour around its origin."""
+def test_the_labels_sit_at_their_frames_and_the_estimated_frame_at_the_estimate(stage, tmp_path):
+    """At 1 s of paper-steps, the labels' boxes read in one pair of frames: "true" and "virtual"
+    by their frames' anchors (a few mm off each origin: LABEL_OFFSETS); /estimated_frame's label by
+    its anchor's projection (its origin raised by LABEL_OFFSETS, above the true frame's label), its
+    axes' colour around its origin. (Two tests once, each running to 1 s and drawing its own pair.)"""
     app, page, client = stage.app, stage.page, stage.client
     snap = run_to(app, 1.0).snapshot
     assert estimate_of(snap) is not None, "no estimate after 1 s"
     look_at(app, client, snap.x)
-    boxes = label_boxes(app, client, page, tmp_path, ["estimated"])
+    boxes = label_boxes(app, client, page, tmp_path, ["true", "virtual", "estimated"])
     box = page.locator("canvas").first.bounding_box()
+    for name, origin in (("true", snap.x), ("virtual", snap.x_m)):
+        at = project(client.camera, origin + LABEL_OFFSETS[name], box)  # its anchor: a few mm off its frame
+        assert _distance(boxes[name], at) < 60, f"{name!r} at {boxes[name]}, its frame at {at}"
     at = project(client.camera, snap.x_est, box)
     anchor = project(client.camera, snap.x_est + LABEL_OFFSETS["estimated"], box)
     assert _distance(boxes["estimated"], anchor) < 20, f"'estimated' at {boxes['estimated']}, its anchor at {anchor}"

@@ -144,6 +144,11 @@ def test_a_student_steers_with_the_mouse_only_while_let(hall, browser):
     """A real Chromium page as the student: its name with markup shown as typed; its drag of the
     gizmo's x arrow moves x_d only between `Let steer` and `Take back` (taken back mid-drag), and
     along x only (the one real mouse drag of the target gizmo in the tests)."""
+    from blindgrasp.app.loop import commands as cmd
+
+    # Paused: a drag's targets are applied all the same, and a page on a running simulation redraws
+    # at the publish rate (1.5 cores of software WebGL at this size, taken from the other tests).
+    hall.loop.submit(cmd.Pause())
     boss = presenter(hall)
     boss_id = next(iter(hall.panels))
     context = browser.new_context(viewport={"width": 1280, "height": 800})

@@ -81,21 +81,39 @@ def test_steering_the_object_headlines_its_error_plots_it_and_shows_its_set_poin
     assert wait_until(lambda: panel.gizmo_shape == (1.0, False) and not panel.gizmo.disable_rotations)
 
 
-def test_no_two_labels_overlap_in_any_camera_preset(stage, tmp_path):
-    """The true, virtual and estimated frames' labels (LABEL_OFFSETS: up on the screen in every
-    preset), their boxes read from the page in each of the Camera folder's views."""
-    from blindgrasp.app.web.scene import GRASP_CENTRE, VIEWS
+def test_each_camera_preset_on_its_first_click_keeps_the_labels_apart_and_the_axes_ends_drawn(stage, tmp_path):
+    """At 4.2 s of paper-steps (past the rotation step: the frames apart, the estimate drawn), each
+    of the Camera folder's views, in turn:
+    - its first click moves the camera there (as the page reports it) and changes the picture;
+    - the true, virtual and estimated frames' labels (LABEL_OFFSETS: up on the screen in every
+      preset) do not overlap, their boxes read from the page;
+    - the pixels by each true axis's end (its last 3 mm, projected) change when the true frame's
+      axes are hidden, so that each end is drawn and not under anything (their ends lie out of the
+      object and the tips: tests/test_estimate_view.py). An axis seen end-on (it points at the
+      camera), or whose end falls under the side panel, is not looked at; two of three are.
+    (Three tests once, each running to its instant and clicking through the presets.)"""
+    from blindgrasp.app.web.scene import GRASP_CENTRE, TRUE_AXES, VIEWS
     from tests.test_page import label_boxes
 
     app, page, client = stage.app, stage.page, stage.client
-    run_to(app, 4.2)  # past the rotation step: the frames apart, the estimate drawn
+    snap = run_to(app, 4.2).snapshot
+    frame = app.scenes["mujoco"].object_frame
     tab(page, "Setup")
     open_folder(page, "Camera", "Front")
+    page_drawn(app, client)
+    before = canvas_pixels(page, tmp_path / "first.png")
+    presets = ["Front", "Side", "Top", "Three-quarter"]  # the first view is three-quarter: it comes last
+    assert sorted(presets) == sorted(VIEWS)
     names = ["true", "virtual", "estimated"]
-    for preset in VIEWS:
+    for preset in presets:
         page.get_by_role("button", name=preset, exact=True).click()
         eye = GRASP_CENTRE + VIEWS[preset]
-        assert wait_until(lambda eye=eye: np.allclose(client.camera.position, eye, atol=1e-3)), preset
+
+        def there(eye=eye) -> bool:  # the browser moved its camera and reported it back
+            camera = client.camera
+            return np.allclose(camera.look_at, GRASP_CENTRE, atol=1e-3) and np.allclose(camera.position, eye, atol=1e-3)
+
+        assert wait_until(there), f"{preset}: camera at {client.camera.position}, at {client.camera.look_at}"
         boxes = label_boxes(app, client, page, tmp_path, names)
         page.screenshot(path=str(tmp_path / f"labels_{preset}.png"))
         for i, a in enumerate(names):
@@ -103,6 +121,30 @@ def test_no_two_labels_overlap_in_any_camera_preset(stage, tmp_path):
                 (ax0, ay0, ax1, ay1), (bx0, by0, bx1, by1) = boxes[a], boxes[b]
                 overlap = ax0 <= bx1 and bx0 <= ax1 and ay0 <= by1 and by0 <= ay1
                 assert not overlap, f"{preset}: {a!r} {boxes[a]} overlaps {b!r} {boxes[b]}"
+        app.events.run(setattr, frame, "show_axes", False)
+        page_drawn(app, client)
+        hidden = canvas_pixels(page, tmp_path / f"axes_hidden_{preset}.png")
+        app.events.run(setattr, frame, "show_axes", True)
+        page_drawn(app, client)
+        shown = canvas_pixels(page, tmp_path / f"axes_{preset}.png")
+        assert (np.abs(shown - before).max(axis=2) > 0.05).mean() > 0.01, f"{preset}: the view did not change"
+        before = shown
+        box = page.locator("canvas").first.bounding_box()
+        left_of_panel = page.locator(".mantine-Paper-root").first.bounding_box()["x"] - box["x"] - 4
+        ys, xs = np.nonzero(np.abs(shown - hidden).max(axis=2) > 0.2)
+        looked = 0
+        for k, name in enumerate("xyz"):
+            a, b = (
+                project(client.camera, snap.x + snap.R[:, k] * length, box) - (box["x"], box["y"])
+                for length in (TRUE_AXES[0] - 0.003, TRUE_AXES[0])
+            )
+            if max(a[0], b[0]) > left_of_panel or np.hypot(*(b - a)) < 3:  # under the panel, or seen end-on
+                continue
+            looked += 1
+            along = np.clip(((np.stack([xs, ys], axis=1) - a) @ (b - a)) / max((b - a) @ (b - a), 1e-9), 0.0, 1.0)
+            near = np.hypot(*(np.stack([xs, ys], axis=1) - (a + along[:, None] * (b - a))).T) < 3
+            assert near.sum() >= 4, f"{preset}: the true {name} axis's end draws {near.sum()} pixels"
+        assert looked >= 2, f"{preset}: {3 - looked} of the true axes' ends under the panel"
 
 
 def test_a_one_degree_turn_is_dragged_on_a_ring(stage, tmp_path):
@@ -129,48 +171,6 @@ def test_a_one_degree_turn_is_dragged_on_a_ring(stage, tmp_path):
     page.screenshot(path=str(tmp_path / "ring.png"))
     assert 0.5 < abs(turn[2]) < 2.0 and np.abs(turn[:2]).max() < 0.2, f"the turn is {turn} deg"
     np.testing.assert_allclose(roundtrip_view.settings.targets.x_d, x_d, atol=1e-9)  # no move
-
-
-def test_the_true_axes_ends_are_drawn_in_every_camera_preset(stage, tmp_path):
-    """At 4.2 s of paper-steps, in each of the Camera folder's views: the pixels by each true axis's
-    end (its last 3 mm, projected) change when the true frame's axes are hidden, so that each end is
-    drawn and not under anything (their ends lie out of the object and the tips:
-    tests/test_estimate_view.py). An axis seen end-on (it points at the camera), or whose end falls
-    under the side panel, is not looked at; two of three are, in every view."""
-    from blindgrasp.app.web.scene import GRASP_CENTRE, TRUE_AXES, VIEWS
-
-    app, page, client = stage.app, stage.page, stage.client
-    view = run_to(app, 4.2)
-    snap = view.snapshot
-    frame = app.scenes["mujoco"].object_frame
-    tab(page, "Setup")
-    open_folder(page, "Camera", "Front")
-    for preset in VIEWS:
-        page.get_by_role("button", name=preset, exact=True).click()
-        eye = GRASP_CENTRE + VIEWS[preset]
-        assert wait_until(lambda eye=eye: np.allclose(client.camera.position, eye, atol=1e-3)), preset
-        app.events.run(setattr, frame, "show_axes", False)
-        page_drawn(app, client)
-        hidden = canvas_pixels(page, tmp_path / f"axes_hidden_{preset}.png")
-        app.events.run(setattr, frame, "show_axes", True)
-        page_drawn(app, client)
-        shown = canvas_pixels(page, tmp_path / f"axes_{preset}.png")
-        box = page.locator("canvas").first.bounding_box()
-        left_of_panel = page.locator(".mantine-Paper-root").first.bounding_box()["x"] - box["x"] - 4
-        ys, xs = np.nonzero(np.abs(shown - hidden).max(axis=2) > 0.2)
-        looked = 0
-        for k, name in enumerate("xyz"):
-            a, b = (
-                project(client.camera, snap.x + snap.R[:, k] * length, box) - (box["x"], box["y"])
-                for length in (TRUE_AXES[0] - 0.003, TRUE_AXES[0])
-            )
-            if max(a[0], b[0]) > left_of_panel or np.hypot(*(b - a)) < 3:  # under the panel, or seen end-on
-                continue
-            looked += 1
-            along = np.clip(((np.stack([xs, ys], axis=1) - a) @ (b - a)) / max((b - a) @ (b - a), 1e-9), 0.0, 1.0)
-            near = np.hypot(*(np.stack([xs, ys], axis=1) - (a + along[:, None] * (b - a))).T) < 3
-            assert near.sum() >= 4, f"{preset}: the true {name} axis's end draws {near.sum()} pixels"
-        assert looked >= 2, f"{preset}: {3 - looked} of the true axes' ends under the panel"
 
 
 def test_notifications_on_a_phone_leave_the_object_in_view(stage, tmp_path):

@@ -19,6 +19,7 @@ from __future__ import annotations
 import collections
 import concurrent.futures
 import logging
+import math
 import queue
 import threading
 import time
@@ -42,6 +43,10 @@ SAMPLE_DT = cmd.SAMPLE_DT
 EXPORT_CAP = 18_000  # samples kept: 3 minutes of simulated time at 100 Hz (export and history)
 PLOT_WINDOW_S = 10.0
 IDLE_WAIT_S = 0.005  # s the idle thread waits for a command before it looks at the clock again
+# Views a second while nothing moves (paused, no command since the last view): the read-outs' own
+# rate (web/server.py READOUT_HZ), so nothing shown is later; at publish_hz a paused app with one
+# viewer drew 50 identical views a second (0.13 of a core, measured).
+IDLE_PUBLISH_HZ = 5.0
 # What other threads may read of the loop only through `state` (checked): the rest is the queue,
 # the view and the thread's lifecycle.
 OWNED = frozenset(
@@ -96,6 +101,7 @@ class SimLoop:
         self._thread: threading.Thread | None = None
         self._publishers: list[Callable[[LoopView], None]] = []
         self._next_publish = clock()
+        self._published_at = (-math.inf, -1)  # the clock and the commands applied at the last view
         self._errors_lock = threading.Lock()  # errors and _reported: any thread reports a drawing error
         self.errors: collections.deque = collections.deque(maxlen=100)  # publisher failures, newest last
         self._reported: set[str] = set()  # drawing errors logged already (each once)
@@ -228,9 +234,15 @@ class SimLoop:
             state.advance_toward(state.pacer.goal(), budget)
         state.pacer.mark(state.t)
         now = state.pacer.clock()
+        still = not state.running and state.mode != "replay" and self._applied == self._published_at[1]
+        period, last = 1.0 / self.publish_hz, self._published_at[0]
+        if still:  # the next view at the idle rate (the thread's idle wait is to it), else at publish_hz
+            self._next_publish = max(self._next_publish, last + 1.0 / IDLE_PUBLISH_HZ)
+        else:
+            self._next_publish = min(self._next_publish, last + period)
         if now >= self._next_publish or changed & Changed.VIEW or self._flushes:
             self.publish()
-            period = 1.0 / self.publish_hz
+            self._published_at = (now, self._applied)
             self._next_publish = max(self._next_publish + period, now + 0.25 * period)
 
     def _drain(self) -> Changed:

@@ -26,7 +26,7 @@ from blindgrasp.app.web.drawing import Drawer
 from blindgrasp.app.web.events import EventLoop
 from blindgrasp.app.web.export import VIDEO_COLUMNS, Exporter, export_arrays, export_names, video_meta
 from blindgrasp.app.web.panel import Panel, Shared
-from blindgrasp.app.web.panel.plots import PLOT_HZ, plot_data
+from blindgrasp.app.web.panel.plots import PLOT_HZ, kept_if_unchanged, plot_data
 from blindgrasp.app.web.panel.readouts import mismatch_markdown, object_markdown
 from blindgrasp.app.web.panel.status import status_markdown
 from blindgrasp.app.web.scene import FIRST_VIEW, FOV_DEG, GRASP_CENTRE, VIEWS, HandScene, traces_of
@@ -87,6 +87,7 @@ class App:
         self._panels_lock = threading.Lock()
         self._start_on_first_viewer = start_on_first_viewer
         self._last_readout = self._last_plot = -1e9
+        self._plots: dict = {}  # the plots' data last drawn (kept_if_unchanged), the drawing thread's
         self._whole_from = math.inf  # the seq from which a view is drawn whole at once (flush(whole=True))
         self.kinematics = loop.state.backend.controller.kinematics  # (the thread has not started: the loop's to read)
         self.scenes: dict[str, HandScene] = {}
@@ -226,6 +227,8 @@ class App:
             self._last_plot = now
         display = view.display
         plots = self._guarded(lambda: plot_data(view, view.recording)) if plots_due else None
+        if plots is not None:
+            plots = self._plots = kept_if_unchanged(plots, self._plots)
         mismatch = (self._guarded(lambda: mismatch_markdown(view)) or "") if readout_due else ""
         traces = self._guarded(lambda: traces_of(view.recording, view.shown_t)) if display.traces else None
         trails = None

@@ -252,6 +252,17 @@ def plot_data(view: LoopView, recording) -> dict[str, tuple]:
     return out
 
 
+def kept_if_unchanged(new: dict, last: dict) -> dict:
+    """`new` plot data with each plot equal to its `last` data replaced by that very tuple: a panel
+    sends a plot only when it is not the one it sent (a paused app's plots do not change, and uPlot
+    would be sent them whole at PLOT_HZ, ~0.1 MB/s a viewer for nothing, each redrawn by the page)."""
+
+    def same(a, b) -> bool:
+        return b is not None and len(a) == len(b) and all(np.array_equal(x, y) for x, y in zip(a, b, strict=True))
+
+    return {name: last[name] if same(data, last.get(name)) else data for name, data in new.items()}
+
+
 # viser shows a chart's "Expand plot" button in its top right corner while the mouse is on it, over
 # the end of a title that fills the line (the titles looked cut off): each title keeps clear of it
 # on both sides (centred), a long one wrapping onto a second line.
@@ -268,6 +279,7 @@ class PlotsFolder(Folder):
                 "Live plots", True, hint="off saves this viewer about 0.1 MB/s (a lecture hall's Wi-Fi)"
             )
             self.plots = {}
+            self._sent: dict[str, tuple] = {}  # each plot's data as last sent to this viewer
             for name, (title, labels, colors, dashed) in PLOTS.items():
                 series = [uplot.Series(label=T_LABEL)]
                 for k, (label, color) in enumerate(zip(labels, colors, strict=True)):
@@ -314,4 +326,6 @@ class PlotsFolder(Folder):
                 self.plots[name].visible = wanted
         if shared.plots and self.live.value:
             for name, data in shared.plots.items():
-                self.plots[name].data = data
+                if self._sent.get(name) is not data:
+                    self.plots[name].data = data
+                    self._sent[name] = data
