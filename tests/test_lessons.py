@@ -178,8 +178,25 @@ def _lesson_folder(app, client_id):
     return next(f for f in app.panels[client_id].folders if isinstance(f, LessonFolder))
 
 
+# Whether an element is in view: inside the page's height and every scrolling ancestor's box.
+IN_VIEW = """el => { const r = el.getBoundingClientRect();
+    for (let a = el.parentElement; a; a = a.parentElement) {
+        if (!/(auto|scroll|hidden)/.test(getComputedStyle(a).overflowY)) continue;
+        const b = a.getBoundingClientRect();
+        if (r.top < b.top - 1 || r.bottom > b.bottom + 1) return false;
+    }
+    return r.top >= 0 && r.bottom <= innerHeight && r.height > 0; }"""
+
+
 @PAGES_GROUP
-def test_spectators_follow_the_presenters_next(hall, browser):
+def test_spectators_follow_the_presenters_next_and_see_each_question(hall, browser, tmp_path):
+    """`serve --lesson blind --presenter-key K` off loopback. Headless viewers: a spectator's Next
+    changes nothing, the presenter's starts the next chapter for everyone (its text, its gravity).
+    A spectator's real 1280x900 page (Chromium) opens on the Lesson tab with the chapter in force,
+    follows the presenter's next Next, and shows each chapter's question without a scroll, the
+    Presenter folder (its name and key) under the lesson. (Two tests once, each with its page.)"""
+    from blindgrasp.app.loop import commands as cmd
+
     port = hall.server.get_port()
     presenter, spectator = ViserTestClient(port, host="127.0.0.2"), ViserTestClient(port, host="127.0.0.2")
     lesson = hall.lesson.lesson
@@ -205,58 +222,38 @@ def test_spectators_follow_the_presenters_next(hall, browser):
         assert wait_until(lambda: hall.loop.view.settings.gravity_on)  # chapter 2 has gravity
         assert wait_until(lambda: literal(chapter.title) in folder.text.content)
         assert "chapter 2 of 3" in folder.where.content and chapter.question in folder.question.content
-        # And a spectator's real page (Chromium) shows it: it opens on the Lesson tab, with the
-        # chapter in force, and follows the presenter's next Next.
-        page = browser.new_page(viewport={"width": 1280, "height": 800})
+        # Paused after each chapter's start: its text is what is looked at here, and a page on a
+        # running simulation redraws at the publish rate (software WebGL, taken from the other tests).
+        hall.loop.submit(cmd.Pause())
+        page = browser.new_page(viewport={"width": 1280, "height": 900})
         try:
             page.set_default_timeout(120_000)
             page.goto(f"http://127.0.0.2:{port}")
-            page.get_by_text(chapter.title, exact=True).wait_for()  # (no `settle`: no pixel is looked at)
+            question = page.locator("p", has_text="Question to the class:")
+
+            def shows(k: int) -> None:  # chapter k's title, and its question in view
+                page.get_by_text(lesson.chapters[k].title, exact=True).wait_for()  # (no `settle`: no pixel is judged)
+                hall.loop.submit(cmd.Pause())
+                question.wait_for()
+                assert wait_until(lambda: lesson.chapters[k].question.split()[-1].strip("?") in question.inner_text())
+                page.screenshot(path=str(tmp_path / f"question-{k + 1}.png"))
+                assert question.evaluate(IN_VIEW), f"chapter {k + 1}: the question at {question.bounding_box()}"
+
+            shows(1)
             presenter.click(presenter.gui_uuid("Next"))
-            page.get_by_text(lesson.chapters[2].title, exact=True).wait_for()
+            shows(2)
             assert page.get_by_text("chapter 3 of 3").count() == 1
+            assert hall.lesson.index == 2 and hall.loop.view.settings.terms.u_g
+            assert hall.loop.view.display.traces is True
+            hall.lesson.go(0)
+            shows(0)
+            assert page.get_by_text("Presenter key", exact=True).count() == 1
+            assert page.get_by_text("You are watching as", exact=False).count() == 1
         finally:
             page.close()  # (the session's browser goes on)
-        assert hall.lesson.index == 2 and hall.loop.view.settings.terms.u_g
-        assert hall.loop.view.display.traces is True
     finally:
         presenter.close()
         spectator.close()
-
-
-# Whether an element is in view: inside the page's height and every scrolling ancestor's box.
-IN_VIEW = """el => { const r = el.getBoundingClientRect();
-    for (let a = el.parentElement; a; a = a.parentElement) {
-        if (!/(auto|scroll|hidden)/.test(getComputedStyle(a).overflowY)) continue;
-        const b = a.getBoundingClientRect();
-        if (r.top < b.top - 1 || r.bottom > b.bottom + 1) return false;
-    }
-    return r.top >= 0 && r.bottom <= innerHeight && r.height > 0; }"""
-
-
-@PAGES_GROUP
-def test_the_question_is_in_view_with_the_presenter_folder(hall, browser, tmp_path):
-    """`serve --lesson blind --presenter-key K` off loopback: a spectator's 1280x900 page opens on
-    the Lesson tab and shows each chapter's question without a scroll, the Presenter folder (its
-    name and key) under the lesson."""
-    lesson = hall.lesson.lesson
-    page = browser.new_page(viewport={"width": 1280, "height": 900})
-    try:
-        page.set_default_timeout(120_000)
-        page.goto(f"http://127.0.0.2:{hall.server.get_port()}")
-        for k, chapter in enumerate(lesson.chapters):
-            if k:
-                hall.lesson.go(k)
-            page.get_by_text(chapter.title, exact=True).wait_for()
-            question = page.locator("p", has_text="Question to the class:")
-            question.wait_for()
-            assert chapter.question.split()[-1].strip("?") in question.inner_text()
-            page.screenshot(path=str(tmp_path / f"question-{k + 1}.png"))
-            assert question.evaluate(IN_VIEW), f"chapter {k + 1}: the question at {question.bounding_box()}"
-        assert page.get_by_text("Presenter key", exact=True).count() == 1
-        assert page.get_by_text("You are watching as", exact=False).count() == 1
-    finally:
-        page.close()
 
 
 BAD = [
