@@ -274,7 +274,9 @@ def test_a_download_flood_is_limited_server_wide(app):
     """Eight viewers click Download replay (HTML) at once: MAX_DOWNLOADS are taken, the rest are
     told the server is busy; one build at a time; the server and its build children stay under
     the stated ceiling; the viewers stay connected."""
-    _fill_history(app, 2000)  # 20 s
+    # 5 s: the builds take seconds each, and the eight clicks all arrive long before the first ends
+    # (a build's child process alone takes a second to start).
+    _fill_history(app, 500)
     # The builds at the niceness of everything else on the machine. This test once failed on a quiet
     # machine: its builds, niced to yield to every other process (then at 10: a tenth of a core
     # against one busy process), yielded to the other test worker's Chromium, and three took over

@@ -68,7 +68,11 @@ def test_the_tapped_scenario_keeps_the_grasp_up_to_the_tap():
     assert d.t == 2.0 and d.duration == 0.05 and list(d.torque) == [0.0, -0.02, 0.0] and not d.force.any()
 
 
-def test_limits_on_a_short_scenario(tmp_path):
+@RAY_GROUP
+def test_limits_on_a_short_scenario_and_on_a_ray_cluster(tmp_path, ray_cluster):
+    """The real command on two workers: every direction's limit in its range, each limit's two
+    sides run again on a fresh backend; the same command on a Ray cluster finds the same limits.
+    (Two tests once: the second searched the same limits again, on one worker, to compare.)"""
     assert (
         main(
             [
@@ -84,13 +88,13 @@ def test_limits_on_a_short_scenario(tmp_path):
                 "--workers",
                 "2",
                 "--out",
-                str(tmp_path),
+                str(tmp_path / "here"),
             ]
         )
         == 0
     )
-    doc = json.loads((tmp_path / "limits.json").read_text())
-    assert (tmp_path / "limits.png").read_bytes()[:4] == b"\x89PNG"
+    doc = json.loads((tmp_path / "here" / "limits.json").read_text())
+    assert (tmp_path / "here" / "limits.png").read_bytes()[:4] == b"\x89PNG"
     assert doc["scenario"] == "hold" and doc["backend"] == "mujoco" and doc["tap_s"] == 0.05
     for kind, (key, hi, tol) in KINDS.items():
         assert set(doc[key]) == set(DIRECTIONS)
@@ -109,6 +113,9 @@ def test_limits_on_a_short_scenario(tmp_path):
             for size in (doc[key][d], doc[f"{kind}_fails_at"][d])
         }
         assert list(sides.values()) == [True, False], (kind, d, sides)
+    args = ["limits", "--scenario", "hold", "--backend", "mujoco", "--at", "0.1", "--settle", "0.4"]
+    assert main([*args, "--ray", ray_cluster, "--out", str(tmp_path / "ray")]) == 0
+    assert json.loads((tmp_path / "ray" / "limits.json").read_text()) == doc
 
 
 def test_limits_rejects_a_bad_scenario_and_range(tmp_path, capsys):
@@ -116,12 +123,3 @@ def test_limits_rejects_a_bad_scenario_and_range(tmp_path, capsys):
     assert "no such scenario file" in capsys.readouterr().err
     assert main(["limits", "--settle", "0", "--out", str(tmp_path)]) == 2
     assert not (tmp_path / "limits.json").exists()
-
-
-@RAY_GROUP
-def test_limits_on_a_ray_cluster_finds_the_same(tmp_path, ray_cluster):
-    args = ["limits", "--scenario", "hold", "--backend", "mujoco", "--at", "0.1", "--settle", "0.4"]
-    assert main([*args, "--workers", "1", "--out", str(tmp_path / "here")]) == 0
-    assert main([*args, "--ray", ray_cluster, "--out", str(tmp_path / "ray")]) == 0
-    here, there = (json.loads((tmp_path / d / "limits.json").read_text()) for d in ("here", "ray"))
-    assert here == there
