@@ -17,11 +17,15 @@ from tests.conftest import BROWSER_GROUP, FRAMES, canvas_pixels, look_at, mouse_
 from tests.test_page import run_to
 
 pytestmark = BROWSER_GROUP
+RUNNING_VIEWPORT = {"width": 1000, "height": 640}  # the object left of the panel, as at 1400x900
 
 
 def test_page_renders_moves_and_pauses(stage, tmp_path):
     app, page, client = stage.app, stage.page, stage.client
     stage.reset(scenario="hold")
+    keep = os.environ.get("BLINDGRASP_SCREENSHOT")
+    if not keep:  # running, the page redraws at the publish rate: software WebGL's cost goes with its pixels
+        page.set_viewport_size(RUNNING_VIEWPORT)
     app.loop.submit(cmd.Play())
     page.get_by_role("button", name="Pause", exact=True).wait_for()
     page_drawn(app, client)
@@ -44,7 +48,6 @@ def test_page_renders_moves_and_pauses(stage, tmp_path):
     assert app.flush(whole=True).t == t_paused  # ticks went by, and read-outs were drawn
     # The read-out is a disabled text field: its value turns to "0 (paused)".
     page.wait_for_function("() => [...document.querySelectorAll('input')].some(e => e.value === '0 (paused)')")
-    keep = os.environ.get("BLINDGRASP_SCREENSHOT")
     page.screenshot(path=keep or str(tmp_path / "page.png"))
 
 
@@ -113,12 +116,15 @@ def test_the_html_replay_plays_offline(browser, tmp_path):
 
 
 def test_the_side_by_side_view(stage, tmp_path):
-    """MuJoCo and the paper's model in one scene at the rotation step: the page draws both (the
-    ghost's nodes arrive), and the view differs from MuJoCo alone. BLINDGRASP_BOTH_SCREENSHOT=path
-    keeps the screenshot (docs/both_view.png is made this way)."""
+    """MuJoCo and the paper's model in one scene at 4.2 s (past the rotation step): the page draws
+    both (the ghost's nodes arrive); from close by, no two of the five frames' labels overlap; and
+    the view differs from MuJoCo alone. BLINDGRASP_BOTH_SCREENSHOT=path keeps the screenshot
+    (docs/both_view.png is made this way). (The labels were a test of their own, tests/test_page.py.)"""
+    from tests.test_page import label_boxes
+
     app, page, client = stage.app, stage.page, stage.client
     stage.reset(models="both")
-    run_to(app, 4.1)  # just after the rotation step (stepped: a page on two running hands redraws at 50 Hz)
+    view = run_to(app, 4.2)  # stepped: a page on two running hands redraws at 50 Hz
     page_drawn(app, client)
     both = canvas_pixels(page, tmp_path / "both.png")
     assert both.std() > 0.02, "the canvas is blank"
@@ -126,6 +132,16 @@ def test_the_side_by_side_view(stage, tmp_path):
         node = app.server.scene._handle_from_node_name.get(name)
         assert node is not None and node.visible, name
     page.screenshot(path=os.environ.get("BLINDGRASP_BOTH_SCREENSHOT") or str(tmp_path / "page.png"))
+    look_at(app, client, view.snapshot.x)
+    names = ["true", "virtual", "true (paper)", "virtual (paper)", "estimated"]
+    boxes = label_boxes(app, client, page, tmp_path, names)
+    for i, a in enumerate(names):
+        for b in names[i + 1 :]:
+            (ax0, ay0, ax1, ay1), (bx0, by0, bx1, by1) = boxes[a], boxes[b]
+            overlap = ax0 <= bx1 and bx0 <= ax1 and ay0 <= by1 and by0 <= ay1
+            assert not overlap, f"{a!r} {boxes[a]} overlaps {b!r} {boxes[b]}"
+    page_drawn(app, client)
+    both = canvas_pixels(page, tmp_path / "both-close.png")
     app.loop.submit(cmd.SetModels("mujoco"))
     assert wait_until(lambda: list(app.loop.view.snapshots) == ["mujoco"])
     page_drawn(app, client)

@@ -186,20 +186,6 @@ def test_each_plot_draws(stage, mode):
         assert drawn > 20, f"{where}: {drawn} coloured pixels"
 
 
-def test_no_two_labels_overlap_in_both_mode(stage, tmp_path):
-    app, page, client = stage.app, stage.page, stage.client
-    stage.reset(models="both")
-    view = run_to(app, 4.2)  # past the rotation step
-    look_at(app, client, view.snapshot.x)
-    names = ["true", "virtual", "true (paper)", "virtual (paper)", "estimated"]
-    boxes = label_boxes(app, client, page, tmp_path, names)
-    for i, a in enumerate(names):
-        for b in names[i + 1 :]:
-            (ax0, ay0, ax1, ay1), (bx0, by0, bx1, by1) = boxes[a], boxes[b]
-            overlap = ax0 <= bx1 and bx0 <= ax1 and ay0 <= by1 and by0 <= ay1
-            assert not overlap, f"{a!r} {boxes[a]} overlaps {b!r} {boxes[b]}"
-
-
 def test_the_felt_forces_beside_the_true_ones_and_the_reflex_switch(stage, tmp_path):
     """Mid z-tap (the middle tip slides, flagged): /contacts_estimated is drawn on the page where
     estimated_force_arrows puts it (the pixels that change when its colour is changed on the page
