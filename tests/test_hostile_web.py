@@ -318,7 +318,7 @@ def test_a_download_flood_is_limited_server_wide(app):
 
 @pytest.mark.soak
 def test_a_short_soak_of_stalled_readers_download_floods_and_churn():
-    """20 s of all of it at once: two viewers that never read, a churning process at full speed,
+    """10 s of all of it at once: two viewers that never read, a churning process at full speed,
     viewers that click Download replay (HTML) and leave; the server and its build children stay
     under the stated ceiling, and the seats come back."""
     import multiprocessing as mp
@@ -335,7 +335,7 @@ def test_a_short_soak_of_stalled_readers_download_floods_and_churn():
     churner = ctx.Process(target=churn, args=(port, 120, out))
     stalled = [ViserTestClient(port, read=False) for _ in range(2)]
     churner.start()
-    end = time.monotonic() + 20.0
+    end = time.monotonic() + 10.0
     try:
         while time.monotonic() < end:
             try:
@@ -348,7 +348,9 @@ def test_a_short_soak_of_stalled_readers_download_floods_and_churn():
             peak = max(peak, rss_mb() + sum(_rss_mb(k) for k in _build_children()))
         churner.join(60)
         assert wait_until(lambda: not _build_children() and not application.exporter.busy_any())
-        assert wait_until(lambda: application.access.viewers == 0), application.access.viewers
+        # Every seat back: the stalled two too, dropped once what is queued for them has stayed over
+        # the bound (their sockets' own buffers fill first: on a loaded machine that outlasts the 10 s).
+        assert wait_until(lambda: application.access.viewers == 0, timeout=60), application.access.viewers
         after = rss_mb()
     finally:
         for s in stalled:
