@@ -25,20 +25,31 @@ T_US, T_UX, T_UR, T_UG, T_GRAVITY, T_MASS, T_REFLEX, N_TERMS = 0, 1, 2, 3, 4, 7,
 
 @njit(cache=True)
 def hand_gravity(q, gravity, parent, placement_rot, placement_pos, axis, mass, lever):
-    """(g(q) (n,), V(q)): dV/dq and V = -sum_b m_b g . c_b, from the joint frames.
-
-    dc_b/dq_k = z_k x (c_b - o_k) for each joint k that carries body b (the ancestors of b and b)."""
+    """(g(q) (n,), V(q)): dV/dq and V = -sum_b m_b g . c_b (hand_gravity_into, at q's joint frames,
+    with its arrays made here)."""
     rot, pos = joint_frames(q, parent, placement_rot, placement_pos, axis)
     n = q.shape[0]
-    c = np.empty((n, 3))
-    z = np.empty((n, 3))
+    torque = np.empty(n)
+    energy = hand_gravity_into(torque, np.empty((2, n, 3)), rot, pos, gravity, parent, axis, mass, lever)
+    return torque, energy
+
+
+@njit(cache=True)
+def hand_gravity_into(torque, work, rot, pos, gravity, parent, axis, mass, lever):
+    """g(q) into torque (n,), from the joint frames rot, pos at q (joint_frames_into); returns V(q).
+    work (2, n, 3): its scratch (each body's centre of mass c_b, each joint's world axis z_k).
+
+    dc_b/dq_k = z_k x (c_b - o_k) for each joint k that carries body b (the ancestors of b and b)."""
+    n = rot.shape[0]
+    c = work[0]
+    z = work[1]
     energy = 0.0
     for b in range(n):
         for r in range(3):
             c[b, r] = pos[b, r] + rot[b, r, 0] * lever[b, 0] + rot[b, r, 1] * lever[b, 1] + rot[b, r, 2] * lever[b, 2]
             z[b, r] = rot[b, r, 0] * axis[b, 0] + rot[b, r, 1] * axis[b, 1] + rot[b, r, 2] * axis[b, 2]
         energy -= mass[b] * (gravity[0] * c[b, 0] + gravity[1] * c[b, 1] + gravity[2] * c[b, 2])
-    torque = np.zeros(n)
+    torque[:] = 0.0
     for b in range(n):
         k = b
         while k >= 0:  # -m_b g . (z_k x (c_b - o_k)) = -m_b (c_b - o_k) . (g x z_k)
@@ -48,18 +59,33 @@ def hand_gravity(q, gravity, parent, placement_rot, placement_pos, axis, mass, l
             gz2 = gravity[0] * z[k, 1] - gravity[1] * z[k, 0]
             torque[k] -= mass[b] * (d0 * gz0 + d1 * gz1 + d2 * gz2)
             k = parent[k]
-    return torque, energy
+    return energy
 
 
 @njit(cache=True)
 def compensation(q, x0, jac, terms, parent, placement_rot, placement_pos, axis, mass, lever):
-    """(u_g (n,), P_g) for the packed terms (zero when u_g is off)."""
+    """(u_g (n,), P_g) for the packed terms (zero when u_g is off): compensation_into, at q's joint
+    frames, with its arrays made here."""
     n = q.shape[0]
+    u = np.zeros(n)
     if terms[T_UG] < 0.5:
-        return np.zeros(n), 0.0
-    gravity = terms[T_GRAVITY : T_GRAVITY + 3].copy()
+        return u, 0.0
+    rot, pos = joint_frames(q, parent, placement_rot, placement_pos, axis)
+    potential = compensation_into(u, np.empty((2, n, 3)), rot, pos, x0, jac, terms, parent, axis, mass, lever)
+    return u, potential
+
+
+@njit(cache=True)
+def compensation_into(u, work, rot, pos, x0, jac, terms, parent, axis, mass, lever):
+    """u_g into u (n,) for the packed terms, from the joint frames rot, pos and the tips x0, jac at q
+    (zero when u_g is off); returns P_g. work (2, n, 3): hand_gravity_into's scratch."""
+    n = rot.shape[0]
+    if terms[T_UG] < 0.5:
+        u[:] = 0.0
+        return 0.0
+    gravity = terms[T_GRAVITY : T_GRAVITY + 3]
     share = -terms[T_MASS] / 3.0  # each tip pushes the object with -m g / 3
-    u, energy = hand_gravity(q, gravity, parent, placement_rot, placement_pos, axis, mass, lever)
+    energy = hand_gravity_into(u, work, rot, pos, gravity, parent, axis, mass, lever)
     for k in range(n):
         j = FINGER_OF_JOINT[k]
         for i in range(3):
@@ -68,7 +94,7 @@ def compensation(q, x0, jac, terms, parent, placement_rot, placement_pos, axis, 
     for j in range(3):
         for i in range(3):
             potential -= share * gravity[i] * x0[j, i]  # m g . x_M
-    return u, potential
+    return potential
 
 
 def pack_terms(terms, gravity=(0.0, 0.0, 0.0), object_mass: float = 0.0) -> np.ndarray:

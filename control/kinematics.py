@@ -60,17 +60,46 @@ class HandChain(NamedTuple):
     inertia: np.ndarray  # (13, 3, 3)
 
 
+class Tips(NamedTuple):
+    """The joint frames and the fingertips at one q, as the compiled kernels keep them (tips_into):
+    scratch arrays, written at a control step before they are read, never state."""
+
+    rot: np.ndarray  # (13, 3, 3) the joint frames (joint_frames_into)
+    pos: np.ndarray  # (13, 3)
+    work: np.ndarray  # (2, 3, 3) joint_frames_into's scratch
+    x0: np.ndarray  # (3, 3) the tip centres (tips_of_frames_into)
+    jl: np.ndarray  # (9, 13) the stacked J_0j
+    ja: np.ndarray  # (9, 13) the stacked J_Omega_j
+
+
+def new_tips(n: int = NQ) -> Tips:
+    return Tips(
+        np.zeros((n, 3, 3)), np.zeros((n, 3)), np.zeros((2, 3, 3)), np.zeros((3, 3)), np.zeros((9, n)), np.zeros((9, n))
+    )
+
+
 @njit(cache=True)
 def joint_frames(q, parent, placement_rot, placement_pos, axis):
-    """World rotation (13, 3, 3) and origin (13, 3) of every joint frame at q: oMi = oMparent . placement . Rot(q).
-
-    Written out element by element: numba's @ on 3x3 matrices goes through BLAS and costs more
-    than the whole pass."""
+    """World rotation (13, 3, 3) and origin (13, 3) of every joint frame at q (joint_frames_into, with
+    its arrays made here)."""
     n = q.shape[0]
     rot = np.empty((n, 3, 3))
     pos = np.empty((n, 3))
-    base = np.empty((3, 3))
-    turn = np.empty((3, 3))
+    joint_frames_into(rot, pos, np.empty((2, 3, 3)), q, parent, placement_rot, placement_pos, axis)
+    return rot, pos
+
+
+@njit(cache=True)
+def joint_frames_into(rot, pos, work, q, parent, placement_rot, placement_pos, axis):
+    """World rotation rot (13, 3, 3) and origin pos (13, 3) of every joint frame at q, into the arrays
+    given (work (2, 3, 3) its scratch): oMi = oMparent . placement . Rot(q).
+
+    Written out element by element: numba's @ on 3x3 matrices goes through BLAS and costs more
+    than the whole pass; and into arrays given, which the kernels keep (a new array costs about
+    0.1 us, and this runs every control step)."""
+    n = q.shape[0]
+    base = work[0]
+    turn = work[1]
     for i in range(n):
         a = axis[i]
         c, s = np.cos(q[i]), np.sin(q[i])
@@ -100,7 +129,6 @@ def joint_frames(q, parent, placement_rot, placement_pos, axis):
         for r in range(3):
             for k in range(3):
                 rot[i, r, k] = base[r, 0] * turn[0, k] + base[r, 1] * turn[1, k] + base[r, 2] * turn[2, k]
-    return rot, pos
 
 
 @njit(cache=True)
@@ -117,13 +145,22 @@ def tip_kinematics(q, parent, placement_rot, placement_pos, axis, tip_joint, tip
 
 @njit(cache=True)
 def tips_of_frames(rot, pos, parent, axis, tip_joint, tip_pos):
-    """tip_kinematics from joint frames already computed (joint_frames)."""
+    """tip_kinematics from joint frames already computed (joint_frames): tips_of_frames_into, with
+    its arrays made here."""
     n = rot.shape[0]
     x0 = np.empty((3, 3))
-    jl = np.zeros((9, n))
-    ja = np.zeros((9, n))
-    z = np.empty(3)
-    d = np.empty(3)
+    jl = np.empty((9, n))
+    ja = np.empty((9, n))
+    tips_of_frames_into(x0, jl, ja, rot, pos, parent, axis, tip_joint, tip_pos)
+    return x0, jl, ja
+
+
+@njit(cache=True)
+def tips_of_frames_into(x0, jl, ja, rot, pos, parent, axis, tip_joint, tip_pos):
+    """tip_kinematics' x0 (3, 3), jl and ja (9, 13) from joint frames already computed
+    (joint_frames_into), into the arrays given."""
+    jl[:, :] = 0.0
+    ja[:, :] = 0.0
     for j in range(3):
         t = tip_joint[j]
         for r in range(3):
@@ -132,16 +169,26 @@ def tips_of_frames(rot, pos, parent, axis, tip_joint, tip_pos):
             )
         k = t
         while k >= 0:  # the joints that carry tip j: its chain back to the palm
-            for r in range(3):
-                z[r] = rot[k, r, 0] * axis[k, 0] + rot[k, r, 1] * axis[k, 1] + rot[k, r, 2] * axis[k, 2]
-                d[r] = x0[j, r] - pos[k, r]
-            jl[3 * j, k] = z[1] * d[2] - z[2] * d[1]
-            jl[3 * j + 1, k] = z[2] * d[0] - z[0] * d[2]
-            jl[3 * j + 2, k] = z[0] * d[1] - z[1] * d[0]
-            for r in range(3):
-                ja[3 * j + r, k] = z[r]
+            # z_k, the joint's world axis, and d = x_0j - o_k
+            z0 = rot[k, 0, 0] * axis[k, 0] + rot[k, 0, 1] * axis[k, 1] + rot[k, 0, 2] * axis[k, 2]
+            z1 = rot[k, 1, 0] * axis[k, 0] + rot[k, 1, 1] * axis[k, 1] + rot[k, 1, 2] * axis[k, 2]
+            z2 = rot[k, 2, 0] * axis[k, 0] + rot[k, 2, 1] * axis[k, 1] + rot[k, 2, 2] * axis[k, 2]
+            d0, d1, d2 = x0[j, 0] - pos[k, 0], x0[j, 1] - pos[k, 1], x0[j, 2] - pos[k, 2]
+            jl[3 * j, k] = z1 * d2 - z2 * d1
+            jl[3 * j + 1, k] = z2 * d0 - z0 * d2
+            jl[3 * j + 2, k] = z0 * d1 - z1 * d0
+            ja[3 * j, k], ja[3 * j + 1, k], ja[3 * j + 2, k] = z0, z1, z2
             k = parent[k]
-    return x0, jl, ja
+
+
+@njit(cache=True, inline="always")
+def tips_into(tips, q, hand):
+    """The joint frames and the tips at q into `tips` (a Tips; hand a HandChain): joint_frames_into,
+    then tips_of_frames_into, without a new array."""
+    joint_frames_into(tips.rot, tips.pos, tips.work, q, hand.parent, hand.placement_rot, hand.placement_pos, hand.axis)
+    tips_of_frames_into(
+        tips.x0, tips.jl, tips.ja, tips.rot, tips.pos, hand.parent, hand.axis, hand.tip_joint, hand.tip_pos
+    )
 
 
 @njit(cache=True)

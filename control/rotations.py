@@ -62,9 +62,18 @@ def exp3(w: np.ndarray) -> np.ndarray:
 
 @njit(cache=True)
 def turned(w0: float, w1: float, w2: float, R: np.ndarray) -> np.ndarray:
-    """exp([w]x) R, Rodrigues written out element by element: exp3's matrix products go through
-    BLAS (a microsecond), and the observer turns its estimate twice every control step. (exp3
-    stays as it is: the paper model's step uses it, and its results are kept bit for bit.)"""
+    """exp([w]x) R (turned_into, with its arrays made here)."""
+    out = np.empty((3, 3))
+    turned_into(out, np.empty((3, 3)), w0, w1, w2, R)
+    return out
+
+
+@njit(cache=True)
+def turned_into(out: np.ndarray, turn: np.ndarray, w0: float, w1: float, w2: float, R: np.ndarray) -> None:
+    """exp([w]x) R into out (3, 3) (not R itself; turn (3, 3) its scratch), Rodrigues written out
+    element by element: exp3's matrix products go through BLAS (a microsecond), and the observer
+    turns its estimate twice every control step. (exp3 stays as it is: the paper model's step uses
+    it, and its results are kept bit for bit.)"""
     th2 = w0 * w0 + w1 * w1 + w2 * w2
     th = math.sqrt(th2)
     if th < 1e-12:
@@ -72,15 +81,12 @@ def turned(w0: float, w1: float, w2: float, R: np.ndarray) -> np.ndarray:
     else:
         a, b = math.sin(th) / th, (1.0 - math.cos(th)) / th2
     # exp([w]x) = I + a [w]x + b [w]x^2, with [w]x^2 = w w^T - th^2 I
-    turn = np.empty((3, 3))
     turn[0, 0], turn[0, 1], turn[0, 2] = 1.0 + b * (w0 * w0 - th2), b * w0 * w1 - a * w2, b * w0 * w2 + a * w1
     turn[1, 0], turn[1, 1], turn[1, 2] = b * w1 * w0 + a * w2, 1.0 + b * (w1 * w1 - th2), b * w1 * w2 - a * w0
     turn[2, 0], turn[2, 1], turn[2, 2] = b * w2 * w0 - a * w1, b * w2 * w1 + a * w0, 1.0 + b * (w2 * w2 - th2)
-    out = np.empty((3, 3))
     for r in range(3):
         for c in range(3):
             out[r, c] = turn[r, 0] * R[0, c] + turn[r, 1] * R[1, c] + turn[r, 2] * R[2, c]
-    return out
 
 
 @njit(cache=True)

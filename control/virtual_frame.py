@@ -28,16 +28,35 @@ MIN_SINE = 1e-6
 @njit(cache=True)
 def virtual_position(x0: np.ndarray) -> np.ndarray:
     """x_M (17): the centroid of the fingertip centres x0 (3, 3), rows index, middle, thumb."""
-    return (x0[0] + x0[1] + x0[2]) * (1.0 / 3.0)
+    x_m = np.empty(3)
+    virtual_position_into(x_m, x0)
+    return x_m
+
+
+@njit(cache=True)
+def virtual_position_into(x_m: np.ndarray, x0: np.ndarray) -> None:
+    """virtual_position into x_m (3,), without a new array (the controller runs every physics step)."""
+    for i in range(3):
+        x_m[i] = (x0[0, i] + x0[1, i] + x0[2, i]) * (1.0 / 3.0)
 
 
 @njit(cache=True)
 def frame_axes(x0: np.ndarray):
-    """R~ (3, 3) with columns r~_X, r~_Y, r~_Z by (19)-(21), and a, b, |a|, |c|, ok.
+    """R~ (3, 3) with columns r~_X, r~_Y, r~_Z by (19)-(21), and a, b, |a|, |c|, ok (frame_axes_into,
+    with its arrays made here).
 
     ok is False when the tips are coincident, collinear or not finite; R~ is then meaningless.
     """
-    abc = np.empty((3, 3))  # rows a, b, c: one array (this runs every physics step)
+    r = np.empty((3, 3))
+    abc = np.empty((3, 3))
+    norm_a, norm_c, ok = frame_axes_into(r, abc, x0)
+    return r, abc[0], abc[1], norm_a, norm_c, ok
+
+
+@njit(cache=True)
+def frame_axes_into(r: np.ndarray, abc: np.ndarray, x0: np.ndarray):
+    """R~ by (19)-(21) into r (3, 3) (zero when ok is False) and a, b, c into the rows of abc (3, 3);
+    returns |a|, |c|, ok. Into arrays given: this runs every physics step."""
     a, b, c = abc[0], abc[1], abc[2]
     for i in range(3):
         a[i] = x0[1, i] - x0[2, i]
@@ -48,13 +67,13 @@ def frame_axes(x0: np.ndarray):
     norm_c = np.sqrt(dot(c, c))
     ok = np.isfinite(norm_c) and norm_a > MIN_LENGTH and norm_b > MIN_LENGTH
     ok = ok and norm_c > MIN_SINE * norm_a * norm_b
-    r = np.zeros((3, 3))
+    r[:, :] = 0.0
     if ok:
         for i in range(3):
             r[i, 1] = a[i] / norm_a
             r[i, 2] = c[i] / norm_c
         cross_into(r[:, 0], r[:, 1], r[:, 2])
-    return r, a, b, norm_a, norm_c, ok
+    return norm_a, norm_c, ok
 
 
 @dataclass(frozen=True)
