@@ -14,10 +14,16 @@ import numpy as np
 from numba import njit
 
 from blindgrasp.control.gains import Gains, Targets, Terms
-from blindgrasp.control.gravity import T_UG, compensation, pack_terms
-from blindgrasp.control.kinematics import FINGER_OF_JOINT, HandKinematics, tip_kinematics
+from blindgrasp.control.gravity import T_UG, compensation_into, pack_terms
+from blindgrasp.control.kinematics import FINGER_OF_JOINT, HandKinematics, joint_frames_into, tip_kinematics
 from blindgrasp.control.rotations import cross_into, dot
-from blindgrasp.control.virtual_frame import check_tips, frame_axes, virtual_frame, virtual_position
+from blindgrasp.control.virtual_frame import (
+    check_tips,
+    frame_axes_into,
+    virtual_frame,
+    virtual_position,
+    virtual_position_into,
+)
 
 
 @njit(cache=True)
@@ -29,38 +35,58 @@ def kappa(radii: np.ndarray, f_d: float) -> np.ndarray:
 @njit(cache=True)
 def grasp_force(x0: np.ndarray, x_m: np.ndarray, f_d: float, radii: np.ndarray) -> np.ndarray:
     """F_s,j = -(f_d / sum r) (x_0j - x_M): the squeeze of (16), without its damping -C q_dot."""
-    scale = -f_d / radii.sum()
     out = np.empty((3, 3))
+    grasp_force_into(out, x0, x_m, f_d, radii)
+    return out
+
+
+@njit(cache=True)
+def grasp_force_into(out, x0, x_m, f_d, radii) -> None:
+    """grasp_force into out (3, 3)."""
+    scale = -f_d / radii.sum()
     for j in range(3):
         for i in range(3):
             out[j, i] = (x0[j, i] - x_m[i]) * scale
-    return out
 
 
 @njit(cache=True)
 def position_force(x_m, x_m_dot, x_d, K_px, K_vx, f_d, radii) -> np.ndarray:
     """F_x,j = -kappa_j [K_px (x_M - x_d) + K_vx x_M_dot] (18), with the damping sign corrected."""
-    share = f_d / (3.0 * radii.sum())  # kappa_j = r_j share
     out = np.empty((3, 3))
-    for j in range(3):
-        minus_kappa = -(radii[j] * share)
-        for i in range(3):
-            out[j, i] = minus_kappa * (K_px[i] * (x_m[i] - x_d[i]) + K_vx[i] * x_m_dot[i])
+    position_force_into(out, x_m, x_m_dot, x_d, K_px, K_vx, f_d, radii)
     return out
 
 
 @njit(cache=True)
+def position_force_into(out, x_m, x_m_dot, x_d, K_px, K_vx, f_d, radii) -> None:
+    """position_force into out (3, 3)."""
+    share = f_d / (3.0 * radii.sum())  # kappa_j = r_j share
+    for j in range(3):
+        minus_kappa = -(radii[j] * share)
+        for i in range(3):
+            out[j, i] = minus_kappa * (K_px[i] * (x_m[i] - x_d[i]) + K_vx[i] * x_m_dot[i])
+
+
+@njit(cache=True)
 def attitude_force(r, a, b, norm_a, norm_c, r_d, K_X, K_Y) -> np.ndarray:
-    """F_r,j = -(J_rX,j^T K_X dr~_X + J_rY,j^T K_Y dr~_Y) (26), dr~ = r~ - r~_d.
+    """F_r,j = -(J_rX,j^T K_X dr~_X + J_rY,j^T K_Y dr~_Y) (26), dr~ = r~ - r~_d (attitude_force_into,
+    with its arrays made here)."""
+    f = np.empty((3, 3))
+    attitude_force_into(f, np.empty((6, 3)), r, a, b, norm_a, norm_c, r_d, K_X, K_Y)
+    return f
+
+
+@njit(cache=True)
+def attitude_force_into(f, s, r, a, b, norm_a, norm_c, r_d, K_X, K_Y) -> None:
+    """F_r (26) into f (3, 3), s (6, 3) its scratch.
 
     The Jacobians of control.virtual_frame.frame_jacobians, multiplied out: with
     g_X = K_X dr~_X, h_Y = K_Y dr~_Y + r~_Z x g_X, w = P_Z' (r~_Y x g_X), p = P_Y' h_Y:
       F_r,i = w x a,  F_r,m = b x w - p,  F_r,t = p - (b - a) x w.
-    Written element by element into two arrays (a 3-vector expression allocates each of its
+    Written element by element into arrays given (a 3-vector expression allocates each of its
     temporaries, and this runs every physics step).
     """
     r_y, r_z = r[:, 1], r[:, 2]
-    s = np.empty((6, 3))
     g_x, h_y, h_z, w, p, bw = s[0], s[1], s[2], s[3], s[4], s[5]
     for i in range(3):
         g_x[i] = K_X[i] * (r[i, 0] - r_d[i, 0])
@@ -73,13 +99,11 @@ def attitude_force(r, a, b, norm_a, norm_c, r_d, K_X, K_Y) -> np.ndarray:
         w[i] = (h_z[i] - r_z[i] * along_z) / norm_c
         p[i] = (h_y[i] - r_y[i] * along_y) / norm_a
     cross_into(bw, b, w)
-    f = np.empty((3, 3))
     cross_into(f[0], w, a)
     cross_into(f[2], a, w)
     for i in range(3):
         f[1, i] = bw[i] - p[i]
         f[2, i] = p[i] - bw[i] + f[2, i]
-    return f
 
 
 # Layout of the packed gain vector handed to the compiled kernel (one array, not eight: each
@@ -150,9 +174,23 @@ def attitude_potential(r: np.ndarray, r_d: np.ndarray, K_X: np.ndarray, K_Y: np.
     return 0.5 * total
 
 
+class LawWork(NamedTuple):
+    """The scratch of evaluate_into and evaluate_with_gravity_into (new_law_work), as the compiled
+    kernels keep it: written before it is read at each evaluation, never state."""
+
+    axes: np.ndarray  # (3, 3) frame_axes_into's rows a, b, c
+    attitude: np.ndarray  # (6, 3) attitude_force_into's
+    bodies: np.ndarray  # (2, n, 3) u_g's: control.gravity.hand_gravity_into's
+    u_g: np.ndarray  # (n,) u_g (control.gravity.compensation_into)
+
+
+def new_law_work(n: int) -> LawWork:
+    return LawWork(np.zeros((3, 3)), np.zeros((6, 3)), np.zeros((2, n, 3)), np.zeros(n))
+
+
 @njit(cache=True)
 def evaluate(x0, jac, qd, radii, gains, target, terms, squeeze):
-    """The whole of (27) in one compiled call.
+    """The whole of (27) in one compiled call (evaluate_into, with its arrays made here).
 
     x0 (3, 3) tips, jac (9, 13) the stacked J_0j, qd (13,), radii (3,), gains (26,) from
     pack_gains, target (12,) from pack_targets, terms from control.gravity.pack_terms (u_g, which
@@ -162,31 +200,60 @@ def evaluate(x0, jac, qd, radii, gains, target, terms, squeeze):
     x_M, x_M_dot, R~, the potential P_s + P_x + P_X + P_Y of the terms that are on, and ok
     (False for a degenerate R~).
     """
+    n = qd.shape[0]
+    torques, forces = np.empty((4, n)), np.empty((3, 3, 3))
+    x_m, x_m_dot, r = np.empty(3), np.empty(3), np.empty((3, 3))
+    potential, ok = evaluate_into(
+        torques,
+        forces,
+        x_m,
+        x_m_dot,
+        r,
+        np.empty((3, 3)),
+        np.empty((6, 3)),
+        x0,
+        jac,
+        qd,
+        radii,
+        gains,
+        target,
+        terms,
+        squeeze,
+    )
+    return torques, forces, x_m, x_m_dot, r, potential, ok
+
+
+@njit(cache=True)
+def evaluate_into(torques, forces, x_m, x_m_dot, r, axes, attitude, x0, jac, qd, radii, gains, target, terms, squeeze):
+    """evaluate's outputs into the arrays given: torques (4, n), forces (3, 3, 3), x_m (3,), x_m_dot (3,),
+    r (3, 3) (axes (3, 3) and attitude (6, 3) its scratch: LawWork's); returns (the potential, ok).
+    Into arrays given: this runs every control step in the kernels."""
     f_d = gains[P_FD]
     K_px, K_vx = gains[P_KPX : P_KPX + 3], gains[P_KVX : P_KVX + 3]
     K_X, K_Y = gains[P_KX : P_KX + 3], gains[P_KY : P_KY + 3]
-    x_m = virtual_position(x0)
+    virtual_position_into(x_m, x0)
     n = qd.shape[0]
-    x_m_dot = np.zeros(3)  # (1/3) sum_j J_0j q_dot_j
+    x_m_dot[:] = 0.0  # (1/3) sum_j J_0j q_dot_j
     for k in range(n):
         j = FINGER_OF_JOINT[k]
         for i in range(3):
             x_m_dot[i] += jac[3 * j + i, k] * qd[k] * (1.0 / 3.0)
-    r, a, b, norm_a, norm_c, ok = frame_axes(x0)
+    norm_a, norm_c, ok = frame_axes_into(r, axes, x0)
+    a, b = axes[0], axes[1]
     x_d = target[0:3]
     r_d = target[3:12].reshape(3, 3)
-    forces = np.zeros((3, 3, 3))
+    forces[:, :, :] = 0.0
     potential = 0.0  # the controller's share of the energy
     if terms[0]:
-        forces[0] = grasp_force(x0, x_m, f_d * squeeze, radii)
+        grasp_force_into(forces[0], x0, x_m, f_d * squeeze, radii)
         potential += grasp_potential(x0, x_m, f_d * squeeze, radii)
     if terms[1]:
-        forces[1] = position_force(x_m, x_m_dot, x_d, K_px, K_vx, f_d, radii)
+        position_force_into(forces[1], x_m, x_m_dot, x_d, K_px, K_vx, f_d, radii)
         potential += position_potential(x_m, x_d, K_px, f_d)
     if terms[2] and ok:
-        forces[2] = attitude_force(r, a, b, norm_a, norm_c, r_d, K_X, K_Y)
+        attitude_force_into(forces[2], attitude, r, a, b, norm_a, norm_c, r_d, K_X, K_Y)
         potential += attitude_potential(r, r_d, K_X, K_Y)
-    torques = np.zeros((4, n))
+    torques[:, :] = 0.0
     for k in range(n):  # u_j = J_0j^T F_j, term by term; J_0j is zero outside finger j's columns
         j = FINGER_OF_JOINT[k]
         for term in range(3):
@@ -195,7 +262,7 @@ def evaluate(x0, jac, qd, radii, gains, target, terms, squeeze):
         if terms[0]:
             torques[1, k] -= gains[P_C + k] * qd[k]
         torques[0, k] = torques[1, k] + torques[2, k] + torques[3, k]
-    return torques, forces, x_m, x_m_dot, r, potential, ok
+    return potential, ok
 
 
 @njit(cache=True, inline="always")  # inlined: a call layer costs 0.2 us a step
@@ -203,14 +270,74 @@ def evaluate_with_gravity(
     q, qd, x0, jac, radii, gains, target, terms, parent, placement_rot, placement_pos, axis, mass, lever, squeeze
 ):
     """evaluate's outputs with u_g (control.gravity) added to u and P_g to the potential when it
-    is on: the controller of both backends and of BlindController."""
-    torques, forces, x_m, x_m_dot, r, potential, ok = evaluate(x0, jac, qd, radii, gains, target, terms, squeeze)
-    if terms[T_UG] > 0.5:
-        u_g, p_g = compensation(q, x0, jac, terms, parent, placement_rot, placement_pos, axis, mass, lever)
-        for k in range(q.shape[0]):
-            torques[0, k] += u_g[k]
-        potential += p_g
+    is on: the controller of BlindController (evaluate_with_gravity_into, with its arrays made here)."""
+    n = q.shape[0]
+    torques, forces = np.empty((4, n)), np.empty((3, 3, 3))
+    x_m, x_m_dot, r = np.empty(3), np.empty(3), np.empty((3, 3))
+    work = LawWork(np.empty((3, 3)), np.empty((6, 3)), np.empty((2, n, 3)), np.empty(n))
+    rot, pos = np.empty((n, 3, 3)), np.empty((n, 3))
+    if terms[T_UG] > 0.5:  # u_g's joint frames (only it reads them)
+        joint_frames_into(rot, pos, np.empty((2, 3, 3)), q, parent, placement_rot, placement_pos, axis)
+    potential, ok = evaluate_with_gravity_into(
+        torques,
+        forces,
+        x_m,
+        x_m_dot,
+        r,
+        work,
+        rot,
+        pos,
+        x0,
+        jac,
+        qd,
+        radii,
+        gains,
+        target,
+        terms,
+        parent,
+        axis,
+        mass,
+        lever,
+        squeeze,
+    )
     return torques, forces, x_m, x_m_dot, r, potential, ok
+
+
+@njit(cache=True, inline="always")  # inlined: a call layer costs 0.2 us a step
+def evaluate_with_gravity_into(
+    torques,
+    forces,
+    x_m,
+    x_m_dot,
+    r,
+    work,
+    rot,
+    pos,
+    x0,
+    jac,
+    qd,
+    radii,
+    gains,
+    target,
+    terms,
+    parent,
+    axis,
+    mass,
+    lever,
+    squeeze,
+):
+    """evaluate_into, with u_g (control.gravity) added to u and P_g to the potential when it is on
+    (rot, pos: the joint frames at q, which only u_g reads; work a LawWork): the controller of both
+    backends. Returns (the potential, ok)."""
+    potential, ok = evaluate_into(
+        torques, forces, x_m, x_m_dot, r, work.axes, work.attitude, x0, jac, qd, radii, gains, target, terms, squeeze
+    )
+    if terms[T_UG] > 0.5:
+        p_g = compensation_into(work.u_g, work.bodies, rot, pos, x0, jac, terms, parent, axis, mass, lever)
+        for k in range(qd.shape[0]):
+            torques[0, k] += work.u_g[k]
+        potential += p_g
+    return potential, ok
 
 
 @njit(cache=True)
@@ -228,40 +355,37 @@ def evaluate_at(
 
 @njit(cache=True, inline="always")
 def control_into(
-    q,
-    qd,
-    x0,
-    jac,
-    radii,
-    gains,
-    target,
-    terms,
-    parent,
-    placement_rot,
-    placement_pos,
-    axis,
-    mass,
-    lever,
-    out_torques,
-    out_forces,
-    out_frame,
-    out_scalars,
-    squeeze,
+    tips, qd, radii, gains, target, terms, hand, work, out_torques, out_forces, out_frame, out_scalars, squeeze
 ):
-    """evaluate_with_gravity into the compiled backends' output buffers (torques (4, n), forces
-    (3, 3, 3), frame rows x_M / x_M_dot / R~, scalars potential / ok); returns the torques. squeeze:
-    the reflex's factor on the squeeze's f_d (1.0 without it)."""
-    torques, forces, x_m, x_m_dot, r, potential, ok = evaluate_with_gravity(
-        q, qd, x0, jac, radii, gains, target, terms, parent, placement_rot, placement_pos, axis, mass, lever, squeeze
+    """evaluate_with_gravity_into at the joint frames and tips `tips` (control.kinematics.Tips) into
+    the compiled backends' output buffers (torques (4, n), forces (3, 3, 3), frame rows x_M / x_M_dot /
+    R~, scalars potential / ok; work a LawWork); returns the torques. squeeze: the reflex's factor on
+    the squeeze's f_d (1.0 without it). Nothing is allocated: it runs every control step."""
+    potential, ok = evaluate_with_gravity_into(
+        out_torques,
+        out_forces,
+        out_frame[0],
+        out_frame[1],
+        out_frame[2:5],
+        work,
+        tips.rot,
+        tips.pos,
+        tips.x0,
+        tips.jl,
+        qd,
+        radii,
+        gains,
+        target,
+        terms,
+        hand.parent,
+        hand.axis,
+        hand.mass,
+        hand.lever,
+        squeeze,
     )
-    out_torques[:, :] = torques
-    out_forces[:, :, :] = forces
-    out_frame[0] = x_m
-    out_frame[1] = x_m_dot
-    out_frame[2:5] = r
     out_scalars[0] = potential
     out_scalars[1] = 1.0 if ok else 0.0
-    return torques
+    return out_torques
 
 
 def controller_potential(x0: np.ndarray, gains: Gains, targets: Targets, radii: np.ndarray, terms=None) -> float:

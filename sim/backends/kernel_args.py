@@ -14,6 +14,8 @@ from typing import NamedTuple
 import numpy as np
 
 from blindgrasp.control.force_observer import Feel
+from blindgrasp.control.kinematics import Tips, new_tips
+from blindgrasp.control.law import LawWork, new_law_work
 from blindgrasp.control.observer import Known
 
 
@@ -36,16 +38,19 @@ class Law(NamedTuple):
 
 
 class LawOut(NamedTuple):
-    """The controller's outputs at its last evaluation, written by the kernels."""
+    """The controller's outputs at its last evaluation, written by the kernels; and its scratch
+    (written at each evaluation before it is read: not state, and no snapshot holds it)."""
 
     torques: np.ndarray  # (4, NQ)
     forces: np.ndarray  # (3, 3, 3)
     frame: np.ndarray  # (5, 3): x_M, x_M_dot, R~
     scalars: np.ndarray  # (2,): the potential, ok
+    tips: Tips  # scratch: the joint frames and tips at the control step's q (the controller's and the observers')
+    work: LawWork  # scratch: the law's own (control/law.py)
 
 
 def new_law_out(nq: int) -> LawOut:
-    return LawOut(np.zeros((4, nq)), np.zeros((3, 3, 3)), np.zeros((5, 3)), np.zeros(2))
+    return LawOut(np.zeros((4, nq)), np.zeros((3, 3, 3)), np.zeros((5, 3)), np.zeros(2), new_tips(nq), new_law_work(nq))
 
 
 class Physics(NamedTuple):

@@ -335,7 +335,7 @@ class MujocoBackend(Backend):
     @property
     def last_output(self) -> ControlOutput:
         """The controller's outputs at its last evaluation (copies)."""
-        torques, forces, frame, scalars = self._out
+        torques, forces, frame, scalars = self._out[:4]
         return ControlOutput(
             torques[0].copy(),
             torques[1].copy(),

@@ -17,7 +17,7 @@ from numba import carray, njit, types
 from numba.core import cgutils
 from numba.extending import intrinsic
 
-from blindgrasp.control.kinematics import NQ, joint_frames, tip_kinematics, tips_of_frames
+from blindgrasp.control.kinematics import NQ, joint_frames, tips_into, tips_of_frames
 from blindgrasp.control.law import P_C, control_into
 from blindgrasp.control.rotations import quat_to_matrix
 from blindgrasp.sim.backends.checks import (
@@ -136,34 +136,24 @@ def contact_law(mj, contacts, physics):
 def control(mj, hand, law, target, out, squeeze):
     """(27) (and u_g when on) at the present q, q_dot into ctrl, given `target` (law.target or the
     steered targets) and the reflex's squeeze factor; MuJoCo applies -C q_dot itself (dof_damping)."""
-    q = mj.qpos[:NQ].copy()
-    qd = mj.qvel[:NQ].copy()
-    x0, jl, ja = tip_kinematics(
-        q, hand.parent, hand.placement_rot, hand.placement_pos, hand.axis, hand.tip_joint, hand.tip_pos
-    )
-    control_at(q, qd, x0, jl, mj.ctrl, hand, law, target, out, squeeze)
+    tips_into(out.tips, mj.qpos[:NQ], hand)
+    control_at(out.tips, mj.qvel[:NQ], mj.ctrl, hand, law, target, out, squeeze)
 
 
 @njit(cache=True, inline="always")
-def control_at(q, qd, x0, jl, ctrl, hand, law, target, out, squeeze):
-    """control() with the tips at q already computed (the step computes them once for the
-    controller and the observers)."""
+def control_at(tips, qd, ctrl, hand, law, target, out, squeeze):
+    """control() with the joint frames and tips at q already computed (tips: the step computes them
+    once for the controller and the observers)."""
     gains, terms = law.gains, law.terms
     torques = control_into(
-        q,
+        tips,
         qd,
-        x0,
-        jl,
         law.radii,
         gains,
         target,
         terms,
-        hand.parent,
-        hand.placement_rot,
-        hand.placement_pos,
-        hand.axis,
-        hand.mass,
-        hand.lever,
+        hand,
+        out.work,
         out.torques,
         out.forces,
         out.frame,
@@ -209,18 +199,17 @@ def mj_advance(n, every, mj, contacts, hand, law, out, physics, push, observer):
     when fingertip j went through the object."""
     d_ptr, offs, steps = mj.d_ptr, mj.offs, mj.steps
     finger_of_geom, radii = contacts.finger_of_geom, physics.radii
+    tips = out.tips
     for _ in range(n):
         apply_push(mj, push)
         _call_step(mj.step_fn, mj.m_ptr, d_ptr)
         steps[0] += 1
         contact_law(mj, contacts, physics)  # every step
-        if steps[0] % every == 0:
-            q = mj.qpos[:NQ].copy()
-            qd = mj.qvel[:NQ].copy()
-            rot, pos = joint_frames(q, hand.parent, hand.placement_rot, hand.placement_pos, hand.axis)
-            x0, jl, ja = tips_of_frames(rot, pos, hand.parent, hand.axis, hand.tip_joint, hand.tip_pos)
-            given, squeeze = observe(rot, pos, x0, jl, ja, qd, mj.ctrl, hand, law, observer)  # ctrl: the torque held
-            control_at(q, qd, x0, jl, mj.ctrl, hand, law, given, out, squeeze)
+        if steps[0] % every == 0:  # q, q_dot: MuJoCo's, read in place (nothing writes them before the next mj_step)
+            qd = mj.qvel[:NQ]
+            tips_into(tips, mj.qpos[:NQ], hand)  # the joint frames and tips, once for the controller and the observers
+            given, squeeze = observe(tips, qd, mj.ctrl, hand, law, observer)  # ctrl: the torque held
+            control_at(tips, qd, mj.ctrl, hand, law, given, out, squeeze)
     for w, status in BAD_STATE_WARNINGS:
         if _int32(d_ptr + offs[OFF_WARNING] + w * offs[WARN_SIZE] + offs[WARN_NUMBER]) > 0:
             return status

@@ -23,12 +23,13 @@ def squeeze_of(felt) -> float:
 
 
 @njit(cache=True, inline="always")
-def observe(rot, pos, x0, jl, ja, qd, motor, hand, law, observer):
-    """One control step of the observers at the q, q_dot the controller is given (rot, pos its joint
-    frames, x0, jl, ja its tips), motor the torque held over the step that led here (before the law
-    replaces it). Returns the targets the law is given (law.target, or the steered ones) and the
-    squeeze factor."""
+def observe(tips, qd, motor, hand, law, observer):
+    """One control step of the observers at the q, q_dot the controller is given (tips its joint
+    frames and tips: control.kinematics.Tips), motor the torque held over the step that led here
+    (before the law replaces it). Returns the targets the law is given (law.target, or the steered
+    ones) and the squeeze factor."""
     felt = observer.felt
+    x0, jl, ja = tips.x0, tips.jl, tips.ja
     on = felt.switches[W_ON] > 0.5
     if on:
         terms = law.terms
@@ -36,8 +37,8 @@ def observe(rot, pos, x0, jl, ja, qd, motor, hand, law, observer):
             felt.state,
             felt.terms,
             felt.work,
-            rot,
-            pos,
+            tips.rot,
+            tips.pos,
             x0,
             jl,
             ja,

@@ -206,12 +206,11 @@ class PaperBackend(Backend):
 
     def _control(self) -> None:
         """The controller at the present state (its torque held until its next evaluation)."""
-        x0, jl, _ = self._tips(self.q)
-        control(self.state, x0, jl, self._chain, self._law(), self._law_targets(), self._out, self._squeeze())
-        self._publish_output(x0)
+        control(self.state, self._chain, self._law(), self._law_targets(), self._out, self._squeeze())
+        self._publish_output(self._tips(self.q)[0])
 
     def _publish_output(self, x0: np.ndarray) -> None:
-        torques, forces, frame, scalars = self._out
+        torques, forces, frame, scalars = self._out[:4]
         if scalars[1] < 0.5:
             check_tips(x0)  # a degenerate virtual frame: DegenerateGraspError with the reason
         self.last_output = ControlOutput(

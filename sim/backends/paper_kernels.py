@@ -10,7 +10,7 @@ import numpy as np
 from numba import njit
 
 from blindgrasp.control.force_observer import STATE_SIZE as FELT_SIZE
-from blindgrasp.control.kinematics import FINGER_OF_JOINT, NQ, joint_frames, tip_kinematics, tips_of_frames
+from blindgrasp.control.kinematics import FINGER_OF_JOINT, NQ, joint_frames, tips_into, tips_of_frames
 from blindgrasp.control.law import P_C, control_into
 from blindgrasp.control.observer import STATE_SIZE as OBSERVER_SIZE
 from blindgrasp.control.rotations import cross, exp3
@@ -272,36 +272,39 @@ F0, F1 = STATE["felt"]  # the forces observer's state (control/force_observer.py
 
 
 @njit(cache=True)
-def control(state, x0, jl, hand, law, target, out, squeeze):
+def control(state, hand, law, target, out, squeeze):
     """The blind controller (and u_g when on) at the state's q, q_dot, given `target` (law.target or
     the steered targets) and the reflex's squeeze factor: its outputs into `out`, the torque held
     until the next evaluation into the state (u_explicit; -C q_dot is taken implicitly)."""
+    tips_into(out.tips, state[Q0:Q1], hand)
+    control_at(state, out.tips, hand, law, target, out, squeeze)
+
+
+@njit(cache=True, inline="always")
+def control_at(state, tips, hand, law, target, out, squeeze):
+    """control() with the joint frames and tips at the state's q already computed (tips: the step
+    computes them once for the drift correction, the controller and the observers)."""
     gains, terms = law.gains, law.terms
-    qd = state[V0 : V0 + NQ].copy()
+    qd = state[V0 : V0 + NQ]
     torques = control_into(
-        state[Q0:Q1].copy(),
+        tips,
         qd,
-        x0,
-        jl,
         law.radii,
         gains,
         target,
         terms,
-        hand.parent,
-        hand.placement_rot,
-        hand.placement_pos,
-        hand.axis,
-        hand.mass,
-        hand.lever,
+        hand,
+        out.work,
         out.torques,
         out.forces,
         out.frame,
         out.scalars,
         squeeze,
     )
-    damping = gains[P_C : P_C + NQ] * (1.0 if terms[0] else 0.0)
-    state[C0:C1] = damping
-    state[U0:U1] = torques[0] + damping * qd
+    on = 1.0 if terms[0] else 0.0
+    for k in range(NQ):
+        state[C0 + k] = gains[P_C + k] * on
+        state[U0 + k] = torques[0, k] + state[C0 + k] * qd[k]
 
 
 @njit(cache=True)
@@ -315,11 +318,13 @@ def paper_advance(n, every, dt, state, hand, law, out, physics, push, observer):
     call. Returns a status of sim/backends/checks.py: STATUS_OK, STATUS_NOT_FINITE, or
     STATUS_TIP_THROUGH + j when fingertip j went through the object."""
     parent, placement_rot, placement_pos, axis = hand.parent, hand.placement_rot, hand.placement_pos, hand.axis
-    tip_joint, tip_pos, mass_q, lever, inertia_q = hand.tip_joint, hand.tip_pos, hand.mass, hand.lever, hand.inertia
+    mass_q, lever, inertia_q = hand.mass, hand.lever, hand.inertia
     radii, half, mass, inertia, gravity = physics.radii, physics.half, physics.mass, physics.inertia, physics.gravity
     push_params, push_out = push.params, push.wrench
     q = state[Q0:Q1].copy()
-    x0, jl, ja = tip_kinematics(q, parent, placement_rot, placement_pos, axis, tip_joint, tip_pos)
+    tips = out.tips  # the joint frames and tips at q (each step's end computes them for the next)
+    x0, jl, ja = tips.x0, tips.jl, tips.ja
+    tips_into(tips, q, hand)
     m_q = mass_matrix_q(q, parent, placement_rot, placement_pos, axis, mass_q, lever, inertia_q)
     for _ in range(n):
         x = state[X0:X1].copy()
@@ -351,8 +356,7 @@ def paper_advance(n, every, dt, state, hand, law, out, physics, push, observer):
             push_out,
         )
         # Drift correction at the new configuration (its tips and mass matrix serve the next step).
-        rot, pos = joint_frames(q, parent, placement_rot, placement_pos, axis)
-        x0, jl, ja = tips_of_frames(rot, pos, parent, axis, tip_joint, tip_pos)
+        tips_into(tips, q, hand)
         m_q = mass_matrix_q(q, parent, placement_rot, placement_pos, axis, mass_q, lever, inertia_q)
         A = contact_terms(x0, jl, ja, x, R, v, radii, half)[5]
         v, drift = project_velocity(v, A, m_q, mass, inertia)
@@ -368,9 +372,8 @@ def paper_advance(n, every, dt, state, hand, law, out, physics, push, observer):
         state[DRIFT] = drift
         state[DRIFT_MAX] = max(state[DRIFT_MAX], drift)
         if int(state[STEPS]) % every == 0:  # u_explicit: the torque held (the law replaces it after)
-            qd = state[V0 : V0 + NQ].copy()
-            given, squeeze = observe(rot, pos, x0, jl, ja, qd, state[U0:U1], hand, law, observer)
-            control(state, x0, jl, hand, law, given, out, squeeze)
+            given, squeeze = observe(tips, state[V0 : V0 + NQ], state[U0:U1], hand, law, observer)
+            control_at(state, tips, hand, law, given, out, squeeze)
     for i in range(NV):
         if not np.isfinite(state[V0 + i]):
             return STATUS_NOT_FINITE
