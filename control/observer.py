@@ -38,7 +38,7 @@ from numba import njit
 
 from blindgrasp.control.errors import ConfigError
 from blindgrasp.control.kinematics import NQ, HandKinematics, tip_kinematics
-from blindgrasp.control.rotations import turned
+from blindgrasp.control.rotations import turned_into
 
 RCOND = 1e-6  # singular values below this fraction of the largest are dropped (least squares)
 NE_WEIGHT = 1e-3  # slip_twist: the weight of Euler's rows against the rolling rows' (unit columns)
@@ -92,6 +92,49 @@ class Declared(NamedTuple):
         )
 
 
+class ObserverWork(NamedTuple):
+    """The scratch of observer_step (new_observer_work), as the compiled kernels keep it: written
+    before it is read in each step, never state (the state is the STATE_SIZE vector)."""
+
+    x: np.ndarray  # (3,) the predicted pose, then the corrected one (Heun's rule)
+    R: np.ndarray  # (3, 3)
+    twist: np.ndarray  # (6,) the twist at the predicted pose
+    mean: np.ndarray  # (6,) Heun's mean of the two twists
+    turn: np.ndarray  # (3, 3) turned_into's scratch
+    A: np.ndarray  # (6, 6) the rolling rows (rolling_rows_into)
+    b: np.ndarray  # (6,)
+    scale: np.ndarray  # (6,) solve_rows_into's column scales (and slip_twist_into's)
+    L: np.ndarray  # (6, 6) solve_rows_into's Cholesky factor
+    g: np.ndarray  # (6,) and its right-hand side
+    M: np.ndarray  # (9, 6) slip_twist_into's rows
+    y: np.ndarray  # (9,)
+    body: np.ndarray  # (2, 3) slip_twist_into's w and torque in the object's frame
+
+
+def new_observer_work() -> ObserverWork:
+    return _new_work()
+
+
+@njit(cache=True)
+def _new_work() -> ObserverWork:
+    """A new ObserverWork (compiled: the allocating forms make theirs)."""
+    return ObserverWork(
+        np.zeros(3),
+        np.zeros((3, 3)),
+        np.zeros(6),
+        np.zeros(6),
+        np.zeros((3, 3)),
+        np.zeros((6, 6)),
+        np.zeros(6),
+        np.zeros(6),
+        np.zeros((6, 6)),
+        np.zeros(6),
+        np.zeros((9, 6)),
+        np.zeros(9),
+        np.zeros((2, 3)),
+    )
+
+
 @njit(cache=True, inline="always")
 def contact_radius(x0, j, x, R, radii, half, face_axis, face_sign, depth):
     """Finger j's face normal n_j = R nbar_j (three floats) and rho_j = r_j - depth Delta r_j (8)
@@ -107,10 +150,18 @@ def contact_radius(x0, j, x, R, radii, half, face_axis, face_sign, depth):
 @njit(cache=True)
 def rolling_rows(x0, jl, ja, qd, x, R, radii, half, face_axis, face_sign, tangents, depth):
     """A (6, 6) and b (6,) with A (v, w) = b: the rolling constraints (1)-(7) of the three contacts
-    at the pose (x, R), rows 2j, 2j + 1 finger j's two tangents; v, w world frame. (Written out
-    element by element: this runs twice every control step inside the physics kernels.)"""
+    at the pose (x, R) (rolling_rows_into, with its arrays made here)."""
     A = np.empty((6, 6))
     b = np.empty(6)
+    rolling_rows_into(A, b, x0, jl, ja, qd, x, R, radii, half, face_axis, face_sign, tangents, depth)
+    return A, b
+
+
+@njit(cache=True)
+def rolling_rows_into(A, b, x0, jl, ja, qd, x, R, radii, half, face_axis, face_sign, tangents, depth):
+    """The rolling rows into A (6, 6) and b (6,): rows 2j, 2j + 1 finger j's two tangents; v, w world
+    frame. (Written out element by element, into arrays given: this runs every control step inside
+    the physics kernels.)"""
     for j in range(3):
         n0, n1, n2, rho = contact_radius(x0, j, x, R, radii, half, face_axis, face_sign, depth)
         a0 = x0[j, 0] - rho * n0 - x[0]  # p_j - x
@@ -134,26 +185,32 @@ def rolling_rows(x0, jl, ja, qd, x, R, radii, half, face_axis, face_sign, tangen
             A[row, 5] = a0 * t1 - a1 * t0
             nt0, nt1, nt2 = n1 * t2 - n2 * t1, n2 * t0 - n0 * t2, n0 * t1 - n1 * t0  # n_j x t
             b[row] = t0 * v0 + t1 * v1 + t2 * v2 - rho * (nt0 * w0 + nt1 * w1 + nt2 * w2)
-    return A, b
 
 
 @njit(cache=True)
 def solve_rows(A, b):
-    """The least-squares (v, w) of A (v, w) = b (6 x 6). Well conditioned (always, at a grasp: the
-    equilibrated normal matrix has det ~0.27, smallest eigenvalue ~0.18 on paper-steps) it is
-    the normal equations with A's columns scaled to unit length, by Cholesky; below
-    WELL_CONDITIONED it is LAPACK's least squares with the cut-off RCOND (ten times the cost)."""
+    """The least-squares (v, w) of A (v, w) = b (6 x 6) (solve_rows_into, with its arrays made here)."""
+    out = np.empty(6)
+    solve_rows_into(out, np.empty(A.shape[1]), np.empty((A.shape[1], A.shape[1])), np.empty(A.shape[1]), A, b)
+    return out
+
+
+@njit(cache=True)
+def solve_rows_into(out, scale, L, g, A, b):
+    """The least-squares (v, w) of A (v, w) = b (6 x 6) into out (6,) (scale (6,), L (6, 6), g (6,)
+    its scratch). Well conditioned (always, at a grasp: the equilibrated normal matrix has det ~0.27,
+    smallest eigenvalue ~0.18 on paper-steps) it is the normal equations with A's columns scaled to
+    unit length, by Cholesky, without a new array; below WELL_CONDITIONED it is LAPACK's least
+    squares with the cut-off RCOND (ten times the cost)."""
     n = A.shape[1]
-    scale = np.empty(n)
     for c in range(n):
         total = 0.0
         for r in range(A.shape[0]):
             total += A[r, c] * A[r, c]
         if total <= 0.0:
-            return np.linalg.lstsq(A, b, RCOND)[0]
+            out[:] = np.linalg.lstsq(A, b, RCOND)[0]
+            return
         scale[c] = 1.0 / np.sqrt(total)
-    L = np.empty((n, n))
-    g = np.empty(n)
     for i in range(n):
         total = 0.0
         for r in range(A.shape[0]):
@@ -170,7 +227,8 @@ def solve_rows(A, b):
         for k in range(j):
             d -= L[j, k] * L[j, k]
         if d <= 0.0:
-            return np.linalg.lstsq(A, b, RCOND)[0]
+            out[:] = np.linalg.lstsq(A, b, RCOND)[0]
+            return
         det *= d
         L[j, j] = np.sqrt(d)
         for i in range(j + 1, n):
@@ -179,7 +237,8 @@ def solve_rows(A, b):
                 total -= L[i, k] * L[j, k]
             L[i, j] = total / L[j, j]
     if det < WELL_CONDITIONED:
-        return np.linalg.lstsq(A, b, RCOND)[0]
+        out[:] = np.linalg.lstsq(A, b, RCOND)[0]
+        return
     for i in range(n):  # L y = g, then L^T z = y; (v, w) = scale z
         total = g[i]
         for k in range(i):
@@ -190,20 +249,38 @@ def solve_rows(A, b):
         for k in range(i + 1, n):
             total -= L[k, i] * g[k]
         g[i] = total / L[i, i]
-    return g * scale
+    for i in range(n):
+        out[i] = g[i] * scale[i]
 
 
 @njit(cache=True)
 def object_twist(x0, jl, ja, qd, x, R, radii, half, face_axis, face_sign, tangents, depth):
     """(v, w) (6,) that satisfy the six rolling rows at the pose (x, R), least squares."""
-    A, b = rolling_rows(x0, jl, ja, qd, x, R, radii, half, face_axis, face_sign, tangents, depth)
-    return solve_rows(A, b)
+    out = np.empty(6)
+    object_twist_into(out, _new_work(), x0, jl, ja, qd, x, R, radii, half, face_axis, face_sign, tangents, depth)
+    return out
+
+
+@njit(cache=True)
+def object_twist_into(out, work, x0, jl, ja, qd, x, R, radii, half, face_axis, face_sign, tangents, depth):
+    """object_twist into out (6,) (work an ObserverWork)."""
+    rolling_rows_into(work.A, work.b, x0, jl, ja, qd, x, R, radii, half, face_axis, face_sign, tangents, depth)
+    solve_rows_into(out, work.scale, work.L, work.g, work.A, work.b)
 
 
 @njit(cache=True)
 def slip_twist(x0, jl, ja, qd, x, R, known, codes, forces, twist, dt):
-    """(v, w) (6,) while some finger's contact is not trusted (codes: 0 holds, 1 slips, 2 lost,
-    from control/force_observer.py; forces (3, 3) its estimated contact forces on the tips, world frame).
+    """(v, w) (6,) while some finger's contact is not trusted (slip_twist_into, with its arrays made here)."""
+    out = np.empty(6)
+    slip_twist_into(out, _new_work(), x0, jl, ja, qd, x, R, known, codes, forces, twist, dt)
+    return out
+
+
+@njit(cache=True)
+def slip_twist_into(out, work, x0, jl, ja, qd, x, R, known, codes, forces, twist, dt):
+    """(v, w) into out (6,) (work an ObserverWork) while some finger's contact is not trusted (codes:
+    0 holds, 1 slips, 2 lost, from control/force_observer.py; forces (3, 3) its estimated contact
+    forces on the tips, world frame).
 
     A sliding tip slides along its friction force, so of a slipping finger's two rows the one across
     its estimated tangential force still holds (the tip's velocity there is the object's) and the
@@ -215,12 +292,27 @@ def slip_twist(x0, jl, ja, qd, x, R, known, codes, forces, twist, dt):
     as three rows w = w_pred of weight NE_WEIGHT (the columns scaled to unit length): they fill the
     rows' null space and barely move the rest. Its one assumption: nothing else turns the object
     about its centre of mass (gravity does not; a push through the centre does not). The object's
-    Newton equation is not used: a push the controller cannot see would be in it."""
-    A, b = rolling_rows(
-        x0, jl, ja, qd, x, R, known.radii, known.half, known.face_axis, known.face_sign, known.tangents, known.depth
+    Newton equation is not used: a push the controller cannot see would be in it. (Its least squares
+    is LAPACK's: that alone makes arrays, and only while a contact is not trusted.)"""
+    A, b, M, y = work.A, work.b, work.M, work.y
+    rolling_rows_into(
+        A,
+        b,
+        x0,
+        jl,
+        ja,
+        qd,
+        x,
+        R,
+        known.radii,
+        known.half,
+        known.face_axis,
+        known.face_sign,
+        known.tangents,
+        known.depth,
     )
-    M = np.zeros((9, 6))
-    y = np.zeros(9)
+    M[:, :] = 0.0
+    y[:] = 0.0
     m = 0
     t0 = t1 = t2 = 0.0  # the estimated contact forces' torque on the object about x
     for j in range(3):
@@ -245,10 +337,12 @@ def slip_twist(x0, jl, ja, qd, x, R, known, codes, forces, twist, dt):
             f2 = R[0, w_] * forces[j, 0] + R[1, w_] * forces[j, 1] + R[2, w_] * forces[j, 2]
             norm = np.sqrt(f1 * f1 + f2 * f2)
             if norm > 0.0:  # the row across (f1, f2) in the face's tangents
-                M[m] = (-f2 * A[2 * j] + f1 * A[2 * j + 1]) / norm
+                for c in range(6):
+                    M[m, c] = (-f2 * A[2 * j, c] + f1 * A[2 * j + 1, c]) / norm
                 y[m] = (-f2 * b[2 * j] + f1 * b[2 * j + 1]) / norm
                 m += 1
-    scale = np.ones(6)
+    scale = work.scale
+    scale[:] = 1.0
     for c in range(6):
         total = 0.0
         for r in range(m):
@@ -259,8 +353,8 @@ def slip_twist(x0, jl, ja, qd, x, R, known, codes, forces, twist, dt):
         for c in range(6):
             M[r, c] *= scale[c]
     w = twist[3:6]
-    wb = np.empty(3)  # in the object's frame: w_b, then its predicted rate
-    tb = np.empty(3)
+    wb = work.body[0]  # in the object's frame: w_b, then its predicted rate
+    tb = work.body[1]
     for i in range(3):
         wb[i] = R[0, i] * w[0] + R[1, i] * w[1] + R[2, i] * w[2]
         tb[i] = R[0, i] * t0 + R[1, i] * t1 + R[2, i] * t2
@@ -274,28 +368,49 @@ def slip_twist(x0, jl, ja, qd, x, R, known, codes, forces, twist, dt):
         M[m, 3 + i] = NE_WEIGHT
         y[m] = NE_WEIGHT * w_pred / scale[3 + i]
         m += 1
-    if not (np.isfinite(M[:m]).all() and np.isfinite(y[:m]).all()):  # a state gone bad: the run's checks say so
-        return np.full(6, np.nan)
-    return np.linalg.lstsq(M[:m], y[:m], RCOND)[0] * scale
+    finite = True  # a state gone bad: the run's checks say so
+    for r in range(m):
+        finite = finite and np.isfinite(y[r])
+        for c in range(6):
+            finite = finite and np.isfinite(M[r, c])
+    if not finite:
+        out[:] = np.nan
+        return
+    solution = np.linalg.lstsq(M[:m], y[:m], RCOND)[0]
+    for i in range(6):
+        out[i] = solution[i] * scale[i]
 
 
 @njit(cache=True)
-def _twist_at(x0, jl, ja, qd, x, R, known, codes, forces, twist, dt):
-    """The twist at the pose (x, R): the six rows when every contact holds, else slip_twist."""
+def _twist_into(out, work, x0, jl, ja, qd, x, R, known, codes, forces, twist, dt):
+    """The twist at the pose (x, R) into out (6,): the six rows when every contact holds, else slip_twist."""
     if codes[0] == 0.0 and codes[1] == 0.0 and codes[2] == 0.0:
-        return object_twist(
-            x0, jl, ja, qd, x, R, known.radii, known.half, known.face_axis, known.face_sign, known.tangents, known.depth
+        object_twist_into(
+            out,
+            work,
+            x0,
+            jl,
+            ja,
+            qd,
+            x,
+            R,
+            known.radii,
+            known.half,
+            known.face_axis,
+            known.face_sign,
+            known.tangents,
+            known.depth,
         )
-    return slip_twist(x0, jl, ja, qd, x, R, known, codes, forces, twist, dt)
+    else:
+        slip_twist_into(out, work, x0, jl, ja, qd, x, R, known, codes, forces, twist, dt)
 
 
-@njit(cache=True)
-def _moved(x, R, twist, dt):
-    """The pose (x, R) moved by the twist (v, w) for dt: x + v dt, exp([w] dt) R."""
-    x_new = np.empty(3)
+@njit(cache=True, inline="always")
+def _moved_into(x_new, R_new, turn, x, R, twist, dt):
+    """The pose (x, R) moved by the twist (v, w) for dt, into x_new, R_new: x + v dt, exp([w] dt) R."""
     for i in range(3):
         x_new[i] = x[i] + twist[i] * dt
-    return x_new, turned(twist[3] * dt, twist[4] * dt, twist[5] * dt, R)
+    turned_into(R_new, turn, twist[3] * dt, twist[4] * dt, twist[5] * dt, R)
 
 
 @njit(cache=True)
@@ -305,36 +420,51 @@ def observer_start(state, x0, jl, ja, qd, x_grasp, R_grasp, known):
         state[S_X + i] = x_grasp[i]
         for k in range(3):
             state[S_R + 3 * i + k] = R_grasp[i, k]
-    twist = _twist_at(x0, jl, ja, qd, x_grasp, R_grasp, known, NONE_SLIP, NO_FORCES, np.zeros(6), 0.0)
-    for i in range(6):
-        state[S_TWIST + i] = twist[i]
+    _twist_into(
+        state[S_TWIST : S_TWIST + 6],
+        _new_work(),
+        x0,
+        jl,
+        ja,
+        qd,
+        x_grasp,
+        R_grasp,
+        known,
+        NONE_SLIP,
+        NO_FORCES,
+        np.zeros(6),
+        0.0,
+    )
     state[S_STARTED] = 1.0
 
 
 @njit(cache=True)
-def observer_step(state, x0, jl, ja, qd, dt, known, codes, forces):
-    """One step of dt to the joint sample q, q_dot (x0, jl, ja the tips at q): Heun's rule, the
-    twist at the last sample predicts the pose, the twist there corrects it, and is kept for the
-    next step (predict-evaluate-correct: one solve of the rows a step; evaluating again at the
-    corrected pose, a second solve, moves the estimate by O(dt^2) a step and doubled the cost).
-    codes (3,) and forces (3, 3): each contact's code and estimated force (control/force_observer.py;
-    NONE_SLIP and NO_FORCES without it): the twist is slip_twist's while a code is not 0. Nothing
-    before the start."""
+def observer_step(state, work, x0, jl, ja, qd, dt, known, codes, forces):
+    """One step of dt to the joint sample q, q_dot (x0, jl, ja the tips at q; work an ObserverWork,
+    its scratch): Heun's rule, the twist at the last sample predicts the pose, the twist there
+    corrects it, and is kept for the next step (predict-evaluate-correct: one solve of the rows a
+    step; evaluating again at the corrected pose, a second solve, moves the estimate by O(dt^2) a
+    step and doubled the cost). codes (3,) and forces (3, 3): each contact's code and estimated
+    force (control/force_observer.py; NONE_SLIP and NO_FORCES without it): the twist is
+    slip_twist's while a code is not 0. Nothing before the start; no new array while every contact
+    holds (it runs every control step in the kernels)."""
     if state[S_STARTED] < 0.5:
         return
-    x = state[S_X : S_X + 3].copy()
-    R = state[S_R : S_R + 9].copy().reshape(3, 3)
-    twist = state[S_TWIST : S_TWIST + 6].copy()
-    x_p, R_p = _moved(x, R, twist, dt)
-    twist_p = _twist_at(x0, jl, ja, qd, x_p, R_p, known, codes, forces, twist, dt)
-    x, R = _moved(x, R, 0.5 * (twist + twist_p), dt)
-    twist = twist_p  # (PEC: the twist at the predicted pose is kept, one solve a step)
-    for i in range(3):
-        state[S_X + i] = x[i]
-        for k in range(3):
-            state[S_R + 3 * i + k] = R[i, k]
+    x = state[S_X : S_X + 3]  # the last sample's pose and twist: read here, written at the end
+    R = state[S_R : S_R + 9].reshape(3, 3)
+    twist = state[S_TWIST : S_TWIST + 6]
+    x_p, R_p, twist_p, mean = work.x, work.R, work.twist, work.mean
+    _moved_into(x_p, R_p, work.turn, x, R, twist, dt)
+    _twist_into(twist_p, work, x0, jl, ja, qd, x_p, R_p, known, codes, forces, twist, dt)
     for i in range(6):
-        state[S_TWIST + i] = twist[i]
+        mean[i] = 0.5 * (twist[i] + twist_p[i])
+    _moved_into(x_p, R_p, work.turn, x, R, mean, dt)  # the corrected pose (the predicted one is done with)
+    for i in range(3):  # (PEC: the twist at the predicted pose is kept, one solve a step)
+        state[S_X + i] = x_p[i]
+        for k in range(3):
+            state[S_R + 3 * i + k] = R_p[i, k]
+    for i in range(6):
+        state[S_TWIST + i] = twist_p[i]
 
 
 @njit(cache=True, inline="always")
@@ -351,11 +481,12 @@ def observe_block(
 ):
     """Advance the observer's state over samples qs, qds (n, 13), dt apart, the first of them dt after
     the state's sample (observer_step each); the estimates into x_out (n, 3), R_out (n, 3, 3)."""
+    work = _new_work()
     for k in range(qs.shape[0]):
         q = qs[k].copy()
         qd = qds[k].copy()
         x0, jl, ja = tip_kinematics(q, parent, placement_rot, placement_pos, axis, tip_joint, tip_pos)
-        observer_step(state, x0, jl, ja, qd, dt, known, NONE_SLIP, NO_FORCES)
+        observer_step(state, work, x0, jl, ja, qd, dt, known, NONE_SLIP, NO_FORCES)
         for i in range(3):
             x_out[k, i] = state[S_X + i]
             for c in range(3):

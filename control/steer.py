@@ -23,14 +23,16 @@ attitude term would no longer be the gradient of a potential.
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numpy as np
 from numba import njit
 
 from blindgrasp.control.errors import ConfigError
 from blindgrasp.control.gains import STEER_MODES
 from blindgrasp.control.observer import S_R, S_STARTED, S_X
-from blindgrasp.control.rotations import turned
-from blindgrasp.control.virtual_frame import frame_axes, virtual_position
+from blindgrasp.control.rotations import turned_into
+from blindgrasp.control.virtual_frame import frame_axes_into, virtual_position_into
 
 TAU_S = 0.1  # s: the correction's time constant (the inner loop settles in ~0.1-0.3 s along y, x)
 # The packed goal the kernels read: mode (1.0 for "object"), x_obj_d (3), R_obj_d (9, row-major),
@@ -62,19 +64,38 @@ def pack_goal(mode: str, x_obj_d: np.ndarray, R_obj_d: np.ndarray, control_dt: f
     return goal
 
 
+class SteerWork(NamedTuple):
+    """steer_into's scratch (new_steer_work), as the compiled kernels keep it: written before it is
+    read in each control step, never state."""
+
+    r: np.ndarray  # (3, 3) R~ of the tips
+    axes: np.ndarray  # (3, 3) its a, b, c (frame_axes_into)
+    x_m: np.ndarray  # (3,)
+    C: np.ndarray  # (3, 3) R_obj_d R_est^T
+    M: np.ndarray  # (3, 3) the turn toward R~_c*
+    r_c: np.ndarray  # (3, 3) R~_c before the turn
+    turn: np.ndarray  # (3, 3) turned_into's scratch
+
+
+def new_steer_work() -> SteerWork:
+    r, axes, C, M, r_c, turn = (np.zeros((3, 3)) for _ in range(6))
+    return SteerWork(r, axes, np.zeros(3), C, M, r_c, turn)
+
+
 @njit(cache=True)
-def steer_into(command, goal, observer, x0):
+def steer_into(command, work, goal, observer, x0):
     """One control step: the targets in `command` (12,) moved toward x_c*, R~_c* of the estimate
-    (the observer's state) and the tips x0; held when the frame is degenerate or the observer has
-    not started."""
+    (the observer's state) and the tips x0 (work a SteerWork: no new array); held when the frame is
+    degenerate or the observer has not started."""
     if observer[S_STARTED] < 0.5:
         return
-    r, _, _, _, _, ok = frame_axes(x0)
+    r, C, M, r_c = work.r, work.C, work.M, work.r_c
+    _, _, ok = frame_axes_into(r, work.axes, x0)
     if not ok:
         return
-    x_m = virtual_position(x0)
-    C = np.empty((3, 3))  # R_obj_d R_est^T
-    for i in range(3):
+    x_m = work.x_m
+    virtual_position_into(x_m, x0)
+    for i in range(3):  # C = R_obj_d R_est^T
         for k in range(3):
             total = 0.0
             for m in range(3):
@@ -88,7 +109,6 @@ def steer_into(command, goal, observer, x0):
         command[i] += alpha * (x_star - command[i])
     # R~_c* = C R~; the turn M = R~_c* R~_c^T toward it, by alpha of its rotation vector (sin theta
     # axis from its skew part: the turns are small, and it points the right way up to 180 deg)
-    M = np.empty((3, 3))
     for i in range(3):
         for k in range(3):
             total = 0.0
@@ -98,7 +118,7 @@ def steer_into(command, goal, observer, x0):
     w0 = 0.5 * alpha * (M[2, 1] - M[1, 2])
     w1 = 0.5 * alpha * (M[0, 2] - M[2, 0])
     w2 = 0.5 * alpha * (M[1, 0] - M[0, 1])
-    r_c = turned(w0, w1, w2, command[3:12].copy().reshape(3, 3))
     for i in range(3):
         for k in range(3):
-            command[3 + 3 * i + k] = r_c[i, k]
+            r_c[i, k] = command[3 + 3 * i + k]
+    turned_into(command[3:12].reshape(3, 3), work.turn, w0, w1, w2, r_c)

@@ -157,7 +157,7 @@ def _observer_loop(n, mj, hand, observer):
     start = observer.state.copy()
     for _ in range(n):
         observer.state[:] = start
-        observer_step(observer.state, x0, jl, ja, qd, observer.dt, observer.known, NONE_SLIP, NO_FORCES)
+        observer_step(observer.state, observer.work, x0, jl, ja, qd, observer.dt, observer.known, NONE_SLIP, NO_FORCES)
     observer.state[:] = start
 
 

@@ -31,9 +31,9 @@ from blindgrasp.control.gravity import pack_terms
 from blindgrasp.control.kinematics import NQ, joint_frames, tip_kinematics
 from blindgrasp.control.law import pack_gains, pack_targets
 from blindgrasp.control.observer import STATE_SIZE as OBSERVER_SIZE
-from blindgrasp.control.observer import Known, observer_start
+from blindgrasp.control.observer import Known, new_observer_work, observer_start
 from blindgrasp.control.paths import HAND_XML
-from blindgrasp.control.steer import COMMAND_SIZE, GOAL_SIZE, check_steer, object_goal, pack_goal
+from blindgrasp.control.steer import COMMAND_SIZE, GOAL_SIZE, check_steer, new_steer_work, object_goal, pack_goal
 from blindgrasp.sim.backends.checks import SimulationDiverged, Watchdog
 from blindgrasp.sim.backends.fingertip import CAN_SLIP, CONTACT_DEPTH, FACE_AXIS, FACE_SIGN, TANGENTS, pair_friction
 from blindgrasp.sim.backends.kernel_args import Felt, Law, Observer, Push, entry_point, new_law_out
@@ -326,7 +326,9 @@ class Backend(ABC):
         step = self.control_every * self.dt
         feel = check_feel(Feel(pair_friction(self.mjcf), 1.0 if CAN_SLIP[self.name] else 0.0, K_O, steps_for(step)))
         felt = Felt(self._felt, feel, self._felt_switches, np.empty((3, NQ)), np.empty((NQ, WORK_COLUMNS)))
-        self._observing = Observer(self._observer, self._known, step, self._command, self._goal, felt)
+        self._observing = Observer(
+            self._observer, self._known, step, self._command, self._goal, felt, new_observer_work(), new_steer_work()
+        )
 
     def set_force_observer(self, on: bool = True, slip_aware: bool = True) -> None:
         """The forces observer on or off, and whether the blind observer is told its contact codes

@@ -16,7 +16,8 @@ import numpy as np
 from blindgrasp.control.force_observer import Feel
 from blindgrasp.control.kinematics import Tips, new_tips
 from blindgrasp.control.law import LawWork, new_law_work
-from blindgrasp.control.observer import Known
+from blindgrasp.control.observer import Known, ObserverWork
+from blindgrasp.control.steer import SteerWork
 
 
 def entry_point(kernel, args: tuple):
@@ -90,6 +91,8 @@ class Observer(NamedTuple):
     command: np.ndarray  # (steer.COMMAND_SIZE,) the targets the law is given steering the object
     goal: np.ndarray  # (steer.GOAL_SIZE,) pack_goal
     felt: Felt
+    work: ObserverWork  # the blind observer's scratch (observer_step: written before it is read, not state)
+    steering: SteerWork  # the steering's scratch (steer_into; likewise)
 
 
 class Mujoco(NamedTuple):

@@ -27,7 +27,7 @@ def observe(tips, qd, motor, hand, law, observer):
     """One control step of the observers at the q, q_dot the controller is given (tips its joint
     frames and tips: control.kinematics.Tips), motor the torque held over the step that led here
     (before the law replaces it). Returns the targets the law is given (law.target, or the steered
-    ones) and the squeeze factor."""
+    ones) and the squeeze factor. Into the groups' arrays: no new array while every contact holds."""
     felt = observer.felt
     x0, jl, ja = tips.x0, tips.jl, tips.ja
     on = felt.switches[W_ON] > 0.5
@@ -57,6 +57,7 @@ def observe(tips, qd, motor, hand, law, observer):
     if on and felt.switches[W_SLIP_AWARE] > 0.5:
         observer_step(
             observer.state,
+            observer.work,
             x0,
             jl,
             ja,
@@ -67,9 +68,9 @@ def observe(tips, qd, motor, hand, law, observer):
             felt.state[S_F : S_F + 9].reshape(3, 3),
         )
     else:
-        observer_step(observer.state, x0, jl, ja, qd, observer.dt, observer.known, NONE_SLIP, NO_FORCES)
+        observer_step(observer.state, observer.work, x0, jl, ja, qd, observer.dt, observer.known, NONE_SLIP, NO_FORCES)
     given = law.target
     if observer.goal[G_MODE] > 0.5:
-        steer_into(observer.command, observer.goal, observer.state, x0)
+        steer_into(observer.command, observer.steering, observer.goal, observer.state, x0)
         given = observer.command
     return given, squeeze_of(felt)
