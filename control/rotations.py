@@ -91,14 +91,21 @@ def turned_into(out: np.ndarray, turn: np.ndarray, w0: float, w1: float, w2: flo
 
 @njit(cache=True)
 def quat_to_matrix(wxyz: np.ndarray) -> np.ndarray:
-    """The rotation matrix of a (w, x, y, z) quaternion (normalised first)."""
+    """The rotation matrix of a (w, x, y, z) quaternion (quat_to_matrix_into, with its array made here)."""
+    r = np.empty((3, 3))
+    quat_to_matrix_into(r, wxyz)
+    return r
+
+
+@njit(cache=True, inline="always")
+def quat_to_matrix_into(r: np.ndarray, wxyz: np.ndarray) -> None:
+    """The rotation matrix of a (w, x, y, z) quaternion (normalised first) into r (3, 3), without a
+    new array (the kernels read MuJoCo's quaternion in place every step)."""
     n = math.sqrt(wxyz[0] ** 2 + wxyz[1] ** 2 + wxyz[2] ** 2 + wxyz[3] ** 2)
     w, x, y, z = wxyz[0] / n, wxyz[1] / n, wxyz[2] / n, wxyz[3] / n
-    r = np.empty((3, 3))
     r[0, 0], r[0, 1], r[0, 2] = 1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)
     r[1, 0], r[1, 1], r[1, 2] = 2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)
     r[2, 0], r[2, 1], r[2, 2] = 2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)
-    return r
 
 
 def matrix_to_quat(r: np.ndarray) -> np.ndarray:
@@ -166,21 +173,36 @@ def check_rotation(r, name: str) -> np.ndarray:
 
 @njit(cache=True)
 def log3(r: np.ndarray) -> np.ndarray:
-    """log(R): the rotation vector (axis * angle [rad]) of a rotation matrix, compiled (accurate
-    near 0; near pi the axis comes from the symmetric part)."""
+    """log(R): the rotation vector (axis * angle [rad]) of a rotation matrix (log3_into, with its
+    array made here)."""
+    out = np.empty(3)
+    log3_into(out, r)
+    return out
+
+
+@njit(cache=True)
+def log3_into(out: np.ndarray, r: np.ndarray) -> None:
+    """log(R) into out (3,), compiled and without a new array (the push's spring takes it every
+    step): accurate near 0; near pi the axis comes from the symmetric part."""
     cos = min(max((r[0, 0] + r[1, 1] + r[2, 2] - 1.0) / 2.0, -1.0), 1.0)
     angle = math.acos(cos)
-    w = np.array([r[2, 1] - r[1, 2], r[0, 2] - r[2, 0], r[1, 0] - r[0, 1]])
+    w0, w1, w2 = r[2, 1] - r[1, 2], r[0, 2] - r[2, 0], r[1, 0] - r[0, 1]
     if angle < 1e-6:
-        return 0.5 * w
+        out[0], out[1], out[2] = 0.5 * w0, 0.5 * w1, 0.5 * w2
+        return
     if math.pi - angle > 1e-4:
-        return w * (angle / (2.0 * math.sin(angle)))
-    k = int(np.argmax(np.array([r[0, 0], r[1, 1], r[2, 2]])))  # near a half turn
-    axis = np.empty(3)
-    axis[k] = math.sqrt(max((r[k, k] + 1.0) / 2.0, 0.0))
+        scale = angle / (2.0 * math.sin(angle))
+        out[0], out[1], out[2] = w0 * scale, w1 * scale, w2 * scale
+        return
+    k = 0  # near a half turn: the largest diagonal element (the first of equal ones)
+    for i in (1, 2):
+        if r[i, i] > r[k, k]:
+            k = i
+    out[k] = math.sqrt(max((r[k, k] + 1.0) / 2.0, 0.0))
     for i in range(3):
         if i != k:
-            axis[i] = (r[i, k] + r[k, i]) / (4.0 * axis[k])
-    if axis[k] * w[k] < 0 and abs(w[k]) > 1e-12:  # the sign from the antisymmetric part
-        axis = -axis
-    return axis * angle
+            out[i] = (r[i, k] + r[k, i]) / (4.0 * out[k])
+    wk = w0 if k == 0 else (w1 if k == 1 else w2)
+    flip = out[k] * wk < 0 and abs(wk) > 1e-12  # the sign from the antisymmetric part
+    for i in range(3):
+        out[i] = (-out[i] if flip else out[i]) * angle

@@ -83,7 +83,8 @@ class Backend(ABC):
         self._terms_packed: tuple[tuple, np.ndarray] | None = None
         self.push_params = new_push()  # read by the compiled step (sim/backends/push.py)
         self.push = np.zeros(6)  # the wrench of the last step (the samples report it)
-        self._push = Push(self.push_params, self.push)  # the kernels' arguments (sim/backends/kernel_args.py)
+        # the kernels' arguments (sim/backends/kernel_args.py), with the push's scratch
+        self._push = Push(self.push_params, self.push, np.zeros((3, 3)), np.zeros((3, 3)), np.zeros(3))
         self._out = new_law_out(NQ)  # the controller's outputs at its last evaluation (the kernels write them)
         self._law_group: Law | None = None
         self._entries: dict = {}  # (kernel, the Law's numba type) -> its compiled entry (_call)

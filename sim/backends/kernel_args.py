@@ -69,6 +69,9 @@ class Push(NamedTuple):
 
     params: np.ndarray  # new_push(): a constant wrench or a spring to an anchor
     wrench: np.ndarray  # (6,) the wrench of the last step, written by the kernels
+    R: np.ndarray  # (3, 3) scratch: the object's rotation (MuJoCo's, from its quaternion)
+    turn: np.ndarray  # (3, 3) scratch: push_wrench_into's R_anchor R^T
+    angle: np.ndarray  # (3,) scratch: and its rotation vector
 
 
 class Felt(NamedTuple):

@@ -19,7 +19,7 @@ from numba.extending import intrinsic
 
 from blindgrasp.control.kinematics import NQ, joint_frames, tips_into, tips_of_frames
 from blindgrasp.control.law import P_C, control_into
-from blindgrasp.control.rotations import quat_to_matrix
+from blindgrasp.control.rotations import quat_to_matrix, quat_to_matrix_into
 from blindgrasp.sim.backends.checks import (
     STATUS_BAD_ACCELERATION,
     STATUS_BAD_POSITION,
@@ -47,7 +47,7 @@ from blindgrasp.sim.backends.mujoco_native import (
     WARN_SIZE,
 )
 from blindgrasp.sim.backends.observing import observe
-from blindgrasp.sim.backends.push import P_SPRING, P_WRENCH, push_wrench
+from blindgrasp.sim.backends.push import P_SPRING, P_WRENCH, push_wrench_into
 from blindgrasp.sim.backends.snapshot import object_energy, write_row
 
 # Constant contact impedance (solimp dmin = dmax). Small keeps the normal response close to a
@@ -174,14 +174,16 @@ def apply_push(mj, push):
         for i in range(6):
             push_out[i] = push_params[P_WRENCH + i]
     else:
-        R = quat_to_matrix(qpos[obj_qpos + 3 : obj_qpos + 7].copy())
-        push_wrench(
+        quat_to_matrix_into(push.R, qpos[obj_qpos + 3 : obj_qpos + 7])
+        push_wrench_into(
             push_params,
             qpos[obj_qpos : obj_qpos + 3],
-            R,
+            push.R,
             qvel[obj_dof : obj_dof + 3],
             qvel[obj_dof + 3 : obj_dof + 6],
             push_out,
+            push.turn,
+            push.angle,
         )
     for i in range(6):
         mj.xfrc[mj.obj_body, i] = push_out[i]

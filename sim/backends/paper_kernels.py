@@ -21,7 +21,7 @@ from blindgrasp.sim.backends.hand_dynamics import bias as bias_q
 from blindgrasp.sim.backends.hand_dynamics import energies_of_frames
 from blindgrasp.sim.backends.hand_dynamics import mass_matrix as mass_matrix_q
 from blindgrasp.sim.backends.observing import observe
-from blindgrasp.sim.backends.push import push_wrench
+from blindgrasp.sim.backends.push import push_wrench_into
 from blindgrasp.sim.backends.snapshot import object_energy, write_row
 
 NV = NQ + 6
@@ -332,7 +332,7 @@ def paper_advance(n, every, dt, state, hand, law, out, physics, push, observer):
         v = state[V0:V1].copy()
         h_q = bias_q(q, v[:NQ], gravity, parent, placement_rot, placement_pos, axis, mass_q, lever, inertia_q)
         a_prev = state[A0:A1].copy().reshape(6, NV)
-        push_wrench(push_params, x, R, v[NQ : NQ + 3], v[NQ + 3 : NV], push_out)
+        push_wrench_into(push_params, x, R, v[NQ : NQ + 3], v[NQ + 3 : NV], push_out, push.turn, push.angle)
         q, x, R, v, lam, a_now = paper_step(
             q,
             x,

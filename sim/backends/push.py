@@ -13,7 +13,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from blindgrasp.control.rotations import log3
+from blindgrasp.control.rotations import log3_into
 
 # The push parameters (one float64 array the compiled step reads): the constant wrench, the
 # spring's anchor and gains, whether the spring is on.
@@ -36,14 +36,20 @@ def new_push() -> np.ndarray:
 
 @njit(cache=True)
 def push_wrench(params, x, R, v, omega, out):
+    """The wrench on the object now into out (6,) (push_wrench_into, with its scratch made here)."""
+    push_wrench_into(params, x, R, v, omega, out, np.empty((3, 3)), np.empty(3))
+
+
+@njit(cache=True)
+def push_wrench_into(params, x, R, v, omega, out, turn, angle):
     """The wrench (force, torque; world frame, at the centre of mass) on the object now, into out
     (6,): x, R its pose, v its velocity (world frame), omega its angular velocity in its own frame
-    (both backends' free-body convention)."""
+    (both backends' free-body convention); turn (3, 3) and angle (3,) its scratch (no new array:
+    the spring runs every step while the gizmo is dragged)."""
     for i in range(6):
         out[i] = params[P_WRENCH + i]
     if params[P_SPRING] < 0.5:
         return
-    turn = np.empty((3, 3))
     for r in range(3):
         for c in range(3):
             turn[r, c] = (
@@ -51,7 +57,7 @@ def push_wrench(params, x, R, v, omega, out):
                 + params[P_ANCHOR_R + 3 * r + 1] * R[c, 1]
                 + params[P_ANCHOR_R + 3 * r + 2] * R[c, 2]
             )  # R_anchor R^T
-    angle = log3(turn)
+    log3_into(angle, turn)
     for i in range(3):
         w_world = R[i, 0] * omega[0] + R[i, 1] * omega[1] + R[i, 2] * omega[2]
         out[i] += params[P_K] * (params[P_ANCHOR_X + i] - x[i]) - params[P_B] * v[i]
