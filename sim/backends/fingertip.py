@@ -57,10 +57,19 @@ def pair_friction(mjcf) -> np.ndarray:
 @njit(cache=True)
 def face_geometry(x0: np.ndarray, x: np.ndarray, R: np.ndarray, radii: np.ndarray, half_size: np.ndarray):
     """Delta r_j (8), the outward face normals n_j (rows) and the contact centres
-    p_j = x_0j - (r_j - Delta r_j) n_j, from the tip centres x0 (3, 3) and the object pose."""
-    normals = np.empty((3, 3))
+    p_j = x_0j - (r_j - Delta r_j) n_j (face_geometry_into, with its arrays made here)."""
     dr = np.empty(3)
+    normals = np.empty((3, 3))
     points = np.empty((3, 3))
+    face_geometry_into(dr, normals, points, x0, x, R, radii, half_size)
+    return dr, normals, points
+
+
+@njit(cache=True)
+def face_geometry_into(dr, normals, points, x0, x, R, radii, half_size) -> None:
+    """Delta r_j (8) into dr (3,), the outward face normals n_j into the rows of normals (3, 3) and
+    the contact centres p_j = x_0j - (r_j - Delta r_j) n_j into points (3, 3), from the tip centres
+    x0 (3, 3) and the object pose."""
     for j in range(3):
         axis = FACE_AXIS[j]
         gap = 0.0
@@ -70,7 +79,6 @@ def face_geometry(x0: np.ndarray, x: np.ndarray, R: np.ndarray, radii: np.ndarra
         dr[j] = radii[j] + half_size[axis] - gap
         for i in range(3):
             points[j, i] = x0[j, i] - (radii[j] - dr[j]) * normals[j, i]
-    return dr, normals, points
 
 
 @njit(cache=True)

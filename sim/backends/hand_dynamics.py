@@ -12,10 +12,28 @@ cost more than the rest of the paper backend's step.
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numpy as np
 from numba import njit
 
 from blindgrasp.control.kinematics import joint_frames
+
+
+class Bodies(NamedTuple):
+    """The bodies' world quantities at one q (_world_bodies_into) and their velocities
+    (energies_of_frames_into), as the sample rows keep them: scratch, written before it is read."""
+
+    z: np.ndarray  # (n, 3) the joints' world axes
+    c: np.ndarray  # (n, 3) the bodies' centres of mass
+    inertia_w: np.ndarray  # (n, 3, 3) their inertias about them, world frame
+    w: np.ndarray  # (n, 3) their angular velocities
+    vo: np.ndarray  # (n, 3) the velocity of each joint's origin
+
+
+@njit(cache=True)
+def new_bodies(n: int) -> Bodies:
+    return Bodies(np.empty((n, 3)), np.empty((n, 3)), np.empty((n, 3, 3)), np.empty((n, 3)), np.empty((n, 3)))
 
 
 @njit(cache=True)
@@ -25,7 +43,14 @@ def _world_bodies(rot, pos, axis, lever, inertia):
     z = np.empty((n, 3))
     c = np.empty((n, 3))
     inertia_w = np.empty((n, 3, 3))
-    for b in range(n):
+    _world_bodies_into(z, c, inertia_w, rot, pos, axis, lever, inertia)
+    return z, c, inertia_w
+
+
+@njit(cache=True)
+def _world_bodies_into(z, c, inertia_w, rot, pos, axis, lever, inertia):
+    """_world_bodies into the arrays given."""
+    for b in range(rot.shape[0]):
         for r in range(3):
             z[b, r] = rot[b, r, 0] * axis[b, 0] + rot[b, r, 1] * axis[b, 1] + rot[b, r, 2] * axis[b, 2]
             c[b, r] = pos[b, r] + rot[b, r, 0] * lever[b, 0] + rot[b, r, 1] * lever[b, 1] + rot[b, r, 2] * lever[b, 2]
@@ -36,7 +61,6 @@ def _world_bodies(rot, pos, axis, lever, inertia):
                     for j in range(3):
                         total += rot[b, r, i] * inertia[b, i, j] * rot[b, s, j]
                 inertia_w[b, r, s] = total
-    return z, c, inertia_w
 
 
 @njit(cache=True)
@@ -156,14 +180,20 @@ def kinetic_energy(q, qd, parent, placement_rot, placement_pos, axis, mass, leve
 
 @njit(cache=True)
 def energies_of_frames(rot, pos, qd, gravity, parent, axis, mass, lever, inertia):
-    """(kinetic energy, gravity's potential energy) of the fingers from joint frames already computed."""
-    z, c, inertia_w = _world_bodies(rot, pos, axis, lever, inertia)
+    """(kinetic energy, gravity's potential energy) of the fingers from joint frames already computed
+    (energies_of_frames_into, with its scratch made here)."""
+    return energies_of_frames_into(new_bodies(rot.shape[0]), rot, pos, qd, gravity, parent, axis, mass, lever, inertia)
+
+
+@njit(cache=True)
+def energies_of_frames_into(bodies, rot, pos, qd, gravity, parent, axis, mass, lever, inertia):
+    """energies_of_frames with its scratch in bodies (a Bodies): no new array (each sample row takes it)."""
+    z, c, inertia_w, w, vo = bodies.z, bodies.c, bodies.inertia_w, bodies.w, bodies.vo
+    _world_bodies_into(z, c, inertia_w, rot, pos, axis, lever, inertia)
     n = rot.shape[0]
     potential = 0.0
     for b in range(n):
         potential -= mass[b] * (gravity[0] * c[b, 0] + gravity[1] * c[b, 1] + gravity[2] * c[b, 2])
-    w = np.zeros((n, 3))
-    vo = np.zeros((n, 3))  # velocity of each joint's origin
     total = 0.0
     for b in range(n):
         p = parent[b]
@@ -173,6 +203,8 @@ def energies_of_frames(rot, pos, qd, gravity, parent, axis, mass, lever, inertia
             d0, d1, d2 = pos[b, 0] - pos[p, 0], pos[b, 1] - pos[p, 1], pos[b, 2] - pos[p, 2]
             u0, u1, u2 = _cross(w[p, 0], w[p, 1], w[p, 2], d0, d1, d2)
             vo[b, 0], vo[b, 1], vo[b, 2] = vo[p, 0] + u0, vo[p, 1] + u1, vo[p, 2] + u2
+        else:  # a root: its origin is fixed
+            vo[b, 0], vo[b, 1], vo[b, 2] = 0.0, 0.0, 0.0
         r0, r1, r2 = c[b, 0] - pos[b, 0], c[b, 1] - pos[b, 1], c[b, 2] - pos[b, 2]
         u0, u1, u2 = _cross(w[b, 0], w[b, 1], w[b, 2], r0, r1, r2)
         vc0, vc1, vc2 = vo[b, 0] + u0, vo[b, 1] + u1, vo[b, 2] + u2

@@ -18,6 +18,7 @@ from blindgrasp.control.kinematics import Tips, new_tips
 from blindgrasp.control.law import LawWork, new_law_work
 from blindgrasp.control.observer import Known, ObserverWork
 from blindgrasp.control.steer import SteerWork
+from blindgrasp.sim.backends.hand_dynamics import Bodies, new_bodies
 
 
 def entry_point(kernel, args: tuple):
@@ -46,12 +47,34 @@ class LawOut(NamedTuple):
     forces: np.ndarray  # (3, 3, 3)
     frame: np.ndarray  # (5, 3): x_M, x_M_dot, R~
     scalars: np.ndarray  # (2,): the potential, ok
-    tips: Tips  # scratch: the joint frames and tips at the control step's q (the controller's and the observers')
+    tips: Tips  # scratch: the joint frames and tips at a control step's q (the law's, the observers') or a sample's
     work: LawWork  # scratch: the law's own (control/law.py)
 
 
 def new_law_out(nq: int) -> LawOut:
     return LawOut(np.zeros((4, nq)), np.zeros((3, 3, 3)), np.zeros((5, 3)), np.zeros(2), new_tips(nq), new_law_work(nq))
+
+
+class SampleWork(NamedTuple):
+    """A sample row's scratch (MuJoCo's mj_sample; the joint frames and tips are LawOut.tips), written
+    before it is read in each sample: not state."""
+
+    bodies: Bodies  # the fingers' bodies for their energies (hand_dynamics.energies_of_frames_into)
+    R: np.ndarray  # (3, 3) the object's rotation
+    dr: np.ndarray  # (3,) Delta r_j (8) (fingertip.face_geometry_into)
+    normals: np.ndarray  # (3, 3) n_j
+    points: np.ndarray  # (3, 3) p_j, then MuJoCo's contact points moved onto the faces
+    f: np.ndarray  # (3,) the normal forces of the contact solve
+    f_true: np.ndarray  # (3, 3) the forces on the tips in the faces' axes
+    active: np.ndarray  # (3,) 1.0 where MuJoCo has the tip on the object
+    on_tip: np.ndarray  # (3,) one contact's force on its tip, world frame
+    stored: np.ndarray  # (3,) the Delta r_j whose spring holds energy
+
+
+def new_sample_work(nq: int) -> SampleWork:
+    dr, f, active, on_tip, stored = (np.zeros(3) for _ in range(5))
+    R, normals, points, f_true = (np.zeros((3, 3)) for _ in range(4))
+    return SampleWork(new_bodies(nq), R, dr, normals, points, f, f_true, active, on_tip, stored)
 
 
 class Physics(NamedTuple):
@@ -62,6 +85,7 @@ class Physics(NamedTuple):
     mass: float  # the object's mass [kg]
     inertia: np.ndarray  # (3,) its body-frame inertia diagonal [kg m^2]
     gravity: np.ndarray  # (3,) [m/s^2], changed in place
+    sample: SampleWork | None  # scratch of MuJoCo's sample rows (None on the paper's model, whose rows make theirs)
 
 
 class Push(NamedTuple):

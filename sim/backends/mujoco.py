@@ -42,6 +42,7 @@ from blindgrasp.sim.backends.kernel_args import (
     Mujoco,
     MujocoGroups,
     Physics,
+    new_sample_work,
 )
 from blindgrasp.sim.backends.mujoco_kernels import (
     D_IMP,
@@ -103,7 +104,9 @@ class MujocoBackend(Backend):
         # The kernels' arguments (sim/backends/kernel_args.py; the backend's own: MuJoCo's pointers
         # and offsets are made at the first reset).
         self._contacts = Contacts(self._finger_of_geom, self._pairs, m.pair_solref, self._slip, self._slip_t)
-        self._physics = Physics(self.radii, self._half_size, self._obj_mass, self._obj_inertia, m.opt.gravity)
+        self._physics = Physics(
+            self.radii, self._half_size, self._obj_mass, self._obj_inertia, m.opt.gravity, new_sample_work(NQ)
+        )
         self._native = None
         self._mj: Mujoco | None = None
         self._step_fn = mj_step_address()

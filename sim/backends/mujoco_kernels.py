@@ -17,9 +17,9 @@ from numba import carray, njit, types
 from numba.core import cgutils
 from numba.extending import intrinsic
 
-from blindgrasp.control.kinematics import NQ, joint_frames, tips_into, tips_of_frames
+from blindgrasp.control.kinematics import NQ, tips_into
 from blindgrasp.control.law import P_C, control_into
-from blindgrasp.control.rotations import quat_to_matrix, quat_to_matrix_into
+from blindgrasp.control.rotations import quat_to_matrix_into
 from blindgrasp.sim.backends.checks import (
     STATUS_BAD_ACCELERATION,
     STATUS_BAD_POSITION,
@@ -27,8 +27,8 @@ from blindgrasp.sim.backends.checks import (
     STATUS_OK,
     STATUS_TIP_THROUGH,
 )
-from blindgrasp.sim.backends.fingertip import K_F, TANGENTS, elastic_energy, face_geometry, normal_damping
-from blindgrasp.sim.backends.hand_dynamics import energies_of_frames
+from blindgrasp.sim.backends.fingertip import K_F, TANGENTS, elastic_energy, face_geometry_into, normal_damping
+from blindgrasp.sim.backends.hand_dynamics import energies_of_frames_into
 from blindgrasp.sim.backends.mujoco_native import (
     CON_DIST,
     CON_EFC_ADDRESS,
@@ -61,6 +61,7 @@ BAD_STATE_WARNINGS = (
     (int(mujoco.mjtWarning.mjWARN_BADQVEL), STATUS_BAD_VELOCITY),
     (int(mujoco.mjtWarning.mjWARN_BADQACC), STATUS_BAD_ACCELERATION),
 )
+NO_CONSTRAINT = np.full(6, np.nan)  # a sample's rolling-constraint forces: none (MuJoCo's friction holds the contacts)
 
 
 @intrinsic
@@ -230,25 +231,32 @@ def mj_sample(row, mj, contacts, hand, law, out, physics, push, observer):
     """One flat sample row (sim.backend.ROW) of the state after the last step: q, q_dot, the
     object's pose and velocity, the tips and faces at that state; f_j, the contact forces in the
     faces' axes, the slip and MuJoCo's contact points from the contact solve of the last step; the
-    controller's last outputs (with law.target, the set-point's); the energy; the observers'."""
+    controller's last outputs (with law.target, the set-point's); the energy; the observers'. Into
+    the scratch of physics.sample and out.tips: no new array (a run takes a row every 4 steps)."""
     d_ptr, offs, qpos, qvel, obj_qpos, obj_dof = mj.d_ptr, mj.offs, mj.qpos, mj.qvel, mj.obj_qpos, mj.obj_dof
     finger_of_geom, slip, slip_t = contacts.finger_of_geom, contacts.slip, contacts.slip_t
     parent, axis = hand.parent, hand.axis
-    gravity = physics.gravity
+    gravity, work = physics.gravity, physics.sample
     t = _doubles(d_ptr + offs[OFF_TIME], 1)[0]
-    q = qpos[:NQ].copy()
-    qd = qvel[:NQ].copy()
-    x = qpos[obj_qpos : obj_qpos + 3].copy()
-    R = quat_to_matrix(qpos[obj_qpos + 3 : obj_qpos + 7].copy())
-    v = qvel[obj_dof : obj_dof + 3].copy()  # world frame
-    w_body = qvel[obj_dof + 3 : obj_dof + 6].copy()  # the free joint's angular velocity: body frame
-    rot, pos = joint_frames(q, parent, hand.placement_rot, hand.placement_pos, axis)  # one pass for tips and energies
-    x0 = tips_of_frames(rot, pos, parent, axis, hand.tip_joint, hand.tip_pos)[0]
-    kinetic, potential_g = energies_of_frames(rot, pos, qd, gravity, parent, axis, hand.mass, hand.lever, hand.inertia)
-    dr, normals, points = face_geometry(x0, x, R, physics.radii, physics.half)
-    f = np.zeros(3)
-    f_true = np.zeros((3, 3))
-    active = np.zeros(3)
+    q = qpos[:NQ]  # MuJoCo's state, read in place (nothing writes it here)
+    qd = qvel[:NQ]
+    x = qpos[obj_qpos : obj_qpos + 3]
+    R = work.R
+    quat_to_matrix_into(R, qpos[obj_qpos + 3 : obj_qpos + 7])
+    v = qvel[obj_dof : obj_dof + 3]  # world frame
+    w_body = qvel[obj_dof + 3 : obj_dof + 6]  # the free joint's angular velocity: body frame
+    tips = out.tips  # the controller's scratch (each control step computes it again before reading it)
+    tips_into(tips, q, hand)  # one pass of the joint frames for the tips and the energies
+    x0 = tips.x0
+    kinetic, potential_g = energies_of_frames_into(
+        work.bodies, tips.rot, tips.pos, qd, gravity, parent, axis, hand.mass, hand.lever, hand.inertia
+    )
+    dr, normals, points = work.dr, work.normals, work.points
+    face_geometry_into(dr, normals, points, x0, x, R, physics.radii, physics.half)
+    f, f_true, active, on_tip = work.f, work.f_true, work.active, work.on_tip
+    f[:] = 0.0
+    f_true[:, :] = 0.0
+    active[:] = 0.0
     ncon = _int32(d_ptr + offs[OFF_NCON])
     base = _address(d_ptr + offs[OFF_CONTACT])
     force = _address(d_ptr + offs[OFF_EFC_FORCE])
@@ -266,7 +274,6 @@ def mj_sample(row, mj, contacts, hand, law, out, physics, push, observer):
         # tangent, tangent) weighted by the normal row and the two friction rows of the solve
         frame = _doubles(c + offs[CON_FRAME], 9)
         solved = _doubles(force + 8 * efc, 3)
-        on_tip = np.empty(3)
         for k in range(3):
             on_tip[k] = -(solved[0] * frame[k] + solved[1] * frame[3 + k] + solved[2] * frame[6 + k])
         for k in range(3):
@@ -285,12 +292,10 @@ def mj_sample(row, mj, contacts, hand, law, out, physics, push, observer):
         slip[j] += np.sqrt(tangential[1] ** 2 + tangential[2] ** 2) * dt
     slip_t[0] = t
     kinetic, potential_g = object_energy(kinetic, potential_g, x, v, w_body, physics.mass, physics.inertia, gravity)
-    stored = dr.copy()  # (9)'s spring holds energy only where MuJoCo has the tip on the object:
+    stored = work.stored  # (9)'s spring holds energy only where MuJoCo has the tip on the object:
     for j in range(3):  # off it, dr is the distance to a face plane, not a deformation
-        if active[j] < 0.5:
-            stored[j] = 0.0
+        stored[j] = dr[j] if active[j] > 0.5 else 0.0
     energy = kinetic + elastic_energy(stored, False) + out.scalars[0] + potential_g
-    no_constraint = np.full(6, np.nan)  # no rolling constraint: MuJoCo's friction holds the contacts
     write_row(
         row,
         t,
@@ -313,7 +318,7 @@ def mj_sample(row, mj, contacts, hand, law, out, physics, push, observer):
         normals,
         energy,
         np.nan,
-        no_constraint,
+        NO_CONSTRAINT,
         push.wrench,
         observer.state,
         f_true,

@@ -117,7 +117,7 @@ class PaperBackend(Backend):
         self._felt = self.state[F0:F1]  # and the forces observer's
         self._init_observer(self.half_size, self.inertia)
         # The kernels' arguments of this backend's own (sim/backends/kernel_args.py).
-        self._physics = Physics(self.radii, self.half_size, self.mass, self.inertia, self.gravity)
+        self._physics = Physics(self.radii, self.half_size, self.mass, self.inertia, self.gravity, None)
         self.last_output: ControlOutput | None = None
         self.reset()
         # Compile every kernel now (zero steps), not in the middle of the first run or of the app.
