@@ -261,7 +261,7 @@ def object_twist(x0, jl, ja, qd, x, R, radii, half, face_axis, face_sign, tangen
     return out
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")  # inlined: a call layer costs 0.2 us a step
 def object_twist_into(out, work, x0, jl, ja, qd, x, R, radii, half, face_axis, face_sign, tangents, depth):
     """object_twist into out (6,) (work an ObserverWork)."""
     rolling_rows_into(work.A, work.b, x0, jl, ja, qd, x, R, radii, half, face_axis, face_sign, tangents, depth)
@@ -381,7 +381,7 @@ def slip_twist_into(out, work, x0, jl, ja, qd, x, R, known, codes, forces, twist
         out[i] = solution[i] * scale[i]
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")  # inlined: a call layer costs 0.2 us a step
 def _twist_into(out, work, x0, jl, ja, qd, x, R, known, codes, forces, twist, dt):
     """The twist at the pose (x, R) into out (6,): the six rows when every contact holds, else slip_twist."""
     if codes[0] == 0.0 and codes[1] == 0.0 and codes[2] == 0.0:
@@ -438,7 +438,7 @@ def observer_start(state, x0, jl, ja, qd, x_grasp, R_grasp, known):
     state[S_STARTED] = 1.0
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")  # inlined: a call layer costs 0.2 us a step
 def observer_step(state, work, x0, jl, ja, qd, dt, known, codes, forces):
     """One step of dt to the joint sample q, q_dot (x0, jl, ja the tips at q; work an ObserverWork,
     its scratch): Heun's rule, the twist at the last sample predicts the pose, the twist there

@@ -55,20 +55,10 @@ def observe(tips, qd, motor, hand, law, observer):
             terms[T_REFLEX] > 0.5,
         )
     if on and felt.switches[W_SLIP_AWARE] > 0.5:
-        observer_step(
-            observer.state,
-            observer.work,
-            x0,
-            jl,
-            ja,
-            qd,
-            observer.dt,
-            observer.known,
-            felt.state[S_CODE : S_CODE + 3],
-            felt.state[S_F : S_F + 9].reshape(3, 3),
-        )
+        codes, forces = felt.state[S_CODE : S_CODE + 3], felt.state[S_F : S_F + 9].reshape(3, 3)
     else:
-        observer_step(observer.state, observer.work, x0, jl, ja, qd, observer.dt, observer.known, NONE_SLIP, NO_FORCES)
+        codes, forces = NONE_SLIP, NO_FORCES
+    observer_step(observer.state, observer.work, x0, jl, ja, qd, observer.dt, observer.known, codes, forces)
     given = law.target
     if observer.goal[G_MODE] > 0.5:
         steer_into(observer.command, observer.steering, observer.goal, observer.state, x0)
