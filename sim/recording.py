@@ -123,6 +123,34 @@ class Recording:
                 self.count += take
             start += take
 
+    def row_runs(self, layout: Mapping[str, slice]) -> tuple[tuple[np.dtype, slice, slice], ...]:
+        """How rows laid out as `layout` says (column -> its slice of a row) fill this recording:
+        (block, its columns, the row's columns) runs, columns consecutive in both merged (add_rows)."""
+        runs: list[list] = []
+        for name, (dtype, cols) in self.where.items():
+            src = layout[name]
+            if runs and runs[-1][0] == dtype and runs[-1][1].stop == cols.start and runs[-1][2].stop == src.start:
+                runs[-1][1], runs[-1][2] = slice(runs[-1][1].start, cols.stop), slice(runs[-1][2].start, src.stop)
+            else:
+                runs.append([dtype, cols, src])
+        return tuple((dtype, cols, src) for dtype, cols, src in runs)
+
+    def add_rows(self, rows: np.ndarray, runs: tuple[tuple[np.dtype, slice, slice], ...]) -> None:
+        """Append rows (n, width) at once, a slice copy per run (row_runs; a run's sample rows are
+        one run): add_block's rows without a copy per column (a third of its time, 250 rows a block)."""
+        n = len(rows)
+        start = 0
+        while start < n:
+            with self._lock:
+                self._make_room()
+                take = min(n - start, self.chunk - self._fill)
+                last = self._chunks[-1]
+                for dtype, cols, src in runs:
+                    last[dtype][self._fill : self._fill + take, cols] = rows[start : start + take, src]
+                self._fill += take
+                self.count += take
+            start += take
+
     def add_snapshot(self, snap: Snapshot, **extra) -> None:
         """Append a snapshot's columns (those this recording has), plus any `extra` columns."""
         self.add(_SnapshotValues(snap, extra), snap)

@@ -210,6 +210,7 @@ def run_scenario(
     recording = Recording(snapshot_columns(columns, np.float64), chunk=n_records + 1)
     error, interrupted, dropped, tip_through = None, False, None, None
     drops = DropMonitor()
+    runs = recording.row_runs(ROW)
     start = time.perf_counter()
     steps0 = backend.steps
 
@@ -221,8 +222,7 @@ def run_scenario(
         at, dropped = drops.update_rows(rows[:good])
         if dropped is None:
             error = diverged
-        kept = rows[: min(good, at + 1)]
-        recording.add_block({name: kept[:, ROW[name]] for name in columns})
+        recording.add_rows(rows[: min(good, at + 1)], runs)
         return error is None and dropped is None
 
     try:

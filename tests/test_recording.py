@@ -162,3 +162,22 @@ def test_search_finds_the_row_across_chunks_without_copying_every_column():
     t = rec.data(names=("t",))["t"]
     for value in [-1.0, 0.0, 0.005, *t, *(t + 1e-9), *(t - 1e-9), 0.56, 99.0]:
         assert rec.search("t", value) == max(int(np.searchsorted(t, value, side="right")) - 1, 0), value
+
+
+def test_add_rows_writes_what_add_block_writes_across_chunks():
+    """A block of sample rows written as runs of slices (row_runs: the sample row's columns in the
+    recording's order are one run) holds what add_block holds, also where a block spans chunks."""
+    from blindgrasp.sim.backends.snapshot import ROW, ROW_WIDTH
+
+    columns = snapshot_columns(tuple(ROW), np.float64)
+    by_block, by_rows = Recording(columns, chunk=7), Recording(columns, chunk=7)
+    runs = by_rows.row_runs(ROW)
+    assert len(runs) < len(by_rows.where)  # columns merged
+    rows = np.random.default_rng(3).normal(size=(17, ROW_WIDTH))
+    for part in (rows[:5], rows[5:]):  # 5, then 12 rows: across two chunk boundaries
+        by_block.add_block({name: part[:, ROW[name]] for name in ROW})
+        by_rows.add_rows(part, runs)
+    a, b = by_block.data(), by_rows.data()
+    assert by_rows.count == 17 and a.keys() == b.keys()
+    for name in a:
+        np.testing.assert_array_equal(b[name], a[name], err_msg=name)
