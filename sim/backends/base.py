@@ -31,9 +31,9 @@ from blindgrasp.control.gravity import pack_terms
 from blindgrasp.control.kinematics import NQ, joint_frames, tip_kinematics
 from blindgrasp.control.law import pack_gains, pack_targets
 from blindgrasp.control.observer import STATE_SIZE as OBSERVER_SIZE
-from blindgrasp.control.observer import Known, observer_start
+from blindgrasp.control.observer import Known, new_observer_work, observer_start
 from blindgrasp.control.paths import HAND_XML
-from blindgrasp.control.steer import COMMAND_SIZE, GOAL_SIZE, check_steer, object_goal, pack_goal
+from blindgrasp.control.steer import COMMAND_SIZE, GOAL_SIZE, check_steer, new_steer_work, object_goal, pack_goal
 from blindgrasp.sim.backends.checks import SimulationDiverged, Watchdog
 from blindgrasp.sim.backends.fingertip import CAN_SLIP, CONTACT_DEPTH, FACE_AXIS, FACE_SIGN, TANGENTS, pair_friction
 from blindgrasp.sim.backends.kernel_args import Felt, Law, Observer, Push, entry_point, new_law_out
@@ -83,7 +83,8 @@ class Backend(ABC):
         self._terms_packed: tuple[tuple, np.ndarray] | None = None
         self.push_params = new_push()  # read by the compiled step (sim/backends/push.py)
         self.push = np.zeros(6)  # the wrench of the last step (the samples report it)
-        self._push = Push(self.push_params, self.push)  # the kernels' arguments (sim/backends/kernel_args.py)
+        # the kernels' arguments (sim/backends/kernel_args.py), with the push's scratch
+        self._push = Push(self.push_params, self.push, np.zeros((3, 3)), np.zeros((3, 3)), np.zeros(3))
         self._out = new_law_out(NQ)  # the controller's outputs at its last evaluation (the kernels write them)
         self._law_group: Law | None = None
         self._entries: dict = {}  # (kernel, the Law's numba type) -> its compiled entry (_call)
@@ -326,7 +327,9 @@ class Backend(ABC):
         step = self.control_every * self.dt
         feel = check_feel(Feel(pair_friction(self.mjcf), 1.0 if CAN_SLIP[self.name] else 0.0, K_O, steps_for(step)))
         felt = Felt(self._felt, feel, self._felt_switches, np.empty((3, NQ)), np.empty((NQ, WORK_COLUMNS)))
-        self._observing = Observer(self._observer, self._known, step, self._command, self._goal, felt)
+        self._observing = Observer(
+            self._observer, self._known, step, self._command, self._goal, felt, new_observer_work(), new_steer_work()
+        )
 
     def set_force_observer(self, on: bool = True, slip_aware: bool = True) -> None:
         """The forces observer on or off, and whether the blind observer is told its contact codes
