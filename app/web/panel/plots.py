@@ -258,7 +258,9 @@ def kept_if_unchanged(new: dict, last: dict) -> dict:
     would be sent them whole at PLOT_HZ, ~0.1 MB/s a viewer for nothing, each redrawn by the page)."""
 
     def same(a, b) -> bool:
-        return b is not None and len(a) == len(b) and all(np.array_equal(x, y) for x, y in zip(a, b, strict=True))
+        if b is None or len(a) != len(b):
+            return False
+        return all(np.array_equal(x, y, equal_nan=True) for x, y in zip(a, b, strict=True))  # (NaN: a gap)
 
     return {name: last[name] if same(data, last.get(name)) else data for name, data in new.items()}
 
