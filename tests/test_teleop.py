@@ -285,11 +285,12 @@ def test_the_gamepads_axes_map_to_a_jog() -> None:
 
 # -- in Chromium: real key presses, a spectator's keys, the camera, the phone (the session's one page) -----
 @BROWSER_GROUP
-def test_keys_steer_in_chromium_and_the_phone_shows_the_whole_object(stage, tmp_path) -> None:
+def test_keys_steer_in_chromium_and_the_phone_shows_the_whole_object(stage, tmp_path, monkeypatch) -> None:
     """Real key presses on the focused page: L three times moves x_d 3 mm along +x and nothing
     else, Shift+L turns R~_d 1 deg about +x, the camera stays put; a spectator's keys move
     nothing; at 390x844 with touch the first view shows the object's eight corners above the
     panel, and a finger on the gizmo moves x_d."""
+    from blindgrasp.app.web.panel.keys import MAX_NUDGES_S
     from blindgrasp.app.web.panel.phone import SHEET_MAX
     from blindgrasp.app.web.scene import GIZMO_SCALE
     from tests.test_student import touch_drag
@@ -299,10 +300,19 @@ def test_keys_steer_in_chromium_and_the_phone_shows_the_whole_object(stage, tmp_
     page.mouse.click(box["x"] + 60, box["y"] + 60)  # the page focused, as after a click on the scene (empty: top left)
     view = app.flush()
     start, r0, eye = offset_mm(view), view.settings.targets.r_d, client.camera.position.copy()
-    for k in range(1, 4):  # one press at a time: presses closer than 50 ms are one step (a held key's rate)
+    # Presses closer than 1 / MAX_NUDGES_S are one step (a held key's rate), on the server's clock:
+    # under two hogs a press, sent once the last was applied, was once taken for a held key's repeat
+    # (it can reach the server within 50 ms of the last). Its clock moved by hand instead, ten
+    # periods a press.
+    (nudges,) = [f.nudges for f in only_panel(app).folders if hasattr(f, "nudges")]
+    pressed = [0]
+    monkeypatch.setattr(nudges, "clock", lambda: pressed[0] * 10.0 / MAX_NUDGES_S)  # (put back after: the Stage)
+    for k in range(1, 4):  # one press at a time
+        pressed[0] += 1
         page.keyboard.press("l")
         assert wait_until(lambda k=k: offset_mm(app.loop.view)[0] - start[0] > k - 0.5), f"press {k} did nothing"
     np.testing.assert_allclose(offset_mm(app.flush()) - start, [3.0, 0.0, 0.0], atol=1e-9)
+    pressed[0] += 1
     page.keyboard.press("Shift+L")
     assert wait_until(lambda: not np.array_equal(app.loop.view.settings.targets.r_d, r0))
     turn = np.degrees(rotation_vector(app.flush().settings.targets.r_d @ r0.T))

@@ -105,6 +105,7 @@ class Nudges:
         )
         self.move_buttons.visible = self.turn_buttons.visible = self.panel.steering
         self._last: dict[tuple[str, bool], float] = {}  # when each nudge of this viewer last went out
+        self.clock = time.monotonic  # the clock of that (a test's is moved by hand)
 
         @self.move_buttons.on_click
         async def _(event) -> None:
@@ -145,7 +146,7 @@ class Nudges:
         """One step along (or about) a world axis, for this viewer if it steers."""
         if which not in MOVE_KEYS or not self.panel.allowed(event):
             return
-        now = time.monotonic()
+        now = self.clock()
         if now - self._last.get((which, turn), -1e9) < 1.0 / MAX_NUDGES_S:  # a held key repeating faster
             return
         self._last[(which, turn)] = now
