@@ -108,20 +108,12 @@ class Recording:
 
     def add_block(self, values: Mapping[str, np.ndarray]) -> None:
         """Append len(values["t"]) rows at once; `values` maps every column to an (n, *shape) array."""
-        n = len(values["t"])
-        start = 0
-        while start < n:
-            with self._lock:
-                self._make_room()
-                take = min(n - start, self.chunk - self._fill)
-                last = self._chunks[-1]
-                for name, (dtype, cols) in self.where.items():
-                    last[dtype][self._fill : self._fill + take, cols] = np.reshape(
-                        values[name][start : start + take], (take, -1)
-                    )
-                self._fill += take
-                self.count += take
-            start += take
+
+        def write(last, at: slice, start: int, take: int) -> None:
+            for name, (dtype, cols) in self.where.items():
+                last[dtype][at, cols] = np.reshape(values[name][start : start + take], (take, -1))
+
+        self._append(len(values["t"]), write)
 
     def row_runs(self, layout: Mapping[str, slice]) -> tuple[tuple[np.dtype, slice, slice], ...]:
         """How rows laid out as `layout` says (column -> its slice of a row) fill this recording:
@@ -138,15 +130,21 @@ class Recording:
     def add_rows(self, rows: np.ndarray, runs: tuple[tuple[np.dtype, slice, slice], ...]) -> None:
         """Append rows (n, width) at once, a slice copy per run (row_runs; a run's sample rows are
         one run): add_block's rows without a copy per column (a third of its time, 250 rows a block)."""
-        n = len(rows)
+
+        def write(last, at: slice, start: int, take: int) -> None:
+            for dtype, cols, src in runs:
+                last[dtype][at, cols] = rows[start : start + take, src]
+
+        self._append(len(rows), write)
+
+    def _append(self, n: int, write) -> None:
+        """n rows appended, chunk by chunk: write(last chunk, its rows to fill, first row, how many)."""
         start = 0
         while start < n:
             with self._lock:
                 self._make_room()
                 take = min(n - start, self.chunk - self._fill)
-                last = self._chunks[-1]
-                for dtype, cols, src in runs:
-                    last[dtype][self._fill : self._fill + take, cols] = rows[start : start + take, src]
+                write(self._chunks[-1], slice(self._fill, self._fill + take), start, take)
                 self._fill += take
                 self.count += take
             start += take
