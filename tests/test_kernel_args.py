@@ -8,6 +8,7 @@ import pytest
 from numba.core.errors import TypingError
 
 from blindgrasp.sim.backends import mujoco_kernels, paper_kernels
+from blindgrasp.sim.backends.kernel_args import in_roles
 from blindgrasp.sim.backends.mujoco import MujocoBackend
 from blindgrasp.sim.backends.paper import PaperBackend
 
@@ -27,13 +28,14 @@ def test_every_kernel_entry_point_takes_a_few_named_groups(module, name):
 
 def test_mujoco_kernels_refuse_two_groups_swapped():
     """Law and Physics both hold float arrays (radii first in each): passed in each other's place
-    the kernel does not type, instead of stepping with the wrong numbers."""
+    the kernel does not type, instead of stepping with the wrong numbers, and the error names the
+    role (kernel_args.in_roles: refused at the kernel's first line, before any callee is compiled)."""
     backend = MujocoBackend()
     g = backend.kernel_groups()
     before = backend.get_state()
-    with pytest.raises(TypingError):
+    with pytest.raises(TypingError, match="`law` must be a Law"):
         mujoco_kernels.mj_advance(1, 1, g.mj, g.contacts, g.hand, g.physics, g.out, g.law, g.push, g.observer)
-    with pytest.raises(TypingError):
+    with pytest.raises(TypingError, match="`push` must be a Push"):
         mujoco_kernels.mj_sample(
             np.empty_like(backend.sample_row()), g.mj, g.contacts, g.hand, g.law, g.out, g.physics, g.observer, g.push
         )
@@ -47,7 +49,7 @@ def test_paper_kernels_refuse_two_groups_swapped():
     backend = PaperBackend()
     law, physics = backend._law(), backend._physics
     before = backend.get_state()
-    with pytest.raises(TypingError):
+    with pytest.raises(TypingError, match="`law` must be a Law"):
         paper_kernels.paper_advance(
             1,
             1,
@@ -61,3 +63,11 @@ def test_paper_kernels_refuse_two_groups_swapped():
             backend._observing,
         )
     assert np.array_equal(backend.get_state(), before)
+
+
+def test_in_roles_refuses_a_group_out_of_place_in_python_too():
+    """The kernels' py_func (and any Python caller) get the same check as a TypeError."""
+    g = MujocoBackend().kernel_groups()
+    assert in_roles("law physics", g.law, g.physics) == (g.law, g.physics)
+    with pytest.raises(TypeError, match="`law` must be a Law, not a Physics"):
+        in_roles("law physics", g.physics, g.law)

@@ -12,9 +12,12 @@ from __future__ import annotations
 from typing import NamedTuple
 
 import numpy as np
+from numba import types
+from numba.core.errors import TypingError
+from numba.extending import overload
 
 from blindgrasp.control.force_observer import Feel
-from blindgrasp.control.kinematics import Tips, new_tips
+from blindgrasp.control.kinematics import HandChain, Tips, new_tips
 from blindgrasp.control.law import LawWork, new_law_work
 from blindgrasp.control.observer import Known, ObserverWork
 from blindgrasp.control.steer import SteerWork
@@ -160,3 +163,43 @@ class MujocoGroups(NamedTuple):
     physics: Physics
     push: Push
     observer: Observer
+
+
+GROUP_OF_ROLE = {
+    "mj": Mujoco,
+    "contacts": Contacts,
+    "hand": HandChain,
+    "law": Law,
+    "out": LawOut,
+    "physics": Physics,
+    "push": Push,
+    "observer": Observer,
+}
+
+
+def in_roles(roles: str, *groups):
+    """The groups, each checked to be the group its role names (roles: the roles, space-separated,
+    as GROUP_OF_ROLE names them). A kernel's first line: in a kernel the check is made at typing, so
+    groups passed in each other's places are refused at once, naming the role, before numba compiles
+    anything for the wrong types (Law and Physics, say, both begin with radii: numba would compile
+    the kernel's callees for 10-20 s before it found a field the other lacks)."""
+    for role, group in zip(roles.split(), groups, strict=True):
+        if not isinstance(group, GROUP_OF_ROLE[role]):
+            raise TypeError(f"`{role}` must be a {GROUP_OF_ROLE[role].__name__}, not a {type(group).__name__}")
+    return groups
+
+
+@overload(in_roles, prefer_literal=True)
+def _in_roles_typed(roles, *groups):
+    if not isinstance(roles, types.StringLiteral):
+        return None  # numba then types the call with the roles as a literal
+    if len(groups) == 1 and isinstance(groups[0], types.StarArgTuple):
+        groups = groups[0].types
+    names = roles.literal_value.split()
+    if len(names) != len(groups):
+        raise TypingError(f"in_roles: {len(names)} roles for {len(groups)} groups")
+    for role, group in zip(names, groups, strict=True):
+        expected = GROUP_OF_ROLE[role]
+        if getattr(group, "instance_class", None) is not expected:
+            raise TypingError(f"`{role}` must be a {expected.__name__}, not {group}")
+    return lambda roles, *groups: groups

@@ -29,6 +29,7 @@ from blindgrasp.sim.backends.checks import (
 )
 from blindgrasp.sim.backends.fingertip import K_F, TANGENTS, elastic_energy, face_geometry_into, normal_damping
 from blindgrasp.sim.backends.hand_dynamics import energies_of_frames_into
+from blindgrasp.sim.backends.kernel_args import in_roles
 from blindgrasp.sim.backends.mujoco_native import (
     CON_DIST,
     CON_EFC_ADDRESS,
@@ -114,6 +115,7 @@ def _doubles(address, n):
 def contact_law(mj, contacts, physics):
     """Each fingertip pair's direct solref (-K, -B) from this step's contacts (mujoco_backend's
     docstring): K = k_f r (1 - D) A, B = b_f(r) (1 - D) A, r the penetration, A MuJoCo's efc_diagA."""
+    mj, contacts, physics = in_roles("mj contacts physics", mj, contacts, physics)
     d_ptr, offs, radii = mj.d_ptr, mj.offs, physics.radii
     finger_of_geom, pair_of_finger, pair_solref = contacts.finger_of_geom, contacts.pair_of_finger, contacts.pair_solref
     ncon = _int32(d_ptr + offs[OFF_NCON])
@@ -137,6 +139,7 @@ def contact_law(mj, contacts, physics):
 def control(mj, hand, law, target, out, squeeze):
     """(27) (and u_g when on) at the present q, q_dot into ctrl, given `target` (law.target or the
     steered targets) and the reflex's squeeze factor; MuJoCo applies -C q_dot itself (dof_damping)."""
+    mj, hand, law, out = in_roles("mj hand law out", mj, hand, law, out)
     tips_into(out.tips, mj.qpos[:NQ], hand)
     control_at(out.tips, mj.qvel[:NQ], mj.ctrl, hand, law, target, out, squeeze)
 
@@ -200,6 +203,9 @@ def mj_advance(n, every, mj, contacts, hand, law, out, physics, push, observer):
     status of sim/backends/checks.py: STATUS_OK, one for
     MuJoCo's bad-state warnings (it resets the state: caught, not hidden), or STATUS_TIP_THROUGH + j
     when fingertip j went through the object."""
+    mj, contacts, hand, law, out, physics, push, observer = in_roles(
+        "mj contacts hand law out physics push observer", mj, contacts, hand, law, out, physics, push, observer
+    )
     d_ptr, offs, steps = mj.d_ptr, mj.offs, mj.steps
     finger_of_geom, radii = contacts.finger_of_geom, physics.radii
     tips = out.tips
@@ -233,6 +239,9 @@ def mj_sample(row, mj, contacts, hand, law, out, physics, push, observer):
     faces' axes, the slip and MuJoCo's contact points from the contact solve of the last step; the
     controller's last outputs (with law.target, the set-point's); the energy; the observers'. Into
     the scratch of physics.sample and out.tips: no new array (a run takes a row every 4 steps)."""
+    mj, contacts, hand, law, out, physics, push, observer = in_roles(
+        "mj contacts hand law out physics push observer", mj, contacts, hand, law, out, physics, push, observer
+    )
     d_ptr, offs, qpos, qvel, obj_qpos, obj_dof = mj.d_ptr, mj.offs, mj.qpos, mj.qvel, mj.obj_qpos, mj.obj_dof
     finger_of_geom, slip, slip_t = contacts.finger_of_geom, contacts.slip, contacts.slip_t
     parent, axis = hand.parent, hand.axis
@@ -330,6 +339,9 @@ def mj_sample(row, mj, contacts, hand, law, out, physics, push, observer):
 def mj_record(per_sample, every, rows, mj, contacts, hand, law, out, physics, push, observer):
     """A sample row into each of rows after per_sample steps (mj_advance). Returns (rows written,
     the status that stopped it: 0 if none did)."""
+    mj, contacts, hand, law, out, physics, push, observer = in_roles(
+        "mj contacts hand law out physics push observer", mj, contacts, hand, law, out, physics, push, observer
+    )
     n_samples = rows.shape[0]
     for i in range(n_samples):
         status = mj_advance(per_sample, every, mj, contacts, hand, law, out, physics, push, observer)

@@ -20,6 +20,7 @@ from blindgrasp.sim.backends.fingertip import TANGENTS, elastic_energy, face_geo
 from blindgrasp.sim.backends.hand_dynamics import bias as bias_q
 from blindgrasp.sim.backends.hand_dynamics import energies_of_frames
 from blindgrasp.sim.backends.hand_dynamics import mass_matrix as mass_matrix_q
+from blindgrasp.sim.backends.kernel_args import in_roles
 from blindgrasp.sim.backends.observing import observe
 from blindgrasp.sim.backends.push import push_wrench_into
 from blindgrasp.sim.backends.snapshot import object_energy, write_row
@@ -276,6 +277,7 @@ def control(state, hand, law, target, out, squeeze):
     """The blind controller (and u_g when on) at the state's q, q_dot, given `target` (law.target or
     the steered targets) and the reflex's squeeze factor: its outputs into `out`, the torque held
     until the next evaluation into the state (u_explicit; -C q_dot is taken implicitly)."""
+    hand, law, out = in_roles("hand law out", hand, law, out)
     tips_into(out.tips, state[Q0:Q1], hand)
     control_at(state, out.tips, hand, law, target, out, squeeze)
 
@@ -317,6 +319,9 @@ def paper_advance(n, every, dt, state, hand, law, out, physics, push, observer):
     on the state vector in place (observer.state and .command are views into it), all in one compiled
     call. Returns a status of sim/backends/checks.py: STATUS_OK, STATUS_NOT_FINITE, or
     STATUS_TIP_THROUGH + j when fingertip j went through the object."""
+    hand, law, out, physics, push, observer = in_roles(
+        "hand law out physics push observer", hand, law, out, physics, push, observer
+    )
     parent, placement_rot, placement_pos, axis = hand.parent, hand.placement_rot, hand.placement_pos, hand.axis
     mass_q, lever, inertia_q = hand.mass, hand.lever, hand.inertia
     radii, half, mass, inertia, gravity = physics.radii, physics.half, physics.mass, physics.inertia, physics.gravity
@@ -392,6 +397,7 @@ def paper_sample(row, state, hand, law, out, physics, push):
     """One flat sample row (sim.backend.ROW) of the present state: the truth, the controller's last
     outputs (with law.target, the set-point's), the energy (kinetic + k_f|dr|^3/3 + the controller's
     potentials + gravity's)."""
+    hand, law, out, physics, push = in_roles("hand law out physics push", hand, law, out, physics, push)
     parent, axis, mass_q, lever, inertia_q = hand.parent, hand.axis, hand.mass, hand.lever, hand.inertia
     radii, half, gravity = physics.radii, physics.half, physics.gravity
     q = state[Q0:Q1].copy()
@@ -449,6 +455,9 @@ def paper_sample(row, state, hand, law, out, physics, push):
 def paper_record(per_sample, every, dt, rows, state, hand, law, out, physics, push, observer):
     """A sample row into each of rows after per_sample steps (paper_advance). Returns (the rows
     written, the status of paper_advance that stopped it: 0 if none did)."""
+    hand, law, out, physics, push, observer = in_roles(
+        "hand law out physics push observer", hand, law, out, physics, push, observer
+    )
     n_samples = rows.shape[0]
     for i in range(n_samples):
         status = paper_advance(per_sample, every, dt, state, hand, law, out, physics, push, observer)
