@@ -1,5 +1,6 @@
 """Shared fixtures: the models are loaded once per test session."""
 
+import contextlib
 import math
 import os
 
@@ -22,6 +23,7 @@ import socket
 import subprocess
 import sys
 import tempfile
+import urllib.parse
 from pathlib import Path
 
 import mujoco
@@ -263,7 +265,15 @@ RAY_GROUP = pytest.mark.xdist_group("ray")  # the tests on a Ray cluster: one wo
 # Stage (one app, one page, opened once) and those that open pages of their own apps.
 BROWSER_GROUP = pytest.mark.xdist_group("browser")  # the Stage's (and its file's)
 PAGES_GROUP = pytest.mark.xdist_group("pages")  # pages of their own
-STAGE_VIEWPORT = {"width": 1400, "height": 900}  # the docs' screenshots' size: what a laptop shows
+STAGE_VIEWPORT = {"width": 1400, "height": 900}
+# The pages' 3-D canvas is drawn at PAGE_DPR device pixels per CSS pixel (viser's dev setting
+# fixedDpr, which also keeps its adaptive DPR from changing the picture mid-test). Software WebGL's
+# cost is its pixels: at 0.5, Chromium's GPU process took 59 CPU-s for test_page and test_truths
+# against 128 at the default. The layout, the DOM, the pointer and the screenshots stay in CSS
+# pixels (the canvas is drawn at half and shown at its size). A test that judges the 3-D picture's
+# fine detail, or keeps a screenshot for the docs, draws at SHARP_DPR (set_dpr, Stage.sharp).
+PAGE_DPR = 0.5
+SHARP_DPR = 1.0  # the docs' screenshots' size: what a laptop shows
 RESTING_VIEWPORT = {"width": 64, "height": 64}
 
 
@@ -281,12 +291,27 @@ def browser():
             chromium.close()
 
 
-def open_page(opener, url: str, ready: str = "Step 10 ms", **page_options):
+def at_dpr(url: str, dpr: float = PAGE_DPR) -> str:
+    """A page address (http or file) with the 3-D canvas' DPR fixed (viser reads ?fixedDpr at load)."""
+    parts = urllib.parse.urlsplit(url)
+    query = urllib.parse.urlencode([*urllib.parse.parse_qsl(parts.query), ("fixedDpr", f"{dpr:g}")])
+    return urllib.parse.urlunsplit(parts._replace(path=parts.path or "/", query=query))
+
+
+def set_dpr(page, dpr: float) -> None:
+    """Draw the page's 3-D canvas at `dpr` from now on (viser's dev settings store, which its
+    client exposes to end-to-end tests), then two frames."""
+    page.evaluate("dpr => window.__viserTestpoints.devSettings.set({fixedDpr: dpr})", dpr)
+    page.wait_for_function("dpr => window.__viserTestpoints.devSettings.get().fixedDpr === dpr", arg=dpr)
+    page.evaluate(FRAMES)
+
+
+def open_page(opener, url: str, ready: str = "Step 10 ms", dpr: float = PAGE_DPR, **page_options):
     """A page of the app at `url` (opener: the browser, or a browser context) once its panel is
     there and its scene lit (see `settle`); its waits allow for software WebGL on a loaded machine."""
     page = opener.new_page(**page_options)
     page.set_default_timeout(120_000)
-    page.goto(url)
+    page.goto(at_dpr(url, dpr))
     page.wait_for_selector("canvas")
     page.get_by_role("button", name=ready, exact=True).wait_for()
     settle(page)
@@ -306,6 +331,7 @@ class Stage:
         self.app = build_app(make_models("mujoco"), load_scenario("paper-steps"), port=0)
         self.app.loop.start()
         self.page = open_page(browser, self.app.url, viewport=STAGE_VIEWPORT)
+        self.dpr = PAGE_DPR
         assert wait_until(lambda: len(self.app.server.get_clients()) == 1 and len(self.app.panels) == 1, timeout=60)
         self.client = next(iter(self.app.server.get_clients().values()))  # the server's handle: its camera
         assert wait_until(lambda: not math.isnan(_camera_z(self.client)))  # its camera came
@@ -349,9 +375,26 @@ class Stage:
         app.events.run(first_camera)
         if self.page.viewport_size != STAGE_VIEWPORT:
             self.page.set_viewport_size(STAGE_VIEWPORT)
+        if self.dpr != PAGE_DPR:
+            self.sharp(PAGE_DPR)
         self.page.keyboard.press("Escape")
         self.page.get_by_role("tab", name="Steer").click()
         return view
+
+    def sharp(self, dpr: float = SHARP_DPR) -> None:
+        """The 3-D canvas drawn at `dpr` until the next reset (PAGE_DPR's comment)."""
+        set_dpr(self.page, dpr)
+        self.dpr = dpr
+
+    @contextlib.contextmanager
+    def sharpened(self):
+        """The 3-D canvas drawn at SHARP_DPR within the block, then at the DPR it had."""
+        dpr = self.dpr
+        self.sharp()
+        try:
+            yield
+        finally:
+            self.sharp(dpr)
 
     def rest(self) -> None:
         """Between tests: the page shrunk to a few pixels (software WebGL draws a full page all the
@@ -393,6 +436,12 @@ def page_drawn(app, client, timeout: float = 60.0) -> None:
     answered: concurrent.futures.Future = concurrent.futures.Future()
     app.events.run(viser_private.when_drawn, client, answered.set_result, timeout)
     assert answered.result(timeout + 5.0), "the page did not draw in time"
+
+
+def portrait_of(camera, width: int, height: int) -> bool:
+    """The viewer's camera reports a canvas of this CSS size's shape (it reports device pixels: the
+    CSS size times the page's fixed DPR, PAGE_DPR)."""
+    return camera.image_height > 0 and abs(camera.image_width / camera.image_height - width / height) < 0.01
 
 
 def canvas_pixels(page, path) -> np.ndarray:

@@ -13,7 +13,7 @@ import numpy as np
 from blindgrasp.app.loop import commands as cmd
 from blindgrasp.control import Targets
 from blindgrasp.control.rotations import quat_to_matrix
-from tests.conftest import BROWSER_GROUP, FRAMES, canvas_pixels, look_at, mouse_drag, page_drawn, wait_until
+from tests.conftest import BROWSER_GROUP, FRAMES, at_dpr, canvas_pixels, look_at, mouse_drag, page_drawn, wait_until
 from tests.test_page import run_to
 
 pytestmark = BROWSER_GROUP
@@ -24,7 +24,9 @@ def test_page_renders_moves_and_pauses(stage, tmp_path):
     app, page, client = stage.app, stage.page, stage.client
     stage.reset(scenario="hold")
     keep = os.environ.get("BLINDGRASP_SCREENSHOT")
-    if not keep:  # running, the page redraws at the publish rate: software WebGL's cost goes with its pixels
+    if keep:
+        stage.sharp()  # for the docs
+    else:  # running, the page redraws at the publish rate: software WebGL's cost goes with its pixels
         page.set_viewport_size(RUNNING_VIEWPORT)
     app.loop.submit(cmd.Play())
     page.get_by_role("button", name="Pause", exact=True).wait_for()
@@ -95,7 +97,7 @@ def test_the_html_replay_plays_offline(browser, tmp_path):
     page = browser.new_page(viewport={"width": 1000, "height": 700})
     page.set_default_timeout(120_000)
     try:
-        page.goto(page_path.as_uri())
+        page.goto(at_dpr(page_path.as_uri()))
         page.wait_for_selector("canvas")
         page.locator("button").first.click()  # pause the player
         seek = page.locator("input[type=text]").first
@@ -124,6 +126,8 @@ def test_the_side_by_side_view(stage, tmp_path):
 
     app, page, client = stage.app, stage.page, stage.client
     stage.reset(models="both")
+    if os.environ.get("BLINDGRASP_BOTH_SCREENSHOT"):
+        stage.sharp()  # for the docs
     view = run_to(app, 4.2)  # stepped: a page on two running hands redraws at 50 Hz
     page_drawn(app, client)
     both = canvas_pixels(page, tmp_path / "both.png")

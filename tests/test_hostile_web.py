@@ -31,7 +31,7 @@ from blindgrasp.app.web.export import BUILD_NICE, MAX_DOWNLOADS
 from blindgrasp.app.web.server import build_app
 from blindgrasp.sim.backends.mujoco import MujocoBackend
 from blindgrasp.sim.scenario import load_scenario
-from tests.conftest import PAGES_GROUP, free_port, later, roundtrip, wait_until
+from tests.conftest import PAGES_GROUP, at_dpr, free_port, later, roundtrip, wait_until
 
 ROOT = Path(__file__).resolve().parents[1]
 CEILING_MB = 700.0  # a download flood or the soak: the server's growth plus its one build child
@@ -751,7 +751,7 @@ def test_35_2_text_from_files_reaches_the_page_as_text(browser, tmp_path):
     try:
         page.set_default_timeout(90_000)  # software WebGL on a loaded 2-core machine
         page.add_init_script(WATCH)
-        page.goto(application.url)
+        page.goto(at_dpr(application.url))
         text = "() => document.body.textContent"
         page.wait_for_function(f"() => ({text})().includes('Question to the class')")  # the Lesson tab
         application.loop.submit(cmd.LoadScenario(load_scenario(scenario)))

@@ -15,7 +15,7 @@ from blindgrasp.app.web.panel.status import status_text
 from blindgrasp.app.web.server import build_app
 from blindgrasp.sim.backends.mujoco import MujocoBackend
 from blindgrasp.sim.scenario import load_scenario
-from tests.conftest import PAGES_GROUP, roundtrip, wait_until
+from tests.conftest import PAGES_GROUP, at_dpr, roundtrip, wait_until
 from tests.lesson_driver import headless, play
 
 BUILT_IN = ("attitude", "blind", "mismatch", "position", "squeeze")
@@ -228,7 +228,7 @@ def test_spectators_follow_the_presenters_next_and_see_each_question(hall, brows
         page = browser.new_page(viewport={"width": 1280, "height": 900})
         try:
             page.set_default_timeout(120_000)
-            page.goto(f"http://127.0.0.2:{port}")
+            page.goto(at_dpr(f"http://127.0.0.2:{port}"))
             question = page.locator("p", has_text="Question to the class:")
 
             def shows(k: int) -> None:  # chapter k's title, and its question in view

@@ -204,7 +204,9 @@ def test_the_felt_forces_beside_the_true_ones_and_the_reflex_switch(stage, tmp_p
     arrows = estimated_force_arrows(snap)
     assert arrows is not None and snap.slip_flag.any(), f"no estimate or no flag at {snap.t}"
     keep = os.environ.get("BLINDGRASP_FORCES_SCREENSHOT")
-    if not keep:  # a smaller page draws faster (software WebGL); the kept picture is the docs' size
+    if keep:
+        stage.sharp()  # for the docs
+    else:  # a smaller page draws faster (software WebGL); the kept picture is the docs' size
         page.set_viewport_size({"width": 900, "height": 600})
     # From above (the arrows lie in the xy-plane), the object left of the panel.
     look_at(app, client, snap.x + [0.012, 0.0, 0.0], offset=(0.0, -0.025, 0.095))

@@ -18,7 +18,9 @@ from blindgrasp.sim.backends.mujoco import MujocoBackend
 from blindgrasp.sim.scenario import load_scenario
 from tests.conftest import (
     FRAMES,
+    PAGE_DPR,
     PAGES_GROUP,
+    SHARP_DPR,
     look_at,
     mouse_drag,
     open_page,
@@ -222,12 +224,12 @@ def test_a_finger_drags_the_gizmo_on_a_phone(app, browser, tmp_path):
 
     app.loop.submit(cmd.Pause())
     context = browser.new_context(**PHONE)
-    page = open_page(context, app.url)
+    keep = os.environ.get("BLINDGRASP_PHONE_SCREENSHOTS")
+    page = open_page(context, app.url, dpr=SHARP_DPR if keep else PAGE_DPR)  # sharp for the docs
     try:
         client = client_of(app)
         sheet = page.locator('div.mantine-Paper-root[style*="max-height: 60%"]')  # the bottom sheet
         assert sheet.bounding_box()["width"] == pytest.approx(390, abs=1)  # the phone's width (app/web/panel/phone.py)
-        keep = os.environ.get("BLINDGRASP_PHONE_SCREENSHOTS")
         shots = Path(keep) if keep else tmp_path
         page.screenshot(path=str(shots / "phone-steer-open.png"))
         page.get_by_text("blindgrasp", exact=True).first.tap()  # a tap on the sheet's top bar collapses it

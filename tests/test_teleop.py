@@ -16,7 +16,7 @@ from blindgrasp.control import Targets
 from blindgrasp.control.rotations import rotation_vector
 from blindgrasp.sim.backends.mujoco import MujocoBackend
 from blindgrasp.sim.scenario import load_scenario, parse_scenario
-from tests.conftest import BROWSER_GROUP, only_panel, page_drawn, project, wait_until
+from tests.conftest import BROWSER_GROUP, only_panel, page_drawn, portrait_of, project, wait_until
 
 EXAMPLES = Path(__file__).resolve().parent.parent / "examples"
 
@@ -331,7 +331,7 @@ def test_keys_steer_in_chromium_and_the_phone_shows_the_whole_object(stage, tmp_
         # The phone: the page made 390x844; its camera message (the new size) comes after anything the
         # key presses sent, so once the server has it, they were handled.
         page.set_viewport_size({"width": 390, "height": 844})
-        assert wait_until(lambda: client.camera.image_width == 390)
+        assert wait_until(lambda: portrait_of(client.camera, 390, 844))
         np.testing.assert_array_equal(offset_mm(app.flush()), before)
     finally:
         app.access.everyone_steers = True

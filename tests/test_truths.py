@@ -19,6 +19,7 @@ from tests.conftest import (
     look_at,
     mouse_drag,
     page_drawn,
+    portrait_of,
     project,
     wait_until,
 )
@@ -101,7 +102,8 @@ def test_each_camera_preset_on_its_first_click_keeps_the_labels_apart_and_the_ax
     tab(page, "Setup")
     open_folder(page, "Camera", "Front")
     page_drawn(app, client)
-    before = canvas_pixels(page, tmp_path / "first.png")
+    with stage.sharpened():  # the pictures compared: the axes' ends are a few pixels, judged as a screen draws them
+        before = canvas_pixels(page, tmp_path / "first.png")
     presets = ["Front", "Side", "Top", "Three-quarter"]  # the first view is three-quarter: it comes last
     assert sorted(presets) == sorted(VIEWS)
     names = ["true", "virtual", "estimated"]
@@ -121,12 +123,13 @@ def test_each_camera_preset_on_its_first_click_keeps_the_labels_apart_and_the_ax
                 (ax0, ay0, ax1, ay1), (bx0, by0, bx1, by1) = boxes[a], boxes[b]
                 overlap = ax0 <= bx1 and bx0 <= ax1 and ay0 <= by1 and by0 <= ay1
                 assert not overlap, f"{preset}: {a!r} {boxes[a]} overlaps {b!r} {boxes[b]}"
-        app.events.run(setattr, frame, "show_axes", False)
-        page_drawn(app, client)
-        hidden = canvas_pixels(page, tmp_path / f"axes_hidden_{preset}.png")
-        app.events.run(setattr, frame, "show_axes", True)
-        page_drawn(app, client)
-        shown = canvas_pixels(page, tmp_path / f"axes_{preset}.png")
+        with stage.sharpened():
+            app.events.run(setattr, frame, "show_axes", False)
+            page_drawn(app, client)
+            hidden = canvas_pixels(page, tmp_path / f"axes_hidden_{preset}.png")
+            app.events.run(setattr, frame, "show_axes", True)
+            page_drawn(app, client)
+            shown = canvas_pixels(page, tmp_path / f"axes_{preset}.png")
         assert (np.abs(shown - before).max(axis=2) > 0.05).mean() > 0.01, f"{preset}: the view did not change"
         before = shown
         box = page.locator("canvas").first.bounding_box()
@@ -183,7 +186,7 @@ def test_notifications_on_a_phone_leave_the_object_in_view(stage, tmp_path):
     app, page, client = stage.app, stage.page, stage.client
     eye = client.camera.position.copy()
     page.set_viewport_size({"width": 390, "height": 844})
-    assert wait_until(lambda: client.camera.image_width == 390)
+    assert wait_until(lambda: portrait_of(client.camera, 390, 844))
     assert wait_until(lambda: client.camera.position[2] > eye[2] + 0.02)  # the phone's first view (farther back)
     texts = ("the target was clamped to 15 mm from the grasp", "timeline stopped: target set by hand")
     notes = []
