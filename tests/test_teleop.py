@@ -195,8 +195,8 @@ def _command_uuid(viewer, label: str) -> str:
     )
 
 
-def test_keys_buttons_api_and_the_saved_steering_on_a_running_app(app, viewer) -> None:
-    from blindgrasp.app.web.panel.keys import KEYS
+def test_keys_buttons_api_and_the_saved_steering_on_a_running_app(app, viewer, monkeypatch) -> None:
+    from blindgrasp.app.web.panel.keys import KEYS, MAX_NUDGES_S
     from tests.conftest import roundtrip, set_value
 
     labels = [m["props"]["label"] for m in viewer.messages if m.get("type") == "RegisterCommandMessage"]
@@ -211,6 +211,26 @@ def test_keys_buttons_api_and_the_saved_steering_on_a_running_app(app, viewer) -
     assert set(labels) >= {label for label, _, _ in KEYS}
     app.loop.submit(cmd.Pause())
     start = offset_mm(app.flush())
+    # A key's presses closer than 1 / MAX_NUDGES_S are one step (a held key's repeats are dropped),
+    # each key on its own; the viewer's clock moved by hand.
+    (nudges,) = [f.nudges for f in only_panel(app).folders if hasattr(f, "nudges")]
+    now = [0.0]
+    monkeypatch.setattr(nudges, "clock", lambda: now[0])
+    for _ in range(3):
+        viewer.send("CommandTriggerMessage", uuid=_command_uuid(viewer, "Target +y"))
+    viewer.send("CommandTriggerMessage", uuid=_command_uuid(viewer, "Target +x"))  # another key: not held back
+    np.testing.assert_allclose(offset_mm(roundtrip(app, viewer)) - start, [1.0, 1.0, 0.0], atol=1e-9)
+    now[0] = 0.9 / MAX_NUDGES_S
+    viewer.send("CommandTriggerMessage", uuid=_command_uuid(viewer, "Target +y"))
+    np.testing.assert_allclose(offset_mm(roundtrip(app, viewer)) - start, [1.0, 1.0, 0.0], atol=1e-9)
+    now[0] = 1.0 / MAX_NUDGES_S
+    viewer.send("CommandTriggerMessage", uuid=_command_uuid(viewer, "Target +y"))
+    np.testing.assert_allclose(offset_mm(roundtrip(app, viewer)) - start, [1.0, 2.0, 0.0], atol=1e-9)
+    for t, key in ((100.0, "Target -x"), (100.0, "Target -y"), (101.0, "Target -y")):  # back where it began
+        now[0] = t  # (read when the server takes the press: each taken before the clock moves on)
+        viewer.send("CommandTriggerMessage", uuid=_command_uuid(viewer, key))
+        roundtrip(app, viewer)
+    np.testing.assert_allclose(offset_mm(app.flush()), start, atol=1e-9)
     viewer.send("CommandTriggerMessage", uuid=_command_uuid(viewer, "Target +y"))
     view = roundtrip(app, viewer)
     np.testing.assert_allclose(offset_mm(view) - start, [0.0, 1.0, 0.0], atol=1e-9)
