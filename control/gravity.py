@@ -75,7 +75,7 @@ def compensation(q, x0, jac, terms, parent, placement_rot, placement_pos, axis, 
     return u, potential
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=True)  # counted whoever calls it: the uncounted step loop does (mujoco_kernels)
 def compensation_into(u, work, rot, pos, x0, jac, terms, parent, axis, mass, lever):
     """u_g into u (n,) for the packed terms, from the joint frames rot, pos and the tips x0, jac at q
     (zero when u_g is off); returns P_g. work (2, n, 3): hand_gravity_into's scratch."""

@@ -89,7 +89,7 @@ def joint_frames(q, parent, placement_rot, placement_pos, axis):
     return rot, pos
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=True)  # counted whoever calls it: the uncounted step loop does (mujoco_kernels)
 def joint_frames_into(rot, pos, work, q, parent, placement_rot, placement_pos, axis):
     """World rotation rot (13, 3, 3) and origin pos (13, 3) of every joint frame at q, into the arrays
     given (work (2, 3, 3) its scratch): oMi = oMparent . placement . Rot(q).
@@ -155,7 +155,7 @@ def tips_of_frames(rot, pos, parent, axis, tip_joint, tip_pos):
     return x0, jl, ja
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=True)  # counted whoever calls it: the uncounted step loop does (mujoco_kernels)
 def tips_of_frames_into(x0, jl, ja, rot, pos, parent, axis, tip_joint, tip_pos):
     """tip_kinematics' x0 (3, 3), jl and ja (9, 13) from joint frames already computed
     (joint_frames_into), into the arrays given."""

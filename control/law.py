@@ -223,7 +223,7 @@ def evaluate(x0, jac, qd, radii, gains, target, terms, squeeze):
     return torques, forces, x_m, x_m_dot, r, potential, ok
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=True)  # counted whoever calls it: the uncounted step loop does (mujoco_kernels)
 def evaluate_into(torques, forces, x_m, x_m_dot, r, axes, attitude, x0, jac, qd, radii, gains, target, terms, squeeze):
     """evaluate's outputs into the arrays given: torques (4, n), forces (3, 3, 3), x_m (3,), x_m_dot (3,),
     r (3, 3) (axes (3, 3) and attitude (6, 3) its scratch: LawWork's); returns (the potential, ok).

@@ -157,7 +157,7 @@ def rolling_rows(x0, jl, ja, qd, x, R, radii, half, face_axis, face_sign, tangen
     return A, b
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=True)  # counted whoever calls it: the uncounted step loop does (mujoco_kernels)
 def rolling_rows_into(A, b, x0, jl, ja, qd, x, R, radii, half, face_axis, face_sign, tangents, depth):
     """The rolling rows into A (6, 6) and b (6,): rows 2j, 2j + 1 finger j's two tangents; v, w world
     frame. (Written out element by element, into arrays given: this runs every control step inside
@@ -195,7 +195,7 @@ def solve_rows(A, b):
     return out
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=True)  # counted whoever calls it: the uncounted step loop does (mujoco_kernels)
 def solve_rows_into(out, scale, L, g, A, b):
     """The least-squares (v, w) of A (v, w) = b (6 x 6) into out (6,) (scale (6,), L (6, 6), g (6,)
     its scratch). Well conditioned (always, at a grasp: the equilibrated normal matrix has det ~0.27,
@@ -276,7 +276,7 @@ def slip_twist(x0, jl, ja, qd, x, R, known, codes, forces, twist, dt):
     return out
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=True)  # counted whoever calls it: the uncounted step loop does (mujoco_kernels)
 def slip_twist_into(out, work, x0, jl, ja, qd, x, R, known, codes, forces, twist, dt):
     """(v, w) into out (6,) (work an ObserverWork) while some finger's contact is not trusted (codes:
     0 holds, 1 slips, 2 lost, from control/force_observer.py; forces (3, 3) its estimated contact

@@ -68,7 +68,7 @@ def turned(w0: float, w1: float, w2: float, R: np.ndarray) -> np.ndarray:
     return out
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=True)  # counted whoever calls it: the uncounted step loop does (mujoco_kernels)
 def turned_into(out: np.ndarray, turn: np.ndarray, w0: float, w1: float, w2: float, R: np.ndarray) -> None:
     """exp([w]x) R into out (3, 3) (not R itself; turn (3, 3) its scratch), Rodrigues written out
     element by element: exp3's matrix products go through BLAS (a microsecond), and the observer

@@ -82,7 +82,7 @@ def new_steer_work() -> SteerWork:
     return SteerWork(r, axes, np.zeros(3), C, M, r_c, turn)
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=True)  # counted whoever calls it: the uncounted step loop does (mujoco_kernels)
 def steer_into(command, work, goal, observer, x0):
     """One control step: the targets in `command` (12,) moved toward x_c*, R~_c* of the estimate
     (the observer's state) and the tips x0 (work a SteerWork: no new array); held when the frame is

@@ -6,6 +6,13 @@ it is numba: the per-pair solref of the fingertip law from this step's contacts,
 controller on the new q and q_dot (compiled kinematics and (27)), the torque into ctrl. The loop
 releases the GIL: the app's viser thread runs while the physics steps. mjData's contacts and
 constraint arrays are read through their pointers at offsets checked against the bindings.
+
+The physics step's loop, mj_advance, is compiled without numba's reference counts (`_nrt=False`).
+With them, each array taken from an argument group or sliced calls NRT_incref and NRT_decref,
+which LLVM cannot see through: the loop's step took 3 us more (about 15 %). Without them an array
+made in the loop does not compile, and each compiled function the loop calls, unless inlined,
+states `_nrt=True`: a callee takes its caller's mode otherwise, and one compiled uncounted that
+returned an array to a counting caller would corrupt the heap (tests/test_uncounted.py).
 """
 
 from __future__ import annotations
@@ -13,8 +20,7 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 from llvmlite import ir
-from numba import carray, njit, types
-from numba.core import cgutils
+from numba import njit, types
 from numba.extending import intrinsic
 
 from blindgrasp.control.kinematics import NQ, tips_into
@@ -66,13 +72,16 @@ NO_CONSTRAINT = np.full(6, np.nan)  # a sample's rolling-constraint forces: none
 
 
 @intrinsic
-def _pointer(typingctx, address):
-    """An int64 address as a void pointer (to view MuJoCo's memory with numba.carray)."""
+def _read(typingctx, address, kind):
+    """The value of type `kind` (np.float64, np.int32, np.int64) at an int64 address: MuJoCo's memory
+    read in place, with no array made (the kernels run without numba's reference counts)."""
+    value_type = kind.instance_type
 
     def codegen(context, builder, signature, args):
-        return builder.inttoptr(args[0], cgutils.voidptr_t)
+        pointer = builder.inttoptr(args[0], context.get_value_type(value_type).as_pointer())
+        return builder.load(pointer)
 
-    return types.voidptr(types.int64), codegen
+    return value_type(types.int64, kind), codegen
 
 
 @intrinsic
@@ -96,22 +105,22 @@ def raw_steps(n, step_fn, m_ptr, d_ptr):
         _call_step(step_fn, m_ptr, d_ptr)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _int32(address):
-    return carray(_pointer(address), 1, np.int32)[0]
+    return _read(address, np.int32)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _address(address):
-    return np.int64(carray(_pointer(address), 1, np.int64)[0])
+    return _read(address, np.int64)
 
 
-@njit(cache=True)
-def _doubles(address, n):
-    return carray(_pointer(address), n, np.float64)
+@njit(cache=True, inline="always")
+def _double(address):
+    return _read(address, np.float64)
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=True)  # counted whoever calls it: the uncounted step loop does (mujoco_kernels)
 def contact_law(mj, contacts, physics):
     """Each fingertip pair's direct solref (-K, -B) from this step's contacts (mujoco_backend's
     docstring): K = k_f r (1 - D) A, B = b_f(r) (1 - D) A, r the penetration, A MuJoCo's efc_diagA."""
@@ -129,8 +138,8 @@ def contact_law(mj, contacts, physics):
         row = _int32(c + offs[CON_EFC_ADDRESS])
         if j < 0 or row < 0:
             continue
-        r = min(max(-_doubles(c + offs[CON_DIST], 1)[0], 0.0), radii[j])
-        scale = (1.0 - D_IMP) * _doubles(diag + 8 * row, 1)[0]
+        r = min(max(-_double(c + offs[CON_DIST]), 0.0), radii[j])
+        scale = (1.0 - D_IMP) * _double(diag + 8 * row)
         pair_solref[pair_of_finger[j], 0] = -K_F * r * scale
         pair_solref[pair_of_finger[j], 1] = -normal_damping(r, radii[j]) * scale
 
@@ -169,7 +178,7 @@ def control_at(tips, qd, ctrl, hand, law, target, out, squeeze):
         ctrl[k] = torques[0, k] + damping * gains[P_C + k] * qd[k]
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=True)  # counted whoever calls it: the uncounted step loop does (mujoco_kernels)
 def apply_push(mj, push):
     """The push of sim/backends/push.py at the object's present state into xfrc_applied (and push.wrench)."""
     qpos, qvel, obj_qpos, obj_dof = mj.qpos, mj.qvel, mj.obj_qpos, mj.obj_dof
@@ -193,7 +202,7 @@ def apply_push(mj, push):
         mj.xfrc[mj.obj_body, i] = push_out[i]
 
 
-@njit(nogil=True, cache=True)
+@njit(nogil=True, cache=True, _nrt=False)
 def mj_advance(n, every, mj, contacts, hand, law, out, physics, push, observer):
     """n physics steps: the push on the object (sim/backends/push.py), mj_step, the contact law, the
     observers (sim/backends/observing.py: the forces observer and the blind observer, a step of
@@ -202,7 +211,8 @@ def mj_advance(n, every, mj, contacts, hand, law, out, physics, push, observer):
     (control/steer.py), else law.target. Returns a
     status of sim/backends/checks.py: STATUS_OK, one for
     MuJoCo's bad-state warnings (it resets the state: caught, not hidden), or STATUS_TIP_THROUGH + j
-    when fingertip j went through the object."""
+    when fingertip j went through the object. Uncounted (the module's docstring): it makes no array,
+    and it returns a status, never an array."""
     mj, contacts, hand, law, out, physics, push, observer = in_roles(
         "mj contacts hand law out physics push observer", mj, contacts, hand, law, out, physics, push, observer
     )
@@ -227,7 +237,7 @@ def mj_advance(n, every, mj, contacts, hand, law, out, physics, push, observer):
     for i in range(ncon):
         c = base + i * offs[CON_SIZE]
         j = finger_of_geom[_int32(c + offs[CON_GEOM])]
-        if j >= 0 and -_doubles(c + offs[CON_DIST], 1)[0] >= radii[j]:
+        if j >= 0 and -_double(c + offs[CON_DIST]) >= radii[j]:
             return STATUS_TIP_THROUGH + j
     return STATUS_OK
 
@@ -242,11 +252,18 @@ def mj_sample(row, mj, contacts, hand, law, out, physics, push, observer):
     mj, contacts, hand, law, out, physics, push, observer = in_roles(
         "mj contacts hand law out physics push observer", mj, contacts, hand, law, out, physics, push, observer
     )
+    sample_into(row, False, mj, contacts, hand, law, out, physics, push, observer)
+
+
+@njit(cache=True, inline="always")
+def sample_into(row, tips_current, mj, contacts, hand, law, out, physics, push, observer):
+    """mj_sample's row; tips_current: out.tips hold this q's already (the last step's controller
+    computed them: mj_record), so they are not computed again."""
     d_ptr, offs, qpos, qvel, obj_qpos, obj_dof = mj.d_ptr, mj.offs, mj.qpos, mj.qvel, mj.obj_qpos, mj.obj_dof
     finger_of_geom, slip, slip_t = contacts.finger_of_geom, contacts.slip, contacts.slip_t
     parent, axis = hand.parent, hand.axis
     gravity, work = physics.gravity, physics.sample
-    t = _doubles(d_ptr + offs[OFF_TIME], 1)[0]
+    t = _double(d_ptr + offs[OFF_TIME])
     q = qpos[:NQ]  # MuJoCo's state, read in place (nothing writes it here)
     qd = qvel[:NQ]
     x = qpos[obj_qpos : obj_qpos + 3]
@@ -255,7 +272,8 @@ def mj_sample(row, mj, contacts, hand, law, out, physics, push, observer):
     v = qvel[obj_dof : obj_dof + 3]  # world frame
     w_body = qvel[obj_dof + 3 : obj_dof + 6]  # the free joint's angular velocity: body frame
     tips = out.tips  # the controller's scratch (each control step computes it again before reading it)
-    tips_into(tips, q, hand)  # one pass of the joint frames for the tips and the energies
+    if not tips_current:
+        tips_into(tips, q, hand)  # one pass of the joint frames for the tips and the energies
     x0 = tips.x0
     kinetic, potential_g = energies_of_frames_into(
         work.bodies, tips.rot, tips.pos, qd, gravity, parent, axis, hand.mass, hand.lever, hand.inertia
@@ -277,28 +295,30 @@ def mj_sample(row, mj, contacts, hand, law, out, physics, push, observer):
         efc = _int32(c + offs[CON_EFC_ADDRESS])
         if j < 0 or efc < 0:
             continue
-        f[j] = _doubles(force + 8 * efc, 1)[0]
+        f[j] = _double(force + 8 * efc)
         active[j] = 1.0
         # the force on the tip: minus the contact's on geom2 (the object), the frame's rows (normal,
         # tangent, tangent) weighted by the normal row and the two friction rows of the solve
-        frame = _doubles(c + offs[CON_FRAME], 9)
-        solved = _doubles(force + 8 * efc, 3)
+        frame = c + offs[CON_FRAME]  # 3 rows of 3 doubles: the normal, the two tangents
+        solved = force + 8 * efc  # 3 doubles: the normal row's force, the two friction rows'
+        f_n, f_t1, f_t2 = _double(solved), _double(solved + 8), _double(solved + 16)
         for k in range(3):
-            on_tip[k] = -(solved[0] * frame[k] + solved[1] * frame[3 + k] + solved[2] * frame[6 + k])
+            column = frame + 8 * k
+            on_tip[k] = -(f_n * _double(column) + f_t1 * _double(column + 24) + f_t2 * _double(column + 48))
         for k in range(3):
             f_true[j, 0] += on_tip[k] * normals[j, k]
             f_true[j, 1] += on_tip[k] * R[k, TANGENTS[j, 0]]
             f_true[j, 2] += on_tip[k] * R[k, TANGENTS[j, 1]]
         # MuJoCo's own contact point, along the face (it sits halfway into the penetration: moved
         # onto the face plane, where p_j of (8) is, so that the force is drawn from the face).
-        pos = _doubles(c + offs[CON_POS], 3)
+        pos = c + offs[CON_POS]  # 3 doubles
         depth = 0.0
         for k in range(3):
-            depth += (points[j, k] - pos[k]) * normals[j, k]
+            depth += (points[j, k] - _double(pos + 8 * k)) * normals[j, k]
         for k in range(3):
-            points[j, k] = pos[k] + depth * normals[j, k]
-        tangential = _doubles(vel + 8 * efc, 3)
-        slip[j] += np.sqrt(tangential[1] ** 2 + tangential[2] ** 2) * dt
+            points[j, k] = _double(pos + 8 * k) + depth * normals[j, k]
+        tangential = vel + 8 * efc  # 3 doubles: the normal's, then the tangents'
+        slip[j] += np.sqrt(_double(tangential + 8) ** 2 + _double(tangential + 16) ** 2) * dt
     slip_t[0] = t
     kinetic, potential_g = object_energy(kinetic, potential_g, x, v, w_body, physics.mass, physics.inertia, gravity)
     stored = work.stored  # (9)'s spring holds energy only where MuJoCo has the tip on the object:
@@ -347,5 +367,8 @@ def mj_record(per_sample, every, rows, mj, contacts, hand, law, out, physics, pu
         status = mj_advance(per_sample, every, mj, contacts, hand, law, out, physics, push, observer)
         if status != 0:
             return i, status
-        mj_sample(rows[i], mj, contacts, hand, law, out, physics, push, observer)
+        # when the last step ran the controller (every `every` steps), its tips, at this q, are the sample's
+        sample_into(
+            rows[i], per_sample > 0 and mj.steps[0] % every == 0, mj, contacts, hand, law, out, physics, push, observer
+        )
     return n_samples, 0
