@@ -45,6 +45,11 @@ def callees(dispatcher: CPUDispatcher) -> list[CPUDispatcher]:
     return found
 
 
+def counts(dispatcher: CPUDispatcher) -> bool:
+    """It states `_nrt=True`: compiled with reference counts, whoever calls it."""
+    return dispatcher.targetoptions.get("_nrt") is True
+
+
 def inlined(dispatcher: CPUDispatcher) -> bool:
     return dispatcher.targetoptions.get("inline") == "always"
 
@@ -83,9 +88,7 @@ def test_each_function_an_uncounted_kernel_calls_states_that_it_counts():
     for kernel in UNCOUNTED:
         called = called_in_mode_of(kernel)
         assert len(called) >= 5, "the walk found the kernel's callees"
-        inheriting = sorted(
-            f"{d.py_func.__module__}.{d.py_func.__qualname__}" for d in called if d.targetoptions.get("_nrt") is not True
-        )
+        inheriting = sorted(f"{d.py_func.__module__}.{d.py_func.__qualname__}" for d in called if not counts(d))
         assert not inheriting, f"{kernel.py_func.__qualname__} calls these without `_nrt=True`: {inheriting}"
 
 

@@ -9,10 +9,11 @@ constraint arrays are read through their pointers at offsets checked against the
 
 The physics step's loop, mj_advance, is compiled without numba's reference counts (`_nrt=False`).
 With them, each array taken from an argument group or sliced calls NRT_incref and NRT_decref,
-which LLVM cannot see through: the loop's step took 3 us more (about 15 %). Without them an array
-made in the loop does not compile, and each compiled function the loop calls, unless inlined,
-states `_nrt=True`: a callee takes its caller's mode otherwise, and one compiled uncounted that
-returned an array to a counting caller would corrupt the heap (tests/test_uncounted.py).
+which LLVM cannot optimise across: a held grasp's step took 19.4 us against 17.3 (one process,
+the two compilations alternated). Without them an array made in the loop does not compile, and
+each compiled function the loop calls, unless inlined, states `_nrt=True`: a callee takes its
+caller's mode otherwise, and one compiled uncounted that returned an array to a counting caller
+would corrupt the heap (tests/test_uncounted.py).
 """
 
 from __future__ import annotations
@@ -74,7 +75,8 @@ NO_CONSTRAINT = np.full(6, np.nan)  # a sample's rolling-constraint forces: none
 @intrinsic
 def _read(typingctx, address, kind):
     """The value of type `kind` (np.float64, np.int32, np.int64) at an int64 address: MuJoCo's memory
-    read in place, with no array made (the kernels run without numba's reference counts)."""
+    read in place, with no array view made (the uncounted step loop can be handed none: the module's
+    docstring)."""
     value_type = kind.instance_type
 
     def codegen(context, builder, signature, args):
