@@ -235,6 +235,57 @@ def test_restart_on_the_same_port_right_away():
         second.stop()
 
 
+# What loads a compiled function, and on which thread, in a fresh process: the app up, a viewer,
+# a gizmo drag, every display switch on, a whole frame drawn once the trails have a few points.
+FIRST_LOADS = """
+import json, threading
+import numpy as np
+from numba.core.dispatcher import Dispatcher
+from blindgrasp.app.loop import commands as cmd
+from blindgrasp.app.loop.view import DISPLAY_KEYS
+from blindgrasp.app.tools.viser_client import ViserTestClient, wait_until
+from blindgrasp.app.web.server import build_app
+from blindgrasp.sim.backends.mujoco import MujocoBackend
+
+loads = []
+compile_one = Dispatcher.compile
+def compile(self, sig):
+    loads.append((self.py_func.__qualname__, threading.get_ident()))
+    return compile_one(self, sig)
+Dispatcher.compile = compile
+
+app = build_app(MujocoBackend(), None, port=0)
+app.loop.start()
+viewer = ViserTestClient(app.server.get_port())
+try:
+    viewer.gui_uuid("Pause")
+    app.loop.submit(cmd.SetDisplay(tuple((name, True) for name in DISPLAY_KEYS)))
+    goal = app.loop.view.grasp_frame[0] + [0.0, 0.002, 0.0]
+    viewer.drag_target(goal, wxyz=(np.cos(0.05), 0.0, 0.0, np.sin(0.05)))
+    assert wait_until(lambda: np.allclose(app.loop.view.settings.targets.x_d, goal, atol=1e-9))
+    assert wait_until(lambda: app.loop.view.t > 0.3)  # a trail of a few points
+    app.flush(whole=True)
+    on_event_loop = sorted({name for name, thread in loads if thread == app.events.thread_id})
+    print(json.dumps({"loaded": len(loads), "on_event_loop": on_event_loop}))
+finally:
+    viewer.close()
+    app.stop()
+"""
+
+
+def test_no_compiled_function_is_first_loaded_on_the_event_loop():
+    """The scene and the gizmos call compiled functions on viser's event loop. Their first call in
+    a process loads them (or compiles them, for seconds, on a cold cache): on the event loop that
+    held up a viewer's websocket handshake past its 10 s limit, and the test above was refused.
+    The app loads them before it draws (app.web.scene.load_kernels)."""
+    out = subprocess.run(
+        [sys.executable, "-c", FIRST_LOADS], capture_output=True, text=True, check=True, timeout=120
+    ).stdout
+    seen = json.loads(out.strip().splitlines()[-1])
+    assert seen["loaded"] > 0, "the hook saw the compiled functions load"
+    assert seen["on_event_loop"] == []
+
+
 def test_speed_and_presets_from_a_hand_made_message_are_refused(app):
     client = ViserTestClient(app.server.get_port())
     try:

@@ -23,7 +23,7 @@ import viser
 
 from blindgrasp.app.web import viser_private
 from blindgrasp.control import Targets
-from blindgrasp.control.kinematics import FINGER_SLICES, HandKinematics, tip_poses
+from blindgrasp.control.kinematics import FINGER_SLICES, NQ, HandKinematics, tip_poses
 from blindgrasp.control.rotations import exp3, log3, matrix_to_quat, quat_to_matrix
 from blindgrasp.sim.backends.fingertip import FACE_AXIS, FACE_SIGN, TANGENTS
 from blindgrasp.sim.backends.snapshot import Snapshot
@@ -96,6 +96,16 @@ def add_mono_frame(scene, name: str, color, axes: tuple[float, float], **kwargs)
     )
     scene.add_line_segments(f"{name}/axes", axis_segments(axes[0]), color, thickness=axes[1])
     return frame
+
+
+def load_kernels(kinematics: HandKinematics) -> None:
+    """Load the compiled functions that the scene and the gizmos call, for the argument types they
+    pass (compiling them on a cold cache), before anything is drawn. They run on viser's event
+    loop, where a compile takes seconds (more on a loaded machine) and holds up every viewer's
+    websocket handshake, past websockets' 10 s limit: seen, a test's viewer refused so."""
+    tip_poses(np.zeros((2, NQ)), *kinematics.chain[:6])
+    exp3(log3(np.eye(3)))
+    quat_to_matrix(np.array([1.0, 0.0, 0.0, 0.0]))
 
 
 def magnified(R, R0, r_virtual, r_virtual0, factor: float = MAGNIFY) -> np.ndarray:
@@ -425,7 +435,8 @@ class HandScene:
                 node.visible = on
         if not on:
             return
-        rots, centres = tip_poses(np.asarray(window["q"], dtype=float), *self.kinematics.chain[:6])
+        q = np.ascontiguousarray(window["q"], dtype=float)  # thinned: strided (one compiled form: load_kernels)
+        rots, centres = tip_poses(q, *self.kinematics.chain[:6])
         p, x, R = np.asarray(window["contact_point"], float), np.asarray(window["x"], float), np.asarray(window["R"])
         touching = np.asarray(window["in_contact"]) > 0.5
         for j in range(3):

@@ -29,7 +29,7 @@ from blindgrasp.app.web.panel import Panel, Shared
 from blindgrasp.app.web.panel.plots import PLOT_HZ, kept_if_unchanged, plot_data
 from blindgrasp.app.web.panel.readouts import mismatch_markdown, object_markdown
 from blindgrasp.app.web.panel.status import status_markdown
-from blindgrasp.app.web.scene import FIRST_VIEW, FOV_DEG, GRASP_CENTRE, VIEWS, HandScene, traces_of
+from blindgrasp.app.web.scene import FIRST_VIEW, FOV_DEG, GRASP_CENTRE, VIEWS, HandScene, load_kernels, traces_of
 from blindgrasp.app.web.traffic import QueueWatch
 from blindgrasp.control.errors import BlindgraspError
 from blindgrasp.sim.backends.base import Backend
@@ -91,6 +91,7 @@ class App:
         self._whole_from = math.inf  # the seq from which a view is drawn whole at once (flush(whole=True))
         self.kinematics = loop.state.backend.controller.kinematics  # (the thread has not started: the loop's to read)
         self.scenes: dict[str, HandScene] = {}
+        load_kernels(self.kinematics)  # here, not on the event loop where the scene calls them
         self.events.run(self._set_up, loop.view)
         server.on_client_connect(self._connect)
         server.on_client_disconnect(self._disconnect)
