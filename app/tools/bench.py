@@ -21,11 +21,11 @@ from numba import njit
 from blindgrasp.control import BlindController, Gains, Targets
 from blindgrasp.control.force_observer import force_step
 from blindgrasp.control.gravity import T_GRAVITY
-from blindgrasp.control.kinematics import NQ, joint_frames, tip_kinematics, tips_of_frames
+from blindgrasp.control.kinematics import NQ, joint_frames, tip_kinematics, tips_into, tips_of_frames
 from blindgrasp.control.law import P_C
 from blindgrasp.control.observer import NO_FORCES, NONE_SLIP, observer_step
 from blindgrasp.control.paths import HAND_XML
-from blindgrasp.sim.backends.mujoco_kernels import contact_law, control, mj_sample
+from blindgrasp.sim.backends.mujoco_kernels import contact_law, control_at, sample_into
 
 
 def per_call_us(funs: dict[str, Callable[[], object]], calls: int, rounds: int = 9) -> dict[str, float]:
@@ -140,10 +140,17 @@ def _contact_law_loop(n, mj, contacts, physics):
         contact_law(mj, contacts, physics)
 
 
-@njit(cache=True)
+# The controller's and the observers' timed loops run uncounted, as the step's loop does
+# (sim/backends/mujoco_kernels.py): with numba's reference counts each piece costs more than its
+# share of the pipeline's step.
+
+
+@njit(cache=True, _nrt=False)
 def _control_loop(n, mj, hand, law, out):
+    """n control steps as the step's loop makes them: the tips at q, then (27) into ctrl."""
     for _ in range(n):
-        control(mj, hand, law, law.target, out, 1.0)
+        tips_into(out.tips, mj.qpos[:NQ], hand)
+        control_at(out.tips, mj.qvel[:NQ], mj.ctrl, hand, law, law.target, out, 1.0)
 
 
 @njit(cache=True)
@@ -155,10 +162,17 @@ def _observer_loop(n, mj, hand, observer):
         q, hand.parent, hand.placement_rot, hand.placement_pos, hand.axis, hand.tip_joint, hand.tip_pos
     )
     start = observer.state.copy()
-    for _ in range(n):
-        observer.state[:] = start
-        observer_step(observer.state, observer.work, x0, jl, ja, qd, observer.dt, observer.known, NONE_SLIP, NO_FORCES)
+    _observer_steps(n, observer, x0, jl, ja, qd, start)
     observer.state[:] = start
+
+
+@njit(cache=True, _nrt=False)
+def _observer_steps(n, observer, x0, jl, ja, qd, start):
+    state = observer.state
+    for _ in range(n):
+        for k in range(state.shape[0]):
+            state[k] = start[k]
+        observer_step(state, observer.work, x0, jl, ja, qd, observer.dt, observer.known, NONE_SLIP, NO_FORCES)
 
 
 @njit(cache=True)
@@ -169,8 +183,14 @@ def _force_loop(n, mj, hand, law, observer):
     q, qd = mj.qpos[:NQ].copy(), mj.qvel[:NQ].copy()
     rot, pos = joint_frames(q, hand.parent, hand.placement_rot, hand.placement_pos, hand.axis)
     x0, jl, ja = tips_of_frames(rot, pos, hand.parent, hand.axis, hand.tip_joint, hand.tip_pos)
+    start = observer.felt.state.copy()
+    _force_steps(n, mj, hand, law, observer, rot, pos, x0, jl, ja, qd)
+    observer.felt.state[:] = start
+
+
+@njit(cache=True, _nrt=False)
+def _force_steps(n, mj, hand, law, observer, rot, pos, x0, jl, ja, qd):
     felt = observer.felt
-    start = felt.state.copy()
     damping, gravity = law.gains[P_C : P_C + NQ], law.terms[T_GRAVITY : T_GRAVITY + 3]
     for _ in range(n):
         force_step(
@@ -194,13 +214,14 @@ def _force_loop(n, mj, hand, law, observer):
             felt.feel,
             False,
         )
-    felt.state[:] = start
 
 
 @njit(cache=True)
 def _sample_loop(n, row, mj, contacts, hand, law, out, physics, push, observer):
+    """n sample rows as a run takes them: after a step whose controller computed this q's tips."""
+    tips_into(out.tips, mj.qpos[:NQ], hand)
     for _ in range(n):
-        mj_sample(row, mj, contacts, hand, law, out, physics, push, observer)
+        sample_into(row, True, mj, contacts, hand, law, out, physics, push, observer)
 
 
 def held_grasp(seconds: float = 1.0):
